@@ -1,0 +1,51 @@
+"""The closed-loop system of one mode: phi' = v = -g * dL_p/dphi (eqs. 4, 12).
+
+The state is phi alone: x and y of the paper's state (eq. 2) are redundant, and eq. (1)
+gives them exactly, so integrating them too could only let them drift from it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import end_effector, joint_positions, levers
+from .lyapunov import joint_velocity, lyapunov, lyapunov_hessian, margins
+
+
+class ModeDynamics:
+    """Right-hand side, Jacobian and diagnostics of mode p (1..h+1)."""
+
+    def __init__(self, model, p: int):
+        self.model = model
+        self.p = p
+        self.nfev = 0
+
+    def fun(self, t: float, phi: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        return joint_velocity(self.model, self.p, phi)
+
+    def jac(self, t: float, phi: np.ndarray) -> np.ndarray:
+        return -self.model.gain[:, None] * lyapunov_hessian(self.model, self.p, phi)
+
+    def lyapunov(self, phi: np.ndarray) -> float:
+        return lyapunov(self.model, self.p, phi)
+
+    def margins(self, phi: np.ndarray) -> np.ndarray:
+        return margins(phi, self.model.theta, self.model.joint_max)
+
+    def end_effector(self, phi: np.ndarray) -> np.ndarray:
+        return end_effector(self.model.base, self.model.lengths, phi)
+
+    def end_effector_speed(self, phi: np.ndarray) -> float:
+        """|dX/dt| = |sum_i v_i J_i| (eq. 2)."""
+        pts = joint_positions(self.model.base, self.model.lengths, phi)
+        return float(np.linalg.norm(joint_velocity(self.model, self.p, phi) @ levers(pts)))
+
+
+def constraint_name(k: int) -> tuple[int, str]:
+    """The joint a margin S_{k+1} (0-based k) belongs to, and its formula."""
+    if k == 0:
+        return 1, "S_1 = phi_1 - theta"
+    if k == 1:
+        return 1, "S_2 = pi - theta - |phi_1|"
+    return k, f"S_{k + 1} = phimax_{k} - |phi_{k}|"

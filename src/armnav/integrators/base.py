@@ -1,0 +1,38 @@
+"""What integrators exchange with the driver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass
+class Event:
+    """A scalar function g(t, y); an event is a zero crossing in ``direction`` (-1: + to -)."""
+
+    fun: Callable[[float, np.ndarray], float]
+    terminal: bool = True
+    direction: int = -1
+
+
+@dataclass
+class Segment:
+    """One mode's stretch of a run.
+
+    ``t`` (k,) and ``y`` (k, n) are the integrator's own steps, from t0 to where it stopped;
+    ``dense(t)`` evaluates the solution anywhere in between ((n,) or (n, m) for an array).
+    ``event_times[i]`` lists where event i fired; ``stopped_by`` is the index of the terminal
+    event that ended the segment, or None if it ran to t_end (or failed: ``success`` False).
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    dense: Callable
+    event_times: list[list[float]] = field(default_factory=list)
+    stopped_by: int | None = None
+    nfev: int = 0
+    njev: int = 0
+    success: bool = True
+    message: str = ""

@@ -1,0 +1,118 @@
+"""The paper's method: classical fixed-step RK4 (Sec. VI), with exact event location.
+
+Events are found on the cubic Hermite interpolant of each step (brentq), and the step is
+cut there. RK4 never steps out of the domain D: if any stage or step lands where some
+S_k <= 0, it raises :class:`~armnav.errors.DomainError` saying where, instead of returning
+a trajectory that crossed a limit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..dynamics import constraint_name
+from ..errors import DomainError
+from .base import Segment
+
+
+def rk4_step(fun, t, y, h, check=None):
+    """One classical RK4 step; ``check(y)`` is called on every stage state."""
+    k1 = fun(t, y)
+    y2 = y + 0.5 * h * k1
+    if check: check(t + 0.5 * h, y2)
+    k2 = fun(t + 0.5 * h, y2)
+    y3 = y + 0.5 * h * k2
+    if check: check(t + 0.5 * h, y3)
+    k3 = fun(t + 0.5 * h, y3)
+    y4 = y + h * k3
+    if check: check(t + h, y4)
+    k4 = fun(t + h, y4)
+    y_new = y + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    if check: check(t + h, y_new)
+    return y_new, k1
+
+
+def _hermite(t0, y0, f0, t1, y1, f1):
+    h = t1 - t0
+
+    def at(t):
+        s = (np.asarray(t, float) - t0) / h
+        s = s[..., None] if np.ndim(s) else s
+        h00 = 2 * s**3 - 3 * s**2 + 1
+        h10 = s**3 - 2 * s**2 + s
+        h01 = -2 * s**3 + 3 * s**2
+        h11 = s**3 - s**2
+        return h00 * y0 + h10 * h * f0 + h01 * y1 + h11 * h * f1
+    return at
+
+
+class _Dense:
+    """Piecewise cubic Hermite dense output over the RK4 steps."""
+
+    def __init__(self, ts, ys, fs):
+        self.ts, self.ys, self.fs = np.asarray(ts), np.asarray(ys), np.asarray(fs)
+
+    def __call__(self, t):
+        t_arr = np.atleast_1d(np.asarray(t, float))
+        i = np.clip(np.searchsorted(self.ts, t_arr, side="right") - 1, 0, len(self.ts) - 2)
+        out = np.empty((len(t_arr), self.ys.shape[1]))
+        for j, (k, tj) in enumerate(zip(i, t_arr)):
+            out[j] = _hermite(self.ts[k], self.ys[k], self.fs[k], self.ts[k + 1], self.ys[k + 1],
+                              self.fs[k + 1])(tj)
+        return out[0] if np.ndim(t) == 0 else out.T
+
+
+def integrate(problem, t0, y0, t_end, events, options) -> Segment:
+    dt = options["dt"]
+
+    def check(t, y):
+        s = problem.margins(y)
+        k = int(np.argmin(s))
+        if not s[k] > 0:
+            joint, name = constraint_name(k)
+            raise DomainError(
+                f"rk4 with dt = {dt:g} would leave the domain D at t = {t:.6g}: joint {joint} "
+                f"breaks {name} > 0 (value {s[k]:.3g}); use a smaller `dt` or method = \"auto\"",
+                t=float(t), joint=joint, constraint=name)
+
+    y = np.asarray(y0, float)
+    t = float(t0)
+    ts, ys, fs = [t], [y.copy()], [problem.fun(t, y)]
+    g_prev = [ev.fun(t, y) for ev in events]
+    event_times: list[list[float]] = [[] for _ in events]
+    stopped = None
+    # steps land on the global grid k*dt, so a run cut by switches keeps the paper's grid
+    while t < t_end and stopped is None:
+        t_next = min(t_end, (np.floor(t / dt + 1e-9) + 1) * dt)
+        if t_next - t < 1e-12 * max(1.0, abs(t)):
+            t_next = min(t_end, t_next + dt)
+        y_new, f0 = rk4_step(problem.fun, t, y, t_next - t, check)
+        f1 = problem.fun(t_next, y_new)
+        interp = _hermite(t, y, f0, t_next, y_new, f1)
+        g_new = [ev.fun(t_next, y_new) for ev in events]
+        first = None
+        for i, ev in enumerate(events):
+            a, b = g_prev[i], g_new[i]
+            crossed = (a > 0 >= b) if ev.direction < 0 else (a < 0 <= b) if ev.direction > 0 else a * b <= 0 and a != b
+            if not crossed:
+                continue
+            te = brentq(lambda s: ev.fun(s, interp(s)), t, t_next, xtol=1e-14, rtol=4 * np.finfo(float).eps) \
+                if a != 0 else t
+            if ev.terminal:
+                if first is None or te < first[1]:
+                    first = (i, te)
+            else:
+                event_times[i].append(te)
+        if first is not None:
+            i, te = first
+            event_times[i].append(te)
+            event_times = [[x for x in ts_ if x <= te] for ts_ in event_times]
+            y_e = rk4_step(problem.fun, t, y, te - t, check)[0] if te > t else y
+            t_next, y_new, f1 = te, y_e, problem.fun(te, y_e)
+            stopped = i
+        t, y = t_next, y_new
+        ts.append(t); ys.append(y.copy()); fs.append(f1)
+        g_prev = g_new
+    return Segment(t=np.array(ts), y=np.array(ys), dense=_Dense(ts, ys, fs), event_times=event_times,
+                   stopped_by=stopped, nfev=problem.nfev, success=True, message="")

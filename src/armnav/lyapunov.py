@@ -1,0 +1,114 @@
+"""Lyapunov functions of the LbCS (paper Sec. IV, eqs. 6-12) and their exact derivatives.
+
+``L_p = C (xi + eta_p A_p + sum_k tau_k / S_k)`` (8) with ``A_p = |X - c_p|^2 / 2`` (6),
+``C = |X - c_rho|^2 / 2`` (7) and the n+1 joint-limit margins S_k (MATH.md section 3).
+Everything here is a pure function of a :class:`~armnav.model.Model`, the mode p (1..h+1)
+and the joint angles phi (n,). Costs are O(n), except the Hessian, which is O(n^2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import joint_positions, levers
+
+
+def margins(phi: np.ndarray, theta: float, joint_max: np.ndarray) -> np.ndarray:
+    """Joint-limit margins S_1..S_{n+1}; the domain D is where all are > 0. (n,) -> (n+1,).
+
+    S_1 = phi_1 - theta (the paper prints theta - phi_1, negative on its own example),
+    S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| for i = 2..n.
+    """
+    s = np.empty(phi.shape[-1] + 1)
+    s[0] = phi[0] - theta
+    s[1] = np.pi - theta - abs(phi[0])
+    s[2:] = joint_max - np.abs(phi[1:])
+    return s
+
+
+def margin_slopes(phi: np.ndarray) -> np.ndarray:
+    """dS_k/dphi_j for the one joint j that S_k depends on. (n,) -> (n+1,).
+
+    S_1 and S_2 depend on phi_1, S_{i+1} on phi_i; d|phi|/dphi = sign(phi), sign(0) = 0.
+    """
+    d = np.empty(phi.shape[-1] + 1)
+    d[0] = 1.0
+    d[1] = -np.sign(phi[0])
+    d[2:] = -np.sign(phi[1:])
+    return d
+
+
+def _fold(per_margin: np.ndarray) -> np.ndarray:
+    """Sum per-margin quantities onto the joint each margin belongs to. (n+1,) -> (n,)."""
+    out = per_margin[1:].copy()
+    out[0] += per_margin[0]
+    return out
+
+
+def barrier_terms(model, phi: np.ndarray):
+    """The joint-limit part of eq. (8) and its derivatives.
+
+    Returns ``(T, t, dt)``: ``T = sum tau_k/S_k``, ``t_i = dT/dphi_i`` (n,) and the diagonal
+    ``dt_i/dphi_i`` (n,) (T is separable: each S_k depends on one joint only).
+    """
+    s = margins(phi, model.theta, model.joint_max)
+    ds = margin_slopes(phi)
+    q = model.tau / s
+    t = _fold(-q / s * ds)
+    dt = _fold(2.0 * q / (s * s) * ds * ds)
+    return float(np.sum(q)), t, dt
+
+
+def lyapunov(model, p: int, phi: np.ndarray) -> float:
+    """L_p(phi) of eq. (8); p = 1..h+1 (h+1 is the target)."""
+    x = joint_positions(model.base, model.lengths, phi)[-1]
+    c = 0.5 * float(np.sum((x - model.target) ** 2))
+    a = 0.5 * float(np.sum((x - model.centers[p - 1]) ** 2))
+    big_t = float(np.sum(model.tau / margins(phi, model.theta, model.joint_max)))
+    return c * (model.xi + model.eta[p - 1] * a + big_t)
+
+
+def _parts(model, p: int, phi: np.ndarray):
+    pts = joint_positions(model.base, model.lengths, phi)
+    x = pts[-1]
+    r = x - model.target        # grad C
+    q = x - model.centers[p - 1]  # grad A_p
+    c = 0.5 * float(r @ r)
+    a = 0.5 * float(q @ q)
+    big_t, t, dt = barrier_terms(model, phi)
+    eta = model.eta[p - 1]
+    bracket = model.xi + eta * a + big_t
+    grad_x = r * bracket + c * eta * q  # G = grad_X L_p
+    return pts, r, q, c, eta, bracket, grad_x, t, dt
+
+
+def lyapunov_gradient(model, p: int, phi: np.ndarray) -> np.ndarray:
+    """f_ip = dL_p/dphi_i (eq. 11), exact and O(n). (n,) -> (n,).
+
+    f_i = G . J_i + C t_i with G = grad_X L_p and J_i the lever of joint i (eq. 2).
+    """
+    pts, _, _, c, _, _, grad_x, t, _ = _parts(model, p, phi)
+    return levers(pts) @ grad_x + c * t
+
+
+def lyapunov_hessian(model, p: int, phi: np.ndarray) -> np.ndarray:
+    """d^2 L_p / dphi_i dphi_j, exact (away from phi_i = 0 kinks). (n,) -> (n, n).
+
+    Uses dJ_i/dphi_j = -(X - P_{max(i,j)-1}), so the curvature of the arm enters as the
+    matrix W_ij = G . (X - P_{max(i,j)-1}).
+    """
+    pts, r, q, c, eta, bracket, grad_x, t, dt = _parts(model, p, phi)
+    jac = levers(pts)                                   # (n, 2)
+    hx = bracket * np.eye(2) + eta * (np.outer(r, q) + np.outer(q, r)) + c * eta * np.eye(2)
+    rj = jac @ r                                        # (n,) grad C . J_i
+    w = (pts[-1] - pts[:-1]) @ grad_x                   # (n,) w_m = G . (X - P_{m-1})
+    idx = np.arange(phi.shape[-1])
+    big_w = w[np.maximum.outer(idx, idx)]
+    hess = jac @ hx @ jac.T + np.outer(rj, t) + np.outer(t, rj) - big_w
+    hess[idx, idx] += c * dt
+    return hess
+
+
+def joint_velocity(model, p: int, phi: np.ndarray) -> np.ndarray:
+    """The velocity controller v_i = -g_i f_ip (eq. 12). (n,) -> (n,)."""
+    return -model.gain * lyapunov_gradient(model, p, phi)

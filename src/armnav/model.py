@@ -1,0 +1,59 @@
+"""The numeric form of a scenario: the flat arrays the math functions and integrators use.
+
+A :class:`Model` is built once per run from a validated :class:`~armnav.scenario.Scenario`;
+it holds no behaviour, only arrays, so that compiled code can take its fields directly.
+Modes are numbered 1..h+1; ``centers[p-1]`` is landmark p and ``centers[h]`` is the target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    base: np.ndarray        # (2,)
+    lengths: np.ndarray     # (n,)
+    theta: float            # link-1 limit angle
+    joint_max: np.ndarray   # (n-1,) phimax_i for joints 2..n
+    tau: np.ndarray         # (n+1,) joint-limit weights
+    gain: np.ndarray        # (n,) controller gains (paper's varphi_i)
+    xi: float
+    centers: np.ndarray     # (h+1, 2) landmark centres, then the target's
+    radii: np.ndarray       # (h+1,)
+    eta: np.ndarray         # (h+1,)
+    phi0: np.ndarray        # (n,) initial angles
+
+    @property
+    def n(self) -> int:
+        return self.lengths.shape[0]
+
+    @property
+    def h(self) -> int:
+        """Number of landmarks (the target is mode h+1)."""
+        return self.centers.shape[0] - 1
+
+    @property
+    def target(self) -> np.ndarray:
+        return self.centers[-1]
+
+    @classmethod
+    def from_scenario(cls, sc) -> "Model":
+        arm, ctl = sc.arm, sc.control
+        disks = list(sc.landmarks) + [sc.target]
+        n = len(arm.lengths)
+        return cls(
+            base=np.array(arm.base, float),
+            lengths=np.array(arm.lengths, float),
+            theta=float(arm.link1_limit),
+            joint_max=np.broadcast_to(np.asarray(arm.joint_max, float), (n - 1,)).copy(),
+            tau=np.broadcast_to(np.asarray(ctl.tau, float), (n + 1,)).copy(),
+            gain=np.broadcast_to(np.asarray(ctl.gain, float), (n,)).copy(),
+            xi=float(ctl.xi),
+            centers=np.array([d.center for d in disks], float).reshape(-1, 2),
+            radii=np.array([d.radius for d in disks], float),
+            eta=np.array([d.eta for d in disks], float),
+            phi0=np.array(arm.initial_angles, float),
+        )

@@ -1,0 +1,280 @@
+"""The result of a run: arrays, a status with a sentence, the proof checks, and writers.
+
+Computing stays apart from plotting: ``Result.plot_*`` hand off to :mod:`armnav.plotting`,
+which imports matplotlib only when called.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .files import write_text
+from .kinematics import joint_positions
+from .lyapunov import lyapunov
+from .switching import target_gap
+
+STATUSES = ("reached", "stalled", "timeout", "failed")
+
+
+@dataclass(eq=False)
+class Result:
+    """What :func:`armnav.simulate` returns.
+
+    Arrays (k samples): ``t`` (k,), ``angles`` (k, n), ``end_effector`` (k, 2), ``mode`` (k,)
+    with values 1..h+1, ``lyapunov`` (k,) L_p of the active mode, ``margin`` (k,) min_k S_k.
+    ``status`` is "reached", "stalled" or "timeout" ("failed" only if the integrator broke
+    down, which a valid scenario should never do); ``message`` says why in one sentence.
+    """
+
+    scenario: object
+    status: str
+    message: str
+    t: np.ndarray
+    angles: np.ndarray
+    end_effector: np.ndarray
+    mode: np.ndarray
+    lyapunov: np.ndarray
+    margin: np.ndarray
+    switch_times: list[float]
+    time_to_target: float | None
+    min_margin: float
+    domain_kept: bool
+    lyapunov_nonincreasing: bool
+    lyapunov_max_rise: float
+    lyapunov_tolerance: float
+    method: str
+    nfev: int
+    njev: int = 0
+    stall: dict | None = None
+    dense: object = field(default=None, repr=False)
+
+    @property
+    def n_links(self) -> int:
+        return self.angles.shape[1]
+
+    @property
+    def n_landmarks(self) -> int:
+        return len(self.scenario.landmarks)
+
+    @property
+    def final_end_effector(self) -> np.ndarray:
+        return self.end_effector[-1]
+
+    @property
+    def final_angles(self) -> np.ndarray:
+        return self.angles[-1]
+
+    @property
+    def proof_ok(self) -> bool:
+        """dL_p/dt <= 0 within every mode (to tolerance) and D kept all along."""
+        return self.domain_kept and self.lyapunov_nonincreasing
+
+    def joint_positions(self, i: int | None = None) -> np.ndarray:
+        """Joint positions P_0..P_n at sample i ((n+1, 2)), or at all samples ((k, n+1, 2))."""
+        arm = self.scenario.arm
+        phi = self.angles if i is None else self.angles[i]
+        return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
+
+    def at(self, times) -> np.ndarray:
+        """Joint angles at any times within the run, from dense output. (m,) -> (m, n)."""
+        return self.dense(np.asarray(times, float))
+
+    def summary(self) -> dict:
+        """JSON-ready facts about the run (what ``summary.json`` holds)."""
+        return {
+            "status": self.status,
+            "message": self.message,
+            "switch_times": [float(s) for s in self.switch_times],
+            "final_time": float(self.t[-1]),
+            "final_end_effector": [float(v) for v in self.final_end_effector],
+            "final_angles": [float(v) for v in self.final_angles],
+            "final_mode": int(self.mode[-1]),
+            "time_to_target": None if self.time_to_target is None else float(self.time_to_target),
+            "min_margin": float(self.min_margin),
+            "domain_kept": bool(self.domain_kept),
+            "lyapunov_nonincreasing": bool(self.lyapunov_nonincreasing),
+            "lyapunov_max_rise": float(self.lyapunov_max_rise),
+            "lyapunov_tolerance": float(self.lyapunov_tolerance),
+            "n_links": int(self.n_links),
+            "n_landmarks": int(self.n_landmarks),
+            "switching": self.scenario.control.switching,
+            "method": self.method,
+            "n_evaluations": int(self.nfev),
+            "stall": self.stall,
+        }
+
+    def report(self) -> str:
+        """A short human report, as the CLI prints it."""
+        x, y = self.final_end_effector
+        sw = ", ".join(f"{s:.4g}" for s in self.switch_times) or "none"
+        proof = "yes" if self.lyapunov_nonincreasing else f"NO (max rise {self.lyapunov_max_rise:.3g})"
+        lines = [
+            f"status:        {self.status}",
+            f"               {self.message}",
+            f"switch times:  {sw}",
+            f"final point:   ({x:.6g}, {y:.6g}) at t = {self.t[-1]:.6g}",
+            f"time to target: {'never' if self.time_to_target is None else f'{self.time_to_target:.6g}'}",
+            f"min margin:    {self.min_margin:.6g} ({'D kept' if self.domain_kept else 'D BROKEN'})",
+            f"L_p non-increasing in every mode: {proof}",
+        ]
+        return "\n".join(lines)
+
+    def to_csv(self) -> str:
+        """``t,mode,x,y,phi_1..phi_n,L``, one row per sample."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["t", "mode", "x", "y"] + [f"phi_{i + 1}" for i in range(self.n_links)] + ["L"])
+        for k in range(len(self.t)):
+            w.writerow([repr(float(self.t[k])), int(self.mode[k]), repr(float(self.end_effector[k, 0])),
+                        repr(float(self.end_effector[k, 1]))] + [repr(float(v)) for v in self.angles[k]]
+                       + [repr(float(self.lyapunov[k]))])
+        return buf.getvalue()
+
+    def write_csv(self, path) -> None:
+        write_text(path, self.to_csv())
+
+    def write_summary(self, path) -> None:
+        write_text(path, json.dumps(self.summary(), indent=2) + "\n")
+
+    def plot_workspace(self, ax=None, **kw):
+        from . import plotting
+        return plotting.workspace(self, ax=ax, **kw)
+
+    def plot_angles(self, ax=None, **kw):
+        from . import plotting
+        return plotting.angles(self, ax=ax, **kw)
+
+    def plot_lyapunov(self, **kw):
+        from . import plotting
+        return plotting.lyapunov(self, **kw)
+
+    def save_figures(self, out_dir) -> list[Path]:
+        from . import plotting
+        return plotting.save_all(self, out_dir)
+
+
+# -- building a result from the driver's pieces -------------------------------------------
+
+def _margins_all(model, phi):
+    """min_k S_k for every row of phi (k, n) -> (k,)."""
+    s1 = phi[:, 0] - model.theta
+    s2 = math.pi - model.theta - np.abs(phi[:, 0])
+    m = np.minimum(s1, s2)
+    if phi.shape[1] > 1:
+        m = np.minimum(m, np.min(model.joint_max - np.abs(phi[:, 1:]), axis=1))
+    return m
+
+
+def _samples(pieces, t_eval):
+    """Concatenate the pieces; a boundary sample belongs to the piece that starts there."""
+    ts, ys, ms = [], [], []
+    last = len(pieces) - 1
+    for i, (p, seg, t0) in enumerate(pieces):
+        t1 = float(seg.t[-1])
+        if t_eval is None:
+            keep = slice(None) if i == last else slice(0, -1)
+            ts.append(seg.t[keep]); ys.append(seg.y[keep])
+        else:
+            sel = t_eval[(t_eval >= t0) & ((t_eval <= t1) if i == last else (t_eval < t1))]
+            if sel.size == 0:
+                continue
+            ts.append(sel); ys.append(np.atleast_2d(np.asarray(seg.dense(sel)).T.reshape(sel.size, -1)))
+        ms.append(np.full(len(ts[-1]), p))
+    return np.concatenate(ts), np.concatenate(ys), np.concatenate(ms).astype(int)
+
+
+def _lyapunov_values(model, phi, mode):
+    return np.array([lyapunov(model, int(p), y) for p, y in zip(mode, phi)])
+
+
+def _lyapunov_check(lyap, mode, rtol):
+    """Largest relative rise of L between consecutive samples of the same mode."""
+    same = mode[1:] == mode[:-1]
+    if not np.any(same):
+        return 0.0
+    rise = (lyap[1:] - lyap[:-1])[same] / np.maximum(np.abs(lyap[:-1][same]), 1e-300)
+    return float(max(0.0, np.max(rise)))
+
+
+class _Dense:
+    def __init__(self, pieces):
+        self.pieces = pieces
+
+    def __call__(self, times):
+        times = np.atleast_1d(times)
+        out = np.empty((times.size, self.pieces[0][1].y.shape[1]))
+        starts = np.array([t0 for _, _, t0 in self.pieces])
+        for j, tj in enumerate(times):
+            i = max(0, int(np.searchsorted(starts, tj, side="right")) - 1)
+            out[j] = np.asarray(self.pieces[i][1].dense(tj)).ravel()
+        return out
+
+
+def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,
+             nfev, njev, v_stall, lyapunov_rtol) -> Result:
+    t, phi, mode = _samples(pieces, t_eval)
+    base, lengths = model.base, model.lengths
+    x = joint_positions(base, lengths, phi)[:, -1, :]
+    lyap = _lyapunov_values(model, phi, mode)
+    margin = _margins_all(model, phi)
+    # the proof checks run on the integrator's own steps, whatever t_eval asked for
+    t_nat, phi_nat, mode_nat = _samples(pieces, None) if t_eval is not None else (t, phi, mode)
+    lyap_nat = _lyapunov_values(model, phi_nat, mode_nat) if t_eval is not None else lyap
+    margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
+    rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol)
+    min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
+    domain_kept = min_margin > 0
+    h = model.h
+    t_end = float(t_nat[-1])
+    x_end = joint_positions(base, lengths, phi_nat[-1])[-1]
+    p_end = int(mode_nat[-1])
+    ttt = min(entries) if entries else None
+    stall_info = None
+    if failure is not None:
+        status, message = "failed", failure
+    elif stall is not None:
+        t_s, p, gap = stall
+        status = "stalled"
+        c = model.centers[p - 1]
+        where = f"landmark {p} at ({c[0]:g}, {c[1]:g})" if p <= h else f"the target at ({c[0]:g}, {c[1]:g})"
+        need = rule.describe(p) if p <= h else "entering the target disk"
+        dist = float(np.hypot(*(x_end - c)))
+        message = (f"stalled in mode {p} from t = {t_s:.4g}: the end effector stopped at "
+                   f"({x_end[0]:.6g}, {x_end[1]:.6g}), {gap:.3g} short of {need}; {where} is {dist:.4g} away")
+        stall_info = {"mode": p, "t": float(t_s), "gap": float(gap), "distance": dist,
+                      "landmark": p if p <= h else None, "speed_threshold": float(v_stall)}
+    else:
+        inside = target_gap(model, x_end) <= 0
+        d_t = float(np.hypot(*(x_end - model.target)))
+        if p_end == h + 1 and inside:
+            status = "reached"
+            via = f"through all {h} landmarks" if h else "(no landmarks)"
+            message = (f"reached the target {via}; inside its disk from t = {ttt:.4g}, "
+                       f"{d_t:.3g} from its centre at t = {t_end:.4g}")
+        else:
+            status = "timeout"
+            if p_end == h + 1:
+                message = (f"timeout: still moving at t = {t_end:.4g} in mode {p_end}, "
+                           f"{target_gap(model, x_end):.3g} outside the target disk")
+            else:
+                c = model.centers[p_end - 1]
+                message = (f"timeout: still moving at t = {t_end:.4g} in mode {p_end}, "
+                           f"{rule.gap(p_end, x_end):.3g} short of {rule.describe(p_end)} "
+                           f"(landmark {p_end} at ({c[0]:g}, {c[1]:g}))")
+    ok = rise <= lyapunov_rtol
+    if not ok:
+        message += f"; BUG: L_p rose by {rise:.3g} (relative) within a mode"
+    if not domain_kept:
+        message += f"; BUG: the domain D was left (min margin {min_margin:.3g})"
+    return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
+                  mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
+                  time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
+                  lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
+                  method=method, nfev=nfev, njev=njev, stall=stall_info, dense=_Dense(pieces))

@@ -1,0 +1,422 @@
+"""Scenarios: one frozen dataclass per concept, each validating itself when built.
+
+A scenario is the arm, the ordered landmarks, the target, the controller and the simulation
+settings (MATH.md sections 1-7). Every check raises :class:`~armnav.errors.ScenarioError`
+with a message that names the field and the value, before any work starts.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+import warnings
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import OrderingWarning, ScenarioError
+from .kinematics import reach
+
+SWITCHING_RULES = ("reach", "paper")
+METHODS = ("auto", "scipy", "rk4")
+
+
+# -- field checks ---------------------------------------------------------------------------
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"`{name}` must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f"`{name}` must be finite, got {value!r}")
+    return value
+
+
+def _positive(name: str, value: Any) -> float:
+    value = _number(name, value)
+    if value <= 0:
+        raise ScenarioError(f"`{name}` must be > 0, got {value!r}")
+    return value
+
+
+def _numbers(name: str, value: Any, *, positive: bool = False, length: int | None = None,
+             min_length: int = 0) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"`{name}` must be a list of numbers, got {value!r}")
+    if length is not None and len(value) != length:
+        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {list(value)!r}")
+    if len(value) < min_length:
+        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {list(value)!r}")
+    check = _positive if positive else _number
+    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+
+def _scalar_or_list(name: str, value: Any, length: int, *, positive: bool = True):
+    """A number (applied to every entry) or a list of exactly ``length`` numbers."""
+    if isinstance(value, (list, tuple)):
+        return _numbers(name, value, positive=positive, length=length)
+    return _positive(name, value) if positive else _number(name, value)
+
+
+def _point(name: str, value: Any) -> tuple[float, float]:
+    return _numbers(name, value, length=2)  # type: ignore[return-value]
+
+
+def expand(value, length: int) -> tuple[float, ...]:
+    """A scalar-or-list field as a tuple of ``length`` floats."""
+    return tuple(value) if isinstance(value, tuple) else (float(value),) * length
+
+
+# -- the concepts ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Arm:
+    """A planar n-link revolute arm (Sec. II). Angles in radians, relative (eq. 1).
+
+    ``link1_limit`` is theta (theta < phi_1 < pi - theta); ``joint_max`` is phimax for
+    joints 2..n, one number for all or a list of n-1.
+    """
+
+    base: tuple[float, float]
+    lengths: tuple[float, ...]
+    initial_angles: tuple[float, ...]
+    link1_limit: float
+    joint_max: float | tuple[float, ...]
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "base", _point("arm.base", self.base))
+        set_(self, "lengths", _numbers("arm.lengths", self.lengths, positive=True, min_length=1))
+        n = len(self.lengths)
+        set_(self, "initial_angles", _numbers("arm.initial_angles", self.initial_angles, length=n))
+        theta = _positive("arm.link1_limit", self.link1_limit)
+        if theta >= math.pi / 2:
+            raise ScenarioError(f"`arm.link1_limit` must be < pi/2 so that theta < phi_1 < pi - theta "
+                                f"is not empty, got {theta!r}")
+        set_(self, "link1_limit", theta)
+        jm = _scalar_or_list("arm.joint_max", self.joint_max, n - 1)
+        for i, v in enumerate(expand(jm, n - 1)):
+            if v > math.pi:
+                raise ScenarioError(f"`arm.joint_max` must be <= pi, got {v!r} for joint {i + 2}")
+        set_(self, "joint_max", jm)
+        self._check_domain()
+
+    @property
+    def n(self) -> int:
+        return len(self.lengths)
+
+    def _check_domain(self):
+        phi, theta = self.initial_angles, self.link1_limit
+        if not phi[0] > theta:
+            raise ScenarioError(f"`arm.initial_angles[0]` = {phi[0]!r} is outside D: joint 1 needs "
+                                f"S_1 = phi_1 - theta > 0 (theta = {theta!r})")
+        if not math.pi - theta - abs(phi[0]) > 0:
+            raise ScenarioError(f"`arm.initial_angles[0]` = {phi[0]!r} is outside D: joint 1 needs "
+                                f"S_2 = pi - theta - |phi_1| > 0 (theta = {theta!r})")
+        for i, (a, m) in enumerate(zip(phi[1:], expand(self.joint_max, self.n - 1)), start=2):
+            if not m - abs(a) > 0:
+                raise ScenarioError(f"`arm.initial_angles[{i - 1}]` = {a!r} is outside D: joint {i} "
+                                    f"needs S_{i + 1} = phimax_{i} - |phi_{i}| > 0 (phimax_{i} = {m!r})")
+
+
+@dataclass(frozen=True)
+class Landmark:
+    """A disk (Defs. 1-2): a landmark, or the target. ``eta`` is its attraction weight."""
+
+    center: tuple[float, float]
+    radius: float
+    eta: float
+    name: str = field(default="landmark", compare=False, repr=False)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "center", _point(f"{self.name}.center", self.center))
+        set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
+        set_(self, "eta", _positive(f"{self.name}.eta", self.eta))
+
+
+@dataclass(frozen=True)
+class Control:
+    """Controller parameters (eqs. 8, 12) and the switching rule (eq. 9 or `reach`).
+
+    ``gain`` (n) and ``tau`` (n+1) are one number for all or a list; their lengths are
+    checked against the arm by :class:`Scenario`.
+    """
+
+    xi: float
+    gain: float | tuple[float, ...]
+    tau: float | tuple[float, ...]
+    switching: str = "reach"
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "xi", _positive("control.xi", self.xi))
+        for name in ("gain", "tau"):
+            v = getattr(self, name)
+            set_(self, name, _numbers(f"control.{name}", v, positive=True)
+                 if isinstance(v, (list, tuple)) else _positive(f"control.{name}", v))
+        if self.switching not in SWITCHING_RULES:
+            raise ScenarioError(f"`control.switching` must be one of {', '.join(SWITCHING_RULES)}, "
+                                f"got {self.switching!r}")
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """How to integrate: ``auto`` (adaptive, stiff-capable), ``scipy`` or the paper's ``rk4``.
+
+    ``stall_speed`` is the end-effector speed (length units per unit time) under which an
+    unfinished run counts as stopped; by default 1e-6 times the arm's total length.
+    A stalled run goes on to ``t_final`` unless ``stop_on_stall`` (then it ends once the
+    stall has lasted 1% of ``t_final``).
+    """
+
+    t_final: float
+    method: str = "auto"
+    dt: float | None = None
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    stall_speed: float | None = None
+    stop_on_stall: bool = False
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "t_final", _positive("simulation.t_final", self.t_final))
+        if self.method not in METHODS:
+            raise ScenarioError(f"`simulation.method` must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.dt is not None:
+            set_(self, "dt", _positive("simulation.dt", self.dt))
+        if self.method == "rk4" and self.dt is None:
+            raise ScenarioError("`simulation.dt` is required with method = \"rk4\", got none")
+        set_(self, "rtol", _positive("simulation.rtol", self.rtol))
+        set_(self, "atol", _positive("simulation.atol", self.atol))
+        if self.stall_speed is not None:
+            set_(self, "stall_speed", _positive("simulation.stall_speed", self.stall_speed))
+        if not isinstance(self.stop_on_stall, bool):
+            raise ScenarioError(f"`simulation.stop_on_stall` must be true or false, got {self.stop_on_stall!r}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Arm, landmarks in visiting order, target, controller and simulation settings."""
+
+    arm: Arm
+    landmarks: tuple[Landmark, ...]
+    target: Landmark
+    control: Control
+    simulation: Simulation
+
+    def __post_init__(self):
+        object.__setattr__(self, "landmarks", tuple(self.landmarks))
+        n = self.arm.n
+        for name, size in (("gain", n), ("tau", n + 1)):
+            v = getattr(self.control, name)
+            if isinstance(v, tuple) and len(v) != size:
+                raise ScenarioError(f"`control.{name}` must have {size} entries for a {n}-link arm, "
+                                    f"got {len(v)}: {list(v)!r}")
+        inner, outer = reach(self.arm.lengths)
+        for label, d in self._disks():
+            dist = math.dist(d.center, self.arm.base)
+            if dist > outer:
+                raise ScenarioError(f"`{label}.center` = {list(d.center)!r} is out of reach: {dist:.6g} "
+                                    f"from the base, farther than the arm's length {outer:.6g}")
+            if dist < inner:
+                raise ScenarioError(f"`{label}.center` = {list(d.center)!r} is out of reach: {dist:.6g} "
+                                    f"from the base, inside the dead zone of radius {inner:.6g}")
+        bad = self.ordering_violation()
+        if bad is not None:
+            if self.control.switching == "paper":
+                raise ScenarioError(f"`landmarks` break Def. 3's ordering, which rule \"paper\" needs: {bad}")
+            warnings.warn(f"landmarks break Def. 3's ordering (rule \"reach\" does not need it): {bad}",
+                          OrderingWarning, stacklevel=3)
+
+    def _disks(self):
+        for i, lm in enumerate(self.landmarks):
+            yield f"landmarks[{i}]", lm
+        yield "target", self.target
+
+    @property
+    def n_links(self) -> int:
+        return self.arm.n
+
+    def start_point(self) -> tuple[float, float]:
+        """X_0, the end effector at t = 0 (eq. 1)."""
+        x, y = self.arm.base
+        heading = 0.0
+        for length, a in zip(self.arm.lengths, self.arm.initial_angles):
+            heading += a
+            x += length * math.cos(heading)
+            y += length * math.sin(heading)
+        return x, y
+
+    def deltas(self) -> list[float]:
+        """delta_p = |X_0 - c_p| for p = 1..h+1 (Def. 3, eq. 5)."""
+        x0 = self.start_point()
+        return [math.dist(x0, d.center) for _, d in self._disks()]
+
+    def ordering_violation(self) -> str | None:
+        """None when delta_1 < ... < delta_{h+1}; else a sentence saying where it breaks."""
+        d = self.deltas()
+        for p in range(1, len(d)):
+            if not d[p - 1] < d[p]:
+                who = "the target" if p == len(d) - 1 else f"landmark {p + 1}"
+                return (f"delta_{p} = {d[p - 1]:.6g} (landmark {p}) is not less than "
+                        f"delta_{p + 1} = {d[p]:.6g} ({who})")
+        return None
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with some parts replaced (and validated again)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """The scenario as the nested tables of its TOML file."""
+        def table(obj, skip=()):
+            out = {}
+            for f in fields(obj):
+                v = getattr(obj, f.name)
+                if f.name in skip or v is None:
+                    continue
+                out[f.name] = list(v) if isinstance(v, tuple) else v
+            return out
+        return {
+            "arm": table(self.arm),
+            "landmarks": [table(lm, skip=("name",)) for lm in self.landmarks],
+            "target": table(self.target, skip=("name",)),
+            "control": table(self.control),
+            "simulation": table(self.simulation),
+        }
+
+    def to_toml(self) -> str:
+        """The scenario as a TOML file that :func:`load_scenario` reads back unchanged."""
+        d = self.to_dict()
+        out = []
+        for name in ("arm", "landmarks", "target", "control", "simulation"):
+            for table in (d[name] if name == "landmarks" else [d[name]]):
+                out.append(f"[[{name}]]" if name == "landmarks" else f"[{name}]")
+                out += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+                out.append("")
+        return "\n".join(out)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v))
+
+
+# -- loading --------------------------------------------------------------------------------
+
+_REQUIRED = {
+    "arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
+    "landmarks": {"center", "radius", "eta"},
+    "target": {"center", "radius", "eta"},
+    "control": {"xi", "gain", "tau"},
+    "simulation": {"t_final"},
+}
+_OPTIONAL = {
+    "arm": {"angle_unit"},
+    "landmarks": set(),
+    "target": set(),
+    "control": {"switching"},
+    "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
+}
+_TOP_REQUIRED = {"arm", "target", "control", "simulation"}
+_TOP_OPTIONAL = {"landmarks"}
+
+
+def _check_keys(where: str, table: Any, kind: str) -> dict:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"`{where}` must be a table, got {table!r}")
+    unknown = sorted(set(table) - _REQUIRED[kind] - _OPTIONAL[kind])
+    if unknown:
+        raise ScenarioError(f"unknown key `{where}.{unknown[0]}` (known: "
+                            f"{', '.join(sorted(_REQUIRED[kind] | _OPTIONAL[kind]))})")
+    missing = sorted(_REQUIRED[kind] - set(table))
+    if missing:
+        raise ScenarioError(f"missing key `{where}.{missing[0]}`")
+    return table
+
+
+def _string(name: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ScenarioError(f"`{name}` must be a string, got {value!r}")
+    return value
+
+
+def from_dict(data: dict) -> Scenario:
+    """Build and validate a scenario from the nested tables of a TOML file."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"a scenario must be a table, got {data!r}")
+    unknown = sorted(set(data) - _TOP_REQUIRED - _TOP_OPTIONAL)
+    if unknown:
+        raise ScenarioError(f"unknown key `{unknown[0]}` (known: "
+                            f"{', '.join(sorted(_TOP_REQUIRED | _TOP_OPTIONAL))})")
+    missing = sorted(_TOP_REQUIRED - set(data))
+    if missing:
+        raise ScenarioError(f"missing table `[{missing[0]}]`")
+    arm = dict(_check_keys("arm", data["arm"], "arm"))
+    unit = _string("arm.angle_unit", arm.pop("angle_unit", "rad"))
+    if unit not in ("rad", "deg"):
+        raise ScenarioError(f"`arm.angle_unit` must be \"rad\" or \"deg\", got {unit!r}")
+    if unit == "deg":
+        arm = _degrees_to_radians(arm)
+    lms = data.get("landmarks", [])
+    if not isinstance(lms, list):
+        raise ScenarioError(f"`landmarks` must be an array of tables ([[landmarks]]), got {lms!r}")
+    landmarks = tuple(Landmark(name=f"landmarks[{i}]", **_check_keys(f"landmarks[{i}]", lm, "landmarks"))
+                      for i, lm in enumerate(lms))
+    target = Landmark(name="target", **_check_keys("target", data["target"], "target"))
+    ctl = _check_keys("control", data["control"], "control")
+    if "switching" in ctl:
+        _string("control.switching", ctl["switching"])
+    sim = _check_keys("simulation", data["simulation"], "simulation")
+    if "method" in sim:
+        _string("simulation.method", sim["method"])
+    return Scenario(arm=Arm(**arm), landmarks=landmarks, target=target,
+                    control=Control(**ctl), simulation=Simulation(**sim))
+
+
+def _degrees_to_radians(arm: dict) -> dict:
+    out = dict(arm)
+    for key in ("initial_angles", "link1_limit", "joint_max"):
+        v = out[key]
+        if isinstance(v, list):
+            out[key] = [math.radians(_number(f"arm.{key}[{i}]", x)) for i, x in enumerate(v)]
+        else:
+            out[key] = math.radians(_number(f"arm.{key}", v))
+    return out
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file (see the README for its keys)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"malformed TOML in {str(path)!r}: {exc}") from None
+    return from_dict(data)
+
+
+def paper_example(**simulation) -> Scenario:
+    """The example of Sec. VI (MATH.md section 7), with all disk radii 0.5 (the paper gives none).
+
+    Keyword arguments override fields of :class:`Simulation` (e.g. ``t_final=50``).
+    """
+    pi = math.pi
+    lm = [((26.0, 10.0), 0.05), ((24.0, 17.0), 0.05), ((19.0, 23.0), 0.5), ((11.0, 27.0), 0.06)]
+    return Scenario(
+        arm=Arm(base=(5.0, 5.0), lengths=(4.2,) * 6,
+                initial_angles=(pi / 2, -5 * pi / 6, 7 * pi / 9, -7 * pi / 9, 7 * pi / 9, -7 * pi / 9),
+                link1_limit=pi / 7, joint_max=8 * pi / 9),
+        landmarks=tuple(Landmark(c, 0.5, e, name=f"landmarks[{i}]") for i, (c, e) in enumerate(lm)),
+        target=Landmark((4.0, 28.5), 0.5, 0.06, name="target"),
+        control=Control(xi=0.001, gain=0.05, tau=1e-5, switching="reach"),
+        simulation=Simulation(**{"t_final": 500.0, **simulation}),
+    )

@@ -1,0 +1,179 @@
+"""The one driver: modes, switches, stalls and the proof checks, around any integrator.
+
+``simulate`` integrates one mode at a time. Each mode's segment ends at the first of:
+the switch event of the rule (mode p <= h), a stall (the end effector has stopped short
+of what the mode needs), or ``t_final``. Switch instants are located by root-finding.
+A run that has reached the target, or is still moving, goes on to ``t_final``; only a
+stall ends it early.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace as _replace
+
+import numpy as np
+
+from .dynamics import ModeDynamics
+from .errors import ScenarioError
+from .integrators import Event, get_integrator
+from .model import Model
+from .result import Result, assemble
+from .scenario import METHODS, Scenario
+from .switching import RULES, target_gap
+
+LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
+
+
+def _options(sc: Scenario, method, rtol, atol, dt):
+    sim = sc.simulation
+    method = sim.method if method is None else method
+    if method not in METHODS:
+        raise ScenarioError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
+    dt = sim.dt if dt is None else dt
+    if method == "rk4" and dt is None:
+        raise ScenarioError("`dt` is required with method = \"rk4\", got none")
+    if dt is not None and not dt > 0:
+        raise ScenarioError(f"`dt` must be > 0, got {dt!r}")
+    opts = {"rtol": sim.rtol if rtol is None else rtol, "atol": sim.atol if atol is None else atol, "dt": dt}
+    for k in ("rtol", "atol"):
+        if not opts[k] > 0:
+            raise ScenarioError(f"`{k}` must be > 0, got {opts[k]!r}")
+    return method, opts
+
+
+def _check_t_eval(t_eval, t_final):
+    if t_eval is None:
+        return None
+    t_eval = np.asarray(t_eval, float).ravel()
+    if not np.all(np.isfinite(t_eval)):
+        raise ScenarioError(f"`t_eval` must be finite, got {t_eval!r}")
+    if t_eval.size and (t_eval[0] < 0 or t_eval[-1] > t_final or np.any(np.diff(t_eval) <= 0)):
+        raise ScenarioError(f"`t_eval` must increase within [0, t_final = {t_final:g}], got "
+                            f"[{t_eval[0]:g} .. {t_eval[-1]:g}] ({t_eval.size} values)")
+    return t_eval
+
+
+def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
+             atol: float | None = None, dt: float | None = None, t_final: float | None = None) -> Result:
+    """Run a scenario and return a :class:`~armnav.result.Result`.
+
+    Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
+    the result holds samples exactly at those times (from dense output); a stalled run,
+    which ends early, holds only those up to where it ended. Invalid options raise
+    :class:`~armnav.errors.ScenarioError` before any work; RK4 stepping out of the domain D
+    raises :class:`~armnav.errors.DomainError`. The outcome itself is ``result.status``.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    if t_final is not None:
+        scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
+    method, opts = _options(scenario, method, rtol, atol, dt)
+    t_final = scenario.simulation.t_final
+    t_eval = _check_t_eval(t_eval, t_final)
+    integrate = get_integrator(method)
+    model = Model.from_scenario(scenario)
+    return _run(scenario, model, integrate, method, opts, t_eval)
+
+
+def _stall_speed(scenario, model):
+    v = scenario.simulation.stall_speed
+    return 1e-6 * float(np.sum(model.lengths)) if v is None else v
+
+
+def _run(scenario, model, integrate, method, opts, t_eval):
+    h = model.h
+    t_final = scenario.simulation.t_final
+    x0 = ModeDynamics(model, 1).end_effector(model.phi0)
+    rule = RULES[scenario.control.switching](model, x0)
+    v_stall = _stall_speed(scenario, model)
+    stop_on_stall = scenario.simulation.stop_on_stall
+    confirm = 0.01 * t_final  # with stop_on_stall, a stall must last this long to end the run
+    log = _RunLog()
+
+    def advance(p, t, phi):
+        """Switch while the state is already past the next condition (forward only)."""
+        while p <= h and rule.gap(p, model_x(phi)) <= 0:
+            log.switch_times.append(t)
+            p += 1
+        if p == h + 1 and target_gap(model, model_x(phi)) <= 0 and not log.entries:
+            log.entries.append(t)
+        return p
+
+    def model_x(phi):
+        return ModeDynamics(model, 1).end_effector(phi)
+
+    def run_mode(p, t, phi, t_end):
+        dyn = ModeDynamics(model, p)
+
+        def goal_gap(y):
+            x = dyn.end_effector(y)
+            return rule.gap(p, x) if p <= h else target_gap(model, x)
+
+        # negative only when the arm is short of its goal and has all but stopped
+        names = ["stall", "domain"]
+        events = [Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
+                        terminal=stop_on_stall),
+                  Event(lambda t_, y: float(np.min(dyn.margins(y))))]
+        if p <= h:
+            names.append("switch")
+            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y))))
+        else:
+            names.append("target")
+            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False))
+        seg = integrate(dyn, t, phi, t_end, events, opts)
+        log.add(p, seg, t)
+        log.stall_entries += seg.event_times[0]
+        if "target" in names:
+            log.entries += seg.event_times[names.index("target")]
+        reason = None if seg.stopped_by is None else names[seg.stopped_by]
+        if not seg.success:
+            reason = "failed"
+        return seg, reason, dyn, goal_gap
+
+    def stalled(dyn, goal_gap, phi):
+        return dyn.end_effector_speed(phi) < v_stall and goal_gap(phi) > 0
+
+    t, phi = 0.0, model.phi0.copy()
+    p = advance(1, t, phi)
+    mode_start = t
+    failure = None
+    while t < t_final:
+        seg, reason, dyn, goal_gap = run_mode(p, t, phi, t_final)
+        t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
+        if reason == "stall":
+            # stop early only once the arm has stayed stopped, short of its goal, a while
+            seg, reason, dyn, goal_gap = run_mode(p, t, phi, min(t_final, t + confirm))
+            t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
+            if reason is None and stalled(dyn, goal_gap, phi):
+                break
+        if reason == "failed":
+            failure = f"the integrator failed at t = {t:.6g} in mode {p}: {seg.message}"
+            break
+        if reason == "domain":
+            failure = f"the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)"
+            break
+        if reason == "switch":
+            log.switch_times.append(t)
+            p = advance(p + 1, t, phi)
+            mode_start = t
+    stall = None
+    if failure is None and stalled(dyn, goal_gap, phi):
+        since = [s for s in log.stall_entries if s >= mode_start]
+        stall = (since[-1] if since else mode_start, p, goal_gap(phi))
+    return assemble(scenario, model, rule, method, log.pieces, t_eval, log.switch_times, log.entries,
+                    stall=stall, failure=failure, nfev=log.nfev, njev=log.njev, v_stall=v_stall,
+                    lyapunov_rtol=LYAPUNOV_RTOL)
+
+
+class _RunLog:
+    def __init__(self):
+        self.pieces = []          # (mode, segment, t_start)
+        self.switch_times: list[float] = []
+        self.entries: list[float] = []   # times X entered the target disk in mode h+1
+        self.stall_entries: list[float] = []  # times the arm came to a stop short of its goal
+        self.nfev = self.njev = 0
+
+    def add(self, p, seg, t0):
+        self.pieces.append((p, seg, t0))
+        self.nfev += seg.nfev
+        self.njev += seg.njev

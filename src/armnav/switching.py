@@ -1,0 +1,52 @@
+"""Switching rules (MATH.md section 5): when the controller moves from L_p to L_{p+1}.
+
+A rule gives, for a mode p <= h, a *gap* g(X) that is positive before the switch and
+crosses zero, downwards, at the switch instant; the driver locates that crossing by
+root-finding. Switching is forward only: p never decreases. In mode h+1 there is no switch.
+
+- ``reach``: switch the first time X enters landmark p's disk: g = |X - c_p| - r_p.
+- ``paper``: eq. (9) on the distance from the start, delta = |X - X_0|: the mode is p while
+  delta < delta_p = |X_0 - c_p| (Def. 3), so g = delta_p - |X - X_0|.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class ReachRule:
+    name = "reach"
+
+    def __init__(self, model, x0: np.ndarray):
+        self.model = model
+
+    def gap(self, p: int, x: np.ndarray) -> float:
+        c = self.model.centers[p - 1]
+        return float(np.hypot(x[0] - c[0], x[1] - c[1])) - float(self.model.radii[p - 1])
+
+    def describe(self, p: int) -> str:
+        return f"entering landmark {p}"
+
+
+class PaperRule:
+    name = "paper"
+
+    def __init__(self, model, x0: np.ndarray):
+        self.model = model
+        self.x0 = np.asarray(x0, float)
+        self.deltas = np.hypot(*(model.centers - self.x0).T)  # delta_p, Def. 3 (eq. 5)
+
+    def gap(self, p: int, x: np.ndarray) -> float:
+        return float(self.deltas[p - 1] - np.hypot(x[0] - self.x0[0], x[1] - self.x0[1]))
+
+    def describe(self, p: int) -> str:
+        return f"|X - X_0| reaching delta_{p} = {self.deltas[p - 1]:.6g}"
+
+
+RULES = {"reach": ReachRule, "paper": PaperRule}
+
+
+def target_gap(model, x: np.ndarray) -> float:
+    """Distance from X to the target disk (negative inside)."""
+    c = model.target
+    return float(np.hypot(x[0] - c[0], x[1] - c[1])) - float(model.radii[-1])
