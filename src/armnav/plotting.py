@@ -1,0 +1,159 @@
+"""Figures like the paper's (Figs. 2-4), plus the Lyapunov and margin record of a run.
+
+matplotlib is imported here only, and only when a figure is asked for. Every function
+returns the figure; ``save_all`` writes the three PNGs of ``armnav run`` atomically.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .files import atomic_path
+
+
+def _plt():
+    import matplotlib
+    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg") and not _has_display():
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _has_display() -> bool:
+    import os
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _time_axis(ax, t_end: float):
+    """Long runs are fast at the start and slow at the end: stretch the start."""
+    if t_end > 20:
+        ax.set_xscale("symlog", linthresh=1.0, linscale=1.0)
+        ax.set_xlabel("t (linear to 1, logarithmic after)")
+    else:
+        ax.set_xlabel("t")
+    ax.set_xlim(0, t_end)
+
+
+def snapshot_indices(result, count: int = 6) -> list[int]:
+    """Samples at which to draw the arm: the start, each switch, and spread-out times to the end."""
+    t = result.t
+    wanted = [0.0, *result.switch_times, t[-1]]
+    if t[-1] > 0:
+        wanted += list(np.geomspace(max(t[-1] * 1e-3, t[1] if len(t) > 1 else 1e-3), t[-1], count))
+    idx = sorted({int(np.argmin(np.abs(t - w))) for w in wanted})
+    if len(idx) > count + len(result.switch_times) + 2:
+        idx = idx[:: max(1, len(idx) // (count + 2))] + [len(t) - 1]
+    return sorted(set(idx))
+
+
+def draw_scene(ax, scenario, *, label=True):
+    """Landmarks (numbered), the target and, when a scenario has them, obstacles."""
+    from matplotlib.patches import Circle
+    for i, lm in enumerate(scenario.landmarks, start=1):
+        ax.add_patch(Circle(lm.center, lm.radius, color="tab:blue", alpha=0.35, lw=0))
+        ax.plot(*lm.center, "+", color="tab:blue")
+        if label:
+            ax.annotate(f"LM{i}", lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
+    tg = scenario.target
+    ax.add_patch(Circle(tg.center, tg.radius, color="tab:red", alpha=0.35, lw=0))
+    ax.plot(*tg.center, "x", color="tab:red")
+    if label:
+        ax.annotate("target", tg.center, xytext=(6, 6), textcoords="offset points", color="tab:red")
+    for ob in getattr(scenario, "obstacles", ()):
+        ax.add_patch(Circle(ob.center, ob.radius, color="0.3", alpha=0.6, lw=0))
+
+
+def draw_arm(ax, points, **kw):
+    """The links as a polyline with joints as dots; points (n+1, 2)."""
+    style = {"color": "k", "lw": 1.5, "marker": "o", "ms": 3}
+    style.update(kw)
+    return ax.plot(points[:, 0], points[:, 1], **style)
+
+
+def workspace(result, ax=None, snapshots: int = 6):
+    """Landmarks, target, end-effector path and the arm at several instants (Figs. 2-3)."""
+    plt = _plt()
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7, 7), layout="constrained")
+    else:
+        fig = ax.figure
+    sc = result.scenario
+    draw_scene(ax, sc)
+    ax.plot(*sc.arm.base, "ks", ms=8)
+    ax.plot(result.end_effector[:, 0], result.end_effector[:, 1], color="tab:green", lw=1.2,
+            label="end-effector path")
+    idx = snapshot_indices(result, snapshots)
+    cmap = plt.get_cmap("viridis")
+    for j, i in enumerate(idx):
+        shade = cmap(j / max(1, len(idx) - 1))
+        draw_arm(ax, result.joint_positions(i), color=shade, alpha=0.85, label=f"t = {result.t[i]:.3g}")
+    ax.plot(*result.end_effector[0], "o", color="tab:green", ms=6)
+    ax.annotate("IP", result.end_effector[0], xytext=(6, -12), textcoords="offset points")
+    ax.set_aspect("equal")
+    ax.set_xlabel("z1")
+    ax.set_ylabel("z2")
+    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def angles(result, ax=None):
+    """Joint angles phi_i over time (Fig. 4), switches marked."""
+    plt = _plt()
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    else:
+        fig = ax.figure
+    for i in range(result.n_links):
+        ax.plot(result.t, result.angles[:, i], lw=1.2, label=f"phi_{i + 1}")
+    for s in result.switch_times:
+        ax.axvline(s, color="0.5", ls=":", lw=0.8)
+    _time_axis(ax, float(result.t[-1]))
+    ax.set_ylabel("angle (rad)")
+    ax.set_title("Orientations of the revolute links")
+    ax.legend(ncol=min(6, result.n_links), fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def lyapunov(result):
+    """L_p of the active mode (log scale) and the smallest joint-limit margin, switches marked."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+    for p in np.unique(result.mode):
+        sel = result.mode == p
+        a1.plot(result.t[sel], result.lyapunov[sel], lw=1.3, label=f"L_{p}")
+    a1.set_yscale("log")
+    a1.set_ylabel("L_p")
+    ok = "non-increasing in every mode" if result.lyapunov_nonincreasing else "ROSE within a mode"
+    a1.set_title(f"Lyapunov function of the active mode ({ok})")
+    a1.legend(fontsize=8)
+    a2.plot(result.t, result.margin, color="tab:purple", lw=1.2)
+    a2.axhline(0, color="k", lw=0.8)
+    a2.set_ylabel("min_k S_k")
+    a2.set_title(f"Smallest joint-limit margin (min {result.min_margin:.3g})")
+    for ax in (a1, a2):
+        for s in result.switch_times:
+            ax.axvline(s, color="0.5", ls=":", lw=0.8)
+        ax.grid(alpha=0.3)
+    _time_axis(a2, float(result.t[-1]))
+    return fig
+
+
+def save_figure(fig, path) -> Path:
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=120, format=Path(path).suffix.lstrip(".") or "png")
+    _plt().close(fig)
+    return Path(path)
+
+
+def save_all(result, out_dir) -> list[Path]:
+    """workspace.png, angles.png and lyapunov.png in ``out_dir``."""
+    out = Path(out_dir)
+    return [save_figure(workspace(result), out / "workspace.png"),
+            save_figure(angles(result), out / "angles.png"),
+            save_figure(lyapunov(result), out / "lyapunov.png")]
