@@ -2,6 +2,8 @@
 
 The state is phi alone: x and y of the paper's state (eq. 2) are redundant, and eq. (1)
 gives them exactly, so integrating them too could only let them drift from it.
+With joint speed limits (MATH.md section 8) v is scaled by one factor s in (0, 1]
+(:mod:`armnav.speed_limit`): the same path, slower.
 """
 
 from __future__ import annotations
@@ -10,6 +12,8 @@ import numpy as np
 
 from .kinematics import end_effector, joint_positions, levers
 from .lyapunov import joint_velocity, lyapunov, lyapunov_hessian, margins
+from .obstacles import clearance_functions
+from .speed_limit import limited_jacobian, limited_velocity
 
 
 class ModeDynamics:
@@ -22,10 +26,17 @@ class ModeDynamics:
 
     def fun(self, t: float, phi: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        return joint_velocity(self.model, self.p, phi)
+        return self.velocity(phi)
+
+    def velocity(self, phi: np.ndarray) -> np.ndarray:
+        """The joint velocities the controller commands, within the speed limits if any."""
+        return limited_velocity(joint_velocity(self.model, self.p, phi), self.model.vmax)
 
     def jac(self, t: float, phi: np.ndarray) -> np.ndarray:
-        return -self.model.gain[:, None] * lyapunov_hessian(self.model, self.p, phi)
+        dv = -self.model.gain[:, None] * lyapunov_hessian(self.model, self.p, phi)
+        if self.model.vmax is None:
+            return dv
+        return limited_jacobian(joint_velocity(self.model, self.p, phi), dv, self.model.vmax)
 
     def lyapunov(self, phi: np.ndarray) -> float:
         return lyapunov(self.model, self.p, phi)
@@ -33,13 +44,27 @@ class ModeDynamics:
     def margins(self, phi: np.ndarray) -> np.ndarray:
         return margins(phi, self.model.theta, self.model.joint_max)
 
+    def clearances(self, phi: np.ndarray) -> np.ndarray:
+        """W_ik of every link i and obstacle k, flattened (n*m,); empty without obstacles."""
+        m = self.model
+        if not m.m:
+            return np.zeros(0)
+        pts = joint_positions(m.base, m.lengths, phi)
+        return clearance_functions(pts, m.obstacle_centers, m.obstacle_radii).ravel()
+
+    def domain_margin(self, phi: np.ndarray) -> float:
+        """min over the joint-limit margins S_k and the obstacle clearances W_ik (> 0 in D)."""
+        w = self.clearances(phi)
+        s = float(np.min(self.margins(phi)))
+        return min(s, float(np.min(w))) if w.size else s
+
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
         return end_effector(self.model.base, self.model.lengths, phi)
 
     def end_effector_speed(self, phi: np.ndarray) -> float:
         """|dX/dt| = |sum_i v_i J_i| (eq. 2)."""
         pts = joint_positions(self.model.base, self.model.lengths, phi)
-        return float(np.linalg.norm(joint_velocity(self.model, self.p, phi) @ levers(pts)))
+        return float(np.linalg.norm(self.velocity(phi) @ levers(pts)))
 
 
 def constraint_name(k: int) -> tuple[int, str]:

@@ -2,6 +2,8 @@
 
 ``L_p = C (xi + eta_p A_p + sum_k tau_k / S_k)`` (8) with ``A_p = |X - c_p|^2 / 2`` (6),
 ``C = |X - c_rho|^2 / 2`` (7) and the n+1 joint-limit margins S_k (MATH.md section 3).
+A scenario with obstacles adds ``B = sum_ik beta_k / W_ik`` inside the bracket (MATH.md
+section 8, :mod:`armnav.obstacles`).
 Everything here is a pure function of a :class:`~armnav.model.Model`, the mode p (1..h+1)
 and the joint angles phi (n,). Costs are O(n), except the Hessian, which is O(n^2).
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .kinematics import joint_positions, levers
+from .obstacles import barrier, barrier_and_gradient, barrier_hessian_fd
 
 
 def margins(phi: np.ndarray, theta: float, joint_max: np.ndarray) -> np.ndarray:
@@ -65,6 +68,9 @@ def lyapunov(model, p: int, phi: np.ndarray) -> float:
     c = 0.5 * float(np.sum((x - model.target) ** 2))
     a = 0.5 * float(np.sum((x - model.centers[p - 1]) ** 2))
     big_t = float(np.sum(model.tau / margins(phi, model.theta, model.joint_max)))
+    if model.m:
+        big_t += barrier(joint_positions(model.base, model.lengths, phi), model.obstacle_centers,
+                         model.obstacle_radii, model.obstacle_beta)
     return c * (model.xi + model.eta[p - 1] * a + big_t)
 
 
@@ -76,6 +82,9 @@ def _parts(model, p: int, phi: np.ndarray):
     c = 0.5 * float(r @ r)
     a = 0.5 * float(q @ q)
     big_t, t, dt = barrier_terms(model, phi)
+    if model.m:  # obstacles (section 8): B joins T in the bracket, dB/dphi joins t
+        big_b, b = barrier_and_gradient(pts, model.obstacle_centers, model.obstacle_radii, model.obstacle_beta)
+        big_t, t = big_t + big_b, t + b
     eta = model.eta[p - 1]
     bracket = model.xi + eta * a + big_t
     grad_x = r * bracket + c * eta * q  # G = grad_X L_p
@@ -95,7 +104,9 @@ def lyapunov_hessian(model, p: int, phi: np.ndarray) -> np.ndarray:
     """d^2 L_p / dphi_i dphi_j, exact (away from phi_i = 0 kinks). (n,) -> (n, n).
 
     Uses dJ_i/dphi_j = -(X - P_{max(i,j)-1}), so the curvature of the arm enters as the
-    matrix W_ij = G . (X - P_{max(i,j)-1}).
+    matrix W_ij = G . (X - P_{max(i,j)-1}). With obstacles, the second derivative of B is
+    approximated by central differences of its exact gradient (the only inexact part; it is
+    used as the solver Jacobian, which implicit methods tolerate being approximate).
     """
     pts, r, q, c, eta, bracket, grad_x, t, dt = _parts(model, p, phi)
     jac = levers(pts)                                   # (n, 2)
@@ -106,6 +117,10 @@ def lyapunov_hessian(model, p: int, phi: np.ndarray) -> np.ndarray:
     big_w = w[np.maximum.outer(idx, idx)]
     hess = jac @ hx @ jac.T + np.outer(rj, t) + np.outer(t, rj) - big_w
     hess[idx, idx] += c * dt
+    if model.m:
+        hess += c * barrier_hessian_fd(
+            phi, lambda y: joint_positions(model.base, model.lengths, y),
+            model.obstacle_centers, model.obstacle_radii, model.obstacle_beta)
     return hess
 
 

@@ -7,7 +7,7 @@ Modes are numbered 1..h+1; ``centers[p-1]`` is landmark p and ``centers[h]`` is 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -25,6 +25,11 @@ class Model:
     radii: np.ndarray       # (h+1,)
     eta: np.ndarray         # (h+1,)
     phi0: np.ndarray        # (n,) initial angles
+    # beyond the paper (MATH.md section 8); empty / None when a scenario has none
+    vmax: np.ndarray | None = None   # (n,) joint speed limits, rad per unit time
+    obstacle_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (m, 2)
+    obstacle_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (m,) radius + safety
+    obstacle_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) barrier gains
 
     @property
     def n(self) -> int:
@@ -36,6 +41,16 @@ class Model:
         return self.centers.shape[0] - 1
 
     @property
+    def m(self) -> int:
+        """Number of obstacles."""
+        return self.obstacle_centers.shape[0]
+
+    @property
+    def has_extras(self) -> bool:
+        """True when the model uses a feature beyond the paper (speed limits, obstacles)."""
+        return self.vmax is not None or self.m > 0
+
+    @property
     def target(self) -> np.ndarray:
         return self.centers[-1]
 
@@ -44,6 +59,7 @@ class Model:
         arm, ctl = sc.arm, sc.control
         disks = list(sc.landmarks) + [sc.target]
         n = len(arm.lengths)
+        obs = tuple(getattr(sc, "obstacles", ()))
         return cls(
             base=np.array(arm.base, float),
             lengths=np.array(arm.lengths, float),
@@ -56,4 +72,9 @@ class Model:
             radii=np.array([d.radius for d in disks], float),
             eta=np.array([d.eta for d in disks], float),
             phi0=np.array(arm.initial_angles, float),
+            vmax=None if ctl.max_joint_speed is None
+            else np.broadcast_to(np.asarray(ctl.max_joint_speed, float), (n,)).copy(),
+            obstacle_centers=np.array([ob.center for ob in obs], float).reshape(-1, 2),
+            obstacle_radii=np.array([ob.radius + ob.safety for ob in obs], float),
+            obstacle_beta=np.array([ob.beta for ob in obs], float),
         )

@@ -17,7 +17,9 @@ import numpy as np
 
 from .files import write_text
 from .kinematics import joint_positions
+from .dynamics import ModeDynamics
 from .lyapunov import lyapunov
+from .obstacles import distances as obstacle_distances
 from .switching import target_gap
 
 STATUSES = ("reached", "stalled", "timeout", "failed")
@@ -31,6 +33,13 @@ class Result:
     with values 1..h+1, ``lyapunov`` (k,) L_p of the active mode, ``margin`` (k,) min_k S_k.
     ``status`` is "reached", "stalled" or "timeout" ("failed" only if the integrator broke
     down, which a valid scenario should never do); ``message`` says why in one sentence.
+
+    Beyond the paper (MATH.md section 8): ``max_joint_speed`` is the peak max_i |dphi_i/dt|
+    over the integrator's steps (from the right-hand side, so within any speed limit);
+    with obstacles, ``clearance`` (k,) is the smallest distance from any link to any
+    obstacle's boundary at each sample, ``min_clearance`` its minimum over the run and
+    ``clearance_kept`` says whether every link stayed outside every obstacle's safety disk
+    (radius + safety; all W_ik > 0). Without obstacles these are None and True.
     """
 
     scenario: object
@@ -54,6 +63,10 @@ class Result:
     njev: int = 0
     stall: dict | None = None
     dense: object = field(default=None, repr=False)
+    max_joint_speed: float = float("nan")
+    clearance: np.ndarray | None = field(default=None, repr=False)
+    min_clearance: float | None = None
+    clearance_kept: bool = True
 
     @property
     def n_links(self) -> int:
@@ -73,8 +86,8 @@ class Result:
 
     @property
     def proof_ok(self) -> bool:
-        """dL_p/dt <= 0 within every mode (to tolerance) and D kept all along."""
-        return self.domain_kept and self.lyapunov_nonincreasing
+        """dL_p/dt <= 0 within every mode (to tolerance), D kept and obstacles cleared all along."""
+        return self.domain_kept and self.lyapunov_nonincreasing and self.clearance_kept
 
     def joint_positions(self, i: int | None = None) -> np.ndarray:
         """Joint positions P_0..P_n at sample i ((n+1, 2)), or at all samples ((k, n+1, 2))."""
@@ -108,6 +121,11 @@ class Result:
             "method": self.method,
             "n_evaluations": int(self.nfev),
             "stall": self.stall,
+            "max_joint_speed": float(self.max_joint_speed),
+            "joint_speed_limit": _limit(self.scenario.control.max_joint_speed),
+            "min_clearance": None if self.min_clearance is None else float(self.min_clearance),
+            "clearance_kept": bool(self.clearance_kept),
+            "n_obstacles": len(getattr(self.scenario, "obstacles", ())),
         }
 
     def report(self) -> str:
@@ -123,7 +141,13 @@ class Result:
             f"time to target: {'never' if self.time_to_target is None else f'{self.time_to_target:.6g}'}",
             f"min margin:    {self.min_margin:.6g} ({'D kept' if self.domain_kept else 'D BROKEN'})",
             f"L_p non-increasing in every mode: {proof}",
+            f"peak joint speed: {self.max_joint_speed:.6g} rad/s"
+            + ("" if self.scenario.control.max_joint_speed is None
+               else f" (limit {_limit_text(self.scenario.control.max_joint_speed)})"),
         ]
+        if self.min_clearance is not None:
+            lines.append(f"min clearance: {self.min_clearance:.6g} from the nearest obstacle "
+                         f"({'kept' if self.clearance_kept else 'OBSTACLE HIT'})")
         return "\n".join(lines)
 
     def to_csv(self) -> str:
@@ -160,6 +184,14 @@ class Result:
         return plotting.save_all(self, out_dir)
 
 
+def _limit(v):
+    return None if v is None else [float(x) for x in v] if isinstance(v, tuple) else float(v)
+
+
+def _limit_text(v) -> str:
+    return ", ".join(f"{x:g}" for x in v) if isinstance(v, tuple) else f"{v:g}"
+
+
 # -- building a result from the driver's pieces -------------------------------------------
 
 def _margins_all(model, phi):
@@ -188,6 +220,24 @@ def _samples(pieces, t_eval):
             ts.append(sel); ys.append(np.atleast_2d(np.asarray(seg.dense(sel)).T.reshape(sel.size, -1)))
         ms.append(np.full(len(ts[-1]), p))
     return np.concatenate(ts), np.concatenate(ys), np.concatenate(ms).astype(int)
+
+
+def _joint_speeds(model, phi, mode):
+    """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
+    dyn = {int(p): ModeDynamics(model, int(p)) for p in np.unique(mode)}
+    return np.array([float(np.max(np.abs(dyn[int(p)].velocity(y)))) for p, y in zip(mode, phi)])
+
+
+def _clearances(scenario, model, phi):
+    """Per sample: the distance from the arm to the nearest obstacle boundary, min_ik (d_ik - r_k),
+    and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
+    W_ik > 0). phi (k, n) -> (k,), (k,).
+    """
+    points = joint_positions(model.base, model.lengths, phi)
+    d = obstacle_distances(points, model.obstacle_centers)                 # (k, n, m)
+    radius = np.array([ob.radius for ob in scenario.obstacles], float)
+    gap = d - radius
+    return np.min(gap, axis=(1, 2)), np.min(gap - (model.obstacle_radii - radius), axis=(1, 2))
 
 
 def _lyapunov_values(model, phi, mode):
@@ -231,6 +281,13 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol)
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
+    peak_speed = float(np.max(_joint_speeds(model, phi_nat, mode_nat)))
+    clearance, min_clearance, clearance_kept = None, None, True
+    if model.m:
+        clearance, safe = _clearances(scenario, model, phi)
+        gap_nat, safe_nat = _clearances(scenario, model, phi_nat) if t_eval is not None else (clearance, safe)
+        min_clearance = float(min(np.min(gap_nat), np.min(clearance) if clearance.size else np.inf))
+        clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
     h = model.h
     t_end = float(t_nat[-1])
     x_end = joint_positions(base, lengths, phi_nat[-1])[-1]
@@ -273,8 +330,12 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         message += f"; BUG: L_p rose by {rise:.3g} (relative) within a mode"
     if not domain_kept:
         message += f"; BUG: the domain D was left (min margin {min_margin:.3g})"
+    if not clearance_kept:
+        message += f"; BUG: a link entered an obstacle's safety disk (min clearance {min_clearance:.3g})"
     return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
                   mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
-                  method=method, nfev=nfev, njev=njev, stall=stall_info, dense=_Dense(pieces))
+                  method=method, nfev=nfev, njev=njev, stall=stall_info, dense=_Dense(pieces),
+                  max_joint_speed=peak_speed, clearance=clearance, min_clearance=min_clearance,
+                  clearance_kept=clearance_kept)

@@ -14,8 +14,11 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .errors import OrderingWarning, ScenarioError
-from .kinematics import reach
+from .kinematics import joint_positions, reach
+from .obstacles import distances
 
 SWITCHING_RULES = ("reach", "paper")
 METHODS = ("auto", "scipy", "rk4")
@@ -140,24 +143,57 @@ class Control:
     """Controller parameters (eqs. 8, 12) and the switching rule (eq. 9 or `reach`).
 
     ``gain`` (n) and ``tau`` (n+1) are one number for all or a list; their lengths are
-    checked against the arm by :class:`Scenario`.
+    checked against the arm by :class:`Scenario`. ``max_joint_speed`` (beyond the paper,
+    MATH.md section 8) limits |dphi_i/dt| (rad per unit time), one number for all joints or
+    a list of n, by scaling all joint speeds by one factor: the path stays, timing changes.
     """
 
     xi: float
     gain: float | tuple[float, ...]
     tau: float | tuple[float, ...]
     switching: str = "reach"
+    max_joint_speed: float | tuple[float, ...] | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
         set_(self, "xi", _positive("control.xi", self.xi))
-        for name in ("gain", "tau"):
+        for name in ("gain", "tau", "max_joint_speed"):
             v = getattr(self, name)
+            if v is None and name == "max_joint_speed":
+                continue
             set_(self, name, _numbers(f"control.{name}", v, positive=True)
                  if isinstance(v, (list, tuple)) else _positive(f"control.{name}", v))
         if self.switching not in SWITCHING_RULES:
             raise ScenarioError(f"`control.switching` must be one of {', '.join(SWITCHING_RULES)}, "
                                 f"got {self.switching!r}")
+
+
+DEFAULT_OBSTACLE_BETA = 1e-3
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A disk every link must keep clear of (beyond the paper, MATH.md section 8).
+
+    ``beta`` weighs the avoidance terms beta / W_ik in L_p; ``safety`` widens the disk the
+    controller keeps out of (radius + safety) without changing what is drawn or reported.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    beta: float = DEFAULT_OBSTACLE_BETA
+    safety: float = 0.0
+    name: str = field(default="obstacle", compare=False, repr=False)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "center", _point(f"{self.name}.center", self.center))
+        set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
+        set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
+        safety = _number(f"{self.name}.safety", self.safety)
+        if safety < 0:
+            raise ScenarioError(f"`{self.name}.safety` must be >= 0, got {safety!r}")
+        set_(self, "safety", safety)
 
 
 @dataclass(frozen=True)
@@ -204,11 +240,13 @@ class Scenario:
     target: Landmark
     control: Control
     simulation: Simulation
+    obstacles: tuple[Obstacle, ...] = ()
 
     def __post_init__(self):
         object.__setattr__(self, "landmarks", tuple(self.landmarks))
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
         n = self.arm.n
-        for name, size in (("gain", n), ("tau", n + 1)):
+        for name, size in (("gain", n), ("tau", n + 1), ("max_joint_speed", n)):
             v = getattr(self.control, name)
             if isinstance(v, tuple) and len(v) != size:
                 raise ScenarioError(f"`control.{name}` must have {size} entries for a {n}-link arm, "
@@ -222,12 +260,36 @@ class Scenario:
             if dist < inner:
                 raise ScenarioError(f"`{label}.center` = {list(d.center)!r} is out of reach: {dist:.6g} "
                                     f"from the base, inside the dead zone of radius {inner:.6g}")
+        self._check_obstacles()
         bad = self.ordering_violation()
         if bad is not None:
             if self.control.switching == "paper":
                 raise ScenarioError(f"`landmarks` break Def. 3's ordering, which rule \"paper\" needs: {bad}")
             warnings.warn(f"landmarks break Def. 3's ordering (rule \"reach\" does not need it): {bad}",
                           OrderingWarning, stacklevel=3)
+
+    def _check_obstacles(self):
+        """No obstacle may touch a link at the start, nor cover a landmark's or the target's centre."""
+        if not self.obstacles:
+            return
+        pts = joint_positions(np.array(self.arm.base), np.array(self.arm.lengths),
+                              np.array(self.arm.initial_angles))
+        centers = np.array([ob.center for ob in self.obstacles]).reshape(-1, 2)
+        d = distances(pts, centers)                               # (n, m)
+        for k, ob in enumerate(self.obstacles):
+            label = f"obstacles[{k}]"
+            reach_k = ob.radius + ob.safety
+            i = int(np.argmin(d[:, k]))
+            if not d[i, k] > reach_k:
+                extra = f" + safety {ob.safety:g}" if ob.safety else ""
+                raise ScenarioError(f"`{label}` (centre {list(ob.center)!r}, radius {ob.radius:g}{extra}) "
+                                    f"overlaps link {i + 1} of the arm at the start: the link is "
+                                    f"{d[i, k]:.6g} from its centre")
+            for where, disk in self._disks():
+                if math.dist(disk.center, ob.center) <= reach_k:
+                    raise ScenarioError(f"`{label}` (centre {list(ob.center)!r}, radius {reach_k:g}) "
+                                        f"covers the centre of `{where}` {list(disk.center)!r}, "
+                                        f"which the arm then can never approach")
 
     def _disks(self):
         for i, lm in enumerate(self.landmarks):
@@ -277,21 +339,25 @@ class Scenario:
                     continue
                 out[f.name] = list(v) if isinstance(v, tuple) else v
             return out
-        return {
+        out = {
             "arm": table(self.arm),
             "landmarks": [table(lm, skip=("name",)) for lm in self.landmarks],
             "target": table(self.target, skip=("name",)),
             "control": table(self.control),
             "simulation": table(self.simulation),
         }
+        if self.obstacles:
+            out["obstacles"] = [table(ob, skip=("name",)) for ob in self.obstacles]
+        return out
 
     def to_toml(self) -> str:
         """The scenario as a TOML file that :func:`load_scenario` reads back unchanged."""
         d = self.to_dict()
         out = []
-        for name in ("arm", "landmarks", "target", "control", "simulation"):
-            for table in (d[name] if name == "landmarks" else [d[name]]):
-                out.append(f"[[{name}]]" if name == "landmarks" else f"[{name}]")
+        arrays = ("landmarks", "obstacles")
+        for name in ("arm", "landmarks", "target", "obstacles", "control", "simulation"):
+            for table in (d.get(name, []) if name in arrays else [d[name]]):
+                out.append(f"[[{name}]]" if name in arrays else f"[{name}]")
                 out += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
                 out.append("")
         return "\n".join(out)
@@ -313,6 +379,7 @@ _REQUIRED = {
     "arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
     "landmarks": {"center", "radius", "eta"},
     "target": {"center", "radius", "eta"},
+    "obstacles": {"center", "radius"},
     "control": {"xi", "gain", "tau"},
     "simulation": {"t_final"},
 }
@@ -320,11 +387,12 @@ _OPTIONAL = {
     "arm": {"angle_unit"},
     "landmarks": set(),
     "target": set(),
-    "control": {"switching"},
+    "obstacles": {"beta", "safety"},
+    "control": {"switching", "max_joint_speed"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
-_TOP_OPTIONAL = {"landmarks"}
+_TOP_OPTIONAL = {"landmarks", "obstacles"}
 
 
 def _check_keys(where: str, table: Any, kind: str) -> dict:
@@ -369,6 +437,11 @@ def from_dict(data: dict) -> Scenario:
     landmarks = tuple(Landmark(name=f"landmarks[{i}]", **_check_keys(f"landmarks[{i}]", lm, "landmarks"))
                       for i, lm in enumerate(lms))
     target = Landmark(name="target", **_check_keys("target", data["target"], "target"))
+    obs = data.get("obstacles", [])
+    if not isinstance(obs, list):
+        raise ScenarioError(f"`obstacles` must be an array of tables ([[obstacles]]), got {obs!r}")
+    obstacles = tuple(Obstacle(name=f"obstacles[{k}]", **_check_keys(f"obstacles[{k}]", ob, "obstacles"))
+                      for k, ob in enumerate(obs))
     ctl = _check_keys("control", data["control"], "control")
     if "switching" in ctl:
         _string("control.switching", ctl["switching"])
@@ -376,7 +449,7 @@ def from_dict(data: dict) -> Scenario:
     if "method" in sim:
         _string("simulation.method", sim["method"])
     return Scenario(arm=Arm(**arm), landmarks=landmarks, target=target,
-                    control=Control(**ctl), simulation=Simulation(**sim))
+                    control=Control(**ctl), simulation=Simulation(**sim), obstacles=obstacles)
 
 
 def _degrees_to_radians(arm: dict) -> dict:

@@ -113,7 +113,7 @@ def _run(scenario, model, integrate, method, opts, t_eval):
         names = ["stall", "domain"]
         events = [Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
                         terminal=stop_on_stall),
-                  Event(lambda t_, y: float(np.min(dyn.margins(y))))]
+                  Event(lambda t_, y: dyn.domain_margin(y))]  # joint limits and obstacles
         if p <= h:
             names.append("switch")
             events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y))))

@@ -75,6 +75,13 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
                 f"rk4 with dt = {dt:g} would leave the domain D at t = {t:.6g}: joint {joint} "
                 f"breaks {name} > 0 (value {s[k]:.3g}); use a smaller `dt` or method = \"auto\"",
                 t=float(t), joint=joint, constraint=name)
+        w = problem.clearances(y) if hasattr(problem, "clearances") else ()
+        if len(w) and not np.min(w) > 0:
+            i, k = divmod(int(np.argmin(w)), problem.model.m)
+            raise DomainError(
+                f"rk4 with dt = {dt:g} would hit obstacles[{k}] with link {i + 1} at t = {t:.6g}; "
+                f"use a smaller `dt` or method = \"auto\"",
+                t=float(t), joint=i + 1, constraint=f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])")
 
     y = np.asarray(y0, float)
     t = float(t0)

@@ -1,0 +1,49 @@
+"""Joint speed limits (MATH.md section 8), beyond the paper.
+
+The controller's joint velocities v = -g f_p (eq. 12) are scaled by one factor
+
+    s(phi) = min(1, min_i vmax_i / |v_i|)  in (0, 1],
+
+so that |s v_i| <= vmax_i for every joint. One common factor keeps the direction of v:
+the path in joint space (hence the end-effector path) is the same, only the timing changes,
+and dL_p/dt = -s sum g_i f_ip^2 <= 0 still holds, so the proof survives.
+
+s is a minimum, so the scaled right-hand side is Lipschitz but not smooth where the active
+joint changes; away from there the Jacobian below is exact.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def speed_scale(v: np.ndarray, vmax: np.ndarray) -> tuple[float, int]:
+    """The factor s and the index of the joint that sets it (-1 when s = 1). (n,), (n,)."""
+    with np.errstate(divide="ignore"):
+        ratio = vmax / np.abs(v)
+    i = int(np.argmin(ratio))
+    if not ratio[i] < 1.0:
+        return 1.0, -1
+    return float(ratio[i]), i
+
+
+def limited_velocity(v: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:
+    """s v, the velocity within the limits; v itself when there are none. (n,) -> (n,)."""
+    if vmax is None:
+        return v
+    s, _ = speed_scale(v, vmax)
+    return v if s == 1.0 else s * v
+
+
+def limited_jacobian(v: np.ndarray, dv: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:
+    """d(s v)/dphi from v (n,) and dv/dphi (n, n).
+
+    Where s < 1 with active joint a, s = vmax_a / |v_a|, ds/dphi = -(s / v_a) dv_a/dphi, so
+    d(s v)/dphi = s (dv/dphi - (v / v_a) dv_a/dphi); row a is zero, as |s v_a| = vmax_a.
+    """
+    if vmax is None:
+        return dv
+    s, a = speed_scale(v, vmax)
+    if a < 0:
+        return dv
+    return s * (dv - np.outer(v / v[a], dv[a]))
