@@ -61,8 +61,12 @@ def draw_scene(ax, scenario, *, label=True):
     ax.plot(*tg.center, "x", color="tab:red")
     if label:
         ax.annotate("target", tg.center, xytext=(6, 6), textcoords="offset points", color="tab:red")
-    for ob in getattr(scenario, "obstacles", ()):
+    for k, ob in enumerate(getattr(scenario, "obstacles", ())):
         ax.add_patch(Circle(ob.center, ob.radius, color="0.3", alpha=0.6, lw=0))
+        if getattr(ob, "safety", 0.0) > 0:
+            ax.add_patch(Circle(ob.center, ob.radius + ob.safety, fill=False, color="0.3", ls="--", lw=0.8))
+        if label:
+            ax.annotate(f"O{k + 1}", ob.center, xytext=(6, -12), textcoords="offset points", color="0.3")
 
 
 def draw_arm(ax, points, **kw):
@@ -121,9 +125,13 @@ def angles(result, ax=None):
 
 
 def lyapunov(result):
-    """L_p of the active mode (log scale) and the smallest joint-limit margin, switches marked."""
+    """L_p of the active mode (log scale), the smallest joint-limit margin and, with obstacles,
+    the smallest clearance between the arm and an obstacle; switches marked."""
     plt = _plt()
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+    clear = getattr(result, "clearance", None)
+    rows = 2 if clear is None else 3
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 3 * rows), sharex=True, layout="constrained")
+    a1, a2 = axes[0], axes[1]
     for p in np.unique(result.mode):
         sel = result.mode == p
         a1.plot(result.t[sel], result.lyapunov[sel], lw=1.3, label=f"L_{p}")
@@ -136,11 +144,18 @@ def lyapunov(result):
     a2.axhline(0, color="k", lw=0.8)
     a2.set_ylabel("min_k S_k")
     a2.set_title(f"Smallest joint-limit margin (min {result.min_margin:.3g})")
-    for ax in (a1, a2):
+    if clear is not None:
+        a3 = axes[2]
+        a3.plot(result.t, clear, color="0.3", lw=1.2)
+        a3.axhline(0, color="k", lw=0.8)
+        a3.set_ylabel("min distance")
+        kept = "kept" if result.clearance_kept else "OBSTACLE HIT"
+        a3.set_title(f"Smallest clearance between a link and an obstacle (min {result.min_clearance:.3g}, {kept})")
+    for ax in axes:
         for s in result.switch_times:
             ax.axvline(s, color="0.5", ls=":", lw=0.8)
         ax.grid(alpha=0.3)
-    _time_axis(a2, float(result.t[-1]))
+    _time_axis(axes[-1], float(result.t[-1]))
     return fig
 
 

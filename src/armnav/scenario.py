@@ -168,7 +168,7 @@ class Control:
                                 f"got {self.switching!r}")
 
 
-DEFAULT_OBSTACLE_BETA = 1e-3
+DEFAULT_OBSTACLE_BETA = 1e-2  # works on the paper example with an obstacle in the way (tests)
 
 
 @dataclass(frozen=True)
