@@ -5,11 +5,11 @@ with the switched Lyapunov-based velocity controllers of the LbCS.
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model
 from .result import Result
-from .scenario import Arm, Control, Landmark, Scenario, Simulation, from_dict, load_scenario, paper_example
+from .scenario import Arm, Control, Landmark, Obstacle, Scenario, Simulation, from_dict, load_scenario, paper_example
 from .simulate import simulate
 
 __all__ = [
-    "Arm", "Control", "DomainError", "Landmark", "Model", "OrderingWarning", "Result", "Scenario",
+    "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result", "Scenario",
     "ScenarioError", "Simulation", "from_dict", "load_scenario", "paper_example", "simulate",
 ]
 __version__ = "0.1.0"
