@@ -102,18 +102,20 @@ def _run(scenario, model, integrate, method, opts, t_eval):
     def model_x(phi):
         return ModeDynamics(model, 1).end_effector(phi)
 
-    def run_mode(p, t, phi, t_end):
+    def run_mode(p, t, phi, t_end, watch_stall=True):
         dyn = ModeDynamics(model, p)
 
         def goal_gap(y):
             x = dyn.end_effector(y)
             return rule.gap(p, x) if p <= h else target_gap(model, x)
 
-        # negative only when the arm is short of its goal and has all but stopped
-        names = ["stall", "domain"]
-        events = [Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
-                        terminal=stop_on_stall),
-                  Event(lambda t_, y: float(np.min(dyn.margins(y))))]
+        names = ["domain"]
+        events = [Event(lambda t_, y: float(np.min(dyn.margins(y))))]
+        if watch_stall:
+            # negative only when the arm is short of its goal and has all but stopped
+            names.insert(0, "stall")
+            events.insert(0, Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
+                                   terminal=stop_on_stall))
         if p <= h:
             names.append("switch")
             events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y))))
@@ -122,7 +124,8 @@ def _run(scenario, model, integrate, method, opts, t_eval):
             events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False))
         seg = integrate(dyn, t, phi, t_end, events, opts)
         log.add(p, seg, t)
-        log.stall_entries += seg.event_times[0]
+        if watch_stall:
+            log.stall_entries += seg.event_times[0]
         if "target" in names:
             log.entries += seg.event_times[names.index("target")]
         reason = None if seg.stopped_by is None else names[seg.stopped_by]
@@ -142,7 +145,7 @@ def _run(scenario, model, integrate, method, opts, t_eval):
         t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
         if reason == "stall":
             # stop early only once the arm has stayed stopped, short of its goal, a while
-            seg, reason, dyn, goal_gap = run_mode(p, t, phi, min(t_final, t + confirm))
+            seg, reason, dyn, goal_gap = run_mode(p, t, phi, min(t_final, t + confirm), watch_stall=False)
             t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
             if reason is None and stalled(dyn, goal_gap, phi):
                 break

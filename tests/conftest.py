@@ -1,0 +1,71 @@
+import math
+
+import numpy as np
+import pytest
+
+import armnav
+from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+
+
+@pytest.fixture(scope="session")
+def paper():
+    return armnav.paper_example()
+
+
+@pytest.fixture(scope="session")
+def paper_reach(paper):
+    return armnav.simulate(paper)
+
+
+@pytest.fixture(scope="session")
+def paper_rule(paper):
+    sc = paper.replace(control=Control(xi=0.001, gain=0.05, tau=1e-5, switching="paper"))
+    return armnav.simulate(sc)
+
+
+def random_arm_model(rng, n):
+    """A random valid arm (as a Model) with random landmarks, for math checks."""
+    from armnav.model import Model
+    theta = rng.uniform(0.1, 0.6)
+    jm = rng.uniform(1.5, 3.0, n - 1)
+    phi = np.empty(n)
+    phi[0] = rng.uniform(theta + 0.1, math.pi - theta - 0.1)
+    phi[1:] = rng.uniform(-0.9, 0.9, n - 1) * jm
+    h = int(rng.integers(0, 4))
+    return Model(base=rng.uniform(-5, 5, 2), lengths=rng.uniform(0.5, 3.0, n), theta=theta, joint_max=jm,
+                 tau=rng.uniform(1e-5, 1e-2, n + 1), gain=rng.uniform(0.01, 0.2, n), xi=rng.uniform(1e-3, 1),
+                 centers=rng.uniform(-8, 8, (h + 1, 2)), radii=rng.uniform(0.1, 1, h + 1),
+                 eta=rng.uniform(0.01, 1, h + 1), phi0=phi)
+
+
+def random_scenario(rng, n=None, t_final=3.0, switching="reach"):
+    """A random valid scenario: landmarks placed where the arm can reach, at increasing distance."""
+    n = int(rng.integers(2, 7)) if n is None else n
+    lengths = rng.uniform(1.0, 3.0, n)
+    theta = rng.uniform(0.2, 0.5)
+    jm = rng.uniform(2.0, 3.0)
+    phi = [rng.uniform(theta + 0.2, math.pi - theta - 0.2)] + list(rng.uniform(-0.8, 0.8, n - 1) * jm)
+    arm = Arm(base=(0.0, 0.0), lengths=tuple(lengths), initial_angles=tuple(phi), link1_limit=theta, joint_max=jm)
+    total = float(np.sum(lengths))
+    x0 = np.array(Scenario.start_point.__get__(_Stub(arm))())
+    centers = []
+    h = int(rng.integers(0, 3))
+    for _ in range(h + 1):
+        r = rng.uniform(0.3, 0.85) * total
+        a = rng.uniform(0.25 * math.pi, 0.75 * math.pi)
+        centers.append(np.array([r * math.cos(a), r * math.sin(a)]))
+    centers.sort(key=lambda c: float(np.hypot(*(c - x0))))
+    disks = [Landmark(tuple(c), 0.3, float(rng.uniform(0.05, 0.5))) for c in centers]
+    with np.errstate(all="ignore"):
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return Scenario(arm=arm, landmarks=tuple(disks[:-1]), target=disks[-1],
+                            control=Control(xi=0.01, gain=float(rng.uniform(0.01, 0.1)), tau=1e-4,
+                                            switching=switching),
+                            simulation=Simulation(t_final=t_final))
+
+
+class _Stub:
+    def __init__(self, arm):
+        self.arm = arm

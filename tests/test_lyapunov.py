@@ -1,0 +1,73 @@
+"""Eqs. (6)-(12): the margins, L_p, its exact gradient and Hessian against finite differences."""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from armnav.lyapunov import joint_velocity, lyapunov, lyapunov_gradient, lyapunov_hessian, margins
+from conftest import random_arm_model
+
+
+def test_margins_follow_math_md():
+    phi = np.array([math.pi / 2, -2.0, 0.5])
+    s = margins(phi, math.pi / 7, np.array([2.5, 2.6]))
+    np.testing.assert_allclose(s, [math.pi / 2 - math.pi / 7, math.pi - math.pi / 7 - math.pi / 2, 0.5, 2.1])
+
+
+def test_paper_start_is_inside_domain(paper):
+    from armnav.model import Model
+    m = Model.from_scenario(paper)
+    assert np.all(margins(m.phi0, m.theta, m.joint_max) > 0)  # the paper's printed S_1 would be < 0
+    assert m.phi0[0] - m.theta > 0 > m.theta - m.phi0[0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 10), st.integers(0, 2**32 - 1))
+def test_gradient_matches_central_differences(n, seed):
+    rng = np.random.default_rng(seed)
+    m = random_arm_model(rng, n)
+    phi = m.phi0
+    for p in range(1, m.h + 2):
+        f = lyapunov_gradient(m, p, phi)
+        e = 1e-6
+        fd = np.array([(lyapunov(m, p, phi + e * np.eye(n)[i]) - lyapunov(m, p, phi - e * np.eye(n)[i])) / (2 * e)
+                       for i in range(n)])
+        scale = max(1.0, np.max(np.abs(f)))
+        np.testing.assert_allclose(f, fd, rtol=1e-6, atol=1e-6 * scale)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 9), st.integers(0, 2**32 - 1))
+def test_hessian_matches_differences_of_gradient(n, seed):
+    rng = np.random.default_rng(seed)
+    m = random_arm_model(rng, n)
+    phi = m.phi0
+    p = int(rng.integers(1, m.h + 2))
+    hess = lyapunov_hessian(m, p, phi)
+    e = 1e-6
+    fd = np.array([(lyapunov_gradient(m, p, phi + e * np.eye(n)[i]) - lyapunov_gradient(m, p, phi - e * np.eye(n)[i]))
+                   / (2 * e) for i in range(n)])
+    np.testing.assert_allclose(hess, fd, rtol=1e-5, atol=1e-5 * max(1.0, np.max(np.abs(hess))))
+    np.testing.assert_allclose(hess, hess.T, rtol=1e-12, atol=1e-12 * np.max(np.abs(hess)))
+
+
+def test_controller_decreases_lyapunov(paper):
+    from armnav.model import Model
+    m = Model.from_scenario(paper)
+    for p in range(1, m.h + 2):
+        f = lyapunov_gradient(m, p, m.phi0)
+        v = joint_velocity(m, p, m.phi0)
+        assert math.isclose(f @ v, -np.sum(m.gain * f * f), rel_tol=1e-12)  # dL/dt (Sec. V)
+        assert f @ v < 0
+
+
+def test_lyapunov_value_is_eq8():
+    rng = np.random.default_rng(1)
+    m = random_arm_model(rng, 4)
+    from armnav.kinematics import end_effector
+    x = end_effector(m.base, m.lengths, m.phi0)
+    c = 0.5 * np.sum((x - m.target) ** 2)
+    a = 0.5 * np.sum((x - m.centers[0]) ** 2)
+    s = margins(m.phi0, m.theta, m.joint_max)
+    assert math.isclose(lyapunov(m, 1, m.phi0), c * (m.xi + m.eta[0] * a + np.sum(m.tau / s)), rel_tol=1e-13)

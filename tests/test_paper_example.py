@@ -1,0 +1,80 @@
+"""The paper's Sec. VI example, against the numbers MATH.md section 5 gives."""
+
+import math
+
+import numpy as np
+import pytest
+
+import armnav
+
+
+def test_reach_rule_visits_all_landmarks_and_reaches_target(paper_reach):
+    r = paper_reach
+    assert r.status == "reached", r.message
+    np.testing.assert_allclose(r.switch_times, [0.32, 0.51, 0.54, 1.21], atol=0.01)
+    x = r.final_end_effector
+    np.testing.assert_allclose(x, [4.016, 28.29], atol=0.01)
+    assert math.dist(x, (4.0, 28.5)) < 0.5
+    assert r.t[-1] == pytest.approx(500.0)
+    assert list(np.unique(r.mode)) == [1, 2, 3, 4, 5]
+    assert r.lyapunov_nonincreasing and r.domain_kept and r.min_margin > 0
+    assert r.time_to_target is not None and r.switch_times[-1] < r.time_to_target < 500
+
+
+def test_switches_are_located_on_the_disk_edges(paper, paper_reach):
+    """Switch instants come from root-finding: X is on disk p's boundary at switch p."""
+    r = paper_reach
+    phi = r.at(r.switch_times)
+    x = armnav.kinematics.end_effector(np.array(paper.arm.base), np.array(paper.arm.lengths), phi)
+    for p, xp in enumerate(x):
+        c = paper.landmarks[p].center
+        assert math.dist(xp, c) == pytest.approx(0.5, abs=1e-7)
+
+
+def test_paper_rule_stalls_in_mode_1_next_to_landmark_1(paper_rule):
+    r = paper_rule
+    assert r.status == "stalled", r.message
+    assert r.switch_times == []
+    assert r.stall["mode"] == 1 and r.stall["landmark"] == 1
+    assert 1.0 < r.stall["t"] < 3.0
+    np.testing.assert_allclose(r.final_end_effector, [25.9988, 10.0009], atol=2e-4)
+    x0 = armnav.paper_example().start_point()
+    assert math.dist(r.final_end_effector, x0) == pytest.approx(13.6799, abs=2e-4)
+    assert "mode 1" in r.message and "landmark 1" in r.message
+    assert r.lyapunov_nonincreasing and r.domain_kept
+
+
+def test_paper_rule_can_end_a_stall_early(paper):
+    from dataclasses import replace
+    sc = paper.replace(control=replace(paper.control, switching="paper"),
+                       simulation=replace(paper.simulation, stop_on_stall=True))
+    r = armnav.simulate(sc)
+    assert r.status == "stalled"
+    assert r.t[-1] < 20
+
+
+def test_t_eval_gives_samples_exactly_there(paper):
+    times = np.array([0.0, 0.1, 0.3209, 0.6, 2.0, 100.0, 500.0])
+    r = armnav.simulate(paper, t_eval=times)
+    np.testing.assert_array_equal(r.t, times)
+    assert list(r.mode) == [1, 1, 1, 4, 5, 5, 5]
+    full = armnav.simulate(paper)
+    np.testing.assert_allclose(r.end_effector[-1], full.end_effector[-1], rtol=1e-9)
+    np.testing.assert_allclose(r.switch_times, full.switch_times, rtol=1e-12)
+
+
+def test_evaluation_count_is_capped(paper_reach):
+    # MATH.md section 6: stiff methods need 1.5-3 thousand evaluations on this example
+    assert paper_reach.nfev < 5000
+
+
+def test_result_arrays_are_consistent(paper, paper_reach):
+    r = paper_reach
+    k = len(r.t)
+    assert r.angles.shape == (k, 6) and r.end_effector.shape == (k, 2)
+    assert r.mode.shape == r.lyapunov.shape == r.margin.shape == (k,)
+    assert np.all(np.diff(r.t) > 0) and r.t[0] == 0.0
+    assert np.all(np.diff(r.mode) >= 0)
+    pts = r.joint_positions()
+    np.testing.assert_allclose(pts[:, -1, :], r.end_effector)
+    np.testing.assert_allclose(pts[:, 0, :], np.broadcast_to(paper.arm.base, (k, 2)))

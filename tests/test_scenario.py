@@ -1,0 +1,155 @@
+"""Scenario files: round trip, and a clear one-line error for every kind of bad input."""
+
+import copy
+import math
+import tomllib
+import warnings
+
+import pytest
+
+import armnav
+from armnav import ScenarioError
+from armnav.scenario import from_dict
+
+PAPER_TOML = armnav.paper_example().to_toml()
+
+
+def base():
+    return tomllib.loads(PAPER_TOML)
+
+
+def test_round_trip(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(PAPER_TOML)
+    assert armnav.load_scenario(p) == armnav.paper_example()
+
+
+def test_examples_file_is_the_paper_example():
+    assert armnav.load_scenario("examples/paper.toml") == armnav.paper_example()
+
+
+def test_degrees_are_offered():
+    d = base()
+    d["arm"]["angle_unit"] = "deg"
+    d["arm"]["initial_angles"] = [90, -150, 140, -140, 140, -140]
+    d["arm"]["link1_limit"] = 180 / 7
+    d["arm"]["joint_max"] = 160
+    sc = from_dict(d)
+    assert sc.arm.initial_angles == pytest.approx(armnav.paper_example().arm.initial_angles)
+    assert sc.arm.link1_limit == pytest.approx(math.pi / 7)
+
+
+def test_lists_for_per_joint_values():
+    d = base()
+    d["control"]["gain"] = [0.05] * 6
+    d["control"]["tau"] = [1e-5] * 7
+    d["arm"]["joint_max"] = [8 * math.pi / 9] * 5
+    from_dict(d)
+
+
+def mutate(path, value):
+    d = base()
+    obj = d
+    for k in path[:-1]:
+        obj = obj[k]
+    if value is KeyError:
+        del obj[path[-1]]
+    else:
+        obj[path[-1]] = value
+    return d
+
+
+BAD = [
+    (("arm", "lengths"), [4.2, -1, 4.2, 4.2, 4.2, 4.2], "`arm.lengths[1]` must be > 0, got -1.0"),
+    (("arm", "lengths"), [4.2] * 5, "`arm.initial_angles` must have 5 entries"),
+    (("arm", "lengths"), "long", "`arm.lengths` must be a list of numbers, got 'long'"),
+    (("arm", "base"), [5.0], "`arm.base` must have 2 entries"),
+    (("arm", "base"), [5.0, float("nan")], "`arm.base[1]` must be finite, got nan"),
+    (("arm", "base"), [5.0, float("inf")], "`arm.base[1]` must be finite, got inf"),
+    (("arm", "initial_angles", 0), 0.2, "`arm.initial_angles[0]` = 0.2 is outside D: joint 1 needs S_1 = phi_1 - theta > 0"),
+    (("arm", "initial_angles", 0), 3.0, "joint 1 needs S_2 = pi - theta - |phi_1| > 0"),
+    (("arm", "initial_angles", 3), -2.9, "`arm.initial_angles[3]` = -2.9 is outside D: joint 4 needs S_5 = phimax_4 - |phi_4| > 0"),
+    (("arm", "link1_limit"), 0, "`arm.link1_limit` must be > 0, got 0.0"),
+    (("arm", "joint_max"), [2.0, 2.0], "`arm.joint_max` must have 5 entries"),
+    (("arm", "joint_max"), True, "`arm.joint_max` must be a number, got True"),
+    (("arm", "colour"), "red", "unknown key `arm.colour`"),
+    (("arm", "base"), KeyError, "missing key `arm.base`"),
+    (("target", "radius"), 0.0, "`target.radius` must be > 0, got 0.0"),
+    (("target", "eta"), -0.06, "`target.eta` must be > 0, got -0.06"),
+    (("target", "center"), [40.0, 40.0], "`target.center` = [40.0, 40.0] is out of reach"),
+    (("landmarks", 1, "eta"), 0, "`landmarks[1].eta` must be > 0, got 0.0"),
+    (("landmarks", 2, "center"), [60.0, 5.0], "`landmarks[2].center` = [60.0, 5.0] is out of reach"),
+    (("landmarks", 0, "size"), 1, "unknown key `landmarks[0].size`"),
+    (("control", "xi"), 0, "`control.xi` must be > 0, got 0.0"),
+    (("control", "gain"), [0.05] * 5, "`control.gain` must have 6 entries for a 6-link arm, got 5"),
+    (("control", "gain"), "fast", "`control.gain` must be a number, got 'fast'"),
+    (("control", "tau"), [1e-5] * 6, "`control.tau` must have 7 entries for a 6-link arm, got 6"),
+    (("control", "tau"), -1e-5, "`control.tau` must be > 0, got -1e-05"),
+    (("control", "switching"), "fastest", "`control.switching` must be one of reach, paper, got 'fastest'"),
+    (("simulation", "t_final"), 0, "`simulation.t_final` must be > 0, got 0.0"),
+    (("simulation", "t_final"), -5, "`simulation.t_final` must be > 0, got -5.0"),
+    (("simulation", "method"), "rk4", "`simulation.dt` is required with method = \"rk4\""),
+    (("simulation", "method"), "euler", "`simulation.method` must be one of auto, scipy, rk4, got 'euler'"),
+    (("simulation", "dt"), -0.1, "`simulation.dt` must be > 0, got -0.1"),
+    (("simulation", "stop_on_stall"), "yes", "`simulation.stop_on_stall` must be true or false, got 'yes'"),
+    (("simulation",), KeyError, "missing table `[simulation]`"),
+    (("extras",), {}, "unknown key `extras`"),
+]
+
+
+@pytest.mark.parametrize("path,value,expected", BAD, ids=[".".join(map(str, b[0])) + f"={b[1]!r}" for b in BAD])
+def test_bad_input_is_named(path, value, expected):
+    with pytest.raises(ScenarioError) as info:
+        from_dict(mutate(path, value))
+    msg = str(info.value)
+    assert expected in msg
+    assert "\n" not in msg
+
+
+def test_dead_zone():
+    d = base()
+    d["arm"]["lengths"] = [10.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    d["target"]["center"] = [6.0, 6.0]
+    del d["landmarks"]
+    with pytest.raises(ScenarioError, match=r"`target.center` = \[6.0, 6.0\] is out of reach: .* inside the dead zone"):
+        from_dict(d)
+
+
+def test_ordering_is_an_error_for_paper_rule_and_a_warning_for_reach():
+    d = base()
+    d["landmarks"][0], d["landmarks"][1] = d["landmarks"][1], d["landmarks"][0]
+    with pytest.warns(armnav.OrderingWarning, match="delta_1 = 15.3412 .* is not less than delta_2 = 13.6808"):
+        from_dict(copy.deepcopy(d))
+    d["control"]["switching"] = "paper"
+    with pytest.raises(ScenarioError, match="`landmarks` break Def. 3's ordering"):
+        from_dict(d)
+
+
+def test_malformed_and_missing_files(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[arm\nbase = 1")
+    with pytest.raises(ScenarioError, match="malformed TOML in"):
+        armnav.load_scenario(p)
+    with pytest.raises(ScenarioError, match="cannot read scenario file"):
+        armnav.load_scenario(tmp_path / "nope.toml")
+
+
+def test_simulate_options_are_checked_before_work(paper):
+    with pytest.raises(ScenarioError, match="`dt` is required"):
+        armnav.simulate(paper, method="rk4")
+    with pytest.raises(ScenarioError, match="`method` must be one of"):
+        armnav.simulate(paper, method="euler")
+    with pytest.raises(ScenarioError, match="`t_eval` must increase"):
+        armnav.simulate(paper, t_eval=[0, 2, 1])
+    with pytest.raises(ScenarioError, match="`rtol` must be > 0"):
+        armnav.simulate(paper, rtol=0)
+
+
+def test_one_link_arm_works():
+    sc = armnav.Scenario(
+        arm=armnav.Arm(base=(0, 0), lengths=(2.0,), initial_angles=(1.0,), link1_limit=0.3, joint_max=()),
+        landmarks=(), target=armnav.Landmark((0.0, 2.0), 0.1, 0.5),
+        control=armnav.Control(xi=0.1, gain=0.5, tau=1e-3), simulation=armnav.Simulation(t_final=20))
+    r = armnav.simulate(sc)
+    assert r.status == "reached", r.message
+    assert r.final_angles[0] == pytest.approx(math.pi / 2, abs=0.05)
