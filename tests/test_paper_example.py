@@ -78,3 +78,18 @@ def test_result_arrays_are_consistent(paper, paper_reach):
     pts = r.joint_positions()
     np.testing.assert_allclose(pts[:, -1, :], r.end_effector)
     np.testing.assert_allclose(pts[:, 0, :], np.broadcast_to(paper.arm.base, (k, 2)))
+
+
+def test_start_inside_landmarks_switches_at_once(paper):
+    """Forward-only cascade: a start already inside landmark 1 (and 2) switches at t = 0."""
+    from armnav.scenario import Landmark
+    x0 = paper.start_point()
+    lms = (Landmark(x0, 0.5, 0.05), Landmark((x0[0] + 0.1, x0[1]), 0.5, 0.05)) + paper.landmarks[1:]
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = paper.replace(landmarks=lms, simulation=paper.simulation.__class__(t_final=3.0))
+    r = armnav.simulate(sc)
+    assert r.switch_times[:2] == [0.0, 0.0]
+    assert r.mode[0] == 3
+    assert len(r.switch_times) == 5

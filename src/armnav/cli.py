@@ -113,6 +113,10 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             print("armnav: interrupted", file=sys.stderr)
             return 130
+        except BrokenPipeError:  # e.g. `armnav run | head`: not an error of ours
+            import os
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return code if "code" in locals() else 0
     _flush(caught)
     return code
 

@@ -20,9 +20,13 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         g.terminal = ev.terminal
         g.direction = ev.direction
         evs.append(g)
-    sol = solve_ivp(problem.fun, (t0, t_end), np.asarray(y0, float), method=options.get("solver", "LSODA"),
-                    jac=problem.jac, events=evs or None, dense_output=True,
-                    rtol=options["rtol"], atol=options["atol"])
+    solvers = [options["solver"]] if options.get("solver") else ["LSODA", "Radau"]
+    for solver in solvers:  # LSODA is fastest here; Radau is the sturdier fallback
+        sol = solve_ivp(problem.fun, (t0, t_end), np.asarray(y0, float), method=solver,
+                        jac=problem.jac, events=evs or None, dense_output=True,
+                        rtol=options["rtol"], atol=options["atol"])
+        if sol.status >= 0:
+            break
     stopped = None
     if sol.status == 1:
         for i, ev in enumerate(events):
