@@ -39,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--t-final", type=float, help="override [simulation] t_final")
     run.add_argument("--switching", choices=("reach", "paper"), help="override [control] switching")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    run.add_argument("--no-progress", action="store_true",
+                     help="no progress bar (one is shown only on a terminal, for runs over a second)")
     run.set_defaults(func=cmd_run)
 
     ex = sub.add_parser("example", help="print the paper's example as a scenario TOML to start from")
@@ -72,7 +74,7 @@ def _override(sc, args):
 def cmd_run(args) -> int:
     from .simulate import simulate
     sc = _override(_load(args.scenario), args)
-    result = simulate(sc)
+    result = simulate(sc, progress=not args.no_progress)
     out = Path(args.out)
     result.write_summary(out / "summary.json")
     result.write_csv(out / "trajectory.csv")

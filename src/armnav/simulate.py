@@ -54,7 +54,8 @@ def _check_t_eval(t_eval, t_final):
 
 
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
-             atol: float | None = None, dt: float | None = None, t_final: float | None = None) -> Result:
+             atol: float | None = None, dt: float | None = None, t_final: float | None = None,
+             progress=False) -> Result:
     """Run a scenario and return a :class:`~armnav.result.Result`.
 
     Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
@@ -62,6 +63,10 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     which ends early, holds only those up to where it ended. Invalid options raise
     :class:`~armnav.errors.ScenarioError` before any work; RK4 stepping out of the domain D
     raises :class:`~armnav.errors.DomainError`. The outcome itself is ``result.status``.
+
+    ``progress=True`` shows a bar over simulated time on a terminal (see
+    :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
+    with the simulated time reached so far, often (it should be cheap).
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
@@ -72,6 +77,12 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     t_eval = _check_t_eval(t_eval, t_final)
     integrate = get_integrator(method)
     model = Model.from_scenario(scenario)
+    if callable(progress):
+        return _run(scenario, model, integrate, method, opts, t_eval, progress)
+    if progress:
+        from .progress import time_progress
+        with time_progress(t_final) as report:
+            return _run(scenario, model, integrate, method, opts, t_eval, report)
     return _run(scenario, model, integrate, method, opts, t_eval)
 
 
@@ -80,7 +91,18 @@ def _stall_speed(scenario, model):
     return 1e-6 * float(np.sum(model.lengths)) if v is None else v
 
 
-def _run(scenario, model, integrate, method, opts, t_eval):
+def _reporting(dyn, report):
+    """Let ``dyn.fun`` report the largest t it is called with (integrators expose no steps)."""
+    fun = dyn.fun
+
+    def fun_reporting(t, phi):
+        report(t)
+        return fun(t, phi)
+    dyn.fun = fun_reporting
+    return dyn
+
+
+def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     h = model.h
     t_final = scenario.simulation.t_final
     x0 = ModeDynamics(model, 1).end_effector(model.phi0)
@@ -104,6 +126,8 @@ def _run(scenario, model, integrate, method, opts, t_eval):
 
     def run_mode(p, t, phi, t_end):
         dyn = ModeDynamics(model, p)
+        if report is not None:
+            _reporting(dyn, report)
 
         def goal_gap(y):
             x = dyn.end_effector(y)
@@ -121,6 +145,8 @@ def _run(scenario, model, integrate, method, opts, t_eval):
             names.append("target")
             events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False))
         seg = integrate(dyn, t, phi, t_end, events, opts)
+        if report is not None:
+            report(float(seg.t[-1]))
         log.add(p, seg, t)
         log.stall_entries += seg.event_times[0]
         if "target" in names:
