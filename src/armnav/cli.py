@@ -1,4 +1,4 @@
-"""The command line: ``armnav run``, ``armnav example``. A thin layer over the API.
+"""The command line: ``armnav run``, ``armnav export``, ``armnav example``. A thin layer over the API.
 
 Exit codes: 0 reached; 1 stalled, timeout or failed (outputs still written); 2 invalid
 input (one line on stderr naming the field and the value; nothing written).
@@ -39,9 +39,23 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--t-final", type=float, help="override [simulation] t_final")
     run.add_argument("--switching", choices=("reach", "paper"), help="override [control] switching")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    run.add_argument("--trajectory", metavar="TRAJ.json",
+                     help="also write the joint trajectory (ROS JointTrajectory-shaped JSON, and TRAJ.csv)")
+    run.add_argument("--rate", type=float, metavar="HZ",
+                     help="trajectory sample rate, evenly spaced from dense output (default: 20)")
     run.add_argument("--no-progress", action="store_true",
                      help="no progress bar (one is shown only on a terminal, for runs over a second)")
     run.set_defaults(func=cmd_run)
+
+    exp = sub.add_parser("export", help="write a URDF of a scenario's arm",
+                         description="Write the arm of a scenario (default: the paper's example) as a URDF: "
+                         "a planar chain with joint limits from link1_limit and joint_max.")
+    exp.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    exp.add_argument("--urdf", required=True, metavar="ARM.urdf", help="the URDF file to write")
+    exp.add_argument("--velocity-limit", type=float, metavar="RAD_PER_S",
+                     help="joint velocity limit (default: [control] max_joint_speed, else 2 pi)")
+    exp.add_argument("--name", help="robot name (default: the scenario file's name)")
+    exp.set_defaults(func=cmd_export)
 
     ex = sub.add_parser("example", help="print the paper's example as a scenario TOML to start from")
     ex.add_argument("--out", help="write it to this file instead of standard output")
@@ -71,8 +85,19 @@ def _override(sc, args):
     return sc
 
 
+def _check_run_options(args):
+    """Options that are not part of the scenario, checked before any work."""
+    from .export import DEFAULT_RATE, check_rate, check_trajectory_path
+    if args.rate is not None and args.trajectory is None:
+        raise ScenarioError("`--rate` needs `--trajectory`")
+    if args.trajectory is not None:
+        check_trajectory_path(args.trajectory, "--trajectory")
+        check_rate(DEFAULT_RATE if args.rate is None else args.rate, "--rate")
+
+
 def cmd_run(args) -> int:
     from .simulate import simulate
+    _check_run_options(args)
     sc = _override(_load(args.scenario), args)
     result = simulate(sc, progress=not args.no_progress)
     out = Path(args.out)
@@ -83,7 +108,21 @@ def cmd_run(args) -> int:
         written += [p.name for p in result.save_figures(out)]
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
+    if args.trajectory is not None:
+        paths = result.write_trajectory(args.trajectory, args.rate)
+        print(f"wrote {' and '.join(map(str, paths))}")
     return EXIT_REACHED if result.status == "reached" else EXIT_NOT_REACHED
+
+
+def cmd_export(args) -> int:
+    from .export import check_positive, write_urdf
+    if args.velocity_limit is not None:
+        check_positive("--velocity-limit", args.velocity_limit, " (rad/s)")
+    sc = _load(args.scenario)
+    name = args.name or (Path(args.scenario).stem if args.scenario else "paper_example")
+    path = write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)
+    print(f"wrote {path}")
+    return 0
 
 
 def cmd_example(args) -> int:

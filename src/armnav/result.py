@@ -143,6 +143,11 @@ class Result:
     def write_summary(self, path) -> None:
         write_text(path, json.dumps(self.summary(), indent=2) + "\n")
 
+    def write_trajectory(self, path, rate: float | None = None):
+        """``path`` (.json, shaped like ROS's JointTrajectory) and the same as CSV beside it."""
+        from . import export
+        return export.write_trajectory(self, path, export.DEFAULT_RATE if rate is None else rate)
+
     def plot_workspace(self, ax=None, **kw):
         from . import plotting
         return plotting.workspace(self, ax=ax, **kw)

@@ -1,0 +1,236 @@
+"""Exports for robot software: a URDF of the planar arm, and a run as a joint trajectory.
+
+URDF: a chain in the x-y plane. A fixed joint puts ``base_link`` at (base_x, base_y, 0) in
+``world``; revolute joints ``joint_1..joint_n`` turn about z, joint i+1 sits at
+(l_i, 0, 0) in link i's frame, and a fixed ``end_effector`` frame sits at (l_n, 0, 0) in
+link n's. So the URDF's angles are the paper's relative angles (eq. 1) and its forward
+kinematics is :func:`armnav.kinematics.joint_positions`. Limits: joint 1 in
+(theta, pi - theta), joint i >= 2 in (-phimax_i, phimax_i) (MATH.md section 3).
+
+Trajectory: the shape of ROS's ``trajectory_msgs/JointTrajectory`` (joint names; points
+with positions, velocities and ``time_from_start``), sampled at an even rate from the
+run's dense output; the velocities are the controller's joint speed commands, the
+right-hand side of the active mode (eq. 12) at each point.
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import io
+import json
+import math
+import re
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .errors import ScenarioError
+from .files import write_text
+from .scenario import expand
+
+DEFAULT_VELOCITY = 2 * math.pi   # rad/s: the URDF limit when [control] max_joint_speed is not set
+DEFAULT_EFFORT = 10.0            # the model has no dynamics: a placeholder loaders require
+DEFAULT_RATE = 20.0              # Hz, trajectory sample rate
+
+
+def joint_names(n: int) -> list[str]:
+    """The revolute joints' names, as in the URDF and the trajectory: joint_1..joint_n."""
+    return [f"joint_{i}" for i in range(1, n + 1)]
+
+
+def joint_limits(arm) -> list[tuple[float, float]]:
+    """(lower, upper) of each joint: (theta, pi - theta), then (-phimax_i, phimax_i)."""
+    theta = float(arm.link1_limit)
+    return [(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
+
+
+def _velocity_limits(scenario, velocity) -> tuple[float, ...]:
+    n = scenario.arm.n
+    if velocity is None:
+        velocity = getattr(scenario.control, "max_joint_speed", None)
+    if velocity is None:
+        velocity = DEFAULT_VELOCITY
+    values = expand(tuple(velocity) if isinstance(velocity, (list, tuple)) else velocity, n)
+    if len(values) != n:
+        raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
+    return tuple(check_positive("velocity", v, " (rad/s)") for v in values)
+
+
+def _name(name: str) -> str:
+    clean = re.sub(r"[^A-Za-z0-9_]", "_", name).strip("_")
+    return clean or "armnav_arm"
+
+
+def _f(x: float) -> str:
+    return repr(float(x))   # shortest text that reads back as the same double
+
+
+def _box_inertia(m, a, b, c):
+    """Inertia of a solid box with sides a (x), b (y), c (z) about its centre."""
+    return m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12
+
+
+def _link(name, length, width, colour, visual=True):
+    ixx, iyy, izz = _box_inertia(1.0, length, width, width)
+    geo = f'<box size="{_f(length)} {_f(width)} {_f(width)}"/>'
+    origin = f'<origin xyz="{_f(length / 2)} 0 0" rpy="0 0 0"/>'
+    lines = [f'  <link name="{name}">']
+    if visual:
+        lines += [f"    <visual>{origin}<geometry>{geo}</geometry>"
+                  f'<material name="{colour}"/></visual>',
+                  f"    <collision>{origin}<geometry>{geo}</geometry></collision>"]
+    lines += [f'    <inertial>{origin}<mass value="1.0"/>'
+              f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/></inertial>',
+              "  </link>"]
+    return lines
+
+
+def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = DEFAULT_EFFORT) -> str:
+    """The URDF text of ``scenario``'s arm (see the module docstring for its frames).
+
+    ``velocity`` (rad/s, one number or one per joint) defaults to ``[control]
+    max_joint_speed`` when the scenario has it, else :data:`DEFAULT_VELOCITY`.
+    """
+    arm = scenario.arm
+    n = arm.n
+    vel = _velocity_limits(scenario, velocity)
+    check_positive("effort", effort)
+    lengths = [float(v) for v in arm.lengths]
+    width = 0.05 * max(lengths)
+    bx, by = arm.base
+    out = ['<?xml version="1.0"?>',
+           f"<!-- The planar {n}-link arm of an armnav scenario. Angles are relative (eq. 1 of the paper);",
+           "     joint limits are the joint-limit margins' zeros: the controller keeps strictly inside. -->",
+           f"<robot name={quoteattr(_name(name))}>",
+           '  <material name="base_grey"><color rgba="0.4 0.4 0.4 1"/></material>',
+           '  <material name="link_blue"><color rgba="0.2 0.4 0.8 1"/></material>',
+           '  <link name="world"/>',
+           '  <link name="base_link">',
+           f'    <visual><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry>'
+           '<material name="base_grey"/></visual>',
+           f'    <collision><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry></collision>',
+           '    <inertial><mass value="1.0"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>',
+           "  </link>",
+           '  <joint name="base_joint" type="fixed">',
+           '    <parent link="world"/><child link="base_link"/>',
+           f'    <origin xyz="{_f(bx)} {_f(by)} 0" rpy="0 0 0"/>',
+           "  </joint>"]
+    for i, ((lo, hi), v) in enumerate(zip(joint_limits(arm), vel), start=1):
+        out += _link(f"link_{i}", lengths[i - 1], width, "link_blue")
+        parent = "base_link" if i == 1 else f"link_{i - 1}"
+        x = 0.0 if i == 1 else lengths[i - 2]
+        out += [f'  <joint name="joint_{i}" type="revolute">',
+                f'    <parent link="{parent}"/><child link="link_{i}"/>',
+                f'    <origin xyz="{_f(x)} 0 0" rpy="0 0 0"/>',
+                '    <axis xyz="0 0 1"/>',
+                f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" velocity="{_f(v)}"/>',
+                "  </joint>"]
+    out += ['  <link name="end_effector"/>',
+            '  <joint name="end_effector_joint" type="fixed">',
+            f'    <parent link="link_{n}"/><child link="end_effector"/>',
+            f'    <origin xyz="{_f(lengths[-1])} 0 0" rpy="0 0 0"/>',
+            "  </joint>",
+            "</robot>", ""]
+    return "\n".join(out)
+
+
+def write_urdf(scenario, path, **kw) -> Path:
+    """Write :func:`urdf` to ``path`` atomically."""
+    write_text(path, urdf(scenario, **kw))
+    return Path(path)
+
+
+# -- trajectories ---------------------------------------------------------------------------
+
+def check_positive(name: str, value, unit: str = "") -> float:
+    """``value`` as a float, or a ScenarioError naming ``name`` (e.g. ``--rate``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ScenarioError(f"`{name}` must be a number > 0{unit}, got {value!r}")
+    return float(value)
+
+
+def check_rate(rate, name: str = "rate") -> float:
+    return check_positive(name, rate, " (Hz)")
+
+
+def check_trajectory_path(path, name: str = "trajectory") -> Path:
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        raise ScenarioError(f"`{name}` must name a .json file (the CSV goes beside it), got {str(path)!r}")
+    return path
+
+
+def _mode_at(switch_times, t: float) -> int:
+    return 1 + bisect.bisect_right(switch_times, t)
+
+
+def sample(result, rate: float = DEFAULT_RATE):
+    """Times k / rate over the run, and the positions and velocities there: (m,), (m, n), (m, n).
+
+    Positions come from the dense output; velocities are the active mode's right-hand side.
+    """
+    from .dynamics import ModeDynamics
+    from .model import Model
+    rate = check_rate(rate)
+    t_end = float(result.t[-1])
+    m = int(math.floor(t_end * rate * (1 + 1e-12))) + 1
+    times = np.arange(m) / rate
+    times = times[times <= t_end]
+    positions = result.at(times)
+    model = Model.from_scenario(result.scenario)
+    switches = sorted(result.switch_times)
+    dyn = {}
+    velocities = np.empty_like(positions)
+    for k, (t, phi) in enumerate(zip(times, positions)):
+        p = _mode_at(switches, float(t))
+        if p not in dyn:
+            dyn[p] = ModeDynamics(model, p)
+        velocities[k] = dyn[p].fun(float(t), phi)
+    return times, positions, velocities
+
+
+def _duration(t: float) -> dict:
+    ns = int(round(t * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def _message(names, times, pos, vel) -> dict:
+    return {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+        "joint_names": names,
+        "points": [{"positions": [float(v) for v in p], "velocities": [float(v) for v in w],
+                    "accelerations": [], "effort": [], "time_from_start": _duration(float(t))}
+                   for t, p, w in zip(times, pos, vel)],
+    }
+
+
+def _csv(names, times, pos, vel) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time_from_start"] + [f"{j}_position" for j in names] + [f"{j}_velocity" for j in names])
+    for t, p, v in zip(times, pos, vel):
+        w.writerow([repr(float(t))] + [repr(float(x)) for x in p] + [repr(float(x)) for x in v])
+    return buf.getvalue()
+
+
+def trajectory(result, rate: float = DEFAULT_RATE) -> dict:
+    """The run as a ``trajectory_msgs/JointTrajectory``-shaped dict (JSON-ready)."""
+    return _message(joint_names(result.n_links), *sample(result, rate))
+
+
+def trajectory_csv(result, rate: float = DEFAULT_RATE) -> str:
+    """``time_from_start``, then each joint's position, then each joint's velocity."""
+    return _csv(joint_names(result.n_links), *sample(result, rate))
+
+
+def write_trajectory(result, path, rate: float = DEFAULT_RATE) -> tuple[Path, Path]:
+    """``path`` (.json, JointTrajectory-shaped) and the same as CSV beside it; both atomic."""
+    path = check_trajectory_path(path)
+    samples = sample(result, rate)
+    names = joint_names(result.n_links)
+    csv_path = path.with_suffix(".csv")
+    write_text(path, json.dumps(_message(names, *samples), separators=(",", ":")) + "\n")
+    write_text(csv_path, _csv(names, *samples))
+    return path, csv_path
