@@ -39,6 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--t-final", type=float, help="override [simulation] t_final")
     run.add_argument("--switching", choices=("reach", "paper"), help="override [control] switching")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    run.add_argument("--animate", action="store_true",
+                     help="also write animation.gif (and animation.mp4 when ffmpeg is available)")
+    run.add_argument("--fps", type=float, help="animation frames per second (default: 15)")
+    run.add_argument("--duration", type=float, metavar="SECONDS",
+                     help="animation length in seconds of video (default: 10)")
     run.add_argument("--trajectory", metavar="TRAJ.json",
                      help="also write the joint trajectory (ROS JointTrajectory-shaped JSON, and TRAJ.csv)")
     run.add_argument("--rate", type=float, metavar="HZ",
@@ -88,6 +93,12 @@ def _override(sc, args):
 def _check_run_options(args):
     """Options that are not part of the scenario, checked before any work."""
     from .export import DEFAULT_RATE, check_rate, check_trajectory_path
+    from .animation import DURATION, FPS, check_options
+    for name in ("fps", "duration"):
+        if getattr(args, name) is not None and not args.animate:
+            raise ScenarioError(f"`--{name}` needs `--animate`")
+    if args.animate:
+        check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
     if args.rate is not None and args.trajectory is None:
         raise ScenarioError("`--rate` needs `--trajectory`")
     if args.trajectory is not None:
@@ -106,6 +117,9 @@ def cmd_run(args) -> int:
     written = ["summary.json", "trajectory.csv"]
     if not args.no_plots:
         written += [p.name for p in result.save_figures(out)]
+    if args.animate:
+        written += [p.name for p in result.animate(out / "animation.gif", fps=args.fps, duration=args.duration,
+                                                   progress=not args.no_progress)]
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
     if args.trajectory is not None:

@@ -148,6 +148,12 @@ class Result:
         from . import export
         return export.write_trajectory(self, path, export.DEFAULT_RATE if rate is None else rate)
 
+    def animate(self, path, *, fps: float | None = None, duration: float | None = None, **kw):
+        """A GIF of the run (and an MP4 beside it when ffmpeg is available); see armnav.animation."""
+        from . import animation
+        return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
+                                 duration=animation.DURATION if duration is None else duration, **kw)
+
     def plot_workspace(self, ax=None, **kw):
         from . import plotting
         return plotting.workspace(self, ax=ax, **kw)
