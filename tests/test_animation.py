@@ -92,13 +92,13 @@ def test_gif_frames_rate_and_atomic_write(tmp_path, short_run):
     out = animation.animate(short_run, tmp_path / "a" / "anim.gif", fps=6, duration=1.5, dpi=40, mp4=False)
     assert out == [tmp_path / "a" / "anim.gif"]
     assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["anim.gif"]   # no temp file left
-    im = Image.open(out[0])
-    assert im.size == (240, 272)
-    durations = []
-    for k in range(im.n_frames):
-        im.seek(k)
-        durations.append(im.info["duration"])
-    assert im.n_frames == 9                                   # the 1 s hold merges into the last frame
+    with Image.open(out[0]) as im:
+        assert im.size == (240, 272)
+        durations = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            durations.append(im.info["duration"])
+        assert im.n_frames == 9                                   # the 1 s hold merges into the last frame
     assert sum(durations) == pytest.approx(1000 * (1.5 + animation.HOLD), abs=10)
     assert max(durations[:-1]) - min(durations[:-1]) <= 10   # even rate (GIF counts 1/100 s)
 
@@ -122,7 +122,8 @@ def test_cli_animate(tmp_path, capsys, monkeypatch):
     assert code == 1                                          # t = 5 is a timeout
     assert (tmp_path / "animation.gif").exists()
     assert "animation.gif" in capsys.readouterr().out
-    assert Image.open(tmp_path / "animation.gif").n_frames == 4
+    with Image.open(tmp_path / "animation.gif") as im:
+        assert im.n_frames == 4
 
 
 @pytest.mark.parametrize("argv, field", [

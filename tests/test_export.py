@@ -126,7 +126,8 @@ def test_trajectory_shape_and_values(tmp_path, short_run):
         p = 1 + sum(s <= times[k] for s in res.switch_times)
         np.testing.assert_allclose(vel[k], ModeDynamics(model, p).fun(times[k], pos[k]), rtol=1e-12)
     # the CSV holds the same numbers
-    rows = list(csv.reader(cpath.open()))
+    with cpath.open() as fh:
+        rows = list(csv.reader(fh))
     assert rows[0] == (["time_from_start"] + [f"joint_{i}_position" for i in range(1, 7)]
                        + [f"joint_{i}_velocity" for i in range(1, 7)])
     table = np.array(rows[1:], float)

@@ -190,11 +190,9 @@ def _freeze_background(fig, axes, moving) -> None:
     for a in moving:
         a.set_visible(True)
     keep = set(map(id, moving))
-    for a in fig.texts:
+    for a in fig.texts:   # the suptitle is one of them
         if id(a) not in keep:
             a.set_visible(False)
-    if fig._suptitle is not None:
-        fig._suptitle.set_visible(False)
     for ax in axes:
         ax.set_axis_off()
         ax.patch.set_visible(False)
@@ -352,17 +350,19 @@ def animate(result, path, *, fps: float = FPS, duration: float = DURATION, dpi: 
         targets.append((path.with_suffix(".mp4"), FFMpegWriter(fps=fps, bitrate=-1)))
     hold = int(round(HOLD * fps))
     with ExitStack() as stack:
+        # entered first, so closed last: the bar stays while the writers finish their files
+        bar = stack.enter_context(progress_bar(n_frames + hold, "animating", unit="frame",
+                                               enable=None if progress else False))
         writers = []
         for out, writer in targets:
             tmp = stack.enter_context(atomic_path(out))
             stack.enter_context(writer.saving(movie.fig, str(tmp), dpi))
             writers.append(writer)
         movie.freeze()   # after the writers' setup: the figure's size is final
-        bar = stack.enter_context(progress_bar(n_frames + hold, "animating", unit="frame",
-                                               enable=None if progress else False))
         for k in list(range(n_frames)) + [n_frames - 1] * hold:
             movie.draw(k)
             for writer in writers:
                 writer.grab_frame()
             bar.update()
+        bar.set_description("animating (writing the files)")
     return [out for out, _ in targets]
