@@ -78,6 +78,31 @@ def test_urdf_forward_kinematics_matches_ours(tmp_path, which):
         np.testing.assert_allclose(theirs[:, 2], 0.0, rtol=0, atol=1e-12)
 
 
+def test_urdf_in_bullet_when_installed(tmp_path):
+    """A second loader (Bullet, not in the test extra: its wheel is ~100 MB) where it is there."""
+    p = pytest.importorskip("pybullet")
+    sc = armnav.paper_example()
+    path = export.write_urdf(sc, tmp_path / "arm.urdf")
+    cid = p.connect(p.DIRECT)
+    try:
+        rid = p.loadURDF(str(path), useFixedBase=True, physicsClientId=cid)
+        names = [p.getJointInfo(rid, j, physicsClientId=cid)[1].decode()
+                 for j in range(p.getNumJoints(rid, physicsClientId=cid))]
+        revolute = [names.index(j) for j in export.joint_names(6)]
+        rng = np.random.default_rng(3)
+        for _ in range(10):
+            q = np.array([rng.uniform(lo, hi) for lo, hi in export.joint_limits(sc.arm)])
+            for j, v in zip(revolute, q):
+                p.resetJointState(rid, j, v, physicsClientId=cid)
+            ours = joint_positions(np.array(sc.arm.base), np.array(sc.arm.lengths), q)
+            frames = revolute + [names.index("end_effector_joint")]
+            theirs = np.array([p.getLinkState(rid, j, computeForwardKinematics=True, physicsClientId=cid)[4]
+                               for j in frames])
+            np.testing.assert_allclose(theirs[:, :2], ours, rtol=0, atol=1e-5)   # Bullet keeps floats
+    finally:
+        p.disconnect(cid)
+
+
 def test_urdf_joint_limits_read_back(tmp_path):
     sc = armnav.paper_example()
     robot = _load(tmp_path, sc)

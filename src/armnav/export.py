@@ -127,7 +127,10 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
                 '    <axis xyz="0 0 1"/>',
                 f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" velocity="{_f(v)}"/>',
                 "  </joint>"]
-    out += ['  <link name="end_effector"/>',
+    out += ['  <link name="end_effector">',
+            '    <inertial><mass value="0.001"/>'
+            '<inertia ixx="1e-09" ixy="0" ixz="0" iyy="1e-09" iyz="0" izz="1e-09"/></inertial>',
+            "  </link>",
             '  <joint name="end_effector_joint" type="fixed">',
             f'    <parent link="link_{n}"/><child link="end_effector"/>',
             f'    <origin xyz="{_f(lengths[-1])} 0 0" rpy="0 0 0"/>',
