@@ -123,7 +123,7 @@ def cmd_run(args) -> int:
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
     if args.trajectory is not None:
-        paths = result.write_trajectory(args.trajectory, args.rate)
+        paths = result.write_trajectory(args.trajectory, args.rate, progress=not args.no_progress)
         print(f"wrote {' and '.join(map(str, paths))}")
     return EXIT_REACHED if result.status == "reached" else EXIT_NOT_REACHED
 

@@ -169,13 +169,15 @@ def _mode_at(switch_times, t: float) -> int:
     return 1 + bisect.bisect_right(switch_times, t)
 
 
-def sample(result, rate: float = DEFAULT_RATE):
+def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
     """Times k / rate over the run, and the positions and velocities there: (m,), (m, n), (m, n).
 
     Positions come from the dense output; velocities are the active mode's right-hand side.
+    ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
     """
     from .dynamics import ModeDynamics
     from .model import Model
+    from .progress import progress_bar
     rate = check_rate(rate)
     t_end = float(result.t[-1])
     m = int(math.floor(t_end * rate * (1 + 1e-12))) + 1
@@ -186,11 +188,14 @@ def sample(result, rate: float = DEFAULT_RATE):
     switches = sorted(result.switch_times)
     dyn = {}
     velocities = np.empty_like(positions)
-    for k, (t, phi) in enumerate(zip(times, positions)):
-        p = _mode_at(switches, float(t))
-        if p not in dyn:
-            dyn[p] = ModeDynamics(model, p)
-        velocities[k] = dyn[p].fun(float(t), phi)
+    with progress_bar(len(times), "trajectory", unit="point", enable=None if progress else False) as bar:
+        for k, (t, phi) in enumerate(zip(times, positions)):
+            p = _mode_at(switches, float(t))
+            if p not in dyn:
+                dyn[p] = ModeDynamics(model, p)
+            velocities[k] = dyn[p].fun(float(t), phi)
+            if k % 1000 == 999:
+                bar.update(1000)
     return times, positions, velocities
 
 
@@ -228,10 +233,10 @@ def trajectory_csv(result, rate: float = DEFAULT_RATE) -> str:
     return _csv(joint_names(result.n_links), *sample(result, rate))
 
 
-def write_trajectory(result, path, rate: float = DEFAULT_RATE) -> tuple[Path, Path]:
+def write_trajectory(result, path, rate: float = DEFAULT_RATE, *, progress: bool = False) -> tuple[Path, Path]:
     """``path`` (.json, JointTrajectory-shaped) and the same as CSV beside it; both atomic."""
     path = check_trajectory_path(path)
-    samples = sample(result, rate)
+    samples = sample(result, rate, progress=progress)
     names = joint_names(result.n_links)
     csv_path = path.with_suffix(".csv")
     write_text(path, json.dumps(_message(names, *samples), separators=(",", ":")) + "\n")

@@ -143,10 +143,11 @@ class Result:
     def write_summary(self, path) -> None:
         write_text(path, json.dumps(self.summary(), indent=2) + "\n")
 
-    def write_trajectory(self, path, rate: float | None = None):
+    def write_trajectory(self, path, rate: float | None = None, *, progress: bool = False):
         """``path`` (.json, shaped like ROS's JointTrajectory) and the same as CSV beside it."""
         from . import export
-        return export.write_trajectory(self, path, export.DEFAULT_RATE if rate is None else rate)
+        return export.write_trajectory(self, path, export.DEFAULT_RATE if rate is None else rate,
+                                       progress=progress)
 
     def animate(self, path, *, fps: float | None = None, duration: float | None = None, **kw):
         """A GIF of the run (and an MP4 beside it when ffmpeg is available); see armnav.animation."""
