@@ -1,6 +1,5 @@
 """The animation: the time warp, frames from dense output, GIF/MP4 files, the CLI path."""
 
-import math
 from pathlib import Path
 
 import numpy as np

@@ -32,11 +32,8 @@ def enabled(stream=None) -> bool:
             return False
     except (AttributeError, ValueError):   # no isatty, or a closed stream
         return False
-    try:
-        import tqdm  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    from importlib.util import find_spec
+    return find_spec("tqdm") is not None
 
 
 class _NullBar:
