@@ -54,7 +54,8 @@ def _check_t_eval(t_eval, t_final):
 
 
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
-             atol: float | None = None, dt: float | None = None, t_final: float | None = None) -> Result:
+             atol: float | None = None, dt: float | None = None, t_final: float | None = None,
+             progress=False) -> Result:
     """Run a scenario and return a :class:`~armnav.result.Result`.
 
     Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
@@ -62,6 +63,10 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     which ends early, holds only those up to where it ended. Invalid options raise
     :class:`~armnav.errors.ScenarioError` before any work; RK4 stepping out of the domain D
     raises :class:`~armnav.errors.DomainError`. The outcome itself is ``result.status``.
+
+    ``progress=True`` shows a bar over simulated time on a terminal (see
+    :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
+    with the simulated time reached so far, often (it should be cheap).
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
@@ -72,6 +77,12 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     t_eval = _check_t_eval(t_eval, t_final)
     integrate = get_integrator(method)
     model = Model.from_scenario(scenario)
+    if callable(progress):
+        return _run(scenario, model, integrate, method, opts, t_eval, progress)
+    if progress:
+        from .progress import time_progress
+        with time_progress(t_final) as report:
+            return _run(scenario, model, integrate, method, opts, t_eval, report)
     return _run(scenario, model, integrate, method, opts, t_eval)
 
 
@@ -80,7 +91,18 @@ def _stall_speed(scenario, model):
     return 1e-6 * float(np.sum(model.lengths)) if v is None else v
 
 
-def _run(scenario, model, integrate, method, opts, t_eval):
+def _reporting(dyn, report):
+    """Let ``dyn.fun`` report the largest t it is called with (integrators expose no steps)."""
+    fun = dyn.fun
+
+    def fun_reporting(t, phi):
+        report(t)
+        return fun(t, phi)
+    dyn.fun = fun_reporting
+    return dyn
+
+
+def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     h = model.h
     t_final = scenario.simulation.t_final
     x0 = ModeDynamics(model, 1).end_effector(model.phi0)
@@ -102,18 +124,22 @@ def _run(scenario, model, integrate, method, opts, t_eval):
     def model_x(phi):
         return ModeDynamics(model, 1).end_effector(phi)
 
-    def run_mode(p, t, phi, t_end):
+    def run_mode(p, t, phi, t_end, watch_stall=True):
         dyn = ModeDynamics(model, p)
+        if report is not None:
+            _reporting(dyn, report)
 
         def goal_gap(y):
             x = dyn.end_effector(y)
             return rule.gap(p, x) if p <= h else target_gap(model, x)
 
-        # negative only when the arm is short of its goal and has all but stopped
-        names = ["stall", "domain"]
-        events = [Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
-                        terminal=stop_on_stall),
-                  Event(lambda t_, y: dyn.domain_margin(y))]  # joint limits and obstacles
+        names = ["domain"]
+        events = [Event(lambda t_, y: dyn.domain_margin(y))]  # joint limits and obstacles
+        if watch_stall:
+            # negative only when the arm is short of its goal and has all but stopped
+            names.insert(0, "stall")
+            events.insert(0, Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
+                                   terminal=stop_on_stall))
         if p <= h:
             names.append("switch")
             events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y))))
@@ -121,8 +147,11 @@ def _run(scenario, model, integrate, method, opts, t_eval):
             names.append("target")
             events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False))
         seg = integrate(dyn, t, phi, t_end, events, opts)
+        if report is not None:
+            report(float(seg.t[-1]))
         log.add(p, seg, t)
-        log.stall_entries += seg.event_times[0]
+        if watch_stall:
+            log.stall_entries += seg.event_times[0]
         if "target" in names:
             log.entries += seg.event_times[names.index("target")]
         reason = None if seg.stopped_by is None else names[seg.stopped_by]
@@ -142,7 +171,7 @@ def _run(scenario, model, integrate, method, opts, t_eval):
         t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
         if reason == "stall":
             # stop early only once the arm has stayed stopped, short of its goal, a while
-            seg, reason, dyn, goal_gap = run_mode(p, t, phi, min(t_final, t + confirm))
+            seg, reason, dyn, goal_gap = run_mode(p, t, phi, min(t_final, t + confirm), watch_stall=False)
             t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
             if reason is None and stalled(dyn, goal_gap, phi):
                 break
