@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import joint_positions, levers
+from .kinematics import end_effector, joint_positions, levers
 
 
 def margins(phi: np.ndarray, theta: float, joint_max: np.ndarray) -> np.ndarray:
@@ -66,6 +66,21 @@ def lyapunov(model, p: int, phi: np.ndarray) -> float:
     a = 0.5 * float(np.sum((x - model.centers[p - 1]) ** 2))
     big_t = float(np.sum(model.tau / margins(phi, model.theta, model.joint_max)))
     return c * (model.xi + model.eta[p - 1] * a + big_t)
+
+
+def lyapunov_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """L_p(phi) of eq. (8) for many samples at once: modes (k,) in 1..h+1, phi (k, n) -> (k,)."""
+    phi = np.asarray(phi, float).reshape(len(modes), -1)
+    x = end_effector(model.base, model.lengths, phi)
+    idx = np.asarray(modes, int) - 1
+    c = 0.5 * np.sum((x - model.target) ** 2, axis=1)
+    a = 0.5 * np.sum((x - model.centers[idx]) ** 2, axis=1)
+    s = np.empty((phi.shape[0], phi.shape[1] + 1))
+    s[:, 0] = phi[:, 0] - model.theta
+    s[:, 1] = np.pi - model.theta - np.abs(phi[:, 0])
+    s[:, 2:] = model.joint_max - np.abs(phi[:, 1:])
+    big_t = np.sum(model.tau / s, axis=1)
+    return c * (model.xi + model.eta[idx] * a + big_t)
 
 
 def _parts(model, p: int, phi: np.ndarray):

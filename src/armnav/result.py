@@ -17,7 +17,7 @@ import numpy as np
 
 from .files import write_text
 from .kinematics import joint_positions
-from .lyapunov import lyapunov
+from .lyapunov import lyapunov_many
 from .switching import target_gap
 
 STATUSES = ("reached", "stalled", "timeout", "failed")
@@ -191,7 +191,7 @@ def _samples(pieces, t_eval):
 
 
 def _lyapunov_values(model, phi, mode):
-    return np.array([lyapunov(model, int(p), y) for p, y in zip(mode, phi)])
+    return lyapunov_many(model, mode, phi)
 
 
 def _lyapunov_check(lyap, mode, rtol):

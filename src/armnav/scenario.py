@@ -18,7 +18,7 @@ from .errors import OrderingWarning, ScenarioError
 from .kinematics import reach
 
 SWITCHING_RULES = ("reach", "paper")
-METHODS = ("auto", "scipy", "rk4")
+METHODS = ("auto", "compiled", "scipy", "rk4")
 
 
 # -- field checks ---------------------------------------------------------------------------
@@ -162,7 +162,8 @@ class Control:
 
 @dataclass(frozen=True)
 class Simulation:
-    """How to integrate: ``auto`` (adaptive, stiff-capable), ``scipy`` or the paper's ``rk4``.
+    """How to integrate: ``auto`` (``compiled`` if it supports the scenario, else ``scipy``), the
+    compiled Rodas4 path ``compiled``, SciPy's LSODA ``scipy`` (the reference) or the paper's ``rk4``.
 
     ``stall_speed`` is the end-effector speed (length units per unit time) under which an
     unfinished run counts as stopped; by default 1e-6 times the arm's total length.

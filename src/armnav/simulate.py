@@ -15,11 +15,11 @@ import numpy as np
 
 from .dynamics import ModeDynamics
 from .errors import ScenarioError
-from .integrators import Event, get_integrator
+from .integrators import Event, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
 from .scenario import METHODS, Scenario
-from .switching import RULES, target_gap
+from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
 
@@ -70,6 +70,7 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     method, opts = _options(scenario, method, rtol, atol, dt)
     t_final = scenario.simulation.t_final
     t_eval = _check_t_eval(t_eval, t_final)
+    method = resolve_method(scenario, method)
     integrate = get_integrator(method)
     model = Model.from_scenario(scenario)
     return _run(scenario, model, integrate, method, opts, t_eval)
@@ -112,14 +113,15 @@ def _run(scenario, model, integrate, method, opts, t_eval):
         # negative only when the arm is short of its goal and has all but stopped
         names = ["stall", "domain"]
         events = [Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
-                        terminal=stop_on_stall),
-                  Event(lambda t_, y: float(np.min(dyn.margins(y))))]
+                        terminal=stop_on_stall, spec=("stall", v_stall)),
+                  Event(lambda t_, y: float(np.min(dyn.margins(y))), spec=("domain",))]
         if p <= h:
             names.append("switch")
-            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y))))
+            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y)), spec=("gap",) + rule.disk(p)))
         else:
             names.append("target")
-            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False))
+            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False,
+                                spec=("gap",) + target_disk(model)))
         seg = integrate(dyn, t, phi, t_end, events, opts)
         log.add(p, seg, t)
         log.stall_entries += seg.event_times[0]

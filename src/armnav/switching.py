@@ -27,6 +27,11 @@ class ReachRule:
     def describe(self, p: int) -> str:
         return f"entering landmark {p}"
 
+    def disk(self, p: int) -> tuple[float, float, float, float]:
+        """(cx, cy, r, sign) with gap = sign * (|X - c| - r)."""
+        c = self.model.centers[p - 1]
+        return float(c[0]), float(c[1]), float(self.model.radii[p - 1]), 1.0
+
 
 class PaperRule:
     name = "paper"
@@ -42,6 +47,10 @@ class PaperRule:
     def describe(self, p: int) -> str:
         return f"|X - X_0| reaching delta_{p} = {self.deltas[p - 1]:.6g}"
 
+    def disk(self, p: int) -> tuple[float, float, float, float]:
+        """(cx, cy, r, sign) with gap = sign * (|X - c| - r)."""
+        return float(self.x0[0]), float(self.x0[1]), float(self.deltas[p - 1]), -1.0
+
 
 RULES = {"reach": ReachRule, "paper": PaperRule}
 
@@ -50,3 +59,9 @@ def target_gap(model, x: np.ndarray) -> float:
     """Distance from X to the target disk (negative inside)."""
     c = model.target
     return float(np.hypot(x[0] - c[0], x[1] - c[1])) - float(model.radii[-1])
+
+
+def target_disk(model) -> tuple[float, float, float, float]:
+    """:func:`target_gap` as (cx, cy, r, sign) with gap = sign * (|X - c| - r)."""
+    c = model.target
+    return float(c[0]), float(c[1]), float(model.radii[-1]), 1.0

@@ -10,11 +10,17 @@ import numpy as np
 
 @dataclass
 class Event:
-    """A scalar function g(t, y); an event is a zero crossing in ``direction`` (-1: + to -)."""
+    """A scalar function g(t, y); an event is a zero crossing in ``direction`` (-1: + to -).
+
+    ``spec`` optionally says what ``fun`` computes, for integrators that evaluate events in
+    compiled code instead of calling ``fun``: ``("stall", v_stall)``, ``("domain",)`` or
+    ``("gap", cx, cy, r, sign)`` for sign * (|X - c| - r).
+    """
 
     fun: Callable[[float, np.ndarray], float]
     terminal: bool = True
     direction: int = -1
+    spec: tuple | None = None
 
 
 @dataclass

@@ -1,0 +1,673 @@
+"""Compiled (numba) kernel of the ``compiled`` integrator: Rodas4 for one mode, with events.
+
+Rodas4 (Hairer & Wanner, *Solving ODEs II*, Sec. IV.7, code RODAS, method 1) is a
+6-stage, L-stable Rosenbrock method of order 4 with an embedded order-3 error estimate and
+a built-in third-order dense output. It needs the exact Jacobian of the right-hand side,
+which here is ``-diag(g) H`` with H the Hessian of L_p (``lyapunov.lyapunov_hessian``):
+
+    H = Jac Hx Jac^T + rj t^T + t rj^T - W + diag(C dt),    W_ij = w_{max(i,j)}
+
+Each step solves 6 systems with ``M = I/(h gamma) + diag(g) H``. Small arms use a dense LU
+(O(n^3), n <= DENSE_MAX). Long arms use the structure: W = U1 diag(w_m - w_{m+1}) U1^T with
+U1 the upper all-ones matrix, so (D - W) becomes tridiagonal in prefix sums z = U1^T x, and
+the rank-4 rest is added by Sherman-Morrison-Woodbury: O(n) per step.
+
+Nothing here allocates inside the step loop, except to grow the output arrays (doubling).
+All functions are pure numba; the Python adapter is ``integrators/compiled.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+DENSE_MAX = 16
+
+# Rodas4 coefficients (RODAS method 1, as tabulated in Hairer & Wanner's code)
+GAMMA = 0.25
+A21 = 1.544
+A31, A32 = 0.9466785280815826, 0.2557011698983284
+A41, A42, A43 = 3.314825187068521, 2.896124015972201, 0.9986419139977817
+A51, A52, A53, A54 = 1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950
+C21 = -5.6688
+C31, C32 = -2.430093356833875, -0.2063599157091915
+C41, C42, C43 = -0.1073529058151375, -9.594562251023355, -20.47028614809616
+C51, C52, C53, C54 = 7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160
+C61, C62, C63, C64, C65 = (8.083246795921522, -7.981132988064893, -31.52159432874371,
+                           16.31930543123136, -6.058818238834054)
+H21, H22, H23, H24, H25 = (10.12623508344586, -7.487995877610167, -34.80091861555747,
+                           -7.992771707568823, 1.025137723295662)
+H31, H32, H33, H34, H35 = (-0.6762803392801253, 6.087714651680015, 16.43084320892478,
+                           24.76722511418386, -6.594389125716872)
+
+# prm layout: model scalars of the mode
+XI, THETA, CPX, CPY, ETA, CTX, CTY, BX, BY = range(9)
+# goal layout: the mode's goal disk, gap = sign * (|X - c| - r), and the stall speed
+GCX, GCY, GR, GSIGN, VSTALL = range(5)
+
+STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL = 0, 1, 2
+
+
+@njit(cache=True)
+def _sign(a):
+    return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+
+
+@njit(cache=True)
+def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
+    """Joint positions (eq. 1), barrier sum T = sum tau_k/S_k, dT/dphi_i, d2T/dphi_i^2.
+
+    Returns (T, min_k S_k); when min S_k <= 0 the other outputs are meaningless.
+    """
+    n = phi.shape[0]
+    px[0] = prm[BX]
+    py[0] = prm[BY]
+    head = 0.0
+    for i in range(n):
+        head += phi[i]
+        px[i + 1] = px[i] + lengths[i] * math.cos(head)
+        py[i + 1] = py[i] + lengths[i] * math.sin(head)
+    theta = prm[THETA]
+    a = phi[0]
+    sg = _sign(a)
+    s1 = a - theta
+    s2 = math.pi - theta - abs(a)
+    smin = min(s1, s2)
+    big_t = 0.0
+    if s1 > 0.0 and s2 > 0.0:
+        q1 = tau[0] / s1
+        q2 = tau[1] / s2
+        big_t = q1 + q2
+        tj[0] = -q1 / s1 + q2 / s2 * sg
+        dtj[0] = 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg
+    for i in range(1, n):
+        a = phi[i]
+        sg = _sign(a)
+        s = jm[i - 1] - abs(a)
+        if s < smin:
+            smin = s
+        if s > 0.0:
+            q = tau[i + 1] / s
+            big_t += q
+            tj[i] = q / s * sg
+            dtj[i] = 2.0 * q / (s * s) * sg * sg
+    return big_t, smin
+
+
+@njit(cache=True)
+def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
+    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
+    n = phi.shape[0]
+    big_t, smin = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
+    if not smin > 0.0:
+        return smin, 0.0
+    xx, xy = px[n], py[n]
+    rx, ry = xx - prm[CTX], xy - prm[CTY]
+    qx, qy = xx - prm[CPX], xy - prm[CPY]
+    c = 0.5 * (rx * rx + ry * ry)
+    eta = prm[ETA]
+    br = prm[XI] + eta * 0.5 * (qx * qx + qy * qy) + big_t
+    gx = rx * br + c * eta * qx
+    gy = ry * br + c * eta * qy
+    vx = 0.0
+    vy = 0.0
+    for i in range(n):
+        jx = -(xy - py[i])
+        jy = xx - px[i]
+        v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
+        out[i] = v
+        vx += v * jx
+        vy += v * jy
+    return smin, math.sqrt(vx * vx + vy * vy)
+
+
+@njit(cache=True)
+def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, hx):
+    """The pieces of the Hessian H of L_p (see the module docstring). hx = (Hxx, Hxy, Hyy)."""
+    n = phi.shape[0]
+    big_t, _ = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
+    xx, xy = px[n], py[n]
+    rx, ry = xx - prm[CTX], xy - prm[CTY]
+    qx, qy = xx - prm[CPX], xy - prm[CPY]
+    c = 0.5 * (rx * rx + ry * ry)
+    eta = prm[ETA]
+    br = prm[XI] + eta * 0.5 * (qx * qx + qy * qy) + big_t
+    gx = rx * br + c * eta * qx
+    gy = ry * br + c * eta * qy
+    hx[0] = br + 2.0 * eta * rx * qx + c * eta
+    hx[1] = eta * (rx * qy + qx * ry)
+    hx[2] = br + 2.0 * eta * ry * qy + c * eta
+    for i in range(n):
+        jx[i] = -(xy - py[i])
+        jy[i] = xx - px[i]
+        rj[i] = jx[i] * rx + jy[i] * ry
+        w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
+        cdt[i] = c * dtj[i]
+
+
+@njit(cache=True)
+def hessian(jx, jy, rj, tj, w, cdt, hx, out):
+    """The dense Hessian from its pieces (for the dense path and for tests). O(n^2)."""
+    n = jx.shape[0]
+    for i in range(n):
+        ux = jx[i] * hx[0] + jy[i] * hx[1]
+        uy = jx[i] * hx[1] + jy[i] * hx[2]
+        for j in range(n):
+            out[i, j] = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j] - w[max(i, j)]
+        out[i, i] += cdt[i]
+
+
+# -- linear algebra ---------------------------------------------------------------------------
+
+@njit(cache=True)
+def lu_factor(a, piv):
+    """In-place LU with partial pivoting of a (n, n)."""
+    n = a.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > big:
+                big = abs(a[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                tmp = a[k, j]
+                a[k, j] = a[p, j]
+                a[p, j] = tmp
+        d = a[k, k]
+        if d == 0.0:
+            continue
+        for i in range(k + 1, n):
+            a[i, k] /= d
+            f = a[i, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    a[i, j] -= f * a[k, j]
+
+
+@njit(cache=True)
+def lu_solve(a, piv, b):
+    """Solve in place with the factors of lu_factor."""
+    n = a.shape[0]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s -= a[i, j] * b[j]
+        b[i] = s
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= a[i, j] * b[j]
+        b[i] = s / a[i, i]
+
+
+@njit(cache=True)
+def tri_factor(dl, d, du, du2, ipiv):
+    """LU with partial pivoting of a tridiagonal matrix (LAPACK dgttrf), in place.
+
+    dl (n-1) sub-, d (n) main, du (n-1) super-diagonal; du2 (n-2) and ipiv (n) are outputs.
+    """
+    n = d.shape[0]
+    for i in range(n):
+        ipiv[i] = i
+    for i in range(n - 2):
+        du2[i] = 0.0
+    for i in range(n - 1):
+        if abs(d[i]) >= abs(dl[i]):
+            if d[i] != 0.0:
+                fact = dl[i] / d[i]
+                dl[i] = fact
+                d[i + 1] -= fact * du[i]
+        else:
+            fact = d[i] / dl[i]
+            d[i] = dl[i]
+            dl[i] = fact
+            temp = du[i]
+            du[i] = d[i + 1]
+            d[i + 1] = temp - fact * d[i + 1]
+            if i < n - 2:
+                du2[i] = du[i + 1]
+                du[i + 1] = -fact * du[i + 1]
+            ipiv[i] = i + 1
+
+
+@njit(cache=True)
+def tri_solve(dl, d, du, du2, ipiv, b):
+    """Solve in place with the factors of tri_factor (LAPACK dgtts2)."""
+    n = d.shape[0]
+    for i in range(n - 1):
+        if ipiv[i] == i:
+            b[i + 1] -= dl[i] * b[i]
+        else:
+            temp = b[i]
+            b[i] = b[i + 1]
+            b[i + 1] = temp - dl[i] * b[i]
+    b[n - 1] /= d[n - 1]
+    if n > 1:
+        b[n - 2] = (b[n - 2] - du[n - 2] * b[n - 1]) / d[n - 2]
+    for i in range(n - 3, -1, -1):
+        b[i] = (b[i] - du[i] * b[i + 1] - du2[i] * b[i + 2]) / d[i]
+
+
+@njit(cache=True)
+def _k_solve(dl, d, du, du2, ipiv, b, out):
+    """Solve (D - W) x = b through the tridiagonal system for z = U1^T x (prefix sums)."""
+    n = b.shape[0]
+    for i in range(n - 1):
+        out[i] = b[i] - b[i + 1]
+    out[n - 1] = b[n - 1]
+    tri_solve(dl, d, du, du2, ipiv, out)
+    for i in range(n - 1, 0, -1):
+        out[i] -= out[i - 1]
+
+
+@njit(cache=True)
+def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
+            dl, d, du, du2, ipiv, u, z, cap, cpiv):
+    """Factor M = I/(h gamma) + diag(g) H for the step size h (hg = h * gamma)."""
+    n = gain.shape[0]
+    if not structured:
+        hessian(jx, jy, rj, tj, w, cdt, hx, mat)
+        for i in range(n):
+            for j in range(n):
+                mat[i, j] *= gain[i]
+            mat[i, i] += 1.0 / hg
+        lu_factor(mat, piv)
+        return
+    # K = D - W with D_i = 1/(g_i h gamma) + C dt_i, tridiagonal in z = U1^T x
+    for i in range(n):
+        dd = 1.0 / (gain[i] * hg) + cdt[i]
+        wnext = w[i + 1] if i + 1 < n else 0.0
+        d[i] = dd - (w[i] - wnext)
+        if i > 0:
+            d[i - 1] += dd
+            dl[i - 1] = -dd
+            du[i - 1] = -dd
+    tri_factor(dl, d, du, du2, ipiv)
+    # rank-4 rest U V^T: U = [Jac Hx, rj, t], V = [Jac, t, rj]
+    for i in range(n):
+        u[0, i] = jx[i] * hx[0] + jy[i] * hx[1]
+        u[1, i] = jx[i] * hx[1] + jy[i] * hx[2]
+        u[2, i] = rj[i]
+        u[3, i] = tj[i]
+    for k in range(4):
+        _k_solve(dl, d, du, du2, ipiv, u[k], z[k])
+    for a in range(4):
+        for b in range(4):
+            s = 0.0
+            for i in range(n):
+                s += _vcol(a, i, jx, jy, rj, tj) * z[b, i]
+            cap[a, b] = s + (1.0 if a == b else 0.0)
+    lu_factor(cap, cpiv)
+
+
+@njit(cache=True)
+def _vcol(a, i, jx, jy, rj, tj):
+    if a == 0:
+        return jx[i]
+    if a == 1:
+        return jy[i]
+    if a == 2:
+        return tj[i]
+    return rj[i]
+
+
+@njit(cache=True)
+def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv,
+          b, out, tmp, y4):
+    """out = M^{-1} b with the factors of prepare."""
+    n = b.shape[0]
+    if not structured:
+        for i in range(n):
+            out[i] = b[i]
+        lu_solve(mat, piv, out)
+        return
+    # M = diag(g) (K + U V^T): solve (K + U V^T) x = b / g
+    for i in range(n):
+        tmp[i] = b[i] / gain[i]
+    _k_solve(dl, d, du, du2, ipiv, tmp, out)
+    for a in range(4):
+        s = 0.0
+        for i in range(n):
+            s += _vcol(a, i, jx, jy, rj, tj) * out[i]
+        y4[a] = s
+    lu_solve(cap, cpiv, y4)
+    for i in range(n):
+        out[i] -= z[0, i] * y4[0] + z[1, i] * y4[1] + z[2, i] * y4[2] + z[3, i] * y4[3]
+
+
+# -- events -----------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g):
+    """g = (stall, domain, goal gap) at phi; fills fout with the RHS. Returns min S_k."""
+    n = phi.shape[0]
+    smin, speed = rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
+    ex = px[n] - goal[GCX]
+    ey = py[n] - goal[GCY]
+    gap = goal[GSIGN] * (math.sqrt(ex * ex + ey * ey) - goal[GR])
+    g[0] = max(speed - goal[VSTALL], -gap)
+    g[1] = smin
+    g[2] = gap
+    return smin
+
+
+@njit(cache=True)
+def _dense_at(theta, y0, coef, j, out):
+    """Rodas dense output y0 + theta A1 + theta^2 A2 + theta^3 A3 of interval j."""
+    n = y0.shape[0]
+    for i in range(n):
+        out[i] = y0[i] + theta * (coef[j, 0, i] + theta * (coef[j, 1, i] + theta * coef[j, 2, i]))
+
+
+# -- the integrator ---------------------------------------------------------------------------
+
+@njit(cache=True)
+def _grow(ts, ys, hs, coef):
+    m = ts.shape[0] * 2
+    ts2 = np.empty(m)
+    ys2 = np.empty((m, ys.shape[1]))
+    hs2 = np.empty(m)
+    coef2 = np.empty((m, 3, ys.shape[1]))
+    k = ts.shape[0]
+    ts2[:k] = ts
+    ys2[:k] = ys
+    hs2[:k] = hs
+    coef2[:k] = coef
+    return ts2, ys2, hs2, coef2
+
+
+@njit(cache=True)
+def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end, rtol, atol,
+             structured, max_steps, h0):
+    """Integrate one mode from (t0, y0) until t_end or the first terminal event.
+
+    active/terminal (3,) bool: which of the events (stall, domain, goal) are watched, and
+    which of them end the run. All events fire on a downward zero crossing, located by
+    Illinois iterations on the dense output.
+
+    Returns (ts (k,), ys (k, n), hs (k-1,), coef (k-1, 3, n), ev_t, ev_i, stopped_by,
+    nfev, njev, status, h_last): interval j's dense output is
+    ys[j] + s A1 + s^2 A2 + s^3 A3 with s = (t - ts[j]) / hs[j].
+    """
+    n = y0.shape[0]
+    cap0 = 64
+    ts = np.empty(cap0)
+    ys = np.empty((cap0, n))
+    hs = np.empty(cap0)
+    coef = np.empty((cap0, 3, n))
+    ev_t = np.empty(16)
+    ev_i = np.empty(16, np.int64)
+    n_ev = 0
+    # workspace
+    px = np.empty(n + 1)
+    py = np.empty(n + 1)
+    tj = np.zeros(n)
+    dtj = np.zeros(n)
+    jx = np.empty(n)
+    jy = np.empty(n)
+    rj = np.empty(n)
+    tjac = np.zeros(n)
+    dtjac = np.zeros(n)
+    w = np.empty(n)
+    cdt = np.empty(n)
+    hx = np.empty(3)
+    nd = n if not structured else 1
+    mat = np.empty((nd, nd))
+    piv = np.empty(nd, np.int64)
+    dl = np.empty(max(n - 1, 1))
+    d = np.empty(n)
+    du = np.empty(max(n - 1, 1))
+    du2 = np.empty(max(n - 2, 1))
+    ipiv = np.empty(n, np.int64)
+    u = np.empty((4, n))
+    z = np.empty((4, n))
+    capm = np.empty((4, 4))
+    cpiv = np.empty(4, np.int64)
+    tmp = np.empty(n)
+    y4 = np.empty(4)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    k5 = np.empty(n)
+    k6 = np.empty(n)
+    stage = np.empty(n)
+    fs = np.empty(n)
+    rb = np.empty(n)
+    y1 = np.empty(n)
+    f0 = np.empty(n)
+    f1 = np.empty(n)
+    yt = np.empty(n)
+    g0 = np.empty(3)
+    g1 = np.empty(3)
+    gt = np.empty(3)
+    ftmp = np.empty(n)
+
+    t = t0
+    y = y0.copy()
+    nfev = 1
+    njev = 0
+    _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0)
+    ts[0] = t
+    ys[0, :] = y
+    k = 1
+    stopped = -1
+    status = STATUS_OK
+    # initial step (Hairer & Wanner's simple estimate), unless the caller knows better
+    h = h0
+    if not h > 0.0:
+        d0 = 0.0
+        d1 = 0.0
+        for i in range(n):
+            sc = atol + rtol * abs(y[i])
+            d0 += (y[i] / sc) ** 2
+            d1 += (f0[i] / sc) ** 2
+        d0 = math.sqrt(d0 / n)
+        d1 = math.sqrt(d1 / n)
+        h = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        h = min(h, 1e-3 * (t_end - t0) + 1e-12)
+    h = min(h, t_end - t)
+    rejected_last = False
+    steps = 0
+    inv_n = 1.0 / n
+    while t < t_end and stopped < 0:
+        steps += 1
+        if steps > max_steps:
+            status = STATUS_MAX_STEPS
+            break
+        jac_parts(y, prm, lengths, jm, tau, px, py, tjac, dtjac, jx, jy, rj, w, cdt, hx)
+        njev += 1
+        while True:
+            last = False
+            if t + h >= t_end or t + 1.0001 * h >= t_end:
+                h = t_end - t
+                last = True
+            if h <= 1e-14 * max(1.0, abs(t)):
+                status = STATUS_STEP_TOO_SMALL
+                break
+            prepare(structured, h * GAMMA, gain, jx, jy, rj, tjac, w, cdt, hx, mat, piv,
+                    dl, d, du, du2, ipiv, u, z, capm, cpiv)
+            ok = True
+            ih = 1.0 / h
+            # stage 1
+            solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm, cpiv,
+                  f0, k1, tmp, y4)
+            # stage 2
+            for i in range(n):
+                stage[i] = y[i] + A21 * k1[i]
+            sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+            nfev += 1
+            if not sm > 0.0:
+                ok = False
+            if ok:
+                for i in range(n):
+                    rb[i] = fs[i] + C21 * ih * k1[i]
+                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                      cpiv, rb, k2, tmp, y4)
+                for i in range(n):
+                    stage[i] = y[i] + A31 * k1[i] + A32 * k2[i]
+                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+                nfev += 1
+                ok = sm > 0.0
+            if ok:
+                for i in range(n):
+                    rb[i] = fs[i] + ih * (C31 * k1[i] + C32 * k2[i])
+                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                      cpiv, rb, k3, tmp, y4)
+                for i in range(n):
+                    stage[i] = y[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i]
+                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+                nfev += 1
+                ok = sm > 0.0
+            if ok:
+                for i in range(n):
+                    rb[i] = fs[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i])
+                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                      cpiv, rb, k4, tmp, y4)
+                for i in range(n):
+                    stage[i] = y[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]
+                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+                nfev += 1
+                ok = sm > 0.0
+            if ok:
+                for i in range(n):
+                    rb[i] = fs[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i])
+                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                      cpiv, rb, k5, tmp, y4)
+                for i in range(n):
+                    stage[i] += k5[i]
+                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+                nfev += 1
+                ok = sm > 0.0
+            err = 0.0
+            if ok:
+                for i in range(n):
+                    rb[i] = fs[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i]
+                                          + C65 * k5[i])
+                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                      cpiv, rb, k6, tmp, y4)
+                for i in range(n):
+                    y1[i] = stage[i] + k6[i]
+                    sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
+                    err += (k6[i] / sc) ** 2
+                err = math.sqrt(err * inv_n)
+                if not (err == err):  # NaN
+                    ok = False
+            if ok and err <= 1.0:
+                sm = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1)
+                nfev += 1
+                ok = sm > 0.0
+            if ok and err <= 1.0:
+                break
+            # rejected: shrink (hard when a stage left the domain D)
+            fac = 0.25 if not ok else max(0.2, 0.9 * err ** -0.25)
+            h *= fac
+            rejected_last = True
+        if status != STATUS_OK:
+            break
+        # accepted step [t, t + h]: dense output coefficients
+        if k + 1 >= ts.shape[0]:
+            ts, ys, hs, coef = _grow(ts, ys, hs, coef)
+        j = k - 1
+        for i in range(n):
+            q1 = H21 * k1[i] + H22 * k2[i] + H23 * k3[i] + H24 * k4[i] + H25 * k5[i]
+            q2 = H31 * k1[i] + H32 * k2[i] + H33 * k3[i] + H34 * k4[i] + H35 * k5[i]
+            coef[j, 0, i] = y1[i] - y[i] + q1
+            coef[j, 1, i] = q2 - q1
+            coef[j, 2, i] = -q2
+        hs[j] = h
+        t_new = t_end if last else t + h
+        # events: downward crossings, located on the dense output
+        first_t = np.inf
+        first_i = -1
+        n_new = 0
+        for e in range(3):
+            if not active[e] or not (g0[e] >= 0.0 and g1[e] <= 0.0):
+                continue
+            lo, glo, hi, ghi = 0.0, g0[e], 1.0, g1[e]
+            if glo == 0.0:
+                hi = 0.0
+            else:
+                side = 0
+                tol = 4.0 * 2.220446049250313e-16 * max(1.0, abs(t_new)) / h
+                for _ in range(100):
+                    if hi - lo <= tol:
+                        break
+                    c = (lo * ghi - hi * glo) / (ghi - glo)
+                    if not (lo < c < hi):
+                        c = 0.5 * (lo + hi)
+                    _dense_at(c, y, coef, j, yt)
+                    _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt)
+                    gc = gt[e]
+                    if gc > 0.0:
+                        lo, glo = c, gc
+                        if side == -1:
+                            ghi *= 0.5
+                        side = -1
+                    elif gc < 0.0:
+                        hi, ghi = c, gc
+                        if side == 1:
+                            glo *= 0.5
+                        side = 1
+                    else:
+                        hi = c
+                        break
+            te = t + hi * h if hi < 1.0 else t_new
+            if n_ev + 3 >= ev_t.shape[0]:
+                ev_t2 = np.empty(2 * ev_t.shape[0])
+                ev_i2 = np.empty(2 * ev_t.shape[0], np.int64)
+                ev_t2[:n_ev] = ev_t[:n_ev]
+                ev_i2[:n_ev] = ev_i[:n_ev]
+                ev_t, ev_i = ev_t2, ev_i2
+            ev_t[n_ev + n_new] = te
+            ev_i[n_ev + n_new] = e
+            n_new += 1
+            if terminal[e] and te < first_t:
+                first_t = te
+                first_i = e
+        # keep the events of this step up to the first terminal one
+        m = 0
+        for q in range(n_new):
+            if ev_t[n_ev + q] <= first_t:
+                ev_t[n_ev + m] = ev_t[n_ev + q]
+                ev_i[n_ev + m] = ev_i[n_ev + q]
+                m += 1
+        n_ev += m
+        if first_i >= 0:
+            stopped = first_i
+            _dense_at((first_t - t) / h, y, coef, j, yt)
+            ts[k] = first_t
+            ys[k, :] = yt
+            k += 1
+            break
+        ts[k] = t_new
+        ys[k, :] = y1
+        k += 1
+        t = t_new
+        for i in range(n):
+            y[i] = y1[i]
+            f0[i] = f1[i]
+        for e in range(3):
+            g0[e] = g1[e]
+        # next step size
+        fac = 0.9 * err ** -0.25 if err > 0.0 else 6.0
+        fac = min(6.0, max(0.2, fac))
+        if rejected_last:
+            fac = min(fac, 1.0)
+        rejected_last = False
+        if not last:
+            h *= fac
+        h = min(h, t_end - t) if t < t_end else h
+    return (ts[:k].copy(), ys[:k].copy(), hs[:k - 1].copy(), coef[:k - 1].copy(), ev_t[:n_ev].copy(),
+            ev_i[:n_ev].copy(), stopped, nfev, njev, status, h)

@@ -1,0 +1,121 @@
+"""The compiled integrator: Rodas4 in numba (``_rodas_kernel``), behind the usual contract.
+
+``integrate(problem, t0, y0, t_end, events, options) -> Segment``, like the SciPy adapter,
+but the right-hand side, its Jacobian and the event functions are computed by the kernel
+from the model's arrays, not by calling ``problem.fun`` and ``Event.fun``: each event must
+carry a ``spec`` saying what it is (``("stall", v_stall)``, ``("domain",)`` or
+``("gap", cx, cy, r, sign)`` for gap = sign * (|X - c| - r)), and the kernel knows the plain
+LbCS dynamics of MATH.md only. :func:`supports` is the one check of that: ``auto`` uses
+this integrator only for scenarios it supports, and the SciPy path otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .base import Segment
+
+# the scenario fields the kernel implements; any other field must be unset (None or empty)
+_KNOWN = {
+    "Scenario": {"arm", "landmarks", "target", "control", "simulation"},
+    "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
+    "Control": {"xi", "gain", "tau", "switching"},
+}
+MAX_STEPS = 1_000_000
+
+
+def supports(scenario) -> str | None:
+    """None if the compiled path implements everything the scenario uses, else why not."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return "numba is not installed"
+    parts = {"Scenario": scenario, "Arm": scenario.arm, "Control": scenario.control}
+    for kind, obj in parts.items():
+        for f in dataclasses.fields(obj):
+            if f.name in _KNOWN[kind]:
+                continue
+            v = getattr(obj, f.name)
+            if v is not None and not (isinstance(v, (tuple, list, dict)) and len(v) == 0):
+                return f"the compiled path does not implement `{kind.lower()}.{f.name}`"
+    return None
+
+
+class RodasDense:
+    """Dense output of a compiled segment: per step, y_j + s A1 + s^2 A2 + s^3 A3."""
+
+    def __init__(self, ts, ys, hs, coef):
+        self.ts, self.ys, self.hs, self.coef = ts, ys, hs, coef
+
+    def __call__(self, t):
+        t_arr = np.atleast_1d(np.asarray(t, float))
+        if self.hs.size == 0:
+            out = np.broadcast_to(self.ys[0], (t_arr.size, self.ys.shape[1])).copy()
+        else:
+            j = np.clip(np.searchsorted(self.ts, t_arr, side="right") - 1, 0, self.hs.size - 1)
+            s = ((t_arr - self.ts[j]) / self.hs[j])[:, None]
+            c = self.coef[j]
+            out = self.ys[j] + s * (c[:, 0] + s * (c[:, 1] + s * c[:, 2]))
+        return out[0] if np.ndim(t) == 0 else out.T
+
+
+def _kernel():
+    from . import _rodas_kernel
+    return _rodas_kernel
+
+
+def mode_params(model, p: int) -> np.ndarray:
+    """The kernel's packed scalars of mode p (see ``_rodas_kernel``'s prm layout)."""
+    cp, ct = model.centers[p - 1], model.target
+    return np.array([model.xi, model.theta, cp[0], cp[1], model.eta[p - 1], ct[0], ct[1],
+                     model.base[0], model.base[1]], float)
+
+
+def _decode(events):
+    """Map the driver's events onto the kernel's (stall, domain, goal) slots."""
+    slot = {"stall": 0, "domain": 1, "gap": 2}
+    where = [-1, -1, -1]
+    active = np.zeros(3, np.bool_)
+    terminal = np.zeros(3, np.bool_)
+    goal = np.zeros(5)
+    for i, ev in enumerate(events):
+        spec = getattr(ev, "spec", None)
+        if spec is None or spec[0] not in slot or ev.direction != -1 or where[slot[spec[0]]] >= 0:
+            raise NotImplementedError(f"the compiled integrator cannot evaluate event {i} (spec {spec!r})")
+        k = slot[spec[0]]
+        where[k] = i
+        active[k] = True
+        terminal[k] = ev.terminal
+        if spec[0] == "stall":
+            goal[4] = spec[1]
+        elif spec[0] == "gap":
+            goal[:4] = spec[1:5]
+    if active[0] and not active[2]:
+        raise NotImplementedError("the compiled stall event needs the mode's goal gap event too")
+    return where, active, terminal, goal
+
+
+def integrate(problem, t0, y0, t_end, events, options) -> Segment:
+    k = _kernel()
+    model = problem.model
+    where, active, terminal, goal = _decode(events)
+    y0 = np.ascontiguousarray(y0, dtype=float)
+    structured = bool(options.get("structured", model.n > k.DENSE_MAX))
+    ts, ys, hs, coef, ev_t, ev_i, stopped, nfev, njev, status, _ = k.run_mode(
+        mode_params(model, problem.p), goal, model.lengths, model.joint_max, model.tau, model.gain,
+        active, terminal, float(t0), y0, float(t_end), float(options["rtol"]), float(options["atol"]),
+        structured, int(options.get("max_steps", MAX_STEPS)), 0.0)
+    event_times = [[] for _ in events]
+    for te, e in zip(ev_t.tolist(), ev_i.tolist()):
+        event_times[where[e]].append(te)
+    message = ""
+    if status == k.STATUS_MAX_STEPS:
+        message = (f"more than {options.get('max_steps', MAX_STEPS)} steps; raise `max_steps` "
+                   f"or loosen `rtol`")
+    elif status == k.STATUS_STEP_TOO_SMALL:
+        message = f"the step size fell below 1e-14 at t = {ts[-1]:.6g}; loosen `rtol` / `atol`"
+    return Segment(t=ts, y=ys, dense=RodasDense(ts, ys, hs, coef), event_times=event_times,
+                   stopped_by=None if stopped < 0 else where[stopped], nfev=int(nfev), njev=int(njev),
+                   success=status == k.STATUS_OK, message=message)
