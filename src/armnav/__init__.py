@@ -2,14 +2,17 @@
 with the switched Lyapunov-based velocity controllers of the LbCS.
 """
 
+from .batch import simulate_many
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model
 from .result import Result
 from .scenario import Arm, Control, Landmark, Scenario, Simulation, from_dict, load_scenario, paper_example
+from .families import long_arm
 from .simulate import simulate
 
 __all__ = [
     "Arm", "Control", "DomainError", "Landmark", "Model", "OrderingWarning", "Result", "Scenario",
-    "ScenarioError", "Simulation", "from_dict", "load_scenario", "paper_example", "simulate",
+    "ScenarioError", "Simulation", "from_dict", "load_scenario", "long_arm", "paper_example", "simulate",
+    "simulate_many",
 ]
 __version__ = "0.1.0"

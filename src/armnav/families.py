@@ -1,0 +1,58 @@
+"""Families of scenarios built from the paper's example, for scaling and batch studies."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from .scenario import Arm, paper_example
+
+
+def long_arm(n: int, **simulation):
+    """The paper's example with n links of 25.2/n each (same landmarks, target, parameters).
+
+    Initial angles pi/2, -5pi/6, then alternating +7pi/9, -7pi/9. n = 6 is the paper's arm.
+    Keyword arguments override fields of :class:`~armnav.scenario.Simulation`.
+    """
+    if not (isinstance(n, int) and n >= 2):
+        raise ValueError(f"`n` must be an integer >= 2, got {n!r}")
+    base = paper_example(**simulation)
+    angles = [math.pi / 2, -5 * math.pi / 6] + [(7 if i % 2 == 0 else -7) * math.pi / 9 for i in range(n - 2)]
+    arm = Arm(base=base.arm.base, lengths=(25.2 / n,) * n, initial_angles=tuple(angles),
+              link1_limit=base.arm.link1_limit, joint_max=base.arm.joint_max)
+    return base.replace(arm=arm)
+
+
+def random_initial_angles(rng: np.random.Generator, scenario, margin: float = 0.1) -> tuple[float, ...]:
+    """Angles drawn uniformly inside the domain D of the scenario's arm, ``margin`` from its edges."""
+    arm = scenario.arm
+    theta = arm.link1_limit
+    jm = np.broadcast_to(np.asarray(arm.joint_max, float), (arm.n - 1,))
+    phi1 = rng.uniform(theta + margin, math.pi - theta - margin)
+    rest = rng.uniform(-1.0, 1.0, arm.n - 1) * (jm - margin)
+    return (float(phi1),) + tuple(float(v) for v in rest)
+
+
+def paper_like(rng: np.random.Generator, count: int, spread: float = 0.2, **simulation):
+    """``count`` copies of the paper's example (rule ``reach``) with random valid initial angles.
+
+    Each angle is the paper's plus a uniform offset in [-spread, spread], kept 0.05 inside D.
+    (Poses drawn uniformly over all of D often slide along a kink phi_i = 0 of |phi_i| in
+    S_k, where any step-size controlled integrator crawls; see benchmarks/README.md.)
+    """
+    import warnings
+
+    from .errors import OrderingWarning
+    base = paper_example(**simulation)
+    arm = base.arm
+    lo = np.array([arm.link1_limit] + [-arm.joint_max] * (arm.n - 1)) + 0.05
+    hi = np.array([math.pi - arm.link1_limit] + [arm.joint_max] * (arm.n - 1)) - 0.05
+    out = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)  # random starts need not follow Def. 3
+        for _ in range(count):
+            phi = np.clip(np.array(arm.initial_angles) + rng.uniform(-spread, spread, arm.n), lo, hi)
+            out.append(base.replace(arm=replace(arm, initial_angles=tuple(map(float, phi)))))
+    return out
