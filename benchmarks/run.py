@@ -15,6 +15,7 @@ import sys
 import time
 
 import numpy as np
+from numba import njit
 
 import armnav
 from armnav.batch import simulate_many
@@ -34,17 +35,25 @@ def best(fn, repeat):
     return out
 
 
+@njit
+def _rhs_loop(reps, phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
+    acc = 0.0
+    for _ in range(reps):
+        phi[0] += 1e-15  # keep the loop from being hoisted
+        acc += K.rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)[1]
+    return acc
+
+
 def per_eval(n, repeat=5):
-    """Seconds per compiled RHS evaluation, and per NumPy one, at the family's start."""
+    """Seconds per compiled RHS evaluation (timed inside compiled code), and per NumPy one."""
     model = Model.from_scenario(long_arm(n))
-    phi, prm = model.phi0, mode_params(model, 1)
+    phi, prm = model.phi0.copy(), mode_params(model, 1)
     ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n)]
     out = np.empty(n)
-    reps = max(200, 200_000 // n)
+    reps = max(2000, 2_000_000 // n)
 
     def compiled():
-        for _ in range(reps):
-            K.rhs(phi, prm, model.lengths, model.joint_max, model.tau, model.gain, *ws, out)
+        _rhs_loop(reps, phi, prm, model.lengths, model.joint_max, model.tau, model.gain, *ws, out)
 
     def numpy_rhs():
         for _ in range(200):
