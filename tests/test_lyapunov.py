@@ -71,3 +71,19 @@ def test_lyapunov_value_is_eq8():
     a = 0.5 * np.sum((x - m.centers[0]) ** 2)
     s = margins(m.phi0, m.theta, m.joint_max)
     assert math.isclose(lyapunov(m, 1, m.phi0), c * (m.xi + m.eta[0] * a + np.sum(m.tau / s)), rel_tol=1e-13)
+
+
+def test_lyapunov_many_matches_lyapunov_with_and_without_obstacles():
+    from dataclasses import replace
+    from armnav.lyapunov import lyapunov_many
+    rng = np.random.default_rng(7)
+    m = random_arm_model(rng, 5)
+    phis = m.phi0 + rng.normal(0, 0.01, (6, 5))
+    modes = rng.integers(1, m.h + 2, 6)
+    far = replace(m, obstacle_centers=np.array([[40.0, 40.0]]), obstacle_radii=np.array([1.0]),
+                  obstacle_beta=np.array([0.5]))
+    for model in (m, far):
+        many = lyapunov_many(model, modes, phis)
+        one = [lyapunov(model, int(p), y) for p, y in zip(modes, phis)]
+        np.testing.assert_allclose(many, one, rtol=1e-13)
+    assert not np.allclose(lyapunov_many(far, modes, phis), lyapunov_many(m, modes, phis), rtol=1e-9)

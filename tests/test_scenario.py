@@ -89,7 +89,7 @@ BAD = [
     (("simulation", "t_final"), 0, "`simulation.t_final` must be > 0, got 0.0"),
     (("simulation", "t_final"), -5, "`simulation.t_final` must be > 0, got -5.0"),
     (("simulation", "method"), "rk4", "`simulation.dt` is required with method = \"rk4\""),
-    (("simulation", "method"), "euler", "`simulation.method` must be one of auto, scipy, rk4, got 'euler'"),
+    (("simulation", "method"), "euler", "`simulation.method` must be one of auto, compiled, scipy, rk4, got 'euler'"),
     (("simulation", "dt"), -0.1, "`simulation.dt` must be > 0, got -0.1"),
     (("simulation", "stop_on_stall"), "yes", "`simulation.stop_on_stall` must be true or false, got 'yes'"),
     (("simulation",), KeyError, "missing table `[simulation]`"),

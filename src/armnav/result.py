@@ -18,7 +18,7 @@ import numpy as np
 from .files import write_text
 from .kinematics import joint_positions
 from .dynamics import ModeDynamics
-from .lyapunov import lyapunov
+from .lyapunov import lyapunov_many
 from .obstacles import distances as obstacle_distances
 from .switching import target_gap
 
@@ -253,7 +253,7 @@ def _clearances(scenario, model, phi):
 
 
 def _lyapunov_values(model, phi, mode):
-    return np.array([lyapunov(model, int(p), y) for p, y in zip(mode, phi)])
+    return lyapunov_many(model, mode, phi)
 
 
 def _lyapunov_check(lyap, mode, rtol):

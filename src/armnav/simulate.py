@@ -15,11 +15,11 @@ import numpy as np
 
 from .dynamics import ModeDynamics
 from .errors import ScenarioError
-from .integrators import Event, get_integrator
+from .integrators import Event, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
 from .scenario import METHODS, Scenario
-from .switching import RULES, target_gap
+from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
 
@@ -75,6 +75,7 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     method, opts = _options(scenario, method, rtol, atol, dt)
     t_final = scenario.simulation.t_final
     t_eval = _check_t_eval(t_eval, t_final)
+    method = resolve_method(scenario, method)
     integrate = get_integrator(method)
     model = Model.from_scenario(scenario)
     if callable(progress):
@@ -134,18 +135,19 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             return rule.gap(p, x) if p <= h else target_gap(model, x)
 
         names = ["domain"]
-        events = [Event(lambda t_, y: dyn.domain_margin(y))]  # joint limits and obstacles
+        events = [Event(lambda t_, y: dyn.domain_margin(y), spec=("domain",))]  # joint limits and obstacles
         if watch_stall:
             # negative only when the arm is short of its goal and has all but stopped
             names.insert(0, "stall")
             events.insert(0, Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
-                                   terminal=stop_on_stall))
+                                   terminal=stop_on_stall, spec=("stall", v_stall)))
         if p <= h:
             names.append("switch")
-            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y))))
+            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y)), spec=("gap",) + rule.disk(p)))
         else:
             names.append("target")
-            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False))
+            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False,
+                                spec=("gap",) + target_disk(model)))
         seg = integrate(dyn, t, phi, t_end, events, opts)
         if report is not None:
             report(float(seg.t[-1]))
