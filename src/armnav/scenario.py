@@ -324,7 +324,7 @@ _OPTIONAL = {
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
-_TOP_OPTIONAL = {"landmarks"}
+_TOP_OPTIONAL = {"landmarks", "sweep", "tune"}  # [sweep], [tune]: read by sampling.py, tune.py
 
 
 def _check_keys(where: str, table: Any, kind: str) -> dict:
@@ -392,6 +392,11 @@ def _degrees_to_radians(arm: dict) -> dict:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario TOML file (see the README for its keys)."""
+    return from_dict(read_tables(path))
+
+
+def read_tables(path: str | Path) -> dict:
+    """The parsed TOML of a scenario file, unvalidated (``[sweep]`` and ``[tune]`` included)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -401,7 +406,7 @@ def load_scenario(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"malformed TOML in {str(path)!r}: {exc}") from None
-    return from_dict(data)
+    return data
 
 
 def paper_example(**simulation) -> Scenario:

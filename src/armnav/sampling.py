@@ -1,0 +1,284 @@
+"""Seeded, reproducible variations of a scenario: initial poses, landmark jitter, parameters.
+
+Every random number is drawn up front, in run order, from one
+``numpy.random.default_rng(seed)``: run i's values depend on the seed and on runs 0..i-1
+only, never on who executes the runs or in which order they finish. So the same seed gives
+the same variations (and the first k runs of a longer sweep are the runs of a shorter one).
+
+A variation is a dict ``{column: value}``; :func:`apply` turns it into a scenario. Columns:
+
+- ``initial_angles`` -> ``phi_1 .. phi_n``: uniform inside the joint-limit ranges of D, each
+  range shrunk by ``angle_inset`` at both ends (theta + inset < phi_1 < pi - theta - inset,
+  |phi_i| < phimax_i - inset);
+- ``landmarks`` -> ``lm1_x, lm1_y, ..``: every landmark centre moved uniformly within a disk of
+  radius ``landmark_jitter``; ``target`` -> ``target_x, target_y`` the same for the target;
+- a parameter (``xi``, ``gain``, ``tau``, ``eta`` for every disk, ``eta_1 .. eta_h``,
+  ``eta_target``) -> a column of that name, uniform (or log-uniform) in its range.
+
+A draw whose scenario fails validation (out of reach, or Def. 3's ordering under rule
+``paper``) is rejected and the whole run is drawn again.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .errors import OrderingWarning, ScenarioError
+from .scenario import Scenario, expand
+
+STRUCTURAL = ("initial_angles", "landmarks", "target")
+PARAMETERS = ("xi", "gain", "tau", "eta")
+MAX_TRIES = 1000          # draws per run before giving up on finding a valid scenario
+DEFAULT_INSET = 0.05      # rad
+DEFAULT_JITTER = 0.5      # length units
+
+
+@dataclass(frozen=True)
+class Range:
+    """A closed interval to sample uniformly, or log-uniformly with ``log``."""
+
+    low: float
+    high: float
+    log: bool = False
+
+    @classmethod
+    def parse(cls, where: str, value: Any) -> "Range":
+        """``[low, high]`` or ``[low, high, "log"]``."""
+        ok = isinstance(value, list) and len(value) in (2, 3) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value[:2])
+        if ok and len(value) == 3 and value[2] != "log":
+            ok = False
+        if not ok:
+            raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {value!r}")
+        low, high = float(value[0]), float(value[1])
+        if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
+            raise ScenarioError(f"`{where}` must have finite 0 < low < high (every parameter is "
+                                f"positive), got {value!r}")
+        return cls(low, high, len(value) == 3)
+
+    def draw(self, rng: np.random.Generator) -> float:
+        if self.log:
+            return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
+        return float(rng.uniform(self.low, self.high))
+
+
+def parameter_names(scenario: Scenario) -> list[str]:
+    """The parameters a sweep or a study can vary for this scenario."""
+    h = len(scenario.landmarks)
+    return list(PARAMETERS) + [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]
+
+
+def _integer(where: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ScenarioError(f"`{where}` must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def _nonnegative(where: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise ScenarioError(f"`{where}` must be a number >= 0, got {value!r}")
+    return float(value)
+
+
+def check_keys(where: str, table: Any, known: set[str]) -> dict:
+    """A table whose keys are all known (else a ScenarioError naming the first unknown one)."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"`{where}` must be a table, got {table!r}")
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ScenarioError(f"unknown key `{where}.{unknown[0]}` (known: {', '.join(sorted(known))})")
+    return table
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What a sweep varies (the ``[sweep]`` table). Check it against a scenario with :meth:`check`."""
+
+    samples: int = 100
+    seed: int = 0
+    vary: tuple[str, ...] = ("initial_angles",)
+    angle_inset: float = DEFAULT_INSET
+    landmark_jitter: float = DEFAULT_JITTER
+    ranges: dict = field(default_factory=dict)   # name -> Range
+
+    KEYS = {"samples", "seed", "vary", "angle_inset", "landmark_jitter", "ranges"}
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "samples", _integer("sweep.samples", self.samples, 1))
+        set_(self, "seed", _integer("sweep.seed", self.seed, 0))
+        vary = self.vary
+        if isinstance(vary, str) or not isinstance(vary, (list, tuple)) or not vary \
+                or not all(isinstance(v, str) for v in vary):
+            raise ScenarioError(f"`sweep.vary` must be a non-empty list of names, got {vary!r}")
+        if len(set(vary)) != len(vary):
+            raise ScenarioError(f"`sweep.vary` names a quantity twice: {list(vary)!r}")
+        set_(self, "vary", tuple(vary))
+        set_(self, "angle_inset", _nonnegative("sweep.angle_inset", self.angle_inset))
+        set_(self, "landmark_jitter", _nonnegative("sweep.landmark_jitter", self.landmark_jitter))
+        ranges = {}
+        for name, r in dict(self.ranges).items():
+            ranges[name] = r if isinstance(r, Range) else Range.parse(f"sweep.ranges.{name}", r)
+        set_(self, "ranges", ranges)
+
+    @classmethod
+    def from_table(cls, table: Any) -> "SweepSpec":
+        table = dict(check_keys("sweep", table, cls.KEYS))
+        if "ranges" in table and not isinstance(table["ranges"], dict):
+            raise ScenarioError(f"`sweep.ranges` must be a table, got {table['ranges']!r}")
+        return cls(**table)
+
+    def with_overrides(self, **changes) -> "SweepSpec":
+        """A copy with the non-None keyword arguments replaced (the CLI's flags)."""
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def check(self, scenario: Scenario) -> None:
+        """Raise ScenarioError unless every name is known for this scenario and has what it needs."""
+        params = parameter_names(scenario)
+        for name in self.ranges:
+            if name not in params:
+                raise ScenarioError(f"unknown key `sweep.ranges.{name}` (known: {', '.join(params)})")
+        for name in self.vary:
+            if name in STRUCTURAL:
+                continue
+            if name not in params:
+                raise ScenarioError(f"`sweep.vary` has unknown quantity {name!r} (known: "
+                                    f"{', '.join(STRUCTURAL + tuple(params))})")
+            if name not in self.ranges:
+                raise ScenarioError(f"missing key `sweep.ranges.{name}`: {name!r} is in `sweep.vary`")
+        if "initial_angles" in self.vary:
+            angle_bounds(scenario, self.angle_inset, "sweep.angle_inset")
+        if ("landmarks" in self.vary and scenario.landmarks or "target" in self.vary) \
+                and self.landmark_jitter == 0:
+            raise ScenarioError("`sweep.landmark_jitter` must be > 0 to vary landmarks or the target, got 0.0")
+
+
+def angle_bounds(scenario: Scenario, inset: float, where: str = "angle_inset") -> np.ndarray:
+    """(n, 2) low/high of each joint angle inside D, shrunk by ``inset`` at both ends."""
+    arm = scenario.arm
+    theta = arm.link1_limit
+    bounds = [(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
+    out = np.array([(lo + inset, hi - inset) for lo, hi in bounds])
+    narrow = int(np.argmin(out[:, 1] - out[:, 0]))
+    if not out[narrow, 1] > out[narrow, 0]:
+        lo, hi = bounds[narrow]
+        raise ScenarioError(f"`{where}` = {inset!r} leaves no room for joint {narrow + 1}, whose range "
+                            f"is ({lo:.6g}, {hi:.6g})")
+    return out
+
+
+def columns(scenario: Scenario, vary) -> list[str]:
+    """The CSV columns of the varied values, in the order of ``vary``."""
+    out = []
+    for name in vary:
+        if name == "initial_angles":
+            out += [f"phi_{i + 1}" for i in range(scenario.arm.n)]
+        elif name == "landmarks":
+            out += [f"lm{p + 1}_{a}" for p in range(len(scenario.landmarks)) for a in "xy"]
+        elif name == "target":
+            out += ["target_x", "target_y"]
+        else:
+            out.append(name)
+    return out
+
+
+def _jitter(rng, center, radius):
+    r, a = radius * math.sqrt(rng.uniform()), rng.uniform(0.0, 2 * math.pi)
+    return center[0] + r * math.cos(a), center[1] + r * math.sin(a)
+
+
+def _draw_values(scenario: Scenario, spec: SweepSpec, rng, bounds) -> dict:
+    values = {}
+    for name in spec.vary:
+        if name == "initial_angles":
+            phi = rng.uniform(bounds[:, 0], bounds[:, 1])
+            values.update({f"phi_{i + 1}": float(v) for i, v in enumerate(phi)})
+        elif name == "landmarks":
+            for p, lm in enumerate(scenario.landmarks):
+                x, y = _jitter(rng, lm.center, spec.landmark_jitter)
+                values[f"lm{p + 1}_x"], values[f"lm{p + 1}_y"] = x, y
+        elif name == "target":
+            values["target_x"], values["target_y"] = _jitter(rng, scenario.target.center, spec.landmark_jitter)
+        else:
+            values[name] = spec.ranges[name].draw(rng)
+    return values
+
+
+def apply(scenario: Scenario, values: dict) -> Scenario:
+    """The scenario with the varied values of one run put in (validated again)."""
+    arm, control = scenario.arm, scenario.control
+    landmarks, target = list(scenario.landmarks), scenario.target
+    n, h = arm.n, len(landmarks)
+    if "phi_1" in values:
+        arm = replace(arm, initial_angles=tuple(values[f"phi_{i + 1}"] for i in range(n)))
+    for p in range(h):
+        if f"lm{p + 1}_x" in values:
+            landmarks[p] = replace(landmarks[p], center=(values[f"lm{p + 1}_x"], values[f"lm{p + 1}_y"]))
+    if "target_x" in values:
+        target = replace(target, center=(values["target_x"], values["target_y"]))
+    if "eta" in values:
+        landmarks = [replace(lm, eta=values["eta"]) for lm in landmarks]
+        target = replace(target, eta=values["eta"])
+    for p in range(h):
+        if f"eta_{p + 1}" in values:
+            landmarks[p] = replace(landmarks[p], eta=values[f"eta_{p + 1}"])
+    if "eta_target" in values:
+        target = replace(target, eta=values["eta_target"])
+    control = replace(control, **{k: values[k] for k in ("xi", "gain", "tau") if k in values})
+    return scenario.replace(arm=arm, landmarks=tuple(landmarks), target=target, control=control)
+
+
+def _valid(scenario: Scenario, values: dict) -> Scenario | None:
+    try:
+        return with_values(scenario, values)
+    except ScenarioError:
+        return None
+
+
+def with_values(scenario: Scenario, values: dict) -> Scenario:
+    """:func:`apply` without the OrderingWarning: rule `reach` does not need Def. 3's ordering,
+    and a sweep would otherwise warn once a run."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        return apply(scenario, values)
+
+
+def pose_values(pose) -> dict:
+    """A pose (phi_1..phi_n) as variation values."""
+    return {f"phi_{i + 1}": float(v) for i, v in enumerate(pose)}
+
+
+def draw(scenario: Scenario, spec: SweepSpec) -> list[tuple[dict, Scenario]]:
+    """``spec.samples`` variations in run order: (values, scenario) for each run."""
+    spec.check(scenario)
+    rng = np.random.default_rng(spec.seed)
+    bounds = angle_bounds(scenario, spec.angle_inset) if "initial_angles" in spec.vary else None
+    return [_draw_valid(scenario, spec, rng, bounds, f"run {run}") for run in range(spec.samples)]
+
+
+def _draw_valid(scenario, spec, rng, bounds, what):
+    for _ in range(MAX_TRIES):
+        values = _draw_values(scenario, spec, rng, bounds)
+        sc = _valid(scenario, values)
+        if sc is not None:
+            return values, sc
+    raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {list(spec.vary)!r} "
+                        f"keeps breaking validation (reach, or Def. 3's ordering under rule "
+                        f"{scenario.control.switching!r})")
+
+
+def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_INSET,
+                 where: str = "angle_inset") -> list[tuple[float, ...]]:
+    """``count`` valid initial poses of this scenario's arm, seeded (``seed``: anything
+    ``default_rng`` takes, e.g. ``(7, 1)``)."""
+    spec = SweepSpec(samples=1, vary=("initial_angles",), angle_inset=inset)
+    bounds = angle_bounds(scenario, inset, where)
+    rng = np.random.default_rng(seed)
+    n = scenario.arm.n
+    return [tuple(_draw_valid(scenario, spec, rng, bounds, f"pose {k}")[0][f"phi_{i + 1}"] for i in range(n))
+            for k in range(count)]
