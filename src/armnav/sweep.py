@@ -1,0 +1,461 @@
+"""Sweeps: many seeded variations of one scenario, on this machine or a Dask cluster.
+
+:func:`run_sweep` draws every variation up front (:mod:`armnav.sampling`), runs them in
+chunks on an executor, and writes ``sweep.csv`` (one row per run, in run order),
+``summary.json`` (success rate with a 95% Wilson interval, time-to-target quantiles) and two
+figures. Rows are appended as soon as they and every row before them are done, so a sweep
+interrupted with Ctrl-C keeps its finished prefix in ``sweep.csv``. Nothing written depends
+on the executor or on wall-clock time: the same seed gives the same files.
+
+Executors (:func:`open_executor`): ``None`` runs on this machine's cores in worker
+processes (in this process when ``workers == 1``); ``"local"`` starts a Dask
+``LocalCluster``; any other string is the address of a Dask scheduler. Each task is a chunk
+of runs, simulated by :func:`simulate_chunk`, which uses ``armnav.simulate_many`` (the
+batch path) when the package has it.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+import uuid
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import sampling
+from .errors import ScenarioError
+from .files import atomic_path, write_text
+from .result import STATUSES
+from .scenario import Scenario
+
+Z95 = 1.959963984540054   # the 97.5% quantile of the standard normal
+QUANTILES = {"q05": 0.05, "q25": 0.25, "median": 0.5, "q75": 0.75, "q95": 0.95}
+OUTCOME_COLUMNS = ["status", "time_to_target", "min_margin", "landmarks_visited", "n_evaluations", "error"]
+
+
+# -- one run's outcome, and running chunks of runs ----------------------------------------
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a sweep keeps of a run (a Result without its arrays: cheap to send back).
+
+    ``error`` is set (and ``status`` is "failed") when the simulation raised instead of
+    returning: one broken run must not end a sweep of thousands.
+    """
+
+    status: str
+    time_to_target: float | None
+    min_margin: float | None
+    landmarks_visited: int
+    n_evaluations: int
+    error: str | None = None
+
+    @classmethod
+    def from_result(cls, r) -> "Outcome":
+        return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
+                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev))
+
+    @classmethod
+    def from_error(cls, exc: BaseException) -> "Outcome":
+        return cls("failed", None, None, 0, 0, f"{type(exc).__name__}: {exc}".replace("\n", " "))
+
+    @property
+    def reached(self) -> bool:
+        return self.status == "reached"
+
+
+def _simulate_one(scenario) -> Outcome:
+    from .simulate import simulate
+    try:
+        return Outcome.from_result(simulate(scenario))
+    except Exception as exc:  # noqa: BLE001 - recorded in the row, the sweep goes on
+        return Outcome.from_error(exc)
+
+
+def simulate_chunk(scenarios: list[Scenario]) -> list[Outcome]:
+    """Simulate a chunk of runs in this process, in order (a worker's task). Uses the batch
+    path ``armnav.simulate_many`` when there is one (falling back run by run if it raises)."""
+    import armnav
+    many = getattr(armnav, "simulate_many", None)
+    if many is not None:
+        try:
+            return [Outcome.from_result(r) for r in many(list(scenarios), workers=1)]
+        except Exception:  # noqa: BLE001 - find which run it was, one at a time
+            pass
+    return [_simulate_one(sc) for sc in scenarios]
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def default_chunk_size(runs: int, workers: int) -> int:
+    """About four chunks per worker, at most 50 runs a chunk (Ctrl-C and progress granularity)."""
+    return max(1, min(50, math.ceil(runs / (4 * max(1, workers)))))
+
+
+def _chunks(n: int, size: int) -> list[range]:
+    return [range(i, min(n, i + size)) for i in range(0, n, size)]
+
+
+def _ignore_sigint():  # worker processes: Ctrl-C is the parent's to handle
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _Executor:
+    """Runs chunks of scenarios; :meth:`run` yields ``(run, outcome)`` as chunks finish."""
+
+    workers = 1
+
+    def run(self, scenarios: list[Scenario], chunk_size: int | None = None):
+        size = chunk_size or default_chunk_size(len(scenarios), self.workers)
+        chunks = _chunks(len(scenarios), size)
+        for i, outcomes in self._map([[scenarios[k] for k in c] for c in chunks]):
+            yield from zip(chunks[i], outcomes)
+
+    def run_all(self, scenarios: list[Scenario], chunk_size: int | None = None) -> list[Outcome]:
+        """Every outcome, in the order of ``scenarios``."""
+        out: list = [None] * len(scenarios)
+        for run, outcome in self.run(scenarios, chunk_size):
+            out[run] = outcome
+        return out
+
+    def close(self):
+        pass
+
+
+class _InProcess(_Executor):
+    def _map(self, chunks):
+        for i, c in enumerate(chunks):
+            yield i, simulate_chunk(c)
+
+
+class _Processes(_Executor):
+    def __init__(self, workers: int):
+        import multiprocessing
+        self.workers = workers
+        self.pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
+
+    def _map(self, chunks):
+        yield from self.pool.imap_unordered(_indexed_chunk, list(enumerate(chunks)))
+
+    def close(self):
+        self.pool.terminate()   # nothing is lost: finished chunks are already back
+        self.pool.join()
+
+
+def _indexed_chunk(item):
+    i, chunk = item
+    return i, simulate_chunk(chunk)
+
+
+class _Dask(_Executor):
+    def __init__(self, scheduler: str, workers: int | None):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ScenarioError("`--scheduler` needs Dask distributed: pip install 'armnav[distributed]'") from None
+        self.cluster = None
+        if scheduler == "local":
+            self.workers = workers or default_workers()
+            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
+                                        dashboard_address=None)
+            self.client = Client(self.cluster)
+        else:
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, ValueError, TypeError) as exc:
+                raise ScenarioError(f"`--scheduler` {scheduler!r}: cannot connect to a Dask scheduler "
+                                    f"there ({exc})") from None
+            self.workers = max(1, sum(self.client.nthreads().values()))
+
+    def _map(self, chunks):
+        from distributed import as_completed
+        token = uuid.uuid4().hex[:8]
+        futures = [self.client.submit(simulate_chunk, c, key=f"armnav-chunk-{token}-{i}", pure=False)
+                   for i, c in enumerate(chunks)]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for f in as_completed(futures):
+                yield index[f.key], f.result()
+        finally:
+            self.client.cancel(futures)
+
+    def close(self):
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+@contextmanager
+def open_executor(scheduler: str | None = None, workers: int | None = None):
+    """An executor for chunks of runs: this machine (``None``), a Dask ``LocalCluster``
+    (``"local"``) or the Dask scheduler at an address (``"tcp://host:8786"``)."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ScenarioError(f"`workers` must be an integer >= 1, got {workers!r}")
+    if scheduler is None:
+        workers = workers or default_workers()
+        ex = _InProcess() if workers == 1 else _Processes(workers)
+    else:
+        ex = _Dask(scheduler, workers)
+    try:
+        yield ex
+    finally:
+        ex.close()
+
+
+def progress_bar(total: int, desc: str):
+    """A tqdm bar on a terminal, else nothing. (The one place to swap for armnav.progress.)"""
+    if sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+            return tqdm(total=total, desc=desc, file=sys.stderr, leave=False)
+        except ImportError:
+            pass
+    return _NoBar()
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+    def close(self):
+        pass
+
+
+# -- statistics ---------------------------------------------------------------------------
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval for a binomial proportion (95% by default); (0, 1) if n == 0."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def quantiles(values) -> dict | None:
+    """min, q05, q25, median, q75, q95, max and mean of some numbers; None if there are none."""
+    v = np.asarray(list(values), float)
+    if v.size == 0:
+        return None
+    out = {"count": int(v.size), "min": float(v.min())}
+    out.update({k: float(np.quantile(v, q)) for k, q in QUANTILES.items()})
+    out.update({"max": float(v.max()), "mean": float(v.mean())})
+    return out
+
+
+def summarize(outcomes: list[Outcome]) -> dict:
+    """Success rate (95% Wilson interval), status counts, time-to-target and margin quantiles."""
+    n = len(outcomes)
+    reached = sum(o.reached for o in outcomes)
+    lo, hi = wilson_interval(reached, n)
+    visited: dict[str, int] = {}
+    for o in outcomes:
+        visited[str(o.landmarks_visited)] = visited.get(str(o.landmarks_visited), 0) + 1
+    return {
+        "runs": n,
+        "status_counts": {s: sum(o.status == s for o in outcomes) for s in STATUSES},
+        "success_rate": reached / n if n else None,
+        "success_ci95": [lo, hi],
+        "ci_method": "Wilson score interval, 95%",
+        "time_to_target": quantiles(o.time_to_target for o in outcomes if o.reached),
+        "min_margin": quantiles(o.min_margin for o in outcomes if o.min_margin is not None),
+        "errors": sum(o.error is not None for o in outcomes),
+        "landmarks_visited": dict(sorted(visited.items(), key=lambda kv: int(kv[0]))),
+    }
+
+
+# -- the sweep ----------------------------------------------------------------------------
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+class _RowWriter:
+    """Appends rows in run order to a temporary file; renamed onto ``path`` when closed, even
+    after an interrupt (the finished prefix stays)."""
+
+    def __init__(self, path: Path, header: list[str]):
+        self._atomic = atomic_path(path)
+        self._file = open(self._atomic.__enter__(), "w", encoding="utf-8", newline="")
+        self._csv = csv.writer(self._file, lineterminator="\n")
+        self._csv.writerow(header)
+        self._pending: dict[int, list] = {}
+        self.count = 0
+
+    def add(self, run: int, row: list):
+        self._pending[run] = row
+        wrote = False
+        while self.count in self._pending:
+            self._csv.writerow([_cell(v) for v in self._pending.pop(self.count)])
+            self.count += 1
+            wrote = True
+        if wrote:
+            self._file.flush()
+
+    def close(self):
+        self._file.close()
+        self._atomic.__exit__(None, None, None)
+
+
+@dataclass
+class SweepRun:
+    """What :func:`run_sweep` returns: the columns and values drawn, the outcomes of the finished
+    prefix of runs (``len(outcomes) <= len(values)``) and the summary written."""
+
+    columns: list[str]
+    values: list[dict]
+    outcomes: list[Outcome]
+    summary: dict
+
+
+def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: str | None = None,
+              workers: int | None = None, chunk_size: int | None = None, plots: bool = True,
+              on_result=None) -> SweepRun:
+    """Run ``spec.samples`` variations of ``scenario``; write sweep.csv, summary.json and figures
+    to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order).
+
+    Invalid input raises ScenarioError before anything is written. On KeyboardInterrupt the
+    finished prefix of runs is written (CSV, summary with ``"complete": false``, figures) and
+    the interrupt goes on.
+    """
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
+                                   or chunk_size < 1):
+        raise ScenarioError(f"`chunk_size` must be an integer >= 1, got {chunk_size!r}")
+    drawn = sampling.draw(scenario, spec)
+    cols = sampling.columns(scenario, spec.vary)
+    values = [v for v, _ in drawn]
+    scenarios = [sc for _, sc in drawn]
+    out = Path(out)
+    done: dict[int, Outcome] = {}
+    with open_executor(scheduler, workers) as ex:
+        writer = _RowWriter(out / "sweep.csv", ["run"] + cols + OUTCOME_COLUMNS)
+        bar = progress_bar(len(scenarios), "sweep")
+        try:
+            for run, outcome in ex.run(scenarios, chunk_size):
+                done[run] = outcome
+                writer.add(run, [run] + [values[run][c] for c in cols] + list(asdict(outcome).values()))
+                bar.update(1)
+                if on_result is not None:
+                    on_result(run, outcome)
+        finally:
+            bar.close()
+            writer.close()
+            prefix = [done[k] for k in range(writer.count)]
+            summary = {"runs_planned": spec.samples, "complete": writer.count == spec.samples,
+                       "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(prefix)}
+            write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+            if plots and prefix:
+                save_figures(out, cols, values[:len(prefix)], prefix, base_values(scenario, cols))
+    return SweepRun(cols, values, prefix, summary)
+
+
+def base_values(scenario: Scenario, cols: list[str]) -> dict:
+    """The unvaried scenario's value of each column (to mark it on the figures), where it has one."""
+    out = {}
+    for i, a in enumerate(scenario.arm.initial_angles):
+        out[f"phi_{i + 1}"] = a
+    for p, lm in enumerate(scenario.landmarks):
+        out[f"lm{p + 1}_x"], out[f"lm{p + 1}_y"] = lm.center
+        out[f"eta_{p + 1}"] = lm.eta
+    out["target_x"], out["target_y"] = scenario.target.center
+    out["eta_target"] = scenario.target.eta
+    for k in ("xi", "gain", "tau"):
+        v = getattr(scenario.control, k)
+        if not isinstance(v, tuple):
+            out[k] = v
+    return {c: float(out[c]) for c in cols if c in out}
+
+
+# -- figures (matplotlib imported only here, only when called) ----------------------------
+
+STATUS_COLOURS = {"reached": "tab:green", "stalled": "tab:red", "timeout": "tab:orange", "failed": "black"}
+
+
+def save_figures(out: Path, cols, values, outcomes, base=None) -> list[Path]:
+    """success_rate.png (success over each varied column, binned) and basin.png (outcomes over
+    the first two columns; over the first column and time to target if there is only one)."""
+    from .plotting import _plt
+    plt = _plt()
+    paths = []
+    for name, fig in (("success_rate.png", success_figure(plt, cols, values, outcomes)),
+                      ("basin.png", basin_figure(plt, cols, values, outcomes, base or {}))):
+        with atomic_path(out / name) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        plt.close(fig)
+        paths.append(out / name)
+    return paths
+
+
+def success_figure(plt, cols, values, outcomes, bins: int = 10):
+    m = len(cols)
+    ncols = min(4, m)
+    nrows = math.ceil(m / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.6 * nrows), squeeze=False,
+                             constrained_layout=True)
+    ok = np.array([o.reached for o in outcomes])
+    for ax, c in zip(axes.flat, cols):
+        x = np.array([v[c] for v in values])
+        edges = np.linspace(x.min(), x.max(), bins + 1) if x.max() > x.min() else np.array([x.min(), x.min() + 1])
+        which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+        mid, rate, lo, hi = [], [], [], []
+        for b in range(len(edges) - 1):
+            sel = which == b
+            if sel.any():
+                k, n = int(ok[sel].sum()), int(sel.sum())
+                a, z = wilson_interval(k, n)
+                mid.append((edges[b] + edges[b + 1]) / 2)
+                rate.append(k / n)
+                lo.append(max(0.0, k / n - a))
+                hi.append(max(0.0, z - k / n))
+        ax.errorbar(mid, rate, yerr=[lo, hi], fmt="o-", ms=3, capsize=2)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlabel(c)
+        ax.set_ylabel("success rate")
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[m:]:
+        ax.axis("off")
+    fig.suptitle(f"Success rate (reached) over each varied quantity, {len(outcomes)} runs, 95% Wilson bars")
+    return fig
+
+
+def basin_figure(plt, cols, values, outcomes, base):
+    fig, ax = plt.subplots(figsize=(6.4, 5.2), constrained_layout=True)
+    xc = cols[0]
+    yc = cols[1] if len(cols) > 1 else None
+    x = np.array([v[xc] for v in values])
+    if yc is None:
+        y = np.array([np.nan if o.time_to_target is None else o.time_to_target for o in outcomes])
+    else:
+        y = np.array([v[yc] for v in values])
+    size = 30 if len(outcomes) <= 200 else max(2, 3000 / len(outcomes))
+    for status, colour in STATUS_COLOURS.items():
+        sel = np.array([o.status == status for o in outcomes])
+        if sel.any():
+            ax.scatter(x[sel], np.nan_to_num(y[sel], nan=0.0) if yc is None else y[sel], s=size, c=colour,
+                       label=f"{status} ({int(sel.sum())})", alpha=0.8, linewidths=0)
+    if xc in base and (yc is None or yc in base) and yc is not None:
+        ax.plot(base[xc], base[yc], marker="*", ms=14, color="tab:blue", mec="white", ls="none",
+                label="the scenario's own value")
+    ax.set_xlabel(xc)
+    ax.set_ylabel(yc if yc is not None else "time to target (0: never)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Outcomes over the first two varied quantities" if yc else "Outcomes")
+    return fig
