@@ -1,4 +1,4 @@
-"""The command line: ``armnav run``, ``armnav example``. A thin layer over the API.
+"""The command line: ``armnav run``, ``example``, ``sweep``, ``tune``. A thin layer over the API.
 
 Exit codes: 0 reached; 1 stalled, timeout or failed (outputs still written); 2 invalid
 input (one line on stderr naming the field and the value; nothing written).
@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex = sub.add_parser("example", help="print the paper's example as a scenario TOML to start from")
     ex.add_argument("--out", help="write it to this file instead of standard output")
     ex.set_defaults(func=cmd_example)
+    _add_sweep_and_tune(sub)
     return ap
 
 
@@ -125,3 +126,120 @@ def _flush(caught):
     for w in caught:
         if issubclass(w.category, UserWarning):
             print(f"armnav: warning: {w.message}", file=sys.stderr)
+
+
+# -- sweep and tune -------------------------------------------------------------------------
+
+def _add_sweep_and_tune(sub):
+    def common(p, out):
+        p.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+        p.add_argument("--out", default=out, help=f"output folder (default: {out})")
+        p.add_argument("--seed", type=int, help="random seed (override the table's `seed`)")
+        p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster: `local` starts a "
+                       "LocalCluster, else the scheduler's address (tcp://host:8786); default: this machine")
+        p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+        p.add_argument("--t-final", type=float, help="override [simulation] t_final")
+
+    sw = sub.add_parser("sweep", help="run many seeded variations of a scenario ([sweep] table)",
+                        description="Run N variations of a scenario (random valid initial angles by default; "
+                        "landmark jitter and parameter ranges from its [sweep] table) and write sweep.csv, "
+                        "summary.json, success_rate.png and basin.png to --out. Same seed, same files.")
+    common(sw, "armnav-sweep")
+    sw.add_argument("--samples", type=int, help="number of runs (override [sweep] samples)")
+    sw.add_argument("--vary", nargs="+", metavar="NAME", help="what to vary, e.g. initial_angles landmarks "
+                    "gain (override [sweep] vary; parameters need a range in [sweep.ranges])")
+    sw.add_argument("--chunk-size", type=int, help="runs per task (default: about 4 tasks per worker, <= 50)")
+    sw.add_argument("--stop-on-stall", action="store_true", help="end stalled runs early "
+                    "([simulation] stop_on_stall = true)")
+    sw.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    sw.set_defaults(func=cmd_sweep)
+
+    tu = sub.add_parser("tune", help="search the controller's gains with Optuna ([tune] table)",
+                        description="Search xi, eta per landmark and target, gain and tau for the fastest "
+                        "robust run (every landmark in order, margins kept, over several initial poses); "
+                        "write best.toml, report.json and report.md to --out.")
+    common(tu, "armnav-tune")
+    tu.add_argument("--trials", type=int, help="trials to run now (override [tune] trials)")
+    tu.add_argument("--storage", metavar="URL", help="Optuna storage, any SQLAlchemy URL "
+                    "(default: sqlite:///OUT/study.db)")
+    tu.add_argument("--study", help="study name (override [tune] study; default armnav)")
+    tu.add_argument("--resume", action="store_true", help="continue the study (create it if missing)")
+    tu.add_argument("--poses", type=int, help="initial poses per trial (override [tune] poses)")
+    tu.set_defaults(func=cmd_tune)
+
+
+def _load_with_table(path, table: str):
+    from .scenario import from_dict, paper_example, read_tables
+    if path is None:
+        return paper_example(), {}
+    data = read_tables(path)
+    return from_dict(data), data.get(table, {})
+
+
+def _with_t_final(sc, t_final, stop_on_stall=False):
+    from .scenario import Simulation
+    changes = {}
+    if t_final is not None:
+        changes["t_final"] = t_final
+    if stop_on_stall:
+        changes["stop_on_stall"] = True
+    return sc.replace(simulation=Simulation(**{**sc.simulation.__dict__, **changes})) if changes else sc
+
+
+def cmd_sweep(args) -> int:
+    import json
+    import time
+    from .sampling import SweepSpec
+    from .sweep import run_sweep
+    sc, table = _load_with_table(args.scenario, "sweep")
+    sc = _with_t_final(sc, args.t_final, args.stop_on_stall)
+    vary = None if args.vary is None else [v for item in args.vary for v in item.split(",") if v]
+    spec = SweepSpec.from_table(table).with_overrides(samples=args.samples, seed=args.seed, vary=vary)
+    out = Path(args.out)
+    start = time.perf_counter()
+    try:
+        run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
+                        chunk_size=args.chunk_size, plots=not args.no_plots)
+    except KeyboardInterrupt:
+        done = json.loads((out / "summary.json").read_text())["runs"] if (out / "summary.json").exists() else 0
+        print(f"armnav: interrupted: kept the {done} finished runs in {out / 'sweep.csv'}", file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - start
+    s = run.summary
+    ttt = s["time_to_target"]
+    lo, hi = s["success_ci95"]
+    print(f"{s['runs']} runs: {s['status_counts']['reached']} reached, {s['status_counts']['stalled']} stalled, "
+          f"{s['status_counts']['timeout']} timeout, {s['status_counts']['failed']} failed")
+    print(f"success rate {s['success_rate']:.1%} (95% Wilson interval {lo:.1%} to {hi:.1%})")
+    if ttt is not None:
+        print(f"time to target: median {ttt['median']:.4g} (q05 {ttt['q05']:.4g}, q95 {ttt['q95']:.4g})")
+    print(f"wrote sweep.csv, summary.json{'' if args.no_plots else ', success_rate.png, basin.png'} to {out}/ "
+          f"in {wall:.1f} s ({s['runs'] / wall:.1f} runs/s)")
+    return EXIT_REACHED
+
+
+def cmd_tune(args) -> int:
+    from .tune import TuneSpec, run_tune
+    sc, table = _load_with_table(args.scenario, "tune")
+    sc = _with_t_final(sc, args.t_final)
+    spec = TuneSpec.from_table(table).with_overrides(trials=args.trials, seed=args.seed, study=args.study,
+                                                     poses=args.poses)
+    out = Path(args.out)
+    try:
+        run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
+                       workers=args.workers)
+    except KeyboardInterrupt:
+        print(f"armnav: interrupted: the study keeps its finished trials; best.toml (if any) is in {out}/; "
+              f"continue with --resume", file=sys.stderr)
+        return 130
+    if run.report is None:
+        print("no finished trial yet: nothing to report (run some with --trials N)")
+        return EXIT_NOT_REACHED
+    r = run.report
+    for who in ("start", "best"):
+        e = r["evaluation"][who]
+        med = e["median_time_to_target"]
+        print(f"{who:5s}: success {e['successes']}/{e['poses']} fresh poses ({e['success_rate']:.0%}), "
+              f"median time to target {'never' if med is None else f'{med:.4g}'}")
+    print(f"best trial {r['best_trial']} of {r['trials']}; wrote best.toml, report.json, report.md to {out}/")
+    return EXIT_REACHED if r["tuning_failed_poses"] == 0 else EXIT_NOT_REACHED

@@ -1,0 +1,365 @@
+"""Tuning: an Optuna search over the controller's gains, robust over several initial poses.
+
+Each trial suggests xi, gain, tau and one eta per landmark and for the target (log-uniform
+in the ranges of the ``[tune]`` table) and runs the scenario from K initial poses, fixed for
+the whole study by its seed: the scenario's own pose and K-1 random valid ones. A pose
+*succeeds* when the run reaches the target through every landmark in order and its smallest
+joint-limit margin min_k S_k stays >= ``min_margin``. The objective is lexicographic, folded
+into one number so that TPE can use it:
+
+    objective = (failed poses) * t_final + mean time_to_target of the poses that succeeded
+
+(``t_final`` when none did). A time to target is always below ``t_final``, so a trial with
+fewer failures always beats one with more, and among equally reliable trials the faster one
+wins. (A penalty rather than Optuna's ``constraints_func``: the constraint is a count, and a
+single objective keeps ``study.best_trial`` meaningful on every storage and Optuna version.)
+
+The study lives in an Optuna storage (default ``sqlite:///OUT/study.db``; any SQLAlchemy URL
+lets workers on many machines share it); ``resume`` continues it. After the search, ``best.toml``
+holds the best scenario, and ``report.json``/``report.md`` compare it with the starting scenario
+on M fresh poses drawn with another seed.
+
+Note: with one gain for all joints, scaling the gain by s scales time by 1/s along the same
+path (eq. 12), so the best gain is the top of its range: the range is the real limit (a joint
+speed limit would be the honest one). Fix it (``gain = 0.05``) to tune the path alone.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import sampling
+from .errors import ScenarioError
+from .files import write_text
+from .scenario import Scenario
+from .sweep import Outcome, open_executor, progress_bar, quantiles, wilson_interval
+
+DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4], "eta": [1e-3, 1.0]}
+
+
+def _number(where, value, *, positive=True):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or (positive and value <= 0):
+        raise ScenarioError(f"`{where}` must be a {'positive ' if positive else ''}number, got {value!r}")
+    return float(value)
+
+
+def _integer(where, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ScenarioError(f"`{where}` must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """The ``[tune]`` table. ``ranges``: name -> [low, high] (log-uniform) or a number (fixed);
+    names xi, gain, tau, eta (every disk), eta_1..eta_h, eta_target (override eta)."""
+
+    trials: int = 30
+    seed: int = 0
+    poses: int = 5
+    eval_poses: int = 20
+    min_margin: float = 0.01
+    angle_inset: float = sampling.DEFAULT_INSET
+    t_final: float | None = None
+    study: str = "armnav"
+    ranges: dict = field(default_factory=dict)
+
+    KEYS = {"trials", "seed", "poses", "eval_poses", "min_margin", "angle_inset", "t_final", "study", "ranges"}
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "trials", _integer("tune.trials", self.trials, 0))
+        set_(self, "seed", _integer("tune.seed", self.seed, 0))
+        set_(self, "poses", _integer("tune.poses", self.poses, 1))
+        set_(self, "eval_poses", _integer("tune.eval_poses", self.eval_poses, 1))
+        set_(self, "min_margin", _number("tune.min_margin", self.min_margin, positive=False))
+        set_(self, "angle_inset", _number("tune.angle_inset", self.angle_inset, positive=False))
+        if self.min_margin < 0 or 0 < self.angle_inset <= self.min_margin:
+            raise ScenarioError(f"`tune.min_margin` must be >= 0 and below `tune.angle_inset` = "
+                                f"{self.angle_inset!r} (random poses start that close to a limit), "
+                                f"got {self.min_margin!r}")
+        if self.t_final is not None:
+            set_(self, "t_final", _number("tune.t_final", self.t_final))
+        if not isinstance(self.study, str) or not self.study:
+            raise ScenarioError(f"`tune.study` must be a non-empty string, got {self.study!r}")
+        if not isinstance(self.ranges, dict):
+            raise ScenarioError(f"`tune.ranges` must be a table, got {self.ranges!r}")
+        ranges = {}
+        for name, r in {**DEFAULT_RANGES, **self.ranges}.items():
+            where = f"tune.ranges.{name}"
+            if isinstance(r, (list, tuple)):
+                rg = sampling.Range.parse(where, list(r))
+                ranges[name] = (rg.low, rg.high)
+            else:
+                ranges[name] = _number(where, r)
+        set_(self, "ranges", ranges)
+
+    @classmethod
+    def from_table(cls, table: Any) -> "TuneSpec":
+        return cls(**sampling.check_keys("tune", table, cls.KEYS))
+
+    def with_overrides(self, **changes) -> "TuneSpec":
+        return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def space(self, scenario: Scenario) -> dict:
+        """Every tuned parameter of this scenario -> (low, high) or a fixed number."""
+        known = sampling.parameter_names(scenario)
+        for name in self.ranges:
+            if name not in known:
+                raise ScenarioError(f"unknown key `tune.ranges.{name}` (known: {', '.join(known)})")
+        h = len(scenario.landmarks)
+        out = {k: self.ranges[k] for k in ("xi", "gain", "tau")}
+        for name in [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]:
+            out[name] = self.ranges.get(name, self.ranges["eta"])
+        return out
+
+
+def start_params(scenario: Scenario) -> dict:
+    """The scenario's own values of the tuned parameters (gain, tau: only when scalar)."""
+    out = {k: getattr(scenario.control, k) for k in ("xi", "gain", "tau")
+           if not isinstance(getattr(scenario.control, k), tuple)}
+    out.update({f"eta_{p + 1}": lm.eta for p, lm in enumerate(scenario.landmarks)})
+    out["eta_target"] = scenario.target.eta
+    return {k: float(v) for k, v in out.items()}
+
+
+def success(o: Outcome, h: int, min_margin: float) -> bool:
+    """Reached the target through all h landmarks, keeping min_k S_k >= min_margin."""
+    return o.reached and o.landmarks_visited == h and o.min_margin is not None and o.min_margin >= min_margin
+
+
+def score(outcomes: list[Outcome], h: int, min_margin: float, t_final: float) -> dict:
+    ok = [success(o, h, min_margin) for o in outcomes]
+    times = [o.time_to_target for o, s in zip(outcomes, ok) if s]
+    fails = len(ok) - sum(ok)
+    mean = float(np.mean(times)) if times else t_final
+    return {"failed": fails, "mean_time": mean, "objective": fails * t_final + mean,
+            "times": [float(t) for t in times]}
+
+
+class _Tuning:
+    """The fixed parts of a study: base scenario for trials, poses, the parameter space."""
+
+    def __init__(self, scenario: Scenario, spec: TuneSpec):
+        self.scenario = scenario
+        self.spec = spec
+        self.space = spec.space(scenario)
+        sim = scenario.simulation
+        self.t_final = spec.t_final or sim.t_final
+        self.trial_base = scenario.replace(simulation=replace(sim, t_final=self.t_final, stop_on_stall=True))
+        self.h = len(scenario.landmarks)
+        own = tuple(scenario.arm.initial_angles)
+        self.poses = [own] + sampling.random_poses(scenario, spec.poses - 1, (spec.seed, 0),
+                                                   spec.angle_inset, "tune.angle_inset")
+        self.eval_poses = sampling.random_poses(scenario, spec.eval_poses, (spec.seed, 1),
+                                                spec.angle_inset, "tune.angle_inset")
+
+    def with_params(self, base: Scenario, params: dict) -> Scenario:
+        return sampling.with_values(base, params)
+
+    def runs(self, params: dict, poses) -> list[Scenario]:
+        sc = self.with_params(self.trial_base, params)
+        return [sampling.with_values(sc, sampling.pose_values(p)) for p in poses]
+
+    def fixed(self) -> dict:
+        return {k: v for k, v in self.space.items() if not isinstance(v, tuple)}
+
+    def suggest(self, trial) -> dict:
+        params = self.fixed()
+        for name, r in self.space.items():
+            if isinstance(r, tuple):
+                params[name] = trial.suggest_float(name, r[0], r[1], log=True)
+        return params
+
+    def study_attrs(self) -> dict:
+        return {"poses": [list(p) for p in self.poses], "seed": self.spec.seed, "t_final": self.t_final,
+                "min_margin": self.spec.min_margin,
+                "space": {k: list(v) if isinstance(v, tuple) else v for k, v in self.space.items()}}
+
+
+def _optuna():
+    try:
+        import optuna
+    except ImportError:
+        raise ScenarioError("`armnav tune` needs Optuna: pip install 'armnav[tune]'") from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+def _shown(url: str) -> str:
+    try:
+        from sqlalchemy.engine import make_url
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001 - only for display
+        return url
+
+
+def open_study(tuning: _Tuning, storage: str, resume: bool):
+    """Create the study (or, with ``resume``, load it or create it if missing)."""
+    optuna = _optuna()
+    spec = tuning.spec
+    try:
+        storage_obj = optuna.storages.RDBStorage(storage)
+    except Exception as exc:  # noqa: BLE001 - bad URL, missing driver, unreachable server
+        raise ScenarioError(f"`--storage` {_shown(storage)!r}: {type(exc).__name__}: {exc}".split("\n")[0]) from None
+    existing = {s.study_name: s for s in optuna.get_all_study_summaries(storage_obj)}
+    if spec.study in existing and not resume:
+        raise ScenarioError(f"study {spec.study!r} already exists in {_shown(storage)!r}: add --resume to "
+                            f"continue it, or name another with --study")
+    done = existing[spec.study].n_trials if spec.study in existing else 0
+    # a fresh study samples from the seed; a resumed one from (seed, trials so far), so that a
+    # second worker or a second session does not repeat the first one's trials
+    seed = int(np.random.SeedSequence([spec.seed, done]).generate_state(1)[0]) if done else spec.seed
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        sampler = optuna.samplers.TPESampler(seed=seed, multivariate=True, n_startup_trials=8)
+    study = optuna.create_study(study_name=spec.study, storage=storage_obj, sampler=sampler,
+                                direction="minimize", load_if_exists=True)
+    attrs = tuning.study_attrs()
+    if done or study.user_attrs:
+        stored = {k: study.user_attrs.get(k) for k in attrs}
+        if stored != json.loads(json.dumps(attrs)):
+            diff = next(k for k in attrs if stored[k] != json.loads(json.dumps(attrs[k])))
+            raise ScenarioError(f"study {spec.study!r} was made with other settings ({diff!r} differs): "
+                                f"resume it with the same scenario and [tune] table, or use another --study")
+    else:
+        for k, v in attrs.items():
+            study.set_user_attr(k, v)
+        start = start_params(tuning.scenario)
+        inside = {k: v for k, v in start.items()
+                  if isinstance(tuning.space.get(k), tuple) and tuning.space[k][0] <= v <= tuning.space[k][1]}
+        if inside:
+            study.enqueue_trial(inside, user_attrs={"start": True})
+    return study, done
+
+
+@dataclass
+class TuneRun:
+    """What :func:`run_tune` returns."""
+
+    study: Any
+    best: Scenario | None
+    best_params: dict | None
+    report: dict | None
+
+
+def _evaluate(ex, tuning: _Tuning, params: dict, poses) -> dict:
+    outcomes = ex.run_all(tuning.runs(params, poses), chunk_size=1)
+    s = score(outcomes, tuning.h, tuning.spec.min_margin, tuning.t_final)
+    n, k = len(outcomes), len(s["times"])
+    lo, hi = wilson_interval(k, n)
+    q = quantiles(s["times"])
+    return {"poses": n, "successes": k, "success_rate": k / n, "success_ci95": [lo, hi],
+            "median_time_to_target": None if q is None else q["median"],
+            "mean_time_to_target": None if q is None else q["mean"],
+            "statuses": {st: sum(o.status == st for o in outcomes) for st in ("reached", "stalled", "timeout", "failed")}}
+
+
+def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = None, resume: bool = False,
+             scheduler: str | None = None, workers: int | None = None, on_trial=None) -> TuneRun:
+    """Search, then write best.toml, report.json and report.md to ``out``.
+
+    ``on_trial(study, trial)`` is called after each trial. On KeyboardInterrupt the study keeps
+    its finished trials, best.toml is written from the best of them, and the interrupt goes on.
+    """
+    tuning = _Tuning(scenario, spec)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
+    study, _ = open_study(tuning, storage, resume)
+    optuna = _optuna()
+    with open_executor(scheduler, workers) as ex:
+        def objective(trial):
+            params = tuning.suggest(trial)
+            s = score(ex.run_all(tuning.runs(params, tuning.poses), chunk_size=1), tuning.h,
+                      spec.min_margin, tuning.t_final)
+            trial.set_user_attr("failed", s["failed"])
+            trial.set_user_attr("mean_time", s["mean_time"])
+            return s["objective"]
+
+        bar = progress_bar(spec.trials, "tune")
+
+        def callback(st, trial):
+            bar.update(1)
+            if on_trial is not None:
+                on_trial(st, trial)
+
+        try:
+            if spec.trials:
+                study.optimize(objective, n_trials=spec.trials, callbacks=[callback])
+        except KeyboardInterrupt:
+            bar.close()
+            _write_best(out, tuning, study, optuna)
+            raise
+        bar.close()
+        best = _write_best(out, tuning, study, optuna)
+        if best is None:
+            return TuneRun(study, None, None, None)
+        best_sc, params = best
+        start = start_params(scenario)
+        report = {
+            "study": spec.study, "storage": _shown(storage),
+            "trials": sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials),
+            "best_trial": study.best_trial.number, "best_objective": study.best_value,
+            "objective": "failed poses * t_final + mean time_to_target of the poses that succeeded",
+            "success": f"reached the target through all {tuning.h} landmarks with min margin >= {spec.min_margin:g}",
+            "t_final": tuning.t_final, "tuning_poses": len(tuning.poses),
+            "tuning_failed_poses": study.best_trial.user_attrs.get("failed"),
+            "params": {"start": start, "best": params},
+            "evaluation": {"poses": len(tuning.eval_poses), "seed": [spec.seed, 1],
+                           "start": _evaluate(ex, tuning, start, tuning.eval_poses),
+                           "best": _evaluate(ex, tuning, params, tuning.eval_poses)},
+            "own_pose": {"start": _evaluate(ex, tuning, start, tuning.poses[:1]),
+                         "best": _evaluate(ex, tuning, params, tuning.poses[:1])},
+        }
+    write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
+    write_text(out / "report.md", report_markdown(report))
+    return TuneRun(study, best_sc, params, report)
+
+
+def _write_best(out: Path, tuning: _Tuning, study, optuna):
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if not complete:
+        return None
+    params = {**tuning.fixed(), **study.best_trial.params}
+    best = tuning.with_params(tuning.scenario, params)
+    head = (f"# Tuned by `armnav tune` (study {tuning.spec.study!r}, trial {study.best_trial.number}, "
+            f"objective {study.best_value:.6g}).\n")
+    write_text(out / "best.toml", head + best.to_toml())
+    return best, params
+
+
+def report_markdown(r: dict) -> str:
+    def fmt(v):
+        return "never" if v is None else f"{v:.4g}"
+
+    ev = r["evaluation"]
+    lines = [f"# Tuning report: study `{r['study']}`", "",
+             f"{r['trials']} trials; best trial {r['best_trial']} (objective {r['best_objective']:.6g}, "
+             f"{r['tuning_failed_poses']} of {r['tuning_poses']} tuning poses failed).",
+             f"Success: {r['success']}; t_final = {r['t_final']:g}.", "",
+             f"## On {ev['poses']} fresh poses (seed {ev['seed']})", "",
+             "| scenario | success rate | 95% interval | median time to target | mean time to target |",
+             "|---|---|---|---|---|"]
+    for who in ("start", "best"):
+        e = ev[who]
+        lines.append(f"| {who} | {e['successes']}/{e['poses']} = {e['success_rate']:.0%} | "
+                     f"{e['success_ci95'][0]:.0%} to {e['success_ci95'][1]:.0%} | "
+                     f"{fmt(e['median_time_to_target'])} | {fmt(e['mean_time_to_target'])} |")
+    lines += ["", "## From the scenario's own initial pose", "", "| scenario | succeeded | time to target |",
+              "|---|---|---|"]
+    for who in ("start", "best"):
+        e = r["own_pose"][who]
+        lines.append(f"| {who} | {'yes' if e['successes'] else 'no'} | {fmt(e['median_time_to_target'])} |")
+    lines += ["", "## Parameters", "", "| parameter | start | best |", "|---|---|---|"]
+    for k in r["params"]["best"]:
+        lines.append(f"| {k} | {fmt(r['params']['start'].get(k))} | {fmt(r['params']['best'][k])} |")
+    return "\n".join(lines) + "\n"
