@@ -272,9 +272,11 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     """
     tuning = _Tuning(scenario, spec)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    storage = storage or f"sqlite:///{(out / 'study.db').resolve()}"
+    if storage is None:   # the default storage lives in `out`; any other is checked before `out` is made
+        out.mkdir(parents=True, exist_ok=True)
+        storage = f"sqlite:///{(out / 'study.db').resolve()}"
     study, _ = open_study(tuning, storage, resume)
+    out.mkdir(parents=True, exist_ok=True)
     optuna = _optuna()
     with open_executor(scheduler, workers) as ex:
         def objective(trial):

@@ -1,0 +1,124 @@
+"""Sweeps: files in run order, identical for equal seeds on every executor, kept on Ctrl-C."""
+
+import csv
+import json
+import sys
+
+import pytest
+
+import armnav
+from armnav import sampling, sweep
+from armnav.cli import main
+from armnav.sampling import SweepSpec
+
+T_FINAL = 1.0   # short runs: the paper's arm is between landmarks 3 and 4 by then
+
+
+@pytest.fixture(scope="module")
+def short():
+    return armnav.paper_example(t_final=T_FINAL, stop_on_stall=True)
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_wilson_interval_known_values():
+    lo, hi = sweep.wilson_interval(5, 10)
+    assert lo == pytest.approx(0.236593, abs=1e-6) and hi == pytest.approx(0.763407, abs=1e-6)
+    lo, hi = sweep.wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.277533, abs=1e-6)
+    assert sweep.wilson_interval(0, 0) == (0.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def reference(short, tmp_path_factory):
+    """A small sweep in this process: the reference other executors must match byte for byte."""
+    out = tmp_path_factory.mktemp("ref")
+    spec = SweepSpec(samples=8, seed=11, vary=("initial_angles", "gain"), ranges={"gain": [0.02, 0.1]})
+    run = sweep.run_sweep(short, spec, out, workers=1, chunk_size=3)
+    return spec, out, run
+
+
+def test_sweep_files(reference, short):
+    spec, out, run = reference
+    r = rows(out / "sweep.csv")
+    assert [int(x["run"]) for x in r] == list(range(8))
+    assert list(r[0]) == ["run"] + [f"phi_{i}" for i in range(1, 7)] + ["gain"] + sweep.OUTCOME_COLUMNS
+    values = [v for v, _ in sampling.draw(short, spec)]
+    assert [float(x["phi_1"]) for x in r] == [v["phi_1"] for v in values]
+    assert all(x["status"] in ("reached", "stalled", "timeout") for x in r)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["complete"] and s["runs"] == 8 and s["runs_planned"] == 8 and s["seed"] == 11
+    assert sum(s["status_counts"].values()) == 8
+    assert 0 <= s["success_ci95"][0] <= s["success_ci95"][1] <= 1
+    assert (out / "success_rate.png").stat().st_size > 0 and (out / "basin.png").stat().st_size > 0
+    # a run of the sweep is that scenario's own simulation
+    one = armnav.simulate(sampling.apply(short, values[0]))
+    assert r[0]["status"] == one.status and float(r[0]["min_margin"]) == one.min_margin
+
+
+def test_same_seed_same_files_on_local_processes(reference, short, tmp_path):
+    spec, out, _ = reference
+    sweep.run_sweep(short, spec, tmp_path, workers=2, plots=False)   # other executor, other chunks
+    assert (tmp_path / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
+    assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
+
+
+def test_dask_local_cluster_gives_the_same_csv(reference, short, tmp_path):
+    pytest.importorskip("distributed")
+    spec, out, _ = reference
+    sweep.run_sweep(short, spec, tmp_path, scheduler="local", workers=2, chunk_size=2, plots=False)
+    assert (tmp_path / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
+
+
+def test_interrupt_keeps_the_finished_rows(reference, short, tmp_path):
+    spec, out, _ = reference
+    seen = []
+
+    def stop_after_three(run, outcome):
+        seen.append(run)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        sweep.run_sweep(short, spec, tmp_path, workers=1, chunk_size=1, on_result=stop_after_three, plots=False)
+    assert rows(tmp_path / "sweep.csv") == rows(out / "sweep.csv")[:3]
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["complete"] is False and s["runs"] == 3 and s["runs_planned"] == 8
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temporary left
+
+
+def test_a_run_that_raises_is_recorded_not_fatal(short, tmp_path, monkeypatch):
+    real = sys.modules["armnav.simulate"].simulate
+    calls = []
+
+    def flaky(sc):
+        calls.append(1)
+        if len(calls) == 2:
+            raise ValueError("f(a) and f(b) must have different signs")
+        return real(sc)
+
+    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", flaky)
+    run = sweep.run_sweep(short, SweepSpec(samples=3, seed=0), tmp_path, workers=1, plots=False)
+    r = rows(tmp_path / "sweep.csv")
+    assert [x["status"] == "failed" for x in r] == [False, True, False]
+    assert r[1]["error"] == "ValueError: f(a) and f(b) must have different signs"
+    assert run.summary["errors"] == 1 and run.summary["status_counts"]["failed"] == 1
+
+
+def test_cli_sweep_and_its_errors(tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(armnav.paper_example(t_final=T_FINAL).to_toml()
+                 + '\n[sweep]\nsamples = 3\nseed = 1\nvary = ["initial_angles", "xi"]\n'
+                   '[sweep.ranges]\nxi = [1e-4, 1e-2, "log"]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(p), "--out", str(out), "--workers", "1", "--stop-on-stall"]) == 0
+    r = rows(out / "sweep.csv")
+    assert len(r) == 3 and "xi" in r[0] and "3 runs" in capsys.readouterr().out
+    assert main(["sweep", str(p), "--samples", "2", "--vary", "gain", "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "missing key `sweep.ranges.gain`" in err
+    assert not (tmp_path / "bad").exists()
+    assert main(["run", str(p), "--no-plots", "--out", str(tmp_path / "run")]) in (0, 1)   # [sweep] ignored

@@ -1,0 +1,99 @@
+"""Tuning: a seeded Optuna study over fixed poses, best.toml that `armnav run` takes, resume, Ctrl-C."""
+
+import json
+
+import pytest
+
+import armnav
+from armnav.cli import main
+from armnav.sweep import Outcome
+from armnav.tune import TuneSpec, run_tune, score, start_params
+
+pytest.importorskip("optuna")
+
+T_FINAL = 2.0
+
+
+def test_score_is_lexicographic():
+    ok = Outcome("reached", 90.0, 0.2, 4, 100)
+    slow_ok = Outcome("reached", 99.0, 0.2, 4, 100)
+    fail = Outcome("stalled", None, 0.2, 2, 100)
+    thin = Outcome("reached", 10.0, 0.001, 4, 100)   # reached, but too close to a joint limit
+    s = lambda *o: score(list(o), 4, 0.01, 100.0)["objective"]  # noqa: E731
+    assert s(ok, ok) < s(slow_ok, slow_ok) < s(ok, fail) < s(fail, fail)
+    assert s(ok, thin) == s(ok, fail)
+    assert score([ok, fail], 4, 0.01, 100.0)["failed"] == 1
+
+
+@pytest.mark.parametrize("table, needle", [
+    ({"trails": 3}, "unknown key `tune.trails`"),
+    ({"poses": 0}, "`tune.poses` must be an integer >= 1, got 0"),
+    ({"ranges": {"xi": [0.1, 0.01]}}, "`tune.ranges.xi` must have finite 0 < low < high"),
+    ({"ranges": {"gain": -1}}, "`tune.ranges.gain` must be a positive number"),
+    ({"min_margin": 0.2}, "`tune.min_margin` must be >= 0 and below `tune.angle_inset`"),
+])
+def test_bad_tune_tables_name_the_key(table, needle):
+    with pytest.raises(armnav.ScenarioError) as e:
+        TuneSpec.from_table(table)
+    assert needle in str(e.value)
+
+
+def test_unknown_range_name_is_an_error():
+    with pytest.raises(armnav.ScenarioError, match="unknown key `tune.ranges.eta_9`"):
+        TuneSpec(ranges={"eta_9": [0.1, 1.0]}).space(armnav.paper_example())
+
+
+@pytest.fixture(scope="module")
+def tuned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tune")
+    sc = armnav.paper_example(t_final=T_FINAL)
+    spec = TuneSpec(trials=2, poses=2, eval_poses=2, seed=3)
+    return sc, spec, out, run_tune(sc, spec, out, workers=1)
+
+
+def test_tune_writes_best_toml_and_report(tuned, tmp_path):
+    sc, spec, out, run = tuned
+    trials = run.study.trials
+    assert len(trials) == 2 and trials[0].params == {k: v for k, v in start_params(sc).items()}
+    best = armnav.load_scenario(out / "best.toml")
+    assert best.arm == sc.arm and best.simulation == sc.simulation
+    assert best.control.xi == run.best_params["xi"] and best.target.eta == run.best_params["eta_target"]
+    r = json.loads((out / "report.json").read_text())
+    for who in ("start", "best"):
+        e = r["evaluation"][who]
+        assert e["poses"] == 2 and 0 <= e["success_rate"] <= 1 and len(e["success_ci95"]) == 2
+    assert "| start |" in (out / "report.md").read_text()
+    assert (out / "study.db").exists()
+    assert main(["run", str(out / "best.toml"), "--t-final", "0.5", "--no-plots", "--out", str(tmp_path)]) in (0, 1)
+
+
+def test_resume_continues_and_a_clash_is_an_error(tuned):
+    sc, spec, out, _ = tuned
+    with pytest.raises(armnav.ScenarioError, match="already exists .* add --resume"):
+        run_tune(sc, spec, out, workers=1)
+    run = run_tune(sc, spec.with_overrides(trials=1, eval_poses=1), out, workers=1, resume=True)
+    assert len(run.study.trials) == 3
+    with pytest.raises(armnav.ScenarioError, match="made with other settings"):
+        run_tune(sc, spec.with_overrides(trials=1, seed=4), out, workers=1, resume=True)
+
+
+def test_interrupt_keeps_the_trials_and_writes_best(tmp_path):
+    sc = armnav.paper_example(t_final=T_FINAL)
+
+    def stop(study, trial):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_tune(sc, TuneSpec(trials=5, poses=1, eval_poses=1), tmp_path, workers=1, on_trial=stop)
+    import optuna
+    study = optuna.load_study(study_name="armnav", storage=f"sqlite:///{tmp_path / 'study.db'}")
+    assert [t.state for t in study.trials] == [optuna.trial.TrialState.COMPLETE]
+    assert armnav.load_scenario(tmp_path / "best.toml").control.xi == pytest.approx(0.001)
+
+
+def test_cli_tune_bad_storage_is_one_line(tmp_path, capsys):
+    code = main(["tune", "--trials", "1", "--storage", "nosuchdb://x", "--out", str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "`--storage`" in err
+    assert not (tmp_path / "o").exists()
