@@ -108,6 +108,18 @@ def test_a_run_that_raises_is_recorded_not_fatal(short, tmp_path, monkeypatch):
     assert run.summary["errors"] == 1 and run.summary["status_counts"]["failed"] == 1
 
 
+def test_a_run_past_its_budget_is_recorded_as_failed(short, monkeypatch):
+    import time
+
+    def slow(sc):
+        while True:
+            time.sleep(0.01)
+
+    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", slow)
+    [o] = sweep.simulate_chunk([short], timeout=0.2)
+    assert o.status == "failed" and o.error.startswith("RunTimeout: the run took longer than 0.2 s")
+
+
 def test_cli_sweep_and_its_errors(tmp_path, capsys):
     p = tmp_path / "s.toml"
     p.write_text(armnav.paper_example(t_final=T_FINAL).to_toml()

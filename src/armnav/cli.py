@@ -139,6 +139,8 @@ def _add_sweep_and_tune(sub):
                        "LocalCluster, else the scheduler's address (tcp://host:8786); default: this machine")
         p.add_argument("--workers", type=int, help="worker processes (default: all cores)")
         p.add_argument("--t-final", type=float, help="override [simulation] t_final")
+        p.add_argument("--run-timeout", type=float, metavar="SECONDS", help="wall-clock budget of one run; "
+                       "a run past it is recorded as failed (default: 120 for sweep, 60 for tune; 0: none)")
 
     sw = sub.add_parser("sweep", help="run many seeded variations of a scenario ([sweep] table)",
                         description="Run N variations of a scenario (random valid initial angles by default; "
@@ -186,6 +188,14 @@ def _with_t_final(sc, t_final, stop_on_stall=False):
     return sc.replace(simulation=Simulation(**{**sc.simulation.__dict__, **changes})) if changes else sc
 
 
+def _timeout(args) -> dict:
+    if args.run_timeout is None:
+        return {}
+    if not args.run_timeout >= 0:
+        raise ScenarioError(f"`--run-timeout` must be >= 0 seconds, got {args.run_timeout!r}")
+    return {"timeout": args.run_timeout or None}
+
+
 def cmd_sweep(args) -> int:
     import json
     import time
@@ -199,7 +209,7 @@ def cmd_sweep(args) -> int:
     start = time.perf_counter()
     try:
         run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                        chunk_size=args.chunk_size, plots=not args.no_plots)
+                        chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
     except KeyboardInterrupt:
         done = json.loads((out / "summary.json").read_text())["runs"] if (out / "summary.json").exists() else 0
         print(f"armnav: interrupted: kept the {done} finished runs in {out / 'sweep.csv'}", file=sys.stderr)
@@ -227,7 +237,7 @@ def cmd_tune(args) -> int:
     out = Path(args.out)
     try:
         run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                       workers=args.workers)
+                       workers=args.workers, **_timeout(args))
     except KeyboardInterrupt:
         print(f"armnav: interrupted: the study keeps its finished trials; best.toml (if any) is in {out}/; "
               f"continue with --resume", file=sys.stderr)

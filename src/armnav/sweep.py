@@ -70,25 +70,61 @@ class Outcome:
         return self.status == "reached"
 
 
-def _simulate_one(scenario) -> Outcome:
+RUN_TIMEOUT = 120.0   # seconds of wall clock per run before it is recorded as failed
+
+
+class RunTimeout(Exception):
+    """A run took longer than its wall-clock budget (see :func:`simulate_chunk`)."""
+
+
+@contextmanager
+def _budget(seconds: float | None):
+    """Raise RunTimeout in this thread after ``seconds`` (Unix, main thread only; else no limit)."""
+    import signal
+    import threading
+    if not seconds or not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum, frame):
+        raise RunTimeout(f"the run took longer than {seconds:g} s of wall clock")
+
+    old = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
+def _simulate_one(scenario, timeout: float | None = RUN_TIMEOUT) -> Outcome:
     from .simulate import simulate
     try:
-        return Outcome.from_result(simulate(scenario))
+        with _budget(timeout):
+            return Outcome.from_result(simulate(scenario))
     except Exception as exc:  # noqa: BLE001 - recorded in the row, the sweep goes on
         return Outcome.from_error(exc)
 
 
-def simulate_chunk(scenarios: list[Scenario]) -> list[Outcome]:
+def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOUT) -> list[Outcome]:
     """Simulate a chunk of runs in this process, in order (a worker's task). Uses the batch
-    path ``armnav.simulate_many`` when there is one (falling back run by run if it raises)."""
+    path ``armnav.simulate_many`` when there is one (falling back run by run if it raises).
+
+    A run still going after ``timeout`` seconds of wall clock is recorded as "failed" with a
+    RunTimeout error (a guard against pathological runs; the only thing here that depends on
+    the machine's speed, so keep it generous). Without the batch path, each run has its own
+    budget; with it, the chunk has ``timeout`` times its length.
+    """
     import armnav
     many = getattr(armnav, "simulate_many", None)
     if many is not None:
         try:
-            return [Outcome.from_result(r) for r in many(list(scenarios), workers=1)]
+            with _budget(None if timeout is None else timeout * len(scenarios)):
+                return [Outcome.from_result(r) for r in many(list(scenarios), workers=1)]
         except Exception:  # noqa: BLE001 - find which run it was, one at a time
             pass
-    return [_simulate_one(sc) for sc in scenarios]
+    return [_simulate_one(sc, timeout) for sc in scenarios]
 
 
 def default_workers() -> int:
@@ -116,6 +152,7 @@ class _Executor:
     """Runs chunks of scenarios; :meth:`run` yields ``(run, outcome)`` as chunks finish."""
 
     workers = 1
+    timeout: float | None = RUN_TIMEOUT
 
     def run(self, scenarios: list[Scenario], chunk_size: int | None = None):
         size = chunk_size or default_chunk_size(len(scenarios), self.workers)
@@ -137,7 +174,7 @@ class _Executor:
 class _InProcess(_Executor):
     def _map(self, chunks):
         for i, c in enumerate(chunks):
-            yield i, simulate_chunk(c)
+            yield i, simulate_chunk(c, self.timeout)
 
 
 class _Processes(_Executor):
@@ -147,7 +184,7 @@ class _Processes(_Executor):
         self.pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
 
     def _map(self, chunks):
-        yield from self.pool.imap_unordered(_indexed_chunk, list(enumerate(chunks)))
+        yield from self.pool.imap_unordered(_indexed_chunk, [(i, c, self.timeout) for i, c in enumerate(chunks)])
 
     def close(self):
         self.pool.terminate()   # nothing is lost: finished chunks are already back
@@ -155,8 +192,8 @@ class _Processes(_Executor):
 
 
 def _indexed_chunk(item):
-    i, chunk = item
-    return i, simulate_chunk(chunk)
+    i, chunk, timeout = item
+    return i, simulate_chunk(chunk, timeout)
 
 
 class _Dask(_Executor):
@@ -182,7 +219,7 @@ class _Dask(_Executor):
     def _map(self, chunks):
         from distributed import as_completed
         token = uuid.uuid4().hex[:8]
-        futures = [self.client.submit(simulate_chunk, c, key=f"armnav-chunk-{token}-{i}", pure=False)
+        futures = [self.client.submit(simulate_chunk, c, self.timeout, key=f"armnav-chunk-{token}-{i}", pure=False)
                    for i, c in enumerate(chunks)]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
@@ -198,9 +235,10 @@ class _Dask(_Executor):
 
 
 @contextmanager
-def open_executor(scheduler: str | None = None, workers: int | None = None):
+def open_executor(scheduler: str | None = None, workers: int | None = None, timeout: float | None = RUN_TIMEOUT):
     """An executor for chunks of runs: this machine (``None``), a Dask ``LocalCluster``
-    (``"local"``) or the Dask scheduler at an address (``"tcp://host:8786"``)."""
+    (``"local"``) or the Dask scheduler at an address (``"tcp://host:8786"``). ``timeout``:
+    each run's wall-clock budget in seconds (None: no limit)."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ScenarioError(f"`workers` must be an integer >= 1, got {workers!r}")
     if scheduler is None:
@@ -208,6 +246,7 @@ def open_executor(scheduler: str | None = None, workers: int | None = None):
         ex = _InProcess() if workers == 1 else _Processes(workers)
     else:
         ex = _Dask(scheduler, workers)
+    ex.timeout = timeout
     try:
         yield ex
     finally:
@@ -328,7 +367,7 @@ class SweepRun:
 
 def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: str | None = None,
               workers: int | None = None, chunk_size: int | None = None, plots: bool = True,
-              on_result=None) -> SweepRun:
+              on_result=None, timeout: float | None = RUN_TIMEOUT) -> SweepRun:
     """Run ``spec.samples`` variations of ``scenario``; write sweep.csv, summary.json and figures
     to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order).
 
@@ -345,7 +384,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     scenarios = [sc for _, sc in drawn]
     out = Path(out)
     done: dict[int, Outcome] = {}
-    with open_executor(scheduler, workers) as ex:
+    with open_executor(scheduler, workers, timeout) as ex:
         writer = _RowWriter(out / "sweep.csv", ["run"] + cols + OUTCOME_COLUMNS)
         bar = progress_bar(len(scenarios), "sweep")
         try:

@@ -264,7 +264,8 @@ def _evaluate(ex, tuning: _Tuning, params: dict, poses) -> dict:
 
 
 def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = None, resume: bool = False,
-             scheduler: str | None = None, workers: int | None = None, on_trial=None) -> TuneRun:
+             scheduler: str | None = None, workers: int | None = None, on_trial=None,
+             timeout: float | None = 60.0) -> TuneRun:
     """Search, then write best.toml, report.json and report.md to ``out``.
 
     ``on_trial(study, trial)`` is called after each trial. On KeyboardInterrupt the study keeps
@@ -278,7 +279,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     study, _ = open_study(tuning, storage, resume)
     out.mkdir(parents=True, exist_ok=True)
     optuna = _optuna()
-    with open_executor(scheduler, workers) as ex:
+    with open_executor(scheduler, workers, timeout) as ex:
         def objective(trial):
             params = tuning.suggest(trial)
             s = score(ex.run_all(tuning.runs(params, tuning.poses), chunk_size=1), tuning.h,
