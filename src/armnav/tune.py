@@ -37,6 +37,7 @@ import numpy as np
 
 from . import sampling
 from .errors import ScenarioError
+from .sampling import _integer
 from .files import write_text
 from .scenario import Scenario
 from .sweep import Outcome, open_executor, progress_bar, quantiles, wilson_interval
@@ -49,12 +50,6 @@ def _number(where, value, *, positive=True):
             or (positive and value <= 0):
         raise ScenarioError(f"`{where}` must be a {'positive ' if positive else ''}number, got {value!r}")
     return float(value)
-
-
-def _integer(where, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ScenarioError(f"`{where}` must be an integer >= {minimum}, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
