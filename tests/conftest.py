@@ -51,7 +51,8 @@ def random_scenario(rng, n=None, t_final=3.0, switching="reach"):
     centers = []
     h = int(rng.integers(0, 3))
     for _ in range(h + 1):
-        r = rng.uniform(0.3, 0.85) * total
+        inner = max(0.0, 2 * float(np.max(lengths)) - total)
+        r = rng.uniform(max(0.3 * total, 1.1 * inner), 0.85 * total)
         a = rng.uniform(0.25 * math.pi, 0.75 * math.pi)
         centers.append(np.array([r * math.cos(a), r * math.sin(a)]))
     centers.sort(key=lambda c: float(np.hypot(*(c - x0))))
