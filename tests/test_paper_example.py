@@ -93,3 +93,19 @@ def test_start_inside_landmarks_switches_at_once(paper):
     assert r.switch_times[:2] == [0.0, 0.0]
     assert r.mode[0] == 3
     assert len(r.switch_times) == 5
+
+
+def test_joint_sliding_along_zero_does_not_stall_the_integrator(paper):
+    """A pose whose joint 6 ends up pressed to phi_6 = 0 (where d|phi|/dphi jumps): before
+    |phi| was smoothed within 1e-9 of 0 every integrator chattered there (10^6+ steps)."""
+    from dataclasses import replace
+    phi = (1.4429652593725941, -0.21915455272512707, 1.1581300043795215, 1.9945853884265188,
+           -0.10976731068903867, 2.3641530834354616)
+    with pytest.warns(armnav.OrderingWarning):
+        sc = paper.replace(arm=replace(paper.arm, initial_angles=phi))
+    for method in ("scipy", "auto"):
+        r = armnav.simulate(sc, method=method, t_final=100.0)
+        assert r.status == "stalled" and r.stall["mode"] == 1, r.message
+        assert r.nfev < 20000, (method, r.nfev)
+        np.testing.assert_allclose(r.final_end_effector, [20.4943, 9.75599], atol=1e-4)
+        assert r.lyapunov_nonincreasing and r.domain_kept

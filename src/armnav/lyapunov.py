@@ -16,29 +16,53 @@ from .kinematics import end_effector, joint_positions, levers
 from .obstacles import barrier, barrier_and_gradient, barrier_hessian_fd
 
 
+# |phi| in the margins is smoothed within ~SOFT_ABS of 0: sqrt(phi^2 + e^2) - e. With the
+# exact kink, the barrier force on a joint flips sign at phi_i = 0, and where it outweighs
+# the task force the joint slides along phi_i = 0: every adaptive integrator then chatters
+# across the kink and crawls. Smoothed, the slide is a thin stiff layer that an implicit
+# method crosses in a few steps. Elsewhere the values differ from |phi| by < 1e-9 rad, and
+# sign(0) = 0 still holds.
+SOFT_ABS = 1e-9
+
+
+def soft_abs(phi):
+    """sqrt(phi^2 + e^2) - e, e = SOFT_ABS; its derivative and second derivative."""
+    r = np.sqrt(phi * phi + SOFT_ABS * SOFT_ABS)
+    return r - SOFT_ABS, phi / r, SOFT_ABS * SOFT_ABS / (r * r * r)
+
+
 def margins(phi: np.ndarray, theta: float, joint_max: np.ndarray) -> np.ndarray:
     """Joint-limit margins S_1..S_{n+1}; the domain D is where all are > 0. (n,) -> (n+1,).
 
     S_1 = phi_1 - theta (the paper prints theta - phi_1, negative on its own example),
-    S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| for i = 2..n.
+    S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| for i = 2..n (|.| = soft_abs).
     """
+    a = soft_abs(phi)[0]
     s = np.empty(phi.shape[-1] + 1)
     s[0] = phi[0] - theta
-    s[1] = np.pi - theta - abs(phi[0])
-    s[2:] = joint_max - np.abs(phi[1:])
+    s[1] = np.pi - theta - a[0]
+    s[2:] = joint_max - a[1:]
     return s
 
 
 def margin_slopes(phi: np.ndarray) -> np.ndarray:
     """dS_k/dphi_j for the one joint j that S_k depends on. (n,) -> (n+1,).
 
-    S_1 and S_2 depend on phi_1, S_{i+1} on phi_i; d|phi|/dphi = sign(phi), sign(0) = 0.
+    S_1 and S_2 depend on phi_1, S_{i+1} on phi_i; d|phi|/dphi = sign(phi), sign(0) = 0
+    (smoothed within SOFT_ABS of 0).
     """
-    d = np.empty(phi.shape[-1] + 1)
-    d[0] = 1.0
-    d[1] = -np.sign(phi[0])
-    d[2:] = -np.sign(phi[1:])
-    return d
+    return _slopes(soft_abs(phi))[0]
+
+
+def _slopes(soft):
+    """(dS_k/dphi, d2S_k/dphi2) from soft_abs's output. -> (n+1,), (n+1,)."""
+    _, da, d2a = soft
+    d = np.empty(da.shape[-1] + 1)
+    d2 = np.empty(da.shape[-1] + 1)
+    d[0], d2[0] = 1.0, 0.0
+    d[1], d2[1] = -da[0], -d2a[0]
+    d[2:], d2[2:] = -da[1:], -d2a[1:]
+    return d, d2
 
 
 def _fold(per_margin: np.ndarray) -> np.ndarray:
@@ -55,10 +79,10 @@ def barrier_terms(model, phi: np.ndarray):
     ``dt_i/dphi_i`` (n,) (T is separable: each S_k depends on one joint only).
     """
     s = margins(phi, model.theta, model.joint_max)
-    ds = margin_slopes(phi)
+    ds, d2s = _slopes(soft_abs(phi))
     q = model.tau / s
     t = _fold(-q / s * ds)
-    dt = _fold(2.0 * q / (s * s) * ds * ds)
+    dt = _fold(2.0 * q / (s * s) * ds * ds - q / s * d2s)
     return float(np.sum(q)), t, dt
 
 
@@ -83,8 +107,9 @@ def lyapunov_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
     a = 0.5 * np.sum((x - model.centers[idx]) ** 2, axis=1)
     s = np.empty((phi.shape[0], phi.shape[1] + 1))
     s[:, 0] = phi[:, 0] - model.theta
-    s[:, 1] = np.pi - model.theta - np.abs(phi[:, 0])
-    s[:, 2:] = model.joint_max - np.abs(phi[:, 1:])
+    ab = soft_abs(phi)[0]
+    s[:, 1] = np.pi - model.theta - ab[:, 0]
+    s[:, 2:] = model.joint_max - ab[:, 1:]
     big_t = np.sum(model.tau / s, axis=1)
     if model.m:
         pts = joint_positions(model.base, model.lengths, phi)

@@ -189,8 +189,9 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             mode_start = t
     stall = None
     if failure is None and stalled(dyn, goal_gap, phi):
+        # the first stop in the final mode: a brief stir afterwards (self-motion) does not undo it
         since = [s for s in log.stall_entries if s >= mode_start]
-        stall = (since[-1] if since else mode_start, p, goal_gap(phi))
+        stall = (since[0] if since else mode_start, p, goal_gap(phi))
     return assemble(scenario, model, rule, method, log.pieces, t_eval, log.switch_times, log.entries,
                     stall=stall, failure=failure, nfev=log.nfev, njev=log.njev, v_stall=v_stall,
                     lyapunov_rtol=LYAPUNOV_RTOL)

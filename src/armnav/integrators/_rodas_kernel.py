@@ -23,6 +23,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..lyapunov import SOFT_ABS
+
 DENSE_MAX = 16
 
 # Rodas4 coefficients (RODAS method 1, as tabulated in Hairer & Wanner's code)
@@ -51,8 +53,10 @@ STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL = 0, 1, 2
 
 
 @njit(cache=True)
-def _sign(a):
-    return 1.0 if a > 0.0 else (-1.0 if a < 0.0 else 0.0)
+def _soft_abs(a):
+    """|a| smoothed within SOFT_ABS of 0 (see lyapunov.SOFT_ABS), its slope and curvature."""
+    r = math.sqrt(a * a + SOFT_ABS * SOFT_ABS)
+    return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
 
 
 @njit(cache=True)
@@ -71,9 +75,9 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
         py[i + 1] = py[i] + lengths[i] * math.sin(head)
     theta = prm[THETA]
     a = phi[0]
-    sg = _sign(a)
+    ab, sg, cv = _soft_abs(a)
     s1 = a - theta
-    s2 = math.pi - theta - abs(a)
+    s2 = math.pi - theta - ab
     smin = min(s1, s2)
     big_t = 0.0
     if s1 > 0.0 and s2 > 0.0:
@@ -81,18 +85,17 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
         q2 = tau[1] / s2
         big_t = q1 + q2
         tj[0] = -q1 / s1 + q2 / s2 * sg
-        dtj[0] = 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg
+        dtj[0] = 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg + q2 / s2 * cv
     for i in range(1, n):
-        a = phi[i]
-        sg = _sign(a)
-        s = jm[i - 1] - abs(a)
+        ab, sg, cv = _soft_abs(phi[i])
+        s = jm[i - 1] - ab
         if s < smin:
             smin = s
         if s > 0.0:
             q = tau[i + 1] / s
             big_t += q
             tj[i] = q / s * sg
-            dtj[i] = 2.0 * q / (s * s) * sg * sg
+            dtj[i] = 2.0 * q / (s * s) * sg * sg + q / s * cv
     return big_t, smin
 
 
