@@ -87,3 +87,23 @@ def test_lyapunov_many_matches_lyapunov_with_and_without_obstacles():
         one = [lyapunov(model, int(p), y) for p, y in zip(modes, phis)]
         np.testing.assert_allclose(many, one, rtol=1e-13)
     assert not np.allclose(lyapunov_many(far, modes, phis), lyapunov_many(m, modes, phis), rtol=1e-9)
+
+
+def test_joint_velocity_many_matches_one_at_a_time():
+    from dataclasses import replace
+    from armnav.lyapunov import joint_velocity_many
+    from armnav.speed_limit import limited_velocity, limited_velocity_many
+    rng = np.random.default_rng(11)
+    m = random_arm_model(rng, 6)
+    phis = m.phi0 + rng.normal(0, 0.02, (5, 6))
+    phis[0, 3] = 0.0  # on the |phi| kink
+    modes = rng.integers(1, m.h + 2, 5)
+    obs = replace(m, obstacle_centers=np.array([[30.0, -30.0]]), obstacle_radii=np.array([1.0]),
+                  obstacle_beta=np.array([0.3]))
+    for model in (m, obs):
+        many = joint_velocity_many(model, modes, phis)
+        one = np.array([joint_velocity(model, int(p), y) for p, y in zip(modes, phis)])
+        np.testing.assert_allclose(many, one, rtol=1e-12, atol=1e-15)
+    vmax = np.full(6, 0.5 * np.max(np.abs(many)))
+    np.testing.assert_allclose(limited_velocity_many(many, vmax),
+                               [limited_velocity(v, vmax) for v in many], rtol=1e-14)

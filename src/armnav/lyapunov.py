@@ -118,6 +118,44 @@ def lyapunov_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return c * (model.xi + model.eta[idx] * a + big_t)
 
 
+def joint_velocity_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """v = -g dL_p/dphi (eqs. 11-12) at many samples at once, before any speed limit.
+
+    modes (k,) in 1..h+1, phi (k, n) -> (k, n). Vectorised over samples (the result's
+    diagnostics), the same formula as :func:`lyapunov_gradient`.
+    """
+    phi = np.asarray(phi, float).reshape(len(modes), -1)
+    pts = joint_positions(model.base, model.lengths, phi)           # (k, n+1, 2)
+    x = pts[:, -1, :]
+    idx = np.asarray(modes, int) - 1
+    r = x - model.target
+    q = x - model.centers[idx]
+    c = 0.5 * np.sum(r * r, axis=1)
+    a = 0.5 * np.sum(q * q, axis=1)
+    soft, da, d2a = soft_abs(phi)
+    s = np.empty((phi.shape[0], phi.shape[1] + 1))
+    s[:, 0] = phi[:, 0] - model.theta
+    s[:, 1] = np.pi - model.theta - soft[:, 0]
+    s[:, 2:] = model.joint_max - soft[:, 1:]
+    ds = np.empty_like(s)
+    ds[:, 0], ds[:, 1], ds[:, 2:] = 1.0, -da[:, 0], -da[:, 1:]
+    qs = model.tau / s
+    per = -qs / s * ds
+    t = per[:, 1:].copy()
+    t[:, 0] += per[:, 0]
+    bracket = model.xi + model.eta[idx] * a + np.sum(qs, axis=1)
+    f_obs = np.zeros_like(phi)
+    if model.m:
+        for k in range(phi.shape[0]):
+            b, f_obs[k] = barrier_and_gradient(pts[k], model.obstacle_centers, model.obstacle_radii,
+                                               model.obstacle_beta)
+            bracket[k] += b
+    grad_x = r * bracket[:, None] + (c * model.eta[idx])[:, None] * q
+    rel = x[:, None, :] - pts[:, :-1, :]                           # X - P_{i-1}
+    f = -rel[..., 1] * grad_x[:, None, 0] + rel[..., 0] * grad_x[:, None, 1] + c[:, None] * (t + f_obs)
+    return -model.gain * f
+
+
 def _parts(model, p: int, phi: np.ndarray):
     pts = joint_positions(model.base, model.lengths, phi)
     x = pts[-1]

@@ -17,8 +17,8 @@ import numpy as np
 
 from .files import write_text
 from .kinematics import joint_positions
-from .dynamics import ModeDynamics
-from .lyapunov import lyapunov_many
+from .lyapunov import joint_velocity_many, lyapunov_many
+from .speed_limit import limited_velocity_many
 from .obstacles import distances as obstacle_distances
 from .switching import target_gap
 
@@ -236,8 +236,8 @@ def _samples(pieces, t_eval):
 
 def _joint_speeds(model, phi, mode):
     """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
-    dyn = {int(p): ModeDynamics(model, int(p)) for p in np.unique(mode)}
-    return np.array([float(np.max(np.abs(dyn[int(p)].velocity(y)))) for p, y in zip(mode, phi)])
+    v = limited_velocity_many(joint_velocity_many(model, mode, phi), model.vmax)
+    return np.max(np.abs(v), axis=1)
 
 
 def _clearances(scenario, model, phi):

@@ -35,6 +35,15 @@ def limited_velocity(v: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:
     return v if s == 1.0 else s * v
 
 
+def limited_velocity_many(v: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:
+    """:func:`limited_velocity` row by row. (k, n) -> (k, n)."""
+    if vmax is None:
+        return v
+    with np.errstate(divide="ignore"):
+        s = np.minimum(1.0, np.min(vmax / np.abs(v), axis=1))
+    return v * s[:, None]
+
+
 def limited_jacobian(v: np.ndarray, dv: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:
     """d(s v)/dphi from v (n,) and dv/dphi (n, n).
 
