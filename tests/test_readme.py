@@ -11,3 +11,22 @@ def test_ci_runs_the_readme_test_command():
     assert ci == 'pip install -e ".[test]" && python -m pytest -q'
     assert f"```sh\n{ci}\n```" in readme
     assert "```sh\npip install . && armnav run\n```" in readme
+
+
+def _toml_blocks(text):
+    import re
+    return re.findall(r"```toml\n(.*?)```", text, flags=re.S)
+
+
+def test_readme_toml_examples_are_valid():
+    import tomllib
+
+    import armnav
+    from armnav.sampling import SweepSpec
+    from armnav.tune import TuneSpec
+    blocks = _toml_blocks((ROOT / "README.md").read_text())
+    scenario = armnav.from_dict(tomllib.loads(blocks[0]))
+    assert scenario.arm.n == 6
+    tables = tomllib.loads(blocks[1])
+    SweepSpec.from_table(tables["sweep"]).check(scenario)
+    TuneSpec.from_table(tables["tune"])
