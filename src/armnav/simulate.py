@@ -9,12 +9,13 @@ stall ends it early.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace as _replace
 
 import numpy as np
 
 from .dynamics import ModeDynamics
-from .errors import ScenarioError
+from .errors import OrderingWarning, ScenarioError
 from .integrators import Event, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
@@ -71,7 +72,9 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     if t_final is not None:
-        scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
+        with warnings.catch_warnings():  # the scenario warned about its ordering when it was built
+            warnings.simplefilter("ignore", OrderingWarning)
+            scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
     method, opts = _options(scenario, method, rtol, atol, dt)
     t_final = scenario.simulation.t_final
     t_eval = _check_t_eval(t_eval, t_final)
