@@ -13,7 +13,10 @@ U1 the upper all-ones matrix, so (D - W) becomes tridiagonal in prefix sums z = 
 the rank-4 rest is added by Sherman-Morrison-Woodbury: O(n) per step.
 
 Nothing here allocates inside the step loop, except to grow the output arrays (doubling).
-All functions are pure numba; the Python adapter is ``integrators/compiled.py``.
+All functions are pure numba; the Python adapter is ``integrators/compiled.py``. The helpers
+are inlined into ``run_mode`` (``inline="always"``: a plain call passes ~20 arrays and costs
+more than the 6-dimensional work), so each has as few call sites as possible (the six stages
+are one loop over coefficient tables) to keep the first compile short.
 """
 
 from __future__ import annotations
@@ -49,17 +52,32 @@ XI, THETA, CPX, CPY, ETA, CTX, CTY, BX, BY = range(9)
 # goal layout: the mode's goal disk, gap = sign * (|X - c| - r), and the stall speed
 GCX, GCY, GR, GSIGN, VSTALL = range(5)
 
+# the stages as tables: stage s at y + sum_j STAGE_A[s, j] k_j, its right-hand side
+# f + (1/h) sum_j STAGE_C[s, j] k_j (stage 6 is stage 5 + k_5, and y_1 = stage 6 + k_6)
+STAGE_A = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [A21, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [A31, A32, 0.0, 0.0, 0.0, 0.0],
+                    [A41, A42, A43, 0.0, 0.0, 0.0],
+                    [A51, A52, A53, A54, 0.0, 0.0],
+                    [A51, A52, A53, A54, 1.0, 0.0]])
+STAGE_C = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [C21, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [C31, C32, 0.0, 0.0, 0.0, 0.0],
+                    [C41, C42, C43, 0.0, 0.0, 0.0],
+                    [C51, C52, C53, C54, 0.0, 0.0],
+                    [C61, C62, C63, C64, C65, 0.0]])
+
 STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _soft_abs(a):
     """|a| smoothed within SOFT_ABS of 0 (see lyapunov.SOFT_ABS), its slope and curvature."""
     r = math.sqrt(a * a + SOFT_ABS * SOFT_ABS)
     return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     """Joint positions (eq. 1), barrier sum T = sum tau_k/S_k, dT/dphi_i, d2T/dphi_i^2.
 
@@ -99,7 +117,7 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     return big_t, smin
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
     n = phi.shape[0]
@@ -126,7 +144,7 @@ def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     return smin, math.sqrt(vx * vx + vy * vy)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, hx):
     """The pieces of the Hessian H of L_p (see the module docstring). hx = (Hxx, Hxy, Hyy)."""
     n = phi.shape[0]
@@ -150,7 +168,7 @@ def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, h
         cdt[i] = c * dtj[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hessian(jx, jy, rj, tj, w, cdt, hx, out):
     """The dense Hessian from its pieces (for the dense path and for tests). O(n^2)."""
     n = jx.shape[0]
@@ -164,7 +182,7 @@ def hessian(jx, jy, rj, tj, w, cdt, hx, out):
 
 # -- linear algebra ---------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def lu_factor(a, piv):
     """In-place LU with partial pivoting of a (n, n)."""
     n = a.shape[0]
@@ -192,7 +210,7 @@ def lu_factor(a, piv):
                     a[i, j] -= f * a[k, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def lu_solve(a, piv, b):
     """Solve in place with the factors of lu_factor."""
     n = a.shape[0]
@@ -214,7 +232,7 @@ def lu_solve(a, piv, b):
         b[i] = s / a[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tri_factor(dl, d, du, du2, ipiv):
     """LU with partial pivoting of a tridiagonal matrix (LAPACK dgttrf), in place.
 
@@ -244,7 +262,7 @@ def tri_factor(dl, d, du, du2, ipiv):
             ipiv[i] = i + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tri_solve(dl, d, du, du2, ipiv, b):
     """Solve in place with the factors of tri_factor (LAPACK dgtts2)."""
     n = d.shape[0]
@@ -262,7 +280,7 @@ def tri_solve(dl, d, du, du2, ipiv, b):
         b[i] = (b[i] - du[i] * b[i + 1] - du2[i] * b[i + 2]) / d[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _k_solve(dl, d, du, du2, ipiv, b, out):
     """Solve (D - W) x = b through the tridiagonal system for z = U1^T x (prefix sums)."""
     n = b.shape[0]
@@ -274,7 +292,7 @@ def _k_solve(dl, d, du, du2, ipiv, b, out):
         out[i] -= out[i - 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
             dl, d, du, du2, ipiv, u, z, cap, cpiv):
     """Factor M = I/(h gamma) + diag(g) H for the step size h (hg = h * gamma)."""
@@ -314,7 +332,7 @@ def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
     lu_factor(cap, cpiv)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _vcol(a, i, jx, jy, rj, tj):
     if a == 0:
         return jx[i]
@@ -325,7 +343,7 @@ def _vcol(a, i, jx, jy, rj, tj):
     return rj[i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv,
           b, out, tmp, y4):
     """out = M^{-1} b with the factors of prepare."""
@@ -351,7 +369,7 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
 
 # -- events -----------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g):
     """g = (stall, domain, goal gap) at phi; fills fout with the RHS. Returns min S_k."""
     n = phi.shape[0]
@@ -365,7 +383,7 @@ def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g):
     return smin
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dense_at(theta, y0, coef, j, out):
     """Rodas dense output y0 + theta A1 + theta^2 A2 + theta^3 A3 of interval j."""
     n = y0.shape[0]
@@ -439,12 +457,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     cpiv = np.empty(4, np.int64)
     tmp = np.empty(n)
     y4 = np.empty(4)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    k5 = np.empty(n)
-    k6 = np.empty(n)
+    kk = np.empty((6, n))
     stage = np.empty(n)
     fs = np.empty(n)
     rb = np.empty(n)
@@ -503,67 +516,39 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                     dl, d, du, du2, ipiv, u, z, capm, cpiv)
             ok = True
             ih = 1.0 / h
-            # stage 1
-            solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm, cpiv,
-                  f0, k1, tmp, y4)
-            # stage 2
-            for i in range(n):
-                stage[i] = y[i] + A21 * k1[i]
-            sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-            nfev += 1
-            if not sm > 0.0:
-                ok = False
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + C21 * ih * k1[i]
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k2, tmp, y4)
-                for i in range(n):
-                    stage[i] = y[i] + A31 * k1[i] + A32 * k2[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + ih * (C31 * k1[i] + C32 * k2[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k3, tmp, y4)
-                for i in range(n):
-                    stage[i] = y[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k4, tmp, y4)
-                for i in range(n):
-                    stage[i] = y[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k5, tmp, y4)
-                for i in range(n):
-                    stage[i] += k5[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
             err = 0.0
+            # the six stages: one call site each for rhs and solve (they are inlined)
+            for st in range(6):
+                if st == 0:
+                    for i in range(n):
+                        rb[i] = f0[i]
+                else:
+                    for i in range(n):
+                        a = y[i]
+                        for j in range(st):
+                            a += STAGE_A[st, j] * kk[j, i]
+                        stage[i] = a
+                    sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+                    nfev += 1
+                    if not sm > 0.0:
+                        ok = False
+                        break
+                    if st == 1:
+                        for i in range(n):
+                            rb[i] = fs[i] + C21 * ih * kk[0, i]
+                    else:
+                        for i in range(n):
+                            c = 0.0
+                            for j in range(st):
+                                c += STAGE_C[st, j] * kk[j, i]
+                            rb[i] = fs[i] + ih * c
+                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                      cpiv, rb, kk[st], tmp, y4)
             if ok:
                 for i in range(n):
-                    rb[i] = fs[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i]
-                                          + C65 * k5[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k6, tmp, y4)
-                for i in range(n):
-                    y1[i] = stage[i] + k6[i]
+                    y1[i] = stage[i] + kk[5, i]
                     sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
-                    err += (k6[i] / sc) ** 2
+                    err += (kk[5, i] / sc) ** 2
                 err = math.sqrt(err * inv_n)
                 if not (err == err):  # NaN
                     ok = False
@@ -584,8 +569,8 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
             ts, ys, hs, coef = _grow(ts, ys, hs, coef)
         j = k - 1
         for i in range(n):
-            q1 = H21 * k1[i] + H22 * k2[i] + H23 * k3[i] + H24 * k4[i] + H25 * k5[i]
-            q2 = H31 * k1[i] + H32 * k2[i] + H33 * k3[i] + H34 * k4[i] + H35 * k5[i]
+            q1 = H21 * kk[0, i] + H22 * kk[1, i] + H23 * kk[2, i] + H24 * kk[3, i] + H25 * kk[4, i]
+            q2 = H31 * kk[0, i] + H32 * kk[1, i] + H33 * kk[2, i] + H34 * kk[3, i] + H35 * kk[4, i]
             coef[j, 0, i] = y1[i] - y[i] + q1
             coef[j, 1, i] = q2 - q1
             coef[j, 2, i] = -q2
