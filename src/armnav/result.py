@@ -234,6 +234,16 @@ def _samples(pieces, t_eval):
     return np.concatenate(ts), np.concatenate(ys), np.concatenate(ms).astype(int)
 
 
+def _step_facts(model, pieces):
+    """The integrator's per-step facts (x, y, L_p, |dX/dt|, max |v_i|) for the samples of
+    ``_samples(pieces, None)``, or None unless every piece has them (the compiled path) and
+    they mean what the NumPy functions compute (no obstacles, no speed limit)."""
+    if model.m or model.vmax is not None or any(seg.facts is None for _, seg, _ in pieces):
+        return None
+    last = len(pieces) - 1
+    return np.concatenate([seg.facts if i == last else seg.facts[:-1] for i, (_, seg, _) in enumerate(pieces)])
+
+
 def _joint_speeds(model, phi, mode):
     """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
     v = limited_velocity_many(joint_velocity_many(model, mode, phi), model.vmax)
@@ -283,17 +293,24 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
              nfev, njev, v_stall, lyapunov_rtol) -> Result:
     t, phi, mode = _samples(pieces, t_eval)
     base, lengths = model.base, model.lengths
-    x = joint_positions(base, lengths, phi)[:, -1, :]
-    lyap = _lyapunov_values(model, phi, mode)
+    facts = _step_facts(model, pieces)
+    if facts is not None and t_eval is None:
+        x, lyap = np.ascontiguousarray(facts[:, :2]), facts[:, 2].copy()
+    else:
+        x = joint_positions(base, lengths, phi)[:, -1, :]
+        lyap = _lyapunov_values(model, phi, mode)
     margin = _margins_all(model, phi)
     # the proof checks run on the integrator's own steps, whatever t_eval asked for
     t_nat, phi_nat, mode_nat = _samples(pieces, None) if t_eval is not None else (t, phi, mode)
-    lyap_nat = _lyapunov_values(model, phi_nat, mode_nat) if t_eval is not None else lyap
+    if t_eval is None:
+        lyap_nat = lyap
+    else:
+        lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol)
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
-    peak_speed = float(np.max(_joint_speeds(model, phi_nat, mode_nat)))
+    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
     clearance, min_clearance, clearance_kept = None, None, True
     if model.m:
         clearance, safe = _clearances(scenario, model, phi)
@@ -302,7 +319,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
     h = model.h
     t_end = float(t_nat[-1])
-    x_end = joint_positions(base, lengths, phi_nat[-1])[-1]
+    x_end = facts[-1, :2].copy() if facts is not None else joint_positions(base, lengths, phi_nat[-1])[-1]
     p_end = int(mode_nat[-1])
     ttt = min(entries) if entries else None
     stall_info = None

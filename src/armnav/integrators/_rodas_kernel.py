@@ -68,6 +68,9 @@ STAGE_C = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                     [C61, C62, C63, C64, C65, 0.0]])
 
 STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL = 0, 1, 2
+# facts layout: per sample, what the result needs besides the angles
+FX, FY, FL, FSPEED, FVMAX = range(5)
+NFACTS = 5
 
 
 @njit(cache=True, inline="always")
@@ -118,12 +121,15 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
 
 
 @njit(cache=True, inline="always")
-def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
-    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
+def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
+    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|, L_p, max_i |v_i|); O(n).
+
+    When min S_k <= 0 the other outputs are meaningless.
+    """
     n = phi.shape[0]
     big_t, smin = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
     if not smin > 0.0:
-        return smin, 0.0
+        return smin, 0.0, 0.0, 0.0
     xx, xy = px[n], py[n]
     rx, ry = xx - prm[CTX], xy - prm[CTY]
     qx, qy = xx - prm[CPX], xy - prm[CPY]
@@ -134,14 +140,23 @@ def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     gy = ry * br + c * eta * qy
     vx = 0.0
     vy = 0.0
+    vm = 0.0
     for i in range(n):
         jx = -(xy - py[i])
         jy = xx - px[i]
         v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
         out[i] = v
+        vm = max(vm, abs(v))
         vx += v * jx
         vy += v * jy
-    return smin, math.sqrt(vx * vx + vy * vy)
+    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm
+
+
+@njit(cache=True, inline="always")
+def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
+    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
+    smin, speed, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)
+    return smin, speed
 
 
 @njit(cache=True, inline="always")
@@ -370,10 +385,16 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
 # -- events -----------------------------------------------------------------------------------
 
 @njit(cache=True, inline="always")
-def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g):
-    """g = (stall, domain, goal gap) at phi; fills fout with the RHS. Returns min S_k."""
+def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, facts):
+    """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
+    (X_x, X_y, L_p, |dX/dt|, max_i |v_i|). Returns min S_k."""
     n = phi.shape[0]
-    smin, speed = rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
+    smin, speed, lp, vm = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
+    facts[0] = px[n]
+    facts[1] = py[n]
+    facts[2] = lp
+    facts[3] = speed
+    facts[4] = vm
     ex = px[n] - goal[GCX]
     ey = py[n] - goal[GCY]
     gap = goal[GSIGN] * (math.sqrt(ex * ex + ey * ey) - goal[GR])
@@ -394,18 +415,20 @@ def _dense_at(theta, y0, coef, j, out):
 # -- the integrator ---------------------------------------------------------------------------
 
 @njit(cache=True)
-def _grow(ts, ys, hs, coef):
+def _grow(ts, ys, hs, coef, facts):
     m = ts.shape[0] * 2
     ts2 = np.empty(m)
     ys2 = np.empty((m, ys.shape[1]))
     hs2 = np.empty(m)
     coef2 = np.empty((m, 3, ys.shape[1]))
+    facts2 = np.empty((m, NFACTS))
     k = ts.shape[0]
     ts2[:k] = ts
     ys2[:k] = ys
     hs2[:k] = hs
     coef2[:k] = coef
-    return ts2, ys2, hs2, coef2
+    facts2[:k] = facts
+    return ts2, ys2, hs2, coef2, facts2
 
 
 @njit(cache=True)
@@ -418,8 +441,9 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     Illinois iterations on the dense output.
 
     Returns (ts (k,), ys (k, n), hs (k-1,), coef (k-1, 3, n), ev_t, ev_i, stopped_by,
-    nfev, njev, status, h_last): interval j's dense output is
-    ys[j] + s A1 + s^2 A2 + s^3 A3 with s = (t - ts[j]) / hs[j].
+    nfev, njev, status, h_last, facts (k, NFACTS)): interval j's dense output is
+    ys[j] + s A1 + s^2 A2 + s^3 A3 with s = (t - ts[j]) / hs[j]; facts[i] holds what the
+    result needs at sample i, from the RHS evaluated there anyway (layout FX .. FVMAX).
     """
     n = y0.shape[0]
     cap0 = 64
@@ -427,6 +451,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     ys = np.empty((cap0, n))
     hs = np.empty(cap0)
     coef = np.empty((cap0, 3, n))
+    facts = np.empty((cap0, NFACTS))
     ev_t = np.empty(16)
     ev_i = np.empty(16, np.int64)
     n_ev = 0
@@ -469,12 +494,15 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     g1 = np.empty(3)
     gt = np.empty(3)
     ftmp = np.empty(n)
+    fa1 = np.empty(NFACTS)
+    fat = np.empty(NFACTS)
 
     t = t0
     y = y0.copy()
     nfev = 1
     njev = 0
-    _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0)
+    _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0, fa1)
+    facts[0, :] = fa1
     ts[0] = t
     ys[0, :] = y
     k = 1
@@ -553,7 +581,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                 if not (err == err):  # NaN
                     ok = False
             if ok and err <= 1.0:
-                sm = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1)
+                sm = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1, fa1)
                 nfev += 1
                 ok = sm > 0.0
             if ok and err <= 1.0:
@@ -566,7 +594,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
             break
         # accepted step [t, t + h]: dense output coefficients
         if k + 1 >= ts.shape[0]:
-            ts, ys, hs, coef = _grow(ts, ys, hs, coef)
+            ts, ys, hs, coef, facts = _grow(ts, ys, hs, coef, facts)
         j = k - 1
         for i in range(n):
             q1 = H21 * kk[0, i] + H22 * kk[1, i] + H23 * kk[2, i] + H24 * kk[3, i] + H25 * kk[4, i]
@@ -596,7 +624,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                     if not (lo < c < hi):
                         c = 0.5 * (lo + hi)
                     _dense_at(c, y, coef, j, yt)
-                    _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt)
+                    _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt, fat)
                     gc = gt[e]
                     if gc > 0.0:
                         lo, glo = c, gc
@@ -635,12 +663,16 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
         if first_i >= 0:
             stopped = first_i
             _dense_at((first_t - t) / h, y, coef, j, yt)
+            _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt, fat)
+            nfev += 1
             ts[k] = first_t
             ys[k, :] = yt
+            facts[k, :] = fat
             k += 1
             break
         ts[k] = t_new
         ys[k, :] = y1
+        facts[k, :] = fa1
         k += 1
         t = t_new
         for i in range(n):
@@ -658,4 +690,4 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
             h *= fac
         h = min(h, t_end - t) if t < t_end else h
     return (ts[:k].copy(), ys[:k].copy(), hs[:k - 1].copy(), coef[:k - 1].copy(), ev_t[:n_ev].copy(),
-            ev_i[:n_ev].copy(), stopped, nfev, njev, status, h)
+            ev_i[:n_ev].copy(), stopped, nfev, njev, status, h, facts[:k].copy())

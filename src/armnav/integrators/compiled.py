@@ -103,7 +103,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     where, active, terminal, goal = _decode(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
     structured = bool(options.get("structured", model.n > k.DENSE_MAX))
-    ts, ys, hs, coef, ev_t, ev_i, stopped, nfev, njev, status, _ = k.run_mode(
+    ts, ys, hs, coef, ev_t, ev_i, stopped, nfev, njev, status, _, facts = k.run_mode(
         mode_params(model, problem.p), goal, model.lengths, model.joint_max, model.tau, model.gain,
         active, terminal, float(t0), y0, float(t_end), float(options["rtol"]), float(options["atol"]),
         structured, int(options.get("max_steps", MAX_STEPS)), 0.0)
@@ -118,4 +118,4 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         message = f"the step size fell below 1e-14 at t = {ts[-1]:.6g}; loosen `rtol` / `atol`"
     return Segment(t=ts, y=ys, dense=RodasDense(ts, ys, hs, coef), event_times=event_times,
                    stopped_by=None if stopped < 0 else where[stopped], nfev=int(nfev), njev=int(njev),
-                   success=status == k.STATUS_OK, message=message)
+                   success=status == k.STATUS_OK, message=message, facts=facts)
