@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor
+import pickle
+import tempfile
 
 from .simulate import simulate
 
@@ -22,8 +23,48 @@ def _run_chunk(args):
 
 def _context():
     import multiprocessing as mp
-    # fork shares the already imported (and compiled) modules; elsewhere, spawn
+    # fork shares the already imported (and compiled) modules, and the scenarios; elsewhere, spawn
     return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+
+
+class _Queue:
+    """Chunk indices lo..hi-1 shared between processes: workers take from the front, the
+    parent from the back, so the split follows the actual speeds."""
+
+    def __init__(self, ctx, n):
+        self.lock = ctx.Lock()
+        self.ends = ctx.RawArray("q", [0, n])
+
+    def take(self, front: bool):
+        with self.lock:
+            lo, hi = self.ends
+            if lo >= hi:
+                return None
+            if front:
+                self.ends[0] = lo + 1
+                return lo
+            self.ends[1] = hi - 1
+            return hi - 1
+
+
+def _worker(queue, chunks, folder):
+    """A forked worker: simulate chunks from the front, each pickled into its own file."""
+    while (i := queue.take(front=True)) is not None:
+        try:
+            out = (True, _run_chunk(chunks[i]))
+        except BaseException as exc:  # noqa: BLE001 - re-raised by the parent
+            out = (False, exc)
+        try:
+            data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as exc:  # noqa: BLE001 - an exception that does not pickle
+            out = (False, RuntimeError(f"a simulate_many worker failed: {out[1]!r} ({exc})"))
+            data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
+        path = os.path.join(folder, f"{i}.pkl")
+        with open(path + ".part", "wb") as f:
+            f.write(data)
+        os.replace(path + ".part", path)
+        if not out[0]:
+            return
 
 
 def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> list:
@@ -32,8 +73,10 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     Results come back in the order of ``scenarios``. ``workers=None`` uses every core this
     process may run on; ``workers=1`` runs in this process. Each worker runs whole
     simulations (the compiled path, under ``method="auto"``), so there is no Python loop
-    per step; scenarios go out in chunks, a few per worker, to keep the traffic small.
-    Invalid input raises as :func:`simulate` does.
+    per step. This process is one of the workers: ``workers - 1`` are forked, they share
+    the scenarios and take chunks from the front while this process takes them from the
+    back; their results come back as one pickle file per chunk (no feeder threads that
+    would need this busy process's attention). Invalid input raises as :func:`simulate` does.
     """
     scenarios = list(scenarios)
     if workers is None:
@@ -41,18 +84,46 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"`workers` must be a positive integer or None, got {workers!r}")
     workers = min(workers, max(1, len(scenarios)))
-    if workers == 1:
+    ctx = _context()
+    if workers == 1 or ctx.get_start_method() != "fork":
         return _run_chunk((scenarios, simulate_kwargs))
     if scenarios:
         # compile (or load from the cache) once here, before the workers are forked
         from .integrators.compiled import supports
         if supports(scenarios[0]) is None:
             from .integrators import _rodas_kernel  # noqa: F401
-    n_chunks = min(len(scenarios), 4 * workers)
+    n_chunks = min(len(scenarios), 16 * workers)
     size = -(-len(scenarios) // n_chunks)
     chunks = [(scenarios[i:i + size], simulate_kwargs) for i in range(0, len(scenarios), size)]
-    with ProcessPoolExecutor(max_workers=workers, mp_context=_context()) as pool:
+    queue = _Queue(ctx, len(chunks))
+    with tempfile.TemporaryDirectory(prefix="armnav-batch-") as folder:
+        procs = [ctx.Process(target=_worker, args=(queue, chunks, folder), daemon=True)
+                 for _ in range(workers - 1)]
+        for p in procs:
+            p.start()
+        here = {}
+        try:
+            while (i := queue.take(front=False)) is not None:
+                here[i] = _run_chunk(chunks[i])
+        except BaseException:
+            with queue.lock:  # this process failed: the workers finish their chunk and stop
+                queue.ends[0] = queue.ends[1]
+            raise
+        finally:
+            for p in procs:
+                p.join()
         out = []
-        for part in pool.map(_run_chunk, chunks):
-            out.extend(part)
+        for i in range(len(chunks)):
+            if i in here:
+                out.extend(here[i])
+                continue
+            path = os.path.join(folder, f"{i}.pkl")
+            if not os.path.exists(path):
+                raise RuntimeError(f"a simulate_many worker died before returning chunk {i} "
+                                   f"(exit codes {[p.exitcode for p in procs]})")
+            with open(path, "rb") as f:
+                ok, value = pickle.load(f)
+            if not ok:
+                raise value
+            out.extend(value)
     return out
