@@ -276,16 +276,20 @@ def _lyapunov_check(lyap, mode, rtol):
 
 
 class _Dense:
+    """The run's dense output over its pieces (keeps only what it needs: a Result is pickled
+    back from batch workers)."""
+
     def __init__(self, pieces):
-        self.pieces = pieces
+        self.starts = np.array([t0 for _, _, t0 in pieces])
+        self.denses = [seg.dense for _, seg, _ in pieces]
+        self.n = pieces[0][1].y.shape[1]
 
     def __call__(self, times):
         times = np.atleast_1d(times)
-        out = np.empty((times.size, self.pieces[0][1].y.shape[1]))
-        starts = np.array([t0 for _, _, t0 in self.pieces])
+        out = np.empty((times.size, self.n))
         for j, tj in enumerate(times):
-            i = max(0, int(np.searchsorted(starts, tj, side="right")) - 1)
-            out[j] = np.asarray(self.pieces[i][1].dense(tj)).ravel()
+            i = max(0, int(np.searchsorted(self.starts, tj, side="right")) - 1)
+            out[j] = np.asarray(self.denses[i](tj)).ravel()
         return out
 
 

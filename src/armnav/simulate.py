@@ -113,17 +113,17 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     confirm = 0.01 * t_final  # with stop_on_stall, a stall must last this long to end the run
     log = _RunLog()
 
-    def advance(p, t, phi):
-        """Switch while the state is already past the next condition (forward only)."""
-        while p <= h and rule.gap(p, model_x(phi)) <= 0:
+    def advance(p, t, x):
+        """Switch while the end effector x is already past the next condition (forward only)."""
+        while p <= h and rule.gap(p, x) <= 0:
             log.switch_times.append(t)
             p += 1
-        if p == h + 1 and target_gap(model, model_x(phi)) <= 0 and not log.entries:
+        if p == h + 1 and target_gap(model, x) <= 0 and not log.entries:
             log.entries.append(t)
         return p
 
-    def model_x(phi):
-        return ModeDynamics(model, 1).end_effector(phi)
+    def gap_at(p, x):
+        return rule.gap(p, x) if p <= h else target_gap(model, x)
 
     def run_mode(p, t, phi, t_end, watch_stall=True):
         dyn = ModeDynamics(model, p)
@@ -131,8 +131,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             _reporting(dyn, report)
 
         def goal_gap(y):
-            x = dyn.end_effector(y)
-            return rule.gap(p, x) if p <= h else target_gap(model, x)
+            return gap_at(p, dyn.end_effector(y))
 
         names = ["domain"]
         events = [Event(lambda t_, y: dyn.domain_margin(y), spec=("domain",))]  # joint limits and obstacles
@@ -159,23 +158,33 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         reason = None if seg.stopped_by is None else names[seg.stopped_by]
         if not seg.success:
             reason = "failed"
-        return seg, reason, dyn, goal_gap
+        return seg, reason, dyn
 
-    def stalled(dyn, goal_gap, phi):
-        return dyn.end_effector_speed(phi) < v_stall and goal_gap(phi) > 0
+    def last(seg, dyn):
+        """(t, phi, X, |dX/dt|) at the segment's end; X and the speed from the integrator's
+        per-step facts when it has them (see Segment), else computed here."""
+        phi = np.asarray(seg.y[-1], float)
+        if seg.facts is not None:
+            return float(seg.t[-1]), phi, seg.facts[-1, 0:2].copy(), float(seg.facts[-1, 3])
+        return float(seg.t[-1]), phi, dyn.end_effector(phi), dyn.end_effector_speed(phi)
+
+    def stalled(p, x, speed):
+        return speed < v_stall and gap_at(p, x) > 0
 
     t, phi = 0.0, model.phi0.copy()
-    p = advance(1, t, phi)
+    x = x0
+    p = advance(1, t, x)
     mode_start = t
     failure = None
     while t < t_final:
-        seg, reason, dyn, goal_gap = run_mode(p, t, phi, t_final)
-        t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
+        seg, reason, dyn = run_mode(p, t, phi, t_final)
+        p_run = p
+        t, phi, x, speed = last(seg, dyn)
         if reason == "stall":
             # stop early only once the arm has stayed stopped, short of its goal, a while
-            seg, reason, dyn, goal_gap = run_mode(p, t, phi, min(t_final, t + confirm), watch_stall=False)
-            t, phi = float(seg.t[-1]), np.asarray(seg.y[-1], float)
-            if reason is None and stalled(dyn, goal_gap, phi):
+            seg, reason, dyn = run_mode(p, t, phi, min(t_final, t + confirm), watch_stall=False)
+            t, phi, x, speed = last(seg, dyn)
+            if reason is None and stalled(p_run, x, speed):
                 break
         if reason == "failed":
             failure = f"the integrator failed at t = {t:.6g} in mode {p}: {seg.message}"
@@ -185,13 +194,13 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             break
         if reason == "switch":
             log.switch_times.append(t)
-            p = advance(p + 1, t, phi)
+            p = advance(p + 1, t, x)
             mode_start = t
     stall = None
-    if failure is None and stalled(dyn, goal_gap, phi):
+    if failure is None and stalled(p_run, x, speed):
         # the first stop in the final mode: a brief stir afterwards (self-motion) does not undo it
         since = [s for s in log.stall_entries if s >= mode_start]
-        stall = (since[0] if since else mode_start, p, goal_gap(phi))
+        stall = (since[0] if since else mode_start, p, gap_at(p_run, x))
     return assemble(scenario, model, rule, method, log.pieces, t_eval, log.switch_times, log.entries,
                     stall=stall, failure=failure, nfev=log.nfev, njev=log.njev, v_stall=v_stall,
                     lyapunov_rtol=LYAPUNOV_RTOL)
