@@ -16,7 +16,8 @@ Nothing here allocates inside the step loop, except to grow the output arrays (d
 All functions are pure numba; the Python adapter is ``integrators/compiled.py``. The helpers
 are inlined into ``run_mode`` (``inline="always"``: a plain call passes ~20 arrays and costs
 more than the 6-dimensional work), so each has as few call sites as possible (the six stages
-are one loop over coefficient tables) to keep the first compile short.
+are one loop over coefficient tables) to keep the first compile short. ``error_model="numpy"``:
+a division by zero gives inf/NaN (a rejected step) instead of a check on every division.
 """
 
 from __future__ import annotations
@@ -73,14 +74,14 @@ FX, FY, FL, FSPEED, FVMAX = range(5)
 NFACTS = 5
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _soft_abs(a):
     """|a| smoothed within SOFT_ABS of 0 (see lyapunov.SOFT_ABS), its slope and curvature."""
     r = math.sqrt(a * a + SOFT_ABS * SOFT_ABS)
     return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     """Joint positions (eq. 1), barrier sum T = sum tau_k/S_k, dT/dphi_i, d2T/dphi_i^2.
 
@@ -120,7 +121,7 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     return big_t, smin
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|, L_p, max_i |v_i|); O(n).
 
@@ -152,14 +153,14 @@ def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     return smin, math.sqrt(vx * vx + vy * vy), c * br, vm
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
     smin, speed, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)
     return smin, speed
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, hx):
     """The pieces of the Hessian H of L_p (see the module docstring). hx = (Hxx, Hxy, Hyy)."""
     n = phi.shape[0]
@@ -183,7 +184,7 @@ def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, h
         cdt[i] = c * dtj[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def hessian(jx, jy, rj, tj, w, cdt, hx, out):
     """The dense Hessian from its pieces (for the dense path and for tests). O(n^2)."""
     n = jx.shape[0]
@@ -197,7 +198,7 @@ def hessian(jx, jy, rj, tj, w, cdt, hx, out):
 
 # -- linear algebra ---------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def lu_factor(a, piv):
     """In-place LU with partial pivoting of a (n, n)."""
     n = a.shape[0]
@@ -225,7 +226,7 @@ def lu_factor(a, piv):
                     a[i, j] -= f * a[k, j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def lu_solve(a, piv, b):
     """Solve in place with the factors of lu_factor."""
     n = a.shape[0]
@@ -247,7 +248,7 @@ def lu_solve(a, piv, b):
         b[i] = s / a[i, i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def tri_factor(dl, d, du, du2, ipiv):
     """LU with partial pivoting of a tridiagonal matrix (LAPACK dgttrf), in place.
 
@@ -277,7 +278,7 @@ def tri_factor(dl, d, du, du2, ipiv):
             ipiv[i] = i + 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def tri_solve(dl, d, du, du2, ipiv, b):
     """Solve in place with the factors of tri_factor (LAPACK dgtts2)."""
     n = d.shape[0]
@@ -295,7 +296,7 @@ def tri_solve(dl, d, du, du2, ipiv, b):
         b[i] = (b[i] - du[i] * b[i + 1] - du2[i] * b[i + 2]) / d[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _k_solve(dl, d, du, du2, ipiv, b, out):
     """Solve (D - W) x = b through the tridiagonal system for z = U1^T x (prefix sums)."""
     n = b.shape[0]
@@ -307,7 +308,7 @@ def _k_solve(dl, d, du, du2, ipiv, b, out):
         out[i] -= out[i - 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
             dl, d, du, du2, ipiv, u, z, cap, cpiv):
     """Factor M = I/(h gamma) + diag(g) H for the step size h (hg = h * gamma)."""
@@ -347,7 +348,7 @@ def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
     lu_factor(cap, cpiv)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _vcol(a, i, jx, jy, rj, tj):
     if a == 0:
         return jx[i]
@@ -358,7 +359,7 @@ def _vcol(a, i, jx, jy, rj, tj):
     return rj[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv,
           b, out, tmp, y4):
     """out = M^{-1} b with the factors of prepare."""
@@ -384,7 +385,7 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
 
 # -- events -----------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, facts):
     """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
     (X_x, X_y, L_p, |dX/dt|, max_i |v_i|). Returns min S_k."""
@@ -404,7 +405,7 @@ def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, fa
     return smin
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _dense_at(theta, y0, coef, j, out):
     """Rodas dense output y0 + theta A1 + theta^2 A2 + theta^3 A3 of interval j."""
     n = y0.shape[0]
@@ -414,7 +415,7 @@ def _dense_at(theta, y0, coef, j, out):
 
 # -- the integrator ---------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _grow(ts, ys, hs, coef, facts):
     m = ts.shape[0] * 2
     ts2 = np.empty(m)
@@ -431,7 +432,7 @@ def _grow(ts, ys, hs, coef, facts):
     return ts2, ys2, hs2, coef2, facts2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end, rtol, atol,
              structured, max_steps, h0):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
