@@ -123,14 +123,14 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
-    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|, L_p, max_i |v_i|); O(n).
+    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|, L_p, max_i |v_i|, T); O(n).
 
     When min S_k <= 0 the other outputs are meaningless.
     """
     n = phi.shape[0]
     big_t, smin = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
     if not smin > 0.0:
-        return smin, 0.0, 0.0, 0.0
+        return smin, 0.0, 0.0, 0.0, big_t
     xx, xy = px[n], py[n]
     rx, ry = xx - prm[CTX], xy - prm[CTY]
     qx, qy = xx - prm[CPX], xy - prm[CPY]
@@ -150,21 +150,26 @@ def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
         vm = max(vm, abs(v))
         vx += v * jx
         vy += v * jy
-    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm
+    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_t
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
-    smin, speed, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)
+    smin, speed, _, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)
     return smin, speed
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, hx):
     """The pieces of the Hessian H of L_p (see the module docstring). hx = (Hxx, Hxy, Hyy)."""
-    n = phi.shape[0]
     big_t, _ = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
+    jac_from_state(phi.shape[0], big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
+    """jac_parts from the outputs of _state (shared with the RHS evaluated at the same phi)."""
     xx, xy = px[n], py[n]
     rx, ry = xx - prm[CTX], xy - prm[CTY]
     qx, qy = xx - prm[CPX], xy - prm[CPY]
@@ -388,9 +393,10 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
 @njit(cache=True, inline="always", error_model="numpy")
 def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, facts):
     """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
-    (X_x, X_y, L_p, |dX/dt|, max_i |v_i|). Returns min S_k."""
+    (X_x, X_y, L_p, |dX/dt|, max_i |v_i|). Returns (min S_k, T): px, py, tj, dtj and T are
+    what jac_from_state needs at phi."""
     n = phi.shape[0]
-    smin, speed, lp, vm = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
+    smin, speed, lp, vm, big_t = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
     facts[0] = px[n]
     facts[1] = py[n]
     facts[2] = lp
@@ -402,7 +408,7 @@ def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, fa
     g[0] = max(speed - goal[VSTALL], -gap)
     g[1] = smin
     g[2] = gap
-    return smin
+    return smin, big_t
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -465,7 +471,6 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     jy = np.empty(n)
     rj = np.empty(n)
     tjac = np.zeros(n)
-    dtjac = np.zeros(n)
     w = np.empty(n)
     cdt = np.empty(n)
     hx = np.empty(3)
@@ -501,8 +506,11 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     t = t0
     y = y0.copy()
     nfev = 1
-    njev = 0
-    _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0, fa1)
+    _, big_t = _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0, fa1)
+    # the Jacobian at the start of each step comes from the state of the RHS evaluated there
+    jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+    tjac[:] = tj
+    njev = 1
     facts[0, :] = fa1
     ts[0] = t
     ys[0, :] = y
@@ -531,8 +539,6 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
         if steps > max_steps:
             status = STATUS_MAX_STEPS
             break
-        jac_parts(y, prm, lengths, jm, tau, px, py, tjac, dtjac, jx, jy, rj, w, cdt, hx)
-        njev += 1
         while True:
             last = False
             if t + h >= t_end or t + 1.0001 * h >= t_end:
@@ -582,7 +588,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                 if not (err == err):  # NaN
                     ok = False
             if ok and err <= 1.0:
-                sm = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1, fa1)
+                sm, big_t = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1, fa1)
                 nfev += 1
                 ok = sm > 0.0
             if ok and err <= 1.0:
@@ -593,6 +599,11 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
             rejected_last = True
         if status != STATUS_OK:
             break
+        # the next step's Jacobian, at y1 (before event location reuses the workspace)
+        jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+        for i in range(n):
+            tjac[i] = tj[i]
+        njev += 1
         # accepted step [t, t + h]: dense output coefficients
         if k + 1 >= ts.shape[0]:
             ts, ys, hs, coef, facts = _grow(ts, ys, hs, coef, facts)
