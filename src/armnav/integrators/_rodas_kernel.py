@@ -14,10 +14,11 @@ the rank-4 rest is added by Sherman-Morrison-Woodbury: O(n) per step.
 
 Nothing here allocates inside the step loop, except to grow the output arrays (doubling).
 All functions are pure numba; the Python adapter is ``integrators/compiled.py``. The helpers
-are inlined into ``run_mode`` (``inline="always"``: a plain call passes ~20 arrays and costs
-more than the 6-dimensional work), so each has as few call sites as possible (the six stages
-are one loop over coefficient tables) to keep the first compile short. ``error_model="numpy"``:
-a division by zero gives inf/NaN (a rejected step) instead of a check on every division.
+allocate nothing and are compiled without numba's reference counting (``_nrt=False``): with
+it, the atomic increments and decrements on the ~20 arrays each helper takes were more than
+half of a step's time at n = 6 (perf). Each helper has few call sites (the six stages are one
+loop over coefficient tables). ``error_model="numpy"``: a division by zero gives inf/NaN (a
+rejected step) instead of a check on every division.
 """
 
 from __future__ import annotations
@@ -74,14 +75,14 @@ FX, FY, FL, FSPEED, FVMAX = range(5)
 NFACTS = 5
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _soft_abs(a):
     """|a| smoothed within SOFT_ABS of 0 (see lyapunov.SOFT_ABS), its slope and curvature."""
     r = math.sqrt(a * a + SOFT_ABS * SOFT_ABS)
     return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     """Joint positions (eq. 1), barrier sum T = sum tau_k/S_k, dT/dphi_i, d2T/dphi_i^2.
 
@@ -121,7 +122,7 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     return big_t, smin
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|, L_p, max_i |v_i|, T); O(n).
 
@@ -153,21 +154,21 @@ def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_t
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
     smin, speed, _, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)
     return smin, speed
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, hx):
     """The pieces of the Hessian H of L_p (see the module docstring). hx = (Hxx, Hxy, Hyy)."""
     big_t, _ = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
     jac_from_state(phi.shape[0], big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
     """jac_parts from the outputs of _state (shared with the RHS evaluated at the same phi)."""
     xx, xy = px[n], py[n]
@@ -189,7 +190,7 @@ def jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
         cdt[i] = c * dtj[i]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def hessian(jx, jy, rj, tj, w, cdt, hx, out):
     """The dense Hessian from its pieces (for the dense path and for tests). O(n^2)."""
     n = jx.shape[0]
@@ -203,7 +204,7 @@ def hessian(jx, jy, rj, tj, w, cdt, hx, out):
 
 # -- linear algebra ---------------------------------------------------------------------------
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def lu_factor(a, piv):
     """In-place LU with partial pivoting of a (n, n)."""
     n = a.shape[0]
@@ -231,7 +232,7 @@ def lu_factor(a, piv):
                     a[i, j] -= f * a[k, j]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def lu_solve(a, piv, b):
     """Solve in place with the factors of lu_factor."""
     n = a.shape[0]
@@ -253,7 +254,7 @@ def lu_solve(a, piv, b):
         b[i] = s / a[i, i]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def tri_factor(dl, d, du, du2, ipiv):
     """LU with partial pivoting of a tridiagonal matrix (LAPACK dgttrf), in place.
 
@@ -283,7 +284,7 @@ def tri_factor(dl, d, du, du2, ipiv):
             ipiv[i] = i + 1
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def tri_solve(dl, d, du, du2, ipiv, b):
     """Solve in place with the factors of tri_factor (LAPACK dgtts2)."""
     n = d.shape[0]
@@ -301,7 +302,7 @@ def tri_solve(dl, d, du, du2, ipiv, b):
         b[i] = (b[i] - du[i] * b[i + 1] - du2[i] * b[i + 2]) / d[i]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _k_solve(dl, d, du, du2, ipiv, b, out):
     """Solve (D - W) x = b through the tridiagonal system for z = U1^T x (prefix sums)."""
     n = b.shape[0]
@@ -313,7 +314,7 @@ def _k_solve(dl, d, du, du2, ipiv, b, out):
         out[i] -= out[i - 1]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
             dl, d, du, du2, ipiv, u, z, cap, cpiv):
     """Factor M = I/(h gamma) + diag(g) H for the step size h (hg = h * gamma)."""
@@ -353,7 +354,7 @@ def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
     lu_factor(cap, cpiv)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _vcol(a, i, jx, jy, rj, tj):
     if a == 0:
         return jx[i]
@@ -364,7 +365,7 @@ def _vcol(a, i, jx, jy, rj, tj):
     return rj[i]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv,
           b, out, tmp, y4):
     """out = M^{-1} b with the factors of prepare."""
@@ -390,7 +391,7 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
 
 # -- events -----------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, facts):
     """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
     (X_x, X_y, L_p, |dX/dt|, max_i |v_i|). Returns (min S_k, T): px, py, tj, dtj and T are
@@ -411,7 +412,7 @@ def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, fa
     return smin, big_t
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _dense_at(theta, y0, coef, j, out):
     """Rodas dense output y0 + theta A1 + theta^2 A2 + theta^3 A3 of interval j."""
     n = y0.shape[0]
