@@ -76,7 +76,8 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     per step. This process is one of the workers: ``workers - 1`` are forked, they share
     the scenarios and take chunks from the front while this process takes them from the
     back; their results come back as one pickle file per chunk (no feeder threads that
-    would need this busy process's attention). Invalid input raises as :func:`simulate` does.
+    would need this busy process's attention). Without fork (Windows), a process pool of
+    ``workers``. Invalid input raises as :func:`simulate` does.
     """
     scenarios = list(scenarios)
     if workers is None:
@@ -84,9 +85,9 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"`workers` must be a positive integer or None, got {workers!r}")
     workers = min(workers, max(1, len(scenarios)))
-    ctx = _context()
-    if workers == 1 or ctx.get_start_method() != "fork":
+    if workers == 1:
         return _run_chunk((scenarios, simulate_kwargs))
+    ctx = _context()
     if scenarios:
         # compile (or load from the cache) once here, before the workers are forked
         from .integrators.compiled import supports
@@ -95,6 +96,10 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     n_chunks = min(len(scenarios), 16 * workers)
     size = -(-len(scenarios) // n_chunks)
     chunks = [(scenarios[i:i + size], simulate_kwargs) for i in range(0, len(scenarios), size)]
+    if ctx.get_start_method() != "fork":  # no fork (Windows): a plain pool, chunks pickled out
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            return [r for part in pool.map(_run_chunk, chunks) for r in part]
     queue = _Queue(ctx, len(chunks))
     with tempfile.TemporaryDirectory(prefix="armnav-batch-") as folder:
         procs = [ctx.Process(target=_worker, args=(queue, chunks, folder), daemon=True)
