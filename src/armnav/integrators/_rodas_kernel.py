@@ -13,7 +13,12 @@ U1 the upper all-ones matrix, so (D - W) becomes tridiagonal in prefix sums z = 
 the rank-4 rest is added by Sherman-Morrison-Woodbury: O(n) per step.
 
 Nothing here allocates inside the step loop, except to grow the output arrays (doubling).
-All functions are pure numba; the Python adapter is ``integrators/compiled.py``.
+All functions are pure numba; the Python adapter is ``integrators/compiled.py``. The helpers
+allocate nothing and are compiled without numba's reference counting (``_nrt=False``): with
+it, the atomic increments and decrements on the ~20 arrays each helper takes were more than
+half of a step's time at n = 6 (perf). Each helper has few call sites (the six stages are one
+loop over coefficient tables). ``error_model="numpy"``: a division by zero gives inf/NaN (a
+rejected step) instead of a check on every division.
 """
 
 from __future__ import annotations
@@ -49,17 +54,35 @@ XI, THETA, CPX, CPY, ETA, CTX, CTY, BX, BY = range(9)
 # goal layout: the mode's goal disk, gap = sign * (|X - c| - r), and the stall speed
 GCX, GCY, GR, GSIGN, VSTALL = range(5)
 
+# the stages as tables: stage s at y + sum_j STAGE_A[s, j] k_j, its right-hand side
+# f + (1/h) sum_j STAGE_C[s, j] k_j (stage 6 is stage 5 + k_5, and y_1 = stage 6 + k_6)
+STAGE_A = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [A21, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [A31, A32, 0.0, 0.0, 0.0, 0.0],
+                    [A41, A42, A43, 0.0, 0.0, 0.0],
+                    [A51, A52, A53, A54, 0.0, 0.0],
+                    [A51, A52, A53, A54, 1.0, 0.0]])
+STAGE_C = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [C21, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [C31, C32, 0.0, 0.0, 0.0, 0.0],
+                    [C41, C42, C43, 0.0, 0.0, 0.0],
+                    [C51, C52, C53, C54, 0.0, 0.0],
+                    [C61, C62, C63, C64, C65, 0.0]])
+
 STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL = 0, 1, 2
+# facts layout: per sample, what the result needs besides the angles
+FX, FY, FL, FSPEED, FVMAX = range(5)
+NFACTS = 5
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _soft_abs(a):
     """|a| smoothed within SOFT_ABS of 0 (see lyapunov.SOFT_ABS), its slope and curvature."""
     r = math.sqrt(a * a + SOFT_ABS * SOFT_ABS)
     return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     """Joint positions (eq. 1), barrier sum T = sum tau_k/S_k, dT/dphi_i, d2T/dphi_i^2.
 
@@ -99,13 +122,16 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     return big_t, smin
 
 
-@njit(cache=True)
-def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
-    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
+@njit(cache=True, error_model="numpy", _nrt=False)
+def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
+    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|, L_p, max_i |v_i|, T); O(n).
+
+    When min S_k <= 0 the other outputs are meaningless.
+    """
     n = phi.shape[0]
     big_t, smin = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
     if not smin > 0.0:
-        return smin, 0.0
+        return smin, 0.0, 0.0, 0.0, big_t
     xx, xy = px[n], py[n]
     rx, ry = xx - prm[CTX], xy - prm[CTY]
     qx, qy = xx - prm[CPX], xy - prm[CPY]
@@ -116,21 +142,35 @@ def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
     gy = ry * br + c * eta * qy
     vx = 0.0
     vy = 0.0
+    vm = 0.0
     for i in range(n):
         jx = -(xy - py[i])
         jy = xx - px[i]
         v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
         out[i] = v
+        vm = max(vm, abs(v))
         vx += v * jx
         vy += v * jy
-    return smin, math.sqrt(vx * vx + vy * vy)
+    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_t
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
+def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
+    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
+    smin, speed, _, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)
+    return smin, speed
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
 def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, hx):
     """The pieces of the Hessian H of L_p (see the module docstring). hx = (Hxx, Hxy, Hyy)."""
-    n = phi.shape[0]
     big_t, _ = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
+    jac_from_state(phi.shape[0], big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
+    """jac_parts from the outputs of _state (shared with the RHS evaluated at the same phi)."""
     xx, xy = px[n], py[n]
     rx, ry = xx - prm[CTX], xy - prm[CTY]
     qx, qy = xx - prm[CPX], xy - prm[CPY]
@@ -150,7 +190,7 @@ def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, h
         cdt[i] = c * dtj[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def hessian(jx, jy, rj, tj, w, cdt, hx, out):
     """The dense Hessian from its pieces (for the dense path and for tests). O(n^2)."""
     n = jx.shape[0]
@@ -164,7 +204,7 @@ def hessian(jx, jy, rj, tj, w, cdt, hx, out):
 
 # -- linear algebra ---------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def lu_factor(a, piv):
     """In-place LU with partial pivoting of a (n, n)."""
     n = a.shape[0]
@@ -192,7 +232,7 @@ def lu_factor(a, piv):
                     a[i, j] -= f * a[k, j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def lu_solve(a, piv, b):
     """Solve in place with the factors of lu_factor."""
     n = a.shape[0]
@@ -214,7 +254,7 @@ def lu_solve(a, piv, b):
         b[i] = s / a[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def tri_factor(dl, d, du, du2, ipiv):
     """LU with partial pivoting of a tridiagonal matrix (LAPACK dgttrf), in place.
 
@@ -244,7 +284,7 @@ def tri_factor(dl, d, du, du2, ipiv):
             ipiv[i] = i + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def tri_solve(dl, d, du, du2, ipiv, b):
     """Solve in place with the factors of tri_factor (LAPACK dgtts2)."""
     n = d.shape[0]
@@ -262,7 +302,7 @@ def tri_solve(dl, d, du, du2, ipiv, b):
         b[i] = (b[i] - du[i] * b[i + 1] - du2[i] * b[i + 2]) / d[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _k_solve(dl, d, du, du2, ipiv, b, out):
     """Solve (D - W) x = b through the tridiagonal system for z = U1^T x (prefix sums)."""
     n = b.shape[0]
@@ -274,7 +314,7 @@ def _k_solve(dl, d, du, du2, ipiv, b, out):
         out[i] -= out[i - 1]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
             dl, d, du, du2, ipiv, u, z, cap, cpiv):
     """Factor M = I/(h gamma) + diag(g) H for the step size h (hg = h * gamma)."""
@@ -314,7 +354,7 @@ def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
     lu_factor(cap, cpiv)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _vcol(a, i, jx, jy, rj, tj):
     if a == 0:
         return jx[i]
@@ -325,7 +365,7 @@ def _vcol(a, i, jx, jy, rj, tj):
     return rj[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv,
           b, out, tmp, y4):
     """out = M^{-1} b with the factors of prepare."""
@@ -351,21 +391,28 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
 
 # -- events -----------------------------------------------------------------------------------
 
-@njit(cache=True)
-def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g):
-    """g = (stall, domain, goal gap) at phi; fills fout with the RHS. Returns min S_k."""
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, facts):
+    """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
+    (X_x, X_y, L_p, |dX/dt|, max_i |v_i|). Returns (min S_k, T): px, py, tj, dtj and T are
+    what jac_from_state needs at phi."""
     n = phi.shape[0]
-    smin, speed = rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
+    smin, speed, lp, vm, big_t = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
+    facts[0] = px[n]
+    facts[1] = py[n]
+    facts[2] = lp
+    facts[3] = speed
+    facts[4] = vm
     ex = px[n] - goal[GCX]
     ey = py[n] - goal[GCY]
     gap = goal[GSIGN] * (math.sqrt(ex * ex + ey * ey) - goal[GR])
     g[0] = max(speed - goal[VSTALL], -gap)
     g[1] = smin
     g[2] = gap
-    return smin
+    return smin, big_t
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _dense_at(theta, y0, coef, j, out):
     """Rodas dense output y0 + theta A1 + theta^2 A2 + theta^3 A3 of interval j."""
     n = y0.shape[0]
@@ -375,22 +422,24 @@ def _dense_at(theta, y0, coef, j, out):
 
 # -- the integrator ---------------------------------------------------------------------------
 
-@njit(cache=True)
-def _grow(ts, ys, hs, coef):
+@njit(cache=True, error_model="numpy")
+def _grow(ts, ys, hs, coef, facts):
     m = ts.shape[0] * 2
     ts2 = np.empty(m)
     ys2 = np.empty((m, ys.shape[1]))
     hs2 = np.empty(m)
     coef2 = np.empty((m, 3, ys.shape[1]))
+    facts2 = np.empty((m, NFACTS))
     k = ts.shape[0]
     ts2[:k] = ts
     ys2[:k] = ys
     hs2[:k] = hs
     coef2[:k] = coef
-    return ts2, ys2, hs2, coef2
+    facts2[:k] = facts
+    return ts2, ys2, hs2, coef2, facts2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end, rtol, atol,
              structured, max_steps, h0):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
@@ -400,8 +449,9 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     Illinois iterations on the dense output.
 
     Returns (ts (k,), ys (k, n), hs (k-1,), coef (k-1, 3, n), ev_t, ev_i, stopped_by,
-    nfev, njev, status, h_last): interval j's dense output is
-    ys[j] + s A1 + s^2 A2 + s^3 A3 with s = (t - ts[j]) / hs[j].
+    nfev, njev, status, h_last, facts (k, NFACTS)): interval j's dense output is
+    ys[j] + s A1 + s^2 A2 + s^3 A3 with s = (t - ts[j]) / hs[j]; facts[i] holds what the
+    result needs at sample i, from the RHS evaluated there anyway (layout FX .. FVMAX).
     """
     n = y0.shape[0]
     cap0 = 64
@@ -409,6 +459,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     ys = np.empty((cap0, n))
     hs = np.empty(cap0)
     coef = np.empty((cap0, 3, n))
+    facts = np.empty((cap0, NFACTS))
     ev_t = np.empty(16)
     ev_i = np.empty(16, np.int64)
     n_ev = 0
@@ -421,7 +472,6 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     jy = np.empty(n)
     rj = np.empty(n)
     tjac = np.zeros(n)
-    dtjac = np.zeros(n)
     w = np.empty(n)
     cdt = np.empty(n)
     hx = np.empty(3)
@@ -439,12 +489,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     cpiv = np.empty(4, np.int64)
     tmp = np.empty(n)
     y4 = np.empty(4)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    k5 = np.empty(n)
-    k6 = np.empty(n)
+    kk = np.empty((6, n))
     stage = np.empty(n)
     fs = np.empty(n)
     rb = np.empty(n)
@@ -456,12 +501,18 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     g1 = np.empty(3)
     gt = np.empty(3)
     ftmp = np.empty(n)
+    fa1 = np.empty(NFACTS)
+    fat = np.empty(NFACTS)
 
     t = t0
     y = y0.copy()
     nfev = 1
-    njev = 0
-    _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0)
+    _, big_t = _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0, fa1)
+    # the Jacobian at the start of each step comes from the state of the RHS evaluated there
+    jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+    tjac[:] = tj
+    njev = 1
+    facts[0, :] = fa1
     ts[0] = t
     ys[0, :] = y
     k = 1
@@ -489,8 +540,6 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
         if steps > max_steps:
             status = STATUS_MAX_STEPS
             break
-        jac_parts(y, prm, lengths, jm, tau, px, py, tjac, dtjac, jx, jy, rj, w, cdt, hx)
-        njev += 1
         while True:
             last = False
             if t + h >= t_end or t + 1.0001 * h >= t_end:
@@ -503,72 +552,44 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                     dl, d, du, du2, ipiv, u, z, capm, cpiv)
             ok = True
             ih = 1.0 / h
-            # stage 1
-            solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm, cpiv,
-                  f0, k1, tmp, y4)
-            # stage 2
-            for i in range(n):
-                stage[i] = y[i] + A21 * k1[i]
-            sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-            nfev += 1
-            if not sm > 0.0:
-                ok = False
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + C21 * ih * k1[i]
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k2, tmp, y4)
-                for i in range(n):
-                    stage[i] = y[i] + A31 * k1[i] + A32 * k2[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + ih * (C31 * k1[i] + C32 * k2[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k3, tmp, y4)
-                for i in range(n):
-                    stage[i] = y[i] + A41 * k1[i] + A42 * k2[i] + A43 * k3[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + ih * (C41 * k1[i] + C42 * k2[i] + C43 * k3[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k4, tmp, y4)
-                for i in range(n):
-                    stage[i] = y[i] + A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
-            if ok:
-                for i in range(n):
-                    rb[i] = fs[i] + ih * (C51 * k1[i] + C52 * k2[i] + C53 * k3[i] + C54 * k4[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k5, tmp, y4)
-                for i in range(n):
-                    stage[i] += k5[i]
-                sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
-                nfev += 1
-                ok = sm > 0.0
             err = 0.0
+            # the six stages: one call site each for rhs and solve (they are inlined)
+            for st in range(6):
+                if st == 0:
+                    for i in range(n):
+                        rb[i] = f0[i]
+                else:
+                    for i in range(n):
+                        a = y[i]
+                        for j in range(st):
+                            a += STAGE_A[st, j] * kk[j, i]
+                        stage[i] = a
+                    sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+                    nfev += 1
+                    if not sm > 0.0:
+                        ok = False
+                        break
+                    if st == 1:
+                        for i in range(n):
+                            rb[i] = fs[i] + C21 * ih * kk[0, i]
+                    else:
+                        for i in range(n):
+                            c = 0.0
+                            for j in range(st):
+                                c += STAGE_C[st, j] * kk[j, i]
+                            rb[i] = fs[i] + ih * c
+                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                      cpiv, rb, kk[st], tmp, y4)
             if ok:
                 for i in range(n):
-                    rb[i] = fs[i] + ih * (C61 * k1[i] + C62 * k2[i] + C63 * k3[i] + C64 * k4[i]
-                                          + C65 * k5[i])
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
-                      cpiv, rb, k6, tmp, y4)
-                for i in range(n):
-                    y1[i] = stage[i] + k6[i]
+                    y1[i] = stage[i] + kk[5, i]
                     sc = atol + rtol * max(abs(y[i]), abs(y1[i]))
-                    err += (k6[i] / sc) ** 2
+                    err += (kk[5, i] / sc) ** 2
                 err = math.sqrt(err * inv_n)
                 if not (err == err):  # NaN
                     ok = False
             if ok and err <= 1.0:
-                sm = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1)
+                sm, big_t = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1, fa1)
                 nfev += 1
                 ok = sm > 0.0
             if ok and err <= 1.0:
@@ -579,13 +600,18 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
             rejected_last = True
         if status != STATUS_OK:
             break
+        # the next step's Jacobian, at y1 (before event location reuses the workspace)
+        jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+        for i in range(n):
+            tjac[i] = tj[i]
+        njev += 1
         # accepted step [t, t + h]: dense output coefficients
         if k + 1 >= ts.shape[0]:
-            ts, ys, hs, coef = _grow(ts, ys, hs, coef)
+            ts, ys, hs, coef, facts = _grow(ts, ys, hs, coef, facts)
         j = k - 1
         for i in range(n):
-            q1 = H21 * k1[i] + H22 * k2[i] + H23 * k3[i] + H24 * k4[i] + H25 * k5[i]
-            q2 = H31 * k1[i] + H32 * k2[i] + H33 * k3[i] + H34 * k4[i] + H35 * k5[i]
+            q1 = H21 * kk[0, i] + H22 * kk[1, i] + H23 * kk[2, i] + H24 * kk[3, i] + H25 * kk[4, i]
+            q2 = H31 * kk[0, i] + H32 * kk[1, i] + H33 * kk[2, i] + H34 * kk[3, i] + H35 * kk[4, i]
             coef[j, 0, i] = y1[i] - y[i] + q1
             coef[j, 1, i] = q2 - q1
             coef[j, 2, i] = -q2
@@ -611,7 +637,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                     if not (lo < c < hi):
                         c = 0.5 * (lo + hi)
                     _dense_at(c, y, coef, j, yt)
-                    _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt)
+                    _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt, fat)
                     gc = gt[e]
                     if gc > 0.0:
                         lo, glo = c, gc
@@ -650,12 +676,16 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
         if first_i >= 0:
             stopped = first_i
             _dense_at((first_t - t) / h, y, coef, j, yt)
+            _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt, fat)
+            nfev += 1
             ts[k] = first_t
             ys[k, :] = yt
+            facts[k, :] = fat
             k += 1
             break
         ts[k] = t_new
         ys[k, :] = y1
+        facts[k, :] = fa1
         k += 1
         t = t_new
         for i in range(n):
@@ -673,4 +703,4 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
             h *= fac
         h = min(h, t_end - t) if t < t_end else h
     return (ts[:k].copy(), ys[:k].copy(), hs[:k - 1].copy(), coef[:k - 1].copy(), ev_t[:n_ev].copy(),
-            ev_i[:n_ev].copy(), stopped, nfev, njev, status, h)
+            ev_i[:n_ev].copy(), stopped, nfev, njev, status, h, facts[:k].copy())
