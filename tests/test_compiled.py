@@ -203,3 +203,22 @@ def test_unsupported_fields_fall_back_to_scipy():
         armnav.simulate(sc2, method="compiled")
     sc3 = sc.replace(control=ControlPlus(xi=0.001, gain=0.05, tau=1e-5))   # unset: still compiled
     assert armnav.simulate(sc3).method == "compiled"
+
+
+def test_kernel_cache_check(tmp_path, monkeypatch):
+    import os
+    from armnav.integrators.compiled import kernel_cached
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    src = tmp_path / "_rodas_kernel.py"
+    src.write_text("# kernel")
+    assert not kernel_cached(str(src))
+    (tmp_path / "__pycache__").mkdir()
+    idx = tmp_path / "__pycache__" / "_rodas_kernel.run_mode-400.py311.nbi"
+    idx.write_text("")
+    os.utime(idx, (1, 1))           # older than the source: stale
+    assert not kernel_cached(str(src))
+    os.utime(idx, None)
+    os.utime(src, (1, 1))
+    assert kernel_cached(str(src))
+    armnav.simulate(armnav.paper_example(t_final=1.0))  # compiles or loads the real kernel
+    assert kernel_cached()

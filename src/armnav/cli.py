@@ -108,10 +108,20 @@ def _check_run_options(args):
         check_rate(DEFAULT_RATE if args.rate is None else args.rate, "--rate")
 
 
+def _note_compile(sc) -> None:
+    """Say so when this run must first compile the kernel (once per installation)."""
+    from .integrators import resolve_method
+    from .integrators.compiled import kernel_cached
+    if resolve_method(sc, sc.simulation.method) == "compiled" and not kernel_cached():
+        print("armnav: compiling the simulation kernel, once for this installation (about 15 s)...",
+              file=sys.stderr, flush=True)
+
+
 def cmd_run(args) -> int:
     from .simulate import simulate
     _check_run_options(args)
     sc = _override(_load(args.scenario), args)
+    _note_compile(sc)
     result = simulate(sc, progress=not args.no_progress)
     out = Path(args.out)
     result.write_summary(out / "summary.json")
