@@ -109,3 +109,24 @@ def test_joint_sliding_along_zero_does_not_stall_the_integrator(paper):
         assert r.nfev < 20000, (method, r.nfev)
         np.testing.assert_allclose(r.final_end_effector, [20.4943, 9.75599], atol=1e-4)
         assert r.lyapunov_nonincreasing and r.domain_kept
+
+
+@pytest.mark.parametrize("phi,reason", [
+    ((2.2247209948217117, 1.6890717392962311, 0.0840615238640261, -1.174890912629555, -2.4467140095977165,
+      -0.6397279410637453), "it went to the target instead"),
+    ((1.4429652593725941, -0.21915455272512707, 1.1581300043795215, 1.9945853884265188, -0.10976731068903867,
+      2.3641530834354616), "joint 3 is pressed against its limit, S_4 = phimax_3 - |phi_3|"),
+])
+def test_stall_messages_say_why(paper, phi, reason):
+    from dataclasses import replace
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc = paper.replace(arm=replace(paper.arm, initial_angles=phi))
+    r = armnav.simulate(sc, t_final=20.0)
+    assert r.status == "stalled" and r.stall["mode"] == 1
+    assert reason in r.message and r.stall["reason"].startswith(reason[:20])
+
+
+def test_paper_rule_stall_names_the_local_minimum(paper_rule):
+    assert "L_1 has a local minimum there" in paper_rule.message

@@ -293,6 +293,21 @@ class _Dense:
         return out
 
 
+def _stall_reason(model, p, x_end, phi_end) -> str:
+    """A likely cause of a stall, for the message: the two that recur."""
+    from .dynamics import constraint_name
+    from .lyapunov import margins
+    if p <= model.h and target_gap(model, x_end) <= 0:
+        return ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
+                "so the target is a minimum of L_p too")
+    s = margins(np.asarray(phi_end, float), model.theta, model.joint_max)
+    k = int(np.argmin(s))
+    if s[k] < 0.05:
+        joint, name = constraint_name(k)
+        return f"joint {joint} is pressed against its limit, {name} = {s[k]:.2g}"
+    return f"L_{p} has a local minimum there, short of the goal"
+
+
 def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,
              nfev, njev, v_stall, lyapunov_rtol) -> Result:
     t, phi, mode = _samples(pieces, t_eval)
@@ -338,8 +353,11 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         dist = float(np.hypot(*(x_end - c)))
         message = (f"stalled in mode {p} from t = {t_s:.4g}: the end effector stopped at "
                    f"({x_end[0]:.6g}, {x_end[1]:.6g}), {gap:.3g} short of {need}; {where} is {dist:.4g} away")
+        why = _stall_reason(model, p, x_end, phi_nat[-1])
+        if why:
+            message += f" ({why})"
         stall_info = {"mode": p, "t": float(t_s), "gap": float(gap), "distance": dist,
-                      "landmark": p if p <= h else None, "speed_threshold": float(v_stall)}
+                      "landmark": p if p <= h else None, "speed_threshold": float(v_stall), "reason": why}
     else:
         inside = target_gap(model, x_end) <= 0
         d_t = float(np.hypot(*(x_end - model.target)))
