@@ -153,3 +153,10 @@ def test_one_link_arm_works():
     r = armnav.simulate(sc)
     assert r.status == "reached", r.message
     assert r.final_angles[0] == pytest.approx(math.pi / 2, abs=0.05)
+
+
+def test_example_files_load():
+    ob = armnav.load_scenario("examples/obstacle.toml")
+    assert len(ob.obstacles) == 1 and ob.obstacles[0].radius == 0.8
+    lim = armnav.load_scenario("examples/speed_limit.toml")
+    assert lim.control.max_joint_speed == 1.0
