@@ -130,7 +130,7 @@ def test_kernel_rhs_and_hessian_match_lyapunov_module(n):
     prm, jx, jy, rj, tj, w, cdt, hx = _pieces(model, p, phi)
     out = np.empty(n)
     ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n)]
-    smin, _ = K.rhs(phi, prm, model.lengths, model.joint_max, model.tau, model.gain, *ws, out)
+    smin, _ = K.rhs(phi, prm, model.lengths, model.joint_max, model.tau, model.gain, np.zeros(0), *ws, out)
     np.testing.assert_allclose(out, -model.gain * lyapunov_gradient(model, p, phi), rtol=1e-12, atol=1e-14)
     hess = np.empty((n, n))
     K.hessian(jx, jy, rj, tj, w, cdt, hx, hess)
@@ -193,11 +193,11 @@ def test_unsupported_fields_fall_back_to_scipy():
 
     @dataclasses.dataclass(frozen=True)
     class ControlPlus(Control):
-        max_joint_speed: float | None = None
+        jerk_limit: float | None = None   # a field the kernel does not know
 
     sc = armnav.paper_example(t_final=0.2)
-    sc2 = sc.replace(control=ControlPlus(xi=0.001, gain=0.05, tau=1e-5, max_joint_speed=1.0))
-    assert "max_joint_speed" in supports(sc2)
+    sc2 = sc.replace(control=ControlPlus(xi=0.001, gain=0.05, tau=1e-5, jerk_limit=1.0))
+    assert "jerk_limit" in supports(sc2)
     assert armnav.simulate(sc2).method == "scipy"
     with pytest.raises(armnav.ScenarioError, match="compiled"):
         armnav.simulate(sc2, method="compiled")

@@ -123,15 +123,17 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
-    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|, L_p, max_i |v_i|, T); O(n).
+def rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out):
+    """out = s v, v = -g * dL_p/dphi (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
+    ``speed_limit.speed_scale``; s = 1 when vmax is empty, no limits). Returns (min S_k, |dX/dt|,
+    L_p, max_i |s v_i|, T, s, a) with a the joint that sets s (-1 when s = 1); O(n).
 
     When min S_k <= 0 the other outputs are meaningless.
     """
     n = phi.shape[0]
     big_t, smin = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
     if not smin > 0.0:
-        return smin, 0.0, 0.0, 0.0, big_t
+        return smin, 0.0, 0.0, 0.0, big_t, 1.0, -1
     xx, xy = px[n], py[n]
     rx, ry = xx - prm[CTX], xy - prm[CTY]
     qx, qy = xx - prm[CPX], xy - prm[CPY]
@@ -151,13 +153,32 @@ def rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
         vm = max(vm, abs(v))
         vx += v * jx
         vy += v * jy
-    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_t
+    s = 1.0
+    a = -1
+    if vmax.shape[0] > 0:
+        # s = min(1, min_i vmax_i / |v_i|), the first minimiser as np.argmin (inf where v_i = 0)
+        rmin = np.inf
+        for i in range(n):
+            r = vmax[i] / abs(out[i])
+            if r < rmin:
+                rmin = r
+                a = i
+        if rmin < 1.0:
+            s = rmin
+            for i in range(n):
+                out[i] = s * out[i]
+            vx *= s
+            vy *= s
+            vm *= s
+        else:
+            a = -1
+    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_t, s, a
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
-    """out = v = -g * dL_p/dphi (eqs. 11-12). Returns (min S_k, |dX/dt|); O(n)."""
-    smin, speed, _, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)
+def rhs(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out):
+    """out = s v (see rhs_facts). Returns (min S_k, |dX/dt|); O(n)."""
+    smin, speed, _, _, _, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out)
     return smin, speed
 
 
@@ -200,6 +221,17 @@ def hessian(jx, jy, rj, tj, w, cdt, hx, out):
         for j in range(n):
             out[i, j] = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j] - w[max(i, j)]
         out[i, i] += cdt[i]
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def hessian_row(a, jx, jy, rj, tj, w, cdt, hx, out):
+    """Row a of the Hessian from its pieces (as hessian()). O(n)."""
+    n = jx.shape[0]
+    ux = jx[a] * hx[0] + jy[a] * hx[1]
+    uy = jx[a] * hx[1] + jy[a] * hx[2]
+    for j in range(n):
+        out[j] = ux * jx[j] + uy * jy[j] + rj[a] * tj[j] + tj[a] * rj[j] - w[max(a, j)]
+    out[a] += cdt[a]
 
 
 # -- linear algebra ---------------------------------------------------------------------------
@@ -389,15 +421,49 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
         out[i] -= z[0, i] * y4[0] + z[1, i] * y4[1] + z[2, i] * y4[2] + z[3, i] * y4[3]
 
 
+@njit(cache=True, error_model="numpy", _nrt=False)
+def limit_prepare(structured, s, a, f, gain, geff, jx, jy, rj, tj, w, cdt, hx, mat, piv,
+                  dl, d, du, du2, ipiv, z, cap, cpiv, tmp, y4, u, q, wr):
+    """Sherman-Morrison pieces of the speed-limited matrix M0 + u w^T (see run_mode), after
+    prepare() factored M0 with the gains geff = s g: u = s f / f_a (f = s v, the limited RHS
+    at the Jacobian's point), w = -g_a H_a into wr, q = M0^{-1} u. Returns 1 + w^T q. O(n)
+    on the structured path."""
+    n = f.shape[0]
+    hessian_row(a, jx, jy, rj, tj, w, cdt, hx, wr)
+    ga = -gain[a]
+    ua = s / f[a]
+    for i in range(n):
+        wr[i] *= ga
+        u[i] = ua * f[i]
+    solve(structured, geff, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv, u, q, tmp, y4)
+    den = 1.0
+    for i in range(n):
+        den += wr[i] * q[i]
+    return den
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def limit_correct(q, wr, den, x):
+    """x = M0^{-1} b  ->  (M0 + u w^T)^{-1} b, in place (Sherman-Morrison)."""
+    n = x.shape[0]
+    c = 0.0
+    for i in range(n):
+        c += wr[i] * x[i]
+    c /= den
+    for i in range(n):
+        x[i] -= c * q[i]
+
+
 # -- events -----------------------------------------------------------------------------------
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, facts):
+def _events(phi, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, fout, g, facts):
     """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
-    (X_x, X_y, L_p, |dX/dt|, max_i |v_i|). Returns (min S_k, T): px, py, tj, dtj and T are
-    what jac_from_state needs at phi."""
+    (X_x, X_y, L_p, |dX/dt|, max_i |v_i|), all of the limited velocity s v. Returns
+    (min S_k, T, s, a): px, py, tj, dtj and T are what jac_from_state needs at phi, s and a
+    what the speed limit adds to the Jacobian there."""
     n = phi.shape[0]
-    smin, speed, lp, vm, big_t = rhs_facts(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, fout)
+    smin, speed, lp, vm, big_t, s, a = rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, fout)
     facts[0] = px[n]
     facts[1] = py[n]
     facts[2] = lp
@@ -409,7 +475,7 @@ def _events(phi, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, fout, g, fa
     g[0] = max(speed - goal[VSTALL], -gap)
     g[1] = smin
     g[2] = gap
-    return smin, big_t
+    return smin, big_t, s, a
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -440,9 +506,15 @@ def _grow(ts, ys, hs, coef, facts):
 
 
 @njit(cache=True, error_model="numpy")
-def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end, rtol, atol,
+def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
              structured, max_steps, h0):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
+
+    vmax (n,) are the joint speed limits, or empty for none. Where the limit binds (s < 1,
+    active joint a) the Jacobian is s (J - v J_a / v_a) (``speed_limit.limited_jacobian``),
+    so each step's matrix is M0 + u w^T: M0 the unlimited one with the gains scaled by s
+    (the same dense or structured factorisation), u = s v / v_a and w = J_a = -g_a H_a
+    (row a of H in O(n)), solved exactly by Sherman-Morrison: one extra solve per step.
 
     active/terminal (3,) bool: which of the events (stall, domain, goal) are watched, and
     which of them end the run. All events fire on a downward zero crossing, located by
@@ -503,11 +575,19 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
     ftmp = np.empty(n)
     fa1 = np.empty(NFACTS)
     fat = np.empty(NFACTS)
+    # speed limit: the scaled gains and the Sherman-Morrison pieces u, M0^{-1} u and w
+    geff = gain.copy()
+    smu = np.empty(n)
+    smq = np.empty(n)
+    smw = np.empty(n)
+    sm_den = 1.0
 
     t = t0
     y = y0.copy()
     nfev = 1
-    _, big_t = _events(y, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f0, g0, fa1)
+    _, big_t, s_j, a_j = _events(y, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, f0, g0, fa1)
+    s1 = s_j
+    a1 = a_j
     # the Jacobian at the start of each step comes from the state of the RHS evaluated there
     jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
     tjac[:] = tj
@@ -548,8 +628,15 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
             if h <= 1e-14 * max(1.0, abs(t)):
                 status = STATUS_STEP_TOO_SMALL
                 break
-            prepare(structured, h * GAMMA, gain, jx, jy, rj, tjac, w, cdt, hx, mat, piv,
+            if a_j >= 0:
+                for i in range(n):
+                    geff[i] = s_j * gain[i]
+            prepare(structured, h * GAMMA, geff, jx, jy, rj, tjac, w, cdt, hx, mat, piv,
                     dl, d, du, du2, ipiv, u, z, capm, cpiv)
+            if a_j >= 0:
+                sm_den = limit_prepare(structured, s_j, a_j, f0, gain, geff, jx, jy, rj, tjac, w, cdt, hx,
+                                       mat, piv, dl, d, du, du2, ipiv, z, capm, cpiv, tmp, y4,
+                                       smu, smq, smw)
             ok = True
             ih = 1.0 / h
             err = 0.0
@@ -564,7 +651,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                         for j in range(st):
                             a += STAGE_A[st, j] * kk[j, i]
                         stage[i] = a
-                    sm, _ = rhs(stage, prm, lengths, jm, tau, gain, px, py, tj, dtj, fs)
+                    sm, _ = rhs(stage, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, fs)
                     nfev += 1
                     if not sm > 0.0:
                         ok = False
@@ -578,8 +665,10 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                             for j in range(st):
                                 c += STAGE_C[st, j] * kk[j, i]
                             rb[i] = fs[i] + ih * c
-                solve(structured, gain, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
+                solve(structured, geff, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
                       cpiv, rb, kk[st], tmp, y4)
+                if a_j >= 0:
+                    limit_correct(smq, smw, sm_den, kk[st])
             if ok:
                 for i in range(n):
                     y1[i] = stage[i] + kk[5, i]
@@ -589,7 +678,8 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                 if not (err == err):  # NaN
                     ok = False
             if ok and err <= 1.0:
-                sm, big_t = _events(y1, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, f1, g1, fa1)
+                sm, big_t, s1, a1 = _events(y1, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj,
+                                            f1, g1, fa1)
                 nfev += 1
                 ok = sm > 0.0
             if ok and err <= 1.0:
@@ -604,6 +694,8 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
         jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
         for i in range(n):
             tjac[i] = tj[i]
+        s_j = s1
+        a_j = a1
         njev += 1
         # accepted step [t, t + h]: dense output coefficients
         if k + 1 >= ts.shape[0]:
@@ -637,7 +729,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
                     if not (lo < c < hi):
                         c = 0.5 * (lo + hi)
                     _dense_at(c, y, coef, j, yt)
-                    _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt, fat)
+                    _events(yt, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, ftmp, gt, fat)
                     gc = gt[e]
                     if gc > 0.0:
                         lo, glo = c, gc
@@ -676,7 +768,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, active, terminal, t0, y0, t_end,
         if first_i >= 0:
             stopped = first_i
             _dense_at((first_t - t) / h, y, coef, j, yt)
-            _events(yt, prm, goal, lengths, jm, tau, gain, px, py, tj, dtj, ftmp, gt, fat)
+            _events(yt, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, ftmp, gt, fat)
             nfev += 1
             ts[k] = first_t
             ys[k, :] = yt

@@ -5,7 +5,8 @@ but the right-hand side, its Jacobian and the event functions are computed by th
 from the model's arrays, not by calling ``problem.fun`` and ``Event.fun``: each event must
 carry a ``spec`` saying what it is (``("stall", v_stall)``, ``("domain",)`` or
 ``("gap", cx, cy, r, sign)`` for gap = sign * (|X - c| - r)), and the kernel knows the plain
-LbCS dynamics of MATH.md only. :func:`supports` is the one check of that: ``auto`` uses
+LbCS dynamics of MATH.md and the joint speed limits of its section 8 (``max_joint_speed``),
+not obstacles. :func:`supports` is the one check of that: ``auto`` uses
 this integrator only for scenarios it supports, and the SciPy path otherwise.
 """
 
@@ -21,7 +22,7 @@ from .base import Segment
 _KNOWN = {
     "Scenario": {"arm", "landmarks", "target", "control", "simulation"},
     "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
-    "Control": {"xi", "gain", "tau", "switching"},
+    "Control": {"xi", "gain", "tau", "switching", "max_joint_speed"},
 }
 MAX_STEPS = 1_000_000
 
@@ -116,8 +117,9 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     where, active, terminal, goal = _decode(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
     structured = bool(options.get("structured", model.n > k.DENSE_MAX))
+    vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
     ts, ys, hs, coef, ev_t, ev_i, stopped, nfev, njev, status, _, facts = k.run_mode(
-        mode_params(model, problem.p), goal, model.lengths, model.joint_max, model.tau, model.gain,
+        mode_params(model, problem.p), goal, model.lengths, model.joint_max, model.tau, model.gain, vmax,
         active, terminal, float(t0), y0, float(t_end), float(options["rtol"]), float(options["atol"]),
         structured, int(options.get("max_steps", MAX_STEPS)), 0.0)
     event_times = [[] for _ in events]
