@@ -122,6 +122,18 @@ def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
     return big_t, smin
 
 
+@njit(cache=True, error_model="numpy", _nrt=False, inline="always")
+def _task(prm, xx, xy, big_t):
+    """At the end effector X = (xx, xy): X - c_rho, X - c_p, C (eq. 7), eta_p, the bracket of
+    eq. (8) and G = grad_X L_p."""
+    rx, ry = xx - prm[CTX], xy - prm[CTY]
+    qx, qy = xx - prm[CPX], xy - prm[CPY]
+    c = 0.5 * (rx * rx + ry * ry)
+    eta = prm[ETA]
+    br = prm[XI] + eta * 0.5 * (qx * qx + qy * qy) + big_t
+    return rx, ry, qx, qy, c, eta, br, rx * br + c * eta * qx, ry * br + c * eta * qy
+
+
 @njit(cache=True, error_model="numpy", _nrt=False)
 def rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out):
     """out = s v, v = -g * dL_p/dphi (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
@@ -135,13 +147,7 @@ def rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out):
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, big_t, 1.0, -1
     xx, xy = px[n], py[n]
-    rx, ry = xx - prm[CTX], xy - prm[CTY]
-    qx, qy = xx - prm[CPX], xy - prm[CPY]
-    c = 0.5 * (rx * rx + ry * ry)
-    eta = prm[ETA]
-    br = prm[XI] + eta * 0.5 * (qx * qx + qy * qy) + big_t
-    gx = rx * br + c * eta * qx
-    gy = ry * br + c * eta * qy
+    rx, ry, qx, qy, c, eta, br, gx, gy = _task(prm, xx, xy, big_t)
     vx = 0.0
     vy = 0.0
     vm = 0.0
@@ -193,13 +199,7 @@ def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, h
 def jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
     """jac_parts from the outputs of _state (shared with the RHS evaluated at the same phi)."""
     xx, xy = px[n], py[n]
-    rx, ry = xx - prm[CTX], xy - prm[CTY]
-    qx, qy = xx - prm[CPX], xy - prm[CPY]
-    c = 0.5 * (rx * rx + ry * ry)
-    eta = prm[ETA]
-    br = prm[XI] + eta * 0.5 * (qx * qx + qy * qy) + big_t
-    gx = rx * br + c * eta * qx
-    gy = ry * br + c * eta * qy
+    rx, ry, qx, qy, c, eta, br, gx, gy = _task(prm, xx, xy, big_t)
     hx[0] = br + 2.0 * eta * rx * qx + c * eta
     hx[1] = eta * (rx * qy + qx * ry)
     hx[2] = br + 2.0 * eta * ry * qy + c * eta
