@@ -10,6 +10,7 @@ import armnav
 from armnav.families import long_arm
 from armnav.integrators import _rodas_kernel as K
 from armnav.integrators.compiled import mode_params, supports
+from armnav.terms import compose as C
 from armnav.lyapunov import lyapunov_gradient, lyapunov_hessian
 from armnav.model import Model
 from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
@@ -112,11 +113,13 @@ def test_t_eval_and_dense_output(paper_compiled):
 
 def _pieces(model, p, phi):
     n = model.n
-    px, py, tj, dtj = np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n)
+    px, py, tj = np.empty(n + 1), np.empty(n + 1), np.zeros(n)
     parts = [np.empty(n) for _ in range(5)]
     hx = np.empty(3)
     prm = mode_params(model, p)
-    K.jac_parts(phi, prm, model.lengths, model.joint_max, model.tau, px, py, tj, dtj, *parts, hx)
+    tp, toff = model.term_params
+    big_r, _ = C.state(phi, prm, model.lengths, tp, toff, px, py, tj)
+    C.jac_from_state(phi, big_r, prm, px, py, tp, toff, *parts, hx)
     jx, jy, rj, w, cdt = parts
     return prm, jx, jy, rj, tj.copy(), w, cdt, hx
 
@@ -129,11 +132,11 @@ def test_kernel_rhs_and_hessian_match_lyapunov_module(n):
     phi = model.phi0
     prm, jx, jy, rj, tj, w, cdt, hx = _pieces(model, p, phi)
     out = np.empty(n)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n)]
-    smin, _ = K.rhs(phi, prm, model.lengths, model.joint_max, model.tau, model.gain, np.zeros(0), *ws, out)
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n)]
+    smin, _ = C.rhs(phi, prm, model.lengths, *model.term_params, model.gain, np.zeros(0), *ws, out)
     np.testing.assert_allclose(out, -model.gain * lyapunov_gradient(model, p, phi), rtol=1e-12, atol=1e-14)
     hess = np.empty((n, n))
-    K.hessian(jx, jy, rj, tj, w, cdt, hx, hess)
+    C.hessian(jx, jy, rj, tj, w, cdt, hx, hess)
     np.testing.assert_allclose(hess, lyapunov_hessian(model, p, phi), rtol=1e-10, atol=1e-12)
 
 
@@ -145,7 +148,7 @@ def test_structured_solve_matches_dense(n):
     phi = model.phi0
     _, jx, jy, rj, tj, w, cdt, hx = _pieces(model, 1, phi)
     hess = np.empty((n, n))
-    K.hessian(jx, jy, rj, tj, w, cdt, hx, hess)
+    C.hessian(jx, jy, rj, tj, w, cdt, hx, hess)
     b = rng.normal(size=n)
     for h in (1e-4, 1e-1, 10.0):
         m = np.eye(n) / (h * K.GAMMA) + model.gain[:, None] * hess
@@ -153,7 +156,7 @@ def test_structured_solve_matches_dense(n):
         ws = dict(mat=np.empty((1, 1)), piv=np.empty(1, np.int64), dl=np.empty(n - 1), d=np.empty(n),
                   du=np.empty(n - 1), du2=np.empty(max(n - 2, 1)), ipiv=np.empty(n, np.int64),
                   u=np.empty((4, n)), z=np.empty((4, n)), cap=np.empty((4, 4)), cpiv=np.empty(4, np.int64))
-        K.prepare(True, h * K.GAMMA, model.gain, jx, jy, rj, tj, w, cdt, hx, ws["mat"], ws["piv"], ws["dl"],
+        K.prepare(True, h * K.GAMMA, model.gain, jx, jy, rj, tj, w, cdt, hx, ws["mat"], ws["mat"], ws["piv"], ws["dl"],
                   ws["d"], ws["du"], ws["du2"], ws["ipiv"], ws["u"], ws["z"], ws["cap"], ws["cpiv"])
         out = np.empty(n)
         K.solve(True, model.gain, jx, jy, rj, tj, ws["mat"], ws["piv"], ws["dl"], ws["d"], ws["du"], ws["du2"],

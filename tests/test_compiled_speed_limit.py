@@ -13,6 +13,7 @@ from armnav.dynamics import ModeDynamics
 from armnav.families import long_arm
 from armnav.integrators import _rodas_kernel as K
 from armnav.integrators.compiled import mode_params, supports
+from armnav.terms import compose as C
 from armnav.model import Model
 from armnav.scenario import Control, Obstacle
 from armnav.speed_limit import speed_scale
@@ -122,9 +123,11 @@ def test_limited_solve_is_exact(n):
     assert s_ref < 0.6
     prm, jx, jy, rj, tj, w, cdt, hx = _pieces(model, 1, phi)
     f = np.empty(n)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n)]
-    _, speed, _, vm, _, s, a = K.rhs_facts(phi, prm, model.lengths, model.joint_max, model.tau, model.gain,
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n)]
+    _, speed, _, vm, _, s, a = C.rhs_facts(phi, prm, model.lengths, *model.term_params, model.gain,
                                            lim.vmax, *ws, f)
+    hmat = np.empty((n, n))
+    C.hessian(jx, jy, rj, tj, w, cdt, hx, hmat)
     assert a == a_ref and s == pytest.approx(s_ref, rel=1e-13)
     np.testing.assert_allclose(f, dyn.velocity(phi), rtol=1e-13, atol=0)
     assert speed == pytest.approx(dyn.end_effector_speed(phi), rel=1e-12)
@@ -140,10 +143,10 @@ def test_limited_solve_is_exact(n):
             ipiv, u, z = np.empty(n, np.int64), np.empty((4, n)), np.empty((4, n))
             cap, cpiv, tmp, y4 = np.empty((4, 4)), np.empty(4, np.int64), np.empty(n), np.empty(4)
             geff = s * model.gain
-            K.prepare(structured, h * K.GAMMA, geff, jx, jy, rj, tj, w, cdt, hx, mat, piv, dl, d, du, du2,
+            K.prepare(structured, h * K.GAMMA, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv, dl, d, du, du2,
                       ipiv, u, z, cap, cpiv)
             q, wr = np.empty(n), np.empty(n)
-            den = K.limit_prepare(structured, s, a, f, model.gain, geff, jx, jy, rj, tj, w, cdt, hx, mat, piv,
+            den = K.limit_prepare(structured, s, a, f, model.gain, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv,
                                   dl, d, du, du2, ipiv, z, cap, cpiv, tmp, y4, np.empty(n), q, wr)
             out = np.empty(n)
             K.solve(structured, geff, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv, b, out,
@@ -158,10 +161,14 @@ def test_limited_solve_is_exact(n):
                 np.testing.assert_allclose(out, ref, rtol=1e-8, atol=1e-10 * np.max(np.abs(ref)))
 
 
-def test_obstacles_still_fall_back_to_scipy():
-    sc = _limited(1.0, armnav.paper_example(t_final=0.2))
-    sc = sc.replace(obstacles=(Obstacle(center=(30.0, 30.0), radius=1.0),))
-    assert "obstacles" in supports(sc)
-    assert armnav.simulate(sc).method == "scipy"
-    with pytest.raises(armnav.ScenarioError, match="compiled"):
-        armnav.simulate(sc, method="compiled")
+def test_obstacles_with_a_speed_limit_run_compiled():
+    sc = _limited(1.0, armnav.paper_example(t_final=2.0))
+    sc = sc.replace(obstacles=(Obstacle(center=(20.0, 12.0), radius=1.0),))
+    assert supports(sc) is None
+    r = armnav.simulate(sc)
+    assert r.method == "compiled"
+    ref = armnav.simulate(sc, method="scipy")
+    assert r.status == ref.status and len(r.switch_times) == len(ref.switch_times)
+    np.testing.assert_allclose(r.switch_times, ref.switch_times, rtol=1e-5)
+    np.testing.assert_allclose(r.end_effector[-1], ref.end_effector[-1], atol=1e-5)
+    assert r.max_joint_speed <= 1.0 + 1e-9 and r.clearance_kept

@@ -18,7 +18,8 @@ import armnav
 from armnav.kinematics import joint_positions
 from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
 from armnav.model import Model
-from armnav.obstacles import barrier_and_gradient, clearance_functions, distances
+from armnav.obstacles import clearance_functions, distances
+from armnav.terms import compose
 from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, from_dict, paper_example
 
 # between LM2 (24, 17) and LM3 (19, 23): the unobstructed end effector passes through it
@@ -80,11 +81,14 @@ def test_gradient_with_obstacles_is_exact(seed):
     n, m = int(rng.integers(1, 8)), int(rng.integers(1, 4))
     model = _random_model(rng, n, m)
     phi = model.phi0
-    pts = lambda y: joint_positions(model.base, model.lengths, y)  # noqa: E731
-    # the obstacle part alone
-    big_b, grad_b = barrier_and_gradient(pts(phi), model.obstacle_centers, model.obstacle_radii, model.obstacle_beta)
-    fd_b = _central(lambda y: barrier_and_gradient(pts(y), model.obstacle_centers, model.obstacle_radii,
-                                                   model.obstacle_beta)[0], phi)
+    tp, toff = model.term_params
+    prm = compose.mode_params(model, 1)
+
+    def obstacle_term(y):  # (B, dB/dphi): the obstacle term alone (index 1 of TERMS)
+        vals, _, grads = model.math.term_values_grads(y, prm, model.lengths, tp, toff)
+        return vals[1], grads[1]
+    big_b, grad_b = obstacle_term(phi)
+    fd_b = _central(lambda y: obstacle_term(y)[0], phi)
     assert np.allclose(grad_b, fd_b, rtol=1e-5, atol=1e-7 * max(1.0, abs(big_b)))
     # and the whole of L_p, every mode
     for p in range(1, model.h + 2):
@@ -105,15 +109,14 @@ def test_link_clearance_depends_only_on_joints_up_to_it():
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_hessian_with_obstacles_is_close(seed):
-    # documented approximation: central differences of the exact obstacle gradient
+def test_hessian_with_obstacles_is_exact(seed):
     rng = np.random.default_rng(200 + seed)
     model = _random_model(rng, int(rng.integers(2, 7)), 2)
     p = model.h + 1
     hess = lyapunov_hessian(model, p, model.phi0)
     fd = np.array([_central(lambda y: lyapunov_gradient(model, p, y)[i], model.phi0, h=1e-5)
                    for i in range(model.n)])
-    assert np.max(np.abs(hess - fd)) <= 1e-4 * np.max(np.abs(fd))
+    assert np.max(np.abs(hess - fd)) <= 1e-6 * np.max(np.abs(fd))
 
 
 def _with(obstacle, **kw):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .kinematics import end_effector, joint_positions, levers
-from .lyapunov import joint_velocity, lyapunov, lyapunov_hessian, margins
+from .lyapunov import domain_margin, joint_velocity, lyapunov_hessian, margins
 from .obstacles import clearance_functions
 from .speed_limit import limited_jacobian, limited_velocity
 
@@ -38,9 +38,6 @@ class ModeDynamics:
             return dv
         return limited_jacobian(joint_velocity(self.model, self.p, phi), dv, self.model.vmax)
 
-    def lyapunov(self, phi: np.ndarray) -> float:
-        return lyapunov(self.model, self.p, phi)
-
     def margins(self, phi: np.ndarray) -> np.ndarray:
         return margins(phi, self.model.theta, self.model.joint_max)
 
@@ -53,10 +50,9 @@ class ModeDynamics:
         return clearance_functions(pts, m.obstacle_centers, m.obstacle_radii).ravel()
 
     def domain_margin(self, phi: np.ndarray) -> float:
-        """min over the joint-limit margins S_k and the obstacle clearances W_ik (> 0 in D)."""
-        w = self.clearances(phi)
-        s = float(np.min(self.margins(phi)))
-        return min(s, float(np.min(w))) if w.size else s
+        """min over every term's margins: the joint-limit S_k, the obstacle clearances W_ik
+        (> 0 in D)."""
+        return domain_margin(self.model, self.p, phi)
 
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
         return end_effector(self.model.base, self.model.lengths, phi)

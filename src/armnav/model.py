@@ -3,13 +3,20 @@
 A :class:`Model` is built once per run from a validated :class:`~armnav.scenario.Scenario`;
 it holds no behaviour, only arrays, so that compiled code can take its fields directly.
 Modes are numbered 1..h+1; ``centers[p-1]`` is landmark p and ``centers[h]`` is the target.
+``attractors[p-1]`` is the centre a_p of mode p's outer factor F_p = |X - a_p|^2 / 2: the target
+in every mode (eq. 8, ``attractor = "target"``) or landmark p (``"landmark"``).
+``terms`` are the joint-space terms of the bracket (:mod:`armnav.terms`); ``term_params``
+packs their parameters for the compiled functions.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
+
+from .terms import TERMS, pack
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,6 +37,37 @@ class Model:
     obstacle_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (m, 2)
     obstacle_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (m,) radius + safety
     obstacle_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) barrier gains
+    attractor: str = "target"   # "target" (eq. 8) or "landmark" (MATH.md section 9)
+    terms: tuple = TERMS
+
+    @cached_property
+    def attractors(self) -> np.ndarray:
+        """(h+1, 2): the centre a_p of each mode's outer factor F_p."""
+        if self.attractor == "landmark":
+            return self.centers
+        return np.broadcast_to(self.target, self.centers.shape)
+
+    @cached_property
+    def term_params(self) -> tuple[np.ndarray, np.ndarray]:
+        """(tp, toff): every term's parameters, flat, and where each term's start."""
+        return pack(self.terms, self)
+
+    @cached_property
+    def math(self):
+        """The compiled composition module (:mod:`armnav.terms.compose`) for ``terms``."""
+        from .terms import build
+        return build(self.terms)[0]
+
+    @cached_property
+    def kernel(self):
+        """The compiled Rodas4 kernel module (``integrators/_rodas_kernel``) for ``terms``."""
+        from .terms import build
+        return build(self.terms)[1]
+
+    @property
+    def structured_ok(self) -> bool:
+        """Whether every active term is separable (the O(n) structured solve applies)."""
+        return all(t.separable or not t.active(self) for t in self.terms)
 
     @property
     def n(self) -> int:
@@ -55,7 +93,7 @@ class Model:
         return self.centers[-1]
 
     @classmethod
-    def from_scenario(cls, sc) -> "Model":
+    def from_scenario(cls, sc, terms=None) -> "Model":
         arm, ctl = sc.arm, sc.control
         disks = list(sc.landmarks) + [sc.target]
         n = len(arm.lengths)
@@ -77,4 +115,6 @@ class Model:
             obstacle_centers=np.array([ob.center for ob in obs], float).reshape(-1, 2),
             obstacle_radii=np.array([ob.radius + ob.safety for ob in obs], float),
             obstacle_beta=np.array([ob.beta for ob in obs], float),
+            attractor=getattr(ctl, "attractor", "target"),
+            terms=TERMS if terms is None else tuple(terms),
         )

@@ -237,9 +237,10 @@ def _samples(pieces, t_eval):
 def _step_facts(model, pieces):
     """The integrator's per-step facts (x, y, L_p, |dX/dt|, max |v_i|) for the samples of
     ``_samples(pieces, None)``, or None unless every piece has them (the compiled path) and
-    they mean what the NumPy functions compute (no obstacles; with speed limits the kernel's
-    |dX/dt| and max |v_i| are those of the limited velocity, as here)."""
-    if model.m or any(seg.facts is None for _, seg, _ in pieces):
+    they mean what the NumPy functions compute (the kernel evaluates the same functions of
+    :mod:`armnav.terms.compose`; with speed limits its |dX/dt| and max |v_i| are those of the
+    limited velocity, as here)."""
+    if any(seg.facts is None for _, seg, _ in pieces):
         return None
     last = len(pieces) - 1
     return np.concatenate([seg.facts if i == last else seg.facts[:-1] for i, (_, seg, _) in enumerate(pieces)])

@@ -28,7 +28,13 @@ import math
 import numpy as np
 from numba import njit
 
-from ..lyapunov import SOFT_ABS
+_C = globals().get("_COMPOSE")   # terms.build() injects the composition of another term set
+if _C is None:
+    from ..terms import compose as _C
+_CACHE = globals().get("_CACHE", True)
+# the math of L_p, written once (armnav.terms.compose); the kernel only steps and solves
+rhs_facts, rhs, jac_from_state, full_hessian, hessian_row = (
+    _C.rhs_facts, _C.rhs, _C.jac_from_state, _C.full_hessian, _C.hessian_row)
 
 DENSE_MAX = 16
 
@@ -49,8 +55,6 @@ H21, H22, H23, H24, H25 = (10.12623508344586, -7.487995877610167, -34.8009186155
 H31, H32, H33, H34, H35 = (-0.6762803392801253, 6.087714651680015, 16.43084320892478,
                            24.76722511418386, -6.594389125716872)
 
-# prm layout: model scalars of the mode
-XI, THETA, CPX, CPY, ETA, CTX, CTY, BX, BY = range(9)
 # goal layout: the mode's goal disk, gap = sign * (|X - c| - r), and the stall speed
 GCX, GCY, GR, GSIGN, VSTALL = range(5)
 
@@ -75,168 +79,9 @@ FX, FY, FL, FSPEED, FVMAX = range(5)
 NFACTS = 5
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _soft_abs(a):
-    """|a| smoothed within SOFT_ABS of 0 (see lyapunov.SOFT_ABS), its slope and curvature."""
-    r = math.sqrt(a * a + SOFT_ABS * SOFT_ABS)
-    return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _state(phi, prm, lengths, jm, tau, px, py, tj, dtj):
-    """Joint positions (eq. 1), barrier sum T = sum tau_k/S_k, dT/dphi_i, d2T/dphi_i^2.
-
-    Returns (T, min_k S_k); when min S_k <= 0 the other outputs are meaningless.
-    """
-    n = phi.shape[0]
-    px[0] = prm[BX]
-    py[0] = prm[BY]
-    head = 0.0
-    for i in range(n):
-        head += phi[i]
-        px[i + 1] = px[i] + lengths[i] * math.cos(head)
-        py[i + 1] = py[i] + lengths[i] * math.sin(head)
-    theta = prm[THETA]
-    a = phi[0]
-    ab, sg, cv = _soft_abs(a)
-    s1 = a - theta
-    s2 = math.pi - theta - ab
-    smin = min(s1, s2)
-    big_t = 0.0
-    if s1 > 0.0 and s2 > 0.0:
-        q1 = tau[0] / s1
-        q2 = tau[1] / s2
-        big_t = q1 + q2
-        tj[0] = -q1 / s1 + q2 / s2 * sg
-        dtj[0] = 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg + q2 / s2 * cv
-    for i in range(1, n):
-        ab, sg, cv = _soft_abs(phi[i])
-        s = jm[i - 1] - ab
-        if s < smin:
-            smin = s
-        if s > 0.0:
-            q = tau[i + 1] / s
-            big_t += q
-            tj[i] = q / s * sg
-            dtj[i] = 2.0 * q / (s * s) * sg * sg + q / s * cv
-    return big_t, smin
-
-
-@njit(cache=True, error_model="numpy", _nrt=False, inline="always")
-def _task(prm, xx, xy, big_t):
-    """At the end effector X = (xx, xy): X - c_rho, X - c_p, C (eq. 7), eta_p, the bracket of
-    eq. (8) and G = grad_X L_p."""
-    rx, ry = xx - prm[CTX], xy - prm[CTY]
-    qx, qy = xx - prm[CPX], xy - prm[CPY]
-    c = 0.5 * (rx * rx + ry * ry)
-    eta = prm[ETA]
-    br = prm[XI] + eta * 0.5 * (qx * qx + qy * qy) + big_t
-    return rx, ry, qx, qy, c, eta, br, rx * br + c * eta * qx, ry * br + c * eta * qy
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out):
-    """out = s v, v = -g * dL_p/dphi (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
-    ``speed_limit.speed_scale``; s = 1 when vmax is empty, no limits). Returns (min S_k, |dX/dt|,
-    L_p, max_i |s v_i|, T, s, a) with a the joint that sets s (-1 when s = 1); O(n).
-
-    When min S_k <= 0 the other outputs are meaningless.
-    """
-    n = phi.shape[0]
-    big_t, smin = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
-    if not smin > 0.0:
-        return smin, 0.0, 0.0, 0.0, big_t, 1.0, -1
-    xx, xy = px[n], py[n]
-    rx, ry, qx, qy, c, eta, br, gx, gy = _task(prm, xx, xy, big_t)
-    vx = 0.0
-    vy = 0.0
-    vm = 0.0
-    for i in range(n):
-        jx = -(xy - py[i])
-        jy = xx - px[i]
-        v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
-        out[i] = v
-        vm = max(vm, abs(v))
-        vx += v * jx
-        vy += v * jy
-    s = 1.0
-    a = -1
-    if vmax.shape[0] > 0:
-        # s = min(1, min_i vmax_i / |v_i|), the first minimiser as np.argmin (inf where v_i = 0)
-        rmin = np.inf
-        for i in range(n):
-            r = vmax[i] / abs(out[i])
-            if r < rmin:
-                rmin = r
-                a = i
-        if rmin < 1.0:
-            s = rmin
-            for i in range(n):
-                out[i] = s * out[i]
-            vx *= s
-            vy *= s
-            vm *= s
-        else:
-            a = -1
-    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_t, s, a
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def rhs(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out):
-    """out = s v (see rhs_facts). Returns (min S_k, |dX/dt|); O(n)."""
-    smin, speed, _, _, _, _, _ = rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, out)
-    return smin, speed
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def jac_parts(phi, prm, lengths, jm, tau, px, py, tj, dtj, jx, jy, rj, w, cdt, hx):
-    """The pieces of the Hessian H of L_p (see the module docstring). hx = (Hxx, Hxy, Hyy)."""
-    big_t, _ = _state(phi, prm, lengths, jm, tau, px, py, tj, dtj)
-    jac_from_state(phi.shape[0], big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
-    """jac_parts from the outputs of _state (shared with the RHS evaluated at the same phi)."""
-    xx, xy = px[n], py[n]
-    rx, ry, qx, qy, c, eta, br, gx, gy = _task(prm, xx, xy, big_t)
-    hx[0] = br + 2.0 * eta * rx * qx + c * eta
-    hx[1] = eta * (rx * qy + qx * ry)
-    hx[2] = br + 2.0 * eta * ry * qy + c * eta
-    for i in range(n):
-        jx[i] = -(xy - py[i])
-        jy[i] = xx - px[i]
-        rj[i] = jx[i] * rx + jy[i] * ry
-        w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
-        cdt[i] = c * dtj[i]
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def hessian(jx, jy, rj, tj, w, cdt, hx, out):
-    """The dense Hessian from its pieces (for the dense path and for tests). O(n^2)."""
-    n = jx.shape[0]
-    for i in range(n):
-        ux = jx[i] * hx[0] + jy[i] * hx[1]
-        uy = jx[i] * hx[1] + jy[i] * hx[2]
-        for j in range(n):
-            out[i, j] = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j] - w[max(i, j)]
-        out[i, i] += cdt[i]
-
-
-@njit(cache=True, error_model="numpy", _nrt=False)
-def hessian_row(a, jx, jy, rj, tj, w, cdt, hx, out):
-    """Row a of the Hessian from its pieces (as hessian()). O(n)."""
-    n = jx.shape[0]
-    ux = jx[a] * hx[0] + jy[a] * hx[1]
-    uy = jx[a] * hx[1] + jy[a] * hx[2]
-    for j in range(n):
-        out[j] = ux * jx[j] + uy * jy[j] + rj[a] * tj[j] + tj[a] * rj[j] - w[max(a, j)]
-    out[a] += cdt[a]
-
-
 # -- linear algebra ---------------------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def lu_factor(a, piv):
     """In-place LU with partial pivoting of a (n, n)."""
     n = a.shape[0]
@@ -264,7 +109,7 @@ def lu_factor(a, piv):
                     a[i, j] -= f * a[k, j]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def lu_solve(a, piv, b):
     """Solve in place with the factors of lu_factor."""
     n = a.shape[0]
@@ -286,7 +131,7 @@ def lu_solve(a, piv, b):
         b[i] = s / a[i, i]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def tri_factor(dl, d, du, du2, ipiv):
     """LU with partial pivoting of a tridiagonal matrix (LAPACK dgttrf), in place.
 
@@ -316,7 +161,7 @@ def tri_factor(dl, d, du, du2, ipiv):
             ipiv[i] = i + 1
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def tri_solve(dl, d, du, du2, ipiv, b):
     """Solve in place with the factors of tri_factor (LAPACK dgtts2)."""
     n = d.shape[0]
@@ -334,7 +179,7 @@ def tri_solve(dl, d, du, du2, ipiv, b):
         b[i] = (b[i] - du[i] * b[i + 1] - du2[i] * b[i + 2]) / d[i]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def _k_solve(dl, d, du, du2, ipiv, b, out):
     """Solve (D - W) x = b through the tridiagonal system for z = U1^T x (prefix sums)."""
     n = b.shape[0]
@@ -346,16 +191,16 @@ def _k_solve(dl, d, du, du2, ipiv, b, out):
         out[i] -= out[i - 1]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
+def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv,
             dl, d, du, du2, ipiv, u, z, cap, cpiv):
-    """Factor M = I/(h gamma) + diag(g) H for the step size h (hg = h * gamma)."""
+    """Factor M = I/(h gamma) + diag(g) H for the step size h (hg = h * gamma): densely from
+    hmat = H, or (structured) from H's pieces."""
     n = gain.shape[0]
     if not structured:
-        hessian(jx, jy, rj, tj, w, cdt, hx, mat)
         for i in range(n):
             for j in range(n):
-                mat[i, j] *= gain[i]
+                mat[i, j] = hmat[i, j] * gain[i]
             mat[i, i] += 1.0 / hg
         lu_factor(mat, piv)
         return
@@ -386,7 +231,7 @@ def prepare(structured, hg, gain, jx, jy, rj, tj, w, cdt, hx, mat, piv,
     lu_factor(cap, cpiv)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def _vcol(a, i, jx, jy, rj, tj):
     if a == 0:
         return jx[i]
@@ -397,7 +242,7 @@ def _vcol(a, i, jx, jy, rj, tj):
     return rj[i]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv,
           b, out, tmp, y4):
     """out = M^{-1} b with the factors of prepare."""
@@ -421,15 +266,19 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
         out[i] -= z[0, i] * y4[0] + z[1, i] * y4[1] + z[2, i] * y4[2] + z[3, i] * y4[3]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def limit_prepare(structured, s, a, f, gain, geff, jx, jy, rj, tj, w, cdt, hx, mat, piv,
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
+def limit_prepare(structured, s, a, f, gain, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv,
                   dl, d, du, du2, ipiv, z, cap, cpiv, tmp, y4, u, q, wr):
     """Sherman-Morrison pieces of the speed-limited matrix M0 + u w^T (see run_mode), after
     prepare() factored M0 with the gains geff = s g: u = s f / f_a (f = s v, the limited RHS
     at the Jacobian's point), w = -g_a H_a into wr, q = M0^{-1} u. Returns 1 + w^T q. O(n)
     on the structured path."""
     n = f.shape[0]
-    hessian_row(a, jx, jy, rj, tj, w, cdt, hx, wr)
+    if structured:
+        hessian_row(a, jx, jy, rj, tj, w, cdt, hx, wr)
+    else:
+        for j in range(n):
+            wr[j] = hmat[a, j]
     ga = -gain[a]
     ua = s / f[a]
     for i in range(n):
@@ -442,7 +291,7 @@ def limit_prepare(structured, s, a, f, gain, geff, jx, jy, rj, tj, w, cdt, hx, m
     return den
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def limit_correct(q, wr, den, x):
     """x = M0^{-1} b  ->  (M0 + u w^T)^{-1} b, in place (Sherman-Morrison)."""
     n = x.shape[0]
@@ -456,14 +305,14 @@ def limit_correct(q, wr, den, x):
 
 # -- events -----------------------------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy", _nrt=False)
-def _events(phi, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, fout, g, facts):
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
+def _events(phi, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, fout, g, facts):
     """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
     (X_x, X_y, L_p, |dX/dt|, max_i |v_i|), all of the limited velocity s v. Returns
-    (min S_k, T, s, a): px, py, tj, dtj and T are what jac_from_state needs at phi, s and a
+    (margin, R, s, a): px, py, tj and R are what jac_from_state needs at phi, s and a
     what the speed limit adds to the Jacobian there."""
     n = phi.shape[0]
-    smin, speed, lp, vm, big_t, s, a = rhs_facts(phi, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, fout)
+    smin, speed, lp, vm, big_t, s, a = rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, fout)
     facts[0] = px[n]
     facts[1] = py[n]
     facts[2] = lp
@@ -478,7 +327,7 @@ def _events(phi, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, fout,
     return smin, big_t, s, a
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def _dense_at(theta, y0, coef, j, out):
     """Rodas dense output y0 + theta A1 + theta^2 A2 + theta^3 A3 of interval j."""
     n = y0.shape[0]
@@ -488,7 +337,7 @@ def _dense_at(theta, y0, coef, j, out):
 
 # -- the integrator ---------------------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=_CACHE, error_model="numpy")
 def _grow(ts, ys, hs, coef, facts):
     m = ts.shape[0] * 2
     ts2 = np.empty(m)
@@ -505,11 +354,13 @@ def _grow(ts, ys, hs, coef, facts):
     return ts2, ys2, hs2, coef2, facts2
 
 
-@njit(cache=True, error_model="numpy")
-def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
+@njit(cache=_CACHE, error_model="numpy")
+def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
              structured, max_steps, h0):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
 
+    prm is the mode's scalars and tp, toff the terms' parameters (``terms.compose``); the
+    dense path (not structured) takes the whole Hessian, non-separable terms included.
     vmax (n,) are the joint speed limits, or empty for none. Where the limit binds (s < 1,
     active joint a) the Jacobian is s (J - v J_a / v_a) (``speed_limit.limited_jacobian``),
     so each step's matrix is M0 + u w^T: M0 the unlimited one with the gains scaled by s
@@ -539,7 +390,6 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.zeros(n)
-    dtj = np.zeros(n)
     jx = np.empty(n)
     jy = np.empty(n)
     rj = np.empty(n)
@@ -549,6 +399,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
     hx = np.empty(3)
     nd = n if not structured else 1
     mat = np.empty((nd, nd))
+    hmat = np.empty((nd, nd))
     piv = np.empty(nd, np.int64)
     dl = np.empty(max(n - 1, 1))
     d = np.empty(n)
@@ -585,11 +436,13 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
     t = t0
     y = y0.copy()
     nfev = 1
-    _, big_t, s_j, a_j = _events(y, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, f0, g0, fa1)
+    _, big_t, s_j, a_j = _events(y, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, f0, g0, fa1)
     s1 = s_j
     a1 = a_j
     # the Jacobian at the start of each step comes from the state of the RHS evaluated there
-    jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+    cf = jac_from_state(y, big_t, prm, px, py, tp, toff, jx, jy, rj, w, cdt, hx)
+    if not structured:
+        full_hessian(y, cf, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, hmat)
     tjac[:] = tj
     njev = 1
     facts[0, :] = fa1
@@ -631,11 +484,11 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
             if a_j >= 0:
                 for i in range(n):
                     geff[i] = s_j * gain[i]
-            prepare(structured, h * GAMMA, geff, jx, jy, rj, tjac, w, cdt, hx, mat, piv,
+            prepare(structured, h * GAMMA, geff, jx, jy, rj, tjac, w, cdt, hx, hmat, mat, piv,
                     dl, d, du, du2, ipiv, u, z, capm, cpiv)
             if a_j >= 0:
                 sm_den = limit_prepare(structured, s_j, a_j, f0, gain, geff, jx, jy, rj, tjac, w, cdt, hx,
-                                       mat, piv, dl, d, du, du2, ipiv, z, capm, cpiv, tmp, y4,
+                                       hmat, mat, piv, dl, d, du, du2, ipiv, z, capm, cpiv, tmp, y4,
                                        smu, smq, smw)
             ok = True
             ih = 1.0 / h
@@ -651,7 +504,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
                         for j in range(st):
                             a += STAGE_A[st, j] * kk[j, i]
                         stage[i] = a
-                    sm, _ = rhs(stage, prm, lengths, jm, tau, gain, vmax, px, py, tj, dtj, fs)
+                    sm, _ = rhs(stage, prm, lengths, tp, toff, gain, vmax, px, py, tj, fs)
                     nfev += 1
                     if not sm > 0.0:
                         ok = False
@@ -678,7 +531,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
                 if not (err == err):  # NaN
                     ok = False
             if ok and err <= 1.0:
-                sm, big_t, s1, a1 = _events(y1, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj,
+                sm, big_t, s1, a1 = _events(y1, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj,
                                             f1, g1, fa1)
                 nfev += 1
                 ok = sm > 0.0
@@ -691,7 +544,9 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
         if status != STATUS_OK:
             break
         # the next step's Jacobian, at y1 (before event location reuses the workspace)
-        jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+        cf = jac_from_state(y1, big_t, prm, px, py, tp, toff, jx, jy, rj, w, cdt, hx)
+        if not structured:
+            full_hessian(y1, cf, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, hmat)
         for i in range(n):
             tjac[i] = tj[i]
         s_j = s1
@@ -729,7 +584,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
                     if not (lo < c < hi):
                         c = 0.5 * (lo + hi)
                     _dense_at(c, y, coef, j, yt)
-                    _events(yt, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, ftmp, gt, fat)
+                    _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, ftmp, gt, fat)
                     gc = gt[e]
                     if gc > 0.0:
                         lo, glo = c, gc
@@ -768,7 +623,7 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
         if first_i >= 0:
             stopped = first_i
             _dense_at((first_t - t) / h, y, coef, j, yt)
-            _events(yt, prm, goal, lengths, jm, tau, gain, vmax, px, py, tj, dtj, ftmp, gt, fat)
+            _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, ftmp, gt, fat)
             nfev += 1
             ts[k] = first_t
             ys[k, :] = yt

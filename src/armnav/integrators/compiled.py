@@ -20,9 +20,9 @@ from .base import Segment
 
 # the scenario fields the kernel implements; any other field must be unset (None or empty)
 _KNOWN = {
-    "Scenario": {"arm", "landmarks", "target", "control", "simulation"},
+    "Scenario": {"arm", "landmarks", "target", "control", "simulation", "obstacles"},
     "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
-    "Control": {"xi", "gain", "tau", "switching", "max_joint_speed"},
+    "Control": {"xi", "gain", "tau", "switching", "max_joint_speed", "attractor"},
 }
 MAX_STEPS = 1_000_000
 
@@ -75,16 +75,7 @@ class RodasDense:
         return out[0] if np.ndim(t) == 0 else out.T
 
 
-def _kernel():
-    from . import _rodas_kernel
-    return _rodas_kernel
-
-
-def mode_params(model, p: int) -> np.ndarray:
-    """The kernel's packed scalars of mode p (see ``_rodas_kernel``'s prm layout)."""
-    cp, ct = model.centers[p - 1], model.target
-    return np.array([model.xi, model.theta, cp[0], cp[1], model.eta[p - 1], ct[0], ct[1],
-                     model.base[0], model.base[1]], float)
+from ..terms.compose import mode_params  # noqa: E402  (the packed scalars of a mode)
 
 
 def _decode(events):
@@ -112,14 +103,16 @@ def _decode(events):
 
 
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
-    k = _kernel()
     model = problem.model
+    k = model.kernel
     where, active, terminal, goal = _decode(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
-    structured = bool(options.get("structured", model.n > k.DENSE_MAX))
+    # O(n) structured solve for long arms, while every active term's Hessian is diagonal
+    structured = bool(options.get("structured", model.n > k.DENSE_MAX and model.structured_ok))
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
+    tp, toff = model.term_params
     ts, ys, hs, coef, ev_t, ev_i, stopped, nfev, njev, status, _, facts = k.run_mode(
-        mode_params(model, problem.p), goal, model.lengths, model.joint_max, model.tau, model.gain, vmax,
+        mode_params(model, problem.p), goal, model.lengths, tp, toff, model.gain, vmax,
         active, terminal, float(t0), y0, float(t_end), float(options["rtol"]), float(options["atol"]),
         structured, int(options.get("max_steps", MAX_STEPS)), 0.0)
     event_times = [[] for _ in events]

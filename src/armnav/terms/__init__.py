@@ -1,0 +1,144 @@
+"""The terms of the Lyapunov functions: one module each, listed once in :data:`TERMS`.
+
+L_p (eq. 8) is an attractor factor times a bracket (:mod:`armnav.terms.compose`, the one
+place where they are put together):
+
+    L_p = F_p (xi + eta_p A_p + sum over TERMS of their values),
+
+F_p = |X - a_p|^2 / 2 with a_p the target (eq. 7, ``attractor = "target"``) or, for
+p <= h, landmark p (``attractor = "landmark"``), and A_p = |X - c_p|^2 / 2 (eq. 6). The
+task-space part (F_p, A_p) lives in ``compose``; every joint-space term of the bracket
+(the joint-limit barriers of eq. 8, the obstacle barriers of MATH.md section 8, ...) is a
+:class:`Term`.
+
+How to add a term
+-----------------
+Write one module with four numba functions over flat arrays (``@njit``; ``cache=True`` and
+``_nrt=False`` when they allocate nothing) and a ``pack``:
+
+- ``value_grad(phi, px, py, tp, o, grad) -> (value, margin)``: the term's value at the
+  joint angles phi (n,), with the joint positions px, py (n+1,) of eq. (1) already computed,
+  its own parameters at ``tp[o:]``; adds its exact gradient to ``grad`` (n,). ``margin`` is
+  the smallest of the quantities that must stay > 0 (its domain; ``inf`` if none).
+- ``hess_diag(phi, px, py, tp, o, diag)``: adds the diagonal of its Hessian, if the term is
+  separable (each part depends on one joint), else does nothing.
+- ``hess_dense(phi, px, py, tp, o, scale, hess)``: adds ``scale`` times its Hessian (n, n)
+  if it is not separable, else does nothing.
+- ``pack(model) -> np.ndarray``: its parameters, flat floats.
+
+then add one line to :data:`TERMS` (or, without touching the package, pass
+``simulate(..., terms=armnav.terms.TERMS + (my_term,))``: see ``tests/test_term_seam.py``).
+The NumPy path (``armnav.lyapunov``, the SciPy and RK4 integrators) and the compiled Rodas4
+kernel both call these same functions; the kernel uses the O(n) structured solve for long
+arms only while every active term is separable. Tests: gradient and Hessian against
+central differences, as ``tests/test_terms.py`` does for the built-in ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from . import joint_limits, obstacles
+
+
+@dataclass(frozen=True)
+class Term:
+    """One joint-space term of the bracket of L_p (see the module docstring)."""
+
+    name: str
+    value_grad: Callable
+    hess_diag: Callable
+    hess_dense: Callable
+    pack: Callable
+    separable: bool
+    active: Callable = lambda model: True   # False: its value is 0 for this model (skippable)
+
+    @classmethod
+    def from_module(cls, mod, name: str, separable: bool, active=None) -> "Term":
+        return cls(name, mod.value_grad, mod.hess_diag, mod.hess_dense, mod.pack, separable,
+                   active or (lambda model: True))
+
+
+# the bracket's joint-space terms, in the order they are summed
+TERMS: tuple[Term, ...] = (
+    Term.from_module(joint_limits, "joint_limits", separable=True),
+    Term.from_module(obstacles, "obstacles", separable=False, active=lambda model: model.m > 0),
+)
+
+
+MAX_TERMS = 8   # slots in terms.compose (raise it there too)
+
+
+def pack(terms, model) -> tuple[np.ndarray, np.ndarray]:
+    """All terms' parameters as one flat array, and the offset where each term's start
+    (MAX_TERMS + 1 entries; unused slots point past the end)."""
+    parts = [np.ascontiguousarray(t.pack(model), dtype=float).ravel() for t in terms]
+    off = np.zeros(MAX_TERMS + 1, np.int64)
+    off[1:len(parts) + 1] = np.cumsum([len(p) for p in parts])
+    off[len(parts) + 1:] = off[len(parts)]
+    return (np.concatenate(parts) if parts else np.zeros(0)), off
+
+
+_BUILT: dict = {}
+
+
+def build(terms):
+    """(compose module, kernel module) for a tuple of terms: the package's own (disk-cached)
+    for :data:`TERMS`, else both modules compiled afresh for these terms (not cached on
+    disk: a first call compiles the kernel, ~20 s)."""
+    terms = tuple(terms)
+    if terms is TERMS or terms == TERMS:
+        from ..integrators import _rodas_kernel
+        from . import compose
+        return compose, _rodas_kernel
+    if terms not in _BUILT:
+        import importlib.util
+        from pathlib import Path
+        k = len(_BUILT)
+        here = Path(__file__).parent
+
+        def load(name, path, inject):
+            spec = importlib.util.spec_from_file_location(name, path)
+            mod = importlib.util.module_from_spec(spec)
+            mod.__dict__.update(inject)
+            spec.loader.exec_module(mod)
+            return mod
+        comp = load(f"armnav.terms._compose_{k}", here / "compose.py", {"_TERMS": terms, "_CACHE": False})
+        kern = load(f"armnav.integrators._rodas_kernel_{k}", here.parent / "integrators" / "_rodas_kernel.py",
+                    {"_COMPOSE": comp, "_CACHE": False})
+        _BUILT[terms] = (comp, kern)
+    return _BUILT[terms]
+
+
+def _drop_stale_kernel_cache() -> None:
+    """numba's disk cache checks only the source file of the function it caches, not the
+    functions it calls: the kernel and the composition would load stale machine code after
+    an edit of a term module. Keep a fingerprint of every source they compile from beside
+    their cache and drop their cache index when it changes."""
+    import hashlib
+    from pathlib import Path
+    here = Path(__file__).parent
+    kernel = here.parent / "integrators" / "_rodas_kernel.py"
+    sources = sorted(here.glob("*.py")) + [kernel]
+    try:
+        digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
+        for folder, stem in ((here / "__pycache__", "compose"), (kernel.parent / "__pycache__", "_rodas_kernel")):
+            stamp = folder / f"{stem}.terms-stamp"
+            if stamp.is_file() and stamp.read_text() == digest:
+                continue
+            if folder.is_dir():
+                for index in folder.glob(f"{stem}.*.nbi"):
+                    index.unlink()
+                folder.mkdir(exist_ok=True)
+                stamp.write_text(digest)
+            elif folder.parent.is_dir():
+                folder.mkdir()
+                stamp.write_text(digest)
+    except OSError:  # a read-only installation: numba does not cache there either
+        pass
+
+
+_drop_stale_kernel_cache()

@@ -1,0 +1,130 @@
+"""The joint-limit barrier term T = sum_k tau_k / S_k of eq. (8) (MATH.md section 3).
+
+The n+1 margins: S_1 = phi_1 - theta (the paper prints theta - phi_1, negative on its own
+example), S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| for i = 2..n, with |.|
+smoothed within SOFT_ABS of 0 (:func:`soft_abs`, MATH.md section 9). The domain D is where
+all S_k > 0. T is separable (each S_k depends on one joint), so its Hessian is diagonal and
+the structured O(n) solve of the compiled path keeps working with it.
+
+Parameters (``pack``): ``[theta, tau_1..tau_{n+1}, phimax_2..phimax_n]``. Cost O(n).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# |phi| in the margins is smoothed within ~SOFT_ABS of 0: sqrt(phi^2 + e^2) - e. With the
+# exact kink, the barrier force on a joint flips sign at phi_i = 0, and where it outweighs
+# the task force the joint slides along phi_i = 0: every adaptive integrator then chatters
+# across the kink and crawls. Smoothed, the slide is a thin stiff layer that an implicit
+# method crosses in a few steps. Elsewhere the values differ from |phi| by < 1e-9 rad, and
+# sign(0) = 0 still holds.
+SOFT_ABS = 1e-9
+
+_JIT = dict(cache=True, error_model="numpy", _nrt=False)
+
+
+@njit(**_JIT)
+def soft_abs(a):
+    """sqrt(a^2 + e^2) - e, e = SOFT_ABS; its slope and its curvature (scalars)."""
+    r = math.sqrt(a * a + SOFT_ABS * SOFT_ABS)
+    return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
+
+
+@njit(**_JIT)
+def margins(phi, tp, o, out):
+    """out (n+1,) = S_1..S_{n+1} at phi (n,); returns min_k S_k."""
+    n = phi.shape[0]
+    theta = tp[o]
+    jm = o + n + 2
+    ab = soft_abs(phi[0])[0]
+    out[0] = phi[0] - theta
+    out[1] = math.pi - theta - ab
+    smin = min(out[0], out[1])
+    for i in range(1, n):
+        out[i + 1] = tp[jm + i - 1] - soft_abs(phi[i])[0]
+        smin = min(smin, out[i + 1])
+    return smin
+
+
+@njit(**_JIT)
+def value_grad(phi, px, py, tp, o, grad):
+    """T (returned with min_k S_k) and grad += dT/dphi. Where min S_k <= 0 the rest is
+    meaningless."""
+    n = phi.shape[0]
+    theta = tp[o]
+    tau = o + 1
+    jm = o + n + 2
+    a = phi[0]
+    ab, sg, cv = soft_abs(a)
+    s1 = a - theta
+    s2 = math.pi - theta - ab
+    smin = min(s1, s2)
+    big_t = 0.0
+    if s1 > 0.0 and s2 > 0.0:
+        q1 = tp[tau] / s1
+        q2 = tp[tau + 1] / s2
+        big_t = q1 + q2
+        grad[0] += -q1 / s1 + q2 / s2 * sg
+    for i in range(1, n):
+        ab, sg, cv = soft_abs(phi[i])
+        s = tp[jm + i - 1] - ab
+        if s < smin:
+            smin = s
+        if s > 0.0:
+            q = tp[tau + i + 1] / s
+            big_t += q
+            grad[i] += q / s * sg
+    return big_t, smin
+
+
+@njit(**_JIT)
+def hess_diag(phi, px, py, tp, o, diag):
+    """diag += d^2T/dphi_i^2 (the whole Hessian: T is separable)."""
+    n = phi.shape[0]
+    theta = tp[o]
+    tau = o + 1
+    jm = o + n + 2
+    a = phi[0]
+    ab, sg, cv = soft_abs(a)
+    s1 = a - theta
+    s2 = math.pi - theta - ab
+    if s1 > 0.0 and s2 > 0.0:
+        q1 = tp[tau] / s1
+        q2 = tp[tau + 1] / s2
+        diag[0] += 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg + q2 / s2 * cv
+    for i in range(1, n):
+        ab, sg, cv = soft_abs(phi[i])
+        s = tp[jm + i - 1] - ab
+        if s > 0.0:
+            q = tp[tau + i + 1] / s
+            diag[i] += 2.0 * q / (s * s) * sg * sg + q / s * cv
+
+
+@njit(**_JIT)
+def hess_dense(phi, px, py, tp, o, scale, hess):
+    """Nothing: T has no off-diagonal Hessian (see hess_diag)."""
+    return
+
+
+def pack(model) -> np.ndarray:
+    return np.concatenate([[model.theta], model.tau, model.joint_max]).astype(float)
+
+
+def margin_names(model) -> list[str]:
+    n = model.n
+    return ["S_1 = phi_1 - theta", "S_2 = pi - theta - |phi_1|"] + [
+        f"S_{i + 1} = phimax_{i} - |phi_{i}|" for i in range(2, n + 1)]
+
+
+@njit(cache=True, error_model="numpy")
+def margins_min_many(phis, tp):
+    """min_k S_k at every row of phis (k, n) -> (k,)."""
+    out = np.empty(phis.shape[0])
+    s = np.empty(phis.shape[1] + 1)
+    for j in range(phis.shape[0]):
+        out[j] = margins(phis[j], tp, 0, s)
+    return out
