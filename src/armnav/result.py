@@ -19,7 +19,6 @@ from .files import write_text
 from .kinematics import joint_positions
 from .lyapunov import joint_velocity_many, lyapunov_many
 from .speed_limit import limited_velocity_many
-from .obstacles import distances as obstacle_distances
 from .switching import target_gap
 
 STATUSES = ("reached", "stalled", "timeout", "failed")
@@ -257,11 +256,10 @@ def _clearances(scenario, model, phi):
     and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
     W_ik > 0). phi (k, n) -> (k,), (k,).
     """
-    points = joint_positions(model.base, model.lengths, phi)
-    d = obstacle_distances(points, model.obstacle_centers)                 # (k, n, m)
+    from .terms.obstacles import clearances_many
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
-    gap = d - radius
-    return np.min(gap, axis=(1, 2)), np.min(gap - (model.obstacle_radii - radius), axis=(1, 2))
+    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.lengths,
+                           model.obstacle_centers, radius, model.obstacle_radii - radius)
 
 
 def _lyapunov_values(model, phi, mode):

@@ -22,8 +22,9 @@ clamps q is a joint, a fixed point of the arm). B's Hessian is
 sum 2 beta/W^3 dW dW^T - beta/W^2 d2W. It is dense, so with obstacles the compiled path
 solves its linear systems densely (the O(n) structured solve needs a diagonal term Hessian).
 
-Costs per obstacle: value and gradient O(n) (suffix sums over the links), the Hessian O(n^2)
-(suffix sums for the point part, one rank-1 update per link for the rest).
+Costs: value and gradient O(n) per obstacle (suffix sums over the links); the Hessian
+O(n) per obstacle plus O(n^2) once (every part is affine in the joint positions, so it is a
+3 x 3 quadratic form in (1, P_j), (1, P_l) summed over the links beyond max(j, l)).
 
 Parameters (``pack``): ``[m, then cx, cy, R, beta for each obstacle]``.
 """
@@ -36,17 +37,6 @@ import numpy as np
 from numba import njit
 
 _JIT = dict(cache=True, error_model="numpy", _nrt=False)
-
-
-@njit(**_JIT)
-def _closest(px, py, i, ox, oy):
-    """Closest point q of link i (0-based: [P_i, P_{i+1}] in the arrays) to o, its s*, u."""
-    ux = px[i + 1] - px[i]
-    uy = py[i + 1] - py[i]
-    uu = ux * ux + uy * uy
-    s = ((ox - px[i]) * ux + (oy - py[i]) * uy) / uu
-    s = min(1.0, max(0.0, s))
-    return px[i] + s * ux, py[i] + s * uy, s, ux, uy, uu
 
 
 @njit(**_JIT)
@@ -66,20 +56,29 @@ def value_grad(phi, px, py, tp, o, grad):
     cex = 0.0
     cey = 0.0
     for i in range(n - 1, -1, -1):
+        ax, ay = px[i], py[i]
+        ux = px[i + 1] - ax
+        uy = py[i + 1] - ay
+        inv_uu = 1.0 / (ux * ux + uy * uy)
         for k in range(m):
             b = o + 1 + 4 * k
             ox, oy, rr, beta = tp[b], tp[b + 1], tp[b + 2], tp[b + 3]
-            qx, qy, s, ux, uy, uu = _closest(px, py, i, ox, oy)
+            sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) * inv_uu))
+            qx = ax + sp * ux
+            qy = ay + sp * uy
             ex = qx - ox
             ey = qy - oy
             w = 0.5 * (ex * ex + ey * ey - rr * rr)
-            wmin = min(wmin, w)
-            big_b += beta / w
-            c = -beta / (w * w)
+            if not w >= wmin:
+                wmin = w
+            iw = 1.0 / w
+            q = beta * iw
+            big_b += q
+            c = -q * iw
             own += c * (qx * ey - qy * ex)
             cex += c * ex
             cey += c * ey
-        grad[i] += own - (px[i] * cey - py[i] * cex)
+        grad[i] += own - (ax * cey - ay * cex)
     return big_b, wmin
 
 
@@ -91,57 +90,72 @@ def hess_diag(phi, px, py, tp, o, diag):
 
 @njit(**_JIT)
 def hess_dense(phi, px, py, tp, o, scale, hess):
-    """hess += scale * d^2B/dphi^2 (n, n), exact (module docstring); O(n^2) per obstacle."""
+    """hess += scale * d^2B/dphi^2 (n, n), exact (module docstring): O(n m + n^2).
+
+    Every part of the Hessian of beta/W_ik is affine in P_j and P_l: with v_j = (1, P_j),
+    dW/dphi_j = a . v_j, h_j = b . v_j and (q - P_j).(q - P_l) = v_j^T Q v_l, so the entry
+    (j, l) is v_j^T S_{max(j,l)} v_l + z_{max} + eps_{max} . P_{max}, where S (3 x 3), z and
+    eps are suffix sums over the links i >= max(j, l) of
+    c2 a a^T - c1/|u|^2 [interior] b b^T + c1 Q, -c1 e.q and c1 e
+    (c1 = -beta/W^2, c2 = 2 beta/W^3, both times scale).
+    """
     n = phi.shape[0]
     m = int(tp[o])
     if m == 0:
         return
-    # suffix sums over links i >= mx of c1 (point part): c1, c1 q, c1 q.q, c1 e, c1 e.q
-    s0 = 0.0
-    sqx = 0.0
-    sqy = 0.0
-    sqq = 0.0
-    sex = 0.0
-    sey = 0.0
-    seq = 0.0
+    s00 = s01 = s02 = s11 = s12 = s22 = 0.0
+    z = 0.0
+    epx = 0.0
+    epy = 0.0
     for i in range(n - 1, -1, -1):
+        ax, ay = px[i], py[i]
+        ux = px[i + 1] - ax
+        uy = py[i + 1] - ay
+        uu = ux * ux + uy * uy
+        inv_uu = 1.0 / uu
         for k in range(m):
             b = o + 1 + 4 * k
             ox, oy, rr, beta = tp[b], tp[b + 1], tp[b + 2], tp[b + 3]
-            qx, qy, s, ux, uy, uu = _closest(px, py, i, ox, oy)
+            sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
+            interior = 0.0 < sp < 1.0
+            sp = min(1.0, max(0.0, sp))
+            qx = ax + sp * ux
+            qy = ay + sp * uy
             ex = qx - ox
             ey = qy - oy
             w = 0.5 * (ex * ex + ey * ey - rr * rr)
-            c1 = -beta / (w * w) * scale
-            c2 = 2.0 * beta / (w * w * w) * scale
-            s0 += c1
-            sqx += c1 * qx
-            sqy += c1 * qy
-            sqq += c1 * (qx * qx + qy * qy)
-            sex += c1 * ex
-            sey += c1 * ey
-            seq += c1 * (ex * qx + ey * qy)
-            # rank-1 parts: c2 g g^T and, where the projection is interior, -c1 h h^T / |u|^2
-            ce = ux * ey - uy * ex
-            interior = 0.0 < s < 1.0
-            ch = -c1 / uu
-            for j in range(i + 1):
-                gj = (qx - px[j]) * ey - (qy - py[j]) * ex
-                hj = (qx - px[j]) * uy - (qy - py[j]) * ux + ce
-                for l in range(j + 1):
-                    gl = (qx - px[l]) * ey - (qy - py[l]) * ex
-                    v = c2 * gj * gl
-                    if interior:
-                        hl = (qx - px[l]) * uy - (qy - py[l]) * ux + ce
-                        v += ch * hj * hl
-                    hess[j, l] += v
-                    if l != j:
-                        hess[l, j] += v
-        # point part for the entries with max(j, l) = i: sum_{links >= i} c1 (dq_j . dq_l -
-        # e . (q - P_i)), dq_j . dq_l = q.q - q.(P_j + P_l) + P_j . P_l
+            iw = 1.0 / w
+            c1 = -beta * iw * iw * scale
+            c2 = -2.0 * c1 * iw
+            # a = (cross(q, e), -e_y, e_x): dW/dphi_j = a . v_j
+            a0, a1, a2 = qx * ey - qy * ex, -ey, ex
+            s00 += c2 * a0 * a0 + c1 * (qx * qx + qy * qy)
+            s01 += c2 * a0 * a1 - c1 * qx
+            s02 += c2 * a0 * a2 - c1 * qy
+            s11 += c2 * a1 * a1 + c1
+            s12 += c2 * a1 * a2
+            s22 += c2 * a2 * a2 + c1
+            if interior:
+                # b = (cross(q, u) + cross(u, e), -u_y, u_x): h_j = b . v_j
+                ch = -c1 * inv_uu
+                b0, b1, b2 = qx * uy - qy * ux + ux * ey - uy * ex, -uy, ux
+                s00 += ch * b0 * b0
+                s01 += ch * b0 * b1
+                s02 += ch * b0 * b2
+                s11 += ch * b1 * b1
+                s12 += ch * b1 * b2
+                s22 += ch * b2 * b2
+            z -= c1 * (ex * qx + ey * qy)
+            epx += c1 * ex
+            epy += c1 * ey
+        # the entries with max(j, l) = i
+        mx, my = px[i], py[i]
+        t0 = s00 + s01 * mx + s02 * my
+        t1 = s01 + s11 * mx + s12 * my
+        t2 = s02 + s12 * mx + s22 * my
+        extra = z + epx * mx + epy * my
         for j in range(i + 1):
-            v = (sqq - (sqx * (px[i] + px[j]) + sqy * (py[i] + py[j])) + s0 * (px[i] * px[j] + py[i] * py[j])
-                 - (seq - (sex * px[i] + sey * py[i])))
+            v = t0 + t1 * px[j] + t2 * py[j] + extra
             hess[i, j] += v
             if j != i:
                 hess[j, i] += v
@@ -154,3 +168,38 @@ def pack(model) -> np.ndarray:
     for k in range(m):
         out[1 + 4 * k:5 + 4 * k] = (*model.obstacle_centers[k], model.obstacle_radii[k], model.obstacle_beta[k])
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def clearances_many(phis, base, lengths, centers, radii, safety):
+    """Per row of phis (k, n): min_ik (d_ik - radius_k), the distance from the arm to the
+    nearest obstacle boundary, and min_ik (d_ik - radius_k - safety_k) (> 0 iff every
+    W_ik > 0). -> (k,), (k,)."""
+    k, n = phis.shape
+    m = centers.shape[0]
+    gap = np.empty(k)
+    safe = np.empty(k)
+    px = np.empty(n + 1)
+    py = np.empty(n + 1)
+    for r in range(k):
+        px[0] = base[0]
+        py[0] = base[1]
+        head = 0.0
+        for i in range(n):
+            head += phis[r, i]
+            px[i + 1] = px[i] + lengths[i] * math.cos(head)
+            py[i + 1] = py[i] + lengths[i] * math.sin(head)
+        g = np.inf
+        sf = np.inf
+        for i in range(n):
+            ux = px[i + 1] - px[i]
+            uy = py[i + 1] - py[i]
+            uu = ux * ux + uy * uy
+            for j in range(m):
+                sp = min(1.0, max(0.0, ((centers[j, 0] - px[i]) * ux + (centers[j, 1] - py[i]) * uy) / uu))
+                d = math.hypot(px[i] + sp * ux - centers[j, 0], py[i] + sp * uy - centers[j, 1])
+                g = min(g, d - radii[j])
+                sf = min(sf, d - radii[j] - safety[j])
+        gap[r] = g
+        safe[r] = sf
+    return gap, safe
