@@ -268,7 +268,8 @@ class Movie:
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="box")
         ax.grid(alpha=0.3)
-        fig.suptitle(f"{sc.arm.n}-link arm, rule {sc.control.switching!r}: {result.status}", fontsize=11,
+        fig.suptitle(f"{sc.arm.n}-link arm, rule {sc.control.switching!r}, attractor {sc.control.attractor!r}: "
+                     f"{result.status}", fontsize=11,
                      y=0.985)
 
         # the timeline: the warped time axis and the switches

@@ -99,7 +99,8 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.set_aspect("equal")
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
-    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}")
+    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
+                 f"attractor {sc.control.attractor!r}")
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return fig
@@ -138,7 +139,7 @@ def lyapunov(result):
     a1.set_yscale("log")
     a1.set_ylabel("L_p")
     ok = "non-increasing in every mode" if result.lyapunov_nonincreasing else "ROSE within a mode"
-    a1.set_title(f"Lyapunov function of the active mode ({ok})")
+    a1.set_title(f"Lyapunov function of the active mode, attractor {result.scenario.control.attractor!r} ({ok})")
     a1.legend(fontsize=8)
     a2.plot(result.t, result.margin, color="tab:purple", lw=1.2)
     a2.axhline(0, color="k", lw=0.8)

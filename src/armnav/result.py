@@ -117,6 +117,7 @@ class Result:
             "n_links": int(self.n_links),
             "n_landmarks": int(self.n_landmarks),
             "switching": self.scenario.control.switching,
+            "attractor": self.scenario.control.attractor,
             "method": self.method,
             "n_evaluations": int(self.nfev),
             "stall": self.stall,
@@ -297,7 +298,7 @@ def _stall_reason(model, p, x_end, phi_end) -> str:
     """A likely cause of a stall, for the message: the two that recur."""
     from .dynamics import constraint_name
     from .lyapunov import margins
-    if p <= model.h and target_gap(model, x_end) <= 0:
+    if p <= model.h and target_gap(model, x_end) <= 0 and model.attractor == "target":
         return ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                 "so the target is a minimum of L_p too")
     s = margins(np.asarray(phi_end, float), model.theta, model.joint_max)

@@ -21,6 +21,7 @@ from .kinematics import joint_positions, reach
 from .obstacles import distances
 
 SWITCHING_RULES = ("reach", "paper")
+ATTRACTORS = ("target", "landmark")   # the outer factor of L_p for p <= h (MATH.md section 9)
 METHODS = ("auto", "compiled", "scipy", "rk4")
 
 
@@ -146,6 +147,8 @@ class Control:
     checked against the arm by :class:`Scenario`. ``max_joint_speed`` (beyond the paper,
     MATH.md section 8) limits |dphi_i/dt| (rad per unit time), one number for all joints or
     a list of n, by scaling all joint speeds by one factor: the path stays, timing changes.
+    ``attractor`` is the outer factor of L_p in modes p <= h: ``"target"`` (eq. 8, C) or
+    ``"landmark"`` (A_p, the active landmark's own attractor; MATH.md section 9).
     """
 
     xi: float
@@ -153,6 +156,7 @@ class Control:
     tau: float | tuple[float, ...]
     switching: str = "reach"
     max_joint_speed: float | tuple[float, ...] | None = None
+    attractor: str = "target"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -166,6 +170,9 @@ class Control:
         if self.switching not in SWITCHING_RULES:
             raise ScenarioError(f"`control.switching` must be one of {', '.join(SWITCHING_RULES)}, "
                                 f"got {self.switching!r}")
+        if self.attractor not in ATTRACTORS:
+            raise ScenarioError(f"`control.attractor` must be one of {', '.join(map(repr, ATTRACTORS))}, "
+                                f"got {self.attractor!r}")
 
 
 DEFAULT_OBSTACLE_BETA = 1e-2  # works on the paper example with an obstacle in the way (tests)
@@ -389,7 +396,7 @@ _OPTIONAL = {
     "landmarks": set(),
     "target": set(),
     "obstacles": {"beta", "safety"},
-    "control": {"switching", "max_joint_speed"},
+    "control": {"switching", "max_joint_speed", "attractor"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
@@ -444,8 +451,9 @@ def from_dict(data: dict) -> Scenario:
     obstacles = tuple(Obstacle(name=f"obstacles[{k}]", **_check_keys(f"obstacles[{k}]", ob, "obstacles"))
                       for k, ob in enumerate(obs))
     ctl = _check_keys("control", data["control"], "control")
-    if "switching" in ctl:
-        _string("control.switching", ctl["switching"])
+    for key in ("switching", "attractor"):
+        if key in ctl:
+            _string(f"control.{key}", ctl[key])
     sim = _check_keys("simulation", data["simulation"], "simulation")
     if "method" in sim:
         _string("simulation.method", sim["method"])
