@@ -56,7 +56,7 @@ def _check_t_eval(t_eval, t_final):
 
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
              atol: float | None = None, dt: float | None = None, t_final: float | None = None,
-             progress=False) -> Result:
+             progress=False, terms=None) -> Result:
     """Run a scenario and return a :class:`~armnav.result.Result`.
 
     Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
@@ -68,6 +68,10 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     ``progress=True`` shows a bar over simulated time on a terminal (see
     :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
     with the simulated time reached so far, often (it should be cheap).
+
+    ``terms`` replaces the joint-space terms of L_p's bracket (default
+    :data:`armnav.terms.TERMS`; see :mod:`armnav.terms` for how to write one): every
+    integrator then uses them, the compiled one after compiling its kernel for them once.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
@@ -80,7 +84,7 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     t_eval = _check_t_eval(t_eval, t_final)
     method = resolve_method(scenario, method)
     integrate = get_integrator(method)
-    model = Model.from_scenario(scenario)
+    model = Model.from_scenario(scenario, terms=terms)
     if callable(progress):
         return _run(scenario, model, integrate, method, opts, t_eval, progress)
     if progress:

@@ -1,0 +1,73 @@
+"""The term seam is real: a term written here, in the test file, joins L_p through
+``armnav.terms`` and runs compiled (issue #9). The toy term pulls one joint toward an angle,
+K = kappa / 2 (phi_j - phi*)^2: separable, so its Hessian is one diagonal entry."""
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+import armnav
+from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.model import Model
+from armnav.terms import TERMS, Term
+
+JOINT, ANGLE, KAPPA = 2, 0.3, 0.5
+
+
+@njit
+def _value_grad(phi, px, py, tp, o, grad):
+    kappa, j, target = tp[o], int(tp[o + 1]), tp[o + 2]
+    d = phi[j] - target
+    grad[j] += kappa * d
+    return 0.5 * kappa * d * d, np.inf
+
+
+@njit
+def _hess_diag(phi, px, py, tp, o, diag):
+    diag[int(tp[o + 1])] += tp[o]
+
+
+@njit
+def _hess_dense(phi, px, py, tp, o, scale, hess):
+    return
+
+
+PULL = Term("pull", _value_grad, _hess_diag, _hess_dense, lambda model: np.array([KAPPA, JOINT, ANGLE]),
+            separable=True)
+WITH_PULL = TERMS + (PULL,)
+
+
+def _central(f, x, h=1e-6):
+    return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)])
+
+
+def test_the_toy_term_joins_the_lyapunov_function():
+    sc = armnav.paper_example()
+    plain, pulled = Model.from_scenario(sc), Model.from_scenario(sc, terms=WITH_PULL)
+    phi = plain.phi0
+    for p in range(1, plain.h + 2):
+        c = 0.5 * float(np.sum((armnav.kinematics.end_effector(plain.base, plain.lengths, phi) - plain.target) ** 2))
+        extra = c * 0.5 * KAPPA * (phi[JOINT] - ANGLE) ** 2     # inside the bracket, times C
+        assert np.isclose(lyapunov(pulled, p, phi), lyapunov(plain, p, phi) + extra, rtol=1e-12)
+        g = lyapunov_gradient(pulled, p, phi)
+        np.testing.assert_allclose(g, _central(lambda y: lyapunov(pulled, p, y), phi), rtol=1e-6,
+                                   atol=1e-6 * np.max(np.abs(g)))
+        hess = lyapunov_hessian(pulled, p, phi)
+        fd = np.array([_central(lambda y: lyapunov_gradient(pulled, p, y)[i], phi) for i in range(plain.n)])
+        np.testing.assert_allclose(hess, fd, rtol=1e-5, atol=1e-5 * np.max(np.abs(hess)))
+
+
+def test_the_toy_term_runs_compiled_and_agrees_with_scipy():
+    sc = armnav.paper_example(t_final=5.0)
+    sc = sc.replace(control=dataclasses.replace(sc.control, gain=0.05))
+    base = armnav.simulate(sc)
+    rc = armnav.simulate(sc, terms=WITH_PULL)
+    rs = armnav.simulate(sc, terms=WITH_PULL, method="scipy")
+    assert rc.method == "compiled" and rs.method == "scipy"
+    assert rc.proof_ok and rs.proof_ok
+    np.testing.assert_allclose(rc.angles[-1], rs.angles[-1], atol=1e-5)
+    # the pull is there: joint 3 ends nearer its angle than without the term
+    assert abs(rc.angles[-1, JOINT] - ANGLE) < abs(base.angles[-1, JOINT] - ANGLE) - 0.05
+    # and the package's own terms are untouched by it
+    np.testing.assert_array_equal(armnav.simulate(sc).angles[-1], base.angles[-1])
