@@ -113,13 +113,13 @@ def test_t_eval_and_dense_output(paper_compiled):
 
 def _pieces(model, p, phi):
     n = model.n
-    px, py, tj = np.empty(n + 1), np.empty(n + 1), np.zeros(n)
+    px, py, tj, dtj = np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n)
     parts = [np.empty(n) for _ in range(5)]
     hx = np.empty(3)
     prm = mode_params(model, p)
     tp, toff = model.term_params
-    big_r, _ = C.state(phi, prm, model.lengths, tp, toff, px, py, tj)
-    C.jac_from_state(phi, big_r, prm, px, py, tp, toff, *parts, hx)
+    big_r, _ = C.state(phi, prm, model.lengths, tp, toff, px, py, tj, dtj)
+    C.jac_from_state(phi, big_r, prm, px, py, dtj, *parts, hx)
     jx, jy, rj, w, cdt = parts
     return prm, jx, jy, rj, tj.copy(), w, cdt, hx
 
@@ -132,7 +132,7 @@ def test_kernel_rhs_and_hessian_match_lyapunov_module(n):
     phi = model.phi0
     prm, jx, jy, rj, tj, w, cdt, hx = _pieces(model, p, phi)
     out = np.empty(n)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n)]
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0)]
     smin, _ = C.rhs(phi, prm, model.lengths, *model.term_params, model.gain, np.zeros(0), *ws, out)
     np.testing.assert_allclose(out, -model.gain * lyapunov_gradient(model, p, phi), rtol=1e-12, atol=1e-14)
     hess = np.empty((n, n))

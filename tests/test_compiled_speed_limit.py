@@ -123,7 +123,7 @@ def test_limited_solve_is_exact(n):
     assert s_ref < 0.6
     prm, jx, jy, rj, tj, w, cdt, hx = _pieces(model, 1, phi)
     f = np.empty(n)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n)]
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0)]
     _, speed, _, vm, _, s, a = C.rhs_facts(phi, prm, model.lengths, *model.term_params, model.gain,
                                            lim.vmax, *ws, f)
     hmat = np.empty((n, n))

@@ -16,16 +16,13 @@ JOINT, ANGLE, KAPPA = 2, 0.3, 0.5
 
 
 @njit
-def _value_grad(phi, px, py, tp, o, grad):
+def _value_grad(phi, px, py, tp, o, grad, diag):
     kappa, j, target = tp[o], int(tp[o + 1]), tp[o + 2]
     d = phi[j] - target
     grad[j] += kappa * d
+    if diag.shape[0]:
+        diag[j] += kappa          # separable: its whole Hessian
     return 0.5 * kappa * d * d, np.inf
-
-
-@njit
-def _hess_diag(phi, px, py, tp, o, diag):
-    diag[int(tp[o + 1])] += tp[o]
 
 
 @njit
@@ -33,7 +30,7 @@ def _hess_dense(phi, px, py, tp, o, scale, hess):
     return
 
 
-PULL = Term("pull", _value_grad, _hess_diag, _hess_dense, lambda model: np.array([KAPPA, JOINT, ANGLE]),
+PULL = Term("pull", _value_grad, _hess_dense, lambda model: np.array([KAPPA, JOINT, ANGLE]),
             separable=True)
 WITH_PULL = TERMS + (PULL,)
 

@@ -306,13 +306,13 @@ def limit_correct(q, wr, den, x):
 # -- events -----------------------------------------------------------------------------------
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False)
-def _events(phi, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, fout, g, facts):
+def _events(phi, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, dtj, fout, g, facts):
     """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
     (X_x, X_y, L_p, |dX/dt|, max_i |v_i|), all of the limited velocity s v. Returns
-    (margin, R, s, a): px, py, tj and R are what jac_from_state needs at phi, s and a
+    (margin, R, s, a): px, py, tj, dtj (unless empty) and R are what jac_from_state needs at phi, s and a
     what the speed limit adds to the Jacobian there."""
     n = phi.shape[0]
-    smin, speed, lp, vm, big_t, s, a = rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, fout)
+    smin, speed, lp, vm, big_t, s, a = rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, fout)
     facts[0] = px[n]
     facts[1] = py[n]
     facts[2] = lp
@@ -390,6 +390,8 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.zeros(n)
+    dtj = np.zeros(n)
+    nodtj = np.zeros(0)   # the stages need no Hessian diagonal
     jx = np.empty(n)
     jy = np.empty(n)
     rj = np.empty(n)
@@ -436,11 +438,11 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
     t = t0
     y = y0.copy()
     nfev = 1
-    _, big_t, s_j, a_j = _events(y, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, f0, g0, fa1)
+    _, big_t, s_j, a_j = _events(y, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, dtj, f0, g0, fa1)
     s1 = s_j
     a1 = a_j
     # the Jacobian at the start of each step comes from the state of the RHS evaluated there
-    cf = jac_from_state(y, big_t, prm, px, py, tp, toff, jx, jy, rj, w, cdt, hx)
+    cf = jac_from_state(y, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
     if not structured:
         full_hessian(y, cf, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, hmat)
     tjac[:] = tj
@@ -504,7 +506,7 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
                         for j in range(st):
                             a += STAGE_A[st, j] * kk[j, i]
                         stage[i] = a
-                    sm, _ = rhs(stage, prm, lengths, tp, toff, gain, vmax, px, py, tj, fs)
+                    sm, _ = rhs(stage, prm, lengths, tp, toff, gain, vmax, px, py, tj, nodtj, fs)
                     nfev += 1
                     if not sm > 0.0:
                         ok = False
@@ -531,7 +533,7 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
                 if not (err == err):  # NaN
                     ok = False
             if ok and err <= 1.0:
-                sm, big_t, s1, a1 = _events(y1, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj,
+                sm, big_t, s1, a1 = _events(y1, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, dtj,
                                             f1, g1, fa1)
                 nfev += 1
                 ok = sm > 0.0
@@ -544,7 +546,7 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
         if status != STATUS_OK:
             break
         # the next step's Jacobian, at y1 (before event location reuses the workspace)
-        cf = jac_from_state(y1, big_t, prm, px, py, tp, toff, jx, jy, rj, w, cdt, hx)
+        cf = jac_from_state(y1, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
         if not structured:
             full_hessian(y1, cf, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, hmat)
         for i in range(n):
@@ -584,7 +586,7 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
                     if not (lo < c < hi):
                         c = 0.5 * (lo + hi)
                     _dense_at(c, y, coef, j, yt)
-                    _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, ftmp, gt, fat)
+                    _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, nodtj, ftmp, gt, fat)
                     gc = gt[e]
                     if gc > 0.0:
                         lo, glo = c, gc
@@ -623,7 +625,7 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
         if first_i >= 0:
             stopped = first_i
             _dense_at((first_t - t) / h, y, coef, j, yt)
-            _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, ftmp, gt, fat)
+            _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, nodtj, ftmp, gt, fat)
             nfev += 1
             ts[k] = first_t
             ys[k, :] = yt

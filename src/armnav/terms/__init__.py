@@ -13,18 +13,19 @@ task-space part (F_p, A_p) lives in ``compose``; every joint-space term of the b
 
 How to add a term
 -----------------
-Write one module with four numba functions over flat arrays (``@njit``; ``cache=True`` and
+Write one module with two numba functions over flat arrays (``@njit``; ``cache=True`` and
 ``_nrt=False`` when they allocate nothing) and a ``pack``:
 
-- ``value_grad(phi, px, py, tp, o, grad) -> (value, margin)``: the term's value at the
-  joint angles phi (n,), with the joint positions px, py (n+1,) of eq. (1) already computed,
-  its own parameters at ``tp[o:]``; adds its exact gradient to ``grad`` (n,). ``margin`` is
-  the smallest of the quantities that must stay > 0 (its domain; ``inf`` if none).
-- ``hess_diag(phi, px, py, tp, o, diag)``: adds the diagonal of its Hessian, if the term is
-  separable (each part depends on one joint), else does nothing.
+- ``value_grad(phi, px, py, tp, o, grad, diag) -> (value, margin)``: the term's value at
+  the joint angles phi (n,), with the joint positions px, py (n+1,) of eq. (1) already
+  computed, its own parameters at ``tp[o:]``; adds its exact gradient to ``grad`` (n,) and,
+  if it is separable (each part depends on one joint) and ``diag`` is not empty, its
+  Hessian's diagonal (then all of it) to ``diag`` (n,). ``margin`` is the smallest of the
+  quantities that must stay > 0 (its domain; ``inf`` if none).
 - ``hess_dense(phi, px, py, tp, o, scale, hess)``: adds ``scale`` times its Hessian (n, n)
   if it is not separable, else does nothing.
-- ``pack(model) -> np.ndarray``: its parameters, flat floats.
+- ``pack(model) -> np.ndarray``: its parameters, flat floats; an empty array makes the term
+  inactive for that model (skipped, value 0).
 
 then add one line to :data:`TERMS` (or, without touching the package, pass
 ``simulate(..., terms=armnav.terms.TERMS + (my_term,))``: see ``tests/test_term_seam.py``).
@@ -50,7 +51,6 @@ class Term:
 
     name: str
     value_grad: Callable
-    hess_diag: Callable
     hess_dense: Callable
     pack: Callable
     separable: bool
@@ -58,7 +58,7 @@ class Term:
 
     @classmethod
     def from_module(cls, mod, name: str, separable: bool, active=None) -> "Term":
-        return cls(name, mod.value_grad, mod.hess_diag, mod.hess_dense, mod.pack, separable,
+        return cls(name, mod.value_grad, mod.hess_dense, mod.pack, separable,
                    active or (lambda model: True))
 
 
@@ -75,11 +75,12 @@ MAX_TERMS = 8   # slots in terms.compose (raise it there too)
 def pack(terms, model) -> tuple[np.ndarray, np.ndarray]:
     """All terms' parameters as one flat array, and the offset where each term's start
     (MAX_TERMS + 1 entries; unused slots point past the end)."""
-    parts = [np.ascontiguousarray(t.pack(model), dtype=float).ravel() for t in terms]
-    off = np.zeros(MAX_TERMS + 1, np.int64)
-    off[1:len(parts) + 1] = np.cumsum([len(p) for p in parts])
-    off[len(parts) + 1:] = off[len(parts)]
-    return (np.concatenate(parts) if parts else np.zeros(0)), off
+    parts = [np.asarray(t.pack(model), dtype=float).ravel() for t in terms]
+    off = [0]
+    for p in parts:
+        off.append(off[-1] + p.size)
+    off += [off[-1]] * (MAX_TERMS + 1 - len(off))
+    return (np.concatenate(parts) if parts else np.zeros(0)), np.array(off, np.int64)
 
 
 _BUILT: dict = {}
@@ -91,13 +92,15 @@ def build(terms):
     disk: a first call compiles the kernel, ~20 s)."""
     terms = tuple(terms)
     if terms is TERMS or terms == TERMS:
-        from ..integrators import _rodas_kernel
-        from . import compose
-        return compose, _rodas_kernel
+        if TERMS not in _BUILT:
+            from ..integrators import _rodas_kernel
+            from . import compose
+            _BUILT[TERMS] = (compose, _rodas_kernel)
+        return _BUILT[TERMS]
     if terms not in _BUILT:
         import importlib.util
         from pathlib import Path
-        k = len(_BUILT)
+        k = sum(1 for key in _BUILT if key is not TERMS)
         here = Path(__file__).parent
 
         def load(name, path, inject):

@@ -36,18 +36,12 @@ _JIT = dict(cache=_CACHE, error_model="numpy", _nrt=False)
 _JIT_ALLOC = dict(cache=_CACHE, error_model="numpy")
 
 VALUE_GRAD = tuple(t.value_grad for t in TERMS)
-HESS_DIAG = tuple(t.hess_diag for t in TERMS)
 HESS_DENSE = tuple(t.hess_dense for t in TERMS)
 
 
 @njit(inline="always", **_JIT)
-def _no_value_grad(phi, px, py, tp, o, grad):
+def _no_value_grad(phi, px, py, tp, o, grad, diag):
     return 0.0, np.inf
-
-
-@njit(inline="always", **_JIT)
-def _no_hess_diag(phi, px, py, tp, o, diag):
-    return
 
 
 @njit(inline="always", **_JIT)
@@ -63,7 +57,6 @@ if len(TERMS) > MAX_TERMS:
 _NT = len(TERMS)
 _PAD = MAX_TERMS - _NT
 _V0, _V1, _V2, _V3, _V4, _V5, _V6, _V7 = VALUE_GRAD + (_no_value_grad,) * _PAD
-_D0, _D1, _D2, _D3, _D4, _D5, _D6, _D7 = HESS_DIAG + (_no_hess_diag,) * _PAD
 _H0, _H1, _H2, _H3, _H4, _H5, _H6, _H7 = HESS_DENSE + (_no_hess_dense,) * _PAD
 
 # prm layout, the scalars of one mode: xi, the attractor's centre a_p, the landmark's c_p,
@@ -78,7 +71,7 @@ def mode_params(model, p: int) -> np.ndarray:
     return np.array([model.xi, a[0], a[1], cp[0], cp[1], model.eta[p - 1], model.base[0], model.base[1]], float)
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def positions(phi, prm, lengths, px, py):
     """Joint positions P_0..P_n (eq. 1) into px, py (n+1,)."""
     n = phi.shape[0]
@@ -91,82 +84,87 @@ def positions(phi, prm, lengths, px, py):
         py[i + 1] = py[i] + lengths[i] * math.sin(head)
 
 
-@njit(**_JIT)
-def terms_value_grad(phi, px, py, tp, toff, grad):
-    """R = sum of the terms, grad = dR/dphi, and the smallest of their margins (<= 0, or NaN:
-    outside the domain, the rest meaningless)."""
+@njit(inline="always", **_JIT)
+def terms_value_grad(phi, px, py, tp, toff, grad, diag):
+    """R = sum of the terms, grad = dR/dphi, diag = the separable terms' d^2R/dphi_i^2 (unless
+    diag is empty: not wanted), and the smallest of their margins (<= 0, or NaN: outside the
+    domain, the rest meaningless). Terms without parameters (inactive) are skipped."""
     for i in range(grad.shape[0]):
         grad[i] = 0.0
-    r = 0.0
-    margin = np.inf
-    v, mg = _V0(phi, px, py, tp, toff[0], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    v, mg = _V1(phi, px, py, tp, toff[1], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    v, mg = _V2(phi, px, py, tp, toff[2], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    v, mg = _V3(phi, px, py, tp, toff[3], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    v, mg = _V4(phi, px, py, tp, toff[4], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    v, mg = _V5(phi, px, py, tp, toff[5], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    v, mg = _V6(phi, px, py, tp, toff[6], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    v, mg = _V7(phi, px, py, tp, toff[7], grad)
-    r += v
-    if not mg >= margin:
-        margin = mg
-    return r, margin
-
-
-@njit(**_JIT)
-def terms_hess_diag(phi, px, py, tp, toff, diag):
-    """diag = the separable terms' d^2R/dphi_i^2."""
     for i in range(diag.shape[0]):
         diag[i] = 0.0
-    _D0(phi, px, py, tp, toff[0], diag)
-    _D1(phi, px, py, tp, toff[1], diag)
-    _D2(phi, px, py, tp, toff[2], diag)
-    _D3(phi, px, py, tp, toff[3], diag)
-    _D4(phi, px, py, tp, toff[4], diag)
-    _D5(phi, px, py, tp, toff[5], diag)
-    _D6(phi, px, py, tp, toff[6], diag)
-    _D7(phi, px, py, tp, toff[7], diag)
+    r = 0.0
+    margin = np.inf
+    if toff[1] > toff[0]:
+        v, mg = _V0(phi, px, py, tp, toff[0], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    if toff[2] > toff[1]:
+        v, mg = _V1(phi, px, py, tp, toff[1], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    if toff[3] > toff[2]:
+        v, mg = _V2(phi, px, py, tp, toff[2], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    if toff[4] > toff[3]:
+        v, mg = _V3(phi, px, py, tp, toff[3], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    if toff[5] > toff[4]:
+        v, mg = _V4(phi, px, py, tp, toff[4], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    if toff[6] > toff[5]:
+        v, mg = _V5(phi, px, py, tp, toff[5], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    if toff[7] > toff[6]:
+        v, mg = _V6(phi, px, py, tp, toff[6], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    if toff[8] > toff[7]:
+        v, mg = _V7(phi, px, py, tp, toff[7], grad, diag)
+        r += v
+        if not mg >= margin:
+            margin = mg
+    return r, margin
 
 
 @njit(**_JIT)
 def terms_hess_dense(phi, px, py, tp, toff, scale, hess):
     """hess += scale * the non-separable terms' Hessian."""
-    _H0(phi, px, py, tp, toff[0], scale, hess)
-    _H1(phi, px, py, tp, toff[1], scale, hess)
-    _H2(phi, px, py, tp, toff[2], scale, hess)
-    _H3(phi, px, py, tp, toff[3], scale, hess)
-    _H4(phi, px, py, tp, toff[4], scale, hess)
-    _H5(phi, px, py, tp, toff[5], scale, hess)
-    _H6(phi, px, py, tp, toff[6], scale, hess)
-    _H7(phi, px, py, tp, toff[7], scale, hess)
+    if toff[1] > toff[0]:
+        _H0(phi, px, py, tp, toff[0], scale, hess)
+    if toff[2] > toff[1]:
+        _H1(phi, px, py, tp, toff[1], scale, hess)
+    if toff[3] > toff[2]:
+        _H2(phi, px, py, tp, toff[2], scale, hess)
+    if toff[4] > toff[3]:
+        _H3(phi, px, py, tp, toff[3], scale, hess)
+    if toff[5] > toff[4]:
+        _H4(phi, px, py, tp, toff[4], scale, hess)
+    if toff[6] > toff[5]:
+        _H5(phi, px, py, tp, toff[5], scale, hess)
+    if toff[7] > toff[6]:
+        _H6(phi, px, py, tp, toff[6], scale, hess)
+    if toff[8] > toff[7]:
+        _H7(phi, px, py, tp, toff[7], scale, hess)
 
 
-@njit(**_JIT)
-def state(phi, prm, lengths, tp, toff, px, py, tj):
-    """Joint positions, R and tj = dR/dphi at phi. Returns (R, margin)."""
+@njit(inline="always", **_JIT)
+def state(phi, prm, lengths, tp, toff, px, py, tj, dtj):
+    """Joint positions, R, tj = dR/dphi and (unless dtj is empty) dtj = the separable part of
+    d^2R/dphi_i^2 at phi. Returns (R, margin)."""
     positions(phi, prm, lengths, px, py)
-    return terms_value_grad(phi, px, py, tp, toff, tj)
+    return terms_value_grad(phi, px, py, tp, toff, tj, dtj)
 
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False, inline="always")
@@ -182,7 +180,7 @@ def task(prm, xx, xy, big_r):
 
 
 @njit(**_JIT)
-def rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, out):
+def rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
     """out = s v, v = -g * dL_p/dphi (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
     ``speed_limit.speed_scale``; s = 1 when vmax is empty, no limits). Returns (margin,
     |dX/dt|, L_p, max_i |s v_i|, R, s, a) with a the joint that sets s (-1 when s = 1).
@@ -191,7 +189,7 @@ def rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, out):
     are meaningless. O(n) plus what the terms cost.
     """
     n = phi.shape[0]
-    big_r, smin = state(phi, prm, lengths, tp, toff, px, py, tj)
+    big_r, smin = state(phi, prm, lengths, tp, toff, px, py, tj, dtj)
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, big_r, 1.0, -1
     xx, xy = px[n], py[n]
@@ -230,15 +228,16 @@ def rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, out):
 
 
 @njit(**_JIT)
-def rhs(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, out):
-    """out = s v (see rhs_facts). Returns (margin, |dX/dt|)."""
-    smin, speed, _, _, _, _, _ = rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, out)
+def rhs(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
+    """out = s v (see rhs_facts; dtj empty where the Jacobian is not needed). Returns
+    (margin, |dX/dt|)."""
+    smin, speed, _, _, _, _, _ = rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out)
     return smin, speed
 
 
 @njit(**_JIT)
-def jac_from_state(phi, big_r, prm, px, py, tp, toff, jx, jy, rj, w, cdt, hx):
-    """The pieces of H (module docstring) at phi, from px, py and R of :func:`state` there:
+def jac_from_state(phi, big_r, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
+    """The pieces of H (module docstring) at phi, from px, py, dtj and R of :func:`state` there:
     levers jx, jy, rj, w, cdt = F diag(d2R) of the separable terms, hx = (Hxx, Hxy, Hyy).
     Returns F."""
     n = phi.shape[0]
@@ -247,13 +246,12 @@ def jac_from_state(phi, big_r, prm, px, py, tp, toff, jx, jy, rj, w, cdt, hx):
     hx[0] = br + 2.0 * eta * rx * qx + c * eta
     hx[1] = eta * (rx * qy + qx * ry)
     hx[2] = br + 2.0 * eta * ry * qy + c * eta
-    terms_hess_diag(phi, px, py, tp, toff, cdt)
     for i in range(n):
         jx[i] = -(xy - py[i])
         jy[i] = xx - px[i]
         rj[i] = jx[i] * rx + jy[i] * ry
         w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
-        cdt[i] = c * cdt[i]
+        cdt[i] = c * dtj[i]
     return c
 
 
@@ -296,7 +294,7 @@ def value_at(phi, prm, lengths, tp, toff):
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.empty(n)
-    big_r, margin = state(phi, prm, lengths, tp, toff, px, py, tj)
+    big_r, margin = state(phi, prm, lengths, tp, toff, px, py, tj, np.empty(0))
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, px[n], py[n], big_r)
     return c * br, margin
 
@@ -309,7 +307,7 @@ def gradient_at(phi, prm, lengths, tp, toff):
     py = np.empty(n + 1)
     tj = np.empty(n)
     out = np.empty(n)
-    big_r, _ = state(phi, prm, lengths, tp, toff, px, py, tj)
+    big_r, _ = state(phi, prm, lengths, tp, toff, px, py, tj, np.empty(0))
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, px[n], py[n], big_r)
     for i in range(n):
         out[i] = gx * (-(py[n] - py[i])) + gy * (px[n] - px[i]) + c * tj[i]
@@ -330,8 +328,9 @@ def hessian_at(phi, prm, lengths, tp, toff):
     cdt = np.empty(n)
     hx = np.empty(3)
     out = np.empty((n, n))
-    big_r, _ = state(phi, prm, lengths, tp, toff, px, py, tj)
-    c = jac_from_state(phi, big_r, prm, px, py, tp, toff, jx, jy, rj, w, cdt, hx)
+    dtj = np.empty(n)
+    big_r, _ = state(phi, prm, lengths, tp, toff, px, py, tj, dtj)
+    c = jac_from_state(phi, big_r, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
     full_hessian(phi, c, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, out)
     return out
 
@@ -356,53 +355,49 @@ def gradients_many(phis, prms, lengths, tp, toff):
 
 
 @njit(**_JIT_ALLOC)
-def _term_value_grad(k, phi, px, py, tp, toff, grad):
-    """Term k's value_grad (k < MAX_TERMS), through its slot."""
+def _term_value_grad(k, phi, px, py, tp, toff, grad, diag):
+    """Term k's value_grad (k < MAX_TERMS), through its slot; (0, inf) when inactive."""
     o = toff[k]
+    if not toff[k + 1] > o:
+        return 0.0, np.inf
     if k == 0:
-        return _V0(phi, px, py, tp, o, grad)
+        return _V0(phi, px, py, tp, o, grad, diag)
     elif k == 1:
-        return _V1(phi, px, py, tp, o, grad)
+        return _V1(phi, px, py, tp, o, grad, diag)
     elif k == 2:
-        return _V2(phi, px, py, tp, o, grad)
+        return _V2(phi, px, py, tp, o, grad, diag)
     elif k == 3:
-        return _V3(phi, px, py, tp, o, grad)
+        return _V3(phi, px, py, tp, o, grad, diag)
     elif k == 4:
-        return _V4(phi, px, py, tp, o, grad)
+        return _V4(phi, px, py, tp, o, grad, diag)
     elif k == 5:
-        return _V5(phi, px, py, tp, o, grad)
+        return _V5(phi, px, py, tp, o, grad, diag)
     elif k == 6:
-        return _V6(phi, px, py, tp, o, grad)
-    return _V7(phi, px, py, tp, o, grad)
+        return _V6(phi, px, py, tp, o, grad, diag)
+    return _V7(phi, px, py, tp, o, grad, diag)
 
 
 @njit(**_JIT_ALLOC)
-def _term_hessian(k, phi, px, py, tp, toff, diag, hess):
-    """Term k's hess_diag and hess_dense (scale 1), through its slot."""
+def _term_hess_dense(k, phi, px, py, tp, toff, hess):
+    """Term k's hess_dense (scale 1), through its slot."""
     o = toff[k]
+    if not toff[k + 1] > o:
+        return
     if k == 0:
-        _D0(phi, px, py, tp, o, diag)
         _H0(phi, px, py, tp, o, 1.0, hess)
     elif k == 1:
-        _D1(phi, px, py, tp, o, diag)
         _H1(phi, px, py, tp, o, 1.0, hess)
     elif k == 2:
-        _D2(phi, px, py, tp, o, diag)
         _H2(phi, px, py, tp, o, 1.0, hess)
     elif k == 3:
-        _D3(phi, px, py, tp, o, diag)
         _H3(phi, px, py, tp, o, 1.0, hess)
     elif k == 4:
-        _D4(phi, px, py, tp, o, diag)
         _H4(phi, px, py, tp, o, 1.0, hess)
     elif k == 5:
-        _D5(phi, px, py, tp, o, diag)
         _H5(phi, px, py, tp, o, 1.0, hess)
     elif k == 6:
-        _D6(phi, px, py, tp, o, diag)
         _H6(phi, px, py, tp, o, 1.0, hess)
     else:
-        _D7(phi, px, py, tp, o, diag)
         _H7(phi, px, py, tp, o, 1.0, hess)
 
 
@@ -418,7 +413,7 @@ def term_values_grads(phi, prm, lengths, tp, toff):
     mgs = np.empty(_NT)
     grads = np.zeros((_NT, n))
     for k in range(_NT):
-        v, mg = _term_value_grad(k, phi, px, py, tp, toff, grads[k])
+        v, mg = _term_value_grad(k, phi, px, py, tp, toff, grads[k], np.empty(0))
         vals[k] = v
         mgs[k] = mg
     return vals, mgs, grads
@@ -432,10 +427,12 @@ def term_hessians(phi, prm, lengths, tp, toff):
     py = np.empty(n + 1)
     positions(phi, prm, lengths, px, py)
     out = np.zeros((_NT, n, n))
-    d = np.empty(n)
+    g = np.zeros(n)
+    d = np.zeros(n)
     for k in range(_NT):
         d[:] = 0.0
-        _term_hessian(k, phi, px, py, tp, toff, d, out[k])
+        _term_value_grad(k, phi, px, py, tp, toff, g, d)
+        _term_hess_dense(k, phi, px, py, tp, toff, out[k])
         for i in range(n):
             out[k, i, i] += d[i]
     return out

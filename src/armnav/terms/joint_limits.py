@@ -50,11 +50,13 @@ def margins(phi, tp, o, out):
     return smin
 
 
-@njit(**_JIT)
-def value_grad(phi, px, py, tp, o, grad):
-    """T (returned with min_k S_k) and grad += dT/dphi. Where min S_k <= 0 the rest is
+@njit(inline="always", **_JIT)
+def value_grad(phi, px, py, tp, o, grad, diag):
+    """T (returned with min_k S_k); grad += dT/dphi and, unless diag is empty, diag +=
+    d^2T/dphi_i^2 (T is separable: that is its whole Hessian). Where min S_k <= 0 the rest is
     meaningless."""
     n = phi.shape[0]
+    want = diag.shape[0] > 0
     theta = tp[o]
     tau = o + 1
     jm = o + n + 2
@@ -69,6 +71,8 @@ def value_grad(phi, px, py, tp, o, grad):
         q2 = tp[tau + 1] / s2
         big_t = q1 + q2
         grad[0] += -q1 / s1 + q2 / s2 * sg
+        if want:
+            diag[0] += 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg + q2 / s2 * cv
     for i in range(1, n):
         ab, sg, cv = soft_abs(phi[i])
         s = tp[jm + i - 1] - ab
@@ -78,35 +82,14 @@ def value_grad(phi, px, py, tp, o, grad):
             q = tp[tau + i + 1] / s
             big_t += q
             grad[i] += q / s * sg
+            if want:
+                diag[i] += 2.0 * q / (s * s) * sg * sg + q / s * cv
     return big_t, smin
 
 
 @njit(**_JIT)
-def hess_diag(phi, px, py, tp, o, diag):
-    """diag += d^2T/dphi_i^2 (the whole Hessian: T is separable)."""
-    n = phi.shape[0]
-    theta = tp[o]
-    tau = o + 1
-    jm = o + n + 2
-    a = phi[0]
-    ab, sg, cv = soft_abs(a)
-    s1 = a - theta
-    s2 = math.pi - theta - ab
-    if s1 > 0.0 and s2 > 0.0:
-        q1 = tp[tau] / s1
-        q2 = tp[tau + 1] / s2
-        diag[0] += 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg + q2 / s2 * cv
-    for i in range(1, n):
-        ab, sg, cv = soft_abs(phi[i])
-        s = tp[jm + i - 1] - ab
-        if s > 0.0:
-            q = tp[tau + i + 1] / s
-            diag[i] += 2.0 * q / (s * s) * sg * sg + q / s * cv
-
-
-@njit(**_JIT)
 def hess_dense(phi, px, py, tp, o, scale, hess):
-    """Nothing: T has no off-diagonal Hessian (see hess_diag)."""
+    """Nothing: T's Hessian is diagonal (value_grad gives it)."""
     return
 
 

@@ -40,8 +40,9 @@ _JIT = dict(cache=True, error_model="numpy", _nrt=False)
 
 
 @njit(**_JIT)
-def value_grad(phi, px, py, tp, o, grad):
-    """B (returned with min_ik W_ik) and grad += dB/dphi, O(n m).
+def value_grad(phi, px, py, tp, o, grad, diag):
+    """B (returned with min_ik W_ik) and grad += dB/dphi, O(n m); diag is left alone (B is
+    not separable: hess_dense has its whole Hessian).
 
     dB/dphi_j = sum_{i>=j,k} c_ik cross(q_ik - P_{j-1}, e_ik), c_ik = -beta_k / W_ik^2, split
     as sum c cross(q, e) - cross(P_{j-1}, sum c e): suffix sums over the links.
@@ -80,12 +81,6 @@ def value_grad(phi, px, py, tp, o, grad):
             cey += c * ey
         grad[i] += own - (ax * cey - ay * cex)
     return big_b, wmin
-
-
-@njit(**_JIT)
-def hess_diag(phi, px, py, tp, o, diag):
-    """Nothing: B's Hessian is dense (hess_dense has all of it)."""
-    return
 
 
 @njit(**_JIT)
@@ -163,6 +158,8 @@ def hess_dense(phi, px, py, tp, o, scale, hess):
 
 def pack(model) -> np.ndarray:
     m = model.m
+    if m == 0:
+        return np.zeros(0)   # inactive: skipped
     out = np.empty(1 + 4 * m)
     out[0] = m
     for k in range(m):
