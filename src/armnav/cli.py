@@ -13,7 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .errors import DomainError, ScenarioError
-from .scenario import METHODS
+from .integrators import INTEGRATORS, METHODS
 
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_INPUT = 0, 1, 2
 
@@ -35,7 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "print a report and write summary.json, trajectory.csv and figures to --out.")
     run.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
     run.add_argument("--out", default="armnav-out", help="output folder (default: armnav-out)")
-    run.add_argument("--method", choices=METHODS, help="override [simulation] method")
+    run.add_argument("--method", choices=METHODS, help="override [simulation] method: auto (the first of "
+                     + ", ".join(i.name for i in INTEGRATORS if i.auto) + " that supports the scenario), "
+                     + "; ".join(f"{i.name}: {i.summary}" for i in INTEGRATORS))
     run.add_argument("--dt", type=float, help="RK4 step (override [simulation] dt)")
     run.add_argument("--t-final", type=float, help="override [simulation] t_final")
     run.add_argument("--switching", choices=("reach", "paper"), help="override [control] switching")

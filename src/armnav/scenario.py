@@ -17,12 +17,12 @@ from typing import Any
 import numpy as np
 
 from .errors import OrderingWarning, ScenarioError
+from .integrators import METHODS  # the integrator table decides the `method` values
 from .kinematics import joint_positions, reach
 from .obstacles import distances
 
 SWITCHING_RULES = ("reach", "paper")
 ATTRACTORS = ("target", "landmark")   # the outer factor of L_p for p <= h (MATH.md section 9)
-METHODS = ("auto", "compiled", "scipy", "rk4")
 
 
 # -- field checks ---------------------------------------------------------------------------

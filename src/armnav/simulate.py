@@ -16,10 +16,10 @@ import numpy as np
 
 from .dynamics import ModeDynamics
 from .errors import OrderingWarning, ScenarioError
-from .integrators import Event, get_integrator, resolve_method
+from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
-from .scenario import METHODS, Scenario
+from .scenario import Scenario
 from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
@@ -31,8 +31,8 @@ def _options(sc: Scenario, method, rtol, atol, dt):
     if method not in METHODS:
         raise ScenarioError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
     dt = sim.dt if dt is None else dt
-    if method == "rk4" and dt is None:
-        raise ScenarioError("`dt` is required with method = \"rk4\", got none")
+    if method in BY_NAME and BY_NAME[method].needs_dt and dt is None:
+        raise ScenarioError(f"`dt` is required with method = \"{method}\", got none")
     if dt is not None and not dt > 0:
         raise ScenarioError(f"`dt` must be > 0, got {dt!r}")
     opts = {"rtol": sim.rtol if rtol is None else rtol, "atol": sim.atol if atol is None else atol, "dt": dt}
@@ -137,29 +137,22 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         if report is not None:
             _reporting(dyn, report)
 
-        def goal_gap(y):
-            return gap_at(p, dyn.end_effector(y))
-
-        names = ["domain"]
-        events = [Event(lambda t_, y: dyn.domain_margin(y), spec=("domain",))]  # joint limits and obstacles
-        if watch_stall:
-            # negative only when the arm is short of its goal and has all but stopped
-            names.insert(0, "stall")
-            events.insert(0, Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
-                                   terminal=stop_on_stall, spec=("stall", v_stall)))
         if p <= h:
-            names.append("switch")
-            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y)), spec=("gap",) + rule.disk(p)))
+            goal = DiskGap(*rule.disk(p))                     # the switch: terminal
         else:
-            names.append("target")
-            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False,
-                                spec=("gap",) + target_disk(model)))
+            goal = DiskGap(*target_disk(model), terminal=False)   # entering the target
+        kinds = {}
+        if watch_stall:   # the end effector all but stopped, short of its goal
+            kinds["stall"] = Stall(v_stall, goal, terminal=stop_on_stall)
+        kinds["domain"] = Domain()                             # joint limits and obstacles
+        kinds["switch" if p <= h else "target"] = goal
+        names, events = list(kinds), list(kinds.values())
         seg = integrate(dyn, t, phi, t_end, events, opts)
         if report is not None:
             report(float(seg.t[-1]))
         log.add(p, seg, t)
         if watch_stall:
-            log.stall_entries += seg.event_times[0]
+            log.stall_entries += seg.event_times[names.index("stall")]
         if "target" in names:
             log.entries += seg.event_times[names.index("target")]
         reason = None if seg.stopped_by is None else names[seg.stopped_by]

@@ -1,4 +1,11 @@
-"""What integrators exchange with the driver."""
+"""What integrators exchange with the driver: the typed events and the Segment.
+
+An event is a scalar g(t, y) whose downward zero crossing (+ to -) the integrator locates
+(by root-finding, not at a step boundary). There are three kinds, and every integrator
+understands all three: Python integrators evaluate ``event.value(problem, y)`` (through the
+problem's ``end_effector``, ``end_effector_speed`` and ``domain_margin``), the compiled one
+evaluates the same quantities in its kernel from the event's fields.
+"""
 
 from __future__ import annotations
 
@@ -8,19 +15,48 @@ from typing import Callable
 import numpy as np
 
 
-@dataclass
-class Event:
-    """A scalar function g(t, y); an event is a zero crossing in ``direction`` (-1: + to -).
+@dataclass(frozen=True)
+class DiskGap:
+    """g = sign * (|X - c| - r), X the end effector: entering (sign 1) or leaving (sign -1,
+    the paper rule's |X - X_0| reaching delta_p) a disk."""
 
-    ``spec`` optionally says what ``fun`` computes, for integrators that evaluate events in
-    compiled code instead of calling ``fun``: ``("stall", v_stall)``, ``("domain",)`` or
-    ``("gap", cx, cy, r, sign)`` for sign * (|X - c| - r).
-    """
-
-    fun: Callable[[float, np.ndarray], float]
+    cx: float
+    cy: float
+    r: float
+    sign: float = 1.0
     terminal: bool = True
-    direction: int = -1
-    spec: tuple | None = None
+
+    def gap(self, x) -> float:
+        return self.sign * (float(np.hypot(x[0] - self.cx, x[1] - self.cy)) - self.r)
+
+    def value(self, problem, y) -> float:
+        return self.gap(problem.end_effector(y))
+
+
+@dataclass(frozen=True)
+class Stall:
+    """g = max(|dX/dt| - v_stall, -goal.gap(X)): negative only when the end effector has all
+    but stopped while still short of its goal (MATH.md section 9)."""
+
+    v_stall: float
+    goal: DiskGap
+    terminal: bool = False
+
+    def value(self, problem, y) -> float:
+        return max(problem.end_effector_speed(y) - self.v_stall, -self.goal.gap(problem.end_effector(y)))
+
+
+@dataclass(frozen=True)
+class Domain:
+    """g = the smallest margin of every term of L_p (S_k, W_ik): the run leaving D."""
+
+    terminal: bool = True
+
+    def value(self, problem, y) -> float:
+        return problem.domain_margin(y)
+
+
+Event = DiskGap | Stall | Domain
 
 
 @dataclass

@@ -1,13 +1,12 @@
 """The compiled integrator: Rodas4 in numba (``_rodas_kernel``), behind the usual contract.
 
 ``integrate(problem, t0, y0, t_end, events, options) -> Segment``, like the SciPy adapter,
-but the right-hand side, its Jacobian and the event functions are computed by the kernel
-from the model's arrays, not by calling ``problem.fun`` and ``Event.fun``: each event must
-carry a ``spec`` saying what it is (``("stall", v_stall)``, ``("domain",)`` or
-``("gap", cx, cy, r, sign)`` for gap = sign * (|X - c| - r)), and the kernel knows the plain
-LbCS dynamics of MATH.md and the joint speed limits of its section 8 (``max_joint_speed``),
-not obstacles. :func:`supports` is the one check of that: ``auto`` uses
-this integrator only for scenarios it supports, and the SciPy path otherwise.
+but the right-hand side, its Jacobian and the events are computed by the kernel from the
+model's arrays (the same functions of :mod:`armnav.terms.compose` the NumPy path calls):
+the typed events (:mod:`.base`) map onto its three slots (stall, domain, goal gap). It
+implements every term of :data:`armnav.terms.TERMS` (joint limits, obstacles), both
+attractors and the joint speed limits (``max_joint_speed``); :func:`supports` is the one
+check of what it does not: ``auto`` uses it only for scenarios it supports.
 """
 
 from __future__ import annotations
@@ -16,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from .base import Segment
+from .base import DiskGap, Domain, Segment, Stall
 
 # the scenario fields the kernel implements; any other field must be unset (None or empty)
 _KNOWN = {
@@ -79,26 +78,26 @@ from ..terms.compose import mode_params  # noqa: E402  (the packed scalars of a 
 
 
 def _decode(events):
-    """Map the driver's events onto the kernel's (stall, domain, goal) slots."""
-    slot = {"stall": 0, "domain": 1, "gap": 2}
+    """Map the typed events onto the kernel's (stall, domain, goal) slots."""
+    slot = {Stall: 0, Domain: 1, DiskGap: 2}
     where = [-1, -1, -1]
     active = np.zeros(3, np.bool_)
     terminal = np.zeros(3, np.bool_)
     goal = np.zeros(5)
     for i, ev in enumerate(events):
-        spec = getattr(ev, "spec", None)
-        if spec is None or spec[0] not in slot or ev.direction != -1 or where[slot[spec[0]]] >= 0:
-            raise NotImplementedError(f"the compiled integrator cannot evaluate event {i} (spec {spec!r})")
-        k = slot[spec[0]]
+        k = slot.get(type(ev))
+        if k is None or where[k] >= 0:
+            raise NotImplementedError(f"the compiled integrator takes one event of each kind, got {events!r}")
         where[k] = i
         active[k] = True
         terminal[k] = ev.terminal
-        if spec[0] == "stall":
-            goal[4] = spec[1]
-        elif spec[0] == "gap":
-            goal[:4] = spec[1:5]
-    if active[0] and not active[2]:
-        raise NotImplementedError("the compiled stall event needs the mode's goal gap event too")
+        if isinstance(ev, Stall):
+            goal[4] = ev.v_stall
+        elif isinstance(ev, DiskGap):
+            goal[:4] = ev.cx, ev.cy, ev.r, ev.sign
+    stall = events[where[0]] if where[0] >= 0 else None
+    if stall is not None and (where[2] < 0 or stall.goal != events[where[2]]):
+        raise NotImplementedError("the compiled stall event needs its goal as the mode's gap event")
     return where, active, terminal, goal
 
 
@@ -108,20 +107,19 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     where, active, terminal, goal = _decode(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
     # O(n) structured solve for long arms, while every active term's Hessian is diagonal
-    structured = bool(options.get("structured", model.n > k.DENSE_MAX and model.structured_ok))
+    structured = model.n > k.DENSE_MAX and model.structured_ok
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
     tp, toff = model.term_params
     ts, ys, hs, coef, ev_t, ev_i, stopped, nfev, njev, status, _, facts = k.run_mode(
         mode_params(model, problem.p), goal, model.lengths, tp, toff, model.gain, vmax,
         active, terminal, float(t0), y0, float(t_end), float(options["rtol"]), float(options["atol"]),
-        structured, int(options.get("max_steps", MAX_STEPS)), 0.0)
+        structured, MAX_STEPS, 0.0)
     event_times = [[] for _ in events]
     for te, e in zip(ev_t.tolist(), ev_i.tolist()):
         event_times[where[e]].append(te)
     message = ""
     if status == k.STATUS_MAX_STEPS:
-        message = (f"more than {options.get('max_steps', MAX_STEPS)} steps; raise `max_steps` "
-                   f"or loosen `rtol`")
+        message = f"more than {MAX_STEPS} steps in one mode; loosen `rtol`"
     elif status == k.STATUS_STEP_TOO_SMALL:
         message = f"the step size fell below 1e-14 at t = {ts[-1]:.6g}; loosen `rtol` / `atol`"
     return Segment(t=ts, y=ys, dense=RodasDense(ts, ys, hs, coef), event_times=event_times,

@@ -12,16 +12,20 @@ from scipy.integrate import solve_ivp
 from .base import Segment
 
 
+def supports(scenario) -> str | None:
+    """Everything a valid scenario can hold."""
+    return None
+
+
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     evs = []
     for ev in events:
-        def g(t, y, _f=ev.fun):
-            return _f(t, y)
+        def g(t, y, _ev=ev):
+            return _ev.value(problem, y)
         g.terminal = ev.terminal
-        g.direction = ev.direction
+        g.direction = -1
         evs.append(g)
-    solvers = [options["solver"]] if options.get("solver") else ["LSODA", "Radau"]
-    for solver in solvers:  # LSODA is fastest here; Radau is the sturdier fallback
+    for solver in ("LSODA", "Radau"):  # LSODA is fastest here; Radau is the sturdier fallback
         sol = solve_ivp(problem.fun, (t0, t_end), np.asarray(y0, float), method=solver,
                         jac=problem.jac, events=evs or None, dense_output=True,
                         rtol=options["rtol"], atol=options["atol"])
