@@ -29,7 +29,7 @@ def test_score_is_lexicographic():
     ({"trails": 3}, "unknown key `tune.trails`"),
     ({"poses": 0}, "`tune.poses` must be an integer >= 1, got 0"),
     ({"ranges": {"xi": [0.1, 0.01]}}, "`tune.ranges.xi` must have finite 0 < low < high"),
-    ({"ranges": {"gain": -1}}, "`tune.ranges.gain` must be a positive number"),
+    ({"ranges": {"gain": -1}}, "`tune.ranges.gain` must be > 0"),
     ({"min_margin": 0.2}, "`tune.min_margin` must be >= 0 and below `tune.angle_inset`"),
 ])
 def test_bad_tune_tables_name_the_key(table, needle):

@@ -25,16 +25,6 @@ def long_arm(n: int, **simulation):
     return base.replace(arm=arm)
 
 
-def random_initial_angles(rng: np.random.Generator, scenario, margin: float = 0.1) -> tuple[float, ...]:
-    """Angles drawn uniformly inside the domain D of the scenario's arm, ``margin`` from its edges."""
-    arm = scenario.arm
-    theta = arm.link1_limit
-    jm = np.broadcast_to(np.asarray(arm.joint_max, float), (arm.n - 1,))
-    phi1 = rng.uniform(theta + margin, math.pi - theta - margin)
-    rest = rng.uniform(-1.0, 1.0, arm.n - 1) * (jm - margin)
-    return (float(phi1),) + tuple(float(v) for v in rest)
-
-
 def paper_like(rng: np.random.Generator, count: int, spread: float = 0.2, **simulation):
     """``count`` copies of the paper's example (rule ``reach``) with random valid initial angles.
 

@@ -6,6 +6,7 @@ returns the figure; ``save_all`` writes the three PNGs of ``armnav run`` atomica
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -173,3 +174,81 @@ def save_all(result, out_dir) -> list[Path]:
     return [save_figure(workspace(result), out / "workspace.png"),
             save_figure(angles(result), out / "angles.png"),
             save_figure(lyapunov(result), out / "lyapunov.png")]
+
+
+# -- sweep figures (armnav sweep) -----------------------------------------------------------
+
+STATUS_COLOURS = {"reached": "tab:green", "stalled": "tab:red", "timeout": "tab:orange", "failed": "black"}
+
+
+def save_sweep_figures(out, cols, values, outcomes, base=None) -> list:
+    """success_rate.png (success over each varied column, binned) and basin.png (outcomes over
+    the first two columns; over the first column and time to target if there is only one)."""
+    out = Path(out)
+    plt = _plt()
+    paths = []
+    for name, fig in (("success_rate.png", success_figure(plt, cols, values, outcomes)),
+                      ("basin.png", basin_figure(plt, cols, values, outcomes, base or {}))):
+        with atomic_path(out / name) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        plt.close(fig)
+        paths.append(out / name)
+    return paths
+
+
+def success_figure(plt, cols, values, outcomes, bins: int = 10):
+    from .sweep import wilson_interval
+    m = len(cols)
+    ncols = min(4, m)
+    nrows = math.ceil(m / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 2.6 * nrows), squeeze=False,
+                             constrained_layout=True)
+    ok = np.array([o.reached for o in outcomes])
+    for ax, c in zip(axes.flat, cols):
+        x = np.array([v[c] for v in values])
+        edges = np.linspace(x.min(), x.max(), bins + 1) if x.max() > x.min() else np.array([x.min(), x.min() + 1])
+        which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+        mid, rate, lo, hi = [], [], [], []
+        for b in range(len(edges) - 1):
+            sel = which == b
+            if sel.any():
+                k, n = int(ok[sel].sum()), int(sel.sum())
+                a, z = wilson_interval(k, n)
+                mid.append((edges[b] + edges[b + 1]) / 2)
+                rate.append(k / n)
+                lo.append(max(0.0, k / n - a))
+                hi.append(max(0.0, z - k / n))
+        ax.errorbar(mid, rate, yerr=[lo, hi], fmt="o-", ms=3, capsize=2)
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_xlabel(c)
+        ax.set_ylabel("success rate")
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[m:]:
+        ax.axis("off")
+    fig.suptitle(f"Success rate (reached) over each varied quantity, {len(outcomes)} runs, 95% Wilson bars")
+    return fig
+
+
+def basin_figure(plt, cols, values, outcomes, base):
+    fig, ax = plt.subplots(figsize=(6.4, 5.2), constrained_layout=True)
+    xc = cols[0]
+    yc = cols[1] if len(cols) > 1 else None
+    x = np.array([v[xc] for v in values])
+    if yc is None:
+        y = np.array([np.nan if o.time_to_target is None else o.time_to_target for o in outcomes])
+    else:
+        y = np.array([v[yc] for v in values])
+    size = 30 if len(outcomes) <= 200 else max(2, 3000 / len(outcomes))
+    for status, colour in STATUS_COLOURS.items():
+        sel = np.array([o.status == status for o in outcomes])
+        if sel.any():
+            ax.scatter(x[sel], np.nan_to_num(y[sel], nan=0.0) if yc is None else y[sel], s=size, c=colour,
+                       label=f"{status} ({int(sel.sum())})", alpha=0.8, linewidths=0)
+    if xc in base and (yc is None or yc in base) and yc is not None:
+        ax.plot(base[xc], base[yc], marker="*", ms=14, color="tab:blue", mec="white", ls="none",
+                label="the scenario's own value")
+    ax.set_xlabel(xc)
+    ax.set_ylabel(yc if yc is not None else "time to target (0: never)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("Outcomes over the first two varied quantities" if yc else "Outcomes")
+    return fig

@@ -10,7 +10,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,32 @@ from .lyapunov import joint_velocity_many, lyapunov_many
 from .speed_limit import limited_velocity_many
 from .switching import target_gap
 
-STATUSES = ("reached", "stalled", "timeout", "failed")
+from .status import STATUSES, Status, message as _message  # noqa: F401  (STATUSES re-exported)
+
+
+_IN_SUMMARY = {"summary": True}   # a field that summary() reports under its own name
+
+
+def _summarized(prop):
+    """A derived fact that summary() reports too (a property, under its own name)."""
+    prop.fget._in_summary = True
+    return prop
+
+
+def _jsonable(v):
+    if isinstance(v, Status):
+        return v.value
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v)
+    return v
 
 
 @dataclass(eq=False)
@@ -42,46 +67,81 @@ class Result:
     """
 
     scenario: object
-    status: str
-    message: str
-    t: np.ndarray
-    angles: np.ndarray
-    end_effector: np.ndarray
-    mode: np.ndarray
-    lyapunov: np.ndarray
-    margin: np.ndarray
-    switch_times: list[float]
-    time_to_target: float | None
-    min_margin: float
-    domain_kept: bool
-    lyapunov_nonincreasing: bool
-    lyapunov_max_rise: float
-    lyapunov_tolerance: float
-    method: str
-    nfev: int
+    status: Status = field(metadata=_IN_SUMMARY)
+    message: str = field(metadata=_IN_SUMMARY)
+    t: np.ndarray = field(repr=False)
+    angles: np.ndarray = field(repr=False)
+    end_effector: np.ndarray = field(repr=False)
+    mode: np.ndarray = field(repr=False)
+    lyapunov: np.ndarray = field(repr=False)
+    margin: np.ndarray = field(repr=False)
+    switch_times: list[float] = field(metadata=_IN_SUMMARY)
+    time_to_target: float | None = field(metadata=_IN_SUMMARY)
+    min_margin: float = field(metadata=_IN_SUMMARY)
+    domain_kept: bool = field(metadata=_IN_SUMMARY)
+    lyapunov_nonincreasing: bool = field(metadata=_IN_SUMMARY)
+    lyapunov_max_rise: float = field(metadata=_IN_SUMMARY)
+    lyapunov_tolerance: float = field(metadata=_IN_SUMMARY)
+    method: str = field(metadata=_IN_SUMMARY)
+    nfev: int = field(metadata={"summary": "n_evaluations"})
     njev: int = 0
-    stall: dict | None = None
+    stall: dict | None = field(default=None, metadata=_IN_SUMMARY)
     dense: object = field(default=None, repr=False)
-    max_joint_speed: float = float("nan")
+    max_joint_speed: float = field(default=float("nan"), metadata=_IN_SUMMARY)
     clearance: np.ndarray | None = field(default=None, repr=False)
-    min_clearance: float | None = None
-    clearance_kept: bool = True
+    min_clearance: float | None = field(default=None, metadata=_IN_SUMMARY)
+    clearance_kept: bool = field(default=True, metadata=_IN_SUMMARY)
 
+    @_summarized
     @property
-    def n_links(self) -> int:
-        return self.angles.shape[1]
+    def final_time(self) -> float:
+        return float(self.t[-1])
 
-    @property
-    def n_landmarks(self) -> int:
-        return len(self.scenario.landmarks)
-
+    @_summarized
     @property
     def final_end_effector(self) -> np.ndarray:
         return self.end_effector[-1]
 
+    @_summarized
     @property
     def final_angles(self) -> np.ndarray:
         return self.angles[-1]
+
+    @_summarized
+    @property
+    def final_mode(self) -> int:
+        return int(self.mode[-1])
+
+    @_summarized
+    @property
+    def n_links(self) -> int:
+        return self.angles.shape[1]
+
+    @_summarized
+    @property
+    def n_landmarks(self) -> int:
+        return len(self.scenario.landmarks)
+
+    @_summarized
+    @property
+    def n_obstacles(self) -> int:
+        return len(self.scenario.obstacles)
+
+    @_summarized
+    @property
+    def switching(self) -> str:
+        return self.scenario.control.switching
+
+    @_summarized
+    @property
+    def attractor(self) -> str:
+        return self.scenario.control.attractor
+
+    @_summarized
+    @property
+    def joint_speed_limit(self):
+        """The scenario's max_joint_speed (a number, a list, or None)."""
+        return _limit(self.scenario.control.max_joint_speed)
 
     @property
     def proof_ok(self) -> bool:
@@ -99,34 +159,18 @@ class Result:
         return self.dense(np.asarray(times, float))
 
     def summary(self) -> dict:
-        """JSON-ready facts about the run (what ``summary.json`` holds)."""
-        return {
-            "status": self.status,
-            "message": self.message,
-            "switch_times": [float(s) for s in self.switch_times],
-            "final_time": float(self.t[-1]),
-            "final_end_effector": [float(v) for v in self.final_end_effector],
-            "final_angles": [float(v) for v in self.final_angles],
-            "final_mode": int(self.mode[-1]),
-            "time_to_target": None if self.time_to_target is None else float(self.time_to_target),
-            "min_margin": float(self.min_margin),
-            "domain_kept": bool(self.domain_kept),
-            "lyapunov_nonincreasing": bool(self.lyapunov_nonincreasing),
-            "lyapunov_max_rise": float(self.lyapunov_max_rise),
-            "lyapunov_tolerance": float(self.lyapunov_tolerance),
-            "n_links": int(self.n_links),
-            "n_landmarks": int(self.n_landmarks),
-            "switching": self.scenario.control.switching,
-            "attractor": self.scenario.control.attractor,
-            "method": self.method,
-            "n_evaluations": int(self.nfev),
-            "stall": self.stall,
-            "max_joint_speed": float(self.max_joint_speed),
-            "joint_speed_limit": _limit(self.scenario.control.max_joint_speed),
-            "min_clearance": None if self.min_clearance is None else float(self.min_clearance),
-            "clearance_kept": bool(self.clearance_kept),
-            "n_obstacles": len(getattr(self.scenario, "obstacles", ())),
-        }
+        """JSON-ready facts about the run (what ``summary.json`` holds): every field marked
+        for it (under its name, or the name its metadata gives), then every property marked
+        ``_summarized``."""
+        out = {}
+        for f in fields(self):
+            key = f.metadata.get("summary")
+            if key:
+                out[f.name if key is True else key] = _jsonable(getattr(self, f.name))
+        for name, attr in vars(type(self)).items():
+            if isinstance(attr, property) and getattr(attr.fget, "_in_summary", False):
+                out[name] = _jsonable(getattr(self, name))
+        return out
 
     def report(self) -> str:
         """A short human report, as the CLI prints it."""
@@ -267,7 +311,7 @@ def _lyapunov_values(model, phi, mode):
     return lyapunov_many(model, mode, phi)
 
 
-def _lyapunov_check(lyap, mode, rtol):
+def _lyapunov_check(lyap, mode):
     """Largest relative rise of L between consecutive samples of the same mode."""
     same = mode[1:] == mode[:-1]
     if not np.any(same):
@@ -327,7 +371,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     else:
         lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
-    rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol)
+    rise = _lyapunov_check(lyap_nat, mode_nat)
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
@@ -344,16 +388,16 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     ttt = min(entries) if entries else None
     stall_info = None
     if failure is not None:
-        status, message = "failed", failure
+        status, message = Status.FAILED, failure
     elif stall is not None:
         t_s, p, gap = stall
-        status = "stalled"
+        status = Status.STALLED
         c = model.centers[p - 1]
         where = f"landmark {p} at ({c[0]:g}, {c[1]:g})" if p <= h else f"the target at ({c[0]:g}, {c[1]:g})"
         need = rule.describe(p) if p <= h else "entering the target disk"
         dist = float(np.hypot(*(x_end - c)))
-        message = (f"stalled in mode {p} from t = {t_s:.4g}: the end effector stopped at "
-                   f"({x_end[0]:.6g}, {x_end[1]:.6g}), {gap:.3g} short of {need}; {where} is {dist:.4g} away")
+        message = _message("stalled", p=p, t_stall=t_s, x=x_end[0], y=x_end[1], gap=gap, need=need,
+                           where=where, dist=dist)
         why = _stall_reason(model, p, x_end, phi_nat[-1])
         if why:
             message += f" ({why})"
@@ -363,27 +407,24 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         inside = target_gap(model, x_end) <= 0
         d_t = float(np.hypot(*(x_end - model.target)))
         if p_end == h + 1 and inside:
-            status = "reached"
+            status = Status.REACHED
             via = f"through all {h} landmarks" if h else "(no landmarks)"
-            message = (f"reached the target {via}; inside its disk from t = {ttt:.4g}, "
-                       f"{d_t:.3g} from its centre at t = {t_end:.4g}")
+            message = _message("reached", via=via, t_in=ttt, dist=d_t, t_end=t_end)
         else:
-            status = "timeout"
+            status = Status.TIMEOUT
             if p_end == h + 1:
-                message = (f"timeout: still moving at t = {t_end:.4g} in mode {p_end}, "
-                           f"{target_gap(model, x_end):.3g} outside the target disk")
+                message = _message("timeout_target", t_end=t_end, p=p_end, gap=target_gap(model, x_end))
             else:
                 c = model.centers[p_end - 1]
-                message = (f"timeout: still moving at t = {t_end:.4g} in mode {p_end}, "
-                           f"{rule.gap(p_end, x_end):.3g} short of {rule.describe(p_end)} "
-                           f"(landmark {p_end} at ({c[0]:g}, {c[1]:g}))")
+                message = _message("timeout_landmark", t_end=t_end, p=p_end, gap=rule.gap(p_end, x_end),
+                                   need=rule.describe(p_end), cx=c[0], cy=c[1])
     ok = rise <= lyapunov_rtol
     if not ok:
-        message += f"; BUG: L_p rose by {rise:.3g} (relative) within a mode"
+        message += _message("bug_lyapunov", rise=rise)
     if not domain_kept:
-        message += f"; BUG: the domain D was left (min margin {min_margin:.3g})"
+        message += _message("bug_domain", margin=min_margin)
     if not clearance_kept:
-        message += f"; BUG: a link entered an obstacle's safety disk (min clearance {min_clearance:.3g})"
+        message += _message("bug_clearance", clearance=min_clearance)
     return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
                   mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,

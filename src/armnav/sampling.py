@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from . import checks
 from .errors import OrderingWarning, ScenarioError
 from .scenario import Scenario, expand
 
@@ -73,26 +74,7 @@ def parameter_names(scenario: Scenario) -> list[str]:
     return list(PARAMETERS) + [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]
 
 
-def _integer(where: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ScenarioError(f"`{where}` must be an integer >= {minimum}, got {value!r}")
-    return value
-
-
-def _nonnegative(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-        raise ScenarioError(f"`{where}` must be a number >= 0, got {value!r}")
-    return float(value)
-
-
-def check_keys(where: str, table: Any, known: set[str]) -> dict:
-    """A table whose keys are all known (else a ScenarioError naming the first unknown one)."""
-    if not isinstance(table, dict):
-        raise ScenarioError(f"`{where}` must be a table, got {table!r}")
-    unknown = sorted(set(table) - known)
-    if unknown:
-        raise ScenarioError(f"unknown key `{where}.{unknown[0]}` (known: {', '.join(sorted(known))})")
-    return table
+_integer, _nonnegative, check_keys = checks.integer, checks.nonnegative, checks.check_keys
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from . import checks
 from .errors import OrderingWarning, ScenarioError
 from .integrators import METHODS  # the integrator table decides the `method` values
 from .kinematics import joint_positions, reach
@@ -25,45 +26,10 @@ SWITCHING_RULES = ("reach", "paper")
 ATTRACTORS = ("target", "landmark")   # the outer factor of L_p for p <= h (MATH.md section 9)
 
 
-# -- field checks ---------------------------------------------------------------------------
+# -- field checks (armnav.checks, under the names this module has always used) --------------
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"`{name}` must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ScenarioError(f"`{name}` must be finite, got {value!r}")
-    return value
-
-
-def _positive(name: str, value: Any) -> float:
-    value = _number(name, value)
-    if value <= 0:
-        raise ScenarioError(f"`{name}` must be > 0, got {value!r}")
-    return value
-
-
-def _numbers(name: str, value: Any, *, positive: bool = False, length: int | None = None,
-             min_length: int = 0) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"`{name}` must be a list of numbers, got {value!r}")
-    if length is not None and len(value) != length:
-        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {list(value)!r}")
-    if len(value) < min_length:
-        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {list(value)!r}")
-    check = _positive if positive else _number
-    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
-
-
-def _scalar_or_list(name: str, value: Any, length: int, *, positive: bool = True):
-    """A number (applied to every entry) or a list of exactly ``length`` numbers."""
-    if isinstance(value, (list, tuple)):
-        return _numbers(name, value, positive=positive, length=length)
-    return _positive(name, value) if positive else _number(name, value)
-
-
-def _point(name: str, value: Any) -> tuple[float, float]:
-    return _numbers(name, value, length=2)  # type: ignore[return-value]
+_number, _positive, _numbers = checks.number, checks.positive, checks.numbers
+_scalar_or_list, _point, _string = checks.scalar_or_list, checks.point, checks.string
 
 
 def expand(value, length: int) -> tuple[float, ...]:
@@ -304,10 +270,6 @@ class Scenario:
             yield f"landmarks[{i}]", lm
         yield "target", self.target
 
-    @property
-    def n_links(self) -> int:
-        return self.arm.n
-
     def start_point(self) -> tuple[float, float]:
         """X_0, the end effector at t = 0 (eq. 1)."""
         x, y = self.arm.base
@@ -414,12 +376,6 @@ def _check_keys(where: str, table: Any, kind: str) -> dict:
     if missing:
         raise ScenarioError(f"missing key `{where}.{missing[0]}`")
     return table
-
-
-def _string(name: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"`{name}` must be a string, got {value!r}")
-    return value
 
 
 def from_dict(data: dict) -> Scenario:

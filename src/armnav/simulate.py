@@ -20,6 +20,7 @@ from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrato
 from .model import Model
 from .result import Result, assemble
 from .scenario import Scenario
+from .status import message as status_message
 from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
@@ -187,10 +188,10 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             if reason is None and stalled(p_run, x, speed):
                 break
         if reason == "failed":
-            failure = f"the integrator failed at t = {t:.6g} in mode {p}: {seg.message}"
+            failure = status_message("failed_integrator", t=t, p=p, why=seg.message)
             break
         if reason == "domain":
-            failure = f"the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)"
+            failure = status_message("failed_domain", t=t, p=p)
             break
         if reason == "switch":
             log.switch_times.append(t)

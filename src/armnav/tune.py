@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from . import sampling
+from . import checks, sampling
 from .errors import ScenarioError
 from .sampling import _integer
 from .files import write_text
@@ -46,10 +46,7 @@ DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4],
 
 
 def _number(where, value, *, positive=True):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-            or (positive and value <= 0):
-        raise ScenarioError(f"`{where}` must be a {'positive ' if positive else ''}number, got {value!r}")
-    return float(value)
+    return checks.positive(where, value) if positive else checks.number(where, value)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,42 @@
+"""The outcome of a run: :class:`Status` and the sentences that explain it.
+
+The values are the strings written to ``summary.json`` and ``sweep.csv`` (a ``StrEnum``
+compares equal to them). Every message a Result can carry is one of the templates below,
+filled with the run's numbers, so what a status means is read in one place.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class Status(StrEnum):
+    REACHED = "reached"    # every landmark visited in order, inside the target disk at t_final
+    STALLED = "stalled"    # the end effector stopped short of what its mode needs
+    TIMEOUT = "timeout"    # still moving at t_final
+    FAILED = "failed"      # the integrator broke down (a valid scenario should not)
+
+
+STATUSES = tuple(s.value for s in Status)
+
+MESSAGES = {
+    "reached": ("reached the target {via}; inside its disk from t = {t_in:.4g}, "
+                "{dist:.3g} from its centre at t = {t_end:.4g}"),
+    "stalled": ("stalled in mode {p} from t = {t_stall:.4g}: the end effector stopped at "
+                "({x:.6g}, {y:.6g}), {gap:.3g} short of {need}; {where} is {dist:.4g} away"),
+    "timeout_target": ("timeout: still moving at t = {t_end:.4g} in mode {p}, "
+                       "{gap:.3g} outside the target disk"),
+    "timeout_landmark": ("timeout: still moving at t = {t_end:.4g} in mode {p}, {gap:.3g} short of "
+                         "{need} (landmark {p} at ({cx:g}, {cy:g}))"),
+    "failed_integrator": "the integrator failed at t = {t:.6g} in mode {p}: {why}",
+    "failed_domain": "the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)",
+    # appended to any of the above when a proof check fails (a bug)
+    "bug_lyapunov": "; BUG: L_p rose by {rise:.3g} (relative) within a mode",
+    "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",
+    "bug_clearance": "; BUG: a link entered an obstacle's safety disk (min clearance {clearance:.3g})",
+}
+
+
+def message(kind: str, **values) -> str:
+    """The sentence of ``kind`` (a key of MESSAGES) with the run's numbers."""
+    return MESSAGES[kind].format(**values)
