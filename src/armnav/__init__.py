@@ -9,10 +9,12 @@ from .result import Result
 from .scenario import Arm, Control, Landmark, Obstacle, Scenario, Simulation, from_dict, load_scenario, paper_example
 from .families import long_arm
 from .simulate import simulate
+from .status import Status
+from . import terms
 
 __all__ = [
     "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result", "Scenario",
-    "ScenarioError", "Simulation", "from_dict", "load_scenario", "long_arm", "paper_example", "simulate",
-    "simulate_many",
+    "ScenarioError", "Simulation", "Status", "from_dict", "load_scenario", "long_arm", "paper_example", "simulate",
+    "simulate_many", "terms",
 ]
 __version__ = "0.1.0"

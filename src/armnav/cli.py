@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .errors import DomainError, ScenarioError
 from .integrators import INTEGRATORS, METHODS
+from .scenario import ATTRACTORS, SWITCHING_RULES
 
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_INPUT = 0, 1, 2
 
@@ -40,7 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
                      + "; ".join(f"{i.name}: {i.summary}" for i in INTEGRATORS))
     run.add_argument("--dt", type=float, help="RK4 step (override [simulation] dt)")
     run.add_argument("--t-final", type=float, help="override [simulation] t_final")
-    run.add_argument("--switching", choices=("reach", "paper"), help="override [control] switching")
+    run.add_argument("--switching", choices=SWITCHING_RULES, help="override [control] switching")
+    run.add_argument("--attractor", choices=ATTRACTORS,
+                     help="override [control] attractor: target (the paper's eq. 8) or landmark (MATH.md section 9)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     run.add_argument("--animate", action="store_true",
                      help="also write animation.gif (and animation.mp4 when ffmpeg is available)")
@@ -91,6 +94,8 @@ def _override(sc, args):
         sc = sc.replace(simulation=Simulation(**{**sim.__dict__, **changes}))
     if args.switching is not None:
         sc = sc.replace(control=replace(sc.control, switching=args.switching))
+    if args.attractor is not None:
+        sc = sc.replace(control=replace(sc.control, attractor=args.attractor))
     return sc
 
 

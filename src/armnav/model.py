@@ -21,6 +21,9 @@ from .terms import TERMS, pack
 
 @dataclass(frozen=True, eq=False)
 class Model:
+    """Sizes, named as in the paper and MATH.md: ``n`` links, ``h`` landmarks (modes 1..h+1,
+    h+1 the target), ``m`` obstacles; the arrays below are shaped by them."""
+
     base: np.ndarray        # (2,)
     lengths: np.ndarray     # (n,)
     theta: float            # link-1 limit angle

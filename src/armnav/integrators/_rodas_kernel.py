@@ -386,7 +386,14 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
     ev_t = np.empty(16)
     ev_i = np.empty(16, np.int64)
     n_ev = 0
-    # workspace
+    # workspace. px, py: joint positions P_0..P_n (eq. 1); tj, dtj: gradient and separable
+    # Hessian diagonal of the bracket's joint-space terms R; the Hessian's pieces (see
+    # terms.compose): jx, jy the levers J_i, rj = (X - a_p) . J_i, w_m = G . (X - P_{m-1}),
+    # cdt = F dtj, hx = (Hxx, Hxy, Hyy) of grad_X^2; tjac: tj at the Jacobian's point; hmat
+    # the dense H there; mat, piv: LU of M = I/(h gamma) + diag(g) H; dl, d, du, du2, ipiv: the
+    # structured path's tridiagonal factors, u, z, capm, cpiv its Woodbury pieces; kk: the six
+    # stage increments k_1..k_6; f0, f1: the RHS at the step's ends; g0, g1, gt: the event
+    # values (stall, domain, goal); fa1, fat: the per-sample facts (layout FX..FVMAX)
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.zeros(n)
