@@ -65,9 +65,9 @@ def main():
     args = ap.parse_args()
     sc = three_obstacles()
     armnav.simulate(sc, method="compiled")        # compile / load the cache
-    t_c, rc = best(lambda: armnav.simulate(sc, method="compiled"), 10)
-    t_s, rs = best(lambda: armnav.simulate(sc, method="scipy"), 1 if args.quick else 2)
-    t_0, _ = best(lambda: armnav.simulate(armnav.paper_example()), 10)
+    t_c, rc = best(lambda: armnav.simulate(sc, method="compiled"), 30)
+    t_s, rs = best(lambda: armnav.simulate(sc, method="scipy"), 2 if args.quick else 4)
+    t_0, _ = best(lambda: armnav.simulate(armnav.paper_example()), 30)
     sw = np.max(np.abs(np.subtract(rc.switch_times, rs.switch_times)) / np.abs(rs.switch_times))
     dx = float(np.max(np.abs(rc.end_effector[-1] - rs.end_effector[-1])))
     rows = [("paper example + 3 obstacles, compiled", f"{t_c * 1e3:.2f} ms", f"scipy {t_s:.2f} s", f"{t_s / t_c:.0f}x faster"),

@@ -162,6 +162,27 @@ def test_trapped_arm_reports_a_stall_and_stays_clear():
     assert r.clearance_kept and r.min_clearance > 0 and r.proof_ok
 
 
+@pytest.mark.parametrize("obstacles, t_final", [
+    ((IN_THE_WAY,), 500.0),
+    ((TRAP,), 60.0),
+    ((IN_THE_WAY, ((15.0, 26.5), 0.7), ((8.0, 29.6), 0.6)), 500.0),
+])
+def test_obstacle_runs_agree_between_integrators(obstacles, t_final):
+    """Obstacles run compiled (no fallback), with the exact Hessian, and agree with scipy."""
+    sc = paper_example(t_final=t_final).replace(obstacles=tuple(Obstacle(c, r) for c, r in obstacles))
+    rc = armnav.simulate(sc)
+    rs = armnav.simulate(sc, method="scipy")
+    assert rc.method == "compiled" and rs.method == "scipy"
+    assert rc.status == rs.status and len(rc.switch_times) == len(rs.switch_times)
+    np.testing.assert_allclose(rc.switch_times, rs.switch_times, rtol=1e-5)
+    np.testing.assert_allclose(rc.end_effector[-1], rs.end_effector[-1], atol=1e-4)
+    assert rc.min_clearance == pytest.approx(rs.min_clearance, rel=1e-3)
+    assert rc.proof_ok and rs.proof_ok
+    # an independent clearance: every link and obstacle, every sample of the compiled run
+    d = distances(rc.joint_positions(), np.array([c for c, _ in obstacles])) - np.array([r for _, r in obstacles])
+    assert np.min(d) == pytest.approx(rc.min_clearance, rel=1e-9) and np.min(d) > 0
+
+
 def test_safety_margin_is_kept():
     r = armnav.simulate(_with(IN_THE_WAY, safety=0.3), t_final=5.0)
     assert r.clearance_kept
