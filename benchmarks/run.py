@@ -20,10 +20,10 @@ from numba import njit
 import armnav
 from armnav.batch import simulate_many
 from armnav.families import long_arm, paper_like
-from armnav.integrators import _rodas_kernel as K
-from armnav.integrators.compiled import mode_params
 from armnav.lyapunov import joint_velocity
 from armnav.model import Model
+from armnav.terms import compose as C
+from armnav.terms.compose import mode_params
 
 
 def best(fn, repeat):
@@ -36,11 +36,11 @@ def best(fn, repeat):
 
 
 @njit
-def _rhs_loop(reps, phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out):
+def _rhs_loop(reps, phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
     acc = 0.0
     for _ in range(reps):
         phi[0] += 1e-15  # keep the loop from being hoisted
-        acc += K.rhs(phi, prm, lengths, jm, tau, gain, px, py, tj, dtj, out)[1]
+        acc += C.rhs(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out)[1]
     return acc
 
 
@@ -48,12 +48,13 @@ def per_eval(n, repeat=5):
     """Seconds per compiled RHS evaluation (timed inside compiled code), and per NumPy one."""
     model = Model.from_scenario(long_arm(n))
     phi, prm = model.phi0.copy(), mode_params(model, 1)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n)]
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0)]   # a stage's RHS: no Hessian diagonal
     out = np.empty(n)
     reps = max(2000, 2_000_000 // n)
+    tp, toff = model.term_params
 
     def compiled():
-        _rhs_loop(reps, phi, prm, model.lengths, model.joint_max, model.tau, model.gain, *ws, out)
+        _rhs_loop(reps, phi, prm, model.lengths, tp, toff, model.gain, np.zeros(0), *ws, out)
 
     def numpy_rhs():
         for _ in range(200):
