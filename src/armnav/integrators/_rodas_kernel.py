@@ -3,14 +3,18 @@
 Rodas4 (Hairer & Wanner, *Solving ODEs II*, Sec. IV.7, code RODAS, method 1) is a
 6-stage, L-stable Rosenbrock method of order 4 with an embedded order-3 error estimate and
 a built-in third-order dense output. It needs the exact Jacobian of the right-hand side,
-which here is ``-diag(g) H`` with H the Hessian of L_p (``lyapunov.lyapunov_hessian``):
+which here is ``-diag(g) H`` with H the Hessian of L_p. The math of L_p (the right-hand side,
+H and its pieces) is not here: it is :mod:`armnav.terms.compose` over the terms of
+:data:`armnav.terms.TERMS`, the same functions the NumPy path calls. H has the form
 
-    H = Jac Hx Jac^T + rj t^T + t rj^T - W + diag(C dt),    W_ij = w_{max(i,j)}
+    H = Jac Hx Jac^T + rj t^T + t rj^T - W + diag(F dt) [+ F d2R of non-separable terms],
+    W_ij = w_{max(i,j)}
 
-Each step solves 6 systems with ``M = I/(h gamma) + diag(g) H``. Small arms use a dense LU
-(O(n^3), n <= DENSE_MAX). Long arms use the structure: W = U1 diag(w_m - w_{m+1}) U1^T with
-U1 the upper all-ones matrix, so (D - W) becomes tridiagonal in prefix sums z = U1^T x, and
-the rank-4 rest is added by Sherman-Morrison-Woodbury: O(n) per step.
+Each step solves 6 systems with ``M = I/(h gamma) + diag(g) H``. Small arms, and any arm
+with a non-separable term (obstacles), use a dense LU of the whole H (O(n^3), n <= DENSE_MAX).
+Long arms otherwise use the structure: W = U1 diag(w_m - w_{m+1}) U1^T with U1 the upper
+all-ones matrix, so (D - W) becomes tridiagonal in prefix sums z = U1^T x, and the rank-4
+rest is added by Sherman-Morrison-Woodbury: O(n) per step.
 
 Nothing here allocates inside the step loop, except to grow the output arrays (doubling).
 All functions are pure numba; the Python adapter is ``integrators/compiled.py``. The helpers
