@@ -74,8 +74,9 @@ MAX_TERMS = 8   # slots in terms.compose (raise it there too)
 
 def pack(terms, model) -> tuple[np.ndarray, np.ndarray]:
     """All terms' parameters as one flat array, and the offset where each term's start
-    (MAX_TERMS + 1 entries; unused slots point past the end)."""
-    parts = [np.asarray(t.pack(model), dtype=float).ravel() for t in terms]
+    (MAX_TERMS + 1 entries; unused slots point past the end). An inactive term gets no
+    parameters: the compiled functions skip it."""
+    parts = [np.asarray(t.pack(model), dtype=float).ravel() if t.active(model) else np.zeros(0) for t in terms]
     off = [0]
     for p in parts:
         off.append(off[-1] + p.size)
