@@ -3,6 +3,7 @@ with the switched Lyapunov-based velocity controllers of the LbCS.
 """
 
 from .batch import simulate_many
+from .controller import Controller
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model
 from .result import Result
@@ -11,7 +12,7 @@ from .families import long_arm
 from .simulate import simulate
 
 __all__ = [
-    "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result", "Scenario",
+    "Arm", "Control", "Controller", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result", "Scenario",
     "ScenarioError", "Simulation", "from_dict", "load_scenario", "long_arm", "paper_example", "simulate",
     "simulate_many",
 ]

@@ -1,0 +1,167 @@
+"""The online controller: eq. (12) as a component for a real control loop.
+
+``Controller(scenario).command(phi)`` takes *measured* joint angles and returns the joint
+velocity command v = s * (-g * dL_p/dphi) (eqs. 11-12, with the speed-limit factor s and the
+obstacle terms of MATH.md section 8 when the scenario has them), advancing its own mode p by
+the scenario's switching rule (MATH.md section 5) as the end effector meets each landmark.
+
+These are the same numbers as :func:`armnav.simulate`'s right-hand side: both come from
+:func:`velocity_field`, the one place this module touches the math's internals. It uses the
+compiled kernel (``integrators/_rodas_kernel.rhs_facts``, the very function the compiled
+integrator steps with) when that implements the scenario, else the NumPy model of
+:mod:`armnav.dynamics` (the SciPy path's right-hand side).
+
+Switching on samples: the simulator locates a switch instant by root-finding; an online
+controller sees the rule's gap only at its samples, so it switches at the first sample at
+or past the crossing (forward only, several at once if a sample is past several).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import ScenarioError
+from .model import Model
+from .switching import RULES, target_disk
+
+MOVING, REACHED, STALLED, OUTSIDE = "moving", "reached", "stalled", "outside"
+
+
+def velocity_field(model: Model, scenario=None):
+    """The right-hand side of every mode: ``field(phi, p) -> (v, |dX/dt|, min_k S_k, x, y)``.
+
+    v (n,) is the joint velocity command of eq. (12) in mode p (1..h+1) within the speed
+    limits: what ``simulate`` integrates. |dX/dt| is the end-effector speed it gives (eq. 2),
+    min_k S_k the smallest joint-limit margin (> 0 inside D; when it is not, v is
+    meaningless), (x, y) the end effector (eq. 1). Compiled (the integrator's own
+    ``rhs_facts``) when ``scenario`` is given and the kernel implements it
+    (``integrators.compiled.supports``), else the NumPy model of :mod:`armnav.dynamics`.
+    """
+    if scenario is not None and _compiled_ok(scenario):
+        return _compiled_field(model)
+    return _numpy_field(model)
+
+
+def _compiled_ok(scenario) -> bool:
+    from .integrators.compiled import supports
+    return supports(scenario) is None
+
+
+def _compiled_field(model):
+    from ._controller_kernel import command, pack
+    buf, nv = pack(model)
+    n = model.n
+
+    def field(phi, p):
+        out = np.empty(n)
+        smin, speed, x, y = command(phi, buf, p, nv, out)
+        return out, speed, smin, x, y
+    return field
+
+
+def _numpy_field(model):
+    from .dynamics import ModeDynamics
+    from .kinematics import joint_positions, levers
+    dyns = {}
+
+    def field(phi, p):
+        dyn = dyns.get(p)
+        if dyn is None:
+            dyn = dyns[p] = ModeDynamics(model, p)
+        pts = joint_positions(model.base, model.lengths, phi)
+        x, y = float(pts[-1, 0]), float(pts[-1, 1])
+        smin = float(np.min(dyn.margins(phi)))
+        if not smin > 0:
+            return np.zeros(model.n), 0.0, smin, x, y
+        v = dyn.velocity(phi)
+        return v, float(np.linalg.norm(v @ levers(pts))), smin, x, y
+    return field
+
+
+class Controller:
+    """The LbCS velocity controller of a scenario, for measured joint angles.
+
+    ``command(phi, t=None)`` returns the joint velocity command (n,) for the angles phi (n,),
+    after advancing the mode. ``mode`` is 1..h+1 (h+1: heading to the target); ``status`` is
+    what the controller would report now: ``"reached"`` (every landmark visited, end effector
+    in the target disk), ``"stalled"`` (the command's end-effector speed is below the stall
+    speed, short of the mode's goal), ``"outside"`` (phi is outside the domain D: the command
+    is then zero, since eq. (8) is not defined there) or ``"moving"``. ``switch_times``
+    records the ``t`` of each switch (None when no time was given). ``reset()`` starts over
+    in mode 1; the paper rule's X_0 is the end effector at the first command after a reset.
+    """
+
+    def __init__(self, scenario, *, compiled: bool | None = None):
+        from .scenario import Scenario
+        if not isinstance(scenario, Scenario):
+            raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+        self.scenario = scenario
+        self.model = Model.from_scenario(scenario)
+        use = _compiled_ok(scenario) if compiled is None else bool(compiled)
+        if use and not _compiled_ok(scenario):
+            raise ScenarioError("`compiled` = True, but the compiled kernel cannot run this scenario")
+        self.compiled = use
+        self._field = velocity_field(self.model, scenario if use else None)
+        v = scenario.simulation.stall_speed
+        self.stall_speed = 1e-6 * float(np.sum(self.model.lengths)) if v is None else float(v)
+        self.reset()
+
+    @property
+    def n(self) -> int:
+        return self.model.n
+
+    @property
+    def h(self) -> int:
+        return self.model.h
+
+    def reset(self) -> None:
+        """Start over: mode 1, no switches; the next command fixes X_0 (rule ``paper``)."""
+        self.mode = 1
+        self.status = MOVING
+        self.switch_times: list[float | None] = []
+        self.end_effector = None
+        self.speed = math.nan
+        self.margin = math.nan
+        self._disks = None
+
+    def command(self, phi, t: float | None = None) -> np.ndarray:
+        """The joint velocity command (n,) for measured angles phi (n,) (eq. 12)."""
+        phi = np.ascontiguousarray(phi, dtype=float)
+        if phi.shape != (self.n,):
+            raise ValueError(f"`phi` must have shape ({self.n},), got {phi.shape}")
+        v, speed, smin, x, y = self._field(phi, self.mode)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"`phi` must be finite, got {phi.tolist()!r}")
+        if self._disks is None:   # the goal disks of modes 1..h+1, as gap = sign * (|X - c| - r)
+            rule = RULES[self.scenario.control.switching](self.model, np.array([x, y]))
+            self._disks = [rule.disk(p) for p in range(1, self.h + 1)] + [target_disk(self.model)]
+        h = self.h
+        switched = False
+        while self.mode <= h and self._gap(self.mode, x, y) <= 0:   # forward only (eq. 9 / reach)
+            self.mode += 1
+            self.switch_times.append(None if t is None else float(t))
+            switched = True
+        if switched:
+            v, speed, smin, x, y = self._field(phi, self.mode)
+        self.end_effector, self.speed, self.margin = (x, y), float(speed), float(smin)
+        if not smin > 0:
+            self.status = OUTSIDE
+            return np.zeros(self.n)
+        goal = self._gap(self.mode, x, y)
+        if self.mode == h + 1 and goal <= 0:
+            self.status = REACHED
+        elif speed < self.stall_speed and goal > 0:
+            self.status = STALLED
+        else:
+            self.status = MOVING
+        return v
+
+    def _gap(self, p, x, y) -> float:
+        cx, cy, r, sign = self._disks[p - 1]
+        return sign * (math.hypot(x - cx, y - cy) - r)
+
+    def goal_gap(self) -> float:
+        """How far the last command's end effector is from what the mode needs (<= 0: met)."""
+        return self._gap(self.mode, *self.end_effector)
