@@ -1,0 +1,356 @@
+"""The closed loop on a rigid-body arm: MuJoCo integrates the arm, the Controller drives it.
+
+At the control rate the :class:`~armnav.controller.Controller` reads the joint angles and
+sets each joint's velocity-servo target to its command (eq. 12, within the speed limit);
+between two reads MuJoCo takes ``substeps`` physics steps, each servo giving the torque
+``servo_gain (target - speed)`` clipped at the motor's limit. Nothing of the LbCS math is
+repeated here: the commands are the Controller's, i.e. ``simulate``'s right-hand side.
+
+The kinematic run of the same scenario (``simulate``) is the reference: the summary gives
+the largest distance between the physical and the kinematic end-effector paths (as curves,
+both ways, since their timing differs), the largest commanded-vs-actual joint speed
+difference, the largest torque against the limit, and, with obstacles, the clearance of the
+physical arm.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..controller import OUTSIDE, Controller
+from ..errors import ScenarioError
+from ..files import write_text
+from ..kinematics import joint_positions
+from ..obstacles import distances as obstacle_distances
+from .mjcf import mjcf
+from .spec import PhysicsSpec, resolve
+
+INSTALL = 'armnav physics needs MuJoCo: pip install "armnav[physics]" (or: pip install mujoco)'
+RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
+CHUNK = 2000            # control steps between vectorised bookkeeping
+PATH_SPACING = 2e-4     # path-distance resolution, as a fraction of the arm's length
+
+
+def import_mujoco():
+    """The mujoco module, or a ScenarioError saying in one line how to install it."""
+    try:
+        import mujoco
+    except ImportError:
+        raise ScenarioError(INSTALL) from None
+    return mujoco
+
+
+@dataclass(eq=False)
+class PhysicsRun:
+    """A closed-loop run. Arrays are the samples kept at ``RECORD_RATE`` (and the last one);
+    the figures in ``summary()`` are over every control step (or every physics step for
+    torques and speeds)."""
+
+    scenario: object
+    spec: PhysicsSpec
+    status: str
+    message: str
+    t: np.ndarray
+    angles: np.ndarray
+    end_effector: np.ndarray
+    mode: np.ndarray
+    switch_times: list
+    time_to_target: float | None
+    kinematic: object                      # the Result of simulate on the same scenario
+    facts: dict = field(default_factory=dict)
+    torque: np.ndarray | None = None        # (k,) max_i |torque_i| / limit_i over each record interval
+    speed_error: np.ndarray | None = None   # (k,) max_i |target_i - speed_i| over each record interval
+    stall: dict | None = None
+
+    @property
+    def n_links(self) -> int:
+        return self.angles.shape[1]
+
+    @property
+    def n_landmarks(self) -> int:
+        return len(self.scenario.landmarks)
+
+    def joint_positions(self, i: int | None = None) -> np.ndarray:
+        arm = self.scenario.arm
+        phi = self.angles if i is None else self.angles[i]
+        return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
+
+    def at(self, times) -> np.ndarray:
+        """Joint angles at any times within the run (linear between kept samples). (m,) -> (m, n)."""
+        times = np.atleast_1d(np.asarray(times, float))
+        return np.stack([np.interp(times, self.t, self.angles[:, i]) for i in range(self.n_links)], axis=1)
+
+    def summary(self) -> dict:
+        k = self.kinematic
+        return {"status": self.status, "message": self.message,
+                "time_to_target": self.time_to_target,
+                "switch_times": [float(s) for s in self.switch_times],
+                "final_time": float(self.t[-1]),
+                "final_end_effector": [float(v) for v in self.end_effector[-1]],
+                "final_angles": [float(v) for v in self.angles[-1]],
+                "final_mode": int(self.mode[-1]),
+                **self.facts,
+                "kinematic": {"status": k.status, "time_to_target": k.time_to_target,
+                              "switch_times": [float(s) for s in k.switch_times]},
+                "physics": self.spec.to_dict(),
+                "n_links": self.n_links, "n_landmarks": self.n_landmarks,
+                "switching": self.scenario.control.switching}
+
+    def report(self) -> str:
+        f = self.facts
+        ttt = self.time_to_target
+        lines = [f"status:        {self.status}",
+                 f"               {self.message}",
+                 f"switch times:  {', '.join(f'{s:.4g}' for s in self.switch_times) or 'none'} "
+                 f"(kinematic: {', '.join(f'{s:.4g}' for s in self.kinematic.switch_times) or 'none'})",
+                 f"time to target: {'never' if ttt is None else f'{ttt:.6g}'}",
+                 f"max torque:    {f['max_torque_fraction']:.3g} of the limit (peak demand "
+                 f"{f['max_torque_demand_fraction']:.3g}; saturated in {f['saturated_fraction']:.2%} of steps)",
+                 f"speed error:   {f['max_speed_error']:.3g} rad/s at most (commanded - actual)",
+                 f"path distance: {f['path_distance']:.3g} from the kinematic path "
+                 f"({f['path_distance'] / f['arm_length']:.2%} of the arm's length)",
+                 f"speed:         {f['realtime_factor']:.3g} simulated seconds per wall second"]
+        if f.get("min_clearance") is not None:
+            lines.append(f"min clearance: {f['min_clearance']:.6g} from the nearest obstacle "
+                         f"({'kept' if f['clearance_kept'] else 'OBSTACLE HIT'})")
+        return "\n".join(lines)
+
+    def to_csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["t", "mode", "x", "y"] + [f"phi_{i + 1}" for i in range(self.n_links)])
+        for k in range(len(self.t)):
+            w.writerow([repr(float(self.t[k])), int(self.mode[k]), repr(float(self.end_effector[k, 0])),
+                        repr(float(self.end_effector[k, 1]))] + [repr(float(v)) for v in self.angles[k]])
+        return buf.getvalue()
+
+    def write_summary(self, path) -> None:
+        write_text(path, json.dumps(self.summary(), indent=2) + "\n")
+
+    def write_csv(self, path) -> None:
+        write_text(path, self.to_csv())
+
+    def save_figures(self, out_dir) -> list[Path]:
+        from . import figures
+        return figures.save_all(self, out_dir)
+
+    def animate(self, path, *, fps=None, duration=None, **kw):
+        from .. import animation
+        return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
+                                 duration=animation.DURATION if duration is None else duration, **kw)
+
+
+def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | None = None,
+                progress=False) -> PhysicsRun:
+    """Run ``scenario`` on the rigid-body arm of ``spec`` (defaults if None) to ``t_final``
+    (default: the scenario's), and the kinematic reference. Invalid input raises
+    ScenarioError before any work (and so does a missing mujoco)."""
+    from ..simulate import simulate
+    spec = PhysicsSpec() if spec is None else spec
+    phys = resolve(spec, scenario)
+    t_final = scenario.simulation.t_final if t_final is None else t_final
+    if isinstance(t_final, bool) or not isinstance(t_final, (int, float)) or not (math.isfinite(t_final) and t_final > 0):
+        raise ScenarioError(f"`t_final` must be a number > 0, got {t_final!r}")
+    mujoco = import_mujoco()
+    model = mujoco.MjModel.from_xml_string(mjcf(scenario, spec))
+    kin = simulate(scenario, t_final=t_final)
+    if callable(progress):
+        report = progress
+        run = _loop(mujoco, model, scenario, spec, phys, t_final, kin, report)
+    elif progress:
+        from ..progress import time_progress
+        with time_progress(t_final) as report:
+            run = _loop(mujoco, model, scenario, spec, phys, t_final, kin, report)
+    else:
+        run = _loop(mujoco, model, scenario, spec, phys, t_final, kin, None)
+    return run
+
+
+def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
+    data = mujoco.MjData(model)
+    n = scenario.arm.n
+    ctl = Controller(scenario)
+    base, lengths = np.array(scenario.arm.base, float), np.array(scenario.arm.lengths, float)
+    data.qpos[:] = scenario.arm.initial_angles
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)
+    period = 1.0 / spec.control_rate
+    sub = spec.substeps()
+    steps = int(math.floor(t_final * spec.control_rate + 1e-9))
+    keep = max(1, int(round(spec.control_rate / RECORD_RATE)))
+    kv, limit = phys.servo_gain, phys.torque_limit
+    obstacles = tuple(getattr(scenario, "obstacles", ()))
+    ob_centers = np.array([ob.center for ob in obstacles], float).reshape(-1, 2)
+    ob_radii = np.array([ob.radius for ob in obstacles], float)
+
+    chunk_q = np.empty((CHUNK, n))
+    ee_all = np.empty((steps + 1, 2))
+    kept_t, kept_q, kept_mode, kept_tau, kept_err = [], [], [], [], []
+    from ._track import DEMAND, ERR, INTERVAL_ERR, INTERVAL_TAU, NACC, SATURATED, TAU, demand, track
+    acc = np.zeros(NACC)
+    tau_abs = np.zeros(n)
+    min_clear = math.inf
+    ttt = None
+    left = left_phi = None
+    stall_since = None
+    filled = 0
+    wall = _time.perf_counter()
+    done = 0
+
+    def flush(upto):
+        """Bookkeeping of the control steps in chunk_q[:filled]: end effector, clearance."""
+        nonlocal min_clear
+        if not filled:
+            return
+        pts = joint_positions(base, lengths, chunk_q[:filled])
+        ee_all[upto - filled:upto] = pts[:, -1]
+        if obstacles:
+            d = obstacle_distances(pts, ob_centers) - ob_radii
+            min_clear = min(min_clear, float(np.min(d)))
+
+    k = 0
+    for k in range(steps + 1):
+        t = k * period
+        phi = data.qpos.copy()
+        v = ctl.command(phi, t)
+        chunk_q[filled] = phi
+        filled += 1
+        mode = ctl.mode
+        if ctl.status == OUTSIDE:
+            left, left_phi = t, phi
+        if ttt is None and ctl.status == "reached":
+            ttt = t
+        if ctl.status == "stalled":
+            stall_since = t if stall_since is None else stall_since
+        else:
+            stall_since = None
+        if k % keep == 0 or left is not None or k == steps:
+            kept_t.append(t)
+            kept_q.append(phi)
+            kept_mode.append(mode)
+            kept_tau.append(acc[INTERVAL_TAU])
+            kept_err.append(acc[INTERVAL_ERR])
+            acc[INTERVAL_TAU] = acc[INTERVAL_ERR] = 0.0
+        if filled == CHUNK:
+            flush(k + 1)
+            filled = 0
+        if left is not None or k == steps:
+            break
+        data.ctrl[:] = v
+        for _ in range(sub):
+            demand(v, data.qvel, kv, limit, acc)
+            mujoco.mj_step(model, data)
+            track(v, data.qvel, data.actuator_force, limit, acc, tau_abs)
+        if report is not None and k % 1000 == 0:
+            report(t)
+    flush(k + 1)
+    wall = _time.perf_counter() - wall
+    ee = ee_all[:k + 1]
+    t_end = k * period
+    total = float(np.sum(lengths))
+    path_d = path_distance(ee, _kinematic_path(kin, total), PATH_SPACING * total)
+    h = len(scenario.landmarks)
+    angles = np.array(kept_q)
+    x_end = ee[-1]
+    # the physical end-effector speed at the end, from the measured joint speeds (eq. 2)
+    pts = joint_positions(base, lengths, data.qpos)
+    rel = pts[-1] - pts[:-1]
+    speed = float(np.hypot(-data.qvel @ rel[:, 1], data.qvel @ rel[:, 0]))
+    status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
+    facts = {
+        "max_torque": float(np.max(tau_abs)),
+        "max_torque_per_joint": [float(v) for v in tau_abs],
+        "torque_limit": [float(v) for v in limit],
+        "max_torque_fraction": float(acc[TAU]),
+        "max_torque_demand_fraction": float(acc[DEMAND]),
+        "saturated_fraction": float(acc[SATURATED]) / max(1, k * sub),
+        "max_speed_error": float(acc[ERR]),
+        "max_command": float(kin.max_joint_speed),
+        "path_distance": float(path_d[0] if path_d[0] > path_d[1] else path_d[1]),
+        "path_distance_physical_to_kinematic": float(path_d[0]),
+        "path_distance_kinematic_to_physical": float(path_d[1]),
+        "arm_length": total,
+        "min_clearance": None if not obstacles else float(min_clear),
+        "clearance_kept": True if not obstacles else bool(min_clear > 0),
+        "control_rate": spec.control_rate,
+        "physics_timestep": spec.physics_timestep(),
+        "control_steps": k,
+        "wall_time": wall,
+        "realtime_factor": t_end / wall if wall > 0 else math.inf,
+        "servo_gain": [float(v) for v in phys.servo_gain],
+        "link_masses": [float(v) for v in phys.mass],
+    }
+    if obstacles and not facts["clearance_kept"] and status == "reached":
+        status, message = "failed", message + f"; but a link hit an obstacle (min clearance {min_clear:.3g})"
+    return PhysicsRun(scenario=scenario, spec=spec, status=status, message=message, t=np.array(kept_t),
+                      angles=angles, end_effector=joint_positions(base, lengths, angles)[:, -1],
+                      mode=np.array(kept_mode), switch_times=[float(s) for s in ctl.switch_times],
+                      time_to_target=ttt, kinematic=kin, facts=facts, torque=np.array(kept_tau),
+                      speed_error=np.array(kept_err), stall=stall)
+
+
+def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h):
+    p = ctl.mode
+    if left is not None:
+        j = _worst_joint(ctl.model, left_phi)
+        return ("failed", f"the physical arm left the domain D at t = {left:.4g} in mode {p} ({j}): the motors "
+                f"(torque limits up to {float(np.max(limit)):.3g} N m) could not keep it inside", None)
+    if ctl.status == "reached":
+        via = f"through all {h} landmarks" if h else "(no landmarks)"
+        return "reached", f"reached the target {via} on the rigid-body arm; at t = {t_end:.4g} it is " \
+            f"{math.dist(x_end, scenario.target.center):.3g} from the target's centre", None
+    gap = ctl.goal_gap()
+    need = f"landmark {p}" if p <= h else "the target"
+    if ctl.status == "stalled" or speed < ctl.stall_speed:
+        since = t_end if stall_since is None else stall_since
+        why = ("the controller's command vanishes there (a minimum of L_p)" if ctl.status == "stalled"
+               else "the arm does not move although commanded: the motors cannot move it")
+        return ("stalled", f"stalled in mode {p}: the end effector stopped at ({x_end[0]:.6g}, {x_end[1]:.6g}), "
+                f"{gap:.3g} short of {need} ({why})",
+                {"mode": p, "t": float(since), "gap": float(gap), "reason": why})
+    return "timeout", (f"timeout: still moving at t = {t_end:.4g} in mode {p}, {gap:.3g} short of {need}"), None
+
+
+def _worst_joint(m, phi):
+    from ..dynamics import constraint_name
+    from ..lyapunov import margins
+    s = margins(phi, m.theta, m.joint_max)
+    joint, name = constraint_name(int(np.argmin(s)))
+    return f"joint {joint}: {name} = {float(np.min(s)):.3g}"
+
+
+def _kinematic_path(kin, total):
+    """The kinematic end-effector path, sampled finely enough to compare curves with."""
+    t = np.asarray(kin.t, float)
+    x = kin.end_effector
+    chord = np.hypot(*np.diff(x, axis=0).T)
+    k = np.maximum(1, np.ceil(chord / (10 * PATH_SPACING * total))).astype(int)
+    fine = np.concatenate([np.linspace(a, b, m, endpoint=False) for a, b, m in zip(t[:-1], t[1:], k)] + [t[-1:]])
+    arm = kin.scenario.arm
+    return joint_positions(np.array(arm.base), np.array(arm.lengths), kin.at(fine))[:, -1]
+
+
+def resample(path: np.ndarray, spacing: float) -> np.ndarray:
+    """The polyline ``path`` (k, 2) with points inserted so that none is more than ``spacing``
+    from the next (linear in between)."""
+    seg = np.diff(path, axis=0)
+    m = np.maximum(1, np.ceil(np.hypot(*seg.T) / spacing)).astype(int)
+    idx = np.repeat(np.arange(len(seg)), m)
+    frac = np.concatenate([np.arange(j) / j for j in m]) if len(seg) else np.zeros(0)
+    return np.concatenate([path[idx] + seg[idx] * frac[:, None], path[-1:]])
+
+
+def path_distance(a: np.ndarray, b: np.ndarray, spacing: float) -> tuple[float, float]:
+    """How far curve a strays from curve b and b from a (directed Hausdorff distances of the
+    polylines, each resampled to ``spacing``; exact to within spacing / 2)."""
+    from scipy.spatial import cKDTree
+    a, b = resample(a, spacing), resample(b, spacing)
+    return float(np.max(cKDTree(b).query(a)[0])), float(np.max(cKDTree(a).query(b)[0]))

@@ -1,0 +1,88 @@
+"""The arm as an MJCF model (MuJoCo's XML), built like the URDF of :mod:`armnav.export`.
+
+A chain in the x-y plane: ``base_link`` at (base_x, base_y, 0), hinge joints
+``joint_1..joint_n`` about z, joint i+1 at (l_i, 0, 0) in link i's frame, a site
+``end_effector`` at (l_n, 0, 0) in link n's: MuJoCo's angles are the paper's relative
+angles (eq. 1) and its forward kinematics is :func:`armnav.kinematics.joint_positions`.
+Joint ranges are the URDF's (the zeros of the joint-limit margins, MATH.md section 3).
+
+Each link is a capsule with the mass and inertia of :mod:`armnav.physics.spec`, written out
+as an explicit ``<inertial>``. Links do not collide (a real planar arm stacks its links at
+different heights; the kinematic model lets them cross). Each joint has a velocity servo
+``motor_i`` (torque = servo_gain (ctrl - speed), clipped at +-torque_limit). Landmarks, the
+target and obstacles are sites: drawn, never colliding.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from ..export import _f, _name, joint_limits
+from ..files import write_text
+from .spec import PhysicsSpec, resolve
+
+INTEGRATOR = "implicitfast"   # velocity servos' damping integrated implicitly: stable at any gain
+
+
+def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm") -> str:
+    """The MJCF text of ``scenario``'s arm with the physics of ``spec`` (defaults if None)."""
+    spec = PhysicsSpec() if spec is None else spec
+    phys = resolve(spec, scenario)
+    arm = scenario.arm
+    n = arm.n
+    bx, by = arm.base
+    width = float(max(phys.radius))
+    g = " ".join(_f(v) for v in spec.gravity)
+    out = ['<?xml version="1.0"?>',
+           f"<!-- The planar {n}-link arm of an armnav scenario, for MuJoCo. Angles are relative (eq. 1 of",
+           "     the paper); joint ranges are the joint-limit margins' zeros. SI units. -->",
+           f"<mujoco model={quoteattr(_name(name))}>",
+           '  <compiler angle="radian" autolimits="true"/>',
+           f'  <option timestep="{_f(spec.physics_timestep())}" gravity="{g}" integrator="{INTEGRATOR}"/>',
+           '  <visual><global offwidth="1280" offheight="960"/></visual>',
+           "  <worldbody>",
+           f'    <light pos="{_f(bx)} {_f(by)} {_f(10 * sum(phys.lengths))}" dir="0 0 -1" directional="true"/>']
+    for i, lm in enumerate(scenario.landmarks, start=1):
+        out.append(_marker(f"landmark_{i}", lm.center, lm.radius, width, "0.2 0.4 0.9 0.35"))
+    out.append(_marker("target", scenario.target.center, scenario.target.radius, width, "0.9 0.2 0.2 0.35"))
+    for k, ob in enumerate(getattr(scenario, "obstacles", ()), start=1):
+        out.append(_marker(f"obstacle_{k}", ob.center, ob.radius, width, "0.3 0.3 0.3 0.6"))
+    out += [f'    <body name="base_link" pos="{_f(bx)} {_f(by)} 0">',
+            f'      <geom name="base" type="cylinder" size="{_f(2 * width)} {_f(width)}" contype="0" '
+            'conaffinity="0" rgba="0.4 0.4 0.4 1"/>']
+    indent = "      "
+    for i, (lo, hi) in enumerate(joint_limits(arm), start=1):
+        length = float(phys.lengths[i - 1])
+        x = 0.0 if i == 1 else float(phys.lengths[i - 2])
+        m, (ia, ic, iz) = float(phys.mass[i - 1]), phys.inertia[i - 1]
+        out += [f'{indent}<body name="link_{i}" pos="{_f(x)} 0 0">',
+                f'{indent}  <joint name="joint_{i}" type="hinge" axis="0 0 1" range="{_f(lo)} {_f(hi)}" '
+                f'damping="{_f(phys.damping[i - 1])}"/>',
+                f'{indent}  <inertial pos="{_f(length / 2)} 0 0" mass="{_f(m)}" '
+                f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
+                f'{indent}  <geom name="link_{i}" type="capsule" fromto="0 0 0 {_f(length)} 0 0" '
+                f'size="{_f(phys.radius[i - 1])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
+        indent += "  "
+    out.append(f'{indent}<site name="end_effector" pos="{_f(phys.lengths[-1])} 0 0" size="{_f(width)}"/>')
+    for _ in range(n):
+        indent = indent[:-2]
+        out.append(f"{indent}</body>")
+    out += ["    </body>", "  </worldbody>", "  <actuator>"]
+    for i in range(1, n + 1):
+        t = float(phys.torque_limit[i - 1])
+        out.append(f'    <velocity name="motor_{i}" joint="joint_{i}" kv="{_f(phys.servo_gain[i - 1])}" '
+                   f'forcerange="{_f(-t)} {_f(t)}"/>')
+    out += ["  </actuator>", "</mujoco>", ""]
+    return "\n".join(out)
+
+
+def _marker(name, center, radius, width, rgba) -> str:
+    return (f'    <site name="{name}" type="cylinder" pos="{_f(center[0])} {_f(center[1])} 0" '
+            f'size="{_f(radius)} {_f(width / 4)}" rgba="{rgba}"/>')
+
+
+def write_mjcf(scenario, path, spec: PhysicsSpec | None = None, **kw) -> Path:
+    """Write :func:`mjcf` to ``path`` atomically."""
+    write_text(path, mjcf(scenario, spec, **kw))
+    return Path(path)

@@ -1,0 +1,211 @@
+"""The optional ``[physics]`` table of a scenario: what a real arm adds to the kinematic model.
+
+Units are SI: the scenario's lengths are metres, its time seconds (so ``max_joint_speed``
+is rad/s). Every field is optional; the defaults describe a plausible real arm and scale
+with it (see :class:`PhysicsSpec`). Checks raise :class:`~armnav.errors.ScenarioError`
+naming the field and the value, before any work.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from ..errors import ScenarioError
+from ..scenario import read_tables
+
+DEFAULT_DENSITY = 1000.0        # kg/m^3: MuJoCo's default; a hollow aluminium tube averages ~600-1000
+DEFAULT_RADIUS_RATIO = 0.02     # capsule radius / link length
+DEFAULT_SERVO_TIME = 0.01       # s: the velocity loop's time constant (at most, over all poses)
+DEFAULT_RATED_SPEED = 2 * math.pi   # rad/s: a joint's rated speed when the scenario sets no max_joint_speed
+DEFAULT_RATE = 1000.0           # Hz, the controller's rate
+DEFAULT_TIMESTEP = 5e-4         # s, the largest physics step (the control period is split evenly)
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)   # the arm moves in a horizontal plane (gravity along -z)
+
+
+@dataclass(frozen=True)
+class PhysicsSpec:
+    """The ``[physics]`` table. Per-link or per-joint fields take one number or a list of n.
+
+    - ``density`` (kg/m^3) or ``masses`` (kg per link), not both; default density 1000.
+    - ``link_radius`` (m): capsule radius; default 0.02 x each link's length.
+    - ``damping`` (N m s/rad): viscous friction of each joint; default 0.
+    - ``servo_gain`` (N m s/rad): each joint's velocity servo, torque = gain (target - speed);
+      default sum_j |M_ij| / 10 ms, with M the mass matrix of the stretched arm (the largest
+      it can be in any pose): joint i's own load and what the other joints' accelerations
+      throw at it, so the velocity loop's time constant is at most ~10 ms.
+    - ``torque_limit`` (N m): each motor's peak torque (the servo's output is clipped there);
+      default what the servo asks to reverse the joint at its rated speed, 2 x servo_gain x
+      (``max_joint_speed``, else 2 pi rad/s), plus the torque that holds the stretched arm
+      against the part of gravity in the arm's plane (none with the default gravity).
+    - ``control_rate`` (Hz): how often the controller reads the angles; default 1000.
+    - ``timestep`` (s): the largest physics step; default 0.5 ms (the control period is
+      split into equal steps no longer than this).
+    - ``gravity`` ([gx, gy, gz], m/s^2): default [0, 0, -9.81], perpendicular to the arm's
+      plane (a horizontal, SCARA-like arm); [0, -9.81, 0] makes it a vertical arm.
+    """
+
+    density: float | None = None
+    masses: float | tuple[float, ...] | None = None
+    link_radius: float | tuple[float, ...] | None = None
+    damping: float | tuple[float, ...] = 0.0
+    servo_gain: float | tuple[float, ...] | None = None
+    torque_limit: float | tuple[float, ...] | None = None
+    control_rate: float = DEFAULT_RATE
+    timestep: float = DEFAULT_TIMESTEP
+    gravity: tuple[float, float, float] = DEFAULT_GRAVITY
+
+    KEYS = ("density", "masses", "link_radius", "damping", "servo_gain", "torque_limit", "control_rate",
+            "timestep", "gravity")
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        if self.density is not None and self.masses is not None:
+            raise ScenarioError("`physics.density` and `physics.masses` exclude each other, got both "
+                                f"({self.density!r} and {self.masses!r})")
+        for name in ("density", "masses", "link_radius", "servo_gain", "torque_limit"):
+            v = getattr(self, name)
+            if v is not None:
+                set_(self, name, _positive_or_list(f"physics.{name}", v, allow_zero=False))
+        set_(self, "damping", _positive_or_list("physics.damping", self.damping, allow_zero=True))
+        set_(self, "control_rate", _positive("physics.control_rate", self.control_rate, " (Hz)"))
+        set_(self, "timestep", _positive("physics.timestep", self.timestep, " (s)"))
+        if self.timestep > 0.1:
+            raise ScenarioError(f"`physics.timestep` must be <= 0.1 s, got {self.timestep!r}")
+        g = self.gravity
+        if not isinstance(g, (list, tuple)) or len(g) != 3:
+            raise ScenarioError(f"`physics.gravity` must be a list of 3 numbers (m/s^2), got {g!r}")
+        set_(self, "gravity", tuple(_finite(f"physics.gravity[{i}]", v) for i, v in enumerate(g)))
+        if isinstance(self.density, tuple):
+            raise ScenarioError(f"`physics.density` must be one number (kg/m^3), got {list(self.density)!r}")
+
+    @classmethod
+    def from_table(cls, table: Any) -> "PhysicsSpec":
+        if not isinstance(table, dict):
+            raise ScenarioError(f"`physics` must be a table, got {table!r}")
+        unknown = sorted(set(table) - set(cls.KEYS))
+        if unknown:
+            raise ScenarioError(f"unknown key `physics.{unknown[0]}` (known: {', '.join(sorted(cls.KEYS))})")
+        return cls(**table)
+
+    @classmethod
+    def from_file(cls, path) -> "PhysicsSpec":
+        """The ``[physics]`` table of a scenario file (all defaults when it has none)."""
+        return cls.from_table(read_tables(path).get("physics", {}))
+
+    def to_dict(self) -> dict:
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is not None:
+                out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    def check(self, n: int) -> None:
+        """Raise ScenarioError unless every list has the arm's n entries."""
+        for name in ("masses", "link_radius", "damping", "servo_gain", "torque_limit"):
+            v = getattr(self, name)
+            if isinstance(v, tuple) and len(v) != n:
+                raise ScenarioError(f"`physics.{name}` must have {n} entries for a {n}-link arm, "
+                                    f"got {len(v)}: {list(v)!r}")
+
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return max(1, math.ceil(1.0 / (self.control_rate * self.timestep) - 1e-9))
+
+    def physics_timestep(self) -> float:
+        return 1.0 / (self.control_rate * self.substeps())
+
+
+def _finite(name, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ScenarioError(f"`{name}` must be a finite number, got {v!r}")
+    return float(v)
+
+
+def _positive(name, v, unit="") -> float:
+    v = _finite(name, v)
+    if not v > 0:
+        raise ScenarioError(f"`{name}` must be > 0{unit}, got {v!r}")
+    return v
+
+
+def _positive_or_list(name, v, *, allow_zero):
+    def one(where, x):
+        x = _finite(where, x)
+        if x < 0 or (x == 0 and not allow_zero):
+            raise ScenarioError(f"`{where}` must be {'>= 0' if allow_zero else '> 0'}, got {x!r}")
+        return x
+    if isinstance(v, (list, tuple)):
+        if not v:
+            raise ScenarioError(f"`{name}` must be a number or a non-empty list, got {list(v)!r}")
+        return tuple(one(f"{name}[{i}]", x) for i, x in enumerate(v))
+    return one(name, v)
+
+
+# -- what the table means for an arm ---------------------------------------------------------
+
+@dataclass(frozen=True)
+class ArmPhysics:
+    """The numbers of every link and joint (n each), resolved from a spec and an arm."""
+
+    lengths: np.ndarray
+    radius: np.ndarray
+    mass: np.ndarray
+    inertia: np.ndarray        # (n, 3) principal moments about the link's centre (along, across, z)
+    damping: np.ndarray
+    servo_gain: np.ndarray
+    torque_limit: np.ndarray
+    stretched_inertia: np.ndarray   # I_i: what joint i drives with the arm straight
+
+
+def _per(v, n) -> np.ndarray:
+    return np.array(v, float) if isinstance(v, tuple) else np.full(n, float(v))
+
+
+def capsule(mass: np.ndarray, length: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Principal moments (n, 3) of solid capsules (a cylinder of ``length`` capped by two
+    half-balls of radius r) about their centres: along the axis, and the two across."""
+    vc = math.pi * r * r * length
+    vs = 4.0 / 3.0 * math.pi * r ** 3
+    rho = mass / (vc + vs)
+    mc, mh = rho * vc, rho * vs / 2           # the cylinder, each half-ball
+    along = mc * r * r / 2 + 2 * (2.0 / 5.0) * mh * r * r
+    # a half-ball about its flat face's diameter: 2/5 m r^2; its centre sits 3r/8 off the face
+    across = (mc * (3 * r * r + length * length) / 12
+              + 2 * mh * ((2.0 / 5.0) * r * r - (3 * r / 8) ** 2 + (length / 2 + 3 * r / 8) ** 2))
+    return np.stack([along, across, across], axis=1)
+
+
+def resolve(spec: PhysicsSpec, scenario) -> ArmPhysics:
+    """The spec's numbers for ``scenario``'s arm (defaults filled in; see :class:`PhysicsSpec`)."""
+    arm = scenario.arm
+    n = arm.n
+    spec.check(n)
+    lengths = np.array(arm.lengths, float)
+    radius = DEFAULT_RADIUS_RATIO * lengths if spec.link_radius is None else _per(spec.link_radius, n)
+    volume = math.pi * radius ** 2 * lengths + 4.0 / 3.0 * math.pi * radius ** 3
+    if spec.masses is not None:
+        mass = _per(spec.masses, n)
+    else:
+        mass = (DEFAULT_DENSITY if spec.density is None else spec.density) * volume
+    inertia = capsule(mass, lengths, radius)
+    # the mass matrix of the stretched arm: M_ij = sum_{k >= max(i,j)} Izz_k + m_k d_ki d_kj, with
+    # d_ki the distance from joint i to link k's centre; every |M_ij(phi)| is at most this
+    centre = np.cumsum(lengths) - lengths / 2                # base to each link centre
+    joint = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])  # base to joint i
+    d = np.where(np.arange(n)[None, :] >= np.arange(n)[:, None], centre[None, :] - joint[:, None], 0.0)  # (i, k)
+    big_m = (d * mass) @ d.T + np.array([[np.sum(inertia[max(i, j):, 2]) for j in range(n)] for i in range(n)])
+    stretched = np.diag(big_m).copy()
+    # holding the stretched arm against the in-plane part of gravity
+    g_plane = math.hypot(spec.gravity[0], spec.gravity[1])
+    hold = g_plane * (d @ mass)
+    gain = np.sum(np.abs(big_m), axis=1) / DEFAULT_SERVO_TIME if spec.servo_gain is None else _per(spec.servo_gain, n)
+    rated = scenario.control.max_joint_speed
+    rated = np.full(n, DEFAULT_RATED_SPEED) if rated is None else _per(rated, n)
+    limit = 2 * gain * rated + hold if spec.torque_limit is None else _per(spec.torque_limit, n)
+    return ArmPhysics(lengths=lengths, radius=radius, mass=mass, inertia=inertia, damping=_per(spec.damping, n),
+                      servo_gain=gain, torque_limit=limit, stretched_inertia=stretched)
