@@ -1,4 +1,4 @@
-"""The command line: ``armnav run``, ``example``, ``export``, ``sweep``, ``tune``. A thin layer over the API.
+"""The command line: ``armnav run``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``. A thin layer over the API.
 
 Exit codes: 0 reached; 1 stalled, timeout or failed (outputs still written); 2 invalid
 input (one line on stderr naming the field and the value; nothing written).
@@ -53,15 +53,37 @@ def build_parser() -> argparse.ArgumentParser:
                      help="no progress bar (one is shown only on a terminal, for runs over a second)")
     run.set_defaults(func=cmd_run)
 
-    exp = sub.add_parser("export", help="write a URDF of a scenario's arm",
-                         description="Write the arm of a scenario (default: the paper's example) as a URDF: "
-                         "a planar chain with joint limits from link1_limit and joint_max.")
+    exp = sub.add_parser("export", help="write a URDF or an MJCF (MuJoCo) model of a scenario's arm",
+                         description="Write the arm of a scenario (default: the paper's example) as a URDF "
+                         "and/or an MJCF model: a planar chain with joint limits from link1_limit and joint_max; "
+                         "the MJCF adds capsule links, velocity servos and torque limits from [physics].")
     exp.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
-    exp.add_argument("--urdf", required=True, metavar="ARM.urdf", help="the URDF file to write")
+    exp.add_argument("--urdf", metavar="ARM.urdf", help="the URDF file to write")
+    exp.add_argument("--mjcf", metavar="ARM.xml", help="the MJCF (MuJoCo XML) file to write")
     exp.add_argument("--velocity-limit", type=float, metavar="RAD_PER_S",
                      help="joint velocity limit (default: [control] max_joint_speed, else 2 pi)")
     exp.add_argument("--name", help="robot name (default: the scenario file's name)")
     exp.set_defaults(func=cmd_export)
+
+    ph = sub.add_parser("physics", help="run the controller on a rigid-body arm in MuJoCo ([physics] table)",
+                        description="Closed loop on a physical arm: MuJoCo integrates the rigid-body arm of "
+                        "[physics] (masses, inertia, velocity servos, torque limits); at the control rate the "
+                        "controller reads the joint angles and sets the servos' targets. Writes summary.json, "
+                        "trajectory.csv and figures (physical and kinematic paths) to --out. Needs mujoco: "
+                        "pip install \"armnav[physics]\".")
+    ph.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    ph.add_argument("--out", default="armnav-physics", help="output folder (default: armnav-physics)")
+    ph.add_argument("--rate", type=float, metavar="HZ", help="control rate (override [physics] control_rate)")
+    ph.add_argument("--t-final", type=float, help="override [simulation] t_final")
+    ph.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    ph.add_argument("--animate", action="store_true",
+                    help="also write animation.gif (and animation.mp4 when ffmpeg is available)")
+    ph.add_argument("--fps", type=float, help="animation frames per second (default: 15)")
+    ph.add_argument("--duration", type=float, metavar="SECONDS",
+                    help="animation length in seconds of video (default: 10)")
+    ph.add_argument("--no-progress", action="store_true",
+                    help="no progress bar (one is shown only on a terminal, for runs over a second)")
+    ph.set_defaults(func=cmd_physics)
 
     ex = sub.add_parser("example", help="print the paper's example as a scenario TOML to start from")
     ex.add_argument("--out", help="write it to this file instead of standard output")
@@ -142,13 +164,64 @@ def cmd_run(args) -> int:
 
 def cmd_export(args) -> int:
     from .export import check_positive, write_urdf
+    if args.urdf is None and args.mjcf is None:
+        raise ScenarioError("`export` needs `--urdf ARM.urdf` or `--mjcf ARM.xml` (or both)")
     if args.velocity_limit is not None:
         check_positive("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
     name = args.name or (Path(args.scenario).stem if args.scenario else "paper_example")
-    path = write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)
-    print(f"wrote {path}")
+    text = None
+    if args.mjcf is not None:   # everything checked before anything is written
+        from .physics.mjcf import mjcf
+        text = mjcf(sc, _physics_spec(args.scenario), name=name)
+    if args.urdf is not None:
+        print(f"wrote {write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)}")
+    if text is not None:
+        from .files import write_text
+        write_text(args.mjcf, text)
+        print(f"wrote {args.mjcf}")
     return 0
+
+
+def _physics_spec(path, rate=None):
+    """The scenario file's [physics] table (defaults without a file or a table), checked."""
+    from .physics.spec import PhysicsSpec
+    spec = PhysicsSpec() if path is None else PhysicsSpec.from_file(path)
+    if rate is not None:
+        from .export import check_rate
+        spec = replace(spec, control_rate=check_rate(rate, "--rate"))
+    return spec
+
+
+def cmd_physics(args) -> int:
+    from .animation import DURATION, FPS, check_options
+    from .physics.loop import import_mujoco, run_physics
+    from .physics.spec import resolve
+    for name in ("fps", "duration"):
+        if getattr(args, name) is not None and not args.animate:
+            raise ScenarioError(f"`--{name}` needs `--animate`")
+    if args.animate:
+        check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
+    sc = _load(args.scenario)
+    spec = _physics_spec(args.scenario, args.rate)
+    resolve(spec, sc)                 # list lengths against the arm
+    if args.t_final is not None:
+        sc = _override(sc, argparse.Namespace(method=None, dt=None, t_final=args.t_final, switching=None))
+    import_mujoco()                   # one line on how to install it, before any work
+    _note_compile(sc)
+    run = run_physics(sc, spec, progress=not args.no_progress)
+    out = Path(args.out)
+    run.write_summary(out / "summary.json")
+    run.write_csv(out / "trajectory.csv")
+    written = ["summary.json", "trajectory.csv"]
+    if not args.no_plots:
+        written += [p.name for p in run.save_figures(out)]
+    if args.animate:
+        written += [p.name for p in run.animate(out / "animation.gif", fps=args.fps, duration=args.duration,
+                                                progress=not args.no_progress)]
+    print(run.report())
+    print(f"wrote {', '.join(written)} to {out}/")
+    return EXIT_REACHED if run.status == "reached" else EXIT_NOT_REACHED
 
 
 def cmd_example(args) -> int:

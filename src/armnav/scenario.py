@@ -393,7 +393,8 @@ _OPTIONAL = {
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
-_TOP_OPTIONAL = {"landmarks", "obstacles", "sweep", "tune"}  # [sweep], [tune]: read by sampling.py, tune.py
+_TOP_OPTIONAL = {"landmarks", "obstacles", "sweep", "tune", "physics"}  # [sweep], [tune], [physics]: read by
+# sampling.py, tune.py, physics/spec.py
 
 
 def _check_keys(where: str, table: Any, kind: str) -> dict:

@@ -1,0 +1,47 @@
+"""Figures of a closed-loop run, drawn with :mod:`armnav.plotting`'s own figures: the
+workspace with the physical and the kinematic paths, the joint angles, and the tracking
+record (torque against the limit, commanded-vs-actual joint speed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import plotting
+
+
+def workspace(run):
+    fig = plotting.workspace(run)
+    ax = fig.axes[0]
+    k = run.kinematic.end_effector
+    ax.plot(k[:, 0], k[:, 1], color="tab:orange", lw=1.0, ls="--", label="kinematic path (simulate)")
+    ax.lines[[ln.get_label() for ln in ax.lines].index("end-effector path")].set_label("physical path (MuJoCo)")
+    f = run.facts
+    ax.set_title(f"{run.status} on the rigid-body arm: path within {f['path_distance']:.3g} of the kinematic one")
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def tracking(run):
+    plt = plotting._plt()
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+    a1.plot(run.t, run.torque, color="tab:red", lw=1.0)
+    a1.axhline(1.0, color="k", lw=0.8, ls="--")
+    a1.set_ylabel("max_i |torque_i| / limit_i")
+    a1.set_title(f"Motor torque against its limit (peak {run.facts['max_torque_fraction']:.3g})")
+    a2.plot(run.t, run.speed_error, color="tab:purple", lw=1.0)
+    a2.set_ylabel("max_i |target_i - speed_i| (rad/s)")
+    a2.set_title(f"Commanded minus actual joint speed (peak {run.facts['max_speed_error']:.3g} rad/s)")
+    for ax in (a1, a2):
+        for s in run.switch_times:
+            ax.axvline(s, color="0.5", ls=":", lw=0.8)
+        ax.grid(alpha=0.3)
+    plotting._time_axis(a2, float(run.t[-1]))
+    return fig
+
+
+def save_all(run, out_dir) -> list[Path]:
+    """workspace.png, angles.png and tracking.png in ``out_dir``."""
+    out = Path(out_dir)
+    return [plotting.save_figure(workspace(run), out / "workspace.png"),
+            plotting.save_figure(plotting.angles(run), out / "angles.png"),
+            plotting.save_figure(tracking(run), out / "tracking.png")]
