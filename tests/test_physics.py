@@ -1,0 +1,183 @@
+"""The rigid-body arm: MJCF export checked with MuJoCo itself, the closed loop, [physics] input."""
+
+import csv
+import json
+import math
+import sys
+
+import numpy as np
+import pytest
+
+import armnav
+from armnav import cli
+from armnav.errors import ScenarioError
+from armnav.kinematics import joint_positions
+from armnav.physics.mjcf import mjcf
+from armnav.physics.spec import PhysicsSpec, capsule, resolve
+
+mujoco = pytest.importorskip("mujoco")
+
+SHORT = """
+[arm]
+base = [0.3, -0.2]
+lengths = [0.5, 0.4, 0.3]
+initial_angles = [1.2, -0.6, 0.9]
+link1_limit = 0.3
+joint_max = 2.6
+
+[[landmarks]]
+center = [1.1, 0.55]
+radius = 0.05
+eta = 0.5
+
+[target]
+center = [1.2, 0.1]
+radius = 0.2
+eta = 0.5
+
+[control]
+xi = 0.01
+gain = 20.0
+tau = 1e-4
+max_joint_speed = 1.0
+
+[simulation]
+t_final = 3.0
+"""
+
+
+def short(tmp_path, physics: str = "", text: str = SHORT):
+    p = tmp_path / "short.toml"
+    p.write_text(text + ("\n[physics]\n" + physics if physics else ""))
+    return p
+
+
+def _model(sc, spec=None):
+    return mujoco.MjModel.from_xml_string(mjcf(sc, spec))
+
+
+def test_mjcf_forward_kinematics_matches_armnav(paper, tmp_path):
+    rng = np.random.default_rng(7)
+    for sc in (paper, armnav.load_scenario(short(tmp_path))):
+        m = _model(sc)
+        d = mujoco.MjData(m)
+        arm = sc.arm
+        assert [m.joint(i).name for i in range(m.njnt)] == [f"joint_{i}" for i in range(1, arm.n + 1)]
+        lims = armnav.export.joint_limits(arm)
+        assert np.allclose(m.jnt_range, lims, rtol=0, atol=0)
+        assert np.all(m.jnt_axis == [0, 0, 1])
+        for _ in range(20):
+            phi = np.array([rng.uniform(lo, hi) for lo, hi in lims])
+            d.qpos[:] = phi
+            mujoco.mj_kinematics(m, d)
+            pts = joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
+            bodies = np.array([d.body(f"link_{i}").xpos for i in range(1, arm.n + 1)])
+            assert np.max(np.abs(bodies[:, :2] - pts[:-1])) < 1e-9 and np.max(np.abs(bodies[:, 2])) < 1e-12
+            assert np.max(np.abs(d.site("end_effector").xpos[:2] - pts[-1])) < 1e-9
+
+
+def test_mjcf_masses_inertia_markers_and_servos(paper):
+    sc = paper.replace(obstacles=(armnav.Obstacle((15.0, 12.0), 1.0),))
+    spec = PhysicsSpec(masses=[3.0, 2.0, 2.0, 1.0, 1.0, 0.5], torque_limit=40.0, servo_gain=7.0, damping=0.1)
+    m = _model(sc, spec)
+    assert np.allclose(m.body_mass[2:], spec.masses)
+    assert {m.site(i).name for i in range(m.nsite)} == {"end_effector", "target", "obstacle_1",
+                                                         *(f"landmark_{i}" for i in range(1, 5))}
+    assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)   # nothing collides
+    assert np.allclose(m.actuator_forcerange, [[-40.0, 40.0]] * 6) and np.all(m.actuator_forcelimited)
+    assert np.allclose(m.actuator_gainprm[:, 0], 7.0) and np.allclose(m.actuator_biasprm[:, 2], -7.0)
+    assert np.allclose(m.dof_damping, 0.1)
+    # the capsule formula against MuJoCo's own inertia of a capsule geom of the same density
+    r, length, rho = 0.1, 1.3, 700.0
+    probe = mujoco.MjModel.from_xml_string(
+        f'<mujoco><worldbody><body><freejoint/><geom type="capsule" fromto="0 0 0 {length} 0 0" size="{r}" '
+        f'density="{rho}"/></body></worldbody></mujoco>')
+    mass = probe.body_mass[1]
+    assert mass == pytest.approx(rho * (math.pi * r * r * length + 4 / 3 * math.pi * r ** 3), rel=1e-12)
+    assert np.allclose(np.sort(capsule(np.array([mass]), np.array([length]), np.array([r]))[0]),
+                       np.sort(probe.body_inertia[1]), rtol=1e-9)
+
+
+def test_default_servo_and_torque_limit_from_the_stretched_arm(paper):
+    """The defaults rest on the stretched arm's mass matrix: MuJoCo's, at phi = 0."""
+    sc = paper.replace(control=armnav.Control(xi=0.001, gain=0.05, tau=1e-5, max_joint_speed=1.0))
+    phys = resolve(PhysicsSpec(), sc)
+    m = _model(sc)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)   # qpos = 0: stretched along x
+    full = np.zeros((6, 6))
+    try:
+        mujoco.mj_fullM(m, d, full)          # mujoco >= 3.5
+    except TypeError:
+        mujoco.mj_fullM(m, full, d.qM)
+    assert np.allclose(phys.stretched_inertia, np.diag(full), rtol=1e-12)
+    assert np.allclose(phys.servo_gain, np.sum(np.abs(full), axis=1) / 0.01, rtol=1e-12)
+    assert np.allclose(phys.torque_limit, 2 * phys.servo_gain * 1.0, rtol=1e-12)
+
+
+def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["physics", str(short(tmp_path)), "--out", str(out), "--no-progress"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "reached" and s["kinematic"]["status"] == "reached"
+    assert len(s["switch_times"]) == 1 and abs(s["switch_times"][0] - s["kinematic"]["switch_times"][0]) < 0.05
+    assert s["path_distance"] < 0.02 * s["arm_length"]
+    assert s["max_torque"] <= max(s["torque_limit"]) * (1 + 1e-12)
+    assert 0 < s["max_torque_fraction"] <= 1 and s["max_speed_error"] > 0
+    assert s["time_to_target"] == pytest.approx(s["kinematic"]["time_to_target"], abs=0.1)
+    rows = list(csv.reader((out / "trajectory.csv").open()))
+    assert rows[0] == ["t", "mode", "x", "y", "phi_1", "phi_2", "phi_3"]
+    assert float(rows[-1][0]) == pytest.approx(3.0) and rows[-1][1] == "2"
+    for name in ("workspace.png", "angles.png", "tracking.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "path distance:" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("physics, statuses", [
+    ("torque_limit = 1e-5", {"timeout", "stalled"}),                      # cannot move it in time
+    ("torque_limit = 0.05\ngravity = [0.0, -9.81, 0.0]", {"failed", "stalled"}),   # cannot hold it up
+])
+def test_too_weak_motors_are_never_a_success(tmp_path, physics, statuses):
+    out = tmp_path / "out"
+    assert cli.main(["physics", str(short(tmp_path, physics)), "--out", str(out), "--no-plots",
+                     "--no-progress"]) == 1
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] in statuses, s["message"]
+    assert "reached" not in s["status"]
+
+
+@pytest.mark.parametrize("physics, message", [
+    ("density = -1.0", "`physics.density` must be > 0, got -1.0"),
+    ("density = 10.0\nmasses = 1.0", "`physics.density` and `physics.masses` exclude each other"),
+    ("masses = [1.0, 2.0]", "`physics.masses` must have 3 entries for a 3-link arm, got 2: [1.0, 2.0]"),
+    ("torque_limit = [1.0, 0.0, 1.0]", "`physics.torque_limit[1]` must be > 0, got 0.0"),
+    ("damping = -0.1", "`physics.damping` must be >= 0, got -0.1"),
+    ("servo_gain = \"high\"", "`physics.servo_gain` must be a finite number, got 'high'"),
+    ("control_rate = 0", "`physics.control_rate` must be > 0 (Hz), got 0.0"),
+    ("gravity = [0.0, 1.0]", "`physics.gravity` must be a list of 3 numbers (m/s^2), got [0.0, 1.0]"),
+    ("timestep = inf", "`physics.timestep` must be a finite number, got inf"),
+    ("mass = 1.0", "unknown key `physics.mass`"),
+])
+def test_invalid_physics_is_one_line_exit_2_nothing_written(tmp_path, capsys, physics, message):
+    out = tmp_path / "out"
+    p = short(tmp_path, physics)
+    for argv in (["physics", str(p), "--out", str(out)], ["export", str(p), "--mjcf", str(out / "arm.xml")]):
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("armnav: error: " + message) and err.count("\n") == 1, err
+        assert not out.exists()
+    assert armnav.load_scenario(p)   # `armnav run` ignores the table
+
+
+def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    assert cli.main(["physics", str(short(tmp_path)), "--rate", "-5", "--out", str(out)]) == 2
+    assert capsys.readouterr().err == "armnav: error: `--rate` must be a number > 0 (Hz), got -5.0\n"
+    monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
+    assert cli.main(["physics", str(short(tmp_path)), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert 'pip install "armnav[physics]"' in err and err.count("\n") == 1
+    assert not out.exists()
+    assert cli.main(["export", str(short(tmp_path)), "--mjcf", str(tmp_path / "arm.xml")]) == 0  # no mujoco needed
+    with pytest.raises(ScenarioError):
+        PhysicsSpec(control_rate=True)
