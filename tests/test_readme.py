@@ -30,3 +30,5 @@ def test_readme_toml_examples_are_valid():
     tables = tomllib.loads(blocks[1])
     SweepSpec.from_table(tables["sweep"]).check(scenario)
     TuneSpec.from_table(tables["tune"])
+    from armnav.physics.spec import PhysicsSpec, resolve
+    resolve(PhysicsSpec.from_table(tomllib.loads(blocks[2])["physics"]), scenario)
