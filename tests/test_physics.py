@@ -117,7 +117,8 @@ def test_default_servo_and_torque_limit_from_the_stretched_arm(paper):
 
 def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
     out = tmp_path / "out"
-    assert cli.main(["physics", str(short(tmp_path)), "--out", str(out), "--no-progress"]) == 0
+    assert cli.main(["physics", str(short(tmp_path)), "--out", str(out), "--no-progress", "--animate", "--fps", "2",
+                     "--duration", "1"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "reached" and s["kinematic"]["status"] == "reached"
     assert len(s["switch_times"]) == 1 and abs(s["switch_times"][0] - s["kinematic"]["switch_times"][0]) < 0.05
@@ -128,6 +129,7 @@ def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
     rows = list(csv.reader((out / "trajectory.csv").open()))
     assert rows[0] == ["t", "mode", "x", "y", "phi_1", "phi_2", "phi_3"]
     assert float(rows[-1][0]) == pytest.approx(3.0) and rows[-1][1] == "2"
+    assert (out / "animation.gif").read_bytes()[:6] == b"GIF89a"
     for name in ("workspace.png", "angles.png", "tracking.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "path distance:" in capsys.readouterr().out
@@ -181,3 +183,19 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
     assert cli.main(["export", str(short(tmp_path)), "--mjcf", str(tmp_path / "arm.xml")]) == 0  # no mujoco needed
     with pytest.raises(ScenarioError):
         PhysicsSpec(control_rate=True)
+
+
+def test_obstacles_are_checked_on_the_physical_arm(tmp_path):
+    from armnav.physics.loop import run_physics
+    sc = armnav.load_scenario(short(tmp_path)).replace(obstacles=(armnav.Obstacle((-0.5, 0.5), 0.1),))
+    run = run_physics(sc, t_final=0.3)
+    f = run.facts
+    assert f["clearance_kept"] and 0 < f["min_clearance"] < 1.0
+    assert f["min_clearance"] == pytest.approx(run.kinematic.min_clearance, abs=0.01)
+    # a measured pose with a link inside the obstacle is outside D: zero command, never a success
+    from armnav.controller import Controller
+    ctl = Controller(sc)
+    base = np.array(sc.arm.base)
+    heading = math.atan2(0.5 - base[1], -0.5 - base[0])   # link 1 straight at the obstacle's centre
+    phi = np.array([heading, 0.0, 0.0])
+    assert np.all(ctl.command(phi) == 0) and ctl.status == "outside"

@@ -34,8 +34,8 @@ def velocity_field(model: Model, scenario=None):
 
     v (n,) is the joint velocity command of eq. (12) in mode p (1..h+1) within the speed
     limits: what ``simulate`` integrates. |dX/dt| is the end-effector speed it gives (eq. 2),
-    min_k S_k the smallest joint-limit margin (> 0 inside D; when it is not, v is
-    meaningless), (x, y) the end effector (eq. 1). Compiled (the integrator's own
+    min_k S_k the smallest joint-limit margin, with obstacles also min W_ik (> 0 inside D;
+    when it is not, v is meaningless), (x, y) the end effector (eq. 1). Compiled (the integrator's own
     ``rhs_facts``) when ``scenario`` is given and the kernel implements it
     (``integrators.compiled.supports``), else the NumPy model of :mod:`armnav.dynamics`.
     """
@@ -45,8 +45,10 @@ def velocity_field(model: Model, scenario=None):
 
 
 def _compiled_ok(scenario) -> bool:
+    """The compiled field is the plain LbCS with speed limits (what ``_controller_kernel`` passes
+    to the kernel); obstacles, even if the kernel learns them, take the NumPy model here."""
     from .integrators.compiled import supports
-    return supports(scenario) is None
+    return supports(scenario) is None and not getattr(scenario, "obstacles", ())
 
 
 def _compiled_field(model):
@@ -72,7 +74,7 @@ def _numpy_field(model):
             dyn = dyns[p] = ModeDynamics(model, p)
         pts = joint_positions(model.base, model.lengths, phi)
         x, y = float(pts[-1, 0]), float(pts[-1, 1])
-        smin = float(np.min(dyn.margins(phi)))
+        smin = dyn.domain_margin(phi)   # joint-limit margins S_k and obstacle clearances W_ik
         if not smin > 0:
             return np.zeros(model.n), 0.0, smin, x, y
         v = dyn.velocity(phi)
@@ -87,8 +89,9 @@ class Controller:
     after advancing the mode. ``mode`` is 1..h+1 (h+1: heading to the target); ``status`` is
     what the controller would report now: ``"reached"`` (every landmark visited, end effector
     in the target disk), ``"stalled"`` (the command's end-effector speed is below the stall
-    speed, short of the mode's goal), ``"outside"`` (phi is outside the domain D: the command
-    is then zero, since eq. (8) is not defined there) or ``"moving"``. ``switch_times``
+    speed, short of the mode's goal), ``"outside"`` (phi is outside the domain D, past a joint
+    limit or inside an obstacle's safety disk: the command is then zero, since eq. (8) is not
+    defined there) or ``"moving"``. ``switch_times``
     records the ``t`` of each switch (None when no time was given). ``reset()`` starts over
     in mode 1; the paper rule's X_0 is the end effector at the first command after a reset.
     """

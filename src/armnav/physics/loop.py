@@ -37,6 +37,7 @@ INSTALL = 'armnav physics needs MuJoCo: pip install "armnav[physics]" (or: pip i
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
 CHUNK = 2000            # control steps between vectorised bookkeeping
 PATH_SPACING = 2e-4     # path-distance resolution, as a fraction of the arm's length
+MAX_CONTROL_STEPS = 5e7  # ~14 hours at 1 kHz; ~30 min of wall time at the speeds measured
 
 
 def import_mujoco():
@@ -159,6 +160,10 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     t_final = scenario.simulation.t_final if t_final is None else t_final
     if isinstance(t_final, bool) or not isinstance(t_final, (int, float)) or not (math.isfinite(t_final) and t_final > 0):
         raise ScenarioError(f"`t_final` must be a number > 0, got {t_final!r}")
+    steps = t_final * spec.control_rate
+    if steps > MAX_CONTROL_STEPS:
+        raise ScenarioError(f"`t_final` x `control_rate` = {steps:.3g} control steps is more than "
+                            f"{MAX_CONTROL_STEPS:.0e}; shorten `t_final` or lower the rate")
     mujoco = import_mujoco()
     model = mujoco.MjModel.from_xml_string(mjcf(scenario, spec))
     kin = simulate(scenario, t_final=t_final)
@@ -301,8 +306,9 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
     p = ctl.mode
     if left is not None:
         j = _worst_joint(ctl.model, left_phi)
-        return ("failed", f"the physical arm left the domain D at t = {left:.4g} in mode {p} ({j}): the motors "
-                f"(torque limits up to {float(np.max(limit)):.3g} N m) could not keep it inside", None)
+        return ("failed", f"the physical arm left the domain D at t = {left:.4g} in mode {p} ({j}): its "
+                f"tracking error outgrew the margin the kinematic path keeps (torque limits up to "
+                f"{float(np.max(limit)):.3g} N m)", None)
     if ctl.status == "reached":
         via = f"through all {h} landmarks" if h else "(no landmarks)"
         return "reached", f"reached the target {via} on the rigid-body arm; at t = {t_end:.4g} it is " \
@@ -320,8 +326,12 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
 
 
 def _worst_joint(m, phi):
-    from ..dynamics import constraint_name
+    from ..dynamics import ModeDynamics, constraint_name
     from ..lyapunov import margins
+    w = ModeDynamics(m, 1).clearances(phi)
+    if w.size and np.min(w) <= 0:
+        i, k = divmod(int(np.argmin(w)), m.m)
+        return f"link {i + 1} inside obstacle {k + 1}'s safety disk"
     s = margins(phi, m.theta, m.joint_max)
     joint, name = constraint_name(int(np.argmin(s)))
     return f"joint {joint}: {name} = {float(np.min(s)):.3g}"
