@@ -22,8 +22,9 @@ def demand(v, qvel, kv, limit, acc):
 
 
 @njit(cache=True)
-def track(v, qvel, force, limit, acc, tau_abs):
-    """After a step: the torques it applied and the commanded-vs-actual joint speed difference."""
+def track(v, qvel, force, kv, limit, acc, tau_abs, more):
+    """After a step: the torques it applied and the commanded-vs-actual joint speed difference;
+    with ``more`` (another step with the same targets follows) also that step's demand."""
     tau = 0.0
     err = 0.0
     for i in range(v.shape[0]):
@@ -35,3 +36,5 @@ def track(v, qvel, force, limit, acc, tau_abs):
     acc[ERR] = max(acc[ERR], err)
     acc[INTERVAL_TAU] = max(acc[INTERVAL_TAU], tau)
     acc[INTERVAL_ERR] = max(acc[INTERVAL_ERR], err)
+    if more:
+        demand(v, qvel, kv, limit, acc)

@@ -202,6 +202,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     from ._track import DEMAND, ERR, INTERVAL_ERR, INTERVAL_TAU, NACC, SATURATED, TAU, demand, track
     acc = np.zeros(NACC)
     tau_abs = np.zeros(n)
+    # MjData's arrays stay where they are: take the views once (each attribute access builds one)
+    qpos, qvel, ctrl, force, step = data.qpos, data.qvel, data.ctrl, data.actuator_force, mujoco.mj_step
     min_clear = math.inf
     ttt = None
     left = left_phi = None
@@ -224,7 +226,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     k = 0
     for k in range(steps + 1):
         t = k * period
-        phi = data.qpos.copy()
+        phi = qpos.copy()
         v = ctl.command(phi, t)
         chunk_q[filled] = phi
         filled += 1
@@ -249,11 +251,11 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             filled = 0
         if left is not None or k == steps:
             break
-        data.ctrl[:] = v
-        for _ in range(sub):
-            demand(v, data.qvel, kv, limit, acc)
-            mujoco.mj_step(model, data)
-            track(v, data.qvel, data.actuator_force, limit, acc, tau_abs)
+        ctrl[:] = v
+        demand(v, qvel, kv, limit, acc)
+        for j in range(1, sub + 1):
+            step(model, data)
+            track(v, qvel, force, kv, limit, acc, tau_abs, j < sub)
         if report is not None and k % 1000 == 0:
             report(t)
     flush(k + 1)

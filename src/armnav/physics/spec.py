@@ -38,8 +38,9 @@ class PhysicsSpec:
       it can be in any pose): joint i's own load and what the other joints' accelerations
       throw at it, so the velocity loop's time constant is at most ~10 ms.
     - ``torque_limit`` (N m): each motor's peak torque (the servo's output is clipped there);
-      default what the servo asks to reverse the joint at its rated speed, 2 x servo_gain x
-      (``max_joint_speed``, else 2 pi rad/s), plus the torque that holds the stretched arm
+      default what the servo asks to reverse the joint at the rated speed, 2 x servo_gain x
+      (the largest ``max_joint_speed``, else 2 pi rad/s; the largest, since each servo also
+      meets what the fastest joints throw at it), plus the torque that holds the stretched arm
       against the part of gravity in the arm's plane (none with the default gravity).
     - ``control_rate`` (Hz): how often the controller reads the angles; default 1000.
     - ``timestep`` (s): the largest physics step; default 0.5 ms (the control period is
@@ -205,7 +206,8 @@ def resolve(spec: PhysicsSpec, scenario) -> ArmPhysics:
     hold = g_plane * (d @ mass)
     gain = np.sum(np.abs(big_m), axis=1) / DEFAULT_SERVO_TIME if spec.servo_gain is None else _per(spec.servo_gain, n)
     rated = scenario.control.max_joint_speed
-    rated = np.full(n, DEFAULT_RATED_SPEED) if rated is None else _per(rated, n)
+    # every servo also meets what the other joints throw at it: all are sized for the fastest joint
+    rated = DEFAULT_RATED_SPEED if rated is None else float(np.max(_per(rated, n)))
     limit = 2 * gain * rated + hold if spec.torque_limit is None else _per(spec.torque_limit, n)
     return ArmPhysics(lengths=lengths, radius=radius, mass=mass, inertia=inertia, damping=_per(spec.damping, n),
                       servo_gain=gain, torque_limit=limit, stretched_inertia=stretched)
