@@ -76,6 +76,15 @@ def test_mjcf_forward_kinematics_matches_armnav(paper, tmp_path):
             assert np.max(np.abs(d.site("end_effector").xpos[:2] - pts[-1])) < 1e-9
 
 
+def test_export_mjcf_cli_writes_a_model_mujoco_loads(tmp_path, capsys):
+    path = tmp_path / "arm.xml"
+    assert cli.main(["export", str(short(tmp_path, "masses = [1.0, 0.8, 0.5]")), "--mjcf", str(path)]) == 0
+    m = mujoco.MjModel.from_xml_path(str(path))
+    assert m.njnt == 3 and m.nu == 3 and np.allclose(m.body_mass[2:], [1.0, 0.8, 0.5])
+    assert m.opt.timestep == pytest.approx(5e-4) and m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert capsys.readouterr().out == f"wrote {path}\n"
+
+
 def test_mjcf_masses_inertia_markers_and_servos(paper):
     sc = paper.replace(obstacles=(armnav.Obstacle((15.0, 12.0), 1.0),))
     spec = PhysicsSpec(masses=[3.0, 2.0, 2.0, 1.0, 1.0, 0.5], torque_limit=40.0, servo_gain=7.0, damping=0.1)
