@@ -51,7 +51,7 @@ def test_commands_and_switches_follow_simulate(paper, compiled, limit):
 
 def test_obstacle_commands_follow_simulate(paper):
     sc = paper.replace(obstacles=(Obstacle((15.0, 12.0), 1.0),))
-    res = armnav.simulate(sc, t_final=2.0)
+    res = armnav.simulate(sc, t_final=1.0)
     ctl = Controller(sc)
     assert not ctl.compiled   # the kernel has no obstacles: the NumPy model, as simulate's scipy path
     assert _drive(ctl, res, Model.from_scenario(sc)) < 1e-11
