@@ -50,11 +50,12 @@ def test_commands_and_switches_follow_simulate(paper, compiled, limit):
 
 
 def test_obstacle_commands_follow_simulate(paper):
+    from armnav.controller import _compiled_ok
     sc = paper.replace(obstacles=(Obstacle((15.0, 12.0), 1.0),))
     res = armnav.simulate(sc, t_final=1.0)
-    ctl = Controller(sc)
-    assert not ctl.compiled   # the kernel has no obstacles: the NumPy model, as simulate's scipy path
-    assert _drive(ctl, res, Model.from_scenario(sc)) < 1e-11
+    for compiled in (False, True) if _compiled_ok(sc) else (False,):
+        ctl = Controller(sc, compiled=compiled)
+        assert _drive(ctl, res, Model.from_scenario(sc)) < 1e-11
 
 
 def test_sampled_loop_switches_where_simulate_does(paper):

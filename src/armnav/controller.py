@@ -44,17 +44,41 @@ def velocity_field(model: Model, scenario=None):
     return _numpy_field(model)
 
 
+def _term_seam() -> bool:
+    """Whether the package composes L_p from compiled terms (``armnav.terms``: every term,
+    obstacles too, in the kernel's own ``rhs_facts``)."""
+    from importlib.util import find_spec
+    return find_spec(f"{__package__}.terms") is not None
+
+
 def _compiled_ok(scenario) -> bool:
-    """The compiled field is the plain LbCS with speed limits (what ``_controller_kernel`` passes
-    to the kernel); obstacles, even if the kernel learns them, take the NumPy model here."""
+    """Whether the compiled field implements the scenario: what the kernel supports; without the
+    term seam that kernel has no obstacles, whatever ``supports`` says, so they take NumPy."""
     from .integrators.compiled import supports
-    return supports(scenario) is None and not getattr(scenario, "obstacles", ())
+    if supports(scenario) is not None:
+        return False
+    return _term_seam() or not getattr(scenario, "obstacles", ())
 
 
 def _compiled_field(model):
+    n = model.n
+    compose = getattr(model, "math", None)
+    if compose is not None:
+        # the term seam: model.math.rhs_facts is the function the Rodas4 kernel steps with
+        prms = [compose.mode_params(model, p) for p in range(1, model.h + 2)]
+        tp, toff = model.term_params
+        lengths, gain = model.lengths, model.gain
+        vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
+        px, py, tj = np.empty(n + 1), np.empty(n + 1), np.zeros(n)
+        rhs = compose.rhs_facts
+
+        def field(phi, p):
+            out = np.empty(n)
+            smin, speed, _, _, _, _, _ = rhs(phi, prms[p - 1], lengths, tp, toff, gain, vmax, px, py, tj, out)
+            return out, speed, smin, px[n], py[n]
+        return field
     from ._controller_kernel import command, pack
     buf, nv = pack(model)
-    n = model.n
 
     def field(phi, p):
         out = np.empty(n)
