@@ -6,4 +6,11 @@ loop imports it, and says how to install it when it is missing.
 
 from .spec import PhysicsSpec
 
-__all__ = ["PhysicsSpec"]
+
+def run_physics(scenario, spec=None, **kw):
+    """The closed loop (see :func:`armnav.physics.loop.run_physics`)."""
+    from .loop import run_physics as run
+    return run(scenario, spec, **kw)
+
+
+__all__ = ["PhysicsSpec", "run_physics"]
