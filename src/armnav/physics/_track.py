@@ -6,8 +6,8 @@ from __future__ import annotations
 from numba import njit
 
 # acc layout: running maxima over the run, and over the current record interval
-DEMAND, TAU, ERR, SATURATED, INTERVAL_TAU, INTERVAL_ERR = range(6)
-NACC = 6
+DEMAND, TAU, ERR, SATURATED, INTERVAL_TAU, INTERVAL_ERR, COMMAND = range(7)
+NACC = 7
 
 
 @njit(cache=True)
@@ -16,6 +16,7 @@ def demand(v, qvel, kv, limit, acc):
     worst = 0.0
     for i in range(v.shape[0]):
         worst = max(worst, abs(kv[i] * (v[i] - qvel[i])) / limit[i])
+        acc[COMMAND] = max(acc[COMMAND], abs(v[i]))
     acc[DEMAND] = max(acc[DEMAND], worst)
     if worst > 1.0:
         acc[SATURATED] += 1.0

@@ -37,7 +37,7 @@ INSTALL = 'armnav physics needs MuJoCo: pip install "armnav[physics]" (or: pip i
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
 CHUNK = 2000            # control steps between vectorised bookkeeping
 PATH_SPACING = 2e-4     # path-distance resolution, as a fraction of the arm's length
-MAX_CONTROL_STEPS = 5e7  # ~14 hours at 1 kHz; ~30 min of wall time at the speeds measured
+MAX_CONTROL_STEPS = 1e7  # ~2.8 hours at 1 kHz (~7 min of wall time at the speeds measured, 160 MB)
 
 
 def import_mujoco():
@@ -99,6 +99,7 @@ class PhysicsRun:
                 "final_angles": [float(v) for v in self.angles[-1]],
                 "final_mode": int(self.mode[-1]),
                 **self.facts,
+                "stall": self.stall,
                 "kinematic": {"status": k.status, "time_to_target": k.time_to_target,
                               "switch_times": [float(s) for s in k.switch_times]},
                 "physics": self.spec.to_dict(),
@@ -199,7 +200,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     chunk_q = np.empty((CHUNK, n))
     ee_all = np.empty((steps + 1, 2))
     kept_t, kept_q, kept_mode, kept_tau, kept_err = [], [], [], [], []
-    from ._track import DEMAND, ERR, INTERVAL_ERR, INTERVAL_TAU, NACC, SATURATED, TAU, demand, track
+    from ._track import COMMAND, DEMAND, ERR, INTERVAL_ERR, INTERVAL_TAU, NACC, SATURATED, TAU, demand, track
     acc = np.zeros(NACC)
     tau_abs = np.zeros(n)
     # MjData's arrays stay where they are: take the views once (each attribute access builds one)
@@ -210,7 +211,6 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     stall_since = None
     filled = 0
     wall = _time.perf_counter()
-    done = 0
 
     def flush(upto):
         """Bookkeeping of the control steps in chunk_q[:filled]: end effector, clearance."""
@@ -280,7 +280,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         "max_torque_demand_fraction": float(acc[DEMAND]),
         "saturated_fraction": float(acc[SATURATED]) / max(1, k * sub),
         "max_speed_error": float(acc[ERR]),
-        "max_command": float(kin.max_joint_speed),
+        "max_command": float(acc[COMMAND]),
+        "kinematic_max_command": float(kin.max_joint_speed),
         "path_distance": float(path_d[0] if path_d[0] > path_d[1] else path_d[1]),
         "path_distance_physical_to_kinematic": float(path_d[0]),
         "path_distance_kinematic_to_physical": float(path_d[1]),
