@@ -209,3 +209,17 @@ def test_obstacles_are_checked_on_the_physical_arm(tmp_path):
     heading = math.atan2(0.5 - base[1], -0.5 - base[0])   # link 1 straight at the obstacle's centre
     phi = np.array([heading, 0.0, 0.0])
     assert np.all(ctl.command(phi) == 0) and ctl.status == "outside"
+
+
+def test_paper_example_with_speed_limit_visits_every_landmark(paper):
+    """The issue's target, over the part of the run where the switches happen (to t = 4; the
+    whole run to t = 500 is measured in the README: reached, path within 0.155)."""
+    from armnav.physics.loop import run_physics
+    sc = paper.replace(control=armnav.Control(xi=0.001, gain=0.05, tau=1e-5, max_joint_speed=1.0))
+    run = run_physics(sc, t_final=4.0)
+    f = run.facts
+    assert len(run.switch_times) == 4 and run.mode[-1] == 5
+    assert np.max(np.abs(np.array(run.switch_times) - run.kinematic.switch_times)) < 0.1
+    assert f["path_distance_physical_to_kinematic"] < 0.02 * 25.2
+    assert f["max_torque_demand_fraction"] <= 1.0 and f["saturated_fraction"] == 0.0
+    assert f["max_command"] <= 1.0 + 1e-12
