@@ -143,6 +143,7 @@ def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
     for name in ("workspace.png", "angles.png", "tracking.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "path distance:" in capsys.readouterr().out
+    assert mujoco.MjModel.from_xml_path(str(out / "arm.xml")).nu == 3
 
 
 @pytest.mark.parametrize("physics, statuses", [

@@ -213,7 +213,10 @@ def cmd_physics(args) -> int:
     out = Path(args.out)
     run.write_summary(out / "summary.json")
     run.write_csv(out / "trajectory.csv")
-    written = ["summary.json", "trajectory.csv"]
+    from .files import write_text
+    from .physics.mjcf import mjcf
+    write_text(out / "arm.xml", mjcf(sc, spec, name=Path(args.scenario).stem if args.scenario else "paper_example"))
+    written = ["summary.json", "trajectory.csv", "arm.xml"]
     if not args.no_plots:
         written += [p.name for p in run.save_figures(out)]
     if args.animate:
