@@ -132,7 +132,8 @@ def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
     assert s["status"] == "reached" and s["kinematic"]["status"] == "reached"
     assert len(s["switch_times"]) == 1 and abs(s["switch_times"][0] - s["kinematic"]["switch_times"][0]) < 0.05
     assert s["path_distance"] < 0.02 * s["arm_length"]
-    assert s["max_torque"] <= max(s["torque_limit"]) * (1 + 1e-12)
+    assert len(s["max_torque"]) == len(s["torque_limit"]) == 3
+    assert all(0 < m <= lim * (1 + 1e-12) for m, lim in zip(s["max_torque"], s["torque_limit"]))
     assert 0 < s["max_torque_fraction"] <= 1 and s["max_speed_error"] > 0
     assert 0.9 < s["max_command"] <= 1.0 + 1e-12     # the commands keep the 1 rad/s limit
     assert s["time_to_target"] == pytest.approx(s["kinematic"]["time_to_target"], abs=0.1)

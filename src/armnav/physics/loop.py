@@ -273,8 +273,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     speed = float(np.hypot(-data.qvel @ rel[:, 1], data.qvel @ rel[:, 0]))
     status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
     facts = {
-        "max_torque": float(np.max(tau_abs)),
-        "max_torque_per_joint": [float(v) for v in tau_abs],
+        "max_torque": [float(v) for v in tau_abs],      # N m, per joint, as torque_limit
         "torque_limit": [float(v) for v in limit],
         "max_torque_fraction": float(acc[TAU]),
         "max_torque_demand_fraction": float(acc[DEMAND]),
