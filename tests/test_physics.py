@@ -225,3 +225,13 @@ def test_paper_example_with_speed_limit_visits_every_landmark(paper):
     assert f["path_distance_physical_to_kinematic"] < 0.02 * 25.2
     assert f["max_torque_demand_fraction"] <= 1.0 and f["saturated_fraction"] == 0.0
     assert f["max_command"] <= 1.0 + 1e-12
+
+
+def test_example_file_spells_out_the_defaults():
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "examples" / "physics.toml"
+    sc = armnav.load_scenario(path)
+    assert sc == armnav.load_scenario(path.with_name("speed_limit.toml"))
+    mine, default = resolve(PhysicsSpec.from_file(path), sc), resolve(PhysicsSpec(), sc)
+    for name in ("mass", "radius", "inertia", "servo_gain", "torque_limit", "damping"):
+        assert np.allclose(getattr(mine, name), getattr(default, name), rtol=1e-12)
