@@ -14,7 +14,9 @@ def workspace(run):
     ax = fig.axes[0]
     k = run.kinematic.end_effector
     ax.plot(k[:, 0], k[:, 1], color="tab:orange", lw=1.0, ls="--", label="kinematic path (simulate)")
-    ax.lines[[ln.get_label() for ln in ax.lines].index("end-effector path")].set_label("physical path (MuJoCo)")
+    for line in ax.lines:
+        if line.get_label() == "end-effector path":
+            line.set_label("physical path (MuJoCo)")
     f = run.facts
     ax.set_title(f"{run.status} on the rigid-body arm: path within {f['path_distance']:.3g} of the kinematic one")
     ax.legend(loc="best", fontsize=8)
