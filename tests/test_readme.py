@@ -31,4 +31,6 @@ def test_readme_toml_examples_are_valid():
     SweepSpec.from_table(tables["sweep"]).check(scenario)
     TuneSpec.from_table(tables["tune"])
     from armnav.physics.spec import PhysicsSpec, resolve
-    resolve(PhysicsSpec.from_table(tomllib.loads(blocks[2])["physics"]), scenario)
+    physics = [b for b in blocks if b.startswith("[physics]")]
+    assert len(physics) == 1
+    resolve(PhysicsSpec.from_table(tomllib.loads(physics[0])["physics"]), scenario)
