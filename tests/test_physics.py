@@ -171,6 +171,7 @@ def test_too_weak_motors_are_never_a_success(tmp_path, physics, statuses):
     ("gravity = [0.0, 1.0]", "`physics.gravity` must be a list of 3 numbers (m/s^2), got [0.0, 1.0]"),
     ("timestep = inf", "`physics.timestep` must be a finite number, got inf"),
     ("mass = 1.0", "unknown key `physics.mass`"),
+    ("density = 1e-12", "`physics.density` gives link 1 a mass of 1.61e-16 kg"),
 ])
 def test_invalid_physics_is_one_line_exit_2_nothing_written(tmp_path, capsys, physics, message):
     out = tmp_path / "out"
@@ -187,7 +188,11 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     assert cli.main(["physics", str(short(tmp_path)), "--rate", "-5", "--out", str(out)]) == 2
     assert capsys.readouterr().err == "armnav: error: `--rate` must be a number > 0 (Hz), got -5.0\n"
-    monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
+    for physics, message in (("control_rate = 0.1", "`physics.control_rate` = 0.1 Hz gives no control step"),
+                             ("timestep = 1e-9", "`physics.timestep` = 1e-09 s makes 3e+09 physics steps")):
+        assert cli.main(["physics", str(short(tmp_path, physics)), "--out", str(out)]) == 2
+        assert capsys.readouterr().err.startswith("armnav: error: " + message)
+        monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
     assert cli.main(["physics", str(short(tmp_path)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert 'pip install "armnav[physics]"' in err and err.count("\n") == 1

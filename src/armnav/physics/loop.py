@@ -37,6 +37,7 @@ INSTALL = 'armnav physics needs MuJoCo: pip install "armnav[physics]" (or: pip i
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
 CHUNK = 2000            # control steps between vectorised bookkeeping
 PATH_SPACING = 2e-4     # path-distance resolution, as a fraction of the arm's length
+MAX_PHYSICS_STEPS = 5e7  # ~20-40 min of wall time for a 6-link arm
 MAX_CONTROL_STEPS = 1e7  # ~2.8 hours at 1 kHz (~7 min of wall time at the speeds measured, 160 MB)
 
 
@@ -162,9 +163,15 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     if isinstance(t_final, bool) or not isinstance(t_final, (int, float)) or not (math.isfinite(t_final) and t_final > 0):
         raise ScenarioError(f"`t_final` must be a number > 0, got {t_final!r}")
     steps = t_final * spec.control_rate
+    if steps < 1:
+        raise ScenarioError(f"`physics.control_rate` = {spec.control_rate!r} Hz gives no control step before "
+                            f"t_final = {t_final!r}")
     if steps > MAX_CONTROL_STEPS:
         raise ScenarioError(f"`t_final` x `control_rate` = {steps:.3g} control steps is more than "
                             f"{MAX_CONTROL_STEPS:.0e}; shorten `t_final` or lower the rate")
+    if steps * spec.substeps() > MAX_PHYSICS_STEPS:
+        raise ScenarioError(f"`physics.timestep` = {spec.timestep!r} s makes {steps * spec.substeps():.3g} physics "
+                            f"steps, more than {MAX_PHYSICS_STEPS:.0e}; make it larger or shorten `t_final`")
     mujoco = import_mujoco()
     model = mujoco.MjModel.from_xml_string(mjcf(scenario, spec))
     kin = simulate(scenario, t_final=t_final)

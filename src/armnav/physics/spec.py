@@ -23,7 +23,8 @@ DEFAULT_SERVO_TIME = 0.01       # s: the velocity loop's time constant (at most,
 DEFAULT_RATED_SPEED = 2 * math.pi   # rad/s: a joint's rated speed when the scenario sets no max_joint_speed
 DEFAULT_RATE = 1000.0           # Hz, the controller's rate
 DEFAULT_TIMESTEP = 5e-4         # s, the largest physics step (the control period is split evenly)
-DEFAULT_GRAVITY = (0.0, 0.0, -9.81)   # the arm moves in a horizontal plane (gravity along -z)
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+MIN_INERTIA = 1e-12             # kg, kg m^2: the least mass and moment of inertia of a link   # the arm moves in a horizontal plane (gravity along -z)
 
 
 @dataclass(frozen=True)
@@ -194,6 +195,14 @@ def resolve(spec: PhysicsSpec, scenario) -> ArmPhysics:
     else:
         mass = (DEFAULT_DENSITY if spec.density is None else spec.density) * volume
     inertia = capsule(mass, lengths, radius)
+    field = "physics.masses" if spec.masses is not None else "physics.density" if spec.density is not None \
+        else "physics.link_radius" if spec.link_radius is not None else "arm.lengths"
+    for i in range(n):   # what MuJoCo accepts (mjMINVAL = 1e-15), with room
+        if not (mass[i] > MIN_INERTIA and inertia[i, 2] > MIN_INERTIA):
+            raise ScenarioError(f"`{field}` gives link {i + 1} a mass of {mass[i]:.3g} kg and a moment of inertia of "
+                                f"{inertia[i, 2]:.3g} kg m^2; both must be > {MIN_INERTIA:g}")
+    # the moment about the link's own axis cannot act in a planar arm; MuJoCo wants it > 0
+    inertia[:, 0] = np.maximum(inertia[:, 0], MIN_INERTIA)
     # the mass matrix of the stretched arm: M_ij = sum_{k >= max(i,j)} Izz_k + m_k d_ki d_kj, with
     # d_ki the distance from joint i to link k's centre; every |M_ij(phi)| is at most this
     centre = np.cumsum(lengths) - lengths / 2                # base to each link centre
