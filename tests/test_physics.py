@@ -192,7 +192,7 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
                              ("timestep = 1e-9", "`physics.timestep` = 1e-09 s makes 3e+09 physics steps")):
         assert cli.main(["physics", str(short(tmp_path, physics)), "--out", str(out)]) == 2
         assert capsys.readouterr().err.startswith("armnav: error: " + message)
-        monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
+    monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
     assert cli.main(["physics", str(short(tmp_path)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert 'pip install "armnav[physics]"' in err and err.count("\n") == 1

@@ -195,7 +195,7 @@ def _physics_spec(path, rate=None):
 
 def cmd_physics(args) -> int:
     from .animation import DURATION, FPS, check_options
-    from .physics.loop import import_mujoco, run_physics
+    from .physics.loop import check_run, import_mujoco, run_physics
     from .physics.spec import resolve
     for name in ("fps", "duration"):
         if getattr(args, name) is not None and not args.animate:
@@ -207,6 +207,7 @@ def cmd_physics(args) -> int:
     resolve(spec, sc)                 # list lengths against the arm
     if args.t_final is not None:
         sc = _override(sc, argparse.Namespace(method=None, dt=None, t_final=args.t_final, switching=None))
+    check_run(sc, spec)
     import_mujoco()                   # one line on how to install it, before any work
     _note_compile(sc)
     run = run_physics(sc, spec, progress=not args.no_progress)

@@ -151,14 +151,9 @@ class PhysicsRun:
                                  duration=animation.DURATION if duration is None else duration, **kw)
 
 
-def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | None = None,
-                progress=False) -> PhysicsRun:
-    """Run ``scenario`` on the rigid-body arm of ``spec`` (defaults if None) to ``t_final``
-    (default: the scenario's), and the kinematic reference. Invalid input raises
-    ScenarioError before any work (and so does a missing mujoco)."""
-    from ..simulate import simulate
-    spec = PhysicsSpec() if spec is None else spec
-    phys = resolve(spec, scenario)
+def check_run(scenario, spec: PhysicsSpec, t_final=None) -> float:
+    """The run's t_final (default: the scenario's), or a ScenarioError when the run would have no
+    control step or too many steps."""
     t_final = scenario.simulation.t_final if t_final is None else t_final
     if isinstance(t_final, bool) or not isinstance(t_final, (int, float)) or not (math.isfinite(t_final) and t_final > 0):
         raise ScenarioError(f"`t_final` must be a number > 0, got {t_final!r}")
@@ -172,6 +167,18 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     if steps * spec.substeps() > MAX_PHYSICS_STEPS:
         raise ScenarioError(f"`physics.timestep` = {spec.timestep!r} s makes {steps * spec.substeps():.3g} physics "
                             f"steps, more than {MAX_PHYSICS_STEPS:.0e}; make it larger or shorten `t_final`")
+    return float(t_final)
+
+
+def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | None = None,
+                progress=False) -> PhysicsRun:
+    """Run ``scenario`` on the rigid-body arm of ``spec`` (defaults if None) to ``t_final``
+    (default: the scenario's), and the kinematic reference. Invalid input raises
+    ScenarioError before any work (and so does a missing mujoco)."""
+    from ..simulate import simulate
+    spec = PhysicsSpec() if spec is None else spec
+    phys = resolve(spec, scenario)
+    t_final = check_run(scenario, spec, t_final)
     mujoco = import_mujoco()
     model = mujoco.MjModel.from_xml_string(mjcf(scenario, spec))
     kin = simulate(scenario, t_final=t_final)
