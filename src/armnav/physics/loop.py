@@ -172,11 +172,17 @@ def check_run(scenario, spec: PhysicsSpec, t_final=None) -> float:
 
 def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | None = None,
                 progress=False) -> PhysicsRun:
-    """Run ``scenario`` on the rigid-body arm of ``spec`` (defaults if None) to ``t_final``
+    """Run ``scenario`` on the rigid-body arm of ``spec`` (a PhysicsSpec, the ``[physics]`` table as
+    a dict, or None for the defaults) to ``t_final``
     (default: the scenario's), and the kinematic reference. Invalid input raises
     ScenarioError before any work (and so does a missing mujoco)."""
+    from ..scenario import Scenario
     from ..simulate import simulate
-    spec = PhysicsSpec() if spec is None else spec
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    spec = PhysicsSpec() if spec is None else PhysicsSpec.from_table(spec) if isinstance(spec, dict) else spec
+    if not isinstance(spec, PhysicsSpec):
+        raise TypeError(f"`spec` must be a PhysicsSpec, a [physics] table (dict) or None, got {type(spec).__name__}")
     phys = resolve(spec, scenario)
     t_final = check_run(scenario, spec, t_final)
     mujoco = import_mujoco()
