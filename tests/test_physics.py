@@ -136,6 +136,7 @@ def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
     assert all(0 < m <= lim * (1 + 1e-12) for m, lim in zip(s["max_torque"], s["torque_limit"]))
     assert 0 < s["max_torque_fraction"] <= 1 and s["max_speed_error"] > 0
     assert 0.9 < s["max_command"] <= 1.0 + 1e-12     # the commands keep the 1 rad/s limit
+    assert s["domain_kept"] and 0 < s["min_margin"] < 1
     assert s["time_to_target"] == pytest.approx(s["kinematic"]["time_to_target"], abs=0.1)
     rows = list(csv.reader((out / "trajectory.csv").open()))
     assert rows[0] == ["t", "mode", "x", "y", "phi_1", "phi_2", "phi_3"]

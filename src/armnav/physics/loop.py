@@ -225,7 +225,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     tau_abs = np.zeros(n)
     # MjData's arrays stay where they are: take the views once (each attribute access builds one)
     qpos, qvel, ctrl, force, step = data.qpos, data.qvel, data.ctrl, data.actuator_force, mujoco.mj_step
-    min_clear = math.inf
+    min_clear = min_margin = math.inf
     ttt = None
     left = left_phi = None
     stall_since = None
@@ -251,6 +251,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         chunk_q[filled] = phi
         filled += 1
         mode = ctl.mode
+        if ctl.margin < min_margin:
+            min_margin = ctl.margin
         if ctl.status == OUTSIDE:
             left, left_phi = t, phi
         if ttt is None and ctl.status == "reached":
@@ -305,6 +307,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         "path_distance_physical_to_kinematic": float(path_d[0]),
         "path_distance_kinematic_to_physical": float(path_d[1]),
         "arm_length": total,
+        "min_margin": float(min_margin),          # min over the control steps of every S_k (and W_ik)
+        "domain_kept": bool(min_margin > 0),
         "min_clearance": None if not obstacles else float(min_clear),
         "clearance_kept": True if not obstacles else bool(min_clear > 0),
         "control_rate": spec.control_rate,
