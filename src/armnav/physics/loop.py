@@ -120,6 +120,7 @@ class PhysicsRun:
                  f"speed error:   {f['max_speed_error']:.3g} rad/s at most (commanded - actual)",
                  f"path distance: {f['path_distance']:.3g} from the kinematic path "
                  f"({f['path_distance'] / f['arm_length']:.2%} of the arm's length)",
+                 f"min margin:    {f['min_margin']:.6g} ({'D kept' if f['domain_kept'] else 'D LEFT'})",
                  f"speed:         {f['realtime_factor']:.3g} simulated seconds per wall second"]
         if f.get("min_clearance") is not None:
             lines.append(f"min clearance: {f['min_clearance']:.6g} from the nearest obstacle "
