@@ -337,7 +337,7 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
                 f"tracking error outgrew the margin the kinematic path keeps (torque limits up to "
                 f"{float(np.max(limit)):.3g} N m)", None)
     if ctl.status == "reached":
-        via = f"through all {h} landmarks" if h else "(no landmarks)"
+        via = f"through all {h} landmarks" if h > 1 else "through its landmark" if h else "(no landmarks)"
         return "reached", f"reached the target {via} on the rigid-body arm; at t = {t_end:.4g} it is " \
             f"{math.dist(x_end, scenario.target.center):.3g} from the target's centre", None
     gap = ctl.goal_gap()
