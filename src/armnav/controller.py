@@ -7,8 +7,9 @@ the scenario's switching rule (MATH.md section 5) as the end effector meets each
 
 These are the same numbers as :func:`armnav.simulate`'s right-hand side: both come from
 :func:`velocity_field`, the one place this module touches the math's internals. It uses the
-compiled kernel (``integrators/_rodas_kernel.rhs_facts``, the very function the compiled
-integrator steps with) when that implements the scenario, else the NumPy model of
+compiled kernel's ``rhs_facts`` (the very function the compiled integrator steps with: from
+``integrators/_rodas_kernel`` through ``_controller_kernel``, or, once L_p is composed from
+compiled terms, ``model.math``) when that implements the scenario, else the NumPy model of
 :mod:`armnav.dynamics` (the SciPy path's right-hand side).
 
 Switching on samples: the simulator locates a switch instant by root-finding; an online
