@@ -65,19 +65,7 @@ def _compiled_field(model):
     n = model.n
     compose = getattr(model, "math", None)
     if compose is not None:
-        # the term seam: model.math.rhs_facts is the function the Rodas4 kernel steps with
-        prms = [compose.mode_params(model, p) for p in range(1, model.h + 2)]
-        tp, toff = model.term_params
-        lengths, gain = model.lengths, model.gain
-        vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
-        px, py, tj = np.empty(n + 1), np.empty(n + 1), np.zeros(n)
-        rhs = compose.rhs_facts
-
-        def field(phi, p):
-            out = np.empty(n)
-            smin, speed, _, _, _, _, _ = rhs(phi, prms[p - 1], lengths, tp, toff, gain, vmax, px, py, tj, out)
-            return out, speed, smin, px[n], py[n]
-        return field
+        return _terms_field(model, compose)
     from ._controller_kernel import command, pack
     buf, nv = pack(model)
 
@@ -85,6 +73,36 @@ def _compiled_field(model):
         out = np.empty(n)
         smin, speed, x, y = command(phi, buf, p, nv, out)
         return out, speed, smin, x, y
+    return field
+
+
+def _terms_field(model, compose):
+    """With the term seam: ``model.math.rhs_facts``, the function the Rodas4 kernel steps with.
+    Its arguments are matched by name (the model's arrays and the kernel's work arrays), so a
+    change of their order or a new work array does not silently shift them."""
+    import inspect
+    n = model.n
+    rhs = compose.rhs_facts
+    names = list(inspect.signature(getattr(rhs, "py_func", rhs)).parameters)
+    tp, toff = model.term_params
+    pool = {"lengths": model.lengths, "tp": tp, "toff": toff, "gain": model.gain,
+            "vmax": np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float),
+            "px": np.empty(n + 1), "py": np.empty(n + 1), "tj": np.zeros(n), "dtj": np.zeros(n),
+            "jm": model.joint_max, "tau": model.tau}
+    unknown = [a for a in names if a not in pool and a not in ("phi", "prm", "out")]
+    if unknown:
+        raise RuntimeError(f"the kernel's rhs_facts takes {unknown!r}, which the Controller does not know")
+    templates = [[compose.mode_params(model, p) if a == "prm" else pool.get(a) for a in names]
+                 for p in range(1, model.h + 2)]
+    i_phi, i_out = names.index("phi"), names.index("out")
+    px, py = pool["px"], pool["py"]
+
+    def field(phi, p):
+        out = np.empty(n)
+        args = templates[p - 1].copy()
+        args[i_phi], args[i_out] = phi, out
+        smin, speed = rhs(*args)[:2]
+        return out, speed, smin, px[n], py[n]
     return field
 
 
