@@ -205,8 +205,7 @@ def cmd_physics(args) -> int:
     sc = _load(args.scenario)
     spec = _physics_spec(args.scenario, args.rate)
     resolve(spec, sc)                 # list lengths against the arm
-    if args.t_final is not None:
-        sc = _override(sc, argparse.Namespace(method=None, dt=None, t_final=args.t_final, switching=None))
+    sc = _with_t_final(sc, args.t_final)
     check_run(sc, spec)
     import_mujoco()                   # one line on how to install it, before any work
     _note_compile(sc)
