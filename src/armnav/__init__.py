@@ -3,6 +3,7 @@ with the switched Lyapunov-based velocity controllers of the LbCS.
 """
 
 from .batch import simulate_many
+from .controller import Controller
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model
 from .result import Result
@@ -13,8 +14,8 @@ from .status import Status
 from . import terms
 
 __all__ = [
-    "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result", "Scenario",
-    "ScenarioError", "Simulation", "Status", "from_dict", "load_scenario", "long_arm", "paper_example", "simulate",
-    "simulate_many", "terms",
+    "Arm", "Control", "Controller", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result",
+    "Scenario", "ScenarioError", "Simulation", "Status", "from_dict", "load_scenario", "long_arm", "paper_example",
+    "simulate", "simulate_many", "terms",
 ]
 __version__ = "0.1.0"
