@@ -42,6 +42,19 @@ def _positive(name: str, value: Any) -> float:
     return value
 
 
+RTOL_MIN = 100 * np.finfo(float).eps   # below this the error estimate is rounding noise
+
+
+def check_tolerances(rtol: Any, atol: Any, where: str = "") -> tuple[float, float]:
+    """rtol and atol that float64 can honour: 100 eps <= rtol < 1 and atol > 0, both finite.
+    (A smaller rtol is below the rounding of the state itself, so no step would pass.)"""
+    rtol = _positive(f"{where}rtol", rtol)
+    if not RTOL_MIN <= rtol < 1:
+        raise ScenarioError(f"`{where}rtol` must be within [{RTOL_MIN:.3g}, 1) (100 x float64's eps, "
+                            f"below which rounding alone exceeds it), got {rtol!r}")
+    return rtol, _positive(f"{where}atol", atol)
+
+
 def _numbers(name: str, value: Any, *, positive: bool = False, length: int | None = None,
              min_length: int = 0) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)):
@@ -224,8 +237,9 @@ class Simulation:
             set_(self, "dt", _positive("simulation.dt", self.dt))
         if self.method == "rk4" and self.dt is None:
             raise ScenarioError("`simulation.dt` is required with method = \"rk4\", got none")
-        set_(self, "rtol", _positive("simulation.rtol", self.rtol))
-        set_(self, "atol", _positive("simulation.atol", self.atol))
+        rtol, atol = check_tolerances(self.rtol, self.atol, "simulation.")
+        set_(self, "rtol", rtol)
+        set_(self, "atol", atol)
         if self.stall_speed is not None:
             set_(self, "stall_speed", _positive("simulation.stall_speed", self.stall_speed))
         if not isinstance(self.stop_on_stall, bool):

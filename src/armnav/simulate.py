@@ -9,6 +9,8 @@ stall ends it early.
 
 from __future__ import annotations
 
+import math
+import time
 import warnings
 from dataclasses import replace as _replace
 
@@ -19,13 +21,16 @@ from .errors import OrderingWarning, ScenarioError
 from .integrators import Event, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
-from .scenario import METHODS, Scenario
+from .scenario import METHODS, Scenario, check_tolerances
 from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
 
 
-def _options(sc: Scenario, method, rtol, atol, dt):
+RK4_MAX_STEPS = 10_000_000   # more fixed steps than this cannot finish in reasonable time (~1e3 s)
+
+
+def _options(sc: Scenario, method, rtol, atol, dt, max_wall_s=None):
     sim = sc.simulation
     method = sim.method if method is None else method
     if method not in METHODS:
@@ -33,30 +38,91 @@ def _options(sc: Scenario, method, rtol, atol, dt):
     dt = sim.dt if dt is None else dt
     if method == "rk4" and dt is None:
         raise ScenarioError("`dt` is required with method = \"rk4\", got none")
-    if dt is not None and not dt > 0:
-        raise ScenarioError(f"`dt` must be > 0, got {dt!r}")
-    opts = {"rtol": sim.rtol if rtol is None else rtol, "atol": sim.atol if atol is None else atol, "dt": dt}
-    for k in ("rtol", "atol"):
-        if not opts[k] > 0:
-            raise ScenarioError(f"`{k}` must be > 0, got {opts[k]!r}")
+    if dt is not None:
+        dt = _finite_positive("dt", dt)
+        if method == "rk4" and sim.t_final / dt > RK4_MAX_STEPS:
+            raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} RK4 steps to reach t_final = "
+                                f"{sim.t_final:g}, more than {RK4_MAX_STEPS:.0e} can finish; use a larger `dt` "
+                                f"or method = \"auto\"")
+    rtol, atol = check_tolerances(sim.rtol if rtol is None else rtol, sim.atol if atol is None else atol)
+    opts = {"rtol": rtol, "atol": atol, "dt": dt}
+    if max_wall_s is not None:
+        opts["max_wall_s"] = _finite_positive("max_wall_s", max_wall_s)
     return method, opts
+
+
+def _finite_positive(name, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ScenarioError(f"`{name}` must be a number, got {_short(value)}")
+    if not (math.isfinite(value) and value > 0):
+        raise ScenarioError(f"`{name}` must be finite and > 0, got {value!r}")
+    return float(value)
 
 
 def _check_t_eval(t_eval, t_final):
     if t_eval is None:
         return None
-    t_eval = np.asarray(t_eval, float).ravel()
+    try:
+        t_eval = np.asarray(t_eval, float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"`t_eval` must be a list of numbers, got {_short(t_eval)}") from None
+    if t_eval.ndim != 1 or t_eval.size == 0:
+        raise ScenarioError(f"`t_eval` must be a non-empty 1-D list of times, got {_short(t_eval.tolist())}")
     if not np.all(np.isfinite(t_eval)):
-        raise ScenarioError(f"`t_eval` must be finite, got {t_eval!r}")
-    if t_eval.size and (t_eval[0] < 0 or t_eval[-1] > t_final or np.any(np.diff(t_eval) <= 0)):
-        raise ScenarioError(f"`t_eval` must increase within [0, t_final = {t_final:g}], got "
+        bad = int(np.flatnonzero(~np.isfinite(t_eval))[0])
+        raise ScenarioError(f"`t_eval` must be finite, got {t_eval[bad]!r} at index {bad}")
+    if t_eval[0] < 0 or t_eval[-1] > t_final or np.any(np.diff(t_eval) <= 0):
+        raise ScenarioError(f"`t_eval` must increase strictly within [0, t_final = {t_final:g}], got "
                             f"[{t_eval[0]:g} .. {t_eval[-1]:g}] ({t_eval.size} values)")
     return t_eval
 
 
+def _short(value, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
+    """Reject, before any work, a scenario that float64 cannot represent well enough to run.
+
+    Positions are computed absolutely (base + sum of links), so their rounding is eps times
+    the largest coordinate M; over the shortest link L_min that is an angle error eps M / L_min,
+    which must stay below the tolerance asked of the angles, rtol (else the links, and the
+    landmark radii, vanish into rounding and a run "reaches" a target it cannot resolve).
+    And L_p grows like (lengths)^4: at the start it and the joint speeds must be finite.
+    """
+    eps = np.finfo(float).eps
+    arm = scenario.arm
+    points = [arm.base] + [d.center for d in (*scenario.landmarks, scenario.target)]
+    points += [ob.center for ob in getattr(scenario, "obstacles", ())]
+    big = max(max(abs(v) for v in pt) for pt in points) + float(np.sum(model.lengths))
+    shortest = min(arm.lengths)
+    if not math.isfinite(big):
+        raise ScenarioError(f"`arm.lengths` and the coordinates overflow float64: the arm reaches "
+                            f"{float(np.sum(model.lengths)):.3g} (lengths up to {max(arm.lengths):.3g})")
+    if not eps * big <= rtol * shortest:
+        raise ScenarioError(f"`arm.lengths`: the shortest link ({shortest:.3g}) is below what float64 resolves "
+                            f"at coordinates up to {big:.3g} (rounding {eps * big:.2g}, more than rtol = {rtol:g} "
+                            f"of the link); move the origin near the arm or use larger units")
+    disks = [(f"landmarks[{i}]", lm) for i, lm in enumerate(scenario.landmarks)] + [("target", scenario.target)]
+    for label, d in disks:
+        if not eps * big <= 1e-3 * d.radius:
+            raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
+                                f"up to {big:.3g} (rounding {eps * big:.2g})")
+    from .lyapunov import joint_velocity_many, lyapunov_many
+    one = np.ones(1, int)
+    with np.errstate(all="ignore"):
+        lp = lyapunov_many(model, one, model.phi0[None, :])[0]
+        v = joint_velocity_many(model, one, model.phi0[None, :])[0]
+    if not (np.isfinite(lp) and np.all(np.isfinite(v))):
+        raise ScenarioError(f"the scenario overflows float64 at the start: L_1 = {lp:.3g}, largest joint speed "
+                            f"{np.max(np.abs(v)):.3g} (L_p grows like the 4th power of `arm.lengths`, up to "
+                            f"{max(arm.lengths):.3g} here, and linearly in `control.gain` and `control.xi`)")
+
+
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
              atol: float | None = None, dt: float | None = None, t_final: float | None = None,
-             progress=False) -> Result:
+             progress=False, max_wall_s: float | None = None) -> Result:
     """Run a scenario and return a :class:`~armnav.result.Result`.
 
     Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
@@ -64,6 +130,9 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     which ends early, holds only those up to where it ended. Invalid options raise
     :class:`~armnav.errors.ScenarioError` before any work; RK4 stepping out of the domain D
     raises :class:`~armnav.errors.DomainError`. The outcome itself is ``result.status``.
+
+    ``max_wall_s`` is a wall-clock budget in seconds: a run still going after it ends as
+    ``failed`` with a message saying so (checked between steps, on every integrator).
 
     ``progress=True`` shows a bar over simulated time on a terminal (see
     :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
@@ -75,12 +144,16 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
         with warnings.catch_warnings():  # the scenario warned about its ordering when it was built
             warnings.simplefilter("ignore", OrderingWarning)
             scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
-    method, opts = _options(scenario, method, rtol, atol, dt)
+    began = time.perf_counter()
+    method, opts = _options(scenario, method, rtol, atol, dt, max_wall_s)
     t_final = scenario.simulation.t_final
     t_eval = _check_t_eval(t_eval, t_final)
     method = resolve_method(scenario, method)
     integrate = get_integrator(method)
     model = Model.from_scenario(scenario)
+    _check_scale(scenario, model, opts["rtol"])
+    if "max_wall_s" in opts:
+        opts["deadline"] = began + opts["max_wall_s"]
     if callable(progress):
         return _run(scenario, model, integrate, method, opts, t_eval, progress)
     if progress:
@@ -179,10 +252,15 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     p = advance(1, t, x)
     mode_start = t
     failure = None
+    deadline = opts.get("deadline")
     while t < t_final:
+        t_was = t
         seg, reason, dyn = run_mode(p, t, phi, t_final)
         p_run = p
         t, phi, x, speed = last(seg, dyn)
+        if reason is None and not t > t_was:  # a guard: every pass of this loop must move on
+            reason = "failed"
+            seg.message = "no progress in time"
         if reason == "stall":
             # stop early only once the arm has stayed stopped, short of its goal, a while
             seg, reason, dyn = run_mode(p, t, phi, min(t_final, t + confirm), watch_stall=False)
@@ -191,6 +269,8 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
                 break
         if reason == "failed":
             failure = f"the integrator failed at t = {t:.6g} in mode {p}: {seg.message}"
+            if deadline is not None and time.perf_counter() >= deadline:
+                failure = _out_of_time(t, p, opts)
             break
         if reason == "domain":
             failure = f"the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)"
@@ -199,6 +279,9 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             log.switch_times.append(t)
             p = advance(p + 1, t, x)
             mode_start = t
+        if deadline is not None and t < t_final and time.perf_counter() >= deadline:
+            failure = _out_of_time(t, p, opts)
+            break
     stall = None
     if failure is None and stalled(p_run, x, speed):
         # the first stop in the final mode: a brief stir afterwards (self-motion) does not undo it
@@ -207,6 +290,11 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     return assemble(scenario, model, rule, method, log.pieces, t_eval, log.switch_times, log.entries,
                     stall=stall, failure=failure, nfev=log.nfev, njev=log.njev, v_stall=v_stall,
                     lyapunov_rtol=LYAPUNOV_RTOL)
+
+
+def _out_of_time(t, p, opts) -> str:
+    return (f"out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its budget "
+            f"(`max_wall_s` = {opts['max_wall_s']:g} s)")
 
 
 class _RunLog:

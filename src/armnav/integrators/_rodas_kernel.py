@@ -69,7 +69,12 @@ STAGE_C = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
                     [C51, C52, C53, C54, 0.0, 0.0],
                     [C61, C62, C63, C64, C65, 0.0]])
 
-STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL = 0, 1, 2
+# how run_mode ended: OK (t_end or a terminal event), MAX_STEPS (max_steps steps taken: the
+# caller may resume from the last sample with h_last, bit for bit as if it had not stopped),
+# STEP_TOO_SMALL (a rejected step could no longer move t or the state beyond rounding),
+# NONFINITE (the right-hand side or L_p at an accepted state is inf or NaN: float64 overflow)
+STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL, STATUS_NONFINITE = 0, 1, 2, 3
+EPS = 2.220446049250313e-16
 # facts layout: per sample, what the result needs besides the angles
 FX, FY, FL, FSPEED, FVMAX = range(5)
 NFACTS = 5
@@ -488,6 +493,26 @@ def _dense_at(theta, y0, coef, j, out):
 
 # -- the integrator ---------------------------------------------------------------------------
 
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _finite(f, facts):
+    """Whether the right-hand side f and the facts (X, L_p, speeds) at a state are all finite."""
+    for i in range(f.shape[0]):
+        if not math.isfinite(f[i]):
+            return False
+    for i in range(facts.shape[0]):
+        if not math.isfinite(facts[i]):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _max_abs(a):
+    m = 0.0
+    for i in range(a.shape[0]):
+        m = max(m, abs(a[i]))
+    return m
+
+
 @njit(cache=True, error_model="numpy")
 def _grow(ts, ys, hs, coef, facts):
     m = ts.shape[0] * 2
@@ -598,6 +623,10 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
     k = 1
     stopped = -1
     status = STATUS_OK
+    if not _finite(f0, fa1):
+        status = STATUS_NONFINITE
+        return (ts[:k].copy(), ys[:k].copy(), hs[:0].copy(), coef[:0].copy(), ev_t[:0].copy(),
+                ev_i[:0].copy(), stopped, nfev, njev, status, 0.0, facts[:k].copy())
     # initial step (Hairer & Wanner's simple estimate), unless the caller knows better
     h = h0
     if not h > 0.0:
@@ -610,24 +639,38 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
         d0 = math.sqrt(d0 / n)
         d1 = math.sqrt(d1 / n)
         h = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        if not (h > 0.0 and h < np.inf):  # overflow in d0 or d1 (tiny atol): inf / inf
+            h = 1e-6
         h = min(h, 1e-3 * (t_end - t0) + 1e-12)
     h = min(h, t_end - t)
     rejected_last = False
     steps = 0
     inv_n = 1.0 / n
     while t < t_end and stopped < 0:
+        if t_end - t <= 4.0 * EPS * abs(t):  # what is left is below t's rounding: this is t_end
+            ts[k - 1] = t_end
+            break
         steps += 1
         if steps > max_steps:
             status = STATUS_MAX_STEPS
             break
+        # a step has vanished when it cannot move t (h below t's rounding), or when, after a
+        # rejection, it would move the state by less than its rounding (h |f| <= eps |y|): the
+        # error estimate is then noise and h would only shrink. Written as `not h > ...` so
+        # that a NaN h stops too. No absolute floor: the time scale is the problem's own.
+        t_floor = 4.0 * EPS * abs(t)
+        y_floor = EPS * max(1.0, _max_abs(y))
+        f_norm = _max_abs(f0)
+        tries = 0
         while True:
             last = False
             if t + h >= t_end or t + 1.0001 * h >= t_end:
                 h = t_end - t
                 last = True
-            if h <= 1e-14 * max(1.0, abs(t)):
+            if not (h > t_floor) or (tries > 0 and not (h * f_norm > y_floor)):
                 status = STATUS_STEP_TOO_SMALL
                 break
+            tries += 1
             if a_j >= 0:
                 for i in range(n):
                     geff[i] = s_j * gain[i]
@@ -689,6 +732,9 @@ def run_mode(prm, goal, lengths, jm, tau, gain, vmax, active, terminal, t0, y0, 
             h *= fac
             rejected_last = True
         if status != STATUS_OK:
+            break
+        if not _finite(f1, fa1):
+            status = STATUS_NONFINITE  # the samples end at the last finite state
             break
         # the next step's Jacobian, at y1 (before event location reuses the workspace)
         jac_from_state(n, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)

@@ -111,26 +111,93 @@ def _decode(events):
     return where, active, terminal, goal
 
 
+CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadline act
+FIRST_CHUNK = 200_000  # steps of the first kernel call, divided by n (then sized by the clock)
+
+
+def _ready(fn, args):
+    """Load the kernel from numba's cache, or compile it, outside held_signals (so that Ctrl-C
+    during a first compile acts at once; numba's compiler is plain Python)."""
+    if not fn.overloads:
+        fn.compile(tuple(fn.typeof_pyval(a) for a in args))
+
+
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
+    """Run the kernel in chunks of steps, each resumed exactly where the last one stopped (the
+    kernel's MAX_STEPS status; bit-identical to one call), so that between chunks signals are
+    handled (:mod:`.signal_guard`) and ``options["deadline"]`` (time.perf_counter) is checked."""
+    import time
+
+    from .signal_guard import held_signals
     k = _kernel()
     model = problem.model
     where, active, terminal, goal = _decode(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
     structured = bool(options.get("structured", model.n > k.DENSE_MAX))
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
-    ts, ys, hs, coef, ev_t, ev_i, stopped, nfev, njev, status, _, facts = k.run_mode(
-        mode_params(model, problem.p), goal, model.lengths, model.joint_max, model.tau, model.gain, vmax,
-        active, terminal, float(t0), y0, float(t_end), float(options["rtol"]), float(options["atol"]),
-        structured, int(options.get("max_steps", MAX_STEPS)), 0.0)
+    max_steps = int(options.get("max_steps", MAX_STEPS))
+    deadline = options.get("deadline")
+    chunk = max(16, int(options.get("chunk_steps", FIRST_CHUNK // model.n)))
+    fixed = (mode_params(model, problem.p), goal, model.lengths, model.joint_max, model.tau, model.gain, vmax,
+             active, terminal)
+    parts = []
+    t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
+    message = ""
+    while True:
+        n_steps = min(chunk, max_steps - steps)
+        args = fixed + (t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
+                        n_steps, h)
+        _ready(k.run_mode, args)
+        began = time.perf_counter()
+        with held_signals():
+            out = k.run_mode(*args)
+        ts, ys, hs_, coef, ev_t, ev_i, stopped, nf, nj, status, h, facts = out
+        parts.append(out)
+        nfev += int(nf)
+        njev += int(nj)
+        steps += len(hs_)
+        if status != k.STATUS_MAX_STEPS or steps >= max_steps:
+            break
+        now = time.perf_counter()
+        if deadline is not None and now >= deadline:
+            status = -1
+            message = (f"out of wall-clock time at t = {ts[-1]:.6g}: the run took longer than its budget "
+                       f"(`max_wall_s` = {options.get('max_wall_s', 0):g} s)")
+            break
+        if "chunk_steps" not in options:  # about CHUNK_SECONDS per call on this machine
+            chunk = int(min(max(16, chunk * CHUNK_SECONDS / max(now - began, 1e-6)), 4 * chunk, MAX_STEPS))
+        t, y = float(ts[-1]), np.ascontiguousarray(ys[-1])
+    ts, ys, hs, coef, ev_t, ev_i, facts = _join(parts)
+    stopped = int(parts[-1][6])
     event_times = [[] for _ in events]
     for te, e in zip(ev_t.tolist(), ev_i.tolist()):
         event_times[where[e]].append(te)
-    message = ""
     if status == k.STATUS_MAX_STEPS:
-        message = (f"more than {options.get('max_steps', MAX_STEPS)} steps; raise `max_steps` "
-                   f"or loosen `rtol`")
+        message = (f"more than {max_steps} steps at t = {ts[-1]:.6g}; the run is too slow for its "
+                   f"`t_final` (raise `max_steps` or loosen `rtol`)")
     elif status == k.STATUS_STEP_TOO_SMALL:
-        message = f"the step size fell below 1e-14 at t = {ts[-1]:.6g}; loosen `rtol` / `atol`"
+        message = (f"the step size vanished at t = {ts[-1]:.6g} (steps could no longer move the time or "
+                   f"the state beyond rounding); loosen `rtol` / `atol`")
+    elif status == k.STATUS_NONFINITE:
+        message = (f"the right-hand side or L_p is not finite (float64 overflow) after t = {ts[-1]:.6g}; "
+                   f"the scenario's lengths, gains or xi are too large")
     return Segment(t=ts, y=ys, dense=RodasDense(ts, ys, hs, coef), event_times=event_times,
-                   stopped_by=None if stopped < 0 else where[stopped], nfev=int(nfev), njev=int(njev),
+                   stopped_by=None if stopped < 0 else where[stopped], nfev=nfev, njev=njev,
                    success=status == k.STATUS_OK, message=message, facts=facts)
+
+
+def _join(parts):
+    """The chunks as one segment's arrays: each chunk after the first starts at the last
+    sample of the one before (dropped)."""
+    if len(parts) == 1:
+        ts, ys, hs, coef, ev_t, ev_i, _, _, _, _, _, facts = parts[0]
+        return ts, ys, hs, coef, ev_t, ev_i, facts
+    pick = (lambda i, a: a if i == 0 else a[1:])
+    ts = np.concatenate([pick(i, p[0]) for i, p in enumerate(parts)])
+    ys = np.concatenate([pick(i, p[1]) for i, p in enumerate(parts)])
+    facts = np.concatenate([pick(i, p[11]) for i, p in enumerate(parts)])
+    hs = np.concatenate([p[2] for p in parts])
+    coef = np.concatenate([p[3] for p in parts])
+    ev_t = np.concatenate([p[4] for p in parts])
+    ev_i = np.concatenate([p[5] for p in parts])
+    return ts, ys, hs, coef, ev_t, ev_i, facts

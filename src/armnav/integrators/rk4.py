@@ -8,6 +8,8 @@ a trajectory that crossed a limit.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -89,8 +91,12 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     g_prev = [ev.fun(t, y) for ev in events]
     event_times: list[list[float]] = [[] for _ in events]
     stopped = None
+    deadline = options.get("deadline")
     # steps land on the global grid k*dt, so a run cut by switches keeps the paper's grid
     while t < t_end and stopped is None:
+        if deadline is not None and len(ts) > 1 and time.perf_counter() >= deadline:
+            return Segment(t=np.array(ts), y=np.array(ys), dense=_Dense(ts, ys, fs), event_times=event_times,
+                           nfev=problem.nfev, success=False, message=f"out of wall-clock time at t = {t:.6g}")
         t_next = min(t_end, (np.floor(t / dt + 1e-9) + 1) * dt)
         if t_next - t < 1e-12 * max(1.0, abs(t)):
             t_next = min(t_end, t_next + dt)

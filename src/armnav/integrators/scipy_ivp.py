@@ -6,13 +6,45 @@ paper's example, LSODA and Radau a few thousand.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from .base import Segment
 
 
+class _Stop(Exception):
+    """Raised from the right-hand side to end solve_ivp: out of wall-clock time, or not finite."""
+
+
+def _guarded(fun, deadline):
+    """fun, checked at every call: a non-finite value or a passed deadline ends the run."""
+    def checked(t, y):
+        f = fun(t, y)
+        if not np.all(np.isfinite(f)):
+            raise _Stop(f"the right-hand side is not finite (float64 overflow) at t = {t:.6g}")
+        if deadline is not None and time.perf_counter() >= deadline:
+            raise _Stop(f"out of wall-clock time at t = {t:.6g}")
+        return f
+    return checked
+
+
+def _constant(y0):
+    y0 = np.asarray(y0, float)
+    return lambda t: y0.copy() if np.ndim(t) == 0 else np.repeat(y0[:, None], np.size(t), axis=1)
+
+
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
+    try:
+        return _integrate(problem, t0, y0, t_end, events, options)
+    except _Stop as stop:  # the run so far in this mode is lost: the segment ends where it began
+        return Segment(t=np.array([float(t0)]), y=np.asarray(y0, float)[None, :], dense=_constant(y0),
+                       event_times=[[] for _ in events], nfev=problem.nfev, success=False, message=str(stop))
+
+
+def _integrate(problem, t0, y0, t_end, events, options) -> Segment:
+    fun = _guarded(problem.fun, options.get("deadline"))
     evs = []
     for ev in events:
         def g(t, y, _f=ev.fun):
@@ -22,7 +54,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         evs.append(g)
     solvers = [options["solver"]] if options.get("solver") else ["LSODA", "Radau"]
     for solver in solvers:  # LSODA is fastest here; Radau is the sturdier fallback
-        sol = solve_ivp(problem.fun, (t0, t_end), np.asarray(y0, float), method=solver,
+        sol = solve_ivp(fun, (t0, t_end), np.asarray(y0, float), method=solver,
                         jac=problem.jac, events=evs or None, dense_output=True,
                         rtol=options["rtol"], atol=options["atol"])
         if sol.status >= 0:
