@@ -2,6 +2,7 @@
 with the switched Lyapunov-based velocity controllers of the LbCS.
 """
 
+from . import _cli_interrupt  # noqa: F401 - first: Ctrl-C during the imports below (see there)
 from .batch import simulate_many
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model

@@ -178,6 +178,7 @@ def main(argv=None) -> int:
             print(f"armnav: error: {exc}", file=sys.stderr)
             return EXIT_INPUT
         except KeyboardInterrupt:
+            _forget_keyboard_interrupt()
             print("armnav: interrupted", file=sys.stderr)
             return 130
         except BrokenPipeError:  # e.g. `armnav run | head`: not an error of ours
@@ -186,6 +187,14 @@ def main(argv=None) -> int:
             return code if "code" in locals() else 0
     _flush(caught)
     return code
+
+
+def _forget_keyboard_interrupt():
+    """CPython marks a KeyboardInterrupt that escaped code run by eval() of a string (as
+    namedtuple() does, so during many imports) as unhandled even once it is caught, and then
+    ends the process by SIGINT (exit -2) instead of with our exit code; the next eval() of a
+    string clears the mark (pythonrun.c, run_eval_code_obj)."""
+    eval("None")
 
 
 def _flush(caught):

@@ -115,13 +115,6 @@ CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadl
 FIRST_CHUNK = 200_000  # steps of the first kernel call, divided by n (then sized by the clock)
 
 
-def _ready(fn, args):
-    """Load the kernel from numba's cache, or compile it, outside held_signals (so that Ctrl-C
-    during a first compile acts at once; numba's compiler is plain Python)."""
-    if not fn.overloads:
-        fn.compile(tuple(fn.typeof_pyval(a) for a in args))
-
-
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     """Run the kernel in chunks of steps, each resumed exactly where the last one stopped (the
     kernel's MAX_STEPS status; bit-identical to one call), so that between chunks signals are
@@ -147,9 +140,8 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         n_steps = min(chunk, max_steps - steps)
         args = fixed + (t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
                         n_steps, h)
-        _ready(k.run_mode, args)
         began = time.perf_counter()
-        with held_signals():
+        with held_signals():  # also while numba loads or compiles it: llvmlite's callbacks swallow signals
             out = k.run_mode(*args)
         ts, ys, hs_, coef, ev_t, ev_i, stopped, nf, nj, status, h, facts = out
         parts.append(out)
