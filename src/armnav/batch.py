@@ -6,7 +6,8 @@ import os
 import pickle
 import tempfile
 
-from .simulate import simulate
+from .errors import ScenarioError
+from .simulate import check, simulate
 
 
 def _cores() -> int:
@@ -18,7 +19,31 @@ def _cores() -> int:
 
 def _run_chunk(args):
     scenarios, kwargs = args
-    return [simulate(sc, **kwargs) for sc in scenarios]
+    return [_run_one(sc, kwargs) for sc in scenarios]
+
+
+def _run_one(sc, kwargs):
+    """simulate(sc), or a ``failed`` Result with the error's message if the run raised."""
+    try:
+        return simulate(sc, **kwargs)
+    except Exception as exc:  # noqa: BLE001 - the batch goes on; the message says what happened
+        return _failed(sc, kwargs, f"the run raised {type(exc).__name__}: {exc}")
+
+
+def _failed(sc, kwargs, message):
+    from .result import failed_result
+    return failed_result(sc, kwargs.get("method") or sc.simulation.method, message)
+
+
+def validate(scenarios, simulate_kwargs) -> None:
+    """What simulate() checks before any work, for every item first: the error names the index."""
+    for i, sc in enumerate(scenarios):
+        try:
+            check(sc, **simulate_kwargs)
+        except ScenarioError as exc:
+            raise ScenarioError(f"scenarios[{i}]: {exc}") from None
+        except TypeError as exc:
+            raise TypeError(f"scenarios[{i}]: {exc}") from None
 
 
 def _context():
@@ -77,9 +102,15 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     the scenarios and take chunks from the front while this process takes them from the
     back; their results come back as one pickle file per chunk (no feeder threads that
     would need this busy process's attention). Without fork (Windows), a process pool of
-    ``workers``. Invalid input raises as :func:`simulate` does.
+    ``workers``.
+
+    Every item is checked first, as :func:`simulate` checks its input: an invalid one raises
+    ScenarioError (or TypeError) naming its index, before any run. A run that fails later
+    (it raised, or its worker process died) is a ``failed`` Result in its place, with the
+    message; the other results are kept. KeyboardInterrupt still ends the batch.
     """
     scenarios = list(scenarios)
+    validate(scenarios, simulate_kwargs)
     if workers is None:
         workers = _cores()
     if not (isinstance(workers, int) and workers >= 1):
@@ -124,8 +155,10 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
                 continue
             path = os.path.join(folder, f"{i}.pkl")
             if not os.path.exists(path):
-                raise RuntimeError(f"a simulate_many worker died before returning chunk {i} "
-                                   f"(exit codes {[p.exitcode for p in procs]})")
+                codes = [p.exitcode for p in procs]
+                out.extend(_failed(sc, simulate_kwargs, f"the worker process running it died (exit codes {codes})")
+                           for sc in chunks[i][0])
+                continue
             with open(path, "rb") as f:
                 ok, value = pickle.load(f)
             if not ok:

@@ -239,6 +239,7 @@ def write_trajectory(result, path, rate: float = DEFAULT_RATE, *, progress: bool
     samples = sample(result, rate, progress=progress)
     names = joint_names(result.n_links)
     csv_path = path.with_suffix(".csv")
-    write_text(path, json.dumps(_message(names, *samples), separators=(",", ":")) + "\n")
+    from .strict_json import dumps
+    write_text(path, dumps(_message(names, *samples), separators=(",", ":")) + "\n")
     write_text(csv_path, _csv(names, *samples))
     return path, csv_path

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,12 +95,22 @@ class Result:
         return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
 
     def at(self, times) -> np.ndarray:
-        """Joint angles at any times within the run, from dense output. (m,) -> (m, n)."""
-        return self.dense(np.asarray(times, float))
+        """Joint angles at any times within the run, from dense output. (m,) -> (m, n).
+
+        A time outside the run, [0, t_end], raises ValueError (no extrapolation)."""
+        times = np.asarray(times, float)
+        lo, hi = float(self.dense.starts[0]), float(self.dense.end)
+        bad = ~((times >= lo) & (times <= hi))   # NaN too
+        if np.any(bad):
+            raise ValueError(f"`Result.at`: t = {times[bad].ravel()[0]!r} is outside the run, which covers "
+                             f"[{lo:g}, {hi:.6g}]")
+        return self.dense(times)
 
     def summary(self) -> dict:
-        """JSON-ready facts about the run (what ``summary.json`` holds)."""
-        return {
+        """JSON-ready facts about the run (what ``summary.json`` holds); strict JSON: a number
+        that is not finite (e.g. the peak speed of a run that failed at once) is None."""
+        from .strict_json import finite_or_none
+        return finite_or_none({
             "status": self.status,
             "message": self.message,
             "switch_times": [float(s) for s in self.switch_times],
@@ -126,7 +135,7 @@ class Result:
             "min_clearance": None if self.min_clearance is None else float(self.min_clearance),
             "clearance_kept": bool(self.clearance_kept),
             "n_obstacles": len(getattr(self.scenario, "obstacles", ())),
-        }
+        })
 
     def report(self) -> str:
         """A short human report, as the CLI prints it."""
@@ -165,7 +174,8 @@ class Result:
         write_text(path, self.to_csv())
 
     def write_summary(self, path) -> None:
-        write_text(path, json.dumps(self.summary(), indent=2) + "\n")
+        from .strict_json import dumps
+        write_text(path, dumps(self.summary(), indent=2) + "\n")
 
     def write_trajectory(self, path, rate: float | None = None, *, progress: bool = False):
         """``path`` (.json, shaped like ROS's JointTrajectory) and the same as CSV beside it."""
@@ -267,13 +277,45 @@ def _lyapunov_values(model, phi, mode):
     return lyapunov_many(model, mode, phi)
 
 
-def _lyapunov_check(lyap, mode, rtol):
-    """Largest relative rise of L between consecutive samples of the same mode."""
-    same = mode[1:] == mode[:-1]
-    if not np.any(same):
+def _lyapunov_check(lyap, mode, rtol, noise=None):
+    """Largest rise of L between consecutive samples j, j+1 of the same mode, relative to L_j,
+    among the rises that the integration does not explain: only a rise above rtol |L_j| +
+    noise(j) counts (0.0 if none does). ``noise(j)`` (indices -> array) is the change of L the
+    integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`). NaN when
+    L is not finite somewhere: the check never passes on NaN."""
+    lyap = np.asarray(lyap, float)
+    if not np.all(np.isfinite(lyap)):
+        return float("nan")
+    j = np.flatnonzero(mode[1:] == mode[:-1])
+    j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j])]
+    if j.size and noise is not None:
+        j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j]) + noise(j)]
+    if j.size == 0:
         return 0.0
-    rise = (lyap[1:] - lyap[:-1])[same] / np.maximum(np.abs(lyap[:-1][same]), 1e-300)
-    return float(max(0.0, np.max(rise)))
+    return float(np.max((lyap[j + 1] - lyap[j]) / np.maximum(np.abs(lyap[j]), 1e-300)))
+
+
+def _tolerance_noise(model, phi, mode, rtol, atol):
+    """noise(j): how much L_p can rise from step j to j+1 by the local error the integrator
+    accepted there, so that a smaller rise is no evidence against dL_p/dt <= 0.
+
+    The step is accepted when the error e satisfies sum_i (e_i / sc_i)^2 <= n, with
+    sc_i = atol + rtol max(|phi_j,i|, |phi_j+1,i|) (the RMS norm of Rodas and SciPy). Over that
+    ellipsoid the first-order change g.e of L_p (g = grad L_p = -v / gain, eqs. 11-12) is largest
+    at e* = sqrt(n) sc^2 g / |sc g|; noise is max |L_p(phi_j+1 +- e*) - L_p(phi_j+1)|, which
+    holds the second-order part along e* too (near the target, where g -> 0 and L_p ~ 1e-23,
+    that part is all there is). Evaluated only at the few steps that rose (O(n) each)."""
+    def noise(j):
+        y, p = phi[j + 1], mode[j + 1]
+        sc = atol + rtol * np.maximum(np.abs(phi[j]), np.abs(y))
+        g = -joint_velocity_many(model, p, y) / model.gain
+        norm = np.sqrt(np.sum((sc * g) ** 2, axis=1))[:, None]
+        n = y.shape[1]
+        safe = np.where(norm > 0, norm, 1.0)
+        e = np.where(norm > 0, np.sqrt(n) * sc * sc * g / safe, sc)
+        lp = lyapunov_many(model, p, y)
+        return np.maximum(np.abs(lyapunov_many(model, p, y + e) - lp), np.abs(lyapunov_many(model, p, y - e) - lp))
+    return noise
 
 
 class _Dense:
@@ -282,6 +324,7 @@ class _Dense:
 
     def __init__(self, pieces):
         self.starts = np.array([t0 for _, _, t0 in pieces])
+        self.end = float(pieces[-1][1].t[-1])
         self.denses = [seg.dense for _, seg, _ in pieces]
         self.n = pieces[0][1].y.shape[1]
 
@@ -309,8 +352,40 @@ def _stall_reason(model, p, x_end, phi_end) -> str:
     return f"L_{p} has a local minimum there, short of the goal"
 
 
+def _nonfinite(t, phi, lyap, x) -> str | None:
+    """A message if the state, L_p or the end effector is not finite anywhere (float64
+    overflow), else None: such a run is ``failed``, never reached, stalled or timed out."""
+    ok = np.isfinite(phi).all(axis=1) & np.isfinite(lyap)
+    if ok.all() and np.isfinite(x).all():
+        return None
+    k = int(np.argmin(ok)) if not ok.all() else 0
+    return (f"the state is not finite (float64 overflow) from t = {t[k]:.6g}: the scenario's lengths, "
+            f"gains or xi are too large")
+
+
+def failed_result(scenario, method: str, message: str) -> Result:
+    """The Result of a run that raised before it could finish: status ``failed`` with the
+    message, one sample at t = 0 (the initial state). :func:`armnav.simulate_many` puts it in
+    the run's place, so one bad run does not sink a batch."""
+    from .model import Model
+    model = Model.from_scenario(scenario)
+    phi = model.phi0[None, :].copy()
+    x = joint_positions(model.base, model.lengths, phi)[:, -1, :]
+    mode = np.ones(1, int)
+    with np.errstate(all="ignore"):
+        lyap = _lyapunov_values(model, phi, mode)
+    margin = _margins_all(model, phi)
+    from types import SimpleNamespace
+    seg = SimpleNamespace(t=np.zeros(1), y=phi, dense=lambda t, _y=phi[0]: _y.copy())
+    return Result(scenario=scenario, status="failed", message=message, t=np.zeros(1), angles=phi,
+                  end_effector=x, mode=mode, lyapunov=lyap, margin=margin, switch_times=[], time_to_target=None,
+                  min_margin=float(margin[0]), domain_kept=bool(margin[0] > 0), lyapunov_nonincreasing=True,
+                  lyapunov_max_rise=0.0, lyapunov_tolerance=0.0, method=method, nfev=0,
+                  dense=_Dense([(1, seg, 0.0)]))
+
+
 def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,
-             nfev, njev, v_stall, lyapunov_rtol) -> Result:
+             nfev, njev, v_stall, lyapunov_rtol, tolerances=None) -> Result:
     t, phi, mode = _samples(pieces, t_eval)
     base, lengths = model.base, model.lengths
     facts = _step_facts(model, pieces)
@@ -327,7 +402,9 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     else:
         lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
-    rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol)
+    rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
+    rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
+                           None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
@@ -343,6 +420,8 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     p_end = int(mode_nat[-1])
     ttt = min(entries) if entries else None
     stall_info = None
+    if failure is None:
+        failure = _nonfinite(t_nat, phi_nat, lyap_nat, x)
     if failure is not None:
         status, message = "failed", failure
     elif stall is not None:

@@ -138,20 +138,10 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
     with the simulated time reached so far, often (it should be cheap).
     """
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
-    if t_final is not None:
-        with warnings.catch_warnings():  # the scenario warned about its ordering when it was built
-            warnings.simplefilter("ignore", OrderingWarning)
-            scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
     began = time.perf_counter()
-    method, opts = _options(scenario, method, rtol, atol, dt, max_wall_s)
+    scenario, model, method, opts, t_eval = _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s)
     t_final = scenario.simulation.t_final
-    t_eval = _check_t_eval(t_eval, t_final)
-    method = resolve_method(scenario, method)
     integrate = get_integrator(method)
-    model = Model.from_scenario(scenario)
-    _check_scale(scenario, model, opts["rtol"])
     if "max_wall_s" in opts:
         opts["deadline"] = began + opts["max_wall_s"]
     if callable(progress):
@@ -161,6 +151,28 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
         with time_progress(t_final) as report:
             return _run(scenario, model, integrate, method, opts, t_eval, report)
     return _run(scenario, model, integrate, method, opts, t_eval)
+
+
+def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None, max_wall_s=None):
+    """Every check simulate() makes before any work; returns what the run needs."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    if t_final is not None:
+        with warnings.catch_warnings():  # the scenario warned about its ordering when it was built
+            warnings.simplefilter("ignore", OrderingWarning)
+            scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
+    method, opts = _options(scenario, method, rtol, atol, dt, max_wall_s)
+    t_eval = _check_t_eval(t_eval, scenario.simulation.t_final)
+    method = resolve_method(scenario, method)
+    model = Model.from_scenario(scenario)
+    _check_scale(scenario, model, opts["rtol"])
+    return scenario, model, method, opts, t_eval
+
+
+def check(scenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None,
+          progress=False, max_wall_s=None) -> None:
+    """Raise what :func:`simulate` with these arguments would raise before any work (else None)."""
+    _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s)
 
 
 def _stall_speed(scenario, model):
@@ -289,7 +301,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         stall = (since[0] if since else mode_start, p, gap_at(p_run, x))
     return assemble(scenario, model, rule, method, log.pieces, t_eval, log.switch_times, log.entries,
                     stall=stall, failure=failure, nfev=log.nfev, njev=log.njev, v_stall=v_stall,
-                    lyapunov_rtol=LYAPUNOV_RTOL)
+                    lyapunov_rtol=LYAPUNOV_RTOL, tolerances=(opts["rtol"], opts["atol"]))
 
 
 def _out_of_time(t, p, opts) -> str:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sampling
+from . import sampling, strict_json
 from .errors import ScenarioError
 from .files import atomic_path, write_text
 from .result import STATUSES
@@ -102,7 +102,7 @@ def _simulate_one(scenario, timeout: float | None = RUN_TIMEOUT) -> Outcome:
     from .simulate import simulate
     try:
         with _budget(timeout):
-            return Outcome.from_result(simulate(scenario))
+            return Outcome.from_result(simulate(scenario, max_wall_s=timeout or None))
     except Exception as exc:  # noqa: BLE001 - recorded in the row, the sweep goes on
         return Outcome.from_error(exc)
 
@@ -121,7 +121,7 @@ def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOU
     if many is not None:
         try:
             with _budget(None if timeout is None else timeout * len(scenarios)):
-                return [Outcome.from_result(r) for r in many(list(scenarios), workers=1)]
+                return [Outcome.from_result(r) for r in many(list(scenarios), workers=1, max_wall_s=timeout or None)]
         except Exception:  # noqa: BLE001 - find which run it was, one at a time
             pass
     return [_simulate_one(sc, timeout) for sc in scenarios]
@@ -400,7 +400,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
             prefix = [done[k] for k in range(writer.count)]
             summary = {"runs_planned": spec.samples, "complete": writer.count == spec.samples,
                        "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(prefix)}
-            write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+            write_text(out / "summary.json", strict_json.dumps(summary, indent=2) + "\n")
             if plots and prefix:
                 save_figures(out, cols, values[:len(prefix)], prefix, base_values(scenario, cols))
     return SweepRun(cols, values, prefix, summary)

@@ -318,7 +318,8 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             "own_pose": {"start": _evaluate(ex, tuning, start, tuning.poses[:1]),
                          "best": _evaluate(ex, tuning, params, tuning.poses[:1])},
         }
-    write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
+    from .strict_json import dumps
+    write_text(out / "report.json", dumps(report, indent=2) + "\n")
     write_text(out / "report.md", report_markdown(report))
     return TuneRun(study, best_sc, params, report)
 
