@@ -27,12 +27,13 @@ def _run_one(sc, kwargs):
     try:
         return simulate(sc, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the batch goes on; the message says what happened
-        return _failed(sc, kwargs, f"the run raised {type(exc).__name__}: {exc}")
+        error = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        return _failed(sc, kwargs, f"the run raised {error}", error)
 
 
-def _failed(sc, kwargs, message):
+def _failed(sc, kwargs, message, error=None):
     from .result import failed_result
-    return failed_result(sc, kwargs.get("method") or sc.simulation.method, message)
+    return failed_result(sc, kwargs.get("method") or sc.simulation.method, message, error or message)
 
 
 def validate(scenarios, simulate_kwargs) -> None:

@@ -66,6 +66,7 @@ class Result:
     clearance: np.ndarray | None = field(default=None, repr=False)
     min_clearance: float | None = None
     clearance_kept: bool = True
+    error: str | None = None   # "Type: text" of the exception when the run raised (simulate_many)
 
     @property
     def n_links(self) -> int:
@@ -363,7 +364,7 @@ def _nonfinite(t, phi, lyap, x) -> str | None:
             f"gains or xi are too large")
 
 
-def failed_result(scenario, method: str, message: str) -> Result:
+def failed_result(scenario, method: str, message: str, error: str | None = None) -> Result:
     """The Result of a run that raised before it could finish: status ``failed`` with the
     message, one sample at t = 0 (the initial state). :func:`armnav.simulate_many` puts it in
     the run's place, so one bad run does not sink a batch."""
@@ -381,7 +382,7 @@ def failed_result(scenario, method: str, message: str) -> Result:
                   end_effector=x, mode=mode, lyapunov=lyap, margin=margin, switch_times=[], time_to_target=None,
                   min_margin=float(margin[0]), domain_kept=bool(margin[0] > 0), lyapunov_nonincreasing=True,
                   lyapunov_max_rise=0.0, lyapunov_tolerance=0.0, method=method, nfev=0,
-                  dense=_Dense([(1, seg, 0.0)]))
+                  dense=_Dense([(1, seg, 0.0)]), error=error)
 
 
 def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,

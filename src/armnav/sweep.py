@@ -59,7 +59,8 @@ class Outcome:
     @classmethod
     def from_result(cls, r) -> "Outcome":
         return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
-                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev))
+                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev),
+                   getattr(r, "error", None))
 
     @classmethod
     def from_error(cls, exc: BaseException) -> "Outcome":
