@@ -103,7 +103,7 @@ class Result:
         lo, hi = float(self.dense.starts[0]), float(self.dense.end)
         bad = ~((times >= lo) & (times <= hi))   # NaN too
         if np.any(bad):
-            raise ValueError(f"`Result.at`: t = {times[bad].ravel()[0]!r} is outside the run, which covers "
+            raise ValueError(f"`Result.at`: t = {float(times[bad].ravel()[0])!r} is outside the run, which covers "
                              f"[{lo:g}, {hi:.6g}]")
         return self.dense(times)
 

@@ -70,7 +70,7 @@ def _check_t_eval(t_eval, t_final):
         raise ScenarioError(f"`t_eval` must be a non-empty 1-D list of times, got {_short(t_eval.tolist())}")
     if not np.all(np.isfinite(t_eval)):
         bad = int(np.flatnonzero(~np.isfinite(t_eval))[0])
-        raise ScenarioError(f"`t_eval` must be finite, got {t_eval[bad]!r} at index {bad}")
+        raise ScenarioError(f"`t_eval` must be finite, got {float(t_eval[bad])!r} at index {bad}")
     if t_eval[0] < 0 or t_eval[-1] > t_final or np.any(np.diff(t_eval) <= 0):
         raise ScenarioError(f"`t_eval` must increase strictly within [0, t_final = {t_final:g}], got "
                             f"[{t_eval[0]:g} .. {t_eval[-1]:g}] ({t_eval.size} values)")

@@ -112,7 +112,7 @@ def _decode(events):
 
 
 CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadline act
-FIRST_CHUNK = 200_000  # steps of the first kernel call, divided by n (then sized by the clock)
+FIRST_CHUNK = 20_000   # steps of the first kernel call, divided by n (then sized by the clock)
 
 
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
