@@ -82,6 +82,21 @@ def _short(value, limit: int = 60) -> str:
     return text if len(text) <= limit else text[:limit] + "..."
 
 
+def _magnitude(model: Model, big: float) -> float:
+    """A rough upper bound (within constant factors, << 1e50) of the largest number the
+    right-hand side computes at the start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min) with
+    R the coordinate scale, T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
+    from .lyapunov import margins
+    s = margins(model.phi0, model.theta, model.joint_max)
+    s_min = float(np.min(s))
+    if not s_min > 0:
+        return np.inf
+    big_t = float(np.sum(model.tau / s))
+    r = big + 1.0
+    bracket = model.xi + float(np.max(model.eta)) * r * r + big_t
+    return model.n * float(np.max(model.gain)) * r * (r * r * r * bracket + r * r * big_t / s_min)
+
+
 def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
     """Reject, before any work, a scenario that float64 cannot represent well enough to run.
 
@@ -109,6 +124,8 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
         if not eps * big <= 1e-3 * d.radius:
             raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
                                 f"up to {big:.3g} (rounding {eps * big:.2g})")
+    if _magnitude(model, big) < 1e250:  # far from overflow: skip the exact evaluation below
+        return
     from .lyapunov import joint_velocity_many, lyapunov_many
     one = np.ones(1, int)
     with np.errstate(all="ignore"):
