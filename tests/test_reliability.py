@@ -306,3 +306,17 @@ def test_ctrl_c_in_the_python_api_raises_keyboard_interrupt_cleanly():
         if out.strip() == b"finished":
             continue
         assert (p.returncode, out.strip(), err) == (42, b"KeyboardInterrupt", b""), (delay, err.decode()[-800:])
+
+
+def test_sweep_run_timeout_stops_compiled_runs(tmp_path, monkeypatch):
+    """--run-timeout used to be a SIGALRM that compiled code could not see; now it is each
+    run's max_wall_s (here so small that every run must stop at its first check; the SIGALRM
+    backstop is turned off to show it)."""
+    import contextlib
+    from armnav import sweep
+    from armnav.sampling import SweepSpec
+    monkeypatch.setattr(sweep, "_budget", lambda seconds: contextlib.nullcontext())
+    run = sweep.run_sweep(armnav.paper_example(t_final=50.0), SweepSpec(samples=3, seed=0), tmp_path, workers=1,
+                          plots=False, timeout=1e-9)
+    assert [o.status for o in run.outcomes] == ["failed"] * 3
+    strict_load((tmp_path / "summary.json").read_text())
