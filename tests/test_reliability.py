@@ -316,7 +316,7 @@ def test_sweep_run_timeout_stops_compiled_runs(tmp_path, monkeypatch):
     from armnav import sweep
     from armnav.sampling import SweepSpec
     monkeypatch.setattr(sweep, "_budget", lambda seconds: contextlib.nullcontext())
-    run = sweep.run_sweep(armnav.paper_example(t_final=50.0), SweepSpec(samples=3, seed=0), tmp_path, workers=1,
+    run = sweep.run_sweep(armnav.long_arm(60), SweepSpec(samples=3, seed=0), tmp_path, workers=1,
                           plots=False, timeout=1e-9)
     assert [o.status for o in run.outcomes] == ["failed"] * 3
     strict_load((tmp_path / "summary.json").read_text())

@@ -149,7 +149,9 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     raises :class:`~armnav.errors.DomainError`. The outcome itself is ``result.status``.
 
     ``max_wall_s`` is a wall-clock budget in seconds: a run still going after it ends as
-    ``failed`` with a message saying so (checked between steps, on every integrator).
+    ``failed`` with a message saying so. It is checked between modes and, within a mode, at
+    every step (scipy, rk4) or every ~50 ms (compiled), so a run that finishes before the first
+    check keeps its outcome.
 
     ``progress=True`` shows a bar over simulated time on a terminal (see
     :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
