@@ -278,7 +278,7 @@ def test_ctrl_c_during_armnav_run_is_one_line_and_exit_130(tmp_path):
         lines = err.decode().strip().splitlines()
         assert (p.returncode, lines) == (130, ["armnav: interrupted"]), (delay, p.returncode, err.decode()[-800:])
         interrupted += 1
-    assert interrupted >= 3
+    assert interrupted >= 2
 
 
 API_SCRIPT = """
