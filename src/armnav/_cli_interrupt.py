@@ -5,6 +5,10 @@ second): a KeyboardInterrupt during those imports, or while the arguments are pa
 the top level before ``cli.main`` catches anything. Only in the process of the ``armnav``
 command (``armnav ...`` or ``python -m armnav ...``) is the hook installed; a library user's
 KeyboardInterrupt is left alone.
+
+:func:`late` covers the other end: once ``cli.main`` has its exit code, a Ctrl-C while Python
+shuts down would kill the process by SIGINT without a word; there it also prints the line
+and exits 130.
 """
 
 from __future__ import annotations
@@ -24,6 +28,10 @@ def _is_cli() -> bool:
 def _hook(kind, value, tb, _previous=sys.excepthook):
     if not issubclass(kind, KeyboardInterrupt):
         return _previous(kind, value, tb)
+    _interrupted(getattr(value, "exit_code", 130))
+
+
+def _interrupted(code: int = 130):
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
@@ -33,7 +41,15 @@ def _hook(kind, value, tb, _previous=sys.excepthook):
         sys.stderr.write("armnav: interrupted\n")
         sys.stderr.flush()
     finally:
-        os._exit(getattr(value, "exit_code", 130))
+        os._exit(code)
+
+
+def late() -> None:
+    """In the armnav command's process, from now on SIGINT prints the line and exits 130."""
+    import signal
+    import threading
+    if _is_cli() and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, lambda signum, frame: _interrupted())
 
 
 if _is_cli():

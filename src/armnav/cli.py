@@ -12,6 +12,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
+from . import _cli_interrupt
 from .errors import DomainError, ScenarioError
 from .scenario import METHODS
 
@@ -180,12 +181,15 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             _forget_keyboard_interrupt()
             print("armnav: interrupted", file=sys.stderr)
+            _cli_interrupt.late()
             return 130
         except BrokenPipeError:  # e.g. `armnav run | head`: not an error of ours
             import os
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return code if "code" in locals() else 0
     _flush(caught)
+    _forget_keyboard_interrupt()
+    _cli_interrupt.late()   # the outcome is written: a Ctrl-C from here is still one line, exit 130
     return code
 
 
