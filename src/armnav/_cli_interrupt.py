@@ -8,7 +8,8 @@ KeyboardInterrupt is left alone.
 
 :func:`late` covers the other end: once ``cli.main`` has its exit code, a Ctrl-C while Python
 shuts down would kill the process by SIGINT without a word; there it also prints the line
-and exits 130.
+and exits 130, up to the last exit handler; after that (no Python code runs any more) SIGINT
+is ignored and the exit code stays the run's.
 """
 
 from __future__ import annotations
@@ -52,5 +53,15 @@ def late() -> None:
         signal.signal(signal.SIGINT, lambda signum, frame: _interrupted())
 
 
+def _ignore_from_here():
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 if _is_cli():
+    import atexit
     sys.excepthook = _hook
+    # registered first, so it runs last: past it Python restores SIGINT's default action while it
+    # tears down, and a Ctrl-C would end the process by SIGINT without a word; the work is done
+    # and its exit code decided by then, so keep the code
+    atexit.register(_ignore_from_here)
