@@ -274,7 +274,9 @@ def test_ctrl_c_during_armnav_run_is_one_line_and_exit_130(tmp_path):
             p.communicate()
             continue
         p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=120)
+        out, err = p.communicate(timeout=120)
+        if p.returncode == 1 and not err and b"wrote summary.json" in out:
+            continue   # the signal came as it exited, after its work: it keeps its own code
         lines = err.decode().strip().splitlines()
         assert (p.returncode, lines) == (130, ["armnav: interrupted"]), (delay, p.returncode, err.decode()[-800:])
         interrupted += 1
