@@ -83,9 +83,10 @@ def _short(value, limit: int = 60) -> str:
 
 
 def _magnitude(model: Model, big: float) -> float:
-    """A rough upper bound (within constant factors, << 1e50) of the largest number the
-    right-hand side computes at the start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min) with
-    R the coordinate scale, T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
+    """An upper bound, up to constant factors (far below the 1e58 between the 1e250 it is
+    compared with and float64's 1.8e308), of the largest number the right-hand side and its
+    Jacobian compute at the start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min), with R the
+    coordinate scale, T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
     from .lyapunov import margins
     s = margins(model.phi0, model.theta, model.joint_max)
     s_min = float(np.min(s))
@@ -102,8 +103,9 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
 
     Positions are computed absolutely (base + sum of links), so their rounding is eps times
     the largest coordinate M; over the shortest link L_min that is an angle error eps M / L_min,
-    which must stay below the tolerance asked of the angles, rtol (else the links, and the
-    landmark radii, vanish into rounding and a run "reaches" a target it cannot resolve).
+    which must stay below the tolerance asked of the angles, rtol (else the links vanish into
+    rounding and a run "reaches" a target it cannot resolve); a disk's radius must be resolved
+    to 0.1%.
     And L_p grows like (lengths)^4: at the start it and the joint speeds must be finite.
     """
     eps = np.finfo(float).eps
