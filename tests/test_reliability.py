@@ -109,7 +109,7 @@ def test_max_wall_s_stops_every_integrator(method):
     assert r.status == "failed" and "`max_wall_s`" in r.message and "out of wall-clock time" in r.message
 
 
-@pytest.mark.parametrize("scale", [1e80, 1e100, 1e200, 1e300])
+@pytest.mark.parametrize("scale", [1e40, 1e80, 1e100, 1e200, 1e300])
 def test_huge_lengths_are_input_errors(scale):
     with pytest.raises(ScenarioError, match="overflow"):
         armnav.simulate(scaled(armnav.paper_example(), scale))
@@ -122,9 +122,23 @@ def test_huge_links_with_the_paper_landmarks_are_input_errors(length):
         armnav.simulate(sc.replace(arm=replace(sc.arm, lengths=(length,) * 6)))
 
 
+@pytest.mark.parametrize("field, value", [("gain", 1e300), ("xi", 1e200), ("tau", 1e300)])
+def test_overflowing_controller_parameters_are_input_errors(field, value):
+    sc = armnav.paper_example()
+    with pytest.raises(ScenarioError, match="overflows float64 at the start"):
+        armnav.simulate(sc.replace(control=replace(sc.control, **{field: value})))
+
+
+def overflowing_late():
+    """The paper's example with a target eta so large that L_p overflows in the last mode."""
+    sc = armnav.paper_example()
+    return sc.replace(target=replace(sc.target, eta=1e300))
+
+
 def test_overflow_during_a_run_is_failed_with_strict_json(tmp_path):
-    r = armnav.simulate(scaled(armnav.paper_example(), 1e40))
-    assert r.status == "failed" and "not finite" in r.message
+    r = armnav.simulate(overflowing_late())
+    assert r.status == "failed" and "not finite" in r.message and r.t[-1] > 0
+    assert np.all(np.isfinite(r.angles)) and len(r.switch_times) == 4
     r.write_summary(tmp_path / "summary.json")
     summary = strict_load((tmp_path / "summary.json").read_text())
     assert summary["status"] == "failed"
@@ -200,7 +214,7 @@ def test_strict_json_helpers():
 
 
 def test_trajectory_json_is_strict(tmp_path):
-    r = armnav.simulate(scaled(armnav.paper_example(), 1e40))
+    r = armnav.simulate(overflowing_late())
     json_path, _ = r.write_trajectory(tmp_path / "traj.json", 1.0)
     strict_load(json_path.read_text())
 

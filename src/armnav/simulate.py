@@ -83,10 +83,10 @@ def _short(value, limit: int = 60) -> str:
 
 
 def _magnitude(model: Model, big: float) -> float:
-    """An upper bound, up to constant factors (far below the 1e58 between the 1e250 it is
-    compared with and float64's 1.8e308), of the largest number the right-hand side and its
-    Jacobian compute at the start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min), with R the
-    coordinate scale, T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
+    """An upper bound, up to constant factors (far below the 1e14 between the 1e140 it is
+    compared with and 1.3e154, where |dX/dt|^2 overflows), of the end-effector speed at the
+    start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min), with R the coordinate scale,
+    T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
     from .lyapunov import margins
     s = margins(model.phi0, model.theta, model.joint_max)
     s_min = float(np.min(s))
@@ -126,17 +126,20 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
         if not eps * big <= 1e-3 * d.radius:
             raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
                                 f"up to {big:.3g} (rounding {eps * big:.2g})")
-    if _magnitude(model, big) < 1e250:  # far from overflow: skip the exact evaluation below
+    if _magnitude(model, big) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
         return
     from .lyapunov import joint_velocity_many, lyapunov_many
     one = np.ones(1, int)
     with np.errstate(all="ignore"):
         lp = lyapunov_many(model, one, model.phi0[None, :])[0]
         v = joint_velocity_many(model, one, model.phi0[None, :])[0]
-    if not (np.isfinite(lp) and np.all(np.isfinite(v))):
+        speed = ModeDynamics(model, 1).end_effector_speed(model.phi0)
+    # the compiled kernel squares |dX/dt| (and the Hessian is of the same size): that must be finite too
+    if not (np.isfinite(lp) and np.all(np.isfinite(v)) and np.isfinite(speed * speed)):
         raise ScenarioError(f"the scenario overflows float64 at the start: L_1 = {lp:.3g}, largest joint speed "
-                            f"{np.max(np.abs(v)):.3g} (L_p grows like the 4th power of `arm.lengths`, up to "
-                            f"{max(arm.lengths):.3g} here, and linearly in `control.gain` and `control.xi`)")
+                            f"{np.max(np.abs(v)):.3g}, end-effector speed {speed:.3g} (L_p grows like the 4th "
+                            f"power of `arm.lengths`, up to {max(arm.lengths):.3g} here, and linearly in "
+                            f"`control.gain`, `control.xi`, `control.tau` and `eta`)")
 
 
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
