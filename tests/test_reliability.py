@@ -336,3 +336,8 @@ def test_sweep_run_timeout_stops_compiled_runs(tmp_path, monkeypatch):
                           plots=False, timeout=1e-9)
     assert [o.status for o in run.outcomes] == ["failed"] * 3
     strict_load((tmp_path / "summary.json").read_text())
+
+
+def test_simulate_many_refuses_unknown_options():
+    with pytest.raises(TypeError, match="simulate_many: simulate\\(\\) has no option 'max_wall'"):
+        armnav.simulate_many([armnav.paper_example()], workers=1, max_wall=1.0)
