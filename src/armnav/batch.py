@@ -39,7 +39,7 @@ def _failed(sc, kwargs, message, error=None):
 def validate(scenarios, simulate_kwargs) -> None:
     """What simulate() checks before any work, for every item first: the error names the index."""
     import inspect
-    unknown = sorted(set(simulate_kwargs) - set(inspect.signature(simulate).parameters) - {"scenario"})
+    unknown = sorted(set(simulate_kwargs) - set(inspect.signature(check).parameters) - {"scenario"})
     if unknown:
         raise TypeError(f"simulate_many: simulate() has no option {', '.join(map(repr, unknown))}")
     for i, sc in enumerate(scenarios):
