@@ -33,7 +33,8 @@ def _time_axis(ax, t_end: float):
         ax.set_xlabel("t (linear to 1, logarithmic after)")
     else:
         ax.set_xlabel("t")
-    ax.set_xlim(0, t_end)
+    if t_end > 0:  # a run that failed at t = 0 has a single instant
+        ax.set_xlim(0, t_end)
 
 
 def snapshot_indices(result, count: int = 6) -> list[int]:

@@ -172,7 +172,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
                    f"the state beyond rounding); loosen `rtol` / `atol`")
     elif status == k.STATUS_NONFINITE:
         message = (f"the right-hand side or L_p is not finite (float64 overflow) after t = {ts[-1]:.6g}; "
-                   f"the scenario's lengths, gains or xi are too large")
+                   f"the scenario's lengths, gain, xi, tau or eta are too large")
     return Segment(t=ts, y=ys, dense=RodasDense(ts, ys, hs, coef), event_times=event_times,
                    stopped_by=None if stopped < 0 else where[stopped], nfev=nfev, njev=njev,
                    success=status == k.STATUS_OK, message=message, facts=facts)

@@ -23,7 +23,8 @@ def _guarded(fun, deadline):
     def checked(t, y):
         f = fun(t, y)
         if not np.all(np.isfinite(f)):
-            raise _Stop(f"the right-hand side is not finite (float64 overflow) at t = {t:.6g}")
+            raise _Stop(f"the right-hand side is not finite (float64 overflow) at t = {t:.6g}; the "
+                        f"scenario's lengths, gain, xi, tau or eta are too large")
         if deadline is not None and time.perf_counter() >= deadline:
             raise _Stop(f"out of wall-clock time at t = {t:.6g}")
         return f
