@@ -361,7 +361,7 @@ def _nonfinite(t, phi, lyap, x) -> str | None:
         return None
     k = int(np.argmin(ok)) if not ok.all() else 0
     return (f"the state is not finite (float64 overflow) from t = {t[k]:.6g}: the scenario's lengths, "
-            f"gains or xi are too large")
+            f"gain, xi, tau or eta are too large")
 
 
 def failed_result(scenario, method: str, message: str, error: str | None = None) -> Result:
