@@ -269,6 +269,10 @@ def test_simulate_many_keeps_the_batch_when_a_run_fails(workers, monkeypatch):
 
 # -- 2. Ctrl-C on a real process --------------------------------------------------------------
 
+def _default_sigint():  # a child started from a shell's background job would ignore SIGINT
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _env():
     return {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.join(os.path.dirname(__file__), "..", "src"),
                                                          os.environ.get("PYTHONPATH", "")])}
@@ -282,7 +286,8 @@ def test_ctrl_c_during_armnav_run_is_one_line_and_exit_130(tmp_path):
     interrupted = 0
     for delay in (0.4, 0.8, 1.2, 1.6, 2.0, 2.6):
         p = subprocess.Popen([sys.executable, "-m", "armnav", "run", str(scenario), "--no-plots", "--out",
-                              str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_env())
+                              str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=_env(),
+                             preexec_fn=_default_sigint)
         time.sleep(delay)
         if p.poll() is not None:   # a fast machine: already done
             p.communicate()
@@ -314,7 +319,7 @@ print("finished", flush=True)
 def test_ctrl_c_in_the_python_api_raises_keyboard_interrupt_cleanly():
     for delay in (0.0, 0.05, 0.15, 0.3, 0.6):
         p = subprocess.Popen([sys.executable, "-c", API_SCRIPT], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             env=_env())
+                             env=_env(), preexec_fn=_default_sigint)
         assert p.stdout.readline().strip() == b"go"
         time.sleep(delay)
         p.send_signal(signal.SIGINT)
@@ -341,3 +346,22 @@ def test_sweep_run_timeout_stops_compiled_runs(tmp_path, monkeypatch):
 def test_simulate_many_refuses_unknown_options():
     with pytest.raises(TypeError, match="simulate_many: simulate\\(\\) has no option 'max_wall'"):
         armnav.simulate_many([armnav.paper_example()], workers=1, max_wall=1.0)
+
+
+def test_held_signals_hands_on_what_came_in_order():
+    from armnav.integrators.signal_guard import guarded, held_signals
+    came = []
+    old = signal.signal(signal.SIGUSR1, lambda s, f: came.append("usr1"))
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with held_signals():
+            os.kill(os.getpid(), signal.SIGUSR1)
+            time.sleep(0.01)
+            assert came == []           # held
+        assert came == ["usr1"]          # handed on at the end
+        with pytest.raises(KeyboardInterrupt):
+            guarded(lambda: os.kill(os.getpid(), signal.SIGINT) or time.sleep(0.01))()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGUSR1, old)
+        signal.signal(signal.SIGINT, old_int)

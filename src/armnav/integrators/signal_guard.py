@@ -59,3 +59,16 @@ def held_signals():
                 error = error or exc
         if error is not None:
             raise error
+
+
+def guarded(fn):
+    """``fn`` (a numba function) called inside :func:`held_signals`: wrap every compiled function
+    that returns arrays and that Python calls (in the main thread) with this, or call it in the
+    block; keep each call short."""
+    import functools
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        with held_signals():
+            return fn(*args, **kwargs)
+    return call
