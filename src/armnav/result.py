@@ -100,6 +100,8 @@ class Result:
 
         A time outside the run, [0, t_end], raises ValueError (no extrapolation)."""
         times = np.asarray(times, float)
+        if times.ndim > 1:
+            raise ValueError(f"`Result.at`: times must be a number or a 1-D list, got shape {times.shape}")
         lo, hi = float(self.dense.starts[0]), float(self.dense.end)
         bad = ~((times >= lo) & (times <= hi))   # NaN too
         if np.any(bad):
