@@ -5,6 +5,7 @@ normalised, or raises a one-line :class:`~armnav.errors.ScenarioError` naming th
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 from .errors import ScenarioError
@@ -41,6 +42,19 @@ def integer(name: str, value: Any, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ScenarioError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
     return value
+
+
+RTOL_MIN = 100 * sys.float_info.epsilon   # below this the error estimate is rounding noise
+
+
+def tolerances(rtol: Any, atol: Any, where: str = "") -> tuple[float, float]:
+    """rtol and atol that float64 can honour: 100 eps <= rtol < 1 and atol > 0, both finite.
+    (A smaller rtol is below the rounding of the state itself, so no step would pass.)"""
+    rtol = positive(f"{where}rtol", rtol)
+    if not RTOL_MIN <= rtol < 1:
+        raise ScenarioError(f"`{where}rtol` must be within [{RTOL_MIN:.3g}, 1) (100 x float64's eps, "
+                            f"below which rounding alone exceeds it), got {rtol!r}")
+    return rtol, positive(f"{where}atol", atol)
 
 
 def numbers(name: str, value: Any, *, positive: bool = False, length: int | None = None,

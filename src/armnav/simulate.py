@@ -9,6 +9,8 @@ stall ends it early.
 
 from __future__ import annotations
 
+import math
+import time
 import warnings
 from dataclasses import replace as _replace
 
@@ -19,45 +21,132 @@ from .errors import OrderingWarning, ScenarioError
 from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
-from .scenario import Scenario
+from .scenario import Scenario, check_tolerances
 from .status import message as status_message
 from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
 
 
-def _options(sc: Scenario, method, rtol, atol, dt):
+RK4_MAX_STEPS = 10_000_000   # more fixed steps than this cannot finish in reasonable time (~1e3 s)
+
+
+def _options(sc: Scenario, method, rtol, atol, dt, max_wall_s=None):
     sim = sc.simulation
     method = sim.method if method is None else method
     if method not in METHODS:
         raise ScenarioError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
     dt = sim.dt if dt is None else dt
-    if method in BY_NAME and BY_NAME[method].needs_dt and dt is None:
+    fixed_step = method in BY_NAME and BY_NAME[method].needs_dt
+    if fixed_step and dt is None:
         raise ScenarioError(f"`dt` is required with method = \"{method}\", got none")
-    if dt is not None and not dt > 0:
-        raise ScenarioError(f"`dt` must be > 0, got {dt!r}")
-    opts = {"rtol": sim.rtol if rtol is None else rtol, "atol": sim.atol if atol is None else atol, "dt": dt}
-    for k in ("rtol", "atol"):
-        if not opts[k] > 0:
-            raise ScenarioError(f"`{k}` must be > 0, got {opts[k]!r}")
+    if dt is not None:
+        dt = _finite_positive("dt", dt)
+        if fixed_step and sim.t_final / dt > RK4_MAX_STEPS:
+            raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} RK4 steps to reach t_final = "
+                                f"{sim.t_final:g}, more than {RK4_MAX_STEPS:.0e} can finish; use a larger `dt` "
+                                f"or method = \"auto\"")
+    rtol, atol = check_tolerances(sim.rtol if rtol is None else rtol, sim.atol if atol is None else atol)
+    opts = {"rtol": rtol, "atol": atol, "dt": dt}
+    if max_wall_s is not None:
+        opts["max_wall_s"] = _finite_positive("max_wall_s", max_wall_s)
     return method, opts
+
+
+def _finite_positive(name, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ScenarioError(f"`{name}` must be a number, got {_short(value)}")
+    if not (math.isfinite(value) and value > 0):
+        raise ScenarioError(f"`{name}` must be finite and > 0, got {value!r}")
+    return float(value)
 
 
 def _check_t_eval(t_eval, t_final):
     if t_eval is None:
         return None
-    t_eval = np.asarray(t_eval, float).ravel()
+    try:
+        t_eval = np.asarray(t_eval, float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"`t_eval` must be a list of numbers, got {_short(t_eval)}") from None
+    if t_eval.ndim != 1 or t_eval.size == 0:
+        raise ScenarioError(f"`t_eval` must be a non-empty 1-D list of times, got {_short(t_eval.tolist())}")
     if not np.all(np.isfinite(t_eval)):
-        raise ScenarioError(f"`t_eval` must be finite, got {t_eval!r}")
-    if t_eval.size and (t_eval[0] < 0 or t_eval[-1] > t_final or np.any(np.diff(t_eval) <= 0)):
-        raise ScenarioError(f"`t_eval` must increase within [0, t_final = {t_final:g}], got "
+        bad = int(np.flatnonzero(~np.isfinite(t_eval))[0])
+        raise ScenarioError(f"`t_eval` must be finite, got {float(t_eval[bad])!r} at index {bad}")
+    if t_eval[0] < 0 or t_eval[-1] > t_final or np.any(np.diff(t_eval) <= 0):
+        raise ScenarioError(f"`t_eval` must increase strictly within [0, t_final = {t_final:g}], got "
                             f"[{t_eval[0]:g} .. {t_eval[-1]:g}] ({t_eval.size} values)")
     return t_eval
 
 
+def _short(value, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+def _magnitude(model: Model, big: float) -> float:
+    """An upper bound, up to constant factors (far below the 1e14 between the 1e140 it is
+    compared with and 1.3e154, where |dX/dt|^2 overflows), of the end-effector speed at the
+    start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min), with R the coordinate scale,
+    T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
+    from .lyapunov import margins
+    s = margins(model.phi0, model.theta, model.joint_max)
+    s_min = float(np.min(s))
+    if not s_min > 0:
+        return np.inf
+    big_t = float(np.sum(model.tau / s))
+    r = big + 1.0
+    bracket = model.xi + float(np.max(model.eta)) * r * r + big_t
+    return model.n * float(np.max(model.gain)) * r * (r * r * r * bracket + r * r * big_t / s_min)
+
+
+def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
+    """Reject, before any work, a scenario that float64 cannot represent well enough to run.
+
+    Positions are computed absolutely (base + sum of links), so their rounding is eps times
+    the largest coordinate M; over the shortest link L_min that is an angle error eps M / L_min,
+    which must stay below the tolerance asked of the angles, rtol (else the links vanish into
+    rounding and a run "reaches" a target it cannot resolve); a disk's radius must be resolved
+    to 0.1%.
+    And L_p grows like (lengths)^4: at the start it and the joint speeds must be finite.
+    """
+    eps = np.finfo(float).eps
+    arm = scenario.arm
+    points = [arm.base] + [d.center for d in (*scenario.landmarks, scenario.target)]
+    points += [ob.center for ob in getattr(scenario, "obstacles", ())]
+    big = max(max(abs(v) for v in pt) for pt in points) + float(np.sum(model.lengths))
+    shortest = min(arm.lengths)
+    if not math.isfinite(big):
+        raise ScenarioError(f"`arm.lengths` and the coordinates overflow float64: the arm reaches "
+                            f"{float(np.sum(model.lengths)):.3g} (lengths up to {max(arm.lengths):.3g})")
+    if not eps * big <= rtol * shortest:
+        raise ScenarioError(f"`arm.lengths`: the shortest link ({shortest:.3g}) is below what float64 resolves "
+                            f"at coordinates up to {big:.3g} (rounding {eps * big:.2g}, more than rtol = {rtol:g} "
+                            f"of the link); move the origin near the arm or use larger units")
+    disks = [(f"landmarks[{i}]", lm) for i, lm in enumerate(scenario.landmarks)] + [("target", scenario.target)]
+    for label, d in disks:
+        if not eps * big <= 1e-3 * d.radius:
+            raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
+                                f"up to {big:.3g} (rounding {eps * big:.2g})")
+    if _magnitude(model, big) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
+        return
+    from .lyapunov import joint_velocity_many, lyapunov_many
+    one = np.ones(1, int)
+    with np.errstate(all="ignore"):
+        lp = lyapunov_many(model, one, model.phi0[None, :])[0]
+        v = joint_velocity_many(model, one, model.phi0[None, :])[0]
+        speed = ModeDynamics(model, 1).end_effector_speed(model.phi0)
+    # the compiled kernel squares |dX/dt| (and the Hessian is of the same size): that must be finite too
+    if not (np.isfinite(lp) and np.all(np.isfinite(v)) and np.isfinite(speed * speed)):
+        raise ScenarioError(f"the scenario overflows float64 at the start: L_1 = {lp:.3g}, largest joint speed "
+                            f"{np.max(np.abs(v)):.3g}, end-effector speed {speed:.3g} (L_p grows like the 4th "
+                            f"power of `arm.lengths`, up to {max(arm.lengths):.3g} here, and linearly in "
+                            f"`control.gain`, `control.xi`, `control.tau` and `eta`)")
+
+
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
              atol: float | None = None, dt: float | None = None, t_final: float | None = None,
-             progress=False, terms=None) -> Result:
+             progress=False, max_wall_s: float | None = None, terms=None) -> Result:
     """Run a scenario and return a :class:`~armnav.result.Result`.
 
     Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
@@ -65,6 +154,11 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     which ends early, holds only those up to where it ended. Invalid options raise
     :class:`~armnav.errors.ScenarioError` before any work; RK4 stepping out of the domain D
     raises :class:`~armnav.errors.DomainError`. The outcome itself is ``result.status``.
+
+    ``max_wall_s`` is a wall-clock budget in seconds: a run still going after it ends as
+    ``failed`` with a message saying so. It is checked between modes and, within a mode, at
+    every step (scipy, rk4) or every ~50 ms (compiled), so a run that finishes before the first
+    check keeps its outcome.
 
     ``progress=True`` shows a bar over simulated time on a terminal (see
     :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
@@ -74,18 +168,13 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     :data:`armnav.terms.TERMS`; see :mod:`armnav.terms` for how to write one): every
     integrator then uses them, the compiled one after compiling its kernel for them once.
     """
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
-    if t_final is not None:
-        with warnings.catch_warnings():  # the scenario warned about its ordering when it was built
-            warnings.simplefilter("ignore", OrderingWarning)
-            scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
-    method, opts = _options(scenario, method, rtol, atol, dt)
+    began = time.perf_counter()
+    scenario, model, method, opts, t_eval = _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s,
+                                                     terms)
     t_final = scenario.simulation.t_final
-    t_eval = _check_t_eval(t_eval, t_final)
-    method = resolve_method(scenario, method)
     integrate = get_integrator(method)
-    model = Model.from_scenario(scenario, terms=terms)
+    if "max_wall_s" in opts:
+        opts["deadline"] = began + opts["max_wall_s"]
     if callable(progress):
         return _run(scenario, model, integrate, method, opts, t_eval, progress)
     if progress:
@@ -93,6 +182,29 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
         with time_progress(t_final) as report:
             return _run(scenario, model, integrate, method, opts, t_eval, report)
     return _run(scenario, model, integrate, method, opts, t_eval)
+
+
+def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None, max_wall_s=None,
+             terms=None):
+    """Every check simulate() makes before any work; returns what the run needs."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    if t_final is not None:
+        with warnings.catch_warnings():  # the scenario warned about its ordering when it was built
+            warnings.simplefilter("ignore", OrderingWarning)
+            scenario = scenario.replace(simulation=_replace(scenario.simulation, t_final=t_final))
+    method, opts = _options(scenario, method, rtol, atol, dt, max_wall_s)
+    t_eval = _check_t_eval(t_eval, scenario.simulation.t_final)
+    method = resolve_method(scenario, method)
+    model = Model.from_scenario(scenario, terms=terms)
+    _check_scale(scenario, model, opts["rtol"])
+    return scenario, model, method, opts, t_eval
+
+
+def check(scenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None,
+          progress=False, max_wall_s=None, terms=None) -> None:
+    """Raise what :func:`simulate` with these arguments would raise before any work (else None)."""
+    _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
 
 
 def _stall_speed(scenario, model):
@@ -177,10 +289,15 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     p = advance(1, t, x)
     mode_start = t
     failure = None
+    deadline = opts.get("deadline")
     while t < t_final:
+        t_was = t
         seg, reason, dyn = run_mode(p, t, phi, t_final)
         p_run = p
         t, phi, x, speed = last(seg, dyn)
+        if reason is None and not t > t_was:  # a guard: every pass of this loop must move on
+            reason = "failed"
+            seg.message = "no progress in time"
         if reason == "stall":
             # stop early only once the arm has stayed stopped, short of its goal, a while
             seg, reason, dyn = run_mode(p, t, phi, min(t_final, t + confirm), watch_stall=False)
@@ -189,6 +306,8 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
                 break
         if reason == "failed":
             failure = status_message("failed_integrator", t=t, p=p, why=seg.message)
+            if deadline is not None and time.perf_counter() >= deadline:
+                failure = _out_of_time(t, p, opts)
             break
         if reason == "domain":
             failure = status_message("failed_domain", t=t, p=p)
@@ -197,6 +316,9 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             log.switch_times.append(t)
             p = advance(p + 1, t, x)
             mode_start = t
+        if deadline is not None and t < t_final and time.perf_counter() >= deadline:
+            failure = _out_of_time(t, p, opts)
+            break
     stall = None
     if failure is None and stalled(p_run, x, speed):
         # the first stop in the final mode: a brief stir afterwards (self-motion) does not undo it
@@ -204,7 +326,11 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         stall = (since[0] if since else mode_start, p, gap_at(p_run, x))
     return assemble(scenario, model, rule, method, log.pieces, t_eval, log.switch_times, log.entries,
                     stall=stall, failure=failure, nfev=log.nfev, njev=log.njev, v_stall=v_stall,
-                    lyapunov_rtol=LYAPUNOV_RTOL)
+                    lyapunov_rtol=LYAPUNOV_RTOL, tolerances=(opts["rtol"], opts["atol"]))
+
+
+def _out_of_time(t, p, opts) -> str:
+    return status_message("failed_out_of_time", t=t, p=p, budget=opts["max_wall_s"])
 
 
 class _RunLog:

@@ -30,6 +30,20 @@ MESSAGES = {
                          "{need} (landmark {p} at ({cx:g}, {cy:g}))"),
     "failed_integrator": "the integrator failed at t = {t:.6g} in mode {p}: {why}",
     "failed_domain": "the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)",
+    "failed_out_of_time": ("out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its "
+                           "budget (`max_wall_s` = {budget:g} s)"),
+    "failed_nonfinite": ("the state is not finite (float64 overflow) from t = {t:.6g}: the scenario's "
+                         "lengths, gain, xi, tau or eta are too large"),
+    "failed_raised": "the run raised {error}",                       # simulate_many: in the run's place
+    "failed_worker": "the worker process running it died (exit codes {codes})",
+    # why an integrator stopped (the {why} of failed_integrator)
+    "why_max_steps": ("more than {max_steps} steps at t = {t:.6g}; the run is too slow for its `t_final` "
+                      "(loosen `rtol`)"),
+    "why_step_vanished": ("the step size vanished at t = {t:.6g} (steps could no longer move the time or "
+                          "the state beyond rounding); loosen `rtol` / `atol`"),
+    "why_nonfinite": ("the right-hand side or L_p is not finite (float64 overflow) after t = {t:.6g}; the "
+                      "scenario's lengths, gain, xi, tau or eta are too large"),
+    "why_out_of_time": "out of wall-clock time at t = {t:.6g}",
     # appended to any of the above when a proof check fails (a bug)
     "bug_lyapunov": "; BUG: L_p rose by {rise:.3g} (relative) within a mode",
     "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",
