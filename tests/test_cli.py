@@ -35,7 +35,10 @@ def test_run_writes_summary_csv_and_figures(tmp_path, capsys):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = capsys.readouterr().out
     assert "status:        reached" in text and "switch times:" in text and "min margin:" in text
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+    # no temporary files left; the manifest lists what this run wrote
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == [".armnav-outputs.json"]
+    assert json.loads((out / ".armnav-outputs.json").read_text())["files"] == [
+        "summary.json", "trajectory.csv", "workspace.png", "angles.png", "lyapunov.png"]
 
 
 def test_not_reached_exits_1_and_still_writes(tmp_path):

@@ -33,6 +33,8 @@ DPI = 100
 HOLD = 1.0        # seconds the last frame stays
 MIN_RATIO = 10.0  # a log part shorter than this factor in time is not worth it: linear throughout
 SUBSTEPS = 8      # path points between two frames
+MAX_FPS = 100.0   # GIF frame delays count in 1/100 s: a faster rate cannot be shown
+MAX_FRAMES = 3000 # frames of one animation, hold included (each is rendered: ~20-50 ms)
 
 
 @dataclass(frozen=True)
@@ -99,8 +101,15 @@ def check_options(fps, duration, dpi=DPI) -> None:
     for name, v in (("--fps", fps), ("--duration", duration), ("--dpi", dpi)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise ScenarioError(f"`{name}` must be a number > 0, got {v!r}")
+    if fps > MAX_FPS:
+        raise ScenarioError(f"`--fps` must be <= {MAX_FPS:g} (GIF frame delays count in 1/100 s), got {fps!r}")
     if round(fps * duration) < 2:
         raise ScenarioError(f"`--fps` x `--duration` must give at least 2 frames, got {fps!r} x {duration!r}")
+    frames = round(fps * duration) + round(HOLD * fps)
+    if frames > MAX_FRAMES:
+        raise ScenarioError(f"`--fps` x `--duration` = {fps:g} x {duration:g} s gives {frames:.3g} frames, more "
+                            f"than the limit of {MAX_FRAMES} (each one is drawn): shorten `--duration` or "
+                            f"lower `--fps`")
 
 
 def mp4_available() -> bool:

@@ -12,7 +12,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
-from .errors import DomainError, ScenarioError
+from .errors import DomainError, OutputError, ScenarioError
 from .scenario import METHODS
 
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_INPUT = 0, 1, 2
@@ -108,6 +108,38 @@ def _check_run_options(args):
         check_rate(DEFAULT_RATE if args.rate is None else args.rate, "--rate")
 
 
+RUN_OUTPUTS = ("summary.json", "trajectory.csv")
+FIGURES = ("workspace.png", "angles.png", "lyapunov.png")
+ANIMATION = ("animation.gif", "animation.mp4")
+
+
+def _run_outputs(args) -> list[str]:
+    """The names `armnav run` writes into --out with these options (the MP4 only with ffmpeg)."""
+    return list(RUN_OUTPUTS) + ([] if args.no_plots else list(FIGURES)) + (list(ANIMATION) if args.animate else [])
+
+
+def _trajectory_targets(args, sc) -> list[Path]:
+    """--trajectory's JSON and CSV, checked: writable, bounded, not one of the run's own files."""
+    from .export import DEFAULT_RATE, check_points
+    from .outputs import LOCK, MANIFEST, check_file, check_folder, same_file
+    from .text import path as show
+    check_folder(args.out, "--out")
+    if args.trajectory is None:
+        return []
+    check_points(sc.simulation.t_final, DEFAULT_RATE if args.rate is None else args.rate, "--rate")
+    traj = Path(args.trajectory)
+    targets = [traj, traj.with_suffix(".csv")]
+    own = [Path(args.out) / n for n in _run_outputs(args) + [LOCK, MANIFEST]]
+    for t in targets:
+        check_file(t, "--trajectory")
+        for o in own:
+            if same_file(t, o):
+                what = "its CSV " if t is targets[1] else ""
+                raise ScenarioError(f"`--trajectory` {show(args.trajectory)}: {what}{show(t)} is one of the "
+                                    f"run's own outputs in `--out`; name another file")
+    return targets
+
+
 def _note_compile(sc) -> None:
     """Say so when this run must first compile the kernel (once per installation)."""
     from .integrators import resolve_method
@@ -118,33 +150,42 @@ def _note_compile(sc) -> None:
 
 
 def cmd_run(args) -> int:
+    from .files import Staged
+    from .outputs import OutputFolder
     from .simulate import simulate
     _check_run_options(args)
     sc = _override(_load(args.scenario), args)
-    _note_compile(sc)
-    result = simulate(sc, progress=not args.no_progress)
+    traj = _trajectory_targets(args, sc)
     out = Path(args.out)
-    result.write_summary(out / "summary.json")
-    result.write_csv(out / "trajectory.csv")
-    written = ["summary.json", "trajectory.csv"]
-    if not args.no_plots:
-        written += [p.name for p in result.save_figures(out)]
-    if args.animate:
-        written += [p.name for p in result.animate(out / "animation.gif", fps=args.fps, duration=args.duration,
-                                                   progress=not args.no_progress)]
+    with OutputFolder(out, "run") as folder, Staged() as beside:
+        _note_compile(sc)
+        result = simulate(sc, progress=not args.no_progress)
+        result.write_summary(folder.path("summary.json"))
+        result.write_csv(folder.path("trajectory.csv"))
+        if not args.no_plots:
+            result.save_figures(folder.stage_dir(FIGURES))
+        if args.animate:
+            result.animate(folder.stage_dir(ANIMATION) / "animation.gif", fps=args.fps, duration=args.duration,
+                           progress=not args.no_progress)
+        if traj:
+            staged = [beside.path(t) for t in traj]
+            result.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
+        written = folder.commit()
+        traj_written = beside.commit()
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
-    if args.trajectory is not None:
-        paths = result.write_trajectory(args.trajectory, args.rate, progress=not args.no_progress)
-        print(f"wrote {' and '.join(map(str, paths))}")
+    if traj_written:
+        print(f"wrote {' and '.join(map(str, traj_written))}")
     return EXIT_REACHED if result.status == "reached" else EXIT_NOT_REACHED
 
 
 def cmd_export(args) -> int:
     from .export import check_positive, write_urdf
+    from .outputs import check_file
     if args.velocity_limit is not None:
         check_positive("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
+    check_file(args.urdf, "--urdf")
     name = args.name or (Path(args.scenario).stem if args.scenario else "paper_example")
     path = write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)
     print(f"wrote {path}")
@@ -153,10 +194,12 @@ def cmd_export(args) -> int:
 
 def cmd_example(args) -> int:
     from .files import write_text
+    from .outputs import check_file
     from .scenario import paper_example
     text = ("# The paper's Sec. VI example (disk radii 0.5: the paper gives none). Angles in radians.\n"
             + paper_example().to_toml())
     if args.out:
+        check_file(args.out, "--out")
         write_text(args.out, text)
     else:
         sys.stdout.write(text)
@@ -164,34 +207,65 @@ def cmd_example(args) -> int:
 
 
 def main(argv=None) -> int:
+    """The command line; returns the exit code (see the module docstring)."""
+    from .interrupts import Interrupted, catching
+    from .text import one_line
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, catching():
         warnings.simplefilter("always")
         try:
             code = args.func(args)
-        except (ScenarioError, DomainError) as exc:
+        except (ScenarioError, DomainError, OutputError) as exc:
             _flush(caught)
-            print(f"armnav: error: {exc}", file=sys.stderr)
+            print(f"armnav: error: {one_line(exc)}", file=sys.stderr)
             return EXIT_INPUT
+        except Interrupted as exc:
+            _flush(caught)
+            print(f"armnav: {one_line(_interrupt_message(args, exc))}", file=sys.stderr)
+            return exc.exit_code
         except KeyboardInterrupt:
-            print("armnav: interrupted", file=sys.stderr)
+            print("armnav: interrupted (SIGINT); nothing written", file=sys.stderr)
             return 130
         except BrokenPipeError:  # e.g. `armnav run | head`: not an error of ours
             import os
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return code if "code" in locals() else 0
+        except OSError as exc:   # a write that failed after the checks (e.g. the disk filled up)
+            _flush(caught)
+            where = f" {exc.filename!r}" if exc.filename else ""
+            print(f"armnav: error: cannot write{where}: {one_line(exc.strerror or exc)}; nothing new "
+                  f"was left half-written", file=sys.stderr)
+            return EXIT_INPUT
     _flush(caught)
     return code
 
 
+def _interrupt_message(args, exc) -> str:
+    how = f"interrupted ({exc.name})"
+    if args.command == "sweep" and exc.kept is not None:
+        kept, planned, out = exc.kept
+        return (f"{how}: kept the {kept} finished runs of {planned} in {Path(out) / 'sweep.csv'} "
+                f"(summary.json says \"complete\": false)")
+    if args.command == "tune" and exc.kept is not None:
+        trials, out = exc.kept
+        best = f"best.toml is in {out}/" if trials else "no finished trial yet, so no best.toml"
+        return f"{how}: the study keeps its {trials} finished trials; {best}; continue with --resume"
+    return f"{how}; nothing written"
+
+
 def _flush(caught):
+    from .text import one_line
+    seen = set()
     for w in caught:
-        if issubclass(w.category, UserWarning):
-            print(f"armnav: warning: {w.message}", file=sys.stderr)
+        text = one_line(w.message)
+        if issubclass(w.category, UserWarning) and text not in seen:   # each warning once
+            seen.add(text)
+            print(f"armnav: warning: {text}", file=sys.stderr)
+    caught.clear()
 
 
 # -- sweep and tune -------------------------------------------------------------------------

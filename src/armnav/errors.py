@@ -22,3 +22,19 @@ class DomainError(RuntimeError):
 
 class OrderingWarning(UserWarning):
     """The landmarks break Def. 3's ordering delta_1 < ... < delta_{h+1}."""
+
+
+class OutputError(OSError):
+    """An output that cannot be written (a folder that is a file, no permission, a name too
+    long, a full disk...): the message names the path and the reason, in one line."""
+
+    @classmethod
+    def from_os(cls, exc: OSError, path) -> "OutputError":
+        if isinstance(exc, OutputError):
+            return exc
+        reason = exc.strerror or type(exc).__name__
+        where = exc.filename if exc.filename is not None else path
+        return cls(exc.errno, f"cannot write {str(where)!r}: {reason}")
+
+    def __str__(self) -> str:
+        return self.strerror or super().__str__()

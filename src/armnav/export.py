@@ -33,6 +33,7 @@ from .scenario import expand
 DEFAULT_VELOCITY = 2 * math.pi   # rad/s: the URDF limit when [control] max_joint_speed is not set
 DEFAULT_EFFORT = 10.0            # the model has no dynamics: a placeholder loaders require
 DEFAULT_RATE = 20.0              # Hz, trajectory sample rate
+MAX_POINTS = 1_000_000           # trajectory points: ~70 s of sampling and ~100 bytes each per joint
 
 
 def joint_names(n: int) -> list[str]:
@@ -158,6 +159,17 @@ def check_rate(rate, name: str = "rate") -> float:
     return check_positive(name, rate, " (Hz)")
 
 
+def check_points(t_end: float, rate: float, name: str = "rate") -> int:
+    """The number of trajectory points over [0, t_end] at ``rate``; a ScenarioError saying why
+    when there would be more than :data:`MAX_POINTS` (before any work)."""
+    rate = check_rate(rate, name)
+    points = math.floor(t_end * rate * (1 + 1e-12)) + 1 if math.isfinite(t_end * rate) else math.inf
+    if points > MAX_POINTS:
+        raise ScenarioError(f"`{name}` = {rate:g} Hz over t = 0..{t_end:g} gives {points:.3g} trajectory "
+                            f"points, more than the limit of {MAX_POINTS:,}: lower `{name}` or `--t-final`")
+    return int(points)
+
+
 def check_trajectory_path(path, name: str = "trajectory") -> Path:
     path = Path(path)
     if path.suffix.lower() != ".json":
@@ -180,7 +192,7 @@ def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
     from .progress import progress_bar
     rate = check_rate(rate)
     t_end = float(result.t[-1])
-    m = int(math.floor(t_end * rate * (1 + 1e-12))) + 1
+    m = check_points(t_end, rate)
     times = np.arange(m) / rate
     times = times[times <= t_end]
     positions = result.at(times)

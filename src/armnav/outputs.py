@@ -1,0 +1,257 @@
+"""Output folders and files: checked before the work, owned while in use, left consistent.
+
+- :func:`check_folder` / :func:`check_file`: what can be known before any work is done (the
+  path is an existing file or folder of the wrong kind, a parent is a file, a name is longer
+  than the file system allows, no permission, a read-only or full file system), as a one-line
+  :class:`~armnav.errors.OutputError`.
+- :class:`OutputFolder`: one command's folder (``armnav run``, ``sweep``, ``tune``). Entering
+  it creates it, takes its lock (``.armnav.lock``, an ``flock``: a second armnav run into the
+  same folder is refused while the first is alive, and a crashed run leaves no stale lock),
+  and stages the files (:class:`armnav.files.Staged`). :meth:`OutputFolder.commit` moves the
+  new set in at once, removes what armnav wrote there last time and did not write now (listed
+  in ``.armnav-outputs.json``; files armnav did not write are never touched), and records the
+  new set. Leaving without a commit (an error, a signal) keeps the folder as it was.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+from pathlib import Path
+
+from .errors import OutputError
+from .files import Staged, write_text
+from .text import path as show
+
+LOCK = ".armnav.lock"
+MANIFEST = ".armnav-outputs.json"
+MIN_FREE = 1 << 20           # bytes: a file system with less than this free is refused up front
+
+# What each command wrote before manifests existed: removed as stale only when the folder's
+# own marker file shows armnav wrote it.
+LEGACY = {
+    "run": ("summary.json", ("status", "n_links"),
+            ("summary.json", "trajectory.csv", "workspace.png", "angles.png", "lyapunov.png",
+             "animation.gif", "animation.mp4")),
+    "sweep": ("summary.json", ("runs_planned", "status_counts"),
+              ("summary.json", "sweep.csv", "success_rate.png", "basin.png")),
+    "tune": ("report.json", ("best_trial", "evaluation"), ("best.toml", "report.json", "report.md")),
+}
+
+
+def _name_max(existing: Path) -> int:
+    try:
+        return os.pathconf(existing, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
+        return 255
+
+
+def _existing_ancestor(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _fail(option: str, path, reason: str, code: int | None = None) -> OutputError:
+    return OutputError(code, f"`{option}` {show(path)}: {reason}")
+
+
+def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> Path:
+    """Shared checks; returns the nearest existing ancestor (``path`` itself if it exists).
+    ``reserve``: bytes a name inside the folder may still need (the longest output's name)."""
+    path = Path(os.path.abspath(os.fsdecode(path)))
+    if len(os.fsencode(str(path))) >= 4096:
+        raise _fail(option, path, "the path is longer than the file system allows (4096 bytes)",
+                    errno.ENAMETOOLONG)
+    anc = _existing_ancestor(path)
+    if not anc.is_dir():
+        raise _fail(option, path, f"{show(anc)} is a file, not a folder", errno.ENOTDIR)
+    limit = _name_max(anc)
+    for part in path.relative_to(anc).parts if anc != path else ():
+        if len(os.fsencode(part)) > limit:
+            raise _fail(option, path, f"the name {show(part)} is {len(os.fsencode(part))} bytes, longer "
+                        f"than the file system allows ({limit})", errno.ENAMETOOLONG)
+    if path.exists():
+        if folder and not path.is_dir():
+            raise _fail(option, path, "is an existing file, not a folder", errno.ENOTDIR)
+        if not folder and path.is_dir():
+            raise _fail(option, path, "is an existing folder, not a file", errno.EISDIR)
+    if reserve > limit:
+        raise _fail(option, path, f"a name of {reserve} bytes is longer than the file system allows "
+                    f"({limit})", errno.ENAMETOOLONG)
+    writable = path if path.exists() and folder else anc
+    if not os.access(writable, os.W_OK | os.X_OK):
+        raise _fail(option, path, f"no permission to write in {show(writable)}", errno.EACCES)
+    try:
+        st = os.statvfs(writable)
+    except OSError:
+        return anc
+    if st.f_flag & getattr(os, "ST_RDONLY", 1):
+        raise _fail(option, path, f"{show(writable)} is on a read-only file system", errno.EROFS)
+    free = st.f_bavail * st.f_frsize
+    if free < MIN_FREE:
+        raise _fail(option, path, f"the file system has only {free} bytes free", errno.ENOSPC)
+    return anc
+
+
+def check_folder(path, option: str = "--out") -> Path:
+    """Raise OutputError (one line, naming ``option``) unless ``path`` can be an output folder."""
+    _check_path(Path(path), option, folder=True)
+    return Path(path)
+
+
+def check_file(path, option: str) -> Path:
+    """Raise OutputError unless ``path`` can be written as a file (it may exist: it is replaced)."""
+    _check_path(Path(path), option, folder=False)
+    return Path(path)
+
+
+def same_file(a, b) -> bool:
+    """Whether two paths name the same file (whether or not it exists yet)."""
+    a, b = Path(a), Path(b)
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return Path(os.path.realpath(a)) == Path(os.path.realpath(b))
+
+
+class OutputFolder:
+    """An output folder owned by one armnav command while it runs (see the module docstring).
+
+    ``with OutputFolder(out, "run") as folder:`` ... ``folder.path("summary.json")`` gives where
+    to write a file; ``folder.commit()`` makes the staged set the folder's contents.
+    """
+
+    def __init__(self, path, command: str, option: str = "--out"):
+        self.path_ = Path(path)
+        self.command = command
+        self.option = option
+        self.staged = Staged()
+        self._lock_fd = None
+        self._created = []
+        self.committed: list[str] | None = None
+
+    # -- owning the folder -------------------------------------------------------------------
+
+    def __enter__(self):
+        check_folder(self.path_, self.option)
+        missing = []
+        p = Path(os.path.abspath(self.path_))
+        while not p.exists():
+            missing.append(p)
+            p = p.parent
+        try:
+            self.path_.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _fail(self.option, self.path_, exc.strerror or str(exc), exc.errno) from None
+        self._created = missing
+        try:
+            self._lock()
+        except BaseException:
+            self._remove_created()
+            raise
+        return self
+
+    def _lock(self):
+        import fcntl
+        lock = self.path_ / LOCK
+        while True:
+            try:
+                fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise _fail(self.option, self.path_, f"cannot write in it: {exc.strerror}", exc.errno) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                other = os.read(fd, 100).decode("ascii", "replace").strip()
+                os.close(fd)
+                raise _fail(self.option, self.path_, f"in use by another armnav run"
+                            f"{f' (process {other})' if other.isdigit() else ''}; wait for it or "
+                            f"choose another folder", errno.EBUSY) from None
+            # the file we locked may have been removed by its previous owner meanwhile
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(lock))
+            except OSError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        except OSError as exc:   # e.g. a full disk: found before any work
+            os.close(fd)
+            raise _fail(self.option, self.path_, f"cannot write in it: {exc.strerror}", exc.errno) from None
+        self._lock_fd = fd
+
+    def __exit__(self, *exc):
+        self.staged.abort()
+        if self._lock_fd is not None:
+            try:
+                os.unlink(self.path_ / LOCK)
+            except OSError:
+                pass
+            os.close(self._lock_fd)
+            self._lock_fd = None
+        if self.committed is None:
+            self._remove_created()
+
+    def _remove_created(self):
+        for p in self._created:   # folders this command made and left empty: nothing written
+            try:
+                p.rmdir()
+            except OSError:
+                break
+
+    # -- the files ---------------------------------------------------------------------------
+
+    def path(self, name: str) -> Path:
+        """Where to write the output ``name`` (staged until :meth:`commit`)."""
+        return self.staged.path(self.path_ / name)
+
+    def stage_dir(self, names) -> Path:
+        """The staging folder, with ``names`` registered: for writers that take a folder (or
+        write a sibling file, as the animation's MP4) rather than one path."""
+        paths = [self.path(n) for n in names]
+        return paths[0].parent
+
+    def final(self, name: str) -> Path:
+        return self.path_ / name
+
+    def previous(self) -> list[str]:
+        """The files armnav wrote here last time (from the manifest, or the legacy set)."""
+        try:
+            data = json.loads((self.path_ / MANIFEST).read_text(encoding="utf-8"))
+            files = data.get("files", []) if isinstance(data, dict) else []
+            return [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..")]
+        except (OSError, ValueError):
+            pass
+        out = []
+        for command, (marker, keys, names) in LEGACY.items():
+            try:
+                data = json.loads((self.path_ / marker).read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                continue
+            if isinstance(data, dict) and all(k in data for k in keys):
+                out += names
+        return out
+
+    def commit(self) -> list[str]:
+        """Move the staged files in, remove armnav's stale ones, record the set. Returns the names."""
+        old = self.previous()
+        names = [p.name for p in self.staged.commit()]
+        for name in old:
+            if name not in names and name not in (LOCK, MANIFEST):
+                p = self.path_ / name
+                try:
+                    if p.is_file() and not p.is_symlink():
+                        p.unlink()
+                except OSError:
+                    pass
+        write_text(self.path_ / MANIFEST, json.dumps({"command": self.command, "files": names}) + "\n")
+        self.committed = names
+        return names

@@ -1,0 +1,58 @@
+"""Quoting user values in one-line messages: bounded, whatever the value.
+
+A scenario can hold a 5,000-digit integer, a list of a million numbers, arrays nested a
+thousand deep or a string with newlines; ``repr`` of those is huge, multi-line or raises
+(``ValueError`` past Python's integer-string limit, ``RecursionError`` when nested). An
+error message quotes at most a short prefix.
+"""
+
+from __future__ import annotations
+
+import reprlib
+
+LIMIT = 80   # characters of a quoted value
+
+
+class _Repr(reprlib.Repr):
+    def __init__(self):
+        super().__init__()
+        self.maxlevel = 3
+        self.maxlist = self.maxtuple = 8
+        self.maxdict = 6
+        self.maxstring = 60
+        self.maxother = 60
+        self.maxlong = 40
+
+    def repr_int(self, x, level):
+        if x.bit_length() > 128:   # repr() of a huge int is slow, or refused past 4,300 digits
+            digits = int(x.bit_length() * 0.30102999566) + 1
+            return f"{'-' if x < 0 else ''}<an integer of about {digits} digits>"
+        return super().repr_int(x, level)
+
+
+_repr = _Repr()
+
+
+def short(value, limit: int = LIMIT) -> str:
+    """``repr(value)``, but at most about ``limit`` characters, on one line, never raising."""
+    try:
+        text = _repr.repr(value)
+    except Exception:  # noqa: BLE001 - a message must not fail
+        text = f"<{type(value).__name__}>"
+    text = text.replace("\n", "\\n").replace("\r", "\\r")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def one_line(message: str, limit: int = 2000) -> str:
+    """A message as one line (control characters escaped), at most ``limit`` characters."""
+    out = "".join(ch if ch.isprintable() or ch == " " else ch.encode("unicode_escape").decode("ascii")
+                  for ch in str(message))
+    return out if len(out) <= limit else out[: limit - 3] + "..."
+
+
+def path(p, limit: int = 120) -> str:
+    """A path for a message: quoted, and its middle elided when long."""
+    s = str(p)
+    if len(s) > limit:
+        s = s[: limit // 2 - 2] + "..." + s[-(limit // 2 - 2):]
+    return repr(s)
