@@ -87,7 +87,7 @@ def test_interrupt_keeps_the_finished_rows(reference, short, tmp_path):
     assert rows(tmp_path / "sweep.csv") == rows(out / "sweep.csv")[:3]
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["complete"] is False and s["runs"] == 3 and s["runs_planned"] == 8
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]   # no temporary left
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [".armnav-outputs.json"]  # no temporary
 
 
 def test_a_run_that_raises_is_recorded_not_fatal(short, tmp_path, monkeypatch):

@@ -1,7 +1,13 @@
 """The command line: ``armnav run``, ``example``, ``export``, ``sweep``, ``tune``. A thin layer over the API.
 
-Exit codes: 0 reached; 1 stalled, timeout or failed (outputs still written); 2 invalid
-input (one line on stderr naming the field and the value; nothing written).
+Exit codes (the README's "What armnav guarantees" has the full table):
+
+- ``run``: 0 reached; 1 stalled, timeout or failed (outputs still written);
+- ``sweep``, ``tune``: 0 done; 1 done, but some runs ended ``failed`` (the integrator broke
+  down, raised, or passed ``--run-timeout``), or ``tune`` has no finished trial to report;
+- every command: 2 invalid input or an output that cannot be written (one line on stderr
+  naming the field or the path; nothing new written); 130 SIGINT, 143 SIGTERM (one line;
+  ``sweep`` and ``tune`` keep what finished and say how much).
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from .errors import DomainError, OutputError, ScenarioError
 from .scenario import METHODS
 
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_INPUT = 0, 1, 2
+EXIT_OK, EXIT_SOME_FAILED = 0, 1   # sweep and tune: done; done but some runs ended `failed`
 
 
 class _Parser(argparse.ArgumentParser):
@@ -337,7 +344,6 @@ def _timeout(args) -> dict:
 
 
 def cmd_sweep(args) -> int:
-    import json
     import time
     from .sampling import SweepSpec
     from .sweep import run_sweep
@@ -347,13 +353,8 @@ def cmd_sweep(args) -> int:
     spec = SweepSpec.from_table(table).with_overrides(samples=args.samples, seed=args.seed, vary=vary)
     out = Path(args.out)
     start = time.perf_counter()
-    try:
-        run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                        chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
-    except KeyboardInterrupt:
-        done = json.loads((out / "summary.json").read_text())["runs"] if (out / "summary.json").exists() else 0
-        print(f"armnav: interrupted: kept the {done} finished runs in {out / 'sweep.csv'}", file=sys.stderr)
-        return 130
+    run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
+                    chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
     wall = time.perf_counter() - start
     s = run.summary
     ttt = s["time_to_target"]
@@ -365,7 +366,7 @@ def cmd_sweep(args) -> int:
         print(f"time to target: median {ttt['median']:.4g} (q05 {ttt['q05']:.4g}, q95 {ttt['q95']:.4g})")
     print(f"wrote sweep.csv, summary.json{'' if args.no_plots else ', success_rate.png, basin.png'} to {out}/ "
           f"in {wall:.1f} s ({s['runs'] / wall:.1f} runs/s)")
-    return EXIT_REACHED
+    return EXIT_SOME_FAILED if s["status_counts"]["failed"] else EXIT_OK
 
 
 def cmd_tune(args) -> int:
@@ -375,16 +376,11 @@ def cmd_tune(args) -> int:
     spec = TuneSpec.from_table(table).with_overrides(trials=args.trials, seed=args.seed, study=args.study,
                                                      poses=args.poses)
     out = Path(args.out)
-    try:
-        run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                       workers=args.workers, **_timeout(args))
-    except KeyboardInterrupt:
-        print(f"armnav: interrupted: the study keeps its finished trials; best.toml (if any) is in {out}/; "
-              f"continue with --resume", file=sys.stderr)
-        return 130
+    run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
+                   workers=args.workers, **_timeout(args))
     if run.report is None:
         print("no finished trial yet: nothing to report (run some with --trials N)")
-        return EXIT_NOT_REACHED
+        return EXIT_SOME_FAILED
     r = run.report
     for who in ("start", "best"):
         e = r["evaluation"][who]
@@ -392,4 +388,6 @@ def cmd_tune(args) -> int:
         print(f"{who:5s}: success {e['successes']}/{e['poses']} fresh poses ({e['success_rate']:.0%}), "
               f"median time to target {'never' if med is None else f'{med:.4g}'}")
     print(f"best trial {r['best_trial']} of {r['trials']}; wrote best.toml, report.json, report.md to {out}/")
-    return EXIT_REACHED if r["tuning_failed_poses"] == 0 else EXIT_NOT_REACHED
+    if run.failed_runs:
+        print(f"{run.failed_runs} runs ended `failed` (see the trials' user attributes failed_runs)")
+    return EXIT_SOME_FAILED if run.failed_runs else EXIT_OK

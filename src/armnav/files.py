@@ -125,3 +125,27 @@ class Staged:
 
     def __exit__(self, *exc):
         self.abort()
+
+
+def strict(obj):
+    """``obj`` with every non-finite float replaced by None (JSON has no NaN or Infinity)."""
+    import math
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
+    if hasattr(obj, "item") and getattr(obj, "ndim", None) == 0:   # numpy scalars
+        return strict(obj.item())
+    return obj
+
+
+def json_text(obj, **kw) -> str:
+    """Strict JSON (null for missing or non-finite numbers), ending with a newline."""
+    import json
+    return json.dumps(strict(obj), allow_nan=False, **{"indent": 2, **kw}) + "\n"
+
+
+def write_json(path: str | Path, obj, **kw) -> None:
+    write_text(path, json_text(obj, **kw))

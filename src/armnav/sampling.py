@@ -1,7 +1,7 @@
 """Seeded, reproducible variations of a scenario: initial poses, landmark jitter, parameters.
 
-Every random number is drawn up front, in run order, from one
-``numpy.random.default_rng(seed)``: run i's values depend on the seed and on runs 0..i-1
+Every random number is drawn in run order (as the runs are handed out, not all up front) from
+one ``numpy.random.default_rng(seed)``: run i's values depend on the seed and on runs 0..i-1
 only, never on who executes the runs or in which order they finish. So the same seed gives
 the same variations (and the first k runs of a longer sweep are the runs of a shorter one).
 
@@ -255,10 +255,22 @@ def pose_values(pose) -> dict:
 
 def draw(scenario: Scenario, spec: SweepSpec) -> list[tuple[dict, Scenario]]:
     """``spec.samples`` variations in run order: (values, scenario) for each run."""
+    return list(iter_draws(scenario, spec))
+
+
+def iter_draws(scenario: Scenario, spec: SweepSpec, samples: int | None = None):
+    """The variations of :func:`draw`, one at a time, as the runs need them: a sweep of 10^9
+    samples holds only the runs in flight. Same seed, same sequence as :func:`draw`. The spec
+    is checked now, before the first variation is asked for."""
     spec.check(scenario)
-    rng = np.random.default_rng(spec.seed)
     bounds = angle_bounds(scenario, spec.angle_inset) if "initial_angles" in spec.vary else None
-    return [_draw_valid(scenario, spec, rng, bounds, f"run {run}") for run in range(spec.samples)]
+    return _draws(scenario, spec, bounds, spec.samples if samples is None else samples)
+
+
+def _draws(scenario, spec, bounds, samples):
+    rng = np.random.default_rng(spec.seed)
+    for run in range(samples):
+        yield _draw_valid(scenario, spec, rng, bounds, f"run {run}")
 
 
 def _draw_valid(scenario, spec, rng, bounds, what):

@@ -1,10 +1,10 @@
 """Sweeps: many seeded variations of one scenario, on this machine or a Dask cluster.
 
-:func:`run_sweep` draws every variation up front (:mod:`armnav.sampling`), runs them in
-chunks on an executor, and writes ``sweep.csv`` (one row per run, in run order),
+:func:`run_sweep` draws the variations (:mod:`armnav.sampling`) as it hands them out, runs
+them in chunks on an executor (a bounded number in flight), and writes ``sweep.csv`` (one row per run, in run order),
 ``summary.json`` (success rate with a 95% Wilson interval, time-to-target quantiles) and two
 figures. Rows are appended as soon as they and every row before them are done, so a sweep
-interrupted with Ctrl-C keeps its finished prefix in ``sweep.csv``. Nothing written depends
+stopped by Ctrl-C or SIGTERM keeps its finished prefix in ``sweep.csv``. Nothing written depends
 on the executor or on wall-clock time: the same seed gives the same files.
 
 Executors (:func:`open_executor`): ``None`` runs on this machine's cores in worker
@@ -17,10 +17,11 @@ batch path) when the package has it.
 from __future__ import annotations
 
 import csv
-import json
+import itertools
 import math
 import os
-import sys
+import queue
+import signal
 import uuid
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
@@ -28,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sampling
+from . import interrupts, sampling
 from .errors import ScenarioError
-from .files import atomic_path, write_text
+from .files import atomic_path, write_json
+from .outputs import OutputFolder
 from .result import STATUSES
 from .scenario import Scenario
 
@@ -139,8 +141,16 @@ def default_chunk_size(runs: int, workers: int) -> int:
     return max(1, min(50, math.ceil(runs / (4 * max(1, workers)))))
 
 
-def _chunks(n: int, size: int) -> list[range]:
-    return [range(i, min(n, i + size)) for i in range(0, n, size)]
+def _chunks(scenarios, size: int):
+    """(range of run numbers, list of scenarios), ``size`` at a time, pulled lazily."""
+    it = iter(scenarios)
+    start = 0
+    while True:
+        chunk = list(itertools.islice(it, size))
+        if not chunk:
+            return
+        yield range(start, start + len(chunk)), chunk
+        start += len(chunk)
 
 
 def _ignore_sigint():  # worker processes: Ctrl-C is the parent's to handle
@@ -149,19 +159,30 @@ def _ignore_sigint():  # worker processes: Ctrl-C is the parent's to handle
 
 
 class _Executor:
-    """Runs chunks of scenarios; :meth:`run` yields ``(run, outcome)`` as chunks finish."""
+    """Runs chunks of scenarios; :meth:`run` yields ``(run, outcome)`` as chunks finish.
+
+    ``scenarios`` may be any iterable (e.g. a generator of 10^9 variations): chunks are
+    pulled from it only as workers become free, at most :attr:`window` chunks in flight.
+    """
 
     workers = 1
     timeout: float | None = RUN_TIMEOUT
 
-    def run(self, scenarios: list[Scenario], chunk_size: int | None = None):
-        size = chunk_size or default_chunk_size(len(scenarios), self.workers)
-        chunks = _chunks(len(scenarios), size)
-        for i, outcomes in self._map([[scenarios[k] for k in c] for c in chunks]):
-            yield from zip(chunks[i], outcomes)
+    @property
+    def window(self) -> int:
+        return 2 * max(1, self.workers)
+
+    def run(self, scenarios, chunk_size: int | None = None, total: int | None = None):
+        if total is None:
+            scenarios = list(scenarios)
+            total = len(scenarios)
+        size = chunk_size or default_chunk_size(total, self.workers)
+        for runs, outcomes in self._map(_chunks(scenarios, size)):
+            yield from zip(runs, outcomes)
 
     def run_all(self, scenarios: list[Scenario], chunk_size: int | None = None) -> list[Outcome]:
         """Every outcome, in the order of ``scenarios``."""
+        scenarios = list(scenarios)
         out: list = [None] * len(scenarios)
         for run, outcome in self.run(scenarios, chunk_size):
             out[run] = outcome
@@ -173,8 +194,17 @@ class _Executor:
 
 class _InProcess(_Executor):
     def _map(self, chunks):
-        for i, c in enumerate(chunks):
-            yield i, simulate_chunk(c, self.timeout)
+        for runs, c in chunks:
+            yield runs, simulate_chunk(c, self.timeout)
+
+
+def _wait(results: "queue.Queue"):
+    """The next finished chunk, waking often so that a signal is handled promptly."""
+    while True:
+        try:
+            return results.get(timeout=0.1)
+        except queue.Empty:
+            interrupts.check()
 
 
 class _Processes(_Executor):
@@ -184,16 +214,30 @@ class _Processes(_Executor):
         self.pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
 
     def _map(self, chunks):
-        yield from self.pool.imap_unordered(_indexed_chunk, [(i, c, self.timeout) for i, c in enumerate(chunks)])
+        results: queue.Queue = queue.Queue()
+        inflight = 0
+
+        def take():
+            runs, out = _wait(results)
+            if isinstance(out, BaseException):
+                raise out
+            return runs, out
+
+        for runs, c in chunks:
+            self.pool.apply_async(simulate_chunk, (c, self.timeout),
+                                  callback=lambda out, runs=runs: results.put((runs, out)),
+                                  error_callback=lambda exc, runs=runs: results.put((runs, exc)))
+            inflight += 1
+            while inflight >= self.window:
+                inflight -= 1
+                yield take()
+        while inflight:
+            inflight -= 1
+            yield take()
 
     def close(self):
         self.pool.terminate()   # nothing is lost: finished chunks are already back
         self.pool.join()
-
-
-def _indexed_chunk(item):
-    i, chunk, timeout = item
-    return i, simulate_chunk(chunk, timeout)
 
 
 class _Dask(_Executor):
@@ -219,14 +263,27 @@ class _Dask(_Executor):
     def _map(self, chunks):
         from distributed import as_completed
         token = uuid.uuid4().hex[:8]
-        futures = [self.client.submit(simulate_chunk, c, self.timeout, key=f"armnav-chunk-{token}-{i}", pure=False)
-                   for i, c in enumerate(chunks)]
-        index = {f.key: i for i, f in enumerate(futures)}
+        done = as_completed()
+        index = {}
+        live = []
+
+        def take():
+            f = next(done)
+            live.remove(f)
+            return index.pop(f.key), f.result()
+
         try:
-            for f in as_completed(futures):
-                yield index[f.key], f.result()
+            for i, (runs, c) in enumerate(chunks):
+                f = self.client.submit(simulate_chunk, c, self.timeout, key=f"armnav-chunk-{token}-{i}", pure=False)
+                index[f.key] = runs
+                live.append(f)
+                done.add(f)
+                while len(live) >= self.window:
+                    yield take()
+            while live:
+                yield take()
         finally:
-            self.client.cancel(futures)
+            self.client.cancel(live)
 
     def close(self):
         self.client.close()
@@ -328,36 +385,36 @@ def _cell(v) -> str:
 
 
 class _RowWriter:
-    """Appends rows in run order to a temporary file; renamed onto ``path`` when closed, even
-    after an interrupt (the finished prefix stays)."""
+    """Appends rows in run order to ``path`` (a staged file), flushed as they come; ``count``
+    is always the number of rows in the file (rows are added inside ``interrupts.deferred``)."""
 
     def __init__(self, path: Path, header: list[str]):
-        self._atomic = atomic_path(path)
-        self._file = open(self._atomic.__enter__(), "w", encoding="utf-8", newline="")
+        self._file = open(path, "w", encoding="utf-8", newline="")
         self._csv = csv.writer(self._file, lineterminator="\n")
         self._csv.writerow(header)
         self._pending: dict[int, list] = {}
         self.count = 0
 
-    def add(self, run: int, row: list):
+    def add(self, run: int, row: list) -> list[int]:
+        """Add run ``run``'s row; returns the runs written now (this one and any it unblocked)."""
         self._pending[run] = row
-        wrote = False
+        wrote = []
         while self.count in self._pending:
             self._csv.writerow([_cell(v) for v in self._pending.pop(self.count)])
+            wrote.append(self.count)
             self.count += 1
-            wrote = True
         if wrote:
             self._file.flush()
+        return wrote
 
     def close(self):
         self._file.close()
-        self._atomic.__exit__(None, None, None)
 
 
 @dataclass
 class SweepRun:
-    """What :func:`run_sweep` returns: the columns and values drawn, the outcomes of the finished
-    prefix of runs (``len(outcomes) <= len(values)``) and the summary written."""
+    """What :func:`run_sweep` returns: the columns, the values and outcomes of the finished
+    prefix of runs (in run order) and the summary written."""
 
     columns: list[str]
     values: list[dict]
@@ -371,39 +428,71 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     """Run ``spec.samples`` variations of ``scenario``; write sweep.csv, summary.json and figures
     to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order).
 
-    Invalid input raises ScenarioError before anything is written. On KeyboardInterrupt the
-    finished prefix of runs is written (CSV, summary with ``"complete": false``, figures) and
-    the interrupt goes on.
+    Invalid input raises ScenarioError, and an unusable ``out`` OutputError, before anything is
+    written. The variations are drawn as the runs are handed out (the same seed gives the same
+    rows). On SIGINT, SIGTERM or KeyboardInterrupt the finished prefix of runs is written (CSV,
+    summary with ``"complete": false``, figures unless a second signal came) and
+    :class:`~armnav.interrupts.Interrupted` is raised, whose ``kept`` is (rows kept, runs
+    planned, out).
     """
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
                                    or chunk_size < 1):
         raise ScenarioError(f"`chunk_size` must be an integer >= 1, got {chunk_size!r}")
-    drawn = sampling.draw(scenario, spec)
     cols = sampling.columns(scenario, spec.vary)
-    values = [v for v, _ in drawn]
-    scenarios = [sc for _, sc in drawn]
+    draws = sampling.iter_draws(scenario, spec)
+    first = [next(draws)]              # the first variation is valid: found before any work
+    values: dict[int, dict] = {}       # runs handed out and not yet written
+
+    def scenarios():
+        for run, (v, sc) in enumerate(itertools.chain(first, draws)):
+            values[run] = v
+            yield sc
+
     out = Path(out)
-    done: dict[int, Outcome] = {}
-    with open_executor(scheduler, workers, timeout) as ex:
-        writer = _RowWriter(out / "sweep.csv", ["run"] + cols + OUTCOME_COLUMNS)
-        bar = progress_bar(len(scenarios), "sweep")
+    kept_values: list[dict] = []
+    kept: list[Outcome] = []
+    stopped: BaseException | None = None
+    with interrupts.catching(), open_executor(scheduler, workers, timeout) as ex, \
+            OutputFolder(out, "sweep") as folder:
+        writer = _RowWriter(folder.path("sweep.csv"), ["run"] + cols + OUTCOME_COLUMNS)
+        bar = progress_bar(spec.samples, "sweep")
+        outcomes: dict[int, Outcome] = {}
         try:
-            for run, outcome in ex.run(scenarios, chunk_size):
-                done[run] = outcome
-                writer.add(run, [run] + [values[run][c] for c in cols] + list(asdict(outcome).values()))
+            for run, outcome in ex.run(scenarios(), chunk_size, total=spec.samples):
+                with interrupts.deferred():   # the row, its count and what the summary keeps agree
+                    outcomes[run] = outcome
+                    for k in writer.add(run, [run] + [values[run][c] for c in cols] + list(asdict(outcome).values())):
+                        kept_values.append(values.pop(k))
+                        kept.append(outcomes.pop(k))
                 bar.update(1)
                 if on_result is not None:
                     on_result(run, outcome)
+        except (KeyboardInterrupt, ScenarioError) as exc:   # a signal, or a run with no valid variation
+            stopped = exc
         finally:
             bar.close()
             writer.close()
-            prefix = [done[k] for k in range(writer.count)]
-            summary = {"runs_planned": spec.samples, "complete": writer.count == spec.samples,
-                       "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(prefix)}
-            write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-            if plots and prefix:
-                save_figures(out, cols, values[:len(prefix)], prefix, base_values(scenario, cols))
-    return SweepRun(cols, values, prefix, summary)
+        complete = writer.count == spec.samples
+        signum = getattr(stopped, "signum", None)
+        summary = {"runs_planned": spec.samples, "complete": complete,
+                   "stopped_by": None if complete else (signal_name(signum) if stopped is not None else "error"),
+                   "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(kept)}
+        write_json(folder.path("summary.json"), summary)
+        if plots and kept and interrupts.repeats() == 0:
+            save_figures(folder.stage_dir(FIGURES), cols, kept_values, kept, base_values(scenario, cols))
+        folder.commit()
+    if isinstance(stopped, ScenarioError):
+        raise ScenarioError(f"{stopped} (the {writer.count} finished runs are kept in {out / 'sweep.csv'})")
+    if stopped is not None:
+        raise interrupts.Interrupted(signum or signal.SIGINT, kept=(writer.count, spec.samples, out)) from None
+    return SweepRun(cols, kept_values, kept, summary)
+
+
+def signal_name(signum) -> str:
+    return signal.Signals(signum).name if signum else "SIGINT"
+
+
+FIGURES = ("success_rate.png", "basin.png")
 
 
 def base_values(scenario: Scenario, cols: list[str]) -> dict:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -35,10 +36,11 @@ from typing import Any
 
 import numpy as np
 
-from . import sampling
+from . import interrupts, sampling
 from .errors import ScenarioError
 from .sampling import _integer
-from .files import write_text
+from .files import write_json, write_text
+from .outputs import OutputFolder
 from .scenario import Scenario
 from .sweep import Outcome, open_executor, progress_bar, quantiles, wilson_interval
 
@@ -244,6 +246,7 @@ class TuneRun:
     best: Scenario | None
     best_params: dict | None
     report: dict | None
+    failed_runs: int = 0     # runs of this session (trials and report) whose status was "failed"
 
 
 def _evaluate(ex, tuning: _Tuning, params: dict, poses) -> dict:
@@ -263,67 +266,124 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
              timeout: float | None = 60.0) -> TuneRun:
     """Search, then write best.toml, report.json and report.md to ``out``.
 
-    ``on_trial(study, trial)`` is called after each trial. On KeyboardInterrupt the study keeps
-    its finished trials, best.toml is written from the best of them, and the interrupt goes on.
+    ``on_trial(study, trial)`` is called after each trial. Invalid input raises ScenarioError
+    before any trial, and leaves no study behind that this call created (the corrected command
+    then works as is). On SIGINT, SIGTERM or KeyboardInterrupt the study keeps its finished
+    trials (the trial in progress is recorded as pruned, without Optuna's traceback), best.toml
+    is written from the best of them, and :class:`~armnav.interrupts.Interrupted` is raised with
+    ``kept = (finished trials, out)``.
     """
     tuning = _Tuning(scenario, spec)
     out = Path(out)
-    if storage is None:   # the default storage lives in `out`; any other is checked before `out` is made
-        out.mkdir(parents=True, exist_ok=True)
-        storage = f"sqlite:///{(out / 'study.db').resolve()}"
-    study, _ = open_study(tuning, storage, resume)
-    out.mkdir(parents=True, exist_ok=True)
     optuna = _optuna()
-    with open_executor(scheduler, workers, timeout) as ex:
+    with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
+            OutputFolder(out, "tune") as folder:
+        db = None
+        if storage is None:   # the default storage lives in `out`
+            db = (out / "study.db").resolve()
+            storage = f"sqlite:///{db}"
+        fresh_db = db is not None and not db.exists()
+        try:
+            study, _ = open_study(tuning, storage, resume)
+        except BaseException:
+            if fresh_db:      # a study.db this call made and could not use must not block the next one
+                _remove_sqlite(db)
+            raise
+        session = {"failed_runs": 0, "stopped": None}
+
         def objective(trial):
             params = tuning.suggest(trial)
-            s = score(ex.run_all(tuning.runs(params, tuning.poses), chunk_size=1), tuning.h,
-                      spec.min_margin, tuning.t_final)
+            try:
+                outcomes = ex.run_all(tuning.runs(params, tuning.poses), chunk_size=1)
+                interrupts.check()
+            except KeyboardInterrupt as exc:
+                # not an exception for Optuna (it would print its traceback): prune, then stop
+                session["stopped"] = exc
+                study.stop()
+                raise optuna.TrialPruned("interrupted") from None
+            s = score(outcomes, tuning.h, spec.min_margin, tuning.t_final)
+            failed_runs = sum(o.status == "failed" for o in outcomes)
+            session["failed_runs"] += failed_runs
             trial.set_user_attr("failed", s["failed"])
             trial.set_user_attr("mean_time", s["mean_time"])
+            trial.set_user_attr("failed_runs", failed_runs)
             return s["objective"]
 
         bar = progress_bar(spec.trials, "tune")
 
         def callback(st, trial):
             bar.update(1)
-            if on_trial is not None:
-                on_trial(st, trial)
+            try:
+                if on_trial is not None:
+                    on_trial(st, trial)
+                interrupts.check()
+            except KeyboardInterrupt as exc:
+                session["stopped"] = exc
+                st.stop()
 
         try:
             if spec.trials:
                 study.optimize(objective, n_trials=spec.trials, callbacks=[callback])
-        except KeyboardInterrupt:
-            bar.close()
-            _write_best(out, tuning, study, optuna)
-            raise
+            interrupts.check()
+        except KeyboardInterrupt as exc:   # between trials, inside Optuna's own code
+            session["stopped"] = exc
         bar.close()
-        best = _write_best(out, tuning, study, optuna)
+        stopped = session["stopped"]
+        if stopped is not None:
+            _write_best(folder, tuning, study, optuna)
+            folder.commit()
+            done = sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
+            raise interrupts.Interrupted(getattr(stopped, "signum", signal.SIGINT), kept=(done, out)) from None
+        best = _write_best(folder, tuning, study, optuna)
         if best is None:
-            return TuneRun(study, None, None, None)
+            folder.commit()
+            return TuneRun(study, None, None, None, failed_runs=session["failed_runs"])
         best_sc, params = best
         start = start_params(scenario)
-        report = {
-            "study": spec.study, "storage": _shown(storage),
-            "trials": sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials),
-            "best_trial": study.best_trial.number, "best_objective": study.best_value,
-            "objective": "failed poses * t_final + mean time_to_target of the poses that succeeded",
-            "success": f"reached the target through all {tuning.h} landmarks with min margin >= {spec.min_margin:g}",
-            "t_final": tuning.t_final, "tuning_poses": len(tuning.poses),
-            "tuning_failed_poses": study.best_trial.user_attrs.get("failed"),
-            "params": {"start": start, "best": params},
-            "evaluation": {"poses": len(tuning.eval_poses), "seed": [spec.seed, 1],
-                           "start": _evaluate(ex, tuning, start, tuning.eval_poses),
-                           "best": _evaluate(ex, tuning, params, tuning.eval_poses)},
-            "own_pose": {"start": _evaluate(ex, tuning, start, tuning.poses[:1]),
-                         "best": _evaluate(ex, tuning, params, tuning.poses[:1])},
-        }
-    write_text(out / "report.json", json.dumps(report, indent=2) + "\n")
-    write_text(out / "report.md", report_markdown(report))
-    return TuneRun(study, best_sc, params, report)
+        evaluated = []
+
+        def evaluate(p, poses):
+            e = _evaluate(ex, tuning, p, poses)
+            evaluated.append(e)
+            return e
+
+        try:
+            report = {
+                "study": spec.study, "storage": _shown(storage),
+                "trials": sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials),
+                "best_trial": study.best_trial.number, "best_objective": study.best_value,
+                "objective": "failed poses * t_final + mean time_to_target of the poses that succeeded",
+                "success": f"reached the target through all {tuning.h} landmarks with min margin >= {spec.min_margin:g}",
+                "t_final": tuning.t_final, "tuning_poses": len(tuning.poses),
+                "tuning_failed_poses": study.best_trial.user_attrs.get("failed"),
+                "params": {"start": start, "best": params},
+                "evaluation": {"poses": len(tuning.eval_poses), "seed": [spec.seed, 1],
+                               "start": evaluate(start, tuning.eval_poses),
+                               "best": evaluate(params, tuning.eval_poses)},
+                "own_pose": {"start": evaluate(start, tuning.poses[:1]),
+                             "best": evaluate(params, tuning.poses[:1])},
+            }
+            interrupts.check()
+        except KeyboardInterrupt as exc:   # while evaluating: the study and best.toml are kept
+            folder.commit()
+            done = sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
+            raise interrupts.Interrupted(getattr(exc, "signum", signal.SIGINT), kept=(done, out)) from None
+        write_json(folder.path("report.json"), report)
+        write_text(folder.path("report.md"), report_markdown(report))
+        folder.commit()
+    failed = session["failed_runs"] + sum(e["statuses"]["failed"] for e in evaluated)
+    return TuneRun(study, best_sc, params, report, failed_runs=failed)
 
 
-def _write_best(out: Path, tuning: _Tuning, study, optuna):
+def _remove_sqlite(db: Path) -> None:
+    for suffix in ("", "-journal", "-wal", "-shm"):
+        try:
+            Path(str(db) + suffix).unlink()
+        except OSError:
+            pass
+
+
+def _write_best(folder, tuning: _Tuning, study, optuna):
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if not complete:
         return None
@@ -331,7 +391,7 @@ def _write_best(out: Path, tuning: _Tuning, study, optuna):
     best = tuning.with_params(tuning.scenario, params)
     head = (f"# Tuned by `armnav tune` (study {tuning.spec.study!r}, trial {study.best_trial.number}, "
             f"objective {study.best_value:.6g}).\n")
-    write_text(out / "best.toml", head + best.to_toml())
+    write_text(folder.path("best.toml"), head + best.to_toml())
     return best, params
 
 
