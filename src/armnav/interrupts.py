@@ -81,9 +81,12 @@ def catching(immediate: bool = True):
     try:
         yield _state
     finally:
+        got = (_state.signum, _state.raised, _state.count)
+        _state.active, _state.immediate, _state.depth, _state.signum, _state.raised, _state.count = outer
+        if got[0] is not None and _state.active:   # the outer block knows of it: no second raise
+            _state.signum, _state.raised, _state.count = got[0], True, _state.count + got[2]
         for sig, h in old.items():
             signal.signal(sig, h if h is not None else signal.SIG_DFL)
-        _state.active, _state.immediate, _state.depth, _state.signum, _state.raised, _state.count = outer
 
 
 def check() -> None:

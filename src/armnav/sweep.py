@@ -194,8 +194,11 @@ class _Executor:
 
 class _InProcess(_Executor):
     def _map(self, chunks):
-        for runs, c in chunks:
-            yield runs, simulate_chunk(c, self.timeout)
+        for runs, c in chunks:   # run by run: a signal is acted on as soon as the run in hand ends
+            for run, sc in zip(runs, c):
+                out = simulate_chunk([sc], self.timeout)
+                interrupts.check()
+                yield range(run, run + 1), out
 
 
 def _wait(results: "queue.Queue"):
@@ -452,7 +455,9 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     kept_values: list[dict] = []
     kept: list[Outcome] = []
     stopped: BaseException | None = None
-    with interrupts.catching(), open_executor(scheduler, workers, timeout) as ex, \
+    # signals are acted on between runs, never inside one: a Python exception raised while the
+    # compiled kernel runs comes back as a SystemError that a run records as its own failure
+    with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
             OutputFolder(out, "sweep") as folder:
         writer = _RowWriter(folder.path("sweep.csv"), ["run"] + cols + OUTCOME_COLUMNS)
         bar = progress_bar(spec.samples, "sweep")
@@ -467,6 +472,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
                 bar.update(1)
                 if on_result is not None:
                     on_result(run, outcome)
+                interrupts.check()
         except (KeyboardInterrupt, ScenarioError) as exc:   # a signal, or a run with no valid variation
             stopped = exc
         finally:
