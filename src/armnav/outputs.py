@@ -65,7 +65,16 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
     if len(os.fsencode(str(path))) >= 4096:
         raise _fail(option, path, "the path is longer than the file system allows (4096 bytes)",
                     errno.ENAMETOOLONG)
-    anc = _existing_ancestor(path)
+    for part in path.parts:   # before anything asks the file system about the path
+        if len(os.fsencode(part)) > 255:
+            raise _fail(option, path, f"the name {show(part)} is {len(os.fsencode(part))} bytes, longer "
+                        f"than the file system allows (255)", errno.ENAMETOOLONG)
+    if path.exists():
+        if folder and not path.is_dir():
+            raise _fail(option, path, "is an existing file, not a folder", errno.ENOTDIR)
+        if not folder and path.is_dir():
+            raise _fail(option, path, "is an existing folder, not a file", errno.EISDIR)
+    anc = _existing_ancestor(path) if folder or path.exists() else _existing_ancestor(path.parent)
     if not anc.is_dir():
         raise _fail(option, path, f"{show(anc)} is a file, not a folder", errno.ENOTDIR)
     limit = _name_max(anc)
@@ -73,15 +82,10 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
         if len(os.fsencode(part)) > limit:
             raise _fail(option, path, f"the name {show(part)} is {len(os.fsencode(part))} bytes, longer "
                         f"than the file system allows ({limit})", errno.ENAMETOOLONG)
-    if path.exists():
-        if folder and not path.is_dir():
-            raise _fail(option, path, "is an existing file, not a folder", errno.ENOTDIR)
-        if not folder and path.is_dir():
-            raise _fail(option, path, "is an existing folder, not a file", errno.EISDIR)
     if reserve > limit:
         raise _fail(option, path, f"a name of {reserve} bytes is longer than the file system allows "
                     f"({limit})", errno.ENAMETOOLONG)
-    writable = path if path.exists() and folder else anc
+    writable = anc if anc.is_dir() else anc.parent
     if not os.access(writable, os.W_OK | os.X_OK):
         raise _fail(option, path, f"no permission to write in {show(writable)}", errno.EACCES)
     try:

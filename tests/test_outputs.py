@@ -1,0 +1,170 @@
+"""Output folders and files: refused up front when unusable, owned while in use, a consistent
+set afterwards (stale armnav files removed, user files kept), nothing half-written."""
+
+import errno
+import json
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+import armnav
+from armnav import files, outputs
+from armnav.cli import main
+
+FAST = ["--t-final", "0.3", "--no-progress"]
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Any simulation is a test failure: the error must come before the work."""
+    def boom(*a, **k):
+        raise AssertionError("the simulation ran")
+    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", boom)
+
+
+def one_error_line(capsys):
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("armnav: error: ") and "Traceback" not in err, err
+    return err
+
+
+def hidden(folder):
+    return sorted(p.name for p in Path(folder).iterdir() if p.name.startswith("."))
+
+
+@pytest.mark.parametrize("name", ["trajectory.json", "summary.json"])
+def test_trajectory_colliding_with_the_runs_own_files_is_refused(tmp_path, capsys, no_work, name):
+    out = tmp_path / "out"
+    # trajectory.json's CSV is OUT/trajectory.csv; summary.json is the summary itself
+    code = main(["run", "--out", str(out), "--trajectory", str(out / name)] + FAST)
+    assert code == 2 and "one of the run's own outputs" in one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path, capsys, no_work):
+    out = tmp_path / "out"
+    with outputs.OutputFolder(out, "run"):     # another run holds it
+        assert main(["run", "--out", str(out), "--no-plots"] + FAST) == 2
+        assert "in use by another armnav run" in one_error_line(capsys)
+    assert not out.exists()                    # the lock went with its owner, and the empty folder it made
+
+
+def test_stale_armnav_outputs_are_removed_and_user_files_kept(tmp_path):
+    out = tmp_path / "out"
+    assert main(["run", "--out", str(out)] + FAST) in (0, 1)
+    assert (out / "workspace.png").exists()
+    (out / "notes.txt").write_text("mine")
+    assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
+    assert sorted(p.name for p in out.iterdir()) == [".armnav-outputs.json", "notes.txt", "summary.json",
+                                                    "trajectory.csv"]
+    # a sweep into the same folder replaces the run's set as a whole
+    assert main(["sweep", "--samples", "2", "--workers", "1", "--out", str(out), "--no-plots"] + FAST[:2]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [".armnav-outputs.json", "notes.txt", "summary.json",
+                                                    "sweep.csv"]
+
+
+def test_a_folder_from_before_manifests_is_cleaned_of_armnavs_files_only(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text(json.dumps({"status": "reached", "n_links": 6}))
+    (out / "workspace.png").write_bytes(b"old")
+    (out / "animation.gif").write_bytes(b"old")
+    (out / "mine.png").write_bytes(b"mine")
+    assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "mine.png", "summary.json", "trajectory.csv"]
+
+
+def test_a_write_that_fails_late_is_one_line_and_leaves_the_old_set(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "out"
+    assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device", str(out / "workspace.png"))
+    monkeypatch.setattr(armnav.Result, "save_figures", full)
+    assert main(["run", "--out", str(out), "--t-final", "0.4", "--no-progress"]) == 2
+    err = one_error_line(capsys)
+    assert "No space left on device" in err and "workspace.png" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before   # nothing new, nothing half-written
+
+
+def test_out_that_is_a_file_or_inside_a_file(tmp_path, capsys, no_work):
+    f = tmp_path / "f"
+    f.write_text("x")
+    assert main(["run", "--out", str(f)] + FAST) == 2
+    assert "is an existing file, not a folder" in one_error_line(capsys)
+    assert main(["sweep", "--out", str(f / "sub")] + FAST[:2]) == 2
+    assert "is a file, not a folder" in one_error_line(capsys)
+    assert main(["tune", "--out", str(f)] + FAST[:2]) == 2
+    one_error_line(capsys)
+    assert main(["export", "--urdf", str(tmp_path)]) == 2
+    assert "is an existing folder, not a file" in one_error_line(capsys)
+    assert f.read_text() == "x"
+
+
+def test_names_too_long_and_a_full_disk_are_refused_before_the_work(tmp_path, capsys, no_work, monkeypatch):
+    long = tmp_path / ("x" * 300)
+    assert main(["run", "--out", str(long)] + FAST) == 2
+    err = one_error_line(capsys)
+    assert "300 bytes, longer than the file system allows (255)" in err and "x" * 150 not in err   # quoted short
+    assert main(["run", "--out", str(tmp_path / "o"), "--trajectory", str(tmp_path / ("y" * 260 + ".json"))]
+                + FAST) == 2
+    one_error_line(capsys)
+
+    class Full:
+        f_bavail, f_frsize, f_flag = 3, 4096, 0
+    monkeypatch.setattr(os, "statvfs", lambda p: Full())
+    assert main(["run", "--out", str(tmp_path / "o")] + FAST) == 2
+    assert "only 12288 bytes free" in one_error_line(capsys)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
+def test_an_unwritable_folder_is_refused_before_the_work(tmp_path, capsys, no_work):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        assert main(["run", "--out", str(ro / "out")] + FAST) == 2
+        assert "no permission" in one_error_line(capsys)
+    finally:
+        ro.chmod(0o700)
+
+
+def test_temporary_names_stay_within_name_max(tmp_path):
+    for n in (240, 250, 255):
+        p = tmp_path / ("a" * (n - 5) + ".json")
+        files.write_text(p, "{}")
+        assert p.read_text() == "{}"
+    p = tmp_path / ("é" * 120 + ".toml")                    # 245 bytes in UTF-8
+    assert main(["example", "--out", str(p)]) == 0 and armnav.load_scenario(p) == armnav.paper_example()
+    assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".")] == []
+    with files.Staged() as st:
+        st.path(tmp_path / ("b" * 250 + ".png")).write_bytes(b"x")
+        assert [q.name for q in st.commit()] == ["b" * 250 + ".png"]
+
+
+def test_tune_input_error_leaves_no_study_behind(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["tune", "--trials", "1", "--workers", "0", "--out", str(out)] + FAST[:2]) == 2
+    one_error_line(capsys)
+    assert not out.exists()
+    # an error found once study.db exists: the database this command made goes too
+    from armnav import tune
+    real = tune.open_study
+
+    def failing(*a, **k):
+        real(*a, **k)
+        raise armnav.ScenarioError("`tune.something` is wrong")
+    tune.open_study = failing
+    try:
+        assert main(["tune", "--trials", "1", "--workers", "1", "--out", str(out)] + FAST[:2]) == 2
+    finally:
+        tune.open_study = real
+    one_error_line(capsys)
+    assert not out.exists()
+    assert main(["tune", "--trials", "1", "--poses", "1", "--workers", "1", "--out", str(out)] + FAST[:2]) == 0
+    assert (out / "study.db").exists() and (out / "best.toml").exists()
