@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from .text import key, short
 from .errors import OrderingWarning, ScenarioError
 from .scenario import Scenario, expand
 
@@ -54,11 +55,11 @@ class Range:
         if ok and len(value) == 3 and value[2] != "log":
             ok = False
         if not ok:
-            raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {value!r}")
+            raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {short(value)}")
         low, high = float(value[0]), float(value[1])
         if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
             raise ScenarioError(f"`{where}` must have finite 0 < low < high (every parameter is "
-                                f"positive), got {value!r}")
+                                f"positive), got {short(value)}")
         return cls(low, high, len(value) == 3)
 
     def draw(self, rng: np.random.Generator) -> float:
@@ -75,23 +76,23 @@ def parameter_names(scenario: Scenario) -> list[str]:
 
 def _integer(where: str, value: Any, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ScenarioError(f"`{where}` must be an integer >= {minimum}, got {value!r}")
+        raise ScenarioError(f"`{where}` must be an integer >= {minimum}, got {short(value)}")
     return value
 
 
 def _nonnegative(where: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-        raise ScenarioError(f"`{where}` must be a number >= 0, got {value!r}")
+        raise ScenarioError(f"`{where}` must be a number >= 0, got {short(value)}")
     return float(value)
 
 
 def check_keys(where: str, table: Any, known: set[str]) -> dict:
     """A table whose keys are all known (else a ScenarioError naming the first unknown one)."""
     if not isinstance(table, dict):
-        raise ScenarioError(f"`{where}` must be a table, got {table!r}")
+        raise ScenarioError(f"`{where}` must be a table, got {short(table)}")
     unknown = sorted(set(table) - known)
     if unknown:
-        raise ScenarioError(f"unknown key `{where}.{unknown[0]}` (known: {', '.join(sorted(known))})")
+        raise ScenarioError(f"unknown key `{where}.{key(unknown[0])}` (known: {', '.join(sorted(known))})")
     return table
 
 
@@ -115,9 +116,9 @@ class SweepSpec:
         vary = self.vary
         if isinstance(vary, str) or not isinstance(vary, (list, tuple)) or not vary \
                 or not all(isinstance(v, str) for v in vary):
-            raise ScenarioError(f"`sweep.vary` must be a non-empty list of names, got {vary!r}")
+            raise ScenarioError(f"`sweep.vary` must be a non-empty list of names, got {short(vary)}")
         if len(set(vary)) != len(vary):
-            raise ScenarioError(f"`sweep.vary` names a quantity twice: {list(vary)!r}")
+            raise ScenarioError(f"`sweep.vary` names a quantity twice: {short(list(vary))}")
         set_(self, "vary", tuple(vary))
         set_(self, "angle_inset", _nonnegative("sweep.angle_inset", self.angle_inset))
         set_(self, "landmark_jitter", _nonnegative("sweep.landmark_jitter", self.landmark_jitter))
@@ -130,7 +131,7 @@ class SweepSpec:
     def from_table(cls, table: Any) -> "SweepSpec":
         table = dict(check_keys("sweep", table, cls.KEYS))
         if "ranges" in table and not isinstance(table["ranges"], dict):
-            raise ScenarioError(f"`sweep.ranges` must be a table, got {table['ranges']!r}")
+            raise ScenarioError(f"`sweep.ranges` must be a table, got {short(table['ranges'])}")
         return cls(**table)
 
     def with_overrides(self, **changes) -> "SweepSpec":
@@ -142,15 +143,15 @@ class SweepSpec:
         params = parameter_names(scenario)
         for name in self.ranges:
             if name not in params:
-                raise ScenarioError(f"unknown key `sweep.ranges.{name}` (known: {', '.join(params)})")
+                raise ScenarioError(f"unknown key `sweep.ranges.{key(name)}` (known: {', '.join(params)})")
         for name in self.vary:
             if name in STRUCTURAL:
                 continue
             if name not in params:
-                raise ScenarioError(f"`sweep.vary` has unknown quantity {name!r} (known: "
+                raise ScenarioError(f"`sweep.vary` has unknown quantity {short(name)} (known: "
                                     f"{', '.join(STRUCTURAL + tuple(params))})")
             if name not in self.ranges:
-                raise ScenarioError(f"missing key `sweep.ranges.{name}`: {name!r} is in `sweep.vary`")
+                raise ScenarioError(f"missing key `sweep.ranges.{name}`: {short(name)} is in `sweep.vary`")
         if "initial_angles" in self.vary:
             angle_bounds(scenario, self.angle_inset, "sweep.angle_inset")
         if ("landmarks" in self.vary and scenario.landmarks or "target" in self.vary) \
@@ -167,7 +168,7 @@ def angle_bounds(scenario: Scenario, inset: float, where: str = "angle_inset") -
     narrow = int(np.argmin(out[:, 1] - out[:, 0]))
     if not out[narrow, 1] > out[narrow, 0]:
         lo, hi = bounds[narrow]
-        raise ScenarioError(f"`{where}` = {inset!r} leaves no room for joint {narrow + 1}, whose range "
+        raise ScenarioError(f"`{where}` = {short(inset)} leaves no room for joint {narrow + 1}, whose range "
                             f"is ({lo:.6g}, {hi:.6g})")
     return out
 
@@ -279,9 +280,9 @@ def _draw_valid(scenario, spec, rng, bounds, what):
         sc = _valid(scenario, values)
         if sc is not None:
             return values, sc
-    raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {list(spec.vary)!r} "
+    raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {short(list(spec.vary))} "
                         f"keeps breaking validation (reach, or Def. 3's ordering under rule "
-                        f"{scenario.control.switching!r})")
+                        f"{short(scenario.control.switching)})")
 
 
 def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_INSET,

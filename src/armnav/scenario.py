@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .text import key, short
 from .errors import OrderingWarning, ScenarioError
 from .kinematics import joint_positions, reach
 from .obstacles import distances
@@ -28,28 +29,31 @@ METHODS = ("auto", "compiled", "scipy", "rk4")
 
 def _number(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"`{name}` must be a number, got {value!r}")
-    value = float(value)
+        raise ScenarioError(f"`{name}` must be a number, got {short(value)}")
+    try:
+        value = float(value)
+    except OverflowError:   # an integer beyond float64's range (~1.8e308)
+        raise ScenarioError(f"`{name}` must be a number below 1.8e308 in size, got {short(value)}") from None
     if not math.isfinite(value):
-        raise ScenarioError(f"`{name}` must be finite, got {value!r}")
+        raise ScenarioError(f"`{name}` must be finite, got {short(value)}")
     return value
 
 
 def _positive(name: str, value: Any) -> float:
     value = _number(name, value)
     if value <= 0:
-        raise ScenarioError(f"`{name}` must be > 0, got {value!r}")
+        raise ScenarioError(f"`{name}` must be > 0, got {short(value)}")
     return value
 
 
 def _numbers(name: str, value: Any, *, positive: bool = False, length: int | None = None,
              min_length: int = 0) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"`{name}` must be a list of numbers, got {value!r}")
+        raise ScenarioError(f"`{name}` must be a list of numbers, got {short(value)}")
     if length is not None and len(value) != length:
-        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {list(value)!r}")
+        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {short(list(value))}")
     if len(value) < min_length:
-        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {list(value)!r}")
+        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {short(list(value))}")
     check = _positive if positive else _number
     return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
 
@@ -95,12 +99,12 @@ class Arm:
         theta = _positive("arm.link1_limit", self.link1_limit)
         if theta >= math.pi / 2:
             raise ScenarioError(f"`arm.link1_limit` must be < pi/2 so that theta < phi_1 < pi - theta "
-                                f"is not empty, got {theta!r}")
+                                f"is not empty, got {short(theta)}")
         set_(self, "link1_limit", theta)
         jm = _scalar_or_list("arm.joint_max", self.joint_max, n - 1)
         for i, v in enumerate(expand(jm, n - 1)):
             if v > math.pi:
-                raise ScenarioError(f"`arm.joint_max` must be <= pi, got {v!r} for joint {i + 2}")
+                raise ScenarioError(f"`arm.joint_max` must be <= pi, got {short(v)} for joint {i + 2}")
         set_(self, "joint_max", jm)
         self._check_domain()
 
@@ -111,15 +115,15 @@ class Arm:
     def _check_domain(self):
         phi, theta = self.initial_angles, self.link1_limit
         if not phi[0] > theta:
-            raise ScenarioError(f"`arm.initial_angles[0]` = {phi[0]!r} is outside D: joint 1 needs "
-                                f"S_1 = phi_1 - theta > 0 (theta = {theta!r})")
+            raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
+                                f"S_1 = phi_1 - theta > 0 (theta = {short(theta)})")
         if not math.pi - theta - abs(phi[0]) > 0:
-            raise ScenarioError(f"`arm.initial_angles[0]` = {phi[0]!r} is outside D: joint 1 needs "
-                                f"S_2 = pi - theta - |phi_1| > 0 (theta = {theta!r})")
+            raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
+                                f"S_2 = pi - theta - |phi_1| > 0 (theta = {short(theta)})")
         for i, (a, m) in enumerate(zip(phi[1:], expand(self.joint_max, self.n - 1)), start=2):
             if not m - abs(a) > 0:
-                raise ScenarioError(f"`arm.initial_angles[{i - 1}]` = {a!r} is outside D: joint {i} "
-                                    f"needs S_{i + 1} = phimax_{i} - |phi_{i}| > 0 (phimax_{i} = {m!r})")
+                raise ScenarioError(f"`arm.initial_angles[{i - 1}]` = {short(a)} is outside D: joint {i} "
+                                    f"needs S_{i + 1} = phimax_{i} - |phi_{i}| > 0 (phimax_{i} = {short(m)})")
 
 
 @dataclass(frozen=True)
@@ -165,7 +169,7 @@ class Control:
                  if isinstance(v, (list, tuple)) else _positive(f"control.{name}", v))
         if self.switching not in SWITCHING_RULES:
             raise ScenarioError(f"`control.switching` must be one of {', '.join(SWITCHING_RULES)}, "
-                                f"got {self.switching!r}")
+                                f"got {short(self.switching)}")
 
 
 DEFAULT_OBSTACLE_BETA = 1e-2  # works on the paper example with an obstacle in the way (tests)
@@ -192,7 +196,7 @@ class Obstacle:
         set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
         safety = _number(f"{self.name}.safety", self.safety)
         if safety < 0:
-            raise ScenarioError(f"`{self.name}.safety` must be >= 0, got {safety!r}")
+            raise ScenarioError(f"`{self.name}.safety` must be >= 0, got {short(safety)}")
         set_(self, "safety", safety)
 
 
@@ -219,7 +223,7 @@ class Simulation:
         set_ = object.__setattr__
         set_(self, "t_final", _positive("simulation.t_final", self.t_final))
         if self.method not in METHODS:
-            raise ScenarioError(f"`simulation.method` must be one of {', '.join(METHODS)}, got {self.method!r}")
+            raise ScenarioError(f"`simulation.method` must be one of {', '.join(METHODS)}, got {short(self.method)}")
         if self.dt is not None:
             set_(self, "dt", _positive("simulation.dt", self.dt))
         if self.method == "rk4" and self.dt is None:
@@ -229,7 +233,7 @@ class Simulation:
         if self.stall_speed is not None:
             set_(self, "stall_speed", _positive("simulation.stall_speed", self.stall_speed))
         if not isinstance(self.stop_on_stall, bool):
-            raise ScenarioError(f"`simulation.stop_on_stall` must be true or false, got {self.stop_on_stall!r}")
+            raise ScenarioError(f"`simulation.stop_on_stall` must be true or false, got {short(self.stop_on_stall)}")
 
 
 @dataclass(frozen=True)
@@ -251,15 +255,15 @@ class Scenario:
             v = getattr(self.control, name)
             if isinstance(v, tuple) and len(v) != size:
                 raise ScenarioError(f"`control.{name}` must have {size} entries for a {n}-link arm, "
-                                    f"got {len(v)}: {list(v)!r}")
+                                    f"got {len(v)}: {short(list(v))}")
         inner, outer = reach(self.arm.lengths)
         for label, d in self._disks():
             dist = math.dist(d.center, self.arm.base)
             if dist > outer:
-                raise ScenarioError(f"`{label}.center` = {list(d.center)!r} is out of reach: {dist:.6g} "
+                raise ScenarioError(f"`{label}.center` = {short(list(d.center))} is out of reach: {dist:.6g} "
                                     f"from the base, farther than the arm's length {outer:.6g}")
             if dist < inner:
-                raise ScenarioError(f"`{label}.center` = {list(d.center)!r} is out of reach: {dist:.6g} "
+                raise ScenarioError(f"`{label}.center` = {short(list(d.center))} is out of reach: {dist:.6g} "
                                     f"from the base, inside the dead zone of radius {inner:.6g}")
         self._check_obstacles()
         bad = self.ordering_violation()
@@ -283,13 +287,13 @@ class Scenario:
             i = int(np.argmin(d[:, k]))
             if not d[i, k] > reach_k:
                 extra = f" + safety {ob.safety:g}" if ob.safety else ""
-                raise ScenarioError(f"`{label}` (centre {list(ob.center)!r}, radius {ob.radius:g}{extra}) "
+                raise ScenarioError(f"`{label}` (centre {short(list(ob.center))}, radius {ob.radius:g}{extra}) "
                                     f"overlaps link {i + 1} of the arm at the start: the link is "
                                     f"{d[i, k]:.6g} from its centre")
             for where, disk in self._disks():
                 if math.dist(disk.center, ob.center) <= reach_k:
-                    raise ScenarioError(f"`{label}` (centre {list(ob.center)!r}, radius {reach_k:g}) "
-                                        f"covers the centre of `{where}` {list(disk.center)!r}, "
+                    raise ScenarioError(f"`{label}` (centre {short(list(ob.center))}, radius {reach_k:g}) "
+                                        f"covers the centre of `{where}` {short(list(disk.center))}, "
                                         f"which the arm then can never approach")
 
     def _disks(self):
@@ -398,10 +402,10 @@ _TOP_OPTIONAL = {"landmarks", "obstacles", "sweep", "tune"}  # [sweep], [tune]: 
 
 def _check_keys(where: str, table: Any, kind: str) -> dict:
     if not isinstance(table, dict):
-        raise ScenarioError(f"`{where}` must be a table, got {table!r}")
+        raise ScenarioError(f"`{where}` must be a table, got {short(table)}")
     unknown = sorted(set(table) - _REQUIRED[kind] - _OPTIONAL[kind])
     if unknown:
-        raise ScenarioError(f"unknown key `{where}.{unknown[0]}` (known: "
+        raise ScenarioError(f"unknown key `{where}.{key(unknown[0])}` (known: "
                             f"{', '.join(sorted(_REQUIRED[kind] | _OPTIONAL[kind]))})")
     missing = sorted(_REQUIRED[kind] - set(table))
     if missing:
@@ -411,17 +415,17 @@ def _check_keys(where: str, table: Any, kind: str) -> dict:
 
 def _string(name: str, value: Any) -> str:
     if not isinstance(value, str):
-        raise ScenarioError(f"`{name}` must be a string, got {value!r}")
+        raise ScenarioError(f"`{name}` must be a string, got {short(value)}")
     return value
 
 
 def from_dict(data: dict) -> Scenario:
     """Build and validate a scenario from the nested tables of a TOML file."""
     if not isinstance(data, dict):
-        raise ScenarioError(f"a scenario must be a table, got {data!r}")
+        raise ScenarioError(f"a scenario must be a table, got {short(data)}")
     unknown = sorted(set(data) - _TOP_REQUIRED - _TOP_OPTIONAL)
     if unknown:
-        raise ScenarioError(f"unknown key `{unknown[0]}` (known: "
+        raise ScenarioError(f"unknown key `{key(unknown[0])}` (known: "
                             f"{', '.join(sorted(_TOP_REQUIRED | _TOP_OPTIONAL))})")
     missing = sorted(_TOP_REQUIRED - set(data))
     if missing:
@@ -429,18 +433,18 @@ def from_dict(data: dict) -> Scenario:
     arm = dict(_check_keys("arm", data["arm"], "arm"))
     unit = _string("arm.angle_unit", arm.pop("angle_unit", "rad"))
     if unit not in ("rad", "deg"):
-        raise ScenarioError(f"`arm.angle_unit` must be \"rad\" or \"deg\", got {unit!r}")
+        raise ScenarioError(f"`arm.angle_unit` must be \"rad\" or \"deg\", got {short(unit)}")
     if unit == "deg":
         arm = _degrees_to_radians(arm)
     lms = data.get("landmarks", [])
     if not isinstance(lms, list):
-        raise ScenarioError(f"`landmarks` must be an array of tables ([[landmarks]]), got {lms!r}")
+        raise ScenarioError(f"`landmarks` must be an array of tables ([[landmarks]]), got {short(lms)}")
     landmarks = tuple(Landmark(name=f"landmarks[{i}]", **_check_keys(f"landmarks[{i}]", lm, "landmarks"))
                       for i, lm in enumerate(lms))
     target = Landmark(name="target", **_check_keys("target", data["target"], "target"))
     obs = data.get("obstacles", [])
     if not isinstance(obs, list):
-        raise ScenarioError(f"`obstacles` must be an array of tables ([[obstacles]]), got {obs!r}")
+        raise ScenarioError(f"`obstacles` must be an array of tables ([[obstacles]]), got {short(obs)}")
     obstacles = tuple(Obstacle(name=f"obstacles[{k}]", **_check_keys(f"obstacles[{k}]", ob, "obstacles"))
                       for k, ob in enumerate(obs))
     ctl = _check_keys("control", data["control"], "control")
@@ -469,18 +473,69 @@ def load_scenario(path: str | Path) -> Scenario:
     return from_dict(read_tables(path))
 
 
+MAX_FILE_BYTES = 16 << 20   # a scenario is a few kB; anything this large is not one
+MAX_DEPTH = 8               # tables and arrays nest at most 3 deep in a scenario
+
+
 def read_tables(path: str | Path) -> dict:
-    """The parsed TOML of a scenario file, unvalidated (``[sweep]`` and ``[tune]`` included)."""
+    """The parsed TOML of a scenario file, unvalidated (``[sweep]`` and ``[tune]`` included).
+
+    Every way a file can fail to be a TOML document is one ScenarioError: unreadable, too
+    large, not UTF-8 (UTF-16/32 named by their byte-order mark; a UTF-8 one is allowed),
+    malformed, integers with more digits than Python converts, nesting too deep.
+    """
     path = Path(path)
+    shown = short(str(path))
     try:
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from None
+        raise ScenarioError(f"cannot read scenario file {shown}: {exc.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioError(f"scenario file {shown} is larger than {MAX_FILE_BYTES >> 20} MiB: not a scenario")
+    text = _decode(raw, shown)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"malformed TOML in {str(path)!r}: {exc}") from None
+        raise ScenarioError(f"malformed TOML in {shown}: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"malformed TOML in {shown}: arrays or tables nested too deeply") from None
+    except ValueError as exc:   # e.g. an integer past Python's 4300-digit conversion limit
+        raise ScenarioError(f"malformed TOML in {shown}: {short(str(exc), 120)}") from None
+    _check_depth(data)
     return data
+
+
+_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
+         (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"))
+
+
+def _decode(raw: bytes, shown: str) -> str:
+    for bom, name in _BOMS:
+        if raw.startswith(bom):
+            raise ScenarioError(f"scenario file {shown} is {name} text: save it as UTF-8")
+    if raw.startswith(b"\xef\xbb\xbf"):   # a UTF-8 byte-order mark, as some editors write
+        raw = raw[3:]
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(f"scenario file {shown} is not UTF-8 text: byte 0x{raw[exc.start]:02x} at "
+                            f"offset {exc.start} (line {line}); save it as UTF-8") from None
+
+
+def _check_depth(data) -> None:
+    """No value nested deeper than MAX_DEPTH (iteratively: a deep value must not overflow the stack)."""
+    stack = [(data, "", 0)]
+    while stack:
+        value, where, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ScenarioError(f"`{where}` nests tables or arrays {MAX_DEPTH}+ levels deep; a scenario "
+                                f"needs at most 3")
+        if isinstance(value, dict):
+            stack += [(v, f"{where}.{key(k)}" if where else key(k), depth + 1) for k, v in value.items()]
+        elif isinstance(value, list):
+            stack += [(v, f"{where}[{i}]", depth + 1) for i, v in enumerate(value)]
 
 
 def paper_example(**simulation) -> Scenario:

@@ -25,8 +25,11 @@ class _Repr(reprlib.Repr):
 
     def repr_int(self, x, level):
         if x.bit_length() > 128:   # repr() of a huge int is slow, or refused past 4,300 digits
-            digits = int(x.bit_length() * 0.30102999566) + 1
-            return f"{'-' if x < 0 else ''}<an integer of about {digits} digits>"
+            a = abs(x)
+            digits = int(a.bit_length() * 0.30102999566)   # exact below: no str() of a huge int
+            while a >= 10 ** digits:
+                digits += 1
+            return f"{'-' if x < 0 else ''}<an integer of {digits} digits>"
         return super().repr_int(x, level)
 
 
@@ -56,3 +59,11 @@ def path(p, limit: int = 120) -> str:
     if len(s) > limit:
         s = s[: limit // 2 - 2] + "..." + s[-(limit // 2 - 2):]
     return repr(s)
+
+
+def key(name) -> str:
+    """A table key for a message: as is when short and plain, else quoted by :func:`short`."""
+    s = str(name)
+    if len(s) <= 40 and s.isprintable() and "`" not in s:
+        return s
+    return short(s, 50)

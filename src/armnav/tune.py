@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from . import interrupts, sampling
+from .text import key, short
 from .errors import ScenarioError
 from .sampling import _integer
 from .files import write_json, write_text
@@ -50,7 +51,7 @@ DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4],
 def _number(where, value, *, positive=True):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
             or (positive and value <= 0):
-        raise ScenarioError(f"`{where}` must be a {'positive ' if positive else ''}number, got {value!r}")
+        raise ScenarioError(f"`{where}` must be a {'positive ' if positive else ''}number, got {short(value)}")
     return float(value)
 
 
@@ -81,14 +82,14 @@ class TuneSpec:
         set_(self, "angle_inset", _number("tune.angle_inset", self.angle_inset, positive=False))
         if self.min_margin < 0 or 0 < self.angle_inset <= self.min_margin:
             raise ScenarioError(f"`tune.min_margin` must be >= 0 and below `tune.angle_inset` = "
-                                f"{self.angle_inset!r} (random poses start that close to a limit), "
-                                f"got {self.min_margin!r}")
+                                f"{short(self.angle_inset)} (random poses start that close to a limit), "
+                                f"got {short(self.min_margin)}")
         if self.t_final is not None:
             set_(self, "t_final", _number("tune.t_final", self.t_final))
         if not isinstance(self.study, str) or not self.study:
-            raise ScenarioError(f"`tune.study` must be a non-empty string, got {self.study!r}")
+            raise ScenarioError(f"`tune.study` must be a non-empty string, got {short(self.study)}")
         if not isinstance(self.ranges, dict):
-            raise ScenarioError(f"`tune.ranges` must be a table, got {self.ranges!r}")
+            raise ScenarioError(f"`tune.ranges` must be a table, got {short(self.ranges)}")
         ranges = {}
         for name, r in {**DEFAULT_RANGES, **self.ranges}.items():
             where = f"tune.ranges.{name}"
@@ -111,7 +112,7 @@ class TuneSpec:
         known = sampling.parameter_names(scenario)
         for name in self.ranges:
             if name not in known:
-                raise ScenarioError(f"unknown key `tune.ranges.{name}` (known: {', '.join(known)})")
+                raise ScenarioError(f"unknown key `tune.ranges.{key(name)}` (known: {', '.join(known)})")
         h = len(scenario.landmarks)
         out = {k: self.ranges[k] for k in ("xi", "gain", "tau")}
         for name in [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]:
@@ -206,10 +207,10 @@ def open_study(tuning: _Tuning, storage: str, resume: bool):
     try:
         storage_obj = optuna.storages.RDBStorage(storage)
     except Exception as exc:  # noqa: BLE001 - bad URL, missing driver, unreachable server
-        raise ScenarioError(f"`--storage` {_shown(storage)!r}: {type(exc).__name__}: {exc}".split("\n")[0]) from None
+        raise ScenarioError(f"`--storage` {short(_shown(storage))}: {type(exc).__name__}: {exc}".split("\n")[0]) from None
     existing = {s.study_name: s for s in optuna.get_all_study_summaries(storage_obj)}
     if spec.study in existing and not resume:
-        raise ScenarioError(f"study {spec.study!r} already exists in {_shown(storage)!r}: add --resume to "
+        raise ScenarioError(f"study {short(spec.study)} already exists in {short(_shown(storage))}: add --resume to "
                             f"continue it, or name another with --study")
     done = existing[spec.study].n_trials if spec.study in existing else 0
     # a fresh study samples from the seed; a resumed one from (seed, trials so far), so that a
@@ -225,7 +226,7 @@ def open_study(tuning: _Tuning, storage: str, resume: bool):
         stored = {k: study.user_attrs.get(k) for k in attrs}
         if stored != json.loads(json.dumps(attrs)):
             diff = next(k for k in attrs if stored[k] != json.loads(json.dumps(attrs[k])))
-            raise ScenarioError(f"study {spec.study!r} was made with other settings ({diff!r} differs): "
+            raise ScenarioError(f"study {short(spec.study)} was made with other settings ({short(diff)} differs): "
                                 f"resume it with the same scenario and [tune] table, or use another --study")
     else:
         for k, v in attrs.items():
@@ -389,7 +390,7 @@ def _write_best(folder, tuning: _Tuning, study, optuna):
         return None
     params = {**tuning.fixed(), **study.best_trial.params}
     best = tuning.with_params(tuning.scenario, params)
-    head = (f"# Tuned by `armnav tune` (study {tuning.spec.study!r}, trial {study.best_trial.number}, "
+    head = (f"# Tuned by `armnav tune` (study {short(tuning.spec.study)}, trial {study.best_trial.number}, "
             f"objective {study.best_value:.6g}).\n")
     write_text(folder.path("best.toml"), head + best.to_toml())
     return best, params
