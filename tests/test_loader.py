@@ -71,7 +71,7 @@ def test_the_messages_say_what_is_wrong(tmp_path):
     assert "`control.xi[0][0]" in error("deep-array-under-the-limit")
     assert "levels deep" in error("deep-dotted-table")
     assert "..." in error("huge-string") and "x" * 100 not in error("huge-string")
-    assert "unknown key `'a\\\\nb'`" in error("newline-in-a-key")
+    assert "unknown key `'a\\nb'`" in error("newline-in-a-key")
 
 
 def test_a_utf8_bom_is_accepted(tmp_path):
