@@ -294,19 +294,53 @@ class _Dense:
         return out
 
 
-def _stall_reason(model, p, x_end, phi_end) -> str:
-    """A likely cause of a stall, for the message: the two that recur."""
+SLOW_FACTOR = 10.0   # a mode whose peak end-effector speed stays below this x stall_speed is "slow"
+LIMIT_FACTOR = 1e-3  # a joint speed limit that cuts the command below this fraction "holds it back"
+
+
+def _mode_peak_speed(model, p, phi, mode, facts, t_stop) -> float:
+    """The end effector's peak speed in mode p up to the stall (from the integrator's per-step
+    facts when it has them, else from the right-hand side at up to 200 of the samples)."""
+    from .dynamics import ModeDynamics
+    sel = np.flatnonzero(mode == p)
+    if facts is not None and len(facts) == len(mode):
+        return float(np.max(facts[sel, 3])) if sel.size else 0.0
+    if sel.size > 200:
+        sel = sel[np.linspace(0, sel.size - 1, 200).astype(int)]
+    dyn = ModeDynamics(model, p)
+    return max((dyn.end_effector_speed(phi[k]) for k in sel), default=0.0)
+
+
+def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) -> str:
+    """A likely cause of a stall, for the message: the target (every L_p vanishes there), an
+    arm that is slow rather than stuck (a tight joint speed limit, or units that make every
+    speed small against ``stall_speed``), a joint at its limit, or a local minimum of L_p."""
     from .dynamics import constraint_name
-    from .lyapunov import margins
+    from .lyapunov import joint_velocity, margins
+    from .speed_limit import speed_scale
     if p <= model.h and target_gap(model, x_end) <= 0:
         return ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                 "so the target is a minimum of L_p too")
-    s = margins(np.asarray(phi_end, float), model.theta, model.joint_max)
+    phi_end = np.asarray(phi_end, float)
+    if model.vmax is not None:
+        v = joint_velocity(model, p, phi_end)
+        s, a = speed_scale(v, model.vmax)
+        if a >= 0 and s < LIMIT_FACTOR:
+            return (f"not stuck but held back: the controller asks joint {a + 1} for {abs(v[a]):.3g} rad/s "
+                    f"and max_joint_speed allows {model.vmax[a]:.3g}, too slow to move the end effector "
+                    f"faster than stall_speed; raise max_joint_speed or lower stall_speed")
+    if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
+        return (f"slow rather than stuck: the end effector never went faster than {peak_speed:.3g} in "
+                f"mode {p}, against stall_speed = {v_stall:.3g}; raise the gains or lower stall_speed "
+                f"(it scales with the arm's length; check the scenario's units)")
+    s = margins(phi_end, model.theta, model.joint_max)
     k = int(np.argmin(s))
     if s[k] < 0.05:
         joint, name = constraint_name(k)
         return f"joint {joint} is pressed against its limit, {name} = {s[k]:.2g}"
-    return f"L_{p} has a local minimum there, short of the goal"
+    return f"L_{p} has a local minimum there, short of the goal (the arm moved at up to " \
+           f"{peak_speed:.3g} in this mode, then stopped)" if peak_speed is not None else \
+        f"L_{p} has a local minimum there, short of the goal"
 
 
 def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,
@@ -354,7 +388,8 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         dist = float(np.hypot(*(x_end - c)))
         message = (f"stalled in mode {p} from t = {t_s:.4g}: the end effector stopped at "
                    f"({x_end[0]:.6g}, {x_end[1]:.6g}), {gap:.3g} short of {need}; {where} is {dist:.4g} away")
-        why = _stall_reason(model, p, x_end, phi_nat[-1])
+        peak = _mode_peak_speed(model, p, phi_nat, mode_nat, facts, t_s)
+        why = _stall_reason(model, p, x_end, phi_nat[-1], peak_speed=peak, v_stall=v_stall)
         if why:
             message += f" ({why})"
         stall_info = {"mode": p, "t": float(t_s), "gap": float(gap), "distance": dist,

@@ -331,8 +331,14 @@ class Scenario:
         return None
 
     def replace(self, **changes) -> "Scenario":
-        """A copy with some parts replaced (and validated again)."""
-        return replace(self, **changes)
+        """A copy with some parts replaced (and validated again). The ordering warning is not
+        repeated when the parts it depends on (arm, landmarks, target) are unchanged: it was
+        given when this scenario was built."""
+        if {"arm", "landmarks", "target"} & changes.keys():
+            return replace(self, **changes)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OrderingWarning)
+            return replace(self, **changes)
 
     def to_dict(self) -> dict:
         """The scenario as the nested tables of its TOML file."""
