@@ -32,7 +32,7 @@ import numpy as np
 from . import interrupts, sampling
 from .errors import ScenarioError
 from .files import atomic_path, write_json
-from .outputs import OutputFolder
+from .outputs import OutputFolder, check_folder
 from .result import STATUSES
 from .scenario import Scenario
 
@@ -441,6 +441,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
                                    or chunk_size < 1):
         raise ScenarioError(f"`chunk_size` must be an integer >= 1, got {chunk_size!r}")
+    check_folder(out)                  # before a pool of workers is started for nothing
     cols = sampling.columns(scenario, spec.vary)
     draws = sampling.iter_draws(scenario, spec)
     first = [next(draws)]              # the first variation is valid: found before any work

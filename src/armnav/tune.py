@@ -41,7 +41,7 @@ from .text import key, short
 from .errors import ScenarioError
 from .sampling import _integer
 from .files import write_json, write_text
-from .outputs import OutputFolder
+from .outputs import OutputFolder, check_folder
 from .scenario import Scenario
 from .sweep import Outcome, open_executor, progress_bar, quantiles, wilson_interval
 
@@ -275,7 +275,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     ``kept = (finished trials, out)``.
     """
     tuning = _Tuning(scenario, spec)
-    out = Path(out)
+    out = check_folder(out)           # before a pool of workers is started for nothing
     optuna = _optuna()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
             OutputFolder(out, "tune") as folder:
