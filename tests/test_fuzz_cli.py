@@ -144,9 +144,8 @@ def mutated(draw):
                 node[draw(text)] = draw(values)
         except (KeyError, IndexError, TypeError):
             pass
-    if draw(st.booleans()):
-        data["simulation"] = {**data.get("simulation", {}), "method": draw(st.sampled_from(["auto", "scipy", "rk4"]))} \
-            if isinstance(data.get("simulation"), dict) else data.get("simulation")
+    if draw(st.booleans()) and isinstance(data.get("simulation"), dict):
+        data["simulation"]["method"] = draw(st.sampled_from(["auto", "scipy", "rk4"]))
     body = to_toml(data)
     encoding = draw(st.sampled_from(["utf-8"] * 6 + ["utf-8-sig", "utf-16", "latin-1", "garbage"]))
     if encoding == "garbage":

@@ -264,23 +264,25 @@ class _Dask(_Executor):
             self.workers = max(1, sum(self.client.nthreads().values()))
 
     def _map(self, chunks):
-        from distributed import as_completed
+        import time
         token = uuid.uuid4().hex[:8]
-        done = as_completed()
         index = {}
         live = []
 
         def take():
-            f = next(done)
-            live.remove(f)
-            return index.pop(f.key), f.result()
+            while True:   # poll, so that a signal is acted on promptly
+                for f in live:
+                    if f.done():
+                        live.remove(f)
+                        return index.pop(f.key), f.result()
+                interrupts.check()
+                time.sleep(0.02)
 
         try:
             for i, (runs, c) in enumerate(chunks):
                 f = self.client.submit(simulate_chunk, c, self.timeout, key=f"armnav-chunk-{token}-{i}", pure=False)
                 index[f.key] = runs
                 live.append(f)
-                done.add(f)
                 while len(live) >= self.window:
                     yield take()
             while live:
