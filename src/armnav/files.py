@@ -101,6 +101,11 @@ class Staged:
         return tmp
 
     def commit(self) -> list[Path]:
+        from .interrupts import deferred
+        with deferred():   # a signal must not leave half of the set moved in
+            return self._commit()
+
+    def _commit(self) -> list[Path]:
         done = []
         try:
             for tmp, final in self._files:

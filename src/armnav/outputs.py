@@ -246,6 +246,11 @@ class OutputFolder:
 
     def commit(self) -> list[str]:
         """Move the staged files in, remove armnav's stale ones, record the set. Returns the names."""
+        from .interrupts import deferred
+        with deferred():   # a signal is acted on once the folder is consistent again
+            return self._commit()
+
+    def _commit(self) -> list[str]:
         old = self.previous()
         names = [p.name for p in self.staged.commit()]
         for name in old:
