@@ -10,7 +10,7 @@ some encoding (UTF-8, with a BOM, UTF-16, latin-1, with random bytes). Then:
   holds the complete set (exit 0/1) or does not exist (exit 2);
 - a few cases also run as real processes.
 
-The normal suite runs ``ARMNAV_FUZZ_EXAMPLES`` (default 40) in-process cases; set it higher for
+The normal suite runs ``ARMNAV_FUZZ_EXAMPLES`` (default 80) in-process cases; set it higher for
 a longer run, e.g. ``ARMNAV_FUZZ_EXAMPLES=2000 python -m pytest -q tests/test_fuzz_cli.py``.
 """
 
@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 import armnav
 from armnav.cli import main
 
-EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_EXAMPLES", "40"))
+EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_EXAMPLES", "80"))
 PROCESS_EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_PROCESSES", "3"))
 COMMON = dict(deadline=None, derandomize=os.environ.get("ARMNAV_FUZZ_RANDOM") is None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
@@ -126,14 +126,14 @@ def scale(v, f):
 @st.composite
 def mutated(draw):
     data = json.loads(json.dumps(BASE))
-    for _ in range(draw(st.integers(0, 3))):
+    for _ in range(draw(st.sampled_from([0, 0, 1, 1, 1, 2, 3]))):   # often still valid: runs, not only errors
         path = draw(st.sampled_from(ALL))
         *head, last = path
         node = data
         try:
             for k in head:
                 node = node[k]
-            kind = draw(st.sampled_from(["replace", "replace", "scale", "delete", "add"]))
+            kind = draw(st.sampled_from(["replace", "replace", "scale", "scale", "delete", "add"]))
             if kind == "replace":
                 node[last] = draw(values)
             elif kind == "scale":
