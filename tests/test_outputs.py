@@ -168,3 +168,18 @@ def test_tune_input_error_leaves_no_study_behind(tmp_path, capsys):
     assert not out.exists()
     assert main(["tune", "--trials", "1", "--poses", "1", "--workers", "1", "--out", str(out)] + FAST[:2]) == 0
     assert (out / "study.db").exists() and (out / "best.toml").exists()
+
+
+def test_no_permission_and_read_only_are_refused_before_the_work(tmp_path, capsys, no_work, monkeypatch):
+    access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False)
+    assert main(["run", "--out", str(tmp_path / "o")] + FAST) == 2
+    assert "no permission to write in" in one_error_line(capsys)
+    monkeypatch.setattr(os, "access", access)
+
+    class ReadOnly:
+        f_bavail, f_frsize, f_flag = 10 ** 9, 4096, os.ST_RDONLY
+    monkeypatch.setattr(os, "statvfs", lambda p: ReadOnly())
+    assert main(["sweep", "--out", str(tmp_path / "o")] + FAST[:2]) == 2
+    assert "read-only file system" in one_error_line(capsys)
+    assert not (tmp_path / "o").exists()
