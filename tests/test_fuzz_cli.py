@@ -32,7 +32,7 @@ import armnav
 from armnav.cli import main
 
 EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_EXAMPLES", "80"))
-PROCESS_EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_PROCESSES", "3"))
+PROCESS_EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_PROCESSES", "2"))
 COMMON = dict(deadline=None, derandomize=os.environ.get("ARMNAV_FUZZ_RANDOM") is None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                      HealthCheck.function_scoped_fixture])

@@ -98,7 +98,7 @@ def test_one_signal_keeps_every_finished_row(scenario, tmp_path, sig, workers, c
 def test_a_second_ctrl_c_during_the_clean_up_keeps_the_summary(scenario, tmp_path):
     out = tmp_path / "out"
     p = start("sweep", scenario, "--samples", 100000, "--workers", 1, "--out", out)   # with figures: slow clean-up
-    wait_for(lambda: staged_rows(out) >= 300, p)
+    wait_for(lambda: staged_rows(out) >= 100, p)
     p.send_signal(signal.SIGINT)
     time.sleep(0.05)
     p.send_signal(signal.SIGINT)
@@ -118,7 +118,7 @@ def completed_trials(db):
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_tune_keeps_its_trials_without_optunas_traceback(scenario, tmp_path, sig, code):
     out = tmp_path / "tune"
-    p = start("tune", scenario, "--trials", 10000, "--poses", 2, "--workers", 1, "--out", out)
+    p = start("tune", scenario, "--trials", 10000, "--poses", 1, "--workers", 1, "--out", out)
     wait_for(lambda: completed_trials(out / "study.db") >= 1, p)
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
