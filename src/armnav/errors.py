@@ -32,9 +32,10 @@ class OutputError(OSError):
     def from_os(cls, exc: OSError, path) -> "OutputError":
         if isinstance(exc, OutputError):
             return exc
+        from .text import path as show
         reason = exc.strerror or type(exc).__name__
         where = exc.filename if exc.filename is not None else path
-        return cls(exc.errno, f"cannot write {str(where)!r}: {reason}")
+        return cls(exc.errno, f"cannot write {show(where)}: {reason}")
 
     def __str__(self) -> str:
         return self.strerror or super().__str__()
