@@ -183,3 +183,9 @@ def test_no_permission_and_read_only_are_refused_before_the_work(tmp_path, capsy
     assert main(["sweep", "--out", str(tmp_path / "o")] + FAST[:2]) == 2
     assert "read-only file system" in one_error_line(capsys)
     assert not (tmp_path / "o").exists()
+
+
+def test_a_device_is_not_replaced_by_an_output(capsys):
+    assert main(["export", "--urdf", os.devnull]) == 2
+    assert "is not a regular file" in one_error_line(capsys)
+    assert Path(os.devnull).exists() and not Path(os.devnull).is_file()

@@ -97,3 +97,16 @@ def test_the_export_api_bounds_points_too(paper_reach):
     from armnav import export
     with pytest.raises(armnav.ScenarioError, match="trajectory points"):
         export.sample(paper_reach, 1e9)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["sweep", "--run-timeout", "inf"], "`--run-timeout` must be between 0 (no limit) and 1e+07"),
+    (["sweep", "--chunk-size", "1000000000"], "`chunk_size` must be an integer from 1 to 10000"),
+    (["sweep", "--workers", "1000000"], "more worker processes than this machine can run"),
+    (["tune", "--poses", "1000000000"], "`tune.poses` must be <= 10000"),
+])
+def test_sweep_and_tune_sizes_that_cannot_finish_are_refused(tmp_path, capsys, argv, needle):
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "o").exists()

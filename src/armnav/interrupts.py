@@ -1,4 +1,4 @@
-"""SIGINT and SIGTERM as one orderly stop: the work ends, what finished is kept, then exit.
+"""SIGINT, SIGTERM (and SIGHUP) as one orderly stop: the work ends, what finished is kept, then exit.
 
 :func:`catching` installs handlers for both signals (main thread only; elsewhere it does
 nothing). The first signal raises :class:`Interrupted` (a ``KeyboardInterrupt``) in the main
@@ -19,8 +19,9 @@ import signal
 import threading
 from contextlib import contextmanager
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
-EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}   # 128 + the signal number, as shells do
+# SIGHUP too: a closed terminal or SSH session is a stop like the others
+SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+EXIT_CODES = {s: 128 + int(s) for s in SIGNALS}   # as shells report them: 130, 143, 129
 
 
 class Interrupted(KeyboardInterrupt):

@@ -74,6 +74,8 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
             raise _fail(option, path, "is an existing file, not a folder", errno.ENOTDIR)
         if not folder and path.is_dir():
             raise _fail(option, path, "is an existing folder, not a file", errno.EISDIR)
+        if not folder and not path.is_file():   # a device or a pipe: a rename would replace it
+            raise _fail(option, path, "exists and is not a regular file (a device or a pipe?)", errno.EINVAL)
     anc = _existing_ancestor(path) if folder or path.exists() else _existing_ancestor(path.parent)
     if not anc.is_dir():
         raise _fail(option, path, f"{show(anc)} is a file, not a folder", errno.ENOTDIR)

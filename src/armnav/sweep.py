@@ -73,6 +73,8 @@ class Outcome:
 
 
 RUN_TIMEOUT = 120.0   # seconds of wall clock per run before it is recorded as failed
+MAX_RUN_TIMEOUT = 1e7  # seconds (115 days): setitimer's range, and more than any run needs
+MAX_CHUNK = 10_000     # runs per task: a chunk's scenarios are drawn and held at once
 
 
 class RunTimeout(Exception):
@@ -303,6 +305,13 @@ def open_executor(scheduler: str | None = None, workers: int | None = None, time
     each run's wall-clock budget in seconds (None: no limit)."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ScenarioError(f"`workers` must be an integer >= 1, got {workers!r}")
+    most = max(64, 4 * default_workers())
+    if scheduler in (None, "local") and workers is not None and workers > most:
+        raise ScenarioError(f"`workers` = {workers} is more worker processes than this machine can run "
+                            f"({default_workers()} cores; at most {most})")
+    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, (int, float))
+                                or not 0 < timeout <= MAX_RUN_TIMEOUT):
+        raise ScenarioError(f"`timeout` must be None or in (0, {MAX_RUN_TIMEOUT:g}] seconds, got {timeout!r}")
     if scheduler is None:
         workers = workers or default_workers()
         ex = _InProcess() if workers == 1 else _Processes(workers)
@@ -441,8 +450,9 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     planned, out).
     """
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
-                                   or chunk_size < 1):
-        raise ScenarioError(f"`chunk_size` must be an integer >= 1, got {chunk_size!r}")
+                                   or not 1 <= chunk_size <= MAX_CHUNK):
+        raise ScenarioError(f"`chunk_size` must be an integer from 1 to {MAX_CHUNK} (a chunk's scenarios are "
+                            f"drawn and held at once), got {chunk_size!r}")
     check_folder(out)                  # before a pool of workers is started for nothing
     cols = sampling.columns(scenario, spec.vary)
     draws = sampling.iter_draws(scenario, spec)

@@ -45,6 +45,7 @@ from .outputs import OutputFolder, check_folder
 from .scenario import Scenario
 from .sweep import Outcome, open_executor, progress_bar, quantiles, wilson_interval
 
+MAX_POSES = 10_000
 DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4], "eta": [1e-3, 1.0]}
 
 
@@ -78,6 +79,10 @@ class TuneSpec:
         set_(self, "seed", _integer("tune.seed", self.seed, 0))
         set_(self, "poses", _integer("tune.poses", self.poses, 1))
         set_(self, "eval_poses", _integer("tune.eval_poses", self.eval_poses, 1))
+        for name in ("poses", "eval_poses"):   # drawn up front and run for every trial
+            if getattr(self, name) > MAX_POSES:
+                raise ScenarioError(f"`tune.{name}` must be <= {MAX_POSES} (every trial runs each pose), "
+                                    f"got {getattr(self, name)}")
         set_(self, "min_margin", _number("tune.min_margin", self.min_margin, positive=False))
         set_(self, "angle_inset", _number("tune.angle_inset", self.angle_inset, positive=False))
         if self.min_margin < 0 or 0 < self.angle_inset <= self.min_margin:
