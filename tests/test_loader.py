@@ -87,3 +87,26 @@ def test_no_traceback_from_a_real_process(tmp_path):
         r = subprocess.run([sys.executable, "-m", "armnav", "run", str(p), "--out", str(tmp_path / "o")],
                            capture_output=True, text=True, env={**os.environ, "CI": "1"})
         assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("table, command", [
+    ("[sweep]\nangle_inset = 1" + "0" * 400, "sweep"),
+    ('[sweep]\nvary = ["gain"]\n[sweep.ranges]\ngain = [1, 1' + "0" * 400 + "]", "sweep"),
+    ("[tune]\nmin_margin = 1" + "0" * 400, "tune"),
+    ("[tune.ranges]\nxi = 1" + "0" * 400, "tune"),
+])
+def test_huge_integers_in_sweep_and_tune_tables(tmp_path, capsys, table, command):
+    p = tmp_path / "s.toml"
+    p.write_text(GOOD + "\n" + table + "\n")
+    assert main([command, str(p), "--workers", "1", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "below 1.8e308" in err and "0" * 100 not in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_huge_integers_in_api_options():
+    from armnav import animation, export
+    with pytest.raises(armnav.ScenarioError):
+        export.check_rate(10 ** 400)
+    with pytest.raises(armnav.ScenarioError):
+        animation.check_options(10 ** 400, 1.0)

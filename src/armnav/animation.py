@@ -96,10 +96,17 @@ def choose_warp(result, t_linear: float | None = None) -> TimeWarp:
     return TimeWarp(t_end=t_end, t_linear=float(t_linear), share=share)
 
 
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(v)
+    except OverflowError:   # an integer beyond float64
+        return False
+
+
 def check_options(fps, duration, dpi=DPI) -> None:
     """Raise ScenarioError naming the option (as the CLI spells it) when one is not > 0."""
     for name, v in (("--fps", fps), ("--duration", duration), ("--dpi", dpi)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v) or v <= 0:
             raise ScenarioError(f"`{name}` must be a number > 0, got {v!r}")
     if fps > MAX_FPS:
         raise ScenarioError(f"`--fps` must be <= {MAX_FPS:g} (GIF frame delays count in 1/100 s), got {fps!r}")

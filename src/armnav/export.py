@@ -148,9 +148,16 @@ def write_urdf(scenario, path, **kw) -> Path:
 
 # -- trajectories ---------------------------------------------------------------------------
 
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:   # an integer beyond float64
+        return False
+
+
 def check_positive(name: str, value, unit: str = "") -> float:
     """``value`` as a float, or a ScenarioError naming ``name`` (e.g. ``--rate``)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value) or value <= 0:
         raise ScenarioError(f"`{name}` must be a number > 0{unit}, got {value!r}")
     return float(value)
 

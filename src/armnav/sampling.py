@@ -56,7 +56,7 @@ class Range:
             ok = False
         if not ok:
             raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {short(value)}")
-        low, high = float(value[0]), float(value[1])
+        low, high = (_float(f"{where}[{i}]", v) for i, v in enumerate(value[:2]))
         if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
             raise ScenarioError(f"`{where}` must have finite 0 < low < high (every parameter is "
                                 f"positive), got {short(value)}")
@@ -80,8 +80,17 @@ def _integer(where: str, value: Any, minimum: int) -> int:
     return value
 
 
+def _float(where: str, value: Any) -> float:
+    """A number as a float; an integer beyond float64 is a ScenarioError, not an OverflowError."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise ScenarioError(f"`{where}` must be a number below 1.8e308 in size, got {short(value)}") from None
+
+
 def _nonnegative(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(_float(where, value)) \
+            or value < 0:
         raise ScenarioError(f"`{where}` must be a number >= 0, got {short(value)}")
     return float(value)
 

@@ -39,7 +39,7 @@ import numpy as np
 from . import interrupts, sampling
 from .text import key, short
 from .errors import ScenarioError
-from .sampling import _integer
+from .sampling import _float, _integer
 from .files import write_json, write_text
 from .outputs import OutputFolder, check_folder
 from .scenario import Scenario
@@ -50,7 +50,7 @@ DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4],
 
 
 def _number(where, value, *, positive=True):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(_float(where, value)) \
             or (positive and value <= 0):
         raise ScenarioError(f"`{where}` must be a {'positive ' if positive else ''}number, got {short(value)}")
     return float(value)
