@@ -221,3 +221,56 @@ def test_cli_as_a_real_process(tmp_path_factory, raw):
                         "--t-final", "0.05"], capture_output=True, text=True, timeout=300,
                        env={**os.environ, "CI": "1"})
     check_outcome(r.returncode, r.stderr, out)
+
+
+# -- [sweep] and [tune] tables -------------------------------------------------------------
+
+SWEEP_KEYS = ["samples", "seed", "vary", "angle_inset", "landmark_jitter", "ranges"]
+TUNE_KEYS = ["trials", "seed", "poses", "eval_poses", "min_margin", "angle_inset", "t_final", "study", "ranges"]
+NAMES = ["initial_angles", "landmarks", "target", "xi", "gain", "tau", "eta", "eta_1", "eta_target", "nope"]
+range_values = st.one_of(values, st.lists(st.one_of(odd_numbers, st.floats(1e-6, 1.0)), min_size=2, max_size=2),
+                         st.tuples(st.floats(1e-6, 0.1), st.floats(0.1, 1.0)).map(lambda t: [t[0], t[1], "log"]))
+sweep_tables = st.fixed_dictionaries({}, optional={
+    "samples": st.one_of(st.integers(-2, 3), odd_numbers, values), "seed": st.one_of(st.integers(-1, 9), values),
+    "vary": st.one_of(st.lists(st.sampled_from(NAMES), min_size=1, max_size=3), values),
+    "angle_inset": st.one_of(odd_numbers, st.floats(0, 0.5)), "landmark_jitter": st.one_of(odd_numbers, st.floats(0, 3)),
+    "ranges": st.dictionaries(st.sampled_from(NAMES), range_values, max_size=3), "extra": values})
+tune_tables = st.fixed_dictionaries({}, optional={
+    "trials": st.one_of(st.integers(-1, 3), values), "poses": st.one_of(st.integers(-1, 3), odd_numbers),
+    "eval_poses": st.one_of(st.integers(-1, 3), odd_numbers), "min_margin": st.one_of(odd_numbers, st.floats(0, 0.1)),
+    "angle_inset": st.one_of(odd_numbers, st.floats(0, 0.5)), "t_final": st.one_of(odd_numbers, values),
+    "study": st.one_of(text, values), "ranges": st.dictionaries(st.sampled_from(NAMES), range_values, max_size=3)})
+
+
+@settings(max_examples=EXAMPLES, **COMMON)
+@given(sweep_table=sweep_tables, tune_table=tune_tables, run_it=st.booleans())
+def test_sweep_and_tune_tables(tmp_path_factory, sweep_table, tune_table, run_it):
+    from armnav.sampling import SweepSpec, iter_draws
+    from armnav.tune import TuneSpec
+    sc = armnav.paper_example(t_final=0.05, stop_on_stall=True)
+    try:   # the parsers: a spec or a ScenarioError, nothing else
+        spec = SweepSpec.from_table(sweep_table).with_overrides(samples=2)
+        next(iter_draws(sc, spec))
+    except armnav.ScenarioError as exc:
+        assert "\n" not in str(exc) and len(str(exc)) < 2000
+    try:
+        TuneSpec.from_table(tune_table).space(sc)
+    except armnav.ScenarioError as exc:
+        assert "\n" not in str(exc) and len(str(exc)) < 2000
+    if not run_it:
+        return
+    folder = tmp_path_factory.mktemp("fzs")
+    p = folder / "s.toml"
+    p.write_text(to_toml({**json.loads(json.dumps(BASE)), "sweep": sweep_table}))
+    out = folder / "out"
+    err, std = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+        code = main(["sweep", str(p), "--samples", "2", "--workers", "1", "--no-plots", "--t-final", "0.05",
+                     "--out", str(out)])
+    event(f"sweep exit {code}")
+    assert code in (0, 1, 2) and "Traceback" not in err.getvalue(), err.getvalue()
+    if code == 2:
+        assert not out.exists()
+    else:
+        assert {q.name for q in out.iterdir()} == {"summary.json", "sweep.csv", ".armnav-outputs.json"}
+        assert strict_json(out / "summary.json")["complete"] is True
