@@ -121,6 +121,9 @@ def test_tune_keeps_its_trials_without_optunas_traceback(scenario, tmp_path, sig
     p = start("tune", scenario, "--trials", 10000, "--poses", 1, "--workers", 1, "--out", out)
     wait_for(lambda: completed_trials(out / "study.db") >= 1, p)
     p.send_signal(sig)
+    if sig == signal.SIGINT:   # twice: the second one lands in the clean-up
+        time.sleep(0.05)
+        p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == code, err
     lines = err.strip().splitlines()
