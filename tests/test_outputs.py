@@ -189,3 +189,15 @@ def test_a_device_is_not_replaced_by_an_output(capsys):
     assert main(["export", "--urdf", os.devnull]) == 2
     assert "is not a regular file" in one_error_line(capsys)
     assert Path(os.devnull).exists() and not Path(os.devnull).is_file()
+
+
+def test_staging_left_by_a_killed_run_is_cleared(tmp_path):
+    out = tmp_path / "out"
+    old = out / ".armnav-stage-dead"
+    old.mkdir(parents=True)
+    (old / "sweep.csv").write_text("run\n0\n")
+    os.utime(old, (0, 0))
+    fresh = out / ".armnav-stage-live"
+    fresh.mkdir()
+    assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
+    assert not old.exists() and fresh.exists()

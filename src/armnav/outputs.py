@@ -160,7 +160,21 @@ class OutputFolder:
         except BaseException:
             self._remove_created()
             raise
+        self._sweep_stale_stages()
         return self
+
+    def _sweep_stale_stages(self, age: float = 3600.0):
+        """Staging folders a killed armnav left here (SIGKILL cannot be caught): we hold the lock,
+        so none is this folder's own run's; an hour old, none is another run's in progress."""
+        import shutil
+        import time
+        from .files import STAGE_PREFIX
+        for p in self.path_.glob(STAGE_PREFIX + "*"):
+            try:
+                if p.is_dir() and time.time() - p.stat().st_mtime > age:
+                    shutil.rmtree(p, ignore_errors=True)
+            except OSError:
+                pass
 
     def _lock(self):
         import fcntl
