@@ -243,7 +243,8 @@ def main(argv=None) -> int:
             return code if "code" in locals() else 0
         except OSError as exc:   # a write that failed after the checks (e.g. the disk filled up)
             _flush(caught)
-            where = f" {exc.filename!r}" if exc.filename else ""
+            import re
+            where = f" {re.sub(r'/[.]armnav-stage-[^/]+/', '/', str(exc.filename))!r}" if exc.filename else ""
             print(f"armnav: error: cannot write{where}: {one_line(exc.strerror or exc)}; nothing new "
                   f"was left half-written", file=sys.stderr)
             return EXIT_INPUT

@@ -32,9 +32,11 @@ class OutputError(OSError):
     def from_os(cls, exc: OSError, path) -> "OutputError":
         if isinstance(exc, OutputError):
             return exc
+        import re
         from .text import path as show
         reason = exc.strerror or type(exc).__name__
         where = exc.filename if exc.filename is not None else path
+        where = re.sub(r"/\.armnav-stage-[^/]+/", "/", str(where))   # the file's final place, not its staging
         return cls(exc.errno, f"cannot write {show(where)}: {reason}")
 
     def __str__(self) -> str:
