@@ -201,3 +201,19 @@ def test_staging_left_by_a_killed_run_is_cleared(tmp_path):
     fresh.mkdir()
     assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
     assert not old.exists() and fresh.exists()
+
+
+def test_a_folder_in_the_way_of_an_output_is_refused_before_the_work(tmp_path, capsys, no_work):
+    out = tmp_path / "out"
+    (out / "summary.json").mkdir(parents=True)
+    (out / "best.toml").mkdir(parents=True)
+    for argv, name in ((["run"] + FAST, "summary.json"), (["sweep"] + FAST[:2], "summary.json"),
+                       (["tune"] + FAST[:2], "best.toml")):
+        assert main(argv + ["--out", str(out)]) == 2
+        assert f"'{name}' in it is not a regular file" in one_error_line(capsys)
+    assert sorted(p.name for p in out.iterdir()) == ["best.toml", "summary.json"]
+    with pytest.raises(SystemExit) as exc:   # argparse's own errors exit from parse_args
+        main(["run", "--method", "x" * 100000])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and len(err) < 500

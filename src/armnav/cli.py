@@ -26,8 +26,9 @@ EXIT_OK, EXIT_SOME_FAILED = 0, 1   # sweep and tune: done; done but some runs en
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # argparse's own usage errors: one line, exit 2
-        self.exit(EXIT_INPUT, f"armnav: error: {message} (see `armnav --help`)\n")
+    def error(self, message):  # argparse's own usage errors: one line, exit 2, a bounded quote
+        from .text import one_line
+        self.exit(EXIT_INPUT, f"armnav: error: {one_line(message, 300)} (see `armnav --help`)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -130,7 +131,7 @@ def _trajectory_targets(args, sc) -> list[Path]:
     from .export import DEFAULT_RATE, check_points
     from .outputs import LOCK, MANIFEST, check_file, check_folder, same_file
     from .text import path as show
-    check_folder(args.out, "--out")
+    check_folder(args.out, "--out", _run_outputs(args))
     if args.trajectory is None:
         return []
     check_points(sc.simulation.t_final, DEFAULT_RATE if args.rate is None else args.rate, "--rate")

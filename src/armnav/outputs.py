@@ -102,9 +102,16 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
     return anc
 
 
-def check_folder(path, option: str = "--out") -> Path:
-    """Raise OutputError (one line, naming ``option``) unless ``path`` can be an output folder."""
+def check_folder(path, option: str = "--out", names=()) -> Path:
+    """Raise OutputError (one line, naming ``option``) unless ``path`` can be an output folder
+    into which the files ``names`` can be written (none of them is in the way as a folder,
+    a device or a pipe)."""
     _check_path(Path(path), option, folder=True)
+    for name in names:
+        p = Path(path) / name
+        if (p.exists() or p.is_symlink()) and not (p.is_file() or p.is_symlink()):
+            raise _fail(option, path, f"{show(name)} in it is not a regular file (a folder?) and "
+                        f"armnav must write one there", errno.EISDIR)
     return Path(path)
 
 

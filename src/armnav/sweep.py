@@ -453,7 +453,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
                                    or not 1 <= chunk_size <= MAX_CHUNK):
         raise ScenarioError(f"`chunk_size` must be an integer from 1 to {MAX_CHUNK} (a chunk's scenarios are "
                             f"drawn and held at once), got {chunk_size!r}")
-    check_folder(out)                  # before a pool of workers is started for nothing
+    check_folder(out, names=("sweep.csv", "summary.json") + FIGURES)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)
     draws = sampling.iter_draws(scenario, spec)
     first = [next(draws)]              # the first variation is valid: found before any work

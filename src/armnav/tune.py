@@ -280,7 +280,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     ``kept = (finished trials, out)``.
     """
     tuning = _Tuning(scenario, spec)
-    out = check_folder(out)           # before a pool of workers is started for nothing
+    out = check_folder(out, names=("best.toml", "report.json", "report.md"))   # before workers start
     optuna = _optuna()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
             OutputFolder(out, "tune") as folder:
