@@ -223,7 +223,8 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    with warnings.catch_warnings(record=True) as caught, catching():
+    # run as the `armnav` command (argv None): after a signal, later ones are ignored to the end
+    with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None):
         warnings.simplefilter("always")
         try:
             code = args.func(args)
@@ -232,10 +233,12 @@ def main(argv=None) -> int:
             print(f"armnav: error: {one_line(exc)}", file=sys.stderr)
             return EXIT_INPUT
         except Interrupted as exc:
+            _forget_keyboard_interrupt()
             _flush(caught)
             print(f"armnav: {one_line(_interrupt_message(args, exc))}", file=sys.stderr)
             return exc.exit_code
         except KeyboardInterrupt:
+            _forget_keyboard_interrupt()
             print("armnav: interrupted (SIGINT); nothing written", file=sys.stderr)
             return 130
         except BrokenPipeError:  # e.g. `armnav run | head`: not an error of ours
@@ -251,6 +254,14 @@ def main(argv=None) -> int:
             return EXIT_INPUT
     _flush(caught)
     return code
+
+
+def _forget_keyboard_interrupt():
+    """CPython marks a KeyboardInterrupt that escaped code run by eval() of a string (as
+    namedtuple() does, so during many imports) as unhandled even once it is caught, and then
+    ends the process by SIGINT (exit -2) instead of with our exit code; the next eval() of a
+    string clears the mark (pythonrun.c, run_eval_code_obj)."""
+    eval("None")
 
 
 def _interrupt_message(args, exc) -> str:

@@ -67,8 +67,12 @@ def _handler(signum, frame):
 
 
 @contextmanager
-def catching(immediate: bool = True):
-    """Handle SIGINT and SIGTERM as described in the module docstring, inside the block."""
+def catching(immediate: bool = True, linger: bool = False):
+    """Handle SIGINT and SIGTERM as described in the module docstring, inside the block.
+
+    ``linger``: once a signal came, leave the signals ignored after the block instead of
+    restoring the old handlers (for a process about to exit: a second Ctrl-C during
+    interpreter shutdown would otherwise end it by SIGINT instead of our exit code)."""
     if threading.current_thread() is not threading.main_thread():
         yield _state
         return
@@ -87,7 +91,10 @@ def catching(immediate: bool = True):
         if got[0] is not None and _state.active:   # the outer block knows of it: no second raise
             _state.signum, _state.raised, _state.count = got[0], True, _state.count + got[2]
         for sig, h in old.items():
-            signal.signal(sig, h if h is not None else signal.SIG_DFL)
+            if linger and got[0] is not None:
+                signal.signal(sig, signal.SIG_IGN)
+            else:
+                signal.signal(sig, h if h is not None else signal.SIG_DFL)
 
 
 def check() -> None:
