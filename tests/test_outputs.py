@@ -43,6 +43,13 @@ def test_trajectory_colliding_with_the_runs_own_files_is_refused(tmp_path, capsy
     assert not out.exists()
 
 
+def test_trajectory_that_is_the_out_folder_is_refused(tmp_path, capsys, no_work, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "--out", "t.json", "--trajectory", "t.json"] + FAST) == 2
+    assert "is the `--out` folder itself" in one_error_line(capsys)
+    assert not (tmp_path / "t.json").exists()
+
+
 def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path, capsys, no_work):
     out = tmp_path / "out"
     with outputs.OutputFolder(out, "run"):     # another run holds it

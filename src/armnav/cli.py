@@ -140,6 +140,9 @@ def _trajectory_targets(args, sc) -> list[Path]:
     own = [Path(args.out) / n for n in _run_outputs(args) + [LOCK, MANIFEST]]
     for t in targets:
         check_file(t, "--trajectory")
+        if same_file(t, args.out):
+            raise ScenarioError(f"`--trajectory` {show(args.trajectory)}: {show(t)} is the `--out` folder itself; "
+                                f"name another file")
         for o in own:
             if same_file(t, o):
                 what = "its CSV " if t is targets[1] else ""
