@@ -224,3 +224,10 @@ def test_a_folder_in_the_way_of_an_output_is_refused_before_the_work(tmp_path, c
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and len(err) < 500
+
+
+def test_tune_storage_colliding_with_its_outputs_is_refused(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["tune", "--storage", f"sqlite:///{out / 'best.toml'}", "--out", str(out)] + FAST[:2]) == 2
+    assert "is one of tune's own outputs" in one_error_line(capsys)
+    assert not out.exists()

@@ -280,7 +280,14 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     ``kept = (finished trials, out)``.
     """
     tuning = _Tuning(scenario, spec)
-    out = check_folder(out, names=("best.toml", "report.json", "report.md"))   # before workers start
+    outputs = ("best.toml", "report.json", "report.md")
+    out = check_folder(out, names=outputs)   # before workers start for nothing
+    if storage is not None and storage.startswith("sqlite:///"):
+        from .outputs import LOCK, MANIFEST, same_file
+        db_path = storage[len("sqlite:///"):]
+        if any(same_file(db_path, out / n) for n in outputs + (LOCK, MANIFEST)):
+            raise ScenarioError(f"`--storage` {storage!r} is one of tune's own outputs in {str(out)!r}; "
+                                f"name another database file")
     optuna = _optuna()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
             OutputFolder(out, "tune") as folder:
