@@ -184,7 +184,10 @@ class OutputFolder:
                 pass
 
     def _lock(self):
-        import fcntl
+        try:
+            import fcntl
+        except ImportError:   # not POSIX (Windows): no lock, the rest holds
+            return
         lock = self.path_ / LOCK
         while True:
             try:
