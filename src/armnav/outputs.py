@@ -92,7 +92,7 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
         raise _fail(option, path, f"no permission to write in {show(writable)}", errno.EACCES)
     try:
         st = os.statvfs(writable)
-    except OSError:
+    except (OSError, AttributeError):   # AttributeError: not POSIX
         return anc
     if st.f_flag & getattr(os, "ST_RDONLY", 1):
         raise _fail(option, path, f"{show(writable)} is on a read-only file system", errno.EROFS)
