@@ -242,7 +242,7 @@ def main(argv=None) -> int:
             return exc.exit_code
         except KeyboardInterrupt:
             _forget_keyboard_interrupt()
-            print("armnav: interrupted (SIGINT); nothing written", file=sys.stderr)
+            print("armnav: interrupted", file=sys.stderr)
             return 130
         except BrokenPipeError:  # e.g. `armnav run | head`: not an error of ours
             import os
@@ -268,7 +268,7 @@ def _forget_keyboard_interrupt():
 
 
 def _interrupt_message(args, exc) -> str:
-    how = f"interrupted ({exc.name})"
+    how = "interrupted" if exc.name == "SIGINT" else f"interrupted ({exc.name})"
     if args.command == "sweep" and exc.kept is not None:
         kept, planned, out = exc.kept
         return (f"{how}: kept the {kept} finished runs of {planned} in {Path(out) / 'sweep.csv'} "
@@ -277,7 +277,7 @@ def _interrupt_message(args, exc) -> str:
         trials, out = exc.kept
         best = f"best.toml is in {out}/" if trials else "no finished trial yet, so no best.toml"
         return f"{how}: the study keeps its {trials} finished trials; {best}; continue with --resume"
-    return f"{how}; nothing written"
+    return how
 
 
 def _flush(caught):
