@@ -3,16 +3,19 @@ with the switched Lyapunov-based velocity controllers of the LbCS.
 """
 
 from .batch import simulate_many
+from .controller import Controller
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model
 from .result import Result
 from .scenario import Arm, Control, Landmark, Obstacle, Scenario, Simulation, from_dict, load_scenario, paper_example
 from .families import long_arm
 from .simulate import simulate
+from .status import Status
+from . import terms
 
 __all__ = [
-    "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result", "Scenario",
-    "ScenarioError", "Simulation", "from_dict", "load_scenario", "long_arm", "paper_example", "simulate",
-    "simulate_many",
+    "Arm", "Control", "Controller", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result",
+    "Scenario", "ScenarioError", "Simulation", "Status", "from_dict", "load_scenario", "long_arm", "paper_example",
+    "simulate", "simulate_many", "terms",
 ]
 __version__ = "0.1.0"

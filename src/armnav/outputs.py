@@ -36,6 +36,9 @@ LEGACY = {
              "animation.gif", "animation.mp4")),
     "sweep": ("summary.json", ("runs_planned", "status_counts"),
               ("summary.json", "sweep.csv", "success_rate.png", "basin.png")),
+    "physics": ("summary.json", ("status", "kinematic"),
+                ("summary.json", "trajectory.csv", "arm.xml", "workspace.png", "angles.png", "tracking.png",
+                 "animation.gif", "animation.mp4")),
     "tune": ("report.json", ("best_trial", "evaluation"), ("best.toml", "report.json", "report.md")),
 }
 

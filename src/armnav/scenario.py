@@ -16,57 +16,21 @@ from typing import Any
 
 import numpy as np
 
-from .text import key, short
+from . import checks
+from .text import key as _key, short
 from .errors import OrderingWarning, ScenarioError
+from .integrators import METHODS  # the integrator table decides the `method` values
 from .kinematics import joint_positions, reach
 from .obstacles import distances
 
 SWITCHING_RULES = ("reach", "paper")
-METHODS = ("auto", "compiled", "scipy", "rk4")
+ATTRACTORS = ("target", "landmark")   # the outer factor of L_p for p <= h (MATH.md section 9)
 
 
-# -- field checks ---------------------------------------------------------------------------
+# -- field checks (armnav.checks, under the names this module has always used) --------------
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"`{name}` must be a number, got {short(value)}")
-    try:
-        value = float(value)
-    except OverflowError:   # an integer beyond float64's range (~1.8e308)
-        raise ScenarioError(f"`{name}` must be a number below 1.8e308 in size, got {short(value)}") from None
-    if not math.isfinite(value):
-        raise ScenarioError(f"`{name}` must be finite, got {short(value)}")
-    return value
-
-
-def _positive(name: str, value: Any) -> float:
-    value = _number(name, value)
-    if value <= 0:
-        raise ScenarioError(f"`{name}` must be > 0, got {short(value)}")
-    return value
-
-
-def _numbers(name: str, value: Any, *, positive: bool = False, length: int | None = None,
-             min_length: int = 0) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"`{name}` must be a list of numbers, got {short(value)}")
-    if length is not None and len(value) != length:
-        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {short(list(value))}")
-    if len(value) < min_length:
-        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {short(list(value))}")
-    check = _positive if positive else _number
-    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
-
-
-def _scalar_or_list(name: str, value: Any, length: int, *, positive: bool = True):
-    """A number (applied to every entry) or a list of exactly ``length`` numbers."""
-    if isinstance(value, (list, tuple)):
-        return _numbers(name, value, positive=positive, length=length)
-    return _positive(name, value) if positive else _number(name, value)
-
-
-def _point(name: str, value: Any) -> tuple[float, float]:
-    return _numbers(name, value, length=2)  # type: ignore[return-value]
+_number, _positive, _numbers = checks.number, checks.positive, checks.numbers
+_scalar_or_list, _point, _string = checks.scalar_or_list, checks.point, checks.string
 
 
 def expand(value, length: int) -> tuple[float, ...]:
@@ -150,6 +114,8 @@ class Control:
     checked against the arm by :class:`Scenario`. ``max_joint_speed`` (beyond the paper,
     MATH.md section 8) limits |dphi_i/dt| (rad per unit time), one number for all joints or
     a list of n, by scaling all joint speeds by one factor: the path stays, timing changes.
+    ``attractor`` is the outer factor of L_p in modes p <= h: ``"target"`` (eq. 8, C) or
+    ``"landmark"`` (A_p, the active landmark's own attractor; MATH.md section 9).
     """
 
     xi: float
@@ -157,6 +123,7 @@ class Control:
     tau: float | tuple[float, ...]
     switching: str = "reach"
     max_joint_speed: float | tuple[float, ...] | None = None
+    attractor: str = "target"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -170,6 +137,9 @@ class Control:
         if self.switching not in SWITCHING_RULES:
             raise ScenarioError(f"`control.switching` must be one of {', '.join(SWITCHING_RULES)}, "
                                 f"got {short(self.switching)}")
+        if self.attractor not in ATTRACTORS:
+            raise ScenarioError(f"`control.attractor` must be one of {', '.join(map(repr, ATTRACTORS))}, "
+                                f"got {short(self.attractor)}")
 
 
 DEFAULT_OBSTACLE_BETA = 1e-2  # works on the paper example with an obstacle in the way (tests)
@@ -301,10 +271,6 @@ class Scenario:
             yield f"landmarks[{i}]", lm
         yield "target", self.target
 
-    @property
-    def n_links(self) -> int:
-        return self.arm.n
-
     def start_point(self) -> tuple[float, float]:
         """X_0, the end effector at t = 0 (eq. 1)."""
         x, y = self.arm.base
@@ -399,11 +365,12 @@ _OPTIONAL = {
     "landmarks": set(),
     "target": set(),
     "obstacles": {"beta", "safety"},
-    "control": {"switching", "max_joint_speed"},
+    "control": {"switching", "max_joint_speed", "attractor"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
-_TOP_OPTIONAL = {"landmarks", "obstacles", "sweep", "tune"}  # [sweep], [tune]: read by sampling.py, tune.py
+_TOP_OPTIONAL = {"landmarks", "obstacles", "sweep", "tune", "physics"}  # [sweep], [tune], [physics]: read by
+# sampling.py, tune.py, physics/spec.py
 
 
 def _check_keys(where: str, table: Any, kind: str) -> dict:
@@ -411,18 +378,12 @@ def _check_keys(where: str, table: Any, kind: str) -> dict:
         raise ScenarioError(f"`{where}` must be a table, got {short(table)}")
     unknown = sorted(set(table) - _REQUIRED[kind] - _OPTIONAL[kind])
     if unknown:
-        raise ScenarioError(f"unknown key `{where}.{key(unknown[0])}` (known: "
+        raise ScenarioError(f"unknown key `{where}.{_key(unknown[0])}` (known: "
                             f"{', '.join(sorted(_REQUIRED[kind] | _OPTIONAL[kind]))})")
     missing = sorted(_REQUIRED[kind] - set(table))
     if missing:
         raise ScenarioError(f"missing key `{where}.{missing[0]}`")
     return table
-
-
-def _string(name: str, value: Any) -> str:
-    if not isinstance(value, str):
-        raise ScenarioError(f"`{name}` must be a string, got {short(value)}")
-    return value
 
 
 def from_dict(data: dict) -> Scenario:
@@ -431,7 +392,7 @@ def from_dict(data: dict) -> Scenario:
         raise ScenarioError(f"a scenario must be a table, got {short(data)}")
     unknown = sorted(set(data) - _TOP_REQUIRED - _TOP_OPTIONAL)
     if unknown:
-        raise ScenarioError(f"unknown key `{key(unknown[0])}` (known: "
+        raise ScenarioError(f"unknown key `{_key(unknown[0])}` (known: "
                             f"{', '.join(sorted(_TOP_REQUIRED | _TOP_OPTIONAL))})")
     missing = sorted(_TOP_REQUIRED - set(data))
     if missing:
@@ -454,8 +415,9 @@ def from_dict(data: dict) -> Scenario:
     obstacles = tuple(Obstacle(name=f"obstacles[{k}]", **_check_keys(f"obstacles[{k}]", ob, "obstacles"))
                       for k, ob in enumerate(obs))
     ctl = _check_keys("control", data["control"], "control")
-    if "switching" in ctl:
-        _string("control.switching", ctl["switching"])
+    for key in ("switching", "attractor"):
+        if key in ctl:
+            _string(f"control.{key}", ctl[key])
     sim = _check_keys("simulation", data["simulation"], "simulation")
     if "method" in sim:
         _string("simulation.method", sim["method"])
@@ -539,7 +501,7 @@ def _check_depth(data) -> None:
             raise ScenarioError(f"`{where}` nests tables or arrays {MAX_DEPTH}+ levels deep; a scenario "
                                 f"needs at most 3")
         if isinstance(value, dict):
-            stack += [(v, f"{where}.{key(k)}" if where else key(k), depth + 1) for k, v in value.items()]
+            stack += [(v, f"{where}.{_key(k)}" if where else _key(k), depth + 1) for k, v in value.items()]
         elif isinstance(value, list):
             stack += [(v, f"{where}[{i}]", depth + 1) for i, v in enumerate(value)]
 

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from . import interrupts, sampling
+from . import checks, interrupts, sampling
 from .text import key, short
 from .errors import ScenarioError
 from .sampling import _float, _integer
@@ -50,10 +50,7 @@ DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4],
 
 
 def _number(where, value, *, positive=True):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(_float(where, value)) \
-            or (positive and value <= 0):
-        raise ScenarioError(f"`{where}` must be a {'positive ' if positive else ''}number, got {short(value)}")
-    return float(value)
+    return checks.positive(where, value) if positive else checks.number(where, value)
 
 
 @dataclass(frozen=True)
