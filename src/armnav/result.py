@@ -286,11 +286,12 @@ class _Dense:
         self.n = pieces[0][1].y.shape[1]
 
     def __call__(self, times):
-        times = np.atleast_1d(times)
+        times = np.atleast_1d(np.asarray(times, float))
         out = np.empty((times.size, self.n))
-        for j, tj in enumerate(times):
-            i = max(0, int(np.searchsorted(self.starts, tj, side="right")) - 1)
-            out[j] = np.asarray(self.denses[i](tj)).ravel()
+        piece = np.maximum(np.searchsorted(self.starts, times, side="right") - 1, 0)
+        for i in np.unique(piece):   # one vectorised call per piece, not one per time
+            sel = piece == i
+            out[sel] = np.asarray(self.denses[i](times[sel])).reshape(self.n, -1).T
         return out
 
 
