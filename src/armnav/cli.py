@@ -1,4 +1,4 @@
-"""The command line: ``armnav run``, ``example``, ``export``, ``sweep``, ``tune``. A thin layer over the API.
+"""The command line: ``armnav run``, ``view``, ``example``, ``export``, ``sweep``, ``tune``. A thin layer over the API.
 
 Exit codes: 0 reached; 1 stalled, timeout or failed (outputs still written); 2 invalid
 input (one line on stderr naming the field and the value; nothing written).
@@ -51,7 +51,23 @@ def build_parser() -> argparse.ArgumentParser:
                      help="trajectory sample rate, evenly spaced from dense output (default: 20)")
     run.add_argument("--no-progress", action="store_true",
                      help="no progress bar (one is shown only on a terminal, for runs over a second)")
+    run.add_argument("--html", action="store_true",
+                     help="also write report.html: the run in a self-contained page that plays it (no network)")
     run.set_defaults(func=cmd_run)
+
+    view = sub.add_parser("view", help="open the interactive viewer in a browser (edit, re-run, play)",
+                          description="Serve the interactive viewer of a scenario (default: the paper's example) "
+                          "on a local web server and open it in the browser: drag landmarks, the target, "
+                          "obstacles and the base, edit the controller, and watch every change re-run. "
+                          "Prints the URL first; Ctrl-C stops it. Needs the `view` extra (starlette, uvicorn).")
+    view.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    view.add_argument("--port", type=int, default=8765, help="port (default: 8765; 0 picks a free one)")
+    view.add_argument("--host", default="127.0.0.1",
+                      help="address to listen on (default: 127.0.0.1, this machine only)")
+    view.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    view.add_argument("--budget", type=float, default=10.0, metavar="SECONDS",
+                      help="wall-clock limit of one run; a run past it is stopped (default: 10)")
+    view.set_defaults(func=cmd_view)
 
     exp = sub.add_parser("export", help="write a URDF of a scenario's arm",
                          description="Write the arm of a scenario (default: the paper's example) as a URDF: "
@@ -132,12 +148,33 @@ def cmd_run(args) -> int:
     if args.animate:
         written += [p.name for p in result.animate(out / "animation.gif", fps=args.fps, duration=args.duration,
                                                    progress=not args.no_progress)]
+    if args.html:
+        from .viewer.page import write_report
+        written.append(write_report(result, out / "report.html").name)
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
     if args.trajectory is not None:
         paths = result.write_trajectory(args.trajectory, args.rate, progress=not args.no_progress)
         print(f"wrote {' and '.join(map(str, paths))}")
     return EXIT_REACHED if result.status == "reached" else EXIT_NOT_REACHED
+
+
+def cmd_view(args) -> int:
+    if not 0 <= args.port <= 65535:
+        raise ScenarioError(f"`--port` must be from 0 to 65535, got {args.port!r}")
+    if not (args.budget > 0 and args.budget < float("inf")):
+        raise ScenarioError(f"`--budget` must be a number of seconds > 0, got {args.budget!r}")
+    try:
+        import starlette  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError as exc:
+        raise ScenarioError(f"`armnav view` needs the `view` extra ({exc.name} is missing): "
+                            f"pip install \"armnav[view]\"") from None
+    from .viewer.server import bind, serve
+    sc = _load(args.scenario)
+    sock = bind(args.host, args.port)
+    return serve(sc, sock=sock, open_browser=not args.no_browser, budget=args.budget,
+                 on_start=lambda: _note_compile(sc))
 
 
 def cmd_export(args) -> int:

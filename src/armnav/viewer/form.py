@@ -1,0 +1,68 @@
+"""The editable fields of a scenario, read from the scenario module itself.
+
+The page builds its form from this description, so a key added to a scenario table (a
+dataclass field the loader accepts, e.g. a new ``[control]`` option) appears in the viewer
+without touching the page: its kind comes from the field's annotation, its default from the
+dataclass, and, for a string, its choices from the scenario module's tuple of allowed values
+(``_CHOICES`` names them; a string without one is a free text field that the server validates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, fields
+
+from .. import scenario as S
+
+# table -> (its dataclass, the loader's name for its keys)
+TABLES = {"arm": (S.Arm, "arm"), "control": (S.Control, "control"), "simulation": (S.Simulation, "simulation")}
+ITEMS = {"landmarks": (S.Landmark, "landmarks"), "target": (S.Landmark, "target"),
+         "obstacles": (S.Obstacle, "obstacles")}
+# a string field's allowed values: the name of the tuple in armnav.scenario that holds them
+_CHOICES = {"switching": "SWITCHING_RULES", "method": "METHODS", "attractor": "ATTRACTORS"}
+
+
+def _kind(annotation) -> str:
+    """number | list | number-or-list | bool | text, from a field's annotation (a string under
+    ``from __future__ import annotations``)."""
+    a = str(annotation).replace(" ", "").replace("typing.", "")
+    if a.startswith("bool"):
+        return "bool"
+    if a.startswith("str"):
+        return "text"
+    if a.startswith("tuple"):
+        return "list"
+    if "tuple" in a:
+        return "number-or-list"
+    return "number"
+
+
+def _default(f):
+    if f.default is not MISSING:
+        return f.default
+    if f.default_factory is not MISSING:  # type: ignore[misc]
+        return f.default_factory()         # type: ignore[misc]
+    return None
+
+
+def _keys(cls, kind: str) -> list[dict]:
+    required, optional = S._REQUIRED[kind], S._OPTIONAL[kind]
+    out = []
+    for f in fields(cls):
+        if f.name not in required | optional:   # internal fields (a disk's name) are not keys
+            continue
+        spec = {"key": f.name, "kind": _kind(f.type), "required": f.name in required}
+        if not spec["required"]:
+            spec["default"] = _default(f)
+        choices = getattr(S, _CHOICES.get(f.name, ""), None) if f.name in _CHOICES else None
+        if spec["kind"] == "text" and choices:
+            spec["kind"], spec["choices"] = "choice", list(choices)
+        out.append(spec)
+    return out
+
+
+def schema() -> dict:
+    """``{"tables": {name: [field, ...]}, "items": {name: [field, ...]}}``; a field is
+    ``{"key", "kind", "required", "default"?, "choices"?}``. Tables are ``[arm]``,
+    ``[control]``, ``[simulation]``; items are one landmark, the target, one obstacle."""
+    return {"tables": {name: _keys(cls, kind) for name, (cls, kind) in TABLES.items()},
+            "items": {name: _keys(cls, kind) for name, (cls, kind) in ITEMS.items()}}

@@ -1,0 +1,132 @@
+"""What the player draws: a run subsampled to frames, as JSON-ready data.
+
+The player (the `armnav view` page and report.html) shows a run at frames evenly spaced in
+*display* time u in [0, 1]. Display time maps to simulated time by the animation's own
+:class:`~armnav.animation.TimeWarp` (:func:`~armnav.animation.choose_warp`: linear through the
+fast start, logarithmic over the slow end), so the time slider has the scale of `--animate`.
+Poses come from the run's dense output (``Result.at``), joint positions from
+:mod:`armnav.kinematics`, L_p from :mod:`armnav.lyapunov`: nothing here has math of its own.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import math
+
+import numpy as np
+
+from ..animation import DURATION, _nice_ticks, choose_warp
+from ..kinematics import joint_positions
+from ..lyapunov import lyapunov_many
+from ..model import Model
+from ..result import _margins_all
+
+MAX_FRAMES = 400          # frames of a run sent to the page (the GIF has 150)
+MIN_FRAMES = 40
+MAX_COORDINATES = 120_000  # joint coordinates per run: long arms get fewer frames (~1 MB of JSON)
+
+
+def frame_count(n_links: int, requested: int | None = None) -> int:
+    """How many frames to send for an n-link arm: ``requested`` (default MAX_FRAMES), capped so
+    that frames x 2(n+1) joint coordinates stay under MAX_COORDINATES."""
+    want = MAX_FRAMES if requested is None else int(requested)
+    cap = max(MIN_FRAMES, MAX_COORDINATES // (2 * (n_links + 1)))
+    return max(2, min(want, cap))
+
+
+def _round(a, decimals: int) -> list:
+    return np.round(np.asarray(a, float), decimals).tolist()
+
+
+def _sig(values, digits: int = 5) -> list:
+    """Values rounded to ``digits`` significant digits (L_p spans many decades)."""
+    return [float(f"{v:.{digits}g}") if math.isfinite(v) else None for v in map(float, values)]
+
+
+def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
+    """The run as the player needs it. Arrays are per frame k (``frames`` of them, see
+    :func:`frame_count`): ``u`` (display time), ``t``, ``mode``, ``angles`` (n per frame),
+    ``end_effector`` ([x, y]), ``joint_positions`` (x_0, y_0, ..., x_n, y_n: base to end
+    effector), ``lyapunov`` (L_p of the active mode), ``margin`` (min_k S_k) and, with obstacles,
+    ``clearance``. Positions are rounded to ~1e-5 of the arm's length, angles to 1e-6 rad.
+    ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
+    (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
+    """
+    sc = result.scenario
+    arm = sc.arm
+    warp = choose_warp(result)
+    count = frame_count(arm.n, frames)
+    u = np.linspace(0.0, 1.0, count)
+    t = np.minimum(warp(u), warp.t_end)
+    t[-1] = warp.t_end
+    phi = result.at(t)
+    switches = sorted(result.switch_times)
+    mode = np.array([1 + bisect.bisect_right(switches, float(tk)) for tk in t])
+    mode = np.minimum(mode, len(sc.landmarks) + 1)
+    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
+    points = joint_positions(base, lengths, phi)                      # (frames, n+1, 2)
+    model = Model.from_scenario(sc)
+    lyap = lyapunov_many(model, mode, phi)
+    margin = _margins_all(model, phi)
+    total = float(np.sum(lengths))
+    decimals = max(0, int(math.ceil(-math.log10(total * 1e-5))))
+    clearance = None
+    if result.clearance is not None and len(result.clearance):
+        # the clearance is known at the run's samples; frames take the nearest earlier one
+        k = np.clip(np.searchsorted(result.t, t, side="right") - 1, 0, len(result.t) - 1)
+        clearance = _sig(result.clearance[k], 4)
+    ticks = _nice_ticks(warp)
+    stall_t = None if result.stall is None else float(result.stall["t"])
+    return {
+        "status": result.status,
+        "message": result.message,
+        "switch_times": [float(s) for s in result.switch_times],
+        "summary": result.summary(),
+        "warnings": [str(w) for w in warnings],
+        "n_links": arm.n,
+        "n_landmarks": len(sc.landmarks),
+        "frames": count,
+        "u": _round(u, 6),
+        "t": _sig(t, 7),
+        "mode": mode.tolist(),
+        "angles": _round(phi, 6),
+        "end_effector": _round(points[:, -1, :], decimals),
+        "joint_positions": _round(points.reshape(count, -1), decimals),
+        "lyapunov": _sig(lyap, 5),
+        "margin": _sig(margin, 5),
+        "clearance": clearance,
+        "time_to_target": None if result.time_to_target is None else float(result.time_to_target),
+        "stall_t": stall_t,
+        "time_scale": {
+            "t_end": float(warp.t_end),
+            "t_linear": None if warp.t_linear is None else float(warp.t_linear),
+            "share": float(warp.share),
+            "describe": warp.describe(),
+            "ticks": [[float(warp.inverse(v)), f"{v:.3g}"] for v in ticks],
+        },
+        "switch_u": [float(warp.inverse(s)) for s in result.switch_times],
+        "duration": DURATION,
+        "scenario": sc.to_dict(),
+    }
+
+
+def _finite(obj):
+    """NaN and infinities as null (JSON has neither), recursively."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _finite(obj.item())
+    return obj
+
+
+def to_json(obj) -> str:
+    """Compact, strict JSON (no NaN: non-finite numbers become null)."""
+    try:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+    except ValueError:   # rare (a NaN in a summary): clean the whole tree
+        return json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False)

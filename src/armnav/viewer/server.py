@@ -1,0 +1,223 @@
+"""`armnav view`: a local Starlette app (served by uvicorn) for the player page and its API.
+
+    GET  /                 the page
+    GET  /api/scenario     the served scenario, as its TOML tables in JSON
+    GET  /api/schema       the editable fields (armnav.viewer.form)
+    POST /api/simulate     {"scenario": {...}, "frames"?: n} -> the run (armnav.viewer.payload)
+    POST /api/toml         {"scenario": {...}} -> {"toml": "..."}
+    POST /api/load         {"toml": "..."} -> {"scenario": {...}}
+
+Errors are ``{"error": "..."}``: 400 malformed JSON or body, 413 a body over 1 MB, 422 an
+invalid scenario (the CLI's one-line message, naming the field), 504 a run past the wall-clock
+budget (the server stays up). Runs happen in a worker process (armnav.viewer.worker), never
+on the event loop.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import sys
+import threading
+
+from ..errors import ScenarioError
+
+MAX_BODY = 1_000_000      # bytes
+DEFAULT_BUDGET = 10.0     # seconds of wall clock per run
+DEFAULT_PORT = 8765
+
+
+class _BadRequest(Exception):
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+
+
+def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET):
+    """The Starlette app serving ``scenario`` (default: the paper's example)."""
+    from contextlib import asynccontextmanager
+
+    from starlette.applications import Starlette
+    from starlette.requests import Request
+    from starlette.responses import HTMLResponse, JSONResponse, Response
+    from starlette.routing import Route
+
+    from ..scenario import paper_example
+    from .form import schema
+    from .page import render
+    from .payload import MAX_FRAMES
+    from .worker import Worker
+
+    scenario = paper_example() if scenario is None else scenario
+    served = scenario.to_dict()
+    state: dict = {}
+    headers = {"cache-control": "no-store"}
+
+    def error(status: int, message: str):
+        return JSONResponse({"error": message}, status_code=status, headers=headers)
+
+    async def body(request: Request) -> dict:
+        length = request.headers.get("content-length")
+        if length is not None:
+            if not length.isdigit():
+                raise _BadRequest(400, f"bad Content-Length {length!r}")
+            if int(length) > MAX_BODY:
+                raise _BadRequest(413, f"the body is {int(length)} bytes, over the limit of {MAX_BODY}")
+        chunks, size = [], 0
+        async for chunk in request.stream():
+            size += len(chunk)
+            if size > MAX_BODY:
+                raise _BadRequest(413, f"the body is over the limit of {MAX_BODY} bytes")
+            chunks.append(chunk)
+        try:
+            data = json.loads(b"".join(chunks))
+        except (ValueError, RecursionError) as exc:
+            raise _BadRequest(400, f"malformed JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise _BadRequest(400, f"the body must be a JSON object, got {type(data).__name__}")
+        return data
+
+    def job_from(data: dict, kind: str) -> dict:
+        if kind == "load":
+            if not isinstance(data.get("toml"), str):
+                raise _BadRequest(400, 'the body must be {"toml": "<the scenario file\'s text>"}')
+            return {"kind": kind, "toml": data["toml"]}
+        if "scenario" not in data:
+            raise _BadRequest(400, 'the body must be {"scenario": {...}} (the TOML tables as JSON)')
+        job = {"kind": kind, "scenario": data["scenario"]}
+        if kind == "simulate" and data.get("frames") is not None:
+            n = data["frames"]
+            if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= MAX_FRAMES:
+                raise _BadRequest(422, f"`frames` must be an integer from 2 to {MAX_FRAMES}, got {n!r}")
+            job["frames"] = n
+        return job
+
+    def endpoint(kind: str):
+        async def handler(request: Request):
+            try:
+                job = job_from(await body(request), kind)
+            except _BadRequest as exc:
+                return error(exc.status, str(exc))
+            status, text = await state["worker"].run(job, request.is_disconnected)
+            return Response(text, status_code=status, media_type="application/json", headers=headers)
+        return handler
+
+    async def page(request: Request):
+        return HTMLResponse(render("viewer"), headers=headers)
+
+    async def get_scenario(request: Request):
+        return JSONResponse(served, headers=headers)
+
+    async def get_schema(request: Request):
+        return JSONResponse(schema(), headers=headers)
+
+    @asynccontextmanager
+    async def lifespan(app):
+        state["worker"] = Worker(budget)
+        try:
+            yield
+        finally:
+            state["worker"].stop()
+
+    app = Starlette(routes=[
+        Route("/", page),
+        Route("/api/scenario", get_scenario),
+        Route("/api/schema", get_schema),
+        Route("/api/simulate", endpoint("simulate"), methods=["POST"]),
+        Route("/api/toml", endpoint("toml"), methods=["POST"]),
+        Route("/api/load", endpoint("load"), methods=["POST"]),
+    ], lifespan=lifespan)
+    app.state.viewer = state
+    return app
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """A listening socket on host:port (port 0: a free one); ScenarioError naming the option."""
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise ScenarioError(f"`--host` {host!r} does not resolve: {exc.strerror}") from None
+    family, _, _, _, address = infos[0]
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind(address)
+    except OSError as exc:
+        sock.close()
+        raise ScenarioError(f"`--port` {port} on {host}: {exc.strerror} (`--port 0` picks a free one)") from None
+    sock.listen(128)
+    sock.set_inheritable(True)
+    return sock
+
+
+def url_of(sock: socket.socket) -> str:
+    host, port = sock.getsockname()[:2]
+    return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
+
+
+def _server(app, sock):
+    import uvicorn
+    config = uvicorn.Config(app, log_level="warning", lifespan="on", access_log=False)
+    return uvicorn.Server(config)
+
+
+def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sock: socket.socket | None = None,
+          open_browser: bool = True, budget: float = DEFAULT_BUDGET, on_start=None) -> int:
+    """Serve the viewer until Ctrl-C (on ``sock`` if given, else on host:port). Prints the URL
+    as its first line, then, when it listens beyond this machine, says so. Returns 0."""
+    sock = bind(host, port) if sock is None else sock
+    url = url_of(sock)
+    print(url, flush=True)
+    where = sock.getsockname()[0]
+    if where not in ("127.0.0.1", "::1"):
+        print(f"armnav: warning: listening on {where}, not only on this machine (127.0.0.1): anyone who can "
+              f"reach it can run simulations here", file=sys.stderr, flush=True)
+    if on_start is not None:
+        on_start()
+    server = _server(create_app(scenario, budget=budget), sock)
+    if open_browser:
+        import webbrowser
+        threading.Timer(0.5, webbrowser.open, args=(url,)).start()
+    try:
+        server.run(sockets=[sock])
+    except KeyboardInterrupt:   # uvicorn re-raises the Ctrl-C it caught once it has shut down
+        pass
+    finally:
+        sock.close()
+    print("armnav: viewer stopped", file=sys.stderr, flush=True)
+    return 0
+
+
+class Running:
+    """A viewer served from a background thread (for tests, notebooks, scripts): ``url``, ``stop()``."""
+
+    def __init__(self, scenario=None, *, host: str = "127.0.0.1", port: int = 0, budget: float = DEFAULT_BUDGET,
+                 timeout: float = 60.0):
+        self._sock = bind(host, port)
+        self.url = url_of(self._sock)
+        self.app = create_app(scenario, budget=budget)
+        self._server = _server(self.app, self._sock)
+        self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [self._sock]},
+                                        name="armnav-view", daemon=True)
+        self._thread.start()
+        import time
+        deadline = time.monotonic() + timeout
+        while not self._server.started:
+            if not self._thread.is_alive() or time.monotonic() > deadline:
+                raise RuntimeError("the viewer did not start")
+            time.sleep(0.01)
+
+    @property
+    def worker(self):
+        return self.app.state.viewer["worker"]
+
+    def stop(self) -> None:
+        self._server.should_exit = True
+        self._thread.join(10)
+        self._sock.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()

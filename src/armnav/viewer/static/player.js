@@ -1,0 +1,609 @@
+// armnav player: the workspace, the arm through a run, linked plots; in the viewer also editing.
+// It draws what the server sends (armnav.viewer.payload): frames already spaced on the
+// animation's time scale, joint positions already computed. No dynamics or kinematics here.
+(() => {
+  "use strict";
+  const NS = "http://www.w3.org/2000/svg";
+  const W = 640, H = 560;                     // the workspace's viewBox, in pixels
+  const COLORS = { landmark: "#1f77b4", target: "#d62728", obstacle: "#4d4d4d", path: "#2ca02c",
+                   arm: "#111", goal: "#ff7f0e" };
+  const $ = (id) => document.getElementById(id);
+  const boot = JSON.parse($("armnav-boot").textContent);
+  const EDIT = boot.mode === "viewer";
+
+  const S = {
+    scenario: null, schema: null, run: null,
+    frame: 0, u: 1, playing: false, last: 0,
+    view: null, items: [], inputs: new Map(),
+    edited: null, inflight: null, seq: 0, runs: 0, timer: 0, dragging: null, waiters: [],
+    live: false,
+  };
+
+  // -- small DOM helpers ------------------------------------------------------------------
+  function svg(tag, attrs, parent) {
+    const e = document.createElementNS(NS, tag);
+    for (const k in attrs || {}) e.setAttribute(k, attrs[k]);
+    if (parent) parent.appendChild(e);
+    return e;
+  }
+  function html(tag, attrs, ...children) {
+    const e = document.createElement(tag);
+    for (const k in attrs || {}) {
+      if (k.startsWith("on")) e.addEventListener(k.slice(2), attrs[k]);
+      else if (k === "text") e.textContent = attrs[k];
+      else e.setAttribute(k, attrs[k]);
+    }
+    for (const c of children) if (c != null) e.append(c);
+    return e;
+  }
+  const fmtNum = (v) => (typeof v === "number" ? (Number.isInteger(v) ? v.toFixed(1) : String(v)) : String(v));
+  function fmt(v) {
+    if (v === undefined || v === null) return "";
+    if (Array.isArray(v)) return "[" + v.map(fmt).join(", ") + "]";
+    if (typeof v === "number") return fmtNum(v);
+    return String(v);
+  }
+  const round3 = (x) => Math.round(x * 1000) / 1000;
+  const sum = (a) => a.reduce((s, x) => s + x, 0);
+
+  // -- world <-> screen -------------------------------------------------------------------
+  function computeView() {
+    const sc = S.scenario, arm = sc.arm;
+    const L = sum(arm.lengths);
+    let x0 = arm.base[0] - L, x1 = arm.base[0] + L, y0 = arm.base[1] - L, y1 = arm.base[1] + L;
+    const grow = (c, r) => { x0 = Math.min(x0, c[0] - r); x1 = Math.max(x1, c[0] + r);
+                             y0 = Math.min(y0, c[1] - r); y1 = Math.max(y1, c[1] + r); };
+    for (const d of disks()) grow(d.center, d.radius);
+    for (const o of sc.obstacles || []) grow(o.center, o.radius + (o.safety || 0));
+    const pad = 0.04 * Math.max(x1 - x0, y1 - y0);
+    x0 -= pad; x1 += pad; y0 -= pad; y1 += pad;
+    const k = Math.min(W / (x1 - x0), H / (y1 - y0));
+    S.view = { k, ox: (W - k * (x1 - x0)) / 2 - k * x0, oy: (H - k * (y1 - y0)) / 2 + k * y1 };
+  }
+  const sx = (x) => S.view.ox + S.view.k * x;
+  const sy = (y) => S.view.oy - S.view.k * y;
+  function toWorld(ev) {
+    const ws = $("workspace");
+    const pt = ws.createSVGPoint();
+    pt.x = ev.clientX; pt.y = ev.clientY;
+    const p = pt.matrixTransform(ws.getScreenCTM().inverse());
+    return [(p.x - S.view.ox) / S.view.k, (S.view.oy - p.y) / S.view.k];
+  }
+  function disks() {
+    return [...(S.scenario.landmarks || []), S.scenario.target];
+  }
+
+  // -- the scene: what the scenario places (rebuilt when objects come or go) ----------------
+  function drawScene() {
+    const ws = $("workspace");
+    ws.replaceChildren();
+    S.items = [];
+    const sc = S.scenario;
+    const g = (id) => svg("g", { id }, ws);
+    const grid = g("grid"), reach = g("reach"), obs = g("obstacles"), dk = g("disks");
+    g("run"); g("arm"); const hd = g("handles");
+    drawGrid(grid);
+    const ring = svg("circle", { fill: "none", stroke: "#bbb", "stroke-dasharray": "4 4" }, reach);
+    const dead = svg("circle", { fill: "#f1f1f1", stroke: "none" }, reach);
+    S.items.push(() => {
+      const L = sum(sc.arm.lengths), inner = Math.max(0, 2 * Math.max(...sc.arm.lengths) - L);
+      for (const [c, r] of [[ring, L], [dead, inner]]) {
+        c.setAttribute("cx", sx(sc.arm.base[0])); c.setAttribute("cy", sy(sc.arm.base[1]));
+        c.setAttribute("r", r * S.view.k);
+      }
+    });
+    (sc.obstacles || []).forEach((o, i) => {
+      const safety = svg("circle", { fill: "none", stroke: COLORS.obstacle, "stroke-dasharray": "3 3" }, obs);
+      const body = svg("circle", { fill: COLORS.obstacle, "fill-opacity": 0.55, stroke: COLORS.obstacle,
+                                   class: "handle", "data-testid": `obstacle-${i + 1}`, "data-path": `obstacles[${i}]` }, hd);
+      const label = svg("text", { fill: "#fff", "text-anchor": "middle", "dominant-baseline": "central",
+                                  "pointer-events": "none" }, hd);
+      label.textContent = `O${i + 1}`;
+      S.items.push(() => {
+        const [x, y] = o.center;
+        for (const [c, r] of [[body, o.radius], [safety, o.radius + (o.safety || 0)]]) {
+          c.setAttribute("cx", sx(x)); c.setAttribute("cy", sy(y)); c.setAttribute("r", Math.max(r * S.view.k, 3));
+        }
+        safety.style.display = o.safety ? "" : "none";
+        label.setAttribute("x", sx(x)); label.setAttribute("y", sy(y));
+      });
+      draggable(body, o, `obstacles[${i}]`);
+    });
+    const all = disks();
+    all.forEach((d, i) => {
+      const isTarget = i === all.length - 1;
+      const color = isTarget ? COLORS.target : COLORS.landmark;
+      const disk = svg("circle", { fill: color, "fill-opacity": 0.3, stroke: color, "stroke-width": 1 }, dk);
+      const handle = svg("circle", { fill: color, "fill-opacity": 0.01, stroke: color, "stroke-width": 1.5,
+                                     class: "handle", "data-testid": isTarget ? "target" : `landmark-${i + 1}`,
+                                     "data-path": isTarget ? "target" : `landmarks[${i}]` }, hd);
+      const mark = svg("path", { stroke: color, "stroke-width": 1.5, fill: "none", "pointer-events": "none" }, hd);
+      const label = svg("text", { fill: color, "pointer-events": "none" }, hd);
+      label.textContent = isTarget ? "target" : `${i + 1}`;
+      S.items.push(() => {
+        const X = sx(d.center[0]), Y = sy(d.center[1]);
+        disk.setAttribute("cx", X); disk.setAttribute("cy", Y); disk.setAttribute("r", d.radius * S.view.k);
+        handle.setAttribute("cx", X); handle.setAttribute("cy", Y);
+        handle.setAttribute("r", Math.max(d.radius * S.view.k, 9));
+        mark.setAttribute("d", isTarget ? `M${X - 4},${Y - 4}L${X + 4},${Y + 4}M${X - 4},${Y + 4}L${X + 4},${Y - 4}`
+                                        : `M${X - 4},${Y}L${X + 4},${Y}M${X},${Y - 4}L${X},${Y + 4}`);
+        label.setAttribute("x", X + Math.max(d.radius * S.view.k, 9) + 2);
+        label.setAttribute("y", Y - 6);
+      });
+      draggable(handle, d, isTarget ? "target" : `landmarks[${i}]`);
+    });
+    const base = svg("rect", { width: 14, height: 14, fill: "#000", class: "handle", "data-testid": "base",
+                               "data-path": "arm.base" }, hd);
+    S.items.push(() => { base.setAttribute("x", sx(sc.arm.base[0]) - 7); base.setAttribute("y", sy(sc.arm.base[1]) - 7); });
+    draggable(base, sc.arm, "arm", "base");
+    updateScene();
+    if (S.run) drawRun();
+  }
+
+  function drawGrid(parent) {
+    // light lines every "nice" step of world units, labelled at the edges
+    const k = S.view.k, span = W / k;
+    const step = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000].find((s) => span / s <= 12) || 10 ** Math.ceil(Math.log10(span / 10));
+    const xw0 = -S.view.ox / k, xw1 = (W - S.view.ox) / k, yw0 = (S.view.oy - H) / k, yw1 = S.view.oy / k;
+    for (let x = Math.ceil(xw0 / step) * step; x <= xw1; x += step) {
+      svg("line", { x1: sx(x), x2: sx(x), y1: 0, y2: H, stroke: "#eee" }, parent);
+      svg("text", { x: sx(x) + 2, y: H - 3, fill: "#aaa" }, parent).textContent = String(x);
+    }
+    for (let y = Math.ceil(yw0 / step) * step; y <= yw1; y += step) {
+      svg("line", { y1: sy(y), y2: sy(y), x1: 0, x2: W, stroke: "#eee" }, parent);
+      svg("text", { x: 2, y: sy(y) - 2, fill: "#aaa" }, parent).textContent = String(y);
+    }
+  }
+
+  function updateScene() {
+    for (const f of S.items) f();
+    for (const [path, input] of S.inputs) {
+      if (document.activeElement === input) continue;
+      const v = getPath(path);
+      if (input.type === "checkbox") input.checked = !!v;
+      else input.value = fmt(v);
+    }
+  }
+
+  // -- the run: path, arm at the current frame, plots ---------------------------------------
+  function pts(flat, from, to) {
+    let s = "";
+    for (let i = from; i < to; i += 2) s += `${sx(flat[i]).toFixed(1)},${sy(flat[i + 1]).toFixed(1)} `;
+    return s;
+  }
+  function eePoints(run, upto) {
+    let s = "";
+    for (let k = 0; k <= upto; k++) { const p = run.end_effector[k]; s += `${sx(p[0]).toFixed(1)},${sy(p[1]).toFixed(1)} `; }
+    return s;
+  }
+  function drawRun() {
+    const run = S.run, g = $("run"), a = $("arm");
+    if (!g) return;
+    g.replaceChildren(); a.replaceChildren();
+    svg("polyline", { id: "path-full", points: eePoints(run, run.frames - 1), fill: "none", stroke: COLORS.path,
+                      "stroke-opacity": 0.35, "stroke-width": 1.2 }, g);
+    svg("polyline", { id: "path-done", fill: "none", stroke: COLORS.path, "stroke-width": 2 }, g);
+    const p0 = run.end_effector[0];
+    svg("circle", { cx: sx(p0[0]), cy: sy(p0[1]), r: 4, fill: COLORS.path }, g);
+    svg("circle", { id: "goal", fill: "none", stroke: COLORS.goal, "stroke-width": 2 }, g);
+    svg("polyline", { id: "links", "data-testid": "arm", fill: "none", stroke: COLORS.arm, "stroke-width": 3,
+                      "stroke-linejoin": "round", "stroke-linecap": "round" }, a);
+    const joints = svg("g", { id: "joints", fill: "#fff", stroke: COLORS.arm, "stroke-width": 1.5 }, a);
+    const n = run.n_links;
+    const r = n > 60 ? 0 : 3;
+    for (let i = 0; i <= n; i++) if (r) svg("circle", { r: i === n ? 4 : r, fill: i === n ? COLORS.arm : "#fff" }, joints);
+    S.frame = Math.round(S.u * (run.frames - 1));
+    const slider = $("slider");
+    slider.max = run.frames - 1;
+    slider.value = S.frame;
+    setStatus(run.status, run.message);
+    $("scale").textContent = run.time_scale.describe + " (the slider's scale, as in --animate)" +
+      (run.switch_times.length ? "; blue lines: switches" : "");
+    $("warnings").textContent = (run.warnings || []).map((w) => "warning: " + w).join(" ");
+    drawPlots();
+    setFrame(S.frame);
+  }
+
+  function setFrame(k) {
+    const run = S.run;
+    if (!run) return;
+    k = Math.max(0, Math.min(run.frames - 1, k | 0));
+    S.frame = k;
+    if (!S.playing) S.u = run.frames > 1 ? k / (run.frames - 1) : 1;
+    const flat = run.joint_positions[k];
+    $("links").setAttribute("points", pts(flat, 0, flat.length));
+    const joints = $("joints").children;
+    for (let i = 0; i < joints.length; i++) {
+      joints[i].setAttribute("cx", sx(flat[2 * i])); joints[i].setAttribute("cy", sy(flat[2 * i + 1]));
+    }
+    $("path-done").setAttribute("points", eePoints(run, k));
+    const p = run.mode[k];
+    const sd = run.scenario.landmarks.concat([run.scenario.target])[Math.min(p, run.n_landmarks + 1) - 1];
+    const goal = $("goal");
+    goal.setAttribute("cx", sx(sd.center[0])); goal.setAttribute("cy", sy(sd.center[1]));
+    goal.setAttribute("r", Math.max(sd.radius * S.view.k * 1.6, 12));
+    const slider = $("slider");
+    if (+slider.value !== k) slider.value = k;
+    $("clock").textContent = `t = ${run.t[k].toFixed(3).padStart(9)}   ${modeLabel(run, p, run.t[k])}`;
+    for (const c of document.querySelectorAll(".cursor")) {
+      const x = plotX(run.u[k]);
+      c.setAttribute("x1", x); c.setAttribute("x2", x);
+    }
+  }
+
+  function modeLabel(run, p, t) {
+    const stalled = run.stall_t !== null && t >= run.stall_t;
+    if (p <= run.n_landmarks) return `mode ${p}: heading to LM${p}` + (stalled ? " (stalled)" : "");
+    const inside = run.time_to_target !== null && t >= run.time_to_target;
+    return `mode ${p}: heading to target` + (inside ? " (inside its disk)" : stalled ? " (stalled)" : "");
+  }
+
+  // -- the linked plots ---------------------------------------------------------------------
+  const PW = 240, PH = 130, PL = 42, PR = 6, PT = 16, PB = 20;
+  const plotX = (u) => PL + u * (PW - PL - PR);
+  function drawPlots() {
+    const run = S.run, box = $("plots");
+    box.replaceChildren();
+    const plots = [["lyapunov", "L_p (log)", true, "plot-lyapunov"], ["margin", "min_k S_k", false, "plot-margin"]];
+    if (run.clearance) plots.push(["clearance", "clearance", false, "plot-clearance"]);
+    for (const [key, title, log, id] of plots) {
+      const p = svg("svg", { viewBox: `0 0 ${PW} ${PH}`, id, "data-testid": id }, box);
+      const vals = run[key].map((v) => (v === null ? NaN : v));
+      const pos = vals.filter((v) => v > 0);
+      const tiny = pos.length ? Math.min(...pos) : 1;
+      const f = log ? (v) => Math.log10(Math.max(v, tiny)) : (v) => v;
+      const ys = vals.map(f).filter(Number.isFinite);
+      let lo = Math.min(...ys), hi = Math.max(...ys);
+      if (!(hi > lo)) { lo -= 1; hi += 1; }
+      const py = (v) => PT + (1 - (f(v) - lo) / (hi - lo)) * (PH - PT - PB);
+      svg("text", { x: PL, y: 11, fill: "#333" }, p).textContent = title;
+      for (const [v, y] of [[hi, PT], [lo, PH - PB]]) {
+        svg("text", { x: PL - 3, y: y + 4, "text-anchor": "end", fill: "#777" }, p).textContent =
+          log ? `1e${Math.round(v)}` : Number(v.toPrecision(2)).toString();
+      }
+      svg("rect", { x: PL, y: PT, width: PW - PL - PR, height: PH - PT - PB, fill: "none", stroke: "#ddd" }, p);
+      for (const [u, label] of run.time_scale.ticks) {
+        svg("line", { x1: plotX(u), x2: plotX(u), y1: PH - PB, y2: PH - PB + 3, stroke: "#999" }, p);
+        svg("text", { x: plotX(u), y: PH - 6, "text-anchor": "middle", fill: "#777" }, p).textContent = label;
+      }
+      if (run.time_scale.t_linear !== null) {
+        svg("rect", { x: PL, y: PT, width: plotX(run.time_scale.share) - PL, height: PH - PT - PB,
+                      fill: "#f3f3f3" }, p);
+      }
+      for (const u of run.switch_u) {
+        svg("line", { x1: plotX(u), x2: plotX(u), y1: PT, y2: PH - PB, stroke: COLORS.landmark, "stroke-opacity": 0.6 }, p);
+      }
+      let d = "";
+      vals.forEach((v, k) => { if (Number.isFinite(f(v))) d += `${d ? "L" : "M"}${plotX(run.u[k]).toFixed(1)},${py(v).toFixed(1)}`; });
+      svg("path", { d, fill: "none", stroke: "#333", "stroke-width": 1.2 }, p);
+      svg("line", { class: "cursor", y1: PT, y2: PH - PB, stroke: COLORS.goal, "stroke-width": 1.5 }, p);
+      const seek = (ev) => {
+        const r = p.getBoundingClientRect();
+        const u = ((ev.clientX - r.left) / r.width * PW - PL) / (PW - PL - PR);
+        pause();
+        setFrame(Math.round(Math.max(0, Math.min(1, u)) * (run.frames - 1)));
+      };
+      p.addEventListener("pointerdown", (ev) => { p.setPointerCapture(ev.pointerId); seek(ev); });
+      p.addEventListener("pointermove", (ev) => { if (ev.buttons) seek(ev); });
+    }
+  }
+
+  // -- playback -----------------------------------------------------------------------------
+  function play() {
+    if (!S.run) return;
+    if (S.frame >= S.run.frames - 1) { S.u = 0; setFrame(0); }
+    S.playing = true; S.last = performance.now();
+    $("play").innerHTML = "&#10073;&#10073; pause";
+    requestAnimationFrame(tick);
+  }
+  function pause() {
+    S.playing = false;
+    $("play").innerHTML = "&#9654; play";
+  }
+  function tick(now) {
+    if (!S.playing || !S.run) return;
+    S.u = Math.min(1, S.u + (now - S.last) / 1000 / S.run.duration);
+    S.last = now;
+    setFrame(Math.round(S.u * (S.run.frames - 1)));
+    if (S.u >= 1) pause(); else requestAnimationFrame(tick);
+  }
+
+  function setStatus(status, message) {
+    const st = $("status");
+    st.textContent = status;
+    st.className = "status " + status;
+    $("message").textContent = message || "";
+  }
+
+  // -- editing ------------------------------------------------------------------------------
+  function getPath(path) {
+    let o = S.scenario;
+    for (const part of path.split(".")) {
+      const m = /^(\w+)\[(\d+)\]$/.exec(part);
+      o = o == null ? undefined : m ? (o[m[1]] || [])[+m[2]] : o[part];
+    }
+    return o;
+  }
+  function setPath(path, value) {
+    const parts = path.split(".");
+    const key = parts.pop();
+    const obj = getPath(parts.join("."));
+    if (value === undefined) delete obj[key]; else obj[key] = value;
+  }
+
+  function draggable(node, obj, label, key = "center") {
+    if (!EDIT) return;
+    node.addEventListener("pointerdown", (ev) => {
+      ev.preventDefault();
+      node.setPointerCapture(ev.pointerId);
+      const p = toWorld(ev);
+      S.dragging = { node, dx: obj[key][0] - p[0], dy: obj[key][1] - p[1], moved: false };
+      pause();
+    });
+    node.addEventListener("pointermove", (ev) => {
+      const dr = S.dragging;
+      if (!dr || dr.node !== node) return;
+      const p = toWorld(ev);
+      obj[key] = [round3(p[0] + dr.dx), round3(p[1] + dr.dy)];
+      dr.moved = true;
+      updateScene();
+      if (S.live) { S.edited = { handle: node, label }; schedule(60); }
+    });
+    const end = () => {
+      const dr = S.dragging;
+      if (!dr || dr.node !== node) return;
+      S.dragging = null;
+      if (dr.moved) { S.edited = { handle: node, label }; rerun(); }
+    };
+    node.addEventListener("pointerup", end);
+    node.addEventListener("pointercancel", end);
+  }
+
+  function parseValue(spec, text) {
+    text = text.trim();
+    if (text === "") return undefined;                 // an optional key left empty: not set
+    if (spec.kind === "text" || spec.kind === "choice") return text;
+    try { return JSON.parse(text); } catch (e) { return text; }   // the server names field and value
+  }
+
+  function fieldRow(spec, path) {
+    const id = "f-" + path.replace(/[^\w]+/g, "-");
+    let input;
+    if (spec.kind === "choice") {
+      input = html("select", { id });
+      for (const c of spec.choices) input.append(html("option", { value: c, text: c }));
+    } else if (spec.kind === "bool") {
+      input = html("input", { id, type: "checkbox" });
+    } else {
+      input = html("input", { id, type: "text", spellcheck: "false",
+                              placeholder: spec.required ? "" : spec.default == null ? "not set" : fmt(spec.default) });
+    }
+    input.dataset.field = path;
+    input.dataset.testid = "field-" + path;
+    const err = html("span", { class: "error", "data-testid": "error-" + path });
+    const commit = () => {
+      const v = spec.kind === "bool" ? input.checked : parseValue(spec, input.value);
+      setPath(path, v);
+      S.edited = { input, err, label: path };
+      if (/center$/.test(path) || path === "arm.base" || /radius$|safety$/.test(path)) updateScene();
+      rerun();
+    };
+    input.addEventListener("change", commit);
+    if (input.type === "text") input.addEventListener("input", () => { clearTimeout(input._t); input._t = setTimeout(commit, 600); });
+    S.inputs.set(path, input);
+    return html("div", { class: "row" }, html("label", { for: id, text: spec.key }), input, err);
+  }
+
+  function buildEditor() {
+    if (!EDIT) return;
+    const ed = $("editor"), sc = S.scenario, sch = S.schema;
+    ed.replaceChildren();
+    S.inputs = new Map();
+    const items = (name, list, title, canRemove, onAdd) => {
+      const fs = html("fieldset", {}, html("legend", { text: title }));
+      list.forEach((_, i) => {
+        const path = name === "target" ? "target" : `${name}[${i}]`;
+        const label = name === "landmarks" ? `landmark ${i + 1}` : name === "obstacles" ? `obstacle ${i + 1}` : "target";
+        const head = html("div", { class: "item-head" }, html("span", { text: label }));
+        if (canRemove) {
+          head.append(html("button", { type: "button", class: "small", "data-testid": `remove-${name === "landmarks" ? "landmark" : "obstacle"}-${i + 1}`,
+                                       text: "remove", onclick: () => { sc[name].splice(i, 1); S.edited = { label: path, err: fsErr }; refresh(); } }));
+        }
+        const box = html("div", { class: "item" }, head);
+        for (const spec of sch.items[name]) box.append(fieldRow(spec, `${path}.${spec.key}`));
+        fs.append(box);
+      });
+      const fsErr = html("div", { class: "error" });
+      if (onAdd) fs.append(html("div", { class: "buttons" },
+        html("button", { type: "button", "data-testid": `add-${name === "landmarks" ? "landmark" : "obstacle"}`,
+                         text: `add ${name === "landmarks" ? "a landmark" : "an obstacle"}`,
+                         onclick: () => { onAdd(); S.edited = { label: name, err: fsErr }; refresh(); } })));
+      fs.append(fsErr);
+      ed.append(fs);
+    };
+    sc.landmarks = sc.landmarks || [];
+    items("landmarks", sc.landmarks, "Landmarks (in visiting order)", true, addLandmark);
+    items("target", [sc.target], "Target", false, null);
+    sc.obstacles = sc.obstacles || [];
+    items("obstacles", sc.obstacles, "Obstacles", true, addObstacle);
+    for (const [name, specs] of Object.entries(sch.tables)) {
+      const fs = html("fieldset", {}, html("legend", { text: `[${name}]` }));
+      for (const spec of specs) fs.append(fieldRow(spec, `${name}.${spec.key}`));
+      ed.append(fs);
+    }
+    const fileErr = html("div", { class: "error", "data-testid": "error-file" });
+    const file = html("input", { type: "file", accept: ".toml,text/plain", hidden: "", "data-testid": "load-file" });
+    file.addEventListener("change", () => loadFile(file, fileErr));
+    const live = html("input", { type: "checkbox", id: "live", "data-testid": "live" });
+    live.checked = S.live;
+    live.addEventListener("change", () => { S.live = live.checked; });
+    ed.append(html("fieldset", {}, html("legend", { text: "Scenario file" }),
+      html("div", { class: "buttons" },
+        html("button", { type: "button", "data-testid": "download", text: "download TOML", onclick: () => download(fileErr) }),
+        html("button", { type: "button", "data-testid": "load", text: "load TOML\u2026", onclick: () => file.click() }), file),
+      html("div", { class: "row" }, html("label", { for: "live", text: "re-run while dragging" }), live),
+      fileErr));
+    updateScene();
+  }
+
+  function refresh() {
+    buildEditor();
+    drawScene();
+    rerun();
+  }
+
+  function addLandmark() {
+    // halfway between the last landmark (or the start of the run) and the target
+    const sc = S.scenario, lms = sc.landmarks;
+    const from = lms.length ? lms[lms.length - 1].center : S.run ? S.run.end_effector[0] : sc.arm.base;
+    const to = sc.target.center;
+    const like = lms.length ? lms[lms.length - 1] : sc.target;
+    lms.push({ center: [round3((from[0] + to[0]) / 2), round3((from[1] + to[1]) / 2)], radius: like.radius, eta: like.eta });
+  }
+  function addObstacle() {
+    // in reach, as far as possible from the arm at the start and from every disk's centre
+    const sc = S.scenario, L = sum(sc.arm.lengths), b = sc.arm.base;
+    const avoid = [];
+    if (S.run) { const f = S.run.joint_positions[0]; for (let i = 0; i < f.length; i += 2) avoid.push([f[i], f[i + 1]]); }
+    else avoid.push(b);
+    for (const d of disks()) avoid.push(d.center);
+    for (const o of sc.obstacles) avoid.push(o.center);
+    let best = null, bestD = -1;
+    for (let r = 0.3; r <= 0.8; r += 0.1) for (let a = 0; a < 2 * Math.PI; a += Math.PI / 12) {
+      const p = [b[0] + r * L * Math.cos(a), b[1] + r * L * Math.sin(a)];
+      const dmin = Math.min(...avoid.map((q) => Math.hypot(p[0] - q[0], p[1] - q[1])));
+      if (dmin > bestD) { bestD = dmin; best = p; }
+    }
+    sc.obstacles.push({ center: [round3(best[0]), round3(best[1])], radius: round3(Math.min(0.05 * L, bestD / 3)) });
+  }
+
+  // -- talking to the server -----------------------------------------------------------------
+  async function post(path, body, signal) {
+    const resp = await fetch(path, { method: "POST", headers: { "content-type": "application/json" },
+                                     body: JSON.stringify(body), signal });
+    let data;
+    try { data = await resp.json(); } catch (e) { data = { error: `${resp.status} ${resp.statusText}` }; }
+    return [resp, data];
+  }
+
+  function schedule(ms) { clearTimeout(S.timer); S.timer = setTimeout(rerun, ms); }
+
+  async function rerun() {
+    clearTimeout(S.timer);
+    if (!EDIT) return;
+    if (S.inflight) S.inflight.abort();                 // a newer edit supersedes the older request
+    const ctl = new AbortController(), seq = ++S.seq, edited = S.edited;
+    S.inflight = ctl;
+    setRunning(true);
+    let resp, data;
+    try {
+      [resp, data] = await post("api/simulate", { scenario: S.scenario }, ctl.signal);
+    } catch (e) {
+      if (e.name === "AbortError") return;
+      data = { error: `the server did not answer: ${e.message}` };
+    }
+    if (seq !== S.seq) return;
+    S.inflight = null;
+    setRunning(false);
+    if (resp && resp.ok) {
+      S.run = data;
+      S.runs += 1;
+      clearErrors();
+      if (!S.dragging) { computeView(); drawScene(); } else drawRun();
+      document.body.dataset.runs = String(S.runs);
+    } else {
+      showError(edited, data.error || "error");       // the last good run stays on screen
+    }
+    document.body.dataset.done = String(seq);
+    const w = S.waiters; S.waiters = [];
+    for (const f of w) f(resp && resp.ok);
+  }
+
+  function setRunning(on) {
+    $("running").hidden = !on;
+    document.body.dataset.state = on ? "running" : "idle";
+  }
+
+  function clearErrors() {
+    for (const e of document.querySelectorAll("#editor .error")) e.textContent = "";
+    for (const e of document.querySelectorAll(".invalid")) e.classList.remove("invalid");
+    $("drag-error").hidden = true;
+    $("drag-error").textContent = "";
+  }
+
+  function showError(edited, message) {
+    clearErrors();
+    if (edited && edited.handle) {
+      // beside the handle that was dragged
+      edited.handle.classList.add("invalid");
+      const box = $("drag-error"), ws = $("workspace"), hb = edited.handle.getBoundingClientRect(),
+            cb = ws.parentNode.getBoundingClientRect();
+      box.textContent = message;
+      box.hidden = false;
+      box.style.left = Math.min(hb.right - cb.left + 6, cb.width - 260) + "px";
+      box.style.top = Math.max(0, hb.top - cb.top - 4) + "px";
+      const row = S.inputs.get(edited.label + (edited.label === "arm" ? ".base" : ".center"));
+      if (row) row.classList.add("invalid");
+    } else if (edited && edited.err) {
+      edited.err.textContent = message;
+      if (edited.input) edited.input.classList.add("invalid");
+    } else {
+      const box = $("drag-error");
+      box.textContent = message; box.hidden = false; box.style.left = "8px"; box.style.top = "8px";
+    }
+  }
+
+  async function download(err) {
+    const [resp, data] = await post("api/toml", { scenario: S.scenario });
+    if (!resp.ok) { err.textContent = data.error; return; }
+    err.textContent = "";
+    const a = html("a", { href: URL.createObjectURL(new Blob([data.toml], { type: "application/toml" })),
+                          download: "scenario.toml" });
+    document.body.append(a); a.click(); a.remove();
+  }
+
+  async function loadFile(file, err) {
+    const f = file.files[0];
+    if (!f) return;
+    const text = await f.text();
+    file.value = "";
+    const [resp, data] = await post("api/load", { toml: text });
+    if (!resp.ok) { err.textContent = `${f.name}: ${data.error}`; return; }
+    err.textContent = "";
+    S.scenario = data.scenario;
+    S.edited = { label: "file", err };
+    computeView();
+    refresh();
+  }
+
+  // -- start ----------------------------------------------------------------------------------
+  function wire() {
+    $("play").addEventListener("click", () => (S.playing ? pause() : play()));
+    $("slider").addEventListener("input", () => { pause(); setFrame(+$("slider").value); });
+    window.armnav = {
+      get scenario() { return S.scenario; },
+      get run() { return S.run; },
+      seek(u) { pause(); setFrame(Math.round(u * (S.run.frames - 1))); },
+      // re-run now; resolves (true when the run was good) once the page has redrawn
+      rerun() { return new Promise((res) => { S.waiters.push(res); rerun(); }); },
+      setScenario(sc) { S.scenario = sc; computeView(); buildEditor(); drawScene(); return this.rerun(); },
+    };
+  }
+
+  async function start() {
+    wire();
+    if (EDIT) {
+      const [sc, sch] = await Promise.all([fetch("api/scenario").then((r) => r.json()),
+                                           fetch("api/schema").then((r) => r.json())]);
+      S.scenario = sc; S.schema = sch;
+      computeView(); buildEditor(); drawScene();
+      rerun();
+    } else {
+      S.run = boot.run; S.scenario = boot.run.scenario;
+      S.runs = 1;
+      computeView(); drawScene();
+      document.body.dataset.runs = "1";
+    }
+  }
+  start();
+})();

@@ -1,0 +1,183 @@
+"""The viewer's simulations run in a child process, so that the server can give up on one.
+
+A run past its wall-clock budget, or one nobody waits for any more, cannot be stopped from
+inside (the compiled kernel does not look up from its loop), but its process can be killed:
+the server then starts a fresh one and stays up. Validation happens in the child too, so a
+hostile scenario (a million links, say) costs the worker, never the server.
+
+A job is a dict: ``{"kind": "simulate", "scenario": {...}, "frames": int | None}``,
+``{"kind": "toml", "scenario": {...}}`` or ``{"kind": "load", "toml": "..."}``. The answer is
+(HTTP status, JSON text); see :func:`handle`.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from multiprocessing.connection import Connection
+from pathlib import Path
+
+from ..errors import DomainError, ScenarioError
+
+READY_TIMEOUT = 300.0   # seconds a new worker may take to start (the first compile is ~15 s)
+POLL = 0.05             # seconds between checks on a run: budget, client gone
+ABANDON_AFTER = 1.0     # a run nobody waits for is killed only once it has taken this long
+                        # (a fresh worker costs about as much), else it finishes and is dropped
+
+
+def _error(message: str) -> str:
+    from .payload import to_json
+    return to_json({"error": message})
+
+
+def handle(job: dict) -> tuple[int, str]:
+    """Do one job in this process: (200, the answer) or (422, ``{"error": ...}``) for input the
+    CLI would refuse, with the CLI's one-line message."""
+    import tomllib
+
+    from ..scenario import from_dict
+    from .payload import run_payload, to_json
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            kind = job["kind"]
+            if kind == "load":
+                try:
+                    data = tomllib.loads(job["toml"])
+                except tomllib.TOMLDecodeError as exc:
+                    raise ScenarioError(f"malformed TOML: {exc}") from None
+                sc = from_dict(data)
+                return 200, to_json({"scenario": sc.to_dict(), "warnings": _messages(caught)})
+            sc = from_dict(job["scenario"])
+            if kind == "toml":
+                return 200, to_json({"toml": sc.to_toml(), "warnings": _messages(caught)})
+            from ..simulate import simulate
+            result = simulate(sc)
+            return 200, to_json(run_payload(result, frames=job.get("frames"), warnings=_messages(caught)))
+        except (ScenarioError, DomainError) as exc:
+            return 422, _error(str(exc))
+
+
+def _messages(caught) -> list[str]:
+    return [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+
+
+def _warm_up() -> None:
+    """Load (or, the first time, compile) the kernel before the first request needs it."""
+    from ..scenario import paper_example
+    from ..simulate import simulate
+    simulate(paper_example(t_final=1.0))
+
+
+def _main(conn, out) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the server's to handle
+    try:
+        _warm_up()
+    except Exception:  # noqa: BLE001 - the jobs will say what is wrong
+        pass
+    out.send("ready")
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            answer = handle(job)
+        except Exception as exc:  # noqa: BLE001 - a bug; say so and keep serving
+            answer = 500, _error(f"internal error: {type(exc).__name__}: {exc}")
+        out.send(answer)
+
+
+if __name__ == "__main__":
+    _main(Connection(int(sys.argv[1]), writable=False), Connection(int(sys.argv[2]), readable=False))
+
+
+class Worker:
+    """One child process doing one job at a time. ``run`` (a coroutine) serialises jobs,
+    enforces the budget and gives up on jobs whose client has gone."""
+
+    def __init__(self, budget: float):
+        self.budget = float(budget)
+        self._proc = self._conn = self._send = None
+        self._ready = False
+        self._lock = None
+        self.restarts = 0
+        self.start()
+
+    def start(self) -> None:
+        """A fresh ``python -m armnav.viewer.worker`` (not multiprocessing's spawn, which would
+        re-run the caller's main script) that talks over two pipes."""
+        to_child_r, to_child_w = os.pipe()
+        from_child_r, from_child_w = os.pipe()
+        env = dict(os.environ)
+        # the child imports this very armnav, wherever it came from
+        root = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        self._proc = subprocess.Popen([sys.executable, "-m", "armnav.viewer.worker", str(to_child_r), str(from_child_w)],
+                                      pass_fds=(to_child_r, from_child_w), env=env, stdin=subprocess.DEVNULL,
+                                      stdout=subprocess.DEVNULL)
+        os.close(to_child_r)
+        os.close(from_child_w)
+        self._send = Connection(to_child_w, readable=False)
+        self._conn = Connection(from_child_r, writable=False)
+        self._ready = False
+
+    def _wait_ready(self) -> None:
+        if self._ready:
+            return
+        if not self._conn.poll(READY_TIMEOUT):
+            raise RuntimeError(f"the simulation worker did not start within {READY_TIMEOUT:g} s")
+        if self._conn.recv() != "ready":
+            raise RuntimeError("the simulation worker sent something unexpected")
+        self._ready = True
+
+    def restart(self) -> None:
+        self.stop()
+        self.restarts += 1
+        self.start()
+
+    def stop(self) -> None:
+        if self._proc is not None:
+            self._proc.kill()
+            self._proc.wait(5)
+            self._conn.close()
+            self._send.close()
+            self._proc = None
+
+    async def run(self, job: dict, gone=None) -> tuple[int, str]:
+        """(HTTP status, JSON text) for ``job``. ``gone`` is an async callable saying whether the
+        client has gone (then 499, and the worker is restarted if the run is long)."""
+        import anyio
+        from anyio import to_thread
+        if self._lock is None:
+            self._lock = anyio.Lock()
+        async with self._lock:
+            if gone is not None and await gone():
+                return 499, _error("the client went away before the run started")
+            try:
+                await to_thread.run_sync(self._wait_ready)
+            except (RuntimeError, EOFError, OSError) as exc:
+                self.restart()
+                return 500, _error(str(exc))
+            start = time.monotonic()
+            try:
+                await to_thread.run_sync(self._send.send, job)
+                while True:
+                    if await to_thread.run_sync(self._conn.poll, POLL):
+                        return await to_thread.run_sync(self._conn.recv)
+                    elapsed = time.monotonic() - start
+                    if elapsed > self.budget:
+                        self.restart()
+                        return 504, _error(f"the run took longer than the viewer's budget of {self.budget:g} s "
+                                           f"of wall clock and was stopped (`armnav view --budget` sets it)")
+                    if gone is not None and elapsed > ABANDON_AFTER and await gone():
+                        self.restart()
+                        return 499, _error("the client went away; the run was stopped")
+            except (EOFError, OSError, BrokenPipeError):
+                code = self._proc.poll() if self._proc is not None else None
+                self.restart()
+                return 500, _error(f"the simulation process died (exit code {code}); it was restarted")
