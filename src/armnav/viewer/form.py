@@ -24,7 +24,8 @@ _CHOICES = {"switching": "SWITCHING_RULES", "method": "METHODS", "attractor": "A
 def _kind(annotation) -> str:
     """number | list | number-or-list | bool | text, from a field's annotation (a string under
     ``from __future__ import annotations``)."""
-    a = str(annotation).replace(" ", "").replace("typing.", "")
+    a = annotation.__name__ if isinstance(annotation, type) else str(annotation)
+    a = a.replace(" ", "").replace("typing.", "")
     if a.startswith("bool"):
         return "bool"
     if a.startswith("str"):

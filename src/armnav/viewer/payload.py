@@ -88,7 +88,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         "n_landmarks": len(sc.landmarks),
         "frames": count,
         "u": _round(u, 6),
-        "t": _sig(t, 7),
+        "t": _sig(t, 10),
         "mode": mode.tolist(),
         "angles": _round(phi, 6),
         "end_effector": _round(points[:, -1, :], decimals),

@@ -23,6 +23,7 @@ import threading
 from ..errors import ScenarioError
 
 MAX_BODY = 1_000_000      # bytes
+DRAIN_LIMIT = 8 * MAX_BODY  # a body up to this is read (and dropped) so the client sees the 413
 DEFAULT_BUDGET = 10.0     # seconds of wall clock per run
 DEFAULT_PORT = 8765
 
@@ -61,14 +62,17 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET):
         if length is not None:
             if not length.isdigit():
                 raise _BadRequest(400, f"bad Content-Length {length!r}")
-            if int(length) > MAX_BODY:
+            if int(length) > DRAIN_LIMIT:
                 raise _BadRequest(413, f"the body is {int(length)} bytes, over the limit of {MAX_BODY}")
         chunks, size = [], 0
         async for chunk in request.stream():
             size += len(chunk)
-            if size > MAX_BODY:
-                raise _BadRequest(413, f"the body is over the limit of {MAX_BODY} bytes")
-            chunks.append(chunk)
+            if size > DRAIN_LIMIT:
+                break
+            if size <= MAX_BODY:
+                chunks.append(chunk)
+        if size > MAX_BODY:
+            raise _BadRequest(413, f"the body is over the limit of {MAX_BODY} bytes")
         try:
             data = json.loads(b"".join(chunks))
         except (ValueError, RecursionError) as exc:
@@ -150,6 +154,18 @@ def bind(host: str, port: int) -> socket.socket:
     return sock
 
 
+def exposure_note(address: str) -> str | None:
+    """None for a loopback address (this machine only), else the sentence that says otherwise."""
+    import ipaddress
+    try:
+        if ipaddress.ip_address(address.split("%")[0]).is_loopback:
+            return None
+    except ValueError:
+        pass
+    return (f"listening on {address}, not only on this machine (127.0.0.1): anyone who can reach it "
+            f"can run simulations here")
+
+
 def url_of(sock: socket.socket) -> str:
     host, port = sock.getsockname()[:2]
     return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
@@ -168,10 +184,9 @@ def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, s
     sock = bind(host, port) if sock is None else sock
     url = url_of(sock)
     print(url, flush=True)
-    where = sock.getsockname()[0]
-    if where not in ("127.0.0.1", "::1"):
-        print(f"armnav: warning: listening on {where}, not only on this machine (127.0.0.1): anyone who can "
-              f"reach it can run simulations here", file=sys.stderr, flush=True)
+    note = exposure_note(sock.getsockname()[0])
+    if note:
+        print(f"armnav: warning: {note}", file=sys.stderr, flush=True)
     if on_start is not None:
         on_start()
     server = _server(create_app(scenario, budget=budget), sock)

@@ -1,0 +1,360 @@
+"""The viewer's server, API, payload, form schema and report.html, without a browser
+(tests/test_viewer_browser.py drives the page)."""
+
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import tomllib
+import urllib.error
+import urllib.request
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import armnav
+from armnav.animation import choose_warp
+from armnav.kinematics import joint_positions
+from armnav.scenario import from_dict
+
+pytest.importorskip("starlette")
+pytest.importorskip("uvicorn")
+
+from armnav.viewer import form  # noqa: E402
+from armnav.viewer.page import report_html, write_report  # noqa: E402
+from armnav.viewer.payload import MAX_COORDINATES, frame_count, run_payload, to_json  # noqa: E402
+from armnav.viewer.server import MAX_BODY, Running, exposure_note  # noqa: E402
+
+BUDGET = 3.0
+
+
+@pytest.fixture(scope="module")
+def server():
+    with Running(budget=BUDGET) as srv:
+        yield srv
+
+
+def request(srv, path, body=None, *, raw=None, method=None):
+    data = raw if raw is not None else None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(srv.url + path, data=data, method=method,
+                                 headers={"content-type": "application/json"})
+    try:
+        with urllib.request.urlopen(req, timeout=60) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+def as_json(obj):
+    return json.loads(json.dumps(obj))
+
+
+# -- the API --------------------------------------------------------------------------------
+
+def test_get_scenario_is_the_served_scenario_as_its_toml_tables(server, paper):
+    status, sc = request(server, "api/scenario")
+    assert status == 200
+    assert sc == as_json(paper.to_dict())
+    assert from_dict(sc) == paper
+
+
+def test_simulate_answers_the_run_of_armnav_simulate(server, paper, paper_reach):
+    status, run = request(server, "api/simulate", {"scenario": paper.to_dict()})
+    assert status == 200
+    assert run["status"] == "reached" == paper_reach.status
+    assert run["message"] == paper_reach.message
+    np.testing.assert_allclose(run["switch_times"], paper_reach.switch_times, rtol=1e-12)
+    assert run["summary"] == as_json(paper_reach.summary())
+    k = run["frames"]
+    assert k == frame_count(6) and len(run["t"]) == len(run["angles"]) == len(run["joint_positions"]) == k
+    t = np.array(run["t"])
+    assert t[0] == 0 and t[-1] == pytest.approx(500.0) and np.all(np.diff(t) > 0)
+    # every frame is the run's dense output at that time, to the rounding of the payload
+    np.testing.assert_allclose(run["angles"], paper_reach.at(t), atol=2e-6)
+    pts = np.array(run["joint_positions"]).reshape(k, 7, 2)
+    arm = paper.arm
+    np.testing.assert_allclose(pts, joint_positions(np.array(arm.base), np.array(arm.lengths), paper_reach.at(t)),
+                               atol=1e-3)
+    np.testing.assert_allclose(pts[:, -1], run["end_effector"], atol=0)
+    np.testing.assert_allclose(pts[:, 0], np.broadcast_to(arm.base, (k, 2)), atol=0)
+    # modes: 1 at the start, h+1 at the end, forward only, switching where the run switched
+    mode = np.array(run["mode"])
+    assert mode[0] == 1 and mode[-1] == 5 and np.all(np.diff(mode) >= 0)
+    for p, s in enumerate(paper_reach.switch_times, start=1):
+        assert np.all(mode[t < s] <= p) and np.all(mode[t > s] > p)
+
+
+def test_frames_follow_the_animation_time_scale(paper_reach):
+    run = run_payload(paper_reach, frames=101)
+    warp = choose_warp(paper_reach)
+    u = np.array(run["u"])
+    np.testing.assert_allclose(run["t"], warp(u), rtol=1e-6)
+    assert warp.t_linear is not None       # the paper's run: linear start, log end
+    ticks = run["time_scale"]
+    assert ticks["t_linear"] == pytest.approx(warp.t_linear) and ticks["share"] == pytest.approx(warp.share)
+    np.testing.assert_allclose(run["switch_u"], warp.inverse(paper_reach.switch_times))
+    assert run["time_scale"]["describe"] == warp.describe()
+
+
+def test_frame_count_keeps_long_arms_small():
+    assert frame_count(6) == 400
+    assert frame_count(6, 50) == 50
+    n = 1000
+    assert frame_count(n) * 2 * (n + 1) <= MAX_COORDINATES
+    assert frame_count(10**6) >= 2
+
+
+def test_frames_option(server, paper):
+    status, run = request(server, "api/simulate", {"scenario": paper.to_dict(), "frames": 30})
+    assert status == 200 and run["frames"] == 30 and len(run["lyapunov"]) == 30
+    status, err = request(server, "api/simulate", {"scenario": paper.to_dict(), "frames": 1})
+    assert status == 422 and "`frames`" in err["error"]
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d["target"].update(center=[100.0, 100.0]), "`target.center`"),
+    (lambda d: d["control"].update(gain="abc"), "`control.gain`"),
+    (lambda d: d["control"].update(foo=1), "`control.foo`"),
+    (lambda d: d["landmarks"][1].update(radius=-1), "`landmarks[1].radius`"),
+    (lambda d: d["arm"].pop("lengths"), "`arm.lengths`"),
+])
+def test_invalid_scenario_is_422_with_the_cli_message(server, paper, edit, field):
+    d = as_json(paper.to_dict())
+    edit(d)
+    with pytest.raises(armnav.ScenarioError) as exc:
+        from_dict(d)
+    status, err = request(server, "api/simulate", {"scenario": d})
+    assert status == 422
+    assert err == {"error": str(exc.value)}
+    assert field in err["error"]
+
+
+def test_cli_prints_the_same_message(tmp_path, paper):
+    d = as_json(paper.to_dict())
+    d["target"]["center"] = [100.0, 100.0]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(paper.to_toml().replace("center = [4.0, 28.5]", "center = [100.0, 100.0]"))
+    cli = subprocess.run([sys.executable, "-m", "armnav", "run", str(bad), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 2
+    with pytest.raises(armnav.ScenarioError) as exc:
+        from_dict(d)
+    assert cli.stderr.strip() == f"armnav: error: {exc.value}"
+
+
+def test_rk4_leaving_the_domain_is_422(server, paper):
+    d = as_json(paper.to_dict())
+    d["simulation"].update(method="rk4", dt=0.01)
+    status, err = request(server, "api/simulate", {"scenario": d})
+    assert status == 422 and "would leave the domain D" in err["error"]
+
+
+@pytest.mark.parametrize("raw, why", [
+    (b"{not json", "malformed JSON"),
+    (b"[1, 2]", "JSON object"),
+    (b'{"nothing": 1}', '{"scenario"'),
+    (b"\xff\xfe", "malformed JSON"),
+    (b"[" * 100_000 + b"]" * 100_000, "malformed JSON"),
+])
+def test_malformed_body_is_400(server, raw, why):
+    status, err = request(server, "api/simulate", raw=raw)
+    assert status == 400 and why in err["error"]
+
+
+def test_body_over_a_megabyte_is_413(server, paper):
+    d = as_json(paper.to_dict())
+    d["padding"] = "x" * (MAX_BODY + 10)
+    status, err = request(server, "api/simulate", {"scenario": d})
+    assert status == 413 and "limit" in err["error"]
+    # chunked, with no Content-Length to trust
+    import http.client
+    host, port = server.url.split("//")[1].rstrip("/").split(":")
+    conn = http.client.HTTPConnection(host, int(port), timeout=60)
+    conn.putrequest("POST", "/api/simulate")
+    conn.putheader("Transfer-Encoding", "chunked")
+    conn.putheader("Content-Type", "application/json")
+    conn.endheaders()
+    chunk = b"x" * 200_000
+    try:
+        for _ in range(6):
+            conn.send(b"%x\r\n%s\r\n" % (len(chunk), chunk))
+        conn.send(b"0\r\n\r\n")
+    except (BrokenPipeError, ConnectionResetError):
+        pass
+    resp = conn.getresponse()
+    assert resp.status == 413
+    conn.close()
+
+
+def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper):
+    slow = as_json(paper.to_dict())
+    slow["simulation"].update(method="rk4", dt=1e-6)   # 5e8 fixed steps: hours
+    answer = {}
+    thread = threading.Thread(target=lambda: answer.update(r=request(server, "api/simulate", {"scenario": slow})))
+    restarts = server.worker.restarts
+    thread.start()
+    # while it runs, the event loop still answers
+    status, sc = request(server, "api/scenario")
+    assert status == 200 and sc["arm"]["lengths"]
+    thread.join(120)
+    status, err = answer["r"]
+    assert status == 504
+    assert f"budget of {BUDGET:g} s" in err["error"] and "--budget" in err["error"]
+    assert server.worker.restarts == restarts + 1
+    status, run = request(server, "api/simulate", {"scenario": paper.to_dict()})
+    assert status == 200 and run["status"] == "reached"
+
+
+def test_toml_and_load_round_trip(server, paper, tmp_path):
+    status, out = request(server, "api/toml", {"scenario": paper.to_dict()})
+    assert status == 200 and from_dict(tomllib.loads(out["toml"])) == paper
+    status, out = request(server, "api/load", {"toml": out["toml"]})
+    assert status == 200 and from_dict(out["scenario"]) == paper
+    # degrees come back as radians, as the loader reads them
+    text = paper.to_toml().replace("[arm]\n", "[arm]\nangle_unit = \"deg\"\n")
+    text = re.sub(r"initial_angles = \[.*\]", "initial_angles = [90.0, -150.0, 140.0, -140.0, 140.0, -140.0]", text)
+    text = re.sub(r"link1_limit = .*", f"link1_limit = {180 / 7!r}", text)
+    text = re.sub(r"joint_max = .*", "joint_max = 160.0", text)
+    status, out = request(server, "api/load", {"toml": text})
+    assert status == 200
+    np.testing.assert_allclose(out["scenario"]["arm"]["initial_angles"], paper.arm.initial_angles, rtol=1e-12)
+    status, err = request(server, "api/load", {"toml": "[arm\n"})
+    assert status == 422 and err["error"].startswith("malformed TOML")
+    status, err = request(server, "api/toml", {"scenario": {"arm": {}}})
+    assert status == 422 and "`" in err["error"]
+
+
+def test_page_is_served(server):
+    with urllib.request.urlopen(server.url, timeout=30) as r:
+        text = r.read().decode()
+    assert r.status == 200 and 'data-testid="time-slider"' in text and '"mode":"viewer"' in text
+
+
+# -- the form schema --------------------------------------------------------------------------
+
+def test_schema_lists_the_loaders_keys(server):
+    status, sch = request(server, "api/schema")
+    assert status == 200
+    from armnav import scenario as S
+    for table in ("arm", "control", "simulation"):
+        keys = {f["key"] for f in sch["tables"][table]}
+        assert keys == (S._REQUIRED[table] | S._OPTIONAL[table]) - {"angle_unit"}
+    control = {f["key"]: f for f in sch["tables"]["control"]}
+    assert control["switching"]["kind"] == "choice" and control["switching"]["choices"] == list(S.SWITCHING_RULES)
+    assert control["gain"]["kind"] == "number-or-list" and control["gain"]["required"]
+    assert control["max_joint_speed"] == {"key": "max_joint_speed", "kind": "number-or-list", "required": False,
+                                          "default": None}
+    sim = {f["key"]: f for f in sch["tables"]["simulation"]}
+    assert sim["stop_on_stall"]["kind"] == "bool" and sim["method"]["choices"] == list(S.METHODS)
+    assert {f["key"] for f in sch["items"]["obstacles"]} == {"center", "radius", "beta", "safety"}
+
+
+def test_a_new_control_key_appears_in_the_form_by_itself(monkeypatch):
+    """What adding `[control] attractor = "target" | "landmark"` to scenario.py does to the form."""
+    from armnav import scenario as S
+
+    @dataclass(frozen=True)
+    class Control(S.Control):
+        attractor: str = "target"
+
+    monkeypatch.setitem(form.TABLES, "control", (Control, "control"))
+    monkeypatch.setitem(S._OPTIONAL, "control", S._OPTIONAL["control"] | {"attractor"})
+    monkeypatch.setattr(S, "ATTRACTORS", ("target", "landmark"), raising=False)
+    spec = {f["key"]: f for f in form.schema()["tables"]["control"]}["attractor"]
+    assert spec == {"key": "attractor", "kind": "choice", "required": False, "default": "target",
+                    "choices": ["target", "landmark"]}
+
+
+# -- payload details ------------------------------------------------------------------------
+
+def test_json_has_no_nan():
+    assert json.loads(to_json({"a": [1.0, float("nan")], "b": {"c": float("inf")}})) == {"a": [1.0, None],
+                                                                                        "b": {"c": None}}
+
+
+def test_payload_of_a_stalled_run_with_an_obstacle():
+    sc = armnav.load_scenario(os.path.join(os.path.dirname(__file__), "..", "examples", "obstacle.toml"))
+    res = armnav.simulate(sc, t_final=20.0)
+    run = run_payload(res)
+    assert run["clearance"] is not None and len(run["clearance"]) == run["frames"]
+    assert min(c for c in run["clearance"] if c is not None) > 0
+    assert run["scenario"]["obstacles"] == as_json(sc.to_dict())["obstacles"]
+    assert all(math.isfinite(v) for v in run["lyapunov"])
+
+
+# -- report.html ----------------------------------------------------------------------------
+
+def test_report_is_self_contained(paper_reach, tmp_path):
+    path = write_report(paper_reach, tmp_path / "report.html")
+    text = path.read_text()
+    assert text == report_html(paper_reach)
+    # nothing to fetch: no external script, style, image, font or link
+    assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", text)
+    assert set(re.findall(r"https?://[^\s\"']*", text)) == {"http://www.w3.org/2000/svg"}   # a name, not a fetch
+    assert "@import" not in text and "fetch(" in text   # the viewer's fetches exist, but a report makes none
+    assert text.count("<script") == 2 and '"mode":"report"' in text
+    assert len(text.encode()) < 200_000
+    boot = re.search(r'<script type="application/json" id="armnav-boot">(.*?)</script>', text, re.S).group(1)
+    run = json.loads(boot)["run"]
+    assert run["status"] == "reached" and run["frames"] == 400
+
+
+def test_report_escapes_script_endings(paper_reach):
+    hostile = armnav.paper_example()
+    res = armnav.simulate(hostile, t_final=1.0)
+    res.message = "</script><script>alert(1)</script> __SCRIPT__"
+    text = report_html(res)
+    assert text.count("</script>") == 2 and text.count("<script") == 2
+
+
+def test_run_html_writes_the_report(tmp_path):
+    out = tmp_path / "out"
+    cli = subprocess.run([sys.executable, "-m", "armnav", "run", "--no-plots", "--html",
+                          "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert cli.returncode == 0, cli.stderr
+    assert "report.html" in cli.stdout and (out / "report.html").stat().st_size > 10_000
+
+
+# -- armnav view ----------------------------------------------------------------------------
+
+def test_armnav_view_prints_the_url_first_and_stops_cleanly_on_ctrl_c():
+    proc = subprocess.Popen([sys.executable, "-m", "armnav", "view", "--no-browser", "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stdout.readline().strip()
+        assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", first), first
+        with urllib.request.urlopen(first + "api/scenario", timeout=60) as r:
+            assert json.loads(r.read())["target"]["center"] == [4.0, 28.5]
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0
+    assert "Traceback" not in err and "viewer stopped" in err
+    assert "warning" not in err      # 127.0.0.1: nothing to warn about
+
+
+def test_listening_beyond_this_machine_says_so():
+    assert exposure_note("127.0.0.1") is None and exposure_note("::1") is None
+    assert "0.0.0.0" in exposure_note("0.0.0.0") and "not only" in exposure_note("0.0.0.0")
+    assert exposure_note("192.168.1.7") is not None
+
+
+def test_armnav_view_bad_options_are_input_errors():
+    import socket
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        cli = subprocess.run([sys.executable, "-m", "armnav", "view", "--no-browser", "--port", str(port)],
+                             capture_output=True, text=True, timeout=60)
+    assert cli.returncode == 2 and cli.stderr.startswith(f"armnav: error: `--port` {port}")
+    assert len(cli.stderr.strip().splitlines()) == 1
+    cli = subprocess.run([sys.executable, "-m", "armnav", "view", "--no-browser", "--budget", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert cli.returncode == 2 and "`--budget`" in cli.stderr
