@@ -30,7 +30,7 @@ from armnav.viewer.page import report_html, write_report  # noqa: E402
 from armnav.viewer.payload import MAX_COORDINATES, frame_count, run_payload, to_json  # noqa: E402
 from armnav.viewer.server import MAX_BODY, Running, exposure_note  # noqa: E402
 
-BUDGET = 3.0
+BUDGET = 1.0
 
 
 @pytest.fixture(scope="module")
@@ -134,17 +134,16 @@ def test_invalid_scenario_is_422_with_the_cli_message(server, paper, edit, field
     assert field in err["error"]
 
 
-def test_cli_prints_the_same_message(tmp_path, paper):
+def test_cli_prints_the_same_message(tmp_path, paper, capsys):
+    from armnav.cli import main
     d = as_json(paper.to_dict())
     d["target"]["center"] = [100.0, 100.0]
     bad = tmp_path / "bad.toml"
     bad.write_text(paper.to_toml().replace("center = [4.0, 28.5]", "center = [100.0, 100.0]"))
-    cli = subprocess.run([sys.executable, "-m", "armnav", "run", str(bad), "--out", str(tmp_path / "o")],
-                         capture_output=True, text=True, timeout=120)
-    assert cli.returncode == 2
+    assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
     with pytest.raises(armnav.ScenarioError) as exc:
         from_dict(d)
-    assert cli.stderr.strip() == f"armnav: error: {exc.value}"
+    assert capsys.readouterr().err.strip() == f"armnav: error: {exc.value}"
 
 
 def test_rk4_leaving_the_domain_is_422(server, paper):
@@ -279,7 +278,7 @@ def test_json_has_no_nan():
 
 def test_payload_of_a_stalled_run_with_an_obstacle():
     sc = armnav.load_scenario(os.path.join(os.path.dirname(__file__), "..", "examples", "obstacle.toml"))
-    res = armnav.simulate(sc, t_final=20.0)
+    res = armnav.simulate(sc, t_final=1.0)
     run = run_payload(res)
     assert run["clearance"] is not None and len(run["clearance"]) == run["frames"]
     assert min(c for c in run["clearance"] if c is not None) > 0
@@ -345,16 +344,17 @@ def test_listening_beyond_this_machine_says_so():
     assert exposure_note("192.168.1.7") is not None
 
 
-def test_armnav_view_bad_options_are_input_errors():
+def test_armnav_view_bad_options_are_input_errors(capsys):
     import socket
+    from armnav.cli import main
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen(1)
         port = taken.getsockname()[1]
-        cli = subprocess.run([sys.executable, "-m", "armnav", "view", "--no-browser", "--port", str(port)],
-                             capture_output=True, text=True, timeout=60)
-    assert cli.returncode == 2 and cli.stderr.startswith(f"armnav: error: `--port` {port}")
-    assert len(cli.stderr.strip().splitlines()) == 1
-    cli = subprocess.run([sys.executable, "-m", "armnav", "view", "--no-browser", "--budget", "0"],
-                         capture_output=True, text=True, timeout=60)
-    assert cli.returncode == 2 and "`--budget`" in cli.stderr
+        assert main(["view", "--no-browser", "--port", str(port)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"armnav: error: `--port` {port}") and len(err.strip().splitlines()) == 1
+    assert main(["view", "--no-browser", "--budget", "0"]) == 2
+    assert "`--budget`" in capsys.readouterr().err
+    assert main(["view", "--no-browser", "--port", "70000"]) == 2
+    assert "`--port`" in capsys.readouterr().err

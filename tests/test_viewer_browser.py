@@ -1,0 +1,272 @@
+"""The viewer page and report.html in a real browser: headless Chromium (the system's, Debian's
+`chromium`; .ci/run installs it) driven by Playwright. One browser and one server for the
+module; a fresh page per test."""
+
+import io
+import os
+import shutil
+import tomllib
+
+import numpy as np
+import pytest
+
+import armnav
+
+pytest.importorskip("starlette")
+pytest.importorskip("uvicorn")
+sync_api = pytest.importorskip("playwright.sync_api")
+
+CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
+if CHROMIUM is None:
+    pytest.skip("no chromium on this machine (.ci/run installs Debian's)", allow_module_level=True)
+
+from armnav.viewer.page import write_report  # noqa: E402
+from armnav.viewer.server import Running  # noqa: E402
+
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+        "--disable-sync", "--no-first-run"]
+EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "examples")
+TIMEOUT = 60_000   # ms; a generous cap for a loaded machine, never a speed assertion
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def server():
+    with Running(budget=30.0) as srv:
+        yield srv
+
+
+class Page:
+    """A browser page on the viewer, with its console errors collected."""
+
+    def __init__(self, page, url):
+        self.page, self.url, self.errors = page, url, []
+        page.on("console", lambda m: m.type == "error" and self.errors.append(m.text))
+        page.on("pageerror", lambda e: self.errors.append(str(e)))
+
+    def open(self):
+        self.page.goto(self.url)
+        self.wait_runs(1)
+        return self
+
+    def runs(self) -> int:
+        return int(self.page.evaluate("+(document.body.dataset.runs || 0)"))
+
+    def wait_runs(self, n):
+        self.page.wait_for_function(f"+(document.body.dataset.runs || 0) >= {n}", timeout=TIMEOUT)
+
+    def wait_done(self):
+        """Until the newest request has been answered (good or not)."""
+        self.page.wait_for_function("document.body.dataset.state === 'idle' && "
+                                    "+document.body.dataset.done > 0", timeout=TIMEOUT)
+
+    def testid(self, name):
+        return self.page.locator(f"[data-testid='{name}']")
+
+    def arm(self) -> str:
+        return self.testid("arm").get_attribute("points")
+
+    def drag(self, name, dx, dy):
+        box = self.testid(name).bounding_box()
+        x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        m = self.page.mouse
+        m.move(x, y)
+        m.down()
+        for k in range(1, 6):
+            m.move(x + dx * k / 5, y + dy * k / 5)
+        m.up()
+
+    def js(self, expr):
+        return self.page.evaluate(expr)
+
+
+@pytest.fixture
+def view(browser, server):
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    yield Page(page, server.url)
+    page.close()
+
+
+def test_page_loads_without_console_errors_and_shows_reached(view):
+    view.open()
+    assert view.testid("status").text_content() == "reached"
+    assert "reached the target through all 4 landmarks" in view.testid("message").text_content()
+    for name in ("landmark-1", "landmark-2", "landmark-3", "landmark-4", "target", "base", "time-slider", "play"):
+        assert view.testid(name).count() == 1, name
+    assert view.testid("landmark-5").count() == 0 and view.testid("obstacle-1").count() == 0
+    assert view.errors == []
+
+
+def test_screenshot_is_not_blank(view):
+    from PIL import Image
+    view.open()
+    png = view.testid("workspace").screenshot()
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    background = np.array([252, 252, 252])
+    drawn = np.any(np.abs(img - background) > 30, axis=2)
+    assert drawn.mean() > 0.01                                   # something is drawn ...
+    dark = np.all(img < 60, axis=2)                               # ... the arm and the base,
+    green = (img[..., 1] > 120) & (img[..., 0] < 90) & (img[..., 2] < 90)   # the path,
+    blue = (img[..., 2] > 150) & (img[..., 0] < 90)               # the landmarks
+    assert dark.sum() > 300 and green.sum() > 100 and blue.sum() > 50
+
+
+def test_slider_moves_the_arm(view):
+    view.open()
+    run = view.js("window.armnav.run")
+    slider = view.testid("time-slider")
+    end = view.arm()
+    slider.focus()
+    view.page.keyboard.press("Home")
+    start = view.arm()
+    assert start != end
+    first = np.array([[float(v) for v in p.split(",")] for p in start.split()])
+    assert first.shape == (7, 2)
+    view.page.keyboard.press("ArrowRight")
+    assert view.arm() != start
+    assert slider.input_value() == "1"
+    assert "t =     0.000" in view.testid("clock").text_content() or run["t"][1] > 0
+    # the drawn start pose is frame 0 of the run, mapped to the screen to scale
+    flat = np.array(run["joint_positions"][0]).reshape(-1, 2)
+    lengths_px = np.hypot(*np.diff(first, axis=0).T)
+    lengths = np.hypot(*np.diff(flat, axis=0).T)
+    np.testing.assert_allclose(lengths_px / lengths, (lengths_px / lengths).mean(), rtol=0.03)
+
+
+def test_dragging_landmark_1_reruns_and_updates_the_status(view):
+    view.open()
+    before = view.js("window.armnav.run")
+    runs = view.runs()
+    view.drag("landmark-1", -60, 40)      # left and down on screen: x smaller, y smaller
+    view.wait_runs(runs + 1)
+    after = view.js("window.armnav.run")
+    old, new = before["scenario"]["landmarks"][0]["center"], after["scenario"]["landmarks"][0]["center"]
+    assert new[0] < old[0] - 1 and new[1] < old[1] - 0.5
+    assert view.js("window.armnav.scenario.landmarks[0].center") == new
+    assert after["message"] != before["message"]
+    assert view.testid("status").text_content() == after["status"]
+    assert view.testid("message").text_content() == after["message"]
+    assert view.errors == []
+
+
+def test_target_out_of_reach_shows_the_error_and_keeps_the_old_run(view):
+    view.open()
+    arm, runs = view.arm(), view.runs()
+    box = view.testid("workspace").bounding_box()
+    target = view.testid("target").bounding_box()
+    # to the workspace's top-left corner: beyond the arm's reach circle
+    view.drag("target", box["x"] + 8 - target["x"] - target["width"] / 2, box["y"] + 8 - target["y"] - target["height"] / 2)
+    view.wait_done()
+    err = view.testid("error")
+    assert err.is_visible()
+    assert err.text_content().startswith("`target.center` = [") and "is out of reach" in err.text_content()
+    assert view.testid("status").text_content() == "reached"    # the last good run stays
+    assert view.arm() == arm and view.runs() == runs
+    assert "invalid" in view.testid("target").get_attribute("class")
+
+
+def test_form_edit_reruns_and_bad_values_show_the_message_beside_the_field(view):
+    view.open()
+    runs = view.runs()
+    gain = view.testid("field-control.gain")
+    gain.fill("abc")
+    gain.press("Enter")
+    view.wait_done()
+    assert view.testid("error-control.gain").text_content() == "`control.gain` must be a number, got 'abc'"
+    assert view.runs() == runs
+    gain.fill("0.1")
+    gain.press("Enter")
+    view.wait_runs(runs + 1)
+    assert view.testid("error-control.gain").text_content() == ""
+    assert view.js("window.armnav.run.scenario.control.gain") == 0.1
+    # a choice from the schema
+    view.testid("field-control.switching").select_option("paper")
+    view.wait_runs(runs + 2)
+    assert view.js("window.armnav.run.summary.switching") == "paper"
+
+
+def test_remove_and_add_landmarks_and_obstacles(view):
+    view.open()
+    runs = view.runs()
+    view.testid("remove-landmark-4").click()
+    view.wait_runs(runs + 1)
+    assert view.js("window.armnav.run.n_landmarks") == 3 and view.testid("landmark-4").count() == 0
+    view.testid("add-landmark").click()
+    view.wait_runs(runs + 2)
+    assert view.js("window.armnav.run.n_landmarks") == 4 and view.testid("landmark-4").count() == 1
+    view.testid("add-obstacle").click()
+    view.wait_done()
+    assert view.testid("obstacle-1").count() == 1
+    assert view.js("window.armnav.scenario.obstacles.length") == 1
+
+
+def test_newer_edit_supersedes_the_older_request(view):
+    view.open()
+    runs = view.runs()
+    state = view.js("""() => {
+        const sc = window.armnav.scenario;
+        sc.control.gain = 0.06; window.armnav.rerun();
+        const running = !document.querySelector("[data-testid=running]").hidden;
+        sc.control.gain = 0.07; return window.armnav.rerun().then((ok) => [running, ok]);
+    }""")
+    assert state == [True, True]
+    assert view.js("window.armnav.run.scenario.control.gain") == 0.07
+    assert view.runs() == runs + 1          # the older request was dropped, not drawn
+    assert view.testid("running").is_hidden()
+
+
+def test_download_and_load_toml(view, paper):
+    view.open()
+    with view.page.expect_download() as dl:
+        view.testid("download").click()
+    text = open(dl.value.path()).read()
+    assert armnav.from_dict(tomllib.loads(text)) == paper
+    runs = view.runs()
+    view.testid("load-file").set_input_files(os.path.join(EXAMPLES, "obstacle.toml"))
+    view.wait_runs(runs + 1)
+    assert view.testid("obstacle-1").count() == 1
+    assert view.js("window.armnav.run.summary.n_obstacles") == 1
+    assert view.testid("plot-clearance").count() == 1
+
+
+def test_play_advances_the_frames(view):
+    view.open()
+    slider = view.testid("time-slider")
+    view.testid("play").click()             # from the end: starts over
+    view.page.wait_for_function("+document.querySelector('[data-testid=time-slider]').value > 5", timeout=TIMEOUT)
+    view.testid("play").click()             # pause
+    frame = int(slider.input_value())
+    assert 5 < frame < 399
+
+
+def test_report_opens_from_file_with_the_network_blocked_and_plays(browser, paper_reach, tmp_path):
+    path = write_report(paper_reach, tmp_path / "report.html")
+    page = browser.new_page()
+    asked = []
+
+    def block(route):
+        if not route.request.url.startswith("file://"):
+            asked.append(route.request.url)
+        route.abort() if not route.request.url.startswith("file://") else route.continue_()
+    page.route("**/*", block)
+    view = Page(page, path.as_uri())
+    view.open()
+    assert view.testid("status").text_content() == "reached"
+    assert view.testid("editor").is_hidden() and view.testid("landmark-1").count() == 1
+    end = view.arm()
+    view.testid("play").click()
+    page.wait_for_function("+document.querySelector('[data-testid=time-slider]').value > 5", timeout=TIMEOUT)
+    assert view.arm() != end
+    # dragging does nothing in a report
+    view.testid("play").click()
+    view.drag("landmark-1", -50, 30)
+    assert page.evaluate("window.armnav.scenario.landmarks[0].center") == [26.0, 10.0]
+    assert asked == [] and view.errors == []
+    page.close()
