@@ -303,6 +303,13 @@ def test_report_is_self_contained(paper_reach, tmp_path):
     assert run["status"] == "reached" and run["frames"] == 400
 
 
+def test_readme_says_the_reports_size(paper_reach):
+    from pathlib import Path
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    said = int(re.search(r"On the paper's example it is (\d+) KB", readme).group(1))
+    assert abs(len(report_html(paper_reach).encode()) / 1000 - said) <= 0.1 * said
+
+
 def test_report_escapes_script_endings(paper_reach):
     hostile = armnav.paper_example()
     res = armnav.simulate(hostile, t_final=1.0)

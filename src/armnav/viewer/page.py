@@ -55,7 +55,9 @@ def report_html(result, *, title: str | None = None) -> str:
     from .payload import run_payload
     sc = result.scenario
     title = title or f"armnav: {sc.arm.n}-link arm, {len(sc.landmarks)} landmarks: {result.status}"
-    return render("report", title=title, run=run_payload(result))
+    run = run_payload(result)
+    del run["angles"]   # the player draws joint positions; angles are for API users (a quarter of the size)
+    return render("report", title=title, run=run)
 
 
 def write_report(result, path) -> Path:

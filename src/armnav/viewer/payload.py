@@ -49,7 +49,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     :func:`frame_count`): ``u`` (display time), ``t``, ``mode``, ``angles`` (n per frame),
     ``end_effector`` ([x, y]), ``joint_positions`` (x_0, y_0, ..., x_n, y_n: base to end
     effector), ``lyapunov`` (L_p of the active mode), ``margin`` (min_k S_k) and, with obstacles,
-    ``clearance``. Positions are rounded to ~1e-5 of the arm's length, angles to 1e-6 rad.
+    ``clearance``. Positions are rounded to ~1e-4 of the arm's length (a hundredth of a pixel), angles to 1e-6 rad.
     ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
     (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
     """
@@ -70,7 +70,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     lyap = lyapunov_many(model, mode, phi)
     margin = _margins_all(model, phi)
     total = float(np.sum(lengths))
-    decimals = max(0, int(math.ceil(-math.log10(total * 1e-5))))
+    decimals = max(0, int(math.ceil(-math.log10(total * 1e-4))))
     clearance = None
     if result.clearance is not None and len(result.clearance):
         # the clearance is known at the run's samples; frames take the nearest earlier one

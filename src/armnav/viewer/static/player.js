@@ -183,6 +183,9 @@
     svg("polyline", { id: "path-full", points: eePoints(run, run.frames - 1), fill: "none", stroke: COLORS.path,
                       "stroke-opacity": 0.35, "stroke-width": 1.2 }, g);
     svg("polyline", { id: "path-done", fill: "none", stroke: COLORS.path, "stroke-width": 2 }, g);
+    const f0 = run.joint_positions[0];   // the start pose, faint
+    svg("polyline", { points: pts(f0, 0, f0.length), fill: "none", stroke: "#888", "stroke-opacity": 0.45,
+                      "stroke-width": 2, "stroke-dasharray": "5 3" }, g);
     const p0 = run.end_effector[0];
     svg("circle", { cx: sx(p0[0]), cy: sy(p0[1]), r: 4, fill: COLORS.path }, g);
     svg("circle", { id: "goal", fill: "none", stroke: COLORS.goal, "stroke-width": 2 }, g);
@@ -259,7 +262,7 @@
       svg("text", { x: PL, y: 11, fill: "#333" }, p).textContent = title;
       for (const [v, y] of [[hi, PT], [lo, PH - PB]]) {
         svg("text", { x: PL - 3, y: y + 4, "text-anchor": "end", fill: "#777" }, p).textContent =
-          log ? `1e${Math.round(v)}` : Number(v.toPrecision(2)).toString();
+          log ? (10 ** v).toExponential(1) : Number(v.toPrecision(3)).toString();
       }
       svg("rect", { x: PL, y: PT, width: PW - PL - PR, height: PH - PT - PB, fill: "none", stroke: "#ddd" }, p);
       for (const [u, label] of run.time_scale.ticks) {
