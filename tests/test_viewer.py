@@ -30,12 +30,12 @@ from armnav.viewer.page import report_html, write_report  # noqa: E402
 from armnav.viewer.payload import MAX_COORDINATES, frame_count, run_payload, to_json  # noqa: E402
 from armnav.viewer.server import MAX_BODY, Running, exposure_note  # noqa: E402
 
-BUDGET = 1.0
+BUDGET = 1.0     # seconds, for the budget test; the others have the default (10)
 
 
 @pytest.fixture(scope="module")
 def server():
-    with Running(budget=BUDGET) as srv:
+    with Running() as srv:
         yield srv
 
 
@@ -190,7 +190,8 @@ def test_body_over_a_megabyte_is_413(server, paper):
     conn.close()
 
 
-def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper):
+def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper, monkeypatch):
+    monkeypatch.setattr(server.worker, "budget", BUDGET)
     slow = as_json(paper.to_dict())
     slow["simulation"].update(method="rk4", dt=1e-6)   # 5e8 fixed steps: hours
     answer = {}
@@ -204,6 +205,26 @@ def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper)
     status, err = answer["r"]
     assert status == 504
     assert f"budget of {BUDGET:g} s" in err["error"] and "--budget" in err["error"]
+    assert server.worker.restarts == restarts + 1
+    status, run = request(server, "api/simulate", {"scenario": paper.to_dict()})
+    assert status == 200 and run["status"] == "reached"
+
+
+def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
+    """A client that gives up (the page aborts a superseded request) frees the worker: the
+    budget is out of the way here, so only the hang-up can stop the run."""
+    import time
+    monkeypatch.setattr(server.worker, "budget", 1e6)
+    slow = as_json(paper.to_dict())
+    slow["simulation"].update(method="rk4", dt=1e-6)
+    restarts = server.worker.restarts
+    req = urllib.request.Request(server.url + "api/simulate", data=json.dumps({"scenario": slow}).encode(),
+                                 headers={"content-type": "application/json"})
+    with pytest.raises(OSError):   # a timeout: the client hangs up
+        urllib.request.urlopen(req, timeout=0.5)
+    deadline = time.monotonic() + 60.0
+    while server.worker.restarts == restarts and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert server.worker.restarts == restarts + 1
     status, run = request(server, "api/simulate", {"scenario": paper.to_dict()})
     assert status == 200 and run["status"] == "reached"

@@ -73,8 +73,20 @@ def _warm_up() -> None:
     simulate(paper_example(t_final=1.0))
 
 
+def _die_with_parent() -> None:
+    """Linux: be killed when the server dies, even mid-run (else an orphan could compute for hours)."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _main(conn, out) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the server's to handle
+    if sys.platform.startswith("linux"):
+        _die_with_parent()
     try:
         _warm_up()
     except Exception:  # noqa: BLE001 - the jobs will say what is wrong
@@ -89,7 +101,10 @@ def _main(conn, out) -> None:
             answer = handle(job)
         except Exception as exc:  # noqa: BLE001 - a bug; say so and keep serving
             answer = 500, _error(f"internal error: {type(exc).__name__}: {exc}")
-        out.send(answer)
+        try:
+            out.send(answer)
+        except (BrokenPipeError, OSError):   # the server has gone
+            return
 
 
 if __name__ == "__main__":
