@@ -267,7 +267,8 @@
       svg("rect", { x: PL, y: PT, width: PW - PL - PR, height: PH - PT - PB, fill: "none", stroke: "#ddd" }, p);
       for (const [u, label] of run.time_scale.ticks) {
         svg("line", { x1: plotX(u), x2: plotX(u), y1: PH - PB, y2: PH - PB + 3, stroke: "#999" }, p);
-        svg("text", { x: plotX(u), y: PH - 6, "text-anchor": "middle", fill: "#777" }, p).textContent = label;
+        svg("text", { x: plotX(u), y: PH - 6, "text-anchor": u > 0.97 ? "end" : "middle", fill: "#777" }, p)
+          .textContent = label;
       }
       if (run.time_scale.t_linear !== null) {
         svg("rect", { x: PL, y: PT, width: plotX(run.time_scale.share) - PL, height: PH - PT - PB,
