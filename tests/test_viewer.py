@@ -106,7 +106,7 @@ def test_frame_count_keeps_long_arms_small():
     assert frame_count(6, 50) == 50
     n = 1000
     assert frame_count(n) * 2 * (n + 1) <= MAX_COORDINATES
-    assert frame_count(10**6) >= 2
+    assert frame_count(20_000) == 2 and frame_count(10**6) == 2
 
 
 def test_frames_option(server, paper):

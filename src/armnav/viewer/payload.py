@@ -23,15 +23,14 @@ from ..model import Model
 from ..result import _margins_all
 
 MAX_FRAMES = 400          # frames of a run sent to the page (the GIF has 150)
-MIN_FRAMES = 40
 MAX_COORDINATES = 120_000  # joint coordinates per run: long arms get fewer frames (~1 MB of JSON)
 
 
 def frame_count(n_links: int, requested: int | None = None) -> int:
     """How many frames to send for an n-link arm: ``requested`` (default MAX_FRAMES), capped so
-    that frames x 2(n+1) joint coordinates stay under MAX_COORDINATES."""
+    that frames x 2(n+1) joint coordinates stay under MAX_COORDINATES (but at least 2 frames)."""
     want = MAX_FRAMES if requested is None else int(requested)
-    cap = max(MIN_FRAMES, MAX_COORDINATES // (2 * (n_links + 1)))
+    cap = MAX_COORDINATES // (2 * (n_links + 1))
     return max(2, min(want, cap))
 
 

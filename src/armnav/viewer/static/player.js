@@ -584,6 +584,11 @@
   function wire() {
     $("play").addEventListener("click", () => (S.playing ? pause() : play()));
     $("slider").addEventListener("input", () => { pause(); setFrame(+$("slider").value); });
+    document.addEventListener("keydown", (ev) => {   // space: play/pause, unless typing
+      if (ev.key !== " " || /^(INPUT|SELECT|TEXTAREA|BUTTON)$/.test(ev.target.tagName)) return;
+      ev.preventDefault();
+      if (S.playing) pause(); else play();
+    });
     window.armnav = {
       get scenario() { return S.scenario; },
       get run() { return S.run; },
