@@ -299,7 +299,7 @@ def test_json_has_no_nan():
 
 def test_payload_of_a_stalled_run_with_an_obstacle():
     sc = armnav.load_scenario(os.path.join(os.path.dirname(__file__), "..", "examples", "obstacle.toml"))
-    res = armnav.simulate(sc, t_final=1.0)
+    res = armnav.simulate(sc, t_final=0.2)   # SciPy with obstacles: slow
     run = run_payload(res)
     assert run["clearance"] is not None and len(run["clearance"]) == run["frames"]
     assert min(c for c in run["clearance"] if c is not None) > 0
@@ -339,12 +339,13 @@ def test_report_escapes_script_endings(paper_reach):
     assert text.count("</script>") == 2 and text.count("<script") == 2
 
 
-def test_run_html_writes_the_report(tmp_path):
+def test_run_html_writes_the_report(tmp_path, capsys):
+    from armnav.cli import main
     out = tmp_path / "out"
-    cli = subprocess.run([sys.executable, "-m", "armnav", "run", "--no-plots", "--html",
-                          "--out", str(out)], capture_output=True, text=True, timeout=120)
-    assert cli.returncode == 0, cli.stderr
-    assert "report.html" in cli.stdout and (out / "report.html").stat().st_size > 10_000
+    assert main(["run", "--no-plots", "--html", "--out", str(out)]) == 0
+    assert "report.html" in capsys.readouterr().out
+    text = (out / "report.html").read_text()
+    assert '"mode":"report"' in text and '"status":"reached"' in text
 
 
 # -- armnav view ----------------------------------------------------------------------------

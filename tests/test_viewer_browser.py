@@ -222,17 +222,21 @@ def test_newer_edit_supersedes_the_older_request(view):
     assert view.testid("running").is_hidden()
 
 
-def test_download_and_load_toml(view, paper):
+def test_download_and_load_toml(view, paper, tmp_path):
     view.open()
     with view.page.expect_download() as dl:
         view.testid("download").click()
     text = open(dl.value.path()).read()
     assert armnav.from_dict(tomllib.loads(text)) == paper
     runs = view.runs()
-    view.testid("load-file").set_input_files(os.path.join(EXAMPLES, "obstacle.toml"))
+    example = open(os.path.join(EXAMPLES, "obstacle.toml")).read()
+    short = tmp_path / "obstacle.toml"   # obstacles run on SciPy: keep it short
+    short.write_text(example.replace("t_final = 500.0", "t_final = 1.0"))
+    view.testid("load-file").set_input_files(str(short))
     view.wait_runs(runs + 1)
     assert view.testid("obstacle-1").count() == 1
     assert view.js("window.armnav.run.summary.n_obstacles") == 1
+    assert view.js("window.armnav.run.summary.final_time") == 1.0
     assert view.testid("plot-clearance").count() == 1
 
 

@@ -25,8 +25,8 @@ from ..errors import DomainError, ScenarioError
 
 READY_TIMEOUT = 300.0   # seconds a new worker may take to start (the first compile is ~15 s)
 POLL = 0.05             # seconds between checks on a run: budget, client gone
-ABANDON_AFTER = 1.0     # a run nobody waits for is killed only once it has taken this long
-                        # (a fresh worker costs about as much), else it finishes and is dropped
+ABANDON_AFTER = 0.5     # a run nobody waits for is killed once it has taken this long (the
+                        # spare takes over); a shorter one finishes and its answer is dropped
 
 
 def _error(message: str) -> str:
@@ -111,35 +111,41 @@ if __name__ == "__main__":
     _main(Connection(int(sys.argv[1]), writable=False), Connection(int(sys.argv[2]), readable=False))
 
 
+def _kill(proc, send, conn) -> None:
+    proc.kill()
+    proc.wait(5)
+    send.close()
+    conn.close()
+
+
 class Worker:
     """One child process doing one job at a time. ``run`` (a coroutine) serialises jobs,
     enforces the budget and gives up on jobs whose client has gone."""
 
     def __init__(self, budget: float):
         self.budget = float(budget)
-        self._proc = self._conn = self._send = None
         self._ready = False
         self._lock = None
+        self._spare = None    # after a restart, a second process waits, so the next one is instant
         self.restarts = 0
-        self.start()
+        self._proc, self._send, self._conn = self._spawn()
 
-    def start(self) -> None:
+    @staticmethod
+    def _spawn():
         """A fresh ``python -m armnav.viewer.worker`` (not multiprocessing's spawn, which would
-        re-run the caller's main script) that talks over two pipes."""
+        re-run the caller's main script) that talks over two pipes: (process, to it, from it)."""
         to_child_r, to_child_w = os.pipe()
         from_child_r, from_child_w = os.pipe()
         env = dict(os.environ)
         # the child imports this very armnav, wherever it came from
         root = str(Path(__file__).resolve().parents[2])
         env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-        self._proc = subprocess.Popen([sys.executable, "-m", "armnav.viewer.worker", str(to_child_r), str(from_child_w)],
-                                      pass_fds=(to_child_r, from_child_w), env=env, stdin=subprocess.DEVNULL,
-                                      stdout=subprocess.DEVNULL)
+        proc = subprocess.Popen([sys.executable, "-m", "armnav.viewer.worker", str(to_child_r), str(from_child_w)],
+                                pass_fds=(to_child_r, from_child_w), env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL)
         os.close(to_child_r)
         os.close(from_child_w)
-        self._send = Connection(to_child_w, readable=False)
-        self._conn = Connection(from_child_r, writable=False)
-        self._ready = False
+        return proc, Connection(to_child_w, readable=False), Connection(from_child_r, writable=False)
 
     def _wait_ready(self) -> None:
         if self._ready:
@@ -151,17 +157,20 @@ class Worker:
         self._ready = True
 
     def restart(self) -> None:
-        self.stop()
+        """Kill the worker (mid-run, maybe) and carry on with the spare, or a fresh one."""
+        _kill(self._proc, self._send, self._conn)
         self.restarts += 1
-        self.start()
+        spare, self._spare = self._spare, None
+        self._proc, self._send, self._conn = spare if spare is not None else self._spawn()
+        self._ready = False
+        self._spare = self._spawn()
 
     def stop(self) -> None:
-        if self._proc is not None:
-            self._proc.kill()
-            self._proc.wait(5)
-            self._conn.close()
-            self._send.close()
-            self._proc = None
+        """Kill the worker and the spare."""
+        for part in (self._spare, (self._proc, self._send, self._conn)):
+            if part is not None and part[0] is not None:
+                _kill(*part)
+        self._spare, self._proc = None, None
 
     async def run(self, job: dict, gone=None) -> tuple[int, str]:
         """(HTTP status, JSON text) for ``job``. ``gone`` is an async callable saying whether the
