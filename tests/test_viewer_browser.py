@@ -220,6 +220,7 @@ def test_newer_edit_supersedes_the_older_request(view):
     assert view.js("window.armnav.run.scenario.control.gain") == 0.07
     assert view.runs() == runs + 1          # the older request was dropped, not drawn
     assert view.testid("running").is_hidden()
+    assert view.errors == []                # an aborted request is not an error
 
 
 def test_download_and_load_toml(view, paper, tmp_path):

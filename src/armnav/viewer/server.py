@@ -192,13 +192,18 @@ def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, s
     server = _server(create_app(scenario, budget=budget), sock)
     if open_browser:
         import webbrowser
-        threading.Timer(0.5, webbrowser.open, args=(url,)).start()
+        opener = threading.Timer(0.5, webbrowser.open, args=(url,))
+        opener.daemon = True
+        opener.start()
     try:
         server.run(sockets=[sock])
     except KeyboardInterrupt:   # uvicorn re-raises the Ctrl-C it caught once it has shut down
         pass
     finally:
         sock.close()
+    if not server.started:
+        print("armnav: error: the viewer could not start (see above)", file=sys.stderr, flush=True)
+        return 1
     print("armnav: viewer stopped", file=sys.stderr, flush=True)
     return 0
 
