@@ -357,13 +357,30 @@ def test_armnav_view_prints_the_url_first_and_stops_cleanly_on_ctrl_c():
         first = proc.stdout.readline().strip()
         assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", first), first
         with urllib.request.urlopen(first + "api/scenario", timeout=60) as r:
-            assert json.loads(r.read())["target"]["center"] == [4.0, 28.5]
+            sc = json.loads(r.read())
+        assert sc["target"]["center"] == [4.0, 28.5]
+        # Ctrl-C with an hours-long run in flight: it ends at once, not at its budget
+        sc["simulation"].update(method="rk4", dt=1e-6)
+        answer = {}
+
+        def slow():
+            try:
+                answer["r"] = request(type("S", (), {"url": first}), "api/simulate", {"scenario": sc})
+            except OSError as exc:   # Ctrl-C came before the request got in
+                answer["r"] = exc
+        thread = threading.Thread(target=slow)
+        thread.start()
+        import time
+        time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
+        thread.join(30)
     finally:
         proc.kill()
     assert proc.returncode == 0
-    assert "Traceback" not in err and "viewer stopped" in err
+    assert "Traceback" not in err and "ERROR" not in err and "viewer stopped" in err
+    r = answer["r"]
+    assert isinstance(r, OSError) or (r[0] == 503 and "stopping" in r[1]["error"])
     assert "warning" not in err      # 127.0.0.1: nothing to warn about
 
 

@@ -173,8 +173,20 @@ def url_of(sock: socket.socket) -> str:
 
 def _server(app, sock):
     import uvicorn
-    config = uvicorn.Config(app, log_level="warning", lifespan="on", access_log=False)
-    return uvicorn.Server(config)
+
+    class Server(uvicorn.Server):
+        def handle_exit(self, sig, frame):   # Ctrl-C: runs in flight end now, not at their budget
+            _closing(app)
+            super().handle_exit(sig, frame)
+
+    config = uvicorn.Config(app, log_level="warning", lifespan="on", access_log=False, timeout_graceful_shutdown=5)
+    return Server(config)
+
+
+def _closing(app) -> None:
+    worker = app.state.viewer.get("worker")
+    if worker is not None:
+        worker.closing()
 
 
 def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sock: socket.socket | None = None,
@@ -232,6 +244,7 @@ class Running:
         return self.app.state.viewer["worker"]
 
     def stop(self) -> None:
+        _closing(self.app)
         self._server.should_exit = True
         self._thread.join(10)
         self._sock.close()

@@ -16,6 +16,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import warnings
 from multiprocessing.connection import Connection
@@ -127,6 +128,7 @@ class Worker:
         self._ready = False
         self._lock = None
         self._spare = None    # after a restart, a second process waits, so the next one is instant
+        self._closing = threading.Event()
         self.restarts = 0
         self._proc, self._send, self._conn = self._spawn()
 
@@ -150,8 +152,12 @@ class Worker:
     def _wait_ready(self) -> None:
         if self._ready:
             return
-        if not self._conn.poll(READY_TIMEOUT):
-            raise RuntimeError(f"the simulation worker did not start within {READY_TIMEOUT:g} s")
+        deadline = time.monotonic() + READY_TIMEOUT
+        while not self._conn.poll(POLL):
+            if self._closing.is_set():
+                raise RuntimeError("the viewer is stopping")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the simulation worker did not start within {READY_TIMEOUT:g} s")
         if self._conn.recv() != "ready":
             raise RuntimeError("the simulation worker sent something unexpected")
         self._ready = True
@@ -164,6 +170,10 @@ class Worker:
         self._proc, self._send, self._conn = spare if spare is not None else self._spawn()
         self._ready = False
         self._spare = self._spawn()
+
+    def closing(self) -> None:
+        """The server is stopping: runs in flight end now (503), none start."""
+        self._closing.set()
 
     def stop(self) -> None:
         """Kill the worker and the spare."""
@@ -182,9 +192,13 @@ class Worker:
         async with self._lock:
             if gone is not None and await gone():
                 return 499, _error("the client went away before the run started")
+            if self._closing.is_set():
+                return 503, _error("the viewer is stopping")
             try:
                 await to_thread.run_sync(self._wait_ready)
             except (RuntimeError, EOFError, OSError) as exc:
+                if self._closing.is_set():
+                    return 503, _error(str(exc))
                 self.restart()
                 return 500, _error(str(exc))
             start = time.monotonic()
@@ -194,6 +208,8 @@ class Worker:
                     if await to_thread.run_sync(self._conn.poll, POLL):
                         return await to_thread.run_sync(self._conn.recv)
                     elapsed = time.monotonic() - start
+                    if self._closing.is_set():
+                        return 503, _error("the viewer is stopping; the run was stopped")
                     if elapsed > self.budget:
                         self.restart()
                         return 504, _error(f"the run took longer than the viewer's budget of {self.budget:g} s "
