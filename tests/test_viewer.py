@@ -146,6 +146,17 @@ def test_cli_prints_the_same_message(tmp_path, paper, capsys):
     assert capsys.readouterr().err.strip() == f"armnav: error: {exc.value}"
 
 
+def test_warnings_come_with_the_run(server, paper):
+    d = as_json(paper.to_dict())
+    d["landmarks"][0], d["landmarks"][1] = d["landmarks"][1], d["landmarks"][0]   # breaks Def. 3's ordering
+    d["simulation"]["t_final"] = 5.0
+    status, run = request(server, "api/simulate", {"scenario": d})
+    assert status == 200 and len(run["warnings"]) == 1 and "Def. 3's ordering" in run["warnings"][0]
+    d["control"]["switching"] = "paper"     # where the ordering is an error
+    status, err = request(server, "api/simulate", {"scenario": d})
+    assert status == 422 and "`landmarks` break Def. 3's ordering" in err["error"]
+
+
 def test_rk4_leaving_the_domain_is_422(server, paper):
     d = as_json(paper.to_dict())
     d["simulation"].update(method="rk4", dt=0.01)
