@@ -199,12 +199,26 @@
     const slider = $("slider");
     slider.max = run.frames - 1;
     slider.value = S.frame;
+    drawTicks(run);
     setStatus(run.status, run.message);
     $("scale").textContent = run.time_scale.describe + " (the slider's scale, as in --animate)" +
       (run.switch_times.length ? "; blue lines: switches" : "");
     $("warnings").textContent = (run.warnings || []).map((w) => "warning: " + w).join(" ");
     drawPlots();
     setFrame(S.frame);
+  }
+
+  function drawTicks(run) {
+    // the slider's time scale under it: ticks in simulated time (warped), switches in blue
+    const t = $("ticks"), w = $("slider").getBoundingClientRect().width || 400, thumb = 8;
+    t.replaceChildren();
+    t.setAttribute("viewBox", `0 0 ${w} 16`);
+    const x = (u) => thumb + u * (w - 2 * thumb);
+    for (const u of run.switch_u) svg("line", { x1: x(u), x2: x(u), y1: 0, y2: 5, stroke: COLORS.landmark }, t);
+    for (const [u, label] of run.time_scale.ticks) {
+      svg("line", { x1: x(u), x2: x(u), y1: 0, y2: 4, stroke: "#999" }, t);
+      svg("text", { x: x(u), y: 14, "text-anchor": u > 0.97 ? "end" : u < 0.02 ? "start" : "middle" }, t).textContent = label;
+    }
   }
 
   function setFrame(k) {
