@@ -138,6 +138,13 @@ def test_slider_moves_the_arm(view):
     lengths_px = np.hypot(*np.diff(first, axis=0).T)
     lengths = np.hypot(*np.diff(flat, axis=0).T)
     np.testing.assert_allclose(lengths_px / lengths, (lengths_px / lengths).mean(), rtol=0.03)
+    # the plots are linked: a click on L_p's plot seeks there
+    box = view.testid("plot-lyapunov").bounding_box()
+    view.page.mouse.click(box["x"] + box["width"] * 0.6, box["y"] + box["height"] / 2)
+    frame = int(slider.input_value())
+    assert 0.45 * 399 < frame < 0.75 * 399
+    cursor = float(view.page.locator("#plot-margin .cursor").get_attribute("x1"))
+    assert cursor == pytest.approx(float(view.page.locator("#plot-lyapunov .cursor").get_attribute("x1")))
 
 
 def test_dragging_landmark_1_reruns_and_updates_the_status(view):
