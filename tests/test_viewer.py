@@ -176,6 +176,22 @@ def test_malformed_body_is_400(server, raw, why):
     assert status == 400 and why in err["error"]
 
 
+def test_only_json_bodies_and_loopback_hosts(server, paper):
+    body = json.dumps({"scenario": paper.to_dict()}).encode()
+    req = urllib.request.Request(server.url + "api/simulate", data=body, headers={"content-type": "text/plain"})
+    with pytest.raises(urllib.error.HTTPError) as exc:
+        urllib.request.urlopen(req, timeout=60)
+    assert exc.value.code == 415 and "application/json" in json.loads(exc.value.read())["error"]
+    # a Host header naming another machine (DNS rebinding) is refused
+    req = urllib.request.Request(server.url + "api/scenario", headers={"host": "evil.example:8765"})
+    with pytest.raises(urllib.error.HTTPError) as exc:
+        urllib.request.urlopen(req, timeout=60)
+    assert exc.value.code == 400
+    req = urllib.request.Request(server.url.replace("127.0.0.1", "localhost") + "api/scenario")
+    with urllib.request.urlopen(req, timeout=60) as r:
+        assert r.status == 200
+
+
 def test_body_over_a_megabyte_is_413(server, paper):
     d = as_json(paper.to_dict())
     d["padding"] = "x" * (MAX_BODY + 10)

@@ -7,7 +7,8 @@
     POST /api/toml         {"scenario": {...}} -> {"toml": "..."}
     POST /api/load         {"toml": "..."} -> {"scenario": {...}}
 
-Errors are ``{"error": "..."}``: 400 malformed JSON or body, 413 a body over 1 MB, 422 an
+Errors are ``{"error": "..."}``: 400 malformed JSON or body, 413 a body over 1 MB, 415 a body
+that does not say it is JSON, 422 an
 invalid scenario (the CLI's one-line message, naming the field), 504 a run past the wall-clock
 budget (the server stays up). Runs happen in a worker process (armnav.viewer.worker), never
 on the event loop.
@@ -34,11 +35,18 @@ class _BadRequest(Exception):
         self.status = status
 
 
-def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET):
-    """The Starlette app serving ``scenario`` (default: the paper's example)."""
+LOOPBACK_NAMES = ["127.0.0.1", "localhost", "::1", "[::1]"]
+
+
+def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str] | None = None):
+    """The Starlette app serving ``scenario`` (default: the paper's example). ``hosts``: the
+    Host headers it answers (default: any); a viewer on 127.0.0.1 answers only its loopback
+    names, so a web page elsewhere cannot reach it by DNS rebinding."""
     from contextlib import asynccontextmanager
 
     from starlette.applications import Starlette
+    from starlette.middleware import Middleware
+    from starlette.middleware.trustedhost import TrustedHostMiddleware
     from starlette.requests import Request
     from starlette.responses import HTMLResponse, JSONResponse, Response
     from starlette.routing import Route
@@ -58,6 +66,10 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET):
         return JSONResponse({"error": message}, status_code=status, headers=headers)
 
     async def body(request: Request) -> dict:
+        kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        if kind != "application/json":
+            # also keeps other web pages out: a cross-site JSON POST needs a preflight we refuse
+            raise _BadRequest(415, f"the body must be JSON (Content-Type: application/json), got {kind or 'none'!r}")
         length = request.headers.get("content-length")
         if length is not None:
             if not length.isdigit():
@@ -130,7 +142,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET):
         Route("/api/simulate", endpoint("simulate"), methods=["POST"]),
         Route("/api/toml", endpoint("toml"), methods=["POST"]),
         Route("/api/load", endpoint("load"), methods=["POST"]),
-    ], lifespan=lifespan)
+    ], lifespan=lifespan, middleware=[Middleware(TrustedHostMiddleware, allowed_hosts=hosts or ["*"])])
     app.state.viewer = state
     return app
 
@@ -164,6 +176,11 @@ def exposure_note(address: str) -> str | None:
         pass
     return (f"listening on {address}, not only on this machine (127.0.0.1): anyone who can reach it "
             f"can run simulations here")
+
+
+def _hosts(sock) -> list[str] | None:
+    """The Host headers to answer: the loopback names when bound to loopback, else any."""
+    return LOOPBACK_NAMES if exposure_note(sock.getsockname()[0]) is None else None
 
 
 def url_of(sock: socket.socket) -> str:
@@ -201,7 +218,7 @@ def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, s
         print(f"armnav: warning: {note}", file=sys.stderr, flush=True)
     if on_start is not None:
         on_start()
-    server = _server(create_app(scenario, budget=budget), sock)
+    server = _server(create_app(scenario, budget=budget, hosts=_hosts(sock)), sock)
     if open_browser:
         import webbrowser
         opener = threading.Timer(0.5, webbrowser.open, args=(url,))
@@ -227,7 +244,7 @@ class Running:
                  timeout: float = 60.0):
         self._sock = bind(host, port)
         self.url = url_of(self._sock)
-        self.app = create_app(scenario, budget=budget)
+        self.app = create_app(scenario, budget=budget, hosts=_hosts(self._sock))
         self._server = _server(self.app, self._sock)
         self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [self._sock]},
                                         name="armnav-view", daemon=True)
