@@ -257,6 +257,17 @@ def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     assert status == 200 and run["status"] == "reached"
 
 
+def test_a_worker_that_dies_is_replaced(server, paper):
+    status, _ = request(server, "api/simulate", {"scenario": paper.to_dict()})
+    assert status == 200
+    server.worker._proc.kill()          # as the OOM killer would
+    server.worker._proc.wait(10)
+    status, err = request(server, "api/simulate", {"scenario": paper.to_dict()})
+    assert status == 500 and "died" in err["error"]
+    status, run = request(server, "api/simulate", {"scenario": paper.to_dict()})
+    assert status == 200 and run["status"] == "reached"
+
+
 def test_toml_and_load_round_trip(server, paper, tmp_path):
     status, out = request(server, "api/toml", {"scenario": paper.to_dict()})
     assert status == 200 and from_dict(tomllib.loads(out["toml"])) == paper
