@@ -215,10 +215,16 @@
     t.setAttribute("viewBox", `0 0 ${w} 16`);
     const x = (u) => thumb + u * (w - 2 * thumb);
     for (const u of run.switch_u) svg("line", { x1: x(u), x2: x(u), y1: 0, y2: 5, stroke: COLORS.landmark }, t);
-    for (const [u, label] of run.time_scale.ticks) {
+    let last = -1e9;
+    const ticks = run.time_scale.ticks;
+    ticks.forEach(([u, label], i) => {
       svg("line", { x1: x(u), x2: x(u), y1: 0, y2: 4, stroke: "#999" }, t);
+      // the end's label wins; it is right-aligned, so it needs more room on its left
+      const room = i === ticks.length - 1 || x(ticks[i + 1][0]) - x(u) > (i === ticks.length - 2 ? 48 : 30);
+      if (x(u) - last < 30 || !room && i > 0) return;
+      last = x(u);
       svg("text", { x: x(u), y: 14, "text-anchor": u > 0.97 ? "end" : u < 0.02 ? "start" : "middle" }, t).textContent = label;
-    }
+    });
   }
 
   function setFrame(k) {
