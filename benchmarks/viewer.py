@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import statistics
 import time
 import urllib.request
@@ -73,7 +74,7 @@ def main():
         size = [0]
         post()
         rows.append(("POST /api/simulate (Python client)", times(post, n)))
-        browser = p.chromium.launch(executable_path="/usr/bin/chromium", args=ARGS)
+        browser = p.chromium.launch(executable_path=shutil.which("chromium") or "/usr/bin/chromium", args=ARGS)
         page = browser.new_page(viewport={"width": 1200, "height": 900})
         page.goto(srv.url)
         page.wait_for_function("+(document.body.dataset.runs || 0) >= 1", timeout=120_000)
