@@ -604,6 +604,7 @@
   function wire() {
     $("play").addEventListener("click", () => (S.playing ? pause() : play()));
     $("slider").addEventListener("input", () => { pause(); setFrame(+$("slider").value); });
+    window.addEventListener("resize", () => { if (S.run) drawTicks(S.run); });
     document.addEventListener("keydown", (ev) => {   // space: play/pause, unless typing
       if (ev.key !== " " || /^(INPUT|SELECT|TEXTAREA|BUTTON)$/.test(ev.target.tagName)) return;
       ev.preventDefault();
