@@ -16,10 +16,11 @@ import numpy as np
 
 from .dynamics import ModeDynamics
 from .errors import OrderingWarning, ScenarioError
-from .integrators import Event, get_integrator, resolve_method
+from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
-from .scenario import METHODS, Scenario
+from .scenario import Scenario
+from .status import message as status_message
 from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
@@ -31,8 +32,8 @@ def _options(sc: Scenario, method, rtol, atol, dt):
     if method not in METHODS:
         raise ScenarioError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
     dt = sim.dt if dt is None else dt
-    if method == "rk4" and dt is None:
-        raise ScenarioError("`dt` is required with method = \"rk4\", got none")
+    if method in BY_NAME and BY_NAME[method].needs_dt and dt is None:
+        raise ScenarioError(f"`dt` is required with method = \"{method}\", got none")
     if dt is not None and not dt > 0:
         raise ScenarioError(f"`dt` must be > 0, got {dt!r}")
     opts = {"rtol": sim.rtol if rtol is None else rtol, "atol": sim.atol if atol is None else atol, "dt": dt}
@@ -56,7 +57,7 @@ def _check_t_eval(t_eval, t_final):
 
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
              atol: float | None = None, dt: float | None = None, t_final: float | None = None,
-             progress=False) -> Result:
+             progress=False, terms=None) -> Result:
     """Run a scenario and return a :class:`~armnav.result.Result`.
 
     Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
@@ -68,6 +69,10 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     ``progress=True`` shows a bar over simulated time on a terminal (see
     :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
     with the simulated time reached so far, often (it should be cheap).
+
+    ``terms`` replaces the joint-space terms of L_p's bracket (default
+    :data:`armnav.terms.TERMS`; see :mod:`armnav.terms` for how to write one): every
+    integrator then uses them, the compiled one after compiling its kernel for them once.
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
@@ -80,7 +85,7 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     t_eval = _check_t_eval(t_eval, t_final)
     method = resolve_method(scenario, method)
     integrate = get_integrator(method)
-    model = Model.from_scenario(scenario)
+    model = Model.from_scenario(scenario, terms=terms)
     if callable(progress):
         return _run(scenario, model, integrate, method, opts, t_eval, progress)
     if progress:
@@ -133,29 +138,22 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         if report is not None:
             _reporting(dyn, report)
 
-        def goal_gap(y):
-            return gap_at(p, dyn.end_effector(y))
-
-        names = ["domain"]
-        events = [Event(lambda t_, y: dyn.domain_margin(y), spec=("domain",))]  # joint limits and obstacles
-        if watch_stall:
-            # negative only when the arm is short of its goal and has all but stopped
-            names.insert(0, "stall")
-            events.insert(0, Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
-                                   terminal=stop_on_stall, spec=("stall", v_stall)))
         if p <= h:
-            names.append("switch")
-            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y)), spec=("gap",) + rule.disk(p)))
+            goal = DiskGap(*rule.disk(p))                     # the switch: terminal
         else:
-            names.append("target")
-            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False,
-                                spec=("gap",) + target_disk(model)))
+            goal = DiskGap(*target_disk(model), terminal=False)   # entering the target
+        kinds = {}
+        if watch_stall:   # the end effector all but stopped, short of its goal
+            kinds["stall"] = Stall(v_stall, goal, terminal=stop_on_stall)
+        kinds["domain"] = Domain()                             # joint limits and obstacles
+        kinds["switch" if p <= h else "target"] = goal
+        names, events = list(kinds), list(kinds.values())
         seg = integrate(dyn, t, phi, t_end, events, opts)
         if report is not None:
             report(float(seg.t[-1]))
         log.add(p, seg, t)
         if watch_stall:
-            log.stall_entries += seg.event_times[0]
+            log.stall_entries += seg.event_times[names.index("stall")]
         if "target" in names:
             log.entries += seg.event_times[names.index("target")]
         reason = None if seg.stopped_by is None else names[seg.stopped_by]
@@ -190,10 +188,10 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             if reason is None and stalled(p_run, x, speed):
                 break
         if reason == "failed":
-            failure = f"the integrator failed at t = {t:.6g} in mode {p}: {seg.message}"
+            failure = status_message("failed_integrator", t=t, p=p, why=seg.message)
             break
         if reason == "domain":
-            failure = f"the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)"
+            failure = status_message("failed_domain", t=t, p=p)
             break
         if reason == "switch":
             log.switch_times.append(t)
