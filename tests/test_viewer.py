@@ -337,7 +337,7 @@ def test_json_has_no_nan():
 
 def test_payload_of_a_stalled_run_with_an_obstacle():
     sc = armnav.load_scenario(os.path.join(os.path.dirname(__file__), "..", "examples", "obstacle.toml"))
-    res = armnav.simulate(sc, t_final=0.2)   # SciPy with obstacles: slow
+    res = armnav.simulate(sc, t_final=0.2)
     run = run_payload(res)
     assert run["clearance"] is not None and len(run["clearance"]) == run["frames"]
     assert min(c for c in run["clearance"] if c is not None) > 0

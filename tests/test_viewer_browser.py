@@ -238,7 +238,7 @@ def test_download_and_load_toml(view, paper, tmp_path):
     assert armnav.from_dict(tomllib.loads(text)) == paper
     runs = view.runs()
     example = open(os.path.join(EXAMPLES, "obstacle.toml")).read()
-    short = tmp_path / "obstacle.toml"   # obstacles run on SciPy: keep it short
+    short = tmp_path / "obstacle.toml"   # a short run
     short.write_text(example.replace("t_final = 500.0", "t_final = 1.0"))
     view.testid("load-file").set_input_files(str(short))
     view.wait_runs(runs + 1)
