@@ -182,6 +182,12 @@ class Worker:
                 _kill(*part)
         self._spare, self._proc = None, None
 
+    def _exchange(self, job):
+        """Send ``job`` (unless None), then the answer if it comes within POLL seconds, else None."""
+        if job is not None:
+            self._send.send(job)
+        return self._conn.recv() if self._conn.poll(POLL) else None
+
     async def run(self, job: dict, gone=None) -> tuple[int, str]:
         """(HTTP status, JSON text) for ``job``. ``gone`` is an async callable saying whether the
         client has gone (then 499, and the worker is restarted if the run is long)."""
@@ -195,7 +201,8 @@ class Worker:
             if self._closing.is_set():
                 return 503, _error("the viewer is stopping")
             try:
-                await to_thread.run_sync(self._wait_ready)
+                if not self._ready:
+                    await to_thread.run_sync(self._wait_ready)
             except (RuntimeError, EOFError, OSError) as exc:
                 if self._closing.is_set():
                     return 503, _error(str(exc))
@@ -203,10 +210,13 @@ class Worker:
                 return 500, _error(str(exc))
             start = time.monotonic()
             try:
-                await to_thread.run_sync(self._send.send, job)
+                pending = job
                 while True:
-                    if await to_thread.run_sync(self._conn.poll, POLL):
-                        return await to_thread.run_sync(self._conn.recv)
+                    # one trip to a thread per slice: send (the first time), wait, receive
+                    answer = await to_thread.run_sync(self._exchange, pending)
+                    pending = None
+                    if answer is not None:
+                        return answer
                     elapsed = time.monotonic() - start
                     if self._closing.is_set():
                         return 503, _error("the viewer is stopping; the run was stopped")
