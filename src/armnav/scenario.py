@@ -124,18 +124,25 @@ class Arm:
 
 @dataclass(frozen=True)
 class Landmark:
-    """A disk (Defs. 1-2): a landmark, or the target. ``eta`` is its attraction weight."""
+    """A disk (Defs. 1-2): a landmark, or the target. ``eta`` is its attraction weight.
+
+    ``auto`` marks a landmark that ``armnav plan`` inserted (an escape landmark between the
+    user's); the controller treats it like any other, only figures and reports tell it apart.
+    """
 
     center: tuple[float, float]
     radius: float
     eta: float
     name: str = field(default="landmark", compare=False, repr=False)
+    auto: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__
         set_(self, "center", _point(f"{self.name}.center", self.center))
         set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
         set_(self, "eta", _positive(f"{self.name}.eta", self.eta))
+        if not isinstance(self.auto, bool):
+            raise ScenarioError(f"`{self.name}.auto` must be true or false, got {self.auto!r}")
 
 
 @dataclass(frozen=True)
@@ -246,6 +253,8 @@ class Scenario:
     def __post_init__(self):
         object.__setattr__(self, "landmarks", tuple(self.landmarks))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if self.target.auto:
+            raise ScenarioError("`target.auto` must be false: only landmarks can be inserted by `armnav plan`")
         n = self.arm.n
         for name, size in (("gain", n), ("tau", n + 1), ("max_joint_speed", n)):
             v = getattr(self.control, name)
@@ -291,6 +300,11 @@ class Scenario:
                     raise ScenarioError(f"`{label}` (centre {list(ob.center)!r}, radius {reach_k:g}) "
                                         f"covers the centre of `{where}` {list(disk.center)!r}, "
                                         f"which the arm then can never approach")
+
+    @property
+    def user_landmarks(self) -> tuple[Landmark, ...]:
+        """The landmarks the user gave (not those ``armnav plan`` inserted), in order."""
+        return tuple(lm for lm in self.landmarks if not lm.auto)
 
     def _disks(self):
         for i, lm in enumerate(self.landmarks):
@@ -342,8 +356,8 @@ class Scenario:
             return out
         out = {
             "arm": table(self.arm),
-            "landmarks": [table(lm, skip=("name",)) for lm in self.landmarks],
-            "target": table(self.target, skip=("name",)),
+            "landmarks": [table(lm, skip=("name",) if lm.auto else ("name", "auto")) for lm in self.landmarks],
+            "target": table(self.target, skip=("name", "auto")),
             "control": table(self.control),
             "simulation": table(self.simulation),
         }
@@ -386,7 +400,7 @@ _REQUIRED = {
 }
 _OPTIONAL = {
     "arm": {"angle_unit"},
-    "landmarks": set(),
+    "landmarks": {"auto"},
     "target": set(),
     "obstacles": {"beta", "safety"},
     "control": {"switching", "max_joint_speed"},

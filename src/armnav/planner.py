@@ -1,0 +1,499 @@
+"""Automatic escape landmarks: ``armnav plan`` (issue #10).
+
+When a run stalls short of a landmark or the target (a local minimum of L_p, a jam against the
+joint limits, an obstacle trap), the planner inserts landmarks of its own (``auto = true``)
+before the goal the arm failed to reach, and tries again, until the run reaches the target
+through every user landmark in order or the budget is spent. The outcome is a plain scenario:
+its run is an ordinary LbCS run (one Lyapunov function per mode, dL_p/dt <= 0, D and obstacle
+clearance kept, checked as on every run), and ``armnav run planned.toml`` reproduces it.
+
+The search (greedy, with widening and backtracking):
+
+1. Run the scenario as given. If it reaches, that is the plan (no landmark added).
+2. Otherwise start from the user's landmarks alone, under each attractor allowed, and keep
+   the best. A run's *progress* is (user landmarks passed in order [+1 once inside the target],
+   minus the distance still to go to the next user goal); more is better.
+3. Each round inserts one automatic landmark just before the goal the best run failed to
+   reach. Candidates: end-effector points of poses on the straight joint-space path from the
+   stalled pose to poses that reach the goal (convex in the joint box, so inside D); of the
+   stalled pose unfolded; points around where the run stopped and where it came closest to
+   the goal (the radius widens each round without progress); and random reachable points.
+   Every candidate is judged by a full run (``stop_on_stall``, the compiled path under
+   ``auto``); the best one that makes progress is kept.
+4. After rounds without progress, or at ``max_landmarks``, the last automatic landmark is
+   taken out again (backtracking) and the search goes on from the best earlier state.
+
+Each trial is a full simulation from t = 0, so what is kept is exactly what ``armnav run`` does.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OrderingWarning, ScenarioError
+from .files import write_text
+from .kinematics import joint_positions, reach
+from .scenario import Landmark, Scenario
+
+DEFAULT_BUDGET_S = 5.0
+DEFAULT_MAX_LANDMARKS = 8
+DEFAULT_CANDIDATES = 12
+PATIENCE = 2            # rounds without progress before backtracking
+
+
+def attractors() -> tuple[str, ...]:
+    """The attractors this installation's controller has (``[control] attractor``)."""
+    from . import scenario as _sc
+    return tuple(getattr(_sc, "ATTRACTORS", ("target",)))
+
+
+# -- options --------------------------------------------------------------------------------
+
+def _nonneg_number(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise ScenarioError(f"`{name}` must be a number >= 0 (seconds), got {value!r}")
+    return float(value)
+
+
+def _int(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ScenarioError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How :func:`plan` searches. Checked when built (one-line ScenarioError naming the option).
+
+    ``budget_s``: wall-clock seconds of search (the final run is not counted); 0 runs the
+    scenario as given and nothing else. ``max_landmarks``: automatic landmarks at most.
+    ``attractor``: ``None`` lets the planner choose among :func:`attractors`, else one of them.
+    ``max_trials``: a cap on simulations (besides the budget), e.g. for reproducible tests.
+    ``candidates``: candidate landmarks judged per round. ``workers``: processes for a round
+    (1: this one; more pays off only when a run takes tens of milliseconds or more).
+    """
+
+    budget_s: float = DEFAULT_BUDGET_S
+    max_landmarks: int = DEFAULT_MAX_LANDMARKS
+    attractor: str | None = None
+    max_trials: int | None = None
+    candidates: int = DEFAULT_CANDIDATES
+    seed: int = 0
+    workers: int = 1
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        set_(self, "budget_s", _nonneg_number("budget_s", self.budget_s))
+        _int("max_landmarks", self.max_landmarks, 0)
+        if self.attractor is not None and self.attractor not in attractors():
+            raise ScenarioError(f"`attractor` must be one of {', '.join(attractors())}, got {self.attractor!r}")
+        if self.max_trials is not None:
+            _int("max_trials", self.max_trials, 0)
+        _int("candidates", self.candidates, 1)
+        _int("seed", self.seed, 0)
+        _int("workers", self.workers, 1)
+
+
+# -- what was tried -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Attempt:
+    """One simulation of the search: which automatic landmarks, what happened, how far it got."""
+
+    index: int
+    attractor: str
+    auto: tuple[tuple[int, float, float], ...]   # (position in the landmark list, x, y)
+    status: str
+    message: str
+    user_passed: int          # user landmarks passed in order (+1 once inside the target)
+    to_go: float              # distance from where the run ended to the next user goal's disk
+    kept: bool = False        # the search went on from this attempt
+    stage: str = ""           # "given", "attractor", "candidate", "final"
+
+    def as_dict(self) -> dict:
+        return {"index": self.index, "stage": self.stage, "attractor": self.attractor,
+                "auto_landmarks": [{"position": p, "center": [x, y]} for p, x, y in self.auto],
+                "status": self.status, "why": self.message, "user_goals_passed": self.user_passed,
+                "distance_to_go": self.to_go, "kept": self.kept}
+
+
+@dataclass(eq=False)
+class Plan:
+    """What :func:`plan` returns. ``scenario`` is the planned scenario (automatic landmarks
+    have ``auto = True``), ``result`` its run; ``reached`` says whether that run reached the
+    target through every user landmark in order; ``reason`` is one sentence; ``attempts`` is
+    every simulation of the search, in order."""
+
+    scenario: Scenario
+    result: object
+    reached: bool
+    reason: str
+    attempts: list[Attempt]
+    time_s: float
+    options: PlanOptions
+    reach: list = field(default_factory=list)
+
+    @property
+    def auto_landmarks(self) -> list[Landmark]:
+        return [lm for lm in self.scenario.landmarks if lm.auto]
+
+    @property
+    def attractor(self) -> str:
+        return getattr(self.scenario.control, "attractor", "target")
+
+    def summary(self) -> dict:
+        """What ``plan.json`` holds."""
+        o = self.options
+        return {
+            "reached": self.reached,
+            "reason": self.reason,
+            "status": self.result.status,
+            "message": self.result.message,
+            "attractor": self.attractor,
+            "auto_landmarks": [{"position": i, "center": list(lm.center), "radius": lm.radius, "eta": lm.eta}
+                               for i, lm in enumerate(self.scenario.landmarks) if lm.auto],
+            "n_landmarks": len(self.scenario.landmarks),
+            "n_user_landmarks": len(self.scenario.user_landmarks),
+            "time_s": self.time_s,
+            "trials": len([a for a in self.attempts if a.stage != "final"]),
+            "budget_s": o.budget_s,
+            "max_landmarks": o.max_landmarks,
+            "max_trials": o.max_trials,
+            "seed": o.seed,
+            "reachability": [{"disk": r.label, "verdict": r.verdict} for r in self.reach],
+            "proof": {"lyapunov_nonincreasing": bool(self.result.lyapunov_nonincreasing),
+                      "domain_kept": bool(self.result.domain_kept),
+                      "clearance_kept": bool(self.result.clearance_kept)},
+            "attempts": [a.as_dict() for a in self.attempts],
+        }
+
+    def report(self) -> str:
+        head = "plan found" if self.reached else "no plan found"
+        auto = ", ".join(f"({lm.center[0]:.4g}, {lm.center[1]:.4g})" for lm in self.auto_landmarks) or "none"
+        trials = len([a for a in self.attempts if a.stage != "final"])
+        return "\n".join([f"plan:          {head} ({trials} trials in {self.time_s:.3g} s)",
+                          f"               {self.reason}",
+                          f"attractor:     {self.attractor}",
+                          f"auto landmarks: {auto}"])
+
+    def write(self, out) -> list[str]:
+        """planned.toml, plan.json, and the run's summary.json and trajectory.csv in ``out``."""
+        out = Path(out)
+        head = ("# Planned by `armnav plan`: landmarks with `auto = true` were added by the planner.\n"
+                f"# {'Reaches' if self.reached else 'Does NOT reach'} the target through every user "
+                f"landmark: {self.reason}\n")
+        write_text(out / "planned.toml", head + self.scenario.to_toml())
+        write_text(out / "plan.json", json.dumps(self.summary(), indent=2) + "\n")
+        self.result.write_summary(out / "summary.json")
+        self.result.write_csv(out / "trajectory.csv")
+        return ["planned.toml", "plan.json", "summary.json", "trajectory.csv"]
+
+
+# -- the search -----------------------------------------------------------------------------
+
+def _quiet(fn, *a, **kw):
+    """Build a scenario without the OrderingWarning: added landmarks break Def. 3's ordering,
+    which rule `reach` does not need."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        return fn(*a, **kw)
+
+
+def with_landmarks(base: Scenario, landmarks, attractor: str | None = None) -> Scenario:
+    """``base`` with this landmark list (and attractor, when given)."""
+    changes = {"landmarks": tuple(landmarks)}
+    if attractor is not None and attractor != getattr(base.control, "attractor", "target"):
+        changes["control"] = replace(base.control, attractor=attractor)
+    return _quiet(base.replace, **changes)
+
+
+def progress(sc: Scenario, result) -> tuple[int, float]:
+    """(user goals passed in order, with the target counting once entered; distance from where
+    the run ended to the disk of the next user goal, 0 when all are passed)."""
+    lms = sc.landmarks
+    passed = min(len(result.switch_times), len(lms))
+    user_passed = sum(1 for lm in lms[:passed] if not lm.auto)
+    if result.status == "reached":
+        return len(sc.user_landmarks) + 1, 0.0
+    nxt = next((lm for lm in lms[passed:] if not lm.auto), sc.target)
+    x = result.final_end_effector
+    return user_passed, max(0.0, float(math.dist(x, nxt.center)) - nxt.radius)
+
+
+def _better(a, b) -> bool:
+    """Progress a beats b: more goals passed, else closer by a little more than rounding."""
+    return a[0] > b[0] or (a[0] == b[0] and a[1] < b[1] - 1e-6)
+
+
+class _Search:
+    def __init__(self, scenario: Scenario, opts: PlanOptions, clock):
+        self.scenario = scenario
+        self.opts = opts
+        self.clock = clock
+        self.rng = np.random.default_rng(opts.seed)
+        self.attempts: list[Attempt] = []
+        arm = scenario.arm
+        self.base = np.array(arm.base, float)
+        self.lengths = np.array(arm.lengths, float)
+        self.total = float(self.lengths.sum())
+        self.annulus = reach(self.lengths)
+        from .reachability import _inside, joint_box
+        self.box = _inside(joint_box(scenario), 1e-3)
+        sim = scenario.simulation
+        # trials: stop a stalled run early; the compiled path wherever it applies
+        self.trial_sim = replace(sim, stop_on_stall=True, method="auto" if sim.method != "rk4" else "rk4")
+        radii = [lm.radius for lm in scenario.user_landmarks] or [scenario.target.radius]
+        self.auto_radius = float(np.median(radii))
+        self.goal_poses: dict = {}     # goal centre -> poses that put X there (witnesses)
+        self.cached: dict = {}
+
+    # budget
+    def left(self) -> bool:
+        o = self.opts
+        if o.max_trials is not None and len(self.attempts) >= o.max_trials:
+            return False
+        return self.clock() < o.budget_s
+
+    def trial_scenario(self, sc: Scenario) -> Scenario:
+        return _quiet(sc.replace, simulation=self.trial_sim)
+
+    def run(self, scs: list[Scenario], attractor: str, stage: str):
+        """Simulate trial scenarios (in order; fewer if the budget runs out) -> [(sc, result, attempt)]."""
+        from .simulate import simulate
+        out = []
+        todo = []
+        for sc in scs:
+            if not self.left():
+                break
+            key = self._key(sc)
+            if key in self.cached:
+                continue
+            todo.append((key, sc))
+            if self.opts.max_trials is not None and len(self.attempts) + len(todo) >= self.opts.max_trials:
+                break
+        if self.opts.workers > 1 and len(todo) > 1:
+            from .batch import simulate_many
+            results = simulate_many([self.trial_scenario(sc) for _, sc in todo], workers=self.opts.workers)
+        else:
+            results = []
+            for _, sc in todo:
+                if not self.left() and results:
+                    break
+                results.append(simulate(self.trial_scenario(sc)))
+        for (key, sc), r in zip(todo, results):
+            att = self._record(sc, r, attractor, stage)
+            self.cached[key] = (sc, r, att)
+            out.append((sc, r, att))
+        return out
+
+    def _key(self, sc):
+        return (getattr(sc.control, "attractor", "target"),
+                tuple((lm.center, lm.radius, lm.eta, lm.auto) for lm in sc.landmarks))
+
+    def _record(self, sc, r, attractor, stage, kept=False) -> Attempt:
+        passed, to_go = progress(sc, r)
+        auto = tuple((i, float(lm.center[0]), float(lm.center[1])) for i, lm in enumerate(sc.landmarks) if lm.auto)
+        att = Attempt(len(self.attempts), attractor, auto, r.status, r.message, passed, to_go, kept, stage)
+        self.attempts.append(att)
+        return att
+
+    def keep(self, att: Attempt):
+        self.attempts[att.index] = replace(att, kept=True)
+
+    # candidates
+    def _x(self, phi):
+        return joint_positions(self.base, self.lengths, np.asarray(phi, float))[..., -1, :]
+
+    def _goal_poses(self, center, radius):
+        key = tuple(center)
+        if key not in self.goal_poses:
+            from .reachability import witness
+            poses = []
+            for s in range(3):
+                phi = witness(self.scenario, center, radius, seed=self.opts.seed + s, starts=4)
+                if phi is not None and not any(np.allclose(phi, q, atol=0.2) for q in poses):
+                    poses.append(phi)
+            self.goal_poses[key] = poses
+        return self.goal_poses[key]
+
+    def candidates(self, sc: Scenario, r, widen: int) -> np.ndarray:
+        """Candidate centres (k, 2) for an automatic landmark before the goal that ``r`` missed."""
+        lms = sc.landmarks
+        passed = min(len(r.switch_times), len(lms))
+        goal = lms[passed] if passed < len(lms) else sc.target
+        phi_s = np.asarray(r.final_angles, float)
+        x_s = np.asarray(r.final_end_effector, float)
+        k = self.opts.candidates
+        pts = []
+        # joint-space paths from the stalled pose to poses that reach the goal (inside D: the box is convex)
+        for phi_g in self._goal_poses(goal.center, goal.radius):
+            for s in (0.3, 0.6):
+                pts.append(self._x(phi_s + s * (phi_g - phi_s)))
+        # the stalled pose unfolded (every joint after the first towards straight)
+        unfold = phi_s.copy()
+        unfold[1:] *= 0.4
+        pts.append(self._x(unfold))
+        # around where it stopped and where it came closest to the goal, widening without progress
+        seg = r.mode == r.mode[-1]
+        ee = r.end_effector[seg] if np.any(seg) else r.end_effector
+        closest = ee[int(np.argmin(np.hypot(*(ee - np.asarray(goal.center)).T)))]
+        scale = 0.12 * self.total * (1.6 ** min(widen, 5))
+        for anchor in (x_s, closest):
+            for _ in range(max(1, (k - len(pts)) // 3)):
+                rho = scale * math.sqrt(self.rng.uniform(0.05, 1.0))
+                a = self.rng.uniform(0, 2 * math.pi)
+                pts.append(anchor + rho * np.array([math.cos(a), math.sin(a)]))
+        # anywhere the arm can reach (exploration)
+        while len(pts) < k + 2:
+            pts.append(self._x(self.rng.uniform(self.box[:, 0], self.box[:, 1])))
+        return self._admissible(sc, np.array(pts[:max(k, len(pts))]))
+
+    def _admissible(self, sc: Scenario, pts: np.ndarray) -> np.ndarray:
+        inner, outer = self.annulus
+        d = np.hypot(*(pts - self.base).T)
+        pad = self.auto_radius
+        ok = (d < outer - pad) & (d > inner + pad)
+        for ob in sc.obstacles:
+            ok &= np.hypot(*(pts - np.asarray(ob.center)).T) > ob.radius + ob.safety + 2 * pad
+        for lm in list(sc.landmarks) + [sc.target]:
+            ok &= np.hypot(*(pts - np.asarray(lm.center)).T) > lm.radius + pad
+        return pts[ok]
+
+    def insert(self, sc: Scenario, r, centre) -> Scenario | None:
+        lms = list(sc.landmarks)
+        passed = min(len(r.switch_times), len(lms))
+        goal = lms[passed] if passed < len(lms) else sc.target
+        lm = Landmark((float(centre[0]), float(centre[1])), self.auto_radius, goal.eta, name="auto landmark",
+                      auto=True)
+        try:
+            return with_landmarks(sc, lms[:passed] + [lm] + lms[passed:])
+        except ScenarioError:
+            return None
+
+
+def plan(scenario: Scenario, **options) -> Plan:
+    """Plan a run through the scenario's landmarks from its initial pose, adding automatic
+    escape landmarks where runs stall. Options: see :class:`PlanOptions`.
+
+    Invalid input (bad options; rule ``paper``; a landmark or the target that the joint limits
+    provably keep out of reach) raises :class:`~armnav.errors.ScenarioError` before any work.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    opts = PlanOptions(**options)
+    if scenario.control.switching != "reach":
+        raise ScenarioError(f"`control.switching` must be \"reach\" for `armnav plan` (added landmarks break "
+                            f"the ordering of Def. 3 that rule \"paper\" needs), got {scenario.control.switching!r}")
+    from .reachability import scenario_reach
+    reachable = scenario_reach(scenario)
+    for r in reachable:
+        if r.verdict == "unreachable":
+            raise ScenarioError(r.sentence())
+    start = time.perf_counter()
+
+    def clock():
+        return time.perf_counter() - start
+
+    search = _Search(scenario, opts, clock)
+    own = getattr(scenario.control, "attractor", "target")
+    best = None
+
+    def consider(item):
+        nonlocal best
+        if item is not None and (best is None or _better(_score(item), _score(best))):
+            best = item
+
+    def _score(item):
+        return (item[2].user_passed, item[2].to_go)
+
+    # 1. the scenario as given (always run, even with budget 0)
+    from .simulate import simulate
+    given = simulate(search.trial_scenario(scenario))
+    att = search._record(scenario, given, own, "given")
+    search.cached[search._key(scenario)] = (scenario, given, att)
+    consider((scenario, given, att))
+    goal_count = len(scenario.user_landmarks) + 1
+    done = att.user_passed == goal_count
+    # 2. the user's landmarks alone, under each attractor allowed
+    user = [lm for lm in scenario.landmarks if not lm.auto]
+    choices = [opts.attractor] if opts.attractor else sorted(attractors(), key=lambda a: a != "landmark")
+    if not done:
+        for a in choices:
+            for item in search.run([with_landmarks(scenario, user, a)], a, "attractor"):
+                consider(item)
+    # 3-4. insert automatic landmarks, greedily, with widening and backtracking
+    stack = [best]
+    stale = 0
+    while not best[2].user_passed == goal_count and search.left():
+        sc, r, att = stack[-1]
+        n_auto = sum(lm.auto for lm in sc.landmarks)
+        if n_auto >= opts.max_landmarks or stale > PATIENCE:
+            if len(stack) > 1:
+                stack.pop()
+                stale = 0
+                continue
+            if n_auto >= opts.max_landmarks:
+                break
+        a = getattr(sc.control, "attractor", "target")
+        cands = [c for c in (search.insert(sc, r, p) for p in search.candidates(sc, r, stale)) if c is not None]
+        tried = search.run(cands, a, "candidate")
+        if not tried:
+            if not search.left():
+                break
+            stale += 1
+            continue
+        top = None
+        for item in tried:
+            if top is None or _better(_score(item), _score(top)):
+                top = item
+        if _better(_score(top), _score(stack[-1])):
+            search.keep(top[2])
+            stack.append(top)
+            consider(top)
+            stale = 0
+        else:
+            stale += 1
+    planned = best[0]
+    result = simulate(planned)   # exactly what `armnav run planned.toml` does
+    final = search._record(planned, result, getattr(planned.control, "attractor", "target"), "final")
+    reached = result.status == "reached" and result.proof_ok and final.user_passed == goal_count
+    elapsed = clock()
+    reason = _reason(reached, result, final, search, opts, reachable, elapsed)
+    return Plan(scenario=planned, result=result, reached=reached, reason=reason, attempts=search.attempts,
+                time_s=elapsed, options=opts, reach=reachable)
+
+
+def _reason(reached, result, final, search, opts, reachable, elapsed) -> str:
+    n_auto = len(final.auto)
+    trials = len(search.attempts) - 1
+    if reached:
+        how = "as given" if n_auto == 0 else f"with {n_auto} automatic landmark{'s' * (n_auto != 1)}"
+        return f"reaches the target through every user landmark in order {how} ({trials} trials)"
+    if opts.max_trials is not None and trials >= opts.max_trials:
+        spent = f"the cap of {opts.max_trials} trials"
+    elif elapsed >= opts.budget_s:
+        spent = f"the budget of {opts.budget_s:g} s ({trials} trials)"
+    else:
+        spent = f"every candidate within {opts.max_landmarks} automatic landmarks ({trials} trials)"
+    why = f"no plan within {spent}: the best run {result.message}"
+    unsure = [r for r in reachable if r.verdict == "unknown"]
+    if unsure:
+        why += "; " + "; ".join(r.sentence() for r in unsure)
+    if not result.proof_ok:
+        why += " (and it broke a proof check: a bug, please report it)"
+    return why
+
+
+def check_attractor_option(value):
+    """For the CLI: an unknown attractor is an input error before any work."""
+    PlanOptions(attractor=value)
+    return value
+
+

@@ -1,0 +1,208 @@
+"""What the arm can reach within its joint limits (MATH.md section 3: theta < phi_1 < pi - theta,
+|phi_i| < phimax_i), not only within the annulus of its lengths.
+
+A disk is *reachable* when some pose in D puts the end effector inside it. Two one-sided tools:
+
+- :func:`witness` looks for such a pose by bounded least squares on eq. (1) from a few
+  starts (exact Jacobian, eq. 2); a pose found proves the disk reachable.
+- :func:`prove_unreachable` is a branch and bound over boxes of joint angles: over a box the
+  end effector lies in a disk (each link's tip, with its heading in an interval, lies on an
+  arc; the arcs' enclosing disks add up), so a box whose disk misses the target disk is
+  discarded. When every box is discarded, no pose in the closure of D reaches the disk: a proof.
+
+:func:`classify` combines them: ``"reachable"``, ``"unreachable"`` (proven) or ``"unknown"``
+(neither within the work caps), so a caller can refuse what is decidable before any run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import joint_positions, levers
+from .scenario import Scenario, expand
+
+MAX_BOXES = 200_000      # boxes examined by one proof before it gives up ("unknown")
+WITNESS_STARTS = 12      # least-squares starts before the proof is tried
+
+
+def joint_box(scenario: Scenario) -> np.ndarray:
+    """(n, 2) closed ranges of the joint angles: [theta, pi - theta], then [-phimax_i, phimax_i]."""
+    arm = scenario.arm
+    lo_hi = [(arm.link1_limit, math.pi - arm.link1_limit)]
+    lo_hi += [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
+    return np.array(lo_hi, float)
+
+
+def _inside(box: np.ndarray, inset: float) -> np.ndarray:
+    """The box shrunk by ``inset`` (but never past its middle)."""
+    mid = box.mean(axis=1)
+    half = np.maximum((box[:, 1] - box[:, 0]) / 2 - inset, 0.0)
+    return np.stack([mid - half, mid + half], axis=1)
+
+
+def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS, seed=0,
+            inset: float = 1e-3, extra_starts=()) -> np.ndarray | None:
+    """A pose phi (n,) strictly inside D, each angle at least ``inset`` from its limits, whose end
+    effector lies inside the disk (center, radius), or None if the starts found none.
+
+    The starts: the given ``extra_starts``, the scenario's initial pose, the middle of the
+    box, then seeded uniform poses.
+    """
+    from scipy.optimize import least_squares
+    arm = scenario.arm
+    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
+    c = np.asarray(center, float)
+    box = _inside(joint_box(scenario), inset)
+    lo, hi = box[:, 0], box[:, 1]
+    if np.any(hi <= lo):
+        return None
+    rng = np.random.default_rng(seed)
+    guesses = [np.asarray(g, float) for g in extra_starts]
+    guesses += [np.array(arm.initial_angles, float), box.mean(axis=1)]
+    guesses += [rng.uniform(lo, hi) for _ in range(max(0, starts - len(guesses)))]
+
+    def residual(phi):
+        return joint_positions(base, lengths, phi)[-1] - c
+
+    def jac(phi):
+        return levers(joint_positions(base, lengths, phi)).T      # (2, n), eq. (2)
+
+    goal = 0.5 * radius   # well inside, so that the controller's path can enter it
+    for g in guesses:
+        g = np.clip(g, lo, hi)
+        sol = least_squares(residual, g, jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                            max_nfev=200)
+        phi = np.clip(sol.x, lo, hi)
+        if np.hypot(*residual(phi)) < goal:
+            return phi
+    return None
+
+
+def _enclosing(lengths, heading_lo, heading_hi):
+    """Per link: centre (k, n, 2) and radius (k, n) of a disk holding the arc l u(Phi),
+    Phi in [lo, hi] (half-width w: centre l cos(w) u(mid), radius l sin(w); w >= pi/2: 0, l)."""
+    w = (heading_hi - heading_lo) / 2
+    mid = (heading_hi + heading_lo) / 2
+    wide = w >= math.pi / 2
+    scale = np.where(wide, 0.0, np.cos(w)) * lengths
+    rad = np.where(wide, 1.0, np.sin(w)) * lengths
+    return np.stack([scale * np.cos(mid), scale * np.sin(mid)], axis=-1), rad
+
+
+def _sector_distance(q, r0, r1, a0, a1):
+    """Distance from points q (k, 2) to the annular sectors {r u(a): r in [r0, r1], a in [a0, a1]}
+    (k,) each; a span of 2 pi or more is the whole annulus."""
+    d = np.hypot(q[:, 0], q[:, 1])
+    radial = np.maximum.reduce([np.zeros_like(d), r0 - d, d - r1])
+    gamma = np.arctan2(q[:, 1], q[:, 0])
+    inside = ((gamma - a0) % (2 * math.pi) <= (a1 - a0)) | (a1 - a0 >= 2 * math.pi)
+    best = np.full_like(d, np.inf)
+    for edge in (a0, a1):
+        u = np.stack([np.cos(edge), np.sin(edge)], axis=-1)
+        t = np.clip(np.sum(q * u, axis=1), r0, r1)
+        best = np.minimum(best, np.hypot(*(q - t[:, None] * u).T))
+    return np.where(inside, radial, best)
+
+
+def _bound_gap(boxes, lengths, q):
+    """Lower bound on |X - base - q| over each box of joint angles (k, n, 2) -> (k,).
+
+    X - base = Rot(phi_1) Y, where Y is the arm with link 1 along the x axis. Y lies in a disk
+    (the arcs' enclosing disks summed), so X - base lies in an annular sector: the disk's
+    range of radii, and its range of angles widened by phi_1's interval.
+    """
+    k = boxes.shape[0]
+    rel = boxes.copy()
+    rel[:, 0, :] = 0.0
+    h_lo, h_hi = np.cumsum(rel[..., 0], axis=1), np.cumsum(rel[..., 1], axis=1)
+    centers, radii = _enclosing(lengths, h_lo, h_hi)
+    cy, ry = centers.sum(axis=1), radii.sum(axis=1)
+    norm = np.hypot(cy[:, 0], cy[:, 1])
+    r0, r1 = np.maximum(0.0, norm - ry), norm + ry
+    beta = np.arctan2(cy[:, 1], cy[:, 0])
+    delta = np.where(ry < norm, np.arcsin(np.clip(ry / np.maximum(norm, 1e-300), 0.0, 1.0)), 4 * math.pi)
+    a0 = boxes[:, 0, 0] + beta - delta
+    a1 = boxes[:, 0, 1] + beta + delta
+    return _sector_distance(np.broadcast_to(q, (k, 2)), r0, r1, a0, a1)
+
+
+def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: int = MAX_BOXES) -> bool | None:
+    """True if no pose in the closure of D puts the end effector inside the disk (proven);
+    False if a pose is found that does; None if ``max_boxes`` boxes did not decide it."""
+    arm = scenario.arm
+    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
+    c = np.asarray(center, float)
+    q = c - base
+    tail = np.cumsum(lengths[::-1])[::-1]          # sum_{j >= i} l_j: how much a joint's turn moves X
+    boxes = joint_box(scenario)[None]               # (k, n, 2)
+    seen = 0
+    while boxes.shape[0]:
+        seen += boxes.shape[0]
+        if seen > max_boxes:
+            return None
+        boxes = boxes[_bound_gap(boxes, lengths, q) < radius]
+        if not boxes.shape[0]:
+            return True
+        mids = boxes.mean(axis=2)
+        x_mid = joint_positions(base, lengths, mids)[:, -1]
+        if np.any(np.hypot(*(x_mid - c).T) < radius):
+            return False
+        width = boxes[..., 1] - boxes[..., 0]
+        split = np.argmax(width * tail, axis=1)
+        idx = np.arange(boxes.shape[0])
+        cut = mids[idx, split]
+        left, right = boxes.copy(), boxes.copy()
+        left[idx, split, 1] = cut
+        right[idx, split, 0] = cut
+        boxes = np.concatenate([left, right])
+    return True
+
+
+@dataclass(frozen=True)
+class Reach:
+    """Whether one disk of a scenario is reachable within the joint limits."""
+
+    label: str            # "landmarks[2]" or "target"
+    center: tuple[float, float]
+    radius: float
+    verdict: str          # "reachable" | "unreachable" | "unknown"
+    pose: tuple[float, ...] | None = None   # a witness pose when reachable
+
+    def sentence(self) -> str:
+        where = f"`{self.label}` (centre {list(self.center)!r}, radius {self.radius:g})"
+        if self.verdict == "unreachable":
+            return (f"{where} cannot be reached within the joint limits: no pose with theta < phi_1 < "
+                    f"pi - theta and |phi_i| <= phimax_i puts the end effector in its disk")
+        if self.verdict == "unknown":
+            return (f"{where} may be unreachable within the joint limits: no pose that reaches it was "
+                    f"found, nor a proof that none exists")
+        return f"{where} is reachable within the joint limits"
+
+
+def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, seed=0,
+             max_boxes: int = MAX_BOXES) -> Reach:
+    """:class:`Reach` of one disk: a witness pose first (cheap), else the proof."""
+    center = tuple(float(v) for v in center)
+    phi = witness(scenario, center, radius, seed=seed)
+    if phi is None:
+        proof = prove_unreachable(scenario, center, radius, max_boxes=max_boxes)
+        if proof is True:
+            return Reach(label, center, radius, "unreachable")
+        if proof is None:
+            return Reach(label, center, radius, "unknown")
+        # the proof's midpoint pose reached it; the least-squares starts missed it
+        phi = witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS)
+        if phi is None:
+            return Reach(label, center, radius, "reachable")
+    return Reach(label, center, radius, "reachable", tuple(float(v) for v in phi))
+
+
+def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES) -> list[Reach]:
+    """:class:`Reach` of every landmark (in order) and of the target."""
+    out = [classify(scenario, lm.center, lm.radius, f"landmarks[{i}]", max_boxes=max_boxes)
+           for i, lm in enumerate(scenario.landmarks)]
+    out.append(classify(scenario, scenario.target.center, scenario.target.radius, "target", max_boxes=max_boxes))
+    return out
