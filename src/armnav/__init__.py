@@ -9,10 +9,11 @@ from .result import Result
 from .scenario import Arm, Control, Landmark, Obstacle, Scenario, Simulation, from_dict, load_scenario, paper_example
 from .families import long_arm
 from .simulate import simulate
+from .planner import Plan, PlanOptions, plan
 
 __all__ = [
-    "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Result", "Scenario",
-    "ScenarioError", "Simulation", "from_dict", "load_scenario", "long_arm", "paper_example", "simulate",
-    "simulate_many",
+    "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Plan", "PlanOptions",
+    "Result", "Scenario", "ScenarioError", "Simulation", "from_dict", "load_scenario", "long_arm", "paper_example",
+    "plan", "simulate", "simulate_many",
 ]
 __version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""The command line: ``armnav run``, ``example``, ``export``, ``sweep``, ``tune``. A thin layer over the API.
+"""The command line: ``armnav run``, ``plan``, ``example``, ``export``, ``sweep``, ``tune``. A thin layer over the API.
 
 Exit codes: 0 reached; 1 stalled, timeout or failed (outputs still written); 2 invalid
 input (one line on stderr naming the field and the value; nothing written).
@@ -62,6 +62,24 @@ def build_parser() -> argparse.ArgumentParser:
                      help="joint velocity limit (default: [control] max_joint_speed, else 2 pi)")
     exp.add_argument("--name", help="robot name (default: the scenario file's name)")
     exp.set_defaults(func=cmd_export)
+
+    pl = sub.add_parser("plan", help="add automatic escape landmarks until the run reaches the target",
+                        description="Run a scenario and, where it stalls short of a landmark or the target, insert "
+                        "landmarks of its own (auto = true) between the user's, until the run reaches the target "
+                        "through every user landmark in order or the budget is spent. Writes planned.toml (which "
+                        "`armnav run` reproduces), plan.json, summary.json, trajectory.csv and figures to --out. "
+                        "Exit 0: reached; 1: no plan within the budget; 2: invalid input.")
+    pl.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    pl.add_argument("--out", default="armnav-plan", help="output folder (default: armnav-plan)")
+    pl.add_argument("--budget-s", type=float, metavar="SECONDS",
+                    help="wall-clock seconds of search (default: 5; 0: run the scenario as given only)")
+    pl.add_argument("--max-landmarks", type=int, metavar="N", help="automatic landmarks at most (default: 8)")
+    pl.add_argument("--max-trials", type=int, metavar="N", help="simulations at most (default: no cap)")
+    pl.add_argument("--attractor", help="the attractor of the planned run (default: the planner chooses)")
+    pl.add_argument("--seed", type=int, help="seed of the candidate sampling (default: 0)")
+    pl.add_argument("--workers", type=int, help="processes per round of candidates (default: 1)")
+    pl.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    pl.set_defaults(func=cmd_plan)
 
     ex = sub.add_parser("example", help="print the paper's example as a scenario TOML to start from")
     ex.add_argument("--out", help="write it to this file instead of standard output")
@@ -138,6 +156,29 @@ def cmd_run(args) -> int:
         paths = result.write_trajectory(args.trajectory, args.rate, progress=not args.no_progress)
         print(f"wrote {' and '.join(map(str, paths))}")
     return EXIT_REACHED if result.status == "reached" else EXIT_NOT_REACHED
+
+
+def cmd_plan(args) -> int:
+    from .planner import PlanOptions, plan
+    options = {k: v for k, v in (("budget_s", args.budget_s), ("max_landmarks", args.max_landmarks),
+                                 ("max_trials", args.max_trials), ("attractor", args.attractor),
+                                 ("seed", args.seed), ("workers", args.workers)) if v is not None}
+    try:
+        PlanOptions(**options)   # every option checked before any work
+    except ScenarioError as exc:
+        flag = str(exc).split("`")[1] if "`" in str(exc) else ""
+        raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
+    sc = _load(args.scenario)
+    _note_compile(sc)
+    p = plan(sc, **options)
+    out = Path(args.out)
+    written = p.write(out)
+    if not args.no_plots:
+        written += [f.name for f in p.result.save_figures(out)]
+    print(p.report())
+    print(p.result.report())
+    print(f"wrote {', '.join(written)} to {out}/")
+    return EXIT_REACHED if p.reached else EXIT_NOT_REACHED
 
 
 def cmd_export(args) -> int:

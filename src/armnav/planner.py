@@ -187,8 +187,7 @@ class Plan:
         """planned.toml, plan.json, and the run's summary.json and trajectory.csv in ``out``."""
         out = Path(out)
         head = ("# Planned by `armnav plan`: landmarks with `auto = true` were added by the planner.\n"
-                f"# {'Reaches' if self.reached else 'Does NOT reach'} the target through every user "
-                f"landmark: {self.reason}\n")
+                f"# {'Plan found' if self.reached else 'NO plan found'}: {self.reason}\n")
         write_text(out / "planned.toml", head + self.scenario.to_toml())
         write_text(out / "plan.json", json.dumps(self.summary(), indent=2) + "\n")
         self.result.write_summary(out / "summary.json")

@@ -49,13 +49,24 @@ def snapshot_indices(result, count: int = 6) -> list[int]:
 
 
 def draw_scene(ax, scenario, *, label=True):
-    """Landmarks (numbered), the target and, when a scenario has them, obstacles."""
+    """Landmarks (the user's numbered LM1.., automatic ones from `armnav plan` a1.., orange and
+    dashed), the target and, when a scenario has them, obstacles."""
     from matplotlib.patches import Circle
-    for i, lm in enumerate(scenario.landmarks, start=1):
+    user = auto = 0
+    for lm in scenario.landmarks:
+        if getattr(lm, "auto", False):   # added by `armnav plan`: orange, dashed, numbered a1, a2, ..
+            auto += 1
+            ax.add_patch(Circle(lm.center, lm.radius, facecolor="tab:orange", alpha=0.3, lw=0))
+            ax.add_patch(Circle(lm.center, lm.radius, fill=False, color="tab:orange", ls="--", lw=1.0))
+            ax.plot(*lm.center, "d", color="tab:orange", ms=4)
+            if label:
+                ax.annotate(f"a{auto}", lm.center, xytext=(6, -12), textcoords="offset points", color="tab:orange")
+            continue
+        user += 1
         ax.add_patch(Circle(lm.center, lm.radius, color="tab:blue", alpha=0.35, lw=0))
         ax.plot(*lm.center, "+", color="tab:blue")
         if label:
-            ax.annotate(f"LM{i}", lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
+            ax.annotate(f"LM{user}", lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
     tg = scenario.target
     ax.add_patch(Circle(tg.center, tg.radius, color="tab:red", alpha=0.35, lw=0))
     ax.plot(*tg.center, "x", color="tab:red")
@@ -99,7 +110,9 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.set_aspect("equal")
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
-    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}")
+    n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
+    extra = f", {n_auto} automatic landmark{'s' * (n_auto != 1)} (a1..)" if n_auto else ""
+    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}{extra}")
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return fig
