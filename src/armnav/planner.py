@@ -339,6 +339,18 @@ class _Search:
         unfold = phi_s.copy()
         unfold[1:] *= 0.4
         pts.append(self._x(unfold))
+        # a jam: each joint near its limit turned back from it, alone (a landmark there pulls X
+        # along -J_i, which turns that joint away from its barrier)
+        lo, hi = self.box[:, 0], self.box[:, 1]
+        near = np.minimum(phi_s - lo, hi - phi_s)
+        for i in np.argsort(near)[:2]:
+            if near[i] > 0.3:
+                break
+            away = 1.0 if phi_s[i] - lo[i] < hi[i] - phi_s[i] else -1.0
+            for turn in (0.6, 1.2):
+                q = phi_s.copy()
+                q[i] = np.clip(q[i] + away * turn, lo[i], hi[i])
+                pts.append(self._x(q))
         # around where it stopped and where it came closest to the goal, widening without progress
         seg = r.mode == r.mode[-1]
         ee = r.end_effector[seg] if np.any(seg) else r.end_effector

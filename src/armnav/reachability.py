@@ -24,7 +24,7 @@ import numpy as np
 from .kinematics import joint_positions, levers
 from .scenario import Scenario, expand
 
-MAX_BOXES = 200_000      # boxes examined by one proof before it gives up ("unknown")
+MAX_BOXES = 50_000       # boxes examined by one proof before it gives up ("unknown"; ~1 s)
 WITNESS_STARTS = 12      # least-squares starts before the proof is tried
 
 
@@ -107,26 +107,82 @@ def _sector_distance(q, r0, r1, a0, a1):
     return np.where(inside, radial, best)
 
 
+FULL = 4 * math.pi      # an angular span this wide stands for "every angle"
+
+
+def _in_span(angle, a0, a1):
+    return ((angle - a0) % (2 * math.pi) <= (a1 - a0)) | (a1 - a0 >= 2 * math.pi)
+
+
+def _shifted(length, r0, r1, a0, a1):
+    """Polar bounds (r0, r1, a0, a1) of the sets l e_x + S, S = {r u(a): r in [r0, r1], a in [a0, a1]}
+    (all arrays (k,)): the radii are the distances from z = -l e_x to S, the angles those of
+    S seen from z; the extremes are at corners, at the outer arc's point on the x axis (the
+    largest distance) and at the arcs' tangent points from z (the extreme angles)."""
+    k = r0.shape[0]
+    z = np.zeros((k, 2))
+    z[:, 0] = -length
+    lo = _sector_distance(z, r0, r1, a0, a1)           # |l e_x + s| = |s - z|
+    corners = [(r, a) for r in (r0, r1) for a in (a0, a1)]
+    pts = [np.stack([r * np.cos(a), r * np.sin(a)], axis=-1) for r, a in corners]
+    d_corner = np.max([np.hypot(*(p - z).T) for p in pts], axis=0)
+    hi = np.where(_in_span(0.0, a0, a1), r1 + length, d_corner)
+    # angles seen from z, relative to the direction of the sector's middle
+    mid_r, mid_a = (r0 + r1) / 2, np.where(a1 - a0 >= 2 * math.pi, 0.0, (a0 + a1) / 2)
+    ref = np.arctan2(mid_r * np.sin(mid_a), mid_r * np.cos(mid_a) + length)
+    rel = [np.arctan2(*(np.stack([(p - z)[:, 1], (p - z)[:, 0]]))) - ref for p in pts]
+    valid = [np.ones(k, bool)] * 4
+    for rho in (r0, r1):
+        c = np.clip(rho / length, -1.0, 1.0)
+        for sgn in (1.0, -1.0):
+            ang = math.pi + sgn * np.arccos(c)             # tangent point from z on the circle of radius rho
+            tp = np.stack([rho * np.cos(ang), rho * np.sin(ang)], axis=-1)
+            rel.append(np.arctan2((tp - z)[:, 1], (tp - z)[:, 0]) - ref)
+            valid.append((rho < length) & _in_span(ang, a0, a1))
+    rel = (np.array(rel) + math.pi) % (2 * math.pi) - math.pi
+    valid = np.array(valid)
+    big = np.where(valid, rel, -np.inf).max(axis=0)
+    small = np.where(valid, rel, np.inf).min(axis=0)
+    # z inside S, or S around z (its angles seen from z wrap): every angle
+    around = (a1 - a0 >= 2 * math.pi) & (length < r1)
+    full = (lo <= 0) | around | (big > 0.45 * math.pi) | (small < -0.45 * math.pi)
+    return lo, hi, np.where(full, 0.0, ref + small), np.where(full, FULL, ref + big)
+
+
+ARC_SAMPLES = 33
+
+
 def _bound_gap(boxes, lengths, q):
     """Lower bound on |X - base - q| over each box of joint angles (k, n, 2) -> (k,).
 
-    X - base = Rot(phi_1) Y, where Y is the arm with link 1 along the x axis. Y lies in a disk
-    (the arcs' enclosing disks summed), so X - base lies in an annular sector: the disk's
-    range of radii, and its range of angles widened by phi_1's interval.
+    From the tip inwards: the sub-arm of links i..n, seen from joint i in the frame of link
+    i-1, lies in an annular sector (radii and angles); adding link i and turning joint i over
+    its interval gives the sector of links i-1..n. For the first joint, exactly: X - base =
+    Rot(phi_1) (l_1 e_x + W_2), so the distance from q is that of Rot(-phi_1) q - l_1 e_x to
+    the sector W_2, over phi_1's interval: sampled, minus |q| times half the spacing (the
+    distance is |q|-Lipschitz in phi_1).
     """
-    k = boxes.shape[0]
-    rel = boxes.copy()
-    rel[:, 0, :] = 0.0
-    h_lo, h_hi = np.cumsum(rel[..., 0], axis=1), np.cumsum(rel[..., 1], axis=1)
-    centers, radii = _enclosing(lengths, h_lo, h_hi)
-    cy, ry = centers.sum(axis=1), radii.sum(axis=1)
-    norm = np.hypot(cy[:, 0], cy[:, 1])
-    r0, r1 = np.maximum(0.0, norm - ry), norm + ry
-    beta = np.arctan2(cy[:, 1], cy[:, 0])
-    delta = np.where(ry < norm, np.arcsin(np.clip(ry / np.maximum(norm, 1e-300), 0.0, 1.0)), 4 * math.pi)
-    a0 = boxes[:, 0, 0] + beta - delta
-    a1 = boxes[:, 0, 1] + beta + delta
-    return _sector_distance(np.broadcast_to(q, (k, 2)), r0, r1, a0, a1)
+    k, n = boxes.shape[0], boxes.shape[1]
+    if n == 1:
+        r0 = r1 = np.zeros(k)
+        a0, a1 = np.zeros(k), np.full(k, FULL)
+    else:
+        r0 = r1 = np.full(k, float(lengths[-1]))
+        a0, a1 = boxes[:, -1, 0].copy(), boxes[:, -1, 1].copy()
+    for i in range(n - 2, 0, -1):
+        r0, r1, b0, b1 = _shifted(float(lengths[i]), r0, r1, a0, a1)
+        full = b1 - b0 >= 2 * math.pi
+        a0 = np.where(full, 0.0, b0 + boxes[:, i, 0])
+        a1 = np.where(full, FULL, b1 + boxes[:, i, 1])
+    m = ARC_SAMPLES
+    s = np.linspace(0.0, 1.0, m)
+    phi1 = boxes[:, 0, 0, None] + s * (boxes[:, 0, 1] - boxes[:, 0, 0])[:, None]       # (k, m)
+    c, sn = np.cos(phi1), np.sin(phi1)
+    w = np.stack([c * q[0] + sn * q[1] - float(lengths[0]), -sn * q[0] + c * q[1]], axis=-1)  # (k, m, 2)
+    rep = [np.repeat(v, m) for v in (r0, r1, a0, a1)]
+    dist = _sector_distance(w.reshape(-1, 2), *rep).reshape(k, m).min(axis=1)
+    slack = float(np.hypot(*q)) * (boxes[:, 0, 1] - boxes[:, 0, 0]) / (2 * (m - 1))
+    return np.maximum(dist - slack, 0.0)
 
 
 def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: int = MAX_BOXES) -> bool | None:
