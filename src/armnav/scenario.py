@@ -275,8 +275,9 @@ class Scenario:
         if bad is not None:
             if self.control.switching == "paper":
                 raise ScenarioError(f"`landmarks` break Def. 3's ordering, which rule \"paper\" needs: {bad}")
-            warnings.warn(f"landmarks break Def. 3's ordering (rule \"reach\" does not need it): {bad}",
-                          OrderingWarning, stacklevel=3)
+            if not any(lm.auto for lm in self.landmarks):  # `armnav plan` breaks it on purpose
+                warnings.warn(f"landmarks break Def. 3's ordering (rule \"reach\" does not need it): {bad}",
+                              OrderingWarning, stacklevel=3)
 
     def _check_obstacles(self):
         """No obstacle may touch a link at the start, nor cover a landmark's or the target's centre."""

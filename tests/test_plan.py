@@ -1,0 +1,238 @@
+"""`armnav plan`: automatic escape landmarks (issue #10). Trial counts are capped, never timed."""
+
+import json
+import os
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+import armnav
+from armnav import reachability, sampling
+from armnav.errors import OrderingWarning, ScenarioError
+from armnav.kinematics import joint_positions
+from armnav.planner import PlanOptions, plan
+from armnav.scenario import Landmark, from_dict
+
+CAP = dict(budget_s=600.0, max_trials=150)   # the trial cap binds, so the test does not depend on speed
+
+
+def _pose(sc, k, seed=7):
+    pose = sampling.random_poses(sc, k + 1, seed, 0.03)[k]
+    return sampling.with_values(sc, sampling.pose_values(pose))
+
+
+@pytest.fixture(scope="module")
+def failing():
+    """A pose of the paper's example from which the paper's controller does not reach."""
+    sc = _pose(armnav.paper_example(), 1)
+    assert armnav.simulate(sc).status != "reached"
+    return sc
+
+
+@pytest.fixture(scope="module")
+def planned(failing):
+    return plan(failing, **CAP)
+
+
+def test_plan_reaches_where_the_paper_controller_fails(failing, planned):
+    p = planned
+    assert p.attempts[0].stage == "given" and p.attempts[0].status != "reached"
+    assert p.reached, p.reason
+    r = p.result
+    assert r.status == "reached" and r.proof_ok
+    assert r.lyapunov_nonincreasing and r.domain_kept
+    # every landmark, the user's among them in their order, visited: one switch per landmark
+    assert len(r.switch_times) == len(p.scenario.landmarks)
+    assert p.scenario.user_landmarks == failing.landmarks
+    assert len(p.auto_landmarks) >= 1 and all(lm.auto for lm in p.auto_landmarks)
+    assert len([a for a in p.attempts if a.stage != "final"]) <= CAP["max_trials"]
+    # the end effector really entered every disk, in order
+    x = r.end_effector
+    t = r.t
+    for lm, ts in zip(p.scenario.landmarks, r.switch_times):
+        k = int(np.searchsorted(t, ts))
+        assert np.hypot(*(x[k] - lm.center)) <= lm.radius + 1e-6
+
+
+def test_planned_scenario_reruns_to_the_same_result(planned):
+    again = armnav.simulate(armnav.from_dict(planned.scenario.to_dict()))
+    assert again.switch_times == planned.result.switch_times
+    np.testing.assert_array_equal(again.final_end_effector, planned.result.final_end_effector)
+    assert again.summary() == planned.result.summary()
+
+
+def _cli(*args, cwd):
+    env = dict(os.environ)
+    return subprocess.run([sys.executable, "-m", "armnav", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_plan_then_run_reproduces(tmp_path, failing):
+    (tmp_path / "pose.toml").write_text(failing.to_toml())
+    p = _cli("plan", "pose.toml", "--out", "plan", "--max-trials", "150", "--budget-s", "600", "--no-plots",
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    text = (tmp_path / "plan" / "planned.toml").read_text()
+    assert "auto = true" in text
+    info = json.loads((tmp_path / "plan" / "plan.json").read_text())
+    assert info["reached"] is True and info["auto_landmarks"] and info["attempts"][0]["stage"] == "given"
+    assert all(a["why"] for a in info["attempts"])
+    r = _cli("run", "plan/planned.toml", "--out", "run", "--no-plots", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    a = json.loads((tmp_path / "plan" / "summary.json").read_text())
+    b = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert a == b
+
+
+def test_budget_zero_says_so(failing):
+    p = plan(failing, budget_s=0)
+    assert not p.reached
+    assert [a.stage for a in p.attempts] == ["given", "final"]
+    assert "budget of 0 s" in p.reason and "no plan" in p.reason
+    assert p.auto_landmarks == []
+
+
+def test_cli_budget_zero_exit_1(tmp_path, failing):
+    (tmp_path / "pose.toml").write_text(failing.to_toml())
+    p = _cli("plan", "pose.toml", "--out", "o", "--budget-s", "0", "--no-plots", cwd=tmp_path)
+    assert p.returncode == 1, p.stderr
+    info = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert info["reached"] is False and "budget" in info["reason"]
+    assert "NO plan found" in (tmp_path / "o" / "planned.toml").read_text()
+
+
+def test_unreachable_landmark_is_an_input_error(tmp_path):
+    sc = armnav.paper_example()
+    # 20 below the base: within the arm's length, but joint 1 keeps link 1 above theta
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        bad = sc.replace(landmarks=sc.landmarks[:2] + (Landmark((5.0, -15.0), 0.5, 0.05),) + sc.landmarks[2:])
+    with pytest.raises(ScenarioError, match=r"`landmarks\[2\]`.*cannot be reached within the joint limits"):
+        plan(bad, budget_s=5)
+    (tmp_path / "bad.toml").write_text(bad.to_toml())
+    p = _cli("plan", "bad.toml", "--out", "o", cwd=tmp_path)
+    assert p.returncode == 2
+    errors = [line for line in p.stderr.splitlines() if line.startswith("armnav: error:")]
+    assert len(errors) == 1 and "landmarks[2]" in errors[0]
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("options, name", [
+    ({"budget_s": -1.0}, "budget_s"), ({"budget_s": float("nan")}, "budget_s"),
+    ({"max_landmarks": -1}, "max_landmarks"), ({"attractor": "nope"}, "attractor"),
+    ({"max_trials": -3}, "max_trials"), ({"candidates": 0}, "candidates"), ({"workers": 0}, "workers"),
+])
+def test_bad_options_are_one_line_errors(options, name):
+    with pytest.raises(ScenarioError, match=f"`{name}`"):
+        PlanOptions(**options)
+    with pytest.raises(ScenarioError, match=f"`{name}`"):
+        plan(armnav.paper_example(), **options)
+
+
+def test_unknown_option_is_an_error():
+    with pytest.raises(TypeError):
+        plan(armnav.paper_example(), budget=3)
+
+
+@pytest.mark.parametrize("args, flag", [(["--budget-s", "-1"], "--budget-s"), (["--attractor", "nope"], "--attractor"),
+                                        (["--max-landmarks", "-2"], "--max-landmarks")])
+def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
+    p = _cli("plan", "--out", "o", *args, cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stderr.count("\n") == 1 and flag in p.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_paper_rule_is_refused():
+    sc = armnav.paper_example()
+    from dataclasses import replace
+    with pytest.raises(ScenarioError, match="`control.switching`"):
+        plan(sc.replace(control=replace(sc.control, switching="paper")))
+
+
+def test_max_landmarks_zero_adds_none(failing):
+    p = plan(failing, budget_s=600, max_trials=10, max_landmarks=0)
+    assert p.auto_landmarks == []
+
+
+def test_already_reaching_scenario_is_kept_as_is():
+    sc = armnav.paper_example()
+    p = plan(sc, budget_s=600, max_trials=5)
+    assert p.reached and p.scenario == sc and p.auto_landmarks == []
+
+
+def test_figures_tell_auto_landmarks_apart(planned):
+    fig = planned.result.plot_workspace()
+    texts = [t.get_text() for t in fig.axes[0].texts]
+    assert "a1" in texts and "LM1" in texts and "LM4" in texts
+    assert "automatic landmark" in fig.axes[0].get_title()
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
+# -- the `auto` key -------------------------------------------------------------------------
+
+def test_auto_key_round_trips():
+    sc = armnav.paper_example()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        sc2 = sc.replace(landmarks=(Landmark((20.0, 8.0), 0.5, 0.05, auto=True),) + sc.landmarks)
+        back = from_dict(__import__("tomllib").loads(sc2.to_toml()))
+    assert back == sc2 and back.landmarks[0].auto and not back.landmarks[1].auto
+    assert back.user_landmarks == sc.landmarks
+    assert "auto = " not in sc.to_toml()   # files without automatic landmarks do not change
+
+
+def test_auto_key_is_checked():
+    d = armnav.paper_example().to_dict()
+    d["landmarks"][0]["auto"] = "yes"
+    with pytest.raises(ScenarioError, match=r"`landmarks\[0\].auto` must be true or false"):
+        from_dict(d)
+    d = armnav.paper_example().to_dict()
+    d["target"]["auto"] = True
+    with pytest.raises(ScenarioError, match="unknown key `target.auto`"):
+        from_dict(d)
+
+
+# -- reachability within the joint limits -----------------------------------------------------
+
+def test_witness_poses_reach_the_paper_landmarks():
+    sc = armnav.paper_example()
+    base, lengths = np.array(sc.arm.base), np.array(sc.arm.lengths)
+    box = reachability.joint_box(sc)
+    for lm in list(sc.landmarks) + [sc.target]:
+        phi = reachability.witness(sc, lm.center, lm.radius)
+        assert phi is not None
+        assert np.all(phi > box[:, 0]) and np.all(phi < box[:, 1])
+        assert np.hypot(*(joint_positions(base, lengths, phi)[-1] - lm.center)) < lm.radius
+
+
+def test_proof_of_unreachability():
+    sc = armnav.paper_example()
+    assert reachability.prove_unreachable(sc, (5.0, -15.0), 0.5) is True
+    assert reachability.prove_unreachable(sc, (26.0, 10.0), 0.5) is False
+    r = reachability.classify(sc, (5.0, -15.0), 0.5, "landmarks[0]")
+    assert r.verdict == "unreachable" and "landmarks[0]" in r.sentence()
+
+
+def test_bound_never_exceeds_the_true_distance():
+    """The branch and bound's lower bound over a box, against sampled poses of that box."""
+    sc = armnav.paper_example()
+    lengths, base = np.array(sc.arm.lengths), np.array(sc.arm.base)
+    rng = np.random.default_rng(3)
+    box = reachability.joint_box(sc)
+    for w in (0.0, 0.05, 0.4, 1.5):
+        for _ in range(40):
+            phi = rng.uniform(box[:, 0], box[:, 1])
+            b = np.stack([phi - w, phi + w], axis=1)[None]
+            c = rng.uniform(-20, 30, 2)
+            bound = reachability._bound_gap(b, lengths, c - base)[0]
+            samples = rng.uniform(b[0, :, 0], b[0, :, 1], (3000, len(phi)))
+            samples[0] = phi
+            true = np.min(np.hypot(*(joint_positions(base, lengths, samples)[:, -1] - c).T))
+            assert bound <= true + 1e-9
+            if w == 0.0:
+                assert bound == pytest.approx(true, abs=1e-9)
