@@ -12,7 +12,7 @@ The search (greedy, with widening and backtracking):
 1. Run the scenario as given. If it reaches, that is the plan (no landmark added).
 2. Otherwise start from the user's landmarks alone, under each attractor allowed, and keep
    the best. A run's *progress* is (user landmarks passed in order [+1 once inside the target],
-   minus the distance still to go to the next user goal); more is better.
+   minus the closest it came to the next user goal after passing the previous one); more is better.
 3. Each round inserts one automatic landmark just before the goal the best run failed to
    reach. Candidates: end-effector points of poses on the straight joint-space path from the
    stalled pose to poses that reach the goal (convex in the joint box, so inside D); of the
@@ -46,6 +46,7 @@ DEFAULT_BUDGET_S = 5.0
 DEFAULT_MAX_LANDMARKS = 8
 DEFAULT_CANDIDATES = 12
 PATIENCE = 2            # rounds without progress before backtracking
+MIN_GAIN = 0.02         # progress that earns an automatic landmark, as a fraction of the arm's length
 
 
 def attractors() -> tuple[str, ...]:
@@ -214,21 +215,26 @@ def with_landmarks(base: Scenario, landmarks, attractor: str | None = None) -> S
 
 
 def progress(sc: Scenario, result) -> tuple[int, float]:
-    """(user goals passed in order, with the target counting once entered; distance from where
-    the run ended to the disk of the next user goal, 0 when all are passed)."""
+    """(user goals passed in order, with the target counting once entered; the closest the end
+    effector came to the disk of the next user goal since it passed the previous one, 0 when all
+    are passed)."""
     lms = sc.landmarks
     passed = min(len(result.switch_times), len(lms))
     user_passed = sum(1 for lm in lms[:passed] if not lm.auto)
     if result.status == "reached":
         return len(sc.user_landmarks) + 1, 0.0
     nxt = next((lm for lm in lms[passed:] if not lm.auto), sc.target)
-    x = result.final_end_effector
-    return user_passed, max(0.0, float(math.dist(x, nxt.center)) - nxt.radius)
+    # closest approach since the last user goal passed: a run that went by the next goal (and
+    # on to the target, under the target attractor) got further than one that never came near
+    last = max((i for i in range(passed) if not lms[i].auto), default=None)
+    since = result.t >= (result.switch_times[last] if last is not None else 0.0)
+    d = np.hypot(*(result.end_effector[since] - np.asarray(nxt.center)).T)
+    return user_passed, max(0.0, float(d.min()) - nxt.radius)
 
 
-def _better(a, b) -> bool:
-    """Progress a beats b: more goals passed, else closer by a little more than rounding."""
-    return a[0] > b[0] or (a[0] == b[0] and a[1] < b[1] - 1e-6)
+def _better(a, b, step: float = 1e-9) -> bool:
+    """Progress a beats b: more goals passed, else closer by more than ``step``."""
+    return a[0] > b[0] or (a[0] == b[0] and a[1] < b[1] - step)
 
 
 class _Search:
@@ -464,7 +470,8 @@ def plan(scenario: Scenario, **options) -> Plan:
         for item in tried:
             if top is None or _better(_score(item), _score(top)):
                 top = item
-        if _better(_score(top), _score(stack[-1])):
+        # a landmark must buy real progress (a goal, or MIN_GAIN of the arm's length closer)
+        if _better(_score(top), _score(stack[-1]), MIN_GAIN * search.total):
             search.keep(top[2])
             stack.append(top)
             consider(top)
