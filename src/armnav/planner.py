@@ -73,8 +73,9 @@ def _int(name, value, minimum):
 class PlanOptions:
     """How :func:`plan` searches. Checked when built (one-line ScenarioError naming the option).
 
-    ``budget_s``: wall-clock seconds of search (the final run is not counted); 0 runs the
-    scenario as given and nothing else. ``max_landmarks``: automatic landmarks at most.
+    ``budget_s``: wall-clock seconds from the start of the plan (the reachability checks
+    included; the final run of the planned scenario not); 0 runs the scenario as given and
+    nothing else. ``max_landmarks``: automatic landmarks at most.
     ``attractor``: ``None`` lets the planner choose among :func:`attractors`, else one of them.
     ``max_trials``: a cap on simulations (besides the budget), e.g. for reproducible tests.
     ``candidates``: candidate landmarks judged per round. ``workers``: processes for a round
@@ -322,7 +323,7 @@ class _Search:
             from .reachability import witness
             poses = []
             for s in range(3):
-                phi = witness(self.scenario, center, radius, seed=self.opts.seed + s, starts=4)
+                phi = witness(self.scenario, center, radius, seed=self.opts.seed + s, starts=4, polish=False)
                 if phi is not None and not any(np.allclose(phi, q, atol=0.2) for q in poses):
                     poses.append(phi)
             self.goal_poses[key] = poses
@@ -408,12 +409,12 @@ def plan(scenario: Scenario, **options) -> Plan:
     if scenario.control.switching != "reach":
         raise ScenarioError(f"`control.switching` must be \"reach\" for `armnav plan` (added landmarks break "
                             f"the ordering of Def. 3 that rule \"paper\" needs), got {scenario.control.switching!r}")
+    start = time.perf_counter()
     from .reachability import scenario_reach
     reachable = scenario_reach(scenario)
     for r in reachable:
         if r.verdict == "unreachable":
             raise ScenarioError(r.sentence())
-    start = time.perf_counter()
 
     def clock():
         return time.perf_counter() - start

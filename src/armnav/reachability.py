@@ -43,15 +43,35 @@ def _inside(box: np.ndarray, inset: float) -> np.ndarray:
     return np.stack([mid - half, mid + half], axis=1)
 
 
+def _projected_lm(base, lengths, c, starts, lo, hi, iterations=60, goal=0.0):
+    """Damped least squares on eq. (1) from many starts at once, each step clipped to the box,
+    until one start is within ``goal`` of c. starts (k, n) -> poses (k, n), distances |X - c| (k,)."""
+    phi = np.clip(starts, lo, hi)
+    for _ in range(iterations):
+        pts = joint_positions(base, lengths, phi)              # (k, n+1, 2)
+        e = pts[:, -1] - c                                      # (k, 2)
+        if np.any(np.hypot(e[:, 0], e[:, 1]) < goal):
+            break
+        rel = pts[:, -1:, :] - pts[:, :-1, :]
+        jac = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)    # (k, n, 2): J_i, eq. (2)
+        m = np.einsum("kni,knj->kij", jac, jac)
+        m += (1e-3 * np.trace(m, axis1=1, axis2=2) + 1e-12)[:, None, None] * np.eye(2)
+        y = np.linalg.solve(m, e[..., None])[..., 0]
+        phi = np.clip(phi - np.einsum("kni,ki->kn", jac, y), lo, hi)
+    x = joint_positions(base, lengths, phi)[:, -1]
+    return phi, np.hypot(*(x - c).T)
+
+
 def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS, seed=0,
-            inset: float = 1e-3, extra_starts=()) -> np.ndarray | None:
+            inset: float = 1e-3, extra_starts=(), polish: bool = True) -> np.ndarray | None:
     """A pose phi (n,) strictly inside D, each angle at least ``inset`` from its limits, whose end
-    effector lies inside the disk (center, radius), or None if the starts found none.
+    effector lies within half the radius of the disk's centre (well inside, so that a
+    controller's path can enter it), or None if the starts found none.
 
     The starts: the given ``extra_starts``, the scenario's initial pose, the middle of the
-    box, then seeded uniform poses.
+    box, then seeded uniform poses; all at once by damped least squares clipped to the box,
+    then, if none got there and ``polish``, SciPy's bounded least squares from the same starts.
     """
-    from scipy.optimize import least_squares
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     c = np.asarray(center, float)
@@ -63,21 +83,26 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
     guesses = [np.asarray(g, float) for g in extra_starts]
     guesses += [np.array(arm.initial_angles, float), box.mean(axis=1)]
     guesses += [rng.uniform(lo, hi) for _ in range(max(0, starts - len(guesses)))]
+    goal = 0.5 * radius
+    phi, dist = _projected_lm(base, lengths, c, np.array(guesses), lo, hi, goal=goal)
+    if np.any(dist < goal):
+        return phi[int(np.argmax(dist < goal))]
+    if not polish:
+        return None
+    from scipy.optimize import least_squares
 
-    def residual(phi):
-        return joint_positions(base, lengths, phi)[-1] - c
+    def residual(q):
+        return joint_positions(base, lengths, q)[-1] - c
 
-    def jac(phi):
-        return levers(joint_positions(base, lengths, phi)).T      # (2, n), eq. (2)
+    def jac(q):
+        return levers(joint_positions(base, lengths, q)).T      # (2, n), eq. (2)
 
-    goal = 0.5 * radius   # well inside, so that the controller's path can enter it
     for g in guesses:
-        g = np.clip(g, lo, hi)
-        sol = least_squares(residual, g, jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                            max_nfev=200)
-        phi = np.clip(sol.x, lo, hi)
-        if np.hypot(*residual(phi)) < goal:
-            return phi
+        sol = least_squares(residual, np.clip(g, lo, hi), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12,
+                            gtol=1e-12, max_nfev=200)
+        q = np.clip(sol.x, lo, hi)
+        if np.hypot(*residual(q)) < goal:
+            return q
     return None
 
 
@@ -240,20 +265,26 @@ class Reach:
 
 def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, seed=0,
              max_boxes: int = MAX_BOXES) -> Reach:
-    """:class:`Reach` of one disk: a witness pose first (cheap), else the proof."""
+    """:class:`Reach` of one disk: a witness pose (cheap), else a short proof (decides what is
+    clearly out of reach), else a polished witness and the full proof."""
     center = tuple(float(v) for v in center)
-    phi = witness(scenario, center, radius, seed=seed)
-    if phi is None:
-        proof = prove_unreachable(scenario, center, radius, max_boxes=max_boxes)
+
+    def found(phi):
+        return Reach(label, center, radius, "reachable", None if phi is None else tuple(map(float, phi)))
+    phi = witness(scenario, center, radius, seed=seed, polish=False)
+    if phi is not None:
+        return found(phi)
+    for boxes, polish in ((min(max_boxes, 5_000), True), (max_boxes, False)):
+        proof = prove_unreachable(scenario, center, radius, max_boxes=boxes)
         if proof is True:
             return Reach(label, center, radius, "unreachable")
-        if proof is None:
-            return Reach(label, center, radius, "unknown")
-        # the proof's midpoint pose reached it; the least-squares starts missed it
-        phi = witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS)
-        if phi is None:
-            return Reach(label, center, radius, "reachable")
-    return Reach(label, center, radius, "reachable", tuple(float(v) for v in phi))
+        if proof is False:   # a box's middle pose reached it
+            return found(witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS))
+        if polish:
+            phi = witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS)
+            if phi is not None:
+                return found(phi)
+    return Reach(label, center, radius, "unknown")
 
 
 def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES) -> list[Reach]:
