@@ -13,7 +13,9 @@ A variation is a dict ``{column: value}``; :func:`apply` turns it into a scenari
 - ``landmarks`` -> ``lm1_x, lm1_y, ..``: every landmark centre moved uniformly within a disk of
   radius ``landmark_jitter``; ``target`` -> ``target_x, target_y`` the same for the target;
 - a parameter (``xi``, ``gain``, ``tau``, ``eta`` for every disk, ``eta_1 .. eta_h``,
-  ``eta_target``) -> a column of that name, uniform (or log-uniform) in its range.
+  ``eta_target``) -> a column of that name, uniform (or log-uniform) in its range;
+- ``attractor`` -> a column ``attractor``: one of ``attractors`` (default: every attractor the
+  controller has, ``[control] attractor``), uniformly.
 
 A draw whose scenario fails validation (out of reach, or Def. 3's ordering under rule
 ``paper``) is rejected and the whole run is drawn again.
@@ -32,6 +34,7 @@ from .errors import OrderingWarning, ScenarioError
 from .scenario import Scenario, expand
 
 STRUCTURAL = ("initial_angles", "landmarks", "target")
+CATEGORICAL = ("attractor",)
 PARAMETERS = ("xi", "gain", "tau", "eta")
 MAX_TRIES = 1000          # draws per run before giving up on finding a valid scenario
 DEFAULT_INSET = 0.05      # rad
@@ -65,6 +68,25 @@ class Range:
         if self.log:
             return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
         return float(rng.uniform(self.low, self.high))
+
+
+def known_attractors() -> tuple[str, ...]:
+    """The attractors the controller has (``[control] attractor``)."""
+    from . import scenario as _sc
+    return tuple(getattr(_sc, "ATTRACTORS", ("target",)))
+
+
+def check_attractors(where: str, value: Any) -> tuple[str, ...]:
+    """A non-empty list of known attractor names, without repeats."""
+    known = known_attractors()
+    if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value \
+            or not all(isinstance(v, str) for v in value) or len(set(value)) != len(value):
+        raise ScenarioError(f"`{where}` must be a non-empty list of distinct names from "
+                            f"{', '.join(known)}, got {value!r}")
+    for v in value:
+        if v not in known:
+            raise ScenarioError(f"`{where}` has unknown attractor {v!r} (known: {', '.join(known)})")
+    return tuple(value)
 
 
 def parameter_names(scenario: Scenario) -> list[str]:
@@ -105,8 +127,9 @@ class SweepSpec:
     angle_inset: float = DEFAULT_INSET
     landmark_jitter: float = DEFAULT_JITTER
     ranges: dict = field(default_factory=dict)   # name -> Range
+    attractors: tuple[str, ...] | None = None    # choices for "attractor" (None: all)
 
-    KEYS = {"samples", "seed", "vary", "angle_inset", "landmark_jitter", "ranges"}
+    KEYS = {"samples", "seed", "vary", "angle_inset", "landmark_jitter", "ranges", "attractors"}
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -125,6 +148,12 @@ class SweepSpec:
         for name, r in dict(self.ranges).items():
             ranges[name] = r if isinstance(r, Range) else Range.parse(f"sweep.ranges.{name}", r)
         set_(self, "ranges", ranges)
+        if self.attractors is not None:
+            set_(self, "attractors", check_attractors("sweep.attractors", self.attractors))
+
+    @property
+    def attractor_choices(self) -> tuple[str, ...]:
+        return self.attractors or known_attractors()
 
     @classmethod
     def from_table(cls, table: Any) -> "SweepSpec":
@@ -144,11 +173,11 @@ class SweepSpec:
             if name not in params:
                 raise ScenarioError(f"unknown key `sweep.ranges.{name}` (known: {', '.join(params)})")
         for name in self.vary:
-            if name in STRUCTURAL:
+            if name in STRUCTURAL or name in CATEGORICAL:
                 continue
             if name not in params:
                 raise ScenarioError(f"`sweep.vary` has unknown quantity {name!r} (known: "
-                                    f"{', '.join(STRUCTURAL + tuple(params))})")
+                                    f"{', '.join(STRUCTURAL + CATEGORICAL + tuple(params))})")
             if name not in self.ranges:
                 raise ScenarioError(f"missing key `sweep.ranges.{name}`: {name!r} is in `sweep.vary`")
         if "initial_angles" in self.vary:
@@ -204,6 +233,9 @@ def _draw_values(scenario: Scenario, spec: SweepSpec, rng, bounds) -> dict:
                 values[f"lm{p + 1}_x"], values[f"lm{p + 1}_y"] = x, y
         elif name == "target":
             values["target_x"], values["target_y"] = _jitter(rng, scenario.target.center, spec.landmark_jitter)
+        elif name == "attractor":
+            choices = spec.attractor_choices
+            values["attractor"] = choices[int(rng.integers(len(choices)))]
         else:
             values[name] = spec.ranges[name].draw(rng)
     return values
@@ -230,6 +262,8 @@ def apply(scenario: Scenario, values: dict) -> Scenario:
     if "eta_target" in values:
         target = replace(target, eta=values["eta_target"])
     control = replace(control, **{k: values[k] for k in ("xi", "gain", "tau") if k in values})
+    if "attractor" in values and values["attractor"] != getattr(control, "attractor", "target"):
+        control = replace(control, attractor=values["attractor"])
     return scenario.replace(arm=arm, landmarks=tuple(landmarks), target=target, control=control)
 
 

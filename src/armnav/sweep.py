@@ -400,10 +400,33 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
             prefix = [done[k] for k in range(writer.count)]
             summary = {"runs_planned": spec.samples, "complete": writer.count == spec.samples,
                        "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(prefix)}
+            if "attractor" in cols:
+                summary["by_attractor"] = by_category(values[:len(prefix)], prefix, "attractor")
             write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
             if plots and prefix:
                 save_figures(out, cols, values[:len(prefix)], prefix, base_values(scenario, cols))
     return SweepRun(cols, values, prefix, summary)
+
+
+def by_category(values: list[dict], outcomes: list[Outcome], column: str) -> dict:
+    """Runs, successes and the success rate (Wilson 95%) for each value of a categorical column."""
+    out = {}
+    for name in sorted({v[column] for v in values}):
+        sel = [o for v, o in zip(values, outcomes) if v[column] == name]
+        k = sum(o.reached for o in sel)
+        out[name] = {"runs": len(sel), "reached": k, "success_rate": k / len(sel),
+                     "success_ci95": list(wilson_interval(k, len(sel)))}
+    return out
+
+
+def _axis(c, values):
+    """The numbers to plot for a column, and the category names when it is categorical (then
+    each run is plotted at its category's index)."""
+    raw = [v[c] for v in values]
+    if raw and isinstance(raw[0], str):
+        names = sorted(set(raw))
+        return np.array([names.index(r) for r in raw], float), names
+    return np.array(raw, float), None
 
 
 def base_values(scenario: Scenario, cols: list[str]) -> dict:
@@ -451,8 +474,12 @@ def success_figure(plt, cols, values, outcomes, bins: int = 10):
                              constrained_layout=True)
     ok = np.array([o.reached for o in outcomes])
     for ax, c in zip(axes.flat, cols):
-        x = np.array([v[c] for v in values])
-        edges = np.linspace(x.min(), x.max(), bins + 1) if x.max() > x.min() else np.array([x.min(), x.min() + 1])
+        x, names = _axis(c, values)
+        if names is not None:   # one bin per category
+            edges = np.arange(len(names) + 1) - 0.5
+            ax.set_xticks(range(len(names)), names)
+        else:
+            edges = np.linspace(x.min(), x.max(), bins + 1) if x.max() > x.min() else np.array([x.min(), x.min() + 1])
         which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
         mid, rate, lo, hi = [], [], [], []
         for b in range(len(edges) - 1):
@@ -479,11 +506,16 @@ def basin_figure(plt, cols, values, outcomes, base):
     fig, ax = plt.subplots(figsize=(6.4, 5.2), constrained_layout=True)
     xc = cols[0]
     yc = cols[1] if len(cols) > 1 else None
-    x = np.array([v[xc] for v in values])
+    x, xnames = _axis(xc, values)
+    ynames = None
     if yc is None:
         y = np.array([np.nan if o.time_to_target is None else o.time_to_target for o in outcomes])
     else:
-        y = np.array([v[yc] for v in values])
+        y, ynames = _axis(yc, values)
+    if xnames is not None:
+        ax.set_xticks(range(len(xnames)), xnames)
+    if ynames is not None:
+        ax.set_yticks(range(len(ynames)), ynames)
     size = 30 if len(outcomes) <= 200 else max(2, 3000 / len(outcomes))
     for status, colour in STATUS_COLOURS.items():
         sel = np.array([o.status == status for o in outcomes])

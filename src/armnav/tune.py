@@ -66,8 +66,10 @@ class TuneSpec:
     t_final: float | None = None
     study: str = "armnav"
     ranges: dict = field(default_factory=dict)
+    attractor: str | tuple[str, ...] | None = None   # fixed, a choice for the study, or the scenario's
 
-    KEYS = {"trials", "seed", "poses", "eval_poses", "min_margin", "angle_inset", "t_final", "study", "ranges"}
+    KEYS = {"trials", "seed", "poses", "eval_poses", "min_margin", "angle_inset", "t_final", "study", "ranges",
+            "attractor"}
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -96,6 +98,13 @@ class TuneSpec:
             else:
                 ranges[name] = _number(where, r)
         set_(self, "ranges", ranges)
+        if self.attractor is not None:
+            value = [self.attractor] if isinstance(self.attractor, str) else self.attractor
+            set_(self, "attractor", sampling.check_attractors("tune.attractor", value))
+
+    def attractors(self, scenario: Scenario) -> tuple[str, ...]:
+        """The attractors a study chooses among (one: fixed)."""
+        return self.attractor or (getattr(scenario.control, "attractor", "target"),)
 
     @classmethod
     def from_table(cls, table: Any) -> "TuneSpec":
@@ -147,6 +156,7 @@ class _Tuning:
         self.scenario = scenario
         self.spec = spec
         self.space = spec.space(scenario)
+        self.attractors = spec.attractors(scenario)
         sim = scenario.simulation
         self.t_final = spec.t_final or sim.t_final
         self.trial_base = scenario.replace(simulation=replace(sim, t_final=self.t_final, stop_on_stall=True))
@@ -165,19 +175,27 @@ class _Tuning:
         return [sampling.with_values(sc, sampling.pose_values(p)) for p in poses]
 
     def fixed(self) -> dict:
-        return {k: v for k, v in self.space.items() if not isinstance(v, tuple)}
+        out = {k: v for k, v in self.space.items() if not isinstance(v, tuple)}
+        if len(self.attractors) == 1:
+            out["attractor"] = self.attractors[0]
+        return out
 
     def suggest(self, trial) -> dict:
         params = self.fixed()
         for name, r in self.space.items():
             if isinstance(r, tuple):
                 params[name] = trial.suggest_float(name, r[0], r[1], log=True)
+        if len(self.attractors) > 1:
+            params["attractor"] = trial.suggest_categorical("attractor", list(self.attractors))
         return params
 
     def study_attrs(self) -> dict:
-        return {"poses": [list(p) for p in self.poses], "seed": self.spec.seed, "t_final": self.t_final,
-                "min_margin": self.spec.min_margin,
-                "space": {k: list(v) if isinstance(v, tuple) else v for k, v in self.space.items()}}
+        out = {"poses": [list(p) for p in self.poses], "seed": self.spec.seed, "t_final": self.t_final,
+               "min_margin": self.spec.min_margin,
+               "space": {k: list(v) if isinstance(v, tuple) else v for k, v in self.space.items()}}
+        if self.spec.attractor is not None:   # studies made before the choice existed still resume
+            out["attractors"] = list(self.attractors)
+        return out
 
 
 def _optuna():
@@ -231,6 +249,9 @@ def open_study(tuning: _Tuning, storage: str, resume: bool):
         start = start_params(tuning.scenario)
         inside = {k: v for k, v in start.items()
                   if isinstance(tuning.space.get(k), tuple) and tuning.space[k][0] <= v <= tuning.space[k][1]}
+        own = getattr(tuning.scenario.control, "attractor", "target")
+        if len(tuning.attractors) > 1 and own in tuning.attractors:
+            inside["attractor"] = own
         if inside:
             study.enqueue_trial(inside, user_attrs={"start": True})
     return study, done
@@ -302,7 +323,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
         if best is None:
             return TuneRun(study, None, None, None)
         best_sc, params = best
-        start = start_params(scenario)
+        start = {**start_params(scenario), "attractor": getattr(scenario.control, "attractor", "target")}
         report = {
             "study": spec.study, "storage": _shown(storage),
             "trials": sum(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials),
@@ -337,7 +358,7 @@ def _write_best(out: Path, tuning: _Tuning, study, optuna):
 
 def report_markdown(r: dict) -> str:
     def fmt(v):
-        return "never" if v is None else f"{v:.4g}"
+        return "never" if v is None else v if isinstance(v, str) else f"{v:.4g}"
 
     ev = r["evaluation"]
     lines = [f"# Tuning report: study `{r['study']}`", "",
