@@ -118,12 +118,13 @@ class Attempt:
     to_go: float              # distance from where the run ended to the next user goal's disk
     kept: bool = False        # the search went on from this attempt
     stage: str = ""           # "given", "attractor", "candidate", "final"
+    proof_ok: bool = True     # dL_p/dt <= 0, D and obstacle clearance kept (else never kept)
 
     def as_dict(self) -> dict:
         return {"index": self.index, "stage": self.stage, "attractor": self.attractor,
                 "auto_landmarks": [{"position": p, "center": [x, y]} for p, x, y in self.auto],
                 "status": self.status, "why": self.message, "user_goals_passed": self.user_passed,
-                "distance_to_go": self.to_go, "kept": self.kept}
+                "distance_to_go": self.to_go, "kept": self.kept, "proof_ok": self.proof_ok}
 
 
 @dataclass(eq=False)
@@ -305,8 +306,11 @@ class _Search:
 
     def _record(self, sc, r, attractor, stage, kept=False) -> Attempt:
         passed, to_go = progress(sc, r)
+        if not r.proof_ok:   # a run that broke a proof check counts as no progress at all
+            passed, to_go = -1, math.inf
         auto = tuple((i, float(lm.center[0]), float(lm.center[1])) for i, lm in enumerate(sc.landmarks) if lm.auto)
-        att = Attempt(len(self.attempts), attractor, auto, r.status, r.message, passed, to_go, kept, stage)
+        att = Attempt(len(self.attempts), attractor, auto, r.status, r.message, passed, to_go, kept, stage,
+                      bool(r.proof_ok))
         self.attempts.append(att)
         return att
 
