@@ -112,7 +112,8 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.set_ylabel("z2")
     n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
     extra = f", {n_auto} automatic landmark{'s' * (n_auto != 1)} (a1..)" if n_auto else ""
-    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}{extra}")
+    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
+                 f"attractor {sc.control.attractor!r}{extra}")
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return fig
@@ -151,7 +152,7 @@ def lyapunov(result):
     a1.set_yscale("log")
     a1.set_ylabel("L_p")
     ok = "non-increasing in every mode" if result.lyapunov_nonincreasing else "ROSE within a mode"
-    a1.set_title(f"Lyapunov function of the active mode ({ok})")
+    a1.set_title(f"Lyapunov function of the active mode, attractor {result.scenario.control.attractor!r} ({ok})")
     a1.legend(fontsize=8)
     a2.plot(result.t, result.margin, color="tab:purple", lw=1.2)
     a2.axhline(0, color="k", lw=0.8)

@@ -19,7 +19,6 @@ from .files import write_text
 from .kinematics import joint_positions
 from .lyapunov import joint_velocity_many, lyapunov_many
 from .speed_limit import limited_velocity_many
-from .obstacles import distances as obstacle_distances
 from .switching import target_gap
 
 STATUSES = ("reached", "stalled", "timeout", "failed")
@@ -118,6 +117,7 @@ class Result:
             "n_links": int(self.n_links),
             "n_landmarks": int(self.n_landmarks),
             "switching": self.scenario.control.switching,
+            "attractor": self.scenario.control.attractor,
             "method": self.method,
             "n_evaluations": int(self.nfev),
             "stall": self.stall,
@@ -257,11 +257,10 @@ def _clearances(scenario, model, phi):
     and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
     W_ik > 0). phi (k, n) -> (k,), (k,).
     """
-    points = joint_positions(model.base, model.lengths, phi)
-    d = obstacle_distances(points, model.obstacle_centers)                 # (k, n, m)
+    from .terms.obstacles import clearances_many
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
-    gap = d - radius
-    return np.min(gap, axis=(1, 2)), np.min(gap - (model.obstacle_radii - radius), axis=(1, 2))
+    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.lengths,
+                           model.obstacle_centers, radius, model.obstacle_radii - radius)
 
 
 def _lyapunov_values(model, phi, mode):
@@ -299,7 +298,7 @@ def _stall_reason(model, p, x_end, phi_end) -> str:
     """A likely cause of a stall, for the message: the two that recur."""
     from .dynamics import constraint_name
     from .lyapunov import margins
-    if p <= model.h and target_gap(model, x_end) <= 0:
+    if p <= model.h and target_gap(model, x_end) <= 0 and model.attractor == "target":
         return ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                 "so the target is a minimum of L_p too")
     s = margins(np.asarray(phi_end, float), model.theta, model.joint_max)
