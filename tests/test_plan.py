@@ -34,7 +34,8 @@ def failing():
 
 @pytest.fixture(scope="module")
 def planned(failing):
-    return plan(failing, **CAP)
+    # the paper's attractor: from this pose only automatic landmarks can get it through
+    return plan(failing, attractor="target", **CAP)
 
 
 def test_plan_reaches_where_the_paper_controller_fails(failing, planned):
@@ -57,6 +58,26 @@ def test_plan_reaches_where_the_paper_controller_fails(failing, planned):
         assert np.hypot(*(x[k] - lm.center)) <= lm.radius + 1e-6
 
 
+def test_plan_may_choose_the_landmark_attractor(failing):
+    p = plan(failing, **CAP)
+    assert p.reached, p.reason
+    assert p.result.proof_ok and len(p.result.switch_times) == len(p.scenario.landmarks)
+    assert p.scenario.user_landmarks == failing.landmarks
+    assert p.attractor in armnav.planner.attractors()
+    assert p.summary()["attractor"] == p.scenario.control.attractor
+
+
+def test_plan_escapes_a_jam_under_the_landmark_attractor():
+    """A pose whose landmark-first run jams against the joint limits short of LM1: only
+    automatic landmarks get it through."""
+    sc = _pose(armnav.paper_example(), 35, seed=2026)
+    alone = armnav.simulate(armnav.planner.with_landmarks(sc, sc.landmarks, "landmark"))
+    assert alone.status == "stalled" and len(alone.switch_times) == 0
+    p = plan(sc, attractor="landmark", **CAP)
+    assert p.reached, p.reason
+    assert p.auto_landmarks and p.result.proof_ok and p.scenario.control.attractor == "landmark"
+
+
 def test_planned_scenario_reruns_to_the_same_result(planned):
     again = armnav.simulate(armnav.from_dict(planned.scenario.to_dict()))
     assert again.switch_times == planned.result.switch_times
@@ -73,7 +94,7 @@ def _cli(*args, cwd):
 def test_cli_plan_then_run_reproduces(tmp_path, failing):
     (tmp_path / "pose.toml").write_text(failing.to_toml())
     p = _cli("plan", "pose.toml", "--out", "plan", "--max-trials", "150", "--budget-s", "600", "--no-plots",
-             cwd=tmp_path)
+             "--attractor", "target", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     text = (tmp_path / "plan" / "planned.toml").read_text()
     assert "auto = true" in text

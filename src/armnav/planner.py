@@ -324,32 +324,34 @@ class _Search:
     def _goal_poses(self, center, radius):
         key = tuple(center)
         if key not in self.goal_poses:
-            from .reachability import witness
-            poses = []
-            for s in range(3):
-                phi = witness(self.scenario, center, radius, seed=self.opts.seed + s, starts=4, polish=False)
-                if phi is not None and not any(np.allclose(phi, q, atol=0.2) for q in poses):
-                    poses.append(phi)
-            self.goal_poses[key] = poses
+            from .reachability import comfortable_poses
+            self.goal_poses[key] = comfortable_poses(self.scenario, center, radius, seed=self.opts.seed)
         return self.goal_poses[key]
 
-    def candidates(self, sc: Scenario, r, widen: int) -> np.ndarray:
-        """Candidate centres (k, 2) for an automatic landmark before the goal that ``r`` missed."""
+    def candidates(self, sc: Scenario, r, widen: int) -> list[np.ndarray]:
+        """Candidate chains of automatic landmarks, each (j, 2) centres in visiting order, to insert
+        before the goal that ``r`` missed."""
         lms = sc.landmarks
         passed = min(len(r.switch_times), len(lms))
         goal = lms[passed] if passed < len(lms) else sc.target
+        seg = r.mode == r.mode[-1]
+        phi_0 = np.asarray(r.angles[int(np.argmax(seg))], float)   # where the missed goal's mode began
         phi_s = np.asarray(r.final_angles, float)
         x_s = np.asarray(r.final_end_effector, float)
         k = self.opts.candidates
-        pts = []
-        # joint-space paths from the stalled pose to poses that reach the goal (inside D: the box is convex)
+        chains = []
+        # joint-space paths (inside D: the joint box is convex) from where the mode began, and from
+        # where it stalled, to poses that reach the goal far from the joint limits; one, two or
+        # three landmarks along each (a jam needs the arm to unfold on the way, not only to move)
         for phi_g in self._goal_poses(goal.center, goal.radius):
-            for s in (0.3, 0.6):
-                pts.append(self._x(phi_s + s * (phi_g - phi_s)))
+            for start, fractions in ((phi_0, (0.5,)), (phi_0, (1 / 3, 2 / 3)), (phi_0, (0.25, 0.5, 0.75)),
+                                     (phi_s, (0.3,)), (phi_s, (0.6,)), (phi_s, (1 / 3, 2 / 3))):
+                chains.append(np.array([self._x(start + f * (phi_g - start)) for f in fractions]))
+        singles = []
         # the stalled pose unfolded (every joint after the first towards straight)
         unfold = phi_s.copy()
         unfold[1:] *= 0.4
-        pts.append(self._x(unfold))
+        singles.append(self._x(unfold))
         # a jam: each joint near its limit turned back from it, alone (a landmark there pulls X
         # along -J_i, which turns that joint away from its barrier)
         lo, hi = self.box[:, 0], self.box[:, 1]
@@ -361,21 +363,22 @@ class _Search:
             for turn in (0.6, 1.2):
                 q = phi_s.copy()
                 q[i] = np.clip(q[i] + away * turn, lo[i], hi[i])
-                pts.append(self._x(q))
+                singles.append(self._x(q))
         # around where it stopped and where it came closest to the goal, widening without progress
-        seg = r.mode == r.mode[-1]
         ee = r.end_effector[seg] if np.any(seg) else r.end_effector
         closest = ee[int(np.argmin(np.hypot(*(ee - np.asarray(goal.center)).T)))]
         scale = 0.12 * self.total * (1.6 ** min(widen, 5))
         for anchor in (x_s, closest):
-            for _ in range(max(1, (k - len(pts)) // 3)):
+            for _ in range(max(1, k // 3)):
                 rho = scale * math.sqrt(self.rng.uniform(0.05, 1.0))
                 a = self.rng.uniform(0, 2 * math.pi)
-                pts.append(anchor + rho * np.array([math.cos(a), math.sin(a)]))
+                singles.append(anchor + rho * np.array([math.cos(a), math.sin(a)]))
         # anywhere the arm can reach (exploration)
-        while len(pts) < k + 2:
-            pts.append(self._x(self.rng.uniform(self.box[:, 0], self.box[:, 1])))
-        return self._admissible(sc, np.array(pts[:max(k, len(pts))]))
+        for _ in range(max(2, k // 4)):
+            singles.append(self._x(self.rng.uniform(self.box[:, 0], self.box[:, 1])))
+        chains += [np.array([p]) for p in singles]
+        room = self.opts.max_landmarks - sum(lm.auto for lm in lms)
+        return [c for c in chains if len(c) <= room and len(self._admissible(sc, c)) == len(c)]
 
     def _admissible(self, sc: Scenario, pts: np.ndarray) -> np.ndarray:
         inner, outer = self.annulus
@@ -388,14 +391,15 @@ class _Search:
             ok &= np.hypot(*(pts - np.asarray(lm.center)).T) > lm.radius + pad
         return pts[ok]
 
-    def insert(self, sc: Scenario, r, centre) -> Scenario | None:
+    def insert(self, sc: Scenario, r, chain) -> Scenario | None:
+        """``sc`` with automatic landmarks at the centres ``chain`` (j, 2) just before the goal ``r`` missed."""
         lms = list(sc.landmarks)
         passed = min(len(r.switch_times), len(lms))
         goal = lms[passed] if passed < len(lms) else sc.target
-        lm = Landmark((float(centre[0]), float(centre[1])), self.auto_radius, goal.eta, name="auto landmark",
-                      auto=True)
+        new = [Landmark((float(c[0]), float(c[1])), self.auto_radius, goal.eta, name="auto landmark", auto=True)
+               for c in chain]
         try:
-            return with_landmarks(sc, lms[:passed] + [lm] + lms[passed:])
+            return with_landmarks(sc, lms[:passed] + new + lms[passed:])
         except ScenarioError:
             return None
 
@@ -446,14 +450,30 @@ def plan(scenario: Scenario, **options) -> Plan:
     # 2. the user's landmarks alone, under each attractor allowed
     user = [lm for lm in scenario.landmarks if not lm.auto]
     choices = [opts.attractor] if opts.attractor else sorted(attractors(), key=lambda a: a != "landmark")
+    roots = []
     if not done:
         for a in choices:
             for item in search.run([with_landmarks(scenario, user, a)], a, "attractor"):
                 consider(item)
-    # 3-4. insert automatic landmarks, greedily, with widening and backtracking
-    stack = [best]
+                roots.append(item)
+    # 3-4. insert automatic landmarks, greedily, with widening and backtracking; from the most
+    # promising attractor first, then (with the rest of the budget) from the others
+    roots.sort(key=lambda it: (-it[2].user_passed, it[2].to_go))
+    roots = roots or [best]
+    phase = 0
+    stack = [roots[0]]
     stale = 0
+
+    def phase_over():
+        share = (phase + 1) / len(roots)
+        if opts.max_trials is not None and len(search.attempts) >= share * opts.max_trials:
+            return True
+        return clock() >= share * opts.budget_s
+
     while not best[2].user_passed == goal_count and search.left():
+        if phase + 1 < len(roots) and phase_over():
+            phase += 1
+            stack, stale = [roots[phase]], 0
         sc, r, att = stack[-1]
         n_auto = sum(lm.auto for lm in sc.landmarks)
         if n_auto >= opts.max_landmarks or stale > PATIENCE:
@@ -462,6 +482,10 @@ def plan(scenario: Scenario, **options) -> Plan:
                 stale = 0
                 continue
             if n_auto >= opts.max_landmarks:
+                if phase + 1 < len(roots):
+                    phase += 1
+                    stack, stale = [roots[phase]], 0
+                    continue
                 break
         a = getattr(sc.control, "attractor", "target")
         cands = [c for c in (search.insert(sc, r, p) for p in search.candidates(sc, r, stale)) if c is not None]

@@ -106,6 +106,31 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
     return None
 
 
+def comfortable_poses(scenario: Scenario, center, radius: float, *, count: int = 3, starts: int = 24,
+                      seed=0, inset: float = 1e-3) -> list[np.ndarray]:
+    """Up to ``count`` distinct poses in D (each angle ``inset`` inside its limits) that put the end
+    effector within half the radius of the disk's centre, farthest from the joint limits first
+    (largest smallest distance of an angle to its limit)."""
+    arm = scenario.arm
+    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
+    box = _inside(joint_box(scenario), inset)
+    lo, hi = box[:, 0], box[:, 1]
+    if np.any(hi <= lo):
+        return []
+    rng = np.random.default_rng(seed)
+    guesses = np.vstack([box.mean(axis=1), rng.uniform(lo, hi, (starts - 1, len(lo)))])
+    phi, dist = _projected_lm(base, lengths, np.asarray(center, float), guesses, lo, hi, iterations=80)
+    ok = phi[dist < 0.5 * radius]
+    margin = np.min(np.minimum(ok - lo, hi - ok), axis=1)
+    out: list[np.ndarray] = []
+    for i in np.argsort(-margin):
+        if not any(np.max(np.abs(ok[i] - q)) < 0.3 for q in out):
+            out.append(ok[i])
+        if len(out) == count:
+            break
+    return out
+
+
 def _enclosing(lengths, heading_lo, heading_hi):
     """Per link: centre (k, n, 2) and radius (k, n) of a disk holding the arc l u(Phi),
     Phi in [lo, hi] (half-width w: centre l cos(w) u(mid), radius l sin(w); w >= pi/2: 0, l)."""
