@@ -40,8 +40,8 @@ def scenarios() -> dict:
     obstacle = armnav.load_scenario(ROOT / "examples" / "obstacle.toml")
     # an obstacle between LM1 and LM2, and one near the route from LM4 to the target
     gate = paper.replace(obstacles=(Obstacle((25.6, 13.5), 0.9), Obstacle((7.5, 27.0), 0.6)))
-    # two obstacles inside the workspace, where folded arms pass on their way up
-    pair = paper.replace(obstacles=(Obstacle((14.0, 14.0), 1.2), Obstacle((20.0, 9.0), 0.8)))
+    # one on the end effector's way from LM3 to LM4, one inside where folded arms pass
+    pair = paper.replace(obstacles=(Obstacle((15.0, 25.0), 0.7), Obstacle((16.0, 12.0), 0.8)))
     return {"paper": paper, "obstacle": obstacle, "gate": gate, "pair": pair}
 
 

@@ -314,5 +314,8 @@ def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_IN
     bounds = angle_bounds(scenario, inset, where)
     rng = np.random.default_rng(seed)
     n = scenario.arm.n
-    return [tuple(_draw_valid(scenario, spec, rng, bounds, f"pose {k}")[0][f"phi_{i + 1}"] for i in range(n))
-            for k in range(count)]
+    out = []
+    for k in range(count):   # one validated draw per pose (not one per joint: a mix of draws may be invalid)
+        values = _draw_valid(scenario, spec, rng, bounds, f"pose {k}")[0]
+        out.append(tuple(values[f"phi_{i + 1}"] for i in range(n)))
+    return out
