@@ -174,6 +174,14 @@ def test_paper_rule_is_refused():
         plan(sc.replace(control=replace(sc.control, switching="paper")))
 
 
+def test_workers_give_the_same_plan(failing):
+    """A round of candidates on two processes: the same attempts as on one."""
+    one = plan(failing, attractor="target", budget_s=600, max_trials=40)
+    two = plan(failing, attractor="target", budget_s=600, max_trials=40, workers=2)
+    assert [a.as_dict() for a in one.attempts] == [a.as_dict() for a in two.attempts]
+    assert one.scenario == two.scenario
+
+
 def test_max_landmarks_zero_adds_none(failing):
     p = plan(failing, budget_s=600, max_trials=10, max_landmarks=0)
     assert p.auto_landmarks == []
