@@ -293,7 +293,10 @@ class _Search:
             for _, sc in todo:
                 if not self.left() and results:
                     break
-                results.append(simulate(self.trial_scenario(sc)))
+                r = simulate(self.trial_scenario(sc))
+                results.append(r)
+                if r.status == "reached" and r.proof_ok and progress(sc, r)[0] == len(sc.user_landmarks) + 1:
+                    break   # through: the rest of the round cannot do better
         for (key, sc), r in zip(todo, results):
             att = self._record(sc, r, attractor, stage)
             self.cached[key] = (sc, r, att)
