@@ -254,8 +254,9 @@ class _Search:
         from .reachability import _inside, joint_box
         self.box = _inside(joint_box(scenario), 1e-3)
         sim = scenario.simulation
-        # trials: stop a stalled run early; the compiled path wherever it applies
-        self.trial_sim = replace(sim, stop_on_stall=True, method="auto" if sim.method != "rk4" else "rk4")
+        # trials: stop a stalled run early; the compiled path wherever it applies (also for a scenario
+        # that asks for the paper's RK4: only the final run uses the scenario's own method)
+        self.trial_sim = replace(sim, stop_on_stall=True, method="auto", dt=None)
         radii = [lm.radius for lm in scenario.user_landmarks] or [scenario.target.radius]
         self.auto_radius = float(np.median(radii))
         self.goal_poses: dict = {}     # goal centre -> poses that put X there (witnesses)
