@@ -289,6 +289,9 @@ class _Search:
         if self.opts.workers > 1 and len(todo) > 1:
             from .batch import simulate_many
             results = simulate_many([self.trial_scenario(sc) for _, sc in todo], workers=self.opts.workers)
+            through = [i for i, ((_, sc), r) in enumerate(zip(todo, results)) if self._through(sc, r)]
+            if through:   # as in one process: the round ends at the first candidate that gets through
+                results = results[:through[0] + 1]
         else:
             results = []
             for _, sc in todo:
@@ -296,13 +299,18 @@ class _Search:
                     break
                 r = simulate(self.trial_scenario(sc))
                 results.append(r)
-                if r.status == "reached" and r.proof_ok and progress(sc, r)[0] == len(sc.user_landmarks) + 1:
-                    break   # through: the rest of the round cannot do better
+                if self._through(sc, r):
+                    break   # the rest of the round cannot do better
         for (key, sc), r in zip(todo, results):
             att = self._record(sc, r, attractor, stage)
             self.cached[key] = (sc, r, att)
             out.append((sc, r, att))
         return out
+
+    @staticmethod
+    def _through(sc, r) -> bool:
+        """The run reached the target through every user landmark, keeping the proof checks."""
+        return r.status == "reached" and r.proof_ok and progress(sc, r)[0] == len(sc.user_landmarks) + 1
 
     def _key(self, sc):
         return (getattr(sc.control, "attractor", "target"),
