@@ -355,9 +355,14 @@ class _Search:
         # joint-space paths (inside D: the joint box is convex) from where the mode began, and from
         # where it stalled, to poses that reach the goal far from the joint limits; one, two or
         # three landmarks along each (a jam needs the arm to unfold on the way, not only to move)
-        for phi_g in self._goal_poses(goal.center, goal.radius):
-            for start, fractions in ((phi_0, (0.5,)), (phi_0, (1 / 3, 2 / 3)), (phi_0, (0.25, 0.5, 0.75)),
-                                     (phi_s, (0.3,)), (phi_s, (0.6,)), (phi_s, (1 / 3, 2 / 3))):
+        def even(m):
+            return np.arange(1, m + 1) / (m + 1)
+        for j, phi_g in enumerate(self._goal_poses(goal.center, goal.radius)):
+            plans = [(phi_0, even(1)), (phi_0, even(2)), (phi_0, even(3)), (phi_s, (0.3,)), (phi_s, (0.6,)),
+                     (phi_s, even(2))]
+            if j < 2:   # longer chains hold the arm closer to the path (measured: a curled jam needs 4-8)
+                plans += [(phi_s, even(4)), (phi_s, even(6)), (phi_0, even(4)), (phi_0, even(6))]
+            for start, fractions in plans:
                 chains.append(np.array([self._x(start + f * (phi_g - start)) for f in fractions]))
         singles = []
         # the stalled pose unfolded (every joint after the first towards straight)
@@ -385,6 +390,14 @@ class _Search:
                 rho = scale * math.sqrt(self.rng.uniform(0.05, 1.0))
                 a = self.rng.uniform(0, 2 * math.pi)
                 singles.append(anchor + rho * np.array([math.cos(a), math.sin(a)]))
+        # curl up near the base: from a jam the arm often gets through by folding up and then
+        # stretching out again in another shape (measured: the common jam short of the paper's LM1)
+        for _ in range(3):
+            rho = self.total * self.rng.uniform(0.06, 0.2)
+            a = self.rng.uniform(0, 2 * math.pi)
+            curl = self.base + rho * np.array([math.cos(a), math.sin(a)])
+            singles.append(curl)
+            chains.append(np.array([x_s, curl]))   # into the jam first, then curl up from there
         # anywhere the arm can reach (exploration)
         for _ in range(max(2, k // 4)):
             singles.append(self._x(self.rng.uniform(self.box[:, 0], self.box[:, 1])))
