@@ -46,7 +46,11 @@ DEFAULT_BUDGET_S = 5.0
 DEFAULT_MAX_LANDMARKS = 8
 DEFAULT_CANDIDATES = 12
 PATIENCE = 2            # rounds without progress before backtracking
+JAMMED = 0.3            # rad: a stall with a joint this close to its limit is a jam
 MIN_GAIN = 0.02         # progress that earns an automatic landmark, as a fraction of the arm's length
+AUTO_RADIUS = 0.06      # wide automatic landmarks: this fraction of the arm's length (measured on the
+                        # paper's arm: 1.5 planned 3 of 5 poses that 0.5 could not; near obstacles 0.5
+                        # does better, so both are tried)
 
 
 def attractors() -> tuple[str, ...]:
@@ -258,8 +262,12 @@ class _Search:
         # that asks for the paper's RK4: only the final run uses the scenario's own method)
         self.trial_sim = replace(sim, stop_on_stall=True, method="auto", dt=None)
         radii = [lm.radius for lm in scenario.user_landmarks] or [scenario.target.radius]
-        self.auto_radius = float(np.median(radii))
+        small = float(np.median(radii))
+        # automatic landmarks' radii: wide ones first (a waypoint need not be hit closely, and an
+        # early switch keeps the arm out of jams), then the user's own size (near obstacles)
+        self.auto_radii = [max(small, AUTO_RADIUS * self.total)] + ([small] if AUTO_RADIUS * self.total > small else [])
         self.goal_poses: dict = {}     # goal centre -> poses that put X there (witnesses)
+        self.rounds = 0
         self.cached: dict = {}
 
     # budget
@@ -340,9 +348,9 @@ class _Search:
             self.goal_poses[key] = comfortable_poses(self.scenario, center, radius, seed=self.opts.seed)
         return self.goal_poses[key]
 
-    def candidates(self, sc: Scenario, r, widen: int) -> list[np.ndarray]:
-        """Candidate chains of automatic landmarks, each (j, 2) centres in visiting order, to insert
-        before the goal that ``r`` missed."""
+    def candidates(self, sc: Scenario, r, widen: int) -> list[tuple[np.ndarray, float]]:
+        """Candidate chains of automatic landmarks, each (j, 2) centres in visiting order and a
+        radius, to insert before the goal that ``r`` missed."""
         lms = sc.landmarks
         passed = min(len(r.switch_times), len(lms))
         goal = lms[passed] if passed < len(lms) else sc.target
@@ -355,12 +363,16 @@ class _Search:
         # joint-space paths (inside D: the joint box is convex) from where the mode began, and from
         # where it stalled, to poses that reach the goal far from the joint limits; one, two or
         # three landmarks along each (a jam needs the arm to unfold on the way, not only to move)
+        lo, hi = self.box[:, 0], self.box[:, 1]
+        near = np.minimum(phi_s - lo, hi - phi_s)
+        jammed = bool(near.min() < JAMMED)   # a joint pressed to its limit (else: a local minimum, a trap)
+
         def even(m):
             return np.arange(1, m + 1) / (m + 1)
         for j, phi_g in enumerate(self._goal_poses(goal.center, goal.radius)):
             plans = [(phi_0, even(1)), (phi_0, even(2)), (phi_0, even(3)), (phi_s, (0.3,)), (phi_s, (0.6,)),
                      (phi_s, even(2))]
-            if j < 2:   # longer chains hold the arm closer to the path (measured: a curled jam needs 4-8)
+            if jammed and j < 2:   # longer chains hold the arm closer to the path (a curled jam needs 4-8)
                 plans += [(phi_s, even(4)), (phi_s, even(6)), (phi_0, even(4)), (phi_0, even(6))]
             for start, fractions in plans:
                 chains.append(np.array([self._x(start + f * (phi_g - start)) for f in fractions]))
@@ -371,10 +383,8 @@ class _Search:
         singles.append(self._x(unfold))
         # a jam: each joint near its limit turned back from it, alone (a landmark there pulls X
         # along -J_i, which turns that joint away from its barrier)
-        lo, hi = self.box[:, 0], self.box[:, 1]
-        near = np.minimum(phi_s - lo, hi - phi_s)
         for i in np.argsort(near)[:2]:
-            if near[i] > 0.3:
+            if near[i] > JAMMED:
                 break
             away = 1.0 if phi_s[i] - lo[i] < hi[i] - phi_s[i] else -1.0
             for turn in (0.6, 1.2):
@@ -392,36 +402,48 @@ class _Search:
                 singles.append(anchor + rho * np.array([math.cos(a), math.sin(a)]))
         # curl up near the base: from a jam the arm often gets through by folding up and then
         # stretching out again in another shape (measured: the common jam short of the paper's LM1)
-        for _ in range(3):
+        for _ in range(3 if jammed else 0):
             rho = self.total * self.rng.uniform(0.06, 0.2)
             a = self.rng.uniform(0, 2 * math.pi)
             curl = self.base + rho * np.array([math.cos(a), math.sin(a)])
             singles.append(curl)
             chains.append(np.array([x_s, curl]))   # into the jam first, then curl up from there
+        # an obstacle trap: around the obstacle nearest to the stalled arm, on all sides
+        if sc.obstacles:
+            from .obstacles import distances
+            pts_s = joint_positions(self.base, self.lengths, phi_s)
+            centers = np.array([ob.center for ob in sc.obstacles], float).reshape(-1, 2)
+            gaps = distances(pts_s, centers).min(axis=0) - np.array([ob.radius + ob.safety for ob in sc.obstacles])
+            ob = sc.obstacles[int(np.argmin(gaps))]
+            ring = ob.radius + ob.safety + 2.0 * self.auto_radii[0]
+            for a in np.linspace(0, 2 * math.pi, 8, endpoint=False) + self.rng.uniform(0, math.pi / 4):
+                singles.append(np.asarray(ob.center) + ring * np.array([math.cos(a), math.sin(a)]))
         # anywhere the arm can reach (exploration)
         for _ in range(max(2, k // 4)):
             singles.append(self._x(self.rng.uniform(self.box[:, 0], self.box[:, 1])))
         chains += [np.array([p]) for p in singles]
         room = self.opts.max_landmarks - sum(lm.auto for lm in lms)
-        return [c for c in chains if len(c) <= room and len(self._admissible(sc, c)) == len(c)]
+        self.rounds += 1   # wide and narrow landmarks in turn, round by round (a round stays short)
+        rad = self.auto_radii[(self.rounds - 1) % len(self.auto_radii)]
+        return [(c, rad) for c in chains if len(c) <= room and len(self._admissible(sc, c, rad)) == len(c)]
 
-    def _admissible(self, sc: Scenario, pts: np.ndarray) -> np.ndarray:
+    def _admissible(self, sc: Scenario, pts: np.ndarray, pad: float) -> np.ndarray:
         inner, outer = self.annulus
         d = np.hypot(*(pts - self.base).T)
-        pad = self.auto_radius
         ok = (d < outer - pad) & (d > inner + pad)
         for ob in sc.obstacles:
-            ok &= np.hypot(*(pts - np.asarray(ob.center)).T) > ob.radius + ob.safety + 2 * pad
+            ok &= np.hypot(*(pts - np.asarray(ob.center)).T) > ob.radius + ob.safety + pad
         for lm in list(sc.landmarks) + [sc.target]:
             ok &= np.hypot(*(pts - np.asarray(lm.center)).T) > lm.radius + pad
         return pts[ok]
 
-    def insert(self, sc: Scenario, r, chain) -> Scenario | None:
-        """``sc`` with automatic landmarks at the centres ``chain`` (j, 2) just before the goal ``r`` missed."""
+    def insert(self, sc: Scenario, r, chain, radius: float) -> Scenario | None:
+        """``sc`` with automatic landmarks at the centres ``chain`` (j, 2), of this radius, just
+        before the goal ``r`` missed."""
         lms = list(sc.landmarks)
         passed = min(len(r.switch_times), len(lms))
         goal = lms[passed] if passed < len(lms) else sc.target
-        new = [Landmark((float(c[0]), float(c[1])), self.auto_radius, goal.eta, name="auto landmark", auto=True)
+        new = [Landmark((float(c[0]), float(c[1])), radius, goal.eta, name="auto landmark", auto=True)
                for c in chain]
         try:
             return with_landmarks(sc, lms[:passed] + new + lms[passed:])
@@ -513,7 +535,8 @@ def plan(scenario: Scenario, **options) -> Plan:
                     continue
                 break
         a = getattr(sc.control, "attractor", "target")
-        cands = [c for c in (search.insert(sc, r, p) for p in search.candidates(sc, r, stale)) if c is not None]
+        cands = [c for c in (search.insert(sc, r, ch, rad) for ch, rad in search.candidates(sc, r, stale))
+                 if c is not None]
         tried = search.run(cands, a, "candidate")
         if not tried:
             if not search.left():
