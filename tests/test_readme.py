@@ -30,3 +30,7 @@ def test_readme_toml_examples_are_valid():
     tables = tomllib.loads(blocks[1])
     SweepSpec.from_table(tables["sweep"]).check(scenario)
     TuneSpec.from_table(tables["tune"])
+    from armnav.physics.spec import PhysicsSpec, resolve
+    physics = [b for b in blocks if b.startswith("[physics]")]
+    assert len(physics) == 1
+    resolve(PhysicsSpec.from_table(tomllib.loads(physics[0])["physics"]), scenario)

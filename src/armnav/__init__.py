@@ -3,6 +3,7 @@ with the switched Lyapunov-based velocity controllers of the LbCS.
 """
 
 from .batch import simulate_many
+from .controller import Controller
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model
 from .result import Result
@@ -10,10 +11,12 @@ from .scenario import Arm, Control, Landmark, Obstacle, Scenario, Simulation, fr
 from .families import long_arm
 from .simulate import simulate
 from .planner import Plan, PlanOptions, plan
+from .status import Status
+from . import terms
 
 __all__ = [
-    "Arm", "Control", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Plan", "PlanOptions",
-    "Result", "Scenario", "ScenarioError", "Simulation", "from_dict", "load_scenario", "long_arm", "paper_example",
-    "plan", "simulate", "simulate_many",
+    "Arm", "Control", "Controller", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Plan",
+    "PlanOptions", "Result", "Scenario", "ScenarioError", "Simulation", "Status", "from_dict", "load_scenario",
+    "long_arm", "paper_example", "plan", "simulate", "simulate_many", "terms",
 ]
 __version__ = "0.1.0"

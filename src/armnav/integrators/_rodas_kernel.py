@@ -3,14 +3,18 @@
 Rodas4 (Hairer & Wanner, *Solving ODEs II*, Sec. IV.7, code RODAS, method 1) is a
 6-stage, L-stable Rosenbrock method of order 4 with an embedded order-3 error estimate and
 a built-in third-order dense output. It needs the exact Jacobian of the right-hand side,
-which here is ``-diag(g) H`` with H the Hessian of L_p (``lyapunov.lyapunov_hessian``):
+which here is ``-diag(g) H`` with H the Hessian of L_p. The math of L_p (the right-hand side,
+H and its pieces) is not here: it is :mod:`armnav.terms.compose` over the terms of
+:data:`armnav.terms.TERMS`, the same functions the NumPy path calls. H has the form
 
-    H = Jac Hx Jac^T + rj t^T + t rj^T - W + diag(C dt),    W_ij = w_{max(i,j)}
+    H = Jac Hx Jac^T + rj t^T + t rj^T - W + diag(F dt) [+ F d2R of non-separable terms],
+    W_ij = w_{max(i,j)}
 
-Each step solves 6 systems with ``M = I/(h gamma) + diag(g) H``. Small arms use a dense LU
-(O(n^3), n <= DENSE_MAX). Long arms use the structure: W = U1 diag(w_m - w_{m+1}) U1^T with
-U1 the upper all-ones matrix, so (D - W) becomes tridiagonal in prefix sums z = U1^T x, and
-the rank-4 rest is added by Sherman-Morrison-Woodbury: O(n) per step.
+Each step solves 6 systems with ``M = I/(h gamma) + diag(g) H``. Small arms, and any arm
+with a non-separable term (obstacles), use a dense LU of the whole H (O(n^3), n <= DENSE_MAX).
+Long arms otherwise use the structure: W = U1 diag(w_m - w_{m+1}) U1^T with U1 the upper
+all-ones matrix, so (D - W) becomes tridiagonal in prefix sums z = U1^T x, and the rank-4
+rest is added by Sherman-Morrison-Woodbury: O(n) per step.
 
 Nothing here allocates inside the step loop, except to grow the output arrays (doubling).
 All functions are pure numba; the Python adapter is ``integrators/compiled.py``. The helpers
@@ -386,7 +390,14 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
     ev_t = np.empty(16)
     ev_i = np.empty(16, np.int64)
     n_ev = 0
-    # workspace
+    # workspace. px, py: joint positions P_0..P_n (eq. 1); tj, dtj: gradient and separable
+    # Hessian diagonal of the bracket's joint-space terms R; the Hessian's pieces (see
+    # terms.compose): jx, jy the levers J_i, rj = (X - a_p) . J_i, w_m = G . (X - P_{m-1}),
+    # cdt = F dtj, hx = (Hxx, Hxy, Hyy) of grad_X^2; tjac: tj at the Jacobian's point; hmat
+    # the dense H there; mat, piv: LU of M = I/(h gamma) + diag(g) H; dl, d, du, du2, ipiv: the
+    # structured path's tridiagonal factors, u, z, capm, cpiv its Woodbury pieces; kk: the six
+    # stage increments k_1..k_6; f0, f1: the RHS at the step's ends; g0, g1, gt: the event
+    # values (stall, domain, goal); fa1, fat: the per-sample facts (layout FX..FVMAX)
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.zeros(n)
