@@ -10,18 +10,22 @@ clearance kept, checked as on every run), and ``armnav run planned.toml`` reprod
 The search (greedy, with widening and backtracking):
 
 1. Run the scenario as given. If it reaches, that is the plan (no landmark added).
-2. Otherwise start from the user's landmarks alone, under each attractor allowed, and keep
-   the best. A run's *progress* is (user landmarks passed in order [+1 once inside the target],
-   minus the closest it came to the next user goal after passing the previous one); more is better.
-3. Each round inserts one automatic landmark just before the goal the best run failed to
-   reach. Candidates: end-effector points of poses on the straight joint-space path from the
-   stalled pose to poses that reach the goal (convex in the joint box, so inside D); of the
-   stalled pose unfolded; points around where the run stopped and where it came closest to
-   the goal (the radius widens each round without progress); and random reachable points.
-   Every candidate is judged by a full run (``stop_on_stall``, the compiled path under
-   ``auto``); the best one that makes progress is kept.
-4. After rounds without progress, or at ``max_landmarks``, the last automatic landmark is
-   taken out again (backtracking) and the search goes on from the best earlier state.
+2. Otherwise run the user's landmarks alone under each attractor allowed. A run's *progress*
+   is (user goals passed in order, the target counting once entered; minus the closest the end
+   effector came to the next user goal after passing the previous one); more is better.
+3. From the most promising start, each round inserts a chain of automatic landmarks just before
+   the goal the best run missed. Candidates: points of poses on straight joint-space paths (the
+   joint box is convex, so they are in D) from where the missed goal's mode began, and from the
+   stalled pose, to poses that reach the goal far from the joint limits (1-3 points, 4 and 6 for
+   a jam); for a jam, the pressed joint turned away from its limit, and "into the jam, then curl
+   up near the base"; for an obstacle trap, points around the nearest obstacle; points around
+   where the run stopped and where it came closest to the goal (wider each round without
+   progress); random reachable points. Rounds alternate wide automatic landmarks (AUTO_RADIUS of
+   the arm's length) and the user's size. Every candidate is judged by a full run
+   (``stop_on_stall``, the compiled path under ``auto``); a round ends at the first candidate
+   that gets through; otherwise the best is kept if it gains MIN_GAIN of the arm's length.
+4. After rounds without progress, or at ``max_landmarks``, the last chain is taken out again
+   (backtracking); past its share of the budget, the next attractor's start gets its turn.
 
 Each trial is a full simulation from t = 0, so what is kept is exactly what ``armnav run`` does.
 """
