@@ -32,7 +32,6 @@ Each trial is a full simulation from t = 0, so what is kept is exactly what ``ar
 
 from __future__ import annotations
 
-import json
 import math
 import time
 import warnings
@@ -41,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import strict_json
 from .errors import OrderingWarning, ScenarioError
 from .files import write_text
 from .kinematics import joint_positions, reach
@@ -200,7 +200,7 @@ class Plan:
         head = ("# Planned by `armnav plan`: landmarks with `auto = true` were added by the planner.\n"
                 f"# {'Plan found' if self.reached else 'NO plan found'}: {self.reason}\n")
         write_text(out / "planned.toml", head + self.scenario.to_toml())
-        write_text(out / "plan.json", json.dumps(self.summary(), indent=2) + "\n")
+        write_text(out / "plan.json", strict_json.dumps(self.summary(), indent=2) + "\n")   # inf -> null
         self.result.write_summary(out / "summary.json")
         self.result.write_csv(out / "trajectory.csv")
         return ["planned.toml", "plan.json", "summary.json", "trajectory.csv"]
