@@ -1,7 +1,13 @@
 """The command line: ``armnav run``, ``plan``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``. A thin layer over the API.
 
-Exit codes: 0 reached; 1 stalled, timeout or failed (outputs still written); 2 invalid
-input (one line on stderr naming the field and the value; nothing written).
+Exit codes (the README's "What armnav guarantees" has the full table):
+
+- ``run``: 0 reached; 1 stalled, timeout or failed (outputs still written);
+- ``sweep``, ``tune``: 0 done; 1 done, but some runs ended ``failed`` (the integrator broke
+  down, raised, or passed ``--run-timeout``), or ``tune`` has no finished trial to report;
+- every command: 2 invalid input or an output that cannot be written (one line on stderr
+  naming the field or the path; nothing new written); 130 SIGINT, 143 SIGTERM (one line;
+  ``sweep`` and ``tune`` keep what finished and say how much).
 """
 
 from __future__ import annotations
@@ -13,16 +19,18 @@ from dataclasses import replace
 from pathlib import Path
 
 from . import _cli_interrupt
-from .errors import DomainError, ScenarioError
+from .errors import DomainError, OutputError, ScenarioError
 from .integrators import INTEGRATORS, METHODS
 from .scenario import ATTRACTORS, SWITCHING_RULES
 
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_INPUT = 0, 1, 2
+EXIT_OK, EXIT_SOME_FAILED = 0, 1   # sweep and tune: done; done but some runs ended `failed`
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # argparse's own usage errors: one line, exit 2
-        self.exit(EXIT_INPUT, f"armnav: error: {message} (see `armnav --help`)\n")
+    def error(self, message):  # argparse's own usage errors: one line, exit 2, a bounded quote
+        from .text import one_line
+        self.exit(EXIT_INPUT, f"armnav: error: {one_line(message, 300)} (see `armnav --help`)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -155,6 +163,41 @@ def _check_run_options(args):
         check_rate(DEFAULT_RATE if args.rate is None else args.rate, "--rate")
 
 
+RUN_OUTPUTS = ("summary.json", "trajectory.csv")
+FIGURES = ("workspace.png", "angles.png", "lyapunov.png")
+ANIMATION = ("animation.gif", "animation.mp4")
+
+
+def _run_outputs(args) -> list[str]:
+    """The names `armnav run` writes into --out with these options (the MP4 only with ffmpeg)."""
+    return list(RUN_OUTPUTS) + ([] if args.no_plots else list(FIGURES)) + (list(ANIMATION) if args.animate else [])
+
+
+def _trajectory_targets(args, sc) -> list[Path]:
+    """--trajectory's JSON and CSV, checked: writable, bounded, not one of the run's own files."""
+    from .export import DEFAULT_RATE, check_points
+    from .outputs import LOCK, MANIFEST, check_file, check_folder, same_file
+    from .text import path as show
+    check_folder(args.out, "--out", _run_outputs(args))
+    if args.trajectory is None:
+        return []
+    check_points(sc.simulation.t_final, DEFAULT_RATE if args.rate is None else args.rate, "--rate")
+    traj = Path(args.trajectory)
+    targets = [traj, traj.with_suffix(".csv")]
+    own = [Path(args.out) / n for n in _run_outputs(args) + [LOCK, MANIFEST]]
+    for t in targets:
+        check_file(t, "--trajectory")
+        if same_file(t, args.out):
+            raise ScenarioError(f"`--trajectory` {show(args.trajectory)}: {show(t)} is the `--out` folder itself; "
+                                f"name another file")
+        for o in own:
+            if same_file(t, o):
+                what = "its CSV " if t is targets[1] else ""
+                raise ScenarioError(f"`--trajectory` {show(args.trajectory)}: {what}{show(t)} is one of the "
+                                    f"run's own outputs in `--out`; name another file")
+    return targets
+
+
 def _note_compile(sc) -> None:
     """Say so when this run must first compile the kernel (once per installation)."""
     from .integrators import resolve_method
@@ -165,25 +208,32 @@ def _note_compile(sc) -> None:
 
 
 def cmd_run(args) -> int:
+    from .files import Staged
+    from .outputs import OutputFolder
     from .simulate import simulate
     _check_run_options(args)
     sc = _override(_load(args.scenario), args)
-    _note_compile(sc)
-    result = simulate(sc, progress=not args.no_progress)
+    traj = _trajectory_targets(args, sc)
     out = Path(args.out)
-    result.write_summary(out / "summary.json")
-    result.write_csv(out / "trajectory.csv")
-    written = ["summary.json", "trajectory.csv"]
-    if not args.no_plots:
-        written += [p.name for p in result.save_figures(out)]
-    if args.animate:
-        written += [p.name for p in result.animate(out / "animation.gif", fps=args.fps, duration=args.duration,
-                                                   progress=not args.no_progress)]
+    with OutputFolder(out, "run") as folder, Staged() as beside:
+        _note_compile(sc)
+        result = simulate(sc, progress=not args.no_progress)
+        result.write_summary(folder.path("summary.json"))
+        result.write_csv(folder.path("trajectory.csv"))
+        if not args.no_plots:
+            result.save_figures(folder.stage_dir(FIGURES))
+        if args.animate:
+            result.animate(folder.stage_dir(ANIMATION) / "animation.gif", fps=args.fps, duration=args.duration,
+                           progress=not args.no_progress)
+        if traj:
+            staged = [beside.path(t) for t in traj]
+            result.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
+        written = folder.commit()
+        traj_written = beside.commit()
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
-    if args.trajectory is not None:
-        paths = result.write_trajectory(args.trajectory, args.rate, progress=not args.no_progress)
-        print(f"wrote {' and '.join(map(str, paths))}")
+    if traj_written:
+        print(f"wrote {' and '.join(map(str, traj_written))}")
     return EXIT_REACHED if result.status == "reached" else EXIT_NOT_REACHED
 
 
@@ -212,11 +262,15 @@ def cmd_plan(args) -> int:
 
 def cmd_export(args) -> int:
     from .export import check_positive, write_urdf
+    from .outputs import check_file
     if args.urdf is None and args.mjcf is None:
         raise ScenarioError("`export` needs `--urdf ARM.urdf` or `--mjcf ARM.xml` (or both)")
     if args.velocity_limit is not None:
         check_positive("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
+    for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
+        if path is not None:
+            check_file(path, option)
     name = args.name or (Path(args.scenario).stem if args.scenario else "paper_example")
     text = None
     if args.mjcf is not None:   # everything checked before anything is written
@@ -256,20 +310,25 @@ def cmd_physics(args) -> int:
     sc = _with_t_final(sc, args.t_final)
     check_run(sc, spec)
     import_mujoco()                   # one line on how to install it, before any work
-    _note_compile(sc)
-    run = run_physics(sc, spec, progress=not args.no_progress)
-    out = Path(args.out)
-    run.write_summary(out / "summary.json")
-    run.write_csv(out / "trajectory.csv")
     from .files import write_text
+    from .outputs import OutputFolder, check_folder
     from .physics.mjcf import mjcf
-    write_text(out / "arm.xml", mjcf(sc, spec, name=Path(args.scenario).stem if args.scenario else "paper_example"))
-    written = ["summary.json", "trajectory.csv", "arm.xml"]
-    if not args.no_plots:
-        written += [p.name for p in run.save_figures(out)]
-    if args.animate:
-        written += [p.name for p in run.animate(out / "animation.gif", fps=args.fps, duration=args.duration,
-                                                progress=not args.no_progress)]
+    figures = ("workspace.png", "angles.png", "tracking.png")
+    out = Path(args.out)
+    check_folder(out, "--out", ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION)
+    with OutputFolder(out, "physics") as folder:   # owned, staged, stale files removed (as `run`)
+        _note_compile(sc)
+        run = run_physics(sc, spec, progress=not args.no_progress)
+        run.write_summary(folder.path("summary.json"))
+        run.write_csv(folder.path("trajectory.csv"))
+        write_text(folder.path("arm.xml"),
+                   mjcf(sc, spec, name=Path(args.scenario).stem if args.scenario else "paper_example"))
+        if not args.no_plots:
+            run.save_figures(folder.stage_dir(figures))
+        if args.animate:
+            run.animate(folder.stage_dir(ANIMATION) / "animation.gif", fps=args.fps, duration=args.duration,
+                        progress=not args.no_progress)
+        written = folder.commit()
     print(run.report())
     print(f"wrote {', '.join(written)} to {out}/")
     return EXIT_REACHED if run.status == "reached" else EXIT_NOT_REACHED
@@ -277,10 +336,12 @@ def cmd_physics(args) -> int:
 
 def cmd_example(args) -> int:
     from .files import write_text
+    from .outputs import check_file
     from .scenario import paper_example
     text = ("# The paper's Sec. VI example (disk radii 0.5: the paper gives none). Angles in radians.\n"
             + paper_example().to_toml())
     if args.out:
+        check_file(args.out, "--out")
         write_text(args.out, text)
     else:
         sys.stdout.write(text)
@@ -288,19 +349,28 @@ def cmd_example(args) -> int:
 
 
 def main(argv=None) -> int:
+    """The command line; returns the exit code (see the module docstring)."""
+    from .interrupts import Interrupted, catching
+    from .text import one_line
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 0
-    with warnings.catch_warnings(record=True) as caught:
+    # run as the `armnav` command (argv None): after a signal, later ones are ignored to the end
+    with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None):
         warnings.simplefilter("always")
         try:
             code = args.func(args)
-        except (ScenarioError, DomainError) as exc:
+        except (ScenarioError, DomainError, OutputError) as exc:
             _flush(caught)
-            print(f"armnav: error: {exc}", file=sys.stderr)
+            print(f"armnav: error: {one_line(exc)}", file=sys.stderr)
             return EXIT_INPUT
+        except Interrupted as exc:
+            _forget_keyboard_interrupt()
+            _flush(caught)
+            print(f"armnav: {one_line(_interrupt_message(args, exc))}", file=sys.stderr)
+            return exc.exit_code
         except KeyboardInterrupt:
             _forget_keyboard_interrupt()
             print("armnav: interrupted", file=sys.stderr)
@@ -310,6 +380,13 @@ def main(argv=None) -> int:
             import os
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return code if "code" in locals() else 0
+        except OSError as exc:   # a write that failed after the checks (e.g. the disk filled up)
+            _flush(caught)
+            import re
+            where = f" {re.sub(r'/[.]armnav-stage-[^/]+/', '/', str(exc.filename))!r}" if exc.filename else ""
+            print(f"armnav: error: cannot write{where}: {one_line(exc.strerror or exc)}; nothing new "
+                  f"was left half-written", file=sys.stderr)
+            return EXIT_INPUT
     _flush(caught)
     _forget_keyboard_interrupt()
     _cli_interrupt.late()   # the outcome is written: a Ctrl-C from here is still one line, exit 130
@@ -324,10 +401,28 @@ def _forget_keyboard_interrupt():
     eval("None")
 
 
+def _interrupt_message(args, exc) -> str:
+    how = "interrupted" if exc.name == "SIGINT" else f"interrupted ({exc.name})"
+    if args.command == "sweep" and exc.kept is not None:
+        kept, planned, out = exc.kept
+        return (f"{how}: kept the {kept} finished runs of {planned} in {Path(out) / 'sweep.csv'} "
+                f"(summary.json says \"complete\": false)")
+    if args.command == "tune" and exc.kept is not None:
+        trials, out = exc.kept
+        best = f"best.toml is in {out}/" if trials else "no finished trial yet, so no best.toml"
+        return f"{how}: the study keeps its {trials} finished trials; {best}; continue with --resume"
+    return how
+
+
 def _flush(caught):
+    from .text import one_line
+    seen = set()
     for w in caught:
-        if issubclass(w.category, UserWarning):
-            print(f"armnav: warning: {w.message}", file=sys.stderr)
+        text = one_line(w.message)
+        if issubclass(w.category, UserWarning) and text not in seen:   # each warning once
+            seen.add(text)
+            print(f"armnav: warning: {text}", file=sys.stderr)
+    caught.clear()
 
 
 # -- sweep and tune -------------------------------------------------------------------------
@@ -393,13 +488,14 @@ def _with_t_final(sc, t_final, stop_on_stall=False):
 def _timeout(args) -> dict:
     if args.run_timeout is None:
         return {}
-    if not args.run_timeout >= 0:
-        raise ScenarioError(f"`--run-timeout` must be >= 0 seconds, got {args.run_timeout!r}")
+    from .sweep import MAX_RUN_TIMEOUT
+    if not 0 <= args.run_timeout <= MAX_RUN_TIMEOUT:
+        raise ScenarioError(f"`--run-timeout` must be between 0 (no limit) and {MAX_RUN_TIMEOUT:g} seconds, "
+                            f"got {args.run_timeout!r}")
     return {"timeout": args.run_timeout or None}
 
 
 def cmd_sweep(args) -> int:
-    import json
     import time
     from .sampling import SweepSpec
     from .sweep import run_sweep
@@ -409,13 +505,8 @@ def cmd_sweep(args) -> int:
     spec = SweepSpec.from_table(table).with_overrides(samples=args.samples, seed=args.seed, vary=vary)
     out = Path(args.out)
     start = time.perf_counter()
-    try:
-        run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                        chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
-    except KeyboardInterrupt:
-        done = json.loads((out / "summary.json").read_text())["runs"] if (out / "summary.json").exists() else 0
-        print(f"armnav: interrupted: kept the {done} finished runs in {out / 'sweep.csv'}", file=sys.stderr)
-        return 130
+    run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
+                    chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
     wall = time.perf_counter() - start
     s = run.summary
     ttt = s["time_to_target"]
@@ -427,7 +518,7 @@ def cmd_sweep(args) -> int:
         print(f"time to target: median {ttt['median']:.4g} (q05 {ttt['q05']:.4g}, q95 {ttt['q95']:.4g})")
     print(f"wrote sweep.csv, summary.json{'' if args.no_plots else ', success_rate.png, basin.png'} to {out}/ "
           f"in {wall:.1f} s ({s['runs'] / wall:.1f} runs/s)")
-    return EXIT_REACHED
+    return EXIT_SOME_FAILED if s["status_counts"]["failed"] else EXIT_OK
 
 
 def cmd_tune(args) -> int:
@@ -437,16 +528,11 @@ def cmd_tune(args) -> int:
     spec = TuneSpec.from_table(table).with_overrides(trials=args.trials, seed=args.seed, study=args.study,
                                                      poses=args.poses)
     out = Path(args.out)
-    try:
-        run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                       workers=args.workers, **_timeout(args))
-    except KeyboardInterrupt:
-        print(f"armnav: interrupted: the study keeps its finished trials; best.toml (if any) is in {out}/; "
-              f"continue with --resume", file=sys.stderr)
-        return 130
+    run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
+                   workers=args.workers, **_timeout(args))
     if run.report is None:
         print("no finished trial yet: nothing to report (run some with --trials N)")
-        return EXIT_NOT_REACHED
+        return EXIT_SOME_FAILED
     r = run.report
     for who in ("start", "best"):
         e = r["evaluation"][who]
@@ -454,4 +540,6 @@ def cmd_tune(args) -> int:
         print(f"{who:5s}: success {e['successes']}/{e['poses']} fresh poses ({e['success_rate']:.0%}), "
               f"median time to target {'never' if med is None else f'{med:.4g}'}")
     print(f"best trial {r['best_trial']} of {r['trials']}; wrote best.toml, report.json, report.md to {out}/")
-    return EXIT_REACHED if r["tuning_failed_poses"] == 0 else EXIT_NOT_REACHED
+    if run.failed_runs:
+        print(f"{run.failed_runs} runs ended `failed` (see the trials' user attributes failed_runs)")
+    return EXIT_SOME_FAILED if run.failed_runs else EXIT_OK
