@@ -1,8 +1,11 @@
-"""The command line: ``armnav run``, ``view``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``. A thin layer over the API.
+"""The command line: ``armnav run``, ``plan``, ``view``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``.
+A thin layer over the API.
 
 Exit codes (the README's "What armnav guarantees" has the full table):
 
 - ``run``: 0 reached; 1 stalled, timeout or failed (outputs still written);
+- ``plan``: 0 reached through every user landmark; 1 no plan within the budget (outputs still written);
+- ``view``: 0 stopped with Ctrl-C; 1 the server could not start;
 - ``sweep``, ``tune``: 0 done; 1 done, but some runs ended ``failed`` (the integrator broke
   down, raised, or passed ``--run-timeout``), or ``tune`` has no finished trial to report;
 - every command: 2 invalid input or an output that cannot be written (one line on stderr
@@ -95,6 +98,23 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--name", help="robot name (default: the scenario file's name)")
     exp.set_defaults(func=cmd_export)
 
+    pl = sub.add_parser("plan", help="add automatic escape landmarks until the run reaches the target",
+                        description="Run a scenario and, where it stalls short of a landmark or the target, insert "
+                        "landmarks of its own (auto = true) between the user's, until the run reaches the target "
+                        "through every user landmark in order or the budget is spent. Writes planned.toml (which "
+                        "`armnav run` reproduces), plan.json, summary.json, trajectory.csv and figures to --out. "
+                        "Exit 0: reached; 1: no plan within the budget; 2: invalid input.")
+    pl.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    pl.add_argument("--out", default="armnav-plan", help="output folder (default: armnav-plan)")
+    pl.add_argument("--budget-s", type=float, metavar="SECONDS",
+                    help="wall-clock seconds of search (default: 5; 0: run the scenario as given only)")
+    pl.add_argument("--max-landmarks", type=int, metavar="N", help="automatic landmarks at most (default: 8)")
+    pl.add_argument("--max-trials", type=int, metavar="N", help="simulations at most (default: no cap)")
+    pl.add_argument("--attractor", help="the attractor of the planned run (default: the planner chooses)")
+    pl.add_argument("--seed", type=int, help="seed of the candidate sampling (default: 0)")
+    pl.add_argument("--workers", type=int, help="processes per round of candidates (default: 1)")
+    pl.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    pl.set_defaults(func=cmd_plan)
     ph = sub.add_parser("physics", help="run the controller on a rigid-body arm in MuJoCo ([physics] table)",
                         description="Closed loop on a physical arm: MuJoCo integrates the rigid-body arm of "
                         "[physics] (masses, inertia, velocity servos, torque limits); at the control rate the "
@@ -239,6 +259,31 @@ def cmd_run(args) -> int:
     if traj_written:
         print(f"wrote {' and '.join(map(str, traj_written))}")
     return EXIT_REACHED if result.status == "reached" else EXIT_NOT_REACHED
+
+
+def cmd_plan(args) -> int:
+    from .outputs import OutputFolder, check_folder
+    from .planner import Plan, PlanOptions, plan
+    options = {k: v for k, v in (("budget_s", args.budget_s), ("max_landmarks", args.max_landmarks),
+                                 ("max_trials", args.max_trials), ("attractor", args.attractor),
+                                 ("seed", args.seed), ("workers", args.workers)) if v is not None}
+    try:
+        PlanOptions(**options)   # every option checked before any work
+    except ScenarioError as exc:
+        flag = str(exc).split("`")[1] if "`" in str(exc) else ""
+        raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
+    sc = _load(args.scenario)
+    out = Path(args.out)
+    check_folder(out, "--out", list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES)))
+    with OutputFolder(out, "plan") as folder:   # owned as `armnav run` owns its folder
+        _note_compile(sc)
+        p = plan(sc, **options)
+        p.write_staged(folder, figures=not args.no_plots)
+        written = folder.commit()
+    print(p.report())
+    print(p.result.report())
+    print(f"wrote {', '.join(written)} to {out}/")
+    return EXIT_REACHED if p.reached else EXIT_NOT_REACHED
 
 
 def cmd_view(args) -> int:

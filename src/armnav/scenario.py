@@ -93,18 +93,25 @@ class Arm:
 
 @dataclass(frozen=True)
 class Landmark:
-    """A disk (Defs. 1-2): a landmark, or the target. ``eta`` is its attraction weight."""
+    """A disk (Defs. 1-2): a landmark, or the target. ``eta`` is its attraction weight.
+
+    ``auto`` marks a landmark that ``armnav plan`` inserted (an escape landmark between the
+    user's); the controller treats it like any other, only figures and reports tell it apart.
+    """
 
     center: tuple[float, float]
     radius: float
     eta: float
     name: str = field(default="landmark", compare=False, repr=False)
+    auto: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__
         set_(self, "center", _point(f"{self.name}.center", self.center))
         set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
         set_(self, "eta", _positive(f"{self.name}.eta", self.eta))
+        if not isinstance(self.auto, bool):
+            raise ScenarioError(f"`{self.name}.auto` must be true or false, got {short(self.auto)}")
 
 
 @dataclass(frozen=True)
@@ -222,6 +229,8 @@ class Scenario:
     def __post_init__(self):
         object.__setattr__(self, "landmarks", tuple(self.landmarks))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if self.target.auto:
+            raise ScenarioError("`target.auto` must be false: only landmarks can be inserted by `armnav plan`")
         n = self.arm.n
         for name, size in (("gain", n), ("tau", n + 1), ("max_joint_speed", n)):
             v = getattr(self.control, name)
@@ -242,8 +251,9 @@ class Scenario:
         if bad is not None:
             if self.control.switching == "paper":
                 raise ScenarioError(f"`landmarks` break Def. 3's ordering, which rule \"paper\" needs: {bad}")
-            warnings.warn(f"landmarks break Def. 3's ordering (rule \"reach\" does not need it): {bad}",
-                          OrderingWarning, stacklevel=3)
+            if not any(lm.auto for lm in self.landmarks):  # `armnav plan` breaks it on purpose
+                warnings.warn(f"landmarks break Def. 3's ordering (rule \"reach\" does not need it): {bad}",
+                              OrderingWarning, stacklevel=3)
 
     def _check_obstacles(self):
         """No obstacle may touch a link at the start, nor cover a landmark's or the target's centre."""
@@ -267,6 +277,11 @@ class Scenario:
                     raise ScenarioError(f"`{label}` (centre {short(list(ob.center))}, radius {reach_k:g}) "
                                         f"covers the centre of `{where}` {short(list(disk.center))}, "
                                         f"which the arm then can never approach")
+
+    @property
+    def user_landmarks(self) -> tuple[Landmark, ...]:
+        """The landmarks the user gave (not those ``armnav plan`` inserted), in order."""
+        return tuple(lm for lm in self.landmarks if not lm.auto)
 
     def _disks(self):
         for i, lm in enumerate(self.landmarks):
@@ -320,8 +335,8 @@ class Scenario:
             return out
         out = {
             "arm": table(self.arm),
-            "landmarks": [table(lm, skip=("name",)) for lm in self.landmarks],
-            "target": table(self.target, skip=("name",)),
+            "landmarks": [table(lm, skip=("name",) if lm.auto else ("name", "auto")) for lm in self.landmarks],
+            "target": table(self.target, skip=("name", "auto")),
             "control": table(self.control),
             "simulation": table(self.simulation),
         }
@@ -364,7 +379,7 @@ _REQUIRED = {
 }
 _OPTIONAL = {
     "arm": {"angle_unit"},
-    "landmarks": set(),
+    "landmarks": {"auto"},
     "target": set(),
     "obstacles": {"beta", "safety"},
     "control": {"switching", "max_joint_speed", "attractor"},

@@ -496,6 +496,8 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
         summary = {"runs_planned": spec.samples, "complete": complete,
                    "stopped_by": None if complete else (signal_name(signum) if stopped is not None else "error"),
                    "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(kept)}
+        if "attractor" in cols:
+            summary["by_attractor"] = by_category(kept_values, kept, "attractor")
         write_json(folder.path("summary.json"), summary)
         if plots and kept and interrupts.repeats() == 0:
             from .plotting import save_sweep_figures
@@ -513,6 +515,17 @@ def signal_name(signum) -> str:
 
 
 FIGURES = ("success_rate.png", "basin.png")
+
+
+def by_category(values: list[dict], outcomes: list[Outcome], column: str) -> dict:
+    """Runs, successes and the success rate (Wilson 95%) for each value of a categorical column."""
+    out = {}
+    for name in sorted({v[column] for v in values}):
+        sel = [o for v, o in zip(values, outcomes) if v[column] == name]
+        k = sum(o.reached for o in sel)
+        out[name] = {"runs": len(sel), "reached": k, "success_rate": k / len(sel),
+                     "success_ci95": list(wilson_interval(k, len(sel)))}
+    return out
 
 
 def base_values(scenario: Scenario, cols: list[str]) -> dict:
