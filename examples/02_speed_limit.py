@@ -1,0 +1,52 @@
+"""A joint speed limit
+
+`[control] max_joint_speed` caps every joint speed |dphi_i/dt| by scaling all of them by one
+common factor (beyond the paper; *How it works*, section 8). The end effector follows the same
+path, the switches happen at the same points and L_p still never rises; only the timing
+changes. On the paper's example the unlimited controller peaks at over a thousand rad/s in the
+first instants; with a 1 rad/s limit the run takes a little longer to reach the target.
+
+The same scenario as a file: `examples/speed_limit.toml`.
+"""
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+import armnav
+
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/02_speed_limit")
+free = armnav.paper_example()
+limited = free.replace(control=replace(free.control, max_joint_speed=1.0))   # rad/s, every joint
+
+runs = {"unlimited": armnav.simulate(free), "max_joint_speed = 1": armnav.simulate(limited)}
+for name, r in runs.items():
+    ttt = "never" if r.time_to_target is None else f"{r.time_to_target:.4g}"
+    print(f"{name:20s} {r.status}: peak joint speed {r.max_joint_speed:8.4g} rad/s, "
+          f"switches at {', '.join(f'{s:.3g}' for s in r.switch_times)}, time to target {ttt}")
+
+# the same path: every point of the limited path lies on the unlimited path (a polyline)
+a, b = runs["unlimited"].end_effector, runs["max_joint_speed = 1"].end_effector
+seg0, seg = a[:-1], np.diff(a, axis=0)
+s = np.clip(np.einsum("kij,ij->ki", b[:, None] - seg0, seg) / np.maximum(np.sum(seg**2, 1), 1e-300), 0, 1)
+gap = float(np.max(np.min(np.linalg.norm(b[:, None] - seg0 - s[..., None] * seg, axis=2), axis=1)))
+print(f"largest distance from a sample of the limited path to the polyline through the unlimited "
+      f"run's samples: {gap:.2g} (the chords between samples account for it)")
+
+import matplotlib.pyplot as plt
+
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+for name, r in runs.items():
+    speed = np.max(np.abs(np.gradient(r.angles, r.t, axis=0)), axis=1)
+    ax1.loglog(r.t[1:], speed[1:], label=name)
+    ax2.plot(*r.end_effector.T, label=name)
+ax1.set(xlabel="t", ylabel="max_i |dphi_i/dt| (rad/s)", title="joint speeds")
+ax2.set(xlabel="x", ylabel="y", title="end-effector paths (the same)", aspect="equal")
+for ax in (ax1, ax2):
+    ax.legend()
+out.mkdir(parents=True, exist_ok=True)
+fig.tight_layout()
+fig.savefig(out / "speed_limit.png", dpi=90)
+runs["max_joint_speed = 1"].save_figures(out / "limited")
