@@ -72,6 +72,10 @@ nav:
   - Getting started: getting-started.md
   - Scenario files: scenario-file.md
   - Command line: command-line.md
+  - Guides:
+      - Speed limits and obstacles: beyond-the-paper.md
+      - Sweeps and tuning: sweeps-and-tuning.md
+      - Animations and exports: animations-and-exports.md
   - How it works: how-it-works.md
   - Gallery:
       - gallery/index.md

@@ -1,4 +1,5 @@
-"""The README's two set-up commands stay true: CI runs the test one exactly as written."""
+"""The README's two set-up commands stay true (CI runs the test one exactly as written), and
+every TOML example in the README and the docs pages is a valid scenario or table."""
 
 from pathlib import Path
 
@@ -18,15 +19,49 @@ def _toml_blocks(text):
     return re.findall(r"```toml\n(.*?)```", text, flags=re.S)
 
 
-def test_readme_toml_examples_are_valid():
+def _pages():
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def test_toml_examples_are_valid():
+    """Each TOML block is a scenario (it has [arm]), or tables that extend the scenario before it."""
     import tomllib
+    import warnings
 
     import armnav
     from armnav.sampling import SweepSpec
     from armnav.tune import TuneSpec
-    blocks = _toml_blocks((ROOT / "README.md").read_text())
-    scenario = armnav.from_dict(tomllib.loads(blocks[0]))
-    assert scenario.arm.n == 6
-    tables = tomllib.loads(blocks[1])
-    SweepSpec.from_table(tables["sweep"]).check(scenario)
-    TuneSpec.from_table(tables["tune"])
+    checked = set()
+    for page in _pages():
+        scenario = None
+        for block in _toml_blocks(page.read_text()):
+            tables = tomllib.loads(block)
+            if "arm" in tables:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error")      # an example must not even warn
+                    scenario = armnav.from_dict(tables)
+                checked.add("scenario")
+            else:
+                assert scenario is not None, f"{page.name}: a TOML block before any scenario: {block[:60]!r}"
+                merged = scenario.to_dict()
+                for name, table in tables.items():
+                    if name in ("sweep", "tune"):
+                        continue
+                    merged[name] = ([*merged.get(name, []), *table] if isinstance(table, list)
+                                    else {**merged.get(name, {}), **table})
+                armnav.from_dict(merged)
+                if "sweep" in tables:
+                    SweepSpec.from_table(tables["sweep"]).check(scenario)
+                if "tune" in tables:
+                    TuneSpec.from_table(tables["tune"])
+                checked |= set(tables)
+    # the scenario file reference shows a whole scenario, an obstacle, a speed limit, [sweep] and [tune]
+    assert {"scenario", "obstacles", "control", "sweep", "tune"} <= checked
+
+
+def test_readme_links_exist():
+    import re
+    readme = (ROOT / "README.md").read_text()
+    for target in re.findall(r"\]\(([^)#]+)\)", readme):
+        if not target.startswith("http"):
+            assert (ROOT / target).exists(), target

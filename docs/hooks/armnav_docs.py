@@ -396,8 +396,8 @@ def _include_output(match) -> str:
 def on_page_markdown(markdown, page, config, files, **kwargs):
     if "<!-- armnav:" not in markdown:
         return markdown
-    markdown = markdown.replace("<!-- armnav:scenario-reference -->", scenario_reference())
-    markdown = markdown.replace("<!-- armnav:cli-reference -->", cli_reference())
-    markdown = markdown.replace("<!-- armnav:api-reference -->", api_reference())
-    markdown = markdown.replace("<!-- armnav:gallery-index -->", gallery_index(_examples))
+    for marker, make in (("scenario-reference", scenario_reference), ("cli-reference", cli_reference),
+                         ("api-reference", api_reference), ("gallery-index", lambda: gallery_index(_examples))):
+        if f"<!-- armnav:{marker} -->" in markdown:
+            markdown = markdown.replace(f"<!-- armnav:{marker} -->", make())
     return _OUTPUT.sub(_include_output, markdown)
