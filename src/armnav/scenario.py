@@ -74,10 +74,55 @@ def expand(value, length: int) -> tuple[float, ...]:
 
 @dataclass(frozen=True)
 class Arm:
-    """A planar n-link revolute arm (Sec. II). Angles in radians, relative (eq. 1).
+    """A planar n-link revolute arm (Sec. II): the ``[arm]`` table.
 
-    ``link1_limit`` is theta (theta < phi_1 < pi - theta); ``joint_max`` is phimax for
-    joints 2..n, one number for all or a list of n-1.
+    Angles are relative (eq. 1: link i's heading is phi_1 + ... + phi_i) and in radians. The
+    initial angles must lie inside the domain D of the joint limits (Sec. V): every margin
+    S_k > 0.
+
+    Parameters
+    ----------
+    base : list of 2 numbers
+        Where joint 1 sits in the plane (Sec. VI puts it at (5, 5)). Unit: length.
+    lengths : list of numbers
+        The link lengths l_1..l_n, one per link; n is their number. Unit: length.
+        Constraint: each > 0, at least one.
+    initial_angles : list of numbers
+        The relative joint angles phi_1..phi_n at t = 0. Unit: rad (deg with
+        ``angle_unit = "deg"``). Constraint: n entries inside D: theta < phi_1 < pi - theta,
+        abs(phi_i) < phimax_i for i >= 2.
+    link1_limit : number
+        theta, the limit of joint 1: theta < phi_1 < pi - theta (margins S_1, S_2).
+        Unit: rad (deg with ``angle_unit = "deg"``). Constraint: 0 < theta < pi/2.
+    joint_max : number or list of numbers
+        phimax_i, the limit of joints 2..n: abs(phi_i) < phimax_i (margins S_3..S_{n+1}); one
+        number for all or a list of n-1. Unit: rad (deg with ``angle_unit = "deg"``).
+        Constraint: each in (0, pi].
+
+    Other Parameters
+    ----------------
+    angle_unit : str, default "rad"
+        A key of the TOML table only: ``"deg"`` reads ``initial_angles``, ``link1_limit`` and
+        ``joint_max`` in degrees (they are stored in radians). Constraint: "rad" or "deg".
+
+    Raises
+    ------
+    ScenarioError
+        A value of the wrong type, not finite, out of its range, or initial angles outside D
+        (naming the joint and the margin S_k it breaks).
+
+    Examples
+    --------
+    >>> import armnav
+    >>> arm = armnav.Arm(base=(0, 0), lengths=(1.0, 1.0), initial_angles=(1.5, 0.5),
+    ...                  link1_limit=0.3, joint_max=2.5)
+    >>> arm.n
+    2
+    >>> armnav.Arm(base=(0, 0), lengths=(1.0, 1.0), initial_angles=(0.1, 0.5),
+    ...            link1_limit=0.3, joint_max=2.5)
+    Traceback (most recent call last):
+    ...
+    armnav.errors.ScenarioError: `arm.initial_angles[0]` = 0.1 is outside D: joint 1 needs S_1 = phi_1 - theta > 0 (theta = 0.3)
     """
 
     base: tuple[float, float]
@@ -124,7 +169,42 @@ class Arm:
 
 @dataclass(frozen=True)
 class Landmark:
-    """A disk (Defs. 1-2): a landmark, or the target. ``eta`` is its attraction weight."""
+    """A disk (Defs. 1-2): a landmark (a ``[[landmarks]]`` table) or the target (``[target]``).
+
+    Landmarks are visited in the order of the file; the target is landmark h+1. Each centre
+    must be within the arm's reach (not farther from the base than the sum of the lengths,
+    not inside the dead zone).
+
+    Parameters
+    ----------
+    center : list of 2 numbers
+        The centre c_p of the disk. Unit: length. Constraint: within the arm's reach.
+    radius : number
+        The disk's radius r_p: the ``reach`` rule switches to the next mode once the end
+        effector is inside it, and a run has reached the target when it ends inside the
+        target's disk. Unit: length. Constraint: > 0.
+    eta : number
+        eta_p, the weight of the attraction A_p = abs(X - c_p)^2 / 2 in L_p (eq. 8).
+        Unit: 1/length^2 (L_p's bracket is dimensionless). Constraint: > 0.
+    name : str, default "landmark"
+        How error messages name the disk (the loader passes ``landmarks[i]`` or ``target``);
+        not a key of the file.
+
+    Raises
+    ------
+    ScenarioError
+        A centre that is not two finite numbers, or a radius or eta not > 0.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> armnav.Landmark(center=(26.0, 10.0), radius=0.5, eta=0.05).center
+    (26.0, 10.0)
+    >>> armnav.Landmark(center=(26.0, 10.0), radius=0.0, eta=0.05, name="landmarks[0]")
+    Traceback (most recent call last):
+    ...
+    armnav.errors.ScenarioError: `landmarks[0].radius` must be > 0, got 0.0
+    """
 
     center: tuple[float, float]
     radius: float
@@ -140,12 +220,47 @@ class Landmark:
 
 @dataclass(frozen=True)
 class Control:
-    """Controller parameters (eqs. 8, 12) and the switching rule (eq. 9 or `reach`).
+    """Controller parameters (eqs. 8, 12) and the switching rule: the ``[control]`` table.
 
-    ``gain`` (n) and ``tau`` (n+1) are one number for all or a list; their lengths are
-    checked against the arm by :class:`Scenario`. ``max_joint_speed`` (beyond the paper,
-    MATH.md section 8) limits |dphi_i/dt| (rad per unit time), one number for all joints or
-    a list of n, by scaling all joint speeds by one factor: the path stays, timing changes.
+    The lengths of the lists are checked against the arm by [`Scenario`][armnav.scenario.Scenario].
+
+    Parameters
+    ----------
+    xi : number
+        xi, the constant in L_p's bracket (eq. 8): L_p = C (xi + eta_p A_p + sum_k tau_k / S_k).
+        Unit: none. Constraint: > 0.
+    gain : number or list of numbers
+        The gains g_i of the controller v_i = -g_i dL_p/dphi_i (eq. 12; the paper's varphi_i):
+        one number for all joints or a list of n. Larger gains move faster along the same path.
+        Constraint: each > 0.
+    tau : number or list of numbers
+        tau_k, the weights of the joint-limit barriers tau_k / S_k in L_p (eq. 8): one number
+        for all or a list of n+1 (S_1, S_2 for joint 1, then one per joint 2..n). Unit: rad.
+        Constraint: each > 0.
+    switching : str, default "reach"
+        When to move on to the next landmark: ``"reach"`` once the end effector is inside the
+        current landmark's disk; ``"paper"`` by eq. (9), on the distance from the start (which
+        needs Def. 3's ordering of the landmarks). Constraint: "reach" or "paper".
+    max_joint_speed : number or list of numbers, optional
+        Beyond the paper (MATH.md section 8): a limit on every abs(dphi_i/dt), met by scaling
+        all joint speeds by one common factor, so the path, the switch points and the proof
+        stay and only the timing changes. One number for all joints or a list of n; none by
+        default. Unit: rad per unit time. Constraint: each > 0.
+
+    Raises
+    ------
+    ScenarioError
+        A value not a positive finite number (or list of them), or an unknown rule.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> armnav.Control(xi=0.001, gain=0.05, tau=1e-5, switching="paper").switching
+    'paper'
+    >>> armnav.Control(xi=0.001, gain=[0.05, -1.0], tau=1e-5)
+    Traceback (most recent call last):
+    ...
+    armnav.errors.ScenarioError: `control.gain[1]` must be > 0, got -1.0
     """
 
     xi: float
@@ -173,10 +288,42 @@ DEFAULT_OBSTACLE_BETA = 1e-2  # works on the paper example with an obstacle in t
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A disk every link must keep clear of (beyond the paper, MATH.md section 8).
+    """A disk every link must keep clear of (beyond the paper, MATH.md section 8): an
+    ``[[obstacles]]`` table.
 
-    ``beta`` weighs the avoidance terms beta / W_ik in L_p; ``safety`` widens the disk the
-    controller keeps out of (radius + safety) without changing what is drawn or reported.
+    L_p gains the avoidance terms beta / W_ik for every link i, where W_ik is half the squared
+    distance from link i's segment to the centre minus the squared (radius + safety). The
+    obstacle must not overlap the arm at the start, nor cover a landmark's or the target's
+    centre.
+
+    Parameters
+    ----------
+    center : list of 2 numbers
+        The obstacle's centre. Unit: length.
+    radius : number
+        The obstacle's radius. Unit: length. Constraint: > 0.
+    beta : number, default 0.01
+        The weight of the avoidance terms beta / W_ik in L_p. Unit: length^2.
+        Constraint: > 0.
+    safety : number, default 0.0
+        Widens the disk the controller keeps out of to radius + safety, without changing what
+        is drawn or reported. Unit: length. Constraint: >= 0.
+    name : str, default "obstacle"
+        How error messages name the obstacle (the loader passes ``obstacles[k]``); not a key
+        of the file.
+
+    Raises
+    ------
+    ScenarioError
+        A value of the wrong type or out of range.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> sc = armnav.paper_example()
+    >>> sc = sc.replace(obstacles=(armnav.Obstacle(center=(21.5, 20.0), radius=0.8),))
+    >>> sc.obstacles[0].beta
+    0.01
     """
 
     center: tuple[float, float]
@@ -198,13 +345,48 @@ class Obstacle:
 
 @dataclass(frozen=True)
 class Simulation:
-    """How to integrate: ``auto`` (``compiled`` if it supports the scenario, else ``scipy``), the
-    compiled Rodas4 path ``compiled``, SciPy's LSODA ``scipy`` (the reference) or the paper's ``rk4``.
+    """How to integrate, and for how long: the ``[simulation]`` table.
 
-    ``stall_speed`` is the end-effector speed (length units per unit time) under which an
-    unfinished run counts as stopped; by default 1e-6 times the arm's total length.
-    A stalled run goes on to ``t_final`` unless ``stop_on_stall`` (then it ends once the
-    stall has lasted 1% of ``t_final``).
+    Parameters
+    ----------
+    t_final : number
+        Where the run ends (a stall may end it earlier with ``stop_on_stall``).
+        Unit: time. Constraint: > 0.
+    method : str, default "auto"
+        The integrator: ``"auto"`` (``compiled`` when it supports the scenario, else
+        ``scipy``), ``"compiled"`` (the numba Rodas4 path; an error when it does not support
+        the scenario), ``"scipy"`` (SciPy's LSODA, the reference) or ``"rk4"`` (the paper's
+        fixed-step method, which needs ``dt``). Constraint: one of "auto", "compiled", "scipy",
+        "rk4".
+    dt : number, optional
+        The RK4 step; required with ``method = "rk4"``, unused otherwise. Unit: time.
+        Constraint: > 0.
+    rtol : number, default 1e-08
+        Relative error tolerance of the adaptive integrators. Constraint: > 0.
+    atol : number, default 1e-10
+        Absolute error tolerance of the adaptive integrators. Unit: rad. Constraint: > 0.
+    stall_speed : number, optional
+        The end-effector speed under which an unfinished run counts as stopped (stalled); by
+        default 1e-6 times the arm's total length, per unit time. Unit: length per unit time.
+        Constraint: > 0.
+    stop_on_stall : bool, default false
+        End a stalled run once the stall has lasted 1% of ``t_final``, instead of going on to
+        ``t_final``. Constraint: true or false.
+
+    Raises
+    ------
+    ScenarioError
+        A value out of range, an unknown method, or ``rk4`` without ``dt``.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> armnav.Simulation(t_final=50.0, method="scipy").rtol
+    1e-08
+    >>> armnav.Simulation(t_final=50.0, method="rk4")
+    Traceback (most recent call last):
+    ...
+    armnav.errors.ScenarioError: `simulation.dt` is required with method = "rk4", got none
     """
 
     t_final: float
@@ -234,7 +416,47 @@ class Simulation:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Arm, landmarks in visiting order, target, controller and simulation settings."""
+    """A whole scenario: arm, landmarks in visiting order, target, controller, simulation.
+
+    Built from a file by [`load_scenario`][armnav.scenario.load_scenario] or from tables by
+    [`from_dict`][armnav.scenario.from_dict]; checked as a whole when built: list lengths
+    against the arm, every centre within reach, obstacles clear of the arm and of the centres,
+    and Def. 3's ordering (an error with rule ``paper``, an
+    [`OrderingWarning`][armnav.errors.OrderingWarning] with ``reach``).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm and its initial pose.
+    landmarks : tuple of Landmark
+        The landmarks, in visiting order (may be empty).
+    target : Landmark
+        The target disk (landmark h+1).
+    control : Control
+        The controller's parameters and switching rule.
+    simulation : Simulation
+        How to integrate and for how long.
+    obstacles : tuple of Obstacle, default ()
+        Disks every link keeps clear of (beyond the paper).
+
+    Raises
+    ------
+    ScenarioError
+        A part that does not fit the others (see above), naming the field and the value.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> sc = armnav.paper_example()
+    >>> sc.n_links, len(sc.landmarks)
+    (6, 4)
+    >>> from dataclasses import replace
+    >>> faster = sc.replace(control=replace(sc.control, gain=0.1))
+    >>> faster.control.gain
+    0.1
+    >>> armnav.from_dict(faster.to_dict()) == faster
+    True
+    """
 
     arm: Arm
     landmarks: tuple[Landmark, ...]
@@ -416,7 +638,38 @@ def _string(name: str, value: Any) -> str:
 
 
 def from_dict(data: dict) -> Scenario:
-    """Build and validate a scenario from the nested tables of a TOML file."""
+    """Build and validate a scenario from the nested tables of a scenario file.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML (``tomllib.loads``): tables ``arm``, ``target``, ``control``,
+        ``simulation`` and optionally ``landmarks`` and ``obstacles`` (lists of tables);
+        ``sweep`` and ``tune`` are allowed and ignored here. The keys are on the *Scenario
+        files* page.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario; angles in radians whatever ``angle_unit`` said.
+
+    Raises
+    ------
+    ScenarioError
+        An unknown or missing key or table, a wrong type, or any check of the scenario.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> data = armnav.paper_example().to_dict()
+    >>> armnav.from_dict(data).n_links
+    6
+    >>> data["control"]["gian"] = 0.1
+    >>> armnav.from_dict(data)
+    Traceback (most recent call last):
+    ...
+    armnav.errors.ScenarioError: unknown key `control.gian` (known: gain, max_joint_speed, switching, tau, xi)
+    """
     if not isinstance(data, dict):
         raise ScenarioError(f"a scenario must be a table, got {data!r}")
     unknown = sorted(set(data) - _TOP_REQUIRED - _TOP_OPTIONAL)
@@ -465,7 +718,32 @@ def _degrees_to_radians(arm: dict) -> dict:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file (see the README for its keys)."""
+    """Read and validate a scenario TOML file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file; its keys are on the *Scenario files* page.
+
+    Returns
+    -------
+    Scenario
+        The validated scenario.
+
+    Raises
+    ------
+    ScenarioError
+        The file cannot be read, is not valid TOML, or fails a check (the message names the
+        key and the value).
+
+    Examples
+    --------
+    >>> import armnav, pathlib, tempfile
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "paper.toml"
+    >>> _ = path.write_text(armnav.paper_example().to_toml())
+    >>> armnav.load_scenario(path) == armnav.paper_example()
+    True
+    """
     return from_dict(read_tables(path))
 
 
@@ -486,7 +764,29 @@ def read_tables(path: str | Path) -> dict:
 def paper_example(**simulation) -> Scenario:
     """The example of Sec. VI (MATH.md section 7), with all disk radii 0.5 (the paper gives none).
 
-    Keyword arguments override fields of :class:`Simulation` (e.g. ``t_final=50``).
+    Parameters
+    ----------
+    **simulation
+        Fields of [`Simulation`][armnav.scenario.Simulation] to set (e.g. ``t_final=50``);
+        by default ``t_final = 500`` and the defaults of the others.
+
+    Returns
+    -------
+    Scenario
+        Six links of 4.2 based at (5, 5), four landmarks, the target (4, 28.5), rule
+        ``reach``; the same as ``examples/paper.toml``.
+
+    Raises
+    ------
+    ScenarioError
+        An invalid simulation setting.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> sc = armnav.paper_example(t_final=50.0)
+    >>> sc.target.center, sc.simulation.t_final
+    ((4.0, 28.5), 50.0)
     """
     pi = math.pi
     lm = [((26.0, 10.0), 0.05), ((24.0, 17.0), 0.05), ((19.0, 23.0), 0.5), ((11.0, 27.0), 0.06)]
