@@ -97,7 +97,33 @@ def check_keys(where: str, table: Any, known: set[str]) -> dict:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """What a sweep varies (the ``[sweep]`` table). Check it against a scenario with :meth:`check`."""
+    """What a sweep varies: the ``[sweep]`` table (read by ``armnav sweep``, ignored by ``run``).
+
+    Every random number is drawn up front from ``seed``, so the same table gives the same runs
+    on any executor. Check it against a scenario with ``check``.
+
+    Parameters
+    ----------
+    samples : int, default 100
+        The number of runs. Constraint: >= 1.
+    seed : int, default 0
+        The seed of every random draw. Constraint: >= 0.
+    vary : list of str, default ["initial_angles"]
+        What to vary: ``"initial_angles"`` (uniform inside D), ``"landmarks"`` and
+        ``"target"`` (centres jittered by ``landmark_jitter``), or a parameter with a range in
+        ``ranges``: ``"xi"``, ``"gain"``, ``"tau"``, ``"eta"`` (every disk), ``"eta_1"`` ..
+        ``"eta_h"``, ``"eta_target"``. The first two are the axes of ``basin.png``.
+        Constraint: non-empty, no name twice.
+    angle_inset : number, default 0.05
+        How far drawn initial angles keep from every joint limit. Unit: rad. Constraint: >= 0,
+        leaving room in every joint's range.
+    landmark_jitter : number, default 0.5
+        Landmark (and target) centres move uniformly within a disk of this radius. Unit: length.
+        Constraint: >= 0; > 0 to vary landmarks or the target.
+    ranges : table, default {}
+        A ``[sweep.ranges]`` table: for each varied parameter, ``[low, high]`` (uniform) or
+        ``[low, high, "log"]`` (log-uniform). Constraint: finite 0 < low < high.
+    """
 
     samples: int = 100
     seed: int = 0

@@ -54,8 +54,36 @@ def _number(where, value, *, positive=True):
 
 @dataclass(frozen=True)
 class TuneSpec:
-    """The ``[tune]`` table. ``ranges``: name -> [low, high] (log-uniform) or a number (fixed);
-    names xi, gain, tau, eta (every disk), eta_1..eta_h, eta_target (override eta)."""
+    """What ``armnav tune`` searches: the ``[tune]`` table (ignored by ``run``).
+
+    Parameters
+    ----------
+    trials : int, default 30
+        Trials to run now (a resumed study adds them). Constraint: >= 0.
+    seed : int, default 0
+        Seeds the sampler (TPE) and the initial poses. Constraint: >= 0.
+    poses : int, default 5
+        Initial poses each trial is scored on: the scenario's own and poses - 1 random valid
+        ones. Constraint: >= 1.
+    eval_poses : int, default 20
+        Fresh random poses on which the report compares the start and the best.
+        Constraint: >= 1.
+    min_margin : number, default 0.01
+        A pose succeeds only if its smallest joint-limit margin min_k S_k stays at least this.
+        Unit: rad. Constraint: >= 0 and below ``angle_inset``.
+    angle_inset : number, default 0.05
+        How far random poses keep from every joint limit. Unit: rad. Constraint: >= 0.
+    t_final : number, optional
+        The length of each run (default: the scenario's ``[simulation] t_final``).
+        Unit: time.
+    study : str, default "armnav"
+        The study's name in the storage. Constraint: non-empty.
+    ranges : table, default {}
+        A ``[tune.ranges]`` table: for ``xi``, ``gain``, ``tau``, ``eta`` (every disk) and
+        ``eta_1`` .. ``eta_h``, ``eta_target`` (overriding ``eta``), ``[low, high]``
+        (searched log-uniformly) or a number (fixed). Defaults: xi [1e-4, 0.1], gain
+        [0.025, 0.1], tau [1e-6, 1e-4], eta [1e-3, 1]. Constraint: 0 < low < high.
+    """
 
     trials: int = 30
     seed: int = 0
