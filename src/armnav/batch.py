@@ -70,14 +70,43 @@ def _worker(queue, chunks, folder):
 def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> list:
     """``[simulate(sc, **simulate_kwargs) for sc in scenarios]``, on ``workers`` processes.
 
-    Results come back in the order of ``scenarios``. ``workers=None`` uses every core this
-    process may run on; ``workers=1`` runs in this process. Each worker runs whole
-    simulations (the compiled path, under ``method="auto"``), so there is no Python loop
-    per step. This process is one of the workers: ``workers - 1`` are forked, they share
-    the scenarios and take chunks from the front while this process takes them from the
-    back; their results come back as one pickle file per chunk (no feeder threads that
-    would need this busy process's attention). Without fork (Windows), a process pool of
-    ``workers``. Invalid input raises as :func:`simulate` does.
+    Each worker runs whole simulations (the compiled path, under ``method="auto"``), so there
+    is no Python loop per step. This process is one of the workers: ``workers - 1`` are
+    forked, they share the scenarios and take chunks from the front while this process takes
+    them from the back; their results come back as one pickle file per chunk (no feeder
+    threads that would need this busy process's attention). Without fork (Windows), a process
+    pool of ``workers``.
+
+    Parameters
+    ----------
+    scenarios : iterable of Scenario
+        The scenarios to run.
+    workers : int, optional
+        Processes to use, this one included; by default every core this process may run on.
+        ``1`` runs everything here. Constraint: >= 1.
+    **simulate_kwargs
+        Passed to every [`simulate`][armnav.simulate.simulate] call (``t_final=``,
+        ``method=``, ``t_eval=``, ...).
+
+    Returns
+    -------
+    list of Result
+        One result per scenario, in the order of ``scenarios``.
+
+    Raises
+    ------
+    ValueError
+        ``workers`` is not a positive integer.
+    ScenarioError
+        As [`simulate`][armnav.simulate.simulate] raises it, for any of the scenarios.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> runs = armnav.simulate_many([armnav.paper_example(), armnav.long_arm(8)], workers=1,
+    ...                             t_final=5.0)
+    >>> [r.n_links for r in runs]
+    [6, 8]
     """
     scenarios = list(scenarios)
     if workers is None:

@@ -4,13 +4,47 @@ from __future__ import annotations
 
 
 class ScenarioError(ValueError):
-    """Invalid input: the message names the field and the value it got."""
+    """Invalid input: the message names the field and the value it got.
+
+    Raised before any work by every constructor and loader of a scenario, by
+    [`simulate`][armnav.simulate.simulate] for invalid options, and by the command line
+    (which prints it in one line and exits with 2). A ``ValueError``.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> try:
+    ...     armnav.paper_example(t_final=-1.0)
+    ... except armnav.ScenarioError as exc:
+    ...     print(exc)
+    `simulation.t_final` must be > 0, got -1.0
+    """
 
 
 class DomainError(RuntimeError):
     """A fixed-step integrator would leave the domain D (some S_k <= 0).
 
-    Carries ``t``, ``joint`` (1-based) and ``constraint`` (e.g. ``"S_3 = phimax_2 - |phi_2|"``).
+    The paper's RK4 raises it rather than return a trajectory that crossed a joint limit.
+
+    Parameters
+    ----------
+    message : str
+        What happened and what to change.
+    t : float
+        The time at which the step would have left D.
+    joint : int
+        The joint (1-based) whose limit the step would break.
+    constraint : str
+        The margin it would break, e.g. ``"S_4 = phimax_3 - |phi_3|"``.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> try:
+    ...     armnav.simulate(armnav.paper_example(), method="rk4", dt=0.01)
+    ... except armnav.DomainError as exc:
+    ...     print(exc.t, exc.joint, exc.constraint)
+    0.01 3 S_4 = phimax_3 - |phi_3|
     """
 
     def __init__(self, message: str, *, t: float, joint: int, constraint: str):
@@ -21,4 +55,18 @@ class DomainError(RuntimeError):
 
 
 class OrderingWarning(UserWarning):
-    """The landmarks break Def. 3's ordering delta_1 < ... < delta_{h+1}."""
+    """The landmarks break Def. 3's ordering delta_1 < ... < delta_{h+1}.
+
+    A warning with rule ``reach``, which does not need the ordering (with rule ``paper`` the
+    same is a [`ScenarioError`][armnav.errors.ScenarioError]).
+
+    Examples
+    --------
+    >>> import armnav, warnings
+    >>> sc = armnav.paper_example()
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     _ = sc.replace(landmarks=sc.landmarks[::-1])
+    >>> caught[0].category is armnav.OrderingWarning
+    True
+    """

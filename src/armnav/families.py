@@ -13,8 +13,33 @@ from .scenario import Arm, paper_example
 def long_arm(n: int, **simulation):
     """The paper's example with n links of 25.2/n each (same landmarks, target, parameters).
 
-    Initial angles pi/2, -5pi/6, then alternating +7pi/9, -7pi/9. n = 6 is the paper's arm.
-    Keyword arguments override fields of :class:`~armnav.scenario.Simulation`.
+    For scaling studies: the total length stays 25.2. ``long_arm(6)`` is the paper's arm.
+
+    Parameters
+    ----------
+    n : int
+        The number of links. Constraint: >= 2.
+    **simulation
+        Fields of [`Simulation`][armnav.scenario.Simulation] to set (e.g. ``t_final=50``).
+
+    Returns
+    -------
+    Scenario
+        Initial angles pi/2, -5pi/6, then alternating +7pi/9, -7pi/9.
+
+    Raises
+    ------
+    ValueError
+        ``n`` is not an integer >= 2.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> sc = armnav.long_arm(100, t_final=10.0)
+    >>> sc.n_links, round(sum(sc.arm.lengths), 9)
+    (100, 25.2)
+    >>> armnav.long_arm(6) == armnav.paper_example()
+    True
     """
     if not (isinstance(n, int) and n >= 2):
         raise ValueError(f"`n` must be an integer >= 2, got {n!r}")

@@ -57,17 +57,59 @@ def _check_t_eval(t_eval, t_final):
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
              atol: float | None = None, dt: float | None = None, t_final: float | None = None,
              progress=False) -> Result:
-    """Run a scenario and return a :class:`~armnav.result.Result`.
+    """Run a scenario: the switched controller from the start pose to ``t_final``.
 
-    Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
-    the result holds samples exactly at those times (from dense output); a stalled run,
-    which ends early, holds only those up to where it ended. Invalid options raise
-    :class:`~armnav.errors.ScenarioError` before any work; RK4 stepping out of the domain D
-    raises :class:`~armnav.errors.DomainError`. The outcome itself is ``result.status``.
+    Integrates one mode at a time, locating every switch exactly (event root-finding), and
+    checks the proof along the way (L_p non-increasing within each mode, every margin S_k > 0).
+    The outcome is ``result.status``, not an exception: a stall or a timeout is a result.
 
-    ``progress=True`` shows a bar over simulated time on a terminal (see
-    :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
-    with the simulated time reached so far, often (it should be cheap).
+    Parameters
+    ----------
+    scenario : Scenario
+        What to run.
+    t_eval : array_like of float, optional
+        Times at which to sample the result exactly (from dense output), increasing, within
+        [0, t_final]. By default, the integrator's own steps. A stalled run, which ends early,
+        holds only the samples up to where it ended.
+    method : str, optional
+        Overrides ``[simulation] method``: ``"auto"``, ``"compiled"``, ``"scipy"`` or ``"rk4"``.
+    rtol : float, optional
+        Overrides ``[simulation] rtol`` (default 1e-8), the relative error tolerance.
+    atol : float, optional
+        Overrides ``[simulation] atol`` (default 1e-10), the absolute error tolerance.
+    dt : float, optional
+        Overrides ``[simulation] dt``, the step of ``rk4`` (required with it).
+    t_final : float, optional
+        Overrides ``[simulation] t_final``, where the run ends.
+    progress : bool or callable, default False
+        ``True`` shows a progress bar over simulated time, on a terminal only; a callable is
+        called as ``progress(t)`` with the simulated time reached so far, often (keep it cheap).
+
+    Returns
+    -------
+    Result
+        The samples, the status and its message, the switch times and the proof checks.
+
+    Raises
+    ------
+    ScenarioError
+        An invalid option (before any work).
+    DomainError
+        ``rk4`` would step out of the domain D (it never returns a trajectory that crossed a
+        joint limit); a smaller ``dt`` or an adaptive method avoids it.
+    TypeError
+        ``scenario`` is not a Scenario.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> res = armnav.simulate(armnav.paper_example(), t_final=100.0)
+    >>> res.status, [round(t, 3) for t in res.switch_times]
+    ('reached', [0.321, 0.513, 0.538, 1.215])
+    >>> res.lyapunov_nonincreasing and res.domain_kept
+    True
+    >>> armnav.simulate(armnav.paper_example(), t_eval=[0.0, 0.5, 1.0]).t
+    array([0. , 0.5, 1. ])
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
