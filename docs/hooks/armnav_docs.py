@@ -61,14 +61,14 @@ def _import(spec: str):
 
 
 def _docstring_params(cls) -> dict:
-    """name -> (type, description) from the class's numpydoc Parameters and Other Parameters."""
+    """name -> (type, description, default) from the class's numpydoc Parameters and Other Parameters."""
     from griffe import Docstring, Parser
     out = {}
     sections = Docstring(cls.__doc__ or "").parse(Parser.numpy, warnings=False)
     for s in sections:
         if s.kind.value in ("parameters", "other parameters"):
             for p in s.value:
-                out[p.name] = (p.annotation or "", " ".join(p.description.split()))
+                out[p.name] = (p.annotation or "", " ".join(p.description.split()), p.default)
     return out
 
 
@@ -117,12 +117,12 @@ def scenario_tables() -> list[dict]:
         ordered = [k for k in order if k in keys] + sorted(keys - set(order))
         rows = []
         for key in ordered:
-            type_, text = docs.get(key, ("", ""))
+            type_, text, doc_default = docs.get(key, ("", "", None))
             unit = UNIT.search(text)
             constraint = CONSTRAINT.search(text)
             meaning = CONSTRAINT.sub("", UNIT.sub("", text)).strip()
             rows.append({"key": key, "type": type_, "required": key in required,
-                         "default": None if key in required else _default(cls, key),
+                         "default": None if key in required else (_default(cls, key) or doc_default),
                          "unit": unit.group(1) if unit else "", "constraint": constraint.group(1) if constraint else "",
                          "meaning": meaning})
         tables.append({"name": name, "array": name in ARRAYS_OF_TABLES, "required": name in required_tables,

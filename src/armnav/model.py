@@ -14,6 +14,52 @@ import numpy as np
 
 @dataclass(frozen=True, eq=False)
 class Model:
+    """The flat arrays of a scenario, as the math functions and the integrators take them.
+
+    Build it with ``Model.from_scenario(scenario)``. Modes are numbered 1..h+1;
+    ``centers[p-1]`` is landmark p and ``centers[h]`` the target.
+
+    Parameters
+    ----------
+    base : numpy.ndarray
+        (2,) the base.
+    lengths : numpy.ndarray
+        (n,) the link lengths.
+    theta : float
+        The link-1 limit angle (rad).
+    joint_max : numpy.ndarray
+        (n-1,) phimax_i for joints 2..n (rad).
+    tau : numpy.ndarray
+        (n+1,) the joint-limit weights.
+    gain : numpy.ndarray
+        (n,) the controller gains (the paper's varphi_i).
+    xi : float
+        The constant of L_p's bracket.
+    centers : numpy.ndarray
+        (h+1, 2) the landmark centres, then the target's.
+    radii : numpy.ndarray
+        (h+1,) their radii.
+    eta : numpy.ndarray
+        (h+1,) their attraction weights.
+    phi0 : numpy.ndarray
+        (n,) the initial angles (rad).
+    vmax : numpy.ndarray or None, default None
+        (n,) joint speed limits (rad per unit time), None without.
+    obstacle_centers : numpy.ndarray, default empty
+        (m, 2) obstacle centres.
+    obstacle_radii : numpy.ndarray, default empty
+        (m,) obstacle radius + safety.
+    obstacle_beta : numpy.ndarray, default empty
+        (m,) the weights of the avoidance terms.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> m = armnav.Model.from_scenario(armnav.paper_example())
+    >>> m.n, m.h, m.tau.shape, m.m
+    (6, 4, (7,), 0)
+    """
+
     base: np.ndarray        # (2,)
     lengths: np.ndarray     # (n,)
     theta: float            # link-1 limit angle

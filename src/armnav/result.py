@@ -27,19 +27,79 @@ STATUSES = ("reached", "stalled", "timeout", "failed")
 
 @dataclass(eq=False)
 class Result:
-    """What :func:`armnav.simulate` returns.
+    """What [`simulate`][armnav.simulate.simulate] returns: the samples, the outcome and the proof checks.
 
-    Arrays (k samples): ``t`` (k,), ``angles`` (k, n), ``end_effector`` (k, 2), ``mode`` (k,)
-    with values 1..h+1, ``lyapunov`` (k,) L_p of the active mode, ``margin`` (k,) min_k S_k.
-    ``status`` is "reached", "stalled" or "timeout" ("failed" only if the integrator broke
-    down, which a valid scenario should never do); ``message`` says why in one sentence.
+    Built by the driver, not by hand. ``summary()`` is what ``summary.json`` holds, ``report()``
+    what the command line prints; ``plot_workspace()``, ``plot_angles()``, ``plot_lyapunov()``
+    and ``save_figures(out_dir)`` draw it (matplotlib, imported only then); ``at(times)`` gives
+    the joint angles at any times from dense output.
 
-    Beyond the paper (MATH.md section 8): ``max_joint_speed`` is the peak max_i |dphi_i/dt|
-    over the integrator's steps (from the right-hand side, so within any speed limit);
-    with obstacles, ``clearance`` (k,) is the smallest distance from any link to any
-    obstacle's boundary at each sample, ``min_clearance`` its minimum over the run and
-    ``clearance_kept`` says whether every link stayed outside every obstacle's safety disk
-    (radius + safety; all W_ik > 0). Without obstacles these are None and True.
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario that ran (with any overrides applied).
+    status : str
+        ``"reached"``, ``"stalled"``, ``"timeout"``, or ``"failed"`` (only if the integrator
+        broke down, which a valid scenario should never do).
+    message : str
+        One sentence about the outcome; for a stall, where, in which mode and the likely cause.
+    t : numpy.ndarray
+        (k,) sample times, increasing, from 0 to where the run ended.
+    angles : numpy.ndarray
+        (k, n) joint angles phi at the samples (rad).
+    end_effector : numpy.ndarray
+        (k, 2) end-effector positions X.
+    mode : numpy.ndarray
+        (k,) active mode at each sample, 1..h+1 (h+1: the target).
+    lyapunov : numpy.ndarray
+        (k,) L_p of the active mode.
+    margin : numpy.ndarray
+        (k,) the smallest joint-limit margin min_k S_k.
+    switch_times : list of float
+        The instants of the switches, located exactly.
+    time_to_target : float or None
+        The first time inside the target disk after the last landmark; None if never.
+    min_margin : float
+        The smallest margin over the run (> 0: D kept).
+    domain_kept : bool
+        Every S_k stayed > 0.
+    lyapunov_nonincreasing : bool
+        L_p never rose within a mode (relative tolerance ``lyapunov_tolerance`` between samples).
+    lyapunov_max_rise : float
+        The largest relative rise of L_p seen within a mode.
+    lyapunov_tolerance : float
+        The tolerance of that check.
+    method : str
+        The integrator that ran: ``"compiled"``, ``"scipy"`` or ``"rk4"``.
+    nfev : int
+        Right-hand-side evaluations.
+    njev : int, default 0
+        Jacobian evaluations.
+    stall : dict or None, default None
+        For a stalled run: when and where it stopped.
+    dense : callable, default None
+        The dense output behind ``at``.
+    max_joint_speed : float, default nan
+        The peak max_i abs(dphi_i/dt) over the integrator's steps (rad per unit time).
+    clearance : numpy.ndarray or None, default None
+        With obstacles: (k,) the smallest distance from any link to any obstacle's boundary.
+    min_clearance : float or None, default None
+        With obstacles: the minimum of ``clearance`` over the run.
+    clearance_kept : bool, default True
+        Every link stayed outside every obstacle's safety disk (radius + safety).
+
+    Examples
+    --------
+    >>> import armnav
+    >>> res = armnav.simulate(armnav.paper_example())
+    >>> res.status, round(res.time_to_target, 1)
+    ('reached', 67.3)
+    >>> res.angles.shape[1], int(res.mode[-1])
+    (6, 5)
+    >>> res.at([1.0]).shape
+    (1, 6)
+    >>> sorted(res.summary())[:4]
+    ['clearance_kept', 'domain_kept', 'final_angles', 'final_end_effector']
     """
 
     scenario: object

@@ -1,0 +1,61 @@
+"""The public API (everything in ``armnav.__all__``) has numpydoc docstrings: each parameter with
+its type and meaning, Returns for functions, and an example that runs here as a doctest."""
+
+import dataclasses
+import doctest
+import inspect
+
+import pytest
+
+import armnav
+
+PUBLIC = [(name, getattr(armnav, name)) for name in armnav.__all__]
+
+
+def _sections(obj) -> dict:
+    from griffe import Docstring, Parser
+    out = {}
+    for s in Docstring(inspect.getdoc(obj) or "").parse(Parser.numpy, warnings=False):
+        out.setdefault(s.kind.value, []).append(s.value)
+    return out
+
+
+def _documented(sections, *kinds) -> dict:
+    return {p.name.lstrip("*"): p for kind in kinds for block in sections.get(kind, []) for p in block}
+
+
+def _parameters(obj) -> list[tuple[str, bool]]:
+    """(name, needs a type): **kwargs are documented without one, as numpydoc does."""
+    if isinstance(obj, type) and dataclasses.is_dataclass(obj):
+        return [(f.name, True) for f in dataclasses.fields(obj) if f.init]
+    sig = inspect.signature(obj)
+    return [(name, p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)) for name, p in sig.parameters.items()
+            if name not in ("self", "cls")]
+
+
+@pytest.mark.parametrize("name,obj", PUBLIC, ids=[n for n, _ in PUBLIC])
+def test_docstring_lists_every_parameter(name, obj):
+    s = _sections(obj)
+    assert s.get("text"), f"{name}: no summary line"
+    if isinstance(obj, type) and issubclass(obj, BaseException):
+        params = []
+    else:
+        params = _parameters(obj)
+    documented = _documented(s, "parameters", "other parameters", "attributes")
+    for p, typed in params:
+        assert p in documented, f"{name}: parameter `{p}` is not in its docstring's Parameters"
+        assert documented[p].annotation or not typed, f"{name}: parameter `{p}` has no type"
+        assert documented[p].description.strip(), f"{name}: parameter `{p}` has no description"
+    if not isinstance(obj, type):
+        assert "returns" in s, f"{name}: no Returns section"
+
+
+@pytest.mark.parametrize("name,obj", PUBLIC, ids=[n for n, _ in PUBLIC])
+def test_docstring_example_runs(name, obj):
+    tests = [t for t in doctest.DocTestFinder(recurse=False).find(obj, name, globs={"armnav": armnav})
+             if t.examples]
+    assert tests, f"{name}: its docstring has no Examples with a doctest (>>> ...)"
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    for t in tests:
+        runner.run(t)
+    assert runner.failures == 0, f"{name}: its doctest failed (see the output above)"
