@@ -1,0 +1,161 @@
+"""The docs site builds in strict mode (any warning fails), from the code, with every example run.
+
+CI runs only the README's test command, so this is where the docs are built in CI: the same
+`mkdocs build --strict` as the README's, into a temporary folder. The build runs every
+`examples/*.py` (the gallery) and generates the scenario, command-line and API references from
+the code; the tests below check that the generated pages hold what the code accepts.
+"""
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+pytest.importorskip("mkdocs")
+pytest.importorskip("mkdocstrings")
+
+
+def _hook():
+    spec = importlib.util.spec_from_file_location("armnav_docs_hook", ROOT / "docs" / "hooks" / "armnav_docs.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod            # dataclasses look their module up there
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    out = tmp_path_factory.mktemp("site")
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1", "MPLBACKEND": "Agg"}
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"mkdocs build --strict failed:\n{proc.stderr[-6000:]}"
+    assert "WARNING" not in proc.stderr, proc.stderr
+    return out
+
+
+def _text(html_path: Path) -> str:
+    return html_path.read_text(encoding="utf-8")
+
+
+def test_readme_gives_the_docs_build_command():
+    readme = (ROOT / "README.md").read_text()
+    assert "mkdocs build --strict" in readme
+
+
+def test_every_example_runs_and_has_a_gallery_page_with_its_figures(site):
+    scripts = sorted((ROOT / "examples").glob("*.py"))
+    assert len(scripts) >= 5
+    for script in scripts:
+        page = site / "gallery" / script.stem / "index.html"
+        assert page.exists(), f"no gallery page for {script.name}"
+        html = _text(page)
+        images = re.findall(r'<img[^>]+src="([^"]+\.png)"', html)
+        assert images, f"{script.name} produced no figure"
+        for src in images:
+            assert (page.parent / src).resolve().exists(), f"{script.name}: missing figure {src}"
+        assert (site / "gallery" / f"{script.stem}.py").read_text() == script.read_text()
+        assert "What it printed" in html
+
+
+def test_getting_started_shows_the_real_outputs(site):
+    import html as html_lib
+    text = html_lib.unescape(re.sub(r"<[^>]+>", "", _text(site / "getting-started" / "index.html")))
+    assert '"status": "reached"' in text and "status:        stalled" in text   # both rules' outputs
+    assert '"switch_times": [\n    0.3209' in text  # the paper example's first switch, from the run
+    for fig in ("workspace.png", "angles.png", "lyapunov.png"):
+        assert (site / "gallery" / "01_paper_rules" / "reach" / fig).exists()
+
+
+def test_scenario_reference_lists_every_key_the_loader_accepts(site):
+    from armnav import scenario
+    from armnav.sampling import SweepSpec
+    from armnav.tune import TuneSpec
+    tables = {t["name"]: t for t in _hook().scenario_tables()}
+    assert set(tables) == scenario._TOP_REQUIRED | scenario._TOP_OPTIONAL
+    html = _text(site / "scenario-file" / "index.html")
+    for name, t in tables.items():
+        keys = {k["key"] for k in t["keys"]}
+        loader = (scenario._REQUIRED[name] | scenario._OPTIONAL[name] if name in scenario._REQUIRED
+                  else {"sweep": SweepSpec.KEYS, "tune": TuneSpec.KEYS}.get(name))
+        assert loader is not None, f"table [{name}]: the test does not know its keys"
+        assert keys == set(loader), name
+        for k in t["keys"]:
+            assert k["meaning"], f"`{name}.{k['key']}` has no description"
+            assert f"<code>{k['key']}</code>" in html, f"`{name}.{k['key']}` missing from the page"
+        assert f"[{name}]" in html
+
+
+def test_scenario_reference_defaults_are_the_code_defaults():
+    import dataclasses
+
+    from armnav.scenario import Simulation
+    rows = {k["key"]: k for t in _hook().scenario_tables() if t["name"] == "simulation" for k in t["keys"]}
+    for f in dataclasses.fields(Simulation):
+        if f.default is not dataclasses.MISSING:
+            shown = rows[f.name]["default"]
+            expect = "none" if f.default is None else ("true" if f.default is True else "false"
+                                                       if f.default is False else None)
+            if expect is None:
+                expect = f'"{f.default}"' if isinstance(f.default, str) else repr(f.default)
+            assert shown == expect, (f.name, shown, expect)
+    assert rows["t_final"]["required"] and rows["t_final"]["default"] is None
+
+
+def test_cli_reference_lists_every_command_and_option(site):
+    import argparse
+
+    from armnav.cli import build_parser
+    html = _text(site / "command-line" / "index.html")
+    ap = build_parser()
+    subs = [a for a in ap._actions if isinstance(a, argparse._SubParsersAction)]
+    assert subs
+    for name, parser in subs[0].choices.items():
+        assert f"armnav {name}" in html, name
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue                           # -h/--help: every command has it
+            for opt in action.option_strings:
+                assert f"<code>{opt}</code>" in html, f"armnav {name} {opt}"
+
+
+def test_api_reference_documents_all_of_armnav_all(site):
+    import armnav
+    html = _text(site / "api" / "index.html")
+    for name in armnav.__all__:
+        obj = getattr(armnav, name)
+        assert f'id="{obj.__module__}.{obj.__qualname__}"' in html, name
+
+
+def test_getting_started_lists_every_summary_key(paper_reach):
+    text = (ROOT / "docs" / "getting-started.md").read_text()
+    for key in paper_reach.summary():
+        assert f"`{key}`" in text, f"summary.json key {key!r} is not explained in docs/getting-started.md"
+
+
+def test_getting_started_error_example_is_the_real_message(paper):
+    from dataclasses import replace
+
+    import armnav
+    text = (ROOT / "docs" / "getting-started.md").read_text()
+    shown = re.search(r"armnav: error: (.*)", text).group(1)
+    data = paper.to_dict()
+    data["landmarks"][1]["radius"] = -0.5
+    with pytest.raises(armnav.ScenarioError) as exc:
+        armnav.from_dict(data)
+    assert str(exc.value) == shown
+
+
+def test_no_network_at_build_time():
+    """No web fonts, no CDN: the site and its build work offline."""
+    import yaml
+    text = (ROOT / "mkdocs.yml").read_text()
+    config = yaml.load(text, Loader=yaml.BaseLoader)     # BaseLoader: ignore !!python tags, if any
+    assert config["theme"]["font"] == "false"
+    assert "extra_javascript" not in config and "extra_css" not in config
+    assert "http" not in re.sub(r"#.*", "", text)
