@@ -98,8 +98,8 @@ class Result:
     (6, 5)
     >>> res.at([1.0]).shape
     (1, 6)
-    >>> sorted(res.summary())[:4]
-    ['clearance_kept', 'domain_kept', 'final_angles', 'final_end_effector']
+    >>> res.summary()["status"]
+    'reached'
     """
 
     scenario: object

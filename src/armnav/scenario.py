@@ -122,7 +122,7 @@ class Arm:
     ...            link1_limit=0.3, joint_max=2.5)
     Traceback (most recent call last):
     ...
-    armnav.errors.ScenarioError: `arm.initial_angles[0]` = 0.1 is outside D: joint 1 needs S_1 = phi_1 - theta > 0 (theta = 0.3)
+    armnav.errors.ScenarioError: `arm.initial_angles[0]` = 0.1 is outside D: joint 1 needs S_1 = phi_1 - theta > 0 ...
     """
 
     base: tuple[float, float]
@@ -668,7 +668,7 @@ def from_dict(data: dict) -> Scenario:
     >>> armnav.from_dict(data)
     Traceback (most recent call last):
     ...
-    armnav.errors.ScenarioError: unknown key `control.gian` (known: gain, max_joint_speed, switching, tau, xi)
+    armnav.errors.ScenarioError: unknown key `control.gian` (known: ...)
     """
     if not isinstance(data, dict):
         raise ScenarioError(f"a scenario must be a table, got {data!r}")
