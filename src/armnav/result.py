@@ -150,17 +150,46 @@ class Result:
         return self.domain_kept and self.lyapunov_nonincreasing and self.clearance_kept
 
     def joint_positions(self, i: int | None = None) -> np.ndarray:
-        """Joint positions P_0..P_n at sample i ((n+1, 2)), or at all samples ((k, n+1, 2))."""
+        """Joint positions P_0..P_n (eq. 1) at one sample or at all of them.
+
+        Parameters
+        ----------
+        i : int, optional
+            The sample; by default all samples.
+
+        Returns
+        -------
+        numpy.ndarray
+            (n+1, 2) for one sample, (k, n+1, 2) for all; P_0 is the base, P_n the end effector.
+        """
         arm = self.scenario.arm
         phi = self.angles if i is None else self.angles[i]
         return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
 
     def at(self, times) -> np.ndarray:
-        """Joint angles at any times within the run, from dense output. (m,) -> (m, n)."""
+        """Joint angles at any times within the run, from dense output.
+
+        Parameters
+        ----------
+        times : array_like of float
+            (m,) times within [0, t[-1]].
+
+        Returns
+        -------
+        numpy.ndarray
+            (m, n) joint angles (rad).
+        """
         return self.dense(np.asarray(times, float))
 
     def summary(self) -> dict:
-        """JSON-ready facts about the run (what ``summary.json`` holds)."""
+        """JSON-ready facts about the run: what ``summary.json`` holds.
+
+        Returns
+        -------
+        dict
+            Status, message, switch times, final state, time to target, the proof checks and
+            the work done; the *Getting started* page explains every key.
+        """
         return {
             "status": self.status,
             "message": self.message,
@@ -189,7 +218,14 @@ class Result:
         }
 
     def report(self) -> str:
-        """A short human report, as the CLI prints it."""
+        """A short human report, as the command line prints it.
+
+        Returns
+        -------
+        str
+            A few lines: status and message, switch times, final point, time to target,
+            margin, the proof check, the peak joint speed (and the clearance with obstacles).
+        """
         x, y = self.final_end_effector
         sw = ", ".join(f"{s:.4g}" for s in self.switch_times) or "none"
         proof = "yes" if self.lyapunov_nonincreasing else f"NO (max rise {self.lyapunov_max_rise:.3g})"
@@ -211,7 +247,13 @@ class Result:
         return "\n".join(lines)
 
     def to_csv(self) -> str:
-        """``t,mode,x,y,phi_1..phi_n,L``, one row per sample."""
+        """The samples as CSV: what ``trajectory.csv`` holds.
+
+        Returns
+        -------
+        str
+            A header ``t,mode,x,y,phi_1..phi_n,L`` and one row per sample, full precision.
+        """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(["t", "mode", "x", "y"] + [f"phi_{i + 1}" for i in range(self.n_links)] + ["L"])
@@ -222,36 +264,134 @@ class Result:
         return buf.getvalue()
 
     def write_csv(self, path) -> None:
+        """Write ``to_csv()`` to ``path`` atomically (a temporary name, then a rename).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file to write; its folder is created if needed.
+        """
         write_text(path, self.to_csv())
 
     def write_summary(self, path) -> None:
+        """Write ``summary()`` as JSON to ``path`` atomically.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file to write; its folder is created if needed.
+        """
         write_text(path, json.dumps(self.summary(), indent=2) + "\n")
 
     def write_trajectory(self, path, rate: float | None = None, *, progress: bool = False):
-        """``path`` (.json, shaped like ROS's JointTrajectory) and the same as CSV beside it."""
+        """Write the run evenly sampled, as JSON shaped like ROS's ``JointTrajectory``, and as CSV.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The ``.json`` file; the CSV goes beside it with the suffix ``.csv``.
+        rate : float, optional
+            Samples per unit time, from dense output (default 20).
+        progress : bool, default False
+            Show a progress bar (on a terminal only).
+
+        Returns
+        -------
+        tuple of pathlib.Path
+            The JSON and the CSV file written.
+        """
         from . import export
         return export.write_trajectory(self, path, export.DEFAULT_RATE if rate is None else rate,
                                        progress=progress)
 
     def animate(self, path, *, fps: float | None = None, duration: float | None = None, **kw):
-        """A GIF of the run (and an MP4 beside it when ffmpeg is available); see armnav.animation."""
+        """Write a GIF of the run (and an MP4 beside it when ffmpeg is available).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The ``.gif`` file.
+        fps : float, optional
+            Frames per second of video (default 15).
+        duration : float, optional
+            Seconds of video (default 10).
+        **kw
+            Passed to ``armnav.animation.animate`` (e.g. ``progress=True``).
+
+        Returns
+        -------
+        list of pathlib.Path
+            The files written.
+        """
         from . import animation
         return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
                                  duration=animation.DURATION if duration is None else duration, **kw)
 
     def plot_workspace(self, ax=None, **kw):
+        """The workspace figure (the paper's Figs. 2-3): disks, path, the arm at several instants.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; by default a new figure.
+        **kw
+            Passed to ``armnav.plotting.workspace`` (e.g. ``snapshots=6``).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure drawn on.
+        """
         from . import plotting
         return plotting.workspace(self, ax=ax, **kw)
 
     def plot_angles(self, ax=None, **kw):
+        """The joint angles over time (the paper's Fig. 4), switches marked.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; by default a new figure.
+        **kw
+            Passed to ``armnav.plotting.angles``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure drawn on.
+        """
         from . import plotting
         return plotting.angles(self, ax=ax, **kw)
 
     def plot_lyapunov(self, **kw):
+        """L_p of the active mode and the smallest margin over time (and the clearance with obstacles).
+
+        Parameters
+        ----------
+        **kw
+            Passed to ``armnav.plotting.lyapunov``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure.
+        """
         from . import plotting
         return plotting.lyapunov(self, **kw)
 
     def save_figures(self, out_dir) -> list[Path]:
+        """Write ``workspace.png``, ``angles.png`` and ``lyapunov.png`` to a folder.
+
+        Parameters
+        ----------
+        out_dir : str or pathlib.Path
+            The folder; created if needed.
+
+        Returns
+        -------
+        list of pathlib.Path
+            The files written.
+        """
         from . import plotting
         return plotting.save_all(self, out_dir)
 

@@ -549,7 +549,19 @@ class Scenario:
         return None
 
     def replace(self, **changes) -> "Scenario":
-        """A copy with some parts replaced (and validated again)."""
+        """A copy with some parts replaced, validated again.
+
+        Parameters
+        ----------
+        **changes
+            New values of fields: ``arm``, ``landmarks``, ``target``, ``control``,
+            ``simulation``, ``obstacles``.
+
+        Returns
+        -------
+        Scenario
+            The new scenario.
+        """
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
