@@ -322,8 +322,9 @@ def run_example(script: Path, out_dir: Path) -> Example:
         plt.close("all")
     ex.seconds = time.perf_counter() - start
     ex.output = buf.getvalue()
-    for path in sorted(out_dir.rglob("*")):
-        if path.is_file() and path.suffix in SHOWN and path.stat().st_size < 2**20:
+    written = sorted((p for p in out_dir.rglob("*") if p.is_file()), key=lambda p: (p.stat().st_mtime_ns, p))
+    for path in written:                      # in the order the script wrote them
+        if path.suffix in SHOWN and path.stat().st_size < 2**20:
             ex.files[path.relative_to(out_dir).as_posix()] = path.read_bytes()
     return ex
 
@@ -338,7 +339,7 @@ def example_page(ex: Example) -> str:
     if ex.output.strip():
         out += ["What it printed:", "", "```text", ex.output.rstrip(), "```", ""]
     for fig in figures:
-        out += [f"![{fig}]({ex.stem}/{fig})", ""]
+        out += [f"![{fig}]({ex.stem}/{fig})", "", f"*`{fig}`*", ""]
     return "\n".join(out)
 
 
