@@ -28,6 +28,7 @@ import runpy
 import sys
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 log = logging.getLogger("mkdocs.hooks.armnav")
@@ -312,8 +313,12 @@ def run_example(script: Path, out_dir: Path) -> Example:
     start = time.perf_counter()
     try:
         sys.argv = [str(script), str(out_dir)]
-        with contextlib.redirect_stdout(buf):
+        with contextlib.redirect_stdout(buf), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             runpy.run_path(str(script), run_name="__main__")
+        for w in caught:   # armnav's own warnings (and the script's) fail the build: an example must not warn
+            if "armnav" in w.filename or Path(w.filename) == script:
+                log.warning(f"gallery: {script.name} warned: {w.category.__name__}: {w.message}")
     except SystemExit as exc:
         if exc.code not in (None, 0):
             raise RuntimeError(f"gallery: {script.name} exited with {exc.code}:\n{buf.getvalue()}") from None
