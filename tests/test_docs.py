@@ -159,3 +159,10 @@ def test_no_network_at_build_time():
     assert config["theme"]["font"] == "false"
     assert "extra_javascript" not in config and "extra_css" not in config
     assert "http" not in re.sub(r"#.*", "", text)
+
+
+def test_the_site_loads_nothing_from_the_network(site):
+    """No external fonts, scripts or stylesheets: the built pages work offline."""
+    for page in site.rglob("*.html"):
+        html = _text(page)
+        assert not re.search(r'<(script|img|link)[^>]+(src|href)="(https?:)?//', html), page
