@@ -74,16 +74,17 @@ def test_getting_started_shows_the_real_outputs(site):
 
 def test_scenario_reference_lists_every_key_the_loader_accepts(site):
     from armnav import scenario
-    from armnav.sampling import SweepSpec
-    from armnav.tune import TuneSpec
-    tables = {t["name"]: t for t in _hook().scenario_tables()}
+    hook = _hook()
+    tables = {t["name"]: t for t in hook.scenario_tables()}
     assert set(tables) == scenario._TOP_REQUIRED | scenario._TOP_OPTIONAL
     html = _text(site / "scenario-file" / "index.html")
     for name, t in tables.items():
         keys = {k["key"] for k in t["keys"]}
-        loader = (scenario._REQUIRED[name] | scenario._OPTIONAL[name] if name in scenario._REQUIRED
-                  else {"sweep": SweepSpec.KEYS, "tune": TuneSpec.KEYS}.get(name))
-        assert loader is not None, f"table [{name}]: the test does not know its keys"
+        if name in scenario._REQUIRED:
+            loader = scenario._REQUIRED[name] | scenario._OPTIONAL[name]
+        else:     # [sweep], [tune], ...: read by their own class, whose KEYS its from_table checks
+            assert name in hook.TABLE_CLASSES, f"table [{name}]: add its class to TABLE_CLASSES in the hook"
+            loader = hook._import(hook.TABLE_CLASSES[name]).KEYS
         assert keys == set(loader), name
         for k in t["keys"]:
             assert k["meaning"], f"`{name}.{k['key']}` has no description"

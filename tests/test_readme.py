@@ -19,6 +19,19 @@ def _toml_blocks(text):
     return re.findall(r"```toml\n(.*?)```", text, flags=re.S)
 
 
+def _table_class(spec):
+    def load():
+        import importlib
+        module, _, name = spec.partition(":")
+        return getattr(importlib.import_module(module), name)
+    return load
+
+
+# the optional tables a scenario file may carry for other commands, and the class that reads each
+EXTRA_TABLES = {"sweep": _table_class("armnav.sampling:SweepSpec"), "tune": _table_class("armnav.tune:TuneSpec"),
+                "physics": _table_class("armnav.physics.spec:PhysicsSpec")}
+
+
 def _pages():
     return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
@@ -30,7 +43,6 @@ def test_toml_examples_are_valid():
 
     import armnav
     from armnav.sampling import SweepSpec
-    from armnav.tune import TuneSpec
     checked = set()
     for page in _pages():
         scenario = None
@@ -45,15 +57,15 @@ def test_toml_examples_are_valid():
                 assert scenario is not None, f"{page.name}: a TOML block before any scenario: {block[:60]!r}"
                 merged = scenario.to_dict()
                 for name, table in tables.items():
-                    if name in ("sweep", "tune"):
+                    if name in EXTRA_TABLES:       # read by their own classes, below
                         continue
                     merged[name] = ([*merged.get(name, []), *table] if isinstance(table, list)
                                     else {**merged.get(name, {}), **table})
                 armnav.from_dict(merged)
                 if "sweep" in tables:
                     SweepSpec.from_table(tables["sweep"]).check(scenario)
-                if "tune" in tables:
-                    TuneSpec.from_table(tables["tune"])
+                for name in set(tables) & set(EXTRA_TABLES):
+                    EXTRA_TABLES[name]().from_table(tables[name])
                 checked |= set(tables)
     # the scenario file reference shows a whole scenario, an obstacle, a speed limit, [sweep] and [tune]
     assert {"scenario", "obstacles", "control", "sweep", "tune"} <= checked
