@@ -29,7 +29,7 @@ plugins:
             show_source: false
             show_root_heading: true
             show_root_full_path: false
-            heading_level: 2
+            heading_level: 3
             members_order: source
             merge_init_into_class: true
             separate_signature: true

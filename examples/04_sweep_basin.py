@@ -20,6 +20,7 @@ from armnav.sampling import SweepSpec
 from armnav.sweep import run_sweep
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/04_sweep_basin")
+THUMBNAIL = "basin.png"                            # the figure the gallery index shows
 paper = armnav.paper_example()
 sc = paper.replace(simulation=replace(paper.simulation, t_final=100.0, stop_on_stall=True))
 

@@ -288,7 +288,7 @@ def api_reference() -> str:
     out = []
     for title, paths in groups.items():
         if paths:
-            out.append(f"# {title}\n")
+            out.append(f"## {title}\n")
             out += [f"::: {p}\n" for p in paths]
     return "\n".join(out)
 
@@ -304,6 +304,7 @@ class Example:
     output: str = ""
     files: dict = dataclasses.field(default_factory=dict)   # relative path -> bytes
     seconds: float = 0.0
+    thumbnail: str | None = None     # the script's THUMBNAIL, else its first figure
 
 
 def example_scripts() -> list[Path]:
@@ -339,7 +340,7 @@ def run_example(script: Path, out_dir: Path) -> Example:
         sys.argv = [str(script), str(out_dir)]
         with contextlib.redirect_stdout(buf), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            runpy.run_path(str(script), run_name="__main__")
+            ex.thumbnail = runpy.run_path(str(script), run_name="__main__").get("THUMBNAIL")
         for w in caught:   # armnav's own warnings (and the script's) fail the build: an example must not warn
             if "armnav" in w.filename or Path(w.filename) == script:
                 log.warning(f"gallery: {script.name} warned: {w.category.__name__}: {w.message}")
@@ -373,8 +374,15 @@ def example_page(ex: Example) -> str:
 
 
 def gallery_index(examples: list[Example]) -> str:
-    rows = [f"| [{ex.title}]({ex.stem}.md) | `examples/{ex.stem}.py` |" for ex in examples]
-    return "\n".join(["| example | script |", "|---|---|", *rows])
+    rows = []
+    for ex in examples:
+        figures = [p for p in ex.files if p.endswith(".png")]
+        if ex.thumbnail is not None and ex.thumbnail not in figures:
+            log.warning(f"gallery: {ex.stem}.py names THUMBNAIL = {ex.thumbnail!r}, which it did not write")
+        first = ex.thumbnail if ex.thumbnail in figures else (figures[0] if figures else None)
+        thumb = f'[![{first}]({ex.stem}/{first}){{ width="220" }}]({ex.stem}.md)' if first else ""
+        rows.append(f"| [{ex.title}]({ex.stem}.md) | `examples/{ex.stem}.py` | {thumb} |")
+    return "\n".join(["| example | script | |", "|---|---|---|", *rows])
 
 
 # -- MkDocs events --------------------------------------------------------------------------
