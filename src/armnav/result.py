@@ -130,18 +130,22 @@ class Result:
 
     @property
     def n_links(self) -> int:
+        """n, the number of links."""
         return self.angles.shape[1]
 
     @property
     def n_landmarks(self) -> int:
+        """h, the number of landmarks (the target not counted)."""
         return len(self.scenario.landmarks)
 
     @property
     def final_end_effector(self) -> np.ndarray:
+        """(2,) the end effector at the last sample."""
         return self.end_effector[-1]
 
     @property
     def final_angles(self) -> np.ndarray:
+        """(n,) the joint angles at the last sample."""
         return self.angles[-1]
 
     @property

@@ -151,6 +151,7 @@ class Arm:
 
     @property
     def n(self) -> int:
+        """n, the number of links."""
         return len(self.lengths)
 
     def _check_domain(self):
@@ -521,10 +522,17 @@ class Scenario:
 
     @property
     def n_links(self) -> int:
+        """n, the number of links."""
         return self.arm.n
 
     def start_point(self) -> tuple[float, float]:
-        """X_0, the end effector at t = 0 (eq. 1)."""
+        """X_0, the end effector at t = 0 (eq. 1).
+
+        Returns
+        -------
+        tuple of float
+            (x, y).
+        """
         x, y = self.arm.base
         heading = 0.0
         for length, a in zip(self.arm.lengths, self.arm.initial_angles):
@@ -534,12 +542,24 @@ class Scenario:
         return x, y
 
     def deltas(self) -> list[float]:
-        """delta_p = |X_0 - c_p| for p = 1..h+1 (Def. 3, eq. 5)."""
+        """delta_p = abs(X_0 - c_p) for p = 1..h+1 (Def. 3, eq. 5).
+
+        Returns
+        -------
+        list of float
+            One distance per landmark, then the target's.
+        """
         x0 = self.start_point()
         return [math.dist(x0, d.center) for _, d in self._disks()]
 
     def ordering_violation(self) -> str | None:
-        """None when delta_1 < ... < delta_{h+1}; else a sentence saying where it breaks."""
+        """Where the landmarks break Def. 3's ordering delta_1 < ... < delta_{h+1}, if they do.
+
+        Returns
+        -------
+        str or None
+            None when the ordering holds; else a sentence saying where it breaks.
+        """
         d = self.deltas()
         for p in range(1, len(d)):
             if not d[p - 1] < d[p]:
@@ -565,7 +585,14 @@ class Scenario:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """The scenario as the nested tables of its TOML file."""
+        """The scenario as the nested tables of its TOML file.
+
+        Returns
+        -------
+        dict
+            What [`from_dict`][armnav.scenario.from_dict] takes back (optional fields that are
+            unset are left out).
+        """
         def table(obj, skip=()):
             out = {}
             for f in fields(obj):
@@ -586,7 +613,13 @@ class Scenario:
         return out
 
     def to_toml(self) -> str:
-        """The scenario as a TOML file that :func:`load_scenario` reads back unchanged."""
+        """The scenario as a TOML file that [`load_scenario`][armnav.scenario.load_scenario] reads back unchanged.
+
+        Returns
+        -------
+        str
+            The file's text (angles in radians, full precision).
+        """
         d = self.to_dict()
         out = []
         arrays = ("landmarks", "obstacles")
