@@ -15,9 +15,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-pytest.importorskip("mkdocs")
-pytest.importorskip("mkdocstrings")
+ROOT = Path(__file__).resolve().parents[1]   # mkdocs, mkdocs-material, mkdocstrings: the `docs` extra, in `test`
 
 
 def _hook():
