@@ -117,8 +117,8 @@ def test_cli_reference_lists_every_command_and_option(site):
     for name, parser in subs[0].choices.items():
         assert f"armnav {name}" in html, name
         for action in parser._actions:
-            if isinstance(action, argparse._HelpAction):
-                continue                           # -h/--help: every command has it
+            if isinstance(action, argparse._HelpAction) or action.help == argparse.SUPPRESS:
+                continue                           # -h/--help: every command has it; hidden options
             for opt in action.option_strings:
                 assert f"<code>{opt}</code>" in html, f"armnav {name} {opt}"
 

@@ -216,8 +216,8 @@ def _subcommands(parser):
 def _option_rows(parser):
     rows = []
     for a in parser._actions:
-        if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)):
-            continue
+        if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)) or a.help == argparse.SUPPRESS:
+            continue                              # -h (every command has it); hidden options
         if a.option_strings:
             name = ", ".join(f"`{s}`" for s in a.option_strings)
             if a.nargs != 0:
