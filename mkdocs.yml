@@ -54,9 +54,6 @@ markdown_extensions:
       permalink: true
   - pymdownx.superfences
   - pymdownx.highlight
-  - pymdownx.snippets:
-      base_path: ["."]
-      check_paths: true
 
 validation:
   nav:

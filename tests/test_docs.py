@@ -165,3 +165,17 @@ def test_the_site_loads_nothing_from_the_network(site):
     for page in site.rglob("*.html"):
         html = _text(page)
         assert not re.search(r'<(script|img|link)[^>]+(src|href)="(https?:)?//', html), page
+
+
+def test_included_markdown_lists_nest_as_on_github():
+    fix = _hook().python_markdown_lists
+    text = "Intro line:\n- a\n  - b\n    more b\n- c\n```\n  - code\n```\n"
+    assert fix(text) == "Intro line:\n\n- a\n    - b\n    more b\n- c\n```\n  - code\n```\n"
+
+
+def test_how_it_works_is_math_md(site):
+    """The page is docs/MATH.md itself (included at build time), every section of it."""
+    html = _text(site / "how-it-works" / "index.html")
+    for heading in re.findall(r"^## (.+)$", (ROOT / "docs" / "MATH.md").read_text(), flags=re.M):
+        words = re.sub(r"[`*]", "", heading).split()[:3]
+        assert " ".join(words) in re.sub(r"<[^>]+>", "", html), heading

@@ -419,6 +419,37 @@ def on_files(files, config, **kwargs):
 
 
 _OUTPUT = re.compile(r"<!-- armnav:output (\S+) (\S+) -->")
+_INCLUDE = re.compile(r"<!-- armnav:include (\S+) -->")
+_ITEM = re.compile(r"^( *)([-*+]|\d+\.) ")
+
+
+def python_markdown_lists(text: str) -> str:
+    """GitHub-style Markdown lists as Python-Markdown reads them, for the included files.
+
+    Python-Markdown nests a list only under 4 spaces (GitHub: 2) and starts one only after a
+    blank line (GitHub: also right after a paragraph line). Code fences are left alone.
+    """
+    out, fence, prev = [], False, ""
+    for line in text.splitlines():
+        if line.lstrip().startswith("```"):
+            fence = not fence
+        m = None if fence else _ITEM.match(line)
+        if m:
+            indent = len(m.group(1))
+            line = " " * (4 * ((indent + 1) // 2)) + line[indent:]
+            if prev.strip() and not _ITEM.match(prev) and not prev.startswith(" ") and indent == 0:
+                out.append("")
+        out.append(line)
+        prev = line
+    return "\n".join(out) + "\n"
+
+
+def _include(match) -> str:
+    path = ROOT / match.group(1)
+    if not path.is_file():
+        log.warning(f"armnav:include: no file {match.group(1)!r}")
+        return ""
+    return python_markdown_lists(path.read_text(encoding="utf-8"))
 
 
 def _include_output(match) -> str:
@@ -434,6 +465,7 @@ def _include_output(match) -> str:
 def on_page_markdown(markdown, page, config, files, **kwargs):
     if "<!-- armnav:" not in markdown:
         return markdown
+    markdown = _INCLUDE.sub(_include, markdown)
     for marker, make in (("scenario-reference", scenario_reference), ("cli-reference", cli_reference),
                          ("api-reference", api_reference), ("gallery-index", lambda: gallery_index(_examples))):
         if f"<!-- armnav:{marker} -->" in markdown:
