@@ -233,7 +233,8 @@ class Control:
     gain : number or list of numbers
         The gains g_i of the controller v_i = -g_i dL_p/dphi_i (eq. 12; the paper's varphi_i):
         one number for all joints or a list of n. Larger gains move faster along the same path.
-        Constraint: each > 0.
+        Unit: rad^2 / (length^2 x time) (v_i is in rad per unit time, dL_p/dphi_i in length^2
+        per rad). Constraint: each > 0.
     tau : number or list of numbers
         tau_k, the weights of the joint-limit barriers tau_k / S_k in L_p (eq. 8): one number
         for all or a list of n+1 (S_1, S_2 for joint 1, then one per joint 2..n). Unit: rad.
@@ -363,7 +364,7 @@ class Simulation:
         The RK4 step; required with ``method = "rk4"``, unused otherwise. Unit: time.
         Constraint: > 0.
     rtol : number, default 1e-08
-        Relative error tolerance of the adaptive integrators. Constraint: > 0.
+        Relative error tolerance of the adaptive integrators. Unit: none. Constraint: > 0.
     atol : number, default 1e-10
         Absolute error tolerance of the adaptive integrators. Unit: rad. Constraint: > 0.
     stall_speed : number, optional
