@@ -77,3 +77,31 @@ def test_readme_links_exist():
     for target in re.findall(r"\]\(([^)#]+)\)", readme):
         if not target.startswith("http"):
             assert (ROOT / target).exists(), target
+
+
+def _commands(text):
+    """Every `armnav ...` command in the sh blocks and in the docstring-style indented examples."""
+    import re
+    import shlex
+    blocks = re.findall(r"```sh\n(.*?)```", text, flags=re.S) + re.findall(r"\n    (armnav [^\n]+)", text)
+    for block in blocks:
+        for line in block.splitlines():
+            for part in line.split("#")[0].split("&&"):
+                words = shlex.split(part)
+                if words[:1] == ["armnav"] and "--help" not in words:
+                    yield part.strip(), words[1:]
+
+
+def test_documented_commands_parse():
+    """Each command shown in the README, the docs pages and the example scripts is one the parser takes."""
+    from armnav.cli import build_parser
+    pages = _pages() + sorted((ROOT / "examples").glob("*.py"))
+    seen = 0
+    for page in pages:
+        for line, args in _commands(page.read_text()):
+            try:
+                build_parser().parse_args(args)
+            except SystemExit as exc:
+                raise AssertionError(f"{page.name}: `{line}` does not parse (exit {exc.code})") from None
+            seen += 1
+    assert seen >= 10
