@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import armnav
+from armnav.kinematics import joint_positions
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/02_speed_limit")
 free = armnav.paper_example()
@@ -27,13 +28,15 @@ for name, r in runs.items():
     print(f"{name:20s} {r.status}: peak joint speed {r.max_joint_speed:8.4g} rad/s, "
           f"switches at {', '.join(f'{s:.3g}' for s in r.switch_times)}, time to target {ttt}")
 
-# the same path: every point of the limited path lies on the unlimited path (a polyline)
-a, b = runs["unlimited"].end_effector, runs["max_joint_speed = 1"].end_effector
-seg0, seg = a[:-1], np.diff(a, axis=0)
-s = np.clip(np.einsum("kij,ij->ki", b[:, None] - seg0, seg) / np.maximum(np.sum(seg**2, 1), 1e-300), 0, 1)
-gap = float(np.max(np.min(np.linalg.norm(b[:, None] - seg0 - s[..., None] * seg, axis=2), axis=1)))
-print(f"largest distance from a sample of the limited path to the polyline through the unlimited "
-      f"run's samples: {gap:.2g} (the chords between samples account for it)")
+# the same path: the switches happen at the same points (where the path enters each landmark's disk)
+def switch_points(r):
+    arm = r.scenario.arm
+    return np.array([joint_positions(np.array(arm.base), np.array(arm.lengths), phi)[-1]   # eq. (1)
+                     for phi in r.at(r.switch_times)])
+
+
+gap = np.max(np.abs(switch_points(runs["unlimited"]) - switch_points(runs["max_joint_speed = 1"])))
+print(f"the switch points of the two runs differ by at most {gap:.1g}")
 
 import matplotlib.pyplot as plt
 
