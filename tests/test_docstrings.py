@@ -15,7 +15,12 @@ PUBLIC = [(name, getattr(armnav, name)) for name in armnav.__all__]
 def _sections(obj) -> dict:
     from griffe import Docstring, Parser
     out = {}
-    for s in Docstring(inspect.getdoc(obj) or "").parse(Parser.numpy, warnings=False):
+    doc = Docstring(inspect.getdoc(obj) or "")
+    try:
+        sections = doc.parse(Parser.numpy, warnings=False)    # no parent object here: no type warnings
+    except TypeError:                                          # a griffe without that option
+        sections = doc.parse(Parser.numpy)
+    for s in sections:
         out.setdefault(s.kind.value, []).append(s.value)
     return out
 

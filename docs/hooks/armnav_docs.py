@@ -62,11 +62,18 @@ def _import(spec: str):
     return getattr(importlib.import_module(module), name)
 
 
+def _parse_numpy(doc, parser):
+    try:
+        return doc.parse(parser.numpy, warnings=False)   # no parent object here: no type warnings
+    except TypeError:                                    # a griffe without that option
+        return doc.parse(parser.numpy)
+
+
 def _docstring_params(cls) -> dict:
     """name -> (type, description, default) from the class's numpydoc Parameters and Other Parameters."""
     from griffe import Docstring, Parser
     out = {}
-    sections = Docstring(cls.__doc__ or "").parse(Parser.numpy, warnings=False)
+    sections = _parse_numpy(Docstring(cls.__doc__ or ""), Parser)
     for s in sections:
         if s.kind.value in ("parameters", "other parameters"):
             for p in s.value:
