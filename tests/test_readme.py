@@ -37,7 +37,8 @@ def _pages():
 
 
 def test_toml_examples_are_valid():
-    """Each TOML block is a scenario (it has [arm]), or tables that extend the scenario before it."""
+    """Each TOML block is a scenario (it has [arm]), or tables that extend the scenario before it
+    on the page (the paper's example when there is none)."""
     import tomllib
     import warnings
 
@@ -45,7 +46,7 @@ def test_toml_examples_are_valid():
     from armnav.sampling import SweepSpec
     checked = set()
     for page in _pages():
-        scenario = None
+        scenario = armnav.paper_example()
         for block in _toml_blocks(page.read_text()):
             tables = tomllib.loads(block)
             if "arm" in tables:
@@ -54,7 +55,6 @@ def test_toml_examples_are_valid():
                     scenario = armnav.from_dict(tables)
                 checked.add("scenario")
             else:
-                assert scenario is not None, f"{page.name}: a TOML block before any scenario: {block[:60]!r}"
                 merged = scenario.to_dict()
                 for name, table in tables.items():
                     if name in EXTRA_TABLES:       # read by their own classes, below
