@@ -64,3 +64,27 @@ def test_docstring_example_runs(name, obj):
     for t in tests:
         runner.run(t)
     assert runner.failures == 0, f"{name}: its doctest failed (see the output above)"
+
+
+def _public_methods():
+    for name, cls in PUBLIC:
+        if not isinstance(cls, type) or issubclass(cls, BaseException):
+            continue
+        for attr, member in vars(cls).items():
+            func = member.__func__ if isinstance(member, (classmethod, staticmethod)) else member
+            if attr.startswith("_") or not inspect.isfunction(func):
+                continue
+            yield f"{name}.{attr}", func
+
+
+METHODS = list(_public_methods())
+
+
+@pytest.mark.parametrize("name,func", METHODS, ids=[n for n, _ in METHODS])
+def test_method_docstring_lists_every_parameter(name, func):
+    s = _sections(func)
+    assert s.get("text"), f"{name}: no docstring"
+    documented = _documented(s, "parameters", "other parameters")
+    for p, typed in _parameters(func):
+        assert p in documented, f"{name}: parameter `{p}` is not in its docstring's Parameters"
+        assert documented[p].annotation or not typed, f"{name}: parameter `{p}` has no type"

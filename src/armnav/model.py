@@ -102,6 +102,18 @@ class Model:
 
     @classmethod
     def from_scenario(cls, sc) -> "Model":
+        """The arrays of a scenario, scalars broadcast to their lengths.
+
+        Parameters
+        ----------
+        sc : Scenario
+            A validated scenario.
+
+        Returns
+        -------
+        Model
+            Its numeric form.
+        """
         arm, ctl = sc.arm, sc.control
         disks = list(sc.landmarks) + [sc.target]
         n = len(arm.lengths)
