@@ -186,7 +186,7 @@ def scenario_reference() -> str:
         out.append(f"### `{head}`\n")
         need = "required" if t["required"] else "optional"
         if t["array"]:
-            need = "zero or more, in order"
+            need = "zero or more, visited in the order written" if t["name"] == "landmarks" else "zero or more"
         public = {f"{o.__module__}.{o.__qualname__}" for _, o in public_api()}
         where = ""
         if t["class"] in public:
