@@ -126,9 +126,9 @@ def test_cli_reference_lists_every_command_and_option(site):
 def test_api_reference_documents_all_of_armnav_all(site):
     import armnav
     html = _text(site / "api" / "index.html")
+    hook = _hook()
     for name in armnav.__all__:
-        obj = getattr(armnav, name)
-        assert f'id="{obj.__module__}.{obj.__qualname__}"' in html, name
+        assert f'id="{hook.api_path(getattr(armnav, name))}"' in html, name
 
 
 def test_getting_started_lists_every_summary_key(paper_reach):

@@ -3,6 +3,7 @@ its type and meaning, Returns for functions, and an example that runs here as a 
 
 import dataclasses
 import doctest
+import enum
 import inspect
 
 import pytest
@@ -42,8 +43,8 @@ def _parameters(obj) -> list[tuple[str, bool]]:
 def test_docstring_lists_every_parameter(name, obj):
     s = _sections(obj)
     assert s.get("text"), f"{name}: no summary line"
-    if isinstance(obj, type) and issubclass(obj, BaseException):
-        params = []
+    if inspect.ismodule(obj) or isinstance(obj, type) and issubclass(obj, (BaseException, enum.Enum)):
+        params = []            # a module; exceptions and enums are not built from documented arguments
     else:
         params = _parameters(obj)
     documented = _documented(s, "parameters", "other parameters", "attributes")
@@ -51,7 +52,7 @@ def test_docstring_lists_every_parameter(name, obj):
         assert p in documented, f"{name}: parameter `{p}` is not in its docstring's Parameters"
         assert documented[p].annotation or not typed, f"{name}: parameter `{p}` has no type"
         assert documented[p].description.strip(), f"{name}: parameter `{p}` has no description"
-    if not isinstance(obj, type):
+    if callable(obj) and not isinstance(obj, type):
         assert "returns" in s, f"{name}: no Returns section"
 
 
@@ -68,7 +69,7 @@ def test_docstring_example_runs(name, obj):
 
 def _public_methods():
     for name, cls in PUBLIC:
-        if not isinstance(cls, type) or issubclass(cls, BaseException):
+        if not isinstance(cls, type) or issubclass(cls, (BaseException, enum.Enum)):
             continue
         for attr, member in vars(cls).items():
             func = member.__func__ if isinstance(member, (classmethod, staticmethod)) else member

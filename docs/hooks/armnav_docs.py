@@ -20,6 +20,7 @@ import ast
 import contextlib
 import dataclasses
 import importlib
+import inspect
 import io
 import logging
 import os
@@ -86,7 +87,6 @@ _BULLET = re.compile(r"^- ``(\w+)``\s*(?:\(([^)]*)\))?(?:\s+or\s+``(\w+)``\s*(?:
 
 def _docstring_bullets(cls) -> dict:
     """The older style, ``- ``key`` (unit): meaning`` bullets, for a table class without Parameters."""
-    import inspect
     out, current = {}, None
     for line in (inspect.getdoc(cls) or "").splitlines():
         m = _BULLET.match(line.strip()) if line.startswith("- ") else None
@@ -187,7 +187,7 @@ def scenario_reference() -> str:
         need = "required" if t["required"] else "optional"
         if t["array"]:
             need = "zero or more, visited in the order written" if t["name"] == "landmarks" else "zero or more"
-        public = {f"{o.__module__}.{o.__qualname__}" for _, o in public_api()}
+        public = {api_path(o) for _, o in public_api()}
         where = ""
         if t["class"] in public:
             where = f" Read into [`{t['class'].rsplit('.', 1)[1]}`][{t['class']}]."
@@ -279,12 +279,20 @@ def public_api() -> list[tuple[str, object]]:
     return [(name, getattr(armnav, name)) for name in armnav.__all__]
 
 
+def api_path(obj) -> str:
+    """Where mkdocstrings finds a public object: its defining module and name (a module: its name)."""
+    return obj.__name__ if inspect.ismodule(obj) else f"{obj.__module__}.{obj.__qualname__}"
+
+
 def api_reference() -> str:
-    groups = {"Functions": [], "Scenario classes": [], "Results and models": [], "Errors and warnings": []}
+    groups = {"Functions": [], "Scenario classes": [], "Results and models": [], "Errors and warnings": [],
+              "Modules": []}
     from armnav import scenario
     for name, obj in public_api():
-        path = f"{obj.__module__}.{obj.__qualname__}"
-        if isinstance(obj, type) and issubclass(obj, BaseException):
+        path = api_path(obj)
+        if inspect.ismodule(obj):
+            groups["Modules"].append(path)
+        elif isinstance(obj, type) and issubclass(obj, BaseException):
             groups["Errors and warnings"].append(path)
         elif isinstance(obj, type) and obj.__module__ == scenario.__name__:
             groups["Scenario classes"].append(path)
