@@ -70,9 +70,11 @@ nav:
   - Scenario files: scenario-file.md
   - Command line: command-line.md
   - Guides:
-      - Speed limits and obstacles: beyond-the-paper.md
+      - Speed limits, obstacles, attractor: beyond-the-paper.md
       - Sweeps and tuning: sweeps-and-tuning.md
       - Animations and exports: animations-and-exports.md
+      - Physics (MuJoCo): physics.md
+      - Adding a term to L_p: adding-a-term.md
   - How it works: how-it-works.md
   - Gallery:
       - gallery/index.md

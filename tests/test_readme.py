@@ -66,9 +66,12 @@ def test_toml_examples_are_valid():
                     SweepSpec.from_table(tables["sweep"]).check(scenario)
                 for name in set(tables) & set(EXTRA_TABLES):
                     EXTRA_TABLES[name]().from_table(tables[name])
+                if "physics" in tables:                # and its defaults resolve for this arm
+                    from armnav.physics.spec import PhysicsSpec, resolve
+                    resolve(PhysicsSpec.from_table(tables["physics"]), scenario)
                 checked |= set(tables)
-    # the scenario file reference shows a whole scenario, an obstacle, a speed limit, [sweep] and [tune]
-    assert {"scenario", "obstacles", "control", "sweep", "tune"} <= checked
+    # the scenario file reference shows a whole scenario, an obstacle, a speed limit, [sweep], [tune], [physics]
+    assert {"scenario", "obstacles", "control", "sweep", "tune", "physics"} <= checked
 
 
 def test_readme_links_exist():

@@ -36,7 +36,7 @@ def long_arm(n: int, **simulation):
     --------
     >>> import armnav
     >>> sc = armnav.long_arm(100, t_final=10.0)
-    >>> sc.n_links, round(sum(sc.arm.lengths), 9)
+    >>> sc.arm.n, round(sum(sc.arm.lengths), 9)
     (100, 25.2)
     >>> armnav.long_arm(6) == armnav.paper_example()
     True
@@ -48,16 +48,6 @@ def long_arm(n: int, **simulation):
     arm = Arm(base=base.arm.base, lengths=(25.2 / n,) * n, initial_angles=tuple(angles),
               link1_limit=base.arm.link1_limit, joint_max=base.arm.joint_max)
     return base.replace(arm=arm)
-
-
-def random_initial_angles(rng: np.random.Generator, scenario, margin: float = 0.1) -> tuple[float, ...]:
-    """Angles drawn uniformly inside the domain D of the scenario's arm, ``margin`` from its edges."""
-    arm = scenario.arm
-    theta = arm.link1_limit
-    jm = np.broadcast_to(np.asarray(arm.joint_max, float), (arm.n - 1,))
-    phi1 = rng.uniform(theta + margin, math.pi - theta - margin)
-    rest = rng.uniform(-1.0, 1.0, arm.n - 1) * (jm - margin)
-    return (float(phi1),) + tuple(float(v) for v in rest)
 
 
 def paper_like(rng: np.random.Generator, count: int, spread: float = 0.2, **simulation):

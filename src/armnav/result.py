@@ -10,7 +10,7 @@ import csv
 import io
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -19,10 +19,34 @@ from .files import write_text
 from .kinematics import joint_positions
 from .lyapunov import joint_velocity_many, lyapunov_many
 from .speed_limit import limited_velocity_many
-from .obstacles import distances as obstacle_distances
 from .switching import target_gap
 
-STATUSES = ("reached", "stalled", "timeout", "failed")
+from .status import STATUSES, Status, message as _message  # noqa: F401  (STATUSES re-exported)
+
+
+_IN_SUMMARY = {"summary": True}   # a field that summary() reports under its own name
+
+
+def _summarized(prop):
+    """A derived fact that summary() reports too (a property, under its own name)."""
+    prop.fget._in_summary = True
+    return prop
+
+
+def _jsonable(v):
+    if isinstance(v, Status):
+        return v.value
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v)
+    return v
 
 
 @dataclass(eq=False)
@@ -38,9 +62,9 @@ class Result:
     ----------
     scenario : Scenario
         The scenario that ran (with any overrides applied).
-    status : str
+    status : Status
         ``"reached"``, ``"stalled"``, ``"timeout"``, or ``"failed"`` (only if the integrator
-        broke down, which a valid scenario should never do).
+        broke down, which a valid scenario should never do); a ``str`` enum.
     message : str
         One sentence about the outcome; for a stall, where, in which mode and the likely cause.
     t : numpy.ndarray
@@ -92,7 +116,7 @@ class Result:
     --------
     >>> import armnav
     >>> res = armnav.simulate(armnav.paper_example())
-    >>> res.status, round(res.time_to_target, 1)
+    >>> str(res.status), round(res.time_to_target, 1)
     ('reached', 67.3)
     >>> res.angles.shape[1], int(res.mode[-1])
     (6, 5)
@@ -103,50 +127,90 @@ class Result:
     """
 
     scenario: object
-    status: str
-    message: str
-    t: np.ndarray
-    angles: np.ndarray
-    end_effector: np.ndarray
-    mode: np.ndarray
-    lyapunov: np.ndarray
-    margin: np.ndarray
-    switch_times: list[float]
-    time_to_target: float | None
-    min_margin: float
-    domain_kept: bool
-    lyapunov_nonincreasing: bool
-    lyapunov_max_rise: float
-    lyapunov_tolerance: float
-    method: str
-    nfev: int
+    status: Status = field(metadata=_IN_SUMMARY)
+    message: str = field(metadata=_IN_SUMMARY)
+    t: np.ndarray = field(repr=False)
+    angles: np.ndarray = field(repr=False)
+    end_effector: np.ndarray = field(repr=False)
+    mode: np.ndarray = field(repr=False)
+    lyapunov: np.ndarray = field(repr=False)
+    margin: np.ndarray = field(repr=False)
+    switch_times: list[float] = field(metadata=_IN_SUMMARY)
+    time_to_target: float | None = field(metadata=_IN_SUMMARY)
+    min_margin: float = field(metadata=_IN_SUMMARY)
+    domain_kept: bool = field(metadata=_IN_SUMMARY)
+    lyapunov_nonincreasing: bool = field(metadata=_IN_SUMMARY)
+    lyapunov_max_rise: float = field(metadata=_IN_SUMMARY)
+    lyapunov_tolerance: float = field(metadata=_IN_SUMMARY)
+    method: str = field(metadata=_IN_SUMMARY)
+    nfev: int = field(metadata={"summary": "n_evaluations"})
     njev: int = 0
-    stall: dict | None = None
+    stall: dict | None = field(default=None, metadata=_IN_SUMMARY)
     dense: object = field(default=None, repr=False)
-    max_joint_speed: float = float("nan")
+    max_joint_speed: float = field(default=float("nan"), metadata=_IN_SUMMARY)
     clearance: np.ndarray | None = field(default=None, repr=False)
-    min_clearance: float | None = None
-    clearance_kept: bool = True
+    min_clearance: float | None = field(default=None, metadata=_IN_SUMMARY)
+    clearance_kept: bool = field(default=True, metadata=_IN_SUMMARY)
 
+    @_summarized
     @property
-    def n_links(self) -> int:
-        """n, the number of links."""
-        return self.angles.shape[1]
+    def final_time(self) -> float:
+        """The last time simulated (``t_final``, or earlier when a stall ended the run)."""
+        return float(self.t[-1])
 
-    @property
-    def n_landmarks(self) -> int:
-        """h, the number of landmarks (the target not counted)."""
-        return len(self.scenario.landmarks)
-
+    @_summarized
     @property
     def final_end_effector(self) -> np.ndarray:
         """(2,) the end effector at the last sample."""
         return self.end_effector[-1]
 
+    @_summarized
     @property
     def final_angles(self) -> np.ndarray:
         """(n,) the joint angles at the last sample."""
         return self.angles[-1]
+
+    @_summarized
+    @property
+    def final_mode(self) -> int:
+        """The mode at the last sample, 1..h+1."""
+        return int(self.mode[-1])
+
+    @_summarized
+    @property
+    def n_links(self) -> int:
+        """n, the number of links."""
+        return self.angles.shape[1]
+
+    @_summarized
+    @property
+    def n_landmarks(self) -> int:
+        """h, the number of landmarks (the target not counted)."""
+        return len(self.scenario.landmarks)
+
+    @_summarized
+    @property
+    def n_obstacles(self) -> int:
+        """m, the number of obstacles."""
+        return len(self.scenario.obstacles)
+
+    @_summarized
+    @property
+    def switching(self) -> str:
+        """The switching rule that ran: ``"reach"`` or ``"paper"``."""
+        return self.scenario.control.switching
+
+    @_summarized
+    @property
+    def attractor(self) -> str:
+        """The outer factor of L_p that ran: ``"target"`` or ``"landmark"``."""
+        return self.scenario.control.attractor
+
+    @_summarized
+    @property
+    def joint_speed_limit(self):
+        """The scenario's max_joint_speed (a number, a list, or None)."""
+        return _limit(self.scenario.control.max_joint_speed)
 
     @property
     def proof_ok(self) -> bool:
@@ -188,38 +252,24 @@ class Result:
     def summary(self) -> dict:
         """JSON-ready facts about the run: what ``summary.json`` holds.
 
+        Every field marked for it (under its name, or the name its metadata gives), then every
+        property marked ``_summarized``.
+
         Returns
         -------
         dict
             Status, message, switch times, final state, time to target, the proof checks and
             the work done; the *Getting started* page explains every key.
         """
-        return {
-            "status": self.status,
-            "message": self.message,
-            "switch_times": [float(s) for s in self.switch_times],
-            "final_time": float(self.t[-1]),
-            "final_end_effector": [float(v) for v in self.final_end_effector],
-            "final_angles": [float(v) for v in self.final_angles],
-            "final_mode": int(self.mode[-1]),
-            "time_to_target": None if self.time_to_target is None else float(self.time_to_target),
-            "min_margin": float(self.min_margin),
-            "domain_kept": bool(self.domain_kept),
-            "lyapunov_nonincreasing": bool(self.lyapunov_nonincreasing),
-            "lyapunov_max_rise": float(self.lyapunov_max_rise),
-            "lyapunov_tolerance": float(self.lyapunov_tolerance),
-            "n_links": int(self.n_links),
-            "n_landmarks": int(self.n_landmarks),
-            "switching": self.scenario.control.switching,
-            "method": self.method,
-            "n_evaluations": int(self.nfev),
-            "stall": self.stall,
-            "max_joint_speed": float(self.max_joint_speed),
-            "joint_speed_limit": _limit(self.scenario.control.max_joint_speed),
-            "min_clearance": None if self.min_clearance is None else float(self.min_clearance),
-            "clearance_kept": bool(self.clearance_kept),
-            "n_obstacles": len(getattr(self.scenario, "obstacles", ())),
-        }
+        out = {}
+        for f in fields(self):
+            key = f.metadata.get("summary")
+            if key:
+                out[f.name if key is True else key] = _jsonable(getattr(self, f.name))
+        for name, attr in vars(type(self)).items():
+            if isinstance(attr, property) and getattr(attr.fget, "_in_summary", False):
+                out[name] = _jsonable(getattr(self, name))
+        return out
 
     def report(self) -> str:
         """A short human report, as the command line prints it.
@@ -441,9 +491,10 @@ def _samples(pieces, t_eval):
 def _step_facts(model, pieces):
     """The integrator's per-step facts (x, y, L_p, |dX/dt|, max |v_i|) for the samples of
     ``_samples(pieces, None)``, or None unless every piece has them (the compiled path) and
-    they mean what the NumPy functions compute (no obstacles; with speed limits the kernel's
-    |dX/dt| and max |v_i| are those of the limited velocity, as here)."""
-    if model.m or any(seg.facts is None for _, seg, _ in pieces):
+    they mean what the NumPy functions compute (the kernel evaluates the same functions of
+    :mod:`armnav.terms.compose`; with speed limits its |dX/dt| and max |v_i| are those of the
+    limited velocity, as here)."""
+    if any(seg.facts is None for _, seg, _ in pieces):
         return None
     last = len(pieces) - 1
     return np.concatenate([seg.facts if i == last else seg.facts[:-1] for i, (_, seg, _) in enumerate(pieces)])
@@ -460,18 +511,17 @@ def _clearances(scenario, model, phi):
     and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
     W_ik > 0). phi (k, n) -> (k,), (k,).
     """
-    points = joint_positions(model.base, model.lengths, phi)
-    d = obstacle_distances(points, model.obstacle_centers)                 # (k, n, m)
+    from .terms.obstacles import clearances_many
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
-    gap = d - radius
-    return np.min(gap, axis=(1, 2)), np.min(gap - (model.obstacle_radii - radius), axis=(1, 2))
+    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.lengths,
+                           model.obstacle_centers, radius, model.obstacle_radii - radius)
 
 
 def _lyapunov_values(model, phi, mode):
     return lyapunov_many(model, mode, phi)
 
 
-def _lyapunov_check(lyap, mode, rtol):
+def _lyapunov_check(lyap, mode):
     """Largest relative rise of L between consecutive samples of the same mode."""
     same = mode[1:] == mode[:-1]
     if not np.any(same):
@@ -502,7 +552,7 @@ def _stall_reason(model, p, x_end, phi_end) -> str:
     """A likely cause of a stall, for the message: the two that recur."""
     from .dynamics import constraint_name
     from .lyapunov import margins
-    if p <= model.h and target_gap(model, x_end) <= 0:
+    if p <= model.h and target_gap(model, x_end) <= 0 and model.attractor == "target":
         return ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                 "so the target is a minimum of L_p too")
     s = margins(np.asarray(phi_end, float), model.theta, model.joint_max)
@@ -531,7 +581,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     else:
         lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
-    rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol)
+    rise = _lyapunov_check(lyap_nat, mode_nat)
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
@@ -548,16 +598,16 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     ttt = min(entries) if entries else None
     stall_info = None
     if failure is not None:
-        status, message = "failed", failure
+        status, message = Status.FAILED, failure
     elif stall is not None:
         t_s, p, gap = stall
-        status = "stalled"
+        status = Status.STALLED
         c = model.centers[p - 1]
         where = f"landmark {p} at ({c[0]:g}, {c[1]:g})" if p <= h else f"the target at ({c[0]:g}, {c[1]:g})"
         need = rule.describe(p) if p <= h else "entering the target disk"
         dist = float(np.hypot(*(x_end - c)))
-        message = (f"stalled in mode {p} from t = {t_s:.4g}: the end effector stopped at "
-                   f"({x_end[0]:.6g}, {x_end[1]:.6g}), {gap:.3g} short of {need}; {where} is {dist:.4g} away")
+        message = _message("stalled", p=p, t_stall=t_s, x=x_end[0], y=x_end[1], gap=gap, need=need,
+                           where=where, dist=dist)
         why = _stall_reason(model, p, x_end, phi_nat[-1])
         if why:
             message += f" ({why})"
@@ -567,27 +617,24 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         inside = target_gap(model, x_end) <= 0
         d_t = float(np.hypot(*(x_end - model.target)))
         if p_end == h + 1 and inside:
-            status = "reached"
+            status = Status.REACHED
             via = f"through all {h} landmarks" if h else "(no landmarks)"
-            message = (f"reached the target {via}; inside its disk from t = {ttt:.4g}, "
-                       f"{d_t:.3g} from its centre at t = {t_end:.4g}")
+            message = _message("reached", via=via, t_in=ttt, dist=d_t, t_end=t_end)
         else:
-            status = "timeout"
+            status = Status.TIMEOUT
             if p_end == h + 1:
-                message = (f"timeout: still moving at t = {t_end:.4g} in mode {p_end}, "
-                           f"{target_gap(model, x_end):.3g} outside the target disk")
+                message = _message("timeout_target", t_end=t_end, p=p_end, gap=target_gap(model, x_end))
             else:
                 c = model.centers[p_end - 1]
-                message = (f"timeout: still moving at t = {t_end:.4g} in mode {p_end}, "
-                           f"{rule.gap(p_end, x_end):.3g} short of {rule.describe(p_end)} "
-                           f"(landmark {p_end} at ({c[0]:g}, {c[1]:g}))")
+                message = _message("timeout_landmark", t_end=t_end, p=p_end, gap=rule.gap(p_end, x_end),
+                                   need=rule.describe(p_end), cx=c[0], cy=c[1])
     ok = rise <= lyapunov_rtol
     if not ok:
-        message += f"; BUG: L_p rose by {rise:.3g} (relative) within a mode"
+        message += _message("bug_lyapunov", rise=rise)
     if not domain_kept:
-        message += f"; BUG: the domain D was left (min margin {min_margin:.3g})"
+        message += _message("bug_domain", margin=min_margin)
     if not clearance_kept:
-        message += f"; BUG: a link entered an obstacle's safety disk (min clearance {min_clearance:.3g})"
+        message += _message("bug_clearance", clearance=min_clearance)
     return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
                   mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
