@@ -12,6 +12,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
+from . import _cli_interrupt
 from .errors import DomainError, ScenarioError
 from .integrators import INTEGRATORS, METHODS
 from .scenario import ATTRACTORS, SWITCHING_RULES
@@ -261,14 +262,26 @@ def main(argv=None) -> int:
             print(f"armnav: error: {exc}", file=sys.stderr)
             return EXIT_INPUT
         except KeyboardInterrupt:
+            _forget_keyboard_interrupt()
             print("armnav: interrupted", file=sys.stderr)
+            _cli_interrupt.late()
             return 130
         except BrokenPipeError:  # e.g. `armnav run | head`: not an error of ours
             import os
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return code if "code" in locals() else 0
     _flush(caught)
+    _forget_keyboard_interrupt()
+    _cli_interrupt.late()   # the outcome is written: a Ctrl-C from here is still one line, exit 130
     return code
+
+
+def _forget_keyboard_interrupt():
+    """CPython marks a KeyboardInterrupt that escaped code run by eval() of a string (as
+    namedtuple() does, so during many imports) as unhandled even once it is caught, and then
+    ends the process by SIGINT (exit -2) instead of with our exit code; the next eval() of a
+    string clears the mark (pythonrun.c, run_eval_code_obj)."""
+    eval("None")
 
 
 def _flush(caught):

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sampling
+from . import sampling, strict_json
 from .errors import ScenarioError
 from .files import atomic_path, write_text
 from .result import STATUSES
@@ -59,7 +59,8 @@ class Outcome:
     @classmethod
     def from_result(cls, r) -> "Outcome":
         return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
-                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev))
+                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev),
+                   getattr(r, "error", None))
 
     @classmethod
     def from_error(cls, exc: BaseException) -> "Outcome":
@@ -102,7 +103,7 @@ def _simulate_one(scenario, timeout: float | None = RUN_TIMEOUT) -> Outcome:
     from .simulate import simulate
     try:
         with _budget(timeout):
-            return Outcome.from_result(simulate(scenario))
+            return Outcome.from_result(simulate(scenario, max_wall_s=timeout or None))
     except Exception as exc:  # noqa: BLE001 - recorded in the row, the sweep goes on
         return Outcome.from_error(exc)
 
@@ -119,7 +120,8 @@ def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOU
     from .batch import simulate_many
     try:
         with _budget(None if timeout is None else timeout * len(scenarios)):
-            return [Outcome.from_result(r) for r in simulate_many(list(scenarios), workers=1)]
+            return [Outcome.from_result(r)
+                    for r in simulate_many(list(scenarios), workers=1, max_wall_s=timeout or None)]
     except Exception:  # noqa: BLE001 - find which run it was, one at a time
         pass
     return [_simulate_one(sc, timeout) for sc in scenarios]
@@ -398,7 +400,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
             prefix = [done[k] for k in range(writer.count)]
             summary = {"runs_planned": spec.samples, "complete": writer.count == spec.samples,
                        "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(prefix)}
-            write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+            write_text(out / "summary.json", strict_json.dumps(summary, indent=2) + "\n")
             if plots and prefix:
                 from .plotting import save_sweep_figures
                 save_sweep_figures(out, cols, values[:len(prefix)], prefix, base_values(scenario, cols))
