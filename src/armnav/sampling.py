@@ -1,7 +1,7 @@
 """Seeded, reproducible variations of a scenario: initial poses, landmark jitter, parameters.
 
-Every random number is drawn up front, in run order, from one
-``numpy.random.default_rng(seed)``: run i's values depend on the seed and on runs 0..i-1
+Every random number is drawn in run order (as the runs are handed out, not all up front) from
+one ``numpy.random.default_rng(seed)``: run i's values depend on the seed and on runs 0..i-1
 only, never on who executes the runs or in which order they finish. So the same seed gives
 the same variations (and the first k runs of a longer sweep are the runs of a shorter one).
 
@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import checks
+from .text import key, short
 from .errors import OrderingWarning, ScenarioError
 from .scenario import Scenario, expand
 
@@ -55,11 +56,11 @@ class Range:
         if ok and len(value) == 3 and value[2] != "log":
             ok = False
         if not ok:
-            raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {value!r}")
-        low, high = float(value[0]), float(value[1])
+            raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {short(value)}")
+        low, high = (_float(f"{where}[{i}]", v) for i, v in enumerate(value[:2]))
         if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
             raise ScenarioError(f"`{where}` must have finite 0 < low < high (every parameter is "
-                                f"positive), got {value!r}")
+                                f"positive), got {short(value)}")
         return cls(low, high, len(value) == 3)
 
     def draw(self, rng: np.random.Generator) -> float:
@@ -75,6 +76,7 @@ def parameter_names(scenario: Scenario) -> list[str]:
 
 
 _integer, _nonnegative, check_keys = checks.integer, checks.nonnegative, checks.check_keys
+_float = checks.as_float
 
 
 @dataclass(frozen=True)
@@ -123,9 +125,9 @@ class SweepSpec:
         vary = self.vary
         if isinstance(vary, str) or not isinstance(vary, (list, tuple)) or not vary \
                 or not all(isinstance(v, str) for v in vary):
-            raise ScenarioError(f"`sweep.vary` must be a non-empty list of names, got {vary!r}")
+            raise ScenarioError(f"`sweep.vary` must be a non-empty list of names, got {short(vary)}")
         if len(set(vary)) != len(vary):
-            raise ScenarioError(f"`sweep.vary` names a quantity twice: {list(vary)!r}")
+            raise ScenarioError(f"`sweep.vary` names a quantity twice: {short(list(vary))}")
         set_(self, "vary", tuple(vary))
         set_(self, "angle_inset", _nonnegative("sweep.angle_inset", self.angle_inset))
         set_(self, "landmark_jitter", _nonnegative("sweep.landmark_jitter", self.landmark_jitter))
@@ -138,7 +140,7 @@ class SweepSpec:
     def from_table(cls, table: Any) -> "SweepSpec":
         table = dict(check_keys("sweep", table, cls.KEYS))
         if "ranges" in table and not isinstance(table["ranges"], dict):
-            raise ScenarioError(f"`sweep.ranges` must be a table, got {table['ranges']!r}")
+            raise ScenarioError(f"`sweep.ranges` must be a table, got {short(table['ranges'])}")
         return cls(**table)
 
     def with_overrides(self, **changes) -> "SweepSpec":
@@ -150,15 +152,15 @@ class SweepSpec:
         params = parameter_names(scenario)
         for name in self.ranges:
             if name not in params:
-                raise ScenarioError(f"unknown key `sweep.ranges.{name}` (known: {', '.join(params)})")
+                raise ScenarioError(f"unknown key `sweep.ranges.{key(name)}` (known: {', '.join(params)})")
         for name in self.vary:
             if name in STRUCTURAL:
                 continue
             if name not in params:
-                raise ScenarioError(f"`sweep.vary` has unknown quantity {name!r} (known: "
+                raise ScenarioError(f"`sweep.vary` has unknown quantity {short(name)} (known: "
                                     f"{', '.join(STRUCTURAL + tuple(params))})")
             if name not in self.ranges:
-                raise ScenarioError(f"missing key `sweep.ranges.{name}`: {name!r} is in `sweep.vary`")
+                raise ScenarioError(f"missing key `sweep.ranges.{name}`: {short(name)} is in `sweep.vary`")
         if "initial_angles" in self.vary:
             angle_bounds(scenario, self.angle_inset, "sweep.angle_inset")
         if ("landmarks" in self.vary and scenario.landmarks or "target" in self.vary) \
@@ -175,7 +177,7 @@ def angle_bounds(scenario: Scenario, inset: float, where: str = "angle_inset") -
     narrow = int(np.argmin(out[:, 1] - out[:, 0]))
     if not out[narrow, 1] > out[narrow, 0]:
         lo, hi = bounds[narrow]
-        raise ScenarioError(f"`{where}` = {inset!r} leaves no room for joint {narrow + 1}, whose range "
+        raise ScenarioError(f"`{where}` = {short(inset)} leaves no room for joint {narrow + 1}, whose range "
                             f"is ({lo:.6g}, {hi:.6g})")
     return out
 
@@ -263,10 +265,22 @@ def pose_values(pose) -> dict:
 
 def draw(scenario: Scenario, spec: SweepSpec) -> list[tuple[dict, Scenario]]:
     """``spec.samples`` variations in run order: (values, scenario) for each run."""
+    return list(iter_draws(scenario, spec))
+
+
+def iter_draws(scenario: Scenario, spec: SweepSpec, samples: int | None = None):
+    """The variations of :func:`draw`, one at a time, as the runs need them: a sweep of 10^9
+    samples holds only the runs in flight. Same seed, same sequence as :func:`draw`. The spec
+    is checked now, before the first variation is asked for."""
     spec.check(scenario)
-    rng = np.random.default_rng(spec.seed)
     bounds = angle_bounds(scenario, spec.angle_inset) if "initial_angles" in spec.vary else None
-    return [_draw_valid(scenario, spec, rng, bounds, f"run {run}") for run in range(spec.samples)]
+    return _draws(scenario, spec, bounds, spec.samples if samples is None else samples)
+
+
+def _draws(scenario, spec, bounds, samples):
+    rng = np.random.default_rng(spec.seed)
+    for run in range(samples):
+        yield _draw_valid(scenario, spec, rng, bounds, f"run {run}")
 
 
 def _draw_valid(scenario, spec, rng, bounds, what):
@@ -275,9 +289,9 @@ def _draw_valid(scenario, spec, rng, bounds, what):
         sc = _valid(scenario, values)
         if sc is not None:
             return values, sc
-    raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {list(spec.vary)!r} "
+    raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {short(list(spec.vary))} "
                         f"keeps breaking validation (reach, or Def. 3's ordering under rule "
-                        f"{scenario.control.switching!r})")
+                        f"{short(scenario.control.switching)})")
 
 
 def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_INSET,
