@@ -1,4 +1,5 @@
-"""The README's two set-up commands stay true: CI runs the test one exactly as written."""
+"""The README's two set-up commands stay true (CI runs the test one exactly as written), and
+every TOML example in the README and the docs pages is a valid scenario or table."""
 
 from pathlib import Path
 
@@ -18,19 +19,92 @@ def _toml_blocks(text):
     return re.findall(r"```toml\n(.*?)```", text, flags=re.S)
 
 
-def test_readme_toml_examples_are_valid():
+def _table_class(spec):
+    def load():
+        import importlib
+        module, _, name = spec.partition(":")
+        return getattr(importlib.import_module(module), name)
+    return load
+
+
+# the optional tables a scenario file may carry for other commands, and the class that reads each
+EXTRA_TABLES = {"sweep": _table_class("armnav.sampling:SweepSpec"), "tune": _table_class("armnav.tune:TuneSpec"),
+                "physics": _table_class("armnav.physics.spec:PhysicsSpec")}
+
+
+def _pages():
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def test_toml_examples_are_valid():
+    """Each TOML block is a scenario (it has [arm]), or tables that extend the scenario before it
+    on the page (the paper's example when there is none)."""
     import tomllib
+    import warnings
 
     import armnav
     from armnav.sampling import SweepSpec
-    from armnav.tune import TuneSpec
-    blocks = _toml_blocks((ROOT / "README.md").read_text())
-    scenario = armnav.from_dict(tomllib.loads(blocks[0]))
-    assert scenario.arm.n == 6
-    tables = tomllib.loads(blocks[1])
-    SweepSpec.from_table(tables["sweep"]).check(scenario)
-    TuneSpec.from_table(tables["tune"])
-    from armnav.physics.spec import PhysicsSpec, resolve
-    physics = [b for b in blocks if b.startswith("[physics]")]
-    assert len(physics) == 1
-    resolve(PhysicsSpec.from_table(tomllib.loads(physics[0])["physics"]), scenario)
+    checked = set()
+    for page in _pages():
+        scenario = armnav.paper_example()
+        for block in _toml_blocks(page.read_text()):
+            tables = tomllib.loads(block)
+            if "arm" in tables:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("error")      # an example must not even warn
+                    scenario = armnav.from_dict(tables)
+                checked.add("scenario")
+            else:
+                merged = scenario.to_dict()
+                for name, table in tables.items():
+                    if name in EXTRA_TABLES:       # read by their own classes, below
+                        continue
+                    merged[name] = ([*merged.get(name, []), *table] if isinstance(table, list)
+                                    else {**merged.get(name, {}), **table})
+                armnav.from_dict(merged)
+                if "sweep" in tables:
+                    SweepSpec.from_table(tables["sweep"]).check(scenario)
+                for name in set(tables) & set(EXTRA_TABLES):
+                    EXTRA_TABLES[name]().from_table(tables[name])
+                if "physics" in tables:                # and its defaults resolve for this arm
+                    from armnav.physics.spec import PhysicsSpec, resolve
+                    resolve(PhysicsSpec.from_table(tables["physics"]), scenario)
+                checked |= set(tables)
+    # the scenario file reference shows a whole scenario, an obstacle, a speed limit, [sweep], [tune], [physics]
+    assert {"scenario", "obstacles", "control", "sweep", "tune", "physics"} <= checked
+
+
+def test_readme_links_exist():
+    import re
+    readme = (ROOT / "README.md").read_text()
+    for target in re.findall(r"\]\(([^)#]+)\)", readme):
+        if not target.startswith("http"):
+            assert (ROOT / target).exists(), target
+
+
+def _commands(text):
+    """Every `armnav ...` command in the sh blocks and in the docstring-style indented examples."""
+    import re
+    import shlex
+    blocks = re.findall(r"```sh\n(.*?)```", text, flags=re.S) + re.findall(r"\n    (armnav [^\n]+)", text)
+    for block in blocks:
+        for line in block.splitlines():
+            for part in line.split("#")[0].split("&&"):
+                words = shlex.split(part)
+                if words[:1] == ["armnav"] and "--help" not in words:
+                    yield part.strip(), words[1:]
+
+
+def test_documented_commands_parse():
+    """Each command shown in the README, the docs pages and the example scripts is one the parser takes."""
+    from armnav.cli import build_parser
+    pages = _pages() + sorted((ROOT / "examples").glob("*.py"))
+    seen = 0
+    for page in pages:
+        for line, args in _commands(page.read_text()):
+            try:
+                build_parser().parse_args(args)
+            except SystemExit as exc:
+                raise AssertionError(f"{page.name}: `{line}` does not parse (exit {exc.code})") from None
+            seen += 1
+    assert seen >= 10

@@ -137,6 +137,30 @@ class Controller:
     defined there) or ``"moving"``. ``switch_times``
     records the ``t`` of each switch (None when no time was given). ``reset()`` starts over
     in mode 1; the paper rule's X_0 is the end effector at the first command after a reset.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The arm, landmarks, target and controller parameters (its ``[simulation]`` table only
+        gives the stall speed).
+    compiled : bool, optional
+        Use the compiled kernel's right-hand side (True) or the NumPy model (False); by
+        default compiled whenever the kernel implements the scenario.
+
+    Raises
+    ------
+    TypeError
+        ``scenario`` is not a Scenario.
+    ScenarioError
+        ``compiled=True`` for a scenario the compiled kernel cannot run.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> ctl = armnav.Controller(armnav.paper_example())
+    >>> v = ctl.command(armnav.paper_example().arm.initial_angles, t=0.0)
+    >>> v.shape, ctl.mode, ctl.status
+    ((6,), 1, 'moving')
     """
 
     def __init__(self, scenario, *, compiled: bool | None = None):
@@ -173,7 +197,25 @@ class Controller:
         self._disks = None
 
     def command(self, phi, t: float | None = None) -> np.ndarray:
-        """The joint velocity command (n,) for measured angles phi (n,) (eq. 12)."""
+        """The joint velocity command for measured angles (eq. 12), after advancing the mode.
+
+        Parameters
+        ----------
+        phi : array_like of float
+            (n,) the measured joint angles (rad).
+        t : float, optional
+            The time of the measurement, recorded in ``switch_times`` when the mode advances.
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) joint speeds (rad per unit time); zeros when phi is outside D.
+
+        Raises
+        ------
+        ValueError
+            ``phi`` has the wrong shape or is not finite.
+        """
         phi = np.ascontiguousarray(phi, dtype=float)
         if phi.shape != (self.n,):
             raise ValueError(f"`phi` must have shape ({self.n},), got {phi.shape}")

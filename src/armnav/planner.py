@@ -80,13 +80,47 @@ def _workers(value) -> int:
 class PlanOptions:
     """How :func:`plan` searches. Checked when built (one-line ScenarioError naming the option).
 
-    ``budget_s``: wall-clock seconds from the start of the plan (the reachability checks
-    included; the final run of the planned scenario not); 0 runs the scenario as given and
-    nothing else. ``max_landmarks``: automatic landmarks at most.
-    ``attractor``: ``None`` lets the planner choose among :func:`attractors`, else one of them.
-    ``max_trials``: a cap on simulations (besides the budget), e.g. for reproducible tests.
-    ``candidates``: candidate landmarks judged per round. ``workers``: processes for a round
-    (1: this one; more pays off only when a run takes tens of milliseconds or more).
+    :func:`plan` builds one from its keyword options; ``armnav plan``'s options are the same
+    (``--budget-s``, ``--max-landmarks``, ``--attractor``, ``--max-trials``, ``--seed``,
+    ``--workers``).
+
+    Parameters
+    ----------
+    budget_s : float, default 5.0
+        Wall-clock seconds from the start of the plan (the reachability checks included; the
+        final run of the planned scenario not); 0 runs the scenario as given and nothing else.
+        Unit: s. Constraint: >= 0.
+    max_landmarks : int, default 8
+        Automatic landmarks at most. Constraint: integer >= 0.
+    attractor : str or None, default None
+        ``None`` lets the planner choose among :func:`attractors` (``"target"``,
+        ``"landmark"``), else one of them fixes ``[control] attractor``.
+    max_trials : int or None, default None
+        A cap on simulations (besides the budget), e.g. for reproducible plans and tests.
+        Constraint: integer >= 0.
+    candidates : int, default 12
+        Candidate landmarks judged per round. Constraint: integer >= 1.
+    seed : int, default 0
+        Seed of the random candidates: same options and seed, same plan, unless the budget
+        ends the search. Constraint: integer >= 0.
+    workers : int, default 1
+        Processes for a round (1: this one; more pays off only when a run takes tens of
+        milliseconds or more). Constraint: integer >= 1, at most max(64, 4 x cores).
+
+    Raises
+    ------
+    ScenarioError
+        An option out of its range, or an unknown attractor.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> armnav.PlanOptions(budget_s=2.0, max_trials=50).max_landmarks
+    8
+    >>> armnav.PlanOptions(budget_s=-1)
+    Traceback (most recent call last):
+    ...
+    armnav.errors.ScenarioError: `budget_s` must be >= 0, got -1.0
     """
 
     budget_s: float = DEFAULT_BUDGET_S
@@ -137,10 +171,41 @@ class Attempt:
 
 @dataclass(eq=False)
 class Plan:
-    """What :func:`plan` returns. ``scenario`` is the planned scenario (automatic landmarks
-    have ``auto = True``), ``result`` its run; ``reached`` says whether that run reached the
-    target through every user landmark in order; ``reason`` is one sentence; ``attempts`` is
-    every simulation of the search, in order."""
+    """What :func:`plan` returns: the planned scenario, its run, and every attempt of the search.
+
+    ``auto_landmarks`` (the landmarks the planner added) and ``attractor`` (the planned
+    scenario's ``[control] attractor``) are read-only properties.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The planned scenario: the user's landmarks with the automatic ones in between (their
+        ``auto`` is True). ``armnav run`` on its TOML (``planned.toml``) repeats the run exactly.
+    result : Result
+        The run of ``scenario``.
+    reached : bool
+        Whether that run reached the target through every user landmark in order.
+    reason : str
+        One sentence: why the plan succeeded or, if not, how far it got and why it stopped.
+    attempts : list of Attempt
+        Every simulation of the search, in order (what ``plan.json`` lists): its automatic
+        landmarks, status, why it failed, how far it got.
+    time_s : float
+        Wall-clock seconds the plan took. Unit: s.
+    options : PlanOptions
+        The options the search ran with.
+    reach : list, default []
+        The reachability verdict of every landmark and the target within the joint limits.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> p = armnav.plan(armnav.paper_example(), max_trials=2)
+    >>> p.reached, p.auto_landmarks, p.result.status == "reached"
+    (True, [], True)
+    >>> p.reason
+    'reaches the target through every user landmark in order as given (1 trials)'
+    """
 
     scenario: Scenario
     result: object
@@ -160,7 +225,16 @@ class Plan:
         return getattr(self.scenario.control, "attractor", "target")
 
     def summary(self) -> dict:
-        """What ``plan.json`` holds."""
+        """What ``plan.json`` holds.
+
+        Returns
+        -------
+        dict
+            ``reached``, ``reason``, the run's ``status`` and ``message``, ``attractor``,
+            ``auto_landmarks`` (position, center, radius, eta), the landmark counts, ``time_s``,
+            ``trials``, the options, ``reachability``, ``proof`` (the run's three proof checks)
+            and ``attempts``; strict JSON once written (a missing number is null).
+        """
         o = self.options
         return {
             "reached": self.reached,
@@ -186,6 +260,13 @@ class Plan:
         }
 
     def report(self) -> str:
+        """The few lines ``armnav plan`` prints: found or not, the reason, the attractor and
+        the automatic landmarks.
+
+        Returns
+        -------
+        str
+        """
         head = "plan found" if self.reached else "no plan found"
         auto = ", ".join(f"({lm.center[0]:.4g}, {lm.center[1]:.4g})" for lm in self.auto_landmarks) or "none"
         trials = len([a for a in self.attempts if a.stage != "final"])
@@ -198,10 +279,25 @@ class Plan:
     FIGURES = ("workspace.png", "angles.png", "lyapunov.png")
 
     def write(self, out, *, figures: bool = False) -> list[str]:
-        """planned.toml, plan.json, the run's summary.json and trajectory.csv (and with
-        ``figures`` its PNGs) in the folder ``out``, owned as ``armnav run`` owns its folder
-        (:class:`~armnav.outputs.OutputFolder`: locked, staged, moved in together, armnav's stale
-        files removed). Returns the names written."""
+        """Write planned.toml, plan.json, the run's summary.json and trajectory.csv (and with
+        ``figures`` its PNGs) in a folder.
+
+        The folder is owned as ``armnav run`` owns its folder
+        (:class:`~armnav.outputs.OutputFolder`: locked, staged, moved in together, armnav's
+        stale files removed).
+
+        Parameters
+        ----------
+        out : str or path
+            The output folder (created if missing).
+        figures : bool, default False
+            Also write the run's workspace.png, angles.png and lyapunov.png.
+
+        Returns
+        -------
+        list of str
+            The names written.
+        """
         from .outputs import OutputFolder
         with OutputFolder(out, "plan") as folder:
             self.write_staged(folder, figures=figures)
@@ -209,7 +305,15 @@ class Plan:
 
     def write_staged(self, folder, *, figures: bool = False) -> None:
         """Stage the outputs in an entered :class:`~armnav.outputs.OutputFolder` (its commit is
-        the caller's)."""
+        the caller's).
+
+        Parameters
+        ----------
+        folder : OutputFolder
+            An entered output folder; the files go to its staging area.
+        figures : bool, default False
+            Also stage the run's figures.
+        """
         head = ("# Planned by `armnav plan`: landmarks with `auto = true` were added by the planner.\n"
                 f"# {'Plan found' if self.reached else 'NO plan found'}: {self.reason}\n")
         write_text(folder.path("planned.toml"), head + self.scenario.to_toml())
@@ -471,10 +575,46 @@ class _Search:
 
 def plan(scenario: Scenario, **options) -> Plan:
     """Plan a run through the scenario's landmarks from its initial pose, adding automatic
-    escape landmarks where runs stall. Options: see :class:`PlanOptions`.
+    escape landmarks where runs stall.
 
-    Invalid input (bad options; rule ``paper``; a landmark or the target that the joint limits
-    provably keep out of reach) raises :class:`~armnav.errors.ScenarioError` before any work.
+    The scenario as given is tried first, then the user's landmarks alone under each
+    attractor; from the most promising, each round inserts candidate landmarks (``auto =
+    True``) just before the goal the best run missed, until a run reaches the target through
+    every user landmark in order or the budget is spent. Every run is a plain LbCS run, its
+    proof checked as always; one that breaks a check is never kept. ``armnav plan`` is this
+    function.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to plan; its ``[control] switching`` must be ``"reach"``.
+    **options
+        The fields of :class:`PlanOptions`: ``budget_s``, ``max_landmarks``, ``attractor``,
+        ``max_trials``, ``candidates``, ``seed``, ``workers``.
+
+    Returns
+    -------
+    Plan
+        The planned scenario and its run (the best attempt when no plan was found:
+        ``reached`` is then False and ``reason`` says why).
+
+    Raises
+    ------
+    ScenarioError
+        Before any work: bad options; rule ``paper`` (added landmarks break Def. 3's ordering,
+        which it needs); a landmark or the target that the joint limits provably keep out of
+        reach.
+    TypeError
+        ``scenario`` is not a :class:`Scenario`.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> p = armnav.plan(armnav.paper_example(), budget_s=5.0, max_trials=2)
+    >>> p.reached, len(p.auto_landmarks), p.attractor
+    (True, 0, 'target')
+    >>> sorted(p.summary())[:4]
+    ['attempts', 'attractor', 'auto_landmarks', 'budget_s']
     """
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")

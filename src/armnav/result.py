@@ -50,19 +50,82 @@ def _jsonable(v):
 
 @dataclass(eq=False)
 class Result:
-    """What :func:`armnav.simulate` returns.
+    """What [`simulate`][armnav.simulate.simulate] returns: the samples, the outcome and the proof checks.
 
-    Arrays (k samples): ``t`` (k,), ``angles`` (k, n), ``end_effector`` (k, 2), ``mode`` (k,)
-    with values 1..h+1, ``lyapunov`` (k,) L_p of the active mode, ``margin`` (k,) min_k S_k.
-    ``status`` is "reached", "stalled" or "timeout" ("failed" only if the integrator broke
-    down, which a valid scenario should never do); ``message`` says why in one sentence.
+    Built by the driver, not by hand. ``summary()`` is what ``summary.json`` holds, ``report()``
+    what the command line prints; ``plot_workspace()``, ``plot_angles()``, ``plot_lyapunov()``
+    and ``save_figures(out_dir)`` draw it (matplotlib, imported only then); ``at(times)`` gives
+    the joint angles at any times from dense output.
 
-    Beyond the paper (MATH.md section 8): ``max_joint_speed`` is the peak max_i |dphi_i/dt|
-    over the integrator's steps (from the right-hand side, so within any speed limit);
-    with obstacles, ``clearance`` (k,) is the smallest distance from any link to any
-    obstacle's boundary at each sample, ``min_clearance`` its minimum over the run and
-    ``clearance_kept`` says whether every link stayed outside every obstacle's safety disk
-    (radius + safety; all W_ik > 0). Without obstacles these are None and True.
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario that ran (with any overrides applied).
+    status : Status
+        ``"reached"``, ``"stalled"``, ``"timeout"``, or ``"failed"`` (only if the integrator
+        broke down, which a valid scenario should never do); a ``str`` enum.
+    message : str
+        One sentence about the outcome; for a stall, where, in which mode and the likely cause.
+    t : numpy.ndarray
+        (k,) sample times, increasing, from 0 to where the run ended.
+    angles : numpy.ndarray
+        (k, n) joint angles phi at the samples (rad).
+    end_effector : numpy.ndarray
+        (k, 2) end-effector positions X.
+    mode : numpy.ndarray
+        (k,) active mode at each sample, 1..h+1 (h+1: the target).
+    lyapunov : numpy.ndarray
+        (k,) L_p of the active mode.
+    margin : numpy.ndarray
+        (k,) the smallest joint-limit margin min_k S_k.
+    switch_times : list of float
+        The instants of the switches, located exactly.
+    time_to_target : float or None
+        The first time inside the target disk after the last landmark; None if never.
+    min_margin : float
+        The smallest margin over the run (> 0: D kept).
+    domain_kept : bool
+        Every S_k stayed > 0.
+    lyapunov_nonincreasing : bool
+        L_p never rose within a mode (relative tolerance ``lyapunov_tolerance`` between samples).
+    lyapunov_max_rise : float
+        The largest relative rise of L_p seen within a mode.
+    lyapunov_tolerance : float
+        The tolerance of that check.
+    method : str
+        The integrator that ran: ``"compiled"``, ``"scipy"`` or ``"rk4"``.
+    nfev : int
+        Right-hand-side evaluations.
+    njev : int, default 0
+        Jacobian evaluations.
+    stall : dict or None, default None
+        For a stalled run: when and where it stopped.
+    dense : callable, default None
+        The dense output behind ``at``.
+    max_joint_speed : float, default nan
+        The peak max_i abs(dphi_i/dt) over the integrator's steps (rad per unit time).
+    clearance : numpy.ndarray or None, default None
+        With obstacles: (k,) the smallest distance from any link to any obstacle's boundary.
+    min_clearance : float or None, default None
+        With obstacles: the minimum of ``clearance`` over the run.
+    clearance_kept : bool, default True
+        Every link stayed outside every obstacle's safety disk (radius + safety).
+    error : str or None, default None
+        ``"Type: text"`` of the exception when the run raised (a ``failed`` result of
+        ``simulate_many``).
+
+    Examples
+    --------
+    >>> import armnav
+    >>> res = armnav.simulate(armnav.paper_example())
+    >>> str(res.status), round(res.time_to_target, 1)
+    ('reached', 67.3)
+    >>> res.angles.shape[1], int(res.mode[-1])
+    (6, 5)
+    >>> res.at([1.0]).shape
+    (1, 6)
+    >>> res.summary()["status"]
+    'reached'
     """
 
     scenario: object
@@ -95,46 +158,55 @@ class Result:
     @_summarized
     @property
     def final_time(self) -> float:
+        """The last time simulated (``t_final``, or earlier when a stall ended the run)."""
         return float(self.t[-1])
 
     @_summarized
     @property
     def final_end_effector(self) -> np.ndarray:
+        """(2,) the end effector at the last sample."""
         return self.end_effector[-1]
 
     @_summarized
     @property
     def final_angles(self) -> np.ndarray:
+        """(n,) the joint angles at the last sample."""
         return self.angles[-1]
 
     @_summarized
     @property
     def final_mode(self) -> int:
+        """The mode at the last sample, 1..h+1."""
         return int(self.mode[-1])
 
     @_summarized
     @property
     def n_links(self) -> int:
+        """n, the number of links."""
         return self.angles.shape[1]
 
     @_summarized
     @property
     def n_landmarks(self) -> int:
+        """h, the number of landmarks (the target not counted)."""
         return len(self.scenario.landmarks)
 
     @_summarized
     @property
     def n_obstacles(self) -> int:
+        """m, the number of obstacles."""
         return len(self.scenario.obstacles)
 
     @_summarized
     @property
     def switching(self) -> str:
+        """The switching rule that ran: ``"reach"`` or ``"paper"``."""
         return self.scenario.control.switching
 
     @_summarized
     @property
     def attractor(self) -> str:
+        """The outer factor of L_p that ran: ``"target"`` or ``"landmark"``."""
         return self.scenario.control.attractor
 
     @_summarized
@@ -149,15 +221,40 @@ class Result:
         return self.domain_kept and self.lyapunov_nonincreasing and self.clearance_kept
 
     def joint_positions(self, i: int | None = None) -> np.ndarray:
-        """Joint positions P_0..P_n at sample i ((n+1, 2)), or at all samples ((k, n+1, 2))."""
+        """Joint positions P_0..P_n (eq. 1) at one sample or at all of them.
+
+        Parameters
+        ----------
+        i : int, optional
+            The sample; by default all samples.
+
+        Returns
+        -------
+        numpy.ndarray
+            (n+1, 2) for one sample, (k, n+1, 2) for all; P_0 is the base, P_n the end effector.
+        """
         arm = self.scenario.arm
         phi = self.angles if i is None else self.angles[i]
         return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
 
     def at(self, times) -> np.ndarray:
-        """Joint angles at any times within the run, from dense output. (m,) -> (m, n).
+        """Joint angles at any times within the run, from dense output.
 
-        A time outside the run, [0, t_end], raises ValueError (no extrapolation)."""
+        Parameters
+        ----------
+        times : float or array_like of float
+            (m,) times within the run, [0, t_end].
+
+        Returns
+        -------
+        numpy.ndarray
+            (m, n) joint angles (rad).
+
+        Raises
+        ------
+        ValueError
+            A time outside the run (no extrapolation), or times not 1-D.
+        """
         times = np.asarray(times, float)
         if times.ndim > 1:
             raise ValueError(f"`Result.at`: times must be a number or a 1-D list, got shape {times.shape}")
@@ -169,10 +266,18 @@ class Result:
         return self.dense(times)
 
     def summary(self) -> dict:
-        """JSON-ready facts about the run (what ``summary.json`` holds): every field marked
-        for it (under its name, or the name its metadata gives), then every property marked
-        ``_summarized``. Strict JSON: a number that is not finite (e.g. the peak speed of a
-        run that failed at once) is None."""
+        """JSON-ready facts about the run: what ``summary.json`` holds.
+
+        Every field marked for it (under its name, or the name its metadata gives), then every
+        property marked ``_summarized``. Strict JSON: a number that is not finite (e.g. the peak
+        speed of a run that failed at once) is None.
+
+        Returns
+        -------
+        dict
+            Status, message, switch times, final state, time to target, the proof checks and
+            the work done; the *Getting started* page explains every key.
+        """
         from .strict_json import finite_or_none
         out = {}
         for f in fields(self):
@@ -185,7 +290,14 @@ class Result:
         return finite_or_none(out)
 
     def report(self) -> str:
-        """A short human report, as the CLI prints it."""
+        """A short human report, as the command line prints it.
+
+        Returns
+        -------
+        str
+            A few lines: status and message, switch times, final point, time to target,
+            margin, the proof check, the peak joint speed (and the clearance with obstacles).
+        """
         x, y = self.final_end_effector
         sw = ", ".join(f"{s:.4g}" for s in self.switch_times) or "none"
         proof = "yes" if self.lyapunov_nonincreasing else f"NO (max rise {self.lyapunov_max_rise:.3g})"
@@ -207,7 +319,13 @@ class Result:
         return "\n".join(lines)
 
     def to_csv(self) -> str:
-        """``t,mode,x,y,phi_1..phi_n,L``, one row per sample."""
+        """The samples as CSV: what ``trajectory.csv`` holds.
+
+        Returns
+        -------
+        str
+            A header ``t,mode,x,y,phi_1..phi_n,L`` and one row per sample, full precision.
+        """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(["t", "mode", "x", "y"] + [f"phi_{i + 1}" for i in range(self.n_links)] + ["L"])
@@ -218,37 +336,135 @@ class Result:
         return buf.getvalue()
 
     def write_csv(self, path) -> None:
+        """Write ``to_csv()`` to ``path`` atomically (a temporary name, then a rename).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file to write; its folder is created if needed.
+        """
         write_text(path, self.to_csv())
 
     def write_summary(self, path) -> None:
+        """Write ``summary()`` as JSON to ``path`` atomically.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file to write; its folder is created if needed.
+        """
         from .strict_json import dumps
         write_text(path, dumps(self.summary(), indent=2) + "\n")
 
     def write_trajectory(self, path, rate: float | None = None, *, progress: bool = False):
-        """``path`` (.json, shaped like ROS's JointTrajectory) and the same as CSV beside it."""
+        """Write the run evenly sampled, as JSON shaped like ROS's ``JointTrajectory``, and as CSV.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The ``.json`` file; the CSV goes beside it with the suffix ``.csv``.
+        rate : float, optional
+            Samples per unit time, from dense output (default 20).
+        progress : bool, default False
+            Show a progress bar (on a terminal only).
+
+        Returns
+        -------
+        tuple of pathlib.Path
+            The JSON and the CSV file written.
+        """
         from . import export
         return export.write_trajectory(self, path, export.DEFAULT_RATE if rate is None else rate,
                                        progress=progress)
 
     def animate(self, path, *, fps: float | None = None, duration: float | None = None, **kw):
-        """A GIF of the run (and an MP4 beside it when ffmpeg is available); see armnav.animation."""
+        """Write a GIF of the run (and an MP4 beside it when ffmpeg is available).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The ``.gif`` file.
+        fps : float, optional
+            Frames per second of video (default 15).
+        duration : float, optional
+            Seconds of video (default 10).
+        **kw
+            Passed to ``armnav.animation.animate`` (e.g. ``progress=True``).
+
+        Returns
+        -------
+        list of pathlib.Path
+            The files written.
+        """
         from . import animation
         return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
                                  duration=animation.DURATION if duration is None else duration, **kw)
 
     def plot_workspace(self, ax=None, **kw):
+        """The workspace figure (the paper's Figs. 2-3): disks, path, the arm at several instants.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; by default a new figure.
+        **kw
+            Passed to ``armnav.plotting.workspace`` (e.g. ``snapshots=6``).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure drawn on.
+        """
         from . import plotting
         return plotting.workspace(self, ax=ax, **kw)
 
     def plot_angles(self, ax=None, **kw):
+        """The joint angles over time (the paper's Fig. 4), switches marked.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw; by default a new figure.
+        **kw
+            Passed to ``armnav.plotting.angles``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure drawn on.
+        """
         from . import plotting
         return plotting.angles(self, ax=ax, **kw)
 
     def plot_lyapunov(self, **kw):
+        """L_p of the active mode and the smallest margin over time (and the clearance with obstacles).
+
+        Parameters
+        ----------
+        **kw
+            Passed to ``armnav.plotting.lyapunov``.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure.
+        """
         from . import plotting
         return plotting.lyapunov(self, **kw)
 
     def save_figures(self, out_dir) -> list[Path]:
+        """Write ``workspace.png``, ``angles.png`` and ``lyapunov.png`` to a folder.
+
+        Parameters
+        ----------
+        out_dir : str or pathlib.Path
+            The folder; created if needed.
+
+        Returns
+        -------
+        list of pathlib.Path
+            The files written.
+        """
         from . import plotting
         return plotting.save_all(self, out_dir)
 

@@ -11,6 +11,30 @@ from enum import StrEnum
 
 
 class Status(StrEnum):
+    """How a run ended: ``Result.status`` and the ``status`` of ``summary.json``.
+
+    A ``str`` enum: each member compares equal to its value, the string written to
+    ``summary.json`` and ``sweep.csv``.
+
+    Attributes
+    ----------
+    REACHED : str
+        ``"reached"``: every landmark visited in order, inside the target disk at ``t_final``.
+    STALLED : str
+        ``"stalled"``: the end effector stopped short of what its mode needs.
+    TIMEOUT : str
+        ``"timeout"``: still moving at ``t_final``.
+    FAILED : str
+        ``"failed"``: the integrator broke down (a valid scenario should not).
+
+    Examples
+    --------
+    >>> import armnav
+    >>> res = armnav.simulate(armnav.paper_example(t_final=5.0))
+    >>> res.status is armnav.Status.TIMEOUT, res.status == "timeout"
+    (True, True)
+    """
+
     REACHED = "reached"    # every landmark visited in order, inside the target disk at t_final
     STALLED = "stalled"    # the end effector stopped short of what its mode needs
     TIMEOUT = "timeout"    # still moving at t_final

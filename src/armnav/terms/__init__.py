@@ -33,6 +33,15 @@ The NumPy path (``armnav.lyapunov``, the SciPy and RK4 integrators) and the comp
 kernel both call these same functions; the kernel uses the O(n) structured solve for long
 arms only while every active term is separable. Tests: gradient and Hessian against
 central differences, as ``tests/test_terms.py`` does for the built-in ones.
+
+Examples
+--------
+>>> import armnav
+>>> [(t.name, t.separable) for t in armnav.terms.TERMS]
+[('joint_limits', True), ('obstacles', False)]
+>>> res = armnav.simulate(armnav.paper_example(t_final=5.0), terms=armnav.terms.TERMS)
+>>> str(res.status)
+'timeout'
 """
 
 from __future__ import annotations
