@@ -363,10 +363,10 @@ def test_report_is_self_contained(paper_reach, tmp_path):
     assert run["status"] == "reached" and run["frames"] == 400
 
 
-def test_readme_says_the_reports_size(paper_reach):
+def test_docs_say_the_reports_size(paper_reach):
     from pathlib import Path
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    said = int(re.search(r"On the paper's example it is (\d+) KB", readme).group(1))
+    page = (Path(__file__).resolve().parents[1] / "docs" / "viewer.md").read_text()   # the README's section moved here
+    said = int(re.search(r"On the paper's example it is (\d+) KB", page).group(1))
     assert abs(len(report_html(paper_reach).encode()) / 1000 - said) <= 0.1 * said
 
 
