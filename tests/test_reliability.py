@@ -15,7 +15,7 @@ import pytest
 
 import armnav
 from armnav import ScenarioError
-from armnav.integrators import Event
+from armnav.integrators import Domain
 from armnav.integrators import compiled
 from armnav.dynamics import ModeDynamics
 from armnav.model import Model
@@ -71,7 +71,7 @@ def _segment(sc, rtol, atol):
     """One mode of the compiled kernel with the given tolerances, no input checks."""
     model = Model.from_scenario(sc)
     dyn = ModeDynamics(model, 1)
-    events = [Event(lambda t, y: dyn.domain_margin(y), spec=("domain",))]
+    events = [Domain()]
     return compiled.integrate(dyn, 0.0, model.phi0, sc.simulation.t_final, events, {"rtol": rtol, "atol": atol})
 
 
@@ -92,9 +92,9 @@ def test_chunked_kernel_is_bit_identical(monkeypatch):
     """The kernel returns every few steps (for signals and deadlines) and resumes exactly."""
     sc = armnav.paper_example()
     whole = armnav.simulate(sc)
-    real = compiled.integrate
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "get_integrator",
-                        lambda m: lambda *a: real(*a[:5], {**a[5], "chunk_steps": 7}))
+    monkeypatch.setattr(compiled, "FIRST_CHUNK", 0)
+    monkeypatch.setattr(compiled, "MIN_CHUNK", 7)
+    monkeypatch.setattr(compiled, "CHUNK_SECONDS", 0.0)
     parts = armnav.simulate(sc)
     assert parts.nfev > whole.nfev   # it did resume (each resume evaluates the start again)
     for name in ("t", "angles", "lyapunov", "mode"):
@@ -145,7 +145,7 @@ def test_overflow_during_a_run_is_failed_with_strict_json(tmp_path):
 
 
 def test_rk4_step_counts_that_cannot_finish_are_input_errors():
-    with pytest.raises(ScenarioError, match=r"`dt` = 1e-300 needs 5e\+302 RK4 steps"):
+    with pytest.raises(ScenarioError, match=r"`dt` = 1e-300 needs 5e\+302 fixed steps"):
         armnav.simulate(armnav.paper_example(), method="rk4", dt=1e-300)
 
 

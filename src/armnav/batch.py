@@ -28,7 +28,8 @@ def _run_one(sc, kwargs):
         return simulate(sc, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the batch goes on; the message says what happened
         error = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-        return _failed(sc, kwargs, f"the run raised {error}", error)
+        from .status import message
+        return _failed(sc, kwargs, message("failed_raised", error=error), error)
 
 
 def _failed(sc, kwargs, message, error=None):

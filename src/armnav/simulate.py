@@ -18,10 +18,13 @@ import numpy as np
 
 from .dynamics import ModeDynamics
 from .errors import OrderingWarning, ScenarioError
-from .integrators import Event, get_integrator, resolve_method
+from .integrators.signal_guard import checkpoint
+from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
-from .scenario import METHODS, Scenario, check_tolerances
+from .checks import tolerances as check_tolerances
+from .scenario import Scenario
+from .status import message as status_message
 from .switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
@@ -36,12 +39,12 @@ def _options(sc: Scenario, method, rtol, atol, dt, max_wall_s=None):
     if method not in METHODS:
         raise ScenarioError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
     dt = sim.dt if dt is None else dt
-    if method == "rk4" and dt is None:
-        raise ScenarioError("`dt` is required with method = \"rk4\", got none")
+    if method in BY_NAME and BY_NAME[method].needs_dt and dt is None:
+        raise ScenarioError(f"`dt` is required with method = \"{method}\", got none")
     if dt is not None:
         dt = _finite_positive("dt", dt)
-        if method == "rk4" and sim.t_final / dt > RK4_MAX_STEPS:
-            raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} RK4 steps to reach t_final = "
+        if method in BY_NAME and BY_NAME[method].needs_dt and sim.t_final / dt > RK4_MAX_STEPS:
+            raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} fixed steps to reach t_final = "
                                 f"{sim.t_final:g}, more than {RK4_MAX_STEPS:.0e} can finish; use a larger `dt` "
                                 f"or method = \"auto\"")
     rtol, atol = check_tolerances(sim.rtol if rtol is None else rtol, sim.atol if atol is None else atol)
@@ -144,7 +147,7 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
 
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
              atol: float | None = None, dt: float | None = None, t_final: float | None = None,
-             progress=False, max_wall_s: float | None = None) -> Result:
+             progress=False, max_wall_s: float | None = None, terms=None) -> Result:
     """Run a scenario and return a :class:`~armnav.result.Result`.
 
     Keyword arguments override the scenario's ``[simulation]`` settings. With ``t_eval``
@@ -161,9 +164,21 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     ``progress=True`` shows a bar over simulated time on a terminal (see
     :mod:`armnav.progress`; nothing off a terminal); a callable is called as ``progress(t)``
     with the simulated time reached so far, often (it should be cheap).
+
+    ``terms`` replaces the joint-space terms of L_p's bracket (default
+    :data:`armnav.terms.TERMS`; see :mod:`armnav.terms` for how to write one): every
+    integrator then uses them, the compiled one after compiling its kernel for them once.
     """
+    from .integrators.signal_guard import held_signals
+    # the whole run holds signals: much of it is compiled code called from here (see signal_guard)
+    with held_signals():
+        return _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_wall_s, terms)
+
+
+def _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_wall_s, terms):
     began = time.perf_counter()
-    scenario, model, method, opts, t_eval = _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s)
+    scenario, model, method, opts, t_eval = _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s,
+                                                     terms)
     t_final = scenario.simulation.t_final
     integrate = get_integrator(method)
     if "max_wall_s" in opts:
@@ -177,7 +192,8 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     return _run(scenario, model, integrate, method, opts, t_eval)
 
 
-def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None, max_wall_s=None):
+def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None, max_wall_s=None,
+             terms=None):
     """Every check simulate() makes before any work; returns what the run needs."""
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
@@ -188,15 +204,15 @@ def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, 
     method, opts = _options(scenario, method, rtol, atol, dt, max_wall_s)
     t_eval = _check_t_eval(t_eval, scenario.simulation.t_final)
     method = resolve_method(scenario, method)
-    model = Model.from_scenario(scenario)
+    model = Model.from_scenario(scenario, terms=terms)
     _check_scale(scenario, model, opts["rtol"])
     return scenario, model, method, opts, t_eval
 
 
 def check(scenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None,
-          progress=False, max_wall_s=None) -> None:
+          progress=False, max_wall_s=None, terms=None) -> None:
     """Raise what :func:`simulate` with these arguments would raise before any work (else None)."""
-    _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s)
+    _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
 
 
 def _stall_speed(scenario, model):
@@ -242,29 +258,22 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         if report is not None:
             _reporting(dyn, report)
 
-        def goal_gap(y):
-            return gap_at(p, dyn.end_effector(y))
-
-        names = ["domain"]
-        events = [Event(lambda t_, y: dyn.domain_margin(y), spec=("domain",))]  # joint limits and obstacles
-        if watch_stall:
-            # negative only when the arm is short of its goal and has all but stopped
-            names.insert(0, "stall")
-            events.insert(0, Event(lambda t_, y: max(dyn.end_effector_speed(y) - v_stall, -goal_gap(y)),
-                                   terminal=stop_on_stall, spec=("stall", v_stall)))
         if p <= h:
-            names.append("switch")
-            events.append(Event(lambda t_, y: rule.gap(p, dyn.end_effector(y)), spec=("gap",) + rule.disk(p)))
+            goal = DiskGap(*rule.disk(p))                     # the switch: terminal
         else:
-            names.append("target")
-            events.append(Event(lambda t_, y: target_gap(model, dyn.end_effector(y)), terminal=False,
-                                spec=("gap",) + target_disk(model)))
+            goal = DiskGap(*target_disk(model), terminal=False)   # entering the target
+        kinds = {}
+        if watch_stall:   # the end effector all but stopped, short of its goal
+            kinds["stall"] = Stall(v_stall, goal, terminal=stop_on_stall)
+        kinds["domain"] = Domain()                             # joint limits and obstacles
+        kinds["switch" if p <= h else "target"] = goal
+        names, events = list(kinds), list(kinds.values())
         seg = integrate(dyn, t, phi, t_end, events, opts)
         if report is not None:
             report(float(seg.t[-1]))
         log.add(p, seg, t)
         if watch_stall:
-            log.stall_entries += seg.event_times[0]
+            log.stall_entries += seg.event_times[names.index("stall")]
         if "target" in names:
             log.entries += seg.event_times[names.index("target")]
         reason = None if seg.stopped_by is None else names[seg.stopped_by]
@@ -290,6 +299,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     failure = None
     deadline = opts.get("deadline")
     while t < t_final:
+        checkpoint()
         t_was = t
         seg, reason, dyn = run_mode(p, t, phi, t_final)
         p_run = p
@@ -304,12 +314,12 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             if reason is None and stalled(p_run, x, speed):
                 break
         if reason == "failed":
-            failure = f"the integrator failed at t = {t:.6g} in mode {p}: {seg.message}"
+            failure = status_message("failed_integrator", t=t, p=p, why=seg.message)
             if deadline is not None and time.perf_counter() >= deadline:
                 failure = _out_of_time(t, p, opts)
             break
         if reason == "domain":
-            failure = f"the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)"
+            failure = status_message("failed_domain", t=t, p=p)
             break
         if reason == "switch":
             log.switch_times.append(t)
@@ -329,8 +339,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
 
 
 def _out_of_time(t, p, opts) -> str:
-    return (f"out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its budget "
-            f"(`max_wall_s` = {opts['max_wall_s']:g} s)")
+    return status_message("failed_time", t=t, p=p, budget=opts["max_wall_s"])
 
 
 class _RunLog:

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .base import Segment
+from .signal_guard import checkpoint
 
 
 class _Stop(Exception):
@@ -22,6 +23,7 @@ def _guarded(fun, deadline):
     """fun, checked at every call: a non-finite value or a passed deadline ends the run."""
     def checked(t, y):
         f = fun(t, y)
+        checkpoint()   # fun ran compiled code; here, between calls, a Ctrl-C acts
         if not np.all(np.isfinite(f)):
             raise _Stop(f"the right-hand side is not finite (float64 overflow) at t = {t:.6g}; the "
                         f"scenario's lengths, gain, xi, tau or eta are too large")
@@ -36,6 +38,11 @@ def _constant(y0):
     return lambda t: y0.copy() if np.ndim(t) == 0 else np.repeat(y0[:, None], np.size(t), axis=1)
 
 
+def supports(scenario) -> str | None:
+    """Everything a valid scenario can hold."""
+    return None
+
+
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     try:
         return _integrate(problem, t0, y0, t_end, events, options)
@@ -48,13 +55,12 @@ def _integrate(problem, t0, y0, t_end, events, options) -> Segment:
     fun = _guarded(problem.fun, options.get("deadline"))
     evs = []
     for ev in events:
-        def g(t, y, _f=ev.fun):
-            return _f(t, y)
+        def g(t, y, _ev=ev):
+            return _ev.value(problem, y)
         g.terminal = ev.terminal
-        g.direction = ev.direction
+        g.direction = -1
         evs.append(g)
-    solvers = [options["solver"]] if options.get("solver") else ["LSODA", "Radau"]
-    for solver in solvers:  # LSODA is fastest here; Radau is the sturdier fallback
+    for solver in ("LSODA", "Radau"):  # LSODA is fastest here; Radau is the sturdier fallback
         sol = solve_ivp(fun, (t0, t_end), np.asarray(y0, float), method=solver,
                         jac=problem.jac, events=evs or None, dense_output=True,
                         rtol=options["rtol"], atol=options["atol"])
