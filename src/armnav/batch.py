@@ -115,7 +115,12 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     (it raised, or its worker process died) is a ``failed`` Result in its place, with the
     message; the other results are kept. KeyboardInterrupt still ends the batch.
     """
-    scenarios = list(scenarios)
+    from .integrators.signal_guard import held_signals
+    with held_signals():   # the checks and the kernel's load run compiled code too (see signal_guard)
+        return _simulate_many(list(scenarios), workers, simulate_kwargs)
+
+
+def _simulate_many(scenarios, workers, simulate_kwargs) -> list:
     validate(scenarios, simulate_kwargs)
     if workers is None:
         workers = _cores()

@@ -8,12 +8,18 @@ The math is written once, in :mod:`armnav.terms.compose` and the term modules, a
 functions over flat arrays; these wrappers take a :class:`~armnav.model.Model`, the mode p
 (1..h+1) and the joint angles phi (n,), and call the same functions the compiled kernel
 does. Costs are O(n) (plus the terms'), except the Hessian, which is O(n^2).
+
+The ``*_many`` functions hold signals while their compiled code runs (a Ctrl-C there used to
+crash the process: :mod:`armnav.integrators.signal_guard`); the per-state ones are called in
+hot loops and do not (~40 us each): simulate() holds signals for a whole run, and a caller
+that loops over them outside it should hold signals around its loop.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .integrators.signal_guard import guarded
 from .terms import joint_limits
 from .terms.joint_limits import SOFT_ABS  # noqa: F401  (re-exported)
 
@@ -38,6 +44,7 @@ def margins(phi: np.ndarray, theta: float, joint_max: np.ndarray) -> np.ndarray:
     return out
 
 
+@guarded   # compiled code inside: signals held (integrators/signal_guard.py)
 def margins_min_many(model, phi: np.ndarray) -> np.ndarray:
     """min_k S_k at every row of phi (k, n) -> (k,)."""
     tp = joint_limits.pack(model)
@@ -87,11 +94,13 @@ def _many(model, modes, phi):
     return phi, np.ascontiguousarray(table[modes - 1]), model.lengths, tp, toff
 
 
+@guarded   # compiled code inside: signals held (integrators/signal_guard.py)
 def lyapunov_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """L_p(phi) of eq. (8) for many samples at once: modes (k,) in 1..h+1, phi (k, n) -> (k,)."""
     return model.math.values_many(*_many(model, modes, phi))
 
 
+@guarded   # compiled code inside: signals held (integrators/signal_guard.py)
 def joint_velocity_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """v = -g dL_p/dphi (eqs. 11-12) at many samples at once, before any speed limit.
 

@@ -95,6 +95,8 @@ def guarded(fn):
 
     @functools.wraps(fn)
     def call(*args, **kwargs):
+        if _held["depth"]:   # already held (inside simulate): the handlers are the recorders
+            return fn(*args, **kwargs)
         with held_signals():
             return fn(*args, **kwargs)
     return call
