@@ -145,7 +145,7 @@ def test_overflow_during_a_run_is_failed_with_strict_json(tmp_path):
 
 
 def test_rk4_step_counts_that_cannot_finish_are_input_errors():
-    with pytest.raises(ScenarioError, match=r"`dt` = 1e-300 needs 5e\+302 fixed steps"):
+    with pytest.raises(ScenarioError, match=r"`dt` = 1e-300 needs 5e\+302 RK4 steps"):
         armnav.simulate(armnav.paper_example(), method="rk4", dt=1e-300)
 
 

@@ -8,6 +8,7 @@ import tempfile
 
 from .errors import ScenarioError
 from .simulate import check, simulate
+from .status import message as status_message
 
 
 def _cores() -> int:
@@ -28,8 +29,7 @@ def _run_one(sc, kwargs):
         return simulate(sc, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the batch goes on; the message says what happened
         error = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-        from .status import message
-        return _failed(sc, kwargs, message("failed_raised", error=error), error)
+        return _failed(sc, kwargs, status_message("failed_raised", error=error), error)
 
 
 def _failed(sc, kwargs, message, error=None):
@@ -116,12 +116,9 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     message; the other results are kept. KeyboardInterrupt still ends the batch.
     """
     from .integrators.signal_guard import held_signals
-    with held_signals():   # the checks and the kernel's load run compiled code too (see signal_guard)
-        return _simulate_many(list(scenarios), workers, simulate_kwargs)
-
-
-def _simulate_many(scenarios, workers, simulate_kwargs) -> list:
-    validate(scenarios, simulate_kwargs)
+    scenarios = list(scenarios)
+    with held_signals():   # the checks run compiled code too (see signal_guard); simulate() holds its own
+        validate(scenarios, simulate_kwargs)
     if workers is None:
         workers = _cores()
     if not (isinstance(workers, int) and workers >= 1):
@@ -134,7 +131,8 @@ def _simulate_many(scenarios, workers, simulate_kwargs) -> list:
         # compile (or load from the cache) once here, before the workers are forked
         from .integrators.compiled import supports
         if supports(scenarios[0]) is None:
-            from .integrators import _rodas_kernel  # noqa: F401
+            with held_signals():   # numba's loader swallows a signal in llvmlite's callbacks
+                from .integrators import _rodas_kernel  # noqa: F401
     n_chunks = min(len(scenarios), 16 * workers)
     size = -(-len(scenarios) // n_chunks)
     chunks = [(scenarios[i:i + size], simulate_kwargs) for i in range(0, len(scenarios), size)]
@@ -167,7 +165,7 @@ def _simulate_many(scenarios, workers, simulate_kwargs) -> list:
             path = os.path.join(folder, f"{i}.pkl")
             if not os.path.exists(path):
                 codes = [p.exitcode for p in procs]
-                out.extend(_failed(sc, simulate_kwargs, f"the worker process running it died (exit codes {codes})")
+                out.extend(_failed(sc, simulate_kwargs, status_message("failed_worker", codes=codes))
                            for sc in chunks[i][0])
                 continue
             with open(path, "rb") as f:

@@ -171,8 +171,9 @@ class Result:
     def summary(self) -> dict:
         """JSON-ready facts about the run (what ``summary.json`` holds): every field marked
         for it (under its name, or the name its metadata gives), then every property marked
-        ``_summarized``. Strict JSON: a number that is not finite (e.g. the peak speed of
-        a run that failed at once) is None."""
+        ``_summarized``. Strict JSON: a number that is not finite (e.g. the peak speed of a
+        run that failed at once) is None."""
+        from .strict_json import finite_or_none
         out = {}
         for f in fields(self):
             key = f.metadata.get("summary")
@@ -181,8 +182,7 @@ class Result:
         for name, attr in vars(type(self)).items():
             if isinstance(attr, property) and getattr(attr.fget, "_in_summary", False):
                 out[name] = _jsonable(getattr(self, name))
-        from .strict_json import finite_or_none
-        return finite_or_none(out)   # strict JSON: a number that is not finite is None
+        return finite_or_none(out)
 
     def report(self) -> str:
         """A short human report, as the CLI prints it."""

@@ -30,7 +30,7 @@ ATTRACTORS = ("target", "landmark")   # the outer factor of L_p for p <= h (MATH
 
 _number, _positive, _numbers = checks.number, checks.positive, checks.numbers
 _scalar_or_list, _point, _string = checks.scalar_or_list, checks.point, checks.string
-check_tolerances = checks.tolerances
+check_tolerances, RTOL_MIN = checks.tolerances, checks.RTOL_MIN
 
 
 def expand(value, length: int) -> tuple[float, ...]:

@@ -22,8 +22,7 @@ from .integrators.signal_guard import checkpoint
 from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
-from .checks import tolerances as check_tolerances
-from .scenario import Scenario
+from .scenario import Scenario, check_tolerances
 from .status import message as status_message
 from .switching import RULES, target_disk, target_gap
 
@@ -39,12 +38,13 @@ def _options(sc: Scenario, method, rtol, atol, dt, max_wall_s=None):
     if method not in METHODS:
         raise ScenarioError(f"`method` must be one of {', '.join(METHODS)}, got {method!r}")
     dt = sim.dt if dt is None else dt
-    if method in BY_NAME and BY_NAME[method].needs_dt and dt is None:
+    fixed_step = method in BY_NAME and BY_NAME[method].needs_dt
+    if fixed_step and dt is None:
         raise ScenarioError(f"`dt` is required with method = \"{method}\", got none")
     if dt is not None:
         dt = _finite_positive("dt", dt)
-        if method in BY_NAME and BY_NAME[method].needs_dt and sim.t_final / dt > RK4_MAX_STEPS:
-            raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} fixed steps to reach t_final = "
+        if fixed_step and sim.t_final / dt > RK4_MAX_STEPS:
+            raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} RK4 steps to reach t_final = "
                                 f"{sim.t_final:g}, more than {RK4_MAX_STEPS:.0e} can finish; use a larger `dt` "
                                 f"or method = \"auto\"")
     rtol, atol = check_tolerances(sim.rtol if rtol is None else rtol, sim.atol if atol is None else atol)
@@ -339,7 +339,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
 
 
 def _out_of_time(t, p, opts) -> str:
-    return status_message("failed_time", t=t, p=p, budget=opts["max_wall_s"])
+    return status_message("failed_out_of_time", t=t, p=p, budget=opts["max_wall_s"])
 
 
 class _RunLog:

@@ -120,8 +120,8 @@ def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOU
     from .batch import simulate_many
     try:
         with _budget(None if timeout is None else timeout * len(scenarios)):
-            return [Outcome.from_result(r) for r in simulate_many(list(scenarios), workers=1,
-                                                                  max_wall_s=timeout or None)]
+            return [Outcome.from_result(r)
+                    for r in simulate_many(list(scenarios), workers=1, max_wall_s=timeout or None)]
     except Exception:  # noqa: BLE001 - find which run it was, one at a time
         pass
     return [_simulate_one(sc, timeout) for sc in scenarios]

@@ -15,6 +15,7 @@ import dataclasses
 
 import numpy as np
 
+from ..status import message as status_message
 from .base import DiskGap, Domain, Segment, Stall
 
 # the scenario fields the kernel implements; any other field must be unset (None or empty)
@@ -109,7 +110,9 @@ MIN_CHUNK = 16
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     """Run the kernel in chunks of steps, each resumed exactly where the last one stopped (the
     kernel's MAX_STEPS status; bit-identical to one call), so that between chunks signals are
-    handled (:mod:`.signal_guard`) and ``options["deadline"]`` (time.perf_counter) is checked."""
+    handled (:mod:`.signal_guard`) and ``options["deadline"]`` (time.perf_counter, set by
+    simulate from ``max_wall_s``) is checked. ``options["chunk_steps"]`` fixes the steps per
+    chunk (tests use it to show the resume is exact); else chunks are sized by the clock."""
     import time
 
     from .signal_guard import checkpoint, held_signals
@@ -122,7 +125,8 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
     tp, toff = model.term_params
     deadline = options.get("deadline")
-    chunk = max(MIN_CHUNK, FIRST_CHUNK // model.n)
+    fixed_chunk = options.get("chunk_steps")
+    chunk = max(MIN_CHUNK, FIRST_CHUNK // model.n) if fixed_chunk is None else max(1, int(fixed_chunk))
     fixed = (mode_params(model, problem.p), goal, model.lengths, tp, toff, model.gain, vmax, active, terminal)
     parts = []
     t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
@@ -144,11 +148,10 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         now = time.perf_counter()
         if deadline is not None and now >= deadline:
             status = -1
-            message = (f"out of wall-clock time at t = {ts[-1]:.6g}: the run took longer than its budget "
-                       f"(`max_wall_s` = {options.get('max_wall_s', 0):g} s)")
+            message = status_message("why_out_of_time", t=ts[-1])
             break
-        # about CHUNK_SECONDS per call on this machine
-        chunk = int(min(max(MIN_CHUNK, chunk * CHUNK_SECONDS / max(now - began, 1e-6)), 4 * chunk, MAX_STEPS))
+        if fixed_chunk is None:  # about CHUNK_SECONDS per call on this machine
+            chunk = int(min(max(MIN_CHUNK, chunk * CHUNK_SECONDS / max(now - began, 1e-6)), 4 * chunk, MAX_STEPS))
         t, y = float(ts[-1]), np.ascontiguousarray(ys[-1])
     ts, ys, hs, coef, ev_t, ev_i, facts = _join(parts)
     stopped = int(parts[-1][6])
@@ -156,13 +159,11 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     for te, e in zip(ev_t.tolist(), ev_i.tolist()):
         event_times[where[e]].append(te)
     if status == k.STATUS_MAX_STEPS:
-        message = f"more than {MAX_STEPS} steps in one mode (at t = {ts[-1]:.6g}); loosen `rtol`"
+        message = status_message("why_max_steps", max_steps=MAX_STEPS, t=ts[-1])
     elif status == k.STATUS_STEP_TOO_SMALL:
-        message = (f"the step size vanished at t = {ts[-1]:.6g} (steps could no longer move the time or "
-                   f"the state beyond rounding); loosen `rtol` / `atol`")
+        message = status_message("why_step_vanished", t=ts[-1])
     elif status == k.STATUS_NONFINITE:
-        message = (f"the right-hand side or L_p is not finite (float64 overflow) after t = {ts[-1]:.6g}; "
-                   f"the scenario's lengths, gain, xi, tau or eta are too large")
+        message = status_message("why_nonfinite", t=ts[-1])
     return Segment(t=ts, y=ys, dense=RodasDense(ts, ys, hs, coef), event_times=event_times,
                    stopped_by=None if stopped < 0 else where[stopped], nfev=nfev, njev=njev,
                    success=status == k.STATUS_OK, message=message, facts=facts)

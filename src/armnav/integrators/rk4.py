@@ -15,6 +15,7 @@ from scipy.optimize import brentq
 
 from ..dynamics import constraint_name
 from ..errors import DomainError
+from ..status import message as status_message
 from .base import Segment
 from .signal_guard import checkpoint
 
@@ -103,7 +104,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         checkpoint()   # between steps (each runs compiled code): a Ctrl-C acts here
         if deadline is not None and len(ts) > 1 and time.perf_counter() >= deadline:
             return Segment(t=np.array(ts), y=np.array(ys), dense=_Dense(ts, ys, fs), event_times=event_times,
-                           nfev=problem.nfev, success=False, message=f"out of wall-clock time at t = {t:.6g}")
+                           nfev=problem.nfev, success=False, message=status_message("why_out_of_time", t=t))
         t_next = min(t_end, (np.floor(t / dt + 1e-9) + 1) * dt)
         if t_next - t < 1e-12 * max(1.0, abs(t)):
             t_next = min(t_end, t_next + dt)

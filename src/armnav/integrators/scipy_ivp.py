@@ -11,8 +11,14 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..status import message as status_message
 from .base import Segment
 from .signal_guard import checkpoint
+
+
+def supports(scenario) -> str | None:
+    """Everything a valid scenario can hold."""
+    return None
 
 
 class _Stop(Exception):
@@ -25,10 +31,9 @@ def _guarded(fun, deadline):
         f = fun(t, y)
         checkpoint()   # fun ran compiled code; here, between calls, a Ctrl-C acts
         if not np.all(np.isfinite(f)):
-            raise _Stop(f"the right-hand side is not finite (float64 overflow) at t = {t:.6g}; the "
-                        f"scenario's lengths, gain, xi, tau or eta are too large")
+            raise _Stop(status_message("why_nonfinite", t=t))
         if deadline is not None and time.perf_counter() >= deadline:
-            raise _Stop(f"out of wall-clock time at t = {t:.6g}")
+            raise _Stop(status_message("why_out_of_time", t=t))
         return f
     return checked
 
@@ -36,11 +41,6 @@ def _guarded(fun, deadline):
 def _constant(y0):
     y0 = np.asarray(y0, float)
     return lambda t: y0.copy() if np.ndim(t) == 0 else np.repeat(y0[:, None], np.size(t), axis=1)
-
-
-def supports(scenario) -> str | None:
-    """Everything a valid scenario can hold."""
-    return None
 
 
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
