@@ -9,51 +9,56 @@ import sys
 from typing import Any
 
 from .errors import ScenarioError
+from .text import key, short
 
 
 def number(name: str, value: Any) -> float:
     """A finite number (not a bool)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"`{name}` must be a number, got {value!r}")
-    value = float(value)
+        raise ScenarioError(f"`{name}` must be a number, got {short(value)}")
+    value = as_float(name, value)
     if not math.isfinite(value):
-        raise ScenarioError(f"`{name}` must be finite, got {value!r}")
+        raise ScenarioError(f"`{name}` must be finite, got {short(value)}")
     return value
+
+
+def as_float(name: str, value) -> float:
+    """``float(value)``; an integer beyond float64 (~1.8e308) is a ScenarioError, not an OverflowError."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise ScenarioError(f"`{name}` must be a number below 1.8e308 in size, got {short(value)}") from None
 
 
 def positive(name: str, value: Any) -> float:
     """A finite number > 0."""
     value = number(name, value)
     if value <= 0:
-        raise ScenarioError(f"`{name}` must be > 0, got {value!r}")
+        raise ScenarioError(f"`{name}` must be > 0, got {short(value)}")
     return value
 
 
-RTOL_MIN = 100 * 2.220446049250313e-16   # 100 x float64's eps: below, the error estimate is rounding
-
-
-def tolerances(rtol: Any, atol: Any, where: str = "") -> tuple[float, float]:
-    """rtol and atol that float64 can honour: 100 eps <= rtol < 1 and atol > 0, both finite.
-    (A smaller rtol is below the rounding of the state itself, so no step would pass.)"""
-    rtol = positive(f"{where}rtol", rtol)
-    if not RTOL_MIN <= rtol < 1:
-        raise ScenarioError(f"`{where}rtol` must be within [{RTOL_MIN:.3g}, 1) (100 x float64's eps, "
-                            f"below which rounding alone exceeds it), got {rtol!r}")
-    return rtol, positive(f"{where}atol", atol)
+def positive_option(name: str, value: Any, unit: str = "") -> float:
+    """A finite number > 0 for a command-line option or keyword (``--rate``, ``--fps``): one
+    message whatever is wrong (a bool, a string, NaN, an integer beyond float64, <= 0)."""
+    try:
+        return positive(name, value)
+    except ScenarioError:
+        raise ScenarioError(f"`{name}` must be a number > 0{unit}, got {short(value)}") from None
 
 
 def nonnegative(name: str, value: Any) -> float:
     """A finite number >= 0."""
     value = number(name, value)
     if value < 0:
-        raise ScenarioError(f"`{name}` must be >= 0, got {value!r}")
+        raise ScenarioError(f"`{name}` must be >= 0, got {short(value)}")
     return value
 
 
 def integer(name: str, value: Any, minimum: int) -> int:
     """An int (not a bool) >= minimum."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ScenarioError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+        raise ScenarioError(f"`{name}` must be an integer >= {minimum}, got {short(value)}")
     return value
 
 
@@ -66,7 +71,7 @@ def tolerances(rtol: Any, atol: Any, where: str = "") -> tuple[float, float]:
     rtol = positive(f"{where}rtol", rtol)
     if not RTOL_MIN <= rtol < 1:
         raise ScenarioError(f"`{where}rtol` must be within [{RTOL_MIN:.3g}, 1) (100 x float64's eps, "
-                            f"below which rounding alone exceeds it), got {rtol!r}")
+                            f"below which rounding alone exceeds it), got {short(rtol)}")
     return rtol, positive(f"{where}atol", atol)
 
 
@@ -74,11 +79,11 @@ def numbers(name: str, value: Any, *, positive: bool = False, length: int | None
             min_length: int = 0) -> tuple[float, ...]:
     """A list of finite numbers (each > 0 with ``positive``), of ``length`` entries if given."""
     if not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"`{name}` must be a list of numbers, got {value!r}")
+        raise ScenarioError(f"`{name}` must be a list of numbers, got {short(value)}")
     if length is not None and len(value) != length:
-        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {list(value)!r}")
+        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {short(list(value))}")
     if len(value) < min_length:
-        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {list(value)!r}")
+        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {short(list(value))}")
     check = globals()["positive"] if positive else number
     return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
 
@@ -96,15 +101,15 @@ def point(name: str, value: Any) -> tuple[float, float]:
 
 def string(name: str, value: Any) -> str:
     if not isinstance(value, str):
-        raise ScenarioError(f"`{name}` must be a string, got {value!r}")
+        raise ScenarioError(f"`{name}` must be a string, got {short(value)}")
     return value
 
 
 def check_keys(where: str, table: Any, known: set[str]) -> dict:
     """A table whose keys are all known (else the first unknown one is named)."""
     if not isinstance(table, dict):
-        raise ScenarioError(f"`{where}` must be a table, got {table!r}")
+        raise ScenarioError(f"`{where}` must be a table, got {short(table)}")
     unknown = sorted(set(table) - known)
     if unknown:
-        raise ScenarioError(f"unknown key `{where}.{unknown[0]}` (known: {', '.join(sorted(known))})")
+        raise ScenarioError(f"unknown key `{where}.{key(unknown[0])}` (known: {', '.join(sorted(known))})")
     return table

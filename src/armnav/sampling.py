@@ -1,7 +1,7 @@
 """Seeded, reproducible variations of a scenario: initial poses, landmark jitter, parameters.
 
-Every random number is drawn up front, in run order, from one
-``numpy.random.default_rng(seed)``: run i's values depend on the seed and on runs 0..i-1
+Every random number is drawn in run order (as the runs are handed out, not all up front) from
+one ``numpy.random.default_rng(seed)``: run i's values depend on the seed and on runs 0..i-1
 only, never on who executes the runs or in which order they finish. So the same seed gives
 the same variations (and the first k runs of a longer sweep are the runs of a shorter one).
 
@@ -13,7 +13,9 @@ A variation is a dict ``{column: value}``; :func:`apply` turns it into a scenari
 - ``landmarks`` -> ``lm1_x, lm1_y, ..``: every landmark centre moved uniformly within a disk of
   radius ``landmark_jitter``; ``target`` -> ``target_x, target_y`` the same for the target;
 - a parameter (``xi``, ``gain``, ``tau``, ``eta`` for every disk, ``eta_1 .. eta_h``,
-  ``eta_target``) -> a column of that name, uniform (or log-uniform) in its range.
+  ``eta_target``) -> a column of that name, uniform (or log-uniform) in its range;
+- ``attractor`` -> a column ``attractor``: one of ``attractors`` (default: every attractor the
+  controller has, ``[control] attractor``), uniformly.
 
 A draw whose scenario fails validation (out of reach, or Def. 3's ordering under rule
 ``paper``) is rejected and the whole run is drawn again.
@@ -29,10 +31,12 @@ from typing import Any
 import numpy as np
 
 from . import checks
+from .text import key, short
 from .errors import OrderingWarning, ScenarioError
 from .scenario import Scenario, expand
 
 STRUCTURAL = ("initial_angles", "landmarks", "target")
+CATEGORICAL = ("attractor",)
 PARAMETERS = ("xi", "gain", "tau", "eta")
 MAX_TRIES = 1000          # draws per run before giving up on finding a valid scenario
 DEFAULT_INSET = 0.05      # rad
@@ -55,17 +59,36 @@ class Range:
         if ok and len(value) == 3 and value[2] != "log":
             ok = False
         if not ok:
-            raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {value!r}")
-        low, high = float(value[0]), float(value[1])
+            raise ScenarioError(f"`{where}` must be [low, high] or [low, high, \"log\"], got {short(value)}")
+        low, high = (_float(f"{where}[{i}]", v) for i, v in enumerate(value[:2]))
         if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
             raise ScenarioError(f"`{where}` must have finite 0 < low < high (every parameter is "
-                                f"positive), got {value!r}")
+                                f"positive), got {short(value)}")
         return cls(low, high, len(value) == 3)
 
     def draw(self, rng: np.random.Generator) -> float:
         if self.log:
             return float(math.exp(rng.uniform(math.log(self.low), math.log(self.high))))
         return float(rng.uniform(self.low, self.high))
+
+
+def known_attractors() -> tuple[str, ...]:
+    """The attractors the controller has (``[control] attractor``)."""
+    from .scenario import ATTRACTORS
+    return tuple(ATTRACTORS)
+
+
+def check_attractors(where: str, value: Any) -> tuple[str, ...]:
+    """A non-empty list of known attractor names, without repeats."""
+    known = known_attractors()
+    if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value \
+            or not all(isinstance(v, str) for v in value) or len(set(value)) != len(value):
+        raise ScenarioError(f"`{where}` must be a non-empty list of distinct names from "
+                            f"{', '.join(known)}, got {short(value)}")
+    for v in value:
+        if v not in known:
+            raise ScenarioError(f"`{where}` has unknown attractor {short(v)} (known: {', '.join(known)})")
+    return tuple(value)
 
 
 def parameter_names(scenario: Scenario) -> list[str]:
@@ -75,6 +98,7 @@ def parameter_names(scenario: Scenario) -> list[str]:
 
 
 _integer, _nonnegative, check_keys = checks.integer, checks.nonnegative, checks.check_keys
+_float = checks.as_float
 
 
 @dataclass(frozen=True)
@@ -87,8 +111,9 @@ class SweepSpec:
     angle_inset: float = DEFAULT_INSET
     landmark_jitter: float = DEFAULT_JITTER
     ranges: dict = field(default_factory=dict)   # name -> Range
+    attractors: tuple[str, ...] | None = None    # choices for "attractor" (None: all)
 
-    KEYS = {"samples", "seed", "vary", "angle_inset", "landmark_jitter", "ranges"}
+    KEYS = {"samples", "seed", "vary", "angle_inset", "landmark_jitter", "ranges", "attractors"}
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -97,9 +122,9 @@ class SweepSpec:
         vary = self.vary
         if isinstance(vary, str) or not isinstance(vary, (list, tuple)) or not vary \
                 or not all(isinstance(v, str) for v in vary):
-            raise ScenarioError(f"`sweep.vary` must be a non-empty list of names, got {vary!r}")
+            raise ScenarioError(f"`sweep.vary` must be a non-empty list of names, got {short(vary)}")
         if len(set(vary)) != len(vary):
-            raise ScenarioError(f"`sweep.vary` names a quantity twice: {list(vary)!r}")
+            raise ScenarioError(f"`sweep.vary` names a quantity twice: {short(list(vary))}")
         set_(self, "vary", tuple(vary))
         set_(self, "angle_inset", _nonnegative("sweep.angle_inset", self.angle_inset))
         set_(self, "landmark_jitter", _nonnegative("sweep.landmark_jitter", self.landmark_jitter))
@@ -107,12 +132,18 @@ class SweepSpec:
         for name, r in dict(self.ranges).items():
             ranges[name] = r if isinstance(r, Range) else Range.parse(f"sweep.ranges.{name}", r)
         set_(self, "ranges", ranges)
+        if self.attractors is not None:
+            set_(self, "attractors", check_attractors("sweep.attractors", self.attractors))
+
+    @property
+    def attractor_choices(self) -> tuple[str, ...]:
+        return self.attractors or known_attractors()
 
     @classmethod
     def from_table(cls, table: Any) -> "SweepSpec":
         table = dict(check_keys("sweep", table, cls.KEYS))
         if "ranges" in table and not isinstance(table["ranges"], dict):
-            raise ScenarioError(f"`sweep.ranges` must be a table, got {table['ranges']!r}")
+            raise ScenarioError(f"`sweep.ranges` must be a table, got {short(table['ranges'])}")
         return cls(**table)
 
     def with_overrides(self, **changes) -> "SweepSpec":
@@ -124,15 +155,15 @@ class SweepSpec:
         params = parameter_names(scenario)
         for name in self.ranges:
             if name not in params:
-                raise ScenarioError(f"unknown key `sweep.ranges.{name}` (known: {', '.join(params)})")
+                raise ScenarioError(f"unknown key `sweep.ranges.{key(name)}` (known: {', '.join(params)})")
         for name in self.vary:
-            if name in STRUCTURAL:
+            if name in STRUCTURAL or name in CATEGORICAL:
                 continue
             if name not in params:
-                raise ScenarioError(f"`sweep.vary` has unknown quantity {name!r} (known: "
-                                    f"{', '.join(STRUCTURAL + tuple(params))})")
+                raise ScenarioError(f"`sweep.vary` has unknown quantity {short(name)} (known: "
+                                    f"{', '.join(STRUCTURAL + CATEGORICAL + tuple(params))})")
             if name not in self.ranges:
-                raise ScenarioError(f"missing key `sweep.ranges.{name}`: {name!r} is in `sweep.vary`")
+                raise ScenarioError(f"missing key `sweep.ranges.{name}`: {short(name)} is in `sweep.vary`")
         if "initial_angles" in self.vary:
             angle_bounds(scenario, self.angle_inset, "sweep.angle_inset")
         if ("landmarks" in self.vary and scenario.landmarks or "target" in self.vary) \
@@ -149,7 +180,7 @@ def angle_bounds(scenario: Scenario, inset: float, where: str = "angle_inset") -
     narrow = int(np.argmin(out[:, 1] - out[:, 0]))
     if not out[narrow, 1] > out[narrow, 0]:
         lo, hi = bounds[narrow]
-        raise ScenarioError(f"`{where}` = {inset!r} leaves no room for joint {narrow + 1}, whose range "
+        raise ScenarioError(f"`{where}` = {short(inset)} leaves no room for joint {narrow + 1}, whose range "
                             f"is ({lo:.6g}, {hi:.6g})")
     return out
 
@@ -186,6 +217,9 @@ def _draw_values(scenario: Scenario, spec: SweepSpec, rng, bounds) -> dict:
                 values[f"lm{p + 1}_x"], values[f"lm{p + 1}_y"] = x, y
         elif name == "target":
             values["target_x"], values["target_y"] = _jitter(rng, scenario.target.center, spec.landmark_jitter)
+        elif name == "attractor":
+            choices = spec.attractor_choices
+            values["attractor"] = choices[int(rng.integers(len(choices)))]
         else:
             values[name] = spec.ranges[name].draw(rng)
     return values
@@ -212,6 +246,8 @@ def apply(scenario: Scenario, values: dict) -> Scenario:
     if "eta_target" in values:
         target = replace(target, eta=values["eta_target"])
     control = replace(control, **{k: values[k] for k in ("xi", "gain", "tau") if k in values})
+    if "attractor" in values and values["attractor"] != getattr(control, "attractor", "target"):
+        control = replace(control, attractor=values["attractor"])
     return scenario.replace(arm=arm, landmarks=tuple(landmarks), target=target, control=control)
 
 
@@ -237,10 +273,22 @@ def pose_values(pose) -> dict:
 
 def draw(scenario: Scenario, spec: SweepSpec) -> list[tuple[dict, Scenario]]:
     """``spec.samples`` variations in run order: (values, scenario) for each run."""
+    return list(iter_draws(scenario, spec))
+
+
+def iter_draws(scenario: Scenario, spec: SweepSpec, samples: int | None = None):
+    """The variations of :func:`draw`, one at a time, as the runs need them: a sweep of 10^9
+    samples holds only the runs in flight. Same seed, same sequence as :func:`draw`. The spec
+    is checked now, before the first variation is asked for."""
     spec.check(scenario)
-    rng = np.random.default_rng(spec.seed)
     bounds = angle_bounds(scenario, spec.angle_inset) if "initial_angles" in spec.vary else None
-    return [_draw_valid(scenario, spec, rng, bounds, f"run {run}") for run in range(spec.samples)]
+    return _draws(scenario, spec, bounds, spec.samples if samples is None else samples)
+
+
+def _draws(scenario, spec, bounds, samples):
+    rng = np.random.default_rng(spec.seed)
+    for run in range(samples):
+        yield _draw_valid(scenario, spec, rng, bounds, f"run {run}")
 
 
 def _draw_valid(scenario, spec, rng, bounds, what):
@@ -249,9 +297,9 @@ def _draw_valid(scenario, spec, rng, bounds, what):
         sc = _valid(scenario, values)
         if sc is not None:
             return values, sc
-    raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {list(spec.vary)!r} "
+    raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {short(list(spec.vary))} "
                         f"keeps breaking validation (reach, or Def. 3's ordering under rule "
-                        f"{scenario.control.switching!r})")
+                        f"{short(scenario.control.switching)})")
 
 
 def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_INSET,
@@ -262,5 +310,8 @@ def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_IN
     bounds = angle_bounds(scenario, inset, where)
     rng = np.random.default_rng(seed)
     n = scenario.arm.n
-    return [tuple(_draw_valid(scenario, spec, rng, bounds, f"pose {k}")[0][f"phi_{i + 1}"] for i in range(n))
-            for k in range(count)]
+    out = []
+    for k in range(count):   # one validated draw per pose (not one per joint: a mix of draws may be invalid)
+        values = _draw_valid(scenario, spec, rng, bounds, f"pose {k}")[0]
+        out.append(tuple(values[f"phi_{i + 1}"] for i in range(n)))
+    return out
