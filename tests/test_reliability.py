@@ -92,9 +92,9 @@ def test_chunked_kernel_is_bit_identical(monkeypatch):
     """The kernel returns every few steps (for signals and deadlines) and resumes exactly."""
     sc = armnav.paper_example()
     whole = armnav.simulate(sc)
-    real = compiled.integrate
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "get_integrator",
-                        lambda m: lambda *a: real(*a[:5], {**a[5], "chunk_steps": 7}))
+    monkeypatch.setattr(compiled, "FIRST_CHUNK", 0)
+    monkeypatch.setattr(compiled, "MIN_CHUNK", 7)
+    monkeypatch.setattr(compiled, "CHUNK_SECONDS", 0.0)
     parts = armnav.simulate(sc)
     assert parts.nfev > whole.nfev   # it did resume (each resume evaluates the start again)
     for name in ("t", "angles", "lyapunov", "mode"):

@@ -146,8 +146,10 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     >>> [r.n_links for r in runs]
     [6, 8]
     """
+    from .integrators.signal_guard import held_signals
     scenarios = list(scenarios)
-    validate(scenarios, simulate_kwargs)
+    with held_signals():   # the checks run compiled code too (see signal_guard); simulate() holds its own
+        validate(scenarios, simulate_kwargs)
     if workers is None:
         workers = _cores()
     if not (isinstance(workers, int) and workers >= 1):
@@ -160,7 +162,8 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
         # compile (or load from the cache) once here, before the workers are forked
         from .integrators.compiled import supports
         if supports(scenarios[0]) is None:
-            from .integrators import _rodas_kernel  # noqa: F401
+            with held_signals():   # numba's loader swallows a signal in llvmlite's callbacks
+                from .integrators import _rodas_kernel  # noqa: F401
     n_chunks = min(len(scenarios), 16 * workers)
     size = -(-len(scenarios) // n_chunks)
     chunks = [(scenarios[i:i + size], simulate_kwargs) for i in range(0, len(scenarios), size)]

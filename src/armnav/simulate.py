@@ -18,6 +18,7 @@ import numpy as np
 
 from .dynamics import ModeDynamics
 from .errors import OrderingWarning, ScenarioError
+from .integrators.signal_guard import checkpoint
 from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .result import Result, assemble
@@ -211,6 +212,13 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     >>> armnav.simulate(armnav.paper_example(), t_eval=[0.0, 0.5, 1.0]).t
     array([0. , 0.5, 1. ])
     """
+    from .integrators.signal_guard import held_signals
+    # the whole run holds signals: much of it is compiled code called from here (see signal_guard)
+    with held_signals():
+        return _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_wall_s, terms)
+
+
+def _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_wall_s, terms):
     began = time.perf_counter()
     scenario, model, method, opts, t_eval = _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s,
                                                      terms)
@@ -334,6 +342,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
     failure = None
     deadline = opts.get("deadline")
     while t < t_final:
+        checkpoint()
         t_was = t
         seg, reason, dyn = run_mode(p, t, phi, t_final)
         p_run = p

@@ -38,7 +38,8 @@ class Status(StrEnum):
     REACHED = "reached"    # every landmark visited in order, inside the target disk at t_final
     STALLED = "stalled"    # the end effector stopped short of what its mode needs
     TIMEOUT = "timeout"    # still moving at t_final
-    FAILED = "failed"      # the integrator broke down (a valid scenario should not)
+    FAILED = "failed"      # could not go on: the integrator broke down, float64 overflowed, or the
+                           # wall-clock budget ran out (the message says which)
 
 
 STATUSES = tuple(s.value for s in Status)

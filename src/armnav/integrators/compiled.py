@@ -104,6 +104,7 @@ def _decode(events):
 
 CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadline act
 FIRST_CHUNK = 20_000   # steps of the first kernel call, divided by n (then sized by the clock)
+MIN_CHUNK = 16
 
 
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
@@ -114,7 +115,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     chunk (tests use it to show the resume is exact); else chunks are sized by the clock."""
     import time
 
-    from .signal_guard import held_signals
+    from .signal_guard import checkpoint, held_signals
     model = problem.model
     k = model.kernel
     where, active, terminal, goal = _decode(events)
@@ -124,18 +125,19 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
     tp, toff = model.term_params
     deadline = options.get("deadline")
-    chunk = max(16, int(options.get("chunk_steps", FIRST_CHUNK // model.n)))
+    fixed_chunk = options.get("chunk_steps")
+    chunk = max(MIN_CHUNK, FIRST_CHUNK // model.n) if fixed_chunk is None else max(1, int(fixed_chunk))
     fixed = (mode_params(model, problem.p), goal, model.lengths, tp, toff, model.gain, vmax, active, terminal)
     parts = []
     t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
     message = ""
     while True:
-        n_steps = min(chunk, MAX_STEPS - steps)
         args = fixed + (t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
-                        n_steps, h)
+                        min(chunk, MAX_STEPS - steps), h)
         began = time.perf_counter()
         with held_signals():  # also while numba loads or compiles it: llvmlite's callbacks swallow signals
             out = k.run_mode(*args)
+        checkpoint()   # between chunks: a Ctrl-C acts here
         ts, ys, hs_, coef, ev_t, ev_i, stopped, nf, nj, status, h, facts = out
         parts.append(out)
         nfev += int(nf)
@@ -148,8 +150,8 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
             status = -1
             message = status_message("why_out_of_time", t=ts[-1])
             break
-        if "chunk_steps" not in options:  # about CHUNK_SECONDS per call on this machine
-            chunk = int(min(max(16, chunk * CHUNK_SECONDS / max(now - began, 1e-6)), 4 * chunk, MAX_STEPS))
+        if fixed_chunk is None:  # about CHUNK_SECONDS per call on this machine
+            chunk = int(min(max(MIN_CHUNK, chunk * CHUNK_SECONDS / max(now - began, 1e-6)), 4 * chunk, MAX_STEPS))
         t, y = float(ts[-1]), np.ascontiguousarray(ys[-1])
     ts, ys, hs, coef, ev_t, ev_i, facts = _join(parts)
     stopped = int(parts[-1][6])

@@ -17,6 +17,7 @@ from ..dynamics import constraint_name
 from ..errors import DomainError
 from ..status import message as status_message
 from .base import Segment
+from .signal_guard import checkpoint
 
 
 def rk4_step(fun, t, y, h, check=None):
@@ -100,6 +101,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     deadline = options.get("deadline")
     # steps land on the global grid k*dt, so a run cut by switches keeps the paper's grid
     while t < t_end and stopped is None:
+        checkpoint()   # between steps (each runs compiled code): a Ctrl-C acts here
         if deadline is not None and len(ts) > 1 and time.perf_counter() >= deadline:
             return Segment(t=np.array(ts), y=np.array(ys), dense=_Dense(ts, ys, fs), event_times=event_times,
                            nfev=problem.nfev, success=False, message=status_message("why_out_of_time", t=t))

@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 
 from ..status import message as status_message
 from .base import Segment
+from .signal_guard import checkpoint
 
 
 def supports(scenario) -> str | None:
@@ -28,6 +29,7 @@ def _guarded(fun, deadline):
     """fun, checked at every call: a non-finite value or a passed deadline ends the run."""
     def checked(t, y):
         f = fun(t, y)
+        checkpoint()   # fun ran compiled code; here, between calls, a Ctrl-C acts
         if not np.all(np.isfinite(f)):
             raise _Stop(status_message("why_nonfinite", t=t))
         if deadline is not None and time.perf_counter() >= deadline:
