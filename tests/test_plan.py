@@ -167,6 +167,13 @@ def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
     assert not (tmp_path / "o").exists()
 
 
+def test_cli_out_that_is_a_file_is_refused_before_any_work(tmp_path):
+    (tmp_path / "f").write_text("x")
+    p = _cli("plan", "--out", "f", cwd=tmp_path)
+    assert p.returncode == 2 and "`--out`" in p.stderr and "plan:" not in p.stdout
+    assert (tmp_path / "f").read_text() == "x"
+
+
 def test_paper_rule_is_refused():
     sc = armnav.paper_example()
     from dataclasses import replace

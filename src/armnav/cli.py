@@ -238,7 +238,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from .planner import PlanOptions, plan
+    from .outputs import OutputFolder, check_folder
+    from .planner import PLAN_OUTPUTS, PlanOptions, plan
     options = {k: v for k, v in (("budget_s", args.budget_s), ("max_landmarks", args.max_landmarks),
                                  ("max_trials", args.max_trials), ("attractor", args.attractor),
                                  ("seed", args.seed), ("workers", args.workers)) if v is not None}
@@ -247,13 +248,16 @@ def cmd_plan(args) -> int:
     except ScenarioError as exc:
         flag = str(exc).split("`")[1] if "`" in str(exc) else ""
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
-    sc = _load(args.scenario)
-    _note_compile(sc)
-    p = plan(sc, **options)
     out = Path(args.out)
-    written = p.write(out)
-    if not args.no_plots:
-        written += [f.name for f in p.result.save_figures(out)]
+    check_folder(out, "--out", list(PLAN_OUTPUTS) + ([] if args.no_plots else list(FIGURES)))
+    sc = _load(args.scenario)
+    with OutputFolder(out, "plan") as folder:
+        _note_compile(sc)
+        p = plan(sc, **options)
+        p.write(folder.path)
+        if not args.no_plots:
+            p.result.save_figures(folder.stage_dir(FIGURES))
+        written = folder.commit()
     print(p.report())
     print(p.result.report())
     print(f"wrote {', '.join(written)} to {out}/")

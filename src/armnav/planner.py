@@ -46,6 +46,7 @@ from .files import write_text
 from .kinematics import joint_positions, reach
 from .scenario import Landmark, Scenario
 
+PLAN_OUTPUTS = ("planned.toml", "plan.json", "summary.json", "trajectory.csv")
 DEFAULT_BUDGET_S = 5.0
 DEFAULT_MAX_LANDMARKS = 8
 DEFAULT_CANDIDATES = 12
@@ -195,15 +196,16 @@ class Plan:
                           f"auto landmarks: {auto}"])
 
     def write(self, out) -> list[str]:
-        """planned.toml, plan.json, and the run's summary.json and trajectory.csv in ``out``."""
-        out = Path(out)
+        """planned.toml, plan.json, and the run's summary.json and trajectory.csv in the folder
+        ``out``, or wherever ``out(name)`` says when it is a callable (the CLI's output folder)."""
+        where = out if callable(out) else (lambda name, _out=Path(out): _out / name)
         head = ("# Planned by `armnav plan`: landmarks with `auto = true` were added by the planner.\n"
                 f"# {'Plan found' if self.reached else 'NO plan found'}: {self.reason}\n")
-        write_text(out / "planned.toml", head + self.scenario.to_toml())
-        write_text(out / "plan.json", strict_json.dumps(self.summary(), indent=2) + "\n")   # inf -> null
-        self.result.write_summary(out / "summary.json")
-        self.result.write_csv(out / "trajectory.csv")
-        return ["planned.toml", "plan.json", "summary.json", "trajectory.csv"]
+        write_text(where("planned.toml"), head + self.scenario.to_toml())
+        write_text(where("plan.json"), strict_json.dumps(self.summary(), indent=2) + "\n")   # inf -> null
+        self.result.write_summary(where("summary.json"))
+        self.result.write_csv(where("trajectory.csv"))
+        return list(PLAN_OUTPUTS)
 
 
 # -- the search -----------------------------------------------------------------------------
