@@ -209,6 +209,16 @@ def test_figures_tell_auto_landmarks_apart(planned):
     plt.close(fig)
 
 
+def test_animation_labels_follow_the_figures():
+    from armnav.animation import landmark_label
+    sc = armnav.paper_example()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        sc2 = sc.replace(landmarks=(Landmark((20.0, 8.0), 0.5, 0.05, auto=True),) + sc.landmarks[:2]
+                         + (Landmark((20.0, 20.0), 0.5, 0.05, auto=True),) + sc.landmarks[2:])
+    assert [landmark_label(sc2, p) for p in range(1, 7)] == ["a1", "LM1", "LM2", "a2", "LM3", "LM4"]
+
+
 # -- the `auto` key -------------------------------------------------------------------------
 
 def test_auto_key_round_trips():

@@ -120,11 +120,20 @@ def mp4_available() -> bool:
     return writers.is_available("ffmpeg")
 
 
+def landmark_label(scenario, p: int) -> str:
+    """Landmark p's label as the figures show it: the user's LM1, LM2, .., automatic ones
+    (added by `armnav plan`) a1, a2, .."""
+    lms = scenario.landmarks[:p]
+    auto = getattr(lms[-1], "auto", False)
+    k = sum(1 for lm in lms if getattr(lm, "auto", False) == auto)
+    return f"a{k}" if auto else f"LM{k}"
+
+
 def _mode_label(result, p: int, t: float) -> str:
     h = result.n_landmarks
     stalled = result.stall is not None and t >= result.stall["t"]
     if p <= h:
-        return f"mode {p}: heading to LM{p}" + (" (stalled)" if stalled else "")
+        return f"mode {p}: heading to {landmark_label(result.scenario, p)}" + (" (stalled)" if stalled else "")
     inside = result.time_to_target is not None and t >= result.time_to_target
     return f"mode {p}: heading to target" + (" (inside its disk)" if inside else " (stalled)" if stalled else "")
 
