@@ -134,11 +134,12 @@ def test_unreachable_landmark_is_an_input_error(tmp_path):
     with pytest.raises(ScenarioError, match=r"`landmarks\[2\]`.*cannot be reached within the joint limits"):
         plan(bad, budget_s=5)
     (tmp_path / "bad.toml").write_text(bad.to_toml())
-    p = _cli("plan", "bad.toml", "--out", "o", cwd=tmp_path)
-    assert p.returncode == 2
-    errors = [line for line in p.stderr.splitlines() if line.startswith("armnav: error:")]
-    assert len(errors) == 1 and "landmarks[2]" in errors[0]
-    assert not (tmp_path / "o").exists()
+    for command in ("plan", "run"):   # `armnav run` refuses it too, before the run
+        p = _cli(command, "bad.toml", "--out", "o", cwd=tmp_path)
+        assert p.returncode == 2
+        errors = [line for line in p.stderr.splitlines() if line.startswith("armnav: error:")]
+        assert len(errors) == 1 and "landmarks[2]" in errors[0] and "joint limits" in errors[0]
+        assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("options, name", [

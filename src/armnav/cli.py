@@ -213,6 +213,8 @@ def cmd_run(args) -> int:
     from .simulate import simulate
     _check_run_options(args)
     sc = _override(_load(args.scenario), args)
+    from .reachability import require_reachable
+    require_reachable(sc)   # a landmark the joint limits keep out of reach: an input error, before the run
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
     with OutputFolder(out, "run") as folder, Staged() as beside:

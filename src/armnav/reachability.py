@@ -318,3 +318,16 @@ def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES) -> list[Re
            for i, lm in enumerate(scenario.landmarks)]
     out.append(classify(scenario, scenario.target.center, scenario.target.radius, "target", max_boxes=max_boxes))
     return out
+
+
+def require_reachable(scenario: Scenario, *, max_boxes: int = 5_000) -> None:
+    """Raise ScenarioError naming the first landmark (or the target) that no pose in D reaches,
+    where a short proof decides it; cheap (a witness pose per disk, usually well under 1 ms).
+    What a short proof cannot decide is left to the run."""
+    from .errors import ScenarioError
+    disks = [(f"landmarks[{i}]", lm) for i, lm in enumerate(scenario.landmarks)] + [("target", scenario.target)]
+    for label, d in disks:
+        if witness(scenario, d.center, d.radius, polish=False) is not None:
+            continue
+        if prove_unreachable(scenario, d.center, d.radius, max_boxes=max_boxes) is True:
+            raise ScenarioError(Reach(label, tuple(d.center), d.radius, "unreachable").sentence())
