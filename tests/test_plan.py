@@ -123,6 +123,11 @@ def test_cli_budget_zero_exit_1(tmp_path, failing):
     info = json.loads((tmp_path / "o" / "plan.json").read_text())
     assert info["reached"] is False and "budget" in info["reason"]
     assert "NO plan found" in (tmp_path / "o" / "planned.toml").read_text()
+    # written as `armnav run` writes: the folder's manifest lists them, no staging left behind
+    manifest = json.loads((tmp_path / "o" / ".armnav-outputs.json").read_text())
+    assert manifest["command"] == "plan"
+    assert set(manifest["files"]) == {"planned.toml", "plan.json", "summary.json", "trajectory.csv"}
+    assert not list((tmp_path / "o").glob(".armnav-stage-*"))
 
 
 def test_unreachable_landmark_is_an_input_error(tmp_path):
@@ -146,6 +151,7 @@ def test_unreachable_landmark_is_an_input_error(tmp_path):
     ({"budget_s": -1.0}, "budget_s"), ({"budget_s": float("nan")}, "budget_s"),
     ({"max_landmarks": -1}, "max_landmarks"), ({"attractor": "nope"}, "attractor"),
     ({"max_trials": -3}, "max_trials"), ({"candidates": 0}, "candidates"), ({"workers": 0}, "workers"),
+    ({"workers": 10**6}, "workers"), ({"seed": True}, "seed"),
 ])
 def test_bad_options_are_one_line_errors(options, name):
     with pytest.raises(ScenarioError, match=f"`{name}`"):

@@ -1,8 +1,11 @@
-"""The command line: ``armnav run``, ``plan``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``. A thin layer over the API.
+"""The command line: ``armnav run``, ``plan``, ``view``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``.
+A thin layer over the API.
 
 Exit codes (the README's "What armnav guarantees" has the full table):
 
 - ``run``: 0 reached; 1 stalled, timeout or failed (outputs still written);
+- ``plan``: 0 reached through every user landmark; 1 no plan within the budget (outputs still written);
+- ``view``: 0 stopped with Ctrl-C; 1 the server could not start;
 - ``sweep``, ``tune``: 0 done; 1 done, but some runs ended ``failed`` (the integrator broke
   down, raised, or passed ``--run-timeout``), or ``tune`` has no finished trial to report;
 - every command: 2 invalid input or an output that cannot be written (one line on stderr
@@ -65,7 +68,23 @@ def build_parser() -> argparse.ArgumentParser:
                      help="trajectory sample rate, evenly spaced from dense output (default: 20)")
     run.add_argument("--no-progress", action="store_true",
                      help="no progress bar (one is shown only on a terminal, for runs over a second)")
+    run.add_argument("--html", action="store_true",
+                     help="also write report.html: the run in a self-contained page that plays it (no network)")
     run.set_defaults(func=cmd_run)
+
+    view = sub.add_parser("view", help="open the interactive viewer in a browser (edit, re-run, play)",
+                          description="Serve the interactive viewer of a scenario (default: the paper's example) "
+                          "on a local web server and open it in the browser: drag landmarks, the target, "
+                          "obstacles and the base, edit the controller, and watch every change re-run. "
+                          "Prints the URL first; Ctrl-C stops it. Needs the `view` extra (starlette, uvicorn).")
+    view.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    view.add_argument("--port", type=int, default=8765, help="port (default: 8765; 0 picks a free one)")
+    view.add_argument("--host", default="127.0.0.1",
+                      help="address to listen on (default: 127.0.0.1, this machine only)")
+    view.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    view.add_argument("--budget", type=float, default=10.0, metavar="SECONDS",
+                      help="wall-clock limit of one run; a run past it is stopped (default: 10)")
+    view.set_defaults(func=cmd_view)
 
     exp = sub.add_parser("export", help="write a URDF or an MJCF (MuJoCo) model of a scenario's arm",
                          description="Write the arm of a scenario (default: the paper's example) as a URDF "
@@ -166,11 +185,13 @@ def _check_run_options(args):
 RUN_OUTPUTS = ("summary.json", "trajectory.csv")
 FIGURES = ("workspace.png", "angles.png", "lyapunov.png")
 ANIMATION = ("animation.gif", "animation.mp4")
+REPORT = "report.html"
 
 
 def _run_outputs(args) -> list[str]:
     """The names `armnav run` writes into --out with these options (the MP4 only with ffmpeg)."""
-    return list(RUN_OUTPUTS) + ([] if args.no_plots else list(FIGURES)) + (list(ANIMATION) if args.animate else [])
+    return (list(RUN_OUTPUTS) + ([] if args.no_plots else list(FIGURES)) + (list(ANIMATION) if args.animate else [])
+            + ([REPORT] if args.html else []))
 
 
 def _trajectory_targets(args, sc) -> list[Path]:
@@ -230,6 +251,9 @@ def cmd_run(args) -> int:
         if traj:
             staged = [beside.path(t) for t in traj]
             result.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
+        if args.html:
+            from .viewer.page import write_report
+            write_report(result, folder.path(REPORT))
         written = folder.commit()
         traj_written = beside.commit()
     print(result.report())
@@ -241,7 +265,7 @@ def cmd_run(args) -> int:
 
 def cmd_plan(args) -> int:
     from .outputs import OutputFolder, check_folder
-    from .planner import PLAN_OUTPUTS, PlanOptions, plan
+    from .planner import Plan, PlanOptions, plan
     options = {k: v for k, v in (("budget_s", args.budget_s), ("max_landmarks", args.max_landmarks),
                                  ("max_trials", args.max_trials), ("attractor", args.attractor),
                                  ("seed", args.seed), ("workers", args.workers)) if v is not None}
@@ -250,20 +274,36 @@ def cmd_plan(args) -> int:
     except ScenarioError as exc:
         flag = str(exc).split("`")[1] if "`" in str(exc) else ""
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
-    out = Path(args.out)
-    check_folder(out, "--out", list(PLAN_OUTPUTS) + ([] if args.no_plots else list(FIGURES)))
     sc = _load(args.scenario)
-    with OutputFolder(out, "plan") as folder:
+    out = Path(args.out)
+    check_folder(out, "--out", list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES)))
+    with OutputFolder(out, "plan") as folder:   # owned as `armnav run` owns its folder
         _note_compile(sc)
         p = plan(sc, **options)
-        p.write(folder.path)
-        if not args.no_plots:
-            p.result.save_figures(folder.stage_dir(FIGURES))
+        p.write_staged(folder, figures=not args.no_plots)
         written = folder.commit()
     print(p.report())
     print(p.result.report())
     print(f"wrote {', '.join(written)} to {out}/")
     return EXIT_REACHED if p.reached else EXIT_NOT_REACHED
+
+
+def cmd_view(args) -> int:
+    if not 0 <= args.port <= 65535:
+        raise ScenarioError(f"`--port` must be from 0 to 65535, got {args.port!r}")
+    from .checks import positive_option
+    positive_option("--budget", args.budget, " (seconds)")
+    try:
+        import starlette  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError as exc:
+        raise ScenarioError(f"`armnav view` needs the `view` extra ({exc.name} is missing): "
+                            f"pip install \"armnav[view]\"") from None
+    from .viewer.server import bind, serve
+    sc = _load(args.scenario)
+    sock = bind(args.host, args.port)
+    return serve(sc, sock=sock, open_browser=not args.no_browser, budget=args.budget,
+                 on_start=lambda: _note_compile(sc))
 
 
 def cmd_export(args) -> int:

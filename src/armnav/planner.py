@@ -36,17 +36,16 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
-from . import strict_json
+from . import checks
 from .errors import OrderingWarning, ScenarioError
-from .files import write_text
+from .files import json_text, write_text
 from .kinematics import joint_positions, reach
 from .scenario import Landmark, Scenario
+from .text import short
 
-PLAN_OUTPUTS = ("planned.toml", "plan.json", "summary.json", "trajectory.csv")
 DEFAULT_BUDGET_S = 5.0
 DEFAULT_MAX_LANDMARKS = 8
 DEFAULT_CANDIDATES = 12
@@ -60,21 +59,20 @@ AUTO_RADIUS = 0.06      # wide automatic landmarks: this fraction of the arm's l
 
 def attractors() -> tuple[str, ...]:
     """The attractors this installation's controller has (``[control] attractor``)."""
-    from . import scenario as _sc
-    return tuple(getattr(_sc, "ATTRACTORS", ("target",)))
+    from .sampling import known_attractors
+    return known_attractors()
 
 
 # -- options --------------------------------------------------------------------------------
 
-def _nonneg_number(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-        raise ScenarioError(f"`{name}` must be a number >= 0 (seconds), got {value!r}")
-    return float(value)
-
-
-def _int(name, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ScenarioError(f"`{name}` must be an integer >= {minimum}, got {value!r}")
+def _workers(value) -> int:
+    """As ``sweep``: an integer >= 1, and not more processes than this machine can run."""
+    import os
+    checks.integer("workers", value, 1)
+    cores = os.cpu_count() or 1
+    if value > max(64, 4 * cores):
+        raise ScenarioError(f"`workers` = {value} is more worker processes than this machine can run "
+                            f"({cores} cores; at most {max(64, 4 * cores)})")
     return value
 
 
@@ -101,15 +99,16 @@ class PlanOptions:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        set_(self, "budget_s", _nonneg_number("budget_s", self.budget_s))
-        _int("max_landmarks", self.max_landmarks, 0)
+        set_(self, "budget_s", checks.nonnegative("budget_s", self.budget_s))   # seconds
+        checks.integer("max_landmarks", self.max_landmarks, 0)
         if self.attractor is not None and self.attractor not in attractors():
-            raise ScenarioError(f"`attractor` must be one of {', '.join(attractors())}, got {self.attractor!r}")
+            raise ScenarioError(f"`attractor` must be one of {', '.join(map(repr, attractors()))}, "
+                                f"got {short(self.attractor)}")
         if self.max_trials is not None:
-            _int("max_trials", self.max_trials, 0)
-        _int("candidates", self.candidates, 1)
-        _int("seed", self.seed, 0)
-        _int("workers", self.workers, 1)
+            checks.integer("max_trials", self.max_trials, 0)
+        checks.integer("candidates", self.candidates, 1)
+        checks.integer("seed", self.seed, 0)
+        _workers(self.workers)
 
 
 # -- what was tried -------------------------------------------------------------------------
@@ -195,17 +194,30 @@ class Plan:
                           f"attractor:     {self.attractor}",
                           f"auto landmarks: {auto}"])
 
-    def write(self, out) -> list[str]:
-        """planned.toml, plan.json, and the run's summary.json and trajectory.csv in the folder
-        ``out``, or wherever ``out(name)`` says when it is a callable (the CLI's output folder)."""
-        where = out if callable(out) else (lambda name, _out=Path(out): _out / name)
+    OUTPUTS = ("planned.toml", "plan.json", "summary.json", "trajectory.csv")
+    FIGURES = ("workspace.png", "angles.png", "lyapunov.png")
+
+    def write(self, out, *, figures: bool = False) -> list[str]:
+        """planned.toml, plan.json, the run's summary.json and trajectory.csv (and with
+        ``figures`` its PNGs) in the folder ``out``, owned as ``armnav run`` owns its folder
+        (:class:`~armnav.outputs.OutputFolder`: locked, staged, moved in together, armnav's stale
+        files removed). Returns the names written."""
+        from .outputs import OutputFolder
+        with OutputFolder(out, "plan") as folder:
+            self.write_staged(folder, figures=figures)
+            return folder.commit()
+
+    def write_staged(self, folder, *, figures: bool = False) -> None:
+        """Stage the outputs in an entered :class:`~armnav.outputs.OutputFolder` (its commit is
+        the caller's)."""
         head = ("# Planned by `armnav plan`: landmarks with `auto = true` were added by the planner.\n"
                 f"# {'Plan found' if self.reached else 'NO plan found'}: {self.reason}\n")
-        write_text(where("planned.toml"), head + self.scenario.to_toml())
-        write_text(where("plan.json"), strict_json.dumps(self.summary(), indent=2) + "\n")   # inf -> null
-        self.result.write_summary(where("summary.json"))
-        self.result.write_csv(where("trajectory.csv"))
-        return list(PLAN_OUTPUTS)
+        write_text(folder.path("planned.toml"), head + self.scenario.to_toml())
+        write_text(folder.path("plan.json"), json_text(self.summary()))   # strict: inf -> null
+        self.result.write_summary(folder.path("summary.json"))
+        self.result.write_csv(folder.path("trajectory.csv"))
+        if figures:
+            self.result.save_figures(folder.stage_dir(self.FIGURES))
 
 
 # -- the search -----------------------------------------------------------------------------

@@ -74,8 +74,8 @@ class Range:
 
 def known_attractors() -> tuple[str, ...]:
     """The attractors the controller has (``[control] attractor``)."""
-    from . import scenario as _sc
-    return tuple(getattr(_sc, "ATTRACTORS", ("target",)))
+    from .scenario import ATTRACTORS
+    return tuple(ATTRACTORS)
 
 
 def check_attractors(where: str, value: Any) -> tuple[str, ...]:
@@ -84,10 +84,10 @@ def check_attractors(where: str, value: Any) -> tuple[str, ...]:
     if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value \
             or not all(isinstance(v, str) for v in value) or len(set(value)) != len(value):
         raise ScenarioError(f"`{where}` must be a non-empty list of distinct names from "
-                            f"{', '.join(known)}, got {value!r}")
+                            f"{', '.join(known)}, got {short(value)}")
     for v in value:
         if v not in known:
-            raise ScenarioError(f"`{where}` has unknown attractor {v!r} (known: {', '.join(known)})")
+            raise ScenarioError(f"`{where}` has unknown attractor {short(v)} (known: {', '.join(known)})")
     return tuple(value)
 
 

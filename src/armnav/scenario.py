@@ -111,7 +111,7 @@ class Landmark:
         set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
         set_(self, "eta", _positive(f"{self.name}.eta", self.eta))
         if not isinstance(self.auto, bool):
-            raise ScenarioError(f"`{self.name}.auto` must be true or false, got {self.auto!r}")
+            raise ScenarioError(f"`{self.name}.auto` must be true or false, got {short(self.auto)}")
 
 
 @dataclass(frozen=True)
