@@ -139,11 +139,12 @@ def test_unreachable_landmark_is_an_input_error(tmp_path):
     with pytest.raises(ScenarioError, match=r"`landmarks\[2\]`.*cannot be reached within the joint limits"):
         plan(bad, budget_s=5)
     (tmp_path / "bad.toml").write_text(bad.to_toml())
-    p = _cli("plan", "bad.toml", "--out", "o", cwd=tmp_path)
-    assert p.returncode == 2
-    errors = [line for line in p.stderr.splitlines() if line.startswith("armnav: error:")]
-    assert len(errors) == 1 and "landmarks[2]" in errors[0]
-    assert not (tmp_path / "o").exists()
+    for command in ("plan", "run"):   # `armnav run` refuses it too, before the run
+        p = _cli(command, "bad.toml", "--out", "o", cwd=tmp_path)
+        assert p.returncode == 2
+        errors = [line for line in p.stderr.splitlines() if line.startswith("armnav: error:")]
+        assert len(errors) == 1 and "landmarks[2]" in errors[0] and "joint limits" in errors[0]
+        assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("options, name", [
@@ -171,6 +172,13 @@ def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
     assert p.returncode == 2
     assert p.stderr.count("\n") == 1 and flag in p.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_cli_out_that_is_a_file_is_refused_before_any_work(tmp_path):
+    (tmp_path / "f").write_text("x")
+    p = _cli("plan", "--out", "f", cwd=tmp_path)
+    assert p.returncode == 2 and "`--out`" in p.stderr and "plan:" not in p.stdout
+    assert (tmp_path / "f").read_text() == "x"
 
 
 def test_paper_rule_is_refused():
@@ -206,6 +214,16 @@ def test_figures_tell_auto_landmarks_apart(planned):
     assert "automatic landmark" in fig.axes[0].get_title()
     import matplotlib.pyplot as plt
     plt.close(fig)
+
+
+def test_animation_labels_follow_the_figures():
+    from armnav.animation import landmark_label
+    sc = armnav.paper_example()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        sc2 = sc.replace(landmarks=(Landmark((20.0, 8.0), 0.5, 0.05, auto=True),) + sc.landmarks[:2]
+                         + (Landmark((20.0, 20.0), 0.5, 0.05, auto=True),) + sc.landmarks[2:])
+    assert [landmark_label(sc2, p) for p in range(1, 7)] == ["a1", "LM1", "LM2", "a2", "LM3", "LM4"]
 
 
 # -- the `auto` key -------------------------------------------------------------------------
