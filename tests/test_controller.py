@@ -50,12 +50,20 @@ def test_commands_and_switches_follow_simulate(paper, compiled, limit):
 
 
 def test_obstacle_commands_follow_simulate(paper):
-    from armnav.controller import _compiled_ok
     sc = paper.replace(obstacles=(Obstacle((15.0, 12.0), 1.0),))
     res = armnav.simulate(sc, t_final=1.0)
-    for compiled in (False, True) if _compiled_ok(sc) else (False,):
+    for compiled in (False, True):
         ctl = Controller(sc, compiled=compiled)
         assert _drive(ctl, res, Model.from_scenario(sc)) < 1e-11
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_landmark_attractor_commands_follow_simulate(paper, compiled):
+    sc = _limited(paper).replace(control=replace(_limited(paper).control, attractor="landmark"))
+    res = armnav.simulate(sc, t_final=100.0)
+    ctl = Controller(sc, compiled=compiled)
+    assert _drive(ctl, res, Model.from_scenario(sc)) < 1e-11
+    assert len(ctl.switch_times) == len(res.switch_times) >= 1
 
 
 def test_sampled_loop_switches_where_simulate_does(paper):

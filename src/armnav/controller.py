@@ -7,9 +7,8 @@ the scenario's switching rule (MATH.md section 5) as the end effector meets each
 
 These are the same numbers as :func:`armnav.simulate`'s right-hand side: both come from
 :func:`velocity_field`, the one place this module touches the math's internals. It uses the
-compiled kernel's ``rhs_facts`` (the very function the compiled integrator steps with: from
-``integrators/_rodas_kernel`` through ``_controller_kernel``, or, once L_p is composed from
-compiled terms, ``model.math``) when that implements the scenario, else the NumPy model of
+compiled ``rhs_facts`` of the model's terms (``model.math``, the very function the compiled
+integrator steps with) when the kernel implements the scenario, else the NumPy model of
 :mod:`armnav.dynamics` (the SciPy path's right-hand side).
 
 Switching on samples: the simulator locates a switch instant by root-finding; an online
@@ -36,8 +35,8 @@ def velocity_field(model: Model, scenario=None):
     v (n,) is the joint velocity command of eq. (12) in mode p (1..h+1) within the speed
     limits: what ``simulate`` integrates. |dX/dt| is the end-effector speed it gives (eq. 2),
     min_k S_k the smallest joint-limit margin, with obstacles also min W_ik (> 0 inside D;
-    when it is not, v is meaningless), (x, y) the end effector (eq. 1). Compiled (the integrator's own
-    ``rhs_facts``) when ``scenario`` is given and the kernel implements it
+    when it is not, v is meaningless), (x, y) the end effector (eq. 1). Compiled (the
+    integrator's own ``rhs_facts``) when ``scenario`` is given and the kernel implements it
     (``integrators.compiled.supports``), else the NumPy model of :mod:`armnav.dynamics`.
     """
     if scenario is not None and _compiled_ok(scenario):
@@ -45,42 +44,19 @@ def velocity_field(model: Model, scenario=None):
     return _numpy_field(model)
 
 
-def _term_seam() -> bool:
-    """Whether the package composes L_p from compiled terms (``armnav.terms``: every term,
-    obstacles too, in the kernel's own ``rhs_facts``)."""
-    from importlib.util import find_spec
-    return find_spec(f"{__package__}.terms") is not None
-
-
 def _compiled_ok(scenario) -> bool:
-    """Whether the compiled field implements the scenario: what the kernel supports; without the
-    term seam that kernel has no obstacles, whatever ``supports`` says, so they take NumPy."""
+    """Whether the compiled kernel implements the scenario (``integrators.compiled.supports``)."""
     from .integrators.compiled import supports
-    if supports(scenario) is not None:
-        return False
-    return _term_seam() or not getattr(scenario, "obstacles", ())
+    return supports(scenario) is None
 
 
 def _compiled_field(model):
-    n = model.n
-    compose = getattr(model, "math", None)
-    if compose is not None:
-        return _terms_field(model, compose)
-    from ._controller_kernel import command, pack
-    buf, nv = pack(model)
-
-    def field(phi, p):
-        out = np.empty(n)
-        smin, speed, x, y = command(phi, buf, p, nv, out)
-        return out, speed, smin, x, y
-    return field
-
-
-def _terms_field(model, compose):
-    """With the term seam: ``model.math.rhs_facts``, the function the Rodas4 kernel steps with.
-    Its arguments are matched by name (the model's arrays and the kernel's work arrays), so a
-    change of their order or a new work array does not silently shift them."""
+    """``model.math.rhs_facts``, the function the Rodas4 kernel steps with (every term of L_p,
+    obstacles included, composed in :mod:`armnav.terms`). Its arguments are matched by name (the
+    model's arrays and the kernel's work arrays), so a change of their order or a new work array
+    cannot silently shift them."""
     import inspect
+    compose = model.math
     n = model.n
     rhs = compose.rhs_facts
     names = list(inspect.signature(getattr(rhs, "py_func", rhs)).parameters)
