@@ -30,6 +30,7 @@ ATTRACTORS = ("target", "landmark")   # the outer factor of L_p for p <= h (MATH
 
 _number, _positive, _numbers = checks.number, checks.positive, checks.numbers
 _scalar_or_list, _point, _string = checks.scalar_or_list, checks.point, checks.string
+check_tolerances, RTOL_MIN = checks.tolerances, checks.RTOL_MIN
 
 
 def expand(value, length: int) -> tuple[float, ...]:
@@ -197,8 +198,9 @@ class Simulation:
             set_(self, "dt", _positive("simulation.dt", self.dt))
         if self.method == "rk4" and self.dt is None:
             raise ScenarioError("`simulation.dt` is required with method = \"rk4\", got none")
-        set_(self, "rtol", _positive("simulation.rtol", self.rtol))
-        set_(self, "atol", _positive("simulation.atol", self.atol))
+        rtol, atol = check_tolerances(self.rtol, self.atol, "simulation.")
+        set_(self, "rtol", rtol)
+        set_(self, "atol", atol)
         if self.stall_speed is not None:
             set_(self, "stall_speed", _positive("simulation.stall_speed", self.stall_speed))
         if not isinstance(self.stop_on_stall, bool):
