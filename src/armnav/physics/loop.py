@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import time as _time
 from dataclasses import dataclass, field
@@ -136,8 +135,13 @@ class PhysicsRun:
                         repr(float(self.end_effector[k, 1]))] + [repr(float(v)) for v in self.angles[k]])
         return buf.getvalue()
 
+    def summary_json(self) -> str:
+        """summary.json's text: strict JSON (a non-finite number is null)."""
+        from ..strict_json import dumps
+        return dumps(self.summary(), indent=2) + "\n"
+
     def write_summary(self, path) -> None:
-        write_text(path, json.dumps(self.summary(), indent=2) + "\n")
+        write_text(path, self.summary_json())
 
     def write_csv(self, path) -> None:
         write_text(path, self.to_csv())
