@@ -51,13 +51,24 @@ def snapshot_indices(result, count: int = 6) -> list[int]:
 
 
 def draw_scene(ax, scenario, *, label=True):
-    """Landmarks (numbered), the target and, when a scenario has them, obstacles."""
+    """Landmarks (the user's numbered LM1.., automatic ones from `armnav plan` a1.., orange and
+    dashed), the target and, when a scenario has them, obstacles."""
     from matplotlib.patches import Circle
-    for i, lm in enumerate(scenario.landmarks, start=1):
+    user = auto = 0
+    for lm in scenario.landmarks:
+        if getattr(lm, "auto", False):   # added by `armnav plan`: orange, dashed, numbered a1, a2, ..
+            auto += 1
+            ax.add_patch(Circle(lm.center, lm.radius, facecolor="tab:orange", alpha=0.3, lw=0))
+            ax.add_patch(Circle(lm.center, lm.radius, fill=False, color="tab:orange", ls="--", lw=1.0))
+            ax.plot(*lm.center, "d", color="tab:orange", ms=4)
+            if label:
+                ax.annotate(f"a{auto}", lm.center, xytext=(6, -12), textcoords="offset points", color="tab:orange")
+            continue
+        user += 1
         ax.add_patch(Circle(lm.center, lm.radius, color="tab:blue", alpha=0.35, lw=0))
         ax.plot(*lm.center, "+", color="tab:blue")
         if label:
-            ax.annotate(f"LM{i}", lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
+            ax.annotate(f"LM{user}", lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
     tg = scenario.target
     ax.add_patch(Circle(tg.center, tg.radius, color="tab:red", alpha=0.35, lw=0))
     ax.plot(*tg.center, "x", color="tab:red")
@@ -101,8 +112,10 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.set_aspect("equal")
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
+    n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
+    extra = f", {n_auto} automatic landmark{'s' * (n_auto != 1)} (a1..)" if n_auto else ""
     ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
-                 f"attractor {sc.control.attractor!r}")
+                 f"attractor {sc.control.attractor!r}{extra}")
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return fig
@@ -197,6 +210,16 @@ def save_sweep_figures(out, cols, values, outcomes, base=None) -> list:
     return paths
 
 
+def _axis(c, values):
+    """The numbers to plot for a sweep column, and the category names when it is categorical
+    (then each run is plotted at its category's index)."""
+    raw = [v[c] for v in values]
+    if raw and isinstance(raw[0], str):
+        names = sorted(set(raw))
+        return np.array([names.index(r) for r in raw], float), names
+    return np.array(raw, float), None
+
+
 def success_figure(plt, cols, values, outcomes, bins: int = 10):
     from .sweep import wilson_interval
     m = len(cols)
@@ -206,8 +229,12 @@ def success_figure(plt, cols, values, outcomes, bins: int = 10):
                              constrained_layout=True)
     ok = np.array([o.reached for o in outcomes])
     for ax, c in zip(axes.flat, cols):
-        x = np.array([v[c] for v in values])
-        edges = np.linspace(x.min(), x.max(), bins + 1) if x.max() > x.min() else np.array([x.min(), x.min() + 1])
+        x, names = _axis(c, values)
+        if names is not None:   # a categorical column (attractor): one bin per category
+            edges = np.arange(len(names) + 1) - 0.5
+            ax.set_xticks(range(len(names)), names)
+        else:
+            edges = np.linspace(x.min(), x.max(), bins + 1) if x.max() > x.min() else np.array([x.min(), x.min() + 1])
         which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
         mid, rate, lo, hi = [], [], [], []
         for b in range(len(edges) - 1):
@@ -234,11 +261,16 @@ def basin_figure(plt, cols, values, outcomes, base):
     fig, ax = plt.subplots(figsize=(6.4, 5.2), constrained_layout=True)
     xc = cols[0]
     yc = cols[1] if len(cols) > 1 else None
-    x = np.array([v[xc] for v in values])
+    x, xnames = _axis(xc, values)
+    ynames = None
     if yc is None:
         y = np.array([np.nan if o.time_to_target is None else o.time_to_target for o in outcomes])
     else:
-        y = np.array([v[yc] for v in values])
+        y, ynames = _axis(yc, values)
+    if xnames is not None:
+        ax.set_xticks(range(len(xnames)), xnames)
+    if ynames is not None:
+        ax.set_yticks(range(len(ynames)), ynames)
     size = 30 if len(outcomes) <= 200 else max(2, 3000 / len(outcomes))
     for status, colour in STATUS_COLOURS.items():
         sel = np.array([o.status == status for o in outcomes])
