@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -91,6 +90,7 @@ class Result:
     clearance: np.ndarray | None = field(default=None, repr=False)
     min_clearance: float | None = field(default=None, metadata=_IN_SUMMARY)
     clearance_kept: bool = field(default=True, metadata=_IN_SUMMARY)
+    error: str | None = None   # "Type: text" of the exception when the run raised (simulate_many)
 
     @_summarized
     @property
@@ -155,13 +155,25 @@ class Result:
         return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
 
     def at(self, times) -> np.ndarray:
-        """Joint angles at any times within the run, from dense output. (m,) -> (m, n)."""
-        return self.dense(np.asarray(times, float))
+        """Joint angles at any times within the run, from dense output. (m,) -> (m, n).
+
+        A time outside the run, [0, t_end], raises ValueError (no extrapolation)."""
+        times = np.asarray(times, float)
+        if times.ndim > 1:
+            raise ValueError(f"`Result.at`: times must be a number or a 1-D list, got shape {times.shape}")
+        lo, hi = float(self.dense.starts[0]), float(self.dense.end)
+        bad = ~((times >= lo) & (times <= hi))   # NaN too
+        if np.any(bad):
+            raise ValueError(f"`Result.at`: t = {float(times[bad].ravel()[0])!r} is outside the run, which covers "
+                             f"[{lo:g}, {hi:.6g}]")
+        return self.dense(times)
 
     def summary(self) -> dict:
         """JSON-ready facts about the run (what ``summary.json`` holds): every field marked
         for it (under its name, or the name its metadata gives), then every property marked
-        ``_summarized``."""
+        ``_summarized``. Strict JSON: a number that is not finite (e.g. the peak speed of a
+        run that failed at once) is None."""
+        from .strict_json import finite_or_none
         out = {}
         for f in fields(self):
             key = f.metadata.get("summary")
@@ -170,7 +182,7 @@ class Result:
         for name, attr in vars(type(self)).items():
             if isinstance(attr, property) and getattr(attr.fget, "_in_summary", False):
                 out[name] = _jsonable(getattr(self, name))
-        return out
+        return finite_or_none(out)
 
     def report(self) -> str:
         """A short human report, as the CLI prints it."""
@@ -209,7 +221,8 @@ class Result:
         write_text(path, self.to_csv())
 
     def write_summary(self, path) -> None:
-        write_text(path, json.dumps(self.summary(), indent=2) + "\n")
+        from .strict_json import dumps
+        write_text(path, dumps(self.summary(), indent=2) + "\n")
 
     def write_trajectory(self, path, rate: float | None = None, *, progress: bool = False):
         """``path`` (.json, shaped like ROS's JointTrajectory) and the same as CSV beside it."""
@@ -311,13 +324,45 @@ def _lyapunov_values(model, phi, mode):
     return lyapunov_many(model, mode, phi)
 
 
-def _lyapunov_check(lyap, mode):
-    """Largest relative rise of L between consecutive samples of the same mode."""
-    same = mode[1:] == mode[:-1]
-    if not np.any(same):
+def _lyapunov_check(lyap, mode, rtol=0.0, noise=None):
+    """Largest rise of L between consecutive samples j, j+1 of the same mode, relative to L_j,
+    among the rises that the integration does not explain: only a rise above rtol |L_j| +
+    noise(j) counts (0.0 if none does). ``noise(j)`` (indices -> array) is the change of L the
+    integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`). NaN when
+    L is not finite somewhere: the check never passes on NaN."""
+    lyap = np.asarray(lyap, float)
+    if not np.all(np.isfinite(lyap)):
+        return float("nan")
+    j = np.flatnonzero(mode[1:] == mode[:-1])
+    j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j])]
+    if j.size and noise is not None:
+        j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j]) + noise(j)]
+    if j.size == 0:
         return 0.0
-    rise = (lyap[1:] - lyap[:-1])[same] / np.maximum(np.abs(lyap[:-1][same]), 1e-300)
-    return float(max(0.0, np.max(rise)))
+    return float(np.max((lyap[j + 1] - lyap[j]) / np.maximum(np.abs(lyap[j]), 1e-300)))
+
+
+def _tolerance_noise(model, phi, mode, rtol, atol):
+    """noise(j): how much L_p can rise from step j to j+1 by the local error the integrator
+    accepted there, so that a smaller rise is no evidence against dL_p/dt <= 0.
+
+    The step is accepted when the error e satisfies sum_i (e_i / sc_i)^2 <= n, with
+    sc_i = atol + rtol max(|phi_j,i|, |phi_j+1,i|) (the RMS norm of Rodas and SciPy). Over that
+    ellipsoid the first-order change g.e of L_p (g = grad L_p = -v / gain, eqs. 11-12) is largest
+    at e* = sqrt(n) sc^2 g / |sc g|; noise is max |L_p(phi_j+1 +- e*) - L_p(phi_j+1)|, which
+    holds the second-order part along e* too (near the target, where g -> 0 and L_p ~ 1e-23,
+    that part is all there is). Evaluated only at the few steps that rose (O(n) each)."""
+    def noise(j):
+        y, p = phi[j + 1], mode[j + 1]
+        sc = atol + rtol * np.maximum(np.abs(phi[j]), np.abs(y))
+        g = -joint_velocity_many(model, p, y) / model.gain
+        norm = np.sqrt(np.sum((sc * g) ** 2, axis=1))[:, None]
+        n = y.shape[1]
+        safe = np.where(norm > 0, norm, 1.0)
+        e = np.where(norm > 0, np.sqrt(n) * sc * sc * g / safe, sc)
+        lp = lyapunov_many(model, p, y)
+        return np.maximum(np.abs(lyapunov_many(model, p, y + e) - lp), np.abs(lyapunov_many(model, p, y - e) - lp))
+    return noise
 
 
 class _Dense:
@@ -326,6 +371,7 @@ class _Dense:
 
     def __init__(self, pieces):
         self.starts = np.array([t0 for _, _, t0 in pieces])
+        self.end = float(pieces[-1][1].t[-1])
         self.denses = [seg.dense for _, seg, _ in pieces]
         self.n = pieces[0][1].y.shape[1]
 
@@ -339,23 +385,83 @@ class _Dense:
         return out
 
 
-def _stall_reason(model, p, x_end, phi_end) -> str:
-    """A likely cause of a stall, for the message: the two that recur."""
+SLOW_FACTOR = 10.0   # a mode whose peak end-effector speed stays below this x stall_speed is "slow"
+LIMIT_FACTOR = 1e-3  # a joint speed limit that cuts the command below this fraction "holds it back"
+
+
+def _mode_peak_speed(model, p, phi, mode, facts, t_stop) -> float:
+    """The end effector's peak speed in mode p up to the stall (from the integrator's per-step
+    facts when it has them, else from the right-hand side at up to 200 of the samples)."""
+    from .dynamics import ModeDynamics
+    sel = np.flatnonzero(mode == p)
+    if facts is not None and len(facts) == len(mode):
+        return float(np.max(facts[sel, 3])) if sel.size else 0.0
+    if sel.size > 200:
+        sel = sel[np.linspace(0, sel.size - 1, 200).astype(int)]
+    dyn = ModeDynamics(model, p)
+    return max((dyn.end_effector_speed(phi[k]) for k in sel), default=0.0)
+
+
+def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) -> str:
+    """A likely cause of a stall, for the message: the target (every L_p vanishes there), an
+    arm that is slow rather than stuck (a tight joint speed limit, or units that make every
+    speed small against ``stall_speed``), a joint at its limit, or a local minimum of L_p."""
     from .dynamics import constraint_name
-    from .lyapunov import margins
+    from .lyapunov import joint_velocity, margins
+    from .speed_limit import speed_scale
     if p <= model.h and target_gap(model, x_end) <= 0 and model.attractor == "target":
-        return ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
-                "so the target is a minimum of L_p too")
-    s = margins(np.asarray(phi_end, float), model.theta, model.joint_max)
+        return _message("stall_target")
+    phi_end = np.asarray(phi_end, float)
+    if model.vmax is not None:
+        v = joint_velocity(model, p, phi_end)
+        s, a = speed_scale(v, model.vmax)
+        if a >= 0 and s < LIMIT_FACTOR:
+            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
+    if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
+        return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
+    s = margins(phi_end, model.theta, model.joint_max)
     k = int(np.argmin(s))
     if s[k] < 0.05:
         joint, name = constraint_name(k)
-        return f"joint {joint} is pressed against its limit, {name} = {s[k]:.2g}"
-    return f"L_{p} has a local minimum there, short of the goal"
+        return _message("stall_joint_limit", joint=joint, name=name, margin=s[k])
+    if peak_speed is None:
+        return _message("stall_local_minimum_bare", p=p)
+    return _message("stall_local_minimum", p=p, peak=peak_speed)
+
+
+def _nonfinite(t, phi, lyap, x) -> str | None:
+    """A message if the state, L_p or the end effector is not finite anywhere (float64
+    overflow), else None: such a run is ``failed``, never reached, stalled or timed out."""
+    ok = np.isfinite(phi).all(axis=1) & np.isfinite(lyap)
+    if ok.all() and np.isfinite(x).all():
+        return None
+    k = int(np.argmin(ok)) if not ok.all() else 0
+    return _message("failed_nonfinite", t=t[k])
+
+
+def failed_result(scenario, method: str, message: str, error: str | None = None) -> Result:
+    """The Result of a run that raised before it could finish: status ``failed`` with the
+    message, one sample at t = 0 (the initial state). :func:`armnav.simulate_many` puts it in
+    the run's place, so one bad run does not sink a batch."""
+    from .model import Model
+    model = Model.from_scenario(scenario)
+    phi = model.phi0[None, :].copy()
+    x = joint_positions(model.base, model.lengths, phi)[:, -1, :]
+    mode = np.ones(1, int)
+    with np.errstate(all="ignore"):
+        lyap = _lyapunov_values(model, phi, mode)
+    margin = _margins_all(model, phi)
+    from types import SimpleNamespace
+    seg = SimpleNamespace(t=np.zeros(1), y=phi, dense=lambda t, _y=phi[0]: _y.copy())
+    return Result(scenario=scenario, status=Status.FAILED, message=message, t=np.zeros(1), angles=phi,
+                  end_effector=x, mode=mode, lyapunov=lyap, margin=margin, switch_times=[], time_to_target=None,
+                  min_margin=float(margin[0]), domain_kept=bool(margin[0] > 0), lyapunov_nonincreasing=True,
+                  lyapunov_max_rise=0.0, lyapunov_tolerance=0.0, method=method, nfev=0,
+                  dense=_Dense([(1, seg, 0.0)]), error=error)
 
 
 def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,
-             nfev, njev, v_stall, lyapunov_rtol) -> Result:
+             nfev, njev, v_stall, lyapunov_rtol, tolerances=None) -> Result:
     t, phi, mode = _samples(pieces, t_eval)
     base, lengths = model.base, model.lengths
     facts = _step_facts(model, pieces)
@@ -372,7 +478,9 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     else:
         lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
-    rise = _lyapunov_check(lyap_nat, mode_nat)
+    rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
+    rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
+                           None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
@@ -388,6 +496,8 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     p_end = int(mode_nat[-1])
     ttt = min(entries) if entries else None
     stall_info = None
+    if failure is None:
+        failure = _nonfinite(t_nat, phi_nat, lyap_nat, x)
     if failure is not None:
         status, message = Status.FAILED, failure
     elif stall is not None:
@@ -399,7 +509,8 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         dist = float(np.hypot(*(x_end - c)))
         message = _message("stalled", p=p, t_stall=t_s, x=x_end[0], y=x_end[1], gap=gap, need=need,
                            where=where, dist=dist)
-        why = _stall_reason(model, p, x_end, phi_nat[-1])
+        peak = _mode_peak_speed(model, p, phi_nat, mode_nat, facts, t_s)
+        why = _stall_reason(model, p, x_end, phi_nat[-1], peak_speed=peak, v_stall=v_stall)
         if why:
             message += f" ({why})"
         stall_info = {"mode": p, "t": float(t_s), "gap": float(gap), "distance": dist,

@@ -1,10 +1,10 @@
 """Sweeps: many seeded variations of one scenario, on this machine or a Dask cluster.
 
-:func:`run_sweep` draws every variation up front (:mod:`armnav.sampling`), runs them in
-chunks on an executor, and writes ``sweep.csv`` (one row per run, in run order),
+:func:`run_sweep` draws the variations (:mod:`armnav.sampling`) as it hands them out, runs
+them in chunks on an executor (a bounded number in flight), and writes ``sweep.csv`` (one row per run, in run order),
 ``summary.json`` (success rate with a 95% Wilson interval, time-to-target quantiles) and two
 figures. Rows are appended as soon as they and every row before them are done, so a sweep
-interrupted with Ctrl-C keeps its finished prefix in ``sweep.csv``. Nothing written depends
+stopped by Ctrl-C or SIGTERM keeps its finished prefix in ``sweep.csv``. Nothing written depends
 on the executor or on wall-clock time: the same seed gives the same files.
 
 Executors (:func:`open_executor`): ``None`` runs on this machine's cores in worker
@@ -17,10 +17,11 @@ batch path) when the package has it.
 from __future__ import annotations
 
 import csv
-import json
+import itertools
 import math
 import os
-import sys
+import queue
+import signal
 import uuid
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
@@ -28,9 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import sampling
+from . import interrupts, sampling
 from .errors import ScenarioError
-from .files import atomic_path, write_text
+from .files import atomic_path, write_json
+from .outputs import OutputFolder, check_folder
 from .result import STATUSES
 from .scenario import Scenario
 
@@ -59,7 +61,8 @@ class Outcome:
     @classmethod
     def from_result(cls, r) -> "Outcome":
         return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
-                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev))
+                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev),
+                   getattr(r, "error", None))
 
     @classmethod
     def from_error(cls, exc: BaseException) -> "Outcome":
@@ -71,6 +74,8 @@ class Outcome:
 
 
 RUN_TIMEOUT = 120.0   # seconds of wall clock per run before it is recorded as failed
+MAX_RUN_TIMEOUT = 1e7  # seconds (115 days): setitimer's range, and more than any run needs
+MAX_CHUNK = 10_000     # runs per task: a chunk's scenarios are drawn and held at once
 
 
 class RunTimeout(Exception):
@@ -102,7 +107,7 @@ def _simulate_one(scenario, timeout: float | None = RUN_TIMEOUT) -> Outcome:
     from .simulate import simulate
     try:
         with _budget(timeout):
-            return Outcome.from_result(simulate(scenario))
+            return Outcome.from_result(simulate(scenario, max_wall_s=timeout or None))
     except Exception as exc:  # noqa: BLE001 - recorded in the row, the sweep goes on
         return Outcome.from_error(exc)
 
@@ -119,7 +124,8 @@ def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOU
     from .batch import simulate_many
     try:
         with _budget(None if timeout is None else timeout * len(scenarios)):
-            return [Outcome.from_result(r) for r in simulate_many(list(scenarios), workers=1)]
+            return [Outcome.from_result(r)
+                    for r in simulate_many(list(scenarios), workers=1, max_wall_s=timeout or None)]
     except Exception:  # noqa: BLE001 - find which run it was, one at a time
         pass
     return [_simulate_one(sc, timeout) for sc in scenarios]
@@ -137,8 +143,16 @@ def default_chunk_size(runs: int, workers: int) -> int:
     return max(1, min(50, math.ceil(runs / (4 * max(1, workers)))))
 
 
-def _chunks(n: int, size: int) -> list[range]:
-    return [range(i, min(n, i + size)) for i in range(0, n, size)]
+def _chunks(scenarios, size: int):
+    """(range of run numbers, list of scenarios), ``size`` at a time, pulled lazily."""
+    it = iter(scenarios)
+    start = 0
+    while True:
+        chunk = list(itertools.islice(it, size))
+        if not chunk:
+            return
+        yield range(start, start + len(chunk)), chunk
+        start += len(chunk)
 
 
 def _ignore_sigint():  # worker processes: Ctrl-C is the parent's to handle
@@ -147,19 +161,30 @@ def _ignore_sigint():  # worker processes: Ctrl-C is the parent's to handle
 
 
 class _Executor:
-    """Runs chunks of scenarios; :meth:`run` yields ``(run, outcome)`` as chunks finish."""
+    """Runs chunks of scenarios; :meth:`run` yields ``(run, outcome)`` as chunks finish.
+
+    ``scenarios`` may be any iterable (e.g. a generator of 10^9 variations): chunks are
+    pulled from it only as workers become free, at most :attr:`window` chunks in flight.
+    """
 
     workers = 1
     timeout: float | None = RUN_TIMEOUT
 
-    def run(self, scenarios: list[Scenario], chunk_size: int | None = None):
-        size = chunk_size or default_chunk_size(len(scenarios), self.workers)
-        chunks = _chunks(len(scenarios), size)
-        for i, outcomes in self._map([[scenarios[k] for k in c] for c in chunks]):
-            yield from zip(chunks[i], outcomes)
+    @property
+    def window(self) -> int:
+        return 2 * max(1, self.workers)
+
+    def run(self, scenarios, chunk_size: int | None = None, total: int | None = None):
+        if total is None:
+            scenarios = list(scenarios)
+            total = len(scenarios)
+        size = chunk_size or default_chunk_size(total, self.workers)
+        for runs, outcomes in self._map(_chunks(scenarios, size)):
+            yield from zip(runs, outcomes)
 
     def run_all(self, scenarios: list[Scenario], chunk_size: int | None = None) -> list[Outcome]:
         """Every outcome, in the order of ``scenarios``."""
+        scenarios = list(scenarios)
         out: list = [None] * len(scenarios)
         for run, outcome in self.run(scenarios, chunk_size):
             out[run] = outcome
@@ -171,8 +196,20 @@ class _Executor:
 
 class _InProcess(_Executor):
     def _map(self, chunks):
-        for i, c in enumerate(chunks):
-            yield i, simulate_chunk(c, self.timeout)
+        for runs, c in chunks:   # run by run: a signal is acted on as soon as the run in hand ends
+            for run, sc in zip(runs, c):
+                out = simulate_chunk([sc], self.timeout)
+                interrupts.check()
+                yield range(run, run + 1), out
+
+
+def _wait(results: "queue.Queue"):
+    """The next finished chunk, waking often so that a signal is handled promptly."""
+    while True:
+        try:
+            return results.get(timeout=0.1)
+        except queue.Empty:
+            interrupts.check()
 
 
 class _Processes(_Executor):
@@ -182,16 +219,30 @@ class _Processes(_Executor):
         self.pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
 
     def _map(self, chunks):
-        yield from self.pool.imap_unordered(_indexed_chunk, [(i, c, self.timeout) for i, c in enumerate(chunks)])
+        results: queue.Queue = queue.Queue()
+        inflight = 0
+
+        def take():
+            runs, out = _wait(results)
+            if isinstance(out, BaseException):
+                raise out
+            return runs, out
+
+        for runs, c in chunks:
+            self.pool.apply_async(simulate_chunk, (c, self.timeout),
+                                  callback=lambda out, runs=runs: results.put((runs, out)),
+                                  error_callback=lambda exc, runs=runs: results.put((runs, exc)))
+            inflight += 1
+            while inflight >= self.window:
+                inflight -= 1
+                yield take()
+        while inflight:
+            inflight -= 1
+            yield take()
 
     def close(self):
         self.pool.terminate()   # nothing is lost: finished chunks are already back
         self.pool.join()
-
-
-def _indexed_chunk(item):
-    i, chunk, timeout = item
-    return i, simulate_chunk(chunk, timeout)
 
 
 class _Dask(_Executor):
@@ -215,16 +266,31 @@ class _Dask(_Executor):
             self.workers = max(1, sum(self.client.nthreads().values()))
 
     def _map(self, chunks):
-        from distributed import as_completed
+        import time
         token = uuid.uuid4().hex[:8]
-        futures = [self.client.submit(simulate_chunk, c, self.timeout, key=f"armnav-chunk-{token}-{i}", pure=False)
-                   for i, c in enumerate(chunks)]
-        index = {f.key: i for i, f in enumerate(futures)}
+        index = {}
+        live = []
+
+        def take():
+            while True:   # poll, so that a signal is acted on promptly
+                for f in live:
+                    if f.done():
+                        live.remove(f)
+                        return index.pop(f.key), f.result()
+                interrupts.check()
+                time.sleep(0.02)
+
         try:
-            for f in as_completed(futures):
-                yield index[f.key], f.result()
+            for i, (runs, c) in enumerate(chunks):
+                f = self.client.submit(simulate_chunk, c, self.timeout, key=f"armnav-chunk-{token}-{i}", pure=False)
+                index[f.key] = runs
+                live.append(f)
+                while len(live) >= self.window:
+                    yield take()
+            while live:
+                yield take()
         finally:
-            self.client.cancel(futures)
+            self.client.cancel(live)
 
     def close(self):
         self.client.close()
@@ -239,6 +305,13 @@ def open_executor(scheduler: str | None = None, workers: int | None = None, time
     each run's wall-clock budget in seconds (None: no limit)."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ScenarioError(f"`workers` must be an integer >= 1, got {workers!r}")
+    most = max(64, 4 * default_workers())
+    if scheduler in (None, "local") and workers is not None and workers > most:
+        raise ScenarioError(f"`workers` = {workers} is more worker processes than this machine can run "
+                            f"({default_workers()} cores; at most {most})")
+    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, (int, float))
+                                or not 0 < timeout <= MAX_RUN_TIMEOUT):
+        raise ScenarioError(f"`timeout` must be None or in (0, {MAX_RUN_TIMEOUT:g}] seconds, got {timeout!r}")
     if scheduler is None:
         workers = workers or default_workers()
         ex = _InProcess() if workers == 1 else _Processes(workers)
@@ -326,36 +399,36 @@ def _cell(v) -> str:
 
 
 class _RowWriter:
-    """Appends rows in run order to a temporary file; renamed onto ``path`` when closed, even
-    after an interrupt (the finished prefix stays)."""
+    """Appends rows in run order to ``path`` (a staged file), flushed as they come; ``count``
+    is always the number of rows in the file (rows are added inside ``interrupts.deferred``)."""
 
     def __init__(self, path: Path, header: list[str]):
-        self._atomic = atomic_path(path)
-        self._file = open(self._atomic.__enter__(), "w", encoding="utf-8", newline="")
+        self._file = open(path, "w", encoding="utf-8", newline="")
         self._csv = csv.writer(self._file, lineterminator="\n")
         self._csv.writerow(header)
         self._pending: dict[int, list] = {}
         self.count = 0
 
-    def add(self, run: int, row: list):
+    def add(self, run: int, row: list) -> list[int]:
+        """Add run ``run``'s row; returns the runs written now (this one and any it unblocked)."""
         self._pending[run] = row
-        wrote = False
+        wrote = []
         while self.count in self._pending:
             self._csv.writerow([_cell(v) for v in self._pending.pop(self.count)])
+            wrote.append(self.count)
             self.count += 1
-            wrote = True
         if wrote:
             self._file.flush()
+        return wrote
 
     def close(self):
         self._file.close()
-        self._atomic.__exit__(None, None, None)
 
 
 @dataclass
 class SweepRun:
-    """What :func:`run_sweep` returns: the columns and values drawn, the outcomes of the finished
-    prefix of runs (``len(outcomes) <= len(values)``) and the summary written."""
+    """What :func:`run_sweep` returns: the columns, the values and outcomes of the finished
+    prefix of runs (in run order) and the summary written."""
 
     columns: list[str]
     values: list[dict]
@@ -369,40 +442,77 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     """Run ``spec.samples`` variations of ``scenario``; write sweep.csv, summary.json and figures
     to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order).
 
-    Invalid input raises ScenarioError before anything is written. On KeyboardInterrupt the
-    finished prefix of runs is written (CSV, summary with ``"complete": false``, figures) and
-    the interrupt goes on.
+    Invalid input raises ScenarioError, and an unusable ``out`` OutputError, before anything is
+    written. The variations are drawn as the runs are handed out (the same seed gives the same
+    rows). On SIGINT, SIGTERM or KeyboardInterrupt the finished prefix of runs is written (CSV,
+    summary with ``"complete": false``, figures unless a second signal came) and
+    :class:`~armnav.interrupts.Interrupted` is raised, whose ``kept`` is (rows kept, runs
+    planned, out).
     """
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
-                                   or chunk_size < 1):
-        raise ScenarioError(f"`chunk_size` must be an integer >= 1, got {chunk_size!r}")
-    drawn = sampling.draw(scenario, spec)
+                                   or not 1 <= chunk_size <= MAX_CHUNK):
+        raise ScenarioError(f"`chunk_size` must be an integer from 1 to {MAX_CHUNK} (a chunk's scenarios are "
+                            f"drawn and held at once), got {chunk_size!r}")
+    check_folder(out, names=("sweep.csv", "summary.json") + FIGURES)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)
-    values = [v for v, _ in drawn]
-    scenarios = [sc for _, sc in drawn]
+    draws = sampling.iter_draws(scenario, spec)
+    first = [next(draws)]              # the first variation is valid: found before any work
+    values: dict[int, dict] = {}       # runs handed out and not yet written
+
+    def scenarios():
+        for run, (v, sc) in enumerate(itertools.chain(first, draws)):
+            values[run] = v
+            yield sc
+
     out = Path(out)
-    done: dict[int, Outcome] = {}
-    with open_executor(scheduler, workers, timeout) as ex:
-        writer = _RowWriter(out / "sweep.csv", ["run"] + cols + OUTCOME_COLUMNS)
-        bar = progress_bar(len(scenarios), "sweep")
+    kept_values: list[dict] = []
+    kept: list[Outcome] = []
+    stopped: BaseException | None = None
+    # signals are acted on between runs, never inside one: a run would record an exception raised
+    # in it as its own failure (the compiled calls also hold signals, see integrators.signal_guard)
+    with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
+            OutputFolder(out, "sweep") as folder:
+        writer = _RowWriter(folder.path("sweep.csv"), ["run"] + cols + OUTCOME_COLUMNS)
+        bar = progress_bar(spec.samples, "sweep")
+        outcomes: dict[int, Outcome] = {}
         try:
-            for run, outcome in ex.run(scenarios, chunk_size):
-                done[run] = outcome
-                writer.add(run, [run] + [values[run][c] for c in cols] + list(asdict(outcome).values()))
+            for run, outcome in ex.run(scenarios(), chunk_size, total=spec.samples):
+                with interrupts.deferred():   # the row, its count and what the summary keeps agree
+                    outcomes[run] = outcome
+                    for k in writer.add(run, [run] + [values[run][c] for c in cols] + list(asdict(outcome).values())):
+                        kept_values.append(values.pop(k))
+                        kept.append(outcomes.pop(k))
                 bar.update(1)
                 if on_result is not None:
                     on_result(run, outcome)
+                interrupts.check()
+        except (KeyboardInterrupt, ScenarioError) as exc:   # a signal, or a run with no valid variation
+            stopped = exc
         finally:
             bar.close()
             writer.close()
-            prefix = [done[k] for k in range(writer.count)]
-            summary = {"runs_planned": spec.samples, "complete": writer.count == spec.samples,
-                       "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(prefix)}
-            write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-            if plots and prefix:
-                from .plotting import save_sweep_figures
-                save_sweep_figures(out, cols, values[:len(prefix)], prefix, base_values(scenario, cols))
-    return SweepRun(cols, values, prefix, summary)
+        complete = writer.count == spec.samples
+        signum = getattr(stopped, "signum", None)
+        summary = {"runs_planned": spec.samples, "complete": complete,
+                   "stopped_by": None if complete else (signal_name(signum) if stopped is not None else "error"),
+                   "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(kept)}
+        write_json(folder.path("summary.json"), summary)
+        if plots and kept and interrupts.repeats() == 0:
+            from .plotting import save_sweep_figures
+            save_sweep_figures(folder.stage_dir(FIGURES), cols, kept_values, kept, base_values(scenario, cols))
+        folder.commit()
+    if isinstance(stopped, ScenarioError):
+        raise ScenarioError(f"{stopped} (the {writer.count} finished runs are kept in {out / 'sweep.csv'})")
+    if stopped is not None:
+        raise interrupts.Interrupted(signum or signal.SIGINT, kept=(writer.count, spec.samples, out)) from None
+    return SweepRun(cols, kept_values, kept, summary)
+
+
+def signal_name(signum) -> str:
+    return signal.Signals(signum).name if signum else "SIGINT"
+
+
+FIGURES = ("success_rate.png", "basin.png")
 
 
 def base_values(scenario: Scenario, cols: list[str]) -> dict:
