@@ -220,7 +220,7 @@ def test_body_over_a_megabyte_is_413(server, paper):
 def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper, monkeypatch):
     monkeypatch.setattr(server.worker, "budget", BUDGET)
     slow = as_json(paper.to_dict())
-    slow["simulation"].update(method="rk4", dt=1e-6)   # 5e8 fixed steps: hours
+    slow["simulation"].update(method="rk4", dt=6e-5)   # 8e6 fixed steps (under the cap of 1e7): half an hour
     answer = {}
     thread = threading.Thread(target=lambda: answer.update(r=request(server, "api/simulate", {"scenario": slow})))
     restarts = server.worker.restarts
@@ -243,7 +243,7 @@ def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     import time
     monkeypatch.setattr(server.worker, "budget", 1e6)
     slow = as_json(paper.to_dict())
-    slow["simulation"].update(method="rk4", dt=1e-6)
+    slow["simulation"].update(method="rk4", dt=6e-5)
     restarts = server.worker.restarts
     req = urllib.request.Request(server.url + "api/simulate", data=json.dumps({"scenario": slow}).encode(),
                                  headers={"content-type": "application/json"})
@@ -398,7 +398,7 @@ def test_armnav_view_prints_the_url_first_and_stops_cleanly_on_ctrl_c():
             sc = json.loads(r.read())
         assert sc["target"]["center"] == [4.0, 28.5]
         # Ctrl-C with an hours-long run in flight: it ends at once, not at its budget
-        sc["simulation"].update(method="rk4", dt=1e-6)
+        sc["simulation"].update(method="rk4", dt=6e-5)
         answer = {}
 
         def slow():
