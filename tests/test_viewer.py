@@ -220,7 +220,8 @@ def test_body_over_a_megabyte_is_413(server, paper):
 def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper, monkeypatch):
     monkeypatch.setattr(server.worker, "budget", BUDGET)
     slow = as_json(paper.to_dict())
-    slow["simulation"].update(method="rk4", dt=6e-5)   # 8e6 fixed steps (under the cap of 1e7): half an hour
+    # 5e6 fixed RK4 steps: hours (main refuses runs over 1e7 steps as unbounded, before any work)
+    slow["simulation"].update(method="rk4", dt=1e-4)
     answer = {}
     thread = threading.Thread(target=lambda: answer.update(r=request(server, "api/simulate", {"scenario": slow})))
     restarts = server.worker.restarts
@@ -243,7 +244,7 @@ def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     import time
     monkeypatch.setattr(server.worker, "budget", 1e6)
     slow = as_json(paper.to_dict())
-    slow["simulation"].update(method="rk4", dt=6e-5)
+    slow["simulation"].update(method="rk4", dt=1e-4)   # 5e6 RK4 steps: hours (over 1e7 is refused up front)
     restarts = server.worker.restarts
     req = urllib.request.Request(server.url + "api/simulate", data=json.dumps({"scenario": slow}).encode(),
                                  headers={"content-type": "application/json"})
@@ -384,6 +385,11 @@ def test_run_html_writes_the_report(tmp_path, capsys):
     assert "report.html" in capsys.readouterr().out
     text = (out / "report.html").read_text()
     assert '"mode":"report"' in text and '"status":"reached"' in text
+    # the folder's ownership covers it: in the manifest, and a later run without --html removes it
+    assert "report.html" in json.loads((out / ".armnav-outputs.json").read_text())["files"]
+    assert not list(out.glob(".armnav-stage-*"))
+    assert main(["run", "--no-plots", "--out", str(out)]) == 0
+    assert not (out / "report.html").exists()
 
 
 # -- armnav view ----------------------------------------------------------------------------
@@ -398,7 +404,7 @@ def test_armnav_view_prints_the_url_first_and_stops_cleanly_on_ctrl_c():
             sc = json.loads(r.read())
         assert sc["target"]["center"] == [4.0, 28.5]
         # Ctrl-C with an hours-long run in flight: it ends at once, not at its budget
-        sc["simulation"].update(method="rk4", dt=6e-5)
+        sc["simulation"].update(method="rk4", dt=1e-4)   # 5e6 RK4 steps: hours (over 1e7 is refused up front)
         answer = {}
 
         def slow():

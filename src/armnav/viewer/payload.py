@@ -110,22 +110,11 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     }
 
 
-def _finite(obj):
-    """NaN and infinities as null (JSON has neither), recursively."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _finite(obj.item())
-    return obj
-
-
 def to_json(obj) -> str:
-    """Compact, strict JSON (no NaN: non-finite numbers become null)."""
-    try:
+    """Compact, strict JSON (no NaN: non-finite numbers become null, as in every file armnav
+    writes: :func:`armnav.strict_json.dumps`)."""
+    try:   # the common case, fast: nothing non-finite anywhere
         return json.dumps(obj, separators=(",", ":"), allow_nan=False)
     except ValueError:   # rare (a NaN in a summary): clean the whole tree
-        return json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False)
+        from ..strict_json import dumps
+        return dumps(obj, separators=(",", ":"))
