@@ -246,9 +246,6 @@ def cmd_run(args) -> int:
         if args.animate:
             result.animate(folder.stage_dir(ANIMATION) / "animation.gif", fps=args.fps, duration=args.duration,
                            progress=not args.no_progress)
-        if args.html:
-            from .viewer.page import write_report
-            write_report(result, folder.path("report.html"))
         if traj:
             staged = [beside.path(t) for t in traj]
             result.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
