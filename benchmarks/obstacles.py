@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+import warnings
 
 import numpy as np
 
@@ -63,6 +64,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
+    # random poses often break Def. 3's ordering, which rule "reach" does not need
+    warnings.simplefilter("ignore", armnav.OrderingWarning)
     sc = three_obstacles()
     armnav.simulate(sc, method="compiled")        # compile / load the cache
     t_c, rc = best(lambda: armnav.simulate(sc, method="compiled"), 30)
