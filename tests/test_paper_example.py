@@ -40,7 +40,7 @@ def test_paper_rule_stalls_in_mode_1_next_to_landmark_1(paper_rule):
     np.testing.assert_allclose(r.final_end_effector, [25.9988, 10.0009], atol=2e-4)
     x0 = armnav.paper_example().start_point()
     assert math.dist(r.final_end_effector, x0) == pytest.approx(13.6799, abs=2e-4)
-    assert "mode 1" in r.message and "landmark 1" in r.message
+    assert "mode 1" in r.message and "landmark LM1" in r.message
     assert r.lyapunov_nonincreasing and r.domain_kept
 
 

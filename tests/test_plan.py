@@ -226,6 +226,25 @@ def test_animation_labels_follow_the_figures():
     assert [landmark_label(sc2, p) for p in range(1, 7)] == ["a1", "LM1", "LM2", "a2", "LM3", "LM4"]
 
 
+def test_messages_name_landmarks_as_the_figures_do():
+    """An automatic landmark around the start is passed at t = 0, so mode 2 heads for the user's
+    LM1: the message names LM1, not "landmark 2"."""
+    from dataclasses import replace
+    sc = armnav.paper_example()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        sc2 = sc.replace(landmarks=(Landmark(sc.start_point(), 0.5, 0.05, auto=True),) + sc.landmarks,
+                         simulation=replace(sc.simulation, t_final=0.05))
+    r = armnav.simulate(sc2)
+    assert r.status == "timeout" and "mode 2" in r.message, r.message
+    assert "landmark LM1 at" in r.message and "entering landmark LM1" in r.message, r.message
+    assert "landmark 2" not in r.message
+    sc3 = sc2.replace(landmarks=sc2.landmarks[:1] + (Landmark(sc.landmarks[0].center, 0.5, 0.05, auto=True),)
+                      + sc.landmarks[1:])
+    r3 = armnav.simulate(sc3)
+    assert "landmark a2 at" in r3.message, r3.message
+
+
 # -- the `auto` key -------------------------------------------------------------------------
 
 def test_auto_key_round_trips():

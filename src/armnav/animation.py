@@ -26,6 +26,7 @@ import numpy as np
 from .errors import ScenarioError
 from .files import atomic_path
 from .kinematics import joint_positions
+from .scenario import landmark_label
 
 FPS = 15          # frames per second of video
 DURATION = 10.0   # seconds of video (before a short hold on the last frame)
@@ -118,15 +119,6 @@ def mp4_available() -> bool:
         return False
     from matplotlib.animation import writers
     return writers.is_available("ffmpeg")
-
-
-def landmark_label(scenario, p: int) -> str:
-    """Landmark p's label as the figures show it: the user's LM1, LM2, .., automatic ones
-    (added by `armnav plan`) a1, a2, .."""
-    lms = scenario.landmarks[:p]
-    auto = getattr(lms[-1], "auto", False)
-    k = sum(1 for lm in lms if getattr(lm, "auto", False) == auto)
-    return f"a{k}" if auto else f"LM{k}"
 
 
 def _mode_label(result, p: int, t: float) -> str:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .files import atomic_path
+from .scenario import landmark_label
 
 
 def _plt():
@@ -54,21 +55,18 @@ def draw_scene(ax, scenario, *, label=True):
     """Landmarks (the user's numbered LM1.., automatic ones from `armnav plan` a1.., orange and
     dashed), the target and, when a scenario has them, obstacles."""
     from matplotlib.patches import Circle
-    user = auto = 0
-    for lm in scenario.landmarks:
-        if getattr(lm, "auto", False):   # added by `armnav plan`: orange, dashed, numbered a1, a2, ..
-            auto += 1
+    for p, lm in enumerate(scenario.landmarks, start=1):
+        if lm.auto:   # added by `armnav plan`: orange, dashed, numbered a1, a2, ..
             ax.add_patch(Circle(lm.center, lm.radius, facecolor="tab:orange", alpha=0.3, lw=0))
             ax.add_patch(Circle(lm.center, lm.radius, fill=False, color="tab:orange", ls="--", lw=1.0))
             ax.plot(*lm.center, "d", color="tab:orange", ms=4)
             if label:
-                ax.annotate(f"a{auto}", lm.center, xytext=(6, -12), textcoords="offset points", color="tab:orange")
+                ax.annotate(landmark_label(scenario, p), lm.center, xytext=(6, -12), textcoords="offset points", color="tab:orange")
             continue
-        user += 1
         ax.add_patch(Circle(lm.center, lm.radius, color="tab:blue", alpha=0.35, lw=0))
         ax.plot(*lm.center, "+", color="tab:blue")
         if label:
-            ax.annotate(f"LM{user}", lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
+            ax.annotate(landmark_label(scenario, p), lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
     tg = scenario.target
     ax.add_patch(Circle(tg.center, tg.radius, color="tab:red", alpha=0.35, lw=0))
     ax.plot(*tg.center, "x", color="tab:red")

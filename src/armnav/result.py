@@ -16,6 +16,7 @@ import numpy as np
 
 from .files import write_text
 from .kinematics import joint_positions
+from .scenario import landmark_label
 from .lyapunov import joint_velocity_many, lyapunov_many
 from .speed_limit import limited_velocity_many
 from .switching import target_gap
@@ -720,8 +721,9 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         t_s, p, gap = stall
         status = Status.STALLED
         c = model.centers[p - 1]
-        where = f"landmark {p} at ({c[0]:g}, {c[1]:g})" if p <= h else f"the target at ({c[0]:g}, {c[1]:g})"
-        need = rule.describe(p) if p <= h else "entering the target disk"
+        name = landmark_label(scenario, p) if p <= h else None
+        where = f"landmark {name} at ({c[0]:g}, {c[1]:g})" if p <= h else f"the target at ({c[0]:g}, {c[1]:g})"
+        need = rule.describe(p, name) if p <= h else "entering the target disk"
         dist = float(np.hypot(*(x_end - c)))
         message = _message("stalled", p=p, t_stall=t_s, x=x_end[0], y=x_end[1], gap=gap, need=need,
                            where=where, dist=dist)
@@ -744,8 +746,9 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                 message = _message("timeout_target", t_end=t_end, p=p_end, gap=target_gap(model, x_end))
             else:
                 c = model.centers[p_end - 1]
+                name = landmark_label(scenario, p_end)
                 message = _message("timeout_landmark", t_end=t_end, p=p_end, gap=rule.gap(p_end, x_end),
-                                   need=rule.describe(p_end), cx=c[0], cy=c[1])
+                                   need=rule.describe(p_end, name), name=name, cx=c[0], cy=c[1])
     ok = rise <= lyapunov_rtol
     if not ok:
         message += _message("bug_lyapunov", rise=rise)

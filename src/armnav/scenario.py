@@ -34,6 +34,15 @@ _scalar_or_list, _point, _string = checks.scalar_or_list, checks.point, checks.s
 check_tolerances, RTOL_MIN = checks.tolerances, checks.RTOL_MIN
 
 
+def landmark_label(scenario, p: int) -> str:
+    """Landmark p's (1-based, among all landmarks) label, as the figures and messages show it:
+    the user's landmarks LM1, LM2, .. by their user number, those `armnav plan` added a1, a2, .."""
+    lms = scenario.landmarks[:p]
+    auto = lms[-1].auto
+    k = sum(1 for lm in lms if lm.auto == auto)
+    return f"a{k}" if auto else f"LM{k}"
+
+
 def expand(value, length: int) -> tuple[float, ...]:
     """A scalar-or-list field as a tuple of ``length`` floats."""
     return tuple(value) if isinstance(value, tuple) else (float(value),) * length

@@ -52,7 +52,7 @@ MESSAGES = {
     "timeout_target": ("timeout: still moving at t = {t_end:.4g} in mode {p}, "
                        "{gap:.3g} outside the target disk"),
     "timeout_landmark": ("timeout: still moving at t = {t_end:.4g} in mode {p}, {gap:.3g} short of "
-                         "{need} (landmark {p} at ({cx:g}, {cy:g}))"),
+                         "{need} (landmark {name} at ({cx:g}, {cy:g}))"),
     "failed_integrator": "the integrator failed at t = {t:.6g} in mode {p}: {why}",
     "failed_domain": "the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)",
     "failed_out_of_time": ("out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its "

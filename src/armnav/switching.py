@@ -24,8 +24,9 @@ class ReachRule:
         c = self.model.centers[p - 1]
         return float(np.hypot(x[0] - c[0], x[1] - c[1])) - float(self.model.radii[p - 1])
 
-    def describe(self, p: int) -> str:
-        return f"entering landmark {p}"
+    def describe(self, p: int, name: str) -> str:
+        """What ends mode p; name is landmark p's label (LM1.., a1..)."""
+        return f"entering landmark {name}"
 
     def disk(self, p: int) -> tuple[float, float, float, float]:
         """(cx, cy, r, sign) with gap = sign * (|X - c| - r)."""
@@ -44,7 +45,7 @@ class PaperRule:
     def gap(self, p: int, x: np.ndarray) -> float:
         return float(self.deltas[p - 1] - np.hypot(x[0] - self.x0[0], x[1] - self.x0[1]))
 
-    def describe(self, p: int) -> str:
+    def describe(self, p: int, name: str) -> str:
         return f"|X - X_0| reaching delta_{p} = {self.deltas[p - 1]:.6g}"
 
     def disk(self, p: int) -> tuple[float, float, float, float]:

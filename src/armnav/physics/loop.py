@@ -29,6 +29,7 @@ from ..errors import ScenarioError
 from ..files import write_text
 from ..kinematics import joint_positions
 from ..obstacles import distances as obstacle_distances
+from ..scenario import landmark_label
 from .mjcf import mjcf
 from .spec import PhysicsSpec, resolve
 
@@ -345,7 +346,7 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
         return "reached", f"reached the target {via} on the rigid-body arm; at t = {t_end:.4g} it is " \
             f"{math.dist(x_end, scenario.target.center):.3g} from the target's centre", None
     gap = ctl.goal_gap()
-    need = f"landmark {p}" if p <= h else "the target"
+    need = f"landmark {landmark_label(scenario, p)}" if p <= h else "the target"
     if ctl.status == "stalled" or speed < ctl.stall_speed:
         since = t_end if stall_since is None else stall_since
         why = ("the controller's command vanishes there (a minimum of L_p)" if ctl.status == "stalled"
