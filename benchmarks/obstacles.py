@@ -5,8 +5,9 @@
 1. The paper's example with 3 obstacles (``three_obstacles()``): ``compiled`` against
    ``scipy`` (LSODA, the same exact Jacobian), both through ``simulate`` with the Result;
    switch times (relative) and final positions compared.
-2. 1000 random poses of it (``sampling``: uniform in D, 0.05 rad inside the limits) on
-   all cores with ``simulate_many``: runs per second.
+2. 1000 random poses of it (``armnav.sampling.random_poses``, seed 1: uniform in D, 0.05 rad
+   inside the limits, one validated draw per pose) on all cores with ``simulate_many``: runs
+   per second.
 3. The obstacle-free paper example in the same process, as a reference for the dispatch.
 Each time is the best of a few repeats (the machine is shared).
 """
@@ -21,6 +22,7 @@ import warnings
 import numpy as np
 
 import armnav
+from armnav import sampling
 from armnav.batch import simulate_many
 from armnav.scenario import Obstacle
 
@@ -43,21 +45,11 @@ def best(fn, repeat):
 
 
 def random_poses(sc, k, seed=1, inset=0.05):
-    """k copies of sc with initial angles uniform in D (inset from every limit), clear of
-    every obstacle."""
-    from armnav.errors import ScenarioError
-    rng = np.random.default_rng(seed)
-    n = len(sc.arm.lengths)
-    th, jm = sc.arm.link1_limit, sc.arm.joint_max
-    out = []
-    while len(out) < k:
-        phi = np.concatenate([[rng.uniform(th + inset, np.pi - th - inset)],
-                              rng.uniform(-(jm - inset), jm - inset, n - 1)])
-        try:
-            out.append(sc.replace(arm=sc.arm.__class__(**{**sc.arm.__dict__, "initial_angles": tuple(phi)})))
-        except ScenarioError:
-            continue   # starts inside an obstacle, or the end effector out of reach
-    return out
+    """k copies of sc with initial angles from :func:`armnav.sampling.random_poses` (uniform in D,
+    inset from every limit, one validated draw per pose: clear of every obstacle, in reach).
+    Same seed, same poses as ``armnav.sampling.random_poses(sc, k, seed, inset)``."""
+    return [sampling.with_values(sc, sampling.pose_values(pose))
+            for pose in sampling.random_poses(sc, k, seed, inset)]
 
 
 def main():

@@ -85,3 +85,17 @@ def test_sweep_and_tune_tables_do_not_break_loading(tmp_path):
     p.write_text(armnav.paper_example().to_toml() + '\n[sweep]\nsamples = 3\nvary = ["gain"]\n'
                  '[sweep.ranges]\ngain = [0.02, 0.1]\n\n[tune]\ntrials = 2\n')
     assert load_scenario(p) == armnav.paper_example()
+
+
+def test_obstacle_benchmark_draws_the_library_poses():
+    """benchmarks/obstacles.py takes its poses from sampling.random_poses (same seed, same poses)."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "obstacles.py"
+    spec = importlib.util.spec_from_file_location("bench_obstacles", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    sc = bench.three_obstacles()
+    scs = bench.random_poses(sc, 5, seed=3)
+    assert [s.arm.initial_angles for s in scs] == sampling.random_poses(sc, 5, 3, 0.05)
+    assert all(s.obstacles == sc.obstacles for s in scs)
