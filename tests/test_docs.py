@@ -106,6 +106,21 @@ def test_scenario_reference_defaults_are_the_code_defaults():
     assert rows["t_final"]["required"] and rows["t_final"]["default"] is None
 
 
+def test_every_table_key_has_a_unit_or_constraint_from_numpydoc_parameters():
+    """Each table class lists its keys under numpydoc Parameters with Unit: / Constraint:
+    sentences (the hook has one parser); [physics], whose keys all have units, shows them all."""
+    hook = _hook()
+    assert not hasattr(hook, "_docstring_bullets")
+    from armnav.physics.spec import PhysicsSpec
+    assert set(hook._docstring_params(PhysicsSpec)) == set(PhysicsSpec.KEYS)
+    rows = {k["key"]: k for t in hook.scenario_tables() if t["name"] == "physics" for k in t["keys"]}
+    assert set(rows) == set(PhysicsSpec.KEYS)
+    for key, k in rows.items():
+        assert k["type"] and k["unit"] and k["constraint"], (key, k)
+        assert "Unit:" not in k["meaning"] and "Constraint:" not in k["meaning"], (key, k)
+    assert rows["density"]["unit"] == "kg/m^3" and rows["timestep"]["constraint"] == "0 < timestep <= 0.1"
+
+
 def test_cli_reference_lists_every_command_and_option(site):
     import argparse
 

@@ -79,29 +79,7 @@ def _docstring_params(cls) -> dict:
         if s.kind.value in ("parameters", "other parameters"):
             for p in s.value:
                 out[p.name] = (p.annotation or "", " ".join(p.description.split()), p.default)
-    return out or _docstring_bullets(cls)
-
-
-_BULLET = re.compile(r"^- ``(\w+)``\s*(?:\(([^)]*)\))?(?:\s+or\s+``(\w+)``\s*(?:\(([^)]*)\))?)?[,:]?\s*(.*)$")
-
-
-def _docstring_bullets(cls) -> dict:
-    """The older style, ``- ``key`` (unit): meaning`` bullets, for a table class without Parameters."""
-    out, current = {}, None
-    for line in (inspect.getdoc(cls) or "").splitlines():
-        m = _BULLET.match(line.strip()) if line.startswith("- ") else None
-        if m:
-            first, unit1, second, unit2, text = m.groups()
-            current = [first] + ([second] if second else [])
-            out[first] = ["", text, None, unit1 or ""]
-            if second:
-                out[second] = ["", text, None, unit2 or unit1 or ""]
-        elif current and line.startswith("  ") and line.strip():
-            for key in current:
-                out[key][1] += " " + line.strip()
-        else:
-            current = None
-    return {k: (t, text + (f" Unit: {unit}." if unit else ""), d) for k, (t, text, d, unit) in out.items()}
+    return out
 
 
 def _default(cls, key):

@@ -29,25 +29,52 @@ MIN_INERTIA = 1e-12             # kg, kg m^2: the least mass and moment of inert
 
 @dataclass(frozen=True)
 class PhysicsSpec:
-    """The ``[physics]`` table. Per-link or per-joint fields take one number or a list of n.
+    """The ``[physics]`` table: what a real arm adds to the kinematic model.
 
-    - ``density`` (kg/m^3) or ``masses`` (kg per link), not both; default density 1000.
-    - ``link_radius`` (m): capsule radius; default 0.02 x each link's length.
-    - ``damping`` (N m s/rad): viscous friction of each joint; default 0.
-    - ``servo_gain`` (N m s/rad): each joint's velocity servo, torque = gain (target - speed);
-      default sum_j |M_ij| / 10 ms, with M the mass matrix of the stretched arm (the largest
-      it can be in any pose): joint i's own load and what the other joints' accelerations
-      throw at it, so the velocity loop's time constant is at most ~10 ms.
-    - ``torque_limit`` (N m): each motor's peak torque (the servo's output is clipped there);
-      default what the servo asks to reverse the joint at the rated speed, 2 x servo_gain x
-      (the largest ``max_joint_speed``, else 2 pi rad/s; the largest, since each servo also
-      meets what the fastest joints throw at it), plus the torque that holds the stretched arm
-      against the part of gravity in the arm's plane (none with the default gravity).
-    - ``control_rate`` (Hz): how often the controller reads the angles; default 1000.
-    - ``timestep`` (s): the largest physics step; default 0.5 ms (the control period is
-      split into equal steps no longer than this).
-    - ``gravity`` ([gx, gy, gz], m/s^2): default [0, 0, -9.81], perpendicular to the arm's
-      plane (a horizontal, SCARA-like arm); [0, -9.81, 0] makes it a vertical arm.
+    Per-link or per-joint fields take one number (for every link or joint) or a list of n.
+    Defaults left as none are worked out from the arm (``resolve``), so that they scale
+    with it.
+
+    Parameters
+    ----------
+    density : number, optional
+        The links' density; excludes ``masses``; with neither, 1000 (MuJoCo's default).
+        Unit: kg/m^3. Constraint: one number > 0.
+    masses : number or list of numbers, optional
+        Each link's mass; excludes ``density``. Unit: kg.
+        Constraint: each > 0, one number or n.
+    link_radius : number or list of numbers, optional
+        Each link's capsule radius; default 0.02 x the link's length. Unit: m.
+        Constraint: each > 0, one number or n.
+    damping : number or list of numbers, default 0
+        Viscous friction of each joint. Unit: N m s/rad. Constraint: each >= 0, one number or n.
+    servo_gain : number or list of numbers, optional
+        Each joint's velocity servo, torque = gain (target - speed); default sum_j abs(M_ij) / 10 ms,
+        with M the mass matrix of the stretched arm (the largest it can be in any pose): joint
+        i's own load and what the other joints' accelerations throw at it, so the velocity
+        loop's time constant is at most ~10 ms. Unit: N m s/rad.
+        Constraint: each > 0, one number or n.
+    torque_limit : number or list of numbers, optional
+        Each motor's peak torque (the servo's output is clipped there); default what the servo
+        asks to reverse the joint at the rated speed, 2 x servo_gain x (the largest
+        ``max_joint_speed``, else 2 pi rad/s; the largest, since each servo also meets what the
+        fastest joints throw at it), plus the torque that holds the stretched arm against the
+        part of gravity in the arm's plane (none with the default gravity). Unit: N m.
+        Constraint: each > 0, one number or n.
+    control_rate : number, default 1000
+        How often the controller reads the angles. Unit: Hz. Constraint: > 0.
+    timestep : number, default 0.0005
+        The largest physics step: the control period is split into equal steps no longer than
+        this. Unit: s. Constraint: 0 < timestep <= 0.1.
+    gravity : list of 3 numbers, default [0, 0, -9.81]
+        [gx, gy, gz]; the default is perpendicular to the arm's plane (a horizontal, SCARA-like
+        arm); [0, -9.81, 0] makes it a vertical arm. Unit: m/s^2. Constraint: each finite.
+
+    Raises
+    ------
+    ScenarioError
+        A value of the wrong type, not finite or out of its range, or both ``density`` and
+        ``masses`` (naming the field and the value).
     """
 
     density: float | None = None
