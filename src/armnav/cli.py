@@ -36,6 +36,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_INPUT, f"armnav: error: {one_line(message, 300)} (see `armnav --help`)\n")
 
 
+
+def _figure_options(p):
+    """The figure and animation options that `run` and `physics` share."""
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--animate", action="store_true",
+                   help="also write animation.gif (and animation.mp4 when ffmpeg is available)")
+    p.add_argument("--fps", type=float, help="animation frames per second (default: 15)")
+    p.add_argument("--duration", type=float, metavar="SECONDS",
+                   help="animation length in seconds of video (default: 10)")
+
+
+def _progress_option(p):
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (one is shown only on a terminal, for runs over a second)")
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="armnav", description="Navigate a planar n-link revolute arm through ordered "
                  "landmarks to a target with switched Lyapunov-based (LbCS) velocity controllers.")
@@ -56,18 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--switching", choices=SWITCHING_RULES, help="override [control] switching")
     run.add_argument("--attractor", choices=ATTRACTORS,
                      help="override [control] attractor: target (the paper's eq. 8) or landmark (MATH.md section 9)")
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    run.add_argument("--animate", action="store_true",
-                     help="also write animation.gif (and animation.mp4 when ffmpeg is available)")
-    run.add_argument("--fps", type=float, help="animation frames per second (default: 15)")
-    run.add_argument("--duration", type=float, metavar="SECONDS",
-                     help="animation length in seconds of video (default: 10)")
+    _figure_options(run)
     run.add_argument("--trajectory", metavar="TRAJ.json",
                      help="also write the joint trajectory (ROS JointTrajectory-shaped JSON, and TRAJ.csv)")
     run.add_argument("--rate", type=float, metavar="HZ",
                      help="trajectory sample rate, evenly spaced from dense output (default: 20)")
-    run.add_argument("--no-progress", action="store_true",
-                     help="no progress bar (one is shown only on a terminal, for runs over a second)")
+    _progress_option(run)
     run.add_argument("--html", action="store_true",
                      help="also write report.html: the run in a self-contained page that plays it (no network)")
     run.set_defaults(func=cmd_run)
@@ -125,14 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
     ph.add_argument("--out", default="armnav-physics", help="output folder (default: armnav-physics)")
     ph.add_argument("--rate", type=float, metavar="HZ", help="control rate (override [physics] control_rate)")
     ph.add_argument("--t-final", type=float, help="override [simulation] t_final")
-    ph.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    ph.add_argument("--animate", action="store_true",
-                    help="also write animation.gif (and animation.mp4 when ffmpeg is available)")
-    ph.add_argument("--fps", type=float, help="animation frames per second (default: 15)")
-    ph.add_argument("--duration", type=float, metavar="SECONDS",
-                    help="animation length in seconds of video (default: 10)")
-    ph.add_argument("--no-progress", action="store_true",
-                    help="no progress bar (one is shown only on a terminal, for runs over a second)")
+    _figure_options(ph)
+    _progress_option(ph)
     ph.set_defaults(func=cmd_physics)
 
     ex = sub.add_parser("example", help="print the paper's example as a scenario TOML to start from")
