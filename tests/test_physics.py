@@ -173,6 +173,8 @@ def test_too_weak_motors_are_never_a_success(tmp_path, physics, statuses):
     ("timestep = inf", "`physics.timestep` must be a finite number, got inf"),
     ("mass = 1.0", "unknown key `physics.mass`"),
     ("density = 1e-12", "`physics.density` gives link 1 a mass of 1.61e-16 kg"),
+    ("masses = 1e308", "`physics.masses` makes the arm's moments of inertia non-finite"),
+    ("gravity = [1.7e308, -1.7e308, 0.0]", "`physics.gravity` makes the arm's torque limits non-finite"),
 ])
 def test_invalid_physics_is_one_line_exit_2_nothing_written(tmp_path, capsys, physics, message):
     out = tmp_path / "out"
@@ -201,6 +203,16 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
     assert cli.main(["export", str(short(tmp_path)), "--mjcf", str(tmp_path / "arm.xml")]) == 0  # no mujoco needed
     with pytest.raises(ScenarioError):
         PhysicsSpec(control_rate=True)
+
+
+def test_a_diverging_physics_state_is_a_failed_run_not_a_crash(tmp_path, capsys):
+    # finite inputs whose MuJoCo state overflows (NaN joint angles): `failed`, strict JSON, exit 1
+    out = tmp_path / "out"
+    p = short(tmp_path, "gravity = [0.0, -1e200, 0.0]")
+    assert cli.main(["physics", str(p), "--out", str(out), "--no-plots", "--no-progress", "--t-final", "0.05"]) == 1
+    s = json.loads((out / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(c))
+    assert s["status"] == "failed" and "diverged" in s["message"], s["message"]
+    assert "Traceback" not in capsys.readouterr().err
 
 
 def test_obstacles_are_checked_on_the_physical_arm(tmp_path):

@@ -249,9 +249,15 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             min_clear = min(min_clear, float(np.min(d)))
 
     k = 0
+    diverged = None
     for k in range(steps + 1):
         t = k * period
         phi = qpos.copy()
+        if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(qvel))):
+            # MuJoCo's state overflowed (huge gravity, gains or masses): a failed run, not a crash
+            diverged = t
+            k -= 1
+            break
         v = ctl.command(phi, t)
         chunk_q[filled] = phi
         filled += 1
@@ -298,7 +304,11 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     pts = joint_positions(base, lengths, data.qpos)
     rel = pts[-1] - pts[:-1]
     speed = float(np.hypot(-data.qvel @ rel[:, 1], data.qvel @ rel[:, 0]))
-    status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
+    if diverged is not None:
+        status, message, stall = ("failed", f"the physics simulation diverged at t = {diverged:.4g}: MuJoCo's joint "
+                                  "angles or speeds became non-finite (gravity, gains or masses too large)", None)
+    else:
+        status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
     facts = {
         "max_torque": [float(v) for v in tau_abs],      # N m, per joint, as torque_limit
         "torque_limit": [float(v) for v in limit],

@@ -218,5 +218,14 @@ def resolve(spec: PhysicsSpec, scenario) -> ArmPhysics:
     # every servo also meets what the other joints throw at it: all are sized for the fastest joint
     rated = DEFAULT_RATED_SPEED if rated is None else float(np.max(_per(rated, n)))
     limit = 2 * gain * rated + hold if spec.torque_limit is None else _per(spec.torque_limit, n)
+    # huge inputs (density 1e308, gravity 1e308) overflow the derived numbers: MuJoCo would then
+    # integrate NaN, so they are input errors here
+    g_field = "physics.gravity" if not np.all(np.isfinite(hold)) else field
+    for name, what, v in ((field, "masses", mass), (field, "moments of inertia", inertia[:, 2]),
+                          (field, "stretched-arm inertia", big_m), (field, "servo gains", gain),
+                          ("physics.torque_limit" if spec.torque_limit is not None else g_field, "torque limits", limit)):
+        if not np.all(np.isfinite(v)):
+            raise ScenarioError(f"`{name}` makes the arm's {what} non-finite ({np.asarray(v).ravel()[:3].tolist()!r}...); "
+                                "use smaller values")
     return ArmPhysics(lengths=lengths, radius=radius, mass=mass, inertia=inertia, damping=_per(spec.damping, n),
                       servo_gain=gain, torque_limit=limit, stretched_inertia=stretched)
