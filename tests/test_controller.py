@@ -96,6 +96,13 @@ def test_status_reset_and_bad_input(paper):
         ctl.command(phi0[:3])
     with pytest.raises(ValueError, match="finite"):
         ctl.command(np.full(6, np.nan))
+    # strings, None, complex or boolean angles and a non-finite or non-numeric time name the argument
+    for bad in ("abc", None, phi0.astype(complex), np.ones(6, bool)):
+        with pytest.raises(ValueError, match="`phi` must be an array of 6 real numbers"):
+            ctl.command(bad)
+    for bad_t in (float("nan"), "x", True):
+        with pytest.raises(ValueError, match="`t` must be a finite number or None"):
+            ctl.command(phi0, bad_t)
     # at a minimum short of the goal the command vanishes: stalled (rule "paper", MATH.md section 5)
     sc = paper.replace(control=replace(paper.control, switching="paper"))
     res = armnav.simulate(sc, t_final=50.0)

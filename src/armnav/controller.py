@@ -25,6 +25,7 @@ import numpy as np
 from .errors import ScenarioError
 from .model import Model
 from .switching import RULES, target_disk
+from .text import one_line
 
 MOVING, REACHED, STALLED, OUTSIDE = "moving", "reached", "stalled", "outside"
 
@@ -190,9 +191,16 @@ class Controller:
         Raises
         ------
         ValueError
-            ``phi`` has the wrong shape or is not finite.
+            ``phi`` is not real numbers, has the wrong shape or is not finite; ``t`` is not a
+            finite number.
         """
-        phi = np.ascontiguousarray(phi, dtype=float)
+        raw = np.asarray(phi) if not isinstance(phi, (str, bytes)) else None
+        if raw is None or raw.dtype.kind not in "iuf":   # no strings, objects, complex or booleans
+            raise ValueError(f"`phi` must be an array of {self.n} real numbers, got {one_line(repr(phi), 60)}")
+        if t is not None and (isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating))
+                              or not math.isfinite(t)):
+            raise ValueError(f"`t` must be a finite number or None, got {one_line(repr(t), 60)}")
+        phi = np.ascontiguousarray(raw, dtype=float)
         if phi.shape != (self.n,):
             raise ValueError(f"`phi` must have shape ({self.n},), got {phi.shape}")
         v, speed, smin, x, y = self._field(phi, self.mode)
