@@ -284,6 +284,11 @@ def test_toml_and_load_round_trip(server, paper, tmp_path):
     np.testing.assert_allclose(out["scenario"]["arm"]["initial_angles"], paper.arm.initial_angles, rtol=1e-12)
     status, err = request(server, "api/load", {"toml": "[arm\n"})
     assert status == 422 and err["error"].startswith("malformed TOML")
+    # what the file loader refuses is a 422 with its message, not a 500 (deep nesting, huge integers)
+    for text, why in (("a = " + "[" * 3000 + "]" * 3000, "nested too deeply"), ("a = [[[[[[[[[[1]]]]]]]]]]", "levels deep"),
+                      ("[arm]\nlengths = [1" + "0" * 5000 + "]", "4300")):
+        status, err = request(server, "api/load", {"toml": text})
+        assert status == 422 and why in err["error"], (status, err)
     status, err = request(server, "api/toml", {"scenario": {"arm": {}}})
     assert status == 422 and "`" in err["error"]
 

@@ -806,15 +806,20 @@ def read_tables(path: str | Path) -> dict:
         raise ScenarioError(f"cannot read scenario file {shown}: {exc.strerror}") from None
     if len(raw) > MAX_FILE_BYTES:
         raise ScenarioError(f"scenario file {shown} is larger than {MAX_FILE_BYTES >> 20} MiB: not a scenario")
-    text = _decode(raw, shown)
+    return loads_tables(_decode(raw, shown), f" in {shown}")
+
+
+def loads_tables(text: str, where: str = "") -> dict:
+    """The parsed TOML ``text`` (unvalidated), every failure one ScenarioError: malformed,
+    integers with more digits than Python converts, nesting too deep. ``where``: e.g. " in x.toml"."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"malformed TOML in {shown}: {exc}") from None
+        raise ScenarioError(f"malformed TOML{where}: {exc}") from None
     except RecursionError:
-        raise ScenarioError(f"malformed TOML in {shown}: arrays or tables nested too deeply") from None
+        raise ScenarioError(f"malformed TOML{where}: arrays or tables nested too deeply") from None
     except ValueError as exc:   # e.g. an integer past Python's 4300-digit conversion limit
-        raise ScenarioError(f"malformed TOML in {shown}: {short(str(exc), 120)}") from None
+        raise ScenarioError(f"malformed TOML{where}: {short(str(exc), 120)}") from None
     _check_depth(data)
     return data
 

@@ -38,20 +38,14 @@ def _error(message: str) -> str:
 def handle(job: dict) -> tuple[int, str]:
     """Do one job in this process: (200, the answer) or (422, ``{"error": ...}``) for input the
     CLI would refuse, with the CLI's one-line message."""
-    import tomllib
-
-    from ..scenario import from_dict
+    from ..scenario import from_dict, loads_tables
     from .payload import run_payload, to_json
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             kind = job["kind"]
             if kind == "load":
-                try:
-                    data = tomllib.loads(job["toml"])
-                except tomllib.TOMLDecodeError as exc:
-                    raise ScenarioError(f"malformed TOML: {exc}") from None
-                sc = from_dict(data)
+                sc = from_dict(loads_tables(job["toml"]))   # the file loader's checks (depth, huge integers)
                 return 200, to_json({"scenario": sc.to_dict(), "warnings": _messages(caught)})
             sc = from_dict(job["scenario"])
             if kind == "toml":
