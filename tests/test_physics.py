@@ -205,14 +205,24 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
         PhysicsSpec(control_rate=True)
 
 
-def test_a_diverging_physics_state_is_a_failed_run_not_a_crash(tmp_path, capsys):
+def test_a_diverging_physics_state_is_a_failed_run_not_a_crash(tmp_path, capfd):
     # finite inputs whose MuJoCo state overflows (NaN joint angles): `failed`, strict JSON, exit 1
     out = tmp_path / "out"
     p = short(tmp_path, "gravity = [0.0, -1e200, 0.0]")
     assert cli.main(["physics", str(p), "--out", str(out), "--no-plots", "--no-progress", "--t-final", "0.05"]) == 1
     s = json.loads((out / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(c))
     assert s["status"] == "failed" and "diverged" in s["message"], s["message"]
-    assert "Traceback" not in capsys.readouterr().err
+    out_, err = capfd.readouterr()
+    assert "Traceback" not in err and "WARNING" not in out_ + err   # MuJoCo's own warning is the run's message
+    # MuJoCo's reset on an unstable step (qpos back to 0) is not blamed on the controller leaving D
+    from armnav.physics.loop import run_physics
+    n = 50   # the default servos of a 50-link arm are too stiff for the default 0.5 ms step
+    text = (f"[arm]\nbase = [0.0, 0.0]\nlengths = {[1.0] * n}\ninitial_angles = {[1.2] + [0.1] * (n - 1)}\n"
+            "link1_limit = 0.3\njoint_max = 2.6\n[target]\ncenter = [15.0, 25.0]\nradius = 0.2\neta = 0.5\n"
+            "[control]\nxi = 0.01\ngain = 1.0\ntau = 1e-4\n[simulation]\nt_final = 5.0\n")
+    sc = armnav.load_scenario(short(tmp_path, text=text))
+    run = run_physics(sc, t_final=0.01)
+    assert run.status == "failed" and "diverged" in run.message, run.message
 
 
 def test_obstacles_are_checked_on_the_physical_arm(tmp_path):

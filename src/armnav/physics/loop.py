@@ -193,6 +193,15 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     mujoco = import_mujoco()
     model = mujoco.MjModel.from_xml_string(mjcf(scenario, spec))
     kin = simulate(scenario, t_final=t_final)
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: None)   # an unstable step is reported as the run's `failed` message
+    try:
+        return _run(mujoco, model, scenario, spec, phys, t_final, kin, progress)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _run(mujoco, model, scenario, spec, phys, t_final, kin, progress):
     if callable(progress):
         report = progress
         run = _loop(mujoco, model, scenario, spec, phys, t_final, kin, report)
@@ -250,6 +259,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
 
     k = 0
     diverged = None
+    bad_qacc = data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
     for k in range(steps + 1):
         t = k * period
         phi = qpos.copy()
@@ -289,6 +299,9 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         for j in range(1, sub + 1):
             step(model, data)
             track(v, qvel, force, kv, limit, acc, tau_abs, j < sub)
+        if bad_qacc.number:   # MuJoCo found a NaN or huge acceleration (and reset the state): unstable
+            diverged = t + period
+            break
         if report is not None and k % 1000 == 0:
             report(t)
     flush(k + 1)
@@ -306,7 +319,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     speed = float(np.hypot(-data.qvel @ rel[:, 1], data.qvel @ rel[:, 0]))
     if diverged is not None:
         status, message, stall = ("failed", f"the physics simulation diverged at t = {diverged:.4g}: MuJoCo's joint "
-                                  "angles or speeds became non-finite (gravity, gains or masses too large)", None)
+                                  "accelerations or angles became non-finite or huge (gravity, gains or masses too "
+                                  "large for `physics.timestep`)", None)
     else:
         status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
     facts = {
