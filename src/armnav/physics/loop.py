@@ -194,6 +194,15 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     mujoco = import_mujoco()
     model = mujoco.MjModel.from_xml_string(mjcf(scenario, spec))
     kin = simulate(scenario, t_final=t_final)
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: None)   # an unstable step is reported as the run's `failed` message
+    try:
+        return _run(mujoco, model, scenario, spec, phys, t_final, kin, progress)
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _run(mujoco, model, scenario, spec, phys, t_final, kin, progress):
     if callable(progress):
         report = progress
         run = _loop(mujoco, model, scenario, spec, phys, t_final, kin, report)
@@ -250,9 +259,16 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             min_clear = min(min_clear, float(np.min(d)))
 
     k = 0
+    diverged = None
+    bad_qacc = data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
     for k in range(steps + 1):
         t = k * period
         phi = qpos.copy()
+        if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(qvel))):
+            # MuJoCo's state overflowed (huge gravity, gains or masses): a failed run, not a crash
+            diverged = t
+            k -= 1
+            break
         v = ctl.command(phi, t)
         chunk_q[filled] = phi
         filled += 1
@@ -284,6 +300,9 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         for j in range(1, sub + 1):
             step(model, data)
             track(v, qvel, force, kv, limit, acc, tau_abs, j < sub)
+        if bad_qacc.number:   # MuJoCo found a NaN or huge acceleration (and reset the state): unstable
+            diverged = t + period
+            break
         if report is not None and k % 1000 == 0:
             report(t)
     flush(k + 1)
@@ -299,7 +318,12 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     pts = joint_positions(base, lengths, data.qpos)
     rel = pts[-1] - pts[:-1]
     speed = float(np.hypot(-data.qvel @ rel[:, 1], data.qvel @ rel[:, 0]))
-    status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
+    if diverged is not None:
+        status, message, stall = ("failed", f"the physics simulation diverged at t = {diverged:.4g}: MuJoCo's joint "
+                                  "accelerations or angles became non-finite or huge (gravity, gains or masses too "
+                                  "large for `physics.timestep`)", None)
+    else:
+        status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
     facts = {
         "max_torque": [float(v) for v in tau_abs],      # N m, per joint, as torque_limit
         "torque_limit": [float(v) for v in limit],
