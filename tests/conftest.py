@@ -70,3 +70,24 @@ def random_scenario(rng, n=None, t_final=3.0, switching="reach"):
 class _Stub:
     def __init__(self, arm):
         self.arm = arm
+
+
+@pytest.fixture
+def second_run_raises(monkeypatch):
+    """Patch simulate (in the driver and the batch path) so that the second scenario it sees
+    always raises ValueError(message), whichever path runs it; call it with the message."""
+    import sys
+
+    def patch(message):
+        real = sys.modules["armnav.simulate"].simulate
+        seen = []
+
+        def flaky(sc, **kw):
+            if sc not in seen:
+                seen.append(sc)
+            if seen.index(sc) == 1:
+                raise ValueError(message)
+            return real(sc, **kw)
+        monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", flaky)
+        monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", flaky)
+    return patch

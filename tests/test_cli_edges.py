@@ -47,21 +47,11 @@ def short_toml(tmp_path):
     return p
 
 
-def test_sweep_exit_codes(short_toml, tmp_path, monkeypatch):
+def test_sweep_exit_codes(short_toml, tmp_path, second_run_raises):
     # runs that stall or time out are outcomes, not errors: 0
     assert main(["sweep", str(short_toml), "--samples", "3", "--workers", "1", "--no-plots",
                  "--out", str(tmp_path / "a")]) == 0
-    real = sys.modules["armnav.simulate"].simulate
-    seen = []
-
-    def flaky(sc, **kw):   # the second scenario always raises, whichever path runs it
-        if sc not in seen:
-            seen.append(sc)
-        if seen.index(sc) == 1:
-            raise ValueError("boom")
-        return real(sc, **kw)
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", flaky)
-    monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", flaky)
+    second_run_raises("boom")
     # a run that ended `failed`: done, but 1
     assert main(["sweep", str(short_toml), "--samples", "3", "--workers", "1", "--no-plots",
                  "--out", str(tmp_path / "b")]) == 1

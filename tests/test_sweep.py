@@ -90,19 +90,8 @@ def test_interrupt_keeps_the_finished_rows(reference, short, tmp_path):
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [".armnav-outputs.json"]  # no temporary
 
 
-def test_a_run_that_raises_is_recorded_not_fatal(short, tmp_path, monkeypatch):
-    real = sys.modules["armnav.simulate"].simulate
-    seen = []
-
-    def flaky(sc, **kw):  # the second scenario always raises, whichever path runs it
-        if sc not in seen:
-            seen.append(sc)
-        if seen.index(sc) == 1:
-            raise ValueError("f(a) and f(b) must have different signs")
-        return real(sc, **kw)
-
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", flaky)
-    monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", flaky)
+def test_a_run_that_raises_is_recorded_not_fatal(short, tmp_path, second_run_raises):
+    second_run_raises("f(a) and f(b) must have different signs")
     run = sweep.run_sweep(short, SweepSpec(samples=3, seed=0), tmp_path, workers=1, plots=False)
     r = rows(tmp_path / "sweep.csv")
     assert [x["status"] == "failed" for x in r] == [False, True, False]
