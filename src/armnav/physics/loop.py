@@ -270,6 +270,12 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             k -= 1
             break
         v = ctl.command(phi, t)
+        if not math.isfinite(ctl.margin):
+            # angles so large that the margins overflow (MuJoCo 4 leaves such a state finite and
+            # unflagged): the simulation diverged, whatever MuJoCo's warnings say
+            diverged = t
+            k -= 1
+            break
         chunk_q[filled] = phi
         filled += 1
         mode = ctl.mode
