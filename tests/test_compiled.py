@@ -118,8 +118,9 @@ def _pieces(model, p, phi):
     hx = np.empty(3)
     prm = mode_params(model, p)
     tp, toff = model.term_params
-    big_r, _ = C.state(phi, prm, model.lengths, tp, toff, px, py, tj, dtj)
-    C.jac_from_state(phi, big_r, prm, px, py, dtj, *parts, hx)
+    gp = np.zeros((2, n + 1))
+    big_r, _ = C.state(0.0, phi, prm, model.fixed, model.jt, tp, toff, px, py, tj, dtj, gp)
+    C.jac_from_state(phi, big_r, prm, px, py, model.jt, toff, dtj, gp, *parts, hx)
     jx, jy, rj, w, cdt = parts
     return prm, jx, jy, rj, tj.copy(), w, cdt, hx
 
@@ -132,11 +133,11 @@ def test_kernel_rhs_and_hessian_match_lyapunov_module(n):
     phi = model.phi0
     prm, jx, jy, rj, tj, w, cdt, hx = _pieces(model, p, phi)
     out = np.empty(n)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0)]
-    smin, _ = C.rhs(phi, prm, model.lengths, *model.term_params, model.gain, np.zeros(0), *ws, out)
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0), np.zeros((2, n + 1))]
+    smin, _ = C.rhs(0.0, phi, prm, model.fixed, model.jt, *model.term_params, model.gain, np.zeros(0), *ws, out)
     np.testing.assert_allclose(out, -model.gain * lyapunov_gradient(model, p, phi), rtol=1e-12, atol=1e-14)
     hess = np.empty((n, n))
-    C.hessian(jx, jy, rj, tj, w, cdt, hx, hess)
+    C.hessian(model.jt, jx, jy, rj, tj, w, cdt, hx, hess)
     np.testing.assert_allclose(hess, lyapunov_hessian(model, p, phi), rtol=1e-10, atol=1e-12)
 
 
@@ -148,7 +149,7 @@ def test_structured_solve_matches_dense(n):
     phi = model.phi0
     _, jx, jy, rj, tj, w, cdt, hx = _pieces(model, 1, phi)
     hess = np.empty((n, n))
-    C.hessian(jx, jy, rj, tj, w, cdt, hx, hess)
+    C.hessian(model.jt, jx, jy, rj, tj, w, cdt, hx, hess)
     b = rng.normal(size=n)
     for h in (1e-4, 1e-1, 10.0):
         m = np.eye(n) / (h * K.GAMMA) + model.gain[:, None] * hess

@@ -123,11 +123,11 @@ def test_limited_solve_is_exact(n):
     assert s_ref < 0.6
     prm, jx, jy, rj, tj, w, cdt, hx = _pieces(model, 1, phi)
     f = np.empty(n)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0)]
-    _, speed, _, vm, _, s, a = C.rhs_facts(phi, prm, model.lengths, *model.term_params, model.gain,
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0), np.zeros((2, n + 1))]
+    _, speed, _, vm, _, s, a = C.rhs_facts(0.0, phi, prm, model.fixed, model.jt, *model.term_params, model.gain,
                                            lim.vmax, *ws, f)
     hmat = np.empty((n, n))
-    C.hessian(jx, jy, rj, tj, w, cdt, hx, hmat)
+    C.hessian(model.jt, jx, jy, rj, tj, w, cdt, hx, hmat)
     assert a == a_ref and s == pytest.approx(s_ref, rel=1e-13)
     np.testing.assert_allclose(f, dyn.velocity(phi), rtol=1e-13, atol=0)
     assert speed == pytest.approx(dyn.end_effector_speed(phi), rel=1e-12)
@@ -146,7 +146,8 @@ def test_limited_solve_is_exact(n):
             K.prepare(structured, h * K.GAMMA, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv, dl, d, du, du2,
                       ipiv, u, z, cap, cpiv)
             q, wr = np.empty(n), np.empty(n)
-            den = K.limit_prepare(structured, s, a, f, model.gain, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv,
+            den = K.limit_prepare(structured, s, a, f, model.gain, geff, model.jt, jx, jy, rj, tj, w, cdt, hx, hmat,
+                                  mat, piv,
                                   dl, d, du, du2, ipiv, z, cap, cpiv, tmp, y4, np.empty(n), q, wr)
             out = np.empty(n)
             K.solve(structured, geff, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, cap, cpiv, b, out,

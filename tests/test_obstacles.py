@@ -85,7 +85,7 @@ def test_gradient_with_obstacles_is_exact(seed):
     prm = compose.mode_params(model, 1)
 
     def obstacle_term(y):  # (B, dB/dphi): the obstacle term alone (index 1 of TERMS)
-        vals, _, grads = model.math.term_values_grads(y, prm, model.lengths, tp, toff)
+        vals, _, grads = model.math.term_values_grads(0.0, y, prm, model.fixed, model.jt, tp, toff)
         return vals[1], grads[1]
     big_b, grad_b = obstacle_term(phi)
     fd_b = _central(lambda y: obstacle_term(y)[0], phi)

@@ -16,7 +16,7 @@ JOINT, ANGLE, KAPPA = 2, 0.3, 0.5
 
 
 @njit
-def _value_grad(phi, px, py, tp, o, grad, diag):
+def _value_grad(t, phi, px, py, tp, o, grad, diag, gp):
     kappa, j, target = tp[o], int(tp[o + 1]), tp[o + 2]
     d = phi[j] - target
     grad[j] += kappa * d
@@ -26,7 +26,7 @@ def _value_grad(phi, px, py, tp, o, grad, diag):
 
 
 @njit
-def _hess_dense(phi, px, py, tp, o, scale, hess):
+def _hess_dense(t, phi, px, py, tp, o, scale, hess, hb):
     return
 
 

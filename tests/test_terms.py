@@ -33,8 +33,8 @@ def _reference(model, phi):
 def _terms(model, phi):
     tp, toff = model.term_params
     prm = compose.mode_params(model, 1)
-    vals, margins, grads = model.math.term_values_grads(phi, prm, model.lengths, tp, toff)
-    hess = model.math.term_hessians(phi, prm, model.lengths, tp, toff)
+    vals, margins, grads = model.math.term_values_grads(0.0, phi, prm, model.fixed, model.jt, tp, toff)
+    hess = model.math.term_hessians(0.0, phi, prm, model.fixed, model.jt, tp, toff)
     return vals, margins, grads, hess
 
 

@@ -62,22 +62,22 @@ def _compiled_field(model):
     rhs = compose.rhs_facts
     names = list(inspect.signature(getattr(rhs, "py_func", rhs)).parameters)
     tp, toff = model.term_params
-    pool = {"lengths": model.lengths, "tp": tp, "toff": toff, "gain": model.gain,
+    pool = {"fixed": model.fixed, "jt": model.jt, "tp": tp, "toff": toff, "gain": model.gain,
             "vmax": np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float),
             "px": np.empty(n + 1), "py": np.empty(n + 1), "tj": np.zeros(n), "dtj": np.zeros(n),
-            "jm": model.joint_max, "tau": model.tau}
-    unknown = [a for a in names if a not in pool and a not in ("phi", "prm", "out")]
+            "gp": np.zeros((2, n + 1)), "jm": model.joint_max, "tau": model.tau}
+    unknown = [a for a in names if a not in pool and a not in ("t", "q", "prm", "out")]
     if unknown:
         raise RuntimeError(f"the kernel's rhs_facts takes {unknown!r}, which the Controller does not know")
     templates = [[compose.mode_params(model, p) if a == "prm" else pool.get(a) for a in names]
                  for p in range(1, model.h + 2)]
-    i_phi, i_out = names.index("phi"), names.index("out")
+    i_t, i_phi, i_out = names.index("t"), names.index("q"), names.index("out")
     px, py = pool["px"], pool["py"]
 
     def field(phi, p):
         out = np.empty(n)
         args = templates[p - 1].copy()
-        args[i_phi], args[i_out] = phi, out
+        args[i_t], args[i_phi], args[i_out] = 0.0, phi, out
         smin, speed = rhs(*args)[:2]
         return out, speed, smin, px[n], py[n]
     return field
@@ -85,20 +85,19 @@ def _compiled_field(model):
 
 def _numpy_field(model):
     from .dynamics import ModeDynamics
-    from .kinematics import joint_positions, levers
     dyns = {}
 
     def field(phi, p):
         dyn = dyns.get(p)
         if dyn is None:
             dyn = dyns[p] = ModeDynamics(model, p)
-        pts = joint_positions(model.base, model.lengths, phi)
+        pts = model.chain.positions(phi)
         x, y = float(pts[-1, 0]), float(pts[-1, 1])
         smin = dyn.domain_margin(phi)   # joint-limit margins S_k and obstacle clearances W_ik
         if not smin > 0:
             return np.zeros(model.n), 0.0, smin, x, y
         v = dyn.velocity(phi)
-        return v, float(np.linalg.norm(v @ levers(pts))), smin, x, y
+        return v, float(np.linalg.norm(v @ model.chain.columns(pts, phi))), smin, x, y
     return field
 
 

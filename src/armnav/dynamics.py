@@ -1,6 +1,7 @@
-"""The closed-loop system of one mode: phi' = v = -g * dL_p/dphi (eqs. 4, 12).
+"""The closed-loop system of one mode: q' = v = -g * dL_p/dq (eqs. 4, 12).
 
-The state is phi alone: x and y of the paper's state (eq. 2) are redundant, and eq. (1)
+The state is q alone, one entry per joint: its angle phi_i, or a prismatic joint's length
+l_i (MATH.md section 10): x and y of the paper's state (eq. 2) are redundant, and eq. (1)
 gives them exactly, so integrating them too could only let them drift from it.
 With joint speed limits (MATH.md section 8) v is scaled by one factor s in (0, 1]
 (:mod:`armnav.speed_limit`): the same path, slower.
@@ -10,8 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import end_effector, joint_positions, levers
-from .lyapunov import domain_margin, joint_velocity, lyapunov_hessian, margins
+from .lyapunov import domain_margin, joint_margins, joint_velocity, lyapunov_hessian
 from .obstacles import clearance_functions
 from .speed_limit import limited_jacobian, limited_velocity
 
@@ -39,14 +39,14 @@ class ModeDynamics:
         return limited_jacobian(joint_velocity(self.model, self.p, phi), dv, self.model.vmax)
 
     def margins(self, phi: np.ndarray) -> np.ndarray:
-        return margins(phi, self.model.theta, self.model.joint_max)
+        return joint_margins(self.model, phi)
 
     def clearances(self, phi: np.ndarray) -> np.ndarray:
         """W_ik of every link i and obstacle k, flattened (n*m,); empty without obstacles."""
         m = self.model
         if not m.m:
             return np.zeros(0)
-        pts = joint_positions(m.base, m.lengths, phi)
+        pts = m.chain.positions(phi)
         return clearance_functions(pts, m.obstacle_centers, m.obstacle_radii).ravel()
 
     def domain_margin(self, phi: np.ndarray) -> float:
@@ -55,16 +55,20 @@ class ModeDynamics:
         return domain_margin(self.model, self.p, phi)
 
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
-        return end_effector(self.model.base, self.model.lengths, phi)
+        return self.model.chain.positions(phi)[-1]
 
     def end_effector_speed(self, phi: np.ndarray) -> float:
         """|dX/dt| = |sum_i v_i J_i| (eq. 2)."""
-        pts = joint_positions(self.model.base, self.model.lengths, phi)
-        return float(np.linalg.norm(self.velocity(phi) @ levers(pts)))
+        chain = self.model.chain
+        return float(np.linalg.norm(self.velocity(phi) @ chain.columns(chain.positions(phi), phi)))
 
 
-def constraint_name(k: int) -> tuple[int, str]:
-    """The joint a margin S_{k+1} (0-based k) belongs to, and its formula."""
+def constraint_name(k: int, model=None) -> tuple[int, str]:
+    """The joint a margin (0-based k, in chain order) belongs to, and its formula; without a
+    model, of an all-revolute arm (S_{k+1})."""
+    if model is not None:
+        from .terms.joint_limits import margin_owners
+        return margin_owners(model)[k]
     if k == 0:
         return 1, "S_1 = phi_1 - theta"
     if k == 1:

@@ -1,7 +1,9 @@
-"""Forward kinematics of the planar n-link revolute arm (paper Sec. II, eqs. 1-2).
+"""Forward kinematics of the planar n-link arm (paper Sec. II, eqs. 1-2), revolute form.
 
 The joint angles ``phi`` are relative: link i's heading is ``Phi_i = phi_1 + ... + phi_i``.
-All functions are pure and work on NumPy arrays; shapes are given in the docstrings.
+All functions are pure and work on NumPy arrays; shapes are given in the docstrings. The
+forward kinematics itself is :meth:`armnav.chain.Chain.positions` (any mix of revolute and
+prismatic joints); these are its all-revolute shorthands.
 """
 
 from __future__ import annotations
@@ -19,13 +21,8 @@ def joint_positions(base: np.ndarray, lengths: np.ndarray, phi: np.ndarray) -> n
 
     base (2,), lengths (n,), phi (..., n) -> (..., n+1, 2). The last row is the end effector.
     """
-    phi = np.asarray(phi, dtype=float)
-    big = headings(phi)
-    steps = np.stack([lengths * np.cos(big), lengths * np.sin(big)], axis=-1)
-    out = np.empty(phi.shape[:-1] + (phi.shape[-1] + 1, 2))
-    out[..., 0, :] = base
-    out[..., 1:, :] = base + np.cumsum(steps, axis=-2)
-    return out
+    from .chain import Chain
+    return Chain.revolute(base, lengths).positions(phi)
 
 
 def end_effector(base: np.ndarray, lengths: np.ndarray, phi: np.ndarray) -> np.ndarray:

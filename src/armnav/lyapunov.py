@@ -31,17 +31,29 @@ def soft_abs(phi):
 
 
 def margins(phi: np.ndarray, theta: float, joint_max: np.ndarray) -> np.ndarray:
-    """Joint-limit margins S_1..S_{n+1}; the domain D is where all are > 0. (n,) -> (n+1,).
+    """Joint-limit margins S_1..S_{n+1} of an all-revolute arm; the domain D is where all are
+    > 0. (n,) -> (n+1,). (Any chain: :func:`joint_margins`.)
 
     S_1 = phi_1 - theta (the paper prints theta - phi_1, negative on its own example),
     S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| for i = 2..n (|.| = soft_abs).
     """
+    from types import SimpleNamespace
     phi = np.ascontiguousarray(phi, dtype=float)
     n = phi.shape[-1]
-    tp = np.concatenate([[float(theta)], np.zeros(n + 1), np.broadcast_to(np.asarray(joint_max, float), (n - 1,))])
-    out = np.empty(n + 1)
-    joint_limits.margins(phi, tp, 0, out)
-    return out
+    arm = SimpleNamespace(n=n, prismatic=np.zeros(n, bool), tau=np.zeros(n + 1), theta=float(theta),
+                          joint_max=np.broadcast_to(np.asarray(joint_max, float), (n - 1,)), length_limits=None)
+    out = np.empty(2 * n + 1)
+    k = joint_limits.margins(phi, joint_limits.pack(arm), 0, out)[1]
+    return out[:k]
+
+
+def joint_margins(model, q: np.ndarray) -> np.ndarray:
+    """Every joint-limit margin S_k of the model's chain at the states q (n,), in chain order
+    (names: ``terms.joint_limits.margin_names``), as the integrators enforce them. -> (count,)."""
+    q = np.ascontiguousarray(q, dtype=float)
+    out = np.empty(2 * model.n + 1)
+    k = joint_limits.margins(q, joint_limits.pack(model), 0, out)[1]
+    return out[:k]
 
 
 @guarded   # compiled code inside: signals held (integrators/signal_guard.py)
@@ -51,39 +63,46 @@ def margins_min_many(model, phi: np.ndarray) -> np.ndarray:
     return joint_limits.margins_min_many(np.ascontiguousarray(phi, dtype=float), tp)
 
 
+@guarded
+def margins_many(model, phi: np.ndarray) -> np.ndarray:
+    """Every margin S_k at every row of phi (k, n) -> (k, count)."""
+    tp = joint_limits.pack(model)
+    return joint_limits.margins_many(np.ascontiguousarray(phi, dtype=float), tp, joint_limits.count(model))
+
+
 def _args(model, p):
     tp, toff = model.term_params
-    return model.math.mode_params(model, p), model.lengths, tp, toff
+    return model.math.mode_params(model, p), model.fixed, model.jt, tp, toff
 
 
-def lyapunov(model, p: int, phi: np.ndarray) -> float:
-    """L_p(phi) of eq. (8); p = 1..h+1 (h+1 is the target)."""
-    return float(model.math.value_at(np.ascontiguousarray(phi, dtype=float), *_args(model, p))[0])
+def lyapunov(model, p: int, phi: np.ndarray, t: float = 0.0) -> float:
+    """L_p(q) of eq. (8) at the joint states q (angles, lengths); p = 1..h+1 (h+1 is the target)."""
+    return float(model.math.value_at(float(t), np.ascontiguousarray(phi, dtype=float), *_args(model, p))[0])
 
 
-def domain_margin(model, p: int, phi: np.ndarray) -> float:
-    """The smallest of every term's margins (S_k, W_ik, ...) at phi: > 0 inside the domain."""
-    return float(model.math.value_at(np.ascontiguousarray(phi, dtype=float), *_args(model, p))[1])
+def domain_margin(model, p: int, phi: np.ndarray, t: float = 0.0) -> float:
+    """The smallest of every term's margins (S_k, W_ik, ...) at q: > 0 inside the domain."""
+    return float(model.math.value_at(float(t), np.ascontiguousarray(phi, dtype=float), *_args(model, p))[1])
 
 
-def lyapunov_gradient(model, p: int, phi: np.ndarray) -> np.ndarray:
-    """f_ip = dL_p/dphi_i (eq. 11), exact. (n,) -> (n,).
+def lyapunov_gradient(model, p: int, phi: np.ndarray, t: float = 0.0) -> np.ndarray:
+    """f_ip = dL_p/dq_i (eq. 11), exact. (n,) -> (n,).
 
-    f_i = G . J_i + F r_i with G = grad_X L_p, J_i the lever of joint i (eq. 2) and r the
-    gradient of the bracket's joint-space terms.
+    f_i = G . J_i + F r_i with G = grad_X L_p, J_i = dX/dq_i (the lever of eq. 2, or a
+    prismatic link's unit vector) and r the gradient of the bracket's terms.
     """
-    return model.math.gradient_at(np.ascontiguousarray(phi, dtype=float), *_args(model, p))
+    return model.math.gradient_at(float(t), np.ascontiguousarray(phi, dtype=float), *_args(model, p))
 
 
-def lyapunov_hessian(model, p: int, phi: np.ndarray) -> np.ndarray:
-    """d^2 L_p / dphi_i dphi_j, exact (away from the clamps of an obstacle's closest point,
+def lyapunov_hessian(model, p: int, phi: np.ndarray, t: float = 0.0) -> np.ndarray:
+    """d^2 L_p / dq_i dq_j, exact (away from the clamps of an obstacle's closest point,
     where it jumps). (n,) -> (n, n). See :mod:`armnav.terms.compose` for the formula."""
-    return model.math.hessian_at(np.ascontiguousarray(phi, dtype=float), *_args(model, p))
+    return model.math.hessian_at(float(t), np.ascontiguousarray(phi, dtype=float), *_args(model, p))
 
 
-def joint_velocity(model, p: int, phi: np.ndarray) -> np.ndarray:
+def joint_velocity(model, p: int, phi: np.ndarray, t: float = 0.0) -> np.ndarray:
     """The velocity controller v_i = -g_i f_ip (eq. 12). (n,) -> (n,)."""
-    return -model.gain * lyapunov_gradient(model, p, phi)
+    return -model.gain * lyapunov_gradient(model, p, phi, t)
 
 
 def _many(model, modes, phi):
@@ -91,7 +110,7 @@ def _many(model, modes, phi):
     modes = np.asarray(modes, int)
     table = np.array([model.math.mode_params(model, p) for p in range(1, model.h + 2)])
     tp, toff = model.term_params
-    return phi, np.ascontiguousarray(table[modes - 1]), model.lengths, tp, toff
+    return 0.0, phi, np.ascontiguousarray(table[modes - 1]), model.fixed, model.jt, tp, toff
 
 
 @guarded   # compiled code inside: signals held (integrators/signal_guard.py)

@@ -32,13 +32,14 @@ class Model:
     base : numpy.ndarray
         (2,) the base.
     lengths : numpy.ndarray
-        (n,) the link lengths.
+        (n,) the link lengths (a prismatic joint's: its initial length).
     theta : float
         The link-1 limit angle (rad).
     joint_max : numpy.ndarray
         (n-1,) phimax_i for joints 2..n (rad).
     tau : numpy.ndarray
-        (n+1,) the joint-limit weights.
+        (n+1,) the joint-limit weights (one per margin: n+1 plus one per prismatic joint
+        after the first, ``terms.joint_limits.count``).
     gain : numpy.ndarray
         (n,) the controller gains (the paper's varphi_i).
     xi : float
@@ -50,9 +51,10 @@ class Model:
     eta : numpy.ndarray
         (h+1,) their attraction weights.
     phi0 : numpy.ndarray
-        (n,) the initial angles (rad).
+        (n,) the initial joint states: angles (rad), a prismatic joint's length.
     vmax : numpy.ndarray or None, default None
-        (n,) joint speed limits (rad per unit time), None without.
+        (n,) joint speed limits (rad per unit time, a prismatic joint's in length per unit
+        time; inf: none), None without.
     obstacle_centers : numpy.ndarray, default empty
         (m, 2) obstacle centres.
     obstacle_radii : numpy.ndarray, default empty
@@ -64,6 +66,13 @@ class Model:
         (MATH.md section 9).
     terms : tuple, default armnav.terms.TERMS
         The joint-space terms of L_p's bracket (see ``armnav.terms``).
+    joint_types : numpy.ndarray or None, default None
+        (n,) the joint type codes of ``armnav.chain.JOINT_TYPES`` (MATH.md section 10);
+        None: all revolute.
+    fixed_angles : numpy.ndarray or None, default None
+        (n,) the fixed relative angles of the prismatic joints (rad; other entries unused).
+    length_limits : numpy.ndarray or None, default None
+        (n, 2) [l_min, l_max] of the prismatic joints (other rows unused).
 
     Examples
     --------
@@ -91,6 +100,52 @@ class Model:
     obstacle_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) barrier gains
     attractor: str = "target"   # "target" (eq. 8) or "landmark" (MATH.md section 9)
     terms: tuple = TERMS
+    # the chain (MATH.md section 10); None: all revolute
+    joint_types: np.ndarray | None = None   # (n,) codes of armnav.chain.JOINT_TYPES
+    fixed_angles: np.ndarray | None = None  # (n,) relative angles of the prismatic joints
+    length_limits: np.ndarray | None = None  # (n, 2) [l_min, l_max] of the prismatic joints
+
+    @cached_property
+    def types(self) -> np.ndarray:
+        """(n,) int64 joint type codes (0 revolute, 1 prismatic: ``armnav.chain.JOINT_TYPES``)."""
+        if self.joint_types is None:
+            return np.zeros(self.n, np.int64)
+        return np.ascontiguousarray(self.joint_types, dtype=np.int64)
+
+    @cached_property
+    def prismatic(self) -> np.ndarray:
+        """(n,) bool: which joints are prismatic."""
+        from .chain import PRISMATIC
+        return self.types == PRISMATIC
+
+    @cached_property
+    def jt(self) -> np.ndarray:
+        """The type codes as the compiled chain takes them: empty for an all-revolute arm (its
+        fast path, no joint type tests), else :attr:`types`."""
+        return np.zeros(0, np.int64) if self.all_revolute else self.types
+
+    @property
+    def all_revolute(self) -> bool:
+        return not bool(np.any(self.prismatic))
+
+    @cached_property
+    def fixed(self) -> np.ndarray:
+        """(n,) each joint's fixed parameter: a revolute link's length, a prismatic joint's angle."""
+        if self.all_revolute:
+            return self.lengths
+        return np.ascontiguousarray(np.where(self.prismatic, self.fixed_angles, self.lengths), dtype=float)
+
+    @cached_property
+    def chain(self):
+        """The :class:`armnav.chain.Chain`: base, types and fixed parameters (forward kinematics)."""
+        from .chain import Chain
+        return Chain(self.base, self.types, self.fixed)
+
+    @property
+    def state_names(self) -> list[str]:
+        """Each joint's state, in chain order: ``phi_i`` (revolute) or ``l_i`` (prismatic)."""
+        from .chain import state_names
+        return state_names(self.types)
 
     @cached_property
     def attractors(self) -> np.ndarray:
@@ -118,8 +173,9 @@ class Model:
 
     @property
     def structured_ok(self) -> bool:
-        """Whether every active term is separable (the O(n) structured solve applies)."""
-        return all(t.separable or not t.active(self) for t in self.terms)
+        """Whether the O(n) structured solve applies: an all-revolute chain, every active term
+        separable."""
+        return self.all_revolute and all(t.separable or not t.active(self) for t in self.terms)
 
     @property
     def n(self) -> int:
@@ -164,23 +220,32 @@ class Model:
         disks = list(sc.landmarks) + [sc.target]
         n = len(arm.lengths)
         obs = tuple(getattr(sc, "obstacles", ()))
+        pr = np.zeros(n, bool)
+        pr[list(arm.prismatic)] = True
+        nb = n + 1 + int(np.count_nonzero(pr[1:]))   # the margins (terms.joint_limits.count)
+        chain = arm.chain if pr.any() else None
+        limits = np.full((n, 2), np.nan)
+        if pr.any():
+            limits[pr] = np.array(arm.length_limits, float).reshape(-1, 2)
         return cls(
             base=np.array(arm.base, float),
             lengths=np.array(arm.lengths, float),
             theta=float(arm.link1_limit),
             joint_max=np.broadcast_to(np.asarray(arm.joint_max, float), (n - 1,)).copy(),
-            tau=np.broadcast_to(np.asarray(ctl.tau, float), (n + 1,)).copy(),
+            tau=np.broadcast_to(np.asarray(ctl.tau, float), (nb,)).copy(),
             gain=np.broadcast_to(np.asarray(ctl.gain, float), (n,)).copy(),
             xi=float(ctl.xi),
             centers=np.array([d.center for d in disks], float).reshape(-1, 2),
             radii=np.array([d.radius for d in disks], float),
             eta=np.array([d.eta for d in disks], float),
-            phi0=np.array(arm.initial_angles, float),
-            vmax=None if ctl.max_joint_speed is None
-            else np.broadcast_to(np.asarray(ctl.max_joint_speed, float), (n,)).copy(),
+            phi0=np.array(arm.initial_state, float),
+            vmax=ctl.joint_speed_limits(pr),
             obstacle_centers=np.array([ob.center for ob in obs], float).reshape(-1, 2),
             obstacle_radii=np.array([ob.radius + ob.safety for ob in obs], float),
             obstacle_beta=np.array([ob.beta for ob in obs], float),
             attractor=getattr(ctl, "attractor", "target"),
             terms=TERMS if terms is None else tuple(terms),
+            joint_types=None if not pr.any() else chain.types.copy(),
+            fixed_angles=None if not pr.any() else np.array(arm.initial_angles, float),
+            length_limits=None if not pr.any() else limits,
         )

@@ -171,8 +171,27 @@ class Result:
     @_summarized
     @property
     def final_angles(self) -> np.ndarray:
-        """(n,) the joint angles at the last sample."""
+        """(n,) the joint states at the last sample: angles (rad), a prismatic joint's length."""
         return self.angles[-1]
+
+    @property
+    def state_names(self) -> list[str]:
+        """Each joint's state, in chain order: ``phi_i`` (an angle) or ``l_i`` (a prismatic
+        joint's length, MATH.md section 10); the columns of ``trajectory.csv``."""
+        from .chain import BY_NAME, state_names
+        return state_names([BY_NAME[t].code for t in self.scenario.arm.types])
+
+    @_summarized
+    @property
+    def joint_types(self) -> list[str]:
+        """Each joint's type, in chain order: ``"revolute"`` or ``"prismatic"``."""
+        return list(self.scenario.arm.types)
+
+    @_summarized
+    @property
+    def final_state(self) -> dict:
+        """The joint states at the last sample by name: ``phi_i`` (rad) or ``l_i`` (length)."""
+        return {k: float(v) for k, v in zip(self.state_names, self.angles[-1])}
 
     @_summarized
     @property
@@ -234,9 +253,8 @@ class Result:
         numpy.ndarray
             (n+1, 2) for one sample, (k, n+1, 2) for all; P_0 is the base, P_n the end effector.
         """
-        arm = self.scenario.arm
         phi = self.angles if i is None else self.angles[i]
-        return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
+        return self.scenario.arm.chain.positions(phi)
 
     def at(self, times) -> np.ndarray:
         """Joint angles at any times within the run, from dense output.
@@ -329,7 +347,7 @@ class Result:
         """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["t", "mode", "x", "y"] + [f"phi_{i + 1}" for i in range(self.n_links)] + ["L"])
+        w.writerow(["t", "mode", "x", "y"] + self.state_names + ["L"])
         for k in range(len(self.t)):
             w.writerow([repr(float(self.t[k])), int(self.mode[k]), repr(float(self.end_effector[k, 0])),
                         repr(float(self.end_effector[k, 1]))] + [repr(float(v)) for v in self.angles[k]]
@@ -481,13 +499,10 @@ def _limit_text(v) -> str:
 # -- building a result from the driver's pieces -------------------------------------------
 
 def _margins_all(model, phi):
-    """min_k S_k for every row of phi (k, n) -> (k,)."""
-    s1 = phi[:, 0] - model.theta
-    s2 = math.pi - model.theta - np.abs(phi[:, 0])
-    m = np.minimum(s1, s2)
-    if phi.shape[1] > 1:
-        m = np.minimum(m, np.min(model.joint_max - np.abs(phi[:, 1:]), axis=1))
-    return m
+    """min_k S_k for every row of phi (k, n) -> (k,): the margins the integrators enforce
+    (``terms.joint_limits``, any chain)."""
+    from .lyapunov import margins_min_many
+    return margins_min_many(model, phi)
 
 
 def _samples(pieces, t_eval):
@@ -533,7 +548,7 @@ def _clearances(scenario, model, phi):
     """
     from .terms.obstacles import clearances_many
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
-    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.lengths,
+    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
                            model.obstacle_centers, radius, model.obstacle_radii - radius)
 
 
@@ -624,7 +639,7 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
     arm that is slow rather than stuck (a tight joint speed limit, or units that make every
     speed small against ``stall_speed``), a joint at its limit, or a local minimum of L_p."""
     from .dynamics import constraint_name
-    from .lyapunov import joint_velocity, margins
+    from .lyapunov import joint_margins, joint_velocity
     from .speed_limit import speed_scale
     if p <= model.h and target_gap(model, x_end) <= 0 and model.attractor == "target":
         return _message("stall_target")
@@ -636,10 +651,10 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
             return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
     if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
         return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
-    s = margins(phi_end, model.theta, model.joint_max)
+    s = joint_margins(model, phi_end)
     k = int(np.argmin(s))
     if s[k] < 0.05:
-        joint, name = constraint_name(k)
+        joint, name = constraint_name(k, model)
         return _message("stall_joint_limit", joint=joint, name=name, margin=s[k])
     if peak_speed is None:
         return _message("stall_local_minimum_bare", p=p)
@@ -663,7 +678,7 @@ def failed_result(scenario, method: str, message: str, error: str | None = None)
     from .model import Model
     model = Model.from_scenario(scenario)
     phi = model.phi0[None, :].copy()
-    x = joint_positions(model.base, model.lengths, phi)[:, -1, :]
+    x = model.chain.positions(phi)[:, -1, :]
     mode = np.ones(1, int)
     with np.errstate(all="ignore"):
         lyap = _lyapunov_values(model, phi, mode)
@@ -685,7 +700,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     if facts is not None and t_eval is None:
         x, lyap = np.ascontiguousarray(facts[:, :2]), facts[:, 2].copy()
     else:
-        x = joint_positions(base, lengths, phi)[:, -1, :]
+        x = model.chain.positions(phi)[:, -1, :]
         lyap = _lyapunov_values(model, phi, mode)
     margin = _margins_all(model, phi)
     # the proof checks run on the integrator's own steps, whatever t_eval asked for
@@ -709,7 +724,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
     h = model.h
     t_end = float(t_nat[-1])
-    x_end = facts[-1, :2].copy() if facts is not None else joint_positions(base, lengths, phi_nat[-1])[-1]
+    x_end = facts[-1, :2].copy() if facts is not None else model.chain.positions(phi_nat[-1])[-1]
     p_end = int(mode_nat[-1])
     ttt = min(entries) if entries else None
     stall_info = None

@@ -20,7 +20,7 @@ from . import checks
 from .text import key as _key, short
 from .errors import OrderingWarning, ScenarioError
 from .integrators import METHODS  # the integrator table decides the `method` values
-from .kinematics import joint_positions, reach
+from .kinematics import reach
 from .obstacles import distances
 
 SWITCHING_RULES = ("reach", "paper")
@@ -76,6 +76,18 @@ class Arm:
         phimax_i, the limit of joints 2..n: abs(phi_i) < phimax_i (margins S_3..S_{n+1}); one
         number for all or a list of n-1. Unit: rad (deg with ``angle_unit = "deg"``).
         Constraint: each in (0, pi].
+    joint_types : list of str, optional
+        Each joint's type, in chain order (MATH.md section 10): ``"revolute"`` (its state is
+        the angle phi_i, its length fixed) or ``"prismatic"`` (its state is the length l_i,
+        its relative angle fixed: a telescoping link). Default: all revolute. A prismatic
+        joint's ``lengths`` entry is its initial length, its ``initial_angles`` entry its
+        fixed relative angle; its ``link1_limit`` (joint 1) or ``joint_max`` entry is ignored.
+        Constraint: n entries.
+    length_limits : list of [min, max], optional
+        [l_min, l_max] of each prismatic joint, in chain order: its margins are
+        S = l - l_min and S = l_max - l. Unit: length. Constraint: one pair per prismatic joint
+        (required with them, not allowed without), 0 < min < max, the initial length strictly
+        inside.
 
     Other Parameters
     ----------------
@@ -108,6 +120,8 @@ class Arm:
     initial_angles: tuple[float, ...]
     link1_limit: float
     joint_max: float | tuple[float, ...]
+    joint_types: tuple[str, ...] | None = None
+    length_limits: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -125,6 +139,7 @@ class Arm:
             if v > math.pi:
                 raise ScenarioError(f"`arm.joint_max` must be <= pi, got {short(v)} for joint {i + 2}")
         set_(self, "joint_max", jm)
+        self._check_chain()
         self._check_domain()
 
     @property
@@ -132,16 +147,96 @@ class Arm:
         """n, the number of links."""
         return len(self.lengths)
 
+    @property
+    def types(self) -> tuple[str, ...]:
+        """Each joint's type name (all ``"revolute"`` by default)."""
+        return self.joint_types if self.joint_types is not None else ("revolute",) * self.n
+
+    @property
+    def prismatic(self) -> tuple[int, ...]:
+        """The indices (0-based) of the prismatic joints."""
+        return tuple(i for i, t in enumerate(self.types) if t == "prismatic")
+
+    @property
+    def chain(self):
+        """The arm as an :class:`armnav.chain.Chain` (forward kinematics of any joint types)."""
+        from .chain import BY_NAME, Chain
+        pr = set(self.prismatic)
+        return Chain(self.base, [BY_NAME[t].code for t in self.types],
+                     [self.initial_angles[i] if i in pr else self.lengths[i] for i in range(self.n)])
+
+    @property
+    def initial_state(self) -> tuple[float, ...]:
+        """q at t = 0, one entry per joint: the angle phi_i, or a prismatic joint's length l_i."""
+        pr = set(self.prismatic)
+        return tuple(self.lengths[i] if i in pr else self.initial_angles[i] for i in range(self.n))
+
+    def link_lengths(self, q=None):
+        """Every link's length at the states q (default the start), (n,)."""
+        return self.chain.angles_lengths(self.initial_state if q is None else q)[1]
+
+    def max_lengths(self) -> tuple[float, ...]:
+        """Every link's longest length: a prismatic joint's l_max, else its fixed length."""
+        out = list(self.lengths)
+        for i, (_, hi) in zip(self.prismatic, self.length_limits or ()):
+            out[i] = hi
+        return tuple(out)
+
+    def _check_chain(self):
+        from .chain import BY_NAME
+        set_ = object.__setattr__
+        n = self.n
+        if self.joint_types is not None:
+            types = self.joint_types
+            if not isinstance(types, (list, tuple)):
+                raise ScenarioError(f"`arm.joint_types` must be a list of \"revolute\" or \"prismatic\", "
+                                    f"got {short(types)}")
+            if len(types) != n:
+                raise ScenarioError(f"`arm.joint_types` must have {n} entries (one per link), got {len(types)}: "
+                                    f"{short(list(types))}")
+            for i, t in enumerate(types):
+                if not isinstance(t, str) or t not in BY_NAME:
+                    raise ScenarioError(f"`arm.joint_types[{i}]` must be one of {', '.join(map(repr, BY_NAME))}, "
+                                        f"got {short(t)}")
+            set_(self, "joint_types", tuple(types))
+        pr = self.prismatic
+        lim = self.length_limits
+        if lim is None:
+            if pr:
+                raise ScenarioError(f"`arm.length_limits` is required with prismatic joints: one [min, max] per "
+                                    f"prismatic joint ({len(pr)} here: joints {', '.join(str(i + 1) for i in pr)})")
+            return
+        if not isinstance(lim, (list, tuple)):
+            raise ScenarioError(f"`arm.length_limits` must be a list of [min, max] pairs, got {short(lim)}")
+        if len(lim) != len(pr):
+            raise ScenarioError(f"`arm.length_limits` must have one [min, max] per prismatic joint ({len(pr)}), "
+                                f"got {len(lim)}: {short(list(lim))}")
+        out = []
+        for k, (i, pair) in enumerate(zip(pr, lim)):
+            lo, hi = _numbers(f"arm.length_limits[{k}]", pair, length=2)
+            if not lo > 0:
+                raise ScenarioError(f"`arm.length_limits[{k}]` min must be > 0 (joint {i + 1}), got {short(lo)}")
+            if not lo < hi:
+                raise ScenarioError(f"`arm.length_limits[{k}]` = {short([lo, hi])} needs min < max (joint {i + 1})")
+            if not lo < self.lengths[i] < hi:
+                raise ScenarioError(f"`arm.lengths[{i}]` = {short(self.lengths[i])} is outside D: prismatic joint "
+                                    f"{i + 1} needs {short(lo)} < l_{i + 1} < {short(hi)} (`arm.length_limits[{k}]`)")
+            out.append((lo, hi))
+        set_(self, "length_limits", tuple(out))
+
     def _check_domain(self):
         phi, theta = self.initial_angles, self.link1_limit
-        if not phi[0] > theta:
+        pr = set(self.prismatic)
+        if 0 in pr:
+            pass
+        elif not phi[0] > theta:
             raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
                                 f"S_1 = phi_1 - theta > 0 (theta = {short(theta)})")
-        if not math.pi - theta - abs(phi[0]) > 0:
+        elif not math.pi - theta - abs(phi[0]) > 0:
             raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
                                 f"S_2 = pi - theta - |phi_1| > 0 (theta = {short(theta)})")
         for i, (a, m) in enumerate(zip(phi[1:], expand(self.joint_max, self.n - 1)), start=2):
-            if not m - abs(a) > 0:
+            if i - 1 not in pr and not m - abs(a) > 0:
                 raise ScenarioError(f"`arm.initial_angles[{i - 1}]` = {short(a)} is outside D: joint {i} "
                                     f"needs S_{i + 1} = phimax_{i} - |phi_{i}| > 0 (phimax_{i} = {short(m)})")
 
@@ -223,8 +318,10 @@ class Control:
         per rad). Constraint: each > 0.
     tau : number or list of numbers
         tau_k, the weights of the joint-limit barriers tau_k / S_k in L_p (eq. 8): one number
-        for all or a list of n+1 (S_1, S_2 for joint 1, then one per joint 2..n). Unit: rad.
-        Constraint: each > 0.
+        for all or a list of one per margin, in chain order: n+1 for a revolute arm (S_1, S_2
+        for joint 1, then one per joint 2..n), and one more for every prismatic joint after
+        the first (each has two margins, MATH.md section 10). Unit: rad (length for a
+        prismatic margin). Constraint: each > 0.
     switching : str, default "reach"
         When to move on to the next landmark: ``"reach"`` once the end effector is inside the
         current landmark's disk; ``"paper"`` by eq. (9), on the distance from the start (which
@@ -232,8 +329,13 @@ class Control:
     max_joint_speed : number or list of numbers, optional
         Beyond the paper (MATH.md section 8): a limit on every abs(dphi_i/dt), met by scaling
         all joint speeds by one common factor, so the path, the switch points and the proof
-        stay and only the timing changes. One number for all joints or a list of n; none by
-        default. Unit: rad per unit time. Constraint: each > 0.
+        stay and only the timing changes. One number for all revolute joints or a list of n
+        (a prismatic joint's entry in length per unit time); none by default. Unit: rad per
+        unit time. Constraint: each > 0.
+    max_length_speed : number, optional
+        The limit on every prismatic joint's abs(dl_i/dt) (MATH.md section 10), met by the
+        same common factor; without it a scalar ``max_joint_speed`` leaves the prismatic
+        joints unlimited. Unit: length per unit time. Constraint: > 0.
     attractor : str, default "target"
         Beyond the paper (MATH.md section 9): the outer factor of L_p in modes p <= h:
         ``"target"`` (eq. 8, C = abs(X - c_rho)^2 / 2) or ``"landmark"`` (A_p, the active
@@ -261,10 +363,13 @@ class Control:
     switching: str = "reach"
     max_joint_speed: float | tuple[float, ...] | None = None
     attractor: str = "target"
+    max_length_speed: float | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
         set_(self, "xi", _positive("control.xi", self.xi))
+        if self.max_length_speed is not None:
+            set_(self, "max_length_speed", _positive("control.max_length_speed", self.max_length_speed))
         for name in ("gain", "tau", "max_joint_speed"):
             v = getattr(self, name)
             if v is None and name == "max_joint_speed":
@@ -278,6 +383,23 @@ class Control:
             raise ScenarioError(f"`control.attractor` must be one of {', '.join(map(repr, ATTRACTORS))}, "
                                 f"got {short(self.attractor)}")
 
+
+    def joint_speed_limits(self, prismatic) -> "np.ndarray | None":
+        """(n,) every joint's speed limit (rad or length per unit time, inf for none) for the
+        joints flagged in ``prismatic`` (n,) bool, or None when there is no limit at all."""
+        pr = np.asarray(prismatic, bool)
+        v, vl = self.max_joint_speed, self.max_length_speed
+        if v is None and (vl is None or not pr.any()):
+            return None
+        n = pr.shape[0]
+        if isinstance(v, tuple):
+            out = np.array(v, float)
+        else:
+            out = np.full(n, np.inf if v is None else float(v))
+            out[pr] = np.inf
+        if vl is not None:
+            out[pr] = vl
+        return out
 
 DEFAULT_OBSTACLE_BETA = 1e-2  # works on the paper example with an obstacle in the way (tests)
 
@@ -469,12 +591,18 @@ class Scenario:
         if self.target.auto:
             raise ScenarioError("`target.auto` must be false: only landmarks can be inserted by `armnav plan`")
         n = self.arm.n
-        for name, size in (("gain", n), ("tau", n + 1), ("max_joint_speed", n)):
+        pr = self.arm.prismatic
+        n_margins = n + 1 + sum(1 for i in pr if i > 0)   # terms.joint_limits.count
+        kind = f"{n}-link arm" + (f" with {len(pr)} prismatic joint{'s' if len(pr) > 1 else ''}" if pr else "")
+        for name, size in (("gain", n), ("tau", n_margins), ("max_joint_speed", n)):
             v = getattr(self.control, name)
             if isinstance(v, tuple) and len(v) != size:
-                raise ScenarioError(f"`control.{name}` must have {size} entries for a {n}-link arm, "
+                raise ScenarioError(f"`control.{name}` must have {size} entries for a {kind}, "
                                     f"got {len(v)}: {short(list(v))}")
-        inner, outer = reach(self.arm.lengths)
+        if pr:   # the links at their longest bound the reach; the dead zone is not checked
+            inner, outer = 0.0, reach(self.arm.max_lengths())[1]
+        else:
+            inner, outer = reach(self.arm.lengths)
         for label, d in self._disks():
             dist = math.dist(d.center, self.arm.base)
             if dist > outer:
@@ -496,8 +624,7 @@ class Scenario:
         """No obstacle may touch a link at the start, nor cover a landmark's or the target's centre."""
         if not self.obstacles:
             return
-        pts = joint_positions(np.array(self.arm.base), np.array(self.arm.lengths),
-                              np.array(self.arm.initial_angles))
+        pts = self.arm.chain.positions(self.arm.initial_state)
         centers = np.array([ob.center for ob in self.obstacles]).reshape(-1, 2)
         d = distances(pts, centers)                               # (n, m)
         for k, ob in enumerate(self.obstacles):
@@ -533,13 +660,8 @@ class Scenario:
         tuple of float
             (x, y).
         """
-        x, y = self.arm.base
-        heading = 0.0
-        for length, a in zip(self.arm.lengths, self.arm.initial_angles):
-            heading += a
-            x += length * math.cos(heading)
-            y += length * math.sin(heading)
-        return x, y
+        x, y = self.arm.chain.positions(self.arm.initial_state)[-1]
+        return float(x), float(y)
 
     def deltas(self) -> list[float]:
         """delta_p = abs(X_0 - c_p) for p = 1..h+1 (Def. 3, eq. 5).
@@ -643,7 +765,7 @@ def _toml_value(v) -> str:
         return "true" if v else "false"
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list):
+    if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return repr(float(v))
 
@@ -659,11 +781,11 @@ _REQUIRED = {
     "simulation": {"t_final"},
 }
 _OPTIONAL = {
-    "arm": {"angle_unit"},
+    "arm": {"angle_unit", "joint_types", "length_limits"},
     "landmarks": {"auto"},
     "target": set(),
     "obstacles": {"beta", "safety"},
-    "control": {"switching", "max_joint_speed", "attractor"},
+    "control": {"switching", "max_joint_speed", "attractor", "max_length_speed"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}

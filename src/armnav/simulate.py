@@ -90,8 +90,8 @@ def _magnitude(model: Model, big: float) -> float:
     compared with and 1.3e154, where |dX/dt|^2 overflows), of the end-effector speed at the
     start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min), with R the coordinate scale,
     T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
-    from .lyapunov import margins
-    s = margins(model.phi0, model.theta, model.joint_max)
+    from .lyapunov import joint_margins
+    s = joint_margins(model, model.phi0)
     s_min = float(np.min(s))
     if not s_min > 0:
         return np.inf
@@ -115,11 +115,14 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
     arm = scenario.arm
     points = [arm.base] + [d.center for d in (*scenario.landmarks, scenario.target)]
     points += [ob.center for ob in getattr(scenario, "obstacles", ())]
-    big = max(max(abs(v) for v in pt) for pt in points) + float(np.sum(model.lengths))
+    longest = arm.max_lengths()
+    big = max(max(abs(v) for v in pt) for pt in points) + float(np.sum(longest))
     shortest = min(arm.lengths)
+    for i, (lo, _) in zip(arm.prismatic, arm.length_limits or ()):
+        shortest = min(shortest, lo)   # a prismatic link may shrink to its l_min
     if not math.isfinite(big):
         raise ScenarioError(f"`arm.lengths` and the coordinates overflow float64: the arm reaches "
-                            f"{float(np.sum(model.lengths)):.3g} (lengths up to {max(arm.lengths):.3g})")
+                            f"{float(np.sum(longest)):.3g} (lengths up to {max(longest):.3g})")
     if not eps * big <= rtol * shortest:
         raise ScenarioError(f"`arm.lengths`: the shortest link ({shortest:.3g}) is below what float64 resolves "
                             f"at coordinates up to {big:.3g} (rounding {eps * big:.2g}, more than rtol = {rtol:g} "

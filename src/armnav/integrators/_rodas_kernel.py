@@ -58,6 +58,11 @@ H21, H22, H23, H24, H25 = (10.12623508344586, -7.487995877610167, -34.8009186155
                            -7.992771707568823, 1.025137723295662)
 H31, H32, H33, H34, H35 = (-0.6762803392801253, 6.087714651680015, 16.43084320892478,
                            24.76722511418386, -6.594389125716872)
+# the stages' times t + alpha_i h and the gamma_i of the df/dt part of a non-autonomous
+# right-hand side (stage i's right-hand side gains h gamma_i df/dt). Every term of L_p is
+# time-invariant today (df/dt = 0), so only the stage times are used: t reaches every term.
+STAGE_ALPHA = np.array([0.0, 0.386, 0.21, 0.63, 1.0, 1.0])
+STAGE_GAMMA = np.array([0.25, -0.1043, 0.1035, -0.03620000000000023, 0.0, 0.0])
 
 # goal layout: the mode's goal disk, gap = sign * (|X - c| - r), and the stall speed
 GCX, GCY, GR, GSIGN, VSTALL = range(5)
@@ -276,7 +281,7 @@ def solve(structured, gain, jx, jy, rj, tj, mat, piv, dl, d, du, du2, ipiv, z, c
 
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False)
-def limit_prepare(structured, s, a, f, gain, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv,
+def limit_prepare(structured, s, a, f, gain, geff, jt, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv,
                   dl, d, du, du2, ipiv, z, cap, cpiv, tmp, y4, u, q, wr):
     """Sherman-Morrison pieces of the speed-limited matrix M0 + u w^T (see run_mode), after
     prepare() factored M0 with the gains geff = s g: u = s f / f_a (f = s v, the limited RHS
@@ -284,7 +289,7 @@ def limit_prepare(structured, s, a, f, gain, geff, jx, jy, rj, tj, w, cdt, hx, h
     on the structured path."""
     n = f.shape[0]
     if structured:
-        hessian_row(a, jx, jy, rj, tj, w, cdt, hx, wr)
+        hessian_row(a, jt, jx, jy, rj, tj, w, cdt, hx, wr)
     else:
         for j in range(n):
             wr[j] = hmat[a, j]
@@ -315,13 +320,14 @@ def limit_correct(q, wr, den, x):
 # -- events -----------------------------------------------------------------------------------
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False)
-def _events(phi, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, dtj, fout, g, facts):
-    """g = (stall, domain, goal gap) at phi; fills fout with the RHS and facts with
+def _events(t, phi, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, fout, g, facts):
+    """g = (stall, domain, goal gap) at (t, phi); fills fout with the RHS and facts with
     (X_x, X_y, L_p, |dX/dt|, max_i |v_i|), all of the limited velocity s v. Returns
     (margin, R, s, a): px, py, tj, dtj (unless empty) and R are what jac_from_state needs at phi, s and a
     what the speed limit adds to the Jacobian there."""
     n = phi.shape[0]
-    smin, speed, lp, vm, big_t, s, a = rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, fout)
+    smin, speed, lp, vm, big_t, s, a = rhs_facts(t, phi, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp,
+                                                 fout)
     facts[0] = px[n]
     facts[1] = py[n]
     facts[2] = lp
@@ -384,12 +390,13 @@ def _grow(ts, ys, hs, coef, facts):
 
 
 @njit(cache=_CACHE, error_model="numpy")
-def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
+def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
              structured, max_steps, h0):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
 
-    prm is the mode's scalars and tp, toff the terms' parameters (``terms.compose``); the
-    dense path (not structured) takes the whole Hessian, non-separable terms included.
+    prm is the mode's scalars, fixed and jt the chain (``terms.chain``) and tp, toff the
+    terms' parameters (``terms.compose``); the dense path (not structured) takes the whole
+    Hessian, non-separable terms included; the structured one needs an all-revolute chain.
     vmax (n,) are the joint speed limits, or empty for none. Where the limit binds (s < 1,
     active joint a) the Jacobian is s (J - v J_a / v_a) (``speed_limit.limited_jacobian``),
     so each step's matrix is M0 + u w^T: M0 the unlimited one with the gains scaled by s
@@ -435,6 +442,9 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
     w = np.empty(n)
     cdt = np.empty(n)
     hx = np.empty(3)
+    gp = np.zeros((2, n + 1))   # the task-space terms' gradient over the joint positions
+    hb = np.zeros((n + 1, 7))   # and their Hessian's point blocks, yb: the chain rule's work
+    yb = np.empty((2, n + 1))
     nd = n if not structured else 1
     mat = np.empty((nd, nd))
     hmat = np.empty((nd, nd))
@@ -474,13 +484,13 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
     t = t0
     y = y0.copy()
     nfev = 1
-    _, big_t, s_j, a_j = _events(y, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, dtj, f0, g0, fa1)
+    _, big_t, s_j, a_j = _events(t, y, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, f0, g0, fa1)
     s1 = s_j
     a1 = a_j
     # the Jacobian at the start of each step comes from the state of the RHS evaluated there
-    cf = jac_from_state(y, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+    cf = jac_from_state(y, big_t, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
     if not structured:
-        full_hessian(y, cf, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, hmat)
+        full_hessian(t, y, cf, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
     tjac[:] = tj
     njev = 1
     facts[0, :] = fa1
@@ -543,7 +553,7 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
             prepare(structured, h * GAMMA, geff, jx, jy, rj, tjac, w, cdt, hx, hmat, mat, piv,
                     dl, d, du, du2, ipiv, u, z, capm, cpiv)
             if a_j >= 0:
-                sm_den = limit_prepare(structured, s_j, a_j, f0, gain, geff, jx, jy, rj, tjac, w, cdt, hx,
+                sm_den = limit_prepare(structured, s_j, a_j, f0, gain, geff, jt, jx, jy, rj, tjac, w, cdt, hx,
                                        hmat, mat, piv, dl, d, du, du2, ipiv, z, capm, cpiv, tmp, y4,
                                        smu, smq, smw)
             ok = True
@@ -560,7 +570,8 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
                         for j in range(st):
                             a += STAGE_A[st, j] * kk[j, i]
                         stage[i] = a
-                    sm, _ = rhs(stage, prm, lengths, tp, toff, gain, vmax, px, py, tj, nodtj, fs)
+                    sm, _ = rhs(t + STAGE_ALPHA[st] * h, stage, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj,
+                                nodtj, gp, fs)
                     nfev += 1
                     if not sm > 0.0:
                         ok = False
@@ -587,8 +598,8 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
                 if not (err == err):  # NaN
                     ok = False
             if ok and err <= 1.0:
-                sm, big_t, s1, a1 = _events(y1, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, dtj,
-                                            f1, g1, fa1)
+                sm, big_t, s1, a1 = _events(t + h, y1, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj,
+                                            dtj, gp, f1, g1, fa1)
                 nfev += 1
                 ok = sm > 0.0
             if ok and err <= 1.0:
@@ -603,9 +614,9 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
             status = STATUS_NONFINITE  # the samples end at the last finite state
             break
         # the next step's Jacobian, at y1 (before event location reuses the workspace)
-        cf = jac_from_state(y1, big_t, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
+        cf = jac_from_state(y1, big_t, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
         if not structured:
-            full_hessian(y1, cf, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, hmat)
+            full_hessian(t + h, y1, cf, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
         for i in range(n):
             tjac[i] = tj[i]
         s_j = s1
@@ -643,7 +654,8 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
                     if not (lo < c < hi):
                         c = 0.5 * (lo + hi)
                     _dense_at(c, y, coef, j, yt)
-                    _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, nodtj, ftmp, gt, fat)
+                    _events(t + c * h, yt, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp,
+                            ftmp, gt, fat)
                     gc = gt[e]
                     if gc > 0.0:
                         lo, glo = c, gc
@@ -682,7 +694,7 @@ def run_mode(prm, goal, lengths, tp, toff, gain, vmax, active, terminal, t0, y0,
         if first_i >= 0:
             stopped = first_i
             _dense_at((first_t - t) / h, y, coef, j, yt)
-            _events(yt, prm, goal, lengths, tp, toff, gain, vmax, px, py, tj, nodtj, ftmp, gt, fat)
+            _events(first_t, yt, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp, gt, fat)
             nfev += 1
             ts[k] = first_t
             ys[k, :] = yt

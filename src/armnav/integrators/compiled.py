@@ -21,8 +21,8 @@ from .base import DiskGap, Domain, Segment, Stall
 # the scenario fields the kernel implements; any other field must be unset (None or empty)
 _KNOWN = {
     "Scenario": {"arm", "landmarks", "target", "control", "simulation", "obstacles"},
-    "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
-    "Control": {"xi", "gain", "tau", "switching", "max_joint_speed", "attractor"},
+    "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max", "joint_types", "length_limits"},
+    "Control": {"xi", "gain", "tau", "switching", "max_joint_speed", "attractor", "max_length_speed"},
 }
 MAX_STEPS = 1_000_000
 
@@ -120,14 +120,16 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     k = model.kernel
     where, active, terminal, goal = _decode(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
-    # O(n) structured solve for long arms, while every active term's Hessian is diagonal
+    # O(n) structured solve for long all-revolute arms, while every active term's Hessian is
+    # diagonal; any other chain (a prismatic joint) is solved densely
     structured = model.n > k.DENSE_MAX and model.structured_ok
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
     tp, toff = model.term_params
     deadline = options.get("deadline")
     fixed_chunk = options.get("chunk_steps")
     chunk = max(MIN_CHUNK, FIRST_CHUNK // model.n) if fixed_chunk is None else max(1, int(fixed_chunk))
-    fixed = (mode_params(model, problem.p), goal, model.lengths, tp, toff, model.gain, vmax, active, terminal)
+    fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
+             terminal)
     parts = []
     t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
     message = ""

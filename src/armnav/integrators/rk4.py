@@ -79,7 +79,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         s = problem.margins(y)
         k = int(np.argmin(s))
         if not s[k] > 0:
-            joint, name = constraint_name(k)
+            joint, name = constraint_name(k, problem.model)
             raise DomainError(
                 f"rk4 with dt = {dt:g} would leave the domain D at t = {t:.6g}: joint {joint} "
                 f"breaks {name} > 0 (value {s[k]:.3g}); use a smaller `dt` or method = \"auto\"",

@@ -14,25 +14,34 @@ task-space part (F_p, A_p) lives in ``compose``; every joint-space term of the b
 How to add a term
 -----------------
 Write one module with two numba functions over flat arrays (``@njit``; ``cache=True`` and
-``_nrt=False`` when they allocate nothing) and a ``pack``:
+``_nrt=False`` when they allocate nothing) and a ``pack``, then add one line to
+:data:`TERMS`. A term lives in one of two spaces:
 
-- ``value_grad(phi, px, py, tp, o, grad, diag) -> (value, margin)``: the term's value at
-  the joint angles phi (n,), with the joint positions px, py (n+1,) of eq. (1) already
-  computed, its own parameters at ``tp[o:]``; adds its exact gradient to ``grad`` (n,) and,
-  if it is separable (each part depends on one joint) and ``diag`` is not empty, its
-  Hessian's diagonal (then all of it) to ``diag`` (n,). ``margin`` is the smallest of the
-  quantities that must stay > 0 (its domain; ``inf`` if none).
-- ``hess_dense(phi, px, py, tp, o, scale, hess)``: adds ``scale`` times its Hessian (n, n)
-  if it is not separable, else does nothing.
-- ``pack(model) -> np.ndarray``: its parameters, flat floats; an empty array makes the term
-  inactive for that model (skipped, value 0).
+- ``"joint"``: a function of the joint states q (n,) (angles phi_i or lengths l_i, MATH.md
+  section 10), like the joint-limit barriers. ``value_grad`` adds dR/dq to ``grad`` and, if
+  the term is separable (each part depends on one joint) and ``diag`` is not empty, its
+  Hessian's diagonal (then all of it) to ``diag``; ``hess_dense`` adds ``scale`` times its
+  Hessian (n, n) to ``hess`` if it is not separable.
+- ``"task"``: a function of the joint positions P_0..P_n (eq. 1), like the obstacle
+  barriers. ``value_grad`` adds dR/dP_k to ``gp`` (2, n+1); ``hess_dense`` adds ``scale``
+  times its Hessian over the points to ``hb`` (n+1, 7): per point k the block
+  d2R/dP_k^2 as (xx, xy, yy), then d2R/dP_k dP_{k-1} as (xx, xy, yx, yy). It is written
+  once, for every chain: :mod:`armnav.terms.chain` applies the chain rule (revolute and
+  prismatic joints alike).
 
-then add one line to :data:`TERMS` (or, without touching the package, pass
-``simulate(..., terms=armnav.terms.TERMS + (my_term,))``: see ``tests/test_term_seam.py``).
-The NumPy path (``armnav.lyapunov``, the SciPy and RK4 integrators) and the compiled Rodas4
-kernel both call these same functions; the kernel uses the O(n) structured solve for long
-arms only while every active term is separable. Tests: gradient and Hessian against
-central differences, as ``tests/test_terms.py`` does for the built-in ones.
+The signatures are ``value_grad(t, q, px, py, tp, o, grad, diag, gp) -> (value, margin)`` and
+``hess_dense(t, q, px, py, tp, o, scale, hess, hb)``: t the time, px, py (n+1,) the joint
+positions already computed, the term's own parameters at ``tp[o:]``; ``margin`` is the
+smallest of the quantities that must stay > 0 (its domain; ``inf`` if none). ``pack(model)
+-> np.ndarray``: its parameters, flat floats; an empty array makes the term inactive for
+that model (skipped, value 0).
+
+Without touching the package, pass ``simulate(..., terms=armnav.terms.TERMS + (my_term,))``:
+see ``tests/test_term_seam.py``. The NumPy path (``armnav.lyapunov``, the SciPy and RK4
+integrators) and the compiled Rodas4 kernel both call these same functions; the kernel uses
+the O(n) structured solve for long all-revolute arms only while every active term is
+separable. Tests: gradient and Hessian against central differences, as
+``tests/test_terms.py`` does for the built-in ones.
 
 Examples
 --------
@@ -64,17 +73,24 @@ class Term:
     pack: Callable
     separable: bool
     active: Callable = lambda model: True   # False: its value is 0 for this model (skippable)
+    space: str = "joint"                    # "joint" (of q) or "task" (of the joint positions)
+
+    def __post_init__(self):
+        if self.space not in ("joint", "task"):
+            raise ValueError(f"Term.space must be 'joint' or 'task', got {self.space!r}")
+        if self.space == "task" and self.separable:
+            raise ValueError("a task-space term is not separable in the joint states")
 
     @classmethod
-    def from_module(cls, mod, name: str, separable: bool, active=None) -> "Term":
+    def from_module(cls, mod, name: str, separable: bool, active=None, space: str = "joint") -> "Term":
         return cls(name, mod.value_grad, mod.hess_dense, mod.pack, separable,
-                   active or (lambda model: True))
+                   active or (lambda model: True), space)
 
 
 # the bracket's joint-space terms, in the order they are summed
 TERMS: tuple[Term, ...] = (
     Term.from_module(joint_limits, "joint_limits", separable=True),
-    Term.from_module(obstacles, "obstacles", separable=False, active=lambda model: model.m > 0),
+    Term.from_module(obstacles, "obstacles", separable=False, active=lambda model: model.m > 0, space="task"),
 )
 
 
@@ -128,9 +144,10 @@ def build(terms):
 
 def _drop_stale_kernel_cache() -> None:
     """numba's disk cache checks only the source file of the function it caches, not the
-    functions it calls: the kernel and the composition would load stale machine code after
-    an edit of a term module. Keep a fingerprint of every source they compile from beside
-    their cache and drop their cache index when it changes."""
+    functions it calls: the kernel, the composition and the terms (which call the compiled
+    chain) would load stale machine code after an edit of another module. Keep a fingerprint
+    of every source they compile from beside their cache and drop their cache index when it
+    changes (every module of this folder, and the kernel)."""
     import hashlib
     from pathlib import Path
     here = Path(__file__).parent
@@ -138,8 +155,8 @@ def _drop_stale_kernel_cache() -> None:
     sources = sorted(here.glob("*.py")) + [kernel]
     try:
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
-        for folder, stem in ((here / "__pycache__", "compose"), (kernel.parent / "__pycache__", "_rodas_kernel")):
-            stamp = folder / f"{stem}.terms-stamp"
+        for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel")):
+            stamp = folder / f"{stem.replace('*', 'all')}.terms-stamp"
             if stamp.is_file() and stamp.read_text() == digest:
                 continue
             if folder.is_dir():

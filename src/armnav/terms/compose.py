@@ -1,22 +1,30 @@
 """L_p put together, once: value, exact gradient and exact Hessian over flat arrays (numba).
 
     L_p = F (xi + eta_p A_p + R),   F = |X - a_p|^2 / 2,  A_p = |X - c_p|^2 / 2,
-    R = sum of the joint-space terms of :data:`armnav.terms.TERMS`,
+    R = sum of the terms of :data:`armnav.terms.TERMS`,
 
 with a_p the target (eq. 8, ``attractor = "target"``) or landmark p (``"landmark"``;
-in the final mode a_{h+1} = c_{h+1} = the target either way). X is the end effector (eq. 1).
+in the final mode a_{h+1} = c_{h+1} = the target either way). X is the end effector (eq. 1)
+and q the joint states, one per joint in chain order: an angle phi_i (revolute) or a length
+l_i (prismatic, MATH.md section 10). The chain, its derivatives and the chain rule of the
+task-space terms are :mod:`armnav.terms.chain`.
 
-Gradient (eq. 11): f_i = G . J_i + F r_i, with J_i = rot90(X - P_{i-1}) the lever of joint i
-(eq. 2), G = grad_X L_p = (X - a_p)(xi + eta_p A_p + R) + F eta_p (X - c_p), r = dR/dphi.
+Gradient (eq. 11): f_i = G . J_i + F r_i, with J_i = dX/dq_i the end effector's column
+(rot90(X - P_{i-1}), eq. 2's lever, or the link's unit vector u_i), G = grad_X L_p =
+(X - a_p)(xi + eta_p A_p + R) + F eta_p (X - c_p), r = dR/dq.
 
 Hessian: H = Jac Hx Jac^T + rj r^T + r rj^T - W + F d2R,  rj_i = (X - a_p) . J_i,
-Hx = bracket I + eta_p ((X - a)(X - c)^T + (X - c)(X - a)^T) + F eta_p I, W_ij = w_{max(i,j)},
-w_m = G . (X - P_{m-1}) (dJ_i/dphi_j = -(X - P_{max(i,j)-1})). d2R is diagonal for separable
-terms (``cdt`` = F diag) and dense for the others (added by :func:`full_hessian`).
+Hx = bracket I + eta_p ((X - a)(X - c)^T + (X - c)(X - a)^T) + F eta_p I,
+W_ij = rho_min(i,j) w_max(i,j) (G . d2X/dq_i dq_j, :mod:`armnav.terms.chain`):
+w_m = G . (X - P_{m-1}) (revolute m) or -cross(u_m, G) (prismatic m), rho = 1 for a revolute
+joint and 0 for a prismatic one; all revolute, W_ij = w_max(i,j). d2R is diagonal for
+separable terms (``cdt`` = F diag) and dense for the others (added by :func:`full_hessian`:
+joint-space ones directly, task-space ones through the chain rule).
 
 Both the compiled Rodas4 kernel (``integrators/_rodas_kernel.py``) and the NumPy-facing
 functions of :mod:`armnav.lyapunov` call these. The term set comes from ``TERMS`` unless
 :func:`armnav.terms.build` loaded this file afresh for another one (``_TERMS`` injected).
+Every function takes the time t (the terms get it; none depends on it yet).
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from . import MAX_TERMS
+from . import chain as _chain
 
 TERMS = globals().get("_TERMS")
 if TERMS is None:
@@ -37,15 +46,16 @@ _JIT_ALLOC = dict(cache=_CACHE, error_model="numpy")
 
 VALUE_GRAD = tuple(t.value_grad for t in TERMS)
 HESS_DENSE = tuple(t.hess_dense for t in TERMS)
+TASK = tuple(t.space == "task" for t in TERMS)
 
 
 @njit(inline="always", **_JIT)
-def _no_value_grad(phi, px, py, tp, o, grad, diag):
+def _no_value_grad(t, q, px, py, tp, o, grad, diag, gp):
     return 0.0, np.inf
 
 
 @njit(inline="always", **_JIT)
-def _no_hess_dense(phi, px, py, tp, o, scale, hess):
+def _no_hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     return
 
 
@@ -58,6 +68,9 @@ _NT = len(TERMS)
 _PAD = MAX_TERMS - _NT
 _V0, _V1, _V2, _V3, _V4, _V5, _V6, _V7 = VALUE_GRAD + (_no_value_grad,) * _PAD
 _H0, _H1, _H2, _H3, _H4, _H5, _H6, _H7 = HESS_DENSE + (_no_hess_dense,) * _PAD
+# which slots hold task-space terms (compile-time constants)
+_T0, _T1, _T2, _T3, _T4, _T5, _T6, _T7 = TASK + (False,) * _PAD
+_ANY_TASK = any(TASK)
 
 # prm layout, the scalars of one mode: xi, the attractor's centre a_p, the landmark's c_p,
 # eta_p, the base
@@ -72,99 +85,118 @@ def mode_params(model, p: int) -> np.ndarray:
 
 
 @njit(inline="always", **_JIT)
-def positions(phi, prm, lengths, px, py):
+def positions(q, prm, fixed, jt, px, py):
     """Joint positions P_0..P_n (eq. 1) into px, py (n+1,)."""
-    n = phi.shape[0]
-    px[0] = prm[BX]
-    py[0] = prm[BY]
-    head = 0.0
-    for i in range(n):
-        head += phi[i]
-        px[i + 1] = px[i] + lengths[i] * math.cos(head)
-        py[i + 1] = py[i] + lengths[i] * math.sin(head)
+    _chain.positions(q, prm[BX], prm[BY], fixed, jt, px, py)
 
 
 @njit(inline="always", **_JIT)
-def terms_value_grad(phi, px, py, tp, toff, grad, diag):
-    """R = sum of the terms, grad = dR/dphi, diag = the separable terms' d^2R/dphi_i^2 (unless
+def task_active(toff):
+    """Whether an active term is task-space (its gradient needs the chain rule)."""
+    if not _ANY_TASK:
+        return False
+    return ((_T0 and toff[1] > toff[0]) or (_T1 and toff[2] > toff[1]) or (_T2 and toff[3] > toff[2])
+            or (_T3 and toff[4] > toff[3]) or (_T4 and toff[5] > toff[4]) or (_T5 and toff[6] > toff[5])
+            or (_T6 and toff[7] > toff[6]) or (_T7 and toff[8] > toff[7]))
+
+
+@njit(inline="always", **_JIT)
+def terms_value_grad(t, q, px, py, jt, tp, toff, grad, diag, gp):
+    """R = sum of the terms, grad = dR/dq, diag = the separable terms' d^2R/dq_i^2 (unless
     diag is empty: not wanted), and the smallest of their margins (<= 0, or NaN: outside the
-    domain, the rest meaningless). Terms without parameters (inactive) are skipped."""
+    domain, the rest meaningless). Task-space terms add dR/dP_k to gp (2, n+1), pulled back
+    into grad here (and kept: the Hessian needs it). Inactive terms are skipped."""
     for i in range(grad.shape[0]):
         grad[i] = 0.0
     for i in range(diag.shape[0]):
         diag[i] = 0.0
+    task = task_active(toff)
+    if task:
+        for i in range(gp.shape[1]):
+            gp[0, i] = 0.0
+            gp[1, i] = 0.0
     r = 0.0
     margin = np.inf
     if toff[1] > toff[0]:
-        v, mg = _V0(phi, px, py, tp, toff[0], grad, diag)
+        v, mg = _V0(t, q, px, py, tp, toff[0], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
     if toff[2] > toff[1]:
-        v, mg = _V1(phi, px, py, tp, toff[1], grad, diag)
+        v, mg = _V1(t, q, px, py, tp, toff[1], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
     if toff[3] > toff[2]:
-        v, mg = _V2(phi, px, py, tp, toff[2], grad, diag)
+        v, mg = _V2(t, q, px, py, tp, toff[2], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
     if toff[4] > toff[3]:
-        v, mg = _V3(phi, px, py, tp, toff[3], grad, diag)
+        v, mg = _V3(t, q, px, py, tp, toff[3], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
     if toff[5] > toff[4]:
-        v, mg = _V4(phi, px, py, tp, toff[4], grad, diag)
+        v, mg = _V4(t, q, px, py, tp, toff[4], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
     if toff[6] > toff[5]:
-        v, mg = _V5(phi, px, py, tp, toff[5], grad, diag)
+        v, mg = _V5(t, q, px, py, tp, toff[5], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
     if toff[7] > toff[6]:
-        v, mg = _V6(phi, px, py, tp, toff[6], grad, diag)
+        v, mg = _V6(t, q, px, py, tp, toff[6], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
     if toff[8] > toff[7]:
-        v, mg = _V7(phi, px, py, tp, toff[7], grad, diag)
+        v, mg = _V7(t, q, px, py, tp, toff[7], grad, diag, gp)
         r += v
         if not mg >= margin:
             margin = mg
+    if task and margin > 0.0:
+        _chain.pull_back(q, jt, px, py, gp, grad)
     return r, margin
 
 
 @njit(**_JIT)
-def terms_hess_dense(phi, px, py, tp, toff, scale, hess):
-    """hess += scale * the non-separable terms' Hessian."""
+def terms_hess_dense(t, q, px, py, jt, tp, toff, scale, hess, hb, yb):
+    """hess += scale * the non-separable terms' Hessian: joint-space ones directly, task-space
+    ones as point blocks hb (n+1, 7) pulled back through the chain once."""
+    task = task_active(toff)
+    if task:
+        for k in range(hb.shape[0]):
+            for c in range(7):
+                hb[k, c] = 0.0
     if toff[1] > toff[0]:
-        _H0(phi, px, py, tp, toff[0], scale, hess)
+        _H0(t, q, px, py, tp, toff[0], scale, hess, hb)
     if toff[2] > toff[1]:
-        _H1(phi, px, py, tp, toff[1], scale, hess)
+        _H1(t, q, px, py, tp, toff[1], scale, hess, hb)
     if toff[3] > toff[2]:
-        _H2(phi, px, py, tp, toff[2], scale, hess)
+        _H2(t, q, px, py, tp, toff[2], scale, hess, hb)
     if toff[4] > toff[3]:
-        _H3(phi, px, py, tp, toff[3], scale, hess)
+        _H3(t, q, px, py, tp, toff[3], scale, hess, hb)
     if toff[5] > toff[4]:
-        _H4(phi, px, py, tp, toff[4], scale, hess)
+        _H4(t, q, px, py, tp, toff[4], scale, hess, hb)
     if toff[6] > toff[5]:
-        _H5(phi, px, py, tp, toff[5], scale, hess)
+        _H5(t, q, px, py, tp, toff[5], scale, hess, hb)
     if toff[7] > toff[6]:
-        _H6(phi, px, py, tp, toff[6], scale, hess)
+        _H6(t, q, px, py, tp, toff[6], scale, hess, hb)
     if toff[8] > toff[7]:
-        _H7(phi, px, py, tp, toff[7], scale, hess)
+        _H7(t, q, px, py, tp, toff[7], scale, hess, hb)
+    if task:
+        _chain.pull_back_hess(q, jt, px, py, hb, 1.0, hess, yb)
 
 
 @njit(inline="always", **_JIT)
-def state(phi, prm, lengths, tp, toff, px, py, tj, dtj):
-    """Joint positions, R, tj = dR/dphi and (unless dtj is empty) dtj = the separable part of
-    d^2R/dphi_i^2 at phi. Returns (R, margin)."""
-    positions(phi, prm, lengths, px, py)
-    return terms_value_grad(phi, px, py, tp, toff, tj, dtj)
+def state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp):
+    """Joint positions, R, tj = dR/dq and (unless dtj is empty) dtj = the separable part of
+    d^2R/dq_i^2 at q (gp: the task-space gradient). Returns (R, margin)."""
+    positions(q, prm, fixed, jt, px, py)
+    return terms_value_grad(t, q, px, py, jt, tp, toff, tj, dtj, gp)
 
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False, inline="always")
@@ -180,16 +212,16 @@ def task(prm, xx, xy, big_r):
 
 
 @njit(**_JIT)
-def rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
-    """out = s v, v = -g * dL_p/dphi (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
+def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
+    """out = s v, v = -g * dL_p/dq (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
     ``speed_limit.speed_scale``; s = 1 when vmax is empty, no limits). Returns (margin,
     |dX/dt|, L_p, max_i |s v_i|, R, s, a) with a the joint that sets s (-1 when s = 1).
 
     When the margin (min over every term's, e.g. S_k and W_ik) is not > 0 the other outputs
     are meaningless. O(n) plus what the terms cost.
     """
-    n = phi.shape[0]
-    big_r, smin = state(phi, prm, lengths, tp, toff, px, py, tj, dtj)
+    n = q.shape[0]
+    big_r, smin = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, big_r, 1.0, -1
     xx, xy = px[n], py[n]
@@ -198,8 +230,7 @@ def rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
     vy = 0.0
     vm = 0.0
     for i in range(n):
-        jx = -(xy - py[i])
-        jy = xx - px[i]
+        jx, jy = _chain.column(i, q, jt, px, py, xx, xy)
         v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
         out[i] = v
         vm = max(vm, abs(v))
@@ -228,96 +259,119 @@ def rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
 
 
 @njit(**_JIT)
-def rhs(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
+def rhs(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v (see rhs_facts; dtj empty where the Jacobian is not needed). Returns
     (margin, |dX/dt|)."""
-    smin, speed, _, _, _, _, _ = rhs_facts(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out)
+    smin, speed, _, _, _, _, _ = rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out)
     return smin, speed
 
 
 @njit(**_JIT)
-def jac_from_state(phi, big_r, prm, px, py, dtj, jx, jy, rj, w, cdt, hx):
-    """The pieces of H (module docstring) at phi, from px, py, dtj and R of :func:`state` there:
-    levers jx, jy, rj, w, cdt = F diag(d2R) of the separable terms, hx = (Hxx, Hxy, Hyy).
-    Returns F."""
-    n = phi.shape[0]
+def jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx):
+    """The pieces of H (module docstring) at q, from px, py, dtj, gp and R of :func:`state`
+    there: columns jx, jy, rj, w, cdt = F diag(d2R) of the separable terms, hx = (Hxx, Hxy,
+    Hyy). Returns F."""
+    n = q.shape[0]
     xx, xy = px[n], py[n]
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, xx, xy, big_r)
     hx[0] = br + 2.0 * eta * rx * qx + c * eta
     hx[1] = eta * (rx * qy + qx * ry)
     hx[2] = br + 2.0 * eta * ry * qy + c * eta
     for i in range(n):
-        jx[i] = -(xy - py[i])
-        jy[i] = xx - px[i]
-        rj[i] = jx[i] * rx + jy[i] * ry
-        w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
+        cx, cy = _chain.column(i, q, jt, px, py, xx, xy)
+        jx[i] = cx
+        jy[i] = cy
+        rj[i] = cx * rx + cy * ry
+        if jt.shape[0] == 0 or jt[i] == 0:
+            w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
+        else:
+            w[i] = -(cx * gy - cy * gx)
         cdt[i] = c * dtj[i]
+    if task_active(toff):
+        _chain.pull_back_w(q, jt, px, py, gp, c, w)
     return c
 
 
 @njit(**_JIT)
-def hessian(jx, jy, rj, tj, w, cdt, hx, out):
+def hessian(jt, jx, jy, rj, tj, w, cdt, hx, out):
     """The dense H from its pieces, without the non-separable terms (full_hessian adds them). O(n^2)."""
     n = jx.shape[0]
+    if _chain.all_revolute(jt):   # W_ij = w_max(i,j) (the loop without the joint type test)
+        for i in range(n):
+            ux = jx[i] * hx[0] + jy[i] * hx[1]
+            uy = jx[i] * hx[1] + jy[i] * hx[2]
+            for j in range(n):
+                out[i, j] = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j] - w[max(i, j)]
+            out[i, i] += cdt[i]
+        return
     for i in range(n):
         ux = jx[i] * hx[0] + jy[i] * hx[1]
         uy = jx[i] * hx[1] + jy[i] * hx[2]
         for j in range(n):
-            out[i, j] = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j] - w[max(i, j)]
+            v = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j]
+            if jt[min(i, j)] == 0:
+                v -= w[max(i, j)]
+            out[i, j] = v
         out[i, i] += cdt[i]
 
 
 @njit(**_JIT)
-def hessian_row(a, jx, jy, rj, tj, w, cdt, hx, out):
+def hessian_row(a, jt, jx, jy, rj, tj, w, cdt, hx, out):
     """Row a of :func:`hessian`. O(n)."""
     n = jx.shape[0]
     ux = jx[a] * hx[0] + jy[a] * hx[1]
     uy = jx[a] * hx[1] + jy[a] * hx[2]
     for j in range(n):
-        out[j] = ux * jx[j] + uy * jy[j] + rj[a] * tj[j] + tj[a] * rj[j] - w[max(a, j)]
+        v = ux * jx[j] + uy * jy[j] + rj[a] * tj[j] + tj[a] * rj[j]
+        if jt.shape[0] == 0 or jt[min(a, j)] == 0:
+            v -= w[max(a, j)]
+        out[j] = v
     out[a] += cdt[a]
 
 
 @njit(**_JIT)
-def full_hessian(phi, c, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, out):
-    """The whole H of L_p at phi: :func:`hessian` plus F times the non-separable terms'."""
-    hessian(jx, jy, rj, tj, w, cdt, hx, out)
-    terms_hess_dense(phi, px, py, tp, toff, c, out)
+def full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
+    """The whole H of L_p at q: :func:`hessian` plus F times the non-separable terms'."""
+    hessian(jt, jx, jy, rj, tj, w, cdt, hx, out)
+    terms_hess_dense(t, q, px, py, jt, tp, toff, c, out, hb, yb)
 
 
 # -- for callers outside compiled code (armnav.lyapunov): allocate and return ---------------
 
 @njit(**_JIT_ALLOC)
-def value_at(phi, prm, lengths, tp, toff):
-    """(L_p, margin) at phi."""
-    n = phi.shape[0]
+def value_at(t, q, prm, fixed, jt, tp, toff):
+    """(L_p, margin) at q."""
+    n = q.shape[0]
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.empty(n)
-    big_r, margin = state(phi, prm, lengths, tp, toff, px, py, tj, np.empty(0))
+    gp = np.empty((2, n + 1))
+    big_r, margin = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, np.empty(0), gp)
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, px[n], py[n], big_r)
     return c * br, margin
 
 
 @njit(**_JIT_ALLOC)
-def gradient_at(phi, prm, lengths, tp, toff):
-    """dL_p/dphi (n,) at phi (eq. 11)."""
-    n = phi.shape[0]
+def gradient_at(t, q, prm, fixed, jt, tp, toff):
+    """dL_p/dq (n,) at q (eq. 11)."""
+    n = q.shape[0]
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.empty(n)
+    gp = np.empty((2, n + 1))
     out = np.empty(n)
-    big_r, _ = state(phi, prm, lengths, tp, toff, px, py, tj, np.empty(0))
+    big_r, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, np.empty(0), gp)
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, px[n], py[n], big_r)
     for i in range(n):
-        out[i] = gx * (-(py[n] - py[i])) + gy * (px[n] - px[i]) + c * tj[i]
+        jx, jy = _chain.column(i, q, jt, px, py, px[n], py[n])
+        out[i] = gx * jx + gy * jy + c * tj[i]
     return out
 
 
 @njit(**_JIT_ALLOC)
-def hessian_at(phi, prm, lengths, tp, toff):
-    """d^2 L_p / dphi^2 (n, n) at phi, exact."""
-    n = phi.shape[0]
+def hessian_at(t, q, prm, fixed, jt, tp, toff):
+    """d^2 L_p / dq^2 (n, n) at q, exact."""
+    n = q.shape[0]
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     tj = np.empty(n)
@@ -329,110 +383,156 @@ def hessian_at(phi, prm, lengths, tp, toff):
     hx = np.empty(3)
     out = np.empty((n, n))
     dtj = np.empty(n)
-    big_r, _ = state(phi, prm, lengths, tp, toff, px, py, tj, dtj)
-    c = jac_from_state(phi, big_r, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
-    full_hessian(phi, c, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, out)
+    gp = np.empty((2, n + 1))
+    hb = np.empty((n + 1, 7))
+    yb = np.empty((2, n + 1))
+    big_r, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
+    c = jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
+    full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out)
     return out
 
 
 @njit(**_JIT_ALLOC)
-def values_many(phis, prms, lengths, tp, toff):
-    """L_p at each row: phis (k, n), prms (k, NPRM) the mode of each row -> (k,)."""
-    k = phis.shape[0]
+def values_many(t, qs, prms, fixed, jt, tp, toff):
+    """L_p at each row: qs (k, n), prms (k, NPRM) the mode of each row -> (k,)."""
+    k = qs.shape[0]
     out = np.empty(k)
     for j in range(k):
-        out[j] = value_at(phis[j], prms[j], lengths, tp, toff)[0]
+        out[j] = value_at(t, qs[j], prms[j], fixed, jt, tp, toff)[0]
     return out
 
 
 @njit(**_JIT_ALLOC)
-def gradients_many(phis, prms, lengths, tp, toff):
-    """dL_p/dphi at each row -> (k, n)."""
-    out = np.empty(phis.shape)
-    for j in range(phis.shape[0]):
-        out[j] = gradient_at(phis[j], prms[j], lengths, tp, toff)
+def gradients_many(t, qs, prms, fixed, jt, tp, toff):
+    """dL_p/dq at each row -> (k, n)."""
+    out = np.empty(qs.shape)
+    for j in range(qs.shape[0]):
+        out[j] = gradient_at(t, qs[j], prms[j], fixed, jt, tp, toff)
     return out
 
 
 @njit(**_JIT_ALLOC)
-def _term_value_grad(k, phi, px, py, tp, toff, grad, diag):
-    """Term k's value_grad (k < MAX_TERMS), through its slot; (0, inf) when inactive."""
+def _term_value_grad(k, t, q, px, py, jt, tp, toff, grad, diag):
+    """Term k's value and joint-space gradient (k < MAX_TERMS), through its slot, a task-space
+    term's pulled back through the chain; (0, inf) when inactive."""
     o = toff[k]
     if not toff[k + 1] > o:
         return 0.0, np.inf
+    n = q.shape[0]
+    gp = np.zeros((2, n + 1))
     if k == 0:
-        return _V0(phi, px, py, tp, o, grad, diag)
+        v, mg = _V0(t, q, px, py, tp, o, grad, diag, gp)
     elif k == 1:
-        return _V1(phi, px, py, tp, o, grad, diag)
+        v, mg = _V1(t, q, px, py, tp, o, grad, diag, gp)
     elif k == 2:
-        return _V2(phi, px, py, tp, o, grad, diag)
+        v, mg = _V2(t, q, px, py, tp, o, grad, diag, gp)
     elif k == 3:
-        return _V3(phi, px, py, tp, o, grad, diag)
+        v, mg = _V3(t, q, px, py, tp, o, grad, diag, gp)
     elif k == 4:
-        return _V4(phi, px, py, tp, o, grad, diag)
+        v, mg = _V4(t, q, px, py, tp, o, grad, diag, gp)
     elif k == 5:
-        return _V5(phi, px, py, tp, o, grad, diag)
+        v, mg = _V5(t, q, px, py, tp, o, grad, diag, gp)
     elif k == 6:
-        return _V6(phi, px, py, tp, o, grad, diag)
-    return _V7(phi, px, py, tp, o, grad, diag)
+        v, mg = _V6(t, q, px, py, tp, o, grad, diag, gp)
+    else:
+        v, mg = _V7(t, q, px, py, tp, o, grad, diag, gp)
+    _chain.pull_back(q, jt, px, py, gp, grad)
+    return v, mg
 
 
 @njit(**_JIT_ALLOC)
-def _term_hess_dense(k, phi, px, py, tp, toff, hess):
-    """Term k's hess_dense (scale 1), through its slot."""
+def _term_hess_dense(k, t, q, px, py, jt, tp, toff, hess):
+    """Term k's non-separable Hessian (scale 1), through its slot; a task-space term's pulled
+    back through the chain (both parts: D^T H D and its gradient's w)."""
     o = toff[k]
     if not toff[k + 1] > o:
         return
+    n = q.shape[0]
+    hb = np.zeros((n + 1, 7))
     if k == 0:
-        _H0(phi, px, py, tp, o, 1.0, hess)
+        _H0(t, q, px, py, tp, o, 1.0, hess, hb)
     elif k == 1:
-        _H1(phi, px, py, tp, o, 1.0, hess)
+        _H1(t, q, px, py, tp, o, 1.0, hess, hb)
     elif k == 2:
-        _H2(phi, px, py, tp, o, 1.0, hess)
+        _H2(t, q, px, py, tp, o, 1.0, hess, hb)
     elif k == 3:
-        _H3(phi, px, py, tp, o, 1.0, hess)
+        _H3(t, q, px, py, tp, o, 1.0, hess, hb)
     elif k == 4:
-        _H4(phi, px, py, tp, o, 1.0, hess)
+        _H4(t, q, px, py, tp, o, 1.0, hess, hb)
     elif k == 5:
-        _H5(phi, px, py, tp, o, 1.0, hess)
+        _H5(t, q, px, py, tp, o, 1.0, hess, hb)
     elif k == 6:
-        _H6(phi, px, py, tp, o, 1.0, hess)
+        _H6(t, q, px, py, tp, o, 1.0, hess, hb)
     else:
-        _H7(phi, px, py, tp, o, 1.0, hess)
+        _H7(t, q, px, py, tp, o, 1.0, hess, hb)
+    yb = np.empty((2, n + 1))
+    _chain.pull_back_hess(q, jt, px, py, hb, 1.0, hess, yb)
+    # the second derivative of the positions, weighted by the term's task-space gradient
+    gp = np.zeros((2, n + 1))
+    g = np.zeros(n)
+    _term_value_grad_task(k, t, q, px, py, tp, toff, g, gp)
+    w = np.zeros(n)
+    _chain.pull_back_w(q, jt, px, py, gp, 1.0, w)
+    for i in range(n):
+        for j in range(n):
+            if jt.shape[0] == 0 or jt[min(i, j)] == 0:
+                hess[i, j] -= w[max(i, j)]
 
 
 @njit(**_JIT_ALLOC)
-def term_values_grads(phi, prm, lengths, tp, toff):
-    """Each term's value, margin and gradient at phi, one row per term (tests, diagnostics):
+def _term_value_grad_task(k, t, q, px, py, tp, toff, grad, gp):
+    o = toff[k]
+    d = np.empty(0)
+    if k == 0:
+        _V0(t, q, px, py, tp, o, grad, d, gp)
+    elif k == 1:
+        _V1(t, q, px, py, tp, o, grad, d, gp)
+    elif k == 2:
+        _V2(t, q, px, py, tp, o, grad, d, gp)
+    elif k == 3:
+        _V3(t, q, px, py, tp, o, grad, d, gp)
+    elif k == 4:
+        _V4(t, q, px, py, tp, o, grad, d, gp)
+    elif k == 5:
+        _V5(t, q, px, py, tp, o, grad, d, gp)
+    elif k == 6:
+        _V6(t, q, px, py, tp, o, grad, d, gp)
+    else:
+        _V7(t, q, px, py, tp, o, grad, d, gp)
+
+
+@njit(**_JIT_ALLOC)
+def term_values_grads(t, q, prm, fixed, jt, tp, toff):
+    """Each term's value, margin and gradient at q, one row per term (tests, diagnostics):
     -> values (T,), margins (T,), grads (T, n)."""
-    n = phi.shape[0]
+    n = q.shape[0]
     px = np.empty(n + 1)
     py = np.empty(n + 1)
-    positions(phi, prm, lengths, px, py)
+    positions(q, prm, fixed, jt, px, py)
     vals = np.empty(_NT)
     mgs = np.empty(_NT)
     grads = np.zeros((_NT, n))
     for k in range(_NT):
-        v, mg = _term_value_grad(k, phi, px, py, tp, toff, grads[k], np.empty(0))
+        v, mg = _term_value_grad(k, t, q, px, py, jt, tp, toff, grads[k], np.empty(0))
         vals[k] = v
         mgs[k] = mg
     return vals, mgs, grads
 
 
 @njit(**_JIT_ALLOC)
-def term_hessians(phi, prm, lengths, tp, toff):
-    """Each term's whole Hessian at phi (diagonal and dense parts) -> (T, n, n)."""
-    n = phi.shape[0]
+def term_hessians(t, q, prm, fixed, jt, tp, toff):
+    """Each term's whole Hessian at q (diagonal and dense parts) -> (T, n, n)."""
+    n = q.shape[0]
     px = np.empty(n + 1)
     py = np.empty(n + 1)
-    positions(phi, prm, lengths, px, py)
+    positions(q, prm, fixed, jt, px, py)
     out = np.zeros((_NT, n, n))
     g = np.zeros(n)
     d = np.zeros(n)
     for k in range(_NT):
         d[:] = 0.0
-        _term_value_grad(k, phi, px, py, tp, toff, g, d)
-        _term_hess_dense(k, phi, px, py, tp, toff, out[k])
+        _term_value_grad(k, t, q, px, py, jt, tp, toff, g, d)
+        _term_hess_dense(k, t, q, px, py, jt, tp, toff, out[k])
         for i in range(n):
             out[k, i, i] += d[i]
     return out

@@ -1,12 +1,17 @@
-"""The joint-limit barrier term T = sum_k tau_k / S_k of eq. (8) (MATH.md section 3).
+"""The joint-limit barrier term T = sum_k tau_k / S_k of eq. (8) (MATH.md sections 3, 10).
 
-The n+1 margins: S_1 = phi_1 - theta (the paper prints theta - phi_1, negative on its own
-example), S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| for i = 2..n, with |.|
-smoothed within SOFT_ABS of 0 (:func:`soft_abs`, MATH.md section 9). The domain D is where
-all S_k > 0. T is separable (each S_k depends on one joint), so its Hessian is diagonal and
-the structured O(n) solve of the compiled path keeps working with it.
+The margins, in chain order. A revolute joint 1: S = phi_1 - theta (the paper prints
+theta - phi_1, negative on its own example) and S = pi - theta - |phi_1|; a revolute joint
+i >= 2: S = phimax_i - |phi_i|, with |.| smoothed within SOFT_ABS of 0 (:func:`soft_abs`,
+MATH.md section 9). A prismatic joint (any i): S = l_i - l_min_i and S = l_max_i - l_i. An
+all-revolute arm has the paper's n+1 margins S_1..S_{n+1}. The domain D is where all S_k > 0.
+T is separable (each S_k depends on one joint), so its Hessian is diagonal and the
+structured O(n) solve of the compiled path keeps working with it.
 
-Parameters (``pack``): ``[theta, tau_1..tau_{n+1}, phimax_2..phimax_n]``. Cost O(n).
+Parameters (``pack``): an all-revolute arm ``[0, theta, tau_1..tau_{n+1}, phimax_2..phimax_n]``
+(the paper's arm: its own loop, no joint kind tests); any other chain ``[1, then per joint:
+kind, a, b, tau_a, tau_b]``, kind FIRST (a = theta, b = pi - theta), REVOLUTE (b = phimax;
+one margin, tau_a) or PRISMATIC (a = l_min, b = l_max). Cost O(n).
 """
 
 from __future__ import annotations
@@ -34,27 +39,48 @@ def soft_abs(a):
     return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
 
 
+# the kinds of joint of pack(): a revolute joint 1, a revolute joint i >= 2, a prismatic joint
+FIRST, REVOLUTE, PRISMATIC = 0, 1, 2
+STRIDE = 5
+
+
 @njit(**_JIT)
-def margins(phi, tp, o, out):
-    """out (n+1,) = S_1..S_{n+1} at phi (n,); returns min_k S_k."""
-    n = phi.shape[0]
-    theta = tp[o]
-    jm = o + n + 2
-    ab = soft_abs(phi[0])[0]
-    out[0] = phi[0] - theta
-    out[1] = math.pi - theta - ab
-    smin = min(out[0], out[1])
-    for i in range(1, n):
-        out[i + 1] = tp[jm + i - 1] - soft_abs(phi[i])[0]
-        smin = min(smin, out[i + 1])
-    return smin
+def margins(q, tp, o, out):
+    """out = the margins S_k at q (n,), in chain order (as :func:`margin_names`); returns
+    their minimum and how many there are."""
+    n = q.shape[0]
+    k = 0
+    smin = np.inf
+    if tp[o] == 0.0:   # all revolute: [0, theta, tau.., phimax..]
+        theta = tp[o + 1]
+        jm = o + n + 3
+        out[0] = q[0] - theta
+        out[1] = math.pi - theta - soft_abs(q[0])[0]
+        for i in range(1, n):
+            out[i + 1] = tp[jm + i - 1] - soft_abs(q[i])[0]
+        k = n + 1
+    for i in range(n if tp[o] != 0.0 else 0):
+        b = o + 1 + STRIDE * i
+        kind = tp[b]
+        if kind == PRISMATIC:
+            out[k] = q[i] - tp[b + 1]
+            out[k + 1] = tp[b + 2] - q[i]
+            k += 2
+        elif kind == FIRST:
+            out[k] = q[i] - tp[b + 1]
+            out[k + 1] = tp[b + 2] - soft_abs(q[i])[0]
+            k += 2
+        else:
+            out[k] = tp[b + 2] - soft_abs(q[i])[0]
+            k += 1
+    for j in range(k):
+        smin = min(smin, out[j])
+    return smin, k
 
 
 @njit(inline="always", **_JIT)
-def value_grad(phi, px, py, tp, o, grad, diag):
-    """T (returned with min_k S_k); grad += dT/dphi and, unless diag is empty, diag +=
-    d^2T/dphi_i^2 (T is separable: that is its whole Hessian). Where min S_k <= 0 the rest is
-    meaningless."""
+def _value_grad_revolute(phi, tp, o, grad, diag):
+    """value_grad of an all-revolute arm, tp[o:] = [theta, tau_1..tau_{n+1}, phimax_2..phimax_n]."""
     n = phi.shape[0]
     want = diag.shape[0] > 0
     theta = tp[o]
@@ -87,27 +113,126 @@ def value_grad(phi, px, py, tp, o, grad, diag):
     return big_t, smin
 
 
+@njit(inline="always", **_JIT)
+def value_grad(t, q, px, py, tp, o, grad, diag, gp):
+    """T (returned with min_k S_k); grad += dT/dq and, unless diag is empty, diag +=
+    d^2T/dq_i^2 (T is separable: that is its whole Hessian). Where min S_k <= 0 the rest is
+    meaningless."""
+    if tp[o] == 0.0:
+        return _value_grad_revolute(q, tp, o + 1, grad, diag)
+    n = q.shape[0]
+    want = diag.shape[0] > 0
+    smin = np.inf
+    big_t = 0.0
+    for i in range(n):
+        b = o + 1 + STRIDE * i
+        kind = tp[b]
+        if kind == REVOLUTE:
+            ab, sg, cv = soft_abs(q[i])
+            s = tp[b + 2] - ab
+            if s < smin:
+                smin = s
+            if s > 0.0:
+                qq = tp[b + 3] / s
+                big_t += qq
+                grad[i] += qq / s * sg
+                if want:
+                    diag[i] += 2.0 * qq / (s * s) * sg * sg + qq / s * cv
+            continue
+        if kind == FIRST:
+            a = q[i]
+            ab, sg, cv = soft_abs(a)
+            s1 = a - tp[b + 1]
+            s2 = tp[b + 2] - ab
+        else:   # prismatic: l - l_min, l_max - l (the second's slope -1: as soft_abs's +1)
+            sg = 1.0
+            cv = 0.0
+            s1 = q[i] - tp[b + 1]
+            s2 = tp[b + 2] - q[i]
+        smin = min(smin, s1, s2)
+        if s1 > 0.0 and s2 > 0.0:
+            q1 = tp[b + 3] / s1
+            q2 = tp[b + 4] / s2
+            big_t += q1 + q2
+            grad[i] += -q1 / s1 + q2 / s2 * sg
+            if want:
+                diag[i] += 2.0 * q1 / (s1 * s1) + 2.0 * q2 / (s2 * s2) * sg * sg + q2 / s2 * cv
+    return big_t, smin
+
+
 @njit(**_JIT)
-def hess_dense(phi, px, py, tp, o, scale, hess):
+def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     """Nothing: T's Hessian is diagonal (value_grad gives it)."""
     return
 
 
+def count(model) -> int:
+    """How many margins the model's joints have: 2 for joint 1 and each prismatic joint, else 1."""
+    pr = model.prismatic
+    return model.n + 1 + int(np.count_nonzero(pr[1:]))
+
+
 def pack(model) -> np.ndarray:
-    return np.concatenate([[model.theta], model.tau, model.joint_max]).astype(float)
+    n = model.n
+    tau = np.broadcast_to(np.asarray(model.tau, float), (count(model),))
+    if not np.any(model.prismatic):
+        return np.concatenate([[0.0, model.theta], tau, model.joint_max]).astype(float)
+    out = np.zeros(1 + STRIDE * n)
+    out[0] = 1.0
+    k = 0
+    for i in range(n):
+        row = out[1 + STRIDE * i: 1 + STRIDE * (i + 1)]
+        if model.prismatic[i]:
+            lo, hi = model.length_limits[i]
+            row[:] = PRISMATIC, lo, hi, tau[k], tau[k + 1]
+            k += 2
+        elif i == 0:
+            row[:] = FIRST, model.theta, math.pi - model.theta, tau[k], tau[k + 1]
+            k += 2
+        else:
+            row[:] = REVOLUTE, 0.0, model.joint_max[i - 1], tau[k], 0.0
+            k += 1
+    return out
+
+
+def margin_owners(model) -> list[tuple[int, str]]:
+    """For each margin, in the order of :func:`margins`: its joint (1-based) and its formula."""
+    out = []
+    k = 1
+    for i in range(model.n):
+        j = i + 1
+        if model.prismatic[i]:
+            out += [(j, f"S_{k} = l_{j} - l_min_{j}"), (j, f"S_{k + 1} = l_max_{j} - l_{j}")]
+            k += 2
+        elif i == 0:
+            out += [(1, "S_1 = phi_1 - theta"), (1, "S_2 = pi - theta - |phi_1|")]
+            k += 2
+        else:
+            out.append((j, f"S_{k} = phimax_{j} - |phi_{j}|"))
+            k += 1
+    return out
 
 
 def margin_names(model) -> list[str]:
-    n = model.n
-    return ["S_1 = phi_1 - theta", "S_2 = pi - theta - |phi_1|"] + [
-        f"S_{i + 1} = phimax_{i} - |phi_{i}|" for i in range(2, n + 1)]
+    return [name for _, name in margin_owners(model)]
 
 
 @njit(cache=True, error_model="numpy")
-def margins_min_many(phis, tp):
-    """min_k S_k at every row of phis (k, n) -> (k,)."""
-    out = np.empty(phis.shape[0])
-    s = np.empty(phis.shape[1] + 1)
-    for j in range(phis.shape[0]):
-        out[j] = margins(phis[j], tp, 0, s)
+def margins_min_many(qs, tp):
+    """min_k S_k at every row of qs (k, n) -> (k,)."""
+    out = np.empty(qs.shape[0])
+    s = np.empty(2 * qs.shape[1] + 1)
+    for j in range(qs.shape[0]):
+        out[j] = margins(qs[j], tp, 0, s)[0]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def margins_many(qs, tp, count):
+    """Every margin at every row of qs (k, n) -> (k, count)."""
+    out = np.empty((qs.shape[0], count))
+    s = np.empty(2 * qs.shape[1] + 1)
+    for j in range(qs.shape[0]):
+        margins(qs[j], tp, 0, s)
+        out[j] = s[:count]
     return out

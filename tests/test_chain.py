@@ -1,0 +1,185 @@
+"""The chain layer (MATH.md section 10): mixed revolute/prismatic arms.
+
+Every gradient and Hessian of a mixed chain (with and without obstacles) against central
+finite differences; the compiled chain against the NumPy forward kinematics; a new term
+written in task space joins every chain through the one chain rule."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from numba import njit
+
+import armnav
+from armnav.chain import PRISMATIC, REVOLUTE, Chain
+from armnav.lyapunov import joint_margins, lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.model import Model
+from armnav.obstacles import clearance_functions, distances
+from armnav.terms import TERMS, Term, compose
+
+
+def _mixed_model(rng, n, m, terms=None):
+    """A random chain (each joint revolute or prismatic, joint n prismatic at least once in
+    three), inside D, with m obstacles near it but clear of it."""
+    types = rng.integers(0, 2, n)
+    if n > 1 and rng.random() < 0.3:
+        types[-1] = PRISMATIC
+    theta = rng.uniform(0.1, 0.6)
+    jm = rng.uniform(1.5, 3.0, n - 1)
+    angles = np.empty(n)
+    angles[0] = rng.uniform(theta + 0.1, math.pi - theta - 0.1)
+    angles[1:] = rng.uniform(-0.9, 0.9, n - 1) * jm
+    lengths = rng.uniform(0.5, 3.0, n)
+    limits = np.column_stack([lengths * rng.uniform(0.3, 0.9, n), lengths * rng.uniform(1.1, 2.0, n)])
+    pr = types == PRISMATIC
+    q = np.where(pr, lengths, angles)
+    base = rng.uniform(-5, 5, 2)
+    chain = Chain(base, types, np.where(pr, angles, lengths))
+    pts = chain.positions(q)
+    centers, radii = [], []
+    while len(centers) < m:
+        c = pts[rng.integers(0, n + 1)] + rng.uniform(-3, 3, 2)
+        d = float(np.min(distances(pts, c[None])))
+        if d > 0.2:
+            centers.append(c)
+            radii.append(rng.uniform(0.1, 0.9) * d)
+    h = int(rng.integers(0, 4))
+    nb = n + 1 + int(np.count_nonzero(pr[1:]))
+    return Model(base=base, lengths=lengths, theta=theta, joint_max=jm, tau=rng.uniform(1e-5, 1e-2, nb),
+                 gain=rng.uniform(0.01, 0.2, n), xi=rng.uniform(1e-3, 1), centers=rng.uniform(-8, 8, (h + 1, 2)),
+                 radii=rng.uniform(0.1, 1, h + 1), eta=rng.uniform(0.01, 1, h + 1), phi0=q,
+                 obstacle_centers=np.array(centers).reshape(-1, 2), obstacle_radii=np.array(radii),
+                 obstacle_beta=rng.uniform(1e-3, 1.0, m), attractor=("target", "landmark")[int(rng.integers(2))],
+                 joint_types=types, fixed_angles=angles, length_limits=limits,
+                 **({} if terms is None else {"terms": terms}))
+
+
+def _central(f, x, h=1e-6):
+    return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)])
+
+
+def _check_derivatives(model, q, p):
+    g = lyapunov_gradient(model, p, q)
+    fd = _central(lambda y: lyapunov(model, p, y), q)
+    scale = max(1e-12, np.max(np.abs(fd)))
+    assert np.max(np.abs(g - fd)) <= 1e-6 * scale, (g, fd)
+    hess = lyapunov_hessian(model, p, q)
+    fdh = np.array([_central(lambda y, i=i: lyapunov_gradient(model, p, y)[i], q) for i in range(model.n)])
+    hscale = max(1e-12, np.max(np.abs(fdh)))
+    assert np.max(np.abs(hess - fdh)) <= 1e-5 * hscale, (hess, fdh)
+    np.testing.assert_allclose(hess, hess.T, rtol=1e-10, atol=1e-12 * hscale)
+
+
+@pytest.mark.parametrize("m", [0, 2])
+@pytest.mark.parametrize("seed", range(12))
+def test_mixed_chain_gradient_and_hessian(seed, m):
+    rng = np.random.default_rng(seed)
+    model = _mixed_model(rng, int(rng.integers(1, 9)), m)
+    for p in range(1, model.h + 2):
+        _check_derivatives(model, model.phi0, p)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_each_term_of_a_mixed_chain(seed):
+    """Term by term: value against an independent NumPy formula, gradient and Hessian
+    (``term_values_grads``, ``term_hessians``) against central differences."""
+    rng = np.random.default_rng(100 + seed)
+    model = _mixed_model(rng, int(rng.integers(1, 8)), 2)
+    q = model.phi0
+    tp, toff = model.term_params
+    prm = compose.mode_params(model, 1)
+    args = (prm, model.fixed, model.jt, tp, toff)
+
+    def terms(y):
+        return model.math.term_values_grads(0.0, y, *args)
+    vals, margins, grads = terms(q)
+    hess = model.math.term_hessians(0.0, q, *args)
+    # independent values: the barriers of section 10 and the obstacle clearances at the links
+    s = joint_margins(model, q)
+    assert np.isclose(vals[0], np.sum(model.tau / s), rtol=1e-12)
+    w = clearance_functions(model.chain.positions(q), model.obstacle_centers, model.obstacle_radii)
+    assert np.isclose(vals[1], np.sum(model.obstacle_beta / w), rtol=1e-12)
+    assert np.isclose(margins[1], np.min(w), rtol=1e-10)
+    for k in range(len(TERMS)):
+        fd = _central(lambda y: terms(y)[0][k], q)
+        assert np.max(np.abs(grads[k] - fd)) <= 1e-6 * np.max(np.abs(fd)) + 1e-8 * vals[k], (k, grads[k], fd)
+        fdh = np.array([_central(lambda y, i=i: terms(y)[2][k][i], q) for i in range(model.n)])
+        assert np.max(np.abs(hess[k] - fdh)) <= 1e-5 * np.max(np.abs(fdh)) + 1e-8 * (vals[k] + np.max(np.abs(grads[k]))), (k, hess[k], fdh)
+
+
+def test_prismatic_barriers_and_margin_names():
+    sc = _prismatic_paper()
+    model = Model.from_scenario(sc)
+    s = joint_margins(model, model.phi0)
+    assert s.shape == (8,)   # 7 of the paper's arm, joint 6's one becomes two
+    assert s[-2] == pytest.approx(4.2 - 2.0) and s[-1] == pytest.approx(6.0 - 4.2)
+    from armnav.terms.joint_limits import margin_names
+    assert margin_names(model)[-2:] == ["S_7 = l_6 - l_min_6", "S_8 = l_max_6 - l_6"]
+
+
+def test_compiled_positions_are_the_numpy_chain():
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        model = _mixed_model(rng, int(rng.integers(1, 9)), 0)
+        px, py = np.empty(model.n + 1), np.empty(model.n + 1)
+        compose.positions(model.phi0, compose.mode_params(model, 1), model.fixed, model.jt, px, py)
+        np.testing.assert_allclose(np.column_stack([px, py]), model.chain.positions(model.phi0), rtol=1e-14,
+                                   atol=1e-13)
+        # the end effector's columns: finite differences of X
+        fd = _central(lambda y: model.chain.positions(y)[-1], model.phi0)
+        cols = model.chain.columns(model.chain.positions(model.phi0), model.phi0)
+        np.testing.assert_allclose(cols, fd, atol=1e-7)
+
+
+def test_an_all_revolute_chain_is_todays_arm():
+    c = Chain.revolute((5.0, 5.0), np.full(6, 4.2))
+    assert c.all_revolute and c.types.dtype == np.int64 and np.all(c.types == REVOLUTE)
+    phi = armnav.paper_example().arm.initial_angles
+    np.testing.assert_array_equal(c.positions(phi), armnav.kinematics.joint_positions(c.base, c.fixed, phi))
+
+
+# -- a new task-space term: one module's functions and one line -----------------------------
+
+@njit
+def _pull_value_grad(t, q, px, py, tp, o, grad, diag, gp):
+    """K = kappa / 2 |P_j - c|^2: joint j's position pulled toward a point (task space)."""
+    kappa, j, cx, cy = tp[o], int(tp[o + 1]), tp[o + 2], tp[o + 3]
+    dx, dy = px[j] - cx, py[j] - cy
+    gp[0, j] += kappa * dx
+    gp[1, j] += kappa * dy
+    return 0.5 * kappa * (dx * dx + dy * dy), np.inf
+
+
+@njit
+def _pull_hess(t, q, px, py, tp, o, scale, hess, hb):
+    kappa, j = tp[o], int(tp[o + 1])
+    hb[j, 0] += scale * kappa
+    hb[j, 2] += scale * kappa
+
+
+PULL = Term("pull_point", _pull_value_grad, _pull_hess, lambda model: np.array([0.3, model.n - 1, 10.0, 20.0]),
+            separable=False, space="task")
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_task_space_term_works_on_every_chain(seed):
+    """The term knows nothing of joint types: the chain rule is applied for it."""
+    rng = np.random.default_rng(300 + seed)
+    model = _mixed_model(rng, int(rng.integers(2, 8)), 1, terms=TERMS + (PULL,))
+    for p in range(1, model.h + 2):
+        _check_derivatives(model, model.phi0, p)
+
+
+def _prismatic_paper(t_final=20.0, **control):
+    sc = armnav.paper_example(t_final=t_final)
+    arm = dataclasses.replace(sc.arm, joint_types=("revolute",) * 5 + ("prismatic",), length_limits=((2.0, 6.0),))
+    return sc.replace(arm=arm, control=dataclasses.replace(sc.control, **control))
+
+
+def test_the_task_term_runs_compiled_on_a_mixed_arm_and_agrees_with_scipy():
+    sc = _prismatic_paper(t_final=3.0)
+    rc = armnav.simulate(sc, terms=TERMS + (PULL,))
+    rs = armnav.simulate(sc, terms=TERMS + (PULL,), method="scipy")
+    assert rc.method == "compiled" and rc.proof_ok and rs.proof_ok
+    np.testing.assert_allclose(rc.angles[-1], rs.angles[-1], atol=1e-5)
