@@ -211,7 +211,7 @@ def task(prm, xx, xy, big_r):
     return rx, ry, qx, qy, c, eta, br, rx * br + c * eta * qx, ry * br + c * eta * qy
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v, v = -g * dL_p/dq (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
     ``speed_limit.speed_scale``; s = 1 when vmax is empty, no limits). Returns (margin,
@@ -229,8 +229,12 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     vx = 0.0
     vy = 0.0
     vm = 0.0
+    revolute = jt.shape[0] == 0   # the columns are eq. (2)'s levers (no joint type tests)
     for i in range(n):
-        jx, jy = _chain.column(i, q, jt, px, py, xx, xy)
+        if revolute:
+            jx, jy = -(xy - py[i]), xx - px[i]
+        else:
+            jx, jy = _chain.column(i, q, jt, px, py, xx, xy)
         v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
         out[i] = v
         vm = max(vm, abs(v))
