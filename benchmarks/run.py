@@ -36,11 +36,11 @@ def best(fn, repeat):
 
 
 @njit
-def _rhs_loop(reps, phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out):
+def _rhs_loop(reps, phi, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     acc = 0.0
     for _ in range(reps):
         phi[0] += 1e-15  # keep the loop from being hoisted
-        acc += C.rhs(phi, prm, lengths, tp, toff, gain, vmax, px, py, tj, dtj, out)[1]
+        acc += C.rhs(0.0, phi, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out)[1]
     return acc
 
 
@@ -48,13 +48,14 @@ def per_eval(n, repeat=5):
     """Seconds per compiled RHS evaluation (timed inside compiled code), and per NumPy one."""
     model = Model.from_scenario(long_arm(n))
     phi, prm = model.phi0.copy(), mode_params(model, 1)
-    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0)]   # a stage's RHS: no Hessian diagonal
+    ws = [np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0),   # a stage's RHS: no Hessian diagonal
+          np.zeros((2, n + 1))]
     out = np.empty(n)
     reps = max(2000, 2_000_000 // n)
     tp, toff = model.term_params
 
     def compiled():
-        _rhs_loop(reps, phi, prm, model.lengths, tp, toff, model.gain, np.zeros(0), *ws, out)
+        _rhs_loop(reps, phi, prm, model.fixed, model.jt, tp, toff, model.gain, np.zeros(0), *ws, out)
 
     def numpy_rhs():
         for _ in range(200):

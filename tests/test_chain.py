@@ -183,3 +183,38 @@ def test_the_task_term_runs_compiled_on_a_mixed_arm_and_agrees_with_scipy():
     rs = armnav.simulate(sc, terms=TERMS + (PULL,), method="scipy")
     assert rc.method == "compiled" and rc.proof_ok and rs.proof_ok
     np.testing.assert_allclose(rc.angles[-1], rs.angles[-1], atol=1e-5)
+
+
+def _telescoping_end(t_final):
+    """The Sec. VI arm with a prismatic end effector (examples/prismatic.toml)."""
+    sc = armnav.paper_example(t_final=t_final)
+    arm = dataclasses.replace(sc.arm, lengths=(4.2,) * 5 + (6.0,), joint_types=("revolute",) * 5 + ("prismatic",),
+                              length_limits=((2.0, 9.0),))
+    return sc.replace(arm=arm)
+
+
+def test_mixed_arm_agrees_on_every_integrator():
+    """compiled Rodas4, SciPy and the paper's RK4 on a mixed arm through its first switch
+    (measured: switch instants within 1e-8, states within 1e-7 of each other)."""
+    sc = _telescoping_end(1.0)
+    rc = armnav.simulate(sc, method="compiled")
+    rs = armnav.simulate(sc, method="scipy")
+    rk = armnav.simulate(sc, method="rk4", dt=1e-4)
+    assert rc.switch_times and len(rc.switch_times) == len(rs.switch_times) == len(rk.switch_times) == 1
+    for r in (rs, rk):
+        assert r.proof_ok
+        np.testing.assert_allclose(r.switch_times, rc.switch_times, rtol=1e-6)
+        np.testing.assert_allclose(r.angles[-1], rc.angles[-1], atol=1e-5)
+    # the prismatic joint's state is a length, inside its limits, reported as one
+    assert 2.0 < rc.angles[-1, 5] < 9.0 and rc.state_names[-1] == "l_6"
+    s = rc.summary()
+    assert s["joint_types"][-1] == "prismatic" and set(s["final_state"]) == {f"phi_{i}" for i in range(1, 6)} | {"l_6"}
+    assert rc.to_csv().splitlines()[0].split(",")[4:] == [f"phi_{i}" for i in range(1, 6)] + ["l_6", "L"]
+
+
+def test_mixed_arm_with_an_obstacle_agrees_with_scipy():
+    sc = _telescoping_end(2.0).replace(obstacles=(armnav.Obstacle(center=(21.5, 20.0), radius=0.8),))
+    rc, rs = armnav.simulate(sc), armnav.simulate(sc, method="scipy")
+    assert rc.method == "compiled" and rc.proof_ok and rs.proof_ok and rc.clearance_kept
+    np.testing.assert_allclose(rc.switch_times, rs.switch_times, rtol=1e-6)
+    np.testing.assert_allclose(rc.angles[-1], rs.angles[-1], atol=1e-5)
