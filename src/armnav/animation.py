@@ -25,7 +25,6 @@ import numpy as np
 
 from .errors import ScenarioError
 from .files import atomic_path
-from .kinematics import joint_positions
 from .scenario import landmark_label
 
 FPS = 15          # frames per second of video
@@ -154,9 +153,9 @@ class _Frames:
         self.t[-1] = warp.t_end
         fine_u = np.linspace(0.0, 1.0, (n_frames - 1) * SUBSTEPS + 1)
         fine_t = np.minimum(warp(fine_u), warp.t_end)
-        base, lengths = np.array(arm.base), np.array(arm.lengths)
-        self.arm = joint_positions(base, lengths, result.at(self.t))         # (frames, n+1, 2)
-        self.path = joint_positions(base, lengths, result.at(fine_t))[:, -1]  # (fine, 2)
+        chain = arm.chain   # telescoping links drawn at their current length
+        self.arm = chain.positions(result.at(self.t))         # (frames, n+1, 2)
+        self.path = chain.positions(result.at(fine_t))[:, -1]  # (fine, 2)
         switches = sorted(result.switch_times)
         self.mode = [1 + bisect.bisect_right(switches, float(t)) for t in self.t]
 

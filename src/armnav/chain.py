@@ -112,3 +112,15 @@ class Chain:
             link = points[1:] - points[:-1]
             out[pr] = link[pr] / np.asarray(q, float)[pr, None]
         return out
+
+
+def require_revolute(scenario, feature: str) -> None:
+    """Refuse, before any work, a scenario with prismatic joints for a feature that does not
+    implement them yet (one line naming the field, the joints and the feature), instead of
+    treating the joints as revolute."""
+    pr = scenario.arm.prismatic
+    if pr:
+        from .errors import ScenarioError
+        joints = ", ".join(str(i + 1) for i in pr)
+        raise ScenarioError(f"`arm.joint_types`: {feature} does not support prismatic joints yet (joint"
+                            f"{'s' if len(pr) > 1 else ''} {joints}); `armnav run` and armnav.simulate do")

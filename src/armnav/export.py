@@ -95,6 +95,8 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     ``velocity`` (rad/s, one number or one per joint) defaults to ``[control]
     max_joint_speed`` when the scenario has it, else :data:`DEFAULT_VELOCITY`.
     """
+    from .chain import require_revolute
+    require_revolute(scenario, "the URDF export")
     arm = scenario.arm
     n = arm.n
     vel = _velocity_limits(scenario, velocity)
@@ -186,6 +188,8 @@ def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
     Positions come from the dense output; velocities are the active mode's right-hand side.
     ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
     """
+    from .chain import require_revolute
+    require_revolute(result.scenario, "the trajectory export")
     from .dynamics import ModeDynamics
     from .model import Model
     from .progress import progress_bar

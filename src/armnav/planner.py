@@ -616,6 +616,8 @@ def plan(scenario: Scenario, **options) -> Plan:
     >>> sorted(p.summary())[:4]
     ['attempts', 'attractor', 'auto_landmarks', 'budget_s']
     """
+    from .chain import require_revolute
+    require_revolute(scenario, "`armnav plan`")
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     opts = PlanOptions(**options)

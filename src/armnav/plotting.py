@@ -120,19 +120,27 @@ def workspace(result, ax=None, snapshots: int = 6):
 
 
 def angles(result, ax=None):
-    """Joint angles phi_i over time (Fig. 4), switches marked."""
+    """Joint angles phi_i over time (Fig. 4), switches marked; a prismatic joint's length l_i
+    beside them, on its own axis (right)."""
     plt = _plt()
     if ax is None:
         fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     else:
         fig = ax.figure
+    names = result.state_names
+    pr = [i for i, name in enumerate(names) if name.startswith("l_")]
+    ax_l = ax.twinx() if pr else None
     for i in range(result.n_links):
-        ax.plot(result.t, result.angles[:, i], lw=1.2, label=f"phi_{i + 1}")
+        (ax_l if i in pr else ax).plot(result.t, result.angles[:, i], lw=1.2, ls="--" if i in pr else "-",
+                                        label=names[i], color=f"C{i % 10}")
+    if ax_l is not None:
+        ax_l.set_ylabel("length")
+        ax_l.legend(loc="upper right", fontsize=8)
     for s in result.switch_times:
         ax.axvline(s, color="0.5", ls=":", lw=0.8)
     _time_axis(ax, float(result.t[-1]))
     ax.set_ylabel("angle (rad)")
-    ax.set_title("Orientations of the revolute links")
+    ax.set_title("Orientations of the revolute links" + (" and lengths of the prismatic ones" if pr else ""))
     ax.legend(ncol=min(6, result.n_links), fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     return fig

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .chain import require_revolute
 from .kinematics import joint_positions, levers
 from .scenario import Scenario, expand
 
@@ -30,6 +31,7 @@ WITNESS_STARTS = 12      # least-squares starts before the proof is tried
 
 def joint_box(scenario: Scenario) -> np.ndarray:
     """(n, 2) closed ranges of the joint angles: [theta, pi - theta], then [-phimax_i, phimax_i]."""
+    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
     lo_hi = [(arm.link1_limit, math.pi - arm.link1_limit)]
     lo_hi += [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
@@ -72,6 +74,7 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
     box, then seeded uniform poses; all at once by damped least squares clipped to the box,
     then, if none got there and ``polish``, SciPy's bounded least squares from the same starts.
     """
+    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     c = np.asarray(center, float)
@@ -111,6 +114,7 @@ def comfortable_poses(scenario: Scenario, center, radius: float, *, count: int =
     """Up to ``count`` distinct poses in D (each angle ``inset`` inside its limits) that put the end
     effector within half the radius of the disk's centre, farthest from the joint limits first
     (largest smallest distance of an angle to its limit)."""
+    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     box = _inside(joint_box(scenario), inset)
@@ -238,6 +242,7 @@ def _bound_gap(boxes, lengths, q):
 def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: int = MAX_BOXES) -> bool | None:
     """True if no pose in the closure of D puts the end effector inside the disk (proven);
     False if a pose is found that does; None if ``max_boxes`` boxes did not decide it."""
+    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     c = np.asarray(center, float)
@@ -314,6 +319,7 @@ def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, 
 
 def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES) -> list[Reach]:
     """:class:`Reach` of every landmark (in order) and of the target."""
+    require_revolute(scenario, "the reachability proof")
     out = [classify(scenario, lm.center, lm.radius, f"landmarks[{i}]", max_boxes=max_boxes)
            for i, lm in enumerate(scenario.landmarks)]
     out.append(classify(scenario, scenario.target.center, scenario.target.radius, "target", max_boxes=max_boxes))
@@ -324,6 +330,8 @@ def require_reachable(scenario: Scenario, *, max_boxes: int = 5_000) -> None:
     """Raise ScenarioError naming the first landmark (or the target) that no pose in D reaches,
     where a short proof decides it; cheap (a witness pose per disk, usually well under 1 ms).
     What a short proof cannot decide is left to the run."""
+    if scenario.arm.prismatic:   # no proof for prismatic chains yet: the run decides
+        return
     from .errors import ScenarioError
     disks = [(f"landmarks[{i}]", lm) for i, lm in enumerate(scenario.landmarks)] + [("target", scenario.target)]
     for label, d in disks:

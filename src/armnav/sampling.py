@@ -311,6 +311,8 @@ def iter_draws(scenario: Scenario, spec: SweepSpec, samples: int | None = None):
     """The variations of :func:`draw`, one at a time, as the runs need them: a sweep of 10^9
     samples holds only the runs in flight. Same seed, same sequence as :func:`draw`. The spec
     is checked now, before the first variation is asked for."""
+    from .chain import require_revolute
+    require_revolute(scenario, "a sweep or tune of random poses and parameters")
     spec.check(scenario)
     bounds = angle_bounds(scenario, spec.angle_inset) if "initial_angles" in spec.vary else None
     return _draws(scenario, spec, bounds, spec.samples if samples is None else samples)
@@ -337,6 +339,8 @@ def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_IN
                  where: str = "angle_inset") -> list[tuple[float, ...]]:
     """``count`` valid initial poses of this scenario's arm, seeded (``seed``: anything
     ``default_rng`` takes, e.g. ``(7, 1)``)."""
+    from .chain import require_revolute
+    require_revolute(scenario, "random poses")
     spec = SweepSpec(samples=1, vary=("initial_angles",), angle_inset=inset)
     bounds = angle_bounds(scenario, inset, where)
     rng = np.random.default_rng(seed)

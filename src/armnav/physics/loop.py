@@ -160,6 +160,8 @@ class PhysicsRun:
 def check_run(scenario, spec: PhysicsSpec, t_final=None) -> float:
     """The run's t_final (default: the scenario's), or a ScenarioError when the run would have no
     control step or too many steps."""
+    from ..chain import require_revolute
+    require_revolute(scenario, "the MuJoCo physics loop")
     t_final = scenario.simulation.t_final if t_final is None else t_final
     if isinstance(t_final, bool) or not isinstance(t_final, (int, float)) or not (math.isfinite(t_final) and t_final > 0):
         raise ScenarioError(f"`t_final` must be a number > 0, got {t_final!r}")
@@ -182,6 +184,8 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     a dict, or None for the defaults) to ``t_final``
     (default: the scenario's), and the kinematic reference. Invalid input raises
     ScenarioError before any work (and so does a missing mujoco)."""
+    from ..chain import require_revolute
+    require_revolute(scenario, "the MuJoCo physics loop")
     from ..scenario import Scenario
     from ..simulate import simulate
     if not isinstance(scenario, Scenario):

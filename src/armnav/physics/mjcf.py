@@ -27,6 +27,8 @@ INTEGRATOR = "implicitfast"   # velocity servos' damping integrated implicitly: 
 
 def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm") -> str:
     """The MJCF text of ``scenario``'s arm with the physics of ``spec`` (defaults if None)."""
+    from ..chain import require_revolute
+    require_revolute(scenario, "the MJCF export")
     spec = PhysicsSpec() if spec is None else spec
     phys = resolve(spec, scenario)
     arm = scenario.arm

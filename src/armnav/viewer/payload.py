@@ -17,7 +17,6 @@ import math
 import numpy as np
 
 from ..animation import DURATION, _nice_ticks, choose_warp
-from ..kinematics import joint_positions
 from ..lyapunov import lyapunov_many
 from ..model import Model
 from ..result import _margins_all
@@ -63,8 +62,8 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     switches = sorted(result.switch_times)
     mode = np.array([1 + bisect.bisect_right(switches, float(tk)) for tk in t])
     mode = np.minimum(mode, len(sc.landmarks) + 1)
-    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
-    points = joint_positions(base, lengths, phi)                      # (frames, n+1, 2)
+    lengths = np.array(arm.max_lengths(), float)   # a prismatic link at its longest: the scale
+    points = arm.chain.positions(phi)                                 # (frames, n+1, 2), any joint types
     model = Model.from_scenario(sc)
     lyap = lyapunov_many(model, mode, phi)
     margin = _margins_all(model, phi)
