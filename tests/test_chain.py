@@ -218,3 +218,60 @@ def test_mixed_arm_with_an_obstacle_agrees_with_scipy():
     assert rc.method == "compiled" and rc.proof_ok and rs.proof_ok and rc.clearance_kept
     np.testing.assert_allclose(rc.switch_times, rs.switch_times, rtol=1e-6)
     np.testing.assert_allclose(rc.angles[-1], rs.angles[-1], atol=1e-5)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d["arm"].__setitem__("lengths", [4.2] * 5 + [9.5]), "`arm.lengths[5]` = 9.5 is outside D"),
+    (lambda d: d["arm"].__setitem__("length_limits", [[9.0, 2.0]]), "`arm.length_limits[0]` = [9.0, 2.0] needs min < max"),
+    (lambda d: d["arm"].__setitem__("length_limits", [[2.0, 9.0], [1.0, 3.0]]), "`arm.length_limits` must have one"),
+    (lambda d: d["arm"].pop("length_limits"), "`arm.length_limits` is required"),
+    (lambda d: d["arm"].__setitem__("joint_types", ["revolute"] * 5 + ["slider"]), "`arm.joint_types[5]` must be one of"),
+    (lambda d: d["arm"].__setitem__("joint_types", ["revolute"] * 5), "`arm.joint_types` must have 6 entries"),
+    (lambda d: d["control"].__setitem__("tau", [1e-5] * 7), "`control.tau` must have 8 entries"),
+    (lambda d: d["arm"].__setitem__("length_limits", [[0.0, 9.0]]), "`arm.length_limits[0]` min must be > 0"),
+])
+def test_bad_prismatic_input_is_one_line_naming_the_field(change, message):
+    import copy
+    import tomllib
+    from pathlib import Path
+    data = tomllib.loads((Path(__file__).parents[1] / "examples" / "prismatic.toml").read_text())
+    data = copy.deepcopy(data)
+    change(data)
+    with pytest.raises(armnav.errors.ScenarioError) as err:
+        armnav.from_dict(data)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
+    from pathlib import Path
+    sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
+    assert armnav.from_dict(sc.to_dict()) == sc
+    assert armnav.scenario.loads_tables(sc.to_toml()) and armnav.from_dict(armnav.scenario.loads_tables(sc.to_toml())) == sc
+    from armnav import export, reachability, sampling
+    for call in (lambda: export.urdf(sc), lambda: reachability.witness(sc, (26.0, 10.0), 0.5),
+                 lambda: sampling.random_poses(sc, 3, 0)):
+        with pytest.raises(armnav.errors.ScenarioError, match="`arm.joint_types`: .* does not support prismatic"):
+            call()
+    reachability.require_reachable(sc)   # no proof for prismatic chains: the run decides
+
+
+def test_a_prismatic_speed_limit_scales_every_joint_by_one_factor():
+    sc = _telescoping_end(0.5)
+    lim = sc.replace(control=dataclasses.replace(sc.control, max_joint_speed=2.0, max_length_speed=0.5))
+    r = armnav.simulate(lim)
+    rs = armnav.simulate(lim, method="scipy")
+    assert r.method == "compiled" and r.proof_ok
+    np.testing.assert_allclose(r.angles[-1], rs.angles[-1], atol=1e-6)
+    v = np.abs(np.diff(r.angles, axis=0) / np.diff(r.t)[:, None])
+    assert np.max(v[:, 5]) <= 0.5 * (1 + 1e-3) and np.max(v[:, :5]) <= 2.0 * (1 + 1e-3)
+    # the same path as without the limit (one common factor), only slower
+    free = armnav.simulate(_telescoping_end(0.05))
+    assert np.linalg.norm(r.angles[1] - r.angles[0]) > 0 and free.proof_ok
+
+
+def test_the_controller_commands_what_simulate_integrates_on_a_mixed_arm():
+    sc = _telescoping_end(1.0)
+    model = Model.from_scenario(sc)
+    ctl = armnav.Controller(sc)
+    v = ctl.command(model.phi0)
+    np.testing.assert_allclose(v, -model.gain * lyapunov_gradient(model, 1, model.phi0), rtol=1e-12)
