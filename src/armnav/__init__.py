@@ -18,6 +18,13 @@ from . import terms
 __all__ = [
     "Arm", "Control", "Controller", "DomainError", "Landmark", "Model", "Obstacle", "OrderingWarning", "Plan",
     "PlanOptions", "Result", "Scenario", "ScenarioError", "Simulation", "Status", "from_dict", "load_scenario",
-    "long_arm", "paper_example", "plan", "simulate", "simulate_many", "terms",
+    "compare", "long_arm", "paper_example", "plan", "simulate", "simulate_many", "terms",
 ]
 __version__ = "0.1.0"
+
+
+def __getattr__(name):   # lazy: `armnav.compare` imports the comparison package only when used
+    if name == "compare":
+        from .comparison import compare
+        return compare
+    raise AttributeError(f"module 'armnav' has no attribute {name!r}")

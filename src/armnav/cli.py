@@ -1,10 +1,12 @@
-"""The command line: ``armnav run``, ``plan``, ``view``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``.
+"""The command line: ``armnav run``, ``plan``, ``view``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``,
+``compare``.
 A thin layer over the API.
 
 Exit codes (the README's "What armnav guarantees" has the full table):
 
 - ``run``: 0 reached; 1 stalled, timeout or failed (outputs still written);
 - ``plan``: 0 reached through every user landmark; 1 no plan within the budget (outputs still written);
+- ``compare``: 0 every run finished (whatever its outcome: a baseline that fails is a row);
 - ``view``: 0 stopped with Ctrl-C; 1 the server could not start;
 - ``sweep``, ``tune``: 0 done; 1 done, but some runs ended ``failed`` (the integrator broke
   down, raised, or passed ``--run-timeout``), or ``tune`` has no finished trial to report;
@@ -142,7 +144,60 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", help="write it to this file instead of standard output")
     ex.set_defaults(func=cmd_example)
     _add_sweep_and_tune(sub)
+    _add_compare(sub)
     return ap
+
+
+def _add_compare(sub):
+    cp = sub.add_parser("compare", help="LbCS beside RRT-Connect, a CBF-QP and a potential field on the same poses",
+                        description="Run the same seeded start poses through lbcs (the scenario as given), lbcs-plan "
+                        "(armnav plan, then the planned run), rrt-connect (OMPL, time-parameterised with Ruckig), "
+                        "cbf-qp (a barrier QP on joint velocities) and potential-field (Khatib), judged alike; write "
+                        "compare.json, compare.csv (one row per pose and method), compare.png and scenario.toml to "
+                        "--out. The baselines need the `compare` extra: pip install \"armnav[compare]\".")
+    cp.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    cp.add_argument("--poses", type=int, default=20, help="start poses drawn uniformly inside the joint limits")
+    cp.add_argument("--seed", type=int, default=0, help="seed of the pose draw")
+    cp.add_argument("--out", default="armnav-compare", help="output folder")
+    cp.add_argument("--methods", metavar="LIST", help="comma-separated subset of lbcs, lbcs-plan, rrt-connect, "
+                    "cbf-qp, potential-field (default: all)")
+    cp.add_argument("--pose", type=int, action="append", metavar="K",
+                    help="only pose K (0-based; repeat for more): rerun single rows")
+    cp.add_argument("--poses-from", metavar="compare.csv",
+                    help="take the poses from an earlier compare.csv instead of drawing them")
+    cp.add_argument("--t-final", type=float, help="override [simulation] t_final (every method's simulated time)")
+    cp.add_argument("--budget-s", type=float, default=10.0, metavar="SECONDS",
+                    help="wall-clock budget of one run, every method")
+    cp.add_argument("--dt", type=float, default=0.01, help="control period of cbf-qp and potential-field")
+    cp.add_argument("--max-joint-speed", type=float, metavar="RAD_PER_TIME",
+                    help="joint speed limit of every method (default: the scenario's, else 1)")
+    cp.add_argument("--no-plots", action="store_true", help="skip compare.png")
+    _progress_option(cp)
+    cp.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args) -> int:
+    from .comparison import compare
+    from .comparison.harness import prepare
+    from .outputs import check_folder
+    from .comparison.report import OUTPUTS
+    sc = _load(args.scenario)
+    options = dict(poses=args.poses, seed=args.seed, methods=args.methods, pose=args.pose,
+                   poses_from=args.poses_from, t_final=args.t_final, budget_s=args.budget_s, dt=args.dt,
+                   max_joint_speed=args.max_joint_speed)
+    prepare(sc, **options)                  # every check before any work
+    check_folder(args.out, "--out", OUTPUTS)
+    show = sys.stderr.isatty() and not args.no_progress
+
+    def progress(method, pose, row):
+        if show:
+            print(f"  {method} pose {pose}: {'reached' if row.reached else row.failure[:80]}",
+                  file=sys.stderr, flush=True)
+    _note_compile(sc)
+    result = compare(sc, **options, out=args.out, plots=not args.no_plots, progress=progress)
+    print(result.table())
+    print(f"wrote {', '.join(result.files)} to {args.out}/")
+    return 0
 
 
 def _load(path):

@@ -1,0 +1,105 @@
+"""The arm's geometry as the baselines need it, on armnav's own kinematics and obstacle code.
+
+Nothing here is new math: end-effector position and Jacobian are eqs. (1)-(2)
+(:mod:`armnav.kinematics`); link-obstacle distances are MATH.md section 8
+(:mod:`armnav.obstacles`); a point's Jacobian is eq. (2)'s lever, taken about a point of a link
+instead of the end effector (as ``terms/obstacles.py`` does for the barrier, by Danskin's
+theorem: the closest point is held fixed on its link). The joint box is the domain D of
+:func:`armnav.sampling.angle_bounds`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kinematics import end_effector, joint_positions, levers
+from ..obstacles import closest_points
+from ..sampling import angle_bounds
+
+
+class Arm:
+    """One scenario's arm, obstacles and joint box, in flat arrays (built once per comparison)."""
+
+    def __init__(self, scenario):
+        arm = scenario.arm
+        self.base = np.array(arm.base, float)
+        self.lengths = np.array(arm.lengths, float)
+        self.n = len(self.lengths)
+        self.box = angle_bounds(scenario, 0.0)          # (n, 2): D is the open box (eq. S_k > 0)
+        obs = scenario.obstacles
+        self.centers = np.array([ob.center for ob in obs], float).reshape(-1, 2)
+        self.radii = np.array([ob.radius + ob.safety for ob in obs], float)   # what must stay clear
+        self.m = len(obs)
+        self.reach = float(np.sum(self.lengths))
+
+    def points(self, phi) -> np.ndarray:
+        """P_0..P_n (eq. 1). (n,) -> (n+1, 2)."""
+        return joint_positions(self.base, self.lengths, phi)
+
+    def end_effector(self, phi) -> np.ndarray:
+        return self.points(phi)[-1]
+
+    def end_effector_many(self, phi) -> np.ndarray:
+        """X at every row. (k, n) -> (k, 2)."""
+        return end_effector(self.base, self.lengths, phi)
+
+    def jacobian(self, points) -> np.ndarray:
+        """dX/dphi, (2, n) (eq. 2)."""
+        return levers(points).T
+
+    def margin(self, phi) -> float:
+        """The smallest distance to the joint box (> 0: inside D)."""
+        phi = np.asarray(phi, float)
+        return float(min(np.min(phi - self.box[:, 0]), np.min(self.box[:, 1] - phi)))
+
+    def link_gaps(self, points):
+        """For every link i and obstacle k: the closest point q_ik, e_ik = q_ik - o_k and the
+        distance d_ik. (n+1, 2) -> (n, m, 2), (n, m, 2), (n, m)."""
+        q = closest_points(points, self.centers)
+        e = q - self.centers
+        return q, e, np.sqrt(np.sum(e * e, axis=-1))
+
+    def clearance(self, phi) -> float:
+        """min_ik (d_ik - R_k): > 0 when every link is clear of every safety disk (inf without obstacles)."""
+        if not self.m:
+            return np.inf
+        _, _, d = self.link_gaps(self.points(phi))
+        return float(np.min(d - self.radii))
+
+    def valid(self, phi) -> bool:
+        """Inside D and clear of every obstacle: the state validity of the planner."""
+        return self.margin(phi) > 0 and self.clearance(phi) > 0
+
+    def point_jacobian(self, points, i: int, q) -> np.ndarray:
+        """dq/dphi of a point q held fixed on link i (0-based), (2, n): eq. (2)'s lever about q
+        for joints 1..i+1, zero beyond (they do not move link i)."""
+        out = np.zeros((2, self.n))
+        out[:, :i + 1] = levers(np.vstack([points[:i + 1], q])).T
+        return out
+
+    def dls(self, jac, err, damping: float) -> np.ndarray:
+        """The damped least-squares step J^T (J J^T + (damping L)^2 I)^-1 err (J^+ err, damped;
+        L the arm's length). (2, n), (2,) -> (n,)."""
+        lam = damping * self.reach
+        return jac.T @ np.linalg.solve(jac @ jac.T + lam * lam * np.eye(jac.shape[0]), err)
+
+    def ik(self, center, radius, seeds, rng, *, iterations: int = 200, damping: float = 1e-2,
+           tries: int = 8) -> np.ndarray | None:
+        """A valid pose whose end effector is well inside the disk (within radius / 2 of the
+        centre), by damped least squares (Levenberg-Marquardt steps on eq. 1 with eq. 2's
+        Jacobian) from each seed, then from random poses in D; None when none converges."""
+        center = np.asarray(center, float)
+        inset = 1e-3
+        lo, hi = self.box[:, 0] + inset, self.box[:, 1] - inset
+        starts = [np.asarray(s, float) for s in seeds] + [rng.uniform(lo, hi) for _ in range(tries)]
+        for phi in starts:
+            phi = np.clip(phi, lo, hi)
+            for _ in range(iterations):
+                pts = self.points(phi)
+                err = center - pts[-1]
+                if np.hypot(*err) < 0.5 * radius:
+                    if self.valid(phi):
+                        return phi
+                    break
+                phi = np.clip(phi + self.dls(self.jacobian(pts), err, damping), lo, hi)
+        return None

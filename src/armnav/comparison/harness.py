@@ -1,0 +1,273 @@
+"""The harness: the same seeded start poses through every method, timed, judged alike.
+
+:func:`compare` checks every option before any work, builds one :class:`Context` (the scenario
+as compared, its arm and model), draws the poses with :func:`armnav.sampling.random_poses` (or
+takes them from an earlier ``compare.csv``), sets each method up once (compiling, imports,
+planner set-up: ``setup_s``, counted apart), then runs every method on every pose within the
+same simulated time (``t_final``) and wall-clock budget, timing each run (``compute_s``), and
+judges it (:mod:`.judge`).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .. import checks
+from ..errors import OrderingWarning, ScenarioError
+from ..text import short
+from . import cbf_qp, judge, lbcs, potential, rrt
+
+METHODS = {m.NAME: m for m in (lbcs.Lbcs, lbcs.LbcsPlan, rrt, cbf_qp, potential)}
+DEFAULT_POSES = 20
+DEFAULT_BUDGET_S = 10.0     # wall-clock seconds per run, every method
+DEFAULT_DT = 0.01           # the control period of the stepped baselines and the replay
+DEFAULT_SPEED = 1.0         # rad per unit time, every joint, when the scenario sets no limit
+
+
+@dataclass
+class Context:
+    """What every method sees: the compared scenario (speed limit and t_final in), its arm and
+    model, and the shared settings."""
+
+    scenario: object
+    model: object
+    arm: object
+    t_final: float
+    dt: float
+    budget_s: float
+    vmax: np.ndarray
+    stall_speed: float
+    seed: int
+    speed_limit_source: str
+    row_seed: tuple = ()
+
+
+@dataclass
+class Comparison:
+    """What :func:`compare` returns: every row, the per-method summary and the settings.
+
+    ``summary()`` is ``compare.json``; ``rows`` the lines of ``compare.csv``; ``table()`` the
+    Markdown table the docs show; ``write(out)`` writes the files.
+    """
+
+    rows: list
+    methods: dict
+    settings: dict
+    n_links: int
+    scenario: object = None
+    files: list = field(default_factory=list)
+
+    def summary(self) -> dict:
+        return {"settings": self.settings, "methods": self.methods}
+
+    def table(self) -> str:
+        from .report import table
+        return table(self)
+
+    def write(self, out, *, plots: bool = True) -> list[str]:
+        from .report import write
+        self.files = write(self, out, plots=plots)
+        return self.files
+
+
+def _known(name: str, value):
+    if isinstance(value, str):
+        value = [v for v in value.split(",") if v]
+    if not isinstance(value, (list, tuple)) or not value or not all(isinstance(v, str) for v in value):
+        raise ScenarioError(f"`{name}` must be a non-empty list of method names from {', '.join(METHODS)}, "
+                            f"got {short(value)}")
+    for v in value:
+        if v not in METHODS:
+            raise ScenarioError(f"`{name}` has unknown method {short(v)} (known: {', '.join(METHODS)})")
+    if len(set(value)) != len(value):
+        raise ScenarioError(f"`{name}` names a method twice: {short(list(value))}")
+    return [m for m in METHODS if m in value]   # the table's order
+
+
+def missing_package(method: str) -> str | None:
+    """The first package a method needs that is not installed, else None."""
+    for pkg in getattr(METHODS[method], "REQUIRES", ()):
+        if importlib.util.find_spec(pkg) is None:
+            return pkg
+    return None
+
+
+def _pose_indices(value, poses):
+    if value is None:
+        return None
+    items = [value] if not isinstance(value, (list, tuple)) else list(value)
+    for v in items:
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise ScenarioError(f"`pose` must be an integer >= 0, got {short(v)}")
+        if poses is not None and v >= poses:
+            raise ScenarioError(f"`pose` = {v} is not among the {poses} poses drawn (0..{poses - 1}); "
+                                f"raise `poses`")
+    return sorted(set(items))
+
+
+def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, poses_from=None,
+            t_final=None, budget_s=DEFAULT_BUDGET_S, dt=DEFAULT_DT, max_joint_speed=None):
+    """Every check before any work; returns (context, method names, [(index, pose)])."""
+    from ..model import Model
+    from ..scenario import Scenario
+    from ..simulate import _stall_speed, check
+    from .geometry import Arm
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    names = _known("methods", list(METHODS) if methods is None else methods)
+    for m in names:
+        pkg = missing_package(m)
+        if pkg is not None:
+            raise ScenarioError(f"`methods`: {m} needs the package {pkg!r}, which is not installed: "
+                                f"pip install \"armnav[compare]\"")
+    if poses_from is None:
+        checks.integer("poses", poses, 1)
+    checks.integer("seed", seed, 0)
+    budget_s = checks.positive("budget_s", budget_s)
+    dt = checks.positive("dt", dt)
+    if scenario.control.switching != "reach":
+        raise ScenarioError(f"`control.switching` must be \"reach\" to compare (lbcs-plan and rrt-connect's goal "
+                            f"regions are the disks), got {scenario.control.switching!r}")
+    sim = scenario.simulation
+    if t_final is not None:
+        sim = replace(sim, t_final=checks.positive("t_final", t_final))
+    source = "scenario"
+    limit = scenario.control.max_joint_speed
+    if max_joint_speed is not None:
+        limit = checks.scalar_or_list("max_joint_speed", max_joint_speed, scenario.arm.n)
+        source = "option"
+    elif limit is None:
+        limit, source = DEFAULT_SPEED, "default"
+    if not dt * 10 <= sim.t_final:
+        raise ScenarioError(f"`dt` = {dt!r} must be at most t_final / 10 = {sim.t_final / 10:g}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderingWarning)
+        sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit))
+    check(sc)
+    model = Model.from_scenario(sc)
+    ctx = Context(scenario=sc, model=model, arm=Arm(sc), t_final=sim.t_final, dt=dt, budget_s=budget_s,
+                  vmax=model.vmax, stall_speed=_stall_speed(sc, model), seed=seed, speed_limit_source=source)
+    if poses_from is not None:
+        from .report import read_poses
+        drawn = read_poses(poses_from, sc.arm.n)
+        keep = _pose_indices(pose, None)
+        if keep is not None:
+            missing = sorted(set(keep) - {i for i, _ in drawn})
+            if missing:
+                raise ScenarioError(f"`pose` = {missing[0]} is not in `poses_from` {short(str(poses_from))}")
+            drawn = [(i, q) for i, q in drawn if i in keep]
+    else:
+        from ..sampling import random_poses
+        keep = _pose_indices(pose, poses)
+        drawn = list(enumerate(random_poses(sc, poses, seed)))
+        if keep is not None:
+            drawn = [drawn[i] for i in keep]
+    from ..sampling import pose_values, with_values
+    for i, q in drawn:     # each pose must make a valid scenario (a file's poses too)
+        try:
+            with_values(sc, pose_values(q))
+        except ScenarioError as exc:
+            raise ScenarioError(f"pose {i}: {exc}") from None
+    return ctx, names, drawn
+
+
+def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None, pose=None, poses_from=None,
+            t_final: float | None = None, budget_s: float = DEFAULT_BUDGET_S, dt: float = DEFAULT_DT,
+            max_joint_speed=None, out=None, plots: bool = True, progress=None) -> Comparison:
+    """Run LbCS and the baselines on the same seeded start poses and compare them.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The arm, landmarks, target and obstacles; ``[control] switching`` must be ``"reach"``.
+    poses : int, default 20
+        Start poses drawn by :func:`armnav.sampling.random_poses` (uniform in D, 0.05 rad
+        inside every limit, each a valid scenario). Constraint: >= 1.
+    seed : int, default 0
+        The seed of that draw (and of the planners' random numbers). Constraint: >= 0.
+    methods : list of str, optional
+        A subset of ``lbcs``, ``lbcs-plan``, ``rrt-connect``, ``cbf-qp``, ``potential-field``
+        (default: all), or one comma-separated string.
+    pose : int or list of int, optional
+        Only these pose indices (of the draw, or of ``poses_from``): to rerun single rows.
+    poses_from : str or path, optional
+        Take the poses from an earlier ``compare.csv`` (its ``pose`` and ``q1..qn`` columns)
+        instead of drawing them; ``poses`` is then ignored.
+    t_final : float, optional
+        Overrides ``[simulation] t_final``: the simulated time every run has. Unit: time.
+    budget_s : float, default 10
+        Wall-clock seconds per run, every method (LbCS's ``max_wall_s``, the plan's budget,
+        OMPL's solve time, the stepped controllers' loop). Unit: s.
+    dt : float, default 0.01
+        The control period of ``cbf-qp`` and ``potential-field`` and the sampling of the
+        replayed ``rrt-connect`` trajectory. Unit: time. Constraint: <= t_final / 10.
+    max_joint_speed : float or list of float, optional
+        The joint speed limit of every method (default: the scenario's, else 1 rad per unit
+        time, applied to LbCS too, which keeps its path and changes only its timing).
+    out : str or path, optional
+        Write compare.json, compare.csv, compare.png and scenario.toml there.
+    plots : bool, default True
+        Write compare.png (with ``out``).
+    progress : callable, optional
+        Called as ``progress(method, pose_index, row)`` after each run.
+
+    Returns
+    -------
+    Comparison
+        ``rows`` (one per method and pose), ``methods`` (the summary per method), ``settings``.
+
+    Raises
+    ------
+    ScenarioError
+        Before any work: an unknown method or a missing package for one, ``poses`` < 1, a bad
+        seed, budget, dt or pose index, rule ``paper``, or an unreadable ``poses_from``.
+    """
+    ctx, names, drawn = prepare(scenario, poses=poses, seed=seed, methods=methods, pose=pose,
+                                poses_from=poses_from, t_final=t_final, budget_s=budget_s, dt=dt,
+                                max_joint_speed=max_joint_speed)
+    if out is not None:
+        from ..outputs import check_folder
+        from .report import OUTPUTS
+        check_folder(out, "--out", OUTPUTS)
+    rows, summaries = [], {}
+    for mi, name in enumerate(names):
+        method = METHODS[name]
+        began = time.perf_counter()
+        method.setup(ctx)
+        setup_s = time.perf_counter() - began
+        mine = []
+        for i, q in drawn:
+            ctx.row_seed = (seed, i, mi)
+            began = time.perf_counter()
+            outcome = method.run(ctx, np.array(q, float), began + ctx.budget_s)
+            compute = time.perf_counter() - began
+            facts = method.judge(ctx, outcome) if hasattr(method, "judge") else judge.replay(ctx, *outcome)
+            row = judge.Row(method=name, pose=i, q=tuple(map(float, q)), compute_s=compute, **facts)
+            mine.append(row)
+            if progress is not None:
+                progress(name, i, row)
+        rows += mine
+        summaries[name] = {**judge.summarize(mine, setup_s), "settings": getattr(method, "SETTINGS", {})}
+    settings = {
+        "poses": len(drawn), "seed": seed, "pose_indices": [i for i, _ in drawn],
+        "poses_from": None if poses_from is None else str(poses_from),
+        "t_final": ctx.t_final, "budget_s": ctx.budget_s, "dt": ctx.dt,
+        "max_joint_speed": _limit(ctx.scenario.control.max_joint_speed), "speed_limit_source": ctx.speed_limit_source,
+        "stall_speed": ctx.stall_speed, "n_links": ctx.arm.n, "n_landmarks": ctx.model.h,
+        "n_obstacles": ctx.arm.m, "success": ("every landmark passed in order (rule reach), inside the target "
+                                              "disk at the end, all joint margins > 0 and every link clear of "
+                                              "every obstacle's safety disk at every sample"),
+    }
+    result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n, scenario=ctx.scenario)
+    if out is not None:
+        result.write(out, plots=plots)
+    return result
+
+
+def _limit(v):
+    return [float(x) for x in v] if isinstance(v, tuple) else float(v)

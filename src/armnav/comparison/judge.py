@@ -1,0 +1,141 @@
+"""One success definition for every method, and the statistics of a method's rows.
+
+A run is a sampled joint trajectory (t, phi) from t = 0 to where it ended (t_final, or earlier
+when it came to rest). It **succeeds** when, replayed through the scenario's switching rule
+(:mod:`armnav.switching`, forward only, as in :func:`armnav.simulate`), it has passed every
+landmark in order and ends inside the target disk, with every joint margin S_k > 0 and every
+link clear of every obstacle's safety disk at every sample, and the method itself reported no
+failure. That is what ``status == "reached"`` with the proof checks kept means for an LbCS
+run (:class:`armnav.Result`), whose rows are taken from the Result itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..lyapunov import margins_min_many
+from ..switching import RULES, target_gap
+
+
+@dataclass
+class Row:
+    """One method on one start pose: a line of ``compare.csv``."""
+
+    method: str
+    pose: int
+    q: tuple
+    reached: bool
+    time_to_target: float | None
+    path_length: float
+    compute_s: float
+    min_clearance: float | None
+    min_margin: float
+    landmarks_visited: int
+    failure: str            # "" when reached, else why not (one sentence)
+
+
+def path_length(points: np.ndarray) -> float:
+    """Length of the end effector's polyline. (k, 2) -> float."""
+    if len(points) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
+
+
+def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> dict:
+    """The facts of a sampled run under the common success definition (see the module)."""
+    from ..terms.obstacles import clearances_many
+    model, sc = ctx.model, ctx.scenario
+    phi = np.ascontiguousarray(phi, float)
+    x = ctx.arm.end_effector_many(phi)
+    rule = RULES[sc.control.switching](model, x[0])
+    h = model.h
+    p, entered, visited_at = 1, None, []
+    for k in range(len(t)):
+        while p <= h and rule.gap(p, x[k]) <= 0:
+            visited_at.append(float(t[k]))
+            p += 1
+        if p == h + 1 and entered is None and target_gap(model, x[k]) <= 0:
+            entered = float(t[k])
+    margin = margins_min_many(model, phi)
+    min_margin = float(np.min(margin))
+    min_clearance, contact_at = None, None
+    if model.m:
+        radius = np.array([ob.radius for ob in sc.obstacles], float)
+        gap, safe = clearances_many(phi, model.base, model.lengths, model.obstacle_centers, radius,
+                                    model.obstacle_radii - radius)
+        min_clearance = float(np.min(gap))
+        hit = np.flatnonzero(~(safe > 0))
+        contact_at = float(t[hit[0]]) if hit.size else None
+    limit_at = None
+    bad = np.flatnonzero(~(margin > 0))
+    if bad.size:
+        limit_at = float(t[bad[0]])
+    inside = p == h + 1 and target_gap(model, x[-1]) <= 0
+    why = failure
+    if why is None and contact_at is not None:
+        why = f"contact: a link entered an obstacle's safety disk at t = {contact_at:.4g}"
+    if why is None and limit_at is not None:
+        why = f"joint limit crossed at t = {limit_at:.4g}"
+    if why is None and not inside:
+        if p <= h:
+            why = f"did not reach landmark {p} by t = {t[-1]:.4g}"
+        else:
+            why = f"not inside the target disk at t = {t[-1]:.4g}"
+    return {"reached": why is None, "time_to_target": entered if why is None else None,
+            "path_length": path_length(x), "min_clearance": min_clearance, "min_margin": min_margin,
+            "landmarks_visited": min(len(visited_at), h), "failure": why or ""}
+
+
+def from_result(result) -> dict:
+    """The same facts of an LbCS run, from its :class:`armnav.Result` (what ``armnav run`` reports)."""
+    reached = result.status == "reached" and result.proof_ok
+    t_end = float(result.t[-1])
+    times = np.union1d(result.t, np.linspace(0.0, t_end, 4001))
+    points = result.at(times)
+    from ..kinematics import end_effector
+    arm = result.scenario.arm
+    x = end_effector(np.array(arm.base, float), np.array(arm.lengths, float), points)
+    why = ""
+    if not reached:
+        why = f"{result.status}: {result.message}"
+    return {"reached": reached, "time_to_target": result.time_to_target if reached else None,
+            "path_length": path_length(x), "min_clearance": result.min_clearance,
+            "min_margin": float(result.min_margin),
+            "landmarks_visited": min(len(result.switch_times), len(result.scenario.landmarks)), "failure": why}
+
+
+def _median(values):
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    return float(np.median(v)) if v else None
+
+
+def summarize(rows: list[Row], setup_s: float) -> dict:
+    """A method's line of ``compare.json``: counts, success rate and its 95% Wilson interval, the
+    medians over the runs that reached (time to target, path length) and over all runs (compute
+    time), the smallest clearance and margin over all runs, and the failures by kind."""
+    from ..sweep import wilson_interval
+    n = len(rows)
+    ok = [r for r in rows if r.reached]
+    lo, hi = wilson_interval(len(ok), n)
+    clear = [r.min_clearance for r in rows if r.min_clearance is not None]
+    kinds: dict[str, int] = {}
+    for r in rows:
+        if not r.reached:
+            kind = r.failure.split(":")[0].split(" at t")[0].strip()
+            kinds[kind] = kinds.get(kind, 0) + 1
+    return {
+        "runs": n,
+        "reached": len(ok),
+        "success_rate": len(ok) / n if n else None,
+        "wilson": [lo, hi],
+        "median_time_to_target": _median(r.time_to_target for r in ok),
+        "median_path_length": _median(r.path_length for r in ok),
+        "median_compute_s": _median(r.compute_s for r in rows),
+        "setup_s": setup_s,
+        "min_clearance": min(clear) if clear else None,
+        "min_margin": min((r.min_margin for r in rows), default=None),
+        "failures": dict(sorted(kinds.items())),
+    }

@@ -1,0 +1,60 @@
+"""``lbcs`` and ``lbcs-plan``: armnav itself, through its public API.
+
+``lbcs`` is :func:`armnav.simulate` on the scenario as given (with the pose put in); its row is
+the Result's own outcome (``status == "reached"`` with the proof checks kept), time to target,
+clearance and margin. ``lbcs-plan`` is :func:`armnav.plan` (escape landmarks where a run stalls)
+with the run's budget as its search budget, then the planned run; its row is the plan's
+``reached`` and the planned run's facts.
+"""
+
+from __future__ import annotations
+
+from . import judge
+
+
+def _scenario(ctx, phi0):
+    from ..sampling import pose_values, with_values
+    return with_values(ctx.scenario, pose_values(phi0))
+
+
+def _warm(ctx):
+    """Compile the kernel once (a short run), so that the runs' compute times exclude it."""
+    from ..simulate import simulate
+    simulate(ctx.scenario, t_final=min(1.0, ctx.t_final))
+
+
+class Lbcs:
+    NAME = "lbcs"
+    REQUIRES = ()
+    SETTINGS = {"scenario": "as given (its [control] parameters)", "integrator": "[simulation] method"}
+
+    setup = staticmethod(_warm)
+
+    @staticmethod
+    def run(ctx, phi0, deadline):
+        from ..simulate import simulate
+        return simulate(_scenario(ctx, phi0), max_wall_s=ctx.budget_s)
+
+    @staticmethod
+    def judge(ctx, result):
+        return judge.from_result(result)
+
+
+class LbcsPlan:
+    NAME = "lbcs-plan"
+    REQUIRES = ()
+    SETTINGS = {"planner": "armnav.plan, its defaults", "budget_s": "the run's budget"}
+
+    setup = staticmethod(_warm)
+
+    @staticmethod
+    def run(ctx, phi0, deadline):
+        from ..planner import plan
+        return plan(_scenario(ctx, phi0), budget_s=ctx.budget_s, seed=ctx.seed)
+
+    @staticmethod
+    def judge(ctx, planned):
+        facts = judge.from_result(planned.result)
+        if not planned.reached:
+            facts.update(reached=False, time_to_target=None, failure=f"no plan: {planned.reason}")
+        return facts

@@ -1,0 +1,66 @@
+"""``potential-field``: gradient descent on an attractive plus Khatib's repulsive potential.
+
+As in Khatib (1986), in joint space: v = -grad U(phi) with
+
+    U = k_att |X - c_p|^2 / 2                                   (the pull toward the active disk)
+      + sum_ik eta (1/rho_ik - 1/rho_0)^2 / 2   where rho_ik < rho_0  (links vs obstacles)
+      + sum_j  eta_q (1/s_j - 1/s_0)^2 / 2      where s_j < s_0       (the joint box D)
+
+rho_ik = d_ik - R_k the distance from link i to obstacle k's safety disk (its gradient by
+Danskin, the closest point held fixed on its link), s_j a joint's distance to its limit. The
+gradients map through the transposed Jacobians (eq. 2's levers), as Khatib's forces do. The
+scenario's switching rule picks c_p; :mod:`.stepping` integrates. Defaults (scaled by the
+arm's length L): k_att = 50 / L^2 per unit time, rho_0 = 0.1 L, eta such that at rho = rho_0 / 4
+the push matches the pull of a goal L / 2 away; s_0 = 0.2 rad and eta_q likewise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .stepping import run as step_run
+
+NAME = "potential-field"
+REQUIRES = ()
+PULL = 50.0          # k_att L^2, 1 / time (the arm runs at its speed limit until close)
+INFLUENCE = 0.1      # rho_0 / L
+LIMIT_INFLUENCE = 0.2  # s_0, rad
+SETTINGS = {"pull": "50 / L^2", "influence": "0.1 L", "limit_influence_rad": LIMIT_INFLUENCE,
+            "repulsion": "matches the pull of a goal L/2 away at a quarter of the influence distance"}
+
+
+def _weight(reach_pull, influence):
+    """eta so that eta (1/r - 1/r0) / r^2 at r = r0 / 4 equals the pull k_att L / 2 (per unit lever)."""
+    r = influence / 4.0
+    return reach_pull / ((1.0 / r - 1.0 / influence) / (r * r))
+
+
+def setup(ctx):
+    return None
+
+
+def run(ctx, phi0, deadline):
+    arm, model = ctx.arm, ctx.model
+    big = arm.reach
+    k_att = PULL / (big * big)
+    rho0 = INFLUENCE * big
+    eta = _weight(k_att * big / 2.0, rho0)
+    eta_q = _weight(k_att * big / 2.0 * big, LIMIT_INFLUENCE)   # a joint's lever is ~L
+    lo, hi = arm.box[:, 0], arm.box[:, 1]
+
+    def command(phi, p, pts):
+        jac = arm.jacobian(pts)
+        v = k_att * (jac.T @ (model.centers[p - 1] - pts[-1]))
+        if arm.m:
+            q, e, d = arm.link_gaps(pts)
+            rho = d - arm.radii
+            for i, k in zip(*np.nonzero(rho < rho0)):
+                push = eta * (1.0 / rho[i, k] - 1.0 / rho0) / rho[i, k] ** 2
+                v += push * (arm.point_jacobian(pts, i, q[i, k]).T @ (e[i, k] / d[i, k]))
+        for s, sign in ((phi - lo, 1.0), (hi - phi, -1.0)):
+            near = s < LIMIT_INFLUENCE
+            if np.any(near):
+                v[near] += sign * eta_q * (1.0 / s[near] - 1.0 / LIMIT_INFLUENCE) / s[near] ** 2
+        return v
+
+    return step_run(ctx, phi0, command, deadline)
