@@ -34,7 +34,8 @@ def setup(ctx):
     import qpsolvers
     if SOLVER not in qpsolvers.available_solvers:
         raise ImportError(SOLVER)
-    qpsolvers.solve_qp(np.eye(2), np.zeros(2), lb=-np.ones(2), ub=np.ones(2), solver=SOLVER)
+    from scipy.sparse import csc_matrix
+    qpsolvers.solve_qp(csc_matrix(np.eye(2)), np.zeros(2), csc_matrix(np.eye(2)), np.ones(2), solver=SOLVER)
 
 
 def run(ctx, phi0, deadline):

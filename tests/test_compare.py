@@ -1,0 +1,167 @@
+"""`armnav compare`: every baseline on a case it must solve and one it must fail, the files'
+schema, LbCS rows against armnav.simulate, single-row reruns, and bad input before any work."""
+
+import csv
+import json
+import math
+import warnings
+
+import pytest
+
+import armnav
+from armnav.comparison import compare
+from armnav.comparison.harness import METHODS, prepare
+
+BASELINES = ["rrt-connect", "cbf-qp", "potential-field"]
+
+
+def small(obstacles=(), t_final=30.0):
+    """A 3-link arm, one landmark, the target across (fast for every method)."""
+    d = {"arm": {"base": [0.0, 0.0], "lengths": [1.0, 1.0, 1.0], "initial_angles": [1.2, -0.6, -0.6],
+                 "link1_limit": 0.3, "joint_max": 2.6},
+         "landmarks": [{"center": [1.5, 1.5], "radius": 0.25, "eta": 0.05}],
+         "target": {"center": [-1.2, 1.9], "radius": 0.25, "eta": 0.06},
+         "control": {"xi": 0.001, "gain": 50.0, "tau": 1e-5, "max_joint_speed": 1.0},
+         "simulation": {"t_final": t_final}, "obstacles": list(obstacles)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", armnav.OrderingWarning)
+        return armnav.from_dict(d)
+
+
+def ring():
+    """The target walled in by eight touching obstacles: no link can reach inside."""
+    return small([{"center": [-1.2 + 0.75 * math.cos(a), 1.9 + 0.75 * math.sin(a)], "radius": 0.3}
+                  for a in (2 * math.pi * k / 8 for k in range(8))])
+
+
+def own_pose(tmp_path, sc):
+    """A compare.csv holding only the scenario's own start pose (pose 0)."""
+    path = tmp_path / "own.csv"
+    q = sc.arm.initial_angles
+    path.write_text("method,pose," + ",".join(f"q{i + 1}" for i in range(len(q))) + "\n"
+                    + "lbcs,0," + ",".join(map(repr, q)) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("method", ["lbcs", "lbcs-plan"] + BASELINES)
+def test_each_method_solves_the_free_case(method, tmp_path):
+    sc = small()
+    c = compare(sc, methods=[method], poses_from=own_pose(tmp_path, sc))
+    (row,) = c.rows
+    assert row.reached, row.failure
+    assert row.failure == "" and 0 < row.time_to_target <= 30.0 and row.landmarks_visited == 1
+    assert row.path_length > 0 and row.compute_s > 0
+
+
+@pytest.mark.parametrize("method", ["rrt-connect", pytest.param("cbf-qp", marks=pytest.mark.slow), "potential-field"])
+def test_each_baseline_fails_when_the_target_is_walled_in(method, tmp_path):
+    sc = ring()
+    c = compare(sc, methods=[method], poses_from=own_pose(tmp_path, sc), t_final=10.0)
+    (row,) = c.rows
+    assert not row.reached and row.failure and row.time_to_target is None
+    if method == "rrt-connect":
+        assert "inverse-kinematics" in row.failure      # no pose inside the disk is collision-free
+    if method == "cbf-qp":
+        assert row.min_clearance > 0                    # the barriers hold: it stalls, it does not hit
+
+
+def test_rrt_connect_out_of_time_says_so(tmp_path):
+    sc = small()
+    c = compare(sc, methods=["rrt-connect"], poses_from=own_pose(tmp_path, sc), budget_s=1e-6)
+    (row,) = c.rows
+    assert not row.reached and ("out of time" in row.failure or "inverse-kinematics" in row.failure)
+
+
+@pytest.mark.slow
+def test_files_schema_and_lbcs_rows_equal_simulate(tmp_path):
+    sc = small(t_final=15.0)
+    out = tmp_path / "cmp"
+    c = compare(sc, poses=3, seed=2, methods=["lbcs", "potential-field"], out=out)
+    data = json.loads((out / "compare.json").read_text())
+    assert set(data["methods"]) == {"lbcs", "potential-field"}
+    for s in data["methods"].values():
+        for key in ("runs", "reached", "success_rate", "wilson", "median_time_to_target", "median_compute_s",
+                    "median_path_length", "min_clearance", "setup_s", "failures"):
+            assert key in s, key
+        assert s["runs"] == 3 and 0 <= s["wilson"][0] <= s["success_rate"] <= s["wilson"][1] <= 1
+    assert data["settings"]["speed_limit_source"] == "scenario" and data["settings"]["t_final"] == 15.0
+    with open(out / "compare.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6
+    assert list(rows[0])[:5] == ["method", "pose", "q1", "q2", "q3"]
+    for col in ("reached", "time_to_target", "compute_s", "min_clearance", "failure"):
+        assert col in rows[0]
+    assert (out / "compare.png").stat().st_size > 0 and (out / "scenario.toml").is_file()
+    # the independent check: every LbCS row is what armnav.simulate says on that pose
+    from armnav.sampling import pose_values, with_values
+    compared = armnav.load_scenario(out / "scenario.toml")
+    for row in (r for r in c.rows if r.method == "lbcs"):
+        res = armnav.simulate(with_values(compared, pose_values(row.q)))
+        assert row.reached == (res.status == "reached" and res.proof_ok)
+        assert row.time_to_target == (res.time_to_target if row.reached else None)
+        assert row.min_margin == res.min_margin
+    # one row again on its own, from the file: the same pose, the same LbCS outcome
+    again = compare(sc, methods=["lbcs"], poses_from=out / "compare.csv", pose=1)
+    (one,) = again.rows
+    first = next(r for r in c.rows if r.method == "lbcs" and r.pose == 1)
+    assert one.q == first.q and one.reached == first.reached and one.time_to_target == first.time_to_target
+
+
+def test_pose_k_is_the_kth_pose_of_the_draw():
+    sc = small(t_final=2.0)
+    all_ = prepare(sc, poses=4, seed=3)[2]
+    one = prepare(sc, poses=4, seed=3, pose=2)[2]
+    assert one == [all_[2]]
+
+
+@pytest.mark.parametrize("kw, text", [
+    ({"methods": ["lbcs", "astar"]}, "`methods` has unknown method 'astar'"),
+    ({"methods": []}, "`methods` must be a non-empty list"),
+    ({"methods": "lbcs,lbcs"}, "`methods` names a method twice"),
+    ({"poses": 0}, "`poses` must be an integer >= 1, got 0"),
+    ({"poses": 2.5}, "`poses` must be an integer >= 1"),
+    ({"seed": -1}, "`seed` must be an integer >= 0"),
+    ({"pose": 7, "poses": 3}, "`pose` = 7 is not among the 3 poses"),
+    ({"pose": -1}, "`pose` must be an integer >= 0"),
+    ({"budget_s": 0}, "`budget_s` must be > 0"),
+    ({"dt": float("nan")}, "`dt` must be"),
+    ({"dt": 5.0}, "`dt` = 5.0 must be at most t_final / 10"),
+    ({"t_final": -1.0}, "`t_final` must be > 0"),
+    ({"max_joint_speed": 0.0}, "`max_joint_speed` must be > 0"),
+])
+def test_bad_input_is_one_line_naming_the_field(kw, text):
+    with pytest.raises(armnav.ScenarioError) as exc:
+        prepare(small(), **kw)
+    assert text in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_paper_rule_and_bad_poses_file_are_refused(tmp_path):
+    from dataclasses import replace
+    paper = armnav.paper_example()
+    with pytest.raises(armnav.ScenarioError, match="`control.switching` must be \"reach\""):
+        prepare(paper.replace(control=replace(paper.control, switching="paper")))
+    bad = tmp_path / "bad.csv"
+    bad.write_text("method,pose,q1,q2\nlbcs,0,1.0,0.1\n")
+    with pytest.raises(armnav.ScenarioError, match="has no column 'q3'"):
+        prepare(small(), poses_from=bad)
+    bad.write_text("method,pose,q1,q2,q3\nlbcs,0,0.1,0.0,0.0\n")   # joint 1 below its limit
+    with pytest.raises(armnav.ScenarioError, match="pose 0: `arm.initial_angles"):
+        prepare(small(), poses_from=bad)
+
+
+def test_a_missing_package_is_named_before_any_work(monkeypatch):
+    import importlib.util
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "ompl" else real(name, *a))
+    with pytest.raises(armnav.ScenarioError, match="rrt-connect needs the package 'ompl'"):
+        prepare(small(), methods=["rrt-connect"])
+    prepare(small(), methods=["lbcs"])          # the others do not need it
+
+
+def test_cli_compare_writes_the_files_and_rejects_bad_input(tmp_path, capsys):
+    from armnav.cli import main
+    assert main(["compare", "--methods", "lbcs", "--poses", "0", "--out", str(tmp_path / "x")]) == 2
+    assert "`poses` must be an integer >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    assert set(METHODS) == {"lbcs", "lbcs-plan", "rrt-connect", "cbf-qp", "potential-field"}
+    assert armnav.compare is compare
