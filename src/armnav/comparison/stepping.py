@@ -66,8 +66,10 @@ def run(ctx, phi0, command, deadline: float):
                 break                               # at rest at the target
             slow_since = ts[-1] if slow_since is None else slow_since
             if ts[-1] - slow_since >= 0.01 * t_final:
-                failure = (f"stalled: the end effector stopped short of "
-                           f"{'the target' if p == h + 1 else f'landmark {p}'} at t = {slow_since:.4g}")
+                goal = "the target" if p == h + 1 else f"landmark {p}"
+                why = ("a joint held at its limit" if arm.margin(phi) < 1e-6 else
+                       "a link held at an obstacle" if arm.clearance(phi) < 1e-6 else "a local minimum")
+                failure = f"stalled: the end effector stopped short of {goal} at t = {slow_since:.4g} ({why})"
                 break
         else:
             slow_since = None
