@@ -76,6 +76,7 @@ nav:
       - Viewer and report.html: viewer.md
       - Animations and exports: animations-and-exports.md
       - Physics (MuJoCo): physics.md
+      - Comparison with other methods: compare.md
       - Adding a term to L_p: adding-a-term.md
   - How it works: how-it-works.md
   - Gallery:

@@ -226,6 +226,19 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     ScenarioError
         Before any work: an unknown method or a missing package for one, ``poses`` < 1, a bad
         seed, budget, dt or pose index, rule ``paper``, or an unreadable ``poses_from``.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> c = armnav.compare(armnav.paper_example(), poses=3, seed=0, methods=["lbcs"], t_final=100.0)
+    >>> [(r.pose, r.reached) for r in c.rows]
+    [(0, True), (1, False), (2, True)]
+    >>> c.methods["lbcs"]["reached"], [round(x, 3) for x in c.methods["lbcs"]["wilson"]]
+    (2, [0.208, 0.939])
+    >>> armnav.compare(armnav.paper_example(), methods=["astar"])
+    Traceback (most recent call last):
+    ...
+    armnav.errors.ScenarioError: `methods` has unknown method 'astar' (known: lbcs, lbcs-plan, rrt-connect, cbf-qp, potential-field)
     """
     ctx, names, drawn = prepare(scenario, poses=poses, seed=seed, methods=methods, pose=pose,
                                 poses_from=poses_from, t_final=t_final, budget_s=budget_s, dt=dt,
