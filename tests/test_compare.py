@@ -65,6 +65,28 @@ def test_each_baseline_fails_when_the_target_is_walled_in(method, tmp_path):
         assert row.min_clearance > 0                    # the barriers hold: it stalls, it does not hit
 
 
+def test_an_infeasible_qp_and_a_raising_method_are_rows_that_say_so(tmp_path, monkeypatch):
+    import qpsolvers
+    sc = small()
+    monkeypatch.setattr(qpsolvers, "solve_qp", lambda *a, **k: None)
+    (row,) = compare(sc, methods=["cbf-qp"], poses_from=own_pose(tmp_path, sc)).rows
+    assert not row.reached and row.failure == "QP infeasible at t = 0"
+    from armnav.comparison import potential
+
+    def broken(*a, **k):
+        raise RuntimeError("boom")
+    monkeypatch.setattr(potential, "run", broken)
+    (row,) = compare(sc, methods=["potential-field"], poses_from=own_pose(tmp_path, sc)).rows
+    assert not row.reached and row.failure == "error: RuntimeError: boom"
+
+
+def test_lbcs_and_the_plan_fail_when_the_target_is_walled_in(tmp_path):
+    sc = ring()
+    c = compare(sc, methods=["lbcs", "lbcs-plan"], poses_from=own_pose(tmp_path, sc), t_final=10.0, budget_s=1.0)
+    assert [r.reached for r in c.rows] == [False, False]
+    assert c.rows[1].failure.startswith("no plan")
+
+
 def test_rrt_connect_out_of_time_says_so(tmp_path):
     sc = small()
     c = compare(sc, methods=["rrt-connect"], poses_from=own_pose(tmp_path, sc), budget_s=1e-6)

@@ -149,6 +149,8 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
         warnings.simplefilter("ignore", OrderingWarning)
         sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit))
     check(sc)
+    from ..reachability import require_reachable
+    require_reachable(sc)      # a disk the joint limits keep out of reach is an input error, for every method
     model = Model.from_scenario(sc)
     ctx = Context(scenario=sc, model=model, arm=Arm(sc), t_final=sim.t_final, dt=dt, budget_s=budget_s,
                   vmax=model.vmax, stall_speed=_stall_speed(sc, model), seed=seed, speed_limit_source=source)
@@ -257,9 +259,15 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         for i, q in drawn:
             ctx.row_seed = (seed, i, mi)
             began = time.perf_counter()
-            outcome = method.run(ctx, np.array(q, float), began + ctx.budget_s)
+            try:
+                outcome = method.run(ctx, np.array(q, float), began + ctx.budget_s)
+            except Exception as exc:  # noqa: BLE001 - one method breaking on one pose is a row, not the end
+                outcome = (np.zeros(1), np.array([q], float), f"error: {type(exc).__name__}: {exc}".replace("\n", " "))
             compute = time.perf_counter() - began
-            facts = method.judge(ctx, outcome) if hasattr(method, "judge") else judge.replay(ctx, *outcome)
+            if isinstance(outcome, tuple):
+                facts = judge.replay(ctx, *outcome)
+            else:
+                facts = method.judge(ctx, outcome)
             row = judge.Row(method=name, pose=i, q=tuple(map(float, q)), compute_s=compute, **facts)
             mine.append(row)
             if progress is not None:
