@@ -27,6 +27,8 @@ DEFAULT_POSES = 20
 DEFAULT_BUDGET_S = 10.0     # wall-clock seconds per run, every method
 DEFAULT_DT = 0.01           # the control period of the stepped baselines and the replay
 DEFAULT_SPEED = 1.0         # rad per unit time, every joint, when the scenario sets no limit
+MAX_POSES = 100_000         # more runs than any comparison finishes
+MAX_STEPS = 10_000_000      # control periods per run (a replay holds one sample each)
 
 
 @dataclass
@@ -127,6 +129,8 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
                                 f"pip install \"armnav[compare]\"")
     if poses_from is None:
         checks.integer("poses", poses, 1)
+        if poses > MAX_POSES:
+            raise ScenarioError(f"`poses` = {poses} is more runs than a comparison can finish (at most {MAX_POSES})")
     checks.integer("seed", seed, 0)
     budget_s = checks.positive("budget_s", budget_s)
     dt = checks.positive("dt", dt)
@@ -145,6 +149,9 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
         limit, source = DEFAULT_SPEED, "default"
     if not dt * 10 <= sim.t_final:
         raise ScenarioError(f"`dt` = {dt!r} must be at most t_final / 10 = {sim.t_final / 10:g}")
+    if sim.t_final / dt > MAX_STEPS:
+        raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} control periods to reach t_final = "
+                            f"{sim.t_final:g}, more than {MAX_STEPS:.0e}; use a larger `dt`")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
         sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit))

@@ -55,6 +55,9 @@ class LbcsPlan:
     @staticmethod
     def judge(ctx, planned):
         facts = judge.from_result(planned.result)
+        users = len(planned.scenario.user_landmarks)    # the landmarks the plan added do not count
+        final = planned.attempts[-1] if planned.attempts else None
+        facts["landmarks_visited"] = users if planned.reached else min(getattr(final, "user_passed", 0), users)
         if not planned.reached:
             facts.update(reached=False, time_to_target=None, failure=f"no plan: {planned.reason}")
         return facts
