@@ -46,9 +46,10 @@ def own_pose(tmp_path, sc):
 @pytest.mark.parametrize("method", ["lbcs", "lbcs-plan"] + BASELINES)
 def test_each_method_solves_the_free_case(method, tmp_path):
     sc = small()
-    c = compare(sc, methods=[method], poses_from=own_pose(tmp_path, sc))
+    c = compare(sc, methods=[method], poses_from=own_pose(tmp_path, sc), out=tmp_path / "out")
     (row,) = c.rows
     assert row.reached, row.failure
+    assert (tmp_path / "out" / "compare.png").stat().st_size > 0      # a 100% rate draws its interval too
     assert row.failure == "" and 0 < row.time_to_target <= 30.0 and row.landmarks_visited == 1
     assert row.path_length > 0 and row.compute_s > 0
 

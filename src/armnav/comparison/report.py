@@ -103,8 +103,8 @@ def figure(comparison):
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), constrained_layout=True)
     s = [comparison.methods[m] for m in names]
     rate = [v["success_rate"] for v in s]
-    lo = [r - v["wilson"][0] for r, v in zip(rate, s)]
-    hi = [v["wilson"][1] - r for r, v in zip(rate, s)]
+    lo = [max(0.0, r - v["wilson"][0]) for r, v in zip(rate, s)]   # rounding: 1 - (1 - 1e-17) < 0
+    hi = [max(0.0, v["wilson"][1] - r) for r, v in zip(rate, s)]
     ax = axes[0]
     ax.bar(x, rate, color="tab:blue", alpha=0.7)
     ax.errorbar(x, rate, yerr=[lo, hi], fmt="none", ecolor="black", capsize=4)
