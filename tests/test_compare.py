@@ -79,6 +79,9 @@ def test_an_infeasible_qp_and_a_raising_method_are_rows_that_say_so(tmp_path, mo
     monkeypatch.setattr(potential, "run", broken)
     (row,) = compare(sc, methods=["potential-field"], poses_from=own_pose(tmp_path, sc)).rows
     assert not row.reached and row.failure == "error: RuntimeError: boom"
+    monkeypatch.setattr(potential, "setup", broken)
+    c = compare(sc, methods=["lbcs", "potential-field"], poses_from=own_pose(tmp_path, sc))
+    assert c.rows[0].reached and c.rows[1].failure == "set-up failed: RuntimeError: boom"
 
 
 def test_lbcs_and_the_plan_fail_when_the_target_is_walled_in(tmp_path):

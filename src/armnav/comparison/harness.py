@@ -260,16 +260,24 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     for mi, name in enumerate(names):
         method = METHODS[name]
         began = time.perf_counter()
-        method.setup(ctx)
+        broken = None
+        try:
+            method.setup(ctx)
+        except Exception as exc:  # noqa: BLE001 - a method that cannot start fails its rows, the others go on
+            broken = f"set-up failed: {_error(exc)}"
         setup_s = time.perf_counter() - began
         mine = []
         for i, q in drawn:
             ctx.row_seed = (seed, i, mi)
             began = time.perf_counter()
             try:
+                if broken is not None:
+                    raise _SetupFailed(broken)
                 outcome = method.run(ctx, np.array(q, float), began + ctx.budget_s)
+            except _SetupFailed:
+                outcome = (np.zeros(1), np.array([q], float), broken)
             except Exception as exc:  # noqa: BLE001 - one method breaking on one pose is a row, not the end
-                outcome = (np.zeros(1), np.array([q], float), f"error: {type(exc).__name__}: {exc}".replace("\n", " "))
+                outcome = (np.zeros(1), np.array([q], float), f"error: {_error(exc)}")
             compute = time.perf_counter() - began
             if isinstance(outcome, tuple):
                 facts = judge.replay(ctx, *outcome)
@@ -295,6 +303,14 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     if out is not None:
         result.write(out, plots=plots)
     return result
+
+
+class _SetupFailed(Exception):
+    pass
+
+
+def _error(exc) -> str:
+    return f"{type(exc).__name__}: {exc}".replace("\n", " ")
 
 
 def _limit(v):

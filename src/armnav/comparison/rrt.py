@@ -41,7 +41,7 @@ def setup(ctx):
     import ruckig  # noqa: F401
     ou.setLogLevel(ou.LOG_WARN)
     if not _seeded:
-        ou.RNG.setSeed(int(ctx.seed) + 1)   # OMPL wants a seed > 0
+        ou.RNG.setSeed(int(ctx.seed) % 2_147_483_646 + 1)   # OMPL wants a 32-bit seed > 0
         _seeded = True
     _space(ctx)
 
