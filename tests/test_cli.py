@@ -37,7 +37,7 @@ def test_run_writes_summary_csv_and_figures(tmp_path, capsys):
     assert "status:        reached" in text and "switch times:" in text and "min margin:" in text
     # no temporary files left; the manifest lists what this run wrote
     assert [p.name for p in out.iterdir() if p.name.startswith(".")] == [".armnav-outputs.json"]
-    assert json.loads((out / ".armnav-outputs.json").read_text())["files"] == [
+    assert json.loads((out / ".armnav-outputs.json").read_text())["owners"]["run"] == [
         "summary.json", "trajectory.csv", "workspace.png", "angles.png", "lyapunov.png"]
 
 

@@ -58,7 +58,7 @@ def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path, capsys, no_work):
     assert not out.exists()                    # the lock went with its owner, and the empty folder it made
 
 
-def test_stale_armnav_outputs_are_removed_and_user_files_kept(tmp_path):
+def test_stale_armnav_outputs_are_removed_and_user_files_kept(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "--out", str(out)] + FAST) in (0, 1)
     assert (out / "workspace.png").exists()
@@ -66,10 +66,13 @@ def test_stale_armnav_outputs_are_removed_and_user_files_kept(tmp_path):
     assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
     assert sorted(p.name for p in out.iterdir()) == [".armnav-outputs.json", "notes.txt", "summary.json",
                                                     "trajectory.csv"]
-    # a sweep into the same folder replaces the run's set as a whole
+    # a sweep into the same folder owns only its own files: it replaces the run's summary.json
+    # (and says so) and leaves the run's trajectory.csv
+    capsys.readouterr()
     assert main(["sweep", "--samples", "2", "--workers", "1", "--out", str(out), "--no-plots"] + FAST[:2]) == 0
+    assert "replaced summary.json (written by `armnav run`)" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == [".armnav-outputs.json", "notes.txt", "summary.json",
-                                                    "sweep.csv"]
+                                                    "sweep.csv", "trajectory.csv"]
 
 
 def test_a_folder_from_before_manifests_is_cleaned_of_armnavs_files_only(tmp_path):

@@ -125,8 +125,8 @@ def test_cli_budget_zero_exit_1(tmp_path, failing):
     assert "NO plan found" in (tmp_path / "o" / "planned.toml").read_text()
     # written as `armnav run` writes: the folder's manifest lists them, no staging left behind
     manifest = json.loads((tmp_path / "o" / ".armnav-outputs.json").read_text())
-    assert manifest["command"] == "plan"
-    assert set(manifest["files"]) == {"planned.toml", "plan.json", "summary.json", "trajectory.csv"}
+    assert list(manifest["owners"]) == ["plan"]
+    assert set(manifest["owners"]["plan"]) == {"planned.toml", "plan.json", "summary.json", "trajectory.csv"}
     assert not list((tmp_path / "o").glob(".armnav-stage-*"))
 
 

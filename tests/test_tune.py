@@ -69,12 +69,22 @@ def test_tune_writes_best_toml_and_report(tuned, tmp_path):
 
 def test_resume_continues_and_a_clash_is_an_error(tuned):
     sc, spec, out, _ = tuned
+    storage = f"sqlite:///{out / 'study.db'}"     # named by the user: a clash is an error
     with pytest.raises(armnav.ScenarioError, match="already exists .* add --resume"):
-        run_tune(sc, spec, out, workers=1)
+        run_tune(sc, spec, out, workers=1, storage=storage)
     run = run_tune(sc, spec.with_overrides(trials=1, eval_poses=1), out, workers=1, resume=True)
     assert len(run.study.trials) == 3
     with pytest.raises(armnav.ScenarioError, match="made with other settings"):
         run_tune(sc, spec.with_overrides(trials=1, seed=4), out, workers=1, resume=True)
+
+
+def test_a_rerun_into_the_folders_own_study_starts_afresh_and_says_so(tmp_path):
+    sc = armnav.paper_example(t_final=T_FINAL)
+    spec = TuneSpec(trials=1, poses=1, eval_poses=1, seed=3)
+    run_tune(sc, spec, tmp_path, workers=1)
+    with pytest.warns(UserWarning, match=r"replaced study 'armnav' \(1 trials\)"):
+        run = run_tune(sc, spec, tmp_path, workers=1)
+    assert len(run.study.trials) == 1 and (tmp_path / "best.toml").is_file()
 
 
 def test_interrupt_keeps_the_trials_and_writes_best(tmp_path):

@@ -391,7 +391,7 @@ def test_run_html_writes_the_report(tmp_path, capsys):
     text = (out / "report.html").read_text()
     assert '"mode":"report"' in text and '"status":"reached"' in text
     # the folder's ownership covers it: in the manifest, and a later run without --html removes it
-    assert "report.html" in json.loads((out / ".armnav-outputs.json").read_text())["files"]
+    assert "report.html" in json.loads((out / ".armnav-outputs.json").read_text())["owners"]["run"]
     assert not list(out.glob(".armnav-stage-*"))
     assert main(["run", "--no-plots", "--out", str(out)]) == 0
     assert not (out / "report.html").exists()

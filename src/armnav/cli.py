@@ -145,6 +145,11 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _inputs(args) -> tuple:
+    """The files a command reads: its outputs may never replace or remove them."""
+    return tuple(p for p in (getattr(args, "scenario", None),) if p is not None)
+
+
 def _load(path):
     from .scenario import load_scenario, paper_example
     return paper_example() if path is None else load_scenario(path)
@@ -202,7 +207,8 @@ def _trajectory_targets(args, sc) -> list[Path]:
     from .export import DEFAULT_RATE, check_points
     from .outputs import LOCK, MANIFEST, check_file, check_folder, same_file
     from .text import path as show
-    check_folder(args.out, "--out", _run_outputs(args))
+    inputs = _inputs(args)
+    check_folder(args.out, "--out", _run_outputs(args), inputs)
     if args.trajectory is None:
         return []
     check_points(sc.simulation.t_final, DEFAULT_RATE if args.rate is None else args.rate, "--rate")
@@ -210,7 +216,7 @@ def _trajectory_targets(args, sc) -> list[Path]:
     targets = [traj, traj.with_suffix(".csv")]
     own = [Path(args.out) / n for n in _run_outputs(args) + [LOCK, MANIFEST]]
     for t in targets:
-        check_file(t, "--trajectory")
+        check_file(t, "--trajectory", inputs)
         if same_file(t, args.out):
             raise ScenarioError(f"`--trajectory` {show(args.trajectory)}: {show(t)} is the `--out` folder itself; "
                                 f"name another file")
@@ -241,7 +247,7 @@ def cmd_run(args) -> int:
     require_reachable(sc)   # a landmark the joint limits keep out of reach: an input error, before the run
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
-    with OutputFolder(out, "run") as folder, Staged() as beside:
+    with OutputFolder(out, "run", names=_run_outputs(args), inputs=_inputs(args)) as folder, Staged() as beside:
         _note_compile(sc)
         result = simulate(sc, progress=not args.no_progress)
         result.write_summary(folder.path("summary.json"))
@@ -279,8 +285,9 @@ def cmd_plan(args) -> int:
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
     sc = _load(args.scenario)
     out = Path(args.out)
-    check_folder(out, "--out", list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES)))
-    with OutputFolder(out, "plan") as folder:   # owned as `armnav run` owns its folder
+    names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
+    check_folder(out, "--out", names, _inputs(args))
+    with OutputFolder(out, "plan", names=names, inputs=_inputs(args)) as folder:   # owned as `armnav run` owns its folder
         _note_compile(sc)
         p = plan(sc, **options)
         p.write_staged(folder, figures=not args.no_plots)
@@ -319,7 +326,7 @@ def cmd_export(args) -> int:
     sc = _load(args.scenario)
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:
-            check_file(path, option)
+            check_file(path, option, _inputs(args))
     name = args.name or (Path(args.scenario).stem if args.scenario else "paper_example")
     text = None
     if args.mjcf is not None:   # everything checked before anything is written
@@ -364,8 +371,9 @@ def cmd_physics(args) -> int:
     from .physics.mjcf import mjcf
     figures = ("workspace.png", "angles.png", "tracking.png")
     out = Path(args.out)
-    check_folder(out, "--out", ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION)
-    with OutputFolder(out, "physics") as folder:   # owned, staged, stale files removed (as `run`)
+    names = ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION
+    check_folder(out, "--out", names, _inputs(args))
+    with OutputFolder(out, "physics", names=names, inputs=_inputs(args)) as folder:   # owned, staged, stale files removed (as `run`)
         _note_compile(sc)
         run = run_physics(sc, spec, progress=not args.no_progress)
         run.write_summary(folder.path("summary.json"))
@@ -555,7 +563,7 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                    chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
+                    chunk_size=args.chunk_size, plots=not args.no_plots, inputs=_inputs(args), **_timeout(args))
     wall = time.perf_counter() - start
     s = run.summary
     ttt = s["time_to_target"]
@@ -578,7 +586,7 @@ def cmd_tune(args) -> int:
                                                      poses=args.poses)
     out = Path(args.out)
     run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                   workers=args.workers, **_timeout(args))
+                   workers=args.workers, inputs=_inputs(args), **_timeout(args))
     if run.report is None:
         print("no finished trial yet: nothing to report (run some with --trials N)")
         return EXIT_SOME_FAILED

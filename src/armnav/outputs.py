@@ -8,9 +8,16 @@
   it creates it, takes its lock (``.armnav.lock``, an ``flock``: a second armnav run into the
   same folder is refused while the first is alive, and a crashed run leaves no stale lock),
   and stages the files (:class:`armnav.files.Staged`). :meth:`OutputFolder.commit` moves the
-  new set in at once, removes what armnav wrote there last time and did not write now (listed
-  in ``.armnav-outputs.json``; files armnav did not write are never touched), and records the
-  new set. Leaving without a commit (an error, a signal) keeps the folder as it was.
+  new set in at once, removes what *this command* wrote there last time and did not write now,
+  and records the new set. Leaving without a commit (an error, a signal) keeps the folder as
+  it was.
+
+The ownership rule, for every command: ``.armnav-outputs.json`` lists, per command, the files
+it wrote there. A command owns only its own list: it never removes a file it reads (its
+``inputs``: a scenario inside the folder is refused up front as an output name and never
+removed as a stale one), never removes another command's files, and replaces another
+command's file only by writing one of its own outputs under that name, with a warning
+naming both. Files no command listed are never touched.
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import warnings
 from pathlib import Path
 
 from .errors import OutputError
@@ -79,7 +87,8 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
             raise _fail(option, path, "is an existing folder, not a file", errno.EISDIR)
         if not folder and not path.is_file():   # a device or a pipe: a rename would replace it
             raise _fail(option, path, "exists and is not a regular file (a device or a pipe?)", errno.EINVAL)
-    anc = _existing_ancestor(path) if folder or path.exists() else _existing_ancestor(path.parent)
+    # a file target may exist (it is replaced): its folder is what must be writable
+    anc = _existing_ancestor(path) if folder else _existing_ancestor(path.parent)
     if not anc.is_dir():
         raise _fail(option, path, f"{show(anc)} is a file, not a folder", errno.ENOTDIR)
     limit = _name_max(anc)
@@ -105,23 +114,34 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
     return anc
 
 
-def check_folder(path, option: str = "--out", names=()) -> Path:
+def check_folder(path, option: str = "--out", names=(), inputs=()) -> Path:
     """Raise OutputError (one line, naming ``option``) unless ``path`` can be an output folder
     into which the files ``names`` can be written (none of them is in the way as a folder,
-    a device or a pipe)."""
+    a device or a pipe, nor is one of the files ``inputs`` the command reads)."""
     _check_path(Path(path), option, folder=True)
     for name in names:
         p = Path(path) / name
         if (p.exists() or p.is_symlink()) and not (p.is_file() or p.is_symlink()):
             raise _fail(option, path, f"{show(name)} in it is not a regular file (a folder?) and "
                         f"armnav must write one there", errno.EISDIR)
+        _not_an_input(p, option, path, inputs)
     return Path(path)
 
 
-def check_file(path, option: str) -> Path:
-    """Raise OutputError unless ``path`` can be written as a file (it may exist: it is replaced)."""
+def check_file(path, option: str, inputs=()) -> Path:
+    """Raise OutputError unless ``path`` can be written as a file (it may exist: it is replaced),
+    and is none of the files ``inputs`` the command reads."""
     _check_path(Path(path), option, folder=False)
+    _not_an_input(Path(path), option, path, inputs)
     return Path(path)
+
+
+def _not_an_input(target: Path, option: str, shown, inputs) -> None:
+    for source in inputs:
+        if source is not None and same_file(target, source):
+            what = "" if Path(shown) == target else f"{show(target.name)} in it "
+            raise _fail(option, shown, f"{what}is {show(source)}, which this command reads; writing "
+                        f"there would replace its own input: choose another path", errno.EEXIST)
 
 
 def same_file(a, b) -> bool:
@@ -142,10 +162,12 @@ class OutputFolder:
     to write a file; ``folder.commit()`` makes the staged set the folder's contents.
     """
 
-    def __init__(self, path, command: str, option: str = "--out"):
+    def __init__(self, path, command: str, option: str = "--out", *, names=(), inputs=()):
         self.path_ = Path(path)
         self.command = command
         self.option = option
+        self.names = tuple(names)       # what it may write (checked against the inputs up front)
+        self.inputs = tuple(p for p in inputs if p is not None)
         self.staged = Staged()
         self._lock_fd = None
         self._created = []
@@ -154,7 +176,7 @@ class OutputFolder:
     # -- owning the folder -------------------------------------------------------------------
 
     def __enter__(self):
-        check_folder(self.path_, self.option)
+        check_folder(self.path_, self.option, self.names, self.inputs)
         missing = []
         p = Path(os.path.abspath(self.path_))
         while not p.exists():
@@ -255,41 +277,67 @@ class OutputFolder:
     def final(self, name: str) -> Path:
         return self.path_ / name
 
-    def previous(self) -> list[str]:
-        """The files armnav wrote here last time (from the manifest, or the legacy set)."""
+    def owners(self) -> dict[str, list[str]]:
+        """Which command wrote which files here (the manifest; else the legacy marker files)."""
         try:
             data = json.loads((self.path_ / MANIFEST).read_text(encoding="utf-8"))
-            files = data.get("files", []) if isinstance(data, dict) else []
-            return [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..")]
         except (OSError, ValueError):
-            pass
-        out = []
-        for command, (marker, keys, names) in LEGACY.items():
-            try:
-                data = json.loads((self.path_ / marker).read_text(encoding="utf-8"))
-            except (OSError, ValueError):
-                continue
-            if isinstance(data, dict) and all(k in data for k in keys):
-                out += names
-        return out
+            data = None
+        if isinstance(data, dict) and isinstance(data.get("owners"), dict):
+            table = data["owners"]
+        elif isinstance(data, dict) and isinstance(data.get("command"), str):   # one owner (before 0.2)
+            table = {data["command"]: data.get("files", [])}
+        elif data is not None:
+            table = {}
+        else:
+            table = {}
+            for command, (marker, keys, names) in LEGACY.items():
+                try:
+                    marked = json.loads((self.path_ / marker).read_text(encoding="utf-8"))
+                except (OSError, ValueError):
+                    continue
+                if isinstance(marked, dict) and all(k in marked for k in keys):
+                    table[command] = list(names)
+        return {str(c): [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..")]
+                for c, files in table.items() if isinstance(files, list)}
+
+    def previous(self) -> list[str]:
+        """The files this command wrote here last time."""
+        return self.owners().get(self.command, [])
 
     def commit(self) -> list[str]:
-        """Move the staged files in, remove armnav's stale ones, record the set. Returns the names."""
+        """Move the staged files in, remove this command's stale ones, record the set. Returns the names."""
         from .interrupts import deferred
         with deferred():   # a signal is acted on once the folder is consistent again
             return self._commit()
 
     def _commit(self) -> list[str]:
-        old = self.previous()
+        owners = self.owners()
+        old = owners.pop(self.command, [])
         names = [p.name for p in self.staged.commit()]
+        replaced = {}
+        for other, files in owners.items():
+            replaced.update({n: other for n in files if n in names})
+            owners[other] = [f for f in files if f not in names]
+        others = {f for files in owners.values() for f in files}
         for name in old:
-            if name not in names and name not in (LOCK, MANIFEST):
-                p = self.path_ / name
-                try:
-                    if p.is_file() and not p.is_symlink():
-                        p.unlink()
-                except OSError:
-                    pass
-        write_text(self.path_ / MANIFEST, json.dumps({"command": self.command, "files": names}) + "\n")
+            p = self.path_ / name
+            if (name in names or name in (LOCK, MANIFEST) or name in others
+                    or any(same_file(p, source) for source in self.inputs)):
+                continue
+            try:
+                if p.is_file() and not p.is_symlink():
+                    p.unlink()
+            except OSError:
+                pass
+        owners[self.command] = names
+        write_text(self.path_ / MANIFEST, json.dumps({"owners": {c: f for c, f in owners.items() if f}}) + "\n")
         self.committed = names
+        if replaced:
+            by = {}
+            for n, other in replaced.items():
+                by.setdefault(other, []).append(n)
+            warnings.warn(f"`{self.option}` {show(self.path_)}: replaced "
+                          + "; ".join(f"{', '.join(ns)} (written by `armnav {c}`)" for c, ns in by.items())
+                          + f" with this `armnav {self.command}`'s", UserWarning, stacklevel=3)
         return names

@@ -438,7 +438,7 @@ class SweepRun:
 
 def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: str | None = None,
               workers: int | None = None, chunk_size: int | None = None, plots: bool = True,
-              on_result=None, timeout: float | None = RUN_TIMEOUT) -> SweepRun:
+              on_result=None, timeout: float | None = RUN_TIMEOUT, inputs=()) -> SweepRun:
     """Run ``spec.samples`` variations of ``scenario``; write sweep.csv, summary.json and figures
     to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order).
 
@@ -447,13 +447,15 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     rows). On SIGINT, SIGTERM or KeyboardInterrupt the finished prefix of runs is written (CSV,
     summary with ``"complete": false``, figures unless a second signal came) and
     :class:`~armnav.interrupts.Interrupted` is raised, whose ``kept`` is (rows kept, runs
-    planned, out).
+    planned, out). ``inputs``: files the caller read (the scenario file), which the outputs
+    may never replace or remove (:mod:`armnav.outputs`).
     """
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
                                    or not 1 <= chunk_size <= MAX_CHUNK):
         raise ScenarioError(f"`chunk_size` must be an integer from 1 to {MAX_CHUNK} (a chunk's scenarios are "
                             f"drawn and held at once), got {chunk_size!r}")
-    check_folder(out, names=("sweep.csv", "summary.json") + FIGURES)   # before workers start for nothing
+    names = ("sweep.csv", "summary.json") + FIGURES
+    check_folder(out, names=names, inputs=inputs)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)
     draws = sampling.iter_draws(scenario, spec)
     first = [next(draws)]              # the first variation is valid: found before any work
@@ -471,7 +473,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     # signals are acted on between runs, never inside one: a run would record an exception raised
     # in it as its own failure (the compiled calls also hold signals, see integrators.signal_guard)
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
-            OutputFolder(out, "sweep") as folder:
+            OutputFolder(out, "sweep", names=names, inputs=inputs) as folder:
         writer = _RowWriter(folder.path("sweep.csv"), ["run"] + cols + OUTCOME_COLUMNS)
         bar = progress_bar(spec.samples, "sweep")
         outcomes: dict[int, Outcome] = {}

@@ -252,8 +252,11 @@ def _shown(url: str) -> str:
         return url
 
 
-def open_study(tuning: _Tuning, storage: str, resume: bool):
-    """Create the study (or, with ``resume``, load it or create it if missing)."""
+def open_study(tuning: _Tuning, storage: str, resume: bool, own: bool = False):
+    """Create the study (or, with ``resume``, load it or create it if missing). ``own``: the
+    storage is the output folder's own study.db, where a study of the same name is replaced
+    (with a warning) unless ``resume``, as every output of a rerun is; in a storage the user
+    named it is an error."""
     optuna = _optuna()
     spec = tuning.spec
     try:
@@ -261,6 +264,11 @@ def open_study(tuning: _Tuning, storage: str, resume: bool):
     except Exception as exc:  # noqa: BLE001 - bad URL, missing driver, unreachable server
         raise ScenarioError(f"`--storage` {short(_shown(storage))}: {type(exc).__name__}: {exc}".split("\n")[0]) from None
     existing = {s.study_name: s for s in optuna.get_all_study_summaries(storage_obj)}
+    if spec.study in existing and not resume and own:
+        optuna.delete_study(study_name=spec.study, storage=storage_obj)
+        warnings.warn(f"replaced study {short(spec.study)} ({existing[spec.study].n_trials} trials) in "
+                      f"{short(_shown(storage))} with a new one; --resume continues a study", UserWarning)
+        del existing[spec.study]
     if spec.study in existing and not resume:
         raise ScenarioError(f"study {short(spec.study)} already exists in {short(_shown(storage))}: add --resume to "
                             f"continue it, or name another with --study")
@@ -319,7 +327,7 @@ def _evaluate(ex, tuning: _Tuning, params: dict, poses) -> dict:
 
 def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = None, resume: bool = False,
              scheduler: str | None = None, workers: int | None = None, on_trial=None,
-             timeout: float | None = 60.0) -> TuneRun:
+             timeout: float | None = 60.0, inputs=()) -> TuneRun:
     """Search, then write best.toml, report.json and report.md to ``out``.
 
     ``on_trial(study, trial)`` is called after each trial. Invalid input raises ScenarioError
@@ -327,11 +335,12 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     then works as is). On SIGINT, SIGTERM or KeyboardInterrupt the study keeps its finished
     trials (the trial in progress is recorded as pruned, without Optuna's traceback), best.toml
     is written from the best of them, and :class:`~armnav.interrupts.Interrupted` is raised with
-    ``kept = (finished trials, out)``.
+    ``kept = (finished trials, out)``. ``inputs``: files the caller read (the scenario file),
+    which the outputs may never replace or remove (:mod:`armnav.outputs`).
     """
     tuning = _Tuning(scenario, spec)
     outputs = ("best.toml", "report.json", "report.md")
-    out = check_folder(out, names=outputs)   # before workers start for nothing
+    out = check_folder(out, names=outputs, inputs=inputs)   # before workers start for nothing
     if storage is not None and storage.startswith("sqlite:///"):
         from .outputs import LOCK, MANIFEST, same_file
         db_path = storage[len("sqlite:///"):]
@@ -340,14 +349,14 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
                                 f"name another database file")
     optuna = _optuna()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
-            OutputFolder(out, "tune") as folder:
+            OutputFolder(out, "tune", names=outputs, inputs=inputs) as folder:
         db = None
         if storage is None:   # the default storage lives in `out`
             db = (out / "study.db").resolve()
             storage = f"sqlite:///{db}"
         fresh_db = db is not None and not db.exists()
         try:
-            study, _ = open_study(tuning, storage, resume)
+            study, _ = open_study(tuning, storage, resume, own=db is not None)
         except BaseException:
             if fresh_db:      # a study.db this call made and could not use must not block the next one
                 _remove_sqlite(db)
