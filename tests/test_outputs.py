@@ -209,8 +209,17 @@ def test_staging_left_by_a_killed_run_is_cleared(tmp_path):
     os.utime(old, (0, 0))
     fresh = out / ".armnav-stage-live"
     fresh.mkdir()
+    # a SIGKILLed run's staging names its process, which is gone: cleared at once
+    import subprocess
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    killed = out / f".armnav-stage-{dead.pid}-x1y2"
+    killed.mkdir()
+    (killed / "summary.json").write_text("{}")
+    live = out / f".armnav-stage-{os.getpid()}-x1y2"    # a live process's: kept
+    live.mkdir()
     assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
-    assert not old.exists() and fresh.exists()
+    assert not old.exists() and fresh.exists() and not killed.exists() and live.exists()
 
 
 def test_a_folder_in_the_way_of_an_output_is_refused_before_the_work(tmp_path, capsys, no_work):

@@ -93,7 +93,8 @@ class Staged:
         if parent not in self._stages:
             try:
                 parent.mkdir(parents=True, exist_ok=True)
-                self._stages[parent] = Path(tempfile.mkdtemp(prefix=STAGE_PREFIX, dir=parent))
+                # the pid in the name: a later owner of the folder knows when its writer is gone
+                self._stages[parent] = Path(tempfile.mkdtemp(prefix=f"{STAGE_PREFIX}{os.getpid()}-", dir=parent))
             except OSError as exc:
                 raise OutputError.from_os(exc, final) from None
         tmp = self._stages[parent] / final.name
@@ -130,6 +131,21 @@ class Staged:
 
     def __exit__(self, *exc):
         self.abort()
+
+
+def stage_owner_alive(stage: Path) -> bool | None:
+    """Whether the process that made the staging folder ``stage`` still runs (None: its name
+    has no process id, as before 0.2)."""
+    pid = stage.name[len(STAGE_PREFIX):].split("-", 1)[0]
+    if not pid.isdigit():
+        return None
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True     # another user's process (or an id that is not a pid): leave it
+    return True
 
 
 def json_text(obj, **kw) -> str:

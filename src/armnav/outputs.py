@@ -197,13 +197,18 @@ class OutputFolder:
 
     def _sweep_stale_stages(self, age: float = 3600.0):
         """Staging folders a killed armnav left here (SIGKILL cannot be caught): we hold the lock,
-        so none is this folder's own run's; an hour old, none is another run's in progress."""
+        so none is this folder's own run's; one whose process is gone is no run's in progress
+        (another command may stage a single file here, e.g. ``--trajectory``); one without a
+        process id in its name, when an hour old."""
         import shutil
         import time
-        from .files import STAGE_PREFIX
+        from .files import STAGE_PREFIX, stage_owner_alive
         for p in self.path_.glob(STAGE_PREFIX + "*"):
             try:
-                if p.is_dir() and time.time() - p.stat().st_mtime > age:
+                if not p.is_dir() or p.is_symlink():
+                    continue
+                alive = stage_owner_alive(p)
+                if alive is False or (alive is None and time.time() - p.stat().st_mtime > age):
                     shutil.rmtree(p, ignore_errors=True)
             except OSError:
                 pass
