@@ -331,7 +331,7 @@ def cmd_export(args) -> int:
     text = None
     if args.mjcf is not None:   # everything checked before anything is written
         from .physics.mjcf import mjcf
-        text = mjcf(sc, _physics_spec(args.scenario), name=name)
+        text = mjcf(sc, _physics_spec(sc), name=name)
     if args.urdf is not None:
         print(f"wrote {write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)}")
     if text is not None:
@@ -341,10 +341,10 @@ def cmd_export(args) -> int:
     return 0
 
 
-def _physics_spec(path, rate=None):
-    """The scenario file's [physics] table (defaults without a file or a table), checked."""
+def _physics_spec(sc, rate=None):
+    """The scenario's [physics] table (defaults without one), checked."""
     from .physics.spec import PhysicsSpec
-    spec = PhysicsSpec() if path is None else PhysicsSpec.from_file(path)
+    spec = PhysicsSpec.from_table(sc.tables.get("physics", {}))
     if rate is not None:
         from .export import check_rate
         spec = replace(spec, control_rate=check_rate(rate, "--rate"))
@@ -361,7 +361,7 @@ def cmd_physics(args) -> int:
     if args.animate:
         check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
     sc = _load(args.scenario)
-    spec = _physics_spec(args.scenario, args.rate)
+    spec = _physics_spec(sc, args.rate)
     resolve(spec, sc)                 # list lengths against the arm
     sc = _with_t_final(sc, args.t_final)
     check_run(sc, spec)
@@ -525,11 +525,8 @@ def _add_sweep_and_tune(sub):
 
 
 def _load_with_table(path, table: str):
-    from .scenario import from_dict, paper_example, read_tables
-    if path is None:
-        return paper_example(), {}
-    data = read_tables(path)
-    return from_dict(data), data.get(table, {})
+    sc = _load(path)
+    return sc, sc.tables.get(table, {})
 
 
 def _with_t_final(sc, t_final, stop_on_stall=False):

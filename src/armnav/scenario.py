@@ -436,6 +436,11 @@ class Scenario:
         How to integrate and for how long.
     obstacles : tuple of Obstacle, default ()
         Disks every link keeps clear of (beyond the paper).
+    tables : dict, default {}
+        The file's tables for other commands (``physics``, ``sweep``, ``tune``), as read:
+        checked by [`from_dict`][armnav.scenario.from_dict] with their own readers, carried by
+        :meth:`replace` and written back by :meth:`to_toml`, so that a scenario armnav writes
+        (``planned.toml``, ``best.toml``, the viewer's download) keeps them.
 
     Raises
     ------
@@ -462,10 +467,16 @@ class Scenario:
     control: Control
     simulation: Simulation
     obstacles: tuple[Obstacle, ...] = ()
+    tables: dict = field(default_factory=dict, hash=False)
 
     def __post_init__(self):
         object.__setattr__(self, "landmarks", tuple(self.landmarks))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        if not isinstance(self.tables, dict) or set(self.tables) - set(EXTRA_TABLES):
+            raise ScenarioError(f"`tables` must be a table of some of {', '.join(EXTRA_TABLES)}, got "
+                                f"{short(self.tables)}")
+        import copy
+        object.__setattr__(self, "tables", copy.deepcopy(self.tables))   # not shared with the caller
         if self.target.auto:
             raise ScenarioError("`target.auto` must be false: only landmarks can be inserted by `armnav plan`")
         n = self.arm.n
@@ -617,35 +628,87 @@ class Scenario:
         }
         if self.obstacles:
             out["obstacles"] = [table(ob, skip=("name",)) for ob in self.obstacles]
+        import copy
+        out.update(copy.deepcopy(self.tables))
         return out
 
     def to_toml(self) -> str:
         """The scenario as a TOML file that [`load_scenario`][armnav.scenario.load_scenario] reads back unchanged.
+
+        Every table of [`to_dict`][armnav.scenario.Scenario.to_dict] is written, whatever its
+        keys (``[physics]``, ``[sweep]``, ``[tune]`` included).
 
         Returns
         -------
         str
             The file's text (angles in radians, full precision).
         """
-        d = self.to_dict()
-        out = []
-        arrays = ("landmarks", "obstacles")
-        for name in ("arm", "landmarks", "target", "obstacles", "control", "simulation"):
-            for table in (d.get(name, []) if name in arrays else [d[name]]):
-                out.append(f"[[{name}]]" if name in arrays else f"[{name}]")
-                out += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
-                out.append("")
-        return "\n".join(out)
+        return toml_text(self.to_dict())
+
+
+EXTRA_TABLES = ("physics", "sweep", "tune")   # read by physics/spec.py, sampling.py, tune.py
+
+
+def toml_text(tables: dict) -> str:
+    """TOML for nested tables as ``tomllib`` returns them (tables, arrays of tables, strings,
+    bools, integers, floats, lists): ``tomllib.loads(toml_text(d)) == d``."""
+    out: list[str] = []
+
+    def emit(name: str, table: dict, header: str) -> None:
+        out.append(header)
+        subs = []
+        for k, v in table.items():
+            if isinstance(v, dict) or (isinstance(v, list) and v and all(isinstance(x, dict) for x in v)):
+                subs.append((k, v))
+            else:
+                out.append(f"{_toml_key(k)} = {_toml_value(v)}")
+        out.append("")
+        for k, v in subs:
+            sub = f"{name}.{_toml_key(k)}"
+            for t in ([v] if isinstance(v, dict) else v):
+                emit(sub, t, f"[{sub}]" if isinstance(v, dict) else f"[[{sub}]]")
+
+    scalars = {k: v for k, v in tables.items() if not isinstance(v, (dict, list))}
+    for k, v in scalars.items():
+        out.append(f"{_toml_key(k)} = {_toml_value(v)}")
+    for k, v in tables.items():
+        if k in scalars:
+            continue
+        if isinstance(v, dict):
+            emit(_toml_key(k), v, f"[{_toml_key(k)}]")
+        elif v and all(isinstance(t, dict) for t in v):
+            for t in v:
+                emit(_toml_key(k), t, f"[[{_toml_key(k)}]]")
+        else:   # a top-level array that is no array of tables (or an empty one): before any header
+            out.insert(0, f"{_toml_key(k)} = {_toml_value(v)}")
+    return "\n".join(out)
+
+
+def _toml_key(k) -> str:
+    import re
+    k = str(k)
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_string(k)
+
+
+def _toml_string(s: str) -> str:
+    escapes = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+    return '"' + "".join(escapes.get(ch) or (f"\\u{ord(ch):04x}" if ord(ch) < 0x20 or ord(ch) == 0x7f else ch)
+                         for ch in s) + '"'
 
 
 def _toml_value(v) -> str:
-    if isinstance(v, bool):
+    if isinstance(v, (bool, np.bool_)):
         return "true" if v else "false"
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list):
+        return _toml_string(v)
+    if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v))
+    if isinstance(v, dict):   # an inline table (inside an array of values)
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    f = float(v)
+    return repr(f) if math.isfinite(f) else ("nan" if f != f else ("inf" if f > 0 else "-inf"))
 
 
 # -- loading --------------------------------------------------------------------------------
@@ -667,8 +730,7 @@ _OPTIONAL = {
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
-_TOP_OPTIONAL = {"landmarks", "obstacles", "sweep", "tune", "physics"}  # [sweep], [tune], [physics]: read by
-# sampling.py, tune.py, physics/spec.py
+_TOP_OPTIONAL = {"landmarks", "obstacles", *EXTRA_TABLES}
 
 
 def _check_keys(where: str, table: Any, kind: str) -> dict:
@@ -692,8 +754,8 @@ def from_dict(data: dict) -> Scenario:
     data : dict
         The parsed TOML (``tomllib.loads``): tables ``arm``, ``target``, ``control``,
         ``simulation`` and optionally ``landmarks`` and ``obstacles`` (lists of tables);
-        ``sweep`` and ``tune`` are allowed and ignored here. The keys are on the *Scenario
-        files* page.
+        ``physics``, ``sweep`` and ``tune`` are checked by their own readers and kept in
+        ``Scenario.tables``. The keys are on the *Scenario files* page.
 
     Returns
     -------
@@ -750,8 +812,26 @@ def from_dict(data: dict) -> Scenario:
     sim = _check_keys("simulation", data["simulation"], "simulation")
     if "method" in sim:
         _string("simulation.method", sim["method"])
-    return Scenario(arm=Arm(**arm), landmarks=landmarks, target=target,
-                    control=Control(**ctl), simulation=Simulation(**sim), obstacles=obstacles)
+    sc = Scenario(arm=Arm(**arm), landmarks=landmarks, target=target, control=Control(**ctl),
+                  simulation=Simulation(**sim), obstacles=obstacles,
+                  tables={k: data[k] for k in EXTRA_TABLES if k in data})
+    check_tables(sc)
+    return sc
+
+
+def check_tables(sc: Scenario) -> None:
+    """The scenario's other tables, each checked by the reader of the command that uses it, so
+    that every command gives a file the same verdict (``armnav run`` refuses the [physics]
+    that ``armnav physics`` would)."""
+    if "physics" in sc.tables:
+        from .physics.spec import PhysicsSpec, resolve
+        resolve(PhysicsSpec.from_table(sc.tables["physics"]), sc)   # list lengths against the arm
+    if "sweep" in sc.tables:
+        from .sampling import SweepSpec
+        SweepSpec.from_table(sc.tables["sweep"]).check(sc)
+    if "tune" in sc.tables:
+        from .tune import TuneSpec
+        TuneSpec.from_table(sc.tables["tune"]).space(sc)
 
 
 def _degrees_to_radians(arm: dict) -> dict:
