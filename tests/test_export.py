@@ -194,3 +194,26 @@ def test_cli_bad_input_one_line_nothing_written(tmp_path, capsys, argv, field):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and field in err
     assert list(Path(tmp_path).iterdir()) == []
+
+
+def test_velocity_limit_holds_for_the_mjcf_too(tmp_path):
+    from armnav.cli import main
+    a, b = tmp_path / "a.xml", tmp_path / "b.xml"
+    assert main(["export", "--mjcf", str(a)]) == 0
+    assert main(["export", "--mjcf", str(b), "--velocity-limit", "1.5"]) == 0
+    assert "ctrlrange" not in a.read_text()
+    text = b.read_text()
+    assert text.count('ctrlrange="-1.5 1.5"') == 6
+    # the default torque limits are sized for the rated speed given
+    import re
+    ta = [float(x) for x in re.findall(r'forcerange="-([0-9.e+-]+)', a.read_text())]
+    tb = [float(x) for x in re.findall(r'forcerange="-([0-9.e+-]+)', text)]
+    assert all(y < x for x, y in zip(ta, tb))
+
+
+def test_the_same_path_for_urdf_and_mjcf_is_an_input_error(tmp_path, capsys):
+    from armnav.cli import main
+    x = tmp_path / "x"
+    assert main(["export", "--urdf", str(x), "--mjcf", str(tmp_path / "." / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "name the same file" in err and err.count("\n") == 1 and not x.exists()

@@ -308,3 +308,47 @@ def test_bound_never_exceeds_the_true_distance():
             assert bound <= true + 1e-9
             if w == 0.0:
                 assert bound == pytest.approx(true, abs=1e-9)
+
+
+# -- the budget bounds everything plan does; input errors come before the work; options hold --
+
+def test_the_budget_covers_the_reachability_proof(monkeypatch):
+    """A target near the workspace's edge: finding it reachable takes a long proof, which a
+    budget of 0 leaves out (only the short proof that `armnav run` makes too)."""
+    import math
+    from armnav import reachability
+    sc = armnav.paper_example(t_final=1.0)
+    c = (5 + 25.19 * math.cos(1.2), 5 + 25.19 * math.sin(1.2))
+    sc = sc.replace(landmarks=(), target=armnav.Landmark(c, 0.001, 0.06, name="target"))
+    calls = []
+    for name in ("prove_unreachable", "witness"):
+        def counting(*a, _real=getattr(reachability, name), _name=name, **k):
+            calls.append((_name, k.get("max_boxes"), k.get("starts")))
+            return _real(*a, **k)
+        monkeypatch.setattr(reachability, name, counting)
+    armnav.plan(sc, budget_s=0)
+    # the cheap witness and the short proof only: no long proof, no polished witness search
+    assert calls and all((boxes or 0) <= 5_000 and starts is None for _, boxes, starts in calls), calls
+
+
+def test_a_scenario_run_refuses_is_refused_before_the_search(tmp_path, monkeypatch, capsys):
+    import sys
+    from armnav.cli import main
+    simulate_module = sys.modules["armnav.simulate"]
+    sc = armnav.paper_example(t_final=50.0)
+    sc = sc.replace(simulation=armnav.Simulation(t_final=50.0, method="rk4", dt=0.01))
+    (tmp_path / "rk4.toml").write_text(sc.to_toml())
+    runs = []
+    real = simulate_module.simulate
+    monkeypatch.setattr(simulate_module, "simulate", lambda *a, **k: runs.append(1) or real(*a, **k))
+    assert main(["plan", str(tmp_path / "rk4.toml"), "--out", str(tmp_path / "o"), "--budget-s", "30"]) == 2
+    err = capsys.readouterr().err
+    assert "rk4 with dt = 0.01 would leave the domain D" in err
+    assert len(runs) == 1 and not (tmp_path / "o").exists()
+
+
+def test_the_attractor_option_holds_when_the_scenario_reaches_as_given():
+    sc = armnav.paper_example()
+    p = armnav.plan(sc, budget_s=30, attractor="landmark", max_trials=3)
+    assert p.attractor == "landmark" and p.scenario.control.attractor == "landmark"
+    assert p.result.scenario.control.attractor == "landmark"

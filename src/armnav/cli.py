@@ -103,7 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--urdf", metavar="ARM.urdf", help="the URDF file to write")
     exp.add_argument("--mjcf", metavar="ARM.xml", help="the MJCF (MuJoCo XML) file to write")
     exp.add_argument("--velocity-limit", type=float, metavar="RAD_PER_S",
-                     help="joint velocity limit (default: [control] max_joint_speed, else 2 pi)")
+                     help="joint velocity limit: the URDF's joint limits and the MJCF servos' command range "
+                     "(default: [control] max_joint_speed, else 2 pi, for the URDF; none for the MJCF)")
     exp.add_argument("--name", help="robot name (default: the scenario file's name)")
     exp.set_defaults(func=cmd_export)
 
@@ -327,11 +328,17 @@ def cmd_export(args) -> int:
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:
             check_file(path, option, _inputs(args))
+    if args.urdf is not None and args.mjcf is not None:
+        from .outputs import same_file
+        from .text import path as show
+        if same_file(args.urdf, args.mjcf):
+            raise ScenarioError(f"`--urdf` {show(args.urdf)} and `--mjcf` {show(args.mjcf)} name the same file; "
+                                f"name two files")
     name = args.name or (Path(args.scenario).stem if args.scenario else "paper_example")
     text = None
     if args.mjcf is not None:   # everything checked before anything is written
         from .physics.mjcf import mjcf
-        text = mjcf(sc, _physics_spec(sc), name=name)
+        text = mjcf(sc, _physics_spec(sc), name=name, velocity=args.velocity_limit)
     if args.urdf is not None:
         print(f"wrote {write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)}")
     if text is not None:

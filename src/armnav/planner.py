@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import checks
-from .errors import OrderingWarning, ScenarioError
+from .errors import DomainError, OrderingWarning, ScenarioError
 from .files import json_text, write_text
 from .kinematics import joint_positions, reach
 from .scenario import Landmark, Scenario
@@ -427,7 +427,9 @@ class _Search:
             for _, sc in todo:
                 if not self.left() and results:
                     break
-                r = simulate(self.trial_scenario(sc))
+                # a trial ends at the budget (a run cut there is `failed`, never kept)
+                left = self.opts.budget_s - self.clock()
+                r = simulate(self.trial_scenario(sc), max_wall_s=left if left > 0 else None)
                 results.append(r)
                 if self._through(sc, r):
                     break   # the rest of the round cannot do better
@@ -622,9 +624,11 @@ def plan(scenario: Scenario, **options) -> Plan:
     if scenario.control.switching != "reach":
         raise ScenarioError(f"`control.switching` must be \"reach\" for `armnav plan` (added landmarks break "
                             f"the ordering of Def. 3 that rule \"paper\" needs), got {scenario.control.switching!r}")
-    start = time.perf_counter()
+    start = time.perf_counter()   # the budget covers everything from here: proofs, compiles, runs
+    if opts.attractor is not None:   # the planned run's attractor, also when the scenario reaches as given
+        scenario = _quiet(scenario.replace, control=replace(scenario.control, attractor=opts.attractor))
     from .reachability import scenario_reach
-    reachable = scenario_reach(scenario)
+    reachable = scenario_reach(scenario, deadline=start + opts.budget_s)
     for r in reachable:
         if r.verdict == "unreachable":
             raise ScenarioError(r.sentence())
@@ -644,9 +648,10 @@ def plan(scenario: Scenario, **options) -> Plan:
     def _score(item):
         return (item[2].user_passed, item[2].to_go)
 
-    # 1. the scenario as given (always run, even with budget 0)
+    # 1. the scenario as given (always run, even with budget 0), with its own method: what
+    # `armnav run` refuses (rk4 leaving D) is refused here, before any search
     from .simulate import simulate
-    given = simulate(search.trial_scenario(scenario))
+    given = simulate(_quiet(scenario.replace, simulation=replace(scenario.simulation, stop_on_stall=True)))
     att = search._record(scenario, given, own, "given")
     search.cached[search._key(scenario)] = (scenario, given, att)
     consider((scenario, given, att))
@@ -714,11 +719,19 @@ def plan(scenario: Scenario, **options) -> Plan:
         else:
             stale += 1
     planned = best[0]
-    result = simulate(planned)   # exactly what `armnav run planned.toml` does
+    refused = None
+    try:
+        result = simulate(planned)   # exactly what `armnav run planned.toml` does
+    except DomainError as exc:       # the scenario's own (rk4) method refuses what the trials found
+        refused = str(exc)
+        planned = scenario
+        result = simulate(planned)   # the scenario as given, which step 1 ran with this method
     final = search._record(planned, result, getattr(planned.control, "attractor", "target"), "final")
     reached = result.status == "reached" and result.proof_ok and final.user_passed == goal_count
     elapsed = clock()
     reason = _reason(reached, result, final, search, opts, reachable, elapsed)
+    if refused is not None:
+        reason = f"the best plan's run was refused ({refused}); planned.toml is the scenario as given: {reason}"
     return Plan(scenario=planned, result=result, reached=reached, reason=reason, attempts=search.attempts,
                 time_s=elapsed, options=opts, reach=reachable)
 

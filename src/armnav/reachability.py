@@ -235,9 +235,12 @@ def _bound_gap(boxes, lengths, q):
     return np.maximum(dist - slack, 0.0)
 
 
-def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: int = MAX_BOXES) -> bool | None:
+def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: int = MAX_BOXES,
+                      deadline: float | None = None) -> bool | None:
     """True if no pose in the closure of D puts the end effector inside the disk (proven);
-    False if a pose is found that does; None if ``max_boxes`` boxes did not decide it."""
+    False if a pose is found that does; None if ``max_boxes`` boxes, or the time up to
+    ``deadline`` (a ``time.perf_counter()`` value), did not decide it."""
+    import time
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     c = np.asarray(center, float)
@@ -247,7 +250,7 @@ def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: i
     seen = 0
     while boxes.shape[0]:
         seen += boxes.shape[0]
-        if seen > max_boxes:
+        if seen > max_boxes or (deadline is not None and time.perf_counter() > deadline):
             return None
         boxes = boxes[_bound_gap(boxes, lengths, q) < radius]
         if not boxes.shape[0]:
@@ -289,9 +292,11 @@ class Reach:
 
 
 def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, seed=0,
-             max_boxes: int = MAX_BOXES) -> Reach:
+             max_boxes: int = MAX_BOXES, deadline: float | None = None) -> Reach:
     """:class:`Reach` of one disk: a witness pose (cheap), else a short proof (decides what is
-    clearly out of reach), else a polished witness and the full proof."""
+    clearly out of reach), else a polished witness and the full proof; past ``deadline`` (a
+    ``time.perf_counter()`` value) only the cheap steps, then "unknown"."""
+    import time
     center = tuple(float(v) for v in center)
 
     def found(phi):
@@ -300,23 +305,28 @@ def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, 
     if phi is not None:
         return found(phi)
     for boxes, polish in ((min(max_boxes, 5_000), True), (max_boxes, False)):
-        proof = prove_unreachable(scenario, center, radius, max_boxes=boxes)
+        if not polish and deadline is not None and time.perf_counter() > deadline:
+            break
+        # the short proof always runs (it is what `armnav run` checks); the rest within the deadline
+        proof = prove_unreachable(scenario, center, radius, max_boxes=boxes, deadline=None if polish else deadline)
         if proof is True:
             return Reach(label, center, radius, "unreachable")
         if proof is False:   # a box's middle pose reached it
             return found(witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS))
-        if polish:
+        if polish and not (deadline is not None and time.perf_counter() > deadline):
             phi = witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS)
             if phi is not None:
                 return found(phi)
     return Reach(label, center, radius, "unknown")
 
 
-def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES) -> list[Reach]:
-    """:class:`Reach` of every landmark (in order) and of the target."""
-    out = [classify(scenario, lm.center, lm.radius, f"landmarks[{i}]", max_boxes=max_boxes)
+def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES, deadline: float | None = None) -> list[Reach]:
+    """:class:`Reach` of every landmark (in order) and of the target (see :func:`classify`
+    for ``deadline``)."""
+    out = [classify(scenario, lm.center, lm.radius, f"landmarks[{i}]", max_boxes=max_boxes, deadline=deadline)
            for i, lm in enumerate(scenario.landmarks)]
-    out.append(classify(scenario, scenario.target.center, scenario.target.radius, "target", max_boxes=max_boxes))
+    out.append(classify(scenario, scenario.target.center, scenario.target.radius, "target", max_boxes=max_boxes,
+                        deadline=deadline))
     return out
 
 

@@ -25,10 +25,17 @@ from .spec import PhysicsSpec, resolve
 INTEGRATOR = "implicitfast"   # velocity servos' damping integrated implicitly: stable at any gain
 
 
-def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm") -> str:
-    """The MJCF text of ``scenario``'s arm with the physics of ``spec`` (defaults if None)."""
+def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm", velocity=None) -> str:
+    """The MJCF text of ``scenario``'s arm with the physics of ``spec`` (defaults if None).
+
+    ``velocity`` (rad/s, one number or one per joint), as the URDF's joint velocity limits:
+    given, each servo's commanded speed is limited to it (``ctrlrange``) and the default
+    torque limits are sized for it; without it the servos take any command (the physics loop
+    applies ``[control] max_joint_speed`` itself)."""
+    from ..export import _velocity_limits
     spec = PhysicsSpec() if spec is None else spec
-    phys = resolve(spec, scenario)
+    limits = None if velocity is None else _velocity_limits(scenario, velocity)
+    phys = resolve(spec, scenario, rated=None if limits is None else limits)
     arm = scenario.arm
     n = arm.n
     bx, by = arm.base
@@ -71,8 +78,9 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm")
     out += ["    </body>", "  </worldbody>", "  <actuator>"]
     for i in range(1, n + 1):
         t = float(phys.torque_limit[i - 1])
+        speed = "" if limits is None else f' ctrlrange="{_f(-limits[i - 1])} {_f(limits[i - 1])}"'
         out.append(f'    <velocity name="motor_{i}" joint="joint_{i}" kv="{_f(phys.servo_gain[i - 1])}" '
-                   f'forcerange="{_f(-t)} {_f(t)}"/>')
+                   f'forcerange="{_f(-t)} {_f(t)}"{speed}/>')
     out += ["  </actuator>", "</mujoco>", ""]
     return "\n".join(out)
 

@@ -209,8 +209,10 @@ def capsule(mass: np.ndarray, length: np.ndarray, r: np.ndarray) -> np.ndarray:
     return np.stack([along, across, across], axis=1)
 
 
-def resolve(spec: PhysicsSpec, scenario) -> ArmPhysics:
-    """The spec's numbers for ``scenario``'s arm (defaults filled in; see :class:`PhysicsSpec`)."""
+def resolve(spec: PhysicsSpec, scenario, rated=None) -> ArmPhysics:
+    """The spec's numbers for ``scenario``'s arm (defaults filled in; see :class:`PhysicsSpec`).
+    ``rated``: the joints' rated speed in rad/s (default ``[control] max_joint_speed``), which
+    sizes the default torque limits."""
     arm = scenario.arm
     n = arm.n
     spec.check(n)
@@ -241,7 +243,7 @@ def resolve(spec: PhysicsSpec, scenario) -> ArmPhysics:
     g_plane = math.hypot(spec.gravity[0], spec.gravity[1])
     hold = g_plane * (d @ mass)
     gain = np.sum(np.abs(big_m), axis=1) / DEFAULT_SERVO_TIME if spec.servo_gain is None else _per(spec.servo_gain, n)
-    rated = scenario.control.max_joint_speed
+    rated = scenario.control.max_joint_speed if rated is None else rated
     # every servo also meets what the other joints throw at it: all are sized for the fastest joint
     rated = DEFAULT_RATED_SPEED if rated is None else float(np.max(_per(rated, n)))
     limit = 2 * gain * rated + hold if spec.torque_limit is None else _per(spec.torque_limit, n)
