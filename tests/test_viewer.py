@@ -453,3 +453,50 @@ def test_armnav_view_bad_options_are_input_errors(capsys):
     assert "`--budget`" in capsys.readouterr().err
     assert main(["view", "--no-browser", "--port", "70000"]) == 2
     assert "`--port`" in capsys.readouterr().err
+
+
+def test_the_warm_up_compiles_everything_a_response_needs():
+    """After the worker's warm-up, answering runs (the speed limit, the landmark attractor,
+    obstacles) compiles nothing more: a first request's budget never pays for a compile."""
+    import sys
+    from dataclasses import replace
+
+    import numba
+
+    from armnav.viewer import worker
+
+    def signatures():
+        out = {}
+        for name, mod in list(sys.modules.items()):
+            if name.startswith("armnav"):
+                for k, v in vars(mod).items():
+                    if isinstance(v, numba.core.registry.CPUDispatcher):
+                        out[f"{name}.{k}"] = len(v.signatures)
+        return out
+    worker._warm_up()
+    before = signatures()
+    sc = armnav.paper_example(t_final=3.0)
+    for s in (sc, sc.replace(control=replace(sc.control, attractor="landmark", max_joint_speed=0.7)),
+              sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7, safety=0.1),)),
+              sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),),
+                         control=replace(sc.control, max_joint_speed=(0.5,) * 6, gain=(0.05,) * 6))):
+        assert worker.handle({"kind": "simulate", "scenario": s.to_dict(), "frames": 50})[0] == 200
+    after = signatures()
+    assert {k: (before.get(k), v) for k, v in after.items() if before.get(k) != v} == {}
+
+
+def test_the_budget_counts_the_run_not_the_compile():
+    """A first request with obstacles, under a budget of 1 s: its run takes milliseconds, the
+    compiles (or cache loads) of the clearances and L_p over the frames take longer, and are
+    the warm-up's or the worker's preparation's, never the budget's."""
+    import asyncio
+
+    from armnav.viewer import worker as w
+    wk = w.Worker(budget=1.0)
+    try:
+        sc = armnav.paper_example(t_final=0.5)
+        sc = sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),))
+        code, body = asyncio.run(wk.run({"kind": "simulate", "scenario": sc.to_dict(), "frames": 10}))
+        assert code == 200, body
+    finally:
+        wk.stop()

@@ -28,6 +28,7 @@ READY_TIMEOUT = 300.0   # seconds a new worker may take to start (the first comp
 POLL = 0.05             # seconds between checks on a run: budget, client gone
 ABANDON_AFTER = 0.5     # a run nobody waits for is killed once it has taken this long (the
                         # spare takes over); a shorter one finishes and its answer is dropped
+STARTED = "started"     # the worker's word that the compiles are done and the run itself begins
 
 
 def _error(message: str) -> str:
@@ -61,11 +62,55 @@ def _messages(caught) -> list[str]:
     return [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
 
 
+def warm_up_scenarios() -> list:
+    """Scenarios whose answers, between them, take every compiled path a response can take: the
+    kernel, L_p and its terms over the frames (compose.value_at, values_many), obstacle
+    clearances (clearances_many), the speed limit and the landmark attractor."""
+    from dataclasses import replace
+    from ..scenario import Obstacle, paper_example
+    sc = paper_example(t_final=1.0)
+    return [sc,
+            sc.replace(control=replace(sc.control, attractor="landmark", max_joint_speed=0.5)),
+            sc.replace(obstacles=(Obstacle(center=(20.0, 5.0), radius=0.5),))]
+
+
 def _warm_up() -> None:
-    """Load (or, the first time, compile) the kernel before the first request needs it."""
-    from ..scenario import paper_example
-    from ..simulate import simulate
-    simulate(paper_example(t_final=1.0))
+    """Load (or, the first time, compile) everything a response needs before the first request:
+    each warm-up scenario answered as a request is (the answer is dropped)."""
+    for sc in warm_up_scenarios():
+        handle({"kind": "simulate", "scenario": sc.to_dict(), "frames": None})
+
+
+def _prepare(job: dict) -> None:
+    """Compile what this job's answer needs that the warm-up did not (numba compiles once per
+    type and caches it on disk), by answering the job's scenario over a moment: the run that
+    follows, which the budget bounds, then never compiles, and a run killed at the budget
+    loses no compile. Only for a scenario of ordinary size (PREPARE_MAX items per list): a
+    huge one's checks and moment would cost what the budget is there to bound, and it takes
+    the compiled paths the warm-up took."""
+    if job.get("kind") != "simulate" or not _ordinary(job.get("scenario")):
+        return
+    from dataclasses import replace
+    from ..scenario import from_dict
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sc = from_dict(job["scenario"])
+            sim = replace(sc.simulation, t_final=min(sc.simulation.t_final, 1e-3))
+            handle({**job, "scenario": sc.replace(simulation=sim).to_dict()})
+    except Exception:  # noqa: BLE001 - the job itself will say what is wrong
+        pass
+
+
+PREPARE_MAX = 64
+
+
+def _ordinary(data) -> bool:
+    if not isinstance(data, dict):
+        return False
+    lists = [data.get("landmarks"), data.get("obstacles")]
+    lists += [v for t in data.values() if isinstance(t, dict) for v in t.values()]
+    return all(not isinstance(v, list) or len(v) <= PREPARE_MAX for v in lists)
 
 
 def _die_with_parent() -> None:
@@ -93,7 +138,11 @@ def _main(conn, out) -> None:
         except (EOFError, OSError):
             return
         try:
+            _prepare(job)
+            out.send(STARTED)   # the server's budget counts from here
             answer = handle(job)
+        except (BrokenPipeError, OSError):
+            return
         except Exception as exc:  # noqa: BLE001 - a bug; say so and keep serving
             answer = 500, _error(f"internal error: {type(exc).__name__}: {exc}")
         try:
@@ -203,17 +252,27 @@ class Worker:
                 self.restart()
                 return 500, _error(str(exc))
             start = time.monotonic()
-            try:
+            started = False   # until the worker says so it compiles: not the run's budget, and
+            try:              # not stopped (a compile killed halfway is lost, and redone next time)
                 pending = job
                 while True:
                     # one trip to a thread per slice: send (the first time), wait, receive
                     answer = await to_thread.run_sync(self._exchange, pending)
                     pending = None
+                    if answer == STARTED:
+                        started, start = True, time.monotonic()
+                        continue
                     if answer is not None:
                         return answer
                     elapsed = time.monotonic() - start
                     if self._closing.is_set():
                         return 503, _error("the viewer is stopping; the run was stopped")
+                    if not started:
+                        if elapsed > READY_TIMEOUT:
+                            self.restart()
+                            return 504, _error(f"compiling the simulation took longer than {READY_TIMEOUT:g} s "
+                                               f"and was stopped")
+                        continue
                     if elapsed > self.budget:
                         self.restart()
                         return 504, _error(f"the run took longer than the viewer's budget of {self.budget:g} s "
