@@ -126,3 +126,30 @@ def test_velocity_field_compiled_equals_numpy(paper):
         a, b = fast(phi, p), slow(phi, p)
         assert np.allclose(a[0], b[0], rtol=1e-11, atol=1e-14)
         assert a[1:] == pytest.approx(b[1:], rel=1e-10)
+
+
+def test_switch_times_are_numbers_without_t(paper):
+    """A command given no time counts as time its number since the reset."""
+    res = armnav.simulate(paper, t_final=20.0)
+    model = Model.from_scenario(paper)
+    ctl = Controller(paper)
+    expected, k = [], 0
+
+    def command(phi):
+        nonlocal k
+        mode = ctl.mode
+        ctl.command(phi)
+        expected.extend([float(k)] * (ctl.mode - mode))
+        k += 1
+    switches = list(res.switch_times)
+    for t, phi in zip(res.t, res.angles):
+        while switches and switches[0] <= t:
+            s = switches.pop(0)
+            phi_s = res.at([s])[0]
+            old = ModeDynamics(model, ctl.mode).fun(s, phi_s)
+            command(phi_s + 1e-6 * old / np.max(np.abs(old)))
+        command(phi)
+    assert ctl.switch_times == expected and len(expected) == len(paper.landmarks)
+    assert all(isinstance(v, float) for v in ctl.switch_times)
+    ctl.reset()
+    assert ctl.switch_times == []

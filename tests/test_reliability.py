@@ -163,6 +163,16 @@ def test_huge_coordinates_are_refused_not_reached():
         armnav.simulate(shifted(armnav.paper_example(), 1e200))
 
 
+def test_a_radius_float64_cannot_resolve_names_the_threshold():
+    sc = armnav.paper_example()
+    tiny = sc.replace(target=armnav.Landmark(sc.target.center, 1e-12, sc.target.eta, name="target"))
+    with pytest.raises(ScenarioError) as exc:
+        armnav.simulate(tiny)
+    msg = str(exc.value)
+    # rounding eps * 54.2 = 1.2e-14: the radius must be 1000 times that, 1.2e-11
+    assert "`target.radius` = 1e-12" in msg and "at least 1.2e-11" in msg and "rounding 1.2e-14" in msg
+
+
 def test_large_but_resolvable_coordinates_run_as_at_the_origin():
     base = armnav.simulate(armnav.paper_example())
     far = armnav.simulate(shifted(armnav.paper_example(), 1e5))

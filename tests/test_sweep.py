@@ -126,3 +126,11 @@ def test_cli_sweep_and_its_errors(tmp_path, capsys):
     assert err.count("\n") == 1 and "missing key `sweep.ranges.gain`" in err
     assert not (tmp_path / "bad").exists()
     assert main(["run", str(p), "--no-plots", "--out", str(tmp_path / "run")]) in (0, 1)   # [sweep] ignored
+
+
+def test_wilson_bounds_are_exact_at_none_and_all():
+    for n in (1, 3, 7, 10, 99, 300, 1000, 4321):
+        assert sweep.wilson_interval(0, n)[0] == 0.0
+        assert sweep.wilson_interval(n, n)[1] == 1.0
+        lo, hi = sweep.wilson_interval(1, n)
+        assert 0.0 < lo < hi <= 1.0

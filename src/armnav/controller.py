@@ -112,7 +112,9 @@ class Controller:
     speed, short of the mode's goal), ``"outside"`` (phi is outside the domain D, past a joint
     limit or inside an obstacle's safety disk: the command is then zero, since eq. (8) is not
     defined there) or ``"moving"``. ``switch_times``
-    records the ``t`` of each switch (None when no time was given). ``reset()`` starts over
+    records the ``t`` of each switch; a command given no ``t`` counts as time the number of
+    commands since the reset (0 for the first), so ``switch_times`` is always numbers, in
+    order. ``reset()`` starts over
     in mode 1; the paper rule's X_0 is the end effector at the first command after a reset.
 
     Parameters
@@ -167,7 +169,8 @@ class Controller:
         """Start over: mode 1, no switches; the next command fixes X_0 (rule ``paper``)."""
         self.mode = 1
         self.status = MOVING
-        self.switch_times: list[float | None] = []
+        self.switch_times: list[float] = []
+        self._commands = 0   # commands since the reset: the time of one given no `t`
         self.end_effector = None
         self.speed = math.nan
         self.margin = math.nan
@@ -181,7 +184,8 @@ class Controller:
         phi : array_like of float
             (n,) the measured joint angles (rad).
         t : float, optional
-            The time of the measurement, recorded in ``switch_times`` when the mode advances.
+            The time of the measurement, recorded in ``switch_times`` when the mode advances
+            (default: the number of commands since the reset).
 
         Returns
         -------
@@ -201,11 +205,14 @@ class Controller:
                               or not math.isfinite(t)):
             raise ValueError(f"`t` must be a finite number or None, got {one_line(repr(t), 60)}")
         phi = np.ascontiguousarray(raw, dtype=float)
+        if t is None:
+            t = self._commands
         if phi.shape != (self.n,):
             raise ValueError(f"`phi` must have shape ({self.n},), got {phi.shape}")
         v, speed, smin, x, y = self._field(phi, self.mode)
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"`phi` must be finite, got {phi.tolist()!r}")
+        self._commands += 1
         if self._disks is None:   # the goal disks of modes 1..h+1, as gap = sign * (|X - c| - r)
             rule = RULES[self.scenario.control.switching](self.model, np.array([x, y]))
             self._disks = [rule.disk(p) for p in range(1, self.h + 1)] + [target_disk(self.model)]
@@ -213,7 +220,7 @@ class Controller:
         switched = False
         while self.mode <= h and self._gap(self.mode, x, y) <= 0:   # forward only (eq. 9 / reach)
             self.mode += 1
-            self.switch_times.append(None if t is None else float(t))
+            self.switch_times.append(float(t))
             switched = True
         if switched:
             v, speed, smin, x, y = self._field(phi, self.mode)

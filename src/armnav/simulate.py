@@ -128,7 +128,8 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
     for label, d in disks:
         if not eps * big <= 1e-3 * d.radius:
             raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
-                                f"up to {big:.3g} (rounding {eps * big:.2g})")
+                                f"up to {big:.3g}: a radius must be at least {eps * big / 1e-3:.2g}, 1000 times "
+                                f"the rounding {eps * big:.2g} there, to be resolved to 0.1%")
     if _magnitude(model, big) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
         return
     from .lyapunov import joint_velocity_many, lyapunov_many
