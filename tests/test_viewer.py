@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import tomllib
 import urllib.error
 import urllib.request
@@ -500,3 +501,72 @@ def test_the_budget_counts_the_run_not_the_compile():
         assert code == 200, body
     finally:
         wk.stop()
+
+
+# -- hostile requests and the server's own edges ----------------------------------------------
+
+@pytest.mark.parametrize("depth", [20, 480, 985])
+def test_a_deeply_nested_body_is_a_422_not_a_500(server, depth):
+    deep = "[" * depth + "1" + "]" * depth
+    raw = ('{"scenario": {"arm": {"base": ' + deep + '}}}').encode()
+    for path in ("api/simulate", "api/toml"):
+        status, err = request(server, path, raw=raw)
+        # the loader's verdict (422), or JSON's own limit (400): never a 500
+        assert (status, "levels deep") == (422, "levels deep") and "levels deep" in err["error"] or \
+            (status == 400 and "recursion" in err["error"]), (status, err)
+    assert request(server, "api/toml", {"scenario": armnav.paper_example().to_dict()})[0] == 200
+
+
+def test_a_client_gone_halfway_through_its_body_logs_no_traceback(server, capfd):
+    import socket
+    host, port = server.url.split("//")[1].rstrip("/").split(":")
+    s = socket.create_connection((host, int(port)))
+    s.sendall(b"POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+              b"Content-Length: 1000\r\n\r\n{\"scenario\": ")
+    s.close()
+    time.sleep(0.5)
+    assert request(server, "api/toml", {"scenario": armnav.paper_example().to_dict()})[0] == 200
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "ClientDisconnect" not in err, err
+
+
+def test_running_with_a_wrong_scenario_is_a_type_error_before_binding():
+    with pytest.raises(TypeError, match="must be an armnav.Scenario"):
+        Running("x")
+
+
+def test_a_loopback_host_other_than_127_0_0_1_answers_its_own_url():
+    with Running(host="127.0.0.2") as srv:
+        assert srv.url.startswith("http://127.0.0.2:")
+        assert request(srv, "api/scenario")[0] == 200
+
+
+def test_a_host_that_is_not_this_machines_is_blamed_not_the_port():
+    from armnav.viewer.server import bind
+    with pytest.raises(armnav.ScenarioError, match=r"`--host` '8.8.8.8' is not an address of this machine"):
+        bind("8.8.8.8", 0)
+
+
+@pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGHUP", 129), ("SIGINT", 0)])
+def test_view_exits_with_the_documented_code_on_each_signal(sig, code):
+    from pathlib import Path
+    env = {**os.environ, "PYTHONPATH": str(Path(armnav.__file__).parents[1])}
+    p = subprocess.Popen([sys.executable, "-m", "armnav", "view", "--port", "0", "--no-browser"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        url = p.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:")
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:     # until it answers
+            try:
+                urllib.request.urlopen(url, timeout=5).read()
+                break
+            except OSError:
+                time.sleep(0.2)
+        p.send_signal(getattr(signal, sig))
+        assert p.wait(60) == code
+        err = p.stderr.read()
+        assert "Traceback" not in err, err
+    finally:
+        if p.poll() is None:
+            p.kill()

@@ -188,6 +188,10 @@ def test_form_edit_reruns_and_bad_values_show_the_message_beside_the_field(view)
     view.wait_done()
     assert view.testid("error-control.gain").text_content() == "`control.gain` must be a number, got 'abc'"
     assert view.runs() == runs
+    gain.fill("1e400")    # past float64: the message quotes what was typed, not JSON's null
+    gain.press("Enter")
+    view.wait_done()
+    assert view.testid("error-control.gain").text_content() == "`control.gain` must be a number, got '1e400'"
     gain.fill("0.1")
     gain.press("Enter")
     view.wait_runs(runs + 1)

@@ -16,7 +16,9 @@ on the event loop.
 
 from __future__ import annotations
 
+import errno
 import json
+import signal
 import socket
 import sys
 import threading
@@ -47,7 +49,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
     from starlette.applications import Starlette
     from starlette.middleware import Middleware
     from starlette.middleware.trustedhost import TrustedHostMiddleware
-    from starlette.requests import Request
+    from starlette.requests import ClientDisconnect, Request
     from starlette.responses import HTMLResponse, JSONResponse, Response
     from starlette.routing import Route
 
@@ -57,6 +59,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
     from .payload import MAX_FRAMES
     from .worker import Worker
 
+    _check_scenario(scenario)
     scenario = paper_example() if scenario is None else scenario
     served = scenario.to_dict()
     state: dict = {}
@@ -77,12 +80,15 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
             if int(length) > DRAIN_LIMIT:
                 raise _BadRequest(413, f"the body is {int(length)} bytes, over the limit of {MAX_BODY}")
         chunks, size = [], 0
-        async for chunk in request.stream():
-            size += len(chunk)
-            if size > DRAIN_LIMIT:
-                break
-            if size <= MAX_BODY:
-                chunks.append(chunk)
+        try:
+            async for chunk in request.stream():
+                size += len(chunk)
+                if size > DRAIN_LIMIT:
+                    break
+                if size <= MAX_BODY:
+                    chunks.append(chunk)
+        except ClientDisconnect:   # gone halfway through its body: nobody to answer, nothing to log
+            raise _BadRequest(499, "the client went away before its body arrived") from None
         if size > MAX_BODY:
             raise _BadRequest(413, f"the body is over the limit of {MAX_BODY} bytes")
         try:
@@ -100,6 +106,11 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
             return {"kind": kind, "toml": data["toml"]}
         if "scenario" not in data:
             raise _BadRequest(400, 'the body must be {"scenario": {...}} (the TOML tables as JSON)')
+        from ..scenario import _check_depth
+        try:   # as the file loader does; a value nested hundreds deep could not even go to the worker
+            _check_depth(data["scenario"])
+        except ScenarioError as exc:
+            raise _BadRequest(422, str(exc)) from None
         job = {"kind": kind, "scenario": data["scenario"]}
         if kind == "simulate" and data.get("frames") is not None:
             n = data["frames"]
@@ -160,6 +171,9 @@ def bind(host: str, port: int) -> socket.socket:
         sock.bind(address)
     except OSError as exc:
         sock.close()
+        if exc.errno == errno.EADDRNOTAVAIL:   # the address, not the port, is what cannot be bound
+            raise ScenarioError(f"`--host` {host!r} is not an address of this machine: {exc.strerror} "
+                                f"(127.0.0.1 is this machine only; 0.0.0.0 every interface)") from None
         raise ScenarioError(f"`--port` {port} on {host}: {exc.strerror} (`--port 0` picks a free one)") from None
     sock.listen(128)
     sock.set_inheritable(True)
@@ -179,8 +193,12 @@ def exposure_note(address: str) -> str | None:
 
 
 def _hosts(sock) -> list[str] | None:
-    """The Host headers to answer: the loopback names when bound to loopback, else any."""
-    return LOOPBACK_NAMES if exposure_note(sock.getsockname()[0]) is None else None
+    """The Host headers to answer: the loopback names when bound to loopback (the bound
+    address among them, e.g. 127.0.0.2: its own URL), else any."""
+    if exposure_note(sock.getsockname()[0]) is not None:
+        return None
+    own = sock.getsockname()[0]
+    return LOOPBACK_NAMES + [h for h in (own, f"[{own}]") if h not in LOOPBACK_NAMES]
 
 
 def url_of(sock: socket.socket) -> str:
@@ -188,13 +206,36 @@ def url_of(sock: socket.socket) -> str:
     return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
 
 
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
 def _server(app, sock):
+    import contextlib
+
     import uvicorn
 
     class Server(uvicorn.Server):
+        stopped_by: int | None = None    # the signal that stopped it
+
         def handle_exit(self, sig, frame):   # Ctrl-C: runs in flight end now, not at their budget
             _closing(app)
+            if self.stopped_by is None:
+                self.stopped_by = sig
             super().handle_exit(sig, frame)
+
+        @contextlib.contextmanager
+        def capture_signals(self):
+            """uvicorn's, with SIGHUP (a closed terminal) a graceful stop too, and no signal raised
+            again afterwards: :func:`serve` makes the signal its exit code."""
+            if threading.current_thread() is not threading.main_thread():
+                yield
+                return
+            original = {sig: signal.signal(sig, self.handle_exit) for sig in STOP_SIGNALS}
+            try:
+                yield
+            finally:
+                for sig, handler in original.items():
+                    signal.signal(sig, handler)
 
     config = uvicorn.Config(app, log_level="warning", lifespan="on", access_log=False, timeout_graceful_shutdown=5)
     return Server(config)
@@ -209,7 +250,9 @@ def _closing(app) -> None:
 def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, sock: socket.socket | None = None,
           open_browser: bool = True, budget: float = DEFAULT_BUDGET, on_start=None) -> int:
     """Serve the viewer until Ctrl-C (on ``sock`` if given, else on host:port). Prints the URL
-    as its first line, then, when it listens beyond this machine, says so. Returns 0."""
+    as its first line, then, when it listens beyond this machine, says so. Returns 0 when
+    stopped by SIGINT (Ctrl-C), 143 by SIGTERM, 129 by SIGHUP, 1 if it could not start."""
+    _check_scenario(scenario)
     sock = bind(host, port) if sock is None else sock
     url = url_of(sock)
     print(url, flush=True)
@@ -233,8 +276,18 @@ def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, s
     if not server.started:
         print("armnav: error: the viewer could not start (see above)", file=sys.stderr, flush=True)
         return 1
+    sig = server.stopped_by
+    if sig is not None and sig != signal.SIGINT:
+        print(f"armnav: viewer stopped ({signal.Signals(sig).name})", file=sys.stderr, flush=True)
+        return 128 + int(sig)
     print("armnav: viewer stopped", file=sys.stderr, flush=True)
     return 0
+
+
+def _check_scenario(scenario) -> None:
+    from ..scenario import Scenario
+    if scenario is not None and not isinstance(scenario, Scenario):
+        raise TypeError(f"`scenario` must be an armnav.Scenario or None, got {type(scenario).__name__}")
 
 
 class Running:
@@ -242,10 +295,15 @@ class Running:
 
     def __init__(self, scenario=None, *, host: str = "127.0.0.1", port: int = 0, budget: float = DEFAULT_BUDGET,
                  timeout: float = 60.0):
+        _check_scenario(scenario)      # before the socket is bound
         self._sock = bind(host, port)
-        self.url = url_of(self._sock)
-        self.app = create_app(scenario, budget=budget, hosts=_hosts(self._sock))
-        self._server = _server(self.app, self._sock)
+        try:
+            self.url = url_of(self._sock)
+            self.app = create_app(scenario, budget=budget, hosts=_hosts(self._sock))
+            self._server = _server(self.app, self._sock)
+        except BaseException:
+            self._sock.close()
+            raise
         self._thread = threading.Thread(target=self._server.run, kwargs={"sockets": [self._sock]},
                                         name="armnav-view", daemon=True)
         self._thread.start()

@@ -387,7 +387,10 @@
     text = text.trim();
     if (text === "") return undefined;                 // an optional key left empty: not set
     if (spec.kind === "text" || spec.kind === "choice") return text;
-    try { return JSON.parse(text); } catch (e) { return text; }   // the server names field and value
+    // the server names field and value; a number JSON cannot carry (1e400 parses to Infinity,
+    // which JSON sends as null) goes as the text typed, so that the message quotes it
+    const finite = (v) => typeof v === "number" ? Number.isFinite(v) : Array.isArray(v) ? v.every(finite) : true;
+    try { const v = JSON.parse(text); return finite(v) ? v : text; } catch (e) { return text; }
   }
 
   function fieldRow(spec, path) {
