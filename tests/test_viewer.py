@@ -110,6 +110,29 @@ def test_frame_count_keeps_long_arms_small():
     assert frame_count(20_000) == 2 and frame_count(10**6) == 2
 
 
+def test_a_long_arms_per_frame_arrays_stay_within_the_budget():
+    """40,000 links: 2 frames, every 5th joint drawn (and the end effector), within
+    MAX_COORDINATES numbers; the end effector is the run's own."""
+    n = 40_000
+    rng = np.random.default_rng(0)
+    sc = armnav.Scenario(
+        arm=armnav.Arm(base=(0.0, 0.0), lengths=(1.0 / n,) * n,
+                       initial_angles=(math.pi / 2, *rng.uniform(-1e-4, 1e-4, n - 1)), link1_limit=0.3,
+                       joint_max=2.0),
+        landmarks=(), target=armnav.Landmark((0.3, 0.7), 0.05, 0.1, name="target"),
+        control=armnav.Control(xi=0.001, gain=0.05, tau=1e-5), simulation=armnav.Simulation(t_final=0.01))
+    res = armnav.simulate(sc)
+    run = run_payload(res)
+    numbers = sum(len(a) for a in run["angles"]) + sum(len(p) for p in run["joint_positions"])
+    assert numbers <= MAX_COORDINATES and run["frames"] == 2 and run["joint_stride"] == 5
+    for k in range(2):
+        pts = np.array(run["joint_positions"][k]).reshape(-1, 2)
+        assert len(pts) == n // 5 + 1
+        np.testing.assert_allclose(pts[-1], run["end_effector"][k])
+        np.testing.assert_allclose(pts[0], sc.arm.base)
+    assert run_payload(armnav.simulate(armnav.paper_example(t_final=5.0)))["joint_stride"] == 1
+
+
 def test_frames_option(server, paper):
     status, run = request(server, "api/simulate", {"scenario": paper.to_dict(), "frames": 30})
     assert status == 200 and run["frames"] == 30 and len(run["lyapunov"]) == 30

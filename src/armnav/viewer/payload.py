@@ -23,15 +23,26 @@ from ..model import Model
 from ..result import _margins_all
 
 MAX_FRAMES = 400          # frames of a run sent to the page (the GIF has 150)
-MAX_COORDINATES = 120_000  # joint coordinates per run: long arms get fewer frames (~1 MB of JSON)
+MAX_COORDINATES = 120_000  # numbers per run in the per-frame arrays (angles, joint positions): ~1 MB of JSON
+MIN_FRAMES = 2
 
 
 def frame_count(n_links: int, requested: int | None = None) -> int:
     """How many frames to send for an n-link arm: ``requested`` (default MAX_FRAMES), capped so
-    that frames x 2(n+1) joint coordinates stay under MAX_COORDINATES (but at least 2 frames)."""
+    that frames x (n angles + 2(n+1) joint coordinates) stay under MAX_COORDINATES (but at
+    least 2 frames)."""
     want = MAX_FRAMES if requested is None else int(requested)
-    cap = MAX_COORDINATES // (2 * (n_links + 1))
-    return max(2, min(want, cap))
+    cap = MAX_COORDINATES // (3 * n_links + 2)
+    return max(MIN_FRAMES, min(want, cap))
+
+
+def joint_stride(n_links: int, frames: int) -> int:
+    """Every how many joints ``joint_positions`` lists (1: all): an arm so long that even
+    MIN_FRAMES frames of all its joints would pass the budget is drawn through every k-th joint
+    (and the end effector), at far below a pixel per link."""
+    budget = max(MAX_COORDINATES - frames * n_links, MAX_COORDINATES // 3)   # what the angles leave
+    points = max(2, budget // (2 * frames))
+    return max(1, -(-n_links // (points - 1)))
 
 
 def _round(a, decimals: int) -> list:
@@ -47,7 +58,8 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     """The run as the player needs it. Arrays are per frame k (``frames`` of them, see
     :func:`frame_count`): ``u`` (display time), ``t``, ``mode``, ``angles`` (n per frame),
     ``end_effector`` ([x, y]), ``joint_positions`` (x_0, y_0, ..., x_n, y_n: base to end
-    effector), ``lyapunov`` (L_p of the active mode), ``margin`` (min_k S_k) and, with obstacles,
+    effector; every ``joint_stride``-th joint of an arm too long for the budget, see
+    :func:`joint_stride`), ``lyapunov`` (L_p of the active mode), ``margin`` (min_k S_k) and, with obstacles,
     ``clearance``. Positions are rounded to ~1e-4 of the arm's length (a hundredth of a pixel), angles to 1e-6 rad.
     ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
     (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
@@ -65,6 +77,8 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     mode = np.minimum(mode, len(sc.landmarks) + 1)
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     points = joint_positions(base, lengths, phi)                      # (frames, n+1, 2)
+    stride = joint_stride(arm.n, count)
+    drawn = np.unique(np.r_[np.arange(0, arm.n + 1, stride), arm.n])     # base .. end effector
     model = Model.from_scenario(sc)
     lyap = lyapunov_many(model, mode, phi)
     margin = _margins_all(model, phi)
@@ -91,7 +105,8 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         "mode": mode.tolist(),
         "angles": _round(phi, 6),
         "end_effector": _round(points[:, -1, :], decimals),
-        "joint_positions": _round(points.reshape(count, -1), decimals),
+        "joint_positions": _round(points[:, drawn, :].reshape(count, -1), decimals),
+        "joint_stride": stride,
         "lyapunov": _sig(lyap, 5),
         "margin": _sig(margin, 5),
         "clearance": clearance,
