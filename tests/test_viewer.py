@@ -593,3 +593,14 @@ def test_view_exits_with_the_documented_code_on_each_signal(sig, code):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_the_payload_carries_the_runs_own_minimum_clearance():
+    sc = armnav.paper_example(t_final=120.0)
+    sc = sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),))
+    res = armnav.simulate(sc)
+    run = run_payload(res, frames=20)        # few frames: the closest pass falls between them
+    low = run["clearance_min"]
+    assert low["value"] == res.min_clearance <= min(run["clearance"])
+    assert res.t[0] <= low["t"] <= res.t[-1] and 0 <= low["u"] <= 1
+    assert run_payload(armnav.simulate(armnav.paper_example(t_final=1.0)))["clearance_min"] is None

@@ -286,3 +286,21 @@ def test_report_opens_from_file_with_the_network_blocked_and_plays(browser, pape
     assert page.evaluate("window.armnav.scenario.landmarks[0].center") == [26.0, 10.0]
     assert asked == [] and view.errors == []
     page.close()
+
+
+def test_the_clearance_plot_shows_and_marks_the_runs_own_minimum(view):
+    view.open()
+    runs = view.runs()
+    view.js("""() => {
+        const sc = JSON.parse(JSON.stringify(window.armnav.scenario));
+        sc.obstacles = [{center: [22.0, 4.0], radius: 0.7}];
+        return window.armnav.setScenario(sc);
+    }""")
+    view.wait_runs(runs + 1)
+    low = view.js("window.armnav.run.clearance_min.value")
+    assert low == pytest.approx(view.js("window.armnav.run.summary.min_clearance"))
+    dot = view.testid("clearance-min")
+    assert dot.count() == 1
+    assert dot.locator("title").text_content().startswith(f"min clearance {float(f'{low:.4g}'):g}")
+    # the mark is the plot's lowest point: no frame's clearance is drawn below it
+    assert view.js("Math.min(...window.armnav.run.clearance)") >= low - 1e-12

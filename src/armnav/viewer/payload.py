@@ -60,7 +60,8 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     ``end_effector`` ([x, y]), ``joint_positions`` (x_0, y_0, ..., x_n, y_n: base to end
     effector; every ``joint_stride``-th joint of an arm too long for the budget, see
     :func:`joint_stride`), ``lyapunov`` (L_p of the active mode), ``margin`` (min_k S_k) and, with obstacles,
-    ``clearance``. Positions are rounded to ~1e-4 of the arm's length (a hundredth of a pixel), angles to 1e-6 rad.
+    ``clearance`` (and ``clearance_min``: the run's own minimum clearance, ``value``, where it
+    falls, ``t`` and ``u``, maybe between frames). Positions are rounded to ~1e-4 of the arm's length (a hundredth of a pixel), angles to 1e-6 rad.
     ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
     (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
     """
@@ -89,6 +90,12 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         # the clearance is known at the run's samples; frames take the nearest earlier one
         k = np.clip(np.searchsorted(result.t, t, side="right") - 1, 0, len(result.t) - 1)
         clearance = _sig(result.clearance[k], 4)
+    closest = None
+    if result.min_clearance is not None:
+        # the run's own minimum, which may fall between frames: the plot shows and marks it
+        t_min = float(result.t[int(np.argmin(result.clearance))]) if result.clearance is not None \
+            and len(result.clearance) else 0.0
+        closest = {"t": t_min, "u": float(warp.inverse(t_min)), "value": float(result.min_clearance)}
     ticks = _nice_ticks(warp)
     stall_t = None if result.stall is None else float(result.stall["t"])
     return {
@@ -110,6 +117,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         "lyapunov": _sig(lyap, 5),
         "margin": _sig(margin, 5),
         "clearance": clearance,
+        "clearance_min": closest,
         "time_to_target": None if result.time_to_target is None else float(result.time_to_target),
         "stall_t": stall_t,
         "time_scale": {

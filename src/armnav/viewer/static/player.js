@@ -275,7 +275,9 @@
       const pos = vals.filter((v) => v > 0);
       const tiny = pos.length ? Math.min(...pos) : 1;
       const f = log ? (v) => Math.log10(Math.max(v, tiny)) : (v) => v;
-      const ys = vals.map(f).filter(Number.isFinite);
+      // the clearance plot passes through the run's own minimum (a close pass between frames)
+      const mark = key === "clearance" && run.clearance_min ? run.clearance_min : null;
+      const ys = vals.concat(mark ? [mark.value] : []).map(f).filter(Number.isFinite);
       let lo = Math.min(...ys), hi = Math.max(...ys);
       if (!(hi > lo)) { lo -= 1; hi += 1; }
       const py = (v) => PT + (1 - (f(v) - lo) / (hi - lo)) * (PH - PT - PB);
@@ -298,8 +300,17 @@
         svg("line", { x1: plotX(u), x2: plotX(u), y1: PT, y2: PH - PB, stroke: COLORS.landmark, "stroke-opacity": 0.6 }, p);
       }
       let d = "";
-      vals.forEach((v, k) => { if (Number.isFinite(f(v))) d += `${d ? "L" : "M"}${plotX(run.u[k]).toFixed(1)},${py(v).toFixed(1)}`; });
+      const line = vals.map((v, k) => [run.u[k], v]);
+      if (mark) { line.push([mark.u, mark.value]); line.sort((a, b) => a[0] - b[0]); }
+      line.forEach(([u, v]) => { if (Number.isFinite(f(v))) d += `${d ? "L" : "M"}${plotX(u).toFixed(1)},${py(v).toFixed(1)}`; });
       svg("path", { d, fill: "none", stroke: "#333", "stroke-width": 1.2 }, p);
+      if (mark) {
+        const dot = svg("circle", { cx: plotX(mark.u), cy: py(mark.value), r: 3, fill: COLORS.goal,
+                                    "data-testid": "clearance-min" }, p);
+        svg("title", {}, dot).textContent = `min clearance ${Number(mark.value.toPrecision(4))} at t = ${Number(mark.t.toPrecision(4))}`;
+        svg("text", { x: PW - PR, y: 11, "text-anchor": "end", fill: COLORS.goal }, p).textContent =
+          `min ${Number(mark.value.toPrecision(3))}`;
+      }
       svg("line", { class: "cursor", y1: PT, y2: PH - PB, stroke: COLORS.goal, "stroke-width": 1.5 }, p);
       const seek = (ev) => {
         const r = p.getBoundingClientRect();
