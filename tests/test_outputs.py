@@ -243,3 +243,17 @@ def test_tune_storage_colliding_with_its_outputs_is_refused(tmp_path, capsys):
     assert main(["tune", "--storage", f"sqlite:///{out / 'best.toml'}", "--out", str(out)] + FAST[:2]) == 2
     assert "is one of tune's own outputs" in one_error_line(capsys)
     assert not out.exists()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_report_that_cannot_be_printed_does_not_fail_the_written_run(tmp_path):
+    import subprocess
+    out = tmp_path / "D"
+    with open("/dev/full", "w") as full:
+        p = subprocess.run([sys.executable, "-m", "armnav", "run", "--out", str(out), "--no-plots"] + FAST,
+                           stdout=full, stderr=subprocess.PIPE, text=True, timeout=300,
+                           env={**os.environ, "PYTHONPATH": str(Path(armnav.__file__).parents[1])})
+    assert p.returncode == 1, p.stderr          # the run's own outcome (timeout), not 2
+    assert "cannot write to standard output" in p.stderr and "nothing new" not in p.stderr
+    assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr
+    assert json.loads((out / "summary.json").read_text())["status"] == "timeout"

@@ -425,7 +425,11 @@ def main(argv=None) -> int:
     with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None):
         warnings.simplefilter("always")
         try:
-            code = args.func(args)
+            with _GuardedStdout() as out:
+                code = args.func(args)
+            if out.error is not None:
+                print(f"armnav: warning: cannot write to standard output ({one_line(out.error.strerror or out.error)});"
+                      f" the outputs are written", file=sys.stderr)
         except (ScenarioError, DomainError, OutputError) as exc:
             _flush(caught)
             print(f"armnav: error: {one_line(exc)}", file=sys.stderr)
@@ -455,6 +459,52 @@ def main(argv=None) -> int:
     _forget_keyboard_interrupt()
     _cli_interrupt.late()   # the outcome is written: a Ctrl-C from here is still one line, exit 130
     return code
+
+
+class _GuardedStdout:
+    """Standard output for the length of a command: one that fails (``> /dev/full``, a full
+    disk) is noted and then dropped, so that a report that cannot be printed never turns a
+    command whose outputs are written into a failure (main warns instead). A broken pipe
+    still ends the command (``armnav run | head``)."""
+
+    def __init__(self):
+        self.error: OSError | None = None
+
+    def __enter__(self):
+        self.inner = sys.stdout
+        sys.stdout = self
+        return self
+
+    def __exit__(self, *exc):
+        self.flush()
+        sys.stdout = self.inner
+
+    def _guard(self, call, *a):
+        if self.error is not None:
+            return None
+        try:
+            return call(*a)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            self.error = exc
+            import os
+            try:   # what is buffered goes nowhere, so that nothing fails again at exit (exit 120)
+                os.dup2(os.open(os.devnull, os.O_WRONLY), self.inner.fileno())
+                self.inner.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+            return None
+
+    def write(self, text):
+        self._guard(self.inner.write, text)
+        return len(text)
+
+    def flush(self):
+        self._guard(self.inner.flush)
+
+    def __getattr__(self, name):   # isatty, fileno, encoding, ... as the real one
+        return getattr(self.inner, name)
 
 
 def _forget_keyboard_interrupt():
