@@ -139,3 +139,27 @@ def test_a_trajectory_file_is_replaced(tmp_path, capsys):
     assert main(argv) in (0, 1)
     assert main(argv) in (0, 1), capsys.readouterr().err
     assert json.loads(traj.read_text()) and traj.with_suffix(".csv").is_file()
+
+
+def test_a_file_output_over_another_commands_output_says_so_and_takes_it_over(planned, capsys):
+    target = planned / "plan.json"
+    assert main(["export", "--urdf", str(target)]) == 0
+    err = capsys.readouterr().err
+    assert "replaced 'plan.json' (written by `armnav plan`" in err, err
+    owners = json.loads((planned / ".armnav-outputs.json").read_text())["owners"]
+    assert "plan.json" not in owners["plan"]
+    # the plan's next run into its folder writes plan.json again; a run's stale-file removal
+    # never takes the URDF for its own
+    assert main(["run", str(planned / "planned.toml"), "--out", str(planned), "--no-plots"] + FAST["run"]) in (0, 1)
+    assert target.read_text().startswith("<?xml")
+
+
+def test_tune_storage_that_is_the_scenario_is_refused(tmp_path, capsys):
+    pytest.importorskip("optuna")
+    src = tmp_path / "s.toml"
+    assert main(["example", "--out", str(src)]) == 0
+    text = src.read_text()
+    assert main(["tune", str(src), "--out", str(tmp_path / "t"), "--storage", f"sqlite:///{src}"]
+                + FAST["tune"]) == 2
+    assert "the scenario file this command reads" in capsys.readouterr().err
+    assert src.read_text() == text

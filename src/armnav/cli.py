@@ -266,6 +266,9 @@ def cmd_run(args) -> int:
             write_report(result, folder.path(REPORT))
         written = folder.commit()
         traj_written = beside.commit()
+        from .outputs import claim_file
+        for t in traj_written:
+            claim_file(t, "run", "--trajectory")
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
     if traj_written:
@@ -339,11 +342,14 @@ def cmd_export(args) -> int:
     if args.mjcf is not None:   # everything checked before anything is written
         from .physics.mjcf import mjcf
         text = mjcf(sc, _physics_spec(sc), name=name, velocity=args.velocity_limit)
+    from .outputs import claim_file
     if args.urdf is not None:
         print(f"wrote {write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)}")
+        claim_file(args.urdf, "export", "--urdf")
     if text is not None:
         from .files import write_text
         write_text(args.mjcf, text)
+        claim_file(args.mjcf, "export", "--mjcf")
         print(f"wrote {args.mjcf}")
     return 0
 
@@ -405,8 +411,10 @@ def cmd_example(args) -> int:
     text = ("# The paper's Sec. VI example (disk radii 0.5: the paper gives none). Angles in radians.\n"
             + paper_example().to_toml())
     if args.out:
+        from .outputs import claim_file
         check_file(args.out, "--out")
         write_text(args.out, text)
+        claim_file(args.out, "example", "--out")
     else:
         sys.stdout.write(text)
     return 0

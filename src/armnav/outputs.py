@@ -136,6 +136,31 @@ def check_file(path, option: str, inputs=()) -> Path:
     return Path(path)
 
 
+def claim_file(path, command: str, option: str) -> None:
+    """``path`` was just written by ``command`` as a single file: if an armnav folder's manifest
+    lists it as another command's output, say so and take it off that list (so that command's
+    next run never removes it as stale)."""
+    path = Path(path)
+    manifest = path.parent / MANIFEST
+    try:
+        data = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    owners = OutputFolder(path.parent, command).owners()
+    had = [c for c, files in owners.items() if path.name in files]
+    if not had or not isinstance(data, dict):
+        return
+    for c in had:
+        owners[c] = [f for f in owners[c] if f != path.name]
+    try:
+        write_text(manifest, json.dumps({"owners": {c: f for c, f in owners.items() if f}}) + "\n")
+    except OutputError:
+        pass
+    warnings.warn(f"`{option}` {show(path)}: replaced {show(path.name)} (written by "
+                  f"{', '.join(f'`armnav {c}`' for c in had)} in {show(path.parent)}) with this "
+                  f"`armnav {command}`'s", UserWarning, stacklevel=2)
+
+
 def _not_an_input(target: Path, option: str, shown, inputs) -> None:
     for source in inputs:
         if source is not None and same_file(target, source):

@@ -347,6 +347,9 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
         if any(same_file(db_path, out / n) for n in outputs + (LOCK, MANIFEST)):
             raise ScenarioError(f"`--storage` {storage!r} is one of tune's own outputs in {str(out)!r}; "
                                 f"name another database file")
+        if any(same_file(db_path, source) for source in inputs if source is not None):
+            raise ScenarioError(f"`--storage` {storage!r} is the scenario file this command reads; name "
+                                f"another database file")
     optuna = _optuna()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
             OutputFolder(out, "tune", names=outputs, inputs=inputs) as folder:
