@@ -418,7 +418,9 @@ class _Search:
                 break
         if self.opts.workers > 1 and len(todo) > 1:
             from .batch import simulate_many
-            results = simulate_many([self.trial_scenario(sc) for _, sc in todo], workers=self.opts.workers)
+            left = self.opts.budget_s - self.clock()   # each trial ends at the budget, as below
+            results = simulate_many([self.trial_scenario(sc) for _, sc in todo], workers=self.opts.workers,
+                                    **({"max_wall_s": left} if left > 0 else {}))
             through = [i for i, ((_, sc), r) in enumerate(zip(todo, results)) if self._through(sc, r)]
             if through:   # as in one process: the round ends at the first candidate that gets through
                 results = results[:through[0] + 1]
