@@ -184,7 +184,9 @@ def test_invalid_physics_is_one_line_exit_2_nothing_written(tmp_path, capsys, ph
         err = capsys.readouterr().err
         assert err.startswith("armnav: error: " + message) and err.count("\n") == 1, err
         assert not out.exists()
-    assert armnav.load_scenario(p)   # `armnav run` ignores the table
+    with pytest.raises(armnav.ScenarioError) as exc:   # one loader, one verdict: `armnav run` refuses it too
+        armnav.load_scenario(p)
+    assert str(exc.value).startswith(message)
 
 
 def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):

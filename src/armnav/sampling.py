@@ -103,7 +103,8 @@ _float = checks.as_float
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """What a sweep varies: the ``[sweep]`` table (read by ``armnav sweep``, ignored by ``run``).
+    """What a sweep varies: the ``[sweep]`` table (read by ``armnav sweep``; every
+    command checks it when it loads the file).
 
     Every random number is drawn up front from ``seed``, so the same table gives the same runs
     on any executor. Check it against a scenario with ``check``.

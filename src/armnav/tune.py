@@ -55,7 +55,8 @@ def _number(where, value, *, positive=True):
 
 @dataclass(frozen=True)
 class TuneSpec:
-    """What ``armnav tune`` searches: the ``[tune]`` table (ignored by ``run``).
+    """What ``armnav tune`` searches: the ``[tune]`` table (checked by every command
+    that loads the file, used by ``tune``).
 
     Parameters
     ----------
