@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import tomllib
 import urllib.error
 import urllib.request
@@ -107,6 +108,29 @@ def test_frame_count_keeps_long_arms_small():
     n = 1000
     assert frame_count(n) * 2 * (n + 1) <= MAX_COORDINATES
     assert frame_count(20_000) == 2 and frame_count(10**6) == 2
+
+
+def test_a_long_arms_per_frame_arrays_stay_within_the_budget():
+    """40,000 links: 2 frames, every 5th joint drawn (and the end effector), within
+    MAX_COORDINATES numbers; the end effector is the run's own."""
+    n = 40_000
+    rng = np.random.default_rng(0)
+    sc = armnav.Scenario(
+        arm=armnav.Arm(base=(0.0, 0.0), lengths=(1.0 / n,) * n,
+                       initial_angles=(math.pi / 2, *rng.uniform(-1e-4, 1e-4, n - 1)), link1_limit=0.3,
+                       joint_max=2.0),
+        landmarks=(), target=armnav.Landmark((0.3, 0.7), 0.05, 0.1, name="target"),
+        control=armnav.Control(xi=0.001, gain=0.05, tau=1e-5), simulation=armnav.Simulation(t_final=0.01))
+    res = armnav.simulate(sc)
+    run = run_payload(res)
+    numbers = sum(len(a) for a in run["angles"]) + sum(len(p) for p in run["joint_positions"])
+    assert numbers <= MAX_COORDINATES and run["frames"] == 2 and run["joint_stride"] == 5
+    for k in range(2):
+        pts = np.array(run["joint_positions"][k]).reshape(-1, 2)
+        assert len(pts) == n // 5 + 1
+        np.testing.assert_allclose(pts[-1], run["end_effector"][k])
+        np.testing.assert_allclose(pts[0], sc.arm.base)
+    assert run_payload(armnav.simulate(armnav.paper_example(t_final=5.0)))["joint_stride"] == 1
 
 
 def test_frames_option(server, paper):
@@ -391,7 +415,7 @@ def test_run_html_writes_the_report(tmp_path, capsys):
     text = (out / "report.html").read_text()
     assert '"mode":"report"' in text and '"status":"reached"' in text
     # the folder's ownership covers it: in the manifest, and a later run without --html removes it
-    assert "report.html" in json.loads((out / ".armnav-outputs.json").read_text())["files"]
+    assert "report.html" in json.loads((out / ".armnav-outputs.json").read_text())["owners"]["run"]
     assert not list(out.glob(".armnav-stage-*"))
     assert main(["run", "--no-plots", "--out", str(out)]) == 0
     assert not (out / "report.html").exists()
@@ -453,3 +477,130 @@ def test_armnav_view_bad_options_are_input_errors(capsys):
     assert "`--budget`" in capsys.readouterr().err
     assert main(["view", "--no-browser", "--port", "70000"]) == 2
     assert "`--port`" in capsys.readouterr().err
+
+
+def test_the_warm_up_compiles_everything_a_response_needs():
+    """After the worker's warm-up, answering runs (the speed limit, the landmark attractor,
+    obstacles) compiles nothing more: a first request's budget never pays for a compile."""
+    import sys
+    from dataclasses import replace
+
+    import numba
+
+    from armnav.viewer import worker
+
+    def signatures():
+        out = {}
+        for name, mod in list(sys.modules.items()):
+            if name.startswith("armnav"):
+                for k, v in vars(mod).items():
+                    if isinstance(v, numba.core.registry.CPUDispatcher):
+                        out[f"{name}.{k}"] = len(v.signatures)
+        return out
+    worker._warm_up()
+    before = signatures()
+    sc = armnav.paper_example(t_final=3.0)
+    for s in (sc, sc.replace(control=replace(sc.control, attractor="landmark", max_joint_speed=0.7)),
+              sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7, safety=0.1),)),
+              sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),),
+                         control=replace(sc.control, max_joint_speed=(0.5,) * 6, gain=(0.05,) * 6))):
+        assert worker.handle({"kind": "simulate", "scenario": s.to_dict(), "frames": 50})[0] == 200
+    after = signatures()
+    assert {k: (before.get(k), v) for k, v in after.items() if before.get(k) != v} == {}
+
+
+def test_the_budget_counts_the_run_not_the_compile():
+    """A first request with obstacles, under a budget of 1 s: its run takes milliseconds, the
+    compiles (or cache loads) of the clearances and L_p over the frames take longer, and are
+    the warm-up's or the worker's preparation's, never the budget's."""
+    import asyncio
+
+    from armnav.viewer import worker as w
+    wk = w.Worker(budget=1.0)
+    try:
+        sc = armnav.paper_example(t_final=0.5)
+        sc = sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),))
+        code, body = asyncio.run(wk.run({"kind": "simulate", "scenario": sc.to_dict(), "frames": 10}))
+        assert code == 200, body
+    finally:
+        wk.stop()
+
+
+# -- hostile requests and the server's own edges ----------------------------------------------
+
+@pytest.mark.parametrize("depth", [20, 480, 985])
+def test_a_deeply_nested_body_is_a_422_not_a_500(server, depth):
+    deep = "[" * depth + "1" + "]" * depth
+    raw = ('{"scenario": {"arm": {"base": ' + deep + '}}}').encode()
+    for path in ("api/simulate", "api/toml"):
+        status, err = request(server, path, raw=raw)
+        # the loader's verdict (422), or JSON's own limit (400): never a 500
+        assert (status, "levels deep") == (422, "levels deep") and "levels deep" in err["error"] or \
+            (status == 400 and "recursion" in err["error"]), (status, err)
+    assert request(server, "api/toml", {"scenario": armnav.paper_example().to_dict()})[0] == 200
+
+
+def test_a_client_gone_halfway_through_its_body_logs_no_traceback(server, capfd):
+    import socket
+    host, port = server.url.split("//")[1].rstrip("/").split(":")
+    s = socket.create_connection((host, int(port)))
+    s.sendall(b"POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+              b"Content-Length: 1000\r\n\r\n{\"scenario\": ")
+    s.close()
+    time.sleep(0.5)
+    assert request(server, "api/toml", {"scenario": armnav.paper_example().to_dict()})[0] == 200
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "ClientDisconnect" not in err, err
+
+
+def test_running_with_a_wrong_scenario_is_a_type_error_before_binding():
+    with pytest.raises(TypeError, match="must be an armnav.Scenario"):
+        Running("x")
+
+
+def test_a_loopback_host_other_than_127_0_0_1_answers_its_own_url():
+    with Running(host="127.0.0.2") as srv:
+        assert srv.url.startswith("http://127.0.0.2:")
+        assert request(srv, "api/scenario")[0] == 200
+
+
+def test_a_host_that_is_not_this_machines_is_blamed_not_the_port():
+    from armnav.viewer.server import bind
+    with pytest.raises(armnav.ScenarioError, match=r"`--host` '8.8.8.8' is not an address of this machine"):
+        bind("8.8.8.8", 0)
+
+
+@pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGHUP", 129), ("SIGINT", 0)])
+def test_view_exits_with_the_documented_code_on_each_signal(sig, code):
+    from pathlib import Path
+    env = {**os.environ, "PYTHONPATH": str(Path(armnav.__file__).parents[1])}
+    p = subprocess.Popen([sys.executable, "-m", "armnav", "view", "--port", "0", "--no-browser"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        url = p.stdout.readline().strip()
+        assert url.startswith("http://127.0.0.1:")
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:     # until it answers
+            try:
+                urllib.request.urlopen(url, timeout=5).read()
+                break
+            except OSError:
+                time.sleep(0.2)
+        p.send_signal(getattr(signal, sig))
+        assert p.wait(60) == code
+        err = p.stderr.read()
+        assert "Traceback" not in err, err
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
+def test_the_payload_carries_the_runs_own_minimum_clearance():
+    sc = armnav.paper_example(t_final=120.0)
+    sc = sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),))
+    res = armnav.simulate(sc)
+    run = run_payload(res, frames=20)        # few frames: the closest pass falls between them
+    low = run["clearance_min"]
+    assert low["value"] == res.min_clearance <= min(run["clearance"])
+    assert res.t[0] <= low["t"] <= res.t[-1] and 0 <= low["u"] <= 1
+    assert run_payload(armnav.simulate(armnav.paper_example(t_final=1.0)))["clearance_min"] is None
