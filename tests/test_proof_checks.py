@@ -32,6 +32,6 @@ def test_lyapunov_nonincreasing_and_domain_kept(seed, rule):
 
 def test_lyapunov_check_can_fail():
     """The check itself must catch a rise: feed it one."""
-    from armnav.result import _lyapunov_check
+    from armnav.outcome import _lyapunov_check
     assert _lyapunov_check(np.array([3.0, 2.0, 2.5]), np.array([1, 1, 1])) > 0.2
     assert _lyapunov_check(np.array([3.0, 2.0, 2.5]), np.array([1, 1, 2])) == 0.0

@@ -19,7 +19,7 @@ from armnav.integrators import Domain
 from armnav.integrators import compiled
 from armnav.dynamics import ModeDynamics
 from armnav.model import Model
-from armnav.result import _lyapunov_check, _tolerance_noise
+from armnav.outcome import _lyapunov_check, _tolerance_noise
 from armnav.strict_json import dumps, finite_or_none
 
 pytestmark = pytest.mark.filterwarnings("ignore::armnav.OrderingWarning", "ignore::RuntimeWarning")

@@ -33,7 +33,7 @@ def _run_one(sc, kwargs):
 
 
 def _failed(sc, kwargs, message, error=None):
-    from .result import failed_result
+    from .outcome import failed_result
     return failed_result(sc, kwargs.get("method") or sc.simulation.method, message, error or message)
 
 

@@ -21,7 +21,8 @@ from .errors import OrderingWarning, ScenarioError
 from .integrators.signal_guard import checkpoint
 from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
-from .result import Result, assemble
+from .outcome import assemble
+from .result import Result
 from .scenario import Scenario, check_tolerances
 from .status import message as status_message
 from .switching import RULES, target_disk, target_gap

@@ -33,7 +33,7 @@ from . import interrupts, sampling
 from .errors import ScenarioError
 from .files import atomic_path, write_json
 from .outputs import OutputFolder, check_folder
-from .result import STATUSES
+from .status import STATUSES
 from .scenario import Scenario
 
 Z95 = 1.959963984540054   # the 97.5% quantile of the standard normal

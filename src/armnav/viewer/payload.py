@@ -20,7 +20,7 @@ from ..animation import DURATION, _nice_ticks, choose_warp
 from ..kinematics import joint_positions
 from ..lyapunov import lyapunov_many
 from ..model import Model
-from ..result import _margins_all
+from ..outcome import _margins_all
 
 MAX_FRAMES = 400          # frames of a run sent to the page (the GIF has 150)
 MAX_COORDINATES = 120_000  # joint coordinates per run: long arms get fewer frames (~1 MB of JSON)

@@ -1,0 +1,287 @@
+"""The outcome of a run, decided from the driver's pieces: the samples, the proof checks
+(dL_p/dt <= 0 within every mode, D kept, obstacles cleared), the status and its sentence.
+
+:func:`assemble` is what :func:`armnav.simulate` ends with; :func:`failed_result` is the
+Result of a run that raised before it could finish. Both return a
+:class:`~armnav.result.Result`, the record, which holds the data and writes it; what a
+status means is worded in :mod:`armnav.status`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .kinematics import joint_positions
+from .lyapunov import joint_velocity_many, lyapunov_many
+from .result import DenseOutput, Result
+from .scenario import landmark_label
+from .speed_limit import limited_velocity_many
+from .status import Status, message as _message
+from .switching import target_gap
+
+
+def _margins_all(model, phi):
+    """min_k S_k for every row of phi (k, n) -> (k,)."""
+    s1 = phi[:, 0] - model.theta
+    s2 = math.pi - model.theta - np.abs(phi[:, 0])
+    m = np.minimum(s1, s2)
+    if phi.shape[1] > 1:
+        m = np.minimum(m, np.min(model.joint_max - np.abs(phi[:, 1:]), axis=1))
+    return m
+
+
+def _samples(pieces, t_eval):
+    """Concatenate the pieces; a boundary sample belongs to the piece that starts there."""
+    ts, ys, ms = [], [], []
+    last = len(pieces) - 1
+    for i, (p, seg, t0) in enumerate(pieces):
+        t1 = float(seg.t[-1])
+        if t_eval is None:
+            keep = slice(None) if i == last else slice(0, -1)
+            ts.append(seg.t[keep]); ys.append(seg.y[keep])
+        else:
+            sel = t_eval[(t_eval >= t0) & ((t_eval <= t1) if i == last else (t_eval < t1))]
+            if sel.size == 0:
+                continue
+            ts.append(sel); ys.append(np.atleast_2d(np.asarray(seg.dense(sel)).T.reshape(sel.size, -1)))
+        ms.append(np.full(len(ts[-1]), p))
+    return np.concatenate(ts), np.concatenate(ys), np.concatenate(ms).astype(int)
+
+
+def _step_facts(model, pieces):
+    """The integrator's per-step facts (x, y, L_p, |dX/dt|, max |v_i|) for the samples of
+    ``_samples(pieces, None)``, or None unless every piece has them (the compiled path) and
+    they mean what the NumPy functions compute (the kernel evaluates the same functions of
+    :mod:`armnav.terms.compose`; with speed limits its |dX/dt| and max |v_i| are those of the
+    limited velocity, as here)."""
+    if any(seg.facts is None for _, seg, _ in pieces):
+        return None
+    last = len(pieces) - 1
+    return np.concatenate([seg.facts if i == last else seg.facts[:-1] for i, (_, seg, _) in enumerate(pieces)])
+
+
+def _joint_speeds(model, phi, mode):
+    """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
+    v = limited_velocity_many(joint_velocity_many(model, mode, phi), model.vmax)
+    return np.max(np.abs(v), axis=1)
+
+
+def _clearances(scenario, model, phi):
+    """Per sample: the distance from the arm to the nearest obstacle boundary, min_ik (d_ik - r_k),
+    and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
+    W_ik > 0). phi (k, n) -> (k,), (k,).
+    """
+    from .terms.obstacles import clearances_many
+    radius = np.array([ob.radius for ob in scenario.obstacles], float)
+    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.lengths,
+                           model.obstacle_centers, radius, model.obstacle_radii - radius)
+
+
+def _lyapunov_values(model, phi, mode):
+    return lyapunov_many(model, mode, phi)
+
+
+def _lyapunov_check(lyap, mode, rtol=0.0, noise=None):
+    """Largest rise of L between consecutive samples j, j+1 of the same mode, relative to L_j,
+    among the rises that the integration does not explain: only a rise above rtol |L_j| +
+    noise(j) counts (0.0 if none does). ``noise(j)`` (indices -> array) is the change of L the
+    integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`). NaN when
+    L is not finite somewhere: the check never passes on NaN."""
+    lyap = np.asarray(lyap, float)
+    if not np.all(np.isfinite(lyap)):
+        return float("nan")
+    j = np.flatnonzero(mode[1:] == mode[:-1])
+    j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j])]
+    if j.size and noise is not None:
+        j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j]) + noise(j)]
+    if j.size == 0:
+        return 0.0
+    return float(np.max((lyap[j + 1] - lyap[j]) / np.maximum(np.abs(lyap[j]), 1e-300)))
+
+
+def _tolerance_noise(model, phi, mode, rtol, atol):
+    """noise(j): how much L_p can rise from step j to j+1 by the local error the integrator
+    accepted there, so that a smaller rise is no evidence against dL_p/dt <= 0.
+
+    The step is accepted when the error e satisfies sum_i (e_i / sc_i)^2 <= n, with
+    sc_i = atol + rtol max(|phi_j,i|, |phi_j+1,i|) (the RMS norm of Rodas and SciPy). Over that
+    ellipsoid the first-order change g.e of L_p (g = grad L_p = -v / gain, eqs. 11-12) is largest
+    at e* = sqrt(n) sc^2 g / |sc g|; noise is max |L_p(phi_j+1 +- e*) - L_p(phi_j+1)|, which
+    holds the second-order part along e* too (near the target, where g -> 0 and L_p ~ 1e-23,
+    that part is all there is). Evaluated only at the few steps that rose (O(n) each)."""
+    def noise(j):
+        y, p = phi[j + 1], mode[j + 1]
+        sc = atol + rtol * np.maximum(np.abs(phi[j]), np.abs(y))
+        g = -joint_velocity_many(model, p, y) / model.gain
+        norm = np.sqrt(np.sum((sc * g) ** 2, axis=1))[:, None]
+        n = y.shape[1]
+        safe = np.where(norm > 0, norm, 1.0)
+        e = np.where(norm > 0, np.sqrt(n) * sc * sc * g / safe, sc)
+        lp = lyapunov_many(model, p, y)
+        return np.maximum(np.abs(lyapunov_many(model, p, y + e) - lp), np.abs(lyapunov_many(model, p, y - e) - lp))
+    return noise
+
+
+SLOW_FACTOR = 10.0   # a mode whose peak end-effector speed stays below this x stall_speed is "slow"
+LIMIT_FACTOR = 1e-3  # a joint speed limit that cuts the command below this fraction "holds it back"
+
+
+def _mode_peak_speed(model, p, phi, mode, facts, t_stop) -> float:
+    """The end effector's peak speed in mode p up to the stall (from the integrator's per-step
+    facts when it has them, else from the right-hand side at up to 200 of the samples)."""
+    from .dynamics import ModeDynamics
+    sel = np.flatnonzero(mode == p)
+    if facts is not None and len(facts) == len(mode):
+        return float(np.max(facts[sel, 3])) if sel.size else 0.0
+    if sel.size > 200:
+        sel = sel[np.linspace(0, sel.size - 1, 200).astype(int)]
+    dyn = ModeDynamics(model, p)
+    return max((dyn.end_effector_speed(phi[k]) for k in sel), default=0.0)
+
+
+def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) -> str:
+    """A likely cause of a stall, for the message: the target (every L_p vanishes there), an
+    arm that is slow rather than stuck (a tight joint speed limit, or units that make every
+    speed small against ``stall_speed``), a joint at its limit, or a local minimum of L_p."""
+    from .dynamics import constraint_name
+    from .lyapunov import joint_velocity, margins
+    from .speed_limit import speed_scale
+    if p <= model.h and target_gap(model, x_end) <= 0 and model.attractor == "target":
+        return _message("stall_target")
+    phi_end = np.asarray(phi_end, float)
+    if model.vmax is not None:
+        v = joint_velocity(model, p, phi_end)
+        s, a = speed_scale(v, model.vmax)
+        if a >= 0 and s < LIMIT_FACTOR:
+            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
+    if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
+        return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
+    s = margins(phi_end, model.theta, model.joint_max)
+    k = int(np.argmin(s))
+    if s[k] < 0.05:
+        joint, name = constraint_name(k)
+        return _message("stall_joint_limit", joint=joint, name=name, margin=s[k])
+    if peak_speed is None:
+        return _message("stall_local_minimum_bare", p=p)
+    return _message("stall_local_minimum", p=p, peak=peak_speed)
+
+
+def _nonfinite(t, phi, lyap, x) -> str | None:
+    """A message if the state, L_p or the end effector is not finite anywhere (float64
+    overflow), else None: such a run is ``failed``, never reached, stalled or timed out."""
+    ok = np.isfinite(phi).all(axis=1) & np.isfinite(lyap)
+    if ok.all() and np.isfinite(x).all():
+        return None
+    k = int(np.argmin(ok)) if not ok.all() else 0
+    return _message("failed_nonfinite", t=t[k])
+
+
+def failed_result(scenario, method: str, message: str, error: str | None = None) -> Result:
+    """The Result of a run that raised before it could finish: status ``failed`` with the
+    message, one sample at t = 0 (the initial state). :func:`armnav.simulate_many` puts it in
+    the run's place, so one bad run does not sink a batch."""
+    from .model import Model
+    model = Model.from_scenario(scenario)
+    phi = model.phi0[None, :].copy()
+    x = joint_positions(model.base, model.lengths, phi)[:, -1, :]
+    mode = np.ones(1, int)
+    with np.errstate(all="ignore"):
+        lyap = _lyapunov_values(model, phi, mode)
+    margin = _margins_all(model, phi)
+    from types import SimpleNamespace
+    seg = SimpleNamespace(t=np.zeros(1), y=phi, dense=lambda t, _y=phi[0]: _y.copy())
+    return Result(scenario=scenario, status=Status.FAILED, message=message, t=np.zeros(1), angles=phi,
+                  end_effector=x, mode=mode, lyapunov=lyap, margin=margin, switch_times=[], time_to_target=None,
+                  min_margin=float(margin[0]), domain_kept=bool(margin[0] > 0), lyapunov_nonincreasing=True,
+                  lyapunov_max_rise=0.0, lyapunov_tolerance=0.0, method=method, nfev=0,
+                  dense=DenseOutput([(1, seg, 0.0)]), error=error)
+
+
+def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,
+             nfev, njev, v_stall, lyapunov_rtol, tolerances=None) -> Result:
+    t, phi, mode = _samples(pieces, t_eval)
+    base, lengths = model.base, model.lengths
+    facts = _step_facts(model, pieces)
+    if facts is not None and t_eval is None:
+        x, lyap = np.ascontiguousarray(facts[:, :2]), facts[:, 2].copy()
+    else:
+        x = joint_positions(base, lengths, phi)[:, -1, :]
+        lyap = _lyapunov_values(model, phi, mode)
+    margin = _margins_all(model, phi)
+    # the proof checks run on the integrator's own steps, whatever t_eval asked for
+    t_nat, phi_nat, mode_nat = _samples(pieces, None) if t_eval is not None else (t, phi, mode)
+    if t_eval is None:
+        lyap_nat = lyap
+    else:
+        lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
+    margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
+    rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
+    rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
+                           None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol))
+    min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
+    domain_kept = min_margin > 0
+    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
+    clearance, min_clearance, clearance_kept = None, None, True
+    if model.m:
+        clearance, safe = _clearances(scenario, model, phi)
+        gap_nat, safe_nat = _clearances(scenario, model, phi_nat) if t_eval is not None else (clearance, safe)
+        min_clearance = float(min(np.min(gap_nat), np.min(clearance) if clearance.size else np.inf))
+        clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
+    h = model.h
+    t_end = float(t_nat[-1])
+    x_end = facts[-1, :2].copy() if facts is not None else joint_positions(base, lengths, phi_nat[-1])[-1]
+    p_end = int(mode_nat[-1])
+    ttt = min(entries) if entries else None
+    stall_info = None
+    if failure is None:
+        failure = _nonfinite(t_nat, phi_nat, lyap_nat, x)
+    if failure is not None:
+        status, message = Status.FAILED, failure
+    elif stall is not None:
+        t_s, p, gap = stall
+        status = Status.STALLED
+        c = model.centers[p - 1]
+        name = landmark_label(scenario, p) if p <= h else None
+        where = f"landmark {name} at ({c[0]:g}, {c[1]:g})" if p <= h else f"the target at ({c[0]:g}, {c[1]:g})"
+        need = rule.describe(p, name) if p <= h else "entering the target disk"
+        dist = float(np.hypot(*(x_end - c)))
+        message = _message("stalled", p=p, t_stall=t_s, x=x_end[0], y=x_end[1], gap=gap, need=need,
+                           where=where, dist=dist)
+        peak = _mode_peak_speed(model, p, phi_nat, mode_nat, facts, t_s)
+        why = _stall_reason(model, p, x_end, phi_nat[-1], peak_speed=peak, v_stall=v_stall)
+        if why:
+            message += f" ({why})"
+        stall_info = {"mode": p, "t": float(t_s), "gap": float(gap), "distance": dist,
+                      "landmark": p if p <= h else None, "speed_threshold": float(v_stall), "reason": why}
+    else:
+        inside = target_gap(model, x_end) <= 0
+        d_t = float(np.hypot(*(x_end - model.target)))
+        if p_end == h + 1 and inside:
+            status = Status.REACHED
+            via = f"through all {h} landmarks" if h else "(no landmarks)"
+            message = _message("reached", via=via, t_in=ttt, dist=d_t, t_end=t_end)
+        else:
+            status = Status.TIMEOUT
+            if p_end == h + 1:
+                message = _message("timeout_target", t_end=t_end, p=p_end, gap=target_gap(model, x_end))
+            else:
+                c = model.centers[p_end - 1]
+                name = landmark_label(scenario, p_end)
+                message = _message("timeout_landmark", t_end=t_end, p=p_end, gap=rule.gap(p_end, x_end),
+                                   need=rule.describe(p_end, name), name=name, cx=c[0], cy=c[1])
+    ok = rise <= lyapunov_rtol
+    if not ok:
+        message += _message("bug_lyapunov", rise=rise)
+    if not domain_kept:
+        message += _message("bug_domain", margin=min_margin)
+    if not clearance_kept:
+        message += _message("bug_clearance", clearance=min_clearance)
+    return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
+                  mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
+                  time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
+                  lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
+                  method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
+                  max_joint_speed=peak_speed, clearance=clearance, min_clearance=min_clearance,
+                  clearance_kept=clearance_kept)
