@@ -107,13 +107,13 @@ class Model:
     @cached_property
     def math(self):
         """The compiled composition module (:mod:`armnav.terms.compose`) for ``terms``."""
-        from .terms import build
+        from .integrators.kernels import build
         return build(self.terms)[0]
 
     @cached_property
     def kernel(self):
         """The compiled Rodas4 kernel module (``integrators/_rodas_kernel``) for ``terms``."""
-        from .terms import build
+        from .integrators.kernels import build
         return build(self.terms)[1]
 
     @property

@@ -219,7 +219,7 @@ def _axis(c, values):
 
 
 def success_figure(plt, cols, values, outcomes, bins: int = 10):
-    from .sweep import wilson_interval
+    from .stats import wilson_interval
     m = len(cols)
     ncols = min(4, m)
     nrows = math.ceil(m / ncols)

@@ -27,17 +27,14 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
-
 from . import interrupts, sampling
 from .errors import ScenarioError
 from .files import atomic_path, write_json
 from .outputs import OutputFolder, check_folder
 from .status import STATUSES
 from .scenario import Scenario
+from .stats import QUANTILES, Z95, quantiles, wilson_interval  # noqa: F401  (re-exported)
 
-Z95 = 1.959963984540054   # the 97.5% quantile of the standard normal
-QUANTILES = {"q05": 0.05, "q25": 0.25, "median": 0.5, "q75": 0.75, "q95": 0.95}
 OUTCOME_COLUMNS = ["status", "time_to_target", "min_margin", "landmarks_visited", "n_evaluations", "error"]
 
 
@@ -344,28 +341,6 @@ class _OpenBar:
 
 
 # -- statistics ---------------------------------------------------------------------------
-
-def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval for a binomial proportion (95% by default); (0, 1) if n == 0."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def quantiles(values) -> dict | None:
-    """min, q05, q25, median, q75, q95, max and mean of some numbers; None if there are none."""
-    v = np.asarray(list(values), float)
-    if v.size == 0:
-        return None
-    out = {"count": int(v.size), "min": float(v.min())}
-    out.update({k: float(np.quantile(v, q)) for k, q in QUANTILES.items()})
-    out.update({"max": float(v.max()), "mean": float(v.mean())})
-    return out
-
 
 def summarize(outcomes: list[Outcome]) -> dict:
     """Success rate (95% Wilson interval), status counts, time-to-target and margin quantiles."""

@@ -43,7 +43,8 @@ from .sampling import _float, _integer
 from .files import write_json, write_text
 from .outputs import OutputFolder, check_folder
 from .scenario import Scenario
-from .sweep import Outcome, open_executor, progress_bar, quantiles, wilson_interval
+from .stats import quantiles, wilson_interval
+from .sweep import Outcome, open_executor, progress_bar
 
 MAX_POSES = 10_000
 DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4], "eta": [1e-3, 1.0]}

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-_C = globals().get("_COMPOSE")   # terms.build() injects the composition of another term set
+_C = globals().get("_COMPOSE")   # kernels.build() injects the composition of another term set
 if _C is None:
     from ..terms import compose as _C
 _CACHE = globals().get("_CACHE", True)

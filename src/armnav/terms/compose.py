@@ -16,7 +16,7 @@ terms (``cdt`` = F diag) and dense for the others (added by :func:`full_hessian`
 
 Both the compiled Rodas4 kernel (``integrators/_rodas_kernel.py``) and the NumPy-facing
 functions of :mod:`armnav.lyapunov` call these. The term set comes from ``TERMS`` unless
-:func:`armnav.terms.build` loaded this file afresh for another one (``_TERMS`` injected).
+:func:`armnav.integrators.kernels.build` loaded this file afresh for another one (``_TERMS`` injected).
 """
 
 from __future__ import annotations

@@ -1,0 +1,189 @@
+"""The import graph of armnav has layers and no cycle, counting imports inside functions.
+
+Every module of ``src/armnav`` is parsed with ``ast`` (nothing is imported), every
+``import``/``from ... import`` of an armnav module is an edge, at module level or inside a
+function alike. The layers below are the architecture, lowest first: a module may import its
+own layer or a lower one, never a higher one, and the whole graph has no cycle. A new module
+must be given a layer here, which is the point: where it sits is a decision, not an accident.
+
+The one kind of upward edge allowed is a *hand-off* (:data:`HANDOFFS`): the record's thin
+``Result.plot_*``/``animate``/``write_trajectory`` methods import their presentation module
+inside the method (python-control's ``response.plot()``). Hand-offs count for the cycle
+check, so the presentation modules can never import the driver back.
+
+A submodule's implicit import of its parent package (Python runs ``armnav/__init__.py``
+first) is not an edge; an explicit ``from . import X`` of the package is.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
+
+# lowest first; a name ending in ".*" is a package with all its submodules
+LAYERS: list[tuple[str, list[str]]] = [
+    ("base", ["armnav.text", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
+              "armnav.files", "armnav.progress", "armnav.status", "armnav.integrators.signal_guard",
+              "armnav._cli_interrupt"]),
+    ("math", ["armnav.kinematics", "armnav.obstacles", "armnav.speed_limit", "armnav.switching",
+              "armnav.terms.*", "armnav.lyapunov", "armnav.dynamics"]),
+    ("integrators", ["armnav.integrators.*"]),
+    ("problem", ["armnav.scenario", "armnav.model", "armnav.families", "armnav.reachability",
+                 "armnav.sampling", "armnav.stats"]),
+    ("record", ["armnav.result", "armnav.outcome"]),
+    ("driver", ["armnav.simulate", "armnav.controller"]),
+    ("presentation", ["armnav.plotting", "armnav.animation", "armnav.export", "armnav.outputs"]),
+    ("many runs", ["armnav.executor", "armnav.batch", "armnav.sweep", "armnav.tune", "armnav.planner"]),
+    ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.cli", "armnav.__main__", "armnav"]),
+]
+
+# (importer, imported): function-local upward imports that hand a record over to its presentation
+HANDOFFS = {("armnav.result", "armnav.plotting"), ("armnav.result", "armnav.animation"),
+            ("armnav.result", "armnav.export")}
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(SRC.rglob("*.py")):
+        parts = list(path.relative_to(SRC.parent).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+def imports(name: str, path: Path, known) -> list[tuple[str, int, bool]]:
+    """(imported armnav module, line, inside a function) for every import in the file."""
+    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+    tree = ast.parse(path.read_text(), str(path))
+    local = set()
+    for fn in ast.walk(tree):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            local.update(id(n) for n in ast.walk(fn))
+    out = []
+
+    def add(target, node):
+        while target not in known and "." in target:   # an attribute imported from a module
+            target = target.rsplit(".", 1)[0]
+        if target in known and target != name:
+            out.append((target, node.lineno, id(node) in local))
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name == "armnav" or a.name.startswith("armnav."):
+                    add(a.name, node)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target != "armnav" and not target.startswith("armnav."):
+                continue
+            for a in node.names:   # `from . import plotting` imports the module armnav.plotting
+                sub = f"{target}.{a.name}"
+                add(sub if sub in known else target, node)
+    return out
+
+
+def layer_of(name: str) -> int:
+    for i, (_, members) in enumerate(LAYERS):
+        for m in members:
+            if name == m or (m.endswith(".*") and (name == m[:-2] or name.startswith(m[:-1]))):
+                return i
+    raise KeyError(name)
+
+
+@pytest.fixture(scope="module")
+def graph():
+    known = modules()
+    return {name: imports(name, path, known) for name, path in known.items()}
+
+
+def test_every_module_has_a_layer(graph):
+    missing = []
+    for name in graph:
+        try:
+            layer_of(name)
+        except KeyError:
+            missing.append(name)
+    assert not missing, f"give these modules a layer in tests/test_layering.py: {missing}"
+
+
+def test_the_graph_sees_function_local_imports(graph):
+    # the parser is what the other tests rely on: a known lazy import must be in it
+    assert ("armnav.plotting", True) in {(t, local) for t, _, local in graph["armnav.result"]}
+    assert "armnav.result" in {t for t, _, _ in graph["armnav.simulate"]}
+
+
+def test_no_upward_import(graph):
+    bad = []
+    for name, edges in graph.items():
+        for target, line, local in edges:
+            if layer_of(target) <= layer_of(name):
+                continue
+            if (name, target) in HANDOFFS and local:
+                continue
+            bad.append(f"{name} (layer {LAYERS[layer_of(name)][0]!r}, line {line}) imports {target} "
+                       f"(layer {LAYERS[layer_of(target)][0]!r})")
+    assert not bad, "imports from a lower layer to a higher one:\n" + "\n".join(bad)
+
+
+def cycles(edges: dict[str, list[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, found, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in edges.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in list(edges):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycle(graph):
+    edges = {name: sorted({t for t, _, _ in es}) for name, es in graph.items()}
+    found = cycles(edges)
+    assert not found, f"import cycles (counting imports inside functions): {found}"
+
+
+def test_a_cycle_or_an_upward_import_would_be_seen(tmp_path):
+    """The checks can fail: a module that imports a higher layer inside a function is found."""
+    pkg = tmp_path / "armnav"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "kinematics.py").write_text("def f():\n    from .simulate import simulate\n")
+    (pkg / "simulate.py").write_text("from .kinematics import f\n")
+    known = {"armnav": pkg / "__init__.py", "armnav.kinematics": pkg / "kinematics.py",
+             "armnav.simulate": pkg / "simulate.py"}
+    edges = imports("armnav.kinematics", known["armnav.kinematics"], known)
+    assert edges == [("armnav.simulate", 2, True)]
+    assert layer_of("armnav.simulate") > layer_of("armnav.kinematics")
+    graph = {"armnav.kinematics": ["armnav.simulate"], "armnav.simulate": ["armnav.kinematics"]}
+    assert cycles(graph) == [["armnav.kinematics", "armnav.simulate"]]
+    assert cycles({"a": ["b"], "b": ["c"], "c": []}) == []
