@@ -1,32 +1,27 @@
-"""Many runs at once: :func:`simulate_many` spreads scenarios over processes, in order."""
+"""Many runs at once: :func:`simulate_many` spreads scenarios over processes, in order (the
+processes, the chunks and the queue between them are :mod:`armnav.executor`'s)."""
 
 from __future__ import annotations
 
-import os
-import pickle
-import tempfile
-
+from . import executor
 from .errors import ScenarioError
 from .simulate import check, simulate
 from .status import message as status_message
 
 
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
-
-
-def _run_chunk(args):
+def _run_chunk(args, budget=None):
     scenarios, kwargs = args
-    return [_run_one(sc, kwargs) for sc in scenarios]
+    return [_run_one(sc, kwargs, budget) for sc in scenarios]
 
 
-def _run_one(sc, kwargs):
-    """simulate(sc), or a ``failed`` Result with the error's message if the run raised."""
+def _run_one(sc, kwargs, budget=None):
+    """simulate(sc), or a ``failed`` Result with the error's message if the run raised.
+
+    With ``max_wall_s``, the run that does not stop by itself at its budget is interrupted by
+    the backstop ``budget`` (:func:`armnav.executor.wall_budget` by default): RunTimeout."""
     try:
-        return simulate(sc, **kwargs)
+        with (budget or executor.wall_budget)(kwargs.get("max_wall_s")):
+            return simulate(sc, **kwargs)
     except Exception as exc:  # noqa: BLE001 - the batch goes on; the message says what happened
         error = f"{type(exc).__name__}: {exc}".replace("\n", " ")
         return _failed(sc, kwargs, status_message("failed_raised", error=error), error)
@@ -50,52 +45,6 @@ def validate(scenarios, simulate_kwargs) -> None:
             raise ScenarioError(f"scenarios[{i}]: {exc}") from None
         except TypeError as exc:
             raise TypeError(f"scenarios[{i}]: {exc}") from None
-
-
-def _context():
-    import multiprocessing as mp
-    # fork shares the already imported (and compiled) modules, and the scenarios; elsewhere, spawn
-    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-
-
-class _Queue:
-    """Chunk indices lo..hi-1 shared between processes: workers take from the front, the
-    parent from the back, so the split follows the actual speeds."""
-
-    def __init__(self, ctx, n):
-        self.lock = ctx.Lock()
-        self.ends = ctx.RawArray("q", [0, n])
-
-    def take(self, front: bool):
-        with self.lock:
-            lo, hi = self.ends
-            if lo >= hi:
-                return None
-            if front:
-                self.ends[0] = lo + 1
-                return lo
-            self.ends[1] = hi - 1
-            return hi - 1
-
-
-def _worker(queue, chunks, folder):
-    """A forked worker: simulate chunks from the front, each pickled into its own file."""
-    while (i := queue.take(front=True)) is not None:
-        try:
-            out = (True, _run_chunk(chunks[i]))
-        except BaseException as exc:  # noqa: BLE001 - re-raised by the parent
-            out = (False, exc)
-        try:
-            data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
-        except Exception as exc:  # noqa: BLE001 - an exception that does not pickle
-            out = (False, RuntimeError(f"a simulate_many worker failed: {out[1]!r} ({exc})"))
-            data = pickle.dumps(out, protocol=pickle.HIGHEST_PROTOCOL)
-        path = os.path.join(folder, f"{i}.pkl")
-        with open(path + ".part", "wb") as f:
-            f.write(data)
-        os.replace(path + ".part", path)
-        if not out[0]:
-            return
 
 
 def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> list:
@@ -151,57 +100,38 @@ def simulate_many(scenarios, workers: int | None = None, **simulate_kwargs) -> l
     with held_signals():   # the checks run compiled code too (see signal_guard); simulate() holds its own
         validate(scenarios, simulate_kwargs)
     if workers is None:
-        workers = _cores()
+        workers = executor.cores()
     if not (isinstance(workers, int) and workers >= 1):
         raise ValueError(f"`workers` must be a positive integer or None, got {workers!r}")
     workers = min(workers, max(1, len(scenarios)))
     if workers == 1:
         return _run_chunk((scenarios, simulate_kwargs))
-    ctx = _context()
-    if scenarios:
+    return _spread(scenarios, workers, simulate_kwargs)
+
+
+def run_here(scenarios, *, budget=None, **simulate_kwargs) -> list:
+    """``simulate_many(scenarios, workers=1, **simulate_kwargs)`` with ``budget`` as the
+    backstop of each run's ``max_wall_s`` (a sweep's chunk, in its worker)."""
+    from .integrators.signal_guard import held_signals
+    scenarios = list(scenarios)
+    with held_signals():
+        validate(scenarios, simulate_kwargs)
+    return _run_chunk((scenarios, simulate_kwargs), budget)
+
+
+def _spread(scenarios, workers, simulate_kwargs) -> list:
+    from .integrators.signal_guard import held_signals
+    if scenarios and executor.forks():
         # compile (or load from the cache) once here, before the workers are forked
         from .integrators.compiled import supports
         if supports(scenarios[0]) is None:
             with held_signals():   # numba's loader swallows a signal in llvmlite's callbacks
                 from .integrators import _rodas_kernel  # noqa: F401
-    n_chunks = min(len(scenarios), 16 * workers)
-    size = -(-len(scenarios) // n_chunks)
-    chunks = [(scenarios[i:i + size], simulate_kwargs) for i in range(0, len(scenarios), size)]
-    if ctx.get_start_method() != "fork":  # no fork (Windows): a plain pool, chunks pickled out
-        from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            return [r for part in pool.map(_run_chunk, chunks) for r in part]
-    queue = _Queue(ctx, len(chunks))
-    with tempfile.TemporaryDirectory(prefix="armnav-batch-") as folder:
-        procs = [ctx.Process(target=_worker, args=(queue, chunks, folder), daemon=True)
-                 for _ in range(workers - 1)]
-        for p in procs:
-            p.start()
-        here = {}
-        try:
-            while (i := queue.take(front=False)) is not None:
-                here[i] = _run_chunk(chunks[i])
-        except BaseException:
-            with queue.lock:  # this process failed: the workers finish their chunk and stop
-                queue.ends[0] = queue.ends[1]
-            raise
-        finally:
-            for p in procs:
-                p.join()
-        out = []
-        for i in range(len(chunks)):
-            if i in here:
-                out.extend(here[i])
-                continue
-            path = os.path.join(folder, f"{i}.pkl")
-            if not os.path.exists(path):
-                codes = [p.exitcode for p in procs]
-                out.extend(_failed(sc, simulate_kwargs, status_message("failed_worker", codes=codes))
-                           for sc in chunks[i][0])
-                continue
-            with open(path, "rb") as f:
-                ok, value = pickle.load(f)
-            if not ok:
-                raise value
-            out.extend(value)
+    chunks = [(part, simulate_kwargs) for part in executor.split(scenarios, workers)]
+    out = []
+    for (part, _), results in zip(chunks, executor.map_chunks(_run_chunk, chunks, workers)):
+        if isinstance(results, executor.WorkerDied):
+            results = [_failed(sc, simulate_kwargs, status_message("failed_worker", codes=results.exit_codes))
+                       for sc in part]
+        out.extend(results)
     return out

@@ -9,12 +9,10 @@ status means is worded in :mod:`armnav.status`.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .kinematics import joint_positions
-from .lyapunov import joint_velocity_many, lyapunov_many
+from .lyapunov import joint_velocity_many, lyapunov_many, margins_min_many
 from .result import DenseOutput, Result
 from .scenario import landmark_label
 from .speed_limit import limited_velocity_many
@@ -23,13 +21,9 @@ from .switching import target_gap
 
 
 def _margins_all(model, phi):
-    """min_k S_k for every row of phi (k, n) -> (k,)."""
-    s1 = phi[:, 0] - model.theta
-    s2 = math.pi - model.theta - np.abs(phi[:, 0])
-    m = np.minimum(s1, s2)
-    if phi.shape[1] > 1:
-        m = np.minimum(m, np.min(model.joint_max - np.abs(phi[:, 1:]), axis=1))
-    return m
+    """min_k S_k for every row of phi (k, n) -> (k,): the margins the integrator enforces (the
+    smoothed |phi| of :mod:`armnav.terms.joint_limits`), so that "D kept" means what the run kept."""
+    return margins_min_many(model, phi)
 
 
 def _samples(pieces, t_eval):

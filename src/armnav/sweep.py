@@ -7,28 +7,25 @@ figures. Rows are appended as soon as they and every row before them are done, s
 stopped by Ctrl-C or SIGTERM keeps its finished prefix in ``sweep.csv``. Nothing written depends
 on the executor or on wall-clock time: the same seed gives the same files.
 
-Executors (:func:`open_executor`): ``None`` runs on this machine's cores in worker
-processes (in this process when ``workers == 1``); ``"local"`` starts a Dask
-``LocalCluster``; any other string is the address of a Dask scheduler. Each task is a chunk
-of runs, simulated by :func:`simulate_chunk`, which uses ``armnav.simulate_many`` (the
-batch path) when the package has it.
+Executors (:func:`open_executor`, over :mod:`armnav.executor`, which owns every process pool):
+``None`` runs on this machine's cores in worker processes (in this process when
+``workers == 1``); ``"local"`` starts a Dask ``LocalCluster``; any other string is the address
+of a Dask scheduler. Each task is a chunk of runs, simulated by :func:`simulate_chunk`, which
+uses ``armnav.simulate_many`` (the batch path).
 """
 
 from __future__ import annotations
 
 import csv
 import itertools
-import math
-import os
-import queue
 import signal
-import uuid
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from . import interrupts, sampling
+from . import executor, interrupts, sampling
 from .errors import ScenarioError
+from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, cores, wall_budget  # noqa: F401  (RunTimeout re-exported)
 from .files import atomic_path, write_json
 from .outputs import OutputFolder, check_folder
 from .status import STATUSES
@@ -70,34 +67,9 @@ class Outcome:
         return self.status == "reached"
 
 
-RUN_TIMEOUT = 120.0   # seconds of wall clock per run before it is recorded as failed
-MAX_RUN_TIMEOUT = 1e7  # seconds (115 days): setitimer's range, and more than any run needs
-MAX_CHUNK = 10_000     # runs per task: a chunk's scenarios are drawn and held at once
-
-
-class RunTimeout(Exception):
-    """A run took longer than its wall-clock budget (see :func:`simulate_chunk`)."""
-
-
-@contextmanager
-def _budget(seconds: float | None):
-    """Raise RunTimeout in this thread after ``seconds`` (Unix, main thread only; else no limit)."""
-    import signal
-    import threading
-    if not seconds or not hasattr(signal, "setitimer") or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def expire(signum, frame):
-        raise RunTimeout(f"the run took longer than {seconds:g} s of wall clock")
-
-    old = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+RUN_TIMEOUT = 120.0   # seconds of wall clock per run (its max_wall_s) before it is recorded as failed
+MAX_RUN_TIMEOUT = MAX_WALL_S
+_budget = wall_budget   # the backstop behind each run's max_wall_s (a test turns it off)
 
 
 def _simulate_one(scenario, timeout: float | None = RUN_TIMEOUT) -> Outcome:
@@ -110,215 +82,35 @@ def _simulate_one(scenario, timeout: float | None = RUN_TIMEOUT) -> Outcome:
 
 
 def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOUT) -> list[Outcome]:
-    """Simulate a chunk of runs in this process, in order (a worker's task), through the batch
-    path ``armnav.simulate_many`` (falling back run by run if it raises).
+    """Simulate a chunk of runs in this process, in order (the executor's task), through the
+    batch path (falling back run by run if it raises: an invalid variation, say).
 
-    A run still going after ``timeout`` seconds of wall clock is recorded as "failed" with a
-    RunTimeout error (a guard against pathological runs; the only thing here that depends on
-    the machine's speed, so keep it generous). Without the batch path, each run has its own
-    budget; with it, the chunk has ``timeout`` times its length.
+    ``timeout`` is each run's ``max_wall_s``: a run still going after it is recorded as
+    "failed" (a guard against pathological runs; the only thing here that depends on the
+    machine's speed, so keep it generous). A run that does not stop by itself is interrupted
+    by the backstop (:func:`armnav.executor.wall_budget`) with a RunTimeout error.
     """
-    from .batch import simulate_many
+    from .batch import run_here
     try:
-        with _budget(None if timeout is None else timeout * len(scenarios)):
-            return [Outcome.from_result(r)
-                    for r in simulate_many(list(scenarios), workers=1, max_wall_s=timeout or None)]
+        return [Outcome.from_result(r)
+                for r in run_here(list(scenarios), budget=_budget, max_wall_s=timeout or None)]
     except Exception:  # noqa: BLE001 - find which run it was, one at a time
         pass
     return [_simulate_one(sc, timeout) for sc in scenarios]
 
 
 def default_workers() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
-
-
-def default_chunk_size(runs: int, workers: int) -> int:
-    """About four chunks per worker, at most 50 runs a chunk (Ctrl-C and progress granularity)."""
-    return max(1, min(50, math.ceil(runs / (4 * max(1, workers)))))
-
-
-def _chunks(scenarios, size: int):
-    """(range of run numbers, list of scenarios), ``size`` at a time, pulled lazily."""
-    it = iter(scenarios)
-    start = 0
-    while True:
-        chunk = list(itertools.islice(it, size))
-        if not chunk:
-            return
-        yield range(start, start + len(chunk)), chunk
-        start += len(chunk)
-
-
-def _ignore_sigint():  # worker processes: Ctrl-C is the parent's to handle
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-class _Executor:
-    """Runs chunks of scenarios; :meth:`run` yields ``(run, outcome)`` as chunks finish.
-
-    ``scenarios`` may be any iterable (e.g. a generator of 10^9 variations): chunks are
-    pulled from it only as workers become free, at most :attr:`window` chunks in flight.
-    """
-
-    workers = 1
-    timeout: float | None = RUN_TIMEOUT
-
-    @property
-    def window(self) -> int:
-        return 2 * max(1, self.workers)
-
-    def run(self, scenarios, chunk_size: int | None = None, total: int | None = None):
-        if total is None:
-            scenarios = list(scenarios)
-            total = len(scenarios)
-        size = chunk_size or default_chunk_size(total, self.workers)
-        for runs, outcomes in self._map(_chunks(scenarios, size)):
-            yield from zip(runs, outcomes)
-
-    def run_all(self, scenarios: list[Scenario], chunk_size: int | None = None) -> list[Outcome]:
-        """Every outcome, in the order of ``scenarios``."""
-        scenarios = list(scenarios)
-        out: list = [None] * len(scenarios)
-        for run, outcome in self.run(scenarios, chunk_size):
-            out[run] = outcome
-        return out
-
-    def close(self):
-        pass
-
-
-class _InProcess(_Executor):
-    def _map(self, chunks):
-        for runs, c in chunks:   # run by run: a signal is acted on as soon as the run in hand ends
-            for run, sc in zip(runs, c):
-                out = simulate_chunk([sc], self.timeout)
-                interrupts.check()
-                yield range(run, run + 1), out
-
-
-def _wait(results: "queue.Queue"):
-    """The next finished chunk, waking often so that a signal is handled promptly."""
-    while True:
-        try:
-            return results.get(timeout=0.1)
-        except queue.Empty:
-            interrupts.check()
-
-
-class _Processes(_Executor):
-    def __init__(self, workers: int):
-        import multiprocessing
-        self.workers = workers
-        self.pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_ignore_sigint)
-
-    def _map(self, chunks):
-        results: queue.Queue = queue.Queue()
-        inflight = 0
-
-        def take():
-            runs, out = _wait(results)
-            if isinstance(out, BaseException):
-                raise out
-            return runs, out
-
-        for runs, c in chunks:
-            self.pool.apply_async(simulate_chunk, (c, self.timeout),
-                                  callback=lambda out, runs=runs: results.put((runs, out)),
-                                  error_callback=lambda exc, runs=runs: results.put((runs, exc)))
-            inflight += 1
-            while inflight >= self.window:
-                inflight -= 1
-                yield take()
-        while inflight:
-            inflight -= 1
-            yield take()
-
-    def close(self):
-        self.pool.terminate()   # nothing is lost: finished chunks are already back
-        self.pool.join()
-
-
-class _Dask(_Executor):
-    def __init__(self, scheduler: str, workers: int | None):
-        try:
-            from distributed import Client, LocalCluster
-        except ImportError:
-            raise ScenarioError("`--scheduler` needs Dask distributed: pip install 'armnav[distributed]'") from None
-        self.cluster = None
-        if scheduler == "local":
-            self.workers = workers or default_workers()
-            self.cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
-            self.client = Client(self.cluster)
-        else:
-            try:
-                self.client = Client(scheduler, timeout="10s")
-            except (OSError, ValueError, TypeError) as exc:
-                raise ScenarioError(f"`--scheduler` {scheduler!r}: cannot connect to a Dask scheduler "
-                                    f"there ({exc})") from None
-            self.workers = max(1, sum(self.client.nthreads().values()))
-
-    def _map(self, chunks):
-        import time
-        token = uuid.uuid4().hex[:8]
-        index = {}
-        live = []
-
-        def take():
-            while True:   # poll, so that a signal is acted on promptly
-                for f in live:
-                    if f.done():
-                        live.remove(f)
-                        return index.pop(f.key), f.result()
-                interrupts.check()
-                time.sleep(0.02)
-
-        try:
-            for i, (runs, c) in enumerate(chunks):
-                f = self.client.submit(simulate_chunk, c, self.timeout, key=f"armnav-chunk-{token}-{i}", pure=False)
-                index[f.key] = runs
-                live.append(f)
-                while len(live) >= self.window:
-                    yield take()
-            while live:
-                yield take()
-        finally:
-            self.client.cancel(live)
-
-    def close(self):
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+    return cores()
 
 
 @contextmanager
 def open_executor(scheduler: str | None = None, workers: int | None = None, timeout: float | None = RUN_TIMEOUT):
-    """An executor for chunks of runs: this machine (``None``), a Dask ``LocalCluster``
+    """An executor for chunks of runs (:func:`armnav.executor.open_executor` with
+    :func:`simulate_chunk` as its task): this machine (``None``), a Dask ``LocalCluster``
     (``"local"``) or the Dask scheduler at an address (``"tcp://host:8786"``). ``timeout``:
-    each run's wall-clock budget in seconds (None: no limit)."""
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ScenarioError(f"`workers` must be an integer >= 1, got {workers!r}")
-    most = max(64, 4 * default_workers())
-    if scheduler in (None, "local") and workers is not None and workers > most:
-        raise ScenarioError(f"`workers` = {workers} is more worker processes than this machine can run "
-                            f"({default_workers()} cores; at most {most})")
-    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, (int, float))
-                                or not 0 < timeout <= MAX_RUN_TIMEOUT):
-        raise ScenarioError(f"`timeout` must be None or in (0, {MAX_RUN_TIMEOUT:g}] seconds, got {timeout!r}")
-    if scheduler is None:
-        workers = workers or default_workers()
-        ex = _InProcess() if workers == 1 else _Processes(workers)
-    else:
-        ex = _Dask(scheduler, workers)
-    ex.timeout = timeout
-    try:
+    each run's ``max_wall_s`` in seconds (None: no limit)."""
+    with executor.open_executor(simulate_chunk, scheduler, workers, timeout, budget_name="timeout") as ex:
         yield ex
-    finally:
-        ex.close()
 
 
 def progress_bar(total: int, desc: str):
