@@ -12,6 +12,10 @@ Two ways to run tasks, both over chunks of items:
   they come (``armnav sweep``, ``armnav tune``): this process, a spawned process pool, or Dask;
   at most :attr:`Executor.window` chunks in flight, Ctrl-C acted on between chunks.
 
+- :class:`Child`, one long-lived ``python -m <module>`` child process over two pipes that can
+  be killed mid-job (the viewer's simulation worker, :mod:`armnav.viewer.worker`): it dies
+  with its parent, and is killed when a job runs past its budget or nobody waits for it.
+
 Budgets: ``max_wall_s`` is a run's one wall-clock budget. :func:`armnav.simulate` honours it
 itself (every integrator looks at the clock between compiled calls and ends the run as
 ``failed``, "out of wall-clock time"); :func:`wall_budget` is the backstop for code that does
@@ -410,3 +414,54 @@ def open_executor(task, scheduler: str | None = None, workers: int | None = None
         yield ex
     finally:
         ex.close()
+
+
+# -- one child process that can be killed mid-job (the viewer's worker) --------------------
+
+def die_with_parent() -> None:
+    """In a child process (Linux): be killed when the parent dies, even mid-job (else an
+    orphan could compute for hours)."""
+    import signal
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def child_pipes(argv):
+    """In a child started by :class:`Child`: (the connection it reads jobs from, the one it answers on)."""
+    from multiprocessing.connection import Connection
+    return Connection(int(argv[1]), writable=False), Connection(int(argv[2]), readable=False)
+
+
+class Child:
+    """A fresh ``python -m module`` (not multiprocessing's spawn, which would re-run the
+    caller's main script) that talks over two pipes: ``send`` to it, ``conn`` from it. The
+    child calls :func:`child_pipes` on its ``sys.argv``."""
+
+    def __init__(self, module: str):
+        import subprocess
+        import sys
+        from multiprocessing.connection import Connection
+        from pathlib import Path
+        to_child_r, to_child_w = os.pipe()
+        from_child_r, from_child_w = os.pipe()
+        env = dict(os.environ)
+        # the child imports this very armnav, wherever it came from
+        root = str(Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        self.proc = subprocess.Popen([sys.executable, "-m", module, str(to_child_r), str(from_child_w)],
+                                     pass_fds=(to_child_r, from_child_w), env=env, stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL)
+        os.close(to_child_r)
+        os.close(from_child_w)
+        self.send = Connection(to_child_w, readable=False)
+        self.conn = Connection(from_child_r, writable=False)
+
+    def kill(self) -> None:
+        self.proc.kill()
+        self.proc.wait(5)
+        self.send.close()
+        self.conn.close()

@@ -1,4 +1,5 @@
-"""The viewer's simulations run in a child process, so that the server can give up on one.
+"""The viewer's simulations run in a child process (an :class:`armnav.executor.Child`), so that
+the server can give up on one.
 
 A run past its wall-clock budget, or one nobody waits for any more, cannot be stopped from
 inside (the compiled kernel does not look up from its loop), but its process can be killed:
@@ -12,17 +13,14 @@ A job is a dict: ``{"kind": "simulate", "scenario": {...}, "frames": int | None}
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
 import sys
 import threading
 import time
 import warnings
-from multiprocessing.connection import Connection
-from pathlib import Path
 
 from ..errors import DomainError, ScenarioError
+from ..executor import Child, child_pipes, die_with_parent
 
 READY_TIMEOUT = 300.0   # seconds a new worker may take to start (the first compile is ~15 s)
 POLL = 0.05             # seconds between checks on a run: budget, client gone
@@ -68,20 +66,10 @@ def _warm_up() -> None:
     simulate(paper_example(t_final=1.0))
 
 
-def _die_with_parent() -> None:
-    """Linux: be killed when the server dies, even mid-run (else an orphan could compute for hours)."""
-    try:
-        import ctypes
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
 def _main(conn, out) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the server's to handle
     if sys.platform.startswith("linux"):
-        _die_with_parent()
+        die_with_parent()
     try:
         _warm_up()
     except Exception:  # noqa: BLE001 - the jobs will say what is wrong
@@ -103,14 +91,7 @@ def _main(conn, out) -> None:
 
 
 if __name__ == "__main__":
-    _main(Connection(int(sys.argv[1]), writable=False), Connection(int(sys.argv[2]), readable=False))
-
-
-def _kill(proc, send, conn) -> None:
-    proc.kill()
-    proc.wait(5)
-    send.close()
-    conn.close()
+    _main(*child_pipes(sys.argv))
 
 
 class Worker:
@@ -124,44 +105,35 @@ class Worker:
         self._spare = None    # after a restart, a second process waits, so the next one is instant
         self._closing = threading.Event()
         self.restarts = 0
-        self._proc, self._send, self._conn = self._spawn()
+        self._child = self._spawn()
+
+    @property
+    def _proc(self):
+        return None if self._child is None else self._child.proc
 
     @staticmethod
-    def _spawn():
-        """A fresh ``python -m armnav.viewer.worker`` (not multiprocessing's spawn, which would
-        re-run the caller's main script) that talks over two pipes: (process, to it, from it)."""
-        to_child_r, to_child_w = os.pipe()
-        from_child_r, from_child_w = os.pipe()
-        env = dict(os.environ)
-        # the child imports this very armnav, wherever it came from
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-        proc = subprocess.Popen([sys.executable, "-m", "armnav.viewer.worker", str(to_child_r), str(from_child_w)],
-                                pass_fds=(to_child_r, from_child_w), env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL)
-        os.close(to_child_r)
-        os.close(from_child_w)
-        return proc, Connection(to_child_w, readable=False), Connection(from_child_r, writable=False)
+    def _spawn() -> Child:
+        return Child("armnav.viewer.worker")
 
     def _wait_ready(self) -> None:
         if self._ready:
             return
         deadline = time.monotonic() + READY_TIMEOUT
-        while not self._conn.poll(POLL):
+        while not self._child.conn.poll(POLL):
             if self._closing.is_set():
                 raise RuntimeError("the viewer is stopping")
             if time.monotonic() > deadline:
                 raise RuntimeError(f"the simulation worker did not start within {READY_TIMEOUT:g} s")
-        if self._conn.recv() != "ready":
+        if self._child.conn.recv() != "ready":
             raise RuntimeError("the simulation worker sent something unexpected")
         self._ready = True
 
     def restart(self) -> None:
         """Kill the worker (mid-run, maybe) and carry on with the spare, or a fresh one."""
-        _kill(self._proc, self._send, self._conn)
+        self._child.kill()
         self.restarts += 1
         spare, self._spare = self._spare, None
-        self._proc, self._send, self._conn = spare if spare is not None else self._spawn()
+        self._child = spare if spare is not None else self._spawn()
         self._ready = False
         self._spare = self._spawn()
 
@@ -171,16 +143,16 @@ class Worker:
 
     def stop(self) -> None:
         """Kill the worker and the spare."""
-        for part in (self._spare, (self._proc, self._send, self._conn)):
-            if part is not None and part[0] is not None:
-                _kill(*part)
-        self._spare, self._proc = None, None
+        for child in (self._spare, self._child):
+            if child is not None:
+                child.kill()
+        self._spare, self._child = None, None
 
     def _exchange(self, job):
         """Send ``job`` (unless None), then the answer if it comes within POLL seconds, else None."""
         if job is not None:
-            self._send.send(job)
-        return self._conn.recv() if self._conn.poll(POLL) else None
+            self._child.send.send(job)
+        return self._child.conn.recv() if self._child.conn.poll(POLL) else None
 
     async def run(self, job: dict, gone=None) -> tuple[int, str]:
         """(HTTP status, JSON text) for ``job``. ``gone`` is an async callable saying whether the
