@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import checks
 from .errors import ScenarioError
 from .files import atomic_path
 from .kinematics import joint_positions
@@ -89,8 +90,8 @@ def choose_warp(result, t_linear: float | None = None) -> TimeWarp:
             step = np.hypot(*np.diff(result.end_effector, axis=0).T)
             walked = np.concatenate([[0.0], np.cumsum(step)])
             t_linear = float(result.t[np.searchsorted(walked, 0.9 * walked[-1])]) if walked[-1] > 0 else t_end
-    elif not (math.isfinite(t_linear) and t_linear > 0):
-        raise ScenarioError(f"`t_linear` must be > 0, got {t_linear!r}")
+    else:
+        t_linear = checks.positive("t_linear", t_linear)
     if t_end <= 0 or t_linear <= 0 or t_end / t_linear < MIN_RATIO:
         return TimeWarp(t_end=max(t_end, 0.0))
     share = max(0.3, 1.0 / (1.0 + math.log(t_end / t_linear)))

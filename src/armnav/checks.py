@@ -1,6 +1,8 @@
-"""Field checks shared by every table (scenario, [sweep], [tune]): each returns the value,
-normalised, or raises a one-line :class:`~armnav.errors.ScenarioError` naming the field
-(in backticks) and the value it got."""
+"""Field checks shared by every table (scenario, [sweep], [tune], [physics]), keyword and
+command-line option: each returns the value, normalised, or raises a one-line
+:class:`~armnav.errors.ScenarioError` naming the field (in backticks) and the value it got.
+Every number rule of armnav lives here; modules import them rather than write their own
+(``tests/test_one_owner.py`` fails on a number check written elsewhere)."""
 
 from __future__ import annotations
 
@@ -8,13 +10,20 @@ import math
 import sys
 from typing import Any
 
+import numpy as np
+
 from .errors import ScenarioError
 from .text import key, short
 
 
+def is_real(value: Any) -> bool:
+    """A Python or NumPy int or float, not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def number(name: str, value: Any) -> float:
     """A finite number (not a bool)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if not is_real(value):
         raise ScenarioError(f"`{name}` must be a number, got {short(value)}")
     value = as_float(name, value)
     if not math.isfinite(value):
@@ -47,6 +56,39 @@ def positive_option(name: str, value: Any, unit: str = "") -> float:
         raise ScenarioError(f"`{name}` must be a number > 0{unit}, got {short(value)}") from None
 
 
+def finite_number(name: str, value: Any) -> float:
+    """A finite number (not a bool), with one message whatever is wrong (the [physics] table's)."""
+    if is_real(value):
+        try:
+            if math.isfinite(value):
+                return float(value)
+        except OverflowError:   # an integer beyond float64
+            pass
+    raise ScenarioError(f"`{name}` must be a finite number, got {short(value)}")
+
+
+def positive_number(name: str, value: Any, unit: str = "") -> float:
+    """:func:`finite_number` > 0; ``unit`` (e.g. ``" (Hz)"``) follows the bound in the message."""
+    value = finite_number(name, value)
+    if not value > 0:
+        raise ScenarioError(f"`{name}` must be > 0{unit}, got {short(value)}")
+    return value
+
+
+def number_or_list(name: str, value: Any, *, allow_zero: bool):
+    """A :func:`finite_number` > 0 (>= 0 with ``allow_zero``), or a non-empty list of them."""
+    def one(where, x):
+        x = finite_number(where, x)
+        if x < 0 or (x == 0 and not allow_zero):
+            raise ScenarioError(f"`{where}` must be {'>= 0' if allow_zero else '> 0'}, got {short(x)}")
+        return x
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise ScenarioError(f"`{name}` must be a number or a non-empty list, got {short(list(value))}")
+        return tuple(one(f"{name}[{i}]", x) for i, x in enumerate(value))
+    return one(name, value)
+
+
 def nonnegative(name: str, value: Any) -> float:
     """A finite number >= 0."""
     value = number(name, value)
@@ -59,6 +101,13 @@ def integer(name: str, value: Any, minimum: int) -> int:
     """An int (not a bool) >= minimum."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ScenarioError(f"`{name}` must be an integer >= {minimum}, got {short(value)}")
+    return value
+
+
+def integer_between(name: str, value: Any, low: int, high: int, why: str = "") -> int:
+    """An int (not a bool) from ``low`` to ``high``; ``why`` (e.g. ``" (...)"``) explains the bound."""
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ScenarioError(f"`{name}` must be an integer from {low} to {high}{why}, got {short(value)}")
     return value
 
 

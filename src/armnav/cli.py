@@ -310,12 +310,13 @@ def cmd_view(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .export import check_positive, write_urdf
+    from .checks import positive_option
+    from .export import write_urdf
     from .outputs import check_file
     if args.urdf is None and args.mjcf is None:
         raise ScenarioError("`export` needs `--urdf ARM.urdf` or `--mjcf ARM.xml` (or both)")
     if args.velocity_limit is not None:
-        check_positive("--velocity-limit", args.velocity_limit, " (rad/s)")
+        positive_option("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:

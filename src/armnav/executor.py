@@ -36,7 +36,7 @@ import tempfile
 import uuid
 from contextlib import contextmanager
 
-from . import interrupts
+from . import checks, interrupts
 from .errors import ScenarioError
 
 MAX_WALL_S = 1e7   # seconds (115 days): setitimer's range, and more than any run needs
@@ -387,8 +387,8 @@ class Dask(Executor):
 
 def check_workers(workers, scheduler: str | None = None):
     """None (every core) or an integer >= 1, and on this machine not absurdly many."""
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ScenarioError(f"`workers` must be an integer >= 1, got {workers!r}")
+    if workers is not None:
+        checks.integer("workers", workers, 1)
     most = max(64, 4 * cores())
     if scheduler in (None, "local") and workers is not None and workers > most:
         raise ScenarioError(f"`workers` = {workers} is more worker processes than this machine can run "

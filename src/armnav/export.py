@@ -57,7 +57,7 @@ def _velocity_limits(scenario, velocity) -> tuple[float, ...]:
     values = expand(tuple(velocity) if isinstance(velocity, (list, tuple)) else velocity, n)
     if len(values) != n:
         raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
-    return tuple(check_positive("velocity", v, " (rad/s)") for v in values)
+    return tuple(checks.positive_option("velocity", v, " (rad/s)") for v in values)
 
 
 def _name(name: str) -> str:
@@ -98,7 +98,7 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     arm = scenario.arm
     n = arm.n
     vel = _velocity_limits(scenario, velocity)
-    check_positive("effort", effort)
+    checks.positive_option("effort", effort)
     lengths = [float(v) for v in arm.lengths]
     width = 0.05 * max(lengths)
     bx, by = arm.base
@@ -149,13 +149,8 @@ def write_urdf(scenario, path, **kw) -> Path:
 
 # -- trajectories ---------------------------------------------------------------------------
 
-def check_positive(name: str, value, unit: str = "") -> float:
-    """``value`` as a float, or a ScenarioError naming ``name`` (e.g. ``--rate``)."""
-    return checks.positive_option(name, value, unit)
-
-
 def check_rate(rate, name: str = "rate") -> float:
-    return check_positive(name, rate, " (Hz)")
+    return checks.positive_option(name, rate, " (Hz)")
 
 
 def check_points(t_end: float, rate: float, name: str = "rate") -> int:

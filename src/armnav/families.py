@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from . import checks
 from .scenario import Arm, paper_example
 
 
@@ -41,8 +42,7 @@ def long_arm(n: int, **simulation):
     >>> armnav.long_arm(6) == armnav.paper_example()
     True
     """
-    if not (isinstance(n, int) and n >= 2):
-        raise ValueError(f"`n` must be an integer >= 2, got {n!r}")
+    checks.integer("n", n, 2)
     base = paper_example(**simulation)
     angles = [math.pi / 2, -5 * math.pi / 6] + [(7 if i % 2 == 0 else -7) * math.pi / 9 for i in range(n - 2)]
     arm = Arm(base=base.arm.base, lengths=(25.2 / n,) * n, initial_angles=tuple(angles),

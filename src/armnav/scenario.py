@@ -333,10 +333,7 @@ class Obstacle:
         set_(self, "center", _point(f"{self.name}.center", self.center))
         set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
         set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
-        safety = _number(f"{self.name}.safety", self.safety)
-        if safety < 0:
-            raise ScenarioError(f"`{self.name}.safety` must be >= 0, got {short(safety)}")
-        set_(self, "safety", safety)
+        set_(self, "safety", checks.nonnegative(f"{self.name}.safety", self.safety))
 
 
 @dataclass(frozen=True)

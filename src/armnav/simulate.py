@@ -16,6 +16,7 @@ from dataclasses import replace as _replace
 
 import numpy as np
 
+from . import checks
 from .dynamics import ModeDynamics
 from .errors import OrderingWarning, ScenarioError
 from .integrators.signal_guard import checkpoint
@@ -43,7 +44,7 @@ def _options(sc: Scenario, method, rtol, atol, dt, max_wall_s=None):
     if fixed_step and dt is None:
         raise ScenarioError(f"`dt` is required with method = \"{method}\", got none")
     if dt is not None:
-        dt = _finite_positive("dt", dt)
+        dt = checks.positive("dt", dt)
         if fixed_step and sim.t_final / dt > RK4_MAX_STEPS:
             raise ScenarioError(f"`dt` = {dt!r} needs {sim.t_final / dt:.3g} RK4 steps to reach t_final = "
                                 f"{sim.t_final:g}, more than {RK4_MAX_STEPS:.0e} can finish; use a larger `dt` "
@@ -51,16 +52,8 @@ def _options(sc: Scenario, method, rtol, atol, dt, max_wall_s=None):
     rtol, atol = check_tolerances(sim.rtol if rtol is None else rtol, sim.atol if atol is None else atol)
     opts = {"rtol": rtol, "atol": atol, "dt": dt}
     if max_wall_s is not None:
-        opts["max_wall_s"] = _finite_positive("max_wall_s", max_wall_s)
+        opts["max_wall_s"] = checks.positive("max_wall_s", max_wall_s)
     return method, opts
-
-
-def _finite_positive(name, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ScenarioError(f"`{name}` must be a number, got {_short(value)}")
-    if not (math.isfinite(value) and value > 0):
-        raise ScenarioError(f"`{name}` must be finite and > 0, got {value!r}")
-    return float(value)
 
 
 def _check_t_eval(t_eval, t_final):

@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from . import executor, interrupts, sampling
+from . import checks, executor, interrupts, sampling
 from .errors import ScenarioError
 from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, cores, wall_budget  # noqa: F401  (RunTimeout re-exported)
 from .files import atomic_path, write_json
@@ -216,10 +216,8 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     :class:`~armnav.interrupts.Interrupted` is raised, whose ``kept`` is (rows kept, runs
     planned, out).
     """
-    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int)
-                                   or not 1 <= chunk_size <= MAX_CHUNK):
-        raise ScenarioError(f"`chunk_size` must be an integer from 1 to {MAX_CHUNK} (a chunk's scenarios are "
-                            f"drawn and held at once), got {chunk_size!r}")
+    if chunk_size is not None:
+        checks.integer_between("chunk_size", chunk_size, 1, MAX_CHUNK, " (a chunk's scenarios are drawn and held at once)")
     check_folder(out, names=("sweep.csv", "summary.json") + FIGURES)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)
     draws = sampling.iter_draws(scenario, spec)

@@ -50,10 +50,6 @@ MAX_POSES = 10_000
 DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4], "eta": [1e-3, 1.0]}
 
 
-def _number(where, value, *, positive=True):
-    return checks.positive(where, value) if positive else checks.number(where, value)
-
-
 @dataclass(frozen=True)
 class TuneSpec:
     """What ``armnav tune`` searches: the ``[tune]`` table (ignored by ``run``).
@@ -115,14 +111,14 @@ class TuneSpec:
             if getattr(self, name) > MAX_POSES:
                 raise ScenarioError(f"`tune.{name}` must be <= {MAX_POSES} (every trial runs each pose), "
                                     f"got {getattr(self, name)}")
-        set_(self, "min_margin", _number("tune.min_margin", self.min_margin, positive=False))
-        set_(self, "angle_inset", _number("tune.angle_inset", self.angle_inset, positive=False))
+        set_(self, "min_margin", checks.number("tune.min_margin", self.min_margin))
+        set_(self, "angle_inset", checks.number("tune.angle_inset", self.angle_inset))
         if self.min_margin < 0 or 0 < self.angle_inset <= self.min_margin:
             raise ScenarioError(f"`tune.min_margin` must be >= 0 and below `tune.angle_inset` = "
                                 f"{short(self.angle_inset)} (random poses start that close to a limit), "
                                 f"got {short(self.min_margin)}")
         if self.t_final is not None:
-            set_(self, "t_final", _number("tune.t_final", self.t_final))
+            set_(self, "t_final", checks.positive("tune.t_final", self.t_final))
         if not isinstance(self.study, str) or not self.study:
             raise ScenarioError(f"`tune.study` must be a non-empty string, got {short(self.study)}")
         if not isinstance(self.ranges, dict):
@@ -134,7 +130,7 @@ class TuneSpec:
                 rg = sampling.Range.parse(where, list(r))
                 ranges[name] = (rg.low, rg.high)
             else:
-                ranges[name] = _number(where, r)
+                ranges[name] = checks.positive(where, r)
         set_(self, "ranges", ranges)
         if self.attractor is not None:
             value = [self.attractor] if isinstance(self.attractor, str) else self.attractor

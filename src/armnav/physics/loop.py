@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import checks
 from ..controller import OUTSIDE, Controller
 from ..errors import ScenarioError
 from ..files import write_text
@@ -161,8 +162,7 @@ def check_run(scenario, spec: PhysicsSpec, t_final=None) -> float:
     """The run's t_final (default: the scenario's), or a ScenarioError when the run would have no
     control step or too many steps."""
     t_final = scenario.simulation.t_final if t_final is None else t_final
-    if isinstance(t_final, bool) or not isinstance(t_final, (int, float)) or not (math.isfinite(t_final) and t_final > 0):
-        raise ScenarioError(f"`t_final` must be a number > 0, got {t_final!r}")
+    t_final = checks.positive_option("t_final", t_final)
     steps = t_final * spec.control_rate
     if steps < 1:
         raise ScenarioError(f"`physics.control_rate` = {spec.control_rate!r} Hz gives no control step before "

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import checks
 from ..errors import ScenarioError
 from ..scenario import read_tables
 
@@ -98,16 +99,16 @@ class PhysicsSpec:
         for name in ("density", "masses", "link_radius", "servo_gain", "torque_limit"):
             v = getattr(self, name)
             if v is not None:
-                set_(self, name, _positive_or_list(f"physics.{name}", v, allow_zero=False))
-        set_(self, "damping", _positive_or_list("physics.damping", self.damping, allow_zero=True))
-        set_(self, "control_rate", _positive("physics.control_rate", self.control_rate, " (Hz)"))
-        set_(self, "timestep", _positive("physics.timestep", self.timestep, " (s)"))
+                set_(self, name, checks.number_or_list(f"physics.{name}", v, allow_zero=False))
+        set_(self, "damping", checks.number_or_list("physics.damping", self.damping, allow_zero=True))
+        set_(self, "control_rate", checks.positive_number("physics.control_rate", self.control_rate, " (Hz)"))
+        set_(self, "timestep", checks.positive_number("physics.timestep", self.timestep, " (s)"))
         if self.timestep > 0.1:
             raise ScenarioError(f"`physics.timestep` must be <= 0.1 s, got {self.timestep!r}")
         g = self.gravity
         if not isinstance(g, (list, tuple)) or len(g) != 3:
             raise ScenarioError(f"`physics.gravity` must be a list of 3 numbers (m/s^2), got {g!r}")
-        set_(self, "gravity", tuple(_finite(f"physics.gravity[{i}]", v) for i, v in enumerate(g)))
+        set_(self, "gravity", tuple(checks.finite_number(f"physics.gravity[{i}]", v) for i, v in enumerate(g)))
         if isinstance(self.density, tuple):
             raise ScenarioError(f"`physics.density` must be one number (kg/m^3), got {list(self.density)!r}")
 
@@ -147,32 +148,6 @@ class PhysicsSpec:
 
     def physics_timestep(self) -> float:
         return 1.0 / (self.control_rate * self.substeps())
-
-
-def _finite(name, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ScenarioError(f"`{name}` must be a finite number, got {v!r}")
-    return float(v)
-
-
-def _positive(name, v, unit="") -> float:
-    v = _finite(name, v)
-    if not v > 0:
-        raise ScenarioError(f"`{name}` must be > 0{unit}, got {v!r}")
-    return v
-
-
-def _positive_or_list(name, v, *, allow_zero):
-    def one(where, x):
-        x = _finite(where, x)
-        if x < 0 or (x == 0 and not allow_zero):
-            raise ScenarioError(f"`{where}` must be {'>= 0' if allow_zero else '> 0'}, got {x!r}")
-        return x
-    if isinstance(v, (list, tuple)):
-        if not v:
-            raise ScenarioError(f"`{name}` must be a number or a non-empty list, got {list(v)!r}")
-        return tuple(one(f"{name}[{i}]", x) for i, x in enumerate(v))
-    return one(name, v)
 
 
 # -- what the table means for an arm ---------------------------------------------------------

@@ -21,6 +21,7 @@ import socket
 import sys
 import threading
 
+from .. import checks
 from ..errors import ScenarioError
 
 MAX_BODY = 1_000_000      # bytes
@@ -103,9 +104,10 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
         job = {"kind": kind, "scenario": data["scenario"]}
         if kind == "simulate" and data.get("frames") is not None:
             n = data["frames"]
-            if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= MAX_FRAMES:
-                raise _BadRequest(422, f"`frames` must be an integer from 2 to {MAX_FRAMES}, got {n!r}")
-            job["frames"] = n
+            try:
+                job["frames"] = checks.integer_between("frames", n, 2, MAX_FRAMES)
+            except ScenarioError as exc:
+                raise _BadRequest(422, str(exc)) from None
         return job
 
     def endpoint(kind: str):
