@@ -75,3 +75,77 @@ def test_number_validators_live_in_checks():
                         name == m and words in text for m, words in NOT_A_FIELD_CHECK):
                     bad.append(f"{name}:{node.lineno}: {text[:80]}")
     assert not bad, "number checks outside checks.py:\n" + "\n".join(bad)
+
+
+def test_the_joint_box_is_computed_once():
+    """[theta, pi - theta] x [-phimax_i, phimax_i] is armnav.scenario.joint_box; the margins of
+    terms/joint_limits.py and the scenario's own check of its initial angles say it as S_k."""
+    allowed = {"scenario.py", "terms/joint_limits.py"}
+    bad = []
+    for name, tree in sources():
+        if name in allowed:
+            continue
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.BinOp) and isinstance(node.op, ast.Sub)
+                    and ast.unparse(node.left) in ("math.pi", "np.pi", "pi")
+                    and any(w in ast.unparse(node.right) for w in ("theta", "link1_limit"))):
+                bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "the joint box written again (call armnav.scenario.joint_box):\n" + "\n".join(bad)
+
+
+def _strings(tree):
+    """(line, text) of every string literal and f-string that is not a docstring."""
+    docs = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                docs.add(id(first.value))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.JoinedStr):
+            docs.update(id(v) for v in node.values)
+            yield node.lineno, _message_text(node)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs:
+            yield node.lineno, node.value
+
+
+def _calls(node, name: str) -> bool:
+    return isinstance(node, ast.Call) and ast.unparse(node.func).split(".")[-1] == name
+
+
+def test_the_disk_gap_is_written_once():
+    """sign * (|X - c| - r) is armnav.switching.disk_gap: a hypot on either side of a
+    subtraction elsewhere is a second copy (the compiled kernel's numba twin aside)."""
+    allowed = {"switching.py", "integrators/_rodas_kernel.py", "terms/compose.py"}
+    bad = []
+    for name, tree in sources():
+        if name in allowed:
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Sub) and (
+                    _calls(node.left, "hypot") or _calls(node.right, "hypot")
+                    or (_calls(node.left, "float") and _calls(node.left.args[0], "hypot"))):
+                bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "a disk gap written again (call armnav.switching.disk_gap):\n" + "\n".join(bad)
+
+
+def test_the_speed_factor_is_written_once():
+    """min(1, vmax / max|v|) is armnav.speed_limit.speed_scales (numba twin: terms/compose.py)."""
+    allowed = {"speed_limit.py", "terms/compose.py", "integrators/_rodas_kernel.py"}
+    bad = []
+    for name, tree in sources():
+        if name in allowed:
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and "vmax" in ast.unparse(node.left):
+                bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "the speed factor written again (call armnav.speed_limit):\n" + "\n".join(bad)
+
+
+def test_margin_names_come_from_one_table():
+    """"S_k = ..." in a message is armnav.terms.joint_limits.margin_name's."""
+    import re
+    pattern = re.compile(r"S_(\{[^}]*\}|\d+) = ")
+    bad = [f"{name}:{line}: {text[:60]}" for name, tree in sources() if name != "terms/joint_limits.py"
+           for line, text in _strings(tree) if pattern.search(text)]
+    assert not bad, "margin names written outside terms/joint_limits.margin_name:\n" + "\n".join(bad)

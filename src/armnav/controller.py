@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .model import Model
-from .switching import RULES, target_disk
+from .switching import RULES, disk_gap, target_disk
 from .text import one_line
 
 MOVING, REACHED, STALLED, OUTSIDE = "moving", "reached", "stalled", "outside"
@@ -232,7 +232,7 @@ class Controller:
 
     def _gap(self, p, x, y) -> float:
         cx, cy, r, sign = self._disks[p - 1]
-        return sign * (math.hypot(x - cx, y - cy) - r)
+        return disk_gap((x, y), (cx, cy), r, sign)
 
     def goal_gap(self) -> float:
         """How far the last command's end effector is from what the mode needs (<= 0: met)."""

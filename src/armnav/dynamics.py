@@ -64,9 +64,7 @@ class ModeDynamics:
 
 
 def constraint_name(k: int) -> tuple[int, str]:
-    """The joint a margin S_{k+1} (0-based k) belongs to, and its formula."""
-    if k == 0:
-        return 1, "S_1 = phi_1 - theta"
-    if k == 1:
-        return 1, "S_2 = pi - theta - |phi_1|"
-    return k, f"S_{k + 1} = phimax_{k} - |phi_{k}|"
+    """The joint a margin S_{k+1} (0-based k) belongs to, and its formula (the table of
+    :func:`armnav.terms.joint_limits.margin_name`)."""
+    from .terms.joint_limits import margin_name
+    return margin_name(k)

@@ -29,7 +29,7 @@ import numpy as np
 from . import checks
 from .errors import ScenarioError
 from .files import write_text
-from .scenario import expand
+from .scenario import expand, joint_box
 
 DEFAULT_VELOCITY = 2 * math.pi   # rad/s: the URDF limit when [control] max_joint_speed is not set
 DEFAULT_EFFORT = 10.0            # the model has no dynamics: a placeholder loaders require
@@ -44,8 +44,7 @@ def joint_names(n: int) -> list[str]:
 
 def joint_limits(arm) -> list[tuple[float, float]]:
     """(lower, upper) of each joint: (theta, pi - theta), then (-phimax_i, phimax_i)."""
-    theta = float(arm.link1_limit)
-    return [(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
+    return [(float(lo), float(hi)) for lo, hi in joint_box(arm)]
 
 
 def _velocity_limits(scenario, velocity) -> tuple[float, ...]:

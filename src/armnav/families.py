@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import checks
-from .scenario import Arm, paper_example
+from .scenario import Arm, joint_box, paper_example
 
 
 def long_arm(n: int, **simulation):
@@ -62,8 +62,8 @@ def paper_like(rng: np.random.Generator, count: int, spread: float = 0.2, **simu
     from .errors import OrderingWarning
     base = paper_example(**simulation)
     arm = base.arm
-    lo = np.array([arm.link1_limit] + [-arm.joint_max] * (arm.n - 1)) + 0.05
-    hi = np.array([math.pi - arm.link1_limit] + [arm.joint_max] * (arm.n - 1)) - 0.05
+    box = joint_box(arm)
+    lo, hi = box[:, 0] + 0.05, box[:, 1] - 0.05
     out = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)  # random starts need not follow Def. 3

@@ -22,18 +22,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kinematics import joint_positions, levers
-from .scenario import Scenario, expand
+from .scenario import Scenario, joint_box as arm_joint_box
+from .switching import disk_gap
 
 MAX_BOXES = 50_000       # boxes examined by one proof before it gives up ("unknown"; ~1 s)
 WITNESS_STARTS = 12      # least-squares starts before the proof is tried
 
 
 def joint_box(scenario: Scenario) -> np.ndarray:
-    """(n, 2) closed ranges of the joint angles: [theta, pi - theta], then [-phimax_i, phimax_i]."""
-    arm = scenario.arm
-    lo_hi = [(arm.link1_limit, math.pi - arm.link1_limit)]
-    lo_hi += [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
-    return np.array(lo_hi, float)
+    """(n, 2) closed ranges of the joint angles (:func:`armnav.scenario.joint_box` of its arm)."""
+    return arm_joint_box(scenario.arm)
 
 
 def _inside(box: np.ndarray, inset: float) -> np.ndarray:
@@ -254,7 +252,7 @@ def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: i
             return True
         mids = boxes.mean(axis=2)
         x_mid = joint_positions(base, lengths, mids)[:, -1]
-        if np.any(np.hypot(*(x_mid - c).T) < radius):
+        if np.any(disk_gap(x_mid, c, radius) < 0):
             return False
         width = boxes[..., 1] - boxes[..., 0]
         split = np.argmax(width * tail, axis=1)

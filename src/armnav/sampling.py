@@ -33,7 +33,7 @@ import numpy as np
 from . import checks
 from .text import key, short
 from .errors import OrderingWarning, ScenarioError
-from .scenario import Scenario, expand
+from .scenario import Scenario, joint_box
 
 STRUCTURAL = ("initial_angles", "landmarks", "target")
 CATEGORICAL = ("attractor",)
@@ -204,10 +204,8 @@ class SweepSpec:
 
 def angle_bounds(scenario: Scenario, inset: float, where: str = "angle_inset") -> np.ndarray:
     """(n, 2) low/high of each joint angle inside D, shrunk by ``inset`` at both ends."""
-    arm = scenario.arm
-    theta = arm.link1_limit
-    bounds = [(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
-    out = np.array([(lo + inset, hi - inset) for lo, hi in bounds])
+    bounds = joint_box(scenario.arm)
+    out = bounds + np.array([inset, -inset])
     narrow = int(np.argmin(out[:, 1] - out[:, 0]))
     if not out[narrow, 1] > out[narrow, 0]:
         lo, hi = bounds[narrow]

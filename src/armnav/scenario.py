@@ -48,6 +48,14 @@ def expand(value, length: int) -> tuple[float, ...]:
     return tuple(value) if isinstance(value, tuple) else (float(value),) * length
 
 
+def joint_box(arm) -> np.ndarray:
+    """(n, 2) closed ranges of the joint angles, the box around the domain D (MATH.md section 3):
+    [theta, pi - theta] for joint 1, then [-phimax_i, phimax_i]. Every module that needs the
+    joints' ranges (reachability proofs, URDF limits, random poses) reads them here."""
+    theta = float(arm.link1_limit)
+    return np.array([(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)], float)
+
+
 # -- the concepts ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -134,16 +142,16 @@ class Arm:
 
     def _check_domain(self):
         phi, theta = self.initial_angles, self.link1_limit
-        if not phi[0] > theta:
-            raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
-                                f"S_1 = phi_1 - theta > 0 (theta = {short(theta)})")
-        if not math.pi - theta - abs(phi[0]) > 0:
-            raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
-                                f"S_2 = pi - theta - |phi_1| > 0 (theta = {short(theta)})")
-        for i, (a, m) in enumerate(zip(phi[1:], expand(self.joint_max, self.n - 1)), start=2):
-            if not m - abs(a) > 0:
-                raise ScenarioError(f"`arm.initial_angles[{i - 1}]` = {short(a)} is outside D: joint {i} "
-                                    f"needs S_{i + 1} = phimax_{i} - |phi_{i}| > 0 (phimax_{i} = {short(m)})")
+        (lo, hi), limits = joint_box(self)[0], expand(self.joint_max, self.n - 1)
+        # S_1 = phi_1 - theta, S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| (exact |.|)
+        s = [phi[0] - lo, hi - abs(phi[0])] + [m - abs(a) for a, m in zip(phi[1:], limits)]
+        for k, margin in enumerate(s):
+            if not margin > 0:
+                from .terms.joint_limits import margin_name   # the names' one table (numba: only here)
+                joint, name = margin_name(k)
+                bound = f"theta = {short(theta)}" if joint == 1 else f"phimax_{joint} = {short(limits[joint - 2])}"
+                raise ScenarioError(f"`arm.initial_angles[{joint - 1}]` = {short(phi[joint - 1])} is outside D: "
+                                    f"joint {joint} needs {name} > 0 ({bound})")
 
 
 @dataclass(frozen=True)

@@ -17,14 +17,25 @@ from __future__ import annotations
 import numpy as np
 
 
-def speed_scale(v: np.ndarray, vmax: np.ndarray) -> tuple[float, int]:
-    """The factor s and the index of the joint that sets it (-1 when s = 1). (n,), (n,)."""
-    with np.errstate(divide="ignore"):
+def speed_scales(v: np.ndarray, vmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The factor s = min(1, min_i vmax_i / |v_i|) and the joint that sets it (-1 when s = 1),
+    for every row: v (..., n), vmax (n,) -> s (...,), index (...,). The one definition of the
+    factor (the compiled kernel's is its numba twin in :mod:`armnav.terms.compose`)."""
+    v = np.asarray(v, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
         ratio = vmax / np.abs(v)
-    i = int(np.argmin(ratio))
-    if not ratio[i] < 1.0:
-        return 1.0, -1
-    return float(ratio[i]), i
+    i = np.argmin(ratio, axis=-1)
+    if ratio.ndim == 1:   # one velocity (the NumPy right-hand side, per evaluation): no array work
+        return (ratio[i], i) if ratio[i] < 1.0 else (1.0, -1)
+    r = np.take_along_axis(ratio, i[..., None], axis=-1)[..., 0]
+    held = r < 1.0
+    return np.where(held, r, 1.0), np.where(held, i, -1)
+
+
+def speed_scale(v: np.ndarray, vmax: np.ndarray) -> tuple[float, int]:
+    """:func:`speed_scales` of one velocity: (s, the joint that sets it or -1). (n,), (n,)."""
+    s, i = speed_scales(v, vmax)
+    return float(s), int(i)
 
 
 def limited_velocity(v: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:
@@ -39,9 +50,7 @@ def limited_velocity_many(v: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:
     """:func:`limited_velocity` row by row. (k, n) -> (k, n)."""
     if vmax is None:
         return v
-    with np.errstate(divide="ignore"):
-        s = np.minimum(1.0, np.min(vmax / np.abs(v), axis=1))
-    return v * s[:, None]
+    return v * speed_scales(v, vmax)[0][:, None]
 
 
 def limited_jacobian(v: np.ndarray, dv: np.ndarray, vmax: np.ndarray | None) -> np.ndarray:

@@ -14,6 +14,16 @@ from __future__ import annotations
 import numpy as np
 
 
+def disk_gap(x, center, r, sign=1.0):
+    """g = sign * (|X - c| - r): with sign 1, > 0 outside the disk and < 0 inside (entering it
+    is a downward crossing); with sign -1, the paper rule's delta_p - |X - X_0|. The one
+    definition of the gap to a disk: the rules, the integrators' events, the Controller and the
+    reachability proofs call it. x (2,) -> float, or (k, 2) -> (k,)."""
+    x = np.asarray(x, float)
+    g = sign * (np.hypot(x[..., 0] - center[0], x[..., 1] - center[1]) - r)
+    return float(g) if g.ndim == 0 else g
+
+
 class ReachRule:
     name = "reach"
 
@@ -21,8 +31,7 @@ class ReachRule:
         self.model = model
 
     def gap(self, p: int, x: np.ndarray) -> float:
-        c = self.model.centers[p - 1]
-        return float(np.hypot(x[0] - c[0], x[1] - c[1])) - float(self.model.radii[p - 1])
+        return disk_gap(x, self.model.centers[p - 1], float(self.model.radii[p - 1]))
 
     def describe(self, p: int, name: str) -> str:
         """What ends mode p; name is landmark p's label (LM1.., a1..)."""
@@ -43,7 +52,7 @@ class PaperRule:
         self.deltas = np.hypot(*(model.centers - self.x0).T)  # delta_p, Def. 3 (eq. 5)
 
     def gap(self, p: int, x: np.ndarray) -> float:
-        return float(self.deltas[p - 1] - np.hypot(x[0] - self.x0[0], x[1] - self.x0[1]))
+        return disk_gap(x, self.x0, float(self.deltas[p - 1]), -1.0)
 
     def describe(self, p: int, name: str) -> str:
         return f"|X - X_0| reaching delta_{p} = {self.deltas[p - 1]:.6g}"
@@ -58,8 +67,7 @@ RULES = {"reach": ReachRule, "paper": PaperRule}
 
 def target_gap(model, x: np.ndarray) -> float:
     """Distance from X to the target disk (negative inside)."""
-    c = model.target
-    return float(np.hypot(x[0] - c[0], x[1] - c[1])) - float(model.radii[-1])
+    return disk_gap(x, model.target, float(model.radii[-1]))
 
 
 def target_disk(model) -> tuple[float, float, float, float]:

@@ -14,6 +14,8 @@ from typing import Callable
 
 import numpy as np
 
+from ..switching import disk_gap
+
 
 @dataclass(frozen=True)
 class DiskGap:
@@ -27,7 +29,7 @@ class DiskGap:
     terminal: bool = True
 
     def gap(self, x) -> float:
-        return self.sign * (float(np.hypot(x[0] - self.cx, x[1] - self.cy)) - self.r)
+        return disk_gap(x, (self.cx, self.cy), self.r, self.sign)
 
     def value(self, problem, y) -> float:
         return self.gap(problem.end_effector(y))

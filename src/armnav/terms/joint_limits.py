@@ -97,10 +97,18 @@ def pack(model) -> np.ndarray:
     return np.concatenate([[model.theta], model.tau, model.joint_max]).astype(float)
 
 
+def margin_name(k: int) -> tuple[int, str]:
+    """The joint that margin S_{k+1} (0-based k, as :func:`margins` orders them) belongs to,
+    and its formula: the one table of the margins' names (messages, reports, errors)."""
+    if k == 0:
+        return 1, "S_1 = phi_1 - theta"
+    if k == 1:
+        return 1, "S_2 = pi - theta - |phi_1|"
+    return k, f"S_{k + 1} = phimax_{k} - |phi_{k}|"
+
+
 def margin_names(model) -> list[str]:
-    n = model.n
-    return ["S_1 = phi_1 - theta", "S_2 = pi - theta - |phi_1|"] + [
-        f"S_{i + 1} = phimax_{i} - |phi_{i}|" for i in range(2, n + 1)]
+    return [margin_name(k)[1] for k in range(model.n + 1)]
 
 
 @njit(cache=True, error_model="numpy")
