@@ -149,3 +149,29 @@ def test_margin_names_come_from_one_table():
     bad = [f"{name}:{line}: {text[:60]}" for name, tree in sources() if name != "terms/joint_limits.py"
            for line, text in _strings(tree) if pattern.search(text)]
     assert not bad, "margin names written outside terms/joint_limits.margin_name:\n" + "\n".join(bad)
+
+
+def test_domain_kept_uses_the_margins_the_integrator_enforces():
+    """Result.margin / min_margin / domain_kept are the smoothed margins of
+    terms/joint_limits.py (what the barrier and the integrator's domain check see), not |phi|."""
+    import dataclasses
+    import warnings
+
+    import numpy as np
+
+    import armnav
+    from armnav.model import Model
+    from armnav.outcome import failed_result
+    from armnav.terms.joint_limits import SOFT_ABS, margins_min_many, pack
+
+    sc = armnav.paper_example()
+    phi = [np.pi / 2] + [1e-9] * 5          # |phi_i| = 1e-9: soft_abs differs from it by ~6e-10
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", armnav.OrderingWarning)   # new angles, same landmarks
+        sc = sc.replace(arm=dataclasses.replace(sc.arm, initial_angles=tuple(phi), joint_max=0.1))
+    model = Model.from_scenario(sc)
+    enforced = margins_min_many(np.array([phi]), pack(model))[0]
+    exact = 0.1 - 1e-9
+    assert abs(enforced - exact) > 1e-10 and SOFT_ABS > 0   # the two definitions do differ here
+    res = failed_result(sc, "compiled", "for the test")
+    assert res.margin[0] == enforced and res.min_margin == enforced

@@ -252,7 +252,7 @@ def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: i
             return True
         mids = boxes.mean(axis=2)
         x_mid = joint_positions(base, lengths, mids)[:, -1]
-        if np.any(disk_gap(x_mid, c, radius) < 0):
+        if np.any(disk_gap(x_mid.T, c, radius) < 0):
             return False
         width = boxes[..., 1] - boxes[..., 0]
         split = np.argmax(width * tail, axis=1)

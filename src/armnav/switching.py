@@ -18,10 +18,9 @@ def disk_gap(x, center, r, sign=1.0):
     """g = sign * (|X - c| - r): with sign 1, > 0 outside the disk and < 0 inside (entering it
     is a downward crossing); with sign -1, the paper rule's delta_p - |X - X_0|. The one
     definition of the gap to a disk: the rules, the integrators' events, the Controller and the
-    reachability proofs call it. x (2,) -> float, or (k, 2) -> (k,)."""
-    x = np.asarray(x, float)
-    g = sign * (np.hypot(x[..., 0] - center[0], x[..., 1] - center[1]) - r)
-    return float(g) if g.ndim == 0 else g
+    reachability proofs call it. x (2,) -> float, or its coordinates as rows (2, k) -> (k,)."""
+    d = np.hypot(x[0] - center[0], x[1] - center[1])
+    return sign * (d - r) if isinstance(d, np.ndarray) else sign * (float(d) - r)
 
 
 class ReachRule:
