@@ -20,7 +20,8 @@ from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
 from armnav.model import Model
 from armnav.obstacles import clearance_functions, distances
 from armnav.terms import compose
-from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, from_dict, paper_example
+from armnav.loading import from_dict
+from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
 
 # between LM2 (24, 17) and LM3 (19, 23): the unobstructed end effector passes through it
 IN_THE_WAY = ((21.5, 20.0), 0.8)

@@ -8,7 +8,8 @@ from .controller import Controller
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .model import Model
 from .result import Result
-from .scenario import Arm, Control, Landmark, Obstacle, Scenario, Simulation, from_dict, load_scenario, paper_example
+from .loading import from_dict, load_scenario
+from .scenario import Arm, Control, Landmark, Obstacle, Scenario, Simulation, paper_example
 from .families import long_arm
 from .simulate import simulate
 from .planner import Plan, PlanOptions, plan

@@ -7,7 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from .scenario import Arm, paper_example
+from . import checks
+from .scenario import Arm, joint_box, paper_example
 
 
 def long_arm(n: int, **simulation):
@@ -41,8 +42,7 @@ def long_arm(n: int, **simulation):
     >>> armnav.long_arm(6) == armnav.paper_example()
     True
     """
-    if not (isinstance(n, int) and n >= 2):
-        raise ValueError(f"`n` must be an integer >= 2, got {n!r}")
+    checks.integer("n", n, 2)
     base = paper_example(**simulation)
     angles = [math.pi / 2, -5 * math.pi / 6] + [(7 if i % 2 == 0 else -7) * math.pi / 9 for i in range(n - 2)]
     arm = Arm(base=base.arm.base, lengths=(25.2 / n,) * n, initial_angles=tuple(angles),
@@ -62,8 +62,8 @@ def paper_like(rng: np.random.Generator, count: int, spread: float = 0.2, **simu
     from .errors import OrderingWarning
     base = paper_example(**simulation)
     arm = base.arm
-    lo = np.array([arm.link1_limit] + [-arm.joint_max] * (arm.n - 1)) + 0.05
-    hi = np.array([math.pi - arm.link1_limit] + [arm.joint_max] * (arm.n - 1)) - 0.05
+    box = joint_box(arm)
+    lo, hi = box[:, 0] + 0.05, box[:, 1] - 0.05
     out = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)  # random starts need not follow Def. 3

@@ -1,0 +1,177 @@
+"""One owner per rule: where a test can see a second copy of a rule, it fails.
+
+Read with ``ast`` (nothing is imported), over every module of ``src/armnav``.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
+
+
+def sources():
+    for path in sorted(SRC.rglob("*.py")):
+        yield path.relative_to(SRC).as_posix(), ast.parse(path.read_text(), str(path))
+
+
+def imported(tree) -> set[str]:
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            out.add(node.module)
+    return out
+
+
+def test_process_pools_children_and_wall_clock_alarms_live_in_executor():
+    """simulate_many, sweep, tune, plan and the viewer's worker all go through executor.py."""
+    owned = ("multiprocessing", "concurrent.futures", "subprocess", "distributed")
+    bad = []
+    for name, tree in sources():
+        if name == "executor.py":
+            continue
+        for mod in imported(tree):
+            if any(mod == o or mod.startswith(o + ".") for o in owned):
+                bad.append(f"{name} imports {mod}")
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and node.attr in ("setitimer", "alarm", "fork"):
+                bad.append(f"{name} calls {node.attr} (line {node.lineno})")
+    assert not bad, "process pools, child processes and wall-clock alarms are executor.py's:\n" + "\n".join(bad)
+
+
+# a scalar number rule, as its message words it
+NUMBER_RULES = ("must be a number", "must be a finite number", "must be finite,", "must be > 0, got",
+                "must be >= 0, got", "must be an integer")
+# number messages that are not a field check: (module, words), each with its reason
+NOT_A_FIELD_CHECK = {
+    ("controller.py", "`t` must be a finite number or None"),   # Controller's call argument (None allowed)
+    ("controller.py", "`phi` must be finite"),                  # arrays, checked whole
+    ("result.py", "times must be a number or a 1-D list"),
+    ("simulate.py", "`t_eval` must be finite"),
+}
+
+
+def _message_text(node) -> str:
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return node.value
+    if isinstance(node, ast.JoinedStr):
+        return "".join(v.value if isinstance(v, ast.Constant) else "{}" for v in node.values)
+    return ""
+
+
+def test_number_validators_live_in_checks():
+    """A number check raised outside checks.py is a second owner of its rule: call checks.py."""
+    bad = []
+    for name, tree in sources():
+        if name == "checks.py":
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) and node.exc.args:
+                text = _message_text(node.exc.args[0])
+                if any(rule in text for rule in NUMBER_RULES) and not any(
+                        name == m and words in text for m, words in NOT_A_FIELD_CHECK):
+                    bad.append(f"{name}:{node.lineno}: {text[:80]}")
+    assert not bad, "number checks outside checks.py:\n" + "\n".join(bad)
+
+
+def test_the_joint_box_is_computed_once():
+    """[theta, pi - theta] x [-phimax_i, phimax_i] is armnav.scenario.joint_box; the margins of
+    terms/joint_limits.py and the scenario's own check of its initial angles say it as S_k."""
+    allowed = {"scenario.py", "terms/joint_limits.py"}
+    bad = []
+    for name, tree in sources():
+        if name in allowed:
+            continue
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.BinOp) and isinstance(node.op, ast.Sub)
+                    and ast.unparse(node.left) in ("math.pi", "np.pi", "pi")
+                    and any(w in ast.unparse(node.right) for w in ("theta", "link1_limit"))):
+                bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "the joint box written again (call armnav.scenario.joint_box):\n" + "\n".join(bad)
+
+
+def _strings(tree):
+    """(line, text) of every string literal and f-string that is not a docstring."""
+    docs = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                docs.add(id(first.value))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.JoinedStr):
+            docs.update(id(v) for v in node.values)
+            yield node.lineno, _message_text(node)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs:
+            yield node.lineno, node.value
+
+
+def _calls(node, name: str) -> bool:
+    return isinstance(node, ast.Call) and ast.unparse(node.func).split(".")[-1] == name
+
+
+def test_the_disk_gap_is_written_once():
+    """sign * (|X - c| - r) is armnav.switching.disk_gap: a hypot on either side of a
+    subtraction elsewhere is a second copy (the compiled kernel's numba twin aside)."""
+    allowed = {"switching.py", "integrators/_rodas_kernel.py", "terms/compose.py"}
+    bad = []
+    for name, tree in sources():
+        if name in allowed:
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Sub) and (
+                    _calls(node.left, "hypot") or _calls(node.right, "hypot")
+                    or (_calls(node.left, "float") and _calls(node.left.args[0], "hypot"))):
+                bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "a disk gap written again (call armnav.switching.disk_gap):\n" + "\n".join(bad)
+
+
+def test_the_speed_factor_is_written_once():
+    """min(1, vmax / max|v|) is armnav.speed_limit.speed_scales (numba twin: terms/compose.py)."""
+    allowed = {"speed_limit.py", "terms/compose.py", "integrators/_rodas_kernel.py"}
+    bad = []
+    for name, tree in sources():
+        if name in allowed:
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and "vmax" in ast.unparse(node.left):
+                bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "the speed factor written again (call armnav.speed_limit):\n" + "\n".join(bad)
+
+
+def test_margin_names_come_from_one_table():
+    """"S_k = ..." in a message is armnav.terms.joint_limits.margin_name's."""
+    import re
+    pattern = re.compile(r"S_(\{[^}]*\}|\d+) = ")
+    bad = [f"{name}:{line}: {text[:60]}" for name, tree in sources() if name != "terms/joint_limits.py"
+           for line, text in _strings(tree) if pattern.search(text)]
+    assert not bad, "margin names written outside terms/joint_limits.margin_name:\n" + "\n".join(bad)
+
+
+def test_domain_kept_uses_the_margins_the_integrator_enforces():
+    """Result.margin / min_margin / domain_kept are the smoothed margins of
+    terms/joint_limits.py (what the barrier and the integrator's domain check see), not |phi|."""
+    import dataclasses
+    import warnings
+
+    import numpy as np
+
+    import armnav
+    from armnav.model import Model
+    from armnav.outcome import failed_result
+    from armnav.terms.joint_limits import SOFT_ABS, margins_min_many, pack
+
+    sc = armnav.paper_example()
+    phi = [np.pi / 2] + [1e-9] * 5          # |phi_i| = 1e-9: soft_abs differs from it by ~6e-10
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", armnav.OrderingWarning)   # new angles, same landmarks
+        sc = sc.replace(arm=dataclasses.replace(sc.arm, initial_angles=tuple(phi), joint_max=0.1))
+    model = Model.from_scenario(sc)
+    enforced = margins_min_many(np.array([phi]), pack(model))[0]
+    exact = 0.1 - 1e-9
+    assert abs(enforced - exact) > 1e-10 and SOFT_ABS > 0   # the two definitions do differ here
+    res = failed_result(sc, "compiled", "for the test")
+    assert res.margin[0] == enforced and res.min_margin == enforced
