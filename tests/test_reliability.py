@@ -19,7 +19,7 @@ from armnav.integrators import Domain
 from armnav.integrators import compiled
 from armnav.dynamics import ModeDynamics
 from armnav.model import Model
-from armnav.result import _lyapunov_check, _tolerance_noise
+from armnav.outcome import _lyapunov_check, _tolerance_noise
 from armnav.strict_json import dumps, finite_or_none
 
 pytestmark = pytest.mark.filterwarnings("ignore::armnav.OrderingWarning", "ignore::RuntimeWarning")
@@ -161,6 +161,16 @@ def test_scaled_paper_example_runs():
 def test_huge_coordinates_are_refused_not_reached():
     with pytest.raises(ScenarioError, match="arm.lengths.*float64 resolves"):
         armnav.simulate(shifted(armnav.paper_example(), 1e200))
+
+
+def test_a_radius_float64_cannot_resolve_names_the_threshold():
+    sc = armnav.paper_example()
+    tiny = sc.replace(target=armnav.Landmark(sc.target.center, 1e-12, sc.target.eta, name="target"))
+    with pytest.raises(ScenarioError) as exc:
+        armnav.simulate(tiny)
+    msg = str(exc.value)
+    # rounding eps * 54.2 = 1.2e-14: the radius must be 1000 times that, 1.2e-11
+    assert "`target.radius` = 1e-12" in msg and "at least 1.2e-11" in msg and "rounding 1.2e-14" in msg
 
 
 def test_large_but_resolvable_coordinates_run_as_at_the_origin():

@@ -1,10 +1,12 @@
-"""The command line: ``armnav run``, ``plan``, ``view``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``.
+"""The command line: ``armnav run``, ``plan``, ``view``, ``example``, ``export``, ``physics``, ``sweep``, ``tune``,
+``compare``.
 A thin layer over the API.
 
 Exit codes (the README's "What armnav guarantees" has the full table):
 
 - ``run``: 0 reached; 1 stalled, timeout or failed (outputs still written);
 - ``plan``: 0 reached through every user landmark; 1 no plan within the budget (outputs still written);
+- ``compare``: 0 every run finished (whatever its outcome: a baseline that fails is a row);
 - ``view``: 0 stopped with Ctrl-C; 1 the server could not start;
 - ``sweep``, ``tune``: 0 done; 1 done, but some runs ended ``failed`` (the integrator broke
   down, raised, or passed ``--run-timeout``), or ``tune`` has no finished trial to report;
@@ -103,7 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--urdf", metavar="ARM.urdf", help="the URDF file to write")
     exp.add_argument("--mjcf", metavar="ARM.xml", help="the MJCF (MuJoCo XML) file to write")
     exp.add_argument("--velocity-limit", type=float, metavar="RAD_PER_S",
-                     help="joint velocity limit (default: [control] max_joint_speed, else 2 pi)")
+                     help="joint velocity limit: the URDF's joint limits and the MJCF servos' command range "
+                     "(default: [control] max_joint_speed, else 2 pi, for the URDF; none for the MJCF)")
     exp.add_argument("--name", help="robot name (default: the scenario file's name)")
     exp.set_defaults(func=cmd_export)
 
@@ -142,11 +145,70 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", help="write it to this file instead of standard output")
     ex.set_defaults(func=cmd_example)
     _add_sweep_and_tune(sub)
+    _add_compare(sub)
     return ap
 
 
+def _add_compare(sub):
+    cp = sub.add_parser("compare", help="LbCS beside RRT-Connect, a CBF-QP and a potential field on the same poses",
+                        description="Run the same seeded start poses through lbcs (the scenario as given), lbcs-plan "
+                        "(armnav plan, then the planned run), rrt-connect (OMPL, time-parameterised with Ruckig), "
+                        "cbf-qp (a barrier QP on joint velocities) and potential-field (Khatib), judged alike; write "
+                        "compare.json, compare.csv (one row per pose and method), compare.png and scenario.toml to "
+                        "--out. The baselines need the `compare` extra: pip install \"armnav[compare]\".")
+    cp.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
+    cp.add_argument("--poses", type=int, default=20, help="start poses drawn uniformly inside the joint limits")
+    cp.add_argument("--seed", type=int, default=0, help="seed of the pose draw")
+    cp.add_argument("--out", default="armnav-compare", help="output folder")
+    cp.add_argument("--methods", metavar="LIST", help="comma-separated subset of lbcs, lbcs-plan, rrt-connect, "
+                    "cbf-qp, potential-field (default: all)")
+    cp.add_argument("--pose", type=int, action="append", metavar="K",
+                    help="only pose K (0-based; repeat for more): rerun single rows")
+    cp.add_argument("--poses-from", metavar="compare.csv",
+                    help="take the poses from an earlier compare.csv instead of drawing them")
+    cp.add_argument("--t-final", type=float, help="override [simulation] t_final (every method's simulated time)")
+    cp.add_argument("--budget-s", type=float, default=10.0, metavar="SECONDS",
+                    help="wall-clock budget of one run, every method")
+    cp.add_argument("--dt", type=float, default=0.01, help="control period of cbf-qp and potential-field")
+    cp.add_argument("--max-joint-speed", type=float, metavar="RAD_PER_TIME",
+                    help="joint speed limit of every method (default: the scenario's, else 1)")
+    cp.add_argument("--no-plots", action="store_true", help="skip compare.png")
+    _progress_option(cp)
+    cp.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args) -> int:
+    from .comparison import compare
+    from .comparison.harness import prepare
+    from .outputs import check_folder
+    from .comparison.report import OUTPUTS
+    sc = _load(args.scenario)
+    options = dict(poses=args.poses, seed=args.seed, methods=args.methods, pose=args.pose,
+                   poses_from=args.poses_from, t_final=args.t_final, budget_s=args.budget_s, dt=args.dt,
+                   max_joint_speed=args.max_joint_speed)
+    prepare(sc, **options)                  # every check before any work
+    check_folder(args.out, "--out", OUTPUTS)
+    show = sys.stderr.isatty() and not args.no_progress
+
+    def progress(method, pose, row):
+        if show:
+            print(f"  {method} pose {pose}: {'reached' if row.reached else row.failure[:80]}",
+                  file=sys.stderr, flush=True)
+    _note_compile(sc)
+    result = compare(sc, **options, out=args.out, plots=not args.no_plots, progress=progress)
+    print(result.table())
+    print(f"wrote {', '.join(result.files)} to {args.out}/")
+    return 0
+
+
+def _inputs(args) -> tuple:
+    """The files a command reads: its outputs may never replace or remove them."""
+    return tuple(p for p in (getattr(args, "scenario", None),) if p is not None)
+
+
 def _load(path):
-    from .scenario import load_scenario, paper_example
+    from .loading import load_scenario
+    from .scenario import paper_example
     return paper_example() if path is None else load_scenario(path)
 
 
@@ -202,7 +264,8 @@ def _trajectory_targets(args, sc) -> list[Path]:
     from .export import DEFAULT_RATE, check_points
     from .outputs import LOCK, MANIFEST, check_file, check_folder, same_file
     from .text import path as show
-    check_folder(args.out, "--out", _run_outputs(args))
+    inputs = _inputs(args)
+    check_folder(args.out, "--out", _run_outputs(args), inputs)
     if args.trajectory is None:
         return []
     from .chain import require_revolute
@@ -212,7 +275,7 @@ def _trajectory_targets(args, sc) -> list[Path]:
     targets = [traj, traj.with_suffix(".csv")]
     own = [Path(args.out) / n for n in _run_outputs(args) + [LOCK, MANIFEST]]
     for t in targets:
-        check_file(t, "--trajectory")
+        check_file(t, "--trajectory", inputs)
         if same_file(t, args.out):
             raise ScenarioError(f"`--trajectory` {show(args.trajectory)}: {show(t)} is the `--out` folder itself; "
                                 f"name another file")
@@ -243,7 +306,7 @@ def cmd_run(args) -> int:
     require_reachable(sc)   # a landmark the joint limits keep out of reach: an input error, before the run
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
-    with OutputFolder(out, "run") as folder, Staged() as beside:
+    with OutputFolder(out, "run", names=_run_outputs(args), inputs=_inputs(args)) as folder, Staged() as beside:
         _note_compile(sc)
         result = simulate(sc, progress=not args.no_progress)
         result.write_summary(folder.path("summary.json"))
@@ -261,6 +324,9 @@ def cmd_run(args) -> int:
             write_report(result, folder.path(REPORT))
         written = folder.commit()
         traj_written = beside.commit()
+        from .outputs import claim_file
+        for t in traj_written:
+            claim_file(t, "run", "--trajectory")
     print(result.report())
     print(f"wrote {', '.join(written)} to {out}/")
     if traj_written:
@@ -281,8 +347,9 @@ def cmd_plan(args) -> int:
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
     sc = _load(args.scenario)
     out = Path(args.out)
-    check_folder(out, "--out", list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES)))
-    with OutputFolder(out, "plan") as folder:   # owned as `armnav run` owns its folder
+    names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
+    check_folder(out, "--out", names, _inputs(args))
+    with OutputFolder(out, "plan", names=names, inputs=_inputs(args)) as folder:   # owned as `armnav run` owns its folder
         _note_compile(sc)
         p = plan(sc, **options)
         p.write_staged(folder, figures=not args.no_plots)
@@ -312,34 +379,44 @@ def cmd_view(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .export import check_positive, write_urdf
+    from .checks import positive_option
+    from .export import write_urdf
     from .outputs import check_file
     if args.urdf is None and args.mjcf is None:
         raise ScenarioError("`export` needs `--urdf ARM.urdf` or `--mjcf ARM.xml` (or both)")
     if args.velocity_limit is not None:
-        check_positive("--velocity-limit", args.velocity_limit, " (rad/s)")
+        positive_option("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:
-            check_file(path, option)
+            check_file(path, option, _inputs(args))
+    if args.urdf is not None and args.mjcf is not None:
+        from .outputs import same_file
+        from .text import path as show
+        if same_file(args.urdf, args.mjcf):
+            raise ScenarioError(f"`--urdf` {show(args.urdf)} and `--mjcf` {show(args.mjcf)} name the same file; "
+                                f"name two files")
     name = args.name or (Path(args.scenario).stem if args.scenario else "paper_example")
     text = None
     if args.mjcf is not None:   # everything checked before anything is written
         from .physics.mjcf import mjcf
-        text = mjcf(sc, _physics_spec(args.scenario), name=name)
+        text = mjcf(sc, _physics_spec(sc), name=name, velocity=args.velocity_limit)
+    from .outputs import claim_file
     if args.urdf is not None:
         print(f"wrote {write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)}")
+        claim_file(args.urdf, "export", "--urdf")
     if text is not None:
         from .files import write_text
         write_text(args.mjcf, text)
+        claim_file(args.mjcf, "export", "--mjcf")
         print(f"wrote {args.mjcf}")
     return 0
 
 
-def _physics_spec(path, rate=None):
-    """The scenario file's [physics] table (defaults without a file or a table), checked."""
+def _physics_spec(sc, rate=None):
+    """The scenario's [physics] table (defaults without one), checked."""
     from .physics.spec import PhysicsSpec
-    spec = PhysicsSpec() if path is None else PhysicsSpec.from_file(path)
+    spec = PhysicsSpec.from_table(sc.tables.get("physics", {}))
     if rate is not None:
         from .export import check_rate
         spec = replace(spec, control_rate=check_rate(rate, "--rate"))
@@ -356,7 +433,7 @@ def cmd_physics(args) -> int:
     if args.animate:
         check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
     sc = _load(args.scenario)
-    spec = _physics_spec(args.scenario, args.rate)
+    spec = _physics_spec(sc, args.rate)
     resolve(spec, sc)                 # list lengths against the arm
     sc = _with_t_final(sc, args.t_final)
     check_run(sc, spec)
@@ -366,8 +443,9 @@ def cmd_physics(args) -> int:
     from .physics.mjcf import mjcf
     figures = ("workspace.png", "angles.png", "tracking.png")
     out = Path(args.out)
-    check_folder(out, "--out", ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION)
-    with OutputFolder(out, "physics") as folder:   # owned, staged, stale files removed (as `run`)
+    names = ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION
+    check_folder(out, "--out", names, _inputs(args))
+    with OutputFolder(out, "physics", names=names, inputs=_inputs(args)) as folder:   # owned, staged, stale files removed (as `run`)
         _note_compile(sc)
         run = run_physics(sc, spec, progress=not args.no_progress)
         run.write_summary(folder.path("summary.json"))
@@ -392,8 +470,10 @@ def cmd_example(args) -> int:
     text = ("# The paper's Sec. VI example (disk radii 0.5: the paper gives none). Angles in radians.\n"
             + paper_example().to_toml())
     if args.out:
+        from .outputs import claim_file
         check_file(args.out, "--out")
         write_text(args.out, text)
+        claim_file(args.out, "example", "--out")
     else:
         sys.stdout.write(text)
     return 0
@@ -412,7 +492,11 @@ def main(argv=None) -> int:
     with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None):
         warnings.simplefilter("always")
         try:
-            code = args.func(args)
+            with _GuardedStdout() as out:
+                code = args.func(args)
+            if out.error is not None:
+                print(f"armnav: warning: cannot write to standard output ({one_line(out.error.strerror or out.error)});"
+                      f" the outputs are written", file=sys.stderr)
         except (ScenarioError, DomainError, OutputError) as exc:
             _flush(caught)
             print(f"armnav: error: {one_line(exc)}", file=sys.stderr)
@@ -442,6 +526,52 @@ def main(argv=None) -> int:
     _forget_keyboard_interrupt()
     _cli_interrupt.late()   # the outcome is written: a Ctrl-C from here is still one line, exit 130
     return code
+
+
+class _GuardedStdout:
+    """Standard output for the length of a command: one that fails (``> /dev/full``, a full
+    disk) is noted and then dropped, so that a report that cannot be printed never turns a
+    command whose outputs are written into a failure (main warns instead). A broken pipe
+    still ends the command (``armnav run | head``)."""
+
+    def __init__(self):
+        self.error: OSError | None = None
+
+    def __enter__(self):
+        self.inner = sys.stdout
+        sys.stdout = self
+        return self
+
+    def __exit__(self, *exc):
+        self.flush()
+        sys.stdout = self.inner
+
+    def _guard(self, call, *a):
+        if self.error is not None:
+            return None
+        try:
+            return call(*a)
+        except BrokenPipeError:
+            raise
+        except OSError as exc:
+            self.error = exc
+            import os
+            try:   # what is buffered goes nowhere, so that nothing fails again at exit (exit 120)
+                os.dup2(os.open(os.devnull, os.O_WRONLY), self.inner.fileno())
+                self.inner.flush()
+            except (OSError, ValueError, AttributeError):
+                pass
+            return None
+
+    def write(self, text):
+        self._guard(self.inner.write, text)
+        return len(text)
+
+    def flush(self):
+        self._guard(self.inner.flush)
+
+    def __getattr__(self, name):   # isatty, fileno, encoding, ... as the real one
+        return getattr(self.inner, name)
 
 
 def _forget_keyboard_interrupt():
@@ -519,11 +649,8 @@ def _add_sweep_and_tune(sub):
 
 
 def _load_with_table(path, table: str):
-    from .scenario import from_dict, paper_example, read_tables
-    if path is None:
-        return paper_example(), {}
-    data = read_tables(path)
-    return from_dict(data), data.get(table, {})
+    sc = _load(path)
+    return sc, sc.tables.get(table, {})
 
 
 def _with_t_final(sc, t_final, stop_on_stall=False):
@@ -557,7 +684,7 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                    chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
+                    chunk_size=args.chunk_size, plots=not args.no_plots, inputs=_inputs(args), **_timeout(args))
     wall = time.perf_counter() - start
     s = run.summary
     ttt = s["time_to_target"]
@@ -580,7 +707,7 @@ def cmd_tune(args) -> int:
                                                      poses=args.poses)
     out = Path(args.out)
     run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                   workers=args.workers, **_timeout(args))
+                   workers=args.workers, inputs=_inputs(args), **_timeout(args))
     if run.report is None:
         print("no finished trial yet: nothing to report (run some with --trials N)")
         return EXIT_SOME_FAILED

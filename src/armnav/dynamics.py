@@ -64,13 +64,7 @@ class ModeDynamics:
 
 
 def constraint_name(k: int, model=None) -> tuple[int, str]:
-    """The joint a margin (0-based k, in chain order) belongs to, and its formula; without a
-    model, of an all-revolute arm (S_{k+1})."""
-    if model is not None:
-        from .terms.joint_limits import margin_owners
-        return margin_owners(model)[k]
-    if k == 0:
-        return 1, "S_1 = phi_1 - theta"
-    if k == 1:
-        return 1, "S_2 = pi - theta - |phi_1|"
-    return k, f"S_{k + 1} = phimax_{k} - |phi_{k}|"
+    """The joint a margin (0-based k, in chain order) belongs to, and its formula (the table of
+    :func:`armnav.terms.joint_limits.margin_name`); without a model, of an all-revolute arm."""
+    from .terms.joint_limits import margin_name
+    return margin_name(k, model)

@@ -23,7 +23,7 @@ joint-space ones directly, task-space ones through the chain rule).
 
 Both the compiled Rodas4 kernel (``integrators/_rodas_kernel.py``) and the NumPy-facing
 functions of :mod:`armnav.lyapunov` call these. The term set comes from ``TERMS`` unless
-:func:`armnav.terms.build` loaded this file afresh for another one (``_TERMS`` injected).
+:func:`armnav.integrators.kernels.build` loaded this file afresh for another one (``_TERMS`` injected).
 Every function takes the time t (the terms get it; none depends on it yet).
 """
 

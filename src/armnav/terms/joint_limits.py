@@ -213,6 +213,19 @@ def margin_owners(model) -> list[tuple[int, str]]:
     return out
 
 
+def margin_name(k: int, model=None) -> tuple[int, str]:
+    """The joint that margin S_{k+1} (0-based k, as :func:`margins` orders them) belongs to,
+    and its formula: the one table of the margins' names (messages, reports, errors). Without
+    a model, of an all-revolute arm."""
+    if model is not None:
+        return margin_owners(model)[k]
+    if k == 0:
+        return 1, "S_1 = phi_1 - theta"
+    if k == 1:
+        return 1, "S_2 = pi - theta - |phi_1|"
+    return k, f"S_{k + 1} = phimax_{k} - |phi_{k}|"
+
+
 def margin_names(model) -> list[str]:
     return [name for _, name in margin_owners(model)]
 
