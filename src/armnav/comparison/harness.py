@@ -120,6 +120,8 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     from .geometry import Arm
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    from ..chain import require_revolute
+    require_revolute(scenario, "`armnav compare` (its baselines)")
     names = _known("methods", list(METHODS) if methods is None else methods)
     for m in names:
         pkg = missing_package(m)

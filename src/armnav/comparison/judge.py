@@ -64,7 +64,7 @@ def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> d
     min_clearance, contact_at = None, None
     if model.m:
         radius = np.array([ob.radius for ob in sc.obstacles], float)
-        gap, safe = clearances_many(phi, model.base, model.lengths, model.obstacle_centers, radius,
+        gap, safe = clearances_many(phi, model.base, model.fixed, model.jt, model.obstacle_centers, radius,
                                     model.obstacle_radii - radius)
         min_clearance = float(np.min(gap))
         hit = np.flatnonzero(~(safe > 0))
