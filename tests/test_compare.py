@@ -131,6 +131,9 @@ def test_files_schema_and_lbcs_rows_equal_simulate(tmp_path):
     (one,) = again.rows
     first = next(r for r in c.rows if r.method == "lbcs" and r.pose == 1)
     assert one.q == first.q and one.reached == first.reached and one.time_to_target == first.time_to_target
+    # the rerun cannot write over the file it reads
+    with pytest.raises(OSError, match="--out"):
+        compare(sc, methods=["lbcs"], poses_from=out / "compare.csv", pose=1, out=out)
 
 
 def test_pose_k_is_the_kth_pose_of_the_draw():

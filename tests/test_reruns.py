@@ -20,6 +20,7 @@ FAST = {
     "tune": ["--trials", "2", "--poses", "1", "--workers", "1", "--t-final", "1"],
     "plan": ["--budget-s", "0", "--no-plots"],
     "physics": ["--t-final", "0.05", "--no-plots", "--no-progress"],
+    "compare": ["--poses", "1", "--t-final", "5", "--budget-s", "1", "--no-plots", "--no-progress"],
 }
 
 

@@ -71,9 +71,9 @@ class Comparison:
         from .report import table
         return table(self)
 
-    def write(self, out, *, plots: bool = True) -> list[str]:
+    def write(self, out, *, plots: bool = True, inputs=()) -> list[str]:
         from .report import write
-        self.files = write(self, out, plots=plots)
+        self.files = write(self, out, plots=plots, inputs=inputs)
         return self.files
 
 
@@ -252,10 +252,11 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     ctx, names, drawn = prepare(scenario, poses=poses, seed=seed, methods=methods, pose=pose,
                                 poses_from=poses_from, t_final=t_final, budget_s=budget_s, dt=dt,
                                 max_joint_speed=max_joint_speed)
+    inputs = () if poses_from is None else (poses_from,)
     if out is not None:
         from ..outputs import check_folder
         from .report import OUTPUTS
-        check_folder(out, "--out", OUTPUTS)
+        check_folder(out, "--out", OUTPUTS, inputs)
     rows, summaries = [], {}
     for mi, name in enumerate(names):
         method = METHODS[name]
@@ -301,7 +302,7 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     }
     result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n, scenario=ctx.scenario)
     if out is not None:
-        result.write(out, plots=plots)
+        result.write(out, plots=plots, inputs=inputs)
     return result
 
 

@@ -133,10 +133,13 @@ def figure(comparison):
     return fig
 
 
-def write(comparison, out, *, plots: bool = True) -> list[str]:
+def write(comparison, out, *, plots: bool = True, inputs=()) -> list[str]:
+    """Stage and commit the files in ``out`` (owned as every command owns its folder: its
+    ``inputs``, the files it read, are never written over nor removed)."""
     from ..files import json_text, write_text
     from ..outputs import OutputFolder
-    with OutputFolder(out, "compare") as folder:
+    names = OUTPUTS if plots else tuple(n for n in OUTPUTS if n != "compare.png")
+    with OutputFolder(out, "compare", names=names, inputs=inputs) as folder:
         write_text(folder.path("compare.json"), json_text(comparison.summary()))
         write_text(folder.path("compare.csv"), csv_text(comparison))
         write_text(folder.path("scenario.toml"),
