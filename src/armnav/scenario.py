@@ -8,10 +8,8 @@ with a message that names the field and the value, before any work starts.
 from __future__ import annotations
 
 import math
-import tomllib
 import warnings
 from dataclasses import dataclass, field, fields, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,6 +20,7 @@ from .errors import OrderingWarning, ScenarioError
 from .integrators import METHODS  # the integrator table decides the `method` values
 from .kinematics import joint_positions, reach
 from .obstacles import distances
+from .tomlfile import MAX_DEPTH, MAX_FILE_BYTES, loads_tables, read_tables  # noqa: F401 (re-exported)
 
 SWITCHING_RULES = ("reach", "paper")
 ATTRACTORS = ("target", "landmark")   # the outer factor of L_p for p <= h (MATH.md section 9)
@@ -46,6 +45,14 @@ def landmark_label(scenario, p: int) -> str:
 def expand(value, length: int) -> tuple[float, ...]:
     """A scalar-or-list field as a tuple of ``length`` floats."""
     return tuple(value) if isinstance(value, tuple) else (float(value),) * length
+
+
+def joint_box(arm) -> np.ndarray:
+    """(n, 2) closed ranges of the joint angles, the box around the domain D (MATH.md section 3):
+    [theta, pi - theta] for joint 1, then [-phimax_i, phimax_i]. Every module that needs the
+    joints' ranges (reachability proofs, URDF limits, random poses) reads them here."""
+    theta = float(arm.link1_limit)
+    return np.array([(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)], float)
 
 
 # -- the concepts ---------------------------------------------------------------------------
@@ -134,16 +141,16 @@ class Arm:
 
     def _check_domain(self):
         phi, theta = self.initial_angles, self.link1_limit
-        if not phi[0] > theta:
-            raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
-                                f"S_1 = phi_1 - theta > 0 (theta = {short(theta)})")
-        if not math.pi - theta - abs(phi[0]) > 0:
-            raise ScenarioError(f"`arm.initial_angles[0]` = {short(phi[0])} is outside D: joint 1 needs "
-                                f"S_2 = pi - theta - |phi_1| > 0 (theta = {short(theta)})")
-        for i, (a, m) in enumerate(zip(phi[1:], expand(self.joint_max, self.n - 1)), start=2):
-            if not m - abs(a) > 0:
-                raise ScenarioError(f"`arm.initial_angles[{i - 1}]` = {short(a)} is outside D: joint {i} "
-                                    f"needs S_{i + 1} = phimax_{i} - |phi_{i}| > 0 (phimax_{i} = {short(m)})")
+        (lo, hi), limits = joint_box(self)[0], expand(self.joint_max, self.n - 1)
+        # S_1 = phi_1 - theta, S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| (exact |.|)
+        s = [phi[0] - lo, hi - abs(phi[0])] + [m - abs(a) for a, m in zip(phi[1:], limits)]
+        for k, margin in enumerate(s):
+            if not margin > 0:
+                from .terms.joint_limits import margin_name   # the names' one table (numba: only here)
+                joint, name = margin_name(k)
+                bound = f"theta = {short(theta)}" if joint == 1 else f"phimax_{joint} = {short(limits[joint - 2])}"
+                raise ScenarioError(f"`arm.initial_angles[{joint - 1}]` = {short(phi[joint - 1])} is outside D: "
+                                    f"joint {joint} needs {name} > 0 ({bound})")
 
 
 @dataclass(frozen=True)
@@ -333,10 +340,7 @@ class Obstacle:
         set_(self, "center", _point(f"{self.name}.center", self.center))
         set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
         set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
-        safety = _number(f"{self.name}.safety", self.safety)
-        if safety < 0:
-            raise ScenarioError(f"`{self.name}.safety` must be >= 0, got {short(safety)}")
-        set_(self, "safety", safety)
+        set_(self, "safety", checks.nonnegative(f"{self.name}.safety", self.safety))
 
 
 @dataclass(frozen=True)
@@ -416,8 +420,8 @@ class Simulation:
 class Scenario:
     """A whole scenario: arm, landmarks in visiting order, target, controller, simulation.
 
-    Built from a file by [`load_scenario`][armnav.scenario.load_scenario] or from tables by
-    [`from_dict`][armnav.scenario.from_dict]; checked as a whole when built: list lengths
+    Built from a file by [`load_scenario`][armnav.loading.load_scenario] or from tables by
+    [`from_dict`][armnav.loading.from_dict]; checked as a whole when built: list lengths
     against the arm, every centre within reach, obstacles clear of the arm and of the centres,
     and Def. 3's ordering (an error with rule ``paper``, an
     [`OrderingWarning`][armnav.errors.OrderingWarning] with ``reach``).
@@ -438,7 +442,7 @@ class Scenario:
         Disks every link keeps clear of (beyond the paper).
     tables : dict, default {}
         The file's tables for other commands (``physics``, ``sweep``, ``tune``), as read:
-        checked by [`from_dict`][armnav.scenario.from_dict] with their own readers, carried by
+        checked by [`from_dict`][armnav.loading.from_dict] with their own readers, carried by
         :meth:`replace` and written back by :meth:`to_toml`, so that a scenario armnav writes
         (``planned.toml``, ``best.toml``, the viewer's download) keeps them.
 
@@ -608,7 +612,7 @@ class Scenario:
         Returns
         -------
         dict
-            What [`from_dict`][armnav.scenario.from_dict] takes back (optional fields that are
+            What [`from_dict`][armnav.loading.from_dict] takes back (optional fields that are
             unset are left out).
         """
         def table(obj, skip=()):
@@ -633,7 +637,7 @@ class Scenario:
         return out
 
     def to_toml(self) -> str:
-        """The scenario as a TOML file that [`load_scenario`][armnav.scenario.load_scenario] reads back unchanged.
+        """The scenario as a TOML file that [`load_scenario`][armnav.loading.load_scenario] reads back unchanged.
 
         Every table of [`to_dict`][armnav.scenario.Scenario.to_dict] is written, whatever its
         keys (``[physics]``, ``[sweep]``, ``[tune]`` included).
@@ -746,39 +750,10 @@ def _check_keys(where: str, table: Any, kind: str) -> dict:
     return table
 
 
-def from_dict(data: dict) -> Scenario:
-    """Build and validate a scenario from the nested tables of a scenario file.
-
-    Parameters
-    ----------
-    data : dict
-        The parsed TOML (``tomllib.loads``): tables ``arm``, ``target``, ``control``,
-        ``simulation`` and optionally ``landmarks`` and ``obstacles`` (lists of tables);
-        ``physics``, ``sweep`` and ``tune`` are checked by their own readers and kept in
-        ``Scenario.tables``. The keys are on the *Scenario files* page.
-
-    Returns
-    -------
-    Scenario
-        The validated scenario; angles in radians whatever ``angle_unit`` said.
-
-    Raises
-    ------
-    ScenarioError
-        An unknown or missing key or table, a wrong type, or any check of the scenario.
-
-    Examples
-    --------
-    >>> import armnav
-    >>> data = armnav.paper_example().to_dict()
-    >>> armnav.from_dict(data).arm.n
-    6
-    >>> data["control"]["gian"] = 0.1
-    >>> armnav.from_dict(data)
-    Traceback (most recent call last):
-    ...
-    armnav.errors.ScenarioError: unknown key `control.gian` (known: ...)
-    """
+def parse(data: dict) -> Scenario:
+    """The scenario of parsed TOML tables, its own tables checked; the other tables it may
+    carry ([physics], [sweep], [tune]) are kept as read. Use :func:`armnav.loading.from_dict`,
+    which also checks those with their own readers."""
     if not isinstance(data, dict):
         raise ScenarioError(f"a scenario must be a table, got {short(data)}")
     unknown = sorted(set(data) - _TOP_REQUIRED - _TOP_OPTIONAL)
@@ -815,23 +790,7 @@ def from_dict(data: dict) -> Scenario:
     sc = Scenario(arm=Arm(**arm), landmarks=landmarks, target=target, control=Control(**ctl),
                   simulation=Simulation(**sim), obstacles=obstacles,
                   tables={k: data[k] for k in EXTRA_TABLES if k in data})
-    check_tables(sc)
     return sc
-
-
-def check_tables(sc: Scenario) -> None:
-    """The scenario's other tables, each checked by the reader of the command that uses it, so
-    that every command gives a file the same verdict (``armnav run`` refuses the [physics]
-    that ``armnav physics`` would)."""
-    if "physics" in sc.tables:
-        from .physics.spec import PhysicsSpec, resolve
-        resolve(PhysicsSpec.from_table(sc.tables["physics"]), sc)   # list lengths against the arm
-    if "sweep" in sc.tables:
-        from .sampling import SweepSpec
-        SweepSpec.from_table(sc.tables["sweep"]).check(sc)
-    if "tune" in sc.tables:
-        from .tune import TuneSpec
-        TuneSpec.from_table(sc.tables["tune"]).space(sc)
 
 
 def _degrees_to_radians(arm: dict) -> dict:
@@ -843,106 +802,6 @@ def _degrees_to_radians(arm: dict) -> dict:
         else:
             out[key] = math.radians(_number(f"arm.{key}", v))
     return out
-
-
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The file; its keys are on the *Scenario files* page.
-
-    Returns
-    -------
-    Scenario
-        The validated scenario.
-
-    Raises
-    ------
-    ScenarioError
-        The file cannot be read, is not valid TOML, or fails a check (the message names the
-        key and the value).
-
-    Examples
-    --------
-    >>> import armnav, pathlib, tempfile
-    >>> path = pathlib.Path(tempfile.mkdtemp()) / "paper.toml"
-    >>> _ = path.write_text(armnav.paper_example().to_toml())
-    >>> armnav.load_scenario(path) == armnav.paper_example()
-    True
-    """
-    return from_dict(read_tables(path))
-
-
-MAX_FILE_BYTES = 16 << 20   # a scenario is a few kB; anything this large is not one
-MAX_DEPTH = 8               # tables and arrays nest at most 3 deep in a scenario
-
-
-def read_tables(path: str | Path) -> dict:
-    """The parsed TOML of a scenario file, unvalidated (``[sweep]`` and ``[tune]`` included).
-
-    Every way a file can fail to be a TOML document is one ScenarioError: unreadable, too
-    large, not UTF-8 (UTF-16/32 named by their byte-order mark; a UTF-8 one is allowed),
-    malformed, integers with more digits than Python converts, nesting too deep.
-    """
-    path = Path(path)
-    shown = short(str(path))
-    try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {shown}: {exc.strerror}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioError(f"scenario file {shown} is larger than {MAX_FILE_BYTES >> 20} MiB: not a scenario")
-    return loads_tables(_decode(raw, shown), f" in {shown}")
-
-
-def loads_tables(text: str, where: str = "") -> dict:
-    """The parsed TOML ``text`` (unvalidated), every failure one ScenarioError: malformed,
-    integers with more digits than Python converts, nesting too deep. ``where``: e.g. " in x.toml"."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"malformed TOML{where}: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(f"malformed TOML{where}: arrays or tables nested too deeply") from None
-    except ValueError as exc:   # e.g. an integer past Python's 4300-digit conversion limit
-        raise ScenarioError(f"malformed TOML{where}: {short(str(exc), 120)}") from None
-    _check_depth(data)
-    return data
-
-
-_BOMS = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
-         (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"))
-
-
-def _decode(raw: bytes, shown: str) -> str:
-    for bom, name in _BOMS:
-        if raw.startswith(bom):
-            raise ScenarioError(f"scenario file {shown} is {name} text: save it as UTF-8")
-    if raw.startswith(b"\xef\xbb\xbf"):   # a UTF-8 byte-order mark, as some editors write
-        raw = raw[3:]
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = raw.count(b"\n", 0, exc.start) + 1
-        raise ScenarioError(f"scenario file {shown} is not UTF-8 text: byte 0x{raw[exc.start]:02x} at "
-                            f"offset {exc.start} (line {line}); save it as UTF-8") from None
-
-
-def _check_depth(data) -> None:
-    """No value nested deeper than MAX_DEPTH (iteratively: a deep value must not overflow the stack)."""
-    stack = [(data, "", 0)]
-    while stack:
-        value, where, depth = stack.pop()
-        if depth > MAX_DEPTH:
-            raise ScenarioError(f"`{where}` nests tables or arrays {MAX_DEPTH}+ levels deep; a scenario "
-                                f"needs at most 3")
-        if isinstance(value, dict):
-            stack += [(v, f"{where}.{_key(k)}" if where else _key(k), depth + 1) for k, v in value.items()]
-        elif isinstance(value, list):
-            stack += [(v, f"{where}[{i}]", depth + 1) for i, v in enumerate(value)]
 
 
 def paper_example(**simulation) -> Scenario:
