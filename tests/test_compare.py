@@ -136,6 +136,20 @@ def test_files_schema_and_lbcs_rows_equal_simulate(tmp_path):
         compare(sc, methods=["lbcs"], poses_from=out / "compare.csv", pose=1, out=out)
 
 
+def test_lbcs_rows_are_simulate_on_the_scenario_as_given():
+    """No speed limit in the scenario: LbCS runs it unlimited, as given; the baselines get 1."""
+    from armnav.sampling import pose_values, with_values
+    paper = armnav.paper_example(t_final=80.0)
+    c = compare(paper, poses=3, seed=4, methods=["lbcs", "potential-field"])
+    assert c.settings["speed_limit_source"] == "default" and c.settings["max_joint_speed"] == 1.0
+    assert c.settings["lbcs_max_joint_speed"] is None and c.scenario == paper
+    for row in (r for r in c.rows if r.method == "lbcs"):
+        res = armnav.simulate(with_values(paper, pose_values(row.q)))
+        assert row.reached == (res.status == "reached" and res.proof_ok)
+        assert row.time_to_target == (res.time_to_target if row.reached else None)
+        assert row.min_margin == res.min_margin
+
+
 def test_pose_k_is_the_kth_pose_of_the_draw():
     sc = small(t_final=2.0)
     all_ = prepare(sc, poses=4, seed=3)[2]

@@ -33,7 +33,8 @@ MAX_STEPS = 10_000_000      # control periods per run (a replay holds one sample
 
 @dataclass
 class Context:
-    """What every method sees: the compared scenario (speed limit and t_final in), its arm and
+    """What every method sees: the baselines' scenario (speed limit and t_final in), the
+    scenario LbCS runs (as given, with t_final and only an explicit speed limit), the arm and
     model, and the shared settings."""
 
     scenario: object
@@ -46,6 +47,7 @@ class Context:
     stall_speed: float
     seed: int
     speed_limit_source: str
+    lbcs_scenario: object = None   # what lbcs and lbcs-plan run: as given (t_final, --max-joint-speed applied)
     row_seed: tuple = ()
 
 
@@ -154,12 +156,15 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
         sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit))
+        own = sc if source != "default" else scenario.replace(simulation=sim)   # LbCS as given
     check(sc)
+    check(own)
     from ..reachability import require_reachable
     require_reachable(sc)      # a disk the joint limits keep out of reach is an input error, for every method
     model = Model.from_scenario(sc)
     ctx = Context(scenario=sc, model=model, arm=Arm(sc), t_final=sim.t_final, dt=dt, budget_s=budget_s,
-                  vmax=model.vmax, stall_speed=_stall_speed(sc, model), seed=seed, speed_limit_source=source)
+                  vmax=model.vmax, stall_speed=_stall_speed(sc, model), seed=seed, speed_limit_source=source,
+                  lbcs_scenario=own)
     if poses_from is not None:
         from .report import read_poses
         drawn = read_poses(poses_from, sc.arm.n)
@@ -215,10 +220,12 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         The control period of ``cbf-qp`` and ``potential-field`` and the sampling of the
         replayed ``rrt-connect`` trajectory. Unit: time. Constraint: <= t_final / 10.
     max_joint_speed : float or list of float, optional
-        The joint speed limit of every method (default: the scenario's, else 1 rad per unit
-        time, applied to LbCS too, which keeps its path and changes only its timing).
+        The joint speed limit of every method, LbCS included (which keeps its path and changes
+        only its timing). Without it: the scenario's own limit for all; a scenario without one
+        runs LbCS as given (unlimited) and the baselines at 1 rad per unit time (RRT-Connect's
+        timing needs a limit). Unit: rad per unit time.
     out : str or path, optional
-        Write compare.json, compare.csv, compare.png and scenario.toml there.
+        Write compare.json, compare.csv, compare.png and scenario.toml (what LbCS ran) there.
     plots : bool, default True
         Write compare.png (with ``out``).
     progress : callable, optional
@@ -294,12 +301,14 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         "poses_from": None if poses_from is None else str(poses_from),
         "t_final": ctx.t_final, "budget_s": ctx.budget_s, "dt": ctx.dt,
         "max_joint_speed": _limit(ctx.scenario.control.max_joint_speed), "speed_limit_source": ctx.speed_limit_source,
+        "lbcs_max_joint_speed": _limit(ctx.lbcs_scenario.control.max_joint_speed),
         "stall_speed": ctx.stall_speed, "n_links": ctx.arm.n, "n_landmarks": ctx.model.h,
         "n_obstacles": ctx.arm.m, "success": ("every landmark passed in order (rule reach), inside the target "
                                               "disk at the end, all joint margins > 0 and every link clear of "
                                               "every obstacle's safety disk at every sample"),
     }
-    result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n, scenario=ctx.scenario)
+    result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n,
+                        scenario=ctx.lbcs_scenario)
     if out is not None:
         result.write(out, plots=plots, inputs=inputs)
     return result
@@ -314,4 +323,6 @@ def _error(exc) -> str:
 
 
 def _limit(v):
+    if v is None:
+        return None
     return [float(x) for x in v] if isinstance(v, tuple) else float(v)

@@ -1,6 +1,7 @@
 """``lbcs`` and ``lbcs-plan``: armnav itself, through its public API.
 
-``lbcs`` is :func:`armnav.simulate` on the scenario as given (with the pose put in); its row is
+``lbcs`` is :func:`armnav.simulate` on the scenario as given (with the pose put in, and only
+the options that apply to every method: ``t_final``, ``max_joint_speed``); its row is
 the Result's own outcome (``status == "reached"`` with the proof checks kept), time to target,
 clearance and margin. ``lbcs-plan`` is :func:`armnav.plan` (escape landmarks where a run stalls)
 with the run's budget as its search budget, then the planned run; its row is the plan's
@@ -14,13 +15,13 @@ from . import judge
 
 def _scenario(ctx, phi0):
     from ..sampling import pose_values, with_values
-    return with_values(ctx.scenario, pose_values(phi0))
+    return with_values(ctx.lbcs_scenario, pose_values(phi0))
 
 
 def _warm(ctx):
     """Compile the kernel once (a short run), so that the runs' compute times exclude it."""
     from ..simulate import simulate
-    simulate(ctx.scenario, t_final=min(1.0, ctx.t_final))
+    simulate(ctx.lbcs_scenario, t_final=min(1.0, ctx.t_final))
 
 
 class Lbcs:

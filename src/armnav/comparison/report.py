@@ -143,7 +143,8 @@ def write(comparison, out, *, plots: bool = True, inputs=()) -> list[str]:
         write_text(folder.path("compare.json"), json_text(comparison.summary()))
         write_text(folder.path("compare.csv"), csv_text(comparison))
         write_text(folder.path("scenario.toml"),
-                   "# The scenario as compared (`armnav compare`: speed limit and t_final applied).\n"
+                   "# The scenario LbCS ran in `armnav compare` (t_final and --max-joint-speed applied; the\n"
+                   f"# baselines ran it with max_joint_speed = {comparison.settings['max_joint_speed']}).\n"
                    + comparison.scenario.to_toml())
         if plots:
             import matplotlib.pyplot as plt
