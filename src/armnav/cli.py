@@ -171,7 +171,8 @@ def _add_compare(sub):
                     help="wall-clock budget of one run, every method")
     cp.add_argument("--dt", type=float, default=0.01, help="control period of cbf-qp and potential-field")
     cp.add_argument("--max-joint-speed", type=float, metavar="RAD_PER_TIME",
-                    help="joint speed limit of every method (default: the scenario's, else 1)")
+                    help="joint speed limit of every method, LbCS too (default: the scenario's; without one, "
+                    "LbCS runs as given, unlimited, and the baselines at 1)")
     cp.add_argument("--no-plots", action="store_true", help="skip compare.png")
     _progress_option(cp)
     cp.set_defaults(func=cmd_compare)
