@@ -175,3 +175,26 @@ def test_domain_kept_uses_the_margins_the_integrator_enforces():
     assert abs(enforced - exact) > 1e-10 and SOFT_ABS > 0   # the two definitions do differ here
     res = failed_result(sc, "compiled", "for the test")
     assert res.margin[0] == enforced and res.min_margin == enforced
+
+
+def test_no_number_check_by_hand_outside_checks():
+    """A condition that refuses a bool posing as a number (``isinstance(x, bool)`` beside
+    ``isinstance(x, (int, float))``) is a number validator: it belongs in checks.py (the
+    Controller's call arguments aside)."""
+    allowed = {"checks.py", "controller.py"}
+
+    def isinstance_of(node, words):
+        return (isinstance(node, ast.Call) and ast.unparse(node.func) == "isinstance" and len(node.args) == 2
+                and any(w in ast.unparse(node.args[1]) for w in words))
+
+    bad = []
+    for name, tree in sources():
+        if name in allowed:
+            continue
+        for node in ast.walk(tree):
+            if isinstance(node, ast.BoolOp):
+                parts = list(ast.walk(node))
+                if any(isinstance_of(p, ("bool",)) for p in parts) and any(
+                        isinstance_of(p, ("int", "float")) for p in parts):
+                    bad.append(f"{name}:{node.lineno}: {ast.unparse(node)[:80]}")
+    assert not bad, "number checks by hand outside checks.py:\n" + "\n".join(bad)

@@ -111,6 +111,13 @@ def integer_between(name: str, value: Any, low: int, high: int, why: str = "") -
     return value
 
 
+def seconds_or_none(name: str, value: Any, maximum: float):
+    """None (no limit) or a number of seconds in (0, maximum]."""
+    if value is not None and (not is_real(value) or not 0 < value <= maximum):
+        raise ScenarioError(f"`{name}` must be None or in (0, {maximum:g}] seconds, got {short(value)}")
+    return value
+
+
 RTOL_MIN = 100 * sys.float_info.epsilon   # below this the error estimate is rounding noise
 
 

@@ -85,10 +85,7 @@ class RunTimeout(Exception):
 
 def check_max_wall_s(value, name: str = "max_wall_s"):
     """None (no limit) or a number of seconds in (0, MAX_WALL_S]."""
-    if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
-                              or not 0 < value <= MAX_WALL_S):
-        raise ScenarioError(f"`{name}` must be None or in (0, {MAX_WALL_S:g}] seconds, got {value!r}")
-    return value
+    return checks.seconds_or_none(name, value, MAX_WALL_S)
 
 
 def backstop_seconds(max_wall_s: float) -> float:

@@ -55,7 +55,7 @@ class Range:
     def parse(cls, where: str, value: Any) -> "Range":
         """``[low, high]`` or ``[low, high, "log"]``."""
         ok = isinstance(value, list) and len(value) in (2, 3) and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value[:2])
+            checks.is_real(v) for v in value[:2])
         if ok and len(value) == 3 and value[2] != "log":
             ok = False
         if not ok:
