@@ -1,8 +1,9 @@
 """The outcome of a run: :class:`Status` and the sentences that explain it.
 
 The values are the strings written to ``summary.json`` and ``sweep.csv`` (a ``StrEnum``
-compares equal to them). Every message a Result can carry is one of the templates below,
-filled with the run's numbers, so what a status means is read in one place.
+compares equal to them). Every message a Result (or a run of the rigid-body arm) can carry is
+one of the templates below, filled with the run's numbers, so what a status means is read in
+one place.
 """
 
 from __future__ import annotations
@@ -82,6 +83,21 @@ MESSAGES = {
     "stall_local_minimum": ("L_{p} has a local minimum there, short of the goal (the arm moved at up to "
                             "{peak:.3g} in this mode, then stopped)"),
     "stall_local_minimum_bare": "L_{p} has a local minimum there, short of the goal",
+    # a run of the rigid-body arm (armnav.physics.loop)
+    "physics_left_domain": ("the physical arm left the domain D at t = {t:.4g} in mode {p} ({where}): its "
+                            "tracking error outgrew the margin the kinematic path keeps (torque limits up to "
+                            "{torque:.3g} N m)"),
+    "physics_reached": ("reached the target {via} on the rigid-body arm; at t = {t_end:.4g} it is "
+                        "{dist:.3g} from the target's centre"),
+    "physics_stalled": ("stalled in mode {p}: the end effector stopped at ({x:.6g}, {y:.6g}), "
+                        "{gap:.3g} short of {need} ({why})"),
+    "physics_timeout": "timeout: still moving at t = {t_end:.4g} in mode {p}, {gap:.3g} short of {need}",
+    "physics_diverged": ("the physics simulation diverged at t = {t:.4g}: MuJoCo's joint accelerations or "
+                         "angles became non-finite or huge (gravity, gains or masses too large for "
+                         "`physics.timestep`)"),
+    "physics_obstacle_hit": "; but a link hit an obstacle (min clearance {clearance:.3g})",
+    "physics_stall_minimum": "the controller's command vanishes there (a minimum of L_p)",
+    "physics_stall_motors": "the arm does not move although commanded: the motors cannot move it",
     # appended to any of the above when a proof check fails (a bug)
     "bug_lyapunov": "; BUG: L_p rose by {rise:.3g} (relative) within a mode",
     "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",

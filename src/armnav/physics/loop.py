@@ -31,6 +31,7 @@ from ..files import write_text
 from ..kinematics import joint_positions
 from ..obstacles import distances as obstacle_distances
 from ..scenario import landmark_label
+from ..status import message as status_message
 from .mjcf import mjcf
 from .spec import PhysicsSpec, resolve
 
@@ -325,9 +326,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     rel = pts[-1] - pts[:-1]
     speed = float(np.hypot(-data.qvel @ rel[:, 1], data.qvel @ rel[:, 0]))
     if diverged is not None:
-        status, message, stall = ("failed", f"the physics simulation diverged at t = {diverged:.4g}: MuJoCo's joint "
-                                  "accelerations or angles became non-finite or huge (gravity, gains or masses too "
-                                  "large for `physics.timestep`)", None)
+        status, message, stall = "failed", status_message("physics_diverged", t=diverged), None
     else:
         status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
     facts = {
@@ -356,7 +355,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         "link_masses": [float(v) for v in phys.mass],
     }
     if obstacles and not facts["clearance_kept"] and status == "reached":
-        status, message = "failed", message + f"; but a link hit an obstacle (min clearance {min_clear:.3g})"
+        status, message = "failed", message + status_message("physics_obstacle_hit", clearance=min_clear)
     return PhysicsRun(scenario=scenario, spec=spec, status=status, message=message, t=np.array(kept_t),
                       angles=angles, end_effector=joint_positions(base, lengths, angles)[:, -1],
                       mode=np.array(kept_mode), switch_times=[float(s) for s in ctl.switch_times],
@@ -367,24 +366,20 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
 def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h):
     p = ctl.mode
     if left is not None:
-        j = _worst_joint(ctl.model, left_phi)
-        return ("failed", f"the physical arm left the domain D at t = {left:.4g} in mode {p} ({j}): its "
-                f"tracking error outgrew the margin the kinematic path keeps (torque limits up to "
-                f"{float(np.max(limit)):.3g} N m)", None)
+        return ("failed", status_message("physics_left_domain", t=left, p=p, where=_worst_joint(ctl.model, left_phi),
+                                         torque=float(np.max(limit))), None)
     if ctl.status == "reached":
         via = f"through all {h} landmarks" if h > 1 else "through its landmark" if h else "(no landmarks)"
-        return "reached", f"reached the target {via} on the rigid-body arm; at t = {t_end:.4g} it is " \
-            f"{math.dist(x_end, scenario.target.center):.3g} from the target's centre", None
+        return "reached", status_message("physics_reached", via=via, t_end=t_end,
+                                         dist=math.dist(x_end, scenario.target.center)), None
     gap = ctl.goal_gap()
     need = f"landmark {landmark_label(scenario, p)}" if p <= h else "the target"
     if ctl.status == "stalled" or speed < ctl.stall_speed:
         since = t_end if stall_since is None else stall_since
-        why = ("the controller's command vanishes there (a minimum of L_p)" if ctl.status == "stalled"
-               else "the arm does not move although commanded: the motors cannot move it")
-        return ("stalled", f"stalled in mode {p}: the end effector stopped at ({x_end[0]:.6g}, {x_end[1]:.6g}), "
-                f"{gap:.3g} short of {need} ({why})",
+        why = status_message("physics_stall_minimum" if ctl.status == "stalled" else "physics_stall_motors")
+        return ("stalled", status_message("physics_stalled", p=p, x=x_end[0], y=x_end[1], gap=gap, need=need, why=why),
                 {"mode": p, "t": float(since), "gap": float(gap), "reason": why})
-    return "timeout", (f"timeout: still moving at t = {t_end:.4g} in mode {p}, {gap:.3g} short of {need}"), None
+    return "timeout", status_message("physics_timeout", t_end=t_end, p=p, gap=gap, need=need), None
 
 
 def _worst_joint(m, phi):
