@@ -198,3 +198,14 @@ def test_no_number_check_by_hand_outside_checks():
                         isinstance_of(p, ("int", "float")) for p in parts):
                     bad.append(f"{name}:{node.lineno}: {ast.unparse(node)[:80]}")
     assert not bad, "number checks by hand outside checks.py:\n" + "\n".join(bad)
+
+
+def test_outcome_sentences_live_in_status():
+    """What a status means is worded once, in status.MESSAGES: a sentence that opens like one
+    of its templates elsewhere is a second owner."""
+    openings = ("reached the target", "stalled in mode", "timeout: still moving", "the integrator failed",
+                "out of wall-clock time", "the physics simulation diverged", "the physical arm left")
+    # tune's report says what counts as a success, which is not an outcome sentence
+    bad = [f"{name}:{line}: {text[:60]}" for name, tree in sources() if name != "status.py"
+           for line, text in _strings(tree) if text.startswith(openings) and "with min margin" not in text]
+    assert not bad, "outcome sentences outside status.MESSAGES:\n" + "\n".join(bad)
