@@ -538,7 +538,7 @@ def _with_t_final(sc, t_final, stop_on_stall=False):
 def _timeout(args) -> dict:
     if args.run_timeout is None:
         return {}
-    from .sweep import MAX_RUN_TIMEOUT
+    from .executor import MAX_WALL_S as MAX_RUN_TIMEOUT
     if not 0 <= args.run_timeout <= MAX_RUN_TIMEOUT:
         raise ScenarioError(f"`--run-timeout` must be between 0 (no limit) and {MAX_RUN_TIMEOUT:g} seconds, "
                             f"got {args.run_timeout!r}")

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from . import checks, executor, interrupts, sampling
 from .errors import ScenarioError
-from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, cores, wall_budget  # noqa: F401  (RunTimeout re-exported)
+from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, wall_budget  # noqa: F401  (RunTimeout re-exported)
 from .files import atomic_path, write_json
 from .outputs import OutputFolder, check_folder
 from .status import STATUSES
@@ -97,10 +97,6 @@ def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOU
     except Exception:  # noqa: BLE001 - find which run it was, one at a time
         pass
     return [_simulate_one(sc, timeout) for sc in scenarios]
-
-
-def default_workers() -> int:
-    return cores()
 
 
 @contextmanager
