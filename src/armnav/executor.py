@@ -73,7 +73,7 @@ def chunks(items, size: int):
 def split(items: list, workers: int) -> list[list]:
     """A list in at most 16 chunks per worker, in order (fewer, larger ones for few workers)."""
     n_chunks = min(len(items), 16 * workers)
-    size = -(-len(items) // max(1, n_chunks))
+    size = max(1, -(-len(items) // max(1, n_chunks)))
     return [items[i:i + size] for i in range(0, len(items), size)]
 
 
