@@ -11,7 +11,8 @@ from hypothesis import given, settings, strategies as st
 import armnav
 from armnav.kinematics import end_effector
 from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian, margins
-from armnav.scenario import ScenarioError, from_dict
+from armnav.loading import from_dict
+from armnav.scenario import ScenarioError
 from conftest import random_arm_model, random_scenario
 
 

@@ -26,19 +26,20 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
 
 # lowest first; a name ending in ".*" is a package with all its submodules
 LAYERS: list[tuple[str, list[str]]] = [
-    ("base", ["armnav.text", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
+    ("base", ["armnav.text", "armnav.tomlfile", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
               "armnav.files", "armnav.progress", "armnav.status", "armnav.integrators.signal_guard",
               "armnav._cli_interrupt"]),
     ("math", ["armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
               "armnav.switching", "armnav.terms.*", "armnav.lyapunov", "armnav.dynamics"]),
     ("integrators", ["armnav.integrators.*"]),
-    ("problem", ["armnav.scenario", "armnav.model", "armnav.families", "armnav.reachability",
-                 "armnav.sampling", "armnav.stats"]),
+    ("problem", ["armnav.scenario", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",
+                 "armnav.sampling", "armnav.stats", "armnav.tunespec",
+                 "armnav.physics.spec"]),
     ("record", ["armnav.result", "armnav.outcome"]),
     ("driver", ["armnav.simulate", "armnav.controller"]),
     ("presentation", ["armnav.plotting", "armnav.animation", "armnav.export", "armnav.outputs"]),
     ("many runs", ["armnav.executor", "armnav.batch", "armnav.sweep", "armnav.tune", "armnav.planner"]),
-    ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.cli", "armnav.__main__", "armnav"]),
+    ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.comparison.*", "armnav.cli", "armnav.__main__", "armnav"]),
 ]
 
 # (importer, imported): function-local upward imports that hand a record over to its presentation

@@ -58,7 +58,7 @@ def test_a_folder_in_use_by_a_live_run_is_refused(tmp_path, capsys, no_work):
     assert not out.exists()                    # the lock went with its owner, and the empty folder it made
 
 
-def test_stale_armnav_outputs_are_removed_and_user_files_kept(tmp_path):
+def test_stale_armnav_outputs_are_removed_and_user_files_kept(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "--out", str(out)] + FAST) in (0, 1)
     assert (out / "workspace.png").exists()
@@ -66,10 +66,13 @@ def test_stale_armnav_outputs_are_removed_and_user_files_kept(tmp_path):
     assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
     assert sorted(p.name for p in out.iterdir()) == [".armnav-outputs.json", "notes.txt", "summary.json",
                                                     "trajectory.csv"]
-    # a sweep into the same folder replaces the run's set as a whole
+    # a sweep into the same folder owns only its own files: it replaces the run's summary.json
+    # (and says so) and leaves the run's trajectory.csv
+    capsys.readouterr()
     assert main(["sweep", "--samples", "2", "--workers", "1", "--out", str(out), "--no-plots"] + FAST[:2]) == 0
+    assert "replaced summary.json (written by `armnav run`)" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == [".armnav-outputs.json", "notes.txt", "summary.json",
-                                                    "sweep.csv"]
+                                                    "sweep.csv", "trajectory.csv"]
 
 
 def test_a_folder_from_before_manifests_is_cleaned_of_armnavs_files_only(tmp_path):
@@ -206,8 +209,17 @@ def test_staging_left_by_a_killed_run_is_cleared(tmp_path):
     os.utime(old, (0, 0))
     fresh = out / ".armnav-stage-live"
     fresh.mkdir()
+    # a SIGKILLed run's staging names its process, which is gone: cleared at once
+    import subprocess
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    killed = out / f".armnav-stage-{dead.pid}-x1y2"
+    killed.mkdir()
+    (killed / "summary.json").write_text("{}")
+    live = out / f".armnav-stage-{os.getpid()}-x1y2"    # a live process's: kept
+    live.mkdir()
     assert main(["run", "--out", str(out), "--no-plots"] + FAST) in (0, 1)
-    assert not old.exists() and fresh.exists()
+    assert not old.exists() and fresh.exists() and not killed.exists() and live.exists()
 
 
 def test_a_folder_in_the_way_of_an_output_is_refused_before_the_work(tmp_path, capsys, no_work):
@@ -231,3 +243,17 @@ def test_tune_storage_colliding_with_its_outputs_is_refused(tmp_path, capsys):
     assert main(["tune", "--storage", f"sqlite:///{out / 'best.toml'}", "--out", str(out)] + FAST[:2]) == 2
     assert "is one of tune's own outputs" in one_error_line(capsys)
     assert not out.exists()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_report_that_cannot_be_printed_does_not_fail_the_written_run(tmp_path):
+    import subprocess
+    out = tmp_path / "D"
+    with open("/dev/full", "w") as full:
+        p = subprocess.run([sys.executable, "-m", "armnav", "run", "--out", str(out), "--no-plots"] + FAST,
+                           stdout=full, stderr=subprocess.PIPE, text=True, timeout=300,
+                           env={**os.environ, "PYTHONPATH": str(Path(armnav.__file__).parents[1])})
+    assert p.returncode == 1, p.stderr          # the run's own outcome (timeout), not 2
+    assert "cannot write to standard output" in p.stderr and "nothing new" not in p.stderr
+    assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr
+    assert json.loads((out / "summary.json").read_text())["status"] == "timeout"

@@ -8,7 +8,8 @@ import pytest
 import armnav
 from armnav import sampling
 from armnav.sampling import SweepSpec
-from armnav.scenario import Control, load_scenario
+from armnav.loading import load_scenario
+from armnav.scenario import Control
 
 
 @pytest.fixture(scope="module")

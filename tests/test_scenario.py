@@ -9,7 +9,7 @@ import pytest
 
 import armnav
 from armnav import ScenarioError
-from armnav.scenario import from_dict
+from armnav.loading import from_dict
 
 PAPER_TOML = armnav.paper_example().to_toml()
 

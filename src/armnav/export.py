@@ -18,7 +18,6 @@ from __future__ import annotations
 import bisect
 import csv
 import io
-import json
 import math
 import re
 from pathlib import Path
