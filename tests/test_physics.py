@@ -261,7 +261,9 @@ def test_example_file_spells_out_the_defaults():
     from pathlib import Path
     path = Path(__file__).resolve().parents[1] / "examples" / "physics.toml"
     sc = armnav.load_scenario(path)
-    assert sc == armnav.load_scenario(path.with_name("speed_limit.toml"))
+    # the same scenario (the [physics] table aside, which it keeps)
+    assert sc.replace(tables={}) == armnav.load_scenario(path.with_name("speed_limit.toml"))
+    assert sc.tables["physics"]["density"] == 1000.0
     mine, default = resolve(PhysicsSpec.from_file(path), sc), resolve(PhysicsSpec(), sc)
     for name in ("mass", "radius", "inertia", "servo_gain", "torque_limit", "damping"):
         assert np.allclose(getattr(mine, name), getattr(default, name), rtol=1e-12)

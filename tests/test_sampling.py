@@ -84,7 +84,10 @@ def test_sweep_and_tune_tables_do_not_break_loading(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text(armnav.paper_example().to_toml() + '\n[sweep]\nsamples = 3\nvary = ["gain"]\n'
                  '[sweep.ranges]\ngain = [0.02, 0.1]\n\n[tune]\ntrials = 2\n')
-    assert load_scenario(p) == armnav.paper_example()
+    sc = load_scenario(p)
+    assert sc.replace(tables={}) == armnav.paper_example()
+    assert sc.tables == {"sweep": {"samples": 3, "vary": ["gain"], "ranges": {"gain": [0.02, 0.1]}},
+                         "tune": {"trials": 2}}     # kept, for what armnav writes from it
 
 
 def test_obstacle_benchmark_draws_the_library_poses():

@@ -589,7 +589,7 @@ class Scenario:
         ----------
         **changes
             New values of fields: ``arm``, ``landmarks``, ``target``, ``control``,
-            ``simulation``, ``obstacles``.
+            ``simulation``, ``obstacles``, ``tables``.
 
         Returns
         -------
