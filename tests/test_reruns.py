@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # options that keep each tour command short (only those the command takes)
 FAST = {
-    "run": ["--t-final", "2", "--no-progress"],
+    "run": ["--t-final", "2", "--no-progress", "--no-plots"],
     "sweep": ["--samples", "3", "--workers", "1", "--t-final", "1", "--no-plots"],
     "tune": ["--trials", "2", "--poses", "1", "--workers", "1", "--t-final", "1"],
     "plan": ["--budget-s", "0", "--no-plots"],
@@ -30,7 +30,7 @@ def _tour():
         words = shlex.split(line.split("#")[0])
         if words[:1] != ["armnav"] or "--help" in words or words[1] == "view":   # view: a server
             continue
-        yield words[1:] + FAST.get(words[1], [])
+        yield words[1:] + FAST.get(words[1], []) + (["--duration", "1", "--fps", "5"] if "--animate" in words else [])
         # the "then:" of a comment is part of the tour
         then = re.search(r"then: (armnav [^;#]+)$", line)
         if then:
@@ -85,7 +85,8 @@ def test_a_run_into_the_plan_folder_keeps_the_plan(planned, capsys):
     owners = json.loads((planned / ".armnav-outputs.json").read_text())["owners"]
     assert owners == {"plan": ["planned.toml", "plan.json"], "run": ["summary.json", "trajectory.csv"]}
     # a run again, with fewer outputs, removes only its own stale files
-    assert main(["run", str(planned / "planned.toml"), "--out", str(planned)] + FAST["run"]) in (0, 1)
+    assert main(["run", str(planned / "planned.toml"), "--out", str(planned), "--t-final", "2"]) in (0, 1)
+    assert (planned / "workspace.png").is_file()
     assert main(["run", str(planned / "planned.toml"), "--out", str(planned), "--no-plots"]
                 + FAST["run"]) in (0, 1)
     assert sorted(p.name for p in planned.iterdir()) == [".armnav-outputs.json", "plan.json", "planned.toml",
