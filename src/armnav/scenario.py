@@ -819,13 +819,19 @@ def from_dict(data: dict) -> Scenario:
     return sc
 
 
+RESOLVE_MAX_LINKS = 2000   # past this, [physics]'s derived numbers are checked by `armnav physics` alone
+
+
 def check_tables(sc: Scenario) -> None:
     """The scenario's other tables, each checked by the reader of the command that uses it, so
     that every command gives a file the same verdict (``armnav run`` refuses the [physics]
     that ``armnav physics`` would)."""
     if "physics" in sc.tables:
         from .physics.spec import PhysicsSpec, resolve
-        resolve(PhysicsSpec.from_table(sc.tables["physics"]), sc)   # list lengths against the arm
+        spec = PhysicsSpec.from_table(sc.tables["physics"])
+        spec.check(sc.arm.n)            # list lengths against the arm
+        if sc.arm.n <= RESOLVE_MAX_LINKS:   # the derived masses, inertia and torques (O(n^2) memory)
+            resolve(spec, sc)
     if "sweep" in sc.tables:
         from .sampling import SweepSpec
         SweepSpec.from_table(sc.tables["sweep"]).check(sc)
