@@ -20,6 +20,7 @@ FAST = {
     "tune": ["--trials", "2", "--poses", "1", "--workers", "1", "--t-final", "1"],
     "plan": ["--budget-s", "0", "--no-plots"],
     "physics": ["--t-final", "0.05", "--no-plots", "--no-progress"],
+    "compare": ["--poses", "2", "--methods", "lbcs", "--t-final", "2", "--no-plots", "--no-progress"],
 }
 
 
@@ -164,3 +165,15 @@ def test_tune_storage_that_is_the_scenario_is_refused(tmp_path, capsys):
                 + FAST["tune"]) == 2
     assert "the scenario file this command reads" in capsys.readouterr().err
     assert src.read_text() == text
+
+
+def test_compare_never_replaces_the_poses_it_reads(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--out", str(out)] + FAST["compare"]) == 0
+    before = (out / "compare.csv").read_text()
+    assert main(["compare", "--poses-from", str(out / "compare.csv"), "--pose", "1", "--out", str(out)]
+                + FAST["compare"]) == 2
+    assert "which this command reads" in capsys.readouterr().err
+    assert (out / "compare.csv").read_text() == before
+    assert main(["compare", "--poses-from", str(out / "compare.csv"), "--pose", "1", "--out", str(tmp_path / "r")]
+                + FAST["compare"]) == 0

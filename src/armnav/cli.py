@@ -187,7 +187,8 @@ def cmd_compare(args) -> int:
                    poses_from=args.poses_from, t_final=args.t_final, budget_s=args.budget_s, dt=args.dt,
                    max_joint_speed=args.max_joint_speed)
     prepare(sc, **options)                  # every check before any work
-    check_folder(args.out, "--out", OUTPUTS)
+    inputs = _inputs(args) + ((args.poses_from,) if args.poses_from else ())
+    check_folder(args.out, "--out", OUTPUTS, inputs)
     show = sys.stderr.isatty() and not args.no_progress
 
     def progress(method, pose, row):
@@ -195,7 +196,7 @@ def cmd_compare(args) -> int:
             print(f"  {method} pose {pose}: {'reached' if row.reached else row.failure[:80]}",
                   file=sys.stderr, flush=True)
     _note_compile(sc)
-    result = compare(sc, **options, out=args.out, plots=not args.no_plots, progress=progress)
+    result = compare(sc, **options, out=args.out, plots=not args.no_plots, progress=progress, inputs=_inputs(args))
     print(result.table())
     print(f"wrote {', '.join(result.files)} to {args.out}/")
     return 0

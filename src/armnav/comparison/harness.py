@@ -71,9 +71,9 @@ class Comparison:
         from .report import table
         return table(self)
 
-    def write(self, out, *, plots: bool = True) -> list[str]:
+    def write(self, out, *, plots: bool = True, inputs=()) -> list[str]:
         from .report import write
-        self.files = write(self, out, plots=plots)
+        self.files = write(self, out, plots=plots, inputs=inputs)
         return self.files
 
 
@@ -187,7 +187,7 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
 
 def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None, pose=None, poses_from=None,
             t_final: float | None = None, budget_s: float = DEFAULT_BUDGET_S, dt: float = DEFAULT_DT,
-            max_joint_speed=None, out=None, plots: bool = True, progress=None) -> Comparison:
+            max_joint_speed=None, out=None, plots: bool = True, progress=None, inputs=()) -> Comparison:
     """Run LbCS and the baselines on the same seeded start poses and compare them.
 
     Parameters
@@ -224,6 +224,9 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         Write compare.png (with ``out``).
     progress : callable, optional
         Called as ``progress(method, pose_index, row)`` after each run.
+    inputs : sequence of paths, default ()
+        Files the caller read (the scenario file), which the outputs may never replace or
+        remove (:mod:`armnav.outputs`); ``poses_from`` is always one.
 
     Returns
     -------
@@ -252,10 +255,11 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     ctx, names, drawn = prepare(scenario, poses=poses, seed=seed, methods=methods, pose=pose,
                                 poses_from=poses_from, t_final=t_final, budget_s=budget_s, dt=dt,
                                 max_joint_speed=max_joint_speed)
+    inputs = tuple(inputs) + ((poses_from,) if poses_from is not None else ())
     if out is not None:
         from ..outputs import check_folder
         from .report import OUTPUTS
-        check_folder(out, "--out", OUTPUTS)
+        check_folder(out, "--out", OUTPUTS, inputs)
     rows, summaries = [], {}
     for mi, name in enumerate(names):
         method = METHODS[name]
@@ -301,7 +305,7 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     }
     result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n, scenario=ctx.scenario)
     if out is not None:
-        result.write(out, plots=plots)
+        result.write(out, plots=plots, inputs=inputs)
     return result
 
 

@@ -133,10 +133,10 @@ def figure(comparison):
     return fig
 
 
-def write(comparison, out, *, plots: bool = True) -> list[str]:
+def write(comparison, out, *, plots: bool = True, inputs=()) -> list[str]:
     from ..files import json_text, write_text
     from ..outputs import OutputFolder
-    with OutputFolder(out, "compare") as folder:
+    with OutputFolder(out, "compare", names=OUTPUTS, inputs=inputs) as folder:
         write_text(folder.path("compare.json"), json_text(comparison.summary()))
         write_text(folder.path("compare.csv"), csv_text(comparison))
         write_text(folder.path("scenario.toml"),
