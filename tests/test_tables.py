@@ -152,3 +152,12 @@ def test_every_command_gives_the_tables_the_same_verdict(tmp_path, capsys, bad, 
     from armnav.viewer.worker import handle
     code, body = handle({"kind": "load", "toml": src.read_text()})
     assert code == 422 and message in json.loads(body)["error"]
+
+
+def test_tables_given_in_python_round_trip_too():
+    import numpy as np
+    sc = armnav.paper_example().replace(tables={"physics": {"gravity": (0.0, np.float64(-9.81), 0.0),
+                                                            "masses": np.float64(2.0)}})
+    assert armnav.from_dict(tomllib.loads(sc.to_toml())) == sc
+    with pytest.raises(armnav.ScenarioError, match="`tables`"):
+        armnav.paper_example().replace(tables={"phisics": {}})

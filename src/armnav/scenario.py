@@ -475,8 +475,7 @@ class Scenario:
         if not isinstance(self.tables, dict) or set(self.tables) - set(EXTRA_TABLES):
             raise ScenarioError(f"`tables` must be a table of some of {', '.join(EXTRA_TABLES)}, got "
                                 f"{short(self.tables)}")
-        import copy
-        object.__setattr__(self, "tables", copy.deepcopy(self.tables))   # not shared with the caller
+        object.__setattr__(self, "tables", _plain(self.tables))   # a copy, as TOML reads it back
         if self.target.auto:
             raise ScenarioError("`target.auto` must be false: only landmarks can be inserted by `armnav plan`")
         n = self.arm.n
@@ -647,6 +646,18 @@ class Scenario:
 
 
 EXTRA_TABLES = ("physics", "sweep", "tune")   # read by physics/spec.py, sampling.py, tune.py
+
+
+def _plain(value):
+    """A copy of nested tables as ``tomllib`` returns them: tuples as lists, NumPy scalars as
+    Python numbers (so that a scenario equals what its TOML reads back)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def toml_text(tables: dict) -> str:
