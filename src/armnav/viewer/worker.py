@@ -97,7 +97,7 @@ def _prepare(job: dict) -> None:
             warnings.simplefilter("ignore")
             sc = from_dict(job["scenario"])
             sim = replace(sc.simulation, t_final=min(sc.simulation.t_final, 1e-3))
-            handle({**job, "scenario": sc.replace(simulation=sim).to_dict()})
+            handle({**job, "scenario": sc.replace(simulation=sim).to_dict(), "frames": 2})
     except Exception:  # noqa: BLE001 - the job itself will say what is wrong
         pass
 
