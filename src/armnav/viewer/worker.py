@@ -78,7 +78,25 @@ def _warm_up() -> None:
     """Load (or, the first time, compile) everything a response needs before the first request:
     each warm-up scenario answered as a request is (the answer is dropped)."""
     for sc in warm_up_scenarios():
-        handle({"kind": "simulate", "scenario": sc.to_dict(), "frames": None})
+        data = sc.to_dict()
+        handle({"kind": "simulate", "scenario": data, "frames": None})
+        _PREPARED.add(_paths(data))
+
+
+_PREPARED: set = set()   # the compiled paths (see _paths) this process has answered already
+
+
+def _paths(data) -> tuple | None:
+    """What decides which compiled code an answer takes (numba compiles per type, so not the
+    sizes): obstacles or none, scalar or per-joint gains, time constants and speed limits, the
+    attractor, the rule, the method. None when ``data`` is not tables (prepare then anyway)."""
+    try:
+        ctl, sim = data.get("control", {}), data.get("simulation", {})
+        return (bool(data.get("obstacles")), bool(data.get("landmarks")),
+                *(type(ctl.get(k)).__name__ for k in ("gain", "tau", "max_joint_speed")),
+                *(repr(ctl.get(k)) for k in ("attractor", "switching")), repr(sim.get("method")))
+    except (AttributeError, TypeError):
+        return None
 
 
 def _prepare(job: dict) -> None:
@@ -90,6 +108,9 @@ def _prepare(job: dict) -> None:
     the compiled paths the warm-up took."""
     if job.get("kind") != "simulate" or not _ordinary(job.get("scenario")):
         return
+    key = _paths(job["scenario"])
+    if key is not None and key in _PREPARED:   # nothing new to compile: no preparation
+        return
     from dataclasses import replace
     from ..scenario import from_dict
     try:
@@ -97,7 +118,9 @@ def _prepare(job: dict) -> None:
             warnings.simplefilter("ignore")
             sc = from_dict(job["scenario"])
             sim = replace(sc.simulation, t_final=min(sc.simulation.t_final, 1e-3))
-            handle({**job, "scenario": sc.replace(simulation=sim).to_dict(), "frames": 2})
+            code, _ = handle({**job, "scenario": sc.replace(simulation=sim).to_dict(), "frames": 2})
+        if code == 200 and key is not None:
+            _PREPARED.add(key)
     except Exception:  # noqa: BLE001 - the job itself will say what is wrong
         pass
 
