@@ -14,7 +14,8 @@ from armnav import reachability, sampling
 from armnav.errors import OrderingWarning, ScenarioError
 from armnav.kinematics import joint_positions
 from armnav.planner import PlanOptions, plan
-from armnav.scenario import Landmark, from_dict
+from armnav.loading import from_dict
+from armnav.scenario import Landmark
 
 CAP = dict(budget_s=600.0, max_trials=150)   # the trial cap binds, so the test does not depend on speed
 

@@ -16,7 +16,8 @@ from armnav.dynamics import ModeDynamics
 from armnav.kinematics import joint_positions
 from armnav.model import Model
 from armnav.obstacles import distances
-from armnav.scenario import Control, from_dict, paper_example
+from armnav.loading import from_dict
+from armnav.scenario import Control, paper_example
 from armnav.speed_limit import limited_jacobian, limited_velocity, speed_scale
 
 LIMIT = 1.0   # rad per unit time; the unlimited example peaks near 1.4e3

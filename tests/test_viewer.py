@@ -21,7 +21,7 @@ import pytest
 import armnav
 from armnav.animation import choose_warp
 from armnav.kinematics import joint_positions
-from armnav.scenario import from_dict
+from armnav.loading import from_dict
 
 pytest.importorskip("starlette")
 pytest.importorskip("uvicorn")

@@ -208,7 +208,8 @@ def _inputs(args) -> tuple:
 
 
 def _load(path):
-    from .scenario import load_scenario, paper_example
+    from .loading import load_scenario
+    from .scenario import paper_example
     return paper_example() if path is None else load_scenario(path)
 
 
@@ -377,12 +378,13 @@ def cmd_view(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from .export import check_positive, write_urdf
+    from .checks import positive_option
+    from .export import write_urdf
     from .outputs import check_file
     if args.urdf is None and args.mjcf is None:
         raise ScenarioError("`export` needs `--urdf ARM.urdf` or `--mjcf ARM.xml` (or both)")
     if args.velocity_limit is not None:
-        check_positive("--velocity-limit", args.velocity_limit, " (rad/s)")
+        positive_option("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:

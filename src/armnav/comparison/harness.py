@@ -104,8 +104,7 @@ def _pose_indices(value, poses):
         return None
     items = [value] if not isinstance(value, (list, tuple)) else list(value)
     for v in items:
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ScenarioError(f"`pose` must be an integer >= 0, got {short(v)}")
+        checks.integer("pose", v, 0)
         if poses is not None and v >= poses:
             raise ScenarioError(f"`pose` = {v} is not among the {poses} poses drawn (0..{poses - 1}); "
                                 f"raise `poses`")

@@ -116,7 +116,7 @@ def summarize(rows: list[Row], setup_s: float) -> dict:
     """A method's line of ``compare.json``: counts, success rate and its 95% Wilson interval, the
     medians over the runs that reached (time to target, path length) and over all runs (compute
     time), the smallest clearance and margin over all runs, and the failures by kind."""
-    from ..sweep import wilson_interval
+    from ..stats import wilson_interval
     n = len(rows)
     ok = [r for r in rows if r.reached]
     lo, hi = wilson_interval(len(ok), n)

@@ -23,6 +23,7 @@ import socket
 import sys
 import threading
 
+from .. import checks
 from ..errors import ScenarioError
 
 MAX_BODY = 1_000_000      # bytes
@@ -106,17 +107,18 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
             return {"kind": kind, "toml": data["toml"]}
         if "scenario" not in data:
             raise _BadRequest(400, 'the body must be {"scenario": {...}} (the TOML tables as JSON)')
-        from ..scenario import _check_depth
+        from ..tomlfile import check_depth
         try:   # as the file loader does; a value nested hundreds deep could not even go to the worker
-            _check_depth(data["scenario"])
+            check_depth(data["scenario"])
         except ScenarioError as exc:
             raise _BadRequest(422, str(exc)) from None
         job = {"kind": kind, "scenario": data["scenario"]}
         if kind == "simulate" and data.get("frames") is not None:
             n = data["frames"]
-            if isinstance(n, bool) or not isinstance(n, int) or not 2 <= n <= MAX_FRAMES:
-                raise _BadRequest(422, f"`frames` must be an integer from 2 to {MAX_FRAMES}, got {n!r}")
-            job["frames"] = n
+            try:
+                job["frames"] = checks.integer_between("frames", n, 2, MAX_FRAMES)
+            except ScenarioError as exc:
+                raise _BadRequest(422, str(exc)) from None
         return job
 
     def endpoint(kind: str):
