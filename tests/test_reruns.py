@@ -15,9 +15,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # options that keep each tour command short (only those the command takes)
 FAST = {
-    "run": ["--t-final", "2", "--no-progress", "--no-plots"],
+    "run": ["--no-progress", "--no-plots"],
     "sweep": ["--samples", "3", "--workers", "1", "--t-final", "1", "--no-plots"],
-    "tune": ["--trials", "2", "--poses", "1", "--workers", "1", "--t-final", "1"],
+    "tune": ["--trials", "2", "--poses", "1", "--workers", "1"],
     "plan": ["--budget-s", "0", "--no-plots"],
     "physics": ["--t-final", "0.05", "--no-plots", "--no-progress"],
     "compare": ["--poses", "2", "--methods", "lbcs", "--t-final", "2", "--no-plots", "--no-progress"],
@@ -62,6 +62,10 @@ def test_the_readme_tour_runs_twice_in_one_folder(tmp_path, monkeypatch, capsys)
         if attempt == 0:
             first = files
     assert codes[0] == codes[1]
+    # exit 0 throughout, but for the paper's own rule (it stalls, as documented) and the
+    # shortened physics run (1: not reached in 0.05 s)
+    for args, code in zip(commands, codes[1]):
+        assert code == (1 if "paper" in args or args[0] == "physics" else 0), (args, code)
     assert set(first) <= set(files), sorted(set(first) - set(files))
     for name in ("my.toml", "arm.urdf", "arm.xml", "tune-out/best.toml", "plan-out/planned.toml",
                  "plan-out/plan.json", "tune-out/report.json"):
