@@ -15,11 +15,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # options that keep each tour command short (only those the command takes)
 FAST = {
-    "run": ["--t-final", "2", "--no-progress"],
+    "run": ["--no-progress", "--no-plots"],
     "sweep": ["--samples", "3", "--workers", "1", "--t-final", "1", "--no-plots"],
-    "tune": ["--trials", "2", "--poses", "1", "--workers", "1", "--t-final", "1"],
+    "tune": ["--trials", "2", "--poses", "1", "--workers", "1"],
     "plan": ["--budget-s", "0", "--no-plots"],
     "physics": ["--t-final", "0.05", "--no-plots", "--no-progress"],
+    "compare": ["--poses", "2", "--methods", "lbcs", "--t-final", "2", "--no-plots", "--no-progress"],
 }
 
 
@@ -30,7 +31,7 @@ def _tour():
         words = shlex.split(line.split("#")[0])
         if words[:1] != ["armnav"] or "--help" in words or words[1] == "view":   # view: a server
             continue
-        yield words[1:] + FAST.get(words[1], [])
+        yield words[1:] + FAST.get(words[1], []) + (["--duration", "1", "--fps", "5"] if "--animate" in words else [])
         # the "then:" of a comment is part of the tour
         then = re.search(r"then: (armnav [^;#]+)$", line)
         if then:
@@ -61,6 +62,10 @@ def test_the_readme_tour_runs_twice_in_one_folder(tmp_path, monkeypatch, capsys)
         if attempt == 0:
             first = files
     assert codes[0] == codes[1]
+    # exit 0 throughout, but for the paper's own rule (it stalls, as documented) and the
+    # shortened physics run (1: not reached in 0.05 s)
+    for args, code in zip(commands, codes[1]):
+        assert code == (1 if "paper" in args or args[0] == "physics" else 0), (args, code)
     assert set(first) <= set(files), sorted(set(first) - set(files))
     for name in ("my.toml", "arm.urdf", "arm.xml", "tune-out/best.toml", "plan-out/planned.toml",
                  "plan-out/plan.json", "tune-out/report.json"):
@@ -85,7 +90,8 @@ def test_a_run_into_the_plan_folder_keeps_the_plan(planned, capsys):
     owners = json.loads((planned / ".armnav-outputs.json").read_text())["owners"]
     assert owners == {"plan": ["planned.toml", "plan.json"], "run": ["summary.json", "trajectory.csv"]}
     # a run again, with fewer outputs, removes only its own stale files
-    assert main(["run", str(planned / "planned.toml"), "--out", str(planned)] + FAST["run"]) in (0, 1)
+    assert main(["run", str(planned / "planned.toml"), "--out", str(planned), "--t-final", "2"]) in (0, 1)
+    assert (planned / "workspace.png").is_file()
     assert main(["run", str(planned / "planned.toml"), "--out", str(planned), "--no-plots"]
                 + FAST["run"]) in (0, 1)
     assert sorted(p.name for p in planned.iterdir()) == [".armnav-outputs.json", "plan.json", "planned.toml",
@@ -163,3 +169,15 @@ def test_tune_storage_that_is_the_scenario_is_refused(tmp_path, capsys):
                 + FAST["tune"]) == 2
     assert "the scenario file this command reads" in capsys.readouterr().err
     assert src.read_text() == text
+
+
+def test_compare_never_replaces_the_poses_it_reads(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--out", str(out)] + FAST["compare"]) == 0
+    before = (out / "compare.csv").read_text()
+    assert main(["compare", "--poses-from", str(out / "compare.csv"), "--pose", "1", "--out", str(out)]
+                + FAST["compare"]) == 2
+    assert "which this command reads" in capsys.readouterr().err
+    assert (out / "compare.csv").read_text() == before
+    assert main(["compare", "--poses-from", str(out / "compare.csv"), "--pose", "1", "--out", str(tmp_path / "r")]
+                + FAST["compare"]) == 0
