@@ -109,6 +109,7 @@ def test_loader_validates_the_attractor():
     assert armnav.paper_example().control.attractor == "target"
 
 
+@pytest.mark.process
 def test_cli_rejects_an_unknown_attractor(tmp_path):
     import subprocess
     import sys

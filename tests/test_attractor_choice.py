@@ -74,6 +74,7 @@ def test_tune_attractor_choice():
         TuneSpec.from_table({"attractor": "x"})
 
 
+@pytest.mark.slow
 def test_tune_chooses_among_attractors(tmp_path):
     pytest.importorskip("optuna")
     from armnav.tune import run_tune

@@ -76,6 +76,7 @@ def test_ordering_warning_is_printed(tmp_path, capsys):
     assert "armnav: warning: landmarks break Def. 3's ordering" in capsys.readouterr().err
 
 
+@pytest.mark.process
 def test_module_entry_point_and_help():
     r = subprocess.run([sys.executable, "-m", "armnav", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "run" in r.stdout and "example" in r.stdout

@@ -57,6 +57,7 @@ def test_sweep_exit_codes(short_toml, tmp_path, second_run_raises):
                  "--out", str(tmp_path / "b")]) == 1
 
 
+@pytest.mark.slow
 def test_tune_exits_0_when_tuning_poses_fail(short_toml, tmp_path, capsys):
     # t_final = 0.3: no pose reaches the target, which is the study's finding, not an error
     assert main(["tune", str(short_toml), "--trials", "2", "--poses", "2", "--workers", "1",

@@ -208,20 +208,23 @@ def test_unsupported_fields_fall_back_to_scipy():
     assert armnav.simulate(sc3).method == "compiled"
 
 
-def test_kernel_cache_check(tmp_path, monkeypatch):
-    import os
-    from armnav.integrators.compiled import kernel_cached
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    src = tmp_path / "_rodas_kernel.py"
-    src.write_text("# kernel")
-    assert not kernel_cached(str(src))
-    (tmp_path / "__pycache__").mkdir()
-    idx = tmp_path / "__pycache__" / "_rodas_kernel.run_mode-400.py311.nbi"
-    idx.write_text("")
-    os.utime(idx, (1, 1))           # older than the source: stale
-    assert not kernel_cached(str(src))
-    os.utime(idx, None)
-    os.utime(src, (1, 1))
-    assert kernel_cached(str(src))
-    armnav.simulate(armnav.paper_example(t_final=1.0))  # compiles or loads the real kernel
-    assert kernel_cached()
+def test_compile_notice_knows_whether_numba_must_compile(tmp_path, monkeypatch):
+    """armnav.compile_note asks numba's own cache index: a fresh cache folder means a compile
+    (one line, before the work), the real one after a run does not."""
+    import io
+    from armnav import compile_note
+    from armnav.integrators import _rodas_kernel
+    armnav.simulate(armnav.paper_example(t_final=1.0))   # compiles or loads the real kernel
+    assert compile_note.cached(_rodas_kernel.run_mode)
+    assert not compile_note.pending(["integrators._rodas_kernel:run_mode"])
+    index = _rodas_kernel.run_mode._cache._cache_file
+    monkeypatch.setattr(index, "_index_path", str(tmp_path / "missing.nbi"))   # as an empty cache sees it
+    assert not compile_note.cached(_rodas_kernel.run_mode)
+    out = io.StringIO()
+    assert compile_note.notice("run", stream=out)
+    line = out.getvalue()
+    assert line.count("\n") == 1 and "compiling" in line and " s on 2 cores" in line
+    assert compile_note.notice("something new", functions=[_rodas_kernel.run_mode], seconds=200, stream=out)
+    assert "about 3 min on 2 cores" in out.getvalue()
+    monkeypatch.setenv("NUMBA_DISABLE_JIT", "1")
+    assert not compile_note.notice("run", stream=out)

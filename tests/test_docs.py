@@ -17,6 +17,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]   # mkdocs, mkdocs-material, mkdocstrings: the `docs` extra, in `test`
 
+pytestmark = pytest.mark.docs
+slow_site = pytest.mark.slow   # the `site` fixture builds the site and runs the gallery (~40 s)
+
 
 def _hook():
     spec = importlib.util.spec_from_file_location("armnav_docs_hook", ROOT / "docs" / "hooks" / "armnav_docs.py")
@@ -46,6 +49,7 @@ def test_readme_gives_the_docs_build_command():
     assert "mkdocs build --strict" in readme
 
 
+@slow_site
 def test_every_example_runs_and_has_a_gallery_page_with_its_figures(site):
     scripts = sorted((ROOT / "examples").glob("*.py"))
     assert len(scripts) >= 5
@@ -61,6 +65,7 @@ def test_every_example_runs_and_has_a_gallery_page_with_its_figures(site):
         assert "What it printed" in html
 
 
+@slow_site
 def test_getting_started_shows_the_real_outputs(site):
     import html as html_lib
     text = html_lib.unescape(re.sub(r"<[^>]+>", "", _text(site / "getting-started" / "index.html")))
@@ -70,6 +75,7 @@ def test_getting_started_shows_the_real_outputs(site):
         assert (site / "gallery" / "01_paper_rules" / "reach" / fig).exists()
 
 
+@slow_site
 def test_scenario_reference_lists_every_key_the_loader_accepts(site):
     from armnav import scenario
     hook = _hook()
@@ -121,6 +127,7 @@ def test_every_table_key_has_a_unit_or_constraint_from_numpydoc_parameters():
     assert rows["density"]["unit"] == "kg/m^3" and rows["timestep"]["constraint"] == "0 < timestep <= 0.1"
 
 
+@slow_site
 def test_cli_reference_lists_every_command_and_option(site):
     import argparse
 
@@ -138,6 +145,7 @@ def test_cli_reference_lists_every_command_and_option(site):
                 assert f"<code>{opt}</code>" in html, f"armnav {name} {opt}"
 
 
+@slow_site
 def test_api_reference_documents_all_of_armnav_all(site):
     import armnav
     html = _text(site / "api" / "index.html")
@@ -175,6 +183,7 @@ def test_no_network_at_build_time():
     assert "http" not in re.sub(r"#.*", "", text)
 
 
+@slow_site
 def test_the_site_loads_nothing_from_the_network(site):
     """No external fonts, scripts or stylesheets: the built pages work offline."""
     for page in site.rglob("*.html"):
@@ -188,6 +197,7 @@ def test_included_markdown_lists_nest_as_on_github():
     assert fix(text) == "Intro line:\n\n- a\n    - b\n    more b\n- c\n```\n  - code\n```\n"
 
 
+@slow_site
 def test_how_it_works_is_math_md(site):
     """The page is docs/MATH.md itself (included at build time), every section of it."""
     html = _text(site / "how-it-works" / "index.html")

@@ -12,6 +12,8 @@ import armnav
 
 PUBLIC = [(name, getattr(armnav, name)) for name in armnav.__all__]
 
+pytestmark = pytest.mark.docs
+
 
 def _sections(obj) -> dict:
     from griffe import Docstring, Parser

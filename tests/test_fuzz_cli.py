@@ -191,6 +191,7 @@ def _watchdog():
 
 @settings(max_examples=EXAMPLES, **COMMON)
 @given(raw=mutated(), t_final=st.sampled_from([None, "0.05", "0.3"]))
+@pytest.mark.slow
 def test_loader_and_cli_in_process(tmp_path_factory, raw, t_final):
     folder = tmp_path_factory.mktemp("fz")
     p = folder / "s.toml"
@@ -212,6 +213,8 @@ def test_loader_and_cli_in_process(tmp_path_factory, raw, t_final):
 
 @settings(max_examples=PROCESS_EXAMPLES, **COMMON)
 @given(raw=mutated())
+@pytest.mark.process
+@pytest.mark.slow
 def test_cli_as_a_real_process(tmp_path_factory, raw):
     folder = tmp_path_factory.mktemp("fzp")
     p = folder / "s.toml"

@@ -80,6 +80,8 @@ def test_a_utf8_bom_is_accepted(tmp_path):
     assert armnav.load_scenario(p) == armnav.paper_example(t_final=0.2)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_no_traceback_from_a_real_process(tmp_path):
     for name in ("random", "deep-array", "int-past-pythons-digit-limit"):
         p = tmp_path / f"{name}.toml"

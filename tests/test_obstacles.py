@@ -273,6 +273,7 @@ def _cli(*args, cwd):
                           text=True, timeout=120)
 
 
+@pytest.mark.process
 def test_cli_bad_obstacle_is_one_line_and_writes_nothing(tmp_path):
     sc = paper_example().to_toml() + "\n[[obstacles]]\ncenter = [21.5, 20.0]\nradius = -2\n"
     (tmp_path / "s.toml").write_text(sc)
@@ -282,6 +283,7 @@ def test_cli_bad_obstacle_is_one_line_and_writes_nothing(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.process
 def test_cli_reports_clearance_and_draws_obstacles(tmp_path, in_the_way):
     (tmp_path / "s.toml").write_text(_with(IN_THE_WAY).to_toml())
     out = _cli("run", "s.toml", "--out", "o", "--t-final", "3", "--no-plots", cwd=tmp_path)

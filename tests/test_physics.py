@@ -124,6 +124,7 @@ def test_default_servo_and_torque_limit_from_the_stretched_arm(paper):
     assert np.allclose(phys.torque_limit, 2 * phys.servo_gain * 1.0, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["physics", str(short(tmp_path)), "--out", str(out), "--no-progress", "--animate", "--fps", "2",

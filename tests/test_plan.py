@@ -91,6 +91,8 @@ def _cli(*args, cwd):
                           text=True, timeout=300)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_cli_plan_then_run_reproduces(tmp_path, failing):
     (tmp_path / "pose.toml").write_text(failing.to_toml())
     p = _cli("plan", "pose.toml", "--out", "plan", "--max-trials", "150", "--budget-s", "600", "--no-plots",
@@ -116,6 +118,7 @@ def test_budget_zero_says_so(failing):
     assert p.auto_landmarks == []
 
 
+@pytest.mark.process
 def test_cli_budget_zero_exit_1(tmp_path, failing):
     (tmp_path / "pose.toml").write_text(failing.to_toml())
     p = _cli("plan", "pose.toml", "--out", "o", "--budget-s", "0", "--no-plots", cwd=tmp_path)
@@ -130,6 +133,7 @@ def test_cli_budget_zero_exit_1(tmp_path, failing):
     assert not list((tmp_path / "o").glob(".armnav-stage-*"))
 
 
+@pytest.mark.process
 def test_unreachable_landmark_is_an_input_error(tmp_path):
     sc = armnav.paper_example()
     # 20 below the base: within the arm's length, but joint 1 keeps link 1 above theta
@@ -167,6 +171,7 @@ def test_unknown_option_is_an_error():
 
 @pytest.mark.parametrize("args, flag", [(["--budget-s", "-1"], "--budget-s"), (["--attractor", "nope"], "--attractor"),
                                         (["--max-landmarks", "-2"], "--max-landmarks")])
+@pytest.mark.process
 def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
     p = _cli("plan", "--out", "o", *args, cwd=tmp_path)
     assert p.returncode == 2
@@ -174,6 +179,7 @@ def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.process
 def test_cli_out_that_is_a_file_is_refused_before_any_work(tmp_path):
     (tmp_path / "f").write_text("x")
     p = _cli("plan", "--out", "f", cwd=tmp_path)
@@ -188,6 +194,7 @@ def test_paper_rule_is_refused():
         plan(sc.replace(control=replace(sc.control, switching="paper")))
 
 
+@pytest.mark.process
 def test_workers_give_the_same_plan(failing):
     """A round of candidates on two processes: the same attempts as on one."""
     one = plan(failing, attractor="target", budget_s=600, max_trials=40)

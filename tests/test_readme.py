@@ -3,7 +3,11 @@ every TOML example in the README and the docs pages is a valid scenario or table
 
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.docs
 
 
 def test_ci_runs_the_readme_test_command():

@@ -278,6 +278,8 @@ def _env():
                                                          os.environ.get("PYTHONPATH", "")])}
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_ctrl_c_during_armnav_run_is_one_line_and_exit_130(tmp_path):
     """SIGINT at many moments (start-up imports, the kernel's load and run, the writing): used
     to end in a segfault (139) or a SystemError traceback from numba's dispatcher."""
@@ -316,6 +318,8 @@ print("finished", flush=True)
 """
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_ctrl_c_in_the_python_api_raises_keyboard_interrupt_cleanly():
     for delay in (0.0, 0.05, 0.15, 0.3, 0.6):
         p = subprocess.Popen([sys.executable, "-c", API_SCRIPT], stdout=subprocess.PIPE, stderr=subprocess.PIPE,

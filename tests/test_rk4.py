@@ -28,6 +28,7 @@ def test_rk4_converges_with_order_four():
     assert 3.6 < slope < 4.4, (slope, errs)
 
 
+@pytest.mark.slow
 def test_rk4_agrees_with_adaptive_path_on_the_paper_example(paper):
     r = armnav.simulate(paper, method="rk4", dt=2e-4, t_final=1.5)
     ref = armnav.simulate(paper, t_final=1.5)

@@ -15,7 +15,8 @@ import pytest
 
 import armnav
 
-pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+pytestmark = [pytest.mark.skipif(os.name != "posix", reason="POSIX signals"), pytest.mark.process,
+              pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")

@@ -103,6 +103,7 @@ def test_no_joint_exceeds_its_limit(free, slow):
     assert np.max(fd) <= LIMIT * (1 + 1e-3)              # dense output error, well under tolerance
 
 
+@pytest.mark.slow
 def test_path_is_the_unlimited_path(free, slow):
     _, p_free = _dense_path(free, per_step=8)
     _, p_slow = _dense_path(slow)

@@ -59,6 +59,8 @@ def test_sweep_files(reference, short):
     assert r[0]["status"] == one.status and float(r[0]["min_margin"]) == one.min_margin
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_same_seed_same_files_on_local_processes(reference, short, tmp_path):
     spec, out, _ = reference
     sweep.run_sweep(short, spec, tmp_path, workers=2, plots=False)   # other executor, other chunks
@@ -66,6 +68,8 @@ def test_same_seed_same_files_on_local_processes(reference, short, tmp_path):
     assert (tmp_path / "summary.json").read_bytes() == (out / "summary.json").read_bytes()
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_csv(reference, short, tmp_path):
     pytest.importorskip("distributed")
     spec, out, _ = reference
@@ -112,6 +116,7 @@ def test_a_run_past_its_budget_is_recorded_as_failed(short, monkeypatch):
     assert o.status == "failed" and o.error.startswith("RunTimeout: the run took longer than 0.2 s")
 
 
+@pytest.mark.slow
 def test_cli_sweep_and_its_errors(tmp_path, capsys):
     p = tmp_path / "s.toml"
     p.write_text(armnav.paper_example(t_final=T_FINAL).to_toml()

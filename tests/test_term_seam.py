@@ -5,6 +5,7 @@ K = kappa / 2 (phi_j - phi*)^2: separable, so its Hessian is one diagonal entry.
 import dataclasses
 
 import numpy as np
+import pytest
 from numba import njit
 
 import armnav
@@ -39,6 +40,7 @@ def _central(f, x, h=1e-6):
     return np.array([(f(x + h * e) - f(x - h * e)) / (2 * h) for e in np.eye(x.size)])
 
 
+@pytest.mark.slow
 def test_the_toy_term_joins_the_lyapunov_function():
     sc = armnav.paper_example()
     plain, pulled = Model.from_scenario(sc), Model.from_scenario(sc, terms=WITH_PULL)
@@ -55,6 +57,7 @@ def test_the_toy_term_joins_the_lyapunov_function():
         np.testing.assert_allclose(hess, fd, rtol=1e-5, atol=1e-5 * np.max(np.abs(hess)))
 
 
+@pytest.mark.slow
 def test_the_toy_term_runs_compiled_and_agrees_with_scipy():
     sc = armnav.paper_example(t_final=5.0)
     sc = sc.replace(control=dataclasses.replace(sc.control, gain=0.05))

@@ -59,6 +59,8 @@ def test_a_billion_samples_start_at_once(tmp_path, monkeypatch):
     assert s["runs"] == 6 and s["runs_planned"] == 10**9 and s["complete"] is False
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_process_pool_keeps_a_bounded_number_of_chunks_in_flight(tmp_path, monkeypatch):
     sc = armnav.paper_example(t_final=0.2, stop_on_stall=True)
     calls = []

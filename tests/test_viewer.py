@@ -217,6 +217,7 @@ def test_body_over_a_megabyte_is_413(server, paper):
     conn.close()
 
 
+@pytest.mark.slow
 def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper, monkeypatch):
     monkeypatch.setattr(server.worker, "budget", BUDGET)
     slow = as_json(paper.to_dict())
@@ -238,6 +239,7 @@ def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper,
     assert status == 200 and run["status"] == "reached"
 
 
+@pytest.mark.slow
 def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     """A client that gives up (the page aborts a superseded request) frees the worker: the
     budget is out of the way here, so only the hang-up can stop the run."""
@@ -258,6 +260,7 @@ def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     assert status == 200 and run["status"] == "reached"
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_is_replaced(server, paper):
     status, _ = request(server, "api/simulate", {"scenario": paper.to_dict()})
     assert status == 200
@@ -399,6 +402,7 @@ def test_run_html_writes_the_report(tmp_path, capsys):
 
 # -- armnav view ----------------------------------------------------------------------------
 
+@pytest.mark.process
 def test_armnav_view_prints_the_url_first_and_stops_cleanly_on_ctrl_c():
     proc = subprocess.Popen([sys.executable, "-m", "armnav", "view", "--no-browser", "--port", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

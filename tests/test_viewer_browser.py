@@ -12,6 +12,7 @@ import pytest
 
 import armnav
 
+pytestmark = [pytest.mark.browser, pytest.mark.slow]   # Chromium through Playwright
 pytest.importorskip("starlette")
 pytest.importorskip("uvicorn")
 sync_api = pytest.importorskip("playwright.sync_api")

@@ -222,13 +222,11 @@ def _trajectory_targets(args, sc) -> list[Path]:
     return targets
 
 
-def _note_compile(sc) -> None:
-    """Say so when this run must first compile the kernel (once per installation)."""
+def _note_compile(command: str, sc) -> None:
+    """Say so, before the work starts, when this command must first compile (once per installation)."""
+    from .compile_note import notice
     from .integrators import resolve_method
-    from .integrators.compiled import kernel_cached
-    if resolve_method(sc, sc.simulation.method) == "compiled" and not kernel_cached():
-        print("armnav: compiling the simulation kernel, once for this installation (about 15 s)...",
-              file=sys.stderr, flush=True)
+    notice(command, kernel=resolve_method(sc, sc.simulation.method) == "compiled")
 
 
 def cmd_run(args) -> int:
@@ -242,7 +240,7 @@ def cmd_run(args) -> int:
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
     with OutputFolder(out, "run") as folder, Staged() as beside:
-        _note_compile(sc)
+        _note_compile("run", sc)
         result = simulate(sc, progress=not args.no_progress)
         result.write_summary(folder.path("summary.json"))
         result.write_csv(folder.path("trajectory.csv"))
@@ -281,7 +279,7 @@ def cmd_plan(args) -> int:
     out = Path(args.out)
     check_folder(out, "--out", list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES)))
     with OutputFolder(out, "plan") as folder:   # owned as `armnav run` owns its folder
-        _note_compile(sc)
+        _note_compile("plan", sc)
         p = plan(sc, **options)
         p.write_staged(folder, figures=not args.no_plots)
         written = folder.commit()
@@ -306,7 +304,7 @@ def cmd_view(args) -> int:
     sc = _load(args.scenario)
     sock = bind(args.host, args.port)
     return serve(sc, sock=sock, open_browser=not args.no_browser, budget=args.budget,
-                 on_start=lambda: _note_compile(sc))
+                 on_start=lambda: _note_compile("view", sc))
 
 
 def cmd_export(args) -> int:
@@ -366,7 +364,7 @@ def cmd_physics(args) -> int:
     out = Path(args.out)
     check_folder(out, "--out", ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION)
     with OutputFolder(out, "physics") as folder:   # owned, staged, stale files removed (as `run`)
-        _note_compile(sc)
+        _note_compile("physics", sc)
         run = run_physics(sc, spec, progress=not args.no_progress)
         run.write_summary(folder.path("summary.json"))
         run.write_csv(folder.path("trajectory.csv"))

@@ -23,6 +23,36 @@ def _plt():
     return plt
 
 
+def fit_title(ax, text: str, **kw):
+    """``ax.set_title`` with the text wrapped to the axes' width, so that a long title (the
+    attractor, automatic landmarks, ...) is never cut off at the figure's edge."""
+    import textwrap
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+    size = FontProperties(size=kw.get("fontsize", rcParams["axes.titlesize"])).get_size_in_points()
+    width = ax.get_position().width * ax.figure.get_figwidth() * 72   # points, before the layout
+    chars = max(16, int(width / (0.6 * size)))   # DejaVu Sans averages ~0.55 em per character
+    return ax.set_title("\n".join(textwrap.wrap(text, chars)) or text, **kw)
+
+
+def fit_suptitle(fig, text: str, **kw):
+    """``fig.suptitle`` wrapped to the figure's width."""
+    import textwrap
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+    size = FontProperties(size=kw.get("fontsize", rcParams["figure.titlesize"])).get_size_in_points()
+    chars = max(16, int(0.95 * fig.get_figwidth() * 72 / (0.6 * size)))
+    return fig.suptitle("\n".join(textwrap.wrap(text, chars)) or text, **kw)
+
+
+def legend_outside(ax, **kw):
+    """The legend beside the axes (right, top-aligned): it can hide no data, and the layout
+    (constrained or tight) makes room for it; ``loc="best"`` both covered data and cost most
+    of a figure's drawing time on long runs."""
+    kw.setdefault("fontsize", 8)
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
+
+
 def _has_display() -> bool:
     import os
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
@@ -92,7 +122,7 @@ def workspace(result, ax=None, snapshots: int = 6):
     plt = _plt()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 7), layout="constrained")
+        fig, ax = plt.subplots(figsize=(8.6, 7), layout="constrained")
     else:
         fig = ax.figure
     sc = result.scenario
@@ -112,9 +142,9 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.set_ylabel("z2")
     n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
     extra = f", {n_auto} automatic landmark{'s' * (n_auto != 1)} (a1..)" if n_auto else ""
-    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
-                 f"attractor {sc.control.attractor!r}{extra}")
-    ax.legend(loc="best", fontsize=8)
+    fit_title(ax, f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
+                  f"attractor {sc.control.attractor!r}{extra}")
+    legend_outside(ax)
     ax.grid(alpha=0.3)
     return fig
 
@@ -126,14 +156,16 @@ def angles(result, ax=None):
         fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     else:
         fig = ax.figure
-    for i in range(result.n_links):
-        ax.plot(result.t, result.angles[:, i], lw=1.2, label=f"phi_{i + 1}")
+    n = result.n_links
+    for i in range(n):   # a long arm: a legend of its first and last links only
+        ax.plot(result.t, result.angles[:, i], lw=1.2,
+                label=f"phi_{i + 1}" if n <= 12 or i in (0, n - 1) else "_nolegend_")
     for s in result.switch_times:
         ax.axvline(s, color="0.5", ls=":", lw=0.8)
     _time_axis(ax, float(result.t[-1]))
     ax.set_ylabel("angle (rad)")
     ax.set_title("Orientations of the revolute links")
-    ax.legend(ncol=min(6, result.n_links), fontsize=8, loc="best")
+    legend_outside(ax)
     ax.grid(alpha=0.3)
     return fig
 
@@ -152,19 +184,19 @@ def lyapunov(result):
     a1.set_yscale("log")
     a1.set_ylabel("L_p")
     ok = "non-increasing in every mode" if result.lyapunov_nonincreasing else "ROSE within a mode"
-    a1.set_title(f"Lyapunov function of the active mode, attractor {result.scenario.control.attractor!r} ({ok})")
-    a1.legend(fontsize=8)
+    fit_title(a1, f"Lyapunov function of the active mode, attractor {result.scenario.control.attractor!r} ({ok})")
+    legend_outside(a1, ncol=1 if len(np.unique(result.mode)) <= 8 else 2)
     a2.plot(result.t, result.margin, color="tab:purple", lw=1.2)
     a2.axhline(0, color="k", lw=0.8)
     a2.set_ylabel("min_k S_k")
-    a2.set_title(f"Smallest joint-limit margin (min {result.min_margin:.3g})")
+    fit_title(a2, f"Smallest joint-limit margin (min {result.min_margin:.3g})")
     if clear is not None:
         a3 = axes[2]
         a3.plot(result.t, clear, color="0.3", lw=1.2)
         a3.axhline(0, color="k", lw=0.8)
         a3.set_ylabel("min distance")
         kept = "kept" if result.clearance_kept else "OBSTACLE HIT"
-        a3.set_title(f"Smallest clearance between a link and an obstacle (min {result.min_clearance:.3g}, {kept})")
+        fit_title(a3, f"Smallest clearance between a link and an obstacle (min {result.min_clearance:.3g}, {kept})")
     for ax in axes:
         for s in result.switch_times:
             ax.axvline(s, color="0.5", ls=":", lw=0.8)
@@ -251,7 +283,7 @@ def success_figure(plt, cols, values, outcomes, bins: int = 10):
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[m:]:
         ax.axis("off")
-    fig.suptitle(f"Success rate (reached) over each varied quantity, {len(outcomes)} runs, 95% Wilson bars")
+    fit_suptitle(fig, f"Success rate (reached) over each varied quantity, {len(outcomes)} runs, 95% Wilson bars")
     return fig
 
 
@@ -280,6 +312,6 @@ def basin_figure(plt, cols, values, outcomes, base):
                 label="the scenario's own value")
     ax.set_xlabel(xc)
     ax.set_ylabel(yc if yc is not None else "time to target (0: never)")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title("Outcomes over the first two varied quantities" if yc else "Outcomes")
+    legend_outside(ax)
+    fit_title(ax, "Outcomes over the first two varied quantities" if yc else "Outcomes")
     return fig

@@ -44,19 +44,6 @@ def supports(scenario) -> str | None:
     return None
 
 
-def kernel_cached(src: str | None = None) -> bool:
-    """Whether numba's on-disk cache holds the current kernel (else the next run compiles it,
-    ~15 s). A guess from the cache index files beside the source; True when unsure."""
-    import glob
-    import os
-    from importlib.util import find_spec
-    if os.environ.get("NUMBA_CACHE_DIR") or os.environ.get("NUMBA_DISABLE_JIT"):
-        return True
-    src = src or find_spec(f"{__package__}._rodas_kernel").origin
-    index = glob.glob(os.path.join(os.path.dirname(src), "__pycache__", "_rodas_kernel.run_mode-*.nbi"))
-    return any(os.path.getmtime(p) >= os.path.getmtime(src) for p in index)
-
-
 class RodasDense:
     """Dense output of a compiled segment: per step, y_j + s A1 + s^2 A2 + s^3 A3."""
 

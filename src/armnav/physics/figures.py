@@ -18,8 +18,9 @@ def workspace(run):
         if line.get_label() == "end-effector path":
             line.set_label("physical path (MuJoCo)")
     f = run.facts
-    ax.set_title(f"{run.status} on the rigid-body arm: path within {f['path_distance']:.3g} of the kinematic one")
-    ax.legend(loc="best", fontsize=8)
+    plotting.fit_title(ax, f"{run.status} on the rigid-body arm: path within {f['path_distance']:.3g} of the "
+                           f"kinematic one")
+    plotting.legend_outside(ax)
     return fig
 
 
@@ -29,10 +30,10 @@ def tracking(run):
     a1.plot(run.t, run.torque, color="tab:red", lw=1.0)
     a1.axhline(1.0, color="k", lw=0.8, ls="--")
     a1.set_ylabel("max_i |torque_i| / limit_i")
-    a1.set_title(f"Motor torque against its limit (peak {run.facts['max_torque_fraction']:.3g})")
+    plotting.fit_title(a1, f"Motor torque against its limit (peak {run.facts['max_torque_fraction']:.3g})")
     a2.plot(run.t, run.speed_error, color="tab:purple", lw=1.0)
     a2.set_ylabel("max_i |target_i - speed_i| (rad/s)")
-    a2.set_title(f"Commanded minus actual joint speed (peak {run.facts['max_speed_error']:.3g} rad/s)")
+    plotting.fit_title(a2, f"Commanded minus actual joint speed (peak {run.facts['max_speed_error']:.3g} rad/s)")
     for ax in (a1, a2):
         for s in run.switch_times:
             ax.axvline(s, color="0.5", ls=":", lw=0.8)

@@ -1,0 +1,98 @@
+"""How long armnav takes to start, as ratios to a bare scientific Python start-up (issue 16).
+
+    PYTHONPATH=src python benchmarks/startup.py [--repeat 3] [--commands sweep,tune,plan]
+
+B is ``python -c "import numpy, scipy.integrate, matplotlib.pyplot"`` on this machine, in
+this run. Then, each as a fresh process:
+
+- cold: the first ``armnav run`` ever, numba's cache empty (``NUMBA_CACHE_DIR`` a new temporary
+  folder, so the real cache is left alone), figures included; goal <= 10 B;
+- warm: every later ``armnav run``, same cache, figures included; goal <= 2 B;
+- ``armnav --help`` and ``armnav example``; goal <= 1.5 B.
+
+``--commands`` also times the cold start of other commands (each in its own fresh cache) and
+prints what the first call compiles, for the estimates in :mod:`armnav.compile_note`. Wall
+and CPU seconds (user + system of the child) are printed; the ratios use the median of
+``--repeat`` runs (cold: one run; it is the slow one), B measured between the others so that
+load on a shared machine hits both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+BARE = [sys.executable, "-c", "import numpy, scipy.integrate, matplotlib.pyplot"]
+ARMNAV = [sys.executable, "-m", "armnav"]
+GOALS = {"cold": 10.0, "warm": 2.0, "--help": 1.5, "example": 1.5}
+
+
+def timed(argv, env=None, cwd=None) -> tuple[float, float, str]:
+    """(wall s, CPU s of the child, stderr) of one fresh process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    p = subprocess.run(argv, env=env, cwd=cwd, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode not in (0, 1):
+        raise SystemExit(f"{' '.join(argv)} exited {p.returncode}:\n{p.stderr[-2000:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, p.stderr
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--commands", default="", help="comma-separated: also time these cold (sweep, plan, ...)")
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="armnav-startup-"))
+    env = dict(os.environ)
+    env.pop("NUMBA_DISABLE_JIT", None)
+    env["NUMBA_CACHE_DIR"] = str(work / "numba-cache")   # a fresh, empty cache: the cold start
+    out = str(work / "out")
+    rows: dict[str, list[tuple[float, float]]] = {"B": []}
+    try:
+        rows["B"].append(timed(BARE)[:2])
+        wall, cpu, err = timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)
+        rows["cold"] = [(wall, cpu)]
+        notice = [line for line in err.splitlines() if "compiling" in line]
+        for k in range(args.repeat):
+            rows["B"].append(timed(BARE)[:2])
+            rows.setdefault("warm", []).append(timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)[:2])
+            rows.setdefault("--help", []).append(timed(ARMNAV + ["--help"], env=env)[:2])
+            rows.setdefault("example", []).append(timed(ARMNAV + ["example"], env=env)[:2])
+        extra = {}
+        for cmd in [c for c in args.commands.split(",") if c]:
+            cenv = dict(env, NUMBA_CACHE_DIR=str(work / f"cache-{cmd}"))
+            argv = {"sweep": ["sweep", "--samples", "20", "--workers", "1", "--out", str(work / "sw")],
+                    "tune": ["tune", "--trials", "2", "--workers", "1", "--out", str(work / "tu")],
+                    "plan": ["plan", "--out", str(work / "pl")],
+                    "physics": ["physics", "--out", str(work / "ph"), "--no-progress"]}.get(cmd, [cmd])
+            extra[cmd] = timed(ARMNAV + argv, env=cenv)[:2]
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    b_wall = statistics.median(w for w, _ in rows["B"])
+    b_cpu = statistics.median(c for _, c in rows["B"])
+    print(f"load average before/after: {os.getloadavg()[0]:.2f}")
+    print(f"{'':10s} {'wall s':>8s} {'CPU s':>8s} {'wall / B':>9s} {'CPU / B':>8s}   goal")
+    for name, vals in rows.items():
+        w = statistics.median(v[0] for v in vals)
+        c = statistics.median(v[1] for v in vals)
+        goal = GOALS.get(name)
+        mark = "" if goal is None else f"<= {goal:g} B  {'ok' if w / b_wall <= goal else 'MISSED'}"
+        print(f"{name:10s} {w:8.2f} {c:8.2f} {w / b_wall:9.2f} {c / b_cpu:8.2f}   {mark}")
+    for cmd, (w, c) in extra.items():
+        print(f"{'cold ' + cmd:10s} {w:8.2f} {c:8.2f} {w / b_wall:9.2f} {c / b_cpu:8.2f}")
+    print("cold run's notice:", notice[0] if notice else "(none)")
+
+
+if __name__ == "__main__":
+    main()

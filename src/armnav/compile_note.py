@@ -1,0 +1,89 @@
+"""What a command compiles on first use, and the one line that says so before it starts.
+
+numba compiles the kernel and the NumPy-facing math on their first call and keeps the machine
+code in its on-disk cache (beside the sources, or under ``NUMBA_CACHE_DIR``); a later process
+loads it in a fraction of a second. :data:`NEEDS` lists, per command, the compiled functions
+it calls from Python (their callees compile with them) and how long compiling them all takes
+on a 2-core machine (``benchmarks/startup.py`` measures it); :func:`notice` prints the line
+when numba's cache lacks any of them::
+
+    from armnav.compile_note import notice
+    notice("compare")     # before the work starts; silent when everything is cached
+
+A command that is not listed (a new one) passes its own functions and estimate:
+``notice("compare", functions=[...], seconds=40)``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from importlib import import_module
+
+# the functions each command calls from Python, as "module:function" under armnav
+_KERNEL = ("integrators._rodas_kernel:run_mode",)
+_FIGURES = ("terms.compose:values_many", "terms.joint_limits:margins_min_many")
+NEEDS: dict[str, tuple[tuple[str, ...], float]] = {
+    # command: (functions, seconds to compile them all on 2 cores, from benchmarks/startup.py)
+    "run": (_KERNEL + _FIGURES, 40.0),
+    "view": (_KERNEL + _FIGURES, 40.0),
+    "plan": (_KERNEL + _FIGURES, 40.0),
+    "sweep": (_KERNEL + _FIGURES, 40.0),
+    "tune": (_KERNEL + _FIGURES, 40.0),
+    "physics": (_KERNEL + _FIGURES, 40.0),
+    "compare": (_KERNEL + _FIGURES, 40.0),
+}
+
+
+def _dispatcher(ref: str):
+    module, name = ref.split(":")
+    return getattr(import_module(f"armnav.{module}"), name)
+
+
+def cached(dispatcher) -> bool:
+    """Whether numba's on-disk cache holds machine code for ``dispatcher`` (any signature)
+    that matches its current source, i.e. whether its first call loads instead of compiling.
+    True when it cannot tell (no numba, JIT disabled, a function not cached on disk)."""
+    cache = getattr(dispatcher, "_cache", None)
+    index = getattr(cache, "_cache_file", None)
+    if index is None:   # NullCache (cache=False) or not a dispatcher
+        return True
+    try:
+        return bool(index._load_index())   # empty when missing or stale (the source changed)
+    except Exception:  # noqa: BLE001 - an unreadable cache: numba recompiles, but we cannot tell
+        return True
+
+
+def pending(functions) -> list:
+    """The ones of ``functions`` (dispatchers or "module:function" names) that must compile."""
+    if os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"):
+        return []
+    out = []
+    for f in functions:
+        d = _dispatcher(f) if isinstance(f, str) else f
+        if not cached(d):
+            out.append(d)
+    return out
+
+
+def notice(command: str, *, kernel: bool = True, functions=None, seconds: float | None = None,
+           stream=None) -> bool:
+    """Print one line to stderr (or ``stream``) if ``command`` must first compile code that
+    numba's cache does not hold, with an estimate of how long; returns whether it did.
+    ``kernel=False``: the command runs the SciPy or RK4 integrator (no Rodas4 kernel)."""
+    listed, estimate = NEEDS.get(command, ((), 40.0))
+    if functions is None:
+        functions = listed if kernel else tuple(f for f in listed if f not in _KERNEL)
+    seconds = estimate if seconds is None else seconds
+    if not pending(functions):
+        return False
+    print(f"armnav: compiling the simulation code, once for this installation "
+          f"(about {_round(seconds)} on 2 cores; later runs start at once)...",
+          file=stream or sys.stderr, flush=True)
+    return True
+
+
+def _round(seconds: float) -> str:
+    if seconds < 90:
+        return f"{max(5, 5 * round(seconds / 5)):.0f} s"
+    return f"{round(seconds / 60):.0f} min"
