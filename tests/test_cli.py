@@ -61,7 +61,7 @@ def test_invalid_input_one_line_exit_2_nothing_written(tmp_path, capsys):
 def test_rk4_leaving_domain_is_reported_in_one_line(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "--method", "rk4", "--dt", "0.01", "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if "armnav: compiling" not in line]
     assert len(err) == 1 and "would leave the domain D" in err[0] and "smaller `dt`" in err[0]
     assert not out.exists()
 
@@ -84,7 +84,8 @@ def test_module_entry_point_and_help():
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
 
 
-def test_example_command_round_trips(tmp_path):
+def test_example_command_round_trips(tmp_path, capsys):
     p = tmp_path / "ex.toml"
     assert main(["example", "--out", str(p)]) == 0
     assert armnav.load_scenario(p) == armnav.paper_example()
+    assert capsys.readouterr().out.startswith(f"wrote {p} ")   # not silent

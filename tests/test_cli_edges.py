@@ -62,4 +62,7 @@ def test_tune_exits_0_when_tuning_poses_fail(short_toml, tmp_path, capsys):
     # t_final = 0.3: no pose reaches the target, which is the study's finding, not an error
     assert main(["tune", str(short_toml), "--trials", "2", "--poses", "2", "--workers", "1",
                  "--out", str(tmp_path / "t")]) == 0
-    assert "best trial" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "best trial" in out
+    wrote = out.split("; wrote ")[1].split(" to ")[0].split(", ")   # every file it writes, study.db too
+    assert "study.db" in wrote and all((tmp_path / "t" / name).is_file() for name in wrote)

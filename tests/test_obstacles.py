@@ -218,7 +218,7 @@ def _data(**obstacle):
     ({"center": [21.5, 20.0], "radius": 1, "gain": 1}, "unknown key `obstacles[0].gain`"),
     ({"radius": 1}, "missing key `obstacles[0].center`"),
     ({"center": [6.05, 7.38], "radius": 0.3}, "`obstacles[0]` (centre [6.05, 7.38], radius 0.3) overlaps link 2"),
-    ({"center": [24.0, 17.5], "radius": 1.0}, "covers the centre of `landmarks[1]`"),
+    ({"center": [24.0, 17.5], "radius": 1.0}, "covers the centre of `LM2`"),
     ({"center": [4.0, 28.0], "radius": 0.6}, "covers the centre of `target`"),
 ])
 def test_bad_obstacles_name_the_field(obstacle, words):

@@ -1,6 +1,7 @@
 """The paper's Sec. VI example, against the numbers MATH.md section 5 gives."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -130,3 +131,5 @@ def test_stall_messages_say_why(paper, phi, reason):
 
 def test_paper_rule_stall_names_the_local_minimum(paper_rule):
     assert "L_1 has a local minimum there" in paper_rule.message
+    # the speed is the end effector's, with its unit (the report's peak joint speed is in rad/s)
+    assert re.search(r"the end effector moved at up to [0-9.e+]+ length units per unit time", paper_rule.message)

@@ -199,7 +199,8 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
     assert cli.main(["physics", str(short(tmp_path)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert 'pip install "armnav[physics]"' in err and err.count("\n") == 1
+    from armnav.extras import install_hint
+    assert install_hint("physics") in err and "[physics]" in err and err.count("\n") == 1
     assert not out.exists()
     assert cli.main(["export", str(short(tmp_path)), "--mjcf", str(tmp_path / "arm.xml")]) == 0  # no mujoco needed
     with pytest.raises(ScenarioError):

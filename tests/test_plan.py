@@ -140,14 +140,14 @@ def test_unreachable_landmark_is_an_input_error(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
         bad = sc.replace(landmarks=sc.landmarks[:2] + (Landmark((5.0, -15.0), 0.5, 0.05),) + sc.landmarks[2:])
-    with pytest.raises(ScenarioError, match=r"`landmarks\[2\]`.*cannot be reached within the joint limits"):
+    with pytest.raises(ScenarioError, match=r"`LM3`.*cannot be reached within the joint limits"):
         plan(bad, budget_s=5)
     (tmp_path / "bad.toml").write_text(bad.to_toml())
     for command in ("plan", "run"):   # `armnav run` refuses it too, before the run
         p = _cli(command, "bad.toml", "--out", "o", cwd=tmp_path)
         assert p.returncode == 2
         errors = [line for line in p.stderr.splitlines() if line.startswith("armnav: error:")]
-        assert len(errors) == 1 and "landmarks[2]" in errors[0] and "joint limits" in errors[0]
+        assert len(errors) == 1 and "`LM3`" in errors[0] and "joint limits" in errors[0]
         assert not (tmp_path / "o").exists()
 
 
@@ -218,7 +218,7 @@ def test_figures_tell_auto_landmarks_apart(planned):
     fig = planned.result.plot_workspace()
     texts = [t.get_text() for t in fig.axes[0].texts]
     assert "a1" in texts and "LM1" in texts and "LM4" in texts
-    assert "automatic landmark" in fig.axes[0].get_title()
+    assert "automatic landmark" in " ".join(fig.axes[0].get_title().split())   # the title may wrap
     import matplotlib.pyplot as plt
     plt.close(fig)
 
@@ -268,7 +268,7 @@ def test_auto_key_round_trips():
 def test_auto_key_is_checked():
     d = armnav.paper_example().to_dict()
     d["landmarks"][0]["auto"] = "yes"
-    with pytest.raises(ScenarioError, match=r"`landmarks\[0\].auto` must be true or false"):
+    with pytest.raises(ScenarioError, match=r"`LM1.auto` must be true or false"):
         from_dict(d)
     d = armnav.paper_example().to_dict()
     d["target"]["auto"] = True
@@ -315,3 +315,8 @@ def test_bound_never_exceeds_the_true_distance():
             assert bound <= true + 1e-9
             if w == 0.0:
                 assert bound == pytest.approx(true, abs=1e-9)
+
+
+def test_one_trial_is_singular(paper):
+    report = plan(paper, budget_s=0).report()   # the scenario as given: one trial
+    assert "(1 trial in " in report and "(1 trial)" in report and "1 trials" not in report

@@ -112,3 +112,24 @@ def test_documented_commands_parse():
                 raise AssertionError(f"{page.name}: `{line}` does not parse (exit {exc.code})") from None
             seen += 1
     assert seen >= 10
+
+
+def test_every_pointer_in_the_examples_leads_somewhere():
+    """A comment such as `(docs/physics.md, "The optional ...")` names a file that exists and a
+    phrase in it; `(README, "Section")` a heading of the README."""
+    import re
+    readme = (ROOT / "README.md").read_text()
+    headings = re.findall(r"^#+ (.+)$", readme, re.M)
+    found = 0
+    for f in sorted((ROOT / "examples").glob("*")):
+        text = "\n".join(line.split("#", 1)[1] for line in f.read_text().splitlines() if "#" in line)   # comments
+        for section in re.findall(r'\(README, "([^"]+)"\)', text):
+            found += 1
+            assert section in headings, f"{f.name}: the README has no section {section!r}"
+        for path, phrase in re.findall(r'(?<![\w/-])((?:docs|benchmarks|examples)/[\w./-]+)(?:, "([^"]+)")?', text):
+            found += 1
+            target = ROOT / path.rstrip(".")
+            assert target.exists(), f"{f.name} points to {path}, which does not exist"
+            if phrase:
+                assert phrase in target.read_text(), f"{f.name}: {path} does not say {phrase!r}"
+    assert found

@@ -77,9 +77,9 @@ BAD = [
     (("target", "radius"), 0.0, "`target.radius` must be > 0, got 0.0"),
     (("target", "eta"), -0.06, "`target.eta` must be > 0, got -0.06"),
     (("target", "center"), [40.0, 40.0], "`target.center` = [40.0, 40.0] is out of reach"),
-    (("landmarks", 1, "eta"), 0, "`landmarks[1].eta` must be > 0, got 0.0"),
-    (("landmarks", 2, "center"), [60.0, 5.0], "`landmarks[2].center` = [60.0, 5.0] is out of reach"),
-    (("landmarks", 0, "size"), 1, "unknown key `landmarks[0].size`"),
+    (("landmarks", 1, "eta"), 0, "`LM2.eta` must be > 0, got 0.0"),
+    (("landmarks", 2, "center"), [60.0, 5.0], "`LM3.center` = [60.0, 5.0] is out of reach"),
+    (("landmarks", 0, "size"), 1, "unknown key `LM1.size`"),
     (("control", "xi"), 0, "`control.xi` must be > 0, got 0.0"),
     (("control", "gain"), [0.05] * 5, "`control.gain` must have 6 entries for a 6-link arm, got 5"),
     (("control", "gain"), "fast", "`control.gain` must be a number, got 'fast'"),
@@ -160,3 +160,18 @@ def test_example_files_load():
     assert len(ob.obstacles) == 1 and ob.obstacles[0].radius == 0.8
     lim = armnav.load_scenario("examples/speed_limit.toml")
     assert lim.control.max_joint_speed == 1.0
+
+
+def test_messages_count_landmarks_from_1_as_the_figures_do():
+    """LM1 is the first [[landmarks]] table in an error as on the figures; the planner's own
+    (auto = true) are a1, a2, .. there too."""
+    from armnav.scenario import landmark_label
+    d = armnav.paper_example().to_dict()
+    d["landmarks"][0]["auto"] = True
+    d["landmarks"][2]["radius"] = -1.0
+    with pytest.raises(armnav.ScenarioError, match=r"^`LM2.radius` must be > 0"):
+        armnav.from_dict(d)
+    d["landmarks"][2]["radius"] = 0.5
+    sc = armnav.from_dict(d)
+    assert [landmark_label(sc, p) for p in range(1, 5)] == ["a1", "LM1", "LM2", "LM3"]
+    assert [label for label, _ in sc._disks()] == ["a1", "LM1", "LM2", "LM3", "target"]

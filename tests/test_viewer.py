@@ -120,7 +120,7 @@ def test_frames_option(server, paper):
     (lambda d: d["target"].update(center=[100.0, 100.0]), "`target.center`"),
     (lambda d: d["control"].update(gain="abc"), "`control.gain`"),
     (lambda d: d["control"].update(foo=1), "`control.foo`"),
-    (lambda d: d["landmarks"][1].update(radius=-1), "`landmarks[1].radius`"),
+    (lambda d: d["landmarks"][1].update(radius=-1), "`LM2.radius`"),
     (lambda d: d["arm"].pop("lengths"), "`arm.lengths`"),
 ])
 def test_invalid_scenario_is_422_with_the_cli_message(server, paper, edit, field):

@@ -283,3 +283,24 @@ def test_report_opens_from_file_with_the_network_blocked_and_plays(browser, pape
     assert page.evaluate("window.armnav.scenario.landmarks[0].center") == [26.0, 10.0]
     assert asked == [] and view.errors == []
     page.close()
+
+
+def test_no_two_labels_of_a_plot_overlap(browser, paper_reach, tmp_path):
+    """The plots' title, tick labels and axis labels are drawn apart (the "1.3e+3" tick used to
+    run into the "L_p (log)" title), in the viewer's page as in report.html."""
+    page = browser.new_page()
+    page.goto(write_report(paper_reach, tmp_path / "report.html").as_uri())
+    page.wait_for_selector("[data-testid=plot-lyapunov] text")
+    overlaps = page.evaluate("""() => {
+      const out = [];
+      for (const plot of document.querySelectorAll("#plots svg")) {
+        const boxes = [...plot.querySelectorAll("text")].map((t) => [t.textContent, t.getBoundingClientRect()]);
+        for (let i = 0; i < boxes.length; i++) for (let j = i + 1; j < boxes.length; j++) {
+          const [a, p] = boxes[i], [b, q] = boxes[j];
+          if (p.left < q.right && q.left < p.right && p.top < q.bottom && q.top < p.bottom)
+            out.push(`${plot.id}: ${a} / ${b}`);
+        }
+      }
+      return out;
+    }""")
+    assert overlaps == []

@@ -128,8 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Closed loop on a physical arm: MuJoCo integrates the rigid-body arm of "
                         "[physics] (masses, inertia, velocity servos, torque limits); at the control rate the "
                         "controller reads the joint angles and sets the servos' targets. Writes summary.json, "
-                        "trajectory.csv and figures (physical and kinematic paths) to --out. Needs mujoco: "
-                        "pip install \"armnav[physics]\".")
+                        "trajectory.csv and figures (physical and kinematic paths) to --out. Needs the `physics` extra "
+                        "(mujoco): pip install \"armnav[physics]\", or from a clone pip install \".[physics]\".")
     ph.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
     ph.add_argument("--out", default="armnav-physics", help="output folder (default: armnav-physics)")
     ph.add_argument("--rate", type=float, metavar="HZ", help="control rate (override [physics] control_rate)")
@@ -298,8 +298,9 @@ def cmd_view(args) -> int:
         import starlette  # noqa: F401
         import uvicorn  # noqa: F401
     except ImportError as exc:
+        from .extras import install_hint
         raise ScenarioError(f"`armnav view` needs the `view` extra ({exc.name} is missing): "
-                            f"pip install \"armnav[view]\"") from None
+                            f"{install_hint('view')}") from None
     from .viewer.server import bind, serve
     sc = _load(args.scenario)
     sock = bind(args.host, args.port)
@@ -390,6 +391,7 @@ def cmd_example(args) -> int:
     if args.out:
         check_file(args.out, "--out")
         write_text(args.out, text)
+        print(f"wrote {args.out} (the paper's example; edit it, then: armnav run {args.out})")
     else:
         sys.stdout.write(text)
     return 0
@@ -553,7 +555,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                    chunk_size=args.chunk_size, plots=not args.no_plots, **_timeout(args))
+                    chunk_size=args.chunk_size, plots=not args.no_plots, on_start=lambda: _note_compile("sweep", sc),
+                    **_timeout(args))
     wall = time.perf_counter() - start
     s = run.summary
     ttt = s["time_to_target"]
@@ -576,7 +579,7 @@ def cmd_tune(args) -> int:
                                                      poses=args.poses)
     out = Path(args.out)
     run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                   workers=args.workers, **_timeout(args))
+                   workers=args.workers, on_start=lambda: _note_compile("tune", sc), **_timeout(args))
     if run.report is None:
         print("no finished trial yet: nothing to report (run some with --trials N)")
         return EXIT_SOME_FAILED
@@ -586,7 +589,9 @@ def cmd_tune(args) -> int:
         med = e["median_time_to_target"]
         print(f"{who:5s}: success {e['successes']}/{e['poses']} fresh poses ({e['success_rate']:.0%}), "
               f"median time to target {'never' if med is None else f'{med:.4g}'}")
-    print(f"best trial {r['best_trial']} of {r['trials']}; wrote best.toml, report.json, report.md to {out}/")
+    study = "" if args.storage is not None else ", study.db"   # the default storage (--resume continues it)
+    print(f"best trial {r['best_trial']} of {r['trials']}; wrote best.toml, report.json, report.md{study} to {out}/"
+          + (f"; the study is in {r['storage']}" if args.storage is not None else ""))
     if run.failed_runs:
         print(f"{run.failed_runs} runs ended `failed` (see the trials' user attributes failed_runs)")
     return EXIT_SOME_FAILED if run.failed_runs else EXIT_OK

@@ -20,19 +20,24 @@ import os
 import sys
 from importlib import import_module
 
-# the functions each command calls from Python, as "module:function" under armnav
+# the functions each command calls from Python, as "module:function" under armnav (listed by
+# benchmarks/startup.py --commands: what a cold start compiles), and the seconds compiling them
+# takes on a quiet 2-core machine (the same script; a loaded one takes up to twice as long)
+_MARGINS = ("terms.joint_limits:margins",)   # the reachability check before every run
 _KERNEL = ("integrators._rodas_kernel:run_mode",)
-_FIGURES = ("terms.compose:values_many", "terms.joint_limits:margins_min_many")
+_MANY = ("terms.compose:values_many", "terms.compose:gradients_many")   # sweeps' per-sample facts
+_NUMPY = ("terms.compose:value_at", "terms.compose:gradient_at", "terms.compose:hessian_at") + _MANY
+_TRACK = ("physics._track:demand", "physics._track:track")
 NEEDS: dict[str, tuple[tuple[str, ...], float]] = {
-    # command: (functions, seconds to compile them all on 2 cores, from benchmarks/startup.py)
-    "run": (_KERNEL + _FIGURES, 40.0),
-    "view": (_KERNEL + _FIGURES, 40.0),
-    "plan": (_KERNEL + _FIGURES, 40.0),
-    "sweep": (_KERNEL + _FIGURES, 40.0),
-    "tune": (_KERNEL + _FIGURES, 40.0),
-    "physics": (_KERNEL + _FIGURES, 40.0),
-    "compare": (_KERNEL + _FIGURES, 40.0),
+    "run": (_MARGINS + _KERNEL, 35.0),
+    "view": (_MARGINS + _KERNEL, 35.0),
+    "plan": (_MARGINS + _KERNEL, 35.0),
+    "tune": (_MARGINS + _KERNEL, 35.0),
+    "compare": (_MARGINS + _KERNEL + _NUMPY, 60.0),
+    "sweep": (_MARGINS + _KERNEL + _MANY, 50.0),
+    "physics": (_MARGINS + _KERNEL + _TRACK, 45.0),
 }
+WITHOUT_KERNEL = (_MARGINS + _NUMPY, 25.0)   # --method scipy or rk4: the NumPy-facing math only
 
 
 def _dispatcher(ref: str):
@@ -71,9 +76,8 @@ def notice(command: str, *, kernel: bool = True, functions=None, seconds: float 
     """Print one line to stderr (or ``stream``) if ``command`` must first compile code that
     numba's cache does not hold, with an estimate of how long; returns whether it did.
     ``kernel=False``: the command runs the SciPy or RK4 integrator (no Rodas4 kernel)."""
-    listed, estimate = NEEDS.get(command, ((), 40.0))
-    if functions is None:
-        functions = listed if kernel else tuple(f for f in listed if f not in _KERNEL)
+    listed, estimate = NEEDS.get(command, NEEDS["run"]) if kernel else WITHOUT_KERNEL
+    functions = listed if functions is None else functions
     seconds = estimate if seconds is None else seconds
     if not pending(functions):
         return False

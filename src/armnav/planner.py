@@ -44,7 +44,7 @@ from .errors import OrderingWarning, ScenarioError
 from .files import json_text, write_text
 from .kinematics import joint_positions, reach
 from .scenario import Landmark, Scenario
-from .text import short
+from .text import count, short
 
 DEFAULT_BUDGET_S = 5.0
 DEFAULT_MAX_LANDMARKS = 8
@@ -270,7 +270,7 @@ class Plan:
         head = "plan found" if self.reached else "no plan found"
         auto = ", ".join(f"({lm.center[0]:.4g}, {lm.center[1]:.4g})" for lm in self.auto_landmarks) or "none"
         trials = len([a for a in self.attempts if a.stage != "final"])
-        return "\n".join([f"plan:          {head} ({trials} trials in {self.time_s:.3g} s)",
+        return "\n".join([f"plan:          {head} ({count(trials, 'trial')} in {self.time_s:.3g} s)",
                           f"               {self.reason}",
                           f"attractor:     {self.attractor}",
                           f"auto landmarks: {auto}"])
@@ -727,14 +727,15 @@ def _reason(reached, result, final, search, opts, reachable, elapsed) -> str:
     n_auto = len(final.auto)
     trials = len(search.attempts) - 1
     if reached:
-        how = "as given" if n_auto == 0 else f"with {n_auto} automatic landmark{'s' * (n_auto != 1)}"
-        return f"reaches the target through every user landmark in order {how} ({trials} trials)"
+        how = "as given" if n_auto == 0 else f"with {count(n_auto, 'automatic landmark')}"
+        return f"reaches the target through every user landmark in order {how} ({count(trials, 'trial')})"
     if opts.max_trials is not None and trials >= opts.max_trials:
-        spent = f"the cap of {opts.max_trials} trials"
+        spent = f"the cap of {count(opts.max_trials, 'trial')}"
     elif elapsed >= opts.budget_s:
-        spent = f"the budget of {opts.budget_s:g} s ({trials} trials)"
+        spent = f"the budget of {opts.budget_s:g} s ({count(trials, 'trial')})"
     else:
-        spent = f"every candidate within {opts.max_landmarks} automatic landmarks ({trials} trials)"
+        spent = (f"every candidate within {count(opts.max_landmarks, 'automatic landmark')} "
+                 f"({count(trials, 'trial')})")
     why = f"no plan within {spent}: the best run {result.message}"
     unsure = [r for r in reachable if r.verdict == "unknown"]
     if unsure:

@@ -13,6 +13,7 @@ import numpy as np
 
 from .files import atomic_path
 from .scenario import landmark_label
+from .text import count
 
 
 def _plt():
@@ -141,7 +142,7 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
     n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
-    extra = f", {n_auto} automatic landmark{'s' * (n_auto != 1)} (a1..)" if n_auto else ""
+    extra = f", {count(n_auto, 'automatic landmark')} (a1..)" if n_auto else ""
     fit_title(ax, f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
                   f"attractor {sc.control.attractor!r}{extra}")
     legend_outside(ax)

@@ -271,7 +271,7 @@ def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: i
 class Reach:
     """Whether one disk of a scenario is reachable within the joint limits."""
 
-    label: str            # "landmarks[2]" or "target"
+    label: str            # "LM3", "a1" or "target"
     center: tuple[float, float]
     radius: float
     verdict: str          # "reachable" | "unreachable" | "unknown"
@@ -314,10 +314,7 @@ def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, 
 
 def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES) -> list[Reach]:
     """:class:`Reach` of every landmark (in order) and of the target."""
-    out = [classify(scenario, lm.center, lm.radius, f"landmarks[{i}]", max_boxes=max_boxes)
-           for i, lm in enumerate(scenario.landmarks)]
-    out.append(classify(scenario, scenario.target.center, scenario.target.radius, "target", max_boxes=max_boxes))
-    return out
+    return [classify(scenario, d.center, d.radius, label, max_boxes=max_boxes) for label, d in scenario._disks()]
 
 
 def require_reachable(scenario: Scenario, *, max_boxes: int = 5_000) -> None:
@@ -325,8 +322,7 @@ def require_reachable(scenario: Scenario, *, max_boxes: int = 5_000) -> None:
     where a short proof decides it; cheap (a witness pose per disk, usually well under 1 ms).
     What a short proof cannot decide is left to the run."""
     from .errors import ScenarioError
-    disks = [(f"landmarks[{i}]", lm) for i, lm in enumerate(scenario.landmarks)] + [("target", scenario.target)]
-    for label, d in disks:
+    for label, d in scenario._disks():
         if witness(scenario, d.center, d.radius, polish=False) is not None:
             continue
         if prove_unreachable(scenario, d.center, d.radius, max_boxes=max_boxes) is True:

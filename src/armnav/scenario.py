@@ -37,10 +37,18 @@ check_tolerances, RTOL_MIN = checks.tolerances, checks.RTOL_MIN
 def landmark_label(scenario, p: int) -> str:
     """Landmark p's (1-based, among all landmarks) label, as the figures and messages show it:
     the user's landmarks LM1, LM2, .. by their user number, those `armnav plan` added a1, a2, .."""
-    lms = scenario.landmarks[:p]
-    auto = lms[-1].auto
-    k = sum(1 for lm in lms if lm.auto == auto)
-    return f"a{k}" if auto else f"LM{k}"
+    return landmark_names([lm.auto for lm in scenario.landmarks[:p]])[-1]
+
+
+def landmark_names(autos) -> list[str]:
+    """The labels (LM1.., a1..) of landmarks whose ``auto`` flags are ``autos``, in order: what
+    figures, reports and error messages call them (counted from 1, the user's and the
+    planner's apart)."""
+    out, count = [], {True: 0, False: 0}
+    for auto in autos:
+        count[bool(auto)] += 1
+        out.append(f"a{count[True]}" if auto else f"LM{count[False]}")
+    return out
 
 
 def expand(value, length: int) -> tuple[float, ...]:
@@ -170,8 +178,9 @@ class Landmark:
         user's); the controller treats it like any other, only figures and reports tell it
         apart. Constraint: true or false; the target cannot be ``auto``.
     name : str, default "landmark"
-        How error messages name the disk (the loader passes ``landmarks[i]`` or ``target``);
-        not a key of the file.
+        How error messages name the disk (the loader passes the label the figures show,
+        ``LM1``, ``LM2``, .. counted from 1, ``a1``, .. for ``auto`` ones, or ``target``); not a
+        key of the file.
 
     Raises
     ------
@@ -184,10 +193,10 @@ class Landmark:
     >>> import armnav
     >>> armnav.Landmark(center=(26.0, 10.0), radius=0.5, eta=0.05).center
     (26.0, 10.0)
-    >>> armnav.Landmark(center=(26.0, 10.0), radius=0.0, eta=0.05, name="landmarks[0]")
+    >>> armnav.Landmark(center=(26.0, 10.0), radius=0.0, eta=0.05, name="LM1")
     Traceback (most recent call last):
     ...
-    armnav.errors.ScenarioError: `landmarks[0].radius` must be > 0, got 0.0
+    armnav.errors.ScenarioError: `LM1.radius` must be > 0, got 0.0
     """
 
     center: tuple[float, float]
@@ -521,8 +530,8 @@ class Scenario:
         return tuple(lm for lm in self.landmarks if not lm.auto)
 
     def _disks(self):
-        for i, lm in enumerate(self.landmarks):
-            yield f"landmarks[{i}]", lm
+        """(label, disk) of every landmark (LM1.., a1..) and the target, as messages name them."""
+        yield from zip(landmark_names([lm.auto for lm in self.landmarks]), self.landmarks)
         yield "target", self.target
 
     def start_point(self) -> tuple[float, float]:
@@ -735,8 +744,8 @@ def from_dict(data: dict) -> Scenario:
     lms = data.get("landmarks", [])
     if not isinstance(lms, list):
         raise ScenarioError(f"`landmarks` must be an array of tables ([[landmarks]]), got {short(lms)}")
-    landmarks = tuple(Landmark(name=f"landmarks[{i}]", **_check_keys(f"landmarks[{i}]", lm, "landmarks"))
-                      for i, lm in enumerate(lms))
+    names = landmark_names(isinstance(lm, dict) and lm.get("auto") is True for lm in lms)   # LM1.., a1..
+    landmarks = tuple(Landmark(name=name, **_check_keys(name, lm, "landmarks")) for name, lm in zip(names, lms))
     target = Landmark(name="target", **_check_keys("target", data["target"], "target"))
     obs = data.get("obstacles", [])
     if not isinstance(obs, list):
@@ -898,7 +907,7 @@ def paper_example(**simulation) -> Scenario:
         arm=Arm(base=(5.0, 5.0), lengths=(4.2,) * 6,
                 initial_angles=(pi / 2, -5 * pi / 6, 7 * pi / 9, -7 * pi / 9, 7 * pi / 9, -7 * pi / 9),
                 link1_limit=pi / 7, joint_max=8 * pi / 9),
-        landmarks=tuple(Landmark(c, 0.5, e, name=f"landmarks[{i}]") for i, (c, e) in enumerate(lm)),
+        landmarks=tuple(Landmark(c, 0.5, e, name=f"LM{i + 1}") for i, (c, e) in enumerate(lm)),
         target=Landmark((4.0, 28.5), 0.5, 0.06, name="target"),
         control=Control(xi=0.001, gain=0.05, tau=1e-5, switching="reach"),
         simulation=Simulation(**{"t_final": 500.0, **simulation}),

@@ -124,8 +124,7 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
         raise ScenarioError(f"`arm.lengths`: the shortest link ({shortest:.3g}) is below what float64 resolves "
                             f"at coordinates up to {big:.3g} (rounding {eps * big:.2g}, more than rtol = {rtol:g} "
                             f"of the link); move the origin near the arm or use larger units")
-    disks = [(f"landmarks[{i}]", lm) for i, lm in enumerate(scenario.landmarks)] + [("target", scenario.target)]
-    for label, d in disks:
+    for label, d in scenario._disks():
         if not eps * big <= 1e-3 * d.radius:
             raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
                                 f"up to {big:.3g} (rounding {eps * big:.2g})")

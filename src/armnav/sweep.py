@@ -250,7 +250,9 @@ class _Dask(_Executor):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise ScenarioError("`--scheduler` needs Dask distributed: pip install 'armnav[distributed]'") from None
+            from .extras import install_hint
+            raise ScenarioError(f"`--scheduler` needs Dask distributed (the `distributed` extra): "
+                                f"{install_hint('distributed')}") from None
         self.cluster = None
         if scheduler == "local":
             self.workers = workers or default_workers()
@@ -438,9 +440,10 @@ class SweepRun:
 
 def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: str | None = None,
               workers: int | None = None, chunk_size: int | None = None, plots: bool = True,
-              on_result=None, timeout: float | None = RUN_TIMEOUT) -> SweepRun:
+              on_result=None, timeout: float | None = RUN_TIMEOUT, on_start=None) -> SweepRun:
     """Run ``spec.samples`` variations of ``scenario``; write sweep.csv, summary.json and figures
-    to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order).
+    to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order);
+    ``on_start()`` once the input is checked, before the first run (the CLI's compile notice).
 
     Invalid input raises ScenarioError, and an unusable ``out`` OutputError, before anything is
     written. The variations are drawn as the runs are handed out (the same seed gives the same
@@ -458,6 +461,8 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     draws = sampling.iter_draws(scenario, spec)
     first = [next(draws)]              # the first variation is valid: found before any work
     values: dict[int, dict] = {}       # runs handed out and not yet written
+    if on_start is not None:
+        on_start()
 
     def scenarios():
         for run, (v, sc) in enumerate(itertools.chain(first, draws)):

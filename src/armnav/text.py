@@ -67,3 +67,8 @@ def key(name) -> str:
     if len(s) <= 40 and s.isprintable() and "`" not in s:
         return s
     return short(s, 50)
+
+
+def count(n: int, noun: str, plural: str | None = None) -> str:
+    """``"1 trial"``, ``"3 trials"``: a number and its noun, singular for one."""
+    return f"{n} {noun if n == 1 else (plural or noun + 's')}"

@@ -239,7 +239,8 @@ def _optuna():
     try:
         import optuna
     except ImportError:
-        raise ScenarioError("`armnav tune` needs Optuna: pip install 'armnav[tune]'") from None
+        from .extras import install_hint
+        raise ScenarioError(f"`armnav tune` needs Optuna (the `tune` extra): {install_hint('tune')}") from None
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     return optuna
 
@@ -319,10 +320,11 @@ def _evaluate(ex, tuning: _Tuning, params: dict, poses) -> dict:
 
 def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = None, resume: bool = False,
              scheduler: str | None = None, workers: int | None = None, on_trial=None,
-             timeout: float | None = 60.0) -> TuneRun:
+             timeout: float | None = 60.0, on_start=None) -> TuneRun:
     """Search, then write best.toml, report.json and report.md to ``out``.
 
-    ``on_trial(study, trial)`` is called after each trial. Invalid input raises ScenarioError
+    ``on_trial(study, trial)`` is called after each trial, ``on_start()`` once the input is
+    checked, before the first trial (the CLI's compile notice). Invalid input raises ScenarioError
     before any trial, and leaves no study behind that this call created (the corrected command
     then works as is). On SIGINT, SIGTERM or KeyboardInterrupt the study keeps its finished
     trials (the trial in progress is recorded as pruned, without Optuna's traceback), best.toml
@@ -339,6 +341,8 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             raise ScenarioError(f"`--storage` {storage!r} is one of tune's own outputs in {str(out)!r}; "
                                 f"name another database file")
     optuna = _optuna()
+    if on_start is not None:
+        on_start()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
             OutputFolder(out, "tune") as folder:
         db = None

@@ -33,7 +33,6 @@ from ..scenario import landmark_label
 from .mjcf import mjcf
 from .spec import PhysicsSpec, resolve
 
-INSTALL = 'armnav physics needs MuJoCo: pip install "armnav[physics]" (or: pip install mujoco)'
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
 CHUNK = 2000            # control steps between vectorised bookkeeping
 PATH_SPACING = 2e-4     # path-distance resolution, as a fraction of the arm's length
@@ -46,7 +45,9 @@ def import_mujoco():
     try:
         import mujoco
     except ImportError:
-        raise ScenarioError(INSTALL) from None
+        from ..extras import install_hint
+        raise ScenarioError(f"armnav physics needs MuJoCo (the `physics` extra): {install_hint('physics')} "
+                            f"(or: pip install mujoco)") from None
     return mujoco
 
 

@@ -262,7 +262,7 @@
   }
 
   // -- the linked plots ---------------------------------------------------------------------
-  const PW = 240, PH = 130, PL = 42, PR = 6, PT = 16, PB = 20;
+  const PW = 240, PH = 140, PL = 42, PR = 6, PT = 26, PB = 20;   // PT: the title above the top tick, apart
   const plotX = (u) => PL + u * (PW - PL - PR);
   function drawPlots() {
     const run = S.run, box = $("plots");
@@ -287,7 +287,9 @@
       svg("rect", { x: PL, y: PT, width: PW - PL - PR, height: PH - PT - PB, fill: "none", stroke: "#ddd" }, p);
       for (const [u, label] of run.time_scale.ticks) {
         svg("line", { x1: plotX(u), x2: plotX(u), y1: PH - PB, y2: PH - PB + 3, stroke: "#999" }, p);
-        svg("text", { x: plotX(u), y: PH - 6, "text-anchor": u > 0.97 ? "end" : "middle", fill: "#777" }, p)
+        // the ends' labels inside the plot's width: clear of the y ticks' labels at the left
+        svg("text", { x: plotX(u), y: PH - 6, "text-anchor": u > 0.97 ? "end" : u < 0.03 ? "start" : "middle",
+                      fill: "#777" }, p)
           .textContent = label;
       }
       if (run.time_scale.t_linear !== null) {
