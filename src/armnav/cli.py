@@ -464,13 +464,24 @@ def _interrupt_message(args, exc) -> str:
 
 
 def _flush(caught):
+    """Print the warnings of the command: each text once, and of a folded category (e.g. an
+    OrderingWarning per sweep variation) only the first, with a count of the others."""
+    from .errors import FOLDED, folded_line
     from .text import one_line
-    seen = set()
+    seen, first, more = set(), {}, {}
     for w in caught:
         text = one_line(w.message)
-        if issubclass(w.category, UserWarning) and text not in seen:   # each warning once
-            seen.add(text)
-            print(f"armnav: warning: {text}", file=sys.stderr)
+        if not issubclass(w.category, UserWarning) or text in seen:   # each warning once
+            continue
+        seen.add(text)
+        kind = next((c for c in FOLDED if issubclass(w.category, c)), None)
+        if kind is not None and kind in first:
+            more[kind] = more.get(kind, 0) + 1
+            continue
+        first[kind] = text
+        print(f"armnav: warning: {text}", file=sys.stderr)
+    for kind, n in more.items():
+        print(f"armnav: warning: ... and {folded_line(kind, n)}", file=sys.stderr)
     caught.clear()
 
 

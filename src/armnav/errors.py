@@ -89,3 +89,48 @@ class OutputError(OSError):
 
     def __str__(self) -> str:
         return self.strerror or super().__str__()
+
+
+# -- repeated warnings, folded --------------------------------------------------------------
+# Each OrderingWarning names its own landmarks, so Python's once-per-place filter shows them all
+# (loading 400 scenarios printed 400). Shown warnings of these categories are folded: the first
+# of each category in a process is printed, the rest counted, and one line at exit says how many
+# were not shown. Recording (warnings.catch_warnings(record=True), pytest) still sees every one;
+# the command line folds its own record the same way (cli._flush).
+FOLDED = (OrderingWarning,)
+_counts: dict[type, int] = {}
+
+
+def warning_counts() -> dict[str, int]:
+    """How many warnings of each folded category this process has shown or folded, by name."""
+    return {c.__name__: n for c, n in _counts.items()}
+
+
+def folded_line(category: type, more: int) -> str:
+    """The one line that stands for ``more`` warnings of ``category`` not shown."""
+    return f"{more} more {category.__name__}{'s' * (more != 1)} like it not shown"
+
+
+def _install_folding() -> None:
+    import atexit
+    import sys
+    import warnings
+    shown = warnings.showwarning
+
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if isinstance(category, type) and issubclass(category, FOLDED):
+            _counts[category] = _counts.get(category, 0) + 1
+            if _counts[category] > 1:
+                return
+        shown(message, category, filename, lineno, file, line)
+
+    def report():
+        for category, n in _counts.items():
+            if n > 1:
+                print(f"armnav: {folded_line(category, n - 1)} (the first is above)", file=sys.stderr)
+
+    warnings.showwarning = showwarning
+    atexit.register(report)
+
+
+_install_folding()
