@@ -31,7 +31,7 @@ def fit_title(ax, text: str, **kw):
     from matplotlib import rcParams
     from matplotlib.font_manager import FontProperties
     size = FontProperties(size=kw.get("fontsize", rcParams["axes.titlesize"])).get_size_in_points()
-    width = ax.get_position().width * ax.figure.get_figwidth() * 72   # points, before the layout
+    width = ax.get_position(original=True).width * ax.figure.get_figwidth() * 72   # points, before the layout
     chars = max(16, int(width / (0.6 * size)))   # DejaVu Sans averages ~0.55 em per character
     return ax.set_title("\n".join(textwrap.wrap(text, chars)) or text, **kw)
 
@@ -54,6 +54,17 @@ def legend_outside(ax, **kw):
     return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
 
 
+def _plain_ticks(axis):
+    """A log or symlog axis with plain tick labels ("0", "10", "1e-05") at most ~8 decades
+    apart and no minor ticks: L_p spans up to 20 decades, and matplotlib's default (a mathtext
+    label per decade, nine minor ticks in each) was most of a figure's drawing time."""
+    from matplotlib import ticker
+    if axis.get_scale() == "log":
+        axis.set_major_locator(ticker.LogLocator(numticks=8))
+    axis.set_major_formatter(ticker.FuncFormatter(lambda v, pos: f"{v:g}"))
+    axis.set_minor_locator(ticker.NullLocator())
+
+
 def _has_display() -> bool:
     import os
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
@@ -63,6 +74,7 @@ def _time_axis(ax, t_end: float):
     """Long runs are fast at the start and slow at the end: stretch the start."""
     if t_end > 20:
         ax.set_xscale("symlog", linthresh=1.0, linscale=1.0)
+        _plain_ticks(ax.xaxis)
         ax.set_xlabel("t (linear to 1, logarithmic after)")
     else:
         ax.set_xlabel("t")
@@ -183,6 +195,7 @@ def lyapunov(result):
         sel = result.mode == p
         a1.plot(result.t[sel], result.lyapunov[sel], lw=1.3, label=f"L_{p}")
     a1.set_yscale("log")
+    _plain_ticks(a1.yaxis)
     a1.set_ylabel("L_p")
     ok = "non-increasing in every mode" if result.lyapunov_nonincreasing else "ROSE within a mode"
     fit_title(a1, f"Lyapunov function of the active mode, attractor {result.scenario.control.attractor!r} ({ok})")
