@@ -3,11 +3,15 @@
     PYTHONPATH=src python benchmarks/startup.py [--repeat 3] [--commands sweep,tune,plan]
 
 B is ``python -c "import numpy, scipy.integrate, matplotlib.pyplot"`` on this machine, in
-this run. Then, each as a fresh process:
+this run. Then, each as a fresh process, on a copy of the package without numba's cache (in a
+temporary folder; the real cache is left alone):
 
-- cold: the first ``armnav run`` ever, numba's cache empty (``NUMBA_CACHE_DIR`` a new temporary
-  folder, so the real cache is left alone), figures included; goal <= 10 B;
-- warm: every later ``armnav run``, same cache, figures included; goal <= 2 B;
+- jit: ``armnav run`` with numba's cache empty and nothing compiled ahead (``NUMBA_CACHE_DIR``
+  a new folder): what the first run cost before the build compiled the kernel;
+- build: ``python -m armnav.warmup``, what ``pip install .`` now runs once (setup.py);
+- cold: the first ``armnav run`` after it, figures included: the first run after an
+  install; goal <= 10 B;
+- warm: every later ``armnav run``, figures included; goal <= 2 B;
 - ``armnav --help`` and ``armnav example``; goal <= 1.5 B.
 
 ``--commands`` also times the cold start of other commands (each in its own fresh cache) and
@@ -52,18 +56,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--commands", default="", help="comma-separated: also time these cold (sweep, plan, ...)")
+    ap.add_argument("--docs", action="store_true",
+                    help="also write the table into docs/getting-started.md (between its startup markers)")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="armnav-startup-"))
-    env = dict(os.environ)
-    env.pop("NUMBA_DISABLE_JIT", None)
-    env["NUMBA_CACHE_DIR"] = str(work / "numba-cache")   # a fresh, empty cache: the cold start
+    import armnav
+    shutil.copytree(Path(armnav.__file__).parent, work / "src" / "armnav",
+                    ignore=shutil.ignore_patterns("__pycache__"))   # the package as pip builds it
+    env = dict(os.environ, PYTHONPATH=str(work / "src"))
+    for name in ("NUMBA_DISABLE_JIT", "NUMBA_CACHE_DIR"):
+        env.pop(name, None)
+    jit_env = dict(env, NUMBA_CACHE_DIR=str(work / "numba-cache"))   # empty: nothing compiled ahead
     out = str(work / "out")
     rows: dict[str, list[tuple[float, float]]] = {"B": []}
     try:
         rows["B"].append(timed(BARE)[:2])
-        wall, cpu, err = timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)
-        rows["cold"] = [(wall, cpu)]
+        wall, cpu, err = timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=jit_env)
+        rows["jit"] = [(wall, cpu)]
         notice = [line for line in err.splitlines() if "compiling" in line]
+        rows["build"] = [timed([sys.executable, "-m", "armnav.warmup"], env=env)[:2]]
+        rows["B"].append(timed(BARE)[:2])
+        rows["cold"] = [timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)[:2]]
         for k in range(args.repeat):
             rows["B"].append(timed(BARE)[:2])
             rows.setdefault("warm", []).append(timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)[:2])
@@ -71,7 +84,7 @@ def main() -> None:
             rows.setdefault("example", []).append(timed(ARMNAV + ["example"], env=env)[:2])
         extra = {}
         for cmd in [c for c in args.commands.split(",") if c]:
-            cenv = dict(env, NUMBA_CACHE_DIR=str(work / f"cache-{cmd}"))
+            cenv = dict(jit_env, NUMBA_CACHE_DIR=str(work / f"cache-{cmd}"))
             argv = {"sweep": ["sweep", "--samples", "20", "--workers", "1", "--out", str(work / "sw")],
                     "tune": ["tune", "--trials", "2", "--workers", "1", "--out", str(work / "tu")],
                     "plan": ["plan", "--out", str(work / "pl")],
@@ -91,7 +104,36 @@ def main() -> None:
         print(f"{name:10s} {w:8.2f} {c:8.2f} {w / b_wall:9.2f} {c / b_cpu:8.2f}   {mark}")
     for cmd, (w, c) in extra.items():
         print(f"{'cold ' + cmd:10s} {w:8.2f} {c:8.2f} {w / b_wall:9.2f} {c / b_cpu:8.2f}")
-    print("cold run's notice:", notice[0] if notice else "(none)")
+    print("the jit run's notice:", notice[0] if notice else "(none)")
+    if args.docs:
+        write_docs(rows, b_wall)
+
+
+WHAT = {"jit": "first `armnav run`, nothing compiled ahead (empty numba cache)",
+        "build": "`python -m armnav.warmup`, once, during `pip install .`",
+        "cold": "first `armnav run` after `pip install .`, figures included",
+        "warm": "every later `armnav run`, figures included",
+        "--help": "`armnav --help`", "example": "`armnav example`"}
+
+
+def write_docs(rows, b_wall) -> None:
+    """The measured table into docs/getting-started.md, between <!-- startup:table --> and
+    <!-- /startup -->, and the build time into <!-- startup:build -->."""
+    import re
+    page = Path(__file__).resolve().parents[1] / "docs" / "getting-started.md"
+    lines = ["| | B | goal |", "|---|---|---|"]
+    for name, what in WHAT.items():
+        w = statistics.median(v[0] for v in rows[name])
+        goal = GOALS.get(name)
+        lines.append(f"| {what} | {w / b_wall:.1f} B | {'' if goal is None else f'<= {goal:g} B'} |")
+    lines.append(f"\nB = {b_wall:.2f} s here (load average {os.getloadavg()[0]:.1f}).")
+    text = page.read_text()
+    text = re.sub(r"(<!-- startup:table -->\n).*?(<!-- /startup -->)", lambda m: m.group(1) + "\n".join(lines) + "\n"
+                  + m.group(2), text, flags=re.S)
+    build = statistics.median(v[0] for v in rows["build"])
+    text = re.sub(r"(<!-- startup:build -->).*?(<!-- /startup -->)", lambda m: f"{m.group(1)}about {build:.0f} s"
+                  f"{m.group(2)}", text, flags=re.S)
+    page.write_text(text)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ..errors import DomainError, ScenarioError
 
-READY_TIMEOUT = 300.0   # seconds a new worker may take to start (the first compile is ~15 s)
+READY_TIMEOUT = 300.0   # seconds a new worker may take to start (a first compile takes ~40 s on 2 cores)
 POLL = 0.05             # seconds between checks on a run: budget, client gone
 ABANDON_AFTER = 0.5     # a run nobody waits for is killed once it has taken this long (the
                         # spare takes over); a shorter one finishes and its answer is dropped
