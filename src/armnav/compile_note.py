@@ -22,19 +22,20 @@ from importlib import import_module
 
 # the functions each command calls from Python, as "module:function" under armnav (listed by
 # benchmarks/startup.py --commands: what a cold start compiles), and the seconds compiling them
-# takes on a quiet 2-core machine (the same script; a loaded one takes up to twice as long)
+# takes on a quiet 2-core machine (the same script measured 36 s of CPU for `run`, 80 s of wall
+# time at load average 6: a loaded machine takes up to twice as long)
 _MARGINS = ("terms.joint_limits:margins",)   # the reachability check before every run
 _KERNEL = ("integrators._rodas_kernel:run_mode",)
 _MANY = ("terms.compose:values_many", "terms.compose:gradients_many")   # sweeps' per-sample facts
 _NUMPY = ("terms.compose:value_at", "terms.compose:gradient_at", "terms.compose:hessian_at") + _MANY
 _TRACK = ("physics._track:demand", "physics._track:track")
 NEEDS: dict[str, tuple[tuple[str, ...], float]] = {
-    "run": (_MARGINS + _KERNEL, 35.0),
-    "view": (_MARGINS + _KERNEL, 35.0),
-    "plan": (_MARGINS + _KERNEL, 35.0),
-    "tune": (_MARGINS + _KERNEL, 35.0),
-    "compare": (_MARGINS + _KERNEL + _NUMPY, 60.0),
-    "sweep": (_MARGINS + _KERNEL + _MANY, 50.0),
+    "run": (_MARGINS + _KERNEL, 40.0),
+    "view": (_MARGINS + _KERNEL, 40.0),
+    "plan": (_MARGINS + _KERNEL, 40.0),
+    "tune": (_MARGINS + _KERNEL, 40.0),
+    "compare": (_MARGINS + _KERNEL + _NUMPY, 65.0),
+    "sweep": (_MARGINS + _KERNEL + _MANY, 55.0),
     "physics": (_MARGINS + _KERNEL + _TRACK, 45.0),
 }
 WITHOUT_KERNEL = (_MARGINS + _NUMPY, 25.0)   # --method scipy or rk4: the NumPy-facing math only
