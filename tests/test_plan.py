@@ -14,7 +14,8 @@ from armnav import reachability, sampling
 from armnav.errors import OrderingWarning, ScenarioError
 from armnav.kinematics import joint_positions
 from armnav.planner import PlanOptions, plan
-from armnav.scenario import Landmark, from_dict
+from armnav.loading import from_dict
+from armnav.scenario import Landmark
 
 CAP = dict(budget_s=600.0, max_trials=150)   # the trial cap binds, so the test does not depend on speed
 
@@ -128,8 +129,8 @@ def test_cli_budget_zero_exit_1(tmp_path, failing):
     assert "NO plan found" in (tmp_path / "o" / "planned.toml").read_text()
     # written as `armnav run` writes: the folder's manifest lists them, no staging left behind
     manifest = json.loads((tmp_path / "o" / ".armnav-outputs.json").read_text())
-    assert manifest["command"] == "plan"
-    assert set(manifest["files"]) == {"planned.toml", "plan.json", "summary.json", "trajectory.csv"}
+    assert list(manifest["owners"]) == ["plan"]
+    assert set(manifest["owners"]["plan"]) == {"planned.toml", "plan.json", "summary.json", "trajectory.csv"}
     assert not list((tmp_path / "o").glob(".armnav-stage-*"))
 
 
@@ -320,3 +321,47 @@ def test_bound_never_exceeds_the_true_distance():
 def test_one_trial_is_singular(paper):
     report = plan(paper, budget_s=0).report()   # the scenario as given: one trial
     assert "(1 trial in " in report and "(1 trial)" in report and "1 trials" not in report
+
+
+# -- the budget bounds everything plan does; input errors come before the work; options hold --
+
+def test_the_budget_covers_the_reachability_proof(monkeypatch):
+    """A target near the workspace's edge: finding it reachable takes a long proof, which a
+    budget of 0 leaves out (only the short proof that `armnav run` makes too)."""
+    import math
+    from armnav import reachability
+    sc = armnav.paper_example(t_final=1.0)
+    c = (5 + 25.19 * math.cos(1.2), 5 + 25.19 * math.sin(1.2))
+    sc = sc.replace(landmarks=(), target=armnav.Landmark(c, 0.001, 0.06, name="target"))
+    calls = []
+    for name in ("prove_unreachable", "witness"):
+        def counting(*a, _real=getattr(reachability, name), _name=name, **k):
+            calls.append((_name, k.get("max_boxes"), k.get("starts")))
+            return _real(*a, **k)
+        monkeypatch.setattr(reachability, name, counting)
+    armnav.plan(sc, budget_s=0)
+    # the cheap witness and the short proof only: no long proof, no polished witness search
+    assert calls and all((boxes or 0) <= 5_000 and starts is None for _, boxes, starts in calls), calls
+
+
+def test_a_scenario_run_refuses_is_refused_before_the_search(tmp_path, monkeypatch, capsys):
+    import sys
+    from armnav.cli import main
+    simulate_module = sys.modules["armnav.simulate"]
+    sc = armnav.paper_example(t_final=50.0)
+    sc = sc.replace(simulation=armnav.Simulation(t_final=50.0, method="rk4", dt=0.01))
+    (tmp_path / "rk4.toml").write_text(sc.to_toml())
+    runs = []
+    real = simulate_module.simulate
+    monkeypatch.setattr(simulate_module, "simulate", lambda *a, **k: runs.append(1) or real(*a, **k))
+    assert main(["plan", str(tmp_path / "rk4.toml"), "--out", str(tmp_path / "o"), "--budget-s", "30"]) == 2
+    err = capsys.readouterr().err
+    assert "rk4 with dt = 0.01 would leave the domain D" in err
+    assert len(runs) == 1 and not (tmp_path / "o").exists()
+
+
+def test_the_attractor_option_holds_when_the_scenario_reaches_as_given():
+    sc = armnav.paper_example()
+    p = armnav.plan(sc, budget_s=30, attractor="landmark", max_trials=3)
+    assert p.attractor == "landmark" and p.scenario.control.attractor == "landmark"
+    assert p.result.scenario.control.attractor == "landmark"

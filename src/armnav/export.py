@@ -18,7 +18,6 @@ from __future__ import annotations
 import bisect
 import csv
 import io
-import json
 import math
 import re
 from pathlib import Path
@@ -29,7 +28,7 @@ import numpy as np
 from . import checks
 from .errors import ScenarioError
 from .files import write_text
-from .scenario import expand
+from .scenario import expand, joint_box
 
 DEFAULT_VELOCITY = 2 * math.pi   # rad/s: the URDF limit when [control] max_joint_speed is not set
 DEFAULT_EFFORT = 10.0            # the model has no dynamics: a placeholder loaders require
@@ -44,8 +43,7 @@ def joint_names(n: int) -> list[str]:
 
 def joint_limits(arm) -> list[tuple[float, float]]:
     """(lower, upper) of each joint: (theta, pi - theta), then (-phimax_i, phimax_i)."""
-    theta = float(arm.link1_limit)
-    return [(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)]
+    return [(float(lo), float(hi)) for lo, hi in joint_box(arm)]
 
 
 def _velocity_limits(scenario, velocity) -> tuple[float, ...]:
@@ -57,7 +55,7 @@ def _velocity_limits(scenario, velocity) -> tuple[float, ...]:
     values = expand(tuple(velocity) if isinstance(velocity, (list, tuple)) else velocity, n)
     if len(values) != n:
         raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
-    return tuple(check_positive("velocity", v, " (rad/s)") for v in values)
+    return tuple(checks.positive_option("velocity", v, " (rad/s)") for v in values)
 
 
 def _name(name: str) -> str:
@@ -98,7 +96,7 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     arm = scenario.arm
     n = arm.n
     vel = _velocity_limits(scenario, velocity)
-    check_positive("effort", effort)
+    checks.positive_option("effort", effort)
     lengths = [float(v) for v in arm.lengths]
     width = 0.05 * max(lengths)
     bx, by = arm.base
@@ -149,13 +147,8 @@ def write_urdf(scenario, path, **kw) -> Path:
 
 # -- trajectories ---------------------------------------------------------------------------
 
-def check_positive(name: str, value, unit: str = "") -> float:
-    """``value`` as a float, or a ScenarioError naming ``name`` (e.g. ``--rate``)."""
-    return checks.positive_option(name, value, unit)
-
-
 def check_rate(rate, name: str = "rate") -> float:
-    return check_positive(name, rate, " (Hz)")
+    return checks.positive_option(name, rate, " (Hz)")
 
 
 def check_points(t_end: float, rate: float, name: str = "rate") -> int:

@@ -27,141 +27,23 @@ speed limit would be the honest one). Fix it (``gain = 0.05``) to tune the path 
 from __future__ import annotations
 
 import json
-import math
 import signal
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import checks, interrupts, sampling
-from .text import key, short
+from . import interrupts, sampling
+from .text import short
 from .errors import ScenarioError
-from .sampling import _float, _integer
 from .files import write_json, write_text
 from .outputs import OutputFolder, check_folder
 from .scenario import Scenario
-from .sweep import Outcome, open_executor, progress_bar, quantiles, wilson_interval
-
-MAX_POSES = 10_000
-DEFAULT_RANGES = {"xi": [1e-4, 1e-1], "gain": [0.025, 0.1], "tau": [1e-6, 1e-4], "eta": [1e-3, 1.0]}
-
-
-def _number(where, value, *, positive=True):
-    return checks.positive(where, value) if positive else checks.number(where, value)
-
-
-@dataclass(frozen=True)
-class TuneSpec:
-    """What ``armnav tune`` searches: the ``[tune]`` table (ignored by ``run``).
-
-    Parameters
-    ----------
-    trials : int, default 30
-        Trials to run now (a resumed study adds them). Constraint: >= 0.
-    seed : int, default 0
-        Seeds the sampler (TPE) and the initial poses. Constraint: >= 0.
-    poses : int, default 5
-        Initial poses each trial is scored on: the scenario's own and poses - 1 random valid
-        ones. Constraint: >= 1.
-    eval_poses : int, default 20
-        Fresh random poses on which the report compares the start and the best.
-        Constraint: >= 1.
-    min_margin : number, default 0.01
-        A pose succeeds only if its smallest joint-limit margin min_k S_k stays at least this.
-        Unit: rad. Constraint: >= 0 and below ``angle_inset``.
-    angle_inset : number, default 0.05
-        How far random poses keep from every joint limit. Unit: rad. Constraint: >= 0.
-    t_final : number, optional
-        The length of each run (default: the scenario's ``[simulation] t_final``).
-        Unit: time.
-    study : str, default "armnav"
-        The study's name in the storage. Constraint: non-empty.
-    ranges : table, default {}
-        A ``[tune.ranges]`` table: for ``xi``, ``gain``, ``tau``, ``eta`` (every disk) and
-        ``eta_1`` .. ``eta_h``, ``eta_target`` (overriding ``eta``), ``[low, high]``
-        (searched log-uniformly) or a number (fixed). Defaults: xi [1e-4, 0.1], gain
-        [0.025, 0.1], tau [1e-6, 1e-4], eta [1e-3, 1]. Constraint: 0 < low < high.
-    attractor : str or list of str, optional
-        One attractor name fixes ``[control] attractor`` for every trial; a list makes it a
-        categorical parameter the study chooses (default: the scenario's own attractor).
-        Constraint: known names (``"target"``, ``"landmark"``), no name twice.
-    """
-
-    trials: int = 30
-    seed: int = 0
-    poses: int = 5
-    eval_poses: int = 20
-    min_margin: float = 0.01
-    angle_inset: float = sampling.DEFAULT_INSET
-    t_final: float | None = None
-    study: str = "armnav"
-    ranges: dict = field(default_factory=dict)
-    attractor: str | tuple[str, ...] | None = None   # fixed, a choice for the study, or the scenario's
-
-    KEYS = {"trials", "seed", "poses", "eval_poses", "min_margin", "angle_inset", "t_final", "study", "ranges",
-            "attractor"}
-
-    def __post_init__(self):
-        set_ = object.__setattr__
-        set_(self, "trials", _integer("tune.trials", self.trials, 0))
-        set_(self, "seed", _integer("tune.seed", self.seed, 0))
-        set_(self, "poses", _integer("tune.poses", self.poses, 1))
-        set_(self, "eval_poses", _integer("tune.eval_poses", self.eval_poses, 1))
-        for name in ("poses", "eval_poses"):   # drawn up front and run for every trial
-            if getattr(self, name) > MAX_POSES:
-                raise ScenarioError(f"`tune.{name}` must be <= {MAX_POSES} (every trial runs each pose), "
-                                    f"got {getattr(self, name)}")
-        set_(self, "min_margin", _number("tune.min_margin", self.min_margin, positive=False))
-        set_(self, "angle_inset", _number("tune.angle_inset", self.angle_inset, positive=False))
-        if self.min_margin < 0 or 0 < self.angle_inset <= self.min_margin:
-            raise ScenarioError(f"`tune.min_margin` must be >= 0 and below `tune.angle_inset` = "
-                                f"{short(self.angle_inset)} (random poses start that close to a limit), "
-                                f"got {short(self.min_margin)}")
-        if self.t_final is not None:
-            set_(self, "t_final", _number("tune.t_final", self.t_final))
-        if not isinstance(self.study, str) or not self.study:
-            raise ScenarioError(f"`tune.study` must be a non-empty string, got {short(self.study)}")
-        if not isinstance(self.ranges, dict):
-            raise ScenarioError(f"`tune.ranges` must be a table, got {short(self.ranges)}")
-        ranges = {}
-        for name, r in {**DEFAULT_RANGES, **self.ranges}.items():
-            where = f"tune.ranges.{name}"
-            if isinstance(r, (list, tuple)):
-                rg = sampling.Range.parse(where, list(r))
-                ranges[name] = (rg.low, rg.high)
-            else:
-                ranges[name] = _number(where, r)
-        set_(self, "ranges", ranges)
-        if self.attractor is not None:
-            value = [self.attractor] if isinstance(self.attractor, str) else self.attractor
-            set_(self, "attractor", sampling.check_attractors("tune.attractor", value))
-
-    def attractors(self, scenario: Scenario) -> tuple[str, ...]:
-        """The attractors a study chooses among (one: fixed)."""
-        return self.attractor or (getattr(scenario.control, "attractor", "target"),)
-
-    @classmethod
-    def from_table(cls, table: Any) -> "TuneSpec":
-        return cls(**sampling.check_keys("tune", table, cls.KEYS))
-
-    def with_overrides(self, **changes) -> "TuneSpec":
-        return replace(self, **{k: v for k, v in changes.items() if v is not None})
-
-    def space(self, scenario: Scenario) -> dict:
-        """Every tuned parameter of this scenario -> (low, high) or a fixed number."""
-        known = sampling.parameter_names(scenario)
-        for name in self.ranges:
-            if name not in known:
-                raise ScenarioError(f"unknown key `tune.ranges.{key(name)}` (known: {', '.join(known)})")
-        h = len(scenario.landmarks)
-        out = {k: self.ranges[k] for k in ("xi", "gain", "tau")}
-        for name in [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]:
-            out[name] = self.ranges.get(name, self.ranges["eta"])
-        return out
-
+from .stats import quantiles, wilson_interval
+from .tunespec import DEFAULT_RANGES, MAX_POSES, TuneSpec  # noqa: F401 (re-exported)
+from .sweep import Outcome, open_executor, progress_bar
 
 def start_params(scenario: Scenario) -> dict:
     """The scenario's own values of the tuned parameters (gain, tau: only when scalar)."""
@@ -253,8 +135,11 @@ def _shown(url: str) -> str:
         return url
 
 
-def open_study(tuning: _Tuning, storage: str, resume: bool):
-    """Create the study (or, with ``resume``, load it or create it if missing)."""
+def open_study(tuning: _Tuning, storage: str, resume: bool, own: bool = False):
+    """Create the study (or, with ``resume``, load it or create it if missing). ``own``: the
+    storage is the output folder's own study.db, where a study of the same name is replaced
+    (with a warning) unless ``resume``, as every output of a rerun is; in a storage the user
+    named it is an error."""
     optuna = _optuna()
     spec = tuning.spec
     try:
@@ -262,6 +147,11 @@ def open_study(tuning: _Tuning, storage: str, resume: bool):
     except Exception as exc:  # noqa: BLE001 - bad URL, missing driver, unreachable server
         raise ScenarioError(f"`--storage` {short(_shown(storage))}: {type(exc).__name__}: {exc}".split("\n")[0]) from None
     existing = {s.study_name: s for s in optuna.get_all_study_summaries(storage_obj)}
+    if spec.study in existing and not resume and own:
+        optuna.delete_study(study_name=spec.study, storage=storage_obj)
+        warnings.warn(f"replaced study {short(spec.study)} ({existing[spec.study].n_trials} trials) in "
+                      f"{short(_shown(storage))} with a new one; --resume continues a study", UserWarning)
+        del existing[spec.study]
     if spec.study in existing and not resume:
         raise ScenarioError(f"study {short(spec.study)} already exists in {short(_shown(storage))}: add --resume to "
                             f"continue it, or name another with --study")
@@ -320,7 +210,7 @@ def _evaluate(ex, tuning: _Tuning, params: dict, poses) -> dict:
 
 def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = None, resume: bool = False,
              scheduler: str | None = None, workers: int | None = None, on_trial=None,
-             timeout: float | None = 60.0, on_start=None) -> TuneRun:
+             timeout: float | None = 60.0, inputs=(), on_start=None) -> TuneRun:
     """Search, then write best.toml, report.json and report.md to ``out``.
 
     ``on_trial(study, trial)`` is called after each trial, ``on_start()`` once the input is
@@ -329,29 +219,33 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     then works as is). On SIGINT, SIGTERM or KeyboardInterrupt the study keeps its finished
     trials (the trial in progress is recorded as pruned, without Optuna's traceback), best.toml
     is written from the best of them, and :class:`~armnav.interrupts.Interrupted` is raised with
-    ``kept = (finished trials, out)``.
+    ``kept = (finished trials, out)``. ``inputs``: files the caller read (the scenario file),
+    which the outputs may never replace or remove (:mod:`armnav.outputs`).
     """
     tuning = _Tuning(scenario, spec)
     outputs = ("best.toml", "report.json", "report.md")
-    out = check_folder(out, names=outputs)   # before workers start for nothing
+    out = check_folder(out, names=outputs, inputs=inputs)   # before workers start for nothing
     if storage is not None and storage.startswith("sqlite:///"):
         from .outputs import LOCK, MANIFEST, same_file
         db_path = storage[len("sqlite:///"):]
         if any(same_file(db_path, out / n) for n in outputs + (LOCK, MANIFEST)):
             raise ScenarioError(f"`--storage` {storage!r} is one of tune's own outputs in {str(out)!r}; "
                                 f"name another database file")
+        if any(same_file(db_path, source) for source in inputs if source is not None):
+            raise ScenarioError(f"`--storage` {storage!r} is the scenario file this command reads; name "
+                                f"another database file")
     optuna = _optuna()
     if on_start is not None:
         on_start()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
-            OutputFolder(out, "tune") as folder:
+            OutputFolder(out, "tune", names=outputs, inputs=inputs) as folder:
         db = None
         if storage is None:   # the default storage lives in `out`
             db = (out / "study.db").resolve()
             storage = f"sqlite:///{db}"
         fresh_db = db is not None and not db.exists()
         try:
-            study, _ = open_study(tuning, storage, resume)
+            study, _ = open_study(tuning, storage, resume, own=db is not None)
         except BaseException:
             if fresh_db:      # a study.db this call made and could not use must not block the next one
                 _remove_sqlite(db)

@@ -1,4 +1,5 @@
-"""The viewer's simulations run in a child process, so that the server can give up on one.
+"""The viewer's simulations run in a child process (an :class:`armnav.executor.Child`), so that
+the server can give up on one.
 
 A run past its wall-clock budget, or one nobody waits for any more, cannot be stopped from
 inside (the compiled kernel does not look up from its loop), but its process can be killed:
@@ -12,22 +13,20 @@ A job is a dict: ``{"kind": "simulate", "scenario": {...}, "frames": int | None}
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
 import sys
 import threading
 import time
 import warnings
-from multiprocessing.connection import Connection
-from pathlib import Path
 
 from ..errors import DomainError, ScenarioError
+from ..executor import Child, child_pipes, die_with_parent
 
 READY_TIMEOUT = 300.0   # seconds a new worker may take to start (a first compile takes ~40 s on 2 cores)
 POLL = 0.05             # seconds between checks on a run: budget, client gone
 ABANDON_AFTER = 0.5     # a run nobody waits for is killed once it has taken this long (the
                         # spare takes over); a shorter one finishes and its answer is dropped
+STARTED = "started"     # the worker's word that the compiles are done and the run itself begins
 
 
 def _error(message: str) -> str:
@@ -38,7 +37,8 @@ def _error(message: str) -> str:
 def handle(job: dict) -> tuple[int, str]:
     """Do one job in this process: (200, the answer) or (422, ``{"error": ...}``) for input the
     CLI would refuse, with the CLI's one-line message."""
-    from ..scenario import from_dict, loads_tables
+    from ..loading import from_dict
+    from ..tomlfile import loads_tables
     from .payload import run_payload, to_json
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -61,27 +61,61 @@ def _messages(caught) -> list[str]:
     return [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
 
 
+def warm_up_scenarios() -> list:
+    """Scenarios whose answers, between them, take every compiled path a response can take: the
+    kernel, L_p and its terms over the frames (compose.value_at, values_many), obstacle
+    clearances (clearances_many), the speed limit and the landmark attractor."""
+    from dataclasses import replace
+    from ..scenario import Obstacle, paper_example
+    sc = paper_example(t_final=1.0)
+    return [sc,
+            sc.replace(control=replace(sc.control, attractor="landmark", max_joint_speed=0.5)),
+            sc.replace(obstacles=(Obstacle(center=(20.0, 5.0), radius=0.5),))]
+
+
 def _warm_up() -> None:
-    """Load (or, the first time, compile) the kernel before the first request needs it."""
-    from ..scenario import paper_example
-    from ..simulate import simulate
-    simulate(paper_example(t_final=1.0))
+    """Load (or, the first time, compile) everything a response needs before the first request:
+    each warm-up scenario answered as a request is (the answer is dropped)."""
+    for sc in warm_up_scenarios():
+        handle({"kind": "simulate", "scenario": sc.to_dict(), "frames": None})
 
 
-def _die_with_parent() -> None:
-    """Linux: be killed when the server dies, even mid-run (else an orphan could compute for hours)."""
+def _prepare(job: dict) -> None:
+    """Compile what this job's answer needs that the warm-up did not (numba compiles once per
+    type and caches it on disk), by answering the job's scenario over a moment: the run that
+    follows, which the budget bounds, then never compiles, and a run killed at the budget
+    loses no compile. Only for a scenario of ordinary size (PREPARE_MAX items per list): a
+    huge one's checks and moment would cost what the budget is there to bound, and it takes
+    the compiled paths the warm-up took."""
+    if job.get("kind") != "simulate" or not _ordinary(job.get("scenario")):
+        return
+    from dataclasses import replace
+    from ..loading import from_dict
     try:
-        import ctypes
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sc = from_dict(job["scenario"])
+            sim = replace(sc.simulation, t_final=min(sc.simulation.t_final, 1e-3))
+            handle({**job, "scenario": sc.replace(simulation=sim).to_dict()})
+    except Exception:  # noqa: BLE001 - the job itself will say what is wrong
         pass
+
+
+PREPARE_MAX = 64
+
+
+def _ordinary(data) -> bool:
+    if not isinstance(data, dict):
+        return False
+    lists = [data.get("landmarks"), data.get("obstacles")]
+    lists += [v for t in data.values() if isinstance(t, dict) for v in t.values()]
+    return all(not isinstance(v, list) or len(v) <= PREPARE_MAX for v in lists)
 
 
 def _main(conn, out) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the server's to handle
     if sys.platform.startswith("linux"):
-        _die_with_parent()
+        die_with_parent()
     try:
         _warm_up()
     except Exception:  # noqa: BLE001 - the jobs will say what is wrong
@@ -93,7 +127,11 @@ def _main(conn, out) -> None:
         except (EOFError, OSError):
             return
         try:
+            _prepare(job)
+            out.send(STARTED)   # the server's budget counts from here
             answer = handle(job)
+        except (BrokenPipeError, OSError):
+            return
         except Exception as exc:  # noqa: BLE001 - a bug; say so and keep serving
             answer = 500, _error(f"internal error: {type(exc).__name__}: {exc}")
         try:
@@ -103,14 +141,7 @@ def _main(conn, out) -> None:
 
 
 if __name__ == "__main__":
-    _main(Connection(int(sys.argv[1]), writable=False), Connection(int(sys.argv[2]), readable=False))
-
-
-def _kill(proc, send, conn) -> None:
-    proc.kill()
-    proc.wait(5)
-    send.close()
-    conn.close()
+    _main(*child_pipes(sys.argv))
 
 
 class Worker:
@@ -124,44 +155,35 @@ class Worker:
         self._spare = None    # after a restart, a second process waits, so the next one is instant
         self._closing = threading.Event()
         self.restarts = 0
-        self._proc, self._send, self._conn = self._spawn()
+        self._child = self._spawn()
+
+    @property
+    def _proc(self):
+        return None if self._child is None else self._child.proc
 
     @staticmethod
-    def _spawn():
-        """A fresh ``python -m armnav.viewer.worker`` (not multiprocessing's spawn, which would
-        re-run the caller's main script) that talks over two pipes: (process, to it, from it)."""
-        to_child_r, to_child_w = os.pipe()
-        from_child_r, from_child_w = os.pipe()
-        env = dict(os.environ)
-        # the child imports this very armnav, wherever it came from
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-        proc = subprocess.Popen([sys.executable, "-m", "armnav.viewer.worker", str(to_child_r), str(from_child_w)],
-                                pass_fds=(to_child_r, from_child_w), env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL)
-        os.close(to_child_r)
-        os.close(from_child_w)
-        return proc, Connection(to_child_w, readable=False), Connection(from_child_r, writable=False)
+    def _spawn() -> Child:
+        return Child("armnav.viewer.worker")
 
     def _wait_ready(self) -> None:
         if self._ready:
             return
         deadline = time.monotonic() + READY_TIMEOUT
-        while not self._conn.poll(POLL):
+        while not self._child.conn.poll(POLL):
             if self._closing.is_set():
                 raise RuntimeError("the viewer is stopping")
             if time.monotonic() > deadline:
                 raise RuntimeError(f"the simulation worker did not start within {READY_TIMEOUT:g} s")
-        if self._conn.recv() != "ready":
+        if self._child.conn.recv() != "ready":
             raise RuntimeError("the simulation worker sent something unexpected")
         self._ready = True
 
     def restart(self) -> None:
         """Kill the worker (mid-run, maybe) and carry on with the spare, or a fresh one."""
-        _kill(self._proc, self._send, self._conn)
+        self._child.kill()
         self.restarts += 1
         spare, self._spare = self._spare, None
-        self._proc, self._send, self._conn = spare if spare is not None else self._spawn()
+        self._child = spare if spare is not None else self._spawn()
         self._ready = False
         self._spare = self._spawn()
 
@@ -171,16 +193,16 @@ class Worker:
 
     def stop(self) -> None:
         """Kill the worker and the spare."""
-        for part in (self._spare, (self._proc, self._send, self._conn)):
-            if part is not None and part[0] is not None:
-                _kill(*part)
-        self._spare, self._proc = None, None
+        for child in (self._spare, self._child):
+            if child is not None:
+                child.kill()
+        self._spare, self._child = None, None
 
     def _exchange(self, job):
         """Send ``job`` (unless None), then the answer if it comes within POLL seconds, else None."""
         if job is not None:
-            self._send.send(job)
-        return self._conn.recv() if self._conn.poll(POLL) else None
+            self._child.send.send(job)
+        return self._child.conn.recv() if self._child.conn.poll(POLL) else None
 
     async def run(self, job: dict, gone=None) -> tuple[int, str]:
         """(HTTP status, JSON text) for ``job``. ``gone`` is an async callable saying whether the
@@ -203,17 +225,27 @@ class Worker:
                 self.restart()
                 return 500, _error(str(exc))
             start = time.monotonic()
-            try:
+            started = False   # until the worker says so it compiles: not the run's budget, and
+            try:              # not stopped (a compile killed halfway is lost, and redone next time)
                 pending = job
                 while True:
                     # one trip to a thread per slice: send (the first time), wait, receive
                     answer = await to_thread.run_sync(self._exchange, pending)
                     pending = None
+                    if answer == STARTED:
+                        started, start = True, time.monotonic()
+                        continue
                     if answer is not None:
                         return answer
                     elapsed = time.monotonic() - start
                     if self._closing.is_set():
                         return 503, _error("the viewer is stopping; the run was stopped")
+                    if not started:
+                        if elapsed > READY_TIMEOUT:
+                            self.restart()
+                            return 504, _error(f"compiling the simulation took longer than {READY_TIMEOUT:g} s "
+                                               f"and was stopped")
+                        continue
                     if elapsed > self.budget:
                         self.restart()
                         return 504, _error(f"the run took longer than the viewer's budget of {self.budget:g} s "
