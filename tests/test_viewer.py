@@ -144,7 +144,7 @@ def test_frames_option(server, paper):
     (lambda d: d["target"].update(center=[100.0, 100.0]), "`target.center`"),
     (lambda d: d["control"].update(gain="abc"), "`control.gain`"),
     (lambda d: d["control"].update(foo=1), "`control.foo`"),
-    (lambda d: d["landmarks"][1].update(radius=-1), "`landmarks[1].radius`"),
+    (lambda d: d["landmarks"][1].update(radius=-1), "`LM2.radius`"),
     (lambda d: d["arm"].pop("lengths"), "`arm.lengths`"),
 ])
 def test_invalid_scenario_is_422_with_the_cli_message(server, paper, edit, field):
@@ -241,6 +241,7 @@ def test_body_over_a_megabyte_is_413(server, paper):
     conn.close()
 
 
+@pytest.mark.slow
 def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper, monkeypatch):
     monkeypatch.setattr(server.worker, "budget", BUDGET)
     slow = as_json(paper.to_dict())
@@ -262,6 +263,7 @@ def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper,
     assert status == 200 and run["status"] == "reached"
 
 
+@pytest.mark.slow
 def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     """A client that gives up (the page aborts a superseded request) frees the worker: the
     budget is out of the way here, so only the hang-up can stop the run."""
@@ -282,6 +284,7 @@ def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     assert status == 200 and run["status"] == "reached"
 
 
+@pytest.mark.slow
 def test_a_worker_that_dies_is_replaced(server, paper):
     status, _ = request(server, "api/simulate", {"scenario": paper.to_dict()})
     assert status == 200
@@ -423,6 +426,7 @@ def test_run_html_writes_the_report(tmp_path, capsys):
 
 # -- armnav view ----------------------------------------------------------------------------
 
+@pytest.mark.process
 def test_armnav_view_prints_the_url_first_and_stops_cleanly_on_ctrl_c():
     proc = subprocess.Popen([sys.executable, "-m", "armnav", "view", "--no-browser", "--port", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

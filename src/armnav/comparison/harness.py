@@ -124,8 +124,9 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     for m in names:
         pkg = missing_package(m)
         if pkg is not None:
+            from ..extras import install_hint
             raise ScenarioError(f"`methods`: {m} needs the package {pkg!r}, which is not installed: "
-                                f"pip install \"armnav[compare]\"")
+                                f"{install_hint('compare')}")
     if poses_from is None:
         checks.integer("poses", poses, 1)
         if poses > MAX_POSES:
