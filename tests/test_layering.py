@@ -26,7 +26,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
 
 # lowest first; a name ending in ".*" is a package with all its submodules
 LAYERS: list[tuple[str, list[str]]] = [
-    ("base", ["armnav.text", "armnav.tomlfile", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
+    ("base", ["armnav.text", "armnav.tomlfile", "armnav.compile_note", "armnav.extras", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
               "armnav.files", "armnav.progress", "armnav.status", "armnav.integrators.signal_guard",
               "armnav._cli_interrupt"]),
     ("math", ["armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
@@ -39,7 +39,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("driver", ["armnav.simulate", "armnav.controller"]),
     ("presentation", ["armnav.plotting", "armnav.animation", "armnav.export", "armnav.outputs"]),
     ("many runs", ["armnav.executor", "armnav.batch", "armnav.sweep", "armnav.tune", "armnav.planner"]),
-    ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.comparison.*", "armnav.cli", "armnav.__main__", "armnav"]),
+    ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.comparison.*", "armnav.warmup", "armnav.cli", "armnav.__main__", "armnav"]),
 ]
 
 # (importer, imported): function-local upward imports that hand a record over to its presentation

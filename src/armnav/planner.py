@@ -204,7 +204,7 @@ class Plan:
     >>> p.reached, p.auto_landmarks, p.result.status == "reached"
     (True, [], True)
     >>> p.reason
-    'reaches the target through every user landmark in order as given (1 trials)'
+    'reaches the target through every user landmark in order as given (1 trial)'
     """
 
     scenario: Scenario
