@@ -219,7 +219,7 @@ def _data(**obstacle):
     ({"center": [21.5, 20.0], "radius": 1, "gain": 1}, "unknown key `obstacles[0].gain`"),
     ({"radius": 1}, "missing key `obstacles[0].center`"),
     ({"center": [6.05, 7.38], "radius": 0.3}, "`obstacles[0]` (centre [6.05, 7.38], radius 0.3) overlaps link 2"),
-    ({"center": [24.0, 17.5], "radius": 1.0}, "covers the centre of `landmarks[1]`"),
+    ({"center": [24.0, 17.5], "radius": 1.0}, "covers the centre of `LM2`"),
     ({"center": [4.0, 28.0], "radius": 0.6}, "covers the centre of `target`"),
 ])
 def test_bad_obstacles_name_the_field(obstacle, words):
@@ -274,6 +274,7 @@ def _cli(*args, cwd):
                           text=True, timeout=120)
 
 
+@pytest.mark.process
 def test_cli_bad_obstacle_is_one_line_and_writes_nothing(tmp_path):
     sc = paper_example().to_toml() + "\n[[obstacles]]\ncenter = [21.5, 20.0]\nradius = -2\n"
     (tmp_path / "s.toml").write_text(sc)
@@ -283,6 +284,7 @@ def test_cli_bad_obstacle_is_one_line_and_writes_nothing(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.process
 def test_cli_reports_clearance_and_draws_obstacles(tmp_path, in_the_way):
     (tmp_path / "s.toml").write_text(_with(IN_THE_WAY).to_toml())
     out = _cli("run", "s.toml", "--out", "o", "--t-final", "3", "--no-plots", cwd=tmp_path)

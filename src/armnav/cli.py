@@ -131,8 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Closed loop on a physical arm: MuJoCo integrates the rigid-body arm of "
                         "[physics] (masses, inertia, velocity servos, torque limits); at the control rate the "
                         "controller reads the joint angles and sets the servos' targets. Writes summary.json, "
-                        "trajectory.csv and figures (physical and kinematic paths) to --out. Needs mujoco: "
-                        "pip install \"armnav[physics]\".")
+                        "trajectory.csv and figures (physical and kinematic paths) to --out. Needs the `physics` extra "
+                        "(mujoco): pip install \"armnav[physics]\", or from a clone pip install \".[physics]\".")
     ph.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
     ph.add_argument("--out", default="armnav-physics", help="output folder (default: armnav-physics)")
     ph.add_argument("--rate", type=float, metavar="HZ", help="control rate (override [physics] control_rate)")
@@ -155,7 +155,8 @@ def _add_compare(sub):
                         "(armnav plan, then the planned run), rrt-connect (OMPL, time-parameterised with Ruckig), "
                         "cbf-qp (a barrier QP on joint velocities) and potential-field (Khatib), judged alike; write "
                         "compare.json, compare.csv (one row per pose and method), compare.png and scenario.toml to "
-                        "--out. The baselines need the `compare` extra: pip install \"armnav[compare]\".")
+                        "--out. The baselines need the `compare` extra: pip install \"armnav[compare]\" (from a clone: "
+                        "pip install \".[compare]\").")
     cp.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
     cp.add_argument("--poses", type=int, default=20, help="start poses drawn uniformly inside the joint limits")
     cp.add_argument("--seed", type=int, default=0, help="seed of the pose draw")
@@ -196,9 +197,8 @@ def cmd_compare(args) -> int:
         if show:
             print(f"  {method} pose {pose}: {'reached' if row.reached else row.failure[:80]}",
                   file=sys.stderr, flush=True)
-    _note_compile(sc)
-    result = compare(sc, **options, plots=not args.no_plots, progress=progress)
-    result.write(args.out, plots=not args.no_plots, inputs=inputs)
+    _note_compile("compare", sc)
+    result = compare(sc, **options, out=args.out, plots=not args.no_plots, progress=progress, inputs=_inputs(args))
     print(result.table())
     print(f"wrote {', '.join(result.files)} to {args.out}/")
     return 0
@@ -288,13 +288,11 @@ def _trajectory_targets(args, sc) -> list[Path]:
     return targets
 
 
-def _note_compile(sc) -> None:
-    """Say so when this run must first compile the kernel (once per installation)."""
+def _note_compile(command: str, sc) -> None:
+    """Say so, before the work starts, when this command must first compile (once per installation)."""
+    from .compile_note import notice
     from .integrators import resolve_method
-    from .integrators.compiled import kernel_cached
-    if resolve_method(sc, sc.simulation.method) == "compiled" and not kernel_cached():
-        print("armnav: compiling the simulation kernel, once for this installation (about 15 s)...",
-              file=sys.stderr, flush=True)
+    notice(command, kernel=resolve_method(sc, sc.simulation.method) == "compiled")
 
 
 def cmd_run(args) -> int:
@@ -308,7 +306,7 @@ def cmd_run(args) -> int:
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
     with OutputFolder(out, "run", names=_run_outputs(args), inputs=_inputs(args)) as folder, Staged() as beside:
-        _note_compile(sc)
+        _note_compile("run", sc)
         result = simulate(sc, progress=not args.no_progress)
         result.write_summary(folder.path("summary.json"))
         result.write_csv(folder.path("trajectory.csv"))
@@ -351,7 +349,7 @@ def cmd_plan(args) -> int:
     names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
     check_folder(out, "--out", names, _inputs(args))
     with OutputFolder(out, "plan", names=names, inputs=_inputs(args)) as folder:   # owned as `armnav run` owns its folder
-        _note_compile(sc)
+        _note_compile("plan", sc)
         p = plan(sc, **options)
         p.write_staged(folder, figures=not args.no_plots)
         written = folder.commit()
@@ -370,13 +368,14 @@ def cmd_view(args) -> int:
         import starlette  # noqa: F401
         import uvicorn  # noqa: F401
     except ImportError as exc:
+        from .extras import install_hint
         raise ScenarioError(f"`armnav view` needs the `view` extra ({exc.name} is missing): "
-                            f"pip install \"armnav[view]\"") from None
+                            f"{install_hint('view')}") from None
     from .viewer.server import bind, serve
     sc = _load(args.scenario)
     sock = bind(args.host, args.port)
     return serve(sc, sock=sock, open_browser=not args.no_browser, budget=args.budget,
-                 on_start=lambda: _note_compile(sc))
+                 on_start=lambda: _note_compile("view", sc))
 
 
 def cmd_export(args) -> int:
@@ -447,7 +446,7 @@ def cmd_physics(args) -> int:
     names = ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION
     check_folder(out, "--out", names, _inputs(args))
     with OutputFolder(out, "physics", names=names, inputs=_inputs(args)) as folder:   # owned, staged, stale files removed (as `run`)
-        _note_compile(sc)
+        _note_compile("physics", sc)
         run = run_physics(sc, spec, progress=not args.no_progress)
         run.write_summary(folder.path("summary.json"))
         run.write_csv(folder.path("trajectory.csv"))
@@ -475,6 +474,7 @@ def cmd_example(args) -> int:
         check_file(args.out, "--out")
         write_text(args.out, text)
         claim_file(args.out, "example", "--out")
+        print(f"wrote {args.out} (the paper's example; edit it, then: armnav run {args.out})")
     else:
         sys.stdout.write(text)
     return 0
@@ -597,13 +597,24 @@ def _interrupt_message(args, exc) -> str:
 
 
 def _flush(caught):
+    """Print the warnings of the command: each text once, and of a folded category (e.g. an
+    OrderingWarning per sweep variation) only the first, with a count of the others."""
+    from .errors import FOLDED, folded_line
     from .text import one_line
-    seen = set()
+    seen, first, more = set(), {}, {}
     for w in caught:
         text = one_line(w.message)
-        if issubclass(w.category, UserWarning) and text not in seen:   # each warning once
-            seen.add(text)
-            print(f"armnav: warning: {text}", file=sys.stderr)
+        if not issubclass(w.category, UserWarning) or text in seen:   # each warning once
+            continue
+        seen.add(text)
+        kind = next((c for c in FOLDED if issubclass(w.category, c)), None)
+        if kind is not None and kind in first:
+            more[kind] = more.get(kind, 0) + 1
+            continue
+        first[kind] = text
+        print(f"armnav: warning: {text}", file=sys.stderr)
+    for kind, n in more.items():
+        print(f"armnav: warning: ... and {folded_line(kind, n)}", file=sys.stderr)
     caught.clear()
 
 
@@ -667,7 +678,7 @@ def _with_t_final(sc, t_final, stop_on_stall=False):
 def _timeout(args) -> dict:
     if args.run_timeout is None:
         return {}
-    from .sweep import MAX_RUN_TIMEOUT
+    from .executor import MAX_WALL_S as MAX_RUN_TIMEOUT
     if not 0 <= args.run_timeout <= MAX_RUN_TIMEOUT:
         raise ScenarioError(f"`--run-timeout` must be between 0 (no limit) and {MAX_RUN_TIMEOUT:g} seconds, "
                             f"got {args.run_timeout!r}")
@@ -685,7 +696,8 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                    chunk_size=args.chunk_size, plots=not args.no_plots, inputs=_inputs(args), **_timeout(args))
+                    chunk_size=args.chunk_size, plots=not args.no_plots, inputs=_inputs(args),
+                    on_start=lambda: _note_compile("sweep", sc), **_timeout(args))
     wall = time.perf_counter() - start
     s = run.summary
     ttt = s["time_to_target"]
@@ -708,7 +720,8 @@ def cmd_tune(args) -> int:
                                                      poses=args.poses)
     out = Path(args.out)
     run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                   workers=args.workers, inputs=_inputs(args), **_timeout(args))
+                   workers=args.workers, inputs=_inputs(args),
+                   on_start=lambda: _note_compile("tune", sc), **_timeout(args))
     if run.report is None:
         print("no finished trial yet: nothing to report (run some with --trials N)")
         return EXIT_SOME_FAILED
@@ -718,7 +731,9 @@ def cmd_tune(args) -> int:
         med = e["median_time_to_target"]
         print(f"{who:5s}: success {e['successes']}/{e['poses']} fresh poses ({e['success_rate']:.0%}), "
               f"median time to target {'never' if med is None else f'{med:.4g}'}")
-    print(f"best trial {r['best_trial']} of {r['trials']}; wrote best.toml, report.json, report.md to {out}/")
+    study = "" if args.storage is not None else ", study.db"   # the default storage (--resume continues it)
+    print(f"best trial {r['best_trial']} of {r['trials']}; wrote best.toml, report.json, report.md{study} to {out}/"
+          + (f"; the study is in {r['storage']}" if args.storage is not None else ""))
     if run.failed_runs:
         print(f"{run.failed_runs} runs ended `failed` (see the trials' user attributes failed_runs)")
     return EXIT_SOME_FAILED if run.failed_runs else EXIT_OK

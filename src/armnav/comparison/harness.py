@@ -126,8 +126,9 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     for m in names:
         pkg = missing_package(m)
         if pkg is not None:
+            from ..extras import install_hint
             raise ScenarioError(f"`methods`: {m} needs the package {pkg!r}, which is not installed: "
-                                f"pip install \"armnav[compare]\"")
+                                f"{install_hint('compare')}")
     if poses_from is None:
         checks.integer("poses", poses, 1)
         if poses > MAX_POSES:
@@ -191,7 +192,7 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
 
 def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None, pose=None, poses_from=None,
             t_final: float | None = None, budget_s: float = DEFAULT_BUDGET_S, dt: float = DEFAULT_DT,
-            max_joint_speed=None, out=None, plots: bool = True, progress=None) -> Comparison:
+            max_joint_speed=None, out=None, plots: bool = True, progress=None, inputs=()) -> Comparison:
     """Run LbCS and the baselines on the same seeded start poses and compare them.
 
     Parameters
@@ -230,6 +231,9 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         Write compare.png (with ``out``).
     progress : callable, optional
         Called as ``progress(method, pose_index, row)`` after each run.
+    inputs : sequence of paths, default ()
+        Files the caller read (the scenario file), which the outputs may never replace or
+        remove (:mod:`armnav.outputs`); ``poses_from`` is always one.
 
     Returns
     -------
@@ -258,7 +262,7 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     ctx, names, drawn = prepare(scenario, poses=poses, seed=seed, methods=methods, pose=pose,
                                 poses_from=poses_from, t_final=t_final, budget_s=budget_s, dt=dt,
                                 max_joint_speed=max_joint_speed)
-    inputs = () if poses_from is None else (poses_from,)
+    inputs = tuple(inputs) + ((poses_from,) if poses_from is not None else ())
     if out is not None:
         from ..outputs import check_folder
         from .report import OUTPUTS
