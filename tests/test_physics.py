@@ -124,6 +124,7 @@ def test_default_servo_and_torque_limit_from_the_stretched_arm(paper):
     assert np.allclose(phys.torque_limit, 2 * phys.servo_gain * 1.0, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_physics_run_reaches_and_writes_outputs(tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["physics", str(short(tmp_path)), "--out", str(out), "--no-progress", "--animate", "--fps", "2",
@@ -200,7 +201,8 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
     assert cli.main(["physics", str(short(tmp_path)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert 'pip install "armnav[physics]"' in err and err.count("\n") == 1
+    from armnav.extras import install_hint
+    assert install_hint("physics") in err and "[physics]" in err and err.count("\n") == 1
     assert not out.exists()
     assert cli.main(["export", str(short(tmp_path)), "--mjcf", str(tmp_path / "arm.xml")]) == 0  # no mujoco needed
     with pytest.raises(ScenarioError):
@@ -261,7 +263,9 @@ def test_example_file_spells_out_the_defaults():
     from pathlib import Path
     path = Path(__file__).resolve().parents[1] / "examples" / "physics.toml"
     sc = armnav.load_scenario(path)
-    assert sc == armnav.load_scenario(path.with_name("speed_limit.toml"))
+    # the same scenario (the [physics] table aside, which it keeps)
+    assert sc.replace(tables={}) == armnav.load_scenario(path.with_name("speed_limit.toml"))
+    assert sc.tables["physics"]["density"] == 1000.0
     mine, default = resolve(PhysicsSpec.from_file(path), sc), resolve(PhysicsSpec(), sc)
     for name in ("mass", "radius", "inertia", "servo_gain", "torque_limit", "damping"):
         assert np.allclose(getattr(mine, name), getattr(default, name), rtol=1e-12)

@@ -92,6 +92,8 @@ def _cli(*args, cwd):
                           text=True, timeout=300)
 
 
+@pytest.mark.process
+@pytest.mark.slow
 def test_cli_plan_then_run_reproduces(tmp_path, failing):
     (tmp_path / "pose.toml").write_text(failing.to_toml())
     p = _cli("plan", "pose.toml", "--out", "plan", "--max-trials", "150", "--budget-s", "600", "--no-plots",
@@ -117,6 +119,7 @@ def test_budget_zero_says_so(failing):
     assert p.auto_landmarks == []
 
 
+@pytest.mark.process
 def test_cli_budget_zero_exit_1(tmp_path, failing):
     (tmp_path / "pose.toml").write_text(failing.to_toml())
     p = _cli("plan", "pose.toml", "--out", "o", "--budget-s", "0", "--no-plots", cwd=tmp_path)
@@ -131,20 +134,21 @@ def test_cli_budget_zero_exit_1(tmp_path, failing):
     assert not list((tmp_path / "o").glob(".armnav-stage-*"))
 
 
+@pytest.mark.process
 def test_unreachable_landmark_is_an_input_error(tmp_path):
     sc = armnav.paper_example()
     # 20 below the base: within the arm's length, but joint 1 keeps link 1 above theta
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
         bad = sc.replace(landmarks=sc.landmarks[:2] + (Landmark((5.0, -15.0), 0.5, 0.05),) + sc.landmarks[2:])
-    with pytest.raises(ScenarioError, match=r"`landmarks\[2\]`.*cannot be reached within the joint limits"):
+    with pytest.raises(ScenarioError, match=r"`LM3`.*cannot be reached within the joint limits"):
         plan(bad, budget_s=5)
     (tmp_path / "bad.toml").write_text(bad.to_toml())
     for command in ("plan", "run"):   # `armnav run` refuses it too, before the run
         p = _cli(command, "bad.toml", "--out", "o", cwd=tmp_path)
         assert p.returncode == 2
         errors = [line for line in p.stderr.splitlines() if line.startswith("armnav: error:")]
-        assert len(errors) == 1 and "landmarks[2]" in errors[0] and "joint limits" in errors[0]
+        assert len(errors) == 1 and "`LM3`" in errors[0] and "joint limits" in errors[0]
         assert not (tmp_path / "o").exists()
 
 
@@ -168,6 +172,7 @@ def test_unknown_option_is_an_error():
 
 @pytest.mark.parametrize("args, flag", [(["--budget-s", "-1"], "--budget-s"), (["--attractor", "nope"], "--attractor"),
                                         (["--max-landmarks", "-2"], "--max-landmarks")])
+@pytest.mark.process
 def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
     p = _cli("plan", "--out", "o", *args, cwd=tmp_path)
     assert p.returncode == 2
@@ -175,6 +180,7 @@ def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.process
 def test_cli_out_that_is_a_file_is_refused_before_any_work(tmp_path):
     (tmp_path / "f").write_text("x")
     p = _cli("plan", "--out", "f", cwd=tmp_path)
@@ -189,6 +195,7 @@ def test_paper_rule_is_refused():
         plan(sc.replace(control=replace(sc.control, switching="paper")))
 
 
+@pytest.mark.process
 def test_workers_give_the_same_plan(failing):
     """A round of candidates on two processes: the same attempts as on one."""
     one = plan(failing, attractor="target", budget_s=600, max_trials=40)
@@ -212,7 +219,7 @@ def test_figures_tell_auto_landmarks_apart(planned):
     fig = planned.result.plot_workspace()
     texts = [t.get_text() for t in fig.axes[0].texts]
     assert "a1" in texts and "LM1" in texts and "LM4" in texts
-    assert "automatic landmark" in fig.axes[0].get_title()
+    assert "automatic landmark" in " ".join(fig.axes[0].get_title().split())   # the title may wrap
     import matplotlib.pyplot as plt
     plt.close(fig)
 
@@ -262,7 +269,7 @@ def test_auto_key_round_trips():
 def test_auto_key_is_checked():
     d = armnav.paper_example().to_dict()
     d["landmarks"][0]["auto"] = "yes"
-    with pytest.raises(ScenarioError, match=r"`landmarks\[0\].auto` must be true or false"):
+    with pytest.raises(ScenarioError, match=r"`LM1.auto` must be true or false"):
         from_dict(d)
     d = armnav.paper_example().to_dict()
     d["target"]["auto"] = True
@@ -309,6 +316,11 @@ def test_bound_never_exceeds_the_true_distance():
             assert bound <= true + 1e-9
             if w == 0.0:
                 assert bound == pytest.approx(true, abs=1e-9)
+
+
+def test_one_trial_is_singular(paper):
+    report = plan(paper, budget_s=0).report()   # the scenario as given: one trial
+    assert "(1 trial in " in report and "(1 trial)" in report and "1 trials" not in report
 
 
 # -- the budget bounds everything plan does; input errors come before the work; options hold --

@@ -73,7 +73,7 @@ def chunks(items, size: int):
 def split(items: list, workers: int) -> list[list]:
     """A list in at most 16 chunks per worker, in order (fewer, larger ones for few workers)."""
     n_chunks = min(len(items), 16 * workers)
-    size = -(-len(items) // max(1, n_chunks))
+    size = max(1, -(-len(items) // max(1, n_chunks)))
     return [items[i:i + size] for i in range(0, len(items), size)]
 
 
@@ -85,10 +85,7 @@ class RunTimeout(Exception):
 
 def check_max_wall_s(value, name: str = "max_wall_s"):
     """None (no limit) or a number of seconds in (0, MAX_WALL_S]."""
-    if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
-                              or not 0 < value <= MAX_WALL_S):
-        raise ScenarioError(f"`{name}` must be None or in (0, {MAX_WALL_S:g}] seconds, got {value!r}")
-    return value
+    return checks.seconds_or_none(name, value, MAX_WALL_S)
 
 
 def backstop_seconds(max_wall_s: float) -> float:
@@ -337,7 +334,9 @@ class Dask(Executor):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise ScenarioError("`--scheduler` needs Dask distributed: pip install 'armnav[distributed]'") from None
+            from .extras import install_hint
+            raise ScenarioError(f"`--scheduler` needs Dask distributed (the `distributed` extra): "
+                                f"{install_hint('distributed')}") from None
         self.cluster = None
         if scheduler == "local":
             self.workers = workers or cores()

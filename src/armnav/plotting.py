@@ -13,6 +13,7 @@ import numpy as np
 
 from .files import atomic_path
 from .scenario import landmark_label
+from .text import count
 
 
 def _plt():
@@ -21,6 +22,47 @@ def _plt():
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+def fit_title(ax, text: str, **kw):
+    """``ax.set_title`` with the text wrapped to the axes' width, so that a long title (the
+    attractor, automatic landmarks, ...) is never cut off at the figure's edge."""
+    import textwrap
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+    size = FontProperties(size=kw.get("fontsize", rcParams["axes.titlesize"])).get_size_in_points()
+    width = ax.get_position(original=True).width * ax.figure.get_figwidth() * 72   # points, before the layout
+    chars = max(16, int(width / (0.6 * size)))   # DejaVu Sans averages ~0.55 em per character
+    return ax.set_title("\n".join(textwrap.wrap(text, chars)) or text, **kw)
+
+
+def fit_suptitle(fig, text: str, **kw):
+    """``fig.suptitle`` wrapped to the figure's width."""
+    import textwrap
+    from matplotlib import rcParams
+    from matplotlib.font_manager import FontProperties
+    size = FontProperties(size=kw.get("fontsize", rcParams["figure.titlesize"])).get_size_in_points()
+    chars = max(16, int(0.95 * fig.get_figwidth() * 72 / (0.6 * size)))
+    return fig.suptitle("\n".join(textwrap.wrap(text, chars)) or text, **kw)
+
+
+def legend_outside(ax, **kw):
+    """The legend beside the axes (right, top-aligned): it can hide no data, and the layout
+    (constrained or tight) makes room for it; ``loc="best"`` both covered data and cost most
+    of a figure's drawing time on long runs."""
+    kw.setdefault("fontsize", 8)
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kw)
+
+
+def _plain_ticks(axis):
+    """A log or symlog axis with plain tick labels ("0", "10", "1e-05") at most ~8 decades
+    apart and no minor ticks: L_p spans up to 20 decades, and matplotlib's default (a mathtext
+    label per decade, nine minor ticks in each) was most of a figure's drawing time."""
+    from matplotlib import ticker
+    if axis.get_scale() == "log":
+        axis.set_major_locator(ticker.LogLocator(numticks=8))
+    axis.set_major_formatter(ticker.FuncFormatter(lambda v, pos: f"{v:g}"))
+    axis.set_minor_locator(ticker.NullLocator())
 
 
 def _has_display() -> bool:
@@ -32,6 +74,7 @@ def _time_axis(ax, t_end: float):
     """Long runs are fast at the start and slow at the end: stretch the start."""
     if t_end > 20:
         ax.set_xscale("symlog", linthresh=1.0, linscale=1.0)
+        _plain_ticks(ax.xaxis)
         ax.set_xlabel("t (linear to 1, logarithmic after)")
     else:
         ax.set_xlabel("t")
@@ -92,7 +135,7 @@ def workspace(result, ax=None, snapshots: int = 6):
     plt = _plt()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 7), layout="constrained")
+        fig, ax = plt.subplots(figsize=(8.6, 7), layout="constrained")
     else:
         fig = ax.figure
     sc = result.scenario
@@ -111,10 +154,10 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
     n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
-    extra = f", {n_auto} automatic landmark{'s' * (n_auto != 1)} (a1..)" if n_auto else ""
-    ax.set_title(f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
-                 f"attractor {sc.control.attractor!r}{extra}")
-    ax.legend(loc="best", fontsize=8)
+    extra = f", {count(n_auto, 'automatic landmark')} (a1..)" if n_auto else ""
+    fit_title(ax, f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
+                  f"attractor {sc.control.attractor!r}{extra}")
+    legend_outside(ax)
     ax.grid(alpha=0.3)
     return fig
 
@@ -129,10 +172,12 @@ def angles(result, ax=None):
         fig = ax.figure
     names = result.state_names
     pr = [i for i, name in enumerate(names) if name.startswith("l_")]
-    ax_l = ax.twinx() if pr else None
-    for i in range(result.n_links):
+    ax_l = ax.twinx() if pr else None   # a prismatic joint's length, on its own axis
+    n = result.n_links
+    for i in range(n):   # a long arm: a legend of its first and last links only
         (ax_l if i in pr else ax).plot(result.t, result.angles[:, i], lw=1.2, ls="--" if i in pr else "-",
-                                        label=names[i], color=f"C{i % 10}")
+                                        color=f"C{i % 10}",
+                                        label=names[i] if n <= 12 or i in (0, n - 1) else "_nolegend_")
     if ax_l is not None:
         ax_l.set_ylabel("length")
         ax_l.legend(loc="upper right", fontsize=8)
@@ -141,7 +186,7 @@ def angles(result, ax=None):
     _time_axis(ax, float(result.t[-1]))
     ax.set_ylabel("angle (rad)")
     ax.set_title("Orientations of the revolute links" + (" and lengths of the prismatic ones" if pr else ""))
-    ax.legend(ncol=min(6, result.n_links), fontsize=8, loc="best")
+    legend_outside(ax)
     ax.grid(alpha=0.3)
     return fig
 
@@ -158,21 +203,22 @@ def lyapunov(result):
         sel = result.mode == p
         a1.plot(result.t[sel], result.lyapunov[sel], lw=1.3, label=f"L_{p}")
     a1.set_yscale("log")
+    _plain_ticks(a1.yaxis)
     a1.set_ylabel("L_p")
     ok = "non-increasing in every mode" if result.lyapunov_nonincreasing else "ROSE within a mode"
-    a1.set_title(f"Lyapunov function of the active mode, attractor {result.scenario.control.attractor!r} ({ok})")
-    a1.legend(fontsize=8)
+    fit_title(a1, f"Lyapunov function of the active mode, attractor {result.scenario.control.attractor!r} ({ok})")
+    legend_outside(a1, ncol=1 if len(np.unique(result.mode)) <= 8 else 2)
     a2.plot(result.t, result.margin, color="tab:purple", lw=1.2)
     a2.axhline(0, color="k", lw=0.8)
     a2.set_ylabel("min_k S_k")
-    a2.set_title(f"Smallest joint-limit margin (min {result.min_margin:.3g})")
+    fit_title(a2, f"Smallest joint-limit margin (min {result.min_margin:.3g})")
     if clear is not None:
         a3 = axes[2]
         a3.plot(result.t, clear, color="0.3", lw=1.2)
         a3.axhline(0, color="k", lw=0.8)
         a3.set_ylabel("min distance")
         kept = "kept" if result.clearance_kept else "OBSTACLE HIT"
-        a3.set_title(f"Smallest clearance between a link and an obstacle (min {result.min_clearance:.3g}, {kept})")
+        fit_title(a3, f"Smallest clearance between a link and an obstacle (min {result.min_clearance:.3g}, {kept})")
     for ax in axes:
         for s in result.switch_times:
             ax.axvline(s, color="0.5", ls=":", lw=0.8)
@@ -259,7 +305,7 @@ def success_figure(plt, cols, values, outcomes, bins: int = 10):
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[m:]:
         ax.axis("off")
-    fig.suptitle(f"Success rate (reached) over each varied quantity, {len(outcomes)} runs, 95% Wilson bars")
+    fit_suptitle(fig, f"Success rate (reached) over each varied quantity, {len(outcomes)} runs, 95% Wilson bars")
     return fig
 
 
@@ -288,6 +334,6 @@ def basin_figure(plt, cols, values, outcomes, base):
                 label="the scenario's own value")
     ax.set_xlabel(xc)
     ax.set_ylabel(yc if yc is not None else "time to target (0: never)")
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title("Outcomes over the first two varied quantities" if yc else "Outcomes")
+    legend_outside(ax)
+    fit_title(ax, "Outcomes over the first two varied quantities" if yc else "Outcomes")
     return fig

@@ -44,7 +44,7 @@ def loads_tables(text: str, where: str = "") -> dict:
         raise ScenarioError(f"malformed TOML{where}: arrays or tables nested too deeply") from None
     except ValueError as exc:   # e.g. an integer past Python's 4300-digit conversion limit
         raise ScenarioError(f"malformed TOML{where}: {short(str(exc), 120)}") from None
-    _check_depth(data)
+    check_depth(data)
     return data
 
 
@@ -66,7 +66,7 @@ def _decode(raw: bytes, shown: str) -> str:
                             f"offset {exc.start} (line {line}); save it as UTF-8") from None
 
 
-def _check_depth(data) -> None:
+def check_depth(data) -> None:
     """No value nested deeper than MAX_DEPTH (iteratively: a deep value must not overflow the stack)."""
     stack = [(data, "", 0)]
     while stack:

@@ -133,14 +133,18 @@ def figure(comparison):
     return fig
 
 
-def write(comparison, out, *, plots: bool = True) -> list[str]:
+def write(comparison, out, *, plots: bool = True, inputs=()) -> list[str]:
+    """Stage and commit the files in ``out`` (owned as every command owns its folder: its
+    ``inputs``, the files it read, are never written over nor removed)."""
     from ..files import json_text, write_text
     from ..outputs import OutputFolder
-    with OutputFolder(out, "compare") as folder:
+    names = OUTPUTS if plots else tuple(n for n in OUTPUTS if n != "compare.png")
+    with OutputFolder(out, "compare", names=names, inputs=inputs) as folder:
         write_text(folder.path("compare.json"), json_text(comparison.summary()))
         write_text(folder.path("compare.csv"), csv_text(comparison))
         write_text(folder.path("scenario.toml"),
-                   "# The scenario as compared (`armnav compare`: speed limit and t_final applied).\n"
+                   "# The scenario LbCS ran in `armnav compare` (t_final and --max-joint-speed applied; the\n"
+                   f"# baselines ran it with max_joint_speed = {comparison.settings['max_joint_speed']}).\n"
                    + comparison.scenario.to_toml())
         if plots:
             import matplotlib.pyplot as plt
