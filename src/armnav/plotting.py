@@ -170,7 +170,7 @@ def angles(result, ax=None):
         fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
     else:
         fig = ax.figure
-    names = result.state_names
+    names = getattr(result, "state_names", None) or [f"phi_{i + 1}" for i in range(result.n_links)]
     pr = [i for i, name in enumerate(names) if name.startswith("l_")]
     ax_l = ax.twinx() if pr else None   # a prismatic joint's length, on its own axis
     n = result.n_links

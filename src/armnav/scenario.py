@@ -186,10 +186,6 @@ class Arm:
         pr = set(self.prismatic)
         return tuple(self.lengths[i] if i in pr else self.initial_angles[i] for i in range(self.n))
 
-    def link_lengths(self, q=None):
-        """Every link's length at the states q (default the start), (n,)."""
-        return self.chain.angles_lengths(self.initial_state if q is None else q)[1]
-
     def max_lengths(self) -> tuple[float, ...]:
         """Every link's longest length: a prismatic joint's l_max, else its fixed length."""
         out = list(self.lengths)
@@ -401,8 +397,18 @@ class Control:
 
 
     def joint_speed_limits(self, prismatic) -> "np.ndarray | None":
-        """(n,) every joint's speed limit (rad or length per unit time, inf for none) for the
-        joints flagged in ``prismatic`` (n,) bool, or None when there is no limit at all."""
+        """Every joint's speed limit, as the integrators take it.
+
+        Parameters
+        ----------
+        prismatic : array_like of bool
+            (n,) which joints are prismatic (their limit is ``max_length_speed``).
+
+        Returns
+        -------
+        numpy.ndarray or None
+            (n,) the limits (rad or length per unit time; inf: none), or None without any.
+        """
         pr = np.asarray(prismatic, bool)
         v, vl = self.max_joint_speed, self.max_length_speed
         if v is None and (vl is None or not pr.any()):
