@@ -195,7 +195,8 @@ def _telescoping_end(t_final):
 
 def test_mixed_arm_agrees_on_every_integrator():
     """compiled Rodas4, SciPy and the paper's RK4 on a mixed arm through its first switch
-    (measured: switch instants within 1e-8, states within 1e-7 of each other)."""
+    (measured to t = 3, three switches: scipy within 3.4e-8 of compiled in the switch instants
+    and 2.5e-8 in the final state, rk4 at dt = 1e-4 within 8.3e-6 and 2.9e-6)."""
     sc = _telescoping_end(1.0)
     rc = armnav.simulate(sc, method="compiled")
     rs = armnav.simulate(sc, method="scipy")
