@@ -249,7 +249,8 @@ def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
     assert armnav.from_dict(sc.to_dict()) == sc
     assert armnav.scenario.loads_tables(sc.to_toml()) and armnav.from_dict(armnav.scenario.loads_tables(sc.to_toml())) == sc
     from armnav import export, reachability, sampling
-    for call in (lambda: export.urdf(sc), lambda: reachability.witness(sc, (26.0, 10.0), 0.5),
+    assert 'type="prismatic"' in export.urdf(sc)
+    for call in (lambda: reachability.witness(sc, (26.0, 10.0), 0.5),
                  lambda: sampling.random_poses(sc, 3, 0)):
         with pytest.raises(armnav.errors.ScenarioError, match="`arm.joint_types`: .* does not support prismatic"):
             call()

@@ -1,6 +1,7 @@
 """URDF export checked with a real URDF library; the JointTrajectory-shaped export."""
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -45,6 +46,23 @@ t_final = 5.0
 """
 
 
+# joints 1, 3 and 4 telescope (a prismatic joint on the base, two in a row), 2 and 5 turn
+MIXED = TOML.replace("""lengths = [1.0, 0.7, 0.4]
+initial_angles = [1.2, -0.3, 0.5]
+link1_limit = 0.3
+joint_max = [2.5, 1.9]""", """lengths = [1.0, 0.7, 0.4, 0.3, 0.5]
+initial_angles = [1.2, -0.3, 0.5, -0.8, 0.4]
+link1_limit = 0.3
+joint_max = [2.5, 1.9, 1.0, 2.0]
+joint_types = ["prismatic", "revolute", "prismatic", "prismatic", "revolute"]
+length_limits = [[0.5, 1.5], [0.1, 0.9], [0.2, 0.35]]""")
+
+
+def _mixed(tmp_path):
+    (tmp_path / "m.toml").write_text(MIXED)
+    return armnav.load_scenario(tmp_path / "m.toml")
+
+
 @pytest.fixture(scope="module")
 def short_run():
     return armnav.simulate(armnav.paper_example(t_final=5.0))
@@ -76,6 +94,43 @@ def test_urdf_forward_kinematics_matches_ours(tmp_path, which):
         theirs = np.array([robot.get_transform(f, "world")[:3, 3] for f in frames])
         np.testing.assert_allclose(theirs[:, :2], ours, rtol=0, atol=1e-9)
         np.testing.assert_allclose(theirs[:, 2], 0.0, rtol=0, atol=1e-12)
+
+
+def test_urdf_of_a_mixed_arm_moves_as_the_chain(tmp_path):
+    """Prismatic joints (MATH.md section 10): the URDF's forward kinematics at random states
+    (lengths inside their limits) is the chain's, joint by joint."""
+    sc = _mixed(tmp_path)
+    robot = _load(tmp_path, sc)
+    assert robot.validate()
+    assert robot.actuated_joint_names == export.joint_names(5)
+    types = [robot.joint_map[j].type for j in robot.actuated_joint_names]
+    assert types == ["prismatic", "revolute", "prismatic", "prismatic", "revolute"]
+    lims = [robot.joint_map[j].limit for j in robot.actuated_joint_names]
+    assert [(lims[i].lower, lims[i].upper) for i in (0, 2, 3)] == [(0.5, 1.5), (0.1, 0.9), (0.2, 0.35)]
+    assert (lims[1].lower, lims[1].upper) == (-2.5, 2.5) and (lims[4].lower, lims[4].upper) == (-2.0, 2.0)
+    # default speeds: 2 pi rad/s, a prismatic joint its stroke per second
+    assert [lim.velocity for lim in lims] == pytest.approx([1.0, 2 * math.pi, 0.8, 0.15, 2 * math.pi])
+    frames = [f"link_{i}" for i in range(1, 6)] + ["end_effector"]
+    rng = np.random.default_rng(11)
+    chain = sc.arm.chain
+    for _ in range(30):
+        q = np.array([rng.uniform(lo, hi) for lo, hi in export.joint_limits(sc.arm)])
+        robot.update_cfg(q)
+        ours = chain.positions(q)                       # P_0..P_5
+        theirs = np.array([robot.get_transform(f, "world")[:3, 3] for f in frames])
+        # a revolute link's frame is its joint P_{i-1}, a prismatic link's its end P_i
+        at = [i + 1 if i in sc.arm.prismatic else i for i in range(5)] + [5]
+        assert at == [1, 1, 3, 4, 4, 5]
+        np.testing.assert_allclose(theirs[:, :2], ours[at], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(theirs[:, 2], 0.0, rtol=0, atol=1e-12)
+    # the speed limits of the scenario, and one per joint given
+    fast = sc.replace(control=dataclasses.replace(sc.control, max_joint_speed=3.0, max_length_speed=0.25))
+    robot = yourdfpy.URDF.load(str(export.write_urdf(fast, tmp_path / "fast.urdf")))
+    assert [robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names] == [0.25, 3.0, 0.25, 0.25, 3.0]
+    robot = _load(tmp_path, sc, velocity=[1, 2, 3, 4, 5])
+    assert [robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names] == [1, 2, 3, 4, 5]
+    with pytest.raises(armnav.ScenarioError, match=r"`velocity` must be a number > 0 \(m/s\), got -3"):
+        export.urdf(sc, velocity=[1, 2, -3, 4, 5])
 
 
 def test_urdf_in_bullet_when_installed(tmp_path):
@@ -159,6 +214,36 @@ def test_trajectory_shape_and_values(tmp_path, short_run):
     np.testing.assert_array_equal(table[:, 0], np.arange(51) / 10)
     np.testing.assert_array_equal(table[:, 1:7], pos)
     np.testing.assert_array_equal(table[:, 7:], vel)
+
+
+def test_trajectory_of_a_mixed_arm_names_lengths(tmp_path):
+    sc = _mixed(tmp_path).replace(simulation=armnav.Simulation(t_final=2.0))
+    res = armnav.simulate(sc)
+    jpath, cpath = res.write_trajectory(tmp_path / "traj.json", rate=10)
+    msg = json.loads(jpath.read_text())
+    assert msg["joint_names"] == export.joint_names(5) and len(msg["points"]) == 21
+    pos = np.array([p["positions"] for p in msg["points"]])
+    vel = np.array([p["velocities"] for p in msg["points"]])
+    np.testing.assert_allclose(pos, res.at(np.arange(21) / 10), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pos[0], sc.arm.initial_state, atol=1e-12)   # lengths 1.0, 0.4, 0.3
+    model = Model.from_scenario(sc)
+    for k in (0, 5, 20):
+        p = 1 + sum(s <= k / 10 for s in res.switch_times)
+        np.testing.assert_allclose(vel[k], ModeDynamics(model, p).fun(k / 10, pos[k]), rtol=1e-12)
+    with cpath.open() as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["time_from_start", "joint_1_length", "joint_2_position", "joint_3_length", "joint_4_length",
+                       "joint_5_position", "joint_1_length_velocity", "joint_2_velocity", "joint_3_length_velocity",
+                       "joint_4_length_velocity", "joint_5_velocity"]
+    table = np.array(rows[1:], float)
+    np.testing.assert_array_equal(table[:, 1:6], pos)
+    np.testing.assert_array_equal(table[:, 6:], vel)
+    assert np.all((table[:, 1] > 0.5) & (table[:, 1] < 1.5))   # inside length_limits
+    # the CLI writes it for a prismatic scenario too
+    (tmp_path / "short.toml").write_text(MIXED.replace("t_final = 5.0", "t_final = 1.0"))
+    assert cli.main(["run", str(tmp_path / "short.toml"), "--no-plots", "--out", str(tmp_path / "o"),
+                     "--trajectory", str(tmp_path / "t" / "traj.json"), "--rate", "4"]) in (0, 1)
+    assert len(json.loads((tmp_path / "t" / "traj.json").read_text())["points"]) == 5
 
 
 def test_trajectory_velocities_integrate_to_the_positions(short_run):

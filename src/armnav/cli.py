@@ -271,8 +271,6 @@ def _trajectory_targets(args, sc) -> list[Path]:
     check_folder(args.out, "--out", _run_outputs(args), inputs)
     if args.trajectory is None:
         return []
-    from .chain import require_revolute
-    require_revolute(sc, "the trajectory export (`--trajectory`)")
     check_points(sc.simulation.t_final, DEFAULT_RATE if args.rate is None else args.rate, "--rate")
     traj = Path(args.trajectory)
     targets = [traj, traj.with_suffix(".csv")]

@@ -1,16 +1,23 @@
 """Exports for robot software: a URDF of the planar arm, and a run as a joint trajectory.
 
 URDF: a chain in the x-y plane. A fixed joint puts ``base_link`` at (base_x, base_y, 0) in
-``world``; revolute joints ``joint_1..joint_n`` turn about z, joint i+1 sits at
-(l_i, 0, 0) in link i's frame, and a fixed ``end_effector`` frame sits at (l_n, 0, 0) in
-link n's. So the URDF's angles are the paper's relative angles (eq. 1) and its forward
-kinematics is :func:`armnav.kinematics.joint_positions`. Limits: joint 1 in
-(theta, pi - theta), joint i >= 2 in (-phimax_i, phimax_i) (MATH.md section 3).
+``world``; revolute joints turn about z, joint i+1 sits at (l_i, 0, 0) in link i's frame, and
+a fixed ``end_effector`` frame sits at the end of link n. So the URDF's angles are the paper's
+relative angles (eq. 1) and its forward kinematics is the chain's
+(:meth:`armnav.chain.Chain.positions`). Limits: joint 1 in (theta, pi - theta), joint i >= 2
+in (-phimax_i, phimax_i) (MATH.md section 3).
+
+A prismatic joint (MATH.md section 10) is ``type="prismatic"`` along x of a frame turned by
+its fixed relative angle (the joint origin's yaw) at the end of the previous link; its
+position is the link's length l_i, its limits ``length_limits``' [l_min, l_max]. Its link's
+frame sits at the link's end (where the next joint is): the link is drawn as a telescope, a
+sleeve of length l_min on the parent and a rod of length l_max - l_min sliding in it.
 
 Trajectory: the shape of ROS's ``trajectory_msgs/JointTrajectory`` (joint names; points
 with positions, velocities and ``time_from_start``), sampled at an even rate from the
 run's dense output; the velocities are the controller's joint speed commands, the
-right-hand side of the active mode (eq. 12) at each point.
+right-hand side of the active mode (eq. 12) at each point. A prismatic joint's position is
+its length (and in the CSV its columns say so: ``joint_i_length``, ``joint_i_length_velocity``).
 """
 
 from __future__ import annotations
@@ -37,25 +44,42 @@ MAX_POINTS = 1_000_000           # trajectory points: ~70 s of sampling and ~100
 
 
 def joint_names(n: int) -> list[str]:
-    """The revolute joints' names, as in the URDF and the trajectory: joint_1..joint_n."""
+    """The joints' names, as in the URDF and the trajectory: joint_1..joint_n."""
     return [f"joint_{i}" for i in range(1, n + 1)]
 
 
 def joint_limits(arm) -> list[tuple[float, float]]:
-    """(lower, upper) of each joint: (theta, pi - theta), then (-phimax_i, phimax_i)."""
-    return [(float(lo), float(hi)) for lo, hi in joint_box(arm)]
+    """(lower, upper) of each joint's state: (theta, pi - theta), then (-phimax_i, phimax_i) for
+    a revolute joint; a prismatic joint's [l_min, l_max] (``arm.length_limits``)."""
+    box = [(float(lo), float(hi)) for lo, hi in joint_box(arm)]
+    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+        box[i] = (float(lo), float(hi))
+    return box
 
 
 def _velocity_limits(scenario, velocity) -> tuple[float, ...]:
-    n = scenario.arm.n
+    """Each joint's speed limit: ``velocity`` (one number: the revolute joints'; or one per
+    joint), else ``[control] max_joint_speed``, else :data:`DEFAULT_VELOCITY`; a prismatic
+    joint without a list entry takes ``[control] max_length_speed``, else its stroke
+    l_max - l_min per second."""
+    arm = scenario.arm
+    n = arm.n
+    ctl = scenario.control
     if velocity is None:
-        velocity = getattr(scenario.control, "max_joint_speed", None)
-    if velocity is None:
-        velocity = DEFAULT_VELOCITY
-    values = expand(tuple(velocity) if isinstance(velocity, (list, tuple)) else velocity, n)
-    if len(values) != n:
-        raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
-    return tuple(checks.positive_option("velocity", v, " (rad/s)") for v in values)
+        velocity = getattr(ctl, "max_joint_speed", None)
+    if isinstance(velocity, (list, tuple)):
+        values = tuple(velocity)
+        if len(values) != n:
+            raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
+    else:
+        values = (DEFAULT_VELOCITY if velocity is None else velocity,) * n
+        stroke = getattr(ctl, "max_length_speed", None)
+        values = list(values)
+        for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+            values[i] = hi - lo if stroke is None else stroke
+    pr = set(arm.prismatic)
+    return tuple(checks.positive_option("velocity", v, " (m/s)" if i in pr else " (rad/s)")
+                 for i, v in enumerate(values))
 
 
 def _name(name: str) -> str:
@@ -72,15 +96,47 @@ def _box_inertia(m, a, b, c):
     return m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12
 
 
-def _link(name, length, width, colour, visual=True):
-    ixx, iyy, izz = _box_inertia(1.0, length, width, width)
+def telescope(arm) -> list[tuple[float, float]]:
+    """Where each link's own body lies along its x-axis, from its frame: (start, length).
+    A revolute link's frame is its joint (0, l_i); a prismatic link's frame is the link's end,
+    where the next joint sits, and its body is the sliding rod behind it (-(l_max - l_min),
+    l_max - l_min); its sleeve, (0, l_min) from the joint, belongs to the parent
+    (:func:`sleeves`)."""
+    out = [(0.0, float(v)) for v in arm.lengths]
+    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+        out[i] = (-(hi - lo), hi - lo)
+    return out
+
+
+def sleeves(arm) -> dict[int, float]:
+    """Joint index (0-based) -> the sleeve length l_min of each prismatic link."""
+    return {i: float(lo) for i, (lo, _) in zip(arm.prismatic, arm.length_limits or ())}
+
+
+def joint_offsets(arm) -> list[float]:
+    """Where joint i sits on its parent's x-axis (i = 1..n, then the end effector on link n):
+    0 on the base, l_{i-1} on a revolute link, 0 on a prismatic link (its frame is its end)."""
+    pr = set(arm.prismatic)
+    return [0.0] + [0.0 if i in pr else float(arm.lengths[i]) for i in range(arm.n)]
+
+
+def _visual(x, yaw, length, width, colour):
+    """A box's visual and collision: its centre ``x[1]`` along a frame turned by ``yaw`` at
+    ``x[0]`` on the link's x-axis."""
+    c, s = math.cos(yaw), math.sin(yaw)
     geo = f'<box size="{_f(length)} {_f(width)} {_f(width)}"/>'
-    origin = f'<origin xyz="{_f(length / 2)} 0 0" rpy="0 0 0"/>'
+    origin = f'<origin xyz="{_f(x[0] + c * x[1])} {_f(s * x[1])} 0" rpy="0 0 {_f(yaw)}"/>'
+    return [f"    <visual>{origin}<geometry>{geo}</geometry>"
+            f'<material name="{colour}"/></visual>',
+            f"    <collision>{origin}<geometry>{geo}</geometry></collision>"]
+
+
+def _link(name, start, length, width, colour, extra=()):
+    ixx, iyy, izz = _box_inertia(1.0, length, width, width)
+    origin = f'<origin xyz="{_f(start + length / 2)} 0 0" rpy="0 0 0"/>'
     lines = [f'  <link name="{name}">']
-    if visual:
-        lines += [f"    <visual>{origin}<geometry>{geo}</geometry>"
-                  f'<material name="{colour}"/></visual>',
-                  f"    <collision>{origin}<geometry>{geo}</geometry></collision>"]
+    lines += _visual((start + length / 2, 0.0), 0.0, length, width, colour)
+    lines += list(extra)
     lines += [f'    <inertial>{origin}<mass value="1.0"/>'
               f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/></inertial>',
               "  </link>"]
@@ -90,29 +146,38 @@ def _link(name, length, width, colour, visual=True):
 def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = DEFAULT_EFFORT) -> str:
     """The URDF text of ``scenario``'s arm (see the module docstring for its frames).
 
-    ``velocity`` (rad/s, one number or one per joint) defaults to ``[control]
-    max_joint_speed`` when the scenario has it, else :data:`DEFAULT_VELOCITY`.
+    ``velocity`` (rad/s, one number for the revolute joints or one per joint, a prismatic
+    joint's in m/s) defaults to ``[control] max_joint_speed`` (and ``max_length_speed``) when
+    the scenario has them, else :data:`DEFAULT_VELOCITY` (a prismatic joint: its stroke
+    l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
     """
-    from .chain import require_revolute
-    require_revolute(scenario, "the URDF export")
     arm = scenario.arm
     n = arm.n
     vel = _velocity_limits(scenario, velocity)
     checks.positive_option("effort", effort)
-    lengths = [float(v) for v in arm.lengths]
-    width = 0.05 * max(lengths)
+    width = 0.05 * max(arm.max_lengths())
+    pr = set(arm.prismatic)
+    body, sleeve, offset = telescope(arm), sleeves(arm), joint_offsets(arm)
+    # a prismatic link's sleeve is drawn on its parent, turned by the joint's fixed angle
+    extra = {k: [] for k in range(n + 1)}
+    for i, length in sleeve.items():
+        extra[i] += _visual((offset[i], length / 2), float(arm.initial_angles[i]),
+                            length, width, "sleeve_grey")
     bx, by = arm.base
     out = ['<?xml version="1.0"?>',
            f"<!-- The planar {n}-link arm of an armnav scenario. Angles are relative (eq. 1 of the paper);",
-           "     joint limits are the joint-limit margins' zeros: the controller keeps strictly inside. -->",
+           "     joint limits are the joint-limit margins' zeros: the controller keeps strictly inside.",
+           "     A prismatic joint's position is its link's length. -->",
            f"<robot name={quoteattr(_name(name))}>",
            '  <material name="base_grey"><color rgba="0.4 0.4 0.4 1"/></material>',
            '  <material name="link_blue"><color rgba="0.2 0.4 0.8 1"/></material>',
+           '  <material name="sleeve_grey"><color rgba="0.55 0.6 0.7 1"/></material>',
            '  <link name="world"/>',
            '  <link name="base_link">',
            f'    <visual><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry>'
            '<material name="base_grey"/></visual>',
            f'    <collision><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry></collision>',
+           *extra[0],
            '    <inertial><mass value="1.0"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>',
            "  </link>",
            '  <joint name="base_joint" type="fixed">',
@@ -120,13 +185,15 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
            f'    <origin xyz="{_f(bx)} {_f(by)} 0" rpy="0 0 0"/>',
            "  </joint>"]
     for i, ((lo, hi), v) in enumerate(zip(joint_limits(arm), vel), start=1):
-        out += _link(f"link_{i}", lengths[i - 1], width, "link_blue")
+        start, length = body[i - 1]
+        prismatic = i - 1 in pr
+        out += _link(f"link_{i}", start, length, 0.7 * width if prismatic else width, "link_blue", extra[i])
         parent = "base_link" if i == 1 else f"link_{i - 1}"
-        x = 0.0 if i == 1 else lengths[i - 2]
-        out += [f'  <joint name="joint_{i}" type="revolute">',
+        yaw = float(arm.initial_angles[i - 1]) if prismatic else 0.0
+        out += [f'  <joint name="joint_{i}" type="{"prismatic" if prismatic else "revolute"}">',
                 f'    <parent link="{parent}"/><child link="link_{i}"/>',
-                f'    <origin xyz="{_f(x)} 0 0" rpy="0 0 0"/>',
-                '    <axis xyz="0 0 1"/>',
+                f'    <origin xyz="{_f(offset[i - 1])} 0 0" rpy="0 0 {_f(yaw)}"/>',
+                f'    <axis xyz="{"1 0 0" if prismatic else "0 0 1"}"/>',
                 f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" velocity="{_f(v)}"/>',
                 "  </joint>"]
     out += ['  <link name="end_effector">',
@@ -135,7 +202,7 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
             "  </link>",
             '  <joint name="end_effector_joint" type="fixed">',
             f'    <parent link="link_{n}"/><child link="end_effector"/>',
-            f'    <origin xyz="{_f(lengths[-1])} 0 0" rpy="0 0 0"/>',
+            f'    <origin xyz="{_f(offset[n])} 0 0" rpy="0 0 0"/>',
             "  </joint>",
             "</robot>", ""]
     return "\n".join(out)
@@ -181,8 +248,6 @@ def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
     Positions come from the dense output; velocities are the active mode's right-hand side.
     ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
     """
-    from .chain import require_revolute
-    require_revolute(result.scenario, "the trajectory export")
     from .dynamics import ModeDynamics
     from .model import Model
     from .progress import progress_bar
@@ -222,10 +287,21 @@ def _message(names, times, pos, vel) -> dict:
     }
 
 
-def _csv(names, times, pos, vel) -> str:
+def _columns(result) -> list[str]:
+    """The CSV's header: ``time_from_start``; ``joint_i_position`` (an angle) or
+    ``joint_i_length`` (a prismatic joint's, MATH.md section 10) for each joint; then
+    ``joint_i_velocity`` or ``joint_i_length_velocity``."""
+    pr = set(result.scenario.arm.prismatic)
+    names = joint_names(result.n_links)
+    kind = ["_length" if i in pr else "" for i in range(len(names))]
+    return (["time_from_start"] + [f"{j}{k or '_position'}" for j, k in zip(names, kind)]
+            + [f"{j}{k}_velocity" for j, k in zip(names, kind)])
+
+
+def _csv(columns, times, pos, vel) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["time_from_start"] + [f"{j}_position" for j in names] + [f"{j}_velocity" for j in names])
+    w.writerow(columns)
     for t, p, v in zip(times, pos, vel):
         w.writerow([repr(float(t))] + [repr(float(x)) for x in p] + [repr(float(x)) for x in v])
     return buf.getvalue()
@@ -237,8 +313,9 @@ def trajectory(result, rate: float = DEFAULT_RATE) -> dict:
 
 
 def trajectory_csv(result, rate: float = DEFAULT_RATE) -> str:
-    """``time_from_start``, then each joint's position, then each joint's velocity."""
-    return _csv(joint_names(result.n_links), *sample(result, rate))
+    """``time_from_start``, then each joint's position (a prismatic joint's length), then each
+    joint's velocity."""
+    return _csv(_columns(result), *sample(result, rate))
 
 
 def write_trajectory(result, path, rate: float = DEFAULT_RATE, *, progress: bool = False) -> tuple[Path, Path]:
@@ -249,5 +326,5 @@ def write_trajectory(result, path, rate: float = DEFAULT_RATE, *, progress: bool
     csv_path = path.with_suffix(".csv")
     from .strict_json import dumps
     write_text(path, dumps(_message(names, *samples), separators=(",", ":")) + "\n")
-    write_text(csv_path, _csv(names, *samples))
+    write_text(csv_path, _csv(_columns(result), *samples))
     return path, csv_path
