@@ -269,3 +269,68 @@ def test_example_file_spells_out_the_defaults():
     mine, default = resolve(PhysicsSpec.from_file(path), sc), resolve(PhysicsSpec(), sc)
     for name in ("mass", "radius", "inertia", "servo_gain", "torque_limit", "damping"):
         assert np.allclose(getattr(mine, name), getattr(default, name), rtol=1e-12)
+
+
+MIXED = SHORT.replace("""lengths = [0.5, 0.4, 0.3]
+initial_angles = [1.2, -0.6, 0.9]""", """lengths = [0.5, 0.4, 0.3, 0.2]
+initial_angles = [1.2, -0.6, 0.9, 0.7]
+joint_types = ["prismatic", "revolute", "prismatic", "prismatic"]
+length_limits = [[0.3, 0.8], [0.1, 0.5], [0.15, 0.25]]""")
+
+
+def test_mjcf_of_a_mixed_arm_telescopes_as_the_chain(tmp_path):
+    """Slide joints (MATH.md section 10): MuJoCo's joint frames and end-effector site at random
+    states (lengths inside their limits) are the chain's positions."""
+    sc = armnav.load_scenario(short(tmp_path, text=MIXED))
+    m = _model(sc)
+    d = mujoco.MjData(m)
+    arm = sc.arm
+    assert [m.joint(i).name for i in range(m.njnt)] == [f"joint_{i}" for i in range(1, 5)]
+    slide, hinge = mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE
+    assert list(m.jnt_type) == [slide, hinge, slide, slide]
+    lims = armnav.export.joint_limits(arm)
+    assert np.array_equal(m.jnt_range, lims) and np.array_equal(m.jnt_range[[0, 2, 3]], arm.length_limits)
+    assert np.array_equal(m.qpos0[[0, 2, 3]], [0.5, 0.3, 0.2])   # ref: the model's pose is the scenario's
+    chain = arm.chain
+    rng = np.random.default_rng(5)
+    for q in [np.array(arm.initial_state)] + [np.array([rng.uniform(lo, hi) for lo, hi in lims]) for _ in range(30)]:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pts = chain.positions(q)
+        # where each joint sits: a hinge's body, a slide's sleeve (welded to the parent)
+        joints = np.array([d.body(f"sleeve_{i}" if i != 2 else "link_2").xpos for i in range(1, 5)])
+        assert np.max(np.abs(joints[:, :2] - pts[:-1])) < 1e-9 and np.max(np.abs(joints[:, 2])) < 1e-12
+        assert np.max(np.abs(d.joint("joint_2").xanchor[:2] - pts[1])) < 1e-9
+        # a sliding body sits at its link's end: P_i
+        ends = np.array([d.body(f"link_{i}").xpos for i in (1, 3, 4)])
+        assert np.max(np.abs(ends[:, :2] - pts[[1, 3, 4]])) < 1e-9
+        assert np.max(np.abs(d.site("end_effector").xpos[:2] - pts[-1])) < 1e-9
+        # the default servos rest on a bound of the mass matrix over every pose
+        mujoco.mj_forward(m, d)
+        full = np.zeros((4, 4))
+        try:
+            mujoco.mj_fullM(m, d, full)
+        except TypeError:
+            mujoco.mj_fullM(m, full, d.qM)
+        phys = resolve(PhysicsSpec(), sc)
+        assert np.all(np.sum(np.abs(full), axis=1) <= phys.servo_gain * 0.01 * (1 + 1e-12))
+    # the telescope's parts: MuJoCo's masses are the link masses, split; slide servos; force limits
+    phys = resolve(PhysicsSpec(masses=[1.0, 0.8, 0.5, 0.2]), sc)
+    m = _model(sc, PhysicsSpec(masses=[1.0, 0.8, 0.5, 0.2]))
+    per_link = [m.body_mass[m.body(f"link_{i}").id] + (m.body_mass[m.body(f"sleeve_{i}").id] if i != 2 else 0)
+                for i in range(1, 5)]
+    assert np.allclose(per_link, [1.0, 0.8, 0.5, 0.2], rtol=1e-12)
+    assert np.all(phys.sleeve_mass[[0, 2, 3]] > 0) and phys.sleeve_mass[1] == 0
+    assert m.nu == 4 and list(m.actuator_trnid[:, 0]) == [0, 1, 2, 3]
+    assert np.allclose(m.actuator_forcerange[:, 1], phys.torque_limit)
+    # rated speeds: the revolute joint's 1 rad/s, the prismatic joints' stroke per second (none set)
+    stroke = np.array([0.5, 0.4, 0.1])
+    assert np.allclose(phys.torque_limit[[0, 2, 3]], 2 * phys.servo_gain[[0, 2, 3]] * stroke.max())
+    assert np.isclose(phys.torque_limit[1], 2 * phys.servo_gain[1] * 1.0)
+
+
+def test_mjcf_velocity_limit_on_slide_joints(tmp_path):
+    sc = armnav.load_scenario(short(tmp_path, text=MIXED))
+    sc = sc.replace(control=__import__("dataclasses").replace(sc.control, max_length_speed=0.2))
+    m = mujoco.MjModel.from_xml_string(mjcf(sc, velocity=2.0))
+    assert np.allclose(m.actuator_ctrlrange, [[-0.2, 0.2], [-2.0, 2.0], [-0.2, 0.2], [-0.2, 0.2]])

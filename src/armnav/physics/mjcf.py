@@ -6,6 +6,15 @@ A chain in the x-y plane: ``base_link`` at (base_x, base_y, 0), hinge joints
 angles (eq. 1) and its forward kinematics is :func:`armnav.kinematics.joint_positions`.
 Joint ranges are the URDF's (the zeros of the joint-limit margins, MATH.md section 3).
 
+A prismatic joint (MATH.md section 10) is a ``slide`` joint along x of a body
+``sleeve_i`` welded to the parent at the joint's fixed relative angle; its position (qpos)
+is the link's length l_i, its range ``length_limits``' [l_min, l_max], its ``ref`` the
+initial length (so the model's own pose is the scenario's). The link telescopes: the sleeve,
+a capsule of length l_min from the joint, stays with the parent, and the sliding body
+``link_i`` sits at the slide's position, the link's end (where the next joint or the end
+effector is), carrying a thinner rod of length l_max - l_min that reaches back into the
+sleeve.
+
 Each link is a capsule with the mass and inertia of :mod:`armnav.physics.spec`, written out
 as an explicit ``<inertial>``. Links do not collide (a real planar arm stacks its links at
 different heights; the kinematic model lets them cross). Each joint has a velocity servo
@@ -28,13 +37,12 @@ INTEGRATOR = "implicitfast"   # velocity servos' damping integrated implicitly: 
 def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm", velocity=None) -> str:
     """The MJCF text of ``scenario``'s arm with the physics of ``spec`` (defaults if None).
 
-    ``velocity`` (rad/s, one number or one per joint), as the URDF's joint velocity limits:
+    ``velocity`` (rad/s, one number for the revolute joints or one per joint, a prismatic
+    joint's in m/s), as the URDF's joint velocity limits:
     given, each servo's commanded speed is limited to it (``ctrlrange``) and the default
     torque limits are sized for it; without it the servos take any command (the physics loop
     applies ``[control] max_joint_speed`` itself)."""
-    from ..export import _velocity_limits
-    from ..chain import require_revolute
-    require_revolute(scenario, "the MJCF export")
+    from ..export import _velocity_limits, joint_offsets
     spec = PhysicsSpec() if spec is None else spec
     limits = None if velocity is None else _velocity_limits(scenario, velocity)
     phys = resolve(spec, scenario, rated=None if limits is None else limits)
@@ -61,20 +69,43 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
             f'      <geom name="base" type="cylinder" size="{_f(2 * width)} {_f(width)}" contype="0" '
             'conaffinity="0" rgba="0.4 0.4 0.4 1"/>']
     indent = "      "
+    offset = joint_offsets(arm)
+    opened = 0
     for i, (lo, hi) in enumerate(joint_limits(arm), start=1):
-        length = float(phys.lengths[i - 1])
-        x = 0.0 if i == 1 else float(phys.lengths[i - 2])
-        m, (ia, ic, iz) = float(phys.mass[i - 1]), phys.inertia[i - 1]
-        out += [f'{indent}<body name="link_{i}" pos="{_f(x)} 0 0">',
-                f'{indent}  <joint name="joint_{i}" type="hinge" axis="0 0 1" range="{_f(lo)} {_f(hi)}" '
-                f'damping="{_f(phys.damping[i - 1])}"/>',
-                f'{indent}  <inertial pos="{_f(length / 2)} 0 0" mass="{_f(m)}" '
-                f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
-                f'{indent}  <geom name="link_{i}" type="capsule" fromto="0 0 0 {_f(length)} 0 0" '
-                f'size="{_f(phys.radius[i - 1])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
+        k = i - 1
+        length = float(phys.lengths[k])
+        m, (ia, ic, iz) = float(phys.body_mass[k]), phys.inertia[k]
+        damping = f'damping="{_f(phys.damping[k])}"'
+        if phys.prismatic[k]:
+            sleeve, rod = float(length - (hi - lo)), float(hi - lo)
+            ref = float(arm.lengths[k])
+            sa, sc, sz = phys.sleeve_inertia[k]
+            out += [f'{indent}<body name="sleeve_{i}" pos="{_f(offset[k])} 0 0" euler="0 0 {_f(arm.initial_angles[k])}">',
+                    f'{indent}  <inertial pos="{_f(sleeve / 2)} 0 0" mass="{_f(phys.sleeve_mass[k])}" '
+                    f'diaginertia="{_f(sa)} {_f(sc)} {_f(sz)}"/>',
+                    f'{indent}  <geom name="sleeve_{i}" type="capsule" fromto="0 0 0 {_f(sleeve)} 0 0" '
+                    f'size="{_f(phys.radius[k])}" contype="0" conaffinity="0" rgba="0.55 0.6 0.7 1"/>']
+            indent += "  "
+            out += [f'{indent}<body name="link_{i}" pos="{_f(ref)} 0 0">',
+                    f'{indent}  <joint name="joint_{i}" type="slide" axis="1 0 0" range="{_f(lo)} {_f(hi)}" '
+                    f'ref="{_f(ref)}" {damping}/>',
+                    f'{indent}  <inertial pos="{_f(-rod / 2)} 0 0" mass="{_f(m)}" '
+                    f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
+                    f'{indent}  <geom name="link_{i}" type="capsule" fromto="{_f(-rod)} 0 0 0 0 0" '
+                    f'size="{_f(phys.rod_radius[k])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
+            opened += 2
+        else:
+            out += [f'{indent}<body name="link_{i}" pos="{_f(offset[k])} 0 0">',
+                    f'{indent}  <joint name="joint_{i}" type="hinge" axis="0 0 1" range="{_f(lo)} {_f(hi)}" '
+                    f'{damping}/>',
+                    f'{indent}  <inertial pos="{_f(length / 2)} 0 0" mass="{_f(m)}" '
+                    f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
+                    f'{indent}  <geom name="link_{i}" type="capsule" fromto="0 0 0 {_f(length)} 0 0" '
+                    f'size="{_f(phys.radius[k])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
+            opened += 1
         indent += "  "
-    out.append(f'{indent}<site name="end_effector" pos="{_f(phys.lengths[-1])} 0 0" size="{_f(width)}"/>')
-    for _ in range(n):
+    out.append(f'{indent}<site name="end_effector" pos="{_f(offset[n])} 0 0" size="{_f(width)}"/>')
+    for _ in range(opened):
         indent = indent[:-2]
         out.append(f"{indent}</body>")
     out += ["    </body>", "  </worldbody>", "  <actuator>"]
