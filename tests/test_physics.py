@@ -334,3 +334,23 @@ def test_mjcf_velocity_limit_on_slide_joints(tmp_path):
     sc = sc.replace(control=__import__("dataclasses").replace(sc.control, max_length_speed=0.2))
     m = mujoco.MjModel.from_xml_string(mjcf(sc, velocity=2.0))
     assert np.allclose(m.actuator_ctrlrange, [[-0.2, 0.2], [-2.0, 2.0], [-0.2, 0.2], [-0.2, 0.2]])
+
+
+def test_physics_loop_on_a_mixed_arm_follows_the_kinematic_run(tmp_path):
+    """The closed loop with slide joints: the Controller's commands drive MuJoCo's telescopes,
+    the physical path stays on the kinematic one, the lengths inside their limits."""
+    from armnav.physics.loop import run_physics
+    sc = armnav.load_scenario(short(tmp_path, text=MIXED))
+    run = run_physics(sc, t_final=2.0)
+    assert run.status != "failed" and run.facts["domain_kept"]
+    assert run.facts["path_distance"] < 0.01 * run.facts["arm_length"]   # measured: 0.17% at t = 3
+    lengths = run.angles[:, [0, 2, 3]]
+    lo, hi = np.array(sc.arm.length_limits).T
+    assert np.all((lengths > lo) & (lengths < hi)) and np.ptp(lengths[:, 0]) > 0.05   # joint 1 telescopes
+    np.testing.assert_allclose(run.angles[-1], run.kinematic.at([run.t[-1]])[0], atol=1e-2)
+    np.testing.assert_allclose(run.end_effector, sc.arm.chain.positions(run.angles)[:, -1], atol=1e-12)
+    s = run.summary()
+    assert list(s["final_state"]) == ["l_1", "phi_2", "l_3", "l_4"] and s["joint_types"][0] == "prismatic"
+    assert run.to_csv().splitlines()[0] == "t,mode,x,y,l_1,phi_2,l_3,l_4"
+    assert "rad/s or m/s at most" in run.report()
+    assert [p.name for p in run.save_figures(tmp_path)] == ["workspace.png", "angles.png", "tracking.png"]

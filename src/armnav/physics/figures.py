@@ -30,10 +30,13 @@ def tracking(run):
     a1.plot(run.t, run.torque, color="tab:red", lw=1.0)
     a1.axhline(1.0, color="k", lw=0.8, ls="--")
     a1.set_ylabel("max_i |torque_i| / limit_i")
-    plotting.fit_title(a1, f"Motor torque against its limit (peak {run.facts['max_torque_fraction']:.3g})")
+    force = " (a slide's force)" if run.scenario.arm.prismatic else ""
+    plotting.fit_title(a1, f"Motor torque{force} against its limit (peak {run.facts['max_torque_fraction']:.3g})")
     a2.plot(run.t, run.speed_error, color="tab:purple", lw=1.0)
-    a2.set_ylabel("max_i |target_i - speed_i| (rad/s)")
-    plotting.fit_title(a2, f"Commanded minus actual joint speed (peak {run.facts['max_speed_error']:.3g} rad/s)")
+    from .loop import speed_unit
+    unit = speed_unit(run.scenario)
+    a2.set_ylabel(f"max_i |target_i - speed_i| ({unit})")
+    plotting.fit_title(a2, f"Commanded minus actual joint speed (peak {run.facts['max_speed_error']:.3g} {unit})")
     for ax in (a1, a2):
         for s in run.switch_times:
             ax.axvline(s, color="0.5", ls=":", lw=0.8)

@@ -6,6 +6,10 @@ between two reads MuJoCo takes ``substeps`` physics steps, each servo giving the
 ``servo_gain (target - speed)`` clipped at the motor's limit. Nothing of the LbCS math is
 repeated here: the commands are the Controller's, i.e. ``simulate``'s right-hand side.
 
+A prismatic joint (MATH.md section 10) is a slide joint of the MJCF (:mod:`.mjcf`): its
+state is its link's length, its servo a force (N) and its speed in m/s; the commands are the
+Controller's for any mix of joints.
+
 The kinematic run of the same scenario (``simulate``) is the reference: the summary gives
 the largest distance between the physical and the kinematic end-effector paths (as curves,
 both ways, since their timing differs), the largest commanded-vs-actual joint speed
@@ -28,7 +32,6 @@ from .. import checks
 from ..controller import OUTSIDE, Controller
 from ..errors import ScenarioError
 from ..files import write_text
-from ..kinematics import joint_positions
 from ..obstacles import distances as obstacle_distances
 from ..scenario import landmark_label
 from ..status import message as status_message
@@ -83,10 +86,14 @@ class PhysicsRun:
     def n_landmarks(self) -> int:
         return len(self.scenario.landmarks)
 
+    @property
+    def state_names(self) -> list[str]:
+        """Each joint's state, in chain order: ``phi_i`` or ``l_i`` (a prismatic joint's length)."""
+        from ..chain import BY_NAME, state_names
+        return state_names([BY_NAME[t].code for t in self.scenario.arm.types])
+
     def joint_positions(self, i: int | None = None) -> np.ndarray:
-        arm = self.scenario.arm
-        phi = self.angles if i is None else self.angles[i]
-        return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
+        return self.scenario.arm.chain.positions(self.angles if i is None else self.angles[i])
 
     def at(self, times) -> np.ndarray:
         """Joint angles at any times within the run (linear between kept samples). (m,) -> (m, n)."""
@@ -101,6 +108,8 @@ class PhysicsRun:
                 "final_time": float(self.t[-1]),
                 "final_end_effector": [float(v) for v in self.end_effector[-1]],
                 "final_angles": [float(v) for v in self.angles[-1]],
+                "final_state": dict(zip(self.state_names, (float(v) for v in self.angles[-1]))),
+                "joint_types": list(self.scenario.arm.types),
                 "final_mode": int(self.mode[-1]),
                 **self.facts,
                 "stall": self.stall,
@@ -120,7 +129,7 @@ class PhysicsRun:
                  f"time to target: {'never' if ttt is None else f'{ttt:.6g}'}",
                  f"max torque:    {f['max_torque_fraction']:.3g} of the limit (peak demand "
                  f"{f['max_torque_demand_fraction']:.3g}; saturated in {f['saturated_fraction']:.2%} of steps)",
-                 f"speed error:   {f['max_speed_error']:.3g} rad/s at most (commanded - actual)",
+                 f"speed error:   {f['max_speed_error']:.3g} {speed_unit(self.scenario)} at most (commanded - actual)",
                  f"path distance: {f['path_distance']:.3g} from the kinematic path "
                  f"({f['path_distance'] / f['arm_length']:.2%} of the arm's length)",
                  f"min margin:    {f['min_margin']:.6g} ({'D kept' if f['domain_kept'] else 'D LEFT'})",
@@ -133,7 +142,7 @@ class PhysicsRun:
     def to_csv(self) -> str:
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["t", "mode", "x", "y"] + [f"phi_{i + 1}" for i in range(self.n_links)])
+        w.writerow(["t", "mode", "x", "y"] + self.state_names)
         for k in range(len(self.t)):
             w.writerow([repr(float(self.t[k])), int(self.mode[k]), repr(float(self.end_effector[k, 0])),
                         repr(float(self.end_effector[k, 1]))] + [repr(float(v)) for v in self.angles[k]])
@@ -163,8 +172,6 @@ class PhysicsRun:
 def check_run(scenario, spec: PhysicsSpec, t_final=None) -> float:
     """The run's t_final (default: the scenario's), or a ScenarioError when the run would have no
     control step or too many steps."""
-    from ..chain import require_revolute
-    require_revolute(scenario, "the MuJoCo physics loop")
     t_final = scenario.simulation.t_final if t_final is None else t_final
     t_final = checks.positive_option("t_final", t_final)
     steps = t_final * spec.control_rate
@@ -186,8 +193,6 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     a dict, or None for the defaults) to ``t_final``
     (default: the scenario's), and the kinematic reference. Invalid input raises
     ScenarioError before any work (and so does a missing mujoco)."""
-    from ..chain import require_revolute
-    require_revolute(scenario, "the MuJoCo physics loop")
     from ..scenario import Scenario
     from ..simulate import simulate
     if not isinstance(scenario, Scenario):
@@ -225,8 +230,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     data = mujoco.MjData(model)
     n = scenario.arm.n
     ctl = Controller(scenario)
-    base, lengths = np.array(scenario.arm.base, float), np.array(scenario.arm.lengths, float)
-    data.qpos[:] = scenario.arm.initial_angles
+    chain = scenario.arm.chain
+    data.qpos[:] = scenario.arm.initial_state
     data.qvel[:] = 0.0
     mujoco.mj_forward(model, data)
     period = 1.0 / spec.control_rate
@@ -258,7 +263,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         nonlocal min_clear
         if not filled:
             return
-        pts = joint_positions(base, lengths, chunk_q[:filled])
+        pts = chain.positions(chunk_q[:filled])
         ee_all[upto - filled:upto] = pts[:, -1]
         if obstacles:
             d = obstacle_distances(pts, ob_centers) - ob_radii
@@ -321,21 +326,20 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     wall = _time.perf_counter() - wall
     ee = ee_all[:k + 1]
     t_end = k * period
-    total = float(np.sum(lengths))
+    total = float(np.sum(scenario.arm.max_lengths()))
     path_d = path_distance(ee, _kinematic_path(kin, total), PATH_SPACING * total)
     h = len(scenario.landmarks)
     angles = np.array(kept_q)
     x_end = ee[-1]
     # the physical end-effector speed at the end, from the measured joint speeds (eq. 2)
-    pts = joint_positions(base, lengths, data.qpos)
-    rel = pts[-1] - pts[:-1]
-    speed = float(np.hypot(-data.qvel @ rel[:, 1], data.qvel @ rel[:, 0]))
+    q_end = data.qpos.copy()
+    speed = float(np.hypot(*(chain.columns(chain.positions(q_end), q_end).T @ data.qvel)))
     if diverged is not None:
         status, message, stall = "failed", status_message("physics_diverged", t=diverged), None
     else:
         status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
     facts = {
-        "max_torque": [float(v) for v in tau_abs],      # N m, per joint, as torque_limit
+        "max_torque": [float(v) for v in tau_abs],      # N m (a slide's N), per joint, as torque_limit
         "torque_limit": [float(v) for v in limit],
         "max_torque_fraction": float(acc[TAU]),
         "max_torque_demand_fraction": float(acc[DEMAND]),
@@ -362,10 +366,15 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     if obstacles and not facts["clearance_kept"] and status == "reached":
         status, message = "failed", message + status_message("physics_obstacle_hit", clearance=min_clear)
     return PhysicsRun(scenario=scenario, spec=spec, status=status, message=message, t=np.array(kept_t),
-                      angles=angles, end_effector=joint_positions(base, lengths, angles)[:, -1],
+                      angles=angles, end_effector=chain.positions(angles)[:, -1],
                       mode=np.array(kept_mode), switch_times=[float(s) for s in ctl.switch_times],
                       time_to_target=ttt, kinematic=kin, facts=facts, torque=np.array(kept_tau),
                       speed_error=np.array(kept_err), stall=stall)
+
+
+def speed_unit(scenario) -> str:
+    """A joint speed's unit: rad/s, or m/s for a slide (a prismatic joint)."""
+    return "rad/s or m/s" if scenario.arm.prismatic else "rad/s"
 
 
 def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h):
@@ -389,13 +398,13 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
 
 def _worst_joint(m, phi):
     from ..dynamics import ModeDynamics, constraint_name
-    from ..lyapunov import margins
+    from ..lyapunov import joint_margins
     w = ModeDynamics(m, 1).clearances(phi)
     if w.size and np.min(w) <= 0:
         i, k = divmod(int(np.argmin(w)), m.m)
         return f"link {i + 1} inside obstacle {k + 1}'s safety disk"
-    s = margins(phi, m.theta, m.joint_max)
-    joint, name = constraint_name(int(np.argmin(s)))
+    s = joint_margins(m, phi)
+    joint, name = constraint_name(int(np.argmin(s)), m)
     return f"joint {joint}: {name} = {float(np.min(s)):.3g}"
 
 
@@ -406,8 +415,7 @@ def _kinematic_path(kin, total):
     chord = np.hypot(*np.diff(x, axis=0).T)
     k = np.maximum(1, np.ceil(chord / (10 * PATH_SPACING * total))).astype(int)
     fine = np.concatenate([np.linspace(a, b, m, endpoint=False) for a, b, m in zip(t[:-1], t[1:], k)] + [t[-1:]])
-    arm = kin.scenario.arm
-    return joint_positions(np.array(arm.base), np.array(arm.lengths), kin.at(fine))[:, -1]
+    return kin.scenario.arm.chain.positions(kin.at(fine))[:, -1]
 
 
 def resample(path: np.ndarray, spacing: float) -> np.ndarray:
