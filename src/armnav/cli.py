@@ -106,7 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--mjcf", metavar="ARM.xml", help="the MJCF (MuJoCo XML) file to write")
     exp.add_argument("--velocity-limit", type=float, metavar="RAD_PER_S",
                      help="joint velocity limit: the URDF's joint limits and the MJCF servos' command range "
-                     "(default: [control] max_joint_speed, else 2 pi, for the URDF; none for the MJCF)")
+                     "(default: [control] max_joint_speed, else 2 pi, for the URDF; none for the MJCF); "
+                     "a prismatic joint's is [control] max_length_speed, else its stroke per second")
     exp.add_argument("--name", help="robot name (default: the scenario file's name)")
     exp.set_defaults(func=cmd_export)
 

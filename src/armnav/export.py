@@ -35,7 +35,7 @@ import numpy as np
 from . import checks
 from .errors import ScenarioError
 from .files import write_text
-from .scenario import expand, joint_box
+from .scenario import joint_box, rated_speeds
 
 DEFAULT_VELOCITY = 2 * math.pi   # rad/s: the URDF limit when [control] max_joint_speed is not set
 DEFAULT_EFFORT = 10.0            # the model has no dynamics: a placeholder loaders require
@@ -58,28 +58,7 @@ def joint_limits(arm) -> list[tuple[float, float]]:
 
 
 def _velocity_limits(scenario, velocity) -> tuple[float, ...]:
-    """Each joint's speed limit: ``velocity`` (one number: the revolute joints'; or one per
-    joint), else ``[control] max_joint_speed``, else :data:`DEFAULT_VELOCITY`; a prismatic
-    joint without a list entry takes ``[control] max_length_speed``, else its stroke
-    l_max - l_min per second."""
-    arm = scenario.arm
-    n = arm.n
-    ctl = scenario.control
-    if velocity is None:
-        velocity = getattr(ctl, "max_joint_speed", None)
-    if isinstance(velocity, (list, tuple)):
-        values = tuple(velocity)
-        if len(values) != n:
-            raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
-    else:
-        values = (DEFAULT_VELOCITY if velocity is None else velocity,) * n
-        stroke = getattr(ctl, "max_length_speed", None)
-        values = list(values)
-        for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
-            values[i] = hi - lo if stroke is None else stroke
-    pr = set(arm.prismatic)
-    return tuple(checks.positive_option("velocity", v, " (m/s)" if i in pr else " (rad/s)")
-                 for i, v in enumerate(values))
+    return rated_speeds(scenario, velocity, DEFAULT_VELOCITY)
 
 
 def _name(name: str) -> str:

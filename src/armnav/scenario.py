@@ -63,6 +63,32 @@ def joint_box(arm) -> np.ndarray:
     return np.array([(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)], float)
 
 
+def rated_speeds(scenario, velocity=None, default: float = 2 * math.pi) -> tuple[float, ...]:
+    """Each joint's speed limit: ``velocity`` (one number: the revolute joints'; or one per
+    joint), else ``[control] max_joint_speed``, else ``default`` (rad/s); a prismatic
+    joint without a list entry takes ``[control] max_length_speed``, else its stroke
+    l_max - l_min per second. The URDF's velocity limits, the MJCF's servo command ranges and
+    the rated speeds that size the default torque limits (:mod:`armnav.physics.spec`)."""
+    arm = scenario.arm
+    n = arm.n
+    ctl = scenario.control
+    if velocity is None:
+        velocity = getattr(ctl, "max_joint_speed", None)
+    if isinstance(velocity, (list, tuple)):
+        values = tuple(velocity)
+        if len(values) != n:
+            raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
+    else:
+        values = (default if velocity is None else velocity,) * n
+        stroke = getattr(ctl, "max_length_speed", None)
+        values = list(values)
+        for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+            values[i] = hi - lo if stroke is None else stroke
+    pr = set(arm.prismatic)
+    return tuple(checks.positive_option("velocity", v, " (m/s)" if i in pr else " (rad/s)")
+                 for i, v in enumerate(values))
+
+
 # -- the concepts ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)

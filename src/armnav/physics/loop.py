@@ -36,7 +36,7 @@ from ..obstacles import distances as obstacle_distances
 from ..scenario import landmark_label
 from ..status import message as status_message
 from .mjcf import mjcf
-from .spec import PhysicsSpec, resolve
+from .spec import PhysicsSpec, resolve, speed_unit
 
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
 CHUNK = 2000            # control steps between vectorised bookkeeping
@@ -370,11 +370,6 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
                       mode=np.array(kept_mode), switch_times=[float(s) for s in ctl.switch_times],
                       time_to_target=ttt, kinematic=kin, facts=facts, torque=np.array(kept_tau),
                       speed_error=np.array(kept_err), stall=stall)
-
-
-def speed_unit(scenario) -> str:
-    """A joint speed's unit: rad/s, or m/s for a slide (a prismatic joint)."""
-    return "rad/s or m/s" if scenario.arm.prismatic else "rad/s"
 
 
 def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h):

@@ -21,6 +21,7 @@ from ..tomlfile import read_tables
 DEFAULT_DENSITY = 1000.0        # kg/m^3: MuJoCo's default; a hollow aluminium tube averages ~600-1000
 DEFAULT_RADIUS_RATIO = 0.02     # capsule radius / link length
 DEFAULT_SERVO_TIME = 0.01       # s: the velocity loop's time constant (at most, over all poses)
+DEFAULT_RATED_SPEED = 2 * math.pi   # rad/s: a joint's rated speed when the scenario sets no max_joint_speed
 DEFAULT_RATE = 1000.0           # Hz, the controller's rate
 DEFAULT_TIMESTEP = 5e-4         # s, the largest physics step (the control period is split evenly)
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
@@ -185,6 +186,11 @@ class ArmPhysics:
 ROD_RATIO = 0.7   # a telescope's rod radius / its sleeve's
 
 
+def speed_unit(scenario) -> str:
+    """A joint speed's unit: rad/s, or m/s for a slide (a prismatic joint)."""
+    return "rad/s or m/s" if scenario.arm.prismatic else "rad/s"
+
+
 def _per(v, n) -> np.ndarray:
     return np.array(v, float) if isinstance(v, tuple) else np.full(n, float(v))
 
@@ -209,7 +215,7 @@ def resolve(spec: PhysicsSpec, scenario, rated=None) -> ArmPhysics:
     revolute joints or one per joint (default ``[control] max_joint_speed`` and
     ``max_length_speed``, as :func:`armnav.export.urdf`'s velocity limits), which size the
     default torque limits."""
-    from ..export import _velocity_limits
+    from ..scenario import rated_speeds
     arm = scenario.arm
     n = arm.n
     spec.check(n)
@@ -268,7 +274,7 @@ def resolve(spec: PhysicsSpec, scenario, rated=None) -> ArmPhysics:
     g_plane = math.hypot(spec.gravity[0], spec.gravity[1])
     hold = g_plane * (d @ b_mass)
     gain = np.sum(np.abs(big_m), axis=1) / DEFAULT_SERVO_TIME if spec.servo_gain is None else _per(spec.servo_gain, n)
-    speeds = np.array(_velocity_limits(scenario, rated), float)
+    speeds = np.array(rated_speeds(scenario, rated, DEFAULT_RATED_SPEED), float)
     # every servo also meets what the other joints throw at it: all are sized for the fastest joint
     # of their kind (rad/s or m/s)
     top = np.where(pr, np.max(np.where(pr, speeds, 0.0)), np.max(np.where(pr, 0.0, speeds)))
