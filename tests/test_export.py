@@ -123,6 +123,17 @@ def test_urdf_of_a_mixed_arm_moves_as_the_chain(tmp_path):
         assert at == [1, 1, 3, 4, 4, 5]
         np.testing.assert_allclose(theirs[:, :2], ours[at], rtol=0, atol=1e-9)
         np.testing.assert_allclose(theirs[:, 2], 0.0, rtol=0, atol=1e-12)
+        # the drawn telescope: the sleeve (on the parent) from the joint to l_min, the rod
+        # ending at the link's end, l_max - l_min long
+        for k, (lo, hi) in zip(sc.arm.prismatic, sc.arm.length_limits):
+            u = (ours[k + 1] - ours[k]) / q[k]
+            parent = "base_link" if k == 0 else f"link_{k}"
+            sleeve = robot.link_map[parent].visuals[-1]
+            rod = robot.link_map[f"link_{k + 1}"].visuals[0]
+            at = lambda link, v: (robot.get_transform(link, "world") @ v.origin)[:2, 3]
+            np.testing.assert_allclose(at(parent, sleeve), ours[k] + lo / 2 * u, atol=1e-9)
+            np.testing.assert_allclose(at(f"link_{k + 1}", rod), ours[k + 1] - (hi - lo) / 2 * u, atol=1e-9)
+            assert sleeve.geometry.box.size[0] == lo and rod.geometry.box.size[0] == pytest.approx(hi - lo)
     # the speed limits of the scenario, and one per joint given
     fast = sc.replace(control=dataclasses.replace(sc.control, max_joint_speed=3.0, max_length_speed=0.25))
     robot = yourdfpy.URDF.load(str(export.write_urdf(fast, tmp_path / "fast.urdf")))

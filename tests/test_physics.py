@@ -354,3 +354,31 @@ def test_physics_loop_on_a_mixed_arm_follows_the_kinematic_run(tmp_path):
     assert run.to_csv().splitlines()[0] == "t,mode,x,y,l_1,phi_2,l_3,l_4"
     assert "rad/s or m/s at most" in run.report()
     assert [p.name for p in run.save_figures(tmp_path)] == ["workspace.png", "angles.png", "tracking.png"]
+
+
+def test_mjcf_telescope_geometry_and_the_worst_margin_of_a_mixed_arm(tmp_path):
+    """The drawn telescope: the sleeve from the joint to l_min, the rod ending at the link's end
+    (the next joint) l_max - l_min long, at every length; a state past a length limit is named."""
+    sc = armnav.load_scenario(short(tmp_path, text=MIXED))
+    m = _model(sc)
+    d = mujoco.MjData(m)
+    chain = sc.arm.chain
+    rng = np.random.default_rng(2)
+    lims = armnav.export.joint_limits(sc.arm)
+    for _ in range(10):
+        q = np.array([rng.uniform(lo, hi) for lo, hi in lims])
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pts = chain.positions(q)
+        for k, (lo, hi) in zip(sc.arm.prismatic, sc.arm.length_limits):
+            u = (pts[k + 1] - pts[k]) / q[k]
+            sleeve, rod = m.geom(f"sleeve_{k + 1}"), m.geom(f"link_{k + 1}")
+            assert np.allclose(d.geom(sleeve.id).xpos[:2], pts[k] + lo / 2 * u, atol=1e-9)
+            assert np.allclose(d.geom(rod.id).xpos[:2], pts[k + 1] - (hi - lo) / 2 * u, atol=1e-9)
+            assert rod.size[1] == pytest.approx((hi - lo) / 2) and sleeve.size[1] == pytest.approx(lo / 2)
+            assert rod.size[0] < sleeve.size[0]                  # the rod slides inside the sleeve
+    from armnav.model import Model
+    from armnav.physics.loop import _worst_joint
+    q = np.array(sc.arm.initial_state)
+    q[2] = 0.5 + 1e-3                                            # l_3 past its l_max = 0.5
+    assert _worst_joint(Model.from_scenario(sc), q).startswith("joint 3: ")
