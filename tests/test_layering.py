@@ -188,3 +188,52 @@ def test_a_cycle_or_an_upward_import_would_be_seen(tmp_path):
     graph = {"armnav.kinematics": ["armnav.simulate"], "armnav.simulate": ["armnav.kinematics"]}
     assert cycles(graph) == [["armnav.kinematics", "armnav.simulate"]]
     assert cycles({"a": ["b"], "b": ["c"], "c": []}) == []
+
+
+def top_level_names(path: Path) -> set[str]:
+    """What ``from module import name`` can find in a module without running it: its
+    top-level functions, classes, assignments and imports (a ``try``/``if`` at top level too)."""
+    tree = ast.parse(path.read_text(), str(path))
+    names = set()
+
+    def visit(body):
+        for node in body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                names.add(node.name)
+            elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                for t in targets:
+                    names.update(n.id for n in ast.walk(t) if isinstance(n, ast.Name))
+            elif isinstance(node, (ast.Import, ast.ImportFrom)):
+                names.update((a.asname or a.name).split(".")[0] for a in node.names)
+            elif isinstance(node, (ast.If, ast.Try, ast.With)):
+                for part in ("body", "orelse", "finalbody"):
+                    visit(getattr(node, part, []))
+                for h in getattr(node, "handlers", []):
+                    visit(h.body)
+    visit(tree.body)
+    return names
+
+
+def test_every_imported_name_exists(graph):
+    """``from armnav.x import name``, inside a function too, names something armnav.x defines:
+    a function-local import of a name that moved fails only when that function runs."""
+    known = modules()
+    defined = {name: top_level_names(path) for name, path in known.items()}
+    bad = []
+    for name, path in known.items():
+        package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target not in known:
+                continue
+            for a in node.names:
+                if a.name != "*" and f"{target}.{a.name}" not in known and a.name not in defined[target]:
+                    bad.append(f"{name}:{node.lineno} imports {a.name!r} from {target}, which does not define it")
+    assert not bad, "\n".join(bad)

@@ -444,7 +444,8 @@ class Scenario:
         The file's tables for other commands (``physics``, ``sweep``, ``tune``), as read:
         checked by [`from_dict`][armnav.loading.from_dict] with their own readers, carried by
         :meth:`replace` and written back by :meth:`to_toml`, so that a scenario armnav writes
-        (``planned.toml``, ``best.toml``, the viewer's download) keeps them.
+        (``planned.toml``, ``best.toml``, the viewer's download) keeps them. Not compared: two
+        scenarios that run the same are equal whatever other commands would read.
 
     Raises
     ------
@@ -471,7 +472,7 @@ class Scenario:
     control: Control
     simulation: Simulation
     obstacles: tuple[Obstacle, ...] = ()
-    tables: dict = field(default_factory=dict, hash=False)
+    tables: dict = field(default_factory=dict, hash=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "landmarks", tuple(self.landmarks))

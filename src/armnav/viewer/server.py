@@ -107,7 +107,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
             return {"kind": kind, "toml": data["toml"]}
         if "scenario" not in data:
             raise _BadRequest(400, 'the body must be {"scenario": {...}} (the TOML tables as JSON)')
-        from ..scenario import _check_depth
+        from ..tomlfile import _check_depth
         try:   # as the file loader does; a value nested hundreds deep could not even go to the worker
             _check_depth(data["scenario"])
         except ScenarioError as exc:
