@@ -334,7 +334,9 @@ class Dask(Executor):
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise ScenarioError("`--scheduler` needs Dask distributed: pip install 'armnav[distributed]'") from None
+            from .extras import install_hint
+            raise ScenarioError(f"`--scheduler` needs Dask distributed (the `distributed` extra): "
+                                f"{install_hint('distributed')}") from None
         self.cluster = None
         if scheduler == "local":
             self.workers = workers or cores()

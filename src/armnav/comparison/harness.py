@@ -33,7 +33,8 @@ MAX_STEPS = 10_000_000      # control periods per run (a replay holds one sample
 
 @dataclass
 class Context:
-    """What every method sees: the compared scenario (speed limit and t_final in), its arm and
+    """What every method sees: the baselines' scenario (speed limit and t_final in), the
+    scenario LbCS runs (as given, with t_final and only an explicit speed limit), the arm and
     model, and the shared settings."""
 
     scenario: object
@@ -46,6 +47,7 @@ class Context:
     stall_speed: float
     seed: int
     speed_limit_source: str
+    lbcs_scenario: object = None   # what lbcs and lbcs-plan run: as given (t_final, --max-joint-speed applied)
     row_seed: tuple = ()
 
 
@@ -71,9 +73,9 @@ class Comparison:
         from .report import table
         return table(self)
 
-    def write(self, out, *, plots: bool = True) -> list[str]:
+    def write(self, out, *, plots: bool = True, inputs=()) -> list[str]:
         from .report import write
-        self.files = write(self, out, plots=plots)
+        self.files = write(self, out, plots=plots, inputs=inputs)
         return self.files
 
 
@@ -124,8 +126,9 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     for m in names:
         pkg = missing_package(m)
         if pkg is not None:
+            from ..extras import install_hint
             raise ScenarioError(f"`methods`: {m} needs the package {pkg!r}, which is not installed: "
-                                f"pip install \"armnav[compare]\"")
+                                f"{install_hint('compare')}")
     if poses_from is None:
         checks.integer("poses", poses, 1)
         if poses > MAX_POSES:
@@ -154,12 +157,15 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
         sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit))
+        own = sc if source != "default" else scenario.replace(simulation=sim)   # LbCS as given
     check(sc)
+    check(own)
     from ..reachability import require_reachable
     require_reachable(sc)      # a disk the joint limits keep out of reach is an input error, for every method
     model = Model.from_scenario(sc)
     ctx = Context(scenario=sc, model=model, arm=Arm(sc), t_final=sim.t_final, dt=dt, budget_s=budget_s,
-                  vmax=model.vmax, stall_speed=_stall_speed(sc, model), seed=seed, speed_limit_source=source)
+                  vmax=model.vmax, stall_speed=_stall_speed(sc, model), seed=seed, speed_limit_source=source,
+                  lbcs_scenario=own)
     if poses_from is not None:
         from .report import read_poses
         drawn = read_poses(poses_from, sc.arm.n)
@@ -186,7 +192,7 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
 
 def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None, pose=None, poses_from=None,
             t_final: float | None = None, budget_s: float = DEFAULT_BUDGET_S, dt: float = DEFAULT_DT,
-            max_joint_speed=None, out=None, plots: bool = True, progress=None) -> Comparison:
+            max_joint_speed=None, out=None, plots: bool = True, progress=None, inputs=()) -> Comparison:
     """Run LbCS and the baselines on the same seeded start poses and compare them.
 
     Parameters
@@ -215,14 +221,19 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         The control period of ``cbf-qp`` and ``potential-field`` and the sampling of the
         replayed ``rrt-connect`` trajectory. Unit: time. Constraint: <= t_final / 10.
     max_joint_speed : float or list of float, optional
-        The joint speed limit of every method (default: the scenario's, else 1 rad per unit
-        time, applied to LbCS too, which keeps its path and changes only its timing).
+        The joint speed limit of every method, LbCS included (which keeps its path and changes
+        only its timing). Without it: the scenario's own limit for all; a scenario without one
+        runs LbCS as given (unlimited) and the baselines at 1 rad per unit time (RRT-Connect's
+        timing needs a limit). Unit: rad per unit time.
     out : str or path, optional
-        Write compare.json, compare.csv, compare.png and scenario.toml there.
+        Write compare.json, compare.csv, compare.png and scenario.toml (what LbCS ran) there.
     plots : bool, default True
         Write compare.png (with ``out``).
     progress : callable, optional
         Called as ``progress(method, pose_index, row)`` after each run.
+    inputs : sequence of paths, default ()
+        Files the caller read (the scenario file), which the outputs may never replace or
+        remove (:mod:`armnav.outputs`); ``poses_from`` is always one.
 
     Returns
     -------
@@ -251,10 +262,11 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     ctx, names, drawn = prepare(scenario, poses=poses, seed=seed, methods=methods, pose=pose,
                                 poses_from=poses_from, t_final=t_final, budget_s=budget_s, dt=dt,
                                 max_joint_speed=max_joint_speed)
+    inputs = tuple(inputs) + ((poses_from,) if poses_from is not None else ())
     if out is not None:
         from ..outputs import check_folder
         from .report import OUTPUTS
-        check_folder(out, "--out", OUTPUTS)
+        check_folder(out, "--out", OUTPUTS, inputs)
     rows, summaries = [], {}
     for mi, name in enumerate(names):
         method = METHODS[name]
@@ -293,14 +305,16 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         "poses_from": None if poses_from is None else str(poses_from),
         "t_final": ctx.t_final, "budget_s": ctx.budget_s, "dt": ctx.dt,
         "max_joint_speed": _limit(ctx.scenario.control.max_joint_speed), "speed_limit_source": ctx.speed_limit_source,
+        "lbcs_max_joint_speed": _limit(ctx.lbcs_scenario.control.max_joint_speed),
         "stall_speed": ctx.stall_speed, "n_links": ctx.arm.n, "n_landmarks": ctx.model.h,
         "n_obstacles": ctx.arm.m, "success": ("every landmark passed in order (rule reach), inside the target "
                                               "disk at the end, all joint margins > 0 and every link clear of "
                                               "every obstacle's safety disk at every sample"),
     }
-    result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n, scenario=ctx.scenario)
+    result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n,
+                        scenario=ctx.lbcs_scenario)
     if out is not None:
-        result.write(out, plots=plots)
+        result.write(out, plots=plots, inputs=inputs)
     return result
 
 
@@ -313,4 +327,6 @@ def _error(exc) -> str:
 
 
 def _limit(v):
+    if v is None:
+        return None
     return [float(x) for x in v] if isinstance(v, tuple) else float(v)
