@@ -39,12 +39,14 @@ def test_split_keeps_order_and_bounds_the_chunk_count():
     assert executor.split([], 4) == []
 
 
+@pytest.mark.process
 def test_map_chunks_in_order_on_processes():
     chunks = [list(range(i, i + 3)) for i in range(0, 30, 3)]
     assert executor.map_chunks(square_all, chunks, 2) == [square_all(c) for c in chunks]
     assert executor.map_chunks(square_all, chunks, 1) == [square_all(c) for c in chunks]
 
 
+@pytest.mark.process
 @pytest.mark.skipif(not executor.forks(), reason="the worker-death bookkeeping is the fork path's")
 def test_a_dead_worker_leaves_a_marker_in_its_chunks_place():
     out = executor.map_chunks(die_or_wait, [["die"], ["slow"]], 2)
@@ -52,6 +54,7 @@ def test_a_dead_worker_leaves_a_marker_in_its_chunks_place():
     assert out[1] == ["slow"]
 
 
+@pytest.mark.process
 def test_a_task_that_raises_raises_here():
     with pytest.raises(ValueError, match="bad chunk"):
         executor.map_chunks(fail, [[1], [2], [3]], 2)
