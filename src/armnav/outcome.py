@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import joint_positions
 from .lyapunov import joint_velocity_many, lyapunov_many, margins_min_many
 from .result import DenseOutput, Result
 from .scenario import landmark_label
@@ -69,7 +68,7 @@ def _clearances(scenario, model, phi):
     """
     from .terms.obstacles import clearances_many
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
-    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.lengths,
+    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
                            model.obstacle_centers, radius, model.obstacle_radii - radius)
 
 
@@ -140,7 +139,7 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
     arm that is slow rather than stuck (a tight joint speed limit, or units that make every
     speed small against ``stall_speed``), a joint at its limit, or a local minimum of L_p."""
     from .dynamics import constraint_name
-    from .lyapunov import joint_velocity, margins
+    from .lyapunov import joint_margins, joint_velocity
     from .speed_limit import speed_scale
     if p <= model.h and target_gap(model, x_end) <= 0 and model.attractor == "target":
         return _message("stall_target")
@@ -152,10 +151,10 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
             return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
     if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
         return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
-    s = margins(phi_end, model.theta, model.joint_max)
+    s = joint_margins(model, phi_end)
     k = int(np.argmin(s))
     if s[k] < 0.05:
-        joint, name = constraint_name(k)
+        joint, name = constraint_name(k, model)
         return _message("stall_joint_limit", joint=joint, name=name, margin=s[k])
     if peak_speed is None:
         return _message("stall_local_minimum_bare", p=p)
@@ -179,7 +178,7 @@ def failed_result(scenario, method: str, message: str, error: str | None = None)
     from .model import Model
     model = Model.from_scenario(scenario)
     phi = model.phi0[None, :].copy()
-    x = joint_positions(model.base, model.lengths, phi)[:, -1, :]
+    x = model.chain.positions(phi)[:, -1, :]
     mode = np.ones(1, int)
     with np.errstate(all="ignore"):
         lyap = _lyapunov_values(model, phi, mode)
@@ -196,12 +195,12 @@ def failed_result(scenario, method: str, message: str, error: str | None = None)
 def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entries, *, stall, failure,
              nfev, njev, v_stall, lyapunov_rtol, tolerances=None) -> Result:
     t, phi, mode = _samples(pieces, t_eval)
-    base, lengths = model.base, model.lengths
+    base = model.base
     facts = _step_facts(model, pieces)
     if facts is not None and t_eval is None:
         x, lyap = np.ascontiguousarray(facts[:, :2]), facts[:, 2].copy()
     else:
-        x = joint_positions(base, lengths, phi)[:, -1, :]
+        x = model.chain.positions(phi)[:, -1, :]
         lyap = _lyapunov_values(model, phi, mode)
     margin = _margins_all(model, phi)
     # the proof checks run on the integrator's own steps, whatever t_eval asked for
@@ -225,7 +224,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
     h = model.h
     t_end = float(t_nat[-1])
-    x_end = facts[-1, :2].copy() if facts is not None else joint_positions(base, lengths, phi_nat[-1])[-1]
+    x_end = facts[-1, :2].copy() if facts is not None else model.chain.positions(phi_nat[-1])[-1]
     p_end = int(mode_nat[-1])
     ttt = min(entries) if entries else None
     stall_info = None

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .chain import require_revolute
 from .kinematics import joint_positions, levers
 from .scenario import Scenario, joint_box as arm_joint_box
 from .switching import disk_gap
@@ -31,6 +32,7 @@ WITNESS_STARTS = 12      # least-squares starts before the proof is tried
 
 def joint_box(scenario: Scenario) -> np.ndarray:
     """(n, 2) closed ranges of the joint angles (:func:`armnav.scenario.joint_box` of its arm)."""
+    require_revolute(scenario, "the reachability proof")
     return arm_joint_box(scenario.arm)
 
 
@@ -70,6 +72,7 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
     box, then seeded uniform poses; all at once by damped least squares clipped to the box,
     then, if none got there and ``polish``, SciPy's bounded least squares from the same starts.
     """
+    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     c = np.asarray(center, float)
@@ -109,6 +112,7 @@ def comfortable_poses(scenario: Scenario, center, radius: float, *, count: int =
     """Up to ``count`` distinct poses in D (each angle ``inset`` inside its limits) that put the end
     effector within half the radius of the disk's centre, farthest from the joint limits first
     (largest smallest distance of an angle to its limit)."""
+    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     box = _inside(joint_box(scenario), inset)
@@ -239,6 +243,7 @@ def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: i
     False if a pose is found that does; None if ``max_boxes`` boxes, or the time up to
     ``deadline`` (a ``time.perf_counter()`` value), did not decide it."""
     import time
+    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
     base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     c = np.asarray(center, float)
@@ -321,6 +326,7 @@ def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, 
 def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES, deadline: float | None = None) -> list[Reach]:
     """:class:`Reach` of every landmark (in order) and of the target (see :func:`classify`
     for ``deadline``)."""
+    require_revolute(scenario, "the reachability proof")
     return [classify(scenario, d.center, d.radius, label, max_boxes=max_boxes, deadline=deadline)
             for label, d in scenario._disks()]
 
@@ -329,6 +335,8 @@ def require_reachable(scenario: Scenario, *, max_boxes: int = 5_000) -> None:
     """Raise ScenarioError naming the first landmark (or the target) that no pose in D reaches,
     where a short proof decides it; cheap (a witness pose per disk, usually well under 1 ms).
     What a short proof cannot decide is left to the run."""
+    if scenario.arm.prismatic:   # no proof for prismatic chains yet: the run decides
+        return
     from .errors import ScenarioError
     for label, d in scenario._disks():
         if witness(scenario, d.center, d.radius, polish=False) is not None:

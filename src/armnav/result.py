@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from .files import write_text
-from .kinematics import joint_positions
 from .status import STATUSES, Status  # noqa: F401  (STATUSES re-exported)
 
 
@@ -168,8 +167,27 @@ class Result:
     @_summarized
     @property
     def final_angles(self) -> np.ndarray:
-        """(n,) the joint angles at the last sample."""
+        """(n,) the joint states at the last sample: angles (rad), a prismatic joint's length."""
         return self.angles[-1]
+
+    @property
+    def state_names(self) -> list[str]:
+        """Each joint's state, in chain order: ``phi_i`` (an angle) or ``l_i`` (a prismatic
+        joint's length, MATH.md section 10); the columns of ``trajectory.csv``."""
+        from .chain import BY_NAME, state_names
+        return state_names([BY_NAME[t].code for t in self.scenario.arm.types])
+
+    @_summarized
+    @property
+    def joint_types(self) -> list[str]:
+        """Each joint's type, in chain order: ``"revolute"`` or ``"prismatic"``."""
+        return list(self.scenario.arm.types)
+
+    @_summarized
+    @property
+    def final_state(self) -> dict:
+        """The joint states at the last sample by name: ``phi_i`` (rad) or ``l_i`` (length)."""
+        return {k: float(v) for k, v in zip(self.state_names, self.angles[-1])}
 
     @_summarized
     @property
@@ -231,9 +249,8 @@ class Result:
         numpy.ndarray
             (n+1, 2) for one sample, (k, n+1, 2) for all; P_0 is the base, P_n the end effector.
         """
-        arm = self.scenario.arm
         phi = self.angles if i is None else self.angles[i]
-        return joint_positions(np.array(arm.base), np.array(arm.lengths), phi)
+        return self.scenario.arm.chain.positions(phi)
 
     def at(self, times) -> np.ndarray:
         """Joint angles at any times within the run, from dense output.
@@ -326,7 +343,7 @@ class Result:
         """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["t", "mode", "x", "y"] + [f"phi_{i + 1}" for i in range(self.n_links)] + ["L"])
+        w.writerow(["t", "mode", "x", "y"] + self.state_names + ["L"])
         for k in range(len(self.t)):
             w.writerow([repr(float(self.t[k])), int(self.mode[k]), repr(float(self.end_effector[k, 0])),
                         repr(float(self.end_effector[k, 1]))] + [repr(float(v)) for v in self.angles[k]]

@@ -33,6 +33,8 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
     torque limits are sized for it; without it the servos take any command (the physics loop
     applies ``[control] max_joint_speed`` itself)."""
     from ..export import _velocity_limits
+    from ..chain import require_revolute
+    require_revolute(scenario, "the MJCF export")
     spec = PhysicsSpec() if spec is None else spec
     limits = None if velocity is None else _velocity_limits(scenario, velocity)
     phys = resolve(spec, scenario, rated=None if limits is None else limits)
