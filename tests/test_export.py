@@ -138,6 +138,11 @@ def test_urdf_of_a_mixed_arm_moves_as_the_chain(tmp_path):
     fast = sc.replace(control=dataclasses.replace(sc.control, max_joint_speed=3.0, max_length_speed=0.25))
     robot = yourdfpy.URDF.load(str(export.write_urdf(fast, tmp_path / "fast.urdf")))
     assert [robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names] == [0.25, 3.0, 0.25, 0.25, 3.0]
+    # a per-joint max_joint_speed with max_length_speed: the integrators' limits (the latter wins)
+    lists = sc.replace(control=dataclasses.replace(sc.control, max_joint_speed=[1.0, 2.0, 3.0, 4.0, 5.0],
+                                                   max_length_speed=0.5))
+    assert export._velocity_limits(lists, None) == (0.5, 2.0, 0.5, 0.5, 5.0)
+    assert tuple(lists.control.joint_speed_limits([True, False, True, True, False])) == (0.5, 2.0, 0.5, 0.5, 5.0)
     robot = _load(tmp_path, sc, velocity=[1, 2, 3, 4, 5])
     assert [robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names] == [1, 2, 3, 4, 5]
     with pytest.raises(armnav.ScenarioError, match=r"`velocity` must be a number > 0 \(m/s\), got -3"):

@@ -72,19 +72,30 @@ def rated_speeds(scenario, velocity=None, default: float = 2 * math.pi) -> tuple
     arm = scenario.arm
     n = arm.n
     ctl = scenario.control
-    if velocity is None:
-        velocity = getattr(ctl, "max_joint_speed", None)
-    if isinstance(velocity, (list, tuple)):
-        values = tuple(velocity)
-        if len(values) != n:
-            raise ScenarioError(f"`velocity` must be one number or {n}, got {list(values)!r}")
-    else:
-        values = (default if velocity is None else velocity,) * n
-        stroke = getattr(ctl, "max_length_speed", None)
-        values = list(values)
-        for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
-            values[i] = hi - lo if stroke is None else stroke
     pr = set(arm.prismatic)
+    # without a limit: `default` for a revolute joint, a prismatic joint's stroke per second
+    values = [default] * n
+    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+        values[i] = hi - lo
+    if velocity is None and hasattr(ctl, "joint_speed_limits"):
+        # the scenario's own limits, as the integrators take them (Control.joint_speed_limits)
+        limits = ctl.joint_speed_limits([i in pr for i in range(n)])
+        if limits is not None:
+            values = [float(v) if math.isfinite(v) else d for v, d in zip(limits, values)]
+    else:
+        if velocity is None:   # a duck-typed control: its max_joint_speed
+            velocity = getattr(ctl, "max_joint_speed", None)
+        if isinstance(velocity, (list, tuple)):
+            values = list(velocity)
+            if len(values) != n:
+                raise ScenarioError(f"`velocity` must be one number or {n}, got {values!r}")
+        else:
+            stroke = getattr(ctl, "max_length_speed", None)
+            for i in range(n):
+                if i not in pr and velocity is not None:
+                    values[i] = velocity
+                elif i in pr and stroke is not None:
+                    values[i] = stroke
     return tuple(checks.positive_option("velocity", v, " (m/s)" if i in pr else " (rad/s)")
                  for i, v in enumerate(values))
 
