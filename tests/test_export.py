@@ -145,7 +145,7 @@ def test_urdf_of_a_mixed_arm_moves_as_the_chain(tmp_path):
     assert tuple(lists.control.joint_speed_limits([True, False, True, True, False])) == (0.5, 2.0, 0.5, 0.5, 5.0)
     robot = _load(tmp_path, sc, velocity=[1, 2, 3, 4, 5])
     assert [robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names] == [1, 2, 3, 4, 5]
-    with pytest.raises(armnav.ScenarioError, match=r"`velocity` must be a number > 0 \(m/s\), got -3"):
+    with pytest.raises(armnav.ScenarioError, match=r"`velocity\[2\]` must be a number > 0 \(m/s\), got -3"):
         export.urdf(sc, velocity=[1, 2, -3, 4, 5])
 
 

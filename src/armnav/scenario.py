@@ -96,7 +96,9 @@ def rated_speeds(scenario, velocity=None, default: float = 2 * math.pi) -> tuple
                     values[i] = velocity
                 elif i in pr and stroke is not None:
                     values[i] = stroke
-    return tuple(checks.positive_option("velocity", v, " (m/s)" if i in pr else " (rad/s)")
+    each = isinstance(velocity, (list, tuple))   # a list's entries are named by their index
+    return tuple(checks.positive_option(f"velocity[{i}]" if each else "velocity", v,
+                                        " (m/s)" if i in pr else " (rad/s)")
                  for i, v in enumerate(values))
 
 
