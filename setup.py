@@ -28,7 +28,9 @@ class build_py_with_warmup(build_py):
         root = Path("src").resolve() if getattr(self, "editable_mode", False) else Path(self.build_lib).resolve()
         if not (root / "armnav" / "warmup.py").is_file():
             return
-        env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg")
+        # keep what PYTHONPATH holds: an isolated build reaches its numpy/scipy/numba through it
+        path = os.pathsep.join(p for p in (str(root), os.environ.get("PYTHONPATH", "")) if p)
+        env = dict(os.environ, PYTHONPATH=path, MPLBACKEND="Agg")
         env.pop("NUMBA_CACHE_DIR", None)   # the cache must land beside the sources
         env.pop("NUMBA_DISABLE_JIT", None)
         print("armnav: compiling the simulation code into the package (about a minute on 2 cores; "
