@@ -248,9 +248,8 @@ def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
     sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
     assert armnav.from_dict(sc.to_dict()) == sc
     assert armnav.scenario.loads_tables(sc.to_toml()) and armnav.from_dict(armnav.scenario.loads_tables(sc.to_toml())) == sc
-    from armnav import export, reachability, sampling
-    for call in (lambda: export.urdf(sc), lambda: reachability.witness(sc, (26.0, 10.0), 0.5),
-                 lambda: sampling.random_poses(sc, 3, 0)):
+    from armnav import export, reachability
+    for call in (lambda: export.urdf(sc),):
         with pytest.raises(armnav.errors.ScenarioError, match="`arm.joint_types`: .* does not support prismatic"):
             call()
     reachability.require_reachable(sc)   # no proof for prismatic chains: the run decides

@@ -7,9 +7,12 @@ the same variations (and the first k runs of a longer sweep are the runs of a sh
 
 A variation is a dict ``{column: value}``; :func:`apply` turns it into a scenario. Columns:
 
-- ``initial_angles`` -> ``phi_1 .. phi_n``: uniform inside the joint-limit ranges of D, each
-  range shrunk by ``angle_inset`` at both ends (theta + inset < phi_1 < pi - theta - inset,
-  |phi_i| < phimax_i - inset);
+- ``initial_angles`` -> the initial state, one column per joint (``phi_i`` for a revolute joint,
+  ``l_i`` for a prismatic one, MATH.md section 10): uniform inside the ranges of D, each angle
+  range shrunk by ``angle_inset`` (rad) at both ends (theta + inset < phi_1 < pi - theta - inset,
+  |phi_i| < phimax_i - inset), each length range by ``length_inset`` times its width
+  (l_min + f (l_max - l_min) < l_i < l_max - f (l_max - l_min)); a prismatic joint's fixed angle
+  is not varied;
 - ``landmarks`` -> ``lm1_x, lm1_y, ..``: every landmark centre moved uniformly within a disk of
   radius ``landmark_jitter``; ``target`` -> ``target_x, target_y`` the same for the target;
 - a parameter (``xi``, ``gain``, ``tau``, ``eta`` for every disk, ``eta_1 .. eta_h``,
@@ -33,13 +36,17 @@ import numpy as np
 from . import checks
 from .text import key, short
 from .errors import OrderingWarning, ScenarioError
-from .scenario import Scenario, joint_box
+from .chain import state_names
+from .scenario import Scenario, state_box
 
 STRUCTURAL = ("initial_angles", "landmarks", "target")
 CATEGORICAL = ("attractor",)
 PARAMETERS = ("xi", "gain", "tau", "eta")
 MAX_TRIES = 1000          # draws per run before giving up on finding a valid scenario
 DEFAULT_INSET = 0.05      # rad
+# A fraction of a prismatic joint's range, not a length: the same inset means the same thing for
+# a 0.1-long and a 10-long stroke, and the barrier tau / S of a length limit is scale-free only so.
+DEFAULT_LENGTH_INSET = 0.05
 DEFAULT_JITTER = 0.5      # length units
 
 
@@ -126,6 +133,9 @@ class SweepSpec:
     angle_inset : number, default 0.05
         How far drawn initial angles keep from every joint limit. Unit: rad. Constraint: >= 0,
         leaving room in every joint's range.
+    length_inset : number, default 0.05
+        How far drawn initial lengths of prismatic joints keep from their ``length_limits``, as a
+        fraction of each joint's range ``l_max - l_min``. Constraint: 0 <= length_inset < 0.5.
     landmark_jitter : number, default 0.5
         Landmark (and target) centres move uniformly within a disk of this radius. Unit: length.
         Constraint: >= 0; > 0 to vary landmarks or the target.
@@ -141,11 +151,12 @@ class SweepSpec:
     seed: int = 0
     vary: tuple[str, ...] = ("initial_angles",)
     angle_inset: float = DEFAULT_INSET
+    length_inset: float = DEFAULT_LENGTH_INSET
     landmark_jitter: float = DEFAULT_JITTER
     ranges: dict = field(default_factory=dict)   # name -> Range
     attractors: tuple[str, ...] | None = None    # choices for "attractor" (None: all)
 
-    KEYS = {"samples", "seed", "vary", "angle_inset", "landmark_jitter", "ranges", "attractors"}
+    KEYS = {"samples", "seed", "vary", "angle_inset", "length_inset", "landmark_jitter", "ranges", "attractors"}
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -159,6 +170,7 @@ class SweepSpec:
             raise ScenarioError(f"`sweep.vary` names a quantity twice: {short(list(vary))}")
         set_(self, "vary", tuple(vary))
         set_(self, "angle_inset", _nonnegative("sweep.angle_inset", self.angle_inset))
+        set_(self, "length_inset", check_length_inset("sweep.length_inset", self.length_inset))
         set_(self, "landmark_jitter", _nonnegative("sweep.landmark_jitter", self.landmark_jitter))
         ranges = {}
         for name, r in dict(self.ranges).items():
@@ -197,16 +209,31 @@ class SweepSpec:
             if name not in self.ranges:
                 raise ScenarioError(f"missing key `sweep.ranges.{name}`: {short(name)} is in `sweep.vary`")
         if "initial_angles" in self.vary:
-            angle_bounds(scenario, self.angle_inset, "sweep.angle_inset")
+            state_bounds(scenario, self.angle_inset, "sweep.angle_inset", self.length_inset)
         if ("landmarks" in self.vary and scenario.landmarks or "target" in self.vary) \
                 and self.landmark_jitter == 0:
             raise ScenarioError("`sweep.landmark_jitter` must be > 0 to vary landmarks or the target, got 0.0")
 
 
-def angle_bounds(scenario: Scenario, inset: float, where: str = "angle_inset") -> np.ndarray:
-    """(n, 2) low/high of each joint angle inside D, shrunk by ``inset`` at both ends."""
-    bounds = joint_box(scenario.arm)
-    out = bounds + np.array([inset, -inset])
+def check_length_inset(where: str, value) -> float:
+    """A fraction of a prismatic joint's range: 0 <= value < 0.5 (0.5 would leave no room)."""
+    v = _nonnegative(where, value)
+    if not v < 0.5:
+        raise ScenarioError(f"`{where}` must be a fraction 0 <= f < 0.5 of each prismatic joint's range, "
+                            f"got {short(value)}")
+    return v
+
+
+def state_bounds(scenario: Scenario, inset: float, where: str = "angle_inset",
+                 length_inset: float = DEFAULT_LENGTH_INSET) -> np.ndarray:
+    """(n, 2) low/high of each joint state inside D (:func:`armnav.scenario.state_box`): an
+    angle range shrunk by ``inset`` (rad) at both ends, a prismatic joint's length range by
+    ``length_inset`` times its width."""
+    bounds = state_box(scenario.arm)
+    step = np.full(len(bounds), float(inset))
+    pr = list(scenario.arm.prismatic)
+    step[pr] = length_inset * (bounds[pr, 1] - bounds[pr, 0])
+    out = bounds + np.stack([step, -step], axis=1)
     narrow = int(np.argmin(out[:, 1] - out[:, 0]))
     if not out[narrow, 1] > out[narrow, 0]:
         lo, hi = bounds[narrow]
@@ -220,7 +247,7 @@ def columns(scenario: Scenario, vary) -> list[str]:
     out = []
     for name in vary:
         if name == "initial_angles":
-            out += [f"phi_{i + 1}" for i in range(scenario.arm.n)]
+            out += state_names(scenario.arm.chain.types)
         elif name == "landmarks":
             out += [f"lm{p + 1}_{a}" for p in range(len(scenario.landmarks)) for a in "xy"]
         elif name == "target":
@@ -239,8 +266,8 @@ def _draw_values(scenario: Scenario, spec: SweepSpec, rng, bounds) -> dict:
     values = {}
     for name in spec.vary:
         if name == "initial_angles":
-            phi = rng.uniform(bounds[:, 0], bounds[:, 1])
-            values.update({f"phi_{i + 1}": float(v) for i, v in enumerate(phi)})
+            q = rng.uniform(bounds[:, 0], bounds[:, 1])   # one call for every joint: revolute draws unchanged
+            values.update(pose_values(q, scenario))
         elif name == "landmarks":
             for p, lm in enumerate(scenario.landmarks):
                 x, y = _jitter(rng, lm.center, spec.landmark_jitter)
@@ -260,8 +287,12 @@ def apply(scenario: Scenario, values: dict) -> Scenario:
     arm, control = scenario.arm, scenario.control
     landmarks, target = list(scenario.landmarks), scenario.target
     n, h = arm.n, len(landmarks)
-    if "phi_1" in values:
-        arm = replace(arm, initial_angles=tuple(values[f"phi_{i + 1}"] for i in range(n)))
+    names = state_names(arm.chain.types)
+    if names[0] in values:
+        pr = set(arm.prismatic)   # a prismatic joint's state is its length; its angle stays fixed
+        q = [values[k] for k in names]
+        arm = replace(arm, initial_angles=tuple(a if i in pr else v for i, (a, v) in enumerate(zip(arm.initial_angles, q))),
+                      lengths=tuple(v if i in pr else a for i, (a, v) in enumerate(zip(arm.lengths, q))))
     for p in range(h):
         if f"lm{p + 1}_x" in values:
             landmarks[p] = replace(landmarks[p], center=(values[f"lm{p + 1}_x"], values[f"lm{p + 1}_y"]))
@@ -296,9 +327,11 @@ def with_values(scenario: Scenario, values: dict) -> Scenario:
         return apply(scenario, values)
 
 
-def pose_values(pose) -> dict:
-    """A pose (phi_1..phi_n) as variation values."""
-    return {f"phi_{i + 1}": float(v) for i, v in enumerate(pose)}
+def pose_values(pose, scenario: Scenario | None = None) -> dict:
+    """A pose (the joint states q_1..q_n: ``phi_i``, or ``l_i`` for a prismatic joint of the
+    scenario's arm; all angles without a scenario) as variation values."""
+    names = state_names(scenario.arm.chain.types) if scenario is not None else [f"phi_{i + 1}" for i in range(len(pose))]
+    return {k: float(v) for k, v in zip(names, pose)}
 
 
 def draw(scenario: Scenario, spec: SweepSpec) -> list[tuple[dict, Scenario]]:
@@ -310,10 +343,9 @@ def iter_draws(scenario: Scenario, spec: SweepSpec, samples: int | None = None):
     """The variations of :func:`draw`, one at a time, as the runs need them: a sweep of 10^9
     samples holds only the runs in flight. Same seed, same sequence as :func:`draw`. The spec
     is checked now, before the first variation is asked for."""
-    from .chain import require_revolute
-    require_revolute(scenario, "a sweep or tune of random poses and parameters")
     spec.check(scenario)
-    bounds = angle_bounds(scenario, spec.angle_inset) if "initial_angles" in spec.vary else None
+    bounds = state_bounds(scenario, spec.angle_inset, "sweep.angle_inset", spec.length_inset) \
+        if "initial_angles" in spec.vary else None
     return _draws(scenario, spec, bounds, spec.samples if samples is None else samples)
 
 
@@ -335,17 +367,15 @@ def _draw_valid(scenario, spec, rng, bounds, what):
 
 
 def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_INSET,
-                 where: str = "angle_inset") -> list[tuple[float, ...]]:
-    """``count`` valid initial poses of this scenario's arm, seeded (``seed``: anything
-    ``default_rng`` takes, e.g. ``(7, 1)``)."""
-    from .chain import require_revolute
-    require_revolute(scenario, "random poses")
-    spec = SweepSpec(samples=1, vary=("initial_angles",), angle_inset=inset)
-    bounds = angle_bounds(scenario, inset, where)
+                 where: str = "angle_inset", length_inset: float = DEFAULT_LENGTH_INSET) -> list[tuple[float, ...]]:
+    """``count`` valid initial states of this scenario's arm (a prismatic joint's entry is its
+    length), seeded (``seed``: anything ``default_rng`` takes, e.g. ``(7, 1)``)."""
+    spec = SweepSpec(samples=1, vary=("initial_angles",), angle_inset=inset, length_inset=length_inset)
+    bounds = state_bounds(scenario, inset, where, length_inset)
     rng = np.random.default_rng(seed)
-    n = scenario.arm.n
+    names = state_names(scenario.arm.chain.types)
     out = []
     for k in range(count):   # one validated draw per pose (not one per joint: a mix of draws may be invalid)
         values = _draw_valid(scenario, spec, rng, bounds, f"pose {k}")[0]
-        out.append(tuple(values[f"phi_{i + 1}"] for i in range(n)))
+        out.append(tuple(values[name] for name in names))
     return out

@@ -63,6 +63,16 @@ def joint_box(arm) -> np.ndarray:
     return np.array([(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)], float)
 
 
+def state_box(arm) -> np.ndarray:
+    """(n, 2) closed ranges of the joint states q (MATH.md section 10): a revolute joint's angle
+    range of :func:`joint_box`, a prismatic joint's ``[l_min, l_max]`` (``length_limits``).
+    An all-revolute arm's box is :func:`joint_box` itself."""
+    box = joint_box(arm)
+    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+        box[i] = (lo, hi)
+    return box
+
+
 # -- the concepts ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)

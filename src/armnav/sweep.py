@@ -297,8 +297,8 @@ def by_category(values: list[dict], outcomes: list[Outcome], column: str) -> dic
 def base_values(scenario: Scenario, cols: list[str]) -> dict:
     """The unvaried scenario's value of each column (to mark it on the figures), where it has one."""
     out = {}
-    for i, a in enumerate(scenario.arm.initial_angles):
-        out[f"phi_{i + 1}"] = a
+    from .chain import state_names
+    out.update(zip(state_names(scenario.arm.chain.types), scenario.arm.initial_state))
     for p, lm in enumerate(scenario.landmarks):
         out[f"lm{p + 1}_x"], out[f"lm{p + 1}_y"] = lm.center
         out[f"eta_{p + 1}"] = lm.eta

@@ -80,7 +80,7 @@ class _Tuning:
         self.t_final = spec.t_final or sim.t_final
         self.trial_base = scenario.replace(simulation=replace(sim, t_final=self.t_final, stop_on_stall=True))
         self.h = len(scenario.landmarks)
-        own = tuple(scenario.arm.initial_angles)
+        own = tuple(scenario.arm.initial_state)
         self.poses = [own] + sampling.random_poses(scenario, spec.poses - 1, (spec.seed, 0),
                                                    spec.angle_inset, "tune.angle_inset")
         self.eval_poses = sampling.random_poses(scenario, spec.eval_poses, (spec.seed, 1),
@@ -91,7 +91,7 @@ class _Tuning:
 
     def runs(self, params: dict, poses) -> list[Scenario]:
         sc = self.with_params(self.trial_base, params)
-        return [sampling.with_values(sc, sampling.pose_values(p)) for p in poses]
+        return [sampling.with_values(sc, sampling.pose_values(p, sc)) for p in poses]
 
     def fixed(self) -> dict:
         out = {k: v for k, v in self.space.items() if not isinstance(v, tuple)}

@@ -5,7 +5,7 @@ Nothing here is new math: end-effector position and Jacobian are eqs. (1)-(2)
 (:mod:`armnav.obstacles`); a point's Jacobian is eq. (2)'s lever, taken about a point of a link
 instead of the end effector (as ``terms/obstacles.py`` does for the barrier, by Danskin's
 theorem: the closest point is held fixed on its link). The joint box is the domain D of
-:func:`armnav.sampling.angle_bounds`.
+:func:`armnav.sampling.state_bounds`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from ..kinematics import end_effector, joint_positions, levers
 from ..obstacles import closest_points
-from ..sampling import angle_bounds
+from ..sampling import state_bounds
 
 
 class Arm:
@@ -25,7 +25,7 @@ class Arm:
         self.base = np.array(arm.base, float)
         self.lengths = np.array(arm.lengths, float)
         self.n = len(self.lengths)
-        self.box = angle_bounds(scenario, 0.0)          # (n, 2): D is the open box (eq. S_k > 0)
+        self.box = state_bounds(scenario, 0.0)          # (n, 2): D is the open box (eq. S_k > 0)
         obs = scenario.obstacles
         self.centers = np.array([ob.center for ob in obs], float).reshape(-1, 2)
         self.radii = np.array([ob.radius + ob.safety for ob in obs], float)   # what must stay clear
