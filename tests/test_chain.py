@@ -252,7 +252,7 @@ def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
     for call in (lambda: export.urdf(sc),):
         with pytest.raises(armnav.errors.ScenarioError, match="`arm.joint_types`: .* does not support prismatic"):
             call()
-    reachability.require_reachable(sc)   # no proof for prismatic chains: the run decides
+    reachability.require_reachable(sc)   # its disks are not proven out of reach (tests/test_prismatic_reach.py)
 
 
 def test_a_prismatic_speed_limit_scales_every_joint_by_one_factor():

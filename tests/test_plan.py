@@ -309,7 +309,7 @@ def test_bound_never_exceeds_the_true_distance():
             phi = rng.uniform(box[:, 0], box[:, 1])
             b = np.stack([phi - w, phi + w], axis=1)[None]
             c = rng.uniform(-20, 30, 2)
-            bound = reachability._bound_gap(b, lengths, c - base)[0]
+            bound = reachability._bound_gap(b, sc.arm.chain, c - base)[0]
             samples = rng.uniform(b[0, :, 0], b[0, :, 1], (3000, len(phi)))
             samples[0] = phi
             true = np.min(np.hypot(*(joint_positions(base, lengths, samples)[:, -1] - c).T))

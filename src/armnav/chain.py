@@ -104,13 +104,15 @@ class Chain:
     def columns(self, points, q) -> np.ndarray:
         """The end effector's Jacobian columns dX/dq_i at the joint positions (n+1, 2) of the
         states q (n,): rot90(X - P_{i-1}) for a revolute joint (eq. 2), the link's unit vector
-        u_i for a prismatic one (MATH.md section 10). -> (n, 2)."""
-        rel = points[-1] - points[:-1]
-        out = np.stack([-rel[:, 1], rel[:, 0]], axis=-1)
+        u_i for a prismatic one (MATH.md section 10). -> (n, 2); batched: (..., n+1, 2), (..., n)
+        -> (..., n, 2)."""
+        points = np.asarray(points, float)
+        rel = points[..., -1:, :] - points[..., :-1, :]
+        out = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)
         if not self.all_revolute:
             pr = self.prismatic
-            link = points[1:] - points[:-1]
-            out[pr] = link[pr] / np.asarray(q, float)[pr, None]
+            link = points[..., 1:, :] - points[..., :-1, :]
+            out[..., pr, :] = link[..., pr, :] / np.asarray(q, float)[..., pr, None]
         return out
 
 

@@ -1,14 +1,18 @@
 """What the arm can reach within its joint limits (MATH.md section 3: theta < phi_1 < pi - theta,
-|phi_i| < phimax_i), not only within the annulus of its lengths.
+|phi_i| < phimax_i; section 10: l_min_i < l_i < l_max_i for a prismatic joint, whose relative
+angle is fixed), not only within the annulus of its lengths.
 
 A disk is *reachable* when some pose in D puts the end effector inside it. Two one-sided tools:
 
 - :func:`witness` looks for such a pose by bounded least squares on eq. (1) from a few
   starts (exact Jacobian, eq. 2); a pose found proves the disk reachable.
-- :func:`prove_unreachable` is a branch and bound over boxes of joint angles: over a box the
-  end effector lies in a disk (each link's tip, with its heading in an interval, lies on an
-  arc; the arcs' enclosing disks add up), so a box whose disk misses the target disk is
-  discarded. When every box is discarded, no pose in the closure of D reaches the disk: a proof.
+- :func:`prove_unreachable` is a branch and bound over boxes of joint states (angles, and the
+  lengths of prismatic joints): over a box the end effector lies in a region bounded from the
+  tip inwards by annular sectors (:func:`_bound_gap`), so a box whose region misses the target
+  disk is discarded. When every box is discarded, no pose in the closure of D reaches the
+  disk: a proof. A prismatic link's length interval only widens the sectors (a conservative
+  bound that tightens as the boxes split), so the proof stays one-sided: it never calls a
+  reachable disk unreachable, and what it cannot decide within its caps is "unknown".
 
 :func:`classify` combines them: ``"reachable"``, ``"unreachable"`` (proven) or ``"unknown"``
 (neither within the work caps), so a caller can refuse what is decidable before any run.
@@ -21,9 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chain import require_revolute
-from .kinematics import joint_positions, levers
-from .scenario import Scenario, joint_box as arm_joint_box
+from .scenario import Scenario, state_box
 from .switching import disk_gap
 
 MAX_BOXES = 50_000       # boxes examined by one proof before it gives up ("unknown"; ~1 s)
@@ -31,9 +33,9 @@ WITNESS_STARTS = 12      # least-squares starts before the proof is tried
 
 
 def joint_box(scenario: Scenario) -> np.ndarray:
-    """(n, 2) closed ranges of the joint angles (:func:`armnav.scenario.joint_box` of its arm)."""
-    require_revolute(scenario, "the reachability proof")
-    return arm_joint_box(scenario.arm)
+    """(n, 2) closed ranges of the joint states: angles, and a prismatic joint's length limits
+    (:func:`armnav.scenario.state_box` of its arm)."""
+    return state_box(scenario.arm)
 
 
 def _inside(box: np.ndarray, inset: float) -> np.ndarray:
@@ -43,28 +45,27 @@ def _inside(box: np.ndarray, inset: float) -> np.ndarray:
     return np.stack([mid - half, mid + half], axis=1)
 
 
-def _projected_lm(base, lengths, c, starts, lo, hi, iterations=60, goal=0.0):
+def _projected_lm(chain, c, starts, lo, hi, iterations=60, goal=0.0):
     """Damped least squares on eq. (1) from many starts at once, each step clipped to the box,
     until one start is within ``goal`` of c. starts (k, n) -> poses (k, n), distances |X - c| (k,)."""
     phi = np.clip(starts, lo, hi)
     for _ in range(iterations):
-        pts = joint_positions(base, lengths, phi)              # (k, n+1, 2)
+        pts = chain.positions(phi)                              # (k, n+1, 2)
         e = pts[:, -1] - c                                      # (k, 2)
         if np.any(np.hypot(e[:, 0], e[:, 1]) < goal):
             break
-        rel = pts[:, -1:, :] - pts[:, :-1, :]
-        jac = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)    # (k, n, 2): J_i, eq. (2)
+        jac = chain.columns(pts, phi)                           # (k, n, 2): eq. (2), or u_i (section 10)
         m = np.einsum("kni,knj->kij", jac, jac)
         m += (1e-3 * np.trace(m, axis1=1, axis2=2) + 1e-12)[:, None, None] * np.eye(2)
         y = np.linalg.solve(m, e[..., None])[..., 0]
         phi = np.clip(phi - np.einsum("kni,ki->kn", jac, y), lo, hi)
-    x = joint_positions(base, lengths, phi)[:, -1]
+    x = chain.positions(phi)[:, -1]
     return phi, np.hypot(*(x - c).T)
 
 
 def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS, seed=0,
             inset: float = 1e-3, extra_starts=(), polish: bool = True) -> np.ndarray | None:
-    """A pose phi (n,) strictly inside D, each angle at least ``inset`` from its limits, whose end
+    """A pose q (n,) strictly inside D, each state at least ``inset`` from its limits, whose end
     effector lies within half the radius of the disk's centre (well inside, so that a
     controller's path can enter it), or None if the starts found none.
 
@@ -72,9 +73,8 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
     box, then seeded uniform poses; all at once by damped least squares clipped to the box,
     then, if none got there and ``polish``, SciPy's bounded least squares from the same starts.
     """
-    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
-    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
+    chain = arm.chain
     c = np.asarray(center, float)
     box = _inside(joint_box(scenario), inset)
     lo, hi = box[:, 0], box[:, 1]
@@ -82,10 +82,10 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
         return None
     rng = np.random.default_rng(seed)
     guesses = [np.asarray(g, float) for g in extra_starts]
-    guesses += [np.array(arm.initial_angles, float), box.mean(axis=1)]
+    guesses += [np.array(arm.initial_state, float), box.mean(axis=1)]
     guesses += [rng.uniform(lo, hi) for _ in range(max(0, starts - len(guesses)))]
     goal = 0.5 * radius
-    phi, dist = _projected_lm(base, lengths, c, np.array(guesses), lo, hi, goal=goal)
+    phi, dist = _projected_lm(chain, c, np.array(guesses), lo, hi, goal=goal)
     if np.any(dist < goal):
         return phi[int(np.argmax(dist < goal))]
     if not polish:
@@ -93,10 +93,10 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
     from scipy.optimize import least_squares
 
     def residual(q):
-        return joint_positions(base, lengths, q)[-1] - c
+        return chain.positions(q)[-1] - c
 
     def jac(q):
-        return levers(joint_positions(base, lengths, q)).T      # (2, n), eq. (2)
+        return chain.columns(chain.positions(q), q).T           # (2, n)
 
     for g in guesses:
         sol = least_squares(residual, np.clip(g, lo, hi), jac=jac, bounds=(lo, hi), xtol=1e-12, ftol=1e-12,
@@ -109,19 +109,16 @@ def witness(scenario: Scenario, center, radius: float, *, starts=WITNESS_STARTS,
 
 def comfortable_poses(scenario: Scenario, center, radius: float, *, count: int = 3, starts: int = 24,
                       seed=0, inset: float = 1e-3) -> list[np.ndarray]:
-    """Up to ``count`` distinct poses in D (each angle ``inset`` inside its limits) that put the end
+    """Up to ``count`` distinct poses in D (each state ``inset`` inside its limits) that put the end
     effector within half the radius of the disk's centre, farthest from the joint limits first
     (largest smallest distance of an angle to its limit)."""
-    require_revolute(scenario, "the reachability proof")
-    arm = scenario.arm
-    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
     box = _inside(joint_box(scenario), inset)
     lo, hi = box[:, 0], box[:, 1]
     if np.any(hi <= lo):
         return []
     rng = np.random.default_rng(seed)
     guesses = np.vstack([box.mean(axis=1), rng.uniform(lo, hi, (starts - 1, len(lo)))])
-    phi, dist = _projected_lm(base, lengths, np.asarray(center, float), guesses, lo, hi, iterations=80)
+    phi, dist = _projected_lm(scenario.arm.chain, np.asarray(center, float), guesses, lo, hi, iterations=80)
     ok = phi[dist < 0.5 * radius]
     margin = np.min(np.minimum(ok - lo, hi - ok), axis=1)
     out: list[np.ndarray] = []
@@ -204,36 +201,65 @@ def _shifted(length, r0, r1, a0, a1):
 ARC_SAMPLES = 33
 
 
-def _bound_gap(boxes, lengths, q):
-    """Lower bound on |X - base - q| over each box of joint angles (k, n, 2) -> (k,).
+def _links(boxes, chain):
+    """Each link's relative-angle and length intervals over boxes of joint states (k, n, 2):
+    a revolute joint's angle is its box, its length fixed; a prismatic joint's length is its
+    box, its angle fixed (MATH.md section 10). -> angles (k, n, 2), lengths (k, n, 2)."""
+    fixed = np.broadcast_to(chain.fixed[None, :, None], boxes.shape)
+    if chain.all_revolute:
+        return boxes, fixed
+    pr = chain.prismatic[None, :, None]
+    return np.where(pr, fixed, boxes), np.where(pr, boxes, fixed)
+
+
+def _dilated(r0, r1, a0, a1, delta):
+    """Polar bounds of a sector's points moved by at most ``delta`` (k,): the radii widen by delta,
+    the angles by asin(delta / r0) (every angle once delta reaches r0). delta = 0: unchanged."""
+    moved = delta > 0
+    span_ok = (a1 - a0 < 2 * math.pi) & (delta < r0)
+    turn = np.arcsin(np.clip(delta / np.where(r0 > 0, r0, 1.0), 0.0, 1.0))
+    b0 = np.where(moved, np.where(span_ok, a0 - turn, 0.0), a0)
+    b1 = np.where(moved, np.where(span_ok, a1 + turn, FULL), a1)
+    return np.where(moved, np.maximum(r0 - delta, 0.0), r0), r1 + delta, b0, b1
+
+
+def _bound_gap(boxes, chain, q):
+    """Lower bound on |X - base - q| over each box of joint states (k, n, 2) -> (k,).
 
     From the tip inwards: the sub-arm of links i..n, seen from joint i in the frame of link
     i-1, lies in an annular sector (radii and angles); adding link i and turning joint i over
-    its interval gives the sector of links i-1..n. For the first joint, exactly: X - base =
-    Rot(phi_1) (l_1 e_x + W_2), so the distance from q is that of Rot(-phi_1) q - l_1 e_x to
-    the sector W_2, over phi_1's interval: sampled, minus |q| times half the spacing (the
-    distance is |q|-Lipschitz in phi_1).
+    its interval gives the sector of links i-1..n. A prismatic link i of length in [L0, L1]
+    adds l e_x = L e_x + (l - L) e_x, L the middle: the sector shifted by L, then dilated by
+    (L1 - L0) / 2 (:func:`_dilated`); its joint turns by its fixed angle. For the first joint,
+    exactly: X - base = Rot(phi_1) (l_1 e_x + W_2), so the distance from q is that of
+    Rot(-phi_1) q - l_1 e_x to the sector W_2, over phi_1's interval: sampled, minus |q|
+    times half the spacing (the distance is |q|-Lipschitz in phi_1), minus half of l_1's
+    interval (it is 1-Lipschitz in l_1).
     """
     k, n = boxes.shape[0], boxes.shape[1]
+    angles, lengths = _links(boxes, chain)
     if n == 1:
         r0 = r1 = np.zeros(k)
         a0, a1 = np.zeros(k), np.full(k, FULL)
     else:
-        r0 = r1 = np.full(k, float(lengths[-1]))
-        a0, a1 = boxes[:, -1, 0].copy(), boxes[:, -1, 1].copy()
+        r0, r1 = lengths[:, -1, 0].copy(), lengths[:, -1, 1].copy()
+        a0, a1 = angles[:, -1, 0].copy(), angles[:, -1, 1].copy()
     for i in range(n - 2, 0, -1):
-        r0, r1, b0, b1 = _shifted(float(lengths[i]), r0, r1, a0, a1)
+        mid, half = lengths[:, i].mean(axis=1), (lengths[:, i, 1] - lengths[:, i, 0]) / 2
+        r0, r1, b0, b1 = _dilated(*_shifted(mid, r0, r1, a0, a1), half)
         full = b1 - b0 >= 2 * math.pi
-        a0 = np.where(full, 0.0, b0 + boxes[:, i, 0])
-        a1 = np.where(full, FULL, b1 + boxes[:, i, 1])
+        a0 = np.where(full, 0.0, b0 + angles[:, i, 0])
+        a1 = np.where(full, FULL, b1 + angles[:, i, 1])
     m = ARC_SAMPLES
     s = np.linspace(0.0, 1.0, m)
-    phi1 = boxes[:, 0, 0, None] + s * (boxes[:, 0, 1] - boxes[:, 0, 0])[:, None]       # (k, m)
+    phi1 = angles[:, 0, 0, None] + s * (angles[:, 0, 1] - angles[:, 0, 0])[:, None]       # (k, m)
     c, sn = np.cos(phi1), np.sin(phi1)
-    w = np.stack([c * q[0] + sn * q[1] - float(lengths[0]), -sn * q[0] + c * q[1]], axis=-1)  # (k, m, 2)
+    l1 = lengths[:, 0].mean(axis=1)[:, None]
+    w = np.stack([c * q[0] + sn * q[1] - l1, -sn * q[0] + c * q[1]], axis=-1)  # (k, m, 2)
     rep = [np.repeat(v, m) for v in (r0, r1, a0, a1)]
     dist = _sector_distance(w.reshape(-1, 2), *rep).reshape(k, m).min(axis=1)
-    slack = float(np.hypot(*q)) * (boxes[:, 0, 1] - boxes[:, 0, 0]) / (2 * (m - 1))
+    slack = float(np.hypot(*q)) * (angles[:, 0, 1] - angles[:, 0, 0]) / (2 * (m - 1))
+    slack = slack + (lengths[:, 0, 1] - lengths[:, 0, 0]) / 2
     return np.maximum(dist - slack, 0.0)
 
 
@@ -243,27 +269,28 @@ def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: i
     False if a pose is found that does; None if ``max_boxes`` boxes, or the time up to
     ``deadline`` (a ``time.perf_counter()`` value), did not decide it."""
     import time
-    require_revolute(scenario, "the reachability proof")
     arm = scenario.arm
-    base, lengths = np.array(arm.base, float), np.array(arm.lengths, float)
+    chain = arm.chain
     c = np.asarray(center, float)
-    q = c - base
-    tail = np.cumsum(lengths[::-1])[::-1]          # sum_{j >= i} l_j: how much a joint's turn moves X
+    q = c - chain.base
+    longest = np.array(arm.max_lengths(), float)
+    # how far a unit of a box's width moves X: a turn of joint i by sum_{j >= i} l_j, a length by 1
+    weight = np.where(chain.prismatic, 1.0, np.cumsum(longest[::-1])[::-1])
     boxes = joint_box(scenario)[None]               # (k, n, 2)
     seen = 0
     while boxes.shape[0]:
         seen += boxes.shape[0]
         if seen > max_boxes or (deadline is not None and time.perf_counter() > deadline):
             return None
-        boxes = boxes[_bound_gap(boxes, lengths, q) < radius]
+        boxes = boxes[_bound_gap(boxes, chain, q) < radius]
         if not boxes.shape[0]:
             return True
         mids = boxes.mean(axis=2)
-        x_mid = joint_positions(base, lengths, mids)[:, -1]
+        x_mid = chain.positions(mids)[:, -1]
         if np.any(disk_gap(x_mid.T, c, radius) < 0):
             return False
         width = boxes[..., 1] - boxes[..., 0]
-        split = np.argmax(width * tail, axis=1)
+        split = np.argmax(width * weight, axis=1)
         idx = np.arange(boxes.shape[0])
         cut = mids[idx, split]
         left, right = boxes.copy(), boxes.copy()
@@ -326,7 +353,6 @@ def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, 
 def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES, deadline: float | None = None) -> list[Reach]:
     """:class:`Reach` of every landmark (in order) and of the target (see :func:`classify`
     for ``deadline``)."""
-    require_revolute(scenario, "the reachability proof")
     return [classify(scenario, d.center, d.radius, label, max_boxes=max_boxes, deadline=deadline)
             for label, d in scenario._disks()]
 
@@ -335,8 +361,6 @@ def require_reachable(scenario: Scenario, *, max_boxes: int = 5_000) -> None:
     """Raise ScenarioError naming the first landmark (or the target) that no pose in D reaches,
     where a short proof decides it; cheap (a witness pose per disk, usually well under 1 ms).
     What a short proof cannot decide is left to the run."""
-    if scenario.arm.prismatic:   # no proof for prismatic chains yet: the run decides
-        return
     from .errors import ScenarioError
     for label, d in scenario._disks():
         if witness(scenario, d.center, d.radius, polish=False) is not None:
