@@ -105,3 +105,34 @@ def test_an_unreachable_landmark_of_a_prismatic_scenario_is_refused_before_the_r
     with pytest.raises(ScenarioError, match="cannot be reached within the joint limits") as err:
         reachability.require_reachable(low)
     assert "\n" not in str(err.value)
+
+
+def _prismatic_example(t_final):
+    import dataclasses
+    from pathlib import Path
+    sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
+    return sc.replace(simulation=dataclasses.replace(sc.simulation, t_final=t_final))
+
+
+def test_plan_searches_a_mixed_arm_with_end_effector_landmarks():
+    sc = _prismatic_example(20.0)
+    p = armnav.plan(sc, budget_s=60.0, max_trials=4)
+    assert not p.reached and len(p.summary()["attempts"]) >= 2   # 20 s is too short to reach the target
+    # every automatic landmark tried is a point the end effector can reach (the box's states)
+    from armnav.planner import _Search, PlanOptions
+    search = _Search(sc, PlanOptions(budget_s=5.0, seed=1), lambda: 0.0)
+    r = armnav.simulate(sc)
+    cands = search.candidates(sc, r, 0)
+    assert cands
+    box = reachability.joint_box(sc)
+    assert np.all(search.box[:, 0] >= box[:, 0]) and np.all(search.box[:, 1] <= box[:, 1])
+    reach_max = float(np.sum(sc.arm.max_lengths()))
+    for centres, radius in cands:
+        assert np.all(np.hypot(*(centres - np.array(sc.arm.base)).T) < reach_max - radius)
+
+
+def test_plan_refuses_an_unreachable_landmark_of_a_mixed_arm():
+    sc = _prismatic_example(20.0)
+    low = sc.replace(landmarks=(armnav.Landmark(center=(5.0, -15.0), radius=0.5, eta=0.05),) + sc.landmarks[1:])
+    with pytest.raises(ScenarioError, match="cannot be reached within the joint limits"):
+        armnav.plan(low, budget_s=5.0, max_trials=1)

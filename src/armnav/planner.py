@@ -374,9 +374,10 @@ class _Search:
         self.attempts: list[Attempt] = []
         arm = scenario.arm
         self.base = np.array(arm.base, float)
-        self.lengths = np.array(arm.lengths, float)
-        self.total = float(self.lengths.sum())
-        self.annulus = reach(self.lengths)
+        self.chain = arm.chain           # any joint types: a pose is the joint states (angles, lengths)
+        self.total = float(np.sum(arm.max_lengths()))
+        # the annulus the scenario checks its disks against (a prismatic arm: 0 to its longest reach)
+        self.annulus = (0.0, reach(arm.max_lengths())[1]) if arm.prismatic else reach(arm.lengths)
         from .reachability import _inside, joint_box
         self.box = _inside(joint_box(scenario), 1e-3)
         sim = scenario.simulation
@@ -465,7 +466,7 @@ class _Search:
 
     # candidates
     def _x(self, phi):
-        return joint_positions(self.base, self.lengths, np.asarray(phi, float))[..., -1, :]
+        return self.chain.positions(np.asarray(phi, float))[..., -1, :]
 
     def _goal_poses(self, center, radius):
         key = tuple(center)
@@ -490,7 +491,9 @@ class _Search:
         # where it stalled, to poses that reach the goal far from the joint limits; one, two or
         # three landmarks along each (a jam needs the arm to unfold on the way, not only to move)
         lo, hi = self.box[:, 0], self.box[:, 1]
-        near = np.minimum(phi_s - lo, hi - phi_s)
+        # a prismatic joint's distance to its limits in radians' stead: its stroke counts as pi
+        unit = np.where(self.chain.prismatic, (hi - lo) / math.pi, 1.0)
+        near = np.minimum(phi_s - lo, hi - phi_s) / unit
         jammed = bool(near.min() < JAMMED)   # a joint pressed to its limit (else: a local minimum, a trap)
 
         def even(m):
@@ -503,9 +506,12 @@ class _Search:
             for start, fractions in plans:
                 chains.append(np.array([self._x(start + f * (phi_g - start)) for f in fractions]))
         singles = []
-        # the stalled pose unfolded (every joint after the first towards straight)
+        # the stalled pose unfolded (every revolute joint after the first towards straight; a
+        # prismatic joint keeps its length)
         unfold = phi_s.copy()
-        unfold[1:] *= 0.4
+        turns = ~self.chain.prismatic
+        turns[0] = False
+        unfold[turns] *= 0.4
         singles.append(self._x(unfold))
         # a jam: each joint near its limit turned back from it, alone (a landmark there pulls X
         # along -J_i, which turns that joint away from its barrier)
@@ -515,7 +521,7 @@ class _Search:
             away = 1.0 if phi_s[i] - lo[i] < hi[i] - phi_s[i] else -1.0
             for turn in (0.6, 1.2):
                 q = phi_s.copy()
-                q[i] = np.clip(q[i] + away * turn, lo[i], hi[i])
+                q[i] = np.clip(q[i] + away * turn * unit[i], lo[i], hi[i])
                 singles.append(self._x(q))
         # around where it stopped and where it came closest to the goal, widening without progress
         ee = r.end_effector[seg] if np.any(seg) else r.end_effector
@@ -537,7 +543,7 @@ class _Search:
         # an obstacle trap: around the obstacle nearest to the stalled arm, on all sides
         if sc.obstacles:
             from .obstacles import distances
-            pts_s = joint_positions(self.base, self.lengths, phi_s)
+            pts_s = self.chain.positions(phi_s)
             centers = np.array([ob.center for ob in sc.obstacles], float).reshape(-1, 2)
             gaps = distances(pts_s, centers).min(axis=0) - np.array([ob.radius + ob.safety for ob in sc.obstacles])
             ob = sc.obstacles[int(np.argmin(gaps))]
@@ -620,8 +626,6 @@ def plan(scenario: Scenario, **options) -> Plan:
     >>> sorted(p.summary())[:4]
     ['attempts', 'attractor', 'auto_landmarks', 'budget_s']
     """
-    from .chain import require_revolute
-    require_revolute(scenario, "`armnav plan`")
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     opts = PlanOptions(**options)
