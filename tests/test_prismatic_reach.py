@@ -104,7 +104,7 @@ def test_an_unreachable_landmark_of_a_prismatic_scenario_is_refused_before_the_r
     low = sc.replace(landmarks=(armnav.Landmark(center=(5.0, -15.0), radius=0.5, eta=0.05),) + sc.landmarks[1:])
     with pytest.raises(ScenarioError, match="cannot be reached within the joint limits") as err:
         reachability.require_reachable(low)
-    assert "\n" not in str(err.value)
+    assert "\n" not in str(err.value) and "l_min_i <= l_i <= l_max_i" in str(err.value)
 
 
 def _prismatic_example(t_final):

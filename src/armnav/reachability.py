@@ -309,12 +309,14 @@ class Reach:
     radius: float
     verdict: str          # "reachable" | "unreachable" | "unknown"
     pose: tuple[float, ...] | None = None   # a witness pose when reachable
+    prismatic: bool = False                  # the arm has prismatic joints (their limits are named)
 
     def sentence(self) -> str:
         where = f"`{self.label}` (centre {list(self.center)!r}, radius {self.radius:g})"
         if self.verdict == "unreachable":
+            lengths = " and l_min_i <= l_i <= l_max_i (prismatic joints)" if self.prismatic else ""
             return (f"{where} cannot be reached within the joint limits: no pose with theta < phi_1 < "
-                    f"pi - theta and |phi_i| <= phimax_i puts the end effector in its disk")
+                    f"pi - theta and |phi_i| <= phimax_i{lengths} puts the end effector in its disk")
         if self.verdict == "unknown":
             return (f"{where} may be unreachable within the joint limits: no pose that reaches it was "
                     f"found, nor a proof that none exists")
@@ -328,9 +330,10 @@ def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, 
     ``time.perf_counter()`` value) only the cheap steps, then "unknown"."""
     import time
     center = tuple(float(v) for v in center)
+    pr = bool(scenario.arm.prismatic)
 
     def found(phi):
-        return Reach(label, center, radius, "reachable", None if phi is None else tuple(map(float, phi)))
+        return Reach(label, center, radius, "reachable", None if phi is None else tuple(map(float, phi)), pr)
     phi = witness(scenario, center, radius, seed=seed, polish=False)
     if phi is not None:
         return found(phi)
@@ -340,14 +343,14 @@ def classify(scenario: Scenario, center, radius: float, label: str = "disk", *, 
         # the short proof always runs (it is what `armnav run` checks); the rest within the deadline
         proof = prove_unreachable(scenario, center, radius, max_boxes=boxes, deadline=None if polish else deadline)
         if proof is True:
-            return Reach(label, center, radius, "unreachable")
+            return Reach(label, center, radius, "unreachable", prismatic=pr)
         if proof is False:   # a box's middle pose reached it
             return found(witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS))
         if polish and not (deadline is not None and time.perf_counter() > deadline):
             phi = witness(scenario, center, radius, seed=seed + 1, starts=4 * WITNESS_STARTS)
             if phi is not None:
                 return found(phi)
-    return Reach(label, center, radius, "unknown")
+    return Reach(label, center, radius, "unknown", prismatic=pr)
 
 
 def scenario_reach(scenario: Scenario, *, max_boxes: int = MAX_BOXES, deadline: float | None = None) -> list[Reach]:
@@ -366,4 +369,5 @@ def require_reachable(scenario: Scenario, *, max_boxes: int = 5_000) -> None:
         if witness(scenario, d.center, d.radius, polish=False) is not None:
             continue
         if prove_unreachable(scenario, d.center, d.radius, max_boxes=max_boxes) is True:
-            raise ScenarioError(Reach(label, tuple(d.center), d.radius, "unreachable").sentence())
+            raise ScenarioError(Reach(label, tuple(d.center), d.radius, "unreachable",
+                                      prismatic=bool(scenario.arm.prismatic)).sentence())
