@@ -96,3 +96,21 @@ def test_tune_scores_random_poses_of_a_mixed_arm():
     for pose, run in zip(t.poses[1:], runs[1:]):
         np.testing.assert_array_equal(run.arm.initial_state, pose)
         assert box[1, 0] < run.arm.lengths[1] < box[1, 1] and run.arm.initial_angles[1] == 0.4
+
+
+def test_one_joints_gain_is_a_sweep_and_tune_variable():
+    from armnav.tunespec import TuneSpec
+    sc = _mixed()
+    spec = sampling.SweepSpec(samples=4, seed=3, vary=("gain", "gain_4"), ranges={"gain": [0.01, 0.1],
+                                                                                 "gain_4": [0.5, 2.0]})
+    assert sampling.columns(sc, spec.vary) == ["gain", "gain_4"]
+    for v, run in sampling.draw(sc, spec):
+        assert 0.5 <= v["gain_4"] <= 2.0
+        assert run.control.gain == (v["gain"],) * 3 + (v["gain_4"],)
+    with pytest.raises(ScenarioError, match="gain_5"):
+        sampling.SweepSpec(vary=("gain_5",), ranges={"gain_5": [0.1, 1.0]}).check(sc)
+    assert "gain_4" not in TuneSpec().space(sc)
+    space = TuneSpec(ranges={"gain_4": [0.5, 2.0]}).space(sc)
+    assert space["gain_4"] == (0.5, 2.0) and "gain" in space
+    from armnav.tune import start_params
+    assert "gain_4" not in start_params(sc) and start_params(sc, space)["gain_4"] == sc.control.gain

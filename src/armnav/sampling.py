@@ -16,7 +16,8 @@ A variation is a dict ``{column: value}``; :func:`apply` turns it into a scenari
 - ``landmarks`` -> ``lm1_x, lm1_y, ..``: every landmark centre moved uniformly within a disk of
   radius ``landmark_jitter``; ``target`` -> ``target_x, target_y`` the same for the target;
 - a parameter (``xi``, ``gain``, ``tau``, ``eta`` for every disk, ``eta_1 .. eta_h``,
-  ``eta_target``) -> a column of that name, uniform (or log-uniform) in its range;
+  ``eta_target``, ``gain_1 .. gain_n`` for one joint's gain, e.g. a prismatic joint's, whose
+  units differ) -> a column of that name, uniform (or log-uniform) in its range;
 - ``attractor`` -> a column ``attractor``: one of ``attractors`` (default: every attractor the
   controller has, ``[control] attractor``), uniformly.
 
@@ -37,7 +38,7 @@ from . import checks
 from .text import key, short
 from .errors import OrderingWarning, ScenarioError
 from .chain import state_names
-from .scenario import Scenario, state_box
+from .scenario import Scenario, expand, state_box
 
 STRUCTURAL = ("initial_angles", "landmarks", "target")
 CATEGORICAL = ("attractor",)
@@ -101,7 +102,12 @@ def check_attractors(where: str, value: Any) -> tuple[str, ...]:
 def parameter_names(scenario: Scenario) -> list[str]:
     """The parameters a sweep or a study can vary for this scenario."""
     h = len(scenario.landmarks)
-    return list(PARAMETERS) + [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]
+    return list(PARAMETERS) + [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"] + joint_gains(scenario)
+
+
+def joint_gains(scenario: Scenario) -> list[str]:
+    """``gain_1 .. gain_n``: one joint's gain g_i (eq. 12), overriding ``gain`` for that joint."""
+    return [f"gain_{i}" for i in range(1, scenario.arm.n + 1)]
 
 
 _integer, _nonnegative, check_keys = checks.integer, checks.nonnegative, checks.check_keys
@@ -127,7 +133,8 @@ class SweepSpec:
         ``"target"`` (centres jittered by ``landmark_jitter``), ``"attractor"`` (``[control]
         attractor`` drawn from ``attractors``: a categorical column, ``by_attractor`` in
         ``summary.json``), or a parameter with a range in ``ranges``: ``"xi"``, ``"gain"``,
-        ``"tau"``, ``"eta"`` (every disk), ``"eta_1"`` .. ``"eta_h"``, ``"eta_target"``. The
+        ``"tau"``, ``"eta"`` (every disk), ``"eta_1"`` .. ``"eta_h"``, ``"eta_target"``,
+        ``"gain_1"`` .. ``"gain_n"`` (one joint's gain, overriding ``gain``). The
         first two are the axes of ``basin.png``.
         Constraint: non-empty, no name twice.
     angle_inset : number, default 0.05
@@ -307,6 +314,12 @@ def apply(scenario: Scenario, values: dict) -> Scenario:
     if "eta_target" in values:
         target = replace(target, eta=values["eta_target"])
     control = replace(control, **{k: values[k] for k in ("xi", "gain", "tau") if k in values})
+    own = [k for k in joint_gains(scenario) if k in values]
+    if own:
+        gains = list(expand(control.gain, n))
+        for k in own:
+            gains[int(k[5:]) - 1] = values[k]
+        control = replace(control, gain=tuple(gains))
     if "attractor" in values and values["attractor"] != getattr(control, "attractor", "target"):
         control = replace(control, attractor=values["attractor"])
     return scenario.replace(arm=arm, landmarks=tuple(landmarks), target=target, control=control)

@@ -29,7 +29,7 @@ from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, wall_budget  # noqa: F4
 from .files import write_json
 from .outputs import OutputFolder, check_folder
 from .status import STATUSES
-from .scenario import Scenario
+from .scenario import Scenario, expand
 from .stats import QUANTILES, Z95, quantiles, wilson_interval  # noqa: F401  (re-exported)
 
 OUTCOME_COLUMNS = ["status", "time_to_target", "min_margin", "landmarks_visited", "n_evaluations", "error"]
@@ -304,6 +304,7 @@ def base_values(scenario: Scenario, cols: list[str]) -> dict:
         out[f"eta_{p + 1}"] = lm.eta
     out["target_x"], out["target_y"] = scenario.target.center
     out["eta_target"] = scenario.target.eta
+    out.update(zip(sampling.joint_gains(scenario), expand(scenario.control.gain, scenario.arm.n)))
     for k in ("xi", "gain", "tau"):
         v = getattr(scenario.control, k)
         if not isinstance(v, tuple):

@@ -40,17 +40,20 @@ from .text import short
 from .errors import ScenarioError
 from .files import write_json, write_text
 from .outputs import OutputFolder, check_folder
-from .scenario import Scenario
+from .scenario import Scenario, expand
 from .stats import quantiles, wilson_interval
 from .tunespec import DEFAULT_RANGES, MAX_POSES, TuneSpec  # noqa: F401 (re-exported)
 from .sweep import Outcome, open_executor, progress_bar
 
-def start_params(scenario: Scenario) -> dict:
-    """The scenario's own values of the tuned parameters (gain, tau: only when scalar)."""
+def start_params(scenario: Scenario, space=()) -> dict:
+    """The scenario's own values of the tuned parameters (gain, tau: only when scalar; a joint's
+    ``gain_i`` only when it is in ``space``)."""
     out = {k: getattr(scenario.control, k) for k in ("xi", "gain", "tau")
            if not isinstance(getattr(scenario.control, k), tuple)}
     out.update({f"eta_{p + 1}": lm.eta for p, lm in enumerate(scenario.landmarks)})
     out["eta_target"] = scenario.target.eta
+    out.update((k, g) for k, g in zip(sampling.joint_gains(scenario), expand(scenario.control.gain, scenario.arm.n))
+               if k in space)
     return {k: float(v) for k, v in out.items()}
 
 
@@ -174,7 +177,7 @@ def open_study(tuning: _Tuning, storage: str, resume: bool, own: bool = False):
     else:
         for k, v in attrs.items():
             study.set_user_attr(k, v)
-        start = start_params(tuning.scenario)
+        start = start_params(tuning.scenario, tuning.space)
         inside = {k: v for k, v in start.items()
                   if isinstance(tuning.space.get(k), tuple) and tuning.space[k][0] <= v <= tuning.space[k][1]}
         own = getattr(tuning.scenario.control, "attractor", "target")
@@ -300,7 +303,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             folder.commit()
             return TuneRun(study, None, None, None, failed_runs=session["failed_runs"])
         best_sc, params = best
-        start = {**start_params(scenario), "attractor": getattr(scenario.control, "attractor", "target")}
+        start = {**start_params(scenario, tuning.space), "attractor": getattr(scenario.control, "attractor", "target")}
         evaluated = []
 
         def evaluate(p, poses):

@@ -44,7 +44,8 @@ class TuneSpec:
         The study's name in the storage. Constraint: non-empty.
     ranges : table, default {}
         A ``[tune.ranges]`` table: for ``xi``, ``gain``, ``tau``, ``eta`` (every disk) and
-        ``eta_1`` .. ``eta_h``, ``eta_target`` (overriding ``eta``), ``[low, high]``
+        ``eta_1`` .. ``eta_h``, ``eta_target`` (overriding ``eta``), ``gain_1`` .. ``gain_n``
+        (one joint's gain, overriding ``gain``: tuned only when given), ``[low, high]``
         (searched log-uniformly) or a number (fixed). Defaults: xi [1e-4, 0.1], gain
         [0.025, 0.1], tau [1e-6, 1e-4], eta [1e-3, 1]. Constraint: 0 < low < high.
     attractor : str or list of str, optional
@@ -123,4 +124,6 @@ class TuneSpec:
         out = {k: self.ranges[k] for k in ("xi", "gain", "tau")}
         for name in [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]:
             out[name] = self.ranges.get(name, self.ranges["eta"])
+        # one joint's own gain (e.g. a prismatic joint's, in other units) only when asked for
+        out.update({k: self.ranges[k] for k in sampling.joint_gains(scenario) if k in self.ranges})
         return out
