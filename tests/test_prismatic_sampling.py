@@ -114,3 +114,15 @@ def test_one_joints_gain_is_a_sweep_and_tune_variable():
     assert space["gain_4"] == (0.5, 2.0) and "gain" in space
     from armnav.tune import start_params
     assert "gain_4" not in start_params(sc) and start_params(sc, space)["gain_4"] == sc.control.gain
+
+
+def test_tune_poses_keep_a_short_stroke_clear_of_min_margin():
+    from armnav.tune import tune_length_inset
+    sc = _mixed()
+    short = sc.replace(arm=dataclasses.replace(sc.arm, length_limits=((3.9, 4.3), (2.0, 9.0))))
+    assert tune_length_inset(sc, 0.05) == sampling.DEFAULT_LENGTH_INSET
+    f = tune_length_inset(short, 0.05)
+    assert f == pytest.approx(0.05 / 0.4)
+    poses = np.array(sampling.random_poses(short, 50, 1, 0.05, length_inset=f))
+    assert np.all(poses[:, 1] >= 3.9 + 0.05 - 1e-12) and np.all(poses[:, 1] <= 4.3 - 0.05 + 1e-12)
+    assert tune_length_inset(armnav.paper_example(), 0.3) == sampling.DEFAULT_LENGTH_INSET

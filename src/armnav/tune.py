@@ -57,6 +57,16 @@ def start_params(scenario: Scenario, space=()) -> dict:
     return {k: float(v) for k, v in out.items()}
 
 
+def tune_length_inset(scenario: Scenario, angle_inset: float) -> float:
+    """The fraction of every prismatic joint's range its random lengths keep clear: the sweep's
+    default, or more, so that each also starts at least ``angle_inset`` (in length units) from
+    its limits, as ``min_margin < angle_inset`` promises (at most 0.45 of a short stroke)."""
+    widths = [hi - lo for lo, hi in scenario.arm.length_limits or ()]
+    if not widths:
+        return sampling.DEFAULT_LENGTH_INSET
+    return min(0.45, max(sampling.DEFAULT_LENGTH_INSET, angle_inset / min(widths)))
+
+
 def success(o: Outcome, h: int, min_margin: float) -> bool:
     """Reached the target through all h landmarks, keeping min_k S_k >= min_margin."""
     return o.reached and o.landmarks_visited == h and o.min_margin is not None and o.min_margin >= min_margin
@@ -84,10 +94,11 @@ class _Tuning:
         self.trial_base = scenario.replace(simulation=replace(sim, t_final=self.t_final, stop_on_stall=True))
         self.h = len(scenario.landmarks)
         own = tuple(scenario.arm.initial_state)
+        fraction = tune_length_inset(scenario, spec.angle_inset)
         self.poses = [own] + sampling.random_poses(scenario, spec.poses - 1, (spec.seed, 0),
-                                                   spec.angle_inset, "tune.angle_inset")
+                                                   spec.angle_inset, "tune.angle_inset", fraction)
         self.eval_poses = sampling.random_poses(scenario, spec.eval_poses, (spec.seed, 1),
-                                                spec.angle_inset, "tune.angle_inset")
+                                                spec.angle_inset, "tune.angle_inset", fraction)
 
     def with_params(self, base: Scenario, params: dict) -> Scenario:
         return sampling.with_values(base, params)

@@ -36,7 +36,9 @@ class TuneSpec:
         A pose succeeds only if its smallest joint-limit margin min_k S_k stays at least this.
         Unit: rad. Constraint: >= 0 and below ``angle_inset``.
     angle_inset : number, default 0.05
-        How far random poses keep from every joint limit. Unit: rad. Constraint: >= 0.
+        How far random poses keep from every joint limit. Unit: rad. A prismatic joint's random
+        lengths keep 5% of its range, or this many length units if more (at most 45% of the
+        range), from its limits. Constraint: >= 0.
     t_final : number, optional
         The length of each run (default: the scenario's ``[simulation] t_final``).
         Unit: time.
