@@ -29,7 +29,7 @@ def _random_arm(rng, n):
                      joint_max=float(rng.uniform(1.6, 2.8)), joint_types=tuple(types), length_limits=tuple(limits))
     sc = armnav.paper_example(t_final=1.0)
     x = arm.chain.positions(np.array(arm.initial_state))[-1]
-    target = armnav.Landmark(center=tuple(x + 0.01), radius=0.5, eta=0.05)
+    target = armnav.Landmark(center=tuple(x), radius=0.5, eta=0.05)   # the initial point: in reach
     return sc.replace(arm=arm, landmarks=(), target=target)
 
 
