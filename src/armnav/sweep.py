@@ -29,7 +29,7 @@ from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, wall_budget  # noqa: F4
 from .files import write_json
 from .outputs import OutputFolder, check_folder
 from .status import STATUSES
-from .scenario import Scenario
+from .scenario import Scenario, expand
 from .stats import QUANTILES, Z95, quantiles, wilson_interval  # noqa: F401  (re-exported)
 
 OUTCOME_COLUMNS = ["status", "time_to_target", "min_margin", "landmarks_visited", "n_evaluations", "error"]
@@ -297,13 +297,14 @@ def by_category(values: list[dict], outcomes: list[Outcome], column: str) -> dic
 def base_values(scenario: Scenario, cols: list[str]) -> dict:
     """The unvaried scenario's value of each column (to mark it on the figures), where it has one."""
     out = {}
-    for i, a in enumerate(scenario.arm.initial_angles):
-        out[f"phi_{i + 1}"] = a
+    from .chain import state_names
+    out.update(zip(state_names(scenario.arm.chain.types), scenario.arm.initial_state))
     for p, lm in enumerate(scenario.landmarks):
         out[f"lm{p + 1}_x"], out[f"lm{p + 1}_y"] = lm.center
         out[f"eta_{p + 1}"] = lm.eta
     out["target_x"], out["target_y"] = scenario.target.center
     out["eta_target"] = scenario.target.eta
+    out.update(zip(sampling.joint_gains(scenario), expand(scenario.control.gain, scenario.arm.n)))
     for k in ("xi", "gain", "tau"):
         v = getattr(scenario.control, k)
         if not isinstance(v, tuple):
