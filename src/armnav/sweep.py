@@ -216,6 +216,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     """
     if chunk_size is not None:
         checks.integer_between("chunk_size", chunk_size, 1, MAX_CHUNK, " (a chunk's scenarios are drawn and held at once)")
+    executor.check_workers(workers, scheduler)   # input errors before the compile notice
     names = ("sweep.csv", "summary.json") + FIGURES
     check_folder(out, names=names, inputs=inputs)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)

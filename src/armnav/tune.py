@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from . import interrupts, sampling
+from . import executor, interrupts, sampling
 from .text import short
 from .errors import ScenarioError
 from .files import write_json, write_text
@@ -249,6 +249,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             raise ScenarioError(f"`--storage` {storage!r} is the scenario file this command reads; name "
                                 f"another database file")
     optuna = _optuna()
+    executor.check_workers(workers, scheduler)   # input errors before the compile notice
     if on_start is not None:
         on_start()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
