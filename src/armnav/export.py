@@ -35,7 +35,7 @@ import numpy as np
 from . import checks
 from .errors import ScenarioError
 from .files import write_text
-from .scenario import joint_box, rated_speeds
+from .scenario import rated_speeds, state_box
 
 DEFAULT_VELOCITY = 2 * math.pi   # rad/s: the URDF limit when [control] max_joint_speed is not set
 DEFAULT_EFFORT = 10.0            # the model has no dynamics: a placeholder loaders require
@@ -51,10 +51,7 @@ def joint_names(n: int) -> list[str]:
 def joint_limits(arm) -> list[tuple[float, float]]:
     """(lower, upper) of each joint's state: (theta, pi - theta), then (-phimax_i, phimax_i) for
     a revolute joint; a prismatic joint's [l_min, l_max] (``arm.length_limits``)."""
-    box = [(float(lo), float(hi)) for lo, hi in joint_box(arm)]
-    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
-        box[i] = (float(lo), float(hi))
-    return box
+    return [(float(lo), float(hi)) for lo, hi in state_box(arm)]
 
 
 def _velocity_limits(scenario, velocity) -> tuple[float, ...]:

@@ -102,6 +102,16 @@ def rated_speeds(scenario, velocity=None, default: float = 2 * math.pi) -> tuple
                  for i, v in enumerate(values))
 
 
+def state_box(arm) -> np.ndarray:
+    """(n, 2) closed ranges of the joint states q (MATH.md section 10): a revolute joint's angle
+    range of :func:`joint_box`, a prismatic joint's ``[l_min, l_max]`` (``length_limits``).
+    An all-revolute arm's box is :func:`joint_box` itself."""
+    box = joint_box(arm)
+    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+        box[i] = (lo, hi)
+    return box
+
+
 # -- the concepts ---------------------------------------------------------------------------
 
 @dataclass(frozen=True)

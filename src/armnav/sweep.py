@@ -29,7 +29,7 @@ from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, wall_budget  # noqa: F4
 from .files import write_json
 from .outputs import OutputFolder, check_folder
 from .status import STATUSES
-from .scenario import Scenario
+from .scenario import Scenario, expand
 from .stats import QUANTILES, Z95, quantiles, wilson_interval  # noqa: F401  (re-exported)
 
 OUTCOME_COLUMNS = ["status", "time_to_target", "min_margin", "landmarks_visited", "n_evaluations", "error"]
@@ -216,6 +216,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     """
     if chunk_size is not None:
         checks.integer_between("chunk_size", chunk_size, 1, MAX_CHUNK, " (a chunk's scenarios are drawn and held at once)")
+    executor.check_workers(workers, scheduler)   # input errors before the compile notice
     names = ("sweep.csv", "summary.json") + FIGURES
     check_folder(out, names=names, inputs=inputs)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)
@@ -297,13 +298,14 @@ def by_category(values: list[dict], outcomes: list[Outcome], column: str) -> dic
 def base_values(scenario: Scenario, cols: list[str]) -> dict:
     """The unvaried scenario's value of each column (to mark it on the figures), where it has one."""
     out = {}
-    for i, a in enumerate(scenario.arm.initial_angles):
-        out[f"phi_{i + 1}"] = a
+    from .chain import state_names
+    out.update(zip(state_names(scenario.arm.chain.types), scenario.arm.initial_state))
     for p, lm in enumerate(scenario.landmarks):
         out[f"lm{p + 1}_x"], out[f"lm{p + 1}_y"] = lm.center
         out[f"eta_{p + 1}"] = lm.eta
     out["target_x"], out["target_y"] = scenario.target.center
     out["eta_target"] = scenario.target.eta
+    out.update(zip(sampling.joint_gains(scenario), expand(scenario.control.gain, scenario.arm.n)))
     for k in ("xi", "gain", "tau"):
         v = getattr(scenario.control, k)
         if not isinstance(v, tuple):

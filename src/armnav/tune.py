@@ -35,23 +35,36 @@ from typing import Any
 
 import numpy as np
 
-from . import interrupts, sampling
+from . import executor, interrupts, sampling
 from .text import short
 from .errors import ScenarioError
 from .files import write_json, write_text
 from .outputs import OutputFolder, check_folder
-from .scenario import Scenario
+from .scenario import Scenario, expand
 from .stats import quantiles, wilson_interval
 from .tunespec import DEFAULT_RANGES, MAX_POSES, TuneSpec  # noqa: F401 (re-exported)
 from .sweep import Outcome, open_executor, progress_bar
 
-def start_params(scenario: Scenario) -> dict:
-    """The scenario's own values of the tuned parameters (gain, tau: only when scalar)."""
+def start_params(scenario: Scenario, space=()) -> dict:
+    """The scenario's own values of the tuned parameters (gain, tau: only when scalar; a joint's
+    ``gain_i`` only when it is in ``space``)."""
     out = {k: getattr(scenario.control, k) for k in ("xi", "gain", "tau")
            if not isinstance(getattr(scenario.control, k), tuple)}
     out.update({f"eta_{p + 1}": lm.eta for p, lm in enumerate(scenario.landmarks)})
     out["eta_target"] = scenario.target.eta
+    out.update((k, g) for k, g in zip(sampling.joint_gains(scenario), expand(scenario.control.gain, scenario.arm.n))
+               if k in space)
     return {k: float(v) for k, v in out.items()}
+
+
+def tune_length_inset(scenario: Scenario, angle_inset: float) -> float:
+    """The fraction of every prismatic joint's range its random lengths keep clear: the sweep's
+    default, or more, so that each also starts at least ``angle_inset`` (in length units) from
+    its limits, as ``min_margin < angle_inset`` promises (at most 0.45 of a short stroke)."""
+    widths = [hi - lo for lo, hi in scenario.arm.length_limits or ()]
+    if not widths:
+        return sampling.DEFAULT_LENGTH_INSET
+    return min(0.45, max(sampling.DEFAULT_LENGTH_INSET, angle_inset / min(widths)))
 
 
 def success(o: Outcome, h: int, min_margin: float) -> bool:
@@ -80,18 +93,19 @@ class _Tuning:
         self.t_final = spec.t_final or sim.t_final
         self.trial_base = scenario.replace(simulation=replace(sim, t_final=self.t_final, stop_on_stall=True))
         self.h = len(scenario.landmarks)
-        own = tuple(scenario.arm.initial_angles)
+        own = tuple(scenario.arm.initial_state)
+        fraction = tune_length_inset(scenario, spec.angle_inset)
         self.poses = [own] + sampling.random_poses(scenario, spec.poses - 1, (spec.seed, 0),
-                                                   spec.angle_inset, "tune.angle_inset")
+                                                   spec.angle_inset, "tune.angle_inset", fraction)
         self.eval_poses = sampling.random_poses(scenario, spec.eval_poses, (spec.seed, 1),
-                                                spec.angle_inset, "tune.angle_inset")
+                                                spec.angle_inset, "tune.angle_inset", fraction)
 
     def with_params(self, base: Scenario, params: dict) -> Scenario:
         return sampling.with_values(base, params)
 
     def runs(self, params: dict, poses) -> list[Scenario]:
         sc = self.with_params(self.trial_base, params)
-        return [sampling.with_values(sc, sampling.pose_values(p)) for p in poses]
+        return [sampling.with_values(sc, sampling.pose_values(p, sc)) for p in poses]
 
     def fixed(self) -> dict:
         out = {k: v for k, v in self.space.items() if not isinstance(v, tuple)}
@@ -174,7 +188,7 @@ def open_study(tuning: _Tuning, storage: str, resume: bool, own: bool = False):
     else:
         for k, v in attrs.items():
             study.set_user_attr(k, v)
-        start = start_params(tuning.scenario)
+        start = start_params(tuning.scenario, tuning.space)
         inside = {k: v for k, v in start.items()
                   if isinstance(tuning.space.get(k), tuple) and tuning.space[k][0] <= v <= tuning.space[k][1]}
         own = getattr(tuning.scenario.control, "attractor", "target")
@@ -235,6 +249,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             raise ScenarioError(f"`--storage` {storage!r} is the scenario file this command reads; name "
                                 f"another database file")
     optuna = _optuna()
+    executor.check_workers(workers, scheduler)   # input errors before the compile notice
     if on_start is not None:
         on_start()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
@@ -300,7 +315,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             folder.commit()
             return TuneRun(study, None, None, None, failed_runs=session["failed_runs"])
         best_sc, params = best
-        start = {**start_params(scenario), "attractor": getattr(scenario.control, "attractor", "target")}
+        start = {**start_params(scenario, tuning.space), "attractor": getattr(scenario.control, "attractor", "target")}
         evaluated = []
 
         def evaluate(p, poses):
