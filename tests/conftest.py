@@ -38,6 +38,20 @@ def random_arm_model(rng, n):
                  eta=rng.uniform(0.01, 1, h + 1), phi0=phi)
 
 
+def obstacles_near(rng, pts, m):
+    """m obstacle disks near the arm's joints pts (k, 2), so that the terms matter, but clear of
+    every link: (centres, radii) as lists."""
+    from armnav.obstacles import distances
+    centers, radii = [], []
+    while len(centers) < m:
+        c = pts[rng.integers(0, len(pts))] + rng.uniform(-3, 3, 2)
+        d = float(np.min(distances(pts, c[None])))
+        if d > 0.2:
+            centers.append(c)
+            radii.append(rng.uniform(0.1, 0.9) * d)
+    return centers, radii
+
+
 def random_scenario(rng, n=None, t_final=3.0, switching="reach"):
     """A random valid scenario: landmarks placed where the arm can reach, at increasing distance."""
     n = int(rng.integers(2, 7)) if n is None else n

@@ -15,8 +15,9 @@ import armnav
 from armnav.chain import PRISMATIC, REVOLUTE, Chain
 from armnav.lyapunov import joint_margins, lyapunov, lyapunov_gradient, lyapunov_hessian
 from armnav.model import Model
-from armnav.obstacles import clearance_functions, distances
+from armnav.obstacles import clearance_functions
 from armnav.terms import TERMS, Term, compose
+from conftest import obstacles_near
 
 
 def _mixed_model(rng, n, m, terms=None):
@@ -37,13 +38,7 @@ def _mixed_model(rng, n, m, terms=None):
     base = rng.uniform(-5, 5, 2)
     chain = Chain(base, types, np.where(pr, angles, lengths))
     pts = chain.positions(q)
-    centers, radii = [], []
-    while len(centers) < m:
-        c = pts[rng.integers(0, n + 1)] + rng.uniform(-3, 3, 2)
-        d = float(np.min(distances(pts, c[None])))
-        if d > 0.2:
-            centers.append(c)
-            radii.append(rng.uniform(0.1, 0.9) * d)
+    centers, radii = obstacles_near(rng, pts, m)
     h = int(rng.integers(0, 4))
     nb = n + 1 + int(np.count_nonzero(pr[1:]))
     return Model(base=base, lengths=lengths, theta=theta, joint_max=jm, tau=rng.uniform(1e-5, 1e-2, nb),

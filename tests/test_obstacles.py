@@ -22,6 +22,7 @@ from armnav.obstacles import clearance_functions, distances
 from armnav.terms import compose
 from armnav.loading import from_dict
 from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
+from conftest import obstacles_near
 
 # between LM2 (24, 17) and LM3 (19, 23): the unobstructed end effector passes through it
 IN_THE_WAY = ((21.5, 20.0), 0.8)
@@ -38,13 +39,7 @@ def _random_model(rng, n, m):
     phi[1:] = rng.uniform(-0.9, 0.9, n - 1) * jm
     base, lengths = rng.uniform(-5, 5, 2), rng.uniform(0.5, 3.0, n)
     pts = joint_positions(base, lengths, phi)
-    centers, radii = [], []
-    while len(centers) < m:  # obstacles near the arm (so that the terms matter), but clear of it
-        c = pts[rng.integers(0, n + 1)] + rng.uniform(-3, 3, 2)
-        d = float(np.min(distances(pts, c[None])))
-        if d > 0.2:
-            centers.append(c)
-            radii.append(rng.uniform(0.1, 0.9) * d)
+    centers, radii = obstacles_near(rng, pts, m)
     h = int(rng.integers(0, 4))
     return Model(base=base, lengths=lengths, theta=theta, joint_max=jm, tau=rng.uniform(1e-5, 1e-2, n + 1),
                  gain=rng.uniform(0.01, 0.2, n), xi=rng.uniform(1e-3, 1), centers=rng.uniform(-8, 8, (h + 1, 2)),
