@@ -215,6 +215,13 @@ def resolve(spec: PhysicsSpec, scenario, rated=None) -> ArmPhysics:
     revolute joints or one per joint (default ``[control] max_joint_speed`` and
     ``max_length_speed``, as :func:`armnav.export.urdf`'s velocity limits), which size the
     default torque limits."""
+    # huge inputs (masses 1e308) overflow the derived numbers: the finiteness checks at the end
+    # name the field in one line, without NumPy's warnings before it
+    with np.errstate(all="ignore"):
+        return _resolve(spec, scenario, rated)
+
+
+def _resolve(spec: PhysicsSpec, scenario, rated) -> ArmPhysics:
     from ..scenario import rated_speeds
     arm = scenario.arm
     n = arm.n
@@ -236,8 +243,7 @@ def resolve(spec: PhysicsSpec, scenario, rated=None) -> ArmPhysics:
         mass = _per(spec.masses, n)
     else:
         mass = (DEFAULT_DENSITY if spec.density is None else spec.density) * volume
-    with np.errstate(invalid="ignore", over="ignore"):
-        sleeve_m = np.where(pr, mass * (v_sleeve / volume), 0.0)
+    sleeve_m = np.where(pr, mass * (v_sleeve / volume), 0.0)
     body_m = np.where(pr, mass - sleeve_m, mass)
     inertia = capsule(body_m, np.where(pr, stroke, lengths), rod_r)
     sleeve_i = np.where(pr[:, None], capsule(np.where(pr, sleeve_m, 1.0), sleeve_len, radius), 0.0)
