@@ -10,7 +10,8 @@ A :class:`Chain` holds the base, the type codes and the fixed parameter of every
 length of a revolute one, the angle of a prismatic one); :meth:`Chain.positions` is the one
 NumPy forward kinematics (``armnav.kinematics`` calls it). The compiled twin, with the
 derivatives dP_k/dq_j and the one chain rule of every task-space term, is
-:mod:`armnav.terms.chain`; both use the codes of :data:`JOINT_TYPES`.
+:mod:`armnav.terms.chain`; both take each joint type's ``link`` and rates from its module
+(:mod:`armnav.joints`), by its code.
 
 Examples
 --------
@@ -26,30 +27,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class JointType:
-    """One row of :data:`JOINT_TYPES`: its scenario name, compiled code, the symbol of its state
-    (for column names: ``phi_3``, ``l_3``) and the unit of its state and of its speed."""
-
-    name: str
-    code: int
-    symbol: str
-    unit: str
-    speed_unit: str
+from .joints import BUILTIN, BY_NAME, JointType, registered  # noqa: F401  (BY_NAME: the names' table)
 
 
+# the codes of the built-in joint types (armnav.joints.BUILTIN); BY_NAME holds every registered one
 REVOLUTE, PRISMATIC = 0, 1
-JOINT_TYPES: tuple[JointType, ...] = (
-    JointType("revolute", REVOLUTE, "phi", "rad", "rad per unit time"),
-    JointType("prismatic", PRISMATIC, "l", "length", "length per unit time"),
-)
-BY_NAME = {t.name: t for t in JOINT_TYPES}
+assert BUILTIN[REVOLUTE].name == "revolute" and BUILTIN[PRISMATIC].name == "prismatic"
+
+
+def joint_types() -> tuple[JointType, ...]:
+    """Every registered joint type, in code order (:func:`armnav.joints.registered`)."""
+    return registered()
 
 
 def state_names(types) -> list[str]:
-    """The name of each joint's state, in chain order: ``phi_i`` or ``l_i``."""
-    return [f"{JOINT_TYPES[int(c)].symbol}_{i + 1}" for i, c in enumerate(types)]
+    """The name of each joint's state, in chain order: ``phi_i`` or ``l_i`` (the type's symbol)."""
+    reg = registered()
+    return [f"{reg[int(c)].symbol}_{i + 1}" for i, c in enumerate(types)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,18 +72,34 @@ class Chain:
         return int(self.types.shape[0])
 
     @property
+    def kinds(self) -> tuple[JointType, ...]:
+        """Each joint's :class:`armnav.joints.JointType`."""
+        reg = registered()
+        return tuple(reg[int(c)] for c in self.types)
+
+    @property
     def prismatic(self) -> np.ndarray:
-        """(n,) bool: which joints are prismatic."""
-        return self.types == PRISMATIC
+        """(n,) bool: which joints' states are lengths (prismatic; a type of KIND "length")."""
+        return np.array([t.kind == "length" for t in self.kinds], bool)
+
+    def rates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) each joint's d angle/dq and d length/dq (its type's rates)."""
+        kinds = self.kinds
+        return np.array([t.angle_rate for t in kinds]), np.array([t.length_rate for t in kinds])
 
     def angles_lengths(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Every link's relative angle and length at the states q (..., n) -> (..., n) each (an
-        all-revolute chain's lengths: (n,), broadcasting)."""
+        all-revolute chain's lengths: (n,), broadcasting): each joint type's ``link``."""
         q = np.asarray(q, float)
         if self.all_revolute:
             return q, self.fixed   # (n,): broadcasts against q
-        pr = self.prismatic
-        return np.where(pr, self.fixed, q), np.where(pr, q, self.fixed)
+        phi = np.empty(np.broadcast_shapes(q.shape, self.fixed.shape))
+        length = np.empty_like(phi)
+        for t in set(self.kinds):
+            sel = self.types == t.code
+            a, ln = t.link(q[..., sel], self.fixed[sel])
+            phi[..., sel], length[..., sel] = a, ln
+        return phi, length
 
     def positions(self, q) -> np.ndarray:
         """Joint positions P_0 = base, ..., P_n = X (eq. 1). q (..., n) -> (..., n+1, 2)."""
@@ -103,26 +113,33 @@ class Chain:
 
     def columns(self, points, q) -> np.ndarray:
         """The end effector's Jacobian columns dX/dq_i at the joint positions (n+1, 2) of the
-        states q (n,): rot90(X - P_{i-1}) for a revolute joint (eq. 2), the link's unit vector
-        u_i for a prismatic one (MATH.md section 10). -> (n, 2); batched: (..., n+1, 2), (..., n)
-        -> (..., n, 2)."""
+        states q (n,): a_i rot90(X - P_{i-1}) + b_i u_i with the joint type's rates: eq. (2)'s
+        lever for a revolute joint, the link's unit vector u_i for a prismatic one (MATH.md
+        section 10). -> (n, 2); batched: (..., n+1, 2), (..., n) -> (..., n, 2)."""
         points = np.asarray(points, float)
         rel = points[..., -1:, :] - points[..., :-1, :]
         out = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)
         if not self.all_revolute:
-            pr = self.prismatic
+            ra, rl = self.rates()
             link = points[..., 1:, :] - points[..., :-1, :]
-            out[..., pr, :] = link[..., pr, :] / np.asarray(q, float)[..., pr, None]
+            u = link / np.linalg.norm(link, axis=-1, keepdims=True)
+            out = ra[:, None] * out + rl[:, None] * u
         return out
 
 
-def require_revolute(scenario, feature: str) -> None:
-    """Refuse, before any work, a scenario with prismatic joints for a feature that does not
-    implement them yet (one line naming the field, the joints and the feature), instead of
-    treating the joints as revolute."""
-    pr = scenario.arm.prismatic
-    if pr:
+def require_types(scenario, feature: str, names=("revolute",)) -> None:
+    """Refuse, before any work, a scenario with a joint type that ``feature`` does not
+    implement (one line naming the field, the joints and the feature), instead of treating its
+    joints as another type's."""
+    other = [(i, t) for i, t in enumerate(scenario.arm.types) if t not in names]
+    if other:
         from .errors import ScenarioError
-        joints = ", ".join(str(i + 1) for i in pr)
-        raise ScenarioError(f"`arm.joint_types`: {feature} does not support prismatic joints yet (joint"
-                            f"{'s' if len(pr) > 1 else ''} {joints}); `armnav run` and armnav.simulate do")
+        kinds = sorted({t for _, t in other})
+        joints = ", ".join(str(i + 1) for i, _ in other)
+        raise ScenarioError(f"`arm.joint_types`: {feature} does not support {' or '.join(kinds)} joints yet (joint"
+                            f"{'s' if len(other) > 1 else ''} {joints}); `armnav run` and armnav.simulate do")
+
+
+def require_revolute(scenario, feature: str) -> None:
+    """:func:`require_types` with the revolute joint only."""
+    require_types(scenario, feature, ("revolute",))

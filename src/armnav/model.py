@@ -101,22 +101,23 @@ class Model:
     attractor: str = "target"   # "target" (eq. 8) or "landmark" (MATH.md section 9)
     terms: tuple = TERMS
     # the chain (MATH.md section 10); None: all revolute
-    joint_types: np.ndarray | None = None   # (n,) codes of armnav.chain.JOINT_TYPES
+    joint_types: np.ndarray | None = None   # (n,) codes of armnav.joints
     fixed_angles: np.ndarray | None = None  # (n,) relative angles of the prismatic joints
     length_limits: np.ndarray | None = None  # (n, 2) [l_min, l_max] of the prismatic joints
 
     @cached_property
     def types(self) -> np.ndarray:
-        """(n,) int64 joint type codes (0 revolute, 1 prismatic: ``armnav.chain.JOINT_TYPES``)."""
+        """(n,) int64 joint type codes (0 revolute, 1 prismatic: :mod:`armnav.joints`)."""
         if self.joint_types is None:
             return np.zeros(self.n, np.int64)
         return np.ascontiguousarray(self.joint_types, dtype=np.int64)
 
     @cached_property
     def prismatic(self) -> np.ndarray:
-        """(n,) bool: which joints are prismatic."""
-        from .chain import PRISMATIC
-        return self.types == PRISMATIC
+        """(n,) bool: which joints' states are lengths (prismatic: a joint type of KIND "length")."""
+        from .joints import registered
+        reg = registered()
+        return np.array([reg[int(c)].kind == "length" for c in self.types], bool)
 
     @cached_property
     def jt(self) -> np.ndarray:
@@ -126,7 +127,14 @@ class Model:
 
     @property
     def all_revolute(self) -> bool:
-        return not bool(np.any(self.prismatic))
+        """Whether every joint is revolute (type code 0)."""
+        return not bool(np.any(self.types != 0))
+
+    @property
+    def joint_set(self) -> tuple:
+        """The joint types the compiled modules must know (:func:`armnav.joints.needed`)."""
+        from .joints import needed
+        return needed(self.types)
 
     @cached_property
     def fixed(self) -> np.ndarray:
@@ -163,13 +171,13 @@ class Model:
     def math(self):
         """The compiled composition module (:mod:`armnav.terms.compose`) for ``terms``."""
         from .integrators.kernels import build
-        return build(self.terms)[0]
+        return build(self.terms, self.joint_set)[0]
 
     @cached_property
     def kernel(self):
         """The compiled Rodas4 kernel module (``integrators/_rodas_kernel``) for ``terms``."""
         from .integrators.kernels import build
-        return build(self.terms)[1]
+        return build(self.terms, self.joint_set)[1]
 
     @property
     def structured_ok(self) -> bool:
@@ -222,8 +230,10 @@ class Model:
         obs = tuple(getattr(sc, "obstacles", ()))
         pr = np.zeros(n, bool)
         pr[list(arm.prismatic)] = True
-        nb = n + 1 + int(np.count_nonzero(pr[1:]))   # the margins (terms.joint_limits.count)
-        chain = arm.chain if pr.any() else None
+        from .terms.joint_limits import count
+        nb = count(arm)   # the margins
+        chain = arm.chain
+        mixed = bool(np.any(chain.types != 0))
         limits = np.full((n, 2), np.nan)
         if pr.any():
             limits[pr] = np.array(arm.length_limits, float).reshape(-1, 2)
@@ -245,7 +255,7 @@ class Model:
             obstacle_beta=np.array([ob.beta for ob in obs], float),
             attractor=getattr(ctl, "attractor", "target"),
             terms=TERMS if terms is None else tuple(terms),
-            joint_types=None if not pr.any() else chain.types.copy(),
-            fixed_angles=None if not pr.any() else np.array(arm.initial_angles, float),
+            joint_types=None if not mixed else chain.types.copy(),
+            fixed_angles=None if not mixed else np.array(arm.initial_angles, float),
             length_limits=None if not pr.any() else limits,
         )

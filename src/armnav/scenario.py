@@ -104,12 +104,11 @@ def rated_speeds(scenario, velocity=None, default: float = 2 * math.pi) -> tuple
 
 def state_box(arm) -> np.ndarray:
     """(n, 2) closed ranges of the joint states q (MATH.md section 10): a revolute joint's angle
-    range of :func:`joint_box`, a prismatic joint's ``[l_min, l_max]`` (``length_limits``).
-    An all-revolute arm's box is :func:`joint_box` itself."""
-    box = joint_box(arm)
-    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
-        box[i] = (lo, hi)
-    return box
+    range of :func:`joint_box`, a prismatic joint's ``[l_min, l_max]`` (``length_limits``):
+    each joint type's ``box`` (:mod:`armnav.joints`). An all-revolute arm's box is
+    :func:`joint_box` itself."""
+    from .joints import limits_of, of_arm
+    return np.array([t.box(limits_of(arm, i)) for i, t in enumerate(of_arm(arm))], float).reshape(-1, 2)
 
 
 # -- the concepts ---------------------------------------------------------------------------
@@ -218,8 +217,10 @@ class Arm:
 
     @property
     def prismatic(self) -> tuple[int, ...]:
-        """The indices (0-based) of the prismatic joints."""
-        return tuple(i for i, t in enumerate(self.types) if t == "prismatic")
+        """The indices (0-based) of the prismatic joints: those whose state is a length (a
+        joint type of KIND "length", :mod:`armnav.joints`)."""
+        from .joints import BY_NAME
+        return tuple(i for i, t in enumerate(self.types) if BY_NAME[t].kind == "length")
 
     @property
     def chain(self):
@@ -249,7 +250,7 @@ class Arm:
         if self.joint_types is not None:
             types = self.joint_types
             if not isinstance(types, (list, tuple)):
-                raise ScenarioError(f"`arm.joint_types` must be a list of \"revolute\" or \"prismatic\", "
+                raise ScenarioError(f"`arm.joint_types` must be a list of {' or '.join(map(repr, BY_NAME))}, "
                                     f"got {short(types)}")
             if len(types) != n:
                 raise ScenarioError(f"`arm.joint_types` must have {n} entries (one per link), got {len(types)}: "
@@ -285,20 +286,23 @@ class Arm:
         set_(self, "length_limits", tuple(out))
 
     def _check_domain(self):
-        phi, theta = self.initial_angles, self.link1_limit
-        (lo, hi), limits = joint_box(self)[0], expand(self.joint_max, self.n - 1)
-        # S_1 = phi_1 - theta, S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| (exact |.|)
-        s = [phi[0] - lo, hi - abs(phi[0])] + [m - abs(a) for a, m in zip(phi[1:], limits)]
-        pr = set(self.prismatic)   # a prismatic joint's angle is fixed: its angle limits are ignored
-        for k, margin in enumerate(s):
-            if (1 if k < 2 else k) - 1 in pr:
-                continue
-            if not margin > 0:
-                from .terms.joint_limits import margin_name   # the names' one table (numba: only here)
-                joint, name = margin_name(k)
-                bound = f"theta = {short(theta)}" if joint == 1 else f"phimax_{joint} = {short(limits[joint - 2])}"
-                raise ScenarioError(f"`arm.initial_angles[{joint - 1}]` = {short(phi[joint - 1])} is outside D: "
-                                    f"joint {joint} needs {name} > 0 ({bound})")
+        from .joints import limits_of, of_arm
+        theta, q0 = self.link1_limit, self.initial_state
+        k = 0
+        for i, t in enumerate(of_arm(self)):
+            (form, a, b), = t.limits(limits_of(self, i))[0]
+            q = q0[i]
+            # the type's margins, exact |.| (terms.joint_limits smooths it within 1e-9)
+            margins = {"low_abs": (q - a, b - abs(q)), "abs": (b - abs(q),), "box": (q - a, b - q)}[form]
+            names = t.limits(limits_of(self, i))[1]
+            if t.kind == "angle":   # a length joint's are checked with its length_limits (_check_chain)
+                for j, (margin, name) in enumerate(zip(margins, names)):
+                    if not margin > 0:
+                        bound = (f"theta = {short(theta)}" if i == 0 else
+                                 f"phimax_{i + 1} = {short(expand(self.joint_max, self.n - 1)[i - 1])}")
+                        raise ScenarioError(f"`arm.initial_angles[{i}]` = {short(self.initial_angles[i])} is outside "
+                                            f"D: joint {i + 1} needs S_{k + j + 1} = {name} > 0 ({bound})")
+            k += len(margins)
 
 
 @dataclass(frozen=True)

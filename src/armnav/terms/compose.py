@@ -16,8 +16,9 @@ Gradient (eq. 11): f_i = G . J_i + F r_i, with J_i = dX/dq_i the end effector's 
 Hessian: H = Jac Hx Jac^T + rj r^T + r rj^T - W + F d2R,  rj_i = (X - a_p) . J_i,
 Hx = bracket I + eta_p ((X - a)(X - c)^T + (X - c)(X - a)^T) + F eta_p I,
 W_ij = rho_min(i,j) w_max(i,j) (G . d2X/dq_i dq_j, :mod:`armnav.terms.chain`):
-w_m = G . (X - P_{m-1}) (revolute m) or -cross(u_m, G) (prismatic m), rho = 1 for a revolute
-joint and 0 for a prismatic one; all revolute, W_ij = w_max(i,j). d2R is diagonal for
+w_m = a_m G . (X - P_{m-1}) - b_m cross(u_m, G), rho = a the rate at which a joint turns what
+follows it (1 revolute, 0 prismatic: the joint type's rates, :mod:`armnav.joints`); all
+revolute, W_ij = w_max(i,j). d2R is diagonal for
 separable terms (``cdt`` = F diag) and dense for the others (added by :func:`full_hessian`:
 joint-space ones directly, task-space ones through the chain rule).
 
@@ -35,7 +36,10 @@ import numpy as np
 from numba import njit
 
 from . import MAX_TERMS
-from . import chain as _chain
+
+_chain = globals().get("_CHAIN")   # kernels.build injects a chain built for more joint types
+if _chain is None:
+    from . import chain as _chain
 
 TERMS = globals().get("_TERMS")
 if TERMS is None:
@@ -286,10 +290,7 @@ def jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt,
         jx[i] = cx
         jy[i] = cy
         rj[i] = cx * rx + cy * ry
-        if jt.shape[0] == 0 or jt[i] == 0:
-            w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
-        else:
-            w[i] = -(cx * gy - cy * gx)
+        w[i] = _chain.w_column(jt, i, q, px, py, xx, xy, gx, gy)
         cdt[i] = c * dtj[i]
     if task_active(toff):
         _chain.pull_back_w(q, jt, px, py, gp, c, w)
@@ -313,8 +314,9 @@ def hessian(jt, jx, jy, rj, tj, w, cdt, hx, out):
         uy = jx[i] * hx[1] + jy[i] * hx[2]
         for j in range(n):
             v = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j]
-            if jt[min(i, j)] == 0:
-                v -= w[max(i, j)]
+            ra = _chain.turn_rate(jt, min(i, j))
+            if ra != 0.0:
+                v -= ra * w[max(i, j)]
             out[i, j] = v
         out[i, i] += cdt[i]
 
@@ -327,8 +329,9 @@ def hessian_row(a, jt, jx, jy, rj, tj, w, cdt, hx, out):
     uy = jx[a] * hx[1] + jy[a] * hx[2]
     for j in range(n):
         v = ux * jx[j] + uy * jy[j] + rj[a] * tj[j] + tj[a] * rj[j]
-        if jt.shape[0] == 0 or jt[min(a, j)] == 0:
-            v -= w[max(a, j)]
+        ra = _chain.turn_rate(jt, min(a, j))
+        if ra != 0.0:
+            v -= ra * w[max(a, j)]
         out[j] = v
     out[a] += cdt[a]
 
@@ -479,8 +482,7 @@ def _term_hess_dense(k, t, q, px, py, jt, tp, toff, hess):
     _chain.pull_back_w(q, jt, px, py, gp, 1.0, w)
     for i in range(n):
         for j in range(n):
-            if jt.shape[0] == 0 or jt[min(i, j)] == 0:
-                hess[i, j] -= w[max(i, j)]
+            hess[i, j] -= _chain.turn_rate(jt, min(i, j)) * w[max(i, j)]
 
 
 @njit(**_JIT_ALLOC)

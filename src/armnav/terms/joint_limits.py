@@ -8,10 +8,12 @@ all-revolute arm has the paper's n+1 margins S_1..S_{n+1}. The domain D is where
 T is separable (each S_k depends on one joint), so its Hessian is diagonal and the
 structured O(n) solve of the compiled path keeps working with it.
 
+Each joint's margins come from its type's module (``limits``, :mod:`armnav.joints`) as one
+row (form, a, b) of three forms: LOW_ABS (S = q - a and S = b - |q|: revolute joint 1), ABS
+(S = b - |q|: one margin) and BOX (S = q - a and S = b - q: prismatic).
 Parameters (``pack``): an all-revolute arm ``[0, theta, tau_1..tau_{n+1}, phimax_2..phimax_n]``
-(the paper's arm: its own loop, no joint kind tests); any other chain ``[1, then per joint:
-kind, a, b, tau_a, tau_b]``, kind FIRST (a = theta, b = pi - theta), REVOLUTE (b = phimax;
-one margin, tau_a) or PRISMATIC (a = l_min, b = l_max). Cost O(n).
+(the paper's arm: its own loop, no form tests); any other chain ``[1, then per joint:
+form, a, b, tau_a, tau_b]`` (tau_b unused by ABS). Cost O(n).
 """
 
 from __future__ import annotations
@@ -39,8 +41,10 @@ def soft_abs(a):
     return r - SOFT_ABS, a / r, SOFT_ABS * SOFT_ABS / (r * r * r)
 
 
-# the kinds of joint of pack(): a revolute joint 1, a revolute joint i >= 2, a prismatic joint
-FIRST, REVOLUTE, PRISMATIC = 0, 1, 2
+# the forms of a joint's margins (pack()): q - a and b - |q| (revolute joint 1), b - |q|
+# (revolute joint i >= 2), q - a and b - q (prismatic)
+LOW_ABS, ABS, BOX = 0, 1, 2
+FORMS = {"low_abs": LOW_ABS, "abs": ABS, "box": BOX}
 STRIDE = 5
 
 
@@ -62,11 +66,11 @@ def margins(q, tp, o, out):
     for i in range(n if tp[o] != 0.0 else 0):
         b = o + 1 + STRIDE * i
         kind = tp[b]
-        if kind == PRISMATIC:
+        if kind == BOX:
             out[k] = q[i] - tp[b + 1]
             out[k + 1] = tp[b + 2] - q[i]
             k += 2
-        elif kind == FIRST:
+        elif kind == LOW_ABS:
             out[k] = q[i] - tp[b + 1]
             out[k + 1] = tp[b + 2] - soft_abs(q[i])[0]
             k += 2
@@ -127,7 +131,7 @@ def value_grad(t, q, px, py, tp, o, grad, diag, gp):
     for i in range(n):
         b = o + 1 + STRIDE * i
         kind = tp[b]
-        if kind == REVOLUTE:
+        if kind == ABS:
             ab, sg, cv = soft_abs(q[i])
             s = tp[b + 2] - ab
             if s < smin:
@@ -139,7 +143,7 @@ def value_grad(t, q, px, py, tp, o, grad, diag, gp):
                 if want:
                     diag[i] += 2.0 * qq / (s * s) * sg * sg + qq / s * cv
             continue
-        if kind == FIRST:
+        if kind == LOW_ABS:
             a = q[i]
             ab, sg, cv = soft_abs(a)
             s1 = a - tp[b + 1]
@@ -166,49 +170,60 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     return
 
 
+def _rows(arm):
+    """Each joint's margin row (form code, a, b) and formulas, from its type (:mod:`armnav.joints`);
+    ``arm`` a scenario's Arm or a Model."""
+    from ..joints import limits_of, of_arm
+    out = []
+    for i, t in enumerate(of_arm(arm)):
+        (form, a, b), = t.limits(limits_of(arm, i))[0]
+        if form not in FORMS:
+            raise ValueError(f"joint type {t.name!r}: a margin's form must be one of {', '.join(FORMS)}, got {form!r}")
+        out.append((FORMS[form], float(a), float(b), t.limits(limits_of(arm, i))[1]))
+    return out
+
+
 def count(model) -> int:
-    """How many margins the model's joints have: 2 for joint 1 and each prismatic joint, else 1."""
-    pr = model.prismatic
-    return model.n + 1 + int(np.count_nonzero(pr[1:]))
+    """How many margins the model's (or a scenario Arm's) joints have: 2 for a LOW_ABS or BOX
+    row (joint 1, each prismatic joint), else 1."""
+    if not _mixed(model):
+        return model.n + 1
+    return sum(1 if form == ABS else 2 for form, *_ in _rows(model))
+
+
+def _mixed(model) -> bool:
+    types = model.types
+    return bool(len(types)) and any((t != "revolute") if isinstance(t, str) else int(t) != 0 for t in types)
 
 
 def pack(model) -> np.ndarray:
     n = model.n
     tau = np.broadcast_to(np.asarray(model.tau, float), (count(model),))
-    if not np.any(model.prismatic):
+    if not _mixed(model):
         return np.concatenate([[0.0, model.theta], tau, model.joint_max]).astype(float)
     out = np.zeros(1 + STRIDE * n)
     out[0] = 1.0
     k = 0
-    for i in range(n):
+    for i, (form, a, b, _) in enumerate(_rows(model)):
         row = out[1 + STRIDE * i: 1 + STRIDE * (i + 1)]
-        if model.prismatic[i]:
-            lo, hi = model.length_limits[i]
-            row[:] = PRISMATIC, lo, hi, tau[k], tau[k + 1]
-            k += 2
-        elif i == 0:
-            row[:] = FIRST, model.theta, math.pi - model.theta, tau[k], tau[k + 1]
-            k += 2
-        else:
-            row[:] = REVOLUTE, 0.0, model.joint_max[i - 1], tau[k], 0.0
+        if form == ABS:
+            row[:] = form, a, b, tau[k], 0.0
             k += 1
+        else:
+            row[:] = form, a, b, tau[k], tau[k + 1]
+            k += 2
     return out
 
 
 def margin_owners(model) -> list[tuple[int, str]]:
     """For each margin, in the order of :func:`margins`: its joint (1-based) and its formula."""
+    if not _mixed(model):
+        return [margin_name(k) for k in range(model.n + 1)]
     out = []
     k = 1
-    for i in range(model.n):
-        j = i + 1
-        if model.prismatic[i]:
-            out += [(j, f"S_{k} = l_{j} - l_min_{j}"), (j, f"S_{k + 1} = l_max_{j} - l_{j}")]
-            k += 2
-        elif i == 0:
-            out += [(1, "S_1 = phi_1 - theta"), (1, "S_2 = pi - theta - |phi_1|")]
-            k += 2
-        else:
-            out.append((j, f"S_{k} = phimax_{j} - |phi_{j}|"))
+    for i, (*_, names) in enumerate(_rows(model)):
+        for name in names:
+            out.append((i + 1, f"S_{k} = {name}"))
             k += 1
     return out
 
