@@ -66,7 +66,8 @@ def _clearances(scenario, model, phi):
     and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
     W_ik > 0). phi (k, n) -> (k,), (k,).
     """
-    from .terms.obstacles import clearances_many
+    from .integrators.kernels import clearances
+    clearances_many = clearances(model.joint_set)   # compiled for the model's joint types
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
     return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
                            model.obstacle_centers, radius, model.obstacle_radii - radius)

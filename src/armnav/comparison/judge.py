@@ -46,8 +46,9 @@ def path_length(points: np.ndarray) -> float:
 
 def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> dict:
     """The facts of a sampled run under the common success definition (see the module)."""
-    from ..terms.obstacles import clearances_many
+    from ..integrators.kernels import clearances
     model, sc = ctx.model, ctx.scenario
+    clearances_many = clearances(model.joint_set)
     phi = np.ascontiguousarray(phi, float)
     x = ctx.arm.end_effector_many(phi)
     rule = RULES[sc.control.switching](model, x[0])

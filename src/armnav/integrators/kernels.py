@@ -5,10 +5,47 @@ and the Rodas4 kernel that steps with it (``_rodas_kernel``). The model asks her
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 from ..joints import BUILTIN
 from ..terms import TERMS
 
 _BUILT: dict = {}
+_CHAINS: dict = {}
+_HERE = Path(__file__).parent.parent / "terms"
+
+
+def _load(name, path, inject):
+    """A module of the package executed afresh from its file, with ``inject`` in its namespace."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    mod.__dict__.update(inject)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _chain_for(joints):
+    """The compiled chain (:mod:`armnav.terms.chain`) for a tuple of joint types."""
+    joints = tuple(joints)
+    if joints not in _CHAINS:
+        k = len(_CHAINS)
+        _CHAINS[joints] = _load(f"armnav.terms._chain_{k}", _HERE / "chain.py", {"_JOINTS": joints, "_CACHE": False})
+    return _CHAINS[joints]
+
+
+def clearances(joints=BUILTIN):
+    """``clearances_many`` of :mod:`armnav.terms.obstacles` for these joint types: the package's,
+    else one compiled for their chain."""
+    from ..terms import obstacles
+    joints = tuple(joints)
+    if joints == BUILTIN:
+        return obstacles.clearances_many
+    key = ("clearances", joints)
+    if key not in _BUILT:
+        _BUILT[key] = _load(f"armnav.terms._obstacles_{len(_BUILT)}", _HERE / "obstacles.py",
+                            {"_CHAIN": _chain_for(joints), "_CACHE": False}).clearances_many
+    return _BUILT[key]
 
 
 def build(terms, joints=BUILTIN):
@@ -25,22 +62,12 @@ def build(terms, joints=BUILTIN):
         return _BUILT[TERMS]
     key = terms if joints == BUILTIN else (terms, joints)
     if key not in _BUILT:
-        import importlib.util
-        from pathlib import Path
         k = sum(1 for key in _BUILT if key is not TERMS)
-        here = Path(__file__).parent.parent / "terms"
-
-        def load(name, path, inject):
-            spec = importlib.util.spec_from_file_location(name, path)
-            mod = importlib.util.module_from_spec(spec)
-            mod.__dict__.update(inject)
-            spec.loader.exec_module(mod)
-            return mod
         inject = {"_TERMS": terms, "_CACHE": False}
         if joints != BUILTIN:
-            inject["_CHAIN"] = load(f"armnav.terms._chain_{k}", here / "chain.py", {"_JOINTS": joints, "_CACHE": False})
-        comp = load(f"armnav.terms._compose_{k}", here / "compose.py", inject)
-        kern = load(f"armnav.integrators._rodas_kernel_{k}", here.parent / "integrators" / "_rodas_kernel.py",
-                    {"_COMPOSE": comp, "_CACHE": False})
+            inject["_CHAIN"] = _chain_for(joints)
+        comp = _load(f"armnav.terms._compose_{k}", _HERE / "compose.py", inject)
+        kern = _load(f"armnav.integrators._rodas_kernel_{k}", _HERE.parent / "integrators" / "_rodas_kernel.py",
+                     {"_COMPOSE": comp, "_CACHE": False})
         _BUILT[key] = (comp, kern)
     return _BUILT[key]

@@ -36,9 +36,12 @@ import math
 import numpy as np
 from numba import njit
 
-from .chain import positions
+_chain = globals().get("_CHAIN")   # kernels.clearances injects a chain built for more joint types
+if _chain is None:
+    from . import chain as _chain
 
-_JIT = dict(cache=True, error_model="numpy", _nrt=False)
+_CACHE = globals().get("_CACHE", True)
+_JIT = dict(cache=_CACHE, error_model="numpy", _nrt=False)
 
 
 @njit(**_JIT)
@@ -139,7 +142,7 @@ def pack(model) -> np.ndarray:
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=_CACHE, error_model="numpy")
 def clearances_many(phis, base, fixed, jt, centers, radii, safety):
     """Per row of phis (k, n), the joint states of the chain (fixed, jt): min_ik (d_ik - radius_k),
     the distance from the arm to the nearest obstacle boundary, and
@@ -151,7 +154,7 @@ def clearances_many(phis, base, fixed, jt, centers, radii, safety):
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     for r in range(k):
-        positions(phis[r], base[0], base[1], fixed, jt, px, py)
+        _chain.positions(phis[r], base[0], base[1], fixed, jt, px, py)
         g = np.inf
         sf = np.inf
         for i in range(n):
