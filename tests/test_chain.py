@@ -272,3 +272,25 @@ def test_the_controller_commands_what_simulate_integrates_on_a_mixed_arm():
     ctl = armnav.Controller(sc)
     v = ctl.command(model.phi0)
     np.testing.assert_allclose(v, -model.gain * lyapunov_gradient(model, 1, model.phi0), rtol=1e-12)
+
+
+def test_the_report_gives_each_kind_of_joint_speed_in_its_own_unit():
+    """A prismatic joint's speed is a length per time: the report and summary.json keep it
+    apart from the revolute joints' rad/s (issue #18)."""
+    from armnav.lyapunov import joint_velocity
+    sc = _telescoping_end(1.0)
+    r = armnav.simulate(sc)
+    model = Model.from_scenario(sc)
+    v = np.abs(np.array([joint_velocity(model, int(p), q) for p, q in zip(r.mode, r.angles)]))
+    assert r.max_joint_speed == pytest.approx(float(np.max(v[:, :5])), rel=1e-9)
+    assert r.max_length_speed == pytest.approx(float(np.max(v[:, 5])), rel=1e-9)
+    assert r.max_joint_speed != pytest.approx(r.max_length_speed, rel=1e-3)
+    text = r.report()
+    assert f"peak joint speed (revolute): {r.max_joint_speed:.6g} rad/s" in text
+    assert f"peak joint speed (prismatic): {r.max_length_speed:.6g} length/s" in text
+    s = r.summary()
+    assert s["max_joint_speed"] == r.max_joint_speed and s["max_length_speed"] == r.max_length_speed
+    # an all-revolute arm: one line, as before, and no length speed
+    paper = armnav.simulate(armnav.paper_example(t_final=1.0))
+    assert paper.max_length_speed is None and "peak joint speed: " in paper.report()
+    assert "prismatic" not in paper.report()

@@ -57,8 +57,22 @@ def _step_facts(model, pieces):
 
 def _joint_speeds(model, phi, mode):
     """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
-    v = limited_velocity_many(joint_velocity_many(model, mode, phi), model.vmax)
-    return np.max(np.abs(v), axis=1)
+    return np.max(np.abs(_velocities(model, phi, mode)), axis=1)
+
+
+def _velocities(model, phi, mode):
+    return limited_velocity_many(joint_velocity_many(model, mode, phi), model.vmax)
+
+
+def _peak_speeds(model, phi, mode, facts):
+    """The peak |dq_i/dt| of the angle joints (rad per unit time) and of the length joints
+    (length per unit time; None without any), each in its own unit (MATH.md section 10)."""
+    pr = model.prismatic
+    if not pr.any():
+        return float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi, mode))), None
+    v = np.abs(_velocities(model, phi, mode))
+    turn = float(np.max(v[:, ~pr])) if (~pr).any() else float("nan")
+    return turn, float(np.max(v[:, pr]))
 
 
 def _clearances(scenario, model, phi):
@@ -149,7 +163,9 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
         v = joint_velocity(model, p, phi_end)
         s, a = speed_scale(v, model.vmax)
         if a >= 0 and s < LIMIT_FACTOR:
-            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
+            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a],
+                            unit="length/s" if model.prismatic[a] else "rad/s",
+                            key="max_length_speed" if model.prismatic[a] else "max_joint_speed")
     if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
         return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
     s = joint_margins(model, phi_end)
@@ -216,7 +232,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                            None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
-    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
+    peak_speed, peak_length_speed = _peak_speeds(model, phi_nat, mode_nat, facts)
     clearance, min_clearance, clearance_kept = None, None, True
     if model.m:
         clearance, safe = _clearances(scenario, model, phi)
@@ -277,5 +293,5 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
                   method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
-                  max_joint_speed=peak_speed, clearance=clearance, min_clearance=min_clearance,
-                  clearance_kept=clearance_kept)
+                  max_joint_speed=peak_speed, max_length_speed=peak_length_speed, clearance=clearance,
+                  min_clearance=min_clearance, clearance_kept=clearance_kept)

@@ -100,7 +100,11 @@ class Result:
     dense : callable, default None
         The dense output behind ``at``.
     max_joint_speed : float, default nan
-        The peak max_i abs(dphi_i/dt) over the integrator's steps (rad per unit time).
+        The peak max_i abs(dphi_i/dt) of the revolute joints over the integrator's steps (rad
+        per unit time; nan on an arm without any).
+    max_length_speed : float or None, default None
+        The peak max_i abs(dl_i/dt) of the prismatic joints (length per unit time; None on an
+        arm without any): each kind of joint in its own unit.
     clearance : numpy.ndarray or None, default None
         With obstacles: (k,) the smallest distance from any link to any obstacle's boundary.
     min_clearance : float or None, default None
@@ -147,6 +151,7 @@ class Result:
     stall: dict | None = field(default=None, metadata=_IN_SUMMARY)
     dense: object = field(default=None, repr=False)
     max_joint_speed: float = field(default=float("nan"), metadata=_IN_SUMMARY)
+    max_length_speed: float | None = field(default=None, metadata=_IN_SUMMARY)
     clearance: np.ndarray | None = field(default=None, repr=False)
     min_clearance: float | None = field(default=None, metadata=_IN_SUMMARY)
     clearance_kept: bool = field(default=True, metadata=_IN_SUMMARY)
@@ -328,6 +333,14 @@ class Result:
             + ("" if self.scenario.control.max_joint_speed is None
                else f" (limit {_limit_text(self.scenario.control.max_joint_speed)})"),
         ]
+        if self.max_length_speed is not None:   # a prismatic joint's speed, in its own unit
+            limit = getattr(self.scenario.control, "max_length_speed", None)
+            if self.max_joint_speed == self.max_joint_speed:
+                lines[-1] = lines[-1].replace("peak joint speed: ", "peak joint speed (revolute): ", 1)
+            else:   # no revolute joint
+                lines.pop()
+            lines.append(f"peak joint speed (prismatic): {self.max_length_speed:.6g} length/s"
+                         + ("" if limit is None else f" (limit {limit:.6g})"))
         if self.min_clearance is not None:
             lines.append(f"min clearance: {self.min_clearance:.6g} from the nearest obstacle "
                          f"({'kept' if self.clearance_kept else 'OBSTACLE HIT'})")

@@ -73,15 +73,15 @@ MESSAGES = {
     # why a run stalled (appended to "stalled" in parentheses)
     "stall_target": ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                      "so the target is a minimum of L_p too"),
-    "stall_held_back": ("not stuck but held back: the controller asks joint {joint} for {asked:.3g} rad/s "
-                        "and max_joint_speed allows {limit:.3g}, too slow to move the end effector "
-                        "faster than stall_speed; raise max_joint_speed or lower stall_speed"),
+    "stall_held_back": ("not stuck but held back: the controller asks joint {joint} for {asked:.3g} {unit} "
+                        "and {key} allows {limit:.3g}, too slow to move the end effector "
+                        "faster than stall_speed; raise {key} or lower stall_speed"),
     "stall_slow": ("slow rather than stuck: the end effector never went faster than {peak:.3g} length "
                    "units per unit time in mode {p}, against stall_speed = {v_stall:.3g}; raise the gains or lower stall_speed "
                    "(it scales with the arm's length; check the scenario's units)"),
     "stall_joint_limit": "joint {joint} is pressed against its limit, {name} = {margin:.2g}",
     # the end effector's speed |dX/dt|, in the scenario's length unit per time unit (not the
-    # report's "peak joint speed" in rad/s)
+    # report's "peak joint speed" in rad/s, or length/s for a prismatic joint)
     "stall_local_minimum": ("L_{p} has a local minimum there, short of the goal (the end effector moved "
                             "at up to {peak:.3g} length units per unit time in this mode, then stopped)"),
     "stall_local_minimum_bare": "L_{p} has a local minimum there, short of the goal",
