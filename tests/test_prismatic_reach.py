@@ -9,6 +9,7 @@ import pytest
 import armnav
 from armnav import reachability
 from armnav.errors import ScenarioError
+from pathlib import Path
 
 
 def _random_arm(rng, n):
@@ -136,3 +137,29 @@ def test_plan_refuses_an_unreachable_landmark_of_a_mixed_arm():
     low = sc.replace(landmarks=(armnav.Landmark(center=(5.0, -15.0), radius=0.5, eta=0.05),) + sc.landmarks[1:])
     with pytest.raises(ScenarioError, match="cannot be reached within the joint limits"):
         armnav.plan(low, budget_s=5.0, max_trials=1)
+
+
+def test_comfortable_poses_rank_lengths_on_the_angles_scale():
+    """A prismatic joint's distance to its limits is counted on the angles' scale (its stroke as
+    pi, scenario.state_scale), not in raw length units: with a long stroke (2..60) the poses come
+    farthest from the limits first on that one scale, and are distinct on it."""
+    import dataclasses
+
+    import numpy as np
+
+    from armnav.reachability import _inside, comfortable_poses, joint_box
+    from armnav.scenario import state_scale
+    sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
+    sc = sc.replace(arm=dataclasses.replace(sc.arm, length_limits=((2.0, 60.0),)))
+    box = _inside(joint_box(sc), 1e-3)
+    lo, hi = box.T
+    unit = state_scale(joint_box(sc), sc.arm.chain.prismatic)
+    assert unit[-1] == pytest.approx(58.0 / np.pi) and np.all(unit[:-1] == 1.0)
+    for disk in list(sc.landmarks) + [sc.target]:
+        poses = comfortable_poses(sc, disk.center, disk.radius, count=3)
+        assert poses
+        margin = [float(np.min(np.minimum(q - lo, hi - q) / unit)) for q in poses]
+        assert margin == sorted(margin, reverse=True), (disk.center, margin)
+        for i, a in enumerate(poses):
+            for b in poses[:i]:
+                assert np.max(np.abs(a - b) / unit) >= 0.3

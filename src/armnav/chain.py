@@ -55,12 +55,15 @@ class Chain:
     types: np.ndarray
     fixed: np.ndarray
     all_revolute: bool = field(init=False)
+    kinds: tuple = field(init=False, repr=False)   # each joint's armnav.joints.JointType
 
     def __post_init__(self):
         object.__setattr__(self, "base", np.asarray(self.base, float))
         object.__setattr__(self, "types", np.asarray(self.types, np.int64))
         object.__setattr__(self, "fixed", np.asarray(self.fixed, float))
         object.__setattr__(self, "all_revolute", not bool(np.any(self.types != REVOLUTE)))
+        reg = registered()
+        object.__setattr__(self, "kinds", tuple(reg[int(c)] for c in self.types))
 
     @classmethod
     def revolute(cls, base, lengths) -> "Chain":
@@ -70,12 +73,6 @@ class Chain:
     @property
     def n(self) -> int:
         return int(self.types.shape[0])
-
-    @property
-    def kinds(self) -> tuple[JointType, ...]:
-        """Each joint's :class:`armnav.joints.JointType`."""
-        reg = registered()
-        return tuple(reg[int(c)] for c in self.types)
 
     @property
     def prismatic(self) -> np.ndarray:

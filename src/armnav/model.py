@@ -144,6 +144,12 @@ class Model:
         return np.ascontiguousarray(np.where(self.prismatic, self.fixed_angles, self.lengths), dtype=float)
 
     @cached_property
+    def margin_rows(self) -> list:
+        """Each joint's joint-limit row and formulas (``terms.joint_limits.rows_of``), once."""
+        from .terms.joint_limits import rows_of
+        return rows_of(self)
+
+    @cached_property
     def chain(self):
         """The :class:`armnav.chain.Chain`: base, types and fixed parameters (forward kinematics)."""
         from .chain import Chain
@@ -232,8 +238,8 @@ class Model:
         pr[list(arm.prismatic)] = True
         from .terms.joint_limits import count
         nb = count(arm)   # the margins
-        chain = arm.chain
-        mixed = bool(np.any(chain.types != 0))
+        mixed = any(t != "revolute" for t in arm.types)
+        chain = arm.chain if mixed else None
         limits = np.full((n, 2), np.nan)
         if pr.any():
             limits[pr] = np.array(arm.length_limits, float).reshape(-1, 2)

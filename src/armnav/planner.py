@@ -43,7 +43,7 @@ from . import checks
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .files import json_text, write_text
 from .kinematics import joint_positions, reach
-from .scenario import Landmark, Scenario
+from .scenario import Landmark, Scenario, state_scale
 from .text import count, short
 
 DEFAULT_BUDGET_S = 5.0
@@ -492,7 +492,7 @@ class _Search:
         # three landmarks along each (a jam needs the arm to unfold on the way, not only to move)
         lo, hi = self.box[:, 0], self.box[:, 1]
         # a prismatic joint's distance to its limits in radians' stead: its stroke counts as pi
-        unit = np.where(self.chain.prismatic, (hi - lo) / math.pi, 1.0)
+        unit = state_scale(self.box, self.chain.prismatic)
         near = np.minimum(phi_s - lo, hi - phi_s) / unit
         jammed = bool(near.min() < JAMMED)   # a joint pressed to its limit (else: a local minimum, a trap)
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scenario import Scenario, state_box
+from .scenario import Scenario, state_box, state_scale
 from .switching import disk_gap
 
 MAX_BOXES = 50_000       # boxes examined by one proof before it gives up ("unknown"; ~1 s)
@@ -111,7 +111,9 @@ def comfortable_poses(scenario: Scenario, center, radius: float, *, count: int =
                       seed=0, inset: float = 1e-3) -> list[np.ndarray]:
     """Up to ``count`` distinct poses in D (each state ``inset`` inside its limits) that put the end
     effector within half the radius of the disk's centre, farthest from the joint limits first
-    (largest smallest distance of an angle to its limit)."""
+    (largest smallest distance of a state to its limit). Angles and lengths are compared on one
+    scale (:func:`armnav.scenario.state_scale`: a prismatic joint's stroke counts as pi), for
+    the distance to the limits and for "distinct" (0.3 rad apart, or 0.3 / pi of a stroke)."""
     box = _inside(joint_box(scenario), inset)
     lo, hi = box[:, 0], box[:, 1]
     if np.any(hi <= lo):
@@ -120,25 +122,15 @@ def comfortable_poses(scenario: Scenario, center, radius: float, *, count: int =
     guesses = np.vstack([box.mean(axis=1), rng.uniform(lo, hi, (starts - 1, len(lo)))])
     phi, dist = _projected_lm(scenario.arm.chain, np.asarray(center, float), guesses, lo, hi, iterations=80)
     ok = phi[dist < 0.5 * radius]
-    margin = np.min(np.minimum(ok - lo, hi - ok), axis=1)
+    unit = state_scale(joint_box(scenario), scenario.arm.chain.prismatic)
+    margin = np.min(np.minimum(ok - lo, hi - ok) / unit, axis=1)
     out: list[np.ndarray] = []
     for i in np.argsort(-margin):
-        if not any(np.max(np.abs(ok[i] - q)) < 0.3 for q in out):
+        if not any(np.max(np.abs(ok[i] - q) / unit) < 0.3 for q in out):
             out.append(ok[i])
         if len(out) == count:
             break
     return out
-
-
-def _enclosing(lengths, heading_lo, heading_hi):
-    """Per link: centre (k, n, 2) and radius (k, n) of a disk holding the arc l u(Phi),
-    Phi in [lo, hi] (half-width w: centre l cos(w) u(mid), radius l sin(w); w >= pi/2: 0, l)."""
-    w = (heading_hi - heading_lo) / 2
-    mid = (heading_hi + heading_lo) / 2
-    wide = w >= math.pi / 2
-    scale = np.where(wide, 0.0, np.cos(w)) * lengths
-    rad = np.where(wide, 1.0, np.sin(w)) * lengths
-    return np.stack([scale * np.cos(mid), scale * np.sin(mid)], axis=-1), rad
 
 
 def _sector_distance(q, r0, r1, a0, a1):

@@ -102,13 +102,22 @@ def rated_speeds(scenario, velocity=None, default: float = 2 * math.pi) -> tuple
                  for i, v in enumerate(values))
 
 
+def state_scale(box, prismatic) -> np.ndarray:
+    """(n,) how much of each joint state's axis counts as one radian, so that distances in the
+    joint box compare angles and lengths on one scale: 1 for an angle, a prismatic joint's
+    stroke / pi (its whole range counts as pi). ``box`` (n, 2) (:func:`state_box`),
+    ``prismatic`` (n,) bool."""
+    box = np.asarray(box, float)
+    return np.where(np.asarray(prismatic, bool), (box[:, 1] - box[:, 0]) / math.pi, 1.0)
+
+
 def state_box(arm) -> np.ndarray:
     """(n, 2) closed ranges of the joint states q (MATH.md section 10): a revolute joint's angle
     range of :func:`joint_box`, a prismatic joint's ``[l_min, l_max]`` (``length_limits``):
     each joint type's ``box`` (:mod:`armnav.joints`). An all-revolute arm's box is
     :func:`joint_box` itself."""
-    from .joints import limits_of, of_arm
-    return np.array([t.box(limits_of(arm, i)) for i, t in enumerate(of_arm(arm))], float).reshape(-1, 2)
+    from .joints import all_limits, of_arm
+    return np.array([t.box(lim) for t, lim in zip(of_arm(arm), all_limits(arm))], float).reshape(-1, 2)
 
 
 # -- the concepts ---------------------------------------------------------------------------
@@ -286,15 +295,14 @@ class Arm:
         set_(self, "length_limits", tuple(out))
 
     def _check_domain(self):
-        from .joints import limits_of, of_arm
+        from .joints import all_limits, of_arm
         theta, q0 = self.link1_limit, self.initial_state
         k = 0
-        for i, t in enumerate(of_arm(self)):
-            (form, a, b), = t.limits(limits_of(self, i))[0]
+        for i, (t, lim) in enumerate(zip(of_arm(self), all_limits(self))):
+            ((form, a, b),), names = t.limits(lim)
             q = q0[i]
             # the type's margins, exact |.| (terms.joint_limits smooths it within 1e-9)
             margins = {"low_abs": (q - a, b - abs(q)), "abs": (b - abs(q),), "box": (q - a, b - q)}[form]
-            names = t.limits(limits_of(self, i))[1]
             if t.kind == "angle":   # a length joint's are checked with its length_limits (_check_chain)
                 for j, (margin, name) in enumerate(zip(margins, names)):
                     if not margin > 0:

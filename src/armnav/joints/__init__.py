@@ -144,16 +144,23 @@ def of_arm(arm) -> list[JointType]:
 
 def limits_of(arm, i: int) -> Limits:
     """Joint i's (0-based) :class:`Limits`, of a scenario's ``Arm`` or a ``Model``."""
-    if hasattr(arm, "link1_limit"):   # a scenario's Arm: one [min, max] per length joint
+    return all_limits(arm)[i]
+
+
+def all_limits(arm) -> list[Limits]:
+    """Every joint's :class:`Limits`, in chain order, of a scenario's ``Arm`` or a ``Model``."""
+    n = len(arm.types)
+    if hasattr(arm, "link1_limit"):   # a scenario's Arm: one [min, max] per length joint, in order
         theta = float(arm.link1_limit)
         jm = arm.joint_max
-        phimax = None if i == 0 else float(jm[i - 1] if isinstance(jm, (tuple, list)) else jm)
-        length = None
-        lengths_at = [k for k, t in enumerate(of_arm(arm)) if t.kind == "length"]
-        if i in lengths_at and arm.length_limits is not None:
-            lo, hi = arm.length_limits[lengths_at.index(i)]
-            length = (float(lo), float(hi))
-        return Limits(i + 1, theta, phimax, length)
+        ranges = iter(arm.length_limits or ())
+        out = []
+        for i, t in enumerate(of_arm(arm)):
+            phimax = None if i == 0 else float(jm[i - 1] if isinstance(jm, (tuple, list)) else jm)
+            length = tuple(map(float, next(ranges))) if t.kind == "length" and arm.length_limits else None
+            out.append(Limits(i + 1, theta, phimax, length))
+        return out
     ll = arm.length_limits
-    length = None if ll is None or not (ll[i][0] == ll[i][0]) else (float(ll[i][0]), float(ll[i][1]))
-    return Limits(i + 1, float(arm.theta), None if i == 0 else float(arm.joint_max[i - 1]), length)
+    return [Limits(i + 1, float(arm.theta), None if i == 0 else float(arm.joint_max[i - 1]),
+                   None if ll is None or not (ll[i][0] == ll[i][0]) else (float(ll[i][0]), float(ll[i][1])))
+            for i in range(n)]

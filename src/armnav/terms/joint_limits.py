@@ -172,14 +172,21 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
 
 def _rows(arm):
     """Each joint's margin row (form code, a, b) and formulas, from its type (:mod:`armnav.joints`);
-    ``arm`` a scenario's Arm or a Model."""
-    from ..joints import limits_of, of_arm
+    ``arm`` a scenario's Arm or a Model (which keeps them: ``Model.margin_rows``)."""
+    kept = getattr(arm, "margin_rows", None)
+    if kept is not None:
+        return kept
+    return rows_of(arm)
+
+
+def rows_of(arm):
+    from ..joints import all_limits, of_arm
     out = []
-    for i, t in enumerate(of_arm(arm)):
-        (form, a, b), = t.limits(limits_of(arm, i))[0]
+    for t, lim in zip(of_arm(arm), all_limits(arm)):
+        ((form, a, b),), names = t.limits(lim)
         if form not in FORMS:
             raise ValueError(f"joint type {t.name!r}: a margin's form must be one of {', '.join(FORMS)}, got {form!r}")
-        out.append((FORMS[form], float(a), float(b), t.limits(limits_of(arm, i))[1]))
+        out.append((FORMS[form], float(a), float(b), names))
     return out
 
 
@@ -192,8 +199,11 @@ def count(model) -> int:
 
 
 def _mixed(model) -> bool:
-    types = model.types
-    return bool(len(types)) and any((t != "revolute") if isinstance(t, str) else int(t) != 0 for t in types)
+    """Whether any joint is not revolute (a Model's all_revolute, or a scenario Arm's names)."""
+    revolute = getattr(model, "all_revolute", None)
+    if isinstance(revolute, bool):
+        return not revolute
+    return any(t != "revolute" for t in model.types)
 
 
 def pack(model) -> np.ndarray:
