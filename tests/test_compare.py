@@ -2,10 +2,12 @@
 schema, LbCS rows against armnav.simulate, single-row reruns, and bad input before any work."""
 
 import csv
+import dataclasses
 import json
 import math
 import warnings
 
+import numpy as np
 import pytest
 
 import armnav
@@ -211,3 +213,52 @@ def test_cli_compare_writes_the_files_and_rejects_bad_input(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
     assert set(METHODS) == {"lbcs", "lbcs-plan", "rrt-connect", "cbf-qp", "potential-field"}
     assert armnav.compare is compare
+
+
+def _prismatic():
+    """examples/prismatic.toml (the Sec. VI arm, link 6 telescoping 2..9), short."""
+    from pathlib import Path
+    return armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
+
+
+def _own_state(tmp_path, sc):
+    """A compare.csv holding the scenario's own start state (pose 0: link 6's length last)."""
+    path = tmp_path / "own.csv"
+    q = sc.arm.initial_state
+    path.write_text("method,pose," + ",".join(f"q{i + 1}" for i in range(len(q))) + "\n"
+                    + "lbcs,0," + ",".join(map(repr, q)) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("method", ["lbcs", "lbcs-plan"] + BASELINES)
+def test_each_method_runs_on_a_prismatic_arm(method, tmp_path):
+    """Every method works on a mixed arm (issue #18): its runs are judged on the chain with the
+    telescoping link (the length stays inside 2..9, the end effector is the chain's), the
+    baselines' speed limits hold per joint in that joint's unit (rad or length per unit time)."""
+    sc = _prismatic()
+    if method == "rrt-connect":
+        # its goal poses must put X within half the radius of the centre, and no pose of this arm
+        # comes nearer the target's centre than 0.3: a disk of radius 1 there
+        sc = sc.replace(target=dataclasses.replace(sc.target, radius=1.0))
+    c = compare(sc, methods=[method], poses_from=_own_state(tmp_path, sc), budget_s=60.0)
+    (row,) = c.rows
+    assert row.min_margin > 0 and row.path_length > 0, row.failure
+    if method in ("lbcs-plan", "rrt-connect"):
+        assert row.reached, row.failure
+    if method != "lbcs":
+        ctx, _, _ = prepare(sc, methods=[method], poses_from=_own_state(tmp_path, sc))
+        # a revolute joint at the default 1 rad per unit time, link 6 at the same share of its stroke
+        assert list(ctx.vmax[:5]) == [1.0] * 5 and ctx.vmax[5] == pytest.approx(7.0 / math.pi)
+    from armnav.comparison.geometry import Arm
+    arm = Arm(sc)
+    q = np.array(sc.arm.initial_state)
+    pts = arm.points(q)
+    np.testing.assert_allclose(pts, sc.arm.chain.positions(q))
+    # the point Jacobian of a point on the telescoping link: finite differences of that point
+    # with its fraction along the link kept
+    frac = 0.4
+    def point(y):
+        p = arm.points(y)
+        return p[5] + frac * (p[6] - p[5])
+    fd = np.array([(point(q + 1e-6 * e) - point(q - 1e-6 * e)) / 2e-6 for e in np.eye(6)]).T
+    np.testing.assert_allclose(arm.point_jacobian(pts, 5, point(q)), fd, atol=1e-6)

@@ -108,11 +108,31 @@ class Chain:
         out[..., 1:, :] = self.base + np.cumsum(steps, axis=-2)
         return out
 
-    def columns(self, points, q) -> np.ndarray:
+    def point_columns(self, points, link: int, point) -> np.ndarray:
+        """dQ/dq_j (n, 2) of a point Q held fixed on link ``link`` (0-based: the segment
+        [P_link, P_link+1]; its fraction s along the link kept, Danskin's closest point): the
+        columns of :meth:`columns` about Q for the joints before it, s u_link for the link's own
+        prismatic joint (it stretches the segment under Q), zero beyond."""
+        points = np.asarray(points, float)
+        q = np.asarray(point, float)
+        ra, rl = self.rates()
+        out = np.zeros((self.n, 2))
+        k = link + 1
+        rel = q - points[:k]
+        out[:k] = ra[:k, None] * np.stack([-rel[:, 1], rel[:, 0]], axis=-1)
+        seg = points[1:k + 1] - points[:k]
+        ln = np.linalg.norm(seg, axis=-1, keepdims=True)
+        frac = np.ones((k, 1))
+        frac[-1] = min(1.0, float(np.linalg.norm(q - points[link]) / ln[-1, 0]))
+        out[:k] += rl[:k, None] * frac * seg / ln
+        return out
+
+    def columns(self, points, q=None) -> np.ndarray:
         """The end effector's Jacobian columns dX/dq_i at the joint positions (n+1, 2) of the
-        states q (n,): a_i rot90(X - P_{i-1}) + b_i u_i with the joint type's rates: eq. (2)'s
-        lever for a revolute joint, the link's unit vector u_i for a prismatic one (MATH.md
-        section 10). -> (n, 2); batched: (..., n+1, 2), (..., n) -> (..., n, 2)."""
+        states q (n,; unused: the points tell the links' directions): a_i rot90(X - P_{i-1}) +
+        b_i u_i with the joint type's rates: eq. (2)'s lever for a revolute joint, the link's
+        unit vector u_i for a prismatic one (MATH.md section 10). -> (n, 2); batched:
+        (..., n+1, 2) -> (..., n, 2)."""
         points = np.asarray(points, float)
         rel = points[..., -1:, :] - points[..., :-1, :]
         out = np.stack([-rel[..., 1], rel[..., 0]], axis=-1)

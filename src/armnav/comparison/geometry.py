@@ -1,20 +1,20 @@
 """The arm's geometry as the baselines need it, on armnav's own kinematics and obstacle code.
 
-Nothing here is new math: end-effector position and Jacobian are eqs. (1)-(2)
-(:mod:`armnav.kinematics`); link-obstacle distances are MATH.md section 8
-(:mod:`armnav.obstacles`); a point's Jacobian is eq. (2)'s lever, taken about a point of a link
-instead of the end effector (as ``terms/obstacles.py`` does for the barrier, by Danskin's
-theorem: the closest point is held fixed on its link). The joint box is the domain D of
-:func:`armnav.sampling.state_bounds`.
+Nothing here is new math: end-effector position and Jacobian are eqs. (1)-(2) for any joint
+types (:class:`armnav.chain.Chain`: a prismatic joint's column is its link's unit vector,
+MATH.md section 10); link-obstacle distances are MATH.md section 8 (:mod:`armnav.obstacles`); a
+point's Jacobian is the chain's columns taken about a point of a link instead of the end
+effector (:meth:`armnav.chain.Chain.point_columns`, as ``terms/obstacles.py`` does for the
+barrier, by Danskin's theorem: the closest point is held fixed on its link). The joint box is
+the domain D of :func:`armnav.scenario.state_box` (angles and a prismatic joint's lengths).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics import end_effector, joint_positions, levers
 from ..obstacles import closest_points
-from ..sampling import state_bounds
+from ..scenario import state_box, state_scale
 
 
 class Arm:
@@ -23,29 +23,31 @@ class Arm:
     def __init__(self, scenario):
         arm = scenario.arm
         self.base = np.array(arm.base, float)
-        self.lengths = np.array(arm.lengths, float)
-        self.n = len(self.lengths)
-        self.box = state_bounds(scenario, 0.0)          # (n, 2): D is the open box (eq. S_k > 0)
+        self.chain = arm.chain
+        self.n = arm.n
+        self.box = state_box(arm)          # (n, 2): D is the open box (eq. S_k > 0), lengths too
+        # how much of each state's axis counts as a radian (a prismatic joint's stroke as pi)
+        self.unit = state_scale(self.box, self.chain.prismatic)
         obs = scenario.obstacles
         self.centers = np.array([ob.center for ob in obs], float).reshape(-1, 2)
         self.radii = np.array([ob.radius + ob.safety for ob in obs], float)   # what must stay clear
         self.m = len(obs)
-        self.reach = float(np.sum(self.lengths))
+        self.reach = float(np.sum(arm.max_lengths()))   # a prismatic link at its longest
 
     def points(self, phi) -> np.ndarray:
         """P_0..P_n (eq. 1). (n,) -> (n+1, 2)."""
-        return joint_positions(self.base, self.lengths, phi)
+        return self.chain.positions(phi)
 
     def end_effector(self, phi) -> np.ndarray:
         return self.points(phi)[-1]
 
     def end_effector_many(self, phi) -> np.ndarray:
         """X at every row. (k, n) -> (k, 2)."""
-        return end_effector(self.base, self.lengths, phi)
+        return self.chain.positions(phi)[..., -1, :]
 
     def jacobian(self, points) -> np.ndarray:
-        """dX/dphi, (2, n) (eq. 2)."""
-        return levers(points).T
+        """dX/dq, (2, n) (eq. 2; a prismatic joint's column its link's unit vector)."""
+        return self.chain.columns(points).T
 
     def margin(self, phi) -> float:
         """The smallest distance to the joint box (> 0: inside D)."""
@@ -72,10 +74,8 @@ class Arm:
 
     def point_jacobian(self, points, i: int, q) -> np.ndarray:
         """dq/dphi of a point q held fixed on link i (0-based), (2, n): eq. (2)'s lever about q
-        for joints 1..i+1, zero beyond (they do not move link i)."""
-        out = np.zeros((2, self.n))
-        out[:, :i + 1] = levers(np.vstack([points[:i + 1], q])).T
-        return out
+        for joints 1..i+1 (a prismatic joint's unit vector), zero beyond (they do not move link i)."""
+        return self.chain.point_columns(points, i, q).T
 
     def dls(self, jac, err, damping: float) -> np.ndarray:
         """The damped least-squares step J^T (J J^T + (damping L)^2 I)^-1 err (J^+ err, damped;

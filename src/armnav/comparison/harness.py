@@ -113,6 +113,25 @@ def _pose_indices(value, poses):
     return sorted(set(items))
 
 
+def _with_length_speeds(scenario, limit, length_limit):
+    """Every joint's speed limit, one per joint, when the arm has prismatic joints: a revolute
+    joint's from ``limit`` (rad per unit time), a prismatic joint's from a list's entry, else
+    ``[control] max_length_speed``, else the share of its stroke a revolute joint covers of pi at
+    ``limit`` (l_max - l_min over pi per rad: :func:`armnav.scenario.state_scale`). Without
+    prismatic joints, ``limit`` as given. Every baseline then has a finite limit per joint
+    (Ruckig needs one) in that joint's own unit."""
+    from ..scenario import state_box, state_scale
+    pr = list(scenario.arm.prismatic)
+    if not pr:
+        return limit
+    n = scenario.arm.n
+    if isinstance(limit, (list, tuple)):
+        return tuple(float(v) for v in limit)
+    unit = state_scale(state_box(scenario.arm), [i in pr for i in range(n)])
+    return tuple(float(limit) if i not in pr else float(length_limit) if length_limit is not None
+                 else float(limit) * float(unit[i]) for i in range(n))
+
+
 def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, poses_from=None,
             t_final=None, budget_s=DEFAULT_BUDGET_S, dt=DEFAULT_DT, max_joint_speed=None):
     """Every check before any work; returns (context, method names, [(index, pose)])."""
@@ -122,8 +141,6 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     from .geometry import Arm
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
-    from ..chain import require_revolute
-    require_revolute(scenario, "`armnav compare` (its baselines)")
     names = _known("methods", list(METHODS) if methods is None else methods)
     for m in names:
         pkg = missing_package(m)
@@ -146,11 +163,13 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
         sim = replace(sim, t_final=checks.positive("t_final", t_final))
     source = "scenario"
     limit = scenario.control.max_joint_speed
+    length_limit = scenario.control.max_length_speed
     if max_joint_speed is not None:
         limit = checks.scalar_or_list("max_joint_speed", max_joint_speed, scenario.arm.n)
         source = "option"
     elif limit is None:
         limit, source = DEFAULT_SPEED, "default"
+    limit = _with_length_speeds(scenario, limit, length_limit)
     if not dt * 10 <= sim.t_final:
         raise ScenarioError(f"`dt` = {dt!r} must be at most t_final / 10 = {sim.t_final / 10:g}")
     if sim.t_final / dt > MAX_STEPS:
@@ -158,8 +177,11 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
                             f"{sim.t_final:g}, more than {MAX_STEPS:.0e}; use a larger `dt`")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
-        sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit))
-        own = sc if source != "default" else scenario.replace(simulation=sim)   # LbCS as given
+        sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit,
+                                                                  max_length_speed=None))
+        # LbCS as given (a prismatic joint's derived limit is the baselines' only)
+        own = sc if source == "option" or (source == "scenario" and not scenario.arm.prismatic) \
+            else scenario.replace(simulation=sim)
     check(sc)
     check(own)
     from ..reachability import require_reachable
@@ -186,7 +208,7 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     from ..sampling import pose_values, with_values
     for i, q in drawn:     # each pose must make a valid scenario (a file's poses too)
         try:
-            with_values(sc, pose_values(q))
+            with_values(sc, pose_values(q, sc))
         except ScenarioError as exc:
             raise ScenarioError(f"pose {i}: {exc}") from None
     return ctx, names, drawn

@@ -96,9 +96,7 @@ def from_result(result) -> dict:
     t_end = float(result.t[-1])
     times = np.union1d(result.t, np.linspace(0.0, t_end, 4001))
     points = result.at(times)
-    from ..kinematics import end_effector
-    arm = result.scenario.arm
-    x = end_effector(np.array(arm.base, float), np.array(arm.lengths, float), points)
+    x = result.scenario.arm.chain.positions(points)[:, -1]   # any joint types (MATH.md section 10)
     why = ""
     if not reached:
         why = f"{result.status}: {result.message}"

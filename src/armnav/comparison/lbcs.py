@@ -15,7 +15,7 @@ from . import judge
 
 def _scenario(ctx, phi0):
     from ..sampling import pose_values, with_values
-    return with_values(ctx.lbcs_scenario, pose_values(phi0))
+    return with_values(ctx.lbcs_scenario, pose_values(phi0, ctx.lbcs_scenario))
 
 
 def _warm(ctx):

@@ -7,7 +7,8 @@ As in Khatib (1986), in joint space: v = -grad U(phi) with
       + sum_j  eta_q (1/s_j - 1/s_0)^2 / 2      where s_j < s_0       (the joint box D)
 
 rho_ik = d_ik - R_k the distance from link i to obstacle k's safety disk (its gradient by
-Danskin, the closest point held fixed on its link), s_j a joint's distance to its limit. The
+Danskin, the closest point held fixed on its link), s_j a joint's distance to its limit (a
+prismatic joint's in units of its stroke / pi, :func:`armnav.scenario.state_scale`). The
 gradients map through the transposed Jacobians (eq. 2's levers), as Khatib's forces do. The
 scenario's switching rule picks c_p; :mod:`.stepping` integrates. Defaults (scaled by the
 arm's length L): k_att = 50 / L^2 per unit time, rho_0 = 0.1 L, eta such that at rho = rho_0 / 4
@@ -57,10 +58,12 @@ def run(ctx, phi0, deadline):
             for i, k in zip(*np.nonzero(rho < rho0)):
                 push = eta * (1.0 / rho[i, k] - 1.0 / rho0) / rho[i, k] ** 2
                 v += push * (arm.point_jacobian(pts, i, q[i, k]).T @ (e[i, k] / d[i, k]))
+        unit = arm.unit   # a prismatic joint's distance to its limit on the angles' scale
         for s, sign in ((phi - lo, 1.0), (hi - phi, -1.0)):
+            s = s / unit
             near = s < LIMIT_INFLUENCE
             if np.any(near):
-                v[near] += sign * eta_q * (1.0 / s[near] - 1.0 / LIMIT_INFLUENCE) / s[near] ** 2
+                v[near] += sign * eta_q * (1.0 / s[near] - 1.0 / LIMIT_INFLUENCE) / s[near] ** 2 / unit[near]
         return v
 
     return step_run(ctx, phi0, command, deadline)

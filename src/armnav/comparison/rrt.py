@@ -7,8 +7,10 @@ path simplified (``simplifySolution``). One plan per goal disk, in order: the go
 effector inside the disk" is given to OMPL as ``GoalStates`` found by armnav's inverse
 kinematics (damped least squares on eqs. 1-2, from the segment's start and random poses), each
 well inside its disk. The motion checker's resolution keeps a joint step between checks near
-0.01 rad. The path is then time-parameterised with Ruckig under the scenario's joint speed
-limit, waypoint to waypoint (phase-synchronised, so every segment is the straight joint-space
+0.01 rad. A prismatic joint's length is planned on the angles' scale (its stroke as pi,
+:func:`armnav.scenario.state_scale`), and time-parameterised under its own limit in length per
+unit time. The path is then time-parameterised with Ruckig under the scenario's joint speed
+limits (one per joint), waypoint to waypoint (phase-synchronised, so every segment is the straight joint-space
 line OMPL checked, at rest at each waypoint), and replayed at the control period.
 
 The planners share one wall-clock budget per run; a segment not solved in what is left is
@@ -51,22 +53,23 @@ def _space(ctx):
     arm = ctx.arm
     space = ob.RealVectorStateSpace(arm.n)
     bounds = ob.RealVectorBounds(arm.n)
-    for i, (lo, hi) in enumerate(arm.box):
+    for i, (lo, hi) in enumerate(arm.box / arm.unit[:, None]):   # planned on the angles' scale
         bounds.setLow(i, float(lo))
         bounds.setHigh(i, float(hi))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
     n = arm.n
-    ss.setStateValidityChecker(lambda s: arm.valid(np.array([s[i] for i in range(n)])))
+    unit = arm.unit
+    ss.setStateValidityChecker(lambda s: arm.valid(np.array([s[i] for i in range(n)]) * unit))
     space.setup()
     ss.getSpaceInformation().setStateValidityCheckingResolution(CHECK_STEP / space.getMaximumExtent())
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
     return space, ss
 
 
-def _state(space, phi):
+def _state(space, phi, unit):
     s = space.allocState()
-    for i, v in enumerate(phi):
+    for i, v in enumerate(np.asarray(phi, float) / unit):
         s[i] = float(v)
     return s
 
@@ -89,10 +92,10 @@ def plan_path(ctx, phi0, deadline, rng):
         if not goals:
             return np.array(waypoints), f"no inverse-kinematics pose found inside {what}'s disk"
         space, ss = _space(ctx)
-        ss.setStartState(_state(space, waypoints[-1]))
+        ss.setStartState(_state(space, waypoints[-1], arm.unit))
         goal = ob.GoalStates(ss.getSpaceInformation())
         for g in goals:
-            goal.addState(_state(space, g))
+            goal.addState(_state(space, g, arm.unit))
         ss.setGoal(goal)
         left = deadline - time.perf_counter()
         if left <= 0 or not ss.solve(left) or not ss.haveExactSolutionPath():
@@ -100,7 +103,7 @@ def plan_path(ctx, phi0, deadline, rng):
         ss.simplifySolution(max(1e-3, min(1.0, deadline - time.perf_counter())))
         path = ss.getSolutionPath()
         n = arm.n
-        states = [np.array([path.getState(j)[i] for i in range(n)]) for j in range(path.getStateCount())]
+        states = [np.array([path.getState(j)[i] for i in range(n)]) * arm.unit for j in range(path.getStateCount())]
         waypoints += states[1:]
     return np.array(waypoints), None
 
