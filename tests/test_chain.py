@@ -238,7 +238,7 @@ def test_bad_prismatic_input_is_one_line_naming_the_field(change, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
-def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
+def test_prismatic_scenario_round_trips_and_every_feature_takes_it():
     from pathlib import Path
     sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
     assert armnav.from_dict(sc.to_dict()) == sc
@@ -246,9 +246,7 @@ def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
     from armnav import export, reachability
     from armnav.comparison import harness
     assert 'type="prismatic"' in export.urdf(sc)
-    for call in (lambda: harness.prepare(sc),):
-        with pytest.raises(armnav.errors.ScenarioError, match="`arm.joint_types`: .* does not support prismatic"):
-            call()
+    harness.prepare(sc)   # armnav compare too (tests/test_compare.py runs every method on it)
     reachability.require_reachable(sc)   # its disks are not proven out of reach (tests/test_prismatic_reach.py)
 
 

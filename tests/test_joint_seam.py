@@ -130,3 +130,21 @@ def test_the_new_types_run_on_every_integrator(registered):
     # the package's own arms still take the package's (disk-cached) modules, unchanged
     paper = armnav.paper_example(t_final=1.0)
     assert Model.from_scenario(paper).math is compose
+
+
+def test_features_written_per_built_in_type_refuse_a_new_one_in_one_line(registered):
+    """The URDF/MJCF exports write frames per built-in type, and the reachability proof bounds
+    revolute and prismatic links only: a new type is refused there (one line naming the field,
+    the type and the joints), and its disks are never called unreachable."""
+    from armnav import export, reachability
+    from armnav.physics import mjcf
+    sc = _scenario()
+    for call, feature in ((lambda: export.urdf(sc), "the URDF export"),
+                          (lambda: mjcf.mjcf(sc), "the MJCF export")):
+        with pytest.raises(armnav.errors.ScenarioError) as err:
+            call()
+        text = str(err.value)
+        assert text.startswith("`arm.joint_types`: " + feature) and "bent or screw joints" in text
+        assert "joints 3, 6" in text and "\n" not in text
+    far = reachability.classify(sc, (500.0, 500.0), 0.5, "LM1")
+    assert far.verdict == "unknown"

@@ -32,6 +32,7 @@ from .joints import BUILTIN, BY_NAME, JointType, registered  # noqa: F401  (BY_N
 
 # the codes of the built-in joint types (armnav.joints.BUILTIN); BY_NAME holds every registered one
 REVOLUTE, PRISMATIC = 0, 1
+BUILTIN_NAMES = tuple(t.name for t in BUILTIN)
 assert BUILTIN[REVOLUTE].name == "revolute" and BUILTIN[PRISMATIC].name == "prismatic"
 
 

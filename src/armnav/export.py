@@ -127,6 +127,8 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     the scenario has them, else :data:`DEFAULT_VELOCITY` (a prismatic joint: its stroke
     l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
     """
+    from .chain import BUILTIN_NAMES, require_types
+    require_types(scenario, "the URDF export", BUILTIN_NAMES)   # its frames are written per built-in type
     arm = scenario.arm
     n = arm.n
     vel = _velocity_limits(scenario, velocity)

@@ -259,9 +259,13 @@ def prove_unreachable(scenario: Scenario, center, radius: float, *, max_boxes: i
                       deadline: float | None = None) -> bool | None:
     """True if no pose in the closure of D puts the end effector inside the disk (proven);
     False if a pose is found that does; None if ``max_boxes`` boxes, or the time up to
-    ``deadline`` (a ``time.perf_counter()`` value), did not decide it."""
+    ``deadline`` (a ``time.perf_counter()`` value), did not decide it (always, for a joint type
+    other than the built-in ones: the sectors below bound revolute and prismatic links only)."""
     import time
+    from .chain import BUILTIN_NAMES
     arm = scenario.arm
+    if any(t not in BUILTIN_NAMES for t in arm.types):
+        return None
     chain = arm.chain
     c = np.asarray(center, float)
     q = c - chain.base

@@ -42,7 +42,9 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
     given, each servo's commanded speed is limited to it (``ctrlrange``) and the default
     torque limits are sized for it; without it the servos take any command (the physics loop
     applies ``[control] max_joint_speed`` itself)."""
+    from ..chain import BUILTIN_NAMES, require_types
     from ..export import _velocity_limits, joint_offsets
+    require_types(scenario, "the MJCF export and the MuJoCo loop", BUILTIN_NAMES)   # hinge and slide only
     spec = PhysicsSpec() if spec is None else spec
     limits = None if velocity is None else _velocity_limits(scenario, velocity)
     phys = resolve(spec, scenario, rated=None if limits is None else limits)
