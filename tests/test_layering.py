@@ -29,7 +29,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("base", ["armnav.text", "armnav.tomlfile", "armnav.compile_note", "armnav.extras", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
               "armnav.files", "armnav.progress", "armnav.status", "armnav.integrators.signal_guard",
               "armnav._cli_interrupt"]),
-    ("math", ["armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
+    ("math", ["armnav.joints.*", "armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
               "armnav.switching", "armnav.terms.*", "armnav.lyapunov", "armnav.dynamics"]),
     ("integrators", ["armnav.integrators.*"]),
     ("problem", ["armnav.scenario", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",

@@ -296,20 +296,22 @@ class Arm:
 
     def _check_domain(self):
         from .joints import all_limits, of_arm
+        from .terms.joint_limits import margin_owners   # the names' one table (numba: only here)
         theta, q0 = self.link1_limit, self.initial_state
+        owners = margin_owners(self)
         k = 0
         for i, (t, lim) in enumerate(zip(of_arm(self), all_limits(self))):
-            ((form, a, b),), names = t.limits(lim)
+            ((form, a, b),), _ = t.limits(lim)
             q = q0[i]
             # the type's margins, exact |.| (terms.joint_limits smooths it within 1e-9)
             margins = {"low_abs": (q - a, b - abs(q)), "abs": (b - abs(q),), "box": (q - a, b - q)}[form]
             if t.kind == "angle":   # a length joint's are checked with its length_limits (_check_chain)
-                for j, (margin, name) in enumerate(zip(margins, names)):
+                for j, margin in enumerate(margins):
                     if not margin > 0:
                         bound = (f"theta = {short(theta)}" if i == 0 else
                                  f"phimax_{i + 1} = {short(expand(self.joint_max, self.n - 1)[i - 1])}")
                         raise ScenarioError(f"`arm.initial_angles[{i}]` = {short(self.initial_angles[i])} is outside "
-                                            f"D: joint {i + 1} needs S_{k + j + 1} = {name} > 0 ({bound})")
+                                            f"D: joint {i + 1} needs {owners[k + j][1]} > 0 ({bound})")
             k += len(margins)
 
 

@@ -33,7 +33,7 @@ def limits(lim):
     phimax_i - |phi_i|). ``lim``: :class:`armnav.joints.Limits`."""
     j = lim.joint
     if j == 1:
-        return [("low_abs", lim.theta, math.pi - lim.theta)], ["phi_1 - theta", "pi - theta - |phi_1|"]
+        return [("low_abs", *box(lim))], ["phi_1 - theta", "pi - theta - |phi_1|"]
     return [("abs", 0.0, lim.phimax)], [f"phimax_{j} - |phi_{j}|"]
 
 
