@@ -128,6 +128,7 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
     """
     from .chain import BUILTIN_NAMES, require_types
+    from .joints import of_arm
     require_types(scenario, "the URDF export", BUILTIN_NAMES)   # its frames are written per built-in type
     arm = scenario.arm
     n = arm.n
@@ -162,13 +163,14 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
            '    <parent link="world"/><child link="base_link"/>',
            f'    <origin xyz="{_f(bx)} {_f(by)} 0" rpy="0 0 0"/>',
            "  </joint>"]
+    kinds = of_arm(arm)
     for i, ((lo, hi), v) in enumerate(zip(joint_limits(arm), vel), start=1):
         start, length = body[i - 1]
         prismatic = i - 1 in pr
         out += _link(f"link_{i}", start, length, 0.7 * width if prismatic else width, "link_blue", extra[i])
         parent = "base_link" if i == 1 else f"link_{i - 1}"
         yaw = float(arm.initial_angles[i - 1]) if prismatic else 0.0
-        out += [f'  <joint name="joint_{i}" type="{"prismatic" if prismatic else "revolute"}">',
+        out += [f'  <joint name="joint_{i}" type="{kinds[i - 1].urdf}">',   # what URDF calls the type
                 f'    <parent link="{parent}"/><child link="link_{i}"/>',
                 f'    <origin xyz="{_f(offset[i - 1])} 0 0" rpy="0 0 {_f(yaw)}"/>',
                 f'    <axis xyz="{"1 0 0" if prismatic else "0 0 1"}"/>',

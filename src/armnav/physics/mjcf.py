@@ -43,6 +43,7 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
     torque limits are sized for it; without it the servos take any command (the physics loop
     applies ``[control] max_joint_speed`` itself)."""
     from ..chain import BUILTIN_NAMES, require_types
+    from ..joints import of_arm
     from ..export import _velocity_limits, joint_offsets
     require_types(scenario, "the MJCF export and the MuJoCo loop", BUILTIN_NAMES)   # hinge and slide only
     spec = PhysicsSpec() if spec is None else spec
@@ -72,6 +73,7 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
             'conaffinity="0" rgba="0.4 0.4 0.4 1"/>']
     indent = "      "
     offset = joint_offsets(arm)
+    kinds = of_arm(arm)   # what MJCF calls each joint type (hinge, slide)
     opened = 0
     for i, (lo, hi) in enumerate(joint_limits(arm), start=1):
         k = i - 1
@@ -89,7 +91,7 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
                     f'size="{_f(phys.radius[k])}" contype="0" conaffinity="0" rgba="0.55 0.6 0.7 1"/>']
             indent += "  "
             out += [f'{indent}<body name="link_{i}" pos="{_f(ref)} 0 0">',
-                    f'{indent}  <joint name="joint_{i}" type="slide" axis="1 0 0" range="{_f(lo)} {_f(hi)}" '
+                    f'{indent}  <joint name="joint_{i}" type="{kinds[k].mjcf}" axis="1 0 0" range="{_f(lo)} {_f(hi)}" '
                     f'ref="{_f(ref)}" {damping}/>',
                     f'{indent}  <inertial pos="{_f(-rod / 2)} 0 0" mass="{_f(m)}" '
                     f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
@@ -98,7 +100,7 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
             opened += 2
         else:
             out += [f'{indent}<body name="link_{i}" pos="{_f(offset[k])} 0 0">',
-                    f'{indent}  <joint name="joint_{i}" type="hinge" axis="0 0 1" range="{_f(lo)} {_f(hi)}" '
+                    f'{indent}  <joint name="joint_{i}" type="{kinds[k].mjcf}" axis="0 0 1" range="{_f(lo)} {_f(hi)}" '
                     f'{damping}/>',
                     f'{indent}  <inertial pos="{_f(length / 2)} 0 0" mass="{_f(m)}" '
                     f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
