@@ -67,7 +67,7 @@ class Model:
     terms : tuple, default armnav.terms.TERMS
         The joint-space terms of L_p's bracket (see ``armnav.terms``).
     joint_types : numpy.ndarray or None, default None
-        (n,) the joint type codes of ``armnav.chain.JOINT_TYPES`` (MATH.md section 10);
+        (n,) the joint type codes of :mod:`armnav.joints` (MATH.md section 10);
         None: all revolute.
     fixed_angles : numpy.ndarray or None, default None
         (n,) the fixed relative angles of the prismatic joints (rad; other entries unused).
