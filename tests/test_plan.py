@@ -114,9 +114,17 @@ def test_cli_plan_then_run_reproduces(tmp_path, failing):
 def test_budget_zero_says_so(failing):
     p = plan(failing, budget_s=0)
     assert not p.reached
-    assert [a.stage for a in p.attempts] == ["given", "final"]
+    # the scenario as given runs to its first check (here it stalls in its first mode, before
+    # it), then nothing else: no search, no final run
+    assert [a.stage for a in p.attempts] == ["given"]
     assert "budget of 0 s" in p.reason and "no plan" in p.reason
+    assert p.out_of_budget == "before the final run of planned.toml"
+    assert p.result.status == p.attempts[0].status
     assert p.auto_landmarks == []
+    # a scenario that passes its first check (the paper's example, five modes) is cut there
+    q = plan(armnav.paper_example(), budget_s=0)
+    assert not q.reached and q.out_of_budget == "during the run of the scenario as given"
+    assert q.result.status == "failed" and "out of wall-clock time" in q.result.message
 
 
 @pytest.mark.process
@@ -365,3 +373,67 @@ def test_the_attractor_option_holds_when_the_scenario_reaches_as_given():
     p = armnav.plan(sc, budget_s=30, attractor="landmark", max_trials=3)
     assert p.attractor == "landmark" and p.scenario.control.attractor == "landmark"
     assert p.result.scenario.control.attractor == "landmark"
+
+
+def _slow_rk4(t_final=100.0):
+    """The paper's example under RK4 with a tiny step: a run of many minutes."""
+    sc = armnav.paper_example(t_final=t_final)
+    return sc.replace(simulation=armnav.Simulation(t_final=t_final, method="rk4", dt=1e-4))
+
+
+def test_a_budget_bounds_the_run_of_the_scenario_as_given(tmp_path, capsys):
+    """The run of the scenario as given is cut at the budget (it once was a whole run: 287 s
+    past a budget of 5 s); plan stops cleanly with what it has, says so, exits 1."""
+    import time
+    from armnav.cli import main
+    armnav.simulate(_slow_rk4(t_final=0.01))   # compiled first: a compile in progress cannot be cut
+    (tmp_path / "slow.toml").write_text(_slow_rk4().to_toml())
+    start = time.perf_counter()
+    code = main(["plan", str(tmp_path / "slow.toml"), "--out", str(tmp_path / "o"), "--budget-s", "0.5",
+                 "--no-plots"])
+    took = time.perf_counter() - start
+    assert code == 1
+    assert took < 30, took   # generous: the run alone would take many minutes
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if "out of budget" in line]
+    assert len(lines) == 1 and "during the run of the scenario as given" in lines[0], err
+    info = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert info["reached"] is False and info["out_of_budget"] == "during the run of the scenario as given"
+    assert [a["stage"] for a in info["attempts"]] == ["given"]
+    assert "budget of 0.5 s" in info["reason"]
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "out of wall-clock time" in summary["message"]
+
+
+def test_the_final_run_is_bounded_by_what_is_left(monkeypatch):
+    """Every run plan makes gets what is left of the budget as its max_wall_s, the final run
+    of planned.toml included; with none left, the best trial is the result, said so."""
+    import sys
+    simulate_module = sys.modules["armnav.simulate"]
+    real = simulate_module.simulate
+    calls = []
+
+    def spy(sc, **kw):
+        calls.append((sc.simulation.stop_on_stall, kw.get("max_wall_s")))
+        return real(sc, **kw)
+    monkeypatch.setattr(simulate_module, "simulate", spy)
+    sc = _pose(armnav.paper_example(), 1)
+    p = plan(sc, budget_s=30.0, attractor="target", max_trials=150)
+    assert p.reached and p.out_of_budget is None
+    assert calls[-1][0] is False   # the final run: as `armnav run planned.toml`, no stop on stall
+    walls = [w for _, w in calls]
+    assert all(w is not None and 0 < w <= 30.0 for w in walls)
+    assert walls == sorted(walls, reverse=True)   # each gets what is left: less and less
+
+    # the same plan, its final run out of budget (as if it had been cut at the budget)
+    def cut_final(sc, **kw):
+        if not sc.simulation.stop_on_stall:   # the final run
+            kw["max_wall_s"] = 1e-9
+        return real(sc, **kw)
+    monkeypatch.setattr(simulate_module, "simulate", cut_final)
+    q = plan(sc, budget_s=30.0, attractor="target", max_trials=150)
+    assert not q.reached and q.out_of_budget == "during the final run of planned.toml"
+    assert q.scenario == p.scenario   # the best plan is kept, with its trial run as the result
+    assert q.result.status == "reached" and q.result.scenario.simulation.stop_on_stall
+    assert "ran out during the final run" in q.reason and "trial run reached" in q.reason
+    assert "final" not in [a.stage for a in q.attempts]   # no final run was completed

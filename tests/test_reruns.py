@@ -18,7 +18,7 @@ FAST = {
     "run": ["--no-progress", "--no-plots"],
     "sweep": ["--samples", "3", "--workers", "1", "--t-final", "1", "--no-plots"],
     "tune": ["--trials", "2", "--poses", "1", "--workers", "1"],
-    "plan": ["--budget-s", "0", "--no-plots"],
+    "plan": ["--budget-s", "30", "--no-plots"],   # reaches as given: the budget is not spent
     "physics": ["--t-final", "0.05", "--no-plots", "--no-progress"],
     "compare": ["--poses", "2", "--methods", "lbcs", "--t-final", "2", "--no-plots", "--no-progress"],
 }

@@ -357,6 +357,9 @@ def cmd_plan(args) -> int:
     print(p.report())
     print(p.result.report())
     print(f"wrote {', '.join(written)} to {out}/")
+    if p.out_of_budget is not None:
+        print(f"armnav plan: out of budget: the {p.options.budget_s:g} s of `--budget-s` ran out "
+              f"{p.out_of_budget}; wrote the best plan found so far (plan.json says why)", file=sys.stderr)
     return EXIT_REACHED if p.reached else EXIT_NOT_REACHED
 
 

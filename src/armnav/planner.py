@@ -52,6 +52,7 @@ DEFAULT_CANDIDATES = 12
 PATIENCE = 2            # rounds without progress before backtracking
 JAMMED = 0.3            # rad: a stall with a joint this close to its limit is a jam
 MIN_GAIN = 0.02         # progress that earns an automatic landmark, as a fraction of the arm's length
+MIN_WALL_S = 1e-6       # s: the max_wall_s of a run started when the budget is spent (simulate needs > 0)
 AUTO_RADIUS = 0.06      # wide automatic landmarks: this fraction of the arm's length (measured on the
                         # paper's arm: 1.5 planned 3 of 5 poses that 0.5 could not; near obstacles 0.5
                         # does better, so both are tried)
@@ -196,6 +197,11 @@ class Plan:
         The options the search ran with.
     reach : list, default []
         The reachability verdict of every landmark and the target within the joint limits.
+    out_of_budget : str or None, default None
+        Where the budget ran out (``"during the run of the scenario as given"``, ``"during the
+        final run of planned.toml"``, ``"before the final run of planned.toml"``), or None when it
+        did not: then ``result`` is the best run the
+        search has (a trial's, or the run cut at the budget) and ``reached`` is False.
 
     Examples
     --------
@@ -215,6 +221,7 @@ class Plan:
     time_s: float
     options: PlanOptions
     reach: list = field(default_factory=list)
+    out_of_budget: str | None = None
 
     @property
     def auto_landmarks(self) -> list[Landmark]:
@@ -232,7 +239,8 @@ class Plan:
         dict
             ``reached``, ``reason``, the run's ``status`` and ``message``, ``attractor``,
             ``auto_landmarks`` (position, center, radius, eta), the landmark counts, ``time_s``,
-            ``trials``, the options, ``reachability``, ``proof`` (the run's three proof checks)
+            ``trials``, the options, ``out_of_budget`` (where the budget ran out, or null),
+            ``reachability``, ``proof`` (the run's three proof checks)
             and ``attempts``; strict JSON once written (a missing number is null).
         """
         o = self.options
@@ -252,6 +260,7 @@ class Plan:
             "max_landmarks": o.max_landmarks,
             "max_trials": o.max_trials,
             "seed": o.seed,
+            "out_of_budget": self.out_of_budget,
             "reachability": [{"disk": r.label, "verdict": r.verdict} for r in self.reach],
             "proof": {"lyapunov_nonincreasing": bool(self.result.lyapunov_nonincreasing),
                       "domain_kept": bool(self.result.domain_kept),
@@ -400,6 +409,16 @@ class _Search:
             return False
         return self.clock() < o.budget_s
 
+    def left_s(self) -> float:
+        """Seconds of the budget left (<= 0 once it is spent)."""
+        return self.opts.budget_s - self.clock()
+
+    def wall_left(self) -> float:
+        """``max_wall_s`` for the next run: what is left of the budget (a run started with
+        none left stops at its first check, after its first mode or ~50 ms of it)."""
+        from .executor import MAX_WALL_S
+        return min(max(self.left_s(), MIN_WALL_S), MAX_WALL_S)
+
     def trial_scenario(self, sc: Scenario) -> Scenario:
         return _quiet(sc.replace, simulation=self.trial_sim)
 
@@ -419,9 +438,9 @@ class _Search:
                 break
         if self.opts.workers > 1 and len(todo) > 1:
             from .batch import simulate_many
-            left = self.opts.budget_s - self.clock()   # each trial ends at the budget, as below
+            # each trial ends at the budget, as below
             results = simulate_many([self.trial_scenario(sc) for _, sc in todo], workers=self.opts.workers,
-                                    **({"max_wall_s": left} if left > 0 else {}))
+                                    max_wall_s=self.wall_left())
             through = [i for i, ((_, sc), r) in enumerate(zip(todo, results)) if self._through(sc, r)]
             if through:   # as in one process: the round ends at the first candidate that gets through
                 results = results[:through[0] + 1]
@@ -431,8 +450,7 @@ class _Search:
                 if not self.left() and results:
                     break
                 # a trial ends at the budget (a run cut there is `failed`, never kept)
-                left = self.opts.budget_s - self.clock()
-                r = simulate(self.trial_scenario(sc), max_wall_s=left if left > 0 else None)
+                r = simulate(self.trial_scenario(sc), max_wall_s=self.wall_left())
                 results.append(r)
                 if self._through(sc, r):
                     break   # the rest of the round cannot do better
@@ -656,13 +674,16 @@ def plan(scenario: Scenario, **options) -> Plan:
     def _score(item):
         return (item[2].user_passed, item[2].to_go)
 
-    # 1. the scenario as given (always run, even with budget 0), with its own method: what
-    # `armnav run` refuses (rk4 leaving D) is refused here, before any search
+    # 1. the scenario as given, with its own method, within the budget: what `armnav run`
+    # refuses (rk4 leaving D) is refused here, before any search
     from .simulate import simulate
-    given = simulate(_quiet(scenario.replace, simulation=replace(scenario.simulation, stop_on_stall=True)))
+    given = simulate(_quiet(scenario.replace, simulation=replace(scenario.simulation, stop_on_stall=True)),
+                     max_wall_s=search.wall_left())
+    ran_out = "during the run of the scenario as given" if out_of_time(given) else None
     att = search._record(scenario, given, own, "given")
-    search.cached[search._key(scenario)] = (scenario, given, att)
-    consider((scenario, given, att))
+    as_given = (scenario, given, att)
+    search.cached[search._key(scenario)] = as_given
+    consider(as_given)
     goal_count = len(scenario.user_landmarks) + 1
     done = att.user_passed == goal_count
     # 2. the user's landmarks alone, under each attractor allowed
@@ -726,34 +747,51 @@ def plan(scenario: Scenario, **options) -> Plan:
             stale = 0
         else:
             stale += 1
-    planned = best[0]
+    # 5. the final run, exactly what `armnav run planned.toml` does, within what is left of the
+    # budget; past it, the best the search has (the plan and its trial run), said so
+    planned, result, final = best
     refused = None
-    try:
-        result = simulate(planned)   # exactly what `armnav run planned.toml` does
-    except DomainError as exc:       # the scenario's own (rk4) method refuses what the trials found
-        refused = str(exc)
-        planned = scenario
-        result = simulate(planned)   # the scenario as given, which step 1 ran with this method
-    final = search._record(planned, result, getattr(planned.control, "attractor", "target"), "final")
-    reached = result.status == "reached" and result.proof_ok and final.user_passed == goal_count
+    if ran_out is None and search.left_s() <= 0:
+        ran_out = "before the final run of planned.toml"
+    if ran_out is None:
+        try:
+            run = simulate(planned, max_wall_s=search.wall_left())
+        except DomainError as exc:   # the scenario's own (rk4) method refuses what the trials found
+            refused = str(exc)
+            planned, result, final = as_given   # the scenario as given, which step 1 ran with this method
+            run = simulate(planned, max_wall_s=search.wall_left()) if search.left_s() > 0 else None
+        if run is None or out_of_time(run):
+            ran_out = "during the final run of planned.toml"
+        else:
+            result = run
+            final = search._record(planned, result, getattr(planned.control, "attractor", "target"), "final")
+    reached = (ran_out is None and result.status == "reached" and result.proof_ok
+               and final.user_passed == goal_count)
     elapsed = clock()
-    reason = _reason(reached, result, final, search, opts, reachable, elapsed)
+    reason = _reason(reached, result, final, search, opts, reachable, elapsed, ran_out)
     if refused is not None:
         reason = f"the best plan's run was refused ({refused}); planned.toml is the scenario as given: {reason}"
     return Plan(scenario=planned, result=result, reached=reached, reason=reason, attempts=search.attempts,
-                time_s=elapsed, options=opts, reach=reachable)
+                time_s=elapsed, options=opts, reach=reachable, out_of_budget=ran_out)
 
 
-def _reason(reached, result, final, search, opts, reachable, elapsed) -> str:
+def _reason(reached, result, final, search, opts, reachable, elapsed, ran_out=None) -> str:
     n_auto = len(final.auto)
-    trials = len(search.attempts) - 1
+    trials = len([a for a in search.attempts if a.stage != "final"])
     if reached:
         how = "as given" if n_auto == 0 else f"with {count(n_auto, 'automatic landmark')}"
         return f"reaches the target through every user landmark in order {how} ({count(trials, 'trial')})"
-    if opts.max_trials is not None and trials >= opts.max_trials:
+    goals = len(search.scenario.user_landmarks) + 1
+    if ran_out is not None and result.status == "reached" and result.proof_ok and final.user_passed == goals:
+        return (f"the budget of {opts.budget_s:g} s ran out {ran_out} ({count(trials, 'trial')}): the "
+                f"plan's trial run reached the target through every user landmark in order, but the run "
+                f"`armnav run planned.toml` makes was not finished within it")
+    if opts.max_trials is not None and trials >= opts.max_trials and ran_out is None:
         spent = f"the cap of {count(opts.max_trials, 'trial')}"
-    elif elapsed >= opts.budget_s:
+    elif ran_out is not None or elapsed >= opts.budget_s:
         spent = f"the budget of {opts.budget_s:g} s ({count(trials, 'trial')})"
+        if ran_out is not None:
+            spent += f", which ran out {ran_out}"
     else:
         spent = (f"every candidate within {count(opts.max_landmarks, 'automatic landmark')} "
                  f"({count(trials, 'trial')})")
@@ -764,6 +802,13 @@ def _reason(reached, result, final, search, opts, reachable, elapsed) -> str:
     if not result.proof_ok:
         why += " (and it broke a proof check: a bug, please report it)"
     return why
+
+
+def out_of_time(result) -> bool:
+    """Whether a run was stopped by its ``max_wall_s`` (it ended ``failed``, out of wall-clock time)."""
+    from .status import message
+    head = message("failed_out_of_time", t=0.0, p=1, budget=1.0).split(" at ")[0]
+    return result.status == "failed" and str(result.message).startswith(head)
 
 
 def check_attractor_option(value):
