@@ -544,17 +544,77 @@ def test_a_deeply_nested_body_is_a_422_not_a_500(server, depth):
     assert request(server, "api/toml", {"scenario": armnav.paper_example().to_dict()})[0] == 200
 
 
-def test_a_client_gone_halfway_through_its_body_logs_no_traceback(server, capfd):
+class _Records(list):
+    """The records a logger emits (a handler on it: uvicorn's loggers do not propagate to the
+    root, and their stream handler holds the sys.stderr of when the server started, which a
+    module-scoped server's is not this test's capture)."""
+
+    def __init__(self, name):
+        import logging
+        super().__init__()
+        self.logger = logging.getLogger(name)
+        self.handler = logging.Handler(logging.DEBUG)
+        self.handler.emit = self.append
+
+    def __enter__(self):
+        self.logger.addHandler(self.handler)
+        return self
+
+    def __exit__(self, *exc):
+        self.logger.removeHandler(self.handler)
+
+    def errors(self):
+        return [r for r in self if r.levelno >= 40 or r.exc_info]
+
+
+def test_a_client_gone_halfway_through_its_body_logs_no_traceback(server):
     import socket
     host, port = server.url.split("//")[1].rstrip("/").split(":")
-    s = socket.create_connection((host, int(port)))
-    s.sendall(b"POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
-              b"Content-Length: 1000\r\n\r\n{\"scenario\": ")
-    s.close()
-    time.sleep(0.5)
-    assert request(server, "api/toml", {"scenario": armnav.paper_example().to_dict()})[0] == 200
-    err = capfd.readouterr().err
-    assert "Traceback" not in err and "ClientDisconnect" not in err, err
+    body = json.dumps({"scenario": armnav.paper_example().to_dict(), "frames": 2000}).encode()
+    with _Records("uvicorn.error") as records:
+        # gone halfway through its body
+        s = socket.create_connection((host, int(port)))
+        s.sendall(b"POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                  b"Content-Length: 1000\r\n\r\n{\"scenario\": ")
+        s.close()
+        # gone while its run is under way, before the answer
+        s = socket.create_connection((host, int(port)))
+        s.sendall(b"POST /api/simulate HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                  b"Content-Length: %d\r\n\r\n" % len(body) + body)
+        time.sleep(0.05)
+        s.close()
+        assert request(server, "api/toml", {"scenario": armnav.paper_example().to_dict()})[0] == 200
+        for _ in range(20):   # the server handles the closed connections within milliseconds
+            if records.errors():
+                break
+            time.sleep(0.05)
+    assert not records.errors(), [r.getMessage() for r in records.errors()]
+
+
+def test_a_client_gone_halfway_through_its_body_is_answered_not_raised():
+    """The ASGI app itself, driven by hand: the body's first bytes, then the client's
+    disconnect. An exception out of the app is what uvicorn logs as a full traceback."""
+    import asyncio
+
+    from armnav.viewer.server import create_app
+    app = create_app()
+    sent = []
+    incoming = [{"type": "http.request", "body": b'{"scenario": ', "more_body": True},
+                {"type": "http.disconnect"}]
+
+    async def receive():
+        return incoming.pop(0) if incoming else {"type": "http.disconnect"}
+
+    async def send(message):
+        sent.append(message)
+    scope = {"type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+             "scheme": "http", "path": "/api/simulate", "raw_path": b"/api/simulate", "query_string": b"",
+             "root_path": "", "headers": [(b"host", b"127.0.0.1"), (b"content-type", b"application/json"),
+                                          (b"content-length", b"1000")],
+             "client": ("127.0.0.1", 1), "server": ("127.0.0.1", 80)}
+    asyncio.run(app(scope, receive, send))   # no exception
+    start = [m for m in sent if m["type"] == "http.response.start"]
+    assert start and start[0]["status"] == 499
 
 
 def test_running_with_a_wrong_scenario_is_a_type_error_before_binding():
