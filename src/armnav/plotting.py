@@ -2,11 +2,18 @@
 
 matplotlib is imported here only, and only when a figure is asked for. Every function
 returns the figure; ``save_all`` writes the three PNGs of ``armnav run`` atomically.
+
+Start-up matters here (the figures were half of a warm ``armnav run``, issue #16): figures
+that are only written (``save_all``) are bare ``Figure`` objects, never pyplot's (no pyplot
+import, no backend to resolve), and a PNG is drawn once, by the Agg canvas itself
+(``savefig`` draws a figure with a layout engine twice: once to lay it out, once to print).
 """
 
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +22,10 @@ from .files import atomic_path
 from .scenario import landmark_label
 from .text import count
 
+PNG_DPI = 120
+PNG_COMPRESSION = 1    # zlib level: 3-4x faster to encode than PIL's 6, files ~15% larger
+_bare = ContextVar("armnav_bare_figures", default=False)   # inside written_only(): no pyplot
+
 
 def _plt():
     import matplotlib
@@ -22,6 +33,26 @@ def _plt():
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+@contextmanager
+def written_only():
+    """Within it, the figure functions make bare ``matplotlib.figure.Figure`` objects (not
+    pyplot's): for figures that are only written to files, never shown."""
+    token = _bare.set(True)
+    try:
+        yield
+    finally:
+        _bare.reset(token)
+
+
+def subplots(*args, figsize=None, layout=None, **kw):
+    """``plt.subplots``, or, within :func:`written_only`, the same axes on a bare Figure."""
+    if not _bare.get():
+        return _plt().subplots(*args, figsize=figsize, layout=layout, **kw)
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(*args, **kw)
 
 
 def fit_title(ax, text: str, **kw):
@@ -132,10 +163,10 @@ def draw_arm(ax, points, **kw):
 
 def workspace(result, ax=None, snapshots: int = 6):
     """Landmarks, target, end-effector path and the arm at several instants (Figs. 2-3)."""
-    plt = _plt()
+    from matplotlib import colormaps
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(8.6, 7), layout="constrained")
+        fig, ax = subplots(figsize=(8.6, 7), layout="constrained")
     else:
         fig = ax.figure
     sc = result.scenario
@@ -144,7 +175,7 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.plot(result.end_effector[:, 0], result.end_effector[:, 1], color="tab:green", lw=1.2,
             label="end-effector path")
     idx = snapshot_indices(result, snapshots)
-    cmap = plt.get_cmap("viridis")
+    cmap = colormaps["viridis"]
     for j, i in enumerate(idx):
         shade = cmap(j / max(1, len(idx) - 1))
         draw_arm(ax, result.joint_positions(i), color=shade, alpha=0.85, label=f"t = {result.t[i]:.3g}")
@@ -165,9 +196,8 @@ def workspace(result, ax=None, snapshots: int = 6):
 def angles(result, ax=None):
     """Joint angles phi_i over time (Fig. 4), switches marked; a prismatic joint's length l_i
     beside them, on its own axis (right)."""
-    plt = _plt()
     if ax is None:
-        fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+        fig, ax = subplots(figsize=(8, 4.5), layout="constrained")
     else:
         fig = ax.figure
     names = getattr(result, "state_names", None) or [f"phi_{i + 1}" for i in range(result.n_links)]
@@ -194,10 +224,9 @@ def angles(result, ax=None):
 def lyapunov(result):
     """L_p of the active mode (log scale), the smallest joint-limit margin and, with obstacles,
     the smallest clearance between the arm and an obstacle; switches marked."""
-    plt = _plt()
     clear = getattr(result, "clearance", None)
     rows = 2 if clear is None else 3
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 3 * rows), sharex=True, layout="constrained")
+    fig, axes = subplots(rows, 1, figsize=(8, 3 * rows), sharex=True, layout="constrained")
     a1, a2 = axes[0], axes[1]
     for p in np.unique(result.mode):
         sel = result.mode == p
@@ -228,18 +257,35 @@ def lyapunov(result):
 
 
 def save_figure(fig, path) -> Path:
+    """Write ``fig`` (PNG at PNG_DPI unless the suffix names another format) atomically, then
+    close it."""
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format=Path(path).suffix.lstrip(".") or "png")
-    _plt().close(fig)
+        if fmt == "png":
+            write_png(fig, tmp)
+        else:
+            fig.savefig(tmp, dpi=PNG_DPI, format=fmt)
+    if getattr(fig.canvas, "manager", None) is not None:   # pyplot's: let it go
+        _plt().close(fig)
     return Path(path)
+
+
+def write_png(fig, path, dpi: float = PNG_DPI) -> None:
+    """The PNG that ``fig.savefig(path, dpi=dpi)`` writes, drawn once by the Agg canvas (the
+    layout engine runs in that draw)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    fig.set_dpi(dpi)
+    canvas.print_png(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
 
 
 def save_all(result, out_dir) -> list[Path]:
     """workspace.png, angles.png and lyapunov.png in ``out_dir``."""
     out = Path(out_dir)
-    return [save_figure(workspace(result), out / "workspace.png"),
-            save_figure(angles(result), out / "angles.png"),
-            save_figure(lyapunov(result), out / "lyapunov.png")]
+    with written_only():
+        return [save_figure(workspace(result), out / "workspace.png"),
+                save_figure(angles(result), out / "angles.png"),
+                save_figure(lyapunov(result), out / "lyapunov.png")]
 
 
 # -- sweep figures (armnav sweep) -----------------------------------------------------------
