@@ -14,6 +14,8 @@ temporary folder; the real cache is left alone):
 - warm: every later ``armnav run``, figures included; goal <= 2 B;
 - ``armnav --help`` and ``armnav example``; goal <= 1.5 B.
 
+``--warm-only`` times B, warm, ``--help`` and ``example`` alone, on the package as it is (its
+own numba cache, filled by one run first): a minute instead of several, for trying a change.
 ``--commands`` also times the cold start of other commands (each in its own fresh cache) and
 prints what the first call compiles, for the estimates in :mod:`armnav.compile_note`. Wall
 and CPU seconds (user + system of the child) are printed; the ratios use the median of
@@ -56,6 +58,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--commands", default="", help="comma-separated: also time these cold (sweep, plan, ...)")
+    ap.add_argument("--warm-only", action="store_true",
+                    help="only B, warm, --help and example, on the package in place (its own cache)")
     ap.add_argument("--docs", action="store_true",
                     help="also write the table into docs/getting-started.md (between its startup markers)")
     args = ap.parse_args()
@@ -69,14 +73,15 @@ def main() -> None:
     jit_env = dict(env, NUMBA_CACHE_DIR=str(work / "numba-cache"))   # empty: nothing compiled ahead
     out = str(work / "out")
     rows: dict[str, list[tuple[float, float]]] = {"B": []}
+    notice = []
+    if args.warm_only:   # the package in place
+        env = dict(os.environ, PYTHONPATH=str(Path(armnav.__file__).parents[1]))
+        env.pop("NUMBA_DISABLE_JIT", None)
     try:
-        rows["B"].append(timed(BARE)[:2])
-        wall, cpu, err = timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=jit_env)
-        rows["jit"] = [(wall, cpu)]
-        notice = [line for line in err.splitlines() if "compiling" in line]
-        rows["build"] = [timed([sys.executable, "-m", "armnav.warmup"], env=env)[:2]]
-        rows["B"].append(timed(BARE)[:2])
-        rows["cold"] = [timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)[:2]]
+        if args.warm_only:
+            timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)   # fills its cache if need be
+        else:
+            cold_rows(rows, env, jit_env, out, notice)
         for k in range(args.repeat):
             rows["B"].append(timed(BARE)[:2])
             rows.setdefault("warm", []).append(timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)[:2])
@@ -104,9 +109,21 @@ def main() -> None:
         print(f"{name:10s} {w:8.2f} {c:8.2f} {w / b_wall:9.2f} {c / b_cpu:8.2f}   {mark}")
     for cmd, (w, c) in extra.items():
         print(f"{'cold ' + cmd:10s} {w:8.2f} {c:8.2f} {w / b_wall:9.2f} {c / b_cpu:8.2f}")
-    print("the jit run's notice:", notice[0] if notice else "(none)")
-    if args.docs:
+    if not args.warm_only:
+        print("the jit run's notice:", notice[0] if notice else "(none)")
+    if args.docs and not args.warm_only:
         write_docs(rows, b_wall)
+
+
+def cold_rows(rows, env, jit_env, out, notice) -> None:
+    """jit (nothing compiled ahead), build (the warm-up pip runs) and cold (the first run after it)."""
+    rows["B"].append(timed(BARE)[:2])
+    wall, cpu, err = timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=jit_env)
+    rows["jit"] = [(wall, cpu)]
+    notice += [line for line in err.splitlines() if "compiling" in line]
+    rows["build"] = [timed([sys.executable, "-m", "armnav.warmup"], env=env)[:2]]
+    rows["B"].append(timed(BARE)[:2])
+    rows["cold"] = [timed(ARMNAV + ["run", "--out", out, "--no-progress"], env=env)[:2]]
 
 
 WHAT = {"jit": "first `armnav run`, nothing compiled ahead (empty numba cache)",

@@ -72,6 +72,7 @@ def test_mode_labels(full_run):
     assert animation._mode_label(full_run, 5, 400.0) == "mode 5: heading to target (inside its disk)"
 
 
+@pytest.mark.slow
 def test_frozen_background_renders_the_same_pixels(short_run):
     movie = Movie(short_run, choose_warp(short_run), 6, dpi=40)
     before = [movie.render(k) for k in (0, 3, 5)]

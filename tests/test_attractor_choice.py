@@ -27,6 +27,7 @@ def test_vary_attractor_draws_both_and_applies_them(short):
     assert "attractor" in sampling.columns(short, spec.vary)
 
 
+@pytest.mark.slow
 def test_vary_attractor_sweep_files(short, tmp_path):
     spec = SweepSpec(samples=6, seed=4, vary=("attractor", "initial_angles"))
     run = sweep.run_sweep(short, spec, tmp_path, workers=1)

@@ -157,6 +157,7 @@ PULL = Term("pull_point", _pull_value_grad, _pull_hess, lambda model: np.array([
             separable=False, space="task")
 
 
+@pytest.mark.slow   # compiles the kernel afresh for a term set of its own (~50 s; not cacheable)
 @pytest.mark.parametrize("seed", range(4))
 def test_a_task_space_term_works_on_every_chain(seed):
     """The term knows nothing of joint types: the chain rule is applied for it."""
@@ -172,6 +173,7 @@ def _prismatic_paper(t_final=20.0, **control):
     return sc.replace(arm=arm, control=dataclasses.replace(sc.control, **control))
 
 
+@pytest.mark.slow   # compiles the Rodas4 kernel afresh for a term set of its own (~100 s; not cacheable)
 def test_the_task_term_runs_compiled_on_a_mixed_arm_and_agrees_with_scipy():
     sc = _prismatic_paper(t_final=3.0)
     rc = armnav.simulate(sc, terms=TERMS + (PULL,))
@@ -188,6 +190,7 @@ def _telescoping_end(t_final):
     return sc.replace(arm=arm)
 
 
+@pytest.mark.slow
 def test_mixed_arm_agrees_on_every_integrator():
     """compiled Rodas4, SciPy and the paper's RK4 on a mixed arm through its first switch
     (measured to t = 3, three switches: scipy within 3.4e-8 of compiled in the switch instants

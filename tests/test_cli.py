@@ -18,6 +18,7 @@ def short_scenario(tmp_path, **sim):
     return p
 
 
+@pytest.mark.slow
 def test_run_writes_summary_csv_and_figures(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["run", str(short_scenario(tmp_path, t_final=120.0)), "--out", str(out)])

@@ -136,6 +136,7 @@ def test_files_schema_and_lbcs_rows_equal_simulate(tmp_path):
         compare(sc, methods=["lbcs"], poses_from=out / "compare.csv", pose=1, out=out)
 
 
+@pytest.mark.slow
 def test_lbcs_rows_are_simulate_on_the_scenario_as_given():
     """No speed limit in the scenario: LbCS runs it unlimited, as given; the baselines get 1."""
     from armnav.sampling import pose_values, with_values

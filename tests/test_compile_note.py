@@ -16,7 +16,8 @@ COMMANDS = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(COMMANDS))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in ("tune", "physics") else n
+                                  for n in sorted(COMMANDS)])   # tune, physics: Optuna's, MuJoCo's import
 def test_each_command_says_it_compiles_first(name, tmp_path, capsys, monkeypatch):
     if name == "tune":
         pytest.importorskip("optuna")

@@ -123,6 +123,7 @@ def test_the_check_can_fail():
     assert any("cut off" in p for p in problems) and any("covers" in p for p in problems)
 
 
+@pytest.mark.slow
 def test_plan_figures_fit(paper):
     from armnav import sampling
     pose = sampling.random_poses(paper, 2, 7, 0.03)[1]   # tests/test_plan.py's `failing` pose
@@ -158,6 +159,7 @@ def test_sweep_figures_fit():
         _check(fig)
 
 
+@pytest.mark.slow
 def test_physics_figures_fit():
     pytest.importorskip("mujoco")
     from armnav.physics import figures, run_physics

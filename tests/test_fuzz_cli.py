@@ -245,6 +245,7 @@ tune_tables = st.fixed_dictionaries({}, optional={
     "study": st.one_of(text, values), "ranges": st.dictionaries(st.sampled_from(NAMES), range_values, max_size=3)})
 
 
+@pytest.mark.slow
 @settings(max_examples=EXAMPLES, **COMMON)
 @given(sweep_table=sweep_tables, tune_table=tune_tables, run_it=st.booleans())
 def test_sweep_and_tune_tables(tmp_path_factory, sweep_table, tune_table, run_it):

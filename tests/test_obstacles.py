@@ -279,6 +279,7 @@ def test_cli_bad_obstacle_is_one_line_and_writes_nothing(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.process
 def test_cli_reports_clearance_and_draws_obstacles(tmp_path, in_the_way):
     (tmp_path / "s.toml").write_text(_with(IN_THE_WAY).to_toml())

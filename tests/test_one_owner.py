@@ -6,14 +6,21 @@ Read with ``ast`` (nothing is imported), over every module of ``src/armnav``.
 from __future__ import annotations
 
 import ast
+from functools import lru_cache
 from pathlib import Path
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
 
 
 def sources():
-    for path in sorted(SRC.rglob("*.py")):
-        yield path.relative_to(SRC).as_posix(), ast.parse(path.read_text(), str(path))
+    return _parsed()
+
+
+@lru_cache(maxsize=1)
+def _parsed() -> tuple:
+    """(name, tree) of every module, parsed once for all the tests here (they only read them)."""
+    return tuple((path.relative_to(SRC).as_posix(), ast.parse(path.read_text(), str(path)))
+                 for path in sorted(SRC.rglob("*.py")))
 
 
 def imported(tree) -> set[str]:

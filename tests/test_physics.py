@@ -336,6 +336,7 @@ def test_mjcf_velocity_limit_on_slide_joints(tmp_path):
     assert np.allclose(m.actuator_ctrlrange, [[-0.2, 0.2], [-2.0, 2.0], [-0.2, 0.2], [-0.2, 0.2]])
 
 
+@pytest.mark.slow
 def test_physics_loop_on_a_mixed_arm_follows_the_kinematic_run(tmp_path):
     """The closed loop with slide joints: the Controller's commands drive MuJoCo's telescopes,
     the physical path stays on the kinematic one, the lengths inside their limits."""

@@ -127,6 +127,7 @@ def test_budget_zero_says_so(failing):
     assert q.result.status == "failed" and "out of wall-clock time" in q.result.message
 
 
+@pytest.mark.slow
 @pytest.mark.process
 def test_cli_budget_zero_exit_1(tmp_path, failing):
     (tmp_path / "pose.toml").write_text(failing.to_toml())
@@ -142,6 +143,7 @@ def test_cli_budget_zero_exit_1(tmp_path, failing):
     assert not list((tmp_path / "o").glob(".armnav-stage-*"))
 
 
+@pytest.mark.slow
 @pytest.mark.process
 def test_unreachable_landmark_is_an_input_error(tmp_path):
     sc = armnav.paper_example()

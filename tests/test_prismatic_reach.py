@@ -62,6 +62,7 @@ def test_bound_never_exceeds_the_true_distance_on_a_mixed_arm(seed):
                 assert bound == pytest.approx(true, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_no_disk_proven_unreachable_is_entered_by_a_sampled_state():
     rng = np.random.default_rng(11)
     proven = reached = 0
@@ -114,6 +115,7 @@ def _prismatic_example(t_final):
     return sc.replace(simulation=dataclasses.replace(sc.simulation, t_final=t_final))
 
 
+@pytest.mark.slow
 def test_plan_searches_a_mixed_arm_with_end_effector_landmarks():
     sc = _prismatic_example(20.0)
     p = armnav.plan(sc, budget_s=60.0, max_trials=4)
@@ -131,6 +133,7 @@ def test_plan_searches_a_mixed_arm_with_end_effector_landmarks():
         assert np.all(np.hypot(*(centres - np.array(sc.arm.base)).T) < reach_max - radius)
 
 
+@pytest.mark.slow
 def test_plan_refuses_an_unreachable_landmark_of_a_mixed_arm():
     sc = _prismatic_example(20.0)
     low = sc.replace(landmarks=(armnav.Landmark(center=(5.0, -15.0), radius=0.5, eta=0.05),) + sc.landmarks[1:])

@@ -43,6 +43,7 @@ def _files(folder: Path) -> dict:
             if p.is_file() and ".armnav-stage-" not in str(p) and p.name != "MUJOCO_LOG.TXT"}
 
 
+@pytest.mark.slow
 def test_the_readme_tour_runs_twice_in_one_folder(tmp_path, monkeypatch, capsys):
     pytest.importorskip("optuna")
     pytest.importorskip("mujoco")
@@ -139,6 +140,7 @@ def test_a_single_file_output_is_replaced(tmp_path, capsys, args):
     assert sorted(p.name for p in target.parent.iterdir()) == ["x.out"]    # no temporary left
 
 
+@pytest.mark.slow
 def test_a_trajectory_file_is_replaced(tmp_path, capsys):
     traj = tmp_path / "t.json"
     argv = ["run", "--out", str(tmp_path / "o"), "--no-plots", "--trajectory", str(traj)] + FAST["run"]

@@ -41,6 +41,7 @@ def reference(short, tmp_path_factory):
     return spec, out, run
 
 
+@pytest.mark.slow
 def test_sweep_files(reference, short):
     spec, out, run = reference
     r = rows(out / "sweep.csv")

@@ -107,6 +107,7 @@ def _with_tables():
     return d
 
 
+@pytest.mark.slow
 def test_planned_and_best_toml_and_the_viewer_keep_every_table(tmp_path):
     d = _with_tables()
     src = tmp_path / "s.toml"

@@ -78,6 +78,7 @@ def test_resume_continues_and_a_clash_is_an_error(tuned):
         run_tune(sc, spec.with_overrides(trials=1, seed=4), out, workers=1, resume=True)
 
 
+@pytest.mark.slow
 def test_a_rerun_into_the_folders_own_study_starts_afresh_and_says_so(tmp_path):
     sc = armnav.paper_example(t_final=T_FINAL)
     spec = TuneSpec(trials=1, poses=1, eval_poses=1, seed=3)

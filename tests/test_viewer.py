@@ -426,6 +426,7 @@ def test_run_html_writes_the_report(tmp_path, capsys):
 
 # -- armnav view ----------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.process
 def test_armnav_view_prints_the_url_first_and_stops_cleanly_on_ctrl_c():
     proc = subprocess.Popen([sys.executable, "-m", "armnav", "view", "--no-browser", "--port", "0"],
@@ -513,6 +514,7 @@ def test_the_warm_up_compiles_everything_a_response_needs():
     assert {k: (before.get(k), v) for k, v in after.items() if before.get(k) != v} == {}
 
 
+@pytest.mark.slow
 def test_the_budget_counts_the_run_not_the_compile():
     """A first request with obstacles, under a budget of 1 s: its run takes milliseconds, the
     compiles (or cache loads) of the clearances and L_p over the frames take longer, and are
@@ -634,6 +636,7 @@ def test_a_host_that_is_not_this_machines_is_blamed_not_the_port():
         bind("8.8.8.8", 0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGHUP", 129), ("SIGINT", 0)])
 def test_view_exits_with_the_documented_code_on_each_signal(sig, code):
     from pathlib import Path
@@ -659,6 +662,7 @@ def test_view_exits_with_the_documented_code_on_each_signal(sig, code):
             p.kill()
 
 
+@pytest.mark.slow
 def test_the_payload_carries_the_runs_own_minimum_clearance():
     sc = armnav.paper_example(t_final=120.0)
     sc = sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),))

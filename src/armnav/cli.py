@@ -485,7 +485,36 @@ def cmd_example(args) -> int:
 
 
 def main(argv=None) -> int:
-    """The command line; returns the exit code (see the module docstring)."""
+    """The command line; returns the exit code (see the module docstring). Run as the
+    ``armnav`` command (``argv`` None), the process ends here (:func:`_leave`)."""
+    code = _main(argv)
+    if argv is None:
+        _leave(code)
+    return code
+
+
+def _leave(code: int) -> None:
+    """End the process with ``code`` once the command is done, without the interpreter's
+    teardown: freeing every module's objects (numba's, matplotlib's) was ~15% of a warm
+    ``armnav run`` (issue #16). What that exit does that matters is done first, as
+    multiprocessing does for its children: a thread still working is waited for (then Python
+    exits as usual), the atexit callbacks run (logging, temporary folders), the standard
+    streams are flushed."""
+    import atexit
+    import os
+    import threading
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.current_thread()):
+        return
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed or full stream: what was said is said
+            pass
+    os._exit(code)
+
+
+def _main(argv):
     from .interrupts import Interrupted, catching
     from .text import one_line
     parser = build_parser()

@@ -88,9 +88,12 @@ class PlanOptions:
     Parameters
     ----------
     budget_s : float, default 5.0
-        Wall-clock seconds from the start of the plan (the reachability checks included; the
-        final run of the planned scenario not); 0 runs the scenario as given and nothing else.
-        Unit: s. Constraint: >= 0.
+        Wall-clock seconds from the start of the plan, for everything it does: the
+        reachability checks, the run of the scenario as given, the trials and the final run of
+        the planned scenario (each run gets what is left as its ``max_wall_s``; a compile in
+        progress is counted but cannot be cut). When it runs out, the plan stops with the best
+        it has (:attr:`Plan.out_of_budget` says where); 0 runs the scenario as given to its
+        first check and nothing else. Unit: s. Constraint: >= 0.
     max_landmarks : int, default 8
         Automatic landmarks at most. Constraint: integer >= 0.
     attractor : str or None, default None
