@@ -21,7 +21,8 @@ def no_work(monkeypatch):
     """Any simulation is a test failure: the error must come before the work."""
     def boom(*a, **k):
         raise AssertionError("the simulation ran")
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", boom)
+    import importlib
+    monkeypatch.setattr(importlib.import_module("armnav.simulate"), "simulate", boom)   # also when run alone
 
 
 def one_error_line(capsys):

@@ -1,5 +1,6 @@
 """`armnav plan`: automatic escape landmarks (issue #10). Trial counts are capped, never timed."""
 
+import importlib
 import json
 import os
 import subprocess
@@ -357,7 +358,7 @@ def test_the_budget_covers_the_reachability_proof(monkeypatch):
 def test_a_scenario_run_refuses_is_refused_before_the_search(tmp_path, monkeypatch, capsys):
     import sys
     from armnav.cli import main
-    simulate_module = sys.modules["armnav.simulate"]
+    simulate_module = importlib.import_module("armnav.simulate")   # also when run alone
     sc = armnav.paper_example(t_final=50.0)
     sc = sc.replace(simulation=armnav.Simulation(t_final=50.0, method="rk4", dt=0.01))
     (tmp_path / "rk4.toml").write_text(sc.to_toml())
@@ -411,7 +412,7 @@ def test_the_final_run_is_bounded_by_what_is_left(monkeypatch):
     """Every run plan makes gets what is left of the budget as its max_wall_s, the final run
     of planned.toml included; with none left, the best trial is the result, said so."""
     import sys
-    simulate_module = sys.modules["armnav.simulate"]
+    simulate_module = importlib.import_module("armnav.simulate")   # also when run alone
     real = simulate_module.simulate
     calls = []
 

@@ -497,12 +497,14 @@ def _leave(code: int) -> None:
     """End the process with ``code`` once the command is done, without the interpreter's
     teardown: freeing every module's objects (numba's, matplotlib's) was ~15% of a warm
     ``armnav run`` (issue #16). What that exit does that matters is done first, as
-    multiprocessing does for its children: a thread still working is waited for (then Python
-    exits as usual), the atexit callbacks run (logging, temporary folders), the standard
+    multiprocessing does for its children: a thread still working is waited for, and a profiler
+    or debugger gets its report (then Python exits as usual); the atexit callbacks run (logging, temporary folders), the standard
     streams are flushed."""
     import atexit
     import os
     import threading
+    if sys.getprofile() is not None or sys.gettrace() is not None:   # a profiler or a debugger: its report comes at exit
+        return
     if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.current_thread()):
         return
     atexit._run_exitfuncs()
