@@ -85,6 +85,30 @@ def test_module_entry_point_and_help():
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
 
 
+@pytest.mark.process
+def test_the_command_ends_without_teardown_but_with_what_exit_does():
+    """`_leave` (the end of the `armnav` command): the exit code, atexit callbacks and buffered
+    output kept; a non-daemon thread still working, or a profiler, gets Python's own exit."""
+    script = """
+import atexit, sys, threading, time
+from armnav.cli import _leave
+atexit.register(lambda: print("atexit ran"))
+sys.stdout.write("buffered ")
+if sys.argv[1] == "thread":
+    threading.Thread(target=time.sleep, args=(0.3,)).start()
+if sys.argv[1] == "profiled":
+    sys.setprofile(lambda *a: None)
+_leave(3)
+sys.setprofile(None)
+print("python's own exit")
+sys.exit(4)
+"""
+    for case, code, out in (("plain", 3, "buffered atexit ran\n"), ("thread", 4, "buffered python's own exit\natexit ran\n"),
+                            ("profiled", 4, "buffered python's own exit\natexit ran\n")):
+        r = subprocess.run([sys.executable, "-c", script, case], capture_output=True, text=True)
+        assert (r.returncode, r.stdout) == (code, out), (case, r)
+
+
 def test_example_command_round_trips(tmp_path, capsys):
     p = tmp_path / "ex.toml"
     assert main(["example", "--out", str(p)]) == 0
