@@ -46,6 +46,9 @@ def from_dict(data: dict) -> Scenario:
     ...
     armnav.errors.ScenarioError: unknown key `control.gian` (known: ...)
     """
+    from .arms.scenario import is_arms_table, parse_arms
+    if is_arms_table(data):   # several arms (MATH.md section 11)
+        return parse_arms(data)
     sc = parse(data)
     check_tables(sc)
     return sc

@@ -37,8 +37,8 @@ if _C is None:
     from ..terms import compose as _C
 _CACHE = globals().get("_CACHE", True)
 # the math of L_p, written once (armnav.terms.compose); the kernel only steps and solves
-rhs_facts, rhs, jac_from_state, full_hessian, hessian_row = (
-    _C.rhs_facts, _C.rhs, _C.jac_from_state, _C.full_hessian, _C.hessian_row)
+rhs_facts, rhs, jacobian_state, hessian_row, n_points, goal_gaps = (
+    _C.rhs_facts, _C.rhs, _C.jacobian_state, _C.hessian_row, _C.n_points, _C.goal_gaps)
 
 DENSE_MAX = 16
 
@@ -333,10 +333,8 @@ def _events(t, phi, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj,
     facts[2] = lp
     facts[3] = speed
     facts[4] = vm
-    ex = px[n] - goal[GCX]
-    ey = py[n] - goal[GCY]
-    gap = goal[GSIGN] * (math.sqrt(ex * ex + ey * ey) - goal[GR])
-    g[0] = max(speed - goal[VSTALL], -gap)
+    gap, short = goal_gaps(px, py, n, goal, prm)
+    g[0] = max(speed - goal[VSTALL], -short)
     g[1] = smin
     g[2] = gap
     return smin, big_t, s, a
@@ -430,8 +428,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     # structured path's tridiagonal factors, u, z, capm, cpiv its Woodbury pieces; kk: the six
     # stage increments k_1..k_6; f0, f1: the RHS at the step's ends; g0, g1, gt: the event
     # values (stall, domain, goal); fa1, fat: the per-sample facts (layout FX..FVMAX)
-    px = np.empty(n + 1)
-    py = np.empty(n + 1)
+    npt = n_points(n, prm)   # n + 1 for one chain (several arms: one base each)
+    px = np.empty(npt)
+    py = np.empty(npt)
     tj = np.zeros(n)
     dtj = np.zeros(n)
     nodtj = np.zeros(0)   # the stages need no Hessian diagonal
@@ -442,9 +441,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     w = np.empty(n)
     cdt = np.empty(n)
     hx = np.empty(3)
-    gp = np.zeros((2, n + 1))   # the task-space terms' gradient over the joint positions
-    hb = np.zeros((n + 1, 7))   # and their Hessian's point blocks, yb: the chain rule's work
-    yb = np.empty((2, n + 1))
+    gp = np.zeros((2, npt))   # the task-space terms' gradient over the joint positions
+    hb = np.zeros((npt, 7))   # and their Hessian's point blocks, yb: the chain rule's work
+    yb = np.empty((2, npt))
     nd = n if not structured else 1
     mat = np.empty((nd, nd))
     hmat = np.empty((nd, nd))
@@ -488,9 +487,8 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     s1 = s_j
     a1 = a_j
     # the Jacobian at the start of each step comes from the state of the RHS evaluated there
-    cf = jac_from_state(y, big_t, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
-    if not structured:
-        full_hessian(t, y, cf, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+    jacobian_state(t, y, big_t, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb, hmat,
+                   not structured)
     tjac[:] = tj
     njev = 1
     facts[0, :] = fa1
@@ -614,9 +612,8 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
             status = STATUS_NONFINITE  # the samples end at the last finite state
             break
         # the next step's Jacobian, at y1 (before event location reuses the workspace)
-        cf = jac_from_state(y1, big_t, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
-        if not structured:
-            full_hessian(t + h, y1, cf, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+        jacobian_state(t + h, y1, big_t, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb,
+                       yb, hmat, not structured)
         for i in range(n):
             tjac[i] = tj[i]
         s_j = s1

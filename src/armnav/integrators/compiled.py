@@ -89,6 +89,21 @@ def _decode(events):
     return where, active, terminal, goal
 
 
+def _one_arm_inputs(problem, events):
+    """(kernel, where, its fixed inputs, structured, n) of one arm's mode problem."""
+    model = problem.model
+    k = model.kernel
+    where, active, terminal, goal = _decode(events)
+    # O(n) structured solve for long all-revolute arms, while every active term's Hessian is
+    # diagonal; any other chain (a prismatic joint) is solved densely
+    structured = model.n > k.DENSE_MAX and model.structured_ok
+    vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
+    tp, toff = model.term_params
+    fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
+             terminal)
+    return k, where, fixed, structured, model.n
+
+
 CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadline act
 FIRST_CHUNK = 20_000   # steps of the first kernel call, divided by n (then sized by the clock)
 MIN_CHUNK = 16
@@ -103,20 +118,13 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     import time
 
     from .signal_guard import checkpoint, held_signals
-    model = problem.model
-    k = model.kernel
-    where, active, terminal, goal = _decode(events)
+    # a problem of several arms packs its own inputs (armnav.arms.dynamics), one arm's are here
+    inputs = getattr(problem, "kernel_inputs", None)
+    k, where, fixed, structured, n = (inputs or (lambda evs: _one_arm_inputs(problem, evs)))(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
-    # O(n) structured solve for long all-revolute arms, while every active term's Hessian is
-    # diagonal; any other chain (a prismatic joint) is solved densely
-    structured = model.n > k.DENSE_MAX and model.structured_ok
-    vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
-    tp, toff = model.term_params
     deadline = options.get("deadline")
     fixed_chunk = options.get("chunk_steps")
-    chunk = max(MIN_CHUNK, FIRST_CHUNK // model.n) if fixed_chunk is None else max(1, int(fixed_chunk))
-    fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
-             terminal)
+    chunk = max(MIN_CHUNK, FIRST_CHUNK // n) if fixed_chunk is None else max(1, int(fixed_chunk))
     parts = []
     t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
     message = ""

@@ -119,10 +119,11 @@ def _drop_stale_kernel_cache() -> None:
     from pathlib import Path
     here = Path(__file__).parent
     kernel = here.parent / "integrators" / "_rodas_kernel.py"
-    sources = sorted(here.glob("*.py")) + [kernel]
+    sources = sorted(here.glob("*.py")) + [kernel, kernel.with_name("_rodas_arms.py")]
     try:
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
-        for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel")):
+        for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel"),
+                             (kernel.parent / "__pycache__", "_rodas_arms")):
             stamp = folder / f"{stem.replace('*', 'all')}.terms-stamp"
             if stamp.is_file() and stamp.read_text() == digest:
                 continue

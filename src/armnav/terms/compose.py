@@ -340,6 +340,32 @@ def full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, 
     terms_hess_dense(t, q, px, py, jt, tp, toff, c, out, hb, yb)
 
 
+@njit(inline="always", **_JIT)
+def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb,
+                   hmat, dense):
+    """What the kernel's linear solves need at q, from :func:`state` there: H's pieces
+    (:func:`jac_from_state`) and, if dense, the whole H into hmat. Returns F."""
+    c = jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
+    if dense:
+        full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+    return c
+
+
+@njit(inline="always", **_JIT)
+def n_points(n, prm):
+    """How many joint positions a chain of n states has (P_0..P_n)."""
+    return n + 1
+
+
+@njit(inline="always", **_JIT)
+def goal_gaps(px, py, n, goal, prm):
+    """(switch gap, stall gap) of the mode's goal disk: gap = sign (|X - c| - r), both."""
+    ex = px[n] - goal[0]
+    ey = py[n] - goal[1]
+    gap = goal[3] * (math.sqrt(ex * ex + ey * ey) - goal[2])
+    return gap, gap
+
+
 # -- for callers outside compiled code (armnav.lyapunov): allocate and return ---------------
 
 @njit(**_JIT_ALLOC)

@@ -128,15 +128,58 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
             hb[i + 1, 6] += c2 * g3 * g1 + ab + ch * f3 * f1
 
 
-def pack(model) -> np.ndarray:
-    m = model.m
+@njit(inline="always", **_JIT)
+def segment_disk(ax, ay, bx, by, ox, oy, rr, beta):
+    """One pair of the barrier: psi = beta / W for the segment [A, B] and the disk (o, R = rr),
+    with o free too (another arm's joint, MATH.md section 11). Returns (psi, W, c1, c2, ch,
+    ex, ey, ux, uy, s0, sp): with kappa = (s0, sp, -1) over (A, B, o), e = Q - o, u = B - A,
+
+        dpsi/dP_r = c1 kappa_r e,
+        d2psi/dP_r dP_c = c2 kappa_r kappa_c e e^T + c1 kappa_r kappa_c I + ch f_r f_c^T,
+        f = (-e + s0 u, e + sp u, -u)   (ch = 0 where the projection is clamped),
+
+    the formulas of the module docstring with o's row added (f sums to 0: translation)."""
+    ux = bx - ax
+    uy = by - ay
+    inv_uu = 1.0 / (ux * ux + uy * uy)
+    sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
+    interior = 0.0 < sp < 1.0
+    sp = min(1.0, max(0.0, sp))
+    ex = ax + sp * ux - ox
+    ey = ay + sp * uy - oy
+    w = 0.5 * (ex * ex + ey * ey - rr * rr)
+    iw = 1.0 / w
+    c1 = -beta * iw * iw
+    c2 = -2.0 * c1 * iw
+    ch = -c1 * inv_uu if interior else 0.0
+    return beta * iw, w, c1, c2, ch, ex, ey, ux, uy, 1.0 - sp, sp
+
+
+STRIDE = 4   # pack(): per obstacle (cx, cy, R, beta) after the count
+
+
+@njit(inline="always", **_JIT)
+def set_center(tp, o, k, x, y):
+    """Move obstacle k of the term packed at tp[o:] to (x, y) (the disks of another arm's joints)."""
+    b = o + 1 + STRIDE * k
+    tp[b] = x
+    tp[b + 1] = y
+
+
+def pack_disks(centers, radii, betas) -> np.ndarray:
+    """The parameters of disks (centre, R = radius + safety, beta), as :func:`pack` lays them out."""
+    m = len(radii)
     if m == 0:
-        return np.zeros(0)   # inactive: skipped
-    out = np.empty(1 + 4 * m)
+        return np.zeros(0)
+    out = np.empty(1 + STRIDE * m)
     out[0] = m
     for k in range(m):
-        out[1 + 4 * k:5 + 4 * k] = (*model.obstacle_centers[k], model.obstacle_radii[k], model.obstacle_beta[k])
+        out[1 + STRIDE * k:1 + STRIDE * (k + 1)] = (centers[k][0], centers[k][1], radii[k], betas[k])
     return out
+
+
+def pack(model) -> np.ndarray:
+    return pack_disks(model.obstacle_centers, model.obstacle_radii, model.obstacle_beta)   # empty: inactive
 
 
 @njit(cache=True, error_model="numpy")

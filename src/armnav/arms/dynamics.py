@@ -1,0 +1,145 @@
+"""The closed loop of several arms in one combination of modes: q' = -g dL/dq for the stacked
+states of every arm (MATH.md section 11), its Jacobian and events, for every integrator.
+
+The integrators' contract is the one-arm problem's (``fun``, ``jac``, typed events with
+``value(problem, y)``); the compiled one asks :meth:`ArmsDynamics.kernel_inputs` for the
+composite kernel's arrays. The math is :mod:`armnav.terms.arms`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..integrators.base import Domain
+from ..speed_limit import limited_jacobian
+from ..switching import target_disk
+from ..terms import arms as _arms
+
+
+@dataclass(frozen=True)
+class ArmsGoal:
+    """g = the smallest gap of the arms that switch in this combination (their landmark's
+    condition): an arm's switch. ``goals`` (K, 5): cx, cy, r, sign, 1 if the arm switches."""
+
+    goals: np.ndarray
+    terminal: bool = True
+
+    def value(self, problem, y) -> float:
+        return problem.gaps(y)[0]
+
+
+@dataclass(frozen=True)
+class ArmsStall:
+    """g = max(fastest end-effector speed - v_stall, -largest gap of any arm to its goal):
+    negative only when every arm has all but stopped while some arm is short of its goal."""
+
+    v_stall: float
+    goal: ArmsGoal
+    terminal: bool = False
+
+    def value(self, problem, y) -> float:
+        return max(problem.speed(y) - self.v_stall, -problem.gaps(y)[1])
+
+
+def goals(model, modes, rules) -> np.ndarray:
+    """(K, 5) every arm's goal in its mode: its rule's disk (switching) or its target."""
+    out = np.zeros((model.k, 5))
+    for a, (m, p, rule) in enumerate(zip(model.models, modes, rules)):
+        if p <= m.h:
+            out[a, :4] = rule.disk(p)
+            out[a, 4] = 1.0
+        else:
+            cx, cy, r, sign = target_disk(m)
+            out[a, :4] = cx, cy, r, sign
+    return out
+
+
+class ArmsDynamics:
+    """Right-hand side, Jacobian and events of the arms in the modes ``modes`` (K,)."""
+
+    def __init__(self, model, modes, rules, v_stall: float):
+        self.model = model
+        self.modes = tuple(int(p) for p in modes)
+        self.nfev = 0
+        self.prm, self.fixed, self.jt, self.tp, self.toff = model.args(self.modes)
+        self.goals = goals(model, self.modes, rules)
+        self.v_stall = float(v_stall)
+        vmax = model.vmax
+        self.vmax = np.zeros(0) if vmax is None else np.ascontiguousarray(vmax, dtype=float)
+
+    def _args(self):
+        return self.prm, self.fixed, self.jt, self.tp, self.toff
+
+    def events(self, watch_stall: bool = True, stop_on_stall: bool = False):
+        """(names, events): the stall, the domain and the switch of this combination."""
+        goal = ArmsGoal(self.goals)
+        names, evs = [], []
+        if watch_stall:
+            names.append("stall")
+            evs.append(ArmsStall(self.v_stall, goal, terminal=stop_on_stall))
+        names += ["domain", "switch"]
+        evs += [Domain(), goal]
+        return names, evs
+
+    def velocity(self, y, t: float = 0.0):
+        """(s v, margin, fastest end-effector speed, L) at the stacked states y."""
+        y = np.ascontiguousarray(y, dtype=float)
+        return _arms.velocity_at(float(t), y, *self._args(), self.model.gain, self.vmax)
+
+    def fun(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        return self.velocity(y, t)[0]
+
+    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        y = np.ascontiguousarray(y, dtype=float)
+        dv = -self.model.gain[:, None] * _arms.hessian_at(float(t), y, *self._args())
+        if self.vmax.size == 0:
+            return dv
+        v = _arms.velocity_at(float(t), y, *self._args(), self.model.gain, np.zeros(0))[0]
+        return limited_jacobian(v, dv, self.vmax)
+
+    def domain_margin(self, y) -> float:
+        return float(self.velocity(y)[1])
+
+    def speed(self, y) -> float:
+        return float(self.velocity(y)[2])
+
+    def end_points(self, y) -> np.ndarray:
+        """(K, 2) every arm's end effector at y."""
+        return np.array([p[-1] for p in self.model.positions(np.asarray(y, float))])
+
+    def gaps(self, y) -> tuple[float, float]:
+        """(switch gap, stall gap) at y, as the kernel's ``terms.arms.goal_gaps``."""
+        x = self.end_points(y)
+        g = self.goals
+        gap = g[:, 3] * (np.hypot(x[:, 0] - g[:, 0], x[:, 1] - g[:, 1]) - g[:, 2])
+        sw = gap[g[:, 4] > 0]
+        return (float(np.min(sw)) if sw.size else np.inf), float(np.max(gap))
+
+    def arm_gaps(self, y) -> np.ndarray:
+        x = self.end_points(y)
+        g = self.goals
+        return g[:, 3] * (np.hypot(x[:, 0] - g[:, 0], x[:, 1] - g[:, 1]) - g[:, 2])
+
+    def kernel_inputs(self, events):
+        """(kernel, where, fixed inputs, structured, n) for ``integrators.compiled``."""
+        slot = {ArmsStall: 0, Domain: 1, ArmsGoal: 2}
+        where = [-1, -1, -1]
+        active = np.zeros(3, np.bool_)
+        terminal = np.zeros(3, np.bool_)
+        goal = np.zeros(_arms.GHEAD + _arms.GB * self.model.k)
+        goal[_arms.GHEAD:] = self.goals.ravel()
+        for i, ev in enumerate(events):
+            k = slot.get(type(ev))
+            if k is None or where[k] >= 0:
+                raise NotImplementedError(f"the compiled integrator takes one event of each kind, got {events!r}")
+            where[k] = i
+            active[k] = True
+            terminal[k] = ev.terminal
+            if isinstance(ev, ArmsStall):
+                goal[4] = ev.v_stall
+        fixed = (self.prm, goal, self.fixed, self.jt, self.tp, self.toff, self.model.gain, self.vmax, active,
+                 terminal)
+        return self.model.kernel, where, fixed, False, self.model.n

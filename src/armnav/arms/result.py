@@ -1,0 +1,331 @@
+"""The record and the outcome of a run of several arms (MATH.md section 11).
+
+:class:`ArmsResult` holds the common times, every arm's record (a one-arm
+:class:`~armnav.result.Result` each, on the common times: its status, switch times, end
+effector, joint positions, L_a), the proof check on the composite L = sum_a L_a (within every
+combination of modes), and the smallest arm-to-arm clearance with where it happened.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..files import write_text
+from ..lyapunov import margins_min_many
+from ..obstacles import distances
+from ..outcome import _lyapunov_check, _samples, _step_facts
+from ..result import DenseOutput, Result, _jsonable
+from ..scenario import landmark_label
+from ..status import Status, message as _message
+from ..switching import target_gap
+from ..terms import arms as _arms
+
+LYAPUNOV_RTOL = 1e-6   # as armnav.simulate's
+WORST = (Status.REACHED, Status.TIMEOUT, Status.STALLED, Status.FAILED)   # better first
+
+
+class _ArmDense:
+    """One arm's slice of the composite's dense output (what ``Result.at`` calls)."""
+
+    def __init__(self, dense: DenseOutput, lo: int, hi: int):
+        self.dense, self.lo, self.hi = dense, lo, hi
+        self.starts, self.end = dense.starts, dense.end
+
+    def __call__(self, times):
+        return self.dense(times)[:, self.lo:self.hi]
+
+
+@dataclass(eq=False)
+class ArmsResult:
+    """A run of several arms: ``.status`` (reached when every arm reached, else the worst
+    outcome, the message naming the arm), ``.t``, ``.arms`` (one record per arm, on ``.t``)."""
+
+    scenario: object
+    status: Status
+    message: str
+    t: np.ndarray = field(repr=False)
+    arms: list = field(repr=False)
+    lyapunov: np.ndarray = field(repr=False)        # the composite L at every sample
+    lyapunov_nonincreasing: bool = True
+    lyapunov_max_rise: float = 0.0
+    min_arm_clearance: float = float("inf")         # min over samples, pairs: d - r_a - r_b
+    arm_clearance_at: dict | None = None            # where: t, arm, link, other arm, point
+    domain_kept: bool = True
+    method: str = ""
+    nfev: int = 0
+    njev: int = 0
+    dense: object = field(default=None, repr=False)
+
+    @property
+    def n_arms(self) -> int:
+        return len(self.arms)
+
+    @property
+    def proof_ok(self) -> bool:
+        """dL/dt <= 0 within every combination of modes, D kept, arms and obstacles cleared."""
+        return self.lyapunov_nonincreasing and self.domain_kept and all(r.clearance_kept for r in self.arms)
+
+    @property
+    def switch_times(self) -> list[list[float]]:
+        return [r.switch_times for r in self.arms]
+
+    def joint_positions(self) -> list[np.ndarray]:
+        """Every arm's joint positions (k, n_a+1, 2) on the common times."""
+        return [r.joint_positions() for r in self.arms]
+
+    def at(self, times) -> np.ndarray:
+        """The stacked joint states of every arm at any times within the run (dense output)."""
+        return np.concatenate([r.at(times) for r in self.arms], axis=-1)
+
+    def summary(self) -> dict:
+        """JSON-ready facts: the composite's, then every arm's (its one-arm summary)."""
+        from ..strict_json import finite_or_none
+        out = {"status": self.status.value, "message": self.message, "n_arms": self.n_arms,
+               "final_time": float(self.t[-1]), "lyapunov_nonincreasing": bool(self.lyapunov_nonincreasing),
+               "lyapunov_max_rise": float(self.lyapunov_max_rise), "lyapunov_tolerance": LYAPUNOV_RTOL,
+               "domain_kept": bool(self.domain_kept), "min_arm_clearance": float(self.min_arm_clearance),
+               "arm_clearance_at": _jsonable(self.arm_clearance_at), "arm_beta": self.scenario.arm_beta,
+               "link_radii": list(self.scenario.link_radii), "method": self.method,
+               "n_evaluations": int(self.nfev), "arms": [r.summary() for r in self.arms]}
+        return finite_or_none(out)
+
+    def report(self) -> str:
+        lines = [f"status:        {self.status}", f"               {self.message}"]
+        for a, r in enumerate(self.arms):
+            sw = ", ".join(f"{s:.4g}" for s in r.switch_times) or "none"
+            x, y = r.final_end_effector
+            lines.append(f"arm {a + 1}: {r.status} at ({x:.6g}, {y:.6g}); switch times {sw}")
+        proof = "yes" if self.lyapunov_nonincreasing else f"NO (max rise {self.lyapunov_max_rise:.3g})"
+        lines.append(f"L = sum of the arms' L_a non-increasing in every combination of modes: {proof}")
+        where = self.arm_clearance_at
+        if where:
+            lines.append(f"min arm-to-arm clearance: {self.min_arm_clearance:.6g} at t = {where['t']:.6g} "
+                         f"(link {where['link']} of arm {where['arm']} and {where['point_name']} of arm "
+                         f"{where['other_arm']})")
+        return "\n".join(lines)
+
+    def to_csv(self) -> str:
+        """``t``, the composite ``L``, then per arm a: ``arm<a>_mode, arm<a>_x, arm<a>_y``, its
+        joint states (``arm<a>_phi_i`` / ``arm<a>_l_i``) and ``arm<a>_L``."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        head = ["t", "L"]
+        for a, r in enumerate(self.arms):
+            p = f"arm{a + 1}_"
+            head += [p + "mode", p + "x", p + "y"] + [p + s for s in r.state_names] + [p + "L"]
+        w.writerow(head)
+        for k in range(len(self.t)):
+            row = [repr(float(self.t[k])), repr(float(self.lyapunov[k]))]
+            for r in self.arms:
+                row += [int(r.mode[k]), repr(float(r.end_effector[k, 0])), repr(float(r.end_effector[k, 1]))]
+                row += [repr(float(v)) for v in r.angles[k]] + [repr(float(r.lyapunov[k]))]
+            w.writerow(row)
+        return buf.getvalue()
+
+    def write_csv(self, path) -> None:
+        write_text(path, self.to_csv())
+
+    def write_summary(self, path) -> None:
+        from ..strict_json import dumps
+        write_text(path, dumps(self.summary(), indent=2) + "\n")
+
+
+def _point_name(j: int, n: int) -> str:
+    return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
+
+
+def arm_clearances(scenario, positions, t):
+    """Per sample, the smallest d - r_a - r_b over every link of one arm and every point of
+    another, and where the smallest of all is: (gaps (k,), where dict or None)."""
+    k = len(t)
+    gaps = np.full(k, np.inf)
+    best = (np.inf, None)
+    radii = scenario.link_radii
+    for a, pa in enumerate(positions):
+        for b, pb in enumerate(positions):
+            if a == b:
+                continue
+            d = distances(pa, pb[:, None, :, :]) - (radii[a] + radii[b])   # (k, n_a, n_b + 1)
+            per = d.reshape(k, -1).min(axis=1)
+            gaps = np.minimum(gaps, per)
+            i = int(np.argmin(per))
+            if per[i] < best[0]:
+                link, j = np.unravel_index(int(np.argmin(d[i])), d[i].shape)
+                best = (float(per[i]), {"t": float(t[i]), "arm": a + 1, "link": int(link) + 1, "other_arm": b + 1,
+                                        "point": int(j), "point_name": _point_name(int(j), pb.shape[1] - 1),
+                                        "clearance": float(per[i])})
+    return gaps, best[1]
+
+
+def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, method, status, message, stall):
+    """Arm a's one-arm Result on the common times."""
+    pos = sc.arm.chain.positions(q)
+    x = pos[:, -1, :]
+    margin = margins_min_many(m, q)
+    clearance, min_clearance, kept = None, None, True
+    if sc.obstacles:
+        centers = np.array([ob.center for ob in sc.obstacles], float)
+        radius = np.array([ob.radius for ob in sc.obstacles], float)
+        safety = np.array([ob.safety for ob in sc.obstacles], float)
+        d = distances(pos, centers)                       # (k, n, m)
+        clearance = np.min(d - radius, axis=(1, 2))
+        min_clearance = float(np.min(clearance))
+        kept = bool(np.min(d - radius - safety) > 0)
+    entries = [float(tt) for tt, p, xx in zip(t, mode, x) if p == m.h + 1 and target_gap(m, xx) <= 0]
+    return Result(scenario=sc, status=status, message=message, t=t, angles=q, end_effector=x, mode=mode,
+                  lyapunov=lyap, margin=margin, switch_times=list(map(float, switches)),
+                  time_to_target=entries[0] if entries else None, min_margin=float(np.min(margin)),
+                  domain_kept=bool(np.min(margin) > 0), lyapunov_nonincreasing=True, lyapunov_max_rise=0.0,
+                  lyapunov_tolerance=LYAPUNOV_RTOL, method=method, nfev=0, stall=stall,
+                  dense=_ArmDense(dense, lo, hi), max_joint_speed=float("nan"), clearance=clearance,
+                  min_clearance=min_clearance, clearance_kept=kept)
+
+
+def _arm_outcome(sc, m, rule, a, mode_end, x_end, speed_end, v_stall, stall, t_end):
+    """(status, message, stall facts) of arm a at the end of the run."""
+    h = m.h
+    gap = target_gap(m, x_end) if mode_end == h + 1 else rule.gap(mode_end, x_end)
+    c = m.centers[mode_end - 1]
+    if mode_end == h + 1 and gap <= 0:
+        d_t = float(np.hypot(*(x_end - m.target)))
+        via = f"through all {h} landmarks" if h else "(no landmarks)"
+        return Status.REACHED, f"reached the target {via}, {d_t:.3g} from its centre at t = {t_end:.4g}", None
+    name = landmark_label(sc, mode_end) if mode_end <= h else None
+    need = rule.describe(mode_end, name) if mode_end <= h else "entering the target disk"
+    if stall is not None or speed_end < v_stall:
+        where = f"landmark {name} at ({c[0]:g}, {c[1]:g})" if mode_end <= h else f"the target at ({c[0]:g}, {c[1]:g})"
+        facts = {"mode": int(mode_end), "t": float(t_end if stall is None else stall), "gap": float(gap),
+                 "landmark": mode_end if mode_end <= h else None, "speed_threshold": float(v_stall)}
+        return (Status.STALLED, f"stalled in mode {mode_end} at ({x_end[0]:.6g}, {x_end[1]:.6g}), {gap:.3g} short "
+                f"of {need} ({where})", facts)
+    return Status.TIMEOUT, f"timeout: still moving at t = {t_end:.4g} in mode {mode_end}, {gap:.3g} short of {need}", None
+
+
+def _composite_lyapunov(model, combos, t, y, combo):
+    """L and every L_a (k, K) and the composite margin at the samples."""
+    lyap = np.empty((len(t), model.k))
+    margin = np.empty(len(t))
+    for c in np.unique(combo):
+        sel = combo == c
+        prm, fixed, jt, tp, toff = model.args(combos[c])
+        lyap[sel], margin[sel] = _arms.arm_values_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]),
+                                                        prm, fixed, jt, tp, toff)
+    return lyap, margin
+
+
+def _noise(model, combos, t, y, combo, rtol, atol):
+    """As :func:`armnav.outcome._tolerance_noise`, for the composite L: how much the local
+    error an accepted step may carry can raise L."""
+    def noise(j):
+        out = np.empty(len(j))
+        for r, i in enumerate(j):
+            prm, fixed, jt, tp, toff = model.args(combos[combo[i + 1]])
+            q = y[i + 1]
+            sc = atol + rtol * np.maximum(np.abs(y[i]), np.abs(q))
+            g = _arms.gradient_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)
+            norm = float(np.sqrt(np.sum((sc * g) ** 2)))
+            e = np.sqrt(q.size) * sc * sc * g / norm if norm > 0 else sc
+            lq = _arms.value_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)[0]
+            out[r] = max(abs(_arms.value_at(float(t[i + 1]), q + e, prm, fixed, jt, tp, toff)[0] - lq),
+                         abs(_arms.value_at(float(t[i + 1]), q - e, prm, fixed, jt, tp, toff)[0] - lq))
+        return out
+    return noise
+
+
+def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why):
+    """(arm index, message) of a failed run: the arm whose margin is the smallest at the end."""
+    prm, fixed, jt, tp, toff = model.args(combos[combo_end])
+    lyap, margins = _arms.arm_values_many(np.array([t_end]), y_end[None, :], prm, fixed, jt, tp, toff)
+    per = []
+    for a, (m, q) in enumerate(zip(model.models, model.split(y_end))):
+        per.append(float(np.min(margins_min_many(m, q[None, :]))))
+    pos = [p[None] for p in model.positions(y_end)]
+    gaps, where = arm_clearances(scenario, pos, np.array([t_end]))
+    if kind == "domain" and where is not None and where["clearance"] <= min(per):
+        a = where["arm"] - 1
+        return a, (f"arm {where['arm']} left the domain D at t = {t_end:.6g}: link {where['link']} came within "
+                   f"{where['clearance'] + scenario.link_radii[a] + scenario.link_radii[where['other_arm'] - 1]:.3g} "
+                   f"of {where['point_name']} of arm {where['other_arm']} (a bug: please report it)")
+    a = int(np.argmin(per))
+    if kind == "domain":
+        return a, f"arm {a + 1} left the domain D at t = {t_end:.6g} (margin {per[a]:.3g}; a bug: please report it)"
+    return a, f"the integrator failed at t = {t_end:.6g}: {why}"
+
+
+def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switches, *, stall, failure, nfev, njev,
+                  v_stall, tolerances):
+    """The ArmsResult of the driver's pieces (see :mod:`armnav.arms.run`)."""
+    t, y, combo = _samples(pieces, t_eval)
+    t_nat, y_nat, combo_nat = _samples(pieces, None) if t_eval is not None else (t, y, combo)
+    facts = _step_facts(None, pieces)
+    per_arm, margin = _composite_lyapunov(model, combos, t, y, combo)
+    lyap = per_arm.sum(axis=1)
+    if t_eval is None:
+        lyap_nat, margin_nat = lyap, margin
+    else:
+        pa, margin_nat = _composite_lyapunov(model, combos, t_nat, y_nat, combo_nat)
+        lyap_nat = pa.sum(axis=1)
+    if facts is not None and t_eval is None:
+        lyap_nat = facts[:, 2].copy()
+    rtol, atol = tolerances
+    rise = _lyapunov_check(lyap_nat, combo_nat, LYAPUNOV_RTOL, _noise(model, combos, t_nat, y_nat, combo_nat,
+                                                                      rtol, atol))
+    ok = rise <= LYAPUNOV_RTOL
+    dense = DenseOutput(pieces)
+    pos_nat = model.positions(y_nat)
+    gaps, where = arm_clearances(scenario, pos_nat, t_nat)
+    if t_eval is not None:
+        g2, w2 = arm_clearances(scenario, model.positions(y), t)
+        if w2 is not None and (where is None or w2["clearance"] < where["clearance"]):
+            where = w2
+    min_gap = where["clearance"] if where is not None else float("inf")
+    domain_kept = bool(np.min(margin_nat) > 0 and min_gap > 0)
+    t_end = float(t_nat[-1])
+    y_end = y_nat[-1]
+    modes_end = combos[int(combo_nat[-1])]
+    dyn_speed = None
+    if failure is None:
+        from .dynamics import ArmsDynamics
+        dyn = ArmsDynamics(model, modes_end, rules, v_stall)
+        v = dyn.velocity(y_end, t_end)[0]
+        dyn_speed = []
+        for m, q, vq, p in zip(model.models, model.split(y_end), model.split(v), model.positions(y_end)):
+            cols = m.chain.columns(p, q)
+            dyn_speed.append(float(np.linalg.norm(vq @ cols)))
+    culprit = None
+    if failure is not None:
+        culprit, fail_msg = _failure_culprit(scenario, model, combos, t_end, y_end, int(combo_nat[-1]), *failure)
+        if failure[0] == "budget":
+            fail_msg = f"{failure[1]} at t = {t_end:.6g}"
+    records = []
+    o = model.offsets
+    for a, (sc, m, rule) in enumerate(zip(scenario.arms, model.models, rules)):
+        mode_a = np.array([combos[c][a] for c in combo], int)
+        x_end = model.positions(y_end)[a][-1]
+        if culprit is not None:
+            if a == culprit:
+                status, msg, facts_a = Status.FAILED, fail_msg, None
+            else:
+                status, msg, facts_a = _arm_outcome(sc, m, rule, a, modes_end[a], x_end, np.inf, v_stall, None,
+                                                    t_end)
+        else:
+            status, msg, facts_a = _arm_outcome(sc, m, rule, a, modes_end[a], x_end, dyn_speed[a], v_stall, stall,
+                                                t_end)
+        records.append(_arm_record(sc, m, rule, a, t, np.ascontiguousarray(y[:, o[a]:o[a + 1]]), mode_a,
+                                   per_arm[:, a], switches[a], dense, o[a], o[a + 1], method, status, msg, facts_a))
+    worst = max(range(len(records)), key=lambda a: WORST.index(records[a].status))
+    status = records[worst].status
+    if status == Status.REACHED:
+        message = f"every arm reached its target ({len(records)} arms)"
+    else:
+        message = f"arm {worst + 1}: {records[worst].message}"
+    if not ok:
+        message += _message("bug_lyapunov", rise=rise)
+    return ArmsResult(scenario=scenario, status=status, message=message, t=t, arms=records, lyapunov=lyap,
+                      lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, min_arm_clearance=min_gap,
+                      arm_clearance_at=where, domain_kept=domain_kept, method=method, nfev=nfev, njev=njev,
+                      dense=dense)

@@ -1,0 +1,428 @@
+"""Several arms in one workspace (MATH.md section 11): the composite L = sum_a L_a, compiled.
+
+Arm a's L_a is eq. (8) of its own chain, landmarks, target and mode, with the other arms'
+points P^b_0..P^b_{n_b} (base, joints, end effector) among its obstacles: disks of radius
+R_ab = r_a + r_b and weight beta_arm, through section 8's clearance W. Every arm moves down
+the gradient of the whole, q_a' = -g_a dL/dq_a, so that dL/dt = -sum_a g_a |dL/dq_a|^2 <= 0
+in every combination of modes. dL/dq_a has two parts:
+
+- dL_a/dq_a with the other arms' points held: arm a's own composition
+  (:mod:`armnav.terms.compose`), after the disks are written into its obstacle term;
+- sum_{b != a} dL_b/dq_a: arm a's points are disks of arm b's barrier, so
+  F_b D_a^T c_{b->a} with c_{b->a,k} = sum over b's links of d(beta/W)/do at o = P^a_k.
+
+The Hessian: arm a's own block (``compose.full_hessian``, disks held), and per ordered pair
+(a's links, b's points) of L_a = F_a (... + R_a^pair), with rj_a = D_a^T (X_a - a_a):
+
+    [a, b] += rj_a (D_b^T c_{a->b})^T + F_a D_a^T H_{P^a o} D_b,   [b, a] += its transpose,
+    [b, b] += F_a (D_b^T H_oo D_b - W(c_{a->b}))       (terms.chain's pull-backs),
+
+every block from :func:`armnav.terms.obstacles.segment_disk`, the one formula of a pair.
+Cost O(K^2 n^2) for the gradient, O(K^2 n^4) for the Hessian (dense: K n states).
+
+Everything takes the arrays the Rodas4 kernel passes (the interface of ``compose``), packed
+by :mod:`armnav.arms`: ``prm`` holds the layout (below) and every arm's mode scalars, q,
+fixed, jt, gain and vmax are the arms' stacked, tp/toff each arm's term parameters one after
+another (its obstacle term ending with the other arms' disks), px, py every arm's points.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import MAX_TERMS, TERMS
+from . import chain as _chain
+from . import compose as _C
+from .obstacles import STRIDE, segment_disk, set_center
+
+_CACHE = globals().get("_CACHE", True)
+_JIT = dict(cache=_CACHE, error_model="numpy")
+
+# prm layout: [K, then per arm AB entries: n_a, offsets of its states, points, term
+# parameters (and their count), term offsets; 1 if all revolute; its first disk; its mode]
+HEAD = 1
+AN, AQ, AP, ATP, ATL, ATO, AREV, ADISK = range(8)
+AMODE = 8
+AB = AMODE + _C.NPRM
+NTOFF = MAX_TERMS + 1
+OBSTACLES = [t.name for t in TERMS].index("obstacles")   # the slot that holds the disks
+# goal layout: VSTALL as compose's, then per arm (cx, cy, r, sign, 1 if its event switches)
+GHEAD = 5
+GB = 5
+
+
+@njit(inline="always", **_JIT)
+def _arm(prm, a):
+    b = HEAD + a * AB
+    return (int(prm[b + AN]), int(prm[b + AQ]), int(prm[b + AP]), int(prm[b + ATP]), int(prm[b + ATL]),
+            int(prm[b + ATO]), prm[b + AREV] > 0.0, int(prm[b + ADISK]), b + AMODE)
+
+
+@njit(**_JIT)
+def n_points(n, prm):
+    """How many joint positions the stacked arms have: n states, K bases."""
+    return n + int(prm[0])
+
+
+@njit(**_JIT)
+def positions(q, prm, fixed, jt, tp, toff, px, py):
+    """Every arm's points P^a_0..P^a_n (eq. 1) into px, py, and the other arms' points
+    written into each arm's obstacle term as its disks."""
+    k = int(prm[0])
+    for a in range(k):
+        n, qo, po, _, _, _, rev, _, mo = _arm(prm, a)
+        jta = jt[0:0] if rev else jt[qo:qo + n]
+        _chain.positions(q[qo:qo + n], prm[mo + _C.BX], prm[mo + _C.BY], fixed[qo:qo + n], jta,
+                         px[po:po + n + 1], py[po:po + n + 1])
+    for a in range(k):
+        _, _, _, to, _, oo, _, dk, _ = _arm(prm, a)
+        o = to + toff[oo + OBSTACLES]
+        j = dk
+        for b in range(k):
+            if b == a:
+                continue
+            nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+            for i in range(nb + 1):
+                set_center(tp, o, j, px[pb + i], py[pb + i])
+                j += 1
+
+
+@njit(inline="always", **_JIT)
+def _factor(prm, mo, px, py, po, n):
+    """F_a = |X_a - a_p|^2 / 2 and X_a - a_p."""
+    rx = px[po + n] - prm[mo + _C.AX]
+    ry = py[po + n] - prm[mo + _C.AY]
+    return 0.5 * (rx * rx + ry * ry), rx, ry
+
+
+@njit(**_JIT)
+def _disk_grad(prm, tp, toff, px, py, a, b, gpc):
+    """gpc (2, n_b+1) = c_{a->b}: d/dP^b_k of arm a's barrier against arm b's points."""
+    na, _, pa, to, _, oo, _, dk, _ = _arm(prm, a)
+    nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+    o = to + toff[oo + OBSTACLES]
+    j = dk
+    for c in range(b):
+        if c != a:
+            j += _arm(prm, c)[0] + 1
+    for k in range(nb + 1):
+        gpc[0, k] = 0.0
+        gpc[1, k] = 0.0
+        base = o + 1 + STRIDE * (j + k)
+        ox, oy, rr, beta = px[pb + k], py[pb + k], tp[base + 2], tp[base + 3]
+        for i in range(na):
+            psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(
+                px[pa + i], py[pa + i], px[pa + i + 1], py[pa + i + 1], ox, oy, rr, beta)
+            gpc[0, k] -= c1 * ex
+            gpc[1, k] -= c1 * ey
+    return o, j
+
+
+@njit(**_JIT)
+def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
+    """out = s v, v = -g dL/dq of the composite (module docstring), s the one speed-limit
+    factor of all joints (MATH.md section 8). Returns compose's (margin, speed, L, max |s v_i|,
+    0, s, a), the speed the fastest end effector's."""
+    k = int(prm[0])
+    positions(q, prm, fixed, jt, tp, toff, px, py)
+    none = vmax[0:0]
+    smin = np.inf
+    total = 0.0
+    nmax = 0
+    for a in range(k):
+        n, qo, po, to, tl, oo, rev, _, mo = _arm(prm, a)
+        nmax = max(nmax, n)
+        jta = jt[0:0] if rev else jt[qo:qo + n]
+        gpa = np.zeros((2, n + 1))
+        sm, _, lp, _, _, _, _ = _C.rhs_facts(t, q[qo:qo + n], prm[mo:mo + _C.NPRM], fixed[qo:qo + n], jta,
+                                             tp[to:to + tl], toff[oo:oo + NTOFF], gain[qo:qo + n], none,
+                                             px[po:po + n + 1], py[po:po + n + 1], tj[qo:qo + n], dtj[0:0], gpa,
+                                             out[qo:qo + n])
+        if not sm >= smin:
+            smin = sm
+        total += lp
+    if not smin > 0.0:
+        return smin, 0.0, 0.0, 0.0, 0.0, 1.0, -1
+    # arm b's points in arm a's barrier: F_a D_b^T c_{a->b} joins dL/dq_b
+    gpc = np.empty((2, nmax + 1))
+    gb = np.empty(nmax)
+    for a in range(k):
+        na, _, pa, _, _, _, _, _, ma = _arm(prm, a)
+        fa, _, _ = _factor(prm, ma, px, py, pa, na)
+        for b in range(k):
+            if b == a:
+                continue
+            nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
+            _disk_grad(prm, tp, toff, px, py, a, b, gpc)
+            for i in range(nb):
+                gb[i] = 0.0
+            jtb = jt[0:0] if revb else jt[qb:qb + nb]
+            _chain.pull_back(q[qb:qb + nb], jtb, px[pb:pb + nb + 1], py[pb:pb + nb + 1], gpc[:, :nb + 1], gb[:nb])
+            for i in range(nb):
+                out[qb + i] -= gain[qb + i] * fa * gb[i]
+    n_all = q.shape[0]
+    s = 1.0
+    ia = -1
+    if vmax.shape[0] > 0:
+        rmin = np.inf
+        for i in range(n_all):
+            r = vmax[i] / abs(out[i])
+            if r < rmin:
+                rmin = r
+                ia = i
+        if rmin < 1.0:
+            s = rmin
+            for i in range(n_all):
+                out[i] *= s
+        else:
+            ia = -1
+    vm = 0.0
+    for i in range(n_all):
+        vm = max(vm, abs(out[i]))
+    speed = 0.0
+    for a in range(k):
+        n, qo, po, _, _, _, rev, _, _ = _arm(prm, a)
+        jta = jt[0:0] if rev else jt[qo:qo + n]
+        vx = 0.0
+        vy = 0.0
+        for i in range(n):
+            cx, cy = _chain.column(i, q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], px[po + n], py[po + n])
+            vx += out[qo + i] * cx
+            vy += out[qo + i] * cy
+        speed = max(speed, math.sqrt(vx * vx + vy * vy))
+    return smin, speed, total, vm, 0.0, s, ia
+
+
+@njit(**_JIT)
+def rhs(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
+    """out = s v (see rhs_facts). Returns (margin, speed)."""
+    smin, speed, _, _, _, _, _ = rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out)
+    return smin, speed
+
+
+@njit(**_JIT)
+def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb,
+                   hmat, dense):
+    """hmat = the whole Hessian of L at q (dense, exact; module docstring). Returns 0."""
+    k = int(prm[0])
+    n_all = q.shape[0]
+    positions(q, prm, fixed, jt, tp, toff, px, py)
+    for i in range(n_all):
+        for j in range(n_all):
+            hmat[i, j] = 0.0
+    fa = np.empty(k)
+    for a in range(k):
+        n, qo, po, to, tl, oo, rev, _, mo = _arm(prm, a)
+        jta = jt[0:0] if rev else jt[qo:qo + n]
+        qa = q[qo:qo + n]
+        pxa = px[po:po + n + 1]
+        pya = py[po:po + n + 1]
+        tpa = tp[to:to + tl]
+        toffa = toff[oo:oo + NTOFF]
+        prma = prm[mo:mo + _C.NPRM]
+        tja = np.empty(n)
+        dtja = np.empty(n)
+        gpa = np.zeros((2, n + 1))
+        hba = np.zeros((n + 1, 7))
+        yba = np.empty((2, n + 1))
+        hxa = np.empty(3)
+        ha = np.empty((n, n))
+        br, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
+        c = _C.jac_from_state(qa, br, prma, pxa, pya, jta, toffa, dtja, gpa, jx[qo:qo + n], jy[qo:qo + n],
+                              rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hxa)
+        _C.full_hessian(t, qa, c, pxa, pya, jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n], rj[qo:qo + n], tja,
+                        w[qo:qo + n], cdt[qo:qo + n], hxa, hba, yba, ha)
+        for i in range(n):
+            for j in range(n):
+                hmat[qo + i, qo + j] = ha[i, j]
+        fa[a] = c
+    for a in range(k):
+        for b in range(k):
+            if b != a:
+                _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa[a], rj, hmat)
+    return 0.0
+
+
+@njit(**_JIT)
+def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
+    """Add what L_a's barrier against arm b's points gives beyond arm a's own block."""
+    na, qa, pa, to, _, oo, reva, dk, _ = _arm(prm, a)
+    nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
+    jta = jt[0:0] if reva else jt[qa:qa + na]
+    jtb = jt[0:0] if revb else jt[qb:qb + nb]
+    sqa = q[qa:qa + na]
+    sqb = q[qb:qb + nb]
+    pxa, pya = px[pa:pa + na + 1], py[pa:pa + na + 1]
+    pxb, pyb = px[pb:pb + nb + 1], py[pb:pb + nb + 1]
+    gpc = np.empty((2, nb + 1))
+    o, j = _disk_grad(prm, tp, toff, px, py, a, b, gpc)
+    hbc = np.zeros((nb + 1, 7))
+    cross = np.zeros((na, nb))
+    dbx = np.empty(nb)
+    dby = np.empty(nb)
+    for k in range(nb + 1):
+        ox, oy = pxb[k], pyb[k]
+        base = o + 1 + STRIDE * (j + k)
+        rr, beta = tp[base + 2], tp[base + 3]
+        for m in range(k):   # the joints of arm b that move its point k
+            dbx[m], dby[m] = _chain.column(m, sqb, jtb, pxb, pyb, ox, oy)
+        for i in range(na):
+            psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(pxa[i], pya[i], pxa[i + 1], pya[i + 1],
+                                                                      ox, oy, rr, beta)
+            # H_oo (kappa_o = -1, f_o = -u)
+            hbc[k, 0] += c2 * ex * ex + c1 + ch * ux * ux
+            hbc[k, 1] += c2 * ex * ey + ch * ux * uy
+            hbc[k, 2] += c2 * ey * ey + c1 + ch * uy * uy
+            if k == 0:
+                continue   # arm b's base does not move
+            fax, fay = -ex + s0 * ux, -ey + s0 * uy
+            fbx, fby = ex + sp * ux, ey + sp * uy
+            # H_{A o}, H_{B o}: [row coordinate of A or B][column coordinate of o]
+            axx = -(c2 * s0 * ex * ex + c1 * s0 + ch * fax * ux)
+            axy = -(c2 * s0 * ex * ey + ch * fax * uy)
+            ayx = -(c2 * s0 * ey * ex + ch * fay * ux)
+            ayy = -(c2 * s0 * ey * ey + c1 * s0 + ch * fay * uy)
+            bxx = -(c2 * sp * ex * ex + c1 * sp + ch * fbx * ux)
+            bxy = -(c2 * sp * ex * ey + ch * fbx * uy)
+            byx = -(c2 * sp * ey * ex + ch * fby * ux)
+            byy = -(c2 * sp * ey * ey + c1 * sp + ch * fby * uy)
+            for m in range(i + 1):   # joints of arm a moving B = P_{i+1} (and A = P_i when m < i)
+                cx, cy = _chain.column(m, sqa, jta, pxa, pya, pxa[i + 1], pya[i + 1])
+                vx = cx * bxx + cy * byx
+                vy = cx * bxy + cy * byy
+                if m < i:
+                    cx, cy = _chain.column(m, sqa, jta, pxa, pya, pxa[i], pya[i])
+                    vx += cx * axx + cy * ayx
+                    vy += cx * axy + cy * ayy
+                for l in range(k):
+                    cross[m, l] += vx * dbx[l] + vy * dby[l]
+    gb = np.zeros(nb)
+    _chain.pull_back(sqb, jtb, pxb, pyb, gpc, gb)
+    for m in range(na):
+        for l in range(nb):
+            v = rj[qa + m] * gb[l] + fa * cross[m, l]
+            hmat[qa + m, qb + l] += v
+            hmat[qb + l, qa + m] += v
+    hbb = np.zeros((nb, nb))
+    yb = np.empty((2, nb + 1))
+    _chain.pull_back_hess(sqb, jtb, pxb, pyb, hbc, fa, hbb, yb)
+    wb = np.zeros(nb)
+    _chain.pull_back_w(sqb, jtb, pxb, pyb, gpc, fa, wb)
+    for m in range(nb):
+        for l in range(nb):
+            v = hbb[m, l]
+            if jtb.shape[0] == 0 or jtb[min(m, l)] == 0:
+                v -= wb[max(m, l)]
+            hmat[qb + m, qb + l] += v
+
+
+@njit(**_JIT)
+def goal_gaps(px, py, n, goal, prm):
+    """(switch gap, stall gap): the smallest gap of the arms whose event switches (their
+    next landmark or condition; inf if none), and the largest gap of every arm to its goal
+    (> 0: some arm is short of it)."""
+    k = int(prm[0])
+    sw = np.inf
+    st = -np.inf
+    for a in range(k):
+        na, _, pa, _, _, _, _, _, _ = _arm(prm, a)
+        g = GHEAD + GB * a
+        ex = px[pa + na] - goal[g]
+        ey = py[pa + na] - goal[g + 1]
+        gap = goal[g + 3] * (math.sqrt(ex * ex + ey * ey) - goal[g + 2])
+        if goal[g + 4] > 0.0:
+            sw = min(sw, gap)
+        st = max(st, gap)
+    return sw, st
+
+
+hessian_row = _C.hessian_row   # the structured path only, never taken by a composite
+
+
+# -- for callers outside the kernel: allocate and return ------------------------------------
+
+@njit(**_JIT)
+def _work(q, prm):
+    n = q.shape[0]
+    m = n_points(n, prm)
+    return np.empty(m), np.empty(m), np.zeros(n), np.zeros((2, m))
+
+
+@njit(**_JIT)
+def value_at(t, q, prm, fixed, jt, tp, toff):
+    """(L, margin) at q (tp is written: the disks move with the arms)."""
+    px, py, tj, gp = _work(q, prm)
+    out = np.empty(q.shape[0])
+    sm, _, total, _, _, _, _ = rhs_facts(t, q, prm, fixed, jt, tp, toff, np.ones(q.shape[0]), np.zeros(0), px, py,
+                                         tj, np.zeros(0), gp, out)
+    return total, sm
+
+
+@njit(**_JIT)
+def gradient_at(t, q, prm, fixed, jt, tp, toff):
+    """dL/dq (n,) at q: the velocity of unit gains, negated."""
+    px, py, tj, gp = _work(q, prm)
+    out = np.empty(q.shape[0])
+    rhs_facts(t, q, prm, fixed, jt, tp, toff, np.ones(q.shape[0]), np.zeros(0), px, py, tj, np.zeros(0), gp, out)
+    return -out
+
+
+@njit(**_JIT)
+def hessian_at(t, q, prm, fixed, jt, tp, toff):
+    """d^2 L / dq^2 (n, n) at q, exact."""
+    n = q.shape[0]
+    px, py, tj, gp = _work(q, prm)
+    hmat = np.empty((n, n))
+    e = np.empty(n)
+    jacobian_state(t, q, 0.0, prm, fixed, jt, tp, toff, px, py, tj, e, gp, np.empty(n), np.empty(n), np.empty(n),
+                   np.empty(n), np.empty(n), np.empty(3), np.empty((1, 7)), np.empty((2, 1)), hmat, True)
+    return hmat
+
+
+@njit(**_JIT)
+def values_many(t, qs, prm, fixed, jt, tp, toff):
+    """L at each row of qs (k, n) -> (k,)."""
+    out = np.empty(qs.shape[0])
+    for j in range(qs.shape[0]):
+        out[j] = value_at(t, qs[j], prm, fixed, jt, tp, toff)[0]
+    return out
+
+
+@njit(**_JIT)
+def velocity_at(t, q, prm, fixed, jt, tp, toff, gain, vmax):
+    """(s v (n,), margin, fastest end-effector speed, L) at q."""
+    px, py, tj, gp = _work(q, prm)
+    out = np.empty(q.shape[0])
+    sm, speed, total, _, _, _, _ = rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, np.zeros(0),
+                                             gp, out)
+    return out, sm, speed, total
+
+
+@njit(**_JIT)
+def arm_values_many(ts, qs, prm, fixed, jt, tp, toff):
+    """Each arm's L_a (its own eq. 8 with the other arms' disks where they are) at each row of
+    qs (k, n), at the times ts (k,) -> (k, K); and the composite's margin at each row (k,)."""
+    k = int(prm[0])
+    rows = qs.shape[0]
+    out = np.empty((rows, k))
+    margin = np.empty(rows)
+    n_all = qs.shape[1]
+    px = np.empty(n_points(n_all, prm))
+    py = np.empty(n_points(n_all, prm))
+    for r in range(rows):
+        q = qs[r]
+        positions(q, prm, fixed, jt, tp, toff, px, py)
+        smin = np.inf
+        for a in range(k):
+            n, qo, po, to, tl, oo, rev, _, mo = _arm(prm, a)
+            jta = jt[0:0] if rev else jt[qo:qo + n]
+            lp, mg = _C.value_at(ts[r], q[qo:qo + n], prm[mo:mo + _C.NPRM], fixed[qo:qo + n], jta, tp[to:to + tl],
+                                 toff[oo:oo + NTOFF])
+            out[r, a] = lp
+            if not mg >= smin:
+                smin = mg
+        margin[r] = smin
+    return out, margin
