@@ -212,16 +212,18 @@ def parse_arms(data: dict) -> ArmsScenario:
 
 
 def two_arm_example(**simulation) -> ArmsScenario:
-    """Two 3-link arms facing each other, each reaching across to the other's side (their
-    straight paths cross): the example of docs and tests."""
+    """Two 3-link arms side by side, 3.5 apart: arm 1 reaches over to the right by a high
+    landmark while arm 2 swings under it to the left (their paths cross): the example of the
+    docs and tests (``armnav example --arms``)."""
     sim = {"t_final": 60.0, **simulation}
     arm = {"lengths": [1.0, 1.0, 1.0], "link1_limit": 0.2, "joint_max": 2.8, "link_radius": 0.1, "gain": 1.0}
     data = {
         "arms": [
-            {**arm, "base": [0.0, 0.0], "initial_angles": [1.2, 0.6, 0.5],
-             "target": {"center": [2.6, 1.0], "radius": 0.25, "eta": 0.1}},
-            {**arm, "base": [3.5, 0.0], "initial_angles": [1.94, -0.6, -0.5],
-             "target": {"center": [0.9, 1.0], "radius": 0.25, "eta": 0.1}},
+            {**arm, "base": [0.0, 0.0], "initial_angles": [0.5, 0.6, 0.6],
+             "landmarks": [{"center": [2.0, 2.2], "radius": 0.3, "eta": 0.1}],
+             "target": {"center": [2.5, 1.4], "radius": 0.25, "eta": 0.1}},
+            {**arm, "base": [3.5, 0.0], "initial_angles": [2.2, 1.2, 1.2],
+             "target": {"center": [0.9, 0.5], "radius": 0.25, "eta": 0.1}},
         ],
         "control": {"xi": 0.01, "tau": 1e-4, "arm_beta": 0.01},
         "simulation": sim,
