@@ -161,8 +161,11 @@ def arm_clearances(scenario, positions, t):
     return gaps, best[1]
 
 
-def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, method, status, message, stall):
-    """Arm a's one-arm Result on the common times."""
+def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, method, status, message, stall,
+                peak_speed):
+    """Arm a's one-arm Result on the common times. Its ``lyapunov`` is L_a, whose own check
+    (``lyapunov_nonincreasing``, ``lyapunov_max_rise``) is a report only: the proof is on the
+    sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster."""
     pos = sc.arm.chain.positions(q)
     x = pos[:, -1, :]
     margin = margins_min_many(m, q)
@@ -176,12 +179,13 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
         min_clearance = float(np.min(clearance))
         kept = bool(np.min(d - radius - safety) > 0)
     entries = [float(tt) for tt, p, xx in zip(t, mode, x) if p == m.h + 1 and target_gap(m, xx) <= 0]
+    rise = _lyapunov_check(lyap, mode, LYAPUNOV_RTOL)
     return Result(scenario=sc, status=status, message=message, t=t, angles=q, end_effector=x, mode=mode,
                   lyapunov=lyap, margin=margin, switch_times=list(map(float, switches)),
                   time_to_target=entries[0] if entries else None, min_margin=float(np.min(margin)),
-                  domain_kept=bool(np.min(margin) > 0), lyapunov_nonincreasing=True, lyapunov_max_rise=0.0,
-                  lyapunov_tolerance=LYAPUNOV_RTOL, method=method, nfev=0, stall=stall,
-                  dense=_ArmDense(dense, lo, hi), max_joint_speed=float("nan"), clearance=clearance,
+                  domain_kept=bool(np.min(margin) > 0), lyapunov_nonincreasing=rise <= LYAPUNOV_RTOL,
+                  lyapunov_max_rise=rise, lyapunov_tolerance=LYAPUNOV_RTOL, method=method, nfev=0, stall=stall,
+                  dense=_ArmDense(dense, lo, hi), max_joint_speed=peak_speed, clearance=clearance,
                   min_clearance=min_clearance, clearance_kept=kept)
 
 
@@ -234,6 +238,22 @@ def _noise(model, combos, t, y, combo, rtol, atol):
                          abs(_arms.value_at(float(t[i + 1]), q - e, prm, fixed, jt, tp, toff)[0] - lq))
         return out
     return noise
+
+
+def _peak_speeds(model, combos, t, y, combo, rules, v_stall, most: int = 2000):
+    """Each arm's largest joint speed max_i |q_i'| over (up to ``most`` of) the samples."""
+    from .dynamics import ArmsDynamics
+    rows = np.arange(len(t)) if len(t) <= most else np.linspace(0, len(t) - 1, most).astype(int)
+    peak = np.zeros(model.k)
+    dyns = {}
+    for r in rows:
+        c = int(combo[r])
+        if c not in dyns:
+            dyns[c] = ArmsDynamics(model, combos[c], rules, v_stall)
+        v, margin, _, _ = dyns[c].velocity(y[r], float(t[r]))
+        if margin > 0:
+            peak = np.maximum(peak, [float(np.max(np.abs(va))) for va in model.split(v)])
+    return [float(p) for p in peak]
 
 
 def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why):
@@ -303,6 +323,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
             fail_msg = f"{failure[1]} at t = {t_end:.6g}"
     records = []
     o = model.offsets
+    peaks = _peak_speeds(model, combos, t_nat, y_nat, combo_nat, rules, v_stall)
     for a, (sc, m, rule) in enumerate(zip(scenario.arms, model.models, rules)):
         mode_a = np.array([combos[c][a] for c in combo], int)
         x_end = model.positions(y_end)[a][-1]
@@ -316,7 +337,8 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
             status, msg, facts_a = _arm_outcome(sc, m, rule, a, modes_end[a], x_end, dyn_speed[a], v_stall, stall,
                                                 t_end)
         records.append(_arm_record(sc, m, rule, a, t, np.ascontiguousarray(y[:, o[a]:o[a + 1]]), mode_a,
-                                   per_arm[:, a], switches[a], dense, o[a], o[a + 1], method, status, msg, facts_a))
+                                   per_arm[:, a], switches[a], dense, o[a], o[a + 1], method, status, msg, facts_a,
+                                   peaks[a]))
     worst = max(range(len(records)), key=lambda a: WORST.index(records[a].status))
     status = records[worst].status
     if status == Status.REACHED:

@@ -159,7 +159,7 @@ def _renamed(message: str, a: int) -> str:
     message = message.replace("`target", f"`{p}.target").replace("missing table `[target]`",
                                                                   f"missing table `[{p}.target]`")
     message = re.sub(r"`(LM\d+|a\d+|landmarks)", lambda m: f"`{p}.{m.group(1)}", message)
-    return message
+    return message.replace(" of the arm", f" of {p}").replace("the arm's", f"{p}'s")
 
 
 def parse_arms(data: dict) -> ArmsScenario:

@@ -1,0 +1,254 @@
+"""Several arms (MATH.md section 11): the composite's math, its runs and its bad inputs.
+
+The math is checked against central differences at states where the arms are close (the
+coupling terms large), on a mixed revolute/prismatic arm and on three arms; the runs against
+SciPy, against a one-arm run of the same arm, and against link-to-link distances computed here
+from ``.joint_positions()``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import armnav
+from armnav.arms.model import ArmsModel
+from armnav.arms.scenario import parse_arms, two_arm_example
+from armnav.errors import ScenarioError
+from armnav.terms import arms as A
+
+ARM = {"lengths": [1.0, 1.0, 1.0], "link1_limit": 0.2, "joint_max": 2.8, "link_radius": 0.1, "gain": 1.0}
+
+
+def _data(*arms, **control):
+    return {"arms": [{**ARM, **a} for a in arms], "control": {"xi": 0.01, "tau": 1e-4, "arm_beta": 0.01, **control},
+            "simulation": {"t_final": 60.0}}
+
+
+def close_pair():
+    """Two arms whose links pass within ~0.1 of each other's joints (large coupling terms)."""
+    return parse_arms(_data(
+        {"base": [0.0, 0.0], "initial_angles": [0.9, 0.3, 0.2], "target": {"center": [2.0, 1.5], "radius": 0.2, "eta": 0.1}},
+        {"base": [2.6, 0.0], "initial_angles": [2.3, -0.4, 0.9], "target": {"center": [0.9, 1.2], "radius": 0.2, "eta": 0.1},
+         "joint_types": ["revolute", "prismatic", "revolute"], "lengths": [1.0, 1.1, 1.0], "length_limits": [[0.5, 1.6]]},
+        attractor="landmark"))
+
+
+def three_arms():
+    return parse_arms(_data(
+        {"base": [0.0, 0.0], "initial_angles": [0.5, 0.6, 0.6],
+         "landmarks": [{"center": [2.0, 2.2], "radius": 0.3, "eta": 0.1}],
+         "target": {"center": [2.5, 1.4], "radius": 0.25, "eta": 0.1}},
+        {"base": [3.5, 0.0], "initial_angles": [2.2, 1.2, 1.2], "target": {"center": [0.9, 0.5], "radius": 0.25, "eta": 0.1}},
+        {"base": [1.75, 4.2], "initial_angles": [1.0, 1.0, 1.0], "link1_limit": 0.2,
+         "target": {"center": [0.6, 2.6], "radius": 0.25, "eta": 0.1}}))
+
+
+def _fd(model, modes, q, t=0.0, eps=1e-6):
+    prm, fixed, jt, tp, toff = model.args(modes)
+    e = np.eye(q.size)
+    value = lambda x: A.value_at(t, x, prm, fixed, jt, tp, toff)[0]   # noqa: E731
+    grad = lambda x: A.gradient_at(t, x, prm, fixed, jt, tp, toff)    # noqa: E731
+    g_fd = np.array([(value(q + eps * d) - value(q - eps * d)) / (2 * eps) for d in e])
+    h_fd = np.array([(grad(q + eps * d) - grad(q - eps * d)) / (2 * eps) for d in e])
+    return grad(q), A.hessian_at(t, q, prm, fixed, jt, tp, toff), g_fd, h_fd
+
+
+@pytest.mark.parametrize("make", [close_pair, three_arms, two_arm_example])
+def test_gradient_and_hessian_match_central_differences(make):
+    sc = make()
+    model = ArmsModel.from_scenario(sc)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(6):
+        q = model.phi0 + 0.03 * rng.standard_normal(model.n)
+        modes = tuple(int(rng.integers(1, m.h + 2)) for m in model.models)
+        prm, fixed, jt, tp, toff = model.args(modes)
+        if not A.value_at(0.0, q, prm, fixed, jt, tp, toff)[1] > 1e-3:
+            continue
+        g, h, g_fd, h_fd = _fd(model, modes, q)
+        assert np.max(np.abs(g - g_fd)) <= 1e-6 * np.max(np.abs(g)) + 1e-9
+        assert np.max(np.abs(h - h_fd)) <= 1e-5 * np.max(np.abs(h)) + 1e-8
+        assert np.allclose(h, h.T, rtol=1e-12, atol=1e-12 * np.max(np.abs(h)))
+        checked += 1
+    assert checked >= 4
+
+
+def test_the_coupling_is_what_the_check_sees():
+    """The cross terms matter at a close state: without them the gradient is off."""
+    sc = close_pair()
+    model = ArmsModel.from_scenario(sc)
+    prm, fixed, jt, tp, toff = model.args((1, 1))
+    q = model.phi0
+    g = A.gradient_at(0.0, q, prm, fixed, jt, tp, toff)
+    own = np.concatenate([m.math.gradient_at(0.0, qa, *_one(m, 1, model, a, q))
+                          for a, (m, qa) in enumerate(zip(model.models, model.split(q)))])
+    assert np.max(np.abs(g - own)) > 1e-3 * np.max(np.abs(g))
+
+
+def _one(m, p, model, a, q):
+    """Arm a's own arguments with the other arms' points as its disks, where they are at q."""
+    from armnav.terms.compose import mode_params
+    tp, toff = m.term_params
+    tp = tp.copy()
+    pts = [pp for b, pp in enumerate(model.positions(q)) if b != a]
+    o = toff[A.OBSTACLES]
+    for j, (x, y) in enumerate(np.concatenate(pts)):
+        tp[o + 1 + 4 * (model.static[a] + j)] = x
+        tp[o + 2 + 4 * (model.static[a] + j)] = y
+    return mode_params(m, p), m.fixed, m.jt, tp, toff
+
+
+def test_every_arm_moves_down_the_gradient_of_the_whole():
+    """q' = -g dL/dq of the composite: dL/dt = -sum g |dL/dq|^2 (section 11's proof)."""
+    sc = close_pair()
+    model = ArmsModel.from_scenario(sc)
+    prm, fixed, jt, tp, toff = model.args((1, 1))
+    q = model.phi0
+    v, margin, speed, total = A.velocity_at(0.0, q, prm, fixed, jt, tp, toff, model.gain, np.zeros(0))
+    g = A.gradient_at(0.0, q, prm, fixed, jt, tp, toff)
+    assert np.allclose(v, -model.gain * g, rtol=1e-12)
+    dt = 1e-7
+    rate = (A.value_at(0.0, q + dt * v, prm, fixed, jt, tp, toff)[0]
+            - A.value_at(0.0, q - dt * v, prm, fixed, jt, tp, toff)[0]) / (2 * dt)
+    assert rate == pytest.approx(-np.sum(model.gain * g * g), rel=1e-5)
+
+
+def _segment_distance(a, b, c, d):
+    """Distance between segments [a, b] and [c, d] (k, 2) each, computed independently."""
+    def point_seg(p, s0, s1):
+        u = s1 - s0
+        s = np.clip(np.sum((p - s0) * u, axis=-1) / np.sum(u * u, axis=-1), 0, 1)
+        return np.linalg.norm(s0 + s[..., None] * u - p, axis=-1)
+    return np.min([point_seg(a, c, d), point_seg(b, c, d), point_seg(c, a, b), point_seg(d, a, b)], axis=0)
+
+
+def _min_link_distance(res):
+    pos = res.joint_positions()
+    worst = np.inf
+    for a in range(len(pos)):
+        for b in range(a + 1, len(pos)):
+            for i in range(pos[a].shape[1] - 1):
+                for j in range(pos[b].shape[1] - 1):
+                    d = _segment_distance(pos[a][:, i], pos[a][:, i + 1], pos[b][:, j], pos[b][:, j + 1])
+                    need = res.scenario.link_radii[a] + res.scenario.link_radii[b]
+                    worst = min(worst, float(np.min(d)) - need)
+    return worst
+
+
+@pytest.mark.parametrize("make", [two_arm_example, three_arms])
+def test_arms_that_must_pass_each_other_reach_with_the_links_apart(make):
+    res = armnav.simulate(make())
+    assert res.status == "reached", res.message
+    assert all(r.status == "reached" for r in res.arms)
+    assert res.lyapunov_nonincreasing and res.domain_kept and res.proof_ok
+    gap = _min_link_distance(res)
+    assert gap > 0
+    assert res.min_arm_clearance == pytest.approx(gap, abs=1e-9) or res.min_arm_clearance <= gap + 1e-9
+    assert res.min_arm_clearance > 0
+    for r in res.arms:
+        assert r.joint_positions().shape == (len(res.t), r.scenario.arm.n + 1, 2)
+        assert r.end_effector.shape == (len(res.t), 2)
+
+
+def test_compiled_and_scipy_agree():
+    a = armnav.simulate(two_arm_example(), method="compiled")
+    b = armnav.simulate(two_arm_example(), method="scipy")
+    assert a.status == b.status == "reached"
+    for ra, rb in zip(a.arms, b.arms):
+        assert len(ra.switch_times) == len(rb.switch_times)
+        assert np.allclose(ra.switch_times, rb.switch_times, atol=1e-4)
+    t = np.linspace(0, 60, 61)
+    assert np.max(np.abs(a.at(t) - b.at(t))) < 1e-4
+
+
+def test_one_arm_in_arms_tables_runs_as_the_one_arm_file():
+    sc = armnav.paper_example(t_final=20.0)
+    d = sc.to_dict()
+    arm = dict(d["arm"])
+    arm.update(gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    multi = armnav.from_dict({"arms": [arm], "control": d["control"], "simulation": d["simulation"]})
+    a = armnav.simulate(sc)
+    b = armnav.simulate(multi)
+    assert b.status == a.status
+    assert np.allclose(b.arms[0].switch_times, a.switch_times, rtol=0, atol=1e-9)
+    t = np.linspace(0, 20, 41)
+    assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-7
+
+
+def test_speed_limit_holds_for_every_arm():
+    sc = two_arm_example()
+    from dataclasses import replace
+    sc = sc.replace(control=replace(sc.control, max_joint_speed=0.1))
+    res = armnav.simulate(sc)
+    assert res.status == "reached", res.message
+    assert max(r.max_joint_speed for r in res.arms) <= 0.1 * (1 + 1e-9)
+
+
+def test_t_eval_samples_every_arm():
+    res = armnav.simulate(two_arm_example(), t_eval=[0.0, 1.0, 30.0])
+    assert list(res.t) == [0.0, 1.0, 30.0]
+    assert all(r.angles.shape == (3, 3) for r in res.arms)
+
+
+def test_summary_and_csv_carry_every_arm(tmp_path):
+    res = armnav.simulate(two_arm_example())
+    res.write_summary(tmp_path / "summary.json")
+    res.write_csv(tmp_path / "trajectory.csv")
+    import json
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s["n_arms"] == 2 and [a["status"] for a in s["arms"]] == ["reached", "reached"]
+    assert s["arm_clearance_at"]["arm"] in (1, 2)
+    head = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert head[:2] == ["t", "L"] and "arm2_phi_3" in head and "arm1_L" in head
+
+
+def _err(data):
+    with pytest.raises(ScenarioError) as e:
+        armnav.from_dict(data)
+    msg = str(e.value)
+    assert "\n" not in msg
+    return msg
+
+
+def test_bad_inputs_name_the_field():
+    base = two_arm_example().to_dict()
+    d = dict(base, arm=base["arms"][0])
+    assert "`arm`" in _err(d)
+    d = _data({"base": [0.0, 0.0], "initial_angles": [0.9, 0.3, 0.2], "target": {"center": [2.0, 1.5], "radius": 0.2, "eta": 0.1}},
+              {"base": [0.05, 0.0], "initial_angles": [0.9, 0.3, 0.2], "target": {"center": [2.0, 1.5], "radius": 0.2, "eta": 0.1}})
+    assert "overlap at the start" in _err(d)
+    d = two_arm_example().to_dict()
+    d["obstacles"] = [{"center": [3.2, 0.4], "radius": 0.1}]
+    assert "arms[1]" in _err(d)
+    d = two_arm_example().to_dict()
+    d["arms"][1]["initial_angles"] = [2.2, 1.2, 3.0]
+    assert "`arms[1].initial_angles[2]`" in _err(d)
+    d = two_arm_example().to_dict()
+    d["arms"][0]["link_radius"] = -1
+    assert "`arms[0].link_radius`" in _err(d)
+    d = two_arm_example().to_dict()
+    d["control"]["arm_beta"] = 0
+    assert "`control.arm_beta`" in _err(d)
+    d = two_arm_example().to_dict()
+    del d["arms"][1]["target"]
+    assert "arms[1].target" in _err(d)
+    d = two_arm_example().to_dict()
+    d["arms"][0]["colour"] = "red"
+    assert "`arms[0].colour`" in _err(d)
+    d = two_arm_example().to_dict()
+    d["arms"] = []
+    assert "`arms`" in _err(d)
+
+
+def test_rk4_is_refused_in_one_line():
+    with pytest.raises(ScenarioError, match="several arms"):
+        armnav.simulate(two_arm_example(), method="rk4", dt=0.01)
+
+
+def test_a_file_round_trips():
+    sc = three_arms()
+    back = armnav.from_dict(sc.to_dict())
+    assert back.to_dict() == sc.to_dict()
+    import tomllib
+    assert armnav.from_dict(tomllib.loads(sc.to_toml())).to_dict() == sc.to_dict()
