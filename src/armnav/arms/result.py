@@ -240,18 +240,17 @@ def _noise(model, combos, t, y, combo, rtol, atol):
     return noise
 
 
-def _peak_speeds(model, combos, t, y, combo, rules, v_stall, most: int = 2000):
-    """Each arm's largest joint speed max_i |q_i'| over (up to ``most`` of) the samples."""
-    from .dynamics import ArmsDynamics
-    rows = np.arange(len(t)) if len(t) <= most else np.linspace(0, len(t) - 1, most).astype(int)
+def _peak_speeds(model, combos, t, y, combo):
+    """Each arm's largest joint speed max_i |q_i'| over the samples (inside D)."""
     peak = np.zeros(model.k)
-    dyns = {}
-    for r in rows:
-        c = int(combo[r])
-        if c not in dyns:
-            dyns[c] = ArmsDynamics(model, combos[c], rules, v_stall)
-        v, margin, _, _ = dyns[c].velocity(y[r], float(t[r]))
-        if margin > 0:
+    vmax = np.zeros(0) if model.vmax is None else model.vmax
+    for c in np.unique(combo):
+        sel = combo == c
+        prm, fixed, jt, tp, toff = model.args(combos[c])
+        v, margin = _arms.velocities_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]), prm, fixed, jt,
+                                          tp, toff, model.gain, vmax)
+        v = v[margin > 0]
+        if len(v):
             peak = np.maximum(peak, [float(np.max(np.abs(va))) for va in model.split(v)])
     return [float(p) for p in peak]
 
@@ -323,7 +322,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
             fail_msg = f"{failure[1]} at t = {t_end:.6g}"
     records = []
     o = model.offsets
-    peaks = _peak_speeds(model, combos, t_nat, y_nat, combo_nat, rules, v_stall)
+    peaks = _peak_speeds(model, combos, t_nat, y_nat, combo_nat)
     for a, (sc, m, rule) in enumerate(zip(scenario.arms, model.models, rules)):
         mode_a = np.array([combos[c][a] for c in combo], int)
         x_end = model.positions(y_end)[a][-1]

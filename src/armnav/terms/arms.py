@@ -40,6 +40,7 @@ from .obstacles import STRIDE, segment_disk, set_center
 
 _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy")
+_JIT_NONRT = dict(_JIT, _nrt=False)   # what the kernel calls from its helpers compiled without NRT
 
 # prm layout: [K, then per arm AB entries: n_a, offsets of its states, points, term
 # parameters (and their count), term offsets; 1 if all revolute; its first disk; its mode]
@@ -61,13 +62,13 @@ def _arm(prm, a):
             int(prm[b + ATO]), prm[b + AREV] > 0.0, int(prm[b + ADISK]), b + AMODE)
 
 
-@njit(**_JIT)
+@njit(**_JIT_NONRT)
 def n_points(n, prm):
     """How many joint positions the stacked arms have: n states, K bases."""
     return n + int(prm[0])
 
 
-@njit(**_JIT)
+@njit(**_JIT_NONRT)
 def positions(q, prm, fixed, jt, tp, toff, px, py):
     """Every arm's points P^a_0..P^a_n (eq. 1) into px, py, and the other arms' points
     written into each arm's obstacle term as its disks."""
@@ -98,7 +99,7 @@ def _factor(prm, mo, px, py, po, n):
     return 0.5 * (rx * rx + ry * ry), rx, ry
 
 
-@njit(**_JIT)
+@njit(**_JIT_NONRT)
 def _disk_grad(prm, tp, toff, px, py, a, b, gpc):
     """gpc (2, n_b+1) = c_{a->b}: d/dP^b_k of arm a's barrier against arm b's points."""
     na, _, pa, to, _, oo, _, dk, _ = _arm(prm, a)
@@ -121,7 +122,7 @@ def _disk_grad(prm, tp, toff, px, py, a, b, gpc):
     return o, j
 
 
-@njit(**_JIT)
+@njit(**_JIT_NONRT)
 def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v, v = -g dL/dq of the composite (module docstring), s the one speed-limit
     factor of all joints (MATH.md section 8). Returns compose's (margin, speed, L, max |s v_i|,
@@ -131,24 +132,20 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     none = vmax[0:0]
     smin = np.inf
     total = 0.0
-    nmax = 0
     for a in range(k):
         n, qo, po, to, tl, oo, rev, _, mo = _arm(prm, a)
-        nmax = max(nmax, n)
         jta = jt[0:0] if rev else jt[qo:qo + n]
-        gpa = np.zeros((2, n + 1))
         sm, _, lp, _, _, _, _ = _C.rhs_facts(t, q[qo:qo + n], prm[mo:mo + _C.NPRM], fixed[qo:qo + n], jta,
                                              tp[to:to + tl], toff[oo:oo + NTOFF], gain[qo:qo + n], none,
-                                             px[po:po + n + 1], py[po:po + n + 1], tj[qo:qo + n], dtj[0:0], gpa,
-                                             out[qo:qo + n])
+                                             px[po:po + n + 1], py[po:po + n + 1], tj[qo:qo + n], dtj[0:0],
+                                             gp[:, po:po + n + 1], out[qo:qo + n])
         if not sm >= smin:
             smin = sm
         total += lp
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, 0.0, 1.0, -1
-    # arm b's points in arm a's barrier: F_a D_b^T c_{a->b} joins dL/dq_b
-    gpc = np.empty((2, nmax + 1))
-    gb = np.empty(nmax)
+    # arm b's points in arm a's barrier: F_a D_b^T c_{a->b} joins dL/dq_b (gp and tj, done
+    # with, hold c and its pull-back: nothing here allocates, the kernel calls it without NRT)
     for a in range(k):
         na, _, pa, _, _, _, _, _, ma = _arm(prm, a)
         fa, _, _ = _factor(prm, ma, px, py, pa, na)
@@ -156,11 +153,13 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
             if b == a:
                 continue
             nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
+            gpc = gp[:, pb:pb + nb + 1]
+            gb = tj[qb:qb + nb]
             _disk_grad(prm, tp, toff, px, py, a, b, gpc)
             for i in range(nb):
                 gb[i] = 0.0
             jtb = jt[0:0] if revb else jt[qb:qb + nb]
-            _chain.pull_back(q[qb:qb + nb], jtb, px[pb:pb + nb + 1], py[pb:pb + nb + 1], gpc[:, :nb + 1], gb[:nb])
+            _chain.pull_back(q[qb:qb + nb], jtb, px[pb:pb + nb + 1], py[pb:pb + nb + 1], gpc, gb)
             for i in range(nb):
                 out[qb + i] -= gain[qb + i] * fa * gb[i]
     n_all = q.shape[0]
@@ -196,7 +195,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     return smin, speed, total, vm, 0.0, s, ia
 
 
-@njit(**_JIT)
+@njit(**_JIT_NONRT)
 def rhs(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v (see rhs_facts). Returns (margin, speed)."""
     smin, speed, _, _, _, _, _ = rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out)
@@ -263,7 +262,12 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
     cross = np.zeros((na, nb))
     dbx = np.empty(nb)
     dby = np.empty(nb)
+    vsx = np.empty(na)   # per point k: sum over a's links of D_a^T H_{P o}, one 2-vector per joint
+    vsy = np.empty(na)
     for k in range(nb + 1):
+        for m in range(na):
+            vsx[m] = 0.0
+            vsy[m] = 0.0
         ox, oy = pxb[k], pyb[k]
         base = o + 1 + STRIDE * (j + k)
         rr, beta = tp[base + 2], tp[base + 3]
@@ -297,8 +301,11 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
                     cx, cy = _chain.column(m, sqa, jta, pxa, pya, pxa[i], pya[i])
                     vx += cx * axx + cy * ayx
                     vy += cx * axy + cy * ayy
-                for l in range(k):
-                    cross[m, l] += vx * dbx[l] + vy * dby[l]
+                vsx[m] += vx
+                vsy[m] += vy
+        for m in range(na):
+            for l in range(k):
+                cross[m, l] += vsx[m] * dbx[l] + vsy[m] * dby[l]
     gb = np.zeros(nb)
     _chain.pull_back(sqb, jtb, pxb, pyb, gpc, gb)
     for m in range(na):
@@ -319,7 +326,7 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
             hmat[qb + m, qb + l] += v
 
 
-@njit(**_JIT)
+@njit(**_JIT_NONRT)
 def goal_gaps(px, py, n, goal, prm):
     """(switch gap, stall gap): the smallest gap of the arms whose event switches (their
     next landmark or condition; inf if none), and the largest gap of every arm to its goal
@@ -425,4 +432,20 @@ def arm_values_many(ts, qs, prm, fixed, jt, tp, toff):
             if not mg >= smin:
                 smin = mg
         margin[r] = smin
+    return out, margin
+
+
+@njit(**_JIT)
+def velocities_many(ts, qs, prm, fixed, jt, tp, toff, gain, vmax):
+    """s v at each row of qs (k, n), at the times ts (k,) -> (k, n), and the margins (k,)."""
+    rows, n = qs.shape
+    out = np.empty((rows, n))
+    margin = np.empty(rows)
+    px = np.empty(n_points(n, prm))
+    py = np.empty(n_points(n, prm))
+    tj = np.zeros(n)
+    gp = np.zeros((2, n_points(n, prm)))
+    for r in range(rows):
+        margin[r] = rhs_facts(ts[r], qs[r], prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, np.zeros(0), gp,
+                              out[r])[0]
     return out, margin
