@@ -50,7 +50,7 @@ NOT_A_FIELD_CHECK = {
     ("controller.py", "`t` must be a finite number or None"),   # Controller's call argument (None allowed)
     ("controller.py", "`phi` must be finite"),                  # arrays, checked whole
     ("result.py", "times must be a number or a 1-D list"),
-    ("simulate.py", "`t_eval` must be finite"),
+    ("run_options.py", "`t_eval` must be finite"),
 }
 
 

@@ -100,6 +100,18 @@ MESSAGES = {
     "physics_obstacle_hit": "; but a link hit an obstacle (min clearance {clearance:.3g})",
     "physics_stall_minimum": "the controller's command vanishes there (a minimum of L_p)",
     "physics_stall_motors": "the arm does not move although commanded: the motors cannot move it",
+    # several arms (armnav.arms): the composite's sentence, and a failure's culprit
+    "arms_reached": "every arm reached its target ({k} arms)",
+    "arms_worst": "arm {a}: {message}",
+    "arms_reached_one": "reached the target {via}, {dist:.3g} from its centre at t = {t_end:.4g}",
+    "arms_stalled_one": ("stalled in mode {p} from t = {t_stall:.4g}: the end effector stopped at "
+                         "({x:.6g}, {y:.6g}), {gap:.3g} short of {need}; {where}"),
+    "arms_domain_pair": ("arm {a} left the domain D at t = {t:.6g}: its link {link} came within {d:.3g} of "
+                         "{point} of arm {b} (a bug: please report it)"),
+    "arms_domain": "arm {a} left the domain D at t = {t:.6g} (margin {margin:.3g}; a bug: please report it)",
+    "arms_failed": "the integrator failed at t = {t:.6g} (arm {a} nearest its limits): {why}",
+    "arms_budget": ("out of wall-clock time at t = {t:.6g}: the run took longer than its budget "
+                    "(`max_wall_s` = {budget:g} s)"),
     # appended to any of the above when a proof check fails (a bug)
     "bug_lyapunov": "; BUG: L_p rose by {rise:.3g} (relative) within a mode",
     "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..integrators.base import Domain
 from ..speed_limit import limited_jacobian
-from ..switching import target_disk
+from ..switching import disk_gap, target_disk
 from ..terms import arms as _arms
 
 
@@ -112,16 +112,15 @@ class ArmsDynamics:
 
     def gaps(self, y) -> tuple[float, float]:
         """(switch gap, stall gap) at y, as the kernel's ``terms.arms.goal_gaps``."""
-        x = self.end_points(y)
-        g = self.goals
-        gap = g[:, 3] * (np.hypot(x[:, 0] - g[:, 0], x[:, 1] - g[:, 1]) - g[:, 2])
-        sw = gap[g[:, 4] > 0]
+        gap = self.arm_gaps(y)
+        sw = gap[self.goals[:, 4] > 0]
         return (float(np.min(sw)) if sw.size else np.inf), float(np.max(gap))
 
     def arm_gaps(self, y) -> np.ndarray:
-        x = self.end_points(y)
+        """(K,) every arm's gap to its goal (``switching.disk_gap``)."""
+        x = self.end_points(y).T
         g = self.goals
-        return g[:, 3] * (np.hypot(x[:, 0] - g[:, 0], x[:, 1] - g[:, 1]) - g[:, 2])
+        return disk_gap(x, (g[:, 0], g[:, 1]), g[:, 2], g[:, 3])
 
     def kernel_inputs(self, events):
         """(kernel, where, fixed inputs, structured, n) for ``integrators.compiled``."""

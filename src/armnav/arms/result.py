@@ -190,23 +190,27 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
 
 
 def _arm_outcome(sc, m, rule, a, mode_end, x_end, speed_end, v_stall, stall, t_end):
-    """(status, message, stall facts) of arm a at the end of the run."""
+    """(status, message, stall facts) of arm a at the end of the run (status.MESSAGES)."""
     h = m.h
     gap = target_gap(m, x_end) if mode_end == h + 1 else rule.gap(mode_end, x_end)
     c = m.centers[mode_end - 1]
     if mode_end == h + 1 and gap <= 0:
-        d_t = float(np.hypot(*(x_end - m.target)))
         via = f"through all {h} landmarks" if h else "(no landmarks)"
-        return Status.REACHED, f"reached the target {via}, {d_t:.3g} from its centre at t = {t_end:.4g}", None
+        return Status.REACHED, _message("arms_reached_one", via=via, dist=float(np.hypot(*(x_end - m.target))),
+                                        t_end=t_end), None
     name = landmark_label(sc, mode_end) if mode_end <= h else None
     need = rule.describe(mode_end, name) if mode_end <= h else "entering the target disk"
     if stall is not None or speed_end < v_stall:
         where = f"landmark {name} at ({c[0]:g}, {c[1]:g})" if mode_end <= h else f"the target at ({c[0]:g}, {c[1]:g})"
-        facts = {"mode": int(mode_end), "t": float(t_end if stall is None else stall), "gap": float(gap),
+        t_s = float(t_end if stall is None else stall)
+        facts = {"mode": int(mode_end), "t": t_s, "gap": float(gap),
                  "landmark": mode_end if mode_end <= h else None, "speed_threshold": float(v_stall)}
-        return (Status.STALLED, f"stalled in mode {mode_end} at ({x_end[0]:.6g}, {x_end[1]:.6g}), {gap:.3g} short "
-                f"of {need} ({where})", facts)
-    return Status.TIMEOUT, f"timeout: still moving at t = {t_end:.4g} in mode {mode_end}, {gap:.3g} short of {need}", None
+        return Status.STALLED, _message("arms_stalled_one", p=mode_end, t_stall=t_s, x=x_end[0], y=x_end[1],
+                                        gap=gap, need=need, where=where), facts
+    if mode_end == h + 1:
+        return Status.TIMEOUT, _message("timeout_target", t_end=t_end, p=mode_end, gap=gap), None
+    return Status.TIMEOUT, _message("timeout_landmark", t_end=t_end, p=mode_end, gap=gap, need=need, name=name,
+                                    cx=c[0], cy=c[1]), None
 
 
 def _composite_lyapunov(model, combos, t, y, combo):
@@ -265,14 +269,14 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
     pos = [p[None] for p in model.positions(y_end)]
     gaps, where = arm_clearances(scenario, pos, np.array([t_end]))
     if kind == "domain" and where is not None and where["clearance"] <= min(per):
-        a = where["arm"] - 1
-        return a, (f"arm {where['arm']} left the domain D at t = {t_end:.6g}: link {where['link']} came within "
-                   f"{where['clearance'] + scenario.link_radii[a] + scenario.link_radii[where['other_arm'] - 1]:.3g} "
-                   f"of {where['point_name']} of arm {where['other_arm']} (a bug: please report it)")
+        a, b = where["arm"] - 1, where["other_arm"] - 1
+        d = where["clearance"] + scenario.link_radii[a] + scenario.link_radii[b]
+        return a, _message("arms_domain_pair", a=a + 1, t=t_end, link=where["link"], d=d, point=where["point_name"],
+                           b=b + 1)
     a = int(np.argmin(per))
     if kind == "domain":
-        return a, f"arm {a + 1} left the domain D at t = {t_end:.6g} (margin {per[a]:.3g}; a bug: please report it)"
-    return a, f"the integrator failed at t = {t_end:.6g}: {why}"
+        return a, _message("arms_domain", a=a + 1, t=t_end, margin=per[a])
+    return a, _message("arms_failed", t=t_end, a=a + 1, why=why)
 
 
 def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switches, *, stall, failure, nfev, njev,
@@ -319,7 +323,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     if failure is not None:
         culprit, fail_msg = _failure_culprit(scenario, model, combos, t_end, y_end, int(combo_nat[-1]), *failure)
         if failure[0] == "budget":
-            fail_msg = f"{failure[1]} at t = {t_end:.6g}"
+            fail_msg = _message("arms_budget", t=t_end, budget=failure[1])
     records = []
     o = model.offsets
     peaks = _peak_speeds(model, combos, t_nat, y_nat, combo_nat)
@@ -341,9 +345,9 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     worst = max(range(len(records)), key=lambda a: WORST.index(records[a].status))
     status = records[worst].status
     if status == Status.REACHED:
-        message = f"every arm reached its target ({len(records)} arms)"
+        message = _message("arms_reached", k=len(records))
     else:
-        message = f"arm {worst + 1}: {records[worst].message}"
+        message = _message("arms_worst", a=worst + 1, message=records[worst].message)
     if not ok:
         message += _message("bug_lyapunov", rise=rise)
     return ArmsResult(scenario=scenario, status=status, message=message, t=t, arms=records, lyapunov=lyap,

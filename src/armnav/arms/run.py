@@ -135,7 +135,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         if reason == "failed":
             failure = ("integrator", seg.message)
             if deadline is not None and time.perf_counter() >= deadline:
-                failure = ("budget", f"the wall-clock budget max_wall_s = {opts['max_wall_s']:g} s ran out")
+                failure = ("budget", opts["max_wall_s"])
             break
         if reason == "domain":
             failure = ("domain", None)
@@ -149,7 +149,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             modes[a] += 1
             modes = advance(tuple(modes), t, y)
         if deadline is not None and t < t_final and time.perf_counter() >= deadline:
-            failure = ("budget", f"the wall-clock budget max_wall_s = {opts['max_wall_s']:g} s ran out")
+            failure = ("budget", opts["max_wall_s"])
             break
     return assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switches, stall=stall,
                          failure=failure, nfev=nfev, njev=njev, v_stall=v_stall,

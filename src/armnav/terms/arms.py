@@ -163,21 +163,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
             for i in range(nb):
                 out[qb + i] -= gain[qb + i] * fa * gb[i]
     n_all = q.shape[0]
-    s = 1.0
-    ia = -1
-    if vmax.shape[0] > 0:
-        rmin = np.inf
-        for i in range(n_all):
-            r = vmax[i] / abs(out[i])
-            if r < rmin:
-                rmin = r
-                ia = i
-        if rmin < 1.0:
-            s = rmin
-            for i in range(n_all):
-                out[i] *= s
-        else:
-            ia = -1
+    s, ia = _C.speed_limit(vmax, out)   # one factor for every arm's joints
     vm = 0.0
     for i in range(n_all):
         vm = max(vm, abs(out[i]))

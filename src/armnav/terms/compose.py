@@ -240,26 +240,35 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         vm = max(vm, abs(v))
         vx += v * jx
         vy += v * jy
+    s, a = speed_limit(vmax, out)
+    if a >= 0:
+        vx *= s
+        vy *= s
+        vm *= s
+    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_r, s, a
+
+
+@njit(inline="always", **_JIT)
+def speed_limit(vmax, out):
+    """out *= s = min(1, min_i vmax_i / |v_i|) (MATH.md section 8, ``speed_limit.speed_scale``;
+    vmax empty: no limits). Returns (s, a), a the joint that sets s (the first minimiser, as
+    np.argmin; inf where v_i = 0), -1 when s = 1."""
     s = 1.0
     a = -1
     if vmax.shape[0] > 0:
-        # s = min(1, min_i vmax_i / |v_i|), the first minimiser as np.argmin (inf where v_i = 0)
         rmin = np.inf
-        for i in range(n):
+        for i in range(out.shape[0]):
             r = vmax[i] / abs(out[i])
             if r < rmin:
                 rmin = r
                 a = i
         if rmin < 1.0:
             s = rmin
-            for i in range(n):
+            for i in range(out.shape[0]):
                 out[i] = s * out[i]
-            vx *= s
-            vy *= s
-            vm *= s
         else:
             a = -1
-    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_r, s, a
+    return s, a
 
 
 @njit(**_JIT)
