@@ -77,24 +77,34 @@ def choose_warp(result, t_linear: float | None = None) -> TimeWarp:
     """The warp for a run: linear through the fast part, logarithmic over the slow end.
 
     The fast part ends at 1.25 x the last switch, or (no switch) when the end effector has
-    covered 90% of its path. The linear part gets 30% of the video, or more when that keeps
+    covered 90% of its path (of several arms: the last switch of any arm, else the latest
+    such time of any arm). The linear part gets 30% of the video, or more when that keeps
     the playback speed continuous at ``t_linear``.
     """
     t_end = float(result.t[-1])
     if t_linear is None:
-        late = [s for s in result.switch_times if s > 0]
-        if late:
-            t_linear = 1.25 * max(late)
-        else:
-            step = np.hypot(*np.diff(result.end_effector, axis=0).T)
-            walked = np.concatenate([[0.0], np.cumsum(step)])
-            t_linear = float(result.t[np.searchsorted(walked, 0.9 * walked[-1])]) if walked[-1] > 0 else t_end
+        t_linear = max(_fast_until(r) for r in tracks(result))
     else:
         t_linear = checks.positive("t_linear", t_linear)
     if t_end <= 0 or t_linear <= 0 or t_end / t_linear < MIN_RATIO:
         return TimeWarp(t_end=max(t_end, 0.0))
     share = max(0.3, 1.0 / (1.0 + math.log(t_end / t_linear)))
     return TimeWarp(t_end=t_end, t_linear=float(t_linear), share=share)
+
+
+def tracks(result) -> list:
+    """The one-arm records a run draws: the run itself, or every arm's of a run of several."""
+    return list(result.arms) if hasattr(result, "n_arms") else [result]
+
+
+def _fast_until(result) -> float:
+    """Where one arm's fast part ends (see :func:`choose_warp`); 0 when it has none."""
+    late = [s for s in result.switch_times if s > 0]
+    if late:
+        return 1.25 * max(late)
+    step = np.hypot(*np.diff(result.end_effector, axis=0).T)
+    walked = np.concatenate([[0.0], np.cumsum(step)])
+    return float(result.t[np.searchsorted(walked, 0.9 * walked[-1])]) if walked[-1] > 0 else float(result.t[-1])
 
 
 def check_options(fps, duration, dpi=DPI) -> None:
@@ -162,11 +172,14 @@ class _Frames:
 
 
 def _limits(result, frames):
-    sc = result.scenario
-    pts = [frames.arm.reshape(-1, 2), frames.path]
-    for d in list(sc.landmarks) + [sc.target]:
-        pts.append(np.array(d.center) + np.array([[-d.radius, -d.radius], [d.radius, d.radius]]))
-    for ob in getattr(sc, "obstacles", ()):
+    """The workspace's view: every arm's frames and path, every disk and obstacle, padded."""
+    pts = []
+    for r, f in zip(tracks(result), frames):
+        sc = r.scenario
+        pts += [f.arm.reshape(-1, 2), f.path]
+        for d in list(sc.landmarks) + [sc.target]:
+            pts.append(np.array(d.center) + np.array([[-d.radius, -d.radius], [d.radius, d.radius]]))
+    for ob in getattr(result.scenario, "obstacles", ()):
         pts.append(np.array(ob.center) + np.array([[-ob.radius, -ob.radius], [ob.radius, ob.radius]]))
     allp = np.concatenate(pts)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
@@ -251,6 +264,7 @@ def _gif_writer(fps, palette_rgba):
 
 class Movie:
     """The figure of an animation and how to draw frame k on it (``draw(k)``, then render).
+    Of several arms, every arm moves in its own colour, with its own landmarks and target.
 
     ``freeze()`` turns everything that does not move into one background image, after which
     frames render ~10x faster and look the same to the pixel.
@@ -261,26 +275,40 @@ class Movie:
         from matplotlib.figure import Figure
         from matplotlib.patches import Circle
 
-        from .plotting import draw_arm, draw_scene
+        from .plotting import arm_colour, draw_arm, draw_obstacles, draw_scene
 
         self.result, self.warp, self.n_frames = result, warp, n_frames
-        self.frames = frames = _Frames(result, warp, n_frames)
+        self.tracks = tracks(result)
+        many = len(self.tracks) > 1 or hasattr(result, "n_arms")
+        self.colours = [arm_colour(a) if many else None for a in range(len(self.tracks))]
+        self.frames = [_Frames(r, warp, n_frames) for r in self.tracks]
         sc = result.scenario
         # sizes in whole, even pixels (video codecs want even sizes)
         self.fig = fig = Figure(figsize=(2 * round(3.0 * dpi) / dpi, 2 * round(3.4 * dpi) / dpi), dpi=dpi)
         FigureCanvasAgg(fig)
-        self.axes = ax, tl = (fig.add_axes((0.09, 0.17, 0.88, 0.72)), fig.add_axes((0.09, 0.07, 0.88, 0.033)))
-        draw_scene(ax, sc)
-        ax.plot(*sc.arm.base, "ks", ms=7)
-        ax.plot(*frames.path[0], "o", color="tab:green", ms=5)
-        lo, hi = _limits(result, frames)
+        top = 0.72 - (0.035 * len(self.tracks) if many else 0.0)   # room for a line per arm
+        self.axes = ax, tl = (fig.add_axes((0.09, 0.17, 0.88, top)), fig.add_axes((0.09, 0.07, 0.88, 0.033)))
+        if many:
+            draw_obstacles(ax, sc.obstacles)
+        for a, (r, f, c) in enumerate(zip(self.tracks, self.frames, self.colours)):
+            if many:
+                draw_scene(ax, r.scenario, colour=c, prefix=f"arm {a + 1} ", obstacles=False)
+            else:
+                draw_scene(ax, r.scenario)
+            ax.plot(*r.scenario.arm.base, "s", color=c or "k", ms=7)
+            ax.plot(*f.path[0], "o", color=c or "tab:green", ms=5)
+        lo, hi = _limits(result, self.frames)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="box")
         ax.grid(alpha=0.3)
-        fig.suptitle(f"{sc.arm.n}-link arm, rule {sc.control.switching!r}, attractor {sc.control.attractor!r}: "
-                     f"{result.status}", fontsize=11,
-                     y=0.985)
+        if many:
+            title = (f"{len(self.tracks)} arms, rule {sc.control.switching!r}, attractor {sc.control.attractor!r}: "
+                     f"{result.status}")
+        else:
+            title = (f"{sc.arm.n}-link arm, rule {sc.control.switching!r}, attractor {sc.control.attractor!r}: "
+                     f"{result.status}")
+        fig.suptitle(title, fontsize=11, y=0.985)
 
         # the timeline: the warped time axis and the switches
         tl.set_xlim(0, 1)
@@ -290,38 +318,56 @@ class Movie:
         tl.set_xticks(warp.inverse(ticks), [f"{v:.3g}" for v in ticks], fontsize=8)
         if warp.t_linear is not None:
             tl.axvspan(0, warp.share, color="0.9", lw=0)
-        for s in result.switch_times:
-            tl.axvline(float(warp.inverse(s)), color="tab:blue", lw=1.0, zorder=3)
-        key = "; blue: switches" if result.switch_times else ""
+        for r, c in zip(self.tracks, self.colours):
+            for s in r.switch_times:
+                tl.axvline(float(warp.inverse(s)), color=c or "tab:blue", lw=1.0, zorder=3)
+        switched = any(r.switch_times for r in self.tracks)
+        key = ("; lines: switches, in each arm's colour" if many else "; blue: switches") if switched else ""
         tl.set_title(f"{warp.describe()}{key}", fontsize=9, loc="left")
         tl.set_xlabel("t", fontsize=8, labelpad=1)
 
         # what moves
-        self._path, = ax.plot([], [], color="tab:green", lw=1.3)
-        self._arm, = draw_arm(ax, frames.arm[0], lw=2.0, ms=4)
-        self._goal = Circle((0, 0), 1, fill=False, lw=1.6, ec="tab:orange")
-        ax.add_patch(self._goal)
-        self._label = fig.text(0.09, 0.935, "", va="center", ha="left", fontsize=10, family="monospace")
+        self._paths, self._arms, self._goals = [], [], []
+        for f, c in zip(self.frames, self.colours):
+            self._paths.append(ax.plot([], [], color=c or "tab:green", lw=1.3)[0])
+            self._arms.append(draw_arm(ax, f.arm[0], lw=2.0, ms=4, **({"color": c} if c else {}))[0])
+            goal = Circle((0, 0), 1, fill=False, lw=1.6, ec="tab:orange")
+            ax.add_patch(goal)
+            self._goals.append(goal)
+        if many:
+            self._label = fig.text(0.09, 0.95, "", va="top", ha="left", fontsize=8, family="monospace",
+                                   linespacing=1.3)
+        else:
+            self._label = fig.text(0.09, 0.935, "", va="center", ha="left", fontsize=10, family="monospace")
+        self._many = many
         self._done = tl.axvspan(0, 0, color="tab:green", alpha=0.35, lw=0)
         self._cursor = tl.axvline(0, color="k", lw=1.5, zorder=4)
-        self._disks = list(sc.landmarks) + [sc.target]
+        self._disks = [list(r.scenario.landmarks) + [r.scenario.target] for r in self.tracks]
 
     @property
     def moving(self):
-        return (self._path, self._arm, self._goal, self._label, self._done, self._cursor)
+        return (*self._paths, *self._arms, *self._goals, self._label, self._done, self._cursor)
 
     def draw(self, k: int) -> None:
-        f = self.frames
-        self._arm.set_data(f.arm[k][:, 0], f.arm[k][:, 1])
-        self._path.set_data(*f.path[: k * SUBSTEPS + 1].T)
-        p = f.mode[k]
-        d = self._disks[min(p, len(self._disks)) - 1]
-        self._goal.set_center(d.center)
-        self._goal.set_radius(d.radius * 1.6)
-        self._label.set_text(f"t = {f.t[k]:8.3f}   {_mode_label(self.result, p, f.t[k])}")
+        lines = []
+        for a, (r, f) in enumerate(zip(self.tracks, self.frames)):
+            self._arms[a].set_data(f.arm[k][:, 0], f.arm[k][:, 1])
+            self._paths[a].set_data(*f.path[: k * SUBSTEPS + 1].T)
+            p = f.mode[k]
+            disks = self._disks[a]
+            d = disks[min(p, len(disks)) - 1]
+            self._goals[a].set_center(d.center)
+            self._goals[a].set_radius(d.radius * 1.6)
+            lines.append(_mode_label(r, p, f.t[k]))
+        t = self.frames[0].t[k]
+        if self._many:
+            self._label.set_text("\n".join([f"t = {t:8.3f}"] + [f"arm {a + 1}: {x}" for a, x in enumerate(lines)]))
+        else:
+            self._label.set_text(f"t = {t:8.3f}   {lines[0]}")
+        u = self.frames[0].u[k]
         self._done.set_x(0)
-        self._done.set_width(f.u[k])
-        self._cursor.set_xdata([f.u[k], f.u[k]])
+        self._done.set_width(u)
+        self._cursor.set_xdata([u, u])
 
     def render(self, k: int) -> np.ndarray:
         """Frame k as an (H, W, 4) uint8 array."""

@@ -85,37 +85,53 @@ def _time_axis(ax, t_end: float):
 def snapshot_indices(result, count: int = 6) -> list[int]:
     """Samples at which to draw the arm: the start, each switch, and spread-out times to the end."""
     t = result.t
-    wanted = [0.0, *result.switch_times, t[-1]]
+    switches = [s for r in result.arms for s in r.switch_times] if several(result) else list(result.switch_times)
+    wanted = [0.0, *switches, t[-1]]
     if t[-1] > 0:
         wanted += list(np.geomspace(max(t[-1] * 1e-3, t[1] if len(t) > 1 else 1e-3), t[-1], count))
     idx = sorted({int(np.argmin(np.abs(t - w))) for w in wanted})
-    if len(idx) > count + len(result.switch_times) + 2:
+    if len(idx) > count + len(switches) + 2:
         idx = idx[:: max(1, len(idx) // (count + 2))] + [len(t) - 1]
     return sorted(set(idx))
 
 
-def draw_scene(ax, scenario, *, label=True):
+def draw_scene(ax, scenario, *, label=True, colour=None, prefix="", obstacles=True):
     """Landmarks (the user's numbered LM1.., automatic ones from `armnav plan` a1.., orange and
-    dashed), the target and, when a scenario has them, obstacles."""
+    dashed), the target and, when a scenario has them (and ``obstacles``), obstacles.
+
+    ``colour``: one colour for this arm's landmarks and target (several arms, each in its own;
+    by default landmarks blue, the target red); ``prefix`` goes before every label ("arm 2 ")."""
     from matplotlib.patches import Circle
+    lm_colour = colour or "tab:blue"
+    tg_colour = colour or "tab:red"
     for p, lm in enumerate(scenario.landmarks, start=1):
+        name = prefix + landmark_label(scenario, p)
         if lm.auto:   # added by `armnav plan`: orange, dashed, numbered a1, a2, ..
             ax.add_patch(Circle(lm.center, lm.radius, facecolor="tab:orange", alpha=0.3, lw=0))
             ax.add_patch(Circle(lm.center, lm.radius, fill=False, color="tab:orange", ls="--", lw=1.0))
             ax.plot(*lm.center, "d", color="tab:orange", ms=4)
             if label:
-                ax.annotate(landmark_label(scenario, p), lm.center, xytext=(6, -12), textcoords="offset points", color="tab:orange")
+                ax.annotate(name, lm.center, xytext=(6, -12), textcoords="offset points", color="tab:orange")
             continue
-        ax.add_patch(Circle(lm.center, lm.radius, color="tab:blue", alpha=0.35, lw=0))
-        ax.plot(*lm.center, "+", color="tab:blue")
+        ax.add_patch(Circle(lm.center, lm.radius, color=lm_colour, alpha=0.35 if colour is None else 0.25, lw=0))
+        ax.plot(*lm.center, "+", color=lm_colour)
         if label:
-            ax.annotate(landmark_label(scenario, p), lm.center, xytext=(6, 6), textcoords="offset points", color="tab:blue")
+            ax.annotate(name, lm.center, xytext=(6, 6), textcoords="offset points", color=lm_colour)
     tg = scenario.target
-    ax.add_patch(Circle(tg.center, tg.radius, color="tab:red", alpha=0.35, lw=0))
-    ax.plot(*tg.center, "x", color="tab:red")
+    ax.add_patch(Circle(tg.center, tg.radius, color=tg_colour, alpha=0.35 if colour is None else 0.25, lw=0))
+    if colour is not None:   # several arms: the target told from the landmarks by its outline
+        ax.add_patch(Circle(tg.center, tg.radius, fill=False, color=tg_colour, lw=1.2))
+    ax.plot(*tg.center, "x", color=tg_colour)
     if label:
-        ax.annotate("target", tg.center, xytext=(6, 6), textcoords="offset points", color="tab:red")
-    for k, ob in enumerate(getattr(scenario, "obstacles", ())):
+        ax.annotate(prefix + "target", tg.center, xytext=(6, 6), textcoords="offset points", color=tg_colour)
+    if obstacles:
+        draw_obstacles(ax, getattr(scenario, "obstacles", ()), label=label)
+
+
+def draw_obstacles(ax, obstacles, *, label=True):
+    """The obstacles (shared by every arm), O1.. grey."""
+    from matplotlib.patches import Circle
+    for k, ob in enumerate(obstacles):
         ax.add_patch(Circle(ob.center, ob.radius, color="0.3", alpha=0.6, lw=0))
         if getattr(ob, "safety", 0.0) > 0:
             ax.add_patch(Circle(ob.center, ob.radius + ob.safety, fill=False, color="0.3", ls="--", lw=0.8))
@@ -130,46 +146,102 @@ def draw_arm(ax, points, **kw):
     return ax.plot(points[:, 0], points[:, 1], **style)
 
 
-def workspace(result, ax=None, snapshots: int = 6):
-    """Landmarks, target, end-effector path and the arm at several instants (Figs. 2-3)."""
+ARM_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+
+
+def arm_colour(a: int) -> str:
+    """Arm a's colour (0-based) in every figure of several arms: its landmarks, target, path, links."""
+    return ARM_COLOURS[a % len(ARM_COLOURS)]
+
+
+def several(result) -> bool:
+    """Whether ``result`` is a run of several arms (an :class:`~armnav.arms.result.ArmsResult`)."""
+    return hasattr(result, "arms") and hasattr(result, "n_arms")
+
+
+def _figure(ax, size):
     plt = _plt()
-    fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(8.6, 7), layout="constrained")
+        return plt.subplots(figsize=size, layout="constrained")
+    return ax.figure, ax
+
+
+def draw_track(ax, result, idx, shades, labels, *, path_colour="tab:green", path_label="end-effector path",
+               base_colour="k", ip="IP"):
+    """One arm's run on ``ax``: its base, its end-effector path, the arm at the samples ``idx``
+    (in ``shades``, with ``labels``) and the initial point."""
+    ax.plot(*result.scenario.arm.base, "s", color=base_colour, ms=8)
+    ax.plot(result.end_effector[:, 0], result.end_effector[:, 1], color=path_colour, lw=1.2, label=path_label)
+    for shade, label, i in zip(shades, labels, idx):
+        draw_arm(ax, result.joint_positions(i), color=shade, alpha=0.85, label=label)
+    ax.plot(*result.end_effector[0], "o", color=path_colour, ms=6)
+    ax.annotate(ip, result.end_effector[0], xytext=(6, -12), textcoords="offset points")
+
+
+def workspace(result, ax=None, snapshots: int = 6):
+    """Landmarks, target, end-effector path and the arm at several instants (Figs. 2-3); of
+    several arms, every arm in its own colour with its own landmarks and target, obstacles shared."""
+    plt = _plt()
+    fig, ax = _figure(ax, (8.6, 7))
+    if several(result):
+        _workspace_arms(result, ax, snapshots)
     else:
-        fig = ax.figure
-    sc = result.scenario
-    draw_scene(ax, sc)
-    ax.plot(*sc.arm.base, "ks", ms=8)
-    ax.plot(result.end_effector[:, 0], result.end_effector[:, 1], color="tab:green", lw=1.2,
-            label="end-effector path")
-    idx = snapshot_indices(result, snapshots)
-    cmap = plt.get_cmap("viridis")
-    for j, i in enumerate(idx):
-        shade = cmap(j / max(1, len(idx) - 1))
-        draw_arm(ax, result.joint_positions(i), color=shade, alpha=0.85, label=f"t = {result.t[i]:.3g}")
-    ax.plot(*result.end_effector[0], "o", color="tab:green", ms=6)
-    ax.annotate("IP", result.end_effector[0], xytext=(6, -12), textcoords="offset points")
+        sc = result.scenario
+        draw_scene(ax, sc)
+        idx = snapshot_indices(result, snapshots)
+        cmap = plt.get_cmap("viridis")
+        shades = [cmap(j / max(1, len(idx) - 1)) for j in range(len(idx))]
+        draw_track(ax, result, idx, shades, [f"t = {result.t[i]:.3g}" for i in idx])
+        n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
+        extra = f", {count(n_auto, 'automatic landmark')} (a1..)" if n_auto else ""
+        fit_title(ax, f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
+                      f"attractor {sc.control.attractor!r}{extra}")
     ax.set_aspect("equal")
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
-    n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
-    extra = f", {count(n_auto, 'automatic landmark')} (a1..)" if n_auto else ""
-    fit_title(ax, f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
-                  f"attractor {sc.control.attractor!r}{extra}")
     legend_outside(ax)
     ax.grid(alpha=0.3)
     return fig
 
 
-def angles(result, ax=None):
+def _lighter(colour, weight: float):
+    """``colour`` mixed with white: weight 1 is the colour itself, 0 white."""
+    from matplotlib.colors import to_rgb
+    return tuple(weight * c + (1.0 - weight) for c in to_rgb(colour))
+
+
+def _workspace_arms(result, ax, snapshots):
+    """Every arm at the same instants (the start, every arm's switches, spread to the end),
+    lighter earlier, in its own colour."""
+    sc = result.scenario
+    draw_obstacles(ax, sc.obstacles)
+    idx = snapshot_indices(result, snapshots)
+    for a, r in enumerate(result.arms):
+        c = arm_colour(a)
+        draw_scene(ax, r.scenario, colour=c, prefix=f"arm {a + 1} ", obstacles=False)
+        shades = [_lighter(c, 0.3 + 0.7 * j / max(1, len(idx) - 1)) for j in range(len(idx))]
+        labels = ["_nolegend_"] * (len(idx) - 1) + [f"arm {a + 1} at t = {result.t[idx[-1]]:.3g} (lighter: earlier)"]
+        draw_track(ax, r, idx, shades, labels, path_colour=c, path_label=f"arm {a + 1} end-effector path",
+                   base_colour=c, ip=f"IP{a + 1}")
+    links = "/".join(str(r.scenario.arm.n) for r in result.arms)
+    gap = result.min_arm_clearance
+    fit_title(ax, f"{result.status}: {result.n_arms} arms ({links} links), rule {sc.control.switching!r}, "
+                  f"attractor {sc.control.attractor!r}; min arm-to-arm clearance {gap:.3g}")
+
+
+def angles(result, ax=None, title: str | None = None):
     """Joint angles phi_i over time (Fig. 4), switches marked; a prismatic joint's length l_i
-    beside them, on its own axis (right)."""
+    beside them, on its own axis (right). Of several arms, one panel per arm."""
     plt = _plt()
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
-    else:
-        fig = ax.figure
+    if several(result):
+        if ax is not None:
+            raise ValueError("the angles of several arms take one panel each: call it without `ax`")
+        k = result.n_arms
+        fig, axes = plt.subplots(k, 1, figsize=(8, 1.5 + 3.0 * k), sharex=True, layout="constrained", squeeze=False)
+        for a, (r, axa) in enumerate(zip(result.arms, axes[:, 0])):
+            angles(r, ax=axa, title=f"arm {a + 1}: " + _angles_title(r).lower())
+        return fig
+    fig, ax = _figure(ax, (8, 4.5))
     names = getattr(result, "state_names", None) or [f"phi_{i + 1}" for i in range(result.n_links)]
     pr = [i for i, name in enumerate(names) if name.startswith("l_")]
     ax_l = ax.twinx() if pr else None   # a prismatic joint's length, on its own axis
@@ -185,15 +257,23 @@ def angles(result, ax=None):
         ax.axvline(s, color="0.5", ls=":", lw=0.8)
     _time_axis(ax, float(result.t[-1]))
     ax.set_ylabel("angle (rad)")
-    ax.set_title("Orientations of the revolute links" + (" and lengths of the prismatic ones" if pr else ""))
+    ax.set_title(title or _angles_title(result))
     legend_outside(ax)
     ax.grid(alpha=0.3)
     return fig
 
 
+def _angles_title(result) -> str:
+    pr = any(name.startswith("l_") for name in (getattr(result, "state_names", None) or []))
+    return "Orientations of the revolute links" + (" and lengths of the prismatic ones" if pr else "")
+
+
 def lyapunov(result):
     """L_p of the active mode (log scale), the smallest joint-limit margin and, with obstacles,
-    the smallest clearance between the arm and an obstacle; switches marked."""
+    the smallest clearance between the arm and an obstacle; switches marked. Of several arms:
+    the composite L and every arm's L_a, every arm's margin, the arm-to-arm clearance."""
+    if several(result):
+        return _lyapunov_arms(result)
     plt = _plt()
     clear = getattr(result, "clearance", None)
     rows = 2 if clear is None else 3
@@ -224,6 +304,55 @@ def lyapunov(result):
             ax.axvline(s, color="0.5", ls=":", lw=0.8)
         ax.grid(alpha=0.3)
     _time_axis(axes[-1], float(result.t[-1]))
+    return fig
+
+
+def _lyapunov_arms(result):
+    plt = _plt()
+    obstacles = bool(result.scenario.obstacles)
+    rows = 4 if obstacles else 3
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.8 * rows), sharex=True, layout="constrained")
+    t = result.t
+    a1 = axes[0]
+    a1.plot(t, result.lyapunov, color="k", lw=1.8, label="L = sum of L_a")
+    for a, r in enumerate(result.arms):
+        a1.plot(t, r.lyapunov, color=arm_colour(a), lw=1.1, ls="--", label=f"L_{a + 1} (arm {a + 1})")
+    a1.set_yscale("log")
+    _plain_ticks(a1.yaxis)
+    a1.set_ylabel("L, L_a")
+    ok = "non-increasing in every combination of modes" if result.lyapunov_nonincreasing else "ROSE"
+    fit_title(a1, f"The composite Lyapunov function and every arm's part ({ok})")
+    legend_outside(a1)
+    a2 = axes[1]
+    for a, r in enumerate(result.arms):
+        a2.plot(t, r.margin, color=arm_colour(a), lw=1.2, label=f"arm {a + 1}")
+    a2.axhline(0, color="k", lw=0.8)
+    a2.set_ylabel("min_k S_k")
+    fit_title(a2, f"Smallest joint-limit margin of each arm (min {min(r.min_margin for r in result.arms):.3g})")
+    legend_outside(a2)
+    a3 = axes[2]
+    a3.plot(t, result.arm_clearance, color="0.2", lw=1.2)
+    a3.axhline(0, color="k", lw=0.8)
+    a3.set_ylabel("d - r_a - r_b")
+    where = result.arm_clearance_at
+    said = "" if not where else f" at t = {where['t']:.3g}, arm {where['arm']} and arm {where['other_arm']}"
+    fit_title(a3, f"Smallest arm-to-arm clearance (min {result.min_arm_clearance:.3g}{said})")
+    if obstacles:
+        a4 = axes[3]
+        for a, r in enumerate(result.arms):
+            a4.plot(t, r.clearance, color=arm_colour(a), lw=1.2, label=f"arm {a + 1}")
+        a4.axhline(0, color="k", lw=0.8)
+        a4.set_ylabel("min distance")
+        kept = "kept" if all(r.clearance_kept for r in result.arms) else "OBSTACLE HIT"
+        low = min(r.min_clearance for r in result.arms)
+        fit_title(a4, f"Smallest clearance between a link and an obstacle (min {low:.3g}, {kept})")
+        legend_outside(a4)
+    for ax in axes:
+        for a, r in enumerate(result.arms):
+            for s in r.switch_times:
+                ax.axvline(s, color=arm_colour(a), ls=":", lw=0.8)
+        ax.grid(alpha=0.3)
+    _time_axis(axes[-1], float(t[-1]))
     return fig
 
 

@@ -73,6 +73,30 @@ class ArmsResult:
     def switch_times(self) -> list[list[float]]:
         return [r.switch_times for r in self.arms]
 
+    @property
+    def arm_clearance(self) -> np.ndarray:
+        """At every sample, the smallest d - r_a - r_b over every link of one arm and every point
+        of another (what ``min_arm_clearance`` is the minimum of, at the samples)."""
+        if getattr(self, "_arm_clearance", None) is None:
+            self._arm_clearance = arm_clearances(self.scenario, self.joint_positions(), self.t)[0]
+        return self._arm_clearance
+
+    @property
+    def time_to_target(self) -> float | None:
+        """When the last arm entered its target disk (None unless every arm did)."""
+        times = [r.time_to_target for r in self.arms]
+        return None if any(x is None for x in times) else max(times)
+
+    @property
+    def min_margin(self) -> float:
+        """The smallest joint-limit margin of any arm over the run."""
+        return min(r.min_margin for r in self.arms)
+
+    @property
+    def landmarks_visited(self) -> int:
+        """Landmarks passed, summed over the arms."""
+        return sum(min(len(r.switch_times), len(r.scenario.landmarks)) for r in self.arms)
+
     def joint_positions(self) -> list[np.ndarray]:
         """Every arm's joint positions (k, n_a+1, 2) on the common times."""
         return [r.joint_positions() for r in self.arms]
@@ -128,6 +152,34 @@ class ArmsResult:
 
     def write_csv(self, path) -> None:
         write_text(path, self.to_csv())
+
+    # -- hand-offs to the presentation (as Result's) ---------------------------------------------
+
+    def plot_workspace(self, ax=None, **kw):
+        """Every arm in its own colour, with its landmarks, target, path and snapshots."""
+        from .. import plotting
+        return plotting.workspace(self, ax=ax, **kw)
+
+    def plot_angles(self, **kw):
+        """The joint states over time, one panel per arm."""
+        from .. import plotting
+        return plotting.angles(self, **kw)
+
+    def plot_lyapunov(self, **kw):
+        """The composite L and every L_a, the margins and the arm-to-arm clearance over time."""
+        from .. import plotting
+        return plotting.lyapunov(self, **kw)
+
+    def save_figures(self, out_dir) -> list:
+        """``workspace.png``, ``angles.png`` and ``lyapunov.png`` in ``out_dir``."""
+        from .. import plotting
+        return plotting.save_all(self, out_dir)
+
+    def animate(self, path, *, fps: float | None = None, duration: float | None = None, **kw):
+        """A GIF of every arm moving (and an MP4 beside it when ffmpeg is available)."""
+        from .. import animation
+        return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
+                                 duration=animation.DURATION if duration is None else duration, **kw)
 
     def write_summary(self, path) -> None:
         from ..strict_json import dumps
