@@ -142,8 +142,12 @@ def build_parser() -> argparse.ArgumentParser:
     _progress_option(ph)
     ph.set_defaults(func=cmd_physics)
 
-    ex = sub.add_parser("example", help="print the paper's example as a scenario TOML to start from")
+    ex = sub.add_parser("example", help="print the paper's example (or a several-arm one) as a scenario TOML to "
+                        "start from")
     ex.add_argument("--out", help="write it to this file instead of standard output")
+    ex.add_argument("--arms", type=int, nargs="?", const=2, choices=(2, 3), metavar="K",
+                    help="a scenario of K arms in one workspace ([[arms]] tables), K = 2 (the default) or 3, "
+                    "whose arms must pass each other")
     ex.set_defaults(func=cmd_example)
     _add_sweep_and_tune(sub)
     _add_compare(sub)
@@ -291,9 +295,42 @@ def _trajectory_targets(args, sc) -> list[Path]:
 
 def _note_compile(command: str, sc) -> None:
     """Say so, before the work starts, when this command must first compile (once per installation)."""
-    from .compile_note import notice
+    from .compile_note import ARMS, ARMS_KERNEL, notice
+    if _is_arms(sc):   # the composite's own compiled math (MATH.md section 11)
+        kernel = sc.simulation.method in ("auto", "compiled")
+        functions, seconds = ARMS_KERNEL if kernel else ARMS
+        notice(command, functions=functions, seconds=seconds)
+        return
     from .integrators import resolve_method
     notice(command, kernel=resolve_method(sc, sc.simulation.method) == "compiled")
+
+
+def _is_arms(sc) -> bool:
+    from .arms.scenario import ArmsScenario
+    return isinstance(sc, ArmsScenario)
+
+
+def refuse_arms(sc, command: str, what: str) -> None:
+    """A one-line input error, before any work, for a command that does not take several arms yet."""
+    if _is_arms(sc):
+        raise ScenarioError(f"`arms`: armnav {command} {what}; it does not support [[arms]] scenarios yet")
+
+
+def _check_arms_run(sc, args) -> None:
+    """What `armnav run` checks of a several-arm scenario before any work: every arm's disks in
+    reach, the method one that runs several arms, no one-arm-only option."""
+    if getattr(args, "trajectory", None) is not None:
+        raise ScenarioError("`--trajectory`: the JointTrajectory export is of one arm; it does not support "
+                            "[[arms]] scenarios yet (trajectory.csv holds every arm)")
+    from .arms.run import prepare
+    from .arms.scenario import _renamed
+    from .reachability import require_reachable
+    for a, arm in enumerate(sc.arms):
+        try:
+            require_reachable(arm)
+        except ScenarioError as exc:
+            raise ScenarioError(_renamed(str(exc), a)) from None
+    prepare(sc)   # the method and every option, as the run will see them
 
 
 def cmd_run(args) -> int:
@@ -302,8 +339,11 @@ def cmd_run(args) -> int:
     from .simulate import simulate
     _check_run_options(args)
     sc = _override(_load(args.scenario), args)
-    from .reachability import require_reachable
-    require_reachable(sc)   # a landmark the joint limits keep out of reach: an input error, before the run
+    if _is_arms(sc):
+        _check_arms_run(sc, args)
+    else:
+        from .reachability import require_reachable
+        require_reachable(sc)   # a landmark the joint limits keep out of reach: an input error, before the run
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
     with OutputFolder(out, "run", names=_run_outputs(args), inputs=_inputs(args)) as folder, Staged() as beside:
@@ -468,14 +508,22 @@ def cmd_example(args) -> int:
     from .files import write_text
     from .outputs import check_file
     from .scenario import paper_example
-    text = ("# The paper's Sec. VI example (disk radii 0.5: the paper gives none). Angles in radians.\n"
-            + paper_example().to_toml())
+    if args.arms:
+        from .arms.scenario import three_arm_example, two_arm_example
+        sc, what = (two_arm_example(), "two arms") if args.arms == 2 else (three_arm_example(), "three arms")
+        text = (f"# {what.capitalize()} in one workspace (MATH.md section 11), whose paths cross: each arm has its own "
+                f"landmarks and target and keeps its links link_radius clear of the other arms. Angles in radians.\n"
+                + sc.to_toml())
+    else:
+        what = "the paper's example"
+        text = ("# The paper's Sec. VI example (disk radii 0.5: the paper gives none). Angles in radians.\n"
+                + paper_example().to_toml())
     if args.out:
         from .outputs import claim_file
         check_file(args.out, "--out")
         write_text(args.out, text)
         claim_file(args.out, "example", "--out")
-        print(f"wrote {args.out} (the paper's example; edit it, then: armnav run {args.out})")
+        print(f"wrote {args.out} ({what}; edit it, then: armnav run {args.out})")
     else:
         sys.stdout.write(text)
     return 0

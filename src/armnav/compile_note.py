@@ -39,6 +39,9 @@ NEEDS: dict[str, tuple[tuple[str, ...], float]] = {
     "physics": (_MARGINS + _KERNEL + _TRACK, 45.0),
 }
 WITHOUT_KERNEL = (_MARGINS + _NUMPY, 25.0)   # --method scipy or rk4: the NumPy-facing math only
+# several arms (MATH.md section 11): the composite's own math, and its Rodas4 kernel
+ARMS = (_MARGINS + ("terms.arms:arm_values_many", "terms.arms:value_at", "terms.arms:gradient_at"), 60.0)
+ARMS_KERNEL = (ARMS[0] + ("integrators._rodas_arms:run_mode",), 80.0)
 
 
 def _dispatcher(ref: str):

@@ -54,9 +54,14 @@ def report_html(result, *, title: str | None = None) -> str:
     """A self-contained HTML report of a run: the player, the run's data inlined."""
     from .payload import run_payload
     sc = result.scenario
-    title = title or f"armnav: {sc.arm.n}-link arm, {len(sc.landmarks)} landmarks: {result.status}"
+    if hasattr(result, "n_arms"):
+        links = "/".join(str(a.arm.n) for a in sc.arms)
+        title = title or f"armnav: {result.n_arms} arms ({links} links): {result.status}"
+    else:
+        title = title or f"armnav: {sc.arm.n}-link arm, {len(sc.landmarks)} landmarks: {result.status}"
     run = run_payload(result)
-    del run["angles"]   # the player draws joint positions; angles are for API users (a quarter of the size)
+    for part in [run] + run.get("arms", []):   # the player draws joint positions; angles are for API users
+        part.pop("angles", None)                # (a quarter of the size)
     return render("report", title=title, run=run)
 
 

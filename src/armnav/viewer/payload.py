@@ -63,14 +63,72 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     falls, ``t`` and ``u``, maybe between frames). Positions are rounded to ~1e-4 of the arm's length (a hundredth of a pixel), angles to 1e-6 rad.
     ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
     (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
+
+    A run of several arms (an :class:`~armnav.arms.result.ArmsResult`) has ``n_arms`` and
+    ``arms``: every arm's per-frame arrays as above (its ``lyapunov`` is its L_a, and with its
+    ``margin`` and ``clearance`` taken at the run's last sample before each frame: they
+    belong to the composite run, not to the arm alone), beside the composite ``lyapunov``
+    (L) and ``arm_clearance`` (and ``arm_clearance_min``) at the top level.
     """
     sc = result.scenario
-    arm = sc.arm
+    several = hasattr(result, "n_arms")
+    records = list(result.arms) if several else [result]
     warp = choose_warp(result)
-    count = frame_count(arm.n, frames)
+    count = frame_count(sum(r.scenario.arm.n for r in records), frames)
     u = np.linspace(0.0, 1.0, count)
     t = np.minimum(warp(u), warp.t_end)
     t[-1] = warp.t_end
+    ticks = _nice_ticks(warp)
+    switches = [s for r in records for s in r.switch_times]
+    out = {
+        "status": result.status,
+        "message": result.message,
+        "switch_times": [float(s) for s in switches],
+        "summary": result.summary(),
+        "warnings": [str(w) for w in warnings],
+        "frames": count,
+        "u": _round(u, 6),
+        "t": _sig(t, 10),
+        "time_scale": {
+            "t_end": float(warp.t_end),
+            "t_linear": None if warp.t_linear is None else float(warp.t_linear),
+            "share": float(warp.share),
+            "describe": warp.describe(),
+            "ticks": [[float(warp.inverse(v)), f"{v:.3g}"] for v in ticks],
+        },
+        "switch_u": [float(warp.inverse(s)) for s in switches],
+        "duration": DURATION,
+        "scenario": sc.to_dict(),
+    }
+    if not several:
+        out.update(_arm_frames(result, warp, t, count, exact=True))
+        return out
+    k = _earlier(result.t, t)
+    out["n_arms"] = result.n_arms
+    out["lyapunov"] = _sig(result.lyapunov[k], 5)
+    out["arm_clearance"] = _sig(result.arm_clearance[k], 4)
+    where = result.arm_clearance_at
+    out["arm_clearance_min"] = None if not where else {"t": float(where["t"]), "u": float(warp.inverse(where["t"])),
+                                                        "value": float(result.min_arm_clearance)}
+    out["arms"] = []
+    for r in records:
+        arm = _arm_frames(r, warp, t, count, exact=False)
+        arm.update(status=r.status, message=r.message, switch_times=[float(s) for s in r.switch_times],
+                   switch_u=[float(warp.inverse(s)) for s in r.switch_times], scenario=r.scenario.to_dict())
+        out["arms"].append(arm)
+    return out
+
+
+def _earlier(samples, t) -> np.ndarray:
+    """Per frame time, the run's last sample at or before it."""
+    return np.clip(np.searchsorted(samples, t, side="right") - 1, 0, len(samples) - 1)
+
+
+def _arm_frames(result, warp, t, count, *, exact: bool) -> dict:
+    """One arm's per-frame arrays (see :func:`run_payload`). ``exact``: L_p and the margin
+    computed at the frames (one arm alone); else the record's own at the last sample before."""
+    sc = result.scenario
+    arm = sc.arm
     phi = result.at(t)
     switches = sorted(result.switch_times)
     mode = np.array([1 + bisect.bisect_right(switches, float(tk)) for tk in t])
@@ -79,15 +137,18 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     points = arm.chain.positions(phi)                                 # (frames, n+1, 2), any joint types
     stride = joint_stride(arm.n, count)
     drawn = np.unique(np.r_[np.arange(0, arm.n + 1, stride), arm.n])     # base .. end effector
-    model = Model.from_scenario(sc)
-    lyap = lyapunov_many(model, mode, phi)
-    margin = _margins_all(model, phi)
+    k = _earlier(result.t, t)
+    if exact:
+        model = Model.from_scenario(sc)
+        lyap = lyapunov_many(model, mode, phi)
+        margin = _margins_all(model, phi)
+    else:
+        lyap, margin = result.lyapunov[k], result.margin[k]
     total = float(np.sum(lengths))
     decimals = max(0, int(math.ceil(-math.log10(total * 1e-4))))
     clearance = None
     if result.clearance is not None and len(result.clearance):
         # the clearance is known at the run's samples; frames take the nearest earlier one
-        k = np.clip(np.searchsorted(result.t, t, side="right") - 1, 0, len(result.t) - 1)
         clearance = _sig(result.clearance[k], 4)
     closest = None
     if result.min_clearance is not None:
@@ -95,19 +156,10 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         t_min = float(result.t[int(np.argmin(result.clearance))]) if result.clearance is not None \
             and len(result.clearance) else 0.0
         closest = {"t": t_min, "u": float(warp.inverse(t_min)), "value": float(result.min_clearance)}
-    ticks = _nice_ticks(warp)
     stall_t = None if result.stall is None else float(result.stall["t"])
     return {
-        "status": result.status,
-        "message": result.message,
-        "switch_times": [float(s) for s in result.switch_times],
-        "summary": result.summary(),
-        "warnings": [str(w) for w in warnings],
         "n_links": arm.n,
         "n_landmarks": len(sc.landmarks),
-        "frames": count,
-        "u": _round(u, 6),
-        "t": _sig(t, 10),
         "mode": mode.tolist(),
         "angles": _round(phi, 6),
         "end_effector": _round(points[:, -1, :], decimals),
@@ -119,16 +171,6 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         "clearance_min": closest,
         "time_to_target": None if result.time_to_target is None else float(result.time_to_target),
         "stall_t": stall_t,
-        "time_scale": {
-            "t_end": float(warp.t_end),
-            "t_linear": None if warp.t_linear is None else float(warp.t_linear),
-            "share": float(warp.share),
-            "describe": warp.describe(),
-            "ticks": [[float(warp.inverse(v)), f"{v:.3g}"] for v in ticks],
-        },
-        "switch_u": [float(warp.inverse(s)) for s in result.switch_times],
-        "duration": DURATION,
-        "scenario": sc.to_dict(),
     }
 
 

@@ -287,9 +287,10 @@ def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, s
 
 
 def _check_scenario(scenario) -> None:
+    from ..arms.scenario import ArmsScenario
     from ..scenario import Scenario
-    if scenario is not None and not isinstance(scenario, Scenario):
-        raise TypeError(f"`scenario` must be an armnav.Scenario or None, got {type(scenario).__name__}")
+    if scenario is not None and not isinstance(scenario, (Scenario, ArmsScenario)):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, an ArmsScenario or None, got {type(scenario).__name__}")
 
 
 class Running:

@@ -91,7 +91,7 @@ def _paths(data) -> tuple | None:
     attractor, the rule, the method. None when ``data`` is not tables (prepare then anyway)."""
     try:
         ctl, sim = data.get("control", {}), data.get("simulation", {})
-        return (bool(data.get("obstacles")), bool(data.get("landmarks")),
+        return (bool(data.get("arms")), bool(data.get("obstacles")), bool(data.get("landmarks")),
                 *(type(ctl.get(k)).__name__ for k in ("gain", "tau", "max_joint_speed")),
                 *(repr(ctl.get(k)) for k in ("attractor", "switching")), repr(sim.get("method")))
     except (AttributeError, TypeError):
@@ -130,7 +130,7 @@ PREPARE_MAX = 64
 def _ordinary(data) -> bool:
     if not isinstance(data, dict):
         return False
-    lists = [data.get("landmarks"), data.get("obstacles")]
+    lists = [data.get("landmarks"), data.get("obstacles"), data.get("arms")]
     lists += [v for t in data.values() if isinstance(t, dict) for v in t.values()]
     return all(not isinstance(v, list) or len(v) <= PREPARE_MAX for v in lists)
 

@@ -7,6 +7,9 @@
   const W = 640, H = 560;                     // the workspace's viewBox, in pixels
   const COLORS = { landmark: "#1f77b4", target: "#d62728", obstacle: "#4d4d4d", path: "#2ca02c",
                    arm: "#111", goal: "#ff7f0e" };
+  // several arms ([[arms]]): each arm's landmarks, target, path and links in its own colour (as the figures)
+  const ARM_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf"];
+  const armColor = (a) => ARM_COLORS[a % ARM_COLORS.length];
   const $ = (id) => document.getElementById(id);
   const boot = JSON.parse($("armnav-boot").textContent);
   const EDIT = boot.mode === "viewer";
@@ -47,12 +50,19 @@
   const sum = (a) => a.reduce((s, x) => s + x, 0);
 
   // -- world <-> screen -------------------------------------------------------------------
+  // a scenario of several arms is its [[arms]] tables, each drawn as a one-arm scene; one arm is itself
+  const many = () => !!(S.scenario && Array.isArray(S.scenario.arms));
+  function scenes() {
+    const sc = S.scenario;
+    return many() ? sc.arms.map((a) => ({ arm: a, landmarks: a.landmarks || [], target: a.target })) : [sc];
+  }
+  // the run's per-arm records: every arm's of a run of several, else the run itself
+  const records = (run) => (run.arms ? run.arms : [run]);
   function computeView() {
-    const sc = S.scenario, arm = sc.arm;
-    const L = sum(arm.lengths);
-    let x0 = arm.base[0] - L, x1 = arm.base[0] + L, y0 = arm.base[1] - L, y1 = arm.base[1] + L;
+    let x0 = Infinity, x1 = -Infinity, y0 = Infinity, y1 = -Infinity;
     const grow = (c, r) => { x0 = Math.min(x0, c[0] - r); x1 = Math.max(x1, c[0] + r);
                              y0 = Math.min(y0, c[1] - r); y1 = Math.max(y1, c[1] + r); };
+    for (const s of scenes()) grow(s.arm.base, sum(s.arm.lengths));
     for (const d of disks()) grow(d.center, d.radius);
     for (const o of sc.obstacles || []) grow(o.center, o.radius + (o.safety || 0));
     const pad = 0.04 * Math.max(x1 - x0, y1 - y0);
@@ -70,7 +80,7 @@
     return [(p.x - S.view.ox) / S.view.k, (S.view.oy - p.y) / S.view.k];
   }
   function disks() {
-    return [...(S.scenario.landmarks || []), S.scenario.target];
+    return scenes().flatMap((s) => [...(s.landmarks || []), s.target]);
   }
 
   // -- the scene: what the scenario places (rebuilt when objects come or go) ----------------
@@ -83,15 +93,7 @@
     const grid = g("grid"), reach = g("reach"), obs = g("obstacles"), dk = g("disks");
     g("run"); g("arm"); const hd = g("handles");
     drawGrid(grid);
-    const ring = svg("circle", { fill: "none", stroke: "#bbb", "stroke-dasharray": "4 4" }, reach);
-    const dead = svg("circle", { fill: "#f1f1f1", stroke: "none" }, reach);
-    S.items.push(() => {
-      const L = sum(sc.arm.lengths), inner = Math.max(0, 2 * Math.max(...sc.arm.lengths) - L);
-      for (const [c, r] of [[ring, L], [dead, inner]]) {
-        c.setAttribute("cx", sx(sc.arm.base[0])); c.setAttribute("cy", sy(sc.arm.base[1]));
-        c.setAttribute("r", r * S.view.k);
-      }
-    });
+    const several = many();
     (sc.obstacles || []).forEach((o, i) => {
       const safety = svg("circle", { fill: "none", stroke: COLORS.obstacle, "stroke-dasharray": "3 3" }, obs);
       const body = svg("circle", { fill: COLORS.obstacle, "fill-opacity": 0.55, stroke: COLORS.obstacle,
@@ -107,35 +109,49 @@
         safety.style.display = o.safety ? "" : "none";
         label.setAttribute("x", sx(x)); label.setAttribute("y", sy(y));
       });
-      draggable(body, o, `obstacles[${i}]`);
+      if (!several) draggable(body, o, `obstacles[${i}]`);
     });
-    const all = disks();
-    all.forEach((d, i) => {
-      const isTarget = i === all.length - 1;
-      const color = isTarget ? COLORS.target : COLORS.landmark;
-      const disk = svg("circle", { fill: color, "fill-opacity": 0.3, stroke: color, "stroke-width": 1 }, dk);
-      const handle = svg("circle", { fill: color, "fill-opacity": 0.01, stroke: color, "stroke-width": 1.5,
-                                     class: "handle", "data-testid": isTarget ? "target" : `landmark-${i + 1}`,
-                                     "data-path": isTarget ? "target" : `landmarks[${i}]` }, hd);
-      const mark = svg("path", { stroke: color, "stroke-width": 1.5, fill: "none", "pointer-events": "none" }, hd);
-      const label = svg("text", { fill: color, "pointer-events": "none" }, hd);
-      label.textContent = isTarget ? "target" : `${i + 1}`;
+    scenes().forEach((one, a) => {
+      const tag = several ? `arm-${a + 1}-` : "", where = several ? `arms[${a}].` : "";
+      const name = several ? `arm ${a + 1} ` : "";
+      const ring = svg("circle", { fill: "none", stroke: several ? armColor(a) : "#bbb", "stroke-opacity": several ? 0.5 : 1,
+                                   "stroke-dasharray": "4 4" }, reach);
+      const dead = svg("circle", { fill: "#f1f1f1", stroke: "none" }, reach);
       S.items.push(() => {
-        const X = sx(d.center[0]), Y = sy(d.center[1]);
-        disk.setAttribute("cx", X); disk.setAttribute("cy", Y); disk.setAttribute("r", d.radius * S.view.k);
-        handle.setAttribute("cx", X); handle.setAttribute("cy", Y);
-        handle.setAttribute("r", Math.max(d.radius * S.view.k, 9));
-        mark.setAttribute("d", isTarget ? `M${X - 4},${Y - 4}L${X + 4},${Y + 4}M${X - 4},${Y + 4}L${X + 4},${Y - 4}`
-                                        : `M${X - 4},${Y}L${X + 4},${Y}M${X},${Y - 4}L${X},${Y + 4}`);
-        label.setAttribute("x", X + Math.max(d.radius * S.view.k, 9) + 2);
-        label.setAttribute("y", Y - 6);
+        const L = sum(one.arm.lengths), inner = Math.max(0, 2 * Math.max(...one.arm.lengths) - L);
+        for (const [c, r] of [[ring, L], [dead, inner]]) {
+          c.setAttribute("cx", sx(one.arm.base[0])); c.setAttribute("cy", sy(one.arm.base[1]));
+          c.setAttribute("r", r * S.view.k);
+        }
       });
-      draggable(handle, d, isTarget ? "target" : `landmarks[${i}]`);
+      const all = [...(one.landmarks || []), one.target];
+      all.forEach((d, i) => {
+        const isTarget = i === all.length - 1;
+        const color = several ? armColor(a) : isTarget ? COLORS.target : COLORS.landmark;
+        const disk = svg("circle", { fill: color, "fill-opacity": several ? 0.22 : 0.3, stroke: color, "stroke-width": 1 }, dk);
+        const handle = svg("circle", { fill: color, "fill-opacity": 0.01, stroke: color, "stroke-width": 1.5,
+                                       class: "handle", "data-testid": tag + (isTarget ? "target" : `landmark-${i + 1}`),
+                                       "data-path": where + (isTarget ? "target" : `landmarks[${i}]`) }, hd);
+        const mark = svg("path", { stroke: color, "stroke-width": 1.5, fill: "none", "pointer-events": "none" }, hd);
+        const label = svg("text", { fill: color, "pointer-events": "none" }, hd);
+        label.textContent = name + (isTarget ? "target" : several ? `LM${i + 1}` : `${i + 1}`);
+        S.items.push(() => {
+          const X = sx(d.center[0]), Y = sy(d.center[1]);
+          disk.setAttribute("cx", X); disk.setAttribute("cy", Y); disk.setAttribute("r", d.radius * S.view.k);
+          handle.setAttribute("cx", X); handle.setAttribute("cy", Y);
+          handle.setAttribute("r", Math.max(d.radius * S.view.k, 9));
+          mark.setAttribute("d", isTarget ? `M${X - 4},${Y - 4}L${X + 4},${Y + 4}M${X - 4},${Y + 4}L${X + 4},${Y - 4}`
+                                          : `M${X - 4},${Y}L${X + 4},${Y}M${X},${Y - 4}L${X},${Y + 4}`);
+          label.setAttribute("x", X + Math.max(d.radius * S.view.k, 9) + 2);
+          label.setAttribute("y", Y - 6);
+        });
+        if (!several) draggable(handle, d, isTarget ? "target" : `landmarks[${i}]`);
+      });
+      const base = svg("rect", { width: 14, height: 14, fill: several ? armColor(a) : "#000", class: "handle",
+                                 "data-testid": tag + "base", "data-path": where + "arm.base" }, hd);
+      S.items.push(() => { base.setAttribute("x", sx(one.arm.base[0]) - 7); base.setAttribute("y", sy(one.arm.base[1]) - 7); });
+      if (!several) draggable(base, one.arm, "arm", "base");
     });
-    const base = svg("rect", { width: 14, height: 14, fill: "#000", class: "handle", "data-testid": "base",
-                               "data-path": "arm.base" }, hd);
-    S.items.push(() => { base.setAttribute("x", sx(sc.arm.base[0]) - 7); base.setAttribute("y", sy(sc.arm.base[1]) - 7); });
-    draggable(base, sc.arm, "arm", "base");
     updateScene();
     if (S.run) drawRun();
   }
@@ -171,30 +187,38 @@
     for (let i = from; i < to; i += 2) s += `${sx(flat[i]).toFixed(1)},${sy(flat[i + 1]).toFixed(1)} `;
     return s;
   }
-  function eePoints(run, upto) {
+  function eePoints(rec, upto) {
     let s = "";
-    for (let k = 0; k <= upto; k++) { const p = run.end_effector[k]; s += `${sx(p[0]).toFixed(1)},${sy(p[1]).toFixed(1)} `; }
+    for (let k = 0; k <= upto; k++) { const p = rec.end_effector[k]; s += `${sx(p[0]).toFixed(1)},${sy(p[1]).toFixed(1)} `; }
     return s;
   }
   function drawRun() {
     const run = S.run, g = $("run"), a = $("arm");
     if (!g) return;
     g.replaceChildren(); a.replaceChildren();
-    svg("polyline", { id: "path-full", points: eePoints(run, run.frames - 1), fill: "none", stroke: COLORS.path,
-                      "stroke-opacity": 0.35, "stroke-width": 1.2 }, g);
-    svg("polyline", { id: "path-done", fill: "none", stroke: COLORS.path, "stroke-width": 2 }, g);
-    const f0 = run.joint_positions[0];   // the start pose, faint
-    svg("polyline", { points: pts(f0, 0, f0.length), fill: "none", stroke: "#888", "stroke-opacity": 0.45,
-                      "stroke-width": 2, "stroke-dasharray": "5 3" }, g);
-    const p0 = run.end_effector[0];
-    svg("circle", { cx: sx(p0[0]), cy: sy(p0[1]), r: 4, fill: COLORS.path }, g);
-    svg("circle", { id: "goal", fill: "none", stroke: COLORS.goal, "stroke-width": 2 }, g);
-    svg("polyline", { id: "links", "data-testid": "arm", fill: "none", stroke: COLORS.arm, "stroke-width": 3,
-                      "stroke-linejoin": "round", "stroke-linecap": "round" }, a);
-    const joints = svg("g", { id: "joints", fill: "#fff", stroke: COLORS.arm, "stroke-width": 1.5 }, a);
-    const n = run.n_links;
-    const r = n > 60 ? 0 : 3;
-    for (let i = 0; i <= n; i++) if (r) svg("circle", { r: i === n ? 4 : r, fill: i === n ? COLORS.arm : "#fff" }, joints);
+    const several = !!run.arms;
+    S.drawn = records(run).map((rec, i) => {
+      // one arm keeps its ids (path-full, path-done, goal, links, joints); arm a of several is arm-a-...
+      const id = (name) => (several ? `arm-${i + 1}-${name}` : name);
+      const path = several ? armColor(i) : COLORS.path, ink = several ? armColor(i) : COLORS.arm;
+      svg("polyline", { id: id("path-full"), points: eePoints(rec, run.frames - 1), fill: "none", stroke: path,
+                        "stroke-opacity": 0.35, "stroke-width": 1.2 }, g);
+      const done = svg("polyline", { id: id("path-done"), fill: "none", stroke: path, "stroke-width": 2 }, g);
+      const f0 = rec.joint_positions[0];   // the start pose, faint
+      svg("polyline", { points: pts(f0, 0, f0.length), fill: "none", stroke: several ? ink : "#888",
+                        "stroke-opacity": 0.45, "stroke-width": 2, "stroke-dasharray": "5 3" }, g);
+      const p0 = rec.end_effector[0];
+      svg("circle", { cx: sx(p0[0]), cy: sy(p0[1]), r: 4, fill: path }, g);
+      const goal = svg("circle", { id: id("goal"), fill: "none", stroke: COLORS.goal, "stroke-width": 2 }, g);
+      const links = svg("polyline", { id: id("links"), "data-testid": several ? `arm-${i + 1}` : "arm", fill: "none",
+                                      stroke: ink, "stroke-width": 3, "stroke-linejoin": "round", "stroke-linecap": "round" }, a);
+      const joints = svg("g", { id: id("joints"), fill: "#fff", stroke: ink, "stroke-width": 1.5 }, a);
+      const n = rec.n_links;
+      const r = n > 60 ? 0 : 3;
+      for (let j = 0; j <= n; j++) if (r) svg("circle", { r: j === n ? 4 : r, fill: j === n ? ink : "#fff" }, joints);
+      const disksOf = (rec.scenario || run.scenario);
+      return { rec, done, goal, links, joints, disks: (disksOf.landmarks || []).concat([disksOf.target]) };
+    });
     S.frame = Math.round(S.u * (run.frames - 1));
     const slider = $("slider");
     slider.max = run.frames - 1;
@@ -233,31 +257,35 @@
     k = Math.max(0, Math.min(run.frames - 1, k | 0));
     S.frame = k;
     if (!S.playing) S.u = run.frames > 1 ? k / (run.frames - 1) : 1;
-    const flat = run.joint_positions[k];
-    $("links").setAttribute("points", pts(flat, 0, flat.length));
-    const joints = $("joints").children;
-    for (let i = 0; i < joints.length; i++) {
-      joints[i].setAttribute("cx", sx(flat[2 * i])); joints[i].setAttribute("cy", sy(flat[2 * i + 1]));
+    const labels = [];
+    for (const d of S.drawn) {
+      const flat = d.rec.joint_positions[k];
+      d.links.setAttribute("points", pts(flat, 0, flat.length));
+      const joints = d.joints.children;
+      for (let i = 0; i < joints.length; i++) {
+        joints[i].setAttribute("cx", sx(flat[2 * i])); joints[i].setAttribute("cy", sy(flat[2 * i + 1]));
+      }
+      d.done.setAttribute("points", eePoints(d.rec, k));
+      const p = d.rec.mode[k];
+      const sd = d.disks[Math.min(p, d.rec.n_landmarks + 1) - 1];
+      d.goal.setAttribute("cx", sx(sd.center[0])); d.goal.setAttribute("cy", sy(sd.center[1]));
+      d.goal.setAttribute("r", Math.max(sd.radius * S.view.k * 1.6, 12));
+      labels.push(modeLabel(d.rec, p, run.t[k]));
     }
-    $("path-done").setAttribute("points", eePoints(run, k));
-    const p = run.mode[k];
-    const sd = run.scenario.landmarks.concat([run.scenario.target])[Math.min(p, run.n_landmarks + 1) - 1];
-    const goal = $("goal");
-    goal.setAttribute("cx", sx(sd.center[0])); goal.setAttribute("cy", sy(sd.center[1]));
-    goal.setAttribute("r", Math.max(sd.radius * S.view.k * 1.6, 12));
     const slider = $("slider");
     if (+slider.value !== k) slider.value = k;
-    $("clock").textContent = `t = ${run.t[k].toFixed(3).padStart(9)}   ${modeLabel(run, p, run.t[k])}`;
+    $("clock").textContent = `t = ${run.t[k].toFixed(3).padStart(9)}   ` +
+      (run.arms ? labels.map((l, a) => `arm ${a + 1}: ${l}`).join("; ") : labels[0]);
     for (const c of document.querySelectorAll(".cursor")) {
       const x = plotX(run.u[k]);
       c.setAttribute("x1", x); c.setAttribute("x2", x);
     }
   }
 
-  function modeLabel(run, p, t) {
-    const stalled = run.stall_t !== null && t >= run.stall_t;
-    if (p <= run.n_landmarks) return `mode ${p}: heading to LM${p}` + (stalled ? " (stalled)" : "");
-    const inside = run.time_to_target !== null && t >= run.time_to_target;
+  function modeLabel(rec, p, t) {
+    const stalled = rec.stall_t !== null && t >= rec.stall_t;
+    if (p <= rec.n_landmarks) return `mode ${p}: heading to LM${p}` + (stalled ? " (stalled)" : "");
+    const inside = rec.time_to_target !== null && t >= rec.time_to_target;
     return `mode ${p}: heading to target` + (inside ? " (inside its disk)" : stalled ? " (stalled)" : "");
   }
 
@@ -267,16 +295,28 @@
   function drawPlots() {
     const run = S.run, box = $("plots");
     box.replaceChildren();
-    const plots = [["lyapunov", "L_p (log)", true, "plot-lyapunov"], ["margin", "min_k S_k", false, "plot-margin"]];
-    if (run.clearance) plots.push(["clearance", "clearance", false, "plot-clearance"]);
-    for (const [key, title, log, id] of plots) {
+    // [title, log scale, id, [[values, colour]...], the run's own minimum to pass through and mark]
+    const plots = [];
+    const arms = run.arms || [];
+    const each = (key) => arms.map((rec, a) => [rec[key], armColor(a)]);
+    if (run.arms) {
+      plots.push(["L and every L_a (log)", true, "plot-lyapunov", [[run.lyapunov, "#333"]].concat(each("lyapunov")), null]);
+      plots.push(["min_k S_k of each arm", false, "plot-margin", each("margin"), null]);
+      plots.push(["arm-to-arm clearance", false, "plot-arm-clearance", [[run.arm_clearance, "#333"]], run.arm_clearance_min]);
+      if (arms.some((rec) => rec.clearance)) plots.push(["clearance", false, "plot-clearance", each("clearance"), null]);
+    } else {
+      plots.push(["L_p (log)", true, "plot-lyapunov", [[run.lyapunov, "#333"]], null]);
+      plots.push(["min_k S_k", false, "plot-margin", [[run.margin, "#333"]], null]);
+      // the clearance plot passes through the run's own minimum (a close pass between frames)
+      if (run.clearance) plots.push(["clearance", false, "plot-clearance", [[run.clearance, "#333"]], run.clearance_min]);
+    }
+    for (const [title, log, id, lines, mark] of plots) {
       const p = svg("svg", { viewBox: `0 0 ${PW} ${PH}`, id, "data-testid": id }, box);
-      const vals = run[key].map((v) => (v === null ? NaN : v));
+      const series = lines.map(([v, color]) => [v.map((x) => (x === null ? NaN : x)), color]);
+      const vals = series.flatMap(([v]) => v);
       const pos = vals.filter((v) => v > 0);
       const tiny = pos.length ? Math.min(...pos) : 1;
       const f = log ? (v) => Math.log10(Math.max(v, tiny)) : (v) => v;
-      // the clearance plot passes through the run's own minimum (a close pass between frames)
-      const mark = key === "clearance" && run.clearance_min ? run.clearance_min : null;
       const ys = vals.concat(mark ? [mark.value] : []).map(f).filter(Number.isFinite);
       let lo = Math.min(...ys), hi = Math.max(...ys);
       if (!(hi > lo)) { lo -= 1; hi += 1; }
@@ -301,11 +341,13 @@
       for (const u of run.switch_u) {
         svg("line", { x1: plotX(u), x2: plotX(u), y1: PT, y2: PH - PB, stroke: COLORS.landmark, "stroke-opacity": 0.6 }, p);
       }
-      let d = "";
-      const line = vals.map((v, k) => [run.u[k], v]);
-      if (mark) { line.push([mark.u, mark.value]); line.sort((a, b) => a[0] - b[0]); }
-      line.forEach(([u, v]) => { if (Number.isFinite(f(v))) d += `${d ? "L" : "M"}${plotX(u).toFixed(1)},${py(v).toFixed(1)}`; });
-      svg("path", { d, fill: "none", stroke: "#333", "stroke-width": 1.2 }, p);
+      for (const [v, color] of series) {
+        let d = "";
+        const line = v.map((x, k) => [run.u[k], x]);
+        if (mark) { line.push([mark.u, mark.value]); line.sort((a, b) => a[0] - b[0]); }
+        line.forEach(([u, x]) => { if (Number.isFinite(f(x))) d += `${d ? "L" : "M"}${plotX(u).toFixed(1)},${py(x).toFixed(1)}`; });
+        svg("path", { d, fill: "none", stroke: color, "stroke-width": 1.2 }, p);
+      }
       if (mark) {
         const dot = svg("circle", { cx: plotX(mark.u), cy: py(mark.value), r: 3, fill: COLORS.goal,
                                     "data-testid": "clearance-min" }, p);
@@ -439,6 +481,13 @@
     const ed = $("editor"), sc = S.scenario, sch = S.schema;
     ed.replaceChildren();
     S.inputs = new Map();
+    if (many()) {   // several arms: shown and run as served, not edited (yet)
+      ed.append(html("fieldset", {}, html("legend", { text: `${sc.arms.length} arms` }),
+        html("p", { class: "note", "data-testid": "arms-read-only",
+                    text: "A scenario of several arms ([[arms]]) is shown and run as served: dragging and editing " +
+                          "its fields work for one arm only yet. Edit the file and restart armnav view." })));
+      return;
+    }
     const items = (name, list, title, canRemove, onAdd) => {
       const fs = html("fieldset", {}, html("legend", { text: title }));
       list.forEach((_, i) => {
