@@ -40,7 +40,7 @@ NEEDS: dict[str, tuple[tuple[str, ...], float]] = {
 }
 WITHOUT_KERNEL = (_MARGINS + _NUMPY, 25.0)   # --method scipy or rk4: the NumPy-facing math only
 # several arms (MATH.md section 11): the composite's own math, and its Rodas4 kernel
-ARMS = (_MARGINS + ("terms.arms:arm_values_many", "terms.arms:value_at", "terms.arms:gradient_at"), 60.0)
+ARMS = (_MARGINS + ("terms.arms:arm_values_many",), 60.0)
 ARMS_KERNEL = (ARMS[0] + ("integrators._rodas_arms:run_mode",), 80.0)
 
 

@@ -64,7 +64,7 @@
                              y0 = Math.min(y0, c[1] - r); y1 = Math.max(y1, c[1] + r); };
     for (const s of scenes()) grow(s.arm.base, sum(s.arm.lengths));
     for (const d of disks()) grow(d.center, d.radius);
-    for (const o of sc.obstacles || []) grow(o.center, o.radius + (o.safety || 0));
+    for (const o of S.scenario.obstacles || []) grow(o.center, o.radius + (o.safety || 0));
     const pad = 0.04 * Math.max(x1 - x0, y1 - y0);
     x0 -= pad; x1 += pad; y0 -= pad; y1 += pad;
     const k = Math.min(W / (x1 - x0), H / (y1 - y0));
