@@ -190,6 +190,7 @@ def cmd_compare(args) -> int:
     from .outputs import check_folder
     from .comparison.report import OUTPUTS
     sc = _load(args.scenario)
+    refuse_arms(sc, "compare", "compares the methods on one arm")
     options = dict(poses=args.poses, seed=args.seed, methods=args.methods, pose=args.pose,
                    poses_from=args.poses_from, t_final=args.t_final, budget_s=args.budget_s, dt=args.dt,
                    max_joint_speed=args.max_joint_speed)
@@ -386,6 +387,7 @@ def cmd_plan(args) -> int:
         flag = str(exc).split("`")[1] if "`" in str(exc) else ""
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
     sc = _load(args.scenario)
+    refuse_arms(sc, "plan", "plans one arm at a time")
     out = Path(args.out)
     names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
     check_folder(out, "--out", names, _inputs(args))
@@ -428,6 +430,7 @@ def cmd_export(args) -> int:
     if args.velocity_limit is not None:
         positive_option("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
+    refuse_arms(sc, "export", "exports the model of one arm")
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:
             check_file(path, option, _inputs(args))
@@ -474,6 +477,7 @@ def cmd_physics(args) -> int:
     if args.animate:
         check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
     sc = _load(args.scenario)
+    refuse_arms(sc, "physics", "runs one rigid-body arm")
     spec = _physics_spec(sc, args.rate)
     resolve(spec, sc)                 # list lengths against the arm
     sc = _with_t_final(sc, args.t_final)
@@ -764,6 +768,7 @@ def cmd_sweep(args) -> int:
 def cmd_tune(args) -> int:
     from .tune import TuneSpec, run_tune
     sc, table = _load_with_table(args.scenario, "tune")
+    refuse_arms(sc, "tune", "tunes the gains of one arm")
     sc = _with_t_final(sc, args.t_final)
     spec = TuneSpec.from_table(table).with_overrides(trials=args.trials, seed=args.seed, study=args.study,
                                                      poses=args.poses)

@@ -48,7 +48,11 @@ def from_dict(data: dict) -> Scenario:
     """
     from .arms.scenario import is_arms_table, parse_arms
     if is_arms_table(data):   # several arms (MATH.md section 11)
-        return parse_arms(data)
+        sc = parse_arms(data)
+        if "sweep" in sc.tables:   # as check_tables: every command gives the file the same verdict
+            from .sampling import SweepSpec
+            SweepSpec.from_table(sc.tables["sweep"]).check(sc)
+        return sc
     sc = parse(data)
     check_tables(sc)
     return sc

@@ -203,6 +203,20 @@ class SweepSpec:
 
     def check(self, scenario: Scenario) -> None:
         """Raise ScenarioError unless every name is known for this scenario and has what it needs."""
+        if several(scenario):
+            other = [v for v in self.vary if v != "initial_angles"]
+            if other:
+                raise ScenarioError(f"`sweep.vary`: a sweep of several arms ([[arms]]) varies every arm's pose "
+                                    f"(\"initial_angles\") only yet, got {short(other[0])}")
+            if self.ranges:
+                raise ScenarioError(f"`sweep.ranges`: a sweep of several arms ([[arms]]) varies no parameter yet, "
+                                    f"got {short(sorted(self.ranges))}")
+            for a, arm in enumerate(scenario.arms):
+                try:
+                    state_bounds(arm, self.angle_inset, "sweep.angle_inset", self.length_inset)
+                except ScenarioError as exc:
+                    raise ScenarioError(f"{exc} of arms[{a}]") from None
+            return
         params = parameter_names(scenario)
         for name in self.ranges:
             if name not in params:
@@ -249,8 +263,21 @@ def state_bounds(scenario: Scenario, inset: float, where: str = "angle_inset",
     return out
 
 
+def several(scenario) -> bool:
+    """Whether ``scenario`` holds several arms (an :class:`~armnav.arms.scenario.ArmsScenario`)."""
+    return hasattr(scenario, "arms") and hasattr(scenario, "n_arms")
+
+
+def arm_prefix(a: int) -> str:
+    """The column prefix of arm a (0-based) in sweep.csv and trajectory.csv: ``arm1_``, ..."""
+    return f"arm{a + 1}_"
+
+
 def columns(scenario: Scenario, vary) -> list[str]:
-    """The CSV columns of the varied values, in the order of ``vary``."""
+    """The CSV columns of the varied values, in the order of ``vary`` (of several arms: every
+    arm's pose, ``arm<a>_phi_i`` / ``arm<a>_l_i``)."""
+    if several(scenario):
+        return [arm_prefix(a) + c for a, arm in enumerate(scenario.arms) for c in columns(arm, vary)]
     out = []
     for name in vary:
         if name == "initial_angles":
@@ -270,6 +297,11 @@ def _jitter(rng, center, radius):
 
 
 def _draw_values(scenario: Scenario, spec: SweepSpec, rng, bounds) -> dict:
+    if several(scenario):   # every arm's pose inside its own joint limits, arm by arm
+        values = {}
+        for a, (arm, b) in enumerate(zip(scenario.arms, bounds)):
+            values.update({arm_prefix(a) + k: v for k, v in _draw_values(arm, spec, rng, b).items()})
+        return values
     values = {}
     for name in spec.vary:
         if name == "initial_angles":
@@ -290,7 +322,15 @@ def _draw_values(scenario: Scenario, spec: SweepSpec, rng, bounds) -> dict:
 
 
 def apply(scenario: Scenario, values: dict) -> Scenario:
-    """The scenario with the varied values of one run put in (validated again)."""
+    """The scenario with the varied values of one run put in (validated again: of several arms,
+    arms that overlap at the start are a ScenarioError, so a sweep draws again)."""
+    if several(scenario):
+        arms = []
+        for a, arm in enumerate(scenario.arms):
+            p = arm_prefix(a)
+            mine = {k[len(p):]: v for k, v in values.items() if k.startswith(p)}
+            arms.append(apply(arm, mine) if mine else arm)
+        return scenario.replace(arms=tuple(arms))
     arm, control = scenario.arm, scenario.control
     landmarks, target = list(scenario.landmarks), scenario.target
     n, h = arm.n, len(landmarks)
@@ -357,8 +397,12 @@ def iter_draws(scenario: Scenario, spec: SweepSpec, samples: int | None = None):
     samples holds only the runs in flight. Same seed, same sequence as :func:`draw`. The spec
     is checked now, before the first variation is asked for."""
     spec.check(scenario)
-    bounds = state_bounds(scenario, spec.angle_inset, "sweep.angle_inset", spec.length_inset) \
-        if "initial_angles" in spec.vary else None
+    if "initial_angles" not in spec.vary:
+        bounds = None
+    elif several(scenario):
+        bounds = [state_bounds(arm, spec.angle_inset, "sweep.angle_inset", spec.length_inset) for arm in scenario.arms]
+    else:
+        bounds = state_bounds(scenario, spec.angle_inset, "sweep.angle_inset", spec.length_inset)
     return _draws(scenario, spec, bounds, spec.samples if samples is None else samples)
 
 
@@ -374,9 +418,10 @@ def _draw_valid(scenario, spec, rng, bounds, what):
         sc = _valid(scenario, values)
         if sc is not None:
             return values, sc
+    why = "arms overlapping at the start, or reach" if several(scenario) else "reach, or Def. 3's ordering under rule " \
+        f"{short(scenario.control.switching)}"
     raise ScenarioError(f"no valid scenario in {MAX_TRIES} draws for {what}: varying {short(list(spec.vary))} "
-                        f"keeps breaking validation (reach, or Def. 3's ordering under rule "
-                        f"{short(scenario.control.switching)})")
+                        f"keeps breaking validation ({why})")
 
 
 def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_INSET,

@@ -54,9 +54,11 @@ class Outcome:
 
     @classmethod
     def from_result(cls, r) -> "Outcome":
+        """Of several arms: reached when every arm reached, the time the last one entered its
+        target, the smallest margin of any arm, the landmarks passed summed over the arms."""
+        visited = r.landmarks_visited if hasattr(r, "n_arms") else min(len(r.switch_times), len(r.scenario.landmarks))
         return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
-                   float(r.min_margin), min(len(r.switch_times), len(r.scenario.landmarks)), int(r.nfev),
-                   getattr(r, "error", None))
+                   float(r.min_margin), visited, int(r.nfev), getattr(r, "error", None))
 
     @classmethod
     def from_error(cls, exc: BaseException) -> "Outcome":
@@ -91,6 +93,8 @@ def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOU
     by the backstop (:func:`armnav.executor.wall_budget`) with a RunTimeout error.
     """
     from .batch import run_here
+    if any(sampling.several(sc) for sc in scenarios):   # several arms: their own driver, run by run
+        return [_simulate_one(sc, timeout) for sc in scenarios]
     try:
         return [Outcome.from_result(r)
                 for r in run_here(list(scenarios), budget=_budget, max_wall_s=timeout or None)]
@@ -299,6 +303,11 @@ def base_values(scenario: Scenario, cols: list[str]) -> dict:
     """The unvaried scenario's value of each column (to mark it on the figures), where it has one."""
     out = {}
     from .chain import state_names
+    if sampling.several(scenario):
+        for a, arm in enumerate(scenario.arms):
+            p = sampling.arm_prefix(a)
+            out.update({p + k: v for k, v in zip(state_names(arm.arm.chain.types), arm.arm.initial_state)})
+        return {c: float(out[c]) for c in cols if c in out}
     out.update(zip(state_names(scenario.arm.chain.types), scenario.arm.initial_state))
     for p, lm in enumerate(scenario.landmarks):
         out[f"lm{p + 1}_x"], out[f"lm{p + 1}_y"] = lm.center
