@@ -1,0 +1,240 @@
+"""What a user sees of a run of several arms (MATH.md section 11): `armnav run` on an `[[arms]]`
+file writes what a one-arm run writes (every arm in summary.json and trajectory.csv, the
+figures, the animation, report.html), `armnav example --arms` writes the examples, `armnav
+sweep` varies every arm's pose, and the commands that take one arm refuse in one line before
+any work."""
+
+import csv
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import armnav
+from armnav.arms.scenario import ArmsScenario, parse_arms, three_arm_example, two_arm_example
+from armnav.cli import main
+from armnav.obstacles import distances
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+METHOD = "scipy"   # every method that runs several arms gives the same outcome (tests/test_arms.py)
+
+
+def _file(tmp_path, sc, name="arms.toml", **simulation):
+    data = sc.to_dict()
+    data["simulation"].update(method=METHOD, **simulation)
+    path = tmp_path / name
+    from armnav.scenario import toml_text
+    path.write_text(toml_text(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def two_run(tmp_path_factory):
+    """`armnav run` on the two-arm example with every output asked for."""
+    tmp = tmp_path_factory.mktemp("two")
+    path = _file(tmp, two_arm_example())
+    out = tmp / "out"
+    code = main(["run", str(path), "--out", str(out), "--animate", "--fps", "4", "--duration", "2", "--html",
+                 "--no-progress"])
+    return code, out, armnav.load_scenario(path)
+
+
+def test_example_files_are_what_armnav_example_writes(tmp_path, capsys):
+    assert main(["example", "--arms"]) == 0
+    text = capsys.readouterr().out
+    assert text == (EXAMPLES / "two_arms.toml").read_text()
+    assert parse_arms(tomllib.loads(text)).to_dict() == two_arm_example().to_dict()
+    out = tmp_path / "three.toml"
+    assert main(["example", "--arms", "3", "--out", str(out)]) == 0
+    assert out.read_text() == (EXAMPLES / "three_arms.toml").read_text()
+    sc = armnav.load_scenario(EXAMPLES / "three_arms.toml")
+    assert isinstance(sc, ArmsScenario) and sc.n_arms == 3 and sc.link_radii == (0.1, 0.1, 0.1)
+    with pytest.raises(SystemExit) as exc:   # argparse: only 2 or 3
+        main(["example", "--arms", "4"])
+    assert exc.value.code == 2
+
+
+def test_run_writes_every_arm(two_run):
+    code, out, sc = two_run
+    assert code == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"summary.json", "trajectory.csv", "workspace.png", "angles.png", "lyapunov.png", "animation.gif",
+            "report.html", ".armnav-outputs.json"} <= names
+    owners = json.loads((out / ".armnav-outputs.json").read_text())["owners"]
+    assert "trajectory.csv" in owners["run"] and "report.html" in owners["run"]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "reached" and s["n_arms"] == 2 and len(s["arms"]) == 2
+    assert all(a["status"] == "reached" for a in s["arms"])
+    rows = list(csv.reader((out / "trajectory.csv").open()))
+    head = rows[0]
+    assert head[:2] == ["t", "L"]
+    for a in (1, 2):
+        assert [f"arm{a}_{c}" for c in ("mode", "x", "y", "phi_1", "phi_2", "phi_3", "L")] == \
+            [h for h in head if h.startswith(f"arm{a}_")]
+    data = np.array(rows[1:], float)
+    col = {h: i for i, h in enumerate(head)}
+    # the CSV's own numbers: L is the sum of the L_a, every link clear of the other arm's points
+    assert np.allclose(data[:, col["L"]], data[:, col["arm1_L"]] + data[:, col["arm2_L"]], rtol=1e-9)
+    pos = [sc.arms[a].arm.chain.positions(data[:, [col[f"arm{a + 1}_phi_{i}"] for i in (1, 2, 3)]]) for a in (0, 1)]
+    gap = min(np.min(distances(pos[a], pos[1 - a][:, None, :, :])) for a in (0, 1)) - 0.2
+    assert gap > 0 and gap >= s["min_arm_clearance"] - 1e-9   # the summary's minimum counts every step too
+    assert np.allclose(pos[0][:, -1], data[:, [col["arm1_x"], col["arm1_y"]]], atol=1e-9)
+
+
+def test_report_html_carries_every_arm(two_run):
+    _, out, sc = two_run
+    page = (out / "report.html").read_text()
+    boot = page.split('id="armnav-boot">', 1)[1].split("</script>", 1)[0]
+    run = json.loads(boot)["run"]
+    assert run["n_arms"] == 2 and len(run["arms"]) == 2
+    for a, rec in enumerate(run["arms"]):
+        assert len(rec["joint_positions"]) == run["frames"] and len(rec["joint_positions"][0]) == 8
+        assert rec["scenario"]["target"]["center"] == list(sc.arms[a].target.center)
+        assert rec["status"] == "reached"
+    assert run["arm_clearance_min"]["value"] > 0
+
+
+def test_run_refuses_one_arm_options_and_unreachable_arms(tmp_path, capsys):
+    path = _file(tmp_path, two_arm_example())
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--trajectory", str(tmp_path / "t.json")]) == 2
+    assert "`--trajectory`" in capsys.readouterr().err
+    data = two_arm_example().to_dict()
+    data["arms"][1]["target"]["center"] = [40.0, 0.0]
+    bad = tmp_path / "far.toml"
+    from armnav.scenario import toml_text
+    bad.write_text(toml_text(data))
+    assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "arms[1].target" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["plan"], "armnav plan plans one arm at a time"),
+    (["physics"], "armnav physics"),
+    (["export", "--urdf", "{tmp}/a.urdf"], "armnav export"),
+    (["compare"], "armnav compare"),
+    (["tune", "--trials", "1"], "armnav tune"),
+])
+def test_one_arm_commands_refuse_several_arms_before_any_work(tmp_path, capsys, argv, words):
+    path = _file(tmp_path, two_arm_example())
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    out = ["--out", str(tmp_path / "out")] if argv[0] not in ("export",) else []
+    assert main([argv[0], str(path), *argv[1:], *out]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err and "[[arms]]" in err and "`arms`" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["arms.toml"]   # nothing written
+
+
+def test_sweep_varies_every_arms_pose(tmp_path, capsys):
+    path = _file(tmp_path, two_arm_example(), t_final=30.0)
+    out = tmp_path / "sweep"
+    code = main(["sweep", str(path), "--samples", "4", "--workers", "1", "--seed", "3", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    rows = list(csv.DictReader((out / "sweep.csv").open()))
+    assert len(rows) == 4
+    sc = armnav.load_scenario(path)
+    from armnav.sampling import state_bounds
+    for row in rows:
+        for a, arm in enumerate(sc.arms):
+            q = np.array([float(row[f"arm{a + 1}_phi_{i}"]) for i in (1, 2, 3)])
+            lo, hi = state_bounds(arm, 0.05).T
+            assert np.all((lo <= q) & (q <= hi))
+        # the drawn starts do not overlap: every link clear of the other arm's points by r_a + r_b
+        pos = [sc.arms[a].arm.chain.positions(np.array([float(row[f"arm{a + 1}_phi_{i}"]) for i in (1, 2, 3)]))
+               for a in (0, 1)]
+        assert np.min(distances(pos[0], pos[1])) > 0.2 and np.min(distances(pos[1], pos[0])) > 0.2
+        assert row["status"] in ("reached", "stalled", "timeout", "failed") and row["error"] == ""
+    s = json.loads((out / "summary.json").read_text())
+    assert s["runs"] == 4 and s["columns"][0] == "arm1_phi_1"
+    # same seed, same rows
+    again = tmp_path / "again"
+    assert main(["sweep", str(path), "--samples", "4", "--workers", "1", "--seed", "3", "--out", str(again),
+                 "--no-plots"]) == 0
+    assert [r["arm2_phi_3"] for r in csv.DictReader((again / "sweep.csv").open())] == [r["arm2_phi_3"] for r in rows]
+
+
+def test_sweep_of_several_arms_varies_poses_only(tmp_path, capsys):
+    path = _file(tmp_path, two_arm_example())
+    assert main(["sweep", str(path), "--vary", "landmarks", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert "`sweep.vary`" in err and "'landmarks'" in err
+    data = two_arm_example().to_dict()
+    data["sweep"] = {"vary": ["gain"], "ranges": {"gain": [0.5, 2.0]}}
+    from armnav.errors import ScenarioError
+    with pytest.raises(ScenarioError, match="sweep.vary"):   # checked when the file is loaded, as for one arm
+        armnav.from_dict(data)
+
+
+@pytest.mark.filterwarnings("ignore::armnav.errors.OrderingWarning")
+def test_apply_rejects_overlapping_starts():
+    from armnav.errors import ScenarioError
+    from armnav.sampling import apply
+    sc = two_arm_example()
+    # arm 2 folded back over arm 1's base
+    with pytest.raises(ScenarioError, match="overlap at the start"):
+        apply(sc, {"arm2_phi_1": 2.9, "arm2_phi_2": 0.0, "arm2_phi_3": 0.0, "arm1_phi_1": 0.3,
+                   "arm1_phi_2": 0.0, "arm1_phi_3": 0.0})
+
+
+# -- figures -------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def three_result():
+    return armnav.simulate(three_arm_example(method=METHOD))
+
+
+def test_three_arms_reach_apart(three_result):
+    r = three_result
+    assert r.status == "reached" and r.n_arms == 3 and r.min_arm_clearance > 0
+    pos = r.joint_positions()
+    for a in range(3):
+        for b in range(3):
+            if a != b:
+                assert np.min(distances(pos[a], pos[b][:, None, :, :])) > 0.2
+
+
+@pytest.mark.parametrize("figure", ["workspace", "angles", "lyapunov"])
+def test_figures_of_several_arms_fit_and_legends_hide_nothing(three_result, figure):
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    from test_figure_layout import layout_problems
+    from armnav import plotting
+    fig = getattr(plotting, figure)(three_result)
+    try:
+        assert not layout_problems(fig)
+        texts = [t.get_text() for ax in fig.axes for t in ax.texts] + [ax.get_title() for ax in fig.axes]
+        if figure == "workspace":   # every arm's own landmarks and target, labelled per arm
+            assert {"arm 1 LM1", "arm 1 target", "arm 2 target", "arm 3 target"} <= set(texts)
+            colours = {tuple(np.round(line.get_color() if isinstance(line.get_color(), tuple) else
+                                      matplotlib.colors.to_rgb(line.get_color()), 3))
+                       for line in fig.axes[0].lines if line.get_label().endswith("end-effector path")}
+            assert len(colours) == 3
+        if figure == "angles":
+            assert len(fig.axes) == 3 and all(t.startswith(f"arm {a + 1}:") for a, t in
+                                              enumerate(ax.get_title() for ax in fig.axes))
+        if figure == "lyapunov":
+            labels = [line.get_label() for line in fig.axes[0].lines]
+            assert labels[:4] == ["L = sum of L_a", "L_1 (arm 1)", "L_2 (arm 2)", "L_3 (arm 3)"]
+    finally:
+        matplotlib.pyplot.close(fig)
+
+
+def test_animation_moves_every_arm(three_result):
+    pytest.importorskip("matplotlib")
+    from armnav.animation import Movie, choose_warp
+    movie = Movie(three_result, choose_warp(three_result), 5, dpi=40)
+    assert len(movie._arms) == 3
+    movie.draw(4)
+    for a, line in enumerate(movie._arms):   # the last frame is every arm at its end
+        x, y = line.get_data()
+        assert np.allclose([x[-1], y[-1]], three_result.arms[a].end_effector[-1], atol=1e-6)
+    assert movie._label.get_text().count("arm ") == 3
+    first = movie.render(0)
+    movie.freeze()
+    after = movie.render(0)   # as tests/test_animation.py: the same but where moving arms pass over labels
+    differ = np.count_nonzero(np.any(first != after, axis=-1))
+    shifted = np.count_nonzero(np.any(first[1:] != after[:-1], axis=-1))
+    assert differ <= 0.015 * first.shape[0] * first.shape[1] and differ < shifted / 5
