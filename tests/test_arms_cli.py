@@ -18,7 +18,7 @@ from armnav.cli import main
 from armnav.obstacles import distances
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-METHOD = "scipy"   # every method that runs several arms gives the same outcome (tests/test_arms.py)
+METHOD = "auto"   # the compiled kernel (tests/test_arms.py checks that SciPy agrees)
 
 
 def _file(tmp_path, sc, name="arms.toml", **simulation):

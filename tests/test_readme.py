@@ -53,7 +53,7 @@ def test_toml_examples_are_valid():
         scenario = armnav.paper_example()
         for block in _toml_blocks(page.read_text()):
             tables = tomllib.loads(block)
-            if "arm" in tables:
+            if "arm" in tables or "arms" in tables:   # one arm, or several ([[arms]])
                 with warnings.catch_warnings():
                     warnings.simplefilter("error")      # an example must not even warn
                     scenario = armnav.from_dict(tables)
@@ -76,6 +76,7 @@ def test_toml_examples_are_valid():
                 checked |= set(tables)
     # the scenario file reference shows a whole scenario, an obstacle, a speed limit, [sweep], [tune], [physics]
     assert {"scenario", "obstacles", "control", "sweep", "tune", "physics"} <= checked
+    assert "arms" in {name for page in _pages() for b in _toml_blocks(page.read_text()) for name in tomllib.loads(b)}
 
 
 def test_readme_links_exist():
