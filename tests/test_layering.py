@@ -34,9 +34,10 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("integrators", ["armnav.integrators.*"]),
     ("problem", ["armnav.scenario", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",
                  "armnav.sampling", "armnav.stats", "armnav.tunespec",
-                 "armnav.physics.spec"]),
-    ("record", ["armnav.result", "armnav.outcome"]),
-    ("driver", ["armnav.simulate", "armnav.controller"]),
+                 "armnav.physics.spec", "armnav.run_options", "armnav.arms", "armnav.arms.scenario",
+                 "armnav.arms.model", "armnav.arms.dynamics"]),
+    ("record", ["armnav.result", "armnav.outcome", "armnav.arms.result"]),
+    ("driver", ["armnav.simulate", "armnav.controller", "armnav.arms.run"]),
     ("presentation", ["armnav.plotting", "armnav.animation", "armnav.export", "armnav.outputs"]),
     ("many runs", ["armnav.executor", "armnav.batch", "armnav.sweep", "armnav.tune", "armnav.planner"]),
     ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.comparison.*", "armnav.warmup", "armnav.cli", "armnav.__main__", "armnav"]),
@@ -44,7 +45,8 @@ LAYERS: list[tuple[str, list[str]]] = [
 
 # (importer, imported): function-local upward imports that hand a record over to its presentation
 HANDOFFS = {("armnav.result", "armnav.plotting"), ("armnav.result", "armnav.animation"),
-            ("armnav.result", "armnav.export")}
+            ("armnav.result", "armnav.export"),
+            ("armnav.arms.result", "armnav.plotting"), ("armnav.arms.result", "armnav.animation")}
 
 
 def modules() -> dict[str, Path]:
