@@ -238,3 +238,78 @@ def test_animation_moves_every_arm(three_result):
     differ = np.count_nonzero(np.any(first != after, axis=-1))
     shifted = np.count_nonzero(np.any(first[1:] != after[:-1], axis=-1))
     assert differ <= 0.015 * first.shape[0] * first.shape[1] and differ < shifted / 5
+
+
+# -- the viewer and report.html ---------------------------------------------------------------
+
+def _request(srv, path, body=None):
+    import urllib.error
+    import urllib.request
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(srv.url + path, data=data, headers={"content-type": "application/json"})
+    try:
+        with urllib.request.urlopen(req, timeout=300) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+def test_viewer_serves_and_runs_several_arms(three_result):
+    pytest.importorskip("starlette")
+    pytest.importorskip("uvicorn")
+    from armnav.viewer.server import Running
+    sc = three_result.scenario
+    with Running(sc, budget=60.0) as srv:
+        status, served = _request(srv, "api/scenario")
+        assert status == 200 and len(served["arms"]) == 3
+        status, run = _request(srv, "api/simulate", {"scenario": served})
+    assert status == 200, run
+    assert run["status"] == "reached" and run["n_arms"] == 3 and len(run["arms"]) == 3
+    t = np.array(run["t"])
+    assert len(run["lyapunov"]) == len(run["arm_clearance"]) == run["frames"] == len(t)
+    for a, rec in enumerate(run["arms"]):
+        # every frame is that arm's dense output at that time, to the payload's rounding
+        pts = np.array(rec["joint_positions"]).reshape(len(t), 4, 2)
+        want = sc.arms[a].arm.chain.positions(three_result.arms[a].at(t))
+        np.testing.assert_allclose(pts, want, atol=1e-3)
+        assert rec["scenario"]["target"] == json.loads(json.dumps(sc.arms[a].to_dict()["target"]))
+        assert rec["switch_times"] == pytest.approx(three_result.arms[a].switch_times)
+    assert min(v for v in run["arm_clearance"] if v is not None) >= run["arm_clearance_min"]["value"] - 1e-9
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_report_and_viewer_draw_every_arm_in_a_browser(three_result, tmp_path):
+    import os
+    import shutil
+    sync_api = pytest.importorskip("playwright.sync_api")
+    pytest.importorskip("starlette")
+    chromium = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
+    if chromium is None:
+        pytest.skip("no chromium on this machine")
+    from armnav.viewer.page import write_report
+    from armnav.viewer.server import Running
+    report = write_report(three_result, tmp_path / "report.html")
+    with sync_api.sync_playwright() as p, Running(three_result.scenario, budget=60.0) as srv:
+        browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox", "--disable-gpu"])
+        for url in (report.as_uri(), srv.url):
+            page = browser.new_page()
+            errors = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(url)
+            page.wait_for_function("document.body.dataset.runs >= '1'", timeout=120_000)
+            page.evaluate("window.armnav.seek(1)")
+            for a in range(3):   # every arm at its end, in its own colour
+                links = page.get_by_test_id(f"arm-{a + 1}")
+                xy = np.array([list(map(float, p.split(","))) for p in links.get_attribute("points").split()])
+                assert len(xy) == 4
+                assert links.get_attribute("stroke") == ["#1f77b4", "#d62728", "#2ca02c"][a]
+                assert page.get_by_test_id(f"arm-{a + 1}-target").count() == 1
+            assert page.get_by_test_id("arm-1-landmark-1").count() == 1
+            assert page.get_by_test_id("plot-arm-clearance").count() == 1
+            assert "arm 3: mode 1" in page.get_by_test_id("clock").text_content()
+            if url == srv.url:   # read-only: a note, and no handle drags
+                assert page.get_by_test_id("arms-read-only").count() == 1
+            assert not errors, errors
+            page.close()
+        browser.close()
