@@ -237,6 +237,6 @@ def three_arm_example(**simulation) -> ArmsScenario:
     to a target on the right (``armnav example --arms 3``, examples/three_arms.toml)."""
     two = two_arm_example(**simulation).to_dict()
     arm = {"lengths": [1.0, 1.0, 1.0], "link1_limit": 0.2, "joint_max": 2.8, "link_radius": 0.1, "gain": 1.0}
-    two["arms"].append({**arm, "base": [1.75, -2.2], "initial_angles": [1.3, 0.8, 0.8],
+    two["arms"].append({**arm, "base": [1.75, -2.2], "initial_angles": [1.5, 1.0, 0.8],
                         "target": {"center": [3.1, -0.9], "radius": 0.25, "eta": 0.1}})
     return parse_arms(two)
