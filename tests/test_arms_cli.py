@@ -274,7 +274,8 @@ def test_viewer_serves_and_runs_several_arms(three_result):
         np.testing.assert_allclose(pts, want, atol=1e-3)
         assert rec["scenario"]["target"] == json.loads(json.dumps(sc.arms[a].to_dict()["target"]))
         assert rec["switch_times"] == pytest.approx(three_result.arms[a].switch_times)
-    assert min(v for v in run["arm_clearance"] if v is not None) >= run["arm_clearance_min"]["value"] - 1e-9
+    low = min(v for v in run["arm_clearance"] if v is not None)   # 4 significant digits in the payload
+    assert low >= run["arm_clearance_min"]["value"] * (1 - 1e-3)
 
 
 @pytest.mark.browser
