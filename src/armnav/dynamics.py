@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .lyapunov import domain_margin, joint_margins, joint_velocity, lyapunov_hessian
-from .obstacles import clearance_functions
+from .obstacles import centers_at, clearance_functions
 from .speed_limit import limited_jacobian, limited_velocity
 
 
@@ -26,41 +26,42 @@ class ModeDynamics:
 
     def fun(self, t: float, phi: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        return self.velocity(phi)
+        return self.velocity(phi, t)
 
-    def velocity(self, phi: np.ndarray) -> np.ndarray:
-        """The joint velocities the controller commands, within the speed limits if any."""
-        return limited_velocity(joint_velocity(self.model, self.p, phi), self.model.vmax)
+    def velocity(self, phi: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """The joint velocities the controller commands at time t (a moving obstacle's centre
+        depends on it), within the speed limits if any."""
+        return limited_velocity(joint_velocity(self.model, self.p, phi, t), self.model.vmax)
 
     def jac(self, t: float, phi: np.ndarray) -> np.ndarray:
-        dv = -self.model.gain[:, None] * lyapunov_hessian(self.model, self.p, phi)
+        dv = -self.model.gain[:, None] * lyapunov_hessian(self.model, self.p, phi, t)
         if self.model.vmax is None:
             return dv
-        return limited_jacobian(joint_velocity(self.model, self.p, phi), dv, self.model.vmax)
+        return limited_jacobian(joint_velocity(self.model, self.p, phi, t), dv, self.model.vmax)
 
     def margins(self, phi: np.ndarray) -> np.ndarray:
         return joint_margins(self.model, phi)
 
-    def clearances(self, phi: np.ndarray) -> np.ndarray:
-        """W_ik of every link i and obstacle k, flattened (n*m,); empty without obstacles."""
+    def clearances(self, phi: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """W_ik of every link i and obstacle k at time t, flattened (n*m,); empty without obstacles."""
         m = self.model
         if not m.m:
             return np.zeros(0)
         pts = m.chain.positions(phi)
-        return clearance_functions(pts, m.obstacle_centers, m.obstacle_radii).ravel()
+        return clearance_functions(pts, centers_at(m, t)[0], m.obstacle_radii).ravel()
 
-    def domain_margin(self, phi: np.ndarray) -> float:
-        """min over every term's margins: the joint-limit S_k, the obstacle clearances W_ik
-        (> 0 in D)."""
-        return domain_margin(self.model, self.p, phi)
+    def domain_margin(self, phi: np.ndarray, t: float = 0.0) -> float:
+        """min over every term's margins at time t: the joint-limit S_k, the obstacle
+        clearances W_ik (> 0 in D)."""
+        return domain_margin(self.model, self.p, phi, t)
 
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
         return self.model.chain.positions(phi)[-1]
 
-    def end_effector_speed(self, phi: np.ndarray) -> float:
+    def end_effector_speed(self, phi: np.ndarray, t: float = 0.0) -> float:
         """|dX/dt| = |sum_i v_i J_i| (eq. 2)."""
         chain = self.model.chain
-        return float(np.linalg.norm(self.velocity(phi) @ chain.columns(chain.positions(phi), phi)))
+        return float(np.linalg.norm(self.velocity(phi, t) @ chain.columns(chain.positions(phi), phi)))
 
 
 def constraint_name(k: int, model=None) -> tuple[int, str]:

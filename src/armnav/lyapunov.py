@@ -105,24 +105,26 @@ def joint_velocity(model, p: int, phi: np.ndarray, t: float = 0.0) -> np.ndarray
     return -model.gain * lyapunov_gradient(model, p, phi, t)
 
 
-def _many(model, modes, phi):
-    phi = np.ascontiguousarray(np.asarray(phi, float).reshape(len(modes), -1))
+def _many(model, modes, phi, t):
     modes = np.asarray(modes, int)
+    phi = np.ascontiguousarray(np.asarray(phi, float).reshape(modes.size, -1))
+    ts = np.ascontiguousarray(np.broadcast_to(np.asarray(0.0 if t is None else t, float), modes.shape))
     table = np.array([model.math.mode_params(model, p) for p in range(1, model.h + 2)])
     tp, toff = model.term_params
-    return 0.0, phi, np.ascontiguousarray(table[modes - 1]), model.fixed, model.jt, tp, toff
+    return ts.reshape(-1), phi, np.ascontiguousarray(table[modes.reshape(-1) - 1]), model.fixed, model.jt, tp, toff
 
 
 @guarded   # compiled code inside: signals held (integrators/signal_guard.py)
-def lyapunov_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """L_p(phi) of eq. (8) for many samples at once: modes (k,) in 1..h+1, phi (k, n) -> (k,)."""
-    return model.math.values_many(*_many(model, modes, phi))
+def lyapunov_many(model, modes: np.ndarray, phi: np.ndarray, t=None) -> np.ndarray:
+    """L_p(phi) of eq. (8) for many samples at once: modes (k,) in 1..h+1, phi (k, n), t (k,)
+    or one time (default 0: only a moving obstacle makes L_p depend on it) -> (k,)."""
+    return model.math.values_many(*_many(model, modes, phi, t))
 
 
 @guarded   # compiled code inside: signals held (integrators/signal_guard.py)
-def joint_velocity_many(model, modes: np.ndarray, phi: np.ndarray) -> np.ndarray:
+def joint_velocity_many(model, modes: np.ndarray, phi: np.ndarray, t=None) -> np.ndarray:
     """v = -g dL_p/dphi (eqs. 11-12) at many samples at once, before any speed limit.
 
-    modes (k,) in 1..h+1, phi (k, n) -> (k, n).
+    modes (k,) in 1..h+1, phi (k, n), t (k,) or one time (default 0) -> (k, n).
     """
-    return -model.gain * model.math.gradients_many(*_many(model, modes, phi))
+    return -model.gain * model.math.gradients_many(*_many(model, modes, phi, t))

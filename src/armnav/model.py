@@ -61,6 +61,10 @@ class Model:
         (m,) obstacle radius + safety.
     obstacle_beta : numpy.ndarray, default empty
         (m,) the weights of the avoidance terms.
+    obstacle_motion : tuple or None, default None
+        When an obstacle moves (MATH.md section 11): (knots, velocities), one (K_k, 3) array
+        of (t, x, y) per obstacle from t = 0 and (m, 2) the velocity after each one's last
+        knot (``Obstacle.knots``); None when every centre is fixed.
     attractor : str, default "target"
         The outer factor of L_p in modes p <= h: ``"target"`` (eq. 8) or ``"landmark"``
         (MATH.md section 9).
@@ -98,6 +102,7 @@ class Model:
     obstacle_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (m, 2)
     obstacle_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (m,) radius + safety
     obstacle_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) barrier gains
+    obstacle_motion: tuple | None = None   # (knots, velocities) when one moves (MATH.md section 11)
     attractor: str = "target"   # "target" (eq. 8) or "landmark" (MATH.md section 9)
     terms: tuple = TERMS
     # the chain (MATH.md section 10); None: all revolute
@@ -158,6 +163,17 @@ class Model:
     def term_params(self) -> tuple[np.ndarray, np.ndarray]:
         """(tp, toff): every term's parameters, flat, and where each term's start."""
         return pack(self.terms, self)
+
+    @cached_property
+    def time_breaks(self) -> np.ndarray | None:
+        """None when L_p does not depend on t (every active term time-invariant); else the
+        times where a term's t-derivative jumps (a moving obstacle's knots), sorted: the
+        compiled integrator then adds Rodas4's df/dt part and ends steps there."""
+        found = [t.time_dependence(self) for t in self.terms if t.active(self)]
+        found = [b for b in found if b is not None]
+        if not found:
+            return None
+        return np.unique(np.concatenate([np.asarray(b, float).ravel() for b in found]))
 
     @cached_property
     def math(self):
@@ -243,9 +259,18 @@ class Model:
             obstacle_centers=np.array([ob.center for ob in obs], float).reshape(-1, 2),
             obstacle_radii=np.array([ob.radius + ob.safety for ob in obs], float),
             obstacle_beta=np.array([ob.beta for ob in obs], float),
+            obstacle_motion=_motion(obs),
             attractor=getattr(ctl, "attractor", "target"),
             terms=TERMS if terms is None else tuple(terms),
             joint_types=None if not pr.any() else chain.types.copy(),
             fixed_angles=None if not pr.any() else np.array(arm.initial_angles, float),
             length_limits=None if not pr.any() else limits,
         )
+
+
+def _motion(obstacles):
+    """Model.obstacle_motion of the scenario's obstacles: None unless one moves."""
+    if not any(getattr(ob, "moving", False) for ob in obstacles):
+        return None
+    knots, vel = zip(*(ob.knots() for ob in obstacles))
+    return tuple(knots), np.array(vel, float).reshape(-1, 2)

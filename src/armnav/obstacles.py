@@ -37,3 +37,27 @@ def clearance_functions(points: np.ndarray, centers: np.ndarray, radii: np.ndarr
     """W_ik = (d_ik^2 - R_k^2) / 2 (MATH.md section 8). (..., n+1, 2) -> (..., n, m)."""
     q = closest_points(points, centers)
     return 0.5 * (np.sum((q - centers) ** 2, axis=-1) - radii**2)
+
+
+def track(obstacles, ts) -> np.ndarray:
+    """o_k(t) of every obstacle (``armnav.Obstacle``, fixed or moving, MATH.md section 11) at
+    each time: ts (k,) -> (k, m, 2). The same compiled o(t) the obstacle term of L_p uses
+    (:func:`armnav.terms.obstacles.center`)."""
+    ts = np.ascontiguousarray(np.atleast_1d(np.asarray(ts, float)))
+    if not obstacles:
+        return np.zeros((ts.size, 0, 2))
+    if not any(ob.moving for ob in obstacles):
+        centers = np.array([ob.center for ob in obstacles], float).reshape(-1, 2)
+        return np.broadcast_to(centers, (ts.size,) + centers.shape)
+    from .terms.obstacles import centers_many, motion_records
+    knots, vel = zip(*(ob.knots() for ob in obstacles))
+    return centers_many(motion_records(knots, np.array(vel)), len(obstacles), ts)
+
+
+def centers_at(model, ts) -> np.ndarray:
+    """o_k(t) of a :class:`~armnav.model.Model`'s obstacles at each time: (k,) -> (k, m, 2)."""
+    ts = np.ascontiguousarray(np.atleast_1d(np.asarray(ts, float)))
+    if model.obstacle_motion is None:
+        return np.broadcast_to(model.obstacle_centers, (ts.size,) + model.obstacle_centers.shape)
+    from .terms.obstacles import centers_many, motion_records
+    return centers_many(motion_records(*model.obstacle_motion), model.m, ts)

@@ -55,46 +55,74 @@ def _step_facts(model, pieces):
     return np.concatenate([seg.facts if i == last else seg.facts[:-1] for i, (_, seg, _) in enumerate(pieces)])
 
 
-def _joint_speeds(model, phi, mode):
+def _joint_speeds(model, phi, mode, t=None):
     """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
-    v = limited_velocity_many(joint_velocity_many(model, mode, phi), model.vmax)
+    v = limited_velocity_many(joint_velocity_many(model, mode, phi, t), model.vmax)
     return np.max(np.abs(v), axis=1)
 
 
-def _clearances(scenario, model, phi):
+def _clearances(scenario, model, phi, t, where=False):
     """Per sample: the distance from the arm to the nearest obstacle boundary, min_ik (d_ik - r_k),
     and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
-    W_ik > 0). phi (k, n) -> (k,), (k,).
+    W_ik > 0), each obstacle where it is at that sample's time t (MATH.md section 11).
+    phi (k, n), t (k,) -> (k,), (k,) [, and with ``where`` the link and obstacle (0-based) of
+    the smallest margin, (k,), (k,)].
     """
+    from .obstacles import centers_at
     from .terms.obstacles import clearances_many
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
-    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
-                           model.obstacle_centers, radius, model.obstacle_radii - radius)
+    centers = np.ascontiguousarray(centers_at(model, t))
+    out = clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
+                          centers, radius, model.obstacle_radii - radius)
+    return out if where else out[:2]
 
 
-def _lyapunov_values(model, phi, mode):
-    return lyapunov_many(model, mode, phi)
+def _lyapunov_values(model, phi, mode, t=None):
+    return lyapunov_many(model, mode, phi, t)
 
 
-def _lyapunov_check(lyap, mode, rtol=0.0, noise=None):
+def _time_drift(model, t, phi, mode):
+    """dL/dt|_q's share of L's change from sample j to j+1, (k-1,), or None when L does not
+    depend on t (MATH.md section 11: with a moving obstacle dL/dt = dL/dq . q' + dL/dt|_q, and
+    only the first part is the controller's). The split is the symmetric one,
+    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)], exact to second order in the step, so
+    that L(t1, q1) - L(t0, q0) - drift = 1/2 [L(t1, q1) - L(t1, q0) + L(t0, q1) - L(t0, q0)] is
+    the change along q alone, which must not rise."""
+    if model.time_breaks is None or len(t) < 2:
+        return None
+    t = np.asarray(t, float)
+    m1 = mode[1:]
+    m0 = mode[:-1]
+    l00 = lyapunov_many(model, m0, phi[:-1], t[:-1])
+    l10 = lyapunov_many(model, m0, phi[:-1], t[1:])
+    l01 = lyapunov_many(model, m1, phi[1:], t[:-1])
+    l11 = lyapunov_many(model, m1, phi[1:], t[1:])
+    return 0.5 * ((l10 - l00) + (l11 - l01))
+
+
+def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
     """Largest rise of L between consecutive samples j, j+1 of the same mode, relative to L_j,
     among the rises that the integration does not explain: only a rise above rtol |L_j| +
     noise(j) counts (0.0 if none does). ``noise(j)`` (indices -> array) is the change of L the
-    integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`). NaN when
-    L is not finite somewhere: the check never passes on NaN."""
+    integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`).
+    ``drift`` (k-1,), with a moving obstacle, is the part of each change that the obstacle's
+    motion makes at fixed q (:func:`_time_drift`): it is taken off, so that what is checked is
+    dL/dt - dL/dt|_q <= 0. NaN when L (or the drift) is not finite somewhere: the check never
+    passes on NaN."""
     lyap = np.asarray(lyap, float)
-    if not np.all(np.isfinite(lyap)):
+    if not np.all(np.isfinite(lyap)) or (drift is not None and not np.all(np.isfinite(drift))):
         return float("nan")
+    rise = lyap[1:] - lyap[:-1] if drift is None else lyap[1:] - lyap[:-1] - np.asarray(drift, float)
     j = np.flatnonzero(mode[1:] == mode[:-1])
-    j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j])]
+    j = j[rise[j] > rtol * np.abs(lyap[j])]
     if j.size and noise is not None:
-        j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j]) + noise(j)]
+        j = j[rise[j] > rtol * np.abs(lyap[j]) + noise(j)]
     if j.size == 0:
         return 0.0
-    return float(np.max((lyap[j + 1] - lyap[j]) / np.maximum(np.abs(lyap[j]), 1e-300)))
+    return float(np.max(rise[j] / np.maximum(np.abs(lyap[j]), 1e-300)))
 
 
-def _tolerance_noise(model, phi, mode, rtol, atol):
+def _tolerance_noise(model, phi, mode, rtol, atol, t=None):
     """noise(j): how much L_p can rise from step j to j+1 by the local error the integrator
     accepted there, so that a smaller rise is no evidence against dL_p/dt <= 0.
 
@@ -106,14 +134,16 @@ def _tolerance_noise(model, phi, mode, rtol, atol):
     that part is all there is). Evaluated only at the few steps that rose (O(n) each)."""
     def noise(j):
         y, p = phi[j + 1], mode[j + 1]
+        tj = None if t is None else np.asarray(t, float)[j + 1]
         sc = atol + rtol * np.maximum(np.abs(phi[j]), np.abs(y))
-        g = -joint_velocity_many(model, p, y) / model.gain
+        g = -joint_velocity_many(model, p, y, tj) / model.gain
         norm = np.sqrt(np.sum((sc * g) ** 2, axis=1))[:, None]
         n = y.shape[1]
         safe = np.where(norm > 0, norm, 1.0)
         e = np.where(norm > 0, np.sqrt(n) * sc * sc * g / safe, sc)
-        lp = lyapunov_many(model, p, y)
-        return np.maximum(np.abs(lyapunov_many(model, p, y + e) - lp), np.abs(lyapunov_many(model, p, y - e) - lp))
+        lp = lyapunov_many(model, p, y, tj)
+        return np.maximum(np.abs(lyapunov_many(model, p, y + e, tj) - lp),
+                          np.abs(lyapunov_many(model, p, y - e, tj) - lp))
     return noise
 
 
@@ -197,29 +227,34 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     t, phi, mode = _samples(pieces, t_eval)
     base = model.base
     facts = _step_facts(model, pieces)
+    timed = model.time_breaks is not None   # L_p depends on t (a moving obstacle)
     if facts is not None and t_eval is None:
         x, lyap = np.ascontiguousarray(facts[:, :2]), facts[:, 2].copy()
     else:
         x = model.chain.positions(phi)[:, -1, :]
-        lyap = _lyapunov_values(model, phi, mode)
+        lyap = _lyapunov_values(model, phi, mode, t if timed else None)
     margin = _margins_all(model, phi)
     # the proof checks run on the integrator's own steps, whatever t_eval asked for
     t_nat, phi_nat, mode_nat = _samples(pieces, None) if t_eval is not None else (t, phi, mode)
     if t_eval is None:
         lyap_nat = lyap
     else:
-        lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
+        lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat,
+                                                                          t_nat if timed else None)
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
     rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
+    t_at = t_nat if timed else None
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
-                           None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol))
+                           None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol,
+                                                                            t_at),
+                           _time_drift(model, t_nat, phi_nat, mode_nat))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
-    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
+    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat, t_at)))
     clearance, min_clearance, clearance_kept = None, None, True
     if model.m:
-        clearance, safe = _clearances(scenario, model, phi)
-        gap_nat, safe_nat = _clearances(scenario, model, phi_nat) if t_eval is not None else (clearance, safe)
+        clearance, safe = _clearances(scenario, model, phi, t)
+        gap_nat, safe_nat = _clearances(scenario, model, phi_nat, t_nat) if t_eval is not None else (clearance, safe)
         min_clearance = float(min(np.min(gap_nat), np.min(clearance) if clearance.size else np.inf))
         clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
     h = model.h

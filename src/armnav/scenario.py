@@ -487,8 +487,9 @@ class Obstacle:
 
     Parameters
     ----------
-    center : list of 2 numbers
-        The obstacle's centre. Unit: length.
+    center : list of 2 numbers, optional
+        The obstacle's centre (at t = 0 when it moves); required unless ``path`` gives it.
+        Unit: length.
     radius : number
         The obstacle's radius. Unit: length. Constraint: > 0.
     beta : number, default 0.01
@@ -497,6 +498,13 @@ class Obstacle:
     safety : number, default 0.0
         Widens the disk the controller keeps out of to radius + safety, without changing what
         is drawn or reported. Unit: length. Constraint: >= 0.
+    velocity : list of 2 numbers, optional
+        A moving obstacle (MATH.md section 11): its centre moves at this constant velocity
+        from ``center`` at t = 0, o(t) = center + velocity t. Unit: length per unit time.
+    path : list of [t, x, y], optional
+        A moving obstacle: time-stamped centres, the first at t = 0, times strictly
+        increasing; the centre moves linearly between them and stays at the last one after its
+        time. ``center``, if given too, must be the first point. Not with ``velocity``.
     name : str, default "obstacle"
         How error messages name the obstacle (the loader passes ``obstacles[k]``); not a key
         of the file.
@@ -515,18 +523,75 @@ class Obstacle:
     0.01
     """
 
-    center: tuple[float, float]
+    center: tuple[float, float] | None
     radius: float
     beta: float = DEFAULT_OBSTACLE_BETA
     safety: float = 0.0
+    velocity: tuple[float, float] | None = None
+    path: tuple[tuple[float, float, float], ...] | None = None
     name: str = field(default="obstacle", compare=False, repr=False)
 
     def __post_init__(self):
         set_ = object.__setattr__
-        set_(self, "center", _point(f"{self.name}.center", self.center))
-        set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
-        set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
-        set_(self, "safety", checks.nonnegative(f"{self.name}.safety", self.safety))
+        name = self.name
+        if self.velocity is not None and self.path is not None:
+            raise ScenarioError(f"`{name}` gives both `velocity` and `path`: a moving obstacle takes one of them")
+        if self.path is not None:
+            set_(self, "path", _path(f"{name}.path", self.path))
+            first = self.path[0][1:]
+            if self.center is None:
+                set_(self, "center", first)
+        elif self.center is None:
+            raise ScenarioError(f"missing key `{name}.center` (or a `path`, whose first point is the centre)")
+        set_(self, "center", _point(f"{name}.center", self.center))
+        if self.path is not None and self.center != self.path[0][1:]:
+            raise ScenarioError(f"`{name}.center` = {short(list(self.center))} must be the first point of "
+                                f"`{name}.path`, {short(list(self.path[0][1:]))}")
+        if self.velocity is not None:
+            set_(self, "velocity", _point(f"{name}.velocity", self.velocity))
+        set_(self, "radius", _positive(f"{name}.radius", self.radius))
+        set_(self, "beta", _positive(f"{name}.beta", self.beta))
+        set_(self, "safety", checks.nonnegative(f"{name}.safety", self.safety))
+
+    @property
+    def moving(self) -> bool:
+        """Whether the centre moves (a non-zero ``velocity``, or a ``path`` of several points)."""
+        if self.velocity is not None:
+            return any(v != 0.0 for v in self.velocity)
+        return self.path is not None and len(self.path) > 1
+
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """The motion as :mod:`armnav.terms.obstacles` packs it: knots (K, 3) of (t, x, y)
+        from t = 0 and the velocity after the last one (the ``velocity``, else 0)."""
+        if self.path is not None:
+            return np.array(self.path, float), np.zeros(2)
+        v = np.zeros(2) if self.velocity is None else np.array(self.velocity, float)
+        return np.array([(0.0, *self.center)], float), v
+
+    def center_at(self, t) -> np.ndarray:
+        """o(t), the centre at time(s) t: (2,) for a number, (k, 2) for k times."""
+        from .obstacles import track
+        ts = np.atleast_1d(np.asarray(t, float))
+        out = track((self,), ts)[:, 0]
+        return out[0] if np.ndim(t) == 0 else out
+
+
+def _path(name: str, value) -> tuple[tuple[float, float, float], ...]:
+    """A moving obstacle's path: a non-empty list of [t, x, y], finite, from t = 0, times
+    strictly increasing (MATH.md section 11)."""
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ScenarioError(f"`{name}` must be a non-empty list of [t, x, y] points, got {short(value)}")
+    out = []
+    for j, entry in enumerate(value):
+        pt = checks.numbers(f"{name}[{j}]", entry, length=3)
+        if j == 0 and pt[0] != 0.0:
+            raise ScenarioError(f"`{name}[0]` must start at t = 0 (the obstacle's place at the start), got "
+                                f"{short(list(entry))}")
+        if j and not pt[0] > out[-1][0]:
+            raise ScenarioError(f"`{name}[{j}]`: the times must increase strictly, got t = {pt[0]:g} after "
+                                f"t = {out[-1][0]:g}")
+        out.append(pt)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -715,9 +780,15 @@ class Scenario:
                 raise ScenarioError(f"`{label}` (centre {short(list(ob.center))}, radius {ob.radius:g}{extra}) "
                                     f"overlaps link {i + 1} of the arm at the start: the link is "
                                     f"{d[i, k]:.6g} from its centre")
+            # where it stays for good: a fixed obstacle's centre, a path's last point (one
+            # with a velocity moves on: it blocks a centre for a while only)
+            if ob.velocity is not None and ob.moving:
+                continue
+            rest = ob.path[-1][1:] if ob.path is not None else ob.center
             for where, disk in self._disks():
-                if math.dist(disk.center, ob.center) <= reach_k:
-                    raise ScenarioError(f"`{label}` (centre {short(list(ob.center))}, radius {reach_k:g}) "
+                if math.dist(disk.center, rest) <= reach_k:
+                    at = f"ends its path at {short(list(rest))}" if ob.moving else f"centre {short(list(rest))}"
+                    raise ScenarioError(f"`{label}` ({at}, radius {reach_k:g}) "
                                         f"covers the centre of `{where}` {short(list(disk.center))}, "
                                         f"which the arm then can never approach")
 
@@ -807,7 +878,7 @@ class Scenario:
                 v = getattr(obj, f.name)
                 if f.name in skip or v is None:
                     continue
-                out[f.name] = list(v) if isinstance(v, tuple) else v
+                out[f.name] = _plain(v) if isinstance(v, tuple) else v
             return out
         out = {
             "arm": table(self.arm),
@@ -919,7 +990,7 @@ _REQUIRED = {
     "arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
     "landmarks": {"center", "radius", "eta"},
     "target": {"center", "radius", "eta"},
-    "obstacles": {"center", "radius"},
+    "obstacles": {"radius"},
     "control": {"xi", "gain", "tau"},
     "simulation": {"t_final"},
 }
@@ -927,7 +998,7 @@ _OPTIONAL = {
     "arm": {"angle_unit", "joint_types", "length_limits"},
     "landmarks": {"auto"},
     "target": set(),
-    "obstacles": {"beta", "safety"},
+    "obstacles": {"center", "beta", "safety", "velocity", "path"},
     "control": {"switching", "max_joint_speed", "attractor", "max_length_speed"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }

@@ -64,8 +64,9 @@ def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> d
     min_clearance, contact_at = None, None
     if model.m:
         radius = np.array([ob.radius for ob in sc.obstacles], float)
-        gap, safe = clearances_many(phi, model.base, model.fixed, model.jt, model.obstacle_centers, radius,
-                                    model.obstacle_radii - radius)
+        from ..obstacles import centers_at
+        gap, safe = clearances_many(phi, model.base, model.fixed, model.jt, np.ascontiguousarray(centers_at(model, t)),
+                                    radius, model.obstacle_radii - radius)[:2]
         min_clearance = float(np.min(gap))
         hit = np.flatnonzero(~(safe > 0))
         contact_at = float(t[hit[0]]) if hit.size else None

@@ -59,8 +59,8 @@ H21, H22, H23, H24, H25 = (10.12623508344586, -7.487995877610167, -34.8009186155
 H31, H32, H33, H34, H35 = (-0.6762803392801253, 6.087714651680015, 16.43084320892478,
                            24.76722511418386, -6.594389125716872)
 # the stages' times t + alpha_i h and the gamma_i of the df/dt part of a non-autonomous
-# right-hand side (stage i's right-hand side gains h gamma_i df/dt). Every term of L_p is
-# time-invariant today (df/dt = 0), so only the stage times are used: t reaches every term.
+# right-hand side (stage i's right-hand side gains h gamma_i df/dt): used when a term depends
+# on t (a moving obstacle, `dfdt`); a time-invariant run skips it and is unchanged.
 STAGE_ALPHA = np.array([0.0, 0.386, 0.21, 0.63, 1.0, 1.0])
 STAGE_GAMMA = np.array([0.25, -0.1043, 0.1035, -0.03620000000000023, 0.0, 0.0])
 
@@ -343,6 +343,20 @@ def _events(t, phi, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj,
 
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False)
+def _time_derivative(t, y, f, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp, out):
+    """out = df/dt at (t, y), f = f(t, y), by a forward difference in t, as Hairer and
+    Wanner's RODAS does without a user-supplied derivative (IDFX = 0): delta =
+    sqrt(eps max(1e-5, |t|)). Forward, so that at a knot of a moving obstacle's path (where
+    steps start, see `tstops`) it is the derivative of the piece ahead. 0 if t + delta is
+    outside the domain. Overwrites px, py, tj, gp."""
+    n = y.shape[0]
+    delt = math.sqrt(EPS * max(1e-5, abs(t)))
+    sm, _ = rhs(t + delt, y, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp)
+    for i in range(n):
+        out[i] = (ftmp[i] - f[i]) / delt if sm > 0.0 else 0.0
+
+
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def _dense_at(theta, y0, coef, j, out):
     """Rodas dense output y0 + theta A1 + theta^2 A2 + theta^3 A3 of interval j."""
     n = y0.shape[0]
@@ -391,8 +405,13 @@ def _grow(ts, ys, hs, coef, facts):
 
 @njit(cache=_CACHE, error_model="numpy")
 def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
-             structured, max_steps, h0):
+             structured, max_steps, h0, dfdt=False, tstops=np.zeros(0)):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
+
+    dfdt: the right-hand side depends on t (a moving obstacle): each stage's right-hand side
+    gains h gamma_i df/dt (STAGE_GAMMA), df/dt taken once per Jacobian (:func:`_time_derivative`,
+    one more evaluation). tstops (sorted): times where df/dt jumps (the knots of a path); a
+    step ends there rather than cross one (the error estimate assumes a smooth f).
 
     prm is the mode's scalars, fixed and jt the chain (``terms.chain``) and tp, toff the
     terms' parameters (``terms.compose``); the dense path (not structured) takes the whole
@@ -474,6 +493,11 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     ftmp = np.empty(n)
     fa1 = np.empty(NFACTS)
     fat = np.empty(NFACTS)
+    fdt = np.zeros(n)   # df/dt at the Jacobian's point (dfdt only)
+    n_stops = tstops.shape[0]
+    i_stop = 0
+    h_wanted = 0.0
+    at_stop = False
     # speed limit: the scaled gains and the Sherman-Morrison pieces u, M0^{-1} u and w
     geff = gain.copy()
     smu = np.empty(n)
@@ -493,6 +517,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         full_hessian(t, y, cf, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
     tjac[:] = tj
     njev = 1
+    if dfdt:
+        _time_derivative(t, y, f0, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp, fdt)
+        nfev += 1
     facts[0, :] = fa1
     ts[0] = t
     ys[0, :] = y
@@ -538,11 +565,19 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         y_floor = EPS * max(1.0, _max_abs(y))
         f_norm = _max_abs(f0)
         tries = 0
+        while i_stop < n_stops and not tstops[i_stop] > t + 4.0 * t_floor:
+            i_stop += 1
         while True:
             last = False
+            at_stop = False
             if t + h >= t_end or t + 1.0001 * h >= t_end:
                 h = t_end - t
                 last = True
+            elif i_stop < n_stops and tstops[i_stop] < t_end and (t + h >= tstops[i_stop]
+                                                                  or t + 1.0001 * h >= tstops[i_stop]):
+                h_wanted = h
+                h = tstops[i_stop] - t
+                at_stop = True
             if not (h > t_floor) or (tries > 0 and not (h * f_norm > y_floor)):
                 status = STATUS_STEP_TOO_SMALL
                 break
@@ -564,6 +599,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
                 if st == 0:
                     for i in range(n):
                         rb[i] = f0[i]
+                    if dfdt:
+                        for i in range(n):
+                            rb[i] += h * STAGE_GAMMA[0] * fdt[i]
                 else:
                     for i in range(n):
                         a = y[i]
@@ -585,6 +623,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
                             for j in range(st):
                                 c += STAGE_C[st, j] * kk[j, i]
                             rb[i] = fs[i] + ih * c
+                    if dfdt:
+                        for i in range(n):
+                            rb[i] += h * STAGE_GAMMA[st] * fdt[i]
                 solve(structured, geff, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
                       cpiv, rb, kk[st], tmp, y4)
                 if a_j >= 0:
@@ -622,6 +663,11 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         s_j = s1
         a_j = a1
         njev += 1
+        t_new = t_end if last else (tstops[i_stop] if at_stop else t + h)
+        if dfdt:
+            _time_derivative(t_new, y1, f1, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp,
+                             fdt)
+            nfev += 1
         # accepted step [t, t + h]: dense output coefficients
         if k + 1 >= ts.shape[0]:
             ts, ys, hs, coef, facts = _grow(ts, ys, hs, coef, facts)
@@ -633,7 +679,6 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
             coef[j, 1, i] = q2 - q1
             coef[j, 2, i] = -q2
         hs[j] = h
-        t_new = t_end if last else t + h
         # events: downward crossings, located on the dense output
         first_t = np.inf
         first_i = -1
@@ -717,7 +762,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         if rejected_last:
             fac = min(fac, 1.0)
         rejected_last = False
-        if not last:
+        if at_stop:   # the step was cut short at a knot: go on with the one it wanted
+            h = max(h * fac, h_wanted)
+        elif not last:
             h *= fac
         h = min(h, t_end - t) if t < t_end else h
     return (ts[:k].copy(), ys[:k].copy(), hs[:k - 1].copy(), coef[:k - 1].copy(), ev_t[:n_ev].copy(),

@@ -2,8 +2,9 @@
 
 An event is a scalar g(t, y) whose downward zero crossing (+ to -) the integrator locates
 (by root-finding, not at a step boundary). There are three kinds, and every integrator
-understands all three: Python integrators evaluate ``event.value(problem, y)`` (through the
-problem's ``end_effector``, ``end_effector_speed`` and ``domain_margin``), the compiled one
+understands all three: Python integrators evaluate ``event.value(problem, y, t)`` (through the
+problem's ``end_effector``, ``end_effector_speed`` and ``domain_margin``; t matters where a
+term depends on it, a moving obstacle), the compiled one
 evaluates the same quantities in its kernel from the event's fields.
 """
 
@@ -31,7 +32,7 @@ class DiskGap:
     def gap(self, x) -> float:
         return disk_gap(x, (self.cx, self.cy), self.r, self.sign)
 
-    def value(self, problem, y) -> float:
+    def value(self, problem, y, t: float = 0.0) -> float:
         return self.gap(problem.end_effector(y))
 
 
@@ -44,8 +45,8 @@ class Stall:
     goal: DiskGap
     terminal: bool = False
 
-    def value(self, problem, y) -> float:
-        return max(problem.end_effector_speed(y) - self.v_stall, -self.goal.gap(problem.end_effector(y)))
+    def value(self, problem, y, t: float = 0.0) -> float:
+        return max(problem.end_effector_speed(y, t) - self.v_stall, -self.goal.gap(problem.end_effector(y)))
 
 
 @dataclass(frozen=True)
@@ -54,8 +55,8 @@ class Domain:
 
     terminal: bool = True
 
-    def value(self, problem, y) -> float:
-        return problem.domain_margin(y)
+    def value(self, problem, y, t: float = 0.0) -> float:
+        return problem.domain_margin(y, t)
 
 
 Event = DiskGap | Stall | Domain

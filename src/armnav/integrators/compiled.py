@@ -117,12 +117,15 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     chunk = max(MIN_CHUNK, FIRST_CHUNK // model.n) if fixed_chunk is None else max(1, int(fixed_chunk))
     fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
              terminal)
+    # a term that depends on t (a moving obstacle): Rodas4's df/dt part, steps ending at its knots
+    breaks = model.time_breaks
+    timing = (breaks is not None, np.zeros(0) if breaks is None else np.ascontiguousarray(breaks, dtype=float))
     parts = []
     t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
     message = ""
     while True:
         args = fixed + (t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
-                        min(chunk, MAX_STEPS - steps), h)
+                        min(chunk, MAX_STEPS - steps), h) + timing
         began = time.perf_counter()
         with held_signals():  # also while numba loads or compiles it: llvmlite's callbacks swallow signals
             out = k.run_mode(*args)

@@ -84,7 +84,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
                 f"rk4 with dt = {dt:g} would leave the domain D at t = {t:.6g}: joint {joint} "
                 f"breaks {name} > 0 (value {s[k]:.3g}); use a smaller `dt` or method = \"auto\"",
                 t=float(t), joint=joint, constraint=name)
-        w = problem.clearances(y)
+        w = problem.clearances(y, t)
         if len(w) and not np.min(w) > 0:
             i, k = divmod(int(np.argmin(w)), problem.model.m)
             raise DomainError(
@@ -95,7 +95,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     y = np.asarray(y0, float)
     t = float(t0)
     ts, ys, fs = [t], [y.copy()], [problem.fun(t, y)]
-    g_prev = [ev.value(problem, y) for ev in events]
+    g_prev = [ev.value(problem, y, t) for ev in events]
     event_times: list[list[float]] = [[] for _ in events]
     stopped = None
     deadline = options.get("deadline")
@@ -111,13 +111,13 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         y_new, f0 = rk4_step(problem.fun, t, y, t_next - t, check)
         f1 = problem.fun(t_next, y_new)
         interp = _hermite(t, y, f0, t_next, y_new, f1)
-        g_new = [ev.value(problem, y_new) for ev in events]
+        g_new = [ev.value(problem, y_new, t_next) for ev in events]
         first = None
         for i, ev in enumerate(events):
             a, b = g_prev[i], g_new[i]
             if not a > 0 >= b:   # every event is a downward crossing
                 continue
-            te = brentq(lambda s: ev.value(problem, interp(s)), t, t_next, xtol=1e-14,
+            te = brentq(lambda s: ev.value(problem, interp(s), s), t, t_next, xtol=1e-14,
                         rtol=4 * np.finfo(float).eps)
             if ev.terminal:
                 if first is None or te < first[1]:

@@ -56,7 +56,7 @@ def _integrate(problem, t0, y0, t_end, events, options) -> Segment:
     evs = []
     for ev in events:
         def g(t, y, _ev=ev):
-            return _ev.value(problem, y)
+            return _ev.value(problem, y, t)
         g.terminal = ev.terminal
         g.direction = -1
         evs.append(g)

@@ -31,7 +31,9 @@ Write one module with two numba functions over flat arrays (``@njit``; ``cache=T
 
 The signatures are ``value_grad(t, q, px, py, tp, o, grad, diag, gp) -> (value, margin)`` and
 ``hess_dense(t, q, px, py, tp, o, scale, hess, hb)``: t the time, px, py (n+1,) the joint
-positions already computed, the term's own parameters at ``tp[o:]``; ``margin`` is the
+positions already computed (t matters to a time-dependent term: a moving obstacle, whose
+``time_dependence(model)`` returns the times where its t-derivative jumps, None when it is
+time-invariant for that model), the term's own parameters at ``tp[o:]``; ``margin`` is the
 smallest of the quantities that must stay > 0 (its domain; ``inf`` if none). ``pack(model)
 -> np.ndarray``: its parameters, flat floats; an empty array makes the term inactive for
 that model (skipped, value 0).
@@ -74,6 +76,8 @@ class Term:
     separable: bool
     active: Callable = lambda model: True   # False: its value is 0 for this model (skippable)
     space: str = "joint"                    # "joint" (of q) or "task" (of the joint positions)
+    # None: time-invariant for this model; else the times where its t-derivative jumps (may be empty)
+    time_dependence: Callable = lambda model: None
 
     def __post_init__(self):
         if self.space not in ("joint", "task"):
@@ -84,7 +88,8 @@ class Term:
     @classmethod
     def from_module(cls, mod, name: str, separable: bool, active=None, space: str = "joint") -> "Term":
         return cls(name, mod.value_grad, mod.hess_dense, mod.pack, separable,
-                   active or (lambda model: True), space)
+                   active or (lambda model: True), space,
+                   getattr(mod, "time_dependence", lambda model: None))
 
 
 # the bracket's joint-space terms, in the order they are summed

@@ -24,7 +24,8 @@ joint-space ones directly, task-space ones through the chain rule).
 Both the compiled Rodas4 kernel (``integrators/_rodas_kernel.py``) and the NumPy-facing
 functions of :mod:`armnav.lyapunov` call these. The term set comes from ``TERMS`` unless
 :func:`armnav.integrators.kernels.build` loaded this file afresh for another one (``_TERMS`` injected).
-Every function takes the time t (the terms get it; none depends on it yet).
+Every function takes the time t and passes it to the terms (a moving obstacle's centre
+depends on it, MATH.md section 11); the ``*_many`` ones take one time per row.
 """
 
 from __future__ import annotations
@@ -397,21 +398,21 @@ def hessian_at(t, q, prm, fixed, jt, tp, toff):
 
 
 @njit(**_JIT_ALLOC)
-def values_many(t, qs, prms, fixed, jt, tp, toff):
-    """L_p at each row: qs (k, n), prms (k, NPRM) the mode of each row -> (k,)."""
+def values_many(ts, qs, prms, fixed, jt, tp, toff):
+    """L_p at each row: ts (k,) the times, qs (k, n), prms (k, NPRM) the mode of each row -> (k,)."""
     k = qs.shape[0]
     out = np.empty(k)
     for j in range(k):
-        out[j] = value_at(t, qs[j], prms[j], fixed, jt, tp, toff)[0]
+        out[j] = value_at(ts[j], qs[j], prms[j], fixed, jt, tp, toff)[0]
     return out
 
 
 @njit(**_JIT_ALLOC)
-def gradients_many(t, qs, prms, fixed, jt, tp, toff):
-    """dL_p/dq at each row -> (k, n)."""
+def gradients_many(ts, qs, prms, fixed, jt, tp, toff):
+    """dL_p/dq at each row (time ts[j]) -> (k, n)."""
     out = np.empty(qs.shape)
     for j in range(qs.shape[0]):
-        out[j] = gradient_at(t, qs[j], prms[j], fixed, jt, tp, toff)
+        out[j] = gradient_at(ts[j], qs[j], prms[j], fixed, jt, tp, toff)
     return out
 
 

@@ -26,7 +26,19 @@ compiled path solves its linear systems densely.
 
 Costs: value, gradient and the blocks O(n m); the chain rule adds O(n) and O(n^2).
 
-Parameters (``pack``): ``[m, then cx, cy, R, beta for each obstacle]``.
+Moving obstacles (MATH.md section 11): the centre o_k(t) is a function of the time t the
+term is given, computed here (:func:`center`), so that every caller (each integrator, the
+proof checks, the figures) sees the same o(t). It is piecewise linear: knots (t_j, x_j, y_j)
+from t = 0, linear in between, and after the last knot o = p_last + v (t - t_last) (v = 0
+for a path: it holds its last point; v the velocity of an obstacle given one, whose single
+knot is its centre at t = 0). W_ik is then a function of (q, t); this module's gradient and
+Hessian are over q at fixed t, as the controller needs. d/dt at fixed q, which Rodas4 needs
+for a non-autonomous right-hand side, is taken by the kernel (``integrators/_rodas_kernel``).
+
+Parameters (``pack``): ``[m, moving, then cx, cy, R, beta for each obstacle]``, and when
+``moving`` is 1 the motion: one offset per obstacle (from the term's start) to its record
+``[K, vx, vy, t_1, x_1, y_1, ..., t_K, x_K, y_K]``. Without motion (moving = 0) the centres
+are the fixed (cx, cy) and nothing else is read: the time-invariant path is unchanged.
 """
 
 from __future__ import annotations
@@ -39,6 +51,46 @@ from numba import njit
 from .chain import positions
 
 _JIT = dict(cache=True, error_model="numpy", _nrt=False)
+
+
+@njit(inline="always", **_JIT)
+def center(tp, r, t):
+    """o(t) and o'(t) of the motion record at tp[r:] (module docstring): linear between knots,
+    o'(t) the velocity of the piece that starts at or before t (right-sided at a knot). Before
+    the first knot (t < 0) a path holds its first point; one knot is a constant velocity."""
+    nk = int(tp[r])
+    b = r + 3
+    last = b + 3 * (nk - 1)
+    if nk == 1 or t >= tp[last]:
+        vx, vy = tp[r + 1], tp[r + 2]
+        return tp[last + 1] + vx * (t - tp[last]), tp[last + 2] + vy * (t - tp[last]), vx, vy
+    if not t > tp[b]:
+        return tp[b + 1], tp[b + 2], 0.0, 0.0
+    lo = 0
+    hi = nk - 1   # t_lo <= t < t_hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if tp[b + 3 * mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    j0 = b + 3 * lo
+    j1 = b + 3 * hi
+    span = tp[j1] - tp[j0]
+    vx = (tp[j1 + 1] - tp[j0 + 1]) / span
+    vy = (tp[j1 + 2] - tp[j0 + 2]) / span
+    s = t - tp[j0]
+    return tp[j0 + 1] + vx * s, tp[j0 + 2] + vy * s, vx, vy
+
+
+@njit(inline="always", **_JIT)
+def _centre_k(tp, o, m, k, t):
+    """Obstacle k's centre at t: the fixed (cx, cy), or o(t) of its motion record."""
+    if tp[o + 1] == 0.0:
+        b = o + 2 + 4 * k
+        return tp[b], tp[b + 1]
+    ox, oy, _, _ = center(tp, o + int(tp[o + 2 + 4 * m + k]), t)
+    return ox, oy
 
 
 @njit(**_JIT)
@@ -57,8 +109,9 @@ def value_grad(t, q, px, py, tp, o, grad, diag, gp):
         uy = py[i + 1] - ay
         inv_uu = 1.0 / (ux * ux + uy * uy)
         for k in range(m):
-            b = o + 1 + 4 * k
-            ox, oy, rr, beta = tp[b], tp[b + 1], tp[b + 2], tp[b + 3]
+            b = o + 2 + 4 * k
+            ox, oy = _centre_k(tp, o, m, k, t)
+            rr, beta = tp[b + 2], tp[b + 3]
             sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) * inv_uu))
             ex = ax + sp * ux - ox
             ey = ay + sp * uy - oy
@@ -91,8 +144,9 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
         uu = ux * ux + uy * uy
         inv_uu = 1.0 / uu
         for k in range(m):
-            b = o + 1 + 4 * k
-            ox, oy, rr, beta = tp[b], tp[b + 1], tp[b + 2], tp[b + 3]
+            b = o + 2 + 4 * k
+            ox, oy = _centre_k(tp, o, m, k, t)
+            rr, beta = tp[b + 2], tp[b + 3]
             sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
             interior = 0.0 < sp < 1.0
             sp = min(1.0, max(0.0, sp))
@@ -132,22 +186,68 @@ def pack(model) -> np.ndarray:
     m = model.m
     if m == 0:
         return np.zeros(0)   # inactive: skipped
-    out = np.empty(1 + 4 * m)
-    out[0] = m
+    motion = getattr(model, "obstacle_motion", None)
+    head = np.empty(2 + 4 * m)
+    head[0] = m
+    head[1] = 1.0 if motion is not None else 0.0
     for k in range(m):
-        out[1 + 4 * k:5 + 4 * k] = (*model.obstacle_centers[k], model.obstacle_radii[k], model.obstacle_beta[k])
+        head[2 + 4 * k:6 + 4 * k] = (*model.obstacle_centers[k], model.obstacle_radii[k], model.obstacle_beta[k])
+    if motion is None:
+        return head
+    return np.concatenate([head, motion_records(*motion, start=head.size)])
+
+
+def motion_records(knots, velocities, start: int = 0) -> np.ndarray:
+    """The motion part of the parameters (module docstring): one offset per obstacle, counted
+    from ``start`` entries before this block, then each record [K, vx, vy, knots...].
+    knots: one (K_k, 3) array of (t, x, y) per obstacle; velocities (m, 2), after the last knot."""
+    m = len(knots)
+    offs = np.empty(m)
+    recs = []
+    at = start + m
+    for k, (kn, v) in enumerate(zip(knots, velocities)):
+        kn = np.asarray(kn, float).reshape(-1, 3)
+        offs[k] = at
+        recs.append(np.concatenate([[kn.shape[0], v[0], v[1]], kn.ravel()]))
+        at += recs[-1].size
+    return np.concatenate([offs] + recs)
+
+
+def time_dependence(model):
+    """None when every centre is fixed; else the times where o(t) has a corner (its knots
+    after t = 0), at which an integrator should end a step (``Term.time_dependence``)."""
+    motion = getattr(model, "obstacle_motion", None)
+    if motion is None or model.m == 0:
+        return None
+    times = np.concatenate([np.asarray(kn, float).reshape(-1, 3)[:, 0] for kn in motion[0]])
+    return np.unique(times[times > 0.0])
+
+
+@njit(cache=True, error_model="numpy")
+def centers_many(rec, m, ts):
+    """o_k(t) of m motion records (``motion_records(..., start=0)``) at each time: ts (k,) -> (k, m, 2)."""
+    out = np.empty((ts.shape[0], m, 2))
+    for j in range(ts.shape[0]):
+        for k in range(m):
+            ox, oy, _, _ = center(rec, int(rec[k]), ts[j])
+            out[j, k, 0] = ox
+            out[j, k, 1] = oy
     return out
 
 
 @njit(cache=True, error_model="numpy")
 def clearances_many(phis, base, fixed, jt, centers, radii, safety):
-    """Per row of phis (k, n), the joint states of the chain (fixed, jt): min_ik (d_ik - radius_k),
-    the distance from the arm to the nearest obstacle boundary, and
-    min_ik (d_ik - radius_k - safety_k) (> 0 iff every W_ik > 0). -> (k,), (k,)."""
+    """Per row r of phis (k, n), the joint states of the chain (fixed, jt), against the
+    obstacles where they are at that row's time, centers[r] (k, m, 2): min_ik (d_ik - radius_k),
+    the distance from the arm to the nearest obstacle boundary, min_ik (d_ik - radius_k -
+    safety_k) (> 0 iff every W_ik > 0), and where that margin is smallest: the link i and
+    the obstacle k (0-based). -> (k,), (k,), (k,), (k,)."""
     k, n = phis.shape
-    m = centers.shape[0]
+    m = centers.shape[1]
     gap = np.empty(k)
     safe = np.empty(k)
+    link = np.zeros(k, np.int64)
+    which = np.zeros(k, np.int64)
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     for r in range(k):
@@ -159,10 +259,14 @@ def clearances_many(phis, base, fixed, jt, centers, radii, safety):
             uy = py[i + 1] - py[i]
             uu = ux * ux + uy * uy
             for j in range(m):
-                sp = min(1.0, max(0.0, ((centers[j, 0] - px[i]) * ux + (centers[j, 1] - py[i]) * uy) / uu))
-                d = math.hypot(px[i] + sp * ux - centers[j, 0], py[i] + sp * uy - centers[j, 1])
+                cx, cy = centers[r, j, 0], centers[r, j, 1]
+                sp = min(1.0, max(0.0, ((cx - px[i]) * ux + (cy - py[i]) * uy) / uu))
+                d = math.hypot(px[i] + sp * ux - cx, py[i] + sp * uy - cy)
                 g = min(g, d - radii[j])
-                sf = min(sf, d - radii[j] - safety[j])
+                if d - radii[j] - safety[j] < sf:
+                    sf = d - radii[j] - safety[j]
+                    link[r] = i
+                    which[r] = j
         gap[r] = g
         safe[r] = sf
-    return gap, safe
+    return gap, safe, link, which
