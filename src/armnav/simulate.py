@@ -22,7 +22,7 @@ from .errors import OrderingWarning, ScenarioError
 from .integrators.signal_guard import checkpoint
 from .integrators import BY_NAME, METHODS, DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
-from .outcome import assemble
+from .outcome import assemble, obstacle_contact
 from .result import Result
 from .scenario import Scenario, check_tolerances
 from .status import message as status_message
@@ -353,13 +353,17 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
             t, phi, x, speed = last(seg, dyn)
             if reason is None and stalled(p_run, x, speed):
                 break
+        if reason in ("failed", "domain"):
+            # a moving obstacle that caught a link ends the run honestly, whichever way the
+            # integrator saw it (steps vanishing in the squeeze, or the domain event)
+            failure = obstacle_contact(scenario, model, t, phi, p)
         if reason == "failed":
-            failure = status_message("failed_integrator", t=t, p=p, why=seg.message)
+            failure = failure or status_message("failed_integrator", t=t, p=p, why=seg.message)
             if deadline is not None and time.perf_counter() >= deadline:
                 failure = _out_of_time(t, p, opts)
             break
         if reason == "domain":
-            failure = status_message("failed_domain", t=t, p=p)
+            failure = failure or status_message("failed_domain", t=t, p=p)
             break
         if reason == "switch":
             log.switch_times.append(t)

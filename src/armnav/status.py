@@ -56,6 +56,9 @@ MESSAGES = {
                          "{need} (landmark {name} at ({cx:g}, {cy:g}))"),
     "failed_integrator": "the integrator failed at t = {t:.6g} in mode {p}: {why}",
     "failed_domain": "the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)",
+    "failed_obstacle": ("{who} (moving) caught link {link} at t = {t:.6g} in mode {p}: the link's clearance to "
+                        "it fell from {before:.4g} at t = 0 to {after:.3g}, lost by {lost:.4g}; the obstacle moves "
+                        "faster than the arm can get out of its way"),
     "failed_out_of_time": ("out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its "
                            "budget (`max_wall_s` = {budget:g} s)"),
     "failed_nonfinite": ("the state is not finite (float64 overflow) from t = {t:.6g}: the scenario's "

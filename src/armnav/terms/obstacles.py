@@ -51,6 +51,10 @@ from numba import njit
 from .chain import positions
 
 _JIT = dict(cache=True, error_model="numpy", _nrt=False)
+# With moving obstacles the margin is W_ik - CONTACT R_k^2 (about d_ik - R_k > CONTACT R_k):
+# an obstacle that comes that close has outrun the arm, and the run ends there (a contact, the
+# clearance lost) instead of integrating a squeeze of the barrier into ever smaller steps.
+CONTACT = 1e-6
 
 
 @njit(inline="always", **_JIT)
@@ -95,12 +99,14 @@ def _centre_k(tp, o, m, k, t):
 
 @njit(**_JIT)
 def value_grad(t, q, px, py, tp, o, grad, diag, gp):
-    """B (returned with min_ik W_ik) and gp += dB/dP_k, O(n m); grad and diag are left alone
-    (a task-space term: the chain rule is :func:`armnav.terms.chain.pull_back`)."""
+    """B (returned with min_ik W_ik, less CONTACT R_k^2 when the obstacles move) and
+    gp += dB/dP_k, O(n m); grad and diag are left alone (a task-space term: the chain rule is
+    :func:`armnav.terms.chain.pull_back`)."""
     n = q.shape[0]
     m = int(tp[o])
     if m == 0:
         return 0.0, np.inf
+    moving = tp[o + 1] != 0.0
     big_b = 0.0
     wmin = np.inf
     for i in range(n):
@@ -116,8 +122,9 @@ def value_grad(t, q, px, py, tp, o, grad, diag, gp):
             ex = ax + sp * ux - ox
             ey = ay + sp * uy - oy
             w = 0.5 * (ex * ex + ey * ey - rr * rr)
-            if not w >= wmin:
-                wmin = w
+            wm = w - CONTACT * rr * rr if moving else w
+            if not wm >= wmin:
+                wmin = wm
             iw = 1.0 / w
             qq = beta * iw
             big_b += qq
