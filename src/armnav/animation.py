@@ -159,6 +159,8 @@ class _Frames:
         self.path = chain.positions(result.at(fine_t))[:, -1]  # (fine, 2)
         switches = sorted(result.switch_times)
         self.mode = [1 + bisect.bisect_right(switches, float(t)) for t in self.t]
+        from .obstacles import track
+        self.obstacles = track(result.scenario.obstacles, self.t)   # (frames, m, 2): where each is
 
 
 def _limits(result, frames):
@@ -261,7 +263,7 @@ class Movie:
         from matplotlib.figure import Figure
         from matplotlib.patches import Circle
 
-        from .plotting import draw_arm, draw_scene
+        from .plotting import draw_arm, draw_obstacle_paths, draw_scene
 
         self.result, self.warp, self.n_frames = result, warp, n_frames
         self.frames = frames = _Frames(result, warp, n_frames)
@@ -270,7 +272,8 @@ class Movie:
         self.fig = fig = Figure(figsize=(2 * round(3.0 * dpi) / dpi, 2 * round(3.4 * dpi) / dpi), dpi=dpi)
         FigureCanvasAgg(fig)
         self.axes = ax, tl = (fig.add_axes((0.09, 0.17, 0.88, 0.72)), fig.add_axes((0.09, 0.07, 0.88, 0.033)))
-        draw_scene(ax, sc)
+        draw_scene(ax, sc, moving=False)   # a moving obstacle is drawn frame by frame (below)
+        draw_obstacle_paths(ax, sc, float(frames.t[-1]))
         ax.plot(*sc.arm.base, "ks", ms=7)
         ax.plot(*frames.path[0], "o", color="tab:green", ms=5)
         lo, hi = _limits(result, frames)
@@ -305,10 +308,21 @@ class Movie:
         self._done = tl.axvspan(0, 0, color="tab:green", alpha=0.35, lw=0)
         self._cursor = tl.axvline(0, color="k", lw=1.5, zorder=4)
         self._disks = list(sc.landmarks) + [sc.target]
+        self._obstacles = []   # (k, its disk[, its safety ring]) of each moving obstacle
+        for k, ob in enumerate(sc.obstacles):
+            if ob.moving:
+                parts = [Circle(frames.obstacles[0, k], ob.radius, color="0.3", alpha=0.6, lw=0)]
+                if ob.safety > 0:
+                    parts.append(Circle(frames.obstacles[0, k], ob.radius + ob.safety, fill=False, color="0.3",
+                                        ls="--", lw=0.8))
+                for c in parts:
+                    ax.add_patch(c)
+                self._obstacles.append((k, parts))
 
     @property
     def moving(self):
-        return (self._path, self._arm, self._goal, self._label, self._done, self._cursor)
+        return (self._path, self._arm, self._goal, self._label, self._done, self._cursor,
+                *(c for _, parts in self._obstacles for c in parts))
 
     def draw(self, k: int) -> None:
         f = self.frames
@@ -322,6 +336,9 @@ class Movie:
         self._done.set_x(0)
         self._done.set_width(f.u[k])
         self._cursor.set_xdata([f.u[k], f.u[k]])
+        for j, parts in self._obstacles:
+            for c in parts:
+                c.set_center(f.obstacles[k, j])
 
     def render(self, k: int) -> np.ndarray:
         """Frame k as an (H, W, 4) uint8 array."""

@@ -74,10 +74,10 @@ def _compiled_field(model):
     i_t, i_phi, i_out = names.index("t"), names.index("q"), names.index("out")
     px, py = pool["px"], pool["py"]
 
-    def field(phi, p):
+    def field(phi, p, t=0.0):
         out = np.empty(n)
         args = templates[p - 1].copy()
-        args[i_t], args[i_phi], args[i_out] = 0.0, phi, out
+        args[i_t], args[i_phi], args[i_out] = float(t), phi, out
         smin, speed = rhs(*args)[:2]
         return out, speed, smin, px[n], py[n]
     return field
@@ -87,16 +87,16 @@ def _numpy_field(model):
     from .dynamics import ModeDynamics
     dyns = {}
 
-    def field(phi, p):
+    def field(phi, p, t=0.0):
         dyn = dyns.get(p)
         if dyn is None:
             dyn = dyns[p] = ModeDynamics(model, p)
         pts = model.chain.positions(phi)
         x, y = float(pts[-1, 0]), float(pts[-1, 1])
-        smin = dyn.domain_margin(phi)   # joint-limit margins S_k and obstacle clearances W_ik
+        smin = dyn.domain_margin(phi, t)   # joint-limit margins S_k and obstacle clearances W_ik
         if not smin > 0:
             return np.zeros(model.n), 0.0, smin, x, y
-        v = dyn.velocity(phi)
+        v = dyn.velocity(phi, t)
         return v, float(np.linalg.norm(v @ model.chain.columns(pts, phi))), smin, x, y
     return field
 
@@ -183,8 +183,8 @@ class Controller:
         phi : array_like of float
             (n,) the measured joint angles (rad).
         t : float, optional
-            The time of the measurement, recorded in ``switch_times`` when the mode advances
-            (default: the number of commands since the reset).
+            The time of the measurement, recorded in ``switch_times`` when the mode advances,
+            and where a moving obstacle is (default: the number of commands since the reset).
 
         Returns
         -------
@@ -208,7 +208,7 @@ class Controller:
             t = self._commands
         if phi.shape != (self.n,):
             raise ValueError(f"`phi` must have shape ({self.n},), got {phi.shape}")
-        v, speed, smin, x, y = self._field(phi, self.mode)
+        v, speed, smin, x, y = self._field(phi, self.mode, t)
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"`phi` must be finite, got {phi.tolist()!r}")
         self._commands += 1
@@ -222,7 +222,7 @@ class Controller:
             self.switch_times.append(float(t))
             switched = True
         if switched:
-            v, speed, smin, x, y = self._field(phi, self.mode)
+            v, speed, smin, x, y = self._field(phi, self.mode, t)
         self.end_effector, self.speed, self.margin = (x, y), float(speed), float(smin)
         if not smin > 0:
             self.status = OUTSIDE

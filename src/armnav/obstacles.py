@@ -61,3 +61,14 @@ def centers_at(model, ts) -> np.ndarray:
         return np.broadcast_to(model.obstacle_centers, (ts.size,) + model.obstacle_centers.shape)
     from .terms.obstacles import centers_many, motion_records
     return centers_many(motion_records(*model.obstacle_motion), model.m, ts)
+
+
+def require_static(scenario, feature: str) -> None:
+    """Refuse, before any work, a scenario with a moving obstacle for a feature that treats
+    obstacles as fixed (one line naming the field and the feature)."""
+    for k, ob in enumerate(getattr(scenario, "obstacles", ())):
+        if ob.moving:
+            from .errors import ScenarioError
+            field = "velocity" if ob.velocity is not None else "path"
+            raise ScenarioError(f"`obstacles[{k}].{field}`: {feature} does not support moving obstacles yet; "
+                                f"`armnav run`, sweep, tune, physics and armnav.simulate do")

@@ -629,6 +629,8 @@ def plan(scenario: Scenario, **options) -> Plan:
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     opts = PlanOptions(**options)
+    from .obstacles import require_static
+    require_static(scenario, "`armnav plan` (its escape landmarks around obstacles)")
     if scenario.control.switching != "reach":
         raise ScenarioError(f"`control.switching` must be \"reach\" for `armnav plan` (added landmarks break "
                             f"the ordering of Def. 3 that rule \"paper\" needs), got {scenario.control.switching!r}")

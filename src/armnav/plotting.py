@@ -94,9 +94,10 @@ def snapshot_indices(result, count: int = 6) -> list[int]:
     return sorted(set(idx))
 
 
-def draw_scene(ax, scenario, *, label=True):
+def draw_scene(ax, scenario, *, label=True, moving=True):
     """Landmarks (the user's numbered LM1.., automatic ones from `armnav plan` a1.., orange and
-    dashed), the target and, when a scenario has them, obstacles."""
+    dashed), the target and, when a scenario has them, obstacles (a moving one where it is at
+    t = 0, unless ``moving`` is False: an animation draws it frame by frame)."""
     from matplotlib.patches import Circle
     for p, lm in enumerate(scenario.landmarks, start=1):
         if lm.auto:   # added by `armnav plan`: orange, dashed, numbered a1, a2, ..
@@ -116,11 +117,41 @@ def draw_scene(ax, scenario, *, label=True):
     if label:
         ax.annotate("target", tg.center, xytext=(6, 6), textcoords="offset points", color="tab:red")
     for k, ob in enumerate(getattr(scenario, "obstacles", ())):
+        if getattr(ob, "moving", False) and not moving:
+            continue
         ax.add_patch(Circle(ob.center, ob.radius, color="0.3", alpha=0.6, lw=0))
         if getattr(ob, "safety", 0.0) > 0:
             ax.add_patch(Circle(ob.center, ob.radius + ob.safety, fill=False, color="0.3", ls="--", lw=0.8))
         if label:
             ax.annotate(f"O{k + 1}", ob.center, xytext=(6, -12), textcoords="offset points", color="0.3")
+
+
+def draw_obstacle_paths(ax, scenario, t_end: float, times=()) -> None:
+    """Each moving obstacle's centre over [0, t_end] (dotted) and, faded, its disk at the given
+    times (MATH.md section 11). Neither widens the axes: a fast obstacle's path may run far
+    out of the arm's workspace."""
+    from matplotlib.patches import Circle
+
+    from .obstacles import track
+    obs = getattr(scenario, "obstacles", ())
+    moving = [k for k, ob in enumerate(obs) if ob.moving]
+    if not moving:
+        return
+    knots = [p[0] for k in moving if obs[k].path is not None for p in obs[k].path if p[0] <= t_end]
+    ts = np.union1d(np.linspace(0.0, t_end, 400), knots)
+    c = track(obs, ts)
+    at = track(obs, list(times)) if len(times) else None
+    for j, k in enumerate(moving):
+        ax.plot(c[:, k, 0], c[:, k, 1], ls=":", color="0.3", lw=1.0, scalex=False, scaley=False,
+                label="moving obstacle's path" if j == 0 else None)
+        drawn = obs[k].center
+        for i, t in enumerate(times):
+            if t <= 0.0 or np.hypot(*(at[i, k] - drawn)) < 0.5 * obs[k].radius:   # not moved since
+                continue
+            drawn = at[i, k]
+            ax.add_artist(Circle(at[i, k], obs[k].radius, color="0.3", alpha=0.12, lw=0))
+            ax.annotate(f"{t:.3g}", at[i, k], fontsize=6, color="0.45", ha="center", va="center",
+                        annotation_clip=True)
 
 
 def draw_arm(ax, points, **kw):
@@ -144,6 +175,7 @@ def workspace(result, ax=None, snapshots: int = 6):
     ax.plot(result.end_effector[:, 0], result.end_effector[:, 1], color="tab:green", lw=1.2,
             label="end-effector path")
     idx = snapshot_indices(result, snapshots)
+    draw_obstacle_paths(ax, sc, float(result.t[-1]), [float(result.t[i]) for i in idx])
     cmap = plt.get_cmap("viridis")
     for j, i in enumerate(idx):
         shade = cmap(j / max(1, len(idx) - 1))

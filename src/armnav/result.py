@@ -215,6 +215,31 @@ class Result:
 
     @_summarized
     @property
+    def moving_obstacles(self) -> list:
+        """The obstacles that move (MATH.md section 11), each as ``{"obstacle": k, "velocity":
+        [vx, vy]}`` or ``{"obstacle": k, "path": [[t, x, y], ...]}`` with its centre at t = 0 and
+        at the last sample (``center_start``, ``center_end``); empty when none moves."""
+        from .obstacles import track
+        obs = self.scenario.obstacles
+        moving = [k for k, ob in enumerate(obs) if ob.moving]
+        if not moving:
+            return []
+        ends = track(obs, [0.0, float(self.t[-1])])
+        out = []
+        for k in moving:
+            ob = obs[k]
+            rec = {"obstacle": k}
+            if ob.velocity is not None:
+                rec["velocity"] = list(ob.velocity)
+            else:
+                rec["path"] = [list(p) for p in ob.path]
+            rec["center_start"] = ends[0, k].tolist()
+            rec["center_end"] = ends[1, k].tolist()
+            out.append(rec)
+        return out
+
+    @_summarized
+    @property
     def switching(self) -> str:
         """The switching rule that ran: ``"reach"`` or ``"paper"``."""
         return self.scenario.control.switching
@@ -329,7 +354,11 @@ class Result:
                else f" (limit {_limit_text(self.scenario.control.max_joint_speed)})"),
         ]
         if self.min_clearance is not None:
-            lines.append(f"min clearance: {self.min_clearance:.6g} from the nearest obstacle "
+            moving = any(ob.moving for ob in self.scenario.obstacles)
+            when = ""
+            if moving and self.clearance is not None and len(self.clearance):
+                when = f" at t = {float(self.t[int(np.argmin(self.clearance))]):.4g}, obstacles where they were then"
+            lines.append(f"min clearance: {self.min_clearance:.6g} from the nearest obstacle{when} "
                          f"({'kept' if self.clearance_kept else 'OBSTACLE HIT'})")
         return "\n".join(lines)
 

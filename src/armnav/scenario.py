@@ -523,8 +523,8 @@ class Obstacle:
     0.01
     """
 
-    center: tuple[float, float] | None
-    radius: float
+    center: tuple[float, float] | None = None
+    radius: float = None   # type: ignore[assignment]  (required: checked below)
     beta: float = DEFAULT_OBSTACLE_BETA
     safety: float = 0.0
     velocity: tuple[float, float] | None = None

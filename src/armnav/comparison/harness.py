@@ -124,6 +124,8 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     from ..chain import require_revolute
     require_revolute(scenario, "`armnav compare` (its baselines)")
+    from ..obstacles import require_static
+    require_static(scenario, "`armnav compare` (its baselines)")
     names = _known("methods", list(METHODS) if methods is None else methods)
     for m in names:
         pkg = missing_package(m)

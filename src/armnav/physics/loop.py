@@ -32,7 +32,7 @@ from .. import checks
 from ..controller import OUTSIDE, Controller
 from ..errors import ScenarioError
 from ..files import write_text
-from ..obstacles import distances as obstacle_distances
+from ..obstacles import distances as obstacle_distances, track as obstacle_track
 from ..scenario import landmark_label
 from ..status import message as status_message
 from .mjcf import mjcf
@@ -240,7 +240,6 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     keep = max(1, int(round(spec.control_rate / RECORD_RATE)))
     kv, limit = phys.servo_gain, phys.torque_limit
     obstacles = tuple(getattr(scenario, "obstacles", ()))
-    ob_centers = np.array([ob.center for ob in obstacles], float).reshape(-1, 2)
     ob_radii = np.array([ob.radius for ob in obstacles], float)
 
     chunk_q = np.empty((CHUNK, n))
@@ -265,8 +264,9 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             return
         pts = chain.positions(chunk_q[:filled])
         ee_all[upto - filled:upto] = pts[:, -1]
-        if obstacles:
-            d = obstacle_distances(pts, ob_centers) - ob_radii
+        if obstacles:   # each obstacle where it is at each control step (moving ones too)
+            centers = obstacle_track(obstacles, np.arange(upto - filled, upto) * period)
+            d = obstacle_distances(pts, centers[:, None]) - ob_radii
             min_clear = min(min_clear, float(np.min(d)))
 
     k = 0
@@ -375,7 +375,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
 def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h):
     p = ctl.mode
     if left is not None:
-        return ("failed", status_message("physics_left_domain", t=left, p=p, where=_worst_joint(ctl.model, left_phi),
+        return ("failed", status_message("physics_left_domain", t=left, p=p, where=_worst_joint(ctl.model, left_phi, left),
                                          torque=float(np.max(limit))), None)
     if ctl.status == "reached":
         via = f"through all {h} landmarks" if h > 1 else "through its landmark" if h else "(no landmarks)"
@@ -391,10 +391,10 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
     return "timeout", status_message("physics_timeout", t_end=t_end, p=p, gap=gap, need=need), None
 
 
-def _worst_joint(m, phi):
+def _worst_joint(m, phi, t=0.0):
     from ..dynamics import ModeDynamics, constraint_name
     from ..lyapunov import joint_margins
-    w = ModeDynamics(m, 1).clearances(phi)
+    w = ModeDynamics(m, 1).clearances(phi, t)
     if w.size and np.min(w) <= 0:
         i, k = divmod(int(np.argmin(w)), m.m)
         return f"link {i + 1} inside obstacle {k + 1}'s safety disk"

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..animation import DURATION, _nice_ticks, choose_warp
 from ..lyapunov import lyapunov_many
+from ..obstacles import track
 from ..model import Model
 from ..outcome import _margins_all
 
@@ -61,6 +62,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     :func:`joint_stride`), ``lyapunov`` (L_p of the active mode), ``margin`` (min_k S_k) and, with obstacles,
     ``clearance`` (and ``clearance_min``: the run's own minimum clearance, ``value``, where it
     falls, ``t`` and ``u``, maybe between frames). Positions are rounded to ~1e-4 of the arm's length (a hundredth of a pixel), angles to 1e-6 rad.
+    ``obstacle_centers`` (per frame, [x, y] of every obstacle) when an obstacle moves.
     ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
     (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
     """
@@ -80,7 +82,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     stride = joint_stride(arm.n, count)
     drawn = np.unique(np.r_[np.arange(0, arm.n + 1, stride), arm.n])     # base .. end effector
     model = Model.from_scenario(sc)
-    lyap = lyapunov_many(model, mode, phi)
+    lyap = lyapunov_many(model, mode, phi, t)   # t: where a moving obstacle is
     margin = _margins_all(model, phi)
     total = float(np.sum(lengths))
     decimals = max(0, int(math.ceil(-math.log10(total * 1e-4))))
@@ -129,6 +131,9 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         "switch_u": [float(warp.inverse(s)) for s in result.switch_times],
         "duration": DURATION,
         "scenario": sc.to_dict(),
+        # per frame, every obstacle's centre [x, y] when one moves (MATH.md section 11), else null
+        "obstacle_centers": (_round(track(sc.obstacles, t), decimals)
+                             if any(ob.moving for ob in sc.obstacles) else None),
     }
 
 

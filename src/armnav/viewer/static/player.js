@@ -99,6 +99,11 @@
       const label = svg("text", { fill: "#fff", "text-anchor": "middle", "dominant-baseline": "central",
                                   "pointer-events": "none" }, hd);
       label.textContent = `O${i + 1}`;
+      S.obstacleAt = S.obstacleAt || [];
+      S.obstacleAt[i] = (x, y) => {   // a moving obstacle is drawn where it is at the frame's time
+        for (const c of [body, safety]) { c.setAttribute("cx", sx(x)); c.setAttribute("cy", sy(y)); }
+        label.setAttribute("x", sx(x)); label.setAttribute("y", sy(y));
+      };
       S.items.push(() => {
         const [x, y] = o.center;
         for (const [c, r] of [[body, o.radius], [safety, o.radius + (o.safety || 0)]]) {
@@ -240,6 +245,9 @@
       joints[i].setAttribute("cx", sx(flat[2 * i])); joints[i].setAttribute("cy", sy(flat[2 * i + 1]));
     }
     $("path-done").setAttribute("points", eePoints(run, k));
+    if (run.obstacle_centers && S.obstacleAt) {
+      run.obstacle_centers[k].forEach(([x, y], i) => { if (S.obstacleAt[i]) S.obstacleAt[i](x, y); });
+    }
     const p = run.mode[k];
     const sd = run.scenario.landmarks.concat([run.scenario.target])[Math.min(p, run.n_landmarks + 1) - 1];
     const goal = $("goal");
