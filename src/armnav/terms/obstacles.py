@@ -68,7 +68,7 @@ def center(tp, r, t):
     if nk == 1 or t >= tp[last]:
         vx, vy = tp[r + 1], tp[r + 2]
         return tp[last + 1] + vx * (t - tp[last]), tp[last + 2] + vy * (t - tp[last]), vx, vy
-    if not t > tp[b]:
+    if t < tp[b]:
         return tp[b + 1], tp[b + 2], 0.0, 0.0
     lo = 0
     hi = nk - 1   # t_lo <= t < t_hi
