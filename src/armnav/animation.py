@@ -169,6 +169,8 @@ class _Frames:
         self.path = chain.positions(result.at(fine_t))[:, -1]  # (fine, 2)
         switches = sorted(result.switch_times)
         self.mode = [1 + bisect.bisect_right(switches, float(t)) for t in self.t]
+        from .obstacles import track
+        self.obstacles = track(result.scenario.obstacles, self.t)   # (frames, m, 2): where each is
 
 
 def _limits(result, frames):
@@ -275,7 +277,7 @@ class Movie:
         from matplotlib.figure import Figure
         from matplotlib.patches import Circle
 
-        from .plotting import arm_colour, draw_arm, draw_obstacles, draw_scene
+        from .plotting import arm_colour, draw_arm, draw_obstacle_paths, draw_obstacles, draw_scene
 
         self.result, self.warp, self.n_frames = result, warp, n_frames
         self.tracks = tracks(result)
@@ -288,15 +290,17 @@ class Movie:
         FigureCanvasAgg(fig)
         top = 0.72 - (0.035 * len(self.tracks) if many else 0.0)   # room for a line per arm
         self.axes = ax, tl = (fig.add_axes((0.09, 0.17, 0.88, top)), fig.add_axes((0.09, 0.07, 0.88, 0.033)))
+        # a moving obstacle is drawn frame by frame (below), its path once
         if many:
-            draw_obstacles(ax, sc.obstacles)
+            draw_obstacles(ax, sc.obstacles, moving=False)
         for a, (r, f, c) in enumerate(zip(self.tracks, self.frames, self.colours)):
             if many:
                 draw_scene(ax, r.scenario, colour=c, prefix=f"arm {a + 1} ", obstacles=False)
             else:
-                draw_scene(ax, r.scenario)
+                draw_scene(ax, r.scenario, moving=False)
             ax.plot(*r.scenario.arm.base, "s", color=c or "k", ms=7)
             ax.plot(*f.path[0], "o", color=c or "tab:green", ms=5)
+        draw_obstacle_paths(ax, sc, float(self.frames[0].t[-1]))
         lo, hi = _limits(result, self.frames)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
@@ -343,10 +347,22 @@ class Movie:
         self._done = tl.axvspan(0, 0, color="tab:green", alpha=0.35, lw=0)
         self._cursor = tl.axvline(0, color="k", lw=1.5, zorder=4)
         self._disks = [list(r.scenario.landmarks) + [r.scenario.target] for r in self.tracks]
+        self._obstacles = []   # (k, its disk[, its safety ring]) of each moving obstacle
+        first = self.frames[0]
+        for k, ob in enumerate(sc.obstacles):
+            if ob.moving:
+                parts = [Circle(first.obstacles[0, k], ob.radius, color="0.3", alpha=0.6, lw=0)]
+                if ob.safety > 0:
+                    parts.append(Circle(first.obstacles[0, k], ob.radius + ob.safety, fill=False, color="0.3",
+                                        ls="--", lw=0.8))
+                for c in parts:
+                    ax.add_patch(c)
+                self._obstacles.append((k, parts))
 
     @property
     def moving(self):
-        return (*self._paths, *self._arms, *self._goals, self._label, self._done, self._cursor)
+        return (*self._paths, *self._arms, *self._goals, self._label, self._done, self._cursor,
+                *(c for _, parts in self._obstacles for c in parts))
 
     def draw(self, k: int) -> None:
         lines = []
@@ -368,6 +384,9 @@ class Movie:
         self._done.set_x(0)
         self._done.set_width(u)
         self._cursor.set_xdata([u, u])
+        for j, parts in self._obstacles:
+            for c in parts:
+                c.set_center(self.frames[0].obstacles[k, j])
 
     def render(self, k: int) -> np.ndarray:
         """Frame k as an (H, W, 4) uint8 array."""

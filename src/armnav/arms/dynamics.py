@@ -123,7 +123,7 @@ class ArmsDynamics:
         return disk_gap(x, (g[:, 0], g[:, 1]), g[:, 2], g[:, 3])
 
     def kernel_inputs(self, events):
-        """(kernel, where, fixed inputs, structured, n) for ``integrators.compiled``."""
+        """(kernel, where, fixed inputs, structured, n, timing) for ``integrators.compiled``."""
         slot = {ArmsStall: 0, Domain: 1, ArmsGoal: 2}
         where = [-1, -1, -1]
         active = np.zeros(3, np.bool_)
@@ -141,4 +141,5 @@ class ArmsDynamics:
                 goal[4] = ev.v_stall
         fixed = (self.prm, goal, self.fixed, self.jt, self.tp, self.toff, self.model.gain, self.vmax, active,
                  terminal)
-        return self.model.kernel, where, fixed, False, self.model.n
+        from ..integrators.compiled import timing
+        return self.model.kernel, where, fixed, False, self.model.n, timing(self.model.time_breaks)

@@ -135,6 +135,12 @@ class ArmsModel:
         return [m.chain.positions(q) for m, q in zip(self.models, self.split(y))]
 
     @cached_property
+    def time_breaks(self) -> np.ndarray | None:
+        """The obstacles' knots where L depends on t (shared by every arm), or None."""
+        found = [m.time_breaks for m in self.models if m.time_breaks is not None]
+        return None if not found else np.unique(np.concatenate(found))
+
+    @cached_property
     def kernel(self):
         """The Rodas4 kernel compiled for the composite (``integrators/_rodas_arms``)."""
         if any(m.terms is not self.models[0].terms for m in self.models) or \

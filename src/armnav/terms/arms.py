@@ -36,7 +36,7 @@ from numba import njit
 from . import MAX_TERMS, TERMS
 from . import chain as _chain
 from . import compose as _C
-from .obstacles import STRIDE, segment_disk, set_center
+from .obstacles import segment_disk, set_center, slot
 
 _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy")
@@ -112,7 +112,7 @@ def _disk_grad(prm, tp, toff, px, py, a, b, gpc):
     for k in range(nb + 1):
         gpc[0, k] = 0.0
         gpc[1, k] = 0.0
-        base = o + 1 + STRIDE * (j + k)
+        base = slot(o, j + k)
         ox, oy, rr, beta = px[pb + k], py[pb + k], tp[base + 2], tp[base + 3]
         for i in range(na):
             psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(
@@ -255,7 +255,7 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
             vsx[m] = 0.0
             vsy[m] = 0.0
         ox, oy = pxb[k], pyb[k]
-        base = o + 1 + STRIDE * (j + k)
+        base = slot(o, j + k)
         rr, beta = tp[base + 2], tp[base + 3]
         for m in range(k):   # the joints of arm b that move its point k
             dbx[m], dby[m] = _chain.column(m, sqb, jtb, pxb, pyb, ox, oy)

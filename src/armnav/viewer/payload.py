@@ -18,6 +18,7 @@ import numpy as np
 
 from ..animation import DURATION, _nice_ticks, choose_warp
 from ..lyapunov import lyapunov_many
+from ..obstacles import track
 from ..model import Model
 from ..outcome import _margins_all
 
@@ -61,6 +62,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     :func:`joint_stride`), ``lyapunov`` (L_p of the active mode), ``margin`` (min_k S_k) and, with obstacles,
     ``clearance`` (and ``clearance_min``: the run's own minimum clearance, ``value``, where it
     falls, ``t`` and ``u``, maybe between frames). Positions are rounded to ~1e-4 of the arm's length (a hundredth of a pixel), angles to 1e-6 rad.
+    ``obstacle_centers`` (per frame, [x, y] of every obstacle) when an obstacle moves.
     ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
     (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
 
@@ -116,6 +118,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
         arm.update(status=r.status, message=r.message, switch_times=[float(s) for s in r.switch_times],
                    switch_u=[float(warp.inverse(s)) for s in r.switch_times], scenario=r.scenario.to_dict())
         out["arms"].append(arm)
+    out["obstacle_centers"] = out["arms"][0]["obstacle_centers"]   # shared by every arm
     return out
 
 
@@ -140,7 +143,7 @@ def _arm_frames(result, warp, t, count, *, exact: bool) -> dict:
     k = _earlier(result.t, t)
     if exact:
         model = Model.from_scenario(sc)
-        lyap = lyapunov_many(model, mode, phi)
+        lyap = lyapunov_many(model, mode, phi, t)   # t: where a moving obstacle is
         margin = _margins_all(model, phi)
     else:
         lyap, margin = result.lyapunov[k], result.margin[k]
@@ -171,6 +174,9 @@ def _arm_frames(result, warp, t, count, *, exact: bool) -> dict:
         "clearance_min": closest,
         "time_to_target": None if result.time_to_target is None else float(result.time_to_target),
         "stall_t": stall_t,
+        # per frame, every obstacle's centre [x, y] when one moves (MATH.md section 11), else null
+        "obstacle_centers": (_round(track(sc.obstacles, t), decimals)
+                             if any(ob.moving for ob in sc.obstacles) else None),
     }
 
 

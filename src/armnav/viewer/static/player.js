@@ -101,6 +101,11 @@
       const label = svg("text", { fill: "#fff", "text-anchor": "middle", "dominant-baseline": "central",
                                   "pointer-events": "none" }, hd);
       label.textContent = `O${i + 1}`;
+      S.obstacleAt = S.obstacleAt || [];
+      S.obstacleAt[i] = (x, y) => {   // a moving obstacle is drawn where it is at the frame's time
+        for (const c of [body, safety]) { c.setAttribute("cx", sx(x)); c.setAttribute("cy", sy(y)); }
+        label.setAttribute("x", sx(x)); label.setAttribute("y", sy(y));
+      };
       S.items.push(() => {
         const [x, y] = o.center;
         for (const [c, r] of [[body, o.radius], [safety, o.radius + (o.safety || 0)]]) {
@@ -271,6 +276,9 @@
       d.goal.setAttribute("cx", sx(sd.center[0])); d.goal.setAttribute("cy", sy(sd.center[1]));
       d.goal.setAttribute("r", Math.max(sd.radius * S.view.k * 1.6, 12));
       labels.push(modeLabel(d.rec, p, run.t[k]));
+    }
+    if (run.obstacle_centers && S.obstacleAt) {
+      run.obstacle_centers[k].forEach(([x, y], i) => { if (S.obstacleAt[i]) S.obstacleAt[i](x, y); });
     }
     const slider = $("slider");
     if (+slider.value !== k) slider.value = k;
