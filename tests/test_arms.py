@@ -253,3 +253,30 @@ def test_a_file_round_trips():
     assert back.to_dict() == sc.to_dict()
     import tomllib
     assert armnav.from_dict(tomllib.loads(sc.to_toml())).to_dict() == sc.to_dict()
+
+
+def test_a_moving_obstacle_among_several_arms():
+    """An obstacle crossing between two arms: avoided by both (clearance measured here against
+    where it is at each sample), the proof checked without dL/dt|_q; compiled = SciPy."""
+    d = two_arm_example().to_dict()
+    d["obstacles"] = [{"center": [1.75, 3.3], "radius": 0.15, "velocity": [0.0, -0.05]}]
+    sc = armnav.from_dict(d)
+    a = armnav.simulate(sc)
+    b = armnav.simulate(sc, method="scipy")
+    assert a.status == b.status
+    assert a.lyapunov_nonincreasing and b.lyapunov_nonincreasing
+    for res in (a, b):
+        for r in res.arms:
+            pos = r.joint_positions()
+            o = np.array([1.75, 3.3]) + np.outer(res.t, [0.0, -0.05])
+            for i in range(pos.shape[1] - 1):
+                u = pos[:, i + 1] - pos[:, i]
+                s = np.clip(np.sum((o - pos[:, i]) * u, axis=1) / np.sum(u * u, axis=1), 0, 1)
+                dist = np.linalg.norm(pos[:, i] + s[:, None] * u - o, axis=1)
+                if res.status != "failed":
+                    assert np.min(dist) > 0.15
+    if a.status == "failed":   # it parks on arm 1's link at the target: caught, and said so
+        assert "arm 1" in a.message and "obstacles[0]" in a.message and "link" in a.message
+        assert a.t[-1] == pytest.approx(b.t[-1], abs=1e-4)
+    t = np.linspace(0, min(float(a.t[-1]), float(b.t[-1])), 31)
+    assert np.max(np.abs(a.at(t) - b.at(t))) < 1e-3

@@ -104,23 +104,36 @@ def _lyapunov_values(model, phi, mode, t=None):
     return lyapunov_many(model, mode, phi, t)
 
 
-def _time_drift(model, t, phi, mode):
+def _time_drift(model, t, phi, mode, dense=None):
     """dL/dt|_q's share of L's change from sample j to j+1, (k-1,), or None when L does not
     depend on t (MATH.md section 11: with a moving obstacle dL/dt = dL/dq . q' + dL/dt|_q, and
-    only the first part is the controller's). The split is the symmetric one,
-    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)], exact to second order in the step, so
-    that L(t1, q1) - L(t0, q0) - drift = 1/2 [L(t1, q1) - L(t1, q0) + L(t0, q1) - L(t0, q0)] is
-    the change along q alone, which must not rise."""
+    only the first part is the controller's): :func:`time_drift` of L_p."""
     if model.time_breaks is None or len(t) < 2:
         return None
+    return time_drift(lambda ts, ys, ms: lyapunov_many(model, ms, ys, ts), t, phi, mode, dense)
+
+
+DRIFT_DT = 1e-8   # relative step of dL/dt|_q's central difference: small, as L ~ 1/W grows steep in t near a contact
+
+
+def time_drift(value, t, y, mode, dense=None):
+    """The integral of dL/dt|_q along the run from each sample to the next, (k-1,), by
+    Simpson's rule on the run's dense output (the midpoint q(t_m) from ``dense``; without it
+    the chord's midpoint), dL/dt|_q by a central difference in t at fixed q. ``value(ts, ys,
+    modes)`` is L at the rows. Exact to fourth order in the step: L(t1, q1) - L(t0, q0) - drift
+    is then the controller's part alone, which must not rise (the symmetric split
+    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)] is second order, and where an obstacle
+    squeezes the arm it showed rises of 2x L that were its own error)."""
     t = np.asarray(t, float)
-    m1 = mode[1:]
+    t0, t1 = t[:-1], t[1:]
+    tm = 0.5 * (t0 + t1)
+    ym = np.asarray(dense(tm), float) if dense is not None else 0.5 * (y[:-1] + y[1:])
     m0 = mode[:-1]
-    l00 = lyapunov_many(model, m0, phi[:-1], t[:-1])
-    l10 = lyapunov_many(model, m0, phi[:-1], t[1:])
-    l01 = lyapunov_many(model, m1, phi[1:], t[:-1])
-    l11 = lyapunov_many(model, m1, phi[1:], t[1:])
-    return 0.5 * ((l10 - l00) + (l11 - l01))
+
+    def rate(ts, ys):
+        d = DRIFT_DT * np.maximum(1.0, np.abs(ts))
+        return (value(ts + d, ys, m0) - value(ts - d, ys, m0)) / (2.0 * d)
+    return (t1 - t0) / 6.0 * (rate(t0, y[:-1]) + 4.0 * rate(tm, ym) + rate(t1, y[1:]))
 
 
 def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
@@ -270,7 +283,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
                            None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol,
                                                                             t_at),
-                           _time_drift(model, t_nat, phi_nat, mode_nat))
+                           _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces)))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat, t_at)))

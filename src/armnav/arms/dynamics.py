@@ -26,7 +26,7 @@ class ArmsGoal:
     goals: np.ndarray
     terminal: bool = True
 
-    def value(self, problem, y) -> float:
+    def value(self, problem, y, t: float = 0.0) -> float:
         return problem.gaps(y)[0]
 
 
@@ -39,8 +39,8 @@ class ArmsStall:
     goal: ArmsGoal
     terminal: bool = False
 
-    def value(self, problem, y) -> float:
-        return max(problem.speed(y) - self.v_stall, -problem.gaps(y)[1])
+    def value(self, problem, y, t: float = 0.0) -> float:
+        return max(problem.speed(y, t) - self.v_stall, -problem.gaps(y)[1])
 
 
 def goals(model, modes, rules) -> np.ndarray:
@@ -100,11 +100,11 @@ class ArmsDynamics:
         v = _arms.velocity_at(float(t), y, *self._args(), self.model.gain, np.zeros(0))[0]
         return limited_jacobian(v, dv, self.vmax)
 
-    def domain_margin(self, y) -> float:
-        return float(self.velocity(y)[1])
+    def domain_margin(self, y, t: float = 0.0) -> float:
+        return float(self.velocity(y, t)[1])
 
-    def speed(self, y) -> float:
-        return float(self.velocity(y)[2])
+    def speed(self, y, t: float = 0.0) -> float:
+        return float(self.velocity(y, t)[2])
 
     def end_points(self, y) -> np.ndarray:
         """(K, 2) every arm's end effector at y."""

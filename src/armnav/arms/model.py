@@ -21,13 +21,15 @@ class ArmsModel:
 
     models: tuple[Model, ...]
     static: tuple[int, ...]      # each arm's own obstacles (before the other arms' disks)
+    bare: tuple[Model, ...] = ()   # each arm's model without the other arms' disks (its reports)
 
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
         k = sc.n_arms
-        models, static = [], []
+        models, static, bare = [], [], []
         for a, one in enumerate(sc.arms):
             m = Model.from_scenario(one, terms=terms)
+            bare.append(m)
             centers, radii, betas = [m.obstacle_centers], [m.obstacle_radii], [m.obstacle_beta]
             for b, other in enumerate(sc.arms):
                 if b == a:
@@ -40,7 +42,7 @@ class ArmsModel:
             models.append(replace(m, obstacle_centers=np.concatenate(centers).reshape(-1, 2),
                                   obstacle_radii=np.concatenate(radii), obstacle_beta=np.concatenate(betas)))
         del k
-        return cls(models=tuple(models), static=tuple(static))
+        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare))
 
     @property
     def k(self) -> int:

@@ -17,7 +17,7 @@ import numpy as np
 from ..files import write_text
 from ..lyapunov import margins_min_many
 from ..obstacles import distances
-from ..outcome import _lyapunov_check, _samples, _step_facts
+from ..outcome import _lyapunov_check, _samples, _step_facts, time_drift
 from ..result import DenseOutput, Result, _jsonable
 from ..scenario import landmark_label
 from ..status import Status, message as _message
@@ -223,10 +223,11 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
     margin = margins_min_many(m, q)
     clearance, min_clearance, kept = None, None, True
     if sc.obstacles:
-        centers = np.array([ob.center for ob in sc.obstacles], float)
+        from ..obstacles import track
+        centers = track(sc.obstacles, np.asarray(t, float))   # (k, m, 2): where each is at each sample
         radius = np.array([ob.radius for ob in sc.obstacles], float)
         safety = np.array([ob.safety for ob in sc.obstacles], float)
-        d = distances(pos, centers)                       # (k, n, m)
+        d = distances(pos, centers[:, None, :, :])            # (k, n, m)
         clearance = np.min(d - radius, axis=(1, 2))
         min_clearance = float(np.min(clearance))
         kept = bool(np.min(d - radius - safety) > 0)
@@ -277,6 +278,15 @@ def _composite_lyapunov(model, combos, t, y, combo):
     return lyap, margin
 
 
+def _time_drift(model, combos, t, y, combo, dense):
+    """dL/dt|_q's share of the composite L's change between samples (moving obstacles), by
+    :func:`armnav.outcome.time_drift`; None when L does not depend on t."""
+    if model.time_breaks is None or len(t) < 2:
+        return None
+    return time_drift(lambda ts, ys, cs: _composite_lyapunov(model, combos, ts, ys, cs)[0].sum(axis=1), t, y, combo,
+                      dense)
+
+
 def _noise(model, combos, t, y, combo, rtol, atol):
     """As :func:`armnav.outcome._tolerance_noise`, for the composite L: how much the local
     error an accepted step may carry can raise L."""
@@ -318,6 +328,12 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
     per = []
     for a, (m, q) in enumerate(zip(model.models, model.split(y_end))):
         per.append(float(np.min(margins_min_many(m, q[None, :]))))
+    from ..outcome import obstacle_contact
+    modes = combos[combo_end]
+    for a, (sc, bare, q) in enumerate(zip(scenario.arms, model.bare, model.split(y_end))):
+        why_a = obstacle_contact(sc, bare, t_end, q, modes[a])   # a moving obstacle outran it
+        if why_a is not None:
+            return a, why_a
     pos = [p[None] for p in model.positions(y_end)]
     gaps, where = arm_clearances(scenario, pos, np.array([t_end]))
     if kind == "domain" and where is not None and where["clearance"] <= min(per):
@@ -347,10 +363,11 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     if facts is not None and t_eval is None:
         lyap_nat = facts[:, 2].copy()
     rtol, atol = tolerances
-    rise = _lyapunov_check(lyap_nat, combo_nat, LYAPUNOV_RTOL, _noise(model, combos, t_nat, y_nat, combo_nat,
-                                                                      rtol, atol))
-    ok = rise <= LYAPUNOV_RTOL
     dense = DenseOutput(pieces)
+    rise = _lyapunov_check(lyap_nat, combo_nat, LYAPUNOV_RTOL, _noise(model, combos, t_nat, y_nat, combo_nat,
+                                                                      rtol, atol),
+                           _time_drift(model, combos, t_nat, y_nat, combo_nat, dense))
+    ok = rise <= LYAPUNOV_RTOL
     pos_nat = model.positions(y_nat)
     gaps, where = arm_clearances(scenario, pos_nat, t_nat)
     if t_eval is not None:
