@@ -49,7 +49,7 @@ Examples
 --------
 >>> import armnav
 >>> [(t.name, t.separable) for t in armnav.terms.TERMS]
-[('joint_limits', True), ('obstacles', False)]
+[('joint_limits', True), ('obstacles', False), ('moving_obstacles', False)]
 >>> res = armnav.simulate(armnav.paper_example(t_final=5.0), terms=armnav.terms.TERMS)
 >>> str(res.status)
 'timeout'
@@ -88,14 +88,17 @@ class Term:
     @classmethod
     def from_module(cls, mod, name: str, separable: bool, active=None, space: str = "joint") -> "Term":
         return cls(name, mod.value_grad, mod.hess_dense, mod.pack, separable,
-                   active or (lambda model: True), space,
-                   getattr(mod, "time_dependence", lambda model: None))
+                   active or (lambda model: True), space)
 
 
 # the bracket's joint-space terms, in the order they are summed
 TERMS: tuple[Term, ...] = (
     Term.from_module(joint_limits, "joint_limits", separable=True),
     Term.from_module(obstacles, "obstacles", separable=False, active=lambda model: model.m > 0, space="task"),
+    # moving obstacles (MATH.md section 11): the same barrier at o(t); inactive without them
+    Term("moving_obstacles", obstacles.value_grad_moving, obstacles.hess_dense_moving, obstacles.pack_moving,
+         separable=False, active=lambda model: getattr(model, "obstacle_motion", None) is not None,
+         space="task", time_dependence=obstacles.time_dependence),
 )
 
 

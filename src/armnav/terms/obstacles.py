@@ -26,19 +26,20 @@ compiled path solves its linear systems densely.
 
 Costs: value, gradient and the blocks O(n m); the chain rule adds O(n) and O(n^2).
 
-Moving obstacles (MATH.md section 11): the centre o_k(t) is a function of the time t the
-term is given, computed here (:func:`center`), so that every caller (each integrator, the
-proof checks, the figures) sees the same o(t). It is piecewise linear: knots (t_j, x_j, y_j)
-from t = 0, linear in between, and after the last knot o = p_last + v (t - t_last) (v = 0
-for a path: it holds its last point; v the velocity of an obstacle given one, whose single
-knot is its centre at t = 0). W_ik is then a function of (q, t); this module's gradient and
-Hessian are over q at fixed t, as the controller needs. d/dt at fixed q, which Rodas4 needs
+Moving obstacles (MATH.md section 11) are a second term of this module (``value_grad_moving``,
+``hess_dense_moving``, ``pack_moving``; ``moving_obstacles`` in :data:`armnav.terms.TERMS`): the
+same barrier, with the centre o_k(t) a function of the time t the term is given, computed here
+(:func:`center`) so that every caller (each integrator, the proof checks, the figures) sees the
+same o(t). It is piecewise linear: knots (t_j, x_j, y_j) from t = 0, linear in between, and
+after the last knot o = p_last + v (t - t_last) (v = 0 for a path: it holds its last point; v
+the velocity of an obstacle given one, whose single knot is its centre at t = 0). The gradient
+and Hessian are over q at fixed t, as the controller needs; d/dt at fixed q, which Rodas4 needs
 for a non-autonomous right-hand side, is taken by the kernel (``integrators/_rodas_kernel``).
+Fixed obstacles stay in the first term, whose code knows nothing of time.
 
-Parameters (``pack``): ``[m, moving, then cx, cy, R, beta for each obstacle]``, and when
-``moving`` is 1 the motion: one offset per obstacle (from the term's start) to its record
-``[K, vx, vy, t_1, x_1, y_1, ..., t_K, x_K, y_K]``. Without motion (moving = 0) the centres
-are the fixed (cx, cy) and nothing else is read: the time-invariant path is unchanged.
+Parameters: ``pack``: ``[m, then cx, cy, R, beta for each fixed obstacle]``; ``pack_moving``:
+``[m, then R, beta for each moving obstacle, then one offset per obstacle (from the term's
+start) to its record [K, vx, vy, t_1, x_1, y_1, ..., t_K, x_K, y_K]]``.
 """
 
 from __future__ import annotations
@@ -88,25 +89,32 @@ def center(tp, r, t):
 
 
 @njit(inline="always", **_JIT)
-def _centre_k(tp, o, m, k, t):
-    """Obstacle k's centre at t: the fixed (cx, cy), or o(t) of its motion record."""
-    if tp[o + 1] == 0.0:
-        b = o + 2 + 4 * k
-        return tp[b], tp[b + 1]
-    ox, oy, _, _ = center(tp, o + int(tp[o + 2 + 4 * m + k]), t)
-    return ox, oy
+def _pair_value_grad(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, gp):
+    """Link i (from (ax, ay) along (ux, uy)) against one obstacle (centre, R, beta): beta / W
+    and W, and gp += its gradient over the link's ends."""
+    sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) * inv_uu))
+    ex = ax + sp * ux - ox
+    ey = ay + sp * uy - oy
+    w = 0.5 * (ex * ex + ey * ey - rr * rr)
+    iw = 1.0 / w
+    qq = beta * iw
+    c = -qq * iw
+    gp[0, i] += c * (1.0 - sp) * ex
+    gp[1, i] += c * (1.0 - sp) * ey
+    gp[0, i + 1] += c * sp * ex
+    gp[1, i + 1] += c * sp * ey
+    return qq, w
 
 
 @njit(**_JIT)
 def value_grad(t, q, px, py, tp, o, grad, diag, gp):
-    """B (returned with min_ik W_ik, less CONTACT R_k^2 when the obstacles move) and
-    gp += dB/dP_k, O(n m); grad and diag are left alone (a task-space term: the chain rule is
+    """B (returned with min_ik W_ik) over the fixed obstacles and gp += dB/dP_k, O(n m); grad
+    and diag are left alone (a task-space term: the chain rule is
     :func:`armnav.terms.chain.pull_back`)."""
     n = q.shape[0]
     m = int(tp[o])
     if m == 0:
         return 0.0, np.inf
-    moving = tp[o + 1] != 0.0
     big_b = 0.0
     wmin = np.inf
     for i in range(n):
@@ -115,25 +123,76 @@ def value_grad(t, q, px, py, tp, o, grad, diag, gp):
         uy = py[i + 1] - ay
         inv_uu = 1.0 / (ux * ux + uy * uy)
         for k in range(m):
-            b = o + 2 + 4 * k
-            ox, oy = _centre_k(tp, o, m, k, t)
-            rr, beta = tp[b + 2], tp[b + 3]
-            sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) * inv_uu))
-            ex = ax + sp * ux - ox
-            ey = ay + sp * uy - oy
-            w = 0.5 * (ex * ex + ey * ey - rr * rr)
-            wm = w - CONTACT * rr * rr if moving else w
-            if not wm >= wmin:
-                wmin = wm
-            iw = 1.0 / w
-            qq = beta * iw
+            b = o + 1 + 4 * k
+            qq, w = _pair_value_grad(i, ax, ay, ux, uy, inv_uu, tp[b], tp[b + 1], tp[b + 2], tp[b + 3], gp)
+            if not w >= wmin:
+                wmin = w
             big_b += qq
-            c = -qq * iw
-            gp[0, i] += c * (1.0 - sp) * ex
-            gp[1, i] += c * (1.0 - sp) * ey
-            gp[0, i + 1] += c * sp * ex
-            gp[1, i + 1] += c * sp * ey
     return big_b, wmin
+
+
+@njit(**_JIT)
+def value_grad_moving(t, q, px, py, tp, o, grad, diag, gp):
+    """value_grad over the moving obstacles, each where it is at t (its margin less
+    CONTACT R_k^2). A term of its own: with its loop inside value_grad the fixed obstacles'
+    path was 1.6x slower (measured), and a time-invariant run should not pay for motion."""
+    n = q.shape[0]
+    m = int(tp[o])
+    if m == 0:
+        return 0.0, np.inf
+    big_b = 0.0
+    wmin = np.inf
+    for k in range(m):   # each centre o_k(t) once, then every link
+        rr, beta = tp[o + 1 + 2 * k], tp[o + 2 + 2 * k]
+        ox, oy, _, _ = center(tp, o + int(tp[o + 1 + 2 * m + k]), t)
+        for i in range(n):
+            ax, ay = px[i], py[i]
+            ux = px[i + 1] - ax
+            uy = py[i + 1] - ay
+            qq, w = _pair_value_grad(i, ax, ay, ux, uy, 1.0 / (ux * ux + uy * uy), ox, oy, rr, beta, gp)
+            w -= CONTACT * rr * rr
+            if not w >= wmin:
+                wmin = w
+            big_b += qq
+    return big_b, wmin
+
+
+@njit(inline="always", **_JIT)
+def _pair_hess(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, scale, hb):
+    """hb += scale * the point blocks of beta / W for link i against one obstacle."""
+    sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
+    interior = 0.0 < sp < 1.0
+    sp = min(1.0, max(0.0, sp))
+    ex = ax + sp * ux - ox
+    ey = ay + sp * uy - oy
+    w = 0.5 * (ex * ex + ey * ey - rr * rr)
+    iw = 1.0 / w
+    c1 = -beta * iw * iw * scale
+    c2 = -2.0 * c1 * iw
+    s0 = 1.0 - sp
+    # dW over (A_x, A_y, B_x, B_y), and f_Ps where the projection is interior
+    g0, g1, g2, g3 = s0 * ex, s0 * ey, sp * ex, sp * ey
+    if interior:
+        ch = -c1 * inv_uu
+        f0, f1 = -ex + s0 * ux, -ey + s0 * uy
+        f2, f3 = ex + sp * ux, ey + sp * uy
+    else:
+        ch = 0.0
+        f0 = f1 = f2 = f3 = 0.0
+    aa = c1 * s0 * s0
+    ab = c1 * s0 * sp
+    bb = c1 * sp * sp
+    hb[i, 0] += c2 * g0 * g0 + aa + ch * f0 * f0
+    hb[i, 1] += c2 * g0 * g1 + ch * f0 * f1
+    hb[i, 2] += c2 * g1 * g1 + aa + ch * f1 * f1
+    hb[i + 1, 0] += c2 * g2 * g2 + bb + ch * f2 * f2
+    hb[i + 1, 1] += c2 * g2 * g3 + ch * f2 * f3
+    hb[i + 1, 2] += c2 * g3 * g3 + bb + ch * f3 * f3
+    # d2/dB dA: (Bx Ax, Bx Ay, By Ax, By Ay)
+    hb[i + 1, 3] += c2 * g2 * g0 + ab + ch * f2 * f0
+    hb[i + 1, 4] += c2 * g2 * g1 + ch * f2 * f1
+    hb[i + 1, 5] += c2 * g3 * g0 + ch * f3 * f0
+    hb[i + 1, 6] += c2 * g3 * g1 + ab + ch * f3 * f1
 
 
 @njit(**_JIT)
@@ -148,60 +207,62 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
         ax, ay = px[i], py[i]
         ux = px[i + 1] - ax
         uy = py[i + 1] - ay
-        uu = ux * ux + uy * uy
-        inv_uu = 1.0 / uu
+        inv_uu = 1.0 / (ux * ux + uy * uy)
         for k in range(m):
-            b = o + 2 + 4 * k
-            ox, oy = _centre_k(tp, o, m, k, t)
-            rr, beta = tp[b + 2], tp[b + 3]
-            sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
-            interior = 0.0 < sp < 1.0
-            sp = min(1.0, max(0.0, sp))
-            ex = ax + sp * ux - ox
-            ey = ay + sp * uy - oy
-            w = 0.5 * (ex * ex + ey * ey - rr * rr)
-            iw = 1.0 / w
-            c1 = -beta * iw * iw * scale
-            c2 = -2.0 * c1 * iw
-            s0 = 1.0 - sp
-            # dW over (A_x, A_y, B_x, B_y), and f_Ps where the projection is interior
-            g0, g1, g2, g3 = s0 * ex, s0 * ey, sp * ex, sp * ey
-            if interior:
-                ch = -c1 * inv_uu
-                f0, f1 = -ex + s0 * ux, -ey + s0 * uy
-                f2, f3 = ex + sp * ux, ey + sp * uy
-            else:
-                ch = 0.0
-                f0 = f1 = f2 = f3 = 0.0
-            aa = c1 * s0 * s0
-            ab = c1 * s0 * sp
-            bb = c1 * sp * sp
-            hb[i, 0] += c2 * g0 * g0 + aa + ch * f0 * f0
-            hb[i, 1] += c2 * g0 * g1 + ch * f0 * f1
-            hb[i, 2] += c2 * g1 * g1 + aa + ch * f1 * f1
-            hb[i + 1, 0] += c2 * g2 * g2 + bb + ch * f2 * f2
-            hb[i + 1, 1] += c2 * g2 * g3 + ch * f2 * f3
-            hb[i + 1, 2] += c2 * g3 * g3 + bb + ch * f3 * f3
-            # d2/dB dA: (Bx Ax, Bx Ay, By Ax, By Ay)
-            hb[i + 1, 3] += c2 * g2 * g0 + ab + ch * f2 * f0
-            hb[i + 1, 4] += c2 * g2 * g1 + ch * f2 * f1
-            hb[i + 1, 5] += c2 * g3 * g0 + ch * f3 * f0
-            hb[i + 1, 6] += c2 * g3 * g1 + ab + ch * f3 * f1
+            b = o + 1 + 4 * k
+            _pair_hess(i, ax, ay, ux, uy, inv_uu, tp[b], tp[b + 1], tp[b + 2], tp[b + 3], scale, hb)
+
+
+@njit(**_JIT)
+def hess_dense_moving(t, q, px, py, tp, o, scale, hess, hb):
+    """hess_dense over the moving obstacles, each where it is at t."""
+    n = q.shape[0]
+    m = int(tp[o])
+    if m == 0:
+        return
+    for k in range(m):
+        rr, beta = tp[o + 1 + 2 * k], tp[o + 2 + 2 * k]
+        ox, oy, _, _ = center(tp, o + int(tp[o + 1 + 2 * m + k]), t)
+        for i in range(n):
+            ax, ay = px[i], py[i]
+            ux = px[i + 1] - ax
+            uy = py[i + 1] - ay
+            _pair_hess(i, ax, ay, ux, uy, 1.0 / (ux * ux + uy * uy), ox, oy, rr, beta, scale, hb)
+
+
+def moving_mask(model) -> np.ndarray:
+    """(m,) bool: which obstacles move (none unless ``model.obstacle_motion``)."""
+    motion = getattr(model, "obstacle_motion", None)
+    if motion is None:
+        return np.zeros(model.m, bool)
+    return np.array([np.asarray(kn).reshape(-1, 3).shape[0] > 1 or bool(np.any(np.asarray(v) != 0.0))
+                     for kn, v in zip(*motion)], bool)
 
 
 def pack(model) -> np.ndarray:
-    m = model.m
-    if m == 0:
+    """The fixed obstacles: [m, then cx, cy, R, beta of each]; empty (inactive) if none."""
+    keep = np.flatnonzero(~moving_mask(model))
+    if keep.size == 0:
         return np.zeros(0)   # inactive: skipped
-    motion = getattr(model, "obstacle_motion", None)
-    head = np.empty(2 + 4 * m)
-    head[0] = m
-    head[1] = 1.0 if motion is not None else 0.0
-    for k in range(m):
-        head[2 + 4 * k:6 + 4 * k] = (*model.obstacle_centers[k], model.obstacle_radii[k], model.obstacle_beta[k])
-    if motion is None:
-        return head
-    return np.concatenate([head, motion_records(*motion, start=head.size)])
+    out = np.empty(1 + 4 * keep.size)
+    out[0] = keep.size
+    for j, k in enumerate(keep):
+        out[1 + 4 * j:5 + 4 * j] = (*model.obstacle_centers[k], model.obstacle_radii[k], model.obstacle_beta[k])
+    return out
+
+
+def pack_moving(model) -> np.ndarray:
+    """The moving obstacles: [m, then R, beta of each, then their motion records
+    (:func:`motion_records`, offsets from the term's start)]; empty (inactive) if none."""
+    keep = np.flatnonzero(moving_mask(model))
+    if keep.size == 0:
+        return np.zeros(0)
+    head = np.empty(1 + 2 * keep.size)
+    head[0] = keep.size
+    for j, k in enumerate(keep):
+        head[1 + 2 * j:3 + 2 * j] = model.obstacle_radii[k], model.obstacle_beta[k]
+    knots, vel = model.obstacle_motion
+    return np.concatenate([head, motion_records([knots[k] for k in keep], np.asarray(vel)[keep], start=head.size)])
 
 
 def motion_records(knots, velocities, start: int = 0) -> np.ndarray:
@@ -222,9 +283,10 @@ def motion_records(knots, velocities, start: int = 0) -> np.ndarray:
 
 def time_dependence(model):
     """None when every centre is fixed; else the times where o(t) has a corner (its knots
-    after t = 0), at which an integrator should end a step (``Term.time_dependence``)."""
+    after t = 0), at which an integrator should end a step (``Term.time_dependence`` of the
+    moving obstacles' term)."""
     motion = getattr(model, "obstacle_motion", None)
-    if motion is None or model.m == 0:
+    if motion is None or model.m == 0 or not moving_mask(model).any():
         return None
     times = np.concatenate([np.asarray(kn, float).reshape(-1, 3)[:, 0] for kn in motion[0]])
     return np.unique(times[times > 0.0])
