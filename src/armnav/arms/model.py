@@ -13,6 +13,7 @@ import numpy as np
 from ..model import Model
 from ..terms import MAX_TERMS, arms as _arms
 from ..terms.compose import NPRM, mode_params
+from ..terms.obstacles import moving_mask
 
 
 @dataclass(frozen=True, eq=False)
@@ -38,7 +39,7 @@ class ArmsModel:
                 centers.append(pts)
                 radii.append(np.full(len(pts), sc.link_radii[a] + sc.link_radii[b]))
                 betas.append(np.full(len(pts), sc.arm_beta))
-            static.append(m.m)
+            static.append(int(np.count_nonzero(~moving_mask(m))))   # its fixed obstacles come first
             models.append(replace(m, obstacle_centers=np.concatenate(centers).reshape(-1, 2),
                                   obstacle_radii=np.concatenate(radii), obstacle_beta=np.concatenate(betas)))
         del k
