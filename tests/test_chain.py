@@ -238,7 +238,7 @@ def test_bad_prismatic_input_is_one_line_naming_the_field(change, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
-def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
+def test_prismatic_scenario_round_trips_and_every_feature_takes_it():
     from pathlib import Path
     sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
     assert armnav.from_dict(sc.to_dict()) == sc
@@ -246,9 +246,7 @@ def test_prismatic_scenario_round_trips_and_features_without_support_refuse():
     from armnav import export, reachability
     from armnav.comparison import harness
     assert 'type="prismatic"' in export.urdf(sc)
-    for call in (lambda: harness.prepare(sc),):
-        with pytest.raises(armnav.errors.ScenarioError, match="`arm.joint_types`: .* does not support prismatic"):
-            call()
+    harness.prepare(sc)   # armnav compare too (tests/test_compare.py runs every method on it)
     reachability.require_reachable(sc)   # its disks are not proven out of reach (tests/test_prismatic_reach.py)
 
 
@@ -272,3 +270,25 @@ def test_the_controller_commands_what_simulate_integrates_on_a_mixed_arm():
     ctl = armnav.Controller(sc)
     v = ctl.command(model.phi0)
     np.testing.assert_allclose(v, -model.gain * lyapunov_gradient(model, 1, model.phi0), rtol=1e-12)
+
+
+def test_the_report_gives_each_kind_of_joint_speed_in_its_own_unit():
+    """A prismatic joint's speed is a length per time: the report and summary.json keep it
+    apart from the revolute joints' rad/s (issue #18)."""
+    from armnav.lyapunov import joint_velocity
+    sc = _telescoping_end(1.0)
+    r = armnav.simulate(sc)
+    model = Model.from_scenario(sc)
+    v = np.abs(np.array([joint_velocity(model, int(p), q) for p, q in zip(r.mode, r.angles)]))
+    assert r.max_joint_speed == pytest.approx(float(np.max(v[:, :5])), rel=1e-9)
+    assert r.max_length_speed == pytest.approx(float(np.max(v[:, 5])), rel=1e-9)
+    assert r.max_joint_speed != pytest.approx(r.max_length_speed, rel=1e-3)
+    text = r.report()
+    assert f"peak joint speed (revolute): {r.max_joint_speed:.6g} rad/s" in text
+    assert f"peak joint speed (prismatic): {r.max_length_speed:.6g} length/s" in text
+    s = r.summary()
+    assert s["max_joint_speed"] == r.max_joint_speed and s["max_length_speed"] == r.max_length_speed
+    # an all-revolute arm: one line, as before, and no length speed
+    paper = armnav.simulate(armnav.paper_example(t_final=1.0))
+    assert paper.max_length_speed is None and "peak joint speed: " in paper.report()
+    assert "prismatic" not in paper.report()

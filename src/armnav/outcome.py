@@ -57,8 +57,39 @@ def _step_facts(model, pieces):
 
 def _joint_speeds(model, phi, mode, t=None):
     """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
-    v = limited_velocity_many(joint_velocity_many(model, mode, phi, t), model.vmax)
-    return np.max(np.abs(v), axis=1)
+    return np.max(np.abs(_velocities(model, phi, mode, t)), axis=1)
+
+
+def _velocities(model, phi, mode, t=None):
+    return limited_velocity_many(joint_velocity_many(model, mode, phi, t), model.vmax)
+
+
+def _peak_speeds(model, phi, mode, facts, t=None):
+    """The peak |dq_i/dt| of the revolute joints (rad per unit time; nan without any) and of the
+    prismatic ones (length per unit time; None without any), each in its own unit (MATH.md
+    section 10). With the compiled path's per-step max_i |v_i| (facts) as an upper bound, the
+    rows are visited from the fastest down and only until no row left can beat either peak."""
+    pr = model.prismatic
+    if not pr.any():
+        return float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi, mode, t))), None
+    turns = ~pr
+    peaks = [-np.inf if turns.any() else np.inf, -np.inf]   # revolute, prismatic
+
+    def update(rows):
+        v = np.abs(_velocities(model, phi[rows], mode[rows], None if t is None else np.asarray(t)[rows]))
+        if turns.any():
+            peaks[0] = max(peaks[0], float(np.max(v[:, turns])))
+        peaks[1] = max(peaks[1], float(np.max(v[:, pr])))
+    if facts is None:
+        update(slice(None))
+    else:
+        order = np.argsort(-facts[:, 4], kind="stable")
+        for start in range(0, order.size, 32):
+            rows = order[start:start + 32]
+            if facts[rows[0], 4] * (1 + 1e-9) < min(peaks):   # no row left is faster
+                break
+            update(rows)
+    return (peaks[0] if turns.any() else float("nan")), peaks[1]
 
 
 def _clearances(scenario, model, phi, t, where=False):
@@ -68,8 +99,9 @@ def _clearances(scenario, model, phi, t, where=False):
     phi (k, n), t (k,) -> (k,), (k,) [, and with ``where`` the link and obstacle (0-based) of
     the smallest margin, (k,), (k,)].
     """
+    from .integrators.kernels import clearances
     from .obstacles import centers_at
-    from .terms.obstacles import clearances_many
+    clearances_many = clearances(model.joint_set)   # compiled for the model's joint types
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
     centers = np.ascontiguousarray(centers_at(model, t))
     out = clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
@@ -214,7 +246,9 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
         v = joint_velocity(model, p, phi_end)
         s, a = speed_scale(v, model.vmax)
         if a >= 0 and s < LIMIT_FACTOR:
-            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
+            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a],
+                            unit="length/s" if model.prismatic[a] else "rad/s",
+                            key="max_length_speed" if model.prismatic[a] else "max_joint_speed")
     if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
         return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
     s = joint_margins(model, phi_end)
@@ -286,7 +320,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                            _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces)))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
-    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat, t_at)))
+    peak_speed, peak_length_speed = _peak_speeds(model, phi_nat, mode_nat, facts, t_at)
     clearance, min_clearance, clearance_kept = None, None, True
     if model.m:
         clearance, safe = _clearances(scenario, model, phi, t)
@@ -347,5 +381,5 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
                   method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
-                  max_joint_speed=peak_speed, clearance=clearance, min_clearance=min_clearance,
-                  clearance_kept=clearance_kept)
+                  max_joint_speed=peak_speed, max_length_speed=peak_length_speed, clearance=clearance,
+                  min_clearance=min_clearance, clearance_kept=clearance_kept)

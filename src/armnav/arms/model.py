@@ -146,9 +146,10 @@ class ArmsModel:
     @cached_property
     def kernel(self):
         """The Rodas4 kernel compiled for the composite (``integrators/_rodas_arms``)."""
-        if any(m.terms is not self.models[0].terms for m in self.models) or \
-                tuple(self.models[0].terms) != tuple(_default_terms()):
-            raise NotImplementedError("several arms run with the package's own terms only")
+        from ..joints import BUILTIN
+        if any(tuple(m.terms) != tuple(_default_terms()) or tuple(m.joint_set) != tuple(BUILTIN)
+               for m in self.models):
+            raise NotImplementedError("several arms run with the package's own terms and joint types only")
         from ..integrators import _rodas_arms
         return _rodas_arms
 

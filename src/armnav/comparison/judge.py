@@ -46,8 +46,9 @@ def path_length(points: np.ndarray) -> float:
 
 def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> dict:
     """The facts of a sampled run under the common success definition (see the module)."""
-    from ..terms.obstacles import clearances_many
+    from ..integrators.kernels import clearances
     model, sc = ctx.model, ctx.scenario
+    clearances_many = clearances(model.joint_set)
     phi = np.ascontiguousarray(phi, float)
     x = ctx.arm.end_effector_many(phi)
     rule = RULES[sc.control.switching](model, x[0])
@@ -96,9 +97,7 @@ def from_result(result) -> dict:
     t_end = float(result.t[-1])
     times = np.union1d(result.t, np.linspace(0.0, t_end, 4001))
     points = result.at(times)
-    from ..kinematics import end_effector
-    arm = result.scenario.arm
-    x = end_effector(np.array(arm.base, float), np.array(arm.lengths, float), points)
+    x = result.scenario.arm.chain.positions(points)[:, -1]   # any joint types (MATH.md section 10)
     why = ""
     if not reached:
         why = f"{result.status}: {result.message}"

@@ -49,9 +49,12 @@ import math
 import numpy as np
 from numba import njit
 
-from .chain import positions
+_chain = globals().get("_CHAIN")   # kernels.clearances injects a chain built for more joint types
+if _chain is None:
+    from . import chain as _chain
 
-_JIT = dict(cache=True, error_model="numpy", _nrt=False)
+_CACHE = globals().get("_CACHE", True)
+_JIT = dict(cache=_CACHE, error_model="numpy", _nrt=False)
 # With moving obstacles the margin is W_ik - CONTACT R_k^2 (about d_ik - R_k > CONTACT R_k):
 # an obstacle that comes that close has outrun the arm, and the run ends there (a contact, the
 # clearance lost) instead of integrating a squeeze of the barrier into ever smaller steps.
@@ -350,7 +353,7 @@ def centers_many(rec, m, ts):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=_CACHE, error_model="numpy")
 def clearances_many(phis, base, fixed, jt, centers, radii, safety):
     """Per row r of phis (k, n), the joint states of the chain (fixed, jt), against the
     obstacles where they are at that row's time, centers[r] (k, m, 2): min_ik (d_ik - radius_k),
@@ -366,7 +369,7 @@ def clearances_many(phis, base, fixed, jt, centers, radii, safety):
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     for r in range(k):
-        positions(phis[r], base[0], base[1], fixed, jt, px, py)
+        _chain.positions(phis[r], base[0], base[1], fixed, jt, px, py)
         g = np.inf
         sf = np.inf
         for i in range(n):
