@@ -126,42 +126,82 @@ def _disk_grad(prm, tp, toff, px, py, a, b, gpc):
 def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v, v = -g dL/dq of the composite (module docstring), s the one speed-limit
     factor of all joints (MATH.md section 8). Returns compose's (margin, speed, L, max |s v_i|,
-    0, s, a), the speed the fastest end effector's."""
+    0, s, a), the speed the fastest end effector's.
+
+    Each arm's own composition runs without the other arms' disks (its obstacle count set to
+    its own for the call); every segment-point pair is then evaluated once, here, for both of
+    its parts: arm a's L_a = F_a (... + R_a^pair) adds R_a^pair rj_a + F_a D_a^T dR/dP^a to
+    dL_a/dq_a (rj_a = D_a^T (X_a - a_a), X_a's column of the bracket), and F_a D_b^T c_{a->b}
+    to dL/dq_b. Nothing here allocates: the kernel calls it without NRT (gp and tj, done with,
+    hold the pairs' task-space gradients and their pull-backs)."""
     k = int(prm[0])
     positions(q, prm, fixed, jt, tp, toff, px, py)
     none = vmax[0:0]
     smin = np.inf
     total = 0.0
     for a in range(k):
-        n, qo, po, to, tl, oo, rev, _, mo = _arm(prm, a)
+        n, qo, po, to, tl, oo, rev, dk, mo = _arm(prm, a)
         jta = jt[0:0] if rev else jt[qo:qo + n]
+        o = to + toff[oo + OBSTACLES]
+        full = tp[o]
+        tp[o] = dk   # its own obstacles only: the pairs are below
         sm, _, lp, _, _, _, _ = _C.rhs_facts(t, q[qo:qo + n], prm[mo:mo + _C.NPRM], fixed[qo:qo + n], jta,
                                              tp[to:to + tl], toff[oo:oo + NTOFF], gain[qo:qo + n], none,
                                              px[po:po + n + 1], py[po:po + n + 1], tj[qo:qo + n], dtj[0:0],
                                              gp[:, po:po + n + 1], out[qo:qo + n])
+        tp[o] = full
         if not sm >= smin:
             smin = sm
         total += lp
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, 0.0, 1.0, -1
-    # arm b's points in arm a's barrier: F_a D_b^T c_{a->b} joins dL/dq_b (gp and tj, done
-    # with, hold c and its pull-back: nothing here allocates, the kernel calls it without NRT)
-    for a in range(k):
-        na, _, pa, _, _, _, _, _, ma = _arm(prm, a)
+    for i in range(gp.shape[1]):
+        gp[0, i] = 0.0
+        gp[1, i] = 0.0
+    for a in range(k):   # every pair once: F-weighted gradients over every arm's points into gp
+        na, qa, pa, to, _, oo, _, dk, ma = _arm(prm, a)
         fa, _, _ = _factor(prm, ma, px, py, pa, na)
+        o = to + toff[oo + OBSTACLES]
+        j = dk
+        rp = 0.0
         for b in range(k):
             if b == a:
                 continue
-            nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
-            gpc = gp[:, pb:pb + nb + 1]
-            gb = tj[qb:qb + nb]
-            _disk_grad(prm, tp, toff, px, py, a, b, gpc)
-            for i in range(nb):
-                gb[i] = 0.0
-            jtb = jt[0:0] if revb else jt[qb:qb + nb]
-            _chain.pull_back(q[qb:qb + nb], jtb, px[pb:pb + nb + 1], py[pb:pb + nb + 1], gpc, gb)
-            for i in range(nb):
-                out[qb + i] -= gain[qb + i] * fa * gb[i]
+            nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+            for kk in range(nb + 1):
+                base = slot(o, j)
+                ox, oy, rr, beta = px[pb + kk], py[pb + kk], tp[base + 2], tp[base + 3]
+                for i in range(na):
+                    psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(
+                        px[pa + i], py[pa + i], px[pa + i + 1], py[pa + i + 1], ox, oy, rr, beta)
+                    if not w >= smin:
+                        smin = w
+                    rp += psi
+                    c = fa * c1
+                    gp[0, pa + i] += c * s0 * ex
+                    gp[1, pa + i] += c * s0 * ey
+                    gp[0, pa + i + 1] += c * sp * ex
+                    gp[1, pa + i + 1] += c * sp * ey
+                    gp[0, pb + kk] -= c * ex
+                    gp[1, pb + kk] -= c * ey
+                j += 1
+        total += fa * rp
+        tj[qa] = rp   # kept for the pull-backs below (tj is scratch now)
+    if not smin > 0.0:
+        return smin, 0.0, 0.0, 0.0, 0.0, 1.0, -1
+    for a in range(k):
+        n, qo, po, _, _, _, rev, _, mo = _arm(prm, a)
+        jta = jt[0:0] if rev else jt[qo:qo + n]
+        rp = tj[qo]
+        _, rx, ry = _factor(prm, mo, px, py, po, n)
+        ga = tj[qo:qo + n]
+        xx, xy = px[po + n], py[po + n]
+        for i in range(n):   # R_a^pair rj_a
+            cx, cy = _chain.column(i, q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], xx, xy)
+            ga[i] = rp * (cx * rx + cy * ry)
+        _chain.pull_back(q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], gp[:, po:po + n + 1], ga)
+        for i in range(n):
+            out[qo + i] -= gain[qo + i] * ga[i]
     n_all = q.shape[0]
     s, ia = _C.speed_limit(vmax, out)   # one factor for every arm's joints
     vm = 0.0
