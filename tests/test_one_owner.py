@@ -57,7 +57,7 @@ NOT_A_FIELD_CHECK = {
     ("controller.py", "`t` must be a finite number or None"),   # Controller's call argument (None allowed)
     ("controller.py", "`phi` must be finite"),                  # arrays, checked whole
     ("result.py", "times must be a number or a 1-D list"),
-    ("simulate.py", "`t_eval` must be finite"),
+    ("run_options.py", "`t_eval` must be finite"),
 }
 
 
@@ -87,7 +87,7 @@ def test_number_validators_live_in_checks():
 def test_the_joint_box_is_computed_once():
     """[theta, pi - theta] x [-phimax_i, phimax_i] is armnav.scenario.joint_box; the margins of
     terms/joint_limits.py and the scenario's own check of its initial angles say it as S_k."""
-    allowed = {"scenario.py", "terms/joint_limits.py"}
+    allowed = {"scenario.py", "terms/joint_limits.py", "joints/revolute.py"}   # the revolute joint's own box
     bad = []
     for name, tree in sources():
         if name in allowed:

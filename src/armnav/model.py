@@ -61,6 +61,10 @@ class Model:
         (m,) obstacle radius + safety.
     obstacle_beta : numpy.ndarray, default empty
         (m,) the weights of the avoidance terms.
+    obstacle_motion : tuple or None, default None
+        When an obstacle moves (MATH.md section 11): (knots, velocities), one (K_k, 3) array
+        of (t, x, y) per obstacle from t = 0 and (m, 2) the velocity after each one's last
+        knot (``Obstacle.knots``); None when every centre is fixed.
     attractor : str, default "target"
         The outer factor of L_p in modes p <= h: ``"target"`` (eq. 8) or ``"landmark"``
         (MATH.md section 9).
@@ -98,25 +102,27 @@ class Model:
     obstacle_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (m, 2)
     obstacle_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (m,) radius + safety
     obstacle_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) barrier gains
+    obstacle_motion: tuple | None = None   # (knots, velocities) when one moves (MATH.md section 11)
     attractor: str = "target"   # "target" (eq. 8) or "landmark" (MATH.md section 9)
     terms: tuple = TERMS
     # the chain (MATH.md section 10); None: all revolute
-    joint_types: np.ndarray | None = None   # (n,) codes of armnav.chain.JOINT_TYPES
+    joint_types: np.ndarray | None = None   # (n,) codes of armnav.joints
     fixed_angles: np.ndarray | None = None  # (n,) relative angles of the prismatic joints
     length_limits: np.ndarray | None = None  # (n, 2) [l_min, l_max] of the prismatic joints
 
     @cached_property
     def types(self) -> np.ndarray:
-        """(n,) int64 joint type codes (0 revolute, 1 prismatic: ``armnav.chain.JOINT_TYPES``)."""
+        """(n,) int64 joint type codes (0 revolute, 1 prismatic: :mod:`armnav.joints`)."""
         if self.joint_types is None:
             return np.zeros(self.n, np.int64)
         return np.ascontiguousarray(self.joint_types, dtype=np.int64)
 
     @cached_property
     def prismatic(self) -> np.ndarray:
-        """(n,) bool: which joints are prismatic."""
-        from .chain import PRISMATIC
-        return self.types == PRISMATIC
+        """(n,) bool: which joints' states are lengths (prismatic: a joint type of KIND "length")."""
+        from .joints import registered
+        reg = registered()
+        return np.array([reg[int(c)].kind == "length" for c in self.types], bool)
 
     @cached_property
     def jt(self) -> np.ndarray:
@@ -126,7 +132,14 @@ class Model:
 
     @property
     def all_revolute(self) -> bool:
-        return not bool(np.any(self.prismatic))
+        """Whether every joint is revolute (type code 0)."""
+        return not bool(np.any(self.types != 0))
+
+    @property
+    def joint_set(self) -> tuple:
+        """The joint types the compiled modules must know (:func:`armnav.joints.needed`)."""
+        from .joints import needed
+        return needed(self.types)
 
     @cached_property
     def fixed(self) -> np.ndarray:
@@ -134,6 +147,12 @@ class Model:
         if self.all_revolute:
             return self.lengths
         return np.ascontiguousarray(np.where(self.prismatic, self.fixed_angles, self.lengths), dtype=float)
+
+    @cached_property
+    def margin_rows(self) -> list:
+        """Each joint's joint-limit row and formulas (``terms.joint_limits.rows_of``), once."""
+        from .terms.joint_limits import rows_of
+        return rows_of(self)
 
     @cached_property
     def chain(self):
@@ -160,16 +179,27 @@ class Model:
         return pack(self.terms, self)
 
     @cached_property
+    def time_breaks(self) -> np.ndarray | None:
+        """None when L_p does not depend on t (every active term time-invariant); else the
+        times where a term's t-derivative jumps (a moving obstacle's knots), sorted: the
+        compiled integrator then adds Rodas4's df/dt part and ends steps there."""
+        found = [t.time_dependence(self) for t in self.terms if t.active(self)]
+        found = [b for b in found if b is not None]
+        if not found:
+            return None
+        return np.unique(np.concatenate([np.asarray(b, float).ravel() for b in found]))
+
+    @cached_property
     def math(self):
         """The compiled composition module (:mod:`armnav.terms.compose`) for ``terms``."""
         from .integrators.kernels import build
-        return build(self.terms)[0]
+        return build(self.terms, self.joint_set)[0]
 
     @cached_property
     def kernel(self):
         """The compiled Rodas4 kernel module (``integrators/_rodas_kernel``) for ``terms``."""
         from .integrators.kernels import build
-        return build(self.terms)[1]
+        return build(self.terms, self.joint_set)[1]
 
     @property
     def structured_ok(self) -> bool:
@@ -222,8 +252,10 @@ class Model:
         obs = tuple(getattr(sc, "obstacles", ()))
         pr = np.zeros(n, bool)
         pr[list(arm.prismatic)] = True
-        nb = n + 1 + int(np.count_nonzero(pr[1:]))   # the margins (terms.joint_limits.count)
-        chain = arm.chain if pr.any() else None
+        from .terms.joint_limits import count
+        nb = count(arm)   # the margins
+        mixed = any(t != "revolute" for t in arm.types)
+        chain = arm.chain if mixed else None
         limits = np.full((n, 2), np.nan)
         if pr.any():
             limits[pr] = np.array(arm.length_limits, float).reshape(-1, 2)
@@ -243,9 +275,18 @@ class Model:
             obstacle_centers=np.array([ob.center for ob in obs], float).reshape(-1, 2),
             obstacle_radii=np.array([ob.radius + ob.safety for ob in obs], float),
             obstacle_beta=np.array([ob.beta for ob in obs], float),
+            obstacle_motion=_motion(obs),
             attractor=getattr(ctl, "attractor", "target"),
             terms=TERMS if terms is None else tuple(terms),
-            joint_types=None if not pr.any() else chain.types.copy(),
-            fixed_angles=None if not pr.any() else np.array(arm.initial_angles, float),
+            joint_types=None if not mixed else chain.types.copy(),
+            fixed_angles=None if not mixed else np.array(arm.initial_angles, float),
             length_limits=None if not pr.any() else limits,
         )
+
+
+def _motion(obstacles):
+    """Model.obstacle_motion of the scenario's obstacles: None unless one moves."""
+    if not any(getattr(ob, "moving", False) for ob in obstacles):
+        return None
+    knots, vel = zip(*(ob.knots() for ob in obstacles))
+    return tuple(knots), np.array(vel, float).reshape(-1, 2)

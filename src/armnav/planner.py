@@ -43,7 +43,7 @@ from . import checks
 from .errors import DomainError, OrderingWarning, ScenarioError
 from .files import json_text, write_text
 from .kinematics import joint_positions, reach
-from .scenario import Landmark, Scenario
+from .scenario import Landmark, Scenario, state_scale
 from .text import count, short
 
 DEFAULT_BUDGET_S = 5.0
@@ -513,7 +513,7 @@ class _Search:
         # three landmarks along each (a jam needs the arm to unfold on the way, not only to move)
         lo, hi = self.box[:, 0], self.box[:, 1]
         # a prismatic joint's distance to its limits in radians' stead: its stroke counts as pi
-        unit = np.where(self.chain.prismatic, (hi - lo) / math.pi, 1.0)
+        unit = state_scale(self.box, self.chain.prismatic)
         near = np.minimum(phi_s - lo, hi - phi_s) / unit
         jammed = bool(near.min() < JAMMED)   # a joint pressed to its limit (else: a local minimum, a trap)
 
@@ -650,6 +650,8 @@ def plan(scenario: Scenario, **options) -> Plan:
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     opts = PlanOptions(**options)
+    from .obstacles import require_static
+    require_static(scenario, "`armnav plan` (its escape landmarks around obstacles)")
     if scenario.control.switching != "reach":
         raise ScenarioError(f"`control.switching` must be \"reach\" for `armnav plan` (added landmarks break "
                             f"the ordering of Def. 3 that rule \"paper\" needs), got {scenario.control.switching!r}")

@@ -56,6 +56,9 @@ MESSAGES = {
                          "{need} (landmark {name} at ({cx:g}, {cy:g}))"),
     "failed_integrator": "the integrator failed at t = {t:.6g} in mode {p}: {why}",
     "failed_domain": "the run left the domain D at t = {t:.6g} in mode {p} (a bug: please report it)",
+    "failed_obstacle": ("{who} (moving) caught link {link} at t = {t:.6g} in mode {p}: the link's clearance to "
+                        "it fell from {before:.4g} at t = 0 to {after:.3g}, lost by {lost:.4g}; the obstacle moves "
+                        "faster than the arm can get out of its way"),
     "failed_out_of_time": ("out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its "
                            "budget (`max_wall_s` = {budget:g} s)"),
     "failed_nonfinite": ("the state is not finite (float64 overflow) from t = {t:.6g}: the scenario's "
@@ -73,15 +76,15 @@ MESSAGES = {
     # why a run stalled (appended to "stalled" in parentheses)
     "stall_target": ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                      "so the target is a minimum of L_p too"),
-    "stall_held_back": ("not stuck but held back: the controller asks joint {joint} for {asked:.3g} rad/s "
-                        "and max_joint_speed allows {limit:.3g}, too slow to move the end effector "
-                        "faster than stall_speed; raise max_joint_speed or lower stall_speed"),
+    "stall_held_back": ("not stuck but held back: the controller asks joint {joint} for {asked:.3g} {unit} "
+                        "and {key} allows {limit:.3g}, too slow to move the end effector "
+                        "faster than stall_speed; raise {key} or lower stall_speed"),
     "stall_slow": ("slow rather than stuck: the end effector never went faster than {peak:.3g} length "
                    "units per unit time in mode {p}, against stall_speed = {v_stall:.3g}; raise the gains or lower stall_speed "
                    "(it scales with the arm's length; check the scenario's units)"),
     "stall_joint_limit": "joint {joint} is pressed against its limit, {name} = {margin:.2g}",
     # the end effector's speed |dX/dt|, in the scenario's length unit per time unit (not the
-    # report's "peak joint speed" in rad/s)
+    # report's "peak joint speed" in rad/s, or length/s for a prismatic joint)
     "stall_local_minimum": ("L_{p} has a local minimum there, short of the goal (the end effector moved "
                             "at up to {peak:.3g} length units per unit time in this mode, then stopped)"),
     "stall_local_minimum_bare": "L_{p} has a local minimum there, short of the goal",
@@ -100,6 +103,18 @@ MESSAGES = {
     "physics_obstacle_hit": "; but a link hit an obstacle (min clearance {clearance:.3g})",
     "physics_stall_minimum": "the controller's command vanishes there (a minimum of L_p)",
     "physics_stall_motors": "the arm does not move although commanded: the motors cannot move it",
+    # several arms (armnav.arms): the composite's sentence, and a failure's culprit
+    "arms_reached": "every arm reached its target ({k} arms)",
+    "arms_worst": "arm {a}: {message}",
+    "arms_reached_one": "reached the target {via}, {dist:.3g} from its centre at t = {t_end:.4g}",
+    "arms_stalled_one": ("stalled in mode {p} from t = {t_stall:.4g}: the end effector stopped at "
+                         "({x:.6g}, {y:.6g}), {gap:.3g} short of {need}; {where}"),
+    "arms_domain_pair": ("arm {a} left the domain D at t = {t:.6g}: its link {link} came within {d:.3g} of "
+                         "{point} of arm {b} (a bug: please report it)"),
+    "arms_domain": "arm {a} left the domain D at t = {t:.6g} (margin {margin:.3g}; a bug: please report it)",
+    "arms_failed": "the integrator failed at t = {t:.6g} (arm {a} nearest its limits): {why}",
+    "arms_budget": ("out of wall-clock time at t = {t:.6g}: the run took longer than its budget "
+                    "(`max_wall_s` = {budget:g} s)"),
     # appended to any of the above when a proof check fails (a bug)
     "bug_lyapunov": "; BUG: L_p rose by {rise:.3g} (relative) within a mode",
     "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",

@@ -46,8 +46,9 @@ def path_length(points: np.ndarray) -> float:
 
 def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> dict:
     """The facts of a sampled run under the common success definition (see the module)."""
-    from ..terms.obstacles import clearances_many
+    from ..integrators.kernels import clearances
     model, sc = ctx.model, ctx.scenario
+    clearances_many = clearances(model.joint_set)
     phi = np.ascontiguousarray(phi, float)
     x = ctx.arm.end_effector_many(phi)
     rule = RULES[sc.control.switching](model, x[0])
@@ -64,8 +65,9 @@ def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> d
     min_clearance, contact_at = None, None
     if model.m:
         radius = np.array([ob.radius for ob in sc.obstacles], float)
-        gap, safe = clearances_many(phi, model.base, model.fixed, model.jt, model.obstacle_centers, radius,
-                                    model.obstacle_radii - radius)
+        from ..obstacles import centers_at
+        gap, safe = clearances_many(phi, model.base, model.fixed, model.jt, np.ascontiguousarray(centers_at(model, t)),
+                                    radius, model.obstacle_radii - radius)[:2]
         min_clearance = float(np.min(gap))
         hit = np.flatnonzero(~(safe > 0))
         contact_at = float(t[hit[0]]) if hit.size else None
@@ -95,9 +97,7 @@ def from_result(result) -> dict:
     t_end = float(result.t[-1])
     times = np.union1d(result.t, np.linspace(0.0, t_end, 4001))
     points = result.at(times)
-    from ..kinematics import end_effector
-    arm = result.scenario.arm
-    x = end_effector(np.array(arm.base, float), np.array(arm.lengths, float), points)
+    x = result.scenario.arm.chain.positions(points)[:, -1]   # any joint types (MATH.md section 10)
     why = ""
     if not reached:
         why = f"{result.status}: {result.message}"

@@ -37,8 +37,8 @@ if _C is None:
     from ..terms import compose as _C
 _CACHE = globals().get("_CACHE", True)
 # the math of L_p, written once (armnav.terms.compose); the kernel only steps and solves
-rhs_facts, rhs, jac_from_state, full_hessian, hessian_row = (
-    _C.rhs_facts, _C.rhs, _C.jac_from_state, _C.full_hessian, _C.hessian_row)
+rhs_facts, rhs, jacobian_state, hessian_row, n_points, goal_gaps = (
+    _C.rhs_facts, _C.rhs, _C.jacobian_state, _C.hessian_row, _C.n_points, _C.goal_gaps)
 
 DENSE_MAX = 16
 
@@ -59,8 +59,8 @@ H21, H22, H23, H24, H25 = (10.12623508344586, -7.487995877610167, -34.8009186155
 H31, H32, H33, H34, H35 = (-0.6762803392801253, 6.087714651680015, 16.43084320892478,
                            24.76722511418386, -6.594389125716872)
 # the stages' times t + alpha_i h and the gamma_i of the df/dt part of a non-autonomous
-# right-hand side (stage i's right-hand side gains h gamma_i df/dt). Every term of L_p is
-# time-invariant today (df/dt = 0), so only the stage times are used: t reaches every term.
+# right-hand side (stage i's right-hand side gains h gamma_i df/dt): used when a term depends
+# on t (a moving obstacle, `dfdt`); a time-invariant run skips it and is unchanged.
 STAGE_ALPHA = np.array([0.0, 0.386, 0.21, 0.63, 1.0, 1.0])
 STAGE_GAMMA = np.array([0.25, -0.1043, 0.1035, -0.03620000000000023, 0.0, 0.0])
 
@@ -333,13 +333,25 @@ def _events(t, phi, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj,
     facts[2] = lp
     facts[3] = speed
     facts[4] = vm
-    ex = px[n] - goal[GCX]
-    ey = py[n] - goal[GCY]
-    gap = goal[GSIGN] * (math.sqrt(ex * ex + ey * ey) - goal[GR])
-    g[0] = max(speed - goal[VSTALL], -gap)
+    gap, short = goal_gaps(px, py, n, goal, prm)
+    g[0] = max(speed - goal[VSTALL], -short)
     g[1] = smin
     g[2] = gap
     return smin, big_t, s, a
+
+
+@njit(cache=_CACHE, error_model="numpy", _nrt=False)
+def _time_derivative(t, y, f, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp, out):
+    """out = df/dt at (t, y), f = f(t, y), by a forward difference in t, as Hairer and
+    Wanner's RODAS does without a user-supplied derivative (IDFX = 0): delta =
+    sqrt(eps max(1e-5, |t|)). Forward, so that at a knot of a moving obstacle's path (where
+    steps start, see `tstops`) it is the derivative of the piece ahead. 0 if t + delta is
+    outside the domain. Overwrites px, py, tj, gp."""
+    n = y.shape[0]
+    delt = math.sqrt(EPS * max(1e-5, abs(t)))
+    sm, _ = rhs(t + delt, y, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp)
+    for i in range(n):
+        out[i] = (ftmp[i] - f[i]) / delt if sm > 0.0 else 0.0
 
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False)
@@ -391,8 +403,13 @@ def _grow(ts, ys, hs, coef, facts):
 
 @njit(cache=_CACHE, error_model="numpy")
 def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
-             structured, max_steps, h0):
+             structured, max_steps, h0, dfdt=False, tstops=np.zeros(0)):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
+
+    dfdt: the right-hand side depends on t (a moving obstacle): each stage's right-hand side
+    gains h gamma_i df/dt (STAGE_GAMMA), df/dt taken once per Jacobian (:func:`_time_derivative`,
+    one more evaluation). tstops (sorted): times where df/dt jumps (the knots of a path); a
+    step ends there rather than cross one (the error estimate assumes a smooth f).
 
     prm is the mode's scalars, fixed and jt the chain (``terms.chain``) and tp, toff the
     terms' parameters (``terms.compose``); the dense path (not structured) takes the whole
@@ -430,8 +447,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     # structured path's tridiagonal factors, u, z, capm, cpiv its Woodbury pieces; kk: the six
     # stage increments k_1..k_6; f0, f1: the RHS at the step's ends; g0, g1, gt: the event
     # values (stall, domain, goal); fa1, fat: the per-sample facts (layout FX..FVMAX)
-    px = np.empty(n + 1)
-    py = np.empty(n + 1)
+    npt = n_points(n, prm)   # n + 1 for one chain (several arms: one base each)
+    px = np.empty(npt)
+    py = np.empty(npt)
     tj = np.zeros(n)
     dtj = np.zeros(n)
     nodtj = np.zeros(0)   # the stages need no Hessian diagonal
@@ -442,9 +460,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     w = np.empty(n)
     cdt = np.empty(n)
     hx = np.empty(3)
-    gp = np.zeros((2, n + 1))   # the task-space terms' gradient over the joint positions
-    hb = np.zeros((n + 1, 7))   # and their Hessian's point blocks, yb: the chain rule's work
-    yb = np.empty((2, n + 1))
+    gp = np.zeros((2, npt))   # the task-space terms' gradient over the joint positions
+    hb = np.zeros((npt, 7))   # and their Hessian's point blocks, yb: the chain rule's work
+    yb = np.empty((2, npt))
     nd = n if not structured else 1
     mat = np.empty((nd, nd))
     hmat = np.empty((nd, nd))
@@ -474,6 +492,11 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     ftmp = np.empty(n)
     fa1 = np.empty(NFACTS)
     fat = np.empty(NFACTS)
+    fdt = np.zeros(n)   # df/dt at the Jacobian's point (dfdt only)
+    n_stops = tstops.shape[0]
+    i_stop = 0
+    h_wanted = 0.0
+    at_stop = False
     # speed limit: the scaled gains and the Sherman-Morrison pieces u, M0^{-1} u and w
     geff = gain.copy()
     smu = np.empty(n)
@@ -488,11 +511,13 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     s1 = s_j
     a1 = a_j
     # the Jacobian at the start of each step comes from the state of the RHS evaluated there
-    cf = jac_from_state(y, big_t, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
-    if not structured:
-        full_hessian(t, y, cf, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+    jacobian_state(t, y, big_t, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb, hmat,
+                   not structured)
     tjac[:] = tj
     njev = 1
+    if dfdt:
+        _time_derivative(t, y, f0, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp, fdt)
+        nfev += 1
     facts[0, :] = fa1
     ts[0] = t
     ys[0, :] = y
@@ -538,11 +563,19 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         y_floor = EPS * max(1.0, _max_abs(y))
         f_norm = _max_abs(f0)
         tries = 0
+        while i_stop < n_stops and not tstops[i_stop] > t + 4.0 * t_floor:
+            i_stop += 1
         while True:
             last = False
+            at_stop = False
             if t + h >= t_end or t + 1.0001 * h >= t_end:
                 h = t_end - t
                 last = True
+            elif i_stop < n_stops and tstops[i_stop] < t_end and (t + h >= tstops[i_stop]
+                                                                  or t + 1.0001 * h >= tstops[i_stop]):
+                h_wanted = h
+                h = tstops[i_stop] - t
+                at_stop = True
             if not (h > t_floor) or (tries > 0 and not (h * f_norm > y_floor)):
                 status = STATUS_STEP_TOO_SMALL
                 break
@@ -564,6 +597,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
                 if st == 0:
                     for i in range(n):
                         rb[i] = f0[i]
+                    if dfdt:
+                        for i in range(n):
+                            rb[i] += h * STAGE_GAMMA[0] * fdt[i]
                 else:
                     for i in range(n):
                         a = y[i]
@@ -585,6 +621,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
                             for j in range(st):
                                 c += STAGE_C[st, j] * kk[j, i]
                             rb[i] = fs[i] + ih * c
+                    if dfdt:
+                        for i in range(n):
+                            rb[i] += h * STAGE_GAMMA[st] * fdt[i]
                 solve(structured, geff, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
                       cpiv, rb, kk[st], tmp, y4)
                 if a_j >= 0:
@@ -614,14 +653,18 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
             status = STATUS_NONFINITE  # the samples end at the last finite state
             break
         # the next step's Jacobian, at y1 (before event location reuses the workspace)
-        cf = jac_from_state(y1, big_t, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
-        if not structured:
-            full_hessian(t + h, y1, cf, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+        jacobian_state(t + h, y1, big_t, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb,
+                       yb, hmat, not structured)
         for i in range(n):
             tjac[i] = tj[i]
         s_j = s1
         a_j = a1
         njev += 1
+        t_new = t_end if last else (tstops[i_stop] if at_stop else t + h)
+        if dfdt:
+            _time_derivative(t_new, y1, f1, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp,
+                             fdt)
+            nfev += 1
         # accepted step [t, t + h]: dense output coefficients
         if k + 1 >= ts.shape[0]:
             ts, ys, hs, coef, facts = _grow(ts, ys, hs, coef, facts)
@@ -633,7 +676,6 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
             coef[j, 1, i] = q2 - q1
             coef[j, 2, i] = -q2
         hs[j] = h
-        t_new = t_end if last else t + h
         # events: downward crossings, located on the dense output
         first_t = np.inf
         first_i = -1
@@ -717,7 +759,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         if rejected_last:
             fac = min(fac, 1.0)
         rejected_last = False
-        if not last:
+        if at_stop:   # the step was cut short at a knot: go on with the one it wanted
+            h = max(h * fac, h_wanted)
+        elif not last:
             h *= fac
         h = min(h, t_end - t) if t < t_end else h
     return (ts[:k].copy(), ys[:k].copy(), hs[:k - 1].copy(), coef[:k - 1].copy(), ev_t[:n_ev].copy(),

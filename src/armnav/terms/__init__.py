@@ -31,7 +31,9 @@ Write one module with two numba functions over flat arrays (``@njit``; ``cache=T
 
 The signatures are ``value_grad(t, q, px, py, tp, o, grad, diag, gp) -> (value, margin)`` and
 ``hess_dense(t, q, px, py, tp, o, scale, hess, hb)``: t the time, px, py (n+1,) the joint
-positions already computed, the term's own parameters at ``tp[o:]``; ``margin`` is the
+positions already computed (t matters to a time-dependent term: a moving obstacle, whose
+``time_dependence(model)`` returns the times where its t-derivative jumps, None when it is
+time-invariant for that model), the term's own parameters at ``tp[o:]``; ``margin`` is the
 smallest of the quantities that must stay > 0 (its domain; ``inf`` if none). ``pack(model)
 -> np.ndarray``: its parameters, flat floats; an empty array makes the term inactive for
 that model (skipped, value 0).
@@ -47,7 +49,7 @@ Examples
 --------
 >>> import armnav
 >>> [(t.name, t.separable) for t in armnav.terms.TERMS]
-[('joint_limits', True), ('obstacles', False)]
+[('joint_limits', True), ('obstacles', False), ('moving_obstacles', False)]
 >>> res = armnav.simulate(armnav.paper_example(t_final=5.0), terms=armnav.terms.TERMS)
 >>> str(res.status)
 'timeout'
@@ -74,6 +76,8 @@ class Term:
     separable: bool
     active: Callable = lambda model: True   # False: its value is 0 for this model (skippable)
     space: str = "joint"                    # "joint" (of q) or "task" (of the joint positions)
+    # None: time-invariant for this model; else the times where its t-derivative jumps (may be empty)
+    time_dependence: Callable = lambda model: None
 
     def __post_init__(self):
         if self.space not in ("joint", "task"):
@@ -91,6 +95,10 @@ class Term:
 TERMS: tuple[Term, ...] = (
     Term.from_module(joint_limits, "joint_limits", separable=True),
     Term.from_module(obstacles, "obstacles", separable=False, active=lambda model: model.m > 0, space="task"),
+    # moving obstacles (MATH.md section 11): the same barrier at o(t); inactive without them
+    Term("moving_obstacles", obstacles.value_grad_moving, obstacles.hess_dense_moving, obstacles.pack_moving,
+         separable=False, active=lambda model: getattr(model, "obstacle_motion", None) is not None,
+         space="task", time_dependence=obstacles.time_dependence),
 )
 
 
@@ -114,15 +122,17 @@ def _drop_stale_kernel_cache() -> None:
     functions it calls: the kernel, the composition and the terms (which call the compiled
     chain) would load stale machine code after an edit of another module. Keep a fingerprint
     of every source they compile from beside their cache and drop their cache index when it
-    changes (every module of this folder, and the kernel)."""
+    changes (every module of this folder, the joint types, and the kernel)."""
     import hashlib
     from pathlib import Path
     here = Path(__file__).parent
     kernel = here.parent / "integrators" / "_rodas_kernel.py"
-    sources = sorted(here.glob("*.py")) + [kernel]
+    sources = (sorted(here.glob("*.py")) + sorted((here.parent / "joints").glob("*.py"))
+               + [kernel, kernel.with_name("_rodas_arms.py")])
     try:
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
-        for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel")):
+        for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel"),
+                             (kernel.parent / "__pycache__", "_rodas_arms")):
             stamp = folder / f"{stem.replace('*', 'all')}.terms-stamp"
             if stamp.is_file() and stamp.read_text() == digest:
                 continue
