@@ -89,6 +89,27 @@ def _decode(events):
     return where, active, terminal, goal
 
 
+def _one_arm_inputs(problem, events):
+    """(kernel, where, its fixed inputs, structured, n, timing) of one arm's mode problem."""
+    model = problem.model
+    k = model.kernel
+    where, active, terminal, goal = _decode(events)
+    # O(n) structured solve for long all-revolute arms, while every active term's Hessian is
+    # diagonal; any other chain (a prismatic joint) is solved densely
+    structured = model.n > k.DENSE_MAX and model.structured_ok
+    vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
+    tp, toff = model.term_params
+    fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
+             terminal)
+    return k, where, fixed, structured, model.n, timing(model.time_breaks)
+
+
+def timing(breaks):
+    """The kernel's (timed, breaks): a term that depends on t (a moving obstacle) turns on
+    Rodas4's df/dt part, and steps end at its knots."""
+    return (breaks is not None, np.zeros(0) if breaks is None else np.ascontiguousarray(breaks, dtype=float))
+
+
 CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadline act
 FIRST_CHUNK = 20_000   # steps of the first kernel call, divided by n (then sized by the clock)
 MIN_CHUNK = 16
@@ -103,26 +124,19 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     import time
 
     from .signal_guard import checkpoint, held_signals
-    model = problem.model
-    k = model.kernel
-    where, active, terminal, goal = _decode(events)
+    # a problem of several arms packs its own inputs (armnav.arms.dynamics), one arm's are here
+    inputs = getattr(problem, "kernel_inputs", None)
+    k, where, fixed, structured, n, timing = (inputs or (lambda evs: _one_arm_inputs(problem, evs)))(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
-    # O(n) structured solve for long all-revolute arms, while every active term's Hessian is
-    # diagonal; any other chain (a prismatic joint) is solved densely
-    structured = model.n > k.DENSE_MAX and model.structured_ok
-    vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
-    tp, toff = model.term_params
     deadline = options.get("deadline")
     fixed_chunk = options.get("chunk_steps")
-    chunk = max(MIN_CHUNK, FIRST_CHUNK // model.n) if fixed_chunk is None else max(1, int(fixed_chunk))
-    fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
-             terminal)
+    chunk = max(MIN_CHUNK, FIRST_CHUNK // n) if fixed_chunk is None else max(1, int(fixed_chunk))
     parts = []
     t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
     message = ""
     while True:
         args = fixed + (t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
-                        min(chunk, MAX_STEPS - steps), h)
+                        min(chunk, MAX_STEPS - steps), h) + timing
         began = time.perf_counter()
         with held_signals():  # also while numba loads or compiles it: llvmlite's callbacks swallow signals
             out = k.run_mode(*args)
