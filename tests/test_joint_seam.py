@@ -148,3 +148,17 @@ def test_features_written_per_built_in_type_refuse_a_new_one_in_one_line(registe
         assert "joints 3, 6" in text and "\n" not in text
     far = reachability.classify(sc, (500.0, 500.0), 0.5, "LM1")
     assert far.verdict == "unknown"
+
+
+def test_several_arms_refuse_a_new_type_in_one_line(registered):
+    """The composite of several arms (terms.arms) is compiled for the built-in types only."""
+    from armnav.arms.scenario import two_arm_example
+    two = two_arm_example()
+    first = two.arms[0]
+    n = first.arm.n
+    bent = first.replace(arm=dataclasses.replace(first.arm, joint_types=("revolute",) * (n - 1) + ("bent",)))
+    two = dataclasses.replace(two, arms=(bent,) + tuple(two.arms[1:]))
+    with pytest.raises(armnav.errors.ScenarioError, match=rf"`arms\[0\].joint_types\[{n - 1}\]`: several arms run "
+                                                          r"with the built-in joint types only \(revolute, prismatic\), "
+                                                          r"got 'bent'"):
+        armnav.simulate(two)

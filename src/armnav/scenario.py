@@ -583,7 +583,18 @@ class Obstacle:
         return np.array([(0.0, *self.center)], float), v
 
     def center_at(self, t) -> np.ndarray:
-        """o(t), the centre at time(s) t: (2,) for a number, (k, 2) for k times."""
+        """o(t), the centre at time(s) t.
+
+        Parameters
+        ----------
+        t : float or array_like
+            A time, or k times (unit time).
+
+        Returns
+        -------
+        numpy.ndarray
+            (2,) for a number, (k, 2) for k times.
+        """
         from .obstacles import track
         ts = np.atleast_1d(np.asarray(t, float))
         out = track((self,), ts)[:, 0]

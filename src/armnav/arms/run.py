@@ -40,6 +40,12 @@ def prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t
     """Every check before any work; returns (scenario, model, method, opts, t_eval)."""
     if terms is not None:
         raise ScenarioError("`terms`: several arms run with the package's own terms only")
+    from ..chain import BUILTIN_NAMES
+    for k, sc in enumerate(scenario.arms):   # terms.arms is compiled for the built-in joint types
+        for i, t in enumerate(sc.arm.types):
+            if t not in BUILTIN_NAMES:
+                raise ScenarioError(f"`arms[{k}].joint_types[{i}]`: several arms run with the built-in joint types "
+                                    f"only ({', '.join(BUILTIN_NAMES)}), got {t!r}")
     if t_final is not None:
         from dataclasses import replace
         scenario = scenario.replace(simulation=replace(scenario.simulation, t_final=t_final))
