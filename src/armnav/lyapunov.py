@@ -40,7 +40,7 @@ def margins(phi: np.ndarray, theta: float, joint_max: np.ndarray) -> np.ndarray:
     from types import SimpleNamespace
     phi = np.ascontiguousarray(phi, dtype=float)
     n = phi.shape[-1]
-    arm = SimpleNamespace(n=n, prismatic=np.zeros(n, bool), tau=np.zeros(n + 1), theta=float(theta),
+    arm = SimpleNamespace(n=n, all_revolute=True, prismatic=np.zeros(n, bool), tau=np.zeros(n + 1), theta=float(theta),
                           joint_max=np.broadcast_to(np.asarray(joint_max, float), (n - 1,)), length_limits=None)
     out = np.empty(2 * n + 1)
     k = joint_limits.margins(phi, joint_limits.pack(arm), 0, out)[1]
