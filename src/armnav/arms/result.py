@@ -21,7 +21,7 @@ from ..outcome import _lyapunov_check, _samples, _step_facts, time_drift
 from ..result import DenseOutput, Result, _jsonable
 from ..scenario import landmark_label
 from ..status import Status, message as _message
-from ..switching import target_gap
+from ..switching import disk_gap, target_gap
 from ..terms import arms as _arms
 
 LYAPUNOV_RTOL = 1e-6   # as armnav.simulate's
@@ -59,6 +59,7 @@ class ArmsResult:
     nfev: int = 0
     njev: int = 0
     dense: object = field(default=None, repr=False)
+    gaps: np.ndarray | None = field(default=None, repr=False)   # arm_clearance at each sample
 
     @property
     def n_arms(self) -> int:
@@ -77,9 +78,7 @@ class ArmsResult:
     def arm_clearance(self) -> np.ndarray:
         """At every sample, the smallest d - r_a - r_b over every link of one arm and every point
         of another (what ``min_arm_clearance`` is the minimum of, at the samples)."""
-        if getattr(self, "_arm_clearance", None) is None:
-            self._arm_clearance = arm_clearances(self.scenario, self.joint_positions(), self.t)[0]
-        return self._arm_clearance
+        return self.gaps
 
     @property
     def time_to_target(self) -> float | None:
@@ -190,27 +189,22 @@ def _point_name(j: int, n: int) -> str:
     return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
 
 
-def arm_clearances(scenario, positions, t):
+def arm_clearances(model, combos, t, y, combo):
     """Per sample, the smallest d - r_a - r_b over every link of one arm and every point of
-    another, and where the smallest of all is: (gaps (k,), where dict or None)."""
-    k = len(t)
-    gaps = np.full(k, np.inf)
-    best = (np.inf, None)
-    radii = scenario.link_radii
-    for a, pa in enumerate(positions):
-        for b, pb in enumerate(positions):
-            if a == b:
-                continue
-            d = distances(pa, pb[:, None, :, :]) - (radii[a] + radii[b])   # (k, n_a, n_b + 1)
-            per = d.reshape(k, -1).min(axis=1)
-            gaps = np.minimum(gaps, per)
-            i = int(np.argmin(per))
-            if per[i] < best[0]:
-                link, j = np.unravel_index(int(np.argmin(d[i])), d[i].shape)
-                best = (float(per[i]), {"t": float(t[i]), "arm": a + 1, "link": int(link) + 1, "other_arm": b + 1,
-                                        "point": int(j), "point_name": _point_name(int(j), pb.shape[1] - 1),
-                                        "clearance": float(per[i])})
-    return gaps, best[1]
+    another (``terms.arms.arm_gaps_many``), and where the smallest of all is: (gaps (k,), where
+    dict or None)."""
+    gaps = np.empty(len(t))
+    rows = np.empty((len(t), 4), np.int64)
+    for c in np.unique(combo):
+        sel = combo == c
+        prm, fixed, jt, tp, toff = model.args(combos[c])
+        gaps[sel], rows[sel] = _arms.arm_gaps_many(np.ascontiguousarray(y[sel]), prm, fixed, jt, tp, toff)
+    if model.k < 2 or not len(t):
+        return gaps, None
+    i = int(np.argmin(gaps))
+    a, link, b, j = (int(v) for v in rows[i])
+    return gaps, {"t": float(t[i]), "arm": a + 1, "link": link + 1, "other_arm": b + 1, "point": j,
+                  "point_name": _point_name(j, model.models[b].n), "clearance": float(gaps[i])}
 
 
 def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, method, status, message, stall,
@@ -231,7 +225,8 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
         clearance = np.min(d - radius, axis=(1, 2))
         min_clearance = float(np.min(clearance))
         kept = bool(np.min(d - radius - safety) > 0)
-    entries = [float(tt) for tt, p, xx in zip(t, mode, x) if p == m.h + 1 and target_gap(m, xx) <= 0]
+    inside = (mode == m.h + 1) & (disk_gap(x.T, m.target, float(m.radii[-1])) <= 0)
+    entries = [float(t[i]) for i in np.flatnonzero(inside)[:1]]
     rise = _lyapunov_check(lyap, mode, LYAPUNOV_RTOL)
     return Result(scenario=sc, status=status, message=message, t=t, angles=q, end_effector=x, mode=mode,
                   lyapunov=lyap, margin=margin, switch_times=list(map(float, switches)),
@@ -334,8 +329,7 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
         why_a = obstacle_contact(sc, bare, t_end, q, modes[a])   # a moving obstacle outran it
         if why_a is not None:
             return a, why_a
-    pos = [p[None] for p in model.positions(y_end)]
-    gaps, where = arm_clearances(scenario, pos, np.array([t_end]))
+    gaps, where = arm_clearances(model, combos, np.array([t_end]), y_end[None, :], np.array([combo_end]))
     if kind == "domain" and where is not None and where["clearance"] <= min(per):
         a, b = where["arm"] - 1, where["other_arm"] - 1
         d = where["clearance"] + scenario.link_radii[a] + scenario.link_radii[b]
@@ -368,10 +362,9 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
                                                                       rtol, atol),
                            _time_drift(model, combos, t_nat, y_nat, combo_nat, dense))
     ok = rise <= LYAPUNOV_RTOL
-    pos_nat = model.positions(y_nat)
-    gaps, where = arm_clearances(scenario, pos_nat, t_nat)
+    gaps, where = arm_clearances(model, combos, t_nat, y_nat, combo_nat)
     if t_eval is not None:
-        g2, w2 = arm_clearances(scenario, model.positions(y), t)
+        gaps, w2 = arm_clearances(model, combos, t, y, combo)   # gaps: at the result's samples
         if w2 is not None and (where is None or w2["clearance"] < where["clearance"]):
             where = w2
     min_gap = where["clearance"] if where is not None else float("inf")
@@ -419,7 +412,8 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
         message = _message("arms_worst", a=worst + 1, message=records[worst].message)
     if not ok:
         message += _message("bug_lyapunov", rise=rise)
-    return ArmsResult(scenario=scenario, status=status, message=message, t=t, arms=records, lyapunov=lyap,
-                      lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, min_arm_clearance=min_gap,
-                      arm_clearance_at=where, domain_kept=domain_kept, method=method, nfev=nfev, njev=njev,
-                      dense=dense)
+    out = ArmsResult(scenario=scenario, status=status, message=message, t=t, arms=records, lyapunov=lyap,
+                     lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, min_arm_clearance=min_gap,
+                     arm_clearance_at=where, domain_kept=domain_kept, method=method, nfev=nfev, njev=njev,
+                     dense=dense, gaps=gaps)
+    return out

@@ -472,3 +472,44 @@ def velocities_many(ts, qs, prm, fixed, jt, tp, toff, gain, vmax):
         margin[r] = rhs_facts(ts[r], qs[r], prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, np.zeros(0), gp,
                               out[r])[0]
     return out, margin
+
+
+@njit(**_JIT)
+def arm_gaps_many(qs, prm, fixed, jt, tp, toff):
+    """Per row of qs (k, n): the smallest d - R_ab over every link of one arm and every point
+    of another (d the point-to-segment distance, R_ab = r_a + r_b as packed), and where it is:
+    -> gaps (k,), where (k, 4) int (arm a, its link i, arm b, its point j; 0-based)."""
+    k = int(prm[0])
+    rows, n_all = qs.shape
+    px = np.empty(n_points(n_all, prm))
+    py = np.empty(n_points(n_all, prm))
+    gaps = np.empty(rows)
+    where = np.zeros((rows, 4), np.int64)
+    for r in range(rows):
+        positions(qs[r], prm, fixed, jt, tp, toff, px, py)
+        best = np.inf
+        for a in range(k):
+            na, _, pa, to, _, oo, _, dk, _ = _arm(prm, a)
+            o = to + toff[oo + OBSTACLES]
+            j = dk
+            for b in range(k):
+                if b == a:
+                    continue
+                nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+                for kk in range(nb + 1):
+                    rr = tp[slot(o, j) + 2]
+                    ox, oy = px[pb + kk], py[pb + kk]
+                    for i in range(na):
+                        ax, ay = px[pa + i], py[pa + i]
+                        ux, uy = px[pa + i + 1] - ax, py[pa + i + 1] - ay
+                        sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) / (ux * ux + uy * uy)))
+                        g = math.hypot(ax + sp * ux - ox, ay + sp * uy - oy) - rr
+                        if g < best:
+                            best = g
+                            where[r, 0] = a
+                            where[r, 1] = i
+                            where[r, 2] = b
+                            where[r, 3] = kk
+                    j += 1
+        gaps[r] = best
+    return gaps, where
