@@ -309,8 +309,21 @@ def test_report_and_viewer_draw_every_arm_in_a_browser(three_result, tmp_path):
             assert page.get_by_test_id("arm-1-landmark-1").count() == 1
             assert page.get_by_test_id("plot-arm-clearance").count() == 1
             assert "arm 3: mode 1" in page.get_by_test_id("clock").text_content()
-            if url == srv.url:   # read-only: a note, and no handle drags
+            if url == srv.url:   # the form is one arm's only: a note; dragging arm 2's target re-runs
                 assert page.get_by_test_id("arms-read-only").count() == 1
+                before = page.evaluate("window.armnav.scenario.arms[1].target.center")
+                box = page.get_by_test_id("arm-2-target").bounding_box()
+                x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+                page.mouse.move(x, y)
+                page.mouse.down()
+                for k in range(1, 6):
+                    page.mouse.move(x + 4 * k, y - 2 * k)
+                page.mouse.up()
+                page.wait_for_function("+document.body.dataset.runs >= 2", timeout=120_000)
+                after = page.evaluate("window.armnav.scenario.arms[1].target.center")
+                assert after[0] > before[0] and after[1] > before[1]
+                run = page.evaluate("window.armnav.run")
+                assert run["arms"][1]["scenario"]["target"]["center"] == after and run["n_arms"] == 3
             assert not errors, errors
             page.close()
         browser.close()

@@ -109,7 +109,7 @@
         safety.style.display = o.safety ? "" : "none";
         label.setAttribute("x", sx(x)); label.setAttribute("y", sy(y));
       });
-      if (!several) draggable(body, o, `obstacles[${i}]`);
+      draggable(body, o, `obstacles[${i}]`);
     });
     scenes().forEach((one, a) => {
       const tag = several ? `arm-${a + 1}-` : "", where = several ? `arms[${a}].` : "";
@@ -145,12 +145,12 @@
           label.setAttribute("x", X + Math.max(d.radius * S.view.k, 9) + 2);
           label.setAttribute("y", Y - 6);
         });
-        if (!several) draggable(handle, d, isTarget ? "target" : `landmarks[${i}]`);
+        draggable(handle, d, where + (isTarget ? "target" : `landmarks[${i}]`));
       });
       const base = svg("rect", { width: 14, height: 14, fill: several ? armColor(a) : "#000", class: "handle",
                                  "data-testid": tag + "base", "data-path": where + "arm.base" }, hd);
       S.items.push(() => { base.setAttribute("x", sx(one.arm.base[0]) - 7); base.setAttribute("y", sy(one.arm.base[1]) - 7); });
-      if (!several) draggable(base, one.arm, "arm", "base");
+      draggable(base, one.arm, several ? `arms[${a}]` : "arm", "base");
     });
     updateScene();
     if (S.run) drawRun();
@@ -481,11 +481,14 @@
     const ed = $("editor"), sc = S.scenario, sch = S.schema;
     ed.replaceChildren();
     S.inputs = new Map();
-    if (many()) {   // several arms: shown and run as served, not edited (yet)
+    if (many()) {   // several arms: drag and re-run, download or load; the form is one arm's only (yet)
       ed.append(html("fieldset", {}, html("legend", { text: `${sc.arms.length} arms` }),
         html("p", { class: "note", "data-testid": "arms-read-only",
-                    text: "A scenario of several arms ([[arms]]) is shown and run as served: dragging and editing " +
-                          "its fields work for one arm only yet. Edit the file and restart armnav view." })));
+                    text: "A scenario of several arms ([[arms]]): drag any arm's landmarks, target or base, or the " +
+                          "obstacles, and it re-runs; editing its fields here works for one arm only yet (edit " +
+                          "the file, then load it)." })));
+      fileFieldset(ed);
+      updateScene();
       return;
     }
     const items = (name, list, title, canRemove, onAdd) => {
@@ -520,6 +523,11 @@
       for (const spec of specs) fs.append(fieldRow(spec, `${name}.${spec.key}`));
       ed.append(fs);
     }
+    fileFieldset(ed);
+    updateScene();
+  }
+
+  function fileFieldset(ed) {   // download or load the scenario, and re-run while dragging
     const fileErr = html("div", { class: "error", "data-testid": "error-file" });
     const file = html("input", { type: "file", accept: ".toml,text/plain", hidden: "", "data-testid": "load-file" });
     file.addEventListener("change", () => loadFile(file, fileErr));
@@ -532,7 +540,6 @@
         html("button", { type: "button", "data-testid": "load", text: "load TOML\u2026", onclick: () => file.click() }), file),
       html("div", { class: "row" }, html("label", { for: "live", text: "re-run while dragging" }), live),
       fileErr));
-    updateScene();
   }
 
   function refresh() {
