@@ -196,6 +196,31 @@ def test_three_arms_reach_apart(three_result):
                 assert np.min(distances(pos[a], pos[b][:, None, :, :])) > 0.2
 
 
+@pytest.fixture(scope="module")
+def obstacle_result():
+    """The two arms with an obstacle below them: the figures' obstacle panel."""
+    data = two_arm_example(method=METHOD).to_dict()
+    data["obstacles"] = [{"center": [1.75, -0.9], "radius": 0.3}]
+    return armnav.simulate(parse_arms(data))
+
+
+@pytest.mark.parametrize("figure", ["workspace", "angles", "lyapunov"])
+def test_figures_with_an_obstacle_fit(obstacle_result, figure):
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    from test_figure_layout import layout_problems
+    from armnav import plotting
+    fig = getattr(plotting, figure)(obstacle_result)
+    try:
+        assert not layout_problems(fig)
+        if figure == "lyapunov":   # L, margins, arm-to-arm clearance, obstacle clearance
+            assert len(fig.axes) == 4 and "obstacle" in fig.axes[3].get_title()
+        if figure == "workspace":
+            assert "O1" in [t.get_text() for t in fig.axes[0].texts]
+    finally:
+        matplotlib.pyplot.close(fig)
+
+
 @pytest.mark.parametrize("figure", ["workspace", "angles", "lyapunov"])
 def test_figures_of_several_arms_fit_and_legends_hide_nothing(three_result, figure):
     matplotlib = pytest.importorskip("matplotlib")

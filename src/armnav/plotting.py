@@ -196,7 +196,9 @@ def workspace(result, ax=None, snapshots: int = 6):
         extra = f", {count(n_auto, 'automatic landmark')} (a1..)" if n_auto else ""
         fit_title(ax, f"{result.status}: {sc.arm.n}-link arm, rule {sc.control.switching!r}, "
                       f"attractor {sc.control.attractor!r}{extra}")
-    ax.set_aspect("equal")
+    # several arms: the limits widen to fill the box (the box shrinking to the data's aspect after
+    # the layout could push the tick labels off the figure's edge)
+    ax.set_aspect("equal", adjustable="datalim" if several(result) else "box")
     ax.set_xlabel("z1")
     ax.set_ylabel("z2")
     legend_outside(ax)
