@@ -127,6 +127,8 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     the scenario has them, else :data:`DEFAULT_VELOCITY` (a prismatic joint: its stroke
     l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
     """
+    if hasattr(scenario, "n_arms"):   # several arms: each would be a robot of its own
+        raise ScenarioError("`arms`: a URDF is of one arm; the export does not support [[arms]] scenarios yet")
     arm = scenario.arm
     n = arm.n
     vel = _velocity_limits(scenario, velocity)
@@ -224,6 +226,9 @@ def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
     Positions come from the dense output; velocities are the active mode's right-hand side.
     ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
     """
+    if hasattr(result, "n_arms"):
+        raise ScenarioError("`arms`: the JointTrajectory export is of one arm; it does not support [[arms]] "
+                            "scenarios yet (trajectory.csv holds every arm)")
     from .dynamics import ModeDynamics
     from .model import Model
     from .progress import progress_bar
