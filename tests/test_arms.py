@@ -16,6 +16,7 @@ from armnav.arms.model import ArmsModel
 from armnav.arms.scenario import parse_arms, two_arm_example
 from armnav.errors import ScenarioError
 from armnav.terms import arms as A
+from armnav.terms.obstacles import slot
 
 ARM = {"lengths": [1.0, 1.0, 1.0], "link1_limit": 0.2, "joint_max": 2.8, "link_radius": 0.1, "gain": 1.0}
 
@@ -94,8 +95,8 @@ def _one(m, p, model, a, q):
     pts = [pp for b, pp in enumerate(model.positions(q)) if b != a]
     o = toff[A.OBSTACLES]
     for j, (x, y) in enumerate(np.concatenate(pts)):
-        tp[o + 1 + 4 * (model.static[a] + j)] = x
-        tp[o + 2 + 4 * (model.static[a] + j)] = y
+        tp[slot(o, model.static[a] + j)] = x
+        tp[slot(o, model.static[a] + j) + 1] = y
     return mode_params(m, p), m.fixed, m.jt, tp, toff
 
 

@@ -95,9 +95,10 @@ def snapshot_indices(result, count: int = 6) -> list[int]:
     return sorted(set(idx))
 
 
-def draw_scene(ax, scenario, *, label=True, colour=None, prefix="", obstacles=True):
+def draw_scene(ax, scenario, *, label=True, colour=None, prefix="", obstacles=True, moving=True):
     """Landmarks (the user's numbered LM1.., automatic ones from `armnav plan` a1.., orange and
-    dashed), the target and, when a scenario has them (and ``obstacles``), obstacles.
+    dashed), the target and, when a scenario has them (and ``obstacles``), obstacles (a moving
+    one where it is at t = 0, unless ``moving`` is False: an animation draws it frame by frame).
 
     ``colour``: one colour for this arm's landmarks and target (several arms, each in its own;
     by default landmarks blue, the target red); ``prefix`` goes before every label ("arm 2 ")."""
@@ -125,18 +126,48 @@ def draw_scene(ax, scenario, *, label=True, colour=None, prefix="", obstacles=Tr
     if label:
         ax.annotate(prefix + "target", tg.center, xytext=(6, 6), textcoords="offset points", color=tg_colour)
     if obstacles:
-        draw_obstacles(ax, getattr(scenario, "obstacles", ()), label=label)
+        draw_obstacles(ax, getattr(scenario, "obstacles", ()), label=label, moving=moving)
 
 
-def draw_obstacles(ax, obstacles, *, label=True):
-    """The obstacles (shared by every arm), O1.. grey."""
+def draw_obstacles(ax, obstacles, *, label=True, moving=True):
+    """The obstacles (shared by every arm), O1.. grey; the moving ones only if ``moving``."""
     from matplotlib.patches import Circle
     for k, ob in enumerate(obstacles):
+        if getattr(ob, "moving", False) and not moving:
+            continue
         ax.add_patch(Circle(ob.center, ob.radius, color="0.3", alpha=0.6, lw=0))
         if getattr(ob, "safety", 0.0) > 0:
             ax.add_patch(Circle(ob.center, ob.radius + ob.safety, fill=False, color="0.3", ls="--", lw=0.8))
         if label:
             ax.annotate(f"O{k + 1}", ob.center, xytext=(6, -12), textcoords="offset points", color="0.3")
+
+
+def draw_obstacle_paths(ax, scenario, t_end: float, times=()) -> None:
+    """Each moving obstacle's centre over [0, t_end] (dotted) and, faded, its disk at the given
+    times (MATH.md section 11). Neither widens the axes: a fast obstacle's path may run far
+    out of the arm's workspace."""
+    from matplotlib.patches import Circle
+
+    from .obstacles import track
+    obs = getattr(scenario, "obstacles", ())
+    moving = [k for k, ob in enumerate(obs) if ob.moving]
+    if not moving:
+        return
+    knots = [p[0] for k in moving if obs[k].path is not None for p in obs[k].path if p[0] <= t_end]
+    ts = np.union1d(np.linspace(0.0, t_end, 400), knots)
+    c = track(obs, ts)
+    at = track(obs, list(times)) if len(times) else None
+    for j, k in enumerate(moving):
+        ax.plot(c[:, k, 0], c[:, k, 1], ls=":", color="0.3", lw=1.0, scalex=False, scaley=False,
+                label="moving obstacle's path" if j == 0 else None)
+        drawn = obs[k].center
+        for i, t in enumerate(times):
+            if t <= 0.0 or np.hypot(*(at[i, k] - drawn)) < 0.5 * obs[k].radius:   # not moved since
+                continue
+            drawn = at[i, k]
+            ax.add_artist(Circle(at[i, k], obs[k].radius, color="0.3", alpha=0.12, lw=0))
+            ax.annotate(f"{t:.3g}", at[i, k], fontsize=6, color="0.45", ha="center", va="center",
+                        annotation_clip=True)
 
 
 def draw_arm(ax, points, **kw):
@@ -189,6 +220,7 @@ def workspace(result, ax=None, snapshots: int = 6):
         sc = result.scenario
         draw_scene(ax, sc)
         idx = snapshot_indices(result, snapshots)
+        draw_obstacle_paths(ax, sc, float(result.t[-1]), [float(result.t[i]) for i in idx])
         cmap = plt.get_cmap("viridis")
         shades = [cmap(j / max(1, len(idx) - 1)) for j in range(len(idx))]
         draw_track(ax, result, idx, shades, [f"t = {result.t[i]:.3g}" for i in idx])
@@ -218,6 +250,7 @@ def _workspace_arms(result, ax, snapshots):
     sc = result.scenario
     draw_obstacles(ax, sc.obstacles)
     idx = snapshot_indices(result, snapshots)
+    draw_obstacle_paths(ax, sc, float(result.t[-1]), [float(result.t[i]) for i in idx])
     for a, r in enumerate(result.arms):
         c = arm_colour(a)
         draw_scene(ax, r.scenario, colour=c, prefix=f"arm {a + 1} ", obstacles=False)

@@ -90,7 +90,7 @@ def _decode(events):
 
 
 def _one_arm_inputs(problem, events):
-    """(kernel, where, its fixed inputs, structured, n) of one arm's mode problem."""
+    """(kernel, where, its fixed inputs, structured, n, timing) of one arm's mode problem."""
     model = problem.model
     k = model.kernel
     where, active, terminal, goal = _decode(events)
@@ -101,7 +101,13 @@ def _one_arm_inputs(problem, events):
     tp, toff = model.term_params
     fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
              terminal)
-    return k, where, fixed, structured, model.n
+    return k, where, fixed, structured, model.n, timing(model.time_breaks)
+
+
+def timing(breaks):
+    """The kernel's (timed, breaks): a term that depends on t (a moving obstacle) turns on
+    Rodas4's df/dt part, and steps end at its knots."""
+    return (breaks is not None, np.zeros(0) if breaks is None else np.ascontiguousarray(breaks, dtype=float))
 
 
 CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadline act
@@ -120,7 +126,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     from .signal_guard import checkpoint, held_signals
     # a problem of several arms packs its own inputs (armnav.arms.dynamics), one arm's are here
     inputs = getattr(problem, "kernel_inputs", None)
-    k, where, fixed, structured, n = (inputs or (lambda evs: _one_arm_inputs(problem, evs)))(events)
+    k, where, fixed, structured, n, timing = (inputs or (lambda evs: _one_arm_inputs(problem, evs)))(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
     deadline = options.get("deadline")
     fixed_chunk = options.get("chunk_steps")
@@ -130,7 +136,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     message = ""
     while True:
         args = fixed + (t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
-                        min(chunk, MAX_STEPS - steps), h)
+                        min(chunk, MAX_STEPS - steps), h) + timing
         began = time.perf_counter()
         with held_signals():  # also while numba loads or compiles it: llvmlite's callbacks swallow signals
             out = k.run_mode(*args)
