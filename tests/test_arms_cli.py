@@ -149,6 +149,10 @@ def test_sweep_varies_every_arms_pose(tmp_path, capsys):
         assert row["status"] in ("reached", "stalled", "timeout", "failed") and row["error"] == ""
     s = json.loads((out / "summary.json").read_text())
     assert s["runs"] == 4 and s["columns"][0] == "arm1_phi_1"
+    assert (out / "basin.png").stat().st_size > 0 and (out / "success_rate.png").stat().st_size > 0
+    from armnav.sweep import figure_columns   # basin.png: arm 1's first joint against arm 2's
+    assert figure_columns(sc, s["columns"])[:2] == ["arm1_phi_1", "arm2_phi_1"]
+    assert sorted(figure_columns(sc, s["columns"])) == sorted(s["columns"])
     # same seed, same rows
     again = tmp_path / "again"
     assert main(["sweep", str(path), "--samples", "4", "--workers", "1", "--seed", "3", "--out", str(again),

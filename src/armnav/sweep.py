@@ -272,7 +272,8 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
         write_json(folder.path("summary.json"), summary)
         if plots and kept and interrupts.repeats() == 0:
             from .plotting import save_sweep_figures
-            save_sweep_figures(folder.stage_dir(FIGURES), cols, kept_values, kept, base_values(scenario, cols))
+            save_sweep_figures(folder.stage_dir(FIGURES), figure_columns(scenario, cols), kept_values, kept,
+                               base_values(scenario, cols))
         folder.commit()
     if isinstance(stopped, ScenarioError):
         raise ScenarioError(f"{stopped} (the {writer.count} finished runs are kept in {out / 'sweep.csv'})")
@@ -297,6 +298,17 @@ def by_category(values: list[dict], outcomes: list[Outcome], column: str) -> dic
         out[name] = {"runs": len(sel), "reached": k, "success_rate": k / len(sel),
                      "success_ci95": list(wilson_interval(k, len(sel)))}
     return out
+
+
+def figure_columns(scenario, cols: list[str]) -> list[str]:
+    """The columns in the figures' order: of several arms, every arm's first joint first, so that
+    basin.png plots arm 1's first joint against arm 2's."""
+    if not sampling.several(scenario):
+        return cols
+    first = []
+    for a in range(scenario.n_arms):
+        first += [c for c in cols if c.startswith(sampling.arm_prefix(a))][:1]
+    return first + [c for c in cols if c not in first]
 
 
 def base_values(scenario: Scenario, cols: list[str]) -> dict:
