@@ -339,7 +339,8 @@ def test_report_and_viewer_draw_every_arm_in_a_browser(three_result, tmp_path):
             assert page.get_by_test_id("plot-arm-clearance").count() == 1
             assert "arm 3: mode 1" in page.get_by_test_id("clock").text_content()
             if url == srv.url:   # the form is one arm's only: a note; dragging arm 2's target re-runs
-                assert page.get_by_test_id("arms-read-only").count() == 1
+                assert page.get_by_test_id("arms-note").count() == 1
+                assert page.get_by_test_id("arm-3-fields").count() == 1
                 before = page.evaluate("window.armnav.scenario.arms[1].target.center")
                 box = page.get_by_test_id("arm-2-target").bounding_box()
                 x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
@@ -353,6 +354,18 @@ def test_report_and_viewer_draw_every_arm_in_a_browser(three_result, tmp_path):
                 assert after[0] > before[0] and after[1] > before[1]
                 run = page.evaluate("window.armnav.run")
                 assert run["arms"][1]["scenario"]["target"]["center"] == after and run["n_arms"] == 3
+                # a field of one arm: a bad value is the CLI's one line beside it, a good one re-runs
+                field = page.get_by_test_id("field-arms[0].link_radius")
+                field.fill("-1")
+                field.dispatch_event("change")
+                page.wait_for_function("document.body.dataset.state === 'idle' && +document.body.dataset.done >= 3",
+                                       timeout=120_000)
+                assert "arms[0].link_radius" in page.get_by_test_id("error-arms[0].link_radius").text_content()
+                field.fill("0.05")
+                field.dispatch_event("change")
+                page.wait_for_function("+document.body.dataset.runs >= 3", timeout=120_000)
+                assert page.evaluate("window.armnav.run")["summary"]["link_radii"][0] == 0.05
+                assert page.get_by_test_id("error-arms[0].link_radius").text_content() == ""
             assert not errors, errors
             page.close()
         browser.close()

@@ -61,9 +61,24 @@ def _keys(cls, kind: str) -> list[dict]:
     return out
 
 
+def arms_schema() -> dict:
+    """The fields of a scenario of several arms beyond the one-arm ones: ``arm`` (one
+    ``[[arms]]`` table's keys: ``[arm]``'s, ``link_radius`` and ``gain``) and ``control`` (the
+    shared ``[control]`` keys that differ: ``arm_beta`` added, ``gain`` optional)."""
+    from ..arms.scenario import ARM_KEYS, DEFAULT_ARM_BETA
+    arm = [f for f in _keys(S.Arm, "arm") if f["key"] in ARM_KEYS - {"angle_unit"}]
+    arm += [{"key": "link_radius", "kind": "number", "required": False, "default": 0.0},
+            {"key": "gain", "kind": "number-or-list", "required": False, "default": None}]
+    control = [dict(f, required=False, default=None) if f["key"] == "gain" else f for f in _keys(S.Control, "control")]
+    control.append({"key": "arm_beta", "kind": "number", "required": False, "default": DEFAULT_ARM_BETA})
+    return {"arm": arm, "control": control}
+
+
 def schema() -> dict:
-    """``{"tables": {name: [field, ...]}, "items": {name: [field, ...]}}``; a field is
-    ``{"key", "kind", "required", "default"?, "choices"?}``. Tables are ``[arm]``,
-    ``[control]``, ``[simulation]``; items are one landmark, the target, one obstacle."""
+    """``{"tables": {name: [field, ...]}, "items": {name: [field, ...]}, "arms": {...}}``; a
+    field is ``{"key", "kind", "required", "default"?, "choices"?}``. Tables are ``[arm]``,
+    ``[control]``, ``[simulation]``; items are one landmark, the target, one obstacle; ``arms``
+    is :func:`arms_schema` (a scenario of several arms)."""
     return {"tables": {name: _keys(cls, kind) for name, (cls, kind) in TABLES.items()},
-            "items": {name: _keys(cls, kind) for name, (cls, kind) in ITEMS.items()}}
+            "items": {name: _keys(cls, kind) for name, (cls, kind) in ITEMS.items()},
+            "arms": arms_schema()}

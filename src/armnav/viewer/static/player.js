@@ -475,7 +475,7 @@
       const v = spec.kind === "bool" ? input.checked : parseValue(spec, input.value);
       setPath(path, v);
       S.edited = { input, err, label: path };
-      if (/center$/.test(path) || path === "arm.base" || /radius$|safety$/.test(path)) updateScene();
+      if (/center$|base$|radius$|safety$/.test(path)) updateScene();
       rerun();
     };
     input.addEventListener("change", commit);
@@ -489,16 +489,6 @@
     const ed = $("editor"), sc = S.scenario, sch = S.schema;
     ed.replaceChildren();
     S.inputs = new Map();
-    if (many()) {   // several arms: drag and re-run, download or load; the form is one arm's only (yet)
-      ed.append(html("fieldset", {}, html("legend", { text: `${sc.arms.length} arms` }),
-        html("p", { class: "note", "data-testid": "arms-read-only",
-                    text: "A scenario of several arms ([[arms]]): drag any arm's landmarks, target or base, or the " +
-                          "obstacles, and it re-runs; editing its fields here works for one arm only yet (edit " +
-                          "the file, then load it)." })));
-      fileFieldset(ed);
-      updateScene();
-      return;
-    }
     const items = (name, list, title, canRemove, onAdd) => {
       const fs = html("fieldset", {}, html("legend", { text: title }));
       list.forEach((_, i) => {
@@ -521,6 +511,32 @@
       fs.append(fsErr);
       ed.append(fs);
     };
+    if (many()) {   // several arms: each arm's keys, landmarks and target; the shared tables and obstacles
+      ed.append(html("p", { class: "note", "data-testid": "arms-note",
+                            text: `${sc.arms.length} arms ([[arms]]): drag or edit any arm's landmarks, target or base; ` +
+                                  "landmarks are added and removed in the file (download, edit, load)." }));
+      sc.arms.forEach((arm, a) => {
+        const fs = html("fieldset", { "data-testid": `arm-${a + 1}-fields` }, html("legend", { text: `arm ${a + 1}` }));
+        for (const spec of sch.arms.arm) fs.append(fieldRow(spec, `arms[${a}].${spec.key}`));
+        const disks = (arm.landmarks || []).map((_, i) => [`landmark ${i + 1}`, `arms[${a}].landmarks[${i}]`, "landmarks"]);
+        for (const [label, path, kind] of disks.concat([["target", `arms[${a}].target`, "target"]])) {
+          const box = html("div", { class: "item" }, html("div", { class: "item-head" }, html("span", { text: label })));
+          for (const spec of sch.items[kind]) box.append(fieldRow(spec, `${path}.${spec.key}`));
+          fs.append(box);
+        }
+        ed.append(fs);
+      });
+      sc.obstacles = sc.obstacles || [];
+      items("obstacles", sc.obstacles, "Obstacles", true, null);
+      for (const [name, specs] of [["control", sch.arms.control], ["simulation", sch.tables.simulation]]) {
+        const fs = html("fieldset", {}, html("legend", { text: `[${name}]` }));
+        for (const spec of specs) fs.append(fieldRow(spec, `${name}.${spec.key}`));
+        ed.append(fs);
+      }
+      fileFieldset(ed);
+      updateScene();
+      return;
+    }
     sc.landmarks = sc.landmarks || [];
     items("landmarks", sc.landmarks, "Landmarks (in visiting order)", true, addLandmark);
     items("target", [sc.target], "Target", false, null);
@@ -646,7 +662,7 @@
       box.hidden = false;
       box.style.left = Math.min(hb.right - cb.left + 6, cb.width - 260) + "px";
       box.style.top = Math.max(0, hb.top - cb.top - 4) + "px";
-      const row = S.inputs.get(edited.label + (edited.label === "arm" ? ".base" : ".center"));
+      const row = S.inputs.get(edited.label + (/^arm$|^arms\[\d+\]$/.test(edited.label) ? ".base" : ".center"));
       if (row) row.classList.add("invalid");
     } else if (edited && edited.err) {
       edited.err.textContent = message;
