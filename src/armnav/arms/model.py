@@ -13,6 +13,7 @@ import numpy as np
 from ..model import Model
 from ..terms import MAX_TERMS, arms as _arms
 from ..terms.compose import NPRM, mode_params
+from ..terms.obstacles import moving_mask
 
 
 @dataclass(frozen=True, eq=False)
@@ -21,13 +22,15 @@ class ArmsModel:
 
     models: tuple[Model, ...]
     static: tuple[int, ...]      # each arm's own obstacles (before the other arms' disks)
+    bare: tuple[Model, ...] = ()   # each arm's model without the other arms' disks (its reports)
 
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
         k = sc.n_arms
-        models, static = [], []
+        models, static, bare = [], [], []
         for a, one in enumerate(sc.arms):
             m = Model.from_scenario(one, terms=terms)
+            bare.append(m)
             centers, radii, betas = [m.obstacle_centers], [m.obstacle_radii], [m.obstacle_beta]
             for b, other in enumerate(sc.arms):
                 if b == a:
@@ -36,11 +39,11 @@ class ArmsModel:
                 centers.append(pts)
                 radii.append(np.full(len(pts), sc.link_radii[a] + sc.link_radii[b]))
                 betas.append(np.full(len(pts), sc.arm_beta))
-            static.append(m.m)
+            static.append(int(np.count_nonzero(~moving_mask(m))))   # its fixed obstacles come first
             models.append(replace(m, obstacle_centers=np.concatenate(centers).reshape(-1, 2),
                                   obstacle_radii=np.concatenate(radii), obstacle_beta=np.concatenate(betas)))
         del k
-        return cls(models=tuple(models), static=tuple(static))
+        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare))
 
     @property
     def k(self) -> int:
@@ -143,9 +146,10 @@ class ArmsModel:
     @cached_property
     def kernel(self):
         """The Rodas4 kernel compiled for the composite (``integrators/_rodas_arms``)."""
-        if any(m.terms is not self.models[0].terms for m in self.models) or \
-                tuple(self.models[0].terms) != tuple(_default_terms()):
-            raise NotImplementedError("several arms run with the package's own terms only")
+        from ..joints import BUILTIN
+        if any(tuple(m.terms) != tuple(_default_terms()) or tuple(m.joint_set) != tuple(BUILTIN)
+               for m in self.models):
+            raise NotImplementedError("several arms run with the package's own terms and joint types only")
         from ..integrators import _rodas_arms
         return _rodas_arms
 

@@ -306,10 +306,7 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
     _chain.pull_back_w(sqb, jtb, pxb, pyb, gpc, fa, wb)
     for m in range(nb):
         for l in range(nb):
-            v = hbb[m, l]
-            if jtb.shape[0] == 0 or jtb[min(m, l)] == 0:
-                v -= wb[max(m, l)]
-            hmat[qb + m, qb + l] += v
+            hmat[qb + m, qb + l] += hbb[m, l] - _chain.turn_rate(jtb, min(m, l)) * wb[max(m, l)]
 
 
 @njit(**_JIT_NONRT)
