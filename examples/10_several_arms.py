@@ -17,7 +17,7 @@ from pathlib import Path
 
 import armnav
 
-out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/09_several_arms")
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/10_several_arms")
 here = Path(__file__).resolve().parent
 sc = armnav.load_scenario(here / "two_arms.toml")
 print("arms:", sc.n_arms, "link radii:", sc.link_radii)
