@@ -21,7 +21,8 @@ def no_work(monkeypatch):
     """Any simulation is a test failure: the error must come before the work."""
     def boom(*a, **k):
         raise AssertionError("the simulation ran")
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", boom)
+    import importlib
+    monkeypatch.setattr(importlib.import_module("armnav.simulate"), "simulate", boom)   # also when run alone
 
 
 def one_error_line(capsys):
@@ -245,6 +246,7 @@ def test_tune_storage_colliding_with_its_outputs_is_refused(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
 def test_a_report_that_cannot_be_printed_does_not_fail_the_written_run(tmp_path):
     import subprocess

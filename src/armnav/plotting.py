@@ -2,11 +2,18 @@
 
 matplotlib is imported here only, and only when a figure is asked for. Every function
 returns the figure; ``save_all`` writes the three PNGs of ``armnav run`` atomically.
+
+Start-up matters here (the figures were half of a warm ``armnav run``, issue #16): figures
+that are only written (``save_all``) are bare ``Figure`` objects, never pyplot's (no pyplot
+import, no backend to resolve), and a PNG is drawn once, by the Agg canvas itself
+(``savefig`` draws a figure with a layout engine twice: once to lay it out, once to print).
 """
 
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +22,10 @@ from .files import atomic_path
 from .scenario import landmark_label
 from .text import count
 
+PNG_DPI = 120
+PNG_COMPRESSION = 1    # zlib level: 3-4x faster to encode than PIL's 6, files ~15% larger
+_bare = ContextVar("armnav_bare_figures", default=False)   # inside written_only(): no pyplot
+
 
 def _plt():
     import matplotlib
@@ -22,6 +33,26 @@ def _plt():
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
+
+
+@contextmanager
+def written_only():
+    """Within it, the figure functions make bare ``matplotlib.figure.Figure`` objects (not
+    pyplot's): for figures that are only written to files, never shown."""
+    token = _bare.set(True)
+    try:
+        yield
+    finally:
+        _bare.reset(token)
+
+
+def subplots(*args, figsize=None, layout=None, **kw):
+    """``plt.subplots``, or, within :func:`written_only`, the same axes on a bare Figure."""
+    if not _bare.get():
+        return _plt().subplots(*args, figsize=figsize, layout=layout, **kw)
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=figsize, layout=layout)
+    return fig, fig.subplots(*args, **kw)
 
 
 def fit_title(ax, text: str, **kw):
@@ -191,9 +222,8 @@ def several(result) -> bool:
 
 
 def _figure(ax, size):
-    plt = _plt()
     if ax is None:
-        return plt.subplots(figsize=size, layout="constrained")
+        return subplots(figsize=size, layout="constrained")
     return ax.figure, ax
 
 
@@ -212,7 +242,7 @@ def draw_track(ax, result, idx, shades, labels, *, path_colour="tab:green", path
 def workspace(result, ax=None, snapshots: int = 6):
     """Landmarks, target, end-effector path and the arm at several instants (Figs. 2-3); of
     several arms, every arm in its own colour with its own landmarks and target, obstacles shared."""
-    plt = _plt()
+    from matplotlib import colormaps
     fig, ax = _figure(ax, (8.6, 7))
     if several(result):
         _workspace_arms(result, ax, snapshots)
@@ -221,7 +251,7 @@ def workspace(result, ax=None, snapshots: int = 6):
         draw_scene(ax, sc)
         idx = snapshot_indices(result, snapshots)
         draw_obstacle_paths(ax, sc, float(result.t[-1]), [float(result.t[i]) for i in idx])
-        cmap = plt.get_cmap("viridis")
+        cmap = colormaps["viridis"]
         shades = [cmap(j / max(1, len(idx) - 1)) for j in range(len(idx))]
         draw_track(ax, result, idx, shades, [f"t = {result.t[i]:.3g}" for i in idx])
         n_auto = sum(1 for lm in sc.landmarks if getattr(lm, "auto", False))
@@ -267,12 +297,11 @@ def _workspace_arms(result, ax, snapshots):
 def angles(result, ax=None, title: str | None = None):
     """Joint angles phi_i over time (Fig. 4), switches marked; a prismatic joint's length l_i
     beside them, on its own axis (right). Of several arms, one panel per arm."""
-    plt = _plt()
     if several(result):
         if ax is not None:
             raise ValueError("the angles of several arms take one panel each: call it without `ax`")
         k = result.n_arms
-        fig, axes = plt.subplots(k, 1, figsize=(8, 1.5 + 3.0 * k), sharex=True, layout="constrained", squeeze=False)
+        fig, axes = subplots(k, 1, figsize=(8, 1.5 + 3.0 * k), sharex=True, layout="constrained", squeeze=False)
         for a, (r, axa) in enumerate(zip(result.arms, axes[:, 0])):
             angles(r, ax=axa, title=f"arm {a + 1}: " + _angles_title(r).lower())
         return fig
@@ -309,10 +338,9 @@ def lyapunov(result):
     the composite L and every arm's L_a, every arm's margin, the arm-to-arm clearance."""
     if several(result):
         return _lyapunov_arms(result)
-    plt = _plt()
     clear = getattr(result, "clearance", None)
     rows = 2 if clear is None else 3
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 3 * rows), sharex=True, layout="constrained")
+    fig, axes = subplots(rows, 1, figsize=(8, 3 * rows), sharex=True, layout="constrained")
     a1, a2 = axes[0], axes[1]
     for p in np.unique(result.mode):
         sel = result.mode == p
@@ -343,10 +371,9 @@ def lyapunov(result):
 
 
 def _lyapunov_arms(result):
-    plt = _plt()
     obstacles = bool(result.scenario.obstacles)
     rows = 4 if obstacles else 3
-    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.8 * rows), sharex=True, layout="constrained")
+    fig, axes = subplots(rows, 1, figsize=(8, 2.8 * rows), sharex=True, layout="constrained")
     t = result.t
     a1 = axes[0]
     a1.plot(t, result.lyapunov, color="k", lw=1.8, label="L = sum of L_a")
@@ -392,18 +419,35 @@ def _lyapunov_arms(result):
 
 
 def save_figure(fig, path) -> Path:
+    """Write ``fig`` (PNG at PNG_DPI unless the suffix names another format) atomically, then
+    close it."""
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=120, format=Path(path).suffix.lstrip(".") or "png")
-    _plt().close(fig)
+        if fmt == "png":
+            write_png(fig, tmp)
+        else:
+            fig.savefig(tmp, dpi=PNG_DPI, format=fmt)
+    if getattr(fig.canvas, "manager", None) is not None:   # pyplot's: let it go
+        _plt().close(fig)
     return Path(path)
+
+
+def write_png(fig, path, dpi: float = PNG_DPI) -> None:
+    """The PNG that ``fig.savefig(path, dpi=dpi)`` writes, drawn once by the Agg canvas (the
+    layout engine runs in that draw)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    fig.set_dpi(dpi)
+    canvas.print_png(path, pil_kwargs={"compress_level": PNG_COMPRESSION})
 
 
 def save_all(result, out_dir) -> list[Path]:
     """workspace.png, angles.png and lyapunov.png in ``out_dir``."""
     out = Path(out_dir)
-    return [save_figure(workspace(result), out / "workspace.png"),
-            save_figure(angles(result), out / "angles.png"),
-            save_figure(lyapunov(result), out / "lyapunov.png")]
+    with written_only():
+        return [save_figure(workspace(result), out / "workspace.png"),
+                save_figure(angles(result), out / "angles.png"),
+                save_figure(lyapunov(result), out / "lyapunov.png")]
 
 
 # -- sweep figures (armnav sweep) -----------------------------------------------------------
