@@ -7,6 +7,8 @@ runs kept. Every figure is a ratio measured in this run.
    paper example's compiled RHS evaluation and whole runs (paper example; the paper example with
    the fixed obstacle of examples/obstacle.toml), this tree against the baseline, each in its own
    fresh process, alternated and best of several; and whether the samples are bit-identical.
+   On a shared machine these cross-process ratios move by +-20% from run to run; 1b, in one
+   process, compares the composition with and without the moving-obstacle term's slot.
 2. The Rodas4 kernel on one mode with moving obstacles (a path with knots and a constant
    velocity): the error at t_end against a reference at rtol 1e-12, and the steps, with and
    without the df/dt part and with and without ending steps at the path's knots.
@@ -88,6 +90,100 @@ def baseline_table(baseline: str, rounds: int, reps: int, repeat: int) -> None:
               f"   ({b['baseline'] * 1e9:.0f} ns, {r['baseline'] * 1e3:.1f} ms baseline)")
 
 
+def slot_table(repeat: int) -> None:
+    """In one process (steadier than across processes on a shared machine): the composition
+    with the moving-obstacle term's slot against one built without it (``kernels.build``)."""
+    from numba import njit
+
+    import armnav
+    from armnav.integrators.kernels import build
+    from armnav.model import Model
+    from armnav.terms import TERMS
+    without = tuple(t for t in TERMS if t.name != "moving_obstacles")
+    comps = {"with": (build(TERMS)[0], TERMS), "without": (build(without)[0], without)}
+
+    def make(c):
+        @njit
+        def loop(reps, phi, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
+            acc = 0.0
+            for _ in range(reps):
+                phi[0] += 1e-15
+                acc += c.rhs(0.0, phi, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out)[1]
+            return acc
+        return loop
+
+    print(f"\n1b. the moving-obstacle term's slot, in one process: with / without it, best of {repeat}")
+    print(f"   {'scenario':<10} {'RHS eval':>9} {'run t=500':>10}")
+    for name in ("paper", "obstacle"):
+        sc = armnav.load_scenario(ROOT / "examples" / f"{name}.toml")
+        rhs, run = {}, {}
+        loops = {}
+        for key, (c, terms) in comps.items():
+            m = Model.from_scenario(sc, terms=terms)
+            n = m.n
+            tp, toff = m.term_params
+            args = (m.phi0.copy(), c.mode_params(m, 1), m.fixed, m.jt, tp, toff, m.gain, np.zeros(0),
+                    np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(0), np.zeros((2, n + 1)), np.empty(n))
+            loops[key] = (make(c), args, terms)
+            loops[key][0](10, *args)
+            armnav.simulate(sc, terms=terms, t_final=1.0)
+            rhs[key] = run[key] = np.inf
+        for _ in range(repeat):
+            for key, (loop, args, terms) in loops.items():
+                t0 = time.perf_counter()
+                loop(200_000, *args)
+                rhs[key] = min(rhs[key], time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                armnav.simulate(sc, terms=terms)
+                run[key] = min(run[key], time.perf_counter() - t0)
+        print(f"   {name:<10} {rhs['with'] / rhs['without']:>9.3f} {run['with'] / run['without']:>10.3f}")
+
+
+def kernel_ab_table(baseline: str, repeat: int) -> None:
+    """In one process: the baseline's Rodas4 kernel source (compiled here against this tree's
+    composition without the moving-obstacle slot, as the baseline had it) against this tree's
+    kernel and composition, on mode 5 of each example from its start to t = 500 (thousands of
+    steps), and whether both take the same steps."""
+    import importlib.util
+
+    import armnav
+    from armnav.integrators.kernels import build
+    from armnav.model import Model
+    from armnav.terms import TERMS
+    from armnav.terms.compose import mode_params
+    without = tuple(t for t in TERMS if t.name != "moving_obstacles")
+    comp_old = build(without)[0]
+    spec = importlib.util.spec_from_file_location("baseline_rodas_kernel",
+                                                  Path(baseline) / "armnav" / "integrators" / "_rodas_kernel.py")
+    old = importlib.util.module_from_spec(spec)
+    old.__dict__.update({"_COMPOSE": comp_old, "_CACHE": False})
+    spec.loader.exec_module(old)
+    print(f"\n1c. the Rodas4 kernel in one process: this tree / the baseline's source, mode 5 to t = 500, best of {repeat}")
+    for name in ("paper", "obstacle"):
+        sc = armnav.load_scenario(ROOT / "examples" / f"{name}.toml")
+        active = np.array([False, True, False])
+        calls = {}
+        for key, (k, terms, extra) in {"this": (build(TERMS)[1], TERMS, (False, np.zeros(0))),
+                                       "baseline": (old, without, ())}.items():
+            m = Model.from_scenario(sc, terms=terms)
+            tp, toff = m.term_params
+            args = (mode_params(m, 5), np.zeros(5), m.fixed, m.jt, tp, toff, m.gain, np.zeros(0), active, active,
+                    0.0, m.phi0.copy(), 500.0, 1e-8, 1e-10, False, 10**7, 0.0) + extra
+            calls[key] = (k, args)
+        best = {key: np.inf for key in calls}
+        outs = {key: k.run_mode(*args) for key, (k, args) in calls.items()}
+        for _ in range(repeat):
+            for key, (k, args) in calls.items():
+                t0 = time.perf_counter()
+                for _ in range(20):
+                    k.run_mode(*args)
+                best[key] = min(best[key], (time.perf_counter() - t0) / 20)
+        same = np.array_equal(outs["this"][0], outs["baseline"][0]) and np.array_equal(outs["this"][1],
+                                                                                         outs["baseline"][1])
+        print(f"   {name:<10} {best['this'] / best['baseline']:.3f}  ({len(outs['this'][2])} steps, "
+              f"{best['baseline'] * 1e3:.1f} ms baseline; same steps and states: {same})")
+
+
 def kernel_table(quick: bool) -> None:
     import armnav
     from armnav import Obstacle
@@ -150,7 +246,10 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     if a.baseline:
-        baseline_table(a.baseline, 2 if a.quick else 4, 200_000, 3 if a.quick else 5)
+        baseline_table(a.baseline, 2 if a.quick else 6, 400_000, 3 if a.quick else 7)
+    slot_table(3 if a.quick else 9)
+    if a.baseline:
+        kernel_ab_table(a.baseline, 3 if a.quick else 9)
     kernel_table(a.quick)
     example_table()
 
