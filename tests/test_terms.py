@@ -27,6 +27,7 @@ def _reference(model, phi):
     pts = joint_positions(model.base, model.lengths, phi)
     w = clearance_functions(pts, model.obstacle_centers, model.obstacle_radii)     # (n, m)
     values["obstacles"] = float(np.sum(model.obstacle_beta / w)) if model.m else 0.0
+    values["moving_obstacles"] = 0.0   # these obstacles are fixed (moving ones: test_moving_obstacles.py)
     return values, float(np.min(s)), (float(np.min(w)) if model.m else np.inf), n
 
 
