@@ -87,9 +87,11 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         w = problem.clearances(y, t)
         if len(w) and not np.min(w) > 0:
             i, k = divmod(int(np.argmin(w)), problem.model.m)
+            moving = problem.model.obstacle_motion is not None
             raise DomainError(
                 f"rk4 with dt = {dt:g} would hit obstacles[{k}] with link {i + 1} at t = {t:.6g}; "
-                f"use a smaller `dt` or method = \"auto\"",
+                f"use a smaller `dt` or method = \"auto\""
+                + (" (which reports a moving obstacle faster than the arm can escape)" if moving else ""),
                 t=float(t), joint=i + 1, constraint=f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])")
 
     y = np.asarray(y0, float)
