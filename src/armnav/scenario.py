@@ -561,15 +561,46 @@ class Obstacle:
         return self.path is not None and len(self.path) > 1
 
     def knots(self) -> tuple[np.ndarray, np.ndarray]:
-        """The motion as :mod:`armnav.terms.obstacles` packs it: knots (K, 3) of (t, x, y)
-        from t = 0 and the velocity after the last one (the ``velocity``, else 0)."""
+        """The motion as :mod:`armnav.terms.obstacles` packs it.
+
+        Returns
+        -------
+        tuple of numpy.ndarray
+            Knots (K, 3) of (t, x, y) from t = 0, and (2,) the velocity after the last one
+            (the ``velocity``, else 0).
+
+        Examples
+        --------
+        >>> import armnav
+        >>> kn, v = armnav.Obstacle(center=(1.0, 2.0), radius=0.5, velocity=(0.5, 0.0)).knots()
+        >>> kn.tolist(), v.tolist()
+        ([[0.0, 1.0, 2.0]], [0.5, 0.0])
+        """
         if self.path is not None:
             return np.array(self.path, float), np.zeros(2)
         v = np.zeros(2) if self.velocity is None else np.array(self.velocity, float)
         return np.array([(0.0, *self.center)], float), v
 
     def center_at(self, t) -> np.ndarray:
-        """o(t), the centre at time(s) t: (2,) for a number, (k, 2) for k times."""
+        """o(t), the centre at time(s) t (MATH.md section 11).
+
+        Parameters
+        ----------
+        t : float or array_like of float
+            One time or k times.
+
+        Returns
+        -------
+        numpy.ndarray
+            (2,) for a number, (k, 2) for k times.
+
+        Examples
+        --------
+        >>> import armnav
+        >>> ob = armnav.Obstacle(radius=0.5, center=None, path=[[0.0, 1.0, 2.0], [2.0, 3.0, 2.0]])
+        >>> ob.center_at(1.0).tolist(), ob.center_at(9.0).tolist()
+        ([2.0, 2.0], [3.0, 2.0])
+        """
         from .obstacles import track
         ts = np.atleast_1d(np.asarray(t, float))
         out = track((self,), ts)[:, 0]

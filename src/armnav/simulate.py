@@ -108,7 +108,12 @@ def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
     eps = np.finfo(float).eps
     arm = scenario.arm
     points = [arm.base] + [d.center for d in (*scenario.landmarks, scenario.target)]
-    points += [ob.center for ob in getattr(scenario, "obstacles", ())]
+    for ob in getattr(scenario, "obstacles", ()):   # a moving one: every place it goes to by t_final
+        points.append(ob.center)
+        if getattr(ob, "path", None):
+            points += [p[1:] for p in ob.path]
+        if getattr(ob, "velocity", None):
+            points.append(tuple(c + v * scenario.simulation.t_final for c, v in zip(ob.center, ob.velocity)))
     longest = arm.max_lengths()
     big = max(max(abs(v) for v in pt) for pt in points) + float(np.sum(longest))
     shortest = min(arm.lengths)
