@@ -342,7 +342,7 @@ def test_schema_lists_the_loaders_keys(server):
                                           "default": None}
     sim = {f["key"]: f for f in sch["tables"]["simulation"]}
     assert sim["stop_on_stall"]["kind"] == "bool" and sim["method"]["choices"] == list(S.METHODS)
-    assert {f["key"] for f in sch["items"]["obstacles"]} == {"center", "radius", "beta", "safety"}
+    assert {f["key"] for f in sch["items"]["obstacles"]} == {"center", "radius", "beta", "safety", "velocity", "path"}
 
 
 def test_a_new_control_key_appears_in_the_form_by_itself(monkeypatch):
