@@ -269,3 +269,13 @@ def test_commands_that_treat_obstacles_as_fixed_refuse_in_one_line():
         armnav.plan(sc, budget_s=5.0)
     with pytest.raises(ScenarioError, match=r"^`obstacles\[0\]\.velocity`: `armnav compare` .* does not support moving"):
         armnav.compare(sc)
+
+
+def test_viewer_payload_places_the_obstacle_at_each_frame(example_runs):
+    from armnav.viewer.payload import run_payload
+    sc, res, _ = example_runs
+    data = run_payload(res, frames=40)
+    centres = np.array(data["obstacle_centers"])          # (frames, m, 2)
+    assert centres.shape == (40, 1, 2)
+    np.testing.assert_allclose(centres[:, 0], _centre_by_hand(sc.obstacles[0], np.array(data["t"])), atol=1e-3)
+    assert run_payload(armnav.simulate(armnav.paper_example(t_final=1.0)), frames=10)["obstacle_centers"] is None
