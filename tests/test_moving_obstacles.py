@@ -279,3 +279,18 @@ def test_viewer_payload_places_the_obstacle_at_each_frame(example_runs):
     assert centres.shape == (40, 1, 2)
     np.testing.assert_allclose(centres[:, 0], _centre_by_hand(sc.obstacles[0], np.array(data["t"])), atol=1e-3)
     assert run_payload(armnav.simulate(armnav.paper_example(t_final=1.0)), frames=10)["obstacle_centers"] is None
+
+
+def test_fast_crossing_keeps_the_proof_and_the_clearance_on_every_integrator():
+    """An obstacle at speed 20 sweeps through the arm's workspace: no false alarm of the proof
+    check on SciPy's long steps (dL/dt|_q is taken over sub-intervals of the dense output), and
+    a clearance measured on a fine grid against o(t) that stays positive and matches the report."""
+    ob = Obstacle(center=(40.0, 7.5), radius=0.5, velocity=(-20.0, 0.0))
+    sc = _with(ob, t_final=2.0)
+    for method in ("compiled", "scipy"):
+        res = armnav.simulate(sc, method=method)
+        assert res.proof_ok, (method, res.message)
+        ts = np.linspace(0.0, res.t[-1], 20001)
+        pts = sc.arm.chain.positions(res.at(ts))
+        d = _segment_distance(_centre_by_hand(ob, ts)[:, None], pts[:, :-1], pts[:, 1:]) - ob.radius
+        assert np.min(d) > 0 and np.min(d) == pytest.approx(res.min_clearance, rel=1e-2)

@@ -104,23 +104,37 @@ def _lyapunov_values(model, phi, mode, t=None):
     return lyapunov_many(model, mode, phi, t)
 
 
-def _time_drift(model, t, phi, mode):
+DRIFT_PARTS = 4   # sub-intervals per step for dL/dt|_q's share (the dense output between samples)
+
+
+def _time_drift(model, t, phi, mode, dense=None, parts=DRIFT_PARTS):
     """dL/dt|_q's share of L's change from sample j to j+1, (k-1,), or None when L does not
     depend on t (MATH.md section 11: with a moving obstacle dL/dt = dL/dq . q' + dL/dt|_q, and
-    only the first part is the controller's). The split is the symmetric one,
-    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)], exact to second order in the step, so
-    that L(t1, q1) - L(t0, q0) - drift = 1/2 [L(t1, q1) - L(t1, q0) + L(t0, q1) - L(t0, q0)] is
-    the change along q alone, which must not rise."""
+    only the first part is the controller's). Over each of ``parts`` sub-intervals [a, b] of a
+    step (q between samples from ``dense``, the run's dense output; without it one interval)
+    the split is the symmetric one, 1/2 [L(b, q_a) - L(a, q_a) + L(b, q_b) - L(a, q_b)], exact
+    to second order, so that what is left of the change, the part along q, must not rise. The
+    sub-intervals matter where an obstacle moves fast against the step: on a step of SciPy's
+    that an obstacle crossed at speed 20, one interval left a spurious rise of 4x L."""
     if model.time_breaks is None or len(t) < 2:
         return None
     t = np.asarray(t, float)
-    m1 = mode[1:]
-    m0 = mode[:-1]
-    l00 = lyapunov_many(model, m0, phi[:-1], t[:-1])
-    l10 = lyapunov_many(model, m0, phi[:-1], t[1:])
-    l01 = lyapunov_many(model, m1, phi[1:], t[:-1])
-    l11 = lyapunov_many(model, m1, phi[1:], t[1:])
-    return 0.5 * ((l10 - l00) + (l11 - l01))
+    if dense is None or parts <= 1:
+        grid_t = np.stack([t[:-1], t[1:]], axis=1)
+        grid_q = np.stack([phi[:-1], phi[1:]], axis=1)
+    else:
+        frac = np.linspace(0.0, 1.0, parts + 1)
+        grid_t = t[:-1, None] + np.diff(t)[:, None] * frac[None, :]          # (k-1, parts+1)
+        grid_q = dense(grid_t[:, 1:-1].ravel()).reshape(len(t) - 1, parts - 1, -1)
+        grid_q = np.concatenate([phi[:-1, None], grid_q, phi[1:, None]], axis=1)
+    steps = grid_t.shape[1] - 1
+    modes = np.repeat(mode[:-1], steps)   # a step's own mode (pairs across a switch are not checked)
+    ta, tb = grid_t[:, :-1].ravel(), grid_t[:, 1:].ravel()
+    qa = grid_q[:, :-1].reshape(-1, phi.shape[1])
+    qb = grid_q[:, 1:].reshape(-1, phi.shape[1])
+    part = 0.5 * ((lyapunov_many(model, modes, qa, tb) - lyapunov_many(model, modes, qa, ta))
+                  + (lyapunov_many(model, modes, qb, tb) - lyapunov_many(model, modes, qb, ta)))
+    return part.reshape(len(t) - 1, steps).sum(axis=1)
 
 
 def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
@@ -270,7 +284,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
                            None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol,
                                                                             t_at),
-                           _time_drift(model, t_nat, phi_nat, mode_nat))
+                           _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces)))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat, t_at)))
