@@ -29,14 +29,15 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("base", ["armnav.text", "armnav.tomlfile", "armnav.compile_note", "armnav.extras", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
               "armnav.files", "armnav.progress", "armnav.status", "armnav.integrators.signal_guard",
               "armnav._cli_interrupt"]),
-    ("math", ["armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
+    ("math", ["armnav.joints.*", "armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
               "armnav.switching", "armnav.terms.*", "armnav.lyapunov", "armnav.dynamics"]),
     ("integrators", ["armnav.integrators.*"]),
     ("problem", ["armnav.scenario", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",
                  "armnav.sampling", "armnav.stats", "armnav.tunespec",
-                 "armnav.physics.spec"]),
-    ("record", ["armnav.result", "armnav.outcome"]),
-    ("driver", ["armnav.simulate", "armnav.controller"]),
+                 "armnav.physics.spec", "armnav.run_options", "armnav.arms", "armnav.arms.scenario",
+                 "armnav.arms.model", "armnav.arms.dynamics"]),
+    ("record", ["armnav.result", "armnav.outcome", "armnav.arms.result"]),
+    ("driver", ["armnav.simulate", "armnav.controller", "armnav.arms.run"]),
     ("presentation", ["armnav.plotting", "armnav.animation", "armnav.export", "armnav.outputs"]),
     ("many runs", ["armnav.executor", "armnav.batch", "armnav.sweep", "armnav.tune", "armnav.planner"]),
     ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.comparison.*", "armnav.warmup", "armnav.cli", "armnav.__main__", "armnav"]),
@@ -44,7 +45,8 @@ LAYERS: list[tuple[str, list[str]]] = [
 
 # (importer, imported): function-local upward imports that hand a record over to its presentation
 HANDOFFS = {("armnav.result", "armnav.plotting"), ("armnav.result", "armnav.animation"),
-            ("armnav.result", "armnav.export")}
+            ("armnav.result", "armnav.export"),
+            ("armnav.arms.result", "armnav.plotting"), ("armnav.arms.result", "armnav.animation")}
 
 
 def modules() -> dict[str, Path]:

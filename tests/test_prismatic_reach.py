@@ -9,6 +9,7 @@ import pytest
 import armnav
 from armnav import reachability
 from armnav.errors import ScenarioError
+from pathlib import Path
 
 
 def _random_arm(rng, n):
@@ -62,6 +63,7 @@ def test_bound_never_exceeds_the_true_distance_on_a_mixed_arm(seed):
                 assert bound == pytest.approx(true, abs=1e-9)
 
 
+@pytest.mark.slow
 def test_no_disk_proven_unreachable_is_entered_by_a_sampled_state():
     rng = np.random.default_rng(11)
     proven = reached = 0
@@ -114,6 +116,7 @@ def _prismatic_example(t_final):
     return sc.replace(simulation=dataclasses.replace(sc.simulation, t_final=t_final))
 
 
+@pytest.mark.slow
 def test_plan_searches_a_mixed_arm_with_end_effector_landmarks():
     sc = _prismatic_example(20.0)
     p = armnav.plan(sc, budget_s=60.0, max_trials=4)
@@ -131,8 +134,35 @@ def test_plan_searches_a_mixed_arm_with_end_effector_landmarks():
         assert np.all(np.hypot(*(centres - np.array(sc.arm.base)).T) < reach_max - radius)
 
 
+@pytest.mark.slow
 def test_plan_refuses_an_unreachable_landmark_of_a_mixed_arm():
     sc = _prismatic_example(20.0)
     low = sc.replace(landmarks=(armnav.Landmark(center=(5.0, -15.0), radius=0.5, eta=0.05),) + sc.landmarks[1:])
     with pytest.raises(ScenarioError, match="cannot be reached within the joint limits"):
         armnav.plan(low, budget_s=5.0, max_trials=1)
+
+
+def test_comfortable_poses_rank_lengths_on_the_angles_scale():
+    """A prismatic joint's distance to its limits is counted on the angles' scale (its stroke as
+    pi, scenario.state_scale), not in raw length units: with a long stroke (2..60) the poses come
+    farthest from the limits first on that one scale, and are distinct on it."""
+    import dataclasses
+
+    import numpy as np
+
+    from armnav.reachability import _inside, comfortable_poses, joint_box
+    from armnav.scenario import state_scale
+    sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
+    sc = sc.replace(arm=dataclasses.replace(sc.arm, length_limits=((2.0, 60.0),)))
+    box = _inside(joint_box(sc), 1e-3)
+    lo, hi = box.T
+    unit = state_scale(joint_box(sc), sc.arm.chain.prismatic)
+    assert unit[-1] == pytest.approx(58.0 / np.pi) and np.all(unit[:-1] == 1.0)
+    for disk in list(sc.landmarks) + [sc.target]:
+        poses = comfortable_poses(sc, disk.center, disk.radius, count=3)
+        assert poses
+        margin = [float(np.min(np.minimum(q - lo, hi - q) / unit)) for q in poses]
+        assert margin == sorted(margin, reverse=True), (disk.center, margin)
+        for i, a in enumerate(poses):
+            for b in poses[:i]:
+                assert np.max(np.abs(a - b) / unit) >= 0.3

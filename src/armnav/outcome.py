@@ -57,8 +57,39 @@ def _step_facts(model, pieces):
 
 def _joint_speeds(model, phi, mode, t=None):
     """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
-    v = limited_velocity_many(joint_velocity_many(model, mode, phi, t), model.vmax)
-    return np.max(np.abs(v), axis=1)
+    return np.max(np.abs(_velocities(model, phi, mode, t)), axis=1)
+
+
+def _velocities(model, phi, mode, t=None):
+    return limited_velocity_many(joint_velocity_many(model, mode, phi, t), model.vmax)
+
+
+def _peak_speeds(model, phi, mode, facts, t=None):
+    """The peak |dq_i/dt| of the revolute joints (rad per unit time; nan without any) and of the
+    prismatic ones (length per unit time; None without any), each in its own unit (MATH.md
+    section 10). With the compiled path's per-step max_i |v_i| (facts) as an upper bound, the
+    rows are visited from the fastest down and only until no row left can beat either peak."""
+    pr = model.prismatic
+    if not pr.any():
+        return float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi, mode, t))), None
+    turns = ~pr
+    peaks = [-np.inf if turns.any() else np.inf, -np.inf]   # revolute, prismatic
+
+    def update(rows):
+        v = np.abs(_velocities(model, phi[rows], mode[rows], None if t is None else np.asarray(t)[rows]))
+        if turns.any():
+            peaks[0] = max(peaks[0], float(np.max(v[:, turns])))
+        peaks[1] = max(peaks[1], float(np.max(v[:, pr])))
+    if facts is None:
+        update(slice(None))
+    else:
+        order = np.argsort(-facts[:, 4], kind="stable")
+        for start in range(0, order.size, 32):
+            rows = order[start:start + 32]
+            if facts[rows[0], 4] * (1 + 1e-9) < min(peaks):   # no row left is faster
+                break
+            update(rows)
+    return (peaks[0] if turns.any() else float("nan")), peaks[1]
 
 
 def _clearances(scenario, model, phi, t, where=False):
@@ -68,8 +99,9 @@ def _clearances(scenario, model, phi, t, where=False):
     phi (k, n), t (k,) -> (k,), (k,) [, and with ``where`` the link and obstacle (0-based) of
     the smallest margin, (k,), (k,)].
     """
+    from .integrators.kernels import clearances
     from .obstacles import centers_at
-    from .terms.obstacles import clearances_many
+    clearances_many = clearances(model.joint_set)   # compiled for the model's joint types
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
     centers = np.ascontiguousarray(centers_at(model, t))
     out = clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
@@ -104,37 +136,36 @@ def _lyapunov_values(model, phi, mode, t=None):
     return lyapunov_many(model, mode, phi, t)
 
 
-DRIFT_PARTS = 4   # sub-intervals per step for dL/dt|_q's share (the dense output between samples)
-
-
-def _time_drift(model, t, phi, mode, dense=None, parts=DRIFT_PARTS):
+def _time_drift(model, t, phi, mode, dense=None):
     """dL/dt|_q's share of L's change from sample j to j+1, (k-1,), or None when L does not
     depend on t (MATH.md section 11: with a moving obstacle dL/dt = dL/dq . q' + dL/dt|_q, and
-    only the first part is the controller's). Over each of ``parts`` sub-intervals [a, b] of a
-    step (q between samples from ``dense``, the run's dense output; without it one interval)
-    the split is the symmetric one, 1/2 [L(b, q_a) - L(a, q_a) + L(b, q_b) - L(a, q_b)], exact
-    to second order, so that what is left of the change, the part along q, must not rise. The
-    sub-intervals matter where an obstacle moves fast against the step: on a step of SciPy's
-    that an obstacle crossed at speed 20, one interval left a spurious rise of 4x L."""
+    only the first part is the controller's): :func:`time_drift` of L_p."""
     if model.time_breaks is None or len(t) < 2:
         return None
+    return time_drift(lambda ts, ys, ms: lyapunov_many(model, ms, ys, ts), t, phi, mode, dense)
+
+
+DRIFT_DT = 1e-8   # relative step of dL/dt|_q's central difference: small, as L ~ 1/W grows steep in t near a contact
+
+
+def time_drift(value, t, y, mode, dense=None):
+    """The integral of dL/dt|_q along the run from each sample to the next, (k-1,), by
+    Simpson's rule on the run's dense output (the midpoint q(t_m) from ``dense``; without it
+    the chord's midpoint), dL/dt|_q by a central difference in t at fixed q. ``value(ts, ys,
+    modes)`` is L at the rows. Exact to fourth order in the step: L(t1, q1) - L(t0, q0) - drift
+    is then the controller's part alone, which must not rise (the symmetric split
+    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)] is second order, and where an obstacle
+    squeezes the arm it showed rises of 2x L that were its own error)."""
     t = np.asarray(t, float)
-    if dense is None or parts <= 1:
-        grid_t = np.stack([t[:-1], t[1:]], axis=1)
-        grid_q = np.stack([phi[:-1], phi[1:]], axis=1)
-    else:
-        frac = np.linspace(0.0, 1.0, parts + 1)
-        grid_t = t[:-1, None] + np.diff(t)[:, None] * frac[None, :]          # (k-1, parts+1)
-        grid_q = dense(grid_t[:, 1:-1].ravel()).reshape(len(t) - 1, parts - 1, -1)
-        grid_q = np.concatenate([phi[:-1, None], grid_q, phi[1:, None]], axis=1)
-    steps = grid_t.shape[1] - 1
-    modes = np.repeat(mode[:-1], steps)   # a step's own mode (pairs across a switch are not checked)
-    ta, tb = grid_t[:, :-1].ravel(), grid_t[:, 1:].ravel()
-    qa = grid_q[:, :-1].reshape(-1, phi.shape[1])
-    qb = grid_q[:, 1:].reshape(-1, phi.shape[1])
-    part = 0.5 * ((lyapunov_many(model, modes, qa, tb) - lyapunov_many(model, modes, qa, ta))
-                  + (lyapunov_many(model, modes, qb, tb) - lyapunov_many(model, modes, qb, ta)))
-    return part.reshape(len(t) - 1, steps).sum(axis=1)
+    t0, t1 = t[:-1], t[1:]
+    tm = 0.5 * (t0 + t1)
+    ym = np.asarray(dense(tm), float) if dense is not None else 0.5 * (y[:-1] + y[1:])
+    m0 = mode[:-1]
+
+    def rate(ts, ys):
+        d = DRIFT_DT * np.maximum(1.0, np.abs(ts))
+        return (value(ts + d, ys, m0) - value(ts - d, ys, m0)) / (2.0 * d)
+    return (t1 - t0) / 6.0 * (rate(t0, y[:-1]) + 4.0 * rate(tm, ym) + rate(t1, y[1:]))
 
 
 def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
@@ -215,7 +246,9 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
         v = joint_velocity(model, p, phi_end)
         s, a = speed_scale(v, model.vmax)
         if a >= 0 and s < LIMIT_FACTOR:
-            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
+            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a],
+                            unit="length/s" if model.prismatic[a] else "rad/s",
+                            key="max_length_speed" if model.prismatic[a] else "max_joint_speed")
     if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
         return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
     s = joint_margins(model, phi_end)
@@ -287,7 +320,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                            _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces)))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
-    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat, t_at)))
+    peak_speed, peak_length_speed = _peak_speeds(model, phi_nat, mode_nat, facts, t_at)
     clearance, min_clearance, clearance_kept = None, None, True
     if model.m:
         clearance, safe = _clearances(scenario, model, phi, t)
@@ -348,5 +381,5 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
                   method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
-                  max_joint_speed=peak_speed, clearance=clearance, min_clearance=min_clearance,
-                  clearance_kept=clearance_kept)
+                  max_joint_speed=peak_speed, max_length_speed=peak_length_speed, clearance=clearance,
+                  min_clearance=min_clearance, clearance_kept=clearance_kept)

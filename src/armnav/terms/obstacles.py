@@ -49,9 +49,12 @@ import math
 import numpy as np
 from numba import njit
 
-from .chain import positions
+_chain = globals().get("_CHAIN")   # kernels.clearances injects a chain built for more joint types
+if _chain is None:
+    from . import chain as _chain
 
-_JIT = dict(cache=True, error_model="numpy", _nrt=False)
+_CACHE = globals().get("_CACHE", True)
+_JIT = dict(cache=_CACHE, error_model="numpy", _nrt=False)
 # With moving obstacles the margin is W_ik - CONTACT R_k^2 (about d_ik - R_k > CONTACT R_k):
 # an obstacle that comes that close has outrun the arm, and the run ends there (a contact, the
 # clearance lost) instead of integrating a squeeze of the barrier into ever smaller steps.
@@ -230,13 +233,59 @@ def hess_dense_moving(t, q, px, py, tp, o, scale, hess, hb):
             _pair_hess(i, ax, ay, ux, uy, 1.0 / (ux * ux + uy * uy), ox, oy, rr, beta, scale, hb)
 
 
+@njit(inline="always", **_JIT)
+def segment_disk(ax, ay, bx, by, ox, oy, rr, beta):
+    """One pair of the barrier: psi = beta / W for the segment [A, B] and the disk (o, R = rr),
+    with o free too (another arm's joint, MATH.md section 11). Returns (psi, W, c1, c2, ch,
+    ex, ey, ux, uy, s0, sp): with kappa = (s0, sp, -1) over (A, B, o), e = Q - o, u = B - A,
+
+        dpsi/dP_r = c1 kappa_r e,
+        d2psi/dP_r dP_c = c2 kappa_r kappa_c e e^T + c1 kappa_r kappa_c I + ch f_r f_c^T,
+        f = (-e + s0 u, e + sp u, -u)   (ch = 0 where the projection is clamped),
+
+    the formulas of the module docstring with o's row added (f sums to 0: translation)."""
+    ux = bx - ax
+    uy = by - ay
+    inv_uu = 1.0 / (ux * ux + uy * uy)
+    sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
+    interior = 0.0 < sp < 1.0
+    sp = min(1.0, max(0.0, sp))
+    ex = ax + sp * ux - ox
+    ey = ay + sp * uy - oy
+    w = 0.5 * (ex * ex + ey * ey - rr * rr)
+    iw = 1.0 / w
+    c1 = -beta * iw * iw
+    c2 = -2.0 * c1 * iw
+    ch = -c1 * inv_uu if interior else 0.0
+    return beta * iw, w, c1, c2, ch, ex, ey, ux, uy, 1.0 - sp, sp
+
+
+HEAD, STRIDE = 1, 4   # pack(): [m], then per fixed obstacle (cx, cy, R, beta)
+
+
+@njit(inline="always", **_JIT)
+def slot(o, k):
+    """Where fixed obstacle k's (cx, cy, R, beta) starts in the term packed at tp[o:]."""
+    return o + HEAD + STRIDE * k
+
+
+@njit(inline="always", **_JIT)
+def set_center(tp, o, k, x, y):
+    """Move fixed obstacle k of the term packed at tp[o:] to (x, y): the disks of another
+    arm's joints, written at every evaluation (:mod:`armnav.terms.arms`)."""
+    b = slot(o, k)
+    tp[b] = x
+    tp[b + 1] = y
+
+
 def moving_mask(model) -> np.ndarray:
     """(m,) bool: which obstacles move (none unless ``model.obstacle_motion``)."""
     motion = getattr(model, "obstacle_motion", None)
-    if motion is None:
-        return np.zeros(model.m, bool)
-    return np.array([np.asarray(kn).reshape(-1, 3).shape[0] > 1 or bool(np.any(np.asarray(v) != 0.0))
-                     for kn, v in zip(*motion)], bool)
+    mask = np.zeros(model.m, bool)   # obstacles past the motion records (other arms' disks) are fixed
+    if motion is not None:
+        mask[:len(motion[0])] = [np.asarray(kn).reshape(-1, 3).shape[0] > 1 or bool(np.any(np.asarray(v) != 0.0))
+                                 for kn, v in zip(*motion)]
+    return mask
 
 
 def pack(model) -> np.ndarray:
@@ -304,7 +353,7 @@ def centers_many(rec, m, ts):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=_CACHE, error_model="numpy")
 def clearances_many(phis, base, fixed, jt, centers, radii, safety):
     """Per row r of phis (k, n), the joint states of the chain (fixed, jt), against the
     obstacles where they are at that row's time, centers[r] (k, m, 2): min_ik (d_ik - radius_k),
@@ -320,7 +369,7 @@ def clearances_many(phis, base, fixed, jt, centers, radii, safety):
     px = np.empty(n + 1)
     py = np.empty(n + 1)
     for r in range(k):
-        positions(phis[r], base[0], base[1], fixed, jt, px, py)
+        _chain.positions(phis[r], base[0], base[1], fixed, jt, px, py)
         g = np.inf
         sf = np.inf
         for i in range(n):
