@@ -145,6 +145,7 @@ def test_gallery_side_by_side_workspaces_fit(runs):
     _check(fig)
 
 
+@pytest.mark.slow
 def test_sweep_figures_fit():
     import matplotlib.pyplot as plt
     from armnav.sweep import Outcome

@@ -158,6 +158,7 @@ def test_temporary_names_stay_within_name_max(tmp_path):
         assert [q.name for q in st.commit()] == ["b" * 250 + ".png"]
 
 
+@pytest.mark.slow
 def test_tune_input_error_leaves_no_study_behind(tmp_path, capsys):
     out = tmp_path / "t"
     assert main(["tune", "--trials", "1", "--workers", "0", "--out", str(out)] + FAST[:2]) == 2

@@ -80,6 +80,7 @@ def planned(tmp_path):
     return out
 
 
+@pytest.mark.slow
 def test_a_run_into_the_plan_folder_keeps_the_plan(planned, capsys):
     before = (planned / "planned.toml").read_text(), (planned / "plan.json").read_text()
     assert main(["run", str(planned / "planned.toml"), "--out", str(planned), "--no-plots"]
@@ -114,6 +115,7 @@ def test_an_output_that_is_the_commands_own_input_is_refused(planned, capsys, tm
     assert (planned / "planned.toml").read_text() == text
 
 
+@pytest.mark.slow
 def test_a_tune_folders_best_toml_survives_a_run_into_it(tmp_path, capsys):
     pytest.importorskip("optuna")
     out = tmp_path / "T"

@@ -78,6 +78,7 @@ def test_dask_local_cluster_gives_the_same_csv(reference, short, tmp_path):
     assert (tmp_path / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_interrupt_keeps_the_finished_rows(reference, short, tmp_path):
     spec, out, _ = reference
     seen = []
