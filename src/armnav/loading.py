@@ -46,6 +46,13 @@ def from_dict(data: dict) -> Scenario:
     ...
     armnav.errors.ScenarioError: unknown key `control.gian` (known: ...)
     """
+    from .arms.scenario import is_arms_table, parse_arms
+    if is_arms_table(data):   # several arms (MATH.md section 11)
+        sc = parse_arms(data)
+        if "sweep" in sc.tables:   # as check_tables: every command gives the file the same verdict
+            from .sampling import SweepSpec
+            SweepSpec.from_table(sc.tables["sweep"]).check(sc)
+        return sc
     sc = parse(data)
     check_tables(sc)
     return sc

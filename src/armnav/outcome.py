@@ -55,46 +55,142 @@ def _step_facts(model, pieces):
     return np.concatenate([seg.facts if i == last else seg.facts[:-1] for i, (_, seg, _) in enumerate(pieces)])
 
 
-def _joint_speeds(model, phi, mode):
+def _joint_speeds(model, phi, mode, t=None):
     """max_i |dphi_i/dt| from the right-hand side of the active mode at every row. (k,)."""
-    v = limited_velocity_many(joint_velocity_many(model, mode, phi), model.vmax)
-    return np.max(np.abs(v), axis=1)
+    return np.max(np.abs(_velocities(model, phi, mode, t)), axis=1)
 
 
-def _clearances(scenario, model, phi):
+def _velocities(model, phi, mode, t=None):
+    return limited_velocity_many(joint_velocity_many(model, mode, phi, t), model.vmax)
+
+
+def _peak_speeds(model, phi, mode, facts, t=None):
+    """The peak |dq_i/dt| of the revolute joints (rad per unit time; nan without any) and of the
+    prismatic ones (length per unit time; None without any), each in its own unit (MATH.md
+    section 10). With the compiled path's per-step max_i |v_i| (facts) as an upper bound, the
+    rows are visited from the fastest down and only until no row left can beat either peak."""
+    pr = model.prismatic
+    if not pr.any():
+        return float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi, mode, t))), None
+    turns = ~pr
+    peaks = [-np.inf if turns.any() else np.inf, -np.inf]   # revolute, prismatic
+
+    def update(rows):
+        v = np.abs(_velocities(model, phi[rows], mode[rows], None if t is None else np.asarray(t)[rows]))
+        if turns.any():
+            peaks[0] = max(peaks[0], float(np.max(v[:, turns])))
+        peaks[1] = max(peaks[1], float(np.max(v[:, pr])))
+    if facts is None:
+        update(slice(None))
+    else:
+        order = np.argsort(-facts[:, 4], kind="stable")
+        for start in range(0, order.size, 32):
+            rows = order[start:start + 32]
+            if facts[rows[0], 4] * (1 + 1e-9) < min(peaks):   # no row left is faster
+                break
+            update(rows)
+    return (peaks[0] if turns.any() else float("nan")), peaks[1]
+
+
+def _clearances(scenario, model, phi, t, where=False):
     """Per sample: the distance from the arm to the nearest obstacle boundary, min_ik (d_ik - r_k),
     and the margin to the nearest safety disk, min_ik (d_ik - r_k - safety_k) (> 0 iff all
-    W_ik > 0). phi (k, n) -> (k,), (k,).
+    W_ik > 0), each obstacle where it is at that sample's time t (MATH.md section 11).
+    phi (k, n), t (k,) -> (k,), (k,) [, and with ``where`` the link and obstacle (0-based) of
+    the smallest margin, (k,), (k,)].
     """
-    from .terms.obstacles import clearances_many
+    from .integrators.kernels import clearances
+    from .obstacles import centers_at
+    clearances_many = clearances(model.joint_set)   # compiled for the model's joint types
     radius = np.array([ob.radius for ob in scenario.obstacles], float)
-    return clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
-                           model.obstacle_centers, radius, model.obstacle_radii - radius)
+    centers = np.ascontiguousarray(centers_at(model, t))
+    out = clearances_many(np.ascontiguousarray(phi, dtype=float), model.base, model.fixed, model.jt,
+                          centers, radius, model.obstacle_radii - radius)
+    return out if where else out[:2]
 
 
-def _lyapunov_values(model, phi, mode):
-    return lyapunov_many(model, mode, phi)
+def obstacle_contact(scenario, model, t: float, phi, p: int) -> str | None:
+    """Why a run with moving obstacles ended at (t, phi) in mode p, if an obstacle caught a
+    link there: the clearance to its safety disk is down to the contact margin of
+    :data:`armnav.terms.obstacles.CONTACT` (MATH.md section 11: an obstacle faster than the
+    arm can escape), with which link, which obstacle and how much clearance was lost; None
+    otherwise (the failure has another cause)."""
+    from .terms.obstacles import CONTACT
+    if model.obstacle_motion is None or not model.m:
+        return None
+    phi = np.asarray(phi, float).reshape(1, -1)
+    _, safe, link, which = _clearances(scenario, model, phi, np.array([float(t)]), where=True)
+    i, k = int(link[0]), int(which[0])
+    reach_k = float(model.obstacle_radii[k])
+    if not safe[0] <= 10.0 * CONTACT * reach_k:
+        return None
+    # the same link and obstacle at t = 0
+    from .obstacles import centers_at, distances
+    pts = model.chain.positions(model.phi0)
+    d0 = float(distances(pts, centers_at(model, 0.0)[0])[i, k]) - reach_k
+    return _message("failed_obstacle", who=f"obstacles[{k}]", link=i + 1, t=float(t), p=p, before=d0,
+                    after=float(safe[0]), lost=d0 - float(safe[0]))
 
 
-def _lyapunov_check(lyap, mode, rtol=0.0, noise=None):
+def _lyapunov_values(model, phi, mode, t=None):
+    return lyapunov_many(model, mode, phi, t)
+
+
+def _time_drift(model, t, phi, mode, dense=None):
+    """dL/dt|_q's share of L's change from sample j to j+1, (k-1,), or None when L does not
+    depend on t (MATH.md section 11: with a moving obstacle dL/dt = dL/dq . q' + dL/dt|_q, and
+    only the first part is the controller's): :func:`time_drift` of L_p."""
+    if model.time_breaks is None or len(t) < 2:
+        return None
+    return time_drift(lambda ts, ys, ms: lyapunov_many(model, ms, ys, ts), t, phi, mode, dense)
+
+
+DRIFT_DT = 1e-8   # relative step of dL/dt|_q's central difference: small, as L ~ 1/W grows steep in t near a contact
+
+
+def time_drift(value, t, y, mode, dense=None):
+    """The integral of dL/dt|_q along the run from each sample to the next, (k-1,), by
+    Simpson's rule on the run's dense output (the midpoint q(t_m) from ``dense``; without it
+    the chord's midpoint), dL/dt|_q by a central difference in t at fixed q. ``value(ts, ys,
+    modes)`` is L at the rows. Exact to fourth order in the step: L(t1, q1) - L(t0, q0) - drift
+    is then the controller's part alone, which must not rise (the symmetric split
+    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)] is second order, and where an obstacle
+    squeezes the arm it showed rises of 2x L that were its own error)."""
+    t = np.asarray(t, float)
+    t0, t1 = t[:-1], t[1:]
+    tm = 0.5 * (t0 + t1)
+    ym = np.asarray(dense(tm), float) if dense is not None else 0.5 * (y[:-1] + y[1:])
+    m0 = mode[:-1]
+
+    def rate(ts, ys):
+        d = DRIFT_DT * np.maximum(1.0, np.abs(ts))
+        return (value(ts + d, ys, m0) - value(ts - d, ys, m0)) / (2.0 * d)
+    return (t1 - t0) / 6.0 * (rate(t0, y[:-1]) + 4.0 * rate(tm, ym) + rate(t1, y[1:]))
+
+
+def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
     """Largest rise of L between consecutive samples j, j+1 of the same mode, relative to L_j,
     among the rises that the integration does not explain: only a rise above rtol |L_j| +
     noise(j) counts (0.0 if none does). ``noise(j)`` (indices -> array) is the change of L the
-    integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`). NaN when
-    L is not finite somewhere: the check never passes on NaN."""
+    integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`).
+    ``drift`` (k-1,), with a moving obstacle, is the part of each change that the obstacle's
+    motion makes at fixed q (:func:`_time_drift`): it is taken off, so that what is checked is
+    dL/dt - dL/dt|_q <= 0. NaN when L (or the drift) is not finite somewhere: the check never
+    passes on NaN."""
     lyap = np.asarray(lyap, float)
-    if not np.all(np.isfinite(lyap)):
+    if not np.all(np.isfinite(lyap)) or (drift is not None and not np.all(np.isfinite(drift))):
         return float("nan")
+    rise = lyap[1:] - lyap[:-1] if drift is None else lyap[1:] - lyap[:-1] - np.asarray(drift, float)
     j = np.flatnonzero(mode[1:] == mode[:-1])
-    j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j])]
+    j = j[rise[j] > rtol * np.abs(lyap[j])]
     if j.size and noise is not None:
-        j = j[lyap[j + 1] - lyap[j] > rtol * np.abs(lyap[j]) + noise(j)]
+        j = j[rise[j] > rtol * np.abs(lyap[j]) + noise(j)]
     if j.size == 0:
         return 0.0
-    return float(np.max((lyap[j + 1] - lyap[j]) / np.maximum(np.abs(lyap[j]), 1e-300)))
+    return float(np.max(rise[j] / np.maximum(np.abs(lyap[j]), 1e-300)))
 
 
-def _tolerance_noise(model, phi, mode, rtol, atol):
+def _tolerance_noise(model, phi, mode, rtol, atol, t=None):
     """noise(j): how much L_p can rise from step j to j+1 by the local error the integrator
     accepted there, so that a smaller rise is no evidence against dL_p/dt <= 0.
 
@@ -106,14 +202,16 @@ def _tolerance_noise(model, phi, mode, rtol, atol):
     that part is all there is). Evaluated only at the few steps that rose (O(n) each)."""
     def noise(j):
         y, p = phi[j + 1], mode[j + 1]
+        tj = None if t is None else np.asarray(t, float)[j + 1]
         sc = atol + rtol * np.maximum(np.abs(phi[j]), np.abs(y))
-        g = -joint_velocity_many(model, p, y) / model.gain
+        g = -joint_velocity_many(model, p, y, tj) / model.gain
         norm = np.sqrt(np.sum((sc * g) ** 2, axis=1))[:, None]
         n = y.shape[1]
         safe = np.where(norm > 0, norm, 1.0)
         e = np.where(norm > 0, np.sqrt(n) * sc * sc * g / safe, sc)
-        lp = lyapunov_many(model, p, y)
-        return np.maximum(np.abs(lyapunov_many(model, p, y + e) - lp), np.abs(lyapunov_many(model, p, y - e) - lp))
+        lp = lyapunov_many(model, p, y, tj)
+        return np.maximum(np.abs(lyapunov_many(model, p, y + e, tj) - lp),
+                          np.abs(lyapunov_many(model, p, y - e, tj) - lp))
     return noise
 
 
@@ -148,7 +246,9 @@ def _stall_reason(model, p, x_end, phi_end, *, peak_speed=None, v_stall=None) ->
         v = joint_velocity(model, p, phi_end)
         s, a = speed_scale(v, model.vmax)
         if a >= 0 and s < LIMIT_FACTOR:
-            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a])
+            return _message("stall_held_back", joint=a + 1, asked=abs(v[a]), limit=model.vmax[a],
+                            unit="length/s" if model.prismatic[a] else "rad/s",
+                            key="max_length_speed" if model.prismatic[a] else "max_joint_speed")
     if peak_speed is not None and v_stall is not None and peak_speed < SLOW_FACTOR * v_stall:
         return _message("stall_slow", peak=peak_speed, p=p, v_stall=v_stall)
     s = joint_margins(model, phi_end)
@@ -197,29 +297,34 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     t, phi, mode = _samples(pieces, t_eval)
     base = model.base
     facts = _step_facts(model, pieces)
+    timed = model.time_breaks is not None   # L_p depends on t (a moving obstacle)
     if facts is not None and t_eval is None:
         x, lyap = np.ascontiguousarray(facts[:, :2]), facts[:, 2].copy()
     else:
         x = model.chain.positions(phi)[:, -1, :]
-        lyap = _lyapunov_values(model, phi, mode)
+        lyap = _lyapunov_values(model, phi, mode, t if timed else None)
     margin = _margins_all(model, phi)
     # the proof checks run on the integrator's own steps, whatever t_eval asked for
     t_nat, phi_nat, mode_nat = _samples(pieces, None) if t_eval is not None else (t, phi, mode)
     if t_eval is None:
         lyap_nat = lyap
     else:
-        lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat)
+        lyap_nat = facts[:, 2] if facts is not None else _lyapunov_values(model, phi_nat, mode_nat,
+                                                                          t_nat if timed else None)
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
     rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
+    t_at = t_nat if timed else None
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
-                           None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol))
+                           None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol,
+                                                                            t_at),
+                           _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces)))
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
-    peak_speed = float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi_nat, mode_nat)))
+    peak_speed, peak_length_speed = _peak_speeds(model, phi_nat, mode_nat, facts, t_at)
     clearance, min_clearance, clearance_kept = None, None, True
     if model.m:
-        clearance, safe = _clearances(scenario, model, phi)
-        gap_nat, safe_nat = _clearances(scenario, model, phi_nat) if t_eval is not None else (clearance, safe)
+        clearance, safe = _clearances(scenario, model, phi, t)
+        gap_nat, safe_nat = _clearances(scenario, model, phi_nat, t_nat) if t_eval is not None else (clearance, safe)
         min_clearance = float(min(np.min(gap_nat), np.min(clearance) if clearance.size else np.inf))
         clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
     h = model.h
@@ -276,5 +381,5 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
                   method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
-                  max_joint_speed=peak_speed, clearance=clearance, min_clearance=min_clearance,
-                  clearance_kept=clearance_kept)
+                  max_joint_speed=peak_speed, max_length_speed=peak_length_speed, clearance=clearance,
+                  min_clearance=min_clearance, clearance_kept=clearance_kept)

@@ -102,14 +102,22 @@ def rated_speeds(scenario, velocity=None, default: float = 2 * math.pi) -> tuple
                  for i, v in enumerate(values))
 
 
+def state_scale(box, prismatic) -> np.ndarray:
+    """(n,) how much of each joint state's axis counts as one radian, so that distances in the
+    joint box compare angles and lengths on one scale: 1 for an angle, a prismatic joint's
+    stroke / pi (its whole range counts as pi). ``box`` (n, 2) (:func:`state_box`),
+    ``prismatic`` (n,) bool."""
+    box = np.asarray(box, float)
+    return np.where(np.asarray(prismatic, bool), (box[:, 1] - box[:, 0]) / math.pi, 1.0)
+
+
 def state_box(arm) -> np.ndarray:
     """(n, 2) closed ranges of the joint states q (MATH.md section 10): a revolute joint's angle
-    range of :func:`joint_box`, a prismatic joint's ``[l_min, l_max]`` (``length_limits``).
-    An all-revolute arm's box is :func:`joint_box` itself."""
-    box = joint_box(arm)
-    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
-        box[i] = (lo, hi)
-    return box
+    range of :func:`joint_box`, a prismatic joint's ``[l_min, l_max]`` (``length_limits``):
+    each joint type's ``box`` (:mod:`armnav.joints`). An all-revolute arm's box is
+    :func:`joint_box` itself."""
+    from .joints import all_limits, of_arm
+    return np.array([t.box(lim) for t, lim in zip(of_arm(arm), all_limits(arm))], float).reshape(-1, 2)
 
 
 # -- the concepts ---------------------------------------------------------------------------
@@ -218,8 +226,10 @@ class Arm:
 
     @property
     def prismatic(self) -> tuple[int, ...]:
-        """The indices (0-based) of the prismatic joints."""
-        return tuple(i for i, t in enumerate(self.types) if t == "prismatic")
+        """The indices (0-based) of the prismatic joints: those whose state is a length (a
+        joint type of KIND "length", :mod:`armnav.joints`)."""
+        from .joints import BY_NAME
+        return tuple(i for i, t in enumerate(self.types) if BY_NAME[t].kind == "length")
 
     @property
     def chain(self):
@@ -249,7 +259,7 @@ class Arm:
         if self.joint_types is not None:
             types = self.joint_types
             if not isinstance(types, (list, tuple)):
-                raise ScenarioError(f"`arm.joint_types` must be a list of \"revolute\" or \"prismatic\", "
+                raise ScenarioError(f"`arm.joint_types` must be a list of {' or '.join(map(repr, BY_NAME))}, "
                                     f"got {short(types)}")
             if len(types) != n:
                 raise ScenarioError(f"`arm.joint_types` must have {n} entries (one per link), got {len(types)}: "
@@ -285,20 +295,24 @@ class Arm:
         set_(self, "length_limits", tuple(out))
 
     def _check_domain(self):
-        phi, theta = self.initial_angles, self.link1_limit
-        (lo, hi), limits = joint_box(self)[0], expand(self.joint_max, self.n - 1)
-        # S_1 = phi_1 - theta, S_2 = pi - theta - |phi_1|, S_{i+1} = phimax_i - |phi_i| (exact |.|)
-        s = [phi[0] - lo, hi - abs(phi[0])] + [m - abs(a) for a, m in zip(phi[1:], limits)]
-        pr = set(self.prismatic)   # a prismatic joint's angle is fixed: its angle limits are ignored
-        for k, margin in enumerate(s):
-            if (1 if k < 2 else k) - 1 in pr:
-                continue
-            if not margin > 0:
-                from .terms.joint_limits import margin_name   # the names' one table (numba: only here)
-                joint, name = margin_name(k)
-                bound = f"theta = {short(theta)}" if joint == 1 else f"phimax_{joint} = {short(limits[joint - 2])}"
-                raise ScenarioError(f"`arm.initial_angles[{joint - 1}]` = {short(phi[joint - 1])} is outside D: "
-                                    f"joint {joint} needs {name} > 0 ({bound})")
+        from .joints import all_limits, of_arm
+        from .terms.joint_limits import margin_owners   # the names' one table (numba: only here)
+        theta, q0 = self.link1_limit, self.initial_state
+        owners = margin_owners(self)
+        k = 0
+        for i, (t, lim) in enumerate(zip(of_arm(self), all_limits(self))):
+            ((form, a, b),), _ = t.limits(lim)
+            q = q0[i]
+            # the type's margins, exact |.| (terms.joint_limits smooths it within 1e-9)
+            margins = {"low_abs": (q - a, b - abs(q)), "abs": (b - abs(q),), "box": (q - a, b - q)}[form]
+            if t.kind == "angle":   # a length joint's are checked with its length_limits (_check_chain)
+                for j, margin in enumerate(margins):
+                    if not margin > 0:
+                        bound = (f"theta = {short(theta)}" if i == 0 else
+                                 f"phimax_{i + 1} = {short(expand(self.joint_max, self.n - 1)[i - 1])}")
+                        raise ScenarioError(f"`arm.initial_angles[{i}]` = {short(self.initial_angles[i])} is outside "
+                                            f"D: joint {i + 1} needs {owners[k + j][1]} > 0 ({bound})")
+            k += len(margins)
 
 
 @dataclass(frozen=True)
@@ -487,8 +501,9 @@ class Obstacle:
 
     Parameters
     ----------
-    center : list of 2 numbers
-        The obstacle's centre. Unit: length.
+    center : list of 2 numbers, optional
+        The obstacle's centre (at t = 0 when it moves); required unless ``path`` gives it.
+        Unit: length.
     radius : number
         The obstacle's radius. Unit: length. Constraint: > 0.
     beta : number, default 0.01
@@ -497,6 +512,13 @@ class Obstacle:
     safety : number, default 0.0
         Widens the disk the controller keeps out of to radius + safety, without changing what
         is drawn or reported. Unit: length. Constraint: >= 0.
+    velocity : list of 2 numbers, optional
+        A moving obstacle (MATH.md section 11): its centre moves at this constant velocity
+        from ``center`` at t = 0, o(t) = center + velocity t. Unit: length per unit time.
+    path : list of [t, x, y], optional
+        A moving obstacle: time-stamped centres, the first at t = 0, times strictly
+        increasing; the centre moves linearly between them and stays at the last one after its
+        time. ``center``, if given too, must be the first point. Not with ``velocity``.
     name : str, default "obstacle"
         How error messages name the obstacle (the loader passes ``obstacles[k]``); not a key
         of the file.
@@ -515,18 +537,75 @@ class Obstacle:
     0.01
     """
 
-    center: tuple[float, float]
-    radius: float
+    center: tuple[float, float] | None = None
+    radius: float = None   # type: ignore[assignment]  (required: checked below)
     beta: float = DEFAULT_OBSTACLE_BETA
     safety: float = 0.0
+    velocity: tuple[float, float] | None = None
+    path: tuple[tuple[float, float, float], ...] | None = None
     name: str = field(default="obstacle", compare=False, repr=False)
 
     def __post_init__(self):
         set_ = object.__setattr__
-        set_(self, "center", _point(f"{self.name}.center", self.center))
-        set_(self, "radius", _positive(f"{self.name}.radius", self.radius))
-        set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
-        set_(self, "safety", checks.nonnegative(f"{self.name}.safety", self.safety))
+        name = self.name
+        if self.velocity is not None and self.path is not None:
+            raise ScenarioError(f"`{name}` gives both `velocity` and `path`: a moving obstacle takes one of them")
+        if self.path is not None:
+            set_(self, "path", _path(f"{name}.path", self.path))
+            first = self.path[0][1:]
+            if self.center is None:
+                set_(self, "center", first)
+        elif self.center is None:
+            raise ScenarioError(f"missing key `{name}.center` (or a `path`, whose first point is the centre)")
+        set_(self, "center", _point(f"{name}.center", self.center))
+        if self.path is not None and self.center != self.path[0][1:]:
+            raise ScenarioError(f"`{name}.center` = {short(list(self.center))} must be the first point of "
+                                f"`{name}.path`, {short(list(self.path[0][1:]))}")
+        if self.velocity is not None:
+            set_(self, "velocity", _point(f"{name}.velocity", self.velocity))
+        set_(self, "radius", _positive(f"{name}.radius", self.radius))
+        set_(self, "beta", _positive(f"{name}.beta", self.beta))
+        set_(self, "safety", checks.nonnegative(f"{name}.safety", self.safety))
+
+    @property
+    def moving(self) -> bool:
+        """Whether the centre moves (a non-zero ``velocity``, or a ``path`` of several points)."""
+        if self.velocity is not None:
+            return any(v != 0.0 for v in self.velocity)
+        return self.path is not None and len(self.path) > 1
+
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """The motion as :mod:`armnav.terms.obstacles` packs it: knots (K, 3) of (t, x, y)
+        from t = 0 and the velocity after the last one (the ``velocity``, else 0)."""
+        if self.path is not None:
+            return np.array(self.path, float), np.zeros(2)
+        v = np.zeros(2) if self.velocity is None else np.array(self.velocity, float)
+        return np.array([(0.0, *self.center)], float), v
+
+    def center_at(self, t) -> np.ndarray:
+        """o(t), the centre at time(s) t: (2,) for a number, (k, 2) for k times."""
+        from .obstacles import track
+        ts = np.atleast_1d(np.asarray(t, float))
+        out = track((self,), ts)[:, 0]
+        return out[0] if np.ndim(t) == 0 else out
+
+
+def _path(name: str, value) -> tuple[tuple[float, float, float], ...]:
+    """A moving obstacle's path: a non-empty list of [t, x, y], finite, from t = 0, times
+    strictly increasing (MATH.md section 11)."""
+    if not isinstance(value, (list, tuple)) or not value:
+        raise ScenarioError(f"`{name}` must be a non-empty list of [t, x, y] points, got {short(value)}")
+    out = []
+    for j, entry in enumerate(value):
+        pt = checks.numbers(f"{name}[{j}]", entry, length=3)
+        if j == 0 and pt[0] != 0.0:
+            raise ScenarioError(f"`{name}[0]` must start at t = 0 (the obstacle's place at the start), got "
+                                f"{short(list(entry))}")
+        if j and not pt[0] > out[-1][0]:
+            raise ScenarioError(f"`{name}[{j}]`: the times must increase strictly, got t = {pt[0]:g} after "
+                                f"t = {out[-1][0]:g}")
+        out.append(pt)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -715,9 +794,15 @@ class Scenario:
                 raise ScenarioError(f"`{label}` (centre {short(list(ob.center))}, radius {ob.radius:g}{extra}) "
                                     f"overlaps link {i + 1} of the arm at the start: the link is "
                                     f"{d[i, k]:.6g} from its centre")
+            # where it stays for good: a fixed obstacle's centre, a path's last point (one
+            # with a velocity moves on: it blocks a centre for a while only)
+            if ob.velocity is not None and ob.moving:
+                continue
+            rest = ob.path[-1][1:] if ob.path is not None else ob.center
             for where, disk in self._disks():
-                if math.dist(disk.center, ob.center) <= reach_k:
-                    raise ScenarioError(f"`{label}` (centre {short(list(ob.center))}, radius {reach_k:g}) "
+                if math.dist(disk.center, rest) <= reach_k:
+                    at = f"ends its path at {short(list(rest))}" if ob.moving else f"centre {short(list(rest))}"
+                    raise ScenarioError(f"`{label}` ({at}, radius {reach_k:g}) "
                                         f"covers the centre of `{where}` {short(list(disk.center))}, "
                                         f"which the arm then can never approach")
 
@@ -807,7 +892,7 @@ class Scenario:
                 v = getattr(obj, f.name)
                 if f.name in skip or v is None:
                     continue
-                out[f.name] = list(v) if isinstance(v, tuple) else v
+                out[f.name] = _plain(v) if isinstance(v, tuple) else v
             return out
         out = {
             "arm": table(self.arm),
@@ -919,7 +1004,7 @@ _REQUIRED = {
     "arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
     "landmarks": {"center", "radius", "eta"},
     "target": {"center", "radius", "eta"},
-    "obstacles": {"center", "radius"},
+    "obstacles": {"radius"},
     "control": {"xi", "gain", "tau"},
     "simulation": {"t_final"},
 }
@@ -927,7 +1012,7 @@ _OPTIONAL = {
     "arm": {"angle_unit", "joint_types", "length_limits"},
     "landmarks": {"auto"},
     "target": set(),
-    "obstacles": {"beta", "safety"},
+    "obstacles": {"center", "beta", "safety", "velocity", "path"},
     "control": {"switching", "max_joint_speed", "attractor", "max_length_speed"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }

@@ -16,15 +16,17 @@ Gradient (eq. 11): f_i = G . J_i + F r_i, with J_i = dX/dq_i the end effector's 
 Hessian: H = Jac Hx Jac^T + rj r^T + r rj^T - W + F d2R,  rj_i = (X - a_p) . J_i,
 Hx = bracket I + eta_p ((X - a)(X - c)^T + (X - c)(X - a)^T) + F eta_p I,
 W_ij = rho_min(i,j) w_max(i,j) (G . d2X/dq_i dq_j, :mod:`armnav.terms.chain`):
-w_m = G . (X - P_{m-1}) (revolute m) or -cross(u_m, G) (prismatic m), rho = 1 for a revolute
-joint and 0 for a prismatic one; all revolute, W_ij = w_max(i,j). d2R is diagonal for
+w_m = a_m G . (X - P_{m-1}) - b_m cross(u_m, G), rho = a the rate at which a joint turns what
+follows it (1 revolute, 0 prismatic: the joint type's rates, :mod:`armnav.joints`); all
+revolute, W_ij = w_max(i,j). d2R is diagonal for
 separable terms (``cdt`` = F diag) and dense for the others (added by :func:`full_hessian`:
 joint-space ones directly, task-space ones through the chain rule).
 
 Both the compiled Rodas4 kernel (``integrators/_rodas_kernel.py``) and the NumPy-facing
 functions of :mod:`armnav.lyapunov` call these. The term set comes from ``TERMS`` unless
 :func:`armnav.integrators.kernels.build` loaded this file afresh for another one (``_TERMS`` injected).
-Every function takes the time t (the terms get it; none depends on it yet).
+Every function takes the time t and passes it to the terms (a moving obstacle's centre
+depends on it, MATH.md section 11); the ``*_many`` ones take one time per row.
 """
 
 from __future__ import annotations
@@ -35,7 +37,10 @@ import numpy as np
 from numba import njit
 
 from . import MAX_TERMS
-from . import chain as _chain
+
+_chain = globals().get("_CHAIN")   # kernels.build injects a chain built for more joint types
+if _chain is None:
+    from . import chain as _chain
 
 TERMS = globals().get("_TERMS")
 if TERMS is None:
@@ -240,26 +245,35 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         vm = max(vm, abs(v))
         vx += v * jx
         vy += v * jy
+    s, a = speed_limit(vmax, out)
+    if a >= 0:
+        vx *= s
+        vy *= s
+        vm *= s
+    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_r, s, a
+
+
+@njit(inline="always", **_JIT)
+def speed_limit(vmax, out):
+    """out *= s = min(1, min_i vmax_i / |v_i|) (MATH.md section 8, ``speed_limit.speed_scale``;
+    vmax empty: no limits). Returns (s, a), a the joint that sets s (the first minimiser, as
+    np.argmin; inf where v_i = 0), -1 when s = 1."""
     s = 1.0
     a = -1
     if vmax.shape[0] > 0:
-        # s = min(1, min_i vmax_i / |v_i|), the first minimiser as np.argmin (inf where v_i = 0)
         rmin = np.inf
-        for i in range(n):
+        for i in range(out.shape[0]):
             r = vmax[i] / abs(out[i])
             if r < rmin:
                 rmin = r
                 a = i
         if rmin < 1.0:
             s = rmin
-            for i in range(n):
+            for i in range(out.shape[0]):
                 out[i] = s * out[i]
-            vx *= s
-            vy *= s
-            vm *= s
         else:
             a = -1
-    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_r, s, a
+    return s, a
 
 
 @njit(**_JIT)
@@ -286,10 +300,7 @@ def jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt,
         jx[i] = cx
         jy[i] = cy
         rj[i] = cx * rx + cy * ry
-        if jt.shape[0] == 0 or jt[i] == 0:
-            w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
-        else:
-            w[i] = -(cx * gy - cy * gx)
+        w[i] = _chain.w_column(jt, i, q, px, py, xx, xy, gx, gy)
         cdt[i] = c * dtj[i]
     if task_active(toff):
         _chain.pull_back_w(q, jt, px, py, gp, c, w)
@@ -313,8 +324,9 @@ def hessian(jt, jx, jy, rj, tj, w, cdt, hx, out):
         uy = jx[i] * hx[1] + jy[i] * hx[2]
         for j in range(n):
             v = ux * jx[j] + uy * jy[j] + rj[i] * tj[j] + tj[i] * rj[j]
-            if jt[min(i, j)] == 0:
-                v -= w[max(i, j)]
+            ra = _chain.turn_rate(jt, min(i, j))
+            if ra != 0.0:
+                v -= ra * w[max(i, j)]
             out[i, j] = v
         out[i, i] += cdt[i]
 
@@ -327,8 +339,9 @@ def hessian_row(a, jt, jx, jy, rj, tj, w, cdt, hx, out):
     uy = jx[a] * hx[1] + jy[a] * hx[2]
     for j in range(n):
         v = ux * jx[j] + uy * jy[j] + rj[a] * tj[j] + tj[a] * rj[j]
-        if jt.shape[0] == 0 or jt[min(a, j)] == 0:
-            v -= w[max(a, j)]
+        ra = _chain.turn_rate(jt, min(a, j))
+        if ra != 0.0:
+            v -= ra * w[max(a, j)]
         out[j] = v
     out[a] += cdt[a]
 
@@ -338,6 +351,32 @@ def full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, 
     """The whole H of L_p at q: :func:`hessian` plus F times the non-separable terms'."""
     hessian(jt, jx, jy, rj, tj, w, cdt, hx, out)
     terms_hess_dense(t, q, px, py, jt, tp, toff, c, out, hb, yb)
+
+
+@njit(inline="always", **_JIT)
+def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb,
+                   hmat, dense):
+    """What the kernel's linear solves need at q, from :func:`state` there: H's pieces
+    (:func:`jac_from_state`) and, if dense, the whole H into hmat. Returns F."""
+    c = jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
+    if dense:
+        full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+    return c
+
+
+@njit(inline="always", **_JIT)
+def n_points(n, prm):
+    """How many joint positions a chain of n states has (P_0..P_n)."""
+    return n + 1
+
+
+@njit(inline="always", **_JIT)
+def goal_gaps(px, py, n, goal, prm):
+    """(switch gap, stall gap) of the mode's goal disk: gap = sign (|X - c| - r), both."""
+    ex = px[n] - goal[0]
+    ey = py[n] - goal[1]
+    gap = goal[3] * (math.sqrt(ex * ex + ey * ey) - goal[2])
+    return gap, gap
 
 
 # -- for callers outside compiled code (armnav.lyapunov): allocate and return ---------------
@@ -397,21 +436,21 @@ def hessian_at(t, q, prm, fixed, jt, tp, toff):
 
 
 @njit(**_JIT_ALLOC)
-def values_many(t, qs, prms, fixed, jt, tp, toff):
-    """L_p at each row: qs (k, n), prms (k, NPRM) the mode of each row -> (k,)."""
+def values_many(ts, qs, prms, fixed, jt, tp, toff):
+    """L_p at each row: ts (k,) the times, qs (k, n), prms (k, NPRM) the mode of each row -> (k,)."""
     k = qs.shape[0]
     out = np.empty(k)
     for j in range(k):
-        out[j] = value_at(t, qs[j], prms[j], fixed, jt, tp, toff)[0]
+        out[j] = value_at(ts[j], qs[j], prms[j], fixed, jt, tp, toff)[0]
     return out
 
 
 @njit(**_JIT_ALLOC)
-def gradients_many(t, qs, prms, fixed, jt, tp, toff):
-    """dL_p/dq at each row -> (k, n)."""
+def gradients_many(ts, qs, prms, fixed, jt, tp, toff):
+    """dL_p/dq at each row (time ts[j]) -> (k, n)."""
     out = np.empty(qs.shape)
     for j in range(qs.shape[0]):
-        out[j] = gradient_at(t, qs[j], prms[j], fixed, jt, tp, toff)
+        out[j] = gradient_at(ts[j], qs[j], prms[j], fixed, jt, tp, toff)
     return out
 
 
@@ -479,8 +518,7 @@ def _term_hess_dense(k, t, q, px, py, jt, tp, toff, hess):
     _chain.pull_back_w(q, jt, px, py, gp, 1.0, w)
     for i in range(n):
         for j in range(n):
-            if jt.shape[0] == 0 or jt[min(i, j)] == 0:
-                hess[i, j] -= w[max(i, j)]
+            hess[i, j] -= _chain.turn_rate(jt, min(i, j)) * w[max(i, j)]
 
 
 @njit(**_JIT_ALLOC)
