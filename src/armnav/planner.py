@@ -209,7 +209,7 @@ class Plan:
     Examples
     --------
     >>> import armnav
-    >>> p = armnav.plan(armnav.paper_example(), max_trials=2)
+    >>> p = armnav.plan(armnav.paper_example(), budget_s=300, max_trials=2)   # room for a first compile
     >>> p.reached, p.auto_landmarks, p.result.status == "reached"
     (True, [], True)
     >>> p.reason
@@ -641,7 +641,7 @@ def plan(scenario: Scenario, **options) -> Plan:
     Examples
     --------
     >>> import armnav
-    >>> p = armnav.plan(armnav.paper_example(), budget_s=5.0, max_trials=2)
+    >>> p = armnav.plan(armnav.paper_example(), budget_s=300, max_trials=2)   # room for a first compile
     >>> p.reached, len(p.auto_landmarks), p.attractor
     (True, 0, 'target')
     >>> sorted(p.summary())[:4]
