@@ -149,6 +149,10 @@ def test_sweep_varies_every_arms_pose(tmp_path, capsys):
         assert row["status"] in ("reached", "stalled", "timeout", "failed") and row["error"] == ""
     s = json.loads((out / "summary.json").read_text())
     assert s["runs"] == 4 and s["columns"][0] == "arm1_phi_1"
+    assert (out / "basin.png").stat().st_size > 0 and (out / "success_rate.png").stat().st_size > 0
+    from armnav.sweep import figure_columns   # basin.png: arm 1's first joint against arm 2's
+    assert figure_columns(sc, s["columns"])[:2] == ["arm1_phi_1", "arm2_phi_1"]
+    assert sorted(figure_columns(sc, s["columns"])) == sorted(s["columns"])
     # same seed, same rows
     again = tmp_path / "again"
     assert main(["sweep", str(path), "--samples", "4", "--workers", "1", "--seed", "3", "--out", str(again),
@@ -194,6 +198,31 @@ def test_three_arms_reach_apart(three_result):
         for b in range(3):
             if a != b:
                 assert np.min(distances(pos[a], pos[b][:, None, :, :])) > 0.2
+
+
+@pytest.fixture(scope="module")
+def obstacle_result():
+    """The two arms with an obstacle below them: the figures' obstacle panel."""
+    data = two_arm_example(method=METHOD).to_dict()
+    data["obstacles"] = [{"center": [1.75, -0.9], "radius": 0.3}]
+    return armnav.simulate(parse_arms(data))
+
+
+@pytest.mark.parametrize("figure", ["workspace", "angles", "lyapunov"])
+def test_figures_with_an_obstacle_fit(obstacle_result, figure):
+    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib.use("Agg")
+    from test_figure_layout import layout_problems
+    from armnav import plotting
+    fig = getattr(plotting, figure)(obstacle_result)
+    try:
+        assert not layout_problems(fig)
+        if figure == "lyapunov":   # L, margins, arm-to-arm clearance, obstacle clearance
+            assert len(fig.axes) == 4 and "obstacle" in fig.axes[3].get_title()
+        if figure == "workspace":
+            assert "O1" in [t.get_text() for t in fig.axes[0].texts]
+    finally:
+        matplotlib.pyplot.close(fig)
 
 
 @pytest.mark.parametrize("figure", ["workspace", "angles", "lyapunov"])
@@ -309,8 +338,34 @@ def test_report_and_viewer_draw_every_arm_in_a_browser(three_result, tmp_path):
             assert page.get_by_test_id("arm-1-landmark-1").count() == 1
             assert page.get_by_test_id("plot-arm-clearance").count() == 1
             assert "arm 3: mode 1" in page.get_by_test_id("clock").text_content()
-            if url == srv.url:   # read-only: a note, and no handle drags
-                assert page.get_by_test_id("arms-read-only").count() == 1
+            if url == srv.url:   # the form is one arm's only: a note; dragging arm 2's target re-runs
+                assert page.get_by_test_id("arms-note").count() == 1
+                assert page.get_by_test_id("arm-3-fields").count() == 1
+                before = page.evaluate("window.armnav.scenario.arms[1].target.center")
+                box = page.get_by_test_id("arm-2-target").bounding_box()
+                x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+                page.mouse.move(x, y)
+                page.mouse.down()
+                for k in range(1, 6):
+                    page.mouse.move(x + 4 * k, y - 2 * k)
+                page.mouse.up()
+                page.wait_for_function("+document.body.dataset.runs >= 2", timeout=120_000)
+                after = page.evaluate("window.armnav.scenario.arms[1].target.center")
+                assert after[0] > before[0] and after[1] > before[1]
+                run = page.evaluate("window.armnav.run")
+                assert run["arms"][1]["scenario"]["target"]["center"] == after and run["n_arms"] == 3
+                # a field of one arm: a bad value is the CLI's one line beside it, a good one re-runs
+                field = page.get_by_test_id("field-arms[0].link_radius")
+                field.fill("-1")
+                field.dispatch_event("change")
+                page.wait_for_function("document.body.dataset.state === 'idle' && +document.body.dataset.done >= 3",
+                                       timeout=120_000)
+                assert "arms[0].link_radius" in page.get_by_test_id("error-arms[0].link_radius").text_content()
+                field.fill("0.05")
+                field.dispatch_event("change")
+                page.wait_for_function("+document.body.dataset.runs >= 3", timeout=120_000)
+                assert page.evaluate("window.armnav.run")["summary"]["link_radii"][0] == 0.05
+                assert page.get_by_test_id("error-arms[0].link_radius").text_content() == ""
             assert not errors, errors
             page.close()
         browser.close()
