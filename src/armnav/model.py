@@ -130,7 +130,7 @@ class Model:
         fast path, no joint type tests), else :attr:`types`."""
         return np.zeros(0, np.int64) if self.all_revolute else self.types
 
-    @property
+    @cached_property
     def all_revolute(self) -> bool:
         """Whether every joint is revolute (type code 0)."""
         return not bool(np.any(self.types != 0))
