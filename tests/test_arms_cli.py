@@ -56,6 +56,7 @@ def test_example_files_are_what_armnav_example_writes(tmp_path, capsys):
     assert exc.value.code == 2
 
 
+@pytest.mark.slow
 def test_run_writes_every_arm(two_run):
     code, out, sc = two_run
     assert code == 0
@@ -128,6 +129,7 @@ def test_one_arm_commands_refuse_several_arms_before_any_work(tmp_path, capsys, 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["arms.toml"]   # nothing written
 
 
+@pytest.mark.slow
 def test_sweep_varies_every_arms_pose(tmp_path, capsys):
     path = _file(tmp_path, two_arm_example(), t_final=30.0)
     out = tmp_path / "sweep"
@@ -254,6 +256,7 @@ def _request(srv, path, body=None):
         return e.code, json.loads(e.read())
 
 
+@pytest.mark.slow
 def test_viewer_serves_and_runs_several_arms(three_result):
     pytest.importorskip("starlette")
     pytest.importorskip("uvicorn")

@@ -231,6 +231,7 @@ def _own_state(tmp_path, sc):
     return path
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["lbcs", "lbcs-plan"] + BASELINES)
 def test_each_method_runs_on_a_prismatic_arm(method, tmp_path):
     """Every method works on a mixed arm (issue #18): its runs are judged on the chain with the

@@ -92,6 +92,7 @@ def test_the_new_types_compile_into_the_chain_and_match_numpy(registered):
     np.testing.assert_allclose(cols, _central(lambda y: model.chain.positions(y)[-1], model.phi0), atol=1e-7)
 
 
+@pytest.mark.slow   # compiles the chain afresh for the registered types (not cacheable)
 @pytest.mark.parametrize("with_obstacle", [False, True])
 def test_every_gradient_and_hessian_of_the_new_types(registered, with_obstacle):
     obs = (armnav.Obstacle(center=(21.5, 20.0), radius=0.8),) if with_obstacle else ()
@@ -132,6 +133,7 @@ def test_the_new_types_run_on_every_integrator(registered):
     assert Model.from_scenario(paper).math is compose
 
 
+@pytest.mark.slow   # compiles the chain afresh for the registered types (not cacheable)
 def test_features_written_per_built_in_type_refuse_a_new_one_in_one_line(registered):
     """The URDF/MJCF exports write frames per built-in type, and the reachability proof bounds
     revolute and prismatic links only: a new type is refused there (one line naming the field,

@@ -187,6 +187,7 @@ def test_proof_check_takes_off_the_obstacle_motion_and_can_fail():
     assert _time_drift(armnav.Model.from_scenario(armnav.paper_example()), res.t, res.angles, res.mode) is None
 
 
+@pytest.mark.slow
 def test_controller_and_rk4_see_the_obstacle_move():
     ob = Obstacle(center=(16.0, 9.0), radius=0.8, velocity=(-1.0, 0.0))
     sc = _with(ob, t_final=0.2)
