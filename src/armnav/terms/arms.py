@@ -503,7 +503,8 @@ def arm_gaps_many(qs, prm, fixed, jt, tp, toff):
                         ax, ay = px[pa + i], py[pa + i]
                         ux, uy = px[pa + i + 1] - ax, py[pa + i + 1] - ay
                         sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) / (ux * ux + uy * uy)))
-                        g = math.hypot(ax + sp * ux - ox, ay + sp * uy - oy) - rr
+                        d = math.hypot(ax + sp * ux - ox, ay + sp * uy - oy)   # to the link, as clearances_many
+                        g = d - rr
                         if g < best:
                             best = g
                             where[r, 0] = a
