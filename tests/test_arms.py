@@ -245,6 +245,8 @@ def test_bad_inputs_name_the_field():
 def test_rk4_is_refused_in_one_line():
     with pytest.raises(ScenarioError, match="several arms"):
         armnav.simulate(two_arm_example(), method="rk4", dt=0.01)
+    with pytest.raises(ScenarioError, match="several arms"):   # not "dt is required" first
+        armnav.simulate(two_arm_example(), method="rk4")
 
 
 def test_a_file_round_trips():

@@ -43,6 +43,9 @@ def prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t
     if t_final is not None:
         from dataclasses import replace
         scenario = scenario.replace(simulation=replace(scenario.simulation, t_final=t_final))
+    asked = scenario.simulation.method if method is None else method
+    if asked == "rk4":   # before rk4's own checks (its dt): it does not run several arms at all
+        raise ScenarioError(f"`method` = \"rk4\" cannot run several arms: use one of {', '.join(METHODS)}")
     method, opts = _options(scenario.arms[0], method, rtol, atol, dt, max_wall_s)
     if method not in METHODS:
         raise ScenarioError(f"`method` = \"{method}\" cannot run several arms: use one of {', '.join(METHODS)}")
