@@ -124,22 +124,13 @@ class ArmsDynamics:
 
     def kernel_inputs(self, events):
         """(kernel, where, fixed inputs, structured, n, timing) for ``integrators.compiled``."""
-        slot = {ArmsStall: 0, Domain: 1, ArmsGoal: 2}
-        where = [-1, -1, -1]
-        active = np.zeros(3, np.bool_)
-        terminal = np.zeros(3, np.bool_)
+        from ..integrators.compiled import slots, timing
+        where, active, terminal = slots(events, (ArmsStall, Domain, ArmsGoal))
         goal = np.zeros(_arms.GHEAD + _arms.GB * self.model.k)
         goal[_arms.GHEAD:] = self.goals.ravel()
-        for i, ev in enumerate(events):
-            k = slot.get(type(ev))
-            if k is None or where[k] >= 0:
-                raise NotImplementedError(f"the compiled integrator takes one event of each kind, got {events!r}")
-            where[k] = i
-            active[k] = True
-            terminal[k] = ev.terminal
+        for ev in events:
             if isinstance(ev, ArmsStall):
                 goal[4] = ev.v_stall
         fixed = (self.prm, goal, self.fixed, self.jt, self.tp, self.toff, self.model.gain, self.vmax, active,
                  terminal)
-        from ..integrators.compiled import timing
         return self.model.kernel, where, fixed, False, self.model.n, timing(self.model.time_breaks)

@@ -65,13 +65,14 @@ class RodasDense:
 from ..terms.compose import mode_params  # noqa: E402  (the packed scalars of a mode)
 
 
-def _decode(events):
-    """Map the typed events onto the kernel's (stall, domain, goal) slots."""
-    slot = {Stall: 0, Domain: 1, DiskGap: 2}
+def slots(events, kinds):
+    """Map the typed events onto the kernel's (stall, domain, goal) slots: kinds are the event
+    types of each slot. -> (where, active, terminal): the event index of each slot (-1 if
+    none), which slots are watched and which end the run."""
+    slot = {kind: k for k, kind in enumerate(kinds)}
     where = [-1, -1, -1]
     active = np.zeros(3, np.bool_)
     terminal = np.zeros(3, np.bool_)
-    goal = np.zeros(5)
     for i, ev in enumerate(events):
         k = slot.get(type(ev))
         if k is None or where[k] >= 0:
@@ -79,6 +80,14 @@ def _decode(events):
         where[k] = i
         active[k] = True
         terminal[k] = ev.terminal
+    return where, active, terminal
+
+
+def _decode(events):
+    """One arm's events in the kernel's slots, and its goal array (the disk, the stall speed)."""
+    where, active, terminal = slots(events, (Stall, Domain, DiskGap))
+    goal = np.zeros(5)
+    for ev in events:
         if isinstance(ev, Stall):
             goal[4] = ev.v_stall
         elif isinstance(ev, DiskGap):
