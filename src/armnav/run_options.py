@@ -14,7 +14,7 @@ from .scenario import check_tolerances
 RK4_MAX_STEPS = 10_000_000   # more fixed steps than this cannot finish in reasonable time (~1e3 s)
 
 
-def _options(sc: Scenario, method, rtol, atol, dt, max_wall_s=None):
+def _options(sc, method, rtol, atol, dt, max_wall_s=None):
     sim = sc.simulation
     method = sim.method if method is None else method
     if method not in METHODS:
