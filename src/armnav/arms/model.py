@@ -26,7 +26,6 @@ class ArmsModel:
 
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
-        k = sc.n_arms
         models, static, bare = [], [], []
         for a, one in enumerate(sc.arms):
             m = Model.from_scenario(one, terms=terms)
@@ -42,7 +41,6 @@ class ArmsModel:
             static.append(int(np.count_nonzero(~moving_mask(m))))   # its fixed obstacles come first
             models.append(replace(m, obstacle_centers=np.concatenate(centers).reshape(-1, 2),
                                   obstacle_radii=np.concatenate(radii), obstacle_beta=np.concatenate(betas)))
-        del k
         return cls(models=tuple(models), static=tuple(static), bare=tuple(bare))
 
     @property
