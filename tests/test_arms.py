@@ -282,3 +282,14 @@ def test_a_moving_obstacle_among_several_arms():
         assert a.t[-1] == pytest.approx(b.t[-1], abs=1e-4)
     t = np.linspace(0, min(float(a.t[-1]), float(b.t[-1])), 31)
     assert np.max(np.abs(a.at(t) - b.at(t))) < 1e-3
+
+
+def test_simulate_many_runs_several_arms_and_checks_them_first():
+    from armnav.batch import simulate_many
+    sc = two_arm_example(t_final=5.0)
+    runs = simulate_many([sc, sc], workers=2)
+    alone = armnav.simulate(sc)
+    assert [len(r.arms) for r in runs] == [2, 2]
+    assert all(np.allclose(r.at([5.0]), alone.at([5.0]), atol=1e-12) for r in runs)
+    with pytest.raises(ScenarioError, match=r"scenarios\[1\].*several arms"):
+        simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, method="rk4", dt=0.01)

@@ -213,6 +213,10 @@ def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, 
 def check(scenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None,
           progress=False, max_wall_s=None, terms=None) -> None:
     """Raise what :func:`simulate` with these arguments would raise before any work (else None)."""
+    if type(scenario).__name__ == "ArmsScenario":   # several arms: their driver's checks
+        from .arms.run import prepare
+        prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
+        return
     _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
 
 
