@@ -6,8 +6,10 @@ The other checkout's package is copied to a temporary folder as ``armnav_other``
 beside this one, so both run in the same process under the same load of the (shared)
 machine; their measurements take turns (this, other, this, ...) and the best of each is
 kept. Figures: the compiled RHS per evaluation (the paper example, and its prismatic variant
-examples/prismatic.toml), and a full warm ``simulate`` of each (compiled Rodas4). Ratio =
-other / this: above 1, this tree is faster.
+examples/prismatic.toml), a full warm ``simulate`` of each (compiled Rodas4), and the kernel
+alone (the same run's compiled Rodas4 calls, ``run_mode``, replayed with their recorded
+arguments; ``simulate`` minus it is the Python around the kernel). Ratio = other / this:
+above 1, this tree is faster.
 """
 
 from __future__ import annotations
@@ -37,6 +39,23 @@ def _loop_for(compose):
     return loop
 
 
+def _kernel_calls(pkg, sc):
+    """The (kernel module, args) of every compiled Rodas4 call one ``simulate(sc)`` makes."""
+    model_mod = importlib.import_module(pkg.__name__ + ".model")
+    kern = model_mod.Model.from_scenario(sc).kernel
+    calls, run_mode = [], kern.run_mode
+
+    def record(*args):
+        calls.append(args)
+        return run_mode(*args)
+    kern.run_mode = record
+    try:
+        pkg.simulate(sc)
+    finally:
+        kern.run_mode = run_mode
+    return run_mode, calls
+
+
 def _figures(pkg, scenario_path):
     """name -> a function timing one measurement (seconds per unit), for package pkg."""
     model_mod = importlib.import_module(pkg.__name__ + ".model")
@@ -64,8 +83,16 @@ def _figures(pkg, scenario_path):
             t = time.perf_counter()
             pkg.simulate(sc)
             return (time.perf_counter() - t) * 1e3
+        run_mode, calls = _kernel_calls(pkg, sc)
+
+        def kernel(run_mode=run_mode, calls=calls):
+            t = time.perf_counter()
+            for a in calls:
+                run_mode(*a)
+            return (time.perf_counter() - t) * 1e3
         out[f"{name} RHS (ns/eval)"] = rhs
         out[f"{name} simulate (ms)"] = run
+        out[f"{name} kernel (ms)"] = kernel
     return out
 
 
@@ -82,6 +109,7 @@ def main():
     other = importlib.import_module("armnav_other")
     scenario = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "prismatic.toml")
     mine, theirs = _figures(armnav, scenario), _figures(other, scenario)
+    load0 = os.getloadavg()[0]
     best_mine = {k: np.inf for k in mine}
     best_theirs = dict(best_mine)
     for _ in range(args.rounds):
@@ -91,6 +119,11 @@ def main():
     print(f"{'figure':<28} {'this':>9} {'other':>9}  other/this")
     for k in mine:
         print(f"{k:<28} {best_mine[k]:>9.2f} {best_theirs[k]:>9.2f}  {best_theirs[k] / best_mine[k]:.3f}")
+    for name in ("paper", "prismatic"):
+        a = best_mine[f"{name} simulate (ms)"] - best_mine[f"{name} kernel (ms)"]
+        b = best_theirs[f"{name} simulate (ms)"] - best_theirs[f"{name} kernel (ms)"]
+        print(f"{name + ' Python (sim - kernel)':<28} {a:>9.2f} {b:>9.2f}  {b / a:.3f}")
+    print(f"load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f}; best of {args.rounds} rounds")
     shutil.rmtree(tmp, ignore_errors=True)
 
 

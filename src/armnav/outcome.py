@@ -67,29 +67,17 @@ def _velocities(model, phi, mode, t=None):
 def _peak_speeds(model, phi, mode, facts, t=None):
     """The peak |dq_i/dt| of the revolute joints (rad per unit time; nan without any) and of the
     prismatic ones (length per unit time; None without any), each in its own unit (MATH.md
-    section 10). With the compiled path's per-step max_i |v_i| (facts) as an upper bound, the
-    rows are visited from the fastest down and only until no row left can beat either peak."""
+    section 10): from the compiled path's per-step facts (each kind's max |v_i|, where the
+    kernel evaluated the right-hand side anyway), else from the right-hand side at every row."""
     pr = model.prismatic
+    turns = not pr.all()
+    if facts is not None:
+        return (float(np.max(facts[:, 4])) if turns else float("nan")), (float(np.max(facts[:, 5])) if pr.any()
+                                                                          else None)
     if not pr.any():
-        return float(np.max(facts[:, 4] if facts is not None else _joint_speeds(model, phi, mode, t))), None
-    turns = ~pr
-    peaks = [-np.inf if turns.any() else np.inf, -np.inf]   # revolute, prismatic
-
-    def update(rows):
-        v = np.abs(_velocities(model, phi[rows], mode[rows], None if t is None else np.asarray(t)[rows]))
-        if turns.any():
-            peaks[0] = max(peaks[0], float(np.max(v[:, turns])))
-        peaks[1] = max(peaks[1], float(np.max(v[:, pr])))
-    if facts is None:
-        update(slice(None))
-    else:
-        order = np.argsort(-facts[:, 4], kind="stable")
-        for start in range(0, order.size, 32):
-            rows = order[start:start + 32]
-            if facts[rows[0], 4] * (1 + 1e-9) < min(peaks):   # no row left is faster
-                break
-            update(rows)
-    return (peaks[0] if turns.any() else float("nan")), peaks[1]
+        return float(np.max(_joint_speeds(model, phi, mode, t))), None
+    v = np.abs(_velocities(model, phi, mode, t))
+    return (float(np.max(v[:, ~pr])) if turns else float("nan")), float(np.max(v[:, pr]))
 
 
 def _clearances(scenario, model, phi, t, where=False):

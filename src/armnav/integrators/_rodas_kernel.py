@@ -37,8 +37,8 @@ if _C is None:
     from ..terms import compose as _C
 _CACHE = globals().get("_CACHE", True)
 # the math of L_p, written once (armnav.terms.compose); the kernel only steps and solves
-rhs_facts, rhs, jacobian_state, hessian_row, n_points, goal_gaps = (
-    _C.rhs_facts, _C.rhs, _C.jacobian_state, _C.hessian_row, _C.n_points, _C.goal_gaps)
+rhs_facts, rhs, jacobian_state, hessian_row, n_points, goal_gaps, speeds_by_kind = (
+    _C.rhs_facts, _C.rhs, _C.jacobian_state, _C.hessian_row, _C.n_points, _C.goal_gaps, _C.speeds_by_kind)
 
 DENSE_MAX = 16
 
@@ -88,9 +88,10 @@ STAGE_C = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
 # NONFINITE (the right-hand side or L_p at an accepted state is inf or NaN: float64 overflow)
 STATUS_OK, STATUS_MAX_STEPS, STATUS_STEP_TOO_SMALL, STATUS_NONFINITE = 0, 1, 2, 3
 EPS = 2.220446049250313e-16
-# facts layout: per sample, what the result needs besides the angles
-FX, FY, FL, FSPEED, FVMAX = range(5)
-NFACTS = 5
+# facts layout: per sample, what the result needs besides the angles (FVMAX: the largest
+# |v_i| of the joints whose state is an angle, FVLEN: of those whose state is a length, 0 for none)
+FX, FY, FL, FSPEED, FVMAX, FVLEN = range(6)
+NFACTS = 6
 
 
 # -- linear algebra ---------------------------------------------------------------------------
@@ -322,7 +323,8 @@ def limit_correct(q, wr, den, x):
 @njit(cache=_CACHE, error_model="numpy", _nrt=False)
 def _events(t, phi, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, fout, g, facts):
     """g = (stall, domain, goal gap) at (t, phi); fills fout with the RHS and facts with
-    (X_x, X_y, L_p, |dX/dt|, max_i |v_i|), all of the limited velocity s v. Returns
+    (X_x, X_y, L_p, |dX/dt|, max |v_i| of the angle joints, of the length joints), all of the
+    limited velocity s v (an all-revolute chain, empty jt: every joint's is the angles'). Returns
     (margin, R, s, a): px, py, tj, dtj (unless empty) and R are what jac_from_state needs at phi, s and a
     what the speed limit adds to the Jacobian there."""
     n = phi.shape[0]
@@ -333,6 +335,9 @@ def _events(t, phi, prm, goal, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj,
     facts[2] = lp
     facts[3] = speed
     facts[4] = vm
+    facts[5] = 0.0
+    if jt.shape[0] > 0 and smin > 0.0:   # a mixed chain: each kind's own peak (its own unit)
+        facts[4], facts[5] = speeds_by_kind(jt, fout)
     gap, short = goal_gaps(px, py, n, goal, prm)
     g[0] = max(speed - goal[VSTALL], -short)
     g[1] = smin
@@ -427,7 +432,7 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     Returns (ts (k,), ys (k, n), hs (k-1,), coef (k-1, 3, n), ev_t, ev_i, stopped_by,
     nfev, njev, status, h_last, facts (k, NFACTS)): interval j's dense output is
     ys[j] + s A1 + s^2 A2 + s^3 A3 with s = (t - ts[j]) / hs[j]; facts[i] holds what the
-    result needs at sample i, from the RHS evaluated there anyway (layout FX .. FVMAX).
+    result needs at sample i, from the RHS evaluated there anyway (layout FX .. FVLEN).
     """
     n = y0.shape[0]
     cap0 = 64
@@ -446,7 +451,7 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     # the dense H there; mat, piv: LU of M = I/(h gamma) + diag(g) H; dl, d, du, du2, ipiv: the
     # structured path's tridiagonal factors, u, z, capm, cpiv its Woodbury pieces; kk: the six
     # stage increments k_1..k_6; f0, f1: the RHS at the step's ends; g0, g1, gt: the event
-    # values (stall, domain, goal); fa1, fat: the per-sample facts (layout FX..FVMAX)
+    # values (stall, domain, goal); fa1, fat: the per-sample facts (layout FX..FVLEN)
     npt = n_points(n, prm)   # n + 1 for one chain (several arms: one base each)
     px = np.empty(npt)
     py = np.empty(npt)

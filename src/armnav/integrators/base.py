@@ -70,9 +70,10 @@ class Segment:
     ``dense(t)`` evaluates the solution anywhere in between ((n,) or (n, m) for an array).
     ``event_times[i]`` lists where event i fired; ``stopped_by`` is the index of the terminal
     event that ended the segment, or None if it ran to t_end (or failed: ``success`` False).
-    ``facts`` (k, 5), optional, holds per step what the result needs, computed where the
-    integrator evaluated the right-hand side anyway: end effector x, y, L_p, |dX/dt| and
-    max_i |v_i| (the compiled path; see ``_rodas_kernel.FX``..``FVMAX``).
+    ``facts`` (k, 6), optional, holds per step what the result needs, computed where the
+    integrator evaluated the right-hand side anyway: end effector x, y, L_p, |dX/dt|, the
+    largest |v_i| of the joints whose state is an angle and of those whose state is a length
+    (0 without any; the compiled path; see ``_rodas_kernel.FX``..``FVLEN``).
     """
 
     t: np.ndarray

@@ -197,9 +197,10 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         ga = tj[qo:qo + n]
         xx, xy = px[po + n], py[po + n]
         for i in range(n):   # R_a^pair rj_a
-            cx, cy = _chain.column(i, q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], xx, xy)
+            cx, cy = _chain.column(i, q[qo:qo + n], fixed[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], xx, xy)
             ga[i] = rp * (cx * rx + cy * ry)
-        _chain.pull_back(q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], gp[:, po:po + n + 1], ga)
+        _chain.pull_back(q[qo:qo + n], fixed[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1],
+                         gp[:, po:po + n + 1], ga)
         for i in range(n):
             out[qo + i] -= gain[qo + i] * ga[i]
     n_all = q.shape[0]
@@ -214,7 +215,8 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         vx = 0.0
         vy = 0.0
         for i in range(n):
-            cx, cy = _chain.column(i, q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], px[po + n], py[po + n])
+            cx, cy = _chain.column(i, q[qo:qo + n], fixed[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1],
+                                   px[po + n], py[po + n])
             vx += out[qo + i] * cx
             vy += out[qo + i] * cy
         speed = max(speed, math.sqrt(vx * vx + vy * vy))
@@ -256,10 +258,10 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         hxa = np.empty(3)
         ha = np.empty((n, n))
         br, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
-        c = _C.jac_from_state(qa, br, prma, pxa, pya, jta, toffa, dtja, gpa, jx[qo:qo + n], jy[qo:qo + n],
-                              rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hxa)
-        _C.full_hessian(t, qa, c, pxa, pya, jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n], rj[qo:qo + n], tja,
-                        w[qo:qo + n], cdt[qo:qo + n], hxa, hba, yba, ha)
+        c = _C.jac_from_state(qa, br, prma, pxa, pya, fixed[qo:qo + n], jta, toffa, dtja, gpa, jx[qo:qo + n],
+                              jy[qo:qo + n], rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hxa)
+        _C.full_hessian(t, qa, c, pxa, pya, fixed[qo:qo + n], jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n],
+                        rj[qo:qo + n], tja, w[qo:qo + n], cdt[qo:qo + n], hxa, hba, yba, ha)
         for i in range(n):
             for j in range(n):
                 hmat[qo + i, qo + j] = ha[i, j]
@@ -267,12 +269,12 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
     for a in range(k):
         for b in range(k):
             if b != a:
-                _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa[a], rj, hmat)
+                _pair_hessian(q, prm, fixed, jt, tp, toff, px, py, a, b, fa[a], rj, hmat)
     return 0.0
 
 
 @njit(**_JIT)
-def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
+def _pair_hessian(q, prm, fixed, jt, tp, toff, px, py, a, b, fa, rj, hmat):
     """Add what L_a's barrier against arm b's points gives beyond arm a's own block."""
     na, qa, pa, to, _, oo, reva, dk, _ = _arm(prm, a)
     nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
@@ -280,6 +282,8 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
     jtb = jt[0:0] if revb else jt[qb:qb + nb]
     sqa = q[qa:qa + na]
     sqb = q[qb:qb + nb]
+    fxa = fixed[qa:qa + na]
+    fxb = fixed[qb:qb + nb]
     pxa, pya = px[pa:pa + na + 1], py[pa:pa + na + 1]
     pxb, pyb = px[pb:pb + nb + 1], py[pb:pb + nb + 1]
     gpc = np.empty((2, nb + 1))
@@ -298,7 +302,7 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
         base = slot(o, j + k)
         rr, beta = tp[base + 2], tp[base + 3]
         for m in range(k):   # the joints of arm b that move its point k
-            dbx[m], dby[m] = _chain.column(m, sqb, jtb, pxb, pyb, ox, oy)
+            dbx[m], dby[m] = _chain.column(m, sqb, fxb, jtb, pxb, pyb, ox, oy)
         for i in range(na):
             psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(pxa[i], pya[i], pxa[i + 1], pya[i + 1],
                                                                       ox, oy, rr, beta)
@@ -320,11 +324,11 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
             byx = -(c2 * sp * ey * ex + ch * fby * ux)
             byy = -(c2 * sp * ey * ey + c1 * sp + ch * fby * uy)
             for m in range(i + 1):   # joints of arm a moving B = P_{i+1} (and A = P_i when m < i)
-                cx, cy = _chain.column(m, sqa, jta, pxa, pya, pxa[i + 1], pya[i + 1])
+                cx, cy = _chain.column(m, sqa, fxa, jta, pxa, pya, pxa[i + 1], pya[i + 1])
                 vx = cx * bxx + cy * byx
                 vy = cx * bxy + cy * byy
                 if m < i:
-                    cx, cy = _chain.column(m, sqa, jta, pxa, pya, pxa[i], pya[i])
+                    cx, cy = _chain.column(m, sqa, fxa, jta, pxa, pya, pxa[i], pya[i])
                     vx += cx * axx + cy * ayx
                     vy += cx * axy + cy * ayy
                 vsx[m] += vx
@@ -333,7 +337,7 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
             for l in range(k):
                 cross[m, l] += vsx[m] * dbx[l] + vsy[m] * dby[l]
     gb = np.zeros(nb)
-    _chain.pull_back(sqb, jtb, pxb, pyb, gpc, gb)
+    _chain.pull_back(sqb, fxb, jtb, pxb, pyb, gpc, gb)
     for m in range(na):
         for l in range(nb):
             v = rj[qa + m] * gb[l] + fa * cross[m, l]
@@ -341,9 +345,9 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
             hmat[qb + l, qa + m] += v
     hbb = np.zeros((nb, nb))
     yb = np.empty((2, nb + 1))
-    _chain.pull_back_hess(sqb, jtb, pxb, pyb, hbc, fa, hbb, yb)
+    _chain.pull_back_hess(sqb, fxb, jtb, pxb, pyb, hbc, fa, hbb, yb)
     wb = np.zeros(nb)
-    _chain.pull_back_w(sqb, jtb, pxb, pyb, gpc, fa, wb)
+    _chain.pull_back_w(sqb, fxb, jtb, pxb, pyb, gpc, fa, wb)
     for m in range(nb):
         for l in range(nb):
             hmat[qb + m, qb + l] += hbb[m, l] - _chain.turn_rate(jtb, min(m, l)) * wb[max(m, l)]
@@ -370,6 +374,7 @@ def goal_gaps(px, py, n, goal, prm):
 
 
 hessian_row = _C.hessian_row   # the structured path only, never taken by a composite
+speeds_by_kind = _C.speeds_by_kind   # the kernel's per-kind peak speeds (the arms' result does not read them)
 
 
 # -- for callers outside the kernel: allocate and return ------------------------------------

@@ -53,6 +53,7 @@ _L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7 = _LINKS + (_LINKS[-1],) * (MAX_TYPES - _
 # the rates of each code (compile-time constants)
 _RA = tuple(float(t.angle_rate) for t in JOINTS)
 _RL = tuple(float(t.length_rate) for t in JOINTS)
+_KL = tuple(t.kind == "length" for t in JOINTS)   # whose state is a length (Model.prismatic)
 
 
 @njit(inline="always", **_JIT)
@@ -83,12 +84,18 @@ def rates(c):
 
 
 @njit(inline="always", **_JIT)
-def _unit(j, px, py):
-    """Link j's unit vector u_j (its length is > 0 in the domain)."""
-    dx = px[j + 1] - px[j]
-    dy = py[j + 1] - py[j]
-    inv = 1.0 / math.sqrt(dx * dx + dy * dy)
-    return dx * inv, dy * inv
+def is_length(c):
+    """Whether the state of a joint of type code c is a length (its KIND, :mod:`armnav.joints`)."""
+    return _KL[c]
+
+
+@njit(inline="always", **_JIT)
+def _unit(j, q, fixed, jt, px, py):
+    """Link j's unit vector u_j = (P_{j+1} - P_j) / l_j, l_j its length from its joint type's
+    ``link`` (no square root; l_j > 0 in the domain)."""
+    _, ln = link(jt[j], q[j], fixed[j])
+    inv = 1.0 / ln
+    return (px[j + 1] - px[j]) * inv, (py[j + 1] - py[j]) * inv
 
 
 @njit(inline="always", **_JIT)
@@ -112,19 +119,19 @@ def positions(q, bx, by, fixed, jt, px, py):
 
 
 @njit(inline="always", **_JIT)
-def column(j, q, jt, px, py, xx, xy):
+def column(j, q, fixed, jt, px, py, xx, xy):
     """dP/dq_j of a point (xx, xy) beyond joint j: a_j rot90(P - P_j) + b_j u_j."""
     if jt.shape[0] == 0:
         return -(xy - py[j]), xx - px[j]
     ra, rl = rates(jt[j])
     if rl == 0.0:
         return -ra * (xy - py[j]), ra * (xx - px[j])
-    ux, uy = _unit(j, px, py)
+    ux, uy = _unit(j, q, fixed, jt, px, py)
     return rl * ux, rl * uy
 
 
 @njit(**_JIT)
-def pull_back(q, jt, px, py, gp, grad):
+def pull_back(q, fixed, jt, px, py, gp, grad):
     """grad += dg/dq from the task-space gradient g_k = (gp[0, k], gp[1, k]), k = 0..n. O(n)."""
     n = q.shape[0]
     sx = 0.0
@@ -142,12 +149,12 @@ def pull_back(q, jt, px, py, gp, grad):
         if rl == 0.0:
             grad[j] += ra * (sc - (px[j] * sy - py[j] * sx))
         else:            # u_j . sum_k g_k
-            ux, uy = _unit(j, px, py)
+            ux, uy = _unit(j, q, fixed, jt, px, py)
             grad[j] += rl * (ux * sx + uy * sy)
 
 
 @njit(**_JIT)
-def pull_back_w(q, jt, px, py, gp, scale, w):
+def pull_back_w(q, fixed, jt, px, py, gp, scale, w):
     """w += scale * w_l of the module docstring (the task-space terms' part of the second
     derivative of the positions). O(n)."""
     n = q.shape[0]
@@ -166,12 +173,12 @@ def pull_back_w(q, jt, px, py, gp, scale, w):
         if rl == 0.0:
             w[j] += scale * ra * (sd - (px[j] * sx + py[j] * sy))
         else:            # -cross(u_j, sum_k g_k)
-            ux, uy = _unit(j, px, py)
+            ux, uy = _unit(j, q, fixed, jt, px, py)
             w[j] -= scale * rl * (ux * sy - uy * sx)
 
 
 @njit(**_JIT)
-def pull_back_hess(q, jt, px, py, hb, scale, out, yb):
+def pull_back_hess(q, fixed, jt, px, py, hb, scale, out, yb):
     """out += scale * D^T H D: H the task-space Hessian over the points, as blocks hb (n+1, 7):
     hb[k, 0:3] = (xx, xy, yy) of d2g/dP_k^2 and hb[k, 3:7] = (xx, xy, yx, yy) of
     d2g/dP_k dP_{k-1} (first letter: P_k's coordinate); D = dP/dq. yb (2, n+1) is work. O(n^2): for each column l, Y = H D_l point by point, then suffix sums."""
@@ -182,7 +189,7 @@ def pull_back_hess(q, jt, px, py, hb, scale, out, yb):
             yb[0, k] = 0.0
             yb[1, k] = 0.0
         for k in range(l + 1, n + 1):
-            dx, dy = column(l, q, jt, px, py, px[k], py[k])
+            dx, dy = column(l, q, fixed, jt, px, py, px[k], py[k])
             yb[0, k] += hb[k, 0] * dx + hb[k, 1] * dy
             yb[1, k] += hb[k, 1] * dx + hb[k, 2] * dy
             if k < n:   # H_{k+1,k} D_k
@@ -206,7 +213,7 @@ def pull_back_hess(q, jt, px, py, hb, scale, out, yb):
                 if rl == 0.0:
                     v = ra * (sc - (px[j] * sy - py[j] * sx))
                 else:
-                    ux, uy = _unit(j, px, py)
+                    ux, uy = _unit(j, q, fixed, jt, px, py)
                     v = rl * (ux * sx + uy * sy)
             out[j, l] += scale * v
 
@@ -230,12 +237,12 @@ def turn_rate(jt, j):
 
 
 @njit(inline="always", **_JIT)
-def w_column(jt, j, q, px, py, xx, xy, gx, gy):
+def w_column(j, q, fixed, jt, px, py, xx, xy, gx, gy):
     """w_j of the end effector X = (xx, xy) weighted by G: a_j G . (X - P_j) - b_j cross(u_j, G)."""
     if jt.shape[0] == 0:
         return (xx - px[j]) * gx + (xy - py[j]) * gy
     ra, rl = rates(jt[j])
     if rl == 0.0:
         return ra * ((xx - px[j]) * gx + (xy - py[j]) * gy)
-    ux, uy = _unit(j, px, py)
+    ux, uy = _unit(j, q, fixed, jt, px, py)
     return -rl * (ux * gy - uy * gx)

@@ -106,7 +106,7 @@ def task_active(toff):
 
 
 @njit(inline="always", **_JIT)
-def terms_value_grad(t, q, px, py, jt, tp, toff, grad, diag, gp):
+def terms_value_grad(t, q, px, py, fixed, jt, tp, toff, grad, diag, gp):
     """R = sum of the terms, grad = dR/dq, diag = the separable terms' d^2R/dq_i^2 (unless
     diag is empty: not wanted), and the smallest of their margins (<= 0, or NaN: outside the
     domain, the rest meaningless). Task-space terms add dR/dP_k to gp (2, n+1), pulled back
@@ -163,12 +163,12 @@ def terms_value_grad(t, q, px, py, jt, tp, toff, grad, diag, gp):
         if not mg >= margin:
             margin = mg
     if task and margin > 0.0:
-        _chain.pull_back(q, jt, px, py, gp, grad)
+        _chain.pull_back(q, fixed, jt, px, py, gp, grad)
     return r, margin
 
 
 @njit(**_JIT)
-def terms_hess_dense(t, q, px, py, jt, tp, toff, scale, hess, hb, yb):
+def terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, hess, hb, yb):
     """hess += scale * the non-separable terms' Hessian: joint-space ones directly, task-space
     ones as point blocks hb (n+1, 7) pulled back through the chain once."""
     task = task_active(toff)
@@ -193,7 +193,7 @@ def terms_hess_dense(t, q, px, py, jt, tp, toff, scale, hess, hb, yb):
     if toff[8] > toff[7]:
         _H7(t, q, px, py, tp, toff[7], scale, hess, hb)
     if task:
-        _chain.pull_back_hess(q, jt, px, py, hb, 1.0, hess, yb)
+        _chain.pull_back_hess(q, fixed, jt, px, py, hb, 1.0, hess, yb)
 
 
 @njit(inline="always", **_JIT)
@@ -201,7 +201,7 @@ def state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp):
     """Joint positions, R, tj = dR/dq and (unless dtj is empty) dtj = the separable part of
     d^2R/dq_i^2 at q (gp: the task-space gradient). Returns (R, margin)."""
     positions(q, prm, fixed, jt, px, py)
-    return terms_value_grad(t, q, px, py, jt, tp, toff, tj, dtj, gp)
+    return terms_value_grad(t, q, px, py, fixed, jt, tp, toff, tj, dtj, gp)
 
 
 @njit(cache=_CACHE, error_model="numpy", _nrt=False, inline="always")
@@ -239,7 +239,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         if revolute:
             jx, jy = -(xy - py[i]), xx - px[i]
         else:
-            jx, jy = _chain.column(i, q, jt, px, py, xx, xy)
+            jx, jy = _chain.column(i, q, fixed, jt, px, py, xx, xy)
         v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
         out[i] = v
         vm = max(vm, abs(v))
@@ -251,6 +251,21 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         vy *= s
         vm *= s
     return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_r, s, a
+
+
+@njit(inline="always", **_JIT)
+def speeds_by_kind(jt, out):
+    """(max |out_i| over the joints whose state is an angle, over those whose state is a
+    length; 0 for none): each kind's peak speed in its own unit (MATH.md section 10). jt
+    non-empty (the codes)."""
+    va = 0.0
+    vl = 0.0
+    for i in range(out.shape[0]):
+        if _chain.is_length(jt[i]):
+            vl = max(vl, abs(out[i]))
+        else:
+            va = max(va, abs(out[i]))
+    return va, vl
 
 
 @njit(inline="always", **_JIT)
@@ -285,7 +300,7 @@ def rhs(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
 
 
 @njit(**_JIT)
-def jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx):
+def jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx):
     """The pieces of H (module docstring) at q, from px, py, dtj, gp and R of :func:`state`
     there: columns jx, jy, rj, w, cdt = F diag(d2R) of the separable terms, hx = (Hxx, Hxy,
     Hyy). Returns F."""
@@ -296,14 +311,14 @@ def jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt,
     hx[1] = eta * (rx * qy + qx * ry)
     hx[2] = br + 2.0 * eta * ry * qy + c * eta
     for i in range(n):
-        cx, cy = _chain.column(i, q, jt, px, py, xx, xy)
+        cx, cy = _chain.column(i, q, fixed, jt, px, py, xx, xy)
         jx[i] = cx
         jy[i] = cy
         rj[i] = cx * rx + cy * ry
-        w[i] = _chain.w_column(jt, i, q, px, py, xx, xy, gx, gy)
+        w[i] = _chain.w_column(i, q, fixed, jt, px, py, xx, xy, gx, gy)
         cdt[i] = c * dtj[i]
     if task_active(toff):
-        _chain.pull_back_w(q, jt, px, py, gp, c, w)
+        _chain.pull_back_w(q, fixed, jt, px, py, gp, c, w)
     return c
 
 
@@ -347,10 +362,10 @@ def hessian_row(a, jt, jx, jy, rj, tj, w, cdt, hx, out):
 
 
 @njit(**_JIT)
-def full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
+def full_hessian(t, q, c, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
     """The whole H of L_p at q: :func:`hessian` plus F times the non-separable terms'."""
     hessian(jt, jx, jy, rj, tj, w, cdt, hx, out)
-    terms_hess_dense(t, q, px, py, jt, tp, toff, c, out, hb, yb)
+    terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, c, out, hb, yb)
 
 
 @njit(inline="always", **_JIT)
@@ -358,9 +373,9 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
                    hmat, dense):
     """What the kernel's linear solves need at q, from :func:`state` there: H's pieces
     (:func:`jac_from_state`) and, if dense, the whole H into hmat. Returns F."""
-    c = jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
+    c = jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
     if dense:
-        full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+        full_hessian(t, q, c, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
     return c
 
 
@@ -406,7 +421,7 @@ def gradient_at(t, q, prm, fixed, jt, tp, toff):
     big_r, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, np.empty(0), gp)
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, px[n], py[n], big_r)
     for i in range(n):
-        jx, jy = _chain.column(i, q, jt, px, py, px[n], py[n])
+        jx, jy = _chain.column(i, q, fixed, jt, px, py, px[n], py[n])
         out[i] = gx * jx + gy * jy + c * tj[i]
     return out
 
@@ -430,8 +445,8 @@ def hessian_at(t, q, prm, fixed, jt, tp, toff):
     hb = np.empty((n + 1, 7))
     yb = np.empty((2, n + 1))
     big_r, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
-    c = jac_from_state(q, big_r, prm, px, py, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
-    full_hessian(t, q, c, px, py, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out)
+    c = jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
+    full_hessian(t, q, c, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out)
     return out
 
 
@@ -455,7 +470,7 @@ def gradients_many(ts, qs, prms, fixed, jt, tp, toff):
 
 
 @njit(**_JIT_ALLOC)
-def _term_value_grad(k, t, q, px, py, jt, tp, toff, grad, diag):
+def _term_value_grad(k, t, q, px, py, fixed, jt, tp, toff, grad, diag):
     """Term k's value and joint-space gradient (k < MAX_TERMS), through its slot, a task-space
     term's pulled back through the chain; (0, inf) when inactive."""
     o = toff[k]
@@ -479,12 +494,12 @@ def _term_value_grad(k, t, q, px, py, jt, tp, toff, grad, diag):
         v, mg = _V6(t, q, px, py, tp, o, grad, diag, gp)
     else:
         v, mg = _V7(t, q, px, py, tp, o, grad, diag, gp)
-    _chain.pull_back(q, jt, px, py, gp, grad)
+    _chain.pull_back(q, fixed, jt, px, py, gp, grad)
     return v, mg
 
 
 @njit(**_JIT_ALLOC)
-def _term_hess_dense(k, t, q, px, py, jt, tp, toff, hess):
+def _term_hess_dense(k, t, q, px, py, fixed, jt, tp, toff, hess):
     """Term k's non-separable Hessian (scale 1), through its slot; a task-space term's pulled
     back through the chain (both parts: D^T H D and its gradient's w)."""
     o = toff[k]
@@ -509,13 +524,13 @@ def _term_hess_dense(k, t, q, px, py, jt, tp, toff, hess):
     else:
         _H7(t, q, px, py, tp, o, 1.0, hess, hb)
     yb = np.empty((2, n + 1))
-    _chain.pull_back_hess(q, jt, px, py, hb, 1.0, hess, yb)
+    _chain.pull_back_hess(q, fixed, jt, px, py, hb, 1.0, hess, yb)
     # the second derivative of the positions, weighted by the term's task-space gradient
     gp = np.zeros((2, n + 1))
     g = np.zeros(n)
     _term_value_grad_task(k, t, q, px, py, tp, toff, g, gp)
     w = np.zeros(n)
-    _chain.pull_back_w(q, jt, px, py, gp, 1.0, w)
+    _chain.pull_back_w(q, fixed, jt, px, py, gp, 1.0, w)
     for i in range(n):
         for j in range(n):
             hess[i, j] -= _chain.turn_rate(jt, min(i, j)) * w[max(i, j)]
@@ -555,7 +570,7 @@ def term_values_grads(t, q, prm, fixed, jt, tp, toff):
     mgs = np.empty(_NT)
     grads = np.zeros((_NT, n))
     for k in range(_NT):
-        v, mg = _term_value_grad(k, t, q, px, py, jt, tp, toff, grads[k], np.empty(0))
+        v, mg = _term_value_grad(k, t, q, px, py, fixed, jt, tp, toff, grads[k], np.empty(0))
         vals[k] = v
         mgs[k] = mg
     return vals, mgs, grads
@@ -573,8 +588,8 @@ def term_hessians(t, q, prm, fixed, jt, tp, toff):
     d = np.zeros(n)
     for k in range(_NT):
         d[:] = 0.0
-        _term_value_grad(k, t, q, px, py, jt, tp, toff, g, d)
-        _term_hess_dense(k, t, q, px, py, jt, tp, toff, out[k])
+        _term_value_grad(k, t, q, px, py, fixed, jt, tp, toff, g, d)
+        _term_hess_dense(k, t, q, px, py, fixed, jt, tp, toff, out[k])
         for i in range(n):
             out[k, i, i] += d[i]
     return out
