@@ -6,10 +6,10 @@ The other checkout's package is copied to a temporary folder as ``armnav_other``
 beside this one, so both run in the same process under the same load of the (shared)
 machine; their measurements take turns (this, other, this, ...) and the best of each is
 kept. Figures: the compiled RHS per evaluation (the paper example, and its prismatic variant
-examples/prismatic.toml), a full warm ``simulate`` of each (compiled Rodas4), and the kernel
+examples/prismatic.toml), a full warm ``simulate`` of each (compiled Rodas4), the kernel
 alone (the same run's compiled Rodas4 calls, ``run_mode``, replayed with their recorded
-arguments; ``simulate`` minus it is the Python around the kernel). Ratio = other / this:
-above 1, this tree is faster.
+arguments) and the Python around it alone (``simulate`` with the kernel's calls answered from
+that record). Ratio = other / this: above 1, this tree is faster.
 """
 
 from __future__ import annotations
@@ -40,20 +40,35 @@ def _loop_for(compose):
 
 
 def _kernel_calls(pkg, sc):
-    """The (kernel module, args) of every compiled Rodas4 call one ``simulate(sc)`` makes."""
+    """(kernel module, its run_mode, [(args, output)]) of every compiled Rodas4 call that one
+    ``simulate(sc)`` makes."""
     model_mod = importlib.import_module(pkg.__name__ + ".model")
     kern = model_mod.Model.from_scenario(sc).kernel
     calls, run_mode = [], kern.run_mode
 
     def record(*args):
-        calls.append(args)
-        return run_mode(*args)
+        out = run_mode(*args)
+        calls.append((args, out))
+        return out
     kern.run_mode = record
     try:
         pkg.simulate(sc)
     finally:
         kern.run_mode = run_mode
-    return run_mode, calls
+    return kern, run_mode, calls
+
+
+def _python_only(pkg, sc, kern, run_mode, calls):
+    """Milliseconds of one ``simulate(sc)`` with the kernel's calls answered from the record
+    (the same outputs, in order): the Python around the kernel, alone."""
+    answers = iter([out for _, out in calls])
+    kern.run_mode = lambda *args: next(answers)
+    try:
+        t = time.perf_counter()
+        pkg.simulate(sc)
+        return (time.perf_counter() - t) * 1e3
+    finally:
+        kern.run_mode = run_mode
 
 
 def _figures(pkg, scenario_path):
@@ -83,16 +98,20 @@ def _figures(pkg, scenario_path):
             t = time.perf_counter()
             pkg.simulate(sc)
             return (time.perf_counter() - t) * 1e3
-        run_mode, calls = _kernel_calls(pkg, sc)
+        kern, run_mode, calls = _kernel_calls(pkg, sc)
 
         def kernel(run_mode=run_mode, calls=calls):
             t = time.perf_counter()
-            for a in calls:
+            for a, _ in calls:
                 run_mode(*a)
             return (time.perf_counter() - t) * 1e3
+
+        def python(sc=sc, kern=kern, run_mode=run_mode, calls=calls):
+            return _python_only(pkg, sc, kern, run_mode, calls)
         out[f"{name} RHS (ns/eval)"] = rhs
         out[f"{name} simulate (ms)"] = run
         out[f"{name} kernel (ms)"] = kernel
+        out[f"{name} Python (ms)"] = python
     return out
 
 
@@ -119,10 +138,6 @@ def main():
     print(f"{'figure':<28} {'this':>9} {'other':>9}  other/this")
     for k in mine:
         print(f"{k:<28} {best_mine[k]:>9.2f} {best_theirs[k]:>9.2f}  {best_theirs[k] / best_mine[k]:.3f}")
-    for name in ("paper", "prismatic"):
-        a = best_mine[f"{name} simulate (ms)"] - best_mine[f"{name} kernel (ms)"]
-        b = best_theirs[f"{name} simulate (ms)"] - best_theirs[f"{name} kernel (ms)"]
-        print(f"{name + ' Python (sim - kernel)':<28} {a:>9.2f} {b:>9.2f}  {b / a:.3f}")
     print(f"load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f}; best of {args.rounds} rounds")
     shutil.rmtree(tmp, ignore_errors=True)
 

@@ -38,8 +38,14 @@ def _steps(out: Path):
         demand(v, v.copy(), np.ones(2), np.ones(2), acc)
         track(v, v.copy(), v.copy(), np.ones(2), np.ones(2), acc, np.zeros(2), True)
 
+    def moving():
+        from . import Obstacle, paper_example, simulate
+        simulate(paper_example(t_final=0.05).replace(obstacles=(
+            Obstacle(center=(16.0, 2.0), radius=0.6, velocity=(-0.5, 0.2)),)))
+
     return [
         ("run (the Rodas4 kernel)", cli("run", "--no-plots", "--no-progress")),
+        ("run with a moving obstacle (the kernel's time-dependent specialization)", moving),
         ("run --method scipy (the NumPy-facing math)", cli("run", "--no-plots", "--no-progress", "--method", "scipy")),
         ("sweep", cli("sweep", "--samples", "2", "--workers", "1", "--t-final", "0.5", "--no-plots")),
         ("physics (its bookkeeping)", track),

@@ -408,13 +408,16 @@ def _grow(ts, ys, hs, coef, facts):
 
 @njit(cache=_CACHE, error_model="numpy")
 def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y0, t_end, rtol, atol,
-             structured, max_steps, h0, dfdt=False, tstops=np.zeros(0)):
+             structured, max_steps, h0, dfdt=False, tstops=None):
     """Integrate one mode from (t0, y0) until t_end or the first terminal event.
 
-    dfdt: the right-hand side depends on t (a moving obstacle): each stage's right-hand side
-    gains h gamma_i df/dt (STAGE_GAMMA), df/dt taken once per Jacobian (:func:`_time_derivative`,
-    one more evaluation). tstops (sorted): times where df/dt jumps (the knots of a path); a
-    step ends there rather than cross one (the error estimate assumes a smooth f).
+    tstops None: the right-hand side does not depend on t, and this function is compiled
+    without any of what follows (numba prunes the branches on ``tstops is not None``: a
+    time-invariant run steps through the same code as before time existed). Else, sorted,
+    the times where df/dt jumps (the knots of a path; may be empty): a step ends there rather
+    than cross one (the error estimate assumes a smooth f); and with dfdt (a moving obstacle)
+    each stage's right-hand side gains h gamma_i df/dt (STAGE_GAMMA), df/dt taken once per
+    Jacobian (:func:`_time_derivative`, one more evaluation).
 
     prm is the mode's scalars, fixed and jt the chain (``terms.chain``) and tp, toff the
     terms' parameters (``terms.compose``); the dense path (not structured) takes the whole
@@ -498,7 +501,9 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
     fa1 = np.empty(NFACTS)
     fat = np.empty(NFACTS)
     fdt = np.zeros(n)   # df/dt at the Jacobian's point (dfdt only)
-    n_stops = tstops.shape[0]
+    n_stops = 0
+    if tstops is not None:
+        n_stops = tstops.shape[0]
     i_stop = 0
     h_wanted = 0.0
     at_stop = False
@@ -520,9 +525,10 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
                    not structured)
     tjac[:] = tj
     njev = 1
-    if dfdt:
-        _time_derivative(t, y, f0, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp, fdt)
-        nfev += 1
+    if tstops is not None:
+        if dfdt:
+            _time_derivative(t, y, f0, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp, fdt)
+            nfev += 1
     facts[0, :] = fa1
     ts[0] = t
     ys[0, :] = y
@@ -568,19 +574,21 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         y_floor = EPS * max(1.0, _max_abs(y))
         f_norm = _max_abs(f0)
         tries = 0
-        while i_stop < n_stops and not tstops[i_stop] > t + 4.0 * t_floor:
-            i_stop += 1
+        if tstops is not None:
+            while i_stop < n_stops and not tstops[i_stop] > t + 4.0 * t_floor:
+                i_stop += 1
         while True:
             last = False
             at_stop = False
             if t + h >= t_end or t + 1.0001 * h >= t_end:
                 h = t_end - t
                 last = True
-            elif i_stop < n_stops and tstops[i_stop] < t_end and (t + h >= tstops[i_stop]
-                                                                  or t + 1.0001 * h >= tstops[i_stop]):
-                h_wanted = h
-                h = tstops[i_stop] - t
-                at_stop = True
+            elif tstops is not None:
+                if i_stop < n_stops and tstops[i_stop] < t_end and (t + h >= tstops[i_stop]
+                                                                    or t + 1.0001 * h >= tstops[i_stop]):
+                    h_wanted = h
+                    h = tstops[i_stop] - t
+                    at_stop = True
             if not (h > t_floor) or (tries > 0 and not (h * f_norm > y_floor)):
                 status = STATUS_STEP_TOO_SMALL
                 break
@@ -602,9 +610,10 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
                 if st == 0:
                     for i in range(n):
                         rb[i] = f0[i]
-                    if dfdt:
-                        for i in range(n):
-                            rb[i] += h * STAGE_GAMMA[0] * fdt[i]
+                    if tstops is not None:
+                        if dfdt:
+                            for i in range(n):
+                                rb[i] += h * STAGE_GAMMA[0] * fdt[i]
                 else:
                     for i in range(n):
                         a = y[i]
@@ -626,9 +635,10 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
                             for j in range(st):
                                 c += STAGE_C[st, j] * kk[j, i]
                             rb[i] = fs[i] + ih * c
-                    if dfdt:
-                        for i in range(n):
-                            rb[i] += h * STAGE_GAMMA[st] * fdt[i]
+                    if tstops is not None:
+                        if dfdt:
+                            for i in range(n):
+                                rb[i] += h * STAGE_GAMMA[st] * fdt[i]
                 solve(structured, geff, jx, jy, rj, tjac, mat, piv, dl, d, du, du2, ipiv, z, capm,
                       cpiv, rb, kk[st], tmp, y4)
                 if a_j >= 0:
@@ -665,11 +675,14 @@ def run_mode(prm, goal, fixed, jt, tp, toff, gain, vmax, active, terminal, t0, y
         s_j = s1
         a_j = a1
         njev += 1
-        t_new = t_end if last else (tstops[i_stop] if at_stop else t + h)
-        if dfdt:
-            _time_derivative(t_new, y1, f1, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp,
-                             fdt)
-            nfev += 1
+        t_new = t_end if last else t + h
+        if tstops is not None:
+            if at_stop:
+                t_new = tstops[i_stop]
+            if dfdt:
+                _time_derivative(t_new, y1, f1, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, nodtj, gp, ftmp,
+                                 fdt)
+                nfev += 1
         # accepted step [t, t + h]: dense output coefficients
         if k + 1 >= ts.shape[0]:
             ts, ys, hs, coef, facts = _grow(ts, ys, hs, coef, facts)

@@ -114,9 +114,10 @@ def _one_arm_inputs(problem, events):
 
 
 def timing(breaks):
-    """The kernel's (timed, breaks): a term that depends on t (a moving obstacle) turns on
-    Rodas4's df/dt part, and steps end at its knots."""
-    return (breaks is not None, np.zeros(0) if breaks is None else np.ascontiguousarray(breaks, dtype=float))
+    """The kernel's (dfdt, tstops): a term that depends on t (a moving obstacle) turns on
+    Rodas4's df/dt part, and steps end at its knots; (False, None) for a time-invariant run,
+    whose kernel is compiled without any of that (its own specialization)."""
+    return (False, None) if breaks is None else (True, np.ascontiguousarray(breaks, dtype=float))
 
 
 CHUNK_SECONDS = 0.05   # wall clock per kernel call: how soon Ctrl-C and a deadline act
