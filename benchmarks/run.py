@@ -4,6 +4,13 @@
 
 Prints one table. Every time is the best of a few repeats (the machine is shared); every
 figure that has a reference is given as a ratio to that reference, measured in this run.
+
+    PYTHONPATH=src python benchmarks/run.py --baseline /path/to/other/src [--quick]
+
+also compares this tree with another checkout (e.g. one from before a change: issue 18's
+"no speed is lost"), in this process (``versus.py``): the compiled RHS per evaluation, a full
+``simulate``, the kernel alone and the Python around it, for the paper example and its
+prismatic variant, each as other / this (1 or more: this tree is no slower).
 """
 
 from __future__ import annotations
@@ -80,6 +87,7 @@ def first_run_seconds():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer scenarios and repeats")
+    ap.add_argument("--baseline", metavar="SRC", help="another checkout's src folder: this tree against it")
     args = ap.parse_args()
     rows = []
 
@@ -130,6 +138,18 @@ def main():
     c, b = first_run_seconds()
     row("first run in a fresh process (import+cache+run)", f"{c:.2f}", "s", "import armnav+scipy only",
         f"+{c - b:.2f} s")
+    if args.baseline:
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from versus import compare, in_tree
+        rounds = 20 if args.quick else 100
+        mine, theirs, load0, load1 = compare(args.baseline, rounds)
+        for k in mine:
+            row(f"vs baseline: {k}", f"{mine[k]:.3g}", "", f"baseline {theirs[k]:.3g}",
+                f"{theirs[k] / mine[k]:.3f} (baseline/this)")
+        for name, ratio in in_tree(mine):
+            row(name, f"{ratio:.3f}", "", "same n, all revolute")
+        row("  load average before / after the comparison", f"{load0:.2f}/{load1:.2f}", "",
+            f"best of {rounds} rounds")
 
 
 if __name__ == "__main__":

@@ -8,8 +8,10 @@ machine; their measurements take turns (this, other, this, ...) and the best of 
 kept. Figures: the compiled RHS per evaluation (the paper example, and its prismatic variant
 examples/prismatic.toml), a full warm ``simulate`` of each (compiled Rodas4), the kernel
 alone (the same run's compiled Rodas4 calls, ``run_mode``, replayed with their recorded
-arguments) and the Python around it alone (``simulate`` with the kernel's calls answered from
-that record). Ratio = other / this: above 1, this tree is faster.
+arguments; also per RHS evaluation of that run) and the Python around it alone (``simulate``
+with the kernel's calls answered from that record). Ratio = other / this: above 1, this tree
+is faster. Last, this tree's prismatic variant against its own all-revolute paper arm (the
+same n = 6), per evaluation.
 """
 
 from __future__ import annotations
@@ -108,6 +110,7 @@ def _figures(pkg, scenario_path):
 
         def python(sc=sc, kern=kern, run_mode=run_mode, calls=calls):
             return _python_only(pkg, sc, kern, run_mode, calls)
+        kernel.nfev = sum(int(o[7]) for _, o in calls)   # the run's RHS evaluations
         out[f"{name} RHS (ns/eval)"] = rhs
         out[f"{name} simulate (ms)"] = run
         out[f"{name} kernel (ms)"] = kernel
@@ -115,31 +118,57 @@ def _figures(pkg, scenario_path):
     return out
 
 
+def compare(other_src, rounds=100):
+    """Best of ``rounds`` of every figure, this tree (the ``armnav`` imported) and the checkout
+    at other_src (its src folder), taking turns in this process: (this, other, load average
+    before, after), the first two dicts figure -> value."""
+    import armnav
+    tmp = tempfile.mkdtemp(prefix="armnav-versus-")
+    try:
+        shutil.copytree(os.path.join(other_src, "armnav"), os.path.join(tmp, "armnav_other"),
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        sys.path.insert(0, tmp)
+        other = importlib.import_module("armnav_other")
+        scenario = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples",
+                                "prismatic.toml")
+        mine, theirs = _figures(armnav, scenario), _figures(other, scenario)
+        load0 = os.getloadavg()[0]
+        best_mine = {k: np.inf for k in mine}
+        best_theirs = dict(best_mine)
+        for _ in range(rounds):
+            for k in mine:
+                best_mine[k] = min(best_mine[k], mine[k]())
+                best_theirs[k] = min(best_theirs[k], theirs[k]())
+        for best, figs in ((best_mine, mine), (best_theirs, theirs)):   # the kernel per RHS evaluation
+            for k in [k for k in figs if k.endswith("kernel (ms)")]:
+                best[k.replace("(ms)", "(ns/eval)")] = best[k] * 1e6 / figs[k].nfev
+        return best_mine, best_theirs, load0, os.getloadavg()[0]
+    finally:
+        if tmp in sys.path:
+            sys.path.remove(tmp)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def in_tree(best):
+    """This tree's prismatic variant against its own all-revolute arm of the same n (the paper
+    example): (figure, ratio prismatic / revolute) per evaluation, the RHS alone and the kernel
+    (Jacobians, solves and events included) per RHS evaluation."""
+    return [(f"prismatic / revolute, {what}", best[f"prismatic {what}"] / best[f"paper {what}"])
+            for what in ("RHS (ns/eval)", "kernel (ns/eval)")]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("other", help="the other checkout's src folder (e.g. ../main/src)")
     ap.add_argument("--rounds", type=int, default=100)
     args = ap.parse_args()
-    import armnav
-    tmp = tempfile.mkdtemp(prefix="armnav-versus-")
-    shutil.copytree(os.path.join(args.other, "armnav"), os.path.join(tmp, "armnav_other"),
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    sys.path.insert(0, tmp)
-    other = importlib.import_module("armnav_other")
-    scenario = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "prismatic.toml")
-    mine, theirs = _figures(armnav, scenario), _figures(other, scenario)
-    load0 = os.getloadavg()[0]
-    best_mine = {k: np.inf for k in mine}
-    best_theirs = dict(best_mine)
-    for _ in range(args.rounds):
-        for k in mine:
-            best_mine[k] = min(best_mine[k], mine[k]())
-            best_theirs[k] = min(best_theirs[k], theirs[k]())
+    mine, theirs, load0, load1 = compare(args.other, args.rounds)
     print(f"{'figure':<28} {'this':>9} {'other':>9}  other/this")
     for k in mine:
-        print(f"{k:<28} {best_mine[k]:>9.2f} {best_theirs[k]:>9.2f}  {best_theirs[k] / best_mine[k]:.3f}")
-    print(f"load average (1 min) before / after: {load0:.2f} / {os.getloadavg()[0]:.2f}; best of {args.rounds} rounds")
-    shutil.rmtree(tmp, ignore_errors=True)
+        print(f"{k:<28} {mine[k]:>9.2f} {theirs[k]:>9.2f}  {theirs[k] / mine[k]:.3f}")
+    for name, ratio in in_tree(mine):
+        print(f"this tree: {name:<44} {ratio:.3f}")
+    print(f"load average (1 min) before / after: {load0:.2f} / {load1:.2f}; best of {args.rounds} rounds")
 
 
 if __name__ == "__main__":

@@ -228,6 +228,8 @@ class Arm:
     def prismatic(self) -> tuple[int, ...]:
         """The indices (0-based) of the prismatic joints: those whose state is a length (a
         joint type of KIND "length", :mod:`armnav.joints`)."""
+        if self.joint_types is None:   # all revolute (the default): asked several times a run
+            return ()
         from .joints import BY_NAME
         return tuple(i for i, t in enumerate(self.types) if BY_NAME[t].kind == "length")
 
