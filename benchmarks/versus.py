@@ -4,14 +4,14 @@
 
 The other checkout's package is copied to a temporary folder as ``armnav_other`` and imported
 beside this one, so both run in the same process under the same load of the (shared)
-machine; their measurements take turns (this, other, this, ...) and the best of each is
-kept. Figures: the compiled RHS per evaluation (the paper example, and its prismatic variant
-examples/prismatic.toml), a full warm ``simulate`` of each (compiled Rodas4), the kernel
-alone (the same run's compiled Rodas4 calls, ``run_mode``, replayed with their recorded
-arguments; also per RHS evaluation of that run) and the Python around it alone (``simulate``
-with the kernel's calls answered from that record). Ratio = other / this: above 1, this tree
-is faster. Last, this tree's prismatic variant against its own all-revolute paper arm (the
-same n = 6), per evaluation.
+machine; their measurements take turns (this, other; then other, this: the second of a pair
+runs in caches the first warmed) and the best of each is kept. Figures: the compiled RHS per
+evaluation (the paper example, and its prismatic variant examples/prismatic.toml), a full
+warm ``simulate`` of each (compiled Rodas4), the kernel alone (the same run's compiled Rodas4
+calls, ``run_mode``, replayed with their recorded arguments; also per RHS evaluation of that
+run) and the Python around it alone (``simulate`` with the kernel's calls answered from that
+record). Ratio = other / this: above 1, this tree is faster. Last, this tree's prismatic
+variant against its own all-revolute paper arm (the same n = 6), per evaluation.
 """
 
 from __future__ import annotations
@@ -135,10 +135,14 @@ def compare(other_src, rounds=100):
         load0 = os.getloadavg()[0]
         best_mine = {k: np.inf for k in mine}
         best_theirs = dict(best_mine)
-        for _ in range(rounds):
-            for k in mine:
-                best_mine[k] = min(best_mine[k], mine[k]())
-                best_theirs[k] = min(best_theirs[k], theirs[k]())
+        for r in range(rounds):
+            for k in mine:   # who goes first alternates: the second of a pair finds warmer caches
+                if r % 2:
+                    best_theirs[k] = min(best_theirs[k], theirs[k]())
+                    best_mine[k] = min(best_mine[k], mine[k]())
+                else:
+                    best_mine[k] = min(best_mine[k], mine[k]())
+                    best_theirs[k] = min(best_theirs[k], theirs[k]())
         for best, figs in ((best_mine, mine), (best_theirs, theirs)):   # the kernel per RHS evaluation
             for k in [k for k in figs if k.endswith("kernel (ms)")]:
                 best[k.replace("(ms)", "(ns/eval)")] = best[k] * 1e6 / figs[k].nfev
