@@ -36,7 +36,7 @@ from numba import njit
 from . import MAX_TERMS, TERMS
 from . import chain as _chain
 from . import compose as _C
-from .obstacles import segment_disk, set_center, slot
+from .obstacles import link_blocks, segment_disk, set_center, slot
 
 _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy")
@@ -97,29 +97,6 @@ def _factor(prm, mo, px, py, po, n):
     rx = px[po + n] - prm[mo + _C.AX]
     ry = py[po + n] - prm[mo + _C.AY]
     return 0.5 * (rx * rx + ry * ry), rx, ry
-
-
-@njit(**_JIT_NONRT)
-def _disk_grad(prm, tp, toff, px, py, a, b, gpc):
-    """gpc (2, n_b+1) = c_{a->b}: d/dP^b_k of arm a's barrier against arm b's points."""
-    na, _, pa, to, _, oo, _, dk, _ = _arm(prm, a)
-    nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
-    o = to + toff[oo + OBSTACLES]
-    j = dk
-    for c in range(b):
-        if c != a:
-            j += _arm(prm, c)[0] + 1
-    for k in range(nb + 1):
-        gpc[0, k] = 0.0
-        gpc[1, k] = 0.0
-        base = slot(o, j + k)
-        ox, oy, rr, beta = px[pb + k], py[pb + k], tp[base + 2], tp[base + 3]
-        for i in range(na):
-            psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(
-                px[pa + i], py[pa + i], px[pa + i + 1], py[pa + i + 1], ox, oy, rr, beta)
-            gpc[0, k] -= c1 * ex
-            gpc[1, k] -= c1 * ey
-    return o, j
 
 
 @njit(**_JIT_NONRT)
@@ -231,16 +208,46 @@ def rhs(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
 @njit(**_JIT)
 def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb,
                    hmat, dense):
-    """hmat = the whole Hessian of L at q (dense, exact; module docstring). Returns 0."""
+    """hmat = the whole Hessian of L at q (dense, exact; module docstring). Returns 0.
+
+    Every segment-point pair is evaluated once (:func:`_pair`), for all of its parts; each
+    arm's own block then runs its terms without the other arms' disks and adds the pairs'
+    share of R, of its gradient and of its point blocks (as the obstacle term would)."""
     k = int(prm[0])
     n_all = q.shape[0]
+    npt = px.shape[0]
     positions(q, prm, fixed, jt, tp, toff, px, py)
     for i in range(n_all):
         for j in range(n_all):
             hmat[i, j] = 0.0
-    fa = np.empty(k)
+    mx = 1
+    for a in range(k):   # rj_a = D_a^T (X_a - a_a): the pairs' cross blocks need it
+        n, qo, po, _, _, _, rev, _, mo = _arm(prm, a)
+        mx = max(mx, n + 1)
+        jta = jt[0:0] if rev else jt[qo:qo + n]
+        _, rx, ry = _factor(prm, mo, px, py, po, n)
+        for i in range(n):
+            cx, cy = _chain.column(i, q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], px[po + n], py[po + n])
+            rj[qo + i] = cx * rx + cy * ry
+    rpair = np.zeros(k)
+    gpp = np.zeros((2, npt))    # d R_a^pair / dP^a at each arm's own points
+    hbp = np.zeros((npt, 7))    # and its point blocks
+    hbo = np.zeros((npt, 7))    # sum_a F_a H_oo at each arm's points (another arm's disks)
+    gco = np.zeros((2, npt))    # sum_a F_a c_{a->b} there
+    cab = np.zeros((2, mx))
+    gox = np.zeros((2, mx))
+    goy = np.zeros((2, mx))
+    vx = np.zeros((mx, mx))
+    vy = np.zeros((mx, mx))
+    gb = np.zeros(mx)
+    row = np.zeros(mx)
     for a in range(k):
-        n, qo, po, to, tl, oo, rev, _, mo = _arm(prm, a)
+        for b in range(k):
+            if b != a:
+                _pair(q, prm, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, gco, cab, gox, goy, vx, vy, gb,
+                      row, hmat)
+    for a in range(k):
+        n, qo, po, to, tl, oo, rev, dk, mo = _arm(prm, a)
         jta = jt[0:0] if rev else jt[qo:qo + n]
         qa = q[qo:qo + n]
         pxa = px[po:po + n + 1]
@@ -248,33 +255,51 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         tpa = tp[to:to + tl]
         toffa = toff[oo:oo + NTOFF]
         prma = prm[mo:mo + _C.NPRM]
-        tja = np.empty(n)
-        dtja = np.empty(n)
-        gpa = np.zeros((2, n + 1))
-        hba = np.zeros((n + 1, 7))
-        yba = np.empty((2, n + 1))
-        hxa = np.empty(3)
-        ha = np.empty((n, n))
+        tja = tj[qo:qo + n]
+        dtja = dtj[qo:qo + n]
+        gpa = gp[:, po:po + n + 1]
+        o = to + toff[oo + OBSTACLES]
+        full = tp[o]
+        tp[o] = dk   # its own obstacles only: the pairs' share is added below
         br, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
-        c = _C.jac_from_state(qa, br, prma, pxa, pya, jta, toffa, dtja, gpa, jx[qo:qo + n], jy[qo:qo + n],
-                              rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hxa)
+        _chain.pull_back(qa, jta, pxa, pya, gpp[:, po:po + n + 1], tja)
+        c = _C.jac_from_state(qa, br + rpair[a], prma, pxa, pya, jta, toffa, dtja, gpa, jx[qo:qo + n],
+                              jy[qo:qo + n], rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hx)
+        _chain.pull_back_w(qa, jta, pxa, pya, gpp[:, po:po + n + 1], c, w[qo:qo + n])
+        ha = hmat[qo:qo + n, qo:qo + n]
         _C.full_hessian(t, qa, c, pxa, pya, jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n], rj[qo:qo + n], tja,
-                        w[qo:qo + n], cdt[qo:qo + n], hxa, hba, yba, ha)
-        for i in range(n):
-            for j in range(n):
-                hmat[qo + i, qo + j] = ha[i, j]
-        fa[a] = c
-    for a in range(k):
-        for b in range(k):
-            if b != a:
-                _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa[a], rj, hmat)
+                        w[qo:qo + n], cdt[qo:qo + n], hx, hb[po:po + n + 1], yb[:, po:po + n + 1], ha)
+        _chain.pull_back_hess(qa, jta, pxa, pya, hbp[po:po + n + 1], c, ha, yb[:, po:po + n + 1])
+        tp[o] = full
+    for b in range(k):   # [b, b] += sum_a F_a (D_b^T H_oo D_b - W(c_{a->b}))
+        nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
+        if k < 2:
+            break
+        jtb = jt[0:0] if revb else jt[qb:qb + nb]
+        sqb = q[qb:qb + nb]
+        pxb, pyb = px[pb:pb + nb + 1], py[pb:pb + nb + 1]
+        _chain.pull_back_hess(sqb, jtb, pxb, pyb, hbo[pb:pb + nb + 1], 1.0, hmat[qb:qb + nb, qb:qb + nb],
+                              yb[:, pb:pb + nb + 1])
+        for m in range(nb):
+            row[m] = 0.0
+        _chain.pull_back_w(sqb, jtb, pxb, pyb, gco[:, pb:pb + nb + 1], 1.0, row[:nb])
+        for m in range(nb):
+            for l in range(nb):
+                hmat[qb + m, qb + l] -= _chain.turn_rate(jtb, min(m, l)) * row[max(m, l)]
     return 0.0
 
 
 @njit(**_JIT)
-def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
-    """Add what L_a's barrier against arm b's points gives beyond arm a's own block."""
-    na, qa, pa, to, _, oo, reva, dk, _ = _arm(prm, a)
+def _pair(q, prm, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, gco, cab, gox, goy, vx, vy, gb, row,
+          hmat):
+    """Arm a's barrier against arm b's points, every segment-point pair once (segment_disk):
+    R_a^pair into rpair[a], its gradient and point blocks over a's points into gpp, hbp (arm
+    a's own block takes them), F_a H_oo and F_a c_{a->b} over b's points into hbo, gco (the
+    block [b, b]), and the cross blocks [a, b], [b, a] into hmat:
+    rj_a (D_b^T c_{a->b})^T + F_a D_a^T H_{P o} D_b. D_a^T H_{P o} is, per point o of b, two
+    pull-backs through arm a (H_{P o}'s columns as task-space gradients), and its product with
+    D_b one pull-back through arm b per joint of a: O(n_a n_b) beyond the pairs themselves."""
+    na, qa, pa, to, _, oo, reva, dk, ma = _arm(prm, a)
     nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
     jta = jt[0:0] if reva else jt[qa:qa + na]
     jtb = jt[0:0] if revb else jt[qb:qb + nb]
@@ -282,71 +307,82 @@ def _pair_hessian(q, prm, jt, tp, toff, px, py, a, b, fa, rj, hmat):
     sqb = q[qb:qb + nb]
     pxa, pya = px[pa:pa + na + 1], py[pa:pa + na + 1]
     pxb, pyb = px[pb:pb + nb + 1], py[pb:pb + nb + 1]
-    gpc = np.empty((2, nb + 1))
-    o, j = _disk_grad(prm, tp, toff, px, py, a, b, gpc)
-    hbc = np.zeros((nb + 1, 7))
-    cross = np.zeros((na, nb))
-    dbx = np.empty(nb)
-    dby = np.empty(nb)
-    vsx = np.empty(na)   # per point k: sum over a's links of D_a^T H_{P o}, one 2-vector per joint
-    vsy = np.empty(na)
-    for k in range(nb + 1):
-        for m in range(na):
-            vsx[m] = 0.0
-            vsy[m] = 0.0
-        ox, oy = pxb[k], pyb[k]
-        base = slot(o, j + k)
-        rr, beta = tp[base + 2], tp[base + 3]
-        for m in range(k):   # the joints of arm b that move its point k
-            dbx[m], dby[m] = _chain.column(m, sqb, jtb, pxb, pyb, ox, oy)
+    fa, _, _ = _factor(prm, ma, px, py, pa, na)
+    o = to + toff[oo + OBSTACLES]
+    j = dk   # b's first disk in a's obstacle term
+    for c in range(b):
+        if c != a:
+            j += _arm(prm, c)[0] + 1
+    rp = 0.0
+    for kk in range(nb + 1):
+        base = slot(o, j + kk)
+        ox, oy, rr, beta = pxb[kk], pyb[kk], tp[base + 2], tp[base + 3]
+        for i in range(na + 1):
+            gox[0, i] = 0.0
+            gox[1, i] = 0.0
+            goy[0, i] = 0.0
+            goy[1, i] = 0.0
+        ocx = 0.0
+        ocy = 0.0
+        h0 = 0.0
+        h1 = 0.0
+        h2 = 0.0
         for i in range(na):
             psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(pxa[i], pya[i], pxa[i + 1], pya[i + 1],
                                                                       ox, oy, rr, beta)
+            rp += psi
+            gpp[0, pa + i] += c1 * s0 * ex
+            gpp[1, pa + i] += c1 * s0 * ey
+            gpp[0, pa + i + 1] += c1 * sp * ex
+            gpp[1, pa + i + 1] += c1 * sp * ey
+            link_blocks(pa + i, c1, c2, ch, ex, ey, ux, uy, s0, sp, hbp)
+            ocx -= c1 * ex
+            ocy -= c1 * ey
             # H_oo (kappa_o = -1, f_o = -u)
-            hbc[k, 0] += c2 * ex * ex + c1 + ch * ux * ux
-            hbc[k, 1] += c2 * ex * ey + ch * ux * uy
-            hbc[k, 2] += c2 * ey * ey + c1 + ch * uy * uy
-            if k == 0:
+            h0 += c2 * ex * ex + c1 + ch * ux * ux
+            h1 += c2 * ex * ey + ch * ux * uy
+            h2 += c2 * ey * ey + c1 + ch * uy * uy
+            if kk == 0:
                 continue   # arm b's base does not move
             fax, fay = -ex + s0 * ux, -ey + s0 * uy
             fbx, fby = ex + sp * ux, ey + sp * uy
-            # H_{A o}, H_{B o}: [row coordinate of A or B][column coordinate of o]
-            axx = -(c2 * s0 * ex * ex + c1 * s0 + ch * fax * ux)
-            axy = -(c2 * s0 * ex * ey + ch * fax * uy)
-            ayx = -(c2 * s0 * ey * ex + ch * fay * ux)
-            ayy = -(c2 * s0 * ey * ey + c1 * s0 + ch * fay * uy)
-            bxx = -(c2 * sp * ex * ex + c1 * sp + ch * fbx * ux)
-            bxy = -(c2 * sp * ex * ey + ch * fbx * uy)
-            byx = -(c2 * sp * ey * ex + ch * fby * ux)
-            byy = -(c2 * sp * ey * ey + c1 * sp + ch * fby * uy)
-            for m in range(i + 1):   # joints of arm a moving B = P_{i+1} (and A = P_i when m < i)
-                cx, cy = _chain.column(m, sqa, jta, pxa, pya, pxa[i + 1], pya[i + 1])
-                vx = cx * bxx + cy * byx
-                vy = cx * bxy + cy * byy
-                if m < i:
-                    cx, cy = _chain.column(m, sqa, jta, pxa, pya, pxa[i], pya[i])
-                    vx += cx * axx + cy * ayx
-                    vy += cx * axy + cy * ayy
-                vsx[m] += vx
-                vsy[m] += vy
-        for m in range(na):
-            for l in range(k):
-                cross[m, l] += vsx[m] * dbx[l] + vsy[m] * dby[l]
-    gb = np.zeros(nb)
-    _chain.pull_back(sqb, jtb, pxb, pyb, gpc, gb)
+            # H_{A o}, H_{B o} by the columns of o: gox[:, p] = d2/dP_p do_x, goy[:, p] = d2/dP_p do_y
+            gox[0, i] -= c2 * s0 * ex * ex + c1 * s0 + ch * fax * ux
+            goy[0, i] -= c2 * s0 * ex * ey + ch * fax * uy
+            gox[1, i] -= c2 * s0 * ey * ex + ch * fay * ux
+            goy[1, i] -= c2 * s0 * ey * ey + c1 * s0 + ch * fay * uy
+            gox[0, i + 1] -= c2 * sp * ex * ex + c1 * sp + ch * fbx * ux
+            goy[0, i + 1] -= c2 * sp * ex * ey + ch * fbx * uy
+            gox[1, i + 1] -= c2 * sp * ey * ex + ch * fby * ux
+            goy[1, i + 1] -= c2 * sp * ey * ey + c1 * sp + ch * fby * uy
+        cab[0, kk] = ocx
+        cab[1, kk] = ocy
+        gco[0, pb + kk] += fa * ocx
+        gco[1, pb + kk] += fa * ocy
+        hbo[pb + kk, 0] += fa * h0
+        hbo[pb + kk, 1] += fa * h1
+        hbo[pb + kk, 2] += fa * h2
+        for m in range(na):   # row kk of D_a^T H_{P o} (o = b's point kk), one column of o at a time
+            vx[kk, m] = 0.0
+            vy[kk, m] = 0.0
+        if kk > 0:
+            _chain.pull_back(sqa, jta, pxa, pya, gox[:, :na + 1], vx[kk, :na])
+            _chain.pull_back(sqa, jta, pxa, pya, goy[:, :na + 1], vy[kk, :na])
+    rpair[a] += rp
+    for m in range(nb):
+        gb[m] = 0.0
+    _chain.pull_back(sqb, jtb, pxb, pyb, cab[:, :nb + 1], gb[:nb])   # D_b^T c_{a->b}
     for m in range(na):
+        for kk in range(nb + 1):   # (D_a^T H_{P o})[m] over b's points, as a task-space gradient
+            gox[0, kk] = vx[kk, m]
+            gox[1, kk] = vy[kk, m]
         for l in range(nb):
-            v = rj[qa + m] * gb[l] + fa * cross[m, l]
+            row[l] = 0.0
+        _chain.pull_back(sqb, jtb, pxb, pyb, gox[:, :nb + 1], row[:nb])
+        for l in range(nb):
+            v = rj[qa + m] * gb[l] + fa * row[l]
             hmat[qa + m, qb + l] += v
             hmat[qb + l, qa + m] += v
-    hbb = np.zeros((nb, nb))
-    yb = np.empty((2, nb + 1))
-    _chain.pull_back_hess(sqb, jtb, pxb, pyb, hbc, fa, hbb, yb)
-    wb = np.zeros(nb)
-    _chain.pull_back_w(sqb, jtb, pxb, pyb, gpc, fa, wb)
-    for m in range(nb):
-        for l in range(nb):
-            hmat[qb + m, qb + l] += hbb[m, l] - _chain.turn_rate(jtb, min(m, l)) * wb[max(m, l)]
 
 
 @njit(**_JIT_NONRT)
@@ -408,7 +444,8 @@ def hessian_at(t, q, prm, fixed, jt, tp, toff):
     hmat = np.empty((n, n))
     e = np.empty(n)
     jacobian_state(t, q, 0.0, prm, fixed, jt, tp, toff, px, py, tj, e, gp, np.empty(n), np.empty(n), np.empty(n),
-                   np.empty(n), np.empty(n), np.empty(3), np.empty((1, 7)), np.empty((2, 1)), hmat, True)
+                   np.empty(n), np.empty(n), np.empty(3), np.zeros((px.shape[0], 7)),
+                   np.empty((2, px.shape[0])), hmat, True)
     return hmat
 
 

@@ -172,16 +172,18 @@ def _pair_hess(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, scale, hb):
     iw = 1.0 / w
     c1 = -beta * iw * iw * scale
     c2 = -2.0 * c1 * iw
-    s0 = 1.0 - sp
-    # dW over (A_x, A_y, B_x, B_y), and f_Ps where the projection is interior
+    ch = -c1 * inv_uu if interior else 0.0
+    link_blocks(i, c1, c2, ch, ex, ey, ux, uy, 1.0 - sp, sp, hb)
+
+
+@njit(inline="always", **_JIT)
+def link_blocks(i, c1, c2, ch, ex, ey, ux, uy, s0, sp, hb):
+    """hb += the point blocks over link i's ends A = P_i, B = P_{i+1} of one pair, from the
+    pieces of :func:`segment_disk` (layout of :func:`armnav.terms.chain.pull_back_hess`)."""
+    # dW over (A_x, A_y, B_x, B_y), and f_Ps (its part vanishes with ch where the projection is clamped)
     g0, g1, g2, g3 = s0 * ex, s0 * ey, sp * ex, sp * ey
-    if interior:
-        ch = -c1 * inv_uu
-        f0, f1 = -ex + s0 * ux, -ey + s0 * uy
-        f2, f3 = ex + sp * ux, ey + sp * uy
-    else:
-        ch = 0.0
-        f0 = f1 = f2 = f3 = 0.0
+    f0, f1 = -ex + s0 * ux, -ey + s0 * uy
+    f2, f3 = ex + sp * ux, ey + sp * uy
     aa = c1 * s0 * s0
     ab = c1 * s0 * sp
     bb = c1 * sp * sp
