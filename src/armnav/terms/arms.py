@@ -36,7 +36,7 @@ from numba import njit
 from . import MAX_TERMS, TERMS
 from . import chain as _chain
 from . import compose as _C
-from .obstacles import link_blocks, segment_disk, set_center, slot
+from .obstacles import link_blocks, link_point, segment_disk, set_center, slot
 
 _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy")
@@ -139,29 +139,40 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         na, qa, pa, to, _, oo, _, dk, ma = _arm(prm, a)
         fa, _, _ = _factor(prm, ma, px, py, pa, na)
         o = to + toff[oo + OBSTACLES]
-        j = dk
         rp = 0.0
-        for b in range(k):
-            if b == a:
-                continue
-            nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
-            for kk in range(nb + 1):
-                base = slot(o, j)
-                ox, oy, rr, beta = px[pb + kk], py[pb + kk], tp[base + 2], tp[base + 3]
-                for i in range(na):
-                    psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(
-                        px[pa + i], py[pa + i], px[pa + i + 1], py[pa + i + 1], ox, oy, rr, beta)
+        for i in range(na):   # link by link: its end points' gradients summed here
+            ax, ay = px[pa + i], py[pa + i]
+            ux, uy = px[pa + i + 1] - ax, py[pa + i + 1] - ay
+            inv_uu = 1.0 / (ux * ux + uy * uy)
+            gax = 0.0
+            gay = 0.0
+            gbx = 0.0
+            gby = 0.0
+            j = dk
+            for b in range(k):
+                if b == a:
+                    continue
+                nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+                for kk in range(nb + 1):
+                    base = slot(o, j)
+                    j += 1
+                    psi, w, c1, ex, ey, sp = link_point(ax, ay, ux, uy, inv_uu, px[pb + kk], py[pb + kk],
+                                                        tp[base + 2], tp[base + 3])
                     if not w >= smin:
                         smin = w
                     rp += psi
                     c = fa * c1
-                    gp[0, pa + i] += c * s0 * ex
-                    gp[1, pa + i] += c * s0 * ey
-                    gp[0, pa + i + 1] += c * sp * ex
-                    gp[1, pa + i + 1] += c * sp * ey
+                    cs = c * sp
+                    gbx += cs * ex
+                    gby += cs * ey
+                    gax += (c - cs) * ex
+                    gay += (c - cs) * ey
                     gp[0, pb + kk] -= c * ex
                     gp[1, pb + kk] -= c * ey
-                j += 1
+            gp[0, pa + i] += gax
+            gp[1, pa + i] += gay
+            gp[0, pa + i + 1] += gbx
+            gp[1, pa + i + 1] += gby
         total += fa * rp
         tj[qa] = rp   # kept for the pull-backs below (tj is scratch now)
     if not smin > 0.0:

@@ -92,16 +92,24 @@ def center(tp, r, t):
 
 
 @njit(inline="always", **_JIT)
-def _pair_value_grad(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, gp):
-    """Link i (from (ax, ay) along (ux, uy)) against one obstacle (centre, R, beta): beta / W
-    and W, and gp += its gradient over the link's ends."""
+def link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta):
+    """One link (from (ax, ay) along (ux, uy), inv_uu = 1/|u|^2) against one disk (o, R = rr):
+    (psi = beta / W, W, c = dpsi/dW, e = Q - o, s*), so that dpsi/dA = c (1 - s*) e,
+    dpsi/dB = c s* e and dpsi/do = -c e."""
     sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) * inv_uu))
     ex = ax + sp * ux - ox
     ey = ay + sp * uy - oy
     w = 0.5 * (ex * ex + ey * ey - rr * rr)
     iw = 1.0 / w
     qq = beta * iw
-    c = -qq * iw
+    return qq, w, -qq * iw, ex, ey, sp
+
+
+@njit(inline="always", **_JIT)
+def _pair_value_grad(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, gp):
+    """Link i (from (ax, ay) along (ux, uy)) against one obstacle (centre, R, beta): beta / W
+    and W, and gp += its gradient over the link's ends."""
+    qq, w, c, ex, ey, sp = link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta)
     gp[0, i] += c * (1.0 - sp) * ex
     gp[1, i] += c * (1.0 - sp) * ey
     gp[0, i + 1] += c * sp * ex
