@@ -103,8 +103,20 @@ class ArmsModel:
         tp, toff = self.term_params
         return tp.copy(), toff
 
+    @cached_property
+    def _prms(self) -> dict:
+        return {}
+
     def prm(self, modes) -> np.ndarray:
-        """The layout and every arm's mode scalars (``terms.arms``) for the modes (K,)."""
+        """The layout and every arm's mode scalars (``terms.arms``) for the modes (K,); made
+        once per combination of modes (the compiled functions only read it)."""
+        key = tuple(int(p) for p in modes)
+        out = self._prms.get(key)
+        if out is None:
+            out = self._prms[key] = self._make_prm(key)
+        return out
+
+    def _make_prm(self, modes) -> np.ndarray:
         k = self.k
         tps, _ = self._terms
         out = np.zeros(_arms.HEAD + _arms.AB * k)

@@ -212,7 +212,7 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
     """Arm a's one-arm Result on the common times. Its ``lyapunov`` is L_a, whose own check
     (``lyapunov_nonincreasing``, ``lyapunov_max_rise``) is a report only: the proof is on the
     sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster."""
-    pos = sc.arm.chain.positions(q)
+    pos = m.chain.positions(q)
     x = pos[:, -1, :]
     margin = margins_min_many(m, q)
     clearance, min_clearance, kept = None, None, True

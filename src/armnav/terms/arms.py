@@ -18,7 +18,8 @@ The Hessian: arm a's own block (``compose.full_hessian``, disks held), and per o
     [b, b] += F_a (D_b^T H_oo D_b - W(c_{a->b}))       (terms.chain's pull-backs),
 
 every block from :func:`armnav.terms.obstacles.segment_disk`, the one formula of a pair.
-Cost O(K^2 n^2) for the gradient, O(K^2 n^4) for the Hessian (dense: K n states).
+Cost O(K^2 n^2) for the gradient and for the Hessian (dense: K n states): every segment-point
+pair once per call, the cross blocks by pull-backs (:func:`_pair`).
 
 Everything takes the arrays the Rodas4 kernel passes (the interface of ``compose``), packed
 by :mod:`armnav.arms`: ``prm`` holds the layout (below) and every arm's mode scalars, q,
@@ -99,7 +100,7 @@ def _factor(prm, mo, px, py, po, n):
     return 0.5 * (rx * rx + ry * ry), rx, ry
 
 
-@njit(**_JIT_NONRT)
+@njit(fastmath={"reassoc", "nsz"}, **_JIT_NONRT)
 def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v, v = -g dL/dq of the composite (module docstring), s the one speed-limit
     factor of all joints (MATH.md section 8). Returns compose's (margin, speed, L, max |s v_i|,
@@ -240,18 +241,40 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         for i in range(n):
             cx, cy = _chain.column(i, q[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1], px[po + n], py[po + n])
             rj[qo + i] = cx * rx + cy * ry
-    rpair = np.zeros(k)
-    gpp = np.zeros((2, npt))    # d R_a^pair / dP^a at each arm's own points
-    hbp = np.zeros((npt, 7))    # and its point blocks
-    hbo = np.zeros((npt, 7))    # sum_a F_a H_oo at each arm's points (another arm's disks)
-    gco = np.zeros((2, npt))    # sum_a F_a c_{a->b} there
-    cab = np.zeros((2, mx))
-    gox = np.zeros((2, mx))
-    goy = np.zeros((2, mx))
-    vx = np.zeros((mx, mx))
-    vy = np.zeros((mx, mx))
-    gb = np.zeros(mx)
-    row = np.zeros(mx)
+    # the pairs' work, carved from one buffer (one allocation per call)
+    sizes = (k, 2 * npt, 7 * npt, 7 * npt, 2 * npt, 2 * mx, 2 * mx, 2 * mx, mx * mx, mx * mx, mx, mx, 11 * mx + mx * mx)
+    total = 0
+    for z in sizes:
+        total += z
+    buf = np.empty(total)
+    for i in range(k + 18 * npt):   # the accumulated parts (the rest is written before it is read)
+        buf[i] = 0.0
+    o = 0
+    rpair = buf[o:o + k]
+    o += k
+    gpp = buf[o:o + 2 * npt].reshape((2, npt))    # d R_a^pair / dP^a at each arm's own points
+    o += 2 * npt
+    hbp = buf[o:o + 7 * npt].reshape((npt, 7))    # and its point blocks
+    o += 7 * npt
+    hbo = buf[o:o + 7 * npt].reshape((npt, 7))    # sum_a F_a H_oo at each arm's points (another arm's disks)
+    o += 7 * npt
+    gco = buf[o:o + 2 * npt].reshape((2, npt))    # sum_a F_a c_{a->b} there
+    o += 2 * npt
+    cab = buf[o:o + 2 * mx].reshape((2, mx))
+    o += 2 * mx
+    gox = buf[o:o + 2 * mx].reshape((2, mx))
+    o += 2 * mx
+    goy = buf[o:o + 2 * mx].reshape((2, mx))
+    o += 2 * mx
+    vx = buf[o:o + mx * mx].reshape((mx, mx))
+    o += mx * mx
+    vy = buf[o:o + mx * mx].reshape((mx, mx))
+    o += mx * mx
+    gb = buf[o:o + mx]
+    o += mx
+    row = buf[o:o + mx]
+    o += mx
+    own = o   # each arm's own block and its work, C-contiguous (the compose functions' fast layout)
     for a in range(k):
         for b in range(k):
             if b != a:
@@ -268,19 +291,27 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         prma = prm[mo:mo + _C.NPRM]
         tja = tj[qo:qo + n]
         dtja = dtj[qo:qo + n]
-        gpa = gp[:, po:po + n + 1]
+        gpa = buf[own:own + 2 * (n + 1)].reshape((2, n + 1))
+        hba = buf[own + 2 * (n + 1):own + 9 * (n + 1)].reshape((n + 1, 7))
+        yba = buf[own + 9 * (n + 1):own + 11 * (n + 1)].reshape((2, n + 1))
+        ha = buf[own + 11 * (n + 1):own + 11 * (n + 1) + n * n].reshape((n, n))
         o = to + toff[oo + OBSTACLES]
         full = tp[o]
         tp[o] = dk   # its own obstacles only: the pairs' share is added below
         br, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
-        _chain.pull_back(qa, jta, pxa, pya, gpp[:, po:po + n + 1], tja)
+        if k > 1:
+            _chain.pull_back(qa, jta, pxa, pya, gpp[:, po:po + n + 1], tja)
         c = _C.jac_from_state(qa, br + rpair[a], prma, pxa, pya, jta, toffa, dtja, gpa, jx[qo:qo + n],
                               jy[qo:qo + n], rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hx)
-        _chain.pull_back_w(qa, jta, pxa, pya, gpp[:, po:po + n + 1], c, w[qo:qo + n])
-        ha = hmat[qo:qo + n, qo:qo + n]
+        if k > 1:
+            _chain.pull_back_w(qa, jta, pxa, pya, gpp[:, po:po + n + 1], c, w[qo:qo + n])
         _C.full_hessian(t, qa, c, pxa, pya, jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n], rj[qo:qo + n], tja,
-                        w[qo:qo + n], cdt[qo:qo + n], hx, hb[po:po + n + 1], yb[:, po:po + n + 1], ha)
-        _chain.pull_back_hess(qa, jta, pxa, pya, hbp[po:po + n + 1], c, ha, yb[:, po:po + n + 1])
+                        w[qo:qo + n], cdt[qo:qo + n], hx, hba, yba, ha)
+        if k > 1:
+            _chain.pull_back_hess(qa, jta, pxa, pya, hbp[po:po + n + 1], c, ha, yba)
+        for i in range(n):
+            for j in range(n):
+                hmat[qo + i, qo + j] = ha[i, j]
         tp[o] = full
     for b in range(k):   # [b, b] += sum_a F_a (D_b^T H_oo D_b - W(c_{a->b}))
         nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
@@ -544,21 +575,29 @@ def arm_gaps_many(qs, prm, fixed, jt, tp, toff):
                 if b == a:
                     continue
                 nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+                rr = tp[slot(o, j) + 2]   # R_ab, one for every point of arm b
+                dmin = np.inf             # the smallest squared distance over the pair of arms
+                wi = 0
+                wk = 0
                 for kk in range(nb + 1):
-                    rr = tp[slot(o, j) + 2]
                     ox, oy = px[pb + kk], py[pb + kk]
                     for i in range(na):
                         ax, ay = px[pa + i], py[pa + i]
                         ux, uy = px[pa + i + 1] - ax, py[pa + i + 1] - ay
                         sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) / (ux * ux + uy * uy)))
-                        d = math.hypot(ax + sp * ux - ox, ay + sp * uy - oy)   # to the link, as clearances_many
-                        g = d - rr
-                        if g < best:
-                            best = g
-                            where[r, 0] = a
-                            where[r, 1] = i
-                            where[r, 2] = b
-                            where[r, 3] = kk
-                    j += 1
+                        ex, ey = ax + sp * ux - ox, ay + sp * uy - oy
+                        d2 = ex * ex + ey * ey   # to the link, as clearances_many
+                        if d2 < dmin:
+                            dmin = d2
+                            wi = i
+                            wk = kk
+                j += nb + 1
+                g = math.sqrt(dmin) - rr
+                if g < best:
+                    best = g
+                    where[r, 0] = a
+                    where[r, 1] = wi
+                    where[r, 2] = b
+                    where[r, 3] = wk
         gaps[r] = best
     return gaps, where
