@@ -87,23 +87,24 @@ def row_arm_alone():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
-    repeat = 2 if ap.parse_args().quick else 5
-    refs = {}
-    for name, sc in (("the paper example", armnav.paper_example()), ("one arm of the row", row_arm_alone())):
-        armnav.simulate(sc)
-        refs[name] = best(lambda: armnav.simulate(sc), repeat)
+    repeat = 3 if ap.parse_args().quick else 9
+    refs = {"the paper example": armnav.paper_example(), "one arm of the row": row_arm_alone()}
     cases = [("paper arm + its mirror (2 x 6)", mirrored_pair(), "the paper example"),
              ("paper arm twice, 60 apart", paper_twice(), "the paper example"),
              ("2 six-link arms 30 apart", row(2, 30.0), "one arm of the row")]
     cases += [(f"{k} six-link arms 3 apart", row(k), "one arm of the row") for k in (2, 3, 4)]
-    print(f"{'case':32s} {'status':8s} {'evals':>7s} {'run / one arm':>14s} {'per eval':>9s}   one arm")
-    for name, (t, r) in refs.items():
-        print(f"{name:32s} {r.status!s:8s} {r.nfev:7d} {1.0:14.2f} {1.0:9.2f}")
+    print(f"{'case':32s} {'status':8s} {'evals':>7s} {'run / one arm':>14s} {'per eval':>9s}   one arm (evals)")
     for name, sc, ref in cases:
+        base = refs[ref]
+        armnav.simulate(base)
         armnav.simulate(sc)   # compiles on the first call
-        t, r = best(lambda: armnav.simulate(sc), repeat)
-        t1, r1 = refs[ref]
-        print(f"{name:32s} {r.status!s:8s} {r.nfev:7d} {t / t1:14.2f} {(t / r.nfev) / (t1 / r1.nfev):9.2f}   {ref}")
+        t = t1 = math.inf
+        for _ in range(repeat):   # taking turns, so that both see the same load of the shared machine
+            d1, r1 = best(lambda: armnav.simulate(base), 1)
+            d, r = best(lambda: armnav.simulate(sc), 1)
+            t, t1 = min(t, d), min(t1, d1)
+        print(f"{name:32s} {r.status!s:8s} {r.nfev:7d} {t / t1:14.2f} {(t / r.nfev) / (t1 / r1.nfev):9.2f}   "
+              f"{ref} ({r1.nfev})")
 
 
 if __name__ == "__main__":
