@@ -293,3 +293,73 @@ def test_simulate_many_runs_several_arms_and_checks_them_first():
     assert all(np.allclose(r.at([5.0]), alone.at([5.0]), atol=1e-12) for r in runs)
     with pytest.raises(ScenarioError, match=r"scenarios\[1\].*several arms"):
         simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, method="rk4", dt=0.01)
+
+
+def _independent_l(sc, y, modes):
+    """The composite L of MATH.md section 11, from the text alone (NumPy, no armnav math): each
+    arm's eq. (8) with its joint-limit barriers and, in its bracket, beta_arm / W for every link
+    against every point of the other arms, W = (d^2 - (r_a + r_b)^2) / 2."""
+    def points(arm, q):
+        head, p, out = 0.0, np.asarray(arm.base, float), [np.asarray(arm.base, float)]
+        for i, kind in enumerate(arm.types):
+            head += q[i] if kind == "revolute" else arm.initial_angles[i]
+            p = p + (arm.lengths[i] if kind == "revolute" else q[i]) * np.array([np.cos(head), np.sin(head)])
+            out.append(p)
+        return np.array(out)
+
+    def d2(a, b, o):
+        u = b - a
+        s = np.clip(np.dot(o - a, u) / np.dot(u, u), 0.0, 1.0)
+        return float(np.sum((a + s * u - o) ** 2))
+
+    sizes = [one.arm.n for one in sc.arms]
+    qs = np.split(y, np.cumsum(sizes)[:-1])
+    pts = [points(one.arm, q) for one, q in zip(sc.arms, qs)]
+    total = 0.0
+    for a, (one, q) in enumerate(zip(sc.arms, qs)):
+        arm, x = one.arm, pts[a][-1]
+        goals = [(lm.center, lm.eta) for lm in one.landmarks] + [(one.target.center, one.target.eta)]
+        c, eta = goals[modes[a] - 1]
+        big_c = 0.5 * np.sum((x - np.asarray(one.target.center)) ** 2)
+        big_a = 0.5 * np.sum((x - np.asarray(c)) ** 2)
+        s, lim = [], iter(arm.length_limits or [])
+        for i, kind in enumerate(arm.types):
+            if kind == "prismatic":
+                lo, hi = next(lim)
+                s += [q[i] - lo, hi - q[i]]
+            elif i == 0:
+                s += [q[0] - arm.link1_limit, np.pi - arm.link1_limit - abs(q[0])]
+            else:
+                s.append(arm.joint_max - abs(q[i]))
+        bracket = sc.control.xi + eta * big_a + float(np.sum(np.asarray(sc.control.tau, float) / np.array(s)))
+        for b in range(len(sc.arms)):
+            if b != a:
+                rr = sc.link_radii[a] + sc.link_radii[b]
+                bracket += sum(sc.arm_beta / (0.5 * (d2(pts[a][i], pts[a][i + 1], o) - rr * rr))
+                               for o in pts[b] for i in range(arm.n))
+        total += big_c * bracket
+    return total
+
+
+@pytest.mark.parametrize("make", [close_pair, three_arms])
+def test_the_composite_is_section_11_as_written(make):
+    """L, and q' = -g dL/dq, against an implementation of MATH.md section 11 from its text."""
+    sc = make()
+    model = ArmsModel.from_scenario(sc)
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(8):
+        q = model.phi0 + 0.03 * rng.standard_normal(model.n)
+        modes = tuple(int(rng.integers(1, m.h + 2)) for m in model.models)
+        prm, fixed, jt, tp, toff = model.args(modes)
+        value, margin = A.value_at(0.0, q, prm, fixed, jt, tp, toff)
+        if not margin > 1e-3:
+            continue
+        assert value == pytest.approx(_independent_l(sc, q, modes), rel=1e-12)
+        eps = 1e-6
+        g_fd = np.array([(_independent_l(sc, q + eps * e, modes) - _independent_l(sc, q - eps * e, modes)) / (2 * eps)
+                         for e in np.eye(q.size)])
+        v = A.velocity_at(0.0, q, prm, fixed, jt, tp, toff, model.gain, np.zeros(0))[0]
+        assert np.max(np.abs(v + model.gain * g_fd)) <= 1e-6 * np.max(np.abs(v))
+        checked += 1
+    assert checked >= 4
