@@ -45,6 +45,14 @@ def three_arms():
          "target": {"center": [0.6, 2.6], "radius": 0.25, "eta": 0.1}}))
 
 
+def lone_arm_moving_obstacle():
+    """One arm in [[arms]] with a moving obstacle only (no fixed-obstacle term to hold)."""
+    d = _data({"base": [0.0, 0.0], "initial_angles": [0.9, 0.3, 0.2],
+               "target": {"center": [2.0, 1.5], "radius": 0.2, "eta": 0.1}})
+    d["obstacles"] = [{"center": [1.2, 1.6], "radius": 0.2, "velocity": [0.1, 0.0]}]
+    return parse_arms(d)
+
+
 def _fd(model, modes, q, t=0.0, eps=1e-6):
     prm, fixed, jt, tp, toff = model.args(modes)
     e = np.eye(q.size)
@@ -55,7 +63,7 @@ def _fd(model, modes, q, t=0.0, eps=1e-6):
     return grad(q), A.hessian_at(t, q, prm, fixed, jt, tp, toff), g_fd, h_fd
 
 
-@pytest.mark.parametrize("make", [close_pair, three_arms, two_arm_example])
+@pytest.mark.parametrize("make", [close_pair, three_arms, two_arm_example, lone_arm_moving_obstacle])
 def test_gradient_and_hessian_match_central_differences(make):
     sc = make()
     model = ArmsModel.from_scenario(sc)
