@@ -159,13 +159,50 @@ def test_crossing_obstacle_is_avoided_measured_independently(example_runs):
 
 
 def test_obstacle_that_outruns_the_arm_fails_naming_the_link():
+    """Every integrator ends the run `failed` naming the obstacle, the link, the time and the
+    clearance lost: compiled and SciPy at the contact margin, the paper's fixed-step RK4 at its
+    last step short of the obstacle (its next one would cross it), within a step or two of them."""
+    import re
     sc = _with(Obstacle(center=(12.0, 5.5), radius=0.8, velocity=(-3.0, 0.0)), t_final=6.0)
-    for method in ("compiled", "scipy"):
-        res = armnav.simulate(sc, method=method, max_wall_s=120)
+    dt = 4e-4
+    runs = {method: armnav.simulate(sc, method=method, max_wall_s=120, **({"dt": dt} if method == "rk4" else {}))
+            for method in ("compiled", "scipy", "rk4")}
+    said = {}
+    for method, res in runs.items():
         assert str(res.status) == "failed", (method, res.message)
-        assert "obstacles[0]" in res.message and "link 1" in res.message and "lost by" in res.message
-        assert 2.0 < res.t[-1] < 2.3
-        assert res.min_clearance < 1e-5
+        m = re.match(r"obstacles\[(\d+)\] \(moving\) (?:caught|closed in on) link (\d+) at t = (\S+) in mode (\d+): "
+                     r"the link's clearance to it fell from (\S+) at t = 0 to (\S+), lost by (\S+)", res.message)
+        assert m, (method, res.message)
+        said[method] = m.groups()
+        assert float(m.group(3)) == pytest.approx(res.t[-1], abs=1e-5)
+        assert float(m.group(6)) == pytest.approx(res.min_clearance, rel=1e-2)
+    assert said["compiled"][:2] == said["scipy"][:2] == said["rk4"][:2] == ("0", "1")
+    assert said["compiled"][3] == said["scipy"][3] == said["rk4"][3]          # the same mode
+    for method in ("compiled", "scipy"):
+        assert 2.0 < runs[method].t[-1] < 2.3
+        assert runs[method].min_clearance < 1e-5
+    # rk4 stops on its grid, before the contact, within about one of the obstacle's steps of it
+    rk = runs["rk4"]
+    assert runs["compiled"].t[-1] - 3 * dt < rk.t[-1] < runs["compiled"].t[-1]
+    assert 0 < rk.min_clearance < 3.0 * 3 * dt                                   # the obstacle moves 3 dt a step
+    assert "rk4's next step (dt = 0.0004)" in rk.message
+    # the same way there (RK4's own error near the joint limits: ~3e-3 at this dt, ~1e-4 at dt = 1e-4)
+    np.testing.assert_allclose(rk.switch_times, runs["compiled"].switch_times, atol=1e-2)
+
+
+def test_cli_run_of_rk4_outrun_is_one_line_and_exit_1(tmp_path, capsys):
+    """`armnav run` of it under rk4: a failed run like any other (exit 1, outputs written), its
+    status line the sentence naming obstacle, link, time and clearance; not an input error (exit 2)."""
+    import json
+    from armnav.cli import main
+    p = tmp_path / "outrun.toml"
+    p.write_text(_with(Obstacle(center=(12.0, 5.5), radius=0.8, velocity=(-3.0, 0.0)), t_final=6.0).to_toml())
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--method", "rk4", "--dt", "4e-4", "--out", str(out), "--no-plots", "--no-progress"]) == 1
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "failed" and s["message"].startswith("obstacles[0] (moving) closed in on link 1 at t = 2.12")
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if "closed in on link 1" in ln]
+    assert len(lines) == 1 and "lost by" in lines[0]
 
 
 def test_proof_check_takes_off_the_obstacle_motion_and_can_fail():

@@ -109,27 +109,37 @@ def _clearances(scenario, model, phi, t, where=False):
     return out if where else out[:2]
 
 
-def obstacle_contact(scenario, model, t: float, phi, p: int) -> str | None:
+def obstacle_contact(scenario, model, t: float, phi, p: int, step=None) -> str | None:
     """Why a run with moving obstacles ended at (t, phi) in mode p, if an obstacle caught a
     link there: the clearance to its safety disk is down to the contact margin of
     :data:`armnav.terms.obstacles.CONTACT` (MATH.md section 11: an obstacle faster than the
     arm can escape), with which link, which obstacle and how much clearance was lost; None
-    otherwise (the failure has another cause)."""
+    otherwise (the failure has another cause). ``step`` = (link, obstacle, dt), 0-based, is
+    a fixed-step integrator's (rk4's) report that its next step of dt would cross that
+    obstacle with that link: then the pair is reported at whatever clearance it has left."""
     from .terms.obstacles import CONTACT
     if model.obstacle_motion is None or not model.m:
         return None
-    phi = np.asarray(phi, float).reshape(1, -1)
-    _, safe, link, which = _clearances(scenario, model, phi, np.array([float(t)]), where=True)
-    i, k = int(link[0]), int(which[0])
+    from .obstacles import centers_at, distances
+    if step is None:
+        phi = np.asarray(phi, float).reshape(1, -1)
+        _, safe, link, which = _clearances(scenario, model, phi, np.array([float(t)]), where=True)
+        i, k = int(link[0]), int(which[0])
+        after = float(safe[0])
+    else:
+        i, k, dt = step
+        after = float(distances(model.chain.positions(np.asarray(phi, float)), centers_at(model, t)[0])[i, k])
+        after -= float(model.obstacle_radii[k])
     reach_k = float(model.obstacle_radii[k])
-    if not safe[0] <= 10.0 * CONTACT * reach_k:
+    if step is None and not after <= 10.0 * CONTACT * reach_k:
         return None
     # the same link and obstacle at t = 0
-    from .obstacles import centers_at, distances
     pts = model.chain.positions(model.phi0)
     d0 = float(distances(pts, centers_at(model, 0.0)[0])[i, k]) - reach_k
-    return _message("failed_obstacle", who=f"obstacles[{k}]", link=i + 1, t=float(t), p=p, before=d0,
-                    after=float(safe[0]), lost=d0 - float(safe[0]))
+    values = dict(who=f"obstacles[{k}]", link=i + 1, t=float(t), p=p, before=d0, after=after, lost=d0 - after)
+    if step is not None:
+        return _message("failed_obstacle_step", dt=dt, **values)
+    return _message("failed_obstacle", **values)
 
 
 def _lyapunov_values(model, phi, mode, t=None):

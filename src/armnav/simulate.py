@@ -151,7 +151,8 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
         An invalid option or ``t_eval``, or a scenario float64 cannot run (before any work).
     DomainError
         ``rk4`` would step out of the domain D (it never returns a trajectory that crossed a
-        joint limit); a smaller ``dt`` or an adaptive method avoids it.
+        joint limit or a fixed obstacle); a smaller ``dt`` or an adaptive method avoids it. (A
+        stage crossing a moving obstacle ends the run ``failed`` instead, MATH.md section 11.)
     TypeError
         ``scenario`` is not a Scenario.
 
@@ -321,7 +322,8 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         if reason in ("failed", "domain"):
             # a moving obstacle that caught a link ends the run honestly, whichever way the
             # integrator saw it (steps vanishing in the squeeze, or the domain event)
-            failure = obstacle_contact(scenario, model, t, phi, p)
+            step = None if seg.contact is None else (*seg.contact, opts.get("dt"))
+            failure = obstacle_contact(scenario, model, t, phi, p, step)
         if reason == "failed":
             failure = failure or status_message("failed_integrator", t=t, p=p, why=seg.message)
             if deadline is not None and time.perf_counter() >= deadline:

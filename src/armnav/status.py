@@ -59,6 +59,11 @@ MESSAGES = {
     "failed_obstacle": ("{who} (moving) caught link {link} at t = {t:.6g} in mode {p}: the link's clearance to "
                         "it fell from {before:.4g} at t = 0 to {after:.3g}, lost by {lost:.4g}; the obstacle moves "
                         "faster than the arm can get out of its way"),
+    "failed_obstacle_step": ("{who} (moving) closed in on link {link} at t = {t:.6g} in mode {p}: the link's "
+                             "clearance to it fell from {before:.4g} at t = 0 to {after:.3g}, lost by {lost:.4g}, "
+                             "and rk4's next step (dt = {dt:g}) would cross it; the obstacle moves faster than "
+                             "the arm can get out of its way, or `dt` is too large this close to it "
+                             "(method = \"auto\" tells which)"),
     "failed_out_of_time": ("out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its "
                            "budget (`max_wall_s` = {budget:g} s)"),
     "failed_nonfinite": ("the state is not finite (float64 overflow) from t = {t:.6g}: the scenario's "
@@ -73,6 +78,7 @@ MESSAGES = {
     "why_nonfinite": ("the right-hand side or L_p is not finite (float64 overflow) after t = {t:.6g}; the "
                       "scenario's lengths, gain, xi, tau or eta are too large"),
     "why_out_of_time": "out of wall-clock time at t = {t:.6g}",
+    "why_rk4_obstacle": "rk4 with dt = {dt:g} would cross obstacles[{k}] with link {link} at t = {t:.6g}",
     # why a run stalled (appended to "stalled" in parentheses)
     "stall_target": ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                      "so the target is a minimum of L_p too"),

@@ -73,6 +73,8 @@ class Segment:
     ``facts`` (k, 5), optional, holds per step what the result needs, computed where the
     integrator evaluated the right-hand side anyway: end effector x, y, L_p, |dX/dt| and
     max_i |v_i| (the compiled path; see ``_rodas_kernel.FX``..``FVMAX``).
+    ``contact`` (link, obstacle), 0-based, when a fixed-step integrator stopped (``success``
+    False) because its next step would cross that moving obstacle with that link (rk4).
     """
 
     t: np.ndarray
@@ -85,3 +87,4 @@ class Segment:
     success: bool = True
     message: str = ""
     facts: np.ndarray | None = None
+    contact: tuple[int, int] | None = None

@@ -3,7 +3,10 @@
 Events are found on the cubic Hermite interpolant of each step (brentq), and the step is
 cut there. RK4 never steps out of the domain D: if any stage or step lands where some
 S_k <= 0, it raises :class:`~armnav.errors.DomainError` saying where, instead of returning
-a trajectory that crossed a limit.
+a trajectory that crossed a limit. A stage that would cross a *moving* obstacle is not an error
+of the scenario but possibly the obstacle outrunning the arm (MATH.md section 11): the segment
+then ends there, unsuccessful, with ``contact`` naming the link and the obstacle, and the run
+ends ``failed`` saying so (as the other integrators' contact does).
 """
 
 from __future__ import annotations
@@ -59,12 +62,23 @@ class _Dense:
 
     def __call__(self, t):
         t_arr = np.atleast_1d(np.asarray(t, float))
+        if len(self.ts) < 2:   # a segment that ended before its first step
+            out = np.repeat(self.ys[:1], len(t_arr), axis=0)
+            return out[0] if np.ndim(t) == 0 else out.T
         i = np.clip(np.searchsorted(self.ts, t_arr, side="right") - 1, 0, len(self.ts) - 2)
         out = np.empty((len(t_arr), self.ys.shape[1]))
         for j, (k, tj) in enumerate(zip(i, t_arr)):
             out[j] = _hermite(self.ts[k], self.ys[k], self.fs[k], self.ts[k + 1], self.ys[k + 1],
                               self.fs[k + 1])(tj)
         return out[0] if np.ndim(t) == 0 else out.T
+
+
+class _Caught(Exception):
+    """A stage at time t would cross moving obstacle k with link i (0-based)."""
+
+    def __init__(self, t, i, k):
+        super().__init__(t, i, k)
+        self.t, self.link, self.obstacle = t, i, k
 
 
 def supports(scenario) -> str | None:
@@ -87,11 +101,11 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         w = problem.clearances(y, t)
         if len(w) and not np.min(w) > 0:
             i, k = divmod(int(np.argmin(w)), problem.model.m)
-            moving = problem.model.obstacle_motion is not None
+            if problem.model.obstacle_motion is not None:
+                raise _Caught(float(t), i, k)
             raise DomainError(
                 f"rk4 with dt = {dt:g} would hit obstacles[{k}] with link {i + 1} at t = {t:.6g}; "
-                f"use a smaller `dt` or method = \"auto\""
-                + (" (which reports a moving obstacle faster than the arm can escape)" if moving else ""),
+                f"use a smaller `dt` or method = \"auto\"",
                 t=float(t), joint=i + 1, constraint=f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])")
 
     y = np.asarray(y0, float)
@@ -110,29 +124,37 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         t_next = min(t_end, (np.floor(t / dt + 1e-9) + 1) * dt)
         if t_next - t < 1e-12 * max(1.0, abs(t)):
             t_next = min(t_end, t_next + dt)
-        y_new, f0 = rk4_step(problem.fun, t, y, t_next - t, check)
-        f1 = problem.fun(t_next, y_new)
-        interp = _hermite(t, y, f0, t_next, y_new, f1)
-        g_new = [ev.value(problem, y_new, t_next) for ev in events]
-        first = None
-        for i, ev in enumerate(events):
-            a, b = g_prev[i], g_new[i]
-            if not a > 0 >= b:   # every event is a downward crossing
-                continue
-            te = brentq(lambda s: ev.value(problem, interp(s), s), t, t_next, xtol=1e-14,
-                        rtol=4 * np.finfo(float).eps)
-            if ev.terminal:
-                if first is None or te < first[1]:
-                    first = (i, te)
-            else:
+        try:
+            y_new, f0 = rk4_step(problem.fun, t, y, t_next - t, check)
+            f1 = problem.fun(t_next, y_new)
+            interp = _hermite(t, y, f0, t_next, y_new, f1)
+            g_new = [ev.value(problem, y_new, t_next) for ev in events]
+            first = None
+            for i, ev in enumerate(events):
+                a, b = g_prev[i], g_new[i]
+                if not a > 0 >= b:   # every event is a downward crossing
+                    continue
+                te = brentq(lambda s: ev.value(problem, interp(s), s), t, t_next, xtol=1e-14,
+                            rtol=4 * np.finfo(float).eps)
+                if ev.terminal:
+                    if first is None or te < first[1]:
+                        first = (i, te)
+                else:
+                    event_times[i].append(te)
+            if first is not None:
+                i, te = first
                 event_times[i].append(te)
-        if first is not None:
-            i, te = first
-            event_times[i].append(te)
-            event_times = [[x for x in ts_ if x <= te] for ts_ in event_times]
-            y_e = rk4_step(problem.fun, t, y, te - t, check)[0] if te > t else y
-            t_next, y_new, f1 = te, y_e, problem.fun(te, y_e)
-            stopped = i
+                event_times = [[x for x in ts_ if x <= te] for ts_ in event_times]
+                y_e = rk4_step(problem.fun, t, y, te - t, check)[0] if te > t else y
+                t_next, y_new, f1 = te, y_e, problem.fun(te, y_e)
+                stopped = i
+        except _Caught as caught:
+            # the last step that stays clear ends the segment: the driver reports the contact
+            return Segment(t=np.array(ts), y=np.array(ys), dense=_Dense(ts, ys, fs),
+                           event_times=[[x for x in ts_ if x <= t] for ts_ in event_times], nfev=problem.nfev,
+                           success=False, contact=(caught.link, caught.obstacle),
+                           message=status_message("why_rk4_obstacle", dt=dt, k=caught.obstacle,
+                                                  link=caught.link + 1, t=caught.t))
         t, y = t_next, y_new
         ts.append(t); ys.append(y.copy()); fs.append(f1)
         g_prev = g_new
