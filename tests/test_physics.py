@@ -235,7 +235,8 @@ def test_obstacles_are_checked_on_the_physical_arm(tmp_path):
     run = run_physics(sc, t_final=0.3)
     f = run.facts
     assert f["clearance_kept"] and 0 < f["min_clearance"] < 1.0
-    assert f["min_clearance"] == pytest.approx(run.kinematic.min_clearance, abs=0.01)
+    # the kinematic run's, also against o(t), within the physical arm's lag (against the t = 0 centres: 0.29)
+    assert f["min_clearance"] == pytest.approx(run.kinematic.min_clearance, abs=0.03)
     # a measured pose with a link inside the obstacle is outside D: zero command, never a success
     from armnav.controller import Controller
     ctl = Controller(sc)
@@ -383,3 +384,58 @@ def test_mjcf_telescope_geometry_and_the_worst_margin_of_a_mixed_arm(tmp_path):
     q = np.array(sc.arm.initial_state)
     q[2] = 0.5 + 1e-3                                            # l_3 past its l_max = 0.5
     assert _worst_joint(Model.from_scenario(sc), q).startswith("joint 3: ")
+
+
+def test_moving_obstacle_moves_in_the_mujoco_model_and_the_clearance_sees_it(tmp_path, monkeypatch):
+    """A moving obstacle is a mocap body, placed at o(t) before each control interval's physics
+    steps (recorded here from inside mj_step, against o(t) written out by hand), and the
+    physical arm's clearance is measured against o(t), not against where it was at t = 0."""
+    from armnav.kinematics import joint_positions
+    from armnav.physics.loop import run_physics
+    moving = (armnav.Obstacle((-0.3, 0.3), 0.05, velocity=(1.0, 0.0)),
+              armnav.Obstacle(None, 0.05, path=((0.0, 1.2, 0.9), (0.15, 1.0, 0.75), (0.3, 1.0, 0.7))))
+    sc = armnav.load_scenario(short(tmp_path)).replace(obstacles=(armnav.Obstacle((1.6, -0.4), 0.05),) + moving)
+
+    def by_hand(t):
+        p = np.array(moving[1].path)
+        return np.array([[1.6, -0.4], [-0.3 + t, 0.3], [np.interp(t, p[:, 0], p[:, 1]), np.interp(t, p[:, 0], p[:, 2])]])
+
+    m = _model(sc)
+    assert m.nmocap == 2 and m.body("obstacle_2").mocapid[0] == 0 and m.body("obstacle_3").mocapid[0] == 1
+    assert "obstacle_1" not in {m.body(i).name for i in range(m.nbody)}      # a fixed one stays a site
+    np.testing.assert_allclose(m.site("obstacle_1").pos[:2], [1.6, -0.4])
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.site("obstacle_2").xpos[:2], [-0.3, 0.3])   # at t = 0 as exported
+    seen = []
+    step = mujoco.mj_step
+
+    def recording(model, data):
+        time_, mocap = data.time, data.mocap_pos[:, :2].copy()
+        step(model, data)   # its kinematics place the drawn site from the mocap body's position
+        seen.append((time_, mocap, data.site("obstacle_3").xpos[:2].copy()))
+    monkeypatch.setattr(mujoco, "mj_step", recording)
+    run = run_physics(sc, t_final=0.3)
+    period = 1.0 / run.spec.control_rate
+    assert len(seen) == 300 * run.spec.substeps()
+    for time_, mocap, site in seen:
+        o = by_hand(np.floor(time_ / period + 1e-6) * period)
+        np.testing.assert_allclose(mocap, o[1:], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(site, o[2], rtol=0, atol=1e-12)   # the drawn site follows its body
+    assert seen[-1][1][0, 0] > -0.3 + 0.29                                   # it did move (0.3 in x)
+    # the clearance: against o(t) at the kept samples, not the t = 0 centres
+    pts = joint_positions(np.array(sc.arm.base), np.array(sc.arm.lengths), run.angles)
+    a, b = pts[:, :-1], pts[:, 1:]
+
+    def clearance(centres):
+        u = b[:, :, None] - a[:, :, None]
+        w = centres[:, None] - a[:, :, None]
+        s = np.clip(np.sum(w * u, -1) / np.sum(u * u, -1), 0, 1)
+        return np.min(np.linalg.norm(a[:, :, None] + s[..., None] * u - centres[:, None], axis=-1) - 0.05)
+    now = clearance(np.stack([by_hand(t) for t in run.t]))
+    then = clearance(np.broadcast_to(by_hand(0.0), (len(run.t), 3, 2)))
+    f = run.facts
+    assert f["clearance_kept"] and f["min_clearance"] <= now < f["min_clearance"] + 1.0 * 0.01
+    assert then - now > 0.1
+    # the kinematic run's, also against o(t), within the physical arm's lag (against the t = 0 centres: 0.29)
+    assert f["min_clearance"] == pytest.approx(run.kinematic.min_clearance, abs=0.03)

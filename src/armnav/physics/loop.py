@@ -14,7 +14,9 @@ The kinematic run of the same scenario (``simulate``) is the reference: the summ
 the largest distance between the physical and the kinematic end-effector paths (as curves,
 both ways, since their timing differs), the largest commanded-vs-actual joint speed
 difference, the largest torque against the limit, and, with obstacles, the clearance of the
-physical arm.
+physical arm, each obstacle where it is at that control step (MATH.md section 11). A moving
+obstacle's mocap body in the MuJoCo model is moved there too before each control interval's
+physics steps, from the same o(t) (:func:`armnav.obstacles.track`).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from ..files import write_text
 from ..obstacles import distances as obstacle_distances, track as obstacle_track
 from ..scenario import landmark_label
 from ..status import message as status_message
-from .mjcf import mjcf
+from .mjcf import mjcf, mocap_centers
 from .spec import PhysicsSpec, resolve, speed_unit
 
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
@@ -241,6 +243,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     kv, limit = phys.servo_gain, phys.torque_limit
     obstacles = tuple(getattr(scenario, "obstacles", ()))
     ob_radii = np.array([ob.radius for ob in obstacles], float)
+    mocap_rows, movers = mocap_centers(model, obstacles)
+    chunk_o = None   # (CHUNK, m, 2): o(t) of every obstacle at the chunk's control steps
 
     chunk_q = np.empty((CHUNK, n))
     ee_all = np.empty((steps + 1, 2))
@@ -265,15 +269,17 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         pts = chain.positions(chunk_q[:filled])
         ee_all[upto - filled:upto] = pts[:, -1]
         if obstacles:   # each obstacle where it is at each control step (moving ones too)
-            centers = obstacle_track(obstacles, np.arange(upto - filled, upto) * period)
-            d = obstacle_distances(pts, centers[:, None]) - ob_radii
+            d = obstacle_distances(pts, chunk_o[:filled, None]) - ob_radii
             min_clear = min(min_clear, float(np.min(d)))
 
     k = 0
     diverged = None
     bad_qacc = data.warning[mujoco.mjtWarning.mjWARN_BADQACC]
+    mocap_pos = data.mocap_pos
     for k in range(steps + 1):
         t = k * period
+        if obstacles and not filled:
+            chunk_o = obstacle_track(obstacles, (k + np.arange(CHUNK)) * period)
         phi = qpos.copy()
         if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(qvel))):
             # MuJoCo's state overflowed (huge gravity, gains or masses): a failed run, not a crash
@@ -288,6 +294,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             k -= 1
             break
         chunk_q[filled] = phi
+        if movers.size:   # drawn where the controller and the clearance see it during this interval
+            mocap_pos[mocap_rows, :2] = chunk_o[filled, movers]
         filled += 1
         mode = ctl.mode
         if ctl.margin < min_margin:

@@ -19,13 +19,17 @@ Each link is a capsule with the mass and inertia of :mod:`armnav.physics.spec`, 
 as an explicit ``<inertial>``. Links do not collide (a real planar arm stacks its links at
 different heights; the kinematic model lets them cross). Each joint has a velocity servo
 ``motor_i`` (torque = servo_gain (ctrl - speed), clipped at +-torque_limit). Landmarks, the
-target and obstacles are sites: drawn, never colliding.
+target and obstacles are sites: drawn, never colliding. A moving obstacle (MATH.md section 11)
+is the site ``obstacle_k`` of a mocap body of the same name, placed at its centre at t = 0: the
+physics loop moves it to o(t) every control step (:func:`mocap_centers`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
+
+import numpy as np
 
 from ..export import _f, _name, joint_limits
 from ..files import write_text
@@ -67,7 +71,11 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
         out.append(_marker(f"landmark_{i}", lm.center, lm.radius, width, "0.2 0.4 0.9 0.35"))
     out.append(_marker("target", scenario.target.center, scenario.target.radius, width, "0.9 0.2 0.2 0.35"))
     for k, ob in enumerate(getattr(scenario, "obstacles", ()), start=1):
-        out.append(_marker(f"obstacle_{k}", ob.center, ob.radius, width, "0.3 0.3 0.3 0.6"))
+        if ob.moving:   # a mocap body carries it: its position is set, not simulated
+            out += [f'    <body name="obstacle_{k}" mocap="true" pos="{_f(ob.center[0])} {_f(ob.center[1])} 0">',
+                    "  " + _marker(f"obstacle_{k}", (0.0, 0.0), ob.radius, width, "0.3 0.3 0.3 0.6"), "    </body>"]
+        else:
+            out.append(_marker(f"obstacle_{k}", ob.center, ob.radius, width, "0.3 0.3 0.3 0.6"))
     out += [f'    <body name="base_link" pos="{_f(bx)} {_f(by)} 0">',
             f'      <geom name="base" type="cylinder" size="{_f(2 * width)} {_f(width)}" contype="0" '
             'conaffinity="0" rgba="0.4 0.4 0.4 1"/>']
@@ -120,6 +128,14 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
                    f'forcerange="{_f(-t)} {_f(t)}"{speed}/>')
     out += ["  </actuator>", "</mujoco>", ""]
     return "\n".join(out)
+
+
+def mocap_centers(model, obstacles) -> tuple[np.ndarray, np.ndarray]:
+    """Where the moving obstacles' mocap bodies are in ``model`` (a mujoco.MjModel of
+    :func:`mjcf`): their rows of ``MjData.mocap_pos``, and their indices in ``obstacles``."""
+    moving = np.array([k for k, ob in enumerate(obstacles) if ob.moving], int)
+    rows = np.array([model.body(f"obstacle_{k + 1}").mocapid[0] for k in moving], int)
+    return rows, moving
 
 
 def _marker(name, center, radius, width, rgba) -> str:
