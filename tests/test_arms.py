@@ -242,11 +242,48 @@ def test_bad_inputs_name_the_field():
     assert "`arms`" in _err(d)
 
 
-def test_rk4_is_refused_in_one_line():
-    with pytest.raises(ScenarioError, match="several arms"):
-        armnav.simulate(two_arm_example(), method="rk4", dt=0.01)
-    with pytest.raises(ScenarioError, match="several arms"):   # not "dt is required" first
-        armnav.simulate(two_arm_example(), method="rk4")
+def test_rk4_agrees_with_the_compiled_path():
+    """The paper's fixed-step RK4 runs the composite (ArmsDynamics' fun and events, its
+    per-stage check of every arm's margins and of the arm-to-arm clearances): on its grid, the
+    switch times and the path within its error at dt = 0.01 (measured: 2e-7 and 1e-7 at
+    t_final = 60); a dt too large is one line naming the arm and the margin, before D is left."""
+    sc = two_arm_example(t_final=20.0)
+    a = armnav.simulate(sc, method="compiled")
+    b = armnav.simulate(sc, method="rk4", dt=0.01)
+    assert a.status == b.status == "reached" and b.proof_ok and b.domain_kept
+    assert b.method == "rk4"
+    for ra, rb in zip(a.arms, b.arms):
+        assert len(ra.switch_times) == len(rb.switch_times)
+        np.testing.assert_allclose(rb.switch_times, ra.switch_times, rtol=0, atol=1e-5)
+    steps = np.diff(b.t[(b.t > 1.0)])                         # past the switch: the grid of dt
+    np.testing.assert_allclose(steps, 0.01, rtol=0, atol=1e-9)
+    t = np.linspace(0, 20, 41)
+    assert np.max(np.abs(a.at(t) - b.at(t))) < 1e-5
+    assert b.min_arm_clearance == pytest.approx(a.min_arm_clearance, abs=1e-5)
+    with pytest.raises(armnav.DomainError, match=r"^rk4 with dt = 0\.5 would leave the domain D at t = 0\.5: arm 1's "
+                                                 r"joint 1 breaks S_1 = phi_1 - theta > 0") as err:
+        armnav.simulate(sc, method="rk4", dt=0.5)
+    assert err.value.joint == 1 and err.value.constraint == "S_1 = phi_1 - theta"
+    with pytest.raises(ScenarioError, match="`dt` is required"):
+        armnav.simulate(sc, method="rk4")
+
+
+def test_rk4_stage_check_names_the_arm_pair():
+    """Two arms whose links would cross: the composite's check names the link and the point."""
+    from armnav.arms.dynamics import ArmsDynamics
+    from armnav.switching import RULES
+    model = ArmsModel.from_scenario(two_arm_example())
+    rules = [RULES["reach"](m, m.chain.positions(m.phi0)[-1]) for m in model.models]
+    dyn = ArmsDynamics(model, (1, 1), rules, 1e-6)
+    assert dyn.outside(model.phi0) is None
+    y = model.phi0.copy()
+    p2 = model.positions(y)[0][2]         # arm 1's P_2; arm 2 stretched straight at it from its base
+    y[3:6] = [np.arctan2(p2[1], p2[0] - 3.5), 0.0, 0.0]
+    assert 2.0 < np.hypot(p2[1], p2[0] - 3.5) < 3.0   # on arm 2's link 3
+    bad = dyn.outside(y)
+    assert bad is not None and bad.contact is None
+    assert bad.what == "bring arm 2's link 3 onto joint 3 of arm 1" and bad.joint == 3
+    assert bad.constraint == "arm 2's link 3 clear of joint 3 of arm 1"
 
 
 def test_a_file_round_trips():
@@ -292,4 +329,4 @@ def test_simulate_many_runs_several_arms_and_checks_them_first():
     assert [len(r.arms) for r in runs] == [2, 2]
     assert all(np.allclose(r.at([5.0]), alone.at([5.0]), atol=1e-12) for r in runs)
     with pytest.raises(ScenarioError, match=r"scenarios\[1\].*several arms"):
-        simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, method="rk4", dt=0.01)
+        simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, terms=armnav.terms.TERMS)

@@ -9,6 +9,8 @@ With joint speed limits (MATH.md section 8) v is scaled by one factor s in (0, 1
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .lyapunov import domain_margin, joint_margins, joint_velocity, lyapunov_hessian
@@ -55,6 +57,25 @@ class ModeDynamics:
         clearances W_ik (> 0 in D)."""
         return domain_margin(self.model, self.p, phi, t)
 
+    def outside(self, phi: np.ndarray, t: float = 0.0, who: str = "") -> "Outside | None":
+        """None when phi is in D at time t (every S_k > 0 and W_ik > 0), else the first margin
+        broken, joint limits first (a fixed-step integrator's per-stage check: rk4). ``who``
+        prefixes the joint or link ("arm 2's ")."""
+        s = self.margins(phi)
+        k = int(np.argmin(s))
+        if not s[k] > 0:
+            joint, name = constraint_name(k, self.model)
+            return Outside("leave the domain D", f": {who}joint {joint} breaks {name} > 0 (value {s[k]:.3g})",
+                           joint, name)
+        w = self.clearances(phi, t)
+        if len(w) and not np.min(w) > 0:
+            from .terms.obstacles import moving_mask
+            i, k = divmod(int(np.argmin(w)), self.model.m)
+            return Outside(f"hit obstacles[{k}] with {who}link {i + 1}", "", i + 1,
+                           f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])",
+                           (0, i, k) if moving_mask(self.model)[k] else None)
+        return None
+
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
         return self.model.chain.positions(phi)[-1]
 
@@ -62,6 +83,21 @@ class ModeDynamics:
         """|dX/dt| = |sum_i v_i J_i| (eq. 2)."""
         chain = self.model.chain
         return float(np.linalg.norm(self.velocity(phi, t) @ chain.columns(chain.positions(phi), phi)))
+
+
+@dataclass(frozen=True)
+class Outside:
+    """Where a state leaves the domain D: what a step there would do ("hit obstacles[0] with
+    link 2"), the broken margin and its value (``why``, may be empty), the joint (1-based) and
+    margin of a :class:`~armnav.errors.DomainError`; and ``contact`` (arm, link, obstacle),
+    0-based, when a moving obstacle is hit (MATH.md section 11: possibly the obstacle outrunning
+    the arm rather than a step too large)."""
+
+    what: str
+    why: str
+    joint: int
+    constraint: str
+    contact: tuple[int, int, int] | None = None
 
 
 def constraint_name(k: int, model=None) -> tuple[int, str]:

@@ -322,7 +322,7 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
         if reason in ("failed", "domain"):
             # a moving obstacle that caught a link ends the run honestly, whichever way the
             # integrator saw it (steps vanishing in the squeeze, or the domain event)
-            step = None if seg.contact is None else (*seg.contact, opts.get("dt"))
+            step = None if seg.contact is None else (*seg.contact[1:], opts.get("dt"))
             failure = obstacle_contact(scenario, model, t, phi, p, step)
         if reason == "failed":
             failure = failure or status_message("failed_integrator", t=t, p=p, why=seg.message)

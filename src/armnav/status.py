@@ -78,7 +78,7 @@ MESSAGES = {
     "why_nonfinite": ("the right-hand side or L_p is not finite (float64 overflow) after t = {t:.6g}; the "
                       "scenario's lengths, gain, xi, tau or eta are too large"),
     "why_out_of_time": "out of wall-clock time at t = {t:.6g}",
-    "why_rk4_obstacle": "rk4 with dt = {dt:g} would cross obstacles[{k}] with link {link} at t = {t:.6g}",
+    "why_rk4_obstacle": "rk4 with dt = {dt:g} would {what} at t = {t:.6g} (a moving obstacle)",
     # why a run stalled (appended to "stalled" in parentheses)
     "stall_target": ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                      "so the target is a minimum of L_p too"),

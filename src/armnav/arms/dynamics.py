@@ -103,6 +103,31 @@ class ArmsDynamics:
     def domain_margin(self, y, t: float = 0.0) -> float:
         return float(self.velocity(y, t)[1])
 
+    def outside(self, y, t: float = 0.0):
+        """None when y is in D at time t, else the first margin broken (a
+        :class:`armnav.dynamics.Outside`): each arm's joint limits and obstacles (its one-arm
+        check), then every link of one arm against every point of another (d > r_a + r_b).
+        The per-stage check of a fixed-step integrator (rk4)."""
+        from dataclasses import replace
+        from ..dynamics import ModeDynamics, Outside
+        m = self.model
+        y = np.ascontiguousarray(y, dtype=float)
+        for a, (bare, q, p) in enumerate(zip(m.bare, m.split(y), self.modes)):
+            bad = ModeDynamics(bare, p).outside(q, t, who=f"arm {a + 1}'s ")
+            if bad is not None:
+                return bad if bad.contact is None else replace(bad, contact=(a, *bad.contact[1:]))
+        if m.k < 2:
+            return None
+        gaps, where = _arms.arm_gaps_many(y[None, :], *self._args())
+        if gaps[0] > 0:
+            return None
+        from .result import _point_name
+        a, link, b, j = (int(v) for v in where[0])
+        point = _point_name(j, m.models[b].n)
+        return Outside(f"bring arm {a + 1}'s link {link + 1} onto {point} of arm {b + 1}",
+                       f" (clearance {gaps[0]:.3g} to r_a + r_b)", link + 1,
+                       f"arm {a + 1}'s link {link + 1} clear of {point} of arm {b + 1}")
+
     def speed(self, y, t: float = 0.0) -> float:
         return float(self.velocity(y, t)[2])
 

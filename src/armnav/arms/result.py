@@ -325,6 +325,9 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
         per.append(float(np.min(margins_min_many(m, q[None, :]))))
     from ..outcome import obstacle_contact
     modes = combos[combo_end]
+    if kind == "contact":   # rk4's next step would cross a moving obstacle: (arm, link, obstacle, dt)
+        a, i, k, dt = why
+        return a, obstacle_contact(scenario.arms[a], model.bare[a], t_end, model.split(y_end)[a], modes[a], (i, k, dt))
     for a, (sc, bare, q) in enumerate(zip(scenario.arms, model.bare, model.split(y_end))):
         why_a = obstacle_contact(sc, bare, t_end, q, modes[a])   # a moving obstacle outran it
         if why_a is not None:

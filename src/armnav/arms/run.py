@@ -24,9 +24,6 @@ from .model import ArmsModel
 from .result import assemble_arms
 from .scenario import ArmsScenario
 
-METHODS = ("auto", "compiled", "scipy")   # rk4 does not run several arms
-
-
 def simulate_arms(scenario: ArmsScenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None,
                   t_final=None, progress=False, max_wall_s=None, terms=None):
     """Run several arms (``armnav.simulate`` hands an :class:`ArmsScenario` here): the
@@ -49,12 +46,7 @@ def prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t
     if t_final is not None:
         from dataclasses import replace
         scenario = scenario.replace(simulation=replace(scenario.simulation, t_final=t_final))
-    asked = scenario.simulation.method if method is None else method
-    if asked == "rk4":   # before rk4's own checks (its dt): it does not run several arms at all
-        raise ScenarioError(f"`method` = \"rk4\" cannot run several arms: use one of {', '.join(METHODS)}")
     method, opts = _options(scenario.arms[0], method, rtol, atol, dt, max_wall_s)
-    if method not in METHODS:
-        raise ScenarioError(f"`method` = \"{method}\" cannot run several arms: use one of {', '.join(METHODS)}")
     if method == "auto":
         method = "compiled"
     t_eval = _check_t_eval(t_eval, scenario.simulation.t_final)
@@ -143,6 +135,8 @@ def _run(scenario, model, integrate, method, opts, t_eval, report=None):
                 break
         if reason == "failed":
             failure = ("integrator", seg.message)
+            if seg.contact is not None:   # rk4's next step would cross a moving obstacle
+                failure = ("contact", (*seg.contact, opts["dt"]))
             if deadline is not None and time.perf_counter() >= deadline:
                 failure = ("budget", opts["max_wall_s"])
             break

@@ -73,8 +73,9 @@ class Segment:
     ``facts`` (k, 5), optional, holds per step what the result needs, computed where the
     integrator evaluated the right-hand side anyway: end effector x, y, L_p, |dX/dt| and
     max_i |v_i| (the compiled path; see ``_rodas_kernel.FX``..``FVMAX``).
-    ``contact`` (link, obstacle), 0-based, when a fixed-step integrator stopped (``success``
-    False) because its next step would cross that moving obstacle with that link (rk4).
+    ``contact`` (arm, link, obstacle), 0-based (arm 0 for one arm), when a fixed-step
+    integrator stopped (``success`` False) because its next step would cross that moving
+    obstacle with that link (rk4; :class:`armnav.dynamics.Outside`).
     """
 
     t: np.ndarray
@@ -87,4 +88,4 @@ class Segment:
     success: bool = True
     message: str = ""
     facts: np.ndarray | None = None
-    contact: tuple[int, int] | None = None
+    contact: tuple[int, int, int] | None = None

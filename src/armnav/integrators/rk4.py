@@ -16,7 +16,6 @@ import time
 import numpy as np
 from scipy.optimize import brentq
 
-from ..dynamics import constraint_name
 from ..errors import DomainError
 from ..status import message as status_message
 from .base import Segment
@@ -74,11 +73,11 @@ class _Dense:
 
 
 class _Caught(Exception):
-    """A stage at time t would cross moving obstacle k with link i (0-based)."""
+    """A stage at time t would cross a moving obstacle (``outside``, a dynamics.Outside)."""
 
-    def __init__(self, t, i, k):
-        super().__init__(t, i, k)
-        self.t, self.link, self.obstacle = t, i, k
+    def __init__(self, t, outside):
+        super().__init__(t, outside)
+        self.t, self.outside = t, outside
 
 
 def supports(scenario) -> str | None:
@@ -90,23 +89,13 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     dt = options["dt"]
 
     def check(t, y):
-        s = problem.margins(y)
-        k = int(np.argmin(s))
-        if not s[k] > 0:
-            joint, name = constraint_name(k, problem.model)
-            raise DomainError(
-                f"rk4 with dt = {dt:g} would leave the domain D at t = {t:.6g}: joint {joint} "
-                f"breaks {name} > 0 (value {s[k]:.3g}); use a smaller `dt` or method = \"auto\"",
-                t=float(t), joint=joint, constraint=name)
-        w = problem.clearances(y, t)
-        if len(w) and not np.min(w) > 0:
-            i, k = divmod(int(np.argmin(w)), problem.model.m)
-            if problem.model.obstacle_motion is not None:
-                raise _Caught(float(t), i, k)
-            raise DomainError(
-                f"rk4 with dt = {dt:g} would hit obstacles[{k}] with link {i + 1} at t = {t:.6g}; "
-                f"use a smaller `dt` or method = \"auto\"",
-                t=float(t), joint=i + 1, constraint=f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])")
+        bad = problem.outside(y, t)
+        if bad is None:
+            return
+        if bad.contact is not None:   # a moving obstacle: the run ends, and says so (not an error)
+            raise _Caught(float(t), bad)
+        raise DomainError(f"rk4 with dt = {dt:g} would {bad.what} at t = {t:.6g}{bad.why}; use a smaller `dt` "
+                          f"or method = \"auto\"", t=float(t), joint=bad.joint, constraint=bad.constraint)
 
     y = np.asarray(y0, float)
     t = float(t0)
@@ -152,9 +141,8 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
             # the last step that stays clear ends the segment: the driver reports the contact
             return Segment(t=np.array(ts), y=np.array(ys), dense=_Dense(ts, ys, fs),
                            event_times=[[x for x in ts_ if x <= t] for ts_ in event_times], nfev=problem.nfev,
-                           success=False, contact=(caught.link, caught.obstacle),
-                           message=status_message("why_rk4_obstacle", dt=dt, k=caught.obstacle,
-                                                  link=caught.link + 1, t=caught.t))
+                           success=False, contact=caught.outside.contact,
+                           message=status_message("why_rk4_obstacle", dt=dt, what=caught.outside.what, t=caught.t))
         t, y = t_next, y_new
         ts.append(t); ys.append(y.copy()); fs.append(f1)
         g_prev = g_new
