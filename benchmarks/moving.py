@@ -13,6 +13,8 @@ runs kept. Every figure is a ratio measured in this run.
    velocity): the error at t_end against a reference at rtol 1e-12, and the steps, with and
    without the df/dt part and with and without ending steps at the path's knots.
 3. The moving-obstacle example: compiled against SciPy (time, switch times, clearance).
+4. The paper's RK4 with a moving obstacle: the cost of its check that no step jumps a link over
+   an obstacle (``problem.jumped``, MATH.md section 11), with / without it, in one process.
 """
 
 from __future__ import annotations
@@ -240,6 +242,33 @@ def example_table() -> None:
           f"{a.min_clearance:.6f} / {b.min_clearance:.6f}, proof {a.proof_ok} / {b.proof_ok}")
 
 
+def rk4_jump_table(repeat: int) -> None:
+    import armnav
+    from armnav import Obstacle
+    from armnav.dynamics import ModeDynamics
+    sc = armnav.paper_example(t_final=0.3).replace(
+        obstacles=(Obstacle(center=(16.0, 9.0), radius=0.8, velocity=(-1.0, 0.0)),))
+    checked = ModeDynamics.jumped
+    best = {"with": np.inf, "without": np.inf}
+    same = True
+    ref = None
+    armnav.simulate(sc, method="rk4", dt=1e-4, t_final=0.01)
+    try:
+        for _ in range(repeat):
+            for label in best:
+                ModeDynamics.jumped = checked if label == "with" else (lambda self, *a, **kw: None)
+                t0 = time.perf_counter()
+                res = armnav.simulate(sc, method="rk4", dt=1e-4)
+                best[label] = min(best[label], time.perf_counter() - t0)
+                ref = res.angles if ref is None else ref
+                same = same and np.array_equal(ref, res.angles)
+    finally:
+        ModeDynamics.jumped = checked
+    print(f"\n4. rk4 (dt = 1e-4, 3000 steps) with a moving obstacle: with / without the jump check, best of {repeat}")
+    print(f"   time {best['with'] / best['without']:.3f} ({best['with'] * 1e3:.0f} ms / {best['without'] * 1e3:.0f} ms), "
+          f"samples identical: {same}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", help="the src folder of a tree from before moving obstacles")
@@ -252,6 +281,7 @@ def main() -> None:
         kernel_ab_table(a.baseline, 3 if a.quick else 9)
     kernel_table(a.quick)
     example_table()
+    rk4_jump_table(2 if a.quick else 5)
 
 
 if __name__ == "__main__":

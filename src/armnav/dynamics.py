@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .lyapunov import domain_margin, joint_margins, joint_velocity, lyapunov_hessian
-from .obstacles import centers_at, clearance_functions
+from .obstacles import centers_at, clearance_functions, swept_slack
 from .speed_limit import limited_jacobian, limited_velocity
 
 
@@ -75,6 +75,25 @@ class ModeDynamics:
                            f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])",
                            (0, i, k) if moving_mask(self.model)[k] else None)
         return None
+
+    def jumped(self, phi0, t0: float, phi1, t1: float, who: str = "") -> "Outside | None":
+        """None when the straight move from (t0, phi0) to (t1, phi1), both in D, cannot have
+        touched an obstacle's safety disk (:func:`armnav.obstacles.swept_slack`), else the link
+        and obstacle it may have jumped across: a fixed-step integrator's step checks its
+        stages, and a stage's huge velocity (a link squeezed against a joint limit) could carry
+        a link over a disk between them."""
+        m = self.model
+        if not m.m:
+            return None
+        slack = swept_slack(m.chain.positions(phi0), m.chain.positions(phi1), centers_at(m, t0)[0],
+                            centers_at(m, t1)[0], m.obstacle_radii)
+        i, k = divmod(int(np.argmin(slack)), m.m)
+        if slack[i, k] > 0:
+            return None
+        from .terms.obstacles import moving_mask
+        return Outside(f"jump {who}link {i + 1} across obstacles[{k}]",
+                       " (the step moves it farther than its clearance)", i + 1,
+                       f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])", (0, i, k) if moving_mask(m)[k] else None)
 
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
         return self.model.chain.positions(phi)[-1]

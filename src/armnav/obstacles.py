@@ -39,6 +39,19 @@ def clearance_functions(points: np.ndarray, centers: np.ndarray, radii: np.ndarr
     return 0.5 * (np.sum((q - centers) ** 2, axis=-1) - radii**2)
 
 
+def swept_slack(p0, p1, c0, c1, radii) -> np.ndarray:
+    """How far a straight move stays from contact, per link i and disk k: with every joint point
+    going straight from p0 to p1 (n+1, 2) and every centre from c0 to c1 (m, 2),
+    ``(d0 + d1 - D) / 2`` with d0, d1 the clearances d_ik - R_k at the two ends and D the
+    larger displacement of link i's two ends relative to the centre (seen from the centre the
+    link's ends move straight, and the distance to a segment changes no faster than its ends
+    move). > 0 where the move cannot have touched the disk; (n, m). A fixed-step integrator's
+    step whose ends are both clear can still jump over one."""
+    rel = np.linalg.norm((p1 - p0)[:, None, :] - (c1 - c0)[None, :, :], axis=-1)   # (n+1, m)
+    reach = np.maximum(rel[:-1], rel[1:])
+    return 0.5 * (distances(p0, c0) + distances(p1, c1) - 2.0 * radii - reach)
+
+
 def track(obstacles, ts) -> np.ndarray:
     """o_k(t) of every obstacle (``armnav.Obstacle``, fixed or moving, MATH.md section 11) at
     each time: ts (k,) -> (k, m, 2). The same compiled o(t) the obstacle term of L_p uses

@@ -18,6 +18,16 @@ from ..switching import disk_gap, target_disk
 from ..terms import arms as _arms
 
 
+def _pair(a, link, b, j, model, why, verb):
+    """The Outside of arm a's link (0-based) reaching point j of arm b."""
+    from ..dynamics import Outside
+    from .result import _point_name
+    point = _point_name(j, model.models[b].n)
+    what = (f"bring arm {a + 1}'s link {link + 1} onto {point} of arm {b + 1}" if verb == "bring"
+            else f"jump arm {a + 1}'s link {link + 1} across {point} of arm {b + 1}")
+    return Outside(what, why, link + 1, f"arm {a + 1}'s link {link + 1} clear of {point} of arm {b + 1}")
+
+
 @dataclass(frozen=True)
 class ArmsGoal:
     """g = the smallest gap of the arms that switch in this combination (their landmark's
@@ -108,25 +118,53 @@ class ArmsDynamics:
         :class:`armnav.dynamics.Outside`): each arm's joint limits and obstacles (its one-arm
         check), then every link of one arm against every point of another (d > r_a + r_b).
         The per-stage check of a fixed-step integrator (rk4)."""
-        from dataclasses import replace
-        from ..dynamics import ModeDynamics, Outside
         m = self.model
         y = np.ascontiguousarray(y, dtype=float)
-        for a, (bare, q, p) in enumerate(zip(m.bare, m.split(y), self.modes)):
-            bad = ModeDynamics(bare, p).outside(q, t, who=f"arm {a + 1}'s ")
-            if bad is not None:
-                return bad if bad.contact is None else replace(bad, contact=(a, *bad.contact[1:]))
-        if m.k < 2:
-            return None
+        qs = m.split(y)
+        bad = self._each_arm(lambda a, dyn, who: dyn.outside(qs[a], t, who))
+        if bad is not None or m.k < 2:
+            return bad
         gaps, where = _arms.arm_gaps_many(y[None, :], *self._args())
         if gaps[0] > 0:
             return None
-        from .result import _point_name
         a, link, b, j = (int(v) for v in where[0])
-        point = _point_name(j, m.models[b].n)
-        return Outside(f"bring arm {a + 1}'s link {link + 1} onto {point} of arm {b + 1}",
-                       f" (clearance {gaps[0]:.3g} to r_a + r_b)", link + 1,
-                       f"arm {a + 1}'s link {link + 1} clear of {point} of arm {b + 1}")
+        return _pair(a, link, b, j, m, f" (clearance {gaps[0]:.3g} to r_a + r_b)", "bring")
+
+    def jumped(self, y0, t0: float, y1, t1: float):
+        """None when the straight move from (t0, y0) to (t1, y1), both in D, cannot have
+        touched an obstacle or another arm (:func:`armnav.obstacles.swept_slack`, an arm's
+        points as disks of radius r_a + r_b), else what it may have jumped across (rk4's check
+        of each step, as :meth:`armnav.dynamics.ModeDynamics.jumped`)."""
+        from ..obstacles import swept_slack
+        m = self.model
+        q0, q1 = m.split(np.asarray(y0, float)), m.split(np.asarray(y1, float))
+        bad = self._each_arm(lambda a, dyn, who: dyn.jumped(q0[a], t0, q1[a], t1, who))
+        if bad is not None or m.k < 2:
+            return bad
+        p0, p1 = m.positions(np.asarray(y0, float)), m.positions(np.asarray(y1, float))
+        for a, ma in enumerate(m.models):
+            block = m.bare[a].m   # arm a's own obstacles, then the other arms' points as disks
+            for b in range(m.k):
+                if b == a:
+                    continue
+                radii = ma.obstacle_radii[block:block + len(p0[b])]
+                slack = swept_slack(p0[a], p1[a], p0[b], p1[b], radii)
+                link, j = divmod(int(np.argmin(slack)), slack.shape[1])
+                if not slack[link, j] > 0:
+                    return _pair(a, link, b, j, m, " (the step moves them farther than their clearance)", "jump")
+                block += len(p0[b])
+        return None
+
+    def _each_arm(self, ask):
+        """The first Outside that ``ask(a, arm a's one-arm dynamics, "arm a's ")`` gives (with
+        the contact's arm set), or None: each arm's own check against its own obstacles."""
+        from dataclasses import replace
+        from ..dynamics import ModeDynamics
+        for a, (bare, p) in enumerate(zip(self.model.bare, self.modes)):
+            bad = ask(a, ModeDynamics(bare, p), f"arm {a + 1}'s ")
+            if bad is not None:
+                return bad if bad.contact is None else replace(bad, contact=(a, *bad.contact[1:]))
+        return None
 
     def speed(self, y, t: float = 0.0) -> float:
         return float(self.velocity(y, t)[2])

@@ -3,7 +3,9 @@
 Events are found on the cubic Hermite interpolant of each step (brentq), and the step is
 cut there. RK4 never steps out of the domain D: if any stage or step lands where some
 S_k <= 0, it raises :class:`~armnav.errors.DomainError` saying where, instead of returning
-a trajectory that crossed a limit. A stage that would cross a *moving* obstacle is not an error
+a trajectory that crossed a limit. Nor does a step jump over an obstacle (or another arm)
+with both ends clear: a straight-move bound certifies the step (``problem.jumped``), else
+halves of its dense output, each midpoint in D, down to 1/2^JUMP_DEPTH of a step. A stage that would cross a *moving* obstacle is not an error
 of the scenario but possibly the obstacle outrunning the arm (MATH.md section 11): the segment
 then ends there, unsuccessful, with ``contact`` naming the link and the obstacle, and the run
 ends ``failed`` saying so (as the other integrators' contact does).
@@ -80,6 +82,9 @@ class _Caught(Exception):
         self.t, self.outside = t, outside
 
 
+JUMP_DEPTH = 8   # halvings of a step that the check that no obstacle was jumped over may take
+
+
 def supports(scenario) -> str | None:
     """Everything a valid scenario can hold (given ``dt``)."""
     return None
@@ -88,14 +93,39 @@ def supports(scenario) -> str | None:
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     dt = options["dt"]
 
-    def check(t, y):
-        bad = problem.outside(y, t)
+    def refuse(t, bad):
         if bad is None:
             return
         if bad.contact is not None:   # a moving obstacle: the run ends, and says so (not an error)
             raise _Caught(float(t), bad)
         raise DomainError(f"rk4 with dt = {dt:g} would {bad.what} at t = {t:.6g}{bad.why}; use a smaller `dt` "
                           f"or method = \"auto\"", t=float(t), joint=bad.joint, constraint=bad.constraint)
+
+    def check(t, y):
+        refuse(t, problem.outside(y, t))
+
+    def cleared(path, t0, y0, t1, y1, depth=0):
+        """The dense output from t0 to t1 clear of every obstacle (and arm): certified by the
+        straight-move bound (``problem.jumped``), else by halves of it, each midpoint in D."""
+        bad = problem.jumped(y0, t0, y1, t1)
+        if bad is None:
+            return
+        if depth == JUMP_DEPTH:   # still not certified on 1/2^JUMP_DEPTH of a step: too large a step
+            refuse(t1, bad)
+        tm = 0.5 * (t0 + t1)
+        ym = path(tm)
+        refuse(tm, problem.outside(ym, tm))
+        cleared(path, t0, y0, tm, ym, depth + 1)
+        cleared(path, tm, ym, t1, y1, depth + 1)
+
+    def step(t, y, t1):
+        """RK4 from (t, y) to t1, every stage in D and no obstacle jumped over between the ends:
+        (y1, f(t, y), f(t1, y1), the step's Hermite interpolant)."""
+        y1, f0 = rk4_step(problem.fun, t, y, t1 - t, check)
+        f1 = problem.fun(t1, y1)
+        interp = _hermite(t, y, f0, t1, y1, f1)
+        cleared(interp, t, y, t1, y1)
+        return y1, f0, f1, interp
 
     y = np.asarray(y0, float)
     t = float(t0)
@@ -114,9 +144,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         if t_next - t < 1e-12 * max(1.0, abs(t)):
             t_next = min(t_end, t_next + dt)
         try:
-            y_new, f0 = rk4_step(problem.fun, t, y, t_next - t, check)
-            f1 = problem.fun(t_next, y_new)
-            interp = _hermite(t, y, f0, t_next, y_new, f1)
+            y_new, f0, f1, interp = step(t, y, t_next)
             g_new = [ev.value(problem, y_new, t_next) for ev in events]
             first = None
             for i, ev in enumerate(events):
@@ -134,8 +162,8 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
                 i, te = first
                 event_times[i].append(te)
                 event_times = [[x for x in ts_ if x <= te] for ts_ in event_times]
-                y_e = rk4_step(problem.fun, t, y, te - t, check)[0] if te > t else y
-                t_next, y_new, f1 = te, y_e, problem.fun(te, y_e)
+                y_e, _, f1, _ = step(t, y, te) if te > t else (y, None, problem.fun(te, y), None)
+                t_next, y_new = te, y_e
                 stopped = i
         except _Caught as caught:
             # the last step that stays clear ends the segment: the driver reports the contact
