@@ -284,6 +284,13 @@ def test_rk4_stage_check_names_the_arm_pair():
     assert bad is not None and bad.contact is None
     assert bad.what == "bring arm 2's link 3 onto joint 3 of arm 1" and bad.joint == 3
     assert bad.constraint == "arm 2's link 3 clear of joint 3 of arm 1"
+    # a step of arm 2 from above arm 1's outer joints to below them, both ends clear: jumped
+    y0, y1 = y.copy(), y.copy()
+    y0[3], y1[3] = 2.178, 2.85
+    assert dyn.outside(y0) is None and dyn.outside(y1) is None
+    jump = dyn.jumped(y0, 0.0, y1, 0.01)
+    assert jump is not None and jump.what.startswith("jump arm ") and " across " in jump.what and jump.contact is None
+    assert dyn.jumped(y0, 0.0, y0, 0.01) is None
 
 
 def test_a_file_round_trips():
