@@ -21,8 +21,8 @@ from ..terms import arms as _arms
 def _pair(a, link, b, j, model, why, verb):
     """The Outside of arm a's link (0-based) reaching point j of arm b."""
     from ..dynamics import Outside
-    from .result import _point_name
-    point = _point_name(j, model.models[b].n)
+    from .model import point_name
+    point = point_name(j, model.models[b].n)
     what = (f"bring arm {a + 1}'s link {link + 1} onto {point} of arm {b + 1}" if verb == "bring"
             else f"jump arm {a + 1}'s link {link + 1} across {point} of arm {b + 1}")
     return Outside(what, why, link + 1, f"arm {a + 1}'s link {link + 1} clear of {point} of arm {b + 1}")

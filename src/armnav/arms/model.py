@@ -152,6 +152,11 @@ class ArmsModel:
         return _rodas_arms
 
 
+def point_name(j: int, n: int) -> str:
+    """What point j (0..n) of an n-link arm is, in a sentence: the base, joint j+1, the end effector."""
+    return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
+
+
 def _default_terms():
     from ..terms import TERMS
     return TERMS

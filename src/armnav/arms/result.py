@@ -23,6 +23,7 @@ from ..scenario import landmark_label
 from ..status import Status, message as _message
 from ..switching import disk_gap, target_gap
 from ..terms import arms as _arms
+from .model import point_name as _point_name
 
 LYAPUNOV_RTOL = 1e-6   # as armnav.simulate's
 WORST = (Status.REACHED, Status.TIMEOUT, Status.STALLED, Status.FAILED)   # better first
@@ -183,10 +184,6 @@ class ArmsResult:
     def write_summary(self, path) -> None:
         from ..strict_json import dumps
         write_text(path, dumps(self.summary(), indent=2) + "\n")
-
-
-def _point_name(j: int, n: int) -> str:
-    return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
 
 
 def arm_clearances(model, combos, t, y, combo):

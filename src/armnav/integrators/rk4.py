@@ -5,10 +5,12 @@ cut there. RK4 never steps out of the domain D: if any stage or step lands where
 S_k <= 0, it raises :class:`~armnav.errors.DomainError` saying where, instead of returning
 a trajectory that crossed a limit. Nor does a step jump over an obstacle (or another arm)
 with both ends clear: a straight-move bound certifies the step (``problem.jumped``), else
-halves of its dense output, each midpoint in D, down to 1/2^JUMP_DEPTH of a step. A stage that would cross a *moving* obstacle is not an error
-of the scenario but possibly the obstacle outrunning the arm (MATH.md section 11): the segment
-then ends there, unsuccessful, with ``contact`` naming the link and the obstacle, and the run
-ends ``failed`` saying so (as the other integrators' contact does).
+halves of its dense output, each midpoint in D, down to 1/2^JUMP_DEPTH of a step.
+
+A step that would cross a *moving* obstacle is not an error of the scenario but possibly the
+obstacle outrunning the arm (MATH.md section 11): the segment then ends at the last step that
+stays clear, unsuccessful, with ``contact`` naming the link and the obstacle, and the run ends
+``failed`` saying so (as the other integrators' contact does).
 """
 
 from __future__ import annotations
@@ -75,7 +77,7 @@ class _Dense:
 
 
 class _Caught(Exception):
-    """A stage at time t would cross a moving obstacle (``outside``, a dynamics.Outside)."""
+    """A stage or step at time t would cross a moving obstacle (``outside``, a dynamics.Outside)."""
 
     def __init__(self, t, outside):
         super().__init__(t, outside)
