@@ -266,6 +266,10 @@ def test_rk4_agrees_with_the_compiled_path():
     assert err.value.joint == 1 and err.value.constraint == "S_1 = phi_1 - theta"
     with pytest.raises(ScenarioError, match="`dt` is required"):
         armnav.simulate(sc, method="rk4")
+    # at dt = 0.2 it stays in D but L rises: the proof check says so, as rk4's error, not a bug
+    c = armnav.simulate(two_arm_example(), method="rk4", dt=0.2)   # (to t = 60: the rise comes late)
+    assert not c.lyapunov_nonincreasing and not c.proof_ok
+    assert "rk4's fixed step does not control its error" in c.message and "BUG" not in c.message
 
 
 def test_rk4_stage_check_names_the_arm_pair():

@@ -381,7 +381,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
                                    need=rule.describe(p_end, name), name=name, cx=c[0], cy=c[1])
     ok = rise <= lyapunov_rtol
     if not ok:
-        message += _message("bug_lyapunov", rise=rise)
+        message += _message("rk4_lyapunov" if method == "rk4" else "bug_lyapunov", rise=rise)
     if not domain_kept:
         message += _message("bug_domain", margin=min_margin)
     if not clearance_kept:

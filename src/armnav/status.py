@@ -123,6 +123,9 @@ MESSAGES = {
                     "(`max_wall_s` = {budget:g} s)"),
     # appended to any of the above when a proof check fails (a bug)
     "bug_lyapunov": "; BUG: L_p rose by {rise:.3g} (relative) within a mode",
+    "rk4_lyapunov": ("; L_p rose by {rise:.3g} (relative) within a mode: rk4's fixed step does not control its "
+                     "error, so this may be the integration's, not the controller's (a smaller `dt` or "
+                     "method = \"auto\" tells which)"),
     "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",
     "bug_clearance": "; BUG: a link entered an obstacle's safety disk (min clearance {clearance:.3g})",
 }

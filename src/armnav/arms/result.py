@@ -411,7 +411,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     else:
         message = _message("arms_worst", a=worst + 1, message=records[worst].message)
     if not ok:
-        message += _message("bug_lyapunov", rise=rise)
+        message += _message("rk4_lyapunov" if method == "rk4" else "bug_lyapunov", rise=rise)
     out = ArmsResult(scenario=scenario, status=status, message=message, t=t, arms=records, lyapunov=lyap,
                      lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, min_arm_clearance=min_gap,
                      arm_clearance_at=where, domain_kept=domain_kept, method=method, nfev=nfev, njev=njev,
