@@ -177,6 +177,31 @@ def test_one_arm_in_arms_tables_runs_as_the_one_arm_file():
     assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-7
 
 
+@pytest.mark.parametrize("ob", [armnav.Obstacle(center=(16.0, 9.0), radius=0.8, velocity=(-1.0, 0.0)),
+                                armnav.Obstacle(center=None, radius=0.8, path=((0.0, 16.0, 9.0), (3.0, 10.0, 9.0)))])
+def test_one_arm_in_arms_tables_with_a_moving_obstacle_runs_as_the_one_arm_file(ob):
+    """Only moving obstacles and no other arm: the composite's obstacle term is then empty (no
+    fixed obstacle, no disks), and the moving ones must still count (they once did not)."""
+    sc = armnav.paper_example(t_final=20.0).replace(obstacles=(ob,))
+    d = sc.to_dict()
+    arm = dict(d["arm"])
+    arm.update(gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    multi = armnav.from_dict({"arms": [arm], "control": d["control"], "simulation": d["simulation"],
+                              "obstacles": d["obstacles"]})
+    model, one = ArmsModel.from_scenario(multi), armnav.Model.from_scenario(sc)
+    for t in (0.0, 0.5, 1.0):
+        assert armnav.lyapunov.domain_margin(one, 1, one.phi0, t) > 0
+        prm, fixed, jt, tp, toff = model.args((1,))
+        assert A.value_at(t, model.phi0, prm, fixed, jt, tp, toff)[0] == pytest.approx(
+            armnav.lyapunov.lyapunov(one, 1, one.phi0, t), rel=1e-12)
+    a = armnav.simulate(sc)
+    b = armnav.simulate(multi)
+    assert b.status == a.status
+    np.testing.assert_allclose(b.arms[0].switch_times, a.switch_times, rtol=0, atol=1e-7)
+    t = np.linspace(0, 20, 41)
+    assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-6
+
+
 def test_speed_limit_holds_for_every_arm():
     sc = two_arm_example()
     from dataclasses import replace

@@ -143,13 +143,16 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         n, qo, po, to, tl, oo, rev, dk, mo = _arm(prm, a)
         jta = jt[0:0] if rev else jt[qo:qo + n]
         o = to + toff[oo + OBSTACLES]
-        full = tp[o]
-        tp[o] = dk   # its own obstacles only: the pairs are below
+        held = toff[oo + OBSTACLES + 1] > toff[oo + OBSTACLES]   # else no fixed term: o is the next term's
+        full = tp[o] if held else 0.0
+        if held:
+            tp[o] = dk   # its own obstacles only: the pairs are below
         sm, _, lp, _, _, _, _ = _C.rhs_facts(t, q[qo:qo + n], prm[mo:mo + _C.NPRM], fixed[qo:qo + n], jta,
                                              tp[to:to + tl], toff[oo:oo + NTOFF], gain[qo:qo + n], none,
                                              px[po:po + n + 1], py[po:po + n + 1], tj[qo:qo + n], dtj[0:0],
                                              gp[:, po:po + n + 1], out[qo:qo + n])
-        tp[o] = full
+        if held:
+            tp[o] = full
         if not sm >= smin:
             smin = sm
         total += lp
