@@ -181,7 +181,9 @@ def test_one_arm_in_arms_tables_runs_as_the_one_arm_file():
                                 armnav.Obstacle(center=None, radius=0.8, path=((0.0, 16.0, 9.0), (3.0, 10.0, 9.0)))])
 def test_one_arm_in_arms_tables_with_a_moving_obstacle_runs_as_the_one_arm_file(ob):
     """Only moving obstacles and no other arm: the composite's obstacle term is then empty (no
-    fixed obstacle, no disks), and the moving ones must still count (they once did not)."""
+    fixed obstacle, no disks), and the moving ones must still count, in L and in its Hessian
+    (they once did not: L without them, and a Hessian off by 0.4% that took Rodas4 250x the
+    evaluations)."""
     sc = armnav.paper_example(t_final=20.0).replace(obstacles=(ob,))
     d = sc.to_dict()
     arm = dict(d["arm"])
@@ -194,12 +196,18 @@ def test_one_arm_in_arms_tables_with_a_moving_obstacle_runs_as_the_one_arm_file(
         prm, fixed, jt, tp, toff = model.args((1,))
         assert A.value_at(t, model.phi0, prm, fixed, jt, tp, toff)[0] == pytest.approx(
             armnav.lyapunov.lyapunov(one, 1, one.phi0, t), rel=1e-12)
+        from armnav.arms.dynamics import ArmsDynamics
+        from armnav.dynamics import ModeDynamics
+        from armnav.switching import RULES
+        rules = [RULES["reach"](one, one.chain.positions(one.phi0)[-1])]
+        composite = ArmsDynamics(model, (2,), rules, 1e-6).jac(t, one.phi0 + 0.01)
+        np.testing.assert_allclose(composite, ModeDynamics(one, 2).jac(t, one.phi0 + 0.01), rtol=1e-12, atol=1e-12)
     a = armnav.simulate(sc)
     b = armnav.simulate(multi)
-    assert b.status == a.status
-    np.testing.assert_allclose(b.arms[0].switch_times, a.switch_times, rtol=0, atol=1e-7)
+    assert b.status == a.status and b.nfev <= 1.1 * a.nfev
+    np.testing.assert_allclose(b.arms[0].switch_times, a.switch_times, rtol=0, atol=1e-9)
     t = np.linspace(0, 20, 41)
-    assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-6
+    assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-8
 
 
 def test_speed_limit_holds_for_every_arm():

@@ -92,6 +92,20 @@ def positions(q, prm, fixed, jt, tp, toff, px, py):
                 j += 1
 
 
+@njit(inline="always", **_JIT_NONRT)
+def _own_obstacles(tp, toff, to, oo, dk):
+    """Set an arm's obstacle term to count its own obstacles only (dk: the other arms' disks
+    after them are left out); returns (where the count is, the full count) to restore it, or
+    (-1, 0) when the arm has no fixed-obstacle term (one arm, only moving obstacles: its slot
+    would then be the next term's, whose count must stay)."""
+    if toff[oo + OBSTACLES + 1] <= toff[oo + OBSTACLES]:
+        return -1, 0.0
+    o = to + toff[oo + OBSTACLES]
+    full = tp[o]
+    tp[o] = dk
+    return o, full
+
+
 @njit(inline="always", **_JIT)
 def _factor(prm, mo, px, py, po, n):
     """F_a = |X_a - a_p|^2 / 2 and X_a - a_p."""
@@ -120,16 +134,12 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     for a in range(k):
         n, qo, po, to, tl, oo, rev, dk, mo = _arm(prm, a)
         jta = jt[0:0] if rev else jt[qo:qo + n]
-        o = to + toff[oo + OBSTACLES]
-        held = toff[oo + OBSTACLES + 1] > toff[oo + OBSTACLES]   # else no fixed term: o is the next term's
-        full = tp[o] if held else 0.0
-        if held:
-            tp[o] = dk   # its own obstacles only: the pairs are below
+        o, full = _own_obstacles(tp, toff, to, oo, dk)   # its own obstacles only: the pairs are below
         sm, _, lp, _, _, _, _ = _C.rhs_facts(t, q[qo:qo + n], prm[mo:mo + _C.NPRM], fixed[qo:qo + n], jta,
                                              tp[to:to + tl], toff[oo:oo + NTOFF], gain[qo:qo + n], none,
                                              px[po:po + n + 1], py[po:po + n + 1], tj[qo:qo + n], dtj[0:0],
                                              gp[:, po:po + n + 1], out[qo:qo + n])
-        if held:
+        if o >= 0:
             tp[o] = full
         if not sm >= smin:
             smin = sm
@@ -298,9 +308,7 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         hba = buf[own + 2 * (n + 1):own + 9 * (n + 1)].reshape((n + 1, 7))
         yba = buf[own + 9 * (n + 1):own + 11 * (n + 1)].reshape((2, n + 1))
         ha = buf[own + 11 * (n + 1):own + 11 * (n + 1) + n * n].reshape((n, n))
-        o = to + toff[oo + OBSTACLES]
-        full = tp[o]
-        tp[o] = dk   # its own obstacles only: the pairs' share is added below
+        o, full = _own_obstacles(tp, toff, to, oo, dk)   # its own obstacles only: the pairs' share is added below
         br, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
         if k > 1:
             _chain.pull_back(qa, jta, pxa, pya, gpp[:, po:po + n + 1], tja)
@@ -315,7 +323,8 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         for i in range(n):
             for j in range(n):
                 hmat[qo + i, qo + j] = ha[i, j]
-        tp[o] = full
+        if o >= 0:
+            tp[o] = full
     for b in range(k):   # [b, b] += sum_a F_a (D_b^T H_oo D_b - W(c_{a->b}))
         nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
         if k < 2:
