@@ -3,7 +3,14 @@
 Events are found on the cubic Hermite interpolant of each step (brentq), and the step is
 cut there. RK4 never steps out of the domain D: if any stage or step lands where some
 S_k <= 0, it raises :class:`~armnav.errors.DomainError` saying where, instead of returning
-a trajectory that crossed a limit.
+a trajectory that crossed a limit. Nor does a step jump over an obstacle (or another arm)
+with both ends clear: a straight-move bound certifies the step (``problem.jumped``), else
+halves of its dense output, each midpoint in D, down to 1/2^JUMP_DEPTH of a step.
+
+A step that would cross a *moving* obstacle is not an error of the scenario but possibly the
+obstacle outrunning the arm (MATH.md section 11): the segment then ends at the last step that
+stays clear, unsuccessful, with ``contact`` naming the link and the obstacle, and the run ends
+``failed`` saying so (as the other integrators' contact does).
 """
 
 from __future__ import annotations
@@ -13,7 +20,6 @@ import time
 import numpy as np
 from scipy.optimize import brentq
 
-from ..dynamics import constraint_name
 from ..errors import DomainError
 from ..status import message as status_message
 from .base import Segment
@@ -59,12 +65,26 @@ class _Dense:
 
     def __call__(self, t):
         t_arr = np.atleast_1d(np.asarray(t, float))
+        if len(self.ts) < 2:   # a segment that ended before its first step
+            out = np.repeat(self.ys[:1], len(t_arr), axis=0)
+            return out[0] if np.ndim(t) == 0 else out.T
         i = np.clip(np.searchsorted(self.ts, t_arr, side="right") - 1, 0, len(self.ts) - 2)
         out = np.empty((len(t_arr), self.ys.shape[1]))
         for j, (k, tj) in enumerate(zip(i, t_arr)):
             out[j] = _hermite(self.ts[k], self.ys[k], self.fs[k], self.ts[k + 1], self.ys[k + 1],
                               self.fs[k + 1])(tj)
         return out[0] if np.ndim(t) == 0 else out.T
+
+
+class _Caught(Exception):
+    """A stage or step at time t would cross a moving obstacle (``outside``, a dynamics.Outside)."""
+
+    def __init__(self, t, outside):
+        super().__init__(t, outside)
+        self.t, self.outside = t, outside
+
+
+JUMP_DEPTH = 8   # halvings of a step that the check that no obstacle was jumped over may take
 
 
 def supports(scenario) -> str | None:
@@ -75,24 +95,39 @@ def supports(scenario) -> str | None:
 def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     dt = options["dt"]
 
+    def refuse(t, bad):
+        if bad is None:
+            return
+        if bad.contact is not None:   # a moving obstacle: the run ends, and says so (not an error)
+            raise _Caught(float(t), bad)
+        raise DomainError(f"rk4 with dt = {dt:g} would {bad.what} at t = {t:.6g}{bad.why}; use a smaller `dt` "
+                          f"or method = \"auto\"", t=float(t), joint=bad.joint, constraint=bad.constraint)
+
     def check(t, y):
-        s = problem.margins(y)
-        k = int(np.argmin(s))
-        if not s[k] > 0:
-            joint, name = constraint_name(k, problem.model)
-            raise DomainError(
-                f"rk4 with dt = {dt:g} would leave the domain D at t = {t:.6g}: joint {joint} "
-                f"breaks {name} > 0 (value {s[k]:.3g}); use a smaller `dt` or method = \"auto\"",
-                t=float(t), joint=joint, constraint=name)
-        w = problem.clearances(y, t)
-        if len(w) and not np.min(w) > 0:
-            i, k = divmod(int(np.argmin(w)), problem.model.m)
-            moving = problem.model.obstacle_motion is not None
-            raise DomainError(
-                f"rk4 with dt = {dt:g} would hit obstacles[{k}] with link {i + 1} at t = {t:.6g}; "
-                f"use a smaller `dt` or method = \"auto\""
-                + (" (which reports a moving obstacle faster than the arm can escape)" if moving else ""),
-                t=float(t), joint=i + 1, constraint=f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])")
+        refuse(t, problem.outside(y, t))
+
+    def cleared(path, t0, y0, t1, y1, depth=0):
+        """The dense output from t0 to t1 clear of every obstacle (and arm): certified by the
+        straight-move bound (``problem.jumped``), else by halves of it, each midpoint in D."""
+        bad = problem.jumped(y0, t0, y1, t1)
+        if bad is None:
+            return
+        if depth == JUMP_DEPTH:   # still not certified on 1/2^JUMP_DEPTH of a step: too large a step
+            refuse(t1, bad)
+        tm = 0.5 * (t0 + t1)
+        ym = path(tm)
+        refuse(tm, problem.outside(ym, tm))
+        cleared(path, t0, y0, tm, ym, depth + 1)
+        cleared(path, tm, ym, t1, y1, depth + 1)
+
+    def step(t, y, t1):
+        """RK4 from (t, y) to t1, every stage in D and no obstacle jumped over between the ends:
+        (y1, f(t, y), f(t1, y1), the step's Hermite interpolant)."""
+        y1, f0 = rk4_step(problem.fun, t, y, t1 - t, check)
+        f1 = problem.fun(t1, y1)
+        interp = _hermite(t, y, f0, t1, y1, f1)
+        cleared(interp, t, y, t1, y1)
+        return y1, f0, f1, interp
 
     y = np.asarray(y0, float)
     t = float(t0)
@@ -110,29 +145,34 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
         t_next = min(t_end, (np.floor(t / dt + 1e-9) + 1) * dt)
         if t_next - t < 1e-12 * max(1.0, abs(t)):
             t_next = min(t_end, t_next + dt)
-        y_new, f0 = rk4_step(problem.fun, t, y, t_next - t, check)
-        f1 = problem.fun(t_next, y_new)
-        interp = _hermite(t, y, f0, t_next, y_new, f1)
-        g_new = [ev.value(problem, y_new, t_next) for ev in events]
-        first = None
-        for i, ev in enumerate(events):
-            a, b = g_prev[i], g_new[i]
-            if not a > 0 >= b:   # every event is a downward crossing
-                continue
-            te = brentq(lambda s: ev.value(problem, interp(s), s), t, t_next, xtol=1e-14,
-                        rtol=4 * np.finfo(float).eps)
-            if ev.terminal:
-                if first is None or te < first[1]:
-                    first = (i, te)
-            else:
+        try:
+            y_new, f0, f1, interp = step(t, y, t_next)
+            g_new = [ev.value(problem, y_new, t_next) for ev in events]
+            first = None
+            for i, ev in enumerate(events):
+                a, b = g_prev[i], g_new[i]
+                if not a > 0 >= b:   # every event is a downward crossing
+                    continue
+                te = brentq(lambda s: ev.value(problem, interp(s), s), t, t_next, xtol=1e-14,
+                            rtol=4 * np.finfo(float).eps)
+                if ev.terminal:
+                    if first is None or te < first[1]:
+                        first = (i, te)
+                else:
+                    event_times[i].append(te)
+            if first is not None:
+                i, te = first
                 event_times[i].append(te)
-        if first is not None:
-            i, te = first
-            event_times[i].append(te)
-            event_times = [[x for x in ts_ if x <= te] for ts_ in event_times]
-            y_e = rk4_step(problem.fun, t, y, te - t, check)[0] if te > t else y
-            t_next, y_new, f1 = te, y_e, problem.fun(te, y_e)
-            stopped = i
+                event_times = [[x for x in ts_ if x <= te] for ts_ in event_times]
+                y_e, _, f1, _ = step(t, y, te) if te > t else (y, None, problem.fun(te, y), None)
+                t_next, y_new = te, y_e
+                stopped = i
+        except _Caught as caught:
+            # the last step that stays clear ends the segment: the driver reports the contact
+            return Segment(t=np.array(ts), y=np.array(ys), dense=_Dense(ts, ys, fs),
+                           event_times=[[x for x in ts_ if x <= t] for ts_ in event_times], nfev=problem.nfev,
+                           success=False, contact=caught.outside.contact,
+                           message=status_message("why_rk4_obstacle", dt=dt, what=caught.outside.what, t=caught.t))
         t, y = t_next, y_new
         ts.append(t); ys.append(y.copy()); fs.append(f1)
         g_prev = g_new
