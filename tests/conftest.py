@@ -90,10 +90,10 @@ class _Stub:
 def second_run_raises(monkeypatch):
     """Patch simulate (in the driver and the batch path) so that the second scenario it sees
     always raises ValueError(message), whichever path runs it; call it with the message."""
-    import sys
+    from importlib import import_module   # not armnav.simulate, which is the function
 
     def patch(message):
-        real = sys.modules["armnav.simulate"].simulate
+        real = import_module("armnav.simulate").simulate
         seen = []
 
         def flaky(sc, **kw):
@@ -102,6 +102,6 @@ def second_run_raises(monkeypatch):
             if seen.index(sc) == 1:
                 raise ValueError(message)
             return real(sc, **kw)
-        monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", flaky)
-        monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", flaky)
+        monkeypatch.setattr(import_module("armnav.simulate"), "simulate", flaky)
+        monkeypatch.setattr(import_module("armnav.batch"), "simulate", flaky)
     return patch

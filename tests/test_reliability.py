@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+from importlib import import_module   # armnav.simulate is the function, not its module
 import time
 import warnings
 from dataclasses import replace
@@ -243,7 +244,7 @@ def test_result_at_refuses_times_outside_the_run():
                                           ([600.0], "within"), ([-1.0], "within"), ([np.nan], "finite"),
                                           ([[1.0, 2.0]], "1-D"), (["a"], "numbers")])
 def test_bad_t_eval_is_an_input_error_before_any_work(t_eval, what, monkeypatch):
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "_run", lambda *a, **k: pytest.fail("it ran"))
+    monkeypatch.setattr(import_module("armnav.simulate"), "_run", lambda *a, **k: pytest.fail("it ran"))
     with pytest.raises(ScenarioError, match=f"`t_eval`.*{what}"):
         armnav.simulate(armnav.paper_example(), t_eval=t_eval)
 
@@ -251,7 +252,7 @@ def test_bad_t_eval_is_an_input_error_before_any_work(t_eval, what, monkeypatch)
 def test_simulate_many_checks_every_item_first_and_names_it(monkeypatch):
     good = armnav.paper_example(t_final=1.0)
     bad = scaled(armnav.paper_example(), 1e80)
-    monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", lambda *a, **k: pytest.fail("it ran"))
+    monkeypatch.setattr(import_module("armnav.batch"), "simulate", lambda *a, **k: pytest.fail("it ran"))
     with pytest.raises(ScenarioError, match=r"^scenarios\[2\]: .*overflow"):
         armnav.simulate_many([good, good, bad], workers=1)
     with pytest.raises(TypeError, match=r"^scenarios\[1\]: "):
@@ -262,14 +263,14 @@ def test_simulate_many_checks_every_item_first_and_names_it(monkeypatch):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_simulate_many_keeps_the_batch_when_a_run_fails(workers, monkeypatch):
-    real = sys.modules["armnav.simulate"].simulate
+    real = import_module("armnav.simulate").simulate
     scs = [armnav.paper_example(t_final=float(t)) for t in (1, 2, 3, 4)]
 
     def flaky(sc, **kw):
         if sc.simulation.t_final == 3.0:
             raise RuntimeError("boom")
         return real(sc, **kw)
-    monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", flaky)
+    monkeypatch.setattr(import_module("armnav.batch"), "simulate", flaky)
     out = armnav.simulate_many(scs, workers=workers)
     assert [r.status for r in out] == ["timeout", "timeout", "failed", "timeout"]
     assert out[2].message == "the run raised RuntimeError: boom" and out[2].error == "RuntimeError: boom"

@@ -2,7 +2,7 @@
 
 import csv
 import json
-import sys
+from importlib import import_module   # armnav.simulate is the function, not its module
 
 import pytest
 
@@ -112,8 +112,8 @@ def test_a_run_past_its_budget_is_recorded_as_failed(short, monkeypatch):
         while True:
             time.sleep(0.01)
 
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", slow)
-    monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", slow)
+    monkeypatch.setattr(import_module("armnav.simulate"), "simulate", slow)
+    monkeypatch.setattr(import_module("armnav.batch"), "simulate", slow)
     [o] = sweep.simulate_chunk([short], timeout=0.2)
     assert o.status == "failed" and o.error.startswith("RunTimeout: the run took longer than 0.2 s")
 

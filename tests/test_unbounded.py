@@ -4,7 +4,7 @@ cannot finish are refused with the reason before any work."""
 
 import csv
 import json
-import sys
+from importlib import import_module   # armnav.simulate is the function, not its module
 from pathlib import Path
 
 import pytest
@@ -87,7 +87,7 @@ def test_process_pool_keeps_a_bounded_number_of_chunks_in_flight(tmp_path, monke
     (["--animate", "--fps", "60", "--duration", "100"], "gives 6.06e+03 frames"),
 ])
 def test_rates_and_frame_counts_that_cannot_finish_are_refused(tmp_path, capsys, monkeypatch, argv, needle):
-    monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", lambda *a, **k: 1 / 0)   # no work
+    monkeypatch.setattr(import_module("armnav.simulate"), "simulate", lambda *a, **k: 1 / 0)   # no work
     argv = [a.replace("T.json", str(tmp_path / "t.json")) for a in argv]
     assert main(["run", "--out", str(tmp_path / "o")] + argv) == 2
     err = capsys.readouterr().err
