@@ -1,4 +1,7 @@
+import ast
 import math
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +24,25 @@ def paper_reach(paper):
 def paper_rule(paper):
     sc = paper.replace(control=Control(xi=0.001, gain=0.05, tau=1e-5, switching="paper"))
     return armnav.simulate(sc)
+
+
+@lru_cache(maxsize=None)
+def parsed(path: Path) -> ast.Module:
+    """A source file's tree, parsed once per session: the static checks (tests/test_layering.py,
+    tests/test_one_owner.py) only read the trees."""
+    return ast.parse(path.read_text(), str(path))
+
+
+_WALKED: dict[int, tuple] = {}
+
+
+def walk(node) -> tuple:
+    """ast.walk(node) as a tuple, walked once per node of a tree from parsed() (which keeps the
+    trees, hence their ids, for the session)."""
+    key = id(node)
+    if key not in _WALKED:
+        _WALKED[key] = tuple(ast.walk(node))
+    return _WALKED[key]
 
 
 def random_arm_model(rng, n):
@@ -84,6 +106,19 @@ def random_scenario(rng, n=None, t_final=3.0, switching="reach"):
 class _Stub:
     def __init__(self, arm):
         self.arm = arm
+
+
+def run_cli(argv, capsys):
+    """`armnav argv` in this process: (exit code, stdout, stderr). argparse's own errors exit
+    from parse_args (SystemExit), as the command would; the real entry point is tests/test_cli.py's."""
+    from armnav.cli import main
+    capsys.readouterr()
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 @pytest.fixture

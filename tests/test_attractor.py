@@ -110,15 +110,12 @@ def test_loader_validates_the_attractor():
     assert armnav.paper_example().control.attractor == "target"
 
 
-@pytest.mark.process
-def test_cli_rejects_an_unknown_attractor(tmp_path):
-    import subprocess
-    import sys
+def test_cli_rejects_an_unknown_attractor(tmp_path, capsys):
+    from conftest import run_cli
     text = armnav.paper_example().to_toml().replace('attractor = "target"', 'attractor = "moon"')
     path = tmp_path / "bad.toml"
     path.write_text(text)
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "armnav", "run", str(path), "--out", str(out)],
-                       capture_output=True, text=True)
-    assert p.returncode == 2 and "control.attractor" in p.stderr and "'moon'" in p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1 and not out.exists()
+    code, _, err = run_cli(["run", str(path), "--out", str(out)], capsys)
+    assert code == 2 and "control.attractor" in err and "'moon'" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()

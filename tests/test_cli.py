@@ -77,6 +77,7 @@ def test_ordering_warning_is_printed(tmp_path, capsys):
     assert "armnav: warning: landmarks break Def. 3's ordering" in capsys.readouterr().err
 
 
+@pytest.mark.slow   # starts Python processes
 @pytest.mark.process
 def test_module_entry_point_and_help():
     r = subprocess.run([sys.executable, "-m", "armnav", "--help"], capture_output=True, text=True)
@@ -85,6 +86,7 @@ def test_module_entry_point_and_help():
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow   # starts three Python processes
 @pytest.mark.process
 def test_the_command_ends_without_teardown_but_with_what_exit_does():
     """`_leave` (the end of the `armnav` command): the exit code, atexit callbacks and buffered

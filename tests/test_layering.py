@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from conftest import parsed, walk
+
 SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
 
 # lowest first; a name ending in ".*" is a package with all its submodules
@@ -62,11 +64,11 @@ def modules() -> dict[str, Path]:
 def imports(name: str, path: Path, known) -> list[tuple[str, int, bool]]:
     """(imported armnav module, line, inside a function) for every import in the file."""
     package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
-    tree = ast.parse(path.read_text(), str(path))
+    tree = parsed(path)
     local = set()
-    for fn in ast.walk(tree):
+    for fn in walk(tree):
         if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-            local.update(id(n) for n in ast.walk(fn))
+            local.update(id(n) for n in walk(fn))
     out = []
 
     def add(target, node):
@@ -75,7 +77,7 @@ def imports(name: str, path: Path, known) -> list[tuple[str, int, bool]]:
         if target in known and target != name:
             out.append((target, node.lineno, id(node) in local))
 
-    for node in ast.walk(tree):
+    for node in walk(tree):
         if isinstance(node, ast.Import):
             for a in node.names:
                 if a.name == "armnav" or a.name.startswith("armnav."):
@@ -195,7 +197,7 @@ def test_a_cycle_or_an_upward_import_would_be_seen(tmp_path):
 def top_level_names(path: Path) -> set[str]:
     """What ``from module import name`` can find in a module without running it: its
     top-level functions, classes, assignments and imports (a ``try``/``if`` at top level too)."""
-    tree = ast.parse(path.read_text(), str(path))
+    tree = parsed(path)
     names = set()
 
     def visit(body):
@@ -225,7 +227,7 @@ def test_every_imported_name_exists(graph):
     bad = []
     for name, path in known.items():
         package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        for node in walk(parsed(path)):
             if not isinstance(node, ast.ImportFrom):
                 continue
             if node.level:

@@ -22,7 +22,7 @@ from armnav.obstacles import clearance_functions, distances
 from armnav.terms import compose
 from armnav.loading import from_dict
 from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
-from conftest import obstacles_near
+from conftest import obstacles_near, run_cli
 
 # between LM2 (24, 17) and LM3 (19, 23): the unobstructed end effector passes through it
 IN_THE_WAY = ((21.5, 20.0), 0.8)
@@ -269,13 +269,13 @@ def _cli(*args, cwd):
                           text=True, timeout=120)
 
 
-@pytest.mark.process
-def test_cli_bad_obstacle_is_one_line_and_writes_nothing(tmp_path):
+def test_cli_bad_obstacle_is_one_line_and_writes_nothing(tmp_path, capsys, monkeypatch):
     sc = paper_example().to_toml() + "\n[[obstacles]]\ncenter = [21.5, 20.0]\nradius = -2\n"
     (tmp_path / "s.toml").write_text(sc)
-    out = _cli("run", "s.toml", "--out", "o", cwd=tmp_path)
-    assert out.returncode == 2
-    assert out.stderr.strip().count("\n") == 0 and "`obstacles[0].radius`" in out.stderr
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(["run", "s.toml", "--out", "o"], capsys)
+    assert code == 2
+    assert err.strip().count("\n") == 0 and "`obstacles[0].radius`" in err
     assert not (tmp_path / "o").exists()
 
 

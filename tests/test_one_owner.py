@@ -9,6 +9,8 @@ import ast
 from functools import lru_cache
 from pathlib import Path
 
+from conftest import parsed, walk
+
 SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
 
 
@@ -19,13 +21,13 @@ def sources():
 @lru_cache(maxsize=1)
 def _parsed() -> tuple:
     """(name, tree) of every module, parsed once for all the tests here (they only read them)."""
-    return tuple((path.relative_to(SRC).as_posix(), ast.parse(path.read_text(), str(path)))
+    return tuple((path.relative_to(SRC).as_posix(), parsed(path))
                  for path in sorted(SRC.rglob("*.py")))
 
 
 def imported(tree) -> set[str]:
     out = set()
-    for node in ast.walk(tree):
+    for node in walk(tree):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
@@ -43,7 +45,7 @@ def test_process_pools_children_and_wall_clock_alarms_live_in_executor():
         for mod in imported(tree):
             if any(mod == o or mod.startswith(o + ".") for o in owned):
                 bad.append(f"{name} imports {mod}")
-        for node in ast.walk(tree):
+        for node in walk(tree):
             if isinstance(node, ast.Attribute) and node.attr in ("setitimer", "alarm", "fork"):
                 bad.append(f"{name} calls {node.attr} (line {node.lineno})")
     assert not bad, "process pools, child processes and wall-clock alarms are executor.py's:\n" + "\n".join(bad)
@@ -75,7 +77,7 @@ def test_number_validators_live_in_checks():
     for name, tree in sources():
         if name == "checks.py":
             continue
-        for node in ast.walk(tree):
+        for node in walk(tree):
             if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) and node.exc.args:
                 text = _message_text(node.exc.args[0])
                 if any(rule in text for rule in NUMBER_RULES) and not any(
@@ -92,7 +94,7 @@ def test_the_joint_box_is_computed_once():
     for name, tree in sources():
         if name in allowed:
             continue
-        for node in ast.walk(tree):
+        for node in walk(tree):
             if (isinstance(node, ast.BinOp) and isinstance(node.op, ast.Sub)
                     and ast.unparse(node.left) in ("math.pi", "np.pi", "pi")
                     and any(w in ast.unparse(node.right) for w in ("theta", "link1_limit"))):
@@ -103,12 +105,12 @@ def test_the_joint_box_is_computed_once():
 def _strings(tree):
     """(line, text) of every string literal and f-string that is not a docstring."""
     docs = set()
-    for node in ast.walk(tree):
+    for node in walk(tree):
         if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
             first = node.body[0]
             if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
                 docs.add(id(first.value))
-    for node in ast.walk(tree):
+    for node in walk(tree):
         if isinstance(node, ast.JoinedStr):
             docs.update(id(v) for v in node.values)
             yield node.lineno, _message_text(node)
@@ -128,7 +130,7 @@ def test_the_disk_gap_is_written_once():
     for name, tree in sources():
         if name in allowed:
             continue
-        for node in ast.walk(tree):
+        for node in walk(tree):
             if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Sub) and (
                     _calls(node.left, "hypot") or _calls(node.right, "hypot")
                     or (_calls(node.left, "float") and _calls(node.left.args[0], "hypot"))):
@@ -143,7 +145,7 @@ def test_the_speed_factor_is_written_once():
     for name, tree in sources():
         if name in allowed:
             continue
-        for node in ast.walk(tree):
+        for node in walk(tree):
             if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and "vmax" in ast.unparse(node.left):
                 bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
     assert not bad, "the speed factor written again (call armnav.speed_limit):\n" + "\n".join(bad)
@@ -198,7 +200,7 @@ def test_no_number_check_by_hand_outside_checks():
     for name, tree in sources():
         if name in allowed:
             continue
-        for node in ast.walk(tree):
+        for node in walk(tree):
             if isinstance(node, ast.BoolOp):
                 parts = list(ast.walk(node))
                 if any(isinstance_of(p, ("bool",)) for p in parts) and any(

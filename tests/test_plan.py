@@ -17,6 +17,7 @@ from armnav.kinematics import joint_positions
 from armnav.planner import PlanOptions, plan
 from armnav.loading import from_dict
 from armnav.scenario import Landmark
+from conftest import run_cli
 
 CAP = dict(budget_s=600.0, max_trials=150)   # the trial cap binds, so the test does not depend on speed
 
@@ -183,19 +184,19 @@ def test_unknown_option_is_an_error():
 
 @pytest.mark.parametrize("args, flag", [(["--budget-s", "-1"], "--budget-s"), (["--attractor", "nope"], "--attractor"),
                                         (["--max-landmarks", "-2"], "--max-landmarks")])
-@pytest.mark.process
-def test_cli_bad_options_exit_2_before_any_work(tmp_path, args, flag):
-    p = _cli("plan", "--out", "o", *args, cwd=tmp_path)
-    assert p.returncode == 2
-    assert p.stderr.count("\n") == 1 and flag in p.stderr
+def test_cli_bad_options_exit_2_before_any_work(tmp_path, capsys, monkeypatch, args, flag):
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run_cli(["plan", "--out", "o", *args], capsys)
+    assert code == 2
+    assert err.count("\n") == 1 and flag in err
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.process
-def test_cli_out_that_is_a_file_is_refused_before_any_work(tmp_path):
+def test_cli_out_that_is_a_file_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
     (tmp_path / "f").write_text("x")
-    p = _cli("plan", "--out", "f", cwd=tmp_path)
-    assert p.returncode == 2 and "`--out`" in p.stderr and "plan:" not in p.stdout
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run_cli(["plan", "--out", "f"], capsys)
+    assert code == 2 and "`--out`" in err and "plan:" not in out
     assert (tmp_path / "f").read_text() == "x"
 
 

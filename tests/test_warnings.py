@@ -18,6 +18,7 @@ def _reversed(sc, k):
     return sc.replace(landmarks=(armnav.Landmark(c, 0.5, lms[0].eta),) + lms[1:])
 
 
+@pytest.mark.slow   # a fresh process: Python's once-per-place filter starts empty there
 @pytest.mark.process
 def test_400_scenarios_print_one_warning_and_a_count():
     code = ("import armnav\nsc = armnav.paper_example()\n"
