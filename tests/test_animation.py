@@ -13,8 +13,8 @@ from armnav.kinematics import joint_positions
 
 
 @pytest.fixture(scope="module")
-def full_run():
-    return armnav.simulate(armnav.paper_example())          # t = 0..500, ~0.3 s
+def full_run(paper_reach):
+    return paper_reach          # the paper example, t = 0..500 (conftest's run, shared)
 
 
 @pytest.fixture(scope="module")

@@ -84,6 +84,7 @@ def test_run_writes_every_arm(two_run):
     assert np.allclose(pos[0][:, -1], data[:, [col["arm1_x"], col["arm1_y"]]], atol=1e-9)
 
 
+@pytest.mark.slow   # two_run: `armnav run` with the figures, a GIF and the report
 def test_report_html_carries_every_arm(two_run):
     _, out, sc = two_run
     page = (out / "report.html").read_text()

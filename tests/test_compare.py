@@ -48,10 +48,12 @@ def own_pose(tmp_path, sc):
 @pytest.mark.parametrize("method", ["lbcs", "lbcs-plan"] + BASELINES)
 def test_each_method_solves_the_free_case(method, tmp_path):
     sc = small()
-    c = compare(sc, methods=[method], poses_from=own_pose(tmp_path, sc), out=tmp_path / "out")
+    out = tmp_path / "out" if method == "lbcs" else None   # the figure's code is the same for every method
+    c = compare(sc, methods=[method], poses_from=own_pose(tmp_path, sc), out=out)
     (row,) = c.rows
     assert row.reached, row.failure
-    assert (tmp_path / "out" / "compare.png").stat().st_size > 0      # a 100% rate draws its interval too
+    if out is not None:
+        assert (out / "compare.png").stat().st_size > 0      # a 100% rate draws its interval too
     assert row.failure == "" and 0 < row.time_to_target <= 30.0 and row.landmarks_visited == 1
     assert row.path_length > 0 and row.compute_s > 0
 
@@ -86,6 +88,7 @@ def test_an_infeasible_qp_and_a_raising_method_are_rows_that_say_so(tmp_path, mo
     assert c.rows[0].reached and c.rows[1].failure == "set-up failed: RuntimeError: boom"
 
 
+@pytest.mark.slow   # the plan searches for its whole budget
 def test_lbcs_and_the_plan_fail_when_the_target_is_walled_in(tmp_path):
     sc = ring()
     c = compare(sc, methods=["lbcs", "lbcs-plan"], poses_from=own_pose(tmp_path, sc), t_final=10.0, budget_s=1.0)

@@ -16,7 +16,13 @@ from armnav.dynamics import ModeDynamics
 from armnav.kinematics import joint_positions
 from armnav.model import Model
 
-yourdfpy = pytest.importorskip("yourdfpy")
+
+# yourdfpy imports trimesh and networkx (~1.4 s of CPU): the URDF tests take it as a fixture and
+# are slow; the quick tier runs the rest of this file without paying for the import
+@pytest.fixture(scope="module")
+def yourdfpy():
+    return pytest.importorskip("yourdfpy")
+
 
 TOML = """
 [arm]
@@ -69,12 +75,14 @@ def short_run():
 
 
 def _load(tmp_path, sc, **kw):
+    import yourdfpy   # the tests that call this take the yourdfpy fixture (it skips without the package)
     path = export.write_urdf(sc, tmp_path / "arm.urdf", **kw)
     return yourdfpy.URDF.load(str(path))
 
 
 @pytest.mark.parametrize("which", ["paper", "toml"])
-def test_urdf_forward_kinematics_matches_ours(tmp_path, which):
+@pytest.mark.slow   # the yourdfpy fixture
+def test_urdf_forward_kinematics_matches_ours(yourdfpy, tmp_path, which):
     if which == "paper":
         sc = armnav.paper_example()
     else:
@@ -96,7 +104,8 @@ def test_urdf_forward_kinematics_matches_ours(tmp_path, which):
         np.testing.assert_allclose(theirs[:, 2], 0.0, rtol=0, atol=1e-12)
 
 
-def test_urdf_of_a_mixed_arm_moves_as_the_chain(tmp_path):
+@pytest.mark.slow   # the yourdfpy fixture
+def test_urdf_of_a_mixed_arm_moves_as_the_chain(yourdfpy, tmp_path):
     """Prismatic joints (MATH.md section 10): the URDF's forward kinematics at random states
     (lengths inside their limits) is the chain's, joint by joint."""
     sc = _mixed(tmp_path)
@@ -174,7 +183,8 @@ def test_urdf_in_bullet_when_installed(tmp_path):
         p.disconnect(cid)
 
 
-def test_urdf_joint_limits_read_back(tmp_path):
+@pytest.mark.slow   # the yourdfpy fixture
+def test_urdf_joint_limits_read_back(yourdfpy, tmp_path):
     sc = armnav.paper_example()
     robot = _load(tmp_path, sc)
     theta, phimax = math.pi / 7, 8 * math.pi / 9
@@ -189,7 +199,8 @@ def test_urdf_joint_limits_read_back(tmp_path):
         assert robot.joint_map[j].limit.effort > 0
 
 
-def test_urdf_velocity_limit_from_scenario_or_argument(tmp_path):
+@pytest.mark.slow   # the yourdfpy fixture
+def test_urdf_velocity_limit_from_scenario_or_argument(yourdfpy, tmp_path):
     sc = armnav.paper_example()
     robot = _load(tmp_path, sc, velocity=3.5)
     assert {robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names} == {3.5}
@@ -270,7 +281,8 @@ def test_trajectory_velocities_integrate_to_the_positions(short_run):
     np.testing.assert_allclose(d[1:-1], vel[late][1:-1], rtol=2e-2, atol=1e-6)
 
 
-def test_cli_export_and_trajectory(tmp_path, capsys):
+@pytest.mark.slow   # the yourdfpy fixture
+def test_cli_export_and_trajectory(yourdfpy, tmp_path, capsys):
     (tmp_path / "s.toml").write_text(TOML)
     assert cli.main(["export", str(tmp_path / "s.toml"), "--urdf", str(tmp_path / "u" / "arm.urdf")]) == 0
     robot = yourdfpy.URDF.load(str(tmp_path / "u" / "arm.urdf"))

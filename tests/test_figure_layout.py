@@ -49,7 +49,7 @@ def _data_points(ax):
 
 def layout_problems(fig) -> list[str]:
     from matplotlib.text import Text
-    fig.canvas.draw()   # runs the layout engine
+    fig.draw_without_rendering()   # the layout engine and every position, without rasterizing
     renderer = fig.canvas.get_renderer()
     fb = fig.bbox
     out = []

@@ -54,12 +54,12 @@ def test_paper_rule_can_end_a_stall_early(paper):
     assert r.t[-1] < 20
 
 
-def test_t_eval_gives_samples_exactly_there(paper):
+def test_t_eval_gives_samples_exactly_there(paper, paper_reach):
     times = np.array([0.0, 0.1, 0.3209, 0.6, 2.0, 100.0, 500.0])
     r = armnav.simulate(paper, t_eval=times)
     np.testing.assert_array_equal(r.t, times)
     assert list(r.mode) == [1, 1, 1, 4, 5, 5, 5]
-    full = armnav.simulate(paper)
+    full = paper_reach
     np.testing.assert_allclose(r.end_effector[-1], full.end_effector[-1], rtol=1e-9)
     np.testing.assert_allclose(r.switch_times, full.switch_times, rtol=1e-12)
 

@@ -174,8 +174,8 @@ def test_a_radius_float64_cannot_resolve_names_the_threshold():
     assert "`target.radius` = 1e-12" in msg and "at least 1.2e-11" in msg and "rounding 1.2e-14" in msg
 
 
-def test_large_but_resolvable_coordinates_run_as_at_the_origin():
-    base = armnav.simulate(armnav.paper_example())
+def test_large_but_resolvable_coordinates_run_as_at_the_origin(paper_reach):
+    base = paper_reach
     far = armnav.simulate(shifted(armnav.paper_example(), 1e5))
     assert far.status == base.status == "reached"
     np.testing.assert_allclose(far.switch_times, base.switch_times, rtol=1e-4)

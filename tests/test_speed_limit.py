@@ -29,8 +29,8 @@ def _limited(vmax, sc=None):
 
 
 @pytest.fixture(scope="module")
-def free():
-    return armnav.simulate(paper_example())
+def free(paper_reach):
+    return paper_reach   # the paper example without a limit
 
 
 @pytest.fixture(scope="module")

@@ -51,6 +51,7 @@ def tuned(tmp_path_factory):
     return sc, spec, out, run_tune(sc, spec, out, workers=1)
 
 
+@pytest.mark.slow   # tuned: a study
 def test_tune_writes_best_toml_and_report(tuned, tmp_path):
     sc, spec, out, run = tuned
     trials = run.study.trials
@@ -67,6 +68,7 @@ def test_tune_writes_best_toml_and_report(tuned, tmp_path):
     assert main(["run", str(out / "best.toml"), "--t-final", "0.5", "--no-plots", "--out", str(tmp_path)]) in (0, 1)
 
 
+@pytest.mark.slow   # tuned: a study, continued
 def test_resume_continues_and_a_clash_is_an_error(tuned):
     sc, spec, out, _ = tuned
     storage = f"sqlite:///{out / 'study.db'}"     # named by the user: a clash is an error
