@@ -1,5 +1,9 @@
 import ast
 import math
+import multiprocessing.util
+import os
+import subprocess
+import sys
 from functools import lru_cache
 from pathlib import Path
 
@@ -8,6 +12,55 @@ import pytest
 
 import armnav
 from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+
+
+# -- the tiers (pyproject's markers) --------------------------------------------------------------
+# A fresh Python interpreter costs ~0.5 s of CPU and about a second here just to import numpy,
+# scipy and numba: a test that starts one (the `armnav` command, a `python -c`, the viewer's
+# worker, mkdocs), in its body or its fixtures, is `slow` and `process`. Checked on every run of
+# every tier, without timing anything: the quick tier (`-m "not slow"`) cannot grow such a test.
+_PYTHONS: list = []   # the interpreters started since the current test began
+_popen_init = subprocess.Popen.__init__
+
+
+def _is_python(args) -> bool:
+    argv = args.split() if isinstance(args, str) else [os.fsdecode(a) if isinstance(a, (bytes, os.PathLike)) else str(a)
+                                                          for a in args]
+    return bool(argv) and (argv[0] == sys.executable or os.path.basename(argv[0]).startswith("python"))
+
+
+def _counting_init(self, args, *a, **k):
+    if _is_python(args):
+        _PYTHONS.append(args)
+    _popen_init(self, args, *a, **k)
+
+
+def _counting_spawn(path, args, passfds):   # multiprocessing's spawn and forkserver (Dask's workers)
+    _PYTHONS.append(list(args))
+    return _spawnv_passfds(path, args, passfds)
+
+
+subprocess.Popen.__init__ = _counting_init
+_spawnv_passfds = multiprocessing.util.spawnv_passfds
+multiprocessing.util.spawnv_passfds = _counting_spawn
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _PYTHONS.clear()
+    yield
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    marks = {m.name for m in item.iter_markers()}
+    if call.when == "teardown" and _PYTHONS and not {"slow", "process"} <= marks and report.passed:
+        report.outcome = "failed"
+        report.longrepr = (f"{item.nodeid} started {len(_PYTHONS)} Python process(es) (first: "
+                           f"{' '.join(map(str, list(_PYTHONS[0])[:4]))} ...): mark it slow and process "
+                           f"(tests/conftest.py, pyproject's markers)")
 
 
 @pytest.fixture(scope="session")

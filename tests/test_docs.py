@@ -18,7 +18,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]   # mkdocs, mkdocs-material, mkdocstrings: the `docs` extra, in `test`
 
 pytestmark = pytest.mark.docs
-slow_site = pytest.mark.slow   # the `site` fixture builds the site and runs the gallery (~40 s)
+
+
+def slow_site(test):
+    """The `site` fixture runs `mkdocs build` (a Python process) and the gallery (~40 s)."""
+    return pytest.mark.slow(pytest.mark.process(test))
 
 
 def _hook():

@@ -248,6 +248,7 @@ def test_tune_storage_colliding_with_its_outputs_is_refused(tmp_path, capsys):
 
 
 @pytest.mark.slow
+@pytest.mark.process
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
 def test_a_report_that_cannot_be_printed_does_not_fail_the_written_run(tmp_path):
     import subprocess

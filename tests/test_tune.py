@@ -104,6 +104,8 @@ def test_interrupt_keeps_the_trials_and_writes_best(tmp_path):
     assert armnav.load_scenario(tmp_path / "best.toml").control.xi == pytest.approx(0.001)
 
 
+@pytest.mark.slow      # tune starts its spawned worker pool (fresh Pythons) before it opens the
+@pytest.mark.process   # storage, so even this refusal costs their start-up
 def test_cli_tune_bad_storage_is_one_line(tmp_path, capsys):
     code = main(["tune", "--trials", "1", "--storage", "nosuchdb://x", "--out", str(tmp_path / "o")])
     assert code == 2

@@ -36,6 +36,7 @@ BUDGET = 1.0     # seconds, for the budget test; the others have the default (10
 
 @pytest.fixture(scope="module")
 def server():
+    """The viewer on a free port; it starts its worker, a fresh Python: its tests are slow, process."""
     with Running() as srv:
         yield srv
 
@@ -57,6 +58,8 @@ def as_json(obj):
 
 # -- the API --------------------------------------------------------------------------------
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_get_scenario_is_the_served_scenario_as_its_toml_tables(server, paper):
     status, sc = request(server, "api/scenario")
     assert status == 200
@@ -64,6 +67,8 @@ def test_get_scenario_is_the_served_scenario_as_its_toml_tables(server, paper):
     assert from_dict(sc) == paper
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_simulate_answers_the_run_of_armnav_simulate(server, paper, paper_reach):
     status, run = request(server, "api/simulate", {"scenario": paper.to_dict()})
     assert status == 200
@@ -133,6 +138,8 @@ def test_a_long_arms_per_frame_arrays_stay_within_the_budget():
     assert run_payload(armnav.simulate(armnav.paper_example(t_final=5.0)))["joint_stride"] == 1
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_frames_option(server, paper):
     status, run = request(server, "api/simulate", {"scenario": paper.to_dict(), "frames": 30})
     assert status == 200 and run["frames"] == 30 and len(run["lyapunov"]) == 30
@@ -147,6 +154,8 @@ def test_frames_option(server, paper):
     (lambda d: d["landmarks"][1].update(radius=-1), "`LM2.radius`"),
     (lambda d: d["arm"].pop("lengths"), "`arm.lengths`"),
 ])
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_invalid_scenario_is_422_with_the_cli_message(server, paper, edit, field):
     d = as_json(paper.to_dict())
     edit(d)
@@ -170,6 +179,8 @@ def test_cli_prints_the_same_message(tmp_path, paper, capsys):
     assert capsys.readouterr().err.strip() == f"armnav: error: {exc.value}"
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_warnings_come_with_the_run(server, paper):
     d = as_json(paper.to_dict())
     d["landmarks"][0], d["landmarks"][1] = d["landmarks"][1], d["landmarks"][0]   # breaks Def. 3's ordering
@@ -181,6 +192,8 @@ def test_warnings_come_with_the_run(server, paper):
     assert status == 422 and "`landmarks` break Def. 3's ordering" in err["error"]
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_rk4_leaving_the_domain_is_422(server, paper):
     d = as_json(paper.to_dict())
     d["simulation"].update(method="rk4", dt=0.01)
@@ -195,11 +208,15 @@ def test_rk4_leaving_the_domain_is_422(server, paper):
     (b"\xff\xfe", "malformed JSON"),
     (b"[" * 100_000 + b"]" * 100_000, "malformed JSON"),
 ])
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_malformed_body_is_400(server, raw, why):
     status, err = request(server, "api/simulate", raw=raw)
     assert status == 400 and why in err["error"]
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_only_json_bodies_and_loopback_hosts(server, paper):
     body = json.dumps({"scenario": paper.to_dict()}).encode()
     req = urllib.request.Request(server.url + "api/simulate", data=body, headers={"content-type": "text/plain"})
@@ -216,6 +233,8 @@ def test_only_json_bodies_and_loopback_hosts(server, paper):
         assert r.status == 200
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_body_over_a_megabyte_is_413(server, paper):
     d = as_json(paper.to_dict())
     d["padding"] = "x" * (MAX_BODY + 10)
@@ -242,6 +261,7 @@ def test_body_over_a_megabyte_is_413(server, paper):
 
 
 @pytest.mark.slow
+@pytest.mark.process
 def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper, monkeypatch):
     monkeypatch.setattr(server.worker, "budget", BUDGET)
     slow = as_json(paper.to_dict())
@@ -264,6 +284,7 @@ def test_a_run_past_the_budget_is_stopped_and_the_server_stays_up(server, paper,
 
 
 @pytest.mark.slow
+@pytest.mark.process
 def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
     """A client that gives up (the page aborts a superseded request) frees the worker: the
     budget is out of the way here, so only the hang-up can stop the run."""
@@ -285,6 +306,7 @@ def test_a_run_nobody_waits_for_is_abandoned(server, paper, monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.process
 def test_a_worker_that_dies_is_replaced(server, paper):
     status, _ = request(server, "api/simulate", {"scenario": paper.to_dict()})
     assert status == 200
@@ -296,6 +318,8 @@ def test_a_worker_that_dies_is_replaced(server, paper):
     assert status == 200 and run["status"] == "reached"
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_toml_and_load_round_trip(server, paper, tmp_path):
     status, out = request(server, "api/toml", {"scenario": paper.to_dict()})
     assert status == 200 and from_dict(tomllib.loads(out["toml"])) == paper
@@ -320,6 +344,8 @@ def test_toml_and_load_round_trip(server, paper, tmp_path):
     assert status == 422 and "`" in err["error"]
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_page_is_served(server):
     with urllib.request.urlopen(server.url, timeout=30) as r:
         text = r.read().decode()
@@ -328,6 +354,8 @@ def test_page_is_served(server):
 
 # -- the form schema --------------------------------------------------------------------------
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_schema_lists_the_loaders_keys(server):
     status, sch = request(server, "api/schema")
     assert status == 200
@@ -518,6 +546,7 @@ def test_the_warm_up_compiles_everything_a_response_needs():
 
 
 @pytest.mark.slow
+@pytest.mark.process   # the worker: a fresh Python
 def test_the_budget_counts_the_run_not_the_compile():
     """A first request with obstacles, under a budget of 1 s: its run takes milliseconds, the
     compiles (or cache loads) of the clearances and L_p over the frames take longer, and are
@@ -538,6 +567,8 @@ def test_the_budget_counts_the_run_not_the_compile():
 # -- hostile requests and the server's own edges ----------------------------------------------
 
 @pytest.mark.parametrize("depth", [20, 480, 985])
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_a_deeply_nested_body_is_a_422_not_a_500(server, depth):
     deep = "[" * depth + "1" + "]" * depth
     raw = ('{"scenario": {"arm": {"base": ' + deep + '}}}').encode()
@@ -572,6 +603,8 @@ class _Records(list):
         return [r for r in self if r.levelno >= 40 or r.exc_info]
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_a_client_gone_halfway_through_its_body_logs_no_traceback(server):
     import socket
     host, port = server.url.split("//")[1].rstrip("/").split(":")
@@ -627,6 +660,8 @@ def test_running_with_a_wrong_scenario_is_a_type_error_before_binding():
         Running("x")
 
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_a_loopback_host_other_than_127_0_0_1_answers_its_own_url():
     with Running(host="127.0.0.2") as srv:
         assert srv.url.startswith("http://127.0.0.2:")
@@ -640,6 +675,7 @@ def test_a_host_that_is_not_this_machines_is_blamed_not_the_port():
 
 
 @pytest.mark.slow
+@pytest.mark.process
 @pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGHUP", 129), ("SIGINT", 0)])
 def test_view_exits_with_the_documented_code_on_each_signal(sig, code):
     from pathlib import Path
