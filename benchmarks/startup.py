@@ -112,7 +112,7 @@ def main() -> None:
     if not args.warm_only:
         print("the jit run's notice:", notice[0] if notice else "(none)")
     if args.docs and not args.warm_only:
-        write_docs(rows, b_wall)
+        write_docs(rows, b_wall, b_cpu)
 
 
 def cold_rows(rows, env, jit_env, out, notice) -> None:
@@ -133,17 +133,20 @@ WHAT = {"jit": "first `armnav run`, nothing compiled ahead (empty numba cache)",
         "--help": "`armnav --help`", "example": "`armnav example`"}
 
 
-def write_docs(rows, b_wall) -> None:
+def write_docs(rows, b_wall, b_cpu) -> None:
     """The measured table into docs/getting-started.md, between <!-- startup:table --> and
-    <!-- /startup -->, and the build time into <!-- startup:build -->."""
+    <!-- /startup -->, and the build time into <!-- startup:build -->. Wall-clock ratios are
+    the goals'; the CPU ratios beside them move less with the load of a shared machine."""
     import re
     page = Path(__file__).resolve().parents[1] / "docs" / "getting-started.md"
-    lines = ["| | B | goal |", "|---|---|---|"]
+    lines = ["| | wall | CPU | goal (wall) |", "|---|---|---|---|"]
     for name, what in WHAT.items():
         w = statistics.median(v[0] for v in rows[name])
+        c = statistics.median(v[1] for v in rows[name])
         goal = GOALS.get(name)
-        lines.append(f"| {what} | {w / b_wall:.1f} B | {'' if goal is None else f'<= {goal:g} B'} |")
-    lines.append(f"\nB = {b_wall:.2f} s here (load average {os.getloadavg()[0]:.1f}).")
+        lines.append(f"| {what} | {w / b_wall:.1f} B | {c / b_cpu:.1f} B | {'' if goal is None else f'<= {goal:g} B'} |")
+    lines.append(f"\nB = {b_wall:.2f} s of wall and {b_cpu:.2f} s of CPU time here (load average "
+                 f"{os.getloadavg()[0]:.1f}).")
     text = page.read_text()
     text = re.sub(r"(<!-- startup:table -->\n).*?(<!-- /startup -->)", lambda m: m.group(1) + "\n".join(lines) + "\n"
                   + m.group(2), text, flags=re.S)

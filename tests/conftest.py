@@ -16,17 +16,28 @@ from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
 
 # -- the tiers (pyproject's markers) --------------------------------------------------------------
 # A fresh Python interpreter costs ~0.5 s of CPU and about a second here just to import numpy,
-# scipy and numba: a test that starts one (the `armnav` command, a `python -c`, the viewer's
-# worker, mkdocs), in its body or its fixtures, is `slow` and `process`. Checked on every run of
-# every tier, without timing anything: the quick tier (`-m "not slow"`) cannot grow such a test.
+# scipy and numba: a test that starts one (the `armnav` command, a `python -c` importing armnav,
+# the viewer's worker, mkdocs, a spawned pool's workers), in its body or its fixtures, is `slow`
+# and `process`. Checked on every run of every tier, without timing anything: the quick tier
+# (`-m "not slow"`) cannot grow such a test.
 _PYTHONS: list = []   # the interpreters started since the current test began
 _popen_init = subprocess.Popen.__init__
 
 
 def _is_python(args) -> bool:
+    """Whether ``args`` starts a Python that imports what a test's process has: ``-m`` a module,
+    a script, or ``-c`` code that imports armnav or is a spawned worker (multiprocessing's
+    spawn_main re-imports the parent's modules). A library's own probe in ``-c`` (pyGLFW's, on
+    mujoco's first import) and multiprocessing's resource tracker import next to nothing, and
+    start once per process, whichever test comes first: they do not count."""
     argv = args.split() if isinstance(args, str) else [os.fsdecode(a) if isinstance(a, (bytes, os.PathLike)) else str(a)
                                                           for a in args]
-    return bool(argv) and (argv[0] == sys.executable or os.path.basename(argv[0]).startswith("python"))
+    if not argv or not (argv[0] == sys.executable or os.path.basename(argv[0]).startswith("python")):
+        return False
+    if "-c" in argv[1:-1]:
+        code = argv[argv.index("-c") + 1]
+        return "armnav" in code or "spawn_main" in code
+    return True
 
 
 def _counting_init(self, args, *a, **k):
@@ -36,7 +47,8 @@ def _counting_init(self, args, *a, **k):
 
 
 def _counting_spawn(path, args, passfds):   # multiprocessing's spawn and forkserver (Dask's workers)
-    _PYTHONS.append(list(args))
+    if _is_python(args):
+        _PYTHONS.append(list(args))
     return _spawnv_passfds(path, args, passfds)
 
 

@@ -287,6 +287,7 @@ def _request(srv, path, body=None):
 
 
 @pytest.mark.slow
+@pytest.mark.process   # the viewer's worker
 def test_viewer_serves_and_runs_several_arms(three_result):
     pytest.importorskip("starlette")
     pytest.importorskip("uvicorn")
@@ -313,6 +314,7 @@ def test_viewer_serves_and_runs_several_arms(three_result):
 
 @pytest.mark.browser
 @pytest.mark.slow
+@pytest.mark.process   # the viewer's worker
 def test_report_and_viewer_draw_every_arm_in_a_browser(three_result, tmp_path):
     import os
     import shutil

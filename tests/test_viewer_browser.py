@@ -12,7 +12,7 @@ import pytest
 
 import armnav
 
-pytestmark = [pytest.mark.browser, pytest.mark.slow]   # Chromium through Playwright
+pytestmark = [pytest.mark.browser, pytest.mark.slow, pytest.mark.process]   # Chromium through Playwright; the viewer's worker
 pytest.importorskip("starlette")
 pytest.importorskip("uvicorn")
 sync_api = pytest.importorskip("playwright.sync_api")
