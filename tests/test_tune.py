@@ -90,6 +90,7 @@ def test_a_rerun_into_the_folders_own_study_starts_afresh_and_says_so(tmp_path):
     assert len(run.study.trials) == 1 and (tmp_path / "best.toml").is_file()
 
 
+@pytest.mark.slow   # a study (and, alone, Optuna's import): 1.5 s of CPU
 def test_interrupt_keeps_the_trials_and_writes_best(tmp_path):
     sc = armnav.paper_example(t_final=T_FINAL)
 
