@@ -1,10 +1,78 @@
+import ast
 import math
+import multiprocessing.util
+import os
+import subprocess
+import sys
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import armnav
 from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+
+
+# -- the tiers (pyproject's markers) --------------------------------------------------------------
+# A fresh Python interpreter costs ~0.5 s of CPU and about a second here just to import numpy,
+# scipy and numba: a test that starts one (the `armnav` command, a `python -c` importing armnav,
+# the viewer's worker, mkdocs, a spawned pool's workers), in its body or its fixtures, is `slow`
+# and `process`. Checked on every run of every tier, without timing anything: the quick tier
+# (`-m "not slow"`) cannot grow such a test.
+_PYTHONS: list = []   # the interpreters started since the current test began
+_popen_init = subprocess.Popen.__init__
+
+
+def _is_python(args) -> bool:
+    """Whether ``args`` starts a Python that imports what a test's process has: ``-m`` a module,
+    a script, or ``-c`` code that imports armnav or is a spawned worker (multiprocessing's
+    spawn_main re-imports the parent's modules). A library's own probe in ``-c`` (pyGLFW's, on
+    mujoco's first import) and multiprocessing's resource tracker import next to nothing, and
+    start once per process, whichever test comes first: they do not count."""
+    argv = args.split() if isinstance(args, str) else [os.fsdecode(a) if isinstance(a, (bytes, os.PathLike)) else str(a)
+                                                          for a in args]
+    if not argv or not (argv[0] == sys.executable or os.path.basename(argv[0]).startswith("python")):
+        return False
+    if "-c" in argv[1:-1]:
+        code = argv[argv.index("-c") + 1]
+        return "armnav" in code or "spawn_main" in code
+    return True
+
+
+def _counting_init(self, args, *a, **k):
+    if _is_python(args):
+        _PYTHONS.append(args)
+    _popen_init(self, args, *a, **k)
+
+
+def _counting_spawn(path, args, passfds):   # multiprocessing's spawn and forkserver (Dask's workers)
+    if _is_python(args):
+        _PYTHONS.append(list(args))
+    return _spawnv_passfds(path, args, passfds)
+
+
+subprocess.Popen.__init__ = _counting_init
+_spawnv_passfds = multiprocessing.util.spawnv_passfds
+multiprocessing.util.spawnv_passfds = _counting_spawn
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _PYTHONS.clear()
+    yield
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    marks = {m.name for m in item.iter_markers()}
+    if call.when == "teardown" and _PYTHONS and not {"slow", "process"} <= marks and report.passed:
+        report.outcome = "failed"
+        report.longrepr = (f"{item.nodeid} started {len(_PYTHONS)} Python process(es) (first: "
+                           f"{' '.join(map(str, list(_PYTHONS[0])[:4]))} ...): mark it slow and process "
+                           f"(tests/conftest.py, pyproject's markers)")
 
 
 @pytest.fixture(scope="session")
@@ -21,6 +89,25 @@ def paper_reach(paper):
 def paper_rule(paper):
     sc = paper.replace(control=Control(xi=0.001, gain=0.05, tau=1e-5, switching="paper"))
     return armnav.simulate(sc)
+
+
+@lru_cache(maxsize=None)
+def parsed(path: Path) -> ast.Module:
+    """A source file's tree, parsed once per session: the static checks (tests/test_layering.py,
+    tests/test_one_owner.py) only read the trees."""
+    return ast.parse(path.read_text(), str(path))
+
+
+_WALKED: dict[int, tuple] = {}
+
+
+def walk(node) -> tuple:
+    """ast.walk(node) as a tuple, walked once per node of a tree from parsed() (which keeps the
+    trees, hence their ids, for the session)."""
+    key = id(node)
+    if key not in _WALKED:
+        _WALKED[key] = tuple(ast.walk(node))
+    return _WALKED[key]
 
 
 def random_arm_model(rng, n):
@@ -86,14 +173,27 @@ class _Stub:
         self.arm = arm
 
 
+def run_cli(argv, capsys):
+    """`armnav argv` in this process: (exit code, stdout, stderr). argparse's own errors exit
+    from parse_args (SystemExit), as the command would; the real entry point is tests/test_cli.py's."""
+    from armnav.cli import main
+    capsys.readouterr()
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
 @pytest.fixture
 def second_run_raises(monkeypatch):
     """Patch simulate (in the driver and the batch path) so that the second scenario it sees
     always raises ValueError(message), whichever path runs it; call it with the message."""
-    import sys
+    from importlib import import_module   # not armnav.simulate, which is the function
 
     def patch(message):
-        real = sys.modules["armnav.simulate"].simulate
+        real = import_module("armnav.simulate").simulate
         seen = []
 
         def flaky(sc, **kw):
@@ -102,6 +202,6 @@ def second_run_raises(monkeypatch):
             if seen.index(sc) == 1:
                 raise ValueError(message)
             return real(sc, **kw)
-        monkeypatch.setattr(sys.modules["armnav.simulate"], "simulate", flaky)
-        monkeypatch.setattr(sys.modules["armnav.batch"], "simulate", flaky)
+        monkeypatch.setattr(import_module("armnav.simulate"), "simulate", flaky)
+        monkeypatch.setattr(import_module("armnav.batch"), "simulate", flaky)
     return patch
