@@ -105,10 +105,10 @@ def test_interrupt_keeps_the_trials_and_writes_best(tmp_path):
     assert armnav.load_scenario(tmp_path / "best.toml").control.xi == pytest.approx(0.001)
 
 
-@pytest.mark.slow      # tune starts its spawned worker pool (fresh Pythons) before it opens the
-@pytest.mark.process   # storage, so even this refusal costs their start-up
-def test_cli_tune_bad_storage_is_one_line(tmp_path, capsys):
-    code = main(["tune", "--trials", "1", "--storage", "nosuchdb://x", "--out", str(tmp_path / "o")])
+@pytest.mark.parametrize("url", ["nosuchdb://x", "not a url", "mysql+nosuchdriver://u@h/db"])
+def test_cli_tune_bad_storage_is_one_line_before_any_worker(tmp_path, capsys, url):
+    # no worker pool starts for it (the conftest counts the Pythons a test starts)
+    code = main(["tune", "--trials", "1", "--storage", url, "--out", str(tmp_path / "o")])
     assert code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "`--storage`" in err

@@ -149,6 +149,18 @@ def _shown(url: str) -> str:
         return url
 
 
+def check_storage(storage: str) -> None:
+    """A storage URL SQLAlchemy cannot parse, or whose dialect or database driver is not
+    installed, is one line before any worker starts (nothing is connected or created here;
+    an unreachable server is found when the study opens)."""
+    from sqlalchemy.engine import make_url
+    try:
+        dialect = make_url(storage).get_dialect()
+        (getattr(dialect, "import_dbapi", None) or dialect.dbapi)()
+    except Exception as exc:  # noqa: BLE001 - bad URL, unknown dialect, missing driver
+        raise ScenarioError(f"`--storage` {short(_shown(storage))}: {type(exc).__name__}: {exc}".split("\n")[0]) from None
+
+
 def open_study(tuning: _Tuning, storage: str, resume: bool, own: bool = False):
     """Create the study (or, with ``resume``, load it or create it if missing). ``own``: the
     storage is the output folder's own study.db, where a study of the same name is replaced
@@ -249,6 +261,8 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             raise ScenarioError(f"`--storage` {storage!r} is the scenario file this command reads; name "
                                 f"another database file")
     optuna = _optuna()
+    if storage is not None:
+        check_storage(storage)
     executor.check_workers(workers, scheduler)   # input errors before the compile notice
     if on_start is not None:
         on_start()
