@@ -51,6 +51,7 @@ def tuned(tmp_path_factory):
     return sc, spec, out, run_tune(sc, spec, out, workers=1)
 
 
+@pytest.mark.slow   # tuned: a study
 def test_tune_writes_best_toml_and_report(tuned, tmp_path):
     sc, spec, out, run = tuned
     trials = run.study.trials
@@ -67,6 +68,7 @@ def test_tune_writes_best_toml_and_report(tuned, tmp_path):
     assert main(["run", str(out / "best.toml"), "--t-final", "0.5", "--no-plots", "--out", str(tmp_path)]) in (0, 1)
 
 
+@pytest.mark.slow   # tuned: a study, continued
 def test_resume_continues_and_a_clash_is_an_error(tuned):
     sc, spec, out, _ = tuned
     storage = f"sqlite:///{out / 'study.db'}"     # named by the user: a clash is an error
@@ -88,6 +90,7 @@ def test_a_rerun_into_the_folders_own_study_starts_afresh_and_says_so(tmp_path):
     assert len(run.study.trials) == 1 and (tmp_path / "best.toml").is_file()
 
 
+@pytest.mark.slow   # a study (and, alone, Optuna's import): 1.5 s of CPU
 def test_interrupt_keeps_the_trials_and_writes_best(tmp_path):
     sc = armnav.paper_example(t_final=T_FINAL)
 
@@ -102,8 +105,10 @@ def test_interrupt_keeps_the_trials_and_writes_best(tmp_path):
     assert armnav.load_scenario(tmp_path / "best.toml").control.xi == pytest.approx(0.001)
 
 
-def test_cli_tune_bad_storage_is_one_line(tmp_path, capsys):
-    code = main(["tune", "--trials", "1", "--storage", "nosuchdb://x", "--out", str(tmp_path / "o")])
+@pytest.mark.parametrize("url", ["nosuchdb://x", "not a url", "mysql+nosuchdriver://u@h/db"])
+def test_cli_tune_bad_storage_is_one_line_before_any_worker(tmp_path, capsys, url):
+    # no worker pool starts for it (the conftest counts the Pythons a test starts)
+    code = main(["tune", "--trials", "1", "--storage", url, "--out", str(tmp_path / "o")])
     assert code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "`--storage`" in err

@@ -103,8 +103,20 @@ class ArmsModel:
         tp, toff = self.term_params
         return tp.copy(), toff
 
+    @cached_property
+    def _prms(self) -> dict:
+        return {}
+
     def prm(self, modes) -> np.ndarray:
-        """The layout and every arm's mode scalars (``terms.arms``) for the modes (K,)."""
+        """The layout and every arm's mode scalars (``terms.arms``) for the modes (K,); made
+        once per combination of modes (the compiled functions only read it)."""
+        key = tuple(int(p) for p in modes)
+        out = self._prms.get(key)
+        if out is None:
+            out = self._prms[key] = self._make_prm(key)
+        return out
+
+    def _make_prm(self, modes) -> np.ndarray:
         k = self.k
         tps, _ = self._terms
         out = np.zeros(_arms.HEAD + _arms.AB * k)
@@ -150,6 +162,11 @@ class ArmsModel:
             raise NotImplementedError("several arms run with the package's own terms and joint types only")
         from ..integrators import _rodas_arms
         return _rodas_arms
+
+
+def point_name(j: int, n: int) -> str:
+    """What point j (0..n) of an n-link arm is, in a sentence: the base, joint j+1, the end effector."""
+    return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
 
 
 def _default_terms():

@@ -23,6 +23,7 @@ from ..scenario import landmark_label
 from ..status import Status, message as _message
 from ..switching import disk_gap, target_gap
 from ..terms import arms as _arms
+from .model import point_name as _point_name
 
 LYAPUNOV_RTOL = 1e-6   # as armnav.simulate's
 WORST = (Status.REACHED, Status.TIMEOUT, Status.STALLED, Status.FAILED)   # better first
@@ -185,10 +186,6 @@ class ArmsResult:
         write_text(path, dumps(self.summary(), indent=2) + "\n")
 
 
-def _point_name(j: int, n: int) -> str:
-    return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
-
-
 def arm_clearances(model, combos, t, y, combo):
     """Per sample, the smallest d - r_a - r_b over every link of one arm and every point of
     another (``terms.arms.arm_gaps_many``), and where the smallest of all is: (gaps (k,), where
@@ -212,7 +209,7 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
     """Arm a's one-arm Result on the common times. Its ``lyapunov`` is L_a, whose own check
     (``lyapunov_nonincreasing``, ``lyapunov_max_rise``) is a report only: the proof is on the
     sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster."""
-    pos = sc.arm.chain.positions(q)
+    pos = m.chain.positions(q)
     x = pos[:, -1, :]
     margin = margins_min_many(m, q)
     clearance, min_clearance, kept = None, None, True
@@ -325,6 +322,9 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
         per.append(float(np.min(margins_min_many(m, q[None, :]))))
     from ..outcome import obstacle_contact
     modes = combos[combo_end]
+    if kind == "contact":   # rk4's next step would cross a moving obstacle: (arm, link, obstacle, dt)
+        a, i, k, dt = why
+        return a, obstacle_contact(scenario.arms[a], model.bare[a], t_end, model.split(y_end)[a], modes[a], (i, k, dt))
     for a, (sc, bare, q) in enumerate(zip(scenario.arms, model.bare, model.split(y_end))):
         why_a = obstacle_contact(sc, bare, t_end, q, modes[a])   # a moving obstacle outran it
         if why_a is not None:
@@ -411,7 +411,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     else:
         message = _message("arms_worst", a=worst + 1, message=records[worst].message)
     if not ok:
-        message += _message("bug_lyapunov", rise=rise)
+        message += _message("rk4_lyapunov" if method == "rk4" else "bug_lyapunov", rise=rise)
     out = ArmsResult(scenario=scenario, status=status, message=message, t=t, arms=records, lyapunov=lyap,
                      lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, min_arm_clearance=min_gap,
                      arm_clearance_at=where, domain_kept=domain_kept, method=method, nfev=nfev, njev=njev,

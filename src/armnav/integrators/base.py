@@ -74,6 +74,9 @@ class Segment:
     integrator evaluated the right-hand side anyway: end effector x, y, L_p, |dX/dt|, the
     largest |v_i| of the joints whose state is an angle and of those whose state is a length
     (0 without any; the compiled path; see ``_rodas_kernel.FX``..``FVLEN``).
+    ``contact`` (arm, link, obstacle), 0-based (arm 0 for one arm), when a fixed-step
+    integrator stopped (``success`` False) because its next step would cross that moving
+    obstacle with that link (rk4; :class:`armnav.dynamics.Outside`).
     """
 
     t: np.ndarray
@@ -86,3 +89,4 @@ class Segment:
     success: bool = True
     message: str = ""
     facts: np.ndarray | None = None
+    contact: tuple[int, int, int] | None = None

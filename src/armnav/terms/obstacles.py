@@ -92,16 +92,24 @@ def center(tp, r, t):
 
 
 @njit(inline="always", **_JIT)
-def _pair_value_grad(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, gp):
-    """Link i (from (ax, ay) along (ux, uy)) against one obstacle (centre, R, beta): beta / W
-    and W, and gp += its gradient over the link's ends."""
+def link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta):
+    """One link (from (ax, ay) along (ux, uy), inv_uu = 1/|u|^2) against one disk (o, R = rr):
+    (psi = beta / W, W, c = dpsi/dW, e = Q - o, s*), so that dpsi/dA = c (1 - s*) e,
+    dpsi/dB = c s* e and dpsi/do = -c e."""
     sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) * inv_uu))
     ex = ax + sp * ux - ox
     ey = ay + sp * uy - oy
     w = 0.5 * (ex * ex + ey * ey - rr * rr)
     iw = 1.0 / w
     qq = beta * iw
-    c = -qq * iw
+    return qq, w, -qq * iw, ex, ey, sp
+
+
+@njit(inline="always", **_JIT)
+def _pair_value_grad(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, gp):
+    """Link i (from (ax, ay) along (ux, uy)) against one obstacle (centre, R, beta): beta / W
+    and W, and gp += its gradient over the link's ends."""
+    qq, w, c, ex, ey, sp = link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta)
     gp[0, i] += c * (1.0 - sp) * ex
     gp[1, i] += c * (1.0 - sp) * ey
     gp[0, i + 1] += c * sp * ex
@@ -172,16 +180,18 @@ def _pair_hess(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, scale, hb):
     iw = 1.0 / w
     c1 = -beta * iw * iw * scale
     c2 = -2.0 * c1 * iw
-    s0 = 1.0 - sp
-    # dW over (A_x, A_y, B_x, B_y), and f_Ps where the projection is interior
+    ch = -c1 * inv_uu if interior else 0.0
+    link_blocks(i, c1, c2, ch, ex, ey, ux, uy, 1.0 - sp, sp, hb)
+
+
+@njit(inline="always", **_JIT)
+def link_blocks(i, c1, c2, ch, ex, ey, ux, uy, s0, sp, hb):
+    """hb += the point blocks over link i's ends A = P_i, B = P_{i+1} of one pair, from the
+    pieces of :func:`segment_disk` (layout of :func:`armnav.terms.chain.pull_back_hess`)."""
+    # dW over (A_x, A_y, B_x, B_y), and f_Ps (its part vanishes with ch where the projection is clamped)
     g0, g1, g2, g3 = s0 * ex, s0 * ey, sp * ex, sp * ey
-    if interior:
-        ch = -c1 * inv_uu
-        f0, f1 = -ex + s0 * ux, -ey + s0 * uy
-        f2, f3 = ex + sp * ux, ey + sp * uy
-    else:
-        ch = 0.0
-        f0 = f1 = f2 = f3 = 0.0
+    f0, f1 = -ex + s0 * ux, -ey + s0 * uy
+    f2, f3 = ex + sp * ux, ey + sp * uy
     aa = c1 * s0 * s0
     ab = c1 * s0 * sp
     bb = c1 * sp * sp
