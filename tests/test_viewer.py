@@ -675,3 +675,52 @@ def test_the_payload_carries_the_runs_own_minimum_clearance():
     assert low["value"] == res.min_clearance <= min(run["clearance"])
     assert res.t[0] <= low["t"] <= res.t[-1] and 0 <= low["u"] <= 1
     assert run_payload(armnav.simulate(armnav.paper_example(t_final=1.0)))["clearance_min"] is None
+
+
+# -- adding an arm (armnav.viewer.arms) -------------------------------------------------------
+
+def test_add_arm_turns_one_arm_into_two_that_load_back(server, paper):
+    from armnav.arms.scenario import ArmsScenario
+    from armnav.viewer.arms import start_gap
+    status, out = request(server, "api/add-arm", {"scenario": paper.to_dict()})
+    assert status == 200, out
+    data = out["scenario"]
+    assert "arm" not in data and "landmarks" not in data and "gain" not in data["control"]
+    first, second = data["arms"]
+    assert first["gain"] == paper.control.gain and first["base"] == list(paper.arm.base)
+    assert [lm["center"] for lm in first["landmarks"]] == [list(lm.center) for lm in paper.landmarks]
+    # the copy: the same arm and task, moved as one
+    dx, dy = np.subtract(second["base"], first["base"])
+    assert math.hypot(dx, dy) >= sum(paper.arm.lengths) - 1e-9
+    for a, b in zip(first["landmarks"] + [first["target"]], second["landmarks"] + [second["target"]]):
+        np.testing.assert_allclose(np.subtract(b["center"], a["center"]), [dx, dy], atol=1e-5)
+    assert second["initial_angles"] == first["initial_angles"] and second["gain"] == first["gain"]
+    sc = from_dict(tomllib.loads(request(server, "api/toml", {"scenario": data})[1]["toml"]))
+    assert isinstance(sc, ArmsScenario) and sc.n_arms == 2
+    assert start_gap(sc, 1) >= 0.1 * sum(paper.arm.lengths)      # clear, not just apart
+    # one arm of [[arms]] loads; a third arm goes where it is clear of both
+    assert from_dict({**data, "arms": data["arms"][:1]}).n_arms == 1
+    status, out = request(server, "api/add-arm", {"scenario": data})
+    assert status == 200 and from_dict(out["scenario"]).n_arms == 3
+
+
+def test_add_arm_keeps_clear_of_obstacles_and_says_when_it_cannot(paper, monkeypatch):
+    from armnav.viewer import arms
+    from armnav.viewer.arms import add_arm
+    examples = os.path.join(os.path.dirname(__file__), "..", "examples")
+    data = as_json(from_dict(tomllib.load(open(os.path.join(examples, "two_arms.toml"), "rb"))).to_dict())
+    data["obstacles"] = [{"center": [4.3, -2.9], "radius": 0.5}]   # where the third arm would go
+    out = add_arm(data)
+    sc = from_dict(out)
+    base = np.array(out["arms"][2]["base"])
+    assert sc.n_arms == 3 and np.hypot(*(base - [4.3, -2.9])) > 0.5
+    # nowhere clear: only bases on top of the last arm's are tried
+    monkeypatch.setattr(arms, "RINGS", (0.01,))
+    with pytest.raises(armnav.ScenarioError, match=r"^`arms`: no place found for another arm .* arms\[1\]'s reach "
+                                                   r".*24 tried; the first said: `arms\[.\].initial_angles`: .* overlap"):
+        add_arm(data)
+    monkeypatch.undo()
+    bad = paper.to_dict()
+    bad["control"]["gain"] = "abc"
+    with pytest.raises(armnav.ScenarioError, match=r"^`control.gain` must be a number"):
+        add_arm(bad)

@@ -6,6 +6,8 @@
     POST /api/simulate     {"scenario": {...}, "frames"?: n} -> the run (armnav.viewer.payload)
     POST /api/toml         {"scenario": {...}} -> {"toml": "..."}
     POST /api/load         {"toml": "..."} -> {"scenario": {...}}
+    POST /api/add-arm      {"scenario": {...}} -> {"scenario": {...}}: [[arms]] with one arm more
+                           (armnav.viewer.arms)
 
 Errors are ``{"error": "..."}``: 400 malformed JSON or body, 413 a body over 1 MB, 415 a body
 that does not say it is JSON, 422 an
@@ -155,6 +157,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
         Route("/api/simulate", endpoint("simulate"), methods=["POST"]),
         Route("/api/toml", endpoint("toml"), methods=["POST"]),
         Route("/api/load", endpoint("load"), methods=["POST"]),
+        Route("/api/add-arm", endpoint("add_arm"), methods=["POST"]),
     ], lifespan=lifespan, middleware=[Middleware(TrustedHostMiddleware, allowed_hosts=hosts or ["*"])])
     app.state.viewer = state
     return app

@@ -7,7 +7,8 @@ the server then starts a fresh one and stays up. Validation happens in the child
 hostile scenario (a million links, say) costs the worker, never the server.
 
 A job is a dict: ``{"kind": "simulate", "scenario": {...}, "frames": int | None}``,
-``{"kind": "toml", "scenario": {...}}`` or ``{"kind": "load", "toml": "..."}``. The answer is
+``{"kind": "toml", "scenario": {...}}``, ``{"kind": "add_arm", "scenario": {...}}`` or
+``{"kind": "load", "toml": "..."}``. The answer is
 (HTTP status, JSON text); see :func:`handle`.
 """
 
@@ -47,6 +48,9 @@ def handle(job: dict) -> tuple[int, str]:
             if kind == "load":
                 sc = from_dict(loads_tables(job["toml"]))   # the file loader's checks (depth, huge integers)
                 return 200, to_json({"scenario": sc.to_dict(), "warnings": _messages(caught)})
+            if kind == "add_arm":   # the scenario with another arm (armnav.viewer.arms)
+                from .arms import add_arm
+                return 200, to_json({"scenario": add_arm(job["scenario"]), "warnings": _messages(caught)})
             sc = from_dict(job["scenario"])
             if kind == "toml":
                 return 200, to_json({"toml": sc.to_toml(), "warnings": _messages(caught)})
