@@ -326,3 +326,112 @@ def test_the_clearance_plot_shows_and_marks_the_runs_own_minimum(view):
     assert dot.locator("title").text_content().startswith(f"min clearance {float(f'{low:.4g}'):g}")
     # the mark is the plot's lowest point: no frame's clearance is drawn below it
     assert view.js("Math.min(...window.armnav.run.clearance)") >= low - 1e-12
+
+
+# -- several arms: adding and removing arms, landmarks, obstacles --------------------------------
+
+def open_two_arms(view):
+    """The page on examples/two_arms.toml, loaded through the form's file input."""
+    view.open()
+    runs = view.runs()
+    view.testid("load-file").set_input_files(os.path.join(EXAMPLES, "two_arms.toml"))
+    view.wait_runs(runs + 1)
+    assert view.js("window.armnav.run.arms.length") == 2
+    return view
+
+
+def downloaded(view):
+    """The scenario the page's "download TOML" gives, read back by the loader (as `armnav run` reads it)."""
+    with view.page.expect_download() as dl:
+        view.testid("download").click()
+    return armnav.from_dict(tomllib.loads(open(dl.value.path()).read()))
+
+
+def test_add_an_arm_to_the_paper_example_and_remove_it_again(view, paper):
+    view.open()
+    runs = view.runs()
+    assert view.testid("arm-1-base").count() == 0
+    view.testid("add-arm").click()
+    view.wait_runs(runs + 1)
+    run = view.js("window.armnav.run")
+    assert len(run["arms"]) == 2 and run["status"] in ("reached", "stalled", "timeout", "failed")
+    sc = view.js("window.armnav.scenario")
+    assert "arm" not in sc and "landmarks" not in sc and "gain" not in sc["control"]
+    assert [a["gain"] for a in sc["arms"]] == [paper.control.gain] * 2
+    assert sc["arms"][0]["base"] == list(paper.arm.base) and sc["arms"][1]["base"] != sc["arms"][0]["base"]
+    for name in ("arm-1-base", "arm-2-base", "arm-2-landmark-4", "arm-2-target", "arm-1", "arm-2", "remove-arm-2"):
+        assert view.testid(name).count() == 1, name
+    assert view.testid("arms-note").text_content().startswith("2 arms")
+    back = downloaded(view)
+    assert back.n_arms == 2 and back.arms[0] == paper.replace(tables={})
+    assert back.to_dict()["arms"] == sc["arms"]
+    # remove arm 2: one arm of [[arms]] stays (no remove button on the last one), and loads back
+    view.testid("remove-arm-2").click()
+    view.wait_runs(runs + 2)
+    assert view.js("window.armnav.run.arms.length") == 1
+    assert view.testid("arm-2-base").count() == 0 and view.testid("remove-arm-1").count() == 0
+    back = downloaded(view)
+    assert back.n_arms == 1 and back.arms[0] == paper.replace(tables={})
+    assert view.errors == []
+
+
+def test_add_and_remove_a_landmark_of_arm_2(view):
+    open_two_arms(view)
+    runs = view.runs()
+    start = view.js("window.armnav.run.arms[1].end_effector[0]")
+    target = view.js("window.armnav.scenario.arms[1].target.center")
+    assert view.testid("arm-2-landmark-1").count() == 0
+    view.testid("arm-2-add-landmark").click()
+    view.wait_runs(runs + 1)
+    run = view.js("window.armnav.run")
+    assert [a["n_landmarks"] for a in run["arms"]] == [1, 1]
+    lm = view.js("window.armnav.scenario.arms[1].landmarks[0].center")
+    np.testing.assert_allclose(lm, (np.array(start) + target) / 2, atol=2e-3)   # halfway from its start
+    assert run["scenario"]["arms"][1]["landmarks"][0]["center"] == lm
+    assert view.testid("arm-2-landmark-1").count() == 1 and view.testid("arm-1-landmark-1").count() == 1
+    assert downloaded(view).arms[1].landmarks[0].center == tuple(lm)
+    view.testid("arm-2-remove-landmark-1").click()
+    view.wait_runs(runs + 2)
+    assert [a["n_landmarks"] for a in view.js("window.armnav.run.arms")] == [1, 0]
+    assert view.testid("arm-2-landmark-1").count() == 0 and view.testid("arm-1-landmark-1").count() == 1
+    assert view.errors == []
+
+
+def test_add_an_obstacle_among_several_arms(view):
+    open_two_arms(view)
+    runs = view.runs()
+    view.testid("add-obstacle").click()
+    view.wait_runs(runs + 1)       # a good run: the obstacle keeps clear of both arms at the start
+    run = view.js("window.armnav.run")
+    assert len(run["scenario"]["obstacles"]) == 1 and len(run["arms"]) == 2
+    assert view.testid("obstacle-1").count() == 1 and view.testid("plot-clearance").count() == 1
+    assert downloaded(view).obstacles[0].center == tuple(run["scenario"]["obstacles"][0]["center"])
+    view.testid("remove-obstacle-1").click()
+    view.wait_runs(runs + 2)
+    assert view.testid("obstacle-1").count() == 0
+    assert view.errors == []
+
+
+def test_bad_arm_edits_show_the_servers_message(view):
+    open_two_arms(view)
+    runs = view.runs()
+    base = view.testid("field-arms[1].base")
+    base.fill("[0.5, 0.3]")         # arm 2's base onto arm 1's first link
+    base.press("Enter")
+    view.wait_done()
+    err = view.testid("error-arms[1].base").text_content()
+    assert err.startswith("`arms[") and "overlap at the start" in err, err
+    assert view.runs() == runs and view.js("window.armnav.run.scenario.arms[1].base") == [3.5, 0.0]
+    base.fill("[3.5, 0.0]")
+    base.press("Enter")
+    view.wait_runs(runs + 1)
+    assert view.testid("error-arms[1].base").text_content() == ""
+    # a scenario the loader refuses cannot take another arm: the message under "add an arm"
+    gain = view.testid("field-arms[0].gain")
+    gain.fill("abc")
+    gain.press("Enter")
+    view.wait_done()
+    view.testid("add-arm").click()
+    view.page.wait_for_function("document.querySelector('[data-testid=error-arms]').textContent !== ''", timeout=TIMEOUT)
+    assert view.testid("error-arms").text_content() == "`arms[0].gain` must be a number, got 'abc'"
+    assert view.js("window.armnav.scenario.arms.length") == 2

@@ -489,66 +489,78 @@
     const ed = $("editor"), sc = S.scenario, sch = S.schema;
     ed.replaceChildren();
     S.inputs = new Map();
-    const items = (name, list, title, canRemove, onAdd) => {
+    // a list of disks with their fields, remove and add buttons; in a scenario of several arms
+    // arm a's landmarks and target are under arms[a]. and their test ids start arm-a-
+    const items = (name, list, title, canRemove, onAdd, { parent = ed, where = "", tag = "" } = {}) => {
       const fs = html("fieldset", {}, html("legend", { text: title }));
+      const one = name === "landmarks" ? "landmark" : "obstacle";
       list.forEach((_, i) => {
-        const path = name === "target" ? "target" : `${name}[${i}]`;
-        const label = name === "landmarks" ? `landmark ${i + 1}` : name === "obstacles" ? `obstacle ${i + 1}` : "target";
-        const head = html("div", { class: "item-head" }, html("span", { text: label }));
+        const path = name === "target" ? where + "target" : `${where}${name}[${i}]`;
+        const head = html("div", { class: "item-head" }, html("span", { text: name === "target" ? "target" : `${one} ${i + 1}` }));
         if (canRemove) {
-          head.append(html("button", { type: "button", class: "small", "data-testid": `remove-${name === "landmarks" ? "landmark" : "obstacle"}-${i + 1}`,
-                                       text: "remove", onclick: () => { sc[name].splice(i, 1); S.edited = { label: path, err: fsErr }; refresh(); } }));
+          head.append(html("button", { type: "button", class: "small", "data-testid": `${tag}remove-${one}-${i + 1}`,
+                                       text: "remove", onclick: () => { list.splice(i, 1); S.edited = { label: path, err: fsErr }; refresh(); } }));
         }
         const box = html("div", { class: "item" }, head);
         for (const spec of sch.items[name]) box.append(fieldRow(spec, `${path}.${spec.key}`));
         fs.append(box);
       });
-      const fsErr = html("div", { class: "error" });
+      const fsErr = html("div", { class: "error", "data-testid": `${tag}error-${name}` });
       if (onAdd) fs.append(html("div", { class: "buttons" },
-        html("button", { type: "button", "data-testid": `add-${name === "landmarks" ? "landmark" : "obstacle"}`,
-                         text: `add ${name === "landmarks" ? "a landmark" : "an obstacle"}`,
-                         onclick: () => { onAdd(); S.edited = { label: name, err: fsErr }; refresh(); } })));
+        html("button", { type: "button", "data-testid": `${tag}add-${one}`, text: `add ${name === "landmarks" ? "a landmark" : "an obstacle"}`,
+                         onclick: () => { onAdd(); S.edited = { label: where + name, err: fsErr }; refresh(); } })));
       fs.append(fsErr);
-      ed.append(fs);
+      parent.append(fs);
     };
-    if (many()) {   // several arms: each arm's keys, landmarks and target; the shared tables and obstacles
-      ed.append(html("p", { class: "note", "data-testid": "arms-note",
-                            text: `${sc.arms.length} arms ([[arms]]): drag or edit any arm's landmarks, target or base; ` +
-                                  "landmarks are added and removed in the file (download, edit, load)." }));
-      sc.arms.forEach((arm, a) => {
-        const fs = html("fieldset", { "data-testid": `arm-${a + 1}-fields` }, html("legend", { text: `arm ${a + 1}` }));
-        for (const spec of sch.arms.arm) fs.append(fieldRow(spec, `arms[${a}].${spec.key}`));
-        const disks = (arm.landmarks || []).map((_, i) => [`landmark ${i + 1}`, `arms[${a}].landmarks[${i}]`, "landmarks"]);
-        for (const [label, path, kind] of disks.concat([["target", `arms[${a}].target`, "target"]])) {
-          const box = html("div", { class: "item" }, html("div", { class: "item-head" }, html("span", { text: label })));
-          for (const spec of sch.items[kind]) box.append(fieldRow(spec, `${path}.${spec.key}`));
-          fs.append(box);
-        }
-        ed.append(fs);
-      });
-      sc.obstacles = sc.obstacles || [];
-      items("obstacles", sc.obstacles, "Obstacles", true, null);
-      for (const [name, specs] of [["control", sch.arms.control], ["simulation", sch.tables.simulation]]) {
+    const tables = (list) => {
+      for (const [name, specs] of list) {
         const fs = html("fieldset", {}, html("legend", { text: `[${name}]` }));
         for (const spec of specs) fs.append(fieldRow(spec, `${name}.${spec.key}`));
         ed.append(fs);
       }
-      fileFieldset(ed);
-      updateScene();
-      return;
-    }
-    sc.landmarks = sc.landmarks || [];
-    items("landmarks", sc.landmarks, "Landmarks (in visiting order)", true, addLandmark);
-    items("target", [sc.target], "Target", false, null);
+    };
     sc.obstacles = sc.obstacles || [];
-    items("obstacles", sc.obstacles, "Obstacles", true, addObstacle);
-    for (const [name, specs] of Object.entries(sch.tables)) {
-      const fs = html("fieldset", {}, html("legend", { text: `[${name}]` }));
-      for (const spec of specs) fs.append(fieldRow(spec, `${name}.${spec.key}`));
-      ed.append(fs);
+    if (many()) {   // several arms: each arm's keys, landmarks and target; the shared tables and obstacles
+      ed.append(html("p", { class: "note", "data-testid": "arms-note",
+                            text: `${sc.arms.length} arm${sc.arms.length > 1 ? "s" : ""} ([[arms]]): drag or edit any arm's ` +
+                                  "landmarks, target or base; add or remove arms and their landmarks." }));
+      sc.arms.forEach((arm, a) => {
+        const tag = `arm-${a + 1}-`, where = `arms[${a}].`;
+        const head = html("legend", { text: `arm ${a + 1} ` });
+        const fs = html("fieldset", { "data-testid": `arm-${a + 1}-fields` }, head);
+        if (sc.arms.length > 1) {   // one arm stays: an [[arms]] file of one table still loads
+          head.append(html("button", { type: "button", class: "small", "data-testid": `remove-arm-${a + 1}`, text: "remove",
+                                       onclick: () => { sc.arms.splice(a, 1); S.edited = { label: "arms", err: armsErr }; refresh(); } }));
+        }
+        for (const spec of sch.arms.arm) fs.append(fieldRow(spec, `${where}${spec.key}`));
+        arm.landmarks = arm.landmarks || [];
+        items("landmarks", arm.landmarks, "landmarks (in visiting order)", true, () => addLandmark(a), { parent: fs, where, tag });
+        items("target", [arm.target], "target", false, null, { parent: fs, where, tag });
+        ed.append(fs);
+      });
+      const armsErr = armsFieldset(ed);
+      items("obstacles", sc.obstacles, "Obstacles", true, addObstacle);
+      tables([["control", sch.arms.control], ["simulation", sch.tables.simulation]]);
+    } else {
+      sc.landmarks = sc.landmarks || [];
+      items("landmarks", sc.landmarks, "Landmarks (in visiting order)", true, () => addLandmark(0));
+      items("target", [sc.target], "Target", false, null);
+      items("obstacles", sc.obstacles, "Obstacles", true, addObstacle);
+      tables(Object.entries(sch.tables));
+      armsFieldset(ed);
     }
     fileFieldset(ed);
     updateScene();
+  }
+
+  function armsFieldset(ed) {   // "add an arm"; its error line, which removing an arm also uses
+    const err = html("div", { class: "error", "data-testid": "error-arms" });
+    ed.append(html("fieldset", {}, html("legend", { text: "Arms" }),
+      many() ? null : html("p", { class: "note", text: "another arm makes this a scenario of several arms ([[arms]])" }),
+      html("div", { class: "buttons" },
+        html("button", { type: "button", "data-testid": "add-arm", text: "add an arm", onclick: () => addArm(err) })),
+      err));
+    return err;
   }
 
   function fileFieldset(ed) {   // download or load the scenario, and re-run while dragging
@@ -572,29 +584,51 @@
     rerun();
   }
 
-  function addLandmark() {
-    // halfway between the last landmark (or the start of the run) and the target
-    const sc = S.scenario, lms = sc.landmarks;
-    const from = lms.length ? lms[lms.length - 1].center : S.run ? S.run.end_effector[0] : sc.arm.base;
-    const to = sc.target.center;
-    const like = lms.length ? lms[lms.length - 1] : sc.target;
+  // arm a's record in the run on screen, unless arms came or went since (its start would be another's)
+  function recordOf(a) {
+    const recs = S.run ? records(S.run) : [];
+    return recs.length === scenes().length && !!S.run.arms === many() ? recs[a] : null;
+  }
+  function addLandmark(a) {
+    // halfway between arm a's last landmark (or the start of the run) and its target
+    const one = scenes()[a], lms = one.landmarks, rec = recordOf(a);
+    const from = lms.length ? lms[lms.length - 1].center : rec ? rec.end_effector[0] : one.arm.base;
+    const to = one.target.center;
+    const like = lms.length ? lms[lms.length - 1] : one.target;
     lms.push({ center: [round3((from[0] + to[0]) / 2), round3((from[1] + to[1]) / 2)], radius: like.radius, eta: like.eta });
   }
   function addObstacle() {
-    // in reach, as far as possible from the arm at the start and from every disk's centre
-    const sc = S.scenario, L = sum(sc.arm.lengths), b = sc.arm.base;
-    const avoid = [];
-    if (S.run) { const f = S.run.joint_positions[0]; for (let i = 0; i < f.length; i += 2) avoid.push([f[i], f[i + 1]]); }
-    else avoid.push(b);
+    // in some arm's reach, as far as possible from every arm at the start and from every disk's centre
+    const sc = S.scenario, avoid = [];
+    scenes().forEach((one, a) => {
+      const rec = recordOf(a);
+      if (rec) { const f = rec.joint_positions[0]; for (let i = 0; i < f.length; i += 2) avoid.push([f[i], f[i + 1]]); }
+      else avoid.push(one.arm.base);
+    });
     for (const d of disks()) avoid.push(d.center);
     for (const o of sc.obstacles) avoid.push(o.center);
-    let best = null, bestD = -1;
-    for (let r = 0.3; r <= 0.8; r += 0.1) for (let a = 0; a < 2 * Math.PI; a += Math.PI / 12) {
-      const p = [b[0] + r * L * Math.cos(a), b[1] + r * L * Math.sin(a)];
-      const dmin = Math.min(...avoid.map((q) => Math.hypot(p[0] - q[0], p[1] - q[1])));
-      if (dmin > bestD) { bestD = dmin; best = p; }
+    let best = null, bestD = -1, bestL = 0;
+    for (const one of scenes()) {
+      const L = sum(one.arm.lengths), b = one.arm.base;
+      for (let r = 0.3; r <= 0.8; r += 0.1) for (let a = 0; a < 2 * Math.PI; a += Math.PI / 12) {
+        const p = [b[0] + r * L * Math.cos(a), b[1] + r * L * Math.sin(a)];
+        const dmin = Math.min(...avoid.map((q) => Math.hypot(p[0] - q[0], p[1] - q[1])));
+        if (dmin > bestD) { bestD = dmin; best = p; bestL = L; }
+      }
     }
-    sc.obstacles.push({ center: [round3(best[0]), round3(best[1])], radius: round3(Math.min(0.05 * L, bestD / 3)) });
+    sc.obstacles.push({ center: [round3(best[0]), round3(best[1])], radius: round3(Math.min(0.05 * bestL, bestD / 3)) });
+  }
+  async function addArm(err) {
+    // the server places the copy of the last arm (armnav.viewer.arms): where it starts clear of
+    // the others is the loader's verdict, not a second copy of its geometry here
+    S.edited = { label: "arms", err };
+    let resp, data;
+    try { [resp, data] = await post("api/add-arm", { scenario: S.scenario }); }
+    catch (e) { data = { error: `the server did not answer: ${e.message}` }; }
+    if (!resp || !resp.ok) { showError(S.edited, data.error || "error"); return; }
+    S.scenario = data.scenario;
+    computeView();
+    refresh();
   }
 
   // -- talking to the server -----------------------------------------------------------------
