@@ -691,7 +691,7 @@ def test_add_arm_turns_one_arm_into_two_that_load_back(server, paper):
     assert [lm["center"] for lm in first["landmarks"]] == [list(lm.center) for lm in paper.landmarks]
     # the copy: the same arm and task, moved as one
     dx, dy = np.subtract(second["base"], first["base"])
-    assert math.hypot(dx, dy) >= sum(paper.arm.lengths) - 1e-9
+    assert math.hypot(dx, dy) >= sum(paper.arm.lengths) - 1e-5   # the first ring: one reach away
     for a, b in zip(first["landmarks"] + [first["target"]], second["landmarks"] + [second["target"]]):
         np.testing.assert_allclose(np.subtract(b["center"], a["center"]), [dx, dy], atol=1e-5)
     assert second["initial_angles"] == first["initial_angles"] and second["gain"] == first["gain"]
@@ -709,11 +709,11 @@ def test_add_arm_keeps_clear_of_obstacles_and_says_when_it_cannot(paper, monkeyp
     from armnav.viewer.arms import add_arm
     examples = os.path.join(os.path.dirname(__file__), "..", "examples")
     data = as_json(from_dict(tomllib.load(open(os.path.join(examples, "two_arms.toml"), "rb"))).to_dict())
-    data["obstacles"] = [{"center": [4.3, -2.9], "radius": 0.5}]   # where the third arm would go
+    free = add_arm(data)["arms"][2]["base"]
+    data["obstacles"] = [{"center": free, "radius": 0.5}]   # where the third arm would go
     out = add_arm(data)
-    sc = from_dict(out)
-    base = np.array(out["arms"][2]["base"])
-    assert sc.n_arms == 3 and np.hypot(*(base - [4.3, -2.9])) > 0.5
+    sc = from_dict(out)                                     # the loader's checks: clear of the obstacle
+    assert sc.n_arms == 3 and out["arms"][2]["base"] != free and out["obstacles"] == data["obstacles"]
     # nowhere clear: only bases on top of the last arm's are tried
     monkeypatch.setattr(arms, "RINGS", (0.01,))
     with pytest.raises(armnav.ScenarioError, match=r"^`arms`: no place found for another arm .* arms\[1\]'s reach "

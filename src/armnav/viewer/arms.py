@@ -11,7 +11,8 @@ Where the base goes is searched as the page's "add an obstacle" searches: rings 
 last arm's base, at a few multiples of its reach, 24 directions each. A candidate counts only
 if the whole scenario loads (:func:`armnav.loading.from_dict`: the arms apart at t = 0 by more
 than r_a + r_b, the new arm clear of the obstacles, every centre in reach); of the nearest ring
-with a candidate clear of the other arms by a tenth of its reach, the clearest is taken.
+with a candidate clear of the other arms and their goals by a tenth of its reach
+(:func:`start_gap`), the clearest is taken.
 """
 
 from __future__ import annotations
@@ -49,16 +50,20 @@ def _moved(table: dict, dx: float, dy: float) -> dict:
 
 
 def start_gap(sc, a: int) -> float:
-    """How far arm ``a``'s links and points keep from every other arm's at t = 0, beyond
-    r_a + r_b (what ArmsScenario checks is positive)."""
+    """How far arm ``a`` keeps from every other arm b at t = 0: its links and points from b's
+    beyond r_a + r_b (what ArmsScenario checks is positive), and each arm's links from the
+    other's landmark and target disks (a start on another arm's goal is no place for it)."""
     from ..obstacles import distances
     pts = [s.arm.chain.positions(s.arm.initial_state) for s in sc.arms]
+    disks = [(*s.landmarks, s.target) for s in sc.arms]
+    goals = [(np.array([d.center for d in ds]), np.array([d.radius for d in ds])) for ds in disks]
     gap = math.inf
     for b in range(sc.n_arms):
         if b != a:
             need = sc.link_radii[a] + sc.link_radii[b]
-            d = min(float(np.min(distances(pts[a], pts[b]))), float(np.min(distances(pts[b], pts[a]))))
-            gap = min(gap, d - need)
+            gap = min(gap, float(np.min(distances(pts[a], pts[b]))) - need, float(np.min(distances(pts[b], pts[a]))) - need)
+            for one, (centers, radii) in ((a, goals[b]), (b, goals[a])):
+                gap = min(gap, float(np.min(distances(pts[one], centers) - radii)))
     return gap
 
 
