@@ -713,7 +713,7 @@ def test_add_arm_keeps_clear_of_obstacles_and_says_when_it_cannot(paper, monkeyp
     data["obstacles"] = [{"center": free, "radius": 0.5}]   # where the third arm would go
     out = add_arm(data)
     sc = from_dict(out)                                     # the loader's checks: clear of the obstacle
-    assert sc.n_arms == 3 and out["arms"][2]["base"] != free and out["obstacles"] == data["obstacles"]
+    assert sc.n_arms == 3 and out["arms"][2]["base"] != free and out["obstacles"][0]["center"] == free
     # nowhere clear: only bases on top of the last arm's are tried
     monkeypatch.setattr(arms, "RINGS", (0.01,))
     with pytest.raises(armnav.ScenarioError, match=r"^`arms`: no place found for another arm .* arms\[1\]'s reach "
