@@ -10,9 +10,10 @@ downloads is what the loader reads back.
 Where the base goes is searched as the page's "add an obstacle" searches: rings around the
 last arm's base, at a few multiples of its reach, 24 directions each. A candidate counts only
 if the whole scenario loads (:func:`armnav.loading.from_dict`: the arms apart at t = 0 by more
-than r_a + r_b, the new arm clear of the obstacles, every centre in reach); of the nearest ring
-with a candidate clear of the other arms and their goals by a tenth of its reach
-(:func:`start_gap`), the clearest is taken.
+than r_a + r_b, the new arm clear of the obstacles, every centre in reach). Candidates are
+ranked by how clear their start keeps of the other arms and their goals (:func:`start_gap`,
+without building a scenario): on the nearest ring with one clear by a tenth of the reach, the
+clearest the loader takes wins; failing that, the clearest anywhere that the loader takes.
 """
 
 from __future__ import annotations
@@ -29,14 +30,15 @@ DIRECTIONS = 24
 CLEAR = 0.1                               # of the reach: a start this clear is taken at once
 
 
-def arms_tables(data: dict) -> dict:
-    """The ``[[arms]]`` tables of the scenario ``data`` (one arm or several), checked by the loader."""
+def as_arms(data: dict):
+    """The scenario ``data`` (one arm or several), checked by the loader, as an ArmsScenario
+    (one arm: its only arm, link radius 0, the default arm_beta) and its ``[[arms]]`` tables."""
     from ..arms.scenario import ArmsScenario, DEFAULT_ARM_BETA
     from ..loading import from_dict
     sc = from_dict(data)
-    if isinstance(sc, ArmsScenario):
-        return sc.to_dict()
-    return ArmsScenario(arms=(sc,), link_radii=(0.0,), arm_beta=DEFAULT_ARM_BETA, tables=sc.tables).to_dict()
+    if not isinstance(sc, ArmsScenario):
+        sc = ArmsScenario(arms=(sc,), link_radii=(0.0,), arm_beta=DEFAULT_ARM_BETA, tables=sc.tables)
+    return sc, sc.to_dict()
 
 
 def _moved(table: dict, dx: float, dy: float) -> dict:
@@ -49,22 +51,32 @@ def _moved(table: dict, dx: float, dy: float) -> dict:
     return out
 
 
-def start_gap(sc, a: int) -> float:
-    """How far arm ``a`` keeps from every other arm b at t = 0: its links and points from b's
-    beyond r_a + r_b (what ArmsScenario checks is positive), and each arm's links from the
-    other's landmark and target disks (a start on another arm's goal is no place for it)."""
+def _start(s) -> tuple:
+    """An arm's points at t = 0 (n+1, 2), its landmark and target centres (m, 2) and radii (m,)."""
+    disks = (*s.landmarks, s.target)
+    return (s.arm.chain.positions(s.arm.initial_state), np.array([d.center for d in disks], dtype=float),
+            np.array([d.radius for d in disks], dtype=float))
+
+
+def _gap(one, r, others) -> float:
+    """How far an arm (``one`` = :func:`_start`, link radius r) keeps from each other arm
+    ``(start, radius)`` at t = 0: links from points beyond r_a + r_b both ways (what
+    ArmsScenario checks is positive), and each arm's links from the other's landmark and target
+    disks (a start on another arm's goal is no place for it)."""
     from ..obstacles import distances
-    pts = [s.arm.chain.positions(s.arm.initial_state) for s in sc.arms]
-    disks = [(*s.landmarks, s.target) for s in sc.arms]
-    goals = [(np.array([d.center for d in ds]), np.array([d.radius for d in ds])) for ds in disks]
     gap = math.inf
-    for b in range(sc.n_arms):
-        if b != a:
-            need = sc.link_radii[a] + sc.link_radii[b]
-            gap = min(gap, float(np.min(distances(pts[a], pts[b]))) - need, float(np.min(distances(pts[b], pts[a]))) - need)
-            for one, (centers, radii) in ((a, goals[b]), (b, goals[a])):
-                gap = min(gap, float(np.min(distances(pts[one], centers) - radii)))
+    (pa, ca, ra) = one
+    for (pb, cb, rb), r_b in others:
+        need = r + r_b
+        gap = min(gap, float(np.min(distances(pa, pb))) - need, float(np.min(distances(pb, pa))) - need,
+                  float(np.min(distances(pa, cb) - rb)), float(np.min(distances(pb, ca) - ra)))
     return gap
+
+
+def start_gap(sc, a: int) -> float:
+    """:func:`_gap` of arm ``a`` of the ArmsScenario ``sc`` from the other arms."""
+    starts = [_start(s) for s in sc.arms]
+    return _gap(starts[a], sc.link_radii[a], [(st, r) for b, (st, r) in enumerate(zip(starts, sc.link_radii)) if b != a])
 
 
 def add_arm(data: dict) -> dict:
@@ -72,27 +84,41 @@ def add_arm(data: dict) -> dict:
     keeps clear of the others; ScenarioError when ``data`` is invalid or no place is found."""
     from ..kinematics import reach
     from ..loading import from_dict
-    tables = arms_tables(data)
-    last = from_dict(tables).arms[-1].arm
-    span = reach(last.max_lengths())[1]
-    best, best_gap, first_error = None, -math.inf, None
+    sc, tables = as_arms(data)
+    last, r_last = sc.arms[-1], sc.link_radii[-1]
+    span = reach(last.arm.max_lengths())[1]
+    others = list(zip((_start(s) for s in sc.arms), sc.link_radii))
+    (p0, c0, d0) = others[-1][0]
+    errors = []
+
+    def loads(shift):   # the loader's verdict on the copy moved by shift: its tables, or None
+        candidate = {**tables, "arms": tables["arms"] + [_moved(tables["arms"][-1], *map(float, shift))]}
+        try:
+            from_dict(candidate)
+            return candidate
+        except ScenarioError as exc:
+            errors.append(str(exc))
+            return None
+
+    # the copy's start is the last arm's moved, so its gap is ranked without building a
+    # scenario (cheap); the loader decides, best first: a clear place on the nearest ring with one
+    rest = []
     for ring in RINGS:
+        found = []
         for k in range(DIRECTIONS):
             angle = 2 * math.pi * k / DIRECTIONS
-            new = _moved(tables["arms"][-1], ring * span * math.cos(angle), ring * span * math.sin(angle))
-            candidate = {**tables, "arms": tables["arms"] + [new]}
-            try:
-                sc = from_dict(candidate)
-            except ScenarioError as exc:
-                first_error = first_error or str(exc)
-                continue
-            gap = start_gap(sc, sc.n_arms - 1)
-            if gap > best_gap:
-                best, best_gap = candidate, gap
-        if best is not None and best_gap >= CLEAR * span:
-            break
-    if best is None:
-        a = len(tables["arms"]) - 1
-        raise ScenarioError(f"`arms`: no place found for another arm within {RINGS[-1]:g} times arms[{a}]'s reach "
-                            f"of its base ({len(RINGS) * DIRECTIONS} tried; the first said: {first_error})")
-    return best
+            shift = np.array([ring * span * math.cos(angle), ring * span * math.sin(angle)])
+            found.append((_gap((p0 + shift, c0 + shift, d0), r_last, others), k, shift))
+        found.sort(key=lambda g: (-g[0], g[1]))
+        for gap, _, shift in found:
+            if gap < CLEAR * span:
+                rest.append((gap, shift))
+            elif (out := loads(shift)) is not None:
+                return out
+    rest.sort(key=lambda g: -g[0])     # then any place the loader takes, the clearest first
+    for _, shift in rest:
+        if (out := loads(shift)) is not None:
+            return out
+    a = len(tables["arms"]) - 1
+    raise ScenarioError(f"`arms`: no place found for another arm within {RINGS[-1]:g} times arms[{a}]'s reach "
+                        f"of its base ({len(RINGS) * DIRECTIONS} tried; the first said: {errors[0] if errors else None})")
