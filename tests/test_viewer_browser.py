@@ -3,6 +3,7 @@
 module; a fresh page per test."""
 
 import io
+import json
 import os
 import shutil
 import tomllib
@@ -340,17 +341,24 @@ def open_two_arms(view):
     return view
 
 
-def downloaded(view):
-    """The scenario the page's "download TOML" gives, read back by the loader (as `armnav run` reads it)."""
+def downloaded(view, run_in=None):
+    """The scenario the page's "download TOML" gives, read back by the loader; with ``run_in`` (a
+    folder) also run by `armnav run --no-plots` there, which must exit 0."""
     with view.page.expect_download() as dl:
         view.testid("download").click()
-    return armnav.from_dict(tomllib.loads(open(dl.value.path()).read()))
+    text = open(dl.value.path()).read()
+    if run_in is not None:
+        from armnav.cli import main
+        (run_in / "scenario.toml").write_text(text)
+        assert main(["run", str(run_in / "scenario.toml"), "--out", str(run_in / "out"), "--no-plots"]) == 0
+    return armnav.from_dict(tomllib.loads(text))
 
 
-def test_add_an_arm_to_the_paper_example_and_remove_it_again(view, paper):
+def test_add_an_arm_to_the_paper_example_and_remove_it_again(view, paper, tmp_path):
     view.open()
     runs = view.runs()
     assert view.testid("arm-1-base").count() == 0
+    assert view.testid("add-arm").text_content() == "add an arm"
     view.testid("add-arm").click()
     view.wait_runs(runs + 1)
     run = view.js("window.armnav.run")
@@ -362,8 +370,9 @@ def test_add_an_arm_to_the_paper_example_and_remove_it_again(view, paper):
     for name in ("arm-1-base", "arm-2-base", "arm-2-landmark-4", "arm-2-target", "arm-1", "arm-2", "remove-arm-2"):
         assert view.testid(name).count() == 1, name
     assert view.testid("arms-note").text_content().startswith("2 arms")
-    back = downloaded(view)
+    back = downloaded(view, tmp_path)
     assert back.n_arms == 2 and back.arms[0] == paper.replace(tables={})
+    assert len(json.loads((tmp_path / "out" / "summary.json").read_text())["arms"]) == 2
     assert back.to_dict()["arms"] == sc["arms"]
     # remove arm 2: one arm of [[arms]] stays (no remove button on the last one), and loads back
     view.testid("remove-arm-2").click()
