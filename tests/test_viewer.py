@@ -702,6 +702,10 @@ def test_add_arm_turns_one_arm_into_two_that_load_back(server, paper):
     assert from_dict({**data, "arms": data["arms"][:1]}).n_arms == 1
     status, out = request(server, "api/add-arm", {"scenario": data})
     assert status == 200 and from_dict(out["scenario"]).n_arms == 3
+    # what the loader refuses is a 422 with its message, as for a run
+    status, err = request(server, "api/add-arm", {"scenario": {**data, "arms": []}})
+    assert status == 422 and err["error"].startswith("`arms` must be a non-empty array")
+    assert request(server, "api/add-arm", {"toml": ""})[0] == 400
 
 
 def test_add_arm_keeps_clear_of_obstacles_and_says_when_it_cannot(paper, monkeypatch):

@@ -11,8 +11,8 @@
 
 Errors are ``{"error": "..."}``: 400 malformed JSON or body, 413 a body over 1 MB, 415 a body
 that does not say it is JSON, 422 an
-invalid scenario (the CLI's one-line message, naming the field), 504 a run past the wall-clock
-budget (the server stays up). Runs happen in a worker process (armnav.viewer.worker), never
+invalid scenario (the CLI's one-line message, naming the field), 504 a run (or an add-arm search)
+past the wall-clock budget (the server stays up). Runs happen in a worker process (armnav.viewer.worker), never
 on the event loop.
 """
 

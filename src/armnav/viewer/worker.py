@@ -275,7 +275,8 @@ class Worker:
                         continue
                     if elapsed > self.budget:
                         self.restart()
-                        return 504, _error(f"the run took longer than the viewer's budget of {self.budget:g} s "
+                        what = "placing another arm" if job.get("kind") == "add_arm" else "the run"
+                        return 504, _error(f"{what} took longer than the viewer's budget of {self.budget:g} s "
                                            f"of wall clock and was stopped (`armnav view --budget` sets it)")
                     if gone is not None and elapsed > ABANDON_AFTER and await gone():
                         self.restart()
