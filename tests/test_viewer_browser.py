@@ -444,3 +444,15 @@ def test_bad_arm_edits_show_the_servers_message(view):
     view.page.wait_for_function("document.querySelector('[data-testid=error-arms]').textContent !== ''", timeout=TIMEOUT)
     assert view.testid("error-arms").text_content() == "`arms[0].gain` must be a number, got 'abc'"
     assert view.js("window.armnav.scenario.arms.length") == 2
+    gain.fill("1.0")
+    gain.press("Enter")
+    view.wait_runs(runs + 2)
+    # a run refused after the form was rebuilt (a landmark added to arms that overlap): its
+    # message on the rebuilt form's line, not on the one the click came from
+    view.js("window.armnav.scenario.arms[1].base = [0.5, 0.3]")
+    view.testid("arm-2-add-landmark").click()
+    view.page.wait_for_function("document.querySelector('[data-testid=arm-2-error-landmarks]').textContent !== ''",
+                                timeout=TIMEOUT)
+    assert "overlap at the start" in view.testid("arm-2-error-landmarks").text_content()
+    assert view.runs() == runs + 2
+    assert [e for e in view.errors if "status of 422" not in e] == []   # the browser logs each 422; nothing else

@@ -493,22 +493,22 @@
     // arm a's landmarks and target are under arms[a]. and their test ids start arm-a-
     const items = (name, list, title, canRemove, onAdd, { parent = ed, where = "", tag = "" } = {}) => {
       const fs = html("fieldset", {}, html("legend", { text: title }));
-      const one = name === "landmarks" ? "landmark" : "obstacle";
+      const one = name === "landmarks" ? "landmark" : "obstacle", errId = `${tag}error-${name}`;
       list.forEach((_, i) => {
         const path = name === "target" ? where + "target" : `${where}${name}[${i}]`;
         const head = html("div", { class: "item-head" }, html("span", { text: name === "target" ? "target" : `${one} ${i + 1}` }));
         if (canRemove) {
           head.append(html("button", { type: "button", class: "small", "data-testid": `${tag}remove-${one}-${i + 1}`,
-                                       text: "remove", onclick: () => { list.splice(i, 1); S.edited = { label: path, err: fsErr }; refresh(); } }));
+                                       text: "remove", onclick: () => { list.splice(i, 1); S.edited = { label: path, errId }; refresh(); } }));
         }
         const box = html("div", { class: "item" }, head);
         for (const spec of sch.items[name]) box.append(fieldRow(spec, `${path}.${spec.key}`));
         fs.append(box);
       });
-      const fsErr = html("div", { class: "error", "data-testid": `${tag}error-${name}` });
+      const fsErr = html("div", { class: "error", "data-testid": errId });
       if (onAdd) fs.append(html("div", { class: "buttons" },
         html("button", { type: "button", "data-testid": `${tag}add-${one}`, text: `add ${name === "landmarks" ? "a landmark" : "an obstacle"}`,
-                         onclick: () => { onAdd(); S.edited = { label: where + name, err: fsErr }; refresh(); } })));
+                         onclick: () => { onAdd(); S.edited = { label: where + name, errId }; refresh(); } })));
       fs.append(fsErr);
       parent.append(fs);
     };
@@ -530,7 +530,7 @@
         const fs = html("fieldset", { "data-testid": `arm-${a + 1}-fields` }, head);
         if (sc.arms.length > 1) {   // one arm stays: an [[arms]] file of one table still loads
           head.append(html("button", { type: "button", class: "small", "data-testid": `remove-arm-${a + 1}`, text: "remove",
-                                       onclick: () => { sc.arms.splice(a, 1); S.edited = { label: "arms", err: armsErr }; refresh(); } }));
+                                       onclick: () => { sc.arms.splice(a, 1); S.edited = { label: "arms", errId: "error-arms" }; refresh(); } }));
         }
         for (const spec of sch.arms.arm) fs.append(fieldRow(spec, `${where}${spec.key}`));
         arm.landmarks = arm.landmarks || [];
@@ -538,7 +538,7 @@
         items("target", [arm.target], "target", false, null, { parent: fs, where, tag });
         ed.append(fs);
       });
-      const armsErr = armsFieldset(ed);
+      armsFieldset(ed);
       items("obstacles", sc.obstacles, "Obstacles", true, addObstacle);
       tables([["control", sch.arms.control], ["simulation", sch.tables.simulation]]);
     } else {
@@ -553,14 +553,13 @@
     updateScene();
   }
 
-  function armsFieldset(ed) {   // "add an arm"; its error line, which removing an arm also uses
+  function armsFieldset(ed) {   // "add an arm" and the error line of adding or removing an arm
     const err = html("div", { class: "error", "data-testid": "error-arms" });
     ed.append(html("fieldset", {}, html("legend", { text: "Arms" }),
       many() ? null : html("p", { class: "note", text: "another arm makes this a scenario of several arms ([[arms]])" }),
       html("div", { class: "buttons" },
-        html("button", { type: "button", "data-testid": "add-arm", text: "add an arm", onclick: () => addArm(err) })),
+        html("button", { type: "button", "data-testid": "add-arm", text: "add an arm", onclick: addArm })),
       err));
-    return err;
   }
 
   function fileFieldset(ed) {   // download or load the scenario, and re-run while dragging
@@ -618,10 +617,10 @@
     }
     sc.obstacles.push({ center: [round3(best[0]), round3(best[1])], radius: round3(Math.min(0.05 * bestL, bestD / 3)) });
   }
-  async function addArm(err) {
+  async function addArm() {
     // the server places the copy of the last arm (armnav.viewer.arms): where it starts clear of
     // the others is the loader's verdict, not a second copy of its geometry here
-    S.edited = { label: "arms", err };
+    S.edited = { label: "arms", errId: "error-arms" };
     let resp, data;
     try { [resp, data] = await post("api/add-arm", { scenario: S.scenario }); }
     catch (e) { data = { error: `the server did not answer: ${e.message}` }; }
@@ -698,13 +697,20 @@
       box.style.top = Math.max(0, hb.top - cb.top - 4) + "px";
       const row = S.inputs.get(edited.label + (/^arm$|^arms\[\d+\]$/.test(edited.label) ? ".base" : ".center"));
       if (row) row.classList.add("invalid");
-    } else if (edited && edited.err) {
-      edited.err.textContent = message;
+    } else if (edited && errorLine(edited)) {
+      errorLine(edited).textContent = message;
       if (edited.input) edited.input.classList.add("invalid");
     } else {
       const box = $("drag-error");
       box.textContent = message; box.hidden = false; box.style.left = "8px"; box.style.top = "8px";
     }
+  }
+
+  // the line for an edit's error: a form field's own, or one named by its test id, looked up when
+  // the error comes (adding or removing things rebuilds the form, and a line kept from before is gone)
+  function errorLine(edited) {
+    if (edited.err) return edited.err;
+    return edited.errId ? document.querySelector(`[data-testid="${edited.errId}"]`) : null;
   }
 
   async function download(err) {
@@ -725,7 +731,7 @@
     if (!resp.ok) { err.textContent = `${f.name}: ${data.error}`; return; }
     err.textContent = "";
     S.scenario = data.scenario;
-    S.edited = { label: "file", err };
+    S.edited = { label: "file", errId: "error-file" };
     computeView();
     refresh();
   }
