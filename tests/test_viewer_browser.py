@@ -29,6 +29,7 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--d
         "--disable-sync", "--no-first-run"]
 EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "examples")
 TIMEOUT = 60_000   # ms; a generous cap for a loaded machine, never a speed assertion
+FIRST_ARMS = 300_000   # ms: the first run of several arms may compile their kernel (~70 s cold on 2 busy cores)
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +62,8 @@ class Page:
     def runs(self) -> int:
         return int(self.page.evaluate("+(document.body.dataset.runs || 0)"))
 
-    def wait_runs(self, n):
-        self.page.wait_for_function(f"+(document.body.dataset.runs || 0) >= {n}", timeout=TIMEOUT)
+    def wait_runs(self, n, timeout=TIMEOUT):
+        self.page.wait_for_function(f"+(document.body.dataset.runs || 0) >= {n}", timeout=timeout)
 
     def wait_done(self):
         """Until the newest request has been answered (good or not)."""
@@ -336,7 +337,7 @@ def open_two_arms(view):
     view.open()
     runs = view.runs()
     view.testid("load-file").set_input_files(os.path.join(EXAMPLES, "two_arms.toml"))
-    view.wait_runs(runs + 1)
+    view.wait_runs(runs + 1, FIRST_ARMS)
     assert view.js("window.armnav.run.arms.length") == 2
     return view
 
@@ -360,7 +361,7 @@ def test_add_an_arm_to_the_paper_example_and_remove_it_again(view, paper, tmp_pa
     assert view.testid("arm-1-base").count() == 0
     assert view.testid("add-arm").text_content() == "add an arm"
     view.testid("add-arm").click()
-    view.wait_runs(runs + 1)
+    view.wait_runs(runs + 1, FIRST_ARMS)
     run = view.js("window.armnav.run")
     assert len(run["arms"]) == 2 and run["status"] in ("reached", "stalled", "timeout", "failed")
     sc = view.js("window.armnav.scenario")
