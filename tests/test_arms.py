@@ -185,6 +185,39 @@ def test_one_arm_in_arms_tables_runs_as_the_one_arm_file():
     assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-7
 
 
+@pytest.mark.parametrize("ob", [armnav.Obstacle(center=(16.0, 9.0), radius=0.8, velocity=(-1.0, 0.0)),
+                                armnav.Obstacle(center=None, radius=0.8, path=((0.0, 16.0, 9.0), (3.0, 10.0, 9.0)))])
+def test_one_arm_in_arms_tables_with_a_moving_obstacle_runs_as_the_one_arm_file(ob):
+    """Only moving obstacles and no other arm: the composite's obstacle term is then empty (no
+    fixed obstacle, no disks), and the moving ones must still count, in L and in its Hessian
+    (they once did not: L without them, and a Hessian off by 0.4% that took Rodas4 250x the
+    evaluations)."""
+    sc = armnav.paper_example(t_final=20.0).replace(obstacles=(ob,))
+    d = sc.to_dict()
+    arm = dict(d["arm"])
+    arm.update(gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    multi = armnav.from_dict({"arms": [arm], "control": d["control"], "simulation": d["simulation"],
+                              "obstacles": d["obstacles"]})
+    model, one = ArmsModel.from_scenario(multi), armnav.Model.from_scenario(sc)
+    for t in (0.0, 0.5, 1.0):
+        assert armnav.lyapunov.domain_margin(one, 1, one.phi0, t) > 0
+        prm, fixed, jt, tp, toff = model.args((1,))
+        assert A.value_at(t, model.phi0, prm, fixed, jt, tp, toff)[0] == pytest.approx(
+            armnav.lyapunov.lyapunov(one, 1, one.phi0, t), rel=1e-12)
+        from armnav.arms.dynamics import ArmsDynamics
+        from armnav.dynamics import ModeDynamics
+        from armnav.switching import RULES
+        rules = [RULES["reach"](one, one.chain.positions(one.phi0)[-1])]
+        composite = ArmsDynamics(model, (2,), rules, 1e-6).jac(t, one.phi0 + 0.01)
+        np.testing.assert_allclose(composite, ModeDynamics(one, 2).jac(t, one.phi0 + 0.01), rtol=1e-12, atol=1e-12)
+    a = armnav.simulate(sc)
+    b = armnav.simulate(multi)
+    assert b.status == a.status and b.nfev <= 1.1 * a.nfev
+    np.testing.assert_allclose(b.arms[0].switch_times, a.switch_times, rtol=0, atol=1e-9)
+    t = np.linspace(0, 20, 41)
+    assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-8
+
+
 def test_speed_limit_holds_for_every_arm():
     sc = two_arm_example()
     from dataclasses import replace
@@ -250,11 +283,59 @@ def test_bad_inputs_name_the_field():
     assert "`arms`" in _err(d)
 
 
-def test_rk4_is_refused_in_one_line():
-    with pytest.raises(ScenarioError, match="several arms"):
-        armnav.simulate(two_arm_example(), method="rk4", dt=0.01)
-    with pytest.raises(ScenarioError, match="several arms"):   # not "dt is required" first
-        armnav.simulate(two_arm_example(), method="rk4")
+def test_rk4_agrees_with_the_compiled_path():
+    """The paper's fixed-step RK4 runs the composite (ArmsDynamics' fun and events, its
+    per-stage check of every arm's margins and of the arm-to-arm clearances): on its grid, the
+    switch times and the path within its error at dt = 0.01 (measured: 2e-7 and 1e-7 at
+    t_final = 60); a dt too large is one line naming the arm and the margin, before D is left."""
+    sc = two_arm_example(t_final=20.0)
+    a = armnav.simulate(sc, method="compiled")
+    b = armnav.simulate(sc, method="rk4", dt=0.01)
+    assert a.status == b.status == "reached" and b.proof_ok and b.domain_kept
+    assert b.method == "rk4"
+    for ra, rb in zip(a.arms, b.arms):
+        assert len(ra.switch_times) == len(rb.switch_times)
+        np.testing.assert_allclose(rb.switch_times, ra.switch_times, rtol=0, atol=1e-5)
+    steps = np.diff(b.t[(b.t > 1.0)])                         # past the switch: the grid of dt
+    np.testing.assert_allclose(steps, 0.01, rtol=0, atol=1e-9)
+    t = np.linspace(0, 20, 41)
+    assert np.max(np.abs(a.at(t) - b.at(t))) < 1e-5
+    assert b.min_arm_clearance == pytest.approx(a.min_arm_clearance, abs=1e-5)
+    with pytest.raises(armnav.DomainError, match=r"^rk4 with dt = 0\.5 would leave the domain D at t = 0\.5: arm 1's "
+                                                 r"joint 1 breaks S_1 = phi_1 - theta > 0") as err:
+        armnav.simulate(sc, method="rk4", dt=0.5)
+    assert err.value.joint == 1 and err.value.constraint == "S_1 = phi_1 - theta"
+    with pytest.raises(ScenarioError, match="`dt` is required"):
+        armnav.simulate(sc, method="rk4")
+    # at dt = 0.2 it stays in D but L rises: the proof check says so, as rk4's error, not a bug
+    c = armnav.simulate(two_arm_example(), method="rk4", dt=0.2)   # (to t = 60: the rise comes late)
+    assert not c.lyapunov_nonincreasing and not c.proof_ok
+    assert "rk4's fixed step does not control its error" in c.message and "BUG" not in c.message
+
+
+def test_rk4_stage_check_names_the_arm_pair():
+    """Two arms whose links would cross: the composite's check names the link and the point."""
+    from armnav.arms.dynamics import ArmsDynamics
+    from armnav.switching import RULES
+    model = ArmsModel.from_scenario(two_arm_example())
+    rules = [RULES["reach"](m, m.chain.positions(m.phi0)[-1]) for m in model.models]
+    dyn = ArmsDynamics(model, (1, 1), rules, 1e-6)
+    assert dyn.outside(model.phi0) is None
+    y = model.phi0.copy()
+    p2 = model.positions(y)[0][2]         # arm 1's P_2; arm 2 stretched straight at it from its base
+    y[3:6] = [np.arctan2(p2[1], p2[0] - 3.5), 0.0, 0.0]
+    assert 2.0 < np.hypot(p2[1], p2[0] - 3.5) < 3.0   # on arm 2's link 3
+    bad = dyn.outside(y)
+    assert bad is not None and bad.contact is None
+    assert bad.what == "bring arm 2's link 3 onto joint 3 of arm 1" and bad.joint == 3
+    assert bad.constraint == "arm 2's link 3 clear of joint 3 of arm 1"
+    # a step of arm 2 from above arm 1's outer joints to below them, both ends clear: jumped
+    y0, y1 = y.copy(), y.copy()
+    y0[3], y1[3] = 2.178, 2.85
+    assert dyn.outside(y0) is None and dyn.outside(y1) is None
+    jump = dyn.jumped(y0, 0.0, y1, 0.01)
+    assert jump is not None and jump.what.startswith("jump arm ") and " across " in jump.what and jump.contact is None
+    assert dyn.jumped(y0, 0.0, y0, 0.01) is None
 
 
 def test_a_file_round_trips():
@@ -300,7 +381,7 @@ def test_simulate_many_runs_several_arms_and_checks_them_first():
     assert [len(r.arms) for r in runs] == [2, 2]
     assert all(np.allclose(r.at([5.0]), alone.at([5.0]), atol=1e-12) for r in runs)
     with pytest.raises(ScenarioError, match=r"scenarios\[1\].*several arms"):
-        simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, method="rk4", dt=0.01)
+        simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, terms=armnav.terms.TERMS)
 
 
 def _independent_l(sc, y, modes):

@@ -84,6 +84,7 @@ def test_run_writes_every_arm(two_run):
     assert np.allclose(pos[0][:, -1], data[:, [col["arm1_x"], col["arm1_y"]]], atol=1e-9)
 
 
+@pytest.mark.slow   # two_run: `armnav run` with the figures, a GIF and the report
 def test_report_html_carries_every_arm(two_run):
     _, out, sc = two_run
     page = (out / "report.html").read_text()
@@ -286,6 +287,7 @@ def _request(srv, path, body=None):
 
 
 @pytest.mark.slow
+@pytest.mark.process   # the viewer's worker
 def test_viewer_serves_and_runs_several_arms(three_result):
     pytest.importorskip("starlette")
     pytest.importorskip("uvicorn")
@@ -312,6 +314,7 @@ def test_viewer_serves_and_runs_several_arms(three_result):
 
 @pytest.mark.browser
 @pytest.mark.slow
+@pytest.mark.process   # the viewer's worker
 def test_report_and_viewer_draw_every_arm_in_a_browser(three_result, tmp_path):
     import os
     import shutil

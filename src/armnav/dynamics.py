@@ -9,10 +9,12 @@ With joint speed limits (MATH.md section 8) v is scaled by one factor s in (0, 1
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .lyapunov import domain_margin, joint_margins, joint_velocity, lyapunov_hessian
-from .obstacles import centers_at, clearance_functions
+from .obstacles import centers_at, clearance_functions, swept_slack
 from .speed_limit import limited_jacobian, limited_velocity
 
 
@@ -55,6 +57,44 @@ class ModeDynamics:
         clearances W_ik (> 0 in D)."""
         return domain_margin(self.model, self.p, phi, t)
 
+    def outside(self, phi: np.ndarray, t: float = 0.0, who: str = "") -> "Outside | None":
+        """None when phi is in D at time t (every S_k > 0 and W_ik > 0), else the first margin
+        broken, joint limits first (a fixed-step integrator's per-stage check: rk4). ``who``
+        prefixes the joint or link ("arm 2's ")."""
+        s = self.margins(phi)
+        k = int(np.argmin(s))
+        if not s[k] > 0:
+            joint, name = constraint_name(k, self.model)
+            return Outside("leave the domain D", f": {who}joint {joint} breaks {name} > 0 (value {s[k]:.3g})",
+                           joint, name)
+        w = self.clearances(phi, t)
+        if len(w) and not np.min(w) > 0:
+            from .terms.obstacles import moving_mask
+            i, k = divmod(int(np.argmin(w)), self.model.m)
+            return Outside(f"hit obstacles[{k}] with {who}link {i + 1}", "", i + 1,
+                           f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])",
+                           (0, i, k) if moving_mask(self.model)[k] else None)
+        return None
+
+    def jumped(self, phi0, t0: float, phi1, t1: float, who: str = "") -> "Outside | None":
+        """None when the straight move from (t0, phi0) to (t1, phi1), both in D, cannot have
+        touched an obstacle's safety disk (:func:`armnav.obstacles.swept_slack`), else the link
+        and obstacle it may have jumped across: a fixed-step integrator's step checks its
+        stages, and a stage's huge velocity (a link squeezed against a joint limit) could carry
+        a link over a disk between them."""
+        m = self.model
+        if not m.m:
+            return None
+        slack = swept_slack(m.chain.positions(phi0), m.chain.positions(phi1), centers_at(m, t0)[0],
+                            centers_at(m, t1)[0], m.obstacle_radii)
+        i, k = divmod(int(np.argmin(slack)), m.m)
+        if slack[i, k] > 0:
+            return None
+        from .terms.obstacles import moving_mask
+        return Outside(f"jump {who}link {i + 1} across obstacles[{k}]",
+                       " (the step moves it farther than its clearance)", i + 1,
+                       f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])", (0, i, k) if moving_mask(m)[k] else None)
+
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
         return self.model.chain.positions(phi)[-1]
 
@@ -62,6 +102,21 @@ class ModeDynamics:
         """|dX/dt| = |sum_i v_i J_i| (eq. 2)."""
         chain = self.model.chain
         return float(np.linalg.norm(self.velocity(phi, t) @ chain.columns(chain.positions(phi), phi)))
+
+
+@dataclass(frozen=True)
+class Outside:
+    """Where a state leaves the domain D: what a step there would do ("hit obstacles[0] with
+    link 2"), the broken margin and its value (``why``, may be empty), the joint (1-based) and
+    margin of a :class:`~armnav.errors.DomainError`; and ``contact`` (arm, link, obstacle),
+    0-based, when a moving obstacle is hit (MATH.md section 11: possibly the obstacle outrunning
+    the arm rather than a step too large)."""
+
+    what: str
+    why: str
+    joint: int
+    constraint: str
+    contact: tuple[int, int, int] | None = None
 
 
 def constraint_name(k: int, model=None) -> tuple[int, str]:

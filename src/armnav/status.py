@@ -59,6 +59,11 @@ MESSAGES = {
     "failed_obstacle": ("{who} (moving) caught link {link} at t = {t:.6g} in mode {p}: the link's clearance to "
                         "it fell from {before:.4g} at t = 0 to {after:.3g}, lost by {lost:.4g}; the obstacle moves "
                         "faster than the arm can get out of its way"),
+    "failed_obstacle_step": ("{who} (moving) closed in on link {link} at t = {t:.6g} in mode {p}: the link's "
+                             "clearance to it fell from {before:.4g} at t = 0 to {after:.3g}, lost by {lost:.4g}, "
+                             "and rk4's next step (dt = {dt:g}) would cross it; the obstacle moves faster than "
+                             "the arm can get out of its way, or `dt` is too large this close to it "
+                             "(method = \"auto\" tells which)"),
     "failed_out_of_time": ("out of wall-clock time at t = {t:.6g} in mode {p}: the run took longer than its "
                            "budget (`max_wall_s` = {budget:g} s)"),
     "failed_nonfinite": ("the state is not finite (float64 overflow) from t = {t:.6g}: the scenario's "
@@ -73,6 +78,7 @@ MESSAGES = {
     "why_nonfinite": ("the right-hand side or L_p is not finite (float64 overflow) after t = {t:.6g}; the "
                       "scenario's lengths, gain, xi, tau or eta are too large"),
     "why_out_of_time": "out of wall-clock time at t = {t:.6g}",
+    "why_rk4_obstacle": "rk4 with dt = {dt:g} would {what} at t = {t:.6g} (a moving obstacle)",
     # why a run stalled (appended to "stalled" in parentheses)
     "stall_target": ("it went to the target instead: C, hence every L_p (eq. 8), vanishes there, "
                      "so the target is a minimum of L_p too"),
@@ -117,6 +123,9 @@ MESSAGES = {
                     "(`max_wall_s` = {budget:g} s)"),
     # appended to any of the above when a proof check fails (a bug)
     "bug_lyapunov": "; BUG: L_p rose by {rise:.3g} (relative) within a mode",
+    "rk4_lyapunov": ("; L_p rose by {rise:.3g} (relative) within a mode: rk4's fixed step does not control its "
+                     "error, so this may be the integration's, not the controller's (a smaller `dt` or "
+                     "method = \"auto\" tells which)"),
     "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",
     "bug_clearance": "; BUG: a link entered an obstacle's safety disk (min clearance {clearance:.3g})",
 }
