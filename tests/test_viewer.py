@@ -715,6 +715,8 @@ def test_the_payload_carries_the_runs_own_minimum_clearance():
 
 # -- adding an arm (armnav.viewer.arms) -------------------------------------------------------
 
+@pytest.mark.slow   # the server starts its worker, a fresh Python
+@pytest.mark.process
 def test_add_arm_turns_one_arm_into_two_that_load_back(server, paper):
     from armnav.arms.scenario import ArmsScenario
     from armnav.viewer.arms import start_gap
