@@ -110,7 +110,7 @@ MESSAGES = {
     "physics_stall_minimum": "the controller's command vanishes there (a minimum of L_p)",
     "physics_stall_motors": "the arm does not move although commanded: the motors cannot move it",
     # several arms (armnav.arms): the composite's sentence, and a failure's culprit
-    "arms_reached": "every arm reached its target ({k} arms)",
+    "arms_reached": "every arm reached its target ({k} {arms})",
     "arms_worst": "arm {a}: {message}",
     "arms_reached_one": "reached the target {via}, {dist:.3g} from its centre at t = {t_end:.4g}",
     "arms_stalled_one": ("stalled in mode {p} from t = {t_stall:.4g}: the end effector stopped at "

@@ -407,7 +407,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     worst = max(range(len(records)), key=lambda a: WORST.index(records[a].status))
     status = records[worst].status
     if status == Status.REACHED:
-        message = _message("arms_reached", k=len(records))
+        message = _message("arms_reached", k=len(records), arms="arm" if len(records) == 1 else "arms")
     else:
         message = _message("arms_worst", a=worst + 1, message=records[worst].message)
     if not ok:
