@@ -92,15 +92,24 @@ def center(tp, r, t):
 
 
 @njit(inline="always", **_JIT)
-def link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta):
-    """One link (from (ax, ay) along (ux, uy), inv_uu = 1/|u|^2) against one disk (o, R = rr):
-    (psi = beta / W, W, c = dpsi/dW, e = Q - o, s*), so that dpsi/dA = c (1 - s*) e,
-    dpsi/dB = c s* e and dpsi/do = -c e."""
-    sp = min(1.0, max(0.0, ((ox - ax) * ux + (oy - ay) * uy) * inv_uu))
+def closest(ax, ay, ux, uy, inv_uu, ox, oy, rr):
+    """The closest point Q of a link (from (ax, ay) along (ux, uy), inv_uu = 1/|u|^2) to a
+    disk's centre o: (W = (|Q - o|^2 - rr^2) / 2, 1/W, e = Q - o, s*, whether s* is interior),
+    the geometry every pair formula below starts from."""
+    sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
+    interior = 0.0 < sp < 1.0
+    sp = min(1.0, max(0.0, sp))
     ex = ax + sp * ux - ox
     ey = ay + sp * uy - oy
     w = 0.5 * (ex * ex + ey * ey - rr * rr)
-    iw = 1.0 / w
+    return w, 1.0 / w, ex, ey, sp, interior
+
+
+@njit(inline="always", **_JIT)
+def link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta):
+    """One link against one disk (o, R = rr): (psi = beta / W, W, c = dpsi/dW, e = Q - o, s*),
+    so that dpsi/dA = c (1 - s*) e, dpsi/dB = c s* e and dpsi/do = -c e."""
+    w, iw, ex, ey, sp, _ = closest(ax, ay, ux, uy, inv_uu, ox, oy, rr)
     qq = beta * iw
     return qq, w, -qq * iw, ex, ey, sp
 
@@ -171,13 +180,7 @@ def value_grad_moving(t, q, px, py, tp, o, grad, diag, gp):
 @njit(inline="always", **_JIT)
 def _pair_hess(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, scale, hb):
     """hb += scale * the point blocks of beta / W for link i against one obstacle."""
-    sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
-    interior = 0.0 < sp < 1.0
-    sp = min(1.0, max(0.0, sp))
-    ex = ax + sp * ux - ox
-    ey = ay + sp * uy - oy
-    w = 0.5 * (ex * ex + ey * ey - rr * rr)
-    iw = 1.0 / w
+    w, iw, ex, ey, sp, interior = closest(ax, ay, ux, uy, inv_uu, ox, oy, rr)
     c1 = -beta * iw * iw * scale
     c2 = -2.0 * c1 * iw
     ch = -c1 * inv_uu if interior else 0.0
@@ -257,13 +260,7 @@ def segment_disk(ax, ay, bx, by, ox, oy, rr, beta):
     ux = bx - ax
     uy = by - ay
     inv_uu = 1.0 / (ux * ux + uy * uy)
-    sp = ((ox - ax) * ux + (oy - ay) * uy) * inv_uu
-    interior = 0.0 < sp < 1.0
-    sp = min(1.0, max(0.0, sp))
-    ex = ax + sp * ux - ox
-    ey = ay + sp * uy - oy
-    w = 0.5 * (ex * ex + ey * ey - rr * rr)
-    iw = 1.0 / w
+    w, iw, ex, ey, sp, interior = closest(ax, ay, ux, uy, inv_uu, ox, oy, rr)
     c1 = -beta * iw * iw
     c2 = -2.0 * c1 * iw
     ch = -c1 * inv_uu if interior else 0.0
