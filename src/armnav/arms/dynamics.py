@@ -196,4 +196,8 @@ class ArmsDynamics:
                 goal[4] = ev.v_stall
         fixed = (self.prm, goal, self.fixed, self.jt, self.tp, self.toff, self.model.gain, self.vmax, active,
                  terminal)
-        return self.model.kernel, where, fixed, False, self.model.n, timing(self.model.time_breaks)
+        breaks = self.model.time_breaks
+        # one specialization of the composite's kernel, with or without moving obstacles (an empty
+        # tstops and no df/dt are the time-invariant run's arithmetic): it compiles once, not twice
+        timed = timing(breaks) if breaks is not None else (False, np.zeros(0))
+        return self.model.kernel, where, fixed, False, self.model.n, timed
