@@ -26,7 +26,7 @@ from pathlib import Path
 from . import _cli_interrupt
 from .errors import DomainError, OutputError, ScenarioError
 from .integrators import INTEGRATORS, METHODS
-from .scenario import ATTRACTORS, SWITCHING_RULES
+from .scenario import ATTRACTORS, SWITCHING_RULES, TIMINGS
 
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_INPUT = 0, 1, 2
 EXIT_OK, EXIT_SOME_FAILED = 0, 1   # sweep and tune: done; done but some runs ended `failed`
@@ -73,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--switching", choices=SWITCHING_RULES, help="override [control] switching")
     run.add_argument("--attractor", choices=ATTRACTORS,
                      help="override [control] attractor: target (the paper's eq. 8) or landmark (MATH.md section 9)")
+    _timing_option(run)
     _figure_options(run)
     run.add_argument("--trajectory", metavar="TRAJ.json",
                      help="also write the joint trajectory (ROS JointTrajectory-shaped JSON, and TRAJ.csv)")
@@ -127,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, help="seed of the candidate sampling (default: 0)")
     pl.add_argument("--workers", type=int, help="processes per round of candidates (default: 1)")
     pl.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    _timing_option(pl)
     pl.set_defaults(func=cmd_plan)
     ph = sub.add_parser("physics", help="run the controller on a rigid-body arm in MuJoCo ([physics] table)",
                         description="Closed loop on a physical arm: MuJoCo integrates the rigid-body arm of "
@@ -138,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     ph.add_argument("--out", default="armnav-physics", help="output folder (default: armnav-physics)")
     ph.add_argument("--rate", type=float, metavar="HZ", help="control rate (override [physics] control_rate)")
     ph.add_argument("--t-final", type=float, help="override [simulation] t_final")
+    _timing_option(ph)
     _figure_options(ph)
     _progress_option(ph)
     ph.set_defaults(func=cmd_physics)
@@ -179,6 +182,7 @@ def _add_compare(sub):
     cp.add_argument("--max-joint-speed", type=float, metavar="RAD_PER_TIME",
                     help="joint speed limit of every method, LbCS too (default: the scenario's; without one, "
                     "LbCS runs as given, unlimited, and the baselines at 1)")
+    _timing_option(cp, "; default for compare: limit, every method at the same speed limit")
     cp.add_argument("--no-plots", action="store_true", help="skip compare.png")
     _progress_option(cp)
     cp.set_defaults(func=cmd_compare)
@@ -189,7 +193,7 @@ def cmd_compare(args) -> int:
     from .comparison.harness import prepare
     from .outputs import check_folder
     from .comparison.report import OUTPUTS
-    sc = _load(args.scenario)
+    sc = _load(args.scenario, args)
     refuse_arms(sc, "compare", "compares the methods on one arm")
     options = dict(poses=args.poses, seed=args.seed, methods=args.methods, pose=args.pose,
                    poses_from=args.poses_from, t_final=args.t_final, budget_s=args.budget_s, dt=args.dt,
@@ -210,15 +214,29 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def _timing_option(p, note: str = "") -> None:
+    p.add_argument("--timing", choices=TIMINGS,
+                   help="override [control] timing: gradient (eq. 12 as it is) or limit (the same path with the "
+                   "fastest joint at max_joint_speed, which it then needs; MATH.md section 8)" + note)
+
+
+def _with_timing(sc, args):
+    """The scenario with ``--timing`` (checked by the scenario: limit needs max_joint_speed)."""
+    timing = getattr(args, "timing", None)
+    return sc if timing is None else sc.replace(control=replace(sc.control, timing=timing))
+
+
 def _inputs(args) -> tuple:
     """The files a command reads: its outputs may never replace or remove them."""
     return tuple(p for p in (getattr(args, "scenario", None),) if p is not None)
 
 
-def _load(path):
+def _load(path, args=None):
+    """The scenario file (default: the paper's example), with ``--timing`` when args has it."""
     from .loading import load_scenario
     from .scenario import paper_example
-    return paper_example() if path is None else load_scenario(path)
+    sc = paper_example() if path is None else load_scenario(path)
+    return sc if args is None else _with_timing(sc, args)
 
 
 def _override(sc, args):
@@ -339,7 +357,7 @@ def cmd_run(args) -> int:
     from .outputs import OutputFolder
     from .simulate import simulate
     _check_run_options(args)
-    sc = _override(_load(args.scenario), args)
+    sc = _override(_load(args.scenario, args), args)
     if _is_arms(sc):
         _check_arms_run(sc, args)
     else:
@@ -386,7 +404,7 @@ def cmd_plan(args) -> int:
     except ScenarioError as exc:
         flag = str(exc).split("`")[1] if "`" in str(exc) else ""
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
-    sc = _load(args.scenario)
+    sc = _load(args.scenario, args)
     refuse_arms(sc, "plan", "plans one arm at a time")
     out = Path(args.out)
     names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
@@ -479,7 +497,7 @@ def cmd_physics(args) -> int:
             raise ScenarioError(f"`--{name}` needs `--animate`")
     if args.animate:
         check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
-    sc = _load(args.scenario)
+    sc = _load(args.scenario, args)
     refuse_arms(sc, "physics", "runs one rigid-body arm")
     spec = _physics_spec(sc, args.rate)
     resolve(spec, sc)                 # list lengths against the arm
@@ -718,6 +736,7 @@ def _add_sweep_and_tune(sub):
         p.add_argument("--t-final", type=float, help="override [simulation] t_final")
         p.add_argument("--run-timeout", type=float, metavar="SECONDS", help="wall-clock budget of one run; "
                        "a run past it is recorded as failed (default: 120 for sweep, 60 for tune; 0: none)")
+        _timing_option(p)
 
     sw = sub.add_parser("sweep", help="run many seeded variations of a scenario ([sweep] table)",
                         description="Run N variations of a scenario (random valid initial angles by default; "
@@ -747,8 +766,8 @@ def _add_sweep_and_tune(sub):
     tu.set_defaults(func=cmd_tune)
 
 
-def _load_with_table(path, table: str):
-    sc = _load(path)
+def _load_with_table(path, table: str, args=None):
+    sc = _load(path, args)
     return sc, sc.tables.get(table, {})
 
 
@@ -776,7 +795,7 @@ def cmd_sweep(args) -> int:
     import time
     from .sampling import SweepSpec
     from .sweep import run_sweep
-    sc, table = _load_with_table(args.scenario, "sweep")
+    sc, table = _load_with_table(args.scenario, "sweep", args)
     sc = _with_t_final(sc, args.t_final, args.stop_on_stall)
     vary = None if args.vary is None else [v for item in args.vary for v in item.split(",") if v]
     spec = SweepSpec.from_table(table).with_overrides(samples=args.samples, seed=args.seed, vary=vary)
@@ -801,7 +820,7 @@ def cmd_sweep(args) -> int:
 
 def cmd_tune(args) -> int:
     from .tune import TuneSpec, run_tune
-    sc, table = _load_with_table(args.scenario, "tune")
+    sc, table = _load_with_table(args.scenario, "tune", args)
     refuse_arms(sc, "tune", "tunes the gains of one arm")
     sc = _with_t_final(sc, args.t_final)
     spec = TuneSpec.from_table(table).with_overrides(trials=args.trials, seed=args.seed, study=args.study,

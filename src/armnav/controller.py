@@ -24,6 +24,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .model import Model
+from .speed_limit import stall_speed
 from .switching import RULES, disk_gap, target_disk
 from .text import one_line
 
@@ -152,8 +153,7 @@ class Controller:
             raise ScenarioError("`compiled` = True, but the compiled kernel cannot run this scenario")
         self.compiled = use
         self._field = velocity_field(self.model, scenario if use else None)
-        v = scenario.simulation.stall_speed
-        self.stall_speed = 1e-6 * float(np.sum(self.model.lengths)) if v is None else float(v)
+        self.stall_speed = stall_speed(scenario, np.sum(self.model.lengths))   # times the timing's factor
         self.reset()
 
     @property

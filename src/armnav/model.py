@@ -16,6 +16,7 @@ from functools import cached_property
 
 import numpy as np
 
+from .speed_limit import timing_factor
 from .terms import TERMS, pack
 
 
@@ -41,7 +42,8 @@ class Model:
         (n+1,) the joint-limit weights (one per margin: n+1 plus one per prismatic joint
         after the first, ``terms.joint_limits.count``).
     gain : numpy.ndarray
-        (n,) the controller gains (the paper's varphi_i).
+        (n,) the controller gains (the paper's varphi_i), times ``speed_limit.LIMIT_CAP``
+        under ``[control] timing = "limit"`` (MATH.md section 8).
     xi : float
         The constant of L_p's bracket.
     centers : numpy.ndarray
@@ -265,7 +267,9 @@ class Model:
             theta=float(arm.link1_limit),
             joint_max=np.broadcast_to(np.asarray(arm.joint_max, float), (n - 1,)).copy(),
             tau=np.broadcast_to(np.asarray(ctl.tau, float), (nb,)).copy(),
-            gain=np.broadcast_to(np.asarray(ctl.gain, float), (n,)).copy(),
+            # timing "limit": the gains S g, which the speed limit turns into the factor
+            # min(S, vmax / |v|) (speed_limit.timing_factor, MATH.md section 8)
+            gain=timing_factor(ctl) * np.broadcast_to(np.asarray(ctl.gain, float), (n,)),
             xi=float(ctl.xi),
             centers=np.array([d.center for d in disks], float).reshape(-1, 2),
             radii=np.array([d.radius for d in disks], float),

@@ -257,6 +257,13 @@ class Result:
 
     @_summarized
     @property
+    def timing(self) -> str:
+        """The timing that ran: ``"gradient"`` (eq. 12) or ``"limit"`` (the fastest joint at its
+        speed limit, MATH.md section 8)."""
+        return getattr(self.scenario.control, "timing", None) or "gradient"
+
+    @_summarized
+    @property
     def joint_speed_limit(self):
         """The scenario's max_joint_speed (a number, a list, or None)."""
         return _limit(self.scenario.control.max_joint_speed)
@@ -351,7 +358,8 @@ class Result:
             f"               {self.message}",
             f"switch times:  {sw}",
             f"final point:   ({x:.6g}, {y:.6g}) at t = {self.t[-1]:.6g}",
-            f"time to target: {'never' if self.time_to_target is None else f'{self.time_to_target:.6g}'}",
+            f"time to target: {'never' if self.time_to_target is None else f'{self.time_to_target:.6g}'}"
+            f" (timing {self.timing})",
             f"min margin:    {self.min_margin:.6g} ({'D kept' if self.domain_kept else 'D BROKEN'})",
             f"L_p non-increasing in every mode: {proof}",
             f"peak joint speed: {self.max_joint_speed:.6g} rad/s"

@@ -20,6 +20,7 @@ from .errors import OrderingWarning, ScenarioError
 from .integrators import METHODS  # the integrator table decides the `method` values
 from .kinematics import reach
 from .obstacles import distances
+from .speed_limit import TIMINGS  # [control] timing: "gradient" or "limit"
 from .tomlfile import MAX_DEPTH, MAX_FILE_BYTES, loads_tables, read_tables  # noqa: F401 (re-exported)
 
 SWITCHING_RULES = ("reach", "paper")
@@ -417,6 +418,13 @@ class Control:
         Beyond the paper (MATH.md section 9): the outer factor of L_p in modes p <= h:
         ``"target"`` (eq. 8, C = abs(X - c_rho)^2 / 2) or ``"landmark"`` (A_p, the active
         landmark's own attractor). Constraint: "target" or "landmark".
+    timing : str, optional
+        Beyond the paper (MATH.md section 8): ``"gradient"`` (the default when unset: eq. 12's
+        v = -g grad L_p, slow where grad L_p is small) or ``"limit"``: the same v scaled by one
+        factor so that the fastest joint runs at its limit (``max_joint_speed``, required, and
+        ``max_length_speed`` for a prismatic joint), capped at 1000 times eq. (12)'s speed near
+        a critical point of L_p. The same path, only faster; the proof stays. Constraint:
+        "gradient" or "limit".
 
     Raises
     ------
@@ -441,6 +449,7 @@ class Control:
     max_joint_speed: float | tuple[float, ...] | None = None
     attractor: str = "target"
     max_length_speed: float | None = None
+    timing: str | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -459,6 +468,22 @@ class Control:
         if self.attractor not in ATTRACTORS:
             raise ScenarioError(f"`control.attractor` must be one of {', '.join(map(repr, ATTRACTORS))}, "
                                 f"got {short(self.attractor)}")
+        if self.timing is not None and self.timing not in TIMINGS:
+            raise ScenarioError(f"`control.timing` must be one of {', '.join(map(repr, TIMINGS))}, "
+                                f"got {short(self.timing)}")
+        if self.timing == "limit" and self.max_joint_speed is None:
+            raise ScenarioError("`control.max_joint_speed` is required with `control.timing` = \"limit\" "
+                                "(the speed the fastest joint runs at), got none")
+
+    def require_limits(self, prismatic) -> None:
+        """With timing ``"limit"``, every joint needs a finite speed limit (a prismatic one
+        ``max_length_speed`` or a list entry); raise naming the field if one has none."""
+        if self.timing != "limit":
+            return
+        limits = self.joint_speed_limits(prismatic)
+        for i in np.flatnonzero(~np.isfinite(limits)):
+            raise ScenarioError(f"`control.max_length_speed` is required with `control.timing` = \"limit\" "
+                                f"(joint {i + 1} is prismatic), got none")
 
 
     def joint_speed_limits(self, prismatic) -> "np.ndarray | None":
@@ -790,6 +815,7 @@ class Scenario:
             if isinstance(v, tuple) and len(v) != size:
                 raise ScenarioError(f"`control.{name}` must have {size} entries for a {kind}, "
                                     f"got {len(v)}: {short(list(v))}")
+        self.control.require_limits([i in pr for i in range(n)])
         if pr:   # the links at their longest bound the reach; the dead zone is not checked
             inner, outer = 0.0, reach(self.arm.max_lengths())[1]
         else:
@@ -1046,7 +1072,7 @@ _OPTIONAL = {
     "landmarks": {"auto"},
     "target": set(),
     "obstacles": {"center", "beta", "safety", "velocity", "path"},
-    "control": {"switching", "max_joint_speed", "attractor", "max_length_speed"},
+    "control": {"switching", "max_joint_speed", "attractor", "max_length_speed", "timing"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
@@ -1097,7 +1123,7 @@ def parse(data: dict) -> Scenario:
     obstacles = tuple(Obstacle(name=f"obstacles[{k}]", **_check_keys(f"obstacles[{k}]", ob, "obstacles"))
                       for k, ob in enumerate(obs))
     ctl = _check_keys("control", data["control"], "control")
-    for key in ("switching", "attractor"):
+    for key in ("switching", "attractor", "timing"):
         if key in ctl:
             _string(f"control.{key}", ctl[key])
     sim = _check_keys("simulation", data["simulation"], "simulation")

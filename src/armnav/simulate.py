@@ -17,6 +17,7 @@ from dataclasses import replace as _replace
 import numpy as np
 
 from .dynamics import ModeDynamics
+from .speed_limit import stall_speed
 from .errors import OrderingWarning, ScenarioError
 from .integrators.signal_guard import checkpoint
 from .integrators import DiskGap, Domain, Stall, get_integrator, resolve_method
@@ -221,9 +222,8 @@ def check(scenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None, 
     _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
 
 
-def _stall_speed(scenario, model):
-    v = scenario.simulation.stall_speed
-    return 1e-6 * float(np.sum(model.lengths)) if v is None else v
+def _stall_speed(scenario, model, timed: bool = True):
+    return stall_speed(scenario, np.sum(model.lengths), timed)
 
 
 def _reporting(dyn, report):

@@ -10,11 +10,41 @@ and dL_p/dt = -s sum g_i f_ip^2 <= 0 still holds, so the proof survives.
 
 s is a minimum, so the scaled right-hand side is Lipschitz but not smooth where the active
 joint changes; away from there the Jacobian below is exact.
+
+Timing ``"limit"`` (``[control] timing``, MATH.md section 8) runs the same path at the limit:
+s(phi) = min(S, min_i vmax_i / |v_i|) with the cap S = :data:`LIMIT_CAP`. That is the factor
+above applied to the gains S g (min(1, vmax / |S v|) S v = min(S, vmax / |v|) v), so every
+integrator, its Jacobian and the Controller take it as they take a speed limit today: the
+model's gains are S g (:func:`timing_factor`), and the stall speed scales with them.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+TIMINGS = ("gradient", "limit")   # [control] timing: eq. (12) as it is, or at the speed limit
+# the cap S of the "limit" factor: near a critical point of L (a stall, the target's centre)
+# v -> 0 and vmax / |v| -> inf; below |v_i| = vmax_i / S the run is the gradient flow sped up
+# S times. Measured on the paper's pose (reach rule, 1 rad per unit time): time to target
+# 9.11 (S = 10), 3.21 (100), 2.740 (1e3), 2.737 (1e4 and 1e6): 1e3 is within 0.1% of no cap.
+LIMIT_CAP = 1e3
+
+
+def timing_factor(control) -> float:
+    """The constant the gains and the stall speed are multiplied by: S under timing
+    ``"limit"``, 1 under ``"gradient"`` (or none given)."""
+    return LIMIT_CAP if getattr(control, "timing", None) == "limit" else 1.0
+
+
+def stall_speed(scenario, length: float, timed: bool = True) -> float:
+    """The stall test's end-effector speed: ``[simulation] stall_speed``, else 1e-6 x
+    ``length`` (the arm's) per unit time; ``timed``: times :func:`timing_factor`. Under timing
+    "limit" the speeds are S times eq. (12)'s wherever the cap holds, which it does near every
+    critical point of L (v -> 0): there the test is the gradient run's, at the same point of
+    the same path (MATH.md section 8)."""
+    v = scenario.simulation.stall_speed
+    v = 1e-6 * float(length) if v is None else float(v)
+    return v * timing_factor(scenario.control) if timed else v
 
 
 def speed_scales(v: np.ndarray, vmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -69,8 +69,9 @@ def _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_w
 
 
 def stall_speed(scenario, model) -> float:
-    v = scenario.simulation.stall_speed
-    return 1e-6 * max(float(np.sum(m.lengths)) for m in model.models) if v is None else v
+    """:func:`armnav.speed_limit.stall_speed` of the longest arm."""
+    from ..speed_limit import stall_speed as timed
+    return timed(scenario, max(float(np.sum(m.lengths)) for m in model.models))
 
 
 def _run(scenario, model, integrate, method, opts, t_eval, report=None):

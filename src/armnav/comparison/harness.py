@@ -47,7 +47,7 @@ class Context:
     stall_speed: float
     seed: int
     speed_limit_source: str
-    lbcs_scenario: object = None   # what lbcs and lbcs-plan run: as given (t_final, --max-joint-speed applied)
+    lbcs_scenario: object = None   # what lbcs and lbcs-plan run: the speed limit and timing applied
     row_seed: tuple = ()
 
 
@@ -181,16 +181,16 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
         warnings.simplefilter("ignore", OrderingWarning)
         sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit,
                                                                   max_length_speed=None))
-        # LbCS as given (a prismatic joint's derived limit is the baselines' only)
-        own = sc if source == "option" or (source == "scenario" and not scenario.arm.prismatic) \
-            else scenario.replace(simulation=sim)
+        # LbCS at the same limit, every joint's (a prismatic joint's derived one too), timed "limit"
+        # unless the scenario says otherwise (MATH.md section 8: the same path, at the limit)
+        own = sc.replace(control=replace(sc.control, timing=scenario.control.timing or "limit"))
     check(sc)
     check(own)
     from ..reachability import require_reachable
     require_reachable(sc)      # a disk the joint limits keep out of reach is an input error, for every method
     model = Model.from_scenario(sc)
     ctx = Context(scenario=sc, model=model, arm=Arm(sc), t_final=sim.t_final, dt=dt, budget_s=budget_s,
-                  vmax=model.vmax, stall_speed=_stall_speed(sc, model), seed=seed, speed_limit_source=source,
+                  vmax=model.vmax, stall_speed=_stall_speed(sc, model, timed=False), seed=seed, speed_limit_source=source,
                   lbcs_scenario=own)
     if poses_from is not None:
         from .report import read_poses
@@ -332,6 +332,7 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         "t_final": ctx.t_final, "budget_s": ctx.budget_s, "dt": ctx.dt,
         "max_joint_speed": _limit(ctx.scenario.control.max_joint_speed), "speed_limit_source": ctx.speed_limit_source,
         "lbcs_max_joint_speed": _limit(ctx.lbcs_scenario.control.max_joint_speed),
+        "lbcs_timing": ctx.lbcs_scenario.control.timing,
         "stall_speed": ctx.stall_speed, "n_links": ctx.arm.n, "n_landmarks": ctx.model.h,
         "n_obstacles": ctx.arm.m, "success": ("every landmark passed in order (rule reach), inside the target "
                                               "disk at the end, all joint margins > 0 and every link clear of "

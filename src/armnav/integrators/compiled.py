@@ -22,7 +22,8 @@ from .base import DiskGap, Domain, Segment, Stall
 _KNOWN = {
     "Scenario": {"arm", "landmarks", "target", "control", "simulation", "obstacles"},
     "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max", "joint_types", "length_limits"},
-    "Control": {"xi", "gain", "tau", "switching", "max_joint_speed", "attractor", "max_length_speed"},
+    "Control": {"xi", "gain", "tau", "switching", "max_joint_speed", "attractor", "max_length_speed",
+                "timing"},
 }
 MAX_STEPS = 1_000_000
 
