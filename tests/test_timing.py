@@ -59,22 +59,30 @@ def pair(paper):
     return armnav.simulate(paper, **TIGHT), armnav.simulate(_limit(paper), **TIGHT)
 
 
-def test_the_path_is_the_gradient_path_at_equal_arc_length(pair):
-    grad, lim = pair
+SETTINGS = {"paper": armnav.paper_example,
+            "obstacle": lambda: armnav.load_scenario(ROOT / "examples" / "obstacle.toml"),
+            "long": lambda: armnav.long_arm(12)}
+
+
+@pytest.mark.parametrize("setting", list(SETTINGS))
+def test_the_path_is_the_gradient_path_at_equal_arc_length(pair, setting):
+    """Issue 28's three settings, each from its own pose: end-effector points at equal arc length
+    within 1e-6 of the path's length (measured: 3e-8 .. 5e-8 at rtol 1e-10, 4e-7 at the default)."""
+    sc = SETTINGS[setting]()
+    grad, lim = pair if setting == "paper" else (armnav.simulate(sc, **TIGHT), armnav.simulate(_limit(sc), **TIGHT))
     assert grad.status == lim.status == "reached"
+    assert lim.time_to_target < grad.time_to_target / 20
     a = _path(grad, grad.time_to_target)
     b = _path(lim, lim.time_to_target)
     gap, length_gap, length = path_gap(a, b)
     assert gap <= 1e-6 * length, (gap, length)
     assert length_gap <= 1e-6
-    # ... and a path that is not the same fails it: the gradient path 0.2 time units short
-    short = _path(grad, grad.time_to_target - 0.2)
+    # ... and a path that is not the same fails it: the gradient path 1% of its time short
+    short = _path(grad, 0.99 * grad.time_to_target)
     assert path_gap(a, short)[0] > 1e-6 * length or path_gap(a, short)[1] > 1e-6
     # the same switch points
     for ta, tb in zip(grad.switch_times, lim.switch_times):
-        xa = _path(grad, ta)[-1]
-        xb = _path(lim, tb)[-1]
-        assert np.linalg.norm(xa - xb) <= 1e-6 * length
+        assert np.linalg.norm(_path(grad, ta)[-1] - _path(lim, tb)[-1]) <= 1e-6 * length
 
 
 def test_the_fastest_joint_runs_at_the_limit(pair):
@@ -125,7 +133,7 @@ def test_a_stall_is_found_where_the_gradient_run_finds_it(paper_rule):
 @pytest.mark.parametrize("method", ["scipy", "rk4"])
 def test_every_integrator_runs_it(pair, method):
     _, lim = pair
-    sc = lim.scenario.replace(simulation=replace(lim.scenario.simulation, t_final=4.0, method=method, dt=2e-4))
+    sc = lim.scenario.replace(simulation=replace(lim.scenario.simulation, t_final=3.0, method=method, dt=4e-4))
     res = armnav.simulate(sc)
     assert res.status == "reached" and res.proof_ok
     assert res.time_to_target == pytest.approx(lim.time_to_target, rel=1e-5)

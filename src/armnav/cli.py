@@ -812,7 +812,8 @@ def cmd_sweep(args) -> int:
           f"{s['status_counts']['timeout']} timeout, {s['status_counts']['failed']} failed")
     print(f"success rate {s['success_rate']:.1%} (95% Wilson interval {lo:.1%} to {hi:.1%})")
     if ttt is not None:
-        print(f"time to target: median {ttt['median']:.4g} (q05 {ttt['q05']:.4g}, q95 {ttt['q95']:.4g})")
+        print(f"time to target: median {ttt['median']:.4g} (q05 {ttt['q05']:.4g}, q95 {ttt['q95']:.4g}; "
+              f"timing {s['timing']})")
     print(f"wrote sweep.csv, summary.json{'' if args.no_plots else ', success_rate.png, basin.png'} to {out}/ "
           f"in {wall:.1f} s ({s['runs'] / wall:.1f} runs/s)")
     return EXIT_SOME_FAILED if s["status_counts"]["failed"] else EXIT_OK

@@ -266,7 +266,9 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
         signum = getattr(stopped, "signum", None)
         summary = {"runs_planned": spec.samples, "complete": complete,
                    "stopped_by": None if complete else (signal_name(signum) if stopped is not None else "error"),
-                   "seed": spec.seed, "vary": list(spec.vary), "columns": cols, **summarize(kept)}
+                   "seed": spec.seed, "vary": list(spec.vary), "columns": cols,
+                   # what the times to target are measured under (MATH.md section 8)
+                   "timing": getattr(scenario.control, "timing", None) or "gradient", **summarize(kept)}
         if "attractor" in cols:
             summary["by_attractor"] = by_category(kept_values, kept, "attractor")
         write_json(folder.path("summary.json"), summary)
