@@ -6,6 +6,7 @@ import dataclasses
 import json
 import math
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -142,18 +143,25 @@ def test_files_schema_and_lbcs_rows_equal_simulate(tmp_path):
 
 
 @pytest.mark.slow
-def test_lbcs_rows_are_simulate_on_the_scenario_as_given():
-    """No speed limit in the scenario: LbCS runs it unlimited, as given; the baselines get 1."""
+def test_lbcs_rows_are_simulate_at_the_common_limit_timed_limit():
+    """No speed limit in the scenario: every method gets 1, LbCS too, timed "limit" (the same
+    path at the limit, MATH.md section 8), and compare.json says so."""
     from armnav.sampling import pose_values, with_values
     paper = armnav.paper_example(t_final=80.0)
     c = compare(paper, poses=3, seed=4, methods=["lbcs", "potential-field"])
     assert c.settings["speed_limit_source"] == "default" and c.settings["max_joint_speed"] == 1.0
-    assert c.settings["lbcs_max_joint_speed"] is None and c.scenario == paper
+    assert c.settings["lbcs_max_joint_speed"] == 1.0 and c.settings["lbcs_timing"] == "limit"
+    limited = paper.replace(control=replace(paper.control, max_joint_speed=1.0, timing="limit"))
+    assert c.scenario == limited
     for row in (r for r in c.rows if r.method == "lbcs"):
-        res = armnav.simulate(with_values(paper, pose_values(row.q)))
+        res = armnav.simulate(with_values(limited, pose_values(row.q)))
         assert row.reached == (res.status == "reached" and res.proof_ok)
         assert row.time_to_target == (res.time_to_target if row.reached else None)
         assert row.min_margin == res.min_margin
+        assert res.max_joint_speed <= 1.0 * (1 + 1e-9)
+    # a scenario's own timing is kept
+    given = paper.replace(control=replace(paper.control, timing="gradient"))
+    assert compare(given, poses=1, seed=4, methods=["lbcs"]).settings["lbcs_timing"] == "gradient"
 
 
 def test_pose_k_is_the_kth_pose_of_the_draw():

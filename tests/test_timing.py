@@ -55,8 +55,8 @@ def path_gap(a, b, n=4000):
 
 @pytest.fixture(scope="module")
 def pair(paper):
-    """The paper's example (rule reach) timed "gradient" (unlimited) and "limit", tightly."""
-    return armnav.simulate(paper, **TIGHT), armnav.simulate(_limit(paper), **TIGHT)
+    """The paper's example (rule reach) timed "gradient" (unlimited) and "limit"."""
+    return armnav.simulate(paper), armnav.simulate(_limit(paper))
 
 
 SETTINGS = {"paper": armnav.paper_example,
@@ -64,10 +64,12 @@ SETTINGS = {"paper": armnav.paper_example,
             "long": lambda: armnav.long_arm(12)}
 
 
-@pytest.mark.parametrize("setting", list(SETTINGS))
+@pytest.mark.parametrize("setting", ["paper", pytest.param("obstacle", marks=pytest.mark.slow),
+                                     pytest.param("long", marks=pytest.mark.slow)])
 def test_the_path_is_the_gradient_path_at_equal_arc_length(pair, setting):
     """Issue 28's three settings, each from its own pose: end-effector points at equal arc length
-    within 1e-6 of the path's length (measured: 3e-8 .. 5e-8 at rtol 1e-10, 4e-7 at the default)."""
+    within 1e-6 of the path's length (measured: 3e-8 .. 5e-8 at rtol 1e-10, 4e-7 at the default
+    tolerance; the paper's at the default, the others at rtol 1e-10)."""
     sc = SETTINGS[setting]()
     grad, lim = pair if setting == "paper" else (armnav.simulate(sc, **TIGHT), armnav.simulate(_limit(sc), **TIGHT))
     assert grad.status == lim.status == "reached"
@@ -130,6 +132,7 @@ def test_a_stall_is_found_where_the_gradient_run_finds_it(paper_rule):
     assert lim.stall["speed_threshold"] == LIMIT_CAP * paper_rule.stall["speed_threshold"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["scipy", "rk4"])
 def test_every_integrator_runs_it(pair, method):
     _, lim = pair

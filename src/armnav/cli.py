@@ -159,7 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_compare(sub):
     cp = sub.add_parser("compare", help="LbCS beside RRT-Connect, a CBF-QP and a potential field on the same poses",
-                        description="Run the same seeded start poses through lbcs (the scenario as given), lbcs-plan "
+                        description="Run the same seeded start poses through lbcs (the scenario as given, at the common speed "
+                        "limit, timed limit unless it sets a timing), lbcs-plan "
                         "(armnav plan, then the planned run), rrt-connect (OMPL, time-parameterised with Ruckig), "
                         "cbf-qp (a barrier QP on joint velocities) and potential-field (Khatib), judged alike; write "
                         "compare.json, compare.csv (one row per pose and method), compare.png and scenario.toml to "
@@ -180,8 +181,8 @@ def _add_compare(sub):
                     help="wall-clock budget of one run, every method")
     cp.add_argument("--dt", type=float, default=0.01, help="control period of cbf-qp and potential-field")
     cp.add_argument("--max-joint-speed", type=float, metavar="RAD_PER_TIME",
-                    help="joint speed limit of every method, LbCS too (default: the scenario's; without one, "
-                    "LbCS runs as given, unlimited, and the baselines at 1)")
+                    help="joint speed limit of every method, LbCS too (default: the scenario's, else 1; LbCS "
+                    "runs at it timed [control] timing, else limit)")
     _timing_option(cp, "; default for compare: limit, every method at the same speed limit")
     cp.add_argument("--no-plots", action="store_true", help="skip compare.png")
     _progress_option(cp)

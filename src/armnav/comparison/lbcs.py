@@ -1,7 +1,8 @@
 """``lbcs`` and ``lbcs-plan``: armnav itself, through its public API.
 
 ``lbcs`` is :func:`armnav.simulate` on the scenario as given (with the pose put in, and only
-the options that apply to every method: ``t_final``, ``max_joint_speed``); its row is
+the options that apply to every method: ``t_final``, the speed limit, and ``timing = "limit"``
+unless the scenario sets a timing, MATH.md section 8); its row is
 the Result's own outcome (``status == "reached"`` with the proof checks kept), time to target,
 clearance and margin. ``lbcs-plan`` is :func:`armnav.plan` (escape landmarks where a run stalls)
 with the run's budget as its search budget, then the planned run; its row is the plan's
@@ -27,7 +28,9 @@ def _warm(ctx):
 class Lbcs:
     NAME = "lbcs"
     REQUIRES = ()
-    SETTINGS = {"scenario": "as given (its [control] parameters)", "integrator": "[simulation] method"}
+    SETTINGS = {"scenario": "as given (its [control] parameters), at the common speed limit",
+                "timing": "the scenario's [control] timing, else \"limit\" (the same path, the fastest joint at the "
+                          "limit)", "integrator": "[simulation] method"}
 
     setup = staticmethod(_warm)
 

@@ -143,8 +143,9 @@ def write(comparison, out, *, plots: bool = True, inputs=()) -> list[str]:
         write_text(folder.path("compare.json"), json_text(comparison.summary()))
         write_text(folder.path("compare.csv"), csv_text(comparison))
         write_text(folder.path("scenario.toml"),
-                   "# The scenario LbCS ran in `armnav compare` (t_final and --max-joint-speed applied; the\n"
-                   f"# baselines ran it with max_joint_speed = {comparison.settings['max_joint_speed']}).\n"
+                   "# The scenario LbCS ran in `armnav compare` (t_final and the speed limit applied, timing\n"
+                   f"# {comparison.settings['lbcs_timing']!r}; every method ran at max_joint_speed = "
+                   f"{comparison.settings['max_joint_speed']}).\n"
                    + comparison.scenario.to_toml())
         if plots:
             import matplotlib.pyplot as plt
