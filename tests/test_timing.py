@@ -201,3 +201,15 @@ def test_cli_refuses_limit_without_a_speed(tmp_path, capsys, command):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "`control.max_joint_speed`" in lines[0], err
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_run_with_timing_limit(tmp_path, capsys):
+    import json
+    from conftest import run_cli
+    out = tmp_path / "out"
+    code, text, err = run_cli(["run", str(ROOT / "examples" / "speed_limit.toml"), "--timing", "limit", "--out",
+                               str(out), "--no-plots"], capsys)
+    assert code == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["timing"] == "limit" and summary["max_joint_speed"] == pytest.approx(1.0, rel=1e-9)
+    assert "(timing limit)" in text
