@@ -477,7 +477,18 @@ class Control:
 
     def require_limits(self, prismatic) -> None:
         """With timing ``"limit"``, every joint needs a finite speed limit (a prismatic one
-        ``max_length_speed`` or a list entry); raise naming the field if one has none."""
+        ``max_length_speed`` or a list entry).
+
+        Parameters
+        ----------
+        prismatic : array_like of bool
+            (n,) which joints are prismatic.
+
+        Raises
+        ------
+        ScenarioError
+            Naming ``control.max_length_speed`` when a joint has no limit.
+        """
         if self.timing != "limit":
             return
         limits = self.joint_speed_limits(prismatic)
