@@ -213,3 +213,14 @@ def test_cli_run_with_timing_limit(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["timing"] == "limit" and summary["max_joint_speed"] == pytest.approx(1.0, rel=1e-9)
     assert "(timing limit)" in text
+
+
+def test_sweep_summary_says_which_timing(tmp_path, paper):
+    import json
+    from armnav import sweep
+    from armnav.sampling import SweepSpec
+    sc = _limit(paper).replace(simulation=replace(paper.simulation, t_final=5.0))
+    run = sweep.run_sweep(sc, SweepSpec(samples=2, seed=0), tmp_path, workers=1, plots=False)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["timing"] == run.summary["timing"] == "limit"
+    assert summary["time_to_target"] is None or summary["time_to_target"]["median"] < 5.0
