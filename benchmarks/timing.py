@@ -4,7 +4,8 @@
 
 On the three settings of docs/compare.md (the paper's example, examples/obstacle.toml,
 ``armnav.long_arm(12)``), every method at 1 rad per unit time, it runs ``armnav.compare`` with
-lbcs (timing "limit", compare's default), lbcs-plan and rrt-connect, and the same poses once more
+every method (lbcs timed "limit", compare's default; ``--methods`` for fewer, rrt-connect always
+among them), and the same poses once more
 through ``armnav.simulate`` on the scenario as given (timed "gradient", unlimited). It prints, per setting, each method's median time to target as a
 ratio to RRT-Connect's in the same run (smaller is faster), how many poses each reached, and
 whether "limit" reaches from exactly the poses "gradient" reaches from, every proof check kept
@@ -35,12 +36,11 @@ def _median(rows, method):
     return statistics.median(times) if times else None
 
 
-def measure(sc, poses: int, seed: int) -> dict:
-    """compare's rows of lbcs ("limit"), lbcs-plan and rrt-connect; and per pose, the scenario
-    as given (timed "gradient", no limit): (reached with every proof check, time to target)."""
+def measure(sc, poses: int, seed: int, methods) -> dict:
+    """compare's rows of the methods (lbcs timed "limit"); and per pose, the scenario as given
+    (timed "gradient", no limit): (reached with every proof check, time to target)."""
     from armnav.sampling import pose_values, random_poses, with_values
-    limited = armnav.compare(sc, poses=poses, seed=seed, methods=["lbcs", "lbcs-plan", "rrt-connect"],
-                             max_joint_speed=SPEED)
+    limited = armnav.compare(sc, poses=poses, seed=seed, methods=methods, max_joint_speed=SPEED)
     gradient = []
     for q in random_poses(sc, poses, seed):
         res = armnav.simulate(with_values(sc, pose_values(q, sc)))
@@ -49,33 +49,34 @@ def measure(sc, poses: int, seed: int) -> dict:
 
 
 def main(argv=None) -> int:
+    from armnav.comparison.harness import METHODS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--poses", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--settings", default="paper,obstacle,long")
+    ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated (default: all)")
     args = ap.parse_args(argv)
+    methods = [m for m in METHODS if m in args.methods.split(",") or m in ("lbcs", "rrt-connect")]
     table = settings()
     print(f"{args.poses} poses, seed {args.seed}, every method at {SPEED:g} rad per unit time; "
-          f"median time to target / RRT-Connect's (same run)")
-    print(f"| setting | lbcs (limit) | lbcs-plan | rrt-connect | lbcs (gradient) | reached limit / plan / rrt / "
-          f"gradient | same poses |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+          f"median time to target / RRT-Connect's (same run), the median in brackets, then reached")
+    columns = [m if m != "lbcs" else "lbcs (limit)" for m in methods] + ["lbcs (gradient)"]
+    print("| setting | " + " | ".join(columns) + " | same poses |")
+    print("|" + " --- |" * (len(columns) + 2))
     for name in args.settings.split(","):
-        m = measure(table[name], args.poses, args.seed)
+        m = measure(table[name], args.poses, args.seed, methods)
         rows, grad = m["limit"].rows, m["gradient"]
         ref = _median(rows, "rrt-connect")
 
-        def ratio(value):
-            return "-" if value is None or ref is None else f"{value / ref:.3g} ({value:.3g})"
-        reached = {k: sorted(r.pose for r in rs if r.method == meth and r.reached)
-                   for k, rs, meth in (("limit", rows, "lbcs"), ("plan", rows, "lbcs-plan"),
-                                       ("rrt", rows, "rrt-connect"))}
-        reached["gradient"] = [i for i, (ok, _) in enumerate(grad) if ok]
+        def cell(value, reached):
+            shown = "-" if value is None or ref is None else f"{value / ref:.3g} ({value:.3g})"
+            return f"{shown}, {reached}/{args.poses}"
+        cells = [cell(_median(rows, meth), sum(r.reached for r in rows if r.method == meth)) for meth in methods]
         grad_times = [t for ok, t in grad if ok]
-        print(f"| {name} | {ratio(_median(rows, 'lbcs'))} | {ratio(_median(rows, 'lbcs-plan'))} | "
-              f"1 ({ref:.3g}) | {ratio(statistics.median(grad_times) if grad_times else None)} | "
-              f"{' / '.join(str(len(v)) for v in reached.values())} | "
-              f"{'yes' if reached['limit'] == reached['gradient'] else 'NO'} |", flush=True)
+        cells.append(cell(statistics.median(grad_times) if grad_times else None, len(grad_times)))
+        same = (sorted(r.pose for r in rows if r.method == "lbcs" and r.reached)
+                == [i for i, (ok, _) in enumerate(grad) if ok])
+        print(f"| {name} | " + " | ".join(cells) + f" | {'yes' if same else 'NO'} |", flush=True)
     return 0
 
 

@@ -338,6 +338,22 @@ def test_mjcf_velocity_limit_on_slide_joints(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.slow
+def test_paper_example_timed_limit_runs_the_arm_at_its_rated_speed(paper):
+    """Timing "limit" (MATH.md section 8) on the physical arm: the Controller commands the fastest
+    joint at max_joint_speed all the way (the kinematic run reaches at t ~ 2.74), the servos follow
+    and the switches happen where the kinematic run's do."""
+    from armnav.physics.loop import run_physics
+    sc = paper.replace(control=armnav.Control(xi=0.001, gain=0.05, tau=1e-5, max_joint_speed=1.0, timing="limit"))
+    run = run_physics(sc, t_final=3.5)
+    f = run.facts
+    assert run.kinematic.timing == "limit" and run.kinematic.time_to_target < 3.0
+    assert len(run.switch_times) == 4 and run.mode[-1] == 5
+    assert np.max(np.abs(np.array(run.switch_times) - run.kinematic.switch_times)) < 0.1
+    assert f["path_distance_physical_to_kinematic"] < 0.02 * 25.2
+    assert f["max_command"] <= 1.0 + 1e-12 and f["max_command"] >= 1.0 - 1e-9
+
+
 def test_physics_loop_on_a_mixed_arm_follows_the_kinematic_run(tmp_path):
     """The closed loop with slide joints: the Controller's commands drive MuJoCo's telescopes,
     the physical path stays on the kinematic one, the lengths inside their limits."""
