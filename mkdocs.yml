@@ -79,6 +79,7 @@ nav:
       - Comparison with other methods: compare.md
       - Adding a term to L_p: adding-a-term.md
   - How it works: how-it-works.md
+  - Architecture: architecture.md
   - Gallery:
       - gallery/index.md
       # the hook appends one page per examples/*.py script here

@@ -20,8 +20,8 @@ import math
 import time
 
 import armnav
-from armnav.arms.scenario import parse_arms
-from armnav.scenario import parse
+from armnav.scenario.arms import parse_arms
+from armnav.scenario.schema import parse
 
 
 def best(fn, repeat):

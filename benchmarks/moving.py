@@ -36,7 +36,7 @@ import hashlib, json, sys, time
 import numpy as np
 from numba import njit
 import armnav
-from armnav.model import Model
+from armnav.run.model import Model
 from armnav.terms import compose as C
 reps, repeat = int(sys.argv[1]), int(sys.argv[2])
 
@@ -99,7 +99,7 @@ def slot_table(repeat: int) -> None:
 
     import armnav
     from armnav.integrators.kernels import build
-    from armnav.model import Model
+    from armnav.run.model import Model
     from armnav.terms import TERMS
     without = tuple(t for t in TERMS if t.name != "moving_obstacles")
     comps = {"with": (build(TERMS)[0], TERMS), "without": (build(without)[0], without)}
@@ -150,7 +150,7 @@ def kernel_ab_table(baseline: str, repeat: int) -> None:
 
     import armnav
     from armnav.integrators.kernels import build
-    from armnav.model import Model
+    from armnav.run.model import Model
     from armnav.terms import TERMS
     from armnav.terms.compose import mode_params
     without = tuple(t for t in TERMS if t.name != "moving_obstacles")
@@ -245,7 +245,7 @@ def example_table() -> None:
 def rk4_jump_table(repeat: int) -> None:
     import armnav
     from armnav import Obstacle
-    from armnav.dynamics import ModeDynamics
+    from armnav.core.closed_loop import ModeDynamics
     sc = armnav.paper_example(t_final=0.3).replace(
         obstacles=(Obstacle(center=(16.0, 9.0), radius=0.8, velocity=(-1.0, 0.0)),))
     checked = ModeDynamics.jumped

@@ -5,7 +5,7 @@
 1. The paper's example with 3 obstacles (``three_obstacles()``): ``compiled`` against
    ``scipy`` (LSODA, the same exact Jacobian), both through ``simulate`` with the Result;
    switch times (relative) and final positions compared.
-2. 1000 random poses of it (``armnav.sampling.random_poses``, seed 1: uniform in D, 0.05 rad
+2. 1000 random poses of it (``armnav.scenario.sampling.random_poses``, seed 1: uniform in D, 0.05 rad
    inside the limits, one validated draw per pose) on all cores with ``simulate_many``: runs
    per second.
 3. The obstacle-free paper example in the same process, as a reference for the dispatch.
@@ -22,9 +22,9 @@ import warnings
 import numpy as np
 
 import armnav
-from armnav import sampling
-from armnav.batch import simulate_many
-from armnav.scenario import Obstacle
+from armnav.scenario import sampling
+from armnav.studies.batch import simulate_many
+from armnav.scenario.schema import Obstacle
 
 OBSTACLES = (Obstacle(center=(21.5, 20.0), radius=0.8),      # examples/obstacle.toml's
              Obstacle(center=(15.0, 26.5), radius=0.7),
@@ -45,9 +45,9 @@ def best(fn, repeat):
 
 
 def random_poses(sc, k, seed=1, inset=0.05):
-    """k copies of sc with initial angles from :func:`armnav.sampling.random_poses` (uniform in D,
+    """k copies of sc with initial angles from :func:`armnav.scenario.sampling.random_poses` (uniform in D,
     inset from every limit, one validated draw per pose: clear of every obstacle, in reach).
-    Same seed, same poses as ``armnav.sampling.random_poses(sc, k, seed, inset)``."""
+    Same seed, same poses as ``armnav.scenario.sampling.random_poses(sc, k, seed, inset)``."""
     return [sampling.with_values(sc, sampling.pose_values(pose))
             for pose in sampling.random_poses(sc, k, seed, inset)]
 

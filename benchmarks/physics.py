@@ -15,8 +15,8 @@ from dataclasses import replace
 import numpy as np
 
 import armnav
-from armnav.controller import Controller
-from armnav.families import long_arm
+from armnav.run.controller import Controller
+from armnav.scenario.families import long_arm
 
 
 def limited(sc, vmax=1.0):
@@ -38,7 +38,7 @@ def mujoco_alone(sc, seconds):
     """Wall time of the same MuJoCo steps with fixed servo targets: the floor of the loop."""
     import mujoco
     from armnav.physics.mjcf import mjcf
-    from armnav.physics.spec import PhysicsSpec
+    from armnav.scenario.physics_table import PhysicsSpec
     spec = PhysicsSpec()
     m = mujoco.MjModel.from_xml_string(mjcf(sc, spec))
     d = mujoco.MjData(m)

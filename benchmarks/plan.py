@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 
 import armnav
-from armnav import sampling
-from armnav.planner import attractors, plan, with_landmarks
-from armnav.scenario import Obstacle
+from armnav.scenario import sampling
+from armnav.studies.plan import attractors, plan, with_landmarks
+from armnav.scenario.schema import Obstacle
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -25,10 +25,10 @@ import numpy as np
 from numba import njit
 
 import armnav
-from armnav.batch import simulate_many
-from armnav.families import long_arm, paper_like
-from armnav.lyapunov import joint_velocity
-from armnav.model import Model
+from armnav.studies.batch import simulate_many
+from armnav.scenario.families import long_arm, paper_like
+from armnav.core.lyapunov import joint_velocity
+from armnav.run.model import Model
 from armnav.terms import compose as C
 from armnav.terms.compose import mode_params
 

@@ -17,7 +17,7 @@ temporary folder; the real cache is left alone):
 ``--warm-only`` times B, warm, ``--help`` and ``example`` alone, on the package as it is (its
 own numba cache, filled by one run first): a minute instead of several, for trying a change.
 ``--commands`` also times the cold start of other commands (each in its own fresh cache) and
-prints what the first call compiles, for the estimates in :mod:`armnav.compile_note`. Wall
+prints what the first call compiles, for the estimates in :mod:`armnav.support.compile_note`. Wall
 and CPU seconds (user + system of the child) are printed; the ratios use the median of
 ``--repeat`` runs (cold: one run; it is the slow one), B measured between the others so that
 load on a shared machine hits both.

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import armnav
-from armnav.kinematics import joint_positions
+from armnav.core.kinematics import joint_positions
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/02_speed_limit")
 free = armnav.paper_example()

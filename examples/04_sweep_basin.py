@@ -16,8 +16,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import armnav
-from armnav.sampling import SweepSpec
-from armnav.sweep import run_sweep
+from armnav.scenario.sampling import SweepSpec
+from armnav.studies.sweep import run_sweep
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/04_sweep_basin")
 THUMBNAIL = "basin.png"                            # the figure the gallery index shows

@@ -17,7 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import armnav
-from armnav.tune import TuneSpec, run_tune
+from armnav.studies.tune import TuneSpec, run_tune
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/05_tuning")
 paper = armnav.paper_example()

@@ -18,8 +18,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import armnav
-from armnav.errors import OrderingWarning
-from armnav.sampling import random_poses
+from armnav.support.errors import OrderingWarning
+from armnav.scenario.sampling import random_poses
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "armnav-out/examples/07_planning")
 paper = armnav.paper_example()

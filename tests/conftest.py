@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+from armnav.scenario.schema import Arm, Control, Landmark, Scenario, Simulation
 
 
 # -- the tiers (pyproject's markers) --------------------------------------------------------------
@@ -112,7 +112,7 @@ def walk(node) -> tuple:
 
 def random_arm_model(rng, n):
     """A random valid arm (as a Model) with random landmarks, for math checks."""
-    from armnav.model import Model
+    from armnav.run.model import Model
     theta = rng.uniform(0.1, 0.6)
     jm = rng.uniform(1.5, 3.0, n - 1)
     phi = np.empty(n)
@@ -128,7 +128,7 @@ def random_arm_model(rng, n):
 def obstacles_near(rng, pts, m):
     """m obstacle disks near the arm's joints pts (k, 2), so that the terms matter, but clear of
     every link: (centres, radii) as lists."""
-    from armnav.obstacles import distances
+    from armnav.core.clearance import distances
     centers, radii = [], []
     while len(centers) < m:
         c = pts[rng.integers(0, len(pts))] + rng.uniform(-3, 3, 2)
@@ -176,7 +176,7 @@ class _Stub:
 def run_cli(argv, capsys):
     """`armnav argv` in this process: (exit code, stdout, stderr). argparse's own errors exit
     from parse_args (SystemExit), as the command would; the real entry point is tests/test_cli.py's."""
-    from armnav.cli import main
+    from armnav.cli.commands import main
     capsys.readouterr()
     try:
         code = main(list(argv))
@@ -193,7 +193,7 @@ def second_run_raises(monkeypatch):
     from importlib import import_module   # not armnav.simulate, which is the function
 
     def patch(message):
-        real = import_module("armnav.simulate").simulate
+        real = import_module("armnav.run.driver").simulate
         seen = []
 
         def flaky(sc, **kw):
@@ -202,6 +202,6 @@ def second_run_raises(monkeypatch):
             if seen.index(sc) == 1:
                 raise ValueError(message)
             return real(sc, **kw)
-        monkeypatch.setattr(import_module("armnav.simulate"), "simulate", flaky)
-        monkeypatch.setattr(import_module("armnav.batch"), "simulate", flaky)
+        monkeypatch.setattr(import_module("armnav.run.driver"), "simulate", flaky)
+        monkeypatch.setattr(import_module("armnav.studies.batch"), "simulate", flaky)
     return patch

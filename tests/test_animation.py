@@ -7,9 +7,10 @@ import pytest
 from PIL import Image
 
 import armnav
-from armnav import animation, cli
-from armnav.animation import Movie, TimeWarp, choose_warp
-from armnav.kinematics import joint_positions
+from armnav.present import animation
+from armnav.cli import commands as cli
+from armnav.present.animation import Movie, TimeWarp, choose_warp
+from armnav.core.kinematics import joint_positions
 
 
 @pytest.fixture(scope="module")

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.arms.model import ArmsModel
-from armnav.arms.scenario import parse_arms, two_arm_example
-from armnav.errors import ScenarioError
-from armnav.terms import arms as A
+from armnav.run.arms_model import ArmsModel
+from armnav.scenario.arms import parse_arms, two_arm_example
+from armnav.support.errors import ScenarioError
+from armnav.terms import composite as A
 from armnav.terms.obstacles import slot
 
 ARM = {"lengths": [1.0, 1.0, 1.0], "link1_limit": 0.2, "joint_max": 2.8, "link_radius": 0.1, "gain": 1.0}
@@ -200,13 +200,13 @@ def test_one_arm_in_arms_tables_with_a_moving_obstacle_runs_as_the_one_arm_file(
                               "obstacles": d["obstacles"]})
     model, one = ArmsModel.from_scenario(multi), armnav.Model.from_scenario(sc)
     for t in (0.0, 0.5, 1.0):
-        assert armnav.lyapunov.domain_margin(one, 1, one.phi0, t) > 0
+        assert armnav.core.lyapunov.domain_margin(one, 1, one.phi0, t) > 0
         prm, fixed, jt, tp, toff = model.args((1,))
         assert A.value_at(t, model.phi0, prm, fixed, jt, tp, toff)[0] == pytest.approx(
-            armnav.lyapunov.lyapunov(one, 1, one.phi0, t), rel=1e-12)
-        from armnav.arms.dynamics import ArmsDynamics
-        from armnav.dynamics import ModeDynamics
-        from armnav.switching import RULES
+            armnav.core.lyapunov.lyapunov(one, 1, one.phi0, t), rel=1e-12)
+        from armnav.run.arms_closed_loop import ArmsDynamics
+        from armnav.core.closed_loop import ModeDynamics
+        from armnav.core.switching import RULES
         rules = [RULES["reach"](one, one.chain.positions(one.phi0)[-1])]
         composite = ArmsDynamics(model, (2,), rules, 1e-6).jac(t, one.phi0 + 0.01)
         np.testing.assert_allclose(composite, ModeDynamics(one, 2).jac(t, one.phi0 + 0.01), rtol=1e-12, atol=1e-12)
@@ -315,8 +315,8 @@ def test_rk4_agrees_with_the_compiled_path():
 
 def test_rk4_stage_check_names_the_arm_pair():
     """Two arms whose links would cross: the composite's check names the link and the point."""
-    from armnav.arms.dynamics import ArmsDynamics
-    from armnav.switching import RULES
+    from armnav.run.arms_closed_loop import ArmsDynamics
+    from armnav.core.switching import RULES
     model = ArmsModel.from_scenario(two_arm_example())
     rules = [RULES["reach"](m, m.chain.positions(m.phi0)[-1]) for m in model.models]
     dyn = ArmsDynamics(model, (1, 1), rules, 1e-6)
@@ -374,7 +374,7 @@ def test_a_moving_obstacle_among_several_arms():
 
 
 def test_simulate_many_runs_several_arms_and_checks_them_first():
-    from armnav.batch import simulate_many
+    from armnav.studies.batch import simulate_many
     sc = two_arm_example(t_final=5.0)
     runs = simulate_many([sc, sc], workers=2)
     alone = armnav.simulate(sc)

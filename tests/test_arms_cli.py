@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.arms.scenario import ArmsScenario, parse_arms, three_arm_example, two_arm_example
-from armnav.cli import main
-from armnav.obstacles import distances
+from armnav.scenario.arms import ArmsScenario, parse_arms, three_arm_example, two_arm_example
+from armnav.cli.commands import main
+from armnav.core.clearance import distances
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 METHOD = "auto"   # the compiled kernel (tests/test_arms.py checks that SciPy agrees)
@@ -25,7 +25,7 @@ def _file(tmp_path, sc, name="arms.toml", **simulation):
     data = sc.to_dict()
     data["simulation"].update(method=METHOD, **simulation)
     path = tmp_path / name
-    from armnav.scenario import toml_text
+    from armnav.scenario.schema import toml_text
     path.write_text(toml_text(data))
     return path
 
@@ -105,7 +105,7 @@ def test_run_refuses_one_arm_options_and_unreachable_arms(tmp_path, capsys):
     data = two_arm_example().to_dict()
     data["arms"][1]["target"]["center"] = [40.0, 0.0]
     bad = tmp_path / "far.toml"
-    from armnav.scenario import toml_text
+    from armnav.scenario.schema import toml_text
     bad.write_text(toml_text(data))
     assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
@@ -139,7 +139,7 @@ def test_sweep_varies_every_arms_pose(tmp_path, capsys):
     rows = list(csv.DictReader((out / "sweep.csv").open()))
     assert len(rows) == 4
     sc = armnav.load_scenario(path)
-    from armnav.sampling import state_bounds
+    from armnav.scenario.sampling import state_bounds
     for row in rows:
         for a, arm in enumerate(sc.arms):
             q = np.array([float(row[f"arm{a + 1}_phi_{i}"]) for i in (1, 2, 3)])
@@ -153,7 +153,7 @@ def test_sweep_varies_every_arms_pose(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["runs"] == 4 and s["columns"][0] == "arm1_phi_1"
     assert (out / "basin.png").stat().st_size > 0 and (out / "success_rate.png").stat().st_size > 0
-    from armnav.sweep import figure_columns   # basin.png: arm 1's first joint against arm 2's
+    from armnav.studies.sweep import figure_columns   # basin.png: arm 1's first joint against arm 2's
     assert figure_columns(sc, s["columns"])[:2] == ["arm1_phi_1", "arm2_phi_1"]
     assert sorted(figure_columns(sc, s["columns"])) == sorted(s["columns"])
     # same seed, same rows
@@ -170,15 +170,15 @@ def test_sweep_of_several_arms_varies_poses_only(tmp_path, capsys):
     assert "`sweep.vary`" in err and "'landmarks'" in err
     data = two_arm_example().to_dict()
     data["sweep"] = {"vary": ["gain"], "ranges": {"gain": [0.5, 2.0]}}
-    from armnav.errors import ScenarioError
+    from armnav.support.errors import ScenarioError
     with pytest.raises(ScenarioError, match="sweep.vary"):   # checked when the file is loaded, as for one arm
         armnav.from_dict(data)
 
 
-@pytest.mark.filterwarnings("ignore::armnav.errors.OrderingWarning")
+@pytest.mark.filterwarnings("ignore::armnav.support.errors.OrderingWarning")
 def test_apply_rejects_overlapping_starts():
-    from armnav.errors import ScenarioError
-    from armnav.sampling import apply
+    from armnav.support.errors import ScenarioError
+    from armnav.scenario.sampling import apply
     sc = two_arm_example()
     # arm 2 folded back over arm 1's base
     with pytest.raises(ScenarioError, match="overlap at the start"):
@@ -216,7 +216,7 @@ def test_figures_with_an_obstacle_fit(obstacle_result, figure):
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")
     from test_figure_layout import layout_problems
-    from armnav import plotting
+    from armnav.present import figures as plotting
     fig = getattr(plotting, figure)(obstacle_result)
     try:
         assert not layout_problems(fig)
@@ -233,7 +233,7 @@ def test_figures_of_several_arms_fit_and_legends_hide_nothing(three_result, figu
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")
     from test_figure_layout import layout_problems
-    from armnav import plotting
+    from armnav.present import figures as plotting
     fig = getattr(plotting, figure)(three_result)
     try:
         assert not layout_problems(fig)
@@ -256,7 +256,7 @@ def test_figures_of_several_arms_fit_and_legends_hide_nothing(three_result, figu
 
 def test_animation_moves_every_arm(three_result):
     pytest.importorskip("matplotlib")
-    from armnav.animation import Movie, choose_warp
+    from armnav.present.animation import Movie, choose_warp
     movie = Movie(three_result, choose_warp(three_result), 5, dpi=40)
     assert len(movie._arms) == 3
     movie.draw(4)

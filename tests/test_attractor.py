@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import armnav
-from armnav.kinematics import end_effector
-from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian, margins
-from armnav.loading import from_dict
-from armnav.scenario import ScenarioError
+from armnav.core.kinematics import end_effector
+from armnav.core.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian, margins
+from armnav.scenario.loading import from_dict
+from armnav.scenario.schema import ScenarioError
 from conftest import random_arm_model, random_scenario
 
 
@@ -91,7 +91,7 @@ def test_rk4_and_obstacles_with_the_landmark_attractor():
     rc = armnav.simulate(sc, method="compiled")
     assert r4.lyapunov_nonincreasing and r4.domain_kept
     np.testing.assert_allclose(r4.end_effector[-1], rc.end_effector[-1], atol=1e-3)
-    ob = sc.replace(obstacles=(armnav.scenario.Obstacle(center=(20.0, 12.0), radius=1.0),))
+    ob = sc.replace(obstacles=(armnav.scenario.schema.Obstacle(center=(20.0, 12.0), radius=1.0),))
     rc, rs = armnav.simulate(ob, method="compiled"), armnav.simulate(ob, method="scipy")
     np.testing.assert_allclose(rc.end_effector[-1], rs.end_effector[-1], atol=1e-5)
     assert rc.clearance_kept and rc.proof_ok

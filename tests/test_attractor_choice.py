@@ -6,11 +6,12 @@ import json
 import pytest
 
 import armnav
-from armnav import sampling, sweep
-from armnav.cli import main
-from armnav.errors import ScenarioError
-from armnav.sampling import SweepSpec
-from armnav.tune import TuneSpec, _Tuning
+from armnav.scenario import sampling
+from armnav.studies import sweep
+from armnav.cli.commands import main
+from armnav.support.errors import ScenarioError
+from armnav.scenario.sampling import SweepSpec
+from armnav.studies.tune import TuneSpec, _Tuning
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +79,7 @@ def test_tune_attractor_choice():
 @pytest.mark.slow
 def test_tune_chooses_among_attractors(tmp_path):
     pytest.importorskip("optuna")
-    from armnav.tune import run_tune
+    from armnav.studies.tune import run_tune
     sc = armnav.paper_example(t_final=1.0)
     spec = TuneSpec.from_table({"attractor": ["target", "landmark"], "trials": 3, "poses": 1, "eval_poses": 1,
                                 "seed": 1})

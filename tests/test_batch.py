@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.families import paper_like
+from armnav.scenario.families import paper_like
 
 
 @pytest.fixture(scope="module")

@@ -12,10 +12,10 @@ import pytest
 from numba import njit
 
 import armnav
-from armnav.chain import PRISMATIC, REVOLUTE, Chain
-from armnav.lyapunov import joint_margins, lyapunov, lyapunov_gradient, lyapunov_hessian
-from armnav.model import Model
-from armnav.obstacles import clearance_functions
+from armnav.core.chain import PRISMATIC, REVOLUTE, Chain
+from armnav.core.lyapunov import joint_margins, lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.run.model import Model
+from armnav.core.clearance import clearance_functions
 from armnav.terms import TERMS, Term, compose
 from conftest import obstacles_near
 
@@ -131,7 +131,7 @@ def test_an_all_revolute_chain_is_todays_arm():
     c = Chain.revolute((5.0, 5.0), np.full(6, 4.2))
     assert c.all_revolute and c.types.dtype == np.int64 and np.all(c.types == REVOLUTE)
     phi = armnav.paper_example().arm.initial_angles
-    np.testing.assert_array_equal(c.positions(phi), armnav.kinematics.joint_positions(c.base, c.fixed, phi))
+    np.testing.assert_array_equal(c.positions(phi), armnav.core.kinematics.joint_positions(c.base, c.fixed, phi))
 
 
 # -- a new task-space term: one module's functions and one line -----------------------------
@@ -236,7 +236,7 @@ def test_bad_prismatic_input_is_one_line_naming_the_field(change, message):
     data = tomllib.loads((Path(__file__).parents[1] / "examples" / "prismatic.toml").read_text())
     data = copy.deepcopy(data)
     change(data)
-    with pytest.raises(armnav.errors.ScenarioError) as err:
+    with pytest.raises(armnav.support.errors.ScenarioError) as err:
         armnav.from_dict(data)
     assert message in str(err.value) and "\n" not in str(err.value)
 
@@ -245,8 +245,9 @@ def test_prismatic_scenario_round_trips_and_every_feature_takes_it():
     from pathlib import Path
     sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
     assert armnav.from_dict(sc.to_dict()) == sc
-    assert armnav.scenario.loads_tables(sc.to_toml()) and armnav.from_dict(armnav.scenario.loads_tables(sc.to_toml())) == sc
-    from armnav import export, reachability
+    assert armnav.scenario.schema.loads_tables(sc.to_toml()) and armnav.from_dict(armnav.scenario.schema.loads_tables(sc.to_toml())) == sc
+    from armnav.present import export
+    from armnav.studies import reachability
     from armnav.comparison import harness
     assert 'type="prismatic"' in export.urdf(sc)
     harness.prepare(sc)   # armnav compare too (tests/test_compare.py runs every method on it)
@@ -278,7 +279,7 @@ def test_the_controller_commands_what_simulate_integrates_on_a_mixed_arm():
 def test_the_report_gives_each_kind_of_joint_speed_in_its_own_unit():
     """A prismatic joint's speed is a length per time: the report and summary.json keep it
     apart from the revolute joints' rad/s (issue #18)."""
-    from armnav.lyapunov import joint_velocity
+    from armnav.core.lyapunov import joint_velocity
     sc = _telescoping_end(1.0)
     r = armnav.simulate(sc)
     model = Model.from_scenario(sc)

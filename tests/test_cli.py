@@ -8,7 +8,7 @@ import sys
 import pytest
 
 import armnav
-from armnav.cli import main
+from armnav.cli.commands import main
 
 
 def short_scenario(tmp_path, **sim):
@@ -93,7 +93,7 @@ def test_the_command_ends_without_teardown_but_with_what_exit_does():
     output kept; a non-daemon thread still working, or a profiler, gets Python's own exit."""
     script = """
 import atexit, sys, threading, time
-from armnav.cli import _leave
+from armnav.cli.commands import _leave
 atexit.register(lambda: print("atexit ran"))
 sys.stdout.write("buffered ")
 if sys.argv[1] == "thread":

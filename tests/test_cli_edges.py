@@ -7,7 +7,7 @@ from dataclasses import replace
 import pytest
 
 import armnav
-from armnav.cli import main
+from armnav.cli.commands import main
 
 
 def swapped_landmarks(t_final=0.2):

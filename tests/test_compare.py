@@ -124,7 +124,7 @@ def test_files_schema_and_lbcs_rows_equal_simulate(tmp_path):
         assert col in rows[0]
     assert (out / "compare.png").stat().st_size > 0 and (out / "scenario.toml").is_file()
     # the independent check: every LbCS row is what armnav.simulate says on that pose
-    from armnav.sampling import pose_values, with_values
+    from armnav.scenario.sampling import pose_values, with_values
     compared = armnav.load_scenario(out / "scenario.toml")
     for row in (r for r in c.rows if r.method == "lbcs"):
         res = armnav.simulate(with_values(compared, pose_values(row.q)))
@@ -144,7 +144,7 @@ def test_files_schema_and_lbcs_rows_equal_simulate(tmp_path):
 @pytest.mark.slow
 def test_lbcs_rows_are_simulate_on_the_scenario_as_given():
     """No speed limit in the scenario: LbCS runs it unlimited, as given; the baselines get 1."""
-    from armnav.sampling import pose_values, with_values
+    from armnav.scenario.sampling import pose_values, with_values
     paper = armnav.paper_example(t_final=80.0)
     c = compare(paper, poses=3, seed=4, methods=["lbcs", "potential-field"])
     assert c.settings["speed_limit_source"] == "default" and c.settings["max_joint_speed"] == 1.0
@@ -211,7 +211,7 @@ def test_a_missing_package_is_named_before_any_work(monkeypatch):
 
 
 def test_cli_compare_writes_the_files_and_rejects_bad_input(tmp_path, capsys):
-    from armnav.cli import main
+    from armnav.cli.commands import main
     assert main(["compare", "--methods", "lbcs", "--poses", "0", "--out", str(tmp_path / "x")]) == 2
     assert "`poses` must be an integer >= 1" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

@@ -3,8 +3,8 @@ lacks what it calls), and says nothing when the cache holds it."""
 
 import pytest
 
-from armnav import compile_note
-from armnav.cli import main
+from armnav.support import compile_note
+from armnav.cli.commands import main
 
 COMMANDS = {
     "run": ["run", "--t-final", "0.2", "--no-plots"],

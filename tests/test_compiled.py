@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.families import long_arm
+from armnav.scenario.families import long_arm
 from armnav.integrators import _rodas_kernel as K
 from armnav.integrators.compiled import mode_params, supports
 from armnav.terms import compose as C
-from armnav.lyapunov import lyapunov_gradient, lyapunov_hessian
-from armnav.model import Model
-from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+from armnav.core.lyapunov import lyapunov_gradient, lyapunov_hessian
+from armnav.run.model import Model
+from armnav.scenario.schema import Arm, Control, Landmark, Scenario, Simulation
 
 REL = 1e-6   # agreement asked of the two paths: switch times and final positions
 
@@ -106,7 +106,7 @@ def test_t_eval_and_dense_output(paper_compiled):
     np.testing.assert_allclose(r.end_effector[-1], paper_compiled.end_effector[-1], rtol=1e-12)
     # switches sit on the disk edges: the dense output at the switch instants
     phi = paper_compiled.at(paper_compiled.switch_times)
-    x = armnav.kinematics.end_effector(np.array([5.0, 5.0]), np.full(6, 4.2), phi)
+    x = armnav.core.kinematics.end_effector(np.array([5.0, 5.0]), np.full(6, 4.2), phi)
     for p, xp in enumerate(x):
         assert math.dist(xp, armnav.paper_example().landmarks[p].center) == pytest.approx(0.5, abs=1e-9)
 
@@ -210,10 +210,10 @@ def test_unsupported_fields_fall_back_to_scipy():
 
 
 def test_compile_notice_knows_whether_numba_must_compile(tmp_path, monkeypatch):
-    """armnav.compile_note asks numba's own cache index: a fresh cache folder means a compile
+    """armnav.support.compile_note asks numba's own cache index: a fresh cache folder means a compile
     (one line, before the work), the real one after a run does not."""
     import io
-    from armnav import compile_note
+    from armnav.support import compile_note
     from armnav.integrators import _rodas_kernel
     armnav.simulate(armnav.paper_example(t_final=1.0))   # compiles or loads the real kernel
     assert compile_note.cached(_rodas_kernel.run_mode)

@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.dynamics import ModeDynamics
-from armnav.families import long_arm
+from armnav.core.closed_loop import ModeDynamics
+from armnav.scenario.families import long_arm
 from armnav.integrators import _rodas_kernel as K
 from armnav.integrators.compiled import mode_params, supports
 from armnav.terms import compose as C
-from armnav.model import Model
-from armnav.scenario import Control, Obstacle
-from armnav.speed_limit import speed_scale
+from armnav.run.model import Model
+from armnav.scenario.schema import Control, Obstacle
+from armnav.core.speed_limit import speed_scale
 
 from test_compiled import _agree, _pieces, _scenario
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.controller import Controller, velocity_field
-from armnav.dynamics import ModeDynamics
-from armnav.model import Model
-from armnav.scenario import Obstacle
+from armnav.run.controller import Controller, velocity_field
+from armnav.core.closed_loop import ModeDynamics
+from armnav.run.model import Model
+from armnav.scenario.schema import Obstacle
 
 
 def _limited(sc, vmax=1.0):

@@ -81,7 +81,7 @@ def test_getting_started_shows_the_real_outputs(site):
 
 @slow_site
 def test_scenario_reference_lists_every_key_the_loader_accepts(site):
-    from armnav import scenario
+    from armnav.scenario import schema as scenario
     hook = _hook()
     tables = {t["name"]: t for t in hook.scenario_tables()}
     assert set(tables) == scenario._TOP_REQUIRED | scenario._TOP_OPTIONAL
@@ -103,7 +103,7 @@ def test_scenario_reference_lists_every_key_the_loader_accepts(site):
 def test_scenario_reference_defaults_are_the_code_defaults():
     import dataclasses
 
-    from armnav.scenario import Simulation
+    from armnav.scenario.schema import Simulation
     rows = {k["key"]: k for t in _hook().scenario_tables() if t["name"] == "simulation" for k in t["keys"]}
     for f in dataclasses.fields(Simulation):
         if f.default is not dataclasses.MISSING:
@@ -121,7 +121,7 @@ def test_every_table_key_has_a_unit_or_constraint_from_numpydoc_parameters():
     sentences (the hook has one parser); [physics], whose keys all have units, shows them all."""
     hook = _hook()
     assert not hasattr(hook, "_docstring_bullets")
-    from armnav.physics.spec import PhysicsSpec
+    from armnav.scenario.physics_table import PhysicsSpec
     assert set(hook._docstring_params(PhysicsSpec)) == set(PhysicsSpec.KEYS)
     rows = {k["key"]: k for t in hook.scenario_tables() if t["name"] == "physics" for k in t["keys"]}
     assert set(rows) == set(PhysicsSpec.KEYS)
@@ -135,7 +135,7 @@ def test_every_table_key_has_a_unit_or_constraint_from_numpydoc_parameters():
 def test_cli_reference_lists_every_command_and_option(site):
     import argparse
 
-    from armnav.cli import build_parser
+    from armnav.cli.commands import build_parser
     html = _text(site / "command-line" / "index.html")
     ap = build_parser()
     subs = [a for a in ap._actions if isinstance(a, argparse._SubParsersAction)]

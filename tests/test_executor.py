@@ -1,4 +1,4 @@
-"""armnav.executor on its own: tasks that compute nothing of armnav's (quick, no compiling)."""
+"""armnav.studies.executor on its own: tasks that compute nothing of armnav's (quick, no compiling)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from armnav import executor
+from armnav.studies import executor
 
 PARENT = os.getpid()
 
@@ -84,7 +84,7 @@ def test_streaming_executor_gives_every_item_its_budget():
     ({"max_wall_s": float("nan")}, "`max_wall_s` must be None or in (0, 1e+07] seconds, got nan"),
 ])
 def test_open_executor_checks_before_any_process_starts(kw, message):
-    from armnav.errors import ScenarioError
+    from armnav.support.errors import ScenarioError
     with pytest.raises(ScenarioError) as info:
         with executor.open_executor(stream_task, **kw):
             pass

@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav import cli, export
-from armnav.dynamics import ModeDynamics
-from armnav.kinematics import joint_positions
-from armnav.model import Model
+from armnav.cli import commands as cli
+from armnav.present import export
+from armnav.core.closed_loop import ModeDynamics
+from armnav.core.kinematics import joint_positions
+from armnav.run.model import Model
 
 
 # yourdfpy imports trimesh and networkx (~1.4 s of CPU): the URDF tests take it as a fixture and
@@ -310,7 +311,7 @@ def test_cli_bad_input_one_line_nothing_written(tmp_path, capsys, argv, field):
 
 
 def test_velocity_limit_holds_for_the_mjcf_too(tmp_path):
-    from armnav.cli import main
+    from armnav.cli.commands import main
     a, b = tmp_path / "a.xml", tmp_path / "b.xml"
     assert main(["export", "--mjcf", str(a)]) == 0
     assert main(["export", "--mjcf", str(b), "--velocity-limit", "1.5"]) == 0
@@ -325,7 +326,7 @@ def test_velocity_limit_holds_for_the_mjcf_too(tmp_path):
 
 
 def test_the_same_path_for_urdf_and_mjcf_is_an_input_error(tmp_path, capsys):
-    from armnav.cli import main
+    from armnav.cli.commands import main
     x = tmp_path / "x"
     assert main(["export", "--urdf", str(x), "--mjcf", str(tmp_path / "." / "x")]) == 2
     err = capsys.readouterr().err

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from armnav import extras
+from armnav.support import extras
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,8 +54,8 @@ def test_a_clone_on_pythonpath_gets_its_root(installed, monkeypatch):
 
 def test_the_tune_message_uses_it(installed, monkeypatch):
     import sys
-    from armnav import tune
-    from armnav.errors import ScenarioError
+    from armnav.studies import tune
+    from armnav.support.errors import ScenarioError
     installed(None)
     monkeypatch.setitem(sys.modules, "optuna", None)
     with pytest.raises(ScenarioError, match=r'needs Optuna \(the `tune` extra\): pip install "armnav\[tune\]"'):

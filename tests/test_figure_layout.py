@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav import plotting
-from armnav.scenario import Control, Obstacle
+from armnav.present import figures as plotting
+from armnav.scenario.schema import Control, Obstacle
 
 matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
@@ -125,7 +125,7 @@ def test_the_check_can_fail():
 
 @pytest.mark.slow
 def test_plan_figures_fit(paper):
-    from armnav import sampling
+    from armnav.scenario import sampling
     pose = sampling.random_poses(paper, 2, 7, 0.03)[1]   # tests/test_plan.py's `failing` pose
     p = armnav.plan(sampling.with_values(paper, sampling.pose_values(pose)), attractor="target",
                     budget_s=600.0, max_trials=150)
@@ -148,7 +148,7 @@ def test_gallery_side_by_side_workspaces_fit(runs):
 @pytest.mark.slow
 def test_sweep_figures_fit():
     import matplotlib.pyplot as plt
-    from armnav.sweep import Outcome
+    from armnav.studies.sweep import Outcome
     rng = np.random.default_rng(0)
     cols = ["initial_angles[0]", "gain"]
     values = [{"initial_angles[0]": float(a), "gain": float(g)} for a, g in rng.uniform(0, 1, (60, 2))]
@@ -164,7 +164,7 @@ def test_sweep_figures_fit():
 def test_physics_figures_fit():
     pytest.importorskip("mujoco")
     from armnav.physics import figures, run_physics
-    from armnav.physics.spec import PhysicsSpec
+    from armnav.scenario.physics_table import PhysicsSpec
     from pathlib import Path
     sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "physics.toml")
     run = run_physics(sc, PhysicsSpec.from_file(Path(__file__).parents[1] / "examples" / "physics.toml"), t_final=6.0)

@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from armnav.files import atomic_path, write_text
+from armnav.support.files import atomic_path, write_text
 
 
 def test_atomic_write_leaves_no_temporary_and_normal_mode(tmp_path):

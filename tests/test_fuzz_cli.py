@@ -29,7 +29,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import armnav
-from armnav.cli import main
+from armnav.cli.commands import main
 
 EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_EXAMPLES", "80"))
 PROCESS_EXAMPLES = int(os.environ.get("ARMNAV_FUZZ_PROCESSES", "2"))
@@ -249,8 +249,8 @@ tune_tables = st.fixed_dictionaries({}, optional={
 @settings(max_examples=EXAMPLES, **COMMON)
 @given(sweep_table=sweep_tables, tune_table=tune_tables, run_it=st.booleans())
 def test_sweep_and_tune_tables(tmp_path_factory, sweep_table, tune_table, run_it):
-    from armnav.sampling import SweepSpec, iter_draws
-    from armnav.tune import TuneSpec
+    from armnav.scenario.sampling import SweepSpec, iter_draws
+    from armnav.studies.tune import TuneSpec
     sc = armnav.paper_example(t_final=0.05, stop_on_stall=True)
     try:   # the parsers: a spec or a ScenarioError, nothing else
         spec = SweepSpec.from_table(sweep_table).with_overrides(samples=2)

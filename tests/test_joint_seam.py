@@ -17,8 +17,8 @@ import pytest
 import armnav
 from armnav import joints
 from armnav.joints import prismatic, revolute
-from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
-from armnav.model import Model
+from armnav.core.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.run.model import Model
 from armnav.terms import compose
 
 BEND = 0.3
@@ -68,7 +68,7 @@ def test_a_type_must_turn_or_slide_and_names_are_unique():
         joints.JointType.from_module(SimpleNamespace(**{k: v for k, v in vars(BENT).items() if k != "link"}), 9)
     with pytest.raises(ValueError, match="registered already"):
         joints.register(revolute)
-    with pytest.raises(armnav.errors.ScenarioError, match=r"`arm.joint_types\[2\]` must be one of 'revolute', "
+    with pytest.raises(armnav.support.errors.ScenarioError, match=r"`arm.joint_types\[2\]` must be one of 'revolute', "
                                                           r"'prismatic', got 'bent'"):
         _scenario()
 
@@ -138,12 +138,13 @@ def test_features_written_per_built_in_type_refuse_a_new_one_in_one_line(registe
     """The URDF/MJCF exports write frames per built-in type, and the reachability proof bounds
     revolute and prismatic links only: a new type is refused there (one line naming the field,
     the type and the joints), and its disks are never called unreachable."""
-    from armnav import export, reachability
+    from armnav.present import export
+    from armnav.studies import reachability
     from armnav.physics import mjcf
     sc = _scenario()
     for call, feature in ((lambda: export.urdf(sc), "the URDF export"),
                           (lambda: mjcf.mjcf(sc), "the MJCF export")):
-        with pytest.raises(armnav.errors.ScenarioError) as err:
+        with pytest.raises(armnav.support.errors.ScenarioError) as err:
             call()
         text = str(err.value)
         assert text.startswith("`arm.joint_types`: " + feature) and "bent or screw joints" in text
@@ -154,13 +155,13 @@ def test_features_written_per_built_in_type_refuse_a_new_one_in_one_line(registe
 
 def test_several_arms_refuse_a_new_type_in_one_line(registered):
     """The composite of several arms (terms.arms) is compiled for the built-in types only."""
-    from armnav.arms.scenario import two_arm_example
+    from armnav.scenario.arms import two_arm_example
     two = two_arm_example()
     first = two.arms[0]
     n = first.arm.n
     bent = first.replace(arm=dataclasses.replace(first.arm, joint_types=("revolute",) * (n - 1) + ("bent",)))
     two = dataclasses.replace(two, arms=(bent,) + tuple(two.arms[1:]))
-    with pytest.raises(armnav.errors.ScenarioError, match=rf"`arms\[0\].joint_types\[{n - 1}\]`: several arms run "
+    with pytest.raises(armnav.support.errors.ScenarioError, match=rf"`arms\[0\].joint_types\[{n - 1}\]`: several arms run "
                                                           r"with the built-in joint types only \(revolute, prismatic\), "
                                                           r"got 'bent'"):
         armnav.simulate(two)

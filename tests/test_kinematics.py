@@ -3,7 +3,7 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from armnav.kinematics import end_effector, end_effector_velocity, joint_positions, levers, reach
+from armnav.core.kinematics import end_effector, end_effector_velocity, joint_positions, levers, reach
 
 
 def test_joint_positions_by_hand():

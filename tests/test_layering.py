@@ -26,29 +26,25 @@ from conftest import parsed, walk
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "armnav"
 
-# lowest first; a name ending in ".*" is a package with all its submodules
+# lowest first: a layer is a set of folders of src/armnav, and a module's layer is its folder's
+# (``""`` stands for the modules at the top: the public API, ``python -m armnav``, the warm-up)
 LAYERS: list[tuple[str, list[str]]] = [
-    ("base", ["armnav.text", "armnav.tomlfile", "armnav.compile_note", "armnav.extras", "armnav.errors", "armnav.checks", "armnav.strict_json", "armnav.interrupts",
-              "armnav.files", "armnav.progress", "armnav.status", "armnav.integrators.signal_guard",
-              "armnav._cli_interrupt"]),
-    ("math", ["armnav.joints.*", "armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
-              "armnav.switching", "armnav.terms.*", "armnav.lyapunov", "armnav.dynamics"]),
-    ("integrators", ["armnav.integrators.*"]),
-    ("problem", ["armnav.scenario", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",
-                 "armnav.sampling", "armnav.stats", "armnav.tunespec",
-                 "armnav.physics.spec", "armnav.run_options", "armnav.arms", "armnav.arms.scenario",
-                 "armnav.arms.model", "armnav.arms.dynamics"]),
-    ("record", ["armnav.result", "armnav.outcome", "armnav.arms.result"]),
-    ("driver", ["armnav.simulate", "armnav.controller", "armnav.arms.run"]),
-    ("presentation", ["armnav.plotting", "armnav.animation", "armnav.export", "armnav.outputs"]),
-    ("many runs", ["armnav.executor", "armnav.batch", "armnav.sweep", "armnav.tune", "armnav.planner"]),
-    ("applications", ["armnav.viewer.*", "armnav.physics.*", "armnav.comparison.*", "armnav.warmup", "armnav.cli", "armnav.__main__", "armnav"]),
+    ("support", ["support"]),
+    ("math", ["core", "joints", "terms"]),
+    ("integrators", ["integrators"]),
+    ("scenario", ["scenario"]),
+    ("run", ["run"]),
+    ("present", ["present"]),
+    ("studies", ["studies"]),
+    ("applications", ["viewer", "physics", "comparison", "cli", ""]),
 ]
+FOLDERS = {f for _, folders in LAYERS for f in folders if f}
+TOP_LEVEL = {"armnav", "armnav.__main__", "armnav.warmup"}
 
 # (importer, imported): function-local upward imports that hand a record over to its presentation
-HANDOFFS = {("armnav.result", "armnav.plotting"), ("armnav.result", "armnav.animation"),
-            ("armnav.result", "armnav.export"),
-            ("armnav.arms.result", "armnav.plotting"), ("armnav.arms.result", "armnav.animation")}
+HANDOFFS = {("armnav.run.result", "armnav.present.figures"), ("armnav.run.result", "armnav.present.animation"),
+            ("armnav.run.result", "armnav.present.export"),
+            ("armnav.run.arms_result", "armnav.present.figures"), ("armnav.run.arms_result", "armnav.present.animation")}
 
 
 def modules() -> dict[str, Path]:
@@ -90,17 +86,27 @@ def imports(name: str, path: Path, known) -> list[tuple[str, int, bool]]:
                 target = node.module or ""
             if target != "armnav" and not target.startswith("armnav."):
                 continue
-            for a in node.names:   # `from . import plotting` imports the module armnav.plotting
+            for a in node.names:   # `from . import figures` imports the module armnav.present.figures
                 sub = f"{target}.{a.name}"
                 add(sub if sub in known else target, node)
     return out
 
 
+def folder_of(name: str) -> str:
+    """The folder of src/armnav that holds module ``name`` (``""`` at the top)."""
+    parts = name.split(".")
+    if len(parts) >= 3 or (len(parts) == 2 and parts[1] in FOLDERS):
+        return parts[1]
+    return ""
+
+
 def layer_of(name: str) -> int:
-    for i, (_, members) in enumerate(LAYERS):
-        for m in members:
-            if name == m or (m.endswith(".*") and (name == m[:-2] or name.startswith(m[:-1]))):
-                return i
+    folder = folder_of(name)
+    if folder == "" and name not in TOP_LEVEL:
+        raise KeyError(name)
+    for i, (_, folders) in enumerate(LAYERS):
+        if folder in folders:
+            return i
     raise KeyError(name)
 
 
@@ -117,13 +123,23 @@ def test_every_module_has_a_layer(graph):
             layer_of(name)
         except KeyError:
             missing.append(name)
-    assert not missing, f"give these modules a layer in tests/test_layering.py: {missing}"
+    assert not missing, ("put these modules in a folder of a layer, or give their folder a layer in "
+                         f"tests/test_layering.py: {missing}")
+
+
+def test_every_folder_is_a_layer():
+    """The folders are the layers: a new folder must be placed in LAYERS, and nothing but the
+    public API, ``__main__`` and the warm-up sits at the top."""
+    folders = {p.parent.name for p in SRC.glob("*/__init__.py")}
+    assert folders == FOLDERS, f"folders without a layer: {folders - FOLDERS}; layers without a folder: {FOLDERS - folders}"
+    top = {"armnav" if p.stem == "__init__" else f"armnav.{p.stem}" for p in SRC.glob("*.py")}
+    assert top == TOP_LEVEL, f"modules at the top of src/armnav that belong in a folder: {sorted(top - TOP_LEVEL)}"
 
 
 def test_the_graph_sees_function_local_imports(graph):
     # the parser is what the other tests rely on: a known lazy import must be in it
-    assert ("armnav.plotting", True) in {(t, local) for t, _, local in graph["armnav.result"]}
-    assert "armnav.result" in {t for t, _, _ in graph["armnav.simulate"]}
+    assert ("armnav.present.figures", True) in {(t, local) for t, _, local in graph["armnav.run.result"]}
+    assert "armnav.run.result" in {t for t, _, _ in graph["armnav.run.driver"]}
 
 
 def test_no_upward_import(graph):
@@ -180,18 +196,25 @@ def test_no_import_cycle(graph):
 def test_a_cycle_or_an_upward_import_would_be_seen(tmp_path):
     """The checks can fail: a module that imports a higher layer inside a function is found."""
     pkg = tmp_path / "armnav"
-    pkg.mkdir()
+    for folder in ("core", "run"):
+        (pkg / folder).mkdir(parents=True)
+        (pkg / folder / "__init__.py").write_text("")
     (pkg / "__init__.py").write_text("")
-    (pkg / "kinematics.py").write_text("def f():\n    from .simulate import simulate\n")
-    (pkg / "simulate.py").write_text("from .kinematics import f\n")
-    known = {"armnav": pkg / "__init__.py", "armnav.kinematics": pkg / "kinematics.py",
-             "armnav.simulate": pkg / "simulate.py"}
-    edges = imports("armnav.kinematics", known["armnav.kinematics"], known)
-    assert edges == [("armnav.simulate", 2, True)]
-    assert layer_of("armnav.simulate") > layer_of("armnav.kinematics")
-    graph = {"armnav.kinematics": ["armnav.simulate"], "armnav.simulate": ["armnav.kinematics"]}
-    assert cycles(graph) == [["armnav.kinematics", "armnav.simulate"]]
+    (pkg / "core" / "kinematics.py").write_text("def f():\n    from ..run.driver import simulate\n")
+    (pkg / "run" / "driver.py").write_text("from ..core.kinematics import f\n")
+    known = {"armnav": pkg / "__init__.py", "armnav.core": pkg / "core" / "__init__.py",
+             "armnav.run": pkg / "run" / "__init__.py",
+             "armnav.core.kinematics": pkg / "core" / "kinematics.py", "armnav.run.driver": pkg / "run" / "driver.py"}
+    edges = imports("armnav.core.kinematics", known["armnav.core.kinematics"], known)
+    assert edges == [("armnav.run.driver", 2, True)]
+    assert layer_of("armnav.run.driver") > layer_of("armnav.core.kinematics")
+    graph = {"armnav.core.kinematics": ["armnav.run.driver"], "armnav.run.driver": ["armnav.core.kinematics"]}
+    assert cycles(graph) == [["armnav.core.kinematics", "armnav.run.driver"]]
     assert cycles({"a": ["b"], "b": ["c"], "c": []}) == []
+    with pytest.raises(KeyError):
+        layer_of("armnav.nowhere.module")   # a folder with no layer
+    with pytest.raises(KeyError):
+        layer_of("armnav.loose")            # a module at the top that belongs in a folder
 
 
 def top_level_names(path: Path) -> set[str]:

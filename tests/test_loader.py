@@ -8,7 +8,7 @@ import sys
 import pytest
 
 import armnav
-from armnav.cli import main
+from armnav.cli.commands import main
 
 GOOD = armnav.paper_example(t_final=0.2).to_toml()
 
@@ -107,7 +107,7 @@ def test_huge_integers_in_sweep_and_tune_tables(tmp_path, capsys, table, command
 
 
 def test_huge_integers_in_api_options():
-    from armnav import animation, export
+    from armnav.present import animation, export
     with pytest.raises(armnav.ScenarioError):
         export.check_rate(10 ** 400)
     with pytest.raises(armnav.ScenarioError):

@@ -5,7 +5,7 @@ import math
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from armnav.lyapunov import joint_velocity, lyapunov, lyapunov_gradient, lyapunov_hessian, margins
+from armnav.core.lyapunov import joint_velocity, lyapunov, lyapunov_gradient, lyapunov_hessian, margins
 from conftest import random_arm_model
 
 
@@ -16,7 +16,7 @@ def test_margins_follow_math_md():
 
 
 def test_paper_start_is_inside_domain(paper):
-    from armnav.model import Model
+    from armnav.run.model import Model
     m = Model.from_scenario(paper)
     assert np.all(margins(m.phi0, m.theta, m.joint_max) > 0)  # the paper's printed S_1 would be < 0
     assert m.phi0[0] - m.theta > 0 > m.theta - m.phi0[0]
@@ -53,7 +53,7 @@ def test_hessian_matches_differences_of_gradient(n, seed):
 
 
 def test_controller_decreases_lyapunov(paper):
-    from armnav.model import Model
+    from armnav.run.model import Model
     m = Model.from_scenario(paper)
     for p in range(1, m.h + 2):
         f = lyapunov_gradient(m, p, m.phi0)
@@ -65,7 +65,7 @@ def test_controller_decreases_lyapunov(paper):
 def test_lyapunov_value_is_eq8():
     rng = np.random.default_rng(1)
     m = random_arm_model(rng, 4)
-    from armnav.kinematics import end_effector
+    from armnav.core.kinematics import end_effector
     x = end_effector(m.base, m.lengths, m.phi0)
     c = 0.5 * np.sum((x - m.target) ** 2)
     a = 0.5 * np.sum((x - m.centers[0]) ** 2)
@@ -75,7 +75,7 @@ def test_lyapunov_value_is_eq8():
 
 def test_lyapunov_many_matches_lyapunov_with_and_without_obstacles():
     from dataclasses import replace
-    from armnav.lyapunov import lyapunov_many
+    from armnav.core.lyapunov import lyapunov_many
     rng = np.random.default_rng(7)
     m = random_arm_model(rng, 5)
     phis = m.phi0 + rng.normal(0, 0.01, (6, 5))
@@ -91,8 +91,8 @@ def test_lyapunov_many_matches_lyapunov_with_and_without_obstacles():
 
 def test_joint_velocity_many_matches_one_at_a_time():
     from dataclasses import replace
-    from armnav.lyapunov import joint_velocity_many
-    from armnav.speed_limit import limited_velocity, limited_velocity_many
+    from armnav.core.lyapunov import joint_velocity_many
+    from armnav.core.speed_limit import limited_velocity, limited_velocity_many
     rng = np.random.default_rng(11)
     m = random_arm_model(rng, 6)
     phis = m.phi0 + rng.normal(0, 0.02, (5, 6))

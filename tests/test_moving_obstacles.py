@@ -12,7 +12,7 @@ import pytest
 
 import armnav
 from armnav import Obstacle, ScenarioError
-from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.core.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "moving_obstacle.toml"
@@ -82,7 +82,7 @@ def test_gradient_and_hessian_against_central_differences(t):
     model = _moving_model()
     rng = np.random.default_rng(int(t * 1e6) % 2**32)
     q = model.phi0 + rng.normal(0.0, 0.02, model.n)
-    assert armnav.lyapunov.domain_margin(model, 3, q, t) > 0
+    assert armnav.core.lyapunov.domain_margin(model, 3, q, t) > 0
     g = lyapunov_gradient(model, 3, q, t)
     hss = lyapunov_hessian(model, 3, q, t)
     e = 1e-6
@@ -102,7 +102,7 @@ def test_gradient_and_hessian_against_central_differences(t):
 def test_kernel_time_derivative_against_central_differences(t):
     """Rodas4's df/dt (a forward difference, as RODAS): against a central difference of the
     right-hand side in t away from the knots, the one-sided one ahead at a knot."""
-    from armnav.dynamics import ModeDynamics
+    from armnav.core.closed_loop import ModeDynamics
     model = _moving_model()
     k = model.kernel
     c = model.math
@@ -194,7 +194,7 @@ def test_cli_run_of_rk4_outrun_is_one_line_and_exit_1(tmp_path, capsys):
     """`armnav run` of it under rk4: a failed run like any other (exit 1, outputs written), its
     status line the sentence naming obstacle, link, time and clearance; not an input error (exit 2)."""
     import json
-    from armnav.cli import main
+    from armnav.cli.commands import main
     p = tmp_path / "outrun.toml"
     p.write_text(_with(Obstacle(center=(12.0, 5.5), radius=0.8, velocity=(-3.0, 0.0)), t_final=6.0).to_toml())
     out = tmp_path / "out"
@@ -208,7 +208,7 @@ def test_cli_run_of_rk4_outrun_is_one_line_and_exit_1(tmp_path, capsys):
 def test_proof_check_takes_off_the_obstacle_motion_and_can_fail():
     """An arm held back by a tight speed limit while an obstacle comes closer: L rises at fixed
     q, which the check takes off (dL/dt - dL/dt|_q <= 0); a rise of the rest still fails it."""
-    from armnav.outcome import _lyapunov_check, _time_drift, _tolerance_noise
+    from armnav.run.outcome import _lyapunov_check, _time_drift, _tolerance_noise
     sc = _with(Obstacle(radius=0.8, center=None, path=((0.0, 7.1, 2.0), (5.0, 7.1, 4.0))), max_joint_speed=1e-3)
     res = armnav.simulate(sc, method="compiled")
     model = armnav.Model.from_scenario(sc)

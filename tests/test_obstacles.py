@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.kinematics import joint_positions
-from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
-from armnav.model import Model
-from armnav.obstacles import clearance_functions, distances
+from armnav.core.kinematics import joint_positions
+from armnav.core.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.run.model import Model
+from armnav.core.clearance import clearance_functions, distances
 from armnav.terms import compose
-from armnav.loading import from_dict
-from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
+from armnav.scenario.loading import from_dict
+from armnav.scenario.schema import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
 from conftest import obstacles_near, run_cli
 
 # between LM2 (24, 17) and LM3 (19, 23): the unobstructed end effector passes through it
@@ -252,7 +252,7 @@ def test_toml_round_trip_with_obstacles(tmp_path):
 
 def test_rk4_refuses_to_enter_an_obstacle():
     # a coarse RK4 step would jump the arm into the obstacle: it must refuse, not return that
-    from armnav.errors import DomainError
+    from armnav.support.errors import DomainError
     sc = _with(IN_THE_WAY)
     try:
         r = armnav.simulate(sc, method="rk4", dt=0.002, t_final=1.0)

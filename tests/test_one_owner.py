@@ -40,7 +40,7 @@ def test_process_pools_children_and_wall_clock_alarms_live_in_executor():
     owned = ("multiprocessing", "concurrent.futures", "subprocess", "distributed")
     bad = []
     for name, tree in sources():
-        if name == "executor.py":
+        if name == "studies/executor.py":
             continue
         for mod in imported(tree):
             if any(mod == o or mod.startswith(o + ".") for o in owned):
@@ -56,10 +56,10 @@ NUMBER_RULES = ("must be a number", "must be a finite number", "must be finite,"
                 "must be >= 0, got", "must be an integer")
 # number messages that are not a field check: (module, words), each with its reason
 NOT_A_FIELD_CHECK = {
-    ("controller.py", "`t` must be a finite number or None"),   # Controller's call argument (None allowed)
-    ("controller.py", "`phi` must be finite"),                  # arrays, checked whole
-    ("result.py", "times must be a number or a 1-D list"),
-    ("run_options.py", "`t_eval` must be finite"),
+    ("run/controller.py", "`t` must be a finite number or None"),   # Controller's call argument (None allowed)
+    ("run/controller.py", "`phi` must be finite"),                  # arrays, checked whole
+    ("run/result.py", "times must be a number or a 1-D list"),
+    ("run/options.py", "`t_eval` must be finite"),
 }
 
 
@@ -75,7 +75,7 @@ def test_number_validators_live_in_checks():
     """A number check raised outside checks.py is a second owner of its rule: call checks.py."""
     bad = []
     for name, tree in sources():
-        if name == "checks.py":
+        if name == "support/checks.py":
             continue
         for node in walk(tree):
             if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) and node.exc.args:
@@ -87,9 +87,9 @@ def test_number_validators_live_in_checks():
 
 
 def test_the_joint_box_is_computed_once():
-    """[theta, pi - theta] x [-phimax_i, phimax_i] is armnav.scenario.joint_box; the margins of
+    """[theta, pi - theta] x [-phimax_i, phimax_i] is armnav.scenario.schema.joint_box; the margins of
     terms/joint_limits.py and the scenario's own check of its initial angles say it as S_k."""
-    allowed = {"scenario.py", "terms/joint_limits.py", "joints/revolute.py"}   # the revolute joint's own box
+    allowed = {"scenario/schema.py", "terms/joint_limits.py", "joints/revolute.py"}   # the revolute joint's own box
     bad = []
     for name, tree in sources():
         if name in allowed:
@@ -99,7 +99,7 @@ def test_the_joint_box_is_computed_once():
                     and ast.unparse(node.left) in ("math.pi", "np.pi", "pi")
                     and any(w in ast.unparse(node.right) for w in ("theta", "link1_limit"))):
                 bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
-    assert not bad, "the joint box written again (call armnav.scenario.joint_box):\n" + "\n".join(bad)
+    assert not bad, "the joint box written again (call armnav.scenario.schema.joint_box):\n" + "\n".join(bad)
 
 
 def _strings(tree):
@@ -123,9 +123,9 @@ def _calls(node, name: str) -> bool:
 
 
 def test_the_disk_gap_is_written_once():
-    """sign * (|X - c| - r) is armnav.switching.disk_gap: a hypot on either side of a
+    """sign * (|X - c| - r) is armnav.core.switching.disk_gap: a hypot on either side of a
     subtraction elsewhere is a second copy (the compiled kernel's numba twin aside)."""
-    allowed = {"switching.py", "integrators/_rodas_kernel.py", "terms/compose.py"}
+    allowed = {"core/switching.py", "integrators/_rodas_kernel.py", "terms/compose.py"}
     bad = []
     for name, tree in sources():
         if name in allowed:
@@ -135,12 +135,12 @@ def test_the_disk_gap_is_written_once():
                     _calls(node.left, "hypot") or _calls(node.right, "hypot")
                     or (_calls(node.left, "float") and _calls(node.left.args[0], "hypot"))):
                 bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
-    assert not bad, "a disk gap written again (call armnav.switching.disk_gap):\n" + "\n".join(bad)
+    assert not bad, "a disk gap written again (call armnav.core.switching.disk_gap):\n" + "\n".join(bad)
 
 
 def test_the_speed_factor_is_written_once():
-    """min(1, vmax / max|v|) is armnav.speed_limit.speed_scales (numba twin: terms/compose.py)."""
-    allowed = {"speed_limit.py", "terms/compose.py", "integrators/_rodas_kernel.py"}
+    """min(1, vmax / max|v|) is armnav.core.speed_limit.speed_scales (numba twin: terms/compose.py)."""
+    allowed = {"core/speed_limit.py", "terms/compose.py", "integrators/_rodas_kernel.py"}
     bad = []
     for name, tree in sources():
         if name in allowed:
@@ -148,7 +148,7 @@ def test_the_speed_factor_is_written_once():
         for node in walk(tree):
             if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and "vmax" in ast.unparse(node.left):
                 bad.append(f"{name}:{node.lineno}: {ast.unparse(node)}")
-    assert not bad, "the speed factor written again (call armnav.speed_limit):\n" + "\n".join(bad)
+    assert not bad, "the speed factor written again (call armnav.core.speed_limit):\n" + "\n".join(bad)
 
 
 def test_margin_names_come_from_one_table():
@@ -169,8 +169,8 @@ def test_domain_kept_uses_the_margins_the_integrator_enforces():
     import numpy as np
 
     import armnav
-    from armnav.model import Model
-    from armnav.outcome import failed_result
+    from armnav.run.model import Model
+    from armnav.run.outcome import failed_result
     from armnav.terms.joint_limits import SOFT_ABS, margins_min_many, pack
 
     sc = armnav.paper_example()
@@ -190,7 +190,7 @@ def test_no_number_check_by_hand_outside_checks():
     """A condition that refuses a bool posing as a number (``isinstance(x, bool)`` beside
     ``isinstance(x, (int, float))``) is a number validator: it belongs in checks.py (the
     Controller's call arguments aside)."""
-    allowed = {"checks.py", "controller.py"}
+    allowed = {"support/checks.py", "run/controller.py"}
 
     def isinstance_of(node, words):
         return (isinstance(node, ast.Call) and ast.unparse(node.func) == "isinstance" and len(node.args) == 2
@@ -215,6 +215,6 @@ def test_outcome_sentences_live_in_status():
     openings = ("reached the target", "stalled in mode", "timeout: still moving", "the integrator failed",
                 "out of wall-clock time", "the physics simulation diverged", "the physical arm left")
     # tune's report says what counts as a success, which is not an outcome sentence
-    bad = [f"{name}:{line}: {text[:60]}" for name, tree in sources() if name != "status.py"
+    bad = [f"{name}:{line}: {text[:60]}" for name, tree in sources() if name != "support/status.py"
            for line, text in _strings(tree) if text.startswith(openings) and "with min margin" not in text]
     assert not bad, "outcome sentences outside status.MESSAGES:\n" + "\n".join(bad)

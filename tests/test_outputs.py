@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 import armnav
-from armnav import files, outputs
-from armnav.cli import main
+from armnav.support import files
+from armnav.present import output_folders as outputs
+from armnav.cli.commands import main
 
 FAST = ["--t-final", "0.3", "--no-progress"]
 
@@ -22,7 +23,7 @@ def no_work(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("the simulation ran")
     import importlib
-    monkeypatch.setattr(importlib.import_module("armnav.simulate"), "simulate", boom)   # also when run alone
+    monkeypatch.setattr(importlib.import_module("armnav.run.driver"), "simulate", boom)   # also when run alone
 
 
 def one_error_line(capsys):
@@ -165,7 +166,7 @@ def test_tune_input_error_leaves_no_study_behind(tmp_path, capsys):
     one_error_line(capsys)
     assert not out.exists()
     # an error found once study.db exists: the database this command made goes too
-    from armnav import tune
+    from armnav.studies import tune
     real = tune.open_study
 
     def failing(*a, **k):

@@ -26,7 +26,7 @@ def test_switches_are_located_on_the_disk_edges(paper, paper_reach):
     """Switch instants come from root-finding: X is on disk p's boundary at switch p."""
     r = paper_reach
     phi = r.at(r.switch_times)
-    x = armnav.kinematics.end_effector(np.array(paper.arm.base), np.array(paper.arm.lengths), phi)
+    x = armnav.core.kinematics.end_effector(np.array(paper.arm.base), np.array(paper.arm.lengths), phi)
     for p, xp in enumerate(x):
         c = paper.landmarks[p].center
         assert math.dist(xp, c) == pytest.approx(0.5, abs=1e-7)
@@ -83,7 +83,7 @@ def test_result_arrays_are_consistent(paper, paper_reach):
 
 def test_start_inside_landmarks_switches_at_once(paper):
     """Forward-only cascade: a start already inside landmark 1 (and 2) switches at t = 0."""
-    from armnav.scenario import Landmark
+    from armnav.scenario.schema import Landmark
     x0 = paper.start_point()
     lms = (Landmark(x0, 0.5, 0.05), Landmark((x0[0] + 0.1, x0[1]), 0.5, 0.05)) + paper.landmarks[1:]
     import warnings

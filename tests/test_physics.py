@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav import cli
-from armnav.errors import ScenarioError
-from armnav.kinematics import joint_positions
+from armnav.cli import commands as cli
+from armnav.support.errors import ScenarioError
+from armnav.core.kinematics import joint_positions
 from armnav.physics.mjcf import mjcf
-from armnav.physics.spec import PhysicsSpec, capsule, resolve
+from armnav.scenario.physics_table import PhysicsSpec, capsule, resolve
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -63,7 +63,7 @@ def test_mjcf_forward_kinematics_matches_armnav(paper, tmp_path):
         d = mujoco.MjData(m)
         arm = sc.arm
         assert [m.joint(i).name for i in range(m.njnt)] == [f"joint_{i}" for i in range(1, arm.n + 1)]
-        lims = armnav.export.joint_limits(arm)
+        lims = armnav.present.export.joint_limits(arm)
         assert np.allclose(m.jnt_range, lims, rtol=0, atol=0)
         assert np.all(m.jnt_axis == [0, 0, 1])
         for _ in range(20):
@@ -201,7 +201,7 @@ def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "mujoco", None)   # import mujoco now raises ImportError
     assert cli.main(["physics", str(short(tmp_path)), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    from armnav.extras import install_hint
+    from armnav.support.extras import install_hint
     assert install_hint("physics") in err and "[physics]" in err and err.count("\n") == 1
     assert not out.exists()
     assert cli.main(["export", str(short(tmp_path)), "--mjcf", str(tmp_path / "arm.xml")]) == 0  # no mujoco needed
@@ -238,7 +238,7 @@ def test_obstacles_are_checked_on_the_physical_arm(tmp_path):
     # the kinematic run's, also against o(t), within the physical arm's lag (against the t = 0 centres: 0.29)
     assert f["min_clearance"] == pytest.approx(run.kinematic.min_clearance, abs=0.03)
     # a measured pose with a link inside the obstacle is outside D: zero command, never a success
-    from armnav.controller import Controller
+    from armnav.run.controller import Controller
     ctl = Controller(sc)
     base = np.array(sc.arm.base)
     heading = math.atan2(0.5 - base[1], -0.5 - base[0])   # link 1 straight at the obstacle's centre
@@ -289,7 +289,7 @@ def test_mjcf_of_a_mixed_arm_telescopes_as_the_chain(tmp_path):
     assert [m.joint(i).name for i in range(m.njnt)] == [f"joint_{i}" for i in range(1, 5)]
     slide, hinge = mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE
     assert list(m.jnt_type) == [slide, hinge, slide, slide]
-    lims = armnav.export.joint_limits(arm)
+    lims = armnav.present.export.joint_limits(arm)
     assert np.array_equal(m.jnt_range, lims) and np.array_equal(m.jnt_range[[0, 2, 3]], arm.length_limits)
     assert np.array_equal(m.qpos0[[0, 2, 3]], [0.5, 0.3, 0.2])   # ref: the model's pose is the scenario's
     chain = arm.chain
@@ -366,7 +366,7 @@ def test_mjcf_telescope_geometry_and_the_worst_margin_of_a_mixed_arm(tmp_path):
     d = mujoco.MjData(m)
     chain = sc.arm.chain
     rng = np.random.default_rng(2)
-    lims = armnav.export.joint_limits(sc.arm)
+    lims = armnav.present.export.joint_limits(sc.arm)
     for _ in range(10):
         q = np.array([rng.uniform(lo, hi) for lo, hi in lims])
         d.qpos[:] = q
@@ -379,7 +379,7 @@ def test_mjcf_telescope_geometry_and_the_worst_margin_of_a_mixed_arm(tmp_path):
             assert np.allclose(d.geom(rod.id).xpos[:2], pts[k + 1] - (hi - lo) / 2 * u, atol=1e-9)
             assert rod.size[1] == pytest.approx((hi - lo) / 2) and sleeve.size[1] == pytest.approx(lo / 2)
             assert rod.size[0] < sleeve.size[0]                  # the rod slides inside the sleeve
-    from armnav.model import Model
+    from armnav.run.model import Model
     from armnav.physics.loop import _worst_joint
     q = np.array(sc.arm.initial_state)
     q[2] = 0.5 + 1e-3                                            # l_3 past its l_max = 0.5
@@ -390,7 +390,7 @@ def test_moving_obstacle_moves_in_the_mujoco_model_and_the_clearance_sees_it(tmp
     """A moving obstacle is a mocap body, placed at o(t) before each control interval's physics
     steps (recorded here from inside mj_step, against o(t) written out by hand), and the
     physical arm's clearance is measured against o(t), not against where it was at t = 0."""
-    from armnav.kinematics import joint_positions
+    from armnav.core.kinematics import joint_positions
     from armnav.physics.loop import run_physics
     moving = (armnav.Obstacle((-0.3, 0.3), 0.05, velocity=(1.0, 0.0)),
               armnav.Obstacle(None, 0.05, path=((0.0, 1.2, 0.9), (0.15, 1.0, 0.75), (0.3, 1.0, 0.7))))

@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav import reachability, sampling
-from armnav.errors import OrderingWarning, ScenarioError
-from armnav.kinematics import joint_positions
-from armnav.planner import PlanOptions, plan
-from armnav.loading import from_dict
-from armnav.scenario import Landmark
+from armnav.studies import reachability
+from armnav.scenario import sampling
+from armnav.support.errors import OrderingWarning, ScenarioError
+from armnav.core.kinematics import joint_positions
+from armnav.studies.plan import PlanOptions, plan
+from armnav.scenario.loading import from_dict
+from armnav.scenario.schema import Landmark
 from conftest import run_cli
 
 CAP = dict(budget_s=600.0, max_trials=150)   # the trial cap binds, so the test does not depend on speed
@@ -66,7 +67,7 @@ def test_plan_may_choose_the_landmark_attractor(failing):
     assert p.reached, p.reason
     assert p.result.proof_ok and len(p.result.switch_times) == len(p.scenario.landmarks)
     assert p.scenario.user_landmarks == failing.landmarks
-    assert p.attractor in armnav.planner.attractors()
+    assert p.attractor in armnav.studies.plan.attractors()
     assert p.summary()["attractor"] == p.scenario.control.attractor
 
 
@@ -74,7 +75,7 @@ def test_plan_escapes_a_jam_under_the_landmark_attractor():
     """A pose whose landmark-first run jams against the joint limits short of LM1: only
     automatic landmarks get it through."""
     sc = _pose(armnav.paper_example(), 35, seed=2026)
-    alone = armnav.simulate(armnav.planner.with_landmarks(sc, sc.landmarks, "landmark"))
+    alone = armnav.simulate(armnav.studies.plan.with_landmarks(sc, sc.landmarks, "landmark"))
     assert alone.status == "stalled" and len(alone.switch_times) == 0
     p = plan(sc, attractor="landmark", **CAP)
     assert p.reached, p.reason
@@ -237,7 +238,7 @@ def test_figures_tell_auto_landmarks_apart(planned):
 
 
 def test_animation_labels_follow_the_figures():
-    from armnav.animation import landmark_label
+    from armnav.present.animation import landmark_label
     sc = armnav.paper_example()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
@@ -341,7 +342,7 @@ def test_the_budget_covers_the_reachability_proof(monkeypatch):
     """A target near the workspace's edge: finding it reachable takes a long proof, which a
     budget of 0 leaves out (only the short proof that `armnav run` makes too)."""
     import math
-    from armnav import reachability
+    from armnav.studies import reachability
     sc = armnav.paper_example(t_final=1.0)
     c = (5 + 25.19 * math.cos(1.2), 5 + 25.19 * math.sin(1.2))
     sc = sc.replace(landmarks=(), target=armnav.Landmark(c, 0.001, 0.06, name="target"))
@@ -358,8 +359,8 @@ def test_the_budget_covers_the_reachability_proof(monkeypatch):
 
 def test_a_scenario_run_refuses_is_refused_before_the_search(tmp_path, monkeypatch, capsys):
     import sys
-    from armnav.cli import main
-    simulate_module = importlib.import_module("armnav.simulate")   # also when run alone
+    from armnav.cli.commands import main
+    simulate_module = importlib.import_module("armnav.run.driver")   # also when run alone
     sc = armnav.paper_example(t_final=50.0)
     sc = sc.replace(simulation=armnav.Simulation(t_final=50.0, method="rk4", dt=0.01))
     (tmp_path / "rk4.toml").write_text(sc.to_toml())
@@ -389,7 +390,7 @@ def test_a_budget_bounds_the_run_of_the_scenario_as_given(tmp_path, capsys):
     """The run of the scenario as given is cut at the budget (it once was a whole run: 287 s
     past a budget of 5 s); plan stops cleanly with what it has, says so, exits 1."""
     import time
-    from armnav.cli import main
+    from armnav.cli.commands import main
     armnav.simulate(_slow_rk4(t_final=0.01))   # compiled first: a compile in progress cannot be cut
     (tmp_path / "slow.toml").write_text(_slow_rk4().to_toml())
     start = time.perf_counter()
@@ -413,7 +414,7 @@ def test_the_final_run_is_bounded_by_what_is_left(monkeypatch):
     """Every run plan makes gets what is left of the budget as its max_wall_s, the final run
     of planned.toml included; with none left, the best trial is the result, said so."""
     import sys
-    simulate_module = importlib.import_module("armnav.simulate")   # also when run alone
+    simulate_module = importlib.import_module("armnav.run.driver")   # also when run alone
     real = simulate_module.simulate
     calls = []
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav import reachability
-from armnav.errors import ScenarioError
+from armnav.studies import reachability
+from armnav.support.errors import ScenarioError
 from pathlib import Path
 
 
@@ -122,7 +122,7 @@ def test_plan_searches_a_mixed_arm_with_end_effector_landmarks():
     p = armnav.plan(sc, budget_s=60.0, max_trials=4)
     assert not p.reached and len(p.summary()["attempts"]) >= 2   # 20 s is too short to reach the target
     # every automatic landmark tried is a point the end effector can reach (the box's states)
-    from armnav.planner import _Search, PlanOptions
+    from armnav.studies.plan import _Search, PlanOptions
     search = _Search(sc, PlanOptions(budget_s=5.0, seed=1), lambda: 0.0)
     r = armnav.simulate(sc)
     cands = search.candidates(sc, r, 0)
@@ -150,8 +150,8 @@ def test_comfortable_poses_rank_lengths_on_the_angles_scale():
 
     import numpy as np
 
-    from armnav.reachability import _inside, comfortable_poses, joint_box
-    from armnav.scenario import state_scale
+    from armnav.studies.reachability import _inside, comfortable_poses, joint_box
+    from armnav.scenario.schema import state_scale
     sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / "prismatic.toml")
     sc = sc.replace(arm=dataclasses.replace(sc.arm, length_limits=((2.0, 60.0),)))
     box = _inside(joint_box(sc), 1e-3)

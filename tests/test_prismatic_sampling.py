@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav import sampling
-from armnav.errors import ScenarioError
+from armnav.scenario import sampling
+from armnav.support.errors import ScenarioError
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "prismatic.toml"
 
@@ -28,7 +28,7 @@ def _mixed():
 def test_random_poses_draw_lengths_inside_their_inset_limits_and_keep_fixed_angles():
     sc = _mixed()
     poses = np.array(sampling.random_poses(sc, 400, 3, inset=0.1, length_inset=0.1))
-    box = armnav.scenario.state_box(sc.arm)
+    box = armnav.scenario.schema.state_box(sc.arm)
     width = box[:, 1] - box[:, 0]
     inset = np.array([0.1, 0.1 * width[1], 0.1, 0.1 * width[3]])
     assert np.all(poses >= box[:, 0] + inset) and np.all(poses <= box[:, 1] - inset)
@@ -70,7 +70,7 @@ def test_all_revolute_draws_do_not_change_with_a_length_inset():
 
 def test_armnav_sweep_and_tune_run_a_mixed_arm(tmp_path):
     import json
-    from armnav.cli import main
+    from armnav.cli.commands import main
     out = tmp_path / "sweep"
     assert main(["sweep", str(EXAMPLE), "--samples", "3", "--workers", "1", "--t-final", "0.3", "--no-plots",
                  "--out", str(out)]) == 0
@@ -85,21 +85,21 @@ def test_armnav_sweep_and_tune_run_a_mixed_arm(tmp_path):
 
 
 def test_tune_scores_random_poses_of_a_mixed_arm():
-    from armnav import tune as tune_mod
-    from armnav.tunespec import TuneSpec
+    from armnav.studies import tune as tune_mod
+    from armnav.scenario.tune_table import TuneSpec
     sc = _mixed()
     spec = TuneSpec(trials=1, poses=3, eval_poses=2, seed=4, ranges={"gain": [0.01, 0.1]})
     t = tune_mod._Tuning(sc, spec)
     assert t.poses[0] == sc.arm.initial_state and len(t.poses) == 3
     runs = t.runs({"gain": 0.05}, t.poses)
-    box = armnav.scenario.state_box(sc.arm)
+    box = armnav.scenario.schema.state_box(sc.arm)
     for pose, run in zip(t.poses[1:], runs[1:]):
         np.testing.assert_array_equal(run.arm.initial_state, pose)
         assert box[1, 0] < run.arm.lengths[1] < box[1, 1] and run.arm.initial_angles[1] == 0.4
 
 
 def test_one_joints_gain_is_a_sweep_and_tune_variable():
-    from armnav.tunespec import TuneSpec
+    from armnav.scenario.tune_table import TuneSpec
     sc = _mixed()
     spec = sampling.SweepSpec(samples=4, seed=3, vary=("gain", "gain_4"), ranges={"gain": [0.01, 0.1],
                                                                                  "gain_4": [0.5, 2.0]})
@@ -112,12 +112,12 @@ def test_one_joints_gain_is_a_sweep_and_tune_variable():
     assert "gain_4" not in TuneSpec().space(sc)
     space = TuneSpec(ranges={"gain_4": [0.5, 2.0]}).space(sc)
     assert space["gain_4"] == (0.5, 2.0) and "gain" in space
-    from armnav.tune import start_params
+    from armnav.studies.tune import start_params
     assert "gain_4" not in start_params(sc) and start_params(sc, space)["gain_4"] == sc.control.gain
 
 
 def test_tune_poses_keep_a_short_stroke_clear_of_min_margin():
-    from armnav.tune import tune_length_inset
+    from armnav.studies.tune import tune_length_inset
     sc = _mixed()
     short = sc.replace(arm=dataclasses.replace(sc.arm, length_limits=((3.9, 4.3), (2.0, 9.0))))
     assert tune_length_inset(sc, 0.05) == sampling.DEFAULT_LENGTH_INSET

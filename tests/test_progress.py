@@ -5,8 +5,8 @@ import io
 import pytest
 
 import armnav
-from armnav import progress
-from armnav.progress import progress_bar, time_progress
+from armnav.support import progress
+from armnav.support.progress import progress_bar, time_progress
 
 
 class _Tty(io.StringIO):

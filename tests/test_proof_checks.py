@@ -4,8 +4,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import armnav
-from armnav.lyapunov import lyapunov
-from armnav.model import Model
+from armnav.core.lyapunov import lyapunov
+from armnav.run.model import Model
 from conftest import random_scenario
 
 
@@ -32,6 +32,6 @@ def test_lyapunov_nonincreasing_and_domain_kept(seed, rule):
 
 def test_lyapunov_check_can_fail():
     """The check itself must catch a rise: feed it one."""
-    from armnav.outcome import _lyapunov_check
+    from armnav.run.outcome import _lyapunov_check
     assert _lyapunov_check(np.array([3.0, 2.0, 2.5]), np.array([1, 1, 1])) > 0.2
     assert _lyapunov_check(np.array([3.0, 2.0, 2.5]), np.array([1, 1, 2])) == 0.0

@@ -32,8 +32,8 @@ def _table_class(spec):
 
 
 # the optional tables a scenario file may carry for other commands, and the class that reads each
-EXTRA_TABLES = {"sweep": _table_class("armnav.sampling:SweepSpec"), "tune": _table_class("armnav.tune:TuneSpec"),
-                "physics": _table_class("armnav.physics.spec:PhysicsSpec")}
+EXTRA_TABLES = {"sweep": _table_class("armnav.scenario.sampling:SweepSpec"), "tune": _table_class("armnav.studies.tune:TuneSpec"),
+                "physics": _table_class("armnav.scenario.physics_table:PhysicsSpec")}
 
 
 def _pages():
@@ -47,7 +47,7 @@ def test_toml_examples_are_valid():
     import warnings
 
     import armnav
-    from armnav.sampling import SweepSpec
+    from armnav.scenario.sampling import SweepSpec
     checked = set()
     for page in _pages():
         scenario = armnav.paper_example()
@@ -71,7 +71,7 @@ def test_toml_examples_are_valid():
                 for name in set(tables) & set(EXTRA_TABLES):
                     EXTRA_TABLES[name]().from_table(tables[name])
                 if "physics" in tables:                # and its defaults resolve for this arm
-                    from armnav.physics.spec import PhysicsSpec, resolve
+                    from armnav.scenario.physics_table import PhysicsSpec, resolve
                     resolve(PhysicsSpec.from_table(tables["physics"]), scenario)
                 checked |= set(tables)
     # the scenario file reference shows a whole scenario, an obstacle, a speed limit, [sweep], [tune], [physics]
@@ -102,7 +102,7 @@ def _commands(text):
 
 def test_documented_commands_parse():
     """Each command shown in the README, the docs pages and the example scripts is one the parser takes."""
-    from armnav.cli import build_parser
+    from armnav.cli.commands import build_parser
     pages = _pages() + sorted((ROOT / "examples").glob("*.py"))
     seen = 0
     for page in pages:

@@ -18,10 +18,10 @@ import armnav
 from armnav import ScenarioError
 from armnav.integrators import Domain
 from armnav.integrators import compiled
-from armnav.dynamics import ModeDynamics
-from armnav.model import Model
-from armnav.outcome import _lyapunov_check, _tolerance_noise
-from armnav.strict_json import dumps, finite_or_none
+from armnav.core.closed_loop import ModeDynamics
+from armnav.run.model import Model
+from armnav.run.outcome import _lyapunov_check, _tolerance_noise
+from armnav.support.strict_json import dumps, finite_or_none
 
 pytestmark = pytest.mark.filterwarnings("ignore::armnav.OrderingWarning", "ignore::RuntimeWarning")
 
@@ -211,7 +211,7 @@ def test_lyapunov_floor_still_catches_a_real_rise():
 
 
 def test_an_ascending_controller_is_reported(monkeypatch):
-    from armnav import dynamics
+    from armnav.core import closed_loop as dynamics
     real = dynamics.ModeDynamics.fun
     monkeypatch.setattr(dynamics.ModeDynamics, "fun", lambda self, t, y: -0.05 * real(self, t, y))
     r = armnav.simulate(armnav.paper_example(t_final=0.02), method="scipy")
@@ -244,7 +244,7 @@ def test_result_at_refuses_times_outside_the_run():
                                           ([600.0], "within"), ([-1.0], "within"), ([np.nan], "finite"),
                                           ([[1.0, 2.0]], "1-D"), (["a"], "numbers")])
 def test_bad_t_eval_is_an_input_error_before_any_work(t_eval, what, monkeypatch):
-    monkeypatch.setattr(import_module("armnav.simulate"), "_run", lambda *a, **k: pytest.fail("it ran"))
+    monkeypatch.setattr(import_module("armnav.run.driver"), "_run", lambda *a, **k: pytest.fail("it ran"))
     with pytest.raises(ScenarioError, match=f"`t_eval`.*{what}"):
         armnav.simulate(armnav.paper_example(), t_eval=t_eval)
 
@@ -252,7 +252,7 @@ def test_bad_t_eval_is_an_input_error_before_any_work(t_eval, what, monkeypatch)
 def test_simulate_many_checks_every_item_first_and_names_it(monkeypatch):
     good = armnav.paper_example(t_final=1.0)
     bad = scaled(armnav.paper_example(), 1e80)
-    monkeypatch.setattr(import_module("armnav.batch"), "simulate", lambda *a, **k: pytest.fail("it ran"))
+    monkeypatch.setattr(import_module("armnav.studies.batch"), "simulate", lambda *a, **k: pytest.fail("it ran"))
     with pytest.raises(ScenarioError, match=r"^scenarios\[2\]: .*overflow"):
         armnav.simulate_many([good, good, bad], workers=1)
     with pytest.raises(TypeError, match=r"^scenarios\[1\]: "):
@@ -263,14 +263,14 @@ def test_simulate_many_checks_every_item_first_and_names_it(monkeypatch):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_simulate_many_keeps_the_batch_when_a_run_fails(workers, monkeypatch):
-    real = import_module("armnav.simulate").simulate
+    real = import_module("armnav.run.driver").simulate
     scs = [armnav.paper_example(t_final=float(t)) for t in (1, 2, 3, 4)]
 
     def flaky(sc, **kw):
         if sc.simulation.t_final == 3.0:
             raise RuntimeError("boom")
         return real(sc, **kw)
-    monkeypatch.setattr(import_module("armnav.batch"), "simulate", flaky)
+    monkeypatch.setattr(import_module("armnav.studies.batch"), "simulate", flaky)
     out = armnav.simulate_many(scs, workers=workers)
     assert [r.status for r in out] == ["timeout", "timeout", "failed", "timeout"]
     assert out[2].message == "the run raised RuntimeError: boom" and out[2].error == "RuntimeError: boom"
@@ -349,8 +349,8 @@ def test_sweep_run_timeout_stops_compiled_runs(tmp_path, monkeypatch):
     run's max_wall_s (here so small that every run must stop at its first check; the SIGALRM
     backstop is turned off to show it)."""
     import contextlib
-    from armnav import sweep
-    from armnav.sampling import SweepSpec
+    from armnav.studies import sweep
+    from armnav.scenario.sampling import SweepSpec
     monkeypatch.setattr(sweep, "_budget", lambda seconds: contextlib.nullcontext())
     run = sweep.run_sweep(armnav.long_arm(60), SweepSpec(samples=3, seed=0), tmp_path, workers=1,
                           plots=False, timeout=1e-9)
@@ -364,7 +364,7 @@ def test_simulate_many_refuses_unknown_options():
 
 
 def test_held_signals_hands_on_what_came_in_order():
-    from armnav.integrators.signal_guard import guarded, held_signals
+    from armnav.support.signal_guard import guarded, held_signals
     came = []
     old = signal.signal(signal.SIGUSR1, lambda s, f: came.append("usr1"))
     old_int = signal.signal(signal.SIGINT, signal.default_int_handler)

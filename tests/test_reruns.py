@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from armnav.cli import main
+from armnav.cli.commands import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+from armnav.scenario.schema import Arm, Control, Landmark, Scenario, Simulation
 
 
 def gentle():
@@ -54,7 +54,7 @@ def test_swept_slack_is_a_sound_bound_of_a_straight_move():
     centre, moving straight too (brute force over the move and the link); a link swept right
     through a disk has slack <= 0 although both its ends are clear; a common translation keeps
     the clearance."""
-    from armnav.obstacles import distances, swept_slack
+    from armnav.core.clearance import distances, swept_slack
     rng = np.random.default_rng(19)
     s = np.linspace(0.0, 1.0, 201)
     for _ in range(100):
@@ -84,7 +84,7 @@ def test_rk4_does_not_return_a_path_that_jumps_into_an_obstacle():
     t = 0.516 a step's dense output (what the Result reports between steps) went 0.43 deep into
     the obstacle. The check of every step (a straight-move bound, then halves of the step) refuses
     it, naming the link and the obstacle; the compiled path keeps a clearance of 0.032 there."""
-    from armnav.errors import DomainError
+    from armnav.support.errors import DomainError
     sc = armnav.load_scenario(Path(__file__).resolve().parents[1] / "examples" / "obstacle.toml")
     with pytest.raises(DomainError, match=r"would hit obstacles\[0\] with link 6 at t = 0\.51") as err:
         armnav.simulate(sc, method="rk4", dt=2e-4, t_final=0.6)

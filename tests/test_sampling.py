@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav import sampling
-from armnav.sampling import SweepSpec
-from armnav.loading import load_scenario
-from armnav.scenario import Control
+from armnav.scenario import sampling
+from armnav.scenario.sampling import SweepSpec
+from armnav.scenario.loading import load_scenario
+from armnav.scenario.schema import Control
 
 
 @pytest.fixture(scope="module")

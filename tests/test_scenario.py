@@ -9,7 +9,7 @@ import pytest
 
 import armnav
 from armnav import ScenarioError
-from armnav.loading import from_dict
+from armnav.scenario.loading import from_dict
 
 PAPER_TOML = armnav.paper_example().to_toml()
 
@@ -165,7 +165,7 @@ def test_example_files_load():
 def test_messages_count_landmarks_from_1_as_the_figures_do():
     """LM1 is the first [[landmarks]] table in an error as on the figures; the planner's own
     (auto = true) are a1, a2, .. there too."""
-    from armnav.scenario import landmark_label
+    from armnav.scenario.schema import landmark_label
     d = armnav.paper_example().to_dict()
     d["landmarks"][0]["auto"] = True
     d["landmarks"][2]["radius"] = -1.0

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.dynamics import ModeDynamics
-from armnav.kinematics import joint_positions
-from armnav.model import Model
-from armnav.obstacles import distances
-from armnav.loading import from_dict
-from armnav.scenario import Control, paper_example
-from armnav.speed_limit import limited_jacobian, limited_velocity, speed_scale
+from armnav.core.closed_loop import ModeDynamics
+from armnav.core.kinematics import joint_positions
+from armnav.run.model import Model
+from armnav.core.clearance import distances
+from armnav.scenario.loading import from_dict
+from armnav.scenario.schema import Control, paper_example
+from armnav.core.speed_limit import limited_jacobian, limited_velocity, speed_scale
 
 LIMIT = 1.0   # rad per unit time; the unlimited example peaks near 1.4e3
 

@@ -7,9 +7,10 @@ from importlib import import_module   # armnav.simulate is the function, not its
 import pytest
 
 import armnav
-from armnav import sampling, sweep
-from armnav.cli import main
-from armnav.sampling import SweepSpec
+from armnav.scenario import sampling
+from armnav.studies import sweep
+from armnav.cli.commands import main
+from armnav.scenario.sampling import SweepSpec
 
 T_FINAL = 1.0   # short runs: the paper's arm is between landmarks 3 and 4 by then
 
@@ -112,8 +113,8 @@ def test_a_run_past_its_budget_is_recorded_as_failed(short, monkeypatch):
         while True:
             time.sleep(0.01)
 
-    monkeypatch.setattr(import_module("armnav.simulate"), "simulate", slow)
-    monkeypatch.setattr(import_module("armnav.batch"), "simulate", slow)
+    monkeypatch.setattr(import_module("armnav.run.driver"), "simulate", slow)
+    monkeypatch.setattr(import_module("armnav.studies.batch"), "simulate", slow)
     [o] = sweep.simulate_chunk([short], timeout=0.2)
     assert o.status == "failed" and o.error.startswith("RunTimeout: the run took longer than 0.2 s")
 

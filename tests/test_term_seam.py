@@ -9,8 +9,8 @@ import pytest
 from numba import njit
 
 import armnav
-from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
-from armnav.model import Model
+from armnav.core.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.run.model import Model
 from armnav.terms import TERMS, Term
 
 JOINT, ANGLE, KAPPA = 2, 0.3, 0.5
@@ -46,7 +46,7 @@ def test_the_toy_term_joins_the_lyapunov_function():
     plain, pulled = Model.from_scenario(sc), Model.from_scenario(sc, terms=WITH_PULL)
     phi = plain.phi0
     for p in range(1, plain.h + 2):
-        c = 0.5 * float(np.sum((armnav.kinematics.end_effector(plain.base, plain.lengths, phi) - plain.target) ** 2))
+        c = 0.5 * float(np.sum((armnav.core.kinematics.end_effector(plain.base, plain.lengths, phi) - plain.target) ** 2))
         extra = c * 0.5 * KAPPA * (phi[JOINT] - ANGLE) ** 2     # inside the bracket, times C
         assert np.isclose(lyapunov(pulled, p, phi), lyapunov(plain, p, phi) + extra, rtol=1e-12)
         g = lyapunov_gradient(pulled, p, phi)

@@ -8,10 +8,10 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 
 import armnav
-from armnav.kinematics import joint_positions
-from armnav.lyapunov import lyapunov_many
-from armnav.model import Model
-from armnav.obstacles import clearance_functions
+from armnav.core.kinematics import joint_positions
+from armnav.core.lyapunov import lyapunov_many
+from armnav.run.model import Model
+from armnav.core.clearance import clearance_functions
 from armnav.terms import TERMS, compose
 from test_obstacles import _random_model
 
@@ -71,8 +71,8 @@ def test_compiled_step_facts_are_the_numpy_lyapunov_values():
     with and without obstacles and with the landmark attractor."""
     import dataclasses
     sc = armnav.paper_example(t_final=5.0)
-    ob = sc.replace(obstacles=(armnav.scenario.Obstacle(center=(21.5, 20.0), radius=0.8),
-                               armnav.scenario.Obstacle(center=(15.0, 26.5), radius=0.7)))
+    ob = sc.replace(obstacles=(armnav.scenario.schema.Obstacle(center=(21.5, 20.0), radius=0.8),
+                               armnav.scenario.schema.Obstacle(center=(15.0, 26.5), radius=0.7)))
     lm = ob.replace(control=dataclasses.replace(ob.control, attractor="landmark"))
     for s in (sc, ob, lm):
         r = armnav.simulate(s)

@@ -5,9 +5,9 @@ import json
 import pytest
 
 import armnav
-from armnav.cli import main
-from armnav.sweep import Outcome
-from armnav.tune import TuneSpec, run_tune, score, start_params
+from armnav.cli.commands import main
+from armnav.studies.sweep import Outcome
+from armnav.studies.tune import TuneSpec, run_tune, score, start_params
 
 pytest.importorskip("optuna")
 

@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 
 import armnav
-from armnav import sampling, sweep
-from armnav.cli import main
-from armnav.sampling import SweepSpec
+from armnav.scenario import sampling
+from armnav.studies import sweep
+from armnav.cli.commands import main
+from armnav.scenario.sampling import SweepSpec
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "sweep_draws_v1.json").read_text())
 
@@ -87,7 +88,7 @@ def test_process_pool_keeps_a_bounded_number_of_chunks_in_flight(tmp_path, monke
     (["--animate", "--fps", "60", "--duration", "100"], "gives 6.06e+03 frames"),
 ])
 def test_rates_and_frame_counts_that_cannot_finish_are_refused(tmp_path, capsys, monkeypatch, argv, needle):
-    monkeypatch.setattr(import_module("armnav.simulate"), "simulate", lambda *a, **k: 1 / 0)   # no work
+    monkeypatch.setattr(import_module("armnav.run.driver"), "simulate", lambda *a, **k: 1 / 0)   # no work
     argv = [a.replace("T.json", str(tmp_path / "t.json")) for a in argv]
     assert main(["run", "--out", str(tmp_path / "o")] + argv) == 2
     err = capsys.readouterr().err
@@ -96,7 +97,7 @@ def test_rates_and_frame_counts_that_cannot_finish_are_refused(tmp_path, capsys,
 
 
 def test_the_export_api_bounds_points_too(paper_reach):
-    from armnav import export
+    from armnav.present import export
     with pytest.raises(armnav.ScenarioError, match="trajectory points"):
         export.sample(paper_reach, 1e9)
 

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.animation import choose_warp
-from armnav.kinematics import joint_positions
-from armnav.loading import from_dict
+from armnav.present.animation import choose_warp
+from armnav.core.kinematics import joint_positions
+from armnav.scenario.loading import from_dict
 
 pytest.importorskip("starlette")
 pytest.importorskip("uvicorn")
@@ -168,7 +168,7 @@ def test_invalid_scenario_is_422_with_the_cli_message(server, paper, edit, field
 
 
 def test_cli_prints_the_same_message(tmp_path, paper, capsys):
-    from armnav.cli import main
+    from armnav.cli.commands import main
     d = as_json(paper.to_dict())
     d["target"]["center"] = [100.0, 100.0]
     bad = tmp_path / "bad.toml"
@@ -359,7 +359,7 @@ def test_page_is_served(server):
 def test_schema_lists_the_loaders_keys(server):
     status, sch = request(server, "api/schema")
     assert status == 200
-    from armnav import scenario as S
+    from armnav.scenario import schema as S
     for table in ("arm", "control", "simulation"):
         keys = {f["key"] for f in sch["tables"][table]}
         assert keys == (S._REQUIRED[table] | S._OPTIONAL[table]) - {"angle_unit"}
@@ -378,7 +378,7 @@ def test_schema_lists_the_loaders_keys(server):
 
 def test_a_new_control_key_appears_in_the_form_by_itself(monkeypatch):
     """What adding `[control] attractor = "target" | "landmark"` to scenario.py does to the form."""
-    from armnav import scenario as S
+    from armnav.scenario import schema as S
 
     @dataclass(frozen=True)
     class Control(S.Control):
@@ -442,7 +442,7 @@ def test_report_escapes_script_endings(paper_reach):
 
 
 def test_run_html_writes_the_report(tmp_path, capsys):
-    from armnav.cli import main
+    from armnav.cli.commands import main
     out = tmp_path / "out"
     assert main(["run", "--no-plots", "--html", "--out", str(out)]) == 0
     assert "report.html" in capsys.readouterr().out
@@ -501,7 +501,7 @@ def test_listening_beyond_this_machine_says_so():
 
 def test_armnav_view_bad_options_are_input_errors(capsys):
     import socket
-    from armnav.cli import main
+    from armnav.cli.commands import main
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen(1)
@@ -713,13 +713,13 @@ def test_the_payload_carries_the_runs_own_minimum_clearance():
     assert run_payload(armnav.simulate(armnav.paper_example(t_final=1.0)))["clearance_min"] is None
 
 
-# -- adding an arm (armnav.viewer.arms) -------------------------------------------------------
+# -- adding an arm (armnav.viewer.add_arm) -------------------------------------------------------
 
 @pytest.mark.slow   # the server starts its worker, a fresh Python
 @pytest.mark.process
 def test_add_arm_turns_one_arm_into_two_that_load_back(server, paper):
-    from armnav.arms.scenario import ArmsScenario
-    from armnav.viewer.arms import start_gap
+    from armnav.scenario.arms import ArmsScenario
+    from armnav.viewer.add_arm import start_gap
     status, out = request(server, "api/add-arm", {"scenario": paper.to_dict()})
     assert status == 200, out
     data = out["scenario"]
@@ -747,8 +747,8 @@ def test_add_arm_turns_one_arm_into_two_that_load_back(server, paper):
 
 
 def test_add_arm_keeps_clear_of_obstacles_and_says_when_it_cannot(paper, monkeypatch):
-    from armnav.viewer import arms
-    from armnav.viewer.arms import add_arm
+    from armnav.viewer import add_arm as arms
+    from armnav.viewer.add_arm import add_arm
     examples = os.path.join(os.path.dirname(__file__), "..", "examples")
     data = as_json(from_dict(tomllib.load(open(os.path.join(examples, "two_arms.toml"), "rb"))).to_dict())
     free = add_arm(data)["arms"][2]["base"]

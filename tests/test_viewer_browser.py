@@ -349,7 +349,7 @@ def downloaded(view, run_in=None):
         view.testid("download").click()
     text = open(dl.value.path()).read()
     if run_in is not None:
-        from armnav.cli import main
+        from armnav.cli.commands import main
         (run_in / "scenario.toml").write_text(text)
         assert main(["run", str(run_in / "scenario.toml"), "--out", str(run_in / "out"), "--no-plots"]) == 0
     return armnav.from_dict(tomllib.loads(text))

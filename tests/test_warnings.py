@@ -9,7 +9,7 @@ import warnings
 import pytest
 
 import armnav
-from armnav.errors import OrderingWarning
+from armnav.support.errors import OrderingWarning
 
 
 def _reversed(sc, k):
@@ -45,7 +45,7 @@ def test_recording_still_sees_every_warning(paper):
 
 
 def test_the_command_line_folds_its_warnings_too(capsys):
-    from armnav.cli import _flush
+    from armnav.cli.commands import _flush
     caught = []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

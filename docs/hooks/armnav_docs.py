@@ -1,10 +1,10 @@
 """MkDocs hook: the pages that are generated from the code, so that they cannot drift from it.
 
 - ``<!-- armnav:scenario-reference -->``: every key the scenario loader accepts (the key sets of
-  ``armnav.scenario``), with its type and meaning from the numpydoc ``Parameters`` of the class
+  ``armnav.scenario.schema``), with its type and meaning from the numpydoc ``Parameters`` of the class
   that holds it, its default from the dataclass field, and the ``Unit:`` / ``Constraint:``
   sentences of that description in their own columns.
-- ``<!-- armnav:cli-reference -->``: every command and option of ``armnav.cli.build_parser()``.
+- ``<!-- armnav:cli-reference -->``: every command and option of ``armnav.cli.commands.build_parser()``.
 - ``<!-- armnav:api-reference -->``: one mkdocstrings block per name in ``armnav.__all__``.
 - The gallery: every ``examples/*.py`` is run during the build (``python examples/X.py OUT``
   semantics, in this process); its page is its docstring, its source, what it printed and the
@@ -40,18 +40,18 @@ SHOWN = {".png", ".json", ".txt", ".toml", ".csv"}   # what the gallery keeps of
 
 # -- scenario reference ---------------------------------------------------------------------
 
-# the class whose fields a table's keys are (scenario tables: looked up in armnav.scenario by
+# the class whose fields a table's keys are (scenario tables: looked up in armnav.scenario.schema by
 # matching fields when not listed here)
 TABLE_CLASSES = {
-    "arm": "armnav.scenario:Arm",
-    "landmarks": "armnav.scenario:Landmark",
-    "target": "armnav.scenario:Landmark",
-    "obstacles": "armnav.scenario:Obstacle",
-    "control": "armnav.scenario:Control",
-    "simulation": "armnav.scenario:Simulation",
-    "sweep": "armnav.sampling:SweepSpec",
-    "tune": "armnav.tune:TuneSpec",
-    "physics": "armnav.physics.spec:PhysicsSpec",
+    "arm": "armnav.scenario.schema:Arm",
+    "landmarks": "armnav.scenario.schema:Landmark",
+    "target": "armnav.scenario.schema:Landmark",
+    "obstacles": "armnav.scenario.schema:Obstacle",
+    "control": "armnav.scenario.schema:Control",
+    "simulation": "armnav.scenario.schema:Simulation",
+    "sweep": "armnav.scenario.sampling:SweepSpec",
+    "tune": "armnav.studies.tune:TuneSpec",
+    "physics": "armnav.scenario.physics_table:PhysicsSpec",
 }
 ARRAYS_OF_TABLES = {"landmarks", "obstacles"}
 UNIT = re.compile(r"\s*Unit:\s*(.*?)\.(?=\s|$)")
@@ -109,7 +109,7 @@ def _cell(text: str) -> str:
 
 def scenario_tables() -> list[dict]:
     """Every table the loader accepts, with its keys: the data of the scenario reference."""
-    from armnav import scenario
+    from armnav.scenario import schema as scenario
     required_tables = set(scenario._TOP_REQUIRED)
     tables = []
     names = [n for n in TABLE_CLASSES if n in scenario._TOP_REQUIRED | scenario._TOP_OPTIONAL]
@@ -142,8 +142,8 @@ def scenario_tables() -> list[dict]:
 
 
 def _find_class(name):
-    """A dataclass of armnav.scenario whose fields hold every key of table ``name``."""
-    from armnav import scenario
+    """A dataclass of armnav.scenario.schema whose fields hold every key of table ``name``."""
+    from armnav.scenario import schema as scenario
     keys = scenario._REQUIRED.get(name, set()) | scenario._OPTIONAL.get(name, set())
     for obj in vars(scenario).values():
         if isinstance(obj, type) and dataclasses.is_dataclass(obj) and keys \
@@ -232,7 +232,7 @@ def _usage(parser) -> str:
 
 
 def cli_reference() -> str:
-    from armnav.cli import build_parser
+    from armnav.cli.commands import build_parser
     ap = build_parser()
     out = ["```text", _usage(ap), "```", "", ap.description or "", "",
            "| option | meaning | choices | default |", "|---|---|---|---|", *_option_rows(ap), ""]
@@ -246,7 +246,7 @@ def cli_reference() -> str:
 
 
 def cli_commands() -> list[str]:
-    from armnav.cli import build_parser
+    from armnav.cli.commands import build_parser
     return [name for name, _, _ in _subcommands(build_parser())]
 
 
@@ -265,7 +265,7 @@ def api_path(obj) -> str:
 def api_reference() -> str:
     groups = {"Functions": [], "Scenario classes": [], "Results and models": [], "Errors and warnings": [],
               "Modules": []}
-    from armnav import scenario
+    from armnav.scenario import schema as scenario
     for name, obj in public_api():
         path = api_path(obj)
         if inspect.ismodule(obj):

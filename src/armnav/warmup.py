@@ -22,7 +22,7 @@ from pathlib import Path
 
 
 def _steps(out: Path):
-    from .cli import main
+    from .cli.commands import main
 
     def cli(*argv):
         def step():
@@ -39,8 +39,8 @@ def _steps(out: Path):
         track(v, v.copy(), v.copy(), np.ones(2), np.ones(2), acc, np.zeros(2), True)
 
     def moving():
-        from .scenario import Obstacle, paper_example
-        from .simulate import simulate
+        from .scenario.schema import Obstacle, paper_example
+        from .run.driver import simulate
         simulate(paper_example(t_final=0.05).replace(obstacles=(
             Obstacle(center=(16.0, 2.0), radius=0.6, velocity=(-0.5, 0.2)),)))
 

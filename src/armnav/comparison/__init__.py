@@ -1,6 +1,6 @@
 """``armnav compare``: LbCS beside the methods a robotics user would otherwise pick.
 
-The same seeded start poses (:func:`armnav.sampling.random_poses`) through ``lbcs`` (the
+The same seeded start poses (:func:`armnav.scenario.sampling.random_poses`) through ``lbcs`` (the
 scenario as given), ``lbcs-plan`` (:func:`armnav.plan`, then the planned run), ``rrt-connect``
 (OMPL, then Ruckig), ``cbf-qp`` (a barrier QP on joint velocities, qpsolvers + Clarabel) and
 ``potential-field`` (Khatib), judged by one success definition (:mod:`.judge`). One module per

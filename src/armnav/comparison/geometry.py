@@ -1,20 +1,20 @@
 """The arm's geometry as the baselines need it, on armnav's own kinematics and obstacle code.
 
 Nothing here is new math: end-effector position and Jacobian are eqs. (1)-(2) for any joint
-types (:class:`armnav.chain.Chain`: a prismatic joint's column is its link's unit vector,
-MATH.md section 10); link-obstacle distances are MATH.md section 8 (:mod:`armnav.obstacles`); a
+types (:class:`armnav.core.chain.Chain`: a prismatic joint's column is its link's unit vector,
+MATH.md section 10); link-obstacle distances are MATH.md section 8 (:mod:`armnav.core.clearance`); a
 point's Jacobian is the chain's columns taken about a point of a link instead of the end
-effector (:meth:`armnav.chain.Chain.point_columns`, as ``terms/obstacles.py`` does for the
+effector (:meth:`armnav.core.chain.Chain.point_columns`, as ``terms/obstacles.py`` does for the
 barrier, by Danskin's theorem: the closest point is held fixed on its link). The joint box is
-the domain D of :func:`armnav.scenario.state_box` (angles and a prismatic joint's lengths).
+the domain D of :func:`armnav.scenario.schema.state_box` (angles and a prismatic joint's lengths).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..obstacles import closest_points
-from ..scenario import state_box, state_scale
+from ..core.clearance import closest_points
+from ..scenario.schema import state_box, state_scale
 
 
 class Arm:

@@ -1,7 +1,7 @@
 """The harness: the same seeded start poses through every method, timed, judged alike.
 
 :func:`compare` checks every option before any work, builds one :class:`Context` (the scenario
-as compared, its arm and model), draws the poses with :func:`armnav.sampling.random_poses` (or
+as compared, its arm and model), draws the poses with :func:`armnav.scenario.sampling.random_poses` (or
 takes them from an earlier ``compare.csv``), sets each method up once (compiling, imports,
 planner set-up: ``setup_s``, counted apart), then runs every method on every pose within the
 same simulated time (``t_final``) and wall-clock budget, timing each run (``compute_s``), and
@@ -17,9 +17,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .. import checks
-from ..errors import OrderingWarning, ScenarioError
-from ..text import short
+from ..support import checks
+from ..support.errors import OrderingWarning, ScenarioError
+from ..support.text import short
 from . import cbf_qp, judge, lbcs, potential, rrt
 
 METHODS = {m.NAME: m for m in (lbcs.Lbcs, lbcs.LbcsPlan, rrt, cbf_qp, potential)}
@@ -117,10 +117,10 @@ def _with_length_speeds(scenario, limit, length_limit):
     """Every joint's speed limit, one per joint, when the arm has prismatic joints: a revolute
     joint's from ``limit`` (rad per unit time), a prismatic joint's from a list's entry, else
     ``[control] max_length_speed``, else the share of its stroke a revolute joint covers of pi at
-    ``limit`` (l_max - l_min over pi per rad: :func:`armnav.scenario.state_scale`). Without
+    ``limit`` (l_max - l_min over pi per rad: :func:`armnav.scenario.schema.state_scale`). Without
     prismatic joints, ``limit`` as given. Every baseline then has a finite limit per joint
     (Ruckig needs one) in that joint's own unit."""
-    from ..scenario import state_box, state_scale
+    from ..scenario.schema import state_box, state_scale
     pr = list(scenario.arm.prismatic)
     if not pr:
         return limit
@@ -135,19 +135,19 @@ def _with_length_speeds(scenario, limit, length_limit):
 def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, poses_from=None,
             t_final=None, budget_s=DEFAULT_BUDGET_S, dt=DEFAULT_DT, max_joint_speed=None):
     """Every check before any work; returns (context, method names, [(index, pose)])."""
-    from ..model import Model
-    from ..scenario import Scenario
-    from ..simulate import _stall_speed, check
+    from ..run.model import Model
+    from ..scenario.schema import Scenario
+    from ..run.driver import _stall_speed, check
     from .geometry import Arm
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
-    from ..obstacles import require_static
+    from ..core.clearance import require_static
     require_static(scenario, "`armnav compare` (its baselines)")
     names = _known("methods", list(METHODS) if methods is None else methods)
     for m in names:
         pkg = missing_package(m)
         if pkg is not None:
-            from ..extras import install_hint
+            from ..support.extras import install_hint
             raise ScenarioError(f"`methods`: {m} needs the package {pkg!r}, which is not installed: "
                                 f"{install_hint('compare')}")
     if poses_from is None:
@@ -186,7 +186,7 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
             else scenario.replace(simulation=sim)
     check(sc)
     check(own)
-    from ..reachability import require_reachable
+    from ..studies.reachability import require_reachable
     require_reachable(sc)      # a disk the joint limits keep out of reach is an input error, for every method
     model = Model.from_scenario(sc)
     ctx = Context(scenario=sc, model=model, arm=Arm(sc), t_final=sim.t_final, dt=dt, budget_s=budget_s,
@@ -202,12 +202,12 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
                 raise ScenarioError(f"`pose` = {missing[0]} is not in `poses_from` {short(str(poses_from))}")
             drawn = [(i, q) for i, q in drawn if i in keep]
     else:
-        from ..sampling import random_poses
+        from ..scenario.sampling import random_poses
         keep = _pose_indices(pose, poses)
         drawn = list(enumerate(random_poses(sc, poses, seed)))
         if keep is not None:
             drawn = [drawn[i] for i in keep]
-    from ..sampling import pose_values, with_values
+    from ..scenario.sampling import pose_values, with_values
     for i, q in drawn:     # each pose must make a valid scenario (a file's poses too)
         try:
             with_values(sc, pose_values(q, sc))
@@ -226,7 +226,7 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     scenario : Scenario
         The arm, landmarks, target and obstacles; ``[control] switching`` must be ``"reach"``.
     poses : int, default 20
-        Start poses drawn by :func:`armnav.sampling.random_poses` (uniform in D, 0.05 rad
+        Start poses drawn by :func:`armnav.scenario.sampling.random_poses` (uniform in D, 0.05 rad
         inside every limit, each a valid scenario). Constraint: >= 1.
     seed : int, default 0
         The seed of that draw (and of the planners' random numbers). Constraint: >= 0.
@@ -259,7 +259,7 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         Called as ``progress(method, pose_index, row)`` after each run.
     inputs : sequence of paths, default ()
         Files the caller read (the scenario file), which the outputs may never replace or
-        remove (:mod:`armnav.outputs`); ``poses_from`` is always one.
+        remove (:mod:`armnav.present.output_folders`); ``poses_from`` is always one.
 
     Returns
     -------
@@ -283,14 +283,14 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     >>> armnav.compare(armnav.paper_example(), methods=["astar"])
     Traceback (most recent call last):
     ...
-    armnav.errors.ScenarioError: `methods` has unknown method 'astar' (known: lbcs, lbcs-plan, rrt-connect, cbf-qp, potential-field)
+    armnav.support.errors.ScenarioError: `methods` has unknown method 'astar' (known: lbcs, lbcs-plan, rrt-connect, cbf-qp, potential-field)
     """
     ctx, names, drawn = prepare(scenario, poses=poses, seed=seed, methods=methods, pose=pose,
                                 poses_from=poses_from, t_final=t_final, budget_s=budget_s, dt=dt,
                                 max_joint_speed=max_joint_speed)
     inputs = tuple(inputs) + ((poses_from,) if poses_from is not None else ())
     if out is not None:
-        from ..outputs import check_folder
+        from ..present.output_folders import check_folder
         from .report import OUTPUTS
         check_folder(out, "--out", OUTPUTS, inputs)
     rows, summaries = [], {}

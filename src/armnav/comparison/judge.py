@@ -2,7 +2,7 @@
 
 A run is a sampled joint trajectory (t, phi) from t = 0 to where it ended (t_final, or earlier
 when it came to rest). It **succeeds** when, replayed through the scenario's switching rule
-(:mod:`armnav.switching`, forward only, as in :func:`armnav.simulate`), it has passed every
+(:mod:`armnav.core.switching`, forward only, as in :func:`armnav.simulate`), it has passed every
 landmark in order and ends inside the target disk, with every joint margin S_k > 0 and every
 link clear of every obstacle's safety disk at every sample, and the method itself reported no
 failure. That is what ``status == "reached"`` with the proof checks kept means for an LbCS
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lyapunov import margins_min_many
-from ..switching import RULES, target_gap
+from ..core.lyapunov import margins_min_many
+from ..core.switching import RULES, target_gap
 
 
 @dataclass
@@ -65,7 +65,7 @@ def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> d
     min_clearance, contact_at = None, None
     if model.m:
         radius = np.array([ob.radius for ob in sc.obstacles], float)
-        from ..obstacles import centers_at
+        from ..core.clearance import centers_at
         gap, safe = clearances_many(phi, model.base, model.fixed, model.jt, np.ascontiguousarray(centers_at(model, t)),
                                     radius, model.obstacle_radii - radius)[:2]
         min_clearance = float(np.min(gap))
@@ -116,7 +116,7 @@ def summarize(rows: list[Row], setup_s: float) -> dict:
     """A method's line of ``compare.json``: counts, success rate and its 95% Wilson interval, the
     medians over the runs that reached (time to target, path length) and over all runs (compute
     time), the smallest clearance and margin over all runs, and the failures by kind."""
-    from ..stats import wilson_interval
+    from ..support.stats import wilson_interval
     n = len(rows)
     ok = [r for r in rows if r.reached]
     lo, hi = wilson_interval(len(ok), n)

@@ -14,13 +14,13 @@ from . import judge
 
 
 def _scenario(ctx, phi0):
-    from ..sampling import pose_values, with_values
+    from ..scenario.sampling import pose_values, with_values
     return with_values(ctx.lbcs_scenario, pose_values(phi0, ctx.lbcs_scenario))
 
 
 def _warm(ctx):
     """Compile the kernel once (a short run), so that the runs' compute times exclude it."""
-    from ..simulate import simulate
+    from ..run.driver import simulate
     simulate(ctx.lbcs_scenario, t_final=min(1.0, ctx.t_final))
 
 
@@ -33,7 +33,7 @@ class Lbcs:
 
     @staticmethod
     def run(ctx, phi0, deadline):
-        from ..simulate import simulate
+        from ..run.driver import simulate
         return simulate(_scenario(ctx, phi0), max_wall_s=ctx.budget_s)
 
     @staticmethod
@@ -50,7 +50,7 @@ class LbcsPlan:
 
     @staticmethod
     def run(ctx, phi0, deadline):
-        from ..planner import plan
+        from ..studies.plan import plan
         return plan(_scenario(ctx, phi0), budget_s=ctx.budget_s, seed=ctx.seed)
 
     @staticmethod

@@ -8,7 +8,7 @@ As in Khatib (1986), in joint space: v = -grad U(phi) with
 
 rho_ik = d_ik - R_k the distance from link i to obstacle k's safety disk (its gradient by
 Danskin, the closest point held fixed on its link), s_j a joint's distance to its limit (a
-prismatic joint's in units of its stroke / pi, :func:`armnav.scenario.state_scale`). The
+prismatic joint's in units of its stroke / pi, :func:`armnav.scenario.schema.state_scale`). The
 gradients map through the transposed Jacobians (eq. 2's levers), as Khatib's forces do. The
 scenario's switching rule picks c_p; :mod:`.stepping` integrates. Defaults (scaled by the
 arm's length L): k_att = 50 / L^2 per unit time, rho_0 = 0.1 L, eta such that at rho = rho_0 / 4

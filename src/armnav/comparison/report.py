@@ -1,6 +1,6 @@
 """The comparison's files: compare.json, compare.csv, compare.png, scenario.toml.
 
-All are staged and moved into the folder together (:class:`armnav.outputs.OutputFolder`: a
+All are staged and moved into the folder together (:class:`armnav.present.output_folders.OutputFolder`: a
 temporary name, then a rename; nothing half-written). ``read_poses`` reads the poses back from a
 ``compare.csv``, so any row can be rerun on its own.
 """
@@ -12,8 +12,8 @@ import io
 import math
 from pathlib import Path
 
-from ..errors import ScenarioError
-from ..text import short
+from ..support.errors import ScenarioError
+from ..support.text import short
 
 OUTPUTS = ("compare.json", "compare.csv", "compare.png", "scenario.toml")
 CSV_FIXED = ["method", "pose"]
@@ -136,8 +136,8 @@ def figure(comparison):
 def write(comparison, out, *, plots: bool = True, inputs=()) -> list[str]:
     """Stage and commit the files in ``out`` (owned as every command owns its folder: its
     ``inputs``, the files it read, are never written over nor removed)."""
-    from ..files import json_text, write_text
-    from ..outputs import OutputFolder
+    from ..support.files import json_text, write_text
+    from ..present.output_folders import OutputFolder
     names = OUTPUTS if plots else tuple(n for n in OUTPUTS if n != "compare.png")
     with OutputFolder(out, "compare", names=names, inputs=inputs) as folder:
         write_text(folder.path("compare.json"), json_text(comparison.summary()))

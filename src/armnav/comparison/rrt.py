@@ -8,7 +8,7 @@ effector inside the disk" is given to OMPL as ``GoalStates`` found by armnav's i
 kinematics (damped least squares on eqs. 1-2, from the segment's start and random poses), each
 well inside its disk. The motion checker's resolution keeps a joint step between checks near
 0.01 rad. A prismatic joint's length is planned on the angles' scale (its stroke as pi,
-:func:`armnav.scenario.state_scale`), and time-parameterised under its own limit in length per
+:func:`armnav.scenario.schema.state_scale`), and time-parameterised under its own limit in length per
 unit time. The path is then time-parameterised with Ruckig under the scenario's joint speed
 limits (one per joint), waypoint to waypoint (phase-synchronised, so every segment is the straight joint-space
 line OMPL checked, at rest at each waypoint), and replayed at the control period.

@@ -3,7 +3,7 @@
 A controller is a function ``command(phi, p, points) -> v`` (joint velocities toward mode p's
 disk) that may raise :class:`Failed` (e.g. an infeasible QP). The loop holds each command for
 one control period ``dt`` (a zero-order hold, as a real controller at a fixed rate does), scales
-it into the scenario's joint speed limit by one common factor (:mod:`armnav.speed_limit`, as
+it into the scenario's joint speed limit by one common factor (:mod:`armnav.core.speed_limit`, as
 LbCS does), switches modes by the scenario's rule, and ends
 
 - at ``t_final``;
@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from ..speed_limit import limited_velocity
-from ..switching import RULES, target_gap
+from ..core.speed_limit import limited_velocity
+from ..core.switching import RULES, target_gap
 
 
 class Failed(Exception):

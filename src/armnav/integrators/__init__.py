@@ -2,7 +2,7 @@
 
 Contract: a module with ``integrate(problem, t0, y0, t_end, events, options) -> Segment``
 and ``supports(scenario) -> str | None`` (None, or why it cannot run that scenario).
-``problem`` is a :class:`~armnav.dynamics.ModeDynamics` (``fun``, ``jac``, ``model``, ``p``
+``problem`` is a :class:`~armnav.core.closed_loop.ModeDynamics` (``fun``, ``jac``, ``model``, ``p``
 and the event quantities); ``events`` is a list of the typed events of :mod:`.base`
 (:class:`DiskGap`, :class:`Stall`, :class:`Domain`); ``options`` holds ``rtol``, ``atol``
 and ``dt``. The integrator stops at the first terminal event (located by root-finding) or at
@@ -54,7 +54,7 @@ __all__ = ["DiskGap", "Domain", "Event", "INTEGRATORS", "Integrator", "METHODS",
 def resolve_method(scenario, method: str) -> str:
     """The integrator a run uses: ``auto`` is the first integrator of the table marked for it
     that supports the scenario; a named one must support it (else ScenarioError)."""
-    from ..errors import ScenarioError
+    from ..support.errors import ScenarioError
     if method == "auto":
         for row in INTEGRATORS:
             if row.auto and row.load().supports(scenario) is None:

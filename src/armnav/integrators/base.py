@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..switching import disk_gap
+from ..core.switching import disk_gap
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ class Segment:
     (0 without any; the compiled path; see ``_rodas_kernel.FX``..``FVLEN``).
     ``contact`` (arm, link, obstacle), 0-based (arm 0 for one arm), when a fixed-step
     integrator stopped (``success`` False) because its next step would cross that moving
-    obstacle with that link (rk4; :class:`armnav.dynamics.Outside`).
+    obstacle with that link (rk4; :class:`armnav.core.closed_loop.Outside`).
     """
 
     t: np.ndarray

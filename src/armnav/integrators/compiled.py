@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from ..status import message as status_message
+from ..support.status import message as status_message
 from .base import DiskGap, Domain, Segment, Stall
 
 # the scenario fields the kernel implements; any other field must be unset (None or empty)
@@ -133,8 +133,8 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     chunk (tests use it to show the resume is exact); else chunks are sized by the clock."""
     import time
 
-    from .signal_guard import checkpoint, held_signals
-    # a problem of several arms packs its own inputs (armnav.arms.dynamics), one arm's are here
+    from ..support.signal_guard import checkpoint, held_signals
+    # a problem of several arms packs its own inputs (armnav.run.arms_closed_loop), one arm's are here
     inputs = getattr(problem, "kernel_inputs", None)
     k, where, fixed, structured, n, timing = (inputs or (lambda evs: _one_arm_inputs(problem, evs)))(events)
     y0 = np.ascontiguousarray(y0, dtype=float)

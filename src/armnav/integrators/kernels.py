@@ -26,11 +26,11 @@ def _load(name, path, inject):
 
 
 def _chain_for(joints):
-    """The compiled chain (:mod:`armnav.terms.chain`) for a tuple of joint types."""
+    """The compiled chain (:mod:`armnav.terms.chain_rule`) for a tuple of joint types."""
     joints = tuple(joints)
     if joints not in _CHAINS:
         k = len(_CHAINS)
-        _CHAINS[joints] = _load(f"armnav.terms._chain_{k}", _HERE / "chain.py", {"_JOINTS": joints, "_CACHE": False})
+        _CHAINS[joints] = _load(f"armnav.terms._chain_{k}", _HERE / "chain_rule.py", {"_JOINTS": joints, "_CACHE": False})
     return _CHAINS[joints]
 
 

@@ -2,7 +2,7 @@
 
 Events are found on the cubic Hermite interpolant of each step (brentq), and the step is
 cut there. RK4 never steps out of the domain D: if any stage or step lands where some
-S_k <= 0, it raises :class:`~armnav.errors.DomainError` saying where, instead of returning
+S_k <= 0, it raises :class:`~armnav.support.errors.DomainError` saying where, instead of returning
 a trajectory that crossed a limit. Nor does a step jump over an obstacle (or another arm)
 with both ends clear: a straight-move bound certifies the step (``problem.jumped``), else
 halves of its dense output, each midpoint in D, down to 1/2^JUMP_DEPTH of a step.
@@ -20,10 +20,10 @@ import time
 import numpy as np
 from scipy.optimize import brentq
 
-from ..errors import DomainError
-from ..status import message as status_message
+from ..support.errors import DomainError
+from ..support.status import message as status_message
 from .base import Segment
-from .signal_guard import checkpoint
+from ..support.signal_guard import checkpoint
 
 
 def rk4_step(fun, t, y, h, check=None):

@@ -11,9 +11,9 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..status import message as status_message
+from ..support.status import message as status_message
 from .base import Segment
-from .signal_guard import checkpoint
+from ..support.signal_guard import checkpoint
 
 
 def supports(scenario) -> str | None:

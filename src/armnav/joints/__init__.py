@@ -4,7 +4,7 @@ A joint type says what its state q_i does to its link: ``link(q, f) -> (relative
 length)``, f the joint's fixed parameter. The map is affine in q with the constant rates
 ``ANGLE_RATE`` = d angle/dq and ``LENGTH_RATE`` = d length/dq, one of them 0 (a planar joint
 turns its link or slides it: revolute-like or prismatic-like). From these the chain
-(:mod:`armnav.chain`, compiled :mod:`armnav.terms.chain`) derives everything else, once, for
+(:mod:`armnav.core.chain`, compiled :mod:`armnav.terms.chain_rule`) derives everything else, once, for
 every type: the joint positions P(q), the columns dP_k/dq_j = ANGLE_RATE rot90(P_k - P_{j-1})
 + LENGTH_RATE u_j, and their second derivatives.
 

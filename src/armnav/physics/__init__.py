@@ -4,7 +4,7 @@
 loop imports it, and says how to install it when it is missing.
 """
 
-from .spec import PhysicsSpec
+from ..scenario.physics_table import PhysicsSpec
 
 
 def run_physics(scenario, spec=None, **kw):

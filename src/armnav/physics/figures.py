@@ -1,4 +1,4 @@
-"""Figures of a closed-loop run, drawn with :mod:`armnav.plotting`'s own figures: the
+"""Figures of a closed-loop run, drawn with :mod:`armnav.present.figures`'s own figures: the
 workspace with the physical and the kinematic paths, the joint angles, and the tracking
 record (torque against the limit, commanded-vs-actual joint speed)."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .. import plotting
+from ..present import figures as plotting
 
 
 def workspace(run):
@@ -33,7 +33,7 @@ def tracking(run):
     force = " (a slide's force)" if run.scenario.arm.prismatic else ""
     plotting.fit_title(a1, f"Motor torque{force} against its limit (peak {run.facts['max_torque_fraction']:.3g})")
     a2.plot(run.t, run.speed_error, color="tab:purple", lw=1.0)
-    from .spec import speed_unit
+    from ..scenario.physics_table import speed_unit
     unit = speed_unit(run.scenario)
     a2.set_ylabel(f"max_i |target_i - speed_i| ({unit})")
     plotting.fit_title(a2, f"Commanded minus actual joint speed (peak {run.facts['max_speed_error']:.3g} {unit})")

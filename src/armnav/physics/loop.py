@@ -1,6 +1,6 @@
 """The closed loop on a rigid-body arm: MuJoCo integrates the arm, the Controller drives it.
 
-At the control rate the :class:`~armnav.controller.Controller` reads the joint angles and
+At the control rate the :class:`~armnav.run.controller.Controller` reads the joint angles and
 sets each joint's velocity-servo target to its command (eq. 12, within the speed limit);
 between two reads MuJoCo takes ``substeps`` physics steps, each servo giving the torque
 ``servo_gain (target - speed)`` clipped at the motor's limit. Nothing of the LbCS math is
@@ -16,7 +16,7 @@ both ways, since their timing differs), the largest commanded-vs-actual joint sp
 difference, the largest torque against the limit, and, with obstacles, the clearance of the
 physical arm, each obstacle where it is at that control step (MATH.md section 11). A moving
 obstacle's mocap body in the MuJoCo model is moved there too before each control interval's
-physics steps, from the same o(t) (:func:`armnav.obstacles.track`).
+physics steps, from the same o(t) (:func:`armnav.core.clearance.track`).
 """
 
 from __future__ import annotations
@@ -30,15 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import checks
-from ..controller import OUTSIDE, Controller
-from ..errors import ScenarioError
-from ..files import write_text
-from ..obstacles import distances as obstacle_distances, track as obstacle_track
-from ..scenario import landmark_label
-from ..status import message as status_message
+from ..support import checks
+from ..run.controller import OUTSIDE, Controller
+from ..support.errors import ScenarioError
+from ..support.files import write_text
+from ..core.clearance import distances as obstacle_distances, track as obstacle_track
+from ..scenario.schema import landmark_label
+from ..support.status import message as status_message
 from .mjcf import mjcf, mocap_centers
-from .spec import PhysicsSpec, resolve, speed_unit
+from ..scenario.physics_table import PhysicsSpec, resolve, speed_unit
 
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
 CHUNK = 2000            # control steps between vectorised bookkeeping
@@ -52,7 +52,7 @@ def import_mujoco():
     try:
         import mujoco
     except ImportError:
-        from ..extras import install_hint
+        from ..support.extras import install_hint
         raise ScenarioError(f"armnav physics needs MuJoCo (the `physics` extra): {install_hint('physics')} "
                             f"(or: pip install mujoco)") from None
     return mujoco
@@ -91,7 +91,7 @@ class PhysicsRun:
     @property
     def state_names(self) -> list[str]:
         """Each joint's state, in chain order: ``phi_i`` or ``l_i`` (a prismatic joint's length)."""
-        from ..chain import BY_NAME, state_names
+        from ..core.chain import BY_NAME, state_names
         return state_names([BY_NAME[t].code for t in self.scenario.arm.types])
 
     def joint_positions(self, i: int | None = None) -> np.ndarray:
@@ -152,7 +152,7 @@ class PhysicsRun:
 
     def summary_json(self) -> str:
         """summary.json's text: strict JSON (a non-finite number is null)."""
-        from ..strict_json import dumps
+        from ..support.strict_json import dumps
         return dumps(self.summary(), indent=2) + "\n"
 
     def write_summary(self, path) -> None:
@@ -166,7 +166,7 @@ class PhysicsRun:
         return figures.save_all(self, out_dir)
 
     def animate(self, path, *, fps=None, duration=None, **kw):
-        from .. import animation
+        from ..present import animation
         return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
                                  duration=animation.DURATION if duration is None else duration, **kw)
 
@@ -195,8 +195,8 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     a dict, or None for the defaults) to ``t_final``
     (default: the scenario's), and the kinematic reference. Invalid input raises
     ScenarioError before any work (and so does a missing mujoco)."""
-    from ..scenario import Scenario
-    from ..simulate import simulate
+    from ..scenario.schema import Scenario
+    from ..run.driver import simulate
     if not isinstance(scenario, Scenario):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     spec = PhysicsSpec() if spec is None else PhysicsSpec.from_table(spec) if isinstance(spec, dict) else spec
@@ -220,7 +220,7 @@ def _run(mujoco, model, scenario, spec, phys, t_final, kin, progress):
         report = progress
         run = _loop(mujoco, model, scenario, spec, phys, t_final, kin, report)
     elif progress:
-        from ..progress import time_progress
+        from ..support.progress import time_progress
         with time_progress(t_final) as report:
             run = _loop(mujoco, model, scenario, spec, phys, t_final, kin, report)
     else:
@@ -400,8 +400,8 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
 
 
 def _worst_joint(m, phi, t=0.0):
-    from ..dynamics import ModeDynamics, constraint_name
-    from ..lyapunov import joint_margins
+    from ..core.closed_loop import ModeDynamics, constraint_name
+    from ..core.lyapunov import joint_margins
     w = ModeDynamics(m, 1).clearances(phi, t)
     if w.size and np.min(w) <= 0:
         i, k = divmod(int(np.argmin(w)), m.m)

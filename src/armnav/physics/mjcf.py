@@ -1,9 +1,9 @@
-"""The arm as an MJCF model (MuJoCo's XML), built like the URDF of :mod:`armnav.export`.
+"""The arm as an MJCF model (MuJoCo's XML), built like the URDF of :mod:`armnav.present.export`.
 
 A chain in the x-y plane: ``base_link`` at (base_x, base_y, 0), hinge joints
 ``joint_1..joint_n`` about z, joint i+1 at (l_i, 0, 0) in link i's frame, a site
 ``end_effector`` at (l_n, 0, 0) in link n's: MuJoCo's angles are the paper's relative
-angles (eq. 1) and its forward kinematics is :func:`armnav.kinematics.joint_positions`.
+angles (eq. 1) and its forward kinematics is :func:`armnav.core.kinematics.joint_positions`.
 Joint ranges are the URDF's (the zeros of the joint-limit margins, MATH.md section 3).
 
 A prismatic joint (MATH.md section 10) is a ``slide`` joint along x of a body
@@ -15,7 +15,7 @@ a capsule of length l_min from the joint, stays with the parent, and the sliding
 effector is), carrying a thinner rod of length l_max - l_min that reaches back into the
 sleeve.
 
-Each link is a capsule with the mass and inertia of :mod:`armnav.physics.spec`, written out
+Each link is a capsule with the mass and inertia of :mod:`armnav.scenario.physics_table`, written out
 as an explicit ``<inertial>``. Links do not collide (a real planar arm stacks its links at
 different heights; the kinematic model lets them cross). Each joint has a velocity servo
 ``motor_i`` (torque = servo_gain (ctrl - speed), clipped at +-torque_limit). Landmarks, the
@@ -31,9 +31,9 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ..export import _f, _name, joint_limits
-from ..files import write_text
-from .spec import PhysicsSpec, resolve
+from ..present.export import _f, _name, joint_limits
+from ..support.files import write_text
+from ..scenario.physics_table import PhysicsSpec, resolve
 
 INTEGRATOR = "implicitfast"   # velocity servos' damping integrated implicitly: stable at any gain
 
@@ -46,9 +46,9 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
     given, each servo's commanded speed is limited to it (``ctrlrange``) and the default
     torque limits are sized for it; without it the servos take any command (the physics loop
     applies ``[control] max_joint_speed`` itself)."""
-    from ..chain import BUILTIN_NAMES, require_types
+    from ..core.chain import BUILTIN_NAMES, require_types
     from ..joints import of_arm
-    from ..export import _velocity_limits, joint_offsets
+    from ..present.export import _velocity_limits, joint_offsets
     require_types(scenario, "the MJCF export and the MuJoCo loop", BUILTIN_NAMES)   # hinge and slide only
     spec = PhysicsSpec() if spec is None else spec
     limits = None if velocity is None else _velocity_limits(scenario, velocity)

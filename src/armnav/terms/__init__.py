@@ -26,7 +26,7 @@ Write one module with two numba functions over flat arrays (``@njit``; ``cache=T
   barriers. ``value_grad`` adds dR/dP_k to ``gp`` (2, n+1); ``hess_dense`` adds ``scale``
   times its Hessian over the points to ``hb`` (n+1, 7): per point k the block
   d2R/dP_k^2 as (xx, xy, yy), then d2R/dP_k dP_{k-1} as (xx, xy, yx, yy). It is written
-  once, for every chain: :mod:`armnav.terms.chain` applies the chain rule (revolute and
+  once, for every chain: :mod:`armnav.terms.chain_rule` applies the chain rule (revolute and
   prismatic joints alike).
 
 The signatures are ``value_grad(t, q, px, py, tp, o, grad, diag, gp) -> (value, margin)`` and
@@ -39,7 +39,7 @@ smallest of the quantities that must stay > 0 (its domain; ``inf`` if none). ``p
 that model (skipped, value 0).
 
 Without touching the package, pass ``simulate(..., terms=armnav.terms.TERMS + (my_term,))``:
-see ``tests/test_term_seam.py``. The NumPy path (``armnav.lyapunov``, the SciPy and RK4
+see ``tests/test_term_seam.py``. The NumPy path (``armnav.core.lyapunov``, the SciPy and RK4
 integrators) and the compiled Rodas4 kernel both call these same functions; the kernel uses
 the O(n) structured solve for long all-revolute arms only while every active term is
 separable. Tests: gradient and Hessian against central differences, as
@@ -128,11 +128,11 @@ def _drop_stale_kernel_cache() -> None:
     here = Path(__file__).parent
     kernel = here.parent / "integrators" / "_rodas_kernel.py"
     sources = (sorted(here.glob("*.py")) + sorted((here.parent / "joints").glob("*.py"))
-               + [kernel, kernel.with_name("_rodas_arms.py")])
+               + [kernel, kernel.with_name("_rodas_composite.py")])
     try:
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
         for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel"),
-                             (kernel.parent / "__pycache__", "_rodas_arms")):
+                             (kernel.parent / "__pycache__", "_rodas_composite")):
             stamp = folder / f"{stem.replace('*', 'all')}.terms-stamp"
             if stamp.is_file() and stamp.read_text() == digest:
                 continue

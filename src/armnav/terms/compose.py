@@ -7,7 +7,7 @@ with a_p the target (eq. 8, ``attractor = "target"``) or landmark p (``"landmark
 in the final mode a_{h+1} = c_{h+1} = the target either way). X is the end effector (eq. 1)
 and q the joint states, one per joint in chain order: an angle phi_i (revolute) or a length
 l_i (prismatic, MATH.md section 10). The chain, its derivatives and the chain rule of the
-task-space terms are :mod:`armnav.terms.chain`.
+task-space terms are :mod:`armnav.terms.chain_rule`.
 
 Gradient (eq. 11): f_i = G . J_i + F r_i, with J_i = dX/dq_i the end effector's column
 (rot90(X - P_{i-1}), eq. 2's lever, or the link's unit vector u_i), G = grad_X L_p =
@@ -15,7 +15,7 @@ Gradient (eq. 11): f_i = G . J_i + F r_i, with J_i = dX/dq_i the end effector's 
 
 Hessian: H = Jac Hx Jac^T + rj r^T + r rj^T - W + F d2R,  rj_i = (X - a_p) . J_i,
 Hx = bracket I + eta_p ((X - a)(X - c)^T + (X - c)(X - a)^T) + F eta_p I,
-W_ij = rho_min(i,j) w_max(i,j) (G . d2X/dq_i dq_j, :mod:`armnav.terms.chain`):
+W_ij = rho_min(i,j) w_max(i,j) (G . d2X/dq_i dq_j, :mod:`armnav.terms.chain_rule`):
 w_m = a_m G . (X - P_{m-1}) - b_m cross(u_m, G), rho = a the rate at which a joint turns what
 follows it (1 revolute, 0 prismatic: the joint type's rates, :mod:`armnav.joints`); all
 revolute, W_ij = w_max(i,j). d2R is diagonal for
@@ -23,7 +23,7 @@ separable terms (``cdt`` = F diag) and dense for the others (added by :func:`ful
 joint-space ones directly, task-space ones through the chain rule).
 
 Both the compiled Rodas4 kernel (``integrators/_rodas_kernel.py``) and the NumPy-facing
-functions of :mod:`armnav.lyapunov` call these. The term set comes from ``TERMS`` unless
+functions of :mod:`armnav.core.lyapunov` call these. The term set comes from ``TERMS`` unless
 :func:`armnav.integrators.kernels.build` loaded this file afresh for another one (``_TERMS`` injected).
 Every function takes the time t and passes it to the terms (a moving obstacle's centre
 depends on it, MATH.md section 11); the ``*_many`` ones take one time per row.
@@ -40,7 +40,7 @@ from . import MAX_TERMS
 
 _chain = globals().get("_CHAIN")   # kernels.build injects a chain built for more joint types
 if _chain is None:
-    from . import chain as _chain
+    from . import chain_rule as _chain
 
 TERMS = globals().get("_TERMS")
 if TERMS is None:
@@ -394,7 +394,7 @@ def goal_gaps(px, py, n, goal, prm):
     return gap, gap
 
 
-# -- for callers outside compiled code (armnav.lyapunov): allocate and return ---------------
+# -- for callers outside compiled code (armnav.core.lyapunov): allocate and return ---------------
 
 @njit(**_JIT_ALLOC)
 def value_at(t, q, prm, fixed, jt, tp, toff):

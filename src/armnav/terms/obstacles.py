@@ -9,7 +9,7 @@ and B joins the bracket of L_p (eq. 8). L_p grows without bound as any W_ik -> 0
 that starts clear stays clear while dL_p/dt <= 0.
 
 A task-space term: its gradient and Hessian are taken with respect to the joint positions
-P_{i-1} = A, P_i = B of each link, and :mod:`armnav.terms.chain` turns them into joint
+P_{i-1} = A, P_i = B of each link, and :mod:`armnav.terms.chain_rule` turns them into joint
 space for any chain (a revolute joint turns what follows it, a prismatic one stretches its
 link: the closest point moves with the link's length, MATH.md section 10). The closest
 point is Q = (1 - s*) A + s* B, s* the projection of o_k clamped to [0, 1]; with
@@ -51,7 +51,7 @@ from numba import njit
 
 _chain = globals().get("_CHAIN")   # kernels.clearances injects a chain built for more joint types
 if _chain is None:
-    from . import chain as _chain
+    from . import chain_rule as _chain
 
 _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy", _nrt=False)
@@ -130,7 +130,7 @@ def _pair_value_grad(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, gp):
 def value_grad(t, q, px, py, tp, o, grad, diag, gp):
     """B (returned with min_ik W_ik) over the fixed obstacles and gp += dB/dP_k, O(n m); grad
     and diag are left alone (a task-space term: the chain rule is
-    :func:`armnav.terms.chain.pull_back`)."""
+    :func:`armnav.terms.chain_rule.pull_back`)."""
     n = q.shape[0]
     m = int(tp[o])
     if m == 0:
@@ -190,7 +190,7 @@ def _pair_hess(i, ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, scale, hb):
 @njit(inline="always", **_JIT)
 def link_blocks(i, c1, c2, ch, ex, ey, ux, uy, s0, sp, hb):
     """hb += the point blocks over link i's ends A = P_i, B = P_{i+1} of one pair, from the
-    pieces of :func:`segment_disk` (layout of :func:`armnav.terms.chain.pull_back_hess`)."""
+    pieces of :func:`segment_disk` (layout of :func:`armnav.terms.chain_rule.pull_back_hess`)."""
     # dW over (A_x, A_y, B_x, B_y), and f_Ps (its part vanishes with ch where the projection is clamped)
     g0, g1, g2, g3 = s0 * ex, s0 * ey, sp * ex, sp * ey
     f0, f1 = -ex + s0 * ux, -ey + s0 * uy
@@ -214,7 +214,7 @@ def link_blocks(i, c1, c2, ch, ex, ey, ux, uy, s0, sp, hb):
 @njit(**_JIT)
 def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     """hb += scale * d^2B/dP^2 as point blocks (module docstring; layout of
-    :func:`armnav.terms.chain.pull_back_hess`), exact: O(n m)."""
+    :func:`armnav.terms.chain_rule.pull_back_hess`), exact: O(n m)."""
     n = q.shape[0]
     m = int(tp[o])
     if m == 0:
@@ -279,7 +279,7 @@ def slot(o, k):
 @njit(inline="always", **_JIT)
 def set_center(tp, o, k, x, y):
     """Move fixed obstacle k of the term packed at tp[o:] to (x, y): the disks of another
-    arm's joints, written at every evaluation (:mod:`armnav.terms.arms`)."""
+    arm's joints, written at every evaluation (:mod:`armnav.terms.composite`)."""
     b = slot(o, k)
     tp[b] = x
     tp[b + 1] = y

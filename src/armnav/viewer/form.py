@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from dataclasses import MISSING, fields
 
-from .. import scenario as S
+from ..scenario import schema as S
 
 # table -> (its dataclass, the loader's name for its keys)
 TABLES = {"arm": (S.Arm, "arm"), "control": (S.Control, "control"), "simulation": (S.Simulation, "simulation")}
 ITEMS = {"landmarks": (S.Landmark, "landmarks"), "target": (S.Landmark, "target"),
          "obstacles": (S.Obstacle, "obstacles")}
-# a string field's allowed values: the name of the tuple in armnav.scenario that holds them
+# a string field's allowed values: the name of the tuple in armnav.scenario.schema that holds them
 _CHOICES = {"switching": "SWITCHING_RULES", "method": "METHODS", "attractor": "ATTRACTORS"}
 
 
@@ -65,7 +65,7 @@ def arms_schema() -> dict:
     """The fields of a scenario of several arms beyond the one-arm ones: ``arm`` (one
     ``[[arms]]`` table's keys: ``[arm]``'s, ``link_radius`` and ``gain``) and ``control`` (the
     shared ``[control]`` keys that differ: ``arm_beta`` added, ``gain`` optional)."""
-    from ..arms.scenario import ARM_KEYS, DEFAULT_ARM_BETA
+    from ..scenario.arms import ARM_KEYS, DEFAULT_ARM_BETA
     arm = [f for f in _keys(S.Arm, "arm") if f["key"] in ARM_KEYS - {"angle_unit"}]
     arm += [{"key": "link_radius", "kind": "number", "required": False, "default": 0.0},
             {"key": "gain", "kind": "number-or-list", "required": False, "default": None}]

@@ -14,7 +14,7 @@ from functools import lru_cache
 from importlib.resources import files
 from pathlib import Path
 
-from ..files import write_text
+from ..support.files import write_text
 
 
 @lru_cache(maxsize=None)

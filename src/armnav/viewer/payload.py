@@ -2,10 +2,10 @@
 
 The player (the `armnav view` page and report.html) shows a run at frames evenly spaced in
 *display* time u in [0, 1]. Display time maps to simulated time by the animation's own
-:class:`~armnav.animation.TimeWarp` (:func:`~armnav.animation.choose_warp`: linear through the
+:class:`~armnav.present.animation.TimeWarp` (:func:`~armnav.present.animation.choose_warp`: linear through the
 fast start, logarithmic over the slow end), so the time slider has the scale of `--animate`.
 Poses come from the run's dense output (``Result.at``), joint positions from
-:mod:`armnav.kinematics`, L_p from :mod:`armnav.lyapunov`: nothing here has math of its own.
+:mod:`armnav.core.kinematics`, L_p from :mod:`armnav.core.lyapunov`: nothing here has math of its own.
 """
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ import math
 
 import numpy as np
 
-from ..animation import DURATION, _nice_ticks, choose_warp
-from ..lyapunov import lyapunov_many
-from ..obstacles import track
-from ..model import Model
-from ..outcome import _margins_all
+from ..present.animation import DURATION, _nice_ticks, choose_warp
+from ..core.lyapunov import lyapunov_many
+from ..core.clearance import track
+from ..run.model import Model
+from ..run.outcome import _margins_all
 
 MAX_FRAMES = 400          # frames of a run sent to the page (the GIF has 150)
 MAX_COORDINATES = 120_000  # numbers per run in the per-frame arrays (angles, joint positions): ~1 MB of JSON
@@ -66,7 +66,7 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     ``summary`` is ``Result.summary()`` unrounded; ``time_scale`` describes the warp
     (``ticks``: [u, label] pairs) and ``switch_u`` places the switches on it.
 
-    A run of several arms (an :class:`~armnav.arms.result.ArmsResult`) has ``n_arms`` and
+    A run of several arms (an :class:`~armnav.run.arms_result.ArmsResult`) has ``n_arms`` and
     ``arms``: every arm's per-frame arrays as above (its ``lyapunov`` is its L_a, and with its
     ``margin`` and ``clearance`` taken at the run's last sample before each frame: they
     belong to the composite run, not to the arm alone), beside the composite ``lyapunov``
@@ -182,9 +182,9 @@ def _arm_frames(result, warp, t, count, *, exact: bool) -> dict:
 
 def to_json(obj) -> str:
     """Compact, strict JSON (no NaN: non-finite numbers become null, as in every file armnav
-    writes: :func:`armnav.strict_json.dumps`)."""
+    writes: :func:`armnav.support.strict_json.dumps`)."""
     try:   # the common case, fast: nothing non-finite anywhere
         return json.dumps(obj, separators=(",", ":"), allow_nan=False)
     except ValueError:   # rare (a NaN in a summary): clean the whole tree
-        from ..strict_json import dumps
+        from ..support.strict_json import dumps
         return dumps(obj, separators=(",", ":"))

@@ -7,7 +7,7 @@
     POST /api/toml         {"scenario": {...}} -> {"toml": "..."}
     POST /api/load         {"toml": "..."} -> {"scenario": {...}}
     POST /api/add-arm      {"scenario": {...}} -> {"scenario": {...}}: [[arms]] with one arm more
-                           (armnav.viewer.arms)
+                           (armnav.viewer.add_arm)
 
 Errors are ``{"error": "..."}``: 400 malformed JSON or body, 413 a body over 1 MB, 415 a body
 that does not say it is JSON, 422 an
@@ -25,8 +25,8 @@ import socket
 import sys
 import threading
 
-from .. import checks
-from ..errors import ScenarioError
+from ..support import checks
+from ..support.errors import ScenarioError
 
 MAX_BODY = 1_000_000      # bytes
 DRAIN_LIMIT = 8 * MAX_BODY  # a body up to this is read (and dropped) so the client sees the 413
@@ -56,7 +56,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
     from starlette.responses import HTMLResponse, JSONResponse, Response
     from starlette.routing import Route
 
-    from ..scenario import paper_example
+    from ..scenario.schema import paper_example
     from .form import schema
     from .page import render
     from .payload import MAX_FRAMES
@@ -109,7 +109,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
             return {"kind": kind, "toml": data["toml"]}
         if "scenario" not in data:
             raise _BadRequest(400, 'the body must be {"scenario": {...}} (the TOML tables as JSON)')
-        from ..tomlfile import check_depth
+        from ..support.tomlfile import check_depth
         try:   # as the file loader does; a value nested hundreds deep could not even go to the worker
             check_depth(data["scenario"])
         except ScenarioError as exc:
@@ -290,8 +290,8 @@ def serve(scenario=None, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT, s
 
 
 def _check_scenario(scenario) -> None:
-    from ..arms.scenario import ArmsScenario
-    from ..scenario import Scenario
+    from ..scenario.arms import ArmsScenario
+    from ..scenario.schema import Scenario
     if scenario is not None and not isinstance(scenario, (Scenario, ArmsScenario)):
         raise TypeError(f"`scenario` must be an armnav.Scenario, an ArmsScenario or None, got {type(scenario).__name__}")
 

@@ -1,4 +1,4 @@
-"""The viewer's simulations run in a child process (an :class:`armnav.executor.Child`), so that
+"""The viewer's simulations run in a child process (an :class:`armnav.studies.executor.Child`), so that
 the server can give up on one.
 
 A run past its wall-clock budget, or one nobody waits for any more, cannot be stopped from
@@ -20,8 +20,8 @@ import threading
 import time
 import warnings
 
-from ..errors import DomainError, ScenarioError
-from ..executor import Child, child_pipes, die_with_parent
+from ..support.errors import DomainError, ScenarioError
+from ..studies.executor import Child, child_pipes, die_with_parent
 
 READY_TIMEOUT = 300.0   # seconds a new worker may take to start (a first compile takes ~40 s on 2 cores)
 POLL = 0.05             # seconds between checks on a run: budget, client gone
@@ -38,8 +38,8 @@ def _error(message: str) -> str:
 def handle(job: dict) -> tuple[int, str]:
     """Do one job in this process: (200, the answer) or (422, ``{"error": ...}``) for input the
     CLI would refuse, with the CLI's one-line message."""
-    from ..loading import from_dict
-    from ..tomlfile import loads_tables
+    from ..scenario.loading import from_dict
+    from ..support.tomlfile import loads_tables
     from .payload import run_payload, to_json
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -48,13 +48,13 @@ def handle(job: dict) -> tuple[int, str]:
             if kind == "load":
                 sc = from_dict(loads_tables(job["toml"]))   # the file loader's checks (depth, huge integers)
                 return 200, to_json({"scenario": sc.to_dict(), "warnings": _messages(caught)})
-            if kind == "add_arm":   # the scenario with another arm (armnav.viewer.arms)
-                from .arms import add_arm
+            if kind == "add_arm":   # the scenario with another arm (armnav.viewer.add_arm)
+                from .add_arm import add_arm
                 return 200, to_json({"scenario": add_arm(job["scenario"]), "warnings": _messages(caught)})
             sc = from_dict(job["scenario"])
             if kind == "toml":
                 return 200, to_json({"toml": sc.to_toml(), "warnings": _messages(caught)})
-            from ..simulate import simulate
+            from ..run.driver import simulate
             result = simulate(sc)
             return 200, to_json(run_payload(result, frames=job.get("frames"), warnings=_messages(caught)))
         except (ScenarioError, DomainError) as exc:
@@ -70,7 +70,7 @@ def warm_up_scenarios() -> list:
     kernel, L_p and its terms over the frames (compose.value_at, values_many), obstacle
     clearances (clearances_many), the speed limit and the landmark attractor."""
     from dataclasses import replace
-    from ..scenario import Obstacle, paper_example
+    from ..scenario.schema import Obstacle, paper_example
     sc = paper_example(t_final=1.0)
     return [sc,
             sc.replace(control=replace(sc.control, attractor="landmark", max_joint_speed=0.5)),
@@ -115,7 +115,7 @@ def _prepare(job: dict) -> None:
     if key is not None and key in _PREPARED:   # nothing new to compile: no preparation
         return
     from dataclasses import replace
-    from ..loading import from_dict
+    from ..scenario.loading import from_dict
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -618,7 +618,7 @@
     sc.obstacles.push({ center: [round3(best[0]), round3(best[1])], radius: round3(Math.min(0.05 * bestL, bestD / 3)) });
   }
   async function addArm() {
-    // the server places the copy of the last arm (armnav.viewer.arms): where it starts clear of
+    // the server places the copy of the last arm (armnav.viewer.add_arm): where it starts clear of
     // the others is the loader's verdict, not a second copy of its geometry here
     S.edited = { label: "arms", errId: "error-arms" };
     let resp, data;

@@ -1,0 +1,2 @@
+"""The command line (``armnav run``, ``plan``, ``sweep``, ...): a thin layer over the API.
+"""

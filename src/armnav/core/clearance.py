@@ -1,0 +1,87 @@
+"""Obstacle geometry (MATH.md section 8), beyond the paper: distances and clearances, vectorised.
+
+The barrier term of L_p built on it (value, exact gradient, exact Hessian) is
+:mod:`armnav.terms.obstacles`; this module serves the checks and reports (scenario
+validation, the result's clearance, RK4's domain check).
+
+Link i is the segment [P_{i-1}, P_i] of eq. 1; obstacle k a disk (centre o_k, radius
+R_k = radius + safety). The point-segment distance is exact: the projection of o_k on the
+link's line clamped to the segment. W_ik = (d_ik^2 - R_k^2) / 2 > 0 means link i is clear.
+Vectorised over leading axes; m obstacles, n links.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def closest_points(points: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """Closest point of each link segment to each obstacle centre.
+
+    points (..., n+1, 2) joint positions, centers (m, 2) -> (..., n, m, 2).
+    """
+    a = points[..., :-1, None, :]                 # (..., n, 1, 2) P_{i-1}
+    u = (points[..., 1:, :] - points[..., :-1, :])[..., :, None, :]  # (..., n, 1, 2)
+    uu = np.sum(u * u, axis=-1, keepdims=True)
+    s = np.clip(np.sum((centers - a) * u, axis=-1, keepdims=True) / uu, 0.0, 1.0)
+    return a + s * u
+
+
+def distances(points: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """d_ik: distance from obstacle centre k to link i's segment. (..., n+1, 2) -> (..., n, m)."""
+    q = closest_points(points, centers)
+    return np.sqrt(np.sum((q - centers) ** 2, axis=-1))
+
+
+def clearance_functions(points: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """W_ik = (d_ik^2 - R_k^2) / 2 (MATH.md section 8). (..., n+1, 2) -> (..., n, m)."""
+    q = closest_points(points, centers)
+    return 0.5 * (np.sum((q - centers) ** 2, axis=-1) - radii**2)
+
+
+def swept_slack(p0, p1, c0, c1, radii) -> np.ndarray:
+    """How far a straight move stays from contact, per link i and disk k: with every joint point
+    going straight from p0 to p1 (n+1, 2) and every centre from c0 to c1 (m, 2),
+    ``(d0 + d1 - D) / 2`` with d0, d1 the clearances d_ik - R_k at the two ends and D the
+    larger displacement of link i's two ends relative to the centre (seen from the centre the
+    link's ends move straight, and the distance to a segment changes no faster than its ends
+    move). > 0 where the move cannot have touched the disk; (n, m). A fixed-step integrator's
+    step whose ends are both clear can still jump over one."""
+    rel = np.linalg.norm((p1 - p0)[:, None, :] - (c1 - c0)[None, :, :], axis=-1)   # (n+1, m)
+    reach = np.maximum(rel[:-1], rel[1:])
+    return 0.5 * (distances(p0, c0) + distances(p1, c1) - 2.0 * radii - reach)
+
+
+def track(obstacles, ts) -> np.ndarray:
+    """o_k(t) of every obstacle (``armnav.Obstacle``, fixed or moving, MATH.md section 11) at
+    each time: ts (k,) -> (k, m, 2). The same compiled o(t) the obstacle term of L_p uses
+    (:func:`armnav.terms.obstacles.center`)."""
+    ts = np.ascontiguousarray(np.atleast_1d(np.asarray(ts, float)))
+    if not obstacles:
+        return np.zeros((ts.size, 0, 2))
+    if not any(ob.moving for ob in obstacles):
+        centers = np.array([ob.center for ob in obstacles], float).reshape(-1, 2)
+        return np.broadcast_to(centers, (ts.size,) + centers.shape)
+    from ..terms.obstacles import centers_many, motion_records
+    knots, vel = zip(*(ob.knots() for ob in obstacles))
+    return centers_many(motion_records(knots, np.array(vel)), len(obstacles), ts)
+
+
+def centers_at(model, ts) -> np.ndarray:
+    """o_k(t) of a :class:`~armnav.run.model.Model`'s obstacles at each time: (k,) -> (k, m, 2)."""
+    ts = np.ascontiguousarray(np.atleast_1d(np.asarray(ts, float)))
+    if model.obstacle_motion is None:
+        return np.broadcast_to(model.obstacle_centers, (ts.size,) + model.obstacle_centers.shape)
+    from ..terms.obstacles import centers_many, motion_records
+    return centers_many(motion_records(*model.obstacle_motion), model.m, ts)
+
+
+def require_static(scenario, feature: str) -> None:
+    """Refuse, before any work, a scenario with a moving obstacle for a feature that treats
+    obstacles as fixed (one line naming the field and the feature)."""
+    for k, ob in enumerate(getattr(scenario, "obstacles", ())):
+        if ob.moving:
+            from ..support.errors import ScenarioError
+            field = "velocity" if ob.velocity is not None else "path"
+            raise ScenarioError(f"`obstacles[{k}].{field}`: {feature} does not support moving obstacles yet; "
+                                f"`armnav run`, sweep, tune, physics and armnav.simulate do")

@@ -1,0 +1,315 @@
+"""Exports for robot software: a URDF of the planar arm, and a run as a joint trajectory.
+
+URDF: a chain in the x-y plane. A fixed joint puts ``base_link`` at (base_x, base_y, 0) in
+``world``; revolute joints turn about z, joint i+1 sits at (l_i, 0, 0) in link i's frame, and
+a fixed ``end_effector`` frame sits at the end of link n. So the URDF's angles are the paper's
+relative angles (eq. 1) and its forward kinematics is the chain's
+(:meth:`armnav.core.chain.Chain.positions`). Limits: joint 1 in (theta, pi - theta), joint i >= 2
+in (-phimax_i, phimax_i) (MATH.md section 3).
+
+A prismatic joint (MATH.md section 10) is ``type="prismatic"`` along x of a frame turned by
+its fixed relative angle (the joint origin's yaw) at the end of the previous link; its
+position is the link's length l_i, its limits ``length_limits``' [l_min, l_max]. Its link's
+frame sits at the link's end (where the next joint is): the link is drawn as a telescope, a
+sleeve of length l_min on the parent and a rod of length l_max - l_min sliding in it.
+
+Trajectory: the shape of ROS's ``trajectory_msgs/JointTrajectory`` (joint names; points
+with positions, velocities and ``time_from_start``), sampled at an even rate from the
+run's dense output; the velocities are the controller's joint speed commands, the
+right-hand side of the active mode (eq. 12) at each point. A prismatic joint's position is
+its length (and in the CSV its columns say so: ``joint_i_length``, ``joint_i_length_velocity``).
+"""
+
+from __future__ import annotations
+
+import bisect
+import csv
+import io
+import math
+import re
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from ..support import checks
+from ..support.errors import ScenarioError
+from ..support.files import write_text
+from ..scenario.schema import rated_speeds, state_box
+
+DEFAULT_VELOCITY = 2 * math.pi   # rad/s: the URDF limit when [control] max_joint_speed is not set
+DEFAULT_EFFORT = 10.0            # the model has no dynamics: a placeholder loaders require
+DEFAULT_RATE = 20.0              # Hz, trajectory sample rate
+MAX_POINTS = 1_000_000           # trajectory points: ~70 s of sampling and ~100 bytes each per joint
+
+
+def joint_names(n: int) -> list[str]:
+    """The joints' names, as in the URDF and the trajectory: joint_1..joint_n."""
+    return [f"joint_{i}" for i in range(1, n + 1)]
+
+
+def joint_limits(arm) -> list[tuple[float, float]]:
+    """(lower, upper) of each joint's state: (theta, pi - theta), then (-phimax_i, phimax_i) for
+    a revolute joint; a prismatic joint's [l_min, l_max] (``arm.length_limits``)."""
+    return [(float(lo), float(hi)) for lo, hi in state_box(arm)]
+
+
+def _velocity_limits(scenario, velocity) -> tuple[float, ...]:
+    return rated_speeds(scenario, velocity, DEFAULT_VELOCITY)
+
+
+def _name(name: str) -> str:
+    clean = re.sub(r"[^A-Za-z0-9_]", "_", name).strip("_")
+    return clean or "armnav_arm"
+
+
+def _f(x: float) -> str:
+    return repr(float(x))   # shortest text that reads back as the same double
+
+
+def _box_inertia(m, a, b, c):
+    """Inertia of a solid box with sides a (x), b (y), c (z) about its centre."""
+    return m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12
+
+
+def telescope(arm) -> list[tuple[float, float]]:
+    """Where each link's own body lies along its x-axis, from its frame: (start, length).
+    A revolute link's frame is its joint (0, l_i); a prismatic link's frame is the link's end,
+    where the next joint sits, and its body is the sliding rod behind it (-(l_max - l_min),
+    l_max - l_min); its sleeve, (0, l_min) from the joint, belongs to the parent
+    (:func:`sleeves`)."""
+    out = [(0.0, float(v)) for v in arm.lengths]
+    for i, (lo, hi) in zip(arm.prismatic, arm.length_limits or ()):
+        out[i] = (-(hi - lo), hi - lo)
+    return out
+
+
+def sleeves(arm) -> dict[int, float]:
+    """Joint index (0-based) -> the sleeve length l_min of each prismatic link."""
+    return {i: float(lo) for i, (lo, _) in zip(arm.prismatic, arm.length_limits or ())}
+
+
+def joint_offsets(arm) -> list[float]:
+    """Where joint i sits on its parent's x-axis (i = 1..n, then the end effector on link n):
+    0 on the base, l_{i-1} on a revolute link, 0 on a prismatic link (its frame is its end)."""
+    pr = set(arm.prismatic)
+    return [0.0] + [0.0 if i in pr else float(arm.lengths[i]) for i in range(arm.n)]
+
+
+def _visual(x, yaw, length, width, colour):
+    """A box's visual and collision: its centre ``x[1]`` along a frame turned by ``yaw`` at
+    ``x[0]`` on the link's x-axis."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    geo = f'<box size="{_f(length)} {_f(width)} {_f(width)}"/>'
+    origin = f'<origin xyz="{_f(x[0] + c * x[1])} {_f(s * x[1])} 0" rpy="0 0 {_f(yaw)}"/>'
+    return [f"    <visual>{origin}<geometry>{geo}</geometry>"
+            f'<material name="{colour}"/></visual>',
+            f"    <collision>{origin}<geometry>{geo}</geometry></collision>"]
+
+
+def _link(name, start, length, width, colour, extra=()):
+    ixx, iyy, izz = _box_inertia(1.0, length, width, width)
+    origin = f'<origin xyz="{_f(start + length / 2)} 0 0" rpy="0 0 0"/>'
+    lines = [f'  <link name="{name}">']
+    lines += _visual((start + length / 2, 0.0), 0.0, length, width, colour)
+    lines += list(extra)
+    lines += [f'    <inertial>{origin}<mass value="1.0"/>'
+              f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/></inertial>',
+              "  </link>"]
+    return lines
+
+
+def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = DEFAULT_EFFORT) -> str:
+    """The URDF text of ``scenario``'s arm (see the module docstring for its frames).
+
+    ``velocity`` (rad/s, one number for the revolute joints or one per joint, a prismatic
+    joint's in m/s) defaults to ``[control] max_joint_speed`` (and ``max_length_speed``) when
+    the scenario has them, else :data:`DEFAULT_VELOCITY` (a prismatic joint: its stroke
+    l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
+    """
+    if hasattr(scenario, "n_arms"):   # several arms: each would be a robot of its own
+        raise ScenarioError("`arms`: a URDF is of one arm; the export does not support [[arms]] scenarios yet")
+    from ..core.chain import BUILTIN_NAMES, require_types
+    from ..joints import of_arm
+    require_types(scenario, "the URDF export", BUILTIN_NAMES)   # its frames are written per built-in type
+    arm = scenario.arm
+    n = arm.n
+    vel = _velocity_limits(scenario, velocity)
+    checks.positive_option("effort", effort)
+    width = 0.05 * max(arm.max_lengths())
+    pr = set(arm.prismatic)
+    body, sleeve, offset = telescope(arm), sleeves(arm), joint_offsets(arm)
+    # a prismatic link's sleeve is drawn on its parent, turned by the joint's fixed angle
+    extra = {k: [] for k in range(n + 1)}
+    for i, length in sleeve.items():
+        extra[i] += _visual((offset[i], length / 2), float(arm.initial_angles[i]),
+                            length, width, "sleeve_grey")
+    bx, by = arm.base
+    out = ['<?xml version="1.0"?>',
+           f"<!-- The planar {n}-link arm of an armnav scenario. Angles are relative (eq. 1 of the paper);",
+           "     joint limits are the joint-limit margins' zeros: the controller keeps strictly inside.",
+           "     A prismatic joint's position is its link's length. -->",
+           f"<robot name={quoteattr(_name(name))}>",
+           '  <material name="base_grey"><color rgba="0.4 0.4 0.4 1"/></material>',
+           '  <material name="link_blue"><color rgba="0.2 0.4 0.8 1"/></material>',
+           '  <material name="sleeve_grey"><color rgba="0.55 0.6 0.7 1"/></material>',
+           '  <link name="world"/>',
+           '  <link name="base_link">',
+           f'    <visual><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry>'
+           '<material name="base_grey"/></visual>',
+           f'    <collision><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry></collision>',
+           *extra[0],
+           '    <inertial><mass value="1.0"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>',
+           "  </link>",
+           '  <joint name="base_joint" type="fixed">',
+           '    <parent link="world"/><child link="base_link"/>',
+           f'    <origin xyz="{_f(bx)} {_f(by)} 0" rpy="0 0 0"/>',
+           "  </joint>"]
+    kinds = of_arm(arm)
+    for i, ((lo, hi), v) in enumerate(zip(joint_limits(arm), vel), start=1):
+        start, length = body[i - 1]
+        prismatic = i - 1 in pr
+        out += _link(f"link_{i}", start, length, 0.7 * width if prismatic else width, "link_blue", extra[i])
+        parent = "base_link" if i == 1 else f"link_{i - 1}"
+        yaw = float(arm.initial_angles[i - 1]) if prismatic else 0.0
+        out += [f'  <joint name="joint_{i}" type="{kinds[i - 1].urdf}">',   # what URDF calls the type
+                f'    <parent link="{parent}"/><child link="link_{i}"/>',
+                f'    <origin xyz="{_f(offset[i - 1])} 0 0" rpy="0 0 {_f(yaw)}"/>',
+                f'    <axis xyz="{"1 0 0" if prismatic else "0 0 1"}"/>',
+                f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" velocity="{_f(v)}"/>',
+                "  </joint>"]
+    out += ['  <link name="end_effector">',
+            '    <inertial><mass value="0.001"/>'
+            '<inertia ixx="1e-09" ixy="0" ixz="0" iyy="1e-09" iyz="0" izz="1e-09"/></inertial>',
+            "  </link>",
+            '  <joint name="end_effector_joint" type="fixed">',
+            f'    <parent link="link_{n}"/><child link="end_effector"/>',
+            f'    <origin xyz="{_f(offset[n])} 0 0" rpy="0 0 0"/>',
+            "  </joint>",
+            "</robot>", ""]
+    return "\n".join(out)
+
+
+def write_urdf(scenario, path, **kw) -> Path:
+    """Write :func:`urdf` to ``path`` atomically."""
+    write_text(path, urdf(scenario, **kw))
+    return Path(path)
+
+
+# -- trajectories ---------------------------------------------------------------------------
+
+def check_rate(rate, name: str = "rate") -> float:
+    return checks.positive_option(name, rate, " (Hz)")
+
+
+def check_points(t_end: float, rate: float, name: str = "rate") -> int:
+    """The number of trajectory points over [0, t_end] at ``rate``; a ScenarioError saying why
+    when there would be more than :data:`MAX_POINTS` (before any work)."""
+    rate = check_rate(rate, name)
+    points = math.floor(t_end * rate * (1 + 1e-12)) + 1 if math.isfinite(t_end * rate) else math.inf
+    if points > MAX_POINTS:
+        raise ScenarioError(f"`{name}` = {rate:g} Hz over t = 0..{t_end:g} gives {points:.3g} trajectory "
+                            f"points, more than the limit of {MAX_POINTS:,}: lower `{name}` or `--t-final`")
+    return int(points)
+
+
+def check_trajectory_path(path, name: str = "trajectory") -> Path:
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        raise ScenarioError(f"`{name}` must name a .json file (the CSV goes beside it), got {str(path)!r}")
+    return path
+
+
+def _mode_at(switch_times, t: float) -> int:
+    return 1 + bisect.bisect_right(switch_times, t)
+
+
+def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
+    """Times k / rate over the run, and the positions and velocities there: (m,), (m, n), (m, n).
+
+    Positions come from the dense output; velocities are the active mode's right-hand side.
+    ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
+    """
+    if hasattr(result, "n_arms"):
+        raise ScenarioError("`arms`: the JointTrajectory export is of one arm; it does not support [[arms]] "
+                            "scenarios yet (trajectory.csv holds every arm)")
+    from ..core.closed_loop import ModeDynamics
+    from ..run.model import Model
+    from ..support.progress import progress_bar
+    rate = check_rate(rate)
+    t_end = float(result.t[-1])
+    m = check_points(t_end, rate)
+    times = np.arange(m) / rate
+    times = times[times <= t_end]
+    positions = result.at(times)
+    model = Model.from_scenario(result.scenario)
+    switches = sorted(result.switch_times)
+    dyn = {}
+    velocities = np.empty_like(positions)
+    with progress_bar(len(times), "trajectory", unit="point", enable=None if progress else False) as bar:
+        for k, (t, phi) in enumerate(zip(times, positions)):
+            p = _mode_at(switches, float(t))
+            if p not in dyn:
+                dyn[p] = ModeDynamics(model, p)
+            velocities[k] = dyn[p].fun(float(t), phi)
+            if k % 1000 == 999:
+                bar.update(1000)
+    return times, positions, velocities
+
+
+def _duration(t: float) -> dict:
+    ns = int(round(t * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def _message(names, times, pos, vel) -> dict:
+    return {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+        "joint_names": names,
+        "points": [{"positions": [float(v) for v in p], "velocities": [float(v) for v in w],
+                    "accelerations": [], "effort": [], "time_from_start": _duration(float(t))}
+                   for t, p, w in zip(times, pos, vel)],
+    }
+
+
+def _columns(result) -> list[str]:
+    """The CSV's header: ``time_from_start``; ``joint_i_position`` (an angle) or
+    ``joint_i_length`` (a prismatic joint's, MATH.md section 10) for each joint; then
+    ``joint_i_velocity`` or ``joint_i_length_velocity``."""
+    pr = set(result.scenario.arm.prismatic)
+    names = joint_names(result.n_links)
+    kind = ["_length" if i in pr else "" for i in range(len(names))]
+    return (["time_from_start"] + [f"{j}{k or '_position'}" for j, k in zip(names, kind)]
+            + [f"{j}{k}_velocity" for j, k in zip(names, kind)])
+
+
+def _csv(columns, times, pos, vel) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for t, p, v in zip(times, pos, vel):
+        w.writerow([repr(float(t))] + [repr(float(x)) for x in p] + [repr(float(x)) for x in v])
+    return buf.getvalue()
+
+
+def trajectory(result, rate: float = DEFAULT_RATE) -> dict:
+    """The run as a ``trajectory_msgs/JointTrajectory``-shaped dict (JSON-ready)."""
+    return _message(joint_names(result.n_links), *sample(result, rate))
+
+
+def trajectory_csv(result, rate: float = DEFAULT_RATE) -> str:
+    """``time_from_start``, then each joint's position (a prismatic joint's length), then each
+    joint's velocity."""
+    return _csv(_columns(result), *sample(result, rate))
+
+
+def write_trajectory(result, path, rate: float = DEFAULT_RATE, *, progress: bool = False) -> tuple[Path, Path]:
+    """``path`` (.json, JointTrajectory-shaped) and the same as CSV beside it; both atomic."""
+    path = check_trajectory_path(path)
+    samples = sample(result, rate, progress=progress)
+    names = joint_names(result.n_links)
+    csv_path = path.with_suffix(".csv")
+    from ..support.strict_json import dumps
+    write_text(path, dumps(_message(names, *samples), separators=(",", ":")) + "\n")
+    write_text(csv_path, _csv(_columns(result), *samples))
+    return path, csv_path

@@ -1,0 +1,292 @@
+"""The numeric form of a scenario: the flat arrays the math functions and integrators use.
+
+A :class:`Model` is built once per run from a validated :class:`~armnav.scenario.schema.Scenario`;
+it holds no behaviour, only arrays, so that compiled code can take its fields directly.
+Modes are numbered 1..h+1; ``centers[p-1]`` is landmark p and ``centers[h]`` is the target.
+``attractors[p-1]`` is the centre a_p of mode p's outer factor F_p = |X - a_p|^2 / 2: the target
+in every mode (eq. 8, ``attractor = "target"``) or landmark p (``"landmark"``).
+``terms`` are the joint-space terms of the bracket (:mod:`armnav.terms`); ``term_params``
+packs their parameters for the compiled functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from ..terms import TERMS, pack
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """The flat arrays of a scenario, as the math functions and the integrators take them.
+
+    Build it with ``Model.from_scenario(scenario)``. Sizes, named as in the paper and MATH.md:
+    ``n`` links, ``h`` landmarks (modes 1..h+1, h+1 the target), ``m`` obstacles; the arrays
+    below are shaped by them. ``centers[p-1]`` is landmark p and ``centers[h]`` the target.
+
+    Parameters
+    ----------
+    base : numpy.ndarray
+        (2,) the base.
+    lengths : numpy.ndarray
+        (n,) the link lengths (a prismatic joint's: its initial length).
+    theta : float
+        The link-1 limit angle (rad).
+    joint_max : numpy.ndarray
+        (n-1,) phimax_i for joints 2..n (rad).
+    tau : numpy.ndarray
+        (n+1,) the joint-limit weights (one per margin: n+1 plus one per prismatic joint
+        after the first, ``terms.joint_limits.count``).
+    gain : numpy.ndarray
+        (n,) the controller gains (the paper's varphi_i).
+    xi : float
+        The constant of L_p's bracket.
+    centers : numpy.ndarray
+        (h+1, 2) the landmark centres, then the target's.
+    radii : numpy.ndarray
+        (h+1,) their radii.
+    eta : numpy.ndarray
+        (h+1,) their attraction weights.
+    phi0 : numpy.ndarray
+        (n,) the initial joint states: angles (rad), a prismatic joint's length.
+    vmax : numpy.ndarray or None, default None
+        (n,) joint speed limits (rad per unit time, a prismatic joint's in length per unit
+        time; inf: none), None without.
+    obstacle_centers : numpy.ndarray, default empty
+        (m, 2) obstacle centres.
+    obstacle_radii : numpy.ndarray, default empty
+        (m,) obstacle radius + safety.
+    obstacle_beta : numpy.ndarray, default empty
+        (m,) the weights of the avoidance terms.
+    obstacle_motion : tuple or None, default None
+        When an obstacle moves (MATH.md section 11): (knots, velocities), one (K_k, 3) array
+        of (t, x, y) per obstacle from t = 0 and (m, 2) the velocity after each one's last
+        knot (``Obstacle.knots``); None when every centre is fixed.
+    attractor : str, default "target"
+        The outer factor of L_p in modes p <= h: ``"target"`` (eq. 8) or ``"landmark"``
+        (MATH.md section 9).
+    terms : tuple, default armnav.terms.TERMS
+        The joint-space terms of L_p's bracket (see ``armnav.terms``).
+    joint_types : numpy.ndarray or None, default None
+        (n,) the joint type codes of :mod:`armnav.joints` (MATH.md section 10);
+        None: all revolute.
+    fixed_angles : numpy.ndarray or None, default None
+        (n,) the fixed relative angles of the prismatic joints (rad; other entries unused).
+    length_limits : numpy.ndarray or None, default None
+        (n, 2) [l_min, l_max] of the prismatic joints (other rows unused).
+
+    Examples
+    --------
+    >>> import armnav
+    >>> m = armnav.Model.from_scenario(armnav.paper_example())
+    >>> m.n, m.h, m.tau.shape, m.m
+    (6, 4, (7,), 0)
+    """
+
+    base: np.ndarray        # (2,)
+    lengths: np.ndarray     # (n,)
+    theta: float            # link-1 limit angle
+    joint_max: np.ndarray   # (n-1,) phimax_i for joints 2..n
+    tau: np.ndarray         # (n+1,) joint-limit weights
+    gain: np.ndarray        # (n,) controller gains (paper's varphi_i)
+    xi: float
+    centers: np.ndarray     # (h+1, 2) landmark centres, then the target's
+    radii: np.ndarray       # (h+1,)
+    eta: np.ndarray         # (h+1,)
+    phi0: np.ndarray        # (n,) initial angles
+    # beyond the paper (MATH.md section 8); empty / None when a scenario has none
+    vmax: np.ndarray | None = None   # (n,) joint speed limits, rad per unit time
+    obstacle_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (m, 2)
+    obstacle_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (m,) radius + safety
+    obstacle_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))   # (m,) barrier gains
+    obstacle_motion: tuple | None = None   # (knots, velocities) when one moves (MATH.md section 11)
+    attractor: str = "target"   # "target" (eq. 8) or "landmark" (MATH.md section 9)
+    terms: tuple = TERMS
+    # the chain (MATH.md section 10); None: all revolute
+    joint_types: np.ndarray | None = None   # (n,) codes of armnav.joints
+    fixed_angles: np.ndarray | None = None  # (n,) relative angles of the prismatic joints
+    length_limits: np.ndarray | None = None  # (n, 2) [l_min, l_max] of the prismatic joints
+
+    @cached_property
+    def types(self) -> np.ndarray:
+        """(n,) int64 joint type codes (0 revolute, 1 prismatic: :mod:`armnav.joints`)."""
+        if self.joint_types is None:
+            return np.zeros(self.n, np.int64)
+        return np.ascontiguousarray(self.joint_types, dtype=np.int64)
+
+    @cached_property
+    def prismatic(self) -> np.ndarray:
+        """(n,) bool: which joints' states are lengths (prismatic: a joint type of KIND "length")."""
+        from ..joints import registered
+        reg = registered()
+        return np.array([reg[int(c)].kind == "length" for c in self.types], bool)
+
+    @cached_property
+    def jt(self) -> np.ndarray:
+        """The type codes as the compiled chain takes them: empty for an all-revolute arm (its
+        fast path, no joint type tests), else :attr:`types`."""
+        return np.zeros(0, np.int64) if self.all_revolute else self.types
+
+    @cached_property
+    def all_revolute(self) -> bool:
+        """Whether every joint is revolute (type code 0)."""
+        return not bool(np.any(self.types != 0))
+
+    @property
+    def joint_set(self) -> tuple:
+        """The joint types the compiled modules must know (:func:`armnav.joints.needed`)."""
+        from ..joints import needed
+        return needed(self.types)
+
+    @cached_property
+    def fixed(self) -> np.ndarray:
+        """(n,) each joint's fixed parameter: a revolute link's length, a prismatic joint's angle."""
+        if self.all_revolute:
+            return self.lengths
+        return np.ascontiguousarray(np.where(self.prismatic, self.fixed_angles, self.lengths), dtype=float)
+
+    @cached_property
+    def margin_rows(self) -> list:
+        """Each joint's joint-limit row and formulas (``terms.joint_limits.rows_of``), once."""
+        from ..terms.joint_limits import rows_of
+        return rows_of(self)
+
+    @cached_property
+    def chain(self):
+        """The :class:`armnav.core.chain.Chain`: base, types and fixed parameters (forward kinematics)."""
+        from ..core.chain import Chain
+        return Chain(self.base, self.types, self.fixed)
+
+    @property
+    def state_names(self) -> list[str]:
+        """Each joint's state, in chain order: ``phi_i`` (revolute) or ``l_i`` (prismatic)."""
+        from ..core.chain import state_names
+        return state_names(self.types)
+
+    @cached_property
+    def attractors(self) -> np.ndarray:
+        """(h+1, 2): the centre a_p of each mode's outer factor F_p."""
+        if self.attractor == "landmark":
+            return self.centers
+        return np.broadcast_to(self.target, self.centers.shape)
+
+    @cached_property
+    def term_params(self) -> tuple[np.ndarray, np.ndarray]:
+        """(tp, toff): every term's parameters, flat, and where each term's start."""
+        return pack(self.terms, self)
+
+    @cached_property
+    def time_breaks(self) -> np.ndarray | None:
+        """None when L_p does not depend on t (every active term time-invariant); else the
+        times where a term's t-derivative jumps (a moving obstacle's knots), sorted: the
+        compiled integrator then adds Rodas4's df/dt part and ends steps there."""
+        found = [t.time_dependence(self) for t in self.terms if t.active(self)]
+        found = [b for b in found if b is not None]
+        if not found:
+            return None
+        return np.unique(np.concatenate([np.asarray(b, float).ravel() for b in found]))
+
+    @cached_property
+    def math(self):
+        """The compiled composition module (:mod:`armnav.terms.compose`) for ``terms``."""
+        from ..integrators.kernels import build
+        return build(self.terms, self.joint_set)[0]
+
+    @cached_property
+    def kernel(self):
+        """The compiled Rodas4 kernel module (``integrators/_rodas_kernel``) for ``terms``."""
+        from ..integrators.kernels import build
+        return build(self.terms, self.joint_set)[1]
+
+    @property
+    def structured_ok(self) -> bool:
+        """Whether the O(n) structured solve applies: an all-revolute chain, every active term
+        separable."""
+        return self.all_revolute and all(t.separable or not t.active(self) for t in self.terms)
+
+    @property
+    def n(self) -> int:
+        return self.lengths.shape[0]
+
+    @property
+    def h(self) -> int:
+        """Number of landmarks (the target is mode h+1)."""
+        return self.centers.shape[0] - 1
+
+    @property
+    def m(self) -> int:
+        """Number of obstacles."""
+        return self.obstacle_centers.shape[0]
+
+    @property
+    def has_extras(self) -> bool:
+        """True when the model uses a feature beyond the paper (speed limits, obstacles)."""
+        return self.vmax is not None or self.m > 0
+
+    @property
+    def target(self) -> np.ndarray:
+        return self.centers[-1]
+
+    @classmethod
+    def from_scenario(cls, sc, terms=None) -> "Model":
+        """The arrays of a scenario, scalars broadcast to their lengths.
+
+        Parameters
+        ----------
+        sc : Scenario
+            A validated scenario.
+        terms : sequence of terms, optional
+            The joint-space terms of the bracket (default ``armnav.terms.TERMS``).
+
+        Returns
+        -------
+        Model
+            Its numeric form.
+        """
+        arm, ctl = sc.arm, sc.control
+        disks = list(sc.landmarks) + [sc.target]
+        n = len(arm.lengths)
+        obs = tuple(getattr(sc, "obstacles", ()))
+        pr = np.zeros(n, bool)
+        pr[list(arm.prismatic)] = True
+        from ..terms.joint_limits import count
+        nb = count(arm)   # the margins
+        mixed = any(t != "revolute" for t in arm.types)
+        chain = arm.chain if mixed else None
+        limits = np.full((n, 2), np.nan)
+        if pr.any():
+            limits[pr] = np.array(arm.length_limits, float).reshape(-1, 2)
+        return cls(
+            base=np.array(arm.base, float),
+            lengths=np.array(arm.lengths, float),
+            theta=float(arm.link1_limit),
+            joint_max=np.broadcast_to(np.asarray(arm.joint_max, float), (n - 1,)).copy(),
+            tau=np.broadcast_to(np.asarray(ctl.tau, float), (nb,)).copy(),
+            gain=np.broadcast_to(np.asarray(ctl.gain, float), (n,)).copy(),
+            xi=float(ctl.xi),
+            centers=np.array([d.center for d in disks], float).reshape(-1, 2),
+            radii=np.array([d.radius for d in disks], float),
+            eta=np.array([d.eta for d in disks], float),
+            phi0=np.array(arm.initial_state, float),
+            vmax=ctl.joint_speed_limits(pr),
+            obstacle_centers=np.array([ob.center for ob in obs], float).reshape(-1, 2),
+            obstacle_radii=np.array([ob.radius + ob.safety for ob in obs], float),
+            obstacle_beta=np.array([ob.beta for ob in obs], float),
+            obstacle_motion=_motion(obs),
+            attractor=getattr(ctl, "attractor", "target"),
+            terms=TERMS if terms is None else tuple(terms),
+            joint_types=None if not mixed else chain.types.copy(),
+            fixed_angles=None if not mixed else np.array(arm.initial_angles, float),
+            length_limits=None if not pr.any() else limits,
+        )
+
+
+def _motion(obstacles):
+    """Model.obstacle_motion of the scenario's obstacles: None unless one moves."""
+    if not any(getattr(ob, "moving", False) for ob in obstacles):
+        return None
+    knots, vel = zip(*(ob.knots() for ob in obstacles))
+    return tuple(knots), np.array(vel, float).reshape(-1, 2)
