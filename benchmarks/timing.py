@@ -39,7 +39,7 @@ def _median(rows, method):
 def measure(sc, poses: int, seed: int, methods) -> dict:
     """compare's rows of the methods (lbcs timed "limit"); and per pose, the scenario as given
     (timed "gradient", no limit): (reached with every proof check, time to target)."""
-    from armnav.sampling import pose_values, random_poses, with_values
+    from armnav.scenario.sampling import pose_values, random_poses, with_values
     limited = armnav.compare(sc, poses=poses, seed=seed, methods=methods, max_joint_speed=SPEED)
     gradient = []
     for q in random_poses(sc, poses, seed):

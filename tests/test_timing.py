@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.errors import ScenarioError
-from armnav.kinematics import joint_positions
-from armnav.model import Model
-from armnav.speed_limit import LIMIT_CAP, timing_factor
+from armnav.support.errors import ScenarioError
+from armnav.core.kinematics import joint_positions
+from armnav.run.model import Model
+from armnav.core.speed_limit import LIMIT_CAP, timing_factor
 
 ROOT = Path(__file__).resolve().parents[1]
 LIMIT = 1.0   # rad per unit time
@@ -100,8 +100,8 @@ def test_the_fastest_joint_runs_at_the_limit(pair):
     model = Model.from_scenario(lim.scenario)
     plain = Model.from_scenario(grad.scenario)
     assert np.array_equal(model.gain, LIMIT_CAP * plain.gain)
-    from armnav.lyapunov import joint_velocity
-    from armnav.speed_limit import limited_velocity
+    from armnav.core.lyapunov import joint_velocity
+    from armnav.core.speed_limit import limited_velocity
     for k in range(0, len(lim.t), max(1, len(lim.t) // 50)):
         p, q = int(lim.mode[k]), lim.angles[k]
         v = joint_velocity(plain, p, q)
@@ -144,7 +144,7 @@ def test_every_integrator_runs_it(pair, method):
 
 
 def test_the_controller_commands_it(paper):
-    from armnav.controller import Controller
+    from armnav.run.controller import Controller
     ctl = Controller(_limit(paper))
     plain = Controller(paper)
     q = np.array(paper.arm.initial_state, float)
@@ -217,8 +217,8 @@ def test_cli_run_with_timing_limit(tmp_path, capsys):
 
 def test_sweep_summary_says_which_timing(tmp_path, paper):
     import json
-    from armnav import sweep
-    from armnav.sampling import SweepSpec
+    from armnav.studies import sweep
+    from armnav.scenario.sampling import SweepSpec
     sc = _limit(paper).replace(simulation=replace(paper.simulation, t_final=5.0))
     run = sweep.run_sweep(sc, SweepSpec(samples=2, seed=0), tmp_path, workers=1, plots=False)
     summary = json.loads((tmp_path / "summary.json").read_text())
