@@ -22,7 +22,7 @@ import warnings
 import numpy as np
 
 import armnav
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.studies.batch import simulate_many
 from armnav.scenario.schema import Obstacle
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import armnav
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.studies.plan import attractors, plan, with_landmarks
 from armnav.scenario.schema import Obstacle
 

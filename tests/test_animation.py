@@ -8,7 +8,7 @@ from PIL import Image
 
 import armnav
 from armnav.present import animation
-from armnav.cli.commands import commands as cli
+from armnav.cli import commands as cli
 from armnav.present.animation import Movie, TimeWarp, choose_warp
 from armnav.core.kinematics import joint_positions
 

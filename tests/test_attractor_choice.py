@@ -6,7 +6,7 @@ import json
 import pytest
 
 import armnav
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.studies import sweep
 from armnav.cli.commands import main
 from armnav.support.errors import ScenarioError

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.cli.commands import commands as cli
+from armnav.cli import commands as cli
 from armnav.present import export
 from armnav.core.closed_loop import ModeDynamics
 from armnav.core.kinematics import joint_positions

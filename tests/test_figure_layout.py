@@ -125,7 +125,7 @@ def test_the_check_can_fail():
 
 @pytest.mark.slow
 def test_plan_figures_fit(paper):
-    from armnav.scenario.schema import sampling
+    from armnav.scenario import sampling
     pose = sampling.random_poses(paper, 2, 7, 0.03)[1]   # tests/test_plan.py's `failing` pose
     p = armnav.plan(sampling.with_values(paper, sampling.pose_values(pose)), attractor="target",
                     budget_s=600.0, max_trials=150)

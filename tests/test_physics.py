@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.cli.commands import commands as cli
+from armnav.cli import commands as cli
 from armnav.support.errors import ScenarioError
 from armnav.core.kinematics import joint_positions
 from armnav.physics.mjcf import mjcf
@@ -338,7 +338,6 @@ def test_mjcf_velocity_limit_on_slide_joints(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.slow
 def test_paper_example_timed_limit_runs_the_arm_at_its_rated_speed(paper):
     """Timing "limit" (MATH.md section 8) on the physical arm: the Controller commands the fastest
     joint at max_joint_speed all the way (the kinematic run reaches at t ~ 2.74), the servos follow
@@ -354,6 +353,7 @@ def test_paper_example_timed_limit_runs_the_arm_at_its_rated_speed(paper):
     assert f["max_command"] <= 1.0 + 1e-12 and f["max_command"] >= 1.0 - 1e-9
 
 
+@pytest.mark.slow
 def test_physics_loop_on_a_mixed_arm_follows_the_kinematic_run(tmp_path):
     """The closed loop with slide joints: the Controller's commands drive MuJoCo's telescopes,
     the physical path stays on the kinematic one, the lengths inside their limits."""

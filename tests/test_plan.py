@@ -12,7 +12,7 @@ import pytest
 
 import armnav
 from armnav.studies import reachability
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.support.errors import OrderingWarning, ScenarioError
 from armnav.core.kinematics import joint_positions
 from armnav.studies.plan import PlanOptions, plan

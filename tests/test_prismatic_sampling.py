@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.support.errors import ScenarioError
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "prismatic.toml"

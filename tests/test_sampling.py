@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.scenario.sampling import SweepSpec
 from armnav.scenario.loading import load_scenario
 from armnav.scenario.schema import Control

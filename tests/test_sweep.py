@@ -7,7 +7,7 @@ from importlib import import_module   # armnav.simulate is the function, not its
 import pytest
 
 import armnav
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.studies import sweep
 from armnav.cli.commands import main
 from armnav.scenario.sampling import SweepSpec

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 import armnav
-from armnav.scenario.schema import sampling
+from armnav.scenario import sampling
 from armnav.studies import sweep
 from armnav.cli.commands import main
 from armnav.scenario.sampling import SweepSpec

@@ -359,7 +359,7 @@ def test_page_is_served(server):
 def test_schema_lists_the_loaders_keys(server):
     status, sch = request(server, "api/schema")
     assert status == 200
-    from armnav.scenario.schema import schema as S
+    from armnav.scenario import schema as S
     for table in ("arm", "control", "simulation"):
         keys = {f["key"] for f in sch["tables"][table]}
         assert keys == (S._REQUIRED[table] | S._OPTIONAL[table]) - {"angle_unit"}
@@ -378,7 +378,7 @@ def test_schema_lists_the_loaders_keys(server):
 
 def test_a_new_control_key_appears_in_the_form_by_itself(monkeypatch):
     """What adding `[control] attractor = "target" | "landmark"` to scenario.py does to the form."""
-    from armnav.scenario.schema import schema as S
+    from armnav.scenario import schema as S
 
     @dataclass(frozen=True)
     class Control(S.Control):
