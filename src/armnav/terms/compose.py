@@ -216,7 +216,7 @@ def task(prm, xx, xy, big_r):
     return rx, ry, qx, qy, c, eta, br, rx * br + c * eta * qx, ry * br + c * eta * qy
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)   # a call, not inlined into its callers: numba's IR inlining made the kernel slower
 def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v, v = -g * dL_p/dq (eqs. 11-12), s the speed-limit factor (MATH.md section 8,
     ``speed_limit.speed_scale``; s = 1 when vmax is empty, no limits). Returns (margin,
@@ -368,7 +368,7 @@ def full_hessian(t, q, c, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, h
     terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, c, out, hb, yb)
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)   # not inlined: inlined into the kernel it cost 2.3x (the paper example's kernel 1.15x)
 def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb,
                    hmat, dense):
     """What the kernel's linear solves need at q, from :func:`state` there: H's pieces
