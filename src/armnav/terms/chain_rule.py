@@ -218,7 +218,7 @@ def pull_back_hess(q, fixed, jt, px, py, hb, scale, out, yb):
             out[j, l] += scale * v
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def all_revolute(jt):
     """Whether every joint is revolute, type 0 (an empty jt: all revolute)."""
     for i in range(jt.shape[0]):

@@ -234,17 +234,23 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     vx = 0.0
     vy = 0.0
     vm = 0.0
-    revolute = jt.shape[0] == 0   # the columns are eq. (2)'s levers (no joint type tests)
-    for i in range(n):
-        if revolute:
-            jx, jy = -(xy - py[i]), xx - px[i]
-        else:
+    if jt.shape[0] == 0:   # all revolute: the columns are eq. (2)'s levers (no joint type tests)
+        for i in range(n):
+            jx = -(xy - py[i])
+            jy = xx - px[i]
+            v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
+            out[i] = v
+            vm = max(vm, abs(v))
+            vx += v * jx
+            vy += v * jy
+    else:
+        for i in range(n):
             jx, jy = _chain.column(i, q, fixed, jt, px, py, xx, xy)
-        v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
-        out[i] = v
-        vm = max(vm, abs(v))
-        vx += v * jx
-        vy += v * jy
+            v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
+            out[i] = v
+            vm = max(vm, abs(v))
+            vx += v * jx
+            vy += v * jy
     s, a = speed_limit(vmax, out)
     if a >= 0:
         vx *= s
@@ -310,13 +316,23 @@ def jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, 
     hx[0] = br + 2.0 * eta * rx * qx + c * eta
     hx[1] = eta * (rx * qy + qx * ry)
     hx[2] = br + 2.0 * eta * ry * qy + c * eta
-    for i in range(n):
-        cx, cy = _chain.column(i, q, fixed, jt, px, py, xx, xy)
-        jx[i] = cx
-        jy[i] = cy
-        rj[i] = cx * rx + cy * ry
-        w[i] = _chain.w_column(i, q, fixed, jt, px, py, xx, xy, gx, gy)
-        cdt[i] = c * dtj[i]
+    if jt.shape[0] == 0:   # all revolute: eq. (2)'s levers, no joint type tests in the loop
+        for i in range(n):
+            cx = -(xy - py[i])
+            cy = xx - px[i]
+            jx[i] = cx
+            jy[i] = cy
+            rj[i] = cx * rx + cy * ry
+            w[i] = (xx - px[i]) * gx + (xy - py[i]) * gy
+            cdt[i] = c * dtj[i]
+    else:
+        for i in range(n):
+            cx, cy = _chain.column(i, q, fixed, jt, px, py, xx, xy)
+            jx[i] = cx
+            jy[i] = cy
+            rj[i] = cx * rx + cy * ry
+            w[i] = _chain.w_column(i, q, fixed, jt, px, py, xx, xy, gx, gy)
+            cdt[i] = c * dtj[i]
     if task_active(toff):
         _chain.pull_back_w(q, fixed, jt, px, py, gp, c, w)
     return c
