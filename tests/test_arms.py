@@ -185,6 +185,27 @@ def test_one_arm_in_arms_tables_runs_as_the_one_arm_file():
     assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-7
 
 
+@pytest.mark.parametrize("method", ["compiled", "scipy", "rk4"])
+def test_one_arm_in_arms_tables_is_bit_identical_to_the_one_arm_file(method):
+    """K = 1 has no arm-to-arm term: it runs on the one-chain model and kernel, so its record is
+    the [arm] file's, bit for bit, in every integrator (the composite's path gave 3e-15 and
+    took ~3x as long)."""
+    sc = armnav.paper_example(t_final=1.0)
+    d = sc.to_dict()
+    arm = dict(d["arm"])
+    arm.update(gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    multi = armnav.from_dict({"arms": [arm], "control": d["control"], "simulation": d["simulation"]})
+    kw = {"dt": 2e-4} if method == "rk4" else {}
+    a = armnav.simulate(sc, method=method, **kw)
+    b = armnav.simulate(multi, method=method, **kw)
+    r = b.arms[0]
+    assert b.n_arms == 1 and b.status == a.status and b.method == a.method
+    assert np.array_equal(b.t, a.t) and np.array_equal(r.angles, a.angles)
+    assert np.array_equal(r.end_effector, a.end_effector) and np.array_equal(b.lyapunov, a.lyapunov)
+    assert r.switch_times == a.switch_times and (b.nfev, b.njev) == (a.nfev, a.njev)
+    assert b.min_arm_clearance == np.inf and b.proof_ok == (a.lyapunov_nonincreasing and a.domain_kept)
+
+
 @pytest.mark.parametrize("ob", [armnav.Obstacle(center=(16.0, 9.0), radius=0.8, velocity=(-1.0, 0.0)),
                                 armnav.Obstacle(center=None, radius=0.8, path=((0.0, 16.0, 9.0), (3.0, 10.0, 9.0)))])
 def test_one_arm_in_arms_tables_with_a_moving_obstacle_runs_as_the_one_arm_file(ob):

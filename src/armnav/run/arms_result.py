@@ -341,6 +341,20 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
     return a, _message("arms_failed", t=t_end, a=a + 1, why=why)
 
 
+def one_arm_result(scenario, one) -> ArmsResult:
+    """The ArmsResult of a one-arm ``[[arms]]`` scenario from its arm's own run (K = 1 has no
+    pair term, so L is that arm's L_p and it runs on the one-chain model and kernel): the
+    record is that run's Result, the composite L its L_p; no other arm, no arm clearance."""
+    status = one.status
+    message = _message("arms_reached", k=1, arms="arm") if status == Status.REACHED else \
+        _message("arms_worst", a=1, message=one.message)
+    return ArmsResult(scenario=scenario, status=status, message=message, t=one.t, arms=[one],
+                      lyapunov=one.lyapunov, lyapunov_nonincreasing=one.lyapunov_nonincreasing,
+                      lyapunov_max_rise=one.lyapunov_max_rise, min_arm_clearance=float("inf"),
+                      arm_clearance_at=None, domain_kept=one.domain_kept, method=one.method, nfev=one.nfev,
+                      njev=one.njev, dense=one.dense, gaps=np.full(one.t.shape, np.inf))
+
+
 def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switches, *, stall, failure, nfev, njev,
                   v_stall, tolerances):
     """The ArmsResult of the driver's pieces (see :mod:`armnav.run.arms_driver`)."""

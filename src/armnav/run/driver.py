@@ -170,6 +170,11 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     """
     from ..support.signal_guard import held_signals
     if type(scenario).__name__ == "ArmsScenario":   # several arms (MATH.md section 11)
+        if scenario.n_arms == 1:   # K = 1 has no pair term: the one-chain model and kernel
+            from .arms_result import one_arm_result
+            return one_arm_result(scenario, simulate(scenario.arms[0], t_eval=t_eval, method=method, rtol=rtol,
+                                                     atol=atol, dt=dt, t_final=t_final, progress=progress,
+                                                     max_wall_s=max_wall_s, terms=terms))
         from .arms_driver import simulate_arms
         return simulate_arms(scenario, t_eval=t_eval, method=method, rtol=rtol, atol=atol, dt=dt, t_final=t_final,
                              progress=progress, max_wall_s=max_wall_s, terms=terms)
@@ -215,6 +220,8 @@ def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, 
 def check(scenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None,
           progress=False, max_wall_s=None, terms=None) -> None:
     """Raise what :func:`simulate` with these arguments would raise before any work (else None)."""
+    if type(scenario).__name__ == "ArmsScenario" and scenario.n_arms == 1:   # K = 1: simulate runs the arm
+        scenario = scenario.arms[0]
     if type(scenario).__name__ == "ArmsScenario":   # several arms: their driver's checks
         from .arms_driver import prepare
         prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
