@@ -225,6 +225,24 @@ def pack(model) -> np.ndarray:
     return out
 
 
+def pack_ranges(ranges, tau) -> np.ndarray:
+    """The term's parameters for general joint ranges (``angle_limits``, MATH.md section 12):
+    one [min, max] per joint, the box form S = q - min, S = max - q with tau_k / S each (tau one
+    number or one per margin, 2 per joint). The paper's joint 1 is the range [theta, pi - theta]."""
+    r = np.asarray(ranges, float).reshape(-1, 2)
+    bad = ~(np.isfinite(r).all(axis=1) & (r[:, 0] < r[:, 1]))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"`angle_limits` must be [min, max] with min < max per joint, got {r[i].tolist()!r} "
+                         f"for joint {i + 1}")
+    tau = np.broadcast_to(np.asarray(tau, float), (2 * r.shape[0],))
+    out = np.zeros(1 + STRIDE * r.shape[0])
+    out[0] = 1.0
+    for i, (a, b) in enumerate(r):
+        out[1 + STRIDE * i: 1 + STRIDE * (i + 1)] = BOX, a, b, tau[2 * i], tau[2 * i + 1]
+    return out
+
+
 def margin_owners(model) -> list[tuple[int, str]]:
     """For each margin, in the order of :func:`margins`: its joint (1-based) and its formula."""
     if not _mixed(model):

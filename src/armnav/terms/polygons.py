@@ -1,0 +1,189 @@
+"""The convex-polygon barrier term (MATH.md section 12), beyond the paper: every joint P_1..P_n
+keeps clear of every polygon K, and every vertex of K keeps clear of every link, through
+
+    W = (d(P_k, K)^2 - R^2) / 2   and   W = (d(V_j, [P_{i-1}, P_i])^2 - R^2) / 2,
+
+each as beta psi(W) (:mod:`armnav.terms.barrier`, with its range). The distance of a link and a
+convex polygon that do not overlap is the smallest of these (section 12), so keeping each
+positive keeps the link outside; summing them is smooth where that minimum is not. A wall is the
+polygon of two vertices (:mod:`armnav.terms.walls` packs it so).
+
+A task-space term (:mod:`armnav.terms`): with Q the polygon's nearest point to P_k (one point
+even where two edges tie, at their shared vertex), dW/dP_k = P_k - Q and
+d2W/dP_k^2 = I - [Q interior to its edge] u u^T / |u|^2; a vertex against a link is the disk
+of section 9 (:func:`armnav.terms.obstacles.closest`, :func:`~armnav.terms.obstacles.link_blocks`).
+So its Hessian is point blocks only. A pair whose bounding boxes, grown by R + range, are apart
+is skipped (exactly 0 there). The margin is the smallest W evaluated; a joint inside a polygon
+or a link properly crossing an edge (a jumped step) makes it <= 0.
+
+Parameters (``pack``): ``[m, then per polygon V, R, beta, k, pad, xmin, xmax, ymin, ymax,
+x_1, y_1, .., x_V, y_V]`` (counter-clockwise, k = 1/W_c or 0, pad = R + range, the box of
+the vertices). Cost: O(n m V) without culling.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .barrier import _JIT, add_link_grad, barrier, crossing, inverse_range, link_box, outside, point_segment
+from .obstacles import closest, link_blocks
+
+HEAD = 9   # V, R, beta, k, pad, xmin, xmax, ymin, ymax
+
+
+@njit(inline="always", **_JIT)
+def nearest(x, y, tp, b, nv):
+    """The polygon at tp[b:] (its record) against the point (x, y): (W's d^2 signed: negative
+    inside, e = P - Q, the nearest edge's (ux, uy, 1/|u|^2) and whether Q is interior to it)."""
+    v0 = b + HEAD
+    ne = nv if nv >= 3 else 1
+    best = np.inf
+    bex = bey = bux = buy = binv = 0.0
+    bint = False
+    inside = nv >= 3
+    for e in range(ne):
+        cx, cy = tp[v0 + 2 * e], tp[v0 + 2 * e + 1]
+        f = (e + 1) % nv
+        ux, uy = tp[v0 + 2 * f] - cx, tp[v0 + 2 * f + 1] - cy
+        inv = 1.0 / (ux * ux + uy * uy)
+        dd, ex, ey, interior = point_segment(x, y, cx, cy, ux, uy, inv)
+        if ux * (y - cy) - uy * (x - cx) <= 0.0:
+            inside = False
+        if dd < best:
+            best, bex, bey, bux, buy, binv, bint = dd, ex, ey, ux, uy, inv, interior
+    return (-best if inside else best), bex, bey, bux, buy, binv, bint
+
+
+@njit(inline="always", **_JIT)
+def _apart(lo_x, hi_x, lo_y, hi_y, tp, b, pad):
+    """Whether the box [lo, hi] and the polygon's box grown by pad are apart."""
+    return (lo_x > tp[b + 6] + pad or hi_x < tp[b + 5] - pad
+            or lo_y > tp[b + 8] + pad or hi_y < tp[b + 7] - pad)
+
+
+@njit(**_JIT)
+def value_grad(t, q, px, py, tp, o, grad, diag, gp):
+    """The term's value (returned with its margin) and gp += its gradient over the points."""
+    n = q.shape[0]
+    m = int(tp[o])
+    total = 0.0
+    margin = np.inf
+    b = o + 1
+    for _ in range(m):
+        nv = int(tp[b])
+        rr, beta, k, pad = tp[b + 1], tp[b + 2], tp[b + 3], tp[b + 4]
+        r2 = rr * rr
+        for p in range(1, n + 1):   # the joints against the polygon
+            x, y = px[p], py[p]
+            if _apart(x, x, y, y, tp, b, pad):
+                continue
+            dd, ex, ey, _, _, _, _ = nearest(x, y, tp, b, nv)
+            w = 0.5 * (dd - r2)
+            if not w >= margin:
+                margin = w
+            v, d1, _ = barrier(w, beta, k)
+            total += v
+            gp[0, p] += d1 * ex
+            gp[1, p] += d1 * ey
+        v0 = b + HEAD
+        ne = nv if nv >= 3 else 1
+        for i in range(n):          # the vertices against the links
+            ax, ay, ux, uy, inv_uu, lo_x, hi_x, lo_y, hi_y = link_box(px, py, i, pad)
+            if _apart(lo_x, hi_x, lo_y, hi_y, tp, b, 0.0):
+                continue
+            for j in range(nv):
+                vx, vy = tp[v0 + 2 * j], tp[v0 + 2 * j + 1]
+                if outside(vx, vy, lo_x, hi_x, lo_y, hi_y):
+                    continue
+                w, _, ex, ey, sp, _ = closest(ax, ay, ux, uy, inv_uu, vx, vy, rr)
+                if not w >= margin:
+                    margin = w
+                v, d1, _ = barrier(w, beta, k)
+                total += v
+                add_link_grad(gp, i, d1, sp, ex, ey)
+            for e in range(ne):     # a jumped step: the link across an edge
+                f = (e + 1) % nv
+                if crossing(ax, ay, ax + ux, ay + uy, tp[v0 + 2 * e], tp[v0 + 2 * e + 1],
+                            tp[v0 + 2 * f], tp[v0 + 2 * f + 1]):
+                    margin = min(margin, -0.5 * r2)
+        b += HEAD + 2 * nv
+    return total, margin
+
+
+@njit(**_JIT)
+def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
+    """hb += scale * the term's Hessian over the points (blocks of :mod:`armnav.terms`)."""
+    n = q.shape[0]
+    m = int(tp[o])
+    b = o + 1
+    for _ in range(m):
+        nv = int(tp[b])
+        rr, beta, k, pad = tp[b + 1], tp[b + 2] * scale, tp[b + 3], tp[b + 4]
+        for p in range(1, n + 1):
+            x, y = px[p], py[p]
+            if _apart(x, x, y, y, tp, b, pad):
+                continue
+            dd, ex, ey, ux, uy, inv, interior = nearest(x, y, tp, b, nv)
+            _, d1, d2 = barrier(0.5 * (dd - rr * rr), beta, k)
+            hi = d1 * inv if interior else 0.0   # d2W = I - [interior] u u^T / |u|^2
+            hb[p, 0] += d2 * ex * ex + d1 - hi * ux * ux
+            hb[p, 1] += d2 * ex * ey - hi * ux * uy
+            hb[p, 2] += d2 * ey * ey + d1 - hi * uy * uy
+        v0 = b + HEAD
+        for i in range(n):
+            ax, ay, ux, uy, inv_uu, lo_x, hi_x, lo_y, hi_y = link_box(px, py, i, pad)
+            if _apart(lo_x, hi_x, lo_y, hi_y, tp, b, 0.0):
+                continue
+            for j in range(nv):
+                vx, vy = tp[v0 + 2 * j], tp[v0 + 2 * j + 1]
+                if outside(vx, vy, lo_x, hi_x, lo_y, hi_y):
+                    continue
+                w, _, ex, ey, sp, interior = closest(ax, ay, ux, uy, inv_uu, vx, vy, rr)
+                _, d1, d2 = barrier(w, beta, k)
+                link_blocks(i, d1, d2, -d1 * inv_uu if interior else 0.0, ex, ey, ux, uy, 1.0 - sp, sp, hb)
+        b += HEAD + 2 * nv
+
+
+def convex_ccw(vertices) -> np.ndarray:
+    """The vertices (V, 2), V >= 3, counter-clockwise; ValueError naming what is wrong when they
+    are not a convex polygon (a repeated vertex, three in a line, a turn the other way, or a
+    polygon that winds round more than once)."""
+    v = np.asarray(vertices, float)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
+        raise ValueError(f"a polygon needs 3 or more finite [x, y] vertices, got {v.tolist()!r}")
+    d = np.roll(v, -1, axis=0) - v
+    turn = d[:, 0] * np.roll(d, -1, axis=0)[:, 1] - d[:, 1] * np.roll(d, -1, axis=0)[:, 0]
+    scale = float(np.max(np.abs(d))) ** 2
+    if np.any(np.abs(turn) <= 1e-12 * scale):
+        raise ValueError(f"a polygon's vertices must not repeat or lie three in a line, got {v.tolist()!r}")
+    if not (np.all(turn > 0) or np.all(turn < 0)):
+        raise ValueError(f"a polygon must be convex, got {v.tolist()!r}")
+    nxt = np.roll(d, -1, axis=0)
+    exterior = np.arctan2(turn, d[:, 0] * nxt[:, 0] + d[:, 1] * nxt[:, 1])   # the turn at each vertex
+    if abs(abs(float(np.sum(exterior))) - 2 * np.pi) > 1e-6:
+        raise ValueError(f"a polygon must not cross itself (it winds round more than once), got {v.tolist()!r}")
+    if np.all(turn < 0):
+        v = v[::-1].copy()
+    return v
+
+
+def records(shapes, radius, beta, rho) -> np.ndarray:
+    """Packed records of ``pack`` for vertex arrays (V, 2) (V = 2: a segment, else convex and
+    counter-clockwise), one R (safety) and beta each, one range rho (inf: none)."""
+    out = [np.array([float(len(shapes))])]
+    for v, rr, bb in zip(shapes, np.broadcast_to(radius, (len(shapes),)), np.broadcast_to(beta, (len(shapes),))):
+        v = np.asarray(v, float)
+        k = inverse_range(float(rho), float(rr))
+        out.append(np.array([v.shape[0], rr, bb, k, rr + rho, v[:, 0].min(), v[:, 0].max(),
+                             v[:, 1].min(), v[:, 1].max()], float))
+        out.append(v.ravel())
+    return np.concatenate(out)
+
+
+def pack(polygons, safety=0.0, beta=1.0, rho=np.inf) -> np.ndarray:
+    """The term's parameters for convex polygons (each (V, 2), either orientation); empty
+    (inactive) if none."""
+    if len(polygons) == 0:
+        return np.zeros(0)
+    return records([convex_ccw(v) for v in polygons], safety, beta, rho)

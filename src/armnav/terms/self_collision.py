@@ -1,0 +1,148 @@
+"""The self-collision barrier term (MATH.md section 12): links i and j of one arm that are not
+neighbours (|i - j| >= 2) keep more than 2r apart (r the link radius), through the point-to-link
+clearances
+
+    W = (d(P_k, [P_{j-1}, P_j])^2 - (2r)^2) / 2
+
+for every point P_k that is an end of a link not next to link j (k = 1..j-2, j+1..n-1; k = 0
+when j >= 3, k = n when j <= n-2), each as beta psi(W) with its range
+(:mod:`armnav.terms.barrier`). Two such links that do not cross are as far apart as the nearest
+of these four point-link distances, so keeping them all positive keeps the links apart.
+
+A task-space term whose pairs couple points that need not be neighbours: the gradient goes to
+gp as usual (so the chain rule adds the positions' second derivative), the Hessian's blocks
+within link j and of P_k alone go to hb, and the blocks between P_k and link j's ends are
+added into joint space here, D_k^T H_kc D_c + D_c^T H_ck D_k (D the columns of
+:mod:`armnav.terms.chain`). The pair formulas are section 11's (both the point and the link
+move, :func:`armnav.terms.obstacles.segment_disk`'s). A pair whose boxes, grown by 2r + range,
+are apart is skipped. The margin is the smallest W evaluated, <= 0 when two non-neighbouring
+links properly cross (a jumped step).
+
+Parameters (``pack``): ``[2r, beta, k, pad, 0]`` for an all-revolute arm, else ``[.., 1,
+a_1, b_1, .., a_n, b_n]`` the joints' rates (k = 1/W_c or 0, pad = 2r + range). Cost: O(n^2)
+box tests, and per pair near: O(1), its cross blocks O(n^2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .barrier import _JIT, add_link_grad, barrier, crossing, inverse_range, link_box, outside
+from .obstacles import closest, link_blocks
+
+
+@njit(inline="always", **_JIT)
+def counted(k, j, n):
+    """Whether point P_k (0..n) and link j (1..n, [P_{j-1}, P_j]) are a pair of the term."""
+    if k <= j - 2:
+        return k >= 1 or j >= 3
+    if k >= j + 1:
+        return k <= n - 1 or j <= n - 2
+    return False
+
+
+@njit(**_JIT)
+def value_grad(t, q, px, py, tp, o, grad, diag, gp):
+    """The term's value (with its margin) and gp += its gradient over the points."""
+    n = q.shape[0]
+    rr, beta, k, pad = tp[o], tp[o + 1], tp[o + 2], tp[o + 3]
+    total = 0.0
+    margin = np.inf
+    for j in range(1, n + 1):
+        ax, ay, ux, uy, inv_uu, lo_x, hi_x, lo_y, hi_y = link_box(px, py, j - 1, pad)
+        for p in range(n + 1):
+            ox, oy = px[p], py[p]
+            if not counted(p, j, n) or outside(ox, oy, lo_x, hi_x, lo_y, hi_y):
+                continue
+            w, _, ex, ey, sp, _ = closest(ax, ay, ux, uy, inv_uu, ox, oy, rr)
+            if not w >= margin:
+                margin = w
+            v, d1, _ = barrier(w, beta, k)
+            total += v
+            add_link_grad(gp, j - 1, d1, sp, ex, ey)
+            gp[0, p] -= d1 * ex
+            gp[1, p] -= d1 * ey
+        for i in range(j + 2, n + 1):   # a jumped step: link j across a link i not next to it
+            if crossing(ax, ay, ax + ux, ay + uy, px[i - 1], py[i - 1], px[i], py[i]):
+                margin = min(margin, -0.5 * rr * rr)
+    return total, margin
+
+
+@njit(inline="always", **_JIT)
+def _col(l, r, px, py, tp, rt):
+    """dP_r/dq_l = a_l rot90(P_r - P_l) + b_l u_l (MATH.md section 10), 0 unless joint l comes
+    before point r; the rates (a_l, b_l) at tp[rt + 2 l:] (rt < 0: all revolute, a = 1, b = 0)."""
+    if l >= r:
+        return 0.0, 0.0
+    if rt < 0:
+        return -(py[r] - py[l]), px[r] - px[l]
+    ra, rl = tp[rt + 2 * l], tp[rt + 2 * l + 1]
+    if rl == 0.0:
+        return -ra * (py[r] - py[l]), ra * (px[r] - px[l])
+    ux, uy = px[l + 1] - px[l], py[l + 1] - py[l]
+    inv = rl / np.sqrt(ux * ux + uy * uy)
+    return ux * inv, uy * inv
+
+
+@njit(**_JIT)
+def _cross_blocks(n, px, py, tp, rt, p, c, m00, m01, m10, m11, hess):
+    """hess += D_p^T M D_c + D_c^T M^T D_p for the 2 x 2 block M = d2/dP_p dP_c. O(n^2)."""
+    for a in range(max(p, c)):
+        pax, pay = _col(a, p, px, py, tp, rt)
+        cax, cay = _col(a, c, px, py, tp, rt)
+        for b in range(max(p, c)):
+            pbx, pby = _col(b, p, px, py, tp, rt)
+            cbx, cby = _col(b, c, px, py, tp, rt)
+            hess[a, b] += (pax * (m00 * cbx + m01 * cby) + pay * (m10 * cbx + m11 * cby)
+                           + cax * (m00 * pbx + m10 * pby) + cay * (m01 * pbx + m11 * pby))
+
+
+@njit(**_JIT)
+def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
+    """hb += scale * the blocks within a link and of a point alone; hess += scale * the blocks
+    between a point and the link's ends, pulled back here (module docstring)."""
+    n = q.shape[0]
+    rr, beta, k, pad = tp[o], tp[o + 1] * scale, tp[o + 2], tp[o + 3]
+    rt = o + 5 if tp[o + 4] != 0.0 else -1
+    for j in range(1, n + 1):
+        ax, ay, ux, uy, inv_uu, lo_x, hi_x, lo_y, hi_y = link_box(px, py, j - 1, pad)
+        for p in range(n + 1):
+            ox, oy = px[p], py[p]
+            if not counted(p, j, n) or outside(ox, oy, lo_x, hi_x, lo_y, hi_y):
+                continue
+            w, _, ex, ey, sp, interior = closest(ax, ay, ux, uy, inv_uu, ox, oy, rr)
+            _, c1, c2 = barrier(w, beta, k)
+            if c1 == 0.0 and c2 == 0.0:
+                continue
+            ch = -c1 * inv_uu if interior else 0.0
+            s0 = 1.0 - sp
+            link_blocks(j - 1, c1, c2, ch, ex, ey, ux, uy, s0, sp, hb)
+            # P_p alone: kappa = -1, f = -u
+            hb[p, 0] += c2 * ex * ex + c1 + ch * ux * ux
+            hb[p, 1] += c2 * ex * ey + ch * ux * uy
+            hb[p, 2] += c2 * ey * ey + c1 + ch * uy * uy
+            # P_p against each end c of the link: c2 kp kc e e^T + c1 kp kc I + ch f_p f_c^T
+            for end in range(2):
+                kc = s0 if end == 0 else sp
+                fx = -ex + s0 * ux if end == 0 else ex + sp * ux
+                fy = -ey + s0 * uy if end == 0 else ey + sp * uy
+                _cross_blocks(n, px, py, tp, rt, p, j - 1 + end,
+                              -c2 * kc * ex * ex - c1 * kc - ch * ux * fx,
+                              -c2 * kc * ex * ey - ch * ux * fy,
+                              -c2 * kc * ey * ex - ch * uy * fx,
+                              -c2 * kc * ey * ey - c1 * kc - ch * uy * fy, hess)
+
+
+def pack(n_links: int, link_radius=0.0, beta=1.0, rho=np.inf, rates=None) -> np.ndarray:
+    """The term's parameters; empty (inactive) when no two links are apart by two (n < 3).
+    rates: (n, 2) of each joint's (d angle/dq, d length/dq) (:mod:`armnav.joints`), None for
+    an all-revolute arm."""
+    if n_links < 3:
+        return np.zeros(0)
+    rr = 2.0 * float(link_radius)
+    head = [rr, beta, inverse_range(float(rho), rr), rr + rho]
+    if rates is None:
+        return np.array(head + [0.0])
+    rates = np.asarray(rates, float).reshape(n_links, 2)
+    return np.concatenate([head, [1.0], rates.ravel()])
