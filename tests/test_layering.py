@@ -34,7 +34,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("math", ["armnav.joints.*", "armnav.kinematics", "armnav.chain.*", "armnav.obstacles", "armnav.speed_limit",
               "armnav.switching", "armnav.terms.*", "armnav.lyapunov", "armnav.dynamics"]),
     ("integrators", ["armnav.integrators.*"]),
-    ("problem", ["armnav.scenario", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",
+    ("problem", ["armnav.scenario", "armnav.ompl_problems", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",
                  "armnav.sampling", "armnav.stats", "armnav.tunespec",
                  "armnav.physics.spec", "armnav.run_options", "armnav.arms", "armnav.arms.scenario",
                  "armnav.arms.model", "armnav.arms.dynamics"]),
