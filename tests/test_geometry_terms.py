@@ -352,3 +352,49 @@ def test_angle_ranges_are_the_box_form_and_the_paper_joint_1_exactly():
                                                   np.zeros((2, 2)))[0], rtol=1e-12)
     with pytest.raises(ValueError, match="`angle_limits`"):
         joint_limits.pack_ranges([[1.0, 0.5]], tau[:2])
+
+
+# -- composed through the seam: a run keeps clear of a wall --------------------------------------------
+
+def _wall_distances(angles, lengths, wall):
+    """Per sample, the distance from the arm's links to the wall segment (0 if one crosses it)."""
+    out = []
+    for q in angles:
+        px, py = _arm(np.asarray(q), lengths, np.zeros(0, np.int64))
+        d = np.inf
+        for i in range(len(lengths)):
+            a, b = (px[i], py[i]), (px[i + 1], py[i + 1])
+            if bar.crossing(*a, *b, *wall[0], *wall[1]):
+                d = 0.0
+                break
+            d = min(d, _dist_seg(wall[0], a, b), _dist_seg(wall[1], a, b), _dist_seg(a, *wall), _dist_seg(b, *wall))
+        out.append(d)
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_a_wall_composed_through_the_seam_is_never_crossed():
+    """A wall across the path the arm takes without it: with the wall term composed into L_p
+    (``Term.with_params``; scipy's path, which compiles only the composition), no link comes
+    within the wall's safety at any sample (recomputed from the angles), and the proof holds."""
+    import armnav
+    from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+    from armnav.terms import TERMS, Term
+    lengths = np.full(3, 2.0)
+    sc = Scenario(arm=Arm(base=(0.0, 0.0), lengths=tuple(lengths), initial_angles=(1.2, -0.6, -0.6),
+                          link1_limit=0.2, joint_max=2.8),
+                  landmarks=(), target=Landmark((-3.0, 3.5), 0.3, 0.05),
+                  control=Control(xi=0.01, gain=0.05, tau=1e-4, switching="reach"),
+                  simulation=Simulation(t_final=30.0))
+    free = armnav.simulate(sc, method="scipy")
+    tip = np.array([_arm(q, lengths, np.zeros(0, np.int64)) for q in free.angles])[:, :, -1]   # (k, 2)
+    d = tip[-1] - tip[0]
+    normal = np.array([-d[1], d[0]]) / np.hypot(*d)
+    mid = tip[len(tip) // 2]
+    wall = np.array([mid - 0.6 * normal, mid + 0.6 * normal])   # across the free path, halfway
+    assert np.min(_wall_distances(free.angles, lengths, wall)) == 0.0   # without the term: through it
+    safety = 0.05
+    term = Term.with_params("walls", walls, walls.pack([wall], safety=safety, beta=0.05, rho=1.0))
+    res = armnav.simulate(sc, method="scipy", terms=TERMS + (term,))
+    assert res.proof_ok, res.message
+    assert np.min(_wall_distances(res.angles, lengths, wall)) > safety

@@ -90,6 +90,15 @@ class Term:
         return cls(name, mod.value_grad, mod.hess_dense, mod.pack, separable,
                    active or (lambda model: True), space)
 
+    @classmethod
+    def with_params(cls, name: str, mod, params, space: str = "task") -> "Term":
+        """A term of module ``mod`` with its parameters already packed, the same for every model
+        (the geometric terms of MATH.md section 12, composed through ``simulate(..., terms=...)``
+        until the scenario carries them): ``Term.with_params("walls", walls, walls.pack(...))``."""
+        params = np.asarray(params, float)
+        return cls(name, mod.value_grad, mod.hess_dense, lambda model: params, separable=False,
+                   active=lambda model: params.size > 0, space=space)
+
 
 # the bracket's joint-space terms, in the order they are summed
 TERMS: tuple[Term, ...] = (
