@@ -19,8 +19,10 @@ are apart is skipped. The margin is the smallest W evaluated, <= 0 when two non-
 links properly cross (a jumped step).
 
 Parameters (``pack``): ``[2r, beta, k, pad, 0]`` for an all-revolute arm, else ``[.., 1,
-a_1, b_1, .., a_n, b_n]`` the joints' rates (k = 1/W_c or 0, pad = 2r + range). Cost: O(n^2)
-box tests, and per pair near: O(1), its cross blocks O(n^2).
+a_1, b_1, .., a_n, b_n]`` the joints' rates (k = 1/W_c or 0, pad = 2r + range), then the
+Hessian's scratch (written by ``hess_dense``, as :mod:`armnav.terms.arms` writes the other arms'
+disks into its parameters): room for every pair's blocks and a (2, n+1) work array. Cost: O(n^2)
+box tests; the Hessian's cross blocks O(n (pairs near + n)).
 """
 
 from __future__ import annotations
@@ -85,26 +87,21 @@ def _col(l, r, px, py, tp, rt):
     return ux * inv, uy * inv
 
 
-@njit(**_JIT)
-def _cross_blocks(n, px, py, tp, rt, p, c, m00, m01, m10, m11, hess):
-    """hess += D_p^T M D_c + D_c^T M^T D_p for the 2 x 2 block M = d2/dP_p dP_c. O(n^2)."""
-    for a in range(max(p, c)):
-        pax, pay = _col(a, p, px, py, tp, rt)
-        cax, cay = _col(a, c, px, py, tp, rt)
-        for b in range(max(p, c)):
-            pbx, pby = _col(b, p, px, py, tp, rt)
-            cbx, cby = _col(b, c, px, py, tp, rt)
-            hess[a, b] += (pax * (m00 * cbx + m01 * cby) + pay * (m10 * cbx + m11 * cby)
-                           + cax * (m00 * pbx + m10 * pby) + cay * (m01 * pbx + m11 * pby))
+REC = 10   # a near pair's record in the scratch: p, a (link's first end), M_pa (4), M_pb (4)
 
 
 @njit(**_JIT)
 def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     """hb += scale * the blocks within a link and of a point alone; hess += scale * the blocks
-    between a point and the link's ends, pulled back here (module docstring)."""
+    between a point and the link's ends, D^T H D pulled back here (module docstring): the near
+    pairs' blocks are kept in the term's scratch (``pack``), then for each joint l one pass
+    Y = H D_l over them and the suffix sums of :func:`armnav.terms.chain.pull_back_hess`:
+    O(n^2) box tests and O(n (pairs near + n)), not O(n^2) per pair."""
     n = q.shape[0]
     rr, beta, k, pad = tp[o], tp[o + 1] * scale, tp[o + 2], tp[o + 3]
     rt = o + 5 if tp[o + 4] != 0.0 else -1
+    rec0 = o + 5 + (2 * n if rt >= 0 else 0)
+    near = 0
     for j in range(1, n + 1):
         ax, ay, ux, uy, inv_uu, lo_x, hi_x, lo_y, hi_y = link_box(px, py, j - 1, pad)
         for p in range(n + 1):
@@ -122,16 +119,58 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
             hb[p, 0] += c2 * ex * ex + c1 + ch * ux * ux
             hb[p, 1] += c2 * ex * ey + ch * ux * uy
             hb[p, 2] += c2 * ey * ey + c1 + ch * uy * uy
-            # P_p against each end c of the link: c2 kp kc e e^T + c1 kp kc I + ch f_p f_c^T
+            # P_p against each end of the link: c2 kp kc e e^T + c1 kp kc I + ch f_p f_c^T (kp = -1, f_p = -u)
+            r = rec0 + REC * near
+            tp[r] = p
+            tp[r + 1] = j - 1
             for end in range(2):
                 kc = s0 if end == 0 else sp
                 fx = -ex + s0 * ux if end == 0 else ex + sp * ux
                 fy = -ey + s0 * uy if end == 0 else ey + sp * uy
-                _cross_blocks(n, px, py, tp, rt, p, j - 1 + end,
-                              -c2 * kc * ex * ex - c1 * kc - ch * ux * fx,
-                              -c2 * kc * ex * ey - ch * ux * fy,
-                              -c2 * kc * ey * ex - ch * uy * fx,
-                              -c2 * kc * ey * ey - c1 * kc - ch * uy * fy, hess)
+                b = r + 2 + 4 * end
+                tp[b] = -c2 * kc * ex * ex - c1 * kc - ch * ux * fx
+                tp[b + 1] = -c2 * kc * ex * ey - ch * ux * fy
+                tp[b + 2] = -c2 * kc * ey * ex - ch * uy * fx
+                tp[b + 3] = -c2 * kc * ey * ey - c1 * kc - ch * uy * fy
+            near += 1
+    if near == 0:
+        return
+    yx = rec0 + REC * n * (n + 1)   # Y (2, n+1) after the records' room
+    yy = yx + n + 1
+    for l in range(n):
+        for i in range(n + 1):
+            tp[yx + i] = 0.0
+            tp[yy + i] = 0.0
+        for m in range(near):
+            r = rec0 + REC * m
+            p, a = int(tp[r]), int(tp[r + 1])
+            dpx, dpy = _col(l, p, px, py, tp, rt)
+            for end in range(2):
+                c = a + end
+                b = r + 2 + 4 * end
+                dcx, dcy = _col(l, c, px, py, tp, rt)
+                tp[yx + p] += tp[b] * dcx + tp[b + 1] * dcy        # Y_p += M D_c
+                tp[yy + p] += tp[b + 2] * dcx + tp[b + 3] * dcy
+                tp[yx + c] += tp[b] * dpx + tp[b + 2] * dpy        # Y_c += M^T D_p
+                tp[yy + c] += tp[b + 1] * dpx + tp[b + 3] * dpy
+        sx = 0.0
+        sy = 0.0
+        sc = 0.0
+        for j in range(n - 1, -1, -1):   # hess[j, l] += sum_{k > j} D_kj . Y_k
+            kk = j + 1
+            sx += tp[yx + kk]
+            sy += tp[yy + kk]
+            sc += px[kk] * tp[yy + kk] - py[kk] * tp[yx + kk]
+            if rt < 0:
+                hess[j, l] += sc - (px[j] * sy - py[j] * sx)
+                continue
+            ra, rl = tp[rt + 2 * j], tp[rt + 2 * j + 1]
+            if rl == 0.0:
+                hess[j, l] += ra * (sc - (px[j] * sy - py[j] * sx))
+            else:
+                ux, uy = px[j + 1] - px[j], py[j + 1] - py[j]
+                inv = rl / np.sqrt(ux * ux + uy * uy)
+                hess[j, l] += inv * (ux * sx + uy * sy)
 
 
 def pack(n_links: int, link_radius=0.0, beta=1.0, rho=np.inf, rates=None) -> np.ndarray:
@@ -142,7 +181,8 @@ def pack(n_links: int, link_radius=0.0, beta=1.0, rho=np.inf, rates=None) -> np.
         return np.zeros(0)
     rr = 2.0 * float(link_radius)
     head = [rr, beta, inverse_range(float(rho), rr), rr + rho]
+    scratch = np.zeros(REC * n_links * (n_links + 1) + 2 * (n_links + 1))   # hess_dense's work
     if rates is None:
-        return np.array(head + [0.0])
+        return np.concatenate([head, [0.0], scratch])
     rates = np.asarray(rates, float).reshape(n_links, 2)
-    return np.concatenate([head, [1.0], rates.ravel()])
+    return np.concatenate([head, [1.0], rates.ravel(), scratch])
