@@ -21,7 +21,8 @@ links properly cross (a jumped step).
 Parameters (``pack``): ``[2r, beta, k, pad, 0]`` for an all-revolute arm, else ``[.., 1,
 a_1, b_1, .., a_n, b_n]`` the joints' rates (k = 1/W_c or 0, pad = 2r + range), then the
 Hessian's scratch (written by ``hess_dense``, as :mod:`armnav.terms.arms` writes the other arms'
-disks into its parameters): room for every pair's blocks and a (2, n+1) work array. Cost: O(n^2)
+disks into its parameters): room for every pair's blocks, then a (2, n+1) work array (any chain)
+or the grid (n+1, n+1, 9) of the all-revolute arm's O(n^2) pull-back. Cost: O(n^2)
 box tests; the Hessian's cross blocks O(n (pairs near + n)).
 """
 
@@ -135,6 +136,9 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
             near += 1
     if near == 0:
         return
+    if rt < 0:
+        _revolute_cross(n, px, py, tp, rec0, near, hess)
+        return
     yx = rec0 + REC * n * (n + 1)   # Y (2, n+1) after the records' room
     yy = yx + n + 1
     for l in range(n):
@@ -173,6 +177,65 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
                 hess[j, l] += inv * (ux * sx + uy * sy)
 
 
+@njit(inline="always", **_JIT)
+def _cell(tp, g, n, k1, k2, x1, y1, x2, y2, m00, m01, m10, m11):
+    """Add to grid cell (k1, k2) the coefficients of [j < k1][l < k2] (P_k1 - P_j)^T N (P_k2 - P_l),
+    N = rot90^T M rot90: s0 = P_k1^T N P_k2, a = N^T P_k1, b = N P_k2 and N."""
+    n00, n01, n10, n11 = m11, -m10, -m01, m00   # rot90^T M rot90
+    c = g + 9 * (k1 * (n + 1) + k2)
+    bx, by = n00 * x2 + n01 * y2, n10 * x2 + n11 * y2
+    tp[c] += x1 * bx + y1 * by
+    tp[c + 1] += n00 * x1 + n10 * y1
+    tp[c + 2] += n01 * x1 + n11 * y1
+    tp[c + 3] += bx
+    tp[c + 4] += by
+    tp[c + 5] += n00
+    tp[c + 6] += n01
+    tp[c + 7] += n10
+    tp[c + 8] += n11
+
+
+@njit(**_JIT)
+def _revolute_cross(n, px, py, tp, rec0, near, hess):
+    """The cross blocks of an all-revolute arm in O(n^2 + pairs): with D_kj = rot90(P_k - P_j)
+    (j < k), each block M between points k1, k2 adds [j < k1][l < k2] (P_k1 - P_j)^T N (P_k2 - P_l)
+    to hess[j, l], bilinear in (P_j, P_l): its four coefficients go to grid cell (k1, k2),
+    a two-dimensional suffix sum gathers those with k1 > j, k2 > l, and each entry is then O(1)."""
+    g = rec0 + REC * near      # the grid (n+1, n+1, 9) after the records in use
+    size = 9 * (n + 1) * (n + 1)
+    for i in range(size):
+        tp[g + i] = 0.0
+    for m in range(near):
+        r = rec0 + REC * m
+        p, a = int(tp[r]), int(tp[r + 1])
+        for end in range(2):
+            c = a + end
+            b = r + 2 + 4 * end
+            m00, m01, m10, m11 = tp[b], tp[b + 1], tp[b + 2], tp[b + 3]
+            _cell(tp, g, n, p, c, px[p], py[p], px[c], py[c], m00, m01, m10, m11)   # D_p^T M D_c
+            _cell(tp, g, n, c, p, px[c], py[c], px[p], py[p], m00, m10, m01, m11)   # D_c^T M^T D_p
+    w = n + 1
+    for k1 in range(n, -1, -1):   # suffix sums: cell (k1, k2) <- sum over k1' >= k1, k2' >= k2
+        for k2 in range(n, -1, -1):
+            c = g + 9 * (k1 * w + k2)
+            for v in range(9):
+                acc = tp[c + v]
+                if k1 < n:
+                    acc += tp[c + 9 * w + v]
+                if k2 < n:
+                    acc += tp[c + 9 + v]
+                if k1 < n and k2 < n:
+                    acc -= tp[c + 9 * w + 9 + v]
+                tp[c + v] = acc
+    for j in range(n):
+        xj, yj = px[j], py[j]
+        for l in range(n):
+            c = g + 9 * ((j + 1) * w + l + 1)
+            xl, yl = px[l], py[l]
+            hess[j, l] += (tp[c] - tp[c + 1] * xl - tp[c + 2] * yl - xj * tp[c + 3] - yj * tp[c + 4]
+                           + xj * (tp[c + 5] * xl + tp[c + 6] * yl) + yj * (tp[c + 7] * xl + tp[c + 8] * yl))
+
+
 def pack(n_links: int, link_radius=0.0, beta=1.0, rho=np.inf, rates=None) -> np.ndarray:
     """The term's parameters; empty (inactive) when no two links are apart by two (n < 3).
     rates: (n, 2) of each joint's (d angle/dq, d length/dq) (:mod:`armnav.joints`), None for
@@ -181,7 +244,8 @@ def pack(n_links: int, link_radius=0.0, beta=1.0, rho=np.inf, rates=None) -> np.
         return np.zeros(0)
     rr = 2.0 * float(link_radius)
     head = [rr, beta, inverse_range(float(rho), rr), rr + rho]
-    scratch = np.zeros(REC * n_links * (n_links + 1) + 2 * (n_links + 1))   # hess_dense's work
+    m = n_links + 1
+    scratch = np.zeros(REC * n_links * m + max(2 * m, 9 * m * m))   # hess_dense's: the pairs' records, then Y or the grid
     if rates is None:
         return np.concatenate([head, [0.0], scratch])
     rates = np.asarray(rates, float).reshape(n_links, 2)
