@@ -1,7 +1,9 @@
 """The wall barrier term (MATH.md section 12): a wall is a segment [C, D], the polygon of two
 vertices and one edge, so its value, gradient and Hessian are :mod:`armnav.terms.polygons`'
 (every joint P_1..P_n against the segment, both ends against every link, each as beta psi(W)
-with its range). Only the packing differs: no convexity, no inside.
+with its range). Only the packing differs: no convexity, no inside. Walls given as a polyline
+(the horn's channel) share their ends: such an end is a vertex of both, so it is kept from each
+link twice (twice the weight there, the same domain).
 
 Parameters (``pack``): those of :mod:`armnav.terms.polygons`, V = 2 per wall.
 """
