@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from armnav.ompl_problems import problem
-from armnav.terms import chain as ch
+from armnav.scenario.ompl_problems import problem
+from armnav.terms import chain_rule as ch
 from armnav.terms import polygons, self_collision, walls, workspace
 
 

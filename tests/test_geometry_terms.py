@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from armnav.terms import barrier as bar
-from armnav.terms import chain as ch
+from armnav.terms import chain_rule as ch
 from armnav.terms import joint_limits, polygons, self_collision, walls, workspace
 
 # revolute 0, prismatic 1 (armnav.joints.BUILTIN), with their rates (d angle/dq, d length/dq)
@@ -378,7 +378,7 @@ def test_a_wall_composed_through_the_seam_is_never_crossed():
     (``Term.with_params``; scipy's path, which compiles only the composition), no link comes
     within the wall's safety at any sample (recomputed from the angles), and the proof holds."""
     import armnav
-    from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+    from armnav.scenario.schema import Arm, Control, Landmark, Scenario, Simulation
     from armnav.terms import TERMS, Term
     lengths = np.full(3, 2.0)
     sc = Scenario(arm=Arm(base=(0.0, 0.0), lengths=tuple(lengths), initial_angles=(1.2, -0.6, -0.6),

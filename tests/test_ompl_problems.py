@@ -1,4 +1,4 @@
-"""OMPL's planar problems (armnav.ompl_problems) against the facts of their published geometry:
+"""OMPL's planar problems (armnav.scenario.ompl_problems) against the facts of their published geometry:
 sizes and positions from OMPL's demo sources, convex polygons, and a start (and horn's goal)
 that is valid by OMPL's rules, checked here by an independent segment-distance computation
 (plain NumPy, nothing of armnav's geometry)."""
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from armnav.errors import ScenarioError
-from armnav.ompl_problems import PROBLEMS, constricted, corridor, horn, problem
+from armnav.support.errors import ScenarioError
+from armnav.scenario.ompl_problems import PROBLEMS, constricted, corridor, horn, problem
 
 
 def _point_segment(p, a, b):

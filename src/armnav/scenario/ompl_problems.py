@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import integer
-from .errors import ScenarioError
+from ..support.checks import integer
+from ..support.errors import ScenarioError
 
 BOX = 1.25            # the PolyWorld's side (corridor, constricted)
 GOAL_TOLERANCE = 1e-3  # PlanarManipulatorIKGoal's threshold (the demo's setThreshold)

@@ -13,14 +13,14 @@ A task-space term whose pairs couple points that need not be neighbours: the gra
 gp as usual (so the chain rule adds the positions' second derivative), the Hessian's blocks
 within link j and of P_k alone go to hb, and the blocks between P_k and link j's ends are
 added into joint space here, D_k^T H_kc D_c + D_c^T H_ck D_k (D the columns of
-:mod:`armnav.terms.chain`). The pair formulas are section 11's (both the point and the link
+:mod:`armnav.terms.chain_rule`). The pair formulas are section 11's (both the point and the link
 move, :func:`armnav.terms.obstacles.segment_disk`'s). A pair whose boxes, grown by 2r + range,
 are apart is skipped. The margin is the smallest W evaluated, <= 0 when two non-neighbouring
 links properly cross (a jumped step).
 
 Parameters (``pack``): ``[2r, beta, k, pad, 0]`` for an all-revolute arm, else ``[.., 1,
 a_1, b_1, .., a_n, b_n]`` the joints' rates (k = 1/W_c or 0, pad = 2r + range), then the
-Hessian's scratch (written by ``hess_dense``, as :mod:`armnav.terms.arms` writes the other arms'
+Hessian's scratch (written by ``hess_dense``, as :mod:`armnav.terms.composite` writes the other arms'
 disks into its parameters): room for every pair's blocks, then a (2, n+1) work array (any chain)
 or the grid (n+1, n+1, 9) of the all-revolute arm's O(n^2) pull-back. Cost: O(n^2)
 box tests; the Hessian's cross blocks O(n (pairs near + n)).
@@ -96,7 +96,7 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     """hb += scale * the blocks within a link and of a point alone; hess += scale * the blocks
     between a point and the link's ends, D^T H D pulled back here (module docstring): the near
     pairs' blocks are kept in the term's scratch (``pack``), then for each joint l one pass
-    Y = H D_l over them and the suffix sums of :func:`armnav.terms.chain.pull_back_hess`:
+    Y = H D_l over them and the suffix sums of :func:`armnav.terms.chain_rule.pull_back_hess`:
     O(n^2) box tests and O(n (pairs near + n)), not O(n^2) per pair."""
     n = q.shape[0]
     rr, beta, k, pad = tp[o], tp[o + 1] * scale, tp[o + 2], tp[o + 3]
