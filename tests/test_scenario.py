@@ -40,11 +40,32 @@ def test_degrees_are_offered():
 
 
 def test_lists_for_per_joint_values():
+    """A list gives each joint (each margin) its own value, in chain order, through the loader,
+    the TOML writer and the model the integrators run."""
+    import numpy as np
+    from armnav.lyapunov import joint_velocity
+    from armnav.model import Model
+    from armnav.scenario import joint_box
+    gains, taus = [0.05, 0.06, 0.07, 0.08, 0.09, 0.1], [1e-5 * (k + 1) for k in range(7)]
+    jmax = [2.7, 2.75, 2.8, 2.85, 2.9]          # all above the paper's |phi_i(0)| <= 5 pi / 6
     d = base()
-    d["control"]["gain"] = [0.05] * 6
-    d["control"]["tau"] = [1e-5] * 7
-    d["arm"]["joint_max"] = [8 * math.pi / 9] * 5
-    from_dict(d)
+    d["control"]["gain"], d["control"]["tau"], d["arm"]["joint_max"] = gains, taus, jmax
+    sc = from_dict(d)
+    assert sc.control.gain == tuple(gains) and sc.control.tau == tuple(taus) and sc.arm.joint_max == tuple(jmax)
+    assert from_dict(tomllib.loads(sc.to_toml())) == sc                    # the lists survive the file
+    np.testing.assert_array_equal(joint_box(sc.arm)[1:, 1], jmax)
+    model, paper = Model.from_scenario(sc), Model.from_scenario(from_dict(base()))
+    np.testing.assert_array_equal(model.gain, gains)
+    np.testing.assert_array_equal(model.tau, taus)
+    np.testing.assert_array_equal(model.joint_max, jmax)
+    # eq. 12 joint by joint: with the barriers' weights the paper's, only the gains differ, so
+    # each joint's rate is the paper's times its own gain / 0.05
+    d = base()
+    d["control"]["gain"] = gains
+    mixed = Model.from_scenario(from_dict(d))
+    phi = np.array(sc.arm.initial_angles)
+    np.testing.assert_allclose(joint_velocity(mixed, 1, phi) / joint_velocity(paper, 1, phi),
+                               np.array(gains) / 0.05, rtol=1e-12)
 
 
 def mutate(path, value):
