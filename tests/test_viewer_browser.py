@@ -132,10 +132,11 @@ def test_slider_moves_the_arm(view):
     assert start != end
     first = np.array([[float(v) for v in p.split(",")] for p in start.split()])
     assert first.shape == (7, 2)
+    assert view.testid("clock").text_content().startswith("t =     0.000   mode 1: heading to LM1")
     view.page.keyboard.press("ArrowRight")
     assert view.arm() != start
     assert slider.input_value() == "1"
-    assert "t =     0.000" in view.testid("clock").text_content() or run["t"][1] > 0
+    assert run["t"][1] > 0 and view.testid("clock").text_content().startswith(f"t = {run['t'][1]:9.3f}   mode ")
     # the drawn start pose is frame 0 of the run, mapped to the screen to scale
     flat = np.array(run["joint_positions"][0]).reshape(-1, 2)
     lengths_px = np.hypot(*np.diff(first, axis=0).T)
