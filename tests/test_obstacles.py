@@ -251,15 +251,16 @@ def test_toml_round_trip_with_obstacles(tmp_path):
 
 
 def test_rk4_refuses_to_enter_an_obstacle():
-    # a coarse RK4 step would jump the arm into the obstacle: it must refuse, not return that
+    """A stage of RK4 inside the obstacle (every joint margin still positive) is refused,
+    naming the link and the obstacle, not returned. At dt = 4e-4 the switch to LM3 (eta = 0.5,
+    joint speeds ~1e3 rad/s near t = 0.516) carries link 6 into IN_THE_WAY's disk; at dt >= 1e-3
+    the same stage first breaks joint 1's limit, which is another refusal."""
     from armnav.errors import DomainError
-    sc = _with(IN_THE_WAY)
-    try:
-        r = armnav.simulate(sc, method="rk4", dt=0.002, t_final=1.0)
-    except DomainError as exc:
-        assert "obstacles[0]" in str(exc) or "domain D" in str(exc)
-    else:
-        assert r.clearance_kept
+    with pytest.raises(DomainError) as caught:
+        armnav.simulate(_with(IN_THE_WAY), method="rk4", dt=4e-4, t_final=0.6)
+    exc = caught.value
+    assert "would hit obstacles[0] with link 6 at t = 0.51" in str(exc) and "domain D" not in str(exc), exc
+    assert exc.joint == 6 and exc.constraint == "W_6,1 > 0 (obstacles[0])"
 
 
 def _cli(*args, cwd):
