@@ -133,8 +133,18 @@ def test_names_too_long_and_a_full_disk_are_refused_before_the_work(tmp_path, ca
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
 def test_an_unwritable_folder_is_refused_before_the_work(tmp_path, capsys, no_work):
+    """CI runs as root, who may write in a folder of mode 0500: the folder that every user
+    fails to write in is one in sysfs (no new entries, root's included; read-only in a
+    container). A user without root's override also meets the 0500 folder."""
+    target = Path("/sys") / f"armnav-test-{os.getpid()}" / "out"
+    with pytest.raises(OSError):
+        os.mkdir(target.parent)              # the premise: nobody can make it, root included
+    assert main(["run", "--out", str(target)] + FAST) == 2
+    assert f"`--out` {str(target)!r}: " in one_error_line(capsys)
+    assert not target.parent.exists()
+    if os.geteuid() == 0:
+        return
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
