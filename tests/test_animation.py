@@ -1,5 +1,6 @@
 """The animation: the time warp, frames from dense output, GIF/MP4 files, the CLI path."""
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +114,60 @@ def test_mp4_only_with_ffmpeg(tmp_path, short_run, monkeypatch):
     with pytest.raises(armnav.ScenarioError, match="ffmpeg"):
         animation.animate(short_run, tmp_path / "o.gif", fps=4, duration=1, dpi=40, mp4=True)
     assert not (tmp_path / "o.gif").exists()
+
+
+FAKE_FFMPEG = """#!/bin/sh
+# a stand-in for ffmpeg (CI has none): records its arguments and the raw frames on its stdin,
+# then writes its output file (the last argument), as ffmpeg would
+printf '%s\\n' "$@" > '{log}/args'
+cat > '{log}/frames.raw'
+for out; do :; done
+printf 'MP4 from the fake ffmpeg\\n' > "$out"
+"""
+
+
+@pytest.mark.process   # the fake ffmpeg (a shell script)
+def test_mp4_writer_pipes_every_frame_to_ffmpeg(tmp_path, short_run, monkeypatch):
+    """The MP4 path without ffmpeg: a fake ffmpeg on the PATH shows what armnav gives it (raw
+    RGBA frames of the GIF's size at the GIF's rate, every frame and the held last one, into a
+    temporary name beside m.mp4) and that the file it writes becomes m.mp4."""
+    bin_dir, log, out_dir = tmp_path / "bin", tmp_path / "log", tmp_path / "out"
+    for d in (bin_dir, log, out_dir):
+        d.mkdir()
+    fake = bin_dir / "ffmpeg"
+    fake.write_text(FAKE_FFMPEG.format(log=log))
+    fake.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}")
+    assert animation.mp4_available()
+    fps, duration = 4, 1.5
+    out = animation.animate(short_run, out_dir / "m.gif", fps=fps, duration=duration, dpi=40)
+    assert out == [out_dir / "m.gif", out_dir / "m.mp4"]
+    assert sorted(p.name for p in out_dir.iterdir()) == ["m.gif", "m.mp4"]        # no temporary left
+    assert (out_dir / "m.mp4").read_text() == "MP4 from the fake ffmpeg\n"
+    args = (log / "args").read_text().splitlines()
+
+    def after(flag):
+        return args[args.index(flag) + 1]
+    assert after("-f") == "rawvideo" and after("-pix_fmt") == "rgba" and after("-i") == "pipe:"
+    assert float(after("-framerate")) == fps and after("-vcodec") == "rawvideo"
+    assert args[-1] != str(out_dir / "m.mp4") and Path(args[-1]).parent == out_dir   # written beside, then renamed
+    assert args[-1].endswith(".mp4") and args[-2] == "-y"
+    encode = args[args.index("pipe:"):]                                      # the output's options
+    assert encode[encode.index("-vcodec") + 1] == "h264" and encode[encode.index("-pix_fmt") + 1] == "yuv420p"
+    with Image.open(out[0]) as gif:
+        size = gif.size
+        first_gif = np.asarray(gif.convert("RGB")).astype(int)
+    w, h = (int(v) for v in after("-s").split("x"))
+    assert (w, h) == size
+    raw = (log / "frames.raw").read_bytes()
+    n_frames, hold = int(round(fps * duration)), int(round(animation.HOLD * fps))
+    assert len(raw) == (n_frames + hold) * w * h * 4
+    frames = np.frombuffer(raw, np.uint8).reshape(n_frames + hold, h, w, 4)
+    assert np.all(frames[:, :, :, 3] == 255)                                   # opaque RGBA
+    assert np.all(frames[n_frames - 1:] == frames[-1])                           # the last frame held
+    assert np.any(frames[0] != frames[n_frames - 1])                             # the arm moves
+    # the first frame is the GIF's first frame (up to the GIF's palette)
+    assert np.mean(np.abs(frames[0, :, :, :3].astype(int) - first_gif)) < 3
 
 
 def test_cli_animate(tmp_path, capsys, monkeypatch):
