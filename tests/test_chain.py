@@ -15,9 +15,10 @@ import armnav
 from armnav.chain import PRISMATIC, REVOLUTE, Chain
 from armnav.lyapunov import joint_margins, lyapunov, lyapunov_gradient, lyapunov_hessian
 from armnav.model import Model
-from armnav.obstacles import clearance_functions
 from armnav.terms import TERMS, Term, compose
 from conftest import obstacles_near
+
+import mathref
 
 
 def _mixed_model(rng, n, m, terms=None):
@@ -48,6 +49,11 @@ def _mixed_model(rng, n, m, terms=None):
                  obstacle_beta=rng.uniform(1e-3, 1.0, m), attractor=("target", "landmark")[int(rng.integers(2))],
                  joint_types=types, fixed_angles=angles, length_limits=limits,
                  **({} if terms is None else {"terms": terms}))
+
+
+def _fixed(model):
+    """Each joint's fixed part (section 10): a revolute joint's length, a prismatic one's angle."""
+    return np.where(np.asarray(model.joint_types) == PRISMATIC, model.fixed_angles, model.lengths)
 
 
 def _central(f, x, h=1e-6):
@@ -90,12 +96,17 @@ def test_each_term_of_a_mixed_chain(seed):
         return model.math.term_values_grads(0.0, y, *args)
     vals, margins, grads = terms(q)
     hess = model.math.term_hessians(0.0, q, *args)
-    # independent values: the barriers of section 10 and the obstacle clearances at the links
-    s = joint_margins(model, q)
+    # independent values (tests/mathref.py, from MATH.md's text): the barriers of section 10 and
+    # the obstacle clearances at the links, and the whole of L_p in every mode
+    s = mathref.margins(q, model.theta, model.joint_max, model.joint_types, model.length_limits)
     assert np.isclose(vals[0], np.sum(model.tau / s), rtol=1e-12)
-    w = clearance_functions(model.chain.positions(q), model.obstacle_centers, model.obstacle_radii)
+    assert np.isclose(margins[0], np.min(s), rtol=1e-12)
+    pts = mathref.chain_positions(model.base, model.joint_types, _fixed(model), q)
+    w = mathref.clearances(pts, model.obstacle_centers, model.obstacle_radii)
     assert np.isclose(vals[1], np.sum(model.obstacle_beta / w), rtol=1e-12)
     assert np.isclose(margins[1], np.min(w), rtol=1e-10)
+    for p in range(1, model.h + 2):
+        assert np.isclose(lyapunov(model, p, q), mathref.model_lyapunov(model, p, q), rtol=1e-11, atol=0), p
     for k in range(len(TERMS)):
         fd = _central(lambda y: terms(y)[0][k], q)
         assert np.max(np.abs(grads[k] - fd)) <= 1e-6 * np.max(np.abs(fd)) + 1e-8 * vals[k], (k, grads[k], fd)
@@ -121,6 +132,8 @@ def test_compiled_positions_are_the_numpy_chain():
         compose.positions(model.phi0, compose.mode_params(model, 1), model.fixed, model.jt, px, py)
         np.testing.assert_allclose(np.column_stack([px, py]), model.chain.positions(model.phi0), rtol=1e-14,
                                    atol=1e-13)
+        ref = mathref.chain_positions(model.base, model.joint_types, _fixed(model), model.phi0)   # eq. 1, section 10
+        np.testing.assert_allclose(np.column_stack([px, py]), ref, rtol=1e-13, atol=1e-12)
         # the end effector's columns: finite differences of X
         fd = _central(lambda y: model.chain.positions(y)[-1], model.phi0)
         cols = model.chain.columns(model.chain.positions(model.phi0), model.phi0)

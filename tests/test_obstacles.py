@@ -24,6 +24,8 @@ from armnav.loading import from_dict
 from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
 from conftest import obstacles_near, run_cli
 
+import mathref
+
 # between LM2 (24, 17) and LM3 (19, 23): the unobstructed end effector passes through it
 IN_THE_WAY = ((21.5, 20.0), 0.8)
 # where links 5 and 6 sweep on the way to LM4: the arm gets trapped (a local minimum)
@@ -86,8 +88,10 @@ def test_gradient_with_obstacles_is_exact(seed):
     big_b, grad_b = obstacle_term(phi)
     fd_b = _central(lambda y: obstacle_term(y)[0], phi)
     assert np.allclose(grad_b, fd_b, rtol=1e-5, atol=1e-7 * max(1.0, abs(big_b)))
-    # and the whole of L_p, every mode
+    # and the whole of L_p, every mode: its value against MATH.md's (tests/mathref.py), its
+    # gradient against central differences
     for p in range(1, model.h + 2):
+        assert np.isclose(lyapunov(model, p, phi), mathref.model_lyapunov(model, p, phi), rtol=1e-11, atol=0)
         g = lyapunov_gradient(model, p, phi)
         fd = _central(lambda y: lyapunov(model, p, y), phi)
         scale = np.max(np.abs(fd)) + 1e-12
@@ -115,6 +119,14 @@ def test_hessian_with_obstacles_is_exact(seed):
     assert np.max(np.abs(hess - fd)) <= 1e-6 * np.max(np.abs(fd))
 
 
+def _independent_distances(result, centers):
+    """(samples, links, obstacles) distances from each centre to each link of the paper's arm
+    at every recorded sample: eq. 1 and the point-segment distance of tests/mathref.py."""
+    arm = paper_example().arm
+    return np.array([mathref.distances(mathref.positions(arm.base, arm.lengths, y), centers)
+                     for y in result.angles])
+
+
 def _with(obstacle, **kw):
     (c, r) = obstacle
     return paper_example().replace(obstacles=(Obstacle(c, r, **kw),))
@@ -128,8 +140,7 @@ def in_the_way():
 def test_unobstructed_path_runs_through_the_obstacle():
     r = armnav.simulate(paper_example(), t_final=5.0)
     c, rad = IN_THE_WAY
-    pts = r.joint_positions()
-    assert np.min(distances(pts, np.array([c]))) < rad - 0.3
+    assert np.min(_independent_distances(r, [c])) < rad - 0.3
     assert r.min_clearance is None and r.clearance is None
 
 
@@ -140,9 +151,10 @@ def test_paper_example_goes_around_an_obstacle(in_the_way):
     assert r.clearance_kept and r.proof_ok
     assert 0 < r.min_clearance < 0.5      # it does pass close: the obstacle was in the way
     assert r.min_clearance == pytest.approx(float(np.min(r.clearance)), abs=1e-9) or r.min_clearance < np.min(r.clearance)
-    # the clearance recomputed from the recorded angles, every link, every sample
+    # the clearance recomputed from the recorded angles, every link, every sample (MATH.md's
+    # formulas in tests/mathref.py, not armnav's)
     c, rad = IN_THE_WAY
-    d = distances(r.joint_positions(), np.array([c])) - rad
+    d = _independent_distances(r, [c]) - rad
     assert np.min(d) > 0
     assert np.min(d) == pytest.approx(r.min_clearance, rel=1e-9)
     s = r.summary()
@@ -174,8 +186,8 @@ def test_obstacle_runs_agree_between_integrators(obstacles, t_final):
     np.testing.assert_allclose(rc.end_effector[-1], rs.end_effector[-1], atol=1e-4)
     assert rc.min_clearance == pytest.approx(rs.min_clearance, rel=1e-3)
     assert rc.proof_ok and rs.proof_ok
-    # an independent clearance: every link and obstacle, every sample of the compiled run
-    d = distances(rc.joint_positions(), np.array([c for c, _ in obstacles])) - np.array([r for _, r in obstacles])
+    # an independent clearance (tests/mathref.py): every link and obstacle, every sample of the compiled run
+    d = _independent_distances(rc, [c for c, _ in obstacles]) - np.array([r for _, r in obstacles])
     assert np.min(d) == pytest.approx(rc.min_clearance, rel=1e-9) and np.min(d) > 0
 
 

@@ -4,9 +4,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import armnav
-from armnav.lyapunov import lyapunov
-from armnav.model import Model
 from conftest import random_scenario
+
+import mathref
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -21,10 +21,20 @@ def test_lyapunov_nonincreasing_and_domain_kept(seed, rule):
     assert r.status in ("reached", "stalled", "timeout"), r.message
     assert r.domain_kept and np.all(r.margin > 0)
     assert r.lyapunov_nonincreasing, r.lyapunov_max_rise
-    # independent recomputation of L_p along the run
-    m = Model.from_scenario(sc)
-    lyap = np.array([lyapunov(m, p, y) for p, y in zip(r.mode, r.angles)])
-    np.testing.assert_allclose(lyap, r.lyapunov, rtol=1e-12)
+    # L_p and the margins along the run, recomputed from the scenario by MATH.md's formulas
+    # (tests/mathref.py: eq. 1, eq. 8, section 9's soft |phi|; no armnav math)
+    arm, ctl = sc.arm, sc.control
+    centers = [d.center for d in sc.landmarks] + [sc.target.center]
+    eta = [d.eta for d in sc.landmarks] + [sc.target.eta]
+    lyap, low = [], []
+    for p, y in zip(r.mode, r.angles):
+        s = mathref.margins(y, arm.link1_limit, [arm.joint_max] * (arm.n - 1))
+        x = mathref.positions(arm.base, arm.lengths, y)[-1]
+        lyap.append(mathref.lyapunov(x, p, centers, eta, ctl.xi, ctl.tau, s))
+        low.append(np.min(s))
+    lyap = np.array(lyap)
+    np.testing.assert_allclose(lyap, r.lyapunov, rtol=1e-11)
+    np.testing.assert_allclose(low, r.margin, rtol=1e-11)
     for p in np.unique(r.mode):
         seg = lyap[r.mode == p]
         assert np.all(np.diff(seg) <= 1e-6 * np.abs(seg[:-1]))

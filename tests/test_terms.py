@@ -2,33 +2,30 @@
 compiled and NumPy paths agree term by term), exact gradient and Hessian against central
 finite differences (hypothesis), and the kernel's per-step L_p against the NumPy functions."""
 
-import math
-
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
 import armnav
-from armnav.kinematics import joint_positions
-from armnav.lyapunov import lyapunov_many
+from armnav.lyapunov import lyapunov, lyapunov_many
 from armnav.model import Model
-from armnav.obstacles import clearance_functions
 from armnav.terms import TERMS, compose
 from test_obstacles import _random_model
+
+import mathref
 
 NAMES = [t.name for t in TERMS]
 
 
 def _reference(model, phi):
-    """Independent NumPy values and gradients of the joint-limit and obstacle terms."""
-    n = model.n
-    a = np.sqrt(phi * phi + 1e-18) - 1e-9                          # soft |phi|
-    s = np.concatenate([[phi[0] - model.theta, math.pi - model.theta - a[0]], model.joint_max - a[1:]])
+    """The joint-limit and obstacle terms' values written from MATH.md (tests/mathref.py:
+    kinematics, margins and clearances of its own, no armnav math)."""
+    s = mathref.margins(phi, model.theta, model.joint_max)
     values = {"joint_limits": float(np.sum(model.tau / s))}
-    pts = joint_positions(model.base, model.lengths, phi)
-    w = clearance_functions(pts, model.obstacle_centers, model.obstacle_radii)     # (n, m)
+    pts = mathref.positions(model.base, model.lengths, phi)
+    w = mathref.clearances(pts, model.obstacle_centers, model.obstacle_radii)     # (n, m)
     values["obstacles"] = float(np.sum(model.obstacle_beta / w)) if model.m else 0.0
     values["moving_obstacles"] = 0.0   # these obstacles are fixed (moving ones: test_moving_obstacles.py)
-    return values, float(np.min(s)), (float(np.min(w)) if model.m else np.inf), n
+    return values, float(np.min(s)), (float(np.min(w)) if model.m else np.inf), model.n
 
 
 def _terms(model, phi):
@@ -62,6 +59,8 @@ def test_each_term_value_gradient_hessian(n, m, seed):
         assert np.max(np.abs(hess[k] - fdh)) <= 1e-5 * hscale + 1e-8 * abs(vals[k]), (name, hess[k], fdh)
         np.testing.assert_allclose(hess[k], hess[k].T, rtol=1e-12, atol=1e-12 * hscale)
     assert np.isclose(margins[0], smin, rtol=1e-13) and (np.isclose(margins[1], wmin, rtol=1e-10) if m else margins[1] == np.inf)
+    for p in range(1, model.h + 2):   # the whole of eq. 8 with them, every mode
+        assert np.isclose(lyapunov(model, p, phi), mathref.model_lyapunov(model, p, phi), rtol=1e-11, atol=0), p
     # only the separable term (joint limits) has a diagonal Hessian
     assert np.count_nonzero(hess[0] - np.diag(np.diag(hess[0]))) == 0
 
