@@ -15,13 +15,13 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.kinematics import joint_positions
-from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
-from armnav.model import Model
-from armnav.obstacles import clearance_functions, distances
+from armnav.core.kinematics import joint_positions
+from armnav.core.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.run.model import Model
+from armnav.core.clearance import clearance_functions, distances
 from armnav.terms import compose
-from armnav.loading import from_dict
-from armnav.scenario import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
+from armnav.scenario.loading import from_dict
+from armnav.scenario.schema import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
 from conftest import obstacles_near, run_cli
 
 import mathref
@@ -267,7 +267,7 @@ def test_rk4_refuses_to_enter_an_obstacle():
     naming the link and the obstacle, not returned. At dt = 4e-4 the switch to LM3 (eta = 0.5,
     joint speeds ~1e3 rad/s near t = 0.516) carries link 6 into IN_THE_WAY's disk; at dt >= 1e-3
     the same stage first breaks joint 1's limit, which is another refusal."""
-    from armnav.errors import DomainError
+    from armnav.support.errors import DomainError
     with pytest.raises(DomainError) as caught:
         armnav.simulate(_with(IN_THE_WAY), method="rk4", dt=4e-4, t_final=0.6)
     exc = caught.value

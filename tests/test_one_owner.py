@@ -47,7 +47,7 @@ def imported(tree) -> set[str]:
 def find_processes(name, tree) -> list[str]:
     """Imports of a process pool or child processes, calls of a wall-clock alarm or fork."""
     owned = ("multiprocessing", "concurrent.futures", "subprocess", "distributed")
-    if name == "executor.py":
+    if name == "studies/executor.py":
         return []
     bad = []
     for mod in imported(tree):
@@ -70,10 +70,10 @@ NUMBER_RULES = ("must be a number", "must be a finite number", "must be finite,"
                 "must be >= 0, got", "must be an integer")
 # number messages that are not a field check: (module, words), each with its reason
 NOT_A_FIELD_CHECK = {
-    ("controller.py", "`t` must be a finite number or None"),   # Controller's call argument (None allowed)
-    ("controller.py", "`phi` must be finite"),                  # arrays, checked whole
-    ("result.py", "times must be a number or a 1-D list"),
-    ("run_options.py", "`t_eval` must be finite"),
+    ("run/controller.py", "`t` must be a finite number or None"),   # Controller's call argument (None allowed)
+    ("run/controller.py", "`phi` must be finite"),                  # arrays, checked whole
+    ("run/result.py", "times must be a number or a 1-D list"),
+    ("run/options.py", "`t_eval` must be finite"),
 }
 
 
@@ -87,7 +87,7 @@ def _message_text(node) -> str:
 
 def find_number_messages(name, tree) -> list[str]:
     """A raise whose message words a scalar number rule (outside checks.py)."""
-    if name == "checks.py":
+    if name == "support/checks.py":
         return []
     bad = []
     for node in walk(tree):
@@ -107,7 +107,7 @@ def test_number_validators_live_in_checks():
 
 def find_joint_box(name, tree) -> list[str]:
     """pi - theta (or pi - link1_limit) outside the joint box's owners."""
-    allowed = {"scenario.py", "terms/joint_limits.py", "joints/revolute.py"}   # the revolute joint's own box
+    allowed = {"scenario/schema.py", "terms/joint_limits.py", "joints/revolute.py"}   # the revolute joint's own box
     if name in allowed:
         return []
     return [f"{name}:{node.lineno}: {ast.unparse(node)}" for node in walk(tree)
@@ -117,10 +117,10 @@ def find_joint_box(name, tree) -> list[str]:
 
 
 def test_the_joint_box_is_computed_once():
-    """[theta, pi - theta] x [-phimax_i, phimax_i] is armnav.scenario.joint_box; the margins of
+    """[theta, pi - theta] x [-phimax_i, phimax_i] is armnav.scenario.schema.joint_box; the margins of
     terms/joint_limits.py and the scenario's own check of its initial angles say it as S_k."""
     bad = found(find_joint_box)
-    assert not bad, "the joint box written again (call armnav.scenario.joint_box):\n" + "\n".join(bad)
+    assert not bad, "the joint box written again (call armnav.scenario.schema.joint_box):\n" + "\n".join(bad)
 
 
 def _strings(tree):
@@ -145,7 +145,7 @@ def _calls(node, name: str) -> bool:
 
 def find_disk_gap(name, tree) -> list[str]:
     """A hypot on either side of a subtraction, outside disk_gap's owners."""
-    allowed = {"switching.py", "integrators/_rodas_kernel.py", "terms/compose.py"}
+    allowed = {"core/switching.py", "integrators/_rodas_kernel.py", "terms/compose.py"}
     if name in allowed:
         return []
     return [f"{name}:{node.lineno}: {ast.unparse(node)}" for node in walk(tree)
@@ -155,15 +155,15 @@ def find_disk_gap(name, tree) -> list[str]:
 
 
 def test_the_disk_gap_is_written_once():
-    """sign * (|X - c| - r) is armnav.switching.disk_gap: a hypot on either side of a
+    """sign * (|X - c| - r) is armnav.core.switching.disk_gap: a hypot on either side of a
     subtraction elsewhere is a second copy (the compiled kernel's numba twin aside)."""
     bad = found(find_disk_gap)
-    assert not bad, "a disk gap written again (call armnav.switching.disk_gap):\n" + "\n".join(bad)
+    assert not bad, "a disk gap written again (call armnav.core.switching.disk_gap):\n" + "\n".join(bad)
 
 
 def find_speed_factor(name, tree) -> list[str]:
     """vmax / ... outside the speed factor's owners."""
-    allowed = {"speed_limit.py", "terms/compose.py", "integrators/_rodas_kernel.py"}
+    allowed = {"core/speed_limit.py", "terms/compose.py", "integrators/_rodas_kernel.py"}
     if name in allowed:
         return []
     return [f"{name}:{node.lineno}: {ast.unparse(node)}" for node in walk(tree)
@@ -171,9 +171,9 @@ def find_speed_factor(name, tree) -> list[str]:
 
 
 def test_the_speed_factor_is_written_once():
-    """min(1, vmax / max|v|) is armnav.speed_limit.speed_scales (numba twin: terms/compose.py)."""
+    """min(1, vmax / max|v|) is armnav.core.speed_limit.speed_scales (numba twin: terms/compose.py)."""
     bad = found(find_speed_factor)
-    assert not bad, "the speed factor written again (call armnav.speed_limit):\n" + "\n".join(bad)
+    assert not bad, "the speed factor written again (call armnav.core.speed_limit):\n" + "\n".join(bad)
 
 
 MARGIN_NAME = re.compile(r"S_(\{[^}]*\}|\d+) = ")
@@ -201,8 +201,8 @@ def test_domain_kept_uses_the_margins_the_integrator_enforces():
     import numpy as np
 
     import armnav
-    from armnav.model import Model
-    from armnav.outcome import failed_result
+    from armnav.run.model import Model
+    from armnav.run.outcome import failed_result
     from armnav.terms.joint_limits import SOFT_ABS, margins_min_many, pack
 
     sc = armnav.paper_example()
@@ -225,7 +225,7 @@ def _isinstance_of(node, words):
 
 def find_number_checks_by_hand(name, tree) -> list[str]:
     """A condition with isinstance(x, bool) beside isinstance(x, (int, float))."""
-    allowed = {"checks.py", "controller.py"}
+    allowed = {"support/checks.py", "run/controller.py"}
     if name in allowed:
         return []
     bad = []
@@ -253,7 +253,7 @@ OUTCOME_OPENINGS = ("reached the target", "stalled in mode", "timeout: still mov
 def find_outcome_sentences(name, tree) -> list[str]:
     """A string opening like one of status.MESSAGES' templates outside status.py (tune's report
     says what counts as a success, which is not an outcome sentence)."""
-    if name == "status.py":
+    if name == "support/status.py":
         return []
     return [f"{name}:{line}: {text[:60]}" for line, text in _strings(tree)
             if text.startswith(OUTCOME_OPENINGS) and "with min margin" not in text]
@@ -279,43 +279,43 @@ def _tree(source: str) -> ast.Module:
 
 # (detector, the module it pretends to be, source, whether the detector must flag it)
 CONTROLS = [
-    (find_processes, "cli.py", "import subprocess", True),
-    (find_processes, "sweep.py", "from concurrent.futures import ProcessPoolExecutor", True),
-    (find_processes, "plan.py", "import multiprocessing.pool", True),
+    (find_processes, "cli/commands.py", "import subprocess", True),
+    (find_processes, "studies/sweep.py", "from concurrent.futures import ProcessPoolExecutor", True),
+    (find_processes, "studies/planner.py", "import multiprocessing.pool", True),
     (find_processes, "viewer/worker.py", "signal.setitimer(signal.ITIMER_REAL, 1.0)", True),
-    (find_processes, "batch.py", "pid = os.fork()", True),
-    (find_processes, "executor.py", "import subprocess\npid = os.fork()", False),
-    (find_processes, "cli.py", "import signal\nsignal.signal(signal.SIGINT, f)", False),
-    (find_number_messages, "scenario.py", 'raise ScenarioError(f"`{name}` must be > 0, got {v}")', True),
-    (find_number_messages, "tune.py", 'raise ValueError("`trials` must be an integer, got 2.5")', True),
-    (find_number_messages, "checks.py", 'raise ScenarioError(f"`{name}` must be > 0, got {v}")', False),
-    (find_number_messages, "controller.py", 'raise TypeError(f"`t` must be a finite number or None, got {t}")', False),
-    (find_number_messages, "scenario.py", 'raise ScenarioError("`arm.base` must have 2 entries")', False),
-    (find_joint_box, "sampling.py", "hi = math.pi - theta", True),
-    (find_joint_box, "export.py", "upper = np.pi - arm.link1_limit", True),
-    (find_joint_box, "scenario.py", "hi = math.pi - theta", False),
-    (find_joint_box, "sampling.py", "x = math.pi - phi", False),
-    (find_disk_gap, "planner.py", "gap = np.hypot(*(x - c)) - r", True),
-    (find_disk_gap, "sweep.py", "gap = float(np.hypot(dx, dy)) - radius", True),
-    (find_disk_gap, "outcome.py", "inside = r - math.hypot(a, b)", True),
-    (find_disk_gap, "switching.py", "gap = np.hypot(*(x - c)) - r", False),
-    (find_disk_gap, "planner.py", "far = np.hypot(a, b) + r", False),
-    (find_speed_factor, "controller.py", "s = min(1.0, vmax / np.max(np.abs(v)))", True),
-    (find_speed_factor, "speed_limit.py", "s = min(1.0, vmax / np.max(np.abs(v)))", False),
-    (find_speed_factor, "controller.py", "ratio = v / vmax", False),
-    (find_margin_names, "dynamics.py", 'msg = f"joint {j} breaks S_{k + 1} = phimax - |phi|"', True),
-    (find_margin_names, "outcome.py", 'name = "S_3 = phimax_2 - |phi_2|"', True),
+    (find_processes, "studies/batch.py", "pid = os.fork()", True),
+    (find_processes, "studies/executor.py", "import subprocess\npid = os.fork()", False),
+    (find_processes, "cli/commands.py", "import signal\nsignal.signal(signal.SIGINT, f)", False),
+    (find_number_messages, "scenario/schema.py", 'raise ScenarioError(f"`{name}` must be > 0, got {v}")', True),
+    (find_number_messages, "studies/tune.py", 'raise ValueError("`trials` must be an integer, got 2.5")', True),
+    (find_number_messages, "support/checks.py", 'raise ScenarioError(f"`{name}` must be > 0, got {v}")', False),
+    (find_number_messages, "run/controller.py", 'raise TypeError(f"`t` must be a finite number or None, got {t}")', False),
+    (find_number_messages, "scenario/schema.py", 'raise ScenarioError("`arm.base` must have 2 entries")', False),
+    (find_joint_box, "scenario/sampling.py", "hi = math.pi - theta", True),
+    (find_joint_box, "present/export.py", "upper = np.pi - arm.link1_limit", True),
+    (find_joint_box, "scenario/schema.py", "hi = math.pi - theta", False),
+    (find_joint_box, "scenario/sampling.py", "x = math.pi - phi", False),
+    (find_disk_gap, "studies/planner.py", "gap = np.hypot(*(x - c)) - r", True),
+    (find_disk_gap, "studies/sweep.py", "gap = float(np.hypot(dx, dy)) - radius", True),
+    (find_disk_gap, "run/outcome.py", "inside = r - math.hypot(a, b)", True),
+    (find_disk_gap, "core/switching.py", "gap = np.hypot(*(x - c)) - r", False),
+    (find_disk_gap, "studies/planner.py", "far = np.hypot(a, b) + r", False),
+    (find_speed_factor, "run/controller.py", "s = min(1.0, vmax / np.max(np.abs(v)))", True),
+    (find_speed_factor, "core/speed_limit.py", "s = min(1.0, vmax / np.max(np.abs(v)))", False),
+    (find_speed_factor, "run/controller.py", "ratio = v / vmax", False),
+    (find_margin_names, "core/closed_loop.py", 'msg = f"joint {j} breaks S_{k + 1} = phimax - |phi|"', True),
+    (find_margin_names, "run/outcome.py", 'name = "S_3 = phimax_2 - |phi_2|"', True),
     (find_margin_names, "terms/joint_limits.py", 'name = "S_3 = phimax_2 - |phi_2|"', False),
-    (find_margin_names, "outcome.py", 'def f():\n    """S_3 = phimax_2 - |phi_2| in a docstring."""', False),
-    (find_number_checks_by_hand, "loading.py",
+    (find_margin_names, "run/outcome.py", 'def f():\n    """S_3 = phimax_2 - |phi_2| in a docstring."""', False),
+    (find_number_checks_by_hand, "scenario/loading.py",
      "if isinstance(x, bool) or not isinstance(x, (int, float)):\n    raise TypeError(x)", True),
-    (find_number_checks_by_hand, "checks.py",
+    (find_number_checks_by_hand, "support/checks.py",
      "if isinstance(x, bool) or not isinstance(x, (int, float)):\n    raise TypeError(x)", False),
-    (find_number_checks_by_hand, "loading.py", "if isinstance(x, bool) or x is None:\n    pass", False),
-    (find_outcome_sentences, "simulate.py", 'message = "reached the target at t = 1"', True),
+    (find_number_checks_by_hand, "scenario/loading.py", "if isinstance(x, bool) or x is None:\n    pass", False),
+    (find_outcome_sentences, "run/driver.py", 'message = "reached the target at t = 1"', True),
     (find_outcome_sentences, "physics/run.py", 'why = f"the physics simulation diverged at t = {t}"', True),
-    (find_outcome_sentences, "status.py", 'message = "reached the target at t = 1"', False),
-    (find_outcome_sentences, "tune.py", 'note = "reached the target with min margin > 0"', False),
+    (find_outcome_sentences, "support/status.py", 'message = "reached the target at t = 1"', False),
+    (find_outcome_sentences, "studies/tune.py", 'note = "reached the target with min margin > 0"', False),
 ]
 
 

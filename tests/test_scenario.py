@@ -9,7 +9,7 @@ import pytest
 
 import armnav
 from armnav import ScenarioError
-from armnav.loading import from_dict
+from armnav.scenario.loading import from_dict
 
 PAPER_TOML = armnav.paper_example().to_toml()
 
@@ -43,9 +43,9 @@ def test_lists_for_per_joint_values():
     """A list gives each joint (each margin) its own value, in chain order, through the loader,
     the TOML writer and the model the integrators run."""
     import numpy as np
-    from armnav.lyapunov import joint_velocity
-    from armnav.model import Model
-    from armnav.scenario import joint_box
+    from armnav.core.lyapunov import joint_velocity
+    from armnav.run.model import Model
+    from armnav.scenario.schema import joint_box
     gains, taus = [0.05, 0.06, 0.07, 0.08, 0.09, 0.1], [1e-5 * (k + 1) for k in range(7)]
     jmax = [2.7, 2.75, 2.8, 2.85, 2.9]          # all above the paper's |phi_i(0)| <= 5 pi / 6
     d = base()
@@ -186,7 +186,7 @@ def test_example_files_load():
 def test_messages_count_landmarks_from_1_as_the_figures_do():
     """LM1 is the first [[landmarks]] table in an error as on the figures; the planner's own
     (auto = true) are a1, a2, .. there too."""
-    from armnav.scenario import landmark_label
+    from armnav.scenario.schema import landmark_label
     d = armnav.paper_example().to_dict()
     d["landmarks"][0]["auto"] = True
     d["landmarks"][2]["radius"] = -1.0
