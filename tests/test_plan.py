@@ -113,20 +113,22 @@ def test_cli_plan_then_run_reproduces(tmp_path, failing):
     assert a == b
 
 
-def test_budget_zero_says_so(failing):
+def test_budget_zero_runs_the_scenario_as_given_only(failing, paper_reach):
     p = plan(failing, budget_s=0)
     assert not p.reached
-    # the scenario as given runs to its first check (here it stalls in its first mode, before
-    # it), then nothing else: no search, no final run
+    # the scenario as given runs to its end, as `armnav run` runs it; nothing else: no search,
+    # no final run, and no budget ran out (there was none to run out)
     assert [a.stage for a in p.attempts] == ["given"]
-    assert "budget of 0 s" in p.reason and "no plan" in p.reason
-    assert p.out_of_budget == "before the final run of planned.toml"
-    assert p.result.status == p.attempts[0].status
+    assert "as given only" in p.reason and "no plan" in p.reason
+    assert p.out_of_budget is None
+    assert p.result.status == p.attempts[0].status == "stalled"
     assert p.auto_landmarks == []
-    # a scenario that passes its first check (the paper's example, five modes) is cut there
+    # the paper's example reaches as given (issue 27: it was cut at t = 0.32 by a 1e-6 s budget)
     q = plan(armnav.paper_example(), budget_s=0)
-    assert not q.reached and q.out_of_budget == "during the run of the scenario as given"
-    assert q.result.status == "failed" and "out of wall-clock time" in q.result.message
+    assert q.reached and q.out_of_budget is None and [a.stage for a in q.attempts] == ["given"]
+    assert q.result.status == "reached"
+    assert q.result.time_to_target == paper_reach.time_to_target
+    assert q.scenario == armnav.paper_example()
 
 
 @pytest.mark.slow
@@ -136,7 +138,7 @@ def test_cli_budget_zero_exit_1(tmp_path, failing):
     p = _cli("plan", "pose.toml", "--out", "o", "--budget-s", "0", "--no-plots", cwd=tmp_path)
     assert p.returncode == 1, p.stderr
     info = json.loads((tmp_path / "o" / "plan.json").read_text())
-    assert info["reached"] is False and "budget" in info["reason"]
+    assert info["reached"] is False and "`budget_s` = 0" in info["reason"]
     assert "NO plan found" in (tmp_path / "o" / "planned.toml").read_text()
     # written as `armnav run` writes: the folder's manifest lists them, no staging left behind
     manifest = json.loads((tmp_path / "o" / ".armnav-outputs.json").read_text())

@@ -11,8 +11,9 @@ Exit codes (the README's "What armnav guarantees" has the full table):
 - ``sweep``, ``tune``: 0 done; 1 done, but some runs ended ``failed`` (the integrator broke
   down, raised, or passed ``--run-timeout``), or ``tune`` has no finished trial to report;
 - every command: 2 invalid input or an output that cannot be written (one line on stderr
-  naming the field or the path; nothing new written); 130 SIGINT, 143 SIGTERM (one line;
-  ``sweep`` and ``tune`` keep what finished and say how much).
+  naming the field or the path; nothing new written), also for an output name taken by a file
+  armnav did not write (or that was changed since), unless ``--force``; 130 SIGINT, 143 SIGTERM
+  (one line; ``sweep``, ``tune`` and ``compare`` keep what finished and say how much).
 """
 
 from __future__ import annotations
@@ -49,6 +50,13 @@ def _figure_options(p):
                    help="animation length in seconds of video (default: 10)")
 
 
+def _force_option(p):
+    """Every command that writes has it: armnav never replaces a file it did not write without it."""
+    p.add_argument("--force", action="store_true",
+                   help="replace output files armnav did not write (or that were changed since); without it "
+                   "such a file is refused before any work")
+
+
 def _progress_option(p):
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (one is shown only on a terminal, for runs over a second)")
@@ -81,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     _progress_option(run)
     run.add_argument("--html", action="store_true",
                      help="also write report.html: the run in a self-contained page that plays it (no network)")
+    _force_option(run)
     run.set_defaults(func=cmd_run)
 
     view = sub.add_parser("view", help="open the interactive viewer in a browser (edit, re-run, play)",
@@ -109,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
                      "(default: [control] max_joint_speed, else 2 pi, for the URDF; none for the MJCF); "
                      "a prismatic joint's is [control] max_length_speed, else its stroke per second")
     exp.add_argument("--name", help="robot name (default: the scenario file's name)")
+    _force_option(exp)
     exp.set_defaults(func=cmd_export)
 
     pl = sub.add_parser("plan", help="add automatic escape landmarks until the run reaches the target",
@@ -127,6 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--seed", type=int, help="seed of the candidate sampling (default: 0)")
     pl.add_argument("--workers", type=int, help="processes per round of candidates (default: 1)")
     pl.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    _force_option(pl)
     pl.set_defaults(func=cmd_plan)
     ph = sub.add_parser("physics", help="run the controller on a rigid-body arm in MuJoCo ([physics] table)",
                         description="Closed loop on a physical arm: MuJoCo integrates the rigid-body arm of "
@@ -140,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
     ph.add_argument("--t-final", type=float, help="override [simulation] t_final")
     _figure_options(ph)
     _progress_option(ph)
+    _force_option(ph)
     ph.set_defaults(func=cmd_physics)
 
     ex = sub.add_parser("example", help="print the paper's example (or a several-arm one) as a scenario TOML to "
@@ -148,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--arms", type=int, nargs="?", const=2, choices=(2, 3), metavar="K",
                     help="a scenario of K arms in one workspace ([[arms]] tables), K = 2 (the default) or 3, "
                     "whose arms must pass each other")
+    _force_option(ex)
     ex.set_defaults(func=cmd_example)
     _add_sweep_and_tune(sub)
     _add_compare(sub)
@@ -181,6 +194,7 @@ def _add_compare(sub):
                     "LbCS runs as given, unlimited, and the baselines at 1)")
     cp.add_argument("--no-plots", action="store_true", help="skip compare.png")
     _progress_option(cp)
+    _force_option(cp)
     cp.set_defaults(func=cmd_compare)
 
 
@@ -196,7 +210,8 @@ def cmd_compare(args) -> int:
                    max_joint_speed=args.max_joint_speed)
     prepare(sc, **options)                  # every check before any work
     inputs = _inputs(args) + ((args.poses_from,) if args.poses_from else ())
-    check_folder(args.out, "--out", OUTPUTS, inputs)
+    check_folder(args.out, "--out", OUTPUTS if not args.no_plots else _without(OUTPUTS, "compare.png"), inputs,
+                 args.force)
     show = sys.stderr.isatty() and not args.no_progress
 
     def progress(method, pose, row):
@@ -204,10 +219,15 @@ def cmd_compare(args) -> int:
             print(f"  {method} pose {pose}: {'reached' if row.reached else row.failure[:80]}",
                   file=sys.stderr, flush=True)
     _note_compile("compare", sc)
-    result = compare(sc, **options, out=args.out, plots=not args.no_plots, progress=progress, inputs=_inputs(args))
+    result = compare(sc, **options, out=args.out, plots=not args.no_plots, progress=progress, inputs=_inputs(args),
+                     force=args.force)
     print(result.table())
     print(f"wrote {', '.join(result.files)} to {args.out}/")
     return 0
+
+
+def _without(names, name) -> tuple:
+    return tuple(n for n in names if n != name)
 
 
 def _inputs(args) -> tuple:
@@ -274,7 +294,7 @@ def _trajectory_targets(args, sc) -> list[Path]:
     from .outputs import LOCK, MANIFEST, check_file, check_folder, same_file
     from .text import path as show
     inputs = _inputs(args)
-    check_folder(args.out, "--out", _run_outputs(args), inputs)
+    check_folder(args.out, "--out", _run_outputs(args), inputs, args.force)
     if args.trajectory is None:
         return []
     check_points(sc.simulation.t_final, DEFAULT_RATE if args.rate is None else args.rate, "--rate")
@@ -282,7 +302,7 @@ def _trajectory_targets(args, sc) -> list[Path]:
     targets = [traj, traj.with_suffix(".csv")]
     own = [Path(args.out) / n for n in _run_outputs(args) + [LOCK, MANIFEST]]
     for t in targets:
-        check_file(t, "--trajectory", inputs)
+        check_file(t, "--trajectory", inputs, args.force)
         if same_file(t, args.out):
             raise ScenarioError(f"`--trajectory` {show(args.trajectory)}: {show(t)} is the `--out` folder itself; "
                                 f"name another file")
@@ -347,7 +367,8 @@ def cmd_run(args) -> int:
         require_reachable(sc)   # a landmark the joint limits keep out of reach: an input error, before the run
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
-    with OutputFolder(out, "run", names=_run_outputs(args), inputs=_inputs(args)) as folder, Staged() as beside:
+    with OutputFolder(out, "run", names=_run_outputs(args), inputs=_inputs(args), force=args.force) as folder, \
+            Staged() as beside:
         _note_compile("run", sc)
         result = simulate(sc, progress=not args.no_progress)
         result.write_summary(folder.path("summary.json"))
@@ -390,8 +411,8 @@ def cmd_plan(args) -> int:
     refuse_arms(sc, "plan", "plans one arm at a time")
     out = Path(args.out)
     names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
-    check_folder(out, "--out", names, _inputs(args))
-    with OutputFolder(out, "plan", names=names, inputs=_inputs(args)) as folder:   # owned as `armnav run` owns its folder
+    check_folder(out, "--out", names, _inputs(args), args.force)
+    with OutputFolder(out, "plan", names=names, inputs=_inputs(args), force=args.force) as folder:   # owned as `armnav run` owns its folder
         _note_compile("plan", sc)
         p = plan(sc, **options)
         p.write_staged(folder, figures=not args.no_plots)
@@ -436,7 +457,7 @@ def cmd_export(args) -> int:
     refuse_arms(sc, "export", "exports the model of one arm")
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:
-            check_file(path, option, _inputs(args))
+            check_file(path, option, _inputs(args), args.force)
     if args.urdf is not None and args.mjcf is not None:
         from .outputs import same_file
         from .text import path as show
@@ -491,9 +512,10 @@ def cmd_physics(args) -> int:
     from .physics.mjcf import mjcf
     figures = ("workspace.png", "angles.png", "tracking.png")
     out = Path(args.out)
-    names = ("summary.json", "trajectory.csv", "arm.xml") + figures + ANIMATION
-    check_folder(out, "--out", names, _inputs(args))
-    with OutputFolder(out, "physics", names=names, inputs=_inputs(args)) as folder:   # owned, staged, stale files removed (as `run`)
+    names = (("summary.json", "trajectory.csv", "arm.xml") + (() if args.no_plots else figures)
+             + (ANIMATION if args.animate else ()))
+    check_folder(out, "--out", names, _inputs(args), args.force)
+    with OutputFolder(out, "physics", names=names, inputs=_inputs(args), force=args.force) as folder:   # owned, staged, stale files removed (as `run`)
         _note_compile("physics", sc)
         run = run_physics(sc, spec, progress=not args.no_progress)
         run.write_summary(folder.path("summary.json"))
@@ -527,7 +549,7 @@ def cmd_example(args) -> int:
                 + paper_example().to_toml())
     if args.out:
         from .outputs import claim_file
-        check_file(args.out, "--out")
+        check_file(args.out, "--out", force=args.force)
         write_text(args.out, text)
         claim_file(args.out, "example", "--out")
         print(f"wrote {args.out} ({what}; edit it, then: armnav run {args.out})")
@@ -676,6 +698,10 @@ def _interrupt_message(args, exc) -> str:
         kept, planned, out = exc.kept
         return (f"{how}: kept the {kept} finished runs of {planned} in {Path(out) / 'sweep.csv'} "
                 f"(summary.json says \"complete\": false)")
+    if args.command == "compare" and exc.kept is not None:
+        rows, out = exc.kept
+        return (f"{how}: kept the {rows} finished rows in {Path(out) / 'compare.csv'} "
+                f"(compare.json says \"interrupted\": true)")
     if args.command == "tune" and exc.kept is not None:
         trials, out = exc.kept
         best = f"best.toml is in {out}/" if trials else "no finished trial yet, so no best.toml"
@@ -718,6 +744,7 @@ def _add_sweep_and_tune(sub):
         p.add_argument("--t-final", type=float, help="override [simulation] t_final")
         p.add_argument("--run-timeout", type=float, metavar="SECONDS", help="wall-clock budget of one run; "
                        "a run past it is recorded as failed (default: 120 for sweep, 60 for tune; 0: none)")
+        _force_option(p)
 
     sw = sub.add_parser("sweep", help="run many seeded variations of a scenario ([sweep] table)",
                         description="Run N variations of a scenario (random valid initial angles by default; "
@@ -783,7 +810,7 @@ def cmd_sweep(args) -> int:
     out = Path(args.out)
     start = time.perf_counter()
     run = run_sweep(sc, spec, out, scheduler=args.scheduler, workers=args.workers,
-                    chunk_size=args.chunk_size, plots=not args.no_plots, inputs=_inputs(args),
+                    chunk_size=args.chunk_size, plots=not args.no_plots, inputs=_inputs(args), force=args.force,
                     on_start=lambda: _note_compile("sweep", sc), **_timeout(args))
     wall = time.perf_counter() - start
     s = run.summary
@@ -808,7 +835,7 @@ def cmd_tune(args) -> int:
                                                      poses=args.poses)
     out = Path(args.out)
     run = run_tune(sc, spec, out, storage=args.storage, resume=args.resume, scheduler=args.scheduler,
-                   workers=args.workers, inputs=_inputs(args),
+                   workers=args.workers, inputs=_inputs(args), force=args.force,
                    on_start=lambda: _note_compile("tune", sc), **_timeout(args))
     if run.report is None:
         print("no finished trial yet: nothing to report (run some with --trials N)")

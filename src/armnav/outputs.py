@@ -18,11 +18,22 @@ it wrote there. A command owns only its own list: it never removes a file it rea
 removed as a stale one), never removes another command's files, and replaces another
 command's file only by writing one of its own outputs under that name, with a warning
 naming both. Files no command listed are never touched.
+
+A file armnav did not write is never replaced (issue 27): beside each file it lists, the
+manifest keeps the file's SHA-256 as written. Before any work, an output name taken by a file
+no command lists, or by a listed file whose content changed since (the user edited it), is
+refused in one line naming the file, unless the command has ``--force`` (``force=True``). A
+single-file output (``example --out``, ``export``, ``--trajectory``) is listed in the manifest
+of the folder it is written in, under ``"<command> <option>"`` (never a folder command's own
+list, so no folder command removes it as stale). A stale file the user changed is not removed
+either. Manifests written before the hashes (no ``sha256`` table) and the legacy marker files
+are trusted as they were.
 """
 
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import os
 import warnings
@@ -114,10 +125,11 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
     return anc
 
 
-def check_folder(path, option: str = "--out", names=(), inputs=()) -> Path:
+def check_folder(path, option: str = "--out", names=(), inputs=(), force: bool = False) -> Path:
     """Raise OutputError (one line, naming ``option``) unless ``path`` can be an output folder
     into which the files ``names`` can be written (none of them is in the way as a folder,
-    a device or a pipe, nor is one of the files ``inputs`` the command reads)."""
+    a device or a pipe, nor is one of the files ``inputs`` the command reads, nor, unless
+    ``force``, a file armnav did not write there: :func:`check_ours`)."""
     _check_path(Path(path), option, folder=True)
     for name in names:
         p = Path(path) / name
@@ -125,40 +137,128 @@ def check_folder(path, option: str = "--out", names=(), inputs=()) -> Path:
             raise _fail(option, path, f"{show(name)} in it is not a regular file (a folder?) and "
                         f"armnav must write one there", errno.EISDIR)
         _not_an_input(p, option, path, inputs)
+        if not force:
+            check_ours(p, option, path)
     return Path(path)
 
 
-def check_file(path, option: str, inputs=()) -> Path:
-    """Raise OutputError unless ``path`` can be written as a file (it may exist: it is replaced),
-    and is none of the files ``inputs`` the command reads."""
+def check_file(path, option: str, inputs=(), force: bool = False) -> Path:
+    """Raise OutputError unless ``path`` can be written as a file (it may exist: it is replaced
+    if armnav wrote it, or with ``force``), and is none of the files ``inputs`` the command reads."""
     _check_path(Path(path), option, folder=False)
     _not_an_input(Path(path), option, path, inputs)
+    if not force:
+        check_ours(Path(path), option, path)
     return Path(path)
+
+
+def digest(path) -> str | None:
+    """The SHA-256 of a file's content (hex), None if it cannot be read."""
+    h = hashlib.sha256()
+    try:
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def check_ours(target: Path, option: str, shown) -> None:
+    """Raise OutputError unless the file ``target`` (an output name about to be written) is
+    absent, or was written there by armnav and is unchanged since (the manifest of its folder
+    lists it, with the same SHA-256 when the manifest has one)."""
+    target = Path(target)
+    if not (target.exists() or target.is_symlink()):
+        return
+    what = "it " if Path(shown) == target else f"{show(target.name)} in it "
+    owners = _owners(target.parent)
+    who = [c for c, files in owners.items() if target.name in files]
+    if not who:
+        raise _fail(option, shown, f"{what}is a file armnav did not write (no armnav command lists it in "
+                    f"{show(target.parent / MANIFEST)}); move it away, or pass `--force` to replace it",
+                    errno.EEXIST)
+    recorded = _hashes(target.parent).get(target.name)
+    if recorded is not None and digest(target) != recorded:
+        raise _fail(option, shown, f"{what}was changed since `armnav {who[0]}` wrote it; move it away, or "
+                    f"pass `--force` to replace it", errno.EEXIST)
+
+
+def _read_manifest(folder: Path):
+    try:
+        return json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _hashes(folder: Path) -> dict[str, str]:
+    """The SHA-256 of each listed file as armnav wrote it (empty for a manifest without them)."""
+    data = _read_manifest(folder)
+    table = data.get("sha256") if isinstance(data, dict) else None
+    if not isinstance(table, dict):
+        return {}
+    return {str(n): h for n, h in table.items() if isinstance(h, str)}
+
+
+def _unchanged(p: Path, hashes: dict) -> bool:
+    """Whether the file ``p`` is as armnav wrote it (no hash recorded: trusted)."""
+    recorded = hashes.get(p.name)
+    return recorded is None or digest(p) == recorded
+
+
+def _write_manifest(folder: Path, owners: dict, hashes: dict) -> None:
+    owners = {c: f for c, f in owners.items() if f}
+    listed = {n for files in owners.values() for n in files}
+    write_text(Path(folder) / MANIFEST, json.dumps({"owners": owners, "sha256": {
+        n: h for n, h in sorted(hashes.items()) if n in listed and h is not None}}) + "\n")
+
+
+def _owners(folder: Path) -> dict[str, list[str]]:
+    """Which command wrote which files in ``folder`` (the manifest; else the legacy marker files)."""
+    folder = Path(folder)
+    data = _read_manifest(folder)
+    if isinstance(data, dict) and isinstance(data.get("owners"), dict):
+        table = data["owners"]
+    elif isinstance(data, dict) and isinstance(data.get("command"), str):   # one owner (before 0.2)
+        table = {data["command"]: data.get("files", [])}
+    elif data is not None:
+        table = {}
+    else:
+        table = {}
+        for command, (marker, keys, names) in LEGACY.items():
+            try:
+                marked = json.loads((folder / marker).read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                continue
+            if isinstance(marked, dict) and all(k in marked for k in keys):
+                table[command] = list(names)
+    return {str(c): [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..")]
+            for c, files in table.items() if isinstance(files, list)}
 
 
 def claim_file(path, command: str, option: str) -> None:
-    """``path`` was just written by ``command`` as a single file: if an armnav folder's manifest
-    lists it as another command's output, say so and take it off that list (so that command's
-    next run never removes it as stale)."""
+    """``path`` was just written by ``command`` as a single file (its ``option``): list it, with
+    its SHA-256, in the manifest of its folder under ``"<command> <option>"`` (so that the next
+    write there knows armnav wrote it). If the manifest listed it as another command's output,
+    say so and take it off that list (so that command's next run never removes it as stale)."""
     path = Path(path)
-    manifest = path.parent / MANIFEST
-    try:
-        data = json.loads(manifest.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return
-    owners = OutputFolder(path.parent, command).owners()
-    had = [c for c, files in owners.items() if path.name in files]
-    if not had or not isinstance(data, dict):
-        return
+    folder = path.parent
+    owners = _owners(folder)
+    hashes = _hashes(folder)
+    key = f"{command} {option}"
+    had = [c for c, files in owners.items() if path.name in files and c != key]
     for c in had:
         owners[c] = [f for f in owners[c] if f != path.name]
+    owners[key] = [f for f in owners.get(key, []) if f != path.name] + [path.name]
+    hashes[path.name] = digest(path)
     try:
-        write_text(manifest, json.dumps({"owners": {c: f for c, f in owners.items() if f}}) + "\n")
+        _write_manifest(folder, owners, hashes)
     except OutputError:
         pass
-    warnings.warn(f"`{option}` {show(path)}: replaced {show(path.name)} (written by "
-                  f"{', '.join(f'`armnav {c}`' for c in had)} in {show(path.parent)}) with this "
-                  f"`armnav {command}`'s", UserWarning, stacklevel=2)
+    if had:
+        warnings.warn(f"`{option}` {show(path)}: replaced {show(path.name)} (written by "
+                      f"{', '.join(f'`armnav {c}`' for c in had)} in {show(path.parent)}) with this "
+                      f"`armnav {command}`'s", UserWarning, stacklevel=2)
 
 
 def _not_an_input(target: Path, option: str, shown, inputs) -> None:
@@ -187,8 +287,9 @@ class OutputFolder:
     to write a file; ``folder.commit()`` makes the staged set the folder's contents.
     """
 
-    def __init__(self, path, command: str, option: str = "--out", *, names=(), inputs=()):
+    def __init__(self, path, command: str, option: str = "--out", *, names=(), inputs=(), force: bool = False):
         self.path_ = Path(path)
+        self.force = force              # replace a file armnav did not write (checked on entering)
         self.command = command
         self.option = option
         self.names = tuple(names)       # what it may write (checked against the inputs up front)
@@ -201,7 +302,7 @@ class OutputFolder:
     # -- owning the folder -------------------------------------------------------------------
 
     def __enter__(self):
-        check_folder(self.path_, self.option, self.names, self.inputs)
+        check_folder(self.path_, self.option, self.names, self.inputs, self.force)
         missing = []
         p = Path(os.path.abspath(self.path_))
         while not p.exists():
@@ -309,27 +410,7 @@ class OutputFolder:
 
     def owners(self) -> dict[str, list[str]]:
         """Which command wrote which files here (the manifest; else the legacy marker files)."""
-        try:
-            data = json.loads((self.path_ / MANIFEST).read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            data = None
-        if isinstance(data, dict) and isinstance(data.get("owners"), dict):
-            table = data["owners"]
-        elif isinstance(data, dict) and isinstance(data.get("command"), str):   # one owner (before 0.2)
-            table = {data["command"]: data.get("files", [])}
-        elif data is not None:
-            table = {}
-        else:
-            table = {}
-            for command, (marker, keys, names) in LEGACY.items():
-                try:
-                    marked = json.loads((self.path_ / marker).read_text(encoding="utf-8"))
-                except (OSError, ValueError):
-                    continue
-                if isinstance(marked, dict) and all(k in marked for k in keys):
-                    table[command] = list(names)
-        return {str(c): [f for f in files if isinstance(f, str) and "/" not in f and f not in ("", ".", "..")]
-                for c, files in table.items() if isinstance(files, list)}
+        return _owners(self.path_)
 
     def previous(self) -> list[str]:
         """The files this command wrote here last time."""
@@ -343,6 +424,7 @@ class OutputFolder:
 
     def _commit(self) -> list[str]:
         owners = self.owners()
+        hashes = _hashes(self.path_)
         old = owners.pop(self.command, [])
         names = [p.name for p in self.staged.commit()]
         replaced = {}
@@ -353,7 +435,8 @@ class OutputFolder:
         for name in old:
             p = self.path_ / name
             if (name in names or name in (LOCK, MANIFEST) or name in others
-                    or any(same_file(p, source) for source in self.inputs)):
+                    or any(same_file(p, source) for source in self.inputs)
+                    or not _unchanged(p, hashes)):   # the user changed it since: theirs now
                 continue
             try:
                 if p.is_file() and not p.is_symlink():
@@ -361,7 +444,8 @@ class OutputFolder:
             except OSError:
                 pass
         owners[self.command] = names
-        write_text(self.path_ / MANIFEST, json.dumps({"owners": {c: f for c, f in owners.items() if f}}) + "\n")
+        hashes.update({n: digest(self.path_ / n) for n in names})
+        _write_manifest(self.path_, owners, hashes)
         self.committed = names
         if replaced:
             by = {}

@@ -92,8 +92,9 @@ class PlanOptions:
         reachability checks, the run of the scenario as given, the trials and the final run of
         the planned scenario (each run gets what is left as its ``max_wall_s``; a compile in
         progress is counted but cannot be cut). When it runs out, the plan stops with the best
-        it has (:attr:`Plan.out_of_budget` says where); 0 runs the scenario as given to its
-        first check and nothing else. Unit: s. Constraint: >= 0.
+        it has (:attr:`Plan.out_of_budget` says where); 0 runs the scenario as given only,
+        as ``armnav run`` does (to its t_final, no wall-clock limit), and searches nothing.
+        Unit: s. Constraint: >= 0.
     max_landmarks : int, default 8
         Automatic landmarks at most. Constraint: integer >= 0.
     attractor : str or None, default None
@@ -679,9 +680,11 @@ def plan(scenario: Scenario, **options) -> Plan:
     def _score(item):
         return (item[2].user_passed, item[2].to_go)
 
+    from .simulate import simulate
+    if opts.budget_s == 0:
+        return _as_given_only(scenario, search, own, opts, reachable, clock)
     # 1. the scenario as given, with its own method, within the budget: what `armnav run`
     # refuses (rk4 leaving D) is refused here, before any search
-    from .simulate import simulate
     given = simulate(_quiet(scenario.replace, simulation=replace(scenario.simulation, stop_on_stall=True)),
                      max_wall_s=search.wall_left())
     ran_out = "during the run of the scenario as given" if out_of_time(given) else None
@@ -778,6 +781,25 @@ def plan(scenario: Scenario, **options) -> Plan:
         reason = f"the best plan's run was refused ({refused}); planned.toml is the scenario as given: {reason}"
     return Plan(scenario=planned, result=result, reached=reached, reason=reason, attempts=search.attempts,
                 time_s=elapsed, options=opts, reach=reachable, out_of_budget=ran_out)
+
+
+def _as_given_only(scenario, search, own, opts, reachable, clock) -> "Plan":
+    """``budget_s`` = 0: the scenario as given, run exactly as `armnav run` runs it (its own
+    t_final, no wall-clock limit), and no search: planned.toml is the scenario itself."""
+    from .simulate import simulate
+    result = simulate(scenario)
+    att = search._record(scenario, result, own, "given")
+    reached = result.status == "reached" and result.proof_ok and att.user_passed == len(scenario.user_landmarks) + 1
+    if reached:
+        reason = (f"reaches the target through every user landmark in order as given ({count(1, 'trial')}) "
+                  f"with `budget_s` = 0: no search")
+    else:
+        reason = (f"no plan: `budget_s` = 0 runs the scenario as given only ({count(1, 'trial')}, no "
+                  f"search), and its run {result.message}")
+        if not result.proof_ok:
+            reason += " (and it broke a proof check: a bug, please report it)"
+    return Plan(scenario=scenario, result=result, reached=reached, reason=reason, attempts=search.attempts,
+                time_s=clock(), options=opts, reach=reachable, out_of_budget=None)
 
 
 def _reason(reached, result, final, search, opts, reachable, elapsed, ran_out=None) -> str:

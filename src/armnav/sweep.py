@@ -205,7 +205,8 @@ class SweepRun:
 
 def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: str | None = None,
               workers: int | None = None, chunk_size: int | None = None, plots: bool = True,
-              on_result=None, timeout: float | None = RUN_TIMEOUT, inputs=(), on_start=None) -> SweepRun:
+              on_result=None, timeout: float | None = RUN_TIMEOUT, inputs=(), on_start=None,
+              force: bool = False) -> SweepRun:
     """Run ``spec.samples`` variations of ``scenario``; write sweep.csv, summary.json and figures
     to ``out``. ``on_result(run, outcome)`` is called as each run comes back (any order);
     ``on_start()`` once the input is checked, before the first run (the CLI's compile notice).
@@ -216,13 +217,14 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     summary with ``"complete": false``, figures unless a second signal came) and
     :class:`~armnav.interrupts.Interrupted` is raised, whose ``kept`` is (rows kept, runs
     planned, out). ``inputs``: files the caller read (the scenario file), which the outputs
-    may never replace or remove (:mod:`armnav.outputs`).
+    may never replace or remove (:mod:`armnav.outputs`); ``force``: replace output files armnav
+    did not write (else they are refused up front).
     """
     if chunk_size is not None:
         checks.integer_between("chunk_size", chunk_size, 1, MAX_CHUNK, " (a chunk's scenarios are drawn and held at once)")
     executor.check_workers(workers, scheduler)   # input errors before the compile notice
-    names = ("sweep.csv", "summary.json") + FIGURES
-    check_folder(out, names=names, inputs=inputs)   # before workers start for nothing
+    names = ("sweep.csv", "summary.json") + (FIGURES if plots else ())
+    check_folder(out, names=names, inputs=inputs, force=force)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)
     draws = sampling.iter_draws(scenario, spec)
     first = [next(draws)]              # the first variation is valid: found before any work
@@ -242,7 +244,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     # signals are acted on between runs, never inside one: a run would record an exception raised
     # in it as its own failure (the compiled calls also hold signals, see integrators.signal_guard)
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
-            OutputFolder(out, "sweep", names=names, inputs=inputs) as folder:
+            OutputFolder(out, "sweep", names=names, inputs=inputs, force=force) as folder:
         writer = _RowWriter(folder.path("sweep.csv"), ["run"] + cols + OUTCOME_COLUMNS)
         bar = progress_bar(spec.samples, "sweep")
         outcomes: dict[int, Outcome] = {}

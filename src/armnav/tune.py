@@ -236,7 +236,7 @@ def _evaluate(ex, tuning: _Tuning, params: dict, poses) -> dict:
 
 def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = None, resume: bool = False,
              scheduler: str | None = None, workers: int | None = None, on_trial=None,
-             timeout: float | None = 60.0, inputs=(), on_start=None) -> TuneRun:
+             timeout: float | None = 60.0, inputs=(), on_start=None, force: bool = False) -> TuneRun:
     """Search, then write best.toml, report.json and report.md to ``out``.
 
     ``on_trial(study, trial)`` is called after each trial, ``on_start()`` once the input is
@@ -246,11 +246,12 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     trials (the trial in progress is recorded as pruned, without Optuna's traceback), best.toml
     is written from the best of them, and :class:`~armnav.interrupts.Interrupted` is raised with
     ``kept = (finished trials, out)``. ``inputs``: files the caller read (the scenario file),
-    which the outputs may never replace or remove (:mod:`armnav.outputs`).
+    which the outputs may never replace or remove (:mod:`armnav.outputs`); ``force``: replace
+    output files armnav did not write (else they are refused up front).
     """
     tuning = _Tuning(scenario, spec)
     outputs = ("best.toml", "report.json", "report.md")
-    out = check_folder(out, names=outputs, inputs=inputs)   # before workers start for nothing
+    out = check_folder(out, names=outputs, inputs=inputs, force=force)   # before workers start for nothing
     if storage is not None and storage.startswith("sqlite:///"):
         from .outputs import LOCK, MANIFEST, same_file
         db_path = storage[len("sqlite:///"):]
@@ -267,7 +268,7 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     if on_start is not None:
         on_start()
     with interrupts.catching(immediate=False), open_executor(scheduler, workers, timeout) as ex, \
-            OutputFolder(out, "tune", names=outputs, inputs=inputs) as folder:
+            OutputFolder(out, "tune", names=outputs, inputs=inputs, force=force) as folder:
         db = None
         if storage is None:   # the default storage lives in `out`
             db = (out / "study.db").resolve()

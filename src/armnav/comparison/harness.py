@@ -65,17 +65,18 @@ class Comparison:
     n_links: int
     scenario: object = None
     files: list = field(default_factory=list)
+    interrupted: bool = False   # stopped by a signal: ``rows`` are the runs that finished
 
     def summary(self) -> dict:
-        return {"settings": self.settings, "methods": self.methods}
+        return {"interrupted": self.interrupted, "settings": self.settings, "methods": self.methods}
 
     def table(self) -> str:
         from .report import table
         return table(self)
 
-    def write(self, out, *, plots: bool = True, inputs=()) -> list[str]:
+    def write(self, out, *, plots: bool = True, inputs=(), force: bool = False) -> list[str]:
         from .report import write
-        self.files = write(self, out, plots=plots, inputs=inputs)
+        self.files = write(self, out, plots=plots, inputs=inputs, force=force)
         return self.files
 
 
@@ -218,7 +219,8 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
 
 def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None, pose=None, poses_from=None,
             t_final: float | None = None, budget_s: float = DEFAULT_BUDGET_S, dt: float = DEFAULT_DT,
-            max_joint_speed=None, out=None, plots: bool = True, progress=None, inputs=()) -> Comparison:
+            max_joint_speed=None, out=None, plots: bool = True, progress=None, inputs=(),
+            force: bool = False) -> Comparison:
     """Run LbCS and the baselines on the same seeded start poses and compare them.
 
     Parameters
@@ -260,6 +262,8 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     inputs : sequence of paths, default ()
         Files the caller read (the scenario file), which the outputs may never replace or
         remove (:mod:`armnav.outputs`); ``poses_from`` is always one.
+    force : bool, default False
+        Replace output files in ``out`` that armnav did not write (else refused up front).
 
     Returns
     -------
@@ -271,6 +275,10 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     ScenarioError
         Before any work: an unknown method or a missing package for one, ``poses`` < 1, a bad
         seed, budget, dt or pose index, rule ``paper``, or an unreadable ``poses_from``.
+    Interrupted
+        On SIGINT or SIGTERM (inside :func:`armnav.interrupts.catching`, as the CLI runs it):
+        the finished rows are written to ``out`` first (compare.json says ``"interrupted":
+        true``), and ``kept`` is (rows kept, out).
 
     Examples
     --------
@@ -292,8 +300,42 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
     if out is not None:
         from ..outputs import check_folder
         from .report import OUTPUTS
-        check_folder(out, "--out", OUTPUTS, inputs)
+        check_folder(out, "--out", OUTPUTS if plots else tuple(n for n in OUTPUTS if n != "compare.png"),
+                     inputs, force)
     rows, summaries = [], {}
+    try:
+        _run_methods(ctx, names, drawn, seed, progress, rows, summaries)
+        stopped = None
+    except KeyboardInterrupt as exc:   # a signal (armnav.interrupts): the finished rows are kept
+        stopped = exc
+    settings = {
+        "poses": len(drawn), "seed": seed, "pose_indices": [i for i, _ in drawn],
+        "poses_from": None if poses_from is None else str(poses_from),
+        "t_final": ctx.t_final, "budget_s": ctx.budget_s, "dt": ctx.dt,
+        "max_joint_speed": _limit(ctx.scenario.control.max_joint_speed), "speed_limit_source": ctx.speed_limit_source,
+        "lbcs_max_joint_speed": _limit(ctx.lbcs_scenario.control.max_joint_speed),
+        "stall_speed": ctx.stall_speed, "n_links": ctx.arm.n, "n_landmarks": ctx.model.h,
+        "n_obstacles": ctx.arm.m, "success": ("every landmark passed in order (rule reach), inside the target "
+                                              "disk at the end, all joint margins > 0 and every link clear of "
+                                              "every obstacle's safety disk at every sample"),
+    }
+    result = Comparison(rows=rows, methods={m: s for m, s in summaries.items() if s is not None},
+                        settings=settings, n_links=ctx.arm.n, scenario=ctx.lbcs_scenario,
+                        interrupted=stopped is not None)
+    if out is not None:
+        from ..interrupts import repeats
+        # after a signal, compare.png only if no second one came (as sweep's figures)
+        result.write(out, plots=plots and (stopped is None or repeats() == 0), inputs=inputs, force=force)
+    if stopped is not None:
+        from ..interrupts import Interrupted
+        raise Interrupted(getattr(stopped, "signum", 2), kept=(len(rows), out)) from None
+    return result
+
+
+def _run_methods(ctx, names, drawn, seed, progress, rows, summaries) -> None:
+    """Every method on every pose, appending each finished row to ``rows`` and keeping
+    ``summaries`` (per method) up to date, so that a signal between two rows loses none."""
+    from ..interrupts import deferred
     for mi, name in enumerate(names):
         method = METHODS[name]
         began = time.perf_counter()
@@ -304,6 +346,7 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
             broken = f"set-up failed: {_error(exc)}"
         setup_s = time.perf_counter() - began
         mine = []
+        summaries[name] = None          # set once the method's first row is in (rows may stop early)
         for i, q in drawn:
             ctx.row_seed = (seed, i, mi)
             began = time.perf_counter()
@@ -321,27 +364,12 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
             else:
                 facts = method.judge(ctx, outcome)
             row = judge.Row(method=name, pose=i, q=tuple(map(float, q)), compute_s=compute, **facts)
-            mine.append(row)
+            with deferred():   # the row and the method's summary agree
+                mine.append(row)
+                rows.append(row)
+                summaries[name] = {**judge.summarize(mine, setup_s), "settings": getattr(method, "SETTINGS", {})}
             if progress is not None:
                 progress(name, i, row)
-        rows += mine
-        summaries[name] = {**judge.summarize(mine, setup_s), "settings": getattr(method, "SETTINGS", {})}
-    settings = {
-        "poses": len(drawn), "seed": seed, "pose_indices": [i for i, _ in drawn],
-        "poses_from": None if poses_from is None else str(poses_from),
-        "t_final": ctx.t_final, "budget_s": ctx.budget_s, "dt": ctx.dt,
-        "max_joint_speed": _limit(ctx.scenario.control.max_joint_speed), "speed_limit_source": ctx.speed_limit_source,
-        "lbcs_max_joint_speed": _limit(ctx.lbcs_scenario.control.max_joint_speed),
-        "stall_speed": ctx.stall_speed, "n_links": ctx.arm.n, "n_landmarks": ctx.model.h,
-        "n_obstacles": ctx.arm.m, "success": ("every landmark passed in order (rule reach), inside the target "
-                                              "disk at the end, all joint margins > 0 and every link clear of "
-                                              "every obstacle's safety disk at every sample"),
-    }
-    result = Comparison(rows=rows, methods=summaries, settings=settings, n_links=ctx.arm.n,
-                        scenario=ctx.lbcs_scenario)
-    if out is not None:
-        result.write(out, plots=plots, inputs=inputs)
-    return result
 
 
 class _SetupFailed(Exception):

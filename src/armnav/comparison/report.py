@@ -48,9 +48,12 @@ def read_poses(path, n: int) -> list[tuple[int, tuple]]:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"`poses_from`: cannot read {shown}: {getattr(exc, 'strerror', None) or exc}") from None
-    rows = list(csv.DictReader(io.StringIO(text)))
+    reader = csv.DictReader(io.StringIO(text))
+    rows = list(reader)
     need = ["pose"] + [f"q{i + 1}" for i in range(n)]
-    head = rows[0].keys() if rows else []
+    if not rows:   # an empty file, or a header alone: nothing to take, whatever its columns
+        raise ScenarioError(f"`poses_from` {shown} has no rows")
+    head = reader.fieldnames or []
     for col in need:
         if col not in head:
             raise ScenarioError(f"`poses_from` {shown} has no column {col!r} (a compare.csv of a {n}-link arm "
@@ -133,13 +136,14 @@ def figure(comparison):
     return fig
 
 
-def write(comparison, out, *, plots: bool = True, inputs=()) -> list[str]:
+def write(comparison, out, *, plots: bool = True, inputs=(), force: bool = False) -> list[str]:
     """Stage and commit the files in ``out`` (owned as every command owns its folder: its
-    ``inputs``, the files it read, are never written over nor removed)."""
+    ``inputs``, the files it read, are never written over nor removed; a file armnav did not
+    write there is refused unless ``force``)."""
     from ..files import json_text, write_text
     from ..outputs import OutputFolder
     names = OUTPUTS if plots else tuple(n for n in OUTPUTS if n != "compare.png")
-    with OutputFolder(out, "compare", names=names, inputs=inputs) as folder:
+    with OutputFolder(out, "compare", names=names, inputs=inputs, force=force) as folder:
         write_text(folder.path("compare.json"), json_text(comparison.summary()))
         write_text(folder.path("compare.csv"), csv_text(comparison))
         write_text(folder.path("scenario.toml"),
