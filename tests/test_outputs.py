@@ -152,7 +152,8 @@ def test_temporary_names_stay_within_name_max(tmp_path):
         assert p.read_text() == "{}"
     p = tmp_path / ("é" * 120 + ".toml")                    # 245 bytes in UTF-8
     assert main(["example", "--out", str(p)]) == 0 and armnav.load_scenario(p) == armnav.paper_example()
-    assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".")] == []
+    # no temporary left: the only hidden file is the manifest listing it (issue 27)
+    assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".")] == [outputs.MANIFEST]
     with files.Staged() as st:
         st.path(tmp_path / ("b" * 250 + ".png")).write_bytes(b"x")
         assert [q.name for q in st.commit()] == ["b" * 250 + ".png"]

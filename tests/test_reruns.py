@@ -136,10 +136,15 @@ def test_a_single_file_output_is_replaced(tmp_path, capsys, args):
     argv = [a.format(target) for a in args]
     assert main(argv) == 0
     first = target.read_bytes()
-    target.write_text("old")
-    assert main(argv) == 0, capsys.readouterr().err
+    assert main(argv) == 0, capsys.readouterr().err     # armnav's own file, unchanged: written again
     assert target.read_bytes() == first
-    assert sorted(p.name for p in target.parent.iterdir()) == ["x.out"]    # no temporary left
+    # listed beside it (its content hash too); no temporary left
+    assert sorted(p.name for p in target.parent.iterdir()) == [".armnav-outputs.json", "x.out"]
+    target.write_text("old")                            # edited since: the user's now (issue 27)
+    assert main(argv) == 2 and "was changed since" in capsys.readouterr().err
+    assert target.read_text() == "old"
+    assert main(argv + ["--force"]) == 0
+    assert target.read_bytes() == first
 
 
 @pytest.mark.slow

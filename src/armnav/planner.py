@@ -291,7 +291,7 @@ class Plan:
     OUTPUTS = ("planned.toml", "plan.json", "summary.json", "trajectory.csv")
     FIGURES = ("workspace.png", "angles.png", "lyapunov.png")
 
-    def write(self, out, *, figures: bool = False) -> list[str]:
+    def write(self, out, *, figures: bool = False, force: bool = False) -> list[str]:
         """Write planned.toml, plan.json, the run's summary.json and trajectory.csv (and with
         ``figures`` its PNGs) in a folder.
 
@@ -305,6 +305,8 @@ class Plan:
             The output folder (created if missing).
         figures : bool, default False
             Also write the run's workspace.png, angles.png and lyapunov.png.
+        force : bool, default False
+            Replace files in ``out`` that armnav did not write (else refused, before writing).
 
         Returns
         -------
@@ -312,7 +314,8 @@ class Plan:
             The names written.
         """
         from .outputs import OutputFolder
-        with OutputFolder(out, "plan") as folder:
+        names = self.OUTPUTS + (self.FIGURES if figures else ())
+        with OutputFolder(out, "plan", names=names, force=force) as folder:
             self.write_staged(folder, figures=figures)
             return folder.commit()
 
