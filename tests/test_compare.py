@@ -5,6 +5,9 @@ import csv
 import dataclasses
 import json
 import math
+import os
+import signal
+import time
 import warnings
 
 import numpy as np
@@ -267,3 +270,35 @@ def test_each_method_runs_on_a_prismatic_arm(method, tmp_path):
         return p[5] + frac * (p[6] - p[5])
     fd = np.array([(point(q + 1e-6 * e) - point(q - 1e-6 * e)) / 2e-6 for e in np.eye(6)]).T
     np.testing.assert_allclose(arm.point_jacobian(pts, 5, point(q)), fd, atol=1e-6)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_an_interrupted_compare_keeps_its_finished_rows(tmp_path, capsys, monkeypatch, sig, code):
+    """Issue 27: a signal during the third run writes the two finished rows (compare.csv, and
+    compare.json with "interrupted": true), says so in one line, and exits 130/143."""
+    from conftest import run_cli
+    from armnav.comparison import harness
+    lbcs = harness.METHODS["lbcs"]
+    real, calls = lbcs.run, []
+
+    def run(ctx, phi0, deadline):
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), sig)
+            time.sleep(5)        # the handler raises here
+            raise AssertionError("the signal did not stop the run")
+        return real(ctx, phi0, deadline)
+    monkeypatch.setattr(lbcs, "run", staticmethod(run))
+    out = tmp_path / "cmp"
+    code_, _, err = run_cli(["compare", "--out", str(out), "--poses", "4", "--methods", "lbcs", "--t-final", "2",
+                             "--no-plots", "--no-progress"], capsys)
+    assert code_ == code, err
+    lines = [line for line in err.strip().splitlines() if "compiling" not in line]   # a first compile says so
+    assert len(lines) == 1 and "kept the 2 finished rows" in lines[0] and "Traceback" not in err, err
+    with open(out / "compare.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["method"], r["pose"]) for r in rows] == [("lbcs", "0"), ("lbcs", "1")]
+    summary = json.loads((out / "compare.json").read_text())
+    assert summary["interrupted"] is True and summary["methods"]["lbcs"]["runs"] == 2
+    assert not list(out.glob(".armnav-stage-*")) and not (out / ".armnav.lock").exists()
