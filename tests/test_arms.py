@@ -452,3 +452,55 @@ def test_the_composite_is_section_11_as_written(make):
         assert np.max(np.abs(v + model.gain * g_fd)) <= 1e-6 * np.max(np.abs(v))
         checked += 1
     assert checked >= 4
+
+
+def _check(sc):
+    from importlib import import_module
+    import_module("armnav.simulate").check(sc)   # what a run checks before any work
+
+
+def test_an_arm_beta_that_overflows_is_refused_naming_it():
+    """Issue 27: arm_beta = 1e300 ran and failed at t = 0 blaming "lengths, gain, xi, tau or eta"."""
+    sc = two_arm_example()
+    _check(sc.replace(arm_beta=1e10))      # large, but float64 holds it
+    with pytest.raises(ScenarioError, match=r"^`control.arm_beta` = 1e\+300 overflows float64 at the start"):
+        _check(sc.replace(arm_beta=1e300))
+
+
+def test_physics_and_tune_tables_are_checked_as_in_a_one_arm_file():
+    """Issue 27: an [[arms]] file with [tune] trials = -3 or [physics] density = -5 ran."""
+    from armnav.loading import from_dict
+    for table, key, value in (("tune", "trials", -3), ("physics", "density", -5)):
+        d = two_arm_example().to_dict()
+        d[table] = {key: value}
+        with pytest.raises(ScenarioError, match=rf"`{table}.{key}`"):
+            from_dict(d)
+        one = armnav.paper_example().to_dict()
+        one[table] = {key: value}
+        with pytest.raises(ScenarioError, match=rf"`{table}.{key}`"):
+            from_dict(one)
+
+
+def test_max_length_speed_without_a_prismatic_joint_is_refused():
+    """Issue 27: it was silently ignored. Refused (not warned): a limit that limits nothing is a
+    mistake of the file, as `--rate` without `--trajectory` is; with several arms the shared
+    key holds for the arms with prismatic joints, and is refused only when none has one."""
+    from armnav.loading import from_dict
+    one = armnav.paper_example().to_dict()
+    one["control"]["max_length_speed"] = 2.0
+    with pytest.raises(ScenarioError, match=r"^`control.max_length_speed` = 2.0 limits prismatic joints, and "
+                                            r"this 6-link arm has none"):
+        from_dict(one)
+    d = two_arm_example().to_dict()
+    d["control"]["max_length_speed"] = 2.0
+    with pytest.raises(ScenarioError, match=r"none of the 2 arms has one"):
+        from_dict(d)
+    d["arms"][1]["joint_types"] = ["revolute", "prismatic", "revolute"]
+    d["arms"][1]["length_limits"] = [[0.5, 2.0]]
+    sc = from_dict(d)
+    assert [a.control.max_length_speed for a in sc.arms] == [None, 2.0]
+    assert sc.control.max_length_speed == 2.0 and from_dict(sc.to_dict()).arms == sc.arms   # round trip
+    # the shared control replaced (as `armnav run --switching` does) keeps it where it applies
+    from dataclasses import replace
+    again = sc.replace(control=replace(sc.control, switching="reach"))
+    assert [a.control.max_length_speed for a in again.arms] == [None, 2.0]

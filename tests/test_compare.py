@@ -302,3 +302,41 @@ def test_an_interrupted_compare_keeps_its_finished_rows(tmp_path, capsys, monkey
     summary = json.loads((out / "compare.json").read_text())
     assert summary["interrupted"] is True and summary["methods"]["lbcs"]["runs"] == 2
     assert not list(out.glob(".armnav-stage-*")) and not (out / ".armnav.lock").exists()
+
+
+def test_a_poses_file_without_rows_says_so(tmp_path):
+    """Issue 27: a compare.csv holding its header alone said "has no column 'pose'"."""
+    bad = tmp_path / "head.csv"
+    for text in ("method,pose,q1,q2,q3\n", "method,pose,q1,q2,q3\n\n", ""):
+        bad.write_text(text)
+        with pytest.raises(armnav.ScenarioError, match=r"`poses_from` .*head.csv' has no rows$"):
+            prepare(small(), poses_from=bad)
+
+
+def _edge_case():
+    """A 2-link arm whose joint-1 limit (phi_1 > 0.3) keeps the target's centre out of reach,
+    while part of the disk (the closest reachable point is ~0.06 from the centre) is in reach."""
+    from armnav.scenario import Arm, Control, Landmark, Scenario, Simulation
+    arm = Arm(base=(0.0, 0.0), lengths=(1.0, 1.0), initial_angles=(1.5, 0.5), link1_limit=0.3, joint_max=2.5)
+    return lambda c, r: Scenario(arm=arm, landmarks=(), target=Landmark(c, r, 0.1),
+                                 control=Control(xi=0.01, gain=0.05, tau=1e-4), simulation=Simulation(t_final=10))
+
+
+def test_rrt_inverse_kinematics_takes_the_whole_target_disk():
+    """Issue 27: the IK accepted only half the radius and said "no pose found" where poses exist."""
+    from armnav.comparison.geometry import Arm as Geometry
+    make = _edge_case()
+    centre, radius = np.array([1.97, 0.0]), 0.1
+    g = Geometry(make(tuple(centre), radius))
+    # the closest reachable point, by brute force over D: between r/2 and r from the centre
+    rng = np.random.default_rng(0)
+    phis = rng.uniform(g.box[:, 0] + 1e-3, g.box[:, 1] - 1e-3, (200_000, 2))
+    closest = float(np.min(np.hypot(*(g.end_effector_many(phis) - centre).T)))
+    assert 0.5 * radius < closest < 0.7 * radius
+    for seed in range(5):
+        q = g.ik(centre, radius, [], np.random.default_rng(seed))
+        assert q is not None and g.valid(q), seed
+        assert np.hypot(*(g.end_effector(q) - centre)) < min(radius, closest + 0.01)
+    # where no pose reaches the disk (radius below the closest approach) there is none
+    small_disk = Geometry(make(tuple(centre), 0.05))
+    assert small_disk.ik(centre, 0.05, [], np.random.default_rng(0)) is None

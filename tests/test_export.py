@@ -154,7 +154,7 @@ def test_urdf_of_a_mixed_arm_moves_as_the_chain(yourdfpy, tmp_path):
     assert tuple(lists.control.joint_speed_limits([True, False, True, True, False])) == (0.5, 2.0, 0.5, 0.5, 5.0)
     robot = _load(tmp_path, sc, velocity=[1, 2, 3, 4, 5])
     assert [robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names] == [1, 2, 3, 4, 5]
-    with pytest.raises(armnav.ScenarioError, match=r"`velocity\[2\]` must be a number > 0 \(m/s\), got -3"):
+    with pytest.raises(armnav.ScenarioError, match=r"`velocity\[2\]` must be a finite number > 0 \(m/s\), got -3"):
         export.urdf(sc, velocity=[1, 2, -3, 4, 5])
 
 
@@ -330,3 +330,11 @@ def test_the_same_path_for_urdf_and_mjcf_is_an_input_error(tmp_path, capsys):
     assert main(["export", "--urdf", str(x), "--mjcf", str(tmp_path / "." / "x")]) == 2
     err = capsys.readouterr().err
     assert "name the same file" in err and err.count("\n") == 1 and not x.exists()
+
+
+@pytest.mark.parametrize("value", ["inf", "nan"])
+def test_a_velocity_limit_that_is_not_finite_says_so(tmp_path, capsys, value):
+    """Issue 27: `--velocity-limit inf` said "must be a number > 0, got inf"."""
+    assert cli.main(["export", "--urdf", str(tmp_path / "a.urdf"), "--velocity-limit", value]) == 2
+    assert f"`--velocity-limit` must be a finite number > 0 (rad/s), got {value}" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

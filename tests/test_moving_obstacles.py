@@ -332,3 +332,13 @@ def test_fast_crossing_keeps_the_proof_and_the_clearance_on_every_integrator():
         pts = sc.arm.chain.positions(res.at(ts))
         d = _segment_distance(_centre_by_hand(ob, ts)[:, None], pts[:, :-1], pts[:, 1:]) - ob.radius
         assert np.min(d) > 0 and np.min(d) == pytest.approx(res.min_clearance, rel=1e-2)
+
+
+@pytest.mark.parametrize("motion, field", [(dict(path=((0.0, 15.0, 29.0), (5.0, 1e200, 12.0))), "path"),
+                                           (dict(center=(15.0, 29.0), velocity=(1e198, 0.0)), "velocity")])
+def test_an_obstacle_going_beyond_float64s_resolution_is_refused_naming_it(motion, field):
+    """Issue 27: a path to x = 1e200 was refused as "`arm.lengths`: the shortest link ..."."""
+    from importlib import import_module
+    sc = _with(Obstacle(radius=0.8, **motion), t_final=10.0)
+    with pytest.raises(ScenarioError, match=rf"^`obstacles\[0\].{field}` goes to a coordinate of 1e\+(200|199) "):
+        import_module("armnav.simulate").check(sc)

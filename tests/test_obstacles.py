@@ -294,3 +294,16 @@ def test_cli_reports_clearance_and_draws_obstacles(tmp_path, in_the_way):
     assert grey and grey[0].radius == IN_THE_WAY[1]
     fig2 = in_the_way.plot_lyapunov()
     assert any("clearance" in ax.get_title() for ax in fig2.axes)
+
+
+def test_an_obstacle_beta_that_overflows_is_refused_naming_it():
+    """As `control.arm_beta` (issue 27): a barrier weight float64 cannot hold at the start is
+    an input error naming it, not a run that fails at t = 0 blaming the lengths."""
+    from dataclasses import replace
+    from importlib import import_module
+    sc = armnav.load_scenario(Path(__file__).resolve().parents[1] / "examples" / "obstacle.toml")
+    check = import_module("armnav.simulate").check
+    check(sc)
+    big = sc.replace(obstacles=(replace(sc.obstacles[0], beta=1e305),) + sc.obstacles[1:])
+    with pytest.raises(armnav.ScenarioError, match=r"^`obstacles\[0\].beta` = 1e\+305 overflows float64"):
+        check(big)

@@ -262,3 +262,17 @@ def test_a_report_that_cannot_be_printed_does_not_fail_the_written_run(tmp_path)
     assert "cannot write to standard output" in p.stderr and "nothing new" not in p.stderr
     assert "Traceback" not in p.stderr and "Exception ignored" not in p.stderr
     assert json.loads((out / "summary.json").read_text())["status"] == "timeout"
+
+
+def test_a_virtual_file_system_is_named_as_such(tmp_path, capsys, no_work, monkeypatch):
+    """Issue 27: `--out /proc/x` said "only 0 bytes free"; a file system without storage is the problem."""
+    class Proc:
+        f_bavail, f_frsize, f_flag, f_blocks = 0, 4096, 0, 0
+    monkeypatch.setattr(os, "statvfs", lambda p: Proc())
+    assert main(["run", "--out", str(tmp_path / "x")] + FAST) == 2
+    err = one_error_line(capsys)
+    assert "virtual file system with no storage" in err and "bytes free" not in err, err
+    if Path("/proc/self").is_dir():   # the real one, where there is one
+        monkeypatch.undo()
+        assert main(["run", "--out", "/proc/x"] + FAST) == 2
+        assert "virtual file system" in one_error_line(capsys)

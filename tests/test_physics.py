@@ -193,7 +193,7 @@ def test_invalid_physics_is_one_line_exit_2_nothing_written(tmp_path, capsys, ph
 def test_bad_rate_and_missing_mujoco(tmp_path, capsys, monkeypatch):
     out = tmp_path / "out"
     assert cli.main(["physics", str(short(tmp_path)), "--rate", "-5", "--out", str(out)]) == 2
-    assert capsys.readouterr().err == "armnav: error: `--rate` must be a number > 0 (Hz), got -5.0\n"
+    assert capsys.readouterr().err == "armnav: error: `--rate` must be a finite number > 0 (Hz), got -5.0\n"
     for physics, message in (("control_rate = 0.1", "`physics.control_rate` = 0.1 Hz gives no control step"),
                              ("timestep = 1e-9", "`physics.timestep` = 1e-09 s makes 3e+09 physics steps")):
         assert cli.main(["physics", str(short(tmp_path, physics)), "--out", str(out)]) == 2

@@ -53,7 +53,7 @@ def positive_option(name: str, value: Any, unit: str = "") -> float:
     try:
         return positive(name, value)
     except ScenarioError:
-        raise ScenarioError(f"`{name}` must be a number > 0{unit}, got {short(value)}") from None
+        raise ScenarioError(f"`{name}` must be a finite number > 0{unit}, got {short(value)}") from None
 
 
 def finite_number(name: str, value: Any) -> float:

@@ -52,6 +52,14 @@ def from_dict(data: dict) -> Scenario:
         if "sweep" in sc.tables:   # as check_tables: every command gives the file the same verdict
             from .sampling import SweepSpec
             SweepSpec.from_table(sc.tables["sweep"]).check(sc)
+        # [physics] and [tune] are of one arm (their commands refuse [[arms]]), but a bad value in
+        # them is bad input here too, as in a one-arm file: the table's own checks
+        if "physics" in sc.tables:
+            from .physics.spec import PhysicsSpec
+            PhysicsSpec.from_table(sc.tables["physics"])
+        if "tune" in sc.tables:
+            from .tunespec import TuneSpec
+            TuneSpec.from_table(sc.tables["tune"])
         return sc
     sc = parse(data)
     check_tables(sc)

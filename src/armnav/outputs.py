@@ -119,6 +119,9 @@ def _check_path(path: Path, option: str, *, folder: bool, reserve: int = 0) -> P
         return anc
     if st.f_flag & getattr(os, "ST_RDONLY", 1):
         raise _fail(option, path, f"{show(writable)} is on a read-only file system", errno.EROFS)
+    if getattr(st, "f_blocks", None) == 0:   # proc, sysfs: no storage at all, so "0 bytes free" would mislead
+        raise _fail(option, path, f"{show(writable)} is on a virtual file system with no storage (such as "
+                    f"/proc or /sys), where armnav cannot create files; choose a folder on a disk", errno.EROFS)
     free = st.f_bavail * st.f_frsize
     if free < MIN_FREE:
         raise _fail(option, path, f"the file system has only {free} bytes free", errno.ENOSPC)

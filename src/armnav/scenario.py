@@ -785,6 +785,10 @@ class Scenario:
         pr = self.arm.prismatic
         n_margins = n + 1 + sum(1 for i in pr if i > 0)   # terms.joint_limits.count
         kind = f"{n}-link arm" + (f" with {len(pr)} prismatic joint{'s' if len(pr) > 1 else ''}" if pr else "")
+        if self.control.max_length_speed is not None and not pr:   # a limit on nothing is a mistake, not a no-op
+            raise ScenarioError(f"`control.max_length_speed` = {self.control.max_length_speed!r} limits prismatic "
+                                f"joints, and this {kind} has none (`arm.joint_types`): remove it, or limit the "
+                                f"revolute joints with `control.max_joint_speed`")
         for name, size in (("gain", n), ("tau", n_margins), ("max_joint_speed", n)):
             v = getattr(self.control, name)
             if isinstance(v, tuple) and len(v) != size:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import copy
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -96,8 +96,13 @@ class ArmsScenario:
 
     @property
     def control(self):
-        """The shared control (arm 1's, whose gain is arm 1's own)."""
-        return self.arms[0].control
+        """The shared control (arm 1's, whose gain is arm 1's own; ``max_length_speed`` that of
+        the arms with prismatic joints, which alone hold it)."""
+        from dataclasses import replace as _replace
+        control = self.arms[0].control
+        speeds = [sc.control.max_length_speed for sc in self.arms if sc.control.max_length_speed is not None]
+        return _replace(control, max_length_speed=speeds[0]) if speeds and control.max_length_speed is None \
+            else control
 
     def replace_arm(self, a: int, sc: Scenario) -> "ArmsScenario":
         arms = list(self.arms)
@@ -115,8 +120,9 @@ class ArmsScenario:
         out = []
         for sc in arms:
             ch = dict(shared)
-            if control is not None:
-                ch["control"] = _replace(control, gain=sc.control.gain)
+            if control is not None:   # the prismatic joints' limit only where there are some
+                ch["control"] = _replace(control, gain=sc.control.gain,
+                                         max_length_speed=control.max_length_speed if sc.arm.prismatic else None)
             out.append(sc.replace(**ch) if ch else sc)
         kw = dict(arms=tuple(out), link_radii=self.link_radii, arm_beta=self.arm_beta, tables=self.tables)
         kw.update(changes)
@@ -136,6 +142,9 @@ class ArmsScenario:
             arms.append(table)
             control = d["control"]
             sim, obs = d["simulation"], d.get("obstacles")
+        speeds = [sc.control.max_length_speed for sc in self.arms if sc.control.max_length_speed is not None]
+        if speeds:   # shared, held by the arms with prismatic joints (parse_arms)
+            control["max_length_speed"] = speeds[0]
         control["arm_beta"] = self.arm_beta
         out = {"arms": arms, "control": control, "simulation": sim}
         if obs:
@@ -183,6 +192,9 @@ def parse_arms(data: dict) -> ArmsScenario:
         raise ScenarioError(f"`control` must be a table, got {short(control)}")
     control = dict(control)
     arm_beta = control.pop("arm_beta", DEFAULT_ARM_BETA)
+    # the shared limit of prismatic joints: each arm that has some takes it (an all-revolute arm
+    # would refuse it as one arm's file does); no arm with one is the one-arm error
+    length_speed = control.pop("max_length_speed", None)
     scenarios, radii = [], []
     for a, table in enumerate(arms):
         where = f"arms[{a}]"
@@ -203,10 +215,17 @@ def parse_arms(data: dict) -> ArmsScenario:
         if "obstacles" in data:
             one["obstacles"] = data["obstacles"]
         try:
-            scenarios.append(parse(one))
+            sc = parse(one)
+            if length_speed is not None and sc.arm.prismatic:
+                sc = sc.replace(control=replace(sc.control, max_length_speed=length_speed))
+            scenarios.append(sc)
         except ScenarioError as e:
             raise ScenarioError(_renamed(str(e), a)) from None
         radii.append(table.get("link_radius", 0.0))
+    if length_speed is not None and not any(sc.arm.prismatic for sc in scenarios):
+        raise ScenarioError(f"`control.max_length_speed` = {short(length_speed)} limits prismatic joints, and "
+                            f"none of the {len(scenarios)} arms has one (`arms[k].joint_types`): remove it, or "
+                            f"limit the revolute joints with `control.max_joint_speed`")
     return ArmsScenario(arms=tuple(scenarios), link_radii=tuple(radii), arm_beta=arm_beta,
                         tables={k: data[k] for k in EXTRA_TABLES if k in data})
 

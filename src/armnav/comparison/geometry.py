@@ -85,21 +85,34 @@ class Arm:
 
     def ik(self, center, radius, seeds, rng, *, iterations: int = 200, damping: float = 1e-2,
            tries: int = 8) -> np.ndarray | None:
-        """A valid pose whose end effector is well inside the disk (within radius / 2 of the
-        centre), by damped least squares (Levenberg-Marquardt steps on eq. 1 with eq. 2's
-        Jacobian) from each seed, then from random poses in D; None when none converges."""
+        """A valid pose whose end effector is inside the disk, by damped least squares
+        (Levenberg-Marquardt steps on eq. 1 with eq. 2's Jacobian) toward the centre from each
+        seed, then from random poses in D; None when none gets inside. It stops at the first
+        pose within radius / 2 of the centre (well inside), else returns the deepest valid pose
+        the descents passed inside the disk: where the joint limits keep the centre itself out
+        of reach, the rest of the disk still counts, as the judge counts it (strictly inside)."""
         center = np.asarray(center, float)
         inset = 1e-3
+        inside = radius * (1.0 - 1e-9)   # strictly inside, with room for the replay's rounding
         lo, hi = self.box[:, 0] + inset, self.box[:, 1] - inset
         starts = [np.asarray(s, float) for s in seeds] + [rng.uniform(lo, hi) for _ in range(tries)]
+        best, deepest = None, inside
         for phi in starts:
             phi = np.clip(phi, lo, hi)
             for _ in range(iterations):
                 pts = self.points(phi)
                 err = center - pts[-1]
-                if np.hypot(*err) < 0.5 * radius:
-                    if self.valid(phi):
-                        return phi
+                dist = float(np.hypot(*err))
+                if dist < deepest and self.valid(phi):
+                    best, deepest = phi.copy(), dist
+                if dist < 0.5 * radius:
                     break
-                phi = np.clip(phi + self.dls(self.jacobian(pts), err, damping), lo, hi)
-        return None
+                jac = self.jacobian(pts)
+                step = self.dls(jac, err, damping)
+                held = ((phi <= lo) & (step < 0)) | ((phi >= hi) & (step > 0))
+                if held.any():   # a joint at its limit: the others take the step (else it stalls there)
+                    step = self.dls(np.where(held, 0.0, jac), err, damping)
+                phi = np.clip(phi + step, lo, hi)
+            if deepest < 0.5 * radius:
+                break
+        return best
