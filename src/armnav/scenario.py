@@ -412,7 +412,8 @@ class Control:
     max_length_speed : number, optional
         The limit on every prismatic joint's abs(dl_i/dt) (MATH.md section 10), met by the
         same common factor; without it a scalar ``max_joint_speed`` leaves the prismatic
-        joints unlimited. Unit: length per unit time. Constraint: > 0.
+        joints unlimited. Unit: length per unit time. Constraint: > 0, and the arm has a
+        prismatic joint (else it would limit nothing: refused).
     attractor : str, default "target"
         Beyond the paper (MATH.md section 9): the outer factor of L_p in modes p <= h:
         ``"target"`` (eq. 8, C = abs(X - c_rho)^2 / 2) or ``"landmark"`` (A_p, the active
