@@ -327,8 +327,9 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         # after a signal, compare.png only if no second one came (as sweep's figures)
         result.write(out, plots=plots and (stopped is None or repeats() == 0), inputs=inputs, force=force)
     if stopped is not None:
+        import signal
         from ..interrupts import Interrupted
-        raise Interrupted(getattr(stopped, "signum", 2), kept=(len(rows), out)) from None
+        raise Interrupted(getattr(stopped, "signum", signal.SIGINT), kept=(len(rows), out)) from None
     return result
 
 
