@@ -36,7 +36,7 @@ LAYERS: list[tuple[str, list[str]]] = [
     ("integrators", ["armnav.integrators.*"]),
     ("problem", ["armnav.scenario", "armnav.loading", "armnav.model", "armnav.families", "armnav.reachability",
                  "armnav.sampling", "armnav.stats", "armnav.tunespec",
-                 "armnav.physics.spec", "armnav.run_options", "armnav.arms", "armnav.arms.scenario",
+                 "armnav.physics.spec", "armnav.run_options", "armnav.scale", "armnav.arms", "armnav.arms.scenario",
                  "armnav.arms.model", "armnav.arms.dynamics"]),
     ("record", ["armnav.result", "armnav.outcome", "armnav.arms.result"]),
     ("driver", ["armnav.simulate", "armnav.controller", "armnav.arms.run"]),

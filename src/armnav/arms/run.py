@@ -51,11 +51,11 @@ def prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t
         method = "compiled"
     t_eval = _check_t_eval(t_eval, scenario.simulation.t_final)
     model = ArmsModel.from_scenario(scenario)
-    from ..simulate import _check_scale
+    from ..scale import check_scale
     from .scenario import _renamed
     for a, (sc, m, bare) in enumerate(zip(scenario.arms, model.models, model.bare)):
         try:   # each arm's scale as one arm's, the other arms' points among its disks (weight arm_beta)
-            _check_scale(sc, m, opts["rtol"], arm_disks=m.m - bare.m, arm_beta=scenario.arm_beta)
+            check_scale(sc, m, opts["rtol"], arm_disks=m.m - bare.m, arm_beta=scenario.arm_beta)
         except ScenarioError as exc:
             raise ScenarioError(_renamed(str(exc), a)) from None
     return scenario, model, method, opts, t_eval

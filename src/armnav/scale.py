@@ -1,0 +1,126 @@
+"""What float64 must hold for a run, checked before any work (one arm, or each arm of several).
+
+:func:`check_scale`: the coordinates must resolve the shortest link and every disk's radius
+(positions are computed absolutely), and at the start L_p and the joint speeds must be finite:
+an upper bound on their size (:func:`_magnitude`, with the barriers beta / W of section 8) says
+when to evaluate them. An error names what is too large: the coordinates, a moving obstacle's
+far places, an obstacle's ``beta``, ``control.arm_beta``, or the lengths and gains.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .dynamics import ModeDynamics
+from .errors import ScenarioError
+from .model import Model
+
+
+def _magnitude(model: Model, big: float, barrier: float = 0.0) -> float:
+    """An upper bound, up to constant factors (far below the 1e14 between the 1e140 it is
+    compared with and 1.3e154, where |dX/dt|^2 overflows), of the end-effector speed at the
+    start: n g R (R^3 (xi + eta R^2 + T + B) + R^2 T / S_min), with R the coordinate scale,
+    T = sum tau_k / S_k, S_min the smallest margin (eqs. 7-12) and B = sum beta_k / W_ik the
+    obstacle barriers at the start (section 8; several arms: the other arms' points too)."""
+    from .lyapunov import joint_margins
+    s = joint_margins(model, model.phi0)
+    s_min = float(np.min(s))
+    if not s_min > 0:
+        return np.inf
+    big_t = float(np.sum(model.tau / s))
+    r = big + 1.0
+    bracket = model.xi + float(np.max(model.eta)) * r * r + big_t + barrier
+    return model.n * float(np.max(model.gain)) * r * (r * r * r * bracket + r * r * big_t / s_min)
+
+
+def _barriers(arm, model: Model) -> np.ndarray:
+    """sum over links of beta_k / W_ik at the start, per obstacle disk k of ``model`` (section 8);
+    inf for a disk the arm touches."""
+    if model.m == 0:
+        return np.zeros(0)
+    from .obstacles import clearance_functions
+    pts = np.asarray(arm.chain.positions(arm.initial_state), float)
+    with np.errstate(all="ignore"):
+        w = clearance_functions(pts, model.obstacle_centers, model.obstacle_radii)   # (n, m)
+        per = np.where(w > 0, model.obstacle_beta / np.where(w > 0, w, 1.0), np.inf)
+        return np.sum(per, axis=0)
+
+
+def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_beta=None) -> None:
+    """Reject, before any work, a scenario that float64 cannot represent well enough to run.
+
+    Positions are computed absolutely (base + sum of links), so their rounding is eps times
+    the largest coordinate M; over the shortest link L_min that is an angle error eps M / L_min,
+    which must stay below the tolerance asked of the angles, rtol (else the links vanish into
+    rounding and a run "reaches" a target it cannot resolve); a disk's radius must be resolved
+    to 0.1%. A moving obstacle's far places count too, and are named when they alone are too far.
+    And L_p grows like (lengths)^4 and like the barrier weights: at the start it and the joint
+    speeds must be finite. ``arm_disks``: the last disks of ``model`` are other arms' points
+    (weight ``arm_beta``, several arms: MATH.md section 11).
+    """
+    eps = np.finfo(float).eps
+    arm = scenario.arm
+    points = [arm.base] + [d.center for d in (*scenario.landmarks, scenario.target)]
+    far = []     # (coordinate, field) of the places a moving obstacle goes to by t_final
+    for k, ob in enumerate(getattr(scenario, "obstacles", ())):
+        label = f"obstacles[{k}]"   # as the scenario's own checks name it
+        points.append(ob.center)
+        if getattr(ob, "path", None):
+            far += [(max(abs(v) for v in p[1:]), f"{label}.path") for p in ob.path]
+        if getattr(ob, "velocity", None):
+            end = tuple(c + v * scenario.simulation.t_final for c, v in zip(ob.center, ob.velocity))
+            far.append((max(abs(v) for v in end), f"{label}.velocity"))
+    longest = arm.max_lengths()
+    shortest = min(arm.lengths)
+    for i, (lo, _) in zip(arm.prismatic, arm.length_limits or ()):
+        shortest = min(shortest, lo)   # a prismatic link may shrink to its l_min
+    reach = float(np.sum(longest))
+    fixed = max(max(abs(v) for v in pt) for pt in points) + reach
+    if math.isfinite(fixed) and eps * fixed <= rtol * shortest:
+        for coord, where in far:   # the arm and the fixed disks are resolved: a far place is the obstacle's fault
+            if not (math.isfinite(coord) and eps * (coord + reach) <= rtol * shortest):
+                raise ScenarioError(f"`{where}` goes to a coordinate of {coord:.3g} by t_final: float64 cannot "
+                                    f"resolve the arm's shortest link ({shortest:.3g}) there (rounding "
+                                    f"{eps * (coord + reach):.2g}, more than rtol = {rtol:g} of the link); keep "
+                                    f"the obstacle within {rtol * shortest / eps - reach:.3g} of the origin")
+    big = max([fixed] + [coord + reach for coord, _ in far])
+    if not math.isfinite(big):
+        raise ScenarioError(f"`arm.lengths` and the coordinates overflow float64: the arm reaches "
+                            f"{reach:.3g} (lengths up to {max(longest):.3g})")
+    if not eps * big <= rtol * shortest:
+        raise ScenarioError(f"`arm.lengths`: the shortest link ({shortest:.3g}) is below what float64 resolves "
+                            f"at coordinates up to {big:.3g} (rounding {eps * big:.2g}, more than rtol = {rtol:g} "
+                            f"of the link); move the origin near the arm or use larger units")
+    for label, d in scenario._disks():
+        if not eps * big <= 1e-3 * d.radius:
+            raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
+                                f"up to {big:.3g}: a radius must be at least {eps * big / 1e-3:.2g}, 1000 times "
+                                f"the rounding {eps * big:.2g} there, to be resolved to 0.1%")
+    per = _barriers(arm, model)
+    barrier = float(np.sum(per)) if per.size else 0.0
+    if _magnitude(model, big, barrier) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
+        return
+    from .lyapunov import joint_velocity_many, lyapunov_many
+    one = np.ones(1, int)
+    with np.errstate(all="ignore"):
+        lp = lyapunov_many(model, one, model.phi0[None, :])[0]
+        v = joint_velocity_many(model, one, model.phi0[None, :])[0]
+        speed = ModeDynamics(model, 1).end_effector_speed(model.phi0)
+    # the compiled kernel squares |dX/dt| (and the Hessian is of the same size): that must be finite too
+    if np.isfinite(lp) and np.all(np.isfinite(v)) and np.isfinite(speed * speed):
+        return
+    at = (f"L_1 = {lp:.3g}, largest joint speed {np.max(np.abs(v)):.3g}, end-effector speed {speed:.3g}")
+    if per.size and _magnitude(model, big) < 1e140:   # the barriers alone make it overflow: name the weight
+        k = int(np.argmax(per))
+        if k >= model.m - arm_disks:
+            from .arms.scenario import DEFAULT_ARM_BETA
+            raise ScenarioError(f"`control.arm_beta` = {arm_beta!r} overflows float64 at the start: the arm-to-arm "
+                                f"barrier arm_beta / W sums to {float(np.sum(per[model.m - arm_disks:])):.3g} ({at}); "
+                                f"use a smaller arm_beta (the default is {DEFAULT_ARM_BETA:g})")
+        raise ScenarioError(f"`obstacles[{k}].beta` = {float(model.obstacle_beta[k])!r} overflows float64 at the start: its "
+                            f"barrier beta / W sums to {float(per[k]):.3g} ({at}); use a smaller beta")
+    raise ScenarioError(f"the scenario overflows float64 at the start: {at} (L_p grows like the 4th "
+                        f"power of `arm.lengths`, up to {max(arm.lengths):.3g} here, and linearly in "
+                        f"`control.gain`, `control.xi`, `control.tau` and `eta`)")
