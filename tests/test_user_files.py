@@ -8,10 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from armnav import cli, outputs
+from armnav.cli import commands as cli
+from armnav.present import output_folders as outputs
 from armnav.comparison.report import OUTPUTS as COMPARE_OUTPUTS
-from armnav.planner import Plan
-from armnav.sweep import FIGURES as SWEEP_FIGURES
+from armnav.studies.plan import Plan
+from armnav.studies.sweep import FIGURES as SWEEP_FIGURES
 from conftest import run_cli
 
 MINE = "MINE: the user's own file\n"
@@ -48,9 +49,9 @@ def no_work(monkeypatch):
 
     def boom(*a, **k):
         raise AssertionError("the work started")
-    monkeypatch.setattr(importlib.import_module("armnav.simulate"), "simulate", boom)
+    monkeypatch.setattr(importlib.import_module("armnav.run.driver"), "simulate", boom)
     monkeypatch.setattr(importlib.import_module("armnav.comparison.harness"), "_run_methods", boom, raising=False)
-    for module in ("armnav.sweep", "armnav.tune"):
+    for module in ("armnav.studies.sweep", "armnav.studies.tune"):
         monkeypatch.setattr(importlib.import_module(module), "open_executor", boom)
 
 
