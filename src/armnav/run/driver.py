@@ -9,7 +9,6 @@ stall ends it early.
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from dataclasses import replace as _replace
@@ -18,86 +17,19 @@ import numpy as np
 
 from ..core.closed_loop import ModeDynamics
 from ..core.speed_limit import stall_speed
-from ..support.errors import OrderingWarning, ScenarioError
+from ..support.errors import OrderingWarning
 from ..support.signal_guard import checkpoint
 from ..integrators import DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .outcome import assemble, obstacle_contact
 from .result import Result
 from .options import _check_t_eval, _options, _short  # noqa: F401  (re-exported)
+from .scale import check_scale as _check_scale
 from ..scenario.schema import Scenario
 from ..support.status import message as status_message
 from ..core.switching import RULES, target_disk, target_gap
 
 LYAPUNOV_RTOL = 1e-6   # allowed relative rise of L_p between samples (integration error)
-
-
-def _magnitude(model: Model, big: float) -> float:
-    """An upper bound, up to constant factors (far below the 1e14 between the 1e140 it is
-    compared with and 1.3e154, where |dX/dt|^2 overflows), of the end-effector speed at the
-    start: n g R (R^3 (xi + eta R^2 + T) + R^2 T / S_min), with R the coordinate scale,
-    T = sum tau_k / S_k and S_min the smallest margin (eqs. 7-12)."""
-    from ..core.lyapunov import joint_margins
-    s = joint_margins(model, model.phi0)
-    s_min = float(np.min(s))
-    if not s_min > 0:
-        return np.inf
-    big_t = float(np.sum(model.tau / s))
-    r = big + 1.0
-    bracket = model.xi + float(np.max(model.eta)) * r * r + big_t
-    return model.n * float(np.max(model.gain)) * r * (r * r * r * bracket + r * r * big_t / s_min)
-
-
-def _check_scale(scenario: Scenario, model: Model, rtol: float) -> None:
-    """Reject, before any work, a scenario that float64 cannot represent well enough to run.
-
-    Positions are computed absolutely (base + sum of links), so their rounding is eps times
-    the largest coordinate M; over the shortest link L_min that is an angle error eps M / L_min,
-    which must stay below the tolerance asked of the angles, rtol (else the links vanish into
-    rounding and a run "reaches" a target it cannot resolve); a disk's radius must be resolved
-    to 0.1%.
-    And L_p grows like (lengths)^4: at the start it and the joint speeds must be finite.
-    """
-    eps = np.finfo(float).eps
-    arm = scenario.arm
-    points = [arm.base] + [d.center for d in (*scenario.landmarks, scenario.target)]
-    for ob in getattr(scenario, "obstacles", ()):   # a moving one: every place it goes to by t_final
-        points.append(ob.center)
-        if getattr(ob, "path", None):
-            points += [p[1:] for p in ob.path]
-        if getattr(ob, "velocity", None):
-            points.append(tuple(c + v * scenario.simulation.t_final for c, v in zip(ob.center, ob.velocity)))
-    longest = arm.max_lengths()
-    big = max(max(abs(v) for v in pt) for pt in points) + float(np.sum(longest))
-    shortest = min(arm.lengths)
-    for i, (lo, _) in zip(arm.prismatic, arm.length_limits or ()):
-        shortest = min(shortest, lo)   # a prismatic link may shrink to its l_min
-    if not math.isfinite(big):
-        raise ScenarioError(f"`arm.lengths` and the coordinates overflow float64: the arm reaches "
-                            f"{float(np.sum(longest)):.3g} (lengths up to {max(longest):.3g})")
-    if not eps * big <= rtol * shortest:
-        raise ScenarioError(f"`arm.lengths`: the shortest link ({shortest:.3g}) is below what float64 resolves "
-                            f"at coordinates up to {big:.3g} (rounding {eps * big:.2g}, more than rtol = {rtol:g} "
-                            f"of the link); move the origin near the arm or use larger units")
-    for label, d in scenario._disks():
-        if not eps * big <= 1e-3 * d.radius:
-            raise ScenarioError(f"`{label}.radius` = {d.radius!r} is below what float64 resolves at coordinates "
-                                f"up to {big:.3g}: a radius must be at least {eps * big / 1e-3:.2g}, 1000 times "
-                                f"the rounding {eps * big:.2g} there, to be resolved to 0.1%")
-    if _magnitude(model, big) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
-        return
-    from ..core.lyapunov import joint_velocity_many, lyapunov_many
-    one = np.ones(1, int)
-    with np.errstate(all="ignore"):
-        lp = lyapunov_many(model, one, model.phi0[None, :])[0]
-        v = joint_velocity_many(model, one, model.phi0[None, :])[0]
-        speed = ModeDynamics(model, 1).end_effector_speed(model.phi0)
-    # the compiled kernel squares |dX/dt| (and the Hessian is of the same size): that must be finite too
-    if not (np.isfinite(lp) and np.all(np.isfinite(v)) and np.isfinite(speed * speed)):
-        raise ScenarioError(f"the scenario overflows float64 at the start: L_1 = {lp:.3g}, largest joint speed "
-                            f"{np.max(np.abs(v)):.3g}, end-effector speed {speed:.3g} (L_p grows like the 4th "
-                            f"power of `arm.lengths`, up to {max(arm.lengths):.3g} here, and linearly in "
-                            f"`control.gain`, `control.xi`, `control.tau` and `eta`)")
 
 
 def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol: float | None = None,
