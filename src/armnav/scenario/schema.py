@@ -413,7 +413,8 @@ class Control:
     max_length_speed : number, optional
         The limit on every prismatic joint's abs(dl_i/dt) (MATH.md section 10), met by the
         same common factor; without it a scalar ``max_joint_speed`` leaves the prismatic
-        joints unlimited. Unit: length per unit time. Constraint: > 0.
+        joints unlimited. Unit: length per unit time. Constraint: > 0, and the arm has a
+        prismatic joint (else it would limit nothing: refused).
     attractor : str, default "target"
         Beyond the paper (MATH.md section 9): the outer factor of L_p in modes p <= h:
         ``"target"`` (eq. 8, C = abs(X - c_rho)^2 / 2) or ``"landmark"`` (A_p, the active
@@ -821,6 +822,10 @@ class Scenario:
         pr = self.arm.prismatic
         n_margins = n + 1 + sum(1 for i in pr if i > 0)   # terms.joint_limits.count
         kind = f"{n}-link arm" + (f" with {len(pr)} prismatic joint{'s' if len(pr) > 1 else ''}" if pr else "")
+        if self.control.max_length_speed is not None and not pr:   # a limit on nothing is a mistake, not a no-op
+            raise ScenarioError(f"`control.max_length_speed` = {self.control.max_length_speed!r} limits prismatic "
+                                f"joints, and this {kind} has none (`arm.joint_types`): remove it, or limit the "
+                                f"revolute joints with `control.max_joint_speed`")
         for name, size in (("gain", n), ("tau", n_margins), ("max_joint_speed", n)):
             v = getattr(self.control, name)
             if isinstance(v, tuple) and len(v) != size:
