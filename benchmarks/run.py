@@ -5,7 +5,7 @@
 Prints one table. Every time is the best of a few repeats (the machine is shared); every
 figure that has a reference is given as a ratio to that reference, measured in this run.
 
-    PYTHONPATH=src python benchmarks/run.py --baseline /path/to/other/src [--quick]
+    PYTHONPATH=src python benchmarks/run.py --baseline 3b63127 [--quick]   # a commit or a src folder
 
 also compares this tree with another checkout (e.g. one from before a change: issue 18's
 "no speed is lost"), in this process (``versus.py``): the compiled RHS per evaluation, a full
@@ -87,7 +87,7 @@ def first_run_seconds():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer scenarios and repeats")
-    ap.add_argument("--baseline", metavar="SRC", help="another checkout's src folder: this tree against it")
+    ap.add_argument("--baseline", metavar="COMMIT", help="a commit (e.g. 3b63127) or another checkout's src folder: this tree against it")
     args = ap.parse_args()
     rows = []
 
@@ -140,14 +140,16 @@ def main():
         f"+{c - b:.2f} s")
     if args.baseline:
         sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-        from versus import compare, in_tree
+        from versus import compare
         rounds = 20 if args.quick else 100
         mine, theirs, load0, load1 = compare(args.baseline, rounds)
         for k in mine:
             row(f"vs baseline: {k}", f"{mine[k]:.3g}", "", f"baseline {theirs[k]:.3g}",
                 f"{theirs[k] / mine[k]:.3f} (baseline/this)")
-        for name, ratio in in_tree(mine):
-            row(name, f"{ratio:.3f}", "", "same n, all revolute")
+        if "prismatic RHS (ns/eval)" in mine:
+            for what in ("RHS (ns/eval)", "kernel (ns/RHS eval)"):
+                row(f"prismatic / revolute, {what}", f"{mine[f'prismatic {what}'] / mine[f'paper {what}']:.3f}", "",
+                    "same n, all revolute")
         row("  load average before / after the comparison", f"{load0:.2f}/{load1:.2f}", "",
             f"best of {rounds} rounds")
 
