@@ -130,6 +130,53 @@ def test_one_arm_commands_refuse_several_arms_before_any_work(tmp_path, capsys, 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["arms.toml"]   # nothing written
 
 
+def _one_arm_files(tmp_path):
+    """The paper example as an [arm] file and as a one-arm [[arms]] file (K = 1)."""
+    from armnav.scenario.schema import toml_text
+    sc = armnav.paper_example(t_final=2.0)
+    d = sc.to_dict()
+    arm = dict(d["arm"])
+    arm.update(gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    one, multi = tmp_path / "a" / "arm.toml", tmp_path / "b" / "arm.toml"   # one name: the exports carry it
+    one.write_text(sc.to_toml())
+    multi.write_text(toml_text({"arms": [arm], "control": d["control"], "simulation": d["simulation"]}))
+    return one, multi
+
+
+def test_one_arm_arms_file_runs_through_the_one_arm_commands(tmp_path, capsys):
+    """K = 1 is the arm's own scenario: export and --trajectory give the [arm] file's files, byte
+    for byte (several arms are refused, above)."""
+    one, multi = _one_arm_files(tmp_path)
+    for name, path in (("a", one), ("b", multi)):
+        assert main(["export", str(path), "--urdf", str(tmp_path / name / "arm.urdf")]) == 0
+        assert main(["export", str(path), "--mjcf", str(tmp_path / name / "arm.xml")]) == 0
+        assert main(["run", str(path), "--out", str(tmp_path / name / "run"), "--no-plots", "--no-progress",
+                     "--trajectory", str(tmp_path / name / "traj.json")]) in (0, 1)
+    capsys.readouterr()
+    for f in ("arm.urdf", "arm.xml", "traj.json", "traj.csv"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
+    # trajectory.csv of [[arms]] names each arm's columns arm1_...: the same numbers
+    import csv
+    ra, rb = (list(csv.DictReader((tmp_path / n / "run" / "trajectory.csv").open())) for n in ("a", "b"))
+    assert len(ra) == len(rb) > 10
+    for x, y in zip(ra, rb):
+        assert x["t"] == y["t"] and all(x[k] == y[f"arm1_{k}"] for k in x if k.startswith("phi_"))
+
+
+@pytest.mark.slow
+@pytest.mark.process
+def test_one_arm_arms_file_plans_as_the_one_arm_file(tmp_path, capsys):
+    one, multi = _one_arm_files(tmp_path)
+    codes = [main(["plan", str(p), "--out", str(tmp_path / f"plan-{i}"), "--budget-s", "0"])
+             for i, p in enumerate((one, multi))]
+    capsys.readouterr()
+    assert codes[0] == codes[1]
+    ja, jb = (json.loads((tmp_path / f"plan-{i}" / "plan.json").read_text()) for i in (0, 1))
+    assert ja["status"] == jb["status"] and ja.get("time_to_target") == jb.get("time_to_target")
+
+
 @pytest.mark.slow
 def test_sweep_varies_every_arms_pose(tmp_path, capsys):
     path = _file(tmp_path, two_arm_example(), t_final=30.0)

@@ -209,7 +209,7 @@ def cmd_compare(args) -> int:
     from ..present.output_folders import check_folder
     from ..comparison.report import OUTPUTS
     sc = _load(args.scenario, args)
-    refuse_arms(sc, "compare", "compares the methods on one arm")
+    sc = one_arm(sc, "compare", "compares the methods on one arm")
     options = dict(poses=args.poses, seed=args.seed, methods=args.methods, pose=args.pose,
                    poses_from=args.poses_from, t_final=args.t_final, budget_s=args.budget_s, dt=args.dt,
                    max_joint_speed=args.max_joint_speed)
@@ -350,18 +350,24 @@ def _is_arms(sc) -> bool:
     return isinstance(sc, ArmsScenario)
 
 
-def refuse_arms(sc, command: str, what: str) -> None:
-    """A one-line input error, before any work, for a command that does not take several arms yet."""
-    if _is_arms(sc):
-        raise ScenarioError(f"`arms`: armnav {command} {what}; it does not support [[arms]] scenarios yet")
+def one_arm(sc, command: str, what: str):
+    """The one-arm scenario a command of one arm works on: the scenario itself, or the arm of a
+    one-arm ``[[arms]]`` file (K = 1 has no pair term: it is that arm's own scenario, the same
+    results, MATH.md section 11); several arms are a one-line input error, before any work."""
+    if not _is_arms(sc):
+        return sc
+    if sc.n_arms == 1:
+        return sc.arms[0]
+    raise ScenarioError(f"`arms`: armnav {command} {what}; it does not support [[arms]] scenarios of "
+                        f"{sc.n_arms} arms yet")
 
 
 def _check_arms_run(sc, args) -> None:
     """What `armnav run` checks of a several-arm scenario before any work: every arm's disks in
     reach, the method one that runs several arms, no one-arm-only option."""
-    if getattr(args, "trajectory", None) is not None:
+    if getattr(args, "trajectory", None) is not None and sc.n_arms > 1:
         raise ScenarioError("`--trajectory`: the JointTrajectory export is of one arm; it does not support "
-                            "[[arms]] scenarios yet (trajectory.csv holds every arm)")
+                            "[[arms]] scenarios of several arms yet (trajectory.csv holds every arm)")
     from ..run.arms_driver import prepare
     from ..scenario.arms import _renamed
     from ..studies.reachability import require_reachable
@@ -399,7 +405,8 @@ def cmd_run(args) -> int:
                            progress=not args.no_progress)
         if traj:
             staged = [beside.path(t) for t in traj]
-            result.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
+            one = result.arms[0] if _is_arms(sc) else result   # a one-arm [[arms]] file: its arm
+            one.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
         if args.html:
             from ..viewer.page import write_report
             write_report(result, folder.path(REPORT))
@@ -427,7 +434,7 @@ def cmd_plan(args) -> int:
         flag = str(exc).split("`")[1] if "`" in str(exc) else ""
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
     sc = _load(args.scenario, args)
-    refuse_arms(sc, "plan", "plans one arm at a time")
+    sc = one_arm(sc, "plan", "plans one arm at a time")
     out = Path(args.out)
     names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
     check_folder(out, "--out", names, _inputs(args), args.force)
@@ -473,7 +480,7 @@ def cmd_export(args) -> int:
     if args.velocity_limit is not None:
         positive_option("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
-    refuse_arms(sc, "export", "exports the model of one arm")
+    sc = one_arm(sc, "export", "exports the model of one arm")
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:
             check_file(path, option, _inputs(args), args.force)
@@ -520,7 +527,7 @@ def cmd_physics(args) -> int:
     if args.animate:
         check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
     sc = _load(args.scenario, args)
-    refuse_arms(sc, "physics", "runs one rigid-body arm")
+    sc = one_arm(sc, "physics", "runs one rigid-body arm")
     spec = _physics_spec(sc, args.rate)
     resolve(spec, sc)                 # list lengths against the arm
     sc = _with_t_final(sc, args.t_final)
@@ -850,7 +857,7 @@ def cmd_sweep(args) -> int:
 def cmd_tune(args) -> int:
     from ..studies.tune import TuneSpec, run_tune
     sc, table = _load_with_table(args.scenario, "tune", args)
-    refuse_arms(sc, "tune", "tunes the gains of one arm")
+    sc = one_arm(sc, "tune", "tunes the gains of one arm")
     sc = _with_t_final(sc, args.t_final)
     spec = TuneSpec.from_table(table).with_overrides(trials=args.trials, seed=args.seed, study=args.study,
                                                      poses=args.poses)
