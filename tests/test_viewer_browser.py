@@ -446,6 +446,7 @@ def test_bad_arm_edits_show_the_servers_message(view):
     view.page.wait_for_function("document.querySelector('[data-testid=error-arms]').textContent !== ''", timeout=TIMEOUT)
     assert view.testid("error-arms").text_content() == "`arms[0].gain` must be a number, got 'abc'"
     assert view.js("window.armnav.scenario.arms.length") == 2
+    done = int(view.js("document.body.dataset.done"))
     gain.fill("1.0")
     gain.press("Enter")
     view.wait_runs(runs + 2)
@@ -455,6 +456,11 @@ def test_bad_arm_edits_show_the_servers_message(view):
     view.testid("arm-2-add-landmark").click()
     view.page.wait_for_function("document.querySelector('[data-testid=arm-2-error-landmarks]').textContent !== ''",
                                 timeout=TIMEOUT)
+    # past the gain field's typing pause (600 ms): no late run of that edit, committed by its Enter,
+    # put its refusal on the old form's line and wiped this one (a fast server answered first)
+    view.page.wait_for_timeout(1000)
+    view.wait_done()
     assert "overlap at the start" in view.testid("arm-2-error-landmarks").text_content()
+    assert int(view.js("document.body.dataset.done")) == done + 2   # the Enter's run and the click's, no third
     assert view.runs() == runs + 2
     assert [e for e in view.errors if "status of 422" not in e] == []   # the browser logs each 422; nothing else

@@ -472,6 +472,10 @@
     input.dataset.testid = "field-" + path;
     const err = html("span", { class: "error", "data-testid": "error-" + path });
     const commit = () => {
+      // Enter or leaving the field commits what typing would have after its pause: that pause's
+      // commit is dropped, else it re-runs later, after (say) the form was rebuilt, and its refusal
+      // lands on this field's line, now off the page, and wipes the newer edit's message
+      clearTimeout(input._t);
       const v = spec.kind === "bool" ? input.checked : parseValue(spec, input.value);
       setPath(path, v);
       S.edited = { input, err, label: path };
