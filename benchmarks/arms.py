@@ -21,7 +21,7 @@ import time
 
 import armnav
 from armnav.scenario.arms import parse_arms
-from armnav.scenario.schema import parse
+from armnav.scenario.parser import parse
 
 
 def best(fn, repeat):

@@ -25,7 +25,7 @@ def _file(tmp_path, sc, name="arms.toml", **simulation):
     data = sc.to_dict()
     data["simulation"].update(method=METHOD, **simulation)
     path = tmp_path / name
-    from armnav.scenario.schema import toml_text
+    from armnav.scenario.toml_writer import toml_text
     path.write_text(toml_text(data))
     return path
 
@@ -105,7 +105,7 @@ def test_run_refuses_one_arm_options_and_unreachable_arms(tmp_path, capsys):
     data = two_arm_example().to_dict()
     data["arms"][1]["target"]["center"] = [40.0, 0.0]
     bad = tmp_path / "far.toml"
-    from armnav.scenario.schema import toml_text
+    from armnav.scenario.toml_writer import toml_text
     bad.write_text(toml_text(data))
     assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
@@ -132,7 +132,7 @@ def test_one_arm_commands_refuse_several_arms_before_any_work(tmp_path, capsys, 
 
 def _one_arm_files(tmp_path):
     """The paper example as an [arm] file and as a one-arm [[arms]] file (K = 1)."""
-    from armnav.scenario.schema import toml_text
+    from armnav.scenario.toml_writer import toml_text
     sc = armnav.paper_example(t_final=2.0)
     d = sc.to_dict()
     arm = dict(d["arm"])

@@ -81,7 +81,7 @@ def test_getting_started_shows_the_real_outputs(site):
 
 @slow_site
 def test_scenario_reference_lists_every_key_the_loader_accepts(site):
-    from armnav.scenario import schema as scenario
+    from armnav.scenario import parser as scenario
     hook = _hook()
     tables = {t["name"]: t for t in hook.scenario_tables()}
     assert set(tables) == scenario._TOP_REQUIRED | scenario._TOP_OPTIONAL

@@ -21,7 +21,8 @@ from armnav.run.model import Model
 from armnav.core.clearance import clearance_functions, distances
 from armnav.terms import compose
 from armnav.scenario.loading import from_dict
-from armnav.scenario.schema import DEFAULT_OBSTACLE_BETA, Obstacle, paper_example
+from armnav.scenario.schema import DEFAULT_OBSTACLE_BETA, Obstacle
+from armnav.scenario.examples import paper_example
 from conftest import obstacles_near, run_cli
 
 import mathref

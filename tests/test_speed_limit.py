@@ -17,7 +17,8 @@ from armnav.core.kinematics import joint_positions
 from armnav.run.model import Model
 from armnav.core.clearance import distances
 from armnav.scenario.loading import from_dict
-from armnav.scenario.schema import Control, paper_example
+from armnav.scenario.schema import Control
+from armnav.scenario.examples import paper_example
 from armnav.core.speed_limit import limited_jacobian, limited_velocity, speed_scale
 
 LIMIT = 1.0   # rad per unit time; the unlimited example peaks near 1.4e3

@@ -111,7 +111,7 @@ def _with_tables():
 def test_planned_and_best_toml_and_the_viewer_keep_every_table(tmp_path):
     d = _with_tables()
     src = tmp_path / "s.toml"
-    src.write_text(armnav.scenario.schema.toml_text(d))
+    src.write_text(armnav.scenario.toml_writer.toml_text(d))
     assert main(["plan", str(src), "--out", str(tmp_path / "p"), "--budget-s", "0", "--no-plots"]) in (0, 1)
     planned = tomllib.loads((tmp_path / "p" / "planned.toml").read_text())
     for name in ("physics", "sweep", "tune"):
@@ -142,7 +142,7 @@ def test_every_command_gives_the_tables_the_same_verdict(tmp_path, capsys, bad, 
     d = armnav.paper_example(t_final=0.5).to_dict()
     d.update(bad)
     src = tmp_path / "bad.toml"
-    src.write_text(armnav.scenario.schema.toml_text(d))
+    src.write_text(armnav.scenario.toml_writer.toml_text(d))
     for argv in (["run", str(src), "--out", str(tmp_path / "r")],
                  ["plan", str(src), "--out", str(tmp_path / "p"), "--budget-s", "0"],
                  ["export", str(src), "--urdf", str(tmp_path / "a.urdf")]):

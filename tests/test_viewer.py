@@ -359,10 +359,10 @@ def test_page_is_served(server):
 def test_schema_lists_the_loaders_keys(server):
     status, sch = request(server, "api/schema")
     assert status == 200
-    from armnav.scenario import schema as S
+    from armnav.scenario import parser as P, schema as S
     for table in ("arm", "control", "simulation"):
         keys = {f["key"] for f in sch["tables"][table]}
-        assert keys == (S._REQUIRED[table] | S._OPTIONAL[table]) - {"angle_unit"}
+        assert keys == (P._REQUIRED[table] | P._OPTIONAL[table]) - {"angle_unit"}
     control = {f["key"]: f for f in sch["tables"]["control"]}
     assert control["switching"]["kind"] == "choice" and control["switching"]["choices"] == list(S.SWITCHING_RULES)
     assert control["gain"]["kind"] == "number-or-list" and control["gain"]["required"]
@@ -377,15 +377,15 @@ def test_schema_lists_the_loaders_keys(server):
 
 
 def test_a_new_control_key_appears_in_the_form_by_itself(monkeypatch):
-    """What adding `[control] attractor = "target" | "landmark"` to scenario.py does to the form."""
-    from armnav.scenario import schema as S
+    """What adding `[control] attractor = "target" | "landmark"` to the scenario's schema and parser does to the form."""
+    from armnav.scenario import parser as P, schema as S
 
     @dataclass(frozen=True)
     class Control(S.Control):
         attractor: str = "target"
 
     monkeypatch.setitem(form.TABLES, "control", (Control, "control"))
-    monkeypatch.setitem(S._OPTIONAL, "control", S._OPTIONAL["control"] | {"attractor"})
+    monkeypatch.setitem(P._OPTIONAL, "control", P._OPTIONAL["control"] | {"attractor"})
     monkeypatch.setattr(S, "ATTRACTORS", ("target", "landmark"), raising=False)
     spec = {f["key"]: f for f in form.schema()["tables"]["control"]}["attractor"]
     assert spec == {"key": "attractor", "kind": "choice", "required": False, "default": "target",

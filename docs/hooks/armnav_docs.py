@@ -109,7 +109,7 @@ def _cell(text: str) -> str:
 
 def scenario_tables() -> list[dict]:
     """Every table the loader accepts, with its keys: the data of the scenario reference."""
-    from armnav.scenario import schema as scenario
+    from armnav.scenario import parser as scenario
     required_tables = set(scenario._TOP_REQUIRED)
     tables = []
     names = [n for n in TABLE_CLASSES if n in scenario._TOP_REQUIRED | scenario._TOP_OPTIONAL]
@@ -143,7 +143,7 @@ def scenario_tables() -> list[dict]:
 
 def _find_class(name):
     """A dataclass of armnav.scenario.schema whose fields hold every key of table ``name``."""
-    from armnav.scenario import schema as scenario
+    from armnav.scenario import parser as scenario
     keys = scenario._REQUIRED.get(name, set()) | scenario._OPTIONAL.get(name, set())
     for obj in vars(scenario).values():
         if isinstance(obj, type) and dataclasses.is_dataclass(obj) and keys \
@@ -265,7 +265,7 @@ def api_path(obj) -> str:
 def api_reference() -> str:
     groups = {"Functions": [], "Scenario classes": [], "Results and models": [], "Errors and warnings": [],
               "Modules": []}
-    from armnav.scenario import schema as scenario
+    from armnav.scenario import parser as scenario
     for name, obj in public_api():
         path = api_path(obj)
         if inspect.ismodule(obj):

@@ -39,7 +39,8 @@ def _steps(out: Path):
         track(v, v.copy(), v.copy(), np.ones(2), np.ones(2), acc, np.zeros(2), True)
 
     def moving():
-        from .scenario.schema import Obstacle, paper_example
+        from .scenario.schema import Obstacle
+        from .scenario.examples import paper_example
         from .run.driver import simulate
         simulate(paper_example(t_final=0.05).replace(obstacles=(
             Obstacle(center=(16.0, 2.0), radius=0.6, velocity=(-0.5, 0.2)),)))

@@ -255,7 +255,7 @@ def _inputs(args) -> tuple:
 def _load(path, args=None):
     """The scenario file (default: the paper's example), with ``--timing`` when args has it."""
     from ..scenario.loading import load_scenario
-    from ..scenario.schema import paper_example
+    from ..scenario.examples import paper_example
     sc = paper_example() if path is None else load_scenario(path)
     return sc if args is None else _with_timing(sc, args)
 
@@ -562,7 +562,7 @@ def cmd_physics(args) -> int:
 def cmd_example(args) -> int:
     from ..support.files import write_text
     from ..present.output_folders import check_file
-    from ..scenario.schema import paper_example
+    from ..scenario.examples import paper_example
     if args.arms:
         from ..scenario.arms import three_arm_example, two_arm_example
         sc, what = (two_arm_example(), "two arms") if args.arms == 2 else (three_arm_example(), "three arms")

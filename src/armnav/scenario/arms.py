@@ -21,7 +21,9 @@ import numpy as np
 from ..support import checks
 from ..support.errors import ScenarioError
 from ..core.clearance import distances
-from .schema import EXTRA_TABLES, Scenario, parse, toml_text
+from .schema import EXTRA_TABLES, Scenario
+from .parser import parse
+from .toml_writer import toml_text
 from ..support.text import key as _key, short
 
 DEFAULT_ARM_BETA = 0.01    # as an obstacle's beta (scenario.DEFAULT_OBSTACLE_BETA)

@@ -8,7 +8,8 @@ from dataclasses import replace
 import numpy as np
 
 from ..support import checks
-from .schema import Arm, joint_box, paper_example
+from .schema import Arm, joint_box
+from .examples import paper_example
 
 
 def long_arm(n: int, **simulation):

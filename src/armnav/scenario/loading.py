@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .schema import Scenario, parse
+from .schema import Scenario
+from .parser import parse
 from ..support.tomlfile import read_tables
 
 

@@ -10,17 +10,17 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field, fields, replace
-from typing import Any
 
 import numpy as np
 
 from ..support import checks
-from ..support.text import key as _key, short
+from ..support.text import short
 from ..support.errors import OrderingWarning, ScenarioError
 from ..integrators import METHODS  # the integrator table decides the `method` values
 from ..core.kinematics import reach
 from ..core.clearance import distances
 from ..core.speed_limit import TIMINGS  # [control] timing: "gradient" or "limit"
+from .toml_writer import toml_text
 from ..support.tomlfile import MAX_DEPTH, MAX_FILE_BYTES, loads_tables, read_tables  # noqa: F401 (re-exported)
 
 SWITCHING_RULES = ("reach", "paper")
@@ -1009,194 +1009,3 @@ def _plain(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
-
-
-def toml_text(tables: dict) -> str:
-    """TOML for nested tables as ``tomllib`` returns them (tables, arrays of tables, strings,
-    bools, integers, floats, lists): ``tomllib.loads(toml_text(d)) == d``."""
-    out: list[str] = []
-
-    def emit(name: str, table: dict, header: str) -> None:
-        out.append(header)
-        subs = []
-        for k, v in table.items():
-            if isinstance(v, dict) or (isinstance(v, list) and v and all(isinstance(x, dict) for x in v)):
-                subs.append((k, v))
-            else:
-                out.append(f"{_toml_key(k)} = {_toml_value(v)}")
-        out.append("")
-        for k, v in subs:
-            sub = f"{name}.{_toml_key(k)}"
-            for t in ([v] if isinstance(v, dict) else v):
-                emit(sub, t, f"[{sub}]" if isinstance(v, dict) else f"[[{sub}]]")
-
-    scalars = {k: v for k, v in tables.items() if not isinstance(v, (dict, list))}
-    for k, v in scalars.items():
-        out.append(f"{_toml_key(k)} = {_toml_value(v)}")
-    for k, v in tables.items():
-        if k in scalars:
-            continue
-        if isinstance(v, dict):
-            emit(_toml_key(k), v, f"[{_toml_key(k)}]")
-        elif v and all(isinstance(t, dict) for t in v):
-            for t in v:
-                emit(_toml_key(k), t, f"[[{_toml_key(k)}]]")
-        else:   # a top-level array that is no array of tables (or an empty one): before any header
-            out.insert(0, f"{_toml_key(k)} = {_toml_value(v)}")
-    return "\n".join(out)
-
-
-def _toml_key(k) -> str:
-    import re
-    k = str(k)
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_string(k)
-
-
-def _toml_string(s: str) -> str:
-    escapes = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
-    return '"' + "".join(escapes.get(ch) or (f"\\u{ord(ch):04x}" if ord(ch) < 0x20 or ord(ch) == 0x7f else ch)
-                         for ch in s) + '"'
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, (bool, np.bool_)):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return _toml_string(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):   # an inline table (inside an array of values)
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    f = float(v)
-    return repr(f) if math.isfinite(f) else ("nan" if f != f else ("inf" if f > 0 else "-inf"))
-
-
-# -- loading --------------------------------------------------------------------------------
-
-_REQUIRED = {
-    "arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
-    "landmarks": {"center", "radius", "eta"},
-    "target": {"center", "radius", "eta"},
-    "obstacles": {"radius"},
-    "control": {"xi", "gain", "tau"},
-    "simulation": {"t_final"},
-}
-_OPTIONAL = {
-    "arm": {"angle_unit", "joint_types", "length_limits"},
-    "landmarks": {"auto"},
-    "target": set(),
-    "obstacles": {"center", "beta", "safety", "velocity", "path"},
-    "control": {"switching", "max_joint_speed", "attractor", "max_length_speed", "timing"},
-    "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
-}
-_TOP_REQUIRED = {"arm", "target", "control", "simulation"}
-_TOP_OPTIONAL = {"landmarks", "obstacles", *EXTRA_TABLES}
-
-
-def _check_keys(where: str, table: Any, kind: str) -> dict:
-    if not isinstance(table, dict):
-        raise ScenarioError(f"`{where}` must be a table, got {short(table)}")
-    unknown = sorted(set(table) - _REQUIRED[kind] - _OPTIONAL[kind])
-    if unknown:
-        raise ScenarioError(f"unknown key `{where}.{_key(unknown[0])}` (known: "
-                            f"{', '.join(sorted(_REQUIRED[kind] | _OPTIONAL[kind]))})")
-    missing = sorted(_REQUIRED[kind] - set(table))
-    if missing:
-        raise ScenarioError(f"missing key `{where}.{missing[0]}`")
-    return table
-
-
-def parse(data: dict) -> Scenario:
-    """The scenario of parsed TOML tables, its own tables checked; the other tables it may
-    carry ([physics], [sweep], [tune]) are kept as read. Use :func:`armnav.scenario.loading.from_dict`,
-    which also checks those with their own readers."""
-    if not isinstance(data, dict):
-        raise ScenarioError(f"a scenario must be a table, got {short(data)}")
-    unknown = sorted(set(data) - _TOP_REQUIRED - _TOP_OPTIONAL)
-    if unknown:
-        raise ScenarioError(f"unknown key `{_key(unknown[0])}` (known: "
-                            f"{', '.join(sorted(_TOP_REQUIRED | _TOP_OPTIONAL))})")
-    missing = sorted(_TOP_REQUIRED - set(data))
-    if missing:
-        raise ScenarioError(f"missing table `[{missing[0]}]`")
-    arm = dict(_check_keys("arm", data["arm"], "arm"))
-    unit = _string("arm.angle_unit", arm.pop("angle_unit", "rad"))
-    if unit not in ("rad", "deg"):
-        raise ScenarioError(f"`arm.angle_unit` must be \"rad\" or \"deg\", got {short(unit)}")
-    if unit == "deg":
-        arm = _degrees_to_radians(arm)
-    lms = data.get("landmarks", [])
-    if not isinstance(lms, list):
-        raise ScenarioError(f"`landmarks` must be an array of tables ([[landmarks]]), got {short(lms)}")
-    names = landmark_names(isinstance(lm, dict) and lm.get("auto") is True for lm in lms)   # LM1.., a1..
-    landmarks = tuple(Landmark(name=name, **_check_keys(name, lm, "landmarks")) for name, lm in zip(names, lms))
-    target = Landmark(name="target", **_check_keys("target", data["target"], "target"))
-    obs = data.get("obstacles", [])
-    if not isinstance(obs, list):
-        raise ScenarioError(f"`obstacles` must be an array of tables ([[obstacles]]), got {short(obs)}")
-    obstacles = tuple(Obstacle(name=f"obstacles[{k}]", **_check_keys(f"obstacles[{k}]", ob, "obstacles"))
-                      for k, ob in enumerate(obs))
-    ctl = _check_keys("control", data["control"], "control")
-    for key in ("switching", "attractor", "timing"):
-        if key in ctl:
-            _string(f"control.{key}", ctl[key])
-    sim = _check_keys("simulation", data["simulation"], "simulation")
-    if "method" in sim:
-        _string("simulation.method", sim["method"])
-    sc = Scenario(arm=Arm(**arm), landmarks=landmarks, target=target, control=Control(**ctl),
-                  simulation=Simulation(**sim), obstacles=obstacles,
-                  tables={k: data[k] for k in EXTRA_TABLES if k in data})
-    return sc
-
-
-def _degrees_to_radians(arm: dict) -> dict:
-    out = dict(arm)
-    for key in ("initial_angles", "link1_limit", "joint_max"):
-        v = out[key]
-        if isinstance(v, list):
-            out[key] = [math.radians(_number(f"arm.{key}[{i}]", x)) for i, x in enumerate(v)]
-        else:
-            out[key] = math.radians(_number(f"arm.{key}", v))
-    return out
-
-
-def paper_example(**simulation) -> Scenario:
-    """The example of Sec. VI (MATH.md section 7), with all disk radii 0.5 (the paper gives none).
-
-    Parameters
-    ----------
-    **simulation
-        Fields of [`Simulation`][armnav.scenario.schema.Simulation] to set (e.g. ``t_final=50``);
-        by default ``t_final = 500`` and the defaults of the others.
-
-    Returns
-    -------
-    Scenario
-        Six links of 4.2 based at (5, 5), four landmarks, the target (4, 28.5), rule
-        ``reach``; the same as ``examples/paper.toml``.
-
-    Raises
-    ------
-    ScenarioError
-        An invalid simulation setting.
-
-    Examples
-    --------
-    >>> import armnav
-    >>> sc = armnav.paper_example(t_final=50.0)
-    >>> sc.target.center, sc.simulation.t_final
-    ((4.0, 28.5), 50.0)
-    """
-    pi = math.pi
-    lm = [((26.0, 10.0), 0.05), ((24.0, 17.0), 0.05), ((19.0, 23.0), 0.5), ((11.0, 27.0), 0.06)]
-    return Scenario(
-        arm=Arm(base=(5.0, 5.0), lengths=(4.2,) * 6,
-                initial_angles=(pi / 2, -5 * pi / 6, 7 * pi / 9, -7 * pi / 9, 7 * pi / 9, -7 * pi / 9),
-                link1_limit=pi / 7, joint_max=8 * pi / 9),
-        landmarks=tuple(Landmark(c, 0.5, e, name=f"LM{i + 1}") for i, (c, e) in enumerate(lm)),
-        target=Landmark((4.0, 28.5), 0.5, 0.06, name="target"),
-        control=Control(xi=0.001, gain=0.05, tau=1e-5, switching="reach"),
-        simulation=Simulation(**{"t_final": 500.0, **simulation}),
-    )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import MISSING, fields
 
-from ..scenario import schema as S
+from ..scenario import parser as P, schema as S
 
 # table -> (its dataclass, the loader's name for its keys)
 TABLES = {"arm": (S.Arm, "arm"), "control": (S.Control, "control"), "simulation": (S.Simulation, "simulation")}
@@ -46,7 +46,7 @@ def _default(f):
 
 
 def _keys(cls, kind: str) -> list[dict]:
-    required, optional = S._REQUIRED[kind], S._OPTIONAL[kind]
+    required, optional = P._REQUIRED[kind], P._OPTIONAL[kind]
     out = []
     for f in fields(cls):
         if f.name not in required | optional:   # internal fields (a disk's name) are not keys

@@ -56,7 +56,7 @@ def create_app(scenario=None, *, budget: float = DEFAULT_BUDGET, hosts: list[str
     from starlette.responses import HTMLResponse, JSONResponse, Response
     from starlette.routing import Route
 
-    from ..scenario.schema import paper_example
+    from ..scenario.examples import paper_example
     from .form import schema
     from .page import render
     from .payload import MAX_FRAMES

@@ -70,7 +70,8 @@ def warm_up_scenarios() -> list:
     kernel, L_p and its terms over the frames (compose.value_at, values_many), obstacle
     clearances (clearances_many), the speed limit and the landmark attractor."""
     from dataclasses import replace
-    from ..scenario.schema import Obstacle, paper_example
+    from ..scenario.schema import Obstacle
+    from ..scenario.examples import paper_example
     sc = paper_example(t_final=1.0)
     return [sc,
             sc.replace(control=replace(sc.control, attractor="landmark", max_joint_speed=0.5)),
