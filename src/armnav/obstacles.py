@@ -85,3 +85,25 @@ def require_static(scenario, feature: str) -> None:
             field = "velocity" if ob.velocity is not None else "path"
             raise ScenarioError(f"`obstacles[{k}].{field}`: {feature} does not support moving obstacles yet; "
                                 f"`armnav run`, sweep, tune, physics and armnav.simulate do")
+
+
+def floor_clearance(eps, beta, radii, lmax):
+    """The clearance the barriers' floor certifies (MATH.md section 8, eq. 8'): L >= eps beta_k
+    / W_ik, so while L <= lmax every link keeps d_ik - R_k >= sqrt(R_k^2 + 2 eps beta_k / lmax)
+    - R_k. eps, lmax scalars; beta, radii (m,) the gains and R_k = radius + safety -> the
+    smallest over k (inf without obstacles)."""
+    beta, radii = np.asarray(beta, float), np.asarray(radii, float)
+    if beta.size == 0 or not lmax > 0:
+        return float("inf") if beta.size == 0 else 0.0
+    w = eps * beta / lmax
+    return float(np.min(2.0 * w / (np.sqrt(radii * radii + 2.0 * w) + radii)))   # = sqrt(R^2 + 2w) - R, no cancellation
+
+
+def mode_spans(mode) -> list:
+    """(start, stop) index ranges of the runs of equal mode in ``mode`` (k,), in order."""
+    mode = np.asarray(mode)
+    if mode.size == 0:
+        return []
+    cut = np.flatnonzero(mode[1:] != mode[:-1]) + 1
+    edges = np.concatenate([[0], cut, [mode.size]])
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]

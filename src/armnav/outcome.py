@@ -130,6 +130,34 @@ def obstacle_contact(scenario, model, t: float, phi, p: int, step=None) -> str |
     return _message("failed_obstacle", **values)
 
 
+def contact_tolerance(radii) -> float:
+    """The clearance (to a safety disk, d - R) at or below which a link is in contact, not
+    clear: CONTACT R for the smallest R = radius + safety (MATH.md section 8, "Contact")."""
+    from .terms.obstacles import CONTACT
+    radii = np.asarray(radii, float)
+    return float(CONTACT * np.min(radii)) if radii.size else 0.0
+
+
+def clearance_bounds(eps, beta, radii, t, mode, lyap, safe, drift=None) -> list:
+    """Per run of one mode in the samples, the clearance the floor of eq. (8') certifies at
+    every instant of it, beside the smallest one measured at the samples: a list of
+    ``{"mode", "t_start", "t_end", "bound", "measured"}`` (clearances to the safety disks,
+    d - R). The bound is :func:`armnav.obstacles.floor_clearance` of the largest L the mode can
+    have had: its largest sample (dL/dt <= 0 between samples), with a moving obstacle each
+    sample plus the next step's drift dL/dt|_q when that is positive (MATH.md section 8)."""
+    from .obstacles import floor_clearance, mode_spans
+    lyap = np.asarray(lyap, float)
+    out = []
+    for a, b in mode_spans(mode):
+        top = lyap[a:b].copy()
+        if drift is not None and b - a > 1:
+            top[:-1] += np.maximum(0.0, np.asarray(drift, float)[a:b - 1])
+        lmax = float(np.max(top)) if np.all(np.isfinite(top)) else float("inf")
+        out.append({"mode": int(mode[a]), "t_start": float(t[a]), "t_end": float(t[b - 1]),
+                    "bound": floor_clearance(eps, beta, radii, lmax), "measured": float(np.min(safe[a:b]))})
+    return out
+
+
 def _lyapunov_values(model, phi, mode, t=None):
     return lyapunov_many(model, mode, phi, t)
 
@@ -312,19 +340,23 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
     rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
     t_at = t_nat if timed else None
+    drift = _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces))
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
                            None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol,
                                                                             t_at),
-                           _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces)))
+                           drift)
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed, peak_length_speed = _peak_speeds(model, phi_nat, mode_nat, facts, t_at)
-    clearance, min_clearance, clearance_kept = None, None, True
+    clearance, min_clearance, clearance_kept, bounds = None, None, True, None
     if model.m:
         clearance, safe = _clearances(scenario, model, phi, t)
         gap_nat, safe_nat = _clearances(scenario, model, phi_nat, t_nat) if t_eval is not None else (clearance, safe)
         min_clearance = float(min(np.min(gap_nat), np.min(clearance) if clearance.size else np.inf))
-        clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
+        min_safe = float(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf))
+        clearance_kept = min_safe > contact_tolerance(model.obstacle_radii)
+        bounds = clearance_bounds(model.math.floor(model), model.obstacle_beta, model.obstacle_radii, t_nat,
+                                  mode_nat, lyap_nat, safe_nat, drift)
     h = model.h
     t_end = float(t_nat[-1])
     x_end = facts[-1, :2].copy() if facts is not None else model.chain.positions(phi_nat[-1])[-1]
@@ -373,11 +405,11 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     if not domain_kept:
         message += _message("bug_domain", margin=min_margin)
     if not clearance_kept:
-        message += _message("bug_clearance", clearance=min_clearance)
+        message += _message("contact_clearance", clearance=min_safe, tol=contact_tolerance(model.obstacle_radii))
     return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
                   mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
                   method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
                   max_joint_speed=peak_speed, max_length_speed=peak_length_speed, clearance=clearance,
-                  min_clearance=min_clearance, clearance_kept=clearance_kept)
+                  min_clearance=min_clearance, clearance_kept=clearance_kept, clearance_bounds=bounds)

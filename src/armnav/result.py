@@ -110,7 +110,13 @@ class Result:
     min_clearance : float or None, default None
         With obstacles: the minimum of ``clearance`` over the run.
     clearance_kept : bool, default True
-        Every link stayed outside every obstacle's safety disk (radius + safety).
+        Every link stayed outside every obstacle's safety disk (radius + safety) by more than
+        the contact tolerance (1e-6 of the smallest radius + safety; closer is contact).
+    clearance_bounds : list of dict or None, default None
+        With obstacles: per run of one mode, the clearance to the safety disks that the floor
+        of the barriers certifies at every instant (MATH.md section 8, eq. 8'), ``bound``,
+        beside the smallest measured at the samples, ``measured``; with ``mode``, ``t_start``,
+        ``t_end``.
     error : str or None, default None
         ``"Type: text"`` of the exception when the run raised (a ``failed`` result of
         ``simulate_many``).
@@ -155,6 +161,7 @@ class Result:
     clearance: np.ndarray | None = field(default=None, repr=False)
     min_clearance: float | None = field(default=None, metadata=_IN_SUMMARY)
     clearance_kept: bool = field(default=True, metadata=_IN_SUMMARY)
+    clearance_bounds: list | None = field(default=None, metadata=_IN_SUMMARY)
     error: str | None = None   # "Type: text" of the exception when the run raised (simulate_many)
 
     @_summarized
@@ -372,7 +379,11 @@ class Result:
             if moving and self.clearance is not None and len(self.clearance):
                 when = f" at t = {float(self.t[int(np.argmin(self.clearance))]):.4g}, obstacles where they were then"
             lines.append(f"min clearance: {self.min_clearance:.6g} from the nearest obstacle{when} "
-                         f"({'kept' if self.clearance_kept else 'OBSTACLE HIT'})")
+                         f"({'kept' if self.clearance_kept else 'CONTACT'})")
+            if self.clearance_bounds:
+                lines.append("clearance certified (eq. 8'): " + ", ".join(
+                    f"mode {b['mode']} >= {b['bound']:.3g} (measured {b['measured']:.3g})"
+                    for b in self.clearance_bounds))
         return "\n".join(lines)
 
     def to_csv(self) -> str:

@@ -128,6 +128,8 @@ MESSAGES = {
                      "method = \"auto\" tells which)"),
     "bug_domain": "; BUG: the domain D was left (min margin {margin:.3g})",
     "bug_clearance": "; BUG: a link entered an obstacle's safety disk (min clearance {clearance:.3g})",
+    "contact_clearance": ("; a link touched an obstacle's safety disk: its clearance came down to {clearance:.3g}, "
+                          "at or below the contact tolerance {tol:.3g} (1e-6 of the obstacle's radius + safety)"),
 }
 
 

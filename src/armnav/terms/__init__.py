@@ -3,7 +3,10 @@
 L_p (eq. 8) is an attractor factor times a bracket (:mod:`armnav.terms.compose`, the one
 place where they are put together):
 
-    L_p = F_p (xi + eta_p A_p + sum over TERMS of their values),
+    L_p = F_p (xi + eta_p A_p + sum over TERMS of their values) + eps B,
+
+B the sum of the task-space terms (the obstacle barriers: they keep a floor eps where F_p
+vanishes, MATH.md section 8, eq. 8'),
 
 F_p = |X - a_p|^2 / 2 with a_p the target (eq. 7, ``attractor = "target"``) or, for
 p <= h, landmark p (``attractor = "landmark"``), and A_p = |X - c_p|^2 / 2 (eq. 6). The
@@ -27,7 +30,7 @@ Write one module with two numba functions over flat arrays (``@njit``; ``cache=T
   times its Hessian over the points to ``hb`` (n+1, 7): per point k the block
   d2R/dP_k^2 as (xx, xy, yy), then d2R/dP_k dP_{k-1} as (xx, xy, yx, yy). It is written
   once, for every chain: :mod:`armnav.terms.chain` applies the chain rule (revolute and
-  prismatic joints alike).
+  prismatic joints alike). A task-space term is a barrier of eq. (8'): weighted by F_p + eps.
 
 The signatures are ``value_grad(t, q, px, py, tp, o, grad, diag, gp) -> (value, margin)`` and
 ``hess_dense(t, q, px, py, tp, o, scale, hess, hb)``: t the time, px, py (n+1,) the joint

@@ -11,8 +11,12 @@ in every combination of modes. dL/dq_a has two parts:
 - sum_{b != a} dL_b/dq_a: arm a's points are disks of arm b's barrier, so
   F_b D_a^T c_{b->a} with c_{b->a,k} = sum over b's links of d(beta/W)/do at o = P^a_k.
 
+The pairs carry the floor of eq. (8') like every obstacle barrier: L_a = F_a (... + R_a^pair)
++ eps_a (B_a + R_a^pair), so below F_a stands for F_a + eps_a wherever it weights a barrier
+(everywhere but the bracket's own product rj_a R_a^pair).
+
 The Hessian: arm a's own block (``compose.full_hessian``, disks held), and per ordered pair
-(a's links, b's points) of L_a = F_a (... + R_a^pair), with rj_a = D_a^T (X_a - a_a):
+(a's links, b's points), with rj_a = D_a^T (X_a - a_a):
 
     [a, b] += rj_a (D_b^T c_{a->b})^T + F_a D_a^T H_{P^a o} D_b,   [b, a] += its transpose,
     [b, b] += F_a (D_b^T H_oo D_b - W(c_{a->b}))       (terms.chain's pull-backs),
@@ -152,6 +156,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     for a in range(k):   # every pair once: F-weighted gradients over every arm's points into gp
         na, qa, pa, to, _, oo, _, dk, ma = _arm(prm, a)
         fa, _, _ = _factor(prm, ma, px, py, pa, na)
+        fe = fa + prm[ma + _C.EPS]   # the pairs' weight F_a + eps (eq. 8')
         o = to + toff[oo + OBSTACLES]
         rp = 0.0
         for i in range(na):   # link by link: its end points' gradients summed here
@@ -175,7 +180,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
                     if not w >= smin:
                         smin = w
                     rp += psi
-                    c = fa * c1
+                    c = fe * c1
                     cs = c * sp
                     gbx += cs * ex
                     gby += cs * ey
@@ -187,7 +192,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
             gp[1, pa + i] += gay
             gp[0, pa + i + 1] += gbx
             gp[1, pa + i + 1] += gby
-        total += fa * rp
+        total += fe * rp
         tj[qa] = rp   # kept for the pull-backs below (tj is scratch now)
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, 0.0, 1.0, -1
@@ -313,17 +318,18 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         yba = buf[own + 9 * (n + 1):own + 11 * (n + 1)].reshape((2, n + 1))
         ha = buf[own + 11 * (n + 1):own + 11 * (n + 1) + n * n].reshape((n, n))
         o, full = _own_obstacles(tp, toff, to, oo, dk)   # its own obstacles only: the pairs' share is added below
-        br, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
+        br, _, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
+        ea = prma[_C.EPS]   # the pairs' share of the floor (eq. 8'): weight c + ea
         if k > 1:
             _chain.pull_back(qa, fxa, jta, pxa, pya, gpp[:, po:po + n + 1], tja)
         c = _C.jac_from_state(qa, br + rpair[a], prma, pxa, pya, fxa, jta, toffa, dtja, gpa, jx[qo:qo + n],
                               jy[qo:qo + n], rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hx)
         if k > 1:
-            _chain.pull_back_w(qa, fxa, jta, pxa, pya, gpp[:, po:po + n + 1], c, w[qo:qo + n])
-        _C.full_hessian(t, qa, c, pxa, pya, fxa, jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n], rj[qo:qo + n], tja,
+            _chain.pull_back_w(qa, fxa, jta, pxa, pya, gpp[:, po:po + n + 1], c + ea, w[qo:qo + n])
+        _C.full_hessian(t, qa, c, ea, pxa, pya, fxa, jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n], rj[qo:qo + n], tja,
                         w[qo:qo + n], cdt[qo:qo + n], hx, hba, yba, ha)
         if k > 1:
-            _chain.pull_back_hess(qa, fxa, jta, pxa, pya, hbp[po:po + n + 1], c, ha, yba)
+            _chain.pull_back_hess(qa, fxa, jta, pxa, pya, hbp[po:po + n + 1], c + ea, ha, yba)
         for i in range(n):
             for j in range(n):
                 hmat[qo + i, qo + j] = ha[i, j]
@@ -369,6 +375,7 @@ def _pair(q, prm, fixed, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, g
     pxa, pya = px[pa:pa + na + 1], py[pa:pa + na + 1]
     pxb, pyb = px[pb:pb + nb + 1], py[pb:pb + nb + 1]
     fa, _, _ = _factor(prm, ma, px, py, pa, na)
+    fe = fa + prm[ma + _C.EPS]   # the pairs' weight F_a + eps (eq. 8'); rj_a stays F_a's
     o = to + toff[oo + OBSTACLES]
     j = dk   # b's first disk in a's obstacle term
     for c in range(b):
@@ -418,11 +425,11 @@ def _pair(q, prm, fixed, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, g
             goy[1, i + 1] -= c2 * sp * ey * ey + c1 * sp + ch * fby * uy
         cab[0, kk] = ocx
         cab[1, kk] = ocy
-        gco[0, pb + kk] += fa * ocx
-        gco[1, pb + kk] += fa * ocy
-        hbo[pb + kk, 0] += fa * h0
-        hbo[pb + kk, 1] += fa * h1
-        hbo[pb + kk, 2] += fa * h2
+        gco[0, pb + kk] += fe * ocx
+        gco[1, pb + kk] += fe * ocy
+        hbo[pb + kk, 0] += fe * h0
+        hbo[pb + kk, 1] += fe * h1
+        hbo[pb + kk, 2] += fe * h2
         for m in range(na):   # row kk of D_a^T H_{P o} (o = b's point kk), one column of o at a time
             vx[kk, m] = 0.0
             vy[kk, m] = 0.0
@@ -441,7 +448,7 @@ def _pair(q, prm, fixed, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, g
             row[l] = 0.0
         _chain.pull_back(sqb, fxb, jtb, pxb, pyb, gox[:, :nb + 1], row[:nb])
         for l in range(nb):
-            v = rj[qa + m] * gb[l] + fa * row[l]
+            v = rj[qa + m] * gb[l] + fe * row[l]
             hmat[qa + m, qb + l] += v
             hmat[qb + l, qa + m] += v
 

@@ -1,7 +1,7 @@
 """L_p put together, once: value, exact gradient and exact Hessian over flat arrays (numba).
 
-    L_p = F (xi + eta_p A_p + R),   F = |X - a_p|^2 / 2,  A_p = |X - c_p|^2 / 2,
-    R = sum of the terms of :data:`armnav.terms.TERMS`,
+    L_p = F (xi + eta_p A_p + R) + eps B,   F = |X - a_p|^2 / 2,  A_p = |X - c_p|^2 / 2,
+    R = sum of the terms of :data:`armnav.terms.TERMS`,  B = the task-space ones among them,
 
 with a_p the target (eq. 8, ``attractor = "target"``) or landmark p (``"landmark"``;
 in the final mode a_{h+1} = c_{h+1} = the target either way). X is the end effector (eq. 1)
@@ -9,11 +9,15 @@ and q the joint states, one per joint in chain order: an angle phi_i (revolute) 
 l_i (prismatic, MATH.md section 10). The chain, its derivatives and the chain rule of the
 task-space terms are :mod:`armnav.terms.chain`.
 
-Gradient (eq. 11): f_i = G . J_i + F r_i, with J_i = dX/dq_i the end effector's column
+eps B is the floor under the obstacle barriers (MATH.md section 8, eq. 8'): B is weighted by
+F + eps, so L_p >= eps B wherever F vanishes; eps = FLOOR r_rho^2 / 2 (:func:`floor`), 0 leaves
+eq. (8).
+
+Gradient (eq. 11): f_i = G . J_i + F r_i + eps b_i, b = dB/dq, with J_i = dX/dq_i the end effector's column
 (rot90(X - P_{i-1}), eq. 2's lever, or the link's unit vector u_i), G = grad_X L_p =
 (X - a_p)(xi + eta_p A_p + R) + F eta_p (X - c_p), r = dR/dq.
 
-Hessian: H = Jac Hx Jac^T + rj r^T + r rj^T - W + F d2R,  rj_i = (X - a_p) . J_i,
+Hessian: H = Jac Hx Jac^T + rj r^T + r rj^T - W + F d2R + eps d2B,  rj_i = (X - a_p) . J_i,
 Hx = bracket I + eta_p ((X - a)(X - c)^T + (X - c)(X - a)^T) + F eta_p I,
 W_ij = rho_min(i,j) w_max(i,j) (G . d2X/dq_i dq_j, :mod:`armnav.terms.chain`):
 w_m = a_m G . (X - P_{m-1}) - b_m cross(u_m, G), rho = a the rate at which a joint turns what
@@ -78,15 +82,24 @@ _T0, _T1, _T2, _T3, _T4, _T5, _T6, _T7 = TASK + (False,) * _PAD
 _ANY_TASK = any(TASK)
 
 # prm layout, the scalars of one mode: xi, the attractor's centre a_p, the landmark's c_p,
-# eta_p, the base
-XI, AX, AY, CPX, CPY, ETA, BX, BY = range(8)
-NPRM = 8
+# eta_p, the base, the barriers' floor eps
+XI, AX, AY, CPX, CPY, ETA, BX, BY, EPS = range(9)
+NPRM = 9
+# eps = FLOOR r_rho^2 / 2: a hundredth of F at the target's rim (MATH.md section 8, eq. 8')
+FLOOR = 0.01
+
+
+def floor(model) -> float:
+    """eps of eq. (8'), the weight of the obstacle barriers outside the factor F: FLOOR times F
+    at the target's rim."""
+    return FLOOR * 0.5 * float(model.radii[-1]) ** 2
 
 
 def mode_params(model, p: int) -> np.ndarray:
-    """The packed scalars of mode p (1..h+1), layout XI..BY."""
+    """The packed scalars of mode p (1..h+1), layout XI..EPS."""
     a, cp = model.attractors[p - 1], model.centers[p - 1]
-    return np.array([model.xi, a[0], a[1], cp[0], cp[1], model.eta[p - 1], model.base[0], model.base[1]], float)
+    return np.array([model.xi, a[0], a[1], cp[0], cp[1], model.eta[p - 1], model.base[0], model.base[1],
+                     floor(model)], float)
 
 
 @njit(inline="always", **_JIT)
@@ -108,9 +121,10 @@ def task_active(toff):
 @njit(inline="always", **_JIT)
 def terms_value_grad(t, q, px, py, fixed, jt, tp, toff, grad, diag, gp):
     """R = sum of the terms, grad = dR/dq, diag = the separable terms' d^2R/dq_i^2 (unless
-    diag is empty: not wanted), and the smallest of their margins (<= 0, or NaN: outside the
-    domain, the rest meaningless). Task-space terms add dR/dP_k to gp (2, n+1), pulled back
-    into grad here (and kept: the Hessian needs it). Inactive terms are skipped."""
+    diag is empty: not wanted), the smallest of their margins (<= 0, or NaN: outside the
+    domain, the rest meaningless), and B, the task-space terms' part of R (the floored
+    barriers). Task-space terms add dB/dP_k to gp (2, n+1), pulled back into grad here (and
+    kept: the Hessian and the floor need it). Inactive terms are skipped."""
     for i in range(grad.shape[0]):
         grad[i] = 0.0
     for i in range(diag.shape[0]):
@@ -121,77 +135,95 @@ def terms_value_grad(t, q, px, py, fixed, jt, tp, toff, grad, diag, gp):
             gp[0, i] = 0.0
             gp[1, i] = 0.0
     r = 0.0
+    rb = 0.0
     margin = np.inf
     if toff[1] > toff[0]:
         v, mg = _V0(t, q, px, py, tp, toff[0], grad, diag, gp)
         r += v
+        if _T0:
+            rb += v
         if not mg >= margin:
             margin = mg
     if toff[2] > toff[1]:
         v, mg = _V1(t, q, px, py, tp, toff[1], grad, diag, gp)
         r += v
+        if _T1:
+            rb += v
         if not mg >= margin:
             margin = mg
     if toff[3] > toff[2]:
         v, mg = _V2(t, q, px, py, tp, toff[2], grad, diag, gp)
         r += v
+        if _T2:
+            rb += v
         if not mg >= margin:
             margin = mg
     if toff[4] > toff[3]:
         v, mg = _V3(t, q, px, py, tp, toff[3], grad, diag, gp)
         r += v
+        if _T3:
+            rb += v
         if not mg >= margin:
             margin = mg
     if toff[5] > toff[4]:
         v, mg = _V4(t, q, px, py, tp, toff[4], grad, diag, gp)
         r += v
+        if _T4:
+            rb += v
         if not mg >= margin:
             margin = mg
     if toff[6] > toff[5]:
         v, mg = _V5(t, q, px, py, tp, toff[5], grad, diag, gp)
         r += v
+        if _T5:
+            rb += v
         if not mg >= margin:
             margin = mg
     if toff[7] > toff[6]:
         v, mg = _V6(t, q, px, py, tp, toff[6], grad, diag, gp)
         r += v
+        if _T6:
+            rb += v
         if not mg >= margin:
             margin = mg
     if toff[8] > toff[7]:
         v, mg = _V7(t, q, px, py, tp, toff[7], grad, diag, gp)
         r += v
+        if _T7:
+            rb += v
         if not mg >= margin:
             margin = mg
     if task and margin > 0.0:
         _chain.pull_back(q, fixed, jt, px, py, gp, grad)
-    return r, margin
+    return r, margin, rb
 
 
 @njit(**_JIT)
-def terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, hess, hb, yb):
-    """hess += scale * the non-separable terms' Hessian: joint-space ones directly, task-space
-    ones as point blocks hb (n+1, 7) pulled back through the chain once."""
+def terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, task_scale, hess, hb, yb):
+    """hess += scale * the non-separable joint-space terms' Hessian and task_scale * the
+    task-space ones' (F and F + eps, eq. 8'), these as point blocks hb (n+1, 7) pulled back
+    through the chain once."""
     task = task_active(toff)
     if task:
         for k in range(hb.shape[0]):
             for c in range(7):
                 hb[k, c] = 0.0
     if toff[1] > toff[0]:
-        _H0(t, q, px, py, tp, toff[0], scale, hess, hb)
+        _H0(t, q, px, py, tp, toff[0], task_scale if _T0 else scale, hess, hb)
     if toff[2] > toff[1]:
-        _H1(t, q, px, py, tp, toff[1], scale, hess, hb)
+        _H1(t, q, px, py, tp, toff[1], task_scale if _T1 else scale, hess, hb)
     if toff[3] > toff[2]:
-        _H2(t, q, px, py, tp, toff[2], scale, hess, hb)
+        _H2(t, q, px, py, tp, toff[2], task_scale if _T2 else scale, hess, hb)
     if toff[4] > toff[3]:
-        _H3(t, q, px, py, tp, toff[3], scale, hess, hb)
+        _H3(t, q, px, py, tp, toff[3], task_scale if _T3 else scale, hess, hb)
     if toff[5] > toff[4]:
-        _H4(t, q, px, py, tp, toff[4], scale, hess, hb)
+        _H4(t, q, px, py, tp, toff[4], task_scale if _T4 else scale, hess, hb)
     if toff[6] > toff[5]:
-        _H5(t, q, px, py, tp, toff[5], scale, hess, hb)
+        _H5(t, q, px, py, tp, toff[5], task_scale if _T5 else scale, hess, hb)
     if toff[7] > toff[6]:
-        _H6(t, q, px, py, tp, toff[6], scale, hess, hb)
+        _H6(t, q, px, py, tp, toff[6], task_scale if _T6 else scale, hess, hb)
     if toff[8] > toff[7]:
-        _H7(t, q, px, py, tp, toff[7], scale, hess, hb)
+        _H7(t, q, px, py, tp, toff[7], task_scale if _T7 else scale, hess, hb)
     if task:
         _chain.pull_back_hess(q, fixed, jt, px, py, hb, 1.0, hess, yb)
 
@@ -199,7 +231,7 @@ def terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, hess, hb, yb):
 @njit(inline="always", **_JIT)
 def state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp):
     """Joint positions, R, tj = dR/dq and (unless dtj is empty) dtj = the separable part of
-    d^2R/dq_i^2 at q (gp: the task-space gradient). Returns (R, margin)."""
+    d^2R/dq_i^2 at q (gp: the task-space gradient). Returns (R, margin, B)."""
     positions(q, prm, fixed, jt, px, py)
     return terms_value_grad(t, q, px, py, fixed, jt, tp, toff, tj, dtj, gp)
 
@@ -226,11 +258,16 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     are meaningless. O(n) plus what the terms cost.
     """
     n = q.shape[0]
-    big_r, smin = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
+    big_r, smin, big_b = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, big_r, 1.0, -1
     xx, xy = px[n], py[n]
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, xx, xy, big_r)
+    eps, floored = _floor(prm, toff)
+    if floored:   # out = dB/dq first (the floor's part of the gradient, eq. 8'), read below
+        for i in range(n):
+            out[i] = 0.0
+        _chain.pull_back(q, fixed, jt, px, py, gp, out)
     vx = 0.0
     vy = 0.0
     vm = 0.0
@@ -240,7 +277,10 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
             jx, jy = -(xy - py[i]), xx - px[i]
         else:
             jx, jy = _chain.column(i, q, fixed, jt, px, py, xx, xy)
-        v = -gain[i] * (gx * jx + gy * jy + c * tj[i])
+        fr = c * tj[i]
+        if floored:
+            fr += eps * out[i]
+        v = -gain[i] * (gx * jx + gy * jy + fr)
         out[i] = v
         vm = max(vm, abs(v))
         vx += v * jx
@@ -250,7 +290,15 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         vx *= s
         vy *= s
         vm *= s
-    return smin, math.sqrt(vx * vx + vy * vy), c * br, vm, big_r, s, a
+    lp = c * br + eps * big_b if floored else c * br
+    return smin, math.sqrt(vx * vx + vy * vy), lp, vm, big_r, s, a
+
+
+@njit(inline="always", **_JIT)
+def _floor(prm, toff):
+    """(eps, whether the floor of eq. 8' is on: an active task-space term and eps != 0)."""
+    eps = prm[EPS]
+    return eps, task_active(toff) and eps != 0.0
 
 
 @njit(inline="always", **_JIT)
@@ -317,8 +365,8 @@ def jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, 
         rj[i] = cx * rx + cy * ry
         w[i] = _chain.w_column(i, q, fixed, jt, px, py, xx, xy, gx, gy)
         cdt[i] = c * dtj[i]
-    if task_active(toff):
-        _chain.pull_back_w(q, fixed, jt, px, py, gp, c, w)
+    if task_active(toff):   # the floored barriers' part, weighted F + eps (eq. 8')
+        _chain.pull_back_w(q, fixed, jt, px, py, gp, c + prm[EPS], w)
     return c
 
 
@@ -362,10 +410,11 @@ def hessian_row(a, jt, jx, jy, rj, tj, w, cdt, hx, out):
 
 
 @njit(**_JIT)
-def full_hessian(t, q, c, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
-    """The whole H of L_p at q: :func:`hessian` plus F times the non-separable terms'."""
+def full_hessian(t, q, c, eps, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
+    """The whole H of L_p at q: :func:`hessian` plus F times the non-separable joint-space
+    terms' and F + eps times the task-space ones' (eq. 8')."""
     hessian(jt, jx, jy, rj, tj, w, cdt, hx, out)
-    terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, c, out, hb, yb)
+    terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, c, c + eps, out, hb, yb)
 
 
 @njit(inline="always", **_JIT)
@@ -375,7 +424,7 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
     (:func:`jac_from_state`) and, if dense, the whole H into hmat. Returns F."""
     c = jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
     if dense:
-        full_hessian(t, q, c, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+        full_hessian(t, q, c, prm[EPS], px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
     return c
 
 
@@ -404,9 +453,10 @@ def value_at(t, q, prm, fixed, jt, tp, toff):
     py = np.empty(n + 1)
     tj = np.empty(n)
     gp = np.empty((2, n + 1))
-    big_r, margin = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, np.empty(0), gp)
+    big_r, margin, big_b = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, np.empty(0), gp)
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, px[n], py[n], big_r)
-    return c * br, margin
+    eps, floored = _floor(prm, toff)
+    return (c * br + eps * big_b if floored else c * br), margin
 
 
 @njit(**_JIT_ALLOC)
@@ -417,12 +467,18 @@ def gradient_at(t, q, prm, fixed, jt, tp, toff):
     py = np.empty(n + 1)
     tj = np.empty(n)
     gp = np.empty((2, n + 1))
-    out = np.empty(n)
-    big_r, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, np.empty(0), gp)
+    out = np.zeros(n)
+    big_r, _, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, np.empty(0), gp)
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, px[n], py[n], big_r)
+    eps, floored = _floor(prm, toff)
+    if floored:   # dB/dq, the floor's part (eq. 8')
+        _chain.pull_back(q, fixed, jt, px, py, gp, out)
     for i in range(n):
         jx, jy = _chain.column(i, q, fixed, jt, px, py, px[n], py[n])
-        out[i] = gx * jx + gy * jy + c * tj[i]
+        fr = c * tj[i]
+        if floored:
+            fr += eps * out[i]
+        out[i] = gx * jx + gy * jy + fr
     return out
 
 
@@ -444,9 +500,9 @@ def hessian_at(t, q, prm, fixed, jt, tp, toff):
     gp = np.empty((2, n + 1))
     hb = np.empty((n + 1, 7))
     yb = np.empty((2, n + 1))
-    big_r, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
+    big_r, _, _ = state(t, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
     c = jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
-    full_hessian(t, q, c, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out)
+    full_hessian(t, q, c, prm[EPS], px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out)
     return out
 
 
