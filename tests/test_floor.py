@@ -20,7 +20,7 @@ import armnav
 from armnav.kinematics import joint_positions
 from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
 from armnav.model import Model
-from armnav.obstacles import clearance_functions, floor_clearance
+from armnav.obstacles import clearance_functions, distances, floor_clearance
 from armnav.outcome import clearance_bounds, contact_tolerance
 from armnav.scenario import Obstacle
 from armnav.terms import compose
@@ -97,10 +97,15 @@ def _near_target(sc):
 def test_prismatic_arm_and_moving_obstacle_derivatives_with_the_floor():
     sc = armnav.load_scenario(EXAMPLES / "prismatic.toml")
     pts = sc.arm.chain.positions(np.array(sc.arm.initial_state, float))
-    mid = 0.5 * (pts[2] + pts[3]) + np.array([0.0, 0.6])
-    sc = sc.replace(landmarks=(), obstacles=(
-        Obstacle(center=(float(mid[0]), float(mid[1])), radius=0.3),
-        Obstacle(center=(float(mid[0]) + 1.0, float(mid[1]) - 1.5), radius=0.25, velocity=(0.3, -0.1))))
+    # two disks 0.25 clear of every link, near the middle of the arm
+    rng = np.random.default_rng(5)
+    near = []
+    while len(near) < 2:
+        c = pts[len(pts) // 2] + rng.uniform(-2.0, 2.0, 2)
+        if 0.45 < np.min(distances(pts, c[None, :])) < 1.5:
+            near.append((float(c[0]), float(c[1])))
+    sc = sc.replace(landmarks=(), obstacles=(Obstacle(center=near[0], radius=0.2),
+                                             Obstacle(center=near[1], radius=0.2, velocity=(0.3, -0.1))))
     sc = _near_target(sc)
     model = Model.from_scenario(sc)
     assert model.prismatic.any() and model.obstacle_motion is not None

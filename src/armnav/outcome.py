@@ -162,36 +162,77 @@ def _lyapunov_values(model, phi, mode, t=None):
     return lyapunov_many(model, mode, phi, t)
 
 
-def _time_drift(model, t, phi, mode, dense=None):
-    """dL/dt|_q's share of L's change from sample j to j+1, (k-1,), or None when L does not
-    depend on t (MATH.md section 11: with a moving obstacle dL/dt = dL/dq . q' + dL/dt|_q, and
-    only the first part is the controller's): :func:`time_drift` of L_p."""
+def _time_drift(model, t, phi, mode, dense=None, tol=None):
+    """dL/dt|_q's share of L_p's change from sample j to j+1 and a bound on that quadrature's
+    error, (k-1,) each, or None when L does not depend on t (MATH.md section 11: with a moving
+    obstacle dL/dt = dL/dq . q' + dL/dt|_q, and only the first part is the controller's):
+    :func:`time_drift` of L_p."""
     if model.time_breaks is None or len(t) < 2:
         return None
-    return time_drift(lambda ts, ys, ms: lyapunov_many(model, ms, ys, ts), t, phi, mode, dense)
+    return time_drift(lambda ts, ys, ms: lyapunov_many(model, ms, ys, ts), t, phi, mode, dense, tol)
 
 
-DRIFT_DT = 1e-8   # relative step of dL/dt|_q's central difference: small, as L ~ 1/W grows steep in t near a contact
+DRIFT_DT = 1e-8   # relative step of dL/dt|_q's difference: small, as L ~ 1/W grows steep in t near a contact
+DRIFT_MAX_PANELS = 64   # the finest subdivision of one step for the drift's quadrature
 
 
-def time_drift(value, t, y, mode, dense=None):
-    """The integral of dL/dt|_q along the run from each sample to the next, (k-1,), by
-    Simpson's rule on the run's dense output (the midpoint q(t_m) from ``dense``; without it
-    the chord's midpoint), dL/dt|_q by a central difference in t at fixed q. ``value(ts, ys,
-    modes)`` is L at the rows. Exact to fourth order in the step: L(t1, q1) - L(t0, q0) - drift
-    is then the controller's part alone, which must not rise (the symmetric split
-    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)] is second order, and where an obstacle
-    squeezes the arm it showed rises of 2x L that were its own error)."""
+def time_drift(value, t, y, mode, dense=None, tol=None):
+    """(drift, error): the integral of dL/dt|_q along the run from each sample to the next,
+    (k-1,), and a bound on its quadrature error, (k-1,).
+
+    Composite Simpson on the run's dense output q(t) (without ``dense``, the chord), with 2
+    and 4 panels per step; the difference of the two bounds the error of the finer one (the
+    Richardson estimate is a fifteenth of it), and a step whose difference exceeds ``tol``
+    (k-1,) is halved again, down to DRIFT_MAX_PANELS panels. dL/dt|_q is a difference in t at
+    fixed q that stays inside the step: the kernel ends its steps at a path's knots, where o'(t)
+    jumps, so within a step L(q, t) is smooth in t, and a difference across a knot (or across
+    two knots 1e-7 apart) would mix two pieces' velocities. ``value(ts, ys, modes)`` is L at
+    the rows. L(t1, q1) - L(t0, q0) - drift is then the controller's part alone, which must not
+    rise by more than the error bound allows."""
     t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    mode = np.asarray(mode)
     t0, t1 = t[:-1], t[1:]
-    tm = 0.5 * (t0 + t1)
-    ym = np.asarray(dense(tm), float) if dense is not None else 0.5 * (y[:-1] + y[1:])
-    m0 = mode[:-1]
+    span = t1 - t0
 
-    def rate(ts, ys):
-        d = DRIFT_DT * np.maximum(1.0, np.abs(ts))
-        return (value(ts + d, ys, m0) - value(ts - d, ys, m0)) / (2.0 * d)
-    return (t1 - t0) / 6.0 * (rate(t0, y[:-1]) + 4.0 * rate(tm, ym) + rate(t1, y[1:]))
+    def rates(idx, ts, qs):
+        lo, hi = np.repeat(t0[idx], ts.shape[1]), np.repeat(t1[idx], ts.shape[1])
+        ts = ts.ravel()
+        d = np.minimum(DRIFT_DT * np.maximum(1.0, np.abs(ts)), 0.25 * (hi - lo))
+        a, b = np.maximum(ts - d, lo), np.minimum(ts + d, hi)
+        ms = np.repeat(mode[:-1][idx], qs.shape[1])
+        flat = qs.reshape(-1, y.shape[1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = (value(b, flat, ms) - value(a, flat, ms)) / (b - a)
+        return np.where(b > a, r, 0.0).reshape(len(idx), -1)
+
+    def simpson(idx, panels):
+        u = np.linspace(0.0, 1.0, panels + 1)
+        ts = t0[idx, None] + span[idx, None] * u[None, :]
+        qs = np.empty((len(idx), panels + 1, y.shape[1]))
+        qs[:, 0], qs[:, -1] = y[idx], y[idx + 1]
+        inner = ts[:, 1:-1]
+        if dense is not None:
+            qs[:, 1:-1] = np.asarray(dense(inner.ravel()), float).reshape(len(idx), panels - 1, -1)
+        else:
+            qs[:, 1:-1] = y[idx, None] + u[None, 1:-1, None] * (y[idx + 1] - y[idx])[:, None, :]
+        w = np.ones(panels + 1)
+        w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+        return span[idx] / (3.0 * panels) * (rates(idx, ts, qs) @ w)
+
+    idx = np.arange(len(t0))
+    coarse = simpson(idx, 2)
+    drift = simpson(idx, 4)
+    err = np.abs(drift - coarse)
+    panels = 4
+    todo = idx if tol is None else idx[~(err <= np.asarray(tol, float))]
+    while tol is not None and todo.size and panels < DRIFT_MAX_PANELS:
+        panels *= 2
+        finer = simpson(todo, panels)
+        err[todo] = np.abs(finer - drift[todo])
+        drift[todo] = finer
+        todo = todo[~(err[todo] <= np.asarray(tol, float)[todo])]
+    return drift, err
 
 
 def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
@@ -201,12 +242,17 @@ def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
     integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`).
     ``drift`` (k-1,), with a moving obstacle, is the part of each change that the obstacle's
     motion makes at fixed q (:func:`_time_drift`): it is taken off, so that what is checked is
-    dL/dt - dL/dt|_q <= 0. NaN when L (or the drift) is not finite somewhere: the check never
-    passes on NaN."""
+    dL/dt - dL/dt|_q <= 0; as ``(drift, error)`` the quadrature's error bound is allowed too.
+    NaN when L (or the drift) is not finite somewhere: the check never passes on NaN."""
     lyap = np.asarray(lyap, float)
+    drift_err = None
+    if isinstance(drift, tuple):
+        drift, drift_err = drift
     if not np.all(np.isfinite(lyap)) or (drift is not None and not np.all(np.isfinite(drift))):
         return float("nan")
     rise = lyap[1:] - lyap[:-1] if drift is None else lyap[1:] - lyap[:-1] - np.asarray(drift, float)
+    if drift_err is not None:
+        rise = rise - np.asarray(drift_err, float)
     j = np.flatnonzero(mode[1:] == mode[:-1])
     j = j[rise[j] > rtol * np.abs(lyap[j])]
     if j.size and noise is not None:
@@ -340,7 +386,8 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
     rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
     t_at = t_nat if timed else None
-    drift = _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces))
+    # the drift's quadrature refined until its error is a tenth of what the check tolerates
+    drift = _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces), 0.1 * lyapunov_rtol * np.abs(lyap_nat[:-1]))
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
                            None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol,
                                                                             t_at),
@@ -356,7 +403,7 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         min_safe = float(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf))
         clearance_kept = min_safe > contact_tolerance(model.obstacle_radii)
         bounds = clearance_bounds(model.math.floor(model), model.obstacle_beta, model.obstacle_radii, t_nat,
-                                  mode_nat, lyap_nat, safe_nat, drift)
+                                  mode_nat, lyap_nat, safe_nat, None if drift is None else drift[0] + drift[1])
     h = model.h
     t_end = float(t_nat[-1])
     x_end = facts[-1, :2].copy() if facts is not None else model.chain.positions(phi_nat[-1])[-1]

@@ -270,13 +270,14 @@ def _composite_lyapunov(model, combos, t, y, combo):
     return lyap, margin
 
 
-def _time_drift(model, combos, t, y, combo, dense):
-    """dL/dt|_q's share of the composite L's change between samples (moving obstacles), by
-    :func:`armnav.outcome.time_drift`; None when L does not depend on t."""
+def _time_drift(model, combos, t, y, combo, dense, tol=None):
+    """dL/dt|_q's share of the composite L's change between samples (moving obstacles) and its
+    quadrature's error bound, by :func:`armnav.outcome.time_drift`; None when L does not
+    depend on t."""
     if model.time_breaks is None or len(t) < 2:
         return None
     return time_drift(lambda ts, ys, cs: _composite_lyapunov(model, combos, ts, ys, cs)[0].sum(axis=1), t, y, combo,
-                      dense)
+                      dense, tol)
 
 
 def _noise(model, combos, t, y, combo, rtol, atol):
@@ -360,7 +361,8 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     dense = DenseOutput(pieces)
     rise = _lyapunov_check(lyap_nat, combo_nat, LYAPUNOV_RTOL, _noise(model, combos, t_nat, y_nat, combo_nat,
                                                                       rtol, atol),
-                           _time_drift(model, combos, t_nat, y_nat, combo_nat, dense))
+                           _time_drift(model, combos, t_nat, y_nat, combo_nat, dense,
+                                       0.1 * LYAPUNOV_RTOL * np.abs(lyap_nat[:-1])))
     ok = rise <= LYAPUNOV_RTOL
     gaps, where = arm_clearances(model, combos, t_nat, y_nat, combo_nat)
     if t_eval is not None:
