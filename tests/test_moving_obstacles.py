@@ -332,3 +332,52 @@ def test_fast_crossing_keeps_the_proof_and_the_clearance_on_every_integrator():
         pts = sc.arm.chain.positions(res.at(ts))
         d = _segment_distance(_centre_by_hand(ob, ts)[:, None], pts[:, :-1], pts[:, 1:]) - ob.radius
         assert np.min(d) > 0 and np.min(d) == pytest.approx(res.min_clearance, rel=1e-2)
+
+
+# -- the proof check's own quadrature (issue 27) ---------------------------------------------
+
+def test_time_drift_stays_inside_each_step_and_bounds_its_error():
+    """The drift's rates are taken inside each step: at a knot (where steps end) a difference
+    across it mixes two pieces' velocities; a fast piece between two knots 1e-7 apart made that
+    error larger than L itself. On a smooth value the returned error bound covers the true error."""
+    from armnav.outcome import time_drift
+    knots = np.array([0.0, 1.0, 1.0 + 1e-7, 3.0])
+    level = np.array([0.0, 1.0, 2.0, 2.5])          # L(q, t) = o(t), piecewise linear, a jump of 1 in 1e-7
+
+    def value(ts, ys, ms):
+        return np.interp(ts, knots, level) + 0.0 * ys[:, 0]
+    t = np.array([0.0, 0.5, 1.0, 1.0 + 1e-7, 2.0, 3.0])
+    y = np.zeros((t.size, 1))
+    drift, err = time_drift(value, t, y, np.ones(t.size, int))
+    exact = np.diff(np.interp(t, knots, level))
+    np.testing.assert_allclose(drift, exact, rtol=1e-6, atol=1e-12)
+    assert np.all(err <= 1e-6 * np.abs(exact) + 1e-12)
+
+    def smooth(ts, ys, ms):
+        return np.sin(7.0 * ts) + 0.0 * ys[:, 0]
+    t = np.linspace(0.0, 3.0, 7)
+    y = np.zeros((t.size, 1))
+    tol = np.full(t.size - 1, 1e-9)
+    drift, err = time_drift(smooth, t, y, np.ones(t.size, int), tol=tol)
+    true = np.abs(drift - np.diff(np.sin(7.0 * t)))
+    assert np.all(true <= err + 1e-7) and np.max(true) < 1e-6
+
+
+def test_no_false_alarm_for_knots_close_together():
+    """A path with two knots 1e-7 apart (the obstacle jumps 0.6 between them, near the arm):
+    the compiled run's proof check saw L_p rise by 35.9 (relative), its own quadrature's error."""
+    ob = Obstacle(center=None, radius=0.8, path=((0.0, 15.0, 29.0), (0.6, 15.0, 25.5), (0.6 + 1e-7, 15.6, 25.3),
+                                                 (5.0, 20.0, 12.0)))
+    res = armnav.simulate(_with(ob, t_final=20.0), method="compiled")
+    assert res.lyapunov_nonincreasing, res.message
+    assert "rose" not in res.message and res.clearance_kept
+
+
+def test_no_false_alarm_for_a_smooth_path_across_the_target():
+    """An obstacle on a smooth path (41 knots) across the target while the arm rests there."""
+    u = np.linspace(0.0, 1.0, 41)
+    path = ((0.0, -1.0, 27.5),) + tuple((80.0 + 5.0 * s, -1.0 + 10.0 * s, 28.5 + np.sin(np.pi * (s - 0.5)))
+                                        for s in u)
+    res = armnav.simulate(_with(Obstacle(center=None, radius=0.6, path=path), t_final=120.0), method="compiled")
+    assert res.lyapunov_nonincreasing, res.message
+    assert res.clearance_kept

@@ -119,6 +119,14 @@ MESSAGES = {
                          "{point} of arm {b} (a bug: please report it)"),
     "arms_domain": "arm {a} left the domain D at t = {t:.6g} (margin {margin:.3g}; a bug: please report it)",
     "arms_failed": "the integrator failed at t = {t:.6g} (arm {a} nearest its limits): {why}",
+    # a squeeze: a state the model can reach, the same sentence from every integrator
+    "arms_squeezed_joint": ("arm {a} was squeezed at t = {t:.6g}: {by} pressed its joint {joint} against its "
+                            "limit, {name} = {margin:.2g}, with {pair}; the limit's barrier is weighted by the "
+                            "arm's attractor factor, which vanishes at its target, so it cannot hold the push "
+                            "(move a target or a base)"),
+    "arms_squeezed_pair": ("arm {a} was squeezed at t = {t:.6g}: {pair}, pressed by arm {b} against what holds arm "
+                           "{a} (its joint limits or an obstacle); no motion of the arms' joints could open the gap "
+                           "(move a target or a base)"),
     "arms_budget": ("out of wall-clock time at t = {t:.6g}: the run took longer than its budget "
                     "(`max_wall_s` = {budget:g} s)"),
     # appended to any of the above when a proof check fails (a bug)

@@ -331,6 +331,10 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
         if why_a is not None:
             return a, why_a
     gaps, where = arm_clearances(model, combos, np.array([t_end]), y_end[None, :], np.array([combo_end]))
+    if kind in ("domain", "integrator"):
+        squeezed = _squeeze(scenario, model, t_end, y_end, per, where)
+        if squeezed is not None:
+            return squeezed
     if kind == "domain" and where is not None and where["clearance"] <= min(per):
         a, b = where["arm"] - 1, where["other_arm"] - 1
         d = where["clearance"] + scenario.link_radii[a] + scenario.link_radii[b]
@@ -340,6 +344,39 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
     if kind == "domain":
         return a, _message("arms_domain", a=a + 1, t=t_end, margin=per[a])
     return a, _message("arms_failed", t=t_end, a=a + 1, why=why)
+
+
+SQUEEZE = 1e-6   # a joint margin (rad or length) or an arm-to-arm clearance (of r_a + r_b) this small is a squeeze
+
+
+def _squeeze(scenario, model, t_end, y_end, per, where):
+    """(arm index, message) when a run ended (the domain event, or the steps vanishing) with an
+    arm squeezed, a state the model can reach (MATH.md section 11, "Squeezes"): two arms' links
+    within SQUEEZE (r_a + r_b) of each other, or an arm's joint within SQUEEZE of its limit
+    while another arm is near. None otherwise. The message names the arm, the link or joint,
+    what squeezes it and the clearance, the same whichever integrator saw it."""
+    from ..dynamics import constraint_name
+    from ..lyapunov import joint_margins
+    close = where is not None and where["clearance"] <= SQUEEZE * (
+        scenario.link_radii[where["arm"] - 1] + scenario.link_radii[where["other_arm"] - 1])
+    tight = [a for a in range(len(per)) if per[a] <= SQUEEZE]
+    if not close and not tight:
+        return None
+    pair = "" if where is None else (f"link {where['link']} of arm {where['arm']} is {where['clearance']:.3g} from "
+                                     f"{where['point_name']} of arm {where['other_arm']}")
+    if tight:
+        a = tight[0]
+        q = model.split(y_end)[a]
+        s = joint_margins(model.models[a], q)
+        k = int(np.argmin(s))
+        joint, name = constraint_name(k, model.models[a])
+        other = where["other_arm"] if where is not None and where["arm"] - 1 == a else (
+            where["arm"] if where is not None else None)
+        by = f"arm {other}" if other is not None else "another arm"
+        return a, _message("arms_squeezed_joint", a=a + 1, t=t_end, joint=joint, name=name, margin=float(s[k]),
+                           by=by, pair=pair)
+    a = where["arm"] - 1
+    return a, _message("arms_squeezed_pair", a=a + 1, t=t_end, pair=pair, b=where["other_arm"])
 
 
 def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switches, *, stall, failure, nfev, njev,
