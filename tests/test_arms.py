@@ -452,3 +452,49 @@ def test_the_composite_is_section_11_as_written(make):
         assert np.max(np.abs(v + model.gain * g_fd)) <= 1e-6 * np.max(np.abs(v))
         checked += 1
     assert checked >= 4
+
+
+# -- squeezes (issue 27) ----------------------------------------------------------------------
+
+def parked_and_pushed(prismatic=False):
+    """Arm 1 rests at its target from t = 0 (F_1 ~ 0); arm 2's target is on arm 1's link 2, so
+    arm 2 pushes it. With eq. (8)'s F_1-weighted pair barrier arm 1 did not yield: clearance
+    2e-15, and the compiled path said "loosen rtol/atol", SciPy "a bug", rk4 "L rose"."""
+    a1 = {"base": [0.0, 0.0], "initial_angles": [0.9, 0.3, 0.2],
+          "target": {"center": [1.1540, 2.7007], "radius": 0.2, "eta": 0.1}}
+    if prismatic:
+        a1.update(joint_types=["revolute", "prismatic", "revolute"], length_limits=[[0.5, 1.6]])
+    a2 = {"base": [2.6, 0.0], "initial_angles": [1.4, 0.3, 0.3],
+          "target": {"center": [0.803, 1.249], "radius": 0.2, "eta": 0.1}}
+    return parse_arms(_data(a1, a2))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("prismatic", [False, True])
+def test_an_arm_parked_at_its_target_yields_to_another_in_every_integrator(prismatic):
+    sc = parked_and_pushed(prismatic)
+    outcomes = []
+    for method, kw in (("compiled", {}), ("scipy", {}), ("rk4", {"dt": 0.01})):
+        r = armnav.simulate(sc, method=method, **kw)
+        outcomes.append(r.status)
+        assert r.min_arm_clearance > 0.01, (method, r.min_arm_clearance, r.message)
+        assert all(a.min_margin > 0.1 for a in r.arms), (method, r.message)
+        assert "bug" not in r.message and "loosen" not in r.message and "rose" not in r.message, (method, r.message)
+    assert outcomes == ["reached"] * 3
+
+
+def test_a_squeeze_is_named_whichever_integrator_saw_it():
+    """The end state of a squeeze (a joint pressed within 1e-6 of its limit, or two arms'
+    links within 1e-6 (r_a + r_b)): one sentence naming the arm, the joint, the other arm and
+    the clearance, for the steps vanishing (compiled) and the domain event (SciPy) alike."""
+    from armnav.arms.result import _failure_culprit
+    sc = parked_and_pushed()
+    model = ArmsModel.from_scenario(sc)
+    y = model.phi0.copy()
+    y[1] = 2.8 - 1e-9   # arm 1's joint 2 at its limit (joint_max 2.8)
+    said = [_failure_culprit(sc, model, [(1, 1)], 13.9, y, 0, kind, "the step size vanished")
+            for kind in ("integrator", "domain")]
+    assert said[0] == said[1]
+    a, msg = said[0]
+    assert a == 0 and msg.startswith("arm 1 was squeezed at t = 13.9: arm 2 pressed its joint 2 against its limit")
+    assert "link" in msg and "bug" not in msg and "loosen" not in msg

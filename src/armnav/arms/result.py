@@ -17,7 +17,7 @@ import numpy as np
 from ..files import write_text
 from ..lyapunov import margins_min_many
 from ..obstacles import distances
-from ..outcome import _lyapunov_check, _samples, _step_facts, time_drift
+from ..outcome import _lyapunov_check, _samples, _step_facts, contact_tolerance, time_drift
 from ..result import DenseOutput, Result, _jsonable
 from ..scenario import landmark_label
 from ..status import Status, message as _message
@@ -127,9 +127,11 @@ class ArmsResult:
         lines.append(f"L = sum of the arms' L_a non-increasing in every combination of modes: {proof}")
         where = self.arm_clearance_at
         if where:
+            reach = self.scenario.link_radii[where["arm"] - 1] + self.scenario.link_radii[where["other_arm"] - 1]
+            touch = " (CONTACT)" if self.min_arm_clearance <= SQUEEZE * reach else ""
             lines.append(f"min arm-to-arm clearance: {self.min_arm_clearance:.6g} at t = {where['t']:.6g} "
                          f"(link {where['link']} of arm {where['arm']} and {where['point_name']} of arm "
-                         f"{where['other_arm']})")
+                         f"{where['other_arm']}){touch}")
         return "\n".join(lines)
 
     def to_csv(self) -> str:
@@ -221,7 +223,7 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
         d = distances(pos, centers[:, None, :, :])            # (k, n, m)
         clearance = np.min(d - radius, axis=(1, 2))
         min_clearance = float(np.min(clearance))
-        kept = bool(np.min(d - radius - safety) > 0)
+        kept = bool(np.min(d - radius - safety) > contact_tolerance(radius + safety))   # closer is contact
     inside = (mode == m.h + 1) & (disk_gap(x.T, m.target, float(m.radii[-1])) <= 0)
     entries = [float(t[i]) for i in np.flatnonzero(inside)[:1]]
     rise = _lyapunov_check(lyap, mode, LYAPUNOV_RTOL)

@@ -92,7 +92,8 @@ FLOOR = 0.01
 def floor(model) -> float:
     """eps of eq. (8'), the weight of the obstacle barriers outside the factor F: FLOOR times F
     at the target's rim."""
-    return FLOOR * 0.5 * float(model.radii[-1]) ** 2
+    r = float(model.radii[-1])
+    return FLOOR * 0.5 * r * r   # inf, not an error, where r^2 overflows (the scale check says so)
 
 
 def mode_params(model, p: int) -> np.ndarray:
