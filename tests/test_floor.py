@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 
 import armnav
-from armnav.kinematics import joint_positions
-from armnav.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
-from armnav.model import Model
-from armnav.obstacles import clearance_functions, distances, floor_clearance
-from armnav.outcome import clearance_bounds, contact_tolerance
-from armnav.scenario import Obstacle
+from armnav.core.kinematics import joint_positions
+from armnav.core.lyapunov import lyapunov, lyapunov_gradient, lyapunov_hessian
+from armnav.run.model import Model
+from armnav.core.clearance import clearance_functions, distances, floor_clearance
+from armnav.run.outcome import clearance_bounds, contact_tolerance
+from armnav.scenario.schema import Obstacle
 from armnav.terms import compose
 from test_obstacles import _random_model
 
