@@ -307,8 +307,9 @@ def test_rk4_agrees_with_the_compiled_path():
     assert err.value.joint == 1 and err.value.constraint == "S_1 = phi_1 - theta"
     with pytest.raises(ScenarioError, match="`dt` is required"):
         armnav.simulate(sc, method="rk4")
-    # at dt = 0.2 it stays in D but L rises: the proof check says so, as rk4's error, not a bug
-    c = armnav.simulate(two_arm_example(), method="rk4", dt=0.2)   # (to t = 60: the rise comes late)
+    # at dt = 0.25 it stays in D but L rises: the proof check says so, as rk4's error, not a bug
+    # (at dt = 0.2 L rose only once the arms rested, where eq. 8 made L ~ 0: the floor holds it)
+    c = armnav.simulate(two_arm_example(), method="rk4", dt=0.25)
     assert not c.lyapunov_nonincreasing and not c.proof_ok
     assert "rk4's fixed step does not control its error" in c.message and "BUG" not in c.message
 
@@ -387,7 +388,8 @@ def test_simulate_many_runs_several_arms_and_checks_them_first():
 def _independent_l(sc, y, modes):
     """The composite L of MATH.md section 11, from the text alone (NumPy, no armnav math): each
     arm's eq. (8) with its joint-limit barriers and, in its bracket, beta_arm / W for every link
-    against every point of the other arms, W = (d^2 - (r_a + r_b)^2) / 2."""
+    against every point of the other arms, W = (d^2 - (r_a + r_b)^2) / 2, and those barriers
+    once more outside the factor, times eps_a = 0.01 r_target^2 / 2 (eq. 8', section 8)."""
     def points(arm, q):
         head, p, out = 0.0, np.asarray(arm.base, float), [np.asarray(arm.base, float)]
         for i, kind in enumerate(arm.types):
@@ -421,12 +423,13 @@ def _independent_l(sc, y, modes):
             else:
                 s.append(arm.joint_max - abs(q[i]))
         bracket = sc.control.xi + eta * big_a + float(np.sum(np.asarray(sc.control.tau, float) / np.array(s)))
+        pairs = 0.0
         for b in range(len(sc.arms)):
             if b != a:
                 rr = sc.link_radii[a] + sc.link_radii[b]
-                bracket += sum(sc.arm_beta / (0.5 * (d2(pts[a][i], pts[a][i + 1], o) - rr * rr))
-                               for o in pts[b] for i in range(arm.n))
-        total += big_c * bracket
+                pairs += sum(sc.arm_beta / (0.5 * (d2(pts[a][i], pts[a][i + 1], o) - rr * rr))
+                             for o in pts[b] for i in range(arm.n))
+        total += big_c * (bracket + pairs) + 0.01 * 0.5 * one.target.radius ** 2 * pairs
     return total
 
 

@@ -254,13 +254,16 @@ def test_no_motion_is_the_fixed_obstacle_bit_for_bit():
 
 
 def test_paper_and_obstacle_examples_give_main_s_numbers():
-    """Switch times recorded on main before moving obstacles existed (t_final = 60)."""
+    """Switch times recorded on main before moving obstacles existed (t_final = 60): the paper's
+    to the last bit, the obstacle example's within 1e-7 (the floor of eq. 8' moves them by < 4e-8)."""
     expect = {"paper": [0.320912735899357, 0.5129609428946129, 0.538076704857727, 1.2149766258761112],
               "obstacle": [0.32115036317938306, 0.5158811623369164, 0.5563617458781316, 1.2227015205539]}
     for name, times in expect.items():
         sc = armnav.load_scenario(ROOT / "examples" / f"{name}.toml")
         res = armnav.simulate(sc, method="compiled", t_final=60.0)
-        np.testing.assert_allclose(res.switch_times, times, rtol=1e-12)
+        np.testing.assert_allclose(res.switch_times, times, rtol=1e-12 if name == "paper" else 1e-7)
+        if name == "obstacle":
+            assert not np.allclose(res.switch_times, times, rtol=1e-12, atol=0)   # the floor is there
 
 
 # -- the scenario file ----------------------------------------------------------------------------
