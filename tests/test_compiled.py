@@ -119,7 +119,7 @@ def _pieces(model, p, phi):
     prm = mode_params(model, p)
     tp, toff = model.term_params
     gp = np.zeros((2, n + 1))
-    big_r, _ = C.state(0.0, phi, prm, model.fixed, model.jt, tp, toff, px, py, tj, dtj, gp)
+    big_r, _, _ = C.state(0.0, phi, prm, model.fixed, model.jt, tp, toff, px, py, tj, dtj, gp)
     C.jac_from_state(phi, big_r, prm, px, py, model.fixed, model.jt, toff, dtj, gp, *parts, hx)
     jx, jy, rj, w, cdt = parts
     return prm, jx, jy, rj, tj.copy(), w, cdt, hx
