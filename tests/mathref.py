@@ -82,10 +82,10 @@ def distances(pts, centers):
                      for i in range(len(pts) - 1)])
 
 
-def lyapunov(x, p, centers, eta, xi, tau, s, w=(), beta=(), attractor="target"):
-    """Eq. 8 with section 8's obstacle terms and section 9's attractor: mode p (1-based) of
-    landmarks centers[:-1] and the target centers[-1],
-    L_p = F (xi + eta_p A_p + sum_k tau_k / S_k + sum_ik beta_k / W_ik),
+def lyapunov(x, p, centers, eta, xi, tau, s, w=(), beta=(), attractor="target", eps=0.0):
+    """Eq. 8' (section 8: eq. 8 with the obstacle terms and their floor) and section 9's
+    attractor: mode p (1-based) of landmarks centers[:-1] and the target centers[-1],
+    L_p = F (xi + eta_p A_p + sum_k tau_k / S_k + B) + eps B,  B = sum_ik beta_k / W_ik,
     A_p = |X - c_p|^2 / 2 (eq. 6), F = C = |X - c_rho|^2 / 2 (eq. 7), or A_p under the landmark
     attractor. ``s`` the margins S_k, ``w`` the (n, m) clearances W_ik."""
     x = np.asarray(x, float)
@@ -94,9 +94,8 @@ def lyapunov(x, p, centers, eta, xi, tau, s, w=(), beta=(), attractor="target"):
     outer = a_p if attractor == "landmark" else c
     bracket = xi + eta[p - 1] * a_p + float(np.sum(np.broadcast_to(tau, np.shape(s)) / np.asarray(s)))
     w = np.asarray(w, float)
-    if w.size:
-        bracket += float(np.sum(np.asarray(beta, float)[None, :] / w))
-    return outer * bracket
+    big_b = float(np.sum(np.asarray(beta, float)[None, :] / w)) if w.size else 0.0
+    return outer * (bracket + big_b) + eps * big_b
 
 
 def model_lyapunov(model, p, q):
@@ -110,5 +109,6 @@ def model_lyapunov(model, p, q):
     pts = chain_positions(model.base, types, fixed, q)
     s = margins(q, model.theta, model.joint_max, types, getattr(model, "length_limits", None))
     w = clearances(pts, model.obstacle_centers, model.obstacle_radii) if len(model.obstacle_centers) else ()
+    eps = 0.01 * float(model.radii[-1]) ** 2 / 2   # section 8: a hundredth of F at the target's rim
     return lyapunov(pts[-1], p, model.centers, model.eta, model.xi, model.tau, s, w, model.obstacle_beta,
-                    getattr(model, "attractor", "target"))
+                    getattr(model, "attractor", "target"), eps)
