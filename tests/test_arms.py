@@ -185,6 +185,27 @@ def test_one_arm_in_arms_tables_runs_as_the_one_arm_file():
     assert np.max(np.abs(b.at(t) - a.at(t))) < 1e-7
 
 
+@pytest.mark.parametrize("method", ["compiled", "scipy", "rk4"])
+def test_one_arm_in_arms_tables_is_bit_identical_to_the_one_arm_file(method):
+    """K = 1 has no arm-to-arm term: it runs on the one-chain model and kernel, so its record is
+    the [arm] file's, bit for bit, in every integrator (the composite's path gave 3e-15 and
+    took ~3x as long)."""
+    sc = armnav.paper_example(t_final=1.0)
+    d = sc.to_dict()
+    arm = dict(d["arm"])
+    arm.update(gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    multi = armnav.from_dict({"arms": [arm], "control": d["control"], "simulation": d["simulation"]})
+    kw = {"dt": 2e-4} if method == "rk4" else {}
+    a = armnav.simulate(sc, method=method, **kw)
+    b = armnav.simulate(multi, method=method, **kw)
+    r = b.arms[0]
+    assert b.n_arms == 1 and b.status == a.status and b.method == a.method
+    assert np.array_equal(b.t, a.t) and np.array_equal(r.angles, a.angles)
+    assert np.array_equal(r.end_effector, a.end_effector) and np.array_equal(b.lyapunov, a.lyapunov)
+    assert r.switch_times == a.switch_times and (b.nfev, b.njev) == (a.nfev, a.njev)
+    assert b.min_arm_clearance == np.inf and b.proof_ok == (a.lyapunov_nonincreasing and a.domain_kept)
+
+
 @pytest.mark.parametrize("ob", [armnav.Obstacle(center=(16.0, 9.0), radius=0.8, velocity=(-1.0, 0.0)),
                                 armnav.Obstacle(center=None, radius=0.8, path=((0.0, 16.0, 9.0), (3.0, 10.0, 9.0)))])
 def test_one_arm_in_arms_tables_with_a_moving_obstacle_runs_as_the_one_arm_file(ob):
@@ -501,3 +522,55 @@ def test_a_squeeze_is_named_whichever_integrator_saw_it():
     a, msg = said[0]
     assert a == 0 and msg.startswith("arm 1 was squeezed at t = 13.9: arm 2 pressed its joint 2 against its limit")
     assert "link" in msg and "bug" not in msg and "loosen" not in msg
+
+
+def _check(sc):
+    from importlib import import_module
+    import_module("armnav.run.driver").check(sc)   # what a run checks before any work
+
+
+def test_an_arm_beta_that_overflows_is_refused_naming_it():
+    """Issue 27: arm_beta = 1e300 ran and failed at t = 0 blaming "lengths, gain, xi, tau or eta"."""
+    sc = two_arm_example()
+    _check(sc.replace(arm_beta=1e10))      # large, but float64 holds it
+    with pytest.raises(ScenarioError, match=r"^`control.arm_beta` = 1e\+300 overflows float64 at the start"):
+        _check(sc.replace(arm_beta=1e300))
+
+
+def test_physics_and_tune_tables_are_checked_as_in_a_one_arm_file():
+    """Issue 27: an [[arms]] file with [tune] trials = -3 or [physics] density = -5 ran."""
+    from armnav.scenario.loading import from_dict
+    for table, key, value in (("tune", "trials", -3), ("physics", "density", -5)):
+        d = two_arm_example().to_dict()
+        d[table] = {key: value}
+        with pytest.raises(ScenarioError, match=rf"`{table}.{key}`"):
+            from_dict(d)
+        one = armnav.paper_example().to_dict()
+        one[table] = {key: value}
+        with pytest.raises(ScenarioError, match=rf"`{table}.{key}`"):
+            from_dict(one)
+
+
+def test_max_length_speed_without_a_prismatic_joint_is_refused():
+    """Issue 27: it was silently ignored. Refused (not warned): a limit that limits nothing is a
+    mistake of the file, as `--rate` without `--trajectory` is; with several arms the shared
+    key holds for the arms with prismatic joints, and is refused only when none has one."""
+    from armnav.scenario.loading import from_dict
+    one = armnav.paper_example().to_dict()
+    one["control"]["max_length_speed"] = 2.0
+    with pytest.raises(ScenarioError, match=r"^`control.max_length_speed` = 2.0 limits prismatic joints, and "
+                                            r"this 6-link arm has none"):
+        from_dict(one)
+    d = two_arm_example().to_dict()
+    d["control"]["max_length_speed"] = 2.0
+    with pytest.raises(ScenarioError, match=r"none of the 2 arms has one"):
+        from_dict(d)
+    d["arms"][1]["joint_types"] = ["revolute", "prismatic", "revolute"]
+    d["arms"][1]["length_limits"] = [[0.5, 2.0]]
+    sc = from_dict(d)
+    assert [a.control.max_length_speed for a in sc.arms] == [None, 2.0]
+    assert sc.control.max_length_speed == 2.0 and from_dict(sc.to_dict()).arms == sc.arms   # round trip
+    # the shared control replaced (as `armnav run --switching` does) keeps it where it applies
+    from dataclasses import replace
+    again = sc.replace(control=replace(sc.control, switching="reach"))
+    assert [a.control.max_length_speed for a in again.arms] == [None, 2.0]

@@ -384,3 +384,13 @@ def test_no_false_alarm_for_a_smooth_path_across_the_target():
     res = armnav.simulate(_with(Obstacle(center=None, radius=0.6, path=path), t_final=120.0), method="compiled")
     assert res.lyapunov_nonincreasing, res.message
     assert res.clearance_kept
+
+
+@pytest.mark.parametrize("motion, field", [(dict(path=((0.0, 15.0, 29.0), (5.0, 1e200, 12.0))), "path"),
+                                           (dict(center=(15.0, 29.0), velocity=(1e198, 0.0)), "velocity")])
+def test_an_obstacle_going_beyond_float64s_resolution_is_refused_naming_it(motion, field):
+    """Issue 27: a path to x = 1e200 was refused as "`arm.lengths`: the shortest link ..."."""
+    from importlib import import_module
+    sc = _with(Obstacle(radius=0.8, **motion), t_final=10.0)
+    with pytest.raises(ScenarioError, match=rf"^`obstacles\[0\].{field}` goes to a coordinate of 1e\+(200|199) "):
+        import_module("armnav.run.driver").check(sc)
