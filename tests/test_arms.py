@@ -328,8 +328,9 @@ def test_rk4_agrees_with_the_compiled_path():
     assert err.value.joint == 1 and err.value.constraint == "S_1 = phi_1 - theta"
     with pytest.raises(ScenarioError, match="`dt` is required"):
         armnav.simulate(sc, method="rk4")
-    # at dt = 0.2 it stays in D but L rises: the proof check says so, as rk4's error, not a bug
-    c = armnav.simulate(two_arm_example(), method="rk4", dt=0.2)   # (to t = 60: the rise comes late)
+    # at dt = 0.25 it stays in D but L rises: the proof check says so, as rk4's error, not a bug
+    # (at dt = 0.2 L rose only once the arms rested, where eq. 8 made L ~ 0: the floor holds it)
+    c = armnav.simulate(two_arm_example(), method="rk4", dt=0.25)
     assert not c.lyapunov_nonincreasing and not c.proof_ok
     assert "rk4's fixed step does not control its error" in c.message and "BUG" not in c.message
 
@@ -408,7 +409,8 @@ def test_simulate_many_runs_several_arms_and_checks_them_first():
 def _independent_l(sc, y, modes):
     """The composite L of MATH.md section 11, from the text alone (NumPy, no armnav math): each
     arm's eq. (8) with its joint-limit barriers and, in its bracket, beta_arm / W for every link
-    against every point of the other arms, W = (d^2 - (r_a + r_b)^2) / 2."""
+    against every point of the other arms, W = (d^2 - (r_a + r_b)^2) / 2, and those barriers
+    once more outside the factor, times eps_a = 0.01 r_target^2 / 2 (eq. 8', section 8)."""
     def points(arm, q):
         head, p, out = 0.0, np.asarray(arm.base, float), [np.asarray(arm.base, float)]
         for i, kind in enumerate(arm.types):
@@ -442,12 +444,13 @@ def _independent_l(sc, y, modes):
             else:
                 s.append(arm.joint_max - abs(q[i]))
         bracket = sc.control.xi + eta * big_a + float(np.sum(np.asarray(sc.control.tau, float) / np.array(s)))
+        pairs = 0.0
         for b in range(len(sc.arms)):
             if b != a:
                 rr = sc.link_radii[a] + sc.link_radii[b]
-                bracket += sum(sc.arm_beta / (0.5 * (d2(pts[a][i], pts[a][i + 1], o) - rr * rr))
-                               for o in pts[b] for i in range(arm.n))
-        total += big_c * bracket
+                pairs += sum(sc.arm_beta / (0.5 * (d2(pts[a][i], pts[a][i + 1], o) - rr * rr))
+                             for o in pts[b] for i in range(arm.n))
+        total += big_c * (bracket + pairs) + 0.01 * 0.5 * one.target.radius ** 2 * pairs
     return total
 
 
@@ -473,6 +476,52 @@ def test_the_composite_is_section_11_as_written(make):
         assert np.max(np.abs(v + model.gain * g_fd)) <= 1e-6 * np.max(np.abs(v))
         checked += 1
     assert checked >= 4
+
+
+# -- squeezes (issue 27) ----------------------------------------------------------------------
+
+def parked_and_pushed(prismatic=False):
+    """Arm 1 rests at its target from t = 0 (F_1 ~ 0); arm 2's target is on arm 1's link 2, so
+    arm 2 pushes it. With eq. (8)'s F_1-weighted pair barrier arm 1 did not yield: clearance
+    2e-15, and the compiled path said "loosen rtol/atol", SciPy "a bug", rk4 "L rose"."""
+    a1 = {"base": [0.0, 0.0], "initial_angles": [0.9, 0.3, 0.2],
+          "target": {"center": [1.1540, 2.7007], "radius": 0.2, "eta": 0.1}}
+    if prismatic:
+        a1.update(joint_types=["revolute", "prismatic", "revolute"], length_limits=[[0.5, 1.6]])
+    a2 = {"base": [2.6, 0.0], "initial_angles": [1.4, 0.3, 0.3],
+          "target": {"center": [0.803, 1.249], "radius": 0.2, "eta": 0.1}}
+    return parse_arms(_data(a1, a2))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("prismatic", [False, True])
+def test_an_arm_parked_at_its_target_yields_to_another_in_every_integrator(prismatic):
+    sc = parked_and_pushed(prismatic)
+    outcomes = []
+    for method, kw in (("compiled", {}), ("scipy", {}), ("rk4", {"dt": 0.01})):
+        r = armnav.simulate(sc, method=method, **kw)
+        outcomes.append(r.status)
+        assert r.min_arm_clearance > 0.01, (method, r.min_arm_clearance, r.message)
+        assert all(a.min_margin > 0.1 for a in r.arms), (method, r.message)
+        assert "bug" not in r.message and "loosen" not in r.message and "rose" not in r.message, (method, r.message)
+    assert outcomes == ["reached"] * 3
+
+
+def test_a_squeeze_is_named_whichever_integrator_saw_it():
+    """The end state of a squeeze (a joint pressed within 1e-6 of its limit, or two arms'
+    links within 1e-6 (r_a + r_b)): one sentence naming the arm, the joint, the other arm and
+    the clearance, for the steps vanishing (compiled) and the domain event (SciPy) alike."""
+    from armnav.run.arms_result import _failure_culprit
+    sc = parked_and_pushed()
+    model = ArmsModel.from_scenario(sc)
+    y = model.phi0.copy()
+    y[1] = 2.8 - 1e-9   # arm 1's joint 2 at its limit (joint_max 2.8)
+    said = [_failure_culprit(sc, model, [(1, 1)], 13.9, y, 0, kind, "the step size vanished")
+            for kind in ("integrator", "domain")]
+    assert said[0] == said[1]
+    a, msg = said[0]
+    assert a == 0 and msg.startswith("arm 1 was squeezed at t = 13.9: arm 2 pressed its joint 2 against its limit")
+    assert "link" in msg and "bug" not in msg and "loosen" not in msg
 
 
 def _check(sc):

@@ -254,13 +254,16 @@ def test_no_motion_is_the_fixed_obstacle_bit_for_bit():
 
 
 def test_paper_and_obstacle_examples_give_main_s_numbers():
-    """Switch times recorded on main before moving obstacles existed (t_final = 60)."""
+    """Switch times recorded on main before moving obstacles existed (t_final = 60): the paper's
+    to the last bit, the obstacle example's within 1e-7 (the floor of eq. 8' moves them by < 4e-8)."""
     expect = {"paper": [0.320912735899357, 0.5129609428946129, 0.538076704857727, 1.2149766258761112],
               "obstacle": [0.32115036317938306, 0.5158811623369164, 0.5563617458781316, 1.2227015205539]}
     for name, times in expect.items():
         sc = armnav.load_scenario(ROOT / "examples" / f"{name}.toml")
         res = armnav.simulate(sc, method="compiled", t_final=60.0)
-        np.testing.assert_allclose(res.switch_times, times, rtol=1e-12)
+        np.testing.assert_allclose(res.switch_times, times, rtol=1e-12 if name == "paper" else 1e-7)
+        if name == "obstacle":
+            assert not np.allclose(res.switch_times, times, rtol=1e-12, atol=0)   # the floor is there
 
 
 # -- the scenario file ----------------------------------------------------------------------------
@@ -332,6 +335,55 @@ def test_fast_crossing_keeps_the_proof_and_the_clearance_on_every_integrator():
         pts = sc.arm.chain.positions(res.at(ts))
         d = _segment_distance(_centre_by_hand(ob, ts)[:, None], pts[:, :-1], pts[:, 1:]) - ob.radius
         assert np.min(d) > 0 and np.min(d) == pytest.approx(res.min_clearance, rel=1e-2)
+
+
+# -- the proof check's own quadrature (issue 27) ---------------------------------------------
+
+def test_time_drift_stays_inside_each_step_and_bounds_its_error():
+    """The drift's rates are taken inside each step: at a knot (where steps end) a difference
+    across it mixes two pieces' velocities; a fast piece between two knots 1e-7 apart made that
+    error larger than L itself. On a smooth value the returned error bound covers the true error."""
+    from armnav.run.outcome import time_drift
+    knots = np.array([0.0, 1.0, 1.0 + 1e-7, 3.0])
+    level = np.array([0.0, 1.0, 2.0, 2.5])          # L(q, t) = o(t), piecewise linear, a jump of 1 in 1e-7
+
+    def value(ts, ys, ms):
+        return np.interp(ts, knots, level) + 0.0 * ys[:, 0]
+    t = np.array([0.0, 0.5, 1.0, 1.0 + 1e-7, 2.0, 3.0])
+    y = np.zeros((t.size, 1))
+    drift, err = time_drift(value, t, y, np.ones(t.size, int))
+    exact = np.diff(np.interp(t, knots, level))
+    np.testing.assert_allclose(drift, exact, rtol=1e-6, atol=1e-12)
+    assert np.all(err <= 1e-6 * np.abs(exact) + 1e-12)
+
+    def smooth(ts, ys, ms):
+        return np.sin(7.0 * ts) + 0.0 * ys[:, 0]
+    t = np.linspace(0.0, 3.0, 7)
+    y = np.zeros((t.size, 1))
+    tol = np.full(t.size - 1, 1e-9)
+    drift, err = time_drift(smooth, t, y, np.ones(t.size, int), tol=tol)
+    true = np.abs(drift - np.diff(np.sin(7.0 * t)))
+    assert np.all(true <= err + 1e-7) and np.max(true) < 1e-6
+
+
+def test_no_false_alarm_for_knots_close_together():
+    """A path with two knots 1e-7 apart (the obstacle jumps 0.6 between them, near the arm):
+    the compiled run's proof check saw L_p rise by 35.9 (relative), its own quadrature's error."""
+    ob = Obstacle(center=None, radius=0.8, path=((0.0, 15.0, 29.0), (0.6, 15.0, 25.5), (0.6 + 1e-7, 15.6, 25.3),
+                                                 (5.0, 20.0, 12.0)))
+    res = armnav.simulate(_with(ob, t_final=20.0), method="compiled")
+    assert res.lyapunov_nonincreasing, res.message
+    assert "rose" not in res.message and res.clearance_kept
+
+
+def test_no_false_alarm_for_a_smooth_path_across_the_target():
+    """An obstacle on a smooth path (41 knots) across the target while the arm rests there."""
+    u = np.linspace(0.0, 1.0, 41)
+    path = ((0.0, -1.0, 27.5),) + tuple((80.0 + 5.0 * s, -1.0 + 10.0 * s, 28.5 + np.sin(np.pi * (s - 0.5)))
+                                        for s in u)
+    res = armnav.simulate(_with(Obstacle(center=None, radius=0.6, path=path), t_final=120.0), method="compiled")
+    assert res.lyapunov_nonincreasing, res.message
+    assert res.clearance_kept
 
 
 @pytest.mark.parametrize("motion, field", [(dict(path=((0.0, 15.0, 29.0), (5.0, 1e200, 12.0))), "path"),

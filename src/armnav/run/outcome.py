@@ -130,40 +130,109 @@ def obstacle_contact(scenario, model, t: float, phi, p: int, step=None) -> str |
     return _message("failed_obstacle", **values)
 
 
+def contact_tolerance(radii) -> float:
+    """The clearance (to a safety disk, d - R) at or below which a link is in contact, not
+    clear: CONTACT R for the smallest R = radius + safety (MATH.md section 8, "Contact")."""
+    from ..terms.obstacles import CONTACT
+    radii = np.asarray(radii, float)
+    return float(CONTACT * np.min(radii)) if radii.size else 0.0
+
+
+def clearance_bounds(eps, beta, radii, t, mode, lyap, safe, drift=None) -> list:
+    """Per run of one mode in the samples, the clearance the floor of eq. (8') certifies at
+    every instant of it, beside the smallest one measured at the samples: a list of
+    ``{"mode", "t_start", "t_end", "bound", "measured"}`` (clearances to the safety disks,
+    d - R). The bound is :func:`armnav.core.clearance.floor_clearance` of the largest L the mode can
+    have had: its largest sample (dL/dt <= 0 between samples), with a moving obstacle each
+    sample plus the next step's drift dL/dt|_q when that is positive (MATH.md section 8)."""
+    from ..core.clearance import floor_clearance, mode_spans
+    lyap = np.asarray(lyap, float)
+    out = []
+    for a, b in mode_spans(mode):
+        top = lyap[a:b].copy()
+        if drift is not None and b - a > 1:
+            top[:-1] += np.maximum(0.0, np.asarray(drift, float)[a:b - 1])
+        lmax = float(np.max(top)) if np.all(np.isfinite(top)) else float("inf")
+        out.append({"mode": int(mode[a]), "t_start": float(t[a]), "t_end": float(t[b - 1]),
+                    "bound": floor_clearance(eps, beta, radii, lmax), "measured": float(np.min(safe[a:b]))})
+    return out
+
+
 def _lyapunov_values(model, phi, mode, t=None):
     return lyapunov_many(model, mode, phi, t)
 
 
-def _time_drift(model, t, phi, mode, dense=None):
-    """dL/dt|_q's share of L's change from sample j to j+1, (k-1,), or None when L does not
-    depend on t (MATH.md section 11: with a moving obstacle dL/dt = dL/dq . q' + dL/dt|_q, and
-    only the first part is the controller's): :func:`time_drift` of L_p."""
+def _time_drift(model, t, phi, mode, dense=None, tol=None):
+    """dL/dt|_q's share of L_p's change from sample j to j+1 and a bound on that quadrature's
+    error, (k-1,) each, or None when L does not depend on t (MATH.md section 11: with a moving
+    obstacle dL/dt = dL/dq . q' + dL/dt|_q, and only the first part is the controller's):
+    :func:`time_drift` of L_p."""
     if model.time_breaks is None or len(t) < 2:
         return None
-    return time_drift(lambda ts, ys, ms: lyapunov_many(model, ms, ys, ts), t, phi, mode, dense)
+    return time_drift(lambda ts, ys, ms: lyapunov_many(model, ms, ys, ts), t, phi, mode, dense, tol)
 
 
-DRIFT_DT = 1e-8   # relative step of dL/dt|_q's central difference: small, as L ~ 1/W grows steep in t near a contact
+DRIFT_DT = 1e-8   # relative step of dL/dt|_q's difference: small, as L ~ 1/W grows steep in t near a contact
+DRIFT_MAX_PANELS = 64   # the finest subdivision of one step for the drift's quadrature
 
 
-def time_drift(value, t, y, mode, dense=None):
-    """The integral of dL/dt|_q along the run from each sample to the next, (k-1,), by
-    Simpson's rule on the run's dense output (the midpoint q(t_m) from ``dense``; without it
-    the chord's midpoint), dL/dt|_q by a central difference in t at fixed q. ``value(ts, ys,
-    modes)`` is L at the rows. Exact to fourth order in the step: L(t1, q1) - L(t0, q0) - drift
-    is then the controller's part alone, which must not rise (the symmetric split
-    1/2 [L(t1, q0) - L(t0, q0) + L(t1, q1) - L(t0, q1)] is second order, and where an obstacle
-    squeezes the arm it showed rises of 2x L that were its own error)."""
+def time_drift(value, t, y, mode, dense=None, tol=None):
+    """(drift, error): the integral of dL/dt|_q along the run from each sample to the next,
+    (k-1,), and a bound on its quadrature error, (k-1,).
+
+    Composite Simpson on the run's dense output q(t) (without ``dense``, the chord), with 2
+    and 4 panels per step; the difference of the two bounds the error of the finer one (the
+    Richardson estimate is a fifteenth of it), and a step whose difference exceeds ``tol``
+    (k-1,) is halved again, down to DRIFT_MAX_PANELS panels. dL/dt|_q is a difference in t at
+    fixed q that stays inside the step: the kernel ends its steps at a path's knots, where o'(t)
+    jumps, so within a step L(q, t) is smooth in t, and a difference across a knot (or across
+    two knots 1e-7 apart) would mix two pieces' velocities. ``value(ts, ys, modes)`` is L at
+    the rows. L(t1, q1) - L(t0, q0) - drift is then the controller's part alone, which must not
+    rise by more than the error bound allows."""
     t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    mode = np.asarray(mode)
     t0, t1 = t[:-1], t[1:]
-    tm = 0.5 * (t0 + t1)
-    ym = np.asarray(dense(tm), float) if dense is not None else 0.5 * (y[:-1] + y[1:])
-    m0 = mode[:-1]
+    span = t1 - t0
 
-    def rate(ts, ys):
-        d = DRIFT_DT * np.maximum(1.0, np.abs(ts))
-        return (value(ts + d, ys, m0) - value(ts - d, ys, m0)) / (2.0 * d)
-    return (t1 - t0) / 6.0 * (rate(t0, y[:-1]) + 4.0 * rate(tm, ym) + rate(t1, y[1:]))
+    def rates(idx, ts, qs):
+        lo, hi = np.repeat(t0[idx], ts.shape[1]), np.repeat(t1[idx], ts.shape[1])
+        ts = ts.ravel()
+        d = np.minimum(DRIFT_DT * np.maximum(1.0, np.abs(ts)), 0.25 * (hi - lo))
+        a, b = np.maximum(ts - d, lo), np.minimum(ts + d, hi)
+        ms = np.repeat(mode[:-1][idx], qs.shape[1])
+        flat = qs.reshape(-1, y.shape[1])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = (value(b, flat, ms) - value(a, flat, ms)) / (b - a)
+        return np.where(b > a, r, 0.0).reshape(len(idx), -1)
+
+    def simpson(idx, panels):
+        u = np.linspace(0.0, 1.0, panels + 1)
+        ts = t0[idx, None] + span[idx, None] * u[None, :]
+        qs = np.empty((len(idx), panels + 1, y.shape[1]))
+        qs[:, 0], qs[:, -1] = y[idx], y[idx + 1]
+        inner = ts[:, 1:-1]
+        if dense is not None:
+            qs[:, 1:-1] = np.asarray(dense(inner.ravel()), float).reshape(len(idx), panels - 1, -1)
+        else:
+            qs[:, 1:-1] = y[idx, None] + u[None, 1:-1, None] * (y[idx + 1] - y[idx])[:, None, :]
+        w = np.ones(panels + 1)
+        w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+        return span[idx] / (3.0 * panels) * (rates(idx, ts, qs) @ w)
+
+    idx = np.arange(len(t0))
+    coarse = simpson(idx, 2)
+    drift = simpson(idx, 4)
+    err = np.abs(drift - coarse)
+    panels = 4
+    todo = idx if tol is None else idx[~(err <= np.asarray(tol, float))]
+    while tol is not None and todo.size and panels < DRIFT_MAX_PANELS:
+        panels *= 2
+        finer = simpson(todo, panels)
+        err[todo] = np.abs(finer - drift[todo])
+        drift[todo] = finer
+        todo = todo[~(err[todo] <= np.asarray(tol, float)[todo])]
+    return drift, err
 
 
 def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
@@ -173,12 +242,17 @@ def _lyapunov_check(lyap, mode, rtol=0.0, noise=None, drift=None):
     integrator's accepted local error can cause at step j+1 (:func:`_tolerance_noise`).
     ``drift`` (k-1,), with a moving obstacle, is the part of each change that the obstacle's
     motion makes at fixed q (:func:`_time_drift`): it is taken off, so that what is checked is
-    dL/dt - dL/dt|_q <= 0. NaN when L (or the drift) is not finite somewhere: the check never
-    passes on NaN."""
+    dL/dt - dL/dt|_q <= 0; as ``(drift, error)`` the quadrature's error bound is allowed too.
+    NaN when L (or the drift) is not finite somewhere: the check never passes on NaN."""
     lyap = np.asarray(lyap, float)
+    drift_err = None
+    if isinstance(drift, tuple):
+        drift, drift_err = drift
     if not np.all(np.isfinite(lyap)) or (drift is not None and not np.all(np.isfinite(drift))):
         return float("nan")
     rise = lyap[1:] - lyap[:-1] if drift is None else lyap[1:] - lyap[:-1] - np.asarray(drift, float)
+    if drift_err is not None:
+        rise = rise - np.asarray(drift_err, float)
     j = np.flatnonzero(mode[1:] == mode[:-1])
     j = j[rise[j] > rtol * np.abs(lyap[j])]
     if j.size and noise is not None:
@@ -312,19 +386,24 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     margin_nat = _margins_all(model, phi_nat) if t_eval is not None else margin
     rtol, atol = tolerances if tolerances is not None else (0.0, 0.0)
     t_at = t_nat if timed else None
+    # the drift's quadrature refined until its error is a tenth of what the check tolerates
+    drift = _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces), 0.1 * lyapunov_rtol * np.abs(lyap_nat[:-1]))
     rise = _lyapunov_check(lyap_nat, mode_nat, lyapunov_rtol,
                            None if tolerances is None else _tolerance_noise(model, phi_nat, mode_nat, rtol, atol,
                                                                             t_at),
-                           _time_drift(model, t_nat, phi_nat, mode_nat, DenseOutput(pieces)))
+                           drift)
     min_margin = float(min(np.min(margin_nat), np.min(margin) if margin.size else np.inf))
     domain_kept = min_margin > 0
     peak_speed, peak_length_speed = _peak_speeds(model, phi_nat, mode_nat, facts, t_at)
-    clearance, min_clearance, clearance_kept = None, None, True
+    clearance, min_clearance, clearance_kept, bounds = None, None, True, None
     if model.m:
         clearance, safe = _clearances(scenario, model, phi, t)
         gap_nat, safe_nat = _clearances(scenario, model, phi_nat, t_nat) if t_eval is not None else (clearance, safe)
         min_clearance = float(min(np.min(gap_nat), np.min(clearance) if clearance.size else np.inf))
-        clearance_kept = bool(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf) > 0)
+        min_safe = float(min(np.min(safe_nat), np.min(safe) if safe.size else np.inf))
+        clearance_kept = min_safe > contact_tolerance(model.obstacle_radii)
+        bounds = clearance_bounds(model.math.floor(model), model.obstacle_beta, model.obstacle_radii, t_nat,
+                                  mode_nat, lyap_nat, safe_nat, None if drift is None else drift[0] + drift[1])
     h = model.h
     t_end = float(t_nat[-1])
     x_end = facts[-1, :2].copy() if facts is not None else model.chain.positions(phi_nat[-1])[-1]
@@ -373,11 +452,11 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     if not domain_kept:
         message += _message("bug_domain", margin=min_margin)
     if not clearance_kept:
-        message += _message("bug_clearance", clearance=min_clearance)
+        message += _message("contact_clearance", clearance=min_safe, tol=contact_tolerance(model.obstacle_radii))
     return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
                   mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
                   method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
                   max_joint_speed=peak_speed, max_length_speed=peak_length_speed, clearance=clearance,
-                  min_clearance=min_clearance, clearance_kept=clearance_kept)
+                  min_clearance=min_clearance, clearance_kept=clearance_kept, clearance_bounds=bounds)
