@@ -17,7 +17,7 @@ import numpy as np
 from ..support.files import write_text
 from ..core.lyapunov import margins_min_many
 from ..core.clearance import distances
-from .outcome import _lyapunov_check, _samples, _step_facts, time_drift
+from .outcome import _lyapunov_check, _samples, _step_facts, contact_tolerance, time_drift
 from .result import DenseOutput, Result, _jsonable
 from ..scenario.schema import landmark_label
 from ..support.status import Status, message as _message
@@ -127,9 +127,11 @@ class ArmsResult:
         lines.append(f"L = sum of the arms' L_a non-increasing in every combination of modes: {proof}")
         where = self.arm_clearance_at
         if where:
+            reach = self.scenario.link_radii[where["arm"] - 1] + self.scenario.link_radii[where["other_arm"] - 1]
+            touch = " (CONTACT)" if self.min_arm_clearance <= SQUEEZE * reach else ""
             lines.append(f"min arm-to-arm clearance: {self.min_arm_clearance:.6g} at t = {where['t']:.6g} "
                          f"(link {where['link']} of arm {where['arm']} and {where['point_name']} of arm "
-                         f"{where['other_arm']})")
+                         f"{where['other_arm']}){touch}")
         return "\n".join(lines)
 
     def to_csv(self) -> str:
@@ -221,7 +223,7 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
         d = distances(pos, centers[:, None, :, :])            # (k, n, m)
         clearance = np.min(d - radius, axis=(1, 2))
         min_clearance = float(np.min(clearance))
-        kept = bool(np.min(d - radius - safety) > 0)
+        kept = bool(np.min(d - radius - safety) > contact_tolerance(radius + safety))   # closer is contact
     inside = (mode == m.h + 1) & (disk_gap(x.T, m.target, float(m.radii[-1])) <= 0)
     entries = [float(t[i]) for i in np.flatnonzero(inside)[:1]]
     rise = _lyapunov_check(lyap, mode, LYAPUNOV_RTOL)
@@ -270,13 +272,14 @@ def _composite_lyapunov(model, combos, t, y, combo):
     return lyap, margin
 
 
-def _time_drift(model, combos, t, y, combo, dense):
-    """dL/dt|_q's share of the composite L's change between samples (moving obstacles), by
-    :func:`armnav.run.outcome.time_drift`; None when L does not depend on t."""
+def _time_drift(model, combos, t, y, combo, dense, tol=None):
+    """dL/dt|_q's share of the composite L's change between samples (moving obstacles) and its
+    quadrature's error bound, by :func:`armnav.run.outcome.time_drift`; None when L does not
+    depend on t."""
     if model.time_breaks is None or len(t) < 2:
         return None
     return time_drift(lambda ts, ys, cs: _composite_lyapunov(model, combos, ts, ys, cs)[0].sum(axis=1), t, y, combo,
-                      dense)
+                      dense, tol)
 
 
 def _noise(model, combos, t, y, combo, rtol, atol):
@@ -330,6 +333,10 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
         if why_a is not None:
             return a, why_a
     gaps, where = arm_clearances(model, combos, np.array([t_end]), y_end[None, :], np.array([combo_end]))
+    if kind in ("domain", "integrator"):
+        squeezed = _squeeze(scenario, model, t_end, y_end, per, where)
+        if squeezed is not None:
+            return squeezed
     if kind == "domain" and where is not None and where["clearance"] <= min(per):
         a, b = where["arm"] - 1, where["other_arm"] - 1
         d = where["clearance"] + scenario.link_radii[a] + scenario.link_radii[b]
@@ -339,6 +346,39 @@ def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why
     if kind == "domain":
         return a, _message("arms_domain", a=a + 1, t=t_end, margin=per[a])
     return a, _message("arms_failed", t=t_end, a=a + 1, why=why)
+
+
+SQUEEZE = 1e-6   # a joint margin (rad or length) or an arm-to-arm clearance (of r_a + r_b) this small is a squeeze
+
+
+def _squeeze(scenario, model, t_end, y_end, per, where):
+    """(arm index, message) when a run ended (the domain event, or the steps vanishing) with an
+    arm squeezed, a state the model can reach (MATH.md section 11, "Squeezes"): two arms' links
+    within SQUEEZE (r_a + r_b) of each other, or an arm's joint within SQUEEZE of its limit
+    while another arm is near. None otherwise. The message names the arm, the link or joint,
+    what squeezes it and the clearance, the same whichever integrator saw it."""
+    from ..core.closed_loop import constraint_name
+    from ..core.lyapunov import joint_margins
+    close = where is not None and where["clearance"] <= SQUEEZE * (
+        scenario.link_radii[where["arm"] - 1] + scenario.link_radii[where["other_arm"] - 1])
+    tight = [a for a in range(len(per)) if per[a] <= SQUEEZE]
+    if not close and not tight:
+        return None
+    pair = "" if where is None else (f"link {where['link']} of arm {where['arm']} is {where['clearance']:.3g} from "
+                                     f"{where['point_name']} of arm {where['other_arm']}")
+    if tight:
+        a = tight[0]
+        q = model.split(y_end)[a]
+        s = joint_margins(model.models[a], q)
+        k = int(np.argmin(s))
+        joint, name = constraint_name(k, model.models[a])
+        other = where["other_arm"] if where is not None and where["arm"] - 1 == a else (
+            where["arm"] if where is not None else None)
+        by = f"arm {other}" if other is not None else "another arm"
+        return a, _message("arms_squeezed_joint", a=a + 1, t=t_end, joint=joint, name=name, margin=float(s[k]),
+                           by=by, pair=pair)
+    a = where["arm"] - 1
+    return a, _message("arms_squeezed_pair", a=a + 1, t=t_end, pair=pair, b=where["other_arm"])
 
 
 def one_arm_result(scenario, one) -> ArmsResult:
@@ -374,7 +414,8 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
     dense = DenseOutput(pieces)
     rise = _lyapunov_check(lyap_nat, combo_nat, LYAPUNOV_RTOL, _noise(model, combos, t_nat, y_nat, combo_nat,
                                                                       rtol, atol),
-                           _time_drift(model, combos, t_nat, y_nat, combo_nat, dense))
+                           _time_drift(model, combos, t_nat, y_nat, combo_nat, dense,
+                                       0.1 * LYAPUNOV_RTOL * np.abs(lyap_nat[:-1])))
     ok = rise <= LYAPUNOV_RTOL
     gaps, where = arm_clearances(model, combos, t_nat, y_nat, combo_nat)
     if t_eval is not None:
