@@ -179,7 +179,7 @@ def _loops_today(C):
         acc = 0.0
         for _ in range(reps):
             q[0] += 1e-15
-            big_r, _ = state(0.0, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)
+            big_r = state(0.0, q, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp)[0]   # (R, margin[, B])
             acc += jac(0.0, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb,
                        hmat, True)
         return acc
@@ -203,7 +203,7 @@ def _loops_lengths(C):
         acc = 0.0
         for _ in range(reps):
             q[0] += 1e-15
-            big_r, _ = state(q, prm, lengths, tp, toff, px, py, tj, dtj)
+            big_r = state(q, prm, lengths, tp, toff, px, py, tj, dtj)[0]
             c = jfs(q, big_r, prm, px, py, dtj, jx, jy, rj, w, cdt, hx)
             full(q, c, px, py, tp, toff, jx, jy, rj, tj, w, cdt, hx, hmat)
             acc += c
