@@ -47,6 +47,7 @@ TABLE_CLASSES = {
     "landmarks": "armnav.scenario.schema:Landmark",
     "target": "armnav.scenario.schema:Landmark",
     "obstacles": "armnav.scenario.schema:Obstacle",
+    "workspace": "armnav.scenario.schema:Workspace",
     "control": "armnav.scenario.schema:Control",
     "simulation": "armnav.scenario.schema:Simulation",
     "sweep": "armnav.scenario.sampling:SweepSpec",

@@ -18,6 +18,7 @@ _WHERE = {
     "Model": "run.model",
     "Result": "run.result",
     "Arm": "scenario.schema", "Control": "scenario.schema", "Landmark": "scenario.schema", "Obstacle": "scenario.schema",
+    "Polygon": "scenario.schema", "Wall": "scenario.schema", "Workspace": "scenario.schema",
     "Scenario": "scenario.schema", "Simulation": "scenario.schema", "paper_example": "scenario.examples",
     "from_dict": "scenario.loading", "load_scenario": "scenario.loading",
     "compare": "comparison",

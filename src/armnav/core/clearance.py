@@ -107,3 +107,82 @@ def mode_spans(mode) -> list:
     cut = np.flatnonzero(mode[1:] != mode[:-1]) + 1
     edges = np.concatenate([[0], cut, [mode.size]])
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+
+
+# -- walls, convex polygons, the workspace box, the arm's own links (MATH.md section 12) ------------
+
+def point_segment_distance(p, a, b) -> np.ndarray:
+    """|P - Q|, Q the nearest point of the segment [A, B] to P; broadcast over leading axes,
+    (..., 2) each -> (...)."""
+    p, a, b = (np.asarray(v, float) for v in (p, a, b))
+    u = b - a
+    uu = np.sum(u * u, axis=-1)
+    s = np.clip(np.sum((p - a) * u, axis=-1) / np.where(uu > 0, uu, 1.0), 0.0, 1.0)
+    return np.linalg.norm(p - a - s[..., None] * u, axis=-1)
+
+
+def crossing(a, b, c, d) -> np.ndarray:
+    """Whether the segments [A, B] and [C, D] properly cross (each one's ends strictly on both
+    sides of the other's line): (..., 2) each -> (...) bool."""
+    a, b, c, d = (np.asarray(v, float) for v in (a, b, c, d))
+
+    def side(p, q, r):   # the sign of (q - p) x (r - p)
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+    return (side(a, b, c) * side(a, b, d) < 0) & (side(c, d, a) * side(c, d, b) < 0)
+
+
+def segment_distance(a, b, c, d) -> np.ndarray:
+    """The distance of the segments [A, B] and [C, D]: 0 where they cross, else the smallest of
+    the four endpoint-to-segment distances (MATH.md section 12). (..., 2) each -> (...)."""
+    out = np.minimum(np.minimum(point_segment_distance(a, c, d), point_segment_distance(b, c, d)),
+                     np.minimum(point_segment_distance(c, a, b), point_segment_distance(d, a, b)))
+    return np.where(crossing(a, b, c, d), 0.0, out)
+
+
+def self_distances(points) -> np.ndarray:
+    """(n, n) the distance between links i and j (0-based) of one arm, inf for a link and itself
+    or its neighbours (|i - j| < 2, which share a joint and are left free). points (n+1, 2)."""
+    p = np.asarray(points, float)
+    a, b = p[:-1], p[1:]
+    d = segment_distance(a[:, None], b[:, None], a[None], b[None])
+    i, j = np.indices(d.shape)
+    return np.where(np.abs(i - j) >= 2, d, np.inf)
+
+
+def shape_clearances(points, vertices) -> np.ndarray:
+    """How far each link of an arm keeps from a convex polygon (V >= 3 vertices, either
+    orientation) or a wall (V = 2), as the barriers of MATH.md section 12 see it: (n,) link i's
+    distance to the shape counted from its moving points (P_i, P_{i-1} unless it is the base,
+    which may sit on a wall) and the shape's vertices against the link; 0 where a link crosses
+    an edge or has a joint inside the polygon. points (n+1, 2), vertices (V, 2)."""
+    p = np.asarray(points, float)
+    v = np.asarray(vertices, float)
+    a, b = p[:-1], p[1:]
+    ne = len(v) if len(v) >= 3 else 1
+    c, e = v[:ne], np.roll(v, -1, axis=0)[:ne]                          # the edges [c, e]
+    dp = np.min(point_segment_distance(p[:, None], c[None], e[None]), axis=1)   # (n+1,) joint to shape
+    if len(v) >= 3:
+        dp = np.where(inside_convex(p, v), 0.0, dp)
+    dv = np.min(point_segment_distance(v[None], a[:, None], b[:, None]), axis=1)  # (n,) vertices to link
+    cross = np.any(crossing(a[:, None], b[:, None], c[None], e[None]), axis=1)
+    ends = np.minimum(dp[1:], np.concatenate([[np.inf], dp[1:-1]]))
+    return np.where(cross, 0.0, np.minimum(ends, dv))
+
+
+def inside_convex(points, vertices) -> np.ndarray:
+    """Whether each point (..., 2) lies strictly inside the convex polygon (V, 2), either
+    orientation -> (...) bool."""
+    p = np.asarray(points, float)
+    v = np.asarray(vertices, float)
+    w = np.roll(v, -1, axis=0)
+    cross = ((w[:, 0] - v[:, 0]) * (p[..., None, 1] - v[:, 1])
+             - (w[:, 1] - v[:, 1]) * (p[..., None, 0] - v[:, 0]))    # (..., V)
+    return np.all(cross > 0, axis=-1) | np.all(cross < 0, axis=-1)
+
+
+def box_clearances(points, bounds) -> np.ndarray:
+    """(n,) how far each joint P_1..P_n is inside the box [[xmin, xmax], [ymin, ymax]] (negative
+    outside): the smallest of its four distances to the sides. points (n+1, 2)."""
+    p = np.asarray(points, float)[1:]
+    (x0, x1), (y0, y1) = np.asarray(bounds, float)
+    return np.min(np.stack([p[:, 0] - x0, x1 - p[:, 0], p[:, 1] - y0, y1 - p[:, 1]]), axis=0)

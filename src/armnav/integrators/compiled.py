@@ -20,8 +20,10 @@ from .base import DiskGap, Domain, Segment, Stall
 
 # the scenario fields the kernel implements; any other field must be unset (None or empty)
 _KNOWN = {
-    "Scenario": {"arm", "landmarks", "target", "control", "simulation", "obstacles"},
-    "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max", "joint_types", "length_limits"},
+    "Scenario": {"arm", "landmarks", "target", "control", "simulation", "obstacles", "polygons", "walls",
+                 "workspace"},
+    "Arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max", "joint_types", "length_limits",
+            "angle_limits", "self_collision", "link_radius"},
     "Control": {"xi", "gain", "tau", "switching", "max_joint_speed", "attractor", "max_length_speed",
                 "timing"},
 }

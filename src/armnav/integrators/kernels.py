@@ -50,8 +50,8 @@ def clearances(joints=BUILTIN):
 
 def build(terms, joints=BUILTIN):
     """(compose module, kernel module) for a tuple of terms and of joint types
-    (:mod:`armnav.joints`): the package's own (disk-cached) for :data:`TERMS` and the built-in
-    joint types, else the compiled chain, the composition and the kernel compiled afresh for
+    (:mod:`armnav.joints`): the package's own (disk-cached) for :data:`TERMS` (and for
+    :data:`~armnav.terms.GEOMETRY_TERMS`) and the built-in joint types, else the compiled chain, the composition and the kernel compiled afresh for
     them (not cached on disk: a first call compiles the kernel, ~20 s)."""
     terms, joints = tuple(terms), tuple(joints)
     if (terms is TERMS or terms == TERMS) and joints == BUILTIN:
@@ -60,6 +60,13 @@ def build(terms, joints=BUILTIN):
             from ..terms import compose
             _BUILT[TERMS] = (compose, _rodas_kernel)
         return _BUILT[TERMS]
+    from ..terms import GEOMETRY_TERMS
+    if terms == GEOMETRY_TERMS and joints == BUILTIN:   # a scenario with walls, polygons, ...: disk-cached too
+        if GEOMETRY_TERMS not in _BUILT:
+            from . import _rodas_geometry
+            from ..terms import compose_geometry
+            _BUILT[GEOMETRY_TERMS] = (compose_geometry, _rodas_geometry)
+        return _BUILT[GEOMETRY_TERMS]
     key = terms if joints == BUILTIN else (terms, joints)
     if key not in _BUILT:
         k = sum(1 for key in _BUILT if key is not TERMS)

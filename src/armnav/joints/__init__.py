@@ -80,12 +80,15 @@ class JointType:
 @dataclass(frozen=True)
 class Limits:
     """What a joint type's ``limits``/``box`` read: the joint's number (1-based), the arm's
-    theta, this joint's phimax (joint >= 2) and its [l_min, l_max] (a length joint)."""
+    theta, this joint's phimax (joint >= 2), its [l_min, l_max] (a length joint) and its
+    [min, max] of ``[arm] angle_limits`` (an angle joint of an arm that gives them: then theta
+    and phimax are unused, MATH.md section 12)."""
 
     joint: int
-    theta: float
+    theta: float | None
     phimax: float | None
     length: tuple[float, float] | None
+    angle: tuple[float, float] | None = None
 
 
 # the package's joint types, in code order (code 0 is the revolute joint: the all-revolute
@@ -150,17 +153,22 @@ def limits_of(arm, i: int) -> Limits:
 def all_limits(arm) -> list[Limits]:
     """Every joint's :class:`Limits`, in chain order, of a scenario's ``Arm`` or a ``Model``."""
     n = len(arm.types)
+    ranges = getattr(arm, "angle_limits", None)   # one [min, max] per angle joint, in order (or None)
+    angles = iter(() if ranges is None else ranges)
     if hasattr(arm, "link1_limit"):   # a scenario's Arm: one [min, max] per length joint, in order
-        theta = float(arm.link1_limit)
+        theta = None if arm.link1_limit is None else float(arm.link1_limit)
         jm = arm.joint_max
-        ranges = iter(arm.length_limits or ())
+        lengths = iter(arm.length_limits or ())
         out = []
         for i, t in enumerate(of_arm(arm)):
-            phimax = None if i == 0 else float(jm[i - 1] if isinstance(jm, (tuple, list)) else jm)
-            length = tuple(map(float, next(ranges))) if t.kind == "length" and arm.length_limits else None
-            out.append(Limits(i + 1, theta, phimax, length))
+            phimax = None if i == 0 or jm is None else float(jm[i - 1] if isinstance(jm, (tuple, list)) else jm)
+            length = tuple(map(float, next(lengths))) if t.kind == "length" and arm.length_limits else None
+            angle = tuple(map(float, next(angles))) if t.kind == "angle" and ranges is not None else None
+            out.append(Limits(i + 1, theta, phimax, length, angle))
         return out
     ll = arm.length_limits
+    kinds = [t.kind for t in of_arm(arm)]
     return [Limits(i + 1, float(arm.theta), None if i == 0 else float(arm.joint_max[i - 1]),
-                   None if ll is None or not (ll[i][0] == ll[i][0]) else (float(ll[i][0]), float(ll[i][1])))
+                   None if ll is None or not (ll[i][0] == ll[i][0]) else (float(ll[i][0]), float(ll[i][1])),
+                   tuple(map(float, next(angles))) if kinds[i] == "angle" and ranges is not None else None)
             for i in range(n)]

@@ -4,7 +4,8 @@ length l_i is fixed (the joint's fixed parameter).
 Kinematics (eq. 1): the link turns by phi_i and keeps its length, so
 ``link(q, f) = (q, f)``: the angle's rate is 1 and the length's 0 (MATH.md section 10).
 Limits (eq. 8, MATH.md sections 3 and 9): joint 1 has S = phi_1 - theta and
-S = pi - theta - |phi_1|, every other joint S = phimax_i - |phi_i| (|.| smoothed).
+S = pi - theta - |phi_1|, every other joint S = phimax_i - |phi_i| (|.| smoothed); with
+``[arm] angle_limits`` every joint has S = phi_i - min_i and S = max_i - phi_i (section 12).
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ def limits(lim):
     formulas: joint 1 ("low_abs": phi_1 - theta, pi - theta - |phi_1|), joint i >= 2 ("abs":
     phimax_i - |phi_i|). ``lim``: :class:`armnav.joints.Limits`."""
     j = lim.joint
+    if lim.angle is not None:   # `[arm] angle_limits`: both sides of a range (MATH.md section 12)
+        return [("box", *lim.angle)], [f"phi_{j} - min_{j}", f"max_{j} - phi_{j}"]
     if j == 1:
         return [("low_abs", *box(lim))], ["phi_1 - theta", "pi - theta - |phi_1|"]
     return [("abs", 0.0, lim.phimax)], [f"phimax_{j} - |phi_{j}|"]
@@ -39,7 +42,9 @@ def limits(lim):
 
 def box(lim):
     """The closed range of its state around the domain D: [theta, pi - theta] for joint 1, else
-    [-phimax_i, phimax_i]."""
+    [-phimax_i, phimax_i]; its ``angle_limits`` range when the arm gives them."""
+    if lim.angle is not None:
+        return lim.angle
     if lim.joint == 1:
         return lim.theta, math.pi - lim.theta
     return -lim.phimax, lim.phimax

@@ -17,7 +17,54 @@ from functools import cached_property
 import numpy as np
 
 from ..core.speed_limit import timing_factor
-from ..terms import TERMS, pack
+from ..terms import GEOMETRY_NAMES, GEOMETRY_TERMS, TERMS, pack
+
+# the range rho of the geometric barriers (MATH.md section 12), in mean link lengths: a pair
+# farther apart than this adds exactly nothing (and is culled), so a far wall or a long arm's
+# distant self pairs neither cost nor bend the path
+GEOMETRY_RANGE_LINKS = 1.0
+SELF_BETA = 1e-2   # the weight of the self-collision barriers (as an obstacle's default beta)
+
+
+@dataclass(frozen=True, eq=False)
+class Geometry:
+    """The world of MATH.md section 12 as the geometric terms pack it (:data:`armnav.terms.GEOMETRY_TERMS`):
+    convex polygons (each (V, 2)), walls (m, 2, 2), each with its safety and beta, the workspace
+    box (or None) and its beta, self-collision with the link radius and its beta, and the
+    barriers' range rho (inf: none)."""
+
+    polygons: tuple = ()
+    polygon_safety: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    polygon_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    walls: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    wall_safety: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    wall_beta: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    bounds: np.ndarray | None = None
+    bounds_beta: float = 0.0
+    self_collision: bool = False
+    link_radius: float = 0.0
+    self_beta: float = SELF_BETA
+    range: float = np.inf
+
+    @classmethod
+    def of(cls, sc) -> "Geometry | None":
+        """The scenario's (None when it has none of them: the paper's model is unchanged)."""
+        arm = sc.arm
+        polys, walls, ws = tuple(getattr(sc, "polygons", ())), tuple(getattr(sc, "walls", ())), \
+            getattr(sc, "workspace", None)
+        selfc = bool(getattr(arm, "self_collision", False))
+        if not (polys or walls or ws is not None or selfc):
+            return None
+        return cls(polygons=tuple(np.array(p.vertices, float) for p in polys),
+                   polygon_safety=np.array([p.safety for p in polys], float),
+                   polygon_beta=np.array([p.beta for p in polys], float),
+                   walls=np.array([w.segment for w in walls], float).reshape(-1, 2, 2),
+                   wall_safety=np.array([w.safety for w in walls], float),
+                   wall_beta=np.array([w.beta for w in walls], float),
+                   bounds=None if ws is None else np.array(ws.bounds, float),
+                   bounds_beta=0.0 if ws is None else float(ws.beta),
+                   self_collision=selfc, link_radius=float(getattr(arm, "link_radius", 0.0)),
+                   range=GEOMETRY_RANGE_LINKS * float(np.mean(arm.max_lengths())))
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +126,14 @@ class Model:
         (n,) the fixed relative angles of the prismatic joints (rad; other entries unused).
     length_limits : numpy.ndarray or None, default None
         (n, 2) [l_min, l_max] of the prismatic joints (other rows unused).
+    angle_limits : numpy.ndarray or None, default None
+        (r, 2) [min, max] of each revolute joint, in chain order (``[arm] angle_limits``,
+        MATH.md section 12: then ``theta`` and ``joint_max`` are NaN, unused); None: the
+        paper's limits.
+    geometry : Geometry or None, default None
+        The walls, convex polygons, workspace box and self-collision of MATH.md section 12
+        (their terms, :data:`armnav.terms.GEOMETRY_TERMS`, are in ``terms`` then); None when
+        the scenario has none.
 
     Examples
     --------
@@ -111,6 +166,9 @@ class Model:
     joint_types: np.ndarray | None = None   # (n,) codes of armnav.joints
     fixed_angles: np.ndarray | None = None  # (n,) relative angles of the prismatic joints
     length_limits: np.ndarray | None = None  # (n, 2) [l_min, l_max] of the prismatic joints
+    # MATH.md section 12; None when a scenario has none
+    angle_limits: np.ndarray | None = None   # (r, 2) [min, max] of each revolute joint, in order
+    geometry: Geometry | None = None         # walls, polygons, the box, self-collision
 
     @cached_property
     def types(self) -> np.ndarray:
@@ -226,7 +284,7 @@ class Model:
     @property
     def has_extras(self) -> bool:
         """True when the model uses a feature beyond the paper (speed limits, obstacles)."""
-        return self.vmax is not None or self.m > 0
+        return self.vmax is not None or self.m > 0 or self.geometry is not None
 
     @property
     def target(self) -> np.ndarray:
@@ -261,11 +319,19 @@ class Model:
         limits = np.full((n, 2), np.nan)
         if pr.any():
             limits[pr] = np.array(arm.length_limits, float).reshape(-1, 2)
+        ranges = getattr(arm, "angle_limits", None)   # then theta and joint_max are unused (NaN)
+        geometry = Geometry.of(sc)
+        if terms is None:
+            terms = TERMS if geometry is None else GEOMETRY_TERMS
+        elif geometry is not None:   # a caller's own terms keep the scenario's geometry
+            have = {t.name for t in terms}
+            terms = tuple(terms) + tuple(t for t in GEOMETRY_TERMS if t.name in GEOMETRY_NAMES and t.name not in have)
         return cls(
             base=np.array(arm.base, float),
             lengths=np.array(arm.lengths, float),
-            theta=float(arm.link1_limit),
-            joint_max=np.broadcast_to(np.asarray(arm.joint_max, float), (n - 1,)).copy(),
+            theta=float("nan") if ranges is not None else float(arm.link1_limit),
+            joint_max=np.full(n - 1, np.nan) if ranges is not None else
+            np.broadcast_to(np.asarray(arm.joint_max, float), (n - 1,)).copy(),
             tau=np.broadcast_to(np.asarray(ctl.tau, float), (nb,)).copy(),
             # timing "limit": the gains S g, which the speed limit turns into the factor
             # min(S, vmax / |v|) (speed_limit.timing_factor, MATH.md section 8)
@@ -281,10 +347,12 @@ class Model:
             obstacle_beta=np.array([ob.beta for ob in obs], float),
             obstacle_motion=_motion(obs),
             attractor=getattr(ctl, "attractor", "target"),
-            terms=TERMS if terms is None else tuple(terms),
+            terms=tuple(terms),
             joint_types=None if not mixed else chain.types.copy(),
             fixed_angles=None if not mixed else np.array(arm.initial_angles, float),
             length_limits=None if not pr.any() else limits,
+            angle_limits=None if ranges is None else np.array(ranges, float).reshape(-1, 2),
+            geometry=geometry,
         )
 
 

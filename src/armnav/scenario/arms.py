@@ -2,9 +2,11 @@
 ``[control]``, ``[simulation]`` and ``[[obstacles]]``.
 
 Each ``[[arms]]`` table holds what ``[arm]`` holds (``base``, ``lengths``, ``initial_angles``,
-``link1_limit``, ``joint_max``, ``joint_types``, ``length_limits``, ``angle_unit``) and also
-``link_radius`` (default 0: the links as segments), ``gain`` (default ``[control] gain``), its
-own ``[[arms.landmarks]]`` and ``[arms.target]``. ``[control]`` adds ``arm_beta``, the weight
+``link1_limit``, ``joint_max``, ``angle_limits``, ``joint_types``, ``length_limits``,
+``self_collision``, ``link_radius`` (default 0: the links as segments; the arm's field, also the
+arm-to-arm pairs'), ``angle_unit``) and also ``gain`` (default ``[control] gain``), its own
+``[[arms.landmarks]]`` and ``[arms.target]``. ``[[obstacles]]`` (disks, polygons, walls) and
+``[workspace]`` are shared. ``[control]`` adds ``arm_beta``, the weight
 of the arm-to-arm terms. Every arm becomes a one-arm :class:`~armnav.scenario.schema.Scenario`,
 checked as one (its messages name ``arms[a]``), and the arms are checked against each other:
 at t = 0 every link keeps more than r_a + r_b from every point of every other arm.
@@ -28,15 +30,17 @@ from ..support.text import key as _key, short
 
 DEFAULT_ARM_BETA = 0.01    # as an obstacle's beta (scenario.DEFAULT_OBSTACLE_BETA)
 ARM_KEYS = {"base", "lengths", "initial_angles", "link1_limit", "joint_max", "joint_types", "length_limits",
-            "angle_unit"}
-ARMS_ONLY = {"link_radius", "gain", "landmarks", "target"}
-TOP_KEYS = {"arms", "control", "simulation", "obstacles", *EXTRA_TABLES}
+            "angle_unit", "angle_limits", "self_collision", "link_radius"}
+ARMS_ONLY = {"gain", "landmarks", "target"}
+TOP_KEYS = {"arms", "control", "simulation", "obstacles", "workspace", *EXTRA_TABLES}
+SHARED = ("simulation", "obstacles", "polygons", "walls", "workspace")   # every arm's the same
 
 
 @dataclass(frozen=True, eq=False)
 class ArmsScenario:
     """K arms in one workspace: one one-arm scenario each (its arm, landmarks, target and
-    gains; the shared control, simulation and obstacles), their link radii and arm_beta.
+    gains; the shared control, simulation, obstacles and workspace) and arm_beta. Each arm's
+    link radius is its Arm's ``link_radius``; ``link_radii`` reads them (given, it sets them).
 
     Examples
     --------
@@ -47,7 +51,7 @@ class ArmsScenario:
     """
 
     arms: tuple[Scenario, ...]
-    link_radii: tuple[float, ...]
+    link_radii: tuple[float, ...] | None = None
     arm_beta: float = DEFAULT_ARM_BETA
     tables: dict = field(default_factory=dict)
 
@@ -56,15 +60,19 @@ class ArmsScenario:
         k = len(self.arms)
         if k < 1:
             raise ScenarioError("`arms` must hold at least one [[arms]] table, got none")
-        radii = tuple(checks.nonnegative(f"arms[{a}].link_radius", r) for a, r in enumerate(self.link_radii))
-        if len(radii) != k:
-            raise ScenarioError(f"`link_radii` must have one entry per arm ({k}), got {len(radii)}")
-        object.__setattr__(self, "link_radii", radii)
+        if self.link_radii is not None:   # given: each arm's link_radius (the Arm holds it)
+            radii = tuple(checks.nonnegative(f"arms[{a}].link_radius", r) for a, r in enumerate(self.link_radii))
+            if len(radii) != k:
+                raise ScenarioError(f"`link_radii` must have one entry per arm ({k}), got {len(radii)}")
+            object.__setattr__(self, "arms", tuple(
+                sc if sc.arm.link_radius == r else sc.replace(arm=replace(sc.arm, link_radius=r))
+                for sc, r in zip(self.arms, radii)))
+        object.__setattr__(self, "link_radii", tuple(sc.arm.link_radius for sc in self.arms))
         object.__setattr__(self, "arm_beta", checks.positive("control.arm_beta", self.arm_beta))
         first = self.arms[0]
         for a, sc in enumerate(self.arms[1:], 1):
-            if sc.simulation != first.simulation or sc.obstacles != first.obstacles:
-                raise ScenarioError(f"`arms[{a}]`: every arm shares [simulation] and [[obstacles]]")
+            if any(getattr(sc, f) != getattr(first, f) for f in SHARED):
+                raise ScenarioError(f"`arms[{a}]`: every arm shares [simulation], [[obstacles]] and [workspace]")
         self._check_apart()
 
     def _check_apart(self):
@@ -88,13 +96,10 @@ class ArmsScenario:
     def n_arms(self) -> int:
         return len(self.arms)
 
-    @property
-    def simulation(self):
-        return self.arms[0].simulation
-
-    @property
-    def obstacles(self):
-        return self.arms[0].obstacles
+    # what every arm shares (checked in __post_init__): the first arm's
+    simulation, obstacles, polygons, walls, workspace = (
+        property(lambda self, name=name: getattr(self.arms[0], name), doc=f"The arms' shared ``{name}``.")
+        for name in SHARED)
 
     @property
     def control(self):
@@ -109,15 +114,14 @@ class ArmsScenario:
     def replace_arm(self, a: int, sc: Scenario) -> "ArmsScenario":
         arms = list(self.arms)
         arms[a] = sc
-        return ArmsScenario(arms=tuple(arms), link_radii=self.link_radii, arm_beta=self.arm_beta,
-                            tables=self.tables)
+        return ArmsScenario(arms=tuple(arms), arm_beta=self.arm_beta, tables=self.tables)
 
     def replace(self, **changes) -> "ArmsScenario":
         """A copy with ``simulation``, ``control`` (its gain kept per arm), ``obstacles``,
         ``arms``, ``link_radii``, ``arm_beta`` or ``tables`` replaced, validated again."""
         from dataclasses import replace as _replace
         arms = list(changes.pop("arms", self.arms))
-        shared = {k: changes.pop(k) for k in ("simulation", "obstacles") if k in changes}
+        shared = {k: changes.pop(k) for k in SHARED if k in changes}
         control = changes.pop("control", None)
         out = []
         for sc in arms:
@@ -126,7 +130,7 @@ class ArmsScenario:
                 ch["control"] = _replace(control, gain=sc.control.gain,
                                          max_length_speed=control.max_length_speed if sc.arm.prismatic else None)
             out.append(sc.replace(**ch) if ch else sc)
-        kw = dict(arms=tuple(out), link_radii=self.link_radii, arm_beta=self.arm_beta, tables=self.tables)
+        kw = dict(arms=tuple(out), arm_beta=self.arm_beta, tables=self.tables)
         kw.update(changes)
         return ArmsScenario(**kw)
 
@@ -143,7 +147,7 @@ class ArmsScenario:
             table["target"] = d["target"]
             arms.append(table)
             control = d["control"]
-            sim, obs = d["simulation"], d.get("obstacles")
+            sim, obs, ws = d["simulation"], d.get("obstacles"), d.get("workspace")
         speeds = [sc.control.max_length_speed for sc in self.arms if sc.control.max_length_speed is not None]
         if speeds:   # shared, held by the arms with prismatic joints (parse_arms)
             control["max_length_speed"] = speeds[0]
@@ -151,6 +155,8 @@ class ArmsScenario:
         out = {"arms": arms, "control": control, "simulation": sim}
         if obs:
             out["obstacles"] = obs
+        if ws:
+            out["workspace"] = ws
         out.update(copy.deepcopy(self.tables))
         return out
 
@@ -197,7 +203,7 @@ def parse_arms(data: dict) -> ArmsScenario:
     # the shared limit of prismatic joints: each arm that has some takes it (an all-revolute arm
     # would refuse it as one arm's file does); no arm with one is the one-arm error
     length_speed = control.pop("max_length_speed", None)
-    scenarios, radii = [], []
+    scenarios = []
     for a, table in enumerate(arms):
         where = f"arms[{a}]"
         if not isinstance(table, dict):
@@ -214,8 +220,9 @@ def parse_arms(data: dict) -> ArmsScenario:
         one = {"arm": {k: v for k, v in table.items() if k in ARM_KEYS},
                "landmarks": table.get("landmarks", []), "target": table["target"],
                "control": {**control, "gain": gain}, "simulation": data["simulation"]}
-        if "obstacles" in data:
-            one["obstacles"] = data["obstacles"]
+        for key in ("obstacles", "workspace"):
+            if key in data:
+                one[key] = data[key]
         try:
             sc = parse(one)
             if length_speed is not None and sc.arm.prismatic:
@@ -223,12 +230,11 @@ def parse_arms(data: dict) -> ArmsScenario:
             scenarios.append(sc)
         except ScenarioError as e:
             raise ScenarioError(_renamed(str(e), a)) from None
-        radii.append(table.get("link_radius", 0.0))
     if length_speed is not None and not any(sc.arm.prismatic for sc in scenarios):
         raise ScenarioError(f"`control.max_length_speed` = {short(length_speed)} limits prismatic joints, and "
                             f"none of the {len(scenarios)} arms has one (`arms[k].joint_types`): remove it, or "
                             f"limit the revolute joints with `control.max_joint_speed`")
-    return ArmsScenario(arms=tuple(scenarios), link_radii=tuple(radii), arm_beta=arm_beta,
+    return ArmsScenario(arms=tuple(scenarios), arm_beta=arm_beta,
                         tables={k: data[k] for k in EXTRA_TABLES if k in data})
 
 

@@ -8,28 +8,33 @@ from typing import Any
 
 from ..support.errors import ScenarioError
 from ..support.text import key as _key, short
-from .schema import (EXTRA_TABLES, Arm, Control, Landmark, Obstacle, Scenario, Simulation, _number, _string,
-                     landmark_names)
+from .schema import (EXTRA_TABLES, Arm, Control, Landmark, Obstacle, Polygon, Scenario, Simulation, Wall,
+                     Workspace, _number, _string, landmark_names)
 
 
 _REQUIRED = {
-    "arm": {"base", "lengths", "initial_angles", "link1_limit", "joint_max"},
+    "arm": {"base", "lengths", "initial_angles"},
     "landmarks": {"center", "radius", "eta"},
     "target": {"center", "radius", "eta"},
-    "obstacles": {"radius"},
+    "obstacles": set(),
+    "workspace": {"bounds"},
     "control": {"xi", "gain", "tau"},
     "simulation": {"t_final"},
 }
 _OPTIONAL = {
-    "arm": {"angle_unit", "joint_types", "length_limits"},
+    "arm": {"angle_unit", "joint_types", "length_limits", "link1_limit", "joint_max", "angle_limits",
+            "self_collision", "link_radius"},
     "landmarks": {"auto"},
     "target": set(),
-    "obstacles": {"center", "beta", "safety", "velocity", "path"},
+    "obstacles": {"center", "radius", "beta", "safety", "velocity", "path", "polygon", "segment"},
+    "workspace": {"beta"},
     "control": {"switching", "max_joint_speed", "attractor", "max_length_speed", "timing"},
     "simulation": {"method", "dt", "rtol", "atol", "stall_speed", "stop_on_stall"},
 }
 _TOP_REQUIRED = {"arm", "target", "control", "simulation"}
-_TOP_OPTIONAL = {"landmarks", "obstacles", *EXTRA_TABLES}
+_TOP_OPTIONAL = {"landmarks", "obstacles", "workspace", *EXTRA_TABLES}
+# the kinds of an [[obstacles]] table, by the key that makes it one (MATH.md sections 8, 12)
+_DISK_KEYS, _POLYGON_KEYS, _WALL_KEYS = {"center", "radius", "velocity", "path"}, {"polygon"}, {"segment"}
 
 
 def _check_keys(where: str, table: Any, kind: str) -> dict:
@@ -73,8 +78,13 @@ def parse(data: dict) -> Scenario:
     obs = data.get("obstacles", [])
     if not isinstance(obs, list):
         raise ScenarioError(f"`obstacles` must be an array of tables ([[obstacles]]), got {short(obs)}")
-    obstacles = tuple(Obstacle(name=f"obstacles[{k}]", **_check_keys(f"obstacles[{k}]", ob, "obstacles"))
-                      for k, ob in enumerate(obs))
+    obstacles, polygons, walls = [], [], []
+    for k, ob in enumerate(obs):
+        kind, table = _obstacle(f"obstacles[{k}]", ob)
+        {"disk": obstacles, "polygon": polygons, "segment": walls}[kind].append(table)
+    workspace = None
+    if "workspace" in data:
+        workspace = Workspace(**_check_keys("workspace", data["workspace"], "workspace"))
     ctl = _check_keys("control", data["control"], "control")
     for key in ("switching", "attractor", "timing"):
         if key in ctl:
@@ -83,16 +93,43 @@ def parse(data: dict) -> Scenario:
     if "method" in sim:
         _string("simulation.method", sim["method"])
     sc = Scenario(arm=Arm(**arm), landmarks=landmarks, target=target, control=Control(**ctl),
-                  simulation=Simulation(**sim), obstacles=obstacles,
-                  tables={k: data[k] for k in EXTRA_TABLES if k in data})
+                  simulation=Simulation(**sim), obstacles=tuple(obstacles),
+                  tables={k: data[k] for k in EXTRA_TABLES if k in data},
+                  polygons=tuple(polygons), walls=tuple(walls), workspace=workspace)
     return sc
+
+
+def _obstacle(where: str, table) -> tuple[str, object]:
+    """An ``[[obstacles]]`` table as its kind ("disk", "polygon" or "segment") and its object:
+    exactly one of a disk's `center`/`path`, `polygon`, `segment`."""
+    table = _check_keys(where, table, "obstacles")
+    kinds = [name for name, keys in (("disk", _DISK_KEYS), ("polygon", _POLYGON_KEYS), ("segment", _WALL_KEYS))
+             if keys & set(table)]
+    if len(kinds) != 1:
+        given = ", ".join(f"`{k}`" for k in sorted(set(table) & (_DISK_KEYS | _POLYGON_KEYS | _WALL_KEYS)))
+        raise ScenarioError(f"`{where}` must be one kind of obstacle: a disk (`center` or `path`, with "
+                            f"`radius`), a `polygon` or a `segment`, got {given or 'none of them'}")
+    kind = kinds[0]
+    if kind == "disk":
+        if "radius" not in table:
+            raise ScenarioError(f"missing key `{where}.radius`")
+        return kind, Obstacle(name=where, **table)
+    extra = {k: table[k] for k in ("beta", "safety") if k in table}
+    if kind == "polygon":
+        return kind, Polygon(vertices=table["polygon"], name=where, **extra)
+    return kind, Wall(segment=table["segment"], name=where, **extra)
 
 
 def _degrees_to_radians(arm: dict) -> dict:
     out = dict(arm)
-    for key in ("initial_angles", "link1_limit", "joint_max"):
+    for key in ("initial_angles", "link1_limit", "joint_max", "angle_limits"):
+        if key not in out:
+            continue
         v = out[key]
-        if isinstance(v, list):
+        if key == "angle_limits" and isinstance(v, list):   # [[min, max], ...]
+            out[key] = [[math.radians(_number(f"arm.{key}[{i}][{j}]", x)) for j, x in enumerate(pair)]
+                        if isinstance(pair, list) else pair for i, pair in enumerate(v)]
+        elif isinstance(v, list):
             out[key] = [math.radians(_number(f"arm.{key}[{i}]", x)) for i, x in enumerate(v)]
         else:
             out[key] = math.radians(_number(f"arm.{key}", v))

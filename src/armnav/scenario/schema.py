@@ -58,8 +58,11 @@ def expand(value, length: int) -> tuple[float, ...]:
 
 def joint_box(arm) -> np.ndarray:
     """(n, 2) closed ranges of the joint angles, the box around the domain D (MATH.md section 3):
-    [theta, pi - theta] for joint 1, then [-phimax_i, phimax_i]. Every module that needs the
-    joints' ranges (reachability proofs, URDF limits, random poses) reads them here."""
+    [theta, pi - theta] for joint 1, then [-phimax_i, phimax_i]; the ``angle_limits`` ranges when
+    the arm gives them (section 12). Every module that needs the joints' ranges (reachability
+    proofs, URDF limits, random poses) reads them here."""
+    if arm.angle_limits is not None:
+        return state_box(arm)
     theta = float(arm.link1_limit)
     return np.array([(theta, math.pi - theta)] + [(-m, m) for m in expand(arm.joint_max, arm.n - 1)], float)
 
@@ -123,6 +126,21 @@ def state_box(arm) -> np.ndarray:
 
 # -- the concepts ---------------------------------------------------------------------------
 
+def _ranges(key: str, value, joints, kind: str):
+    """(k, joint index, min, max) of a list of one [min, max] per joint of ``joints`` (of the
+    type ``kind``): a list of the right length, finite pairs, min < max."""
+    if not isinstance(value, (list, tuple)):
+        raise ScenarioError(f"`{key}` must be a list of [min, max] pairs, got {short(value)}")
+    if len(value) != len(joints):
+        raise ScenarioError(f"`{key}` must have one [min, max] per {kind} joint ({len(joints)}), "
+                            f"got {len(value)}: {short(list(value))}")
+    for k, (i, pair) in enumerate(zip(joints, value)):
+        lo, hi = _numbers(f"{key}[{k}]", pair, length=2)
+        if not lo < hi:
+            raise ScenarioError(f"`{key}[{k}]` = {short([lo, hi])} needs min < max (joint {i + 1})")
+        yield k, i, lo, hi
+
+
 @dataclass(frozen=True)
 class Arm:
     """A planar n-link revolute arm (Sec. II): the ``[arm]`` table.
@@ -143,12 +161,13 @@ class Arm:
         ``angle_unit = "deg"``). Constraint: n entries inside D: theta < phi_1 < pi - theta,
         abs(phi_i) < phimax_i for i >= 2.
     link1_limit : number
-        theta, the limit of joint 1: theta < phi_1 < pi - theta (margins S_1, S_2).
-        Unit: rad (deg with ``angle_unit = "deg"``). Constraint: 0 < theta < pi/2.
+        theta, the limit of joint 1: theta < phi_1 < pi - theta (margins S_1, S_2); required
+        unless ``angle_limits`` is given (not with it). Unit: rad (deg with
+        ``angle_unit = "deg"``). Constraint: 0 < theta < pi/2.
     joint_max : number or list of numbers
         phimax_i, the limit of joints 2..n: abs(phi_i) < phimax_i (margins S_3..S_{n+1}); one
-        number for all or a list of n-1. Unit: rad (deg with ``angle_unit = "deg"``).
-        Constraint: each in (0, pi].
+        number for all or a list of n-1; required unless ``angle_limits`` is given (not with
+        it). Unit: rad (deg with ``angle_unit = "deg"``). Constraint: each in (0, pi].
     joint_types : list of str, optional
         Each joint's type, in chain order (MATH.md section 10): ``"revolute"`` (its state is
         the angle phi_i, its length fixed) or ``"prismatic"`` (its state is the length l_i,
@@ -161,6 +180,19 @@ class Arm:
         S = l - l_min and S = l_max - l. Unit: length. Constraint: one pair per prismatic joint
         (required with them, not allowed without), 0 < min < max, the initial length strictly
         inside.
+    angle_limits : list of [min, max], optional
+        Any joint ranges (MATH.md section 12), instead of ``link1_limit`` and ``joint_max``:
+        one [min, max] per revolute joint in chain order (the first is link 1's heading, the
+        rest relative angles), each a barrier on both sides, min < phi_i < max. Unit: rad
+        (deg with ``angle_unit = "deg"``). Constraint: one pair per revolute joint, min < max,
+        inside [-2 pi, 2 pi], the initial angle strictly inside; not with ``link1_limit`` or
+        ``joint_max``.
+    self_collision : bool, default false
+        Links that are not neighbours never cross and keep more than 2 ``link_radius`` apart
+        (barriers of MATH.md section 12). Constraint: true or false; the start keeps them apart.
+    link_radius : number, default 0.0
+        The links' radius (0: segments), for self-collision and for the arm-to-arm pairs of
+        ``[[arms]]``. Unit: length. Constraint: >= 0.
 
     Other Parameters
     ----------------
@@ -191,10 +223,13 @@ class Arm:
     base: tuple[float, float]
     lengths: tuple[float, ...]
     initial_angles: tuple[float, ...]
-    link1_limit: float
-    joint_max: float | tuple[float, ...]
+    link1_limit: float | None = None
+    joint_max: float | tuple[float, ...] | None = None
     joint_types: tuple[str, ...] | None = None
     length_limits: tuple[tuple[float, float], ...] | None = None
+    angle_limits: tuple[tuple[float, float], ...] | None = None
+    self_collision: bool = False
+    link_radius: float = 0.0
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -202,18 +237,34 @@ class Arm:
         set_(self, "lengths", _numbers("arm.lengths", self.lengths, positive=True, min_length=1))
         n = len(self.lengths)
         set_(self, "initial_angles", _numbers("arm.initial_angles", self.initial_angles, length=n))
-        theta = _positive("arm.link1_limit", self.link1_limit)
-        if theta >= math.pi / 2:
-            raise ScenarioError(f"`arm.link1_limit` must be < pi/2 so that theta < phi_1 < pi - theta "
-                                f"is not empty, got {short(theta)}")
-        set_(self, "link1_limit", theta)
-        jm = _scalar_or_list("arm.joint_max", self.joint_max, n - 1)
-        for i, v in enumerate(expand(jm, n - 1)):
-            if v > math.pi:
-                raise ScenarioError(f"`arm.joint_max` must be <= pi, got {short(v)} for joint {i + 2}")
-        set_(self, "joint_max", jm)
+        if self.angle_limits is not None:   # the range form replaces the paper's (MATH.md section 12)
+            for key in ("link1_limit", "joint_max"):
+                if getattr(self, key) is not None:
+                    raise ScenarioError(f"`arm.angle_limits` replaces `arm.{key}` = {short(getattr(self, key))}: "
+                                        f"give the joint ranges in one form, not both")
+        else:
+            for key in ("link1_limit", "joint_max"):
+                if getattr(self, key) is None:
+                    raise ScenarioError(f"missing key `arm.{key}` (or `arm.angle_limits`, one [min, max] per "
+                                        f"revolute joint)")
+            theta = _positive("arm.link1_limit", self.link1_limit)
+            if theta >= math.pi / 2:
+                raise ScenarioError(f"`arm.link1_limit` must be < pi/2 so that theta < phi_1 < pi - theta "
+                                    f"is not empty, got {short(theta)}")
+            set_(self, "link1_limit", theta)
+            jm = _scalar_or_list("arm.joint_max", self.joint_max, n - 1)
+            for i, v in enumerate(expand(jm, n - 1)):
+                if v > math.pi:
+                    raise ScenarioError(f"`arm.joint_max` must be <= pi, got {short(v)} for joint {i + 2}")
+            set_(self, "joint_max", jm)
+        if not isinstance(self.self_collision, bool):
+            raise ScenarioError(f"`arm.self_collision` must be true or false, got {short(self.self_collision)}")
+        set_(self, "link_radius", checks.nonnegative("arm.link_radius", self.link_radius))
         self._check_chain()
+        self._check_angle_limits()
         self._check_domain()
+        if self.self_collision:
+            self._check_self_clear()
 
     @property
     def n(self) -> int:
@@ -279,29 +330,57 @@ class Arm:
                 raise ScenarioError(f"`arm.length_limits` is required with prismatic joints: one [min, max] per "
                                     f"prismatic joint ({len(pr)} here: joints {', '.join(str(i + 1) for i in pr)})")
             return
-        if not isinstance(lim, (list, tuple)):
-            raise ScenarioError(f"`arm.length_limits` must be a list of [min, max] pairs, got {short(lim)}")
-        if len(lim) != len(pr):
-            raise ScenarioError(f"`arm.length_limits` must have one [min, max] per prismatic joint ({len(pr)}), "
-                                f"got {len(lim)}: {short(list(lim))}")
         out = []
-        for k, (i, pair) in enumerate(zip(pr, lim)):
-            lo, hi = _numbers(f"arm.length_limits[{k}]", pair, length=2)
+        for k, i, lo, hi in _ranges("arm.length_limits", lim, pr, "prismatic"):
             if not lo > 0:
                 raise ScenarioError(f"`arm.length_limits[{k}]` min must be > 0 (joint {i + 1}), got {short(lo)}")
-            if not lo < hi:
-                raise ScenarioError(f"`arm.length_limits[{k}]` = {short([lo, hi])} needs min < max (joint {i + 1})")
             if not lo < self.lengths[i] < hi:
                 raise ScenarioError(f"`arm.lengths[{i}]` = {short(self.lengths[i])} is outside D: prismatic joint "
                                     f"{i + 1} needs {short(lo)} < l_{i + 1} < {short(hi)} (`arm.length_limits[{k}]`)")
             out.append((lo, hi))
         set_(self, "length_limits", tuple(out))
 
+    @property
+    def revolute(self) -> tuple[int, ...]:
+        """The indices (0-based) of the angle joints (revolute): those ``angle_limits`` has a
+        range for, in order."""
+        pr = set(self.prismatic)
+        return tuple(i for i in range(self.n) if i not in pr)
+
+    def _check_angle_limits(self):
+        """``angle_limits``: one [min, max] per revolute joint, min < max, inside [-2 pi, 2 pi]
+        (the initial angle strictly inside is the domain's check)."""
+        lim = self.angle_limits
+        if lim is None:
+            return
+        out = []
+        for k, i, lo, hi in _ranges("arm.angle_limits", lim, self.revolute, "revolute"):
+            if lo < -2 * math.pi or hi > 2 * math.pi:
+                raise ScenarioError(f"`arm.angle_limits[{k}]` = {short([lo, hi])} must lie inside [-2pi, 2pi] "
+                                    f"(joint {i + 1})")
+            out.append((lo, hi))
+        object.__setattr__(self, "angle_limits", tuple(out))
+
+    def _check_self_clear(self):
+        """With ``self_collision``, no two links that are not neighbours touch at the start
+        (their distance is more than 2 ``link_radius``)."""
+        from ..core.clearance import self_distances
+        pts = self.chain.positions(self.initial_state)
+        d = self_distances(pts)
+        if d.size == 0:
+            return
+        i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+        if not d[i, j] > 2 * self.link_radius:
+            raise ScenarioError(f"`arm.initial_angles` = {short(list(self.initial_angles))}: links {i + 1} and "
+                                f"{j + 1} are {d[i, j]:.6g} apart at the start, not more than 2 x `arm.link_radius` "
+                                f"= {2 * self.link_radius:g} (`arm.self_collision` = true)")
+
     def _check_domain(self):
         from ..joints import all_limits, of_arm
         from ..terms.joint_limits import margin_owners   # the names' one table (numba: only here)
         theta, q0 = self.link1_limit, self.initial_state
         owners = margin_owners(self)
+        rev = {i: k for k, i in enumerate(self.revolute)}
         k = 0
         for i, (t, lim) in enumerate(zip(of_arm(self), all_limits(self))):
             ((form, a, b),), _ = t.limits(lim)
@@ -311,7 +390,8 @@ class Arm:
             if t.kind == "angle":   # a length joint's are checked with its length_limits (_check_chain)
                 for j, margin in enumerate(margins):
                     if not margin > 0:
-                        bound = (f"theta = {short(theta)}" if i == 0 else
+                        bound = (f"`arm.angle_limits[{rev[i]}]` = {short([a, b])}" if lim.angle is not None else
+                                 f"theta = {short(theta)}" if i == 0 else
                                  f"phimax_{i + 1} = {short(expand(self.joint_max, self.n - 1)[i - 1])}")
                         raise ScenarioError(f"`arm.initial_angles[{i}]` = {short(self.initial_angles[i])} is outside "
                                             f"D: joint {i + 1} needs {owners[k + j][1]} > 0 ({bound})")
@@ -544,7 +624,7 @@ class Obstacle:
         The obstacle's centre (at t = 0 when it moves); required unless ``path`` gives it.
         Unit: length.
     radius : number
-        The obstacle's radius. Unit: length. Constraint: > 0.
+        The obstacle's radius (required for a disk). Unit: length. Constraint: > 0.
     beta : number, default 0.01
         The weight of the avoidance terms beta / W_ik in L_p. Unit: length^2.
         Constraint: > 0.
@@ -561,6 +641,20 @@ class Obstacle:
     name : str, default "obstacle"
         How error messages name the obstacle (the loader passes ``obstacles[k]``); not a key
         of the file.
+
+    Other Parameters
+    ----------------
+    polygon : list of [x, y], optional
+        A table with this key instead of ``center``/``path`` and ``radius`` is a convex
+        polygon ([`Polygon`][armnav.scenario.schema.Polygon], MATH.md section 12): its
+        vertices in order, either orientation; ``beta`` and ``safety`` as a disk's. Unit:
+        length. Constraint: 3 or more, convex, not crossing itself, no three in a line; not
+        touching the arm at the start.
+    segment : list of 2 [x, y], optional
+        A table with this key is a wall ([`Wall`][armnav.scenario.schema.Wall]): a segment
+        every link keeps clear of (the base may sit on it); ``beta`` and ``safety`` as a
+        disk's. Unit: length. Constraint: two distinct points; not touching the arm at the
+        start.
 
     Raises
     ------
@@ -658,6 +752,180 @@ class Obstacle:
         ts = np.atleast_1d(np.asarray(t, float))
         out = track((self,), ts)[:, 0]
         return out[0] if np.ndim(t) == 0 else out
+
+
+def _vertices(name: str, value, count: int | None = None) -> tuple[tuple[float, float], ...]:
+    """A list of [x, y] points (``count`` of them, else 3 or more), finite."""
+    if not isinstance(value, (list, tuple)) or (count is not None and len(value) != count) \
+            or (count is None and len(value) < 3):
+        want = f"{count} [x, y] points" if count is not None else "a list of 3 or more [x, y] vertices"
+        raise ScenarioError(f"`{name}` must be {want}, got {short(value)}")
+    return tuple(_point(f"{name}[{j}]", v) for j, v in enumerate(value))
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """A convex polygon every link keeps clear of (MATH.md section 12): an ``[[obstacles]]``
+    table with ``polygon``.
+
+    L_p gains the barriers beta psi(W) of every joint P_1..P_n against the polygon and of every
+    vertex against every link (:mod:`armnav.terms.polygons`). It must not touch the arm at the
+    start.
+
+    Parameters
+    ----------
+    vertices : list of [x, y]
+        The corners, in order around the polygon (either orientation): the file's ``polygon``
+        key. Unit: length. Constraint: 3 or more, convex, no three in a line, no repeated
+        vertex, not crossing itself.
+    beta : number, default 0.01
+        The weight of its barriers in L_p. Unit: length^2. Constraint: > 0.
+    safety : number, default 0.0
+        The controller keeps the links this much farther away (what is drawn and reported is
+        the polygon). Unit: length. Constraint: >= 0.
+    name : str, default "polygon"
+        How messages name it (the loader passes ``obstacles[k]``, its table's index in the
+        file); not a key of the file.
+
+    Raises
+    ------
+    ScenarioError
+        A vertex that is not two finite numbers, a polygon that is not convex (or crosses
+        itself, or is degenerate), a beta not > 0 or a negative safety.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> armnav.Polygon(vertices=[(0, 0), (1, 0), (1, 1), (0, 1)]).vertices[2]
+    (1.0, 1.0)
+    >>> armnav.Polygon(vertices=[(0, 0), (1, 0), (0.2, 0.2), (0, 1)], name="obstacles[1]")
+    Traceback (most recent call last):
+    ...
+    armnav.support.errors.ScenarioError: `obstacles[1].polygon` = [[0.0, 0.0], [1.0, 0.0], [0.2, 0.2], [0.0, 1.0]] must be convex ...
+    """
+
+    vertices: tuple[tuple[float, float], ...]
+    beta: float = DEFAULT_OBSTACLE_BETA
+    safety: float = 0.0
+    name: str = field(default="polygon", compare=False, repr=False)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        key = f"{self.name}.polygon"
+        set_(self, "vertices", _vertices(key, self.vertices))
+        from ..terms.polygons import convex_ccw
+        try:
+            convex_ccw(self.vertices)
+        except ValueError as e:
+            why = str(e).split(", got")[0].replace("a polygon", "it")
+            raise ScenarioError(f"`{key}` = {short(_plain(self.vertices))} {_polygon_fault(why)}") from None
+        set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
+        set_(self, "safety", checks.nonnegative(f"{self.name}.safety", self.safety))
+
+
+def _polygon_fault(why: str) -> str:
+    """convex_ccw's reason, as the rest of a one-line message."""
+    if "convex" in why:
+        return "must be convex (every turn the same way), and it is not"
+    if "cross itself" in why:
+        return "crosses itself (it winds round more than once)"
+    return "is degenerate: a vertex repeats or three lie in a line"
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A wall: a segment every link keeps clear of (MATH.md section 12), an ``[[obstacles]]``
+    table with ``segment``; its barriers are a two-vertex polygon's (:mod:`armnav.terms.walls`).
+
+    Parameters
+    ----------
+    segment : list of 2 [x, y]
+        Its two ends. Unit: length. Constraint: distinct (length > 0).
+    beta : number, default 0.01
+        The weight of its barriers in L_p. Unit: length^2. Constraint: > 0.
+    safety : number, default 0.0
+        The controller keeps the links this much farther away. Unit: length. Constraint: >= 0.
+    name : str, default "wall"
+        How messages name it (the loader passes ``obstacles[k]``); not a key of the file.
+
+    Raises
+    ------
+    ScenarioError
+        A point that is not two finite numbers, a zero-length segment, a beta not > 0 or a
+        negative safety.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> armnav.Wall(segment=[(0, 0), (0, 0)], name="obstacles[0]")
+    Traceback (most recent call last):
+    ...
+    armnav.support.errors.ScenarioError: `obstacles[0].segment` = [[0.0, 0.0], [0.0, 0.0]] has length 0: a wall needs two distinct ends
+    """
+
+    segment: tuple[tuple[float, float], tuple[float, float]]
+    beta: float = DEFAULT_OBSTACLE_BETA
+    safety: float = 0.0
+    name: str = field(default="wall", compare=False, repr=False)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        key = f"{self.name}.segment"
+        set_(self, "segment", _vertices(key, self.segment, 2))
+        from ..terms.walls import segments
+        try:
+            segments([self.segment])
+        except ValueError:
+            raise ScenarioError(f"`{key}` = {short(_plain(self.segment))} has length 0: a wall needs two "
+                                f"distinct ends") from None
+        set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
+        set_(self, "safety", checks.nonnegative(f"{self.name}.safety", self.safety))
+
+    @property
+    def vertices(self) -> tuple[tuple[float, float], ...]:
+        """Its two ends, as a polygon's vertices (the barrier's packing)."""
+        return self.segment
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """The workspace box every joint P_1..P_n stays inside (MATH.md section 12): the
+    ``[workspace]`` table. The base may sit on its edge (as OMPL's problems put it).
+
+    Parameters
+    ----------
+    bounds : [[xmin, xmax], [ymin, ymax]]
+        The box. Unit: length. Constraint: xmin < xmax, ymin < ymax.
+    beta : number, default 0.01
+        The weight of its barriers (four linear clearances per joint) in L_p. Unit: length.
+        Constraint: > 0.
+
+    Raises
+    ------
+    ScenarioError
+        Bounds of the wrong shape, not finite, or empty; a beta not > 0.
+
+    Examples
+    --------
+    >>> import armnav
+    >>> armnav.Workspace(bounds=[[0, 1.25], [0, 1.25]]).bounds
+    ((0.0, 1.25), (0.0, 1.25))
+    """
+
+    bounds: tuple[tuple[float, float], tuple[float, float]]
+    beta: float = DEFAULT_OBSTACLE_BETA
+
+    def __post_init__(self):
+        b = self.bounds
+        if not isinstance(b, (list, tuple)) or len(b) != 2:
+            raise ScenarioError(f"`workspace.bounds` must be [[xmin, xmax], [ymin, ymax]], got {short(b)}")
+        out = tuple(_numbers(f"workspace.bounds[{i}]", r, length=2) for i, r in enumerate(b))
+        for i, (lo, hi) in enumerate(out):
+            if not lo < hi:
+                raise ScenarioError(f"`workspace.bounds[{i}]` = {short([lo, hi])} needs min < max "
+                                    f"({'x' if i == 0 else 'y'})")
+        object.__setattr__(self, "bounds", out)
+        object.__setattr__(self, "beta", _positive("workspace.beta", self.beta))
 
 
 def _path(name: str, value) -> tuple[tuple[float, float, float], ...]:
@@ -781,6 +1049,13 @@ class Scenario:
         :meth:`replace` and written back by :meth:`to_toml`, so that a scenario armnav writes
         (``planned.toml``, ``best.toml``, the viewer's download) keeps them. Not compared: two
         scenarios that run the same are equal whatever other commands would read.
+    polygons : tuple of Polygon, default ()
+        Convex polygons every link keeps clear of (MATH.md section 12; the file's
+        ``[[obstacles]]`` tables with ``polygon``).
+    walls : tuple of Wall, default ()
+        Wall segments every link keeps clear of (``[[obstacles]]`` tables with ``segment``).
+    workspace : Workspace, optional
+        The box every joint stays inside (``[workspace]``); none by default.
 
     Raises
     ------
@@ -808,10 +1083,21 @@ class Scenario:
     simulation: Simulation
     obstacles: tuple[Obstacle, ...] = ()
     tables: dict = field(default_factory=dict, hash=False, compare=False)
+    polygons: tuple[Polygon, ...] = ()
+    walls: tuple[Wall, ...] = ()
+    workspace: Workspace | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "landmarks", tuple(self.landmarks))
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        object.__setattr__(self, "polygons", tuple(self.polygons))
+        object.__setattr__(self, "walls", tuple(self.walls))
+        for name, kind in (("polygons", Polygon), ("walls", Wall)):
+            for k, ob in enumerate(getattr(self, name)):
+                if not isinstance(ob, kind):
+                    raise ScenarioError(f"`{name}[{k}]` must be an armnav.{kind.__name__}, got {short(ob)}")
+        if self.workspace is not None and not isinstance(self.workspace, Workspace):
+            raise ScenarioError(f"`workspace` must be an armnav.Workspace or None, got {short(self.workspace)}")
         if not isinstance(self.tables, dict) or set(self.tables) - set(EXTRA_TABLES):
             raise ScenarioError(f"`tables` must be a table of some of {', '.join(EXTRA_TABLES)}, got "
                                 f"{short(self.tables)}")
@@ -845,6 +1131,7 @@ class Scenario:
                 raise ScenarioError(f"`{label}.center` = {short(list(d.center))} is out of reach: {dist:.6g} "
                                     f"from the base, inside the dead zone of radius {inner:.6g}")
         self._check_obstacles()
+        self._check_geometry()
         bad = self.ordering_violation()
         if bad is not None:
             if self.control.switching == "paper":
@@ -880,6 +1167,47 @@ class Scenario:
                     raise ScenarioError(f"`{label}` ({at}, radius {reach_k:g}) "
                                         f"covers the centre of `{where}` {short(list(disk.center))}, "
                                         f"which the arm then can never approach")
+
+    def _check_geometry(self):
+        """No polygon or wall may touch a link at the start (as its barriers count it: the base
+        may sit on a wall), nor a polygon cover a landmark's or the target's centre; every joint
+        P_1..P_n starts strictly inside the workspace box, the base inside or on its edge, and
+        every centre inside it (MATH.md section 12)."""
+        from ..core.clearance import box_clearances, inside_convex, shape_clearances
+        if not (self.polygons or self.walls or self.workspace is not None):
+            return
+        pts = self.arm.chain.positions(self.arm.initial_state)
+        for ob, key in [(p, "polygon") for p in self.polygons] + [(w, "segment") for w in self.walls]:
+            d = shape_clearances(pts, ob.vertices)
+            i = int(np.argmin(d))
+            if not d[i] > ob.safety:
+                extra = f", not more than its safety {ob.safety:g}" if ob.safety else ""
+                raise ScenarioError(f"`{ob.name}.{key}` = {short(_plain(ob.vertices))} touches link {i + 1} of the "
+                                    f"arm at the start: the link is {d[i]:.6g} from it{extra}")
+            if key == "polygon":
+                for where, disk in self._disks():
+                    if inside_convex(disk.center, ob.vertices):
+                        raise ScenarioError(f"`{ob.name}.polygon` = {short(_plain(ob.vertices))} covers the centre "
+                                            f"of `{where}` {short(list(disk.center))}, which the arm then can "
+                                            f"never approach")
+        if self.workspace is not None:
+            (x0, x1), (y0, y1) = bounds = self.workspace.bounds
+            value = short(_plain(bounds))
+            bx, by = self.arm.base
+            if not (x0 <= bx <= x1 and y0 <= by <= y1):
+                raise ScenarioError(f"`workspace.bounds` = {value} leaves out the arm's base "
+                                    f"{short(list(self.arm.base))}")
+            d = box_clearances(pts, bounds)
+            i = int(np.argmin(d))
+            if not d[i] > 0:
+                what = "the end effector" if i == self.arm.n - 1 else f"joint {i + 2}"
+                raise ScenarioError(f"`workspace.bounds` = {value}: {what} (P_{i + 1}) starts at "
+                                    f"{short(pts[i + 1].tolist())}, not strictly inside the box")
+            for where, disk in self._disks():
+                cx, cy = disk.center
+                if not (x0 < cx < x1 and y0 < cy < y1):
+                    raise ScenarioError(f"`workspace.bounds` = {value} leaves out the centre of `{where}` "
+                                        f"{short(list(disk.center))}")
 
     @property
     def user_landmarks(self) -> tuple[Landmark, ...]:
@@ -976,8 +1304,15 @@ class Scenario:
             "control": table(self.control),
             "simulation": table(self.simulation),
         }
-        if self.obstacles:
-            out["obstacles"] = [table(ob, skip=("name",)) for ob in self.obstacles]
+        out["arm"] = {k: v for k, v in out["arm"].items()   # defaults left out: the paper's file is unchanged
+                      if not (k == "self_collision" and v is False) and not (k == "link_radius" and v == 0.0)}
+        obstacles = ([table(ob, skip=("name",)) for ob in self.obstacles]
+                     + [{"polygon": _plain(p.vertices), "beta": p.beta, "safety": p.safety} for p in self.polygons]
+                     + [{"segment": _plain(w.segment), "beta": w.beta, "safety": w.safety} for w in self.walls])
+        if obstacles:
+            out["obstacles"] = obstacles
+        if self.workspace is not None:
+            out["workspace"] = {"bounds": _plain(self.workspace.bounds), "beta": self.workspace.beta}
         import copy
         out.update(copy.deepcopy(self.tables))
         return out

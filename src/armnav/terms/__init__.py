@@ -65,7 +65,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import joint_limits, obstacles
+from . import joint_limits, obstacles, polygons, self_collision, walls, workspace
 
 
 @dataclass(frozen=True)
@@ -117,6 +117,70 @@ TERMS: tuple[Term, ...] = (
 MAX_TERMS = 8   # slots in terms.compose (raise it there too)
 
 
+# -- the geometric terms of MATH.md section 12, from a Model's ``geometry`` record -------------------
+
+def _geometry(model):
+    return getattr(model, "geometry", None)
+
+
+def _pack_polygons(model):
+    g = _geometry(model)
+    return polygons.records([polygons.convex_ccw(v) for v in g.polygons], g.polygon_safety, g.polygon_beta,
+                            g.range) if g is not None and len(g.polygons) else np.zeros(0)
+
+
+def _pack_walls(model):
+    g = _geometry(model)
+    return walls.pack(g.walls, g.wall_safety, g.wall_beta, g.range) if g is not None and len(g.walls) else np.zeros(0)
+
+
+def _pack_workspace(model):
+    g = _geometry(model)
+    return workspace.pack(g.bounds, 0.0, g.bounds_beta, g.range) if g is not None and g.bounds is not None \
+        else np.zeros(0)
+
+
+def _pack_self(model):
+    g = _geometry(model)
+    if g is None or not g.self_collision:
+        return np.zeros(0)
+    rates = None
+    if not model.all_revolute:   # each joint's (d angle/dq, d length/dq), MATH.md section 10
+        from ..joints import registered
+        reg = registered()
+        rates = np.array([(reg[int(c)].angle_rate, reg[int(c)].length_rate) for c in model.types], float)
+    return self_collision.pack(model.n, g.link_radius, g.self_beta, g.range, rates)
+
+
+def _task_term(name, mod, pack_fn):
+    return Term(name, mod.value_grad, mod.hess_dense, pack_fn, separable=False,
+                active=lambda model, name=name: _has(model, name),
+                space="task")
+
+
+def _has(model, name) -> bool:
+    g = _geometry(model)
+    if g is None:
+        return False
+    if name == "workspace":
+        return g.bounds is not None
+    if name == "self_collision":
+        return bool(g.self_collision) and model.n >= 3   # no two links apart by two below 3
+    return len(getattr(g, name)) > 0
+
+
+# TERMS and the geometric terms (walls, polygons, the workspace box, the arm's own links): the
+# term set of a scenario that has any of them (run.model.Model.from_scenario), compiled apart
+# from TERMS (terms.compose_geometry) so that the paper's kernel is unchanged
+GEOMETRY_TERMS: tuple[Term, ...] = TERMS + (
+    _task_term("polygons", polygons, _pack_polygons),
+    _task_term("walls", walls, _pack_walls),
+    _task_term("workspace", workspace, _pack_workspace),
+    _task_term("self_collision", self_collision, _pack_self),
+)
+GEOMETRY_NAMES = tuple(t.name for t in GEOMETRY_TERMS[len(TERMS):])
+
+
 def pack(terms, model) -> tuple[np.ndarray, np.ndarray]:
     """All terms' parameters as one flat array, and the offset where each term's start
     (MAX_TERMS + 1 entries; unused slots point past the end). An inactive term gets no
@@ -140,11 +204,12 @@ def _drop_stale_kernel_cache() -> None:
     here = Path(__file__).parent
     kernel = here.parent / "integrators" / "_rodas_kernel.py"
     sources = (sorted(here.glob("*.py")) + sorted((here.parent / "joints").glob("*.py"))
-               + [kernel, kernel.with_name("_rodas_composite.py")])
+               + [kernel, kernel.with_name("_rodas_composite.py"), kernel.with_name("_rodas_geometry.py")])
     try:
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
         for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel"),
-                             (kernel.parent / "__pycache__", "_rodas_composite")):
+                             (kernel.parent / "__pycache__", "_rodas_composite"),
+                             (kernel.parent / "__pycache__", "_rodas_geometry")):
             stamp = folder / f"{stem.replace('*', 'all')}.terms-stamp"
             if stamp.is_file() and stamp.read_text() == digest:
                 continue

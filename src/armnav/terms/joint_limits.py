@@ -199,7 +199,11 @@ def count(model) -> int:
 
 
 def _mixed(model) -> bool:
-    """Whether any joint is not revolute (a Model's all_revolute, or a scenario Arm's names)."""
+    """Whether the margins take the per-joint row form: any joint not revolute (a Model's
+    all_revolute, or a scenario Arm's names), or ``angle_limits`` given (MATH.md section 12;
+    the paper's own loop only for the paper's limits)."""
+    if getattr(model, "angle_limits", None) is not None:
+        return True
     revolute = getattr(model, "all_revolute", None)
     if isinstance(revolute, bool):
         return not revolute
