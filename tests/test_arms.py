@@ -574,3 +574,30 @@ def test_max_length_speed_without_a_prismatic_joint_is_refused():
     from dataclasses import replace
     again = sc.replace(control=replace(sc.control, switching="reach"))
     assert [a.control.max_length_speed for a in again.arms] == [None, 2.0]
+
+
+def test_every_scenario_and_result_answers_the_k_arms_interface():
+    """One arm is the K = 1 case: a one-arm scenario and result are their own and only arm, so
+    code written over ``.arms`` serves every K (issue 25); ``in_arms_tables`` says only how the
+    file is written."""
+    sc = armnav.paper_example(t_final=0.2)
+    res = armnav.simulate(sc)
+    assert (sc.n_arms, sc.arms, sc.in_arms_tables) == (1, (sc,), False)
+    assert (res.n_arms, res.arms[0] is res, res.in_arms_tables) == (1, True, False)
+    assert res.landmarks_visited == min(len(res.switch_times), len(sc.landmarks))
+    two = two_arm_example(t_final=0.2)
+    r2 = armnav.simulate(two)
+    assert (two.n_arms, two.in_arms_tables, r2.n_arms, r2.in_arms_tables) == (2, True, 2, True)
+    assert all(a.n_arms == 1 and a.arms == (a,) for a in two.arms)
+
+
+def test_no_module_asks_whether_a_scenario_has_several_arms_by_its_type():
+    """The arm count is asked through the interface (``n_arms``, ``arms``, ``in_arms_tables``),
+    never by a type name, ``hasattr`` or ``getattr`` on those names."""
+    import re
+    from pathlib import Path
+    src = Path(armnav.__file__).parent
+    pattern = re.compile(r"__name__ == .Arms|hasattr\([^)]*[\"'](n_arms|arms)[\"']|getattr\([^)]*[\"'](n_arms|arms)[\"']")
+    found = [f"{p.relative_to(src)}:{i}" for p in src.rglob("*.py")
+             for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    assert not found, found

@@ -336,26 +336,20 @@ def _trajectory_targets(args, sc) -> list[Path]:
 def _note_compile(command: str, sc) -> None:
     """Say so, before the work starts, when this command must first compile (once per installation)."""
     from ..support.compile_note import ARMS, ARMS_KERNEL, notice
-    if _is_arms(sc):   # the composite's own compiled math (MATH.md section 11)
+    if sc.n_arms > 1:   # the composite's own compiled math (MATH.md section 11)
         kernel = sc.simulation.method in ("auto", "compiled")
         functions, seconds = ARMS_KERNEL if kernel else ARMS
         notice(command, functions=functions, seconds=seconds)
         return
     from ..integrators import resolve_method
-    notice(command, kernel=resolve_method(sc, sc.simulation.method) == "compiled")
-
-
-def _is_arms(sc) -> bool:
-    from ..scenario.arms import ArmsScenario
-    return isinstance(sc, ArmsScenario)
+    arm = sc.arms[0]   # K = 1 runs the one-chain kernel
+    notice(command, kernel=resolve_method(arm, arm.simulation.method) == "compiled")
 
 
 def one_arm(sc, command: str, what: str):
     """The one-arm scenario a command of one arm works on: the scenario itself, or the arm of a
     one-arm ``[[arms]]`` file (K = 1 has no pair term: it is that arm's own scenario, the same
     results, MATH.md section 11); several arms are a one-line input error, before any work."""
-    if not _is_arms(sc):
-        return sc
     if sc.n_arms == 1:
         return sc.arms[0]
     raise ScenarioError(f"`arms`: armnav {command} {what}; it does not support [[arms]] scenarios of "
@@ -385,7 +379,7 @@ def cmd_run(args) -> int:
     from ..run.driver import simulate
     _check_run_options(args)
     sc = _override(_load(args.scenario, args), args)
-    if _is_arms(sc):
+    if sc.in_arms_tables:
         _check_arms_run(sc, args)
     else:
         from ..studies.reachability import require_reachable
@@ -405,7 +399,7 @@ def cmd_run(args) -> int:
                            progress=not args.no_progress)
         if traj:
             staged = [beside.path(t) for t in traj]
-            one = result.arms[0] if _is_arms(sc) else result   # a one-arm [[arms]] file: its arm
+            one = result.arms[0]   # a one-arm [[arms]] file: its arm
             one.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
         if args.html:
             from ..viewer.page import write_report

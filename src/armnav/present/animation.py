@@ -94,7 +94,7 @@ def choose_warp(result, t_linear: float | None = None) -> TimeWarp:
 
 def tracks(result) -> list:
     """The one-arm records a run draws: the run itself, or every arm's of a run of several."""
-    return list(result.arms) if hasattr(result, "n_arms") else [result]
+    return list(result.arms)
 
 
 def _fast_until(result) -> float:
@@ -281,7 +281,7 @@ class Movie:
 
         self.result, self.warp, self.n_frames = result, warp, n_frames
         self.tracks = tracks(result)
-        many = len(self.tracks) > 1 or hasattr(result, "n_arms")
+        many = len(self.tracks) > 1 or result.in_arms_tables
         self.colours = [arm_colour(a) if many else None for a in range(len(self.tracks))]
         self.frames = [_Frames(r, warp, n_frames) for r in self.tracks]
         sc = result.scenario

@@ -127,8 +127,9 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     the scenario has them, else :data:`DEFAULT_VELOCITY` (a prismatic joint: its stroke
     l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
     """
-    if hasattr(scenario, "n_arms"):   # several arms: each would be a robot of its own
+    if scenario.n_arms > 1:   # several arms: each would be a robot of its own
         raise ScenarioError("`arms`: a URDF is of one arm; the export does not support [[arms]] scenarios yet")
+    scenario = scenario.arms[0]   # K = 1: the arm's own scenario
     from ..core.chain import BUILTIN_NAMES, require_types
     from ..joints import of_arm
     require_types(scenario, "the URDF export", BUILTIN_NAMES)   # its frames are written per built-in type
@@ -230,9 +231,10 @@ def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
     Positions come from the dense output; velocities are the active mode's right-hand side.
     ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
     """
-    if hasattr(result, "n_arms"):
+    if result.n_arms > 1:
         raise ScenarioError("`arms`: the JointTrajectory export is of one arm; it does not support [[arms]] "
                             "scenarios yet (trajectory.csv holds every arm)")
+    result = result.arms[0]   # K = 1: the arm's own record
     from ..core.closed_loop import ModeDynamics
     from ..run.model import Model
     from ..support.progress import progress_bar

@@ -217,8 +217,8 @@ def arm_colour(a: int) -> str:
 
 
 def several(result) -> bool:
-    """Whether ``result`` is a run of several arms (an :class:`~armnav.run.arms_result.ArmsResult`)."""
-    return hasattr(result, "arms") and hasattr(result, "n_arms")
+    """Whether ``result`` is drawn as a run of several arms (an ``[[arms]]`` scenario's, K = 1 included)."""
+    return result.in_arms_tables
 
 
 def _figure(ax, size):

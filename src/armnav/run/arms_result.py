@@ -62,6 +62,8 @@ class ArmsResult:
     dense: object = field(default=None, repr=False)
     gaps: np.ndarray | None = field(default=None, repr=False)   # arm_clearance at each sample
 
+    in_arms_tables = True   # the record of an [[arms]] scenario (K = 1 included)
+
     @property
     def n_arms(self) -> int:
         return len(self.arms)

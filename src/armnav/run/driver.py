@@ -101,15 +101,16 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     array([0. , 0.5, 1. ])
     """
     from ..support.signal_guard import held_signals
-    if type(scenario).__name__ == "ArmsScenario":   # several arms (MATH.md section 11)
-        if scenario.n_arms == 1:   # K = 1 has no pair term: the one-chain model and kernel
-            from .arms_result import one_arm_result
-            return one_arm_result(scenario, simulate(scenario.arms[0], t_eval=t_eval, method=method, rtol=rtol,
-                                                     atol=atol, dt=dt, t_final=t_final, progress=progress,
-                                                     max_wall_s=max_wall_s, terms=terms))
+    _require_scenario(scenario)
+    if scenario.n_arms > 1:   # several arms (MATH.md section 11): the composite model
         from .arms_driver import simulate_arms
         return simulate_arms(scenario, t_eval=t_eval, method=method, rtol=rtol, atol=atol, dt=dt, t_final=t_final,
                              progress=progress, max_wall_s=max_wall_s, terms=terms)
+    if scenario.in_arms_tables:   # K = 1 has no pair term: the one-chain model and kernel
+        from .arms_result import one_arm_result
+        return one_arm_result(scenario, simulate(scenario.arms[0], t_eval=t_eval, method=method, rtol=rtol,
+                                                 atol=atol, dt=dt, t_final=t_final, progress=progress,
+                                                 max_wall_s=max_wall_s, terms=terms))
     # the whole run holds signals: much of it is compiled code called from here (see signal_guard)
     with held_signals():
         return _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_wall_s, terms)
@@ -132,11 +133,16 @@ def _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_w
     return _run(scenario, model, integrate, method, opts, t_eval)
 
 
+def _require_scenario(scenario) -> None:
+    from ..scenario.arms import ArmsScenario
+    if not isinstance(scenario, (Scenario, ArmsScenario)):
+        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+
+
 def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None, max_wall_s=None,
              terms=None):
     """Every check simulate() makes before any work; returns what the run needs."""
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    _require_scenario(scenario)
     if t_final is not None:
         with warnings.catch_warnings():  # the scenario warned about its ordering when it was built
             warnings.simplefilter("ignore", OrderingWarning)
@@ -152,13 +158,12 @@ def _prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, 
 def check(scenario, *, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None,
           progress=False, max_wall_s=None, terms=None) -> None:
     """Raise what :func:`simulate` with these arguments would raise before any work (else None)."""
-    if type(scenario).__name__ == "ArmsScenario" and scenario.n_arms == 1:   # K = 1: simulate runs the arm
-        scenario = scenario.arms[0]
-    if type(scenario).__name__ == "ArmsScenario":   # several arms: their driver's checks
+    _require_scenario(scenario)
+    if scenario.n_arms > 1:   # several arms: their driver's checks
         from .arms_driver import prepare
         prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
         return
-    _prepare(scenario, t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)
+    _prepare(scenario.arms[0], t_eval, method, rtol, atol, dt, t_final, max_wall_s, terms)   # K = 1: the arm
 
 
 def _stall_speed(scenario, model, timed: bool = True):

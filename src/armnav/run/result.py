@@ -275,6 +275,25 @@ class Result:
         """The scenario's max_joint_speed (a number, a list, or None)."""
         return _limit(self.scenario.control.max_joint_speed)
 
+    # the interface every result of K >= 1 arms answers (ArmsResult too): a one-arm run is its
+    # own and only arm record, written as an [arm] file
+    in_arms_tables = False
+
+    @property
+    def n_arms(self) -> int:
+        """1: a one-arm run (:class:`~armnav.run.arms_result.ArmsResult` has K)."""
+        return 1
+
+    @property
+    def arms(self) -> tuple:
+        """``(self,)``: the one arm's record is this result (as ``ArmsResult.arms[a]`` are Results)."""
+        return (self,)
+
+    @property
+    def landmarks_visited(self) -> int:
+        """Landmarks passed (switches made, at most h)."""
+        return min(len(self.switch_times), len(self.scenario.landmarks))
+
     @property
     def proof_ok(self) -> bool:
         """dL_p/dt <= 0 within every mode (to tolerance), D kept and obstacles cleared all along."""

@@ -84,6 +84,8 @@ class ArmsScenario:
                         f"arms[{a}] is {d[i, j]:.6g} from {what} of arms[{b}] at {short(pts[b][j].tolist())}, "
                         f"not more than r_a + r_b = {need:g}")
 
+    in_arms_tables = True   # written as [[arms]] tables (K = 1 included)
+
     @property
     def n_arms(self) -> int:
         return len(self.arms)

@@ -264,8 +264,8 @@ def state_bounds(scenario: Scenario, inset: float, where: str = "angle_inset",
 
 
 def several(scenario) -> bool:
-    """Whether ``scenario`` holds several arms (an :class:`~armnav.scenario.arms.ArmsScenario`)."""
-    return hasattr(scenario, "arms") and hasattr(scenario, "n_arms")
+    """Whether ``scenario`` is written as ``[[arms]]`` tables (its columns then say which arm)."""
+    return scenario.in_arms_tables
 
 
 def arm_prefix(a: int) -> str:

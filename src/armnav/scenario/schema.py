@@ -881,6 +881,20 @@ class Scenario:
                                         f"covers the centre of `{where}` {short(list(disk.center))}, "
                                         f"which the arm then can never approach")
 
+    # the interface every scenario of K >= 1 arms answers (ArmsScenario too): a one-arm scenario
+    # is its own and only arm, written as an [arm] file
+    in_arms_tables = False
+
+    @property
+    def n_arms(self) -> int:
+        """1: one arm (:class:`~armnav.scenario.arms.ArmsScenario` has K)."""
+        return 1
+
+    @property
+    def arms(self) -> tuple["Scenario", ...]:
+        """``(self,)``: the one arm's scenario is this one (as ``ArmsScenario.arms[a]`` are)."""
+        return (self,)
+
     @property
     def user_landmarks(self) -> tuple[Landmark, ...]:
         """The landmarks the user gave (not those ``armnav plan`` inserted), in order."""

@@ -124,10 +124,10 @@ def _spread(scenarios, workers, simulate_kwargs) -> list:
     if scenarios and executor.forks():
         # compile (or load from the cache) once here, before the workers are forked
         from ..integrators.compiled import supports
-        if hasattr(scenarios[0], "arms"):   # several arms: the composite's kernel
+        if scenarios[0].n_arms > 1:   # several arms: the composite's kernel
             with held_signals():   # numba's loader swallows a signal in llvmlite's callbacks
                 from ..integrators import _rodas_composite as _rodas_arms  # noqa: F401
-        elif supports(scenarios[0]) is None:
+        elif supports(scenarios[0].arms[0]) is None:   # K = 1 runs the one-chain kernel
             with held_signals():
                 from ..integrators import _rodas_kernel  # noqa: F401
     chunks = [(part, simulate_kwargs) for part in executor.split(scenarios, workers)]

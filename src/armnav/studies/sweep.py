@@ -58,9 +58,8 @@ class Outcome:
     def from_result(cls, r) -> "Outcome":
         """Of several arms: reached when every arm reached, the time the last one entered its
         target, the smallest margin of any arm, the landmarks passed summed over the arms."""
-        visited = r.landmarks_visited if hasattr(r, "n_arms") else min(len(r.switch_times), len(r.scenario.landmarks))
         return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
-                   float(r.min_margin), visited, int(r.nfev), getattr(r, "error", None))
+                   float(r.min_margin), r.landmarks_visited, int(r.nfev), getattr(r, "error", None))
 
     @classmethod
     def from_error(cls, exc: BaseException) -> "Outcome":

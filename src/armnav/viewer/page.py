@@ -54,7 +54,7 @@ def report_html(result, *, title: str | None = None) -> str:
     """A self-contained HTML report of a run: the player, the run's data inlined."""
     from .payload import run_payload
     sc = result.scenario
-    if hasattr(result, "n_arms"):
+    if result.in_arms_tables:
         links = "/".join(str(a.arm.n) for a in sc.arms)
         title = title or f"armnav: {result.n_arms} arms ({links} links): {result.status}"
     else:

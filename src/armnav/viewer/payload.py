@@ -73,8 +73,8 @@ def run_payload(result, *, frames: int | None = None, warnings=()) -> dict:
     (L) and ``arm_clearance`` (and ``arm_clearance_min``) at the top level.
     """
     sc = result.scenario
-    several = hasattr(result, "n_arms")
-    records = list(result.arms) if several else [result]
+    several = result.in_arms_tables
+    records = list(result.arms)
     warp = choose_warp(result)
     count = frame_count(sum(r.scenario.arm.n for r in records), frames)
     u = np.linspace(0.0, 1.0, count)
