@@ -312,3 +312,15 @@ def test_the_geometric_terms_see_the_scenarios_polygons():
     gap = 0.25 - pts[5, 1]   # P_5 (x = 0.5) under the vertex (0.5, 0.25): the arm rises (angles 1e-7)
     assert margins[k] == pytest.approx(0.5 * gap ** 2, rel=1e-9)
     assert values[k] > 0
+
+
+def test_several_arms_with_geometry_are_refused_before_any_work():
+    from armnav.scenario.arms import parse_arms, two_arm_example
+    data = two_arm_example(t_final=1.0).to_dict()
+    data["obstacles"] = [{"segment": [[1.5, -1.0], [2.0, -0.5]]}]
+    with pytest.raises(armnav.ScenarioError, match=r"^`obstacles\[0\]\.segment`: several arms"):
+        armnav.simulate(parse_arms(data))
+    data.pop("obstacles")
+    data["arms"][1]["self_collision"] = True
+    with pytest.raises(armnav.ScenarioError, match=r"^`arms\[1\]\.self_collision`: several arms"):
+        armnav.simulate(parse_arms(data))

@@ -27,6 +27,7 @@ class ArmsModel:
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
         models, static, bare = [], [], []
+        _refuse_geometry(sc)
         for a, one in enumerate(sc.arms):
             m = Model.from_scenario(one, terms=terms)
             bare.append(m)
@@ -167,6 +168,21 @@ class ArmsModel:
 def point_name(j: int, n: int) -> str:
     """What point j (0..n) of an n-link arm is, in a sentence: the base, joint j+1, the end effector."""
     return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
+
+
+def _refuse_geometry(sc) -> None:
+    """Several arms run with disks only for now: a polygon, wall, workspace box or an arm's
+    self-collision (MATH.md section 12; their terms are not in the composite) is one line
+    naming its field, before any work."""
+    from ..support.errors import ScenarioError
+    one = sc.arms[0]
+    found = [f"`{p.name}.polygon`" for p in one.polygons] + [f"`{w.name}.segment`" for w in one.walls]
+    if one.workspace is not None:
+        found.append("`workspace.bounds`")
+    found += [f"`arms[{a}].self_collision`" for a, arm in enumerate(sc.arms) if arm.arm.self_collision]
+    if found:
+        raise ScenarioError(f"{found[0]}: several arms ([[arms]]) do not run with polygons, walls, a workspace "
+                            f"box or self-collision yet (one arm does)")
 
 
 def _default_terms():
