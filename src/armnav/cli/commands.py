@@ -343,7 +343,14 @@ def _note_compile(command: str, sc) -> None:
         return
     from ..integrators import resolve_method
     arm = sc.arms[0]   # K = 1 runs the one-chain kernel
-    notice(command, kernel=resolve_method(arm, arm.simulation.method) == "compiled")
+    kernel = resolve_method(arm, arm.simulation.method) == "compiled"
+    from ..run.model import Geometry
+    if Geometry.of(arm) is not None:   # walls, polygons, ...: the geometric term set's own compiled code
+        from ..support.compile_note import GEOMETRY, GEOMETRY_KERNEL
+        functions, seconds = GEOMETRY_KERNEL if kernel else GEOMETRY
+        notice(command, functions=functions, seconds=seconds)
+        return
+    notice(command, kernel=kernel)
 
 
 def one_arm(sc, command: str, what: str):

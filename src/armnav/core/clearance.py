@@ -140,33 +140,34 @@ def segment_distance(a, b, c, d) -> np.ndarray:
 
 
 def self_distances(points) -> np.ndarray:
-    """(n, n) the distance between links i and j (0-based) of one arm, inf for a link and itself
-    or its neighbours (|i - j| < 2, which share a joint and are left free). points (n+1, 2)."""
+    """(..., n, n) the distance between links i and j (0-based) of one arm, inf for a link and
+    itself or its neighbours (|i - j| < 2, which share a joint and are left free). points
+    (..., n+1, 2)."""
     p = np.asarray(points, float)
-    a, b = p[:-1], p[1:]
-    d = segment_distance(a[:, None], b[:, None], a[None], b[None])
-    i, j = np.indices(d.shape)
+    a, b = p[..., :-1, :], p[..., 1:, :]
+    d = segment_distance(a[..., :, None, :], b[..., :, None, :], a[..., None, :, :], b[..., None, :, :])
+    i, j = np.indices(d.shape[-2:])
     return np.where(np.abs(i - j) >= 2, d, np.inf)
 
 
 def shape_clearances(points, vertices) -> np.ndarray:
     """How far each link of an arm keeps from a convex polygon (V >= 3 vertices, either
-    orientation) or a wall (V = 2), as the barriers of MATH.md section 12 see it: (n,) link i's
-    distance to the shape counted from its moving points (P_i, P_{i-1} unless it is the base,
+    orientation) or a wall (V = 2), as the barriers of MATH.md section 12 see it: (..., n) link
+    i's distance to the shape counted from its moving points (P_i, P_{i-1} unless it is the base,
     which may sit on a wall) and the shape's vertices against the link; 0 where a link crosses
-    an edge or has a joint inside the polygon. points (n+1, 2), vertices (V, 2)."""
+    an edge or has a joint inside the polygon. points (..., n+1, 2), vertices (V, 2)."""
     p = np.asarray(points, float)
     v = np.asarray(vertices, float)
-    a, b = p[:-1], p[1:]
+    a, b = p[..., :-1, None, :], p[..., 1:, None, :]                    # (..., n, 1, 2)
     ne = len(v) if len(v) >= 3 else 1
     c, e = v[:ne], np.roll(v, -1, axis=0)[:ne]                          # the edges [c, e]
-    dp = np.min(point_segment_distance(p[:, None], c[None], e[None]), axis=1)   # (n+1,) joint to shape
+    dp = np.min(point_segment_distance(p[..., :, None, :], c, e), axis=-1)   # (..., n+1) joint to shape
     if len(v) >= 3:
         dp = np.where(inside_convex(p, v), 0.0, dp)
-    dv = np.min(point_segment_distance(v[None], a[:, None], b[:, None]), axis=1)  # (n,) vertices to link
-    cross = np.any(crossing(a[:, None], b[:, None], c[None], e[None]), axis=1)
-    ends = np.minimum(dp[1:], np.concatenate([[np.inf], dp[1:-1]]))
-    return np.where(cross, 0.0, np.minimum(ends, dv))
+    dv = np.min(point_segment_distance(v, a, b), axis=-1)              # (..., n) vertices to link
+    cross = np.any(crossing(a, b, c, e), axis=-1)
+    before = np.concatenate([np.full(dp.shape[:-1] + (1,), np.inf), dp[..., 1:-1]], axis=-1)
+    return np.where(cross, 0.0, np.minimum(np.minimum(dp[..., 1:], before), dv))
 
 
 def inside_convex(points, vertices) -> np.ndarray:
@@ -181,8 +182,53 @@ def inside_convex(points, vertices) -> np.ndarray:
 
 
 def box_clearances(points, bounds) -> np.ndarray:
-    """(n,) how far each joint P_1..P_n is inside the box [[xmin, xmax], [ymin, ymax]] (negative
-    outside): the smallest of its four distances to the sides. points (n+1, 2)."""
-    p = np.asarray(points, float)[1:]
+    """(..., n) how far each joint P_1..P_n is inside the box [[xmin, xmax], [ymin, ymax]]
+    (negative outside): the smallest of its four distances to the sides. points (..., n+1, 2)."""
+    p = np.asarray(points, float)[..., 1:, :]
     (x0, x1), (y0, y1) = np.asarray(bounds, float)
-    return np.min(np.stack([p[:, 0] - x0, x1 - p[:, 0], p[:, 1] - y0, y1 - p[:, 1]]), axis=0)
+    return np.minimum(np.minimum(p[..., 0] - x0, x1 - p[..., 0]), np.minimum(p[..., 1] - y0, y1 - p[..., 1]))
+
+
+def geometry_gaps(points, geometry) -> list:
+    """Every clearance of MATH.md section 12 at the poses ``points`` (..., n+1, 2), as
+    (kind, index, gap, safe) per polygon, wall, the box and the arm's own links: ``gap`` the
+    distance to the thing (..., n) per link (per joint P_1..P_n for the box; (..., n, n) per
+    pair of links for self-collision, minus 2 x link radius), ``safe`` that less the safety
+    the controller keeps (> 0 iff the barrier's W > 0). ``geometry``: a
+    :class:`~armnav.run.model.Geometry`."""
+    out = []
+    for k, v in enumerate(geometry.polygons):
+        d = shape_clearances(points, v)
+        out.append(("polygon", k, d, d - geometry.polygon_safety[k]))
+    for k, w in enumerate(geometry.walls):
+        d = shape_clearances(points, w)
+        out.append(("wall", k, d, d - geometry.wall_safety[k]))
+    if geometry.bounds is not None:
+        d = box_clearances(points, geometry.bounds)
+        out.append(("workspace", 0, d, d))
+    if geometry.self_collision:
+        d = self_distances(points) - 2.0 * geometry.link_radius
+        out.append(("self", 0, d, d))
+    return out
+
+
+def geometry_swept_slack(p0, p1, geometry) -> list:
+    """How far a straight move of every joint point from p0 to p1 (n+1, 2) stays from contact
+    with each polygon, wall and the arm's own links, as :func:`swept_slack` for disks: per link
+    (and per pair of links) ``(s0 + s1 - D) / 2`` with s0, s1 the safe clearances at the two ends
+    and D how far the link's points move (the larger displacement of its two ends; for a pair,
+    the sum of both links'): a segment's distance to a fixed convex set, or to another segment,
+    changes no faster than that. > 0 where the move cannot have touched; (kind, index, slack)
+    per polygon or wall ((n,)) and self ((n, n)). The box needs none: a point moving straight
+    between two points inside a convex box stays inside."""
+    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    move = np.linalg.norm(p1 - p0, axis=-1)
+    reach = np.maximum(move[:-1], move[1:])                       # (n,) each link's largest move
+    ends = dict(((kind, k), s) for kind, k, _, s in geometry_gaps(np.stack([p0, p1]), geometry))
+    out = []
+    for (kind, k), s in ends.items():
+        if kind == "workspace":
+            continue
+        d = reach[:, None] + reach[None, :] if kind == "self" else reach
+        out.append((kind, k, 0.5 * (s[0] + s[1] - d)))
+    return out

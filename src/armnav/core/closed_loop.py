@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .lyapunov import domain_margin, joint_margins, joint_velocity, lyapunov_hessian
-from .clearance import centers_at, clearance_functions, swept_slack
+from .clearance import centers_at, clearance_functions, geometry_gaps, geometry_swept_slack, swept_slack
 from .speed_limit import limited_jacobian, limited_velocity
 
 
@@ -74,6 +74,12 @@ class ModeDynamics:
             return Outside(f"hit obstacles[{k}] with {who}link {i + 1}", "", i + 1,
                            f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])",
                            (0, i, k) if moving_mask(self.model)[k] else None)
+        g = self.model.geometry
+        if g is not None:   # polygons, walls, the box, the arm's own links (MATH.md section 12)
+            for kind, k, _, safe in geometry_gaps(self.model.chain.positions(phi), g):
+                j = int(np.argmin(safe))
+                if not safe.flat[j] > 0:
+                    return _touch(kind, k, np.unravel_index(j, safe.shape), g, who, "hit", float(safe.flat[j]))
         return None
 
     def jumped(self, phi0, t0: float, phi1, t1: float, who: str = "") -> "Outside | None":
@@ -83,6 +89,10 @@ class ModeDynamics:
         stages, and a stage's huge velocity (a link squeezed against a joint limit) could carry
         a link over a disk between them."""
         m = self.model
+        if m.geometry is not None:
+            bad = self._jumped_geometry(phi0, phi1, who)
+            if bad is not None:
+                return bad
         if not m.m:
             return None
         slack = swept_slack(m.chain.positions(phi0), m.chain.positions(phi1), centers_at(m, t0)[0],
@@ -94,6 +104,17 @@ class ModeDynamics:
         return Outside(f"jump {who}link {i + 1} across obstacles[{k}]",
                        " (the step moves it farther than its clearance)", i + 1,
                        f"W_{i + 1},{k + 1} > 0 (obstacles[{k}])", (0, i, k) if moving_mask(m)[k] else None)
+
+    def _jumped_geometry(self, phi0, phi1, who: str = "") -> "Outside | None":
+        """:meth:`jumped` for the polygons, walls and the arm's own links
+        (:func:`armnav.core.clearance.geometry_swept_slack`)."""
+        chain, g = self.model.chain, self.model.geometry
+        for kind, k, slack in geometry_swept_slack(chain.positions(phi0), chain.positions(phi1), g):
+            j = int(np.argmin(slack))
+            if not slack.flat[j] > 0:
+                return _touch(kind, k, np.unravel_index(j, slack.shape), g, who, "jump",
+                              float(slack.flat[j]))
+        return None
 
     def end_effector(self, phi: np.ndarray) -> np.ndarray:
         return self.model.chain.positions(phi)[-1]
@@ -117,6 +138,31 @@ class Outside:
     joint: int
     constraint: str
     contact: tuple[int, int, int] | None = None
+
+
+def geometry_name(kind: str, k: int, geometry) -> str:
+    """How messages name a thing of MATH.md section 12: ``obstacles[2] (polygon)`` (its file
+    index), ``the workspace box``."""
+    if kind == "workspace":
+        return "the workspace box"
+    names = geometry.polygon_names if kind == "polygon" else geometry.wall_names
+    return f"{names[k] if k < len(names) else f'{kind}s[{k}]'} ({kind})"
+
+
+def _touch(kind, k, where, geometry, who, verb, value) -> Outside:
+    """The Outside of a broken (``verb`` "hit") or possibly jumped ("jump") clearance of section 12."""
+    i = int(where[0])
+    if kind == "self":
+        j = int(where[1])
+        lo, hi = min(i, j) + 1, max(i, j) + 1
+        what = f"{'cross' if verb == 'hit' else 'jump'} {who}link {lo} {'with' if verb == 'hit' else 'across'} link {hi}"
+        return Outside(what, f" (clearance {value:.3g})", lo, f"links {lo} and {hi} apart (self_collision)")
+    name = geometry_name(kind, k, geometry)
+    if kind == "workspace":
+        return Outside(f"leave the workspace box with the end of {who}link {i + 1} (P_{i + 1})",
+                       f" (clearance {value:.3g})", i + 1, "inside the workspace box")
+    what = f"hit {name} with {who}link {i + 1}" if verb == "hit" else f"jump {who}link {i + 1} across {name}"
+    return Outside(what, f" (clearance {value:.3g})", i + 1, f"clear of {name}")
 
 
 def constraint_name(k: int, model=None) -> tuple[int, str]:

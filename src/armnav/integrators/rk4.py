@@ -2,10 +2,12 @@
 
 Events are found on the cubic Hermite interpolant of each step (brentq), and the step is
 cut there. RK4 never steps out of the domain D: if any stage or step lands where some
-S_k <= 0, it raises :class:`~armnav.support.errors.DomainError` saying where, instead of returning
-a trajectory that crossed a limit. Nor does a step jump over an obstacle (or another arm)
-with both ends clear: a straight-move bound certifies the step (``problem.jumped``), else
-halves of its dense output, each midpoint in D, down to 1/2^JUMP_DEPTH of a step.
+S_k <= 0, or a link touches a polygon, a wall or (with self-collision) another link, or a
+joint leaves the workspace box, it raises :class:`~armnav.support.errors.DomainError` saying
+where, instead of returning a trajectory that crossed a limit. Nor does a step jump over an
+obstacle, a wall, a polygon's corner, another link of the arm (or another arm) with both ends
+clear: a straight-move bound certifies the step (``problem.jumped``, MATH.md sections 8 and
+12), else halves of its dense output, each midpoint in D, down to 1/2^JUMP_DEPTH of a step.
 
 A step that would cross a *moving* obstacle is not an error of the scenario but possibly the
 obstacle outrunning the arm (MATH.md section 11): the segment then ends at the last step that

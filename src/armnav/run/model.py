@@ -30,8 +30,8 @@ SELF_BETA = 1e-2   # the weight of the self-collision barriers (as an obstacle's
 class Geometry:
     """The world of MATH.md section 12 as the geometric terms pack it (:data:`armnav.terms.GEOMETRY_TERMS`):
     convex polygons (each (V, 2)), walls (m, 2, 2), each with its safety and beta, the workspace
-    box (or None) and its beta, self-collision with the link radius and its beta, and the
-    barriers' range rho (inf: none)."""
+    box (or None) and its beta, self-collision with the link radius and its beta, the
+    barriers' range rho (inf: none), and the names messages give the polygons and walls."""
 
     polygons: tuple = ()
     polygon_safety: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -45,6 +45,8 @@ class Geometry:
     link_radius: float = 0.0
     self_beta: float = SELF_BETA
     range: float = np.inf
+    polygon_names: tuple = ()   # how messages name them: their file's `obstacles[k]`
+    wall_names: tuple = ()
 
     @classmethod
     def of(cls, sc) -> "Geometry | None":
@@ -64,7 +66,8 @@ class Geometry:
                    bounds=None if ws is None else np.array(ws.bounds, float),
                    bounds_beta=0.0 if ws is None else float(ws.beta),
                    self_collision=selfc, link_radius=float(getattr(arm, "link_radius", 0.0)),
-                   range=GEOMETRY_RANGE_LINKS * float(np.mean(arm.max_lengths())))
+                   range=GEOMETRY_RANGE_LINKS * float(np.mean(arm.max_lengths())),
+                   polygon_names=tuple(p.name for p in polys), wall_names=tuple(w.name for w in walls))
 
 
 @dataclass(frozen=True, eq=False)

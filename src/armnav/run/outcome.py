@@ -17,6 +17,7 @@ from ..scenario.schema import landmark_label
 from ..core.speed_limit import limited_velocity_many
 from ..support.status import Status, message as _message
 from ..core.switching import target_gap
+from ..terms.obstacles import CONTACT
 
 
 def _margins_all(model, phi):
@@ -128,6 +129,54 @@ def obstacle_contact(scenario, model, t: float, phi, p: int, step=None) -> str |
     if step is not None:
         return _message("failed_obstacle_step", dt=dt, **values)
     return _message("failed_obstacle", **values)
+
+
+def _pair_name(kind: str, k: int, item: int, n: int, scenario, geometry) -> str:
+    """The closest pair of a clearance, as the report names it: ``link 3 and obstacles[2]
+    (polygon)``, ``links 2 and 5``, ``the end of link 4 and the workspace box``."""
+    from ..core.closed_loop import geometry_name
+    if kind == "disk":
+        name = getattr(scenario.obstacles[k], "name", f"obstacles[{k}]")
+        return f"link {item + 1} and {name if name.startswith('obstacles[') else f'obstacles[{k}]'} (disk)"
+    if kind == "self":
+        i, j = sorted(divmod(item, n))
+        return f"links {i + 1} and {j + 1}"
+    if kind == "workspace":
+        return f"the end of link {item + 1} and the workspace box"
+    return f"link {item + 1} and {geometry_name(kind, k, geometry)}"
+
+
+def world_clearances(scenario, model, phi, t):
+    """The clearance to every kind of thing at each sample: disks (d - radius), polygons and
+    walls (the links' distance), the workspace box (each joint's distance inside) and the arm's
+    own links (distance - 2 link radius), MATH.md sections 8 and 12. phi (k, n), t (k,) ->
+    (gap (k,), safe (k,): the smallest of them, and less the safety the controller keeps;
+    by_kind: per kind present, the smallest safe clearance over the run, {"between", "t",
+    "clearance", "safe"}, ``between`` the closest pair named)."""
+    phi = np.asarray(phi, float)
+    k = phi.shape[0]
+    gap, safe = np.full(k, np.inf), np.full(k, np.inf)
+    rows = []
+    if model.m:
+        from ..core.clearance import centers_at, distances
+        pts = model.chain.positions(phi)
+        radius = np.array([ob.radius for ob in scenario.obstacles], float)
+        d = np.stack([distances(pts[j], centers_at(model, t[j])[0]) for j in range(k)])   # (k, n, m)
+        for o in range(model.m):
+            rows.append(("disk", o, d[..., o] - radius[o], d[..., o] - model.obstacle_radii[o]))
+    if model.geometry is not None:
+        from ..core.clearance import geometry_gaps
+        rows += geometry_gaps(model.chain.positions(phi), model.geometry)
+    by_kind = {}
+    for kind, o, g, sf in rows:
+        g, sf = g.reshape(k, -1), sf.reshape(k, -1)
+        gap, safe = np.minimum(gap, g.min(axis=1)), np.minimum(safe, sf.min(axis=1))
+        j = int(np.argmin(sf))
+        sample, item = divmod(j, sf.shape[1])
+        if kind not in by_kind or sf.flat[j] < by_kind[kind]["safe"]:
+            by_kind[kind] = {"between": _pair_name(kind, o, item, model.n, scenario, model.geometry),
+                             "t": float(t[sample]), "clearance": float(g.flat[j]), "safe": float(sf.flat[j])}
+    return gap, safe, by_kind
 
 
 def contact_tolerance(radii) -> float:
@@ -404,6 +453,23 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
         clearance_kept = min_safe > contact_tolerance(model.obstacle_radii)
         bounds = clearance_bounds(model.math.floor(model), model.obstacle_beta, model.obstacle_radii, t_nat,
                                   mode_nat, lyap_nat, safe_nat, None if drift is None else drift[0] + drift[1])
+    closest, by_kind = None, None
+    if model.geometry is not None:   # every kind (MATH.md section 12), the closest pair named
+        gap, safe_all, kinds = world_clearances(scenario, model, phi, t)
+        if t_eval is not None:
+            _, safe_nat_all, kinds_nat = world_clearances(scenario, model, phi_nat, t_nat)
+            safe_all = np.concatenate([safe_all, safe_nat_all])
+            for kind, e in kinds_nat.items():
+                if e["safe"] < kinds[kind]["safe"]:
+                    kinds[kind] = e
+        clearance = gap
+        min_clearance = float(min(np.min(gap), min(e["clearance"] for e in kinds.values())))
+        min_safe = float(np.min(safe_all))
+        tol = max(contact_tolerance(model.obstacle_radii), CONTACT * model.geometry.range)
+        clearance_kept = min_safe > tol
+        by_kind = kinds
+        nearest = min(kinds, key=lambda kind: kinds[kind]["safe"])
+        closest = {"kind": nearest, **kinds[nearest]}
     h = model.h
     t_end = float(t_nat[-1])
     x_end = facts[-1, :2].copy() if facts is not None else model.chain.positions(phi_nat[-1])[-1]
@@ -452,11 +518,15 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     if not domain_kept:
         message += _message("bug_domain", margin=min_margin)
     if not clearance_kept:
-        message += _message("contact_clearance", clearance=min_safe, tol=contact_tolerance(model.obstacle_radii))
+        tol = contact_tolerance(model.obstacle_radii)
+        if closest is not None:
+            tol = max(tol, CONTACT * model.geometry.range)
+        message += _message("contact_clearance", clearance=min_safe, tol=tol)
     return Result(scenario=scenario, status=status, message=message, t=t, angles=phi, end_effector=x,
                   mode=mode, lyapunov=lyap, margin=margin, switch_times=list(map(float, switch_times)),
                   time_to_target=ttt, min_margin=min_margin, domain_kept=domain_kept,
                   lyapunov_nonincreasing=ok, lyapunov_max_rise=rise, lyapunov_tolerance=lyapunov_rtol,
                   method=method, nfev=nfev, njev=njev, stall=stall_info, dense=DenseOutput(pieces),
                   max_joint_speed=peak_speed, max_length_speed=peak_length_speed, clearance=clearance,
-                  min_clearance=min_clearance, clearance_kept=clearance_kept, clearance_bounds=bounds)
+                  min_clearance=min_clearance, clearance_kept=clearance_kept, clearance_bounds=bounds,
+                  clearance_closest=closest, clearance_by_kind=by_kind)

@@ -117,6 +117,14 @@ class Result:
         of the barriers certifies at every instant (MATH.md section 8, eq. 8'), ``bound``,
         beside the smallest measured at the samples, ``measured``; with ``mode``, ``t_start``,
         ``t_end``.
+    clearance_closest : dict or None, default None
+        With polygons, walls, a workspace box or self-collision (MATH.md section 12): the
+        closest pair of the run over every kind (disks too), ``between`` naming it ("link 3 and
+        obstacles[2] (polygon)", "links 2 and 5", "the end of link 4 and the workspace box"),
+        with ``kind``, ``t``, ``clearance`` (the distance) and ``safe`` (less the safety kept).
+    clearance_by_kind : dict or None, default None
+        With those: the same entry per kind present (``disk``, ``polygon``, ``wall``,
+        ``workspace``, ``self``), the smallest of each over the run.
     error : str or None, default None
         ``"Type: text"`` of the exception when the run raised (a ``failed`` result of
         ``simulate_many``).
@@ -162,6 +170,8 @@ class Result:
     min_clearance: float | None = field(default=None, metadata=_IN_SUMMARY)
     clearance_kept: bool = field(default=True, metadata=_IN_SUMMARY)
     clearance_bounds: list | None = field(default=None, metadata=_IN_SUMMARY)
+    clearance_closest: dict | None = field(default=None, metadata=_IN_SUMMARY)
+    clearance_by_kind: dict | None = field(default=None, metadata=_IN_SUMMARY)
     error: str | None = None   # "Type: text" of the exception when the run raised (simulate_many)
 
     @_summarized
@@ -400,7 +410,17 @@ class Result:
                 lines.pop()
             lines.append(f"peak joint speed (prismatic): {self.max_length_speed:.6g} length/s"
                          + ("" if limit is None else f" (limit {limit:.6g})"))
-        if self.min_clearance is not None:
+        if self.clearance_closest is not None:   # every kind of MATH.md section 12, the closest pair named
+            c = self.clearance_closest
+            lines.append(f"min clearance: {c['clearance']:.6g} between {c['between']} at t = {c['t']:.4g} "
+                         f"({'kept' if self.clearance_kept else 'CONTACT'})")
+            lines.append("clearance by kind: " + ", ".join(
+                f"{kind} {e['clearance']:.3g} ({e['between']})" for kind, e in self.clearance_by_kind.items()))
+            if self.clearance_bounds:
+                lines.append("clearance certified (eq. 8'): " + ", ".join(
+                    f"mode {b['mode']} >= {b['bound']:.3g} (measured {b['measured']:.3g})"
+                    for b in self.clearance_bounds))
+        elif self.min_clearance is not None:
             moving = any(ob.moving for ob in self.scenario.obstacles)
             when = ""
             if moving and self.clearance is not None and len(self.clearance):

@@ -159,6 +159,30 @@ def horn(n: int) -> PlanarProblem:
                          source="demos/KinematicChainBenchmark.cpp", goal_angles=goal_angles)
 
 
+def tables(pb: PlanarProblem, *, gain: float = 50.0, xi: float = 0.01, tau: float = 1e-4, eta: float = 1.0,
+           t_final: float = 100.0, radius: float | None = None) -> dict:
+    """The problem as a scenario's tables (``armnav.from_dict``; ``toml_text`` writes the
+    file): the chain with its ``angle_limits`` and ``self_collision``, the polygons and walls as
+    ``[[obstacles]]``, the box as ``[workspace]``, the goal point as the target (its disk of
+    radius ``radius``, default OMPL's goal tolerance). The controller's numbers are a reactive
+    controller's own choice, not OMPL's (which plans): a gain for links of length 1/n."""
+    out = {
+        "arm": {"base": pb.base.tolist(), "lengths": pb.lengths.tolist(), "initial_angles": pb.start.tolist(),
+                "angle_limits": pb.angle_limits.tolist(), "self_collision": bool(pb.self_collision)},
+        "target": {"center": pb.goal.tolist(), "radius": float(pb.goal_tolerance if radius is None else radius),
+                   "eta": eta},
+        "control": {"xi": xi, "gain": gain, "tau": tau},
+        "simulation": {"t_final": t_final},
+        "obstacles": [{"polygon": np.asarray(v, float).tolist()} for v in pb.polygons]
+        + [{"segment": np.asarray(w, float).tolist()} for w in pb.segments],
+    }
+    if pb.bounds is not None:
+        out["workspace"] = {"bounds": np.asarray(pb.bounds, float).tolist()}
+    if not out["obstacles"]:
+        del out["obstacles"]
+    return out
+
+
 PROBLEMS = {"corridor": corridor, "constricted": constricted, "horn": horn}
 
 

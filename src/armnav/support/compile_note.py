@@ -42,6 +42,10 @@ WITHOUT_KERNEL = (_MARGINS + _NUMPY, 25.0)   # --method scipy or rk4: the NumPy-
 # several arms (MATH.md section 11): the composite's own math, and its Rodas4 kernel
 ARMS = (_MARGINS + ("terms.composite:arm_values_many",), 60.0)
 ARMS_KERNEL = (ARMS[0] + ("integrators._rodas_composite:run_mode",), 80.0)
+# walls, polygons, a workspace box or self-collision (MATH.md section 12): the geometric term
+# set's own composition and kernel (terms.compose_geometry, integrators._rodas_geometry)
+GEOMETRY = (_MARGINS + tuple(f.replace("terms.compose:", "terms.compose_geometry:") for f in _NUMPY), 60.0)
+GEOMETRY_KERNEL = (_MARGINS + ("integrators._rodas_geometry:run_mode",), 90.0)
 
 
 def _dispatcher(ref: str):
