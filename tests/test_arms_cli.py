@@ -98,10 +98,7 @@ def test_report_html_carries_every_arm(two_run):
     assert run["arm_clearance_min"]["value"] > 0
 
 
-def test_run_refuses_one_arm_options_and_unreachable_arms(tmp_path, capsys):
-    path = _file(tmp_path, two_arm_example())
-    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--trajectory", str(tmp_path / "t.json")]) == 2
-    assert "`--trajectory`" in capsys.readouterr().err
+def test_run_refuses_unreachable_arms(tmp_path, capsys):
     data = two_arm_example().to_dict()
     data["arms"][1]["target"]["center"] = [40.0, 0.0]
     bad = tmp_path / "far.toml"
@@ -115,8 +112,6 @@ def test_run_refuses_one_arm_options_and_unreachable_arms(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, words", [
     (["plan"], "armnav plan plans one arm at a time"),
-    (["physics"], "armnav physics"),
-    (["export", "--urdf", "{tmp}/a.urdf"], "armnav export"),
     (["compare"], "armnav compare"),
     (["tune", "--trials", "1"], "armnav tune"),
 ])

@@ -44,7 +44,8 @@ TOP_LEVEL = {"armnav", "armnav.__main__", "armnav.warmup"}
 # (importer, imported): function-local upward imports that hand a record over to its presentation
 HANDOFFS = {("armnav.run.result", "armnav.present.figures"), ("armnav.run.result", "armnav.present.animation"),
             ("armnav.run.result", "armnav.present.export"),
-            ("armnav.run.arms_result", "armnav.present.figures"), ("armnav.run.arms_result", "armnav.present.animation")}
+            ("armnav.run.arms_result", "armnav.present.figures"), ("armnav.run.arms_result", "armnav.present.animation"),
+            ("armnav.run.arms_result", "armnav.present.export")}
 
 
 def modules() -> dict[str, Path]:

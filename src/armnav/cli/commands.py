@@ -362,12 +362,15 @@ def one_arm(sc, command: str, what: str):
                         f"{sc.n_arms} arms yet")
 
 
+def _arm_or_arms(sc):
+    """The scenario a command that takes K >= 1 arms works on: the arm of a one-arm ``[[arms]]``
+    file (K = 1 is that arm's own scenario: the same files, byte for byte), else the scenario."""
+    return sc.arms[0] if _is_arms(sc) and sc.n_arms == 1 else sc
+
+
 def _check_arms_run(sc, args) -> None:
-    """What `armnav run` checks of a several-arm scenario before any work: every arm's disks in
-    reach, the method one that runs several arms, no one-arm-only option."""
-    if getattr(args, "trajectory", None) is not None and sc.n_arms > 1:
-        raise ScenarioError("`--trajectory`: the JointTrajectory export is of one arm; it does not support "
-                            "[[arms]] scenarios of several arms yet (trajectory.csv holds every arm)")
+    """What `armnav run` and `armnav physics` check of a several-arm scenario before any work:
+    every arm's disks in reach, the method one that runs several arms."""
     from ..run.arms_driver import prepare
     from ..scenario.arms import _renamed
     from ..studies.reachability import require_reachable
@@ -405,8 +408,8 @@ def cmd_run(args) -> int:
                            progress=not args.no_progress)
         if traj:
             staged = [beside.path(t) for t in traj]
-            one = result.arms[0] if _is_arms(sc) else result   # a one-arm [[arms]] file: its arm
-            one.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
+            # of several arms every arm's joints (arm<a>_joint_i); of a one-arm [[arms]] file its arm's
+            result.write_trajectory(staged[0], args.rate, progress=not args.no_progress)
         if args.html:
             from ..viewer.page import write_report
             write_report(result, folder.path(REPORT))
@@ -480,7 +483,8 @@ def cmd_export(args) -> int:
     if args.velocity_limit is not None:
         positive_option("--velocity-limit", args.velocity_limit, " (rad/s)")
     sc = _load(args.scenario)
-    sc = one_arm(sc, "export", "exports the model of one arm")
+    spec = _physics_spec(sc) if args.mjcf is not None else None   # the file's [physics], whichever form
+    sc = _arm_or_arms(sc)
     for option, path in (("--urdf", args.urdf), ("--mjcf", args.mjcf)):
         if path is not None:
             check_file(path, option, _inputs(args), args.force)
@@ -494,7 +498,7 @@ def cmd_export(args) -> int:
     text = None
     if args.mjcf is not None:   # everything checked before anything is written
         from ..physics.mjcf import mjcf
-        text = mjcf(sc, _physics_spec(sc), name=name, velocity=args.velocity_limit)
+        text = mjcf(sc, spec, name=name, velocity=args.velocity_limit)
     from ..present.output_folders import claim_file
     if args.urdf is not None:
         print(f"wrote {write_urdf(sc, args.urdf, name=name, velocity=args.velocity_limit)}")
@@ -520,16 +524,20 @@ def _physics_spec(sc, rate=None):
 def cmd_physics(args) -> int:
     from ..present.animation import DURATION, FPS, check_options
     from ..physics.loop import check_run, import_mujoco, run_physics
-    from ..scenario.physics_table import resolve
     for name in ("fps", "duration"):
         if getattr(args, name) is not None and not args.animate:
             raise ScenarioError(f"`--{name}` needs `--animate`")
     if args.animate:
         check_options(FPS if args.fps is None else args.fps, DURATION if args.duration is None else args.duration)
     sc = _load(args.scenario, args)
-    sc = one_arm(sc, "physics", "runs one rigid-body arm")
     spec = _physics_spec(sc, args.rate)
-    resolve(spec, sc)                 # list lengths against the arm
+    sc = _arm_or_arms(sc)
+    from ..physics.mjcf import resolve_arm
+    from ..present.export import arms_of
+    for a, one in enumerate(arms_of(sc)):
+        resolve_arm(spec, one, a, len(arms_of(sc)))   # list lengths against each arm
+    if _is_arms(sc):
+        _check_arms_run(sc, args)     # every arm's disks in reach, the options as the run sees them
     sc = _with_t_final(sc, args.t_final)
     check_run(sc, spec)
     import_mujoco()                   # one line on how to install it, before any work

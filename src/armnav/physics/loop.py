@@ -10,6 +10,12 @@ A prismatic joint (MATH.md section 10) is a slide joint of the MJCF (:mod:`.mjcf
 state is its link's length, its servo a force (N) and its speed in m/s; the commands are the
 Controller's for any mix of joints.
 
+Several arms (``[[arms]]``, MATH.md section 11) run in one MuJoCo model (:mod:`.mjcf`), the
+stacked joint states read and commanded by :class:`~armnav.run.arms_controller.ArmsController`
+(the composite's right-hand side, each arm switching alone), each arm's servos, torques and
+speed errors its own; the record is an :class:`~.arms_run.ArmsPhysicsRun` of one
+:class:`PhysicsRun` per arm, with the physical arms' smallest arm-to-arm clearance.
+
 The kinematic run of the same scenario (``simulate``) is the reference: the summary gives
 the largest distance between the physical and the kinematic end-effector paths (as curves,
 both ways, since their timing differs), the largest commanded-vs-actual joint speed
@@ -26,19 +32,18 @@ import io
 import math
 import time as _time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from ..support import checks
 from ..run.controller import OUTSIDE, Controller
 from ..support.errors import ScenarioError
-from ..support.files import write_text
 from ..core.clearance import distances as obstacle_distances, track as obstacle_track
 from ..scenario.schema import landmark_label
 from ..support.status import message as status_message
 from .mjcf import mjcf, mocap_centers
-from ..scenario.physics_table import PhysicsSpec, resolve, speed_unit
+from .run_files import RunFiles
+from ..scenario.physics_table import PhysicsSpec, speed_unit
 
 RECORD_RATE = 100.0     # Hz: samples kept for trajectory.csv, figures and animation
 CHUNK = 2000            # control steps between vectorised bookkeeping
@@ -59,7 +64,7 @@ def import_mujoco():
 
 
 @dataclass(eq=False)
-class PhysicsRun:
+class PhysicsRun(RunFiles):
     """A closed-loop run. Arrays are the samples kept at ``RECORD_RATE`` (and the last one);
     the figures in ``summary()`` are over every control step (or every physics step for
     torques and speeds)."""
@@ -150,25 +155,6 @@ class PhysicsRun:
                         repr(float(self.end_effector[k, 1]))] + [repr(float(v)) for v in self.angles[k]])
         return buf.getvalue()
 
-    def summary_json(self) -> str:
-        """summary.json's text: strict JSON (a non-finite number is null)."""
-        from ..support.strict_json import dumps
-        return dumps(self.summary(), indent=2) + "\n"
-
-    def write_summary(self, path) -> None:
-        write_text(path, self.summary_json())
-
-    def write_csv(self, path) -> None:
-        write_text(path, self.to_csv())
-
-    def save_figures(self, out_dir) -> list[Path]:
-        from . import figures
-        return figures.save_all(self, out_dir)
-
-    def animate(self, path, *, fps=None, duration=None, **kw):
-        from ..present import animation
-        return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
-                                 duration=animation.DURATION if duration is None else duration, **kw)
 
 
 def check_run(scenario, spec: PhysicsSpec, t_final=None) -> float:
@@ -190,19 +176,29 @@ def check_run(scenario, spec: PhysicsSpec, t_final=None) -> float:
 
 
 def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | None = None,
-                progress=False) -> PhysicsRun:
+                progress=False):
     """Run ``scenario`` on the rigid-body arm of ``spec`` (a PhysicsSpec, the ``[physics]`` table as
     a dict, or None for the defaults) to ``t_final``
-    (default: the scenario's), and the kinematic reference. Invalid input raises
+    (default: the scenario's), and the kinematic reference: a :class:`PhysicsRun`; of several
+    arms (``[[arms]]``, every arm on its own base in one MuJoCo model, driven by the composite's
+    commands: :class:`~armnav.run.arms_controller.ArmsController`), an
+    :class:`~armnav.physics.arms_run.ArmsPhysicsRun` holding one PhysicsRun per arm. Invalid input raises
     ScenarioError before any work (and so does a missing mujoco)."""
+    from ..scenario.arms import ArmsScenario
     from ..scenario.schema import Scenario
+    from ..present.export import arms_of
     from ..run.driver import simulate
-    if not isinstance(scenario, Scenario):
+    from .mjcf import resolve_arm
+    if not isinstance(scenario, (Scenario, ArmsScenario)):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     spec = PhysicsSpec() if spec is None else PhysicsSpec.from_table(spec) if isinstance(spec, dict) else spec
     if not isinstance(spec, PhysicsSpec):
         raise TypeError(f"`spec` must be a PhysicsSpec, a [physics] table (dict) or None, got {type(spec).__name__}")
-    phys = resolve(spec, scenario)
+    arms = arms_of(scenario)
+    if len(arms) == 1:   # a one-arm [[arms]] scenario is that arm's own (MATH.md section 11)
+        scenario = arms[0]
+    phys = [resolve_arm(spec, sc, a, len(arms)) for a, sc in enumerate(arms)]
+    phys = phys[0] if len(arms) == 1 else phys
     t_final = check_run(scenario, spec, t_final)
     mujoco = import_mujoco()
     model = mujoco.MjModel.from_xml_string(mjcf(scenario, spec))
@@ -228,49 +224,103 @@ def _run(mujoco, model, scenario, spec, phys, t_final, kin, progress):
     return run
 
 
+class _Plant:
+    """The arms as the loop sees them: the controller (one arm's or the composite's), each arm's
+    slice of the stacked joint states (MuJoCo's qpos, qvel, ctrl follow the MJCF's order: arm 1's
+    joints, then arm 2's, ...), and what each arm reports."""
+
+    def __init__(self, scenario):
+        from ..present.export import arms_of
+        self.arms = arms_of(scenario)
+        self.k = len(self.arms)
+        if self.k == 1:
+            self.ctl = Controller(scenario)
+        else:
+            from ..run.arms_controller import ArmsController
+            self.ctl = ArmsController(scenario)
+        sizes = [sc.arm.n for sc in self.arms]
+        cuts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.cuts = [slice(int(cuts[a]), int(cuts[a + 1])) for a in range(self.k)]
+        self.n = int(cuts[-1])
+        self.chains = [sc.arm.chain for sc in self.arms]
+
+    def modes(self) -> tuple:
+        return (self.ctl.mode,) if self.k == 1 else self.ctl.modes
+
+    def reached(self) -> list[bool]:
+        """Which arms are in their target disk past their landmarks at the last command."""
+        return [self.ctl.status == "reached"] if self.k == 1 else list(self.ctl.arm_reached)
+
+    def switch_times(self, a: int) -> list[float]:
+        return self.ctl.switch_times if self.k == 1 else self.ctl.switch_times[a]
+
+
 def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
+    """The closed loop of one arm (``phys`` its ArmPhysics) or of several (a list, one each);
+    one arm's run is a PhysicsRun, several arms' an ArmsPhysicsRun of one PhysicsRun per arm."""
     data = mujoco.MjData(model)
-    n = scenario.arm.n
-    ctl = Controller(scenario)
-    chain = scenario.arm.chain
-    data.qpos[:] = scenario.arm.initial_state
+    plant = _Plant(scenario)
+    arms, cuts, chains, K = plant.arms, plant.cuts, plant.chains, plant.k
+    phys = [phys] if K == 1 else list(phys)
+    n = plant.n
+    ctl = plant.ctl
+    data.qpos[:] = np.concatenate([sc.arm.initial_state for sc in arms])
     data.qvel[:] = 0.0
     mujoco.mj_forward(model, data)
     period = 1.0 / spec.control_rate
     sub = spec.substeps()
     steps = int(math.floor(t_final * spec.control_rate + 1e-9))
     keep = max(1, int(round(spec.control_rate / RECORD_RATE)))
-    kv, limit = phys.servo_gain, phys.torque_limit
-    obstacles = tuple(getattr(scenario, "obstacles", ()))
+    kv = np.concatenate([p.servo_gain for p in phys])
+    limit = np.concatenate([p.torque_limit for p in phys])
+    obstacles = tuple(getattr(arms[0], "obstacles", ()))   # shared by every arm
     ob_radii = np.array([ob.radius for ob in obstacles], float)
     mocap_rows, movers = mocap_centers(model, obstacles)
     chunk_o = None   # (CHUNK, m, 2): o(t) of every obstacle at the chunk's control steps
 
     chunk_q = np.empty((CHUNK, n))
-    ee_all = np.empty((steps + 1, 2))
+    ee_all = np.empty((K, steps + 1, 2))
     kept_t, kept_q, kept_mode, kept_tau, kept_err = [], [], [], [], []
     from ._track import COMMAND, DEMAND, ERR, INTERVAL_ERR, INTERVAL_TAU, NACC, SATURATED, TAU, demand, track
-    acc = np.zeros(NACC)
+    acc = np.zeros((K, NACC))   # each arm's own: its torques and speed errors
     tau_abs = np.zeros(n)
     # MjData's arrays stay where they are: take the views once (each attribute access builds one)
     qpos, qvel, ctrl, force, step = data.qpos, data.qvel, data.ctrl, data.actuator_force, mujoco.mj_step
-    min_clear = min_margin = math.inf
+    command = np.zeros(n)
+    per_arm = [(command[c], qvel[c], force[c], kv[c], limit[c], acc[a], tau_abs[c]) for a, c in enumerate(cuts)]
+    min_clear = np.full(K, math.inf)
+    min_joint = np.full(K, math.inf)      # each arm's smallest joint-limit margin S_k
+    arm_gap, arm_gap_at = math.inf, None  # several arms: the smallest d - r_a - r_b, where and when
+    min_margin = math.inf
     ttt = None
+    ttt_arm = [None] * K
     left = left_phi = None
     stall_since = None
     filled = 0
     wall = _time.perf_counter()
+    pair_args = None if K == 1 else ctl.model.args((1,) * K)   # the pairs' geometry: any modes
 
     def flush(upto):
-        """Bookkeeping of the control steps in chunk_q[:filled]: end effector, clearance."""
-        nonlocal min_clear
+        """Bookkeeping of the control steps in chunk_q[:filled]: end effectors, clearances."""
+        nonlocal arm_gap, arm_gap_at
         if not filled:
             return
-        pts = chain.positions(chunk_q[:filled])
-        ee_all[upto - filled:upto] = pts[:, -1]
-        if obstacles:   # each obstacle where it is at each control step (moving ones too)
-            d = obstacle_distances(pts, chunk_o[:filled, None]) - ob_radii
-            min_clear = min(min_clear, float(np.min(d)))
+        for a, (c, chain) in enumerate(zip(cuts, chains)):
+            q = chunk_q[:filled, c]
+            pts = chain.positions(q)
+            ee_all[a, upto - filled:upto] = pts[:, -1]
+            if obstacles:   # each obstacle where it is at each control step (moving ones too)
+                d = obstacle_distances(pts, chunk_o[:filled, None]) - ob_radii
+                min_clear[a] = min(min_clear[a], float(np.min(d)))
+            if K > 1:
+                from ..core.lyapunov import margins_min_many
+                min_joint[a] = min(min_joint[a], float(np.min(margins_min_many(ctl.model.models[a], q))))
+        if K > 1:
+            from ..terms.composite import arm_gaps_many
+            gaps, where = arm_gaps_many(np.ascontiguousarray(chunk_q[:filled]), *pair_args)
+            i = int(np.argmin(gaps))
+            if gaps[i] < arm_gap:
+                arm_gap, arm_gap_at = float(gaps[i]), ((upto - filled + i) * period, *(int(v) for v in where[i]))
 
     k = 0
     diverged = None
@@ -297,13 +347,17 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         if movers.size:   # drawn where the controller and the clearance see it during this interval
             mocap_pos[mocap_rows, :2] = chunk_o[filled, movers]
         filled += 1
-        mode = ctl.mode
+        mode = plant.modes()
         if ctl.margin < min_margin:
             min_margin = ctl.margin
         if ctl.status == OUTSIDE:
             left, left_phi = t, phi
         if ttt is None and ctl.status == "reached":
             ttt = t
+        if K > 1 and ctl.status != OUTSIDE:
+            for a, r in enumerate(plant.reached()):
+                if r and ttt_arm[a] is None:
+                    ttt_arm[a] = t
         if ctl.status == "stalled":
             stall_since = t if stall_since is None else stall_since
         else:
@@ -312,19 +366,23 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             kept_t.append(t)
             kept_q.append(phi)
             kept_mode.append(mode)
-            kept_tau.append(acc[INTERVAL_TAU])
-            kept_err.append(acc[INTERVAL_ERR])
-            acc[INTERVAL_TAU] = acc[INTERVAL_ERR] = 0.0
+            kept_tau.append(acc[:, INTERVAL_TAU].copy())
+            kept_err.append(acc[:, INTERVAL_ERR].copy())
+            acc[:, INTERVAL_TAU] = acc[:, INTERVAL_ERR] = 0.0
         if filled == CHUNK:
             flush(k + 1)
             filled = 0
         if left is not None or k == steps:
             break
         ctrl[:] = v
-        demand(v, qvel, kv, limit, acc)
+        command[:] = v
+        for va, qa, fa, kva, la, acca, ta in per_arm:
+            demand(va, qa, kva, la, acca)
         for j in range(1, sub + 1):
             step(model, data)
-            track(v, qvel, force, kv, limit, acc, tau_abs, j < sub)
+            more = j < sub
+            for va, qa, fa, kva, la, acca, ta in per_arm:
+                track(va, qa, fa, kva, la, acca, ta, more)
         if bad_qacc.number:   # MuJoCo found a NaN or huge acceleration (and reset the state): unstable
             diverged = t + period
             break
@@ -332,52 +390,102 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             report(t)
     flush(k + 1)
     wall = _time.perf_counter() - wall
-    ee = ee_all[:k + 1]
     t_end = k * period
-    total = float(np.sum(scenario.arm.max_lengths()))
-    path_d = path_distance(ee, _kinematic_path(kin, total), PATH_SPACING * total)
-    h = len(scenario.landmarks)
     angles = np.array(kept_q)
-    x_end = ee[-1]
-    # the physical end-effector speed at the end, from the measured joint speeds (eq. 2)
+    modes = np.array(kept_mode, int)
     q_end = data.qpos.copy()
-    speed = float(np.hypot(*(chain.columns(chain.positions(q_end), q_end).T @ data.qvel)))
-    if diverged is not None:
-        status, message, stall = "failed", status_message("physics_diverged", t=diverged), None
-    else:
-        status, message, stall = _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
-    facts = {
-        "max_torque": [float(v) for v in tau_abs],      # N m (a slide's N), per joint, as torque_limit
-        "torque_limit": [float(v) for v in limit],
-        "max_torque_fraction": float(acc[TAU]),
-        "max_torque_demand_fraction": float(acc[DEMAND]),
-        "saturated_fraction": float(acc[SATURATED]) / max(1, k * sub),
-        "max_speed_error": float(acc[ERR]),
-        "max_command": float(acc[COMMAND]),
-        "kinematic_max_command": float(kin.max_joint_speed),
-        "path_distance": float(path_d[0] if path_d[0] > path_d[1] else path_d[1]),
-        "path_distance_physical_to_kinematic": float(path_d[0]),
-        "path_distance_kinematic_to_physical": float(path_d[1]),
-        "arm_length": total,
-        "min_margin": float(min_margin),          # min over the control steps of every S_k (and W_ik)
-        "domain_kept": bool(min_margin > 0),
-        "min_clearance": None if not obstacles else float(min_clear),
-        "clearance_kept": True if not obstacles else bool(min_clear > 0),
-        "control_rate": spec.control_rate,
-        "physics_timestep": spec.physics_timestep(),
-        "control_steps": k,
-        "wall_time": wall,
-        "realtime_factor": t_end / wall if wall > 0 else math.inf,
-        "servo_gain": [float(v) for v in phys.servo_gain],
-        "link_masses": [float(v) for v in phys.mass],
-    }
-    if obstacles and not facts["clearance_kept"] and status == "reached":
-        status, message = "failed", message + status_message("physics_obstacle_hit", clearance=min_clear)
-    return PhysicsRun(scenario=scenario, spec=spec, status=status, message=message, t=np.array(kept_t),
-                      angles=angles, end_effector=chain.positions(angles)[:, -1],
-                      mode=np.array(kept_mode), switch_times=[float(s) for s in ctl.switch_times],
-                      time_to_target=ttt, kinematic=kin, facts=facts, torque=np.array(kept_tau),
-                      speed_error=np.array(kept_err), stall=stall)
+    kin_arms = [kin] if K == 1 else kin.arms
+    records = []
+    culprit = None
+    if left is not None and K > 1:
+        culprit, where = _arms_left_where(ctl, left_phi, left)
+    for a, (sc, c, chain, p) in enumerate(zip(arms, cuts, chains, phys)):
+        ka, h = kin_arms[a], len(sc.landmarks)
+        ee = ee_all[a, :k + 1]
+        total = float(np.sum(sc.arm.max_lengths()))
+        path_d = path_distance(ee, _kinematic_path(ka, total), PATH_SPACING * total)
+        x_end = ee[-1]
+        # the physical end-effector speed at the end, from the measured joint speeds (eq. 2)
+        qa = q_end[c]
+        speed = float(np.hypot(*(chain.columns(chain.positions(qa), qa).T @ data.qvel[c])))
+        if diverged is not None:
+            status, message, stall = "failed", status_message("physics_diverged", t=diverged), None
+        elif K == 1:
+            status, message, stall = _outcome(ctl, sc, left, left_phi, t_end, x_end, speed, stall_since, limit, h)
+        elif a == culprit:
+            status, message, stall = "failed", status_message(
+                "physics_left_domain", t=left, p=int(modes[-1, a]), where=where, torque=float(np.max(p.torque_limit))), None
+        else:
+            status, message, stall = _arm_outcome(ctl, a, sc, int(modes[-1, a]), left_phi if left is not None else q_end,
+                                                  t_end, x_end, speed, stall_since, h)
+        ac = acc[a]
+        facts = {
+            "max_torque": [float(v) for v in tau_abs[c]],      # N m (a slide's N), per joint, as torque_limit
+            "torque_limit": [float(v) for v in p.torque_limit],
+            "max_torque_fraction": float(ac[TAU]),
+            "max_torque_demand_fraction": float(ac[DEMAND]),
+            "saturated_fraction": float(ac[SATURATED]) / max(1, k * sub),
+            "max_speed_error": float(ac[ERR]),
+            "max_command": float(ac[COMMAND]),
+            "kinematic_max_command": float(ka.max_joint_speed),
+            "path_distance": float(path_d[0] if path_d[0] > path_d[1] else path_d[1]),
+            "path_distance_physical_to_kinematic": float(path_d[0]),
+            "path_distance_kinematic_to_physical": float(path_d[1]),
+            "arm_length": total,
+            # min over the control steps of every S_k (and W_ik); of one of several arms, its S_k
+            "min_margin": float(min_margin if K == 1 else min_joint[a]),
+            "domain_kept": bool((min_margin if K == 1 else min(min_joint[a], min_clear[a])) > 0),
+            "min_clearance": None if not obstacles else float(min_clear[a]),
+            "clearance_kept": True if not obstacles else bool(min_clear[a] > 0),
+            "control_rate": spec.control_rate,
+            "physics_timestep": spec.physics_timestep(),
+            "control_steps": k,
+            "wall_time": wall,
+            "realtime_factor": t_end / wall if wall > 0 else math.inf,
+            "servo_gain": [float(v) for v in p.servo_gain],
+            "link_masses": [float(v) for v in p.mass],
+        }
+        if obstacles and not facts["clearance_kept"] and status == "reached":
+            status, message = "failed", message + status_message("physics_obstacle_hit", clearance=min_clear[a])
+        qa_kept = angles[:, c]
+        records.append(PhysicsRun(scenario=sc, spec=spec, status=status, message=message, t=np.array(kept_t),
+                                  angles=qa_kept, end_effector=chain.positions(qa_kept)[:, -1],
+                                  mode=modes[:, a], switch_times=[float(s) for s in plant.switch_times(a)],
+                                  time_to_target=ttt if K == 1 else ttt_arm[a], kinematic=ka, facts=facts,
+                                  torque=np.array([r[a] for r in kept_tau]),
+                                  speed_error=np.array([r[a] for r in kept_err]), stall=stall))
+    if K == 1:
+        return records[0]
+    from .arms_run import ArmsPhysicsRun
+    return ArmsPhysicsRun.assemble(scenario, spec, records, kin, min_margin=min_margin, arm_gap=arm_gap,
+                                   arm_gap_at=arm_gap_at, diverged=diverged, time_to_target=ttt,
+                                   facts={"control_rate": spec.control_rate,
+                                          "physics_timestep": spec.physics_timestep(), "control_steps": k,
+                                          "wall_time": wall,
+                                          "realtime_factor": t_end / wall if wall > 0 else math.inf})
+
+
+def _arms_left_where(ctl, q, t):
+    """(arm, where) of several arms' state q outside D at t: an arm's own joint limit or
+    obstacle (its one-arm check), else the closest pair of one arm's link and another's point."""
+    from ..core.closed_loop import ModeDynamics
+    from ..run.arms_model import point_name
+    from ..terms.composite import arm_gaps_many
+    m = ctl.model
+    for a, (bare, p, qa) in enumerate(zip(m.bare, ctl.modes, m.split(np.asarray(q, float)))):
+        bad = ModeDynamics(bare, p).outside(qa, t, f"arm {a + 1}'s ")
+        if bad is not None:
+            return a, f"{bad.what}{bad.why}"
+    gaps, where = arm_gaps_many(np.ascontiguousarray(q, dtype=float)[None, :], *m.args(ctl.modes))
+    a, link, b, j = (int(v) for v in where[0])
+    return a, (f"arm {a + 1}'s link {link + 1} within r_a + r_b of {point_name(j, m.models[b].n)} of arm {b + 1}, "
+               f"clearance {float(gaps[0]):.3g}")
+
+
+def _arm_outcome(ctl, a, sc, p, q, t_end, x_end, speed, stall_since, h):
+    """(status, message, stall) of arm a of several at the end of a run that kept D."""
+    return _verdict(sc, p, ctl.arm_reached[a], lambda: float(ctl.goal_gaps(q)[a]), t_end, x_end, speed,
+                    ctl.stall_speed, stall_since is not None, stall_since, h)
 
 
 def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, limit, h):
@@ -385,15 +493,22 @@ def _outcome(ctl, scenario, left, left_phi, t_end, x_end, speed, stall_since, li
     if left is not None:
         return ("failed", status_message("physics_left_domain", t=left, p=p, where=_worst_joint(ctl.model, left_phi, left),
                                          torque=float(np.max(limit))), None)
-    if ctl.status == "reached":
+    return _verdict(scenario, p, ctl.status == "reached", ctl.goal_gap, t_end, x_end, speed, ctl.stall_speed,
+                    ctl.status == "stalled", stall_since, h)
+
+
+def _verdict(scenario, p, reached, goal_gap, t_end, x_end, speed, stall_speed, stalled, stall_since, h):
+    """(status, message, stall) of an arm in mode p that kept D: reached, stalled (the command
+    vanished, or the motors do not move it) or timeout; ``goal_gap()`` its gap to its mode's goal."""
+    if reached:
         via = f"through all {h} landmarks" if h > 1 else "through its landmark" if h else "(no landmarks)"
         return "reached", status_message("physics_reached", via=via, t_end=t_end,
                                          dist=math.dist(x_end, scenario.target.center)), None
-    gap = ctl.goal_gap()
+    gap = goal_gap()
     need = f"landmark {landmark_label(scenario, p)}" if p <= h else "the target"
-    if ctl.status == "stalled" or speed < ctl.stall_speed:
+    if stalled or speed < stall_speed:
         since = t_end if stall_since is None else stall_since
-        why = status_message("physics_stall_minimum" if ctl.status == "stalled" else "physics_stall_motors")
+        why = status_message("physics_stall_minimum" if stalled else "physics_stall_motors")
         return ("stalled", status_message("physics_stalled", p=p, x=x_end[0], y=x_end[1], gap=gap, need=need, why=why),
                 {"mode": p, "t": float(since), "gap": float(gap), "reason": why})
     return "timeout", status_message("physics_timeout", t_end=t_end, p=p, gap=gap, need=need), None

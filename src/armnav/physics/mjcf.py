@@ -19,7 +19,9 @@ Each link is a capsule with the mass and inertia of :mod:`armnav.scenario.physic
 as an explicit ``<inertial>``. Links do not collide (a real planar arm stacks its links at
 different heights; the kinematic model lets them cross). Each joint has a velocity servo
 ``motor_i`` (torque = servo_gain (ctrl - speed), clipped at +-torque_limit). Landmarks, the
-target and obstacles are sites: drawn, never colliding. A moving obstacle (MATH.md section 11)
+target and obstacles are sites: drawn, never colliding. Several arms (``[[arms]]``) are one model: a base body per arm, arm a's names beginning
+``arm<a>_`` (none for one arm, so a one-arm ``[[arms]]`` file writes its ``[arm]`` file's text).
+A moving obstacle (MATH.md section 11)
 is the site ``obstacle_k`` of a mocap body of the same name, placed at its centre at t = 0: the
 physics loop moves it to o(t) every control step (:func:`mocap_centers`).
 """
@@ -32,6 +34,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from ..present.export import _f, _name, joint_limits
+from ..support.errors import ScenarioError
 from ..support.files import write_text
 from ..scenario.physics_table import PhysicsSpec, resolve
 
@@ -39,7 +42,11 @@ INTEGRATOR = "implicitfast"   # velocity servos' damping integrated implicitly: 
 
 
 def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm", velocity=None) -> str:
-    """The MJCF text of ``scenario``'s arm with the physics of ``spec`` (defaults if None).
+    """The MJCF text of ``scenario``'s arm with the physics of ``spec`` (defaults if None); of
+    several arms (``[[arms]]``), one model with a base body per arm in the world body, arm a's
+    bodies, joints, sites and motors named ``arm<a>_link_i``, ``arm<a>_joint_i``,
+    ``arm<a>_end_effector``, ``arm<a>_motor_i`` (its landmarks ``arm<a>_landmark_i``, its target
+    ``arm<a>_target``; the obstacles are shared), the ``[physics]`` table applying to each arm.
 
     ``velocity`` (rad/s, one number for the revolute joints or one per joint, a prismatic
     joint's in m/s), as the URDF's joint velocity limits:
@@ -47,38 +54,74 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
     torque limits are sized for it; without it the servos take any command (the physics loop
     applies ``[control] max_joint_speed`` itself)."""
     from ..core.chain import BUILTIN_NAMES, require_types
-    from ..joints import of_arm
-    from ..present.export import _velocity_limits, joint_offsets
-    require_types(scenario, "the MJCF export and the MuJoCo loop", BUILTIN_NAMES)   # hinge and slide only
+    from ..present.export import _velocity_limits, arm_prefix, arms_of, per_arm_velocity
+    arms = arms_of(scenario)
+    k = len(arms)
+    for sc in arms:
+        require_types(sc, "the MJCF export and the MuJoCo loop", BUILTIN_NAMES)   # hinge and slide only
     spec = PhysicsSpec() if spec is None else spec
-    limits = None if velocity is None else _velocity_limits(scenario, velocity)
-    phys = resolve(spec, scenario, rated=None if limits is None else limits)
-    arm = scenario.arm
-    n = arm.n
-    bx, by = arm.base
-    width = float(max(phys.radius))
+    limits = [None if v is None else _velocity_limits(sc, v) for sc, v in zip(arms, per_arm_velocity(arms, velocity))]
+    phys = [resolve_arm(spec, sc, a, k, rated=lim) for a, (sc, lim) in enumerate(zip(arms, limits))]
+    bx, by = arms[0].arm.base
+    width = float(max(float(max(p.radius)) for p in phys))
     g = " ".join(_f(v) for v in spec.gravity)
+    n_text = f"{arms[0].arm.n}-link arm" if k == 1 else f"{k} arms ({'/'.join(str(sc.arm.n) for sc in arms)} links)"
     out = ['<?xml version="1.0"?>',
-           f"<!-- The planar {n}-link arm of an armnav scenario, for MuJoCo. Angles are relative (eq. 1 of",
+           f"<!-- The planar {n_text} of an armnav scenario, for MuJoCo. Angles are relative (eq. 1 of",
            "     the paper); joint ranges are the joint-limit margins' zeros. SI units. -->",
            f"<mujoco model={quoteattr(_name(name))}>",
            '  <compiler angle="radian" autolimits="true"/>',
            f'  <option timestep="{_f(spec.physics_timestep())}" gravity="{g}" integrator="{INTEGRATOR}"/>',
            '  <visual><global offwidth="1280" offheight="960"/></visual>',
            "  <worldbody>",
-           f'    <light pos="{_f(bx)} {_f(by)} {_f(10 * sum(phys.lengths))}" dir="0 0 -1" directional="true"/>']
-    for i, lm in enumerate(scenario.landmarks, start=1):
-        out.append(_marker(f"landmark_{i}", lm.center, lm.radius, width, "0.2 0.4 0.9 0.35"))
-    out.append(_marker("target", scenario.target.center, scenario.target.radius, width, "0.9 0.2 0.2 0.35"))
-    for k, ob in enumerate(getattr(scenario, "obstacles", ()), start=1):
+           f'    <light pos="{_f(bx)} {_f(by)} {_f(10 * max(sum(p.lengths) for p in phys))}" dir="0 0 -1" '
+           'directional="true"/>']
+    for a, sc in enumerate(arms):
+        pre = arm_prefix(a, k)
+        for i, lm in enumerate(sc.landmarks, start=1):
+            out.append(_marker(f"{pre}landmark_{i}", lm.center, lm.radius, width, "0.2 0.4 0.9 0.35"))
+        out.append(_marker(f"{pre}target", sc.target.center, sc.target.radius, width, "0.9 0.2 0.2 0.35"))
+    for j, ob in enumerate(getattr(arms[0], "obstacles", ()), start=1):   # shared by every arm
         if ob.moving:   # a mocap body carries it: its position is set, not simulated
-            out += [f'    <body name="obstacle_{k}" mocap="true" pos="{_f(ob.center[0])} {_f(ob.center[1])} 0">',
-                    "  " + _marker(f"obstacle_{k}", (0.0, 0.0), ob.radius, width, "0.3 0.3 0.3 0.6"), "    </body>"]
+            out += [f'    <body name="obstacle_{j}" mocap="true" pos="{_f(ob.center[0])} {_f(ob.center[1])} 0">',
+                    "  " + _marker(f"obstacle_{j}", (0.0, 0.0), ob.radius, width, "0.3 0.3 0.3 0.6"), "    </body>"]
         else:
-            out.append(_marker(f"obstacle_{k}", ob.center, ob.radius, width, "0.3 0.3 0.3 0.6"))
-    out += [f'    <body name="base_link" pos="{_f(bx)} {_f(by)} 0">',
-            f'      <geom name="base" type="cylinder" size="{_f(2 * width)} {_f(width)}" contype="0" '
-            'conaffinity="0" rgba="0.4 0.4 0.4 1"/>']
+            out.append(_marker(f"obstacle_{j}", ob.center, ob.radius, width, "0.3 0.3 0.3 0.6"))
+    for a, (sc, p) in enumerate(zip(arms, phys)):
+        out += _arm_bodies(sc.arm, p, arm_prefix(a, k), width)
+    out += ["  </worldbody>", "  <actuator>"]
+    for a, (sc, p, lim) in enumerate(zip(arms, phys, limits)):
+        pre = arm_prefix(a, k)
+        for i in range(1, sc.arm.n + 1):
+            t = float(p.torque_limit[i - 1])
+            speed = "" if lim is None else f' ctrlrange="{_f(-lim[i - 1])} {_f(lim[i - 1])}"'
+            out.append(f'    <velocity name="{pre}motor_{i}" joint="{pre}joint_{i}" kv="{_f(p.servo_gain[i - 1])}" '
+                       f'forcerange="{_f(-t)} {_f(t)}"{speed}/>')
+    out += ["  </actuator>", "</mujoco>", ""]
+    return "\n".join(out)
+
+
+def resolve_arm(spec: PhysicsSpec, sc, a: int, k: int, rated=None):
+    """:func:`~armnav.scenario.physics_table.resolve` for arm a of k (0-based): its message names
+    the arm when there are several (a per-link list of ``[physics]`` applies to every arm)."""
+    if k == 1:
+        return resolve(spec, sc, rated=rated)
+    try:
+        return resolve(spec, sc, rated=rated)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{exc} (arms[{a}]: a [physics] list applies to every arm)") from None
+
+
+def _arm_bodies(arm, phys, pre: str, width: float) -> list[str]:
+    """One arm's bodies, from its base body in the world body to its end-effector site, every
+    name beginning ``pre``."""
+    from ..joints import of_arm
+    from ..present.export import joint_offsets
+    n = arm.n
+    bx, by = arm.base
+    out = [f'    <body name="{pre}base_link" pos="{_f(bx)} {_f(by)} 0">',
+           f'      <geom name="{pre}base" type="cylinder" size="{_f(2 * width)} {_f(width)}" contype="0" '
+           'conaffinity="0" rgba="0.4 0.4 0.4 1"/>']
     indent = "      "
     offset = joint_offsets(arm)
     kinds = of_arm(arm)   # what MJCF calls each joint type (hinge, slide)
@@ -92,42 +135,37 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
             sleeve, rod = float(length - (hi - lo)), float(hi - lo)
             ref = float(arm.lengths[k])
             sa, sc, sz = phys.sleeve_inertia[k]
-            out += [f'{indent}<body name="sleeve_{i}" pos="{_f(offset[k])} 0 0" euler="0 0 {_f(arm.initial_angles[k])}">',
+            out += [f'{indent}<body name="{pre}sleeve_{i}" pos="{_f(offset[k])} 0 0" '
+                    f'euler="0 0 {_f(arm.initial_angles[k])}">',
                     f'{indent}  <inertial pos="{_f(sleeve / 2)} 0 0" mass="{_f(phys.sleeve_mass[k])}" '
                     f'diaginertia="{_f(sa)} {_f(sc)} {_f(sz)}"/>',
-                    f'{indent}  <geom name="sleeve_{i}" type="capsule" fromto="0 0 0 {_f(sleeve)} 0 0" '
+                    f'{indent}  <geom name="{pre}sleeve_{i}" type="capsule" fromto="0 0 0 {_f(sleeve)} 0 0" '
                     f'size="{_f(phys.radius[k])}" contype="0" conaffinity="0" rgba="0.55 0.6 0.7 1"/>']
             indent += "  "
-            out += [f'{indent}<body name="link_{i}" pos="{_f(ref)} 0 0">',
-                    f'{indent}  <joint name="joint_{i}" type="{kinds[k].mjcf}" axis="1 0 0" range="{_f(lo)} {_f(hi)}" '
-                    f'ref="{_f(ref)}" {damping}/>',
+            out += [f'{indent}<body name="{pre}link_{i}" pos="{_f(ref)} 0 0">',
+                    f'{indent}  <joint name="{pre}joint_{i}" type="{kinds[k].mjcf}" axis="1 0 0" '
+                    f'range="{_f(lo)} {_f(hi)}" ref="{_f(ref)}" {damping}/>',
                     f'{indent}  <inertial pos="{_f(-rod / 2)} 0 0" mass="{_f(m)}" '
                     f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
-                    f'{indent}  <geom name="link_{i}" type="capsule" fromto="{_f(-rod)} 0 0 0 0 0" '
+                    f'{indent}  <geom name="{pre}link_{i}" type="capsule" fromto="{_f(-rod)} 0 0 0 0 0" '
                     f'size="{_f(phys.rod_radius[k])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
             opened += 2
         else:
-            out += [f'{indent}<body name="link_{i}" pos="{_f(offset[k])} 0 0">',
-                    f'{indent}  <joint name="joint_{i}" type="{kinds[k].mjcf}" axis="0 0 1" range="{_f(lo)} {_f(hi)}" '
-                    f'{damping}/>',
+            out += [f'{indent}<body name="{pre}link_{i}" pos="{_f(offset[k])} 0 0">',
+                    f'{indent}  <joint name="{pre}joint_{i}" type="{kinds[k].mjcf}" axis="0 0 1" '
+                    f'range="{_f(lo)} {_f(hi)}" {damping}/>',
                     f'{indent}  <inertial pos="{_f(length / 2)} 0 0" mass="{_f(m)}" '
                     f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
-                    f'{indent}  <geom name="link_{i}" type="capsule" fromto="0 0 0 {_f(length)} 0 0" '
+                    f'{indent}  <geom name="{pre}link_{i}" type="capsule" fromto="0 0 0 {_f(length)} 0 0" '
                     f'size="{_f(phys.radius[k])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
             opened += 1
         indent += "  "
-    out.append(f'{indent}<site name="end_effector" pos="{_f(offset[n])} 0 0" size="{_f(width)}"/>')
+    out.append(f'{indent}<site name="{pre}end_effector" pos="{_f(offset[n])} 0 0" size="{_f(width)}"/>')
     for _ in range(opened):
         indent = indent[:-2]
         out.append(f"{indent}</body>")
-    out += ["    </body>", "  </worldbody>", "  <actuator>"]
-    for i in range(1, n + 1):
-        t = float(phys.torque_limit[i - 1])
-        speed = "" if limits is None else f' ctrlrange="{_f(-limits[i - 1])} {_f(limits[i - 1])}"'
-        out.append(f'    <velocity name="motor_{i}" joint="joint_{i}" kv="{_f(phys.servo_gain[i - 1])}" '
-                   f'forcerange="{_f(-t)} {_f(t)}"{speed}/>')
-    out += ["  </actuator>", "</mujoco>", ""]
-    return "\n".join(out)
+    out.append("    </body>")
+    return out
 
 
 def mocap_centers(model, obstacles) -> tuple[np.ndarray, np.ndarray]:

@@ -13,6 +13,10 @@ position is the link's length l_i, its limits ``length_limits``' [l_min, l_max].
 frame sits at the link's end (where the next joint is): the link is drawn as a telescope, a
 sleeve of length l_min on the parent and a rod of length l_max - l_min sliding in it.
 
+Several arms (``[[arms]]``, MATH.md section 11): one robot, a ``<prefix>base_link`` per arm
+fixed on ``world`` at its base, arm a's links and joints named with the prefix ``arm<a>_``
+(:func:`arm_prefix`; none for one arm), and in the trajectory every arm's joints in turn.
+
 Trajectory: the shape of ROS's ``trajectory_msgs/JointTrajectory`` (joint names; points
 with positions, velocities and ``time_from_start``), sampled at an even rate from the
 run's dense output; the velocities are the controller's joint speed commands, the
@@ -119,23 +123,73 @@ def _link(name, start, length, width, colour, extra=()):
     return lines
 
 
+def arms_of(scenario) -> tuple:
+    """The one-arm scenarios of ``scenario``: its arms (an ``[[arms]]`` file), or itself."""
+    from ..scenario.arms import ArmsScenario
+    return tuple(scenario.arms) if isinstance(scenario, ArmsScenario) else (scenario,)
+
+
+def arm_prefix(a: int, k: int) -> str:
+    """What names arm a's (0-based) joints, links and sites among k arms: ``arm<a+1>_``, none
+    for one arm (so an ``[[arms]]`` file of one arm exports what its ``[arm]`` file does)."""
+    return "" if k == 1 else f"arm{a + 1}_"
+
+
+def per_arm_velocity(arms, velocity) -> list:
+    """``velocity`` for each arm: one number (or None) for every arm, or a list of one entry per
+    joint of every arm in turn, split at the arms."""
+    if not isinstance(velocity, (list, tuple)) or len(arms) == 1:
+        return [velocity] * len(arms)
+    sizes = [sc.arm.n for sc in arms]
+    if len(velocity) != sum(sizes):
+        raise ScenarioError(f"`velocity` must be one number or {sum(sizes)} (every arm's joints in turn), "
+                            f"got {list(velocity)!r}")
+    cuts = np.cumsum([0] + sizes)
+    return [list(velocity[cuts[a]:cuts[a + 1]]) for a in range(len(arms))]
+
+
 def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = DEFAULT_EFFORT) -> str:
-    """The URDF text of ``scenario``'s arm (see the module docstring for its frames).
+    """The URDF text of ``scenario``'s arm (see the module docstring for its frames); of several
+    arms (``[[arms]]``), one robot with a base link per arm on ``world``, arm a's links and
+    joints named ``arm<a>_link_i``, ``arm<a>_joint_i`` (``arm<a>_base_link``, ...).
 
     ``velocity`` (rad/s, one number for the revolute joints or one per joint, a prismatic
     joint's in m/s) defaults to ``[control] max_joint_speed`` (and ``max_length_speed``) when
     the scenario has them, else :data:`DEFAULT_VELOCITY` (a prismatic joint: its stroke
     l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
     """
-    if hasattr(scenario, "n_arms"):   # several arms: each would be a robot of its own
-        raise ScenarioError("`arms`: a URDF is of one arm; the export does not support [[arms]] scenarios yet")
     from ..core.chain import BUILTIN_NAMES, require_types
-    from ..joints import of_arm
-    require_types(scenario, "the URDF export", BUILTIN_NAMES)   # its frames are written per built-in type
-    arm = scenario.arm
-    n = arm.n
-    vel = _velocity_limits(scenario, velocity)
+    arms = arms_of(scenario)
+    for sc in arms:
+        require_types(sc, "the URDF export", BUILTIN_NAMES)   # its frames are written per built-in type
+    vels = [_velocity_limits(sc, v) for sc, v in zip(arms, per_arm_velocity(arms, velocity))]
     checks.positive_option("effort", effort)
+    k = len(arms)
+    if k == 1:
+        what = f"The planar {arms[0].arm.n}-link arm of an armnav scenario."
+    else:
+        what = f"The {k} planar arms ({'/'.join(str(sc.arm.n) for sc in arms)} links) of an armnav scenario;"
+    out = ['<?xml version="1.0"?>',
+           f"<!-- {what} Angles are relative (eq. 1 of the paper);",
+           "     joint limits are the joint-limit margins' zeros: the controller keeps strictly inside.",
+           "     A prismatic joint's position is its link's length. -->" if k == 1 else
+           "     A prismatic joint's position is its link's length. Arm a's names begin arm<a>_. -->",
+           f"<robot name={quoteattr(_name(name))}>",
+           '  <material name="base_grey"><color rgba="0.4 0.4 0.4 1"/></material>',
+           '  <material name="link_blue"><color rgba="0.2 0.4 0.8 1"/></material>',
+           '  <material name="sleeve_grey"><color rgba="0.55 0.6 0.7 1"/></material>',
+           '  <link name="world"/>']
+    for a, (sc, vel) in enumerate(zip(arms, vels)):
+        out += _urdf_arm(sc.arm, arm_prefix(a, k), vel, effort)
+    out += ["</robot>", ""]
+    return "\n".join(out)
+
+
+def _urdf_arm(arm, pre: str, vel, effort) -> list[str]:
+    """One arm's links and joints, from its base link (fixed on ``world``) to its end effector,
+    every name beginning ``pre``."""
+    from ..joints import of_arm
+    n = arm.n
     width = 0.05 * max(arm.max_lengths())
     pr = set(arm.prismatic)
     body, sleeve, offset = telescope(arm), sleeves(arm), joint_offsets(arm)
@@ -145,49 +199,39 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
         extra[i] += _visual((offset[i], length / 2), float(arm.initial_angles[i]),
                             length, width, "sleeve_grey")
     bx, by = arm.base
-    out = ['<?xml version="1.0"?>',
-           f"<!-- The planar {n}-link arm of an armnav scenario. Angles are relative (eq. 1 of the paper);",
-           "     joint limits are the joint-limit margins' zeros: the controller keeps strictly inside.",
-           "     A prismatic joint's position is its link's length. -->",
-           f"<robot name={quoteattr(_name(name))}>",
-           '  <material name="base_grey"><color rgba="0.4 0.4 0.4 1"/></material>',
-           '  <material name="link_blue"><color rgba="0.2 0.4 0.8 1"/></material>',
-           '  <material name="sleeve_grey"><color rgba="0.55 0.6 0.7 1"/></material>',
-           '  <link name="world"/>',
-           '  <link name="base_link">',
+    out = [f'  <link name="{pre}base_link">',
            f'    <visual><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry>'
            '<material name="base_grey"/></visual>',
            f'    <collision><geometry><cylinder radius="{_f(2 * width)}" length="{_f(width)}"/></geometry></collision>',
            *extra[0],
            '    <inertial><mass value="1.0"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>',
            "  </link>",
-           '  <joint name="base_joint" type="fixed">',
-           '    <parent link="world"/><child link="base_link"/>',
+           f'  <joint name="{pre}base_joint" type="fixed">',
+           f'    <parent link="world"/><child link="{pre}base_link"/>',
            f'    <origin xyz="{_f(bx)} {_f(by)} 0" rpy="0 0 0"/>',
            "  </joint>"]
     kinds = of_arm(arm)
     for i, ((lo, hi), v) in enumerate(zip(joint_limits(arm), vel), start=1):
         start, length = body[i - 1]
         prismatic = i - 1 in pr
-        out += _link(f"link_{i}", start, length, 0.7 * width if prismatic else width, "link_blue", extra[i])
-        parent = "base_link" if i == 1 else f"link_{i - 1}"
+        out += _link(f"{pre}link_{i}", start, length, 0.7 * width if prismatic else width, "link_blue", extra[i])
+        parent = f"{pre}base_link" if i == 1 else f"{pre}link_{i - 1}"
         yaw = float(arm.initial_angles[i - 1]) if prismatic else 0.0
-        out += [f'  <joint name="joint_{i}" type="{kinds[i - 1].urdf}">',   # what URDF calls the type
-                f'    <parent link="{parent}"/><child link="link_{i}"/>',
+        out += [f'  <joint name="{pre}joint_{i}" type="{kinds[i - 1].urdf}">',   # what URDF calls the type
+                f'    <parent link="{parent}"/><child link="{pre}link_{i}"/>',
                 f'    <origin xyz="{_f(offset[i - 1])} 0 0" rpy="0 0 {_f(yaw)}"/>',
                 f'    <axis xyz="{"1 0 0" if prismatic else "0 0 1"}"/>',
                 f'    <limit lower="{_f(lo)}" upper="{_f(hi)}" effort="{_f(effort)}" velocity="{_f(v)}"/>',
                 "  </joint>"]
-    out += ['  <link name="end_effector">',
+    out += [f'  <link name="{pre}end_effector">',
             '    <inertial><mass value="0.001"/>'
             '<inertia ixx="1e-09" ixy="0" ixz="0" iyy="1e-09" iyz="0" izz="1e-09"/></inertial>',
             "  </link>",
-            '  <joint name="end_effector_joint" type="fixed">',
-            f'    <parent link="link_{n}"/><child link="end_effector"/>',
+            f'  <joint name="{pre}end_effector_joint" type="fixed">',
+            f'    <parent link="{pre}link_{n}"/><child link="{pre}end_effector"/>',
             f'    <origin xyz="{_f(offset[n])} 0 0" rpy="0 0 0"/>',
-            "  </joint>",
-            "</robot>", ""]
-    return "\n".join(out)
+            "  </joint>"]
+    return out
 
 
 def write_urdf(scenario, path, **kw) -> Path:
@@ -224,37 +268,79 @@ def _mode_at(switch_times, t: float) -> int:
     return 1 + bisect.bisect_right(switch_times, t)
 
 
+def _one_or_arms(result):
+    """A one-arm ``[[arms]]`` run is its arm's own record (its trajectory that arm's, byte for
+    byte); any other run is itself."""
+    return result.arms[0] if _several(result) and result.n_arms == 1 else result
+
+
+def _records(result) -> list:
+    """The one-arm records of a run: itself, or every arm's (several arms)."""
+    return list(result.arms) if _several(result) else [result]
+
+
+def _several(result) -> bool:
+    """Whether ``result`` is a run of an ``[[arms]]`` scenario (its records under ``arms``)."""
+    from ..scenario.arms import ArmsScenario
+    return isinstance(result.scenario, ArmsScenario)
+
+
 def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
     """Times k / rate over the run, and the positions and velocities there: (m,), (m, n), (m, n).
 
-    Positions come from the dense output; velocities are the active mode's right-hand side.
-    ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
+    Positions come from the dense output; velocities are the active mode's right-hand side (of
+    several arms, the composite's in the arms' combination of modes at that time, every arm's
+    joints in turn). ``progress`` shows a bar on a terminal (many points take a while: ~70 us each).
     """
-    if hasattr(result, "n_arms"):
-        raise ScenarioError("`arms`: the JointTrajectory export is of one arm; it does not support [[arms]] "
-                            "scenarios yet (trajectory.csv holds every arm)")
-    from ..core.closed_loop import ModeDynamics
-    from ..run.model import Model
     from ..support.progress import progress_bar
+    result = _one_or_arms(result)
     rate = check_rate(rate)
     t_end = float(result.t[-1])
     m = check_points(t_end, rate)
     times = np.arange(m) / rate
     times = times[times <= t_end]
     positions = result.at(times)
-    model = Model.from_scenario(result.scenario)
-    switches = sorted(result.switch_times)
-    dyn = {}
+    field = _velocity_field(result)
     velocities = np.empty_like(positions)
     with progress_bar(len(times), "trajectory", unit="point", enable=None if progress else False) as bar:
         for k, (t, phi) in enumerate(zip(times, positions)):
-            p = _mode_at(switches, float(t))
-            if p not in dyn:
-                dyn[p] = ModeDynamics(model, p)
-            velocities[k] = dyn[p].fun(float(t), phi)
+            velocities[k] = field(float(t), phi)
             if k % 1000 == 999:
                 bar.update(1000)
     return times, positions, velocities
+
+
+def _velocity_field(result):
+    """``(t, q) -> q'``: the right-hand side the run integrated at time t, in the mode (of several
+    arms: the combination of modes) it was in then."""
+    records = _records(result)
+    switches = [sorted(r.switch_times) for r in records]
+    cache = {}
+    if len(records) == 1:
+        from ..core.closed_loop import ModeDynamics
+        from ..run.model import Model
+        model = Model.from_scenario(result.scenario)
+
+        def make(modes):
+            return ModeDynamics(model, modes[0]).fun
+    else:
+        from ..core.switching import RULES
+        from ..run.arms_closed_loop import ArmsDynamics
+        from ..run.arms_model import ArmsModel
+        model = ArmsModel.from_scenario(result.scenario)
+        starts = [p[-1] for p in model.positions(model.phi0)]   # each rule's X_0, as the driver's
+        rules = [RULES[sc.control.switching](m, x0) for sc, m, x0 in zip(result.scenario.arms, model.models, starts)]
+
+        def make(modes):
+            return ArmsDynamics(model, modes, rules, 0.0).fun
+
+    def field(t, q):
+        modes = tuple(_mode_at(sw, t) for sw in switches)
+        fun = cache.get(modes)
+        if fun is None:
+            fun = cache[modes] = make(modes)
+        return fun(t, q)
+    return field
 
 
 def _duration(t: float) -> dict:
@@ -272,13 +358,20 @@ def _message(names, times, pos, vel) -> dict:
     }
 
 
+def trajectory_joint_names(result) -> list[str]:
+    """The joints' names, as in the URDF and MJCF: joint_1..joint_n; of several arms, every arm's
+    in turn, ``arm<a>_joint_i``."""
+    records = _records(_one_or_arms(result))
+    return [arm_prefix(a, len(records)) + j for a, r in enumerate(records) for j in joint_names(r.n_links)]
+
+
 def _columns(result) -> list[str]:
     """The CSV's header: ``time_from_start``; ``joint_i_position`` (an angle) or
     ``joint_i_length`` (a prismatic joint's, MATH.md section 10) for each joint; then
-    ``joint_i_velocity`` or ``joint_i_length_velocity``."""
-    pr = set(result.scenario.arm.prismatic)
-    names = joint_names(result.n_links)
-    kind = ["_length" if i in pr else "" for i in range(len(names))]
+    ``joint_i_velocity`` or ``joint_i_length_velocity`` (of several arms, ``arm<a>_joint_i...``)."""
+    records = _records(_one_or_arms(result))
+    kind = ["_length" if i in set(r.scenario.arm.prismatic) else "" for r in records for i in range(r.n_links)]
+    names = trajectory_joint_names(result)
     return (["time_from_start"] + [f"{j}{k or '_position'}" for j, k in zip(names, kind)]
             + [f"{j}{k}_velocity" for j, k in zip(names, kind)])
 
@@ -294,7 +387,7 @@ def _csv(columns, times, pos, vel) -> str:
 
 def trajectory(result, rate: float = DEFAULT_RATE) -> dict:
     """The run as a ``trajectory_msgs/JointTrajectory``-shaped dict (JSON-ready)."""
-    return _message(joint_names(result.n_links), *sample(result, rate))
+    return _message(trajectory_joint_names(result), *sample(result, rate))
 
 
 def trajectory_csv(result, rate: float = DEFAULT_RATE) -> str:
@@ -307,7 +400,7 @@ def write_trajectory(result, path, rate: float = DEFAULT_RATE, *, progress: bool
     """``path`` (.json, JointTrajectory-shaped) and the same as CSV beside it; both atomic."""
     path = check_trajectory_path(path)
     samples = sample(result, rate, progress=progress)
-    names = joint_names(result.n_links)
+    names = trajectory_joint_names(result)
     csv_path = path.with_suffix(".csv")
     from ..support.strict_json import dumps
     write_text(path, dumps(_message(names, *samples), separators=(",", ":")) + "\n")

@@ -183,6 +183,13 @@ class ArmsResult:
         return animation.animate(self, path, fps=animation.FPS if fps is None else fps,
                                  duration=animation.DURATION if duration is None else duration, **kw)
 
+    def write_trajectory(self, path, rate: float | None = None, *, progress: bool = False):
+        """Every arm's joints as one JointTrajectory-shaped JSON and its CSV (names
+        ``arm<a>_joint_i``, as the URDF and MJCF of several arms); see ``Result.write_trajectory``."""
+        from ..present import export
+        return export.write_trajectory(self, path, export.DEFAULT_RATE if rate is None else rate,
+                                       progress=progress)
+
     def write_summary(self, path) -> None:
         from ..support.strict_json import dumps
         write_text(path, dumps(self.summary(), indent=2) + "\n")

@@ -107,6 +107,7 @@ MESSAGES = {
                          "angles became non-finite or huge (gravity, gains or masses too large for "
                          "`physics.timestep`)"),
     "physics_obstacle_hit": "; but a link hit an obstacle (min clearance {clearance:.3g})",
+    "physics_arms_touched": "; but two arms touched (min arm-to-arm clearance {clearance:.3g})",
     "physics_stall_minimum": "the controller's command vanishes there (a minimum of L_p)",
     "physics_stall_motors": "the arm does not move although commanded: the motors cannot move it",
     # several arms (armnav.run.arms_driver): the composite's sentence, and a failure's culprit
