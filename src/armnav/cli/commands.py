@@ -336,26 +336,20 @@ def _trajectory_targets(args, sc) -> list[Path]:
 def _note_compile(command: str, sc) -> None:
     """Say so, before the work starts, when this command must first compile (once per installation)."""
     from ..support.compile_note import ARMS, ARMS_KERNEL, notice
-    if _is_arms(sc):   # the composite's own compiled math (MATH.md section 11)
+    if sc.n_arms > 1:   # the composite's own compiled math (MATH.md section 11)
         kernel = sc.simulation.method in ("auto", "compiled")
         functions, seconds = ARMS_KERNEL if kernel else ARMS
         notice(command, functions=functions, seconds=seconds)
         return
     from ..integrators import resolve_method
-    notice(command, kernel=resolve_method(sc, sc.simulation.method) == "compiled")
-
-
-def _is_arms(sc) -> bool:
-    from ..scenario.arms import ArmsScenario
-    return isinstance(sc, ArmsScenario)
+    arm = sc.arms[0]   # K = 1 runs the one-chain kernel
+    notice(command, kernel=resolve_method(arm, arm.simulation.method) == "compiled")
 
 
 def one_arm(sc, command: str, what: str):
     """The one-arm scenario a command of one arm works on: the scenario itself, or the arm of a
     one-arm ``[[arms]]`` file (K = 1 has no pair term: it is that arm's own scenario, the same
     results, MATH.md section 11); several arms are a one-line input error, before any work."""
-    if not _is_arms(sc):
-        return sc
     if sc.n_arms == 1:
         return sc.arms[0]
     raise ScenarioError(f"`arms`: armnav {command} {what}; it does not support [[arms]] scenarios of "
@@ -365,7 +359,7 @@ def one_arm(sc, command: str, what: str):
 def _arm_or_arms(sc):
     """The scenario a command that takes K >= 1 arms works on: the arm of a one-arm ``[[arms]]``
     file (K = 1 is that arm's own scenario: the same files, byte for byte), else the scenario."""
-    return sc.arms[0] if _is_arms(sc) and sc.n_arms == 1 else sc
+    return sc.arms[0] if sc.n_arms == 1 else sc
 
 
 def _check_arms_run(sc, args) -> None:
@@ -388,7 +382,7 @@ def cmd_run(args) -> int:
     from ..run.driver import simulate
     _check_run_options(args)
     sc = _override(_load(args.scenario, args), args)
-    if _is_arms(sc):
+    if sc.in_arms_tables:
         _check_arms_run(sc, args)
     else:
         from ..studies.reachability import require_reachable
@@ -533,10 +527,9 @@ def cmd_physics(args) -> int:
     spec = _physics_spec(sc, args.rate)
     sc = _arm_or_arms(sc)
     from ..physics.mjcf import resolve_arm
-    from ..present.export import arms_of
-    for a, one in enumerate(arms_of(sc)):
-        resolve_arm(spec, one, a, len(arms_of(sc)))   # list lengths against each arm
-    if _is_arms(sc):
+    for a, one in enumerate(sc.arms):
+        resolve_arm(spec, one, a, sc.n_arms)   # list lengths against each arm
+    if sc.n_arms > 1:
         _check_arms_run(sc, args)     # every arm's disks in reach, the options as the run sees them
     sc = _with_t_final(sc, args.t_final)
     check_run(sc, spec)

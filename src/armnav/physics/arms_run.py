@@ -61,6 +61,8 @@ class ArmsPhysicsRun(RunFiles):
                    time_to_target=time_to_target, min_margin=float(min_margin), min_arm_clearance=float(arm_gap),
                    arm_clearance_at=where, facts=dict(facts))
 
+    in_arms_tables = True   # the record of an [[arms]] scenario
+
     @property
     def n_arms(self) -> int:
         return len(self.arms)

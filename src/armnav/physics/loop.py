@@ -85,6 +85,18 @@ class PhysicsRun(RunFiles):
     speed_error: np.ndarray | None = None   # (k,) max_i |target_i - speed_i| over each record interval
     stall: dict | None = None
 
+    # the interface of every run of K >= 1 arms (ArmsPhysicsRun too): one arm's run is its own
+    # and only arm record
+    in_arms_tables = False
+
+    @property
+    def n_arms(self) -> int:
+        return 1
+
+    @property
+    def arms(self) -> tuple:
+        return (self,)
+
     @property
     def n_links(self) -> int:
         return self.angles.shape[1]
@@ -186,7 +198,6 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     ScenarioError before any work (and so does a missing mujoco)."""
     from ..scenario.arms import ArmsScenario
     from ..scenario.schema import Scenario
-    from ..present.export import arms_of
     from ..run.driver import simulate
     from .mjcf import resolve_arm
     if not isinstance(scenario, (Scenario, ArmsScenario)):
@@ -194,7 +205,7 @@ def run_physics(scenario, spec: PhysicsSpec | None = None, *, t_final: float | N
     spec = PhysicsSpec() if spec is None else PhysicsSpec.from_table(spec) if isinstance(spec, dict) else spec
     if not isinstance(spec, PhysicsSpec):
         raise TypeError(f"`spec` must be a PhysicsSpec, a [physics] table (dict) or None, got {type(spec).__name__}")
-    arms = arms_of(scenario)
+    arms = scenario.arms
     if len(arms) == 1:   # a one-arm [[arms]] scenario is that arm's own (MATH.md section 11)
         scenario = arms[0]
     phys = [resolve_arm(spec, sc, a, len(arms)) for a, sc in enumerate(arms)]
@@ -230,8 +241,7 @@ class _Plant:
     joints, then arm 2's, ...), and what each arm reports."""
 
     def __init__(self, scenario):
-        from ..present.export import arms_of
-        self.arms = arms_of(scenario)
+            self.arms = scenario.arms
         self.k = len(self.arms)
         if self.k == 1:
             self.ctl = Controller(scenario)

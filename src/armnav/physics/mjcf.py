@@ -54,8 +54,8 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
     torque limits are sized for it; without it the servos take any command (the physics loop
     applies ``[control] max_joint_speed`` itself)."""
     from ..core.chain import BUILTIN_NAMES, require_types
-    from ..present.export import _velocity_limits, arm_prefix, arms_of, per_arm_velocity
-    arms = arms_of(scenario)
+    from ..present.export import _velocity_limits, arm_prefix, per_arm_velocity
+    arms = scenario.arms
     k = len(arms)
     for sc in arms:
         require_types(sc, "the MJCF export and the MuJoCo loop", BUILTIN_NAMES)   # hinge and slide only

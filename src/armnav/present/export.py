@@ -123,12 +123,6 @@ def _link(name, start, length, width, colour, extra=()):
     return lines
 
 
-def arms_of(scenario) -> tuple:
-    """The one-arm scenarios of ``scenario``: its arms (an ``[[arms]]`` file), or itself."""
-    from ..scenario.arms import ArmsScenario
-    return tuple(scenario.arms) if isinstance(scenario, ArmsScenario) else (scenario,)
-
-
 def arm_prefix(a: int, k: int) -> str:
     """What names arm a's (0-based) joints, links and sites among k arms: ``arm<a+1>_``, none
     for one arm (so an ``[[arms]]`` file of one arm exports what its ``[arm]`` file does)."""
@@ -159,7 +153,7 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
     l_max - l_min per second). ``effort`` is a placeholder (N m, a prismatic joint's N).
     """
     from ..core.chain import BUILTIN_NAMES, require_types
-    arms = arms_of(scenario)
+    arms = scenario.arms
     for sc in arms:
         require_types(sc, "the URDF export", BUILTIN_NAMES)   # its frames are written per built-in type
     vels = [_velocity_limits(sc, v) for sc, v in zip(arms, per_arm_velocity(arms, velocity))]
@@ -270,19 +264,8 @@ def _mode_at(switch_times, t: float) -> int:
 
 def _one_or_arms(result):
     """A one-arm ``[[arms]]`` run is its arm's own record (its trajectory that arm's, byte for
-    byte); any other run is itself."""
-    return result.arms[0] if _several(result) and result.n_arms == 1 else result
-
-
-def _records(result) -> list:
-    """The one-arm records of a run: itself, or every arm's (several arms)."""
-    return list(result.arms) if _several(result) else [result]
-
-
-def _several(result) -> bool:
-    """Whether ``result`` is a run of an ``[[arms]]`` scenario (its records under ``arms``)."""
-    from ..scenario.arms import ArmsScenario
-    return isinstance(result.scenario, ArmsScenario)
+    byte); a run of several arms is itself."""
+    return result.arms[0] if result.n_arms == 1 else result
 
 
 def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
@@ -313,7 +296,7 @@ def sample(result, rate: float = DEFAULT_RATE, *, progress: bool = False):
 def _velocity_field(result):
     """``(t, q) -> q'``: the right-hand side the run integrated at time t, in the mode (of several
     arms: the combination of modes) it was in then."""
-    records = _records(result)
+    records = list(result.arms)
     switches = [sorted(r.switch_times) for r in records]
     cache = {}
     if len(records) == 1:
@@ -361,7 +344,7 @@ def _message(names, times, pos, vel) -> dict:
 def trajectory_joint_names(result) -> list[str]:
     """The joints' names, as in the URDF and MJCF: joint_1..joint_n; of several arms, every arm's
     in turn, ``arm<a>_joint_i``."""
-    records = _records(_one_or_arms(result))
+    records = list(result.arms)
     return [arm_prefix(a, len(records)) + j for a, r in enumerate(records) for j in joint_names(r.n_links)]
 
 
@@ -369,7 +352,7 @@ def _columns(result) -> list[str]:
     """The CSV's header: ``time_from_start``; ``joint_i_position`` (an angle) or
     ``joint_i_length`` (a prismatic joint's, MATH.md section 10) for each joint; then
     ``joint_i_velocity`` or ``joint_i_length_velocity`` (of several arms, ``arm<a>_joint_i...``)."""
-    records = _records(_one_or_arms(result))
+    records = list(result.arms)
     kind = ["_length" if i in set(r.scenario.arm.prismatic) else "" for r in records for i in range(r.n_links)]
     names = trajectory_joint_names(result)
     return (["time_from_start"] + [f"{j}{k or '_position'}" for j, k in zip(names, kind)]
