@@ -241,7 +241,7 @@ class _Plant:
     joints, then arm 2's, ...), and what each arm reports."""
 
     def __init__(self, scenario):
-            self.arms = scenario.arms
+        self.arms = scenario.arms
         self.k = len(self.arms)
         if self.k == 1:
             self.ctl = Controller(scenario)
