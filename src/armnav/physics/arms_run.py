@@ -99,7 +99,7 @@ class ArmsPhysicsRun(RunFiles):
         for a, r in enumerate(self.arms):
             f = r.facts
             ttt = r.time_to_target
-            lines += [f"arm {a + 1}:         {r.status}: {r.message}",
+            lines += [f"arm {a + 1}:         {r.status}", f"               {r.message}",
                       f"               time to target {'never' if ttt is None else f'{ttt:.6g}'}; path within "
                       f"{f['path_distance']:.3g} of the kinematic one; max torque {f['max_torque_fraction']:.3g} of "
                       f"the limit; min joint margin {f['min_margin']:.6g}"
