@@ -72,21 +72,25 @@ def corridor():
 
 
 def polygon_world():
+    """A 4-link arm swinging from the right over to a target on the left, past a triangle it
+    presses against (0.17 at the closest, held off by the barrier) and a wall (0.39)."""
     return {
-        "arm": {"base": [0.0, 0.0], "lengths": [1.0, 1.0, 1.0, 1.0], "initial_angles": [0.3, 0.4, 0.4, 0.4],
+        "arm": {"base": [0.0, 0.0], "lengths": [1.0, 1.0, 1.0, 1.0], "initial_angles": [0.1, 0.1, 0.1, 0.1],
                 "angle_limits": [[-3.0, 3.0]] * 4},
-        "target": {"center": [-1.5, 2.0], "radius": 0.1, "eta": 1.0},
+        "target": {"center": [-2.0, 1.0], "radius": 0.1, "eta": 1.0},
         "control": {"xi": 0.01, "gain": 1.0, "tau": 1e-4},
         "simulation": {"t_final": 60.0},
-        "obstacles": [{"polygon": [[1.2, 2.6], [2.0, 2.4], [1.9, 3.2]]},
+        "obstacles": [{"polygon": [[2.0, 1.2], [2.8, 1.0], [2.6, 1.8]]},
                       {"polygon": [[-0.6, 3.3], [0.2, 3.0], [0.1, 3.6], [-0.5, 3.8]], "safety": 0.05},
-                      {"segment": [[-2.5, 0.4], [-0.8, 0.6]]},
-                      {"center": [0.6, 3.6], "radius": 0.2}],
-        "workspace": {"bounds": [[-3.5, 3.5], [-1.0, 4.2]]},
+                      {"segment": [[0.8, 1.6], [1.8, 2.4]]},
+                      {"center": [0.9, 3.3], "radius": 0.2}],
+        "workspace": {"bounds": [[-4.2, 4.2], [-1.0, 4.2]]},
     }
 
 
 def folded_arm():
+    """A 6-link arm curled up, its target deep inside the curl: links 1 and 6 come within 0.036
+    of touching (2 x link radius apart)."""
     return {
         "arm": {"base": [0.0, 0.0], "lengths": [1.0] * 6, "initial_angles": [1.2, 0.9, 0.9, 0.9, 0.9, 0.5],
                 "angle_limits": [[-0.5, 3.6]] + [[-2.9, 2.9]] * 5, "self_collision": True, "link_radius": 0.05},
