@@ -139,6 +139,32 @@ def test_the_report_and_summary_name_the_closest_pair(tmp_path):
     assert summary["clearance_by_kind"]["polygon"]["between"].endswith("and obstacles[1] (polygon)")
     assert summary["min_clearance"] == pytest.approx(min(e["clearance"] for e in summary["clearance_by_kind"].values()))
     assert summary["clearance_kept"] is True
+    [bound] = summary["clearance_bounds"]   # one mode: what the floor certifies, below what was measured
+    assert 0 < bound["bound"] <= bound["measured"] == pytest.approx(closest["safe"])
+
+
+def test_the_floors_certificate_for_the_geometric_barriers_is_sound():
+    """geometry_floor_clearance: at the certified clearance each kind's pair barrier eps beta psi(W)
+    is already >= L, so (psi decreasing) no smaller clearance is possible while L <= lmax."""
+    from armnav.core.clearance import geometry_floor_clearance
+    from armnav.run.model import Geometry
+
+    def psi(w, wc):
+        return (1 - w / wc) ** 3 / w if w < wc else 0.0
+    rho, eps = 0.3, 1e-4
+    for lmax in (1e-3, 1.0, 1e3):
+        for kind, g, beta, r in [
+                ("polygon", Geometry(polygons=(np.eye(3)[:, :2],), polygon_safety=np.array([0.05]),
+                                     polygon_beta=np.array([0.02]), range=rho), 0.02, 0.05),
+                ("wall", Geometry(walls=np.zeros((1, 2, 2)), wall_safety=np.array([0.0]), wall_beta=np.array([0.5]),
+                                  range=rho), 0.5, 0.0),
+                ("self", Geometry(self_collision=True, link_radius=0.01, self_beta=0.01, range=rho), 0.01, 0.02)]:
+            c = geometry_floor_clearance(eps, g, lmax)
+            w, wc = 0.5 * ((r + c) ** 2 - r * r), 0.5 * ((r + rho) ** 2 - r * r)
+            assert c > 0 and (w >= 0.5 * wc * (1 - 1e-12) or eps * beta * psi(w, wc) >= lmax * (1 - 1e-9)), (kind, lmax)
+        box = Geometry(bounds=np.array([[0.0, 1.0], [0.0, 1.0]]), bounds_beta=0.1, range=rho)
+        c = geometry_floor_clearance(eps, box, lmax)
+        assert c >= 0.5 * rho * (1 - 1e-12) or eps * 0.1 * psi(c, rho) >= lmax * (1 - 1e-9)
 
 
 def test_a_disk_only_run_keeps_its_report_and_summary():

@@ -187,14 +187,17 @@ def contact_tolerance(radii) -> float:
     return float(CONTACT * np.min(radii)) if radii.size else 0.0
 
 
-def clearance_bounds(eps, beta, radii, t, mode, lyap, safe, drift=None) -> list:
+def clearance_bounds(eps, beta, radii, t, mode, lyap, safe, drift=None, geometry=None) -> list:
     """Per run of one mode in the samples, the clearance the floor of eq. (8') certifies at
     every instant of it, beside the smallest one measured at the samples: a list of
     ``{"mode", "t_start", "t_end", "bound", "measured"}`` (clearances to the safety disks,
     d - R). The bound is :func:`armnav.core.clearance.floor_clearance` of the largest L the mode can
     have had: its largest sample (dL/dt <= 0 between samples), with a moving obstacle each
-    sample plus the next step's drift dL/dt|_q when that is positive (MATH.md section 8)."""
-    from ..core.clearance import floor_clearance, mode_spans
+    sample plus the next step's drift dL/dt|_q when that is positive (MATH.md section 8).
+    With ``geometry`` (a Model's, MATH.md section 12) the bound is the smallest over the disks
+    and every polygon, wall, the box and the self pairs
+    (:func:`armnav.core.clearance.geometry_floor_clearance`), ``safe`` of every kind."""
+    from ..core.clearance import floor_clearance, geometry_floor_clearance, mode_spans
     lyap = np.asarray(lyap, float)
     out = []
     for a, b in mode_spans(mode):
@@ -203,7 +206,9 @@ def clearance_bounds(eps, beta, radii, t, mode, lyap, safe, drift=None) -> list:
             top[:-1] += np.maximum(0.0, np.asarray(drift, float)[a:b - 1])
         lmax = float(np.max(top)) if np.all(np.isfinite(top)) else float("inf")
         out.append({"mode": int(mode[a]), "t_start": float(t[a]), "t_end": float(t[b - 1]),
-                    "bound": floor_clearance(eps, beta, radii, lmax), "measured": float(np.min(safe[a:b]))})
+                    "bound": min(floor_clearance(eps, beta, radii, lmax),
+                                 geometry_floor_clearance(eps, geometry, lmax) if geometry is not None else np.inf),
+                    "measured": float(np.min(safe[a:b]))})
     return out
 
 
@@ -456,12 +461,17 @@ def assemble(scenario, model, rule, method, pieces, t_eval, switch_times, entrie
     closest, by_kind = None, None
     if model.geometry is not None:   # every kind (MATH.md section 12), the closest pair named
         gap, safe_all, kinds = world_clearances(scenario, model, phi, t)
+        safe_nat_all = safe_all
         if t_eval is not None:
             _, safe_nat_all, kinds_nat = world_clearances(scenario, model, phi_nat, t_nat)
             safe_all = np.concatenate([safe_all, safe_nat_all])
             for kind, e in kinds_nat.items():
                 if e["safe"] < kinds[kind]["safe"]:
                     kinds[kind] = e
+        # what the floor of eq. (8') certifies per mode, every kind (MATH.md section 12)
+        bounds = clearance_bounds(model.math.floor(model), model.obstacle_beta, model.obstacle_radii, t_nat,
+                                  mode_nat, lyap_nat, safe_nat_all, None if drift is None else drift[0] + drift[1],
+                                  geometry=model.geometry)
         clearance = gap
         min_clearance = float(min(np.min(gap), min(e["clearance"] for e in kinds.values())))
         min_safe = float(np.min(safe_all))

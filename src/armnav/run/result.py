@@ -113,8 +113,9 @@ class Result:
         Every link stayed outside every obstacle's safety disk (radius + safety) by more than
         the contact tolerance (1e-6 of the smallest radius + safety; closer is contact).
     clearance_bounds : list of dict or None, default None
-        With obstacles: per run of one mode, the clearance to the safety disks that the floor
-        of the barriers certifies at every instant (MATH.md section 8, eq. 8'), ``bound``,
+        With obstacles: per run of one mode, the clearance to the safety disks (and to the
+        polygons, walls, box and own links of MATH.md section 12) that the floor of the
+        barriers certifies at every instant (MATH.md section 8, eq. 8'), ``bound``,
         beside the smallest measured at the samples, ``measured``; with ``mode``, ``t_start``,
         ``t_end``.
     clearance_closest : dict or None, default None
