@@ -174,15 +174,21 @@ class _Frames:
 
 
 def _limits(result, frames):
-    """The workspace's view: every arm's frames and path, every disk and obstacle, padded."""
+    """The workspace's view: every arm's frames and path, every disk, obstacle, polygon and wall
+    and the workspace box, padded."""
     pts = []
     for r, f in zip(tracks(result), frames):
         sc = r.scenario
         pts += [f.arm.reshape(-1, 2), f.path]
         for d in list(sc.landmarks) + [sc.target]:
             pts.append(np.array(d.center) + np.array([[-d.radius, -d.radius], [d.radius, d.radius]]))
-    for ob in getattr(result.scenario, "obstacles", ()):
+    world = result.scenario
+    for ob in world.obstacles:
         pts.append(np.array(ob.center) + np.array([[-ob.radius, -ob.radius], [ob.radius, ob.radius]]))
+    pts += [np.asarray(pg.vertices, float) for pg in world.polygons]
+    pts += [np.asarray(w.segment, float) for w in world.walls]
+    if world.workspace is not None:
+        pts.append(np.asarray(world.workspace.bounds, float).T)   # its corners (xmin, ymin), (xmax, ymax)
     allp = np.concatenate(pts)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     pad = 0.06 * float(np.max(hi - lo)) + 1e-9
@@ -277,7 +283,7 @@ class Movie:
         from matplotlib.figure import Figure
         from matplotlib.patches import Circle
 
-        from .figures import arm_colour, draw_arm, draw_obstacle_paths, draw_obstacles, draw_scene
+        from .figures import arm_colour, draw_arm, draw_body, draw_obstacle_paths, draw_obstacles, draw_scene, draw_world
 
         self.result, self.warp, self.n_frames = result, warp, n_frames
         self.tracks = tracks(result)
@@ -293,6 +299,7 @@ class Movie:
         # a moving obstacle is drawn frame by frame (below), its path once
         if many:
             draw_obstacles(ax, sc.obstacles, moving=False)
+            draw_world(ax, sc)
         for a, (r, f, c) in enumerate(zip(self.tracks, self.frames, self.colours)):
             if many:
                 draw_scene(ax, r.scenario, colour=c, prefix=f"arm {a + 1} ", obstacles=False)
@@ -331,9 +338,11 @@ class Movie:
         tl.set_xlabel("t", fontsize=8, labelpad=1)
 
         # what moves
-        self._paths, self._arms, self._goals = [], [], []
-        for f, c in zip(self.frames, self.colours):
+        self._paths, self._arms, self._goals, self._bodies = [], [], [], []
+        for r, f, c in zip(self.tracks, self.frames, self.colours):
             self._paths.append(ax.plot([], [], color=c or "tab:green", lw=1.3)[0])
+            # an arm's link_radius: its links' capsules, moving with it (None: r = 0)
+            self._bodies.append(draw_body(ax, f.arm[0], r.scenario.arm.link_radius, c or "k"))
             self._arms.append(draw_arm(ax, f.arm[0], lw=2.0, ms=4, **({"color": c} if c else {}))[0])
             goal = Circle((0, 0), 1, fill=False, lw=1.6, ec="tab:orange")
             ax.add_patch(goal)
@@ -361,13 +370,17 @@ class Movie:
 
     @property
     def moving(self):
-        return (*self._paths, *self._arms, *self._goals, self._label, self._done, self._cursor,
+        return (*self._paths, *self._arms, *self._goals, *(b for b in self._bodies if b is not None),
+                self._label, self._done, self._cursor,
                 *(c for _, parts in self._obstacles for c in parts))
 
     def draw(self, k: int) -> None:
+        from .figures import capsules_path
         lines = []
         for a, (r, f) in enumerate(zip(self.tracks, self.frames)):
             self._arms[a].set_data(f.arm[k][:, 0], f.arm[k][:, 1])
+            if self._bodies[a] is not None:
+                self._bodies[a].set_path(capsules_path(f.arm[k], r.scenario.arm.link_radius))
             self._paths[a].set_data(*f.path[: k * SUBSTEPS + 1].T)
             p = f.mode[k]
             disks = self._disks[a]

@@ -158,6 +158,88 @@ def draw_scene(ax, scenario, *, label=True, colour=None, prefix="", obstacles=Tr
         ax.annotate(prefix + "target", tg.center, xytext=(6, 6), textcoords="offset points", color=tg_colour)
     if obstacles:
         draw_obstacles(ax, getattr(scenario, "obstacles", ()), label=label, moving=moving)
+        draw_world(ax, scenario, label=label)
+
+
+OBSTACLE_GREY = "0.3"
+MAX_LABELLED = 12   # polygons (walls) labelled P1.. (W1..) up to this many: the horn has 2(n - 1) walls
+
+
+def rounded_outline(vertices, r: float, arc: int = 12) -> np.ndarray:
+    """The outline of a convex polygon (V >= 3 vertices, either orientation) or a segment
+    (V = 2) grown by ``r`` >= 0: the Minkowski sum with a disk of radius r, every edge moved out
+    by r along its outward normal and an arc of radius r round every vertex (the set a safety
+    distance or a link radius keeps clear, MATH.md section 12). Counter-clockwise, (V (arc + 1), 2);
+    the vertices themselves (counter-clockwise) when r = 0, a circle for a segment of length 0."""
+    v = np.asarray(vertices, float)
+    if len(v) >= 3:
+        from ..terms.polygons import convex_ccw
+        v = convex_ccw(v)
+    if r <= 0:
+        return v.copy()
+    d = np.roll(v, -1, axis=0) - v                 # edge j: V_j -> V_(j+1)
+    if len(v) == 2 and not np.any(d):               # a point: its disk
+        a = np.linspace(0.0, 2 * np.pi, 2 * arc + 2)[:-1]
+        return v[0] + r * np.c_[np.cos(a), np.sin(a)]
+    normal = np.arctan2(-d[:, 0], d[:, 1])         # the outward normal (d_y, -d_x) of a counter-clockwise edge
+    start = np.roll(normal, 1)                      # at V_j the arc turns from edge j-1's normal to edge j's
+    turn = np.mod(normal - start, 2 * np.pi)        # (0, pi) at a convex vertex, pi at a segment's end
+    s = np.linspace(0.0, 1.0, arc + 1)
+    a = start[:, None] + turn[:, None] * s[None, :]             # (V, arc + 1)
+    return (v[:, None, :] + r * np.stack([np.cos(a), np.sin(a)], axis=-1)).reshape(-1, 2)
+
+
+def capsules_path(points, r: float):
+    """The links of one pose ((n+1, 2) joint positions) as matplotlib Path of n closed
+    capsules of radius r (each link grown by r); every capsule counter-clockwise, so a fill
+    (non-zero winding) covers their union once, overlaps at the joints included."""
+    from matplotlib.path import Path
+    parts, codes = [], []
+    for a, b in zip(points[:-1], points[1:]):
+        ring = rounded_outline(np.array([a, b]), r, arc=8)
+        parts.append(np.vstack([ring, ring[:1]]))
+        codes += [Path.MOVETO] + [Path.LINETO] * (len(ring) - 1) + [Path.CLOSEPOLY]
+    return Path(np.concatenate(parts), codes)
+
+
+def draw_body(ax, points, r: float, colour="k", **kw):
+    """The links' thickness (an arm's ``link_radius`` r > 0) at one pose: their capsules, filled
+    faintly; None when r = 0 (a link is its segment)."""
+    if not r > 0:
+        return None
+    from matplotlib.patches import PathPatch
+    style = {"facecolor": colour, "alpha": 0.18, "lw": 0}
+    style.update(kw)
+    return ax.add_patch(PathPatch(capsules_path(np.asarray(points, float), r), **style))
+
+
+def draw_world(ax, scenario, *, label=True):
+    """What every arm shares beyond the disks (MATH.md section 12): the workspace box (a black
+    outline), convex polygons P1.. (filled grey, as the disks) and walls W1.. (thick grey
+    segments), each with a dashed outline at its safety distance when it has one."""
+    from matplotlib.patches import Polygon as PolygonPatch, Rectangle
+    box = scenario.workspace
+    if box is not None:
+        (x0, x1), (y0, y1) = box.bounds
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="k", lw=1.4, label="workspace box"))
+    polygons, walls = scenario.polygons, scenario.walls
+    for k, pg in enumerate(polygons):
+        v = np.asarray(pg.vertices, float)
+        ax.add_patch(PolygonPatch(v, closed=True, color=OBSTACLE_GREY, alpha=0.6, lw=0))
+        if pg.safety > 0:
+            ax.add_patch(PolygonPatch(rounded_outline(v, pg.safety), closed=True, fill=False, color=OBSTACLE_GREY,
+                                      ls="--", lw=0.8))
+        if label and len(polygons) <= MAX_LABELLED:
+            ax.annotate(f"P{k + 1}", v.mean(axis=0), ha="center", va="center", fontsize=7, color="0.1")
+    for k, wall in enumerate(walls):
+        s = np.asarray(wall.segment, float)
+        ax.plot(s[:, 0], s[:, 1], color=OBSTACLE_GREY, lw=2.5, solid_capstyle="round")
+        if wall.safety > 0:
+            ax.add_patch(PolygonPatch(rounded_outline(s, wall.safety), closed=True, fill=False, color=OBSTACLE_GREY,
+                                      ls="--", lw=0.8))
+        if label and len(walls) <= MAX_LABELLED:
+            ax.annotate(f"W{k + 1}", s.mean(axis=0), xytext=(4, 4), textcoords="offset points", fontsize=7,
+                        color=OBSTACLE_GREY)
 
 
 def draw_obstacles(ax, obstacles, *, label=True, moving=True):
@@ -166,11 +248,11 @@ def draw_obstacles(ax, obstacles, *, label=True, moving=True):
     for k, ob in enumerate(obstacles):
         if getattr(ob, "moving", False) and not moving:
             continue
-        ax.add_patch(Circle(ob.center, ob.radius, color="0.3", alpha=0.6, lw=0))
+        ax.add_patch(Circle(ob.center, ob.radius, color=OBSTACLE_GREY, alpha=0.6, lw=0))
         if getattr(ob, "safety", 0.0) > 0:
-            ax.add_patch(Circle(ob.center, ob.radius + ob.safety, fill=False, color="0.3", ls="--", lw=0.8))
+            ax.add_patch(Circle(ob.center, ob.radius + ob.safety, fill=False, color=OBSTACLE_GREY, ls="--", lw=0.8))
         if label:
-            ax.annotate(f"O{k + 1}", ob.center, xytext=(6, -12), textcoords="offset points", color="0.3")
+            ax.annotate(f"O{k + 1}", ob.center, xytext=(6, -12), textcoords="offset points", color=OBSTACLE_GREY)
 
 
 def draw_obstacle_paths(ax, scenario, t_end: float, times=()) -> None:
@@ -233,7 +315,9 @@ def draw_track(ax, result, idx, shades, labels, *, path_colour="tab:green", path
     (in ``shades``, with ``labels``) and the initial point."""
     ax.plot(*result.scenario.arm.base, "s", color=base_colour, ms=8)
     ax.plot(result.end_effector[:, 0], result.end_effector[:, 1], color=path_colour, lw=1.2, label=path_label)
+    r = result.scenario.arm.link_radius
     for shade, label, i in zip(shades, labels, idx):
+        draw_body(ax, result.joint_positions(i), r, shade)
         draw_arm(ax, result.joint_positions(i), color=shade, alpha=0.85, label=label)
     ax.plot(*result.end_effector[0], "o", color=path_colour, ms=6)
     ax.annotate(ip, result.end_effector[0], xytext=(6, -12), textcoords="offset points")
@@ -279,6 +363,7 @@ def _workspace_arms(result, ax, snapshots):
     lighter earlier, in its own colour."""
     sc = result.scenario
     draw_obstacles(ax, sc.obstacles)
+    draw_world(ax, sc)
     idx = snapshot_indices(result, snapshots)
     draw_obstacle_paths(ax, sc, float(result.t[-1]), [float(result.t[i]) for i in idx])
     for a, r in enumerate(result.arms):

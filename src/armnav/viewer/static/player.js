@@ -10,6 +10,7 @@
   // several arms ([[arms]]): each arm's landmarks, target, path and links in its own colour (as the figures)
   const ARM_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#bcbd22", "#17becf"];
   const armColor = (a) => ARM_COLORS[a % ARM_COLORS.length];
+  const OPTIONAL_TABLES = ["workspace"];   // a table the form shows that a scenario need not have
   const $ = (id) => document.getElementById(id);
   const boot = JSON.parse($("armnav-boot").textContent);
   const EDIT = boot.mode === "viewer";
@@ -64,7 +65,13 @@
                              y0 = Math.min(y0, c[1] - r); y1 = Math.max(y1, c[1] + r); };
     for (const s of scenes()) grow(s.arm.base, sum(s.arm.lengths));
     for (const d of disks()) grow(d.center, d.radius);
-    for (const o of S.scenario.obstacles || []) grow(o.center, o.radius + (o.safety || 0));
+    for (const o of S.scenario.obstacles || []) {
+      const corners = shapeOf(o);   // a polygon's vertices, a wall's ends; null for a disk
+      if (corners) for (const v of corners) grow(v, o.safety || 0);
+      else grow(o.center, o.radius + (o.safety || 0));
+    }
+    const box = boxOf(S.scenario);
+    if (box) { grow([box[0][0], box[1][0]], 0); grow([box[0][1], box[1][1]], 0); }
     const pad = 0.04 * Math.max(x1 - x0, y1 - y0);
     x0 -= pad; x1 += pad; y0 -= pad; y1 += pad;
     const k = Math.min(W / (x1 - x0), H / (y1 - y0));
@@ -82,6 +89,19 @@
   function disks() {
     return scenes().flatMap((s) => [...(s.landmarks || []), s.target]);
   }
+  // an [[obstacles]] table is a disk (center), a convex polygon (polygon) or a wall (segment):
+  // the points of a polygon or a wall, finite [x, y] only (a half-typed edit draws what it can); null for a disk
+  const finitePoint = (v) => Array.isArray(v) && v.length === 2 && v.every(Number.isFinite);
+  const shapeKey = (o) => (Array.isArray(o.polygon) ? "polygon" : Array.isArray(o.segment) ? "segment" : null);
+  function shapeOf(o) {
+    const key = shapeKey(o);
+    return key ? o[key].filter(finitePoint) : null;
+  }
+  // [workspace] bounds = [[xmin, xmax], [ymin, ymax]], or null
+  function boxOf(sc) {
+    const b = sc.workspace && sc.workspace.bounds;
+    return Array.isArray(b) && b.length === 2 && b.every(finitePoint) ? b : null;
+  }
 
   // -- the scene: what the scenario places (rebuilt when objects come or go) ----------------
   function drawScene() {
@@ -94,15 +114,26 @@
     g("run"); g("arm"); const hd = g("handles");
     drawGrid(grid);
     const several = many();
+    const box = svg("rect", { fill: "none", stroke: "#000", "stroke-width": 1.5, "data-testid": "workspace-box" }, obs);
+    S.items.push(() => {   // the workspace box every joint stays inside
+      const b = boxOf(sc);
+      box.style.display = b ? "" : "none";
+      if (!b) return;
+      box.setAttribute("x", sx(b[0][0])); box.setAttribute("y", sy(b[1][1]));
+      box.setAttribute("width", (b[0][1] - b[0][0]) * S.view.k); box.setAttribute("height", (b[1][1] - b[1][0]) * S.view.k);
+    });
+    S.obstacleAt = [];
+    let disk = 0;   // moving disks are placed by their index among the disks (the run's obstacle_centers)
     (sc.obstacles || []).forEach((o, i) => {
+      if (shapeKey(o)) { drawShape(o, i, obs, hd); return; }
+      const d = disk++;
       const safety = svg("circle", { fill: "none", stroke: COLORS.obstacle, "stroke-dasharray": "3 3" }, obs);
       const body = svg("circle", { fill: COLORS.obstacle, "fill-opacity": 0.55, stroke: COLORS.obstacle,
                                    class: "handle", "data-testid": `obstacle-${i + 1}`, "data-path": `obstacles[${i}]` }, hd);
       const label = svg("text", { fill: "#fff", "text-anchor": "middle", "dominant-baseline": "central",
                                   "pointer-events": "none" }, hd);
       label.textContent = `O${i + 1}`;
-      S.obstacleAt = S.obstacleAt || [];
-      S.obstacleAt[i] = (x, y) => {   // a moving obstacle is drawn where it is at the frame's time
+      S.obstacleAt[d] = (x, y) => {   // a moving obstacle is drawn where it is at the frame's time
         for (const c of [body, safety]) { c.setAttribute("cx", sx(x)); c.setAttribute("cy", sy(y)); }
         label.setAttribute("x", sx(x)); label.setAttribute("y", sy(y));
       };
@@ -161,6 +192,34 @@
     if (S.run) drawRun();
   }
 
+  // a polygon (filled, as a disk) or a wall (a thick segment), O<i+1> as in the form, dragged
+  // whole (every vertex, both ends); its safety distance a faint band round it (a stroke of width
+  // 2 x safety with round joins and caps: its outer edge is the grown shape)
+  function drawShape(o, i, under, over) {
+    const key = shapeKey(o), wall = key === "segment", tag = wall ? "polyline" : "polygon";
+    const band = svg(tag, { fill: "none", stroke: COLORS.obstacle, "stroke-opacity": 0.2, "stroke-linejoin": "round",
+                            "stroke-linecap": "round" }, under);
+    const body = svg(tag, wall ? { fill: "none", stroke: COLORS.obstacle, "stroke-width": 6, "stroke-linecap": "round" }
+                               : { fill: COLORS.obstacle, "fill-opacity": 0.55, stroke: COLORS.obstacle, "stroke-linejoin": "round" }, over);
+    body.setAttribute("class", "handle");
+    body.setAttribute("data-testid", `obstacle-${i + 1}`);
+    body.setAttribute("data-path", `obstacles[${i}]`);
+    body.setAttribute("data-kind", wall ? "wall" : "polygon");
+    const label = svg("text", { fill: wall ? COLORS.obstacle : "#fff", "text-anchor": "middle", "dominant-baseline": "central",
+                                "pointer-events": "none" }, over);
+    label.textContent = `O${i + 1}`;
+    S.items.push(() => {
+      const v = shapeOf(o);
+      const points = v.map((p) => `${sx(p[0]).toFixed(1)},${sy(p[1]).toFixed(1)}`).join(" ");
+      body.setAttribute("points", points); band.setAttribute("points", points);
+      band.setAttribute("stroke-width", 2 * (o.safety || 0) * S.view.k);
+      band.style.display = o.safety ? "" : "none";
+      const mid = v.length ? [sum(v.map((p) => p[0])) / v.length, sum(v.map((p) => p[1])) / v.length] : [0, 0];
+      label.setAttribute("x", sx(mid[0]) + (wall ? 10 : 0)); label.setAttribute("y", sy(mid[1]) - (wall ? 10 : 0));
+    });
+    draggable(body, o, `obstacles[${i}]`, key);
+  }
+
   function drawGrid(parent) {
     // light lines every "nice" step of world units, labelled at the edges
     const k = S.view.k, span = W / k;
@@ -215,6 +274,13 @@
       const p0 = rec.end_effector[0];
       svg("circle", { cx: sx(p0[0]), cy: sy(p0[1]), r: 4, fill: path }, g);
       const goal = svg("circle", { id: id("goal"), fill: "none", stroke: COLORS.goal, "stroke-width": 2 }, g);
+      // an arm's link_radius r > 0: its links' thickness, a faint stroke 2r wide (round caps and joins:
+      // the union of the links' capsules)
+      const radius = (several ? (run.scenario.arms[i] || {}).link_radius : run.scenario.arm.link_radius) || 0;
+      const body = radius > 0 ? svg("polyline", { id: id("body"), "data-testid": several ? `arm-${i + 1}-body` : "arm-body",
+                                                  fill: "none", stroke: ink, "stroke-opacity": 0.2,
+                                                  "stroke-width": 2 * radius * S.view.k, "stroke-linejoin": "round",
+                                                  "stroke-linecap": "round" }, a) : null;
       const links = svg("polyline", { id: id("links"), "data-testid": several ? `arm-${i + 1}` : "arm", fill: "none",
                                       stroke: ink, "stroke-width": 3, "stroke-linejoin": "round", "stroke-linecap": "round" }, a);
       const joints = svg("g", { id: id("joints"), fill: "#fff", stroke: ink, "stroke-width": 1.5 }, a);
@@ -222,7 +288,7 @@
       const r = n > 60 ? 0 : 3;
       for (let j = 0; j <= n; j++) if (r) svg("circle", { r: j === n ? 4 : r, fill: j === n ? ink : "#fff" }, joints);
       const disksOf = (rec.scenario || run.scenario);
-      return { rec, done, goal, links, joints, disks: (disksOf.landmarks || []).concat([disksOf.target]) };
+      return { rec, done, goal, body, links, joints, disks: (disksOf.landmarks || []).concat([disksOf.target]) };
     });
     S.frame = Math.round(S.u * (run.frames - 1));
     const slider = $("slider");
@@ -266,6 +332,7 @@
     for (const d of S.drawn) {
       const flat = d.rec.joint_positions[k];
       d.links.setAttribute("points", pts(flat, 0, flat.length));
+      if (d.body) d.body.setAttribute("points", d.links.getAttribute("points"));
       const joints = d.joints.children;
       for (let i = 0; i < joints.length; i++) {
         joints[i].setAttribute("cx", sx(flat[2 * i])); joints[i].setAttribute("cy", sy(flat[2 * i + 1]));
@@ -414,8 +481,17 @@
   function setPath(path, value) {
     const parts = path.split(".");
     const key = parts.pop();
+    // an optional table the scenario has not got yet ([workspace]) comes with its first key, and
+    // goes with its last
+    if (parts.length === 1 && !/\[/.test(parts[0]) && S.scenario[parts[0]] === undefined) {
+      if (value === undefined) return;
+      S.scenario[parts[0]] = {};
+    }
     const obj = getPath(parts.join("."));
     if (value === undefined) delete obj[key]; else obj[key] = value;
+    if (parts.length === 1 && value === undefined && !Object.keys(obj).length && OPTIONAL_TABLES.includes(parts[0])) {
+      delete S.scenario[parts[0]];
+    }
   }
 
   function draggable(node, obj, label, key = "center") {
@@ -423,24 +499,25 @@
     node.addEventListener("pointerdown", (ev) => {
       ev.preventDefault();
       node.setPointerCapture(ev.pointerId);
-      const p = toWorld(ev);
-      S.dragging = { node, dx: obj[key][0] - p[0], dy: obj[key][1] - p[1], moved: false };
+      S.dragging = { node, from: toWorld(ev), start: JSON.parse(JSON.stringify(obj[key])), moved: false };
       pause();
     });
     node.addEventListener("pointermove", (ev) => {
       const dr = S.dragging;
       if (!dr || dr.node !== node) return;
-      const p = toWorld(ev);
-      obj[key] = [round3(p[0] + dr.dx), round3(p[1] + dr.dy)];
+      const p = toWorld(ev), dx = p[0] - dr.from[0], dy = p[1] - dr.from[1];
+      // a centre or a base is one [x, y]; a polygon's vertices and a wall's ends move together
+      const shift = (v) => (Array.isArray(v[0]) ? v.map(shift) : [round3(v[0] + dx), round3(v[1] + dy)]);
+      obj[key] = shift(dr.start);
       dr.moved = true;
       updateScene();
-      if (S.live) { S.edited = { handle: node, label }; schedule(60); }
+      if (S.live) { S.edited = { handle: node, label, key }; schedule(60); }
     });
     const end = () => {
       const dr = S.dragging;
       if (!dr || dr.node !== node) return;
       S.dragging = null;
-      if (dr.moved) { S.edited = { handle: node, label }; rerun(); }
+      if (dr.moved) { S.edited = { handle: node, label, key }; rerun(); }
     };
     node.addEventListener("pointerup", end);
     node.addEventListener("pointercancel", end);
@@ -479,7 +556,7 @@
       const v = spec.kind === "bool" ? input.checked : parseValue(spec, input.value);
       setPath(path, v);
       S.edited = { input, err, label: path };
-      if (/center$|base$|radius$|safety$/.test(path)) updateScene();
+      if (/center$|base$|radius$|safety$|polygon$|segment$|bounds$/.test(path)) updateScene();
       rerun();
     };
     input.addEventListener("change", commit);
@@ -498,15 +575,19 @@
     const items = (name, list, title, canRemove, onAdd, { parent = ed, where = "", tag = "" } = {}) => {
       const fs = html("fieldset", {}, html("legend", { text: title }));
       const one = name === "landmarks" ? "landmark" : "obstacle", errId = `${tag}error-${name}`;
-      list.forEach((_, i) => {
+      list.forEach((item, i) => {
         const path = name === "target" ? where + "target" : `${where}${name}[${i}]`;
-        const head = html("div", { class: "item-head" }, html("span", { text: name === "target" ? "target" : `${one} ${i + 1}` }));
+        // an obstacle that is a polygon or a wall has that kind's keys (armnav.viewer.form)
+        const kind = name === "obstacles" ? { polygon: "polygons", segment: "walls" }[shapeKey(item)] : null;
+        const specs = (kind && sch.items[kind]) || sch.items[name];
+        const what = kind ? ` (${kind === "walls" ? "wall" : "polygon"})` : "";
+        const head = html("div", { class: "item-head" }, html("span", { text: name === "target" ? "target" : `${one} ${i + 1}${what}` }));
         if (canRemove) {
           head.append(html("button", { type: "button", class: "small", "data-testid": `${tag}remove-${one}-${i + 1}`,
                                        text: "remove", onclick: () => { list.splice(i, 1); S.edited = { label: path, errId }; refresh(); } }));
         }
         const box = html("div", { class: "item" }, head);
-        for (const spec of sch.items[name]) box.append(fieldRow(spec, `${path}.${spec.key}`));
+        for (const spec of specs) box.append(fieldRow(spec, `${path}.${spec.key}`));
         fs.append(box);
       });
       const fsErr = html("div", { class: "error", "data-testid": errId });
@@ -544,7 +625,8 @@
       });
       armsFieldset(ed);
       items("obstacles", sc.obstacles, "Obstacles", true, addObstacle);
-      tables([["control", sch.arms.control], ["simulation", sch.tables.simulation]]);
+      tables([["control", sch.arms.control], ["simulation", sch.tables.simulation]]
+        .concat(sch.tables.workspace ? [["workspace", sch.tables.workspace]] : []));
     } else {
       sc.landmarks = sc.landmarks || [];
       items("landmarks", sc.landmarks, "Landmarks (in visiting order)", true, () => addLandmark(0));
@@ -699,7 +781,7 @@
       box.hidden = false;
       box.style.left = Math.min(hb.right - cb.left + 6, cb.width - 260) + "px";
       box.style.top = Math.max(0, hb.top - cb.top - 4) + "px";
-      const row = S.inputs.get(edited.label + (/^arm$|^arms\[\d+\]$/.test(edited.label) ? ".base" : ".center"));
+      const row = S.inputs.get(`${edited.label}.${edited.key}`);
       if (row) row.classList.add("invalid");
     } else if (edited && errorLine(edited)) {
       errorLine(edited).textContent = message;
