@@ -766,3 +766,62 @@ def test_add_arm_keeps_clear_of_obstacles_and_says_when_it_cannot(paper, monkeyp
     bad["control"]["gain"] = "abc"
     with pytest.raises(armnav.ScenarioError, match=r"^`control.gain` must be a number"):
         add_arm(bad)
+
+
+# -- issue 26's geometry: polygons, walls, the workspace box, the links' radius ------------------
+
+def world(sc):
+    """The paper's example with a polygon near the arm's way to the target (its safety 0.2), a wall
+    and the workspace box, the links 0.3 thick (MATH.md section 12)."""
+    from dataclasses import replace
+    return sc.replace(arm=replace(sc.arm, link_radius=0.3),
+                      polygons=(armnav.Polygon([(-4.0, 18.0), (-1.0, 18.0), (-1.0, 21.0), (-4.0, 21.0)], safety=0.2),),
+                      walls=(armnav.Wall([(-30.0, 0.0), (-25.0, 10.0)]),),
+                      workspace=armnav.Workspace([[-40.0, 40.0], [-10.0, 45.0]]))
+
+
+def test_the_schema_has_the_polygon_wall_and_workspace_keys():
+    sch = form.schema()
+    assert [f["key"] for f in sch["items"]["polygons"]][0] == "polygon"
+    assert {f["key"] for f in sch["items"]["polygons"]} == {"polygon", "beta", "safety"}
+    assert {f["key"] for f in sch["items"]["walls"]} == {"segment", "beta", "safety"}
+    assert {f["key"]: f["required"] for f in sch["tables"]["workspace"]} == {"bounds": True, "beta": False}
+    arm = {f["key"]: f for f in sch["tables"]["arm"]}
+    assert arm["link_radius"]["default"] == 0.0 and arm["self_collision"]["kind"] == "bool"
+    assert arm["angle_limits"]["kind"] == "list" and not arm["link1_limit"]["required"]
+    keys = [f["key"] for f in sch["arms"]["arm"]]
+    assert len(keys) == len(set(keys)) and {"link_radius", "self_collision", "angle_limits"} <= set(keys)
+    disk = {f["key"]: f for f in sch["items"]["obstacles"]}
+    assert disk["radius"]["required"] and "default" not in disk["radius"]
+
+
+@pytest.mark.slow   # the server starts its worker, a fresh Python; the geometric terms' kernel compiles there
+@pytest.mark.process
+def test_a_polygon_dragged_is_run_again_where_it_was_dropped(server, paper):
+    """What the page sends when a polygon is dragged (every vertex moved by the drag): the run of
+    the scenario with the polygon there, its JSON carrying the polygons, walls and box to draw."""
+    sc = world(paper)
+    d = as_json(sc.to_dict())
+    status, run = request(server, "api/simulate", {"scenario": d})
+    assert status == 200, run
+    kinds = [next(k for k in ("center", "polygon", "segment") if k in o) for o in run["scenario"]["obstacles"]]
+    assert kinds == ["polygon", "segment"]
+    assert run["scenario"]["obstacles"][0]["polygon"] == [list(v) for v in sc.polygons[0].vertices]
+    assert run["scenario"]["obstacles"][1]["segment"] == [list(v) for v in sc.walls[0].segment]
+    assert run["scenario"]["workspace"]["bounds"] == [[-40.0, 40.0], [-10.0, 45.0]]
+    assert run["scenario"]["arm"]["link_radius"] == 0.3
+    assert from_dict(run["scenario"]) == sc
+    moved = as_json(d)
+    moved["obstacles"][0]["polygon"] = [[x + 2.5, y - 1.0] for x, y in d["obstacles"][0]["polygon"]]
+    status, again = request(server, "api/simulate", {"scenario": moved})
+    assert status == 200, again
+    assert again["scenario"]["obstacles"][0]["polygon"] == moved["obstacles"][0]["polygon"]
+    # run again, not the old run sent back: its barrier is the moved polygon's (L_p differs from t = 0)
+    assert again["lyapunov"][0] != run["lyapunov"][0]
+    direct = armnav.simulate(from_dict(moved))
+    np.testing.assert_allclose(again["lyapunov"][0], direct.lyapunov[0], rtol=1e-4)
+    # dropped onto the arm: refused with the loader's message naming the polygon, the old run kept by the page
+    onto = as_json(d)
+    onto["obstacles"][0]["polygon"] = [[3.0, 3.0], [7.0, 3.0], [7.0, 7.0], [3.0, 7.0]]   # over the base (5, 5)
+    status, err = request(server, "api/simulate", {"scenario": onto})
+    assert status == 422 and "obstacles[0]" in err["error"], err

@@ -464,3 +464,98 @@ def test_bad_arm_edits_show_the_servers_message(view):
     assert int(view.js("document.body.dataset.done")) == done + 2   # the Enter's run and the click's, no third
     assert view.runs() == runs + 2
     assert [e for e in view.errors if "status of 422" not in e] == []   # the browser logs each 422; nothing else
+
+
+# -- issue 26's geometry: polygons, walls, the workspace box, the links' radius ------------------
+
+FIRST_WORLD = 300_000   # ms: the first run among polygons and walls compiles their terms' kernel in the worker
+
+
+def world(sc):
+    """The paper's example with a polygon, a wall and the workspace box, the links 0.3 thick."""
+    from dataclasses import replace
+    return sc.replace(arm=replace(sc.arm, link_radius=0.3),
+                      polygons=(armnav.Polygon([(-4.0, 18.0), (-1.0, 18.0), (-1.0, 21.0), (-4.0, 21.0)], safety=0.2),),
+                      walls=(armnav.Wall([(-30.0, 0.0), (-25.0, 10.0)]),),
+                      workspace=armnav.Workspace([[-40.0, 40.0], [-10.0, 45.0]]))
+
+
+def screen_map(view):
+    """World -> the workspace's SVG coordinates, read off the drawn box (its bounds are known)."""
+    box = view.testid("workspace-box")
+    x, y, w, h = (float(box.get_attribute(a)) for a in ("x", "y", "width", "height"))
+    k = w / 80.0
+    assert h == pytest.approx(55.0 * k)                      # one scale for x and y
+    return k, lambda p: (x + k * (p[0] + 40.0), y + k * (45.0 - p[1]))
+
+
+def svg_points(locator):
+    return [tuple(map(float, p.split(","))) for p in locator.get_attribute("points").split()]
+
+
+def open_world(view, paper):
+    view.open()
+    runs = view.runs()
+    view.page.evaluate("(sc) => { window.armnav.setScenario(sc); }", json.loads(json.dumps(world(paper).to_dict())))
+    view.wait_runs(runs + 1, FIRST_WORLD)
+    return view
+
+
+def test_polygons_walls_the_box_and_the_links_radius_are_drawn(view, paper):
+    open_world(view, paper)
+    sc = world(paper)
+    k, to_screen = screen_map(view)
+    polygon, wall = view.testid("obstacle-1"), view.testid("obstacle-2")
+    assert polygon.get_attribute("data-kind") == "polygon" and wall.get_attribute("data-kind") == "wall"
+    np.testing.assert_allclose(svg_points(polygon), [to_screen(v) for v in sc.polygons[0].vertices], atol=0.051)
+    np.testing.assert_allclose(svg_points(wall), [to_screen(v) for v in sc.walls[0].segment], atol=0.051)
+    # the links' radius: a stroke 2r wide along the links, moving with them
+    body = view.testid("arm-body")
+    assert float(body.get_attribute("stroke-width")) == pytest.approx(2 * 0.3 * k)
+    assert body.get_attribute("points") == view.arm()
+    view.testid("time-slider").focus()
+    view.page.keyboard.press("Home")
+    assert body.get_attribute("points") == view.arm()
+    # the form: the polygon's and the wall's own keys, the box in [workspace]
+    assert view.testid("field-obstacles[0].polygon").count() == 1 and view.testid("field-obstacles[0].radius").count() == 0
+    assert view.testid("field-obstacles[1].segment").count() == 1
+    assert json.loads(view.testid("field-workspace.bounds").input_value()) == [[-40.0, 40.0], [-10.0, 45.0]]
+    assert view.errors == []
+
+
+def test_dragging_a_polygon_moves_every_vertex_and_reruns(view, paper):
+    open_world(view, paper)
+    sc = world(paper)
+    k, _ = screen_map(view)
+    runs = view.runs()
+    view.drag("obstacle-1", 40, -30)          # right and up on screen: x larger, y larger
+    view.wait_runs(runs + 1)
+    moved = view.js("window.armnav.scenario.obstacles[0].polygon")
+    shift = np.array(moved) - np.array(sc.polygons[0].vertices)
+    np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape), atol=1.5e-3)   # rigidly (round3)
+    np.testing.assert_allclose(shift[0], [40 / k, 30 / k], rtol=0.05)
+    run = view.js("window.armnav.run")
+    assert run["scenario"]["obstacles"][0]["polygon"] == moved               # the server ran the moved polygon
+    assert json.loads(view.testid("field-obstacles[0].polygon").input_value()) == moved
+    # a wall drags whole too
+    view.drag("obstacle-2", -20, 0)
+    view.wait_runs(runs + 2)
+    ends = np.array(view.js("window.armnav.run.scenario.obstacles[1].segment")) - np.array(sc.walls[0].segment)
+    np.testing.assert_allclose(ends, [[-20 / k, 0.0]] * 2, atol=0.002 + 0.05 * 20 / k)
+    assert view.errors == []
+
+
+def test_a_report_draws_the_world(browser, view, paper, tmp_path):
+    """report.html of a run among polygons and walls (the viewer's run, inlined as a report)."""
+    from armnav.viewer.page import render
+    open_world(view, paper)
+    run = view.js("window.armnav.run")
+    path = tmp_path / "report.html"
+    path.write_text(render("report", run=run))
+    page = browser.new_page(viewport={"width": 1200, "height": 900})
+    report = Page(page, path.as_uri()).open()
+    assert report.testid("obstacle-1").get_attribute("data-kind") == "polygon"
+    assert report.testid("obstacle-2").get_attribute("data-kind") == "wall"
+    assert report.testid("workspace-box").is_visible() and report.testid("arm-body").count() == 1
+    assert report.errors == []
+    page.close()

@@ -14,9 +14,13 @@ from dataclasses import MISSING, fields
 from ..scenario import parser as P, schema as S
 
 # table -> (its dataclass, the loader's name for its keys)
-TABLES = {"arm": (S.Arm, "arm"), "control": (S.Control, "control"), "simulation": (S.Simulation, "simulation")}
+TABLES = {"arm": (S.Arm, "arm"), "control": (S.Control, "control"), "simulation": (S.Simulation, "simulation"),
+          "workspace": (S.Workspace, "workspace")}
 ITEMS = {"landmarks": (S.Landmark, "landmarks"), "target": (S.Landmark, "target"),
          "obstacles": (S.Obstacle, "obstacles")}
+# the other kinds of an [[obstacles]] table (MATH.md section 12): the key that makes the table one,
+# the dataclass field that holds it, and the keys every kind has
+SHAPES = {"polygons": (S.Polygon, "polygon", "vertices"), "walls": (S.Wall, "segment", "segment")}
 # a string field's allowed values: the name of the tuple in armnav.scenario.schema that holds them
 _CHOICES = {"switching": "SWITCHING_RULES", "method": "METHODS", "attractor": "ATTRACTORS"}
 
@@ -61,14 +65,23 @@ def _keys(cls, kind: str) -> list[dict]:
     return out
 
 
+def _shape_keys(cls, key: str, field_name: str) -> list[dict]:
+    """The keys of a polygon's (a wall's) [[obstacles]] table: ``polygon`` (``segment``), required,
+    then what it shares with a disk (``beta``, ``safety``), from the dataclass."""
+    out = [{"key": key, "kind": "list", "required": True}]
+    for f in fields(cls):
+        if f.name != field_name and f.name in P._OPTIONAL["obstacles"]:
+            out.append({"key": f.name, "kind": _kind(f.type), "required": False, "default": _default(f)})
+    return out
+
+
 def arms_schema() -> dict:
     """The fields of a scenario of several arms beyond the one-arm ones: ``arm`` (one
     ``[[arms]]`` table's keys: ``[arm]``'s, ``link_radius`` and ``gain``) and ``control`` (the
     shared ``[control]`` keys that differ: ``arm_beta`` added, ``gain`` optional)."""
     from ..scenario.arms import ARM_KEYS, DEFAULT_ARM_BETA
-    arm = [f for f in _keys(S.Arm, "arm") if f["key"] in ARM_KEYS - {"angle_unit"}]
-    arm += [{"key": "link_radius", "kind": "number", "required": False, "default": 0.0},
-            {"key": "gain", "kind": "number-or-list", "required": False, "default": None}]
+    arm = [f for f in _keys(S.Arm, "arm") if f["key"] in ARM_KEYS - {"angle_unit"}]   # link_radius among them
+    arm.append({"key": "gain", "kind": "number-or-list", "required": False, "default": None})
     control = [dict(f, required=False, default=None) if f["key"] == "gain" else f for f in _keys(S.Control, "control")]
     control.append({"key": "arm_beta", "kind": "number", "required": False, "default": DEFAULT_ARM_BETA})
     return {"arm": arm, "control": control}
@@ -77,8 +90,14 @@ def arms_schema() -> dict:
 def schema() -> dict:
     """``{"tables": {name: [field, ...]}, "items": {name: [field, ...]}, "arms": {...}}``; a
     field is ``{"key", "kind", "required", "default"?, "choices"?}``. Tables are ``[arm]``,
-    ``[control]``, ``[simulation]``; items are one landmark, the target, one obstacle; ``arms``
-    is :func:`arms_schema` (a scenario of several arms)."""
+    ``[control]``, ``[simulation]``, ``[workspace]``; items are one landmark, the target, one
+    obstacle (a disk) and, as ``polygons`` and ``walls``, an [[obstacles]] table that is a polygon
+    or a wall; ``arms`` is :func:`arms_schema` (a scenario of several arms)."""
+    items = {name: _keys(cls, kind) for name, (cls, kind) in ITEMS.items()}
+    for spec in items["obstacles"]:   # a disk's radius: the loader requires it of a disk (only)
+        if spec["key"] == "radius":
+            spec["required"] = True
+            spec.pop("default", None)
+    items.update({name: _shape_keys(*shape) for name, shape in SHAPES.items()})
     return {"tables": {name: _keys(cls, kind) for name, (cls, kind) in TABLES.items()},
-            "items": {name: _keys(cls, kind) for name, (cls, kind) in ITEMS.items()},
-            "arms": arms_schema()}
+            "items": items, "arms": arms_schema()}
