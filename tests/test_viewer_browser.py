@@ -559,3 +559,23 @@ def test_a_report_draws_the_world(browser, view, paper, tmp_path):
     assert report.testid("workspace-box").is_visible() and report.testid("arm-body").count() == 1
     assert report.errors == []
     page.close()
+
+
+def test_add_a_polygon_and_a_wall_and_remove_them(view, paper):
+    open_world(view, paper)
+    runs = view.runs()
+    view.testid("add-polygon").click()
+    view.wait_runs(runs + 1, FIRST_WORLD)     # placed clear of the arm, inside the box: a good run
+    added = view.js("window.armnav.run.scenario.obstacles")
+    assert [next(k for k in ("center", "polygon", "segment") if k in o) for o in added] == ["polygon", "polygon", "segment"]
+    assert view.testid("obstacle-3").get_attribute("data-kind") == "polygon"   # the page's list: the new one last
+    view.testid("add-wall").click()
+    view.wait_runs(runs + 2)
+    assert view.testid("obstacle-4").get_attribute("data-kind") == "wall"
+    assert len(view.js("window.armnav.run.scenario.obstacles")) == 4
+    view.testid("remove-obstacle-4").click()
+    view.wait_runs(runs + 3)
+    view.testid("remove-obstacle-3").click()
+    view.wait_runs(runs + 4)
+    assert view.testid("obstacle-3").count() == 0 and len(view.js("window.armnav.run.scenario.obstacles")) == 2
+    assert view.errors == []

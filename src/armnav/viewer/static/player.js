@@ -591,9 +591,12 @@
         fs.append(box);
       });
       const fsErr = html("div", { class: "error", "data-testid": errId });
+      const add = (testid, text, kind) => html("button", { type: "button", "data-testid": testid, text,
+        onclick: () => { onAdd(kind); S.edited = { label: where + name, errId }; refresh(); } });
       if (onAdd) fs.append(html("div", { class: "buttons" },
-        html("button", { type: "button", "data-testid": `${tag}add-${one}`, text: `add ${name === "landmarks" ? "a landmark" : "an obstacle"}`,
-                         onclick: () => { onAdd(); S.edited = { label: where + name, errId }; refresh(); } })));
+        add(`${tag}add-${one}`, `add ${name === "landmarks" ? "a landmark" : "an obstacle"}`, "disk"),
+        name === "obstacles" ? add("add-polygon", "add a polygon", "polygon") : null,
+        name === "obstacles" ? add("add-wall", "add a wall", "segment") : null));
       fs.append(fsErr);
       parent.append(fs);
     };
@@ -682,26 +685,32 @@
     const like = lms.length ? lms[lms.length - 1] : one.target;
     lms.push({ center: [round3((from[0] + to[0]) / 2), round3((from[1] + to[1]) / 2)], radius: like.radius, eta: like.eta });
   }
-  function addObstacle() {
-    // in some arm's reach, as far as possible from every arm at the start and from every disk's centre
-    const sc = S.scenario, avoid = [];
+  function addObstacle(kind = "disk") {
+    // in some arm's reach (and inside the workspace box), as far as possible from every arm at the
+    // start, every disk's centre and every obstacle; a disk, or a square polygon or a wall of its size
+    const sc = S.scenario, avoid = [], box = boxOf(sc);
     scenes().forEach((one, a) => {
       const rec = recordOf(a);
       if (rec) { const f = rec.joint_positions[0]; for (let i = 0; i < f.length; i += 2) avoid.push([f[i], f[i + 1]]); }
       else avoid.push(one.arm.base);
     });
     for (const d of disks()) avoid.push(d.center);
-    for (const o of sc.obstacles) avoid.push(o.center);
+    for (const o of sc.obstacles) { const v = shapeOf(o); if (v) avoid.push(...v); else if (finitePoint(o.center)) avoid.push(o.center); }
     let best = null, bestD = -1, bestL = 0;
     for (const one of scenes()) {
       const L = sum(one.arm.lengths), b = one.arm.base;
       for (let r = 0.3; r <= 0.8; r += 0.1) for (let a = 0; a < 2 * Math.PI; a += Math.PI / 12) {
         const p = [b[0] + r * L * Math.cos(a), b[1] + r * L * Math.sin(a)];
+        if (box && !(p[0] > box[0][0] && p[0] < box[0][1] && p[1] > box[1][0] && p[1] < box[1][1])) continue;
         const dmin = Math.min(...avoid.map((q) => Math.hypot(p[0] - q[0], p[1] - q[1])));
         if (dmin > bestD) { bestD = dmin; best = p; bestL = L; }
       }
     }
-    sc.obstacles.push({ center: [round3(best[0]), round3(best[1])], radius: round3(Math.min(0.05 * bestL, bestD / 3)) });
+    if (!best) { best = scenes()[0].arm.base; bestD = 0; bestL = sum(scenes()[0].arm.lengths); }   // no room: the server says so
+    const s = round3(Math.min(0.05 * bestL, bestD / 3)), [x, y] = [round3(best[0]), round3(best[1])];
+    if (kind === "polygon") sc.obstacles.push({ polygon: [[x - s, y - s], [x + s, y - s], [x + s, y + s], [x - s, y + s]].map((v) => v.map(round3)) });
+    else if (kind === "segment") sc.obstacles.push({ segment: [[x - s, y], [x + s, y]].map((v) => v.map(round3)) });
+    else sc.obstacles.push({ center: [x, y], radius: s });
   }
   async function addArm() {
     // the server places the copy of the last arm (armnav.viewer.add_arm): where it starts clear of
