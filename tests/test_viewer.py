@@ -816,10 +816,9 @@ def test_a_polygon_dragged_is_run_again_where_it_was_dropped(server, paper):
     status, again = request(server, "api/simulate", {"scenario": moved})
     assert status == 200, again
     assert again["scenario"]["obstacles"][0]["polygon"] == moved["obstacles"][0]["polygon"]
-    # run again, not the old run sent back: its barrier is the moved polygon's (L_p differs from t = 0)
-    assert again["lyapunov"][0] != run["lyapunov"][0]
-    direct = armnav.simulate(from_dict(moved))
-    np.testing.assert_allclose(again["lyapunov"][0], direct.lyapunov[0], rtol=1e-4)
+    # run again, not the old run sent back: armnav.simulate's run of the moved polygon, which differs
+    assert again["summary"] == as_json(armnav.simulate(from_dict(moved)).summary())
+    assert again["summary"]["final_angles"] != run["summary"]["final_angles"]
     # dropped onto the arm: refused with the loader's message naming the polygon, the old run kept by the page
     onto = as_json(d)
     onto["obstacles"][0]["polygon"] = [[3.0, 3.0], [7.0, 3.0], [7.0, 7.0], [3.0, 7.0]]   # over the base (5, 5)

@@ -527,6 +527,7 @@ def test_dragging_a_polygon_moves_every_vertex_and_reruns(view, paper):
     open_world(view, paper)
     sc = world(paper)
     k, _ = screen_map(view)
+    k *= view.testid("workspace").bounding_box()["width"] / 640   # CSS pixels per world unit (the viewBox is 640 wide)
     runs = view.runs()
     view.drag("obstacle-1", 40, -30)          # right and up on screen: x larger, y larger
     view.wait_runs(runs + 1)

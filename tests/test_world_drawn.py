@@ -65,7 +65,7 @@ def world_artists(ax):
 def same_points(xy, vertices):
     """Whether a closed patch's vertices (matplotlib repeats the first) are ``vertices`` in order."""
     xy = np.asarray(xy, float)
-    if len(xy) == len(vertices) + 1 and np.allclose(xy[0], xy[-1]):
+    if len(xy) == len(vertices) + 1 and len(vertices) > 2 and np.allclose(xy[0], xy[-1]):
         xy = xy[:-1]
     return xy.shape == np.shape(vertices) and np.allclose(xy, vertices, atol=0)
 
@@ -89,7 +89,7 @@ def check_world(ax, sc):
             at["wall"].append(p)
     assert len(at["square"]) == 1 and len(at["wall"]) == 1
     for walls in sc.walls:
-        assert sum(np.allclose(line.get_xydata(), walls.segment, atol=0) for line in lines) == 1, walls
+        assert sum(same_points(line.get_xydata(), walls.segment) for line in lines) == 1, walls
     (x0, x1), (y0, y1) = sc.workspace.bounds
     drawn = [(b.get_x(), b.get_x() + b.get_width(), b.get_y(), b.get_y() + b.get_height()) for b in boxes]
     assert drawn.count((x0, x1, y0, y1)) == 1
