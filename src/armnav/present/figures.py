@@ -116,7 +116,7 @@ def _time_axis(ax, t_end: float):
 def snapshot_indices(result, count: int = 6) -> list[int]:
     """Samples at which to draw the arm: the start, each switch, and spread-out times to the end."""
     t = result.t
-    switches = [s for r in result.arms for s in r.switch_times] if several(result) else list(result.switch_times)
+    switches = [s for r in result.arms for s in r.switch_times]   # every arm's (one arm: its own)
     wanted = [0.0, *switches, t[-1]]
     if t[-1] > 0:
         wanted += list(np.geomspace(max(t[-1] * 1e-3, t[1] if len(t) > 1 else 1e-3), t[-1], count))
