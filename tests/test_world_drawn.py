@@ -13,6 +13,7 @@ import armnav
 matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
 
+from matplotlib.colors import to_rgb  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import PathPatch, Polygon as PolygonPatch, Rectangle  # noqa: E402
 from matplotlib.path import Path  # noqa: E402
@@ -212,3 +213,40 @@ def test_an_animation_of_a_thick_arm_moves_its_capsules(thick):
         check_body(body, movie.frames[0].arm[k], 0.4)
     thin = armnav.simulate(armnav.paper_example(t_final=1.0))
     assert Movie(thin, choose_warp(thin), 4)._bodies == [None]        # r = 0: a link is its segment
+
+
+# -- several arms: the world is shared, each arm's links have their own radius ----------------------
+
+@pytest.fixture(scope="module")
+def two_run():
+    from armnav.scenario.arms import two_arm_example
+    return armnav.simulate(two_arm_example(t_final=2.0))     # links 0.1 thick, both arms
+
+
+def test_several_arms_share_the_world_in_the_figure(two_run):
+    sc = two_run.scenario.replace(
+        polygons=(armnav.Polygon([(6.0, 6.0), (7.0, 6.0), (7.0, 7.0), (6.0, 7.0)], safety=0.5),
+                  armnav.Polygon([(-6.0, 6.0), (-5.0, 6.5), (-6.0, 7.0)])),
+        walls=(armnav.Wall([(-8.0, -8.0), (-7.0, -6.0)], safety=0.3), armnav.Wall([(6.0, -8.0), (8.0, -7.0)])),
+        workspace=armnav.Workspace([[-10.0, 10.0], [-10.0, 10.0]]))
+    fig = Figure()
+    ax = fig.subplots()
+    figures.draw_world(ax, sc)
+    check_world(ax, sc)
+
+
+def test_several_arms_draw_every_arms_links_with_its_radius(two_run):
+    fig = figures.workspace(two_run)
+    bodies = [p for p in fig.axes[0].patches if isinstance(p, PathPatch)]
+    idx = figures.snapshot_indices(two_run)
+    assert len(bodies) == two_run.n_arms * len(idx)
+    for a, r in enumerate(two_run.arms):   # arm by arm, snapshot by snapshot, in its own colour
+        mine = bodies[a * len(idx):(a + 1) * len(idx)]
+        for patch, i in zip(mine, idx):
+            check_body(patch, r.joint_positions(i), r.scenario.arm.link_radius)
+        assert mine[-1].get_facecolor()[:3] == pytest.approx(to_rgb(figures.arm_colour(a)))   # the last pose: its colour
+    movie = Movie(two_run, choose_warp(two_run), 6)
+    assert len(movie._bodies) == 2 and all(b in movie.moving for b in movie._bodies)
+    movie.draw(5)
+    for body, f, r in zip(movie._bodies, movie.frames, two_run.arms):
+        check_body(body, f.arm[5], 0.1)
