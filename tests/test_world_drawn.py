@@ -190,8 +190,11 @@ def world_run(paper):
 
 @pytest.mark.slow   # the kernel with the geometric terms compiles (~1 min of CPU, once per cache)
 def test_a_run_among_polygons_and_walls_draws_them_in_every_figure_and_frame(world_run):
+    from test_figure_layout import layout_problems
     sc = world_run.scenario
-    check_world(figures.workspace(world_run).axes[0], sc)
+    fig = figures.workspace(world_run)
+    check_world(fig.axes[0], sc)
+    assert layout_problems(fig) == []        # the box and the labels fit, the legend hides none of them
     movie = Movie(world_run, choose_warp(world_run), 12)
     ax = movie.axes[0]
     check_world(ax, sc)

@@ -223,15 +223,20 @@
   function drawGrid(parent) {
     // light lines every "nice" step of world units, labelled at the edges
     const k = S.view.k, span = W / k;
-    const step = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000].find((s) => span / s <= 12) || 10 ** Math.ceil(Math.log10(span / 10));
+    // (tenths and hundredths too: OMPL's problems live in a box 1.25 wide)
+    const step = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000].find((s) => span / s <= 12) ||
+                 10 ** Math.ceil(Math.log10(span / 10));
+    const label = (v) => String(Number(v.toFixed(6)));   // 0.30000000000000004 is 0.3
     const xw0 = -S.view.ox / k, xw1 = (W - S.view.ox) / k, yw0 = (S.view.oy - H) / k, yw1 = S.view.oy / k;
-    for (let x = Math.ceil(xw0 / step) * step; x <= xw1; x += step) {
+    for (let i = Math.ceil(xw0 / step); i * step <= xw1; i++) {   // integer counts: no drift in the steps
+      const x = i * step;
       svg("line", { x1: sx(x), x2: sx(x), y1: 0, y2: H, stroke: "#eee" }, parent);
-      svg("text", { x: sx(x) + 2, y: H - 3, fill: "#aaa" }, parent).textContent = String(x);
+      svg("text", { x: sx(x) + 2, y: H - 3, fill: "#aaa" }, parent).textContent = label(x);
     }
-    for (let y = Math.ceil(yw0 / step) * step; y <= yw1; y += step) {
+    for (let i = Math.ceil(yw0 / step); i * step <= yw1; i++) {
+      const y = i * step;
       svg("line", { y1: sy(y), y2: sy(y), x1: 0, x2: W, stroke: "#eee" }, parent);
-      svg("text", { x: 2, y: sy(y) - 2, fill: "#aaa" }, parent).textContent = String(y);
+      svg("text", { x: 2, y: sy(y) - 2, fill: "#aaa" }, parent).textContent = label(y);
     }
   }
 
