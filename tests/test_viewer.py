@@ -564,6 +564,30 @@ def test_the_budget_counts_the_run_not_the_compile():
         wk.stop()
 
 
+@pytest.mark.slow   # two moments of runs, the geometric terms' kernel loaded
+def test_the_worker_prepares_the_geometric_terms_apart_from_the_disks(monkeypatch):
+    """A polygon, a wall, the workspace box, self-collision or joint ranges (MATH.md section 12)
+    take compiled code of their own (the geometric terms' kernel): the worker compiles it over a
+    moment before the budgeted run even when a scenario with disks was prepared already (a 10 s
+    budget stopped the first polygon's run while its kernel compiled)."""
+    from dataclasses import replace
+
+    from armnav.viewer import worker as w
+    monkeypatch.setattr(w, "_PREPARED", set())
+    sc = armnav.paper_example(t_final=0.5)
+    disk = sc.replace(obstacles=(armnav.Obstacle(center=(22.0, 4.0), radius=0.7),))
+    worlds = [sc.replace(polygons=(armnav.Polygon([(-4.0, 18.0), (-1.0, 18.0), (-1.0, 21.0)]),)),
+              sc.replace(walls=(armnav.Wall([(-30.0, 0.0), (-25.0, 10.0)]),)),
+              sc.replace(workspace=armnav.Workspace([[-40.0, 40.0], [-10.0, 45.0]])),
+              sc.replace(arm=replace(sc.arm, self_collision=True))]
+    keys = {w._paths(as_json(s.to_dict())) for s in [disk, *worlds]}
+    assert len(keys) == 5
+    w._prepare({"kind": "simulate", "scenario": as_json(disk.to_dict())})
+    assert len(w._PREPARED) == 1
+    w._prepare({"kind": "simulate", "scenario": as_json(worlds[0].to_dict())})
+    assert len(w._PREPARED) == 2             # prepared (answered over a moment), not taken for the disk's
+
+
 # -- hostile requests and the server's own edges ----------------------------------------------
 
 @pytest.mark.parametrize("depth", [20, 480, 985])

@@ -92,11 +92,17 @@ _PREPARED: set = set()   # the compiled paths (see _paths) this process has answ
 
 def _paths(data) -> tuple | None:
     """What decides which compiled code an answer takes (numba compiles per type, so not the
-    sizes): obstacles or none, scalar or per-joint gains, time constants and speed limits, the
-    attractor, the rule, the method. None when ``data`` is not tables (prepare then anyway)."""
+    sizes): the kinds of obstacle (disks; polygons and walls, whose terms are a kernel of their
+    own, MATH.md section 12), the workspace box, an arm's self-collision and joint ranges,
+    scalar or per-joint gains, time constants and speed limits, the attractor, the rule, the
+    method. None when ``data`` is not tables (prepare then anyway)."""
     try:
         ctl, sim = data.get("control", {}), data.get("simulation", {})
-        return (bool(data.get("arms")), bool(data.get("obstacles")), bool(data.get("landmarks")),
+        kinds = sorted({"disk" if "center" in o or "path" in o else next((k for k in ("polygon", "segment") if k in o), "?")
+                        for o in data.get("obstacles") or ()})
+        arms = data.get("arms") or [data.get("arm") or {}]
+        return (bool(data.get("arms")), tuple(kinds), bool(data.get("workspace")), bool(data.get("landmarks")),
+                any(bool(a.get("self_collision")) for a in arms), any("angle_limits" in a for a in arms),
                 *(type(ctl.get(k)).__name__ for k in ("gain", "tau", "max_joint_speed")),
                 *(repr(ctl.get(k)) for k in ("attractor", "switching")), repr(sim.get("method")))
     except (AttributeError, TypeError):
