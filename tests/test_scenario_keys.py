@@ -314,13 +314,16 @@ def test_the_geometric_terms_see_the_scenarios_polygons():
     assert values[k] > 0
 
 
-def test_several_arms_with_geometry_are_refused_before_any_work():
+def test_several_arms_with_geometry_build_each_arms_geometric_terms():
+    """[[arms]] with a wall and one arm's self_collision run (no refusal since issue 25's
+    composite takes them): every arm's model has the shared wall, its own self_collision flag,
+    and the geometric composite (tests/test_arms_geometry.py runs them)."""
+    from armnav.run.arms_model import ArmsModel
     from armnav.scenario.arms import parse_arms, two_arm_example
     data = two_arm_example(t_final=1.0).to_dict()
     data["obstacles"] = [{"segment": [[1.5, -1.0], [2.0, -0.5]]}]
-    with pytest.raises(armnav.ScenarioError, match=r"^`obstacles\[0\]\.segment`: several arms"):
-        armnav.simulate(parse_arms(data))
-    data.pop("obstacles")
     data["arms"][1]["self_collision"] = True
-    with pytest.raises(armnav.ScenarioError, match=r"^`arms\[1\]\.self_collision`: several arms"):
-        armnav.simulate(parse_arms(data))
+    model = ArmsModel.from_scenario(parse_arms(data))
+    assert [m.geometry.walls.tolist() for m in model.models] == [[[[1.5, -1.0], [2.0, -0.5]]]] * 2
+    assert [m.geometry.self_collision for m in model.models] == [False, True]
+    assert model.math.__name__ == "armnav.terms.composite_geometry"

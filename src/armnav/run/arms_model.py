@@ -10,8 +10,8 @@ from functools import cached_property
 
 import numpy as np
 
-from .model import Model
-from ..terms import MAX_TERMS, composite as _arms
+from .model import Geometry, Model
+from ..terms import GEOMETRY_TERMS, MAX_TERMS, TERMS, composite as _arms
 from ..terms.compose import NPRM, mode_params
 from ..terms.obstacles import moving_mask
 
@@ -27,7 +27,10 @@ class ArmsModel:
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
         models, static, bare = [], [], []
-        _refuse_geometry(sc)
+        if terms is None and any(Geometry.of(one) is not None for one in sc.arms):
+            # one term set for every arm (an arm without self pairs has that term inactive): the
+            # composite compiles one composition per arm, the geometric terms' (MATH.md section 12)
+            terms = GEOMETRY_TERMS
         for a, one in enumerate(sc.arms):
             m = Model.from_scenario(one, terms=terms)
             bare.append(m)
@@ -154,37 +157,38 @@ class ArmsModel:
         found = [m.time_breaks for m in self.models if m.time_breaks is not None]
         return None if not found else np.unique(np.concatenate(found))
 
+    @property
+    def has_geometry(self) -> bool:
+        """Whether the arms' terms are the geometric set (polygons, walls, the box, self pairs)."""
+        return tuple(self.models[0].terms) == GEOMETRY_TERMS
+
+    @cached_property
+    def math(self):
+        """The composite's compiled functions for the arms' term set: ``terms.composite``
+        (TERMS) or ``terms.composite_geometry`` (GEOMETRY_TERMS, MATH.md section 12): the same
+        source, each arm's own composition the one-arm path's."""
+        from ..joints import BUILTIN
+        sets = {tuple(m.terms) for m in self.models}
+        if len(sets) != 1 or sets.pop() not in (TERMS, GEOMETRY_TERMS) \
+                or any(tuple(m.joint_set) != tuple(BUILTIN) for m in self.models):
+            raise NotImplementedError("several arms run with the package's own terms and joint types only")
+        if self.has_geometry:
+            from ..terms import composite_geometry
+            return composite_geometry
+        return _arms
+
     @cached_property
     def kernel(self):
-        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_arms``)."""
-        from ..joints import BUILTIN
-        if any(tuple(m.terms) != tuple(_default_terms()) or tuple(m.joint_set) != tuple(BUILTIN)
-               for m in self.models):
-            raise NotImplementedError("several arms run with the package's own terms and joint types only")
-        from ..integrators import _rodas_composite as _rodas_arms
-        return _rodas_arms
+        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_composite``, or
+        ``_rodas_composite_geometry`` for the geometric term set: disk-only arms compile nothing new)."""
+        if self.math is _arms:
+            from ..integrators import _rodas_composite as _rodas_arms
+            return _rodas_arms
+        from ..integrators import _rodas_composite_geometry
+        return _rodas_composite_geometry
 
 
 def point_name(j: int, n: int) -> str:
     """What point j (0..n) of an n-link arm is, in a sentence: the base, joint j+1, the end effector."""
     return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
 
-
-def _refuse_geometry(sc) -> None:
-    """Several arms run with disks only for now: a polygon, wall, workspace box or an arm's
-    self-collision (MATH.md section 12; their terms are not in the composite) is one line
-    naming its field, before any work."""
-    from ..support.errors import ScenarioError
-    one = sc.arms[0]
-    found = [f"`{p.name}.polygon`" for p in one.polygons] + [f"`{w.name}.segment`" for w in one.walls]
-    if one.workspace is not None:
-        found.append("`workspace.bounds`")
-    found += [f"`arms[{a}].self_collision`" for a, arm in enumerate(sc.arms) if arm.arm.self_collision]
-    if found:
-        raise ScenarioError(f"{found[0]}: several arms ([[arms]]) do not run with polygons, walls, a workspace "
-                            f"box or self-collision yet (one arm does)")
-
-
-def _default_terms():
-    from ..terms import TERMS
-    return TERMS

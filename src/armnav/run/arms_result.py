@@ -17,12 +17,11 @@ import numpy as np
 from ..support.files import write_text
 from ..core.lyapunov import margins_min_many
 from ..core.clearance import distances
-from .outcome import _lyapunov_check, _samples, _step_facts, contact_tolerance, time_drift
+from .outcome import _lyapunov_check, _samples, _step_facts, contact_tolerance, time_drift, world_clearances
 from .result import DenseOutput, Result, _jsonable
 from ..scenario.schema import landmark_label
 from ..support.status import Status, message as _message
 from ..core.switching import disk_gap, target_gap
-from ..terms import composite as _arms
 from .arms_model import point_name as _point_name
 
 LYAPUNOV_RTOL = 1e-6   # as armnav.simulate's
@@ -206,7 +205,7 @@ def arm_clearances(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        gaps[sel], rows[sel] = _arms.arm_gaps_many(np.ascontiguousarray(y[sel]), prm, fixed, jt, tp, toff)
+        gaps[sel], rows[sel] = model.math.arm_gaps_many(np.ascontiguousarray(y[sel]), prm, fixed, jt, tp, toff)
     if model.k < 2 or not len(t):
         return gaps, None
     i = int(np.argmin(gaps))
@@ -216,10 +215,13 @@ def arm_clearances(model, combos, t, y, combo):
 
 
 def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, method, status, message, stall,
-                peak_speed):
+                peak_speed, bare=None):
     """Arm a's one-arm Result on the common times. Its ``lyapunov`` is L_a, whose own check
     (``lyapunov_nonincreasing``, ``lyapunov_max_rise``) is a report only: the proof is on the
-    sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster."""
+    sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster. In a world
+    of polygons, walls, a box or with self-collision (``bare``, its model without the other
+    arms' disks, has ``geometry``) its clearance is to every kind, the closest pair named, as one
+    arm's (:func:`armnav.run.outcome.world_clearances`)."""
     pos = m.chain.positions(q)
     x = pos[:, -1, :]
     margin = margins_min_many(m, q)
@@ -233,6 +235,14 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
         clearance = np.min(d - radius, axis=(1, 2))
         min_clearance = float(np.min(clearance))
         kept = bool(np.min(d - radius - safety) > contact_tolerance(radius + safety))   # closer is contact
+    closest, by_kind = None, None
+    if bare is not None and bare.geometry is not None:
+        from ..terms.obstacles import CONTACT
+        clearance, safe, by_kind = world_clearances(sc, bare, q, np.asarray(t, float))
+        min_clearance = float(np.min(clearance))
+        kept = bool(np.min(safe) > max(contact_tolerance(bare.obstacle_radii), CONTACT * bare.geometry.range))
+        nearest = min(by_kind, key=lambda kind: by_kind[kind]["safe"])
+        closest = {"kind": nearest, **by_kind[nearest]}
     inside = (mode == m.h + 1) & (disk_gap(x.T, m.target, float(m.radii[-1])) <= 0)
     entries = [float(t[i]) for i in np.flatnonzero(inside)[:1]]
     rise = _lyapunov_check(lyap, mode, LYAPUNOV_RTOL)
@@ -242,7 +252,8 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
                   domain_kept=bool(np.min(margin) > 0), lyapunov_nonincreasing=rise <= LYAPUNOV_RTOL,
                   lyapunov_max_rise=rise, lyapunov_tolerance=LYAPUNOV_RTOL, method=method, nfev=0, stall=stall,
                   dense=_ArmDense(dense, lo, hi), max_joint_speed=peak_speed, clearance=clearance,
-                  min_clearance=min_clearance, clearance_kept=kept)
+                  min_clearance=min_clearance, clearance_kept=kept, clearance_closest=closest,
+                  clearance_by_kind=by_kind)
 
 
 def _arm_outcome(sc, m, rule, a, mode_end, x_end, speed_end, v_stall, stall, t_end):
@@ -276,8 +287,8 @@ def _composite_lyapunov(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        lyap[sel], margin[sel] = _arms.arm_values_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]),
-                                                        prm, fixed, jt, tp, toff)
+        lyap[sel], margin[sel] = model.math.arm_values_many(np.ascontiguousarray(t[sel]),
+                                                            np.ascontiguousarray(y[sel]), prm, fixed, jt, tp, toff)
     return lyap, margin
 
 
@@ -300,12 +311,12 @@ def _noise(model, combos, t, y, combo, rtol, atol):
             prm, fixed, jt, tp, toff = model.args(combos[combo[i + 1]])
             q = y[i + 1]
             sc = atol + rtol * np.maximum(np.abs(y[i]), np.abs(q))
-            g = _arms.gradient_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)
+            g = model.math.gradient_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)
             norm = float(np.sqrt(np.sum((sc * g) ** 2)))
             e = np.sqrt(q.size) * sc * sc * g / norm if norm > 0 else sc
-            lq = _arms.value_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)[0]
-            out[r] = max(abs(_arms.value_at(float(t[i + 1]), q + e, prm, fixed, jt, tp, toff)[0] - lq),
-                         abs(_arms.value_at(float(t[i + 1]), q - e, prm, fixed, jt, tp, toff)[0] - lq))
+            lq = model.math.value_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)[0]
+            out[r] = max(abs(model.math.value_at(float(t[i + 1]), q + e, prm, fixed, jt, tp, toff)[0] - lq),
+                         abs(model.math.value_at(float(t[i + 1]), q - e, prm, fixed, jt, tp, toff)[0] - lq))
         return out
     return noise
 
@@ -317,8 +328,8 @@ def _peak_speeds(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        v, margin = _arms.velocities_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]), prm, fixed, jt,
-                                          tp, toff, model.gain, vmax)
+        v, margin = model.math.velocities_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]), prm,
+                                               fixed, jt, tp, toff, model.gain, vmax)
         v = v[margin > 0]
         if len(v):
             peak = np.maximum(peak, [float(np.max(np.abs(va))) for va in model.split(v)])
@@ -328,7 +339,7 @@ def _peak_speeds(model, combos, t, y, combo):
 def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why):
     """(arm index, message) of a failed run: the arm whose margin is the smallest at the end."""
     prm, fixed, jt, tp, toff = model.args(combos[combo_end])
-    lyap, margins = _arms.arm_values_many(np.array([t_end]), y_end[None, :], prm, fixed, jt, tp, toff)
+    lyap, margins = model.math.arm_values_many(np.array([t_end]), y_end[None, :], prm, fixed, jt, tp, toff)
     per = []
     for a, (m, q) in enumerate(zip(model.models, model.split(y_end))):
         per.append(float(np.min(margins_min_many(m, q[None, :]))))
@@ -467,7 +478,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
                                                 t_end)
         records.append(_arm_record(sc, m, rule, a, t, np.ascontiguousarray(y[:, o[a]:o[a + 1]]), mode_a,
                                    per_arm[:, a], switches[a], dense, o[a], o[a + 1], method, status, msg, facts_a,
-                                   peaks[a]))
+                                   peaks[a], model.bare[a]))
     worst = max(range(len(records)), key=lambda a: WORST.index(records[a].status))
     status = records[worst].status
     if status == Status.REACHED:

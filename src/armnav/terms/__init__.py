@@ -193,6 +193,10 @@ def pack(terms, model) -> tuple[np.ndarray, np.ndarray]:
     return (np.concatenate(parts) if parts else np.zeros(0)), np.array(off, np.int64)
 
 
+# the kernel's compiled variants (integrators/, each the kernel's source for another composition)
+_KERNEL_VARIANTS = ("_rodas_composite", "_rodas_geometry", "_rodas_composite_geometry")
+
+
 def _drop_stale_kernel_cache() -> None:
     """numba's disk cache checks only the source file of the function it caches, not the
     functions it calls: the kernel, the composition and the terms (which call the compiled
@@ -204,12 +208,11 @@ def _drop_stale_kernel_cache() -> None:
     here = Path(__file__).parent
     kernel = here.parent / "integrators" / "_rodas_kernel.py"
     sources = (sorted(here.glob("*.py")) + sorted((here.parent / "joints").glob("*.py"))
-               + [kernel, kernel.with_name("_rodas_composite.py"), kernel.with_name("_rodas_geometry.py")])
+               + [kernel] + [kernel.with_name(f"{stem}.py") for stem in _KERNEL_VARIANTS])
     try:
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
         for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel"),
-                             (kernel.parent / "__pycache__", "_rodas_composite"),
-                             (kernel.parent / "__pycache__", "_rodas_geometry")):
+                             *((kernel.parent / "__pycache__", stem) for stem in _KERNEL_VARIANTS)):
             stamp = folder / f"{stem.replace('*', 'all')}.terms-stamp"
             if stamp.is_file() and stamp.read_text() == digest:
                 continue

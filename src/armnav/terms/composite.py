@@ -38,9 +38,14 @@ import math
 import numpy as np
 from numba import njit
 
-from . import MAX_TERMS, TERMS
+from . import MAX_TERMS
 from . import chain_rule as _chain
-from . import compose as _C
+
+# one arm's composition, per arm: compose's (TERMS), or another term set's that the variant
+# executing this source injects (terms.composite_geometry: GEOMETRY_TERMS, MATH.md section 12)
+_C = globals().get("_COMPOSE_ONE")
+if _C is None:
+    from . import compose as _C
 from .obstacles import link_blocks, link_point, segment_disk, set_center, slot
 
 _CACHE = globals().get("_CACHE", True)
@@ -54,7 +59,7 @@ AN, AQ, AP, ATP, ATL, ATO, AREV, ADISK = range(8)
 AMODE = 8
 AB = AMODE + _C.NPRM
 NTOFF = MAX_TERMS + 1
-OBSTACLES = [t.name for t in TERMS].index("obstacles")   # the slot that holds the disks
+OBSTACLES = [t.name for t in _C.TERMS].index("obstacles")   # the slot that holds the disks
 # goal layout: VSTALL as compose's, then per arm (cx, cy, r, sign, 1 if its event switches)
 GHEAD = 5
 GB = 5
