@@ -601,3 +601,29 @@ def test_no_module_asks_whether_a_scenario_has_several_arms_by_its_type():
     found = [f"{p.relative_to(src)}:{i}" for p in src.rglob("*.py")
              for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
     assert not found, found
+
+
+def test_one_arm_and_the_composite_give_the_integrators_one_contract():
+    """Every integrator takes an ``integrators.base.Problem``: one arm's ModeDynamics and the
+    composite's ArmsDynamics both are one (the compiled integrator asks each for its kernel
+    inputs, never which kind it is)."""
+    from armnav.core.closed_loop import ModeDynamics
+    from armnav.integrators import Problem
+    from armnav.run.arms_closed_loop import ArmsDynamics
+    one = armnav.Model.from_scenario(armnav.paper_example())
+    assert isinstance(ModeDynamics(one, 1), Problem)
+    kern, where, fixed, structured, n, timing = ModeDynamics(one, 1).kernel_inputs(
+        [armnav.integrators.Domain()])
+    assert n == one.n and kern is one.kernel and list(where) == [-1, 0, -1]
+    assert all(callable(getattr(ArmsDynamics, name)) for name in
+               ("fun", "jac", "domain_margin", "outside", "jumped", "kernel_inputs"))
+
+    class NoKernel:
+        model = one
+
+        def fun(self, t, y): ...
+        def jac(self, t, y): ...
+        def domain_margin(self, y, t=0.0): ...
+        def outside(self, y, t=0.0): ...
+        def jumped(self, y0, t0, y1, t1): ...
+    assert not isinstance(NoKernel(), Problem)

@@ -41,6 +41,10 @@ class ModeDynamics:
             return dv
         return limited_jacobian(joint_velocity(self.model, self.p, phi, t), dv, self.model.vmax)
 
+    def kernel_inputs(self, events):
+        """What the compiled integrator runs this mode with (``Model.kernel_inputs``)."""
+        return self.model.kernel_inputs(self.p, events)
+
     def margins(self, phi: np.ndarray) -> np.ndarray:
         return joint_margins(self.model, phi)
 

@@ -2,8 +2,9 @@
 
 Contract: a module with ``integrate(problem, t0, y0, t_end, events, options) -> Segment``
 and ``supports(scenario) -> str | None`` (None, or why it cannot run that scenario).
-``problem`` is a :class:`~armnav.core.closed_loop.ModeDynamics` (``fun``, ``jac``, ``model``, ``p``
-and the event quantities); ``events`` is a list of the typed events of :mod:`.base`
+``problem`` is a :class:`~armnav.integrators.base.Problem` (one arm's
+:class:`~armnav.core.closed_loop.ModeDynamics` or the composite's ``ArmsDynamics``: ``fun``, ``jac``,
+``domain_margin``, ``outside``, ``jumped``, ``kernel_inputs``); ``events`` is a list of the typed events of :mod:`.base`
 (:class:`DiskGap`, :class:`Stall`, :class:`Domain`); ``options`` holds ``rtol``, ``atol``
 and ``dt``. The integrator stops at the first terminal event (located by root-finding) or at
 ``t_end``, and returns its steps and a dense output.
@@ -17,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import import_module
 
-from .base import DiskGap, Domain, Event, Segment, Stall
+from .base import DiskGap, Domain, Event, Problem, Segment, Stall
 
 
 @dataclass(frozen=True)
@@ -47,7 +48,7 @@ INTEGRATORS: tuple[Integrator, ...] = (
 BY_NAME = {i.name: i for i in INTEGRATORS}
 METHODS = ("auto",) + tuple(BY_NAME)
 
-__all__ = ["DiskGap", "Domain", "Event", "INTEGRATORS", "Integrator", "METHODS", "Segment", "Stall",
+__all__ = ["DiskGap", "Domain", "Event", "INTEGRATORS", "Integrator", "METHODS", "Problem", "Segment", "Stall",
            "get_integrator", "resolve_method"]
 
 

@@ -11,7 +11,7 @@ evaluates the same quantities in its kernel from the event's fields.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -60,6 +60,34 @@ class Domain:
 
 
 Event = DiskGap | Stall | Domain
+
+
+@runtime_checkable
+class Problem(Protocol):
+    """What a mode's problem gives every integrator: one arm's
+    :class:`~armnav.core.closed_loop.ModeDynamics` and the composite's
+    :class:`~armnav.run.arms_closed_loop.ArmsDynamics` alike (y the stacked joint states)."""
+
+    model: object   # the model the problem is of (a one-arm Model, or the composite's ArmsModel)
+
+    def fun(self, t: float, y: np.ndarray) -> np.ndarray:
+        """dy/dt: the commanded joint velocities (counts an evaluation)."""
+
+    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        """d(dy/dt)/dy, exact."""
+
+    def domain_margin(self, y: np.ndarray, t: float = 0.0) -> float:
+        """The smallest margin of every term (> 0 inside D): the :class:`Domain` event's value."""
+
+    def outside(self, y: np.ndarray, t: float = 0.0):
+        """None inside D, else what left it (rk4 checks every stage)."""
+
+    def jumped(self, y0: np.ndarray, t0: float, y1: np.ndarray, t1: float):
+        """None when no link can have crossed an obstacle or another link between two states
+        (rk4's step certificate), else what it may have jumped."""
+
+    def kernel_inputs(self, events) -> tuple:
+        """(kernel module, where, fixed inputs, structured, n, timing) for the compiled integrator."""
 
 
 @dataclass

@@ -101,9 +101,10 @@ def _decode(events):
     return where, active, terminal, goal
 
 
-def _one_arm_inputs(problem, events):
-    """(kernel, where, its fixed inputs, structured, n, timing) of one arm's mode problem."""
-    model = problem.model
+def one_arm_inputs(model, p, events):
+    """(kernel, where, its fixed inputs, structured, n, timing) of one arm's mode p
+    (``Model.kernel_inputs``: what :meth:`~armnav.integrators.base.Problem.kernel_inputs` of a
+    one-arm problem returns)."""
     k = model.kernel
     where, active, terminal, goal = _decode(events)
     # O(n) structured solve for long all-revolute arms, while every active term's Hessian is
@@ -111,7 +112,7 @@ def _one_arm_inputs(problem, events):
     structured = model.n > k.DENSE_MAX and model.structured_ok
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
     tp, toff = model.term_params
-    fixed = (mode_params(model, problem.p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
+    fixed = (mode_params(model, p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
              terminal)
     return k, where, fixed, structured, model.n, timing(model.time_breaks)
 
@@ -137,9 +138,8 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     import time
 
     from ..support.signal_guard import checkpoint, held_signals
-    # a problem of several arms packs its own inputs (armnav.run.arms_closed_loop), one arm's are here
-    inputs = getattr(problem, "kernel_inputs", None)
-    k, where, fixed, structured, n, timing = (inputs or (lambda evs: _one_arm_inputs(problem, evs)))(events)
+    # every problem packs its own inputs (base.Problem.kernel_inputs): one arm's model, or the composite
+    k, where, fixed, structured, n, timing = problem.kernel_inputs(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
     deadline = options.get("deadline")
     fixed_chunk = options.get("chunk_steps")

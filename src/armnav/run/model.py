@@ -264,6 +264,12 @@ class Model:
         from ..integrators.kernels import build
         return build(self.terms, self.joint_set)[1]
 
+    def kernel_inputs(self, p: int, events):
+        """(kernel, where, fixed inputs, structured, n, timing): what the compiled integrator
+        runs mode p with (``integrators.compiled.one_arm_inputs``)."""
+        from ..integrators.compiled import one_arm_inputs
+        return one_arm_inputs(self, p, events)
+
     @property
     def structured_ok(self) -> bool:
         """Whether the O(n) structured solve applies: an all-revolute chain, every active term
