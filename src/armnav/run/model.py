@@ -265,8 +265,20 @@ class Model:
         return build(self.terms, self.joint_set)[1]
 
     def kernel_inputs(self, p: int, events):
-        """(kernel, where, fixed inputs, structured, n, timing): what the compiled integrator
-        runs mode p with (``integrators.compiled.one_arm_inputs``)."""
+        """What the compiled integrator runs mode p with (``integrators.compiled.one_arm_inputs``).
+
+        Parameters
+        ----------
+        p : int
+            The mode, 1..h+1.
+        events : list
+            The mode's typed events (:mod:`armnav.integrators.base`).
+
+        Returns
+        -------
+        tuple
+            (kernel module, where, fixed inputs, structured, n, timing).
+        """
         from ..integrators.compiled import one_arm_inputs
         return one_arm_inputs(self, p, events)
 
