@@ -118,7 +118,6 @@ def test_run_refuses_one_arm_options_and_unreachable_arms(tmp_path, capsys):
     (["physics"], "armnav physics"),
     (["export", "--urdf", "{tmp}/a.urdf"], "armnav export"),
     (["compare"], "armnav compare"),
-    (["tune", "--trials", "1"], "armnav tune"),
 ])
 def test_one_arm_commands_refuse_several_arms_before_any_work(tmp_path, capsys, argv, words):
     path = _file(tmp_path, two_arm_example())
@@ -178,6 +177,27 @@ def test_one_arm_arms_file_plans_as_the_one_arm_file(tmp_path, capsys):
 
 
 @pytest.mark.slow
+def test_tune_of_two_arms_through_the_command(tmp_path, capsys):
+    """Issue 25: `armnav tune` takes several arms (it refused them): every arm's gain is written
+    back into its [[arms]] table, and `armnav run` takes best.toml."""
+    pytest.importorskip("optuna")
+    path = _file(tmp_path, two_arm_example())
+    from armnav.scenario.toml_writer import toml_text
+    data = tomllib.loads(path.read_text())
+    data["tune"] = {"eval_poses": 1, "ranges": {"gain": [0.5, 4.0]}}
+    path.write_text(toml_text(data))
+    out = tmp_path / "tuned"
+    code = main(["tune", str(path), "--trials", "2", "--poses", "1", "--workers", "1", "--t-final", "3",
+                 "--out", str(out)])
+    assert code in (0, 1), capsys.readouterr().err
+    report = json.loads((out / "report.json").read_text())
+    best = armnav.load_scenario(out / "best.toml")
+    assert [a.control.gain for a in best.arms] == [report["params"]["best"][f"arm{a}_gain"] for a in (1, 2)]
+    assert main(["run", str(out / "best.toml"), "--t-final", "0.5", "--no-plots", "--no-progress",
+                 "--out", str(tmp_path / "run")]) in (0, 1)
+
+
+@pytest.mark.slow
 def test_sweep_varies_every_arms_pose(tmp_path, capsys):
     path = _file(tmp_path, two_arm_example(), t_final=30.0)
     out = tmp_path / "sweep"
@@ -199,6 +219,12 @@ def test_sweep_varies_every_arms_pose(tmp_path, capsys):
         assert row["status"] in ("reached", "stalled", "timeout", "failed") and row["error"] == ""
     s = json.loads((out / "summary.json").read_text())
     assert s["runs"] == 4 and s["columns"][0] == "arm1_phi_1"
+    # each arm's own outcome: an arm reached in every run where the pair did, counts summing to the runs
+    assert len(s["arms"]) == 2
+    for arm in s["arms"]:
+        assert sum(arm["status_counts"].values()) == 4
+        assert arm["status_counts"]["reached"] >= s["status_counts"]["reached"]
+    assert "arm 1:" in capsys.readouterr().out
     assert (out / "basin.png").stat().st_size > 0 and (out / "success_rate.png").stat().st_size > 0
     from armnav.studies.sweep import figure_columns   # basin.png: arm 1's first joint against arm 2's
     assert figure_columns(sc, s["columns"])[:2] == ["arm1_phi_1", "arm2_phi_1"]

@@ -113,3 +113,63 @@ def test_cli_tune_bad_storage_is_one_line_before_any_worker(tmp_path, capsys, ur
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "`--storage`" in err
     assert not (tmp_path / "o").exists()
+
+
+# -- several arms (issue 25): every arm's gains its own parameters, written back into its [[arms]] table
+
+def _two_arms(t_final=T_FINAL):
+    from armnav.scenario.arms import two_arm_example
+    return two_arm_example(t_final=t_final)
+
+
+def test_every_arm_has_its_own_gain_and_etas_and_shares_xi_and_tau():
+    sc = _two_arms()
+    space = TuneSpec(ranges={"gain": [0.5, 2.0], "arm2_gain": [1.0, 3.0], "arm1_eta": 0.2}).space(sc)
+    assert space == {"xi": (1e-4, 0.1), "tau": (1e-6, 1e-4),
+                     "arm1_gain": (0.5, 2.0), "arm1_eta_1": 0.2, "arm1_eta_target": 0.2,
+                     "arm2_gain": (1.0, 3.0), "arm2_eta_target": (1e-3, 1.0)}
+    assert start_params(sc, space) == {"xi": 0.01, "tau": 1e-4, "arm1_gain": 1.0, "arm1_eta_1": 0.1,
+                                       "arm1_eta_target": 0.1, "arm2_gain": 1.0, "arm2_eta_target": 0.1}
+    from armnav.scenario.sampling import with_values
+    tuned = with_values(sc, {"xi": 0.02, "arm1_gain": 1.5, "arm2_gain": 0.7, "arm2_eta_target": 0.3})
+    assert [a.control.gain for a in tuned.arms] == [1.5, 0.7] and {a.control.xi for a in tuned.arms} == {0.02}
+    assert tuned.arms[1].target.eta == 0.3 and tuned.arms[0].target.eta == 0.1
+    with pytest.raises(armnav.ScenarioError, match="unknown key `tune.ranges.arm3_gain`"):
+        TuneSpec(ranges={"arm3_gain": [0.5, 2.0]}).space(sc)
+    with pytest.raises(armnav.ScenarioError, match="unknown key `tune.ranges.arm2_eta_1`"):   # arm 2 has no landmark
+        TuneSpec(ranges={"arm2_eta_1": [0.5, 2.0]}).space(sc)
+
+
+@pytest.mark.slow   # a study of two arms
+def test_tune_of_two_arms_writes_each_arms_gain_into_its_table(tmp_path):
+    sc = _two_arms()
+    spec = TuneSpec(trials=3, poses=2, eval_poses=1, seed=1, ranges={"gain": [0.5, 4.0]})
+    run = run_tune(sc, spec, tmp_path, workers=1)
+    p = run.best_params
+    assert {"arm1_gain", "arm2_gain", "xi", "tau"} <= set(p)
+    best = armnav.load_scenario(tmp_path / "best.toml")
+    assert best.n_arms == 2 and "[[arms]]" in (tmp_path / "best.toml").read_text()
+    for a in range(2):
+        assert best.arms[a].control.gain == p[f"arm{a + 1}_gain"]
+        assert best.arms[a].target.eta == p[f"arm{a + 1}_eta_target"]
+        assert best.arms[a].arm == sc.arms[a].arm
+        assert best.arms[a].control.xi == p["xi"]
+    # a trial's gains differ from arm to arm (each is its own parameter)
+    assert any(t.params["arm1_gain"] != t.params["arm2_gain"] for t in run.study.trials if "arm1_gain" in t.params)
+    assert run.study.trials[0].params == {k: v for k, v in start_params(sc, spec.space(sc)).items()
+                                          if isinstance(spec.space(sc)[k], tuple)}
+
+
+@pytest.mark.slow   # two studies
+def test_a_one_arm_arms_file_tunes_as_its_arm_file(tmp_path):
+    from armnav.scenario.arms import parse_arms
+    sc = armnav.paper_example(t_final=T_FINAL)
+    d = sc.to_dict()
+    arm = dict(d["arm"], gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    k1 = parse_arms({"arms": [arm], "control": d["control"], "simulation": d["simulation"]})
+    spec = TuneSpec(trials=2, poses=2, eval_poses=1, seed=3)
+    one = run_tune(sc, spec, tmp_path / "one", workers=1)
+    multi = run_tune(k1, spec, tmp_path / "multi", workers=1)
+    assert one.best_params == multi.best_params and one.study.best_value == multi.study.best_value
+    best = armnav.load_scenario(tmp_path / "multi" / "best.toml")
+    assert best.n_arms == 1 and best.arms[0].control == armnav.load_scenario(tmp_path / "one" / "best.toml").control

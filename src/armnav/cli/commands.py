@@ -846,6 +846,10 @@ def cmd_sweep(args) -> int:
     print(f"{s['runs']} runs: {s['status_counts']['reached']} reached, {s['status_counts']['stalled']} stalled, "
           f"{s['status_counts']['timeout']} timeout, {s['status_counts']['failed']} failed")
     print(f"success rate {s['success_rate']:.1%} (95% Wilson interval {lo:.1%} to {hi:.1%})")
+    for a, arm in enumerate(s.get("arms", ())):   # several arms: each arm's own outcome
+        c, t = arm["status_counts"], arm["time_to_target"]
+        print(f"  arm {a + 1}: {c['reached']} reached, {c['stalled']} stalled, {c['timeout']} timeout, "
+              f"{c['failed']} failed" + ("" if t is None else f"; time to target median {t['median']:.4g}"))
     if ttt is not None:
         print(f"time to target: median {ttt['median']:.4g} (q05 {ttt['q05']:.4g}, q95 {ttt['q95']:.4g}; "
               f"timing {s['timing']})")
@@ -857,7 +861,6 @@ def cmd_sweep(args) -> int:
 def cmd_tune(args) -> int:
     from ..studies.tune import TuneSpec, run_tune
     sc, table = _load_with_table(args.scenario, "tune", args)
-    sc = one_arm(sc, "tune", "tunes the gains of one arm")
     sc = _with_t_final(sc, args.t_final)
     spec = TuneSpec.from_table(table).with_overrides(trials=args.trials, seed=args.seed, study=args.study,
                                                      poses=args.poses)

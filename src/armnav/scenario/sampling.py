@@ -43,6 +43,7 @@ from .schema import Scenario, expand, state_box
 STRUCTURAL = ("initial_angles", "landmarks", "target")
 CATEGORICAL = ("attractor",)
 PARAMETERS = ("xi", "gain", "tau", "eta")
+SHARED = ("xi", "tau", "attractor")   # one value for every arm of several (their shared [control])
 MAX_TRIES = 1000          # draws per run before giving up on finding a valid scenario
 DEFAULT_INSET = 0.05      # rad
 # A fraction of a prismatic joint's range, not a length: the same inset means the same thing for
@@ -100,9 +101,25 @@ def check_attractors(where: str, value: Any) -> tuple[str, ...]:
 
 
 def parameter_names(scenario: Scenario) -> list[str]:
-    """The parameters a sweep or a study can vary for this scenario."""
+    """The parameters a sweep or a study can vary for this scenario. Of several arms: the
+    shared ones, every arm's one-arm names (each applying to every arm that has it), and the
+    same names with arm a's prefix ``arm<a>_`` (arm a alone); ``xi`` and ``tau`` are shared."""
+    if several(scenario):
+        own = [parameter_names(arm) for arm in scenario.arms]
+        out = list(PARAMETERS)
+        out += [k for k in dict.fromkeys(k for names in own for k in names) if k not in out]
+        return out + [arm_prefix(a) + k for a, names in enumerate(own) for k in names if k not in SHARED]
     h = len(scenario.landmarks)
     return list(PARAMETERS) + [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"] + joint_gains(scenario)
+
+
+def arm_values(values: dict, a: int) -> dict:
+    """Arm a's share of the values of several arms: the shared ones (``xi``, ``tau``,
+    ``attractor``: the arms' one [control]) and those with its prefix, the prefix dropped."""
+    p = arm_prefix(a)
+    out = {k: v for k, v in values.items() if k in SHARED}
+    out.update((k[len(p):], v) for k, v in values.items() if k.startswith(p))
+    return out
 
 
 def joint_gains(scenario: Scenario) -> list[str]:
@@ -327,8 +344,7 @@ def apply(scenario: Scenario, values: dict) -> Scenario:
     if several(scenario):
         arms = []
         for a, arm in enumerate(scenario.arms):
-            p = arm_prefix(a)
-            mine = {k[len(p):]: v for k, v in values.items() if k.startswith(p)}
+            mine = arm_values(values, a)
             arms.append(apply(arm, mine) if mine else arm)
         return scenario.replace(arms=tuple(arms))
     arm, control = scenario.arm, scenario.control
@@ -382,9 +398,20 @@ def with_values(scenario: Scenario, values: dict) -> Scenario:
 
 def pose_values(pose, scenario: Scenario | None = None) -> dict:
     """A pose (the joint states q_1..q_n: ``phi_i``, or ``l_i`` for a prismatic joint of the
-    scenario's arm; all angles without a scenario) as variation values."""
-    names = state_names(scenario.arm.chain.types) if scenario is not None else [f"phi_{i + 1}" for i in range(len(pose))]
+    scenario's arm; all angles without a scenario; of several arms every arm's states one
+    after another, as ``arm<a>_phi_i``) as variation values."""
+    names = _pose_names(scenario) if scenario is not None else [f"phi_{i + 1}" for i in range(len(pose))]
     return {k: float(v) for k, v in zip(names, pose)}
+
+
+def _pose_names(scenario) -> list[str]:
+    return columns(scenario, ("initial_angles",))
+
+
+def initial_pose(scenario) -> tuple[float, ...]:
+    """The scenario's own initial states (of several arms: every arm's, one after another)."""
+    arms = scenario.arms if several(scenario) else (scenario,)
+    return tuple(float(v) for sc in arms for v in sc.arm.initial_state)
 
 
 def draw(scenario: Scenario, spec: SweepSpec) -> list[tuple[dict, Scenario]]:
@@ -427,11 +454,15 @@ def _draw_valid(scenario, spec, rng, bounds, what):
 def random_poses(scenario: Scenario, count: int, seed, inset: float = DEFAULT_INSET,
                  where: str = "angle_inset", length_inset: float = DEFAULT_LENGTH_INSET) -> list[tuple[float, ...]]:
     """``count`` valid initial states of this scenario's arm (a prismatic joint's entry is its
-    length), seeded (``seed``: anything ``default_rng`` takes, e.g. ``(7, 1)``)."""
+    length; of several arms every arm's states one after another, the arms apart at the start),
+    seeded (``seed``: anything ``default_rng`` takes, e.g. ``(7, 1)``)."""
     spec = SweepSpec(samples=1, vary=("initial_angles",), angle_inset=inset, length_inset=length_inset)
-    bounds = state_bounds(scenario, inset, where, length_inset)
+    if several(scenario):
+        bounds = [state_bounds(arm, inset, where, length_inset) for arm in scenario.arms]
+    else:
+        bounds = state_bounds(scenario, inset, where, length_inset)
     rng = np.random.default_rng(seed)
-    names = state_names(scenario.arm.chain.types)
+    names = _pose_names(scenario)
     out = []
     for k in range(count):   # one validated draw per pose (not one per joint: a mix of draws may be invalid)
         values = _draw_valid(scenario, spec, rng, bounds, f"pose {k}")[0]

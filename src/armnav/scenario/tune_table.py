@@ -50,7 +50,10 @@ class TuneSpec:
         ``eta_1`` .. ``eta_h``, ``eta_target`` (overriding ``eta``), ``gain_1`` .. ``gain_n``
         (one joint's gain, overriding ``gain``: tuned only when given), ``[low, high]``
         (searched log-uniformly) or a number (fixed). Defaults: xi [1e-4, 0.1], gain
-        [0.025, 0.1], tau [1e-6, 1e-4], eta [1e-3, 1]. Constraint: 0 < low < high.
+        [0.025, 0.1], tau [1e-6, 1e-4], eta [1e-3, 1]. Of several arms (``[[arms]]``) ``xi``
+        and ``tau`` are shared and every arm's gain and etas are its own parameters
+        (``arm1_gain``, ``arm2_eta_target``, ...), each searched in the range of the name
+        without the prefix, or in ``arm<a>_gain`` etc. when given. Constraint: 0 < low < high.
     attractor : str or list of str, optional
         One attractor name fixes ``[control] attractor`` for every trial; a list makes it a
         categorical parameter the study chooses (default: the scenario's own attractor).
@@ -123,10 +126,28 @@ class TuneSpec:
         for name in self.ranges:
             if name not in known:
                 raise ScenarioError(f"unknown key `tune.ranges.{key(name)}` (known: {', '.join(known)})")
-        h = len(scenario.landmarks)
-        out = {k: self.ranges[k] for k in ("xi", "gain", "tau")}
-        for name in [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]:
-            out[name] = self.ranges.get(name, self.ranges["eta"])
-        # one joint's own gain (e.g. a prismatic joint's, in other units) only when asked for
-        out.update({k: self.ranges[k] for k in sampling.joint_gains(scenario) if k in self.ranges})
+        if not sampling.several(scenario):
+            return _one_space(scenario, self.ranges)
+        # several arms: xi and tau shared; each arm's gain and etas its own parameters, searched in
+        # the range of the unprefixed name unless an ``arm<a>_`` name gives that arm its own
+        out = {k: self.ranges[k] for k in ("xi", "tau")}
+        for a, arm in enumerate(scenario.arms):
+            p = sampling.arm_prefix(a)
+            own = {k[len(p):]: v for k, v in self.ranges.items() if k.startswith(p)}
+            ranges = {k: v for k, v in self.ranges.items() if not k.startswith("arm")}
+            if "eta" in own:   # the arm's own eta beats the shared per-disk names
+                ranges = {k: v for k, v in ranges.items() if not k.startswith("eta_")}
+            out.update((p + k, v) for k, v in _one_space(arm, {**ranges, **own}).items()
+                       if k not in sampling.SHARED)
         return out
+
+
+def _one_space(scenario, ranges: dict) -> dict:
+    """One arm's tuned parameters -> (low, high) or a fixed number, from the checked ranges."""
+    h = len(scenario.landmarks)
+    out = {k: ranges[k] for k in ("xi", "gain", "tau")}
+    for name in [f"eta_{p}" for p in range(1, h + 1)] + ["eta_target"]:
+        out[name] = ranges.get(name, ranges["eta"])
+    # one joint's own gain (e.g. a prismatic joint's, in other units) only when asked for
+    out.update({k: ranges[k] for k in sampling.joint_gains(scenario) if k in ranges})
+    return out

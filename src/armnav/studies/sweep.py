@@ -20,7 +20,7 @@ import csv
 import itertools
 import signal
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..support import checks, interrupts
@@ -53,14 +53,22 @@ class Outcome:
     landmarks_visited: int
     n_evaluations: int
     error: str | None = None
+    arms: tuple = ()   # of several arms: each arm's own outcome (its evaluations: 0, the run's are shared)
 
     @classmethod
     def from_result(cls, r) -> "Outcome":
         """Of several arms: reached when every arm reached, the time the last one entered its
-        target, the smallest margin of any arm, the landmarks passed summed over the arms."""
-        visited = r.landmarks_visited if hasattr(r, "n_arms") else min(len(r.switch_times), len(r.scenario.landmarks))
+        target, the smallest margin of any arm, the landmarks passed summed over the arms; and
+        each arm's outcome in ``arms``."""
+        several = hasattr(r, "n_arms")
+        visited = r.landmarks_visited if several else min(len(r.switch_times), len(r.scenario.landmarks))
+        arms = tuple(cls.from_result(rec)._replace_nfev(0) for rec in r.arms) if several else ()
         return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
-                   float(r.min_margin), visited, int(r.nfev), getattr(r, "error", None))
+                   float(r.min_margin), visited, int(getattr(r, "nfev", 0)), getattr(r, "error", None), arms)
+
+    def _replace_nfev(self, n: int) -> "Outcome":
+        from dataclasses import replace
+        return replace(self, n_evaluations=n)
 
     @classmethod
     def from_error(cls, exc: BaseException) -> "Outcome":
@@ -85,6 +93,27 @@ def _simulate_one(scenario, timeout: float | None = RUN_TIMEOUT) -> Outcome:
         return Outcome.from_error(exc)
 
 
+_WARM: set = set()   # the kinds of run this process has compiled (or loaded) the code of
+
+
+def _warm_up(scenario) -> None:
+    """Compile (or load from numba's cache) what a run of this kind calls, once per process,
+    before the first run's wall clock starts: a cold cache's compile (the composite's kernel
+    takes ~80 s of CPU, twice that on a loaded machine) is no part of any run's ``max_wall_s``
+    (a fresh installation's first sweep of two arms had its first run in each worker `failed`).
+    A run of 1e-9 of time takes the same code; its errors are the real run's to report."""
+    from dataclasses import replace
+    from ..run.driver import simulate
+    kind = (sampling.several(scenario), scenario.simulation.method)
+    if kind in _WARM:
+        return
+    _WARM.add(kind)
+    try:
+        simulate(scenario.replace(simulation=replace(scenario.simulation, t_final=1e-9)))
+    except Exception:  # noqa: BLE001 - the run itself reports it
+        pass
+
+
 def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOUT) -> list[Outcome]:
     """Simulate a chunk of runs in this process, in order (the executor's task), through the
     batch path (falling back run by run if it raises: an invalid variation, say).
@@ -95,6 +124,8 @@ def simulate_chunk(scenarios: list[Scenario], timeout: float | None = RUN_TIMEOU
     by the backstop (:func:`armnav.studies.executor.wall_budget`) with a RunTimeout error.
     """
     from .batch import run_here
+    if scenarios:
+        _warm_up(scenarios[0])
     if any(sampling.several(sc) for sc in scenarios):   # several arms: their own driver, run by run
         return [_simulate_one(sc, timeout) for sc in scenarios]
     try:
@@ -137,7 +168,19 @@ class _OpenBar:
 # -- statistics ---------------------------------------------------------------------------
 
 def summarize(outcomes: list[Outcome]) -> dict:
-    """Success rate (95% Wilson interval), status counts, time-to-target and margin quantiles."""
+    """Success rate (95% Wilson interval), status counts, time-to-target and margin quantiles;
+    of several arms also ``arms``, the same for each arm alone (a run that raised counts as
+    failed for every arm)."""
+    out = _summary(outcomes)
+    k = max((len(o.arms) for o in outcomes), default=0)
+    if k:
+        fail = Outcome("failed", None, None, 0, 0)
+        out["arms"] = [{k_: v for k_, v in _summary([o.arms[a] if o.arms else fail for o in outcomes]).items()
+                        if k_ != "errors"} for a in range(k)]
+    return out
+
+
+def _summary(outcomes: list[Outcome]) -> dict:
     n = len(outcomes)
     reached = sum(o.reached for o in outcomes)
     lo, hi = wilson_interval(reached, n)
@@ -254,7 +297,7 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
             for run, outcome in ex.run(scenarios(), chunk_size, total=spec.samples):
                 with interrupts.deferred():   # the row, its count and what the summary keeps agree
                     outcomes[run] = outcome
-                    for k in writer.add(run, [run] + [values[run][c] for c in cols] + list(asdict(outcome).values())):
+                    for k in writer.add(run, [run] + [values[run][c] for c in cols] + [getattr(outcome, c) for c in OUTCOME_COLUMNS]):
                         kept_values.append(values.pop(k))
                         kept.append(outcomes.pop(k))
                 bar.update(1)

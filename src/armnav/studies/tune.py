@@ -49,7 +49,15 @@ from .sweep import Outcome, open_executor, progress_bar
 
 def start_params(scenario: Scenario, space=()) -> dict:
     """The scenario's own values of the tuned parameters (gain, tau: only when scalar; a joint's
-    ``gain_i`` only when it is in ``space``)."""
+    ``gain_i`` only when it is in ``space``; of several arms, xi and tau shared and every arm's
+    own as ``arm<a>_gain``, ...)."""
+    if sampling.several(scenario):
+        out = {k: v for k, v in start_params(scenario.arms[0]).items() if k in sampling.SHARED}
+        for a, arm in enumerate(scenario.arms):
+            p = sampling.arm_prefix(a)
+            mine = [k[len(p):] for k in space if k.startswith(p)]
+            out.update((p + k, v) for k, v in start_params(arm, mine).items() if k not in sampling.SHARED)
+        return out
     out = {k: getattr(scenario.control, k) for k in ("xi", "gain", "tau")
            if not isinstance(getattr(scenario.control, k), tuple)}
     out.update({f"eta_{p + 1}": lm.eta for p, lm in enumerate(scenario.landmarks)})
@@ -63,7 +71,8 @@ def tune_length_inset(scenario: Scenario, angle_inset: float) -> float:
     """The fraction of every prismatic joint's range its random lengths keep clear: the sweep's
     default, or more, so that each also starts at least ``angle_inset`` (in length units) from
     its limits, as ``min_margin < angle_inset`` promises (at most 0.45 of a short stroke)."""
-    widths = [hi - lo for lo, hi in scenario.arm.length_limits or ()]
+    arms = scenario.arms if sampling.several(scenario) else (scenario,)
+    widths = [hi - lo for sc in arms for lo, hi in sc.arm.length_limits or ()]
     if not widths:
         return sampling.DEFAULT_LENGTH_INSET
     return min(0.45, max(sampling.DEFAULT_LENGTH_INSET, angle_inset / min(widths)))
@@ -87,6 +96,9 @@ class _Tuning:
     """The fixed parts of a study: base scenario for trials, poses, the parameter space."""
 
     def __init__(self, scenario: Scenario, spec: TuneSpec):
+        self.file = scenario   # what best.toml is written as
+        if sampling.several(scenario) and scenario.n_arms == 1:
+            scenario = scenario.arms[0]   # K = 1 is that arm's own scenario: the same study, the same best
         self.scenario = scenario
         self.spec = spec
         self.space = spec.space(scenario)
@@ -94,8 +106,9 @@ class _Tuning:
         sim = scenario.simulation
         self.t_final = spec.t_final or sim.t_final
         self.trial_base = scenario.replace(simulation=replace(sim, t_final=self.t_final, stop_on_stall=True))
-        self.h = len(scenario.landmarks)
-        own = tuple(scenario.arm.initial_state)
+        arms = scenario.arms if sampling.several(scenario) else (scenario,)
+        self.h = sum(len(sc.landmarks) for sc in arms)   # of several arms: summed (Outcome's count)
+        own = sampling.initial_pose(scenario)
         fraction = tune_length_inset(scenario, spec.angle_inset)
         self.poses = [own] + sampling.random_poses(scenario, spec.poses - 1, (spec.seed, 0),
                                                    spec.angle_inset, "tune.angle_inset", fraction)
@@ -104,6 +117,10 @@ class _Tuning:
 
     def with_params(self, base: Scenario, params: dict) -> Scenario:
         return sampling.with_values(base, params)
+
+    def written(self, best: Scenario):
+        """The tuned scenario in the file's form: a one-arm [[arms]] file stays one."""
+        return best if self.file is self.scenario else self.file.replace_arm(0, best)
 
     def runs(self, params: dict, poses) -> list[Scenario]:
         sc = self.with_params(self.trial_base, params)
@@ -332,7 +349,8 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
             folder.commit()
             return TuneRun(study, None, None, None, failed_runs=session["failed_runs"])
         best_sc, params = best
-        start = {**start_params(scenario, tuning.space), "attractor": getattr(scenario.control, "attractor", "target")}
+        start = {**start_params(tuning.scenario, tuning.space),
+                 "attractor": getattr(tuning.scenario.control, "attractor", "target")}
         evaluated = []
 
         def evaluate(p, poses):
@@ -381,7 +399,7 @@ def _write_best(folder, tuning: _Tuning, study, optuna):
     if not complete:
         return None
     params = {**tuning.fixed(), **study.best_trial.params}
-    best = tuning.with_params(tuning.scenario, params)
+    best = tuning.written(tuning.with_params(tuning.scenario, params))
     head = (f"# Tuned by `armnav tune` (study {short(tuning.spec.study)}, trial {study.best_trial.number}, "
             f"objective {study.best_value:.6g}).\n")
     write_text(folder.path("best.toml"), head + best.to_toml())
