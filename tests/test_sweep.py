@@ -142,3 +142,35 @@ def test_wilson_bounds_are_exact_at_none_and_all():
         assert sweep.wilson_interval(n, n)[1] == 1.0
         lo, hi = sweep.wilson_interval(1, n)
         assert 0.0 < lo < hi <= 1.0
+
+
+def test_a_worker_compiles_before_its_first_runs_wall_clock_starts(monkeypatch):
+    """A cold numba cache's compile (the composite's kernel: ~80 s of CPU, more on a loaded
+    machine) ran inside the first run's max_wall_s: a fresh installation's first sweep of two arms
+    had the first run of each worker `failed` (RunTimeout). The warm-up runs before any budget, once
+    per process and kind of run."""
+    from contextlib import contextmanager
+    from armnav.run import driver
+    from armnav.scenario.arms import two_arm_example
+    events = []
+    real = driver.simulate
+
+    def simulate(sc, **kw):
+        events.append(("simulate", sc.simulation.t_final))
+        return real(sc, **kw)
+
+    @contextmanager
+    def budget(timeout):
+        events.append(("budget", timeout))
+        yield
+
+    monkeypatch.setattr(driver, "simulate", simulate)
+    monkeypatch.setattr(sweep, "_budget", budget)
+    monkeypatch.setattr(sweep, "_WARM", set())
+    sc = two_arm_example(t_final=0.2)
+    out = sweep.simulate_chunk([sc, sc], timeout=60.0)
+    assert [o.status for o in out] == ["timeout", "timeout"]
+    assert events[0] == ("simulate", 1e-9) and events[1] == ("budget", 60.0)
+    assert events[2:] == [("simulate", 0.2), ("budget", 60.0), ("simulate", 0.2)]
+    sweep.simulate_chunk([sc], timeout=60.0)   # once per process
+    assert events[5:] == [("budget", 60.0), ("simulate", 0.2)]
