@@ -153,15 +153,48 @@ def test_features_written_per_built_in_type_refuse_a_new_one_in_one_line(registe
     assert far.verdict == "unknown"
 
 
-def test_several_arms_refuse_a_new_type_in_one_line(registered):
-    """The composite of several arms (terms.arms) is compiled for the built-in types only."""
+def _two_arms_bent(t_final=3.0):
+    """The two-arm example with arm 1's last joint bent (its start pose unchanged in space)."""
     from armnav.scenario.arms import two_arm_example
-    two = two_arm_example()
+    two = two_arm_example(t_final=t_final)
     first = two.arms[0]
     n = first.arm.n
-    bent = first.replace(arm=dataclasses.replace(first.arm, joint_types=("revolute",) * (n - 1) + ("bent",)))
-    two = dataclasses.replace(two, arms=(bent,) + tuple(two.arms[1:]))
-    with pytest.raises(armnav.support.errors.ScenarioError, match=rf"`arms\[0\].joint_types\[{n - 1}\]`: several arms run "
-                                                          r"with the built-in joint types only \(revolute, prismatic\), "
-                                                          r"got 'bent'"):
-        armnav.simulate(two)
+    arm = dataclasses.replace(first.arm, joint_types=("revolute",) * (n - 1) + ("bent",),
+                              initial_angles=first.arm.initial_angles[:-1] + (first.arm.initial_angles[-1] - BEND,))
+    return two.replace_arm(0, first.replace(arm=arm)), two
+
+
+def _fd_checks(model, modes, rng):
+    """The composite's gradient and Hessian against central differences of its value."""
+    prm, fixed, jt, tp, toff = model.args(modes)
+    A = model.math
+    for _ in range(3):
+        q = model.phi0 + rng.uniform(-0.03, 0.03, model.n)
+        value = lambda y: A.value_at(0.0, y, prm, fixed, jt, tp, toff)[0]   # noqa: E731
+        grad = lambda y: A.gradient_at(0.0, y, prm, fixed, jt, tp, toff)   # noqa: E731
+        g, fd = grad(q), _central(value, q)
+        assert np.max(np.abs(g - fd)) <= 1e-6 * np.max(np.abs(fd))
+        hess = A.hessian_at(0.0, q, prm, fixed, jt, tp, toff)
+        fdh = np.array([_central(lambda y, i=i: grad(y)[i], q) for i in range(model.n)])
+        assert np.max(np.abs(hess - fdh)) <= 1e-5 * np.max(np.abs(fdh))
+
+
+@pytest.mark.slow   # compiles the composite afresh for the registered types (not cacheable)
+def test_several_arms_run_a_new_type(registered):
+    """Issue 25: the composite of several arms compiles its chain for the registered types too;
+    its gradient and Hessian pass the finite-difference checks and the integrators agree."""
+    from armnav.run.arms_model import ArmsModel
+    from armnav.terms import composite
+    bent, plain = _two_arms_bent()
+    model = ArmsModel.from_scenario(bent)
+    assert model.math is not composite and list(model.jt[:3]) == [0, 0, 2]
+    # the bend is in the composite's chain: the same start points as the unbent arm's
+    np.testing.assert_allclose(model.positions(model.phi0)[0], ArmsModel.from_scenario(plain).positions(
+        ArmsModel.from_scenario(plain).phi0)[0], atol=1e-12)
+    _fd_checks(model, (1, 1), np.random.default_rng(5))
+    rc, rs = armnav.simulate(bent, method="compiled"), armnav.simulate(bent, method="scipy")
+    assert rc.method == "compiled" and rc.proof_ok and rs.proof_ok
+    np.testing.assert_allclose(rc.at([3.0]), rs.at([3.0]), atol=1e-5)
+    # the bend moves arm 1 as the unbent arm with its last angle shifted by BEND (the same run, to the tolerances)
+    rp = armnav.simulate(plain, method="compiled")
+    np.testing.assert_allclose(rc.arms[0].joint_positions()[-1], rp.arms[0].joint_positions()[-1], atol=1e-4)

@@ -71,3 +71,37 @@ def test_the_toy_term_runs_compiled_and_agrees_with_scipy():
     assert abs(rc.angles[-1, JOINT] - ANGLE) < abs(base.angles[-1, JOINT] - ANGLE) - 0.05
     # and the package's own terms are untouched by it
     np.testing.assert_array_equal(armnav.simulate(sc).angles[-1], base.angles[-1])
+
+
+def _two_arms(t_final=3.0):
+    from armnav.scenario.arms import two_arm_example
+    return two_arm_example(t_final=t_final)
+
+
+@pytest.mark.slow   # compiles the composite afresh for the term set (not cacheable)
+def test_the_toy_term_joins_every_arms_bracket_and_runs_on_several_arms():
+    """Issue 25: a custom term runs on several arms: in every arm's bracket (L_a += F_a K(q_a)),
+    compiled and SciPy agreeing, exact gradient and Hessian."""
+    from armnav.run.arms_model import ArmsModel
+    from armnav.terms import composite
+    two = _two_arms()
+    plain, pulled = ArmsModel.from_scenario(two), ArmsModel.from_scenario(two, terms=WITH_PULL)
+    assert pulled.math is not composite and plain.math is composite
+    q = plain.phi0
+    lp = plain.math.value_at(0.0, q, *plain.args((1, 1)))[0]
+    lq = pulled.math.value_at(0.0, q, *pulled.args((1, 1)))[0]
+    extra = 0.0
+    for m, qa in zip(plain.models, plain.split(q)):   # attractor "target": F_a = |X_a - target_a|^2 / 2
+        f = 0.5 * float(np.sum((m.chain.positions(qa)[-1] - m.target) ** 2))
+        extra += f * 0.5 * KAPPA * (qa[JOINT] - ANGLE) ** 2
+    assert np.isclose(lq, lp + extra, rtol=1e-12)
+    from test_joint_seam import _fd_checks
+    _fd_checks(pulled, (1, 1), np.random.default_rng(2))
+    rc = armnav.simulate(two, terms=WITH_PULL)
+    rs = armnav.simulate(two, terms=WITH_PULL, method="scipy")
+    base = armnav.simulate(two)
+    assert rc.method == "compiled" and rc.proof_ok and rs.proof_ok
+    np.testing.assert_allclose(rc.at([3.0]), rs.at([3.0]), atol=1e-5)
+    assert not np.allclose(rc.at([3.0]), base.at([3.0]), atol=1e-3)   # the pull moves the arms
+    with pytest.raises(armnav.ScenarioError, match="`terms`: several arms need the term `obstacles`"):
+        armnav.simulate(two, terms=(TERMS[0], PULL))

@@ -71,3 +71,24 @@ def build(terms, joints=BUILTIN):
                      {"_COMPOSE": comp, "_CACHE": False})
         _BUILT[key] = (comp, kern)
     return _BUILT[key]
+
+
+def build_composite(terms, joints=BUILTIN):
+    """(composite module, kernel module) of several arms (:mod:`armnav.terms.composite`) for a
+    tuple of terms and of joint types: the package's own (disk-cached), else the composite
+    executed afresh over :func:`build`'s composition for them, and the Rodas4 kernel over it
+    (not cached on disk: a first call compiles the kernel)."""
+    terms, joints = tuple(terms), tuple(joints)
+    if (terms is TERMS or terms == TERMS) and joints == BUILTIN:
+        from . import _rodas_composite
+        from ..terms import composite
+        return composite, _rodas_composite
+    key = ("composite", terms, joints)
+    if key not in _BUILT:
+        k = sum(1 for key in _BUILT if key is not TERMS)
+        comp = _load(f"armnav.terms._composite_{k}", _HERE / "composite.py",
+                     {"_COMPOSE": build(terms, joints)[0], "_CACHE": False})
+        kern = _load(f"armnav.integrators._rodas_composite_{k}", _HERE.parent / "integrators" / "_rodas_kernel.py",
+                     {"_COMPOSE": comp, "_CACHE": False})
+        _BUILT[key] = (comp, kern)
+    return _BUILT[key]

@@ -96,7 +96,7 @@ class ArmsDynamics:
     def velocity(self, y, t: float = 0.0):
         """(s v, margin, fastest end-effector speed, L) at the stacked states y."""
         y = np.ascontiguousarray(y, dtype=float)
-        return _arms.velocity_at(float(t), y, *self._args(), self.model.gain, self.vmax)
+        return self.model.math.velocity_at(float(t), y, *self._args(), self.model.gain, self.vmax)
 
     def fun(self, t: float, y: np.ndarray) -> np.ndarray:
         self.nfev += 1
@@ -104,10 +104,10 @@ class ArmsDynamics:
 
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
         y = np.ascontiguousarray(y, dtype=float)
-        dv = -self.model.gain[:, None] * _arms.hessian_at(float(t), y, *self._args())
+        dv = -self.model.gain[:, None] * self.model.math.hessian_at(float(t), y, *self._args())
         if self.vmax.size == 0:
             return dv
-        v = _arms.velocity_at(float(t), y, *self._args(), self.model.gain, np.zeros(0))[0]
+        v = self.model.math.velocity_at(float(t), y, *self._args(), self.model.gain, np.zeros(0))[0]
         return limited_jacobian(v, dv, self.vmax)
 
     def domain_margin(self, y, t: float = 0.0) -> float:
@@ -124,7 +124,7 @@ class ArmsDynamics:
         bad = self._each_arm(lambda a, dyn, who: dyn.outside(qs[a], t, who))
         if bad is not None or m.k < 2:
             return bad
-        gaps, where = _arms.arm_gaps_many(y[None, :], *self._args())
+        gaps, where = self.model.math.arm_gaps_many(y[None, :], *self._args())
         if gaps[0] > 0:
             return None
         a, link, b, j = (int(v) for v in where[0])

@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from ..support.errors import ScenarioError
+from ..support.text import short
 from ..integrators import get_integrator
 from ..support.signal_guard import checkpoint, held_signals
 from .options import _check_t_eval, _options
@@ -35,14 +36,9 @@ def simulate_arms(scenario: ArmsScenario, *, t_eval=None, method=None, rtol=None
 def prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t_final=None, max_wall_s=None,
             terms=None):
     """Every check before any work; returns (scenario, model, method, opts, t_eval)."""
-    if terms is not None:
-        raise ScenarioError("`terms`: several arms run with the package's own terms only")
-    from ..core.chain import BUILTIN_NAMES
-    for k, sc in enumerate(scenario.arms):   # terms.arms is compiled for the built-in joint types
-        for i, t in enumerate(sc.arm.types):
-            if t not in BUILTIN_NAMES:
-                raise ScenarioError(f"`arms[{k}].joint_types[{i}]`: several arms run with the built-in joint types "
-                                    f"only ({', '.join(BUILTIN_NAMES)}), got {t!r}")
+    if terms is not None and "obstacles" not in [t.name for t in terms]:
+        raise ScenarioError(f"`terms`: several arms need the term `obstacles` (each arm's slot of it holds the "
+                            f"other arms' points), got {short([t.name for t in terms])}")
     if t_final is not None:
         from dataclasses import replace
         scenario = scenario.replace(simulation=replace(scenario.simulation, t_final=t_final))
@@ -50,7 +46,7 @@ def prepare(scenario, t_eval=None, method=None, rtol=None, atol=None, dt=None, t
     if method == "auto":
         method = "compiled"
     t_eval = _check_t_eval(t_eval, scenario.simulation.t_final)
-    model = ArmsModel.from_scenario(scenario)
+    model = ArmsModel.from_scenario(scenario, terms=terms)
     from .scale import check_scale
     from ..scenario.arms import _renamed
     for a, (sc, m, bare) in enumerate(zip(scenario.arms, model.models, model.bare)):

@@ -154,21 +154,24 @@ class ArmsModel:
         return None if not found else np.unique(np.concatenate(found))
 
     @cached_property
+    def math(self):
+        """The composite's compiled functions (:mod:`armnav.terms.composite`) for the arms'
+        terms and joint types: the package's, or a composite compiled for custom ones."""
+        return self._built[0]
+
+    @cached_property
     def kernel(self):
-        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_arms``)."""
-        from ..joints import BUILTIN
-        if any(tuple(m.terms) != tuple(_default_terms()) or tuple(m.joint_set) != tuple(BUILTIN)
-               for m in self.models):
-            raise NotImplementedError("several arms run with the package's own terms and joint types only")
-        from ..integrators import _rodas_composite as _rodas_arms
-        return _rodas_arms
+        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_composite``)."""
+        return self._built[1]
+
+    @cached_property
+    def _built(self):
+        from ..integrators.kernels import build_composite
+        m = self.models[0]   # every arm has the same terms and the joint types registered
+        return build_composite(m.terms, m.joint_set)
 
 
 def point_name(j: int, n: int) -> str:
     """What point j (0..n) of an n-link arm is, in a sentence: the base, joint j+1, the end effector."""
     return "the base" if j == 0 else ("the end effector" if j == n else f"joint {j + 1}")
 
-
-def _default_terms():
-    from ..terms import TERMS
-    return TERMS

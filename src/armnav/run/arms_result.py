@@ -197,7 +197,7 @@ def arm_clearances(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        gaps[sel], rows[sel] = _arms.arm_gaps_many(np.ascontiguousarray(y[sel]), prm, fixed, jt, tp, toff)
+        gaps[sel], rows[sel] = model.math.arm_gaps_many(np.ascontiguousarray(y[sel]), prm, fixed, jt, tp, toff)
     if model.k < 2 or not len(t):
         return gaps, None
     i = int(np.argmin(gaps))
@@ -267,7 +267,7 @@ def _composite_lyapunov(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        lyap[sel], margin[sel] = _arms.arm_values_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]),
+        lyap[sel], margin[sel] = model.math.arm_values_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]),
                                                         prm, fixed, jt, tp, toff)
     return lyap, margin
 
@@ -291,12 +291,12 @@ def _noise(model, combos, t, y, combo, rtol, atol):
             prm, fixed, jt, tp, toff = model.args(combos[combo[i + 1]])
             q = y[i + 1]
             sc = atol + rtol * np.maximum(np.abs(y[i]), np.abs(q))
-            g = _arms.gradient_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)
+            g = model.math.gradient_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)
             norm = float(np.sqrt(np.sum((sc * g) ** 2)))
             e = np.sqrt(q.size) * sc * sc * g / norm if norm > 0 else sc
-            lq = _arms.value_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)[0]
-            out[r] = max(abs(_arms.value_at(float(t[i + 1]), q + e, prm, fixed, jt, tp, toff)[0] - lq),
-                         abs(_arms.value_at(float(t[i + 1]), q - e, prm, fixed, jt, tp, toff)[0] - lq))
+            lq = model.math.value_at(float(t[i + 1]), q, prm, fixed, jt, tp, toff)[0]
+            out[r] = max(abs(model.math.value_at(float(t[i + 1]), q + e, prm, fixed, jt, tp, toff)[0] - lq),
+                         abs(model.math.value_at(float(t[i + 1]), q - e, prm, fixed, jt, tp, toff)[0] - lq))
         return out
     return noise
 
@@ -308,7 +308,7 @@ def _peak_speeds(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        v, margin = _arms.velocities_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]), prm, fixed, jt,
+        v, margin = model.math.velocities_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]), prm, fixed, jt,
                                           tp, toff, model.gain, vmax)
         v = v[margin > 0]
         if len(v):
@@ -319,7 +319,7 @@ def _peak_speeds(model, combos, t, y, combo):
 def _failure_culprit(scenario, model, combos, t_end, y_end, combo_end, kind, why):
     """(arm index, message) of a failed run: the arm whose margin is the smallest at the end."""
     prm, fixed, jt, tp, toff = model.args(combos[combo_end])
-    lyap, margins = _arms.arm_values_many(np.array([t_end]), y_end[None, :], prm, fixed, jt, tp, toff)
+    lyap, margins = model.math.arm_values_many(np.array([t_end]), y_end[None, :], prm, fixed, jt, tp, toff)
     per = []
     for a, (m, q) in enumerate(zip(model.models, model.split(y_end))):
         per.append(float(np.min(margins_min_many(m, q[None, :]))))

@@ -38,10 +38,16 @@ import math
 import numpy as np
 from numba import njit
 
-from . import MAX_TERMS, TERMS
-from . import chain_rule as _chain
-from . import compose as _C
+from . import MAX_TERMS
 from .obstacles import link_blocks, link_point, segment_disk, set_center, slot
+
+# the one-chain composition whose terms and chain every arm uses: the package's, or one that
+# integrators.kernels.build_composite injects for other terms or joint types (its chain with it)
+_C = globals().get("_COMPOSE")
+if _C is None:
+    from . import compose as _C
+_chain = _C._chain
+TERMS = _C.TERMS
 
 _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy")
