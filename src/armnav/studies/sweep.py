@@ -59,16 +59,10 @@ class Outcome:
     def from_result(cls, r) -> "Outcome":
         """Of several arms: reached when every arm reached, the time the last one entered its
         target, the smallest margin of any arm, the landmarks passed summed over the arms; and
-        each arm's outcome in ``arms``."""
-        several = hasattr(r, "n_arms")
-        visited = r.landmarks_visited if several else min(len(r.switch_times), len(r.scenario.landmarks))
-        arms = tuple(cls.from_result(rec)._replace_nfev(0) for rec in r.arms) if several else ()
+        each arm's outcome in ``arms`` (its record's: a one-arm result, evaluations 0)."""
+        arms = tuple(cls.from_result(rec) for rec in r.arms) if r.n_arms > 1 else ()
         return cls(r.status, None if r.time_to_target is None else float(r.time_to_target),
-                   float(r.min_margin), visited, int(getattr(r, "nfev", 0)), getattr(r, "error", None), arms)
-
-    def _replace_nfev(self, n: int) -> "Outcome":
-        from dataclasses import replace
-        return replace(self, n_evaluations=n)
+                   float(r.min_margin), r.landmarks_visited, int(r.nfev), getattr(r, "error", None), arms)
 
     @classmethod
     def from_error(cls, exc: BaseException) -> "Outcome":
