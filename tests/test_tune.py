@@ -138,6 +138,8 @@ def test_every_arm_has_its_own_gain_and_etas_and_shares_xi_and_tau():
         TuneSpec(ranges={"arm3_gain": [0.5, 2.0]}).space(sc)
     with pytest.raises(armnav.ScenarioError, match="unknown key `tune.ranges.arm2_eta_1`"):   # arm 2 has no landmark
         TuneSpec(ranges={"arm2_eta_1": [0.5, 2.0]}).space(sc)
+    with pytest.raises(armnav.ScenarioError, match="unknown key `tune.ranges.arm3_gain`"):   # as the file loads
+        armnav.from_dict({**sc.to_dict(), "tune": {"ranges": {"arm3_gain": [0.5, 2.0]}}})
 
 
 @pytest.mark.slow   # a study of two arms

@@ -53,14 +53,14 @@ def from_dict(data: dict) -> Scenario:
         if "sweep" in sc.tables:   # as check_tables: every command gives the file the same verdict
             from .sampling import SweepSpec
             SweepSpec.from_table(sc.tables["sweep"]).check(sc)
-        # [physics] and [tune] are of one arm (their commands refuse [[arms]]), but a bad value in
-        # them is bad input here too, as in a one-arm file: the table's own checks
+        # [physics] is of one arm (its command refuses [[arms]]), but a bad value in it is bad
+        # input here too, as in a one-arm file: the table's own checks
         if "physics" in sc.tables:
             from .physics_table import PhysicsSpec
             PhysicsSpec.from_table(sc.tables["physics"])
-        if "tune" in sc.tables:
+        if "tune" in sc.tables:   # its ranges name every arm's parameters (arm<a>_gain, ...)
             from .tune_table import TuneSpec
-            TuneSpec.from_table(sc.tables["tune"])
+            TuneSpec.from_table(sc.tables["tune"]).space(sc)
         return sc
     sc = parse(data)
     check_tables(sc)

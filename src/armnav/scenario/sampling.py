@@ -410,8 +410,7 @@ def _pose_names(scenario) -> list[str]:
 
 def initial_pose(scenario) -> tuple[float, ...]:
     """The scenario's own initial states (of several arms: every arm's, one after another)."""
-    arms = scenario.arms if several(scenario) else (scenario,)
-    return tuple(float(v) for sc in arms for v in sc.arm.initial_state)
+    return tuple(float(v) for sc in scenario.arms for v in sc.arm.initial_state)
 
 
 def draw(scenario: Scenario, spec: SweepSpec) -> list[tuple[dict, Scenario]]:

@@ -121,12 +121,14 @@ class TuneSpec:
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
 
     def space(self, scenario) -> dict:
-        """Every tuned parameter of this scenario -> (low, high) or a fixed number."""
+        """Every tuned parameter of this scenario -> (low, high) or a fixed number (one arm's
+        names for K = 1, its ``[[arms]]`` form included)."""
+        scenario = scenario.arms[0] if scenario.n_arms == 1 else scenario
         known = sampling.parameter_names(scenario)
         for name in self.ranges:
             if name not in known:
                 raise ScenarioError(f"unknown key `tune.ranges.{key(name)}` (known: {', '.join(known)})")
-        if not sampling.several(scenario):
+        if scenario.n_arms == 1:
             return _one_space(scenario, self.ranges)
         # several arms: xi and tau shared; each arm's gain and etas its own parameters, searched in
         # the range of the unprefixed name unless an ``arm<a>_`` name gives that arm its own

@@ -51,7 +51,7 @@ def start_params(scenario: Scenario, space=()) -> dict:
     """The scenario's own values of the tuned parameters (gain, tau: only when scalar; a joint's
     ``gain_i`` only when it is in ``space``; of several arms, xi and tau shared and every arm's
     own as ``arm<a>_gain``, ...)."""
-    if sampling.several(scenario):
+    if scenario.n_arms > 1:
         out = {k: v for k, v in start_params(scenario.arms[0]).items() if k in sampling.SHARED}
         for a, arm in enumerate(scenario.arms):
             p = sampling.arm_prefix(a)
@@ -71,8 +71,7 @@ def tune_length_inset(scenario: Scenario, angle_inset: float) -> float:
     """The fraction of every prismatic joint's range its random lengths keep clear: the sweep's
     default, or more, so that each also starts at least ``angle_inset`` (in length units) from
     its limits, as ``min_margin < angle_inset`` promises (at most 0.45 of a short stroke)."""
-    arms = scenario.arms if sampling.several(scenario) else (scenario,)
-    widths = [hi - lo for sc in arms for lo, hi in sc.arm.length_limits or ()]
+    widths = [hi - lo for sc in scenario.arms for lo, hi in sc.arm.length_limits or ()]
     if not widths:
         return sampling.DEFAULT_LENGTH_INSET
     return min(0.45, max(sampling.DEFAULT_LENGTH_INSET, angle_inset / min(widths)))
@@ -97,7 +96,7 @@ class _Tuning:
 
     def __init__(self, scenario: Scenario, spec: TuneSpec):
         self.file = scenario   # what best.toml is written as
-        if sampling.several(scenario) and scenario.n_arms == 1:
+        if scenario.n_arms == 1:
             scenario = scenario.arms[0]   # K = 1 is that arm's own scenario: the same study, the same best
         self.scenario = scenario
         self.spec = spec
@@ -106,8 +105,7 @@ class _Tuning:
         sim = scenario.simulation
         self.t_final = spec.t_final or sim.t_final
         self.trial_base = scenario.replace(simulation=replace(sim, t_final=self.t_final, stop_on_stall=True))
-        arms = scenario.arms if sampling.several(scenario) else (scenario,)
-        self.h = sum(len(sc.landmarks) for sc in arms)   # of several arms: summed (Outcome's count)
+        self.h = sum(len(sc.landmarks) for sc in scenario.arms)   # of several arms: summed (Outcome's count)
         own = sampling.initial_pose(scenario)
         fraction = tune_length_inset(scenario, spec.angle_inset)
         self.poses = [own] + sampling.random_poses(scenario, spec.poses - 1, (spec.seed, 0),
