@@ -105,3 +105,15 @@ def test_the_toy_term_joins_every_arms_bracket_and_runs_on_several_arms():
     assert not np.allclose(rc.at([3.0]), base.at([3.0]), atol=1e-3)   # the pull moves the arms
     with pytest.raises(armnav.ScenarioError, match="`terms`: several arms need the term `obstacles`"):
         armnav.simulate(two, terms=(TERMS[0], PULL))
+
+
+def test_terms_that_differ_in_their_parameters_share_one_compile():
+    """Term.with_params of other geometry or another range compiles the same code: one build
+    (each had compiled its kernel afresh, ~80 s of CPU)."""
+    from armnav.integrators.kernels import build, build_composite
+    from armnav.terms import walls
+    near = Term.with_params("walls", walls, walls.pack([[[1.0, 4.0], [3.0, 5.0]]], rho=1.0))
+    far = Term.with_params("walls", walls, walls.pack([[[9.0, 4.0], [9.0, 8.0]]], rho=2.0))
+    assert build(TERMS + (near,)) is build(TERMS + (far,))
+    assert build_composite(TERMS + (near,)) is build_composite(TERMS + (far,))
+    assert build(TERMS + (near,)) is not build(TERMS + (PULL,))

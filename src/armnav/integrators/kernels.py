@@ -48,6 +48,13 @@ def clearances(joints=BUILTIN):
     return _BUILT[key]
 
 
+def compiled_key(terms) -> tuple:
+    """What the compiled code of a term set depends on: each term's name (the composite finds
+    the obstacle slot by it), functions and space. Terms that differ in their parameters only
+    (``Term.with_params`` of other geometry, other ranges) share one compile."""
+    return tuple((t.name, t.value_grad, t.hess_dense, t.space) for t in terms)
+
+
 def build(terms, joints=BUILTIN):
     """(compose module, kernel module) for a tuple of terms and of joint types
     (:mod:`armnav.joints`): the package's own (disk-cached) for :data:`TERMS` (and for
@@ -67,7 +74,7 @@ def build(terms, joints=BUILTIN):
             from ..terms import compose_geometry
             _BUILT[GEOMETRY_TERMS] = (compose_geometry, _rodas_geometry)
         return _BUILT[GEOMETRY_TERMS]
-    key = terms if joints == BUILTIN else (terms, joints)
+    key = compiled_key(terms) if joints == BUILTIN else (compiled_key(terms), joints)
     if key not in _BUILT:
         k = sum(1 for key in _BUILT if key is not TERMS)
         inject = {"_TERMS": terms, "_CACHE": False}
@@ -90,7 +97,7 @@ def build_composite(terms, joints=BUILTIN):
         from . import _rodas_composite
         from ..terms import composite
         return composite, _rodas_composite
-    key = ("composite", terms, joints)
+    key = ("composite", compiled_key(terms), joints)
     if key not in _BUILT:
         k = sum(1 for key in _BUILT if key is not TERMS)
         comp = _load(f"armnav.terms._composite_{k}", _HERE / "composite.py",
