@@ -8,6 +8,8 @@ from ``.joint_positions()``.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -63,7 +65,17 @@ def _fd(model, modes, q, t=0.0, eps=1e-6):
     return grad(q), A.hessian_at(t, q, prm, fixed, jt, tp, toff), g_fd, h_fd
 
 
-@pytest.mark.parametrize("make", [close_pair, three_arms, two_arm_example, lone_arm_moving_obstacle])
+def close_pair_ranged():
+    """close_pair with a range (MATH.md section 11) its pairs straddle: some within, some beyond."""
+    return dataclasses.replace(close_pair(), arm_range=0.3)
+
+
+def three_arms_ranged():
+    return dataclasses.replace(three_arms(), arm_range=0.5)
+
+
+@pytest.mark.parametrize("make", [close_pair, three_arms, two_arm_example, lone_arm_moving_obstacle,
+                                  close_pair_ranged, three_arms_ranged])
 def test_gradient_and_hessian_match_central_differences(make):
     sc = make()
     model = ArmsModel.from_scenario(sc)
@@ -402,8 +414,8 @@ def test_simulate_many_runs_several_arms_and_checks_them_first():
     alone = armnav.simulate(sc)
     assert [len(r.arms) for r in runs] == [2, 2]
     assert all(np.allclose(r.at([5.0]), alone.at([5.0]), atol=1e-12) for r in runs)
-    with pytest.raises(ScenarioError, match=r"scenarios\[1\].*several arms"):
-        simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, terms=armnav.terms.TERMS)
+    with pytest.raises(ScenarioError, match=r"scenarios\[1\].*several arms need the term `obstacles`"):
+        simulate_many([armnav.paper_example(t_final=1.0), sc], workers=1, terms=armnav.terms.TERMS[:1])
 
 
 def _independent_l(sc, y, modes):
@@ -448,13 +460,16 @@ def _independent_l(sc, y, modes):
         for b in range(len(sc.arms)):
             if b != a:
                 rr = sc.link_radii[a] + sc.link_radii[b]
-                pairs += sum(sc.arm_beta / (0.5 * (d2(pts[a][i], pts[a][i + 1], o) - rr * rr))
+                # section 11's range: psi(W) = (1 - W/W_c)^3 / W below W_c = ((R + rho)^2 - R^2)/2, else 0
+                w_c = 0.5 * ((rr + sc.arm_range) ** 2 - rr * rr)
+                psi = lambda w: (1.0 - w / w_c) ** 3 / w if w < w_c else 0.0   # noqa: E731 (1/W with no range)
+                pairs += sum(sc.arm_beta * psi(0.5 * (d2(pts[a][i], pts[a][i + 1], o) - rr * rr))
                              for o in pts[b] for i in range(arm.n))
         total += big_c * (bracket + pairs) + 0.01 * 0.5 * one.target.radius ** 2 * pairs
     return total
 
 
-@pytest.mark.parametrize("make", [close_pair, three_arms])
+@pytest.mark.parametrize("make", [close_pair, three_arms, close_pair_ranged, three_arms_ranged])
 def test_the_composite_is_section_11_as_written(make):
     """L, and q' = -g dL/dq, against an implementation of MATH.md section 11 from its text."""
     sc = make()
@@ -469,6 +484,8 @@ def test_the_composite_is_section_11_as_written(make):
         if not margin > 1e-3:
             continue
         assert value == pytest.approx(_independent_l(sc, q, modes), rel=1e-12)
+        by_arm = A.arm_values_many(np.zeros(1), q[None, :], prm, fixed, jt, tp, toff)[0]   # the reports' L_a
+        assert by_arm.sum() == pytest.approx(value, rel=1e-12)
         eps = 1e-6
         g_fd = np.array([(_independent_l(sc, q + eps * e, modes) - _independent_l(sc, q - eps * e, modes)) / (2 * eps)
                          for e in np.eye(q.size)])
@@ -601,3 +618,46 @@ def test_no_module_asks_whether_a_scenario_has_several_arms_by_its_type():
     found = [f"{p.relative_to(src)}:{i}" for p in src.rglob("*.py")
              for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
     assert not found, found
+
+
+# -- a range for the pairs (MATH.md section 11, issue 26) -----------------------------------
+
+def test_a_range_is_read_written_and_checked():
+    data = two_arm_example().to_dict()
+    assert "arm_range" not in data["control"]   # none by default: section 11's 1/W
+    data["control"]["arm_range"] = 0.5
+    sc = parse_arms(data)
+    assert sc.arm_range == 0.5 and parse_arms(sc.to_dict()).arm_range == 0.5
+    for bad in (0, -1.0, "far", float("nan")):
+        data["control"]["arm_range"] = bad
+        with pytest.raises(ScenarioError, match=r"^`control.arm_range` must be > 0") as e:
+            parse_arms(data)
+        assert "\n" not in str(e.value)
+
+
+def test_arms_beyond_the_range_pay_nothing_and_move_as_alone():
+    """With a range, arms farther apart than it add exactly nothing (the boxes' culling skips
+    them): the composite L is the sum of the arms' own, and each arm runs as its one-arm file."""
+    from armnav.run.model import Model
+    from armnav.terms.compose import mode_params
+    far = dataclasses.replace(parse_arms(_data(
+        {"base": [0.0, 0.0], "initial_angles": [0.9, 0.3, 0.2], "target": {"center": [2.0, 1.5], "radius": 0.2, "eta": 0.1}},
+        {"base": [30.0, 0.0], "initial_angles": [0.9, 0.3, 0.2], "target": {"center": [32.0, 1.5], "radius": 0.2,
+                                                                             "eta": 0.1}})), arm_range=1.0)
+    model = ArmsModel.from_scenario(far)
+    q = model.phi0
+
+    def alone(one, qa):
+        m = Model.from_scenario(one)
+        tp, toff = m.term_params
+        return m.math.value_at(0.0, qa, mode_params(m, 1), m.fixed, m.jt, tp.copy(), toff)[0]
+
+    values = [alone(one, qa) for one, qa in zip(far.arms, model.split(q))]
+    assert A.value_at(0.0, q, *model.args((1, 1)))[0] == pytest.approx(sum(values), rel=1e-13)
+    # without the range the far arm is still felt (1/W never vanishes)
+    plain = ArmsModel.from_scenario(dataclasses.replace(far, arm_range=float("inf")))
+    assert A.value_at(0.0, q, *plain.args((1, 1)))[0] > sum(values) * (1 + 1e-9)
+    both = armnav.simulate(far, t_final=5.0)
+    for a, one in enumerate(far.arms):
+        lone = armnav.simulate(one.replace(simulation=dataclasses.replace(one.simulation, t_final=5.0)))
+        np.testing.assert_allclose(both.arms[a].at([5.0]), lone.at([5.0]), atol=1e-7)

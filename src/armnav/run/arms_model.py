@@ -23,6 +23,7 @@ class ArmsModel:
     models: tuple[Model, ...]
     static: tuple[int, ...]      # each arm's own obstacles (before the other arms' disks)
     bare: tuple[Model, ...] = ()   # each arm's model without the other arms' disks (its reports)
+    arm_range: float = np.inf    # the pairs' range rho (MATH.md section 11; inf: none)
 
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
@@ -42,7 +43,8 @@ class ArmsModel:
             static.append(int(np.count_nonzero(~moving_mask(m))))   # its fixed obstacles come first
             models.append(replace(m, obstacle_centers=np.concatenate(centers).reshape(-1, 2),
                                   obstacle_radii=np.concatenate(radii), obstacle_beta=np.concatenate(betas)))
-        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare))
+        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare),
+                   arm_range=float(sc.arm_range))
 
     @property
     def k(self) -> int:
@@ -122,6 +124,7 @@ class ArmsModel:
         tps, _ = self._terms
         out = np.zeros(_arms.HEAD + _arms.AB * k)
         out[0] = k
+        out[_arms.RANGE] = self.arm_range
         q = p = t = 0
         for a, (m, mode) in enumerate(zip(self.models, modes)):
             b = _arms.HEAD + a * _arms.AB

@@ -15,6 +15,7 @@ at t = 0 every link keeps more than r_a + r_b from every point of every other ar
 from __future__ import annotations
 
 import copy
+import math
 import re
 from dataclasses import dataclass, field, replace
 
@@ -54,6 +55,7 @@ class ArmsScenario:
     link_radii: tuple[float, ...] | None = None
     arm_beta: float = DEFAULT_ARM_BETA
     tables: dict = field(default_factory=dict)
+    arm_range: float = math.inf   # the pairs' range rho (MATH.md section 11): inf, none (1/W)
 
     def __post_init__(self):
         object.__setattr__(self, "arms", tuple(self.arms))
@@ -69,6 +71,11 @@ class ArmsScenario:
                 for sc, r in zip(self.arms, radii)))
         object.__setattr__(self, "link_radii", tuple(sc.arm.link_radius for sc in self.arms))
         object.__setattr__(self, "arm_beta", checks.positive("control.arm_beta", self.arm_beta))
+        rho = checks.as_float("control.arm_range", self.arm_range) if checks.is_real(self.arm_range) else math.nan
+        if not rho > 0:
+            raise ScenarioError(f"`control.arm_range` must be > 0 (a length; leave it out for no range), "
+                                f"got {short(self.arm_range)}")
+        object.__setattr__(self, "arm_range", rho)
         first = self.arms[0]
         for a, sc in enumerate(self.arms[1:], 1):
             if any(getattr(sc, f) != getattr(first, f) for f in SHARED):
@@ -116,7 +123,7 @@ class ArmsScenario:
     def replace_arm(self, a: int, sc: Scenario) -> "ArmsScenario":
         arms = list(self.arms)
         arms[a] = sc
-        return ArmsScenario(arms=tuple(arms), arm_beta=self.arm_beta, tables=self.tables)
+        return ArmsScenario(arms=tuple(arms), arm_beta=self.arm_beta, tables=self.tables, arm_range=self.arm_range)
 
     def replace(self, **changes) -> "ArmsScenario":
         """A copy with ``simulation``, ``control`` (its gain kept per arm), ``obstacles``,
@@ -132,7 +139,7 @@ class ArmsScenario:
                 ch["control"] = _replace(control, gain=sc.control.gain,
                                          max_length_speed=control.max_length_speed if sc.arm.prismatic else None)
             out.append(sc.replace(**ch) if ch else sc)
-        kw = dict(arms=tuple(out), arm_beta=self.arm_beta, tables=self.tables)
+        kw = dict(arms=tuple(out), arm_beta=self.arm_beta, tables=self.tables, arm_range=self.arm_range)
         kw.update(changes)
         return ArmsScenario(**kw)
 
@@ -154,6 +161,8 @@ class ArmsScenario:
         if speeds:   # shared, held by the arms with prismatic joints (parse_arms)
             control["max_length_speed"] = speeds[0]
         control["arm_beta"] = self.arm_beta
+        if math.isfinite(self.arm_range):
+            control["arm_range"] = self.arm_range
         out = {"arms": arms, "control": control, "simulation": sim}
         if obs:
             out["obstacles"] = obs
@@ -202,6 +211,7 @@ def parse_arms(data: dict) -> ArmsScenario:
         raise ScenarioError(f"`control` must be a table, got {short(control)}")
     control = dict(control)
     arm_beta = control.pop("arm_beta", DEFAULT_ARM_BETA)
+    arm_range = control.pop("arm_range", math.inf)
     # the shared limit of prismatic joints: each arm that has some takes it (an all-revolute arm
     # would refuse it as one arm's file does); no arm with one is the one-arm error
     length_speed = control.pop("max_length_speed", None)
@@ -237,7 +247,8 @@ def parse_arms(data: dict) -> ArmsScenario:
                             f"none of the {len(scenarios)} arms has one (`arms[k].joint_types`): remove it, or "
                             f"limit the revolute joints with `control.max_joint_speed`")
     return ArmsScenario(arms=tuple(scenarios), arm_beta=arm_beta,
-                        tables={k: data[k] for k in EXTRA_TABLES if k in data})
+                        tables={k: data[k] for k in EXTRA_TABLES if k in data},
+                        arm_range=arm_range)
 
 
 def two_arm_example(**simulation) -> ArmsScenario:

@@ -39,7 +39,8 @@ import numpy as np
 from numba import njit
 
 from . import MAX_TERMS
-from .obstacles import link_blocks, link_point, segment_disk, set_center, slot
+from .barrier import barrier, outside
+from .obstacles import closest, link_blocks, link_point, segment_disk, set_center, slot
 
 # the one-chain composition whose terms and chain every arm uses: the package's, or one that
 # integrators.kernels.build_composite injects for other terms or joint types (its chain with it)
@@ -53,9 +54,11 @@ _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy")
 _JIT_NONRT = dict(_JIT, _nrt=False)   # what the kernel calls from its helpers compiled without NRT
 
-# prm layout: [K, then per arm AB entries: n_a, offsets of its states, points, term
-# parameters (and their count), term offsets; 1 if all revolute; its first disk; its mode]
-HEAD = 1
+# prm layout: [K, the pairs' range rho (inf: none), then per arm AB entries: n_a, offsets of
+# its states, points, term parameters (and their count), term offsets; 1 if all revolute; its
+# first disk; its mode]
+HEAD = 2
+RANGE = 1
 AN, AQ, AP, ATP, ATL, ATO, AREV, ADISK = range(8)
 AMODE = 8
 AB = AMODE + _C.NPRM
@@ -124,6 +127,108 @@ def _factor(prm, mo, px, py, po, n):
     return 0.5 * (rx * rx + ry * ry), rx, ry
 
 
+@njit(inline="always", **_JIT)
+def _reach(prm, rr):
+    """(k = 1/W_c, pad = R + rho) of a pair of radius R = rr under the pairs' range rho
+    (MATH.md section 11); (0, inf) without a range: psi = 1/W, nothing culled."""
+    rho = prm[RANGE]
+    if rho == np.inf:
+        return 0.0, np.inf
+    return 2.0 / (rho * (2.0 * rr + rho)), rr + rho
+
+
+@njit(inline="always", **_JIT)
+def _box(px, py, p0, n):
+    """The bounding box (lo_x, hi_x, lo_y, hi_y) of points p0 .. p0 + n."""
+    lo_x = hi_x = px[p0]
+    lo_y = hi_y = py[p0]
+    for i in range(p0 + 1, p0 + n + 1):
+        lo_x = min(lo_x, px[i])
+        hi_x = max(hi_x, px[i])
+        lo_y = min(lo_y, py[i])
+        hi_y = max(hi_y, py[i])
+    return lo_x, hi_x, lo_y, hi_y
+
+
+@njit(inline="always", **_JIT)
+def _apart(px, py, pa, na, pb, nb, pad):
+    """Whether arm a's points (pa, na links) and arm b's are farther apart than pad in x or in
+    y (their bounding boxes grown by pad do not meet): every pair of them is beyond the range."""
+    if pad == np.inf:
+        return False
+    a0, a1, a2, a3 = _box(px, py, pa, na)
+    b0, b1, b2, b3 = _box(px, py, pb, nb)
+    return b0 > a1 + pad or a0 > b1 + pad or b2 > a3 + pad or a2 > b3 + pad
+
+
+@njit(inline="always", **_JIT)
+def _far(ax, ay, ux, uy, ox, oy, pad):
+    """Whether the point o is outside the link's bounding box grown by pad (a culled pair)."""
+    return outside(ox, oy, min(ax, ax + ux) - pad, max(ax, ax + ux) + pad, min(ay, ay + uy) - pad,
+                   max(ay, ay + uy) + pad)
+
+
+@njit(inline="always", **_JIT)
+def _link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta, kr):
+    """:func:`armnav.terms.obstacles.link_point` (beta/W) without a range (kr = 0, the same
+    arithmetic), section 12's beta psi(W) with one."""
+    if kr == 0.0:
+        return link_point(ax, ay, ux, uy, inv_uu, ox, oy, rr, beta)
+    w, _, ex, ey, sp, _ = closest(ax, ay, ux, uy, inv_uu, ox, oy, rr)
+    psi, d1, _ = barrier(w, beta, kr)
+    return psi, w, d1, ex, ey, sp
+
+
+@njit(inline="always", **_JIT)
+def _segment_disk(ax, ay, bx, by, ox, oy, rr, beta, kr):
+    """:func:`armnav.terms.obstacles.segment_disk` without a range (kr = 0), with beta psi',
+    beta psi'' in place of the derivatives of beta/W with one (MATH.md section 11)."""
+    if kr == 0.0:
+        return segment_disk(ax, ay, bx, by, ox, oy, rr, beta)
+    ux = bx - ax
+    uy = by - ay
+    inv_uu = 1.0 / (ux * ux + uy * uy)
+    w, _, ex, ey, sp, interior = closest(ax, ay, ux, uy, inv_uu, ox, oy, rr)
+    psi, c1, c2 = barrier(w, beta, kr)
+    ch = -c1 * inv_uu if interior else 0.0
+    return psi, w, c1, c2, ch, ex, ey, ux, uy, 1.0 - sp, sp
+
+
+@njit(inline="always", **_JIT)
+def _pair_value(px, py, prm, tp, toff, a):
+    """Arm a's R_a^pair = sum over the other arms' points and its links of beta psi(W) (the
+    value alone, with the range's culling) and the smallest W evaluated."""
+    k = int(prm[0])
+    na, _, pa, to, _, oo, _, dk, _ = _arm(prm, a)
+    o = to + toff[oo + OBSTACLES]
+    j = dk
+    rp = 0.0
+    wmin = np.inf
+    for b in range(k):
+        if b == a:
+            continue
+        nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+        kr, pad = _reach(prm, tp[slot(o, j) + 2])
+        if _apart(px, py, pa, na, pb, nb, pad):
+            j += nb + 1
+            continue
+        for kk in range(nb + 1):
+            base = slot(o, j)
+            j += 1
+            ox, oy = px[pb + kk], py[pb + kk]
+            for i in range(na):
+                ax, ay = px[pa + i], py[pa + i]
+                ux, uy = px[pa + i + 1] - ax, py[pa + i + 1] - ay
+                if _far(ax, ay, ux, uy, ox, oy, pad):
+                    continue
+                psi, w, _, _, _, _ = _link_point(ax, ay, ux, uy, 1.0 / (ux * ux + uy * uy), ox, oy, tp[base + 2],
+                                                 tp[base + 3], kr)
+                if not w >= wmin:
+                    wmin = w
+                rp += psi
+    return rp, wmin
+
+
 @njit(fastmath={"reassoc", "nsz"}, **_JIT_NONRT)
 def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v, v = -g dL/dq of the composite (module docstring), s the one speed-limit
@@ -165,7 +270,14 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         fe = fa + prm[ma + _C.EPS]   # the pairs' weight F_a + eps (eq. 8')
         o = to + toff[oo + OBSTACLES]
         rp = 0.0
-        for i in range(na):   # link by link: its end points' gradients summed here
+        near = prm[RANGE] == np.inf   # with a range: only when some other arm is within it
+        j = dk
+        for b in range(k):
+            if b != a and not near:
+                nb = _arm(prm, b)[0]
+                near = not _apart(px, py, pa, na, _arm(prm, b)[2], nb, _reach(prm, tp[slot(o, j) + 2])[1])
+                j += nb + 1
+        for i in range(na if near else 0):   # link by link: its end points' gradients summed here
             ax, ay = px[pa + i], py[pa + i]
             ux, uy = px[pa + i + 1] - ax, py[pa + i + 1] - ay
             inv_uu = 1.0 / (ux * ux + uy * uy)
@@ -178,11 +290,14 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
                 if b == a:
                     continue
                 nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+                kr, pad = _reach(prm, tp[slot(o, j) + 2])
                 for kk in range(nb + 1):
                     base = slot(o, j)
                     j += 1
-                    psi, w, c1, ex, ey, sp = link_point(ax, ay, ux, uy, inv_uu, px[pb + kk], py[pb + kk],
-                                                        tp[base + 2], tp[base + 3])
+                    if kr > 0.0 and _far(ax, ay, ux, uy, px[pb + kk], py[pb + kk], pad):
+                        continue
+                    psi, w, c1, ex, ey, sp = _link_point(ax, ay, ux, uy, inv_uu, px[pb + kk], py[pb + kk],
+                                                         tp[base + 2], tp[base + 3], kr)
                     if not w >= smin:
                         smin = w
                     rp += psi
@@ -387,6 +502,10 @@ def _pair(q, prm, fixed, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, g
     for c in range(b):
         if c != a:
             j += _arm(prm, c)[0] + 1
+    kr, pad = _reach(prm, tp[slot(o, j) + 2])
+    if _apart(px, py, pa, na, pb, nb, pad):
+        return   # every pair beyond the range: exactly 0 with its derivatives
+    lo_x, hi_x, lo_y, hi_y = _box(px, py, pa, na)
     rp = 0.0
     for kk in range(nb + 1):
         base = slot(o, j + kk)
@@ -396,14 +515,21 @@ def _pair(q, prm, fixed, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, g
             gox[1, i] = 0.0
             goy[0, i] = 0.0
             goy[1, i] = 0.0
+        if kr > 0.0 and outside(ox, oy, lo_x - pad, hi_x + pad, lo_y - pad, hi_y + pad):
+            cab[0, kk] = 0.0   # the point is beyond the range of every link of a
+            cab[1, kk] = 0.0
+            for m in range(na):
+                vx[kk, m] = 0.0
+                vy[kk, m] = 0.0
+            continue
         ocx = 0.0
         ocy = 0.0
         h0 = 0.0
         h1 = 0.0
         h2 = 0.0
         for i in range(na):
-            psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = segment_disk(pxa[i], pya[i], pxa[i + 1], pya[i + 1],
-                                                                      ox, oy, rr, beta)
+            psi, w, c1, c2, ch, ex, ey, ux, uy, s0, sp = _segment_disk(pxa[i], pya[i], pxa[i + 1], pya[i + 1],
+                                                                       ox, oy, rr, beta, kr)
             rp += psi
             gpp[0, pa + i] += c1 * s0 * ex
             gpp[1, pa + i] += c1 * s0 * ey
@@ -559,10 +685,19 @@ def arm_values_many(ts, qs, prm, fixed, jt, tp, toff):
         positions(q, prm, fixed, jt, tp, toff, px, py)
         smin = np.inf
         for a in range(k):
-            n, qo, po, to, tl, oo, rev, _, mo = _arm(prm, a)
+            n, qo, po, to, tl, oo, rev, dk, mo = _arm(prm, a)
             jta = jt[0:0] if rev else jt[qo:qo + n]
+            ranged = prm[RANGE] != np.inf and k > 1
+            if ranged:   # its own obstacles here, the pairs (with their range) below
+                o, full = _own_obstacles(tp, toff, to, oo, dk)
             lp, mg = _C.value_at(ts[r], q[qo:qo + n], prm[mo:mo + _C.NPRM], fixed[qo:qo + n], jta, tp[to:to + tl],
                                  toff[oo:oo + NTOFF])
+            if ranged:
+                if o >= 0:
+                    tp[o] = full
+                rp, wp = _pair_value(px, py, prm, tp, toff, a)
+                lp += (_factor(prm, mo, px, py, po, n)[0] + prm[mo + _C.EPS]) * rp   # weight F_a + eps (eq. 8')
+                mg = min(mg, wp)
             out[r, a] = lp
             if not mg >= smin:
                 smin = mg

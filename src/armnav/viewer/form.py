@@ -64,13 +64,14 @@ def _keys(cls, kind: str) -> list[dict]:
 def arms_schema() -> dict:
     """The fields of a scenario of several arms beyond the one-arm ones: ``arm`` (one
     ``[[arms]]`` table's keys: ``[arm]``'s, ``link_radius`` and ``gain``) and ``control`` (the
-    shared ``[control]`` keys that differ: ``arm_beta`` added, ``gain`` optional)."""
+    shared ``[control]`` keys that differ: ``arm_beta`` and ``arm_range`` added, ``gain`` optional)."""
     from ..scenario.arms import ARM_KEYS, DEFAULT_ARM_BETA
     arm = [f for f in _keys(S.Arm, "arm") if f["key"] in ARM_KEYS - {"angle_unit"}]
     arm += [{"key": "link_radius", "kind": "number", "required": False, "default": 0.0},
             {"key": "gain", "kind": "number-or-list", "required": False, "default": None}]
     control = [dict(f, required=False, default=None) if f["key"] == "gain" else f for f in _keys(S.Control, "control")]
     control.append({"key": "arm_beta", "kind": "number", "required": False, "default": DEFAULT_ARM_BETA})
+    control.append({"key": "arm_range", "kind": "number", "required": False, "default": None})   # none: 1/W
     return {"arm": arm, "control": control}
 
 
