@@ -48,6 +48,13 @@ def clearances(joints=BUILTIN):
     return _BUILT[key]
 
 
+def compiled_key(terms) -> tuple:
+    """What the compiled code of a term set depends on: each term's name (the composite finds
+    the obstacle slot by it), functions and space. Terms that differ in their parameters only
+    (``Term.with_params`` of other geometry, other ranges) share one compile."""
+    return tuple((t.name, t.value_grad, t.hess_dense, t.space) for t in terms)
+
+
 def build(terms, joints=BUILTIN):
     """(compose module, kernel module) for a tuple of terms and of joint types
     (:mod:`armnav.joints`): the package's own (disk-cached) for :data:`TERMS` (and for
@@ -67,7 +74,7 @@ def build(terms, joints=BUILTIN):
             from ..terms import compose_geometry
             _BUILT[GEOMETRY_TERMS] = (compose_geometry, _rodas_geometry)
         return _BUILT[GEOMETRY_TERMS]
-    key = terms if joints == BUILTIN else (terms, joints)
+    key = compiled_key(terms) if joints == BUILTIN else (compiled_key(terms), joints)
     if key not in _BUILT:
         k = sum(1 for key in _BUILT if key is not TERMS)
         inject = {"_TERMS": terms, "_CACHE": False}
@@ -75,6 +82,27 @@ def build(terms, joints=BUILTIN):
             inject["_CHAIN"] = _chain_for(joints)
         comp = _load(f"armnav.terms._compose_{k}", _HERE / "compose.py", inject)
         kern = _load(f"armnav.integrators._rodas_kernel_{k}", _HERE.parent / "integrators" / "_rodas_kernel.py",
+                     {"_COMPOSE": comp, "_CACHE": False})
+        _BUILT[key] = (comp, kern)
+    return _BUILT[key]
+
+
+def build_composite(terms, joints=BUILTIN):
+    """(composite module, kernel module) of several arms (:mod:`armnav.terms.composite`) for a
+    tuple of terms and of joint types: the package's own (disk-cached), else the composite
+    executed afresh over :func:`build`'s composition for them, and the Rodas4 kernel over it
+    (not cached on disk: a first call compiles the kernel)."""
+    terms, joints = tuple(terms), tuple(joints)
+    if (terms is TERMS or terms == TERMS) and joints == BUILTIN:
+        from . import _rodas_composite
+        from ..terms import composite
+        return composite, _rodas_composite
+    key = ("composite", compiled_key(terms), joints)
+    if key not in _BUILT:
+        k = sum(1 for key in _BUILT if key is not TERMS)
+        comp = _load(f"armnav.terms._composite_{k}", _HERE / "composite.py",
+                     {"_COMPOSE": build(terms, joints)[0], "_CACHE": False})
+        kern = _load(f"armnav.integrators._rodas_composite_{k}", _HERE.parent / "integrators" / "_rodas_kernel.py",
                      {"_COMPOSE": comp, "_CACHE": False})
         _BUILT[key] = (comp, kern)
     return _BUILT[key]
