@@ -10,8 +10,8 @@ from functools import cached_property
 
 import numpy as np
 
-from .model import Geometry, Model
-from ..terms import GEOMETRY_TERMS, MAX_TERMS, TERMS, composite as _arms
+from .model import Geometry, Model, with_geometry
+from ..terms import GEOMETRY_TERMS, MAX_TERMS, composite as _arms
 from ..terms.compose import NPRM, mode_params
 from ..terms.obstacles import moving_mask
 
@@ -23,14 +23,15 @@ class ArmsModel:
     models: tuple[Model, ...]
     static: tuple[int, ...]      # each arm's own obstacles (before the other arms' disks)
     bare: tuple[Model, ...] = ()   # each arm's model without the other arms' disks (its reports)
+    arm_range: float = np.inf    # the pairs' range rho (MATH.md section 11; inf: none)
 
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
         models, static, bare = [], [], []
-        if terms is None and any(Geometry.of(one) is not None for one in sc.arms):
+        if any(Geometry.of(one) is not None for one in sc.arms):
             # one term set for every arm (an arm without self pairs has that term inactive): the
-            # composite compiles one composition per arm, the geometric terms' (MATH.md section 12)
-            terms = GEOMETRY_TERMS
+            # composite runs one composition for all arms, the geometric terms' (MATH.md section 12)
+            terms = GEOMETRY_TERMS if terms is None else with_geometry(terms)
         for a, one in enumerate(sc.arms):
             m = Model.from_scenario(one, terms=terms)
             bare.append(m)
@@ -45,7 +46,8 @@ class ArmsModel:
             static.append(int(np.count_nonzero(~moving_mask(m))))   # its fixed obstacles come first
             models.append(replace(m, obstacle_centers=np.concatenate(centers).reshape(-1, 2),
                                   obstacle_radii=np.concatenate(radii), obstacle_beta=np.concatenate(betas)))
-        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare))
+        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare),
+                   arm_range=float(sc.arm_range))
 
     @property
     def k(self) -> int:
@@ -125,6 +127,7 @@ class ArmsModel:
         tps, _ = self._terms
         out = np.zeros(_arms.HEAD + _arms.AB * k)
         out[0] = k
+        out[_arms.RANGE] = self.arm_range
         q = p = t = 0
         for a, (m, mode) in enumerate(zip(self.models, modes)):
             b = _arms.HEAD + a * _arms.AB
@@ -157,35 +160,22 @@ class ArmsModel:
         found = [m.time_breaks for m in self.models if m.time_breaks is not None]
         return None if not found else np.unique(np.concatenate(found))
 
-    @property
-    def has_geometry(self) -> bool:
-        """Whether the arms' terms are the geometric set (polygons, walls, the box, self pairs)."""
-        return tuple(self.models[0].terms) == GEOMETRY_TERMS
-
     @cached_property
     def math(self):
-        """The composite's compiled functions for the arms' term set: ``terms.composite``
-        (TERMS) or ``terms.composite_geometry`` (GEOMETRY_TERMS, MATH.md section 12): the same
-        source, each arm's own composition the one-arm path's."""
-        from ..joints import BUILTIN
-        sets = {tuple(m.terms) for m in self.models}
-        if len(sets) != 1 or sets.pop() not in (TERMS, GEOMETRY_TERMS) \
-                or any(tuple(m.joint_set) != tuple(BUILTIN) for m in self.models):
-            raise NotImplementedError("several arms run with the package's own terms and joint types only")
-        if self.has_geometry:
-            from ..terms import composite_geometry
-            return composite_geometry
-        return _arms
+        """The composite's compiled functions (:mod:`armnav.terms.composite`) for the arms'
+        terms and joint types: the package's, or a composite compiled for custom ones."""
+        return self._built[0]
 
     @cached_property
     def kernel(self):
-        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_composite``, or
-        ``_rodas_composite_geometry`` for the geometric term set: disk-only arms compile nothing new)."""
-        if self.math is _arms:
-            from ..integrators import _rodas_composite as _rodas_arms
-            return _rodas_arms
-        from ..integrators import _rodas_composite_geometry
-        return _rodas_composite_geometry
+        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_composite``)."""
+        return self._built[1]
+
+    @cached_property
+    def _built(self):
+        from ..integrators.kernels import build_composite
+        m = self.models[0]   # every arm has the same terms and the joint types registered
+        return build_composite(m.terms, m.joint_set)
 
 
 def point_name(j: int, n: int) -> str:

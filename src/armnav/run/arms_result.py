@@ -287,8 +287,8 @@ def _composite_lyapunov(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        lyap[sel], margin[sel] = model.math.arm_values_many(np.ascontiguousarray(t[sel]),
-                                                            np.ascontiguousarray(y[sel]), prm, fixed, jt, tp, toff)
+        lyap[sel], margin[sel] = model.math.arm_values_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]),
+                                                        prm, fixed, jt, tp, toff)
     return lyap, margin
 
 
@@ -328,8 +328,8 @@ def _peak_speeds(model, combos, t, y, combo):
     for c in np.unique(combo):
         sel = combo == c
         prm, fixed, jt, tp, toff = model.args(combos[c])
-        v, margin = model.math.velocities_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]), prm,
-                                               fixed, jt, tp, toff, model.gain, vmax)
+        v, margin = model.math.velocities_many(np.ascontiguousarray(t[sel]), np.ascontiguousarray(y[sel]), prm, fixed, jt,
+                                          tp, toff, model.gain, vmax)
         v = v[margin > 0]
         if len(v):
             peak = np.maximum(peak, [float(np.max(np.abs(va))) for va in model.split(v)])

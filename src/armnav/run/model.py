@@ -264,6 +264,24 @@ class Model:
         from ..integrators.kernels import build
         return build(self.terms, self.joint_set)[1]
 
+    def kernel_inputs(self, p: int, events):
+        """What the compiled integrator runs mode p with (``integrators.compiled.one_arm_inputs``).
+
+        Parameters
+        ----------
+        p : int
+            The mode, 1..h+1.
+        events : list
+            The mode's typed events (:mod:`armnav.integrators.base`).
+
+        Returns
+        -------
+        tuple
+            (kernel module, where, fixed inputs, structured, n, timing).
+        """
+        from ..integrators.compiled import one_arm_inputs
+        return one_arm_inputs(self, p, events)
+
     @property
     def structured_ok(self) -> bool:
         """Whether the O(n) structured solve applies: an all-revolute chain, every active term
@@ -327,8 +345,7 @@ class Model:
         if terms is None:
             terms = TERMS if geometry is None else GEOMETRY_TERMS
         elif geometry is not None:   # a caller's own terms keep the scenario's geometry
-            have = {t.name for t in terms}
-            terms = tuple(terms) + tuple(t for t in GEOMETRY_TERMS if t.name in GEOMETRY_NAMES and t.name not in have)
+            terms = with_geometry(terms)
         return cls(
             base=np.array(arm.base, float),
             lengths=np.array(arm.lengths, float),
@@ -357,6 +374,13 @@ class Model:
             angle_limits=None if ranges is None else np.array(ranges, float).reshape(-1, 2),
             geometry=geometry,
         )
+
+
+def with_geometry(terms) -> tuple:
+    """``terms`` and the geometric terms of MATH.md section 12 it does not have (by name):
+    GEOMETRY_TERMS itself for TERMS."""
+    have = {t.name for t in terms}
+    return tuple(terms) + tuple(t for t in GEOMETRY_TERMS if t.name in GEOMETRY_NAMES and t.name not in have)
 
 
 def _motion(obstacles):

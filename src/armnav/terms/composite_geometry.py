@@ -11,7 +11,7 @@ kernel stays as it is); ``terms._drop_stale_kernel_cache`` drops both when a sou
 
 from pathlib import Path
 
-from . import compose_geometry as _COMPOSE_ONE  # noqa: F401  (read by composite's source)
+from . import compose_geometry as _COMPOSE  # noqa: F401  (read by composite's source)
 
 _SOURCE = Path(__file__).with_name("composite.py")
 exec(compile(_SOURCE.read_text(), __file__, "exec"), globals())
