@@ -13,7 +13,9 @@ them, default 0.03) are drawn with a fixed seed. For each pose it runs, in worke
 and prints the success rates (reached the target through every user landmark in order, proof
 checks kept) with Wilson 95% intervals, and the plan times (median, 90%, max), wall clock per
 plan inside its worker. Scenarios: ``paper`` (Sec. VI), ``obstacle`` (examples/obstacle.toml)
-and two more with obstacles in the way, ``gate`` and ``pair`` (defined below).
+and two more with obstacles in the way, ``gate`` and ``pair`` (defined below); several arms:
+``two_arms`` and ``three_arms`` (examples/two_arms.toml, three_arms.toml; every arm's pose drawn
+within its limits, as ``armnav sweep`` draws them, arms overlapping at the start drawn again).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numpy as np
 
 import armnav
 from armnav.scenario import sampling
-from armnav.studies.plan import attractors, plan, with_landmarks
+from armnav.studies.plan import _Search, arms_of, attractors, plan, user_only
 from armnav.scenario.schema import Obstacle
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,7 +44,17 @@ def scenarios() -> dict:
     gate = paper.replace(obstacles=(Obstacle((25.6, 13.5), 0.9), Obstacle((7.5, 27.0), 0.6)))
     # one on the end effector's way from LM3 to LM4, one inside where folded arms pass
     pair = paper.replace(obstacles=(Obstacle((15.0, 25.0), 0.7), Obstacle((16.0, 12.0), 0.8)))
-    return {"paper": paper, "obstacle": obstacle, "gate": gate, "pair": pair}
+    two, three = (armnav.load_scenario(ROOT / "examples" / f"{k}_arms.toml") for k in ("two", "three"))
+    return {"paper": paper, "obstacle": obstacle, "gate": gate, "pair": pair, "two_arms": two, "three_arms": three}
+
+
+def posed(sc, count: int, seed: int, inset: float) -> list:
+    """``count`` scenarios: ``sc`` from random valid initial poses (every arm's, for several)."""
+    if sampling.several(sc):
+        spec = sampling.SweepSpec(samples=count, vary=("initial_angles",), angle_inset=inset, seed=seed)
+        return [s for _, s in sampling.draw(sc, spec)]
+    return [sampling.with_values(sc, sampling.pose_values(pose))
+            for pose in sampling.random_poses(sc, count, seed, inset)]
 
 
 def wilson(k: int, n: int, z: float = 1.959963984540054):
@@ -59,14 +71,12 @@ _JOBS = {}
 
 
 def _one(i):
-    sc, budget = _JOBS["scenario"], _JOBS["budget"]
-    pose = _JOBS["poses"][i]
-    s = sampling.with_values(sc, sampling.pose_values(pose))
-    h = len(s.landmarks)
+    budget = _JOBS["budget"]
+    s = _JOBS["posed"][i]
     out = {}
     for a in attractors():
-        r = armnav.simulate(with_landmarks(s, s.landmarks, a))
-        out[f"alone_{a}"] = r.status == "reached" and r.proof_ok and len(r.switch_times) >= h
+        alone = user_only(s, a)
+        out[f"alone_{a}"] = _Search._through(alone, armnav.simulate(alone))
     t = time.perf_counter()
     p = plan(s, budget_s=budget)
     out["plan_time"] = time.perf_counter() - t
@@ -93,14 +103,15 @@ def main(argv=None):
     for name in names:
         if name not in all_sc:
             sys.exit(f"unknown scenario {name!r} (known: {', '.join(all_sc)})")
-    armnav.simulate(armnav.paper_example(), t_final=1.0)   # compile / load the kernel before forking
+    armnav.simulate(armnav.paper_example(), t_final=1.0)   # compile / load the kernels before forking
+    if any(n.endswith("_arms") for n in names):
+        armnav.simulate(all_sc["two_arms"], t_final=1.0)
     workers = args.workers or len(__import__("os").sched_getaffinity(0))
     print(f"armnav plan benchmark: {args.poses} poses per scenario (inset {args.inset} rad, seed {args.seed}), "
           f"budget {args.budget_s:g} s, {workers} worker processes, attractors {', '.join(attractors())}")
     for name in names:
         sc = all_sc[name]
-        _JOBS.update(scenario=sc, budget=args.budget_s,
-                     poses=sampling.random_poses(sc, args.poses, args.seed, args.inset))
+        _JOBS.update(budget=args.budget_s, posed=posed(sc, args.poses, args.seed, args.inset))
         start = time.perf_counter()
         with mp.get_context("fork").Pool(workers) as pool:
             rows = pool.map(_one, range(args.poses), chunksize=1)
@@ -112,7 +123,9 @@ def main(argv=None):
             lo, hi = wilson(k, n)
             return f"{k}/{n} = {k / n:.1%} (95% {lo:.1%}-{hi:.1%})"
         times = np.array([r["plan_time"] for r in rows])
-        print(f"\n[{name}] {len(sc.landmarks)} landmarks, {len(sc.obstacles)} obstacles; wall {wall:.1f} s")
+        arms = arms_of(sc)
+        print(f"\n[{name}] {len(arms)} arm(s), {sum(len(a.landmarks) for a in arms)} landmarks, "
+              f"{len(sc.obstacles)} obstacles; wall {wall:.1f} s")
         print(f"  as given (paper's controller):   {rate('given')}")
         for a in attractors():
             print(f"  attractor {a!r} alone:{' ' * (12 - len(a))}{rate(f'alone_{a}')}")

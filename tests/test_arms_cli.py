@@ -114,7 +114,6 @@ def test_run_refuses_one_arm_options_and_unreachable_arms(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["plan"], "armnav plan plans one arm at a time"),
     (["physics"], "armnav physics"),
     (["export", "--urdf", "{tmp}/a.urdf"], "armnav export"),
     (["compare"], "armnav compare"),
@@ -175,6 +174,78 @@ def test_one_arm_arms_file_plans_as_the_one_arm_file(tmp_path, capsys):
     assert codes[0] == codes[1]
     ja, jb = (json.loads((tmp_path / f"plan-{i}" / "plan.json").read_text()) for i in (0, 1))
     assert ja["status"] == jb["status"] and ja.get("time_to_target") == jb.get("time_to_target")
+
+
+@pytest.mark.slow
+@pytest.mark.process
+def test_one_arm_arms_file_searches_as_the_one_arm_file(tmp_path, capsys):
+    """With a search (a pose the paper's controller does not get through, the paper's attractor):
+    the same trials, the same automatic landmarks, the same planned run; planned.toml keeps the
+    file's form (its landmarks in [[arms.landmarks]], auto = true)."""
+    from armnav.scenario import sampling
+    from armnav.scenario.toml_writer import toml_text
+    base = armnav.paper_example()
+    sc = sampling.with_values(base, sampling.pose_values(sampling.random_poses(base, 2, 7, 0.03)[1]))
+    d = sc.to_dict()
+    arm = dict(d["arm"])
+    arm.update(gain=d["control"].pop("gain"), landmarks=d["landmarks"], target=d["target"])
+    one, multi = tmp_path / "one.toml", tmp_path / "multi.toml"
+    one.write_text(sc.to_toml())
+    multi.write_text(toml_text({"arms": [arm], "control": d["control"], "simulation": d["simulation"]}))
+    opts = ["--budget-s", "600", "--max-trials", "40", "--attractor", "target", "--no-plots"]
+    codes = [main(["plan", str(p), "--out", str(tmp_path / f"plan-{i}"), *opts]) for i, p in enumerate((one, multi))]
+    capsys.readouterr()
+    ja, jb = (json.loads((tmp_path / f"plan-{i}" / "plan.json").read_text()) for i in (0, 1))
+    assert ja["attempts"][0]["status"] != "reached"                # it had to search
+    assert codes == [0, 0] and ja["reached"] and jb["reached"] and ja["auto_landmarks"]
+    for key in ("attempts", "auto_landmarks", "trials", "status", "reason"):
+        assert ja[key] == jb[key], key
+    planned = [tomllib.loads((tmp_path / f"plan-{i}" / "planned.toml").read_text()) for i in (0, 1)]
+    assert "arm" in planned[0] and len(planned[1]["arms"]) == 1
+    assert planned[0]["landmarks"] == planned[1]["arms"][0]["landmarks"]
+    assert any(lm.get("auto") is True for lm in planned[1]["arms"][0]["landmarks"])
+    ra, rb = ((tmp_path / f"plan-{i}" / "trajectory.csv").read_text().splitlines() for i in (0, 1))
+    assert len(ra) == len(rb) and ra[-1].split(",")[:4] == rb[-1].split(",")[:4]   # t, phi_1..3
+
+
+def _posed(sc, angles):
+    """``sc`` with every arm's initial angles replaced."""
+    from dataclasses import replace
+    for a, q in enumerate(angles):
+        arm = sc.arms[a]
+        sc = sc.replace_arm(a, arm.replace(arm=replace(arm.arm, initial_angles=tuple(q))))
+    return sc
+
+
+@pytest.mark.slow
+@pytest.mark.process
+def test_plan_gives_a_stuck_arm_of_two_escape_landmarks(tmp_path, capsys):
+    """K = 2 end to end: from these poses the two-arm example stalls as given; `armnav plan`
+    searches on the composite, writes the stuck arm's automatic landmarks into its
+    [[arms.landmarks]] (auto = true), and `armnav run planned.toml` reaches with them."""
+    sc = _posed(armnav.load_scenario(EXAMPLES / "two_arms.toml"), [[1.255, 1.173, 0.619], [2.736, 2.704, 1.23]])
+    path = tmp_path / "two.toml"
+    path.write_text(sc.to_toml())
+    code = main(["plan", str(path), "--out", str(tmp_path / "plan"), "--budget-s", "120", "--max-trials", "30",
+                 "--no-plots"])
+    out = capsys.readouterr().out
+    info = json.loads((tmp_path / "plan" / "plan.json").read_text())
+    assert info["attempts"][0]["stage"] == "given" and info["attempts"][0]["status"] != "reached"
+    assert code == 0 and info["reached"], info["reason"]
+    assert info["auto_landmarks"] and "auto landmarks: arm" in out
+    planned = tomllib.loads((tmp_path / "plan" / "planned.toml").read_text())
+    for lm in info["auto_landmarks"]:
+        table = planned["arms"][lm["arm"] - 1]["landmarks"][lm["position"]]
+        assert table.get("auto") is True and table["center"] == lm["center"]
+    users = [[lm for lm in arm.get("landmarks", []) if not lm.get("auto")] for arm in planned["arms"]]
+    assert users == [arm.get("landmarks", []) for arm in sc.to_dict()["arms"]]   # the user's, in order
+    assert main(["run", str(tmp_path / "plan" / "planned.toml"), "--out", str(tmp_path / "run"), "--no-plots",
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["status"] == "reached" and s["lyapunov_nonincreasing"] and s["domain_kept"]
+    assert all(len(arm["switch_times"]) == len(a.get("landmarks", []))
+               for arm, a in zip(s["arms"], planned["arms"]))
 
 
 @pytest.mark.slow

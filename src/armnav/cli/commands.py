@@ -127,12 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "landmarks of its own (auto = true) between the user's, until the run reaches the target "
                         "through every user landmark in order or the budget is spent. Writes planned.toml (which "
                         "`armnav run` reproduces), plan.json, summary.json, trajectory.csv and figures to --out. "
-                        "Exit 0: reached; 1: no plan within the budget; 2: invalid input.")
+                        "Several arms ([[arms]]) are searched together: each arm short of its goals gets landmarks "
+                        "of its own. Exit 0: reached; 1: no plan within the budget; 2: invalid input.")
     pl.add_argument("scenario", nargs="?", help="scenario TOML file (default: the paper's example)")
     pl.add_argument("--out", default="armnav-plan", help="output folder (default: armnav-plan)")
     pl.add_argument("--budget-s", type=float, metavar="SECONDS",
                     help="wall-clock seconds of search (default: 5; 0: run the scenario as given only)")
-    pl.add_argument("--max-landmarks", type=int, metavar="N", help="automatic landmarks at most (default: 8)")
+    pl.add_argument("--max-landmarks", type=int, metavar="N", help="automatic landmarks at most, per arm (default: 8)")
     pl.add_argument("--max-trials", type=int, metavar="N", help="simulations at most (default: no cap)")
     pl.add_argument("--attractor", help="the attractor of the planned run (default: the planner chooses)")
     pl.add_argument("--seed", type=int, help="seed of the candidate sampling (default: 0)")
@@ -434,7 +435,6 @@ def cmd_plan(args) -> int:
         flag = str(exc).split("`")[1] if "`" in str(exc) else ""
         raise ScenarioError(str(exc).replace(f"`{flag}`", f"`--{flag.replace('_', '-')}`", 1)) from None
     sc = _load(args.scenario, args)
-    sc = one_arm(sc, "plan", "plans one arm at a time")
     out = Path(args.out)
     names = list(Plan.OUTPUTS) + ([] if args.no_plots else list(Plan.FIGURES))
     check_folder(out, "--out", names, _inputs(args), args.force)

@@ -28,10 +28,17 @@ The search (greedy, with widening and backtracking):
    (backtracking); past its share of the budget, the next attractor's start gets its turn.
 
 Each trial is a full simulation from t = 0, so what is kept is exactly what ``armnav run`` does.
+
+K >= 1 arms (an ``[[arms]]`` file, MATH.md section 11): every trial runs the arms together (the
+composite); progress is summed over the arms, and each round proposes landmarks for every arm
+still short of its goals (the least advanced first, the arms' candidates interleaved), including
+points around the nearest other arm where it stopped, for an arm stuck behind one. K = 1 is the
+search above, step for step.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 import warnings
@@ -42,6 +49,7 @@ import numpy as np
 from ..support import checks
 from ..support.errors import DomainError, OrderingWarning, ScenarioError
 from ..support.files import json_text, write_text
+from ..core.clearance import distances
 from ..core.kinematics import joint_positions, reach
 from ..scenario.schema import Landmark, Scenario, state_scale
 from ..support.text import count, short
@@ -52,6 +60,8 @@ DEFAULT_CANDIDATES = 12
 PATIENCE = 2            # rounds without progress before backtracking
 JAMMED = 0.3            # rad: a stall with a joint this close to its limit is a jam
 MIN_GAIN = 0.02         # progress that earns an automatic landmark, as a fraction of the arm's length
+BLOCKED = 0.1           # another arm this close (a fraction of the stuck arm's length, beyond r_a + r_b)
+                        # is in its way: it is offered detours of its own
 MIN_WALL_S = 1e-6       # s: the max_wall_s of a run started when the budget is spent (simulate needs > 0)
 AUTO_RADIUS = 0.06      # wide automatic landmarks: this fraction of the arm's length (measured on the
                         # paper's arm: 1.5 planned 3 of 5 poses that 0.5 could not; near obstacles 0.5
@@ -96,7 +106,7 @@ class PlanOptions:
         as ``armnav run`` does (to its t_final, no wall-clock limit), and searches nothing.
         Unit: s. Constraint: >= 0.
     max_landmarks : int, default 8
-        Automatic landmarks at most. Constraint: integer >= 0.
+        Automatic landmarks at most, per arm. Constraint: integer >= 0.
     attractor : str or None, default None
         ``None`` lets the planner choose among :func:`attractors` (``"target"``,
         ``"landmark"``), else one of them fixes ``[control] attractor``.
@@ -158,7 +168,7 @@ class Attempt:
 
     index: int
     attractor: str
-    auto: tuple[tuple[int, float, float], ...]   # (position in the landmark list, x, y)
+    auto: tuple[tuple[int, int, float, float], ...]   # (arm, position in its landmark list, x, y)
     status: str
     message: str
     user_passed: int          # user landmarks passed in order (+1 once inside the target)
@@ -169,7 +179,7 @@ class Attempt:
 
     def as_dict(self) -> dict:
         return {"index": self.index, "stage": self.stage, "attractor": self.attractor,
-                "auto_landmarks": [{"position": p, "center": [x, y]} for p, x, y in self.auto],
+                "auto_landmarks": [{"arm": a + 1, "position": p, "center": [x, y]} for a, p, x, y in self.auto],
                 "status": self.status, "why": self.message, "user_goals_passed": self.user_passed,
                 "distance_to_go": self.to_go, "kept": self.kept, "proof_ok": self.proof_ok}
 
@@ -229,7 +239,8 @@ class Plan:
 
     @property
     def auto_landmarks(self) -> list[Landmark]:
-        return [lm for lm in self.scenario.landmarks if lm.auto]
+        """Every arm's automatic landmarks, arm by arm."""
+        return [lm for _, _, lm in auto_landmarks(self.scenario)]
 
     @property
     def attractor(self) -> str:
@@ -254,10 +265,10 @@ class Plan:
             "status": self.result.status,
             "message": self.result.message,
             "attractor": self.attractor,
-            "auto_landmarks": [{"position": i, "center": list(lm.center), "radius": lm.radius, "eta": lm.eta}
-                               for i, lm in enumerate(self.scenario.landmarks) if lm.auto],
-            "n_landmarks": len(self.scenario.landmarks),
-            "n_user_landmarks": len(self.scenario.user_landmarks),
+            "auto_landmarks": [{"arm": a + 1, "position": i, "center": list(lm.center), "radius": lm.radius,
+                                "eta": lm.eta} for a, i, lm in auto_landmarks(self.scenario)],
+            "n_landmarks": sum(len(s.landmarks) for s in arms_of(self.scenario)),
+            "n_user_landmarks": sum(len(s.user_landmarks) for s in arms_of(self.scenario)),
             "time_s": self.time_s,
             "trials": len([a for a in self.attempts if a.stage != "final"]),
             "budget_s": o.budget_s,
@@ -268,7 +279,7 @@ class Plan:
             "reachability": [{"disk": r.label, "verdict": r.verdict} for r in self.reach],
             "proof": {"lyapunov_nonincreasing": bool(self.result.lyapunov_nonincreasing),
                       "domain_kept": bool(self.result.domain_kept),
-                      "clearance_kept": bool(self.result.clearance_kept)},
+                      "clearance_kept": all(bool(r.clearance_kept) for r in arms_of(self.result))},
             "attempts": [a.as_dict() for a in self.attempts],
         }
 
@@ -281,7 +292,9 @@ class Plan:
         str
         """
         head = "plan found" if self.reached else "no plan found"
-        auto = ", ".join(f"({lm.center[0]:.4g}, {lm.center[1]:.4g})" for lm in self.auto_landmarks) or "none"
+        several = len(arms_of(self.scenario)) > 1
+        auto = ", ".join((f"arm {a + 1} " if several else "") + f"({lm.center[0]:.4g}, {lm.center[1]:.4g})"
+                         for a, _, lm in auto_landmarks(self.scenario)) or "none"
         trials = len([a for a in self.attempts if a.stage != "final"])
         return "\n".join([f"plan:          {head} ({count(trials, 'trial')} in {self.time_s:.3g} s)",
                           f"               {self.reason}",
@@ -351,17 +364,56 @@ def _quiet(fn, *a, **kw):
 
 
 def with_landmarks(base: Scenario, landmarks, attractor: str | None = None) -> Scenario:
-    """``base`` with this landmark list (and attractor, when given)."""
+    """One arm's ``base`` with this landmark list (and attractor, when given)."""
     changes = {"landmarks": tuple(landmarks)}
     if attractor is not None and attractor != getattr(base.control, "attractor", "target"):
         changes["control"] = replace(base.control, attractor=attractor)
     return _quiet(base.replace, **changes)
 
 
-def progress(sc: Scenario, result) -> tuple[int, float]:
+def user_only(sc, attractor: str):
+    """Every arm with its user landmarks alone, under this attractor (shared by the arms)."""
+    out = sc
+    for a, s in enumerate(arms_of(sc)):
+        out = with_arm(out, a, with_landmarks(s, [lm for lm in s.landmarks if not lm.auto]))
+    if attractor != getattr(out.control, "attractor", "target"):
+        out = _quiet(out.replace, control=replace(out.control, attractor=attractor))
+    return out
+
+
+def arms_of(sc) -> tuple:
+    """The one-arm scenarios (or one-arm run records) of a scenario (or run) of K >= 1 arms: an
+    ``[[arms]]`` scenario's ``arms``, a one-arm scenario itself (K = 1)."""
+    # TODO(onemodel): `sc.arms` once every scenario and result answers `arms` (issue 25)
+    return tuple(sc.arms) if type(sc).__name__ in ("ArmsScenario", "ArmsResult") else (sc,)
+
+
+def with_arm(sc, a: int, arm_sc: Scenario):
+    """``sc`` with arm ``a``'s one-arm scenario replaced (a one-arm scenario: ``arm_sc`` itself)."""
+    return sc.replace_arm(a, arm_sc) if type(sc).__name__ == "ArmsScenario" else arm_sc
+
+
+def goals(sc) -> int:
+    """User goals of every arm: its user landmarks and its target."""
+    return sum(len(s.user_landmarks) + 1 for s in arms_of(sc))
+
+
+def auto_landmarks(sc) -> list[tuple[int, int, Landmark]]:
+    """(arm, position in that arm's landmark list, landmark) of every automatic landmark."""
+    return [(a, i, lm) for a, s in enumerate(arms_of(sc)) for i, lm in enumerate(s.landmarks) if lm.auto]
+
+
+def progress(sc, result) -> tuple[int, float]:
+    """Of K >= 1 arms: the sums over the arms of :func:`arm_progress` (each arm's own landmarks
+    and target, on the composite's run)."""
+    per = [arm_progress(s, r) for s, r in zip(arms_of(sc), arms_of(result))]
+    return sum(p for p, _ in per), sum(d for _, d in per)
+
+
+def arm_progress(sc: Scenario, result) -> tuple[int, float]:
     """(user goals passed in order, with the target counting once entered; the closest the end
     effector came to the disk of the next user goal since it passed the previous one, 0 when all
-    are passed)."""
+    are passed) of one arm's scenario and its run record."""
     lms = sc.landmarks
     passed = min(len(result.switch_times), len(lms))
     user_passed = sum(1 for lm in lms[:passed] if not lm.auto)
@@ -382,30 +434,23 @@ def _better(a, b, step: float = 1e-9) -> bool:
 
 
 class _Search:
-    def __init__(self, scenario: Scenario, opts: PlanOptions, clock):
+    """The search on the composite of K >= 1 arms: its trials, their records and the budget;
+    each arm's candidate landmarks come from its :class:`_Arm`."""
+
+    def __init__(self, scenario, opts: PlanOptions, clock):
         self.scenario = scenario
         self.opts = opts
         self.clock = clock
         self.rng = np.random.default_rng(opts.seed)
         self.attempts: list[Attempt] = []
-        arm = scenario.arm
-        self.base = np.array(arm.base, float)
-        self.chain = arm.chain           # any joint types: a pose is the joint states (angles, lengths)
-        self.total = float(np.sum(arm.max_lengths()))
-        # the annulus the scenario checks its disks against (a prismatic arm: 0 to its longest reach)
-        self.annulus = (0.0, reach(arm.max_lengths())[1]) if arm.prismatic else reach(arm.lengths)
-        from .reachability import _inside, joint_box
-        self.box = _inside(joint_box(scenario), 1e-3)
+        self.parts = [_Arm(s, opts, self.rng) for s in arms_of(scenario)]
+        self.total = sum(part.total for part in self.parts)
+        # the arms' link radii (their pair terms keep links r_a + r_b apart, MATH.md section 11)
+        self.link_radii = tuple(getattr(scenario, "link_radii", (0.0,) * len(self.parts)))
         sim = scenario.simulation
         # trials: stop a stalled run early; the compiled path wherever it applies (also for a scenario
         # that asks for the paper's RK4: only the final run uses the scenario's own method)
         self.trial_sim = replace(sim, stop_on_stall=True, method="auto", dt=None)
-        radii = [lm.radius for lm in scenario.user_landmarks] or [scenario.target.radius]
-        small = float(np.median(radii))
-        # automatic landmarks' radii: wide ones first (a waypoint need not be hit closely, and an
-        # early switch keeps the arm out of jams), then the user's own size (near obstacles)
-        self.auto_radii = [max(small, AUTO_RADIUS * self.total)] + ([small] if AUTO_RADIUS * self.total > small else [])
-        self.goal_poses: dict = {}     # goal centre -> poses that put X there (witnesses)
         self.rounds = 0
         self.cached: dict = {}
 
@@ -426,10 +471,10 @@ class _Search:
         from .executor import MAX_WALL_S
         return min(max(self.left_s(), MIN_WALL_S), MAX_WALL_S)
 
-    def trial_scenario(self, sc: Scenario) -> Scenario:
+    def trial_scenario(self, sc):
         return _quiet(sc.replace, simulation=self.trial_sim)
 
-    def run(self, scs: list[Scenario], attractor: str, stage: str):
+    def run(self, scs: list, attractor: str, stage: str):
         """Simulate trial scenarios (in order; fewer if the budget runs out) -> [(sc, result, attempt)]."""
         from ..run.driver import simulate
         out = []
@@ -469,18 +514,18 @@ class _Search:
 
     @staticmethod
     def _through(sc, r) -> bool:
-        """The run reached the target through every user landmark, keeping the proof checks."""
-        return r.status == "reached" and r.proof_ok and progress(sc, r)[0] == len(sc.user_landmarks) + 1
+        """The run reached every arm's target through its user landmarks, keeping the proof checks."""
+        return r.status == "reached" and r.proof_ok and progress(sc, r)[0] == goals(sc)
 
     def _key(self, sc):
         return (getattr(sc.control, "attractor", "target"),
-                tuple((lm.center, lm.radius, lm.eta, lm.auto) for lm in sc.landmarks))
+                tuple(tuple((lm.center, lm.radius, lm.eta, lm.auto) for lm in s.landmarks) for s in arms_of(sc)))
 
     def _record(self, sc, r, attractor, stage, kept=False) -> Attempt:
         passed, to_go = progress(sc, r)
         if not r.proof_ok:   # a run that broke a proof check counts as no progress at all
             passed, to_go = -1, math.inf
-        auto = tuple((i, float(lm.center[0]), float(lm.center[1])) for i, lm in enumerate(sc.landmarks) if lm.auto)
+        auto = tuple((a, i, float(lm.center[0]), float(lm.center[1])) for a, i, lm in auto_landmarks(sc))
         att = Attempt(len(self.attempts), attractor, auto, r.status, r.message, passed, to_go, kept, stage,
                       bool(r.proof_ok))
         self.attempts.append(att)
@@ -489,7 +534,97 @@ class _Search:
     def keep(self, att: Attempt):
         self.attempts[att.index] = replace(att, kept=True)
 
-    # candidates
+    def _stuck(self, sc, r) -> list[int]:
+        """The arms that have not passed all their user goals, the least advanced first (the
+        fewest goals passed, then the furthest from the next)."""
+        per = [(arm_progress(s, x), len(s.user_landmarks) + 1) for s, x in zip(arms_of(sc), arms_of(r))]
+        stuck = [a for a, ((p, _), g) in enumerate(per) if p < g]
+        return sorted(stuck, key=lambda a: (per[a][0][0] - per[a][1], -per[a][0][1]))
+
+    def room(self, sc, a: int) -> int:
+        """Automatic landmarks arm ``a`` may still get (``max_landmarks`` is per arm)."""
+        return self.opts.max_landmarks - sum(lm.auto for lm in arms_of(sc)[a].landmarks)
+
+    def full(self, sc, r) -> bool:
+        """Every arm still short of its goals has its ``max_landmarks`` automatic landmarks."""
+        return all(self.room(sc, a) <= 0 for a in self._stuck(sc, r))
+
+    def proposals(self, sc, r, widen: int) -> list:
+        """This round's candidate scenarios: for every arm short of its goals, the composite
+        with a chain of automatic landmarks inserted before the goal that arm missed; the arms'
+        lists interleaved, the least advanced arm first."""
+        self.rounds += 1   # wide and narrow landmarks in turn, round by round (a round stays short)
+        scs, rs = arms_of(sc), arms_of(r)
+        lists = []
+        for a in self._stuck(sc, r):
+            part = self.parts[a]
+            rad = part.auto_radii[(self.rounds - 1) % len(part.auto_radii)]
+            # the other arms where the run left them: an arm stuck behind one gets landmarks around it
+            others = [(scs[b].arm.chain.positions(np.asarray(rs[b].final_angles, float)),
+                       self.link_radii[a] + self.link_radii[b]) for b in range(len(scs)) if b != a]
+            one = []
+            for chain in part.candidates(scs[a], rs[a], widen, rad, self.room(sc, a), others):
+                inserted = part.insert(scs[a], rs[a], chain, rad)
+                if inserted is None:
+                    continue
+                try:
+                    one.append(with_arm(sc, a, inserted))
+                except ScenarioError:
+                    continue
+            lists.append(one)
+            # or the other arm in the way yields: a detour of its own, away from this arm
+            for b in self._blockers(sc, r, a):
+                rad_b = self.parts[b].auto_radii[0]
+                yields = []
+                for chain in self.parts[b].yields(scs[b], rs[b], scs[a].arm.chain.positions(
+                        np.asarray(rs[a].final_angles, float)), rad_b, self.room(sc, b)):
+                    inserted = self.parts[b].insert(scs[b], rs[b], chain, rad_b)
+                    if inserted is not None:
+                        try:
+                            yields.append(with_arm(sc, b, inserted))
+                        except ScenarioError:
+                            continue
+                lists.append(yields)
+        return [c for group in itertools.zip_longest(*lists) for c in group if c is not None]
+
+    def _blockers(self, sc, r, a: int) -> list[int]:
+        """The other arms that ended within BLOCKED of arm ``a``'s links (beyond their r_a + r_b)."""
+        scs, rs = arms_of(sc), arms_of(r)
+        pts_a = scs[a].arm.chain.positions(np.asarray(rs[a].final_angles, float))
+        out = []
+        for b in range(len(scs)):
+            if b == a:
+                continue
+            pts_b = scs[b].arm.chain.positions(np.asarray(rs[b].final_angles, float))
+            gap = min(float(np.min(distances(pts_a, pts_b))), float(np.min(distances(pts_b, pts_a))))
+            if gap - self.link_radii[a] - self.link_radii[b] < BLOCKED * self.parts[a].total:
+                out.append(b)
+        return out
+
+
+class _Arm:
+    """One arm's candidate escape landmarks: its reach, joint box and goal poses (its own
+    one-arm scenario; the composite's run record of it)."""
+
+    def __init__(self, scenario: Scenario, opts: PlanOptions, rng):
+        self.scenario = scenario
+        self.opts = opts
+        self.rng = rng
+        arm = scenario.arm
+        self.base = np.array(arm.base, float)
+        self.chain = arm.chain           # any joint types: a pose is the joint states (angles, lengths)
+        self.total = float(np.sum(arm.max_lengths()))
+        # the annulus the scenario checks its disks against (a prismatic arm: 0 to its longest reach)
+        self.annulus = (0.0, reach(arm.max_lengths())[1]) if arm.prismatic else reach(arm.lengths)
+        from .reachability import _inside, joint_box
+        self.box = _inside(joint_box(scenario), 1e-3)
+        radii = [lm.radius for lm in scenario.user_landmarks] or [scenario.target.radius]
+        small = float(np.median(radii))
+        # automatic landmarks' radii: wide ones first (a waypoint need not be hit closely, and an
+        # early switch keeps the arm out of jams), then the user's own size (near obstacles)
+        self.auto_radii = [max(small, AUTO_RADIUS * self.total)] + ([small] if AUTO_RADIUS * self.total > small else [])
+        self.goal_poses: dict = {}     # goal centre -> poses that put X there (witnesses)
+
     def _x(self, phi):
         return self.chain.positions(np.asarray(phi, float))[..., -1, :]
 
@@ -500,9 +635,10 @@ class _Search:
             self.goal_poses[key] = comfortable_poses(self.scenario, center, radius, seed=self.opts.seed)
         return self.goal_poses[key]
 
-    def candidates(self, sc: Scenario, r, widen: int) -> list[tuple[np.ndarray, float]]:
-        """Candidate chains of automatic landmarks, each (j, 2) centres in visiting order and a
-        radius, to insert before the goal that ``r`` missed."""
+    def candidates(self, sc: Scenario, r, widen: int, rad: float, room: int, others=()) -> list[np.ndarray]:
+        """Candidate chains of automatic landmarks of radius ``rad``, each (j, 2) centres in
+        visiting order (at most ``room``), to insert before the goal that this arm's record
+        ``r`` missed; ``others``: (joint positions, r_a + r_b) of every other arm where it stopped."""
         lms = sc.landmarks
         passed = min(len(r.switch_times), len(lms))
         goal = lms[passed] if passed < len(lms) else sc.target
@@ -567,7 +703,6 @@ class _Search:
             chains.append(np.array([x_s, curl]))   # into the jam first, then curl up from there
         # an obstacle trap: around the obstacle nearest to the stalled arm, on all sides
         if sc.obstacles:
-            from ..core.clearance import distances
             pts_s = self.chain.positions(phi_s)
             centers = np.array([ob.center for ob in sc.obstacles], float).reshape(-1, 2)
             gaps = distances(pts_s, centers).min(axis=0) - np.array([ob.radius + ob.safety for ob in sc.obstacles])
@@ -578,11 +713,34 @@ class _Search:
         # anywhere the arm can reach (exploration)
         for _ in range(max(2, k // 4)):
             singles.append(self._x(self.rng.uniform(self.box[:, 0], self.box[:, 1])))
+        # stuck behind another arm: around the point of the nearest other arm closest to this one
+        if len(others):
+            pts_s = self.chain.positions(phi_s)
+            gaps = [float(np.min(distances(pts_s, pts_b))) - need for pts_b, need in others]
+            pts_b, need = others[int(np.argmin(gaps))]
+            d = distances(pts_s, pts_b)
+            near_b = pts_b[np.unravel_index(int(np.argmin(d)), d.shape)[1]]
+            ring = need + 2.0 * self.auto_radii[0]
+            for a in np.linspace(0, 2 * math.pi, 8, endpoint=False) + self.rng.uniform(0, math.pi / 4):
+                singles.append(near_b + ring * np.array([math.cos(a), math.sin(a)]))
         chains += [np.array([p]) for p in singles]
-        room = self.opts.max_landmarks - sum(lm.auto for lm in lms)
-        self.rounds += 1   # wide and narrow landmarks in turn, round by round (a round stays short)
-        rad = self.auto_radii[(self.rounds - 1) % len(self.auto_radii)]
-        return [(c, rad) for c in chains if len(c) <= room and len(self._admissible(sc, c, rad)) == len(c)]
+        return [c for c in chains if len(c) <= room and len(self._admissible(sc, c, rad)) == len(c)]
+
+    def yields(self, sc: Scenario, r, other: np.ndarray, rad: float, room: int) -> list[np.ndarray]:
+        """Detours for this arm when it is in another arm's way (``other``: that arm's joint
+        positions where it stopped): single landmarks curled up near this arm's base, and reachable
+        points, the furthest from the other arm of a few drawn, before the goal it is heading to."""
+        if room <= 0:
+            return []
+        pts = []
+        for _ in range(3):
+            rho = self.total * self.rng.uniform(0.06, 0.2)
+            a = self.rng.uniform(0, 2 * math.pi)
+            pts.append(self.base + rho * np.array([math.cos(a), math.sin(a)]))
+        drawn = np.array([self._x(self.rng.uniform(self.box[:, 0], self.box[:, 1])) for _ in range(8)])
+        far = distances(other, drawn).min(axis=0)   # (8,): each point's distance to the other arm's links
+        pts += list(drawn[np.argsort(-far)[:2]])
+        return [np.array([p]) for p in pts if len(self._admissible(sc, np.array([p]), rad)) == 1]
 
     def _admissible(self, sc: Scenario, pts: np.ndarray, pad: float) -> np.ndarray:
         inner, outer = self.annulus
@@ -608,6 +766,7 @@ class _Search:
             return None
 
 
+
 def plan(scenario: Scenario, **options) -> Plan:
     """Plan a run through the scenario's landmarks from its initial pose, adding automatic
     escape landmarks where runs stall.
@@ -621,8 +780,11 @@ def plan(scenario: Scenario, **options) -> Plan:
 
     Parameters
     ----------
-    scenario : Scenario
-        What to plan; its ``[control] switching`` must be ``"reach"``.
+    scenario : Scenario or ArmsScenario
+        What to plan, of K >= 1 arms; its ``[control] switching`` must be ``"reach"``. Several
+        arms are searched on the composite (the arms run together): an arm short of its goals,
+        stuck behind an obstacle or another arm, gets automatic landmarks of its own
+        (``max_landmarks`` per arm), and the plan reaches when every arm does.
     **options
         The fields of :class:`PlanOptions`: ``budget_s``, ``max_landmarks``, ``attractor``,
         ``max_trials``, ``candidates``, ``seed``, ``workers``.
@@ -651,7 +813,8 @@ def plan(scenario: Scenario, **options) -> Plan:
     >>> sorted(p.summary())[:4]
     ['attempts', 'attractor', 'auto_landmarks', 'budget_s']
     """
-    if not isinstance(scenario, Scenario):
+    from ..scenario.arms import ArmsScenario
+    if not isinstance(scenario, (Scenario, ArmsScenario)):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
     opts = PlanOptions(**options)
     from ..core.clearance import require_static
@@ -663,7 +826,12 @@ def plan(scenario: Scenario, **options) -> Plan:
     if opts.attractor is not None:   # the planned run's attractor, also when the scenario reaches as given
         scenario = _quiet(scenario.replace, control=replace(scenario.control, attractor=opts.attractor))
     from .reachability import scenario_reach
-    reachable = scenario_reach(scenario, deadline=start + opts.budget_s)
+    arms = arms_of(scenario)
+    reachable = []
+    for a, s in enumerate(arms):   # every arm's disks, named as its [[arms]] table names them
+        found = scenario_reach(s, deadline=start + opts.budget_s)
+        reachable += found if len(arms) == 1 and s is scenario else \
+            [replace(r, label=f"arms[{a}].{r.label}") for r in found]
     for r in reachable:
         if r.verdict == "unreachable":
             raise ScenarioError(r.sentence())
@@ -695,15 +863,14 @@ def plan(scenario: Scenario, **options) -> Plan:
     as_given = (scenario, given, att)
     search.cached[search._key(scenario)] = as_given
     consider(as_given)
-    goal_count = len(scenario.user_landmarks) + 1
+    goal_count = goals(scenario)
     done = att.user_passed == goal_count
     # 2. the user's landmarks alone, under each attractor allowed
-    user = [lm for lm in scenario.landmarks if not lm.auto]
     choices = [opts.attractor] if opts.attractor else sorted(attractors(), key=lambda a: a != "landmark")
     roots = []
     if not done:
         for a in choices:
-            for item in search.run([with_landmarks(scenario, user, a)], a, "attractor"):
+            for item in search.run([user_only(scenario, a)], a, "attractor"):
                 consider(item)
                 roots.append(item)
     # 3-4. insert automatic landmarks, greedily, with widening and backtracking; from the most
@@ -725,22 +892,20 @@ def plan(scenario: Scenario, **options) -> Plan:
             phase += 1
             stack, stale = [roots[phase]], 0
         sc, r, att = stack[-1]
-        n_auto = sum(lm.auto for lm in sc.landmarks)
-        if n_auto >= opts.max_landmarks or stale > PATIENCE:
+        full = search.full(sc, r)
+        if full or stale > PATIENCE:
             if len(stack) > 1:
                 stack.pop()
                 stale = 0
                 continue
-            if n_auto >= opts.max_landmarks:
+            if full:
                 if phase + 1 < len(roots):
                     phase += 1
                     stack, stale = [roots[phase]], 0
                     continue
                 break
         a = getattr(sc.control, "attractor", "target")
-        cands = [c for c in (search.insert(sc, r, ch, rad) for ch, rad in search.candidates(sc, r, stale))
-                 if c is not None]
-        tried = search.run(cands, a, "candidate")
+        tried = search.run(search.proposals(sc, r, stale), a, "candidate")
         if not tried:
             if not search.left():
                 break
@@ -792,9 +957,9 @@ def _as_given_only(scenario, search, own, opts, reachable, clock) -> "Plan":
     from ..run.driver import simulate
     result = simulate(scenario)
     att = search._record(scenario, result, own, "given")
-    reached = result.status == "reached" and result.proof_ok and att.user_passed == len(scenario.user_landmarks) + 1
+    reached = result.status == "reached" and result.proof_ok and att.user_passed == goals(scenario)
     if reached:
-        reason = (f"reaches the target through every user landmark in order as given ({count(1, 'trial')}) "
+        reason = (f"{_reaches(scenario)} as given ({count(1, 'trial')}) "
                   f"with `budget_s` = 0: no search")
     else:
         reason = (f"no plan: `budget_s` = 0 runs the scenario as given only ({count(1, 'trial')}, no "
@@ -805,14 +970,20 @@ def _as_given_only(scenario, search, own, opts, reachable, clock) -> "Plan":
                 time_s=clock(), options=opts, reach=reachable, out_of_budget=None)
 
 
+def _reaches(sc) -> str:
+    """What a plan that succeeds does, for one arm or several."""
+    k = len(arms_of(sc))
+    return "reaches the target through every user landmark in order" if k == 1 else \
+        f"every arm of {k} reaches its target through its user landmarks in order"
+
+
 def _reason(reached, result, final, search, opts, reachable, elapsed, ran_out=None) -> str:
     n_auto = len(final.auto)
     trials = len([a for a in search.attempts if a.stage != "final"])
     if reached:
         how = "as given" if n_auto == 0 else f"with {count(n_auto, 'automatic landmark')}"
-        return f"reaches the target through every user landmark in order {how} ({count(trials, 'trial')})"
-    goals = len(search.scenario.user_landmarks) + 1
-    if ran_out is not None and result.status == "reached" and result.proof_ok and final.user_passed == goals:
+        return f"{_reaches(search.scenario)} {how} ({count(trials, 'trial')})"
+    if ran_out is not None and result.status == "reached" and result.proof_ok and final.user_passed == goals(search.scenario):
         return (f"the budget of {opts.budget_s:g} s ran out {ran_out} ({count(trials, 'trial')}): the "
                 f"plan's trial run reached the target through every user landmark in order, but the run "
                 f"`armnav run planned.toml` makes was not finished within it")
