@@ -53,6 +53,7 @@ from ..core.clearance import distances
 from ..core.kinematics import joint_positions, reach
 from ..scenario.schema import Landmark, Scenario, state_scale
 from ..support.text import count, short
+from .workspace_route import World, clearance, route, waypoints
 
 DEFAULT_BUDGET_S = 5.0
 DEFAULT_MAX_LANDMARKS = 8
@@ -60,6 +61,11 @@ DEFAULT_CANDIDATES = 12
 PATIENCE = 2            # rounds without progress before backtracking
 JAMMED = 0.3            # rad: a stall with a joint this close to its limit is a jam
 MIN_GAIN = 0.02         # progress that earns an automatic landmark, as a fraction of the arm's length
+ROUTE_PADS = (0.03, 0.06)    # a workspace route's clearance, as fractions of the arm's length (OMPL's
+                             # constricted, n = 10: its passage is 0.2 of the chain wide)
+ROUTE_CELL = 0.02            # the route grid's cell, a fraction of the arm's length
+ROUTE_SPACING = 0.1          # a route's waypoints at most this far apart (a fraction of the length), or only
+                             # its turning points: both are tried
 BLOCKED = 0.1           # another arm this close (a fraction of the stuck arm's length, beyond r_a + r_b)
                         # is in its way: it is offered detours of its own
 MIN_WALL_S = 1e-6       # s: the max_wall_s of a run started when the budget is spent (simulate needs > 0)
@@ -602,6 +608,17 @@ class _Search:
         return out
 
 
+def world_of(sc: Scenario) -> World:
+    """The static geometry of one arm's scenario: its polygons, walls and workspace box
+    (issue 26's keys) and its disks (with their safety)."""
+    # TODO(keys): plain attributes once Scenario.polygons / walls / workspace are on main (SPEC26)
+    polys = tuple(np.asarray(p.vertices, float) for p in getattr(sc, "polygons", ()))
+    walls = np.array([w.segment for w in getattr(sc, "walls", ())], float).reshape(-1, 2, 2)
+    box = getattr(sc, "workspace", None)
+    disks = np.array([(*ob.center, ob.radius + ob.safety) for ob in sc.obstacles], float).reshape(-1, 3)
+    return World(polys, walls, None if box is None else np.asarray(box.bounds, float), disks)
+
+
 class _Arm:
     """One arm's candidate escape landmarks: its reach, joint box and goal poses (its own
     one-arm scenario; the composite's run record of it)."""
@@ -624,6 +641,34 @@ class _Arm:
         # early switch keeps the arm out of jams), then the user's own size (near obstacles)
         self.auto_radii = [max(small, AUTO_RADIUS * self.total)] + ([small] if AUTO_RADIUS * self.total > small else [])
         self.goal_poses: dict = {}     # goal centre -> poses that put X there (witnesses)
+        self.world = world_of(scenario)
+
+    def routes(self, starts, goal) -> list[np.ndarray]:
+        """Chains of waypoints along the end effector's shortest workspace routes (kept
+        ROUTE_PADS clear of every polygon, wall, disk and the box, within reach) from each start
+        to the goal's centre: the turning points alone, and cut ROUTE_SPACING apart."""
+        inner, outer = self.annulus
+        cell = ROUTE_CELL * self.total
+        if self.world.bounds is not None:
+            region = self.world.bounds
+        else:
+            region = np.c_[self.base - outer, self.base + outer]
+        out = []
+        for pad_f in ROUTE_PADS:
+            pad = pad_f * self.total
+
+            def allowed(p, pad=pad):
+                d = np.hypot(*(p - self.base).T)
+                return (d > inner + pad) & (d < outer - pad)
+            for start in starts:
+                path, grid = route(self.world, start, goal.center, region=region, pad=pad, cell=cell, allowed=allowed)
+                if path is None or len(path) < 3:
+                    continue
+                for spacing in (math.inf, ROUTE_SPACING * self.total):
+                    pts = waypoints(grid, path, spacing=spacing)[:-1]   # the goal itself is the last
+                    if len(pts) and not any(len(c) == len(pts) and np.allclose(c, pts) for c in out):
+                        out.append(pts)
+        return out
 
     def _x(self, phi):
         return self.chain.positions(np.asarray(phi, float))[..., -1, :]
@@ -659,6 +704,8 @@ class _Arm:
 
         def even(m):
             return np.arange(1, m + 1) / (m + 1)
+        if self.world.beyond_disks:   # polygons, walls, a box: the end effector's routes around them first
+            chains += self.routes([x_s, self._x(phi_0)], goal)
         for j, phi_g in enumerate(self._goal_poses(goal.center, goal.radius)):
             plans = [(phi_0, even(1)), (phi_0, even(2)), (phi_0, even(3)), (phi_s, (0.3,)), (phi_s, (0.6,)),
                      (phi_s, even(2))]
@@ -750,6 +797,8 @@ class _Arm:
             ok &= np.hypot(*(pts - np.asarray(ob.center)).T) > ob.radius + ob.safety + pad
         for lm in list(sc.landmarks) + [sc.target]:
             ok &= np.hypot(*(pts - np.asarray(lm.center)).T) > lm.radius + pad
+        if self.world.beyond_disks:
+            ok &= clearance(self.world, pts) > pad
         return pts[ok]
 
     def insert(self, sc: Scenario, r, chain, radius: float) -> Scenario | None:
