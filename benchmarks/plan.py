@@ -31,7 +31,7 @@ import numpy as np
 
 import armnav
 from armnav.scenario import sampling
-from armnav.studies.plan import _Search, arms_of, attractors, plan, user_only
+from armnav.studies.plan import _Search, attractors, plan, user_only
 from armnav.scenario.schema import Obstacle
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +50,7 @@ def scenarios() -> dict:
 
 def posed(sc, count: int, seed: int, inset: float) -> list:
     """``count`` scenarios: ``sc`` from random valid initial poses (every arm's, for several)."""
-    if sampling.several(sc):
+    if sc.n_arms > 1:
         spec = sampling.SweepSpec(samples=count, vary=("initial_angles",), angle_inset=inset, seed=seed)
         return [s for _, s in sampling.draw(sc, spec)]
     return [sampling.with_values(sc, sampling.pose_values(pose))
@@ -123,7 +123,7 @@ def main(argv=None):
             lo, hi = wilson(k, n)
             return f"{k}/{n} = {k / n:.1%} (95% {lo:.1%}-{hi:.1%})"
         times = np.array([r["plan_time"] for r in rows])
-        arms = arms_of(sc)
+        arms = sc.arms
         print(f"\n[{name}] {len(arms)} arm(s), {sum(len(a.landmarks) for a in arms)} landmarks, "
               f"{len(sc.obstacles)} obstacles; wall {wall:.1f} s")
         print(f"  as given (paper's controller):   {rate('given')}")

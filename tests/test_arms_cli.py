@@ -198,14 +198,18 @@ def test_one_arm_arms_file_searches_as_the_one_arm_file(tmp_path, capsys):
     ja, jb = (json.loads((tmp_path / f"plan-{i}" / "plan.json").read_text()) for i in (0, 1))
     assert ja["attempts"][0]["status"] != "reached"                # it had to search
     assert codes == [0, 0] and ja["reached"] and jb["reached"] and ja["auto_landmarks"]
+    for att in ja["attempts"] + jb["attempts"]:   # the composite's message names the arm it is about
+        att.pop("why")
     for key in ("attempts", "auto_landmarks", "trials", "status", "reason"):
         assert ja[key] == jb[key], key
     planned = [tomllib.loads((tmp_path / f"plan-{i}" / "planned.toml").read_text()) for i in (0, 1)]
     assert "arm" in planned[0] and len(planned[1]["arms"]) == 1
     assert planned[0]["landmarks"] == planned[1]["arms"][0]["landmarks"]
     assert any(lm.get("auto") is True for lm in planned[1]["arms"][0]["landmarks"])
-    ra, rb = ((tmp_path / f"plan-{i}" / "trajectory.csv").read_text().splitlines() for i in (0, 1))
-    assert len(ra) == len(rb) and ra[-1].split(",")[:4] == rb[-1].split(",")[:4]   # t, phi_1..3
+    ra, rb = (list(csv.DictReader((tmp_path / f"plan-{i}" / "trajectory.csv").open())) for i in (0, 1))
+    assert len(ra) == len(rb) > 10
+    assert all(x["t"] == y["t"] and all(x[k] == y[f"arm1_{k}"] for k in x if k.startswith("phi_"))
+               for x, y in zip(ra, rb))
 
 
 def _posed(sc, angles):

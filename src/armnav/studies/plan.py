@@ -273,8 +273,8 @@ class Plan:
             "attractor": self.attractor,
             "auto_landmarks": [{"arm": a + 1, "position": i, "center": list(lm.center), "radius": lm.radius,
                                 "eta": lm.eta} for a, i, lm in auto_landmarks(self.scenario)],
-            "n_landmarks": sum(len(s.landmarks) for s in arms_of(self.scenario)),
-            "n_user_landmarks": sum(len(s.user_landmarks) for s in arms_of(self.scenario)),
+            "n_landmarks": sum(len(s.landmarks) for s in self.scenario.arms),
+            "n_user_landmarks": sum(len(s.user_landmarks) for s in self.scenario.arms),
             "time_s": self.time_s,
             "trials": len([a for a in self.attempts if a.stage != "final"]),
             "budget_s": o.budget_s,
@@ -285,7 +285,7 @@ class Plan:
             "reachability": [{"disk": r.label, "verdict": r.verdict} for r in self.reach],
             "proof": {"lyapunov_nonincreasing": bool(self.result.lyapunov_nonincreasing),
                       "domain_kept": bool(self.result.domain_kept),
-                      "clearance_kept": all(bool(r.clearance_kept) for r in arms_of(self.result))},
+                      "clearance_kept": all(bool(r.clearance_kept) for r in self.result.arms)},
             "attempts": [a.as_dict() for a in self.attempts],
         }
 
@@ -298,7 +298,7 @@ class Plan:
         str
         """
         head = "plan found" if self.reached else "no plan found"
-        several = len(arms_of(self.scenario)) > 1
+        several = len(self.scenario.arms) > 1
         auto = ", ".join((f"arm {a + 1} " if several else "") + f"({lm.center[0]:.4g}, {lm.center[1]:.4g})"
                          for a, _, lm in auto_landmarks(self.scenario)) or "none"
         trials = len([a for a in self.attempts if a.stage != "final"])
@@ -380,39 +380,32 @@ def with_landmarks(base: Scenario, landmarks, attractor: str | None = None) -> S
 def user_only(sc, attractor: str):
     """Every arm with its user landmarks alone, under this attractor (shared by the arms)."""
     out = sc
-    for a, s in enumerate(arms_of(sc)):
+    for a, s in enumerate(sc.arms):
         out = with_arm(out, a, with_landmarks(s, [lm for lm in s.landmarks if not lm.auto]))
     if attractor != getattr(out.control, "attractor", "target"):
         out = _quiet(out.replace, control=replace(out.control, attractor=attractor))
     return out
 
 
-def arms_of(sc) -> tuple:
-    """The one-arm scenarios (or one-arm run records) of a scenario (or run) of K >= 1 arms: an
-    ``[[arms]]`` scenario's ``arms``, a one-arm scenario itself (K = 1)."""
-    # TODO(onemodel): `sc.arms` once every scenario and result answers `arms` (issue 25)
-    return tuple(sc.arms) if type(sc).__name__ in ("ArmsScenario", "ArmsResult") else (sc,)
-
-
 def with_arm(sc, a: int, arm_sc: Scenario):
     """``sc`` with arm ``a``'s one-arm scenario replaced (a one-arm scenario: ``arm_sc`` itself)."""
-    return sc.replace_arm(a, arm_sc) if type(sc).__name__ == "ArmsScenario" else arm_sc
+    return sc.replace_arm(a, arm_sc) if sc.in_arms_tables else arm_sc
 
 
 def goals(sc) -> int:
     """User goals of every arm: its user landmarks and its target."""
-    return sum(len(s.user_landmarks) + 1 for s in arms_of(sc))
+    return sum(len(s.user_landmarks) + 1 for s in sc.arms)
 
 
 def auto_landmarks(sc) -> list[tuple[int, int, Landmark]]:
     """(arm, position in that arm's landmark list, landmark) of every automatic landmark."""
-    return [(a, i, lm) for a, s in enumerate(arms_of(sc)) for i, lm in enumerate(s.landmarks) if lm.auto]
+    return [(a, i, lm) for a, s in enumerate(sc.arms) for i, lm in enumerate(s.landmarks) if lm.auto]
 
 
 def progress(sc, result) -> tuple[int, float]:
     """Of K >= 1 arms: the sums over the arms of :func:`arm_progress` (each arm's own landmarks
     and target, on the composite's run)."""
-    per = [arm_progress(s, r) for s, r in zip(arms_of(sc), arms_of(result))]
+    per = [arm_progress(s, r) for s, r in zip(sc.arms, result.arms)]
     return sum(p for p, _ in per), sum(d for _, d in per)
 
 
@@ -449,10 +442,10 @@ class _Search:
         self.clock = clock
         self.rng = np.random.default_rng(opts.seed)
         self.attempts: list[Attempt] = []
-        self.parts = [_Arm(s, opts, self.rng) for s in arms_of(scenario)]
+        self.parts = [_Arm(s, opts, self.rng) for s in scenario.arms]
         self.total = sum(part.total for part in self.parts)
         # the arms' link radii (their pair terms keep links r_a + r_b apart, MATH.md section 11)
-        self.link_radii = tuple(getattr(scenario, "link_radii", (0.0,) * len(self.parts)))
+        self.link_radii = tuple(s.arm.link_radius for s in scenario.arms)
         sim = scenario.simulation
         # trials: stop a stalled run early; the compiled path wherever it applies (also for a scenario
         # that asks for the paper's RK4: only the final run uses the scenario's own method)
@@ -525,7 +518,7 @@ class _Search:
 
     def _key(self, sc):
         return (getattr(sc.control, "attractor", "target"),
-                tuple(tuple((lm.center, lm.radius, lm.eta, lm.auto) for lm in s.landmarks) for s in arms_of(sc)))
+                tuple(tuple((lm.center, lm.radius, lm.eta, lm.auto) for lm in s.landmarks) for s in sc.arms))
 
     def _record(self, sc, r, attractor, stage, kept=False) -> Attempt:
         passed, to_go = progress(sc, r)
@@ -543,13 +536,13 @@ class _Search:
     def _stuck(self, sc, r) -> list[int]:
         """The arms that have not passed all their user goals, the least advanced first (the
         fewest goals passed, then the furthest from the next)."""
-        per = [(arm_progress(s, x), len(s.user_landmarks) + 1) for s, x in zip(arms_of(sc), arms_of(r))]
+        per = [(arm_progress(s, x), len(s.user_landmarks) + 1) for s, x in zip(sc.arms, r.arms)]
         stuck = [a for a, ((p, _), g) in enumerate(per) if p < g]
         return sorted(stuck, key=lambda a: (per[a][0][0] - per[a][1], -per[a][0][1]))
 
     def room(self, sc, a: int) -> int:
         """Automatic landmarks arm ``a`` may still get (``max_landmarks`` is per arm)."""
-        return self.opts.max_landmarks - sum(lm.auto for lm in arms_of(sc)[a].landmarks)
+        return self.opts.max_landmarks - sum(lm.auto for lm in sc.arms[a].landmarks)
 
     def full(self, sc, r) -> bool:
         """Every arm still short of its goals has its ``max_landmarks`` automatic landmarks."""
@@ -560,7 +553,7 @@ class _Search:
         with a chain of automatic landmarks inserted before the goal that arm missed; the arms'
         lists interleaved, the least advanced arm first."""
         self.rounds += 1   # wide and narrow landmarks in turn, round by round (a round stays short)
-        scs, rs = arms_of(sc), arms_of(r)
+        scs, rs = sc.arms, r.arms
         lists = []
         for a in self._stuck(sc, r):
             part = self.parts[a]
@@ -595,7 +588,7 @@ class _Search:
 
     def _blockers(self, sc, r, a: int) -> list[int]:
         """The other arms that ended within BLOCKED of arm ``a``'s links (beyond their r_a + r_b)."""
-        scs, rs = arms_of(sc), arms_of(r)
+        scs, rs = sc.arms, r.arms
         pts_a = scs[a].arm.chain.positions(np.asarray(rs[a].final_angles, float))
         out = []
         for b in range(len(scs)):
@@ -611,10 +604,9 @@ class _Search:
 def world_of(sc: Scenario) -> World:
     """The static geometry of one arm's scenario: its polygons, walls and workspace box
     (issue 26's keys) and its disks (with their safety)."""
-    # TODO(keys): plain attributes once Scenario.polygons / walls / workspace are on main (SPEC26)
-    polys = tuple(np.asarray(p.vertices, float) for p in getattr(sc, "polygons", ()))
-    walls = np.array([w.segment for w in getattr(sc, "walls", ())], float).reshape(-1, 2, 2)
-    box = getattr(sc, "workspace", None)
+    polys = tuple(np.asarray(p.vertices, float) for p in sc.polygons)
+    walls = np.array([w.segment for w in sc.walls], float).reshape(-1, 2, 2)
+    box = sc.workspace
     disks = np.array([(*ob.center, ob.radius + ob.safety) for ob in sc.obstacles], float).reshape(-1, 3)
     return World(polys, walls, None if box is None else np.asarray(box.bounds, float), disks)
 
@@ -875,11 +867,11 @@ def plan(scenario: Scenario, **options) -> Plan:
     if opts.attractor is not None:   # the planned run's attractor, also when the scenario reaches as given
         scenario = _quiet(scenario.replace, control=replace(scenario.control, attractor=opts.attractor))
     from .reachability import scenario_reach
-    arms = arms_of(scenario)
+    arms = scenario.arms
     reachable = []
     for a, s in enumerate(arms):   # every arm's disks, named as its [[arms]] table names them
         found = scenario_reach(s, deadline=start + opts.budget_s)
-        reachable += found if len(arms) == 1 and s is scenario else \
+        reachable += found if not scenario.in_arms_tables else \
             [replace(r, label=f"arms[{a}].{r.label}") for r in found]
     for r in reachable:
         if r.verdict == "unreachable":
@@ -1021,7 +1013,7 @@ def _as_given_only(scenario, search, own, opts, reachable, clock) -> "Plan":
 
 def _reaches(sc) -> str:
     """What a plan that succeeds does, for one arm or several."""
-    k = len(arms_of(sc))
+    k = len(sc.arms)
     return "reaches the target through every user landmark in order" if k == 1 else \
         f"every arm of {k} reaches its target through its user landmarks in order"
 
