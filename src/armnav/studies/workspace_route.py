@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.switching import disk_gap
+
 
 @dataclass(frozen=True)
 class World:
@@ -66,7 +68,7 @@ def clearance(world: World, pts: np.ndarray) -> np.ndarray:
         (x0, x1), (y0, y1) = np.asarray(world.bounds, float)
         out = np.minimum(out, np.min([pts[:, 0] - x0, x1 - pts[:, 0], pts[:, 1] - y0, y1 - pts[:, 1]], axis=0))
     for cx, cy, r in np.asarray(world.disks, float).reshape(-1, 3):
-        out = np.minimum(out, np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
+        out = np.minimum(out, disk_gap(pts.T, (cx, cy), r))
     return out
 
 
