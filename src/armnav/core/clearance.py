@@ -154,18 +154,20 @@ def shape_clearances(points, vertices) -> np.ndarray:
     orientation) or a wall (V = 2), as the barriers of MATH.md section 12 see it: (n,) link i's
     distance to the shape counted from its moving points (P_i, P_{i-1} unless it is the base,
     which may sit on a wall) and the shape's vertices against the link; 0 where a link crosses
-    an edge or has a joint inside the polygon. points (n+1, 2), vertices (V, 2)."""
+    an edge or has a joint inside the polygon. points (..., n+1, 2) (poses along leading axes),
+    vertices (V, 2) -> (..., n)."""
     p = np.asarray(points, float)
     v = np.asarray(vertices, float)
-    a, b = p[:-1], p[1:]
+    a, b = p[..., :-1, None, :], p[..., 1:, None, :]                    # (..., n, 1, 2)
     ne = len(v) if len(v) >= 3 else 1
     c, e = v[:ne], np.roll(v, -1, axis=0)[:ne]                          # the edges [c, e]
-    dp = np.min(point_segment_distance(p[:, None], c[None], e[None]), axis=1)   # (n+1,) joint to shape
+    dp = np.min(point_segment_distance(p[..., :, None, :], c, e), axis=-1)   # (..., n+1) joint to shape
     if len(v) >= 3:
         dp = np.where(inside_convex(p, v), 0.0, dp)
-    dv = np.min(point_segment_distance(v[None], a[:, None], b[:, None]), axis=1)  # (n,) vertices to link
-    cross = np.any(crossing(a[:, None], b[:, None], c[None], e[None]), axis=1)
-    ends = np.minimum(dp[1:], np.concatenate([[np.inf], dp[1:-1]]))
+    dv = np.min(point_segment_distance(v, a, b), axis=-1)               # (..., n) vertices to link
+    cross = np.any(crossing(a, b, c, e), axis=-1)
+    base = np.full(dp.shape[:-1] + (1,), np.inf)
+    ends = np.minimum(dp[..., 1:], np.concatenate([base, dp[..., 1:-1]], axis=-1))
     return np.where(cross, 0.0, np.minimum(ends, dv))
 
 
@@ -182,7 +184,8 @@ def inside_convex(points, vertices) -> np.ndarray:
 
 def box_clearances(points, bounds) -> np.ndarray:
     """(n,) how far each joint P_1..P_n is inside the box [[xmin, xmax], [ymin, ymax]] (negative
-    outside): the smallest of its four distances to the sides. points (n+1, 2)."""
-    p = np.asarray(points, float)[1:]
+    outside): the smallest of its four distances to the sides. points (..., n+1, 2) -> (..., n)."""
+    p = np.asarray(points, float)[..., 1:, :]
     (x0, x1), (y0, y1) = np.asarray(bounds, float)
-    return np.min(np.stack([p[:, 0] - x0, x1 - p[:, 0], p[:, 1] - y0, y1 - p[:, 1]]), axis=0)
+    x, y = p[..., 0], p[..., 1]
+    return np.min(np.stack([x - x0, x1 - x, y - y0, y1 - y]), axis=0)

@@ -38,7 +38,7 @@ import numpy as np
 from ..support import checks
 from ..run.controller import OUTSIDE, Controller
 from ..support.errors import ScenarioError
-from ..core.clearance import distances as obstacle_distances, track as obstacle_track
+from ..core.clearance import box_clearances, distances as obstacle_distances, shape_clearances, track as obstacle_track
 from ..scenario.schema import landmark_label
 from ..support.status import message as status_message
 from .mjcf import mjcf, mocap_centers
@@ -156,6 +156,16 @@ class PhysicsRun(RunFiles):
         if f.get("min_clearance") is not None:
             lines.append(f"min clearance: {f['min_clearance']:.6g} from the nearest obstacle "
                          f"({'kept' if f['clearance_kept'] else 'OBSTACLE HIT'})")
+        if f.get("min_shape_clearance") is not None:
+            at, c = f["shape_clearance_at"], f["contacts"]
+            touch = "no contact in MuJoCo" if c["first"] is None else (
+                f"MuJoCo contact: {' and '.join(c['first']['geoms'])} from t = {c['first']['t']:.4g}, "
+                f"{c['physics_steps']} physics steps, {c['max_depth']:.3g} deep")
+            lines.append(f"shapes:        min clearance {f['min_shape_clearance']:.6g} (link {at['link']} and "
+                         f"{at['shape']} at t = {at['t']:.4g}; {'kept' if f['shapes_kept'] else 'HIT'}); {touch}")
+        if f.get("min_workspace_margin") is not None:
+            lines.append(f"workspace box: min margin {f['min_workspace_margin']:.6g} "
+                         f"({'kept' if f['workspace_kept'] else 'LEFT'})")
         return "\n".join(lines)
 
     def to_csv(self) -> str:
@@ -309,6 +319,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     filled = 0
     wall = _time.perf_counter()
     pair_args = None if K == 1 else ctl.model.args((1,) * K)   # the pairs' geometry: any modes
+    geo = _Shapes(arms[0], model)   # polygons, walls, the workspace box (MATH.md section 12)
 
     def flush(upto):
         """Bookkeeping of the control steps in chunk_q[:filled]: end effectors, clearances."""
@@ -322,6 +333,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             if obstacles:   # each obstacle where it is at each control step (moving ones too)
                 d = obstacle_distances(pts, chunk_o[:filled, None]) - ob_radii
                 min_clear[a] = min(min_clear[a], float(np.min(d)))
+            geo.check(a, pts, (upto - filled) * period, period, arms[a].arm.link_radius)
             if K > 1:
                 from ..core.lyapunov import margins_min_many
                 min_joint[a] = min(min_joint[a], float(np.min(margins_min_many(ctl.model.models[a], q))))
@@ -393,6 +405,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             more = j < sub
             for va, qa, fa, kva, la, acca, ta in per_arm:
                 track(va, qa, fa, kva, la, acca, ta, more)
+            if geo.collide and data.ncon:   # a link's capsule touched a polygon or a wall
+                geo.contact(data, t + j * period / sub)
         if bad_qacc.number:   # MuJoCo found a NaN or huge acceleration (and reset the state): unstable
             diverged = t + period
             break
@@ -457,6 +471,10 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         }
         if obstacles and not facts["clearance_kept"] and status == "reached":
             status, message = "failed", message + status_message("physics_obstacle_hit", clearance=min_clear[a])
+        facts.update(geo.facts(a))
+        hit = geo.hit(a)
+        if hit is not None and status == "reached":
+            status, message = "failed", message + hit
         qa_kept = angles[:, c]
         records.append(PhysicsRun(scenario=sc, spec=spec, status=status, message=message, t=np.array(kept_t),
                                   angles=qa_kept, end_effector=chain.positions(qa_kept)[:, -1],
@@ -473,6 +491,67 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
                                           "physics_timestep": spec.physics_timestep(), "control_steps": k,
                                           "wall_time": wall,
                                           "realtime_factor": t_end / wall if wall > 0 else math.inf})
+
+
+class _Shapes:
+    """The physical arms against the static shapes of MATH.md section 12: each link's clearance
+    from every polygon and wall (its distance, as :func:`armnav.core.clearance.shape_clearances`
+    counts it, less ``link_radius``) and each joint's inside the workspace box, at every control
+    step; and MuJoCo's contacts of the links' capsules with the shapes' geoms, at every physics
+    step (:mod:`.mjcf`: they collide, so a contact pushes the arm back as a real wall would)."""
+
+    def __init__(self, scenario, model):
+        self.shapes = [(p.name, np.asarray(p.vertices, float)) for p in scenario.polygons] + \
+                      [(w.name, np.asarray(w.segment, float)) for w in scenario.walls]
+        self.bounds = None if scenario.workspace is None else np.asarray(scenario.workspace.bounds, float)
+        self.collide = bool(self.shapes)
+        self.model = model
+        self.clear, self.clear_at, self.box = {}, {}, {}
+        self.steps, self.first, self.depth = 0, None, 0.0
+
+    def check(self, a, pts, t0, period, link_radius):
+        """Arm a's joint positions pts (k, n+1, 2) at the control steps from t0."""
+        for name, v in self.shapes:
+            d = shape_clearances(pts, v) - link_radius   # (k, n)
+            i, link = np.unravel_index(int(np.argmin(d)), d.shape)
+            if d[i, link] < self.clear.get(a, math.inf):
+                self.clear[a] = float(d[i, link])
+                self.clear_at[a] = {"t": float(t0 + i * period), "link": int(link) + 1, "shape": name}
+        if self.bounds is not None:
+            self.box[a] = min(self.box.get(a, math.inf), float(np.min(box_clearances(pts, self.bounds))))
+
+    def contact(self, data, t):
+        """Count a physics step with contacts; keep the first pair and the deepest penetration."""
+        self.steps += 1
+        dist = data.contact.dist[:data.ncon]
+        self.depth = max(self.depth, float(-np.min(dist)))
+        if self.first is None:
+            c = data.contact[0]
+            names = [self.model.geom(int(g)).name.removesuffix("_collision") for g in (c.geom1, c.geom2)]
+            self.first = {"t": float(t), "geoms": names}
+
+    def facts(self, a) -> dict:
+        out = {}
+        if self.shapes:
+            out.update(min_shape_clearance=self.clear[a], shape_clearance_at=self.clear_at[a],
+                       shapes_kept=bool(self.clear[a] > 0),
+                       contacts={"physics_steps": self.steps, "first": self.first, "max_depth": self.depth})
+        if self.bounds is not None:
+            out.update(min_workspace_margin=self.box[a], workspace_kept=bool(self.box[a] > 0))
+        return out
+
+    def hit(self, a) -> str | None:
+        """What the message adds when the arm met a shape or left the box, else None."""
+        if self.shapes and not self.clear[a] > 0:
+            at = self.clear_at[a]
+            return status_message("physics_shape_hit", link=at["link"], shape=at["shape"], clearance=self.clear[a],
+                                  t=at["t"])
+        if self.shapes and self.first is not None:
+            return status_message("physics_shape_contact", first=" and ".join(self.first["geoms"]),
+                                  t=self.first["t"], steps=self.steps)
+        if self.bounds is not None and not self.box[a] > 0:
+            return status_message("physics_left_box", margin=self.box[a])
+        return None
 
 
 def _arms_left_where(ctl, q, t):

@@ -33,7 +33,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ..present.export import _f, _name, joint_limits
+from ..present.export import _f, _name, joint_limits, rectangle
 from ..support.errors import ScenarioError
 from ..support.files import write_text
 from ..scenario.physics_table import PhysicsSpec, resolve
@@ -87,8 +87,14 @@ def mjcf(scenario, spec: PhysicsSpec | None = None, *, name: str = "armnav_arm",
                     "  " + _marker(f"obstacle_{j}", (0.0, 0.0), ob.radius, width, "0.3 0.3 0.3 0.6"), "    </body>"]
         else:
             out.append(_marker(f"obstacle_{j}", ob.center, ob.radius, width, "0.3 0.3 0.3 0.6"))
+    static, assets = shapes(arms[0], width)   # polygons, walls, the workspace box: shared by every arm
+    out += static
+    collide = bool(arms[0].polygons or arms[0].walls)
     for a, (sc, p) in enumerate(zip(arms, phys)):
-        out += _arm_bodies(sc.arm, p, arm_prefix(a, k), width)
+        out += _arm_bodies(sc.arm, p, arm_prefix(a, k), width, collide)
+    if assets:   # a convex polygon's prism (MuJoCo takes a mesh's convex hull: exact for it)
+        at = out.index("  <worldbody>")
+        out[at:at] = ["  <asset>", *assets, "  </asset>"]
     out += ["  </worldbody>", "  <actuator>"]
     for a, (sc, p, lim) in enumerate(zip(arms, phys, limits)):
         pre = arm_prefix(a, k)
@@ -112,9 +118,10 @@ def resolve_arm(spec: PhysicsSpec, sc, a: int, k: int, rated=None):
         raise ScenarioError(f"{exc} (arms[{a}]: a [physics] list applies to every arm)") from None
 
 
-def _arm_bodies(arm, phys, pre: str, width: float) -> list[str]:
+def _arm_bodies(arm, phys, pre: str, width: float, collide: bool = False) -> list[str]:
     """One arm's bodies, from its base body in the world body to its end-effector site, every
-    name beginning ``pre``."""
+    name beginning ``pre``; with ``collide`` (a scenario with polygons or walls) each link also
+    carries its collision capsule (:func:`_collision`)."""
     from ..joints import of_arm
     from ..present.export import joint_offsets
     n = arm.n
@@ -141,6 +148,8 @@ def _arm_bodies(arm, phys, pre: str, width: float) -> list[str]:
                     f'diaginertia="{_f(sa)} {_f(sc)} {_f(sz)}"/>',
                     f'{indent}  <geom name="{pre}sleeve_{i}" type="capsule" fromto="0 0 0 {_f(sleeve)} 0 0" '
                     f'size="{_f(phys.radius[k])}" contype="0" conaffinity="0" rgba="0.55 0.6 0.7 1"/>']
+            if collide:
+                out.append(_collision(f"{pre}sleeve_{i}", 0.0, sleeve, arm, indent + "  "))
             indent += "  "
             out += [f'{indent}<body name="{pre}link_{i}" pos="{_f(ref)} 0 0">',
                     f'{indent}  <joint name="{pre}joint_{i}" type="{kinds[k].mjcf}" axis="1 0 0" '
@@ -149,6 +158,8 @@ def _arm_bodies(arm, phys, pre: str, width: float) -> list[str]:
                     f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
                     f'{indent}  <geom name="{pre}link_{i}" type="capsule" fromto="{_f(-rod)} 0 0 0 0 0" '
                     f'size="{_f(phys.rod_radius[k])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
+            if collide:
+                out.append(_collision(f"{pre}link_{i}", -rod, 0.0, arm, indent + "  "))
             opened += 2
         else:
             out += [f'{indent}<body name="{pre}link_{i}" pos="{_f(offset[k])} 0 0">',
@@ -158,6 +169,8 @@ def _arm_bodies(arm, phys, pre: str, width: float) -> list[str]:
                     f'diaginertia="{_f(ia)} {_f(ic)} {_f(iz)}"/>',
                     f'{indent}  <geom name="{pre}link_{i}" type="capsule" fromto="0 0 0 {_f(length)} 0 0" '
                     f'size="{_f(phys.radius[k])}" contype="0" conaffinity="0" rgba="0.2 0.4 0.8 1"/>']
+            if collide:
+                out.append(_collision(f"{pre}link_{i}", 0.0, length, arm, indent + "  "))
             opened += 1
         indent += "  "
     out.append(f'{indent}<site name="{pre}end_effector" pos="{_f(offset[n])} 0 0" size="{_f(width)}"/>')
@@ -166,6 +179,67 @@ def _arm_bodies(arm, phys, pre: str, width: float) -> list[str]:
         out.append(f"{indent}</body>")
     out.append("    </body>")
     return out
+
+
+# contact bits: a link's collision capsule (LINK) meets the static shapes (STATIC) only, never
+# another link (the kinematic model lets an arm's links cross unless self_collision, whose barrier
+# keeps them apart; :mod:`.loop` checks it on the physical arm)
+LINK, STATIC = 2, 1
+THIN = 1e-6   # a segment's capsule radius (a wall's, a link's of link_radius 0), of the arm's length
+
+
+def _collision(name, x0, x1, arm, indent) -> str:
+    """A link's collision capsule ``<name>_collision`` from x0 to x1 on its body's x-axis: radius
+    ``arm.link_radius`` (a segment's, :data:`THIN` of the arm's length, when it is 0); invisible."""
+    r = max(float(arm.link_radius), THIN * float(sum(arm.max_lengths())))
+    return (f'{indent}<geom name="{name}_collision" type="capsule" fromto="{_f(x0)} 0 0 {_f(x1)} 0 0" '
+            f'size="{_f(r)}" contype="{LINK}" conaffinity="{STATIC}" group="3" rgba="0 0 0 0"/>')
+
+
+def shapes(scenario, width: float) -> tuple[list[str], list[str]]:
+    """The static shapes of MATH.md section 12 as world-body geoms, and the mesh assets they use:
+    a convex polygon ``polygon_k`` is a ``box`` when it is a rectangle, else a ``mesh`` prism
+    (its vertices at z = +-height/2; MuJoCo collides a mesh's convex hull, the polygon itself);
+    a wall ``wall_k`` a capsule of radius THIN x its length between its ends; both collide with
+    the links' capsules. The workspace box is four non-colliding sites ``workspace_*`` along its
+    sides (joints are kept inside it by the barrier, a link's capsule may reach past a side)."""
+    h = 2 * width   # half-height of a prism: taller than the links
+    out, assets = [], []
+    grey = 'rgba="0.45 0.35 0.3 0.8"'
+    bits = f'contype="{STATIC}" conaffinity="{LINK}"'
+    for k, poly in enumerate(scenario.polygons, start=1):
+        rect = rectangle(poly.vertices)
+        if rect is not None:
+            (cx, cy), (a, b), yaw = rect
+            out.append(f'    <geom name="polygon_{k}" type="box" pos="{_f(cx)} {_f(cy)} 0" euler="0 0 {_f(yaw)}" '
+                       f'size="{_f(a)} {_f(b)} {_f(h)}" {bits} {grey}/>')
+        else:   # the vertices about their mean, the geom there: doubles where MuJoCo keeps floats
+            v = np.asarray(poly.vertices, float)
+            c = v.mean(axis=0)
+            pts = " ".join(f"{_f(x - c[0])} {_f(y - c[1])} {_f(z)}" for z in (-h, h) for x, y in v)
+            assets.append(f'    <mesh name="polygon_{k}" vertex="{pts}"/>')
+            out.append(f'    <geom name="polygon_{k}" type="mesh" mesh="polygon_{k}" pos="{_f(c[0])} {_f(c[1])} 0" '
+                       f'{bits} {grey}/>')
+    for k, wall in enumerate(scenario.walls, start=1):
+        (x0, y0), (x1, y1) = wall.segment
+        r = THIN * float(np.hypot(x1 - x0, y1 - y0))
+        out.append(f'    <geom name="wall_{k}" type="capsule" fromto="{_f(x0)} {_f(y0)} 0 {_f(x1)} {_f(y1)} 0" '
+                   f'size="{_f(r)}" {bits} {grey}/>')
+        # what shows it: a thin box along the segment, not colliding
+        yaw = float(np.arctan2(y1 - y0, x1 - x0))
+        out.append(f'    <site name="wall_{k}" type="box" pos="{_f((x0 + x1) / 2)} {_f((y0 + y1) / 2)} 0" '
+                   f'euler="0 0 {_f(yaw)}" size="{_f(np.hypot(x1 - x0, y1 - y0) / 2)} {_f(width / 4)} {_f(h)}" '
+                   f'{grey}/>')
+    ws = scenario.workspace
+    if ws is not None:
+        (x0, x1), (y0, y1) = ws.bounds
+        for side, (cx, cy, a, b) in (("xmin", (x0, (y0 + y1) / 2, 0, (y1 - y0) / 2)),
+                                     ("xmax", (x1, (y0 + y1) / 2, 0, (y1 - y0) / 2)),
+                                     ("ymin", ((x0 + x1) / 2, y0, (x1 - x0) / 2, 0)),
+                                     ("ymax", ((x0 + x1) / 2, y1, (x1 - x0) / 2, 0))):
+            out.append(f'    <site name="workspace_{side}" type="box" pos="{_f(cx)} {_f(cy)} 0" '
+                       f'size="{_f(a + width / 8)} {_f(b + width / 8)} {_f(width / 4)}" rgba="0.3 0.3 0.3 0.4"/>')
+    return out, assets
 
 
 def mocap_centers(model, obstacles) -> tuple[np.ndarray, np.ndarray]:

@@ -111,11 +111,23 @@ def _visual(x, yaw, length, width, colour):
             f"    <collision>{origin}<geometry>{geo}</geometry></collision>"]
 
 
-def _link(name, start, length, width, colour, extra=()):
+def _capsule(x0, x1, r) -> list[str]:
+    """A capsule of radius r from x0 to x1 on the link's x-axis as collisions (URDF has no capsule
+    primitive): a cylinder along x and a sphere at each end."""
+    cyl = (f'    <collision><origin xyz="{_f((x0 + x1) / 2)} 0 0" rpy="0 {_f(math.pi / 2)} 0"/>'
+           f'<geometry><cylinder radius="{_f(r)}" length="{_f(x1 - x0)}"/></geometry></collision>')
+    return [cyl] + [f'    <collision><origin xyz="{_f(x)} 0 0" rpy="0 0 0"/><geometry><sphere radius="{_f(r)}"/>'
+                    f'</geometry></collision>' for x in (x0, x1)]
+
+
+def _link(name, start, length, width, colour, extra=(), radius=0.0):
+    """A link's body along its x-axis from ``start``: a box of ``width`` (visual, and collision
+    unless ``radius`` > 0: then a capsule of that radius, ``[arm] link_radius``)."""
     ixx, iyy, izz = _box_inertia(1.0, length, width, width)
     origin = f'<origin xyz="{_f(start + length / 2)} 0 0" rpy="0 0 0"/>'
     lines = [f'  <link name="{name}">']
-    lines += _visual((start + length / 2, 0.0), 0.0, length, width, colour)
+    box = _visual((start + length / 2, 0.0), 0.0, length, width, colour)
+    lines += box if radius <= 0 else box[:1] + _capsule(start, start + length, radius)
     lines += list(extra)
     lines += [f'    <inertial>{origin}<mass value="1.0"/>'
               f'<inertia ixx="{_f(ixx)}" ixy="0" ixz="0" iyy="{_f(iyy)}" iyz="0" izz="{_f(izz)}"/></inertial>',
@@ -173,10 +185,72 @@ def urdf(scenario, *, name: str = "armnav_arm", velocity=None, effort: float = D
            '  <material name="link_blue"><color rgba="0.2 0.4 0.8 1"/></material>',
            '  <material name="sleeve_grey"><color rgba="0.55 0.6 0.7 1"/></material>',
            '  <link name="world"/>']
+    out += urdf_shapes(arms[0], 0.05 * max(max(sc.arm.max_lengths()) for sc in arms))   # shared by every arm
     for a, (sc, vel) in enumerate(zip(arms, vels)):
         out += _urdf_arm(sc.arm, arm_prefix(a, k), vel, effort)
     out += ["</robot>", ""]
     return "\n".join(out)
+
+
+def rectangle(vertices):
+    """(centre, half sides, yaw) of a convex polygon that is a rectangle (4 vertices, every corner
+    square to 1e-9), else None."""
+    v = np.asarray(vertices, float)
+    if len(v) != 4:
+        return None
+    e = np.roll(v, -1, axis=0) - v
+    lengths = np.hypot(e[:, 0], e[:, 1])
+    corners = np.abs(np.sum(e * np.roll(e, -1, axis=0), axis=1))
+    if np.any(corners > 1e-9 * lengths * np.roll(lengths, -1)):
+        return None
+    return v.mean(axis=0), (lengths[0] / 2, lengths[1] / 2), float(np.arctan2(e[0, 1], e[0, 0]))
+
+
+THIN = 1e-6   # a wall's collision thickness, of its length (a segment has none)
+
+
+def urdf_shapes(scenario, width: float) -> list[str]:
+    """The static shapes of MATH.md section 12 as links fixed on ``world`` (``polygon_k``,
+    ``wall_k``, each with its ``..._joint``): a convex polygon that is a rectangle is one box;
+    any other convex polygon its edges as thin boxes (URDF has no prism but a mesh file; a link
+    outside the polygon meets it at an edge); a wall a box along the segment (the visual
+    ``width``/4 thick, the collision THIN of its length). Prisms are 4 ``width`` tall."""
+    out = []
+    h = 4 * width
+
+    def box(name, x, y, yaw, length, thick, visual_thick=None):
+        origin = f'<origin xyz="{_f(x)} {_f(y)} 0" rpy="0 0 {_f(yaw)}"/>'
+        vt = thick if visual_thick is None else visual_thick
+        return [f'    <visual>{origin}<geometry><box size="{_f(length)} {_f(vt)} {_f(h)}"/></geometry>'
+                '<material name="shape_brown"/></visual>',
+                f'    <collision>{origin}<geometry><box size="{_f(length)} {_f(thick)} {_f(h)}"/></geometry></collision>']
+
+    def fixed(name, body):
+        return ([f'  <link name="{name}">', *body, "  </link>", f'  <joint name="{name}_joint" type="fixed">',
+                 f'    <parent link="world"/><child link="{name}"/>', '    <origin xyz="0 0 0" rpy="0 0 0"/>',
+                 "  </joint>"])
+
+    if scenario.polygons or scenario.walls:
+        out.append('  <material name="shape_brown"><color rgba="0.45 0.35 0.3 0.8"/></material>')
+    for k, poly in enumerate(scenario.polygons, start=1):
+        rect = rectangle(poly.vertices)
+        if rect is not None:
+            (cx, cy), (a, b), yaw = rect
+            out += fixed(f"polygon_{k}", box(f"polygon_{k}", cx, cy, yaw, 2 * a, 2 * b))
+            continue
+        v = np.asarray(poly.vertices, float)
+        body = []
+        for c, e in zip(v, np.roll(v, -1, axis=0)):
+            length = float(np.hypot(*(e - c)))
+            body += box(f"polygon_{k}", *(c + e) / 2, float(np.arctan2(e[1] - c[1], e[0] - c[0])), length,
+                        width / 4)
+        out += fixed(f"polygon_{k}", body)
+    for k, wall in enumerate(scenario.walls, start=1):
+        c, e = (np.asarray(p, float) for p in wall.segment)
+        length = float(np.hypot(*(e - c)))
+        out += fixed(f"wall_{k}", box(f"wall_{k}", *(c + e) / 2, float(np.arctan2(e[1] - c[1], e[0] - c[0])),
+                                      length, THIN * length, width / 4))
+    return out
 
 
 def _urdf_arm(arm, pre: str, vel, effort) -> list[str]:
@@ -208,7 +282,8 @@ def _urdf_arm(arm, pre: str, vel, effort) -> list[str]:
     for i, ((lo, hi), v) in enumerate(zip(joint_limits(arm), vel), start=1):
         start, length = body[i - 1]
         prismatic = i - 1 in pr
-        out += _link(f"{pre}link_{i}", start, length, 0.7 * width if prismatic else width, "link_blue", extra[i])
+        out += _link(f"{pre}link_{i}", start, length, 0.7 * width if prismatic else width, "link_blue", extra[i],
+                     float(arm.link_radius))
         parent = f"{pre}base_link" if i == 1 else f"{pre}link_{i - 1}"
         yaw = float(arm.initial_angles[i - 1]) if prismatic else 0.0
         out += [f'  <joint name="{pre}joint_{i}" type="{kinds[i - 1].urdf}">',   # what URDF calls the type
