@@ -208,6 +208,7 @@ def test_urdf_velocity_limit_from_scenario_or_argument(yourdfpy, tmp_path):
     # a scenario with [control] max_joint_speed (a later feature): read it when there
     fake = SimpleNamespace(arm=sc.arm, control=SimpleNamespace(max_joint_speed=1.25))
     fake.arms = (fake,)   # the K >= 1 arms interface: one arm is its own and only arm
+    fake.polygons = fake.walls = ()   # and no shapes (MATH.md section 12)
     robot = yourdfpy.URDF.load(str(export.write_urdf(fake, tmp_path / "fake.urdf")))
     assert {robot.joint_map[j].limit.velocity for j in robot.actuated_joint_names} == {1.25}
     with pytest.raises(armnav.ScenarioError, match="`velocity`"):

@@ -10,6 +10,11 @@ A prismatic joint (MATH.md section 10) is a slide joint of the MJCF (:mod:`.mjcf
 state is its link's length, its servo a force (N) and its speed in m/s; the commands are the
 Controller's for any mix of joints.
 
+Walls and polygons (MATH.md section 12) are static geoms of the MuJoCo model that the links'
+capsules (radius ``link_radius``) collide with: the summary gives each link's clearance from
+them at every control step, the workspace box's margin, and MuJoCo's contacts at every physics
+step (:class:`_Shapes`); a hit or a contact is never a success.
+
 Several arms (``[[arms]]``, MATH.md section 11) run in one MuJoCo model (:mod:`.mjcf`), the
 stacked joint states read and commanded by :class:`~armnav.run.arms_controller.ArmsController`
 (the composite's right-hand side, each arm switching alone), each arm's servos, torques and
@@ -473,8 +478,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             status, message = "failed", message + status_message("physics_obstacle_hit", clearance=min_clear[a])
         facts.update(geo.facts(a))
         hit = geo.hit(a)
-        if hit is not None and status == "reached":
-            status, message = "failed", message + hit
+        if hit is not None:   # never a success; and said, whatever the outcome
+            status, message = "failed" if status == "reached" else status, message + hit
         qa_kept = angles[:, c]
         records.append(PhysicsRun(scenario=sc, spec=spec, status=status, message=message, t=np.array(kept_t),
                                   angles=qa_kept, end_effector=chain.positions(qa_kept)[:, -1],
@@ -541,17 +546,19 @@ class _Shapes:
         return out
 
     def hit(self, a) -> str | None:
-        """What the message adds when the arm met a shape or left the box, else None."""
+        """What the message adds when the arm met a shape (by the geometry, by MuJoCo's contacts)
+        or left the box, else None."""
+        out = ""
         if self.shapes and not self.clear[a] > 0:
             at = self.clear_at[a]
-            return status_message("physics_shape_hit", link=at["link"], shape=at["shape"], clearance=self.clear[a],
+            out += status_message("physics_shape_hit", link=at["link"], shape=at["shape"], clearance=self.clear[a],
                                   t=at["t"])
         if self.shapes and self.first is not None:
-            return status_message("physics_shape_contact", first=" and ".join(self.first["geoms"]),
+            out += status_message("physics_shape_contact", first=" and ".join(self.first["geoms"]),
                                   t=self.first["t"], steps=self.steps)
         if self.bounds is not None and not self.box[a] > 0:
-            return status_message("physics_left_box", margin=self.box[a])
-        return None
+            out += status_message("physics_left_box", margin=self.box[a])
+        return out or None
 
 
 def _arms_left_where(ctl, q, t):

@@ -16,10 +16,14 @@ effector is), carrying a thinner rod of length l_max - l_min that reaches back i
 sleeve.
 
 Each link is a capsule with the mass and inertia of :mod:`armnav.scenario.physics_table`, written out
-as an explicit ``<inertial>``. Links do not collide (a real planar arm stacks its links at
-different heights; the kinematic model lets them cross). Each joint has a velocity servo
-``motor_i`` (torque = servo_gain (ctrl - speed), clipped at +-torque_limit). Landmarks, the
-target and obstacles are sites: drawn, never colliding. Several arms (``[[arms]]``) are one model: a base body per arm, arm a's names beginning
+as an explicit ``<inertial>``. Links do not collide with each other (a real planar arm stacks
+its links at different heights; the kinematic model lets them cross). Each joint has a velocity
+servo ``motor_i`` (torque = servo_gain (ctrl - speed), clipped at +-torque_limit). Landmarks,
+the target and disk obstacles are sites: drawn, never colliding. Polygons and walls (MATH.md
+section 12) are static geoms that the links' collision capsules (radius ``link_radius``) meet
+(:func:`shapes`); the workspace box is drawn by sites.
+
+Several arms (``[[arms]]``) are one model: a base body per arm, arm a's names beginning
 ``arm<a>_`` (none for one arm, so a one-arm ``[[arms]]`` file writes its ``[arm]`` file's text).
 A moving obstacle (MATH.md section 11)
 is the site ``obstacle_k`` of a mocap body of the same name, placed at its centre at t = 0: the

@@ -109,7 +109,7 @@ MESSAGES = {
     "physics_obstacle_hit": "; but a link hit an obstacle (min clearance {clearance:.3g})",
     "physics_shape_hit": ("; but link {link} came within link_radius of {shape} at t = {t:.4g} (clearance "
                           "{clearance:.3g})"),
-    "physics_shape_contact": "; but MuJoCo found {first} in contact from t = {t:.4g} ({steps} physics steps)",
+    "physics_shape_contact": "; MuJoCo found {first} in contact from t = {t:.4g} ({steps} physics steps)",
     "physics_left_box": "; but a joint left the workspace box (margin {margin:.3g})",
     "physics_arms_touched": "; but two arms touched (min arm-to-arm clearance {clearance:.3g})",
     "physics_stall_minimum": "the controller's command vanishes there (a minimum of L_p)",
