@@ -136,3 +136,30 @@ def test_physics_reports_contact_with_a_polygon_and_clearance_from_the_shapes(tm
     again = min(float(np.min(shape_clearances(pts, v))) for v in (RECT, TRIANGLE, WALL)) - 0.005
     assert again >= s["min_shape_clearance"] - 1e-12 and again == pytest.approx(s["min_shape_clearance"], abs=2e-3)
     assert "shapes:        min clearance" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_physics_reports_the_workspace_box_and_the_arms_own_links(tmp_path, capsys):
+    """OMPL's corridor (examples/corridor.toml, self_collision and a workspace box) on the rigid
+    body, with a speed limit: every joint's margin inside the box and the smallest distance of two
+    links that are not neighbours, as recomputed from trajectory.csv."""
+    pytest.importorskip("mujoco")
+    from pathlib import Path
+    from armnav.core.clearance import box_clearances, self_distances
+    src = Path(__file__).resolve().parents[1] / "examples" / "corridor.toml"
+    path = tmp_path / "corridor.toml"
+    path.write_text(src.read_text().replace("tau = 0.0001", "tau = 0.0001\nmax_joint_speed = 1.0"))
+    out = tmp_path / "out"
+    assert cli.main(["physics", str(path), "--t-final", "1", "--out", str(out), "--no-progress", "--no-plots"]) in (0, 1)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["workspace_kept"] and s["self_kept"] and s["shapes_kept"] and s["contacts"]["physics_steps"] == 0
+    sc = armnav.load_scenario(path)
+    rows = list(csv.DictReader((out / "trajectory.csv").open()))
+    q = np.array([[float(r[f"phi_{i}"]) for i in range(1, 11)] for r in rows])
+    pts = sc.arm.chain.positions(q)
+    box = float(np.min(box_clearances(pts, sc.workspace.bounds)))
+    own = min(float(np.min(self_distances(p))) for p in pts) - 2 * sc.arm.link_radius
+    assert box >= s["min_workspace_margin"] - 1e-12 and box == pytest.approx(s["min_workspace_margin"], abs=1e-3)
+    assert own >= s["min_self_clearance"] - 1e-12 and own == pytest.approx(s["min_self_clearance"], abs=1e-3)
+    report = capsys.readouterr().out
+    assert "workspace box: min margin" in report and "own links:     min clearance" in report

@@ -43,7 +43,7 @@ import numpy as np
 from ..support import checks
 from ..run.controller import OUTSIDE, Controller
 from ..support.errors import ScenarioError
-from ..core.clearance import box_clearances, distances as obstacle_distances, shape_clearances, track as obstacle_track
+from ..core.clearance import distances as obstacle_distances, geometry_gaps, track as obstacle_track
 from ..scenario.schema import landmark_label
 from ..support.status import message as status_message
 from .mjcf import mjcf, mocap_centers
@@ -171,6 +171,9 @@ class PhysicsRun(RunFiles):
         if f.get("min_workspace_margin") is not None:
             lines.append(f"workspace box: min margin {f['min_workspace_margin']:.6g} "
                          f"({'kept' if f['workspace_kept'] else 'LEFT'})")
+        if f.get("min_self_clearance") is not None:
+            lines.append(f"own links:     min clearance {f['min_self_clearance']:.6g} beyond 2 x link_radius "
+                         f"({'kept' if f['self_kept'] else 'LINKS MET'})")
         return "\n".join(lines)
 
     def to_csv(self) -> str:
@@ -499,31 +502,41 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
 
 
 class _Shapes:
-    """The physical arms against the static shapes of MATH.md section 12: each link's clearance
-    from every polygon and wall (its distance, as :func:`armnav.core.clearance.shape_clearances`
-    counts it, less ``link_radius``) and each joint's inside the workspace box, at every control
-    step; and MuJoCo's contacts of the links' capsules with the shapes' geoms, at every physics
-    step (:mod:`.mjcf`: they collide, so a contact pushes the arm back as a real wall would)."""
+    """The physical arm against the world of MATH.md section 12 (:class:`armnav.run.model.Geometry`,
+    :func:`armnav.core.clearance.geometry_gaps`): each link's clearance from every polygon and wall
+    (its distance less ``link_radius``, the capsule's), every joint's margin inside the workspace
+    box and, with ``self_collision``, the smallest distance of two links that are not neighbours
+    less 2 ``link_radius``, at every control step; and MuJoCo's contacts of the links' capsules
+    with the shapes' geoms at every physics step (:mod:`.mjcf`: they collide, so a contact pushes
+    the arm back as a real wall would)."""
 
     def __init__(self, scenario, model):
-        self.shapes = [(p.name, np.asarray(p.vertices, float)) for p in scenario.polygons] + \
-                      [(w.name, np.asarray(w.segment, float)) for w in scenario.walls]
-        self.bounds = None if scenario.workspace is None else np.asarray(scenario.workspace.bounds, float)
-        self.collide = bool(self.shapes)
+        from ..run.model import Geometry
+        self.geometry = Geometry.of(scenario)
+        g = self.geometry
+        self.names = {} if g is None else {**{("polygon", k): n for k, n in enumerate(g.polygon_names)},
+                                           **{("wall", k): n for k, n in enumerate(g.wall_names)}}
+        self.collide = bool(self.names)
         self.model = model
-        self.clear, self.clear_at, self.box = {}, {}, {}
+        self.clear, self.clear_at, self.box, self.own = {}, {}, {}, {}
         self.steps, self.first, self.depth = 0, None, 0.0
 
     def check(self, a, pts, t0, period, link_radius):
         """Arm a's joint positions pts (k, n+1, 2) at the control steps from t0."""
-        for name, v in self.shapes:
-            d = shape_clearances(pts, v) - link_radius   # (k, n)
-            i, link = np.unravel_index(int(np.argmin(d)), d.shape)
-            if d[i, link] < self.clear.get(a, math.inf):
-                self.clear[a] = float(d[i, link])
-                self.clear_at[a] = {"t": float(t0 + i * period), "link": int(link) + 1, "shape": name}
-        if self.bounds is not None:
-            self.box[a] = min(self.box.get(a, math.inf), float(np.min(box_clearances(pts, self.bounds))))
+        if self.geometry is None:
+            return
+        for kind, j, gap, _ in geometry_gaps(pts, self.geometry):
+            if kind == "workspace":
+                self.box[a] = min(self.box.get(a, math.inf), float(np.min(gap)))
+            elif kind == "self":
+                self.own[a] = min(self.own.get(a, math.inf), float(np.min(gap)))
+            else:
+                d = gap - link_radius   # (k, n): the capsule's clearance
+                i, link = np.unravel_index(int(np.argmin(d)), d.shape)
+                if d[i, link] < self.clear.get(a, math.inf):
+                    self.clear[a] = float(d[i, link])
+                    self.clear_at[a] = {"t": float(t0 + i * period), "link": int(link) + 1,
+                                        "shape": self.names[kind, j]}
 
     def contact(self, data, t):
         """Count a physics step with contacts; keep the first pair and the deepest penetration."""
@@ -537,27 +550,31 @@ class _Shapes:
 
     def facts(self, a) -> dict:
         out = {}
-        if self.shapes:
+        if self.collide:
             out.update(min_shape_clearance=self.clear[a], shape_clearance_at=self.clear_at[a],
                        shapes_kept=bool(self.clear[a] > 0),
                        contacts={"physics_steps": self.steps, "first": self.first, "max_depth": self.depth})
-        if self.bounds is not None:
+        if a in self.box:
             out.update(min_workspace_margin=self.box[a], workspace_kept=bool(self.box[a] > 0))
+        if a in self.own:
+            out.update(min_self_clearance=self.own[a], self_kept=bool(self.own[a] > 0))
         return out
 
     def hit(self, a) -> str | None:
         """What the message adds when the arm met a shape (by the geometry, by MuJoCo's contacts)
         or left the box, else None."""
         out = ""
-        if self.shapes and not self.clear[a] > 0:
+        if self.collide and not self.clear[a] > 0:
             at = self.clear_at[a]
             out += status_message("physics_shape_hit", link=at["link"], shape=at["shape"], clearance=self.clear[a],
                                   t=at["t"])
-        if self.shapes and self.first is not None:
+        if self.collide and self.first is not None:
             out += status_message("physics_shape_contact", first=" and ".join(self.first["geoms"]),
                                   t=self.first["t"], steps=self.steps)
-        if self.bounds is not None and not self.box[a] > 0:
+        if a in self.box and not self.box[a] > 0:
             out += status_message("physics_left_box", margin=self.box[a])
+        if a in self.own and not self.own[a] > 0:
+            out += status_message("physics_self_hit", clearance=self.own[a])
         return out or None
 
 

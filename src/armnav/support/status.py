@@ -111,6 +111,7 @@ MESSAGES = {
                           "{clearance:.3g})"),
     "physics_shape_contact": "; MuJoCo found {first} in contact from t = {t:.4g} ({steps} physics steps)",
     "physics_left_box": "; but a joint left the workspace box (margin {margin:.3g})",
+    "physics_self_hit": "; but two of its links came within 2 x link_radius (clearance {clearance:.3g})",
     "physics_arms_touched": "; but two arms touched (min arm-to-arm clearance {clearance:.3g})",
     "physics_stall_minimum": "the controller's command vanishes there (a minimum of L_p)",
     "physics_stall_motors": "the arm does not move although commanded: the motors cannot move it",
