@@ -23,6 +23,7 @@ class ArmsModel:
     models: tuple[Model, ...]
     static: tuple[int, ...]      # each arm's own obstacles (before the other arms' disks)
     bare: tuple[Model, ...] = ()   # each arm's model without the other arms' disks (its reports)
+    arm_range: float = np.inf    # the pairs' range rho (MATH.md section 11; inf: none)
 
     @classmethod
     def from_scenario(cls, sc, terms=None) -> "ArmsModel":
@@ -42,7 +43,8 @@ class ArmsModel:
             static.append(int(np.count_nonzero(~moving_mask(m))))   # its fixed obstacles come first
             models.append(replace(m, obstacle_centers=np.concatenate(centers).reshape(-1, 2),
                                   obstacle_radii=np.concatenate(radii), obstacle_beta=np.concatenate(betas)))
-        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare))
+        return cls(models=tuple(models), static=tuple(static), bare=tuple(bare),
+                   arm_range=float(sc.arm_range))
 
     @property
     def k(self) -> int:
@@ -122,6 +124,7 @@ class ArmsModel:
         tps, _ = self._terms
         out = np.zeros(_arms.HEAD + _arms.AB * k)
         out[0] = k
+        out[_arms.RANGE] = self.arm_range
         q = p = t = 0
         for a, (m, mode) in enumerate(zip(self.models, modes)):
             b = _arms.HEAD + a * _arms.AB
@@ -155,14 +158,21 @@ class ArmsModel:
         return None if not found else np.unique(np.concatenate(found))
 
     @cached_property
+    def math(self):
+        """The composite's compiled functions (:mod:`armnav.terms.composite`) for the arms'
+        terms and joint types: the package's, or a composite compiled for custom ones."""
+        return self._built[0]
+
+    @cached_property
     def kernel(self):
-        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_arms``)."""
-        from ..joints import BUILTIN
-        if any(tuple(m.terms) != tuple(_default_terms()) or tuple(m.joint_set) != tuple(BUILTIN)
-               for m in self.models):
-            raise NotImplementedError("several arms run with the package's own terms and joint types only")
-        from ..integrators import _rodas_composite as _rodas_arms
-        return _rodas_arms
+        """The Rodas4 kernel compiled for the composite (``integrators/_rodas_composite``)."""
+        return self._built[1]
+
+    @cached_property
+    def _built(self):
+        from ..integrators.kernels import build_composite
+        m = self.models[0]   # every arm has the same terms and the joint types registered
+        return build_composite(m.terms, m.joint_set)
 
 
 def point_name(j: int, n: int) -> str:
@@ -183,8 +193,3 @@ def _refuse_geometry(sc) -> None:
     if found:
         raise ScenarioError(f"{found[0]}: several arms ([[arms]]) do not run with polygons, walls, a workspace "
                             f"box or self-collision yet (one arm does)")
-
-
-def _default_terms():
-    from ..terms import TERMS
-    return TERMS
