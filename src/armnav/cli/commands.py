@@ -336,16 +336,19 @@ def _trajectory_targets(args, sc) -> list[Path]:
 
 def _note_compile(command: str, sc) -> None:
     """Say so, before the work starts, when this command must first compile (once per installation)."""
-    from ..support.compile_note import ARMS, ARMS_KERNEL, notice
-    if sc.n_arms > 1:   # the composite's own compiled math (MATH.md section 11)
+    from ..support.compile_note import ARMS, ARMS_GEOMETRY, ARMS_GEOMETRY_KERNEL, ARMS_KERNEL, notice
+    from ..run.model import Geometry
+    if sc.n_arms > 1:   # the composite's own compiled math (MATH.md section 11), geometric or not (12)
         kernel = sc.simulation.method in ("auto", "compiled")
-        functions, seconds = ARMS_KERNEL if kernel else ARMS
+        if any(Geometry.of(one) is not None for one in sc.arms):
+            functions, seconds = ARMS_GEOMETRY_KERNEL if kernel else ARMS_GEOMETRY
+        else:
+            functions, seconds = ARMS_KERNEL if kernel else ARMS
         notice(command, functions=functions, seconds=seconds)
         return
     from ..integrators import resolve_method
     arm = sc.arms[0]   # K = 1 runs the one-chain kernel
     kernel = resolve_method(arm, arm.simulation.method) == "compiled"
-    from ..run.model import Geometry
     if Geometry.of(arm) is not None:   # walls, polygons, ...: the geometric term set's own compiled code
         from ..support.compile_note import GEOMETRY, GEOMETRY_KERNEL
         functions, seconds = GEOMETRY_KERNEL if kernel else GEOMETRY

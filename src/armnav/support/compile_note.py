@@ -46,6 +46,9 @@ ARMS_KERNEL = (ARMS[0] + ("integrators._rodas_composite:run_mode",), 80.0)
 # set's own composition and kernel (terms.compose_geometry, integrators._rodas_geometry)
 GEOMETRY = (_MARGINS + tuple(f.replace("terms.compose:", "terms.compose_geometry:") for f in _NUMPY), 60.0)
 GEOMETRY_KERNEL = (_MARGINS + ("integrators._rodas_geometry:run_mode",), 90.0)
+# several arms in such a world: the composite over the geometric composition, and its kernel
+ARMS_GEOMETRY = (_MARGINS + ("terms.composite_geometry:arm_values_many",), 70.0)
+ARMS_GEOMETRY_KERNEL = (ARMS_GEOMETRY[0] + ("integrators._rodas_composite_geometry:run_mode",), 95.0)
 
 
 def _dispatcher(ref: str):
