@@ -38,6 +38,7 @@ import numpy as np
 from ..support import checks
 from ..run.controller import OUTSIDE, Controller
 from ..support.errors import ScenarioError
+from ..support.one_arm import OneArm
 from ..core.clearance import distances as obstacle_distances, track as obstacle_track
 from ..scenario.schema import landmark_label
 from ..support.status import message as status_message
@@ -64,7 +65,7 @@ def import_mujoco():
 
 
 @dataclass(eq=False)
-class PhysicsRun(RunFiles):
+class PhysicsRun(OneArm, RunFiles):
     """A closed-loop run. Arrays are the samples kept at ``RECORD_RATE`` (and the last one);
     the figures in ``summary()`` are over every control step (or every physics step for
     torques and speeds)."""
@@ -84,18 +85,6 @@ class PhysicsRun(RunFiles):
     torque: np.ndarray | None = None        # (k,) max_i |torque_i| / limit_i over each record interval
     speed_error: np.ndarray | None = None   # (k,) max_i |target_i - speed_i| over each record interval
     stall: dict | None = None
-
-    # the interface of every run of K >= 1 arms (ArmsPhysicsRun too): one arm's run is its own
-    # and only arm record
-    in_arms_tables = False
-
-    @property
-    def n_arms(self) -> int:
-        return 1
-
-    @property
-    def arms(self) -> tuple:
-        return (self,)
 
     @property
     def n_links(self) -> int:

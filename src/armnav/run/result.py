@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..support.files import write_text
+from ..support.one_arm import OneArm
 from ..support.status import STATUSES, Status  # noqa: F401  (STATUSES re-exported)
 
 
@@ -46,7 +47,7 @@ def _jsonable(v):
 
 
 @dataclass(eq=False)
-class Result:
+class Result(OneArm):
     """What [`simulate`][armnav.run.driver.simulate] returns: the samples, the outcome and the proof checks.
 
     Built by the driver, not by hand. ``summary()`` is what ``summary.json`` holds, ``report()``
@@ -285,20 +286,6 @@ class Result:
     def joint_speed_limit(self):
         """The scenario's max_joint_speed (a number, a list, or None)."""
         return _limit(self.scenario.control.max_joint_speed)
-
-    # the interface every result of K >= 1 arms answers (ArmsResult too): a one-arm run is its
-    # own and only arm record, written as an [arm] file
-    in_arms_tables = False
-
-    @property
-    def n_arms(self) -> int:
-        """1: a one-arm run (:class:`~armnav.run.arms_result.ArmsResult` has K)."""
-        return 1
-
-    @property
-    def arms(self) -> tuple:
-        """``(self,)``: the one arm's record is this result (as ``ArmsResult.arms[a]`` are Results)."""
-        return (self,)
 
     @property
     def landmarks_visited(self) -> int:

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..support import checks
 from ..support.text import short
+from ..support.one_arm import OneArm
 from ..support.errors import OrderingWarning, ScenarioError
 from ..integrators import METHODS  # the integrator table decides the `method` values
 from ..core.kinematics import reach
@@ -1020,7 +1021,7 @@ class Simulation:
 
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(OneArm):
     """A whole scenario: arm, landmarks in visiting order, target, controller, simulation.
 
     Built from a file by [`load_scenario`][armnav.scenario.loading.load_scenario] or from tables by
@@ -1208,20 +1209,6 @@ class Scenario:
                 if not (x0 < cx < x1 and y0 < cy < y1):
                     raise ScenarioError(f"`workspace.bounds` = {value} leaves out the centre of `{where}` "
                                         f"{short(list(disk.center))}")
-
-    # the interface every scenario of K >= 1 arms answers (ArmsScenario too): a one-arm scenario
-    # is its own and only arm, written as an [arm] file
-    in_arms_tables = False
-
-    @property
-    def n_arms(self) -> int:
-        """1: one arm (:class:`~armnav.scenario.arms.ArmsScenario` has K)."""
-        return 1
-
-    @property
-    def arms(self) -> tuple["Scenario", ...]:
-        """``(self,)``: the one arm's scenario is this one (as ``ArmsScenario.arms[a]`` are)."""
-        return (self,)
 
     @property
     def user_landmarks(self) -> tuple[Landmark, ...]:
