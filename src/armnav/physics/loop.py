@@ -10,6 +10,11 @@ A prismatic joint (MATH.md section 10) is a slide joint of the MJCF (:mod:`.mjcf
 state is its link's length, its servo a force (N) and its speed in m/s; the commands are the
 Controller's for any mix of joints.
 
+Walls and polygons (MATH.md section 12) are static geoms of the MuJoCo model that the links'
+capsules (radius ``link_radius``) collide with: the summary gives each link's clearance from
+them at every control step, the workspace box's margin, and MuJoCo's contacts at every physics
+step (:class:`_Shapes`); a hit or a contact is never a success.
+
 Several arms (``[[arms]]``, MATH.md section 11) run in one MuJoCo model (:mod:`.mjcf`), the
 stacked joint states read and commanded by :class:`~armnav.run.arms_controller.ArmsController`
 (the composite's right-hand side, each arm switching alone), each arm's servos, torques and
@@ -39,7 +44,7 @@ from ..support import checks
 from ..run.controller import OUTSIDE, Controller
 from ..support.errors import ScenarioError
 from ..support.one_arm import OneArm
-from ..core.clearance import distances as obstacle_distances, track as obstacle_track
+from ..core.clearance import distances as obstacle_distances, geometry_gaps, track as obstacle_track
 from ..scenario.schema import landmark_label
 from ..support.status import message as status_message
 from .mjcf import mjcf, mocap_centers
@@ -145,6 +150,19 @@ class PhysicsRun(OneArm, RunFiles):
         if f.get("min_clearance") is not None:
             lines.append(f"min clearance: {f['min_clearance']:.6g} from the nearest obstacle "
                          f"({'kept' if f['clearance_kept'] else 'OBSTACLE HIT'})")
+        if f.get("min_shape_clearance") is not None:
+            at, c = f["shape_clearance_at"], f["contacts"]
+            touch = "no contact in MuJoCo" if c["first"] is None else (
+                f"MuJoCo contact: {' and '.join(c['first']['geoms'])} from t = {c['first']['t']:.4g}, "
+                f"{c['physics_steps']} physics steps, {c['max_depth']:.3g} deep")
+            lines.append(f"shapes:        min clearance {f['min_shape_clearance']:.6g} (link {at['link']} and "
+                         f"{at['shape']} at t = {at['t']:.4g}; {'kept' if f['shapes_kept'] else 'HIT'}); {touch}")
+        if f.get("min_workspace_margin") is not None:
+            lines.append(f"workspace box: min margin {f['min_workspace_margin']:.6g} "
+                         f"({'kept' if f['workspace_kept'] else 'LEFT'})")
+        if f.get("min_self_clearance") is not None:
+            lines.append(f"own links:     min clearance {f['min_self_clearance']:.6g} beyond 2 x link_radius "
+                         f"({'kept' if f['self_kept'] else 'LINKS MET'})")
         return "\n".join(lines)
 
     def to_csv(self) -> str:
@@ -298,6 +316,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
     filled = 0
     wall = _time.perf_counter()
     pair_args = None if K == 1 else ctl.model.args((1,) * K)   # the pairs' geometry: any modes
+    geo = _Shapes(arms[0], model)   # polygons, walls, the workspace box (MATH.md section 12)
 
     def flush(upto):
         """Bookkeeping of the control steps in chunk_q[:filled]: end effectors, clearances."""
@@ -311,6 +330,7 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             if obstacles:   # each obstacle where it is at each control step (moving ones too)
                 d = obstacle_distances(pts, chunk_o[:filled, None]) - ob_radii
                 min_clear[a] = min(min_clear[a], float(np.min(d)))
+            geo.check(a, pts, (upto - filled) * period, period, arms[a].arm.link_radius)
             if K > 1:
                 from ..core.lyapunov import margins_min_many
                 min_joint[a] = min(min_joint[a], float(np.min(margins_min_many(ctl.model.models[a], q))))
@@ -382,6 +402,8 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
             more = j < sub
             for va, qa, fa, kva, la, acca, ta in per_arm:
                 track(va, qa, fa, kva, la, acca, ta, more)
+            if geo.collide and data.ncon:   # a link's capsule touched a polygon or a wall
+                geo.contact(data, t + j * period / sub)
         if bad_qacc.number:   # MuJoCo found a NaN or huge acceleration (and reset the state): unstable
             diverged = t + period
             break
@@ -446,6 +468,10 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
         }
         if obstacles and not facts["clearance_kept"] and status == "reached":
             status, message = "failed", message + status_message("physics_obstacle_hit", clearance=min_clear[a])
+        facts.update(geo.facts(a))
+        hit = geo.hit(a)
+        if hit is not None:   # never a success; and said, whatever the outcome
+            status, message = "failed" if status == "reached" else status, message + hit
         qa_kept = angles[:, c]
         records.append(PhysicsRun(scenario=sc, spec=spec, status=status, message=message, t=np.array(kept_t),
                                   angles=qa_kept, end_effector=chain.positions(qa_kept)[:, -1],
@@ -462,6 +488,83 @@ def _loop(mujoco, model, scenario, spec, phys, t_final, kin, report):
                                           "physics_timestep": spec.physics_timestep(), "control_steps": k,
                                           "wall_time": wall,
                                           "realtime_factor": t_end / wall if wall > 0 else math.inf})
+
+
+class _Shapes:
+    """The physical arm against the world of MATH.md section 12 (:class:`armnav.run.model.Geometry`,
+    :func:`armnav.core.clearance.geometry_gaps`): each link's clearance from every polygon and wall
+    (its distance less ``link_radius``, the capsule's), every joint's margin inside the workspace
+    box and, with ``self_collision``, the smallest distance of two links that are not neighbours
+    less 2 ``link_radius``, at every control step; and MuJoCo's contacts of the links' capsules
+    with the shapes' geoms at every physics step (:mod:`.mjcf`: they collide, so a contact pushes
+    the arm back as a real wall would)."""
+
+    def __init__(self, scenario, model):
+        from ..run.model import Geometry
+        self.geometry = Geometry.of(scenario)
+        g = self.geometry
+        self.names = {} if g is None else {**{("polygon", k): n for k, n in enumerate(g.polygon_names)},
+                                           **{("wall", k): n for k, n in enumerate(g.wall_names)}}
+        self.collide = bool(self.names)
+        self.model = model
+        self.clear, self.clear_at, self.box, self.own = {}, {}, {}, {}
+        self.steps, self.first, self.depth = 0, None, 0.0
+
+    def check(self, a, pts, t0, period, link_radius):
+        """Arm a's joint positions pts (k, n+1, 2) at the control steps from t0."""
+        if self.geometry is None:
+            return
+        for kind, j, gap, _ in geometry_gaps(pts, self.geometry):
+            if kind == "workspace":
+                self.box[a] = min(self.box.get(a, math.inf), float(np.min(gap)))
+            elif kind == "self":
+                self.own[a] = min(self.own.get(a, math.inf), float(np.min(gap)))
+            else:
+                d = gap - link_radius   # (k, n): the capsule's clearance
+                i, link = np.unravel_index(int(np.argmin(d)), d.shape)
+                if d[i, link] < self.clear.get(a, math.inf):
+                    self.clear[a] = float(d[i, link])
+                    self.clear_at[a] = {"t": float(t0 + i * period), "link": int(link) + 1,
+                                        "shape": self.names[kind, j]}
+
+    def contact(self, data, t):
+        """Count a physics step with contacts; keep the first pair and the deepest penetration."""
+        self.steps += 1
+        dist = data.contact.dist[:data.ncon]
+        self.depth = max(self.depth, float(-np.min(dist)))
+        if self.first is None:
+            c = data.contact[0]
+            names = [self.model.geom(int(g)).name.removesuffix("_collision") for g in (c.geom1, c.geom2)]
+            self.first = {"t": float(t), "geoms": names}
+
+    def facts(self, a) -> dict:
+        out = {}
+        if self.collide:
+            out.update(min_shape_clearance=self.clear[a], shape_clearance_at=self.clear_at[a],
+                       shapes_kept=bool(self.clear[a] > 0),
+                       contacts={"physics_steps": self.steps, "first": self.first, "max_depth": self.depth})
+        if a in self.box:
+            out.update(min_workspace_margin=self.box[a], workspace_kept=bool(self.box[a] > 0))
+        if a in self.own:
+            out.update(min_self_clearance=self.own[a], self_kept=bool(self.own[a] > 0))
+        return out
+
+    def hit(self, a) -> str | None:
+        """What the message adds when the arm met a shape (by the geometry, by MuJoCo's contacts)
+        or left the box, else None."""
+        out = ""
+        if self.collide and not self.clear[a] > 0:
+            at = self.clear_at[a]
+            out += status_message("physics_shape_hit", link=at["link"], shape=at["shape"], clearance=self.clear[a],
+                                  t=at["t"])
+        if self.collide and self.first is not None:
+            out += status_message("physics_shape_contact", first=" and ".join(self.first["geoms"]),
+                                  t=self.first["t"], steps=self.steps)
+        if a in self.box and not self.box[a] > 0:
+            out += status_message("physics_left_box", margin=self.box[a])
+        if a in self.own and not self.own[a] > 0:
+            out += status_message("physics_self_hit", clearance=self.own[a])
+        return out or None
 
 
 def _arms_left_where(ctl, q, t):
