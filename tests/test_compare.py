@@ -80,14 +80,14 @@ def test_an_infeasible_qp_and_a_raising_method_are_rows_that_say_so(tmp_path, mo
     monkeypatch.setattr(qpsolvers, "solve_qp", lambda *a, **k: None)
     (row,) = compare(sc, methods=["cbf-qp"], poses_from=own_pose(tmp_path, sc)).rows
     assert not row.reached and row.failure == "QP infeasible at t = 0"
-    from armnav.comparison import potential
+    field = METHODS["potential-field"]
 
     def broken(*a, **k):
         raise RuntimeError("boom")
-    monkeypatch.setattr(potential, "run", broken)
+    monkeypatch.setitem(METHODS, "potential-field", replace(field, run=broken))   # a method is a record
     (row,) = compare(sc, methods=["potential-field"], poses_from=own_pose(tmp_path, sc)).rows
     assert not row.reached and row.failure == "error: RuntimeError: boom"
-    monkeypatch.setattr(potential, "setup", broken)
+    monkeypatch.setitem(METHODS, "potential-field", replace(field, setup=broken))
     c = compare(sc, methods=["lbcs", "potential-field"], poses_from=own_pose(tmp_path, sc))
     assert c.rows[0].reached and c.rows[1].failure == "set-up failed: RuntimeError: boom"
 
@@ -297,7 +297,7 @@ def test_an_interrupted_compare_keeps_its_finished_rows(tmp_path, capsys, monkey
             time.sleep(5)        # the handler raises here
             raise AssertionError("the signal did not stop the run")
         return real(ctx, phi0, deadline)
-    monkeypatch.setattr(lbcs, "run", staticmethod(run))
+    monkeypatch.setitem(harness.METHODS, "lbcs", replace(lbcs, run=run))
     out = tmp_path / "cmp"
     code_, _, err = run_cli(["compare", "--out", str(out), "--poses", "4", "--methods", "lbcs", "--t-final", "2",
                              "--no-plots", "--no-progress"], capsys)

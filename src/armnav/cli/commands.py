@@ -208,8 +208,7 @@ def cmd_compare(args) -> int:
     from ..comparison.harness import prepare
     from ..present.output_folders import check_folder
     from ..comparison.report import OUTPUTS
-    sc = _load(args.scenario, args)
-    sc = one_arm(sc, "compare", "compares the methods on one arm")
+    sc = _load(args.scenario, args)      # one arm or several ([[arms]]: the compound joint space)
     options = dict(poses=args.poses, seed=args.seed, methods=args.methods, pose=args.pose,
                    poses_from=args.poses_from, t_final=args.t_final, budget_s=args.budget_s, dt=args.dt,
                    max_joint_speed=args.max_joint_speed)

@@ -17,6 +17,21 @@ from ..core.clearance import closest_points
 from ..scenario.schema import state_box, state_scale
 
 
+def crossing(a, b, c, d) -> np.ndarray:
+    """Whether segments [a, b] and [c, d] properly cross (each one's ends strictly on both sides
+    of the other's line), broadcasting over the leading axes ((..., 2) each). Two segments that
+    cross are at distance 0 while every endpoint may be far from the other segment: a state
+    checker must ask this too (a planner's states are not reached continuously)."""
+    def side(p, q, r):
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+    return (side(a, b, c) * side(a, b, d) < 0.0) & (side(c, d, a) * side(c, d, b) < 0.0)
+
+
+def links_cross(pa, pb) -> np.ndarray:
+    """(n_a, n_b): whether link i of the chain pa (n_a+1, 2) crosses link j of pb."""
+    return crossing(pa[:-1, None, :], pa[1:, None, :], pb[None, :-1, :], pb[None, 1:, :])
+
+
 class Arm:
     """One scenario's arm, obstacles and joint box, in flat arrays (built once per comparison)."""
 
@@ -77,6 +92,26 @@ class Arm:
         for joints 1..i+1 (a prismatic joint's unit vector), zero beyond (they do not move link i)."""
         return self.chain.point_columns(points, i, q).T
 
+    def point_grads(self, points, links, qs, es) -> np.ndarray:
+        """e_m . dQ_m/dq (m, n) for m points Q_m held fixed on links ``links`` (m,), 0-based, and
+        directions e_m (m, 2): the rows ``point_jacobian(points, i, Q).T @ e`` all at once (a
+        revolute joint's lever e . perp(Q - P_j), a prismatic joint's e . u_j, its own link's
+        scaled by Q's fraction along it, zero beyond link i)."""
+        links = np.asarray(links, int)
+        qs, es = np.asarray(qs, float).reshape(-1, 2), np.asarray(es, float).reshape(-1, 2)
+        ra, rl = self.chain.rates()
+        rel = qs[:, None, :] - points[None, :-1, :]                                 # (m, n, 2)
+        g = ra * (rel[..., 0] * es[:, None, 1] - rel[..., 1] * es[:, None, 0])
+        if np.any(rl):
+            seg = points[1:] - points[:-1]
+            ln = np.linalg.norm(seg, axis=-1)
+            frac = np.ones(g.shape)
+            rows = np.arange(len(links))
+            frac[rows, links] = np.minimum(1.0, np.linalg.norm(qs - points[links], axis=-1) / ln[links])
+            g += rl * frac * (es @ (seg / ln[:, None]).T)
+        g[np.arange(self.n)[None, :] > links[:, None]] = 0.0
+        return g
+
     def dls(self, jac, err, damping: float) -> np.ndarray:
         """The damped least-squares step J^T (J J^T + (damping L)^2 I)^-1 err (J^+ err, damped;
         L the arm's length). (2, n), (2,) -> (n,)."""
@@ -116,3 +151,89 @@ class Arm:
             if deepest < 0.5 * radius:
                 break
         return best
+
+
+class Arms:
+    """K arms in one workspace as one compound state q = (q_1, .., q_K) (K = 1: one arm's own
+    geometry, nothing added). Validity: every arm's own (:meth:`Arm.valid`) and every link of one
+    arm more than r_a + r_b from every point P^b_0..P^b_n of another (MATH.md section 11: two
+    separated segments of the plane first touch at an endpoint of one, so the point-to-link
+    clearances keep the links apart)."""
+
+    def __init__(self, scenarios, link_radii=None):
+        self.arms = [Arm(sc) for sc in scenarios]
+        self.k = len(self.arms)
+        self.link_radii = np.zeros(self.k) if link_radii is None else np.asarray(link_radii, float)
+        sizes = [a.n for a in self.arms]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self.slices = [slice(int(lo), int(hi)) for lo, hi in zip(self.offsets[:-1], self.offsets[1:])]
+        self.n = int(self.offsets[-1])
+        self.box = np.vstack([a.box for a in self.arms])
+        self.unit = np.concatenate([a.unit for a in self.arms])
+        self.m = self.arms[0].m           # the obstacles are shared
+        self.pairs = [(a, b) for a in range(self.k) for b in range(self.k) if a != b]
+
+    def split(self, q) -> list:
+        q = np.asarray(q, float)
+        return [q[..., s] for s in self.slices]
+
+    def points(self, q) -> list:
+        """Every arm's P_0..P_n (eq. 1)."""
+        return [arm.points(qa) for arm, qa in zip(self.arms, self.split(q))]
+
+    def margin(self, q) -> float:
+        return min(arm.margin(qa) for arm, qa in zip(self.arms, self.split(q)))
+
+    def clearance_of(self, pts) -> float:
+        """The smallest link-obstacle clearance of every arm (inf without obstacles)."""
+        if not self.m:
+            return np.inf
+        return float(min(np.min(arm.link_gaps(p)[2] - arm.radii) for arm, p in zip(self.arms, pts)))
+
+    def pair_gaps(self, pts):
+        """Per ordered pair (a, b): a's links against b's points: (a, b, closest points q (n_a,
+        n_b + 1, 2), e = q - P^b, d (n_a, n_b + 1), R_ab = r_a + r_b)."""
+        return _pair_gaps(self, pts)
+
+    def arm_clearance_of(self, pts) -> float:
+        """min over pairs of d - (r_a + r_b): > 0 when the arms keep apart (inf for one arm); two
+        links that cross are at d = 0 (:func:`links_cross`: no endpoint need be near then)."""
+        out = np.inf
+        for a, b, q, e, d, r in _pair_gaps(self, pts):   # the judge's, whatever a method uses
+            out = min(out, (0.0 if a < b and links_cross(pts[a], pts[b]).any() else float(np.min(d))) - r)
+        return out
+
+    def valid(self, q) -> bool:
+        if self.k == 1:
+            return self.arms[0].valid(q)
+        if not self.margin(q) > 0:
+            return False
+        pts = self.points(q)
+        return bool(self.clearance_of(pts) > 0 and self.arm_clearance_of(pts) > 0)   # OMPL takes a bool only
+
+    def point_jacobian(self, a: int, pts, k: int) -> np.ndarray:
+        """dP^a_k/dq_a (2, n_a): the base (k = 0) does not move."""
+        if k == 0:
+            return np.zeros((2, self.arms[a].n))
+        return self.arms[a].point_jacobian(pts, k - 1, pts[k])
+
+    def pair_grads(self, pts, a: int, b: int, q, e, which) -> np.ndarray:
+        """For the pairs ``which`` = (i, k) index arrays of :meth:`pair_gaps`' (a, b) entry: the rows
+        e_ik . d(q_ik - P^b_k)/dq over the compound state, (m, n) (q_ik held on a's link i,
+        Danskin; P^b_k is b's joint k, on b's link k - 1, the base k = 0 fixed)."""
+        i, k = which
+        out = np.zeros((len(i), self.n))
+        out[:, self.slices[a]] = self.arms[a].point_grads(pts[a], i, q[i, k], e[i, k])
+        moving = k > 0
+        out[np.flatnonzero(moving)[:, None], np.arange(self.offsets[b], self.offsets[b + 1])[None, :]] -= \
+            self.arms[b].point_grads(pts[b], k[moving] - 1, pts[b][k[moving]], e[i[moving], k[moving]])
+        return out
+
+
+def _pair_gaps(arms: Arms, pts) -> list:
+    out = []
+    for a, b in arms.pairs:
+        q = closest_points(pts[a], pts[b])
+        e = q - pts[b]
+        out.append((a, b, q, e, np.sqrt(np.sum(e * e, axis=-1)), arms.link_radii[a] + arms.link_radii[b]))
+    return out

@@ -21,8 +21,9 @@ from ..support import checks
 from ..support.errors import OrderingWarning, ScenarioError
 from ..support.text import short
 from . import cbf_qp, judge, lbcs, potential, rrt
+from .method import Method, Run, scenario_arms
 
-METHODS = {m.NAME: m for m in (lbcs.Lbcs, lbcs.LbcsPlan, rrt, cbf_qp, potential)}
+METHODS: dict[str, Method] = {m.name: m for m in (lbcs.LBCS, lbcs.LBCS_PLAN, rrt.METHOD, cbf_qp.METHOD, potential.METHOD)}
 DEFAULT_POSES = 20
 DEFAULT_BUDGET_S = 10.0     # wall-clock seconds per run, every method
 DEFAULT_DT = 0.01           # the control period of the stepped baselines and the replay
@@ -32,23 +33,39 @@ MAX_STEPS = 10_000_000      # control periods per run (a replay holds one sample
 
 
 @dataclass
-class Context:
-    """What every method sees: the baselines' scenario (speed limit and t_final in), the
-    scenario LbCS runs (as given, with t_final and only an explicit speed limit), the arm and
-    model, and the shared settings."""
+class ArmContext:
+    """One arm as the methods see it: its one-arm scenario (the baselines'), model, geometry,
+    speed limit and stall speed."""
 
     scenario: object
     model: object
     arm: object
+    vmax: np.ndarray
+    stall_speed: float
+
+
+@dataclass
+class Context:
+    """What every method sees: the baselines' scenario (speed limit and t_final in), the
+    scenario LbCS runs (as given, with t_final and only an explicit speed limit), every arm
+    (:class:`ArmContext`), their compound geometry (:class:`.geometry.Arms`: the state q is every
+    arm's joints in order) and the shared settings."""
+
+    scenario: object
+    arms: tuple
+    geometry: object
     t_final: float
     dt: float
     budget_s: float
     vmax: np.ndarray
-    stall_speed: float
     seed: int
     speed_limit_source: str
     lbcs_scenario: object = None   # what lbcs and lbcs-plan run: the speed limit and timing applied
     row_seed: tuple = ()
+
+    @property
+    def n_arms(self) -> int:
+        return len(self.arms)
 
 
 @dataclass
@@ -96,7 +113,7 @@ def _known(name: str, value):
 
 def missing_package(method: str) -> str | None:
     """The first package a method needs that is not installed, else None."""
-    for pkg in getattr(METHODS[method], "REQUIRES", ()):
+    for pkg in METHODS[method].requires:
         if importlib.util.find_spec(pkg) is None:
             return pkg
     return None
@@ -133,19 +150,65 @@ def _with_length_speeds(scenario, limit, length_limit):
                  else float(limit) * float(unit[i]) for i in range(n))
 
 
+def _speed_limited(sc, limit, length_limit, sim):
+    """Every arm at the common limit (a prismatic joint's derived per arm: :func:`_with_length_speeds`)."""
+    def own(arm):
+        lim = _with_length_speeds(arm, limit, length_limit)
+        return arm.replace(control=replace(arm.control, max_joint_speed=lim, max_length_speed=None))
+    arms = scenario_arms(sc)
+    if len(arms) == 1:
+        return own(sc).replace(simulation=sim)
+    return sc.replace(simulation=sim, arms=tuple(own(a) for a in arms))
+
+
+def _timed(sc, timing):
+    arms = scenario_arms(sc)
+    if len(arms) == 1:
+        return sc.replace(control=replace(sc.control, timing=timing))
+    return sc.replace(arms=tuple(a.replace(control=replace(a.control, timing=timing)) for a in arms))
+
+
+def _draw(sc, count, seed):
+    """``count`` valid compound start poses, seeded: armnav's own draw
+    (:func:`armnav.scenario.sampling.random_poses` for one arm; of several arms every arm's pose
+    drawn together by the sweep's draw, arms apart at the start)."""
+    from ..scenario.sampling import random_poses
+    arms = scenario_arms(sc)
+    if len(arms) == 1:
+        return random_poses(sc, count, seed)
+    from ..scenario.sampling import DEFAULT_INSET, SweepSpec, iter_draws
+    spec = SweepSpec(samples=count, vary=("initial_angles",), seed=seed, angle_inset=DEFAULT_INSET)
+    out = []
+    for values, drawn in iter_draws(sc, spec):
+        out.append(tuple(float(v) for a in drawn.arms for v in a.arm.initial_state))
+    return out
+
+
 def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, poses_from=None,
             t_final=None, budget_s=DEFAULT_BUDGET_S, dt=DEFAULT_DT, max_joint_speed=None):
-    """Every check before any work; returns (context, method names, [(index, pose)])."""
+    """Every check before any work; returns (context, method names, [(index, pose)]).
+
+    A scenario of several arms ([[arms]]) is compared on the compound state (every arm's joints
+    in order); a one-arm ``[[arms]]`` file is that arm's own scenario (MATH.md section 11), so
+    its rows are the ``[arm]`` file's."""
     from ..run.model import Model
+    from ..scenario.arms import ArmsScenario
     from ..scenario.schema import Scenario
     from ..run.driver import _stall_speed, check
-    from .geometry import Arm
-    if not isinstance(scenario, Scenario):
+    from .geometry import Arms
+    if not isinstance(scenario, (Scenario, ArmsScenario)):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
+    arms = scenario_arms(scenario)
+    if len(arms) == 1:
+        scenario = arms[0]      # K = 1: the arm's own scenario, the same rows
     from ..core.clearance import require_static
     require_static(scenario, "`armnav compare` (its baselines)")
-    names = _known("methods", list(METHODS) if methods is None else methods)
+    names = _known("methods", [m for m in METHODS if len(arms) == 1 or METHODS[m].arms == "any"]
+                   if methods is None else methods)
     for m in names:
+        if len(arms) > 1 and METHODS[m].arms != "any":
+            raise ScenarioError(f"`methods`: {m} runs one arm; it does not support [[arms]] scenarios of "
+                                f"{len(arms)} arms yet (leave it out)")
         pkg = missing_package(m)
         if pkg is not None:
             from ..support.extras import install_hint
@@ -168,11 +231,13 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     limit = scenario.control.max_joint_speed
     length_limit = scenario.control.max_length_speed
     if max_joint_speed is not None:
-        limit = checks.scalar_or_list("max_joint_speed", max_joint_speed, scenario.arm.n)
+        if len(arms) > 1 and not isinstance(max_joint_speed, (int, float)):
+            raise ScenarioError(f"`max_joint_speed` must be one number for [[arms]] scenarios (every joint of every "
+                                f"arm), got {short(max_joint_speed)}")
+        limit = checks.scalar_or_list("max_joint_speed", max_joint_speed, arms[0].arm.n)
         source = "option"
     elif limit is None:
         limit, source = DEFAULT_SPEED, "default"
-    limit = _with_length_speeds(scenario, limit, length_limit)
     if not dt * 10 <= sim.t_final:
         raise ScenarioError(f"`dt` = {dt!r} must be at most t_final / 10 = {sim.t_final / 10:g}")
     if sim.t_final / dt > MAX_STEPS:
@@ -180,22 +245,34 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
                             f"{sim.t_final:g}, more than {MAX_STEPS:.0e}; use a larger `dt`")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OrderingWarning)
-        sc = scenario.replace(simulation=sim, control=replace(scenario.control, max_joint_speed=limit,
-                                                                  max_length_speed=None))
+        sc = _speed_limited(scenario, limit, length_limit, sim)
         # LbCS at the same limit, every joint's (a prismatic joint's derived one too), timed "limit"
         # unless the scenario says otherwise (MATH.md section 8: the same path, at the limit)
-        own = sc.replace(control=replace(sc.control, timing=scenario.control.timing or "limit"))
+        own = _timed(sc, scenario.control.timing or "limit")
     check(sc)
     check(own)
     from ..studies.reachability import require_reachable
-    require_reachable(sc)      # a disk the joint limits keep out of reach is an input error, for every method
-    model = Model.from_scenario(sc)
-    ctx = Context(scenario=sc, model=model, arm=Arm(sc), t_final=sim.t_final, dt=dt, budget_s=budget_s,
-                  vmax=model.vmax, stall_speed=_stall_speed(sc, model, timed=False), seed=seed, speed_limit_source=source,
+    parts = []
+    for a, arm_sc in enumerate(scenario_arms(sc)):
+        try:
+            require_reachable(arm_sc)   # a disk the joint limits keep out of reach: an input error, every method
+        except ScenarioError as exc:
+            if len(arms) == 1:
+                raise
+            from ..scenario.arms import _renamed
+            raise ScenarioError(_renamed(str(exc), a)) from None
+        model = Model.from_scenario(arm_sc)
+        parts.append(ArmContext(scenario=arm_sc, model=model, arm=None, vmax=model.vmax,
+                                stall_speed=_stall_speed(arm_sc, model, timed=False)))
+    geometry = Arms([p.scenario for p in parts], None if len(parts) == 1 else sc.link_radii)
+    for p, g in zip(parts, geometry.arms):
+        p.arm = g
+    ctx = Context(scenario=sc, arms=tuple(parts), geometry=geometry, t_final=sim.t_final, dt=dt, budget_s=budget_s,
+                  vmax=np.concatenate([p.vmax for p in parts]), seed=seed, speed_limit_source=source,
                   lbcs_scenario=own)
     if poses_from is not None:
         from .report import read_poses
-        drawn = read_poses(poses_from, sc.arm.n)
+        drawn = read_poses(poses_from, geometry.n)
         keep = _pose_indices(pose, None)
         if keep is not None:
             missing = sorted(set(keep) - {i for i, _ in drawn})
@@ -203,15 +280,14 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
                 raise ScenarioError(f"`pose` = {missing[0]} is not in `poses_from` {short(str(poses_from))}")
             drawn = [(i, q) for i, q in drawn if i in keep]
     else:
-        from ..scenario.sampling import random_poses
         keep = _pose_indices(pose, poses)
-        drawn = list(enumerate(random_poses(sc, poses, seed)))
+        drawn = list(enumerate(_draw(sc, poses, seed)))
         if keep is not None:
             drawn = [drawn[i] for i in keep]
-    from ..scenario.sampling import pose_values, with_values
+    from ..scenario.sampling import with_values
     for i, q in drawn:     # each pose must make a valid scenario (a file's poses too)
         try:
-            with_values(sc, pose_values(q, sc))
+            with_values(sc, lbcs.pose_values(sc, q))
         except ScenarioError as exc:
             raise ScenarioError(f"pose {i}: {exc}") from None
     return ctx, names, drawn
@@ -315,13 +391,12 @@ def compare(scenario, *, poses: int = DEFAULT_POSES, seed: int = 0, methods=None
         "max_joint_speed": _limit(ctx.scenario.control.max_joint_speed), "speed_limit_source": ctx.speed_limit_source,
         "lbcs_max_joint_speed": _limit(ctx.lbcs_scenario.control.max_joint_speed),
         "lbcs_timing": ctx.lbcs_scenario.control.timing,
-        "stall_speed": ctx.stall_speed, "n_links": ctx.arm.n, "n_landmarks": ctx.model.h,
-        "n_obstacles": ctx.arm.m, "success": ("every landmark passed in order (rule reach), inside the target "
-                                              "disk at the end, all joint margins > 0 and every link clear of "
-                                              "every obstacle's safety disk at every sample"),
+        "stall_speed": _one([a.stall_speed for a in ctx.arms]), "n_links": _one([a.arm.n for a in ctx.arms]),
+        "n_landmarks": _one([a.model.h for a in ctx.arms]), "n_arms": ctx.n_arms, "n_states": ctx.geometry.n,
+        "n_obstacles": ctx.geometry.m, "success": _SUCCESS if ctx.n_arms == 1 else _SUCCESS + _SUCCESS_ARMS,
     }
     result = Comparison(rows=rows, methods={m: s for m, s in summaries.items() if s is not None},
-                        settings=settings, n_links=ctx.arm.n, scenario=ctx.lbcs_scenario,
+                        settings=settings, n_links=ctx.geometry.n, scenario=ctx.lbcs_scenario,
                         interrupted=stopped is not None)
     if out is not None:
         from ..support.interrupts import repeats
@@ -357,19 +432,16 @@ def _run_methods(ctx, names, drawn, seed, progress, rows, summaries) -> None:
                     raise _SetupFailed(broken)
                 outcome = method.run(ctx, np.array(q, float), began + ctx.budget_s)
             except _SetupFailed:
-                outcome = (np.zeros(1), np.array([q], float), broken)
+                outcome = Run.failed(q, broken)
             except Exception as exc:  # noqa: BLE001 - one method breaking on one pose is a row, not the end
-                outcome = (np.zeros(1), np.array([q], float), f"error: {_error(exc)}")
+                outcome = Run.failed(q, f"error: {_error(exc)}")
             compute = time.perf_counter() - began
-            if isinstance(outcome, tuple):
-                facts = judge.replay(ctx, *outcome)
-            else:
-                facts = method.judge(ctx, outcome)
+            facts = judge.replay(ctx, outcome) if isinstance(outcome, Run) else method.judge(ctx, outcome)
             row = judge.Row(method=name, pose=i, q=tuple(map(float, q)), compute_s=compute, **facts)
             with deferred():   # the row and the method's summary agree
                 mine.append(row)
                 rows.append(row)
-                summaries[name] = {**judge.summarize(mine, setup_s), "settings": getattr(method, "SETTINGS", {})}
+                summaries[name] = {**judge.summarize(mine, setup_s), "settings": method.settings}
             if progress is not None:
                 progress(name, i, row)
 
@@ -380,6 +452,16 @@ class _SetupFailed(Exception):
 
 def _error(exc) -> str:
     return f"{type(exc).__name__}: {exc}".replace("\n", " ")
+
+
+_SUCCESS = ("every landmark passed in order (rule reach), inside the target disk at the end, all joint margins > 0 "
+            "and every link clear of every obstacle's safety disk at every sample")
+_SUCCESS_ARMS = "; of several arms: every arm so, and every link of one arm more than r_a + r_b from another's points"
+
+
+def _one(values):
+    """One arm's value as it is; several arms' as a list, one per arm."""
+    return values[0] if len(values) == 1 else list(values)
 
 
 def _limit(v):

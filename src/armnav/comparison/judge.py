@@ -44,14 +44,14 @@ def path_length(points: np.ndarray) -> float:
     return float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
 
 
-def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> dict:
-    """The facts of a sampled run under the common success definition (see the module)."""
+def _arm_facts(ac, switching, t, phi) -> dict:
+    """One arm's part of a replay: its modes through its rule, its margins and obstacle clearances."""
     from ..integrators.kernels import clearances
-    model, sc = ctx.model, ctx.scenario
+    model, sc = ac.model, ac.scenario
     clearances_many = clearances(model.joint_set)
     phi = np.ascontiguousarray(phi, float)
-    x = ctx.arm.end_effector_many(phi)
-    rule = RULES[sc.control.switching](model, x[0])
+    x = ac.arm.end_effector_many(phi)
+    rule = RULES[switching](model, x[0])
     h = model.h
     p, entered, visited_at = 1, None, []
     for k in range(len(t)):
@@ -61,7 +61,6 @@ def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> d
         if p == h + 1 and entered is None and target_gap(model, x[k]) <= 0:
             entered = float(t[k])
     margin = margins_min_many(model, phi)
-    min_margin = float(np.min(margin))
     min_clearance, contact_at = None, None
     if model.m:
         radius = np.array([ob.radius for ob in sc.obstacles], float)
@@ -71,40 +70,79 @@ def replay(ctx, t: np.ndarray, phi: np.ndarray, failure: str | None = None) -> d
         min_clearance = float(np.min(gap))
         hit = np.flatnonzero(~(safe > 0))
         contact_at = float(t[hit[0]]) if hit.size else None
-    limit_at = None
     bad = np.flatnonzero(~(margin > 0))
-    if bad.size:
-        limit_at = float(t[bad[0]])
-    inside = p == h + 1 and target_gap(model, x[-1]) <= 0
-    why = failure
-    if why is None and contact_at is not None:
-        why = f"contact: a link entered an obstacle's safety disk at t = {contact_at:.4g}"
-    if why is None and limit_at is not None:
-        why = f"joint limit crossed at t = {limit_at:.4g}"
-    if why is None and not inside:
-        if p <= h:
-            why = f"did not reach landmark {p} by t = {t[-1]:.4g}"
-        else:
-            why = f"not inside the target disk at t = {t[-1]:.4g}"
-    return {"reached": why is None, "time_to_target": entered if why is None else None,
-            "path_length": path_length(x), "min_clearance": min_clearance, "min_margin": min_margin,
-            "landmarks_visited": min(len(visited_at), h), "failure": why or ""}
+    return {"p": p, "h": h, "entered": entered, "visited": min(len(visited_at), h), "path_length": path_length(x),
+            "min_margin": float(np.min(margin)), "min_clearance": min_clearance, "contact_at": contact_at,
+            "limit_at": float(t[bad[0]]) if bad.size else None,
+            "inside": p == h + 1 and target_gap(model, x[-1]) <= 0, "t_end": float(t[-1])}
 
 
-def from_result(result) -> dict:
-    """The same facts of an LbCS run, from its :class:`armnav.Result` (what ``armnav run`` reports)."""
+def arm_gaps_many(geo, q) -> np.ndarray:
+    """At every sample, the smallest d - (r_a + r_b) over every link of one arm and every point of
+    another (MATH.md section 11). (k, n) -> (k,); inf for one arm."""
+    return np.array([geo.arm_clearance_of(geo.points(row)) for row in np.asarray(q, float)])
+
+
+def replay(ctx, run) -> dict:
+    """The facts of a sampled run (a :class:`armnav.comparison.method.Run`) under the common
+    success definition (see the module): of several arms, every arm's, and the arms apart."""
+    geo, t = ctx.geometry, run.t
+    per = [_arm_facts(ac, ctx.scenario.control.switching, t, run.q[:, s]) for ac, s in zip(ctx.arms, geo.slices)]
+    several = len(per) > 1
+    of = [f" of arm {a + 1}" if several else "" for a in range(len(per))]
+    why = run.failure
+    for f, w in zip(per, of):
+        if why is None and f["contact_at"] is not None:
+            why = f"contact: a link{w} entered an obstacle's safety disk at t = {f['contact_at']:.4g}"
+    gaps = arm_gaps_many(geo, run.q) if several else np.full(len(t), np.inf)
+    if why is None and several:
+        hit = np.flatnonzero(~(gaps > 0))
+        if hit.size:
+            why = f"contact: two arms came within r_a + r_b at t = {float(t[hit[0]]):.4g}"
+    for f, w in zip(per, of):
+        if why is None and f["limit_at"] is not None:
+            why = f"joint limit crossed at t = {f['limit_at']:.4g}" + (f" ({w[4:]})" if w else "")
+    for f, w in zip(per, of):
+        if why is None and not f["inside"]:
+            why = (f"did not reach landmark {f['p']}{w} by t = {f['t_end']:.4g}" if f["p"] <= f["h"] else
+                   f"not inside the target disk{w} at t = {f['t_end']:.4g}")
+    clear = [f["min_clearance"] for f in per if f["min_clearance"] is not None]
+    if several:
+        clear.append(float(np.min(gaps)))
+    entered = [f["entered"] for f in per]
+    return {"reached": why is None, "time_to_target": max(entered) if why is None else None,
+            "path_length": float(sum(f["path_length"] for f in per)), "min_clearance": min(clear) if clear else None,
+            "min_margin": min(f["min_margin"] for f in per), "landmarks_visited": sum(f["visited"] for f in per),
+            "failure": why or ""}
+
+
+def records(result, n_arms: int) -> list:
+    """The one-arm records of a run: the Result itself for one arm, ``.arms`` of several."""
+    return list(result.arms) if n_arms > 1 else [result]
+
+
+def from_result(result, n_arms: int = 1) -> dict:
+    """The same facts of an LbCS run, from its :class:`armnav.Result` (what ``armnav run``
+    reports); of several arms (the composite's result), the path length summed over the arms and
+    the clearance the smaller of the obstacles' and the arms' (d - r_a - r_b)."""
     reached = result.status == "reached" and result.proof_ok
     t_end = float(result.t[-1])
     times = np.union1d(result.t, np.linspace(0.0, t_end, 4001))
-    points = result.at(times)
-    x = result.scenario.arm.chain.positions(points)[:, -1]   # any joint types (MATH.md section 10)
+    length, clear, visited = 0.0, [], 0
+    for r in records(result, n_arms):
+        x = r.scenario.arm.chain.positions(r.at(times))[:, -1]   # any joint types (MATH.md section 10)
+        length += path_length(x)
+        if r.min_clearance is not None:
+            clear.append(r.min_clearance)
+        visited += min(len(r.switch_times), len(r.scenario.landmarks))
+    if n_arms > 1:
+        clear.append(float(result.min_arm_clearance))
     why = ""
     if not reached:
         why = f"{result.status}: {result.message}"
     return {"reached": reached, "time_to_target": result.time_to_target if reached else None,
-            "path_length": path_length(x), "min_clearance": result.min_clearance,
-            "min_margin": float(result.min_margin),
-            "landmarks_visited": min(len(result.switch_times), len(result.scenario.landmarks)), "failure": why}
+            "path_length": length, "min_clearance": min(clear) if clear else None,
+            "min_margin": float(result.min_margin), "landmarks_visited": visited, "failure": why}
 
 
 def _median(values):

@@ -12,11 +12,27 @@ with the run's budget as its search budget, then the planned run; its row is the
 from __future__ import annotations
 
 from . import judge
+from .method import Method, scenario_arms
+
+
+def pose_values(scenario, q) -> dict:
+    """A compound pose (every arm's joint states in order) as the variation values that put it
+    into ``scenario`` (:func:`armnav.scenario.sampling.with_values`): ``phi_i`` / ``l_i`` of one
+    arm, ``arm<a>_phi_i`` of several."""
+    from ..scenario.sampling import arm_prefix, pose_values as one
+    arms = scenario_arms(scenario)
+    if len(arms) == 1 and arms[0] is scenario:
+        return one(q, scenario)
+    values, at = {}, 0
+    for a, sc in enumerate(arms):
+        values.update({arm_prefix(a) + k: v for k, v in one(q[at:at + sc.arm.n], sc).items()})
+        at += sc.arm.n
+    return values
 
 
 def _scenario(ctx, phi0):
-    from ..scenario.sampling import pose_values, with_values
-    return with_values(ctx.lbcs_scenario, pose_values(phi0, ctx.lbcs_scenario))
+    from ..scenario.sampling import with_values
+    return with_values(ctx.lbcs_scenario, pose_values(ctx.lbcs_scenario, phi0))
 
 
 def _warm(ctx):
@@ -25,43 +41,30 @@ def _warm(ctx):
     simulate(ctx.lbcs_scenario, t_final=min(1.0, ctx.t_final))
 
 
-class Lbcs:
-    NAME = "lbcs"
-    REQUIRES = ()
-    SETTINGS = {"scenario": "as given (its [control] parameters), at the common speed limit",
-                "timing": "the scenario's [control] timing, else \"limit\" (the same path, the fastest joint at the "
-                          "limit)", "integrator": "[simulation] method"}
-
-    setup = staticmethod(_warm)
-
-    @staticmethod
-    def run(ctx, phi0, deadline):
-        from ..run.driver import simulate
-        return simulate(_scenario(ctx, phi0), max_wall_s=ctx.budget_s)
-
-    @staticmethod
-    def judge(ctx, result):
-        return judge.from_result(result)
+def _run_lbcs(ctx, phi0, deadline):
+    from ..run.driver import simulate
+    return simulate(_scenario(ctx, phi0), max_wall_s=ctx.budget_s)
 
 
-class LbcsPlan:
-    NAME = "lbcs-plan"
-    REQUIRES = ()
-    SETTINGS = {"planner": "armnav.plan, its defaults", "budget_s": "the run's budget"}
+def _run_plan(ctx, phi0, deadline):
+    from ..studies.plan import plan
+    return plan(_scenario(ctx, phi0), budget_s=ctx.budget_s, seed=ctx.seed)
 
-    setup = staticmethod(_warm)
 
-    @staticmethod
-    def run(ctx, phi0, deadline):
-        from ..studies.plan import plan
-        return plan(_scenario(ctx, phi0), budget_s=ctx.budget_s, seed=ctx.seed)
+def _judge_plan(ctx, planned):
+    facts = judge.from_result(planned.result)
+    users = len(planned.scenario.user_landmarks)    # the landmarks the plan added do not count
+    final = planned.attempts[-1] if planned.attempts else None
+    facts["landmarks_visited"] = users if planned.reached else min(getattr(final, "user_passed", 0), users)
+    if not planned.reached:
+        facts.update(reached=False, time_to_target=None, failure=f"no plan: {planned.reason}")
+    return facts
 
-    @staticmethod
-    def judge(ctx, planned):
-        facts = judge.from_result(planned.result)
-        users = len(planned.scenario.user_landmarks)    # the landmarks the plan added do not count
-        final = planned.attempts[-1] if planned.attempts else None
-        facts["landmarks_visited"] = users if planned.reached else min(getattr(final, "user_passed", 0), users)
-        if not planned.reached:
-            facts.update(reached=False, time_to_target=None, failure=f"no plan: {planned.reason}")
-        return facts
+
+LBCS = Method("lbcs", _warm, _run_lbcs, judge=lambda ctx, result: judge.from_result(result, ctx.n_arms),
+              settings={"scenario": "as given (its [control] parameters), at the common speed limit",
+                        "timing": "the scenario's [control] timing, else \"limit\" (the same path, the fastest "
+                                  "joint at the limit)", "integrator": "[simulation] method",
+                        "arms": "several arms: the composite L = sum_a L_a (MATH.md section 11)"})
+LBCS_PLAN = Method("lbcs-plan", _warm, _run_plan, judge=_judge_plan, arms="one",
+                   settings={"planner": "armnav.plan, its defaults", "budget_s": "the run's budget"})

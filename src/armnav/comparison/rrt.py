@@ -1,5 +1,9 @@
 """``rrt-connect``: OMPL's RRT-Connect in joint space, through each landmark then the target.
 
+With several arms it plans in the compound joint space (every arm's joints in one
+``RealVectorStateSpace``, validity the arms apart too: :class:`.geometry.Arms`), as OMPL's users
+are told to plan several robots; segment j takes every arm to its own disk j at once.
+
 Set up as an OMPL user would: a ``RealVectorStateSpace`` over the joint box D, a state
 validity checker on armnav's own geometry (:class:`.geometry.Arm`: inside D, every link clear of
 every obstacle's safety disk), ``SimpleSetup`` with ``RRTConnect`` at its default range, the
@@ -23,6 +27,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
+
+from .method import Method, Run
 
 NAME = "rrt-connect"
 REQUIRES = ("ompl", "ruckig")
@@ -50,17 +56,17 @@ def setup(ctx):
 
 def _space(ctx):
     from ompl import base as ob, geometric as og
-    arm = ctx.arm
-    space = ob.RealVectorStateSpace(arm.n)
-    bounds = ob.RealVectorBounds(arm.n)
-    for i, (lo, hi) in enumerate(arm.box / arm.unit[:, None]):   # planned on the angles' scale
+    geo = ctx.geometry
+    space = ob.RealVectorStateSpace(geo.n)
+    bounds = ob.RealVectorBounds(geo.n)
+    for i, (lo, hi) in enumerate(geo.box / geo.unit[:, None]):   # planned on the angles' scale
         bounds.setLow(i, float(lo))
         bounds.setHigh(i, float(hi))
     space.setBounds(bounds)
     ss = og.SimpleSetup(space)
-    n = arm.n
-    unit = arm.unit
-    ss.setStateValidityChecker(lambda s: arm.valid(np.array([s[i] for i in range(n)]) * unit))
+    n = geo.n
+    unit = geo.unit
+    ss.setStateValidityChecker(lambda s: geo.valid(np.array([s[i] for i in range(n)]) * unit))
     space.setup()
     ss.getSpaceInformation().setStateValidityCheckingResolution(CHECK_STEP / space.getMaximumExtent())
     ss.setPlanner(og.RRTConnect(ss.getSpaceInformation()))
@@ -74,36 +80,66 @@ def _state(space, phi, unit):
     return s
 
 
+def _goal_pose(ctx, goals, start, attempt, rng):
+    """One compound goal pose: every arm's inverse kinematics into its own disk (from its place
+    in ``start`` first), valid together (apart from each other); None when some arm finds none."""
+    parts = []
+    for ac, s, (center, radius) in zip(ctx.arms, ctx.geometry.slices, goals):
+        g = ac.arm.ik(center, radius, [start[s]] if attempt == 0 else [], rng, tries=2)
+        if g is None:
+            return None
+        parts.append(g)
+    pose = np.concatenate(parts)
+    return pose if ctx.geometry.k == 1 or ctx.geometry.valid(pose) else None
+
+
+def _segment_goals(ctx, j):
+    """Segment j's disk of every arm (its landmark j, or its target once past its landmarks),
+    what to call the goal and its disk(s)."""
+    goals, names = [], []
+    for a, ac in enumerate(ctx.arms):
+        p = min(j, ac.model.h + 1)
+        goals.append((ac.model.centers[p - 1], float(ac.model.radii[p - 1])))
+        what = "target" if p == ac.model.h + 1 else f"landmark {p}"
+        names.append(f"arm {a + 1}'s {what}")
+    if len(ctx.arms) == 1:
+        what = "the target" if j == ctx.arms[0].model.h + 1 else f"landmark {j}"
+        return goals, what, f"{what}'s disk"
+    return goals, " and ".join(names), "the disks of " + " and ".join(names)
+
+
 def plan_path(ctx, phi0, deadline, rng):
-    """Joint-space waypoints from phi0 through every disk in order; (waypoints (k, n), failure)."""
+    """Compound joint-space waypoints from phi0 through every disk in order (with several arms,
+    segment j takes every arm to its disk j at once, an arm past its landmarks to its target:
+    one plan in the compound space per segment, as OMPL users plan several arms); (waypoints (k,
+    n), failure)."""
     from ompl import base as ob
-    arm, model = ctx.arm, ctx.model
+    geo = ctx.geometry
     waypoints = [np.array(phi0, float)]
-    for p in range(1, model.h + 2):
-        what = "the target" if p == model.h + 1 else f"landmark {p}"
-        center, radius = model.centers[p - 1], float(model.radii[p - 1])
+    for j in range(1, max(ac.model.h for ac in ctx.arms) + 2):
+        disks, what, where = _segment_goals(ctx, j)
         goals = []
         for attempt in range(3 * GOAL_STATES):      # the segment's start first, then random seeds
             if len(goals) == GOAL_STATES or time.perf_counter() > deadline:
                 break
-            g = arm.ik(center, radius, [waypoints[-1]] if attempt == 0 else [], rng, tries=2)
+            g = _goal_pose(ctx, disks, waypoints[-1], attempt, rng)
             if g is not None:
                 goals.append(g)
         if not goals:
-            return np.array(waypoints), f"no inverse-kinematics pose found inside {what}'s disk"
+            return np.array(waypoints), f"no inverse-kinematics pose found inside {where}"
         space, ss = _space(ctx)
-        ss.setStartState(_state(space, waypoints[-1], arm.unit))
+        ss.setStartState(_state(space, waypoints[-1], geo.unit))
         goal = ob.GoalStates(ss.getSpaceInformation())
         for g in goals:
-            goal.addState(_state(space, g, arm.unit))
+            goal.addState(_state(space, g, geo.unit))
         ss.setGoal(goal)
         left = deadline - time.perf_counter()
         if left <= 0 or not ss.solve(left) or not ss.haveExactSolutionPath():
             return np.array(waypoints), f"planner out of time: no path to {what} within the budget of {ctx.budget_s:g} s"
         ss.simplifySolution(max(1e-3, min(1.0, deadline - time.perf_counter())))
         path = ss.getSolutionPath()
-        n = arm.n
-        states = [np.array([path.getState(j)[i] for i in range(n)]) * arm.unit for j in range(path.getStateCount())]
+        n = geo.n
+        states = [np.array([path.getState(w)[i] for i in range(n)]) * geo.unit for w in range(path.getStateCount())]
         waypoints += states[1:]
     return np.array(waypoints), None
 
@@ -111,7 +147,7 @@ def plan_path(ctx, phi0, deadline, rng):
 def time_parameterise(ctx, waypoints):
     """Sample the waypoints' Ruckig trajectory at the control period: (t, phi), stopping at t_final."""
     import ruckig
-    n = ctx.arm.n
+    n = ctx.geometry.n
     vmax = ctx.vmax
     otg, inp, traj = ruckig.Ruckig(n), ruckig.InputParameter(n), ruckig.Trajectory(n)
     inp.max_velocity = list(map(float, vmax))
@@ -145,10 +181,14 @@ def run(ctx, phi0, deadline):
     rng = np.random.default_rng(ctx.row_seed)
     waypoints, failure = plan_path(ctx, phi0, deadline, rng)
     if failure is not None:
-        return np.array([0.0]), np.array([phi0], float), failure
+        return Run.failed(phi0, failure)
     t, phi, duration = time_parameterise(ctx, waypoints)
     if duration > ctx.t_final:
-        return t, phi, f"too slow: the timed path takes {duration:.4g} > t_final = {ctx.t_final:g} under the speed limit"
+        return Run(t, phi, f"too slow: the timed path takes {duration:.4g} > t_final = {ctx.t_final:g} under the "
+                           f"speed limit")
     if t[-1] < ctx.t_final:               # at rest at the target to the end
         t, phi = np.append(t, ctx.t_final), np.vstack([phi, phi[-1]])
-    return t, phi, None
+    return Run(t, phi)
+
+
+METHOD = Method(NAME, setup, run, requires=REQUIRES, settings=SETTINGS)

@@ -1,7 +1,7 @@
 """The step control shared by the velocity-level baselines (``cbf-qp``, ``potential-field``).
 
-A controller is a function ``command(phi, p, points) -> v`` (joint velocities toward mode p's
-disk) that may raise :class:`Failed` (e.g. an infeasible QP). The loop holds each command for
+A controller is a function ``command(q, modes, points) -> v`` (the compound joint velocities
+of every arm, each toward its active disk) that may raise :class:`Failed` (e.g. an infeasible QP). The loop holds each command for
 one control period ``dt`` (a zero-order hold, as a real controller at a fixed rate does), scales
 it into the scenario's joint speed limit by one common factor (:mod:`armnav.core.speed_limit`, as
 LbCS does), switches modes by the scenario's rule, and ends
@@ -23,6 +23,7 @@ import numpy as np
 
 from ..core.speed_limit import limited_velocity
 from ..core.switching import RULES, target_gap
+from .method import Run
 
 
 class Failed(Exception):
@@ -30,47 +31,58 @@ class Failed(Exception):
 
 
 def run(ctx, phi0, command, deadline: float):
-    """Integrate ``command`` from ``phi0``; returns (t, phi, failure or None)."""
-    model, arm = ctx.model, ctx.arm
-    dt, t_final, h = ctx.dt, ctx.t_final, model.h
+    """Integrate ``command(q, modes, points)`` from ``phi0`` (the compound state of every arm;
+    ``modes[a]`` arm a's active disk, ``points[a]`` its P_0..P_n); returns a :class:`Run`. Each
+    arm switches alone by its own rule; the run is at rest when every arm is in its last mode
+    inside its target and slow, stalled when every arm is slow for 1% of ``t_final`` and some
+    arm is short of its goal."""
+    geo, arms = ctx.geometry, ctx.arms
+    dt, t_final = ctx.dt, ctx.t_final
     phi = np.array(phi0, float)
-    pts = arm.points(phi)
-    rule = RULES[ctx.scenario.control.switching](model, pts[-1])
-    p = 1
+    pts = geo.points(phi)
+    rules = [RULES[ctx.scenario.control.switching](ac.model, p[-1]) for ac, p in zip(arms, pts)]
+    modes = [1] * len(arms)
     ts, phis = [0.0], [phi.copy()]
     failure = None
     slow_since = None
     steps = int(np.ceil(t_final / dt - 1e-9))
     for k in range(steps):
-        while p <= h and rule.gap(p, pts[-1]) <= 0:
-            p += 1
+        for a, ac in enumerate(arms):
+            while modes[a] <= ac.model.h and rules[a].gap(modes[a], pts[a][-1]) <= 0:
+                modes[a] += 1
         if time.perf_counter() > deadline:
             failure = f"out of time: the wall-clock budget of {ctx.budget_s:g} s ran out at t = {ts[-1]:.4g}"
             break
         try:
-            v = command(phi, p, pts)
+            v = command(phi, modes, pts)
         except Failed as exc:
             failure = f"{exc} at t = {ts[-1]:.4g}"
             break
-        v = limited_velocity(np.asarray(v, float), ctx.vmax)
+        v = limited_velocity(np.asarray(v, float), ctx.vmax)   # one common factor for every arm
         step = min(dt, t_final - ts[-1])
         phi = phi + step * v
-        pts = arm.points(phi)
+        pts = geo.points(phi)
         ts.append(ts[-1] + step)
         phis.append(phi.copy())
-        if not (arm.margin(phi) > 0 and arm.clearance(phi) > 0):
+        if not (geo.margin(phi) > 0 and geo.clearance_of(pts) > 0 and geo.arm_clearance_of(pts) > 0):
             break                                   # the judge names the contact or the limit
-        speed = float(np.hypot(*(arm.jacobian(pts) @ v)))
-        if speed < ctx.stall_speed:
-            if p == h + 1 and target_gap(model, pts[-1]) <= 0:
-                break                               # at rest at the target
+        slow = [float(np.hypot(*(ac.arm.jacobian(p) @ v[s]))) < ac.stall_speed
+                for ac, p, s in zip(arms, pts, geo.slices)]
+        if all(slow):
+            home = [modes[a] == ac.model.h + 1 and target_gap(ac.model, pts[a][-1]) <= 0 for a, ac in enumerate(arms)]
+            if all(home):
+                break                               # at rest at the target(s)
             slow_since = ts[-1] if slow_since is None else slow_since
             if ts[-1] - slow_since >= 0.01 * t_final:
-                goal = "the target" if p == h + 1 else f"landmark {p}"
-                why = ("a joint held at its limit" if arm.margin(phi) < 1e-6 else
-                       "a link held at an obstacle" if arm.clearance(phi) < 1e-6 else "a local minimum")
-                failure = f"stalled: the end effector stopped short of {goal} at t = {slow_since:.4g} ({why})"
+                a = home.index(False)
+                ac = arms[a]
+                goal = "the target" if modes[a] == ac.model.h + 1 else f"landmark {modes[a]}"
+                who = "" if len(arms) == 1 else f"arm {a + 1}: "
+                why = ("a joint held at its limit" if geo.margin(phi) < 1e-6 else
+                       "a link held at an obstacle" if geo.clearance_of(pts) < 1e-6 else
+                       "a link held at another arm" if geo.arm_clearance_of(pts) < 1e-6 else "a local minimum")
+                failure = f"stalled: {who}the end effector stopped short of {goal} at t = {slow_since:.4g} ({why})"
                 break
         else:
             slow_since = None
-    return np.array(ts), np.array(phis), failure
+    return Run(np.array(ts), np.array(phis), failure)
