@@ -198,12 +198,19 @@ def _add_compare(sub):
                     "runs at it timed [control] timing, else limit)")
     _timing_option(cp, "; default for compare: limit, every method at the same speed limit")
     cp.add_argument("--no-plots", action="store_true", help="skip compare.png")
+    cp.add_argument("--problem", choices=("corridor", "constricted", "horn"),
+                    help="instead of a scenario: OMPL's planar problem (docs/compare.md), run by rrt-connect, kpiece1 "
+                    "(OMPL) and lbcs with OMPL's validity rules; writes compare.json and compare.csv")
+    cp.add_argument("--n", type=int, default=10, help="with --problem: the chain's number of links")
+    cp.add_argument("--runs", type=int, default=10, help="with --problem: runs per method (OMPL's seed once, then on)")
     _progress_option(cp)
     _force_option(cp)
     cp.set_defaults(func=cmd_compare)
 
 
 def cmd_compare(args) -> int:
+    if args.problem is not None:
+        return _compare_problem(args)
     from ..comparison import compare
     from ..comparison.harness import prepare
     from ..present.output_folders import check_folder
@@ -227,6 +234,29 @@ def cmd_compare(args) -> int:
                      force=args.force)
     print(result.table())
     print(f"wrote {', '.join(result.files)} to {args.out}/")
+    return 0
+
+
+def _compare_problem(args) -> int:
+    """`armnav compare --problem NAME --n N`: OMPL's planar problem (comparison/planar.py)."""
+    from ..comparison.planar import OUTPUTS, compare_problem, write
+    from ..present.output_folders import check_folder
+    given = [("SCENARIO.toml" if k == "scenario" else f"--{k.replace('_', '-')}") for k in ("scenario", "pose", "poses_from", "t_final", "max_joint_speed",
+                                                 "timing") if getattr(args, k, None) is not None]
+    if given:
+        raise ScenarioError(f"`--problem` {args.problem}: {given[0]} applies to a scenario's comparison, not to OMPL's "
+                            f"problems (their options: --n, --runs, --seed, --methods, --budget-s, --out)")
+    check_folder(args.out, "--out", OUTPUTS, _inputs(args), args.force)
+    show = sys.stderr.isatty() and not args.no_progress
+
+    def progress(method, run, row):
+        if show:
+            print(f"  {method} run {run}: {'solved' if row.reached else row.failure[:80]}", file=sys.stderr, flush=True)
+    result = compare_problem(args.problem, args.n, runs=args.runs, seed=args.seed, methods=args.methods,
+                             budget_s=args.budget_s, progress=progress)
+    files = write(result, args.out, inputs=_inputs(args), force=args.force)
+    print(result.table())
+    print(f"wrote {', '.join(files)} to {args.out}/")
     return 0
 
 

@@ -43,14 +43,19 @@ SETTINGS = {"planner": "RRTConnect (default range)", "simplify": True, "goal_sta
 _seeded = False
 
 
-def setup(ctx):
+def seed_ompl(seed: int) -> None:
+    """Seed OMPL's random numbers once per process (it warns, and ignores, a later seed)."""
     global _seeded
     from ompl import util as ou
-    import ruckig  # noqa: F401
     ou.setLogLevel(ou.LOG_WARN)
     if not _seeded:
-        ou.RNG.setSeed(int(ctx.seed) % 2_147_483_646 + 1)   # OMPL wants a 32-bit seed > 0
+        ou.RNG.setSeed(int(seed) % 2_147_483_646 + 1)   # OMPL wants a 32-bit seed > 0
         _seeded = True
+
+
+def setup(ctx):
+    import ruckig  # noqa: F401
+    seed_ompl(ctx.seed)
     _space(ctx)
 
 

@@ -1,0 +1,112 @@
+"""`armnav compare --problem`: OMPL's planar problems against OMPL's RRT-Connect and KPIECE1 with
+OMPL's validity rules (issue 26). The compiled checker is held to an independent one written here
+(parametric segment intersection, winding-angle point-in-polygon: nothing of armnav's), and every
+solved path is re-checked by it state by state."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import armnav
+from armnav.comparison import planar
+from armnav.comparison.planar import World, compare_problem, goal_samples, run_planner
+from armnav.scenario.ompl_problems import problem
+
+
+def _intersect(a, b, c, d) -> bool:
+    """Open segments (a, b) and (c, d) meet: a + s (b - a) = c + t (d - c), 0 < s, t < 1."""
+    m = np.array([b - a, c - d]).T
+    if abs(np.linalg.det(m)) < 1e-15:
+        return False
+    s, t = np.linalg.solve(m, c - a)
+    return 0 < s < 1 and 0 < t < 1
+
+
+def _inside(p, poly) -> bool:
+    """Winding angle of the polygon's vertices seen from p: 2 pi inside, 0 outside."""
+    v = np.asarray(poly) - p
+    ang = np.arctan2(v[:, 1], v[:, 0])
+    turn = np.diff(np.append(ang, ang[0]))
+    turn = (turn + np.pi) % (2 * np.pi) - np.pi
+    return abs(turn.sum()) > np.pi
+
+
+def independent_valid(pb, q) -> bool:
+    heading = np.cumsum(q)
+    pts = np.vstack([pb.base, pb.base + np.cumsum(pb.lengths[:, None] * np.c_[np.cos(heading), np.sin(heading)], 0)])
+    if pb.bounds is not None:
+        (x0, x1), (y0, y1) = pb.bounds
+        if not all(x0 < x < x1 and y0 < y < y1 for x, y in pts[1:]):
+            return False
+    if any(_inside(p, poly) for p in pts[1:] for poly in pb.polygons):
+        return False
+    edges = [(v[k], v[(k + 1) % len(v)]) for v in pb.polygons for k in range(len(v))] + [tuple(s) for s in pb.segments]
+    links = list(zip(pts[:-1], pts[1:]))
+    if any(_intersect(a, b, c, d) for a, b in links for c, d in edges):
+        return False
+    return not any(_intersect(*links[i], *links[j]) for i in range(len(links)) for j in range(i + 2, len(links)))
+
+
+@pytest.mark.parametrize("name, n", [("corridor", 10), ("constricted", 10), ("horn", 10), ("corridor", 20)])
+def test_the_compiled_checker_is_ompls_rules_by_an_independent_test(name, n):
+    pb = problem(name, n)
+    world = World(pb)
+    rng = np.random.default_rng(1)
+    verdicts = []
+    for k in range(400):   # around the start and around goal poses: both verdicts, many of each kind
+        spread = [0.05, 0.3, 1.5][k % 3]
+        q = (pb.start if k % 2 else rng.uniform(-1, 1, n) * math.pi / math.sqrt(n)) + rng.uniform(-spread, spread, n)
+        q = np.clip(q, -math.pi, math.pi)
+        mine = world.valid(q)
+        assert mine == independent_valid(pb, q), q.tolist()
+        assert mine == world.valid_reference(q)
+        verdicts.append(mine)
+    assert 10 < sum(verdicts) < 390
+
+
+def test_goal_samples_are_valid_and_within_ompls_tolerance():
+    world = World(problem("constricted", 10))
+    goals = goal_samples(world, np.random.default_rng(0), deadline=float("inf"))
+    assert len(goals) == planar.GOAL_STATES
+    for g in goals:
+        assert independent_valid(world.pb, g) and np.hypot(*(world.end_effector(g) - world.pb.goal)) <= 1e-3
+
+
+@pytest.mark.parametrize("planner", ["rrt-connect", "kpiece1"])
+def test_a_solved_path_is_valid_at_every_sample_by_the_independent_test(planner):
+    import time
+    world = World(problem("corridor", 10))
+    path, why = run_planner(world, planner, np.random.default_rng(0), time.perf_counter() + 20.0)
+    assert path is not None, why
+    assert np.max(np.abs(np.diff(path, axis=0))) <= planar.SAMPLE_STEP + 1e-12
+    bad = [k for k, q in enumerate(path) if not independent_valid(world.pb, q)]
+    ok, failure = planar.judge_path(world, path)
+    assert ok == (not bad) and (ok or failure.startswith("invalid state at sample"))
+    assert np.allclose(path[0], world.pb.start) and world.at_goal(path[-1])
+
+
+def test_cli_compare_problem_end_to_end(tmp_path, capsys):
+    from armnav.cli.commands import main
+    out = tmp_path / "c"
+    assert main(["compare", "--problem", "corridor", "--n", "10", "--runs", "2", "--budget-s", "10",
+                 "--methods", "rrt-connect,kpiece1", "--out", str(out)]) == 0
+    summary = json.loads((out / "compare.json").read_text())
+    assert summary["settings"]["problem"] == "corridor" and summary["settings"]["n"] == 10
+    assert summary["methods"]["rrt-connect"]["solved"] >= 1        # OMPL solves it in well under a second
+    rows = (out / "compare.csv").read_text().splitlines()
+    assert rows[0] == "method,run,reached,compute_s,path_length,failure" and len(rows) == 5
+    assert "| `rrt-connect` |" in capsys.readouterr().out
+
+
+def test_problem_options_are_refused_in_one_line(capsys):
+    from armnav.cli.commands import main
+    assert main(["compare", "--problem", "horn", "--poses-from", "x.csv"]) == 2
+    assert "`--problem` horn: --poses-from applies to a scenario's comparison" in capsys.readouterr().err
+    with pytest.raises(armnav.ScenarioError, match=r"^`methods`: lbcs on horn needs joint 1 through pi"):
+        compare_problem("horn", 10, methods=["lbcs"])
+    with pytest.raises(armnav.ScenarioError, match=r"^`methods` has unknown method 'astar'"):
+        compare_problem("corridor", 10, methods="astar")
+    with pytest.raises(armnav.ScenarioError, match=r"^`n` must be >= 3 for OMPL's constricted"):
+        compare_problem("constricted", 2)
