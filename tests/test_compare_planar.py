@@ -110,3 +110,43 @@ def test_problem_options_are_refused_in_one_line(capsys):
         compare_problem("corridor", 10, methods="astar")
     with pytest.raises(armnav.ScenarioError, match=r"^`n` must be >= 3 for OMPL's constricted"):
         compare_problem("constricted", 2)
+
+
+@pytest.mark.parametrize("name", ["corridor", "constricted"])
+def test_the_baselines_shapes_are_ompls_rules_with_exact_gradients(name):
+    """comparison.geometry.Shapes (what cbf-qp and potential-field keep, and the judge of scenario
+    comparisons checks) against the independent checker, and its pair gradients against central
+    differences."""
+    from armnav.comparison.geometry import Arm, Shapes
+    turned, sc, _ = planar.lbcs_scenario(problem(name, 10))
+    shapes = Shapes(turned.polygons, turned.segments, turned.bounds, True, 0.0)
+    arm = Arm(sc, shapes=shapes)
+    rng = np.random.default_rng(2)
+    verdicts = []
+    for k in range(300):
+        q = turned.start + rng.uniform(-1, 1, 10) * [0.05, 0.3, 1.0][k % 3]
+        mine = shapes.clearance(arm.points(q)) > 0
+        assert mine == independent_valid(turned, q), q.tolist()
+        verdicts.append(mine)
+    assert 10 < sum(verdicts) < 290
+    q, h = turned.start + rng.uniform(-0.2, 0.2, 10), 1e-7
+    d, r, g = shapes.pairs(arm, arm.points(q))
+    fd = np.array([(shapes.pairs(arm, arm.points(q + h * e))[0] - shapes.pairs(arm, arm.points(q - h * e))[0]) / (2 * h)
+                   for e in np.eye(10)]).T
+    assert len(d) > 100 and np.max(np.abs(fd - g)) < 1e-6
+
+
+def test_the_cbf_qp_keeps_ompls_rules_on_the_corridor_and_stops_outside_it():
+    """The reactive baseline with the problem's shapes as constraints never breaks OMPL's rules;
+    it stalls at the passage (a link held at a block) instead of entering it."""
+    c = compare_problem("corridor", 10, runs=1, methods="cbf-qp", budget_s=8.0)
+    (row,) = c.rows
+    assert not row.reached and not row.failure.startswith("invalid state"), row.failure
+
+
+def test_without_the_shapes_constraints_the_cbf_qp_breaks_the_rules(monkeypatch):
+    """The control experiment of the test above (the stepping loop and the judge keep their own check)."""
+    from armnav.comparison import geometry
+    monkeypatch.setattr(geometry.Shapes, "pairs", lambda self, arm, pts: (np.zeros(0), np.zeros(0), np.zeros((0, 10))))
+    (row,) = compare_problem("corridor", 10, runs=1, methods="cbf-qp", budget_s=8.0).rows
+    assert row.failure.startswith("invalid state"), row.failure

@@ -6,6 +6,8 @@ As a user of a CBF-QP velocity controller (pink's barriers over pinocchio IK, sa
     subject to dh_ik/dphi . v >= -gamma h_ik,   h_ik = d_ik^2 - (1.001 R_k)^2  (every link i, obstacle k)
                -gamma (phi - phi_lo) <= v <= gamma (phi_hi - phi)       (the joint box D)
                |v_i| <= vmax_i                                          (the speed limit)
+               dh_s/dq . v >= -gamma h_s,  h_s = d - 1.001 R   (issue 26's shapes: every pair of
+                         MATH.md section 12, a point against a segment, d its distance)
                dh_ab/dq . v >= -gamma h_ab,  h_ab = d^2 - (1.001 (r_a + r_b))^2   (K >= 2 arms:
                          every link of arm a against every point of arm b, MATH.md section 11)
 
@@ -58,6 +60,10 @@ def _arm_rows(ac, phi, pts, p, vmax):
                           for i in range(arm.n)]).reshape(-1, arm.n)
         rows.append(-grads)
         rhs.append(BARRIER_GAIN * (d ** 2 - (MARGIN * arm.radii) ** 2).ravel())
+    if arm.shapes is not None:   # polygons, walls, the box, the own links: h = d - 1.001 R per pair
+        d, r, g = arm.shapes.pairs(arm, pts)
+        rows.append(-g)
+        rhs.append(BARRIER_GAIN * (d - MARGIN * r))
     return v_nom, rows, rhs
 
 

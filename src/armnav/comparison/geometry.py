@@ -35,8 +35,9 @@ def links_cross(pa, pb) -> np.ndarray:
 class Arm:
     """One scenario's arm, obstacles and joint box, in flat arrays (built once per comparison)."""
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, shapes=None):
         arm = scenario.arm
+        self.shapes = Shapes.of(scenario) if shapes is None else shapes   # issue 26's geometry, or None
         self.base = np.array(arm.base, float)
         self.chain = arm.chain
         self.n = arm.n
@@ -77,11 +78,18 @@ class Arm:
         return q, e, np.sqrt(np.sum(e * e, axis=-1))
 
     def clearance(self, phi) -> float:
-        """min_ik (d_ik - R_k): > 0 when every link is clear of every safety disk (inf without obstacles)."""
-        if not self.m:
-            return np.inf
-        _, _, d = self.link_gaps(self.points(phi))
-        return float(np.min(d - self.radii))
+        """min_ik (d_ik - R_k): > 0 when every link is clear of every safety disk (inf without
+        obstacles), and of every shape (:class:`Shapes`) when the scenario has some."""
+        return self.clearance_at(self.points(phi))
+
+    def clearance_at(self, points) -> float:
+        out = np.inf
+        if self.m:
+            _, _, d = self.link_gaps(points)
+            out = float(np.min(d - self.radii))
+        if self.shapes is not None:
+            out = min(out, self.shapes.clearance(points))
+        return out
 
     def valid(self, phi) -> bool:
         """Inside D and clear of every obstacle: the state validity of the planner."""
@@ -186,9 +194,7 @@ class Arms:
 
     def clearance_of(self, pts) -> float:
         """The smallest link-obstacle clearance of every arm (inf without obstacles)."""
-        if not self.m:
-            return np.inf
-        return float(min(np.min(arm.link_gaps(p)[2] - arm.radii) for arm, p in zip(self.arms, pts)))
+        return min(arm.clearance_at(p) for arm, p in zip(self.arms, pts))
 
     def pair_gaps(self, pts):
         """Per ordered pair (a, b): a's links against b's points: (a, b, closest points q (n_a,
@@ -237,3 +243,134 @@ def _pair_gaps(arms: Arms, pts) -> list:
         e = q - pts[b]
         out.append((a, b, q, e, np.sqrt(np.sum(e * e, axis=-1)), arms.link_radii[a] + arms.link_radii[b]))
     return out
+
+
+def _point_set(p, verts):
+    """Distance from points p (m, 2) to the convex set of ``verts`` (k, 2; k = 2: a segment),
+    and the nearest points (m, 2); 0 (and p itself) for a point inside a polygon."""
+    a, b = verts, np.roll(verts, -1, axis=0)
+    if len(verts) == 2:
+        a, b = verts[:1], verts[1:]
+    u = b - a
+    s = np.clip(np.einsum("mkj,kj->mk", p[:, None, :] - a[None], u) / np.sum(u * u, axis=-1), 0.0, 1.0)
+    q = a[None] + s[..., None] * u[None]                               # (m, k, 2)
+    d = np.linalg.norm(p[:, None, :] - q, axis=-1)
+    best = np.argmin(d, axis=1)
+    rows = np.arange(len(p))
+    dist, near = d[rows, best], q[rows, best]
+    if len(verts) > 2:
+        side = u[None, :, 0] * (p[:, None, 1] - a[None, :, 1]) - u[None, :, 1] * (p[:, None, 0] - a[None, :, 0])
+        inside = np.all(side > 0, axis=1) | np.all(side < 0, axis=1)
+        dist = np.where(inside, 0.0, dist)
+        near = np.where(inside[:, None], p, near)
+    return dist, near
+
+
+class Shapes:
+    """Convex polygons, walls, a workspace box and the arm's own links (issue 26, MATH.md section
+    12) as the baselines see them: exact clearances for validity and the judge, and every pair's
+    point-to-segment distance with its gradient for the CBF-QP's constraints and the potential
+    field's repulsion (section 12's pairs: every joint P_1..P_n against each set, each set's
+    vertices against every link, the box's four sides per joint, and for the own links each end
+    of a link against every link not next to it)."""
+
+    def __init__(self, polygons=(), walls=(), bounds=None, self_collision=False, link_radius=0.0,
+                 polygon_safety=(), wall_safety=()):
+        self.sets = [np.asarray(v, float) for v in polygons] + [np.asarray(w, float).reshape(2, 2) for w in walls]
+        safety = list(polygon_safety) or [0.0] * len(polygons)
+        safety += list(wall_safety) or [0.0] * len(walls)
+        self.safety = np.asarray(safety, float)
+        self.bounds = None if bounds is None else np.asarray(bounds, float)
+        self.self_collision = bool(self_collision)
+        self.link_radius = float(link_radius)
+
+    @classmethod
+    def of(cls, scenario) -> "Shapes | None":
+        """The scenario's shapes (issue 26's keys: ``polygons``, ``walls``, ``workspace``,
+        ``arm.self_collision``, ``arm.link_radius``), None without any. Until the keys are on
+        every Scenario (branch ``keys``), a scenario without the attributes has none."""
+        polys = getattr(scenario, "polygons", ())
+        walls = getattr(scenario, "walls", ())
+        ws = getattr(scenario, "workspace", None)
+        own = bool(getattr(scenario.arm, "self_collision", False))
+        if not (polys or walls or ws is not None or own):
+            return None
+        return cls([p.vertices for p in polys], [w.segment for w in walls], None if ws is None else ws.bounds, own,
+                   float(getattr(scenario.arm, "link_radius", 0.0)), [p.safety for p in polys],
+                   [w.safety for w in walls])
+
+    def _self_pairs(self, n):
+        """(point index k, link index j): an end of a link not next to link j (section 12)."""
+        out = []
+        for j in range(n):
+            for k in range(n + 1):
+                if k in (j, j + 1):
+                    continue
+                ends_of = [i for i in (k - 1, k) if 0 <= i < n]     # the links k is an end of
+                if all(abs(i - j) >= 2 for i in ends_of):
+                    out.append((k, j))
+        return out
+
+    def clearance(self, points) -> float:
+        """The smallest clearance of the chain (n+1, 2) to every shape (> 0: valid): link-set
+        distance less the set's safety (0 once a link crosses an edge or a joint is inside),
+        the joints' distance to the box's sides, non-neighbouring links' distance less 2r."""
+        out = np.inf
+        a, b = points[:-1], points[1:]
+        for verts, r in zip(self.sets, self.safety):
+            edges = np.stack([verts, np.roll(verts, -1, axis=0)], 1) if len(verts) > 2 else verts[None]
+            if crossing(a[:, None], b[:, None], edges[None, :, 0], edges[None, :, 1]).any():
+                return -r
+            dj = _point_set(points[1:], verts)[0].min()
+            dv = closest_points(points, verts)
+            dv = np.linalg.norm(dv - verts[None], axis=-1).min()
+            out = min(out, min(dj, dv) - r)
+        if self.bounds is not None:
+            (x0, x1), (y0, y1) = self.bounds
+            j = points[1:]
+            out = min(out, float(np.min([j[:, 0] - x0, x1 - j[:, 0], j[:, 1] - y0, y1 - j[:, 1]])))
+        if self.self_collision and len(points) > 3:
+            n = len(points) - 1
+            i, j = np.triu_indices(n, 2)
+            if crossing(a[i], b[i], a[j], b[j]).any():
+                return -2.0 * self.link_radius
+            k, l = np.array(self._self_pairs(n)).T
+            q = closest_points(points, points)                     # (n links, n+1 points, 2)
+            out = min(out, float(np.min(np.linalg.norm(q[l, k] - points[k], axis=-1))) - 2.0 * self.link_radius)
+        return out
+
+    def pairs(self, arm, points):
+        """Every pair's (distance d, the distance it keeps R, dd/dq (m, n)) of section 12."""
+        ds, rs, gs = [], [], []
+        n = arm.n
+        joints = points[1:]
+        for verts, r in zip(self.sets, self.safety):
+            d, near = _point_set(joints, verts)                      # joints P_1..P_n against the set
+            e = (joints - near) / np.maximum(d, 1e-300)[:, None]
+            ds.append(d), rs.append(np.full(n, r)), gs.append(arm.point_grads(points, np.arange(n), joints, e))
+            q = closest_points(points, verts)                        # (n, k, 2): each vertex against each link
+            e = q - verts[None]
+            d = np.linalg.norm(e, axis=-1)
+            li, vi = np.nonzero(np.ones_like(d, bool))
+            ds.append(d[li, vi]), rs.append(np.full(len(li), r))
+            gs.append(arm.point_grads(points, li, q[li, vi], e[li, vi] / np.maximum(d[li, vi], 1e-300)[:, None]))
+        if self.bounds is not None:
+            (x0, x1), (y0, y1) = self.bounds
+            for col, lo, sign in ((0, x0, 1.0), (0, x1, -1.0), (1, y0, 1.0), (1, y1, -1.0)):
+                e = np.zeros((n, 2))
+                e[:, col] = sign
+                ds.append(sign * (joints[:, col] - lo)), rs.append(np.zeros(n))
+                gs.append(arm.point_grads(points, np.arange(n), joints, e))
+        if self.self_collision and n > 2:
+            k, l = np.array(self._self_pairs(n)).T
+            q = closest_points(points, points)[l, k]                  # on link l, nearest to point k
+            e = q - points[k]
+            d = np.linalg.norm(e, axis=-1)
+            e = e / np.maximum(d, 1e-300)[:, None]
+            g = arm.point_grads(points, l, q, e)
+            moving = k > 0
+            g[moving] -= arm.point_grads(points, k[moving] - 1, points[k[moving]], e[moving])
+            ds.append(d), rs.append(np.full(len(d), 2.0 * self.link_radius)), gs.append(g)
+        if not ds:
+            return np.zeros(0), np.zeros(0), np.zeros((0, n))
+        return np.concatenate(ds), np.concatenate(rs), np.vstack(gs)

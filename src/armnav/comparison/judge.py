@@ -70,6 +70,13 @@ def _arm_facts(ac, switching, t, phi) -> dict:
         min_clearance = float(np.min(gap))
         hit = np.flatnonzero(~(safe > 0))
         contact_at = float(t[hit[0]]) if hit.size else None
+    if ac.arm.shapes is not None:   # issue 26's shapes, by the exact geometry at every sample
+        pts = ac.arm.chain.positions(phi)
+        shaped = np.array([ac.arm.shapes.clearance(row) for row in pts])
+        min_clearance = float(np.min(shaped)) if min_clearance is None else min(min_clearance, float(np.min(shaped)))
+        hit = np.flatnonzero(~(shaped > 0))
+        if hit.size and (contact_at is None or t[hit[0]] < contact_at):
+            contact_at = float(t[hit[0]])
     bad = np.flatnonzero(~(margin > 0))
     return {"p": p, "h": h, "entered": entered, "visited": min(len(visited_at), h), "path_length": path_length(x),
             "min_margin": float(np.min(margin)), "min_clearance": min_clearance, "contact_at": contact_at,

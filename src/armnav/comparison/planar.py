@@ -44,7 +44,8 @@ from ..support import checks
 from ..support.errors import ScenarioError
 from .geometry import crossing
 
-METHODS = ("rrt-connect", "kpiece1", "lbcs")
+METHODS = ("rrt-connect", "kpiece1", "lbcs", "cbf-qp", "potential-field")
+SCENARIO_METHODS = ("lbcs", "cbf-qp", "potential-field")   # run on the problem as a scenario
 OUTPUTS = ("compare.json", "compare.csv")
 GOAL_STATES = 4            # IK goal samples per run handed to the planners
 RESOLUTION = 0.001         # the demo's setStateValidityCheckingResolution
@@ -302,6 +303,19 @@ def lbcs_scenario(pb, t_final: float = 200.0):
     return turned, sc, TERMS + tuple(extra)
 
 
+def _stepped(name, sc, turned, budget_s):
+    """The comparison's context of the problem as a scenario, the arm's geometry with the
+    problem's shapes (:class:`armnav.comparison.geometry.Shapes`: the same rules as OMPL's,
+    their distances for the barriers and the repulsion), and the method."""
+    from .geometry import Shapes
+    from .harness import METHODS as SCENARIO, prepare
+    ctx, _, _ = prepare(sc, poses=1, methods=[name], budget_s=budget_s)
+    ctx.arms[0].arm.shapes = Shapes(turned.polygons, turned.segments, turned.bounds, turned.self_collision, 0.0)
+    method = SCENARIO[name]
+    method.setup(ctx)
+    return ctx, method
+
+
 def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 0, methods=None,
                     budget_s: float = DEFAULT_BUDGET_S, progress=None) -> PlanarComparison:
     """Every method ``runs`` times on OMPL's problem ``name`` with n links (see the module)."""
@@ -316,9 +330,10 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
         if m not in METHODS:
             raise ScenarioError(f"`methods` has unknown method {m!r} for OMPL's problems (known: {', '.join(METHODS)})")
     if methods is None and pb.goal_angles is not None:
-        names.remove("lbcs")
-    if "lbcs" in names:
+        names = [m for m in names if m not in SCENARIO_METHODS]
+    if any(m in SCENARIO_METHODS for m in names):
         turned, sc, terms = lbcs_scenario(pb)
+        judge_world = World(turned)
     world = World(pb)
     if not world.valid(pb.start):
         raise ScenarioError(f"`problem` {name} with n = {n}: its start is not valid by OMPL's rules")
@@ -328,7 +343,8 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
         if m == "lbcs":
             from ..run.driver import simulate
             simulate(sc, terms=terms, t_final=1.0)            # compiles this term set
-            judge_world = World(turned)
+        elif m in SCENARIO_METHODS:
+            ctx, method = _stepped(m, sc, turned, budget_s)
         else:
             from .rrt import seed_ompl
             seed_ompl(seed)
@@ -345,6 +361,14 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
                 if res.status != "reached":
                     ok, why = False, f"{res.status}: {res.message}"
                 length = _end_effector_length(judge_world, q)
+            elif m in SCENARIO_METHODS:
+                ctx.row_seed = (seed, r)
+                out = method.run(ctx, np.array(turned.start, float), began + budget_s)
+                compute = time.perf_counter() - began
+                ok, why = judge_path(judge_world, out.q)
+                if out.failure:
+                    ok, why = False, out.failure
+                length = _end_effector_length(judge_world, out.q)
             else:
                 q, why = run_planner(world, m, rng, began + budget_s)
                 compute = time.perf_counter() - began

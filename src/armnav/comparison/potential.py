@@ -55,6 +55,12 @@ def _arm_field(ac, phi, pts, p, eta, eta_q, k_att, rho0):
         for i, k in zip(*np.nonzero(rho < rho0)):
             push = eta * (1.0 / rho[i, k] - 1.0 / rho0) / rho[i, k] ** 2
             v += push * (arm.point_jacobian(pts, i, q[i, k]).T @ (e[i, k] / d[i, k]))
+    if arm.shapes is not None:   # issue 26's shapes: every pair of MATH.md section 12, rho = d - R
+        d, r, g = arm.shapes.pairs(arm, pts)
+        rho = d - r
+        near = rho < rho0
+        if np.any(near):
+            v += (eta * (1.0 / rho[near] - 1.0 / rho0) / rho[near] ** 2) @ g[near]
     unit = arm.unit   # a prismatic joint's distance to its limit on the angles' scale
     for s, sign in ((phi - lo, 1.0), (hi - phi, -1.0)):
         s = s / unit
