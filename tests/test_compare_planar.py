@@ -104,8 +104,6 @@ def test_problem_options_are_refused_in_one_line(capsys):
     from armnav.cli.commands import main
     assert main(["compare", "--problem", "horn", "--poses-from", "x.csv"]) == 2
     assert "`--problem` horn: --poses-from applies to a scenario's comparison" in capsys.readouterr().err
-    with pytest.raises(armnav.ScenarioError, match=r"^`methods`: lbcs on horn needs joint 1 through pi"):
-        compare_problem("horn", 10, methods=["lbcs"])
     with pytest.raises(armnav.ScenarioError, match=r"^`methods` has unknown method 'astar'"):
         compare_problem("corridor", 10, methods="astar")
     with pytest.raises(armnav.ScenarioError, match=r"^`n` must be >= 3 for OMPL's constricted"):
@@ -117,10 +115,11 @@ def test_the_baselines_shapes_are_ompls_rules_with_exact_gradients(name):
     """comparison.geometry.Shapes (what cbf-qp and potential-field keep, and the judge of scenario
     comparisons checks) against the independent checker, and its pair gradients against central
     differences."""
-    from armnav.comparison.geometry import Arm, Shapes
-    turned, sc, _ = planar.lbcs_scenario(problem(name, 10))
-    shapes = Shapes(turned.polygons, turned.segments, turned.bounds, True, 0.0)
-    arm = Arm(sc, shapes=shapes)
+    from armnav.comparison.geometry import Arm
+    turned = problem(name, 10)
+    sc = planar.lbcs_scenario(turned)       # the problem as a scenario file (issue 26's keys)
+    arm = Arm(sc)
+    shapes = arm.shapes
     rng = np.random.default_rng(2)
     verdicts = []
     for k in range(300):

@@ -287,17 +287,12 @@ class Shapes:
     @classmethod
     def of(cls, scenario) -> "Shapes | None":
         """The scenario's shapes (issue 26's keys: ``polygons``, ``walls``, ``workspace``,
-        ``arm.self_collision``, ``arm.link_radius``), None without any. Until the keys are on
-        every Scenario (branch ``keys``), a scenario without the attributes has none."""
-        polys = getattr(scenario, "polygons", ())
-        walls = getattr(scenario, "walls", ())
-        ws = getattr(scenario, "workspace", None)
-        own = bool(getattr(scenario.arm, "self_collision", False))
-        if not (polys or walls or ws is not None or own):
+        ``arm.self_collision``, ``arm.link_radius``), None without any."""
+        polys, walls, ws, arm = scenario.polygons, scenario.walls, scenario.workspace, scenario.arm
+        if not (polys or walls or ws is not None or arm.self_collision):
             return None
-        return cls([p.vertices for p in polys], [w.segment for w in walls], None if ws is None else ws.bounds, own,
-                   float(getattr(scenario.arm, "link_radius", 0.0)), [p.safety for p in polys],
-                   [w.safety for w in walls])
+        return cls([p.vertices for p in polys], [w.segment for w in walls], None if ws is None else ws.bounds,
+                   arm.self_collision, arm.link_radius, [p.safety for p in polys], [w.safety for w in walls])
 
     def _self_pairs(self, n):
         """(point index k, link index j): an end of a link not next to link j (section 12)."""

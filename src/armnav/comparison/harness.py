@@ -21,7 +21,7 @@ from ..support import checks
 from ..support.errors import OrderingWarning, ScenarioError
 from ..support.text import short
 from . import cbf_qp, judge, lbcs, potential, rrt
-from .method import Method, Run, scenario_arms
+from .method import Method, Run
 
 METHODS: dict[str, Method] = {m.name: m for m in (lbcs.LBCS, lbcs.LBCS_PLAN, rrt.METHOD, cbf_qp.METHOD, potential.METHOD)}
 DEFAULT_POSES = 20
@@ -155,14 +155,14 @@ def _speed_limited(sc, limit, length_limit, sim):
     def own(arm):
         lim = _with_length_speeds(arm, limit, length_limit)
         return arm.replace(control=replace(arm.control, max_joint_speed=lim, max_length_speed=None))
-    arms = scenario_arms(sc)
+    arms = sc.arms
     if len(arms) == 1:
         return own(sc).replace(simulation=sim)
     return sc.replace(simulation=sim, arms=tuple(own(a) for a in arms))
 
 
 def _timed(sc, timing):
-    arms = scenario_arms(sc)
+    arms = sc.arms
     if len(arms) == 1:
         return sc.replace(control=replace(sc.control, timing=timing))
     return sc.replace(arms=tuple(a.replace(control=replace(a.control, timing=timing)) for a in arms))
@@ -173,7 +173,7 @@ def _draw(sc, count, seed):
     (:func:`armnav.scenario.sampling.random_poses` for one arm; of several arms every arm's pose
     drawn together by the sweep's draw, arms apart at the start)."""
     from ..scenario.sampling import random_poses
-    arms = scenario_arms(sc)
+    arms = sc.arms
     if len(arms) == 1:
         return random_poses(sc, count, seed)
     from ..scenario.sampling import DEFAULT_INSET, SweepSpec, iter_draws
@@ -196,9 +196,9 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     from ..scenario.schema import Scenario
     from ..run.driver import _stall_speed, check
     from .geometry import Arms
-    if not isinstance(scenario, (Scenario, ArmsScenario)):
+    if not isinstance(scenario, (Scenario, ArmsScenario)):   # a type check of the argument, not of K
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
-    arms = scenario_arms(scenario)
+    arms = scenario.arms
     if len(arms) == 1:
         scenario = arms[0]      # K = 1: the arm's own scenario, the same rows
     from ..core.clearance import require_static
@@ -253,7 +253,7 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     check(own)
     from ..studies.reachability import require_reachable
     parts = []
-    for a, arm_sc in enumerate(scenario_arms(sc)):
+    for a, arm_sc in enumerate(sc.arms):
         try:
             require_reachable(arm_sc)   # a disk the joint limits keep out of reach: an input error, every method
         except ScenarioError as exc:

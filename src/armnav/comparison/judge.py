@@ -123,12 +123,7 @@ def replay(ctx, run) -> dict:
             "failure": why or ""}
 
 
-def records(result, n_arms: int) -> list:
-    """The one-arm records of a run: the Result itself for one arm, ``.arms`` of several."""
-    return list(result.arms) if n_arms > 1 else [result]
-
-
-def from_result(result, n_arms: int = 1) -> dict:
+def from_result(result) -> dict:
     """The same facts of an LbCS run, from its :class:`armnav.Result` (what ``armnav run``
     reports); of several arms (the composite's result), the path length summed over the arms and
     the clearance the smaller of the obstacles' and the arms' (d - r_a - r_b)."""
@@ -136,13 +131,13 @@ def from_result(result, n_arms: int = 1) -> dict:
     t_end = float(result.t[-1])
     times = np.union1d(result.t, np.linspace(0.0, t_end, 4001))
     length, clear, visited = 0.0, [], 0
-    for r in records(result, n_arms):
+    for r in result.arms:            # one record per arm (a one-arm Result is its own)
         x = r.scenario.arm.chain.positions(r.at(times))[:, -1]   # any joint types (MATH.md section 10)
         length += path_length(x)
         if r.min_clearance is not None:
             clear.append(r.min_clearance)
         visited += min(len(r.switch_times), len(r.scenario.landmarks))
-    if n_arms > 1:
+    if result.n_arms > 1:
         clear.append(float(result.min_arm_clearance))
     why = ""
     if not reached:

@@ -12,7 +12,7 @@ with the run's budget as its search budget, then the planned run; its row is the
 from __future__ import annotations
 
 from . import judge
-from .method import Method, scenario_arms
+from .method import Method
 
 
 def pose_values(scenario, q) -> dict:
@@ -20,8 +20,8 @@ def pose_values(scenario, q) -> dict:
     into ``scenario`` (:func:`armnav.scenario.sampling.with_values`): ``phi_i`` / ``l_i`` of one
     arm, ``arm<a>_phi_i`` of several."""
     from ..scenario.sampling import arm_prefix, pose_values as one
-    arms = scenario_arms(scenario)
-    if len(arms) == 1 and arms[0] is scenario:
+    arms = scenario.arms
+    if scenario.n_arms == 1:        # the harness runs a one-arm [[arms]] file as its arm's scenario
         return one(q, scenario)
     values, at = {}, 0
     for a, sc in enumerate(arms):
@@ -61,7 +61,7 @@ def _judge_plan(ctx, planned):
     return facts
 
 
-LBCS = Method("lbcs", _warm, _run_lbcs, judge=lambda ctx, result: judge.from_result(result, ctx.n_arms),
+LBCS = Method("lbcs", _warm, _run_lbcs, judge=lambda ctx, result: judge.from_result(result),
               settings={"scenario": "as given (its [control] parameters), at the common speed limit",
                         "timing": "the scenario's [control] timing, else \"limit\" (the same path, the fastest "
                                   "joint at the limit)", "integrator": "[simulation] method",

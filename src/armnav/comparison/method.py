@@ -52,9 +52,3 @@ class Method:
     settings: dict = field(default_factory=dict)
     arms: str = "any"       # "one": the method takes one arm only (a one-line error for K >= 2)
 
-
-def scenario_arms(scenario) -> tuple:
-    """The one-arm scenarios of a scenario: itself, or the arms of a several-arm one (the one
-    place the comparison asks; ``scenario.arms`` once every scenario answers it)."""
-    from ..scenario.arms import ArmsScenario
-    return tuple(scenario.arms) if isinstance(scenario, ArmsScenario) else (scenario,)

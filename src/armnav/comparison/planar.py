@@ -14,17 +14,20 @@ against OMPL's own planners, with OMPL's validity rules (issue 26).
   spread is narrower than the demo's, :func:`goal_samples` says why),
   handed to the planners as ``GoalStates`` (``GOAL_STATES`` of them, drawn within the run's
   budget, their time counted). The horn's goal is OMPL's joint state (pi - 0.001, 0, .., 0).
-- ``lbcs``: :func:`armnav.simulate` on the problem as a scenario (:func:`lbcs_scenario`: the
-  geometric terms of MATH.md section 12 through the term seam, the world turned by +90 degrees
-  about the base so the paper's joint-1 range (theta, pi - theta) holds OMPL's straight start, a
-  target disk of radius 1e-3 at the goal). The horn folds joint 1 through pi, wider than any
-  range (theta, pi - theta): it needs ``angle_limits`` (issue 26's keys), so ``lbcs`` is refused
-  on it in one line until those land.
+- ``lbcs``: :func:`armnav.simulate` on the problem as a scenario file states it
+  (:func:`lbcs_scenario`: issue 26's keys, ``angle_limits`` [-pi, pi], ``self_collision``, the
+  polygons, walls and box; MATH.md section 12's terms), the target a disk of radius 1e-3 at
+  the goal point. ``cbf-qp`` and ``potential-field``: :mod:`armnav.comparison`'s baselines on that
+  scenario, with the same shapes as constraints and repulsion
+  (:class:`armnav.comparison.geometry.Shapes`).
 
 One success definition for every method: the path, sampled (a planner's at 0.01 rad per joint
 between its waypoints, a run's at its output times), is valid at every sample by :class:`World`
-and ends with the end effector within the goal tolerance (of horn: the joint state within it).
-Compute time is wall-clock per run after set-up; path length is the end effector's in the plane.
+and ends with the end effector within the goal tolerance (of horn, for OMPL's planners: the joint
+state within it, OMPL's goal; the task-space methods have its end effector point as their target).
+Compute time is wall-clock per run after set-up; path length is the end effector's in the plane. OMPL's
+planners run ``runs`` times (seeded once per process); the deterministic methods repeat exactly
+and run REPEATS times, for the median of their compute time.
 
 OMPL's validity rules (``PlanarManipulatorStateValidityChecker.h``, ``KinematicChain.h``): every
 joint P_1..P_n strictly inside the box, no joint inside a polygon, no link crossing a polygon's
@@ -46,6 +49,7 @@ from .geometry import crossing
 
 METHODS = ("rrt-connect", "kpiece1", "lbcs", "cbf-qp", "potential-field")
 SCENARIO_METHODS = ("lbcs", "cbf-qp", "potential-field")   # run on the problem as a scenario
+REPEATS = 3                # runs of a deterministic method (they repeat exactly): the compute time's median
 OUTPUTS = ("compare.json", "compare.csv")
 GOAL_STATES = 4            # IK goal samples per run handed to the planners
 RESOLUTION = 0.001         # the demo's setStateValidityCheckingResolution
@@ -168,7 +172,8 @@ class PlanarComparison:
         return buf.getvalue()
 
     def table(self) -> str:
-        lines = [f"{self.problem}, n = {self.n}: {self.settings['runs']} runs, {self.settings['budget_s']:g} s each",
+        lines = [f"{self.problem}, n = {self.n}: {self.settings['runs']} runs of OMPL's planners ({REPEATS} of the "
+                 f"deterministic methods), {self.settings['budget_s']:g} s each",
                  "", "| method | solved | median compute [s] | median path length |", "| --- | --- | --- | --- |"]
         for name, s in self.methods.items():
             med = "-" if s["median_path_length"] is None else f"{s['median_path_length']:.3g}"
@@ -190,12 +195,17 @@ def sampled(waypoints) -> np.ndarray:
     return np.array(out)
 
 
-def judge_path(world, q) -> tuple[bool, str]:
-    """Valid at every sample and at the goal at the end: (reached, failure)."""
+def judge_path(world, q, task_space: bool = False) -> tuple[bool, str]:
+    """Valid at every sample and at the goal at the end (``task_space``: the end effector within
+    the tolerance of the goal point, whatever the goal's joint state): (reached, failure)."""
     for k, row in enumerate(q):
         if not world.valid(row):
             return False, f"invalid state at sample {k} of {len(q)} (OMPL's rules)"
-    if not world.at_goal(q[-1]):
+    tip = world.end_effector(q[-1]) if task_space else None
+    goal = world.pb.goal if world.pb.goal_angles is None else world.end_effector(world.pb.goal_angles)
+    if task_space and not np.hypot(*(tip - goal)) <= world.pb.goal_tolerance:
+        return False, "not at the goal at the end"
+    if not task_space and not world.at_goal(q[-1]):
         return False, "not at the goal at the end"
     return True, ""
 
@@ -261,56 +271,32 @@ def run_planner(world, planner: str, rng, deadline):
 
 
 def lbcs_scenario(pb, t_final: float = 200.0):
-    """The problem as armnav runs it: (turned problem, Scenario, terms). The world turned by +90
-    degrees about the base (so joint 1's range (theta, pi - theta) holds the straight start), the
-    target a disk of the goal tolerance at the goal, the box, polygons, walls and own links as
-    the terms of MATH.md section 12 with a range of 2/n (the joints' spacing), beta 1e-4."""
-    from ..scenario.ompl_problems import PlanarProblem
-    from ..scenario.schema import Arm, Control, Landmark, Scenario, Simulation
-    from ..terms import TERMS, Term, polygons, self_collision, walls, workspace
-    if pb.goal_angles is not None:
-        raise ScenarioError(f"`methods`: lbcs on {pb.name} needs joint 1 through pi (the horn folds it from 0 to "
-                            f"pi - 0.001), wider than the paper's range (theta, pi - theta); it waits for issue 26's "
-                            f"`arm.angle_limits` (leave lbcs out)")
-    rot = np.array([[0.0, -1.0], [1.0, 0.0]])
-
-    def f(p):
-        return (np.asarray(p, float) - pb.base) @ rot.T + pb.base
-    start = pb.start.copy()
-    start[0] += math.pi / 2
-    bounds = None if pb.bounds is None else np.sort(f(np.asarray(pb.bounds, float).T), axis=0).T
-    turned = PlanarProblem(name=pb.name, n=pb.n, base=pb.base, lengths=pb.lengths, start=start,
-                           angle_limits=pb.angle_limits, goal=f(pb.goal), goal_tolerance=pb.goal_tolerance,
-                           polygons=tuple(f(v) for v in pb.polygons),
-                           segments=f(np.asarray(pb.segments, float).reshape(-1, 2)).reshape(-1, 2, 2),
-                           bounds=bounds, self_collision=pb.self_collision, source=pb.source)
-    sc = Scenario(arm=Arm(base=tuple(pb.base), lengths=tuple(pb.lengths), initial_angles=tuple(start),
-                          link1_limit=0.05, joint_max=3.1),
-                  landmarks=(), target=Landmark(tuple(turned.goal), pb.goal_tolerance, 0.5),
-                  control=Control(xi=1.0, gain=0.5, tau=1e-6, switching="reach"),
-                  simulation=Simulation(t_final=t_final))
-    rho, beta = 2.0 / pb.n, 1e-4
-    extra = []
-    if turned.polygons:
-        extra.append(Term.with_params("polygons", polygons, polygons.pack(turned.polygons, beta=beta, rho=rho)))
-    if len(turned.segments):
-        extra.append(Term.with_params("walls", walls, walls.pack(list(turned.segments), beta=beta, rho=rho)))
-    if turned.bounds is not None:
-        extra.append(Term.with_params("workspace", workspace, workspace.pack(turned.bounds.tolist(), beta=beta,
-                                                                             rho=rho)))
-    if turned.self_collision:
-        extra.append(Term.with_params("self", self_collision, self_collision.pack(pb.n, beta=beta, rho=rho)))
-    return turned, sc, TERMS + tuple(extra)
+    """The problem as a scenario file says it (issue 26's keys): the chain with ``angle_limits``
+    [-pi, pi] per joint and ``self_collision``, the polygons and walls as ``[[obstacles]]``, the
+    box as ``[workspace] bounds``, the target a disk of the goal tolerance at the goal point (of
+    horn: the goal state's end effector), barrier weights 1e-4 (the polygons' scale: a gap of
+    ~0.1), the geometric terms' default range. -> Scenario."""
+    from ..scenario.schema import Arm, Control, Landmark, Polygon, Scenario, Simulation, Wall, Workspace
+    beta = 1e-4
+    limits = tuple((-math.pi, math.pi) for _ in range(pb.n))
+    arm = Arm(base=tuple(map(float, pb.base)), lengths=tuple(map(float, pb.lengths)),
+              initial_angles=tuple(map(float, pb.start)), angle_limits=limits, self_collision=pb.self_collision)
+    goal = pb.goal if pb.goal_angles is None else World(pb).end_effector(pb.goal_angles)
+    return Scenario(arm=arm, landmarks=(), target=Landmark(tuple(map(float, goal)), pb.goal_tolerance, 0.5),
+                    control=Control(xi=1.0, gain=0.5, tau=1e-6, switching="reach"),
+                    simulation=Simulation(t_final=t_final),
+                    polygons=tuple(Polygon(tuple(map(tuple, v.tolist())), beta=beta) for v in pb.polygons),
+                    walls=tuple(Wall(tuple(map(tuple, w.tolist())), beta=beta) for w in pb.segments),
+                    workspace=None if pb.bounds is None else Workspace(tuple(map(tuple, pb.bounds.tolist())),
+                                                                         beta=beta))
 
 
-def _stepped(name, sc, turned, budget_s):
-    """The comparison's context of the problem as a scenario, the arm's geometry with the
-    problem's shapes (:class:`armnav.comparison.geometry.Shapes`: the same rules as OMPL's,
+def _stepped(name, sc, budget_s):
+    """The comparison's context of the problem as a scenario (its arm's geometry has the
+    problem's shapes: :class:`armnav.comparison.geometry.Shapes`, the same rules as OMPL's,
     their distances for the barriers and the repulsion), and the method."""
-    from .geometry import Shapes
     from .harness import METHODS as SCENARIO, prepare
     ctx, _, _ = prepare(sc, poses=1, methods=[name], budget_s=budget_s)
-    ctx.arms[0].arm.shapes = Shapes(turned.polygons, turned.segments, turned.bounds, turned.self_collision, 0.0)
     method = SCENARIO[name]
     method.setup(ctx)
     return ctx, method
@@ -329,11 +315,8 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
     for m in names:
         if m not in METHODS:
             raise ScenarioError(f"`methods` has unknown method {m!r} for OMPL's problems (known: {', '.join(METHODS)})")
-    if methods is None and pb.goal_angles is not None:
-        names = [m for m in names if m not in SCENARIO_METHODS]
     if any(m in SCENARIO_METHODS for m in names):
-        turned, sc, terms = lbcs_scenario(pb)
-        judge_world = World(turned)
+        sc = lbcs_scenario(pb)
     world = World(pb)
     if not world.valid(pb.start):
         raise ScenarioError(f"`problem` {name} with n = {n}: its start is not valid by OMPL's rules")
@@ -342,33 +325,33 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
         began = time.perf_counter()
         if m == "lbcs":
             from ..run.driver import simulate
-            simulate(sc, terms=terms, t_final=1.0)            # compiles this term set
+            simulate(sc, t_final=1.0)            # compiles (once per installation) or loads the kernel
         elif m in SCENARIO_METHODS:
-            ctx, method = _stepped(m, sc, turned, budget_s)
+            ctx, method = _stepped(m, sc, budget_s)
         else:
             from .rrt import seed_ompl
             seed_ompl(seed)
         setup_s = time.perf_counter() - began
         mine = []
-        for r in range(runs):
+        for r in range(min(runs, REPEATS) if m in SCENARIO_METHODS else runs):
             rng = np.random.default_rng((seed, r))
             began = time.perf_counter()
             if m == "lbcs":
-                res = simulate(sc, terms=terms, max_wall_s=budget_s)
+                res = simulate(sc, max_wall_s=budget_s)
                 compute = time.perf_counter() - began
                 q = res.angles
-                ok, why = judge_path(judge_world, q)
+                ok, why = judge_path(world, q, task_space=True)
                 if res.status != "reached":
                     ok, why = False, f"{res.status}: {res.message}"
-                length = _end_effector_length(judge_world, q)
+                length = _end_effector_length(world, q)
             elif m in SCENARIO_METHODS:
                 ctx.row_seed = (seed, r)
-                out = method.run(ctx, np.array(turned.start, float), began + budget_s)
+                out = method.run(ctx, np.array(pb.start, float), began + budget_s)
                 compute = time.perf_counter() - began
-                ok, why = judge_path(judge_world, out.q)
+                ok, why = judge_path(world, out.q, task_space=True)
                 if out.failure:
                     ok, why = False, out.failure
-                length = _end_effector_length(judge_world, out.q)
+                length = _end_effector_length(world, out.q)
             else:
                 q, why = run_planner(world, m, rng, began + budget_s)
                 compute = time.perf_counter() - began
@@ -383,7 +366,7 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
             if progress is not None:
                 progress(m, r, row)
         solved = [x for x in mine if x.reached]
-        summaries[m] = {"runs": runs, "solved": len(solved), "success_rate": len(solved) / runs,
+        summaries[m] = {"runs": len(mine), "solved": len(solved), "success_rate": len(solved) / len(mine),
                         "median_compute_s": float(np.median([x.compute_s for x in mine])),
                         "median_path_length": float(np.median([x.path_length for x in solved])) if solved else None,
                         "setup_s": setup_s, "failures": sorted({x.failure for x in mine if x.failure})}
