@@ -17,6 +17,7 @@ from armnav.scenario.ompl_problems import problem
 
 def _intersect(a, b, c, d) -> bool:
     """Open segments (a, b) and (c, d) meet: a + s (b - a) = c + t (d - c), 0 < s, t < 1."""
+    a, b, c, d = (np.asarray(x, float) for x in (a, b, c, d))
     m = np.array([b - a, c - d]).T
     if abs(np.linalg.det(m)) < 1e-15:
         return False
@@ -149,3 +150,45 @@ def test_without_the_shapes_constraints_the_cbf_qp_breaks_the_rules(monkeypatch)
     monkeypatch.setattr(geometry.Shapes, "pairs", lambda self, arm, pts: (np.zeros(0), np.zeros(0), np.zeros((0, 10))))
     (row,) = compare_problem("corridor", 10, runs=1, methods="cbf-qp", budget_s=8.0).rows
     assert row.failure.startswith("invalid state"), row.failure
+
+
+def _with_polygon():
+    """test_compare's small arm with a square over the swing from the landmark to the target."""
+    import warnings
+    d = {"arm": {"base": [0.0, 0.0], "lengths": [1.0, 1.0, 1.0], "initial_angles": [1.2, -0.6, -0.6],
+                 "link1_limit": 0.3, "joint_max": 2.6},
+         "landmarks": [{"center": [1.5, 1.5], "radius": 0.25, "eta": 0.05}],
+         "target": {"center": [-1.2, 1.9], "radius": 0.25, "eta": 0.06},
+         "control": {"xi": 0.001, "gain": 50.0, "tau": 1e-5, "max_joint_speed": 1.0},
+         "simulation": {"t_final": 30.0},
+         "obstacles": [{"polygon": [[0.1, 2.55], [0.5, 2.55], [0.5, 2.95], [0.1, 2.95]], "beta": 0.01}]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", armnav.OrderingWarning)
+        return armnav.from_dict(d)
+
+
+@pytest.mark.parametrize("method", ["rrt-connect", "cbf-qp", "potential-field"])
+def test_a_scenarios_polygon_is_kept_by_every_baseline(method, tmp_path):
+    from armnav.comparison import compare
+    sc = _with_polygon()
+    c = compare(sc, methods=[method], poses=2, seed=0, budget_s=10.0)
+    for row in c.rows:
+        assert row.min_clearance is not None and "contact" not in row.failure
+        if row.reached:
+            assert row.min_clearance > 0
+
+
+def test_the_judge_sees_a_link_across_a_polygon():
+    from armnav.comparison.harness import prepare
+    from armnav.comparison.judge import replay
+    from armnav.comparison.method import Run
+    ctx, _, _ = prepare(_with_polygon(), poses=1, methods=["cbf-qp"])
+    start = np.array([1.2, -0.6, -0.6])
+    through = np.array([1.3, 0.3, -0.03])       # link 2 ends at (0.24, 1.96): link 3 heads up through the square
+    pts = ctx.geometry.arms[0].points(through)
+    assert any(_intersect(a, b, c, d) for a, b in zip(pts[:-1], pts[1:])
+               for c, d in [((0.1, 2.55), (0.5, 2.55)), ((0.5, 2.55), (0.5, 2.95))])   # independently
+    facts = replay(ctx, Run(np.array([0.0, 1.0]), np.array([start, through])))
+    assert facts["failure"].startswith("contact: a link touched a polygon, a wall, the box's side or another of its "
+                                       "links at t = 1")
+    assert facts["min_clearance"] <= 0

@@ -75,11 +75,12 @@ def _arm_facts(ac, switching, t, phi) -> dict:
         shaped = np.array([ac.arm.shapes.clearance(row) for row in pts])
         min_clearance = float(np.min(shaped)) if min_clearance is None else min(min_clearance, float(np.min(shaped)))
         hit = np.flatnonzero(~(shaped > 0))
-        if hit.size and (contact_at is None or t[hit[0]] < contact_at):
-            contact_at = float(t[hit[0]])
+        shape_at = float(t[hit[0]]) if hit.size else None
+    else:
+        shape_at = None
     bad = np.flatnonzero(~(margin > 0))
     return {"p": p, "h": h, "entered": entered, "visited": min(len(visited_at), h), "path_length": path_length(x),
-            "min_margin": float(np.min(margin)), "min_clearance": min_clearance, "contact_at": contact_at,
+            "min_margin": float(np.min(margin)), "min_clearance": min_clearance, "contact_at": contact_at, "shape_at": shape_at,
             "limit_at": float(t[bad[0]]) if bad.size else None,
             "inside": p == h + 1 and target_gap(model, x[-1]) <= 0, "t_end": float(t[-1])}
 
@@ -101,6 +102,9 @@ def replay(ctx, run) -> dict:
     for f, w in zip(per, of):
         if why is None and f["contact_at"] is not None:
             why = f"contact: a link{w} entered an obstacle's safety disk at t = {f['contact_at']:.4g}"
+        if why is None and f["shape_at"] is not None:
+            why = (f"contact: a link{w} touched a polygon, a wall, the box's side or another of its links at "
+                   f"t = {f['shape_at']:.4g}")
     gaps = arm_gaps_many(geo, run.q) if several else np.full(len(t), np.inf)
     if why is None and several:
         hit = np.flatnonzero(~(gaps > 0))
