@@ -241,8 +241,9 @@ def _compare_problem(args) -> int:
     """`armnav compare --problem NAME --n N`: OMPL's planar problem (comparison/planar.py)."""
     from ..comparison.planar import OUTPUTS, compare_problem, write
     from ..present.output_folders import check_folder
-    given = [("SCENARIO.toml" if k == "scenario" else f"--{k.replace('_', '-')}") for k in ("scenario", "pose", "poses_from", "t_final", "max_joint_speed",
-                                                 "timing") if getattr(args, k, None) is not None]
+    scenario_only = ("scenario", "pose", "poses_from", "t_final", "max_joint_speed", "timing")
+    given = [("SCENARIO.toml" if k == "scenario" else f"--{k.replace('_', '-')}") for k in scenario_only
+             if getattr(args, k, None) is not None]
     if given:
         raise ScenarioError(f"`--problem` {args.problem}: {given[0]} applies to a scenario's comparison, not to OMPL's "
                             f"problems (their options: --n, --runs, --seed, --methods, --budget-s, --out)")

@@ -23,7 +23,8 @@ from ..support.text import short
 from . import cbf_qp, judge, lbcs, potential, rrt
 from .method import Method, Run
 
-METHODS: dict[str, Method] = {m.name: m for m in (lbcs.LBCS, lbcs.LBCS_PLAN, rrt.METHOD, cbf_qp.METHOD, potential.METHOD)}
+METHODS: dict[str, Method] = {m.name: m for m in (lbcs.LBCS, lbcs.LBCS_PLAN, rrt.METHOD, cbf_qp.METHOD,
+                                                  potential.METHOD)}
 DEFAULT_POSES = 20
 DEFAULT_BUDGET_S = 10.0     # wall-clock seconds per run, every method
 DEFAULT_DT = 0.01           # the control period of the stepped baselines and the replay

@@ -80,7 +80,8 @@ def _arm_facts(ac, switching, t, phi) -> dict:
         shape_at = None
     bad = np.flatnonzero(~(margin > 0))
     return {"p": p, "h": h, "entered": entered, "visited": min(len(visited_at), h), "path_length": path_length(x),
-            "min_margin": float(np.min(margin)), "min_clearance": min_clearance, "contact_at": contact_at, "shape_at": shape_at,
+            "min_margin": float(np.min(margin)), "min_clearance": min_clearance, "contact_at": contact_at,
+            "shape_at": shape_at,
             "limit_at": float(t[bad[0]]) if bad.size else None,
             "inside": p == h + 1 and target_gap(model, x[-1]) <= 0, "t_end": float(t[-1])}
 

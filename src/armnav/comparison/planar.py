@@ -106,7 +106,8 @@ class World:
                 return False
         for v in self.polys:                     # inside a convex polygon: left of every edge (either orientation)
             u = np.roll(v, -1, axis=0) - v
-            side = u[None, :, 0] * (joints[:, None, 1] - v[None, :, 1]) - u[None, :, 1] * (joints[:, None, 0] - v[None, :, 0])
+            side = (u[None, :, 0] * (joints[:, None, 1] - v[None, :, 1])
+                    - u[None, :, 1] * (joints[:, None, 0] - v[None, :, 0]))
             if np.any(np.all(side > 0, axis=1) | np.all(side < 0, axis=1)):
                 return False
         a, b = pts[:-1], pts[1:]

@@ -13,8 +13,9 @@ Danskin, the closest point held fixed on its link), s_j a joint's distance to it
 prismatic joint's in units of its stroke / pi, :func:`armnav.scenario.schema.state_scale`). The
 gradients map through the transposed Jacobians (eq. 2's levers), as Khatib's forces do. The
 scenario's switching rule picks c_p; :mod:`.stepping` integrates. Defaults (scaled by the
-arm's length L, the longest arm's with several): k_att = 50 / L^2 per unit time, rho_0 = 0.1 L, eta such that at rho = rho_0 / 4
-the push matches the pull of a goal L / 2 away; s_0 = 0.2 rad and eta_q likewise.
+arm's length L, the longest arm's with several): k_att = 50 / L^2 per unit time, rho_0 = 0.1 L,
+eta such that at rho = rho_0 / 4 the push matches the pull of a goal L / 2 away; s_0 = 0.2 rad
+and eta_q likewise.
 """
 
 from __future__ import annotations

@@ -140,7 +140,8 @@ def plan_path(ctx, phi0, deadline, rng):
         ss.setGoal(goal)
         left = deadline - time.perf_counter()
         if left <= 0 or not ss.solve(left) or not ss.haveExactSolutionPath():
-            return np.array(waypoints), f"planner out of time: no path to {what} within the budget of {ctx.budget_s:g} s"
+            return np.array(waypoints), (f"planner out of time: no path to {what} within the budget of "
+                                         f"{ctx.budget_s:g} s")
         ss.simplifySolution(max(1e-3, min(1.0, deadline - time.perf_counter())))
         path = ss.getSolutionPath()
         n = geo.n

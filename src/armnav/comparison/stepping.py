@@ -1,10 +1,11 @@
 """The step control shared by the velocity-level baselines (``cbf-qp``, ``potential-field``).
 
 A controller is a function ``command(q, modes, points) -> v`` (the compound joint velocities
-of every arm, each toward its active disk) that may raise :class:`Failed` (e.g. an infeasible QP). The loop holds each command for
-one control period ``dt`` (a zero-order hold, as a real controller at a fixed rate does), scales
-it into the scenario's joint speed limit by one common factor (:mod:`armnav.core.speed_limit`, as
-LbCS does), switches modes by the scenario's rule, and ends
+of every arm, each toward its active disk) that may raise :class:`Failed` (e.g. an infeasible
+QP). The loop holds each command for one control period ``dt`` (a zero-order hold, as a real
+controller at a fixed rate does), scales it into the scenario's joint speed limit by one common
+factor (:mod:`armnav.core.speed_limit`, as LbCS does), switches modes by the scenario's rule (each
+arm by its own), and ends
 
 - at ``t_final``;
 - at rest inside the target disk in the last mode (the end effector slower than the
