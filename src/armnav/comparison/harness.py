@@ -186,8 +186,9 @@ def _draw(sc, count, seed):
 
 
 def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, poses_from=None,
-            t_final=None, budget_s=DEFAULT_BUDGET_S, dt=DEFAULT_DT, max_joint_speed=None):
+            t_final=None, budget_s=DEFAULT_BUDGET_S, dt=DEFAULT_DT, max_joint_speed=None, given=None):
     """Every check before any work; returns (context, method names, [(index, pose)]).
+    ``given``: [(index, pose)] to take instead of a draw (:mod:`.planar`: the problem's own start).
 
     A scenario of several arms ([[arms]]) is compared on the compound state (every arm's joints
     in order); a one-arm ``[[arms]]`` file is that arm's own scenario (MATH.md section 11), so
@@ -271,7 +272,9 @@ def prepare(scenario, *, poses=DEFAULT_POSES, seed=0, methods=None, pose=None, p
     ctx = Context(scenario=sc, arms=tuple(parts), geometry=geometry, t_final=sim.t_final, dt=dt, budget_s=budget_s,
                   vmax=np.concatenate([p.vmax for p in parts]), seed=seed, speed_limit_source=source,
                   lbcs_scenario=own)
-    if poses_from is not None:
+    if given is not None:
+        drawn = [(i, tuple(map(float, q))) for i, q in given]
+    elif poses_from is not None:
         from .report import read_poses
         drawn = read_poses(poses_from, geometry.n)
         keep = _pose_indices(pose, None)

@@ -292,15 +292,12 @@ def lbcs_scenario(pb, t_final: float = 200.0):
                                                                          beta=beta))
 
 
-def _stepped(name, sc, budget_s):
-    """The comparison's context of the problem as a scenario (its arm's geometry has the
-    problem's shapes: :class:`armnav.comparison.geometry.Shapes`, the same rules as OMPL's,
-    their distances for the barriers and the repulsion), and the method."""
-    from .harness import METHODS as SCENARIO, prepare
-    ctx, _, _ = prepare(sc, poses=1, methods=[name], budget_s=budget_s)
-    method = SCENARIO[name]
-    method.setup(ctx)
-    return ctx, method
+def _context(name, sc, budget_s):
+    """The comparison's context of the problem as a scenario, from its own start (its arm's
+    geometry has the problem's shapes: :class:`armnav.comparison.geometry.Shapes`, the same rules
+    as OMPL's, their distances for the barriers and the repulsion)."""
+    from .harness import prepare
+    return prepare(sc, methods=[name], budget_s=budget_s, given=[(0, sc.arm.initial_state)])[0]
 
 
 def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 0, methods=None,
@@ -321,6 +318,8 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
     world = World(pb)
     if not world.valid(pb.start):
         raise ScenarioError(f"`problem` {name} with n = {n}: its start is not valid by OMPL's rules")
+    from .harness import METHODS as STEPPED
+    contexts = {m: _context(m, sc, budget_s) for m in names if m in SCENARIO_METHODS and m != "lbcs"}
     rows, summaries = [], {}
     for m in names:
         began = time.perf_counter()
@@ -328,7 +327,8 @@ def compare_problem(name: str, n: int, *, runs: int = DEFAULT_RUNS, seed: int = 
             from ..run.driver import simulate
             simulate(sc, t_final=1.0)            # compiles (once per installation) or loads the kernel
         elif m in SCENARIO_METHODS:
-            ctx, method = _stepped(m, sc, budget_s)
+            ctx, method = contexts[m], STEPPED[m]
+            method.setup(ctx)
         else:
             from .rrt import seed_ompl
             seed_ompl(seed)
