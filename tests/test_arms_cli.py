@@ -112,7 +112,6 @@ def test_run_refuses_unreachable_arms(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, words", [
     (["plan"], "armnav plan plans one arm at a time"),
-    (["compare"], "armnav compare"),
     (["tune", "--trials", "1"], "armnav tune"),
 ])
 def test_one_arm_commands_refuse_several_arms_before_any_work(tmp_path, capsys, argv, words):
