@@ -5,6 +5,7 @@ file with the keys (examples/corridor.toml) and `armnav sweep` through one."""
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -182,17 +183,21 @@ def test_examples_corridor_runs_and_says_where_it_stops(tmp_path):
     out = tmp_path / "out"
     code = main(["run", str(ROOT / "examples" / "corridor.toml"), "--out", str(out), "--no-plots"])
     summary = json.loads((out / "summary.json").read_text())
-    assert code == 1 and summary["status"] == "stalled"   # a reactive controller short of the narrow goal
+    assert code == 0 and summary["status"] == "reached"   # up the gap to within OMPL's tolerance
     assert summary["clearance_kept"] and summary["domain_kept"] and summary["lyapunov_nonincreasing"]
     x, y = summary["final_end_effector"]
     assert 0.256 < x < 0.625 and y > 0.45   # up in the gap between the blocks
-    assert math.dist((x, y), (0.59375, 0.5)) < 0.1
+    assert math.dist((x, y), (0.59375, 0.5)) < 1e-3
+    # with the small xi of the first version, the floor (eq. 8') holds it 0.065 off the goal
+    sc = armnav.load_scenario(ROOT / "examples" / "corridor.toml")
+    low = armnav.simulate(sc.replace(control=replace(sc.control, xi=0.01)))
+    assert low.status == "stalled" and 0.03 < math.dist(low.final_end_effector, (0.59375, 0.5)) < 0.1
 
 
 def test_examples_corridor_is_ompls_corridor():
     sc = armnav.load_scenario(ROOT / "examples" / "corridor.toml")
     pb = ompl_problems.corridor(10)
-    assert sc == armnav.from_dict(ompl_problems.tables(pb, gain=500.0, t_final=100.0))
+    assert sc == armnav.from_dict(ompl_problems.tables(pb, gain=500.0, xi=1.0, t_final=100.0))
     assert sc.arm.n == 10 and sc.arm.self_collision and len(sc.polygons) == 2 and sc.workspace is not None
 
 
