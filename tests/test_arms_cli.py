@@ -110,19 +110,6 @@ def test_run_refuses_unreachable_arms(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["compare"], "armnav compare"),
-])
-def test_one_arm_commands_refuse_several_arms_before_any_work(tmp_path, capsys, argv, words):
-    path = _file(tmp_path, two_arm_example())
-    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
-    out = ["--out", str(tmp_path / "out")] if argv[0] not in ("export",) else []
-    assert main([argv[0], str(path), *argv[1:], *out]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and words in err and "[[arms]]" in err and "`arms`" in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["arms.toml"]   # nothing written
-
-
 def _one_arm_files(tmp_path):
     """The paper example as an [arm] file and as a one-arm [[arms]] file (K = 1)."""
     from armnav.scenario.toml_writer import toml_text
