@@ -89,7 +89,8 @@ def build(terms, joints=BUILTIN):
 
 def build_composite(terms, joints=BUILTIN):
     """(composite module, kernel module) of several arms (:mod:`armnav.terms.composite`) for a
-    tuple of terms and of joint types: the package's own (disk-cached), else the composite
+    tuple of terms and of joint types: the package's own (disk-cached; for TERMS, and for
+    :data:`~armnav.terms.GEOMETRY_TERMS` ``terms.composite_geometry``), else the composite
     executed afresh over :func:`build`'s composition for them, and the Rodas4 kernel over it
     (not cached on disk: a first call compiles the kernel)."""
     terms, joints = tuple(terms), tuple(joints)
@@ -97,6 +98,11 @@ def build_composite(terms, joints=BUILTIN):
         from . import _rodas_composite
         from ..terms import composite
         return composite, _rodas_composite
+    from ..terms import GEOMETRY_TERMS
+    if terms == GEOMETRY_TERMS and joints == BUILTIN:   # arms among walls, polygons, ...: disk-cached too
+        from . import _rodas_composite_geometry
+        from ..terms import composite_geometry
+        return composite_geometry, _rodas_composite_geometry
     key = ("composite", compiled_key(terms), joints)
     if key not in _BUILT:
         k = sum(1 for key in _BUILT if key is not TERMS)

@@ -17,12 +17,11 @@ import numpy as np
 from ..support.files import write_text
 from ..core.lyapunov import margins_min_many
 from ..core.clearance import distances
-from .outcome import _lyapunov_check, _samples, _step_facts, contact_tolerance, time_drift
+from .outcome import _lyapunov_check, _samples, _step_facts, contact_tolerance, time_drift, world_clearances
 from .result import DenseOutput, Result, _jsonable
 from ..scenario.schema import landmark_label
 from ..support.status import Status, message as _message
 from ..core.switching import disk_gap, target_gap
-from ..terms import composite as _arms
 from .arms_model import point_name as _point_name
 
 LYAPUNOV_RTOL = 1e-6   # as armnav.simulate's
@@ -216,10 +215,13 @@ def arm_clearances(model, combos, t, y, combo):
 
 
 def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, method, status, message, stall,
-                peak_speed):
+                peak_speed, bare=None):
     """Arm a's one-arm Result on the common times. Its ``lyapunov`` is L_a, whose own check
     (``lyapunov_nonincreasing``, ``lyapunov_max_rise``) is a report only: the proof is on the
-    sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster."""
+    sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster. In a world
+    of polygons, walls, a box or with self-collision (``bare``, its model without the other
+    arms' disks, has ``geometry``) its clearance is to every kind, the closest pair named, as one
+    arm's (:func:`armnav.run.outcome.world_clearances`)."""
     pos = m.chain.positions(q)
     x = pos[:, -1, :]
     margin = margins_min_many(m, q)
@@ -233,6 +235,14 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
         clearance = np.min(d - radius, axis=(1, 2))
         min_clearance = float(np.min(clearance))
         kept = bool(np.min(d - radius - safety) > contact_tolerance(radius + safety))   # closer is contact
+    closest, by_kind = None, None
+    if bare is not None and bare.geometry is not None:
+        from ..terms.obstacles import CONTACT
+        clearance, safe, by_kind = world_clearances(sc, bare, q, np.asarray(t, float))
+        min_clearance = float(np.min(clearance))
+        kept = bool(np.min(safe) > max(contact_tolerance(bare.obstacle_radii), CONTACT * bare.geometry.range))
+        nearest = min(by_kind, key=lambda kind: by_kind[kind]["safe"])
+        closest = {"kind": nearest, **by_kind[nearest]}
     inside = (mode == m.h + 1) & (disk_gap(x.T, m.target, float(m.radii[-1])) <= 0)
     entries = [float(t[i]) for i in np.flatnonzero(inside)[:1]]
     rise = _lyapunov_check(lyap, mode, LYAPUNOV_RTOL)
@@ -242,7 +252,8 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
                   domain_kept=bool(np.min(margin) > 0), lyapunov_nonincreasing=rise <= LYAPUNOV_RTOL,
                   lyapunov_max_rise=rise, lyapunov_tolerance=LYAPUNOV_RTOL, method=method, nfev=0, stall=stall,
                   dense=_ArmDense(dense, lo, hi), max_joint_speed=peak_speed, clearance=clearance,
-                  min_clearance=min_clearance, clearance_kept=kept)
+                  min_clearance=min_clearance, clearance_kept=kept, clearance_closest=closest,
+                  clearance_by_kind=by_kind)
 
 
 def _arm_outcome(sc, m, rule, a, mode_end, x_end, speed_end, v_stall, stall, t_end):
@@ -467,7 +478,7 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
                                                 t_end)
         records.append(_arm_record(sc, m, rule, a, t, np.ascontiguousarray(y[:, o[a]:o[a + 1]]), mode_a,
                                    per_arm[:, a], switches[a], dense, o[a], o[a + 1], method, status, msg, facts_a,
-                                   peaks[a]))
+                                   peaks[a], model.bare[a]))
     worst = max(range(len(records)), key=lambda a: WORST.index(records[a].status))
     status = records[worst].status
     if status == Status.REACHED:

@@ -345,8 +345,7 @@ class Model:
         if terms is None:
             terms = TERMS if geometry is None else GEOMETRY_TERMS
         elif geometry is not None:   # a caller's own terms keep the scenario's geometry
-            have = {t.name for t in terms}
-            terms = tuple(terms) + tuple(t for t in GEOMETRY_TERMS if t.name in GEOMETRY_NAMES and t.name not in have)
+            terms = with_geometry(terms)
         return cls(
             base=np.array(arm.base, float),
             lengths=np.array(arm.lengths, float),
@@ -375,6 +374,13 @@ class Model:
             angle_limits=None if ranges is None else np.array(ranges, float).reshape(-1, 2),
             geometry=geometry,
         )
+
+
+def with_geometry(terms) -> tuple:
+    """``terms`` and the geometric terms of MATH.md section 12 it does not have (by name):
+    GEOMETRY_TERMS itself for TERMS."""
+    have = {t.name for t in terms}
+    return tuple(terms) + tuple(t for t in GEOMETRY_TERMS if t.name in GEOMETRY_NAMES and t.name not in have)
 
 
 def _motion(obstacles):
