@@ -124,14 +124,16 @@ def test_plan_searches_a_mixed_arm_with_end_effector_landmarks():
     # every automatic landmark tried is a point the end effector can reach (the box's states)
     from armnav.studies.plan import _Search, PlanOptions
     search = _Search(sc, PlanOptions(budget_s=5.0, seed=1), lambda: 0.0)
+    part = search.parts[0]   # the search's record of the (one) arm
     r = armnav.simulate(sc)
-    cands = search.candidates(sc, r, 0)
+    radius = part.auto_radii[0]
+    cands = part.candidates(sc, r, 0, radius, search.room(sc, 0))
     assert cands
     box = reachability.joint_box(sc)
-    assert np.all(search.box[:, 0] >= box[:, 0]) and np.all(search.box[:, 1] <= box[:, 1])
+    assert np.all(part.box[:, 0] >= box[:, 0]) and np.all(part.box[:, 1] <= box[:, 1])
     reach_max = float(np.sum(sc.arm.max_lengths()))
-    for centres, radius in cands:
-        assert np.all(np.hypot(*(centres - np.array(sc.arm.base)).T) < reach_max - radius)
+    for centres in cands:
+        assert np.all(np.hypot(*(np.asarray(centres) - np.array(sc.arm.base)).T) < reach_max - radius)
 
 
 @pytest.mark.slow

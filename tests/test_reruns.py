@@ -21,6 +21,7 @@ FAST = {
     "plan": ["--budget-s", "30", "--no-plots"],   # reaches as given: the budget is not spent
     "physics": ["--t-final", "0.05", "--no-plots", "--no-progress"],
     "compare": ["--poses", "2", "--methods", "lbcs", "--t-final", "2", "--no-plots", "--no-progress"],
+    "compare --problem": ["--runs", "1", "--methods", "rrt-connect,lbcs", "--budget-s", "5"],   # OMPL's problems
 }
 
 
@@ -31,7 +32,8 @@ def _tour():
         words = shlex.split(line.split("#")[0])
         if words[:1] != ["armnav"] or "--help" in words or words[1] == "view":   # view: a server
             continue
-        yield words[1:] + FAST.get(words[1], []) + (["--duration", "1", "--fps", "5"] if "--animate" in words else [])
+        fast = FAST.get(f"{words[1]} --problem" if "--problem" in words else words[1], [])
+        yield words[1:] + fast + (["--duration", "1", "--fps", "5"] if "--animate" in words else [])
         # the "then:" of a comment is part of the tour
         then = re.search(r"then: (armnav [^;#]+)$", line)
         if then:
