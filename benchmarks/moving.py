@@ -152,6 +152,7 @@ def kernel_ab_table(baseline: str, repeat: int) -> None:
     from armnav.integrators.kernels import build
     from armnav.run.model import Model
     from armnav.terms import TERMS
+    from armnav.integrators.base import KernelInputs
     from armnav.terms.compose import mode_params
     without = tuple(t for t in TERMS if t.name != "moving_obstacles")
     comp_old = build(without)[0]
@@ -169,8 +170,10 @@ def kernel_ab_table(baseline: str, repeat: int) -> None:
                                        "baseline": (old, without, ())}.items():
             m = Model.from_scenario(sc, terms=terms)
             tp, toff = m.term_params
-            args = (mode_params(m, 5), np.zeros(5), m.fixed, m.jt, tp, toff, m.gain, np.zeros(0), active, active,
-                    0.0, m.phi0.copy(), 500.0, 1e-8, 1e-10, False, 10**7, 0.0) + extra
+            inputs = (mode_params(m, 5), np.zeros(5), m.fixed, m.jt, tp, toff, m.gain, np.zeros(0), active, active)
+            if key == "this":   # this tree's kernel takes them as one record
+                inputs = (KernelInputs(*inputs),)
+            args = inputs + (0.0, m.phi0.copy(), 500.0, 1e-8, 1e-10, False, 10**7, 0.0) + extra
             calls[key] = (k, args)
         best = {key: np.inf for key in calls}
         outs = {key: k.run_mode(*args) for key, (k, args) in calls.items()}
@@ -189,6 +192,7 @@ def kernel_ab_table(baseline: str, repeat: int) -> None:
 def kernel_table(quick: bool) -> None:
     import armnav
     from armnav import Obstacle
+    from armnav.integrators.base import KernelInputs
     from armnav.terms.compose import mode_params
     sc = armnav.paper_example(t_final=6.0).replace(obstacles=(
         Obstacle(radius=0.8, center=None, path=((0.0, 12.0, 12.0), (1.0, 9.0, 10.5), (3.0, 8.0, 13.0),
@@ -198,8 +202,8 @@ def kernel_table(quick: bool) -> None:
     k = model.kernel
     tp, toff = model.term_params
     active = np.array([False, True, False])
-    args = (mode_params(model, 5), np.zeros(5), model.fixed, model.jt, tp, toff, model.gain, np.zeros(0), active,
-            active)
+    args = (KernelInputs(mode_params(model, 5), np.zeros(5), model.fixed, model.jt, tp, toff, model.gain, np.zeros(0),
+                         active, active),)
     breaks = model.time_breaks
     t_end = 6.0
 

@@ -152,12 +152,12 @@ def test_structured_solve_matches_dense(n):
     C.hessian(model.jt, jx, jy, rj, tj, w, cdt, hx, hess)
     b = rng.normal(size=n)
     for h in (1e-4, 1e-1, 10.0):
-        m = np.eye(n) / (h * K.GAMMA) + model.gain[:, None] * hess
+        m = np.eye(n) / (h * K.RODAS4.gamma) + model.gain[:, None] * hess
         ref = np.linalg.solve(m, b)
         ws = dict(mat=np.empty((1, 1)), piv=np.empty(1, np.int64), dl=np.empty(n - 1), d=np.empty(n),
                   du=np.empty(n - 1), du2=np.empty(max(n - 2, 1)), ipiv=np.empty(n, np.int64),
                   u=np.empty((4, n)), z=np.empty((4, n)), cap=np.empty((4, 4)), cpiv=np.empty(4, np.int64))
-        K.prepare(True, h * K.GAMMA, model.gain, jx, jy, rj, tj, w, cdt, hx, ws["mat"], ws["mat"], ws["piv"], ws["dl"],
+        K.prepare(True, h * K.RODAS4.gamma, model.gain, jx, jy, rj, tj, w, cdt, hx, ws["mat"], ws["mat"], ws["piv"], ws["dl"],
                   ws["d"], ws["du"], ws["du2"], ws["ipiv"], ws["u"], ws["z"], ws["cap"], ws["cpiv"])
         out = np.empty(n)
         K.solve(True, model.gain, jx, jy, rj, tj, ws["mat"], ws["piv"], ws["dl"], ws["d"], ws["du"], ws["du2"],

@@ -136,14 +136,14 @@ def test_limited_solve_is_exact(n):
     b = rng.normal(size=n)
     for structured in ([False, True] if n <= K.DENSE_MAX else [True]):
         for h in (1e-4, 1e-1, 10.0):
-            ref = np.linalg.solve(np.eye(n) / (h * K.GAMMA) - jac, b)
+            ref = np.linalg.solve(np.eye(n) / (h * K.RODAS4.gamma) - jac, b)
             nd = 1 if structured else n
             mat, piv = np.empty((nd, nd)), np.empty(nd, np.int64)
             dl, d, du, du2 = np.empty(n - 1), np.empty(n), np.empty(n - 1), np.empty(max(n - 2, 1))
             ipiv, u, z = np.empty(n, np.int64), np.empty((4, n)), np.empty((4, n))
             cap, cpiv, tmp, y4 = np.empty((4, 4)), np.empty(4, np.int64), np.empty(n), np.empty(4)
             geff = s * model.gain
-            K.prepare(structured, h * K.GAMMA, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv, dl, d, du, du2,
+            K.prepare(structured, h * K.RODAS4.gamma, geff, jx, jy, rj, tj, w, cdt, hx, hmat, mat, piv, dl, d, du, du2,
                       ipiv, u, z, cap, cpiv)
             q, wr = np.empty(n), np.empty(n)
             den = K.limit_prepare(structured, s, a, f, model.gain, geff, model.jt, jx, jy, rj, tj, w, cdt, hx, hmat,
@@ -155,7 +155,7 @@ def test_limited_solve_is_exact(n):
             K.limit_correct(q, wr, den, out)
             # backward error (the limited matrix reaches cond ~1e11 at n = 200, h = 10, so the
             # forward error of either solve can be ~1e-8), and forward error where well-conditioned
-            m = np.eye(n) / (h * K.GAMMA) - jac
+            m = np.eye(n) / (h * K.RODAS4.gamma) - jac
             inf = np.inf
             assert np.linalg.norm(m @ out - b, inf) <= 1e-13 * np.linalg.norm(m, inf) * np.linalg.norm(out, inf)
             if np.linalg.cond(m) < 1e7:

@@ -11,7 +11,7 @@ evaluates the same quantities in its kernel from the event's fields.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, runtime_checkable
+from typing import Callable, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -86,8 +86,57 @@ class Problem(Protocol):
         """None when no link can have crossed an obstacle or another link between two states
         (rk4's step certificate), else what it may have jumped."""
 
-    def kernel_inputs(self, events) -> tuple:
-        """(kernel module, where, fixed inputs, structured, n, timing) for the compiled integrator."""
+    def kernel_inputs(self, events) -> KernelCall:
+        """What the compiled integrator runs this mode with."""
+
+
+class KernelInputs(NamedTuple):
+    """A mode's inputs to the Rodas4 kernel (``_rodas_kernel.run_mode``), built by the model
+    (``Model.kernel_inputs``, ``ArmsDynamics.kernel_inputs``): one record of arrays, which
+    numba takes as one typed argument."""
+
+    prm: np.ndarray       # the mode's packed scalars (terms.compose.mode_params)
+    goal: np.ndarray      # the goal disk and the stall speed (``_rodas_kernel.GCX``..``VSTALL``)
+    fixed: np.ndarray     # the chain (terms.chain)
+    jt: np.ndarray        # the joint types' codes (empty: all revolute)
+    tp: np.ndarray        # the terms' parameters, packed
+    toff: np.ndarray      # and where each term's start in tp
+    gain: np.ndarray      # (n,) the gains g
+    vmax: np.ndarray      # (n,) the joint speed limits, or empty for none
+    active: np.ndarray    # (3,) bool: which of the events (stall, domain, goal) are watched
+    terminal: np.ndarray  # (3,) bool: which of them end the run
+
+
+class KernelCall(NamedTuple):
+    """What :meth:`Problem.kernel_inputs` gives the compiled integrator for one mode."""
+
+    kernel: object          # the compiled kernel module (``integrators.kernels.build``)
+    where: list             # the event index of each of the kernel's three slots (-1: none)
+    inputs: KernelInputs
+    structured: bool        # the O(n) structured solve (else a dense LU)
+    n: int                  # the state's size
+    timing: tuple           # (dfdt, tstops): see ``integrators.compiled.timing``
+
+
+class KernelRun(NamedTuple):
+    """What one call of the kernel's ``run_mode`` returns: its samples ts (k,), ys (k, n); per
+    interval j the step hs[j] and dense output coef[j] (3, n); the events' times and slots; the
+    slot of the terminal event that stopped it (-1: none); the evaluations; how it ended
+    (``_rodas_kernel.STATUS_*``); the last step size (to resume with); and the facts (k, 6) per
+    sample (``_rodas_kernel.FX``..``FVLEN``)."""
+
+    ts: np.ndarray
+    ys: np.ndarray
+    hs: np.ndarray
+    coef: np.ndarray
+    ev_t: np.ndarray
+    ev_i: np.ndarray
+    stopped: int
+    nfev: int
+    njev: int
+    status: int
+    h_last: float
+    facts: np.ndarray
 
 
 @dataclass

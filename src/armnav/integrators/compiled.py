@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 
 from ..support.status import message as status_message
-from .base import DiskGap, Domain, Segment, Stall
+from .base import DiskGap, Domain, KernelCall, KernelInputs, Segment, Stall
 
 # the scenario fields the kernel implements; any other field must be unset (None or empty)
 _KNOWN = {
@@ -101,8 +101,8 @@ def _decode(events):
     return where, active, terminal, goal
 
 
-def one_arm_inputs(model, p, events):
-    """(kernel, where, its fixed inputs, structured, n, timing) of one arm's mode p
+def one_arm_inputs(model, p, events) -> KernelCall:
+    """The :class:`~armnav.integrators.base.KernelCall` of one arm's mode p
     (``Model.kernel_inputs``: what :meth:`~armnav.integrators.base.Problem.kernel_inputs` of a
     one-arm problem returns)."""
     k = model.kernel
@@ -112,9 +112,9 @@ def one_arm_inputs(model, p, events):
     structured = model.n > k.DENSE_MAX and model.structured_ok
     vmax = np.zeros(0) if model.vmax is None else np.ascontiguousarray(model.vmax, dtype=float)
     tp, toff = model.term_params
-    fixed = (mode_params(model, p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
-             terminal)
-    return k, where, fixed, structured, model.n, timing(model.time_breaks)
+    inputs = KernelInputs(mode_params(model, p), goal, model.fixed, model.jt, tp, toff, model.gain, vmax, active,
+                          terminal)
+    return KernelCall(k, where, inputs, structured, model.n, timing(model.time_breaks))
 
 
 def timing(breaks):
@@ -139,7 +139,7 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
 
     from ..support.signal_guard import checkpoint, held_signals
     # every problem packs its own inputs (base.Problem.kernel_inputs): one arm's model, or the composite
-    k, where, fixed, structured, n, timing = problem.kernel_inputs(events)
+    k, where, inputs, structured, n, timing = problem.kernel_inputs(events)
     y0 = np.ascontiguousarray(y0, dtype=float)
     deadline = options.get("deadline")
     fixed_chunk = options.get("chunk_steps")
@@ -148,29 +148,29 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     t, y, h, steps, nfev, njev = float(t0), y0, 0.0, 0, 0, 0
     message = ""
     while True:
-        args = fixed + (t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
-                        min(chunk, MAX_STEPS - steps), h) + timing
+        args = (inputs, t, y, float(t_end), float(options["rtol"]), float(options["atol"]), structured,
+                min(chunk, MAX_STEPS - steps), h) + timing
         began = time.perf_counter()
         with held_signals():  # also while numba loads or compiles it: llvmlite's callbacks swallow signals
             out = k.run_mode(*args)
         checkpoint()   # between chunks: a Ctrl-C acts here
-        ts, ys, hs_, coef, ev_t, ev_i, stopped, nf, nj, status, h, facts = out
+        status, h = out.status, out.h_last
         parts.append(out)
-        nfev += int(nf)
-        njev += int(nj)
-        steps += len(hs_)
+        nfev += int(out.nfev)
+        njev += int(out.njev)
+        steps += len(out.hs)
         if status != k.STATUS_MAX_STEPS or steps >= MAX_STEPS:
             break
         now = time.perf_counter()
         if deadline is not None and now >= deadline:
             status = -1
-            message = status_message("why_out_of_time", t=ts[-1])
+            message = status_message("why_out_of_time", t=out.ts[-1])
             break
         if fixed_chunk is None:  # about CHUNK_SECONDS per call on this machine
             chunk = int(min(max(MIN_CHUNK, chunk * CHUNK_SECONDS / max(now - began, 1e-6)), 4 * chunk, MAX_STEPS))
-        t, y = float(ts[-1]), np.ascontiguousarray(ys[-1])
+        t, y = float(out.ts[-1]), np.ascontiguousarray(out.ys[-1])
     ts, ys, hs, coef, ev_t, ev_i, facts = _join(parts)
-    stopped = int(parts[-1][6])
+    stopped = int(parts[-1].stopped)
     event_times = [[] for _ in events]
     for te, e in zip(ev_t.tolist(), ev_i.tolist()):
         event_times[where[e]].append(te)
@@ -186,17 +186,17 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
 
 
 def _join(parts):
-    """The chunks as one segment's arrays: each chunk after the first starts at the last
-    sample of the one before (dropped)."""
+    """The chunks (``KernelRun`` records) as one segment's arrays: each chunk after the first
+    starts at the last sample of the one before (dropped)."""
     if len(parts) == 1:
-        ts, ys, hs, coef, ev_t, ev_i, _, _, _, _, _, facts = parts[0]
-        return ts, ys, hs, coef, ev_t, ev_i, facts
+        p = parts[0]
+        return p.ts, p.ys, p.hs, p.coef, p.ev_t, p.ev_i, p.facts
     pick = (lambda i, a: a if i == 0 else a[1:])
-    ts = np.concatenate([pick(i, p[0]) for i, p in enumerate(parts)])
-    ys = np.concatenate([pick(i, p[1]) for i, p in enumerate(parts)])
-    facts = np.concatenate([pick(i, p[11]) for i, p in enumerate(parts)])
-    hs = np.concatenate([p[2] for p in parts])
-    coef = np.concatenate([p[3] for p in parts])
-    ev_t = np.concatenate([p[4] for p in parts])
-    ev_i = np.concatenate([p[5] for p in parts])
+    ts = np.concatenate([pick(i, p.ts) for i, p in enumerate(parts)])
+    ys = np.concatenate([pick(i, p.ys) for i, p in enumerate(parts)])
+    facts = np.concatenate([pick(i, p.facts) for i, p in enumerate(parts)])
+    hs = np.concatenate([p.hs for p in parts])
+    coef = np.concatenate([p.coef for p in parts])
+    ev_t = np.concatenate([p.ev_t for p in parts])
+    ev_i = np.concatenate([p.ev_i for p in parts])
     return ts, ys, hs, coef, ev_t, ev_i, facts

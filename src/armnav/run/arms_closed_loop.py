@@ -186,7 +186,8 @@ class ArmsDynamics:
         return disk_gap(x, (g[:, 0], g[:, 1]), g[:, 2], g[:, 3])
 
     def kernel_inputs(self, events):
-        """(kernel, where, fixed inputs, structured, n, timing) for ``integrators.compiled``."""
+        """The :class:`~armnav.integrators.base.KernelCall` for ``integrators.compiled``."""
+        from ..integrators.base import KernelCall, KernelInputs
         from ..integrators.compiled import slots, timing
         where, active, terminal = slots(events, (ArmsStall, Domain, ArmsGoal))
         goal = np.zeros(_arms.GHEAD + _arms.GB * self.model.k)
@@ -194,10 +195,10 @@ class ArmsDynamics:
         for ev in events:
             if isinstance(ev, ArmsStall):
                 goal[4] = ev.v_stall
-        fixed = (self.prm, goal, self.fixed, self.jt, self.tp, self.toff, self.model.gain, self.vmax, active,
-                 terminal)
+        inputs = KernelInputs(self.prm, goal, self.fixed, self.jt, self.tp, self.toff, self.model.gain, self.vmax,
+                              active, terminal)
         breaks = self.model.time_breaks
         # one specialization of the composite's kernel, with or without moving obstacles (an empty
         # tstops and no df/dt are the time-invariant run's arithmetic): it compiles once, not twice
         timed = timing(breaks) if breaks is not None else (False, np.zeros(0))
-        return self.model.kernel, where, fixed, False, self.model.n, timed
+        return KernelCall(self.model.kernel, where, inputs, False, self.model.n, timed)

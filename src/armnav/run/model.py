@@ -276,8 +276,9 @@ class Model:
 
         Returns
         -------
-        tuple
-            (kernel module, where, fixed inputs, structured, n, timing).
+        KernelCall
+            (kernel module, where, the mode's ``KernelInputs`` record, structured, n, timing):
+            :class:`armnav.integrators.base.KernelCall`.
         """
         from ..integrators.compiled import one_arm_inputs
         return one_arm_inputs(self, p, events)

@@ -202,13 +202,14 @@ def _drop_stale_kernel_cache() -> None:
     functions it calls: the kernel, the composition and the terms (which call the compiled
     chain) would load stale machine code after an edit of another module. Keep a fingerprint
     of every source they compile from beside their cache and drop their cache index when it
-    changes (every module of this folder, the joint types, and the kernel)."""
+    changes (every module of this folder, the joint types, the kernel and its records)."""
     import hashlib
     from pathlib import Path
     here = Path(__file__).parent
     kernel = here.parent / "integrators" / "_rodas_kernel.py"
     sources = (sorted(here.glob("*.py")) + sorted((here.parent / "joints").glob("*.py"))
-               + [kernel] + [kernel.with_name(f"{stem}.py") for stem in _KERNEL_VARIANTS])
+               + [kernel, kernel.with_name("base.py")]   # base: the kernel's records (KernelRun)
+               + [kernel.with_name(f"{stem}.py") for stem in _KERNEL_VARIANTS])
     try:
         digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
         for folder, stem in ((here / "__pycache__", "*"), (kernel.parent / "__pycache__", "_rodas_kernel"),
