@@ -103,6 +103,7 @@ def test_kernel_time_derivative_against_central_differences(t):
     """Rodas4's df/dt (a forward difference, as RODAS): against a central difference of the
     right-hand side in t away from the knots, the one-sided one ahead at a knot."""
     from armnav.core.closed_loop import ModeDynamics
+    from armnav.integrators.base import KernelInputs
     model = _moving_model()
     k = model.kernel
     c = model.math
@@ -113,8 +114,11 @@ def test_kernel_time_derivative_against_central_differences(t):
     prm = c.mode_params(model, 2)
     f = dyn.fun(t, q)
     out = np.empty(n)
-    k._time_derivative(t, q, f, prm, model.fixed, model.jt, tp, toff, model.gain, np.zeros(0), np.empty(n + 1),
-                       np.empty(n + 1), np.zeros(n), np.zeros(0), np.zeros((2, n + 1)), np.empty(n), out)
+    inp = KernelInputs(prm, np.zeros(5), model.fixed, model.jt, tp, toff, model.gain, np.zeros(0),
+                       np.zeros(3, np.bool_), np.zeros(3, np.bool_))
+    pt = k.Point(np.empty(n + 1), np.empty(n + 1), np.zeros(n), np.zeros(n), np.zeros(0), np.zeros((2, n + 1)),
+                 np.zeros((n + 1, 7)), np.empty((2, n + 1)))
+    k._time_derivative(t, q, f, inp, pt, np.empty(n), out)
     e = 1e-5
     knot = t in (1.0, 3.0)
     ref = (dyn.fun(t + 2 * e, q) - f) / (2 * e) if knot else (dyn.fun(t + e, q) - dyn.fun(t - e, q)) / (2 * e)
