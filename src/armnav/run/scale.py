@@ -4,7 +4,8 @@
 (positions are computed absolutely), and at the start L_p and the joint speeds must be finite:
 an upper bound on their size (:func:`_magnitude`, with the barriers beta / W of section 8) says
 when to evaluate them. An error names what is too large: the coordinates, a moving obstacle's
-far places, an obstacle's ``beta``, ``control.arm_beta``, or the lengths and gains.
+far places, an obstacle's ``beta`` (a disk, a polygon, a wall), ``workspace.beta``,
+``control.arm_beta``, or the lengths and gains.
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ def _magnitude(model: Model, big: float, barrier: float = 0.0) -> float:
     compared with and 1.3e154, where |dX/dt|^2 overflows), of the end-effector speed at the
     start: n g R (R^3 (xi + eta R^2 + T + B) + R^2 T / S_min), with R the coordinate scale,
     T = sum tau_k / S_k, S_min the smallest margin (eqs. 7-12) and B = sum beta_k / W_ik the
-    obstacle barriers at the start (section 8; several arms: the other arms' points too)."""
+    obstacle barriers at the start (section 8; several arms: the other arms' points too; with
+    section 12's polygons, walls and box a bound of theirs, :func:`_geometry_barriers`)."""
     from ..core.lyapunov import joint_margins
     s = joint_margins(model, model.phi0)
     s_min = float(np.min(s))
@@ -46,6 +48,29 @@ def _barriers(arm, model: Model) -> np.ndarray:
         w = clearance_functions(pts, model.obstacle_centers, model.obstacle_radii)   # (n, m)
         per = np.where(w > 0, model.obstacle_beta / np.where(w > 0, w, 1.0), np.inf)
         return np.sum(per, axis=0)
+
+
+def _geometry_barriers(arm, model: Model) -> list:
+    """(bound, field, beta) per polygon, wall and the workspace box of ``model.geometry`` (MATH.md
+    section 12): an upper bound of its barriers at the start, beta times the number of its
+    pairs over the smallest W (psi(W) <= 1/W); the self pairs have no weight of the file's."""
+    g = model.geometry
+    if g is None:
+        return []
+    from ..core.clearance import box_clearances, shape_clearances
+    pts = np.asarray(arm.chain.positions(arm.initial_state), float)
+    n = pts.shape[0] - 1
+    out = []
+    with np.errstate(all="ignore"):
+        shapes = [(v, r, b, name) for v, r, b, name in zip(g.polygons, g.polygon_safety, g.polygon_beta, g.polygon_names)]
+        shapes += [(w, r, b, name) for w, r, b, name in zip(g.walls, g.wall_safety, g.wall_beta, g.wall_names)]
+        for v, r, b, name in shapes:
+            w = (float(np.min(shape_clearances(pts, v))) ** 2 - r * r) / 2
+            out.append((b * n * (1 + len(v)) / w if w > 0 else np.inf, f"{name}.beta", float(b)))
+        if g.bounds is not None:
+            w = float(np.min(box_clearances(pts, g.bounds)))
+            out.append((g.bounds_beta * 4 * n / w if w > 0 else np.inf, "workspace.beta", float(g.bounds_beta)))
+    return out
 
 
 def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_beta=None) -> None:
@@ -99,7 +124,8 @@ def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_bet
                                 f"up to {big:.3g}: a radius must be at least {eps * big / 1e-3:.2g}, 1000 times "
                                 f"the rounding {eps * big:.2g} there, to be resolved to 0.1%")
     per = _barriers(arm, model)
-    barrier = float(np.sum(per)) if per.size else 0.0
+    shapes = _geometry_barriers(arm, model)
+    barrier = float(np.sum(per)) + sum(bound for bound, _, _ in shapes)
     if _magnitude(model, big, barrier) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
         return
     from ..core.lyapunov import joint_velocity_many, lyapunov_many
@@ -112,7 +138,12 @@ def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_bet
     if np.isfinite(lp) and np.all(np.isfinite(v)) and np.isfinite(speed * speed):
         return
     at = (f"L_1 = {lp:.3g}, largest joint speed {np.max(np.abs(v)):.3g}, end-effector speed {speed:.3g}")
-    if per.size and _magnitude(model, big) < 1e140:   # the barriers alone make it overflow: name the weight
+    if (per.size or shapes) and _magnitude(model, big) < 1e140:   # the barriers alone make it overflow: name the weight
+        top = max(shapes, key=lambda s: s[0], default=None)
+        if top is not None and not (per.size and float(np.max(per)) >= top[0]):
+            bound, field, beta = top
+            raise ScenarioError(f"`{field}` = {beta!r} overflows float64 at the start: its barriers (MATH.md "
+                                f"section 12) sum to up to {bound:.3g} ({at}); use a smaller beta")
         k = int(np.argmax(per))
         if k >= model.m - arm_disks:
             from ..scenario.arms import DEFAULT_ARM_BETA

@@ -826,6 +826,8 @@ class Polygon:
 
 def _polygon_fault(why: str) -> str:
     """convex_ccw's reason, as the rest of a one-line message."""
+    if "overflow" in why:
+        return "overflows float64: its edges are not finite; move the origin near the arm or use larger units"
     if "convex" in why:
         return "must be convex (every turn the same way), and it is not"
     if "cross itself" in why:
@@ -1179,7 +1181,13 @@ class Scenario(OneArm):
             return
         pts = self.arm.chain.positions(self.arm.initial_state)
         for ob, key in [(p, "polygon") for p in self.polygons] + [(w, "segment") for w in self.walls]:
-            d = shape_clearances(pts, ob.vertices)
+            with np.errstate(all="ignore"):
+                d = shape_clearances(pts, ob.vertices)
+            if not np.all(np.isfinite(d * d)):   # its barriers' W = d^2 / 2 would overflow
+                top = float(np.max(np.abs(np.asarray(ob.vertices, float))))
+                raise ScenarioError(f"`{ob.name}.{key}` = {short(_plain(ob.vertices))} overflows float64: its squared "
+                                    f"distance to the arm is not finite (coordinates up to {top:.3g}); move the "
+                                    f"origin near the arm or use larger units")
             i = int(np.argmin(d))
             if not d[i] > ob.safety:
                 extra = f", not more than its safety {ob.safety:g}" if ob.safety else ""

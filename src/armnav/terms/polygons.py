@@ -153,9 +153,12 @@ def convex_ccw(vertices) -> np.ndarray:
     if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
         raise ValueError(f"a polygon needs 3 or more finite [x, y] vertices, got {v.tolist()!r}")
     d = np.roll(v, -1, axis=0) - v
+    with np.errstate(over="ignore"):   # far out, the edges overflow: then the test below says so
+        d = d / np.max(np.abs(d))      # the tests are of signs and ratios: scaled, no square overflows
+    if not np.all(np.isfinite(d)):
+        raise ValueError(f"a polygon's edges must be finite in float64 (they overflow), got {v.tolist()!r}")
     turn = d[:, 0] * np.roll(d, -1, axis=0)[:, 1] - d[:, 1] * np.roll(d, -1, axis=0)[:, 0]
-    scale = float(np.max(np.abs(d))) ** 2
-    if np.any(np.abs(turn) <= 1e-12 * scale):
+    if np.any(np.abs(turn) <= 1e-12):
         raise ValueError(f"a polygon's vertices must not repeat or lie three in a line, got {v.tolist()!r}")
     if not (np.all(turn > 0) or np.all(turn < 0)):
         raise ValueError(f"a polygon must be convex, got {v.tolist()!r}")

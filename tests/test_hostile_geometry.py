@@ -1,0 +1,75 @@
+"""Hostile values for issue 26's keys through the command line: each is refused before any work
+in one line naming the field (in backticks) and the value, exit 2, no traceback and no output
+folder. These are the cases an outside attack found that the loader or the scale check let
+through (tests/test_scenario_keys.py has the ordinary ones)."""
+
+import copy
+
+import pytest
+
+from armnav.cli.commands import main
+from armnav.scenario.toml_writer import toml_text
+
+ARM = {
+    "arm": {"base": [0.0, 0.0], "lengths": [1.0, 1.0, 1.0, 1.0], "initial_angles": [0.1, 0.1, 0.1, 0.1],
+            "angle_limits": [[-3.0, 3.0]] * 4, "self_collision": True, "link_radius": 0.02},
+    "target": {"center": [-2.0, 1.0], "radius": 0.1, "eta": 1.0},
+    "control": {"xi": 0.01, "gain": 1.0, "tau": 1e-4},
+    "simulation": {"t_final": 0.05},
+    "obstacles": [{"polygon": [[1.5, 0.6], [2.5, 0.6], [2.5, 0.9], [1.5, 0.9]]},   # 0.3 above P_2
+                  {"segment": [[1.0, 0.4], [2.0, 0.5]]}],
+    "workspace": {"bounds": [[-4.2, 4.2], [-1.0, 4.2]]},
+}
+
+
+def _set(path, value):
+    def change(tables):
+        cur = tables
+        for key in path[:-1]:
+            cur = cur[key]
+        cur[path[-1]] = value
+    return change
+
+
+def _refused_by_the_command_line(tmp_path, capsys, change, field, words, command="run"):
+    tables = copy.deepcopy(ARM)
+    change(tables)
+    path = tmp_path / "hostile.toml"
+    path.write_text(toml_text(tables))
+    out = tmp_path / "out"
+    argv = {"run": ["run", str(path), "--out", str(out), "--no-plots"],
+            "export": ["export", str(path), "--urdf", str(out)]}[command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"`{field}`" in err and words in err, err
+    assert not out.exists()
+    return err
+
+
+@pytest.mark.parametrize("command", ["run", "export"])
+def test_a_polygon_whose_squares_overflow_is_refused_not_a_traceback(tmp_path, capsys, command):
+    # a valid triangle far out: its turn test squared 1e200 (OverflowError, a traceback) before
+    err = _refused_by_the_command_line(
+        tmp_path, capsys, _set(("obstacles", 0, "polygon"), [[1e200, 1e200], [1.1e200, 1e200], [1e200, 1.1e200]]),
+        "obstacles[0].polygon", "1e+200", command)
+    assert "overflow" in err
+
+
+def test_a_wall_too_far_for_float64_is_named_not_said_to_touch_at_nan(tmp_path, capsys):
+    # its distance to the arm overflowed to nan, and the message said it touched link 1 "nan" away
+    err = _refused_by_the_command_line(tmp_path, capsys, _set(("obstacles", 1, "segment"), [[1e300, 1e300], [-1e300, 1e300]]),
+                                       "obstacles[1].segment", "1e+300")
+    assert "overflow" in err and "touches" not in err and "nan" not in err
+
+
+@pytest.mark.parametrize("field, path, value", [
+    ("obstacles[0].beta", ("obstacles", 0, "beta"), 1e300),
+    ("obstacles[1].beta", ("obstacles", 1, "beta"), 1e300),
+    ("workspace.beta", ("workspace", "beta"), 1e305),
+])
+def test_a_geometric_barrier_weight_that_overflows_at_the_start_is_named(tmp_path, capsys, field, path, value):
+    # the scale check summed the disks' barriers only: these ran, "failed at t = 0" blaming the
+    # lengths, gain, xi, tau or eta, and wrote an output folder
+    err = _refused_by_the_command_line(tmp_path, capsys, _set(path, value), field, "overflows float64")
+    assert f"{value!r}" in err
