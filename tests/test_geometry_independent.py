@@ -2,9 +2,12 @@
 are recomputed from trajectory.csv's angles (eq. 1, written out here) and every link is tested
 against the scenario file's walls, polygons, workspace box and the arm's other links with this
 file's own segment geometry (no armnav geometry is used), for a few scenarios: OMPL's corridor,
-a polygon-and-wall world, and an arm folding onto itself with self-collision on."""
+a polygon-and-wall world, and an arm folding onto itself with self-collision on, on the default
+integrator, SciPy and the paper's RK4; summary.json's clearance to every kind is the smallest
+recomputed here (less the safety the controller keeps)."""
 
 import csv
+import json
 import math
 import tomllib
 
@@ -28,10 +31,14 @@ def point_to_segment(p, a, b):
     return math.hypot(p[0] - a[0] - s * ux, p[1] - a[1] - s * uy)
 
 
+def properly_cross(a, b, c, d):
+    """Each segment's ends strictly on both sides of the other's line."""
+    return cross(a, b, c) * cross(a, b, d) < 0 and cross(c, d, a) * cross(c, d, b) < 0
+
+
 def segments_cross(a, b, c, d):
     """Proper crossing or touching (collinear overlap counted as touching)."""
-    d1, d2, d3, d4 = cross(a, b, c), cross(a, b, d), cross(c, d, a), cross(c, d, b)
-    if d1 * d2 < 0 and d3 * d4 < 0:
+    if properly_cross(a, b, c, d):
         return True
     return min(point_to_segment(c, a, b), point_to_segment(d, a, b), point_to_segment(a, c, d),
                point_to_segment(b, c, d)) == 0.0
@@ -100,9 +107,14 @@ def folded_arm():
     }
 
 
-@pytest.mark.parametrize("build", [corridor, polygon_world, folded_arm])
-def test_no_joint_leaves_the_box_and_no_link_crosses_anything(build, tmp_path):
+@pytest.mark.parametrize("build, method", [(corridor, None), (polygon_world, None), (folded_arm, None),
+                                           (polygon_world, "scipy"), (folded_arm, "rk4")])
+def test_no_joint_leaves_the_box_and_no_link_crosses_anything(build, method, tmp_path):
     tables = build()
+    if method == "rk4":
+        tables["simulation"].update(method="rk4", dt=0.002, t_final=4.0)
+    elif method:
+        tables["simulation"].update(method=method, t_final=8.0)
     path = tmp_path / "scenario.toml"
     path.write_text(toml_of(tables))
     out = tmp_path / "out"
@@ -115,11 +127,17 @@ def test_no_joint_leaves_the_box_and_no_link_crosses_anything(build, tmp_path):
     assert len(rows) > 10
     n = len(arm["lengths"])
     polygons = [ob["polygon"] for ob in data.get("obstacles", []) if "polygon" in ob]
+    polygon_safety = [ob.get("safety", 0.0) for ob in data.get("obstacles", []) if "polygon" in ob]
     walls = [ob["segment"] for ob in data.get("obstacles", []) if "segment" in ob]
+    wall_safety = [ob.get("safety", 0.0) for ob in data.get("obstacles", []) if "segment" in ob]
     disks = [ob for ob in data.get("obstacles", []) if "center" in ob]
     box = data.get("workspace", {}).get("bounds")
     radius = arm.get("link_radius", 0.0)
     moved = 0.0
+    safe = {}   # per kind, the smallest clearance less what the controller keeps (summary.json's "safe")
+
+    def seen(kind, value):
+        safe[kind] = min(safe.get(kind, math.inf), value)
     for row in rows:
         pts = joints(arm["base"], arm["lengths"], [float(row[f"phi_{i + 1}"]) for i in range(n)])
         assert math.hypot(pts[-1][0] - float(row["x"]), pts[-1][1] - float(row["y"])) < 1e-9
@@ -128,17 +146,22 @@ def test_no_joint_leaves_the_box_and_no_link_crosses_anything(build, tmp_path):
         if box is not None:
             for k, (x, y) in enumerate(pts[1:], 1):
                 assert box[0][0] < x < box[0][1] and box[1][0] < y < box[1][1], (row["t"], f"P_{k}", (x, y))
-        for w in walls:
+                seen("workspace", min(x - box[0][0], box[0][1] - x, y - box[1][0], box[1][1] - y))
+        for w, safety in zip(walls, wall_safety):
             for i, (a, b) in enumerate(links):
                 # a link may start on a wall at the base only; every other contact is a crossing
                 gap = segment_to_segment(a, b, *w) if i else min(point_to_segment(b, *w), point_to_segment(w[0], a, b),
                                                                  point_to_segment(w[1], a, b))
-                assert gap > 0, (row["t"], f"link {i + 1} touches the wall {w}")
-        for poly in polygons:
+                if not i and properly_cross(a, b, *w):   # link 1 across the wall, its base off it
+                    gap = 0.0
+                assert gap > safety, (row["t"], f"link {i + 1} within the safety of the wall {w}")
+                seen("wall", gap - safety)
+        for poly, safety in zip(polygons, polygon_safety):
             for i, (a, b) in enumerate(links):
                 assert not strictly_inside(b, poly), (row["t"], f"P_{i + 1} inside {poly}")
                 gap = min(segment_to_segment(a, b, poly[e], poly[(e + 1) % len(poly)]) for e in range(len(poly)))
-                assert gap > 0, (row["t"], f"link {i + 1} touches or crosses an edge of {poly}")
+                assert gap > safety, (row["t"], f"link {i + 1} within the safety of, or across an edge of, {poly}")
+                seen("polygon", gap - safety)
         for ob in disks:
             for i, (a, b) in enumerate(links):
                 assert point_to_segment(ob["center"], a, b) > ob["radius"], (row["t"], f"link {i + 1} in a disk")
@@ -147,4 +170,9 @@ def test_no_joint_leaves_the_box_and_no_link_crosses_anything(build, tmp_path):
                 for j in range(i + 2, n):
                     gap = segment_to_segment(*links[i], *links[j])
                     assert gap > 2 * radius, (row["t"], f"links {i + 1} and {j + 1} at {gap}")
+                    seen("self", gap - 2 * radius)
     assert moved > 0.05   # the check saw the arm move, not only its start
+    # the report's clearances to every kind are these, over the same samples
+    by_kind = json.loads((out / "summary.json").read_text())["clearance_by_kind"]
+    for kind, value in safe.items():
+        assert by_kind[kind]["safe"] == pytest.approx(value, rel=1e-9, abs=1e-12), kind
