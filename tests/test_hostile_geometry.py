@@ -73,3 +73,24 @@ def test_a_geometric_barrier_weight_that_overflows_at_the_start_is_named(tmp_pat
     # lengths, gain, xi, tau or eta, and wrote an output folder
     err = _refused_by_the_command_line(tmp_path, capsys, _set(path, value), field, "overflows float64")
     assert f"{value!r}" in err
+
+
+# -- OMPL's problems through `armnav compare` --------------------------------------------------------
+
+def test_ompl_problem_with_more_links_than_float64_resolves_is_refused_before_building_it(tmp_path, capsys):
+    # n = 10^9 built (n, 2) arrays of joint ranges first: 16 GB, the process was killed (exit 137)
+    out = tmp_path / "out"
+    assert main(["compare", "--problem", "corridor", "--n", "1000000000", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "`n`" in err and "1000000000" in err and "float64" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("option", [["--n", "20"], ["--runs", "3"]])
+def test_an_ompl_problem_option_without_problem_is_refused(tmp_path, capsys, option):
+    # they were ignored: the paper's example was compared instead, exit 0
+    out = tmp_path / "out"
+    assert main(["compare", *option, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"`{option[0]}`" in err and "--problem" in err, err
+    assert not out.exists()

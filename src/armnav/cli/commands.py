@@ -202,8 +202,9 @@ def _add_compare(sub):
     cp.add_argument("--problem", choices=("corridor", "constricted", "horn"),
                     help="instead of a scenario: OMPL's planar problem (docs/compare.md), run by rrt-connect, kpiece1 "
                     "(OMPL) and lbcs with OMPL's validity rules; writes compare.json and compare.csv")
-    cp.add_argument("--n", type=int, default=10, help="with --problem: the chain's number of links")
-    cp.add_argument("--runs", type=int, default=10, help="with --problem: runs per method (OMPL's seed once, then on)")
+    cp.add_argument("--n", type=int, help="with --problem: the chain's number of links (default: 10)")
+    cp.add_argument("--runs", type=int, help="with --problem: runs per method (OMPL's seed once, then on; "
+                    "default: 10)")
     _progress_option(cp)
     _force_option(cp)
     cp.set_defaults(func=cmd_compare)
@@ -212,6 +213,10 @@ def _add_compare(sub):
 def cmd_compare(args) -> int:
     if args.problem is not None:
         return _compare_problem(args)
+    for option in ("n", "runs"):   # OMPL's problems' own: silently comparing the scenario instead would mislead
+        if getattr(args, option) is not None:
+            raise ScenarioError(f"`--{option}` = {getattr(args, option)} applies to OMPL's problems: give --problem "
+                                f"corridor, constricted or horn with it, or leave it out")
     from ..comparison import compare
     from ..comparison.harness import prepare
     from ..present.output_folders import check_folder
@@ -240,7 +245,7 @@ def cmd_compare(args) -> int:
 
 def _compare_problem(args) -> int:
     """`armnav compare --problem NAME --n N`: OMPL's planar problem (comparison/planar.py)."""
-    from ..comparison.planar import OUTPUTS, compare_problem, write
+    from ..comparison.planar import DEFAULT_RUNS, OUTPUTS, compare_problem, write
     from ..present.output_folders import check_folder
     scenario_only = ("scenario", "pose", "poses_from", "t_final", "max_joint_speed", "timing")
     given = [("SCENARIO.toml" if k == "scenario" else f"--{k.replace('_', '-')}") for k in scenario_only
@@ -254,7 +259,8 @@ def _compare_problem(args) -> int:
     def progress(method, run, row):
         if show:
             print(f"  {method} run {run}: {'solved' if row.reached else row.failure[:80]}", file=sys.stderr, flush=True)
-    result = compare_problem(args.problem, args.n, runs=args.runs, seed=args.seed, methods=args.methods,
+    result = compare_problem(args.problem, 10 if args.n is None else args.n,
+                             runs=DEFAULT_RUNS if args.runs is None else args.runs, seed=args.seed, methods=args.methods,
                              budget_s=args.budget_s, progress=progress)
     files = write(result, args.out, inputs=_inputs(args), force=args.force)
     print(result.table())

@@ -90,6 +90,13 @@ def _links(n, name: str, degenerate, why: str) -> int:
     """n, an integer >= 2 for which the problem's geometry is what OMPL means (small n makes it
     degenerate: a gap wider than the box, a wall of negative length)."""
     n = integer("n", n, 2)
+    # float64 must resolve a link of the unit chain (1/n) at the box's coordinates, as the scale
+    # check asks of every run (run/scale.py, default rtol); checked before any (n, .) array exists
+    from .schema import Simulation
+    most = int(Simulation.rtol / (np.finfo(float).eps * (BOX + 1.0)))
+    if n > most:
+        raise ScenarioError(f"`n` = {n} is more links than float64 resolves in OMPL's unit chain: a link of 1/n "
+                            f"in the {BOX:g} box (rtol {Simulation.rtol:g}) needs n <= {most}")
     if degenerate(n):
         least = next(k for k in range(n, 10_000) if not degenerate(k))
         raise ScenarioError(f"`n` must be >= {least} for OMPL's {name} ({why}), got {n}")
