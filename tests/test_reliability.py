@@ -329,6 +329,52 @@ print("finished", flush=True)
 """
 
 
+def _an_import_that_sigint_breaks(*args):
+    """What numpy's C extension does when SIGINT's KeyboardInterrupt comes inside its import:
+    it raises an ImportError in its place (seen as a traceback and exit 1 from `armnav run`
+    interrupted 0.4 s after it started, on a loaded machine)."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)   # the handler raises here
+    except KeyboardInterrupt:
+        raise ImportError('PyCapsule_Import could not import module "datetime"') from None
+    raise AssertionError("no SIGINT came")
+
+
+def test_ctrl_c_that_a_c_extension_turns_into_another_error_is_one_line_and_exit_130(monkeypatch, capsys):
+    from armnav.cli import commands
+    monkeypatch.setattr(commands, "cmd_example", _an_import_that_sigint_breaks)
+    assert commands.main(["example"]) == 130
+    assert capsys.readouterr().err == "armnav: interrupted\n"
+
+
+def test_an_error_with_no_signal_is_still_a_traceback(monkeypatch):
+    from armnav.cli import commands
+    monkeypatch.setattr(commands, "cmd_example", lambda args: {}["no such key"])
+    with pytest.raises(KeyError):
+        commands.main(["example"])
+
+
+STARTUP_SCRIPT = """
+import os, signal, sys, time
+sys.argv[0] = "armnav"   # the command's process, as the console script starts it
+import armnav            # its start-up hook
+try:
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(5)
+except KeyboardInterrupt:   # as numpy's C extension does, before cli.main has the signals
+    raise ImportError('PyCapsule_Import could not import module "datetime"') from None
+"""
+
+
+@pytest.mark.process
+@pytest.mark.slow
+def test_ctrl_c_during_the_commands_imports_is_one_line_and_exit_130_whatever_error_it_became():
+    p = subprocess.run([sys.executable, "-c", STARTUP_SCRIPT], capture_output=True, env=_env(),
+                       preexec_fn=_default_sigint, timeout=120)
+    assert (p.returncode, p.stderr) == (130, b"armnav: interrupted\n"), p.stderr.decode()[-800:]
+
+
 @pytest.mark.process
 @pytest.mark.slow
 def test_ctrl_c_in_the_python_api_raises_keyboard_interrupt_cleanly():

@@ -656,7 +656,7 @@ def _main(argv):
         parser.print_help()
         return 0
     # run as the `armnav` command (argv None): after a signal, later ones are ignored to the end
-    with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None):
+    with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None) as signals:
         warnings.simplefilter("always")
         try:
             with _GuardedStdout() as out:
@@ -689,6 +689,16 @@ def _main(argv):
             print(f"armnav: error: cannot write{where}: {one_line(exc.strerror or exc)}; nothing new "
                   f"was left half-written", file=sys.stderr)
             return EXIT_INPUT
+        except Exception:
+            if signals.signum is None:
+                raise
+            # the signal's KeyboardInterrupt came inside a C extension, which raised its own error
+            # in its place (numpy's import: an ImportError, "could not import module datetime")
+            _forget_keyboard_interrupt()
+            _flush(caught)
+            stopped = Interrupted(signals.signum)
+            print(f"armnav: {one_line(_interrupt_message(args, stopped))}", file=sys.stderr)
+            return stopped.exit_code
     _flush(caught)
     _forget_keyboard_interrupt()
     _cli_interrupt.late()   # the outcome is written: a Ctrl-C from here is still one line, exit 130

@@ -4,7 +4,9 @@
 second): a KeyboardInterrupt during those imports, or while the arguments are parsed, reaches
 the top level before ``cli.main`` catches anything. Only in the process of the ``armnav``
 command (``armnav ...`` or ``python -m armnav ...``) is the hook installed; a library user's
-KeyboardInterrupt is left alone.
+KeyboardInterrupt is left alone. Once a SIGINT has come, whatever exception reaches the top is
+the interruption's: a C extension whose import the KeyboardInterrupt cut short raises its own
+error in its place (numpy's: an ImportError), which would otherwise be a traceback and exit 1.
 
 :func:`late` covers the other end: once ``cli.main`` has its exit code, a Ctrl-C while Python
 shuts down would kill the process by SIGINT without a word; there it also prints the line
@@ -15,7 +17,13 @@ is ignored and the exit code stays the run's.
 from __future__ import annotations
 
 import os
+import signal
 import sys
+
+# a SIGINT has come to the command's process: from then on an exception that reaches the top is
+# the interruption's, whatever its type (a C extension's import, numpy's, turns the
+# KeyboardInterrupt raised inside it into an ImportError "could not import module datetime")
+_received = False
 
 
 def _is_cli() -> bool:
@@ -27,9 +35,21 @@ def _is_cli() -> bool:
 
 
 def _hook(kind, value, tb, _previous=sys.excepthook):
-    if not issubclass(kind, KeyboardInterrupt):
+    if not (issubclass(kind, KeyboardInterrupt) or _received):
         return _previous(kind, value, tb)
     _interrupted(getattr(value, "exit_code", 130))
+
+
+def _startup_sigint(signum, frame):
+    """SIGINT's default action (KeyboardInterrupt), noting that it came."""
+    global _received
+    _received = True
+    raise KeyboardInterrupt
+
+
+def received() -> bool:
+    """Whether a SIGINT has come to the command's process before ``cli.main`` took the signals."""
+    return _received
 
 
 def _interrupted(code: int = 130):
@@ -47,20 +67,20 @@ def _interrupted(code: int = 130):
 
 def late() -> None:
     """In the armnav command's process, from now on SIGINT prints the line and exits 130."""
-    import signal
     import threading
     if _is_cli() and threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, lambda signum, frame: _interrupted())
 
 
 def _ignore_from_here():
-    import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 if _is_cli():
     import atexit
     sys.excepthook = _hook
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:   # not when started ignoring it
+        signal.signal(signal.SIGINT, _startup_sigint)
     # registered first, so it runs last: past it Python restores SIGINT's default action while it
     # tears down, and a Ctrl-C would end the process by SIGINT without a word; the work is done
     # and its exit code decided by then, so keep the code
