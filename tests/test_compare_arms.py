@@ -20,12 +20,12 @@ def _arm(base, angles, target, landmarks=()):
             "target": {"center": list(target), "radius": 0.2, "eta": 0.05}}
 
 
-def two_arms(target2=(2.2, 1.6), t_final=10.0):
+def two_arms(target2=(2.2, 1.6), t_final=10.0, landmarks2=()):
     """Arm 1 stands up at x = 0 (its target where its end effector starts: it stays); arm 2, based
     at x = 1.5, swings to ``target2``. The default target is on arm 2's own side; one left of
     x = 0 is reachable only through arm 1's links."""
     d = {"arms": [_arm((0.0, 0.0), (math.pi / 2, 0.0), (0.0, 2.0)),
-                  _arm((1.5, 0.0), (0.4, 0.3), target2)],
+                  _arm((1.5, 0.0), (0.4, 0.3), target2, landmarks2)],
          "control": {"xi": 0.001, "tau": 1e-5, "max_joint_speed": 1.0, "switching": "reach", "arm_beta": 0.01},
          "simulation": {"t_final": t_final}}
     with warnings.catch_warnings():
@@ -47,7 +47,7 @@ def own(tmp_path, sc):
     return path
 
 
-@pytest.mark.parametrize("method", ["lbcs", "rrt-connect", "cbf-qp", "potential-field"])
+@pytest.mark.parametrize("method", ["lbcs", "lbcs-plan", "rrt-connect", "cbf-qp", "potential-field"])
 def test_each_method_takes_two_arms_to_their_targets(method, tmp_path):
     sc = two_arms()
     c = compare(sc, methods=[method], poses_from=own(tmp_path, sc), budget_s=20.0)
@@ -124,13 +124,19 @@ def test_a_one_arm_arms_file_gives_the_arm_files_rows(tmp_path):
     assert rows[0] == rows[1] and len(rows[0]) == 6
 
 
-def test_several_arms_refuse_the_one_arm_planner_and_a_list_speed_in_one_line():
-    with pytest.raises(armnav.ScenarioError, match=r"^`methods`: lbcs-plan runs one arm; .* of 2 arms"):
-        prepare(two_arms(), methods=["lbcs-plan"])
+def test_several_arms_take_every_method_and_refuse_a_list_speed_in_one_line():
     with pytest.raises(armnav.ScenarioError, match=r"^`max_joint_speed` must be one number"):
         prepare(two_arms(), methods=["cbf-qp"], max_joint_speed=[1.0, 1.0])
     ctx, names, drawn = prepare(two_arms(), poses=3, seed=0)
-    assert "lbcs-plan" not in names and len(drawn) == 3 and all(len(q) == 4 for _, q in drawn)
+    assert set(names) == set(armnav.comparison.METHODS) and len(drawn) == 3 and all(len(q) == 4 for _, q in drawn)
+
+
+def test_lbcs_plan_counts_each_arms_own_landmarks(tmp_path):
+    """A landmark on arm 2's way and none on arm 1's: the row counts arm 2's one landmark, not the
+    escape landmarks a plan may add, nor the targets."""
+    sc = two_arms(landmarks2=[{"center": [2.8, 1.4], "radius": 0.25, "eta": 0.05}])
+    c = compare(sc, methods=["lbcs-plan", "lbcs"], poses_from=own(tmp_path, sc), budget_s=20.0)
+    assert sorted((r.method, r.reached, r.landmarks_visited) for r in c.rows) == [("lbcs", True, 1), ("lbcs-plan", True, 1)]
 
 
 def test_cli_compare_takes_the_two_arm_example(tmp_path, capsys):

@@ -6,7 +6,8 @@ unless the scenario sets a timing, MATH.md section 8); its row is
 the Result's own outcome (``status == "reached"`` with the proof checks kept), time to target,
 clearance and margin. ``lbcs-plan`` is :func:`armnav.plan` (escape landmarks where a run stalls)
 with the run's budget as its search budget, then the planned run; its row is the plan's
-``reached`` and the planned run's facts.
+``reached`` and the planned run's facts (of several arms, each arm's escape landmarks searched
+on the composite, as `armnav plan` does).
 """
 
 from __future__ import annotations
@@ -52,10 +53,12 @@ def _run_plan(ctx, phi0, deadline):
 
 
 def _judge_plan(ctx, planned):
+    from ..studies.plan import arm_progress
     facts = judge.from_result(planned.result)
-    users = len(planned.scenario.user_landmarks)    # the landmarks the plan added do not count
-    final = planned.attempts[-1] if planned.attempts else None
-    facts["landmarks_visited"] = users if planned.reached else min(getattr(final, "user_passed", 0), users)
+    # each arm's own landmarks passed in order on the planned run; the ones the plan added do not
+    # count (arm_progress counts the target too, once entered)
+    facts["landmarks_visited"] = sum(min(arm_progress(s, r)[0], len(s.user_landmarks))
+                                     for s, r in zip(planned.scenario.arms, planned.result.arms))
     if not planned.reached:
         facts.update(reached=False, time_to_target=None, failure=f"no plan: {planned.reason}")
     return facts
@@ -66,5 +69,6 @@ LBCS = Method("lbcs", _warm, _run_lbcs, judge=lambda ctx, result: judge.from_res
                         "timing": "the scenario's [control] timing, else \"limit\" (the same path, the fastest "
                                   "joint at the limit)", "integrator": "[simulation] method",
                         "arms": "several arms: the composite L = sum_a L_a (MATH.md section 11)"})
-LBCS_PLAN = Method("lbcs-plan", _warm, _run_plan, judge=_judge_plan, arms="one",
-                   settings={"planner": "armnav.plan, its defaults", "budget_s": "the run's budget"})
+LBCS_PLAN = Method("lbcs-plan", _warm, _run_plan, judge=_judge_plan,
+                   settings={"planner": "armnav.plan, its defaults", "budget_s": "the run's budget",
+                             "arms": "several arms: escape landmarks per arm, searched on the composite"})
