@@ -173,3 +173,25 @@ def test_obstacles_with_a_speed_limit_run_compiled():
     np.testing.assert_allclose(r.switch_times, ref.switch_times, rtol=1e-5)
     np.testing.assert_allclose(r.end_effector[-1], ref.end_effector[-1], atol=1e-5)
     assert r.max_joint_speed <= 1.0 + 1e-9 and r.clearance_kept
+
+
+@pytest.mark.parametrize("name", ["paper.toml", "speed_limit.toml"])
+def test_a_mode_run_in_chunks_is_the_mode_run_at_once(name):
+    """The compiled integrator resumes each chunk of steps where the last one stopped (the
+    kernel's MAX_STEPS status), bit for bit: the speed limit's scaled gains are the Jacobian
+    point's own at every step, not left over from an earlier step where the limit bound (a
+    chunk starts with the unscaled ones)."""
+    from pathlib import Path
+
+    from armnav.integrators import DiskGap, Domain
+    from armnav.integrators import compiled
+    sc = armnav.load_scenario(Path(__file__).parents[1] / "examples" / name)
+    model = Model.from_scenario(sc)
+    dyn = ModeDynamics(model, 1)
+    events = [Domain(), DiskGap(*sc.landmarks[0].center, sc.landmarks[0].radius)]
+    opts = {"rtol": 1e-8, "atol": 1e-10}
+    whole = compiled.integrate(dyn, 0.0, model.phi0, 2.0, events, opts)
+    parts = compiled.integrate(dyn, 0.0, model.phi0, 2.0, events, dict(opts, chunk_steps=3))
+    assert len(whole.t) > 20
+    assert np.array_equal(whole.t, parts.t) and np.array_equal(whole.y, parts.y)
+    assert (whole.nfev, whole.event_times) == (parts.nfev, parts.event_times)
