@@ -194,4 +194,4 @@ def test_a_mode_run_in_chunks_is_the_mode_run_at_once(name):
     parts = compiled.integrate(dyn, 0.0, model.phi0, 2.0, events, dict(opts, chunk_steps=3))
     assert len(whole.t) > 20
     assert np.array_equal(whole.t, parts.t) and np.array_equal(whole.y, parts.y)
-    assert (whole.nfev, whole.event_times) == (parts.nfev, parts.event_times)
+    assert whole.event_times == parts.event_times   # (each chunk evaluates its start again: nfev differs)

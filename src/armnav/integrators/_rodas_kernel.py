@@ -587,12 +587,14 @@ def _locate_events(inp, pt, pr, t, t_new, h, y, coef, j, g0, g1, ev_t, ev_i, n_e
 
 @njit(inline="always", **_PART)
 def _factor(structured, h, s_j, a_j, inp, f0, m):
-    """Factor the step's matrix for the step size h (prepare); where the speed limit binds
-    (a_j >= 0) with the gains scaled by s_j, and its Sherman-Morrison pieces. Returns their
-    denominator 1 + w^T q (1 when the limit does not bind)."""
-    if a_j >= 0:
-        for i in range(inp.gain.shape[0]):
-            m.geff[i] = s_j * inp.gain[i]
+    """Factor the step's matrix for the step size h (prepare) with the gains scaled by s_j
+    (1 where the speed limit does not bind: the gains themselves, exactly); where it binds
+    (a_j >= 0) its Sherman-Morrison pieces too. Returns their denominator 1 + w^T q (1 when the
+    limit does not bind)."""
+    # every step: gains left scaled from a step where the limit bound made a later step's matrix
+    # wrong (and a resumed chunk, which starts unscaled, differ from one call)
+    for i in range(inp.gain.shape[0]):
+        m.geff[i] = s_j * inp.gain[i]
     prepare(structured, h * RODAS4.gamma, m.geff, m.jx, m.jy, m.rj, m.tjac, m.w, m.cdt, m.hx, m.hmat, m.mat,
             m.piv, m.dl, m.d, m.du, m.du2, m.ipiv, m.u, m.z, m.capm, m.cpiv)
     if a_j < 0:
