@@ -687,3 +687,39 @@ def test_arms_beyond_the_range_pay_nothing_and_move_as_alone():
     for a, one in enumerate(far.arms):
         lone = armnav.simulate(one.replace(simulation=dataclasses.replace(one.simulation, t_final=5.0)))
         np.testing.assert_allclose(both.arms[a].at([5.0]), lone.at([5.0]), atol=1e-7)
+
+
+def test_pairs_beyond_the_range_are_skipped_and_change_nothing():
+    """Two arms 30 apart with a range: no pair is within it, so the composite flags no arm as
+    near (its work region, prm[WORK]) and skips the pairs' pull-backs; its gradient and Hessian
+    are then the arms' own to rounding (the cross blocks exactly 0). Arms 1 apart flag both."""
+    from armnav.run.model import Model
+    from armnav.terms.compose import mode_params
+    arm = {"initial_angles": [0.9, 0.3, 0.2], "target": {"center": [2.0, 1.5], "radius": 0.2, "eta": 0.1}}
+
+    def pair(dx):
+        return dataclasses.replace(parse_arms(_data(
+            dict(arm, base=[0.0, 0.0]),
+            dict(arm, base=[dx, 0.0], target=dict(arm["target"], center=[2.0 + dx, 1.5])))), arm_range=0.5)
+    far = pair(30.0)
+    model = ArmsModel.from_scenario(far)
+    q = model.phi0
+    prm, fixed, jt, tp, toff = model.args((1, 1))
+    w0 = int(prm[A.WORK])
+    assert w0 == tp.size - A.work_size(2, 8, 4)
+    g = A.gradient_at(0.0, q, prm, fixed, jt, tp, toff)
+    assert list(tp[w0:w0 + 2]) == [0.0, 0.0]   # neither arm has a pair in range
+    h = A.hessian_at(0.0, q, prm, fixed, jt, tp, toff)
+    assert list(tp[w0:w0 + 2]) == [0.0, 0.0]
+    assert np.all(h[:3, 3:] == 0.0) and np.all(h[3:, :3] == 0.0)
+    for a, (one, qa) in enumerate(zip(far.arms, model.split(q))):
+        m = Model.from_scenario(one)
+        tpa, toffa = m.term_params
+        args = (mode_params(m, 1), m.fixed, m.jt, tpa.copy(), toffa)
+        np.testing.assert_allclose(g[3 * a:3 * a + 3], m.math.gradient_at(0.0, qa, *args), rtol=1e-13, atol=0)
+        np.testing.assert_allclose(h[3 * a:3 * a + 3, 3 * a:3 * a + 3], m.math.hessian_at(0.0, qa, *args),
+                                   rtol=1e-12, atol=1e-14)
+    near = ArmsModel.from_scenario(pair(1.0))
+    prm, fixed, jt, tp, toff = near.args((1, 1))
+    A.gradient_at(0.0, near.phi0, prm, fixed, jt, tp, toff)
+    assert list(tp[int(prm[A.WORK]):int(prm[A.WORK]) + 2]) == [1.0, 1.0]

@@ -194,6 +194,52 @@ def test_self_collision_pairs_are_the_non_neighbours_ends():
     assert self_collision.pack(2).size == 0      # two links are neighbours: nothing to keep apart
 
 
+def test_the_self_pairs_range_is_a_fraction_of_a_link_and_pairs_beyond_it_are_skipped():
+    """The self pairs' own range (MATH.md section 12): on long_arm(20)'s folded start, link
+    radius a tenth of a link, no point-link pair is within 2r + rho of a quarter link: every pair
+    the boxes let through has W beyond the cut-off W_c (the margin, the smallest W evaluated), the
+    value, the gradient and the Hessian are exactly 0 (no near pair's blocks kept); with one link's
+    range the same start has pairs in range (a repulsion, Hessian blocks)."""
+    import dataclasses
+    from armnav.run import model as M
+    from armnav.scenario import families
+    long = families.long_arm(20)
+    sc = long.replace(arm=dataclasses.replace(long.arm, self_collision=True, link_radius=0.1 * long.arm.lengths[0]))
+    m = M.Model.from_scenario(sc)
+    link = float(np.mean(sc.arm.lengths))
+    assert m.geometry.self_range == pytest.approx(M.SELF_RANGE_LINKS * link) and M.SELF_RANGE_LINKS < 1.0
+    assert m.geometry.range == pytest.approx(M.GEOMETRY_RANGE_LINKS * link)   # the other kinds keep theirs
+    q = np.asarray(sc.arm.initial_angles, float)
+    px, py = (np.ascontiguousarray(c) for c in m.chain.positions(q).T)
+
+    def evaluated(rho):
+        tp = self_collision.pack(20, 0.1 * link, 0.01, rho)
+        gp, hess, hb = np.zeros((2, 21)), np.zeros((20, 20)), np.zeros((21, 7))
+        value, margin = self_collision.value_grad(0.0, q, px, py, tp, 0, np.zeros(20), np.zeros(0), gp)
+        self_collision.hess_dense(0.0, q, px, py, tp, 0, 1.0, hess, hb)
+        return value, margin, np.abs(gp).max(), np.abs(hess).max() + np.abs(hb).max(), 1.0 / tp[2]
+    value, margin, push, blocks, w_c = evaluated(m.geometry.self_range)
+    assert (value, push, blocks) == (0.0, 0.0, 0.0) and margin > w_c
+    value, margin, push, blocks, w_c = evaluated(link)
+    assert value > 0 and margin < w_c and push > 0 and blocks > 0
+
+
+def test_the_runs_nearest_self_pair_is_the_full_tables():
+    """nearest_many (the result's self clearance, compiled and culled) gives each pose's smallest
+    entry of self_distances less 2r and its first place, the same bits, crossings (0) included."""
+    from armnav.core.clearance import self_distances
+    rng = np.random.default_rng(26)
+    for n in (1, 2, 3, 5, 9):
+        pts = rng.uniform(0, 2, (300, n + 1, 2))
+        full = (self_distances(pts) - 0.05).reshape(300, -1)
+        best, where = self_collision.nearest_many(pts, 0.05)
+        assert np.array_equal(best, full.min(axis=1))
+        some = np.isfinite(best)
+        assert np.array_equal(where[some], full.argmin(axis=1)[some]) and some.all() == (n >= 3)
+        if n >= 5:
+            assert np.any(best == -0.05)   # crossing links: distance 0
+
+
 # -- near the switches and the cut-off --------------------------------------------------------------
 
 def test_near_an_endpoint_switch_the_gradient_is_continuous_and_each_side_exact():

@@ -110,7 +110,7 @@ def geometry_floor_clearance(eps, geometry, lmax) -> float:
     rho = float(geometry.range)
     out = []
 
-    def squared(beta, r):   # W = (d^2 - R^2) / 2 with the range rho beyond R: W_c = ((R + rho)^2 - R^2) / 2
+    def squared(beta, r, rho=rho):   # W = (d^2 - R^2) / 2 with the range rho beyond R: W_c = ((R + rho)^2 - R^2) / 2
         beta, r = np.asarray(beta, float), np.asarray(r, float)
         w = np.minimum(0.25 * ((r + rho) ** 2 - r * r), eps * beta / (8.0 * lmax))
         return 2.0 * w / (np.sqrt(r * r + 2.0 * w) + r)      # = sqrt(R^2 + 2w) - R, no cancellation
@@ -121,7 +121,7 @@ def geometry_floor_clearance(eps, geometry, lmax) -> float:
     if geometry.bounds is not None:
         out.append(min(0.5 * rho, eps * geometry.bounds_beta / (8.0 * lmax)))
     if geometry.self_collision:
-        out.append(float(squared(geometry.self_beta, 2.0 * geometry.link_radius)))
+        out.append(float(squared(geometry.self_beta, 2.0 * geometry.link_radius, float(geometry.self_range))))
     return float(min(out)) if out else float("inf")
 
 
@@ -139,12 +139,16 @@ def mode_spans(mode) -> list:
 
 def point_segment_distance(p, a, b) -> np.ndarray:
     """|P - Q|, Q the nearest point of the segment [A, B] to P; broadcast over leading axes,
-    (..., 2) each -> (...)."""
+    (..., 2) each -> (...). Written per coordinate (a reduction over an axis of 2 is numpy's
+    slow case; the same arithmetic, the same bits)."""
     p, a, b = (np.asarray(v, float) for v in (p, a, b))
-    u = b - a
-    uu = np.sum(u * u, axis=-1)
-    s = np.clip(np.sum((p - a) * u, axis=-1) / np.where(uu > 0, uu, 1.0), 0.0, 1.0)
-    return np.linalg.norm(p - a - s[..., None] * u, axis=-1)
+    ax, ay = a[..., 0], a[..., 1]
+    ux, uy = b[..., 0] - ax, b[..., 1] - ay
+    wx, wy = p[..., 0] - ax, p[..., 1] - ay
+    uu = ux * ux + uy * uy
+    s = np.clip((wx * ux + wy * uy) / np.where(uu > 0, uu, 1.0), 0.0, 1.0)
+    ex, ey = wx - s * ux, wy - s * uy
+    return np.sqrt(ex * ex + ey * ey)
 
 
 def crossing(a, b, c, d) -> np.ndarray:
@@ -168,12 +172,18 @@ def segment_distance(a, b, c, d) -> np.ndarray:
 def self_distances(points) -> np.ndarray:
     """(..., n, n) the distance between links i and j (0-based) of one arm, inf for a link and
     itself or its neighbours (|i - j| < 2, which share a joint and are left free). points
-    (..., n+1, 2)."""
+    (..., n+1, 2). Each pair is measured once (i < j, the distance is symmetric) and written
+    into both triangles."""
     p = np.asarray(points, float)
+    n = p.shape[-2] - 1
+    i, j = np.triu_indices(n, 2)
     a, b = p[..., :-1, :], p[..., 1:, :]
-    d = segment_distance(a[..., :, None, :], b[..., :, None, :], a[..., None, :, :], b[..., None, :, :])
-    i, j = np.indices(d.shape[-2:])
-    return np.where(np.abs(i - j) >= 2, d, np.inf)
+    out = np.full(p.shape[:-2] + (n, n), np.inf)
+    if i.size:
+        d = segment_distance(a[..., i, :], b[..., i, :], a[..., j, :], b[..., j, :])
+        out[..., i, j] = d
+        out[..., j, i] = d
+    return out
 
 
 def shape_clearances(points, vertices) -> np.ndarray:
@@ -215,13 +225,16 @@ def box_clearances(points, bounds) -> np.ndarray:
     return np.minimum(np.minimum(p[..., 0] - x0, x1 - p[..., 0]), np.minimum(p[..., 1] - y0, y1 - p[..., 1]))
 
 
-def geometry_gaps(points, geometry) -> list:
+def geometry_gaps(points, geometry, nearest_self=False) -> list:
     """Every clearance of MATH.md section 12 at the poses ``points`` (..., n+1, 2), as
     (kind, index, gap, safe) per polygon, wall, the box and the arm's own links: ``gap`` the
     distance to the thing (..., n) per link (per joint P_1..P_n for the box; (..., n, n) per
     pair of links for self-collision, minus 2 x link radius), ``safe`` that less the safety
     the controller keeps (> 0 iff the barrier's W > 0). ``geometry``: a
-    :class:`~armnav.run.model.Geometry`."""
+    :class:`~armnav.run.model.Geometry`. ``nearest_self``: the self pairs' (..., n, n) holds
+    only each pose's nearest pair (the first in flat order), inf elsewhere: the same smallest
+    value and the same first place of it, compiled and culled (a run's every sample, O(n^2)
+    pairs each, costs no more than the run)."""
     out = []
     for k, v in enumerate(geometry.polygons):
         d = shape_clearances(points, v)
@@ -232,7 +245,17 @@ def geometry_gaps(points, geometry) -> list:
     if geometry.bounds is not None:
         d = box_clearances(points, geometry.bounds)
         out.append(("workspace", 0, d, d))
-    if geometry.self_collision:
+    if geometry.self_collision and nearest_self:
+        from ..terms.self_collision import nearest_many
+        p = np.asarray(points, float)
+        n = p.shape[-2] - 1
+        flat = np.ascontiguousarray(p.reshape((-1,) + p.shape[-2:]))
+        best, where = nearest_many(flat, 2.0 * geometry.link_radius)
+        d = np.full((flat.shape[0], n * n), np.inf)
+        d[np.arange(flat.shape[0]), where] = best
+        d = d.reshape(p.shape[:-2] + (n, n))
+        out.append(("self", 0, d, d))
+    elif geometry.self_collision:
         d = self_distances(points) - 2.0 * geometry.link_radius
         out.append(("self", 0, d, d))
     return out

@@ -100,10 +100,17 @@ class ArmsModel:
 
     @cached_property
     def term_params(self) -> tuple[np.ndarray, np.ndarray]:
-        """(tp, toff): every arm's term parameters one after another (a fresh copy each time
-        is taken by the callers that write the disks: :meth:`fresh_terms`)."""
+        """(tp, toff): every arm's term parameters one after another, then the composite's work
+        region (prm's WORK; a fresh copy each time is taken by the callers that write the disks
+        or the work: :meth:`fresh_terms`)."""
         tps, toffs = self._terms
-        return np.concatenate(tps), np.concatenate(toffs).astype(np.int64)
+        return np.concatenate(tps + (np.zeros(self._work_size),)), np.concatenate(toffs).astype(np.int64)
+
+    @cached_property
+    def _work_size(self) -> int:
+        """The composite's work region after the arms' term parameters (``terms.composite.work_size``)."""
+        ns = [m.n for m in self.models]
+        return int(_arms.work_size(len(ns), sum(ns) + len(ns), max(ns) + 1))
 
     def fresh_terms(self) -> tuple[np.ndarray, np.ndarray]:
         tp, toff = self.term_params
@@ -128,6 +135,7 @@ class ArmsModel:
         out = np.zeros(_arms.HEAD + _arms.AB * k)
         out[0] = k
         out[_arms.RANGE] = self.arm_range
+        out[_arms.WORK] = sum(tp.size for tp in tps)   # the work region: after every arm's terms
         q = p = t = 0
         for a, (m, mode) in enumerate(zip(self.models, modes)):
             b = _arms.HEAD + a * _arms.AB

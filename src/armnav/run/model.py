@@ -23,6 +23,9 @@ from ..terms import GEOMETRY_NAMES, GEOMETRY_TERMS, TERMS, pack
 # farther apart than this adds exactly nothing (and is culled), so a far wall or a long arm's
 # distant self pairs neither cost nor bend the path
 GEOMETRY_RANGE_LINKS = 1.0
+# the self pairs' own range, in mean link lengths (MATH.md section 12, "The self pairs' range"):
+# a fraction of a link, so that a folded arm's O(n^2) pairs are mostly out of range
+SELF_RANGE_LINKS = 0.25
 SELF_BETA = 1e-2   # the weight of the self-collision barriers (as an obstacle's default beta)
 
 
@@ -31,7 +34,8 @@ class Geometry:
     """The world of MATH.md section 12 as the geometric terms pack it (:data:`armnav.terms.GEOMETRY_TERMS`):
     convex polygons (each (V, 2)), walls (m, 2, 2), each with its safety and beta, the workspace
     box (or None) and its beta, self-collision with the link radius and its beta, the
-    barriers' range rho (inf: none), and the names messages give the polygons and walls."""
+    barriers' range rho (inf: none) and the self pairs' own, and the names messages give the
+    polygons and walls."""
 
     polygons: tuple = ()
     polygon_safety: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -45,6 +49,7 @@ class Geometry:
     link_radius: float = 0.0
     self_beta: float = SELF_BETA
     range: float = np.inf
+    self_range: float = np.inf   # the self pairs' rho
     polygon_names: tuple = ()   # how messages name them: their file's `obstacles[k]`
     wall_names: tuple = ()
 
@@ -67,6 +72,7 @@ class Geometry:
                    bounds_beta=0.0 if ws is None else float(ws.beta),
                    self_collision=selfc, link_radius=float(getattr(arm, "link_radius", 0.0)),
                    range=GEOMETRY_RANGE_LINKS * float(np.mean(arm.max_lengths())),
+                   self_range=SELF_RANGE_LINKS * float(np.mean(arm.max_lengths())),
                    polygon_names=tuple(p.name for p in polys), wall_names=tuple(w.name for w in walls))
 
 

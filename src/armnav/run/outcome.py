@@ -166,7 +166,7 @@ def world_clearances(scenario, model, phi, t):
             rows.append(("disk", o, d[..., o] - radius[o], d[..., o] - model.obstacle_radii[o]))
     if model.geometry is not None:
         from ..core.clearance import geometry_gaps
-        rows += geometry_gaps(model.chain.positions(phi), model.geometry)
+        rows += geometry_gaps(model.chain.positions(phi), model.geometry, nearest_self=True)
     by_kind = {}
     for kind, o, g, sf in rows:
         g, sf = g.reshape(k, -1), sf.reshape(k, -1)

@@ -149,7 +149,7 @@ def _pack_self(model):
         from ..joints import registered
         reg = registered()
         rates = np.array([(reg[int(c)].angle_rate, reg[int(c)].length_rate) for c in model.types], float)
-    return self_collision.pack(model.n, g.link_radius, g.self_beta, g.range, rates)
+    return self_collision.pack(model.n, g.link_radius, g.self_beta, g.self_range, rates)
 
 
 def _task_term(name, mod, pack_fn):

@@ -54,11 +54,13 @@ _CACHE = globals().get("_CACHE", True)
 _JIT = dict(cache=_CACHE, error_model="numpy")
 _JIT_NONRT = dict(_JIT, _nrt=False)   # what the kernel calls from its helpers compiled without NRT
 
-# prm layout: [K, the pairs' range rho (inf: none), then per arm AB entries: n_a, offsets of
-# its states, points, term parameters (and their count), term offsets; 1 if all revolute; its
-# first disk; its mode]
-HEAD = 2
+# prm layout: [K, the pairs' range rho (inf: none), where the work region starts in tp (after
+# every arm's term parameters; its size work_size), then per arm AB entries: n_a, offsets of its
+# states, points, term parameters (and their count), term offsets; 1 if all revolute; its first
+# disk; its mode]
+HEAD = 3
 RANGE = 1
+WORK = 2
 AN, AQ, AP, ATP, ATL, ATO, AREV, ADISK = range(8)
 AMODE = 8
 AB = AMODE + _C.NPRM
@@ -67,6 +69,14 @@ OBSTACLES = [t.name for t in TERMS].index("obstacles")   # the slot that holds t
 # goal layout: VSTALL as compose's, then per arm (cx, cy, r, sign, 1 if its event switches)
 GHEAD = 5
 GB = 5
+
+
+@njit(**_JIT_NONRT)
+def work_size(k, npt, mx):
+    """The size of the composite's work region in tp (prm[WORK]): jacobian_state's buffers for K
+    arms of npt points in all, mx = the most points of one arm (a named place the model packs
+    once, so that no call allocates). Its layout is :func:`_carve`'s."""
+    return 2 * k + 18 * npt + 8 * mx + 2 * mx * mx + 11 * mx + mx * mx
 
 
 @njit(inline="always", **_JIT)
@@ -229,6 +239,30 @@ def _pair_value(px, py, prm, tp, toff, a):
     return rp, wmin
 
 
+@njit(inline="always", **_JIT_NONRT)
+def _flag_near(prm, tp, toff, px, py, flag):
+    """flag[a] = 1 where some other arm is within the pairs' range of arm a (their boxes grown
+    by R_ab + rho meet; symmetric), else 0; every arm without a range. Returns whether any is:
+    where none is, every pair is exactly 0 with its derivatives and its work is skipped."""
+    k = int(prm[0])
+    anyn = prm[RANGE] == np.inf
+    for a in range(k):
+        flag[a] = 1.0 if anyn else 0.0
+    for a in range(k if not anyn else 0):
+        na, _, pa, to, _, oo, _, dk, _ = _arm(prm, a)
+        o = to + toff[oo + OBSTACLES]
+        j = dk
+        for b in range(k):
+            if b == a:
+                continue
+            nb, _, pb, _, _, _, _, _, _ = _arm(prm, b)
+            if not _apart(px, py, pa, na, pb, nb, _reach(prm, tp[slot(o, j) + 2])[1]):
+                flag[a] = 1.0
+                anyn = True
+            j += nb + 1
+    return anyn
+
+
 @njit(fastmath={"reassoc", "nsz"}, **_JIT_NONRT)
 def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     """out = s v, v = -g dL/dq of the composite (module docstring), s the one speed-limit
@@ -242,11 +276,10 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     to dL/dq_b. Nothing here allocates: the kernel calls it without NRT (gp and tj, done with,
     hold the pairs' task-space gradients and their pull-backs)."""
     k = int(prm[0])
-    positions(q, prm, fixed, jt, tp, toff, px, py)
     none = vmax[0:0]
     smin = np.inf
     total = 0.0
-    for a in range(k):
+    for a in range(k):   # each arm's own composition (its points P^a into px, py first)
         n, qo, po, to, tl, oo, rev, dk, mo = _arm(prm, a)
         jta = jt[0:0] if rev else jt[qo:qo + n]
         o, full = _own_obstacles(tp, toff, to, oo, dk)   # its own obstacles only: the pairs are below
@@ -261,6 +294,10 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         total += lp
     if not smin > 0.0:
         return smin, 0.0, 0.0, 0.0, 0.0, 1.0, -1
+    flag = tp[int(prm[WORK]):int(prm[WORK]) + k]   # flag[a] = 1: some other arm within the range of arm a
+    anyn = _flag_near(prm, tp, toff, px, py, flag)
+    if not anyn:   # every pair beyond the range: exactly 0 with its derivatives (the arms' own v stands)
+        return _finish(q, prm, fixed, jt, vmax, px, py, smin, total, out)
     for i in range(gp.shape[1]):
         gp[0, i] = 0.0
         gp[1, i] = 0.0
@@ -270,13 +307,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         fe = fa + prm[ma + _C.EPS]   # the pairs' weight F_a + eps (eq. 8')
         o = to + toff[oo + OBSTACLES]
         rp = 0.0
-        near = prm[RANGE] == np.inf   # with a range: only when some other arm is within it
-        j = dk
-        for b in range(k):
-            if b != a and not near:
-                nb = _arm(prm, b)[0]
-                near = not _apart(px, py, pa, na, _arm(prm, b)[2], nb, _reach(prm, tp[slot(o, j) + 2])[1])
-                j += nb + 1
+        near = flag[a] > 0.0   # with a range: only when some other arm is within it
         for i in range(na if near else 0):   # link by link: its end points' gradients summed here
             ax, ay = px[pa + i], py[pa + i]
             ux, uy = px[pa + i + 1] - ax, py[pa + i + 1] - ay
@@ -319,6 +350,8 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
         return smin, 0.0, 0.0, 0.0, 0.0, 1.0, -1
     for a in range(k):
         n, qo, po, _, _, _, rev, _, mo = _arm(prm, a)
+        if not flag[a] > 0.0:
+            continue   # no pair near arm a: its R^pair and gp at its points are 0
         jta = jt[0:0] if rev else jt[qo:qo + n]
         rp = tj[qo]
         _, rx, ry = _factor(prm, mo, px, py, po, n)
@@ -331,6 +364,14 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
                          gp[:, po:po + n + 1], ga)
         for i in range(n):
             out[qo + i] -= gain[qo + i] * ga[i]
+    return _finish(q, prm, fixed, jt, vmax, px, py, smin, total, out)
+
+
+@njit(inline="always", **_JIT_NONRT)
+def _finish(q, prm, fixed, jt, vmax, px, py, smin, total, out):
+    """rhs_facts' return, from the velocity of every arm: the speed limit's one factor, the
+    largest |s v_i| and the fastest end effector's speed."""
+    k = int(prm[0])
     n_all = q.shape[0]
     s, ia = _C.speed_limit(vmax, out)   # one factor for every arm's joints
     vm = 0.0
@@ -374,24 +415,26 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         for j in range(n_all):
             hmat[i, j] = 0.0
     mx = 1
-    for a in range(k):   # rj_a = D_a^T (X_a - a_a): the pairs' cross blocks need it
+    for a in range(k):
+        mx = max(mx, _arm(prm, a)[0] + 1)
+    # the pairs' work, carved from the work region the model packed into tp (no call allocates)
+    w0 = int(prm[WORK])
+    if not (w0 > 0 and tp.shape[0] >= w0 + work_size(k, npt, mx)):
+        raise ValueError("the composite's tp has no work region (pack it with terms.composite.work_size)")
+    buf = tp[w0:w0 + work_size(k, npt, mx)]
+    flag = buf[0:k]   # flag[a] = 1: some other arm within the range of arm a
+    anyn = _flag_near(prm, tp, toff, px, py, flag)
+    for a in range(k if anyn else 0):   # rj_a = D_a^T (X_a - a_a): the pairs' cross blocks need it
         n, qo, po, _, _, _, rev, _, mo = _arm(prm, a)
-        mx = max(mx, n + 1)
         jta = jt[0:0] if rev else jt[qo:qo + n]
         _, rx, ry = _factor(prm, mo, px, py, po, n)
         for i in range(n):
             cx, cy = _chain.column(i, q[qo:qo + n], fixed[qo:qo + n], jta, px[po:po + n + 1], py[po:po + n + 1],
                                    px[po + n], py[po + n])
             rj[qo + i] = cx * rx + cy * ry
-    # the pairs' work, carved from one buffer (one allocation per call)
-    sizes = (k, 2 * npt, 7 * npt, 7 * npt, 2 * npt, 2 * mx, 2 * mx, 2 * mx, mx * mx, mx * mx, mx, mx, 11 * mx + mx * mx)
-    total = 0
-    for z in sizes:
-        total += z
-    buf = np.empty(total)
-    for i in range(k + 18 * npt):   # the accumulated parts (the rest is written before it is read)
+    for i in range(k, 2 * k + (18 * npt if anyn else 0)):   # the accumulated parts (the rest is written before it is read)
         buf[i] = 0.0
-    o = 0
+    o = k
     rpair = buf[o:o + k]
     o += k
     gpp = buf[o:o + 2 * npt].reshape((2, npt))    # d R_a^pair / dP^a at each arm's own points
@@ -419,7 +462,7 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
     own = o   # each arm's own block and its work, C-contiguous (the compose functions' fast layout)
     for a in range(k):
         for b in range(k):
-            if b != a:
+            if b != a and flag[a] > 0.0:
                 _pair(q, prm, fixed, jt, tp, toff, px, py, a, b, rj, rpair, gpp, hbp, hbo, gco, cab, gox, goy, vx, vy,
                       gb, row, hmat)
     for a in range(k):
@@ -441,15 +484,16 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         o, full = _own_obstacles(tp, toff, to, oo, dk)   # its own obstacles only: the pairs' share is added below
         br, _, _ = _C.state(t, qa, prma, fixed[qo:qo + n], jta, tpa, toffa, pxa, pya, tja, dtja, gpa)
         ea = prma[_C.EPS]   # the pairs' share of the floor (eq. 8'): weight c + ea
-        if k > 1:
+        near = k > 1 and flag[a] > 0.0   # else the pairs' share is exactly 0
+        if near:
             _chain.pull_back(qa, fxa, jta, pxa, pya, gpp[:, po:po + n + 1], tja)
         c = _C.jac_from_state(qa, br + rpair[a], prma, pxa, pya, fxa, jta, toffa, dtja, gpa, jx[qo:qo + n],
                               jy[qo:qo + n], rj[qo:qo + n], w[qo:qo + n], cdt[qo:qo + n], hx)
-        if k > 1:
+        if near:
             _chain.pull_back_w(qa, fxa, jta, pxa, pya, gpp[:, po:po + n + 1], c + ea, w[qo:qo + n])
         _C.full_hessian(t, qa, c, ea, pxa, pya, fxa, jta, tpa, toffa, jx[qo:qo + n], jy[qo:qo + n], rj[qo:qo + n], tja,
                         w[qo:qo + n], cdt[qo:qo + n], hx, hba, yba, ha)
-        if k > 1:
+        if near:
             _chain.pull_back_hess(qa, fxa, jta, pxa, pya, hbp[po:po + n + 1], c + ea, ha, yba)
         for i in range(n):
             for j in range(n):
@@ -460,6 +504,8 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
         nb, qb, pb, _, _, _, revb, _, _ = _arm(prm, b)
         if k < 2:
             break
+        if not flag[b] > 0.0:
+            continue   # no other arm's links near b's points
         jtb = jt[0:0] if revb else jt[qb:qb + nb]
         sqb = q[qb:qb + nb]
         fxb = fixed[qb:qb + nb]

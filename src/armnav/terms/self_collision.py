@@ -236,6 +236,57 @@ def _revolute_cross(n, px, py, tp, rec0, near, hess):
                            + xj * (tp[c + 5] * xl + tp[c + 6] * yl) + yj * (tp[c + 7] * xl + tp[c + 8] * yl))
 
 
+@njit(inline="always", **_JIT)
+def _distance(x, y, ax, ay, bx, by):
+    """|P - Q|, Q the segment [A, B]'s nearest point to P: :func:`armnav.core.clearance.point_segment_distance`'s
+    arithmetic, step for step (the same bits)."""
+    ux, uy = bx - ax, by - ay
+    wx, wy = x - ax, y - ay
+    uu = ux * ux + uy * uy
+    s = (wx * ux + wy * uy) / (uu if uu > 0.0 else 1.0)
+    s = min(max(s, 0.0), 1.0)
+    ex, ey = wx - s * ux, wy - s * uy
+    return np.sqrt(ex * ex + ey * ey)
+
+
+@njit(cache=True, error_model="numpy")
+def nearest_many(pts, rr):
+    """Per pose of pts (k, n+1, 2): the smallest distance less rr between two links that are
+    not neighbours (0 where they cross; MATH.md section 12's segment distance, as
+    :func:`armnav.core.clearance.self_distances` measures it, the same bits) and where it is,
+    the flat index i n + j (i < j, 0-based links), the first such pair in that order; (inf, 0)
+    when the arm has no such pair. A pair whose bounding boxes are farther apart than the
+    nearest found so far is skipped (its distance is at least their gap)."""
+    k, m = pts.shape[0], pts.shape[1]
+    n = m - 1
+    best = np.full(k, np.inf)
+    where = np.zeros(k, np.int64)
+    for r in range(k):
+        p = pts[r]
+        b = np.inf
+        wi = 0
+        for i in range(n):
+            ax, ay, bx, by = p[i, 0], p[i, 1], p[i + 1, 0], p[i + 1, 1]
+            for j in range(i + 2, n):
+                cx, cy, dx, dy = p[j, 0], p[j, 1], p[j + 1, 0], p[j + 1, 1]
+                gap = max(min(cx, dx) - max(ax, bx), min(ax, bx) - max(cx, dx),
+                          min(cy, dy) - max(ay, by), min(ay, by) - max(cy, dy))
+                if gap - rr >= b:   # then d - rr >= b too: not nearer
+                    continue
+                if crossing(ax, ay, bx, by, cx, cy, dx, dy):
+                    d = 0.0
+                else:
+                    d = min(min(_distance(ax, ay, cx, cy, dx, dy), _distance(bx, by, cx, cy, dx, dy)),
+                            min(_distance(cx, cy, ax, ay, bx, by), _distance(dx, dy, ax, ay, bx, by)))
+                d -= rr
+                if d < b:
+                    b = d
+                    wi = i * n + j
+        best[r] = b
+        where[r] = wi
+    return best, where
+
+
 def pack(n_links: int, link_radius=0.0, beta=1.0, rho=np.inf, rates=None) -> np.ndarray:
     """The term's parameters; empty (inactive) when no two links are apart by two (n < 3).
     rates: (n, 2) of each joint's (d angle/dq, d length/dq) (:mod:`armnav.joints`), None for
