@@ -7,13 +7,23 @@
    reach, which its path never comes within range of (the terms' cost alone); "in its way": at
    examples/obstacle.toml's three disks, where the path itself changes (other evaluations).
 2. A 20-link arm (``families.long_arm(20)``) with ``self_collision = true`` (link radius a tenth
-   of a link) against the same arm with it off: goal <= 2x.
+   of a link) against the same arm with it off: goal <= 2x. Measured (CPU time, the machine
+   shared by four agents): 16x before the self pairs' own range of a quarter link and the result's
+   compiled nearest self pair (0.3 s of the 0.39 s run was the NumPy self distances of every
+   sample), 1.9-2.9x after (kernel alone ~2x: RHS 2.7x, RHS + Jacobian 3.2x, the dense solve in
+   place of the O(n) structured one). Not reliably met.
 3. Issue 19's two 6-link arms far apart (``benchmarks/arms.py``'s row arm, 30 apart), with the
    pairs' range (``[control] arm_range``, one link length, MATH.md section 11) and without,
-   against one of them as a one-arm file: goal <= 3x.
+   against one of them as a one-arm file: goal <= 3x. Measured (CPU time): with the range 7.6x
+   before (kernel 6.5x), 4.3x after the composite's work region and skipped pull-backs (kernel
+   3.5x; RHS 2.3x, RHS + Jacobian 5.6x); without it 10.7x before, 7.8x after (every pair is
+   evaluated: 1/W never vanishes). Not met; the rest is the composite's Jacobian (each arm's own
+   state recomputed, its block copied, the dense 12 x 12 solve) and the several-arms result's
+   Python (its model, scale checks and records: about as much as the kernel).
 
 The geometric terms come from the scenario keys (issue 26's, with their range of one mean link
-length, ``run.model.GEOMETRY_RANGE_LINKS``; MATH.md section 12). Each case and its reference take
+length, ``run.model.GEOMETRY_RANGE_LINKS``, the self pairs a quarter of one,
+``run.model.SELF_RANGE_LINKS``; MATH.md section 12). Each case and its reference take
 turns (best of a few repeats of each, the machine being shared). Besides the whole run, each row
 gives the run per right-hand-side evaluation, and one compiled RHS and one RHS + Jacobian at the
 start pose (``rhs``; ``rhs_facts`` + ``jacobian_state``, as the kernel calls them, in a numba loop),
