@@ -202,8 +202,9 @@ def _add_compare(sub):
     cp.add_argument("--problem", choices=("corridor", "constricted", "horn"),
                     help="instead of a scenario: OMPL's planar problem (docs/compare.md), run by rrt-connect, kpiece1 "
                     "(OMPL) and lbcs with OMPL's validity rules; writes compare.json and compare.csv")
-    cp.add_argument("--n", type=int, default=10, help="with --problem: the chain's number of links")
-    cp.add_argument("--runs", type=int, default=10, help="with --problem: runs per method (OMPL's seed once, then on)")
+    cp.add_argument("--n", type=int, help="with --problem: the chain's number of links (default: 10)")
+    cp.add_argument("--runs", type=int, help="with --problem: runs per method (OMPL's seed once, then on; "
+                    "default: 10)")
     _progress_option(cp)
     _force_option(cp)
     cp.set_defaults(func=cmd_compare)
@@ -212,6 +213,10 @@ def _add_compare(sub):
 def cmd_compare(args) -> int:
     if args.problem is not None:
         return _compare_problem(args)
+    for option in ("n", "runs"):   # OMPL's problems' own: silently comparing the scenario instead would mislead
+        if getattr(args, option) is not None:
+            raise ScenarioError(f"`--{option}` = {getattr(args, option)} applies to OMPL's problems: give --problem "
+                                f"corridor, constricted or horn with it, or leave it out")
     from ..comparison import compare
     from ..comparison.harness import prepare
     from ..present.output_folders import check_folder
@@ -240,7 +245,7 @@ def cmd_compare(args) -> int:
 
 def _compare_problem(args) -> int:
     """`armnav compare --problem NAME --n N`: OMPL's planar problem (comparison/planar.py)."""
-    from ..comparison.planar import OUTPUTS, compare_problem, write
+    from ..comparison.planar import DEFAULT_RUNS, OUTPUTS, compare_problem, write
     from ..present.output_folders import check_folder
     scenario_only = ("scenario", "pose", "poses_from", "t_final", "max_joint_speed", "timing")
     given = [("SCENARIO.toml" if k == "scenario" else f"--{k.replace('_', '-')}") for k in scenario_only
@@ -254,7 +259,8 @@ def _compare_problem(args) -> int:
     def progress(method, run, row):
         if show:
             print(f"  {method} run {run}: {'solved' if row.reached else row.failure[:80]}", file=sys.stderr, flush=True)
-    result = compare_problem(args.problem, args.n, runs=args.runs, seed=args.seed, methods=args.methods,
+    result = compare_problem(args.problem, 10 if args.n is None else args.n,
+                             runs=DEFAULT_RUNS if args.runs is None else args.runs, seed=args.seed, methods=args.methods,
                              budget_s=args.budget_s, progress=progress)
     files = write(result, args.out, inputs=_inputs(args), force=args.force)
     print(result.table())
@@ -656,7 +662,7 @@ def _main(argv):
         parser.print_help()
         return 0
     # run as the `armnav` command (argv None): after a signal, later ones are ignored to the end
-    with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None):
+    with warnings.catch_warnings(record=True) as caught, catching(linger=argv is None) as signals:
         warnings.simplefilter("always")
         try:
             with _GuardedStdout() as out:
@@ -689,6 +695,16 @@ def _main(argv):
             print(f"armnav: error: cannot write{where}: {one_line(exc.strerror or exc)}; nothing new "
                   f"was left half-written", file=sys.stderr)
             return EXIT_INPUT
+        except Exception:
+            if signals.signum is None:
+                raise
+            # the signal's KeyboardInterrupt came inside a C extension, which raised its own error
+            # in its place (numpy's import: an ImportError, "could not import module datetime")
+            _forget_keyboard_interrupt()
+            _flush(caught)
+            stopped = Interrupted(signals.signum)
+            print(f"armnav: {one_line(_interrupt_message(args, stopped))}", file=sys.stderr)
+            return stopped.exit_code
     _flush(caught)
     _forget_keyboard_interrupt()
     _cli_interrupt.late()   # the outcome is written: a Ctrl-C from here is still one line, exit 130
