@@ -687,3 +687,19 @@ def test_arms_beyond_the_range_pay_nothing_and_move_as_alone():
     for a, one in enumerate(far.arms):
         lone = armnav.simulate(one.replace(simulation=dataclasses.replace(one.simulation, t_final=5.0)))
         np.testing.assert_allclose(both.arms[a].at([5.0]), lone.at([5.0]), atol=1e-7)
+
+
+def test_every_arm_certifies_its_clearance_to_the_disks():
+    """eps_a beta psi(W) <= L_a <= L, and the composite L cannot rise within a mode combination:
+    each arm's record carries the clearance its floor certifies (MATH.md sections 8, 11), below
+    what it measured, per run of one of its modes; a moving disk's drift included."""
+    d = two_arm_example().to_dict()
+    d["obstacles"] = [{"center": [1.75, 3.4], "radius": 0.2}, {"center": [-1.6, 2.0], "radius": 0.2, "velocity": [0.02, 0.0]}]
+    res = armnav.simulate(armnav.from_dict(d))
+    assert res.proof_ok
+    for r in res.arms:
+        bounds = r.clearance_bounds
+        assert bounds and {b["mode"] for b in bounds} == {int(p) for p in r.mode}
+        assert all(0 < b["bound"] <= b["measured"] for b in bounds), bounds
+        assert r.summary()["clearance_bounds"] == bounds
+    assert armnav.simulate(two_arm_example()).arms[0].clearance_bounds is None   # nothing to keep clear of

@@ -153,6 +153,8 @@ def test_compiled_and_scipy_agree_in_the_world():
     assert 0.2 < one.clearance_by_kind["polygon"]["clearance"] < 0.4   # it passes under the triangle
     assert 0.0 < two.clearance_by_kind["wall"]["clearance"] < 0.2      # over the wall's top
     assert two.clearance_closest["kind"] == "wall" and one.clearance_kept and two.clearance_kept
+    for r in a.arms:   # what each arm's floor certifies, every kind, below what it measured
+        assert r.clearance_bounds and all(0 < b["bound"] <= b["measured"] for b in r.clearance_bounds)
 
 
 # -- an independent check of trajectory.csv (the plane geometry of test_geometry_independent, no armnav) --

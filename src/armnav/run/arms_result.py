@@ -124,6 +124,11 @@ class ArmsResult:
             sw = ", ".join(f"{s:.4g}" for s in r.switch_times) or "none"
             x, y = r.final_end_effector
             lines.append(f"arm {a + 1}: {r.status} at ({x:.6g}, {y:.6g}); switch times {sw}")
+            if r.min_clearance is not None:   # to the disks, polygons, walls, the box, its own links
+                cert = ("; certified (eq. 8'): " + ", ".join(f"mode {b['mode']} >= {b['bound']:.3g}"
+                                                            for b in r.clearance_bounds)) if r.clearance_bounds else ""
+                lines.append(f"       min clearance {r.min_clearance:.6g} ({'kept' if r.clearance_kept else 'CONTACT'})"
+                             f"{cert}")
         proof = "yes" if self.lyapunov_nonincreasing else f"NO (max rise {self.lyapunov_max_rise:.3g})"
         lines.append(f"L = sum of the arms' L_a non-increasing in every combination of modes: {proof}")
         where = self.arm_clearance_at
@@ -214,8 +219,35 @@ def arm_clearances(model, combos, t, y, combo):
                   "point_name": _point_name(j, model.models[b].n), "clearance": float(gaps[i])}
 
 
+def arm_clearance_bounds(sc, bare, a, combos, t, q, combo, lyap, drift=None):
+    """What the floor of eq. (8') certifies of arm a's clearance to the disks, polygons, walls,
+    the box and its own links, per run of one mode combination (MATH.md sections 11 and 12): arm
+    a's barriers enter L_a with the weight eps_a, every L_b >= 0, so ``eps_a beta psi(W) <= L_a <=
+    L``, and the composite L is what cannot rise within the combination. That is
+    :func:`armnav.run.outcome.clearance_bounds` with the composite's L (``lyap``, at the natural
+    steps ``t``, ``drift`` its dL/dt|_q share) and arm a's own clearances ``q`` (k, n_a); each
+    entry is one run of arm a's own mode (``mode``), the least over the combinations within it.
+    None when arm a has nothing to keep clear of."""
+    if not bare.m and bare.geometry is None:
+        return None
+    from .outcome import clearance_bounds
+    _, safe, _ = world_clearances(sc, bare, q, np.asarray(t, float))
+    out = clearance_bounds(bare.math.floor(bare), bare.obstacle_beta, bare.obstacle_radii, t, combo, lyap, safe,
+                           drift, geometry=bare.geometry)
+    merged = []
+    for e in out:   # the combinations in which arm a stays in one mode: one entry, the least of them
+        e["mode"] = int(combos[e["mode"]][a])
+        if merged and merged[-1]["mode"] == e["mode"]:
+            last = merged[-1]
+            last.update(t_end=e["t_end"], bound=min(last["bound"], e["bound"]),
+                        measured=min(last["measured"], e["measured"]))
+        else:
+            merged.append(e)
+    return merged
+
+
 def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, method, status, message, stall,
-                peak_speed, bare=None):
+                peak_speed, bare=None, bounds=None):
     """Arm a's one-arm Result on the common times. Its ``lyapunov`` is L_a, whose own check
     (``lyapunov_nonincreasing``, ``lyapunov_max_rise``) is a report only: the proof is on the
     sum (the ArmsResult's), and one arm's L_a may rise while the others' fall faster. In a world
@@ -253,7 +285,7 @@ def _arm_record(sc, m, rule, a, t, q, mode, lyap, switches, dense, lo, hi, metho
                   lyapunov_max_rise=rise, lyapunov_tolerance=LYAPUNOV_RTOL, method=method, nfev=0, stall=stall,
                   dense=_ArmDense(dense, lo, hi), max_joint_speed=peak_speed, clearance=clearance,
                   min_clearance=min_clearance, clearance_kept=kept, clearance_closest=closest,
-                  clearance_by_kind=by_kind)
+                  clearance_by_kind=by_kind, clearance_bounds=bounds)
 
 
 def _arm_outcome(sc, m, rule, a, mode_end, x_end, speed_end, v_stall, stall, t_end):
@@ -432,10 +464,9 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
         lyap_nat = facts[:, 2].copy()
     rtol, atol = tolerances
     dense = DenseOutput(pieces)
+    drift = _time_drift(model, combos, t_nat, y_nat, combo_nat, dense, 0.1 * LYAPUNOV_RTOL * np.abs(lyap_nat[:-1]))
     rise = _lyapunov_check(lyap_nat, combo_nat, LYAPUNOV_RTOL, _noise(model, combos, t_nat, y_nat, combo_nat,
-                                                                      rtol, atol),
-                           _time_drift(model, combos, t_nat, y_nat, combo_nat, dense,
-                                       0.1 * LYAPUNOV_RTOL * np.abs(lyap_nat[:-1])))
+                                                                      rtol, atol), drift)
     ok = rise <= LYAPUNOV_RTOL
     gaps, where = arm_clearances(model, combos, t_nat, y_nat, combo_nat)
     if t_eval is not None:
@@ -476,9 +507,11 @@ def assemble_arms(scenario, model, rules, method, pieces, combos, t_eval, switch
         else:
             status, msg, facts_a = _arm_outcome(sc, m, rule, a, modes_end[a], x_end, dyn_speed[a], v_stall, stall,
                                                 t_end)
+        bounds = arm_clearance_bounds(sc, model.bare[a], a, combos, t_nat, np.ascontiguousarray(y_nat[:, o[a]:o[a + 1]]),
+                                      combo_nat, lyap_nat, None if drift is None else drift[0] + drift[1])
         records.append(_arm_record(sc, m, rule, a, t, np.ascontiguousarray(y[:, o[a]:o[a + 1]]), mode_a,
                                    per_arm[:, a], switches[a], dense, o[a], o[a + 1], method, status, msg, facts_a,
-                                   peaks[a], model.bare[a]))
+                                   peaks[a], model.bare[a], bounds))
     worst = max(range(len(records)), key=lambda a: WORST.index(records[a].status))
     status = records[worst].status
     if status == Status.REACHED:
