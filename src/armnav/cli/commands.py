@@ -837,7 +837,9 @@ def _add_sweep_and_tune(sub):
     tu = sub.add_parser("tune", help="search the controller's gains with Optuna ([tune] table)",
                         description="Search xi, eta per landmark and target, gain and tau for the fastest "
                         "robust run (every landmark in order, margins kept, over several initial poses); "
-                        "write best.toml, report.json and report.md to --out.")
+                        "write best.toml, report.json and report.md to --out. Several arms ([[arms]]) are tuned "
+                        "together: xi and tau are shared, each arm's gain and etas are its own parameters "
+                        "(arm1_gain, arm2_eta_target, ...), written back into each arm's table of best.toml.")
     common(tu, "armnav-tune")
     tu.add_argument("--trials", type=int, help="trials to run now (override [tune] trials)")
     tu.add_argument("--storage", metavar="URL", help="Optuna storage, any SQLAlchemy URL "
