@@ -171,3 +171,20 @@ def test_physics_figures_fit():
     for draw in (figures.workspace, figures.tracking):
         _check(draw(run))
     _check(plotting.angles(run))
+
+
+def test_the_angles_show_the_files_angle_limits_and_the_paper_figure_none():
+    paper = armnav.simulate(armnav.paper_example(), t_final=5.0)
+    fig = plotting.angles(paper)
+    flat = lambda ax: [ln for ln in ax.lines if len(set(ln.get_ydata())) == 1 and len(ln.get_ydata()) == 2]  # noqa: E731
+    assert flat(fig.axes[0]) == []   # Fig. 4 as the paper draws it
+    d = armnav.paper_example().to_dict()
+    d["arm"].pop("link1_limit"), d["arm"].pop("joint_max")
+    from armnav.scenario.schema import joint_box
+    box = joint_box(armnav.paper_example().arm)   # widened unevenly: a start inside, every value its own
+    d["arm"]["angle_limits"] = [[float(lo) - 0.05 * (i + 1), float(hi) + 0.02 * (i + 1)] for i, (lo, hi) in enumerate(box)]
+    run = armnav.simulate(armnav.from_dict(d), t_final=5.0)
+    fig = plotting.angles(run)
+    ys = sorted(float(ln.get_ydata()[0]) for ln in flat(fig.axes[0]))
+    assert ys == pytest.approx(sorted(v for pair in d["arm"]["angle_limits"] for v in pair), abs=1e-12)
+    _check(fig)

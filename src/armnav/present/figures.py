@@ -402,6 +402,7 @@ def angles(result, ax=None, title: str | None = None):
     if ax_l is not None:
         ax_l.set_ylabel("length")
         ax_l.legend(loc="upper right", fontsize=8)
+    _angle_limits(ax, result.scenario.arm, [i for i in range(n) if i not in pr])
     for s in result.switch_times:
         ax.axvline(s, color="0.5", ls=":", lw=0.8)
     _time_axis(ax, float(result.t[-1]))
@@ -410,6 +411,23 @@ def angles(result, ax=None, title: str | None = None):
     legend_outside(ax)
     ax.grid(alpha=0.3)
     return fig
+
+
+def _angle_limits(ax, arm, revolute):
+    """The ranges the joint-limit barrier keeps (MATH.md section 12), where the file gives them
+    (``angle_limits``; the paper's own form stays off its Fig. 4): dotted, in each joint's colour,
+    or grey once per value on a long arm."""
+    if arm.angle_limits is None or not revolute:
+        return
+    from ..scenario.schema import state_box
+    box = state_box(arm)
+    if len(revolute) <= 6:
+        for i in revolute:
+            for v in box[i]:
+                ax.axhline(float(v), color=f"C{i % 10}", ls=(0, (1, 3)), lw=0.9, alpha=0.8)
+    else:
+        for v in sorted({float(v) for i in revolute for v in box[i]}):
+            ax.axhline(v, color="0.55", ls=(0, (1, 3)), lw=0.9)
 
 
 def _angles_title(result) -> str:
