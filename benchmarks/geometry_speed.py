@@ -10,8 +10,8 @@
    of a link) against the same arm with it off: goal <= 2x. Measured (CPU time, the machine
    shared by four agents): 16x before the self pairs' own range of a quarter link and the result's
    compiled nearest self pair (0.3 s of the 0.39 s run was the NumPy self distances of every
-   sample), 1.9-2.9x after (kernel alone ~2x: RHS 2.7x, RHS + Jacobian 3.2x, the dense solve in
-   place of the O(n) structured one). Not reliably met.
+   sample), 2.4-2.9x after (RHS 2.7x, RHS + Jacobian 2.5-3.2x at the start, and the dense solve in
+   place of the O(n) structured one). Not met.
 3. Issue 19's two 6-link arms far apart (``benchmarks/arms.py``'s row arm, 30 apart), with the
    pairs' range (``[control] arm_range``, one link length, MATH.md section 11) and without,
    against one of them as a one-arm file: goal <= 3x. Measured (CPU time): with the range 7.6x
