@@ -399,8 +399,7 @@ def rhs(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     return smin, speed
 
 
-# it allocates its pairs' work: with reference counting even from the kernel's step loop, which has none
-@njit(_nrt=True, **_JIT)
+@njit(**_JIT)
 def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, jx, jy, rj, w, cdt, hx, hb, yb,
                    hmat, dense):
     """hmat = the whole Hessian of L at q (dense, exact; module docstring). Returns 0.
