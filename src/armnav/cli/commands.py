@@ -371,9 +371,16 @@ def _trajectory_targets(args, sc) -> list[Path]:
 
 
 def _note_compile(command: str, sc) -> None:
-    """Say so, before the work starts, when this command must first compile (once per installation)."""
+    """Say so, before the work starts, when this command must first compile (once per installation).
+    A command that runs the scenario as given checks it first (the float64 scale of every barrier,
+    MATH.md section 8): a scenario refused is refused in its one line, with no note before it.
+    (view, sweep and tune say it as their server or executor starts: their runs are other
+    scenarios, each checked as it runs.)"""
     from ..support.compile_note import ARMS, ARMS_GEOMETRY, ARMS_GEOMETRY_KERNEL, ARMS_KERNEL, notice
     from ..run.model import Geometry
+    if command in ("run", "plan", "physics", "compare"):
+        from ..run.driver import check
+        check(sc)
     if sc.n_arms > 1:   # the composite's own compiled math (MATH.md section 11), geometric or not (12)
         kernel = sc.simulation.method in ("auto", "compiled")
         if any(Geometry.of(one) is not None for one in sc.arms):
@@ -424,6 +431,8 @@ def cmd_run(args) -> int:
     else:
         from ..studies.reachability import require_reachable
         require_reachable(sc)   # a landmark the joint limits keep out of reach: an input error, before the run
+        from ..run.driver import check
+        check(sc)               # and what the run checks before any work (the barriers' float64 scale)
     traj = _trajectory_targets(args, sc)
     out = Path(args.out)
     with OutputFolder(out, "run", names=_run_outputs(args), inputs=_inputs(args), force=args.force) as folder, \
