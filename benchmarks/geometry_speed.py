@@ -11,7 +11,8 @@
    shared by four agents): 16x before the self pairs' own range of a quarter link and the result's
    compiled nearest self pair (0.3 s of the 0.39 s run was the NumPy self distances of every
    sample), 2.4-2.9x after (RHS 2.7x, RHS + Jacobian 2.5-3.2x at the start, and the dense solve in
-   place of the O(n) structured one). Not met.
+   place of the O(n) structured one). Not met. The quarter-link range was taken back (it broke
+   `armnav plan` on OMPL's constricted): see the last run of this script in benchmarks/README.md.
 3. Issue 19's two 6-link arms far apart (``benchmarks/arms.py``'s row arm, 30 apart), with the
    pairs' range (``[control] arm_range``, one link length, MATH.md section 11) and without,
    against one of them as a one-arm file: goal <= 3x. Measured (CPU time): with the range 7.6x
@@ -22,8 +23,8 @@
    Python (its model, scale checks and records: about as much as the kernel).
 
 The geometric terms come from the scenario keys (issue 26's, with their range of one mean link
-length, ``run.model.GEOMETRY_RANGE_LINKS``, the self pairs a quarter of one,
-``run.model.SELF_RANGE_LINKS``; MATH.md section 12). Each case and its reference take
+length, ``run.model.GEOMETRY_RANGE_LINKS``, the self pairs' ``run.model.SELF_RANGE_LINKS``,
+one link too; MATH.md section 12). Each case and its reference take
 turns (best of a few repeats of each, the machine being shared). Besides the whole run, each row
 gives the run per right-hand-side evaluation, and one compiled RHS and one RHS + Jacobian at the
 start pose (``rhs``; ``rhs_facts`` + ``jacobian_state``, as the kernel calls them, in a numba loop),

@@ -78,7 +78,7 @@ def world_barrier(pts, world, rho):
                 total = total + beta * psi(w, rho)         # W_c = rho for the linear W
     if world.get("self_collision"):
         r2 = 2 * world["link_radius"]
-        rs = world.get("self_rho", rho)   # the self pairs' own range (a quarter of a mean link)
+        rs = world.get("self_rho", rho)   # the self pairs' own range (one mean link, as the others')
         wc = ((r2 + rs) ** 2 - r2 ** 2) / 2
         for j in range(1, n + 1):    # link j = [P_{j-1}, P_j]
             ks = list(range(1, j - 1)) + list(range(j + 1, n))

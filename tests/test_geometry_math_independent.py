@@ -81,7 +81,7 @@ def _world(rng):
                 [-reach * rng.uniform(0.5, 1.1), reach * rng.uniform(0.5, 1.1)]] if rng.random() < 0.6 else None,
         bounds_beta=float(rng.uniform(0.005, 0.05)), self_collision=rng.random() < 0.6, self_beta=0.01,
         rho=float(np.mean(longest)),   # MATH.md section 12: one mean link length (a prismatic link's longest)
-        self_rho=0.25 * float(np.mean(longest)))   # the self pairs': a quarter of one
+        self_rho=float(np.mean(longest)))   # the self pairs': one too
     world["link_radius"] = float(rng.choice([0.0, 0.02 * scale])) if world["self_collision"] else 0.0
     arm = dict(base=np.zeros(2), types=types, lengths=lengths, fixed=fixed, angle_limits=ranges, length_limits=llim,
                theta=0.2, joint_max=2.8)

@@ -194,7 +194,7 @@ def test_self_collision_pairs_are_the_non_neighbours_ends():
     assert self_collision.pack(2).size == 0      # two links are neighbours: nothing to keep apart
 
 
-def test_the_self_pairs_range_is_a_fraction_of_a_link_and_pairs_beyond_it_are_skipped():
+def test_the_self_pairs_have_their_own_range_and_pairs_beyond_it_are_skipped():
     """The self pairs' own range (MATH.md section 12): on long_arm(20)'s folded start, link
     radius a tenth of a link, no point-link pair is within 2r + rho of a quarter link: every pair
     the boxes let through has W beyond the cut-off W_c (the margin, the smallest W evaluated), the
@@ -207,7 +207,7 @@ def test_the_self_pairs_range_is_a_fraction_of_a_link_and_pairs_beyond_it_are_sk
     sc = long.replace(arm=dataclasses.replace(long.arm, self_collision=True, link_radius=0.1 * long.arm.lengths[0]))
     m = M.Model.from_scenario(sc)
     link = float(np.mean(sc.arm.lengths))
-    assert m.geometry.self_range == pytest.approx(M.SELF_RANGE_LINKS * link) and M.SELF_RANGE_LINKS < 1.0
+    assert m.geometry.self_range == pytest.approx(M.SELF_RANGE_LINKS * link)
     assert m.geometry.range == pytest.approx(M.GEOMETRY_RANGE_LINKS * link)   # the other kinds keep theirs
     q = np.asarray(sc.arm.initial_angles, float)
     px, py = (np.ascontiguousarray(c) for c in m.chain.positions(q).T)
@@ -218,7 +218,7 @@ def test_the_self_pairs_range_is_a_fraction_of_a_link_and_pairs_beyond_it_are_sk
         value, margin = self_collision.value_grad(0.0, q, px, py, tp, 0, np.zeros(20), np.zeros(0), gp)
         self_collision.hess_dense(0.0, q, px, py, tp, 0, 1.0, hess, hb)
         return value, margin, np.abs(gp).max(), np.abs(hess).max() + np.abs(hb).max(), 1.0 / tp[2]
-    value, margin, push, blocks, w_c = evaluated(m.geometry.self_range)
+    value, margin, push, blocks, w_c = evaluated(0.25 * link)
     assert (value, push, blocks) == (0.0, 0.0, 0.0) and margin > w_c
     value, margin, push, blocks, w_c = evaluated(link)
     assert value > 0 and margin < w_c and push > 0 and blocks > 0

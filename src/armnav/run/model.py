@@ -24,8 +24,10 @@ from ..terms import GEOMETRY_NAMES, GEOMETRY_TERMS, TERMS, pack
 # distant self pairs neither cost nor bend the path
 GEOMETRY_RANGE_LINKS = 1.0
 # the self pairs' own range, in mean link lengths (MATH.md section 12, "The self pairs' range"):
-# a fraction of a link, so that a folded arm's O(n^2) pairs are mostly out of range
-SELF_RANGE_LINKS = 0.25
+# one link, as the other kinds: a quarter (or a half, or three quarters) of one made a folded
+# 20-link arm's run 1.5x cheaper, but `armnav plan` then no longer reaches OMPL's constricted
+# (n = 10) within 10 trials (its runs time out still moving at t = 2000)
+SELF_RANGE_LINKS = 1.0
 SELF_BETA = 1e-2   # the weight of the self-collision barriers (as an obstacle's default beta)
 
 
