@@ -444,3 +444,24 @@ def test_a_wall_composed_through_the_seam_is_never_crossed():
     res = armnav.simulate(sc, method="scipy", terms=TERMS + (term,))
     assert res.proof_ok, res.message
     assert np.min(_wall_distances(res.angles, lengths, wall)) > safety
+
+
+def test_the_runs_shape_clearances_are_numpys_bit_for_bit():
+    """shape_clearances_many (a run's every sample against a polygon or a wall, compiled) gives
+    core.clearance.shape_clearances' table, the same bits: links crossing an edge (0), joints
+    inside (0), walls (two vertices), poses far and near."""
+    from armnav.core.clearance import shape_clearances
+    from armnav.terms.polygons import shape_clearances_many
+    rng = np.random.default_rng(12)
+    hexagon = np.array([[np.cos(t), np.sin(t)] for t in np.arange(6) * np.pi / 3]) * 0.6 + 0.3
+    shapes = [hexagon, hexagon[::-1].copy(), np.array([[0.0, 0.0], [1.0, 0.2], [0.4, 0.9]]),
+              np.array([[-0.5, 0.4], [0.8, -0.3]])]
+    zeros = 0
+    for n in (1, 2, 5):
+        pts = rng.uniform(-1.5, 1.5, (400, n + 1, 2))
+        for v in shapes:
+            want = shape_clearances(pts, v)
+            got = shape_clearances_many(pts, v)
+            assert got.shape == want.shape and np.array_equal(got, want)
+            zeros += int(np.sum(want == 0))
+    assert zeros > 100   # crossings and joints inside were among them

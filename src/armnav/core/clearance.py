@@ -236,11 +236,18 @@ def geometry_gaps(points, geometry, nearest_self=False) -> list:
     value and the same first place of it, compiled and culled (a run's every sample, O(n^2)
     pairs each, costs no more than the run)."""
     out = []
+    shapes = shape_clearances
+    if np.ndim(points) == 3:   # a run's samples: compiled, the same bits (NumPy's cost more than the run)
+        from ..terms.polygons import shape_clearances_many
+        flat = np.ascontiguousarray(points, dtype=float)
+
+        def shapes(_, v):
+            return shape_clearances_many(flat, np.ascontiguousarray(v, dtype=float))
     for k, v in enumerate(geometry.polygons):
-        d = shape_clearances(points, v)
+        d = shapes(points, v)
         out.append(("polygon", k, d, d - geometry.polygon_safety[k]))
     for k, w in enumerate(geometry.walls):
-        d = shape_clearances(points, w)
+        d = shapes(points, w)
         out.append(("wall", k, d, d - geometry.wall_safety[k]))
     if geometry.bounds is not None:
         d = box_clearances(points, geometry.bounds)

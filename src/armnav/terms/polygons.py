@@ -190,3 +190,68 @@ def pack(polygons, safety=0.0, beta=1.0, rho=np.inf) -> np.ndarray:
     if len(polygons) == 0:
         return np.zeros(0)
     return records([convex_ccw(v) for v in polygons], safety, beta, rho)
+
+
+# -- the run's clearances (the result's, not the controller's) ----------------------------------
+
+@njit(inline="always", **_JIT)
+def _psd(px, py, ax, ay, bx, by):
+    """|P - Q|, Q the nearest point of [A, B] to P: core.clearance.point_segment_distance's
+    arithmetic, in its order (the same bits)."""
+    ux, uy = bx - ax, by - ay
+    wx, wy = px - ax, py - ay
+    uu = ux * ux + uy * uy
+    s = (wx * ux + wy * uy) / (uu if uu > 0 else 1.0)
+    s = min(max(s, 0.0), 1.0)
+    ex, ey = wx - s * ux, wy - s * uy
+    return np.sqrt(ex * ex + ey * ey)
+
+
+@njit(inline="always", **_JIT)
+def _side(p0, p1, q0, q1, r0, r1):
+    return (q0 - p0) * (r1 - p1) - (q1 - p1) * (r0 - p0)
+
+
+@njit(cache=True, error_model="numpy")
+def shape_clearances_many(points, vertices):
+    """:func:`armnav.core.clearance.shape_clearances` of every pose at once, compiled (the same
+    bits): points (k, n+1, 2), vertices (V, 2) -> (k, n). A run's every sample against a polygon
+    or a wall, which in NumPy cost more than the run itself."""
+    k, m = points.shape[0], points.shape[1]
+    n = m - 1
+    nv = vertices.shape[0]
+    ne = nv if nv >= 3 else 1
+    out = np.empty((k, n))
+    dp = np.empty(m)
+    for s in range(k):
+        for j in range(m):   # each joint to the shape, 0 inside a polygon
+            px, py = points[s, j, 0], points[s, j, 1]
+            d = np.inf
+            for t in range(ne):
+                u = (t + 1) % nv
+                d = min(d, _psd(px, py, vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]))
+            if nv >= 3:
+                pos, neg = True, True
+                for t in range(nv):
+                    u = (t + 1) % nv
+                    c = _side(vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1], px, py)
+                    pos = pos and c > 0
+                    neg = neg and c < 0
+                if pos or neg:
+                    d = 0.0
+            dp[j] = d
+        for i in range(n):   # link i: its moving ends, the shape's vertices against it, a crossing
+            ax, ay, bx, by = points[s, i, 0], points[s, i, 1], points[s, i + 1, 0], points[s, i + 1, 1]
+            dv = np.inf
+            for t in range(nv):
+                dv = min(dv, _psd(vertices[t, 0], vertices[t, 1], ax, ay, bx, by))
+            cross = False
+            for t in range(ne):
+                u = (t + 1) % nv
+                c0, c1, e0, e1 = vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]
+                if (_side(ax, ay, bx, by, c0, c1) * _side(ax, ay, bx, by, e0, e1) < 0
+                        and _side(c0, c1, e0, e1, ax, ay) * _side(c0, c1, e0, e1, bx, by) < 0):
+                    cross = True
+            before = dp[i] if i >= 1 else np.inf
+            out[s, i] = 0.0 if cross else min(min(dp[i + 1], before), dv)
+    return out
