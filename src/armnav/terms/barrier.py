@@ -57,6 +57,19 @@ def point_segment(x, y, cx, cy, ux, uy, inv_uu):
 
 
 @njit(inline="always", **_JIT)
+def point_segment_distance(x, y, ax, ay, bx, by):
+    """|P - Q|, Q the segment [A, B]'s nearest point to P: :func:`armnav.core.clearance.point_segment_distance`'s
+    arithmetic, step for step (the same bits): the run's clearances, not the barriers'."""
+    ux, uy = bx - ax, by - ay
+    wx, wy = x - ax, y - ay
+    uu = ux * ux + uy * uy
+    s = (wx * ux + wy * uy) / (uu if uu > 0.0 else 1.0)
+    s = min(max(s, 0.0), 1.0)
+    ex, ey = wx - s * ux, wy - s * uy
+    return math.sqrt(ex * ex + ey * ey)   # IEEE sqrt, correctly rounded: np.sqrt's bits
+
+
+@njit(inline="always", **_JIT)
 def crossing(ax, ay, bx, by, cx, cy, dx, dy):
     """Whether the segments [A, B] and [C, D] properly cross (each one's ends strictly on
     both sides of the other's line): a state outside every term's domain, which the point

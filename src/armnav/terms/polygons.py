@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .barrier import _JIT, add_link_grad, barrier, crossing, inverse_range, link_box, outside, point_segment
+from .barrier import (_JIT, add_link_grad, barrier, crossing, inverse_range, link_box, outside, point_segment,
+                      point_segment_distance)
 from .obstacles import closest, link_blocks
 
 HEAD = 9   # V, R, beta, k, pad, xmin, xmax, ymin, ymax
@@ -195,20 +196,7 @@ def pack(polygons, safety=0.0, beta=1.0, rho=np.inf) -> np.ndarray:
 # -- the run's clearances (the result's, not the controller's) ----------------------------------
 
 @njit(inline="always", **_JIT)
-def _psd(px, py, ax, ay, bx, by):
-    """|P - Q|, Q the nearest point of [A, B] to P: core.clearance.point_segment_distance's
-    arithmetic, in its order (the same bits)."""
-    ux, uy = bx - ax, by - ay
-    wx, wy = px - ax, py - ay
-    uu = ux * ux + uy * uy
-    s = (wx * ux + wy * uy) / (uu if uu > 0 else 1.0)
-    s = min(max(s, 0.0), 1.0)
-    ex, ey = wx - s * ux, wy - s * uy
-    return np.sqrt(ex * ex + ey * ey)
-
-
-@njit(inline="always", **_JIT)
-def _side(p0, p1, q0, q1, r0, r1):
+def _side(p0, p1, q0, q1, r0, r1):   # the sign of (q - p) x (r - p), as core.clearance.inside_convex
     return (q0 - p0) * (r1 - p1) - (q1 - p1) * (r0 - p0)
 
 
@@ -229,7 +217,7 @@ def shape_clearances_many(points, vertices):
             d = np.inf
             for t in range(ne):
                 u = (t + 1) % nv
-                d = min(d, _psd(px, py, vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]))
+                d = min(d, point_segment_distance(px, py, vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]))
             if nv >= 3:
                 pos, neg = True, True
                 for t in range(nv):
@@ -244,13 +232,12 @@ def shape_clearances_many(points, vertices):
             ax, ay, bx, by = points[s, i, 0], points[s, i, 1], points[s, i + 1, 0], points[s, i + 1, 1]
             dv = np.inf
             for t in range(nv):
-                dv = min(dv, _psd(vertices[t, 0], vertices[t, 1], ax, ay, bx, by))
+                dv = min(dv, point_segment_distance(vertices[t, 0], vertices[t, 1], ax, ay, bx, by))
             cross = False
             for t in range(ne):
                 u = (t + 1) % nv
                 c0, c1, e0, e1 = vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]
-                if (_side(ax, ay, bx, by, c0, c1) * _side(ax, ay, bx, by, e0, e1) < 0
-                        and _side(c0, c1, e0, e1, ax, ay) * _side(c0, c1, e0, e1, bx, by) < 0):
+                if crossing(ax, ay, bx, by, c0, c1, e0, e1):
                     cross = True
             before = dp[i] if i >= 1 else np.inf
             out[s, i] = 0.0 if cross else min(min(dp[i + 1], before), dv)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .barrier import _JIT, add_link_grad, barrier, crossing, inverse_range, link_box, outside
+from .barrier import _JIT, add_link_grad, barrier, crossing, inverse_range, link_box, outside, point_segment_distance
 from .obstacles import closest, link_blocks
 
 
@@ -236,19 +236,6 @@ def _revolute_cross(n, px, py, tp, rec0, near, hess):
                            + xj * (tp[c + 5] * xl + tp[c + 6] * yl) + yj * (tp[c + 7] * xl + tp[c + 8] * yl))
 
 
-@njit(inline="always", **_JIT)
-def _distance(x, y, ax, ay, bx, by):
-    """|P - Q|, Q the segment [A, B]'s nearest point to P: :func:`armnav.core.clearance.point_segment_distance`'s
-    arithmetic, step for step (the same bits)."""
-    ux, uy = bx - ax, by - ay
-    wx, wy = x - ax, y - ay
-    uu = ux * ux + uy * uy
-    s = (wx * ux + wy * uy) / (uu if uu > 0.0 else 1.0)
-    s = min(max(s, 0.0), 1.0)
-    ex, ey = wx - s * ux, wy - s * uy
-    return np.sqrt(ex * ex + ey * ey)
-
-
 @njit(cache=True, error_model="numpy")
 def nearest_many(pts, rr):
     """Per pose of pts (k, n+1, 2): the smallest distance less rr between two links that are
@@ -276,8 +263,10 @@ def nearest_many(pts, rr):
                 if crossing(ax, ay, bx, by, cx, cy, dx, dy):
                     d = 0.0
                 else:
-                    d = min(min(_distance(ax, ay, cx, cy, dx, dy), _distance(bx, by, cx, cy, dx, dy)),
-                            min(_distance(cx, cy, ax, ay, bx, by), _distance(dx, dy, ax, ay, bx, by)))
+                    d = min(min(point_segment_distance(ax, ay, cx, cy, dx, dy),
+                                point_segment_distance(bx, by, cx, cy, dx, dy)),
+                            min(point_segment_distance(cx, cy, ax, ay, bx, by),
+                                point_segment_distance(dx, dy, ax, ay, bx, by)))
                 d -= rr
                 if d < b:
                     b = d
