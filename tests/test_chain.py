@@ -147,6 +147,20 @@ def test_an_all_revolute_chain_is_todays_arm():
     np.testing.assert_array_equal(c.positions(phi), armnav.core.kinematics.joint_positions(c.base, c.fixed, phi))
 
 
+def test_many_poses_positions_are_one_poses_bit_for_bit():
+    """Chain.positions of a run's samples (summed joint by joint) gives each pose's own
+    positions (NumPy's cumsum), the same bits: revolute and mixed chains, batched shapes."""
+    rng = np.random.default_rng(3)
+    chains = [Chain.revolute((5.0, 5.0), rng.uniform(0.5, 4.0, 6)),
+              Chain((0.3, -1.0), (REVOLUTE, PRISMATIC, REVOLUTE, PRISMATIC), (1.0, 0.4, 2.0, -0.3))]
+    for c in chains:
+        for shape in ((300,), (3, 70)):
+            q = rng.uniform(0.5, 2.0, shape + (c.n,))
+            many = c.positions(q)
+            one = np.array([c.positions(row) for row in q.reshape(-1, c.n)]).reshape(many.shape)
+            assert many.tobytes() == one.tobytes()
+
+
 # -- a new task-space term: one module's functions and one line -----------------------------
 
 @njit

@@ -446,6 +446,13 @@ def test_a_wall_composed_through_the_seam_is_never_crossed():
     assert np.min(_wall_distances(res.angles, lengths, wall)) > safety
 
 
+def _run_shapes():
+    """A hexagon both ways round, a triangle and a wall: the run's clearance tests' shapes."""
+    hexagon = np.array([[np.cos(t), np.sin(t)] for t in np.arange(6) * np.pi / 3]) * 0.6 + 0.3
+    return [hexagon, hexagon[::-1].copy(), np.array([[0.0, 0.0], [1.0, 0.2], [0.4, 0.9]]),
+            np.array([[-0.5, 0.4], [0.8, -0.3]])]
+
+
 def test_the_runs_shape_clearances_are_numpys_bit_for_bit():
     """shape_clearances_many (a run's every sample against a polygon or a wall, compiled) gives
     core.clearance.shape_clearances' table, the same bits: links crossing an edge (0), joints
@@ -453,9 +460,7 @@ def test_the_runs_shape_clearances_are_numpys_bit_for_bit():
     from armnav.core.clearance import shape_clearances
     from armnav.terms.polygons import shape_clearances_many
     rng = np.random.default_rng(12)
-    hexagon = np.array([[np.cos(t), np.sin(t)] for t in np.arange(6) * np.pi / 3]) * 0.6 + 0.3
-    shapes = [hexagon, hexagon[::-1].copy(), np.array([[0.0, 0.0], [1.0, 0.2], [0.4, 0.9]]),
-              np.array([[-0.5, 0.4], [0.8, -0.3]])]
+    shapes = _run_shapes()
     zeros = 0
     for n in (1, 2, 5):
         pts = rng.uniform(-1.5, 1.5, (400, n + 1, 2))
@@ -465,3 +470,31 @@ def test_the_runs_shape_clearances_are_numpys_bit_for_bit():
             assert got.shape == want.shape and np.array_equal(got, want)
             zeros += int(np.sum(want == 0))
     assert zeros > 100   # crossings and joints inside were among them
+
+
+def test_the_runs_nearest_shape_per_sample_is_numpys_bit_for_bit():
+    """shape_nearest_many (culled per link) gives each row's min, min less the safety, the first
+    link where that is smallest and its clearance, as NumPy's reductions of
+    core.clearance.shape_clearances, the same bits: crossings and joints inside (0), ties of
+    equal links, far poses (most links culled), walls, a safety."""
+    from armnav.core.clearance import nearest_rows, shape_clearances
+    from armnav.terms.polygons import shape_nearest_many
+    rng = np.random.default_rng(7)
+    shapes = _run_shapes()
+    culled = 0
+    for n in (1, 2, 6):
+        near = rng.uniform(-1.5, 1.5, (300, n + 1, 2))
+        far = near * 4.0 + rng.uniform(-8.0, 8.0, (300, 1, 2))
+        tied = np.repeat(rng.uniform(-3.0, 3.0, (50, 1, 2)), n + 1, axis=1)   # every joint one point
+        for pts in (near, far, tied):
+            pts = np.ascontiguousarray(pts)
+            tol = 1e-12 * max(np.max(np.abs(pts)), 1.0)
+            for v in shapes:
+                for safety in (0.0, 0.07):
+                    d = shape_clearances(pts, v)
+                    want = nearest_rows(d, d - safety)
+                    got = shape_nearest_many(pts, v, safety, tol)
+                    for w, g in zip(want, got):
+                        assert g.shape == w.shape and np.array_equal(g, w)
+                    culled += int(np.sum(d > np.min(d, axis=1, keepdims=True) + 1.0))
+    assert culled > 1000   # far links, which the bounds skip, were among them

@@ -32,6 +32,7 @@ from ..joints import BUILTIN, BY_NAME, JointType, registered  # noqa: F401  (BY_
 
 # the codes of the built-in joint types (armnav.joints.BUILTIN); BY_NAME holds every registered one
 REVOLUTE, PRISMATIC = 0, 1
+MANY_POSES = 64   # from this many poses Chain.positions sums joint by joint (the same bits, faster)
 BUILTIN_NAMES = tuple(t.name for t in BUILTIN)
 assert BUILTIN[REVOLUTE].name == "revolute" and BUILTIN[PRISMATIC].name == "prismatic"
 
@@ -102,11 +103,33 @@ class Chain:
     def positions(self, q) -> np.ndarray:
         """Joint positions P_0 = base, ..., P_n = X (eq. 1). q (..., n) -> (..., n+1, 2)."""
         phi, length = self.angles_lengths(q)
+        if phi.ndim > 1 and phi.size >= MANY_POSES * phi.shape[-1]:
+            return self._positions_many(phi, length)
         big = np.cumsum(phi, axis=-1)
         steps = np.stack([length * np.cos(big), length * np.sin(big)], axis=-1)
         out = np.empty(phi.shape[:-1] + (phi.shape[-1] + 1, 2))
         out[..., 0, :] = self.base
         out[..., 1:, :] = self.base + np.cumsum(steps, axis=-2)
+        return out
+
+    def _positions_many(self, phi, length) -> np.ndarray:
+        """:meth:`positions` of many poses, the same bits: np.cumsum's running sums
+        (``add.accumulate``, sequential) taken one joint at a time over every pose, which is
+        faster than NumPy's along a short inner axis (a run's samples: a third of the time)."""
+        n = phi.shape[-1]
+        big = np.empty(phi.shape)
+        acc = big[..., 0] = phi[..., 0]
+        for j in range(1, n):
+            acc = big[..., j] = acc + phi[..., j]
+        cx, cy = length * np.cos(big), length * np.sin(big)
+        out = np.empty(phi.shape[:-1] + (n + 1, 2))
+        out[..., 0, :] = self.base
+        sx, sy = cx[..., 0], cy[..., 0]
+        for j in range(n):   # base + the running sum of the steps, as base + np.cumsum(steps)
+            if j:
+                sx, sy = sx + cx[..., j], sy + cy[..., j]
+            out[..., j + 1, 0] = self.base[0] + sx
+            out[..., j + 1, 1] = self.base[1] + sy
         return out
 
     def point_columns(self, points, link: int, point) -> np.ndarray:

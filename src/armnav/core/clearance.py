@@ -225,7 +225,43 @@ def box_clearances(points, bounds) -> np.ndarray:
     return np.minimum(np.minimum(p[..., 0] - x0, x1 - p[..., 0]), np.minimum(p[..., 1] - y0, y1 - p[..., 1]))
 
 
-def geometry_gaps(points, geometry, nearest_self=False) -> list:
+CULL_FIT = 1e100   # coordinates up to this: no distance overflows (terms.polygons.shape_nearest_many's culling)
+
+
+def nearest_rows(gap, safe) -> tuple:
+    """A clearance table's row-wise summary, (k, ...) each -> (gap (k,), safe (k,), item (k,),
+    gap_at (k,)): each row's smallest gap and safe, the first place (flat within the row) where
+    safe is smallest and the gap there (NumPy's min and argmin: a NaN is the smallest)."""
+    k = gap.shape[0]
+    gap, safe = gap.reshape(k, -1), safe.reshape(k, -1)
+    item = np.argmin(safe, axis=1)
+    return gap.min(axis=1), safe.min(axis=1), item, gap[np.arange(k), item]
+
+
+def geometry_nearest(points, geometry) -> list:
+    """:func:`geometry_gaps` of a run's poses (k, n+1, 2) (``nearest_self``) as each row's
+    summary, (kind, index, gap, safe, item, gap_at) per polygon, wall, the box and the self
+    pairs (:func:`nearest_rows`): what a result keeps, the same bits. The polygons and walls,
+    most of the cost, are culled per link (``terms.polygons.shape_nearest_many``) when the poses
+    and the shapes are finite and within CULL_FIT; else summarised from the whole table."""
+    flat = np.ascontiguousarray(points, dtype=float)
+    shapes = [("polygon", k, v, geometry.polygon_safety[k]) for k, v in enumerate(geometry.polygons)]
+    shapes += [("wall", k, w, geometry.wall_safety[k]) for k, w in enumerate(geometry.walls)]
+    scale = float(np.max(np.abs(flat), initial=0.0))
+    if shapes:
+        scale = max(scale, max(float(np.max(np.abs(v))) for _, _, v, _ in shapes))
+    out = []
+    if shapes and scale <= CULL_FIT:   # False for inf and NaN
+        from ..terms.polygons import shape_nearest_many
+        tol = 1e-12 * scale
+        for kind, k, v, r in shapes:
+            out.append((kind, k, *shape_nearest_many(flat, np.ascontiguousarray(v, dtype=float), float(r), tol)))
+        return out + [(kind, k, *nearest_rows(g, sf)) for kind, k, g, sf in
+                      geometry_gaps(flat, geometry, nearest_self=True, shapes=False)]
+    return [(kind, k, *nearest_rows(g, sf)) for kind, k, g, sf in geometry_gaps(flat, geometry, nearest_self=True)]
+
+
+def geometry_gaps(points, geometry, nearest_self=False, shapes=True) -> list:
     """Every clearance of MATH.md section 12 at the poses ``points`` (..., n+1, 2), as
     (kind, index, gap, safe) per polygon, wall, the box and the arm's own links: ``gap`` the
     distance to the thing (..., n) per link (per joint P_1..P_n for the box; (..., n, n) per
@@ -234,20 +270,20 @@ def geometry_gaps(points, geometry, nearest_self=False) -> list:
     :class:`~armnav.run.model.Geometry`. ``nearest_self``: the self pairs' (..., n, n) holds
     only each pose's nearest pair (the first in flat order), inf elsewhere: the same smallest
     value and the same first place of it, compiled and culled (a run's every sample, O(n^2)
-    pairs each, costs no more than the run)."""
+    pairs each, costs no more than the run). ``shapes`` False: the box and the self pairs only."""
     out = []
-    shapes = shape_clearances
+    clearances = shape_clearances
     if np.ndim(points) == 3:   # a run's samples: compiled, the same bits (NumPy's cost more than the run)
         from ..terms.polygons import shape_clearances_many
         flat = np.ascontiguousarray(points, dtype=float)
 
-        def shapes(_, v):
+        def clearances(_, v):
             return shape_clearances_many(flat, np.ascontiguousarray(v, dtype=float))
-    for k, v in enumerate(geometry.polygons):
-        d = shapes(points, v)
+    for k, v in enumerate(geometry.polygons if shapes else ()):
+        d = clearances(points, v)
         out.append(("polygon", k, d, d - geometry.polygon_safety[k]))
-    for k, w in enumerate(geometry.walls):
-        d = shapes(points, w)
+    for k, w in enumerate(geometry.walls if shapes else ()):
+        d = clearances(points, w)
         out.append(("wall", k, d, d - geometry.wall_safety[k]))
     if geometry.bounds is not None:
         d = box_clearances(points, geometry.bounds)

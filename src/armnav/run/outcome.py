@@ -153,29 +153,28 @@ def world_clearances(scenario, model, phi, t):
     (gap (k,), safe (k,): the smallest of them, and less the safety the controller keeps;
     by_kind: per kind present, the smallest safe clearance over the run, {"between", "t",
     "clearance", "safe"}, ``between`` the closest pair named)."""
+    from ..core.clearance import nearest_rows
     phi = np.asarray(phi, float)
     k = phi.shape[0]
     gap, safe = np.full(k, np.inf), np.full(k, np.inf)
-    rows = []
+    rows = []   # (kind, index, then per sample: gap, safe, where safe is smallest, the gap there)
+    pts = model.chain.positions(phi) if model.m or model.geometry is not None else None
     if model.m:
         from ..core.clearance import centers_at, distances
-        pts = model.chain.positions(phi)
         radius = np.array([ob.radius for ob in scenario.obstacles], float)
         d = np.stack([distances(pts[j], centers_at(model, t[j])[0]) for j in range(k)])   # (k, n, m)
         for o in range(model.m):
-            rows.append(("disk", o, d[..., o] - radius[o], d[..., o] - model.obstacle_radii[o]))
+            rows.append(("disk", o, *nearest_rows(d[..., o] - radius[o], d[..., o] - model.obstacle_radii[o])))
     if model.geometry is not None:
-        from ..core.clearance import geometry_gaps
-        rows += geometry_gaps(model.chain.positions(phi), model.geometry, nearest_self=True)
+        from ..core.clearance import geometry_nearest
+        rows += geometry_nearest(pts, model.geometry)
     by_kind = {}
-    for kind, o, g, sf in rows:
-        g, sf = g.reshape(k, -1), sf.reshape(k, -1)
-        gap, safe = np.minimum(gap, g.min(axis=1)), np.minimum(safe, sf.min(axis=1))
-        j = int(np.argmin(sf))
-        sample, item = divmod(j, sf.shape[1])
-        if kind not in by_kind or sf.flat[j] < by_kind[kind]["safe"]:
-            by_kind[kind] = {"between": _pair_name(kind, o, item, model.n, scenario, model.geometry),
-                             "t": float(t[sample]), "clearance": float(g.flat[j]), "safe": float(sf.flat[j])}
+    for kind, o, g, sf, item, g_at in rows:
+        gap, safe = np.minimum(gap, g), np.minimum(safe, sf)
+        sample = int(np.argmin(sf))   # the table's first smallest safe: its first row, there its first place
+        if kind not in by_kind or sf[sample] < by_kind[kind]["safe"]:
+            by_kind[kind] = {"between": _pair_name(kind, o, int(item[sample]), model.n, scenario, model.geometry),
+                             "t": float(t[sample]), "clearance": float(g_at[sample]), "safe": float(sf[sample])}
     return gap, safe, by_kind
 
 

@@ -64,13 +64,32 @@ def _geometry_barriers(arm, model: Model) -> list:
     with np.errstate(all="ignore"):
         shapes = [(v, r, b, name) for v, r, b, name in zip(g.polygons, g.polygon_safety, g.polygon_beta, g.polygon_names)]
         shapes += [(w, r, b, name) for w, r, b, name in zip(g.walls, g.wall_safety, g.wall_beta, g.wall_names)]
-        for v, r, b, name in shapes:
-            w = (float(np.min(shape_clearances(pts, v))) ** 2 - r * r) / 2
+        clearances = _start_clearances(pts, [v for v, _, _, _ in shapes], shape_clearances)
+        for (v, r, b, name), d in zip(shapes, clearances):
+            w = (float(np.min(d)) ** 2 - r * r) / 2
             out.append((b * n * (1 + len(v)) / w if w > 0 else np.inf, f"{name}.beta", float(b)))
         if g.bounds is not None:
             w = float(np.min(box_clearances(pts, g.bounds)))
             out.append((g.bounds_beta * 4 * n / w if w > 0 else np.inf, "workspace.beta", float(g.bounds_beta)))
     return out
+
+
+SQUARES_FIT = 1e100   # coordinates up to this: no square or product of two differences overflows
+
+
+def _start_clearances(pts, shapes, numpy_clearances) -> list:
+    """Each shape's (n,) clearances of the start pose pts (n+1, 2): compiled
+    (``terms.polygons.shape_clearances_many``, NumPy's arithmetic step for step: the same bits)
+    where every coordinate is finite and within SQUARES_FIT, so that no inf or NaN can arise
+    (NumPy's and the compiled min differ only there); else NumPy's own, whose inf and NaN the
+    refusals go by. The compiled twin costs a hundredth of NumPy's per shape."""
+    def fits(a):
+        return a.size == 0 or bool(np.all(np.abs(a) <= SQUARES_FIT))   # False for inf and NaN
+    if not (fits(pts) and all(fits(np.asarray(v, float)) for v in shapes)):
+        return [numpy_clearances(pts, v) for v in shapes]
+    from ..terms.polygons import shape_clearances_many
+    flat = np.ascontiguousarray(pts[None], dtype=float)
+    return [shape_clearances_many(flat, np.ascontiguousarray(v, dtype=float))[0] for v in shapes]
 
 
 def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_beta=None) -> None:

@@ -23,6 +23,8 @@ the vertices). Cost: O(n m V) without culling.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -146,11 +148,29 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
         b += HEAD + 2 * nv
 
 
+_CCW_MEMO: dict = {}   # vertices' (shape, bytes) -> their counter-clockwise copy (read-only)
+_CCW_MEMO_MAX = 4096
+
+
 def convex_ccw(vertices) -> np.ndarray:
     """The vertices (V, 2), V >= 3, counter-clockwise; ValueError naming what is wrong when they
     are not a convex polygon (a repeated vertex, three in a line, a turn the other way, or a
-    polygon that winds round more than once)."""
+    polygon that winds round more than once). A pure function of the vertices' values,
+    remembered: the scenario checks each polygon when it is built, and every run packs it
+    again (its ~15 NumPy calls cost ~0.1 ms a polygon, a tenth of the paper example's run)."""
     v = np.asarray(vertices, float)
+    key = (v.shape, v.tobytes())
+    got = _CCW_MEMO.get(key)
+    if got is None:
+        got = _convex_ccw(v).copy()
+        got.flags.writeable = False
+        if len(_CCW_MEMO) >= _CCW_MEMO_MAX:
+            _CCW_MEMO.clear()
+        _CCW_MEMO[key] = got
+    return got.copy()
+
+
+def _convex_ccw(v) -> np.ndarray:
     if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
         raise ValueError(f"a polygon needs 3 or more finite [x, y] vertices, got {v.tolist()!r}")
     d = np.roll(v, -1, axis=0) - v
@@ -200,6 +220,22 @@ def _side(p0, p1, q0, q1, r0, r1):   # the sign of (q - p) x (r - p), as core.cl
     return (q0 - p0) * (r1 - p1) - (q1 - p1) * (r0 - p0)
 
 
+@njit(inline="always", **_JIT)
+def _inside(px, py, vertices, nv):
+    """Whether (px, py) is strictly inside the convex polygon (nv >= 3 vertices, either
+    orientation), as core.clearance.inside_convex decides it (done at the first side that
+    settles it)."""
+    pos, neg = True, True
+    for t in range(nv):
+        u = (t + 1) % nv
+        c = _side(vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1], px, py)
+        pos = pos and c > 0
+        neg = neg and c < 0
+        if not (pos or neg):
+            return False
+    return True
+
+
 @njit(cache=True, error_model="numpy")
 def shape_clearances_many(points, vertices):
     """:func:`armnav.core.clearance.shape_clearances` of every pose at once, compiled (the same
@@ -218,15 +254,8 @@ def shape_clearances_many(points, vertices):
             for t in range(ne):
                 u = (t + 1) % nv
                 d = min(d, point_segment_distance(px, py, vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]))
-            if nv >= 3:
-                pos, neg = True, True
-                for t in range(nv):
-                    u = (t + 1) % nv
-                    c = _side(vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1], px, py)
-                    pos = pos and c > 0
-                    neg = neg and c < 0
-                if pos or neg:
-                    d = 0.0
+            if nv >= 3 and _inside(px, py, vertices, nv):
+                d = 0.0
             dp[j] = d
         for i in range(n):   # link i: its moving ends, the shape's vertices against it, a crossing
             ax, ay, bx, by = points[s, i, 0], points[s, i, 1], points[s, i + 1, 0], points[s, i + 1, 1]
@@ -242,3 +271,102 @@ def shape_clearances_many(points, vertices):
             before = dp[i] if i >= 1 else np.inf
             out[s, i] = 0.0 if cross else min(min(dp[i + 1], before), dv)
     return out
+
+
+@njit(inline="always", **_JIT)
+def _joint_gap(points, s, j, vertices, ne, nv):
+    """Joint j of pose s to the shape's edges (shape_clearances_many's dp before its inside test)."""
+    px, py = points[s, j, 0], points[s, j, 1]
+    d = np.inf
+    for t in range(ne):
+        u = (t + 1) % nv
+        d = min(d, point_segment_distance(px, py, vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]))
+    return d
+
+
+@njit(cache=True, error_model="numpy")
+def shape_nearest_many(points, vertices, safety, tol):
+    """Per pose, what a run's result keeps of :func:`shape_clearances_many`'s row (k, n): its
+    smallest value, the smallest of the row less ``safety``, the first link where that is
+    smallest and the link's clearance there -> (gap, safe, item, gap_at), (k,) each: the same
+    bits as NumPy's min, min and argmin of the table and ``safe = gap - safety``.
+
+    Culled, for finite poses and shapes with coordinates up to 1e100 (the caller's check; ``tol``
+    = 1e-12 times their largest magnitude): link i's computed clearance is a minimum of computed
+    point-to-segment distances between a point of the link's bounding box and one of the shape's
+    box (or 0 by a sign test), each within 30 eps of that magnitude of the true distance of two
+    points of the boxes, so at least b_i = (the distance of the boxes) - tol. A link with
+    b_i - safety > (the smallest clearance found so far) - safety is then neither the row's
+    minimum nor tied with it once ``safety`` is taken off (x - safety rounds monotonically in x),
+    and its distances are skipped. The sign tests (a joint inside a polygon, a link crossing an
+    edge: clearance 0) run for every link: near-degenerate ones are not bounded by the boxes."""
+    k, m = points.shape[0], points.shape[1]
+    n = m - 1
+    nv = vertices.shape[0]
+    ne = nv if nv >= 3 else 1
+    vx0, vx1, vy0, vy1 = np.inf, -np.inf, np.inf, -np.inf
+    for t in range(nv):
+        vx0, vx1 = min(vx0, vertices[t, 0]), max(vx1, vertices[t, 0])
+        vy0, vy1 = min(vy0, vertices[t, 1]), max(vy1, vertices[t, 1])
+    gap, safe, gap_at = np.empty(k), np.empty(k), np.empty(k)
+    item = np.empty(k, np.int64)
+    inside = np.zeros(m, np.bool_)
+    dp = np.empty(m)
+    known = np.zeros(m, np.bool_)
+    bound, d, side = np.empty(n), np.empty(n), np.empty(nv)
+    zero, seen = np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    for s in range(k):
+        for j in range(m):   # shape_clearances_many's inside test, every joint
+            known[j] = False
+            inside[j] = nv >= 3 and _inside(points[s, j, 0], points[s, j, 1], vertices, nv)
+        first, low = 0, np.inf
+        for i in range(n):   # barrier.crossing of every link and edge, and each link's bound
+            ax, ay, bx, by = points[s, i, 0], points[s, i, 1], points[s, i + 1, 0], points[s, i + 1, 1]
+            for t in range(nv):   # crossing's d1, d2: each vertex's side of the link's line, once
+                side[t] = (bx - ax) * (vertices[t, 1] - ay) - (by - ay) * (vertices[t, 0] - ax)
+            cross = False
+            for t in range(ne):
+                u = (t + 1) % nv
+                if side[t] * side[u] < 0.0:   # the edge straddles the line: does the link straddle the edge's?
+                    cx, cy, dx, dy = vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]
+                    d3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
+                    d4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
+                    if d3 * d4 < 0.0:
+                        cross = True
+                        break
+            zero[i] = cross or inside[i + 1] or (i >= 1 and inside[i])
+            seen[i] = False
+            gx = max(max(vx0 - max(ax, bx), min(ax, bx) - vx1), 0.0)   # the boxes' gaps
+            gy = max(max(vy0 - max(ay, by), min(ay, by) - vy1), 0.0)
+            b = math.sqrt(gx * gx + gy * gy) - tol
+            bound[i] = -np.inf if zero[i] else b
+            if bound[i] < low:
+                first, low = i, bound[i]
+        best = np.inf
+        for r in range(n + 1):   # the most promising link first, then the rest in order
+            i = first if r == 0 else r - 1
+            if (r > 0 and i == first) or (bound[i] - safety > best - safety):
+                continue
+            if zero[i]:
+                v = 0.0
+            else:
+                ax, ay, bx, by = points[s, i, 0], points[s, i, 1], points[s, i + 1, 0], points[s, i + 1, 1]
+                dv = np.inf
+                for t in range(nv):
+                    dv = min(dv, point_segment_distance(vertices[t, 0], vertices[t, 1], ax, ay, bx, by))
+                for j in (i, i + 1):
+                    if j >= 1 and not known[j]:
+                        dp[j] = _joint_gap(points, s, j, vertices, ne, nv)
+                        known[j] = True
+                before = dp[i] if i >= 1 else np.inf
+                v = min(min(dp[i + 1], before), dv)
+            d[i], seen[i] = v, True
+            best = min(best, v)
+        g, sf, at = np.inf, np.inf, 0
+        for i in range(n):
+            if seen[i]:
+                g = min(g, d[i])
+                if d[i] - safety < sf:
+                    sf, at = d[i] - safety, i
+        gap[s], safe[s], item[s], gap_at[s] = g, sf, at, d[at]
+    return gap, safe, item, gap_at
