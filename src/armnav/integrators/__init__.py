@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import import_module
 
+from ..support.errors import ScenarioError
 from .base import DiskGap, Domain, Event, Problem, Segment, Stall
 
 
@@ -55,7 +56,6 @@ __all__ = ["DiskGap", "Domain", "Event", "INTEGRATORS", "Integrator", "METHODS",
 def resolve_method(scenario, method: str) -> str:
     """The integrator a run uses: ``auto`` is the first integrator of the table marked for it
     that supports the scenario; a named one must support it (else ScenarioError)."""
-    from ..support.errors import ScenarioError
     if method == "auto":
         for row in INTEGRATORS:
             if row.auto and row.load().supports(scenario) is None:

@@ -12,9 +12,11 @@ check of what it does not: ``auto`` uses it only for scenarios it supports.
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 
+from ..support.signal_guard import checkpoint, held_signals
 from ..support.status import message as status_message
 from .base import DiskGap, Domain, KernelCall, KernelInputs, Segment, Stall
 
@@ -72,18 +74,15 @@ def slots(events, kinds):
     """Map the typed events onto the kernel's (stall, domain, goal) slots: kinds are the event
     types of each slot. -> (where, active, terminal): the event index of each slot (-1 if
     none), which slots are watched and which end the run."""
-    slot = {kind: k for k, kind in enumerate(kinds)}
     where = [-1, -1, -1]
-    active = np.zeros(3, np.bool_)
-    terminal = np.zeros(3, np.bool_)
+    ends = [False, False, False]
     for i, ev in enumerate(events):
-        k = slot.get(type(ev))
-        if k is None or where[k] >= 0:
+        k = kinds.index(type(ev)) if type(ev) in kinds else -1
+        if k < 0 or where[k] >= 0:
             raise NotImplementedError(f"the compiled integrator takes one event of each kind, got {events!r}")
         where[k] = i
-        active[k] = True
-        terminal[k] = ev.terminal
-    return where, active, terminal
+        ends[k] = bool(ev.terminal)
+    return where, np.array([k >= 0 for k in where], np.bool_), np.array(ends, np.bool_)
 
 
 def _decode(events):
@@ -135,9 +134,6 @@ def integrate(problem, t0, y0, t_end, events, options) -> Segment:
     handled (:mod:`.signal_guard`) and ``options["deadline"]`` (time.perf_counter, set by
     simulate from ``max_wall_s``) is checked. ``options["chunk_steps"]`` fixes the steps per
     chunk (tests use it to show the resume is exact); else chunks are sized by the clock."""
-    import time
-
-    from ..support.signal_guard import checkpoint, held_signals
     # every problem packs its own inputs (base.Problem.kernel_inputs): one arm's model, or the composite
     k, where, inputs, structured, n, timing = problem.kernel_inputs(events)
     y0 = np.ascontiguousarray(y0, dtype=float)

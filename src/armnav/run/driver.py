@@ -18,13 +18,14 @@ import numpy as np
 from ..core.closed_loop import ModeDynamics
 from ..core.speed_limit import stall_speed
 from ..support.errors import OrderingWarning
-from ..support.signal_guard import checkpoint
+from ..support.signal_guard import checkpoint, held_signals
 from ..integrators import DiskGap, Domain, Stall, get_integrator, resolve_method
 from .model import Model
 from .outcome import assemble, obstacle_contact
 from .result import Result
 from .options import _check_t_eval, _options, _short  # noqa: F401  (re-exported)
 from .scale import check_scale as _check_scale
+from ..scenario.arms import ArmsScenario
 from ..scenario.schema import Scenario
 from ..support.status import message as status_message
 from ..core.switching import RULES, target_disk, target_gap
@@ -100,7 +101,6 @@ def simulate(scenario: Scenario, *, t_eval=None, method: str | None = None, rtol
     >>> armnav.simulate(armnav.paper_example(), t_eval=[0.0, 0.5, 1.0]).t
     array([0. , 0.5, 1. ])
     """
-    from ..support.signal_guard import held_signals
     _require_scenario(scenario)
     if scenario.n_arms > 1:   # several arms (MATH.md section 11): the composite model
         from .arms_driver import simulate_arms
@@ -134,7 +134,6 @@ def _simulate(scenario, t_eval, method, rtol, atol, dt, t_final, progress, max_w
 
 
 def _require_scenario(scenario) -> None:
-    from ..scenario.arms import ArmsScenario
     if not isinstance(scenario, (Scenario, ArmsScenario)):
         raise TypeError(f"`scenario` must be an armnav.Scenario, got {type(scenario).__name__}")
 

@@ -16,8 +16,13 @@ from functools import cached_property
 
 import numpy as np
 
+from ..core.chain import Chain
 from ..core.speed_limit import timing_factor
+from ..integrators.compiled import one_arm_inputs
+from ..integrators.kernels import build
+from ..joints import needed, registered
 from ..terms import GEOMETRY_NAMES, GEOMETRY_TERMS, TERMS, pack
+from ..terms.joint_limits import count, pack_of, rows_of
 
 # the range rho of the geometric barriers (MATH.md section 12), in mean link lengths: a pair
 # farther apart than this adds exactly nothing (and is culled), so a far wall or a long arm's
@@ -191,7 +196,6 @@ class Model:
     @cached_property
     def prismatic(self) -> np.ndarray:
         """(n,) bool: which joints' states are lengths (prismatic: a joint type of KIND "length")."""
-        from ..joints import registered
         reg = registered()
         return np.array([reg[int(c)].kind == "length" for c in self.types], bool)
 
@@ -209,7 +213,6 @@ class Model:
     @property
     def joint_set(self) -> tuple:
         """The joint types the compiled modules must know (:func:`armnav.joints.needed`)."""
-        from ..joints import needed
         return needed(self.types)
 
     @cached_property
@@ -220,15 +223,19 @@ class Model:
         return np.ascontiguousarray(np.where(self.prismatic, self.fixed_angles, self.lengths), dtype=float)
 
     @cached_property
+    def limit_params(self) -> np.ndarray:
+        """The joint-limit term's parameters (``terms.joint_limits.pack``), once: the scale
+        check, the kernel's packed terms and the result's margins take them."""
+        return pack_of(self)
+
+    @cached_property
     def margin_rows(self) -> list:
         """Each joint's joint-limit row and formulas (``terms.joint_limits.rows_of``), once."""
-        from ..terms.joint_limits import rows_of
         return rows_of(self)
 
     @cached_property
     def chain(self):
         """The :class:`armnav.core.chain.Chain`: base, types and fixed parameters (forward kinematics)."""
-        from ..core.chain import Chain
         return Chain(self.base, self.types, self.fixed)
 
     @property
@@ -263,13 +270,11 @@ class Model:
     @cached_property
     def math(self):
         """The compiled composition module (:mod:`armnav.terms.compose`) for ``terms``."""
-        from ..integrators.kernels import build
         return build(self.terms, self.joint_set)[0]
 
     @cached_property
     def kernel(self):
         """The compiled Rodas4 kernel module (``integrators/_rodas_kernel``) for ``terms``."""
-        from ..integrators.kernels import build
         return build(self.terms, self.joint_set)[1]
 
     def kernel_inputs(self, p: int, events):
@@ -288,7 +293,6 @@ class Model:
             (kernel module, where, the mode's ``KernelInputs`` record, structured, n, timing):
             :class:`armnav.integrators.base.KernelCall`.
         """
-        from ..integrators.compiled import one_arm_inputs
         return one_arm_inputs(self, p, events)
 
     @property
@@ -342,7 +346,6 @@ class Model:
         obs = tuple(getattr(sc, "obstacles", ()))
         pr = np.zeros(n, bool)
         pr[list(arm.prismatic)] = True
-        from ..terms.joint_limits import count
         nb = count(arm)   # the margins
         mixed = any(t != "revolute" for t in arm.types)
         chain = arm.chain if mixed else None
@@ -360,11 +363,11 @@ class Model:
             lengths=np.array(arm.lengths, float),
             theta=float("nan") if ranges is not None else float(arm.link1_limit),
             joint_max=np.full(n - 1, np.nan) if ranges is not None else
-            np.broadcast_to(np.asarray(arm.joint_max, float), (n - 1,)).copy(),
-            tau=np.broadcast_to(np.asarray(ctl.tau, float), (nb,)).copy(),
+            _spread(arm.joint_max, n - 1),
+            tau=_spread(ctl.tau, nb),
             # timing "limit": the gains S g, which the speed limit turns into the factor
             # min(S, vmax / |v|) (speed_limit.timing_factor, MATH.md section 8)
-            gain=timing_factor(ctl) * np.broadcast_to(np.asarray(ctl.gain, float), (n,)),
+            gain=timing_factor(ctl) * _spread(ctl.gain, n),
             xi=float(ctl.xi),
             centers=np.array([d.center for d in disks], float).reshape(-1, 2),
             radii=np.array([d.radius for d in disks], float),
@@ -383,6 +386,13 @@ class Model:
             angle_limits=None if ranges is None else np.array(ranges, float).reshape(-1, 2),
             geometry=geometry,
         )
+
+
+def _spread(value, size: int) -> np.ndarray:
+    """A number, or one per entry, as a new float array of ``size`` entries (np.broadcast_to's,
+    copied; np.full for a number, at a third of its cost)."""
+    a = np.asarray(value, float)
+    return np.full(size, a) if a.ndim == 0 else np.broadcast_to(a, (size,)).copy()
 
 
 def with_geometry(terms) -> tuple:

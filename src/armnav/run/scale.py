@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from ..core.closed_loop import ModeDynamics
+from ..core.lyapunov import joint_margins
 from ..support.errors import ScenarioError
 from .model import Model
 
@@ -26,7 +27,6 @@ def _magnitude(model: Model, big: float, barrier: float = 0.0) -> float:
     T = sum tau_k / S_k, S_min the smallest margin (eqs. 7-12) and B = sum beta_k / W_ik the
     obstacle barriers at the start (section 8; several arms: the other arms' points too; with
     section 12's polygons, walls and box a bound of theirs, :func:`_geometry_barriers`)."""
-    from ..core.lyapunov import joint_margins
     s = joint_margins(model, model.phi0)
     s_min = float(np.min(s))
     if not s_min > 0:

@@ -211,6 +211,14 @@ def _mixed(model) -> bool:
 
 
 def pack(model) -> np.ndarray:
+    """The term's parameters (:func:`pack_of`); a Model keeps its own (``Model.limit_params``:
+    a run's scale check, kernel and result each take them)."""
+    kept = getattr(model, "limit_params", None)
+    return kept if kept is not None else pack_of(model)
+
+
+def pack_of(model) -> np.ndarray:
+    """The term's parameters of a Model or a scenario Arm, computed."""
     n = model.n
     tau = np.broadcast_to(np.asarray(model.tau, float), (count(model),))
     if not _mixed(model):
