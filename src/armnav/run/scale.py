@@ -28,13 +28,13 @@ def _magnitude(model: Model, big: float, barrier: float = 0.0) -> float:
     obstacle barriers at the start (section 8; several arms: the other arms' points too; with
     section 12's polygons, walls and box a bound of theirs, :func:`_geometry_barriers`)."""
     s = joint_margins(model, model.phi0)
-    s_min = float(np.min(s))
+    s_min = float(s.min())   # the arrays' own reductions: np.min's, without its dispatch
     if not s_min > 0:
         return np.inf
-    big_t = float(np.sum(model.tau / s))
+    big_t = float((model.tau / s).sum())
     r = big + 1.0
-    bracket = model.xi + float(np.max(model.eta)) * r * r + big_t + barrier
-    return model.n * float(np.max(model.gain)) * r * (r * r * r * bracket + r * r * big_t / s_min)
+    bracket = model.xi + float(model.eta.max()) * r * r + big_t + barrier
+    return model.n * float(model.gain.max()) * r * (r * r * r * bracket + r * r * big_t / s_min)
 
 
 def _barriers(arm, model: Model) -> np.ndarray:
@@ -144,7 +144,7 @@ def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_bet
                                 f"the rounding {eps * big:.2g} there, to be resolved to 0.1%")
     per = _barriers(arm, model)
     shapes = _geometry_barriers(arm, model)
-    barrier = float(np.sum(per)) + sum(bound for bound, _, _ in shapes)
+    barrier = (float(per.sum()) if per.size else 0.0) + sum(bound for bound, _, _ in shapes)
     if _magnitude(model, big, barrier) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
         return
     from ..core.lyapunov import joint_velocity_many, lyapunov_many
