@@ -199,8 +199,15 @@ def terms_value_grad(t, q, px, py, fixed, jt, tp, toff, grad, diag, gp):
     return r, margin, rb
 
 
-@njit(**_JIT)
-def terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, task_scale, hess, hb, yb):
+# The Jacobian's parts (terms_hess_dense, jac_from_state, hessian, full_hessian) are written once,
+# as bodies inlined (numba IR) into jacobian_state, whose one call builds a step's matrix, and into
+# their call forms (the composite, hessian_at). A call passes every array as its 7-9 fields: with
+# jacobian_state calling jac_from_state, hessian and terms_hess_dense, passing ~150 words down
+# again, the paper example's state + Jacobian took 1.6x as long (3b63127 called its two parts from
+# the kernel). Inlining moves no floating-point operation: the bits are the same.
+
+@njit(inline="always", **_JIT)
+def _terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, task_scale, hess, hb, yb):
     """hess += scale * the non-separable joint-space terms' Hessian and task_scale * the
     task-space ones' (F and F + eps, eq. 8'), these as point blocks hb (n+1, 7) pulled back
     through the chain once."""
@@ -358,8 +365,8 @@ def rhs(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, out):
     return smin, speed
 
 
-@njit(**_JIT)
-def jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx):
+@njit(inline="always", **_JIT)
+def _jac_pieces(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx):
     """The pieces of H (module docstring) at q, from px, py, dtj, gp and R of :func:`state`
     there: columns jx, jy, rj, w, cdt = F diag(d2R) of the separable terms, hx = (Hxx, Hxy,
     Hyy). Returns F."""
@@ -391,8 +398,8 @@ def jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, 
     return c
 
 
-@njit(**_JIT)
-def hessian(jt, jx, jy, rj, tj, w, cdt, hx, out):
+@njit(inline="always", **_JIT)
+def _hessian(jt, jx, jy, rj, tj, w, cdt, hx, out):
     """The dense H from its pieces, without the non-separable terms (full_hessian adds them). O(n^2)."""
     n = jx.shape[0]
     if _chain.all_revolute(jt):   # W_ij = w_max(i,j) (the loop without the joint type test)
@@ -430,12 +437,38 @@ def hessian_row(a, jt, jx, jy, rj, tj, w, cdt, hx, out):
     out[a] += cdt[a]
 
 
-@njit(**_JIT)
-def full_hessian(t, q, c, eps, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
+@njit(inline="always", **_JIT)
+def _full_hessian(t, q, c, eps, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
     """The whole H of L_p at q: :func:`hessian` plus F times the non-separable joint-space
     terms' and F + eps times the task-space ones' (eq. 8')."""
-    hessian(jt, jx, jy, rj, tj, w, cdt, hx, out)
-    terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, c, c + eps, out, hb, yb)
+    _hessian(jt, jx, jy, rj, tj, w, cdt, hx, out)
+    _terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, c, c + eps, out, hb, yb)
+
+
+# -- their call forms --------------------------------------------------------------------------
+
+@njit(**_JIT)
+def terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, task_scale, hess, hb, yb):
+    """:func:`_terms_hess_dense`, called."""
+    _terms_hess_dense(t, q, px, py, fixed, jt, tp, toff, scale, task_scale, hess, hb, yb)
+
+
+@njit(**_JIT)
+def jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx):
+    """:func:`_jac_pieces`, called: H's pieces at q. Returns F."""
+    return _jac_pieces(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
+
+
+@njit(**_JIT)
+def hessian(jt, jx, jy, rj, tj, w, cdt, hx, out):
+    """:func:`_hessian`, called."""
+    _hessian(jt, jx, jy, rj, tj, w, cdt, hx, out)
+
+
+@njit(**_JIT)
+def full_hessian(t, q, c, eps, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out):
+    """:func:`_full_hessian`, called."""
+    _full_hessian(t, q, c, eps, px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, out)
 
 
 @njit(**_JIT)   # not inlined: inlined into the kernel it cost 2.3x (the paper example's kernel 1.15x)
@@ -443,9 +476,9 @@ def jacobian_state(t, q, big_r, prm, fixed, jt, tp, toff, px, py, tj, dtj, gp, j
                    hmat, dense):
     """What the kernel's linear solves need at q, from :func:`state` there: H's pieces
     (:func:`jac_from_state`) and, if dense, the whole H into hmat. Returns F."""
-    c = jac_from_state(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
+    c = _jac_pieces(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, cdt, hx)
     if dense:
-        full_hessian(t, q, c, prm[EPS], px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
+        _full_hessian(t, q, c, prm[EPS], px, py, fixed, jt, tp, toff, jx, jy, rj, tj, w, cdt, hx, hb, yb, hmat)
     return c
 
 
