@@ -133,3 +133,35 @@ def test_paper_rule_stall_names_the_local_minimum(paper_rule):
     assert "L_1 has a local minimum there" in paper_rule.message
     # the speed is the end effector's, with its unit (the report's peak joint speed is in rad/s)
     assert re.search(r"the end effector moved at up to [0-9.e+]+ length units per unit time", paper_rule.message)
+
+
+# The paper example bit for bit (armnav run, armnav.paper_example()): sha256 of the float64 bytes
+# of t, the angles and L, with its evaluation counts. A change that moves any floating-point
+# operation (reordered sums, another formula, fastmath) changes them; one that only restructures
+# the compiled code (calls, inlining, records) must not. The last bits also come from the C
+# library's cos, sin and pow: on another libm (its fingerprint below differs) the check is skipped.
+PAPER_BITS = "d047483d2456dd50874386101e09e3be5230ad092f1892e69e573597f4ae375c"
+PAPER_EVALS = (4592, 758)
+LIBM_FINGERPRINT = "6aefa7cab3d39468dc9e70d31dc82c95424b5f74e2211b161933c842fc195ad9"
+
+
+def _sha256(*arrays):
+    import hashlib
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def _libm_fingerprint():
+    xs = np.linspace(-20.0, 20.0, 20001)
+    ps = np.geomspace(1e-6, 1e3, 20001)
+    return _sha256([math.cos(x) for x in xs], [math.sin(x) for x in xs], [p ** -0.25 for p in ps])
+
+
+def test_paper_example_is_bit_identical(paper_reach):
+    r = paper_reach
+    assert (r.nfev, r.njev) == PAPER_EVALS
+    if _libm_fingerprint() != LIBM_FINGERPRINT:
+        pytest.skip("another C library's cos/sin/pow: the last bits may differ")
+    assert _sha256(r.t, r.angles, r.lyapunov) == PAPER_BITS
