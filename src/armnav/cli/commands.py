@@ -374,11 +374,11 @@ def _note_compile(command: str, sc) -> None:
     """Say so, before the work starts, when this command must first compile (once per installation).
     A command that runs the scenario as given checks it first (the float64 scale of every barrier,
     MATH.md section 8): a scenario refused is refused in its one line, with no note before it.
-    (view, sweep and tune say it as their server or executor starts: their runs are other
-    scenarios, each checked as it runs.)"""
+    (`run` has checked it already, before its output folder; view, sweep and tune say it as their
+    server or executor starts: their runs are other scenarios, each checked as it runs.)"""
     from ..support.compile_note import ARMS, ARMS_GEOMETRY, ARMS_GEOMETRY_KERNEL, ARMS_KERNEL, notice
     from ..run.model import Geometry
-    if command in ("run", "plan", "physics", "compare"):
+    if command in ("plan", "physics", "compare"):
         from ..run.driver import check
         check(sc)
     if sc.n_arms > 1:   # the composite's own compiled math (MATH.md section 11), geometric or not (12)
