@@ -39,6 +39,44 @@ def test_degrees_are_offered():
     assert sc.arm.link1_limit == pytest.approx(math.pi / 7)
 
 
+def _degrees_file(**arm):
+    d = base()
+    d["arm"].update(angle_unit="deg", initial_angles=[90, -150, 140, -140, 140, -140], link1_limit=180 / 7,
+                    joint_max=160)
+    d["arm"].update(arm)
+    d["arm"] = {k: v for k, v in d["arm"].items() if v is not None}
+    return d
+
+
+@pytest.mark.parametrize("arm, message", [
+    (dict(initial_angles=[200, 10, 10]), "got 3: [200.0, 10.0, 10.0] deg"),
+    (dict(initial_angles=[170, -150, 140, -140, 140, -140]), "`arm.initial_angles[0]` = 170.0 deg is outside D"),
+    (dict(joint_max=120), "= -150.0 deg is outside D: joint 2 needs S_3 = phimax_2 - |phi_2| > 0 (phimax_2 = 120.0 deg)"),
+    (dict(link1_limit=100), "`arm.link1_limit` must be < 90.0 deg so that theta < phi_1 < pi - theta is not empty, "
+                            "got 100.0 deg"),
+    (dict(joint_max=-5), "`arm.joint_max` must be > 0, got -5.0 deg"),
+    (dict(joint_max=200), "`arm.joint_max` must be <= 180.0 deg, got 200.0 deg"),
+    (dict(link1_limit=None, joint_max=None, angle_limits=[[0, 900]] + [[-170, 170]] * 5),
+     "`arm.angle_limits[0]` = [0.0, 900.0] deg must lie inside [-360.0, 360.0] deg"),
+    (dict(link1_limit=None, joint_max=None, angle_limits=[[0, 90]] + [[-170, 170]] * 5),
+     "`arm.initial_angles[0]` = 90.0 deg is outside D: joint 1 needs S_2 = max_1 - phi_1 > 0 "
+     "(`arm.angle_limits[0]` = [0.0, 90.0] deg)"),
+])
+def test_degrees_files_are_answered_in_degrees(arm, message):
+    """A file in degrees is read in radians, but its errors quote the numbers as written."""
+    with pytest.raises(ScenarioError) as err:
+        from_dict(_degrees_file(**arm))
+    assert message in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_radians_files_are_answered_in_radians():
+    d = base()
+    d["arm"]["joint_max"] = 4.0
+    with pytest.raises(ScenarioError, match=r"must be <= pi, got 4\.0 for joint 2$"):
+        from_dict(d)
+
+
 def test_lists_for_per_joint_values():
     """A list gives each joint (each margin) its own value, in chain order, through the loader,
     the TOML writer and the model the integrators run."""

@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from ..support.errors import ScenarioError
-from ..support.text import key as _key, short
+from ..support.text import angles_quoted_in, key as _key, short
 from .schema import (EXTRA_TABLES, Arm, Control, Landmark, Obstacle, Polygon, Scenario, Simulation, Wall,
                      Workspace, _number, _string, landmark_names)
 
@@ -92,11 +92,11 @@ def parse(data: dict) -> Scenario:
     sim = _check_keys("simulation", data["simulation"], "simulation")
     if "method" in sim:
         _string("simulation.method", sim["method"])
-    sc = Scenario(arm=Arm(**arm), landmarks=landmarks, target=target, control=Control(**ctl),
-                  simulation=Simulation(**sim), obstacles=tuple(obstacles),
-                  tables={k: data[k] for k in EXTRA_TABLES if k in data},
-                  polygons=tuple(polygons), walls=tuple(walls), workspace=workspace)
-    return sc
+    with angles_quoted_in(unit):   # messages quote the angles as the file wrote them
+        return Scenario(arm=Arm(**arm), landmarks=landmarks, target=target, control=Control(**ctl),
+                        simulation=Simulation(**sim), obstacles=tuple(obstacles),
+                        tables={k: data[k] for k in EXTRA_TABLES if k in data},
+                        polygons=tuple(polygons), walls=tuple(walls), workspace=workspace)
 
 
 def _obstacle(where: str, table) -> tuple[str, object]:

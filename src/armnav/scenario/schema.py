@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from ..support import checks
-from ..support.text import short
+from ..support.text import angle, angle_bound, short
 from ..support.one_arm import OneArm
 from ..support.errors import OrderingWarning, ScenarioError
 from ..integrators import METHODS  # the integrator table decides the `method` values
@@ -127,18 +127,19 @@ def state_box(arm) -> np.ndarray:
 
 # -- the concepts ---------------------------------------------------------------------------
 
-def _ranges(key: str, value, joints, kind: str):
+def _ranges(key: str, value, joints, kind: str, quote=short):
     """(k, joint index, min, max) of a list of one [min, max] per joint of ``joints`` (of the
-    type ``kind``): a list of the right length, finite pairs, min < max."""
+    type ``kind``): a list of the right length, finite pairs, min < max (``quote``: how the
+    messages quote the values)."""
     if not isinstance(value, (list, tuple)):
         raise ScenarioError(f"`{key}` must be a list of [min, max] pairs, got {short(value)}")
     if len(value) != len(joints):
         raise ScenarioError(f"`{key}` must have one [min, max] per {kind} joint ({len(joints)}), "
-                            f"got {len(value)}: {short(list(value))}")
+                            f"got {len(value)}: {quote(list(value))}")
     for k, (i, pair) in enumerate(zip(joints, value)):
-        lo, hi = _numbers(f"{key}[{k}]", pair, length=2)
+        lo, hi = _numbers(f"{key}[{k}]", pair, length=2, quote=quote)
         if not lo < hi:
-            raise ScenarioError(f"`{key}[{k}]` = {short([lo, hi])} needs min < max (joint {i + 1})")
+            raise ScenarioError(f"`{key}[{k}]` = {quote([lo, hi])} needs min < max (joint {i + 1})")
         yield k, i, lo, hi
 
 
@@ -237,26 +238,27 @@ class Arm:
         set_(self, "base", _point("arm.base", self.base))
         set_(self, "lengths", _numbers("arm.lengths", self.lengths, positive=True, min_length=1))
         n = len(self.lengths)
-        set_(self, "initial_angles", _numbers("arm.initial_angles", self.initial_angles, length=n))
+        set_(self, "initial_angles", _numbers("arm.initial_angles", self.initial_angles, length=n, quote=angle))
         if self.angle_limits is not None:   # the range form replaces the paper's (MATH.md section 12)
             for key in ("link1_limit", "joint_max"):
                 if getattr(self, key) is not None:
-                    raise ScenarioError(f"`arm.angle_limits` replaces `arm.{key}` = {short(getattr(self, key))}: "
+                    raise ScenarioError(f"`arm.angle_limits` replaces `arm.{key}` = {angle(getattr(self, key))}: "
                                         f"give the joint ranges in one form, not both")
         else:
             for key in ("link1_limit", "joint_max"):
                 if getattr(self, key) is None:
                     raise ScenarioError(f"missing key `arm.{key}` (or `arm.angle_limits`, one [min, max] per "
                                         f"revolute joint)")
-            theta = _positive("arm.link1_limit", self.link1_limit)
+            theta = _positive("arm.link1_limit", self.link1_limit, angle)
             if theta >= math.pi / 2:
-                raise ScenarioError(f"`arm.link1_limit` must be < pi/2 so that theta < phi_1 < pi - theta "
-                                    f"is not empty, got {short(theta)}")
+                raise ScenarioError(f"`arm.link1_limit` must be < {angle_bound('pi/2', math.pi / 2)} so that theta < "
+                                    f"phi_1 < pi - theta is not empty, got {angle(theta)}")
             set_(self, "link1_limit", theta)
-            jm = _scalar_or_list("arm.joint_max", self.joint_max, n - 1)
+            jm = _scalar_or_list("arm.joint_max", self.joint_max, n - 1, quote=angle)
             for i, v in enumerate(expand(jm, n - 1)):
                 if v > math.pi:
-                    raise ScenarioError(f"`arm.joint_max` must be <= pi, got {short(v)} for joint {i + 2}")
+                    raise ScenarioError(f"`arm.joint_max` must be <= {angle_bound('pi', math.pi)}, got {angle(v)} "
+                                        f"for joint {i + 2}")
             set_(self, "joint_max", jm)
         if not isinstance(self.self_collision, bool):
             raise ScenarioError(f"`arm.self_collision` must be true or false, got {short(self.self_collision)}")
@@ -355,9 +357,10 @@ class Arm:
         if lim is None:
             return
         out = []
-        for k, i, lo, hi in _ranges("arm.angle_limits", lim, self.revolute, "revolute"):
+        for k, i, lo, hi in _ranges("arm.angle_limits", lim, self.revolute, "revolute", angle):
             if lo < -2 * math.pi or hi > 2 * math.pi:
-                raise ScenarioError(f"`arm.angle_limits[{k}]` = {short([lo, hi])} must lie inside [-2pi, 2pi] "
+                raise ScenarioError(f"`arm.angle_limits[{k}]` = {angle([lo, hi])} must lie inside "
+                                    f"{angle_bound('[-2pi, 2pi]', [-2 * math.pi, 2 * math.pi])} "
                                     f"(joint {i + 1})")
             out.append((lo, hi))
         object.__setattr__(self, "angle_limits", tuple(out))
@@ -372,7 +375,7 @@ class Arm:
             return
         i, j = np.unravel_index(int(np.argmin(d)), d.shape)
         if not d[i, j] > 2 * self.link_radius:
-            raise ScenarioError(f"`arm.initial_angles` = {short(list(self.initial_angles))}: links {i + 1} and "
+            raise ScenarioError(f"`arm.initial_angles` = {angle(list(self.initial_angles))}: links {i + 1} and "
                                 f"{j + 1} are {d[i, j]:.6g} apart at the start, not more than 2 x `arm.link_radius` "
                                 f"= {2 * self.link_radius:g} (`arm.self_collision` = true)")
 
@@ -391,10 +394,10 @@ class Arm:
             if t.kind == "angle":   # a length joint's are checked with its length_limits (_check_chain)
                 for j, margin in enumerate(margins):
                     if not margin > 0:
-                        bound = (f"`arm.angle_limits[{rev[i]}]` = {short([a, b])}" if lim.angle is not None else
-                                 f"theta = {short(theta)}" if i == 0 else
-                                 f"phimax_{i + 1} = {short(expand(self.joint_max, self.n - 1)[i - 1])}")
-                        raise ScenarioError(f"`arm.initial_angles[{i}]` = {short(self.initial_angles[i])} is outside "
+                        bound = (f"`arm.angle_limits[{rev[i]}]` = {angle([a, b])}" if lim.angle is not None else
+                                 f"theta = {angle(theta)}" if i == 0 else
+                                 f"phimax_{i + 1} = {angle(expand(self.joint_max, self.n - 1)[i - 1])}")
+                        raise ScenarioError(f"`arm.initial_angles[{i}]` = {angle(self.initial_angles[i])} is outside "
                                             f"D: joint {i + 1} needs {owners[k + j][1]} > 0 ({bound})")
             k += len(margins)
 

@@ -39,11 +39,11 @@ def as_float(name: str, value) -> float:
         raise ScenarioError(f"`{name}` must be a number below 1.8e308 in size, got {short(value)}") from None
 
 
-def positive(name: str, value: Any) -> float:
-    """A finite number > 0."""
+def positive(name: str, value: Any, quote=short) -> float:
+    """A finite number > 0 (``quote``: how the message quotes it, e.g. ``text.angle``)."""
     value = number(name, value)
     if value <= 0:
-        raise ScenarioError(f"`{name}` must be > 0, got {short(value)}")
+        raise ScenarioError(f"`{name}` must be > 0, got {quote(value)}")
     return value
 
 
@@ -132,23 +132,25 @@ def tolerances(rtol: Any, atol: Any, where: str = "") -> tuple[float, float]:
 
 
 def numbers(name: str, value: Any, *, positive: bool = False, length: int | None = None,
-            min_length: int = 0) -> tuple[float, ...]:
-    """A list of finite numbers (each > 0 with ``positive``), of ``length`` entries if given."""
+            min_length: int = 0, quote=short) -> tuple[float, ...]:
+    """A list of finite numbers (each > 0 with ``positive``), of ``length`` entries if given
+    (``quote``: how the messages quote the values, e.g. ``text.angle``)."""
     if not isinstance(value, (list, tuple)):
         raise ScenarioError(f"`{name}` must be a list of numbers, got {short(value)}")
     if length is not None and len(value) != length:
-        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {short(list(value))}")
+        raise ScenarioError(f"`{name}` must have {length} entries, got {len(value)}: {quote(list(value))}")
     if len(value) < min_length:
-        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {short(list(value))}")
-    check = globals()["positive"] if positive else number
-    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
+        raise ScenarioError(f"`{name}` must have at least {min_length} entries, got {quote(list(value))}")
+    if positive:
+        return tuple(globals()["positive"](f"{name}[{i}]", v, quote) for i, v in enumerate(value))
+    return tuple(number(f"{name}[{i}]", v) for i, v in enumerate(value))
 
 
-def scalar_or_list(name: str, value: Any, length: int, *, positive: bool = True):
+def scalar_or_list(name: str, value: Any, length: int, *, positive: bool = True, quote=short):
     """A number (applied to every entry) or a list of exactly ``length`` numbers."""
     if isinstance(value, (list, tuple)):
-        return numbers(name, value, positive=positive, length=length)
-    return globals()["positive"](name, value) if positive else number(name, value)
+        return numbers(name, value, positive=positive, length=length, quote=quote)
+    return globals()["positive"](name, value, quote) if positive else number(name, value)
 
 
 def point(name: str, value: Any) -> tuple[float, float]:

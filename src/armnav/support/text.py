@@ -8,6 +8,9 @@ error message quotes at most a short prefix.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import math
 import reprlib
 
 LIMIT = 80   # characters of a quoted value
@@ -72,3 +75,43 @@ def key(name) -> str:
 def count(n: int, noun: str, plural: str | None = None) -> str:
     """``"1 trial"``, ``"3 trials"``: a number and its noun, singular for one."""
     return f"{n} {noun if n == 1 else (plural or noun + 's')}"
+
+
+# -- angles, quoted in the unit the file gave them in ------------------------------------------
+# A file with `angle_unit = "deg"` is converted to radians as it is read; its messages must still
+# quote the numbers the user wrote. The reader sets the unit around building the arm.
+
+_ANGLE_UNIT = contextvars.ContextVar("armnav_angle_unit", default="rad")
+
+
+@contextlib.contextmanager
+def angles_quoted_in(unit: str):
+    """Within this block, :func:`angle` and :func:`angle_bound` quote angles in ``unit``
+    ("rad" or "deg")."""
+    token = _ANGLE_UNIT.set(unit)
+    try:
+        yield
+    finally:
+        _ANGLE_UNIT.reset(token)
+
+
+def _degrees(value):
+    if isinstance(value, (list, tuple)):
+        return [_degrees(v) for v in value]
+    if isinstance(value, float) and math.isfinite(value):
+        return float(f"{math.degrees(value):.12g}")   # 200, not 200.00000000000003: what was written
+    return value
+
+
+def angle(value) -> str:
+    """An angle, or a list of them (radians), as :func:`short` quotes it, in the file's unit."""
+    if _ANGLE_UNIT.get() == "deg":
+        return f"{short(_degrees(value))} deg"
+    return short(value)
+
+
+def angle_bound(name: str, value: float) -> str:
+    """A bound the checks state by name (``"pi/2"``, ``"pi"``, ``"[-2pi, 2pi]"``), or in degrees."""
+    if _ANGLE_UNIT.get() == "deg":
+        return f"{short(_degrees(value))} deg"
+    return name
