@@ -75,6 +75,25 @@ def test_a_geometric_barrier_weight_that_overflows_at_the_start_is_named(tmp_pat
     assert f"{value!r}" in err
 
 
+@pytest.mark.parametrize("field, path, value, words", [
+    ("obstacles[0].polygon", ("obstacles", 0, "polygon"), [[1e17, 0.0], [1e17 + 1e3, 0.0], [1e17, 1e3]],
+     "has a corner at a coordinate of 1e+17"),
+    ("obstacles[1].segment", ("obstacles", 1, "segment"), [[-1e17, -5.0], [1e17, -5.0]],
+     "has an end at a coordinate of 1e+17"),
+    ("workspace.bounds", ("workspace", "bounds"), [[-1e17, 1e17], [-1.0, 4.2]], "has a side at a coordinate of 1e+17"),
+])
+def test_a_shape_too_far_for_float64_is_refused_as_a_disk_that_far_is(tmp_path, capsys, field, path, value, words):
+    # a disk centred at 1e17 was refused (the coordinates' scale), these ran
+    err = _refused_by_the_command_line(tmp_path, capsys, _set(path, value), field, words)
+    assert "cannot resolve the arm's shortest link" in err
+
+
+def test_a_short_wall_far_out_is_not_said_to_have_length_0(tmp_path, capsys):
+    err = _refused_by_the_command_line(tmp_path, capsys, _set(("obstacles", 1, "segment"), [[1e20, 0.0], [1e20, 1e6]]),
+                                       "obstacles[1].segment", "has length 1e+06, too short to resolve")
+    assert "length 0" not in err
+
+
 # -- OMPL's problems through `armnav compare` --------------------------------------------------------
 
 def test_ompl_problem_with_more_links_than_float64_resolves_is_refused_before_building_it(tmp_path, capsys):

@@ -80,7 +80,8 @@ def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_bet
     the largest coordinate M; over the shortest link L_min that is an angle error eps M / L_min,
     which must stay below the tolerance asked of the angles, rtol (else the links vanish into
     rounding and a run "reaches" a target it cannot resolve); a disk's radius must be resolved
-    to 0.1%. A moving obstacle's far places count too, and are named when they alone are too far.
+    to 0.1%. A moving obstacle's far places count too, as do the corners of polygons and walls and
+    the box's sides (the same rule for every kind), and are named when they alone are too far.
     And L_p grows like (lengths)^4 and like the barrier weights: at the start it and the joint
     speeds must be finite. ``arm_disks``: the last disks of ``model`` are other arms' points
     (weight ``arm_beta``, several arms: MATH.md section 11).
@@ -88,15 +89,21 @@ def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_bet
     eps = np.finfo(float).eps
     arm = scenario.arm
     points = [arm.base] + [d.center for d in (*scenario.landmarks, scenario.target)]
-    far = []     # (coordinate, field) of the places a moving obstacle goes to by t_final
+    # (coordinate, field, what) of the places only an obstacle goes to: named when they alone are too far
+    far = [(max(abs(c) for v in shape.vertices for c in v), f"{shape.name}.{key}", f"has {part} at a coordinate of")
+           for key, part, shapes in (("polygon", "a corner", scenario.polygons), ("segment", "an end", scenario.walls))
+           for shape in shapes]
+    if scenario.workspace is not None:
+        far.append((max(abs(c) for r in scenario.workspace.bounds for c in r), "workspace.bounds",
+                    "has a side at a coordinate of"))
     for k, ob in enumerate(getattr(scenario, "obstacles", ())):
         label = f"obstacles[{k}]"   # as the scenario's own checks name it
         points.append(ob.center)
         if getattr(ob, "path", None):
-            far += [(max(abs(v) for v in p[1:]), f"{label}.path") for p in ob.path]
+            far += [(max(abs(v) for v in p[1:]), f"{label}.path", "goes to a coordinate of") for p in ob.path]
         if getattr(ob, "velocity", None):
             end = tuple(c + v * scenario.simulation.t_final for c, v in zip(ob.center, ob.velocity))
-            far.append((max(abs(v) for v in end), f"{label}.velocity"))
+            far.append((max(abs(v) for v in end), f"{label}.velocity", "goes to a coordinate of"))
     longest = arm.max_lengths()
     shortest = min(arm.lengths)
     for i, (lo, _) in zip(arm.prismatic, arm.length_limits or ()):
@@ -104,13 +111,14 @@ def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_bet
     reach = float(np.sum(longest))
     fixed = max(max(abs(v) for v in pt) for pt in points) + reach
     if math.isfinite(fixed) and eps * fixed <= rtol * shortest:
-        for coord, where in far:   # the arm and the fixed disks are resolved: a far place is the obstacle's fault
+        for coord, where, what in far:   # the arm and the disks are resolved: a far place is the obstacle's fault
             if not (math.isfinite(coord) and eps * (coord + reach) <= rtol * shortest):
-                raise ScenarioError(f"`{where}` goes to a coordinate of {coord:.3g} by t_final: float64 cannot "
+                when = " by t_final" if what.startswith("goes") else ""
+                raise ScenarioError(f"`{where}` {what} {coord:.3g}{when}: float64 cannot "
                                     f"resolve the arm's shortest link ({shortest:.3g}) there (rounding "
                                     f"{eps * (coord + reach):.2g}, more than rtol = {rtol:g} of the link); keep "
-                                    f"the obstacle within {rtol * shortest / eps - reach:.3g} of the origin")
-    big = max([fixed] + [coord + reach for coord, _ in far])
+                                    f"it within {rtol * shortest / eps - reach:.3g} of the origin")
+    big = max([fixed] + [coord + reach for coord, _, _ in far])
     if not math.isfinite(big):
         raise ScenarioError(f"`arm.lengths` and the coordinates overflow float64: the arm reaches "
                             f"{reach:.3g} (lengths up to {max(longest):.3g})")

@@ -882,8 +882,13 @@ class Wall:
         try:
             segments([self.segment])
         except ValueError:
-            raise ScenarioError(f"`{key}` = {short(_plain(self.segment))} has length 0: a wall needs two "
-                                f"distinct ends") from None
+            (x0, y0), (x1, y1) = self.segment
+            if (x0, y0) == (x1, y1):
+                raise ScenarioError(f"`{key}` = {short(_plain(self.segment))} has length 0: a wall needs two "
+                                    f"distinct ends") from None
+            raise ScenarioError(f"`{key}` = {short(_plain(self.segment))} has length "
+                                f"{math.hypot(x1 - x0, y1 - y0):.3g}, too short to resolve at its coordinates "
+                                f"(under 1e-12 of them): move the origin near the arm or use larger units") from None
         set_(self, "beta", _positive(f"{self.name}.beta", self.beta))
         set_(self, "safety", checks.nonnegative(f"{self.name}.safety", self.safety))
 
