@@ -174,3 +174,17 @@ def test_a_worker_compiles_before_its_first_runs_wall_clock_starts(monkeypatch):
     assert events[2:] == [("simulate", 0.2), ("budget", 60.0), ("simulate", 0.2)]
     sweep.simulate_chunk([sc], timeout=60.0)   # once per process
     assert events[5:] == [("budget", 60.0), ("simulate", 0.2)]
+
+
+@pytest.mark.parametrize("ranges, named", [
+    ({"gain": [1e-3, 1e300, "log"]}, "`sweep.ranges.gain`: at the high end (1e+300)"),
+    ({"gain": [1e-3, 1e100], "xi": [1e-3, 1e60]}, "`sweep.ranges.gain` and `sweep.ranges.xi`: at the high end"),
+])
+def test_a_range_whose_high_end_overflows_is_refused_before_any_run(short, tmp_path, ranges, named):
+    """A run there was recorded as `failed` (the scale check's refusal as its error), where the
+    same scenario as a file is refused: the range is the input error."""
+    spec = SweepSpec(samples=3, vary=tuple(ranges), ranges=ranges)
+    with pytest.raises(armnav.ScenarioError) as err:
+        sweep.run_sweep(short, spec, tmp_path / "out", workers=1)
+    assert named in str(err.value) and "overflows float64" in str(err.value)
+    assert not (tmp_path / "out").exists()

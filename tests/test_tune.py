@@ -175,3 +175,11 @@ def test_a_one_arm_arms_file_tunes_as_its_arm_file(tmp_path):
     assert one.best_params == multi.best_params and one.study.best_value == multi.study.best_value
     best = armnav.load_scenario(tmp_path / "multi" / "best.toml")
     assert best.n_arms == 1 and best.arms[0].control == armnav.load_scenario(tmp_path / "one" / "best.toml").control
+
+
+def test_a_range_whose_high_end_overflows_is_refused_before_any_trial(tmp_path):
+    sc = armnav.paper_example(t_final=T_FINAL)
+    spec = TuneSpec(trials=2, poses=1, eval_poses=1, ranges={"gain": [1e-3, 1e300]})
+    with pytest.raises(armnav.ScenarioError, match=r"`tune.ranges.gain`: at the high end \(1e\+300\) .*overflows"):
+        run_tune(sc, spec, tmp_path / "out", workers=1)
+    assert not (tmp_path / "out").exists()

@@ -27,6 +27,7 @@ from ..support import checks, interrupts
 from . import executor
 from ..scenario import sampling
 from ..support.errors import ScenarioError
+from ..support.text import short
 from .executor import MAX_CHUNK, MAX_WALL_S, RunTimeout, wall_budget  # noqa: F401  (RunTimeout re-exported)
 from ..support.files import write_json
 from ..present.output_folders import OutputFolder, check_folder
@@ -242,6 +243,27 @@ class SweepRun:
     summary: dict
 
 
+def refuse_unrunnable_highs(scenario, highs: dict, label) -> None:
+    """Refuse, before any run, a parameter range whose high end float64 cannot run (a run there
+    would be recorded as failed, where the same scenario given as a file is refused). The scale
+    check's bound of L_p and the joint speeds at the start (:mod:`armnav.run.scale`) grows with
+    xi, every gain, tau and every eta, so their high ends are where a range overflows: each
+    alone, then all together. ``highs``: parameter -> the high end of its range; ``label(names)``:
+    how the message names those parameters' ranges."""
+    from ..run.driver import check
+    groups = [(n,) for n in highs] + ([tuple(highs)] if len(highs) > 1 else [])
+    for group in groups:
+        try:
+            sc = sampling.with_values(scenario, {n: highs[n] for n in group})
+        except ScenarioError:
+            continue   # a variation the draws skip as invalid: not this check's to refuse
+        try:
+            check(sc)
+        except ScenarioError as exc:
+            ends = ", ".join(short(highs[n]) for n in group)
+            raise ScenarioError(f"{label(group)}: at the high end ({ends}) {exc}") from None
+
+
 def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: str | None = None,
               workers: int | None = None, chunk_size: int | None = None, plots: bool = True,
               on_result=None, timeout: float | None = RUN_TIMEOUT, inputs=(), on_start=None,
@@ -265,7 +287,9 @@ def run_sweep(scenario: Scenario, spec: sampling.SweepSpec, out, *, scheduler: s
     names = ("sweep.csv", "summary.json") + (FIGURES if plots else ())
     check_folder(out, names=names, inputs=inputs, force=force)   # before workers start for nothing
     cols = sampling.columns(scenario, spec.vary)
-    draws = sampling.iter_draws(scenario, spec)
+    draws = sampling.iter_draws(scenario, spec)   # checks the spec
+    refuse_unrunnable_highs(scenario, {n: spec.ranges[n].high for n in spec.vary if n in spec.ranges},
+                            lambda names: " and ".join(f"`sweep.ranges.{n}`" for n in names))
     first = [next(draws)]              # the first variation is valid: found before any work
     values: dict[int, dict] = {}       # runs handed out and not yet written
     if on_start is not None:

@@ -45,7 +45,7 @@ from ..present.output_folders import OutputFolder, check_folder
 from ..scenario.schema import Scenario, expand
 from ..support.stats import quantiles, wilson_interval
 from ..scenario.tune_table import DEFAULT_RANGES, MAX_POSES, TuneSpec  # noqa: F401 (re-exported)
-from .sweep import Outcome, open_executor, progress_bar
+from .sweep import Outcome, open_executor, progress_bar, refuse_unrunnable_highs
 
 def start_params(scenario: Scenario, space=()) -> dict:
     """The scenario's own values of the tuned parameters (gain, tau: only when scalar; a joint's
@@ -267,6 +267,8 @@ def run_tune(scenario: Scenario, spec: TuneSpec, out, *, storage: str | None = N
     output files armnav did not write (else they are refused up front).
     """
     tuning = _Tuning(scenario, spec)
+    refuse_unrunnable_highs(tuning.trial_base, {n: r[1] for n, r in tuning.space.items() if isinstance(r, tuple)},
+                            lambda names: " and ".join(f"`tune.ranges.{n}`" for n in names))
     outputs = ("best.toml", "report.json", "report.md")
     out = check_folder(out, names=outputs, inputs=inputs, force=force)   # before workers start for nothing
     if storage is not None and storage.startswith("sqlite:///"):
