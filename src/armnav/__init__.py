@@ -1,5 +1,6 @@
-"""armnav: navigate a planar n-link revolute arm through ordered landmarks to a target
-with the switched Lyapunov-based velocity controllers of the LbCS.
+"""armnav: navigate planar arms (revolute and prismatic joints, one arm or several in one
+workspace) through ordered landmarks to a target, among obstacles that stand or move, with
+the switched Lyapunov-based velocity controllers of the LbCS.
 
 The public names load on first use (PEP 562): ``import armnav`` stays cheap, so that
 ``armnav --help`` or ``armnav example`` do not import numba, and ``armnav.simulate`` pulls in

@@ -62,8 +62,9 @@ def _progress_option(p):
                    help="no progress bar (one is shown only on a terminal, for runs over a second)")
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="armnav", description="Navigate a planar n-link revolute arm through ordered "
-                 "landmarks to a target with switched Lyapunov-based (LbCS) velocity controllers.")
+    ap = _Parser(prog="armnav", description="Navigate planar arms (revolute and prismatic joints, one or "
+                 "several) through ordered landmarks to a target, among obstacles, with switched "
+                 "Lyapunov-based (LbCS) velocity controllers.")
     from .. import __version__
     ap.add_argument("--version", action="version", version=f"armnav {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

@@ -145,7 +145,7 @@ def _ranges(key: str, value, joints, kind: str, quote=short):
 
 @dataclass(frozen=True)
 class Arm:
-    """A planar n-link revolute arm (Sec. II): the ``[arm]`` table.
+    """A planar n-link arm (Sec. II; prismatic joints too, MATH.md section 10): the ``[arm]`` table.
 
     Angles are relative (eq. 1: link i's heading is phi_1 + ... + phi_i) and in radians. The
     initial angles must lie inside the domain D of the joint limits (Sec. V): every margin
