@@ -139,7 +139,8 @@ def test_paper_rule_stall_names_the_local_minimum(paper_rule):
 # of t, the angles and L, with its evaluation counts. A change that moves any floating-point
 # operation (reordered sums, another formula, fastmath) changes them; one that only restructures
 # the compiled code (calls, inlining, records) must not. The last bits also come from the C
-# library's cos, sin and pow: on another libm (its fingerprint below differs) the check is skipped.
+# library's cos, sin and pow: where they differ and so does the libm's fingerprint below, the check is
+# skipped (the same bits pass on any machine).
 PAPER_BITS = "d047483d2456dd50874386101e09e3be5230ad092f1892e69e573597f4ae375c"
 PAPER_EVALS = (4592, 758)
 LIBM_FINGERPRINT = "6aefa7cab3d39468dc9e70d31dc82c95424b5f74e2211b161933c842fc195ad9"
@@ -162,6 +163,7 @@ def _libm_fingerprint():
 def test_paper_example_is_bit_identical(paper_reach):
     r = paper_reach
     assert (r.nfev, r.njev) == PAPER_EVALS
-    if _libm_fingerprint() != LIBM_FINGERPRINT:
+    bits = _sha256(r.t, r.angles, r.lyapunov)
+    if bits != PAPER_BITS and _libm_fingerprint() != LIBM_FINGERPRINT:
         pytest.skip("another C library's cos/sin/pow: the last bits may differ")
-    assert _sha256(r.t, r.angles, r.lyapunov) == PAPER_BITS
+    assert bits == PAPER_BITS
