@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from ..core.closed_loop import ModeDynamics
+from ..core.lyapunov import joint_margins
 from ..support.errors import ScenarioError
 from .model import Model
 
@@ -26,15 +27,14 @@ def _magnitude(model: Model, big: float, barrier: float = 0.0) -> float:
     T = sum tau_k / S_k, S_min the smallest margin (eqs. 7-12) and B = sum beta_k / W_ik the
     obstacle barriers at the start (section 8; several arms: the other arms' points too; with
     section 12's polygons, walls and box a bound of theirs, :func:`_geometry_barriers`)."""
-    from ..core.lyapunov import joint_margins
     s = joint_margins(model, model.phi0)
-    s_min = float(np.min(s))
+    s_min = float(s.min())   # the arrays' own reductions: np.min's, without its dispatch
     if not s_min > 0:
         return np.inf
-    big_t = float(np.sum(model.tau / s))
+    big_t = float((model.tau / s).sum())
     r = big + 1.0
-    bracket = model.xi + float(np.max(model.eta)) * r * r + big_t + barrier
-    return model.n * float(np.max(model.gain)) * r * (r * r * r * bracket + r * r * big_t / s_min)
+    bracket = model.xi + float(model.eta.max()) * r * r + big_t + barrier
+    return model.n * float(model.gain.max()) * r * (r * r * r * bracket + r * r * big_t / s_min)
 
 
 def _barriers(arm, model: Model) -> np.ndarray:
@@ -64,13 +64,32 @@ def _geometry_barriers(arm, model: Model) -> list:
     with np.errstate(all="ignore"):
         shapes = [(v, r, b, name) for v, r, b, name in zip(g.polygons, g.polygon_safety, g.polygon_beta, g.polygon_names)]
         shapes += [(w, r, b, name) for w, r, b, name in zip(g.walls, g.wall_safety, g.wall_beta, g.wall_names)]
-        for v, r, b, name in shapes:
-            w = (float(np.min(shape_clearances(pts, v))) ** 2 - r * r) / 2
+        clearances = _start_clearances(pts, [v for v, _, _, _ in shapes], shape_clearances)
+        for (v, r, b, name), d in zip(shapes, clearances):
+            w = (float(np.min(d)) ** 2 - r * r) / 2
             out.append((b * n * (1 + len(v)) / w if w > 0 else np.inf, f"{name}.beta", float(b)))
         if g.bounds is not None:
             w = float(np.min(box_clearances(pts, g.bounds)))
             out.append((g.bounds_beta * 4 * n / w if w > 0 else np.inf, "workspace.beta", float(g.bounds_beta)))
     return out
+
+
+SQUARES_FIT = 1e100   # coordinates up to this: no square or product of two differences overflows
+
+
+def _start_clearances(pts, shapes, numpy_clearances) -> list:
+    """Each shape's (n,) clearances of the start pose pts (n+1, 2): compiled
+    (``terms.polygons.shape_clearances_many``, NumPy's arithmetic step for step: the same bits)
+    where every coordinate is finite and within SQUARES_FIT, so that no inf or NaN can arise
+    (NumPy's and the compiled min differ only there); else NumPy's own, whose inf and NaN the
+    refusals go by. The compiled twin costs a hundredth of NumPy's per shape."""
+    def fits(a):
+        return a.size == 0 or bool(np.all(np.abs(a) <= SQUARES_FIT))   # False for inf and NaN
+    if not (fits(pts) and all(fits(np.asarray(v, float)) for v in shapes)):
+        return [numpy_clearances(pts, v) for v in shapes]
+    from ..terms.polygons import shape_clearances_many
+    flat = np.ascontiguousarray(pts[None], dtype=float)
+    return [shape_clearances_many(flat, np.ascontiguousarray(v, dtype=float))[0] for v in shapes]
 
 
 def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_beta=None) -> None:
@@ -133,7 +152,7 @@ def check_scale(scenario, model: Model, rtol: float, arm_disks: int = 0, arm_bet
                                 f"the rounding {eps * big:.2g} there, to be resolved to 0.1%")
     per = _barriers(arm, model)
     shapes = _geometry_barriers(arm, model)
-    barrier = float(np.sum(per)) + sum(bound for bound, _, _ in shapes)
+    barrier = (float(per.sum()) if per.size else 0.0) + sum(bound for bound, _, _ in shapes)
     if _magnitude(model, big, barrier) < 1e140:  # far from overflow (of |dX/dt|^2, the first): skip the rest
         return
     from ..core.lyapunov import joint_velocity_many, lyapunov_many
