@@ -91,17 +91,39 @@ def _col(l, r, px, py, tp, rt):
 REC = 10   # a near pair's record in the scratch: p, a (link's first end), M_pa (4), M_pb (4)
 
 
+@njit(inline="always", **_JIT)
+def _turning(ex, ey, rx, ry, ux, uy, inv_uu, interior):
+    """A point P turning about C (r = P - C) against a segment along u that stays (e = Q - P,
+    Q its nearest point): (dW/dangle, d2W/dangle2) of W = (|P - Q|^2 - R^2) / 2, MATH.md
+    section 12's pairs of one joint: e x r and |r|^2 - [Q interior] (u x r)^2 / |u|^2 + e . r."""
+    d1 = ex * ry - ey * rx
+    ur = uy * rx - ux * ry
+    d2 = rx * rx + ry * ry + ex * rx + ey * ry
+    if interior:
+        d2 -= ur * ur * inv_uu
+    return d1, d2
+
+
 @njit(**_JIT)
 def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     """hb += scale * the blocks within a link and of a point alone; hess += scale * the blocks
     between a point and the link's ends, D^T H D pulled back here (module docstring): the near
     pairs' blocks are kept in the term's scratch (``pack``), then for each joint l one pass
     Y = H D_l over them and the suffix sums of :func:`armnav.terms.chain_rule.pull_back_hess`:
-    O(n^2) box tests and O(n (pairs near + n)), not O(n^2) per pair."""
+    O(n^2) box tests and O(n (pairs near + n)), not O(n^2) per pair. An all-revolute arm's
+    pairs of a link and the far end of a neighbour (P_{j-2} or P_{j+1} against link j) are a
+    function of the one joint between them (MATH.md section 12): their D^T H D is that joint's
+    second derivative plus their w_max(i,j) (the part of the positions' second derivative the
+    kernel subtracts), added here in O(n^2) for all of them."""
     n = q.shape[0]
     rr, beta, k, pad = tp[o], tp[o + 1] * scale, tp[o + 2], tp[o + 3]
     rt = o + 5 if tp[o + 4] != 0.0 else -1
     rec0 = o + 5 + (2 * n if rt >= 0 else 0)
+    gn = rec0 + REC * n * (n + 1) + max(2 * (n + 1), 9 * (n + 1) * (n + 1))   # the one-joint pairs' gradient (2, n+1)
+    turns = False
+    if rt < 0:
+        for i in range(2 * (n + 1)):
+            tp[gn + i] = 0.0
     near = 0
     for j in range(1, n + 1):
         ax, ay, ux, uy, inv_uu, lo_x, hi_x, lo_y, hi_y = link_box(px, py, j - 1, pad)
@@ -113,8 +135,22 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
             _, c1, c2 = barrier(w, beta, k)
             if c1 == 0.0 and c2 == 0.0:
                 continue
-            ch = -c1 * inv_uu if interior else 0.0
             s0 = 1.0 - sp
+            if rt < 0 and (p == j - 2 or p == j + 1):
+                # the joint at P_{j-1} (P_{j-2}: the link turns about it) or at P_j (P_{j+1} turns)
+                l = j - 1 if p == j - 2 else j
+                g1, g2 = _turning(ex, ey, ox - px[l], oy - py[l], ux, uy, inv_uu, interior)
+                hess[l, l] += c2 * g1 * g1 + c1 * g2
+                a0, a1, pp = gn + j - 1, gn + j, gn + p   # gradient over the points, as value_grad's
+                tp[a0] += c1 * s0 * ex
+                tp[a0 + n + 1] += c1 * s0 * ey
+                tp[a1] += c1 * sp * ex
+                tp[a1 + n + 1] += c1 * sp * ey
+                tp[pp] -= c1 * ex
+                tp[pp + n + 1] -= c1 * ey
+                turns = True
+                continue
+            ch = -c1 * inv_uu if interior else 0.0
             link_blocks(j - 1, c1, c2, ch, ex, ey, ux, uy, s0, sp, hb)
             # P_p alone: kappa = -1, f = -u
             hb[p, 0] += c2 * ex * ex + c1 + ch * ux * ux
@@ -134,6 +170,8 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
                 tp[b + 2] = -c2 * kc * ey * ex - ch * uy * fx
                 tp[b + 3] = -c2 * kc * ey * ey - c1 * kc - ch * uy * fy
             near += 1
+    if turns:   # + w_max(i,j) of their gradient: w_m = sum_{k > m} g_k . (P_k - P_m)
+        _add_w_max(n, px, py, tp, gn, hess)
     if near == 0:
         return
     if rt < 0:
@@ -178,6 +216,27 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
 
 
 @njit(inline="always", **_JIT)
+def _add_w_max(n, px, py, tp, gn, hess):
+    """hess[i, j] += w_max(i,j), w_m = sum_{k > m} g_k . (P_k - P_m) of the gradient g over
+    the points at tp[gn:] (x row, then y row): :func:`armnav.terms.chain_rule.pull_back_w`'s
+    all-revolute sums, then O(n^2)."""
+    sx = 0.0
+    sy = 0.0
+    sd = 0.0
+    for m in range(n - 1, -1, -1):
+        kk = m + 1
+        gx, gy = tp[gn + kk], tp[gn + n + 1 + kk]
+        sx += gx
+        sy += gy
+        sd += px[kk] * gx + py[kk] * gy
+        wm = sd - (px[m] * sx + py[m] * sy)
+        for i in range(m):
+            hess[i, m] += wm
+            hess[m, i] += wm
+        hess[m, m] += wm
+
+
+@njit(inline="always", **_JIT)
 def _cell(tp, g, n, k1, k2, x1, y1, x2, y2, m00, m01, m10, m11):
     """Add to grid cell (k1, k2) the coefficients of [j < k1][l < k2] (P_k1 - P_j)^T N (P_k2 - P_l),
     N = rot90^T M rot90: s0 = P_k1^T N P_k2, a = N^T P_k1, b = N P_k2 and N."""
@@ -215,18 +274,19 @@ def _revolute_cross(n, px, py, tp, rec0, near, hess):
             _cell(tp, g, n, p, c, px[p], py[p], px[c], py[c], m00, m01, m10, m11)   # D_p^T M D_c
             _cell(tp, g, n, c, p, px[c], py[c], px[p], py[p], m00, m10, m01, m11)   # D_c^T M^T D_p
     w = n + 1
-    for k1 in range(n, -1, -1):   # suffix sums: cell (k1, k2) <- sum over k1' >= k1, k2' >= k2
-        for k2 in range(n, -1, -1):
-            c = g + 9 * (k1 * w + k2)
+    # suffix sums, cell (k1, k2) <- the sum over k1' >= k1, k2' >= k2: along each row, then
+    # row onto row (two passes over contiguous memory; row 0 and column 0 are never read)
+    for k1 in range(1, n + 1):
+        row = g + 9 * k1 * w
+        for k2 in range(n - 1, 0, -1):
+            c = row + 9 * k2
             for v in range(9):
-                acc = tp[c + v]
-                if k1 < n:
-                    acc += tp[c + 9 * w + v]
-                if k2 < n:
-                    acc += tp[c + 9 + v]
-                if k1 < n and k2 < n:
-                    acc -= tp[c + 9 * w + 9 + v]
-                tp[c + v] = acc
+                tp[c + v] += tp[c + 9 + v]
+    for k1 in range(n - 1, 0, -1):
+        c0 = g + 9 * k1 * w
+        c1 = c0 + 9 * w
+        for i in range(9, 9 * w):
+            tp[c0 + i] += tp[c1 + i]
     for j in range(n):
         xj, yj = px[j], py[j]
         for l in range(n):
@@ -285,7 +345,8 @@ def pack(n_links: int, link_radius=0.0, beta=1.0, rho=np.inf, rates=None) -> np.
     rr = 2.0 * float(link_radius)
     head = [rr, beta, inverse_range(float(rho), rr), rr + rho]
     m = n_links + 1
-    scratch = np.zeros(REC * n_links * m + max(2 * m, 9 * m * m))   # hess_dense's: the pairs' records, then Y or the grid
+    # hess_dense's: the pairs' records, then Y or the grid, then the one-joint pairs' gradient
+    scratch = np.zeros(REC * n_links * m + max(2 * m, 9 * m * m) + 2 * m)
     if rates is None:
         return np.concatenate([head, [0.0], scratch])
     rates = np.asarray(rates, float).reshape(n_links, 2)
