@@ -99,30 +99,35 @@ def floor_clearance(eps, beta, radii, lmax):
     return float(np.min(2.0 * w / (np.sqrt(radii * radii + 2.0 * w) + radii)))   # = sqrt(R^2 + 2w) - R, no cancellation
 
 
-def geometry_floor_clearance(eps, geometry, lmax) -> float:
+def geometry_floor_clearance(eps, geometry, lmax):
     """The clearance the floor certifies for the barriers of MATH.md section 12 while L <= lmax:
     each pair's eps beta psi(W) <= L and psi(W) >= 1 / (8 W) for W <= W_c / 2, so
     W >= min(W_c / 2, eps beta / (8 lmax)); as a clearance (less the safety R, or 2 x link
     radius for the self pairs) sqrt(R^2 + 2 W) - R, the box's linear W as it is. The smallest
-    over every polygon, wall, the box and the self pairs (inf with none of them)."""
-    if not lmax > 0:
-        return 0.0
+    over every polygon, wall, the box and the self pairs (inf with none of them). ``lmax`` a
+    number (-> float) or an array of them (-> an array, each entry the same bits as alone:
+    a run's modes at once)."""
+    lm = np.asarray(lmax, float)
+    scalar = lm.ndim == 0
+    lm = lm.reshape(-1)
     rho = float(geometry.range)
     out = []
-
-    def squared(beta, r, rho=rho):   # W = (d^2 - R^2) / 2 with the range rho beyond R: W_c = ((R + rho)^2 - R^2) / 2
-        beta, r = np.asarray(beta, float), np.asarray(r, float)
-        w = np.minimum(0.25 * ((r + rho) ** 2 - r * r), eps * beta / (8.0 * lmax))
-        return 2.0 * w / (np.sqrt(r * r + 2.0 * w) + r)      # = sqrt(R^2 + 2w) - R, no cancellation
-    if len(geometry.polygons):
-        out.append(np.min(squared(geometry.polygon_beta, geometry.polygon_safety)))
-    if len(geometry.walls):
-        out.append(np.min(squared(geometry.wall_beta, geometry.wall_safety)))
-    if geometry.bounds is not None:
-        out.append(min(0.5 * rho, eps * geometry.bounds_beta / (8.0 * lmax)))
-    if geometry.self_collision:
-        out.append(float(squared(geometry.self_beta, 2.0 * geometry.link_radius, float(geometry.self_range))))
-    return float(min(out)) if out else float("inf")
+    with np.errstate(invalid="ignore", divide="ignore"):   # lmax <= 0 or NaN: 0, set below
+        def squared(beta, r, rho=rho):   # W = (d^2 - R^2) / 2 with the range rho beyond R: W_c = ((R + rho)^2 - R^2) / 2
+            beta, r = np.asarray(beta, float).reshape(-1, 1), np.asarray(r, float).reshape(-1, 1)
+            w = np.minimum(0.25 * ((r + rho) ** 2 - r * r), eps * beta / (8.0 * lm))
+            return np.min(2.0 * w / (np.sqrt(r * r + 2.0 * w) + r), axis=0)   # = sqrt(R^2 + 2w) - R, no cancellation
+        if len(geometry.polygons):
+            out.append(squared(geometry.polygon_beta, geometry.polygon_safety))
+        if len(geometry.walls):
+            out.append(squared(geometry.wall_beta, geometry.wall_safety))
+        if geometry.bounds is not None:
+            out.append(np.minimum(0.5 * rho, eps * geometry.bounds_beta / (8.0 * lm)))
+        if geometry.self_collision:
+            out.append(squared(geometry.self_beta, 2.0 * geometry.link_radius, float(geometry.self_range)))
+    best = np.min(np.stack(out), axis=0) if out else np.full(lm.shape, np.inf)
+    best = np.where(lm > 0, best, 0.0)
+    return float(best[0]) if scalar else best
 
 
 def mode_spans(mode) -> list:

@@ -197,17 +197,23 @@ def clearance_bounds(eps, beta, radii, t, mode, lyap, safe, drift=None, geometry
     and every polygon, wall, the box and the self pairs
     (:func:`armnav.core.clearance.geometry_floor_clearance`), ``safe`` of every kind."""
     from ..core.clearance import floor_clearance, geometry_floor_clearance, mode_spans
-    lyap = np.asarray(lyap, float)
-    out = []
-    for a, b in mode_spans(mode):
-        top = lyap[a:b].copy()
+    lyap, safe = np.asarray(lyap, float), np.asarray(safe, float)
+    spans = mode_spans(mode)
+    lmaxes = []
+    for a, b in spans:
+        top = lyap[a:b]
         if drift is not None and b - a > 1:
+            top = top.copy()
             top[:-1] += np.maximum(0.0, np.asarray(drift, float)[a:b - 1])
-        lmax = float(np.max(top)) if np.all(np.isfinite(top)) else float("inf")
+        lmaxes.append(float(top.max()) if np.isfinite(top).all() else float("inf"))
+    # every mode's geometric bound in one call (the same bits as one at a time)
+    shapes = geometry_floor_clearance(eps, geometry, np.array(lmaxes)) if geometry is not None and spans else None
+    out = []
+    for s, ((a, b), lmax) in enumerate(zip(spans, lmaxes)):
         out.append({"mode": int(mode[a]), "t_start": float(t[a]), "t_end": float(t[b - 1]),
                     "bound": min(floor_clearance(eps, beta, radii, lmax),
-                                 geometry_floor_clearance(eps, geometry, lmax) if geometry is not None else np.inf),
-                    "measured": float(np.min(safe[a:b]))})
+                                 float(shapes[s]) if shapes is not None else np.inf),
+                    "measured": float(safe[a:b].min())})
     return out
 
 
