@@ -178,8 +178,9 @@ def pull_back_w(q, fixed, jt, px, py, gp, scale, w):
 
 
 @njit(inline="always", **_JIT)
-def _all_zero(a):
-    """Whether every entry of the 2-d array a is 0."""
+def all_zero(a):
+    """Whether every entry of the 2-d array a is 0 (a task-space gradient or Hessian with no pair
+    within range: its pull-back would add zeros, so it is skipped)."""
     for i in range(a.shape[0]):
         for j in range(a.shape[1]):
             if a[i, j] != 0.0:
@@ -194,7 +195,7 @@ def pull_back_hess(q, fixed, jt, px, py, hb, scale, out, yb):
     d2g/dP_k dP_{k-1} (first letter: P_k's coordinate); D = dP/dq. yb (2, n+1) is work. O(n^2): for each column l, Y = H D_l point by point, then suffix sums.
     Nothing when every block is 0 (no task-space pair near: what it would add is 0)."""
     n = q.shape[0]
-    if _all_zero(hb):
+    if all_zero(hb):
         return
     for l in range(n):
         # D_kl for the points k > l, Y_k = sum_k' H_kk' D_k'l (k' in k-1, k, k+1)

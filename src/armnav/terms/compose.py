@@ -194,19 +194,9 @@ def terms_value_grad(t, q, px, py, fixed, jt, tp, toff, grad, diag, gp):
             rb += v
         if not mg >= margin:
             margin = mg
-    if task and margin > 0.0 and not points_zero(gp):
+    if task and margin > 0.0 and not _chain.all_zero(gp):
         _chain.pull_back(q, fixed, jt, px, py, gp, grad)
     return r, margin, rb
-
-
-@njit(inline="always", **_JIT)
-def points_zero(gp):
-    """Whether the task-space gradient gp (2, n+1) is 0 everywhere (no task-space pair within
-    its range): its pull-backs would add zeros, so they are skipped."""
-    for k in range(gp.shape[1]):
-        if gp[0, k] != 0.0 or gp[1, k] != 0.0:
-            return False
-    return True
 
 
 # The Jacobian's parts (terms_hess_dense, jac_from_state, hessian, full_hessian) are written once,
@@ -282,7 +272,7 @@ def rhs_facts(t, q, prm, fixed, jt, tp, toff, gain, vmax, px, py, tj, dtj, gp, o
     xx, xy = px[n], py[n]
     rx, ry, qx, qy, c, eta, br, gx, gy = task(prm, xx, xy, big_r)
     eps, floored = _floor(prm, toff)
-    pulled = floored and not points_zero(gp)   # the floor's gradient, where it is not 0
+    pulled = floored and not _chain.all_zero(gp)   # the floor's gradient, where it is not 0
     if pulled:   # out = dB/dq first (the floor's part of the gradient, eq. 8'), read below
         for i in range(n):
             out[i] = 0.0
@@ -404,7 +394,7 @@ def _jac_pieces(q, big_r, prm, px, py, fixed, jt, toff, dtj, gp, jx, jy, rj, w, 
             rj[i] = cx * rx + cy * ry
             w[i] = _chain.w_column(i, q, fixed, jt, px, py, xx, xy, gx, gy)
             cdt[i] = c * dtj[i]
-    if task_active(toff) and not points_zero(gp):   # the floored barriers' part, weighted F + eps (eq. 8')
+    if task_active(toff) and not _chain.all_zero(gp):   # the floored barriers' part, weighted F + eps (eq. 8')
         _chain.pull_back_w(q, fixed, jt, px, py, gp, c + prm[EPS], w)
     return c
 
