@@ -498,3 +498,29 @@ def test_the_runs_nearest_shape_per_sample_is_numpys_bit_for_bit():
                         assert g.shape == w.shape and np.array_equal(g, w)
                     culled += int(np.sum(d > np.min(d, axis=1, keepdims=True) + 1.0))
     assert culled > 1000   # far links, which the bounds skip, were among them
+
+
+@pytest.mark.parametrize("side", ["right", "left", "above", "below"])
+def test_a_shape_just_within_its_range_of_the_arm_is_not_skipped(side):
+    """The polygon and wall terms skip a shape whose box is beyond the range of the whole arm's
+    box: a shape facing the straight arm's end, its base (a vertex against link 1: the base
+    itself is not a joint of the term) or its side from a hair inside the range still acts,
+    from a hair beyond it is exactly 0 (value, gradient and Hessian)."""
+    fixed = np.ones(3)
+    jt = np.zeros(0, np.int64)
+    q = np.zeros(3)                   # P_0 .. P_3 = (0, 0) .. (3, 0)
+    rr, rho = 0.05, 0.3
+    for delta, acts in ((-1e-9, True), (1e-9, False)):
+        g = rr + rho + delta          # the shape's distance from the arm
+        shape, wall = {
+            "right": ([[3 + g, -0.5], [4 + g, -0.5], [4 + g, 0.5], [3 + g, 0.5]], [[3 + g, -0.5], [3 + g, 0.5]]),
+            "left": ([[-g, 0.0], [-g - 1, -0.5], [-g - 1, 0.5]], [[-g, 0.0], [-g - 1, 0.0]]),
+            "above": ([[1, g], [2, g], [2, 1 + g], [1, 1 + g]], [[1, g], [2, g]]),
+            "below": ([[1, -1 - g], [2, -1 - g], [2, -g], [1, -g]], [[1, -g], [2, -g]]),
+        }[side]
+        for mod, tp in ((polygons, polygons.pack([shape], rr, 1.0, rho)), (walls, walls.pack([wall], rr, 1.0, rho))):
+            value, margin, grad, hess = evaluate(mod, tp, q, fixed, jt)
+            if acts:
+                assert value > 0 and margin < 0.5 * ((rr + rho) ** 2 - rr * rr), (side, mod.__name__)
+            else:
+                assert value == 0 and not np.any(grad) and not np.any(hess), (side, mod.__name__)

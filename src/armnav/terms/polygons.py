@@ -65,6 +65,36 @@ def _apart(lo_x, hi_x, lo_y, hi_y, tp, b, pad):
             or lo_y > tp[b + 8] + pad or hi_y < tp[b + 7] - pad)
 
 
+@njit(inline="always", **_JIT)
+def _arm_box(px, py, n):
+    """The bounding box of P_0..P_n (x0, x1, y0, y1) and whether every coordinate is finite."""
+    x0 = x1 = px[0]
+    y0 = y1 = py[0]
+    finite = abs(x0) < np.inf and abs(y0) < np.inf
+    for p in range(1, n + 1):
+        x, y = px[p], py[p]
+        finite = finite and abs(x) < np.inf and abs(y) < np.inf
+        x0, x1 = min(x0, x), max(x1, x)
+        y0, y1 = min(y0, y), max(y1, y)
+    return x0, x1, y0, y1, finite
+
+
+@njit(inline="always", **_JIT)
+def _arm_apart(box, tp, b, pad):
+    """Whether the whole arm (its box, from :func:`_arm_box`) is so far from the shape's box that
+    every joint and link test of the shape would skip it: apart by more than pad and a margin of
+    1e-12 of the coordinates' size, far above the rounding by which a link's own box (start +
+    (end - start), less pad) can differ from the joints' (MATH.md section 12: a term beyond its
+    range is exactly 0, so skipping the shape changes nothing)."""
+    x0, x1, y0, y1, finite = box
+    if not finite:
+        return False
+    sx0, sx1, sy0, sy1 = tp[b + 5], tp[b + 6], tp[b + 7], tp[b + 8]
+    tol = 1e-12 * (abs(x0) + abs(x1) + abs(y0) + abs(y1) + abs(sx0) + abs(sx1) + abs(sy0) + abs(sy1) + pad)
+    return (x0 - pad - sx1 > tol or sx0 - (x1 + pad) > tol
+            or y0 - pad - sy1 > tol or sy0 - (y1 + pad) > tol)
+
+
 @njit(**_JIT)
 def value_grad(t, q, px, py, tp, o, grad, diag, gp):
     """The term's value (returned with its margin) and gp += its gradient over the points."""
@@ -73,9 +103,13 @@ def value_grad(t, q, px, py, tp, o, grad, diag, gp):
     total = 0.0
     margin = np.inf
     b = o + 1
+    box = _arm_box(px, py, n)
     for _ in range(m):
         nv = int(tp[b])
         rr, beta, k, pad = tp[b + 1], tp[b + 2], tp[b + 3], tp[b + 4]
+        if _arm_apart(box, tp, b, pad):   # every pair of this shape beyond its range
+            b += HEAD + 2 * nv
+            continue
         r2 = rr * rr
         for p in range(1, n + 1):   # the joints against the polygon
             x, y = px[p], py[p]
@@ -120,9 +154,13 @@ def hess_dense(t, q, px, py, tp, o, scale, hess, hb):
     n = q.shape[0]
     m = int(tp[o])
     b = o + 1
+    box = _arm_box(px, py, n)
     for _ in range(m):
         nv = int(tp[b])
         rr, beta, k, pad = tp[b + 1], tp[b + 2] * scale, tp[b + 3], tp[b + 4]
+        if _arm_apart(box, tp, b, pad):
+            b += HEAD + 2 * nv
+            continue
         for p in range(1, n + 1):
             x, y = px[p], py[p]
             if _apart(x, x, y, y, tp, b, pad):
