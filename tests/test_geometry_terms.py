@@ -524,3 +524,34 @@ def test_a_shape_just_within_its_range_of_the_arm_is_not_skipped(side):
                 assert value > 0 and margin < 0.5 * ((rr + rho) ** 2 - rr * rr), (side, mod.__name__)
             else:
                 assert value == 0 and not np.any(grad) and not np.any(hess), (side, mod.__name__)
+
+
+def test_a_straight_arm_at_any_heading_does_not_cross_itself():
+    """Rounding makes the side products of two collinear links apart of either sign: before the
+    crossing test asked for the links' boxes to meet, about 1 straight arm in 200 at a random
+    heading was outside the self term's domain (and had clearance 0), as was a link on the line
+    of a far wall. Every form of the test (the term, the result's compiled and NumPy clearances)."""
+    from armnav.core import clearance as cl
+    rng = np.random.default_rng(1)
+    n = 12
+    jt = np.zeros(0, np.int64)
+    tp = self_collision.pack(n, 0.05, 1.0, np.inf)
+    poses = []
+    for _ in range(1500):
+        q = np.zeros(n)
+        q[0] = rng.uniform(-3.2, 3.2)
+        fixed = rng.uniform(0.5, 2.0, n)
+        px, py = _arm(q, fixed, jt, base=tuple(rng.uniform(-5, 5, 2)))
+        _, margin = self_collision.value_grad(0.0, q, px, py, tp, 0, np.zeros(n), np.zeros(0), np.zeros((2, n + 1)))
+        assert margin > 0
+        pts = np.stack([px, py], axis=-1)
+        poses.append(pts)
+        a, b = pts[:-1], pts[1:]
+        assert not np.any(cl.crossing(a[:, None], b[:, None], a[None], b[None]))
+    # a wall on the line of link 1, beyond the arm's end, in the result's clearances
+    for pts in poses[:200]:
+        u = pts[1] - pts[0]
+        wall = np.array([pts[-1] + 0.7 * u, pts[-1] + 1.9 * u])
+        numpy_gap = cl.shape_clearances(pts, wall)
+        assert np.all(numpy_gap > 0)
+        assert np.array_equal(polygons.shape_clearances_many(pts[None], wall)[0], numpy_gap)

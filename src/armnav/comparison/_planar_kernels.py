@@ -10,6 +10,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..terms.barrier import crossing
+
 _JIT = dict(cache=True, error_model="numpy")
 
 
@@ -27,13 +29,6 @@ def points(q, base, lengths, out):
 @njit(inline="always", **_JIT)
 def _side(ax, ay, bx, by, cx, cy):
     return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-
-
-@njit(inline="always", **_JIT)
-def crossing(ax, ay, bx, by, cx, cy, dx, dy):
-    """[A, B] and [C, D] properly cross (each one's ends strictly on both sides of the other)."""
-    return (_side(ax, ay, bx, by, cx, cy) * _side(ax, ay, bx, by, dx, dy) < 0.0
-            and _side(cx, cy, dx, dy, ax, ay) * _side(cx, cy, dx, dy, bx, by) < 0.0)
 
 
 @njit(**_JIT)

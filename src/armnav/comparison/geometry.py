@@ -13,18 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.clearance import closest_points
+# crossing: a state checker asks it too (a planner's states are not reached continuously)
+from ..core.clearance import closest_points, crossing  # noqa: F401
 from ..scenario.schema import state_box, state_scale
-
-
-def crossing(a, b, c, d) -> np.ndarray:
-    """Whether segments [a, b] and [c, d] properly cross (each one's ends strictly on both sides
-    of the other's line), broadcasting over the leading axes ((..., 2) each). Two segments that
-    cross are at distance 0 while every endpoint may be far from the other segment: a state
-    checker must ask this too (a planner's states are not reached continuously)."""
-    def side(p, q, r):
-        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
-    return (side(a, b, c) * side(a, b, d) < 0.0) & (side(c, d, a) * side(c, d, b) < 0.0)
 
 
 def links_cross(pa, pb) -> np.ndarray:

@@ -158,12 +158,17 @@ def point_segment_distance(p, a, b) -> np.ndarray:
 
 def crossing(a, b, c, d) -> np.ndarray:
     """Whether the segments [A, B] and [C, D] properly cross (each one's ends strictly on both
-    sides of the other's line): (..., 2) each -> (...) bool."""
+    sides of the other's line, and their boxes meet: :func:`armnav.terms.barrier.boxes_meet`
+    says why): (..., 2) each -> (...) bool."""
     a, b, c, d = (np.asarray(v, float) for v in (a, b, c, d))
 
     def side(p, q, r):   # the sign of (q - p) x (r - p)
         return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
-    return (side(a, b, c) * side(a, b, d) < 0) & (side(c, d, a) * side(c, d, b) < 0)
+
+    def meet(k):         # the boxes' projections on axis k overlap
+        return ((np.maximum(a[..., k], b[..., k]) >= np.minimum(c[..., k], d[..., k]))
+                & (np.maximum(c[..., k], d[..., k]) >= np.minimum(a[..., k], b[..., k])))
+    return (side(a, b, c) * side(a, b, d) < 0) & (side(c, d, a) * side(c, d, b) < 0) & meet(0) & meet(1)
 
 
 def segment_distance(a, b, c, d) -> np.ndarray:

@@ -72,13 +72,23 @@ def point_segment_distance(x, y, ax, ay, bx, by):
 @njit(inline="always", **_JIT)
 def crossing(ax, ay, bx, by, cx, cy, dx, dy):
     """Whether the segments [A, B] and [C, D] properly cross (each one's ends strictly on
-    both sides of the other's line): a state outside every term's domain, which the point
-    barriers alone cannot see once a step has jumped it."""
+    both sides of the other's line, and their boxes meet): a state outside every term's
+    domain, which the point barriers alone cannot see once a step has jumped it."""
     d1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
     d2 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
     d3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
     d4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
-    return d1 * d2 < 0.0 and d3 * d4 < 0.0
+    return d1 * d2 < 0.0 and d3 * d4 < 0.0 and boxes_meet(ax, ay, bx, by, cx, cy, dx, dy)
+
+
+@njit(inline="always", **_JIT)
+def boxes_meet(ax, ay, bx, by, cx, cy, dx, dy):
+    """Whether the bounding boxes of [A, B] and [C, D] meet. Two segments that cross share a
+    point, so theirs do; of two collinear segments apart (a straight arm's links, a link on the
+    line of a far wall) the side products are rounding, of either sign, and this is what keeps
+    them from crossing (about 1 in 200 straight arms at a random heading did)."""
+    return (max(ax, bx) >= min(cx, dx) and max(cx, dx) >= min(ax, bx)
+            and max(ay, by) >= min(cy, dy) and max(cy, dy) >= min(ay, by))
 
 
 @njit(inline="always", **_JIT)

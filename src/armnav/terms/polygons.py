@@ -28,8 +28,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .barrier import (_JIT, add_link_grad, barrier, crossing, inverse_range, link_box, outside, point_segment,
-                      point_segment_distance)
+from .barrier import (_JIT, add_link_grad, barrier, boxes_meet, crossing, inverse_range, link_box, outside,
+                      point_segment, point_segment_distance)
 from .obstacles import closest, link_blocks
 
 HEAD = 9   # V, R, beta, k, pad, xmin, xmax, ymin, ymax
@@ -369,7 +369,7 @@ def shape_nearest_many(points, vertices, safety, tol):
                     cx, cy, dx, dy = vertices[t, 0], vertices[t, 1], vertices[u, 0], vertices[u, 1]
                     d3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
                     d4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
-                    if d3 * d4 < 0.0:
+                    if d3 * d4 < 0.0 and boxes_meet(ax, ay, bx, by, cx, cy, dx, dy):
                         cross = True
                         break
             zero[i] = cross or inside[i + 1] or (i >= 1 and inside[i])
